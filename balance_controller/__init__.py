@@ -1,0 +1,1 @@
+"""Balance core: robot model, control law, CoP estimation, analysis, simulation (no rclpy)."""

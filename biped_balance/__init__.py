@@ -1,0 +1,1 @@
+"""Wiring above the cores: the command line and (later) the lockstep runner."""

@@ -1,0 +1,1 @@
+"""Hardware bridge core: CAN codec (DBC-driven), calibration, bridge and mock hardware (no rclpy)."""

@@ -9,7 +9,7 @@ PACKAGE = 'biped_balance'
 setup(
     name=PACKAGE,
     version='0.1.0',
-    description='GRF/CoP integral feedback + gravity compensation balance control for a small biped',
+    description='GRF/CoP integral feedback + gravity compensation biped balance control',
     license='Apache-2.0',
     python_requires='>=3.11',
     packages=find_packages(exclude=['test', 'test.*', 'bench', 'bench.*']),

@@ -1,1 +1,1 @@
-"""Hardware bridge core: CAN codec (DBC-driven), calibration, bridge and mock hardware (no rclpy)."""
+"""Hardware bridge core: DBC-driven CAN codec, calibration, bridge, mock hardware (no rclpy)."""

@@ -1,0 +1,64 @@
+# Hardware bridge parameters (ROS 2 parameter YAML). Default layout: one CAN FD bus.
+# The frame layout itself is data: config/biped_io_fd.dbc. Units: SI (m, N, N·m, rad, s).
+hardware_bridge:
+  ros__parameters:
+    dbc_file: biped_io_fd.dbc
+    loop_rate_hz: 1000.0
+    bus_names: [can0]
+    buses:
+      can0:
+        interface: socketcan
+        channel: can0
+        fd: true
+        bitrate: 1000000          # nominal (arbitration) rate, bit/s
+        data_bitrate: 2000000     # FD data phase with bit-rate switch, bit/s
+        load_budget_percent: 70.0
+        messages: [ADC_LOADCELLS, ENC_COUNTS, DAC_COMMAND, DAC_ACK]
+
+    # Which DBC signal carries which joint / cell (orders = the name lists).
+    joint_names: [left_ankle_roll, right_ankle_roll, left_ankle_pitch, right_ankle_pitch,
+                  leg_swing, lateral_sway]
+    encoder_signals: [ENC_L_ANKLE_ROLL, ENC_R_ANKLE_ROLL, ENC_L_ANKLE_PITCH, ENC_R_ANKLE_PITCH,
+                      ENC_LEG_SWING, ENC_LATERAL_SWAY]
+    dac_signals: [DAC_L_ANKLE_ROLL, DAC_R_ANKLE_ROLL, DAC_L_ANKLE_PITCH, DAC_R_ANKLE_PITCH,
+                  DAC_LEG_SWING, DAC_LATERAL_SWAY]
+    dac_ack_message: DAC_ACK
+    cell_names: [left_front_left, left_front_right, left_rear_left, left_rear_right,
+                 right_front_left, right_front_right, right_rear_left, right_rear_right]
+    cell_signals: [LC_L_FL, LC_L_FR, LC_L_RL, LC_L_RR, LC_R_FL, LC_R_FR, LC_R_RL, LC_R_RR]
+
+    load_cells:
+      newtons_per_count: 0.001      # KYOWA LMA-A-50N class: 1000 counts/N, 50 N rated
+      offset_counts: 5000.0         # replaced by tare (mean of tare_samples unloaded samples)
+      tare_samples: 200
+      # cell positions in the sole frame (left_sole / right_sole: origin under the ankle)
+      x_in_sole_m: [0.07, 0.07, -0.07, -0.07, 0.07, 0.07, -0.07, -0.07]
+      y_in_sole_m: [0.04, -0.04, 0.04, -0.04, 0.04, -0.04, 0.04, -0.04]
+      dead_low_counts: 0            # a cell at or below this (amplifier rail) ...
+      dead_high_counts: 65535       # ... or at/above this (full scale) ...
+      dead_cycles: 3                # ... for this many samples in a row is dead
+      stuck_cycles: 50              # identical counts this many samples while another cell varies
+
+    encoders:
+      counts_per_motor_rev: 2000    # 500 CPT x4 quadrature (Maxon RE25)
+      gear_ratio: [66.0, 66.0, 28.0, 28.0, 111.0, 111.0]
+      sign: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+      zero_offset_rad: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+      max_step_counts: 4000         # larger jumps between two samples are implausible (fault)
+      velocity_cutoff_hz: 50.0      # digital differentiating filter cut-off
+
+    dac:
+      full_scale_v: 10.0            # code -32768..32767 = -10..+10 V
+      code_min: -32768
+      code_max: 32767
+      amplifier_gain_a_per_v: 0.3   # current-mode amplifier
+      torque_constant_nm_per_a: 0.0234
+      efficiency: [0.75, 0.75, 0.80, 0.80, 0.72, 0.72]
+      torque_limit_nm: [2.5, 2.5, 1.2, 1.2, 4.0, 4.0]
+
+    command_timeout_s: 0.005        # a command older than this -> zero torque + fault
+    board_silent_cycles: 5          # a board unheard for more cycles -> fault, zero torque
+    shutdown_zero_cycles: 10        # zero-torque frames (outputs disabled) sent on shutdown
+    reopen_backoff_initial_s: 0.01  # bus reopen back-off after a python-can error ...
+    reopen_backoff_max_s: 1.0       # ... doubling up to this
+    max_frames_per_cycle: 64        # receive at most this many frames per bus per cycle

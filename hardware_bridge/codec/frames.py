@@ -1,0 +1,518 @@
+"""DBC-driven CAN frame codec: signal dicts <-> `can.Message`, table-driven, never raising on rx."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import struct
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Final, NamedTuple
+
+import can
+import cantools
+from cantools.database.can import Database
+from cantools.database.can import Message as DbcMessage
+
+#: The kinds of rejected frames the decoder counts (plus `decoded` for the good ones).
+BAD_FRAME_KINDS: Final[tuple[str, ...]] = (
+    'unknown_id',  # arbitration id not in the codec's message set
+    'wrong_length',  # DLC / data length differs from the DBC length
+    'wrong_format',  # extended id, remote frame, or FD flag not matching the DBC
+    'error_frame',  # a CAN error frame delivered by the interface
+    'out_of_range',  # a signal outside the DBC [min|max] range
+)
+
+#: CAN FD data lengths (ISO 11898-1): a DBC FD message must have one of these.
+FD_LENGTHS: Final[frozenset[int]] = frozenset((*range(9), 12, 16, 20, 24, 32, 48, 64))
+
+_STRUCT_CODES: Final[dict[tuple[int, bool], str]] = {
+    (8, False): 'B',
+    (8, True): 'b',
+    (16, False): 'H',
+    (16, True): 'h',
+    (32, False): 'I',
+    (32, True): 'i',
+    (64, False): 'Q',
+    (64, True): 'q',
+}
+
+
+class CodecError(ValueError):
+    """A frame could not be encoded (unknown message, wrong signals, value out of range)."""
+
+
+@dataclass(frozen=True)
+class SignalSpec:
+    """One signal of a frame, compiled from the DBC for the fast path.
+
+    Attributes:
+        name: DBC signal name.
+        start_bit: little-endian (Intel) start bit, LSB of the signal.
+        length_bits: signal width in bits.
+        is_signed: two's complement raw value.
+        scale: physical = raw * scale + offset.
+        offset: physical offset.
+        raw_min: smallest raw value the width allows.
+        raw_max: largest raw value the width allows.
+        phys_min: DBC minimum, or None when the DBC leaves it unset.
+        phys_max: DBC maximum, or None when the DBC leaves it unset.
+    """
+
+    name: str
+    start_bit: int
+    length_bits: int
+    is_signed: bool
+    scale: float
+    offset: float
+    raw_min: int
+    raw_max: int
+    phys_min: float | None
+    phys_max: float | None
+
+    @property
+    def is_identity(self) -> bool:
+        """True when physical value == raw integer (scale 1, offset 0)."""
+        return self.scale == 1 and self.offset == 0
+
+
+@dataclass(frozen=True)
+class FrameSpec:
+    """One DBC message compiled into shift/mask or struct tables.
+
+    Attributes:
+        name: DBC message name.
+        frame_id: 11- or 29-bit arbitration id.
+        length: data length in bytes.
+        is_fd: CAN FD frame (sent with bit-rate switch).
+        is_extended_id: 29-bit identifier.
+        senders: DBC sender nodes (the board that transmits it).
+        signals: signals in ascending start-bit order.
+        struct_format: a `struct` format covering the whole payload when every signal is
+            byte-aligned little-endian 8/16/32/64 bits, else None (shift/mask path).
+        checked: signals that carry a DBC [min|max] range to check.
+    """
+
+    name: str
+    frame_id: int
+    length: int
+    is_fd: bool
+    is_extended_id: bool
+    senders: tuple[str, ...]
+    signals: tuple[SignalSpec, ...]
+    struct_format: str | None
+    checked: tuple[SignalSpec, ...]
+
+    @property
+    def signal_names(self) -> tuple[str, ...]:
+        """The signal names in ascending start-bit order."""
+        return tuple(s.name for s in self.signals)
+
+
+class DecodedFrame(NamedTuple):
+    """A successfully decoded frame.
+
+    Attributes:
+        name: DBC message name.
+        frame_id: arbitration id.
+        signals: signal name -> value (int when scale is 1 and offset 0, else float).
+        timestamp_s: the python-can receive timestamp of the message.
+    """
+
+    name: str
+    frame_id: int
+    signals: dict[str, int | float]
+    timestamp_s: float
+
+
+@dataclass
+class DecodeCounters:
+    """Per-kind counts of decoded and rejected frames (mutable, owned by one codec).
+
+    Attributes:
+        decoded: frames decoded successfully.
+        unknown_id: frames with an id outside the codec's message set.
+        wrong_length: frames whose length differs from the DBC.
+        wrong_format: extended id / remote frame / FD-flag mismatch.
+        error_frame: CAN error frames.
+        out_of_range: frames with a signal outside its DBC range.
+        last_error: human-readable reason of the last rejected frame ('' if none).
+    """
+
+    decoded: int = 0
+    unknown_id: int = 0
+    wrong_length: int = 0
+    wrong_format: int = 0
+    error_frame: int = 0
+    out_of_range: int = 0
+    last_error: str = field(default='')
+
+    @property
+    def rejected(self) -> int:
+        """Total of all rejected frames."""
+        return (
+            self.unknown_id
+            + self.wrong_length
+            + self.wrong_format
+            + self.error_frame
+            + self.out_of_range
+        )
+
+    def as_dict(self) -> dict[str, int]:
+        """Return the counts as a plain dict (kind -> count, plus `decoded`)."""
+        return {
+            'decoded': self.decoded,
+            'unknown_id': self.unknown_id,
+            'wrong_length': self.wrong_length,
+            'wrong_format': self.wrong_format,
+            'error_frame': self.error_frame,
+            'out_of_range': self.out_of_range,
+        }
+
+
+def _compile_signal(sig) -> SignalSpec:
+    if sig.byte_order != 'little_endian':
+        msg = f'signal {sig.name}: only little-endian (Intel, @1) signals are supported'
+        raise CodecError(msg)
+    if getattr(sig, 'is_float', False):
+        msg = f'signal {sig.name}: float signals are not supported'
+        raise CodecError(msg)
+    if sig.is_multiplexer or sig.multiplexer_ids:
+        msg = f'signal {sig.name}: multiplexed signals are not supported'
+        raise CodecError(msg)
+    n = int(sig.length)
+    if sig.is_signed:
+        raw_min, raw_max = -(1 << (n - 1)), (1 << (n - 1)) - 1
+    else:
+        raw_min, raw_max = 0, (1 << n) - 1
+    return SignalSpec(
+        name=sig.name,
+        start_bit=int(sig.start),
+        length_bits=n,
+        is_signed=bool(sig.is_signed),
+        scale=float(sig.scale),
+        offset=float(sig.offset),
+        raw_min=raw_min,
+        raw_max=raw_max,
+        phys_min=None if sig.minimum is None else float(sig.minimum),
+        phys_max=None if sig.maximum is None else float(sig.maximum),
+    )
+
+
+def _struct_format(length: int, signals: tuple[SignalSpec, ...]) -> str | None:
+    fmt = ['<']
+    bit = 0
+    for s in signals:
+        code = _STRUCT_CODES.get((s.length_bits, s.is_signed))
+        if code is None or s.start_bit % 8 or s.start_bit < bit:
+            return None
+        gap = (s.start_bit - bit) // 8
+        if gap:
+            fmt.append(f'{gap}x')
+        fmt.append(code)
+        bit = s.start_bit + s.length_bits
+    if bit > 8 * length:
+        return None
+    tail = length - bit // 8
+    if tail:
+        fmt.append(f'{tail}x')
+    return ''.join(fmt)
+
+
+def compile_message(message: DbcMessage) -> FrameSpec:
+    """Compile one cantools message into a `FrameSpec` (tables for the fast path).
+
+    Raises:
+        CodecError: an unsupported signal (big-endian, float, multiplexed) or a bad FD length.
+    """
+    compiled = (_compile_signal(s) for s in message.signals)
+    signals = tuple(sorted(compiled, key=lambda s: s.start_bit))
+    for a, b in itertools.pairwise(signals):
+        if a.start_bit + a.length_bits > b.start_bit:
+            msg = f'message {message.name}: signals {a.name} and {b.name} overlap'
+            raise CodecError(msg)
+    if signals and signals[-1].start_bit + signals[-1].length_bits > 8 * message.length:
+        msg = f'message {message.name}: signal {signals[-1].name} runs past {message.length} bytes'
+        raise CodecError(msg)
+    if message.is_fd and message.length not in FD_LENGTHS:
+        msg = f'message {message.name}: {message.length} bytes is not a CAN FD data length'
+        raise CodecError(msg)
+    if not message.is_fd and message.length > 8:
+        msg = f'message {message.name}: {message.length} bytes needs CAN FD (VFrameFormat)'
+        raise CodecError(msg)
+    return FrameSpec(
+        name=message.name,
+        frame_id=int(message.frame_id),
+        length=int(message.length),
+        is_fd=bool(message.is_fd),
+        is_extended_id=bool(message.is_extended_frame),
+        senders=tuple(message.senders),
+        signals=signals,
+        struct_format=_struct_format(message.length, signals),
+        checked=tuple(s for s in signals if s.phys_min is not None or s.phys_max is not None),
+    )
+
+
+class FrameCodec:
+    """Encode and decode the frames of a DBC, through tables compiled once at load time.
+
+    Decoding never raises: a bad frame returns None, is counted per kind in `counters`,
+    and its reason is kept in `counters.last_error`. Encoding raises `CodecError` on a
+    wrong call (it encodes the bridge's or the mock's own frames).
+
+    Args:
+        database: the cantools database (kept as the reference implementation).
+        message_names: restrict the codec to these messages (default: all in the DBC).
+    """
+
+    def __init__(self, database: Database, message_names: Iterable[str] | None = None) -> None:
+        self.database: Database = database
+        if message_names is None:
+            names = [m.name for m in database.messages]
+        else:
+            names = list(message_names)
+        specs: dict[str, FrameSpec] = {}
+        for name in names:
+            try:
+                message = database.get_message_by_name(name)
+            except KeyError:
+                msg = f'message {name!r} is not in the DBC'
+                raise CodecError(msg) from None
+            specs[name] = compile_message(message)
+        self._by_name: dict[str, FrameSpec] = specs
+        self._by_id: dict[tuple[int, bool], FrameSpec] = {
+            (s.frame_id, s.is_extended_id): s for s in specs.values()
+        }
+        self._structs: dict[str, struct.Struct | None] = {
+            n: (struct.Struct(s.struct_format) if s.struct_format else None)
+            for n, s in specs.items()
+        }
+        self._fast_unpack: dict[str, tuple[struct.Struct, tuple[str, ...]] | None] = {
+            n: (self._structs[n], s.signal_names)
+            if self._structs[n] is not None and all(x.is_identity for x in s.signals)
+            else None
+            for n, s in specs.items()
+        }
+        self.counters: DecodeCounters = DecodeCounters()
+
+    @classmethod
+    def from_dbc(cls, path: str | Path, message_names: Iterable[str] | None = None) -> FrameCodec:
+        """Load a DBC file and compile a codec for (a subset of) its messages.
+
+        Raises:
+            CodecError: the file is missing, unreadable, or holds an unsupported message.
+        """
+        path = Path(path)
+        if not path.is_file():
+            msg = f'DBC file not found: {path}'
+            raise CodecError(msg)
+        try:
+            database = cantools.database.load_file(str(path), database_format='dbc')
+        except Exception as exc:  # cantools raises several parser exception types
+            msg = f'cannot parse DBC file {path}: {exc}'
+            raise CodecError(msg) from exc
+        return cls(database, message_names)
+
+    # -- tables ---------------------------------------------------------------------------
+
+    @property
+    def message_names(self) -> tuple[str, ...]:
+        """The names of the messages this codec handles."""
+        return tuple(self._by_name)
+
+    def spec(self, name: str) -> FrameSpec:
+        """Return the compiled spec of a message by name.
+
+        Raises:
+            CodecError: the message is not in this codec.
+        """
+        try:
+            return self._by_name[name]
+        except KeyError:
+            msg = f'message {name!r} is not in this codec (have {sorted(self._by_name)})'
+            raise CodecError(msg) from None
+
+    def spec_by_id(self, frame_id: int, is_extended_id: bool = False) -> FrameSpec | None:
+        """Return the spec for an arbitration id, or None if unknown."""
+        return self._by_id.get((frame_id, is_extended_id))
+
+    # -- encode ---------------------------------------------------------------------------
+
+    def encode_data(self, name: str, signals: Mapping[str, float]) -> bytes:
+        """Encode a signal dict into the payload bytes of a message.
+
+        Args:
+            name: DBC message name.
+            signals: every signal of the message (DBC names) -> physical value.
+
+        Returns:
+            The payload, `spec.length` bytes.
+
+        Raises:
+            CodecError: unknown message, missing or unknown signal names, a non-finite
+                value, or a value outside the signal's raw width or DBC range.
+        """
+        fast = self._fast_unpack.get(name)
+        if fast is not None and len(signals) == len(fast[1]):
+            try:
+                return fast[0].pack(*[signals[n] for n in fast[1]])
+            except (KeyError, struct.error):
+                pass  # the checked path below names the problem
+        spec = self.spec(name)
+        if len(signals) != len(spec.signals):
+            self._check_names(spec, signals)
+        raws = []
+        for s in spec.signals:
+            try:
+                value = signals[s.name]
+            except KeyError:
+                self._check_names(spec, signals)
+                raise
+            raws.append(self._to_raw(spec, s, value))
+        packer = self._structs[name]
+        if packer is not None:
+            return packer.pack(*raws)
+        word = 0
+        for s, raw in zip(spec.signals, raws, strict=True):
+            word |= (raw & ((1 << s.length_bits) - 1)) << s.start_bit
+        return word.to_bytes(spec.length, 'little')
+
+    def encode(self, name: str, signals: Mapping[str, float]) -> can.Message:
+        """Encode a signal dict into a `can.Message` (FD frames with bit-rate switch).
+
+        Raises:
+            CodecError: see `encode_data`.
+        """
+        spec = self._by_name.get(name) or self.spec(name)
+        return can.Message(
+            arbitration_id=spec.frame_id,
+            is_extended_id=spec.is_extended_id,
+            is_fd=spec.is_fd,
+            bitrate_switch=spec.is_fd,
+            data=self.encode_data(name, signals),
+        )
+
+    @staticmethod
+    def _check_names(spec: FrameSpec, signals: Mapping[str, float]) -> None:
+        expected = set(spec.signal_names)
+        given = set(signals)
+        missing = sorted(expected - given)
+        unknown = sorted(given - expected)
+        if missing or unknown:
+            msg = f'message {spec.name}: missing signals {missing}, unknown signals {unknown}'
+            raise CodecError(msg)
+
+    @staticmethod
+    def _to_raw(spec: FrameSpec, s: SignalSpec, value: float) -> int:
+        if s.is_identity and type(value) is int:
+            raw = value
+            phys = float(value)
+        else:
+            try:
+                phys = float(value)
+            except (TypeError, ValueError):
+                msg = f'message {spec.name}: signal {s.name} value {value!r} is not a number'
+                raise CodecError(msg) from None
+            if not math.isfinite(phys):
+                msg = f'message {spec.name}: signal {s.name} value {phys} is not finite'
+                raise CodecError(msg)
+            raw = round((phys - s.offset) / s.scale)
+        if raw < s.raw_min or raw > s.raw_max:
+            msg = (
+                f'message {spec.name}: signal {s.name} raw value {raw} outside '
+                f'[{s.raw_min}, {s.raw_max}]'
+            )
+            raise CodecError(msg)
+        if (s.phys_min is not None and phys < s.phys_min) or (
+            s.phys_max is not None and phys > s.phys_max
+        ):
+            msg = (
+                f'message {spec.name}: signal {s.name} value {phys} outside DBC range '
+                f'[{s.phys_min}, {s.phys_max}]'
+            )
+            raise CodecError(msg)
+        return raw
+
+    # -- decode ---------------------------------------------------------------------------
+
+    def decode(self, message: can.Message) -> DecodedFrame | None:
+        """Decode a received frame; never raises.
+
+        Returns:
+            The decoded frame, or None for a rejected frame (counted in `counters` by kind,
+            reason in `counters.last_error`). A rejected frame yields no values at all.
+        """
+        c = self.counters
+        try:
+            if message.is_error_frame:
+                c.error_frame += 1
+                c.last_error = 'error frame'
+                return None
+            spec = self._by_id.get((message.arbitration_id, bool(message.is_extended_id)))
+            if spec is None:
+                c.unknown_id += 1
+                c.last_error = f'unknown id 0x{message.arbitration_id:X}'
+                return None
+            if message.is_remote_frame or bool(message.is_fd) != spec.is_fd:
+                c.wrong_format += 1
+                c.last_error = (
+                    f'{spec.name}: wrong format (remote={message.is_remote_frame}, '
+                    f'fd={message.is_fd}, expected fd={spec.is_fd})'
+                )
+                return None
+            data = message.data
+            if data is None or len(data) != spec.length or message.dlc != spec.length:
+                n = 0 if data is None else len(data)
+                c.wrong_length += 1
+                c.last_error = f'{spec.name}: {n} bytes (dlc {message.dlc}), expected {spec.length}'
+                return None
+            values = self._unpack(spec, bytes(data))
+            for s in spec.checked:
+                v = values[s.name]
+                if (s.phys_min is not None and v < s.phys_min) or (
+                    s.phys_max is not None and v > s.phys_max
+                ):
+                    c.out_of_range += 1
+                    c.last_error = (
+                        f'{spec.name}: {s.name} = {v} outside [{s.phys_min}, {s.phys_max}]'
+                    )
+                    return None
+            c.decoded += 1
+            return DecodedFrame(spec.name, spec.frame_id, values, float(message.timestamp))
+        except Exception as exc:  # a malformed object from a driver must not escape either
+            c.wrong_format += 1
+            c.last_error = f'undecodable message: {type(exc).__name__}: {exc}'
+            return None
+
+    def _unpack(self, spec: FrameSpec, data: bytes) -> dict[str, int | float]:
+        fast = self._fast_unpack[spec.name]
+        if fast is not None:
+            return dict(zip(fast[1], fast[0].unpack(data), strict=True))
+        unpacker = self._structs[spec.name]
+        if unpacker is not None:
+            raws = unpacker.unpack(data)
+        else:
+            word = int.from_bytes(data, 'little')
+            out = []
+            for s in spec.signals:
+                raw = (word >> s.start_bit) & ((1 << s.length_bits) - 1)
+                if s.is_signed and raw > s.raw_max:
+                    raw -= 1 << s.length_bits
+                out.append(raw)
+            raws = out
+        values: dict[str, int | float] = {}
+        for s, raw in zip(spec.signals, raws, strict=True):
+            values[s.name] = raw if s.is_identity else raw * s.scale + s.offset
+        return values
+
+    # -- reference ------------------------------------------------------------------------
+
+    def reference_encode(self, name: str, signals: Mapping[str, float]) -> bytes:
+        """Encode with cantools (the reference the fast path is tested against)."""
+        return bytes(self.database.get_message_by_name(name).encode(dict(signals), strict=True))
+
+    def reference_decode(self, name: str, data: bytes) -> dict[str, int | float]:
+        """Decode with cantools (raw-integer choices off, scaling on)."""
+        message = self.database.get_message_by_name(name)
+        return dict(message.decode(data, decode_choices=False, scaling=True))

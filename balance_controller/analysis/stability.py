@@ -10,18 +10,21 @@ more found while deriving (see docs/analysis.md):
 * (30) is correct as printed once p1' carries l:
   ``|H(j w0)| = p3*p0'/(p21*p1') - p20/p21`` with ``p20 = -I``.
 
-The law's compensation error dalpha of (22) enters through
-``C_comp = M*g*L*cos(theta_f - dalpha)`` in place of the compensation's C_g; with
-dalpha = 0 the paper's expressions are recovered exactly.
+The law's compensation error dalpha of (22) (and a compensation amplitude G other than
+M*g*L) enters through ``C_comp = G*cos(theta_f - dalpha)`` in place of the compensation's
+C_g; with dalpha = 0 and G = M*g*L the paper's expressions are recovered exactly. A
+setpoint F_d of (19) only moves the equilibrium (the torque at rest is l*F_d).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
+import balance_controller.model  # noqa: F401  (import the model before the law: A's import order)
+from balance_controller.control_law.laws import BalanceLaw
 from balance_controller.model.dynamics import slope_load, stationary_angle_rad
 from balance_controller.model.params import PlaneParams
 
@@ -44,7 +47,7 @@ def _check_rho(rho: float) -> float:
 
 @dataclass(frozen=True)
 class LoopGains:
-    """Gains of laws (1)/(2)/(22) in force units (the integral is of F_H - F_T).
+    """Gains of laws (1)/(2)/(19)/(22) in force units (the integral is of F_H - F_T - F_d).
 
     Attributes:
         kd: K_d, N·m·s/rad.
@@ -52,6 +55,9 @@ class LoopGains:
         kf: K_f, N·m/(N·s).
         theta_d_rad: the law's theta_d.
         dalpha_rad: the compensation error of (22) (0 for law (2)).
+        fd_n: the setpoint F_d of (19), N.
+        gravity_moment_nm: the compensation amplitude G the law uses; None = the model's
+            exact M*g*L (only used when rho = 1).
     """
 
     kd: float
@@ -59,10 +65,24 @@ class LoopGains:
     kf: float
     theta_d_rad: float = 0.0
     dalpha_rad: float = 0.0
+    fd_n: float = 0.0
+    gravity_moment_nm: float | None = None
 
     def __post_init__(self) -> None:
-        for name in ('kd', 'kp', 'kf', 'theta_d_rad', 'dalpha_rad'):
+        for name in ('kd', 'kp', 'kf', 'theta_d_rad', 'dalpha_rad', 'fd_n'):
             object.__setattr__(self, name, _check_finite(name, getattr(self, name)))
+        if self.gravity_moment_nm is not None:
+            value = _check_finite('gravity_moment_nm', self.gravity_moment_nm)
+            if value < 0.0:
+                msg = f'gravity_moment_nm must be >= 0, got {value}'
+                raise ValueError(msg)
+            object.__setattr__(self, 'gravity_moment_nm', value)
+
+    def compensation_nm(self, params: PlaneParams) -> float:
+        """G, the amplitude of the law's gravity compensation, N·m."""
+        if self.gravity_moment_nm is None:
+            return params.gravity_moment_nm
+        return self.gravity_moment_nm
 
 
 @dataclass(frozen=True)
@@ -104,12 +124,18 @@ def _check_params(params: PlaneParams) -> PlaneParams:
     return params
 
 
-def _point(params: PlaneParams, load: Load) -> tuple[float, float, float]:
+def _point(
+    params: PlaneParams, load: Load, fd_n: float = 0.0
+) -> tuple[float, float, float]:
     """Return (F_x, F_y, theta_f) of the operating point (theta_f: the model's eq. (12))."""
     _check_params(params)
     fx, fy = load.forces_n(params)
     theta_f = stationary_angle_rad(
-        params, load.ground_tilt_rad, push_x_n=load.push_x_n, push_z_n=load.push_z_n
+        params,
+        load.ground_tilt_rad,
+        push_x_n=load.push_x_n,
+        push_z_n=load.push_z_n,
+        fh_minus_ft_n=fd_n,
     )
     return fx, fy, theta_f
 
@@ -121,7 +147,7 @@ class Equilibrium:
     Attributes:
         theta_rad: theta_f of (12).
         tau_f_ns: the integral state at rest, N·s.
-        torque_nm: the ankle torque at rest (0: F_H = F_T).
+        torque_nm: the ankle torque at rest, l*F_d (0 for F_d = 0: F_H = F_T).
     """
 
     theta_rad: float
@@ -132,9 +158,10 @@ class Equilibrium:
 def equilibrium(params: PlaneParams, gains: LoopGains, load: Load, rho: float) -> Equilibrium:
     """Return the equilibrium (11) for law (2)/(22) (rho = 1) or law (1) (rho = 0).
 
-    At rest d tau_f/dt = tau/l = 0, so the torque is zero and (3) gives (12) whatever rho;
-    the integral state then balances the remaining terms of the law:
-    ``tau_f = (K_p*(theta_f - theta_d) + rho*M*g*L*sin(theta_f - dalpha)) / K_f``.
+    At rest d tau_f/dt = tau/l - F_d = 0, so the torque is ``l*F_d`` (zero for laws (1),
+    (2), (22)) and (3) gives (12) whatever rho; the integral state then balances the
+    remaining terms of the law:
+    ``tau_f = (l*F_d + K_p*(theta_f - theta_d) + rho*G*sin(theta_f - dalpha)) / K_f``.
 
     Args:
         params: model parameters (the foot mass and inertia do not enter).
@@ -146,24 +173,25 @@ def equilibrium(params: PlaneParams, gains: LoopGains, load: Load, rho: float) -
         The equilibrium.
     """
     rho = _check_rho(rho)
-    _, _, theta_f = _point(params, load)
+    _, _, theta_f = _point(params, load, gains.fd_n)
     if gains.kf == 0.0:
         msg = 'K_f = 0: the integral state has no equilibrium (eq. (11) divides by K_f)'
         raise ValueError(msg)
-    comp = rho * params.gravity_moment_nm * math.sin(theta_f - gains.dalpha_rad)
-    tau_f = (gains.kp * (theta_f - gains.theta_d_rad) + comp) / gains.kf
-    return Equilibrium(theta_rad=theta_f, tau_f_ns=tau_f, torque_nm=0.0)
+    torque = params.foot_half_length_m * gains.fd_n
+    comp = rho * gains.compensation_nm(params) * math.sin(theta_f - gains.dalpha_rad)
+    tau_f = (torque + gains.kp * (theta_f - gains.theta_d_rad) + comp) / gains.kf
+    return Equilibrium(theta_rad=theta_f, tau_f_ns=tau_f, torque_nm=torque)
 
 
 def _coefficients(
     params: PlaneParams, gains: LoopGains, load: Load
 ) -> tuple[float, float, float]:
     """Return (C_f, C_g, C_comp) of (14) at theta_f (C_comp: the compensation's slope)."""
-    fx, fy, theta_f = _point(params, load)
+    fx, fy, theta_f = _point(params, load, gains.fd_n)
     length = params.com_distance_m
     c_f = fx * length * math.sin(theta_f) + fy * length * math.cos(theta_f)
     c_g = params.gravity_moment_nm * math.cos(theta_f)
-    c_comp = params.gravity_moment_nm * math.cos(theta_f - gains.dalpha_rad)
+    c_comp = gains.compensation_nm(params) * math.cos(theta_f - gains.dalpha_rad)
     return c_f, c_g, c_comp
 
 
@@ -408,7 +436,7 @@ def analyze(params: PlaneParams, gains: LoopGains, load: Load, rho: float) -> St
         The report.
     """
     rho = _check_rho(rho)
-    _, _, theta_f = _point(params, load)
+    _, _, theta_f = _point(params, load, gains.fd_n)
     tau_f = equilibrium(params, gains, load, rho).tau_f_ns if gains.kf != 0.0 else math.nan
     coeffs = characteristic_polynomial(params, gains, load, rho)
     roots = np.roots(coeffs)
@@ -428,4 +456,92 @@ def analyze(params: PlaneParams, gains: LoopGains, load: Load, rho: float) -> St
         abs_h_omega_0=margin.abs_h_omega_0,
         gain_margin=margin.gain_margin,
         kf_critical=margin.kf_critical,
+    )
+
+
+@dataclass(frozen=True)
+class LawLoop:
+    """A `BalanceLaw` seen by the linear analysis.
+
+    Attributes:
+        gains: the law's gains in force units.
+        rho: 1 if the law compensates gravity, 0 for law (1).
+        integral_scale: the law's integral per unit of the force-unit integral tau_f
+            (1 for the force forms; ``l / (F_T + F_H)`` at rest for the CoP form (20),
+            since ``P_CoP = -tau / (F_T + F_H)`` and ``F_H - F_T = tau / l``).
+    """
+
+    gains: LoopGains
+    rho: float
+    integral_scale: float
+
+
+def loop_from_law(law: BalanceLaw, params: PlaneParams, load: Load) -> LawLoop:
+    """Map a `BalanceLaw` of the control core onto the analysis' force-unit loop.
+
+    The CoP form (20) integrates ``P_d - P_CoP = tau / (F_T + F_H)`` (P_d = 0), which to
+    first order is ``(l / T) * (F_H - F_T)`` with ``T = m g + M g - F_y`` the normal force
+    at rest: its K_f is the force-unit ``K_f * l / T`` (DESIGN §9's K_w, taken at the
+    operating point). Saturation and anti-windup are ignored (the analysis is linear).
+
+    Args:
+        law: the law.
+        params: model parameters.
+        load: the constant external load.
+
+    Returns:
+        The force-unit loop.
+    """
+    if not isinstance(law, BalanceLaw):
+        msg = f'law must be a BalanceLaw, got {type(law).__name__}'
+        raise ValueError(msg)
+    _check_params(params)
+    scale = 1.0
+    if law.kind.cop_form:
+        if law.pd_m != 0.0:
+            msg = f'the linear analysis of law (20) needs P_d = 0, got pd_m = {law.pd_m}'
+            raise ValueError(msg)
+        _, fy = load.forces_n(params)
+        total = params.foot_mass_kg * params.gravity_mps2 + (
+            params.body_mass_kg * params.gravity_mps2 - fy
+        )
+        if total <= 0.0:
+            msg = f'no normal force at rest ({total:.6g} N): law (20) has no CoP to integrate'
+            raise ValueError(msg)
+        scale = params.foot_half_length_m / total
+    rho = 1.0 if law.kind.gravity_compensated else 0.0
+    gains = LoopGains(
+        kd=law.kd,
+        kp=law.kp,
+        kf=law.kf * scale,
+        theta_d_rad=law.theta_d_rad,
+        dalpha_rad=law.dalpha_rad,
+        fd_n=law.fd_n,
+        gravity_moment_nm=law.gravity_moment_nm,
+    )
+    return LawLoop(gains=gains, rho=rho, integral_scale=scale)
+
+
+def analyze_law(params: PlaneParams, law: BalanceLaw, load: Load) -> StabilityReport:
+    """Run `analyze` for a control-core `BalanceLaw`, reporting in the law's own units.
+
+    ``tau_f_eq`` is the law's integral at rest (N·s, or m·s for the CoP form) and
+    ``kf_critical`` its K_f units; the gain margin is a ratio and needs no conversion.
+
+    Args:
+        params: model parameters.
+        law: the law (kinds no-gc, gc, gc-cop).
+        load: the constant external load.
+
+    Returns:
+        The report.
+    """
+    loop = loop_from_law(law, params, load)
+    report = analyze(params, loop.gains, load, loop.rho)
+    if loop.integral_scale == 1.0:
+        return report
+    return replace(
+        report,
+        tau_f_eq=report.tau_f_eq * loop.integral_scale,
+        kf_critical=report.kf_critical / loop.integral_scale,
     )

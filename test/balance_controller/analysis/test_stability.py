@@ -11,13 +11,16 @@ from balance_controller.analysis import (
     Load,
     LoopGains,
     analyze,
+    analyze_law,
     characteristic_polynomial,
     equilibrium,
     gain_margin,
     linearized_matrix,
+    loop_from_law,
     open_loop_h,
     routh_hurwitz_stable,
 )
+from balance_controller.control_law.laws import BalanceLaw, cop_gain_from_force_gain
 from balance_controller.model.params import PlaneParams
 
 TABLE1 = LoopGains(kd=1.25, kp=6.0, kf=0.075)
@@ -33,7 +36,7 @@ def _closed_loop_rhs(params, gains, load, rho, x):
         -gains.kd * omega
         + gains.kp * (gains.theta_d_rad - theta)
         + gains.kf * tau_f
-        - rho * mass * g * length * math.sin(theta - gains.dalpha_rad)
+        - rho * gains.compensation_nm(params) * math.sin(theta - gains.dalpha_rad)
     )
     ddtheta = (
         mass * g * length * math.sin(theta)
@@ -49,7 +52,7 @@ def _closed_loop_rhs(params, gains, load, rho, x):
     )  # (4)
     toe = -tau / (2 * half) + 0.5 * foot * g + 0.5 * f_y  # (5)
     heel = tau / (2 * half) + 0.5 * foot * g + 0.5 * f_y
-    return np.array([omega, ddtheta, heel - toe])
+    return np.array([omega, ddtheta, heel - toe - gains.fd_n])
 
 
 @pytest.mark.parametrize('rho', [0.0, 1.0])
@@ -66,13 +69,18 @@ def test_equilibrium_is_a_rest_point_of_the_model(rho, alpha, dalpha):
 
 
 @pytest.mark.parametrize('rho', [0.0, 1.0])
-@pytest.mark.parametrize('dalpha', [0.0, 0.08])
-def test_linearized_matrix_is_the_jacobian_of_the_model(rho, dalpha):
+@pytest.mark.parametrize(('dalpha', 'fd', 'g_nm'), [(0.0, 0.0, None), (0.08, 3.0, 5.0)])
+def test_linearized_matrix_is_the_jacobian_of_the_model(rho, dalpha, fd, g_nm):
     params = PlaneParams(body_inertia_kgm2=0.2)
-    gains = LoopGains(kd=0.9, kp=7.5, kf=0.11, theta_d_rad=-0.02, dalpha_rad=dalpha)
+    gains = LoopGains(
+        kd=0.9, kp=7.5, kf=0.11, theta_d_rad=-0.02, dalpha_rad=dalpha, fd_n=fd,
+        gravity_moment_nm=g_nm,
+    )
     load = Load(ground_tilt_rad=0.17, push_x_n=1.5, push_z_n=-2.0)
     eq = equilibrium(params, gains, load, rho)
     x0 = np.array([eq.theta_rad, 0.0, eq.tau_f_ns])
+    np.testing.assert_allclose(_closed_loop_rhs(params, gains, load, rho, x0), 0.0, atol=1e-9)
+    assert eq.torque_nm == pytest.approx(params.foot_half_length_m * fd)
     jac = np.empty((3, 3))
     step = 1e-6
     for j in range(3):
@@ -201,6 +209,30 @@ def test_report_is_json_friendly():
     assert math.isnan(analyze(PlaneParams(), LoopGains(1.0, 6.0, 0.0), Load(), 1.0).tau_f_eq)
 
 
+def test_analyze_law_maps_the_law_kinds():
+    params = PlaneParams()
+    load = Load(ground_tilt_rad=0.1)
+    for kind, rho in (('gc', 1.0), ('no-gc', 0.0)):
+        law = BalanceLaw(kind=kind, kd=1.25, kp=6.0, kf=0.075)
+        assert analyze_law(params, law, load) == analyze(params, TABLE1, load, rho)
+
+
+def test_cop_law_is_the_force_law_with_kw_on_flat_ground():
+    params = PlaneParams()
+    flat = Load()
+    kf_cop = cop_gain_from_force_gain(0.075, params)
+    cop = analyze_law(params, BalanceLaw(kind='gc-cop', kd=1.25, kp=6.0, kf=kf_cop), flat)
+    force = analyze(params, TABLE1, flat, 1.0)
+    assert cop.gain_margin == pytest.approx(force.gain_margin)
+    assert cop.kf_critical == pytest.approx(cop_gain_from_force_gain(force.kf_critical, params))
+    # On a slope the normal force at rest is m g + M g cos(alpha): K_w grows.
+    sloped = loop_from_law(BalanceLaw(kind='gc-cop', kf=kf_cop), params, Load(0.2))
+    total = params.foot_mass_kg * 9.81 + params.body_mass_kg * 9.81 * math.cos(0.2)
+    assert sloped.integral_scale == pytest.approx(params.foot_half_length_m / total)
+    with pytest.raises(ValueError, match='P_d = 0'):
+        analyze_law(params, BalanceLaw(kind='gc-cop', pd_m=0.01), flat)
+
+
 @pytest.mark.parametrize(
     ('make', 'match'),
     [
@@ -212,6 +244,8 @@ def test_report_is_json_friendly():
         (lambda: analyze(PlaneParams(ankle_height_m=0.065), TABLE1, Load(), 1.0), 'h = 0'),
         (lambda: equilibrium(PlaneParams(), LoopGains(1.0, 6.0, 0.0), Load(), 1.0), 'K_f = 0'),
         (lambda: routh_hurwitz_stable((1.0, 2.0, 3.0)), '4 coefficients'),
+        (lambda: analyze_law(PlaneParams(), TABLE1, Load()), 'BalanceLaw'),
+        (lambda: LoopGains(1.0, 6.0, 0.1, gravity_moment_nm=-1.0), 'gravity_moment_nm'),
         (lambda: routh_hurwitz_stable((0.0, 2.0, 3.0, 1.0)), 'p3'),
         (lambda: routh_hurwitz_stable((1.0, math.nan, 3.0, 1.0)), 'p2'),
     ],

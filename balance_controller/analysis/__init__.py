@@ -22,6 +22,7 @@ from balance_controller.analysis.stability import (
     loop_from_law,
     open_loop_h,
     open_loop_matrices,
+    pole_placement_gains,
     routh_hurwitz_stable,
 )
 
@@ -45,5 +46,6 @@ __all__ = [
     'lqr_gains',
     'open_loop_h',
     'open_loop_matrices',
+    'pole_placement_gains',
     'routh_hurwitz_stable',
 ]

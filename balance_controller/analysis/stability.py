@@ -545,3 +545,46 @@ def analyze_law(params: PlaneParams, law: BalanceLaw, load: Load) -> StabilityRe
         tau_f_eq=report.tau_f_eq * loop.integral_scale,
         kf_critical=report.kf_critical / loop.integral_scale,
     )
+
+
+def pole_placement_gains(
+    params: PlaneParams,
+    load: Load,
+    poles: tuple[complex, complex, complex],
+    rho: float = 1.0,
+    theta_d_rad: float = 0.0,
+) -> LoopGains:
+    """Return the (K_d, K_p, K_f) that give (25) the requested roots.
+
+    (25) has exactly three free coefficients, so any stable set of roots can be placed:
+    with ``(s - r1)(s - r2)(s - r3) = s^3 + c2 s^2 + c1 s + c0`` and ``p3 = I l``,
+    ``K_f = c0 I l / (C_g - C_f)``, ``K_d = (c2 I l + K_f I) / l`` and
+    ``K_p = c1 I - C_f - rho C_g + C_g``.
+
+    Args:
+        params: model parameters.
+        load: the load of the linearisation point.
+        poles: three roots, complex ones in conjugate pairs.
+        rho: 1 with gravity compensation, 0 without.
+        theta_d_rad: theta_d of the returned gains.
+
+    Returns:
+        The gains (force units, dalpha = 0).
+    """
+    rho = _check_rho(rho)
+    roots = np.asarray(poles, dtype=complex)
+    if roots.shape != (3,) or not np.all(np.isfinite(roots)):
+        msg = f'poles must be 3 finite numbers, got {poles!r}'
+        raise ValueError(msg)
+    coeffs = np.poly(roots)
+    if np.max(np.abs(coeffs.imag)) > 1e-9 * max(1.0, float(np.max(np.abs(coeffs.real)))):
+        msg = f'complex poles must come in conjugate pairs, got {poles!r}'
+        raise ValueError(msg)
+    c2, c1, c0 = (float(c) for c in coeffs.real[1:])
+    zero = LoopGains(kd=0.0, kp=0.0, kf=0.0)
+    c_f, c_g, c_comp = _coefficients(params, zero, load)
+    inertia, half = params.body_inertia_kgm2, params.foot_half_length_m
+    kf = c0 * inertia * half / (c_g - c_f)
+    kd = (c2 * inertia * half + kf * inertia) / half
+    kp = c1 * inertia - c_f - rho * c_comp + c_g
+    return LoopGains(kd=kd, kp=kp, kf=kf, theta_d_rad=theta_d_rad)

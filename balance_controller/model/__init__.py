@@ -1,1 +1,23 @@
 """Robot model of the paper's Fig. 2 and the joint/cell conventions."""
+
+from balance_controller.model.dynamics import stationary_angle_rad
+from balance_controller.model.params import (
+    DEFAULT_BODY_INERTIA_KGM2,
+    DEFAULT_FOOT_MASS_KG,
+    Contact,
+    ContactForces,
+    PlaneParams,
+    PlaneState,
+)
+from balance_controller.model.plant import PlanePlant
+
+__all__ = [
+    'DEFAULT_BODY_INERTIA_KGM2',
+    'DEFAULT_FOOT_MASS_KG',
+    'Contact',
+    'ContactForces',
+    'PlaneParams',
+    'PlanePlant',
+    'PlaneState',
+    'stationary_angle_rad',
+]

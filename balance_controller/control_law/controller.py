@@ -1,0 +1,177 @@
+"""Discrete-time balance controller core for the live loop: one call per cycle, measured dt."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+from balance_controller.control_law.kernels import law_torque
+from balance_controller.control_law.laws import BalanceLaw, law_coefficients
+from balance_controller.model.params import PlaneParams
+
+#: Below this total normal force (N) the measured CoP is not trusted (integral held).
+DEFAULT_MIN_TOTAL_FORCE_N = 1.0
+
+
+class BalanceController:
+    """The balance law sampled once per control cycle.
+
+    Each `update` integrates the error measured at this sample over the measured cycle
+    time (forward Euler: ``z += e * dt``) and returns the law's torque with the new
+    integral. The integral never assumes a nominal period.
+
+    Args:
+        law: the balance law (gains, kind, setpoints, options).
+        params: model parameters (M g L of the compensation, l for the CoP, K_w).
+        min_total_force_n: the integral is held while F_H + F_T is below this (the CoP is
+            meaningless without load).
+        max_dt_s: a cycle longer than this is refused (ValueError): the integral must not
+            jump after a stall.
+    """
+
+    def __init__(self, law: BalanceLaw, params: PlaneParams | None = None, *,
+                 min_total_force_n: float = DEFAULT_MIN_TOTAL_FORCE_N,
+                 max_dt_s: float = 0.1) -> None:
+        if not isinstance(law, BalanceLaw):
+            msg = f'law must be a BalanceLaw, got {type(law).__name__}'
+            raise ValueError(msg)
+        params = PlaneParams() if params is None else params
+        if not isinstance(params, PlaneParams):
+            msg = f'params must be a PlaneParams, got {type(params).__name__}'
+            raise ValueError(msg)
+        if not (math.isfinite(min_total_force_n) and min_total_force_n >= 0.0):
+            msg = f'min_total_force_n must be finite and >= 0, got {min_total_force_n}'
+            raise ValueError(msg)
+        if not (math.isfinite(max_dt_s) and max_dt_s > 0.0):
+            msg = f'max_dt_s must be finite and > 0, got {max_dt_s}'
+            raise ValueError(msg)
+        self.law = law
+        self.params = params
+        self.min_total_force_n = float(min_total_force_n)
+        self.max_dt_s = float(max_dt_s)
+        self._half = params.foot_half_length_m
+        self.reset()
+
+    def reset(self, integral: float = 0.0, theta_d_rad: float | None = None) -> None:
+        """Clear (or set) the integral and optionally change theta_d (e.g. bumpless start).
+
+        Raises:
+            ValueError: non-finite values.
+        """
+        if not math.isfinite(integral):
+            msg = f'integral must be finite, got {integral}'
+            raise ValueError(msg)
+        if theta_d_rad is not None:
+            if not math.isfinite(theta_d_rad):
+                msg = f'theta_d_rad must be finite, got {theta_d_rad}'
+                raise ValueError(msg)
+            self.law = dataclasses.replace(self.law, theta_d_rad=float(theta_d_rad))
+        self._coeffs = law_coefficients(self.law, self.params)
+        self.integral = float(integral)
+        self.last_torque_nm = 0.0
+        self.last_error = 0.0
+        self.saturated = False
+
+    def torque_nm(self, theta_rad: float, dtheta_radps: float) -> float:
+        """The law's torque for the current integral, without integrating (N·m)."""
+        tau = law_torque(math.sin(theta_rad), math.cos(theta_rad), theta_rad, dtheta_radps,
+                         self.integral, self._coeffs)
+        limit = self.law.torque_limit_nm
+        if limit is not None:
+            tau = max(-limit, min(limit, tau))
+        return tau
+
+    def theta_d_for_torque(self, theta_rad: float, dtheta_radps: float,
+                           torque_nm: float) -> float:
+        """The theta_d that makes the law output torque_nm now (bumpless switch-over).
+
+        Raises:
+            ValueError: Kp is 0 (theta_d has no effect) or input non-finite.
+        """
+        for name, v in (('theta_rad', theta_rad), ('dtheta_radps', dtheta_radps),
+                        ('torque_nm', torque_nm)):
+            if not math.isfinite(v):
+                msg = f'{name} must be finite, got {v}'
+                raise ValueError(msg)
+        if self.law.kp == 0.0:
+            msg = 'theta_d cannot set the torque when kp == 0'
+            raise ValueError(msg)
+        _b0, kd, kp, kf, gs, gc = self._coeffs
+        rest = (-kd * dtheta_radps - kp * theta_rad + kf * self.integral
+                - gs * math.sin(theta_rad) + gc * math.cos(theta_rad))
+        return (torque_nm - rest) / kp
+
+    def update(self, dt_s: float, theta_rad: float, dtheta_radps: float,
+               heel_n: float | None = None, toe_n: float | None = None,
+               cop_m: float | None = None) -> float:
+        """One control cycle: integrate the measured error over dt_s, return the torque.
+
+        Args:
+            dt_s: measured time since the previous sample, s (> 0, <= max_dt_s).
+            theta_rad: measured ankle angle (paper sign).
+            dtheta_radps: measured (filtered) ankle rate.
+            heel_n: F_H, N (force forms need heel and toe).
+            toe_n: F_T, N.
+            cop_m: measured CoP along the sole from its centre, m (CoP form; if None it is
+                computed from heel_n and toe_n by eq. 16).
+
+        Returns:
+            tau, N·m (after saturation if a limit is set).
+
+        Raises:
+            ValueError: non-finite or missing measurements, dt_s out of range.
+        """
+        if not (math.isfinite(dt_s) and 0.0 < dt_s <= self.max_dt_s):
+            msg = f'dt_s must be in (0, {self.max_dt_s}] s, got {dt_s}'
+            raise ValueError(msg)
+        if not (math.isfinite(theta_rad) and math.isfinite(dtheta_radps)):
+            msg = f'non-finite state: theta_rad={theta_rad}, dtheta_radps={dtheta_radps}'
+            raise ValueError(msg)
+        law = self.law
+        total = None
+        if heel_n is not None or toe_n is not None:
+            if heel_n is None or toe_n is None or not (math.isfinite(heel_n)
+                                                       and math.isfinite(toe_n)):
+                msg = f'heel_n and toe_n must both be finite, got {heel_n}, {toe_n}'
+                raise ValueError(msg)
+            total = heel_n + toe_n
+        if law.kind.cop_form:
+            if cop_m is None:
+                if total is None:
+                    msg = 'the CoP law (20) needs cop_m or heel_n and toe_n'
+                    raise ValueError(msg)
+                cop_m = (self._half * (toe_n - heel_n) / total  # type: ignore[operator]
+                         if total >= self.min_total_force_n else None)
+            elif not math.isfinite(cop_m):
+                msg = f'cop_m must be finite, got {cop_m}'
+                raise ValueError(msg)
+            trusted = cop_m is not None and (total is None or total >= self.min_total_force_n)
+            error = law.pd_m - cop_m if trusted else 0.0  # type: ignore[operator]
+        else:
+            if total is None:
+                msg = 'the force-form laws (1), (2), (19), (22) need heel_n and toe_n'
+                raise ValueError(msg)
+            trusted = total >= self.min_total_force_n
+            error = heel_n - toe_n - law.fd_n if trusted else 0.0  # type: ignore[operator]
+        candidate = self.integral + error * dt_s
+        limit_z = law.integral_limit
+        if limit_z is not None:
+            candidate = max(-limit_z, min(limit_z, candidate))
+        s = math.sin(theta_rad)
+        c = math.cos(theta_rad)
+        raw = law_torque(s, c, theta_rad, dtheta_radps, candidate, self._coeffs)
+        tau = raw
+        limit = law.torque_limit_nm
+        self.saturated = False
+        if limit is not None and abs(raw) > limit:
+            tau = math.copysign(limit, raw)
+            self.saturated = True
+            # Conditional integration: do not integrate further into the saturation.
+            if law.kf * error * (raw - tau) > 0.0:
+                candidate = self.integral
+                raw = law_torque(s, c, theta_rad, dtheta_radps, candidate, self._coeffs)
+                tau = max(-limit, min(limit, raw))
+        self.integral = candidate
+        self.last_error = error
+        self.last_torque_nm = tau
+        return tau

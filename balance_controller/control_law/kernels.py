@@ -1,0 +1,26 @@
+"""The law's arithmetic for floats and numpy arrays (no model import: the plant uses it)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+def constant_torque_coefficients(torque_nm: float) -> tuple[float, ...]:
+    """`law_torque` constants of an open-loop constant torque (used by `PlanePlant`)."""
+    return (torque_nm, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+def law_torque(s: Any, c: Any, theta: Any, omega: Any, integral: Any, coeffs: tuple) -> Any:
+    """Torque of the law, floats or numpy arrays (s, c: sin and cos of theta), N·m."""
+    b0, kd, kp, kf, gs, gc = coeffs
+    return b0 - kd * omega - kp * theta + kf * integral - gs * s + gc * c
+
+
+def force_error(heel: Any, toe: Any, fd_n: Any) -> Any:
+    """Integrand of laws (1), (2), (19), (22): ``F_H - F_T - F_d``, N."""
+    return heel - toe - fd_n
+
+
+def cop_error(heel: Any, toe: Any, half_length_m: Any, pd_m: Any) -> Any:
+    """Integrand of law (20): ``P_d - P_CoP`` with P_CoP of eq. (16), m."""
+    return pd_m - half_length_m * (toe - heel) / (toe + heel)

@@ -1,0 +1,187 @@
+"""Scalar RK4 stepper of the closed loop (plant + law + integral), shared by plant and simulator.
+
+One step holds the contact state fixed: it is resolved at the start of the step (a flat
+foot whose heel or toe reaction would go negative starts to rotate about the other edge),
+the five states (theta, dtheta, foot angle, its rate, the law's integral) are advanced by
+classic RK4, then a landing (foot angle back through 0) or a fall is applied.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+from balance_controller.control_law.kernels import cop_error, force_error, law_torque
+from balance_controller.model.dynamics import flat_dynamics, landing_omega, pivot_dynamics
+from balance_controller.model.params import Contact
+
+FLAT = int(Contact.FLAT)
+ON_HEEL = int(Contact.ON_HEEL)
+ON_TOE = int(Contact.ON_TOE)
+FALLEN = int(Contact.FALLEN)
+
+#: (theta, dtheta, phi, dphi, integral, contact, tau, heel, toe, tangential): the state after
+#: the step and the torque and reactions at its start.
+StepResult = tuple[float, float, float, float, float, int, float, float, float, float]
+
+
+def resolve_contact(contact: int, phi: float, dphi: float, heel: float, toe: float,
+                    bilateral: bool) -> int:
+    """Contact state for a step given the flat-foot reactions at its start.
+
+    A flat foot (or a pivoting foot that has not yet lifted, phi = dphi = 0) keeps both
+    edges while both reactions are >= 0; otherwise it pivots about the edge that still
+    pushes (heel < 0: ON_TOE; toe < 0: ON_HEEL). Bilateral contacts never lift.
+    """
+    if bilateral or contact == FALLEN:
+        return contact
+    if contact != FLAT and (phi != 0.0 or dphi != 0.0):
+        return contact
+    if heel < 0.0 and heel <= toe:
+        return ON_TOE
+    if toe < 0.0:
+        return ON_HEEL
+    return FLAT
+
+
+def make_scalar_stepper(
+    k: tuple[float, ...],
+    coeffs: tuple[float, ...],
+    *,
+    cop_form: bool = False,
+    fd_n: float = 0.0,
+    pd_m: float = 0.0,
+    torque_limit_nm: float | None = None,
+    integral_limit: float | None = None,
+    bilateral: bool = False,
+    fall_foot_angle_rad: float = 0.5,
+    fall_body_angle_rad: float = 1.2,
+) -> tuple[Callable[..., StepResult], Callable[..., tuple]]:
+    """Build the RK4 step function of the closed loop for one parameter set (floats only).
+
+    Args:
+        k: model constants (`balance_controller.model.dynamics.model_constants`).
+        coeffs: law constants (`law_coefficients`); their first entry b0 is replaced by the
+            ``b0`` argument of each call (the plant passes its torque there).
+        cop_form: integrate the CoP error (law 20) instead of the force error.
+        fd_n: F_d of law (19), N.
+        pd_m: P_d of law (20), m.
+        torque_limit_nm: torque saturation, or None.
+        integral_limit: anti-windup bound of the integral, or None.
+        bilateral: edges never lift.
+        fall_foot_angle_rad: |foot angle| that means FALLEN.
+        fall_body_angle_rad: |theta + foot angle| that means FALLEN.
+
+    Returns:
+        ``(step, evaluate)``:
+        ``step(theta, omega, phi, dphi, z, contact, h, fx0, fy0, fxm, fym, fx1, fy1, b0)``
+        -> `StepResult`, where (fx0, fy0), (fxm, fym), (fx1, fy1) are the body loads at the
+        start, the middle and the end of the step; and
+        ``evaluate(theta, omega, phi, dphi, z, contact, fx, fy, b0)`` -> ``(contact, tau,
+        heel, toe, tangential, integrand)`` at that state, contact resolved, no advance.
+    """
+    half_length = k[4]
+    sin = math.sin
+    cos = math.cos
+    tail = tuple(coeffs[1:])
+    sat = torque_limit_nm
+    zlim = integral_limit
+    windup = sat is not None or zlim is not None
+    kf = coeffs[3]
+
+    def stage(theta: float, omega: float, phi: float, dphi: float, z: float, fx: float,
+              fy: float, contact: int, b0: float) -> tuple[float, ...]:
+        s = sin(theta)
+        c = cos(theta)
+        tau = law_torque(s, c, theta, omega, z, (b0, *tail))
+        raw = tau
+        if sat is not None:
+            tau = sat if tau > sat else (-sat if tau < -sat else tau)
+        if contact == FLAT:
+            dd, heel, toe, tan = flat_dynamics(s, c, omega, tau, fx, fy, k)
+            ddphi = 0.0
+        else:
+            pivot_x = half_length if contact == ON_TOE else -half_length
+            dd, ddphi, normal, tan = pivot_dynamics(
+                s, c, sin(phi), cos(phi), omega, dphi, tau, fx, fy, pivot_x, k)
+            if contact == ON_TOE:
+                heel, toe = 0.0, normal
+            else:
+                heel, toe = normal, 0.0
+        e = cop_error(heel, toe, half_length, pd_m) if cop_form else force_error(heel, toe, fd_n)
+        if windup:
+            if zlim is not None and ((z >= zlim and e > 0.0) or (z <= -zlim and e < 0.0)):
+                e = 0.0
+            if raw != tau and kf * e * (raw - tau) > 0.0:
+                e = 0.0
+        return dd, ddphi, e, tau, heel, toe, tan
+
+    def start(theta: float, omega: float, phi: float, dphi: float, z: float, contact: int,
+              fx: float, fy: float, b0: float) -> tuple[int, tuple[float, ...]]:
+        r1 = stage(theta, omega, phi, dphi, z, fx, fy, contact, b0)
+        if not bilateral and (contact == FLAT or (phi == 0.0 and dphi == 0.0)):
+            if contact != FLAT:
+                contact = FLAT
+                r1 = stage(theta, omega, phi, dphi, z, fx, fy, contact, b0)
+            new = resolve_contact(contact, phi, dphi, r1[4], r1[5], bilateral)
+            if new != contact:
+                contact = new
+                r1 = stage(theta, omega, phi, dphi, z, fx, fy, contact, b0)
+        return contact, r1
+
+    def evaluate(theta: float, omega: float, phi: float, dphi: float, z: float, contact: int,
+                 fx: float, fy: float, b0: float) -> tuple[int, float, float, float, float,
+                                                          float]:
+        if contact == FALLEN:
+            return contact, 0.0, 0.0, 0.0, 0.0, 0.0
+        contact, r = start(theta, omega, phi, dphi, z, contact, fx, fy, b0)
+        return contact, r[3], r[4], r[5], r[6], r[2]
+
+    def step(theta: float, omega: float, phi: float, dphi: float, z: float, contact: int,
+             h: float, fx0: float, fy0: float, fxm: float, fym: float, fx1: float,
+             fy1: float, b0: float) -> StepResult:
+        if contact == FALLEN:
+            return theta, omega, phi, dphi, z, contact, 0.0, 0.0, 0.0, 0.0
+        contact, r1 = start(theta, omega, phi, dphi, z, contact, fx0, fy0, b0)
+        a1, p1, e1 = r1[0], r1[1], r1[2]
+        hh = 0.5 * h
+        th2 = theta + hh * omega
+        om2 = omega + hh * a1
+        ph2 = phi + hh * dphi
+        dp2 = dphi + hh * p1
+        a2, p2, e2 = stage(th2, om2, ph2, dp2, z + hh * e1, fxm, fym, contact, b0)[:3]
+        th3 = theta + hh * om2
+        om3 = omega + hh * a2
+        ph3 = phi + hh * dp2
+        dp3 = dphi + hh * p2
+        a3, p3, e3 = stage(th3, om3, ph3, dp3, z + hh * e2, fxm, fym, contact, b0)[:3]
+        th4 = theta + h * om3
+        om4 = omega + h * a3
+        ph4 = phi + h * dp3
+        dp4 = dphi + h * p3
+        a4, p4, e4 = stage(th4, om4, ph4, dp4, z + h * e3, fx1, fy1, contact, b0)[:3]
+        h6 = h / 6.0
+        new_theta = theta + h6 * (omega + 2.0 * (om2 + om3) + om4)
+        new_omega = omega + h6 * (a1 + 2.0 * (a2 + a3) + a4)
+        new_z = z + h6 * (e1 + 2.0 * (e2 + e3) + e4)
+        if contact == FLAT:
+            new_phi = 0.0
+            new_dphi = 0.0
+        else:
+            new_phi = phi + h6 * (dphi + 2.0 * (dp2 + dp3) + dp4)
+            new_dphi = dphi + h6 * (p1 + 2.0 * (p2 + p3) + p4)
+            if (contact == ON_TOE and new_phi <= 0.0) or (contact == ON_HEEL and new_phi >= 0.0):
+                # Inelastic landing back to flat; the body keeps its absolute angle.
+                new_theta += new_phi
+                pivot_x = half_length if contact == ON_TOE else -half_length
+                new_omega = landing_omega(sin(new_theta), cos(new_theta), 0.0, 1.0,
+                                          new_omega, new_dphi, pivot_x, k)
+                new_phi = 0.0
+                new_dphi = 0.0
+                contact = FLAT
+        if abs(new_phi) > fall_foot_angle_rad or abs(new_theta + new_phi) > fall_body_angle_rad:
+            contact = FALLEN
+        return (new_theta, new_omega, new_phi, new_dphi, new_z, contact,
+                r1[3], r1[4], r1[5], r1[6])
+
+    return step, evaluate

@@ -1,0 +1,296 @@
+"""One closed-loop run: the model under a balance law, RK4 with the law's integral as a state."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from balance_controller.control_law.laws import BalanceLaw, law_coefficients
+from balance_controller.model.dynamics import model_constants, stationary_angle_rad
+from balance_controller.model.loads import PiecewiseLinearProfile, as_profile
+from balance_controller.model.params import Contact, PlaneParams, PlaneState
+from balance_controller.model.stepper import FALLEN, make_scalar_stepper
+
+#: The keys of every run summary, in order.
+SUMMARY_KEYS = (
+    'final_theta',
+    'final_tau',
+    'final_fh_minus_ft',
+    'min_fh',
+    'min_ft',
+    'contact_lost',
+    'contact_lost_time',
+    'settling_time',
+)
+
+#: Settling band: 2 % of the step from the initial to the stationary angle, at least
+#: ``SETTLING_FLOOR_RAD`` * 2 % wide (so a run that starts at its stationary angle has a band).
+SETTLING_FRACTION = 0.02
+SETTLING_FLOOR_RAD = 0.01
+
+ProfileLike = float | PiecewiseLinearProfile | Any
+
+
+@dataclass
+class SimulationResult:
+    """Time series and summary of one run (samples every ``record_every`` steps).
+
+    Attributes:
+        time_s: sample times, s.
+        theta_rad: ankle angle theta.
+        dtheta_radps: its rate.
+        tau_nm: law torque (after saturation, if any).
+        heel_n: F_H (0 while lifted).
+        toe_n: F_T.
+        integral: the law's integral state tau_f (N·s or m·s).
+        foot_angle_rad: foot angle about its pivot edge.
+        contact: Contact values (int8).
+        summary: dict with exactly `SUMMARY_KEYS`.
+        stationary_angle_rad: the analytic stationary angle for the final load.
+        fell: the run reached FALLEN.
+        fall_time_s: when, or None.
+    """
+
+    time_s: np.ndarray
+    theta_rad: np.ndarray
+    dtheta_radps: np.ndarray
+    tau_nm: np.ndarray
+    heel_n: np.ndarray
+    toe_n: np.ndarray
+    integral: np.ndarray
+    foot_angle_rad: np.ndarray
+    contact: np.ndarray
+    summary: dict[str, Any] = field(default_factory=dict)
+    stationary_angle_rad: float = 0.0
+    fell: bool = False
+    fall_time_s: float | None = None
+
+
+def check_timing(duration_s: float, dt_s: float) -> int:
+    """Validate the run length and step; return the number of steps."""
+    if not (isinstance(dt_s, (int, float)) and math.isfinite(dt_s) and 0.0 < dt_s <= 0.1):
+        msg = f'dt_s must be in (0, 0.1] s, got {dt_s}'
+        raise ValueError(msg)
+    if not (isinstance(duration_s, (int, float)) and math.isfinite(duration_s)
+            and 0.0 < duration_s <= 3600.0):
+        msg = f'duration_s must be in (0, 3600] s, got {duration_s}'
+        raise ValueError(msg)
+    steps = round(duration_s / dt_s)
+    if steps < 1:
+        msg = f'duration_s {duration_s} is shorter than one step of {dt_s}'
+        raise ValueError(msg)
+    return steps
+
+
+def load_samples(
+    params_mass_kg: float, g: float, slope: PiecewiseLinearProfile,
+    push_x: PiecewiseLinearProfile, push_z: PiecewiseLinearProfile, steps: int, dt_s: float,
+) -> tuple[np.ndarray, ...]:
+    """Body loads (fx, fy) at the start, middle and end (left limit) of every step."""
+    t0 = np.arange(steps) * dt_s
+    out = []
+    for t, left in ((t0, False), (t0 + 0.5 * dt_s, False), (t0 + dt_s, True)):
+        alpha = slope.sample(t, left=left)
+        weight = params_mass_kg * g
+        fx = weight * np.sin(alpha) + push_x.sample(t, left=left)
+        fy = weight * (1.0 - np.cos(alpha)) + push_z.sample(t, left=left)
+        out.extend((fx, fy))
+    return tuple(out)
+
+
+def target_fh_minus_ft(law: BalanceLaw, params: PlaneParams, fy_n: float) -> float:
+    """The F_H - F_T the law's integral settles to: F_d, or -P_d (F_H + F_T) / l (law 20)."""
+    if law.kind.cop_form:
+        total = params.total_weight_n - fy_n
+        return -law.pd_m * total / params.foot_half_length_m
+    return law.fd_n
+
+
+def final_stationary_angle(params: PlaneParams, law: BalanceLaw, slope: Any, push_x: Any,
+                           push_z: Any, end_s: float) -> float:
+    """Analytic stationary angle for the loads at the end of the run (nan if none)."""
+    alpha = slope(end_s)
+    px = push_x(end_s)
+    pz = push_z(end_s)
+    fy = params.body_mass_kg * params.gravity_mps2 * (1.0 - math.cos(alpha)) + pz
+    try:
+        return stationary_angle_rad(params, alpha, px, pz, target_fh_minus_ft(law, params, fy))
+    except ValueError:
+        return math.nan
+
+
+def settling_time(time_s: np.ndarray, theta: np.ndarray, target: float,
+                  fraction: float = SETTLING_FRACTION) -> float | None:
+    """First sample time after which theta stays within a band around target (None if not).
+
+    The band is ``|theta - target| <= fraction * max(|target - theta(0)|, 0.01 rad)``; the
+    run summaries use fraction = 0.02 on every step (this helper works on a recorded series).
+    """
+    if not math.isfinite(target):
+        return None
+    band = fraction * max(abs(target - float(theta[0])), SETTLING_FLOOR_RAD)
+    outside = np.abs(theta - target) > band
+    if outside[-1]:
+        return None
+    idx = np.flatnonzero(outside)
+    if idx.size == 0:
+        return float(time_s[0])
+    return float(time_s[min(idx[-1] + 1, len(time_s) - 1)])
+
+
+def simulate(
+    params: PlaneParams | None = None,
+    law: BalanceLaw | None = None,
+    *,
+    slope: ProfileLike = 0.0,
+    push_x: ProfileLike = 0.0,
+    push_z: ProfileLike = 0.0,
+    duration_s: float = 15.0,
+    dt_s: float = 0.001,
+    initial_state: PlaneState | None = None,
+    initial_integral: float = 0.0,
+    record_every: int = 1,
+) -> SimulationResult:
+    """Simulate the closed loop of the paper's Sec. 3 (RK4, 1 ms by default).
+
+    The law's torque is evaluated at every RK4 stage and its integral tau_f is an ODE
+    state, as in the paper's simulator. The contact switches between steps.
+
+    Args:
+        params: model parameters (default PlaneParams()).
+        law: balance law (default law (2) with Table 1 gains).
+        slope: slope angle alpha of eq. (21), rad: a constant (applied from t = 0), a
+            `PiecewiseLinearProfile` or (time_s, value) pairs.
+        push_x: extra force on the body CoM along +x, N (same forms).
+        push_z: extra force on the body CoM along +z, N (same forms).
+        duration_s: run length, s.
+        dt_s: RK4 step, s.
+        initial_state: initial state (default upright, flat, at rest).
+        initial_integral: initial tau_f.
+        record_every: keep one sample in this many steps (the summary uses every step).
+
+    Returns:
+        A `SimulationResult`.
+
+    Raises:
+        ValueError: bad parameter, with the reason.
+    """
+    params = PlaneParams() if params is None else params
+    law = BalanceLaw() if law is None else law
+    if not isinstance(params, PlaneParams):
+        msg = f'params must be a PlaneParams, got {type(params).__name__}'
+        raise ValueError(msg)
+    if not isinstance(law, BalanceLaw):
+        msg = f'law must be a BalanceLaw, got {type(law).__name__}'
+        raise ValueError(msg)
+    steps = check_timing(duration_s, dt_s)
+    if not isinstance(record_every, int) or record_every < 1:
+        msg = f'record_every must be an int >= 1, got {record_every!r}'
+        raise ValueError(msg)
+    if not math.isfinite(initial_integral):
+        msg = f'initial_integral must be finite, got {initial_integral}'
+        raise ValueError(msg)
+    slope_p = as_profile(slope, 'slope')
+    push_x_p = as_profile(push_x, 'push_x')
+    push_z_p = as_profile(push_z, 'push_z')
+    state = PlaneState(0.0, 0.0) if initial_state is None else initial_state
+    if not isinstance(state, PlaneState):
+        msg = f'initial_state must be a PlaneState, got {type(state).__name__}'
+        raise ValueError(msg)
+
+    k = model_constants(params)
+    coeffs = law_coefficients(law, params)
+    step, evaluate = make_scalar_stepper(
+        k, coeffs, cop_form=law.kind.cop_form, fd_n=law.fd_n, pd_m=law.pd_m,
+        torque_limit_nm=law.torque_limit_nm, integral_limit=law.integral_limit,
+        bilateral=params.bilateral_contact, fall_foot_angle_rad=params.fall_foot_angle_rad,
+        fall_body_angle_rad=params.fall_body_angle_rad)
+    b0 = coeffs[0]
+    loads = [a.tolist() for a in load_samples(params.body_mass_kg, params.gravity_mps2,
+                                               slope_p, push_x_p, push_z_p, steps, dt_s)]
+    fx0, fy0, fxm, fym, fx1, fy1 = loads
+
+    end_s = steps * dt_s
+    target = final_stationary_angle(params, law, slope_p, push_x_p, push_z_p, end_s)
+    band = SETTLING_FRACTION * max(abs(target - state.theta_rad), SETTLING_FLOOR_RAD)
+    check_band = math.isfinite(target)
+    last_out = -1
+
+    n_rec = steps // record_every + 1
+    rec = np.empty((n_rec, 9))
+    theta, omega = state.theta_rad, state.dtheta_radps
+    phi, dphi = state.foot_angle_rad, state.dfoot_angle_radps
+    z = float(initial_integral)
+    contact = int(state.contact)
+    min_fh = math.inf
+    min_ft = math.inf
+    lost_step = -1
+    fall_step = -1
+    row = 0
+    for n in range(steps):
+        theta1, omega1, phi1, dphi1, z1, contact1, tau, heel, toe, _tan = step(
+            theta, omega, phi, dphi, z, contact, dt_s,
+            fx0[n], fy0[n], fxm[n], fym[n], fx1[n], fy1[n], b0)
+        # tau, heel, toe belong to the start of this step, where the contact was resolved;
+        # a lifted edge reads 0, a bilateral reaction may be negative.
+        if contact != FALLEN:
+            if heel < min_fh:
+                min_fh = heel
+            if toe < min_ft:
+                min_ft = toe
+            if lost_step < 0 and (heel <= 0.0 or toe <= 0.0):
+                lost_step = n
+        if check_band and abs(theta - target) > band:
+            last_out = n
+        if n % record_every == 0:
+            rec[row] = (n * dt_s, theta, omega, tau, heel, toe, z, phi, contact)
+            row += 1
+        if fall_step < 0 and contact1 == FALLEN:
+            fall_step = n + 1
+        theta, omega, phi, dphi, z, contact = theta1, omega1, phi1, dphi1, z1, contact1
+    end_contact, tau, heel, toe, _tan, _e = evaluate(theta, omega, phi, dphi, z, contact,
+                                                    fx1[-1], fy1[-1], b0)
+    if end_contact != FALLEN:
+        min_fh = min(min_fh, heel)
+        min_ft = min(min_ft, toe)
+        if lost_step < 0 and (heel <= 0.0 or toe <= 0.0):
+            lost_step = steps
+    if steps % record_every == 0:
+        rec[row] = (steps * dt_s, theta, omega, tau, heel, toe, z, phi, end_contact)
+        row += 1
+    rec = rec[:row]
+    if check_band and abs(theta - target) > band:
+        last_out = steps
+    fell = fall_step >= 0
+    settled = check_band and not fell and last_out < steps
+    result = SimulationResult(
+        time_s=rec[:, 0].copy(),
+        theta_rad=rec[:, 1].copy(),
+        dtheta_radps=rec[:, 2].copy(),
+        tau_nm=rec[:, 3].copy(),
+        heel_n=rec[:, 4].copy(),
+        toe_n=rec[:, 5].copy(),
+        integral=rec[:, 6].copy(),
+        foot_angle_rad=rec[:, 7].copy(),
+        contact=rec[:, 8].astype(np.int8),
+        stationary_angle_rad=target,
+        fell=fell,
+        fall_time_s=fall_step * dt_s if fell else None,
+    )
+    result.summary = {
+        'final_theta': theta,
+        'final_tau': tau,
+        'final_fh_minus_ft': heel - toe,
+        'min_fh': min_fh,
+        'min_ft': min_ft,
+        'contact_lost': lost_step >= 0,
+        'contact_lost_time': lost_step * dt_s if lost_step >= 0 else None,
+        'settling_time': (last_out + 1) * dt_s if settled else None,
+    }
+    return result
+
+
+__all__ = ['SUMMARY_KEYS', 'Contact', 'SimulationResult', 'settling_time', 'simulate']

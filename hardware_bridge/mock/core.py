@@ -1,0 +1,403 @@
+"""MockHardware: the simulated robot and its A/D, counter and D/A boards, one cycle per call."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import can
+import numpy as np
+
+from balance_controller.model import Contact
+from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
+from hardware_bridge.mock.config import MockConfig
+from hardware_bridge.mock.errors import MockConfigError
+from hardware_bridge.mock.faults import FaultInjector
+from hardware_bridge.mock.frames import ACK_SIGNALS, FrameMap
+from hardware_bridge.mock.motor import DacBoard, DriveTrain
+from hardware_bridge.mock.physics import PlaneReport, RobotPhysics
+from hardware_bridge.mock.sensors import FULL_SCALE_COUNTS, EncoderCounters, LoadCellADC
+
+#: Longest time step one call may cover (longer jumps are refused), s.
+MAX_CYCLE_JUMP_S = 1.0
+
+#: Sensor-board status bit: a count sits at the end of the converter's range.
+STATUS_OVERRANGE = 0x02
+
+#: Minimum foot load for a per-sole CoP, N.
+MIN_COP_FORCE_N = 1e-6
+
+
+@dataclass
+class MockStats:
+    """Counters of the mock's traffic (mutable, owned by one MockHardware).
+
+    Attributes:
+        cycles: cycles run.
+        frames_sent: frames handed to the buses (or returned by `step`).
+        frames_received: frames read from the buses (or passed to `step`).
+        commands_applied: D/A command frames latched.
+        frames_ignored: received frames that are not command frames of the layout.
+        frames_rejected: received frames the codec rejected (see `codec.counters`).
+        send_errors: python-can errors while sending.
+    """
+
+    cycles: int = 0
+    frames_sent: int = 0
+    frames_received: int = 0
+    commands_applied: int = 0
+    frames_ignored: int = 0
+    frames_rejected: int = 0
+    send_errors: int = 0
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """What really happened in the mock, at `time_s` (the end of the last cycle).
+
+    Attributes:
+        time_s: mock time, s.
+        joint_angle_rad: true joint angles, rad.
+        joint_velocity_radps: true joint velocities, rad/s.
+        motor_torque_nm: drive torque at each joint from the D/A code, N m.
+        friction_torque_nm: friction at each joint (opposing its motion), N m.
+        joint_torque_nm: net torque applied at each joint (motor - friction), N m.
+        sagittal: the sagittal plane (theta = ankle pitch), reactions at heel/toe rows.
+        frontal: the frontal plane (theta = -ankle roll), heel = right edge, toe = left.
+        ground_pitch_rad: ground pitch (REP-103, + = toe down), rad.
+        ground_roll_rad: ground roll (REP-103, + = left up), rad.
+        push_n: push on the body CoM (x, y, z) in base_footprint, N.
+        cell_force_n: true normal force on each cell, N.
+        cell_counts: A/D counts before faults (noise included), the board's true reading.
+        encoder_counts: counter values before faults.
+        total_force_n: sum of the cell forces, N.
+        cop_in_base_m: whole-robot CoP (x, y) in base_footprint, m (None if unloaded).
+        cop_in_left_sole_m: left foot CoP (x, y) in the left sole frame (None if unloaded).
+        cop_in_right_sole_m: right foot CoP in the right sole frame (None if unloaded).
+        dac_output_codes: codes at the D/A outputs (after enable and watchdog).
+        dac_applied_codes: codes that drove the last physics step (after the delay).
+        outputs_enabled: the D/A outputs are enabled and not tripped.
+        watchdog_tripped: the D/A board's watchdog has tripped.
+    """
+
+    time_s: float
+    joint_angle_rad: dict[str, float]
+    joint_velocity_radps: dict[str, float]
+    motor_torque_nm: dict[str, float]
+    friction_torque_nm: dict[str, float]
+    joint_torque_nm: dict[str, float]
+    sagittal: PlaneReport
+    frontal: PlaneReport
+    ground_pitch_rad: float
+    ground_roll_rad: float
+    push_n: tuple[float, float, float]
+    cell_force_n: dict[str, float]
+    cell_counts: dict[str, int]
+    encoder_counts: dict[str, int]
+    total_force_n: float
+    cop_in_base_m: tuple[float, float] | None
+    cop_in_left_sole_m: tuple[float, float] | None
+    cop_in_right_sole_m: tuple[float, float] | None
+    dac_output_codes: dict[str, int]
+    dac_applied_codes: dict[str, int]
+    outputs_enabled: bool
+    watchdog_tripped: bool
+
+    @property
+    def contact(self) -> dict[str, Contact]:
+        """Contact state per plane."""
+        return {'sagittal': self.sagittal.contact, 'frontal': self.frontal.contact}
+
+
+class MockHardware:
+    """A simulated robot that answers on the boards' frames, one cycle per call.
+
+    One cycle (`cycle(now_s)` on buses, or `step(now_s, frames)` without them):
+    1. read the D/A command frames that arrived (non-blocking) and latch them;
+    2. evaluate the D/A board (enable bit, 10 ms watchdog) and its actuation delay line;
+    3. advance the physics from the previous cycle's time to `now_s` with the delayed
+       outputs (sub-stepped at `robot.max_step_s`), ground and pushes from the scenario;
+    4. sample the sensors at `now_s` and send the ADC, ENC and DAC_ACK frames.
+
+    Time starts at `start_s`; `now_s` must not decrease and may jump at most 1 s.
+
+    Args:
+        config: the mock's configuration (None: all defaults, FD layout).
+        buses: python-can buses in the layout's bus order (or one bus for everything);
+            None for `step`-only use.
+        start_s: mock time of the initial state, s.
+
+    Raises:
+        MockConfigError: a bad configuration or a bus list that does not fit the layout.
+    """
+
+    def __init__(
+        self,
+        config: MockConfig | None = None,
+        buses: Sequence[can.BusABC] | None = None,
+        start_s: float = 0.0,
+    ) -> None:
+        config = MockConfig() if config is None else config
+        if not isinstance(config, MockConfig):
+            msg = f'config must be a MockConfig, got {type(config).__name__}'
+            raise MockConfigError(msg)
+        if not math.isfinite(start_s):
+            msg = f'start_s must be finite, got {start_s}'
+            raise MockConfigError(msg)
+        self.config = config
+        layout = config.layout
+        assert layout is not None  # MockConfig fills the default
+        self.layout = layout
+        self.frames = FrameMap(layout)
+        self.codec = layout.codec
+        n_buses = len(layout.buses)
+        if buses is not None:
+            buses = list(buses)
+            if len(buses) not in (1, n_buses):
+                msg = f'the layout has {n_buses} bus(es), got {len(buses)} python-can buses'
+                raise MockConfigError(msg)
+        self.buses: list[can.BusABC] | None = buses
+        rng = np.random.default_rng(config.seed)
+        self._rng = rng
+        self.scenario = config.scenario
+        self.physics = RobotPhysics(config.robot, config.motors, dict(config.joints))
+        self.drive = DriveTrain(config.motors, config.joints)
+        self.dac = DacBoard(config.motors, self.frames.command_groups)
+        self.adc = LoadCellADC(config.load_cells, rng)
+        self.encoders = EncoderCounters(config.motors, dict(config.joints),
+                                        self.physics.joint_angles_rad(), rng)
+        known_ids = {self.codec.spec(m).frame_id for m in self.codec.message_names}
+        self.faults = FaultInjector(config.faults, self.frames.board_of, known_ids, rng)
+        self.stats = MockStats()
+        self.time_s = float(start_s)
+        self._cycle_index = 0
+        self._counters = {f.message: 0 for f in self.frames.sensor_frames}
+        self._ack_counter = 0
+        self._payload = {f.message: {s: 0 for s in self.codec.spec(f.message).signal_names}
+                         for f in self.frames.sensor_frames}
+        self._cell_counts = [0] * len(CELL_NAMES)
+        self._enc_counts = [0] * len(JOINT_NAMES)
+        self._motor_nm = [0.0] * len(JOINT_NAMES)
+        self._push = (0.0, 0.0, 0.0)
+        sc = self.scenario
+        t0 = self.time_s
+        self._push = (sc.push_x(t0), sc.push_y(t0), sc.push_z(t0))
+        self._pitch = sc.ground_pitch(t0)
+        self._roll = sc.ground_roll(t0)
+        self.physics.settle(self._pitch, self._roll, self._push)
+        self._command_ids = {
+            (self.codec.spec(g.message).frame_id, self.codec.spec(g.message).is_extended_id):
+            g.message for g in self.frames.command_groups
+        }
+
+    # -- the cycle ------------------------------------------------------------------------
+
+    def cycle(self, now_s: float) -> int:
+        """Run one cycle on the buses: read commands, advance, send this cycle's frames.
+
+        Args:
+            now_s: mock time at the end of this cycle, s.
+
+        Returns:
+            The number of frames sent.
+
+        Raises:
+            ValueError: no buses, or `now_s` non-finite, decreasing, or jumping > 1 s.
+        """
+        if self.buses is None:
+            msg = 'cycle() needs buses; use step(now_s, frames) without them'
+            raise ValueError(msg)
+        received: list[can.Message] = []
+        for bus in self.buses:
+            while True:
+                msg = bus.recv(timeout=0.0)
+                if msg is None:
+                    break
+                received.append(msg)
+        out = self.step(now_s, received)
+        single = len(self.buses) == 1
+        sent = 0
+        for bus_index, message in out:
+            bus = self.buses[0 if single else bus_index]
+            try:
+                bus.send(message)
+                sent += 1
+            except can.CanError:
+                self.stats.send_errors += 1
+        return sent
+
+    def step(self, now_s: float, received: Iterable[can.Message] = ()) -> list[
+            tuple[int, can.Message]]:
+        """Run one cycle without buses: take the frames received, return those to send.
+
+        Args:
+            now_s: mock time at the end of this cycle, s.
+            received: frames that arrived since the last cycle (any bus).
+
+        Returns:
+            (bus index in the layout, message) for every frame to send this cycle.
+
+        Raises:
+            ValueError: `now_s` non-finite, decreasing, or jumping more than 1 s.
+        """
+        now_s = float(now_s)
+        dt = now_s - self.time_s
+        if not math.isfinite(now_s) or dt < 0.0 or dt > MAX_CYCLE_JUMP_S:
+            msg = (f'now_s = {now_s} must be finite and within [{self.time_s}, '
+                   f'{self.time_s + MAX_CYCLE_JUMP_S}] (the previous cycle time + 1 s)')
+            raise ValueError(msg)
+        self._cycle_index += 1
+        cycle = self._cycle_index
+        faults = None if self.faults.idle else self.faults
+        # 1. commands
+        for message in received:
+            self.stats.frames_received += 1
+            self._take_command(message, cycle, now_s, faults)
+        if faults is not None:
+            for message in faults.released_incoming(cycle):
+                self._take_command(message, cycle, now_s, None)
+        # 2. D/A board
+        applied = self.dac.update(now_s)
+        # 3. physics
+        if dt > 0.0:
+            self._advance(self.drive.torques_nm(applied), self.time_s, now_s)
+        self.time_s = now_s
+        # 4. sensors and frames
+        out = self._sensor_frames(cycle, now_s, faults)
+        self.stats.cycles += 1
+        self.stats.frames_sent += len(out)
+        return out
+
+    def _take_command(self, message: can.Message, cycle: int, now_s: float,
+                      faults: FaultInjector | None) -> None:
+        name = self._command_ids.get((message.arbitration_id, bool(message.is_extended_id)))
+        if name is None:
+            self.stats.frames_ignored += 1
+            return
+        if faults is not None and not faults.incoming(name, message, cycle, now_s):
+            return
+        decoded = self.codec.decode(message)
+        if decoded is None:
+            self.stats.frames_rejected += 1
+            return
+        self.dac.receive(decoded.name, decoded.signals, now_s)
+        self.stats.commands_applied += 1
+
+    def _advance(self, motor_nm: list[float], t0: float, t1: float) -> None:
+        self._motor_nm = motor_nm
+        sc = self.scenario
+        max_step = self.config.robot.max_step_s
+        n = max(1, math.ceil((t1 - t0) / max_step - 1e-9))
+        h = (t1 - t0) / n
+        pitch0 = sc.ground_pitch(t0)
+        roll0 = sc.ground_roll(t0)
+        for k in range(n):
+            a = t0 + k * h
+            b = t1 if k == n - 1 else a + h
+            mid = 0.5 * (a + b)
+            pitch1 = sc.ground_pitch(b)
+            roll1 = sc.ground_roll(b)
+            self.physics.step(
+                motor_nm, b - a,
+                sc.ground_pitch(mid), sc.ground_roll(mid),
+                (pitch1 - pitch0) / (b - a), (roll1 - roll0) / (b - a),
+                sc.push_x(mid), sc.push_y(mid), sc.push_z(mid),
+            )
+            pitch0, roll0 = pitch1, roll1
+        self._pitch = pitch0
+        self._roll = roll0
+        self._push = (sc.push_x(t1), sc.push_y(t1), sc.push_z(t1))
+
+    def _sensor_frames(self, cycle: int, now_s: float,
+                       faults: FaultInjector | None) -> list[tuple[int, can.Message]]:
+        cells = self.adc.sample(self.physics.cell_forces_n)
+        encs = self.encoders.sample(self.physics.joint_angles_rad())
+        self._cell_counts = list(cells)
+        self._enc_counts = list(encs)
+        if faults is not None:
+            faults.cell_counts(cells, now_s)
+            faults.encoder_counts(encs, now_s)
+        adc_status = STATUS_OVERRANGE if any(
+            c <= 0 or c >= FULL_SCALE_COUNTS for c in cells) else 0
+        frames: list[tuple[int, str, can.Message]] = []
+        encode = self.codec.encode
+        for f in self.frames.sensor_frames:
+            if faults is not None and faults.board_silent(f.board, now_s):
+                continue
+            payload = self._payload[f.message]
+            if f.board == 'adc':
+                for signal, i in f.values:
+                    payload[signal] = cells[i]
+                payload[f.status_signal] = adc_status
+            elif f.board == 'counter':
+                for signal, i in f.values:
+                    payload[signal] = encs[i]
+                payload[f.status_signal] = 0
+            else:
+                payload[ACK_SIGNALS['last_command']] = self.dac.last_command_counter
+                payload[ACK_SIGNALS['status']] = self.dac.status_byte()
+                payload[ACK_SIGNALS['saturated']] = self.dac.saturated_mask()
+            payload[f.counter_signal] = self._counters[f.message]
+            self._counters[f.message] = (self._counters[f.message] + 1) & 0xFF
+            frames.append((f.bus, f.message, encode(f.message, payload)))
+        if faults is None:
+            return [(bus, msg) for bus, _, msg in frames]
+        return faults.outgoing(frames, cycle, now_s)
+
+    # -- ground truth ---------------------------------------------------------------------
+
+    def truth(self) -> GroundTruth:
+        """Return the ground truth at the current mock time (built on demand)."""
+        ph = self.physics
+        angles = ph.joint_angles_rad()
+        forces = list(ph.cell_forces_n)
+        total = sum(forces)
+        positions = ph.cell_positions_m
+        sole_y = self.config.robot.sole_y_m
+
+        def cop(indices: list[int], y0: float) -> tuple[float, float] | None:
+            load = sum(forces[i] for i in indices)
+            if load <= MIN_COP_FORCE_N:
+                return None
+            x = sum(forces[i] * positions[i][0] for i in indices) / load
+            y = sum(forces[i] * positions[i][1] for i in indices) / load
+            return (x, y - y0)
+
+        left = [i for i, c in enumerate(CELL_NAMES) if c.startswith('left')]
+        right = [i for i, c in enumerate(CELL_NAMES) if c.startswith('right')]
+        return GroundTruth(
+            time_s=self.time_s,
+            joint_angle_rad=dict(zip(JOINT_NAMES, angles, strict=True)),
+            joint_velocity_radps=dict(zip(JOINT_NAMES, ph.joint_velocities_radps(), strict=True)),
+            motor_torque_nm=dict(zip(JOINT_NAMES, self._motor_nm, strict=True)),
+            friction_torque_nm=dict(zip(JOINT_NAMES, ph.friction_nm, strict=True)),
+            joint_torque_nm=dict(zip(JOINT_NAMES, ph.joint_torque_nm, strict=True)),
+            sagittal=ph.report('sagittal'),
+            frontal=ph.report('frontal'),
+            ground_pitch_rad=self._pitch,
+            ground_roll_rad=self._roll,
+            push_n=self._push,
+            cell_force_n=dict(zip(CELL_NAMES, forces, strict=True)),
+            cell_counts=dict(zip(CELL_NAMES, self._cell_counts, strict=True)),
+            encoder_counts=dict(zip(JOINT_NAMES, self._enc_counts, strict=True)),
+            total_force_n=total,
+            cop_in_base_m=cop(left + right, 0.0),
+            cop_in_left_sole_m=cop(left, sole_y),
+            cop_in_right_sole_m=cop(right, -sole_y),
+            dac_output_codes=dict(zip(JOINT_NAMES, self.dac.output_codes, strict=True)),
+            dac_applied_codes=dict(zip(JOINT_NAMES, self.dac.applied_codes, strict=True)),
+            outputs_enabled=self.dac.outputs_enabled,
+            watchdog_tripped=self.dac.watchdog_tripped,
+        )
+
+    # -- helpers for tests and tools ------------------------------------------------------
+
+    @property
+    def cycle_index(self) -> int:
+        """Cycles run so far."""
+        return self._cycle_index
+
+    def expected_counts(self, cell_forces_n: Sequence[float]) -> list[float]:
+        """Noise-free counts this unit's A/D would read for the given cell forces."""
+        return self.adc.ideal_counts(list(cell_forces_n))

@@ -1,0 +1,169 @@
+"""The mock's frame layer: which DBC signal carries which cell, joint, counter and status."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Final
+
+from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
+from hardware_bridge.codec.layout import BusLayout
+from hardware_bridge.mock.errors import MockConfigError
+from hardware_bridge.mock.faults import BOARD_NODES
+from hardware_bridge.mock.motor import CommandGroup
+
+#: The DAC_ACK signals, by role.
+ACK_SIGNALS: Final[dict[str, str]] = {
+    'counter': 'DACACK_COUNTER',
+    'last_command': 'DACACK_LAST_COMMAND',
+    'status': 'DACACK_STATUS',
+    'saturated': 'DACACK_SATURATED',
+}
+
+_NODE_BOARD: Final[dict[str, str]] = {node: board for board, node in BOARD_NODES.items()}
+
+
+def cell_signal(cell: str) -> str:
+    """DBC signal of a load cell: 'left_front_left' -> 'LC_L_FL'."""
+    foot, fr, lr = cell.split('_')
+    return f'LC_{foot[0].upper()}_{fr[0].upper()}{lr[0].upper()}'
+
+
+def joint_token(joint: str) -> str:
+    """Signal suffix of a joint: 'left_ankle_roll' -> 'L_ANKLE_ROLL', 'leg_swing' -> 'LEG_SWING'."""
+    parts = joint.split('_')
+    if parts[0] in ('left', 'right'):
+        parts[0] = parts[0][0]
+    return '_'.join(parts).upper()
+
+
+#: Signal name -> cell index / joint index.
+CELL_SIGNALS: Final[dict[str, int]] = {cell_signal(c): i for i, c in enumerate(CELL_NAMES)}
+ENCODER_SIGNALS: Final[dict[str, int]] = {
+    f'ENC_{joint_token(j)}': i for i, j in enumerate(JOINT_NAMES)}
+DAC_SIGNALS: Final[dict[str, int]] = {f'DAC_{joint_token(j)}': i for i, j in enumerate(JOINT_NAMES)}
+
+
+@dataclass(frozen=True)
+class SensorFrame:
+    """One frame a mock board sends every cycle.
+
+    Attributes:
+        message: DBC message name.
+        bus: index of its bus in the layout.
+        board: 'adc', 'counter' or 'dac'.
+        values: (signal, index) of each data signal: a cell index (adc), a joint index
+            (counter); empty for DAC_ACK.
+        counter_signal: the rolling counter signal.
+        status_signal: the status signal.
+    """
+
+    message: str
+    bus: int
+    board: str
+    values: tuple[tuple[str, int], ...]
+    counter_signal: str
+    status_signal: str
+
+
+class FrameMap:
+    """The layout's frames seen from the boards: what each sends and the commands they read.
+
+    Signals are found by name (the DBC is data, the names are the contract): `LC_<F>_<CC>`
+    cells, `ENC_<JOINT>` counters, `DAC_<JOINT>` commands, `*_COUNTER` / `*_STATUS`, and the
+    `DACACK_*` signals of DAC_ACK. Every cell and joint must be carried exactly once.
+
+    Args:
+        layout: the bus layout (its codec encodes and decodes the frames).
+
+    Raises:
+        MockConfigError: a message with an unknown sender or signal, a cell or joint
+            carried twice or not at all.
+    """
+
+    def __init__(self, layout: BusLayout) -> None:
+        self.layout = layout
+        self.codec = layout.codec
+        sensor: list[SensorFrame] = []
+        groups: list[CommandGroup] = []
+        self.command_bus: dict[str, int] = {}
+        seen_cells: dict[int, str] = {}
+        seen_enc: dict[int, str] = {}
+        seen_dac: dict[int, str] = {}
+        for bus_index, bus in enumerate(layout.buses):
+            for name in bus.messages:
+                spec = self.codec.spec(name)
+                senders = [s for s in spec.senders if s in _NODE_BOARD or s == 'BRIDGE']
+                if len(senders) != 1:
+                    msg = f'message {name}: sender {spec.senders} is not one board or BRIDGE'
+                    raise MockConfigError(msg)
+                names = spec.signal_names
+                counter = [s for s in names if s.endswith('_COUNTER')]
+                status = [s for s in names if s.endswith('_STATUS')]
+                if senders[0] == 'BRIDGE':
+                    channels = []
+                    for s in names:
+                        if s in DAC_SIGNALS:
+                            _once(seen_dac, DAC_SIGNALS[s], name, s)
+                            channels.append((s, DAC_SIGNALS[s]))
+                        elif s not in counter and s not in status:
+                            msg = f'command message {name}: unknown signal {s}'
+                            raise MockConfigError(msg)
+                    _one(name, 'counter', counter)
+                    _one(name, 'status', status)
+                    groups.append(CommandGroup(name, tuple(channels), counter[0], status[0]))
+                    self.command_bus[name] = bus_index
+                    continue
+                board = _NODE_BOARD[senders[0]]
+                if board == 'dac':
+                    missing = sorted(set(ACK_SIGNALS.values()) - set(names))
+                    extra = sorted(set(names) - set(ACK_SIGNALS.values()))
+                    if missing or extra:
+                        msg = f'ack message {name}: missing signals {missing}, unknown {extra}'
+                        raise MockConfigError(msg)
+                    sensor.append(SensorFrame(name, bus_index, board, (),
+                                              ACK_SIGNALS['counter'], ACK_SIGNALS['status']))
+                    continue
+                table, seen = ((CELL_SIGNALS, seen_cells) if board == 'adc'
+                               else (ENCODER_SIGNALS, seen_enc))
+                values = []
+                for s in names:
+                    if s in table:
+                        _once(seen, table[s], name, s)
+                        values.append((s, table[s]))
+                    elif s not in counter and s not in status:
+                        msg = f'{board} message {name}: unknown signal {s}'
+                        raise MockConfigError(msg)
+                _one(name, 'counter', counter)
+                _one(name, 'status', status)
+                sensor.append(SensorFrame(name, bus_index, board, tuple(values), counter[0],
+                                          status[0]))
+        for what, seen, total in (('cell', seen_cells, CELL_NAMES),
+                                  ('encoder', seen_enc, JOINT_NAMES),
+                                  ('D/A channel', seen_dac, JOINT_NAMES)):
+            missing = [total[i] for i in range(len(total)) if i not in seen]
+            if missing:
+                msg = f'the layout carries no {what} signal for {missing}'
+                raise MockConfigError(msg)
+        if not any(f.board == 'dac' for f in sensor):
+            msg = 'the layout has no DAC_ACK message (sender DAC_BOARD)'
+            raise MockConfigError(msg)
+        #: Frames the boards send, in layout order.
+        self.sensor_frames: tuple[SensorFrame, ...] = tuple(sensor)
+        #: D/A command frames (the first one's counter is acknowledged).
+        self.command_groups: tuple[CommandGroup, ...] = tuple(groups)
+        #: Board of every message ('bridge' for the commands).
+        self.board_of: dict[str, str] = {f.message: f.board for f in sensor}
+        self.board_of.update({g.message: 'bridge' for g in groups})
+
+
+def _once(seen: dict[int, str], index: int, message: str, signal: str) -> None:
+    if index in seen:
+        msg = f'signal {signal} appears in {seen[index]} and {message}'
+        raise MockConfigError(msg)
+    seen[index] = message
+
+
+def _one(message: str, role: str, found: list[str]) -> None:
+    if len(found) != 1:
+        msg = f'message {message}: expected one *_{role.upper()} signal, found {found}'
+        raise MockConfigError(msg)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import replace
 
@@ -79,7 +80,7 @@ def test_rolling_counters_wrap_at_256(quiet_config):
     assert counters[0] == (0, 0, 0)
     assert counters[255] == (255, 255, 255)
     assert counters[256] == (0, 0, 0)
-    assert all(b[0] == (a[0] + 1) % 256 for a, b in zip(counters, counters[1:], strict=False))
+    assert all(b[0] == (a[0] + 1) % 256 for a, b in itertools.pairwise(counters))
 
 
 def test_classic_layout_sends_on_two_buses(make_command):

@@ -1,4 +1,4 @@
-"""The mock's physics: statics on slopes against hand-computed reactions, cell distribution, contact."""
+"""The mock's physics: slope statics against hand-computed reactions, cell distribution, contact."""
 
 from __future__ import annotations
 

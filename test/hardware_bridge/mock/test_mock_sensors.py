@@ -1,4 +1,4 @@
-"""Sensor realism: noise statistics, per-cell deviations, clipping, D/A resolution, truth vs frames."""
+"""Sensor realism: noise statistics, cell deviations, clipping, D/A resolution, truth vs frames."""
 
 from __future__ import annotations
 

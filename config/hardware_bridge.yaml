@@ -45,6 +45,13 @@ hardware_bridge:
       sign: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
       zero_offset_rad: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
       max_step_counts: 4000         # larger jumps between two samples are implausible (fault)
+      # dead (frozen) encoder: counter unchanged for frozen_cycles samples while the partner
+      # joint (the other ankle of the same plane, coupled through the body) moved
+      # partner_motion_counts or more; 'none' = no partner, not checked
+      partner_joints: [right_ankle_roll, left_ankle_roll, right_ankle_pitch, left_ankle_pitch,
+                       none, none]
+      frozen_cycles: 100
+      partner_motion_counts: 50
       velocity_cutoff_hz: 50.0      # digital differentiating filter cut-off
 
     dac:
@@ -58,6 +65,7 @@ hardware_bridge:
 
     command_timeout_s: 0.005        # a command older than this -> zero torque + fault
     board_silent_cycles: 5          # a board unheard for more cycles -> fault, zero torque
+    max_counter_gap: 3              # rolling counter may skip up to 2 lost frames; else rejected
     shutdown_zero_cycles: 10        # zero-torque frames (outputs disabled) sent on shutdown
     reopen_backoff_initial_s: 0.01  # bus reopen back-off after a python-can error ...
     reopen_backoff_max_s: 1.0       # ... doubling up to this

@@ -5,7 +5,7 @@ from __future__ import annotations
 import itertools
 import math
 import struct
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Final, NamedTuple
@@ -393,6 +393,33 @@ class FrameCodec:
             data=self.encode_data(name, signals),
         )
 
+    def encode_values(self, name: str, values: Sequence[float]) -> can.Message:
+        """Encode values given in `spec(name).signal_names` order (no dict) into a message.
+
+        Raises:
+            CodecError: wrong number of values, or a value the checked path refuses.
+        """
+        spec = self._by_name.get(name) or self.spec(name)
+        fast = self._fast_unpack[name]
+        data = None
+        if fast is not None and len(values) == len(fast[1]):
+            try:
+                data = fast[0].pack(*values)
+            except struct.error:
+                data = None  # the checked path below names the problem
+        if data is None:
+            if len(values) != len(spec.signals):
+                msg = f'message {name}: {len(values)} values for {len(spec.signals)} signals'
+                raise CodecError(msg)
+            data = self.encode_data(name, dict(zip(spec.signal_names, values, strict=True)))
+        return can.Message(
+            arbitration_id=spec.frame_id,
+            is_extended_id=spec.is_extended_id,
+            is_fd=spec.is_fd,
+            bitrate_switch=spec.is_fd,
+            data=data,
+        )
+
     @staticmethod
     def _check_names(spec: FrameSpec, signals: Mapping[str, float]) -> None:
         expected = set(spec.signal_names)
@@ -437,11 +464,32 @@ class FrameCodec:
     # -- decode ---------------------------------------------------------------------------
 
     def decode(self, message: can.Message) -> DecodedFrame | None:
-        """Decode a received frame; never raises.
+        """Decode a received frame into a signal dict; never raises.
 
         Returns:
             The decoded frame, or None for a rejected frame (counted in `counters` by kind,
             reason in `counters.last_error`). A rejected frame yields no values at all.
+        """
+        out = self.decode_values(message)
+        if out is None:
+            return None
+        spec, values = out
+        return DecodedFrame(
+            spec.name,
+            spec.frame_id,
+            dict(zip(spec.signal_names, values, strict=True)),
+            float(message.timestamp),
+        )
+
+    def decode_values(
+        self, message: can.Message
+    ) -> tuple[FrameSpec, tuple[int | float, ...]] | None:
+        """Decode a received frame into its values in `spec.signal_names` order; never raises.
+
+        The fast path of `decode` (no dict): same checks, same counters.
+
+        Returns:
+            (spec, values) or None for a rejected frame (counted by kind).
         """
         c = self.counters
         try:
@@ -467,28 +515,28 @@ class FrameCodec:
                 c.wrong_length += 1
                 c.last_error = f'{spec.name}: {n} bytes (dlc {message.dlc}), expected {spec.length}'
                 return None
-            values = self._unpack(spec, bytes(data))
-            for s in spec.checked:
-                v = values[s.name]
-                if (s.phys_min is not None and v < s.phys_min) or (
-                    s.phys_max is not None and v > s.phys_max
-                ):
-                    c.out_of_range += 1
-                    c.last_error = (
-                        f'{spec.name}: {s.name} = {v} outside [{s.phys_min}, {s.phys_max}]'
-                    )
-                    return None
+            fast = self._fast_unpack[spec.name]
+            values = fast[0].unpack(data) if fast is not None else self._unpack(spec, bytes(data))
+            if spec.checked:
+                names = spec.signal_names
+                for s in spec.checked:
+                    v = values[names.index(s.name)]
+                    if (s.phys_min is not None and v < s.phys_min) or (
+                        s.phys_max is not None and v > s.phys_max
+                    ):
+                        c.out_of_range += 1
+                        c.last_error = (
+                            f'{spec.name}: {s.name} = {v} outside [{s.phys_min}, {s.phys_max}]'
+                        )
+                        return None
             c.decoded += 1
-            return DecodedFrame(spec.name, spec.frame_id, values, float(message.timestamp))
+            return spec, values
         except Exception as exc:  # a malformed object from a driver must not escape either
             c.wrong_format += 1
             c.last_error = f'undecodable message: {type(exc).__name__}: {exc}'
             return None
 
-    def _unpack(self, spec: FrameSpec, data: bytes) -> dict[str, int | float]:
-        fast = self._fast_unpack[spec.name]
-        if fast is not None:
-            return dict(zip(fast[1], fast[0].unpack(data), strict=True))
+    def _unpack(self, spec: FrameSpec, data: bytes) -> tuple[int | float, ...]:
         unpacker = self._structs[spec.name]
         if unpacker is not None:
             raws = unpacker.unpack(data)
@@ -501,10 +549,10 @@ class FrameCodec:
                     raw -= 1 << s.length_bits
                 out.append(raw)
             raws = out
-        values: dict[str, int | float] = {}
-        for s, raw in zip(spec.signals, raws, strict=True):
-            values[s.name] = raw if s.is_identity else raw * s.scale + s.offset
-        return values
+        return tuple(
+            raw if s.is_identity else raw * s.scale + s.offset
+            for s, raw in zip(spec.signals, raws, strict=True)
+        )
 
     # -- reference ------------------------------------------------------------------------
 

@@ -1,0 +1,286 @@
+"""The bridge's validated configuration, loaded from config/hardware_bridge*.yaml (ROS 2 params)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Final
+
+from hardware_bridge.calibration import DacCalibration, EncoderCalibration
+from hardware_bridge.codec.layout import NODE_NAME, BusLayout, layout_from_params
+from hardware_bridge.codec.params import ConfigError, Params, find_config_file
+
+#: Default bridge parameter file (CAN FD, one bus).
+DEFAULT_CONFIG: Final[str] = 'hardware_bridge.yaml'
+
+#: Bridge node name; the DBC sender of the frames the bridge transmits.
+BRIDGE_NODE: Final[str] = 'BRIDGE'
+
+#: Partner value meaning "no partner joint".
+NO_PARTNER: Final[str] = 'none'
+
+
+@dataclass(frozen=True)
+class LoadCellConfig:
+    """Load-cell calibration, positions and plausibility checks.
+
+    Attributes:
+        newtons_per_count: gain per cell, N/count.
+        offset_counts: zero-load counts per cell (replaced by a tare).
+        tare_samples: samples averaged by a tare.
+        x_in_sole_m: cell x in its sole frame, m.
+        y_in_sole_m: cell y in its sole frame, m.
+        dead_low_counts: a cell at or below this many counts ...
+        dead_high_counts: ... or at or above this many ...
+        dead_cycles: ... for this many samples in a row is dead (fault).
+        stuck_cycles: identical counts for this many samples while another cell varies:
+            stuck (fault).
+    """
+
+    newtons_per_count: tuple[float, ...]
+    offset_counts: tuple[float, ...]
+    tare_samples: int
+    x_in_sole_m: tuple[float, ...]
+    y_in_sole_m: tuple[float, ...]
+    dead_low_counts: int
+    dead_high_counts: int
+    dead_cycles: int
+    stuck_cycles: int
+
+
+@dataclass(frozen=True)
+class BridgeConfig:
+    """Everything the bridge core needs.
+
+    Attributes:
+        layout: buses, DBC, codec, loop rate.
+        joint_names: the configured joint set (a command must name exactly these).
+        encoder_signals: DBC signal of each joint's encoder counter.
+        dac_signals: DBC signal of each joint's DAC code.
+        dac_ack_message: the D/A board's acknowledgement message ('' if none).
+        cell_names: load-cell names; 'left_*' cells form the left foot, 'right_*' the right.
+        cell_signals: DBC signal of each cell.
+        load_cells: load-cell calibration and checks.
+        encoders: per-joint encoder calibration.
+        encoder_partners: per joint, the joint that must move with it (the other ankle of
+            its plane), or 'none'.
+        encoder_frozen_cycles: counter unchanged this many samples while the partner moved
+            `encoder_partner_motion_counts`: dead encoder (fault).
+        encoder_partner_motion_counts: see above.
+        max_step_counts: a counter step larger than this between two samples is a fault.
+        velocity_cutoff_hz: differentiating filter cut-off, Hz.
+        dacs: per-joint D/A conversion.
+        command_timeout_s: maximum command age, s.
+        board_silent_cycles: a board unheard for more cycles than this is a fault.
+        max_counter_gap: a rolling counter may advance by 1..this (lost frames); other
+            values (repeat, jump) reject the frame.
+        shutdown_zero_cycles: zero-torque cycles sent on shutdown.
+        reopen_backoff_initial_s: first bus-reopen delay after an error, s.
+        reopen_backoff_max_s: reopen delay cap (doubling), s.
+        max_frames_per_cycle: frames read per bus per cycle at most.
+        source: file the config came from.
+    """
+
+    layout: BusLayout
+    joint_names: tuple[str, ...]
+    encoder_signals: tuple[str, ...]
+    dac_signals: tuple[str, ...]
+    dac_ack_message: str
+    cell_names: tuple[str, ...]
+    cell_signals: tuple[str, ...]
+    load_cells: LoadCellConfig
+    encoders: tuple[EncoderCalibration, ...]
+    encoder_partners: tuple[str, ...]
+    encoder_frozen_cycles: int
+    encoder_partner_motion_counts: int
+    max_step_counts: int
+    velocity_cutoff_hz: float
+    dacs: tuple[DacCalibration, ...]
+    command_timeout_s: float
+    board_silent_cycles: int
+    max_counter_gap: int
+    shutdown_zero_cycles: int
+    reopen_backoff_initial_s: float
+    reopen_backoff_max_s: float
+    max_frames_per_cycle: int
+    source: str = ''
+
+    @property
+    def loop_rate_hz(self) -> float:
+        """The cycle rate, Hz."""
+        return self.layout.loop_rate_hz
+
+
+def _signal_owner(layout: BusLayout) -> dict[str, str]:
+    owner = {}
+    for name in layout.codec.message_names:
+        for sig in layout.codec.spec(name).signal_names:
+            owner[sig] = name
+    return owner
+
+
+def bridge_config_from_params(params: Params, base_dir: Path | None = None) -> BridgeConfig:
+    """Validate the bridge parameters and build its configuration.
+
+    Raises:
+        ConfigError: naming the offending key and the reason.
+    """
+    layout = layout_from_params(params, base_dir)
+    codec = layout.codec
+    owner = _signal_owner(layout)
+    joints = params.get_strs('joint_names')
+    n = len(joints)
+    if n == 0 or len(set(joints)) != n:
+        raise params.fail('joint_names', 'expected distinct, non-empty joint names')
+    enc = params.get_strs('encoder_signals', length=n)
+    dac = params.get_strs('dac_signals', length=n)
+    cells = params.get_strs('cell_names')
+    m = len(cells)
+    if len(set(cells)) != m:
+        raise params.fail('cell_names', 'cell names must be distinct')
+    for foot in ('left', 'right'):
+        if not any(c.startswith(f'{foot}_') for c in cells):
+            raise params.fail('cell_names', f'no {foot}_* cell: both feet need cells')
+    if any(not c.startswith(('left_', 'right_')) for c in cells):
+        raise params.fail('cell_names', "every cell name must start with 'left_' or 'right_'")
+    cell_sigs = params.get_strs('cell_signals', length=m)
+    for key, sigs, tx in (('encoder_signals', enc, False), ('dac_signals', dac, True),
+                          ('cell_signals', cell_sigs, False)):
+        if len(set(sigs)) != len(sigs):
+            raise params.fail(key, 'signals must be distinct')
+        for i, s in enumerate(sigs):
+            if s not in owner:
+                raise params.fail(f'{key}[{i}]', f'signal {s} is in no message of the layout')
+            senders = codec.spec(owner[s]).senders
+            if tx != (BRIDGE_NODE in senders):
+                what = 'sent by' if tx else 'received by'
+                raise params.fail(
+                    f'{key}[{i}]', f'signal {s} ({owner[s]}) is not a frame {what} {BRIDGE_NODE}'
+                )
+    ack = params.get_str('dac_ack_message') if params.has('dac_ack_message') else ''
+    if ack and ack not in codec.message_names:
+        raise params.fail('dac_ack_message', f'{ack} is not a message of the layout')
+
+    lc = 'load_cells'
+    dead_low = params.get_int(f'{lc}.dead_low_counts', 0, lo=-(1 << 31), hi=1 << 32)
+    dead_high = params.get_int(f'{lc}.dead_high_counts', 65535, lo=-(1 << 31), hi=1 << 32)
+    if dead_high <= dead_low:
+        raise params.fail(f'{lc}.dead_high_counts', 'must exceed dead_low_counts')
+    load_cells = LoadCellConfig(
+        newtons_per_count=params.get_floats(f'{lc}.newtons_per_count', m, lo=1e-12),
+        offset_counts=params.get_floats(f'{lc}.offset_counts', m),
+        tare_samples=params.get_int(f'{lc}.tare_samples', 200, lo=1, hi=1_000_000),
+        x_in_sole_m=params.get_floats(f'{lc}.x_in_sole_m', m, lo=-1.0, hi=1.0),
+        y_in_sole_m=params.get_floats(f'{lc}.y_in_sole_m', m, lo=-1.0, hi=1.0),
+        dead_low_counts=dead_low,
+        dead_high_counts=dead_high,
+        dead_cycles=params.get_int(f'{lc}.dead_cycles', 3, lo=1, hi=100_000),
+        stuck_cycles=params.get_int(f'{lc}.stuck_cycles', 50, lo=2, hi=1_000_000),
+    )
+
+    e = 'encoders'
+    cpr = params.get_float(f'{e}.counts_per_motor_rev', lo=1.0)
+    gears = params.get_floats(f'{e}.gear_ratio', n, lo=1e-6)
+    signs = params.get_floats(f'{e}.sign', n, 1.0)
+    zeros = params.get_floats(f'{e}.zero_offset_rad', n, 0.0, lo=-100.0, hi=100.0)
+    encoders = []
+    for i in range(n):
+        try:
+            encoders.append(EncoderCalibration(cpr, gears[i], signs[i], zeros[i]))
+        except ValueError as exc:
+            raise params.fail(f'{e}.sign[{i}]', str(exc)) from None
+    partners = params.get_strs(f'{e}.partner_joints', [NO_PARTNER] * n, length=n)
+    for i, p in enumerate(partners):
+        if p != NO_PARTNER and (p not in joints or p == joints[i]):
+            raise params.fail(f'{e}.partner_joints[{i}]', f'{p!r} is not another joint')
+
+    d = 'dac'
+    effs = params.get_floats(f'{d}.efficiency', n, lo=1e-6, hi=1.0)
+    limits = params.get_floats(f'{d}.torque_limit_nm', n, lo=1e-6, hi=1e4)
+    code_min = params.get_int(f'{d}.code_min', -32768, hi=-1)
+    code_max = params.get_int(f'{d}.code_max', 32767, lo=1)
+    dacs = tuple(
+        DacCalibration(
+            gear_ratio=gears[i],
+            efficiency=effs[i],
+            torque_limit_nm=limits[i],
+            torque_constant_nm_per_a=params.get_float(
+                f'{d}.torque_constant_nm_per_a', lo=1e-9, hi=100.0
+            ),
+            amplifier_gain_a_per_v=params.get_float(
+                f'{d}.amplifier_gain_a_per_v', lo=1e-9, hi=1000.0
+            ),
+            full_scale_v=params.get_float(f'{d}.full_scale_v', 10.0, lo=1e-6, hi=1000.0),
+            code_min=code_min,
+            code_max=code_max,
+        )
+        for i in range(n)
+    )
+    for s in dac:
+        spec = next(x for x in codec.spec(owner[s]).signals if x.name == s)
+        if code_min < spec.raw_min or code_max > spec.raw_max:
+            raise params.fail(
+                f'{d}.code_min',
+                f'code range [{code_min}, {code_max}] exceeds signal {s} '
+                f'[{spec.raw_min}, {spec.raw_max}]',
+            )
+    backoff0 = params.get_float('reopen_backoff_initial_s', 0.01, lo=1e-4, hi=60.0)
+    return BridgeConfig(
+        layout=layout,
+        joint_names=joints,
+        encoder_signals=enc,
+        dac_signals=dac,
+        dac_ack_message=ack,
+        cell_names=cells,
+        cell_signals=cell_sigs,
+        load_cells=load_cells,
+        encoders=tuple(encoders),
+        encoder_partners=partners,
+        encoder_frozen_cycles=params.get_int(f'{e}.frozen_cycles', 100, lo=2, hi=1_000_000),
+        encoder_partner_motion_counts=params.get_int(
+            f'{e}.partner_motion_counts', 50, lo=1, hi=1 << 30
+        ),
+        max_step_counts=params.get_int(f'{e}.max_step_counts', 4000, lo=1, hi=1 << 30),
+        velocity_cutoff_hz=params.get_float(f'{e}.velocity_cutoff_hz', 50.0, lo=1e-3, hi=1e5),
+        dacs=dacs,
+        command_timeout_s=params.get_float('command_timeout_s', 0.005, lo=1e-5, hi=10.0),
+        board_silent_cycles=params.get_int('board_silent_cycles', 5, lo=1, hi=10_000),
+        max_counter_gap=params.get_int('max_counter_gap', 3, lo=1, hi=254),
+        shutdown_zero_cycles=params.get_int('shutdown_zero_cycles', 10, lo=1, hi=10_000),
+        reopen_backoff_initial_s=backoff0,
+        reopen_backoff_max_s=params.get_float('reopen_backoff_max_s', 1.0, lo=backoff0, hi=3600),
+        max_frames_per_cycle=params.get_int('max_frames_per_cycle', 64, lo=1, hi=100_000),
+        source=params.source,
+    )
+
+
+def load_bridge_config(
+    path: str | Path = DEFAULT_CONFIG, *, check_budget: bool = True
+) -> BridgeConfig:
+    """Load and validate a bridge parameter YAML; refuse a layout over its bus-load budget.
+
+    Args:
+        path: a path, or a file name looked up with `find_config_file`.
+        check_budget: refuse a layout over its bus-load budget (BusLoadError).
+
+    Raises:
+        ConfigError: missing file, bad key (named in the message and in `.key`).
+        BusLoadError: a bus over budget.
+    """
+    path = find_config_file(str(path))
+    params = Params.load(path, NODE_NAME)
+    config = bridge_config_from_params(params, path.parent)
+    if check_budget:
+        config.layout.check_budget()
+    return config
+
+
+__all__ = [
+    'BRIDGE_NODE',
+    'DEFAULT_CONFIG',
+    'BridgeConfig',
+    'ConfigError',
+    'LoadCellConfig',
+    'bridge_config_from_params',
+    'load_bridge_config',
+]

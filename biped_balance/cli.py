@@ -166,6 +166,8 @@ def _fmt(value: Any) -> str:
     if isinstance(value, float):
         return f'{value:.6g}'
     if isinstance(value, (list, tuple)):
+        if value and all(isinstance(v, (list, tuple)) and len(v) == 2 for v in value):
+            return ', '.join(f'{re:.6g}{im:+.6g}j' for re, im in value)  # (re, im) pairs
         return ' '.join(_fmt(v) for v in value)
     return str(value)
 
@@ -177,7 +179,7 @@ def _print_mapping(data: dict[str, Any], indent: str = '') -> None:
 
 
 def _json_safe(value: Any) -> Any:
-    """Replace non-finite floats by None (strict JSON has no NaN/Infinity)... as strings."""
+    """Replace non-finite floats by the strings 'nan', 'inf', '-inf' (strict JSON)."""
     if isinstance(value, float) and not math.isfinite(value):
         return str(value)
     if isinstance(value, dict):

@@ -16,11 +16,14 @@ def law_torque(s: Any, c: Any, theta: Any, omega: Any, integral: Any, coeffs: tu
     return b0 - kd * omega - kp * theta + kf * integral - gs * s + gc * c
 
 
-def force_error(heel: Any, toe: Any, fd_n: Any) -> Any:
-    """Integrand of laws (1), (2), (19), (22): ``F_H - F_T - F_d``, N."""
-    return heel - toe - fd_n
+def force_error(diff: Any, fd_n: Any) -> Any:
+    """Integrand of laws (1), (2), (19), (22): ``F_H - F_T - F_d`` (diff = F_H - F_T), N."""
+    return diff - fd_n
 
 
-def cop_error(heel: Any, toe: Any, half_length_m: Any, pd_m: Any) -> Any:
-    """Integrand of law (20): ``P_d - P_CoP`` with P_CoP of eq. (16), m."""
-    return pd_m - half_length_m * (toe - heel) / (toe + heel)
+def cop_error(diff: Any, total: Any, half_length_m: Any, pd_m: Any) -> Any:
+    """Integrand of law (20): ``P_d - P_CoP``, m.
+
+    With eq. (16), ``P_CoP = l (F_T - F_H) / (F_T + F_H) = -l diff / total``.
+    """
+    return pd_m + half_length_m * diff / total

@@ -41,6 +41,11 @@ def model_constants(params: PlaneParams) -> tuple[float, ...]:
     )
 
 
+def flat_constants(k: tuple) -> tuple:
+    """The subset of the constants `flat_dynamics` takes: (L, h, ML, Mg, mg, 1/I, 1/l)."""
+    return (k[1], k[5], k[9], k[10], k[11], k[12], k[13])
+
+
 def slope_load(sin: Any, cos: Any, mass_kg: Any, g: Any, alpha: Any) -> tuple[Any, Any]:
     """Eq. (21): the body load (fx, fy) equivalent to a ground tilted by alpha, N."""
     weight = mass_kg * g
@@ -48,7 +53,7 @@ def slope_load(sin: Any, cos: Any, mass_kg: Any, g: Any, alpha: Any) -> tuple[An
 
 
 def flat_dynamics(
-    s: Any, c: Any, omega: Any, tau: Any, fx: Any, fy: Any, k: tuple
+    s: Any, c: Any, omega: Any, tau: Any, fx: Any, fy: Any, k: tuple, reactions: bool = True
 ) -> tuple[Any, Any, Any, Any]:
     """Body acceleration and ground reactions while both edges hold (eqs. 3-5, with h).
 
@@ -59,20 +64,33 @@ def flat_dynamics(
         tau: ankle torque on the body, N·m.
         fx: external force on the body CoM along +x, N.
         fy: external force on the body CoM along +z, N.
-        k: constants tuple (`model_constants` order).
+        k: `flat_constants` of the model constants (a short tuple: fewer to unpack).
+        reactions: if False, only theta'' and F_H - F_T are computed (total and
+            tangential are None): the cheap form for RK4 stages that need no more.
 
     Returns:
-        (ddtheta, heel, toe, tangential): rad/s², and F_H, F_T, friction along +x in N.
-        Reactions are bilateral here (may be negative); the caller decides contact.
+        (ddtheta, diff, total, tangential): rad/s²; ``diff = F_H - F_T`` and
+        ``total = F_H + F_T`` in N (`edge_forces` turns them into F_H, F_T); the friction
+        along +x, N. Reactions are bilateral here (may be negative); the caller decides
+        the contact.
     """
-    _, length, _, _, _, h, _, _, _, ml, mg_body, mg_foot, inv_i, inv_l = k
-    ddtheta = ((mg_body - fy) * length * s + fx * length * c + tau) * inv_i           # eq. (3)
+    length, h, ml, mg_body, mg_foot, inv_i, inv_l = k
+    ddtheta = ((mg_body - fy) * length * s + fx * length * c + tau) * inv_i  # eq. (3)
+    if not reactions and isinstance(h, float) and h == 0.0:
+        return ddtheta, tau * inv_l, None, None
     w2 = omega * omega
     f_x = ml * (ddtheta * c - w2 * s) - fx                              # eq. (4)
     f_y = mg_body - ml * (ddtheta * s + w2 * c) - fy
-    diff = (tau + h * f_x) * inv_l                                      # F_H - F_T, eq. (5)-(6)
-    total = mg_foot + f_y                                                    # F_H + F_T
-    return ddtheta, 0.5 * (total + diff), 0.5 * (total - diff), f_x
+    # Foot moment balance about the ankle (eq. 5 with h): l (F_H - F_T) = tau + h f_x.
+    diff = (tau + h * f_x) * inv_l
+    if not reactions:
+        return ddtheta, diff, None, None
+    return ddtheta, diff, mg_foot + f_y, f_x
+
+
+def edge_forces(diff: Any, total: Any) -> tuple[Any, Any]:
+    """(F_H, F_T) from their difference and sum, N (eq. 5)."""
+    return 0.5 * (total + diff), 0.5 * (total - diff)
 
 
 def pivot_dynamics(
@@ -100,8 +118,8 @@ def pivot_dynamics(
     phi and +tau on beta.
 
     Arguments: s, c are sin and cos of theta, sp, cp those of phi; omega and dphi the
-    rates; tau, fx, fy and k as in `flat_dynamics`; pivot_x the pivot edge's x (+l toe,
-    -l heel).
+    rates; tau, fx, fy as in `flat_dynamics`, k the full `model_constants`; pivot_x the
+    pivot edge's x (+l toe, -l heel).
 
     Returns:
         (ddtheta, ddphi, pivot_normal, tangential): theta'' and phi'' in rad/s², the normal

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -50,7 +51,15 @@ class PiecewiseLinearProfile:
 
     def __call__(self, t_s: float) -> float:
         """The value at time t_s (right-continuous at steps)."""
-        return float(self.sample(np.asarray([t_s], dtype=float))[0])
+        times = self.times_s
+        i = bisect.bisect_right(times, t_s) - 1
+        if i < 0:
+            return self.values[0]
+        if i >= len(times) - 1:
+            return self.values[-1]
+        t0, t1 = times[i], times[i + 1]
+        v0, v1 = self.values[i], self.values[i + 1]
+        return v0 + (v1 - v0) * (t_s - t0) / (t1 - t0)
 
     def sample(self, t_s: np.ndarray, *, left: bool = False) -> np.ndarray:
         """The value at each time of an array (vectorised).

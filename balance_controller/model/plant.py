@@ -30,7 +30,7 @@ class PlanePlant:
             raise ValueError(msg)
         self.params = params
         self._k = model_constants(params)
-        self._step, self._evaluate = make_scalar_stepper(
+        self._step, self._evaluate, _ = make_scalar_stepper(
             self._k,
             constant_torque_coefficients(0.0),
             bilateral=params.bilateral_contact,

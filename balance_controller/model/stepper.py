@@ -10,15 +10,30 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from typing import NamedTuple
 
 from balance_controller.control_law.kernels import cop_error, force_error, law_torque
-from balance_controller.model.dynamics import flat_dynamics, landing_omega, pivot_dynamics
+from balance_controller.model.dynamics import (
+    edge_forces,
+    flat_constants,
+    flat_dynamics,
+    landing_omega,
+    pivot_dynamics,
+)
 from balance_controller.model.params import Contact
 
 FLAT = int(Contact.FLAT)
 ON_HEEL = int(Contact.ON_HEEL)
 ON_TOE = int(Contact.ON_TOE)
 FALLEN = int(Contact.FALLEN)
+
+class ScalarStepper(NamedTuple):
+    """The functions `make_scalar_stepper` returns (see there)."""
+
+    step: Callable[..., tuple]
+    evaluate: Callable[..., tuple]
+    run: Callable[..., tuple]
+
 
 #: (theta, dtheta, phi, dphi, integral, contact, tau, heel, toe, tangential): the state after
 #: the step and the torque and reactions at its start.
@@ -56,7 +71,7 @@ def make_scalar_stepper(
     bilateral: bool = False,
     fall_foot_angle_rad: float = 0.5,
     fall_body_angle_rad: float = 1.2,
-) -> tuple[Callable[..., StepResult], Callable[..., tuple]]:
+) -> ScalarStepper:
     """Build the RK4 step function of the closed loop for one parameter set (floats only).
 
     Args:
@@ -73,14 +88,19 @@ def make_scalar_stepper(
         fall_body_angle_rad: |theta + foot angle| that means FALLEN.
 
     Returns:
-        ``(step, evaluate)``:
+        A `ScalarStepper` ``(step, evaluate, run)``:
         ``step(theta, omega, phi, dphi, z, contact, h, fx0, fy0, fxm, fym, fx1, fy1, b0)``
         -> `StepResult`, where (fx0, fy0), (fxm, fym), (fx1, fy1) are the body loads at the
-        start, the middle and the end of the step; and
+        start, the middle and the end of the step;
         ``evaluate(theta, omega, phi, dphi, z, contact, fx, fy, b0)`` -> ``(contact, tau,
-        heel, toe, tangential, integrand)`` at that state, contact resolved, no advance.
+        heel, toe, tangential, integrand)`` at that state, contact resolved, no advance;
+        ``run(theta, omega, phi, dphi, z, contact, h, fx0s, fy0s, fxms, fyms, fx1s, fy1s,
+        b0)`` -> ``(final_state, rows)``: many steps (one per entry of the load lists),
+        ``final_state = (theta, omega, phi, dphi, z, contact)`` and one row per step
+        ``(theta, omega, phi, z, contact, tau, heel, toe, tangential)`` at its start.
     """
     half_length = k[4]
+    kflat = flat_constants(k)
     sin = math.sin
     cos = math.cos
     tail = tuple(coeffs[1:])
@@ -88,45 +108,49 @@ def make_scalar_stepper(
     zlim = integral_limit
     windup = sat is not None or zlim is not None
     kf = coeffs[3]
+    simple = not windup and not cop_form
 
     def stage(theta: float, omega: float, phi: float, dphi: float, z: float, fx: float,
-              fy: float, contact: int, b0: float) -> tuple[float, ...]:
+              fy: float, contact: int, co: tuple[float, ...]) -> tuple[float, ...]:
+        # -> (theta'', phi'', integrand, tau, F_H - F_T, F_H + F_T, tangential)
         s = sin(theta)
         c = cos(theta)
-        tau = law_torque(s, c, theta, omega, z, (b0, *tail))
+        tau = law_torque(s, c, theta, omega, z, co)
         raw = tau
         if sat is not None:
             tau = sat if tau > sat else (-sat if tau < -sat else tau)
         if contact == FLAT:
-            dd, heel, toe, tan = flat_dynamics(s, c, omega, tau, fx, fy, k)
+            dd, diff, total, tan = flat_dynamics(s, c, omega, tau, fx, fy, kflat)
+            if simple:
+                return dd, 0.0, force_error(diff, fd_n), tau, diff, total, tan
             ddphi = 0.0
         else:
             pivot_x = half_length if contact == ON_TOE else -half_length
-            dd, ddphi, normal, tan = pivot_dynamics(
+            dd, ddphi, total, tan = pivot_dynamics(
                 s, c, sin(phi), cos(phi), omega, dphi, tau, fx, fy, pivot_x, k)
-            if contact == ON_TOE:
-                heel, toe = 0.0, normal
-            else:
-                heel, toe = normal, 0.0
-        e = cop_error(heel, toe, half_length, pd_m) if cop_form else force_error(heel, toe, fd_n)
+            diff = -total if contact == ON_TOE else total
+        e = cop_error(diff, total, half_length, pd_m) if cop_form else force_error(diff, fd_n)
         if windup:
             if zlim is not None and ((z >= zlim and e > 0.0) or (z <= -zlim and e < 0.0)):
                 e = 0.0
             if raw != tau and kf * e * (raw - tau) > 0.0:
                 e = 0.0
-        return dd, ddphi, e, tau, heel, toe, tan
+        return dd, ddphi, e, tau, diff, total, tan
 
     def start(theta: float, omega: float, phi: float, dphi: float, z: float, contact: int,
-              fx: float, fy: float, b0: float) -> tuple[int, tuple[float, ...]]:
-        r1 = stage(theta, omega, phi, dphi, z, fx, fy, contact, b0)
+              fx: float, fy: float, co: tuple[float, ...]) -> tuple[int, tuple[float, ...]]:
+        r1 = stage(theta, omega, phi, dphi, z, fx, fy, contact, co)
+        if contact == FLAT and r1[5] >= abs(r1[4]):
+            return contact, r1
         if not bilateral and (contact == FLAT or (phi == 0.0 and dphi == 0.0)):
             if contact != FLAT:
                 contact = FLAT
-                r1 = stage(theta, omega, phi, dphi, z, fx, fy, contact, b0)
-            new = resolve_contact(contact, phi, dphi, r1[4], r1[5], bilateral)
+                r1 = stage(theta, omega, phi, dphi, z, fx, fy, contact, co)
+            heel, toe = edge_forces(r1[4], r1[5])
+            new = resolve_contact(contact, phi, dphi, heel, toe, bilateral)
             if new != contact:
                 contact = new
-                r1 = stage(theta, omega, phi, dphi, z, fx, fy, contact, b0)
+                r1 = stage(theta, omega, phi, dphi, z, fx, fy, contact, co)
         return contact, r1
 
     def evaluate(theta: float, omega: float, phi: float, dphi: float, z: float, contact: int,
@@ -134,54 +158,72 @@ def make_scalar_stepper(
                                                           float]:
         if contact == FALLEN:
             return contact, 0.0, 0.0, 0.0, 0.0, 0.0
-        contact, r = start(theta, omega, phi, dphi, z, contact, fx, fy, b0)
-        return contact, r[3], r[4], r[5], r[6], r[2]
+        contact, r = start(theta, omega, phi, dphi, z, contact, fx, fy, (b0, *tail))
+        heel, toe = edge_forces(r[4], r[5])
+        return contact, r[3], heel, toe, r[6], r[2]
+
+    def run(theta: float, omega: float, phi: float, dphi: float, z: float, contact: int,
+            h: float, fx0s: list[float], fy0s: list[float], fxms: list[float],
+            fyms: list[float], fx1s: list[float], fy1s: list[float], b0: float
+            ) -> tuple[tuple[float, float, float, float, float, int], list[tuple]]:
+        co = (b0, *tail)
+        hh = 0.5 * h
+        h6 = h / 6.0
+        rows: list[tuple] = []
+        append = rows.append
+        for fx0, fy0, fxm, fym, fx1, fy1 in zip(fx0s, fy0s, fxms, fyms, fx1s, fy1s,
+                                                strict=True):
+            if contact == FALLEN:
+                append((theta, omega, phi, z, contact, 0.0, 0.0, 0.0, 0.0))
+                continue
+            r1 = stage(theta, omega, phi, dphi, z, fx0, fy0, contact, co)
+            if contact != FLAT or r1[5] < abs(r1[4]):
+                contact, r1 = start(theta, omega, phi, dphi, z, contact, fx0, fy0, co)
+            a1, p1, e1, tau1, diff1, total1, tan1 = r1
+            heel1, toe1 = edge_forces(diff1, total1)
+            append((theta, omega, phi, z, contact, tau1, heel1, toe1, tan1))
+            th2 = theta + hh * omega
+            om2 = omega + hh * a1
+            ph2 = phi + hh * dphi
+            dp2 = dphi + hh * p1
+            a2, p2, e2, _, _, _, _ = stage(th2, om2, ph2, dp2, z + hh * e1, fxm, fym, contact,
+                                           co)
+            th3 = theta + hh * om2
+            om3 = omega + hh * a2
+            ph3 = phi + hh * dp2
+            dp3 = dphi + hh * p2
+            a3, p3, e3, _, _, _, _ = stage(th3, om3, ph3, dp3, z + hh * e2, fxm, fym, contact,
+                                           co)
+            th4 = theta + h * om3
+            om4 = omega + h * a3
+            ph4 = phi + h * dp3
+            dp4 = dphi + h * p3
+            a4, p4, e4, _, _, _, _ = stage(th4, om4, ph4, dp4, z + h * e3, fx1, fy1, contact, co)
+            theta = theta + h6 * (omega + 2.0 * (om2 + om3) + om4)
+            omega = omega + h6 * (a1 + 2.0 * (a2 + a3) + a4)
+            z = z + h6 * (e1 + 2.0 * (e2 + e3) + e4)
+            if contact != FLAT:
+                phi = phi + h6 * (dphi + 2.0 * (dp2 + dp3) + dp4)
+                dphi = dphi + h6 * (p1 + 2.0 * (p2 + p3) + p4)
+                if (contact == ON_TOE and phi <= 0.0) or (contact == ON_HEEL and phi >= 0.0):
+                    # Inelastic landing back to flat; the body keeps its absolute angle.
+                    theta += phi
+                    pivot_x = half_length if contact == ON_TOE else -half_length
+                    omega = landing_omega(sin(theta), cos(theta), 0.0, 1.0, omega, dphi,
+                                          pivot_x, k)
+                    phi = 0.0
+                    dphi = 0.0
+                    contact = FLAT
+            if abs(phi) > fall_foot_angle_rad or abs(theta + phi) > fall_body_angle_rad:
+                contact = FALLEN
+        return (theta, omega, phi, dphi, z, contact), rows
 
     def step(theta: float, omega: float, phi: float, dphi: float, z: float, contact: int,
              h: float, fx0: float, fy0: float, fxm: float, fym: float, fx1: float,
              fy1: float, b0: float) -> StepResult:
-        if contact == FALLEN:
-            return theta, omega, phi, dphi, z, contact, 0.0, 0.0, 0.0, 0.0
-        contact, r1 = start(theta, omega, phi, dphi, z, contact, fx0, fy0, b0)
-        a1, p1, e1 = r1[0], r1[1], r1[2]
-        hh = 0.5 * h
-        th2 = theta + hh * omega
-        om2 = omega + hh * a1
-        ph2 = phi + hh * dphi
-        dp2 = dphi + hh * p1
-        a2, p2, e2 = stage(th2, om2, ph2, dp2, z + hh * e1, fxm, fym, contact, b0)[:3]
-        th3 = theta + hh * om2
-        om3 = omega + hh * a2
-        ph3 = phi + hh * dp2
-        dp3 = dphi + hh * p2
-        a3, p3, e3 = stage(th3, om3, ph3, dp3, z + hh * e2, fxm, fym, contact, b0)[:3]
-        th4 = theta + h * om3
-        om4 = omega + h * a3
-        ph4 = phi + h * dp3
-        dp4 = dphi + h * p3
-        a4, p4, e4 = stage(th4, om4, ph4, dp4, z + h * e3, fx1, fy1, contact, b0)[:3]
-        h6 = h / 6.0
-        new_theta = theta + h6 * (omega + 2.0 * (om2 + om3) + om4)
-        new_omega = omega + h6 * (a1 + 2.0 * (a2 + a3) + a4)
-        new_z = z + h6 * (e1 + 2.0 * (e2 + e3) + e4)
-        if contact == FLAT:
-            new_phi = 0.0
-            new_dphi = 0.0
-        else:
-            new_phi = phi + h6 * (dphi + 2.0 * (dp2 + dp3) + dp4)
-            new_dphi = dphi + h6 * (p1 + 2.0 * (p2 + p3) + p4)
-            if (contact == ON_TOE and new_phi <= 0.0) or (contact == ON_HEEL and new_phi >= 0.0):
-                # Inelastic landing back to flat; the body keeps its absolute angle.
-                new_theta += new_phi
-                pivot_x = half_length if contact == ON_TOE else -half_length
-                new_omega = landing_omega(sin(new_theta), cos(new_theta), 0.0, 1.0,
-                                          new_omega, new_dphi, pivot_x, k)
-                new_phi = 0.0
-                new_dphi = 0.0
-                contact = FLAT
-        if abs(new_phi) > fall_foot_angle_rad or abs(new_theta + new_phi) > fall_body_angle_rad:
-            contact = FALLEN
-        return (new_theta, new_omega, new_phi, new_dphi, new_z, contact,
-                r1[3], r1[4], r1[5], r1[6])
+        state, rows = run(theta, omega, phi, dphi, z, contact, h, [fx0], [fy0], [fxm],
+                          [fym], [fx1], [fy1], b0)
+        row = rows[0]
+        return (*state, row[5], row[6], row[7], row[8])
 
-    return step, evaluate
+    return ScalarStepper(step, evaluate, run)

@@ -13,6 +13,8 @@ import numpy as np
 from balance_controller.control_law.kernels import cop_error, force_error, law_torque
 from balance_controller.control_law.laws import BalanceLaw, law_coefficients
 from balance_controller.model.dynamics import (
+    edge_forces,
+    flat_constants,
     flat_dynamics,
     landing_omega,
     model_constants,
@@ -80,6 +82,14 @@ def _lane_count(lanes: Mapping[str, Any], loads: Mapping[str, Any]) -> int:
         msg = 'a batch needs at least one lane'
         raise ValueError(msg)
     return n
+
+
+def _column(values: Sequence[float]) -> float | np.ndarray:
+    """A per-lane constant: a plain float when all lanes share it (cheaper to broadcast)."""
+    arr = np.asarray(values, dtype=float)
+    if arr.size and np.all(arr == arr[0]):
+        return float(arr[0])
+    return arr
 
 
 def _is_per_lane(value: Any) -> bool:
@@ -186,14 +196,14 @@ def simulate_batch(
     pushes_x = _lane_profiles(push_x, 'push_x', n)
     pushes_z = _lane_profiles(push_z, 'push_z', n)
 
-    k = tuple(np.array(col) for col in zip(*(model_constants(p) for p in lane_params),
-                                           strict=True))
-    coeffs = tuple(np.array(col) for col in zip(*(law_coefficients(lw, p) for lw, p in
-                                                  zip(lane_laws, lane_params, strict=True)),
-                                                strict=True))
+    k = tuple(_column(col) for col in zip(*(model_constants(p) for p in lane_params),
+                                          strict=True))
+    coeffs = tuple(_column(col) for col in zip(*(law_coefficients(lw, p) for lw, p in
+                                                 zip(lane_laws, lane_params, strict=True)),
+                                               strict=True))
     cop_form = law.kind.cop_form
-    fd = np.array([lw.fd_n for lw in lane_laws])
-    pd = np.array([lw.pd_m for lw in lane_laws])
+    fd = _column([lw.fd_n for lw in lane_laws])
+    pd = _column([lw.pd_m for lw in lane_laws])
     sat = np.array([lw.torque_limit_nm if lw.torque_limit_nm is not None else np.inf
                     for lw in lane_laws])
     zlim = np.array([lw.integral_limit if lw.integral_limit is not None else np.inf
@@ -202,8 +212,9 @@ def simulate_batch(
     windup = use_sat or bool(np.isfinite(zlim).any())
     kf = coeffs[3]
     half = k[4]
-    mass = np.array([p.body_mass_kg for p in lane_params])
-    grav = np.array([p.gravity_mps2 for p in lane_params])
+    kflat = flat_constants(k)
+    mass = _column([p.body_mass_kg for p in lane_params])
+    grav = _column([p.gravity_mps2 for p in lane_params])
     bilateral = np.array([p.bilateral_contact for p in lane_params])
     fall_foot = np.array([p.fall_foot_angle_rad for p in lane_params])
     fall_body = np.array([p.fall_body_angle_rad for p in lane_params])
@@ -215,35 +226,60 @@ def simulate_batch(
     cos = np.cos
     where = np.where
 
+    def pivot_masks(contact: np.ndarray) -> tuple[np.ndarray, ...] | None:
+        on_toe = contact == ON_TOE
+        on_heel = contact == ON_HEEL
+        pivot = on_toe | on_heel
+        if not pivot.any():
+            return None
+        return on_toe, on_heel, pivot, where(on_heel, -half, half)
+
     def stage(theta: np.ndarray, omega: np.ndarray, phi: np.ndarray, dphi: np.ndarray,
-              z: np.ndarray, fx: np.ndarray, fy: np.ndarray, contact: np.ndarray,
-              any_pivot: bool) -> tuple[np.ndarray, ...]:
+              z: np.ndarray, fx: np.ndarray, fy: np.ndarray,
+              masks: tuple[np.ndarray, ...] | None, reactions: bool = True
+              ) -> tuple[Any, ...]:
+        # -> (theta'', phi'', integrand, tau, F_H - F_T, F_H + F_T, tangential); with
+        # reactions=False (force form, flat lanes only) the last two may be None.
         s = sin(theta)
         c = cos(theta)
         tau = law_torque(s, c, theta, omega, z, coeffs)
         raw = tau
         if use_sat:
             tau = np.clip(tau, -sat, sat)
-        dd, heel, toe, tan = flat_dynamics(s, c, omega, tau, fx, fy, k)
-        ddphi = 0.0 * theta
-        if any_pivot:
-            on_toe = contact == ON_TOE
-            on_heel = contact == ON_HEEL
-            pivot = on_toe | on_heel
-            pivot_x = where(on_heel, -half, half)
+        dd, diff, total, tan = flat_dynamics(s, c, omega, tau, fx, fy, kflat,
+                                             reactions or masks is not None)
+        ddphi = 0.0
+        if masks is not None:
+            on_toe, _on_heel, pivot, pivot_x = masks
             ddp, ddphi_p, normal, tanp = pivot_dynamics(
                 s, c, sin(phi), cos(phi), omega, dphi, tau, fx, fy, pivot_x, k)
             dd = where(pivot, ddp, dd)
             ddphi = where(pivot, ddphi_p, 0.0)
-            heel = where(on_toe, 0.0, where(on_heel, normal, heel))
-            toe = where(on_heel, 0.0, where(on_toe, normal, toe))
+            diff = where(pivot, where(on_toe, -normal, normal), diff)
+            total = where(pivot, normal, total)
             tan = where(pivot, tanp, tan)
-        e = cop_error(heel, toe, half, pd) if cop_form else force_error(heel, toe, fd)
+        e = cop_error(diff, total, half, pd) if cop_form else force_error(diff, fd)
         if windup:
             stop = ((z >= zlim) & (e > 0.0)) | ((z <= -zlim) & (e < 0.0))
             stop |= (raw != tau) & (kf * e * (raw - tau) > 0.0)
             e = where(stop, 0.0, e)
-        return dd, ddphi, e, tau, heel, toe, tan
+        return dd, ddphi, e, tau, diff, total, tan
+
+    def resolve(theta: np.ndarray, omega: np.ndarray, phi: np.ndarray, dphi: np.ndarray,
+                z: np.ndarray, fx: np.ndarray, fy: np.ndarray, contact: np.ndarray,
+                masks: tuple[np.ndarray, ...] | None, fallen: np.ndarray,
+                r1: tuple[Any, ...]) -> tuple[np.ndarray, Any, tuple[Any, ...]]:
+        """Per-lane contact resolution from the flat reactions (`resolve_contact`)."""
+        eligible = not_bilateral & ~fallen & ((contact == FLAT) | ((phi == 0.0) & (dphi == 0.0)))
+        flat_r = r1 if masks is None else stage(theta, omega, phi, dphi, z, fx, fy, None)
+        heel0, toe0 = edge_forces(flat_r[4], flat_r[5])
+        new = where(heel0 < 0.0, where(heel0 <= toe0, ON_TOE, ON_HEEL),
+                    where(toe0 < 0.0, ON_HEEL, FLAT))
+        new = where(eligible, new, contact).astype(np.int8)
+        if masks is not None or (new != contact).any():
+            masks = pivot_masks(new)
+            r1 = stage(theta, omega, phi, dphi, z, fx, fy, masks)
+        return new, masks, r1
 
     theta = np.zeros(n)
     omega = np.zeros(n)
@@ -256,8 +292,9 @@ def simulate_batch(
     lost_step = np.full(n, -1)
     fall_step = np.full(n, -1)
     last_out = np.full(n, -1)
-    theta0 = theta.copy()
-    band = SETTLING_FRACTION * np.maximum(np.abs(target - theta0), SETTLING_FLOOR_RAD)
+    band = SETTLING_FRACTION * np.maximum(np.abs(target - theta), SETTLING_FLOOR_RAD)
+    target_ok = np.where(np.isfinite(target), target, 0.0)
+    not_bilateral = ~bilateral
 
     record = record_every is not None
     if record:
@@ -273,6 +310,12 @@ def simulate_batch(
     h = dt_s
     hh = 0.5 * h
     h6 = h / 6.0
+    masks = None
+    any_fallen = False
+    fallen = np.zeros(n, dtype=bool)
+    buf_theta = np.empty((_CHUNK_STEPS, n))
+    buf_heel = np.empty((_CHUNK_STEPS, n))
+    buf_toe = np.empty((_CHUNK_STEPS, n))
     for chunk_start in range(0, steps, _CHUNK_STEPS):
         chunk = np.arange(chunk_start, min(chunk_start + _CHUNK_STEPS, steps))
         t0 = chunk * h
@@ -287,67 +330,76 @@ def simulate_batch(
                 px = _sample_lanes(pushes_x, t, left)
                 pz = _sample_lanes(pushes_z, t, left)
             weight = mass * grav
-            loads.append(weight * np.sin(alpha) + px)
-            loads.append(weight * (1.0 - np.cos(alpha)) + pz)
+            fx_t = weight * np.sin(alpha) + px
+            fy_t = weight * (1.0 - np.cos(alpha)) + pz
+            if fx_t.shape[1] == 1:
+                # Shared loads: one float per step broadcasts cheaper than a stride-0 row.
+                loads.append(fx_t[:, 0].tolist())
+                loads.append(fy_t[:, 0].tolist())
+            else:
+                loads.append(fx_t)
+                loads.append(fy_t)
         fx0s, fy0s, fxms, fyms, fx1s, fy1s = loads
+        m = len(chunk)
         for j, step_n in enumerate(chunk.tolist()):
             fx0, fy0, fxm, fym, fx1, fy1 = fx0s[j], fy0s[j], fxms[j], fyms[j], fx1s[j], fy1s[j]
-            fallen = contact == FALLEN
-            any_pivot = bool(((contact == ON_TOE) | (contact == ON_HEEL)).any())
-            r1 = stage(theta, omega, phi, dphi, z, fx0, fy0, contact, any_pivot)
-            # Contact resolution at the start of the step (as the scalar stepper does).
-            eligible = ~bilateral & ~fallen & ((contact == FLAT) | ((phi == 0.0) & (dphi == 0.0)))
-            if eligible.any():
-                if any_pivot:
-                    flat_r = stage(theta, omega, phi, dphi, z, fx0, fy0,
-                                   np.full(n, FLAT, dtype=np.int8), False)
-                else:
-                    flat_r = r1
-                heel0, toe0 = flat_r[4], flat_r[5]
-                new = where(heel0 < 0.0, where(heel0 <= toe0, ON_TOE, where(
-                    toe0 < 0.0, ON_HEEL, FLAT)), where(toe0 < 0.0, ON_HEEL, FLAT))
-                new = where(eligible, new, contact).astype(np.int8)
-                if (new != contact).any() or any_pivot:
-                    contact = new
-                    any_pivot = bool(((contact == ON_TOE) | (contact == ON_HEEL)).any())
-                    r1 = stage(theta, omega, phi, dphi, z, fx0, fy0, contact, any_pivot)
-            a1, p1, e1, tau, heel, toe = r1[:6]
-            alive = ~fallen
+            r1 = stage(theta, omega, phi, dphi, z, fx0, fy0, masks)
+            # Contact resolution at the start of the step (as the scalar stepper does):
+            # only needed when a flat reaction is negative or some foot pivots.
+            if masks is not None or (r1[5] < np.abs(r1[4])).any():
+                contact, masks, r1 = resolve(theta, omega, phi, dphi, z, fx0, fy0, contact,
+                                             masks, fallen, r1)
+            a1, p1, e1, tau = r1[0], r1[1], r1[2], r1[3]
+            heel, toe = edge_forces(r1[4], r1[5])
+            if any_fallen:
+                tau = where(fallen, 0.0, tau)
+                heel = where(fallen, 0.0, heel)
+                toe = where(fallen, 0.0, toe)
+                buf_heel[j] = where(fallen, np.inf, heel)
+                buf_toe[j] = where(fallen, np.inf, toe)
+            else:
+                buf_heel[j] = heel
+                buf_toe[j] = toe
+            buf_theta[j] = theta
             if record and step_n % record_every == 0:
                 for name, val in (('theta_rad', theta), ('dtheta_radps', omega),
-                                  ('tau_nm', where(fallen, 0.0, tau)),
-                                  ('heel_n', where(fallen, 0.0, heel)),
-                                  ('toe_n', where(fallen, 0.0, toe)),
+                                  ('tau_nm', tau), ('heel_n', heel), ('toe_n', toe),
                                   ('integral', z), ('foot_angle_rad', phi),
                                   ('contact', contact)):
                     series[name][row] = val
                 times.append(step_n * h)
                 row += 1
-            min_fh = where(alive, np.minimum(min_fh, heel), min_fh)
-            min_ft = where(alive, np.minimum(min_ft, toe), min_ft)
-            lost_now = alive & (lost_step < 0) & ((heel <= 0.0) | (toe <= 0.0))
-            lost_step = where(lost_now, step_n, lost_step)
-            last_out = where(np.abs(theta - target) > band, step_n, last_out)
 
-            th2 = theta + hh * omega
-            om2 = omega + hh * a1
-            ph2 = phi + hh * dphi
-            dp2 = dphi + hh * p1
-            a2, p2, e2 = stage(th2, om2, ph2, dp2, z + hh * e1, fxm, fym, contact, any_pivot)[:3]
-            th3 = theta + hh * om2
-            om3 = omega + hh * a2
-            ph3 = phi + hh * dp2
-            dp3 = dphi + hh * p2
-            a3, p3, e3 = stage(th3, om3, ph3, dp3, z + hh * e2, fxm, fym, contact, any_pivot)[:3]
-            th4 = theta + h * om3
-            om4 = omega + h * a3
-            ph4 = phi + h * dp3
-            dp4 = dphi + h * p3
-            a4, p4, e4 = stage(th4, om4, ph4, dp4, z + h * e3, fx1, fy1, contact, any_pivot)[:3]
+            if masks is not None:
+                th2 = theta + hh * omega
+                om2 = omega + hh * a1
+                ph2 = phi + hh * dphi
+                dp2 = dphi + hh * p1
+                a2, p2, e2 = stage(th2, om2, ph2, dp2, z + hh * e1, fxm, fym, masks, cop_form)[:3]
+                th3 = theta + hh * om2
+                om3 = omega + hh * a2
+                ph3 = phi + hh * dp2
+                dp3 = dphi + hh * p2
+                a3, p3, e3 = stage(th3, om3, ph3, dp3, z + hh * e2, fxm, fym, masks, cop_form)[:3]
+                th4 = theta + h * om3
+                om4 = omega + h * a3
+                ph4 = phi + h * dp3
+                dp4 = dphi + h * p3
+                a4, p4, e4 = stage(th4, om4, ph4, dp4, z + h * e3, fx1, fy1, masks, cop_form)[:3]
+            else:
+                th2 = theta + hh * omega
+                om2 = omega + hh * a1
+                a2, _, e2 = stage(th2, om2, phi, dphi, z + hh * e1, fxm, fym, None, cop_form)[:3]
+                th3 = theta + hh * om2
+                om3 = omega + hh * a2
+                a3, _, e3 = stage(th3, om3, phi, dphi, z + hh * e2, fxm, fym, None, cop_form)[:3]
+                th4 = theta + h * om3
+                om4 = omega + h * a3
+                a4, _, e4 = stage(th4, om4, phi, dphi, z + h * e3, fx1, fy1, None, cop_form)[:3]
             new_theta = theta + h6 * (omega + 2.0 * (om2 + om3) + om4)
             new_omega = omega + h6 * (a1 + 2.0 * (a2 + a3) + a4)
             new_z = z + h6 * (e1 + 2.0 * (e2 + e3) + e4)
-            if any_pivot:
+            if masks is not None:
                 new_phi = phi + h6 * (dphi + 2.0 * (dp2 + dp3) + dp4)
                 new_dphi = dphi + h6 * (p1 + 2.0 * (p2 + p3) + p4)
                 landed = (((contact == ON_TOE) & (new_phi <= 0.0))
@@ -365,40 +417,50 @@ def simulate_batch(
                 flat_now = contact == FLAT
                 new_phi = where(flat_now, 0.0, new_phi)
                 new_dphi = where(flat_now, 0.0, new_dphi)
+                falls = ~fallen & ((np.abs(new_phi) > fall_foot)
+                                   | (np.abs(new_theta + new_phi) > fall_body))
             else:
                 new_phi = phi
                 new_dphi = dphi
-            falls = alive & ((np.abs(new_phi) > fall_foot)
-                             | (np.abs(new_theta + new_phi) > fall_body))
-            if falls.any():
-                fall_step = where(falls & (fall_step < 0), step_n + 1, fall_step)
-                contact = where(falls, FALLEN, contact).astype(np.int8)
-            if fallen.any():
+                falls = ~fallen & (np.abs(new_theta) > fall_body)
+            if any_fallen:
                 new_theta = where(fallen, theta, new_theta)
                 new_omega = where(fallen, omega, new_omega)
                 new_phi = where(fallen, phi, new_phi)
                 new_dphi = where(fallen, dphi, new_dphi)
                 new_z = where(fallen, z, new_z)
+            if falls.any():
+                fall_step = where(falls, step_n + 1, fall_step)
+                contact = where(falls, FALLEN, contact).astype(np.int8)
+                fallen = fallen | falls
+                any_fallen = True
+                masks = pivot_masks(contact)
+            elif masks is not None:
+                masks = pivot_masks(contact)
             theta, omega, phi, dphi, z = new_theta, new_omega, new_phi, new_dphi, new_z
+        # Per-chunk summary bookkeeping (vectorised over the chunk's steps).
+        hb, tb = buf_heel[:m], buf_toe[:m]
+        np.minimum(min_fh, hb.min(axis=0), out=min_fh)
+        np.minimum(min_ft, tb.min(axis=0), out=min_ft)
+        lost = (hb <= 0.0) | (tb <= 0.0)
+        has = lost.any(axis=0)
+        if has.any():
+            first = chunk_start + np.argmax(lost, axis=0)
+            lost_step = where((lost_step < 0) & has, first, lost_step)
+        out = np.abs(buf_theta[:m] - target_ok) > band
+        has = out.any(axis=0)
+        if has.any():
+            last = chunk_start + m - 1 - np.argmax(out[::-1], axis=0)
+            last_out = where(has, last, last_out)
 
     # Final sample (end of the run), contact resolved as the single run does.
-    fallen = contact == FALLEN
-    any_pivot = bool(((contact == ON_TOE) | (contact == ON_HEEL)).any())
     fx_end = loads[4][-1]
     fy_end = loads[5][-1]
-    r = stage(theta, omega, phi, dphi, z, fx_end, fy_end, contact, any_pivot)
-    eligible = ~bilateral & ~fallen & ((contact == FLAT) | ((phi == 0.0) & (dphi == 0.0)))
-    if eligible.any():
-        flat_r = stage(theta, omega, phi, dphi, z, fx_end, fy_end,
-                       np.full(n, FLAT, dtype=np.int8), False)
-        new = where(flat_r[4] < 0.0, where(flat_r[4] <= flat_r[5], ON_TOE, ON_HEEL),
-                    where(flat_r[5] < 0.0, ON_HEEL, FLAT))
-        contact_end = where(eligible, new, contact).astype(np.int8)
-        r = stage(theta, omega, phi, dphi, z, fx_end, fy_end, contact_end,
-                  bool(((contact_end == ON_TOE) | (contact_end == ON_HEEL)).any()))
-    else:
-        contact_end = contact
-    tau, heel, toe = r[3], r[4], r[5]
+    r = stage(theta, omega, phi, dphi, z, fx_end, fy_end, masks)
+    contact_end, _, r = resolve(theta, omega, phi, dphi, z, fx_end, fy_end, contact, masks,
+                                fallen, r)
+    tau = r[3]
+    heel, toe = edge_forces(r[4], r[5])
     fallen_end = contact_end == FALLEN
     tau = where(fallen_end, 0.0, tau)
     heel = where(fallen_end, 0.0, heel)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -88,16 +89,22 @@ def check_timing(duration_s: float, dt_s: float) -> int:
 def load_samples(
     params_mass_kg: float, g: float, slope: PiecewiseLinearProfile,
     push_x: PiecewiseLinearProfile, push_z: PiecewiseLinearProfile, steps: int, dt_s: float,
-) -> tuple[np.ndarray, ...]:
-    """Body loads (fx, fy) at the start, middle and end (left limit) of every step."""
+) -> tuple[list[float], ...]:
+    """Body loads (fx, fy) at the start, middle and end (left limit) of every step, as lists."""
+    weight = params_mass_kg * g
+    profiles = (slope, push_x, push_z)
+    if all(len(set(p.values)) == 1 for p in profiles):
+        alpha = slope.values[0]
+        fx = [weight * math.sin(alpha) + push_x.values[0]] * steps
+        fy = [weight * (1.0 - math.cos(alpha)) + push_z.values[0]] * steps
+        return fx, fy, fx, fy, fx, fy
     t0 = np.arange(steps) * dt_s
-    out = []
+    out: list[list[float]] = []
     for t, left in ((t0, False), (t0 + 0.5 * dt_s, False), (t0 + dt_s, True)):
         alpha = slope.sample(t, left=left)
-        weight = params_mass_kg * g
         fx = weight * np.sin(alpha) + push_x.sample(t, left=left)
         fy = weight * (1.0 - np.cos(alpha)) + push_z.sample(t, left=left)
-        out.extend((fx, fy))
+        out.extend((fx.tolist(), fy.tolist()))
     return tuple(out)
 
 
@@ -203,92 +210,71 @@ def simulate(
 
     k = model_constants(params)
     coeffs = law_coefficients(law, params)
-    step, evaluate = make_scalar_stepper(
+    stepper = make_scalar_stepper(
         k, coeffs, cop_form=law.kind.cop_form, fd_n=law.fd_n, pd_m=law.pd_m,
         torque_limit_nm=law.torque_limit_nm, integral_limit=law.integral_limit,
         bilateral=params.bilateral_contact, fall_foot_angle_rad=params.fall_foot_angle_rad,
         fall_body_angle_rad=params.fall_body_angle_rad)
     b0 = coeffs[0]
-    loads = [a.tolist() for a in load_samples(params.body_mass_kg, params.gravity_mps2,
-                                               slope_p, push_x_p, push_z_p, steps, dt_s)]
-    fx0, fy0, fxm, fym, fx1, fy1 = loads
+    fx0, fy0, fxm, fym, fx1, fy1 = load_samples(
+        params.body_mass_kg, params.gravity_mps2, slope_p, push_x_p, push_z_p, steps, dt_s)
+    final, rows = stepper.run(state.theta_rad, state.dtheta_radps, state.foot_angle_rad,
+                              state.dfoot_angle_radps, float(initial_integral),
+                              int(state.contact), dt_s, fx0, fy0, fxm, fym, fx1, fy1, b0)
+    theta, omega, phi, dphi, z, contact = final
+    end_contact, tau, heel, toe, tan, _e = stepper.evaluate(
+        theta, omega, phi, dphi, z, contact, fx1[-1], fy1[-1], b0)
+    rows.append((theta, omega, phi, z, end_contact, tau, heel, toe, tan))
+    # One row per step start, plus the end of the run.
+    rec = np.fromiter(itertools.chain.from_iterable(rows), float, count=9 * len(rows))
+    rec = rec.reshape(len(rows), 9)
+    time_s = np.arange(steps + 1) * dt_s
+    contacts = rec[:, 4].astype(np.int8)
+    heels = rec[:, 6]
+    toes = rec[:, 7]
+    alive = contacts != FALLEN
+    min_fh = float(heels[alive].min()) if alive.any() else math.nan
+    min_ft = float(toes[alive].min()) if alive.any() else math.nan
+    lost = np.flatnonzero(alive & ((heels <= 0.0) | (toes <= 0.0)))
+    fallen_idx = np.flatnonzero(~alive)
+    fell = fallen_idx.size > 0
+    # Rows of FALLEN steps carry zero forces; the first FALLEN row is the fall instant.
+    fall_time = float(time_s[fallen_idx[0]]) if fell else None
 
     end_s = steps * dt_s
     target = final_stationary_angle(params, law, slope_p, push_x_p, push_z_p, end_s)
-    band = SETTLING_FRACTION * max(abs(target - state.theta_rad), SETTLING_FLOOR_RAD)
-    check_band = math.isfinite(target)
-    last_out = -1
-
-    n_rec = steps // record_every + 1
-    rec = np.empty((n_rec, 9))
-    theta, omega = state.theta_rad, state.dtheta_radps
-    phi, dphi = state.foot_angle_rad, state.dfoot_angle_radps
-    z = float(initial_integral)
-    contact = int(state.contact)
-    min_fh = math.inf
-    min_ft = math.inf
-    lost_step = -1
-    fall_step = -1
-    row = 0
-    for n in range(steps):
-        theta1, omega1, phi1, dphi1, z1, contact1, tau, heel, toe, _tan = step(
-            theta, omega, phi, dphi, z, contact, dt_s,
-            fx0[n], fy0[n], fxm[n], fym[n], fx1[n], fy1[n], b0)
-        # tau, heel, toe belong to the start of this step, where the contact was resolved;
-        # a lifted edge reads 0, a bilateral reaction may be negative.
-        if contact != FALLEN:
-            if heel < min_fh:
-                min_fh = heel
-            if toe < min_ft:
-                min_ft = toe
-            if lost_step < 0 and (heel <= 0.0 or toe <= 0.0):
-                lost_step = n
-        if check_band and abs(theta - target) > band:
-            last_out = n
-        if n % record_every == 0:
-            rec[row] = (n * dt_s, theta, omega, tau, heel, toe, z, phi, contact)
-            row += 1
-        if fall_step < 0 and contact1 == FALLEN:
-            fall_step = n + 1
-        theta, omega, phi, dphi, z, contact = theta1, omega1, phi1, dphi1, z1, contact1
-    end_contact, tau, heel, toe, _tan, _e = evaluate(theta, omega, phi, dphi, z, contact,
-                                                    fx1[-1], fy1[-1], b0)
-    if end_contact != FALLEN:
-        min_fh = min(min_fh, heel)
-        min_ft = min(min_ft, toe)
-        if lost_step < 0 and (heel <= 0.0 or toe <= 0.0):
-            lost_step = steps
-    if steps % record_every == 0:
-        rec[row] = (steps * dt_s, theta, omega, tau, heel, toe, z, phi, end_contact)
-        row += 1
-    rec = rec[:row]
-    if check_band and abs(theta - target) > band:
-        last_out = steps
-    fell = fall_step >= 0
-    settled = check_band and not fell and last_out < steps
+    settle = None
+    if math.isfinite(target) and not fell:
+        band = SETTLING_FRACTION * max(abs(target - state.theta_rad), SETTLING_FLOOR_RAD)
+        outside = np.flatnonzero(np.abs(rec[:, 0] - target) > band)
+        if outside.size == 0:
+            settle = 0.0
+        elif outside[-1] < steps:
+            settle = float(time_s[outside[-1] + 1])
+    keep = slice(None, None, record_every)
     result = SimulationResult(
-        time_s=rec[:, 0].copy(),
-        theta_rad=rec[:, 1].copy(),
-        dtheta_radps=rec[:, 2].copy(),
-        tau_nm=rec[:, 3].copy(),
-        heel_n=rec[:, 4].copy(),
-        toe_n=rec[:, 5].copy(),
-        integral=rec[:, 6].copy(),
-        foot_angle_rad=rec[:, 7].copy(),
-        contact=rec[:, 8].astype(np.int8),
+        time_s=time_s[keep].copy(),
+        theta_rad=rec[keep, 0].copy(),
+        dtheta_radps=rec[keep, 1].copy(),
+        tau_nm=rec[keep, 5].copy(),
+        heel_n=rec[keep, 6].copy(),
+        toe_n=rec[keep, 7].copy(),
+        integral=rec[keep, 3].copy(),
+        foot_angle_rad=rec[keep, 2].copy(),
+        contact=contacts[keep].copy(),
         stationary_angle_rad=target,
         fell=fell,
-        fall_time_s=fall_step * dt_s if fell else None,
+        fall_time_s=fall_time,
     )
     result.summary = {
-        'final_theta': theta,
-        'final_tau': tau,
-        'final_fh_minus_ft': heel - toe,
+        'final_theta': float(theta),
+        'final_tau': float(tau),
+        'final_fh_minus_ft': float(heel - toe),
         'min_fh': min_fh,
         'min_ft': min_ft,
-        'contact_lost': lost_step >= 0,
-        'contact_lost_time': lost_step * dt_s if lost_step >= 0 else None,
-        'settling_time': (last_out + 1) * dt_s if settled else None,
+        'contact_lost': lost.size > 0,
+        'contact_lost_time': float(time_s[lost[0]]) if lost.size else None,
+        'settling_time': settle,
     }
     return result
 

@@ -35,6 +35,9 @@ ACK_OUTPUTS_ENABLED: Final[int] = 0x02
 #: DAC_COMMAND status bit0: outputs enabled.
 CMD_OUTPUTS_ENABLED: Final[int] = 0x01
 
+#: Tolerance on scheduled times (float sums of cycle times), s.
+_TIME_EPS_S: Final[float] = 1e-9
+
 #: Cycles a bus must run without error before its reopen back-off is reset.
 _BACKOFF_RESET_CYCLES: Final[int] = 100
 
@@ -410,7 +413,7 @@ class BridgeCore:
         take = self._take
         for b in self._buses:
             if b.bus is None:
-                if now_s >= b.reopen_at_s:
+                if now_s >= b.reopen_at_s - _TIME_EPS_S:
                     self._open_bus(b, now_s)
                 if b.bus is None:
                     faults.append(

@@ -1,0 +1,97 @@
+"""Bridge configuration: the shipped YAMLs load; bad values are refused naming the key."""
+
+from __future__ import annotations
+
+import pytest
+
+from hardware_bridge.bridge import load_bridge_config
+from hardware_bridge.codec import CONFIG_DIR_ENV, ConfigError, config_search_dirs, find_config_file
+
+
+def test_shipped_configs_use_the_robot_constants() -> None:
+    cfg = load_bridge_config()
+    assert cfg.loop_rate_hz == 1000.0 and cfg.command_timeout_s == 0.005
+    assert cfg.load_cells.newtons_per_count == (0.001,) * 8
+    assert cfg.load_cells.offset_counts == (5000.0,) * 8
+    assert [e.gear_ratio for e in cfg.encoders] == [66, 66, 28, 28, 111, 111]
+    assert {e.counts_per_motor_rev for e in cfg.encoders} == {2000}
+    assert [d.efficiency for d in cfg.dacs] == [0.75, 0.75, 0.80, 0.80, 0.72, 0.72]
+    assert [d.torque_limit_nm for d in cfg.dacs] == [2.5, 2.5, 1.2, 1.2, 4.0, 4.0]
+    assert cfg.dacs[0].torque_constant_nm_per_a == 0.0234
+    assert cfg.dacs[0].amplifier_gain_a_per_v == 0.3
+    classic = load_bridge_config('hardware_bridge_classic.yaml')
+    assert [b.name for b in classic.layout.buses] == ['can0', 'can1']
+    assert classic.joint_names == cfg.joint_names
+
+
+def test_joint_and_cell_names_match_the_model() -> None:
+    from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
+
+    cfg = load_bridge_config()
+    assert cfg.joint_names == JOINT_NAMES
+    assert cfg.cell_names == CELL_NAMES
+
+
+def _edited(tmp_path, old: str, new: str):
+    src = find_config_file('hardware_bridge.yaml').read_text()
+    assert old in src, old
+    path = tmp_path / 'hb.yaml'
+    path.write_text(src.replace(old, new, 1))
+    return path
+
+
+@pytest.mark.parametrize(
+    ('old', 'new', 'key'),
+    [
+        ('command_timeout_s: 0.005', 'command_timeout_s: .nan', 'command_timeout_s'),
+        ('command_timeout_s: 0.005', 'command_timeout_s: -1.0', 'command_timeout_s'),
+        ('board_silent_cycles: 5', 'board_silent_cycles: 0', 'board_silent_cycles'),
+        ('board_silent_cycles: 5', 'board_silent_cycles: 2.5', 'board_silent_cycles'),
+        ('efficiency: [0.75, 0.75,', 'efficiency: [1.75, 0.75,', 'dac.efficiency[0]'),
+        ('torque_limit_nm: [2.5, 2.5, 1.2, 1.2, 4.0, 4.0]', 'torque_limit_nm: [2.5, 2.5]',
+         'dac.torque_limit_nm'),
+        ('gear_ratio: [66.0,', 'gear_ratio: [.inf,', 'encoders.gear_ratio[0]'),
+        ('sign: [1.0,', 'sign: [2.0,', 'encoders.sign[0]'),
+        ('velocity_cutoff_hz: 50.0', 'velocity_cutoff_hz: 0.0', 'encoders.velocity_cutoff_hz'),
+        ('ENC_L_ANKLE_ROLL, ENC_R', 'ENC_NOPE, ENC_R', 'encoder_signals[0]'),
+        ('DAC_L_ANKLE_ROLL, DAC_R', 'ENC_L_ANKLE_ROLL, DAC_R', 'dac_signals[0]'),
+        ('cell_signals: [LC_L_FL,', 'cell_signals: [LC_L_FR,', 'cell_signals'),
+        ('left_front_left, left_front_right', 'front_left, left_front_right', 'cell_names'),
+        ('dac_ack_message: DAC_ACK', 'dac_ack_message: DAC_NACK', 'dac_ack_message'),
+        ('partner_joints: [right_ankle_roll,', 'partner_joints: [left_ankle_roll,',
+         'encoders.partner_joints[0]'),
+        ('code_min: -32768', 'code_min: -40000', 'dac.code_min'),
+        ('stuck_cycles: 50', 'stuck_cycles: 1', 'load_cells.stuck_cycles'),
+        ('x_in_sole_m: [0.07,', 'x_in_sole_m: [7.0,', 'load_cells.x_in_sole_m[0]'),
+    ],
+)
+def test_bad_parameter_names_the_key(tmp_path, old, new, key) -> None:
+    with pytest.raises(ConfigError) as info:
+        load_bridge_config(_edited(tmp_path, old, new))
+    assert info.value.key == key, str(info.value)
+    assert f"'hardware_bridge.ros__parameters.{key}'" in str(info.value)
+
+
+def test_missing_file_and_section(tmp_path) -> None:
+    with pytest.raises(ConfigError, match='not found'):
+        load_bridge_config(tmp_path / 'nope.yaml')
+    path = tmp_path / 'x.yaml'
+    path.write_text('other_node:\n  ros__parameters: {}\n')
+    with pytest.raises(ConfigError, match="no top-level 'hardware_bridge' section"):
+        load_bridge_config(path)
+    path.write_text('hardware_bridge: [1, 2\n')
+    with pytest.raises(ConfigError, match='invalid YAML'):
+        load_bridge_config(path)
+
+
+def test_config_dir_env_var(tmp_path, monkeypatch) -> None:
+    src = find_config_file('hardware_bridge.yaml').read_text()
+    (tmp_path / 'hardware_bridge.yaml').write_text(src.replace('board_silent_cycles: 5',
+                                                               'board_silent_cycles: 7'))
+    (tmp_path / 'biped_io_fd.dbc').write_text(find_config_file('biped_io_fd.dbc').read_text())
+    monkeypatch.setenv(CONFIG_DIR_ENV, str(tmp_path))
+    assert config_search_dirs()[0] == tmp_path
+    assert find_config_file('hardware_bridge.yaml') == tmp_path / 'hardware_bridge.yaml'
+    assert load_bridge_config().board_silent_cycles == 7
+    with pytest.raises(ConfigError, match='not found in'):
+        find_config_file('no_such.yaml')

@@ -1,0 +1,413 @@
+"""Bridge core against scripted fake boards on virtual buses: outputs, command checks, faults."""
+
+from __future__ import annotations
+
+import math
+
+import can
+import pytest
+
+from hardware_bridge.bridge import BridgeCore
+from hardware_bridge.calibration import DifferentiatingFilter, EncoderCalibration, EncoderUnwrapper
+
+DT = 0.001
+GOOD = [0.0, 0.0, 1.0, -0.5, 10.0, 0.0]  # leg_swing 10 N m saturates at 4 N m
+
+
+def k_nm_per_code(gear: float, eff: float) -> float:
+    return 10.0 / 32768 * 0.3 * 0.0234 * gear * eff
+
+
+def step(core, boards, k, efforts=GOOD, send=True):
+    if send:
+        boards.send()
+    if efforts is not None:
+        core.set_command(k * DT, core.joint_names, efforts)
+    return core.cycle(k * DT)
+
+
+def test_outputs_hand_computed(rig) -> None:
+    core, boards = rig
+    out = step(core, boards, 0)
+    assert out.torque_enabled  # start-up sample: zero of the encoders
+    boards.cells[0] = 15000  # left_front_left: (15000 - 5000) * 0.001 = 10 N
+    boards.cells[5] = 7000  # right_front_right: 2 N at (0.07, -0.04)
+    boards.encoders[2] += 560  # left_ankle_pitch: 2 pi 560 / (2000 * 28) = 0.02 pi rad
+    boards.encoders[0] -= 1320  # left_ankle_roll: -2 pi 1320 / (2000 * 66) = -0.02 pi rad
+    boards.commands()
+    out = step(core, boards, 1)
+    assert out.faults == () and out.torque_enabled and out.sensors_valid
+    js = out.joint_state
+    assert js.stamp_s == pytest.approx(0.001) and js.name == core.joint_names
+    assert js.position[2] == pytest.approx(0.02 * math.pi)
+    assert js.position[0] == pytest.approx(-0.02 * math.pi)
+    assert js.position[1] == 0.0
+    lw, rw = out.left_wrench, out.right_wrench
+    assert lw.frame_id == 'left_sole' and rw.frame_id == 'right_sole'
+    assert lw.force == pytest.approx((0.0, 0.0, 10.0))
+    assert lw.torque == pytest.approx((0.4, -0.7, 0.0))
+    assert rw.force == pytest.approx((0.0, 0.0, 2.0))
+    assert rw.torque == pytest.approx((-0.08, -0.14, 0.0))
+    assert out.load_cells.labels[0] == 'left_front_left'
+    assert out.load_cells.data == pytest.approx([10.0, 0, 0, 0, 0, 2.0, 0, 0])
+    # D/A: pitch 1 N m -> round(1 / k) codes; leg swing 10 N m saturates at 4 N m.
+    k_pitch = k_nm_per_code(28, 0.80)
+    k_swing = k_nm_per_code(111, 0.72)
+    (name, sig), = boards.commands()
+    assert name == 'DAC_COMMAND'
+    assert sig['DAC_L_ANKLE_PITCH'] == round(1.0 / k_pitch) == 20838
+    assert sig['DAC_R_ANKLE_PITCH'] == round(-0.5 / k_pitch)
+    assert sig['DAC_LEG_SWING'] == round(4.0 / k_swing)
+    assert sig['DAC_L_ANKLE_ROLL'] == 0 and sig['DAC_STATUS'] == 1
+    assert sig['DAC_COUNTER'] == 1  # the second command frame
+    assert js.effort[2] == pytest.approx(20838 * k_pitch)
+    assert js.effort[4] == pytest.approx(round(4.0 / k_swing) * k_swing)
+    assert abs(js.effort[4] - 4.0) < k_swing
+
+
+def test_positions_and_velocity_match_the_calibration_classes(rig) -> None:
+    core, boards = rig
+    cal = EncoderCalibration(2000, 28)
+    ref = EncoderUnwrapper(cal)
+    filt = DifferentiatingFilter(50.0)
+    raw = 65000
+    for k in range(60):
+        raw = (raw + 37 * (k % 7) - 90) % 65536  # moves both ways, wraps at 65536
+        boards.encoders[3] = raw
+        out = step(core, boards, k)
+        angle = ref.update(raw)
+        v = filt.update(angle, DT if k else 0.0)
+        assert out.joint_state.position[3] == pytest.approx(angle, abs=1e-12)
+        assert out.joint_state.velocity[3] == pytest.approx(v, rel=1e-9, abs=1e-12)
+    assert ref.unwrapped_counts != 0
+
+
+def test_command_timeout_zero_torque_and_fault(rig) -> None:
+    core, boards = rig
+    for k in range(3):
+        step(core, boards, k)
+    boards.commands()
+    core.set_command(3 * DT, core.joint_names, GOOD)
+    # 5 ms timeout: at +5 ms still fine, at +6 ms stale.
+    for k in range(4, 9):
+        boards.send()
+        out = core.cycle(k * DT)
+        assert out.torque_enabled, out.faults
+    boards.send()
+    out = core.cycle(9 * DT)
+    assert not out.torque_enabled
+    assert out.fault_kinds() == {'command_stale'}
+    assert 'age 6.0 ms > timeout 5.0 ms' in out.faults[0]
+    assert out.joint_state.effort == (0.0,) * 6
+    _name, sig = boards.commands()[-1]
+    assert sig['DAC_STATUS'] == 0 and all(sig[s] == 0 for s in core.config.dac_signals)
+    # A fresh command clears it (the bridge does not latch; the supervisor does).
+    out = step(core, boards, 10)
+    assert out.torque_enabled
+
+
+def test_missing_command_zero_torque(rig) -> None:
+    core, boards = rig
+    for k in range(3):
+        out = step(core, boards, k, efforts=None)
+    assert out.fault_kinds() == {'command_missing'} and not out.torque_enabled
+    assert all(sig['DAC_STATUS'] == 0 for _, sig in boards.commands())
+
+
+@pytest.mark.parametrize(
+    ('names', 'efforts', 'text'),
+    [
+        (['left_ankle_roll'] * 6, [0.0] * 6, 'not the configured set'),
+        (['a', 'b', 'c', 'd', 'e', 'f'], [0.0] * 6, "unknown ['a'"),
+        (None, [0.0] * 5, '6 names but 5 efforts'),
+        (None, [0.0, math.nan, 0, 0, 0, 0], 'effort of right_ankle_roll is nan'),
+        (None, [0.0, 0, 0, math.inf, 0, 0], 'is inf'),
+        (None, ['x'] * 6, 'not numbers'),
+    ],
+)
+def test_bad_command_zero_torque_and_fault(rig, names, efforts, text) -> None:
+    core, boards = rig
+    for k in range(2):
+        step(core, boards, k)
+    assert step(core, boards, 2).torque_enabled
+    boards.send()
+    core.set_command(3 * DT, core.joint_names if names is None else names, efforts)
+    out = core.cycle(3 * DT)
+    assert not out.torque_enabled
+    assert out.fault_kinds() == {'command_invalid'}
+    assert text in out.faults[0]
+    assert boards.commands()[-1][1]['DAC_STATUS'] == 0
+    assert core.diagnostics().command_rejects == 1
+
+
+def test_command_in_any_joint_order(rig) -> None:
+    core, boards = rig
+    step(core, boards, 0)
+    names = list(reversed(core.joint_names))
+    boards.send()
+    core.set_command(DT, names, [0.0, 0.0, 0.0, 1.0, 0.0, 0.0])  # 1 N m on left_ankle_pitch
+    out = core.cycle(DT)
+    assert out.torque_enabled
+    assert out.joint_state.effort[2] == pytest.approx(1.0, abs=1e-4)
+
+
+def test_shutdown_sends_zero_frames_for_configured_cycles(rig) -> None:
+    core, boards = rig
+    for k in range(3):
+        step(core, boards, k)
+    boards.commands()
+    core.begin_shutdown()
+    n = core.config.shutdown_zero_cycles
+    for k in range(3, 3 + n):
+        assert not core.shutdown_complete
+        out = step(core, boards, k)  # a valid command keeps arriving: still zero
+        assert not out.torque_enabled
+    assert core.shutdown_complete
+    frames = boards.commands()
+    assert len(frames) == n
+    for _, sig in frames:
+        assert sig['DAC_STATUS'] == 0
+        assert all(sig[s] == 0 for s in core.config.dac_signals)
+
+
+def test_silent_board_detected_within_stated_cycles(rig) -> None:
+    core, boards = rig
+    for k in range(3):
+        assert step(core, boards, k).torque_enabled or k == 0
+    boards.skip = {'ENC_COUNTS'}
+    silent = core.config.board_silent_cycles  # 5: fault on the 6th cycle without a frame
+    for k in range(3, 3 + silent):
+        out = step(core, boards, k)
+        assert out.torque_enabled, (k, out.faults)
+        assert 'frame_missing: ENC_COUNTS' in out.warnings
+    out = step(core, boards, 3 + silent)
+    assert 'board_silent' in out.fault_kinds()
+    assert 'COUNTER_BOARD unheard for 6 cycles' in ' '.join(out.faults)
+    assert not out.torque_enabled
+    boards.skip = set()
+    out = step(core, boards, 4 + silent)
+    assert 'board_silent' not in out.fault_kinds()
+
+
+def test_board_fault_status_zero_torque(rig) -> None:
+    core, boards = rig
+    step(core, boards, 0)
+    boards.status['ADC_LOADCELLS'] = 0x01
+    out = step(core, boards, 1)
+    assert out.fault_kinds() == {'board_fault'} and not out.torque_enabled
+    boards.status['ADC_LOADCELLS'] = 0x02
+    out = step(core, boards, 2)
+    assert out.torque_enabled and 'board_overrange' in out.warning_kinds()
+
+
+def test_bad_frames_counted_dropped_never_half_applied(rig) -> None:
+    core, boards = rig
+    for k in range(2):
+        step(core, boards, k)
+    before = step(core, boards, 2).load_cells.data
+    boards.cells = [30000] * 8
+    good = boards.frame('ADC_LOADCELLS', counter=boards.counters['ADC_LOADCELLS'])
+    short = can.Message(arbitration_id=good.arbitration_id, is_extended_id=False, is_fd=True,
+                        data=bytes(good.data)[:12])
+    boards.send_raw('can0', short)
+    boards.send_raw('can0', can.Message(arbitration_id=0x7FF, is_extended_id=False, data=b'x'))
+    boards.send_raw('can0', can.Message(arbitration_id=0x100, is_extended_id=False,
+                                        is_fd=False, data=bytes(8)))
+    boards.send_raw('can0', can.Message(is_error_frame=True))
+    boards.send(['ENC_COUNTS', 'DAC_ACK'])
+    core.set_command(3 * DT, core.joint_names, GOOD)
+    out = core.cycle(3 * DT)
+    assert out.load_cells.data == before  # nothing of the bad ADC frame applied
+    d = core.diagnostics()
+    assert d.decode['wrong_length'] == 1 and d.decode['unknown_id'] == 1
+    assert d.decode['wrong_format'] == 1 and d.decode['error_frame'] == 1
+    assert d.last_decode_error
+
+
+def test_counter_gap_repeat_and_late_frames(rig) -> None:
+    core, boards = rig
+    for k in range(3):
+        step(core, boards, k)
+    boards.counters['ENC_COUNTS'] += 2  # two frames lost
+    out = step(core, boards, 3)
+    assert 'frames_lost: ENC_COUNTS 2 before counter 5' in out.warnings
+    assert core.diagnostics().frames_lost['ENC_COUNTS'] == 2
+    boards.counters['ADC_LOADCELLS'] -= 1  # a repeated counter: rejected, not applied
+    boards.cells[0] = 20000
+    out = step(core, boards, 4)
+    assert 'counter_reject' in out.warning_kinds()
+    assert out.load_cells.data[0] == pytest.approx(0.0)
+    out = step(core, boards, 5)  # the next one follows the resynchronised counter
+    assert out.load_cells.data[0] == pytest.approx(15.0)
+    boards.send(['ENC_COUNTS'])  # two ENC frames in one cycle: late
+    out = step(core, boards, 6)
+    assert 'frames_late: ENC_COUNTS x2 in one cycle' in out.warnings
+
+
+def test_encoder_jump_frame_dropped_and_fault(rig) -> None:
+    core, boards = rig
+    for k in range(2):
+        step(core, boards, k)
+    boards.encoders[4] += 20000  # > max_step_counts 4000 in one sample
+    out = step(core, boards, 2)
+    assert out.fault_kinds() == {'encoder_jump'} and not out.torque_enabled
+    assert out.joint_state.position[4] == 0.0
+    assert core.diagnostics().implausible_frames['ENC_COUNTS'] == 1
+
+
+def test_dead_and_stuck_cells(rig) -> None:
+    core, boards = rig
+    lc = core.config.load_cells
+    for k in range(lc.stuck_cycles + 5):
+        boards.cells = [5000 + (k % 5)] * 8
+        boards.cells[6] = 0  # right_rear_left dead at 0 counts from the start
+        boards.cells[1] = 6000  # left_front_right frozen
+        out = step(core, boards, k)
+        dead = [f for f in out.faults if f.startswith('load_cell_dead')]
+        if k + 1 >= lc.dead_cycles:
+            assert dead == ['load_cell_dead: right_rear_left at 0 counts for '
+                            f'{k + 1} samples'], k
+        else:
+            assert not dead
+        stuck = sorted(f.split()[1] for f in out.faults if f.startswith('load_cell_stuck'))
+        if k >= lc.stuck_cycles:  # k samples unchanged after the first one
+            assert stuck == ['left_front_right', 'right_rear_left'], k
+        else:
+            assert not stuck, k
+    assert not out.torque_enabled
+
+
+def test_frozen_encoder_while_partner_moves(rig) -> None:
+    core, boards = rig
+    cfg = core.config
+    n = cfg.encoder_frozen_cycles
+    first = None
+    for k in range(n + 20):
+        boards.encoders[3] += 3  # right ankle pitch moves; left (index 2) frozen
+        out = step(core, boards, k)
+        if 'encoder_frozen' in out.fault_kinds() and first is None:
+            first = k
+    # Motion of 3 counts/cycle reaches 50 counts after 17 samples; the fault comes with the
+    # n-th unchanged sample (the start-up sample counts as the first): cycle n - 1.
+    assert first == n - 1
+    assert any('left_ankle_pitch unchanged' in f for f in out.faults)
+
+
+def test_tare_replaces_offsets(rig) -> None:
+    core, boards = rig
+    step(core, boards, 0)
+    core.start_tare(4)
+    assert core.tare_active
+    for k, extra in enumerate([100, 102, 98, 100], start=1):
+        boards.cells = [5000 + extra + i for i in range(8)]
+        out = step(core, boards, k)
+    assert not core.tare_active and 'tare_done' in out.warning_kinds()
+    assert core.offset_counts == pytest.approx([5100 + i for i in range(8)])
+    assert core.diagnostics().offset_counts == core.offset_counts
+    boards.cells = [5100 + i + 1000 for i in range(8)]
+    out = step(core, boards, 6)
+    assert out.load_cells.data == pytest.approx([1.0] * 8)
+
+
+def test_classic_layout_two_buses(classic_config, make_rig) -> None:
+    core, boards = make_rig(classic_config)
+    boards.encoders[5] += 2220  # lateral sway: 2 pi 2220 / (2000 * 111) = 0.02 pi
+    for k in range(3):
+        out = step(core, boards, k)
+    assert out.faults == () and out.torque_enabled
+    assert out.joint_state.position[5] == 0.0  # zero at start-up
+    boards.encoders[5] += 2220
+    out = step(core, boards, 3)
+    assert out.joint_state.position[5] == pytest.approx(0.02 * math.pi)
+    frames = boards.commands()
+    names = sorted({n for n, _ in frames})
+    assert names == ['DAC_COMMAND_A', 'DAC_COMMAND_B']
+    last = {n: s for n, s in frames}
+    assert last['DAC_COMMAND_A']['DAC_L_ANKLE_PITCH'] == 20838
+    assert last['DAC_COMMAND_B']['DAC_LEG_SWING'] == round(4.0 / k_nm_per_code(111, 0.72))
+    assert core.diagnostics().buses_up == {'can0': True, 'can1': True}
+
+
+class DyingBus(can.BusABC):
+    """Wraps a virtual bus; `die()` makes every send and receive raise CanOperationError."""
+
+    def __init__(self, inner: can.BusABC) -> None:
+        super().__init__(channel=inner.channel_info)
+        self.inner = inner
+        self.dead = False
+
+    def send(self, msg, timeout=None):
+        if self.dead:
+            raise can.CanOperationError('bus-off (simulated)')
+        self.inner.send(msg, timeout)
+
+    def _recv_internal(self, timeout):
+        if self.dead:
+            raise can.CanOperationError('bus-off (simulated)')
+        return self.inner.recv(timeout), False
+
+    def shutdown(self):
+        super().shutdown()
+        self.inner.shutdown()
+
+
+def test_bus_dies_reported_and_reopened_with_backoff(fd_config, make_rig) -> None:
+    state = {'refuse': 0, 'opened': []}
+
+    def wrap(inner, bus_config):
+        if state['refuse'] > 0:
+            state['refuse'] -= 1
+            inner.shutdown()
+            raise can.CanInitializationError('no such device (simulated)')
+        b = DyingBus(inner)
+        state['opened'].append(b)
+        return b
+
+    core, boards = make_rig(fd_config, wrap)
+    for k in range(3):
+        assert step(core, boards, k).torque_enabled or k == 0
+    state['opened'][-1].dead = True
+    state['refuse'] = 2  # the first two reopen attempts fail too
+    out = step(core, boards, 3)
+    assert 'bus_error' in out.fault_kinds() and not out.torque_enabled
+    assert out.joint_state.stamp_s == pytest.approx(0.003)  # outputs still produced
+    d = core.diagnostics()
+    assert d.bus_errors == 1 and d.buses_up == {'can0': False}
+    assert 'bus-off (simulated)' in d.last_error
+    # Back-off 10 ms, then 20 ms, then 40 ms: attempts at t = 13 ms (refused),
+    # 33 ms (refused), 73 ms (succeeds).
+    attempts = []
+    for k in range(4, 80):
+        before = core.diagnostics().bus_errors
+        out = step(core, boards, k)
+        if core.diagnostics().bus_errors != before or core.diagnostics().buses_up['can0']:
+            attempts.append(k)
+            if core.diagnostics().buses_up['can0']:
+                break
+        else:
+            assert 'bus_down' in out.fault_kinds()
+    assert attempts == [13, 33, 73]
+    assert core.diagnostics().bus_reopens == 1
+    assert 'no such device' in core.diagnostics().last_error
+    # Sensors flow again on the new bus and torque comes back.
+    for k in range(74, 77):
+        out = step(core, boards, k)
+    assert out.torque_enabled, out.faults
+    assert len(state['opened']) == 2
+
+
+def test_close_without_shutdown_sends_a_zero_frame(rig) -> None:
+    core, boards = rig
+    for k in range(3):
+        step(core, boards, k)
+    boards.commands()
+    core.close()
+    (_name, sig), = boards.commands()
+    assert sig['DAC_STATUS'] == 0 and sig['DAC_LEG_SWING'] == 0
+    assert core.diagnostics().buses_up == {'can0': False}
+
+
+def test_non_finite_cycle_time_refused(fd_config) -> None:
+    core = BridgeCore(fd_config)  # no bus opened before the first cycle
+    with pytest.raises(ValueError, match='cycle time nan is not finite'):
+        core.cycle(math.nan)

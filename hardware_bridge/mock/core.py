@@ -321,7 +321,7 @@ class MockHardware:
         adc_status = STATUS_OVERRANGE if any(
             c <= 0 or c >= FULL_SCALE_COUNTS for c in cells) else 0
         frames: list[tuple[int, str, can.Message]] = []
-        encode = self.codec.encode
+        encode = self.frames.encode
         for f in self.frames.sensor_frames:
             if faults is not None and faults.board_silent(f.board, now_s):
                 continue

@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
+import struct
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Final
+
+import can
 
 from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
 from hardware_bridge.codec.layout import BusLayout
@@ -154,6 +158,28 @@ class FrameMap:
         #: Board of every message ('bridge' for the commands).
         self.board_of: dict[str, str] = {f.message: f.board for f in sensor}
         self.board_of.update({g.message: 'bridge' for g in groups})
+        self._fast: dict[str, tuple[struct.Struct, tuple[str, ...], int, bool, bool]] = {}
+        for f in sensor:
+            spec = self.codec.spec(f.message)
+            if spec.struct_format is not None and all(s.is_identity for s in spec.signals):
+                self._fast[f.message] = (struct.Struct(spec.struct_format), spec.signal_names,
+                                         spec.frame_id, spec.is_fd, spec.is_extended_id)
+
+    def encode(self, message: str, payload: Mapping[str, int]) -> can.Message:
+        """Encode one of the boards' frames from its signal dict.
+
+        Byte-aligned integer layouts (the shipped DBCs) are packed directly with the
+        codec's compiled `struct` format, skipping the per-signal range checks (the mock's
+        values are in range by construction: clipped counts, masked counters); other
+        layouts go through `codec.encode`. Both give the same bytes (tested).
+        """
+        fast = self._fast.get(message)
+        if fast is None:
+            return self.codec.encode(message, payload)
+        packer, names, frame_id, is_fd, is_ext = fast
+        return can.Message(arbitration_id=frame_id, is_extended_id=is_ext, is_fd=is_fd,
+                           bitrate_switch=is_fd,
+                           data=packer.pack(*[payload[n] for n in names]))
 
 
 def _once(seen: dict[int, str], index: int, message: str, signal: str) -> None:

@@ -19,6 +19,20 @@ PLANE_JOINTS: dict[str, tuple[int, int]] = {
 }
 
 
+def _theta_omega(plant: PlanePlant) -> tuple[float, float]:
+    """(theta, dtheta) of a plant without building a PlaneState when the plant allows it.
+
+    `PlanePlant.state` builds and validates a frozen PlaneState (a few µs); the plant keeps
+    its raw state tuple `_x` = (theta, dtheta, foot angle, foot rate), read here when present
+    (falls back to `.state` if that private detail changes).
+    """
+    x = getattr(plant, '_x', None)
+    if type(x) is tuple and len(x) == 4:
+        return x[0], x[1]
+    s = plant.state
+    return s.theta_rad, s.dtheta_radps
+
+
 class LiftOffDistribution:
     """Spread a load with a given centre over a row of contact points, never pulling.
 
@@ -125,6 +139,11 @@ class RobotPhysics:
         self.robot = robot
         self._joints = [joints[name] for name in JOINT_NAMES]
         self._smooth = motors.coulomb_smoothing_radps
+        self._inv_smooth = 1.0 / motors.coulomb_smoothing_radps
+        self._friction_coeffs = [(p.viscous_nms_per_rad, p.coulomb_nm) for p in self._joints]
+        self._ankles = (*PLANE_JOINTS['sagittal'], *PLANE_JOINTS['frontal'])
+        self._sign_s = PLANE_SIGN['sagittal']
+        self._sign_f = PLANE_SIGN['frontal']
         j_rotor = motors.rotor_inertia_kgm2
         half = {'sagittal': robot.cell_x_m, 'frontal': robot.sole_y_m + robot.cell_y_m}
         inertia = {'sagittal': robot.body_inertia_sagittal_kgm2,
@@ -192,14 +211,14 @@ class RobotPhysics:
 
     def joint_angles_rad(self) -> list[float]:
         """True joint angles (JOINT_NAMES order), rad."""
-        qs = PLANE_SIGN['sagittal'] * self._sag.state.theta_rad
-        qf = PLANE_SIGN['frontal'] * self._front.state.theta_rad
+        qs = self._sign_s * _theta_omega(self._sag)[0]
+        qf = self._sign_f * _theta_omega(self._front)[0]
         return [qf, qf, qs, qs, 0.0, 0.0]
 
     def joint_velocities_radps(self) -> list[float]:
         """True joint velocities (JOINT_NAMES order), rad/s."""
-        ws = PLANE_SIGN['sagittal'] * self._sag.state.dtheta_radps
-        wf = PLANE_SIGN['frontal'] * self._front.state.dtheta_radps
+        ws = self._sign_s * _theta_omega(self._sag)[1]
+        wf = self._sign_f * _theta_omega(self._front)[1]
         return [wf, wf, ws, ws, 0.0, 0.0]
 
     def report(self, plane: str) -> PlaneReport:
@@ -249,19 +268,24 @@ class RobotPhysics:
         """
         # Plane slope alpha (eq. 21, + tips toward the plane's toe edge): sagittal toe = +x,
         # pitch + = toe down; frontal toe = +y (left), roll + = left up.
-        self._ground_rate('sagittal', self._sag, ground_pitch_rate_radps)
-        self._ground_rate('frontal', self._front, -ground_roll_rate_radps)
+        rates = self._rates
+        if ground_pitch_rate_radps != rates['sagittal']:
+            self._ground_rate('sagittal', self._sag, ground_pitch_rate_radps)
+        if -ground_roll_rate_radps != rates['frontal']:
+            self._ground_rate('frontal', self._front, -ground_roll_rate_radps)
         vel = self.joint_velocities_radps()
         torque = self.joint_torque_nm
         friction = self.friction_nm
-        for j in range(len(JOINT_NAMES)):
-            f = self.friction_torque_nm(j, vel[j]) if vel[j] != 0.0 else 0.0
+        inv = self._inv_smooth
+        tanh = math.tanh
+        for j, (b, c) in enumerate(self._friction_coeffs):
+            v = vel[j]
+            f = b * v + c * tanh(v * inv) if v != 0.0 else 0.0
             friction[j] = f
             torque[j] = motor_torque_nm[j] - f
-        ls, rs = PLANE_JOINTS['sagittal']
-        lf, rf = PLANE_JOINTS['frontal']
-        tau_s = PLANE_SIGN['sagittal'] * (torque[ls] + torque[rs])
-        tau_f = PLANE_SIGN['frontal'] * (torque[lf] + torque[rf])
+        ls, rs, lf, rf = self._ankles
+        tau_s = self._sign_s * (torque[ls] + torque[rs])
+        tau_f = self._sign_f * (torque[lf] + torque[rf])
         fs = self._sag.step(tau_s, dt_s, ground_pitch_rad, push_x_n, push_z_n)
         ff = self._front.step(tau_f, dt_s, -ground_roll_rad, push_y_n, push_z_n)
         self._sag_forces = (fs.heel_n, fs.toe_n)

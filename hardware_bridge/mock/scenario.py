@@ -25,7 +25,7 @@ class PiecewiseLinear:
         MockConfigError: empty, length mismatch, non-finite or decreasing times.
     """
 
-    __slots__ = ('_slopes', '_times', '_values', 'name')
+    __slots__ = ('_constant', '_slopes', '_times', '_values', 'name')
 
     def __init__(self, times_s: Sequence[float], values: Sequence[float], name: str = 'profile'):
         self.name = name
@@ -46,6 +46,7 @@ class PiecewiseLinear:
                 raise MockConfigError(msg)
         self._times = times
         self._values = vals
+        self._constant = vals[0] if all(v == vals[0] for v in vals) else None
         self._slopes = [
             0.0 if times[k + 1] == times[k]
             else (vals[k + 1] - vals[k]) / (times[k + 1] - times[k])
@@ -69,6 +70,8 @@ class PiecewiseLinear:
 
     def __call__(self, t_s: float) -> float:
         """Return the value at time `t_s`."""
+        if self._constant is not None:
+            return self._constant
         times = self._times
         k = bisect.bisect_right(times, t_s) - 1
         if k < 0:
@@ -79,6 +82,8 @@ class PiecewiseLinear:
 
     def rate(self, t_s: float) -> float:
         """Return the slope (per second) of the segment that holds `t_s` (0 outside)."""
+        if self._constant is not None:
+            return 0.0
         times = self._times
         k = bisect.bisect_right(times, t_s) - 1
         if k < 0 or k >= len(times) - 1:

@@ -16,7 +16,7 @@ FULL_SCALE_COUNTS = 65535
 COUNTER_MODULUS = 65536
 
 #: Noise samples drawn at once (cycles per block), to keep the per-cycle cost low.
-_NOISE_BLOCK_CYCLES = 256
+_NOISE_BLOCK_CYCLES = 16
 
 
 class LoadCellADC:

@@ -236,3 +236,17 @@ def test_cycle_needs_buses_and_valid_times(quiet_config):
     with pytest.raises(ValueError, match='must be finite'):
         mock.step(2.0)
     assert len(mock.step(0.5)) == 3, 'same time: sample again'
+
+
+@pytest.mark.parametrize('kind', ['fd', 'classic'])
+def test_fast_encoder_gives_the_codec_bytes(kind):
+    mock = MockHardware(MockConfig(seed=4, layout=default_layout(kind)))
+    for k in range(1, 4):
+        for _, msg in mock.step(k * DT):
+            name = mock.codec.spec_by_id(msg.arbitration_id).name
+            values = mock.codec.decode(msg).signals
+            ref = mock.codec.encode(name, values)
+            assert bytes(msg.data) == bytes(ref.data)
+            assert (msg.is_fd, msg.bitrate_switch, msg.is_extended_id, msg.dlc) == (
+                ref.is_fd, ref.bitrate_switch, ref.is_extended_id, ref.dlc)
+            assert bytes(mock.frames.encode(name, values).data) == bytes(ref.data)

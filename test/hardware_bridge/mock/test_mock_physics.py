@@ -201,3 +201,22 @@ def test_lift_off_distribution_is_continuous():
         prev = w
     with pytest.raises(ValueError, match='increasing'):
         LiftOffDistribution((0.1, 0.0))
+
+
+def test_raw_state_read_matches_the_plant_state(quiet_config):
+    from hardware_bridge.mock.physics import _theta_omega
+
+    config = replace(quiet_config, robot=replace(quiet_config.robot,
+                                                 initial_sagittal_theta_rad=0.02))
+    mock = MockHardware(config)
+    run(mock, 30, [])
+    plant = mock.physics.planes['sagittal']
+    state = plant.state
+    assert _theta_omega(plant) == (state.theta_rad, state.dtheta_radps)
+    assert state.dtheta_radps > 0.0
+
+    class Opaque:  # a plant without the raw tuple falls back to .state
+        def __init__(self, s):
+            self.state = s
+
+    assert _theta_omega(Opaque(state)) == (state.theta_rad, state.dtheta_radps)

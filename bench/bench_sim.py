@@ -17,10 +17,17 @@ from balance_controller.model.params import PlaneParams
 from balance_controller.simulation import simulate, simulate_batch
 
 SEED = 20170101
+#: Distinct slope profiles shared by the lanes (half steps, half ramps).
+N_SCENARIOS = 10
 
 
 def _lanes(n: int) -> tuple[dict[str, np.ndarray], list[PiecewiseLinearProfile]]:
-    """Random parameter sets around Table 1, and per-lane slope steps or ramps."""
+    """Random parameter sets around Table 1, each under one of N_SCENARIOS slope profiles.
+
+    The scenarios (steps and ramps of the slope, starting at 0, 0.5 or 1 s) are shared
+    objects, as in a parameter sweep under a few load cases; every lane has its own gains,
+    compensation error, inertia and foot mass.
+    """
     rng = np.random.default_rng(SEED)
     lanes = {
         'kd': rng.uniform(0.8, 3.0, n),
@@ -30,12 +37,12 @@ def _lanes(n: int) -> tuple[dict[str, np.ndarray], list[PiecewiseLinearProfile]]
         'body_inertia_kgm2': rng.uniform(0.1, 0.3, n),
         'foot_mass_kg': rng.uniform(0.05, 0.3, n),
     }
-    alpha = rng.uniform(0.02, 0.15, n)
-    onset = rng.choice([0.0, 0.5, 1.0], n)
-    ramp = np.where(rng.random(n) < 0.5, 0.0, rng.uniform(0.2, 2.0, n))
-    slopes = [ramp_profile(float(a), float(t), float(r))
-              for a, t, r in zip(alpha, onset, ramp, strict=True)]
-    return lanes, slopes
+    alpha = rng.uniform(0.02, 0.15, N_SCENARIOS)
+    onset = rng.choice([0.0, 0.5, 1.0], N_SCENARIOS)
+    ramp = np.where(np.arange(N_SCENARIOS) % 2 == 0, 0.0, rng.uniform(0.2, 2.0, N_SCENARIOS))
+    scenarios = [ramp_profile(float(a), float(t), float(r))
+                 for a, t, r in zip(alpha, onset, ramp, strict=True)]
+    return lanes, [scenarios[i % N_SCENARIOS] for i in range(n)]
 
 
 def _reference_final_theta(params: PlaneParams, law: BalanceLaw,

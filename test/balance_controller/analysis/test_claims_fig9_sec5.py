@@ -9,7 +9,7 @@ import balance_controller.model  # noqa: F401  (model before the law: import ord
 from balance_controller.analysis import Load, analyze_law
 from balance_controller.control_law.laws import BalanceLaw
 from balance_controller.model.params import PlaneParams
-from balance_controller.simulation import simulate
+from balance_controller.simulation import simulate, simulate_batch
 from biped_balance.figures import FIG9_POLE_RADPS, fig9_law, inverse_response_rad
 
 ALPHA = 0.1
@@ -49,11 +49,11 @@ def test_table1_gains_are_slower_and_show_inverse_response():
     assert inverse_response_rad(result.time_s, result.theta_rad) > 0.5 * ALPHA
 
 
-def _simulated_stable(result, target_rad):
+def _simulated_stable(theta_rad, fell, target_rad):
     """Stable if the run did not fall and its error still shrinks at the end of the run."""
-    if result.fell:
+    if fell:
         return False
-    err = np.abs(result.theta_rad - target_rad)
+    err = np.abs(theta_rad - target_rad)
     third = err.size // 3
     late = float(np.max(err[-third:]))  # last 5 s of 15 (longer than the slowest swing)
     before = float(np.max(err[-2 * third:-third]))
@@ -66,23 +66,28 @@ def test_sec5_gain_margin_larger_with_compensation_and_its_sign_predicts_simulat
     params = PlaneParams(bilateral_contact=True)
     slope = 0.02
     load = Load(ground_tilt_rad=slope)
+    grid = np.array(list(itertools.product((0.6, 1.25, 3.0), (7.0, 12.0, 28.2),
+                                           (0.02, 0.075, 0.3, 1.0))))
+    lanes = {'kd': grid[:, 0], 'kp': grid[:, 1], 'kf': grid[:, 2]}
+    margins = {}
     agree, judged, skipped, unstable = 0, 0, 0, 0
-    for kd, kp, kf in itertools.product((0.6, 1.25, 3.0), (7.0, 12.0, 28.2),
-                                        (0.02, 0.075, 0.3, 1.0)):
-        margins = {}
-        for kind in ('gc', 'no-gc'):
-            law = BalanceLaw(kind=kind, kd=kd, kp=kp, kf=kf)
-            report = analyze_law(params, law, load)
-            margins[kind] = report.gain_margin
+    for kind in ('gc', 'no-gc'):
+        batch = simulate_batch(params, BalanceLaw(kind=kind), lanes, slope=slope,
+                               duration_s=15.0, record_every=10)
+        margins[kind] = []
+        for i, (kd, kp, kf) in enumerate(grid):
+            report = analyze_law(params, BalanceLaw(kind=kind, kd=kd, kp=kp, kf=kf), load)
+            margins[kind].append(report.gain_margin)
             slowest = max(re for re, _ in report.eigenvalues)
             if abs(report.gain_margin) < 0.05 or -0.1 < slowest < 0.0:
                 skipped += 1  # too near the boundary / too slow to judge in 15 s
                 continue
-            result = simulate(params, law, slope=slope, duration_s=15.0, record_every=10)
             judged += 1
             unstable += report.gain_margin < 0
-            agree += _simulated_stable(result, report.theta_eq) == (report.gain_margin > 0)
-        assert margins['gc'] > margins['no-gc'], (kd, kp, kf)
+            stable = _simulated_stable(batch.series['theta_rad'][:, i], batch.fell[i],
+                                       report.theta_eq)
+            agree += stable == (report.gain_margin > 0)
+    assert np.all(np.array(margins['gc']) > np.array(margins['no-gc']))
     assert judged >= 60
     assert 15 <= unstable <= judged - 15  # both verdicts are exercised
     assert skipped <= 12

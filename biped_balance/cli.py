@@ -153,11 +153,11 @@ def _params(args: argparse.Namespace, bilateral: bool = False) -> Any:
     )
 
 
-def _law(args: argparse.Namespace, kind: str) -> Any:
+def _law(args: argparse.Namespace, kind: str, use_dalpha: bool = True) -> Any:
     from balance_controller.control_law.laws import BalanceLaw
 
     return BalanceLaw(kind=kind, kd=args.Kd, kp=args.Kp, kf=args.Kf,
-                      theta_d_rad=args.theta_d, dalpha_rad=args.dalpha)
+                      theta_d_rad=args.theta_d, dalpha_rad=args.dalpha if use_dalpha else 0.0)
 
 
 def _fmt(value: Any) -> str:
@@ -230,8 +230,9 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     kinds = ('gc', 'no-gc') if args.law == 'both' else (args.law,)
     out: dict[str, Any] = {}
     for kind in kinds:
-        report = analyze_law(params, _law(args, kind), load).to_dict()
-        out[kind] = report
+        # With both laws, --dalpha (law 22) applies to the compensated one only.
+        use_dalpha = not (args.law == 'both' and kind == 'no-gc')
+        out[kind] = analyze_law(params, _law(args, kind, use_dalpha), load).to_dict()
     _emit(out if len(out) > 1 else out[kinds[0]], args.json)
     return 0
 
@@ -286,6 +287,9 @@ def main(argv: list[str] | None = None) -> int:
         name = f' {exc.filename}' if exc.filename else ''
         print(f'{PROG}: error: cannot write{name}: {exc.strerror or exc}', file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f'{PROG}: interrupted', file=sys.stderr)
+        return 130
 
 
 if __name__ == '__main__':

@@ -94,6 +94,15 @@ def test_analyze_both_laws(capsys):
     assert data['gc']['kf_critical'] > 0.075 > data['no-gc']['kf_critical']
 
 
+def test_analyze_dalpha_applies_to_the_compensated_law_only(capsys):
+    both = _json(capsys, ['analyze', '--dalpha', '-0.1', '--json'])
+    plain = _json(capsys, ['analyze', '--json'])
+    assert both['no-gc'] == plain['no-gc']
+    assert both['gc']['tau_f_eq'] != plain['gc']['tau_f_eq']
+    assert main(['analyze', '--law', 'no-gc', '--dalpha', '-0.1']) == 2
+    assert 'dalpha_rad (law 22)' in capsys.readouterr().err
+
+
 def test_analyze_one_law_text(capsys):
     assert main(['analyze', '--law', 'gc', '--Kf', '0.3']) == 0
     table = dict(line.split(None, 1) for line in capsys.readouterr().out.splitlines())

@@ -1,0 +1,262 @@
+"""Bridge + mock hardware back to back over python-can (virtual; opt-in vcan0), faults included.
+
+Each cycle at time t: the mock reads the D/A frames of the previous cycle and sends its
+sensor frames, then the bridge decodes them and sends the next command (a joint PD on a
+slowly moving target, so the ankles move and frozen-encoder checks have motion to see).
+
+Stated detection latencies (cycles from the first affected frame to the report):
+stuck cell <= stuck_cycles (50); dead cell <= dead_cycles (3); dead (frozen) ankle encoder
+<= encoder frozen_cycles (100) once the partner ankle moved 50 counts; dropped frame: 1
+(frame_missing in that cycle), frames_lost at the next frame; delayed frames: frame_missing
+at onset, frames_late when the backlog arrives; silent board <= board_silent_cycles + 1 (6);
+corrupted frame: counted in the cycle it arrives (wrong_length / counter_reject /
+unknown_id).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import os
+
+import can
+import pytest
+
+from hardware_bridge.bridge import BridgeCore, load_bridge_config
+from hardware_bridge.mock import FaultSpec, MockHardware, load_mock_config
+
+VCAN = os.environ.get('BIPED_BALANCE_VCAN', '')
+DT = 0.001
+_ids = itertools.count()
+
+
+class BackToBack:
+    """A bridge core and the mock on the same buses, stepped in lockstep."""
+
+    def __init__(self, layout: str = 'fd', faults=(), transport: str = 'virtual') -> None:
+        name = 'hardware_bridge.yaml' if layout == 'fd' else 'hardware_bridge_classic.yaml'
+        self.config = load_bridge_config(name)
+        mock_config = load_mock_config()
+        if layout == 'classic':
+            from hardware_bridge.mock import default_layout
+
+            mock_config = type(mock_config)(
+                **{**mock_config.__dict__, 'layout': default_layout('classic')}
+            )
+        mock_config = mock_config.with_faults(*faults)
+        prefix = f'b2b{next(_ids)}-'
+
+        def open_bus(bus_config):
+            if transport == 'vcan':
+                return can.Bus(interface='socketcan', channel=VCAN, fd=bus_config.fd)
+            return can.Bus(interface='virtual', channel=prefix + bus_config.channel,
+                           fd=bus_config.fd)
+
+        self.mock_buses = [open_bus(b) for b in self.config.layout.buses]
+        self.mock = MockHardware(mock_config, buses=self.mock_buses)
+        self.core = BridgeCore(self.config, open_bus)
+        self.core.open(0.0)
+        self.k = 0
+        self.out = None
+
+    def command(self, t: float) -> list[float]:
+        if self.out is None:
+            return [0.0] * 6
+        q = self.out.joint_state.position
+        v = self.out.joint_state.velocity
+        target = [0.0, 0.0, 0.03 * math.sin(2 * math.pi * 2 * t)] * 2
+        target = [0.0, 0.0, target[2], target[2], 0.0, 0.0]
+        return [4.0 * (target[j] - q[j]) - 0.1 * v[j] for j in range(6)]
+
+    def step(self):
+        t = self.k * DT
+        self.mock.cycle(t)
+        self.out = self.core.cycle(t)
+        self.core.set_command(t, self.core.joint_names, self.command(t))
+        self.k += 1
+        return self.out
+
+    def run_until(self, predicate, max_cycles: int):
+        """Step until predicate(out) holds; return the cycle index or None."""
+        for _ in range(max_cycles):
+            out = self.step()
+            if predicate(out):
+                return self.k - 1
+        return None
+
+    def close(self) -> None:
+        self.core.close()
+        for b in self.mock_buses:
+            b.shutdown()
+
+
+@pytest.fixture
+def b2b():
+    made = []
+
+    def make(*args, **kwargs):
+        rig = BackToBack(*args, **kwargs)
+        made.append(rig)
+        return rig
+
+    yield make
+    for rig in made:
+        rig.close()
+
+
+TRANSPORTS = [
+    'virtual',
+    pytest.param('vcan', marks=pytest.mark.skipif(
+        not VCAN, reason='set BIPED_BALANCE_VCAN=vcan0 to run on a real vcan interface')),
+]
+
+
+@pytest.mark.parametrize('transport', TRANSPORTS)
+@pytest.mark.parametrize('layout', ['fd', 'classic'])
+def test_healthy_loop_matches_ground_truth(b2b, layout, transport) -> None:
+    rig = b2b(layout, transport=transport)
+    for _ in range(300):
+        out = rig.step()
+    assert out.faults == () and out.torque_enabled
+    truth = rig.mock.truth()
+    # Zero at start-up: the bridge angle is the true change since t = 0 (quantised).
+    for j, name in enumerate(rig.core.joint_names):
+        counts_per_rad = abs(rig.mock.encoders.counts_per_rad[j])
+        assert out.joint_state.position[j] == pytest.approx(
+            truth.joint_angle_rad[name], abs=2.0 / counts_per_rad
+        )
+    assert abs(truth.joint_angle_rad['left_ankle_pitch']) > 1e-3  # it did move
+    # Forces: the untared bridge sees each unit's true offset deviation (std 40 counts).
+    total = out.left_wrench.force[2] + out.right_wrench.force[2]
+    assert total == pytest.approx(truth.total_force_n, abs=8 * 0.2)
+    d = rig.core.diagnostics()
+    assert d.decode['decoded'] == sum(d.frames_received.values())
+    assert d.dac_ack_lag == 0 and d.bus_errors == 0
+    assert rig.mock.stats.commands_applied > 250
+
+
+def test_tare_zeroes_the_standing_load(b2b) -> None:
+    rig = b2b('fd')
+    out = rig.step()
+    before = out.left_wrench.force[2] + out.right_wrench.force[2]
+    assert before == pytest.approx(rig.mock.truth().total_force_n, abs=1.6)
+    # The real procedure tares the unloaded feet; the mock robot stands, so the tare takes
+    # its standing load as zero: the total force then reads ~0 (the ankles keep moving, so
+    # single cells shift load front <-> rear but the sum stays).
+    rig.core.start_tare(200)
+    for _ in range(260):
+        out = rig.step()
+    assert not rig.core.tare_active
+    assert out.left_wrench.force[2] + out.right_wrench.force[2] == pytest.approx(0.0, abs=0.3)
+    expected = [o + g * f for o, g, f in zip(
+        rig.mock.adc.offsets_counts, rig.mock.adc.gains_counts_per_n,
+        rig.mock.truth().cell_force_n.values(), strict=True)]
+    assert sum(rig.core.offset_counts) == pytest.approx(sum(expected), abs=300)
+
+
+def first_fault(rig, kind: str, max_cycles: int) -> int | None:
+    return rig.run_until(lambda out: kind in out.fault_kinds(), max_cycles)
+
+
+def first_warning(rig, kind: str, max_cycles: int) -> int | None:
+    return rig.run_until(lambda out: kind in out.warning_kinds(), max_cycles)
+
+
+START = 0.2  # faults start at 200 ms (cycle 200)
+K0 = round(START / DT)
+
+
+def test_stuck_cell_detected(b2b) -> None:
+    rig = b2b(faults=[FaultSpec('stuck_cell', 'left_rear_right', START)])
+    k = first_fault(rig, 'load_cell_stuck', 400)
+    assert k is not None and K0 < k <= K0 + rig.config.load_cells.stuck_cycles
+    assert any('left_rear_right' in f for f in rig.out.faults)
+    assert not rig.out.torque_enabled
+
+
+@pytest.mark.parametrize('level', ['zero', 'full_scale'])
+def test_dead_cell_detected(b2b, level) -> None:
+    rig = b2b(faults=[FaultSpec('dead_cell', 'right_front_left', START, level=level)])
+    k = first_fault(rig, 'load_cell_dead', 400)
+    assert k is not None and K0 <= k <= K0 + rig.config.load_cells.dead_cycles
+    counts = '0 counts' if level == 'zero' else '65535 counts'
+    assert any('right_front_left at ' + counts in f for f in rig.out.faults)
+
+
+def test_dead_encoder_detected(b2b) -> None:
+    rig = b2b(faults=[FaultSpec('dead_encoder', 'left_ankle_pitch', START)])
+    k = first_fault(rig, 'encoder_frozen', 600)
+    assert k is not None and K0 < k <= K0 + rig.config.encoder_frozen_cycles + 5
+    assert any('left_ankle_pitch unchanged' in f for f in rig.out.faults)
+
+
+def test_dropped_frame_reported(b2b) -> None:
+    rig = b2b(faults=[FaultSpec('drop_frame', 'ENC_COUNTS', START, count=1)])
+    k = first_warning(rig, 'frame_missing', 400)
+    assert k == K0
+    k2 = first_warning(rig, 'frames_lost', 5)
+    assert k2 == K0 + 1
+    assert rig.core.diagnostics().frames_lost['ENC_COUNTS'] == 1
+    assert rig.out.torque_enabled  # one lost frame: reported, torque kept
+
+
+def test_delayed_frames_reported(b2b) -> None:
+    rig = b2b(faults=[FaultSpec('delay_frame', 'ADC_LOADCELLS', START, START + 0.05,
+                                delay_cycles=3)])
+    k = first_warning(rig, 'frame_missing', 400)
+    assert k == K0
+    k2 = first_warning(rig, 'frames_late', 100)
+    assert k2 is not None and k2 <= K0 + 50 + 3 + 1
+    assert rig.core.diagnostics().late_frames['ADC_LOADCELLS'] >= 1
+
+
+@pytest.mark.parametrize(('board', 'node'), [('adc', 'ADC_BOARD'), ('counter', 'COUNTER_BOARD'),
+                                             ('dac', 'DAC_BOARD')])
+def test_silent_board_detected(b2b, board, node) -> None:
+    rig = b2b(faults=[FaultSpec('silent_board', board, START)])
+    k = first_fault(rig, 'board_silent', 400)
+    assert k is not None and k <= K0 + rig.config.board_silent_cycles + 1
+    assert any(node in f for f in rig.out.faults)
+    assert not rig.out.torque_enabled
+
+
+@pytest.mark.parametrize(
+    ('mode', 'counter'),
+    [('wrong_dlc', 'wrong_length'), ('unknown_id', 'unknown_id'), ('garbage', None)],
+)
+def test_corrupt_frame_counted(b2b, mode, counter) -> None:
+    rig = b2b(faults=[FaultSpec('corrupt_frame', 'ENC_COUNTS', START, count=1, mode=mode)])
+    for _ in range(K0 + 3):
+        rig.step()
+    d = rig.core.diagnostics()
+    if counter is not None:
+        assert d.decode[counter] == 1
+    else:  # random bytes of the right length: rejected by the counter or the step check
+        rejected = d.counter_rejects['ENC_COUNTS'] + d.implausible_frames['ENC_COUNTS']
+        assert rejected >= 1 or d.frames_lost['ENC_COUNTS'] >= 1
+    truth = rig.mock.truth()
+    q = rig.out.joint_state.position[2]
+    assert q == pytest.approx(truth.joint_angle_rad['left_ankle_pitch'], abs=1e-3)
+
+
+def test_dropped_commands_trip_the_dac_watchdog(b2b) -> None:
+    rig = b2b(faults=[FaultSpec('drop_frame', 'DAC_COMMAND', START, START + 0.03)])
+    k = first_warning(rig, 'dac_watchdog', 400)
+    # The D/A board zeroes its outputs on the 10th cycle without a command; its ack
+    # reports it, the bridge sees the ack one cycle later.
+    assert k is not None and K0 + 9 <= k <= K0 + 12
+    assert rig.core.diagnostics().dac_ack_lag > 0
+
+
+def test_shutdown_disables_the_mock_outputs(b2b) -> None:
+    rig = b2b('fd')
+    for _ in range(50):
+        rig.step()
+    assert rig.mock.truth().outputs_enabled
+    rig.core.begin_shutdown()
+    while not rig.core.shutdown_complete:
+        rig.step()
+    rig.step()  # the mock reads the last zero frame
+    truth = rig.mock.truth()
+    assert not truth.outputs_enabled
+    assert all(c == 0 for c in truth.dac_output_codes.values())

@@ -10,7 +10,6 @@ import time
 import numpy as np
 from scipy.integrate import solve_ivp
 
-import balance_controller.model  # noqa: F401  (model before the law: import order)
 from balance_controller.control_law.laws import BalanceLaw
 from balance_controller.model.loads import PiecewiseLinearProfile, ramp_profile
 from balance_controller.model.params import PlaneParams

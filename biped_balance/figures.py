@@ -13,7 +13,6 @@ from typing import Any
 
 import numpy as np
 
-import balance_controller.model  # noqa: F401  (model before the law: import order)
 from balance_controller.analysis import Load, analyze_law, pole_placement_gains
 from balance_controller.control_law.laws import BalanceLaw
 from balance_controller.model.loads import PiecewiseLinearProfile, constant_profile, ramp_profile

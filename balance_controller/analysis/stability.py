@@ -23,7 +23,6 @@ from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
-import balance_controller.model  # noqa: F401  (import the model before the law: A's import order)
 from balance_controller.control_law.laws import BalanceLaw
 from balance_controller.model.dynamics import slope_load, stationary_angle_rad
 from balance_controller.model.params import PlaneParams

@@ -5,7 +5,6 @@ import itertools
 import numpy as np
 import pytest
 
-import balance_controller.model  # noqa: F401  (model before the law: import order)
 from balance_controller.analysis import Load, analyze_law
 from balance_controller.control_law.laws import BalanceLaw
 from balance_controller.model.params import PlaneParams

@@ -166,9 +166,15 @@ class BalanceController:
         if limit is not None and abs(raw) > limit:
             tau = math.copysign(limit, raw)
             self.saturated = True
-            # Conditional integration: do not integrate further into the saturation.
             if law.kf * error * (raw - tau) > 0.0:
-                candidate = self.integral
+                # Conditional integration: integrate only up to where the torque reaches
+                # the limit (the torque is affine in the integral with slope kf), never
+                # further into the saturation.
+                old = law_torque(s, c, theta_rad, dtheta_radps, self.integral, self._coeffs)
+                if abs(old) < limit:
+                    candidate = self.integral + (tau - old) / law.kf
+                else:
+                    candidate = self.integral
                 raw = law_torque(s, c, theta_rad, dtheta_radps, candidate, self._coeffs)
                 tau = max(-limit, min(limit, raw))
         self.integral = candidate

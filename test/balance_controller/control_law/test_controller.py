@@ -1,0 +1,133 @@
+"""BalanceController: the discrete-time core (measured dt, integral, options, bad input)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from balance_controller.control_law import BalanceController, BalanceLaw, cop_gain_from_force_gain
+from balance_controller.model import Contact, PlaneParams, PlanePlant, stationary_angle_rad
+
+P = PlaneParams()
+
+
+def test_integral_uses_the_measured_dt():
+    c = BalanceController(BalanceLaw(), P)
+    c.update(0.001, 0.0, 0.0, heel_n=25.0, toe_n=15.0)     # e = 10 N over 1 ms
+    c.update(0.0025, 0.0, 0.0, heel_n=15.0, toe_n=25.0)    # e = -10 N over 2.5 ms
+    assert c.integral == pytest.approx(10.0 * 0.001 - 10.0 * 0.0025)
+    tau = c.update(0.0005, 0.1, 0.2, heel_n=20.0, toe_n=20.0)
+    expected = -1.25 * 0.2 + 6.0 * (0.0 - 0.1) + 0.075 * c.integral \
+        - P.gravity_moment_nm * math.sin(0.1)
+    assert tau == pytest.approx(expected, abs=1e-12)
+    assert c.last_torque_nm == tau
+    c.reset()
+    assert c.integral == 0.0
+
+
+def test_setpoint_law_19_integrates_fh_minus_ft_minus_fd():
+    c = BalanceController(BalanceLaw(fd_n=4.0), P)
+    c.update(0.01, 0.0, 0.0, heel_n=24.0, toe_n=20.0)
+    assert c.integral == pytest.approx(0.0)
+    assert c.last_error == 0.0
+
+
+def test_cop_form_equals_force_form_with_the_kw_gain():
+    force = BalanceController(BalanceLaw(kf=0.075), P)
+    cop = BalanceController(BalanceLaw(kind='gc-cop', kf=cop_gain_from_force_gain(0.075, P)), P)
+    total = P.total_weight_n
+    for heel in (25.0, 18.0, 30.0):
+        toe = total - heel
+        a = force.update(0.001, 0.05, 0.1, heel_n=heel, toe_n=toe)
+        b = cop.update(0.001, 0.05, 0.1, heel_n=heel, toe_n=toe)
+        assert a == pytest.approx(b, abs=1e-12)
+    # A measured CoP can be given directly.
+    c = BalanceController(BalanceLaw(kind='gc-cop', kf=10.0, pd_m=0.01), P)
+    c.update(0.002, 0.0, 0.0, cop_m=-0.01)
+    assert c.integral == pytest.approx(0.02 * 0.002)
+
+
+def test_unloaded_feet_hold_the_integral():
+    c = BalanceController(BalanceLaw(), P, min_total_force_n=5.0)
+    c.update(0.001, 0.0, 0.0, heel_n=3.0, toe_n=0.0)
+    assert c.integral == 0.0
+
+
+def test_torque_saturation_and_anti_windup():
+    law = BalanceLaw(kf=1.0, torque_limit_nm=0.5, integral_limit=2.0)
+    c = BalanceController(law, P)
+    for _ in range(100):
+        tau = c.update(0.01, 0.0, 0.0, heel_n=30.0, toe_n=10.0)   # e = +20 N
+    assert tau == pytest.approx(0.5)
+    assert c.saturated
+    # Conditional integration: the integral stops where the torque reaches its limit
+    # (kf * z = 0.5), well inside its own bound of 2; it does not wind up to 20 N s.
+    assert c.integral == pytest.approx(0.5)
+    # The error reversing unwinds at once (no stored excess).
+    tau = c.update(0.01, 0.0, 0.0, heel_n=10.0, toe_n=30.0)
+    assert tau == pytest.approx(0.5 - 0.2)
+    assert not c.saturated
+    # The integral bound alone clamps the integral.
+    only_bound = BalanceController(BalanceLaw(kf=1.0, integral_limit=2.0), P)
+    for _ in range(100):
+        only_bound.update(0.01, 0.0, 0.0, heel_n=30.0, toe_n=10.0)
+    assert only_bound.integral == pytest.approx(2.0)
+    # Both options off (the default): the paper's law, the integral grows freely.
+    free = BalanceController(BalanceLaw(kf=1.0), P)
+    for _ in range(100):
+        free.update(0.01, 0.0, 0.0, heel_n=30.0, toe_n=10.0)
+    assert free.integral == pytest.approx(20.0)
+
+
+def test_bumpless_theta_d():
+    c = BalanceController(BalanceLaw(), P)
+    theta_d = c.theta_d_for_torque(0.05, 0.0, 0.3)
+    c.reset(theta_d_rad=theta_d)
+    assert c.torque_nm(0.05, 0.0) == pytest.approx(0.3, abs=1e-12)
+    with pytest.raises(ValueError, match='kp == 0'):
+        BalanceController(BalanceLaw(kp=0.0), P).theta_d_for_torque(0.0, 0.0, 0.1)
+
+
+def test_closed_loop_with_the_plant_settles_at_the_stationary_angle():
+    plant = PlanePlant(P)
+    c = BalanceController(BalanceLaw(), P)
+    f = plant.forces(0.0, ground_tilt_rad=0.1)
+    for _ in range(12000):
+        s = plant.state
+        tau = c.update(0.001, s.theta_rad, s.dtheta_radps, heel_n=f.heel_n, toe_n=f.toe_n)
+        f = plant.step(tau, 0.001, ground_tilt_rad=0.1)
+    assert plant.contact is Contact.FLAT
+    assert plant.state.theta_rad == pytest.approx(stationary_angle_rad(P, 0.1), abs=1e-4)
+    assert f.heel_n == pytest.approx(f.toe_n, abs=0.05)
+
+
+@pytest.mark.parametrize(
+    ('args', 'kwargs', 'words'),
+    [
+        ((0.0, 0.0, 0.0), {'heel_n': 1.0, 'toe_n': 1.0}, r'dt_s must be in \(0, 0.1\]'),
+        ((0.5, 0.0, 0.0), {'heel_n': 1.0, 'toe_n': 1.0}, r'dt_s must be in \(0, 0.1\]'),
+        ((math.nan, 0.0, 0.0), {'heel_n': 1.0, 'toe_n': 1.0}, r'dt_s must be in'),
+        ((0.001, math.nan, 0.0), {'heel_n': 1.0, 'toe_n': 1.0}, 'non-finite state'),
+        ((0.001, 0.0, 0.0), {}, 'force-form laws .* need heel_n and toe_n'),
+        ((0.001, 0.0, 0.0), {'heel_n': 1.0}, 'heel_n and toe_n must both be finite'),
+        ((0.001, 0.0, 0.0), {'heel_n': math.inf, 'toe_n': 1.0}, 'must both be finite'),
+    ],
+)
+def test_bad_updates_raise(args, kwargs, words):
+    with pytest.raises(ValueError, match=words):
+        BalanceController(BalanceLaw(), P).update(*args, **kwargs)
+
+
+def test_bad_cop_update_and_construction():
+    cop = BalanceController(BalanceLaw(kind='gc-cop', kf=10.0), P)
+    with pytest.raises(ValueError, match='needs cop_m or heel_n and toe_n'):
+        cop.update(0.001, 0.0, 0.0)
+    with pytest.raises(ValueError, match='cop_m must be finite'):
+        cop.update(0.001, 0.0, 0.0, cop_m=math.nan)
+    with pytest.raises(ValueError, match='law must be a BalanceLaw'):
+        BalanceController('gc')
+    with pytest.raises(ValueError, match='min_total_force_n'):
+        BalanceController(BalanceLaw(), P, min_total_force_n=-1.0)
+    with pytest.raises(ValueError, match='integral must be finite'):
+        BalanceController(BalanceLaw(), P).reset(integral=math.nan)

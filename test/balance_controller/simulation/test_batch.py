@@ -1,0 +1,100 @@
+"""simulate_batch(): lanes agree with single runs, per-lane loads, memory, bad input."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from balance_controller.control_law import BalanceLaw
+from balance_controller.model import PlaneParams
+from balance_controller.model.loads import ramp_profile, step_profile
+from balance_controller.simulation import SUMMARY_KEYS, simulate, simulate_batch
+
+
+def _same(a, b):
+    assert tuple(a) == tuple(b) == SUMMARY_KEYS
+    for key in SUMMARY_KEYS:
+        if a[key] is None or isinstance(a[key], bool):
+            assert a[key] == b[key], key
+        else:
+            assert a[key] == pytest.approx(b[key], abs=1e-9, rel=1e-9), key
+
+
+def test_lanes_agree_with_single_runs_including_contact_switching_and_falls():
+    params = PlaneParams()
+    lanes = {
+        'kf': [0.0, 0.075, 0.3, 0.075, 0.05, 0.1],
+        'dalpha_rad': [0.0, -0.1, 0.0, 0.05, 0.0, 0.0],
+        'body_inertia_kgm2': [0.15, 0.2, 0.15, 0.12, 0.3, 0.15],
+        'foot_mass_kg': [0.12, 0.0, 0.12, 0.5, 0.12, 0.12],
+    }
+    slopes = [0.1, 0.1, 0.1, step_profile(0.25, 1.0), ramp_profile(0.3, 1.0, 1.5), 0.1]
+    batch = simulate_batch(params, BalanceLaw(), lanes, slope=slopes, duration_s=6.0)
+    for i in range(6):
+        law = BalanceLaw(kf=lanes['kf'][i], dalpha_rad=lanes['dalpha_rad'][i])
+        p = PlaneParams(body_inertia_kgm2=lanes['body_inertia_kgm2'][i],
+                        foot_mass_kg=lanes['foot_mass_kg'][i])
+        single = simulate(p, law, slope=slopes[i], duration_s=6.0)
+        _same(batch.summaries[i], single.summary)
+        assert bool(batch.fell[i]) == single.fell
+        assert batch.stationary_angle_rad[i] == pytest.approx(single.stationary_angle_rad)
+    assert batch.fell.tolist() == [False, False, True, True, False, False]
+    assert batch.summary_arrays['final_theta'].shape == (6,)
+    assert math.isnan(batch.summary_arrays['contact_lost_time'][0])
+
+
+def test_bilateral_cop_law_and_pushes_per_lane():
+    params = PlaneParams(bilateral_contact=True, ankle_height_m=0.065)
+    law = BalanceLaw(kind='gc-cop', kf=60.0)
+    lanes = {'pd_m': [0.0, 0.01, -0.01], 'kd': [1.25, 1.0, 1.5]}
+    push = [0.0, 3.0, -2.0]
+    batch = simulate_batch(params, law, lanes, slope=0.05, push_x=push, duration_s=3.0)
+    for i in range(3):
+        single = simulate(params, BalanceLaw(kind='gc-cop', kf=60.0, pd_m=lanes['pd_m'][i],
+                                             kd=lanes['kd'][i]),
+                          slope=0.05, push_x=push[i], duration_s=3.0)
+        _same(batch.summaries[i], single.summary)
+
+
+def test_saturation_lanes_agree():
+    lanes = {'torque_limit_nm': [0.2, 0.5], 'kf': [0.1, 0.2]}
+    batch = simulate_batch(PlaneParams(), BalanceLaw(), lanes, slope=0.1, duration_s=3.0)
+    for i in range(2):
+        single = simulate(PlaneParams(), BalanceLaw(kf=lanes['kf'][i],
+                                                    torque_limit_nm=lanes['torque_limit_nm'][i]),
+                          slope=0.1, duration_s=3.0)
+        _same(batch.summaries[i], single.summary)
+
+
+def test_series_are_decimated_and_optional():
+    none = simulate_batch(lanes={'kf': [0.05, 0.1]}, slope=0.1, duration_s=2.0)
+    assert none.series == {} and none.time_s.size == 0
+    some = simulate_batch(lanes={'kf': [0.05, 0.1]}, slope=0.1, duration_s=2.0,
+                          record_every=50)
+    assert some.time_s.shape == (41,)
+    assert some.series['theta_rad'].shape == (41, 2)
+    single = simulate(law=BalanceLaw(kf=0.1), slope=0.1, duration_s=2.0, record_every=50)
+    assert np.allclose(some.series['theta_rad'][:, 1], single.theta_rad, atol=1e-12)
+    assert np.allclose(some.series['heel_n'][:, 1], single.heel_n, atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    ('kwargs', 'words'),
+    [
+        ({'lanes': {'gain': [1.0]}}, "unknown lane parameter 'gain'"),
+        ({'lanes': {'kf': [0.1, 0.2], 'kd': [1.0]}}, 'different lengths'),
+        ({'lanes': {'kf': [[0.1]]}}, 'must be a 1-D sequence'),
+        ({'lanes': {'body_inertia_kgm2': [0.2, 0.01]}}, r'lane 1: body_inertia_kgm2 = 0.01 is '
+                                                        r'below M L\^2'),
+        ({'lanes': {'kf': [0.1, math.nan]}}, 'lane 1: kf must be finite'),
+        ({'lanes': {'kf': []}}, 'at least one lane'),
+        ({'slope': [0.1, math.nan]}, r'slope\[1\] must be finite'),
+        ({'dt_s': -0.001}, r'dt_s must be in \(0, 0.1\]'),
+        ({'record_every': 0}, 'record_every must be None or an int >= 1'),
+    ],
+)
+def test_bad_batch_input(kwargs, words):
+    with pytest.raises(ValueError, match=words):
+        simulate_batch(**{'duration_s': 0.1, **kwargs})

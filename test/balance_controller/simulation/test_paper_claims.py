@@ -1,0 +1,149 @@
+"""The claims of the paper's Sec. 3 (Figs. 4-8) on the model, Table 1, alpha = 0.1.
+
+Defaults: I = 0.15 kg m^2, m = 0.12 kg, h = 0, unilateral contacts (the foot lifts);
+``BILATERAL`` is the paper's apparent simulator (reactions may go negative).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from balance_controller.control_law import BalanceLaw
+from balance_controller.model import Contact, PlaneParams
+from balance_controller.model.loads import ramp_profile, step_profile
+from balance_controller.simulation import settling_time, simulate, simulate_batch
+
+UNILATERAL = PlaneParams()
+BILATERAL = PlaneParams(bilateral_contact=True)
+ALPHA = 0.1
+
+
+def _converged(summary, target=-ALPHA, tol=1e-3):
+    return abs(summary['final_theta'] - target) < tol
+
+
+# Fig. 4 ---------------------------------------------------------------------------------
+
+def test_fig4_integral_feedback_brings_theta_to_minus_alpha_with_zero_torque_and_fh_eq_ft():
+    r = simulate(UNILATERAL, BalanceLaw(kf=0.075), slope=ALPHA)
+    s = r.summary
+    assert s['final_theta'] == pytest.approx(-ALPHA, abs=1e-6)
+    assert s['final_tau'] == pytest.approx(0.0, abs=1e-5)
+    assert s['final_fh_minus_ft'] == pytest.approx(0.0, abs=1e-4)
+    assert not s['contact_lost']
+    assert s['settling_time'] is not None and s['settling_time'] < 4.0
+
+
+def test_fig4_without_force_feedback_the_body_stays_displaced_with_torque():
+    s = simulate(UNILATERAL, BalanceLaw(kf=0.0), slope=ALPHA).summary
+    assert abs(s['final_theta'] + ALPHA) > 0.1          # far from the vertical -alpha
+    assert abs(s['final_tau']) > 0.5                    # holding the external moment
+    assert abs(s['final_fh_minus_ft']) > 5.0            # CoP off the foot centre
+    assert s['settling_time'] is None
+
+
+def test_fig4_convergence_speeds_up_with_kf_then_turns_oscillatory():
+    kfs = [0.025, 0.05, 0.075, 0.1, 0.15, 0.2, 0.25]
+    batch = simulate_batch(UNILATERAL, BalanceLaw(), {'kf': kfs}, slope=ALPHA, record_every=10)
+    settle = [s['settling_time'] for s in batch.summaries]
+    assert all(_converged(s) for s in batch.summaries[:6])
+    # Kf = 0.25 still swings after 15 s (bounded, no contact lost): lightly damped.
+    assert settle[6] is None and not batch.summaries[6]['contact_lost']
+    assert _converged(batch.summaries[6], tol=0.05)
+    # Faster up to Kf = 0.1 ...
+    assert settle[0] > settle[1] > settle[2] > settle[3]
+    # ... and overshooting the final angle more and more beyond it (oscillatory).
+    theta = batch.series['theta_rad']
+    overshoot = -(theta.min(axis=0) + ALPHA)
+    assert np.all(overshoot[:4] < 1e-4)
+    assert 0.01 < overshoot[4] < overshoot[5] < overshoot[6]
+    assert settle[5] > settle[3]
+
+
+def test_fig4_kf_0_3_is_unstable_and_the_foot_rotates():
+    r = simulate(UNILATERAL, BalanceLaw(kf=0.3), slope=ALPHA)
+    assert r.summary['contact_lost']
+    assert np.any(r.contact == Contact.ON_TOE) or np.any(r.contact == Contact.ON_HEEL)
+    assert r.fell
+    # The paper's bilateral simulator diverges as well (no foot lift needed).
+    rb = simulate(BILATERAL, BalanceLaw(kf=0.3), slope=ALPHA)
+    assert not _converged(rb.summary, tol=0.05)
+
+
+# Fig. 5 ---------------------------------------------------------------------------------
+
+@pytest.mark.parametrize('params', [UNILATERAL, BILATERAL], ids=['unilateral', 'bilateral'])
+def test_fig5_law_1_is_unstable_at_kf_0_05_where_law_2_is_stable(params):
+    with_gc = simulate(params, BalanceLaw(kind='gc', kf=0.05), slope=ALPHA)
+    without = simulate(params, BalanceLaw(kind='no-gc', kf=0.05), slope=ALPHA)
+    assert _converged(with_gc.summary) and not with_gc.summary['contact_lost']
+    assert without.fell or not _converged(without.summary, tol=0.05)
+    # Growing oscillation: the last 5 s swing more than the 5 s before them.
+    th = without.theta_rad
+    if not without.fell:
+        assert np.ptp(th[-5000:]) > np.ptp(th[-10000:-5000])
+
+
+# Fig. 6 ---------------------------------------------------------------------------------
+
+def test_fig6_compensation_error_still_converges_to_minus_alpha():
+    dalphas = [-0.15, -0.1, -0.05, 0.0, 0.05, 0.1]
+    batch = simulate_batch(UNILATERAL, BalanceLaw(), {'dalpha_rad': dalphas}, slope=ALPHA,
+                           duration_s=15.0, record_every=1)
+    for s in batch.summaries:
+        assert s['final_theta'] == pytest.approx(-ALPHA, abs=1e-5)
+        assert not s['contact_lost']
+        assert s['settling_time'] is not None and s['settling_time'] < 3.5   # 2 % band
+    t = batch.time_s
+    theta = batch.series['theta_rad']
+    # The paper's "settling time less than 3.0 s" holds with a 5 % band, and the matched
+    # compensation (dalpha = -alpha) settles in about 2 s.
+    five = [settling_time(t, theta[:, i], -ALPHA, fraction=0.05) for i in range(len(dalphas))]
+    assert max(five) < 3.0
+    assert five[1] == pytest.approx(2.0, abs=0.15)
+    # Over-compensation (dalpha = -0.15): the fastest approach, then a reversal (theta
+    # backs off before creeping to -alpha); dalpha > -0.1: an inverse response (theta
+    # first goes positive, with the push), larger for larger dalpha.
+    t90 = [t[np.argmax(theta[:, i] <= -0.09)] for i in range(len(dalphas))]
+    assert t90[0] == min(t90)
+    early, later = theta[(t >= 0.5) & (t <= 1.0), 0], theta[(t >= 0.75) & (t <= 1.5), 0]
+    assert later.max() - early.min() > 1e-3
+    peaks = theta.max(axis=0)
+    assert peaks[0] == 0.0 and peaks[1] == 0.0
+    assert 0.0 < peaks[2] < peaks[3] < peaks[4] < peaks[5]
+
+
+# Fig. 7 ---------------------------------------------------------------------------------
+
+def test_fig7_larger_steps_converge_but_lose_the_heel_at_0_25():
+    alphas = [0.1, 0.15, 0.2, 0.25]
+    slopes = [step_profile(a, start_s=1.0) for a in alphas]
+    bil = simulate_batch(BILATERAL, BalanceLaw(), slope=slopes)
+    for a, s in zip(alphas, bil.summaries, strict=True):
+        assert s['final_theta'] == pytest.approx(-a, abs=1e-4)
+    assert [s['contact_lost'] for s in bil.summaries] == [False, False, False, True]
+    lost = bil.summaries[3]['contact_lost_time']
+    assert bil.summaries[3]['min_fh'] < 0.0
+    assert 1.05 < lost < 1.3          # the paper: "around 1.1 s" (force applied at 1 s)
+    # With unilateral contacts the heel lifts at the same instant and the robot tips
+    # over its toe: the "balance was lost" the paper infers from F_H < 0.
+    uni = simulate(UNILATERAL, BalanceLaw(), slope=slopes[3])
+    assert uni.summary['contact_lost_time'] == pytest.approx(lost)
+    assert np.any(uni.contact == Contact.ON_TOE)
+    assert uni.fell
+
+
+# Fig. 8 ---------------------------------------------------------------------------------
+
+def test_fig8_slower_ramps_keep_the_heel_down_at_alpha_0_3():
+    ramps = [0.0, 0.5, 1.0, 1.5, 2.0, 3.0]
+    slopes = [ramp_profile(0.3, start_s=1.0, ramp_s=d) for d in ramps]
+    batch = simulate_batch(UNILATERAL, BalanceLaw(), slope=slopes)
+    lost = [s['contact_lost'] for s in batch.summaries]
+    assert lost == [True, True, False, False, False, False]
+    min_fh = [s['min_fh'] for s in batch.summaries]
+    assert all(f > 0.0 for f in min_fh[2:])
+    assert min_fh[2] < min_fh[3] < min_fh[4] < min_fh[5]     # slower = more margin
+    for s in batch.summaries[2:]:
+        assert s['final_theta'] == pytest.approx(-0.3, abs=1e-4)

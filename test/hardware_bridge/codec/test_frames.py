@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import can
 import cantools
 import pytest
@@ -277,3 +279,28 @@ def test_fuzz_decoder_never_raises(frame_id, extended, is_fd, remote, error, dat
         spec = codec.spec(out.name)
         assert set(out.signals) == set(spec.signal_names)
         assert bytes(data) == codec.encode_data(out.name, out.signals)
+
+
+@pytest.mark.parametrize('dbc', [FD_DBC, CLASSIC_DBC])
+def test_tuple_paths_match_the_dict_paths(dbc) -> None:
+    codec = FrameCodec.from_dbc(dbc)
+    for name in codec.message_names:
+        spec = codec.spec(name)
+        sigs = spec.signals
+        values = [s.raw_min + (17 * i) % (s.raw_max - s.raw_min) for i, s in enumerate(sigs)]
+        as_dict = dict(zip(spec.signal_names, values, strict=True))
+        m = codec.encode_values(name, values)
+        assert bytes(m.data) == bytes(codec.encode(name, as_dict).data)
+        assert (m.is_fd, m.arbitration_id, m.is_extended_id) == (spec.is_fd, spec.frame_id, False)
+        got_spec, got = codec.decode_values(m)
+        assert got_spec is spec and list(got) == values
+
+
+def test_encode_values_errors(fd: FrameCodec) -> None:
+    n = len(fd.spec('DAC_COMMAND').signals)
+    with pytest.raises(CodecError, match='5 values for 8 signals'):
+        fd.encode_values('DAC_COMMAND', [0] * 5)
+    with pytest.raises(CodecError, match='raw value 40000 outside'):
+        fd.encode_values('DAC_COMMAND', [40000] + [0] * (n - 1))
+    with pytest.raises(CodecError, match='not finite'):
+        fd.encode_values('DAC_COMMAND', [math.nan] + [0] * (n - 1))

@@ -326,6 +326,23 @@ class BridgeCore:
         """Forget the command (the next cycles send zero torque: `command_missing`)."""
         self._command = None
 
+    def rezero_encoders(self) -> None:
+        """Make the next encoder sample the new zero of every joint (as at start-up).
+
+        The way out of a persistent `encoder_jump` (e.g. a counter board reset, or an outage
+        long enough for a counter to move more than `max_step_counts`): the angles restart
+        at their zero offsets, the velocity filters at 0.
+        """
+        n = self._n_joints
+        self._last_raw = [None] * n
+        self._unwrapped = [0] * n
+        self._pos = list(self._zero_rad)
+        self._vel = [0.0] * n
+        self._vel_t = [None] * n
+        self._frozen_run = [0] * n
+        self._partner_motion = [0] * n
+        self._ready = False
+
     def start_tare(self, n_samples: int | None = None) -> None:
         """Start a tare: average the next `n_samples` load-cell samples into new offsets.
 

@@ -253,6 +253,14 @@ def test_encoder_jump_frame_dropped_and_fault(rig) -> None:
     assert out.fault_kinds() == {'encoder_jump'} and not out.torque_enabled
     assert out.joint_state.position[4] == 0.0
     assert core.diagnostics().implausible_frames['ENC_COUNTS'] == 1
+    out = step(core, boards, 3)  # persistent: every later frame jumps too
+    assert 'encoder_jump' in out.fault_kinds()
+    core.rezero_encoders()  # the explicit way out: the next sample is the new zero
+    out = step(core, boards, 4)
+    assert out.torque_enabled and out.joint_state.position == (0.0,) * 6
+    boards.encoders[4] += 1110
+    out = step(core, boards, 5)
+    assert out.joint_state.position[4] == pytest.approx(2 * math.pi * 1110 / (2000 * 111))
 
 
 def test_dead_and_stuck_cells(rig) -> None:

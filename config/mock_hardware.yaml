@@ -58,10 +58,10 @@ mock_hardware:
     # Joint-side friction (viscous + smoothed Coulomb) and gearhead efficiency. The ankle
     # friction is what lets the paper's experimental gains (Kd = 0.001 / 0.2) hold the robot.
     joints:
-      left_ankle_roll: {gear_ratio: 66.0, efficiency: 0.75, viscous_nms_per_rad: 0.10, coulomb_nm: 0.06, encoder_sign: 1.0}
-      right_ankle_roll: {gear_ratio: 66.0, efficiency: 0.75, viscous_nms_per_rad: 0.10, coulomb_nm: 0.06, encoder_sign: 1.0}
-      left_ankle_pitch: {gear_ratio: 28.0, efficiency: 0.80, viscous_nms_per_rad: 0.10, coulomb_nm: 0.06, encoder_sign: 1.0}
-      right_ankle_pitch: {gear_ratio: 28.0, efficiency: 0.80, viscous_nms_per_rad: 0.10, coulomb_nm: 0.06, encoder_sign: 1.0}
+      left_ankle_roll: {gear_ratio: 66.0, efficiency: 0.75, viscous_nms_per_rad: 0.15, coulomb_nm: 0.03, encoder_sign: 1.0}
+      right_ankle_roll: {gear_ratio: 66.0, efficiency: 0.75, viscous_nms_per_rad: 0.15, coulomb_nm: 0.03, encoder_sign: 1.0}
+      left_ankle_pitch: {gear_ratio: 28.0, efficiency: 0.80, viscous_nms_per_rad: 0.15, coulomb_nm: 0.03, encoder_sign: 1.0}
+      right_ankle_pitch: {gear_ratio: 28.0, efficiency: 0.80, viscous_nms_per_rad: 0.15, coulomb_nm: 0.03, encoder_sign: 1.0}
       leg_swing: {gear_ratio: 111.0, efficiency: 0.72, viscous_nms_per_rad: 0.06, coulomb_nm: 0.10, encoder_sign: 1.0}
       lateral_sway: {gear_ratio: 111.0, efficiency: 0.72, viscous_nms_per_rad: 0.06, coulomb_nm: 0.10, encoder_sign: 1.0}
 

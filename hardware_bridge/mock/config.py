@@ -165,16 +165,17 @@ class JointParams:
             raise MockConfigError(msg)
 
 
-#: Default drive trains: the robot's ratios and efficiencies. Ankle friction 0.10 N m s/rad
-#: and 0.06 N m per joint: the least (of a grid) with which the paper's experimental gains
-#: behave as on the robot in the mock (Sec. 4.2 gains through the 6.3 deg flattening,
-#: Sec. 4.3 gains through 5 and 6.3 deg; see docs/mock-hardware.md); with 0.02 / 0.03 both
-#: gain sets fall. The hip joints are held rigid, their friction is never used.
+#: Default drive trains: the robot's ratios and efficiencies. Ankle friction: Coulomb
+#: 0.03 N m (the issue's figure) and viscous 0.15 N m s/rad per joint, chosen so that the
+#: paper's experimental gains behave as on the robot in the mock (Sec. 4.2 gains through
+#: the 6.3 deg flattening, Sec. 4.3 gains through 5, 6.3 and 9 deg; docs/mock-hardware.md);
+#: with 0.02 N m s/rad the Sec. 4.2 gains fall within 3 s. The hip joints are held rigid,
+#: their friction is never used.
 DEFAULT_JOINTS: Final[dict[str, JointParams]] = {
-    'left_ankle_roll': JointParams(66.0, 0.75, 0.10, 0.06),
-    'right_ankle_roll': JointParams(66.0, 0.75, 0.10, 0.06),
-    'left_ankle_pitch': JointParams(28.0, 0.80, 0.10, 0.06),
-    'right_ankle_pitch': JointParams(28.0, 0.80, 0.10, 0.06),
+    'left_ankle_roll': JointParams(66.0, 0.75, 0.15, 0.03),
+    'right_ankle_roll': JointParams(66.0, 0.75, 0.15, 0.03),
+    'left_ankle_pitch': JointParams(28.0, 0.80, 0.15, 0.03),
+    'right_ankle_pitch': JointParams(28.0, 0.80, 0.15, 0.03),
     'leg_swing': JointParams(111.0, 0.72, 0.06, 0.10),
     'lateral_sway': JointParams(111.0, 0.72, 0.06, 0.10),
 }

@@ -156,7 +156,7 @@ def test_friction_law_and_net_torque(quiet_config, make_command):
     j = JOINT_NAMES.index('left_ankle_pitch')
     v = 0.3
     assert mock.physics.friction_torque_nm(j, v) == pytest.approx(
-        0.10 * v + 0.06 * math.tanh(v / 0.01))
+        0.15 * v + 0.03 * math.tanh(v / 0.01))
     assert mock.physics.friction_torque_nm(j, -v) == pytest.approx(
         -mock.physics.friction_torque_nm(j, v))
     cmd = make_command(mock, {'left_ankle_pitch': 20000, 'right_ankle_pitch': 20000})

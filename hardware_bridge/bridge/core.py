@@ -93,6 +93,7 @@ class _RxMessage:
         'encoders',
         'fresh',
         'name',
+        'rejects_in_row',
         'status',
         'status_i',
     )
@@ -103,6 +104,7 @@ class _RxMessage:
         self.counter_i = counter_i  # position of the rolling counter in the value tuple
         self.status_i = status_i
         self.counter: int | None = None
+        self.rejects_in_row = 0
         self.status = 0
         self.fresh = 0
         self.cells: list[tuple[int, int]] = []  # (cell index, value position)
@@ -617,11 +619,17 @@ class BridgeCore:
         if ci is not None:
             c = values[ci]
             last = rx.counter
-            rx.counter = c  # on a reject too: resynchronise, the next frame must follow it
             if last is not None:
                 step = (c - last) % 256
                 if step != 1:
                     if step == 0 or step > self.config.max_counter_gap:
+                        # A repeat or an older counter (step > 128: a stale, out-of-order
+                        # frame) keeps the sequence, unless it happens 3 times in a row;
+                        # a jump ahead resynchronises at once (the next frame must follow).
+                        rx.rejects_in_row += 1
+                        if (step != 0 and step <= 128) or rx.rejects_in_row >= 3:
+                            rx.counter = c
+                            rx.rejects_in_row = 0
                         self._counter_rejects[rx.name] += 1
                         self._events.append(
                             f'counter_reject: {rx.name} counter {c} after {last} (frame dropped)'
@@ -629,6 +637,8 @@ class BridgeCore:
                         return
                     self._frames_lost[rx.name] += step - 1
                     self._events.append(f'frames_lost: {rx.name} {step - 1} before counter {c}')
+            rx.counter = c
+            rx.rejects_in_row = 0
         if rx.encoders:
             last_raw = self._last_raw
             steps = []

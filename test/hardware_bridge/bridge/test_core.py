@@ -242,6 +242,16 @@ def test_counter_gap_repeat_and_late_frames(rig) -> None:
     boards.send(['ENC_COUNTS'])  # two ENC frames in one cycle: late
     out = step(core, boards, 6)
     assert 'frames_late: ENC_COUNTS x2 in one cycle' in out.warnings
+    # A stale (older) frame arriving out of order is dropped without losing the sequence.
+    lost = core.diagnostics().frames_lost['ADC_LOADCELLS']
+    boards.cells[0] = 40000
+    old = boards.frame('ADC_LOADCELLS', counter=boards.counters['ADC_LOADCELLS'] - 4)
+    boards.send_raw('can0', old)
+    boards.cells[0] = 21000
+    out = step(core, boards, 7)
+    assert 'counter_reject' in out.warning_kinds()
+    assert out.load_cells.data[0] == pytest.approx(16.0)  # the current frame, not the stale
+    assert core.diagnostics().frames_lost['ADC_LOADCELLS'] == lost
 
 
 def test_encoder_jump_frame_dropped_and_fault(rig) -> None:

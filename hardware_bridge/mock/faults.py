@@ -215,7 +215,7 @@ class FaultInjector:
                         if s.spec.kind in ('drop_frame', 'delay_frame', 'corrupt_frame')]
         self._held_out: list[tuple[int, int, can.Message]] = []  # (release cycle, bus, msg)
         self._held_in: list[tuple[int, can.Message]] = []
-        #: Frames affected so far, per kind.
+        #: Frames (frame faults) or samples (sensor faults) affected so far, per kind.
         self.counts: dict[str, int] = {k: 0 for k in FAULT_TARGETS}
 
     @property
@@ -239,6 +239,7 @@ class FaultInjector:
                     st.frozen = counts[i]
                 counts[i] = st.frozen
             st.used += 1
+            self.counts[st.spec.kind] += 1
 
     def encoder_counts(self, counts: list[int], now_s: float) -> None:
         """Apply dead-encoder faults (frozen counts, JOINT_NAMES order), in place."""
@@ -251,10 +252,15 @@ class FaultInjector:
                 st.frozen = counts[i]
             counts[i] = st.frozen
             st.used += 1
+            self.counts['dead_encoder'] += 1
 
     def board_silent(self, board: str, now_s: float) -> bool:
-        """True if a silent_board fault holds the board now."""
-        return any(st.spec.target == board and st.live(now_s) for st in self._silent)
+        """True if a silent_board fault holds the board now (counted once per frame)."""
+        for st in self._silent:
+            if st.spec.target == board and st.live(now_s):
+                self.counts['silent_board'] += 1
+                return True
+        return False
 
     # -- frames -------------------------------------------------------------------------
 

@@ -203,3 +203,17 @@ def test_faults_that_do_not_fit_the_layout_are_refused(fault, match):
 def test_all_cells_named_in_faults_exist():
     for cell in CELL_NAMES:
         assert FaultSpec('stuck_cell', cell, start_s=1.0).target == cell
+
+
+def test_fault_counts_report_what_was_applied(quiet_config):
+    config = quiet_config.with_faults(
+        FaultSpec('stuck_cell', 'left_rear_left', start_s=0.003),
+        FaultSpec('dead_encoder', 'leg_swing', start_s=0.004),
+        FaultSpec('silent_board', 'dac', start_s=0.005))
+    mock = MockHardware(config)
+    for k in range(1, 7):
+        mock.step(k * DT)
+    assert mock.faults.counts['stuck_cell'] == 4
+    assert mock.faults.counts['dead_encoder'] == 3
+    assert mock.faults.counts['silent_board'] == 2
+    assert mock.faults.counts['drop_frame'] == 0

@@ -220,3 +220,34 @@ def test_raw_state_read_matches_the_plant_state(quiet_config):
             self.state = s
 
     assert _theta_omega(Opaque(state)) == (state.theta_rad, state.dtheta_radps)
+
+
+def test_large_roll_torque_lifts_the_right_foot(quiet_config, make_command):
+    mock = MockHardware(quiet_config)
+    # + roll effort tips the body toward -y; its reaction unloads the right edge (heel)
+    cmd = make_command(mock, {'left_ankle_roll': 32767, 'right_ankle_roll': 32767})
+    run(mock, 30, cmd)
+    truth = mock.truth()
+    assert truth.frontal.contact == Contact.ON_TOE
+    assert truth.frontal.heel_n == 0.0
+    for cell, force in truth.cell_force_n.items():
+        if cell.startswith('right') or cell.endswith('_right'):
+            assert force == 0.0, cell
+        else:
+            assert force > 1.0, cell
+    assert truth.cop_in_base_m[1] == pytest.approx(0.115)
+    assert truth.cop_in_right_sole_m is None
+    assert truth.cop_in_left_sole_m[1] == pytest.approx(0.04)
+
+
+def test_a_long_cycle_is_sub_stepped_like_short_ones(quiet_config):
+    config = replace(quiet_config, robot=replace(quiet_config.robot,
+                                                 initial_sagittal_theta_rad=0.05))
+    one, many = MockHardware(config), MockHardware(config)
+    one.step(0.010)
+    for k in range(1, 11):
+        many.step(k * 0.001)
+    a, b = one.truth(), many.truth()
+    assert a.sagittal.theta_rad == pytest.approx(b.sagittal.theta_rad, abs=1e-12)
+    assert a.sagittal.theta_rad > 0.05
+    assert a.cell_force_n == pytest.approx(b.cell_force_n, abs=1e-9)

@@ -184,6 +184,15 @@ class PlaneState:
             msg = f'ON_HEEL needs foot_angle_rad <= 0, got {self.foot_angle_rad}'
             raise ValueError(msg)
 
+    @classmethod
+    def _unchecked(cls, theta: float, omega: float, phi: float, dphi: float,
+                   contact: Contact) -> PlaneState:
+        """Build a state the plant produced (already consistent) without re-validating."""
+        state = object.__new__(cls)
+        state.__dict__.update(theta_rad=theta, dtheta_radps=omega, foot_angle_rad=phi,
+                              dfoot_angle_radps=dphi, contact=contact)
+        return state
+
     @property
     def body_angle_rad(self) -> float:
         """Body lean relative to the ground normal: theta + foot angle, rad."""

@@ -59,7 +59,8 @@ class PlanePlant:
         """The current state."""
         if self._state_cache is None:
             theta, omega, phi, dphi = self._x
-            self._state_cache = PlaneState(theta, omega, phi, dphi, _CONTACTS[self._contact])
+            self._state_cache = PlaneState._unchecked(theta, omega, phi, dphi,
+                                                     _CONTACTS[self._contact])
         return self._state_cache
 
     @property

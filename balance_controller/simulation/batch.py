@@ -481,8 +481,8 @@ def simulate_batch(
 
     fell = fall_step >= 0
     settled = np.isfinite(target) & ~fell & (last_out < steps)
-    settle = where(settled, (last_out + 1) * h, np.nan)
-    lost_time = where(lost_step >= 0, lost_step * h, np.nan)
+    settle = where(settled, np.round((last_out + 1) * h, 9), np.nan)
+    lost_time = where(lost_step >= 0, np.round(lost_step * h, 9), np.nan)
     arrays = {
         'final_theta': theta.copy(),
         'final_tau': np.asarray(tau, dtype=float),
@@ -510,7 +510,7 @@ def simulate_batch(
         summary_arrays=arrays,
         stationary_angle_rad=target,
         fell=fell,
-        fall_time_s=where(fell, fall_step * h, np.nan),
+        fall_time_s=where(fell, np.round(fall_step * h, 9), np.nan),
     )
     if record:
         result.time_s = np.asarray(times)

@@ -239,7 +239,7 @@ def simulate(
     fallen_idx = np.flatnonzero(~alive)
     fell = fallen_idx.size > 0
     # Rows of FALLEN steps carry zero forces; the first FALLEN row is the fall instant.
-    fall_time = float(time_s[fallen_idx[0]]) if fell else None
+    fall_time = round(float(time_s[fallen_idx[0]]), 9) if fell else None
 
     end_s = steps * dt_s
     target = final_stationary_angle(params, law, slope_p, push_x_p, push_z_p, end_s)
@@ -250,7 +250,7 @@ def simulate(
         if outside.size == 0:
             settle = 0.0
         elif outside[-1] < steps:
-            settle = float(time_s[outside[-1] + 1])
+            settle = round(float(time_s[outside[-1] + 1]), 9)
     keep = slice(None, None, record_every)
     result = SimulationResult(
         time_s=time_s[keep].copy(),
@@ -273,7 +273,7 @@ def simulate(
         'min_fh': min_fh,
         'min_ft': min_ft,
         'contact_lost': lost.size > 0,
-        'contact_lost_time': float(time_s[lost[0]]) if lost.size else None,
+        'contact_lost_time': round(float(time_s[lost[0]]), 9) if lost.size else None,
         'settling_time': settle,
     }
     return result

@@ -9,7 +9,7 @@ import time
 import can
 import numpy as np
 
-from hardware_bridge.bridge import BridgeCore, load_bridge_config
+from hardware_bridge.bridge import BridgeCore, LiveLoop, load_bridge_config
 from hardware_bridge.mock import MockHardware, load_mock_config
 
 
@@ -106,6 +106,38 @@ def _run_virtual(n_cycles: int) -> list[int]:
     return samples
 
 
+def _run_live(n_cycles: int):
+    """Bridge + mock on a virtual bus under the live loop at 1 kHz (real clock and sleep)."""
+    config = load_bridge_config('hardware_bridge.yaml')
+
+    def open_bus(bus_config) -> can.BusABC:
+        return can.Bus(interface='virtual', channel='bench-live-' + bus_config.channel,
+                       fd=bus_config.fd)
+
+    mock_buses = [open_bus(b) for b in config.layout.buses]
+    mock = MockHardware(load_mock_config(), buses=mock_buses)
+    core = BridgeCore(config, open_bus)
+    core.open(0.0)
+    names = core.joint_names
+    start: list[float] = []
+
+    def step(now_s: float) -> None:
+        if not start:
+            start.append(now_s)
+        t = now_s - start[0]
+        mock.cycle(t)
+        out = core.cycle(t)
+        q, v = out.joint_state.position, out.joint_state.velocity
+        core.set_command(t, names, [-4.0 * q[j] - 0.1 * v[j] for j in range(6)])
+
+    try:
+        return LiveLoop(step, 0.001).run(n_cycles=n_cycles)
+    finally:
+        core.close()
+        for b in mock_buses:
+            b.shutdown()
+
+
 def run(quick: bool) -> list[dict]:
     """Return the bridge figures (printed by bench/run.py, never asserted)."""
     n = 3_000 if quick else 30_000
@@ -123,6 +155,15 @@ def run(quick: bool) -> list[dict]:
         {'name': 'bridge.cycle_virtual_bus_max_us', 'value': vmax, 'unit': 'us'},
         {'name': 'bridge.frames_per_cycle', 'value': frames / len(samples), 'unit': 'frames'},
         {'name': 'bridge.bus_load_percent', 'value': loads[0].load_percent, 'unit': '%'},
+    ]
+    live = _run_live(500 if quick else 5_000)
+    rows += [
+        {'name': 'bridge.live_period_p50_us', 'value': live.period_p50_us, 'unit': 'us'},
+        {'name': 'bridge.live_period_p99_us', 'value': live.period_p99_us, 'unit': 'us'},
+        {'name': 'bridge.live_jitter_p99_us', 'value': live.jitter_p99_us, 'unit': 'us'},
+        {'name': 'bridge.live_step_p99_us', 'value': live.cycle_p99_us, 'unit': 'us'},
+        {'name': 'bridge.live_overruns', 'value': live.overruns, 'unit': 'cycles'},
+        {'name': 'bridge.live_cycles', 'value': live.cycles, 'unit': 'cycles'},
     ]
     for b in classic:
         rows.append(

@@ -256,6 +256,7 @@ class BridgeCore:
         self._missing = dict.fromkeys(names, 0)
         self._late = dict.fromkeys(names, 0)
         self._frames_sent = 0
+        self._ignored: dict[str, int] = {}
         self._bus_errors = 0
         self._bus_reopens = 0
         self._last_error = ''
@@ -455,6 +456,9 @@ class BridgeCore:
                     rx = rx_map.get(frame[0].name)
                     if rx is not None:
                         take(rx, frame[1])
+                    else:  # a frame the bridge sends (another sender on the bus): ignored
+                        name = frame[0].name
+                        self._ignored[name] = self._ignored.get(name, 0) + 1
 
         # 2. per-message and per-board checks (strings only built when something is wrong)
         for rx in rx_list:
@@ -799,6 +803,7 @@ class BridgeCore:
             cycles_without_frame=dict(self._missing),
             late_frames=dict(self._late),
             frames_sent=self._frames_sent,
+            ignored_frames=dict(self._ignored),
             bus_errors=self._bus_errors,
             bus_reopens=self._bus_reopens,
             buses_up={b.config.name: b.bus is not None for b in self._buses},

@@ -109,6 +109,8 @@ class BridgeDiagnostics:
         cycles_without_frame: cycles in which a message did not arrive, per message.
         late_frames: extra frames of a message arriving in one cycle, per message.
         frames_sent: frames sent.
+        ignored_frames: frames of messages the bridge itself sends, received from another
+            sender on the bus (e.g. a second commander), ignored, per message.
         bus_errors: python-can errors (send, receive, open).
         bus_reopens: successful reopens.
         buses_up: bus name -> open.
@@ -134,6 +136,7 @@ class BridgeDiagnostics:
     cycles_without_frame: dict[str, int]
     late_frames: dict[str, int]
     frames_sent: int
+    ignored_frames: dict[str, int]
     bus_errors: int
     bus_reopens: int
     buses_up: dict[str, bool]

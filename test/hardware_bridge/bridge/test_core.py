@@ -140,6 +140,17 @@ def test_bad_command_zero_torque_and_fault(rig, names, efforts, text) -> None:
     assert core.diagnostics().command_rejects == 1
 
 
+def test_foreign_command_frame_ignored_and_counted(rig) -> None:
+    core, boards = rig
+    step(core, boards, 0)
+    foreign = {s: 30000 for s in core.config.dac_signals}
+    foreign.update({'DAC_COUNTER': 0, 'DAC_STATUS': 1})
+    boards.send_raw('can0', boards.codec.encode('DAC_COMMAND', foreign))
+    out = step(core, boards, 1)
+    assert out.torque_enabled
+    assert core.diagnostics().ignored_frames == {'DAC_COMMAND': 1}
+
+
 def test_command_in_any_joint_order(rig) -> None:
     core, boards = rig
     step(core, boards, 0)

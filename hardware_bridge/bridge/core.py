@@ -488,19 +488,23 @@ class BridgeCore:
         fresh = self._enc_fresh
         step = self._cycle_step
         vel_t = self._vel_t
-        wc = self._wc
+        vel_dt = self._vel_dt
+        vel_a = self._vel_a
+        unwrapped = self._unwrapped
+        k_rad = self._rad_per_count
+        zero = self._zero_rad
         for j in range(n):
             if fresh[j]:
-                x = self._rad_per_count[j] * self._unwrapped[j] + self._zero_rad[j]
+                x = k_rad[j] * unwrapped[j] + zero[j]
                 t0 = vel_t[j]
                 vel_t[j] = now_s
                 if t0 is not None:
                     dt = now_s - t0
                     if dt > 0:
-                        if dt != self._vel_dt[j]:
-                            self._vel_dt[j] = dt
-                            self._vel_a[j] = math.exp(-wc * dt)
-                        a = self._vel_a[j]
+                        if abs(dt - vel_dt[j]) > _TIME_EPS_S:  # exp only when T changes
+                            vel_dt[j] = dt
+                            vel_a[j] = math.exp(-self._wc * dt)
+                        a = vel_a[j]
                         vel[j] = a * vel[j] + (1.0 - a) * (x - pos[j]) / dt
                 pos[j] = x
         frozen_n = cfg.encoder_frozen_cycles

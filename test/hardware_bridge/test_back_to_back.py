@@ -15,6 +15,7 @@ unknown_id).
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import os
@@ -23,7 +24,7 @@ import can
 import pytest
 
 from hardware_bridge.bridge import BridgeCore, load_bridge_config
-from hardware_bridge.mock import FaultSpec, MockHardware, load_mock_config
+from hardware_bridge.mock import FaultSpec, MockHardware, default_layout, load_mock_config
 
 VCAN = os.environ.get('BIPED_BALANCE_VCAN', '')
 DT = 0.001
@@ -38,11 +39,7 @@ class BackToBack:
         self.config = load_bridge_config(name)
         mock_config = load_mock_config()
         if layout == 'classic':
-            from hardware_bridge.mock import default_layout
-
-            mock_config = type(mock_config)(
-                **{**mock_config.__dict__, 'layout': default_layout('classic')}
-            )
+            mock_config = dataclasses.replace(mock_config, layout=default_layout('classic'))
         mock_config = mock_config.with_faults(*faults)
         prefix = f'b2b{next(_ids)}-'
 

@@ -22,6 +22,9 @@ from hardware_bridge.mock.sensors import FULL_SCALE_COUNTS, EncoderCounters, Loa
 #: Longest time step one call may cover (longer jumps are refused), s.
 MAX_CYCLE_JUMP_S = 1.0
 
+#: Most frames read from one bus in one cycle (a flooded bus cannot stall the cycle).
+MAX_FRAMES_PER_BUS = 256
+
 #: Sensor-board status bit: a count sits at the end of the converter's range.
 STATUS_OVERRANGE = 0x02
 
@@ -41,6 +44,7 @@ class MockStats:
         frames_ignored: received frames that are not command frames of the layout.
         frames_rejected: received frames the codec rejected (see `codec.counters`).
         send_errors: python-can errors while sending.
+        receive_errors: python-can errors while receiving (the bus is read again next cycle).
     """
 
     cycles: int = 0
@@ -50,6 +54,7 @@ class MockStats:
     frames_ignored: int = 0
     frames_rejected: int = 0
     send_errors: int = 0
+    receive_errors: int = 0
 
 
 @dataclass(frozen=True)
@@ -210,8 +215,12 @@ class MockHardware:
             raise ValueError(msg)
         received: list[can.Message] = []
         for bus in self.buses:
-            while True:
-                msg = bus.recv(timeout=0.0)
+            for _ in range(MAX_FRAMES_PER_BUS):
+                try:
+                    msg = bus.recv(timeout=0.0)
+                except can.CanError:
+                    self.stats.receive_errors += 1
+                    break
                 if msg is None:
                     break
                 received.append(msg)
@@ -318,8 +327,8 @@ class MockHardware:
         if faults is not None:
             faults.cell_counts(cells, now_s)
             faults.encoder_counts(encs, now_s)
-        adc_status = STATUS_OVERRANGE if any(
-            c <= 0 or c >= FULL_SCALE_COUNTS for c in cells) else 0
+        adc_status = STATUS_OVERRANGE if (
+            min(cells) <= 0 or max(cells) >= FULL_SCALE_COUNTS) else 0
         frames: list[tuple[int, str, can.Message]] = []
         encode = self.frames.encode
         for f in self.frames.sensor_frames:

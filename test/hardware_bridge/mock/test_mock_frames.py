@@ -250,3 +250,39 @@ def test_fast_encoder_gives_the_codec_bytes(kind):
             assert (msg.is_fd, msg.bitrate_switch, msg.is_extended_id, msg.dlc) == (
                 ref.is_fd, ref.bitrate_switch, ref.is_extended_id, ref.dlc)
             assert bytes(mock.frames.encode(name, values).data) == bytes(ref.data)
+
+
+class FlakyBus:
+    """A bus stub whose recv and send fail (bus-off), then recover."""
+
+    def __init__(self, failures: int) -> None:
+        self.failures = failures
+        self.sent: list[can.Message] = []
+
+    def recv(self, timeout=None):
+        if self.failures > 0:
+            raise can.CanOperationError('bus off')
+        return None
+
+    def send(self, msg, timeout=None):
+        if self.failures > 0:
+            self.failures -= 1
+            raise can.CanOperationError('bus off')
+        self.sent.append(msg)
+
+
+def test_bus_errors_are_counted_not_raised(quiet_config):
+    bus = FlakyBus(failures=2)
+    mock = MockHardware(quiet_config, buses=[bus])
+    assert mock.cycle(DT) == 1, 'two of the three sends failed'
+    assert mock.stats.send_errors == 2 and mock.stats.receive_errors == 1
+    assert mock.cycle(2 * DT) == 3
+    assert mock.stats.receive_errors == 1
+    assert len(bus.sent) == 4
+
+
+def test_bus_list_must_fit_the_layout(quiet_config):
+    from hardware_bridge.mock import MockConfigError
+
+    with pytest.raises(MockConfigError, match='1 bus'):
+        MockHardware(quiet_config, buses=[FlakyBus(0), FlakyBus(0)])

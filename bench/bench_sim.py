@@ -97,9 +97,11 @@ def run(quick: bool) -> list[dict]:
     law = BalanceLaw()
 
     simulate(params, law, slope=0.1, duration_s=0.1)  # warm-up (imports, caches)
-    start = time.perf_counter()
-    simulate(params, law, slope=0.1, duration_s=duration)
-    single_wall = time.perf_counter() - start
+    single_wall = math.inf
+    for _ in range(1 if quick else 3):  # best of 3: the machine is shared
+        start = time.perf_counter()
+        simulate(params, law, slope=0.1, duration_s=duration)
+        single_wall = min(single_wall, time.perf_counter() - start)
 
     lanes, slopes = _lanes(n_lanes)
     start = time.perf_counter()

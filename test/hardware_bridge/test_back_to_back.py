@@ -26,7 +26,8 @@ import pytest
 from hardware_bridge.bridge import BridgeCore, load_bridge_config
 from hardware_bridge.mock import FaultSpec, MockHardware, default_layout, load_mock_config
 
-VCAN = os.environ.get('BIPED_BALANCE_VCAN', '')
+#: Opt-in real SocketCAN: BIPED_BALANCE_VCAN=vcan0 (FD layout), =vcan0,vcan1 (classic too).
+VCANS = [c for c in os.environ.get('BIPED_BALANCE_VCAN', '').split(',') if c]
 DT = 0.001
 _ids = itertools.count()
 
@@ -43,9 +44,12 @@ class BackToBack:
         mock_config = mock_config.with_faults(*faults)
         prefix = f'b2b{next(_ids)}-'
 
+        bus_names = [b.name for b in self.config.layout.buses]
+
         def open_bus(bus_config):
             if transport == 'vcan':
-                return can.Bus(interface='socketcan', channel=VCAN, fd=bus_config.fd)
+                channel = VCANS[bus_names.index(bus_config.name)]
+                return can.Bus(interface='socketcan', channel=channel, fd=bus_config.fd)
             return can.Bus(interface='virtual', channel=prefix + bus_config.channel,
                            fd=bus_config.fd)
 
@@ -101,16 +105,16 @@ def b2b():
         rig.close()
 
 
-TRANSPORTS = [
-    'virtual',
-    pytest.param('vcan', marks=pytest.mark.skipif(
-        not VCAN, reason='set BIPED_BALANCE_VCAN=vcan0 to run on a real vcan interface')),
-]
+TRANSPORTS = ['virtual', 'vcan']
 
 
 @pytest.mark.parametrize('transport', TRANSPORTS)
 @pytest.mark.parametrize('layout', ['fd', 'classic'])
 def test_healthy_loop_matches_ground_truth(b2b, layout, transport) -> None:
+    needed = 1 if layout == 'fd' else 2
+    if transport == 'vcan' and len(VCANS) < needed:
+        pytest.skip(f'set BIPED_BALANCE_VCAN to {needed} SocketCAN interface(s) '
+                    '(e.g. vcan0 or vcan0,vcan1) to run on real vcan')
     rig = b2b(layout, transport=transport)
     for _ in range(300):
         out = rig.step()

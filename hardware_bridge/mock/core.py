@@ -184,13 +184,12 @@ class MockHardware:
         self._cell_counts = [0] * len(CELL_NAMES)
         self._enc_counts = [0] * len(JOINT_NAMES)
         self._motor_nm = [0.0] * len(JOINT_NAMES)
-        self._push = (0.0, 0.0, 0.0)
         sc = self.scenario
         t0 = self.time_s
-        self._push = (sc.push_x(t0), sc.push_y(t0), sc.push_z(t0))
         self._pitch = sc.ground_pitch(t0)
         self._roll = sc.ground_roll(t0)
-        self.physics.settle(self._pitch, self._roll, self._push)
+        self.physics.settle(self._pitch, self._roll, (sc.push_x(t0), sc.push_y(t0),
+                                                      sc.push_z(t0)))
         self._command_ids = {
             (self.codec.spec(g.message).frame_id, self.codec.spec(g.message).is_extended_id):
             g.message for g in self.frames.command_groups
@@ -316,7 +315,6 @@ class MockHardware:
             pitch0, roll0 = pitch1, roll1
         self._pitch = pitch0
         self._roll = roll0
-        self._push = (sc.push_x(t1), sc.push_y(t1), sc.push_z(t1))
 
     def _sensor_frames(self, cycle: int, now_s: float,
                        faults: FaultInjector | None) -> list[tuple[int, can.Message]]:
@@ -386,7 +384,8 @@ class MockHardware:
             frontal=ph.report('frontal'),
             ground_pitch_rad=self._pitch,
             ground_roll_rad=self._roll,
-            push_n=self._push,
+            push_n=(self.scenario.push_x(self.time_s), self.scenario.push_y(self.time_s),
+                    self.scenario.push_z(self.time_s)),
             cell_force_n=dict(zip(CELL_NAMES, forces, strict=True)),
             cell_counts=dict(zip(CELL_NAMES, self._cell_counts, strict=True)),
             encoder_counts=dict(zip(JOINT_NAMES, self._enc_counts, strict=True)),

@@ -68,7 +68,11 @@ class DriveTrain:
 
     def torques_nm(self, codes: Sequence[int]) -> list[float]:
         """Joint torques for the six codes (JOINT_NAMES order), N m."""
-        return [self.effective_code(c) * k for c, k in zip(codes, self.nm_per_code, strict=True)]
+        drop = self._drop_bits
+        if drop:
+            return [((c >> drop) << drop) * k
+                    for c, k in zip(codes, self.nm_per_code, strict=True)]
+        return [c * k for c, k in zip(codes, self.nm_per_code, strict=True)]
 
 
 class DacBoard:

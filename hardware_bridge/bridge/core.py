@@ -35,6 +35,10 @@ ACK_OUTPUTS_ENABLED: Final[int] = 0x02
 #: DAC_COMMAND status bit0: outputs enabled.
 CMD_OUTPUTS_ENABLED: Final[int] = 0x01
 
+#: DAC_ACK lag (frames) from which a warning is raised (the mock and the boards answer
+#: the previous cycle's command: lag 0).
+_ACK_LAG_WARN: Final[int] = 2
+
 #: Tolerance on scheduled times (float sums of cycle times), s.
 _TIME_EPS_S: Final[float] = 1e-9
 
@@ -689,8 +693,13 @@ class BridgeCore:
                 counts[i] = c
                 seen[i] = True
         if rx is self._ack:
-            if self._ack_last_i is not None and self._tx:
-                self._ack_lag = (self._tx[0].counter - 1 - values[self._ack_last_i]) % 256
+            if self._ack_last_i is not None and self._tx and self._frames_sent:
+                lag = (self._tx[0].counter - 1 - values[self._ack_last_i]) % 256
+                self._ack_lag = lag
+                if lag >= _ACK_LAG_WARN:
+                    self._events.append(
+                        f'dac_ack_lag: the D/A board applies commands {lag} frames behind'
+                    )
             if self._ack_sat_i is not None:
                 self._ack_saturated = values[self._ack_sat_i]
                 if self._ack_saturated:

@@ -249,6 +249,17 @@ def test_dropped_commands_trip_the_dac_watchdog(b2b) -> None:
     assert rig.core.diagnostics().dac_ack_lag > 0
 
 
+def test_delayed_commands_reported_by_the_ack(b2b) -> None:
+    rig = b2b(faults=[FaultSpec('delay_frame', 'DAC_COMMAND', START, delay_cycles=3)])
+    k = first_warning(rig, 'dac_ack_lag', 400)
+    # The ack of the first cycle after the onset already answers an older command.
+    assert k is not None and K0 <= k <= K0 + 2
+    for _ in range(20):
+        rig.step()
+    assert rig.core.diagnostics().dac_ack_lag == 3
+    assert rig.out.torque_enabled  # reported, the torque is kept
+
+
 def test_shutdown_disables_the_mock_outputs(b2b) -> None:
     rig = b2b('fd')
     for _ in range(50):

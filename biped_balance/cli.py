@@ -178,20 +178,11 @@ def _print_mapping(data: dict[str, Any], indent: str = '') -> None:
         print(f'{indent}{key:<{width}}  {_fmt(value)}')
 
 
-def _json_safe(value: Any) -> Any:
-    """Replace non-finite floats by the strings 'nan', 'inf', '-inf' (strict JSON)."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)
-    if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    return value
-
-
 def _emit(data: dict[str, Any], as_json: bool) -> None:
     if as_json:
-        print(json.dumps(_json_safe(data)))
+        from biped_balance.figures import json_safe
+
+        print(json.dumps(json_safe(data)))
         return
     flat = {k: v for k, v in data.items() if not isinstance(v, dict)}
     if flat:
@@ -253,7 +244,7 @@ def _cmd_figures(args: argparse.Namespace) -> int:
 
     summary = generate_figures(args.out, progress=not args.no_progress)
     if args.json:
-        print(json.dumps(_json_safe(summary)))
+        print(json.dumps(summary))
     else:
         print(f'wrote figures, CSV, summary.md and summary.json to {args.out}')
     return 0

@@ -352,15 +352,25 @@ def _cell(value: Any) -> str:
     return str(value)
 
 
-def _json_safe(value: Any) -> Any:
+def json_safe(value: Any) -> Any:
+    """Return value with numpy scalars as Python numbers and non-finite floats as strings.
+
+    Strict JSON has no NaN or Infinity: they become 'nan', 'inf', '-inf'.
+
+    Args:
+        value: a number, string, None, or nested dicts/lists/tuples of them.
+
+    Returns:
+        The JSON-safe copy.
+    """
+    if isinstance(value, np.generic):
+        value = value.item()
     if isinstance(value, float) and not math.isfinite(value):
         return str(value)
     if isinstance(value, dict):
-        return {k: _json_safe(v) for k, v in value.items()}
+        return {k: json_safe(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_json_safe(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
+        return [json_safe(v) for v in value]
     return value
 
 
@@ -414,7 +424,7 @@ def generate_figures(
                 'title': spec.title,
                 'curves': [curve_summary(c, r) for c, r in runs],
             })
-    safe = _json_safe(summary)
+    safe = json_safe(summary)
     (out / 'summary.json').write_text(json.dumps(safe, indent=1) + '\n')
     (out / 'summary.md').write_text(_markdown(summary) + '\n')
     return safe

@@ -191,7 +191,7 @@ def test_console_script_figures_end_to_end(tmp_path):
         pytest.skip('biped-balance console script not installed')
     out = tmp_path / 'figs'
     env = dict(os.environ, MPLBACKEND='Agg')
-    proc = subprocess.run([script, 'figures', '--out', str(out)], capture_output=True,
+    proc = subprocess.run([script, 'figures', '--out', str(out), '--json'], capture_output=True,
                           text=True, timeout=120, env=env, check=False)
     assert proc.returncode == 0, proc.stderr
     assert 'figures' in proc.stderr  # the tqdm bar goes to stderr
@@ -200,6 +200,7 @@ def test_console_script_figures_end_to_end(tmp_path):
         assert (out / f'fig{n}.png').read_bytes()[:4] == b'\x89PNG'
         assert (out / f'fig{n}.csv').read_text().startswith('time_s,')
     summary = json.loads((out / 'summary.json').read_text())
+    assert json.loads(proc.stdout) == summary
     assert [f['name'] for f in summary['figures']] == [f'fig{n}' for n in range(4, 10)]
     assert '## fig9' in (out / 'summary.md').read_text()
     bad = subprocess.run([script, 'simulate', '--dt', '0'], capture_output=True, text=True,

@@ -141,7 +141,10 @@ class RobotPhysics:
         self._smooth = motors.coulomb_smoothing_radps
         self._inv_smooth = 1.0 / motors.coulomb_smoothing_radps
         self._friction_coeffs = [(p.viscous_nms_per_rad, p.coulomb_nm) for p in self._joints]
-        self._ankles = (*PLANE_JOINTS['sagittal'], *PLANE_JOINTS['frontal'])
+        self._sag_joints = PLANE_JOINTS['sagittal']
+        self._front_joints = PLANE_JOINTS['frontal']
+        ankles = (*self._sag_joints, *self._front_joints)
+        self._rigid = tuple(j for j in range(len(JOINT_NAMES)) if j not in ankles)
         self._sign_s = PLANE_SIGN['sagittal']
         self._sign_f = PLANE_SIGN['frontal']
         j_rotor = motors.rotor_inertia_kgm2
@@ -170,11 +173,9 @@ class RobotPhysics:
             self.planes[plane] = PlanePlant(params, PlaneState(initial[plane], 0.0))
         self._sag = self.planes['sagittal']
         self._front = self.planes['frontal']
-        self._half_x = half['sagittal']
         self._half_y = half['frontal']
         self._weight_n = robot.total_mass_kg * robot.gravity_mps2
         cx, cy, sy = robot.cell_x_m, robot.cell_y_m, robot.sole_y_m
-        self._x_split = LiftOffDistribution([-cx, cx])
         self._y_split = LiftOffDistribution([-sy - cy, -sy + cy, sy - cy, sy + cy])
         # Cell -> (row index in [rear, front], column index in [-y ... +y]) and position.
         self._cell_rc: list[tuple[int, int]] = []
@@ -273,19 +274,26 @@ class RobotPhysics:
             self._ground_rate('sagittal', self._sag, ground_pitch_rate_radps)
         if -ground_roll_rate_radps != rates['frontal']:
             self._ground_rate('frontal', self._front, -ground_roll_rate_radps)
-        vel = self.joint_velocities_radps()
         torque = self.joint_torque_nm
         friction = self.friction_nm
         inv = self._inv_smooth
         tanh = math.tanh
-        for j, (b, c) in enumerate(self._friction_coeffs):
-            v = vel[j]
-            f = b * v + c * tanh(v * inv) if v != 0.0 else 0.0
-            friction[j] = f
-            torque[j] = motor_torque_nm[j] - f
-        ls, rs, lf, rf = self._ankles
-        tau_s = self._sign_s * (torque[ls] + torque[rs])
-        tau_f = self._sign_f * (torque[lf] + torque[rf])
+        coeffs = self._friction_coeffs
+        for j in self._rigid:                     # held joints: no motion, no friction
+            torque[j] = motor_torque_nm[j]
+        tau = []
+        for plant, sign, joints in ((self._sag, self._sign_s, self._sag_joints),
+                                    (self._front, self._sign_f, self._front_joints)):
+            v = sign * _theta_omega(plant)[1]     # both ankles of a plane move together
+            total = 0.0
+            for j in joints:
+                b, c = coeffs[j]
+                f = b * v + c * tanh(v * inv) if v != 0.0 else 0.0
+                friction[j] = f
+                torque[j] = motor_torque_nm[j] - f
+                total += torque[j]
+            tau.append(sign * total)
+        tau_s, tau_f = tau
         fs = self._sag.step(tau_s, dt_s, ground_pitch_rad, push_x_n, push_z_n)
         ff = self._front.step(tau_f, dt_s, -ground_roll_rad, push_y_n, push_z_n)
         self._sag_forces = (fs.heel_n, fs.toe_n)
@@ -319,7 +327,8 @@ class RobotPhysics:
                 forces[i] = 0.0
             return
         total = n_s * n_f / ref
-        wx = self._x_split.weights(self._half_x * (ts - hs) / n_s)
+        front = ts / n_s                          # two rows: the lever rule, = wx[1]
+        wx = (total * (1.0 - front), total * front)
         wy = self._y_split.weights(self._half_y * (tf - hf) / n_f)
         for i, (row, col) in enumerate(self._cell_rc):
-            forces[i] = total * wx[row] * wy[col]
+            forces[i] = wx[row] * wy[col]

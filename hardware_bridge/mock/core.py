@@ -347,7 +347,7 @@ class MockHardware:
                 payload[ACK_SIGNALS['saturated']] = self.dac.saturated_mask()
             payload[f.counter_signal] = self._counters[f.message]
             self._counters[f.message] = (self._counters[f.message] + 1) & 0xFF
-            frames.append((f.bus, f.message, encode(f.message, payload)))
+            frames.append((f.bus, f.message, encode(f.message, payload, now_s)))
         if faults is None:
             return [(bus, msg) for bus, _, msg in frames]
         return faults.outgoing(frames, cycle, now_s)

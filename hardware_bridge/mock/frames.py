@@ -165,8 +165,9 @@ class FrameMap:
                 self._fast[f.message] = (struct.Struct(spec.struct_format), spec.signal_names,
                                          spec.frame_id, spec.is_fd, spec.is_extended_id)
 
-    def encode(self, message: str, payload: Mapping[str, int]) -> can.Message:
-        """Encode one of the boards' frames from its signal dict.
+    def encode(self, message: str, payload: Mapping[str, int],
+               timestamp_s: float = 0.0) -> can.Message:
+        """Encode one of the boards' frames from its signal dict, stamped `timestamp_s`.
 
         Byte-aligned integer layouts (the shipped DBCs) are packed directly with the
         codec's compiled `struct` format, skipping the per-signal range checks (the mock's
@@ -175,10 +176,12 @@ class FrameMap:
         """
         fast = self._fast.get(message)
         if fast is None:
-            return self.codec.encode(message, payload)
+            msg = self.codec.encode(message, payload)
+            msg.timestamp = timestamp_s
+            return msg
         packer, names, frame_id, is_fd, is_ext = fast
-        return can.Message(arbitration_id=frame_id, is_extended_id=is_ext, is_fd=is_fd,
-                           bitrate_switch=is_fd,
+        return can.Message(timestamp=timestamp_s, arbitration_id=frame_id,
+                           is_extended_id=is_ext, is_fd=is_fd, bitrate_switch=is_fd,
                            data=packer.pack(*[payload[n] for n in names]))
 
 

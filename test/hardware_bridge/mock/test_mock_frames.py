@@ -286,3 +286,8 @@ def test_bus_list_must_fit_the_layout(quiet_config):
 
     with pytest.raises(MockConfigError, match='1 bus'):
         MockHardware(quiet_config, buses=[FlakyBus(0), FlakyBus(0)])
+
+
+def test_frames_carry_the_mock_time(quiet_config):
+    mock = MockHardware(quiet_config)
+    assert {m.timestamp for _, m in mock.step(0.004)} == {0.004}

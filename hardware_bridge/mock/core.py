@@ -178,7 +178,6 @@ class MockHardware:
         self.time_s = float(start_s)
         self._cycle_index = 0
         self._counters = {f.message: 0 for f in self.frames.sensor_frames}
-        self._ack_counter = 0
         self._payload = {f.message: {s: 0 for s in self.codec.spec(f.message).signal_names}
                          for f in self.frames.sensor_frames}
         self._cell_counts = [0] * len(CELL_NAMES)
@@ -249,6 +248,9 @@ class MockHardware:
         Raises:
             ValueError: `now_s` non-finite, decreasing, or jumping more than 1 s.
         """
+        if isinstance(now_s, bool) or not isinstance(now_s, (int, float)):
+            msg = f'now_s must be a number of seconds, got {now_s!r}'
+            raise ValueError(msg)
         now_s = float(now_s)
         dt = now_s - self.time_s
         if not math.isfinite(now_s) or dt < 0.0 or dt > MAX_CYCLE_JUMP_S:

@@ -236,6 +236,8 @@ def test_cycle_needs_buses_and_valid_times(quiet_config):
     with pytest.raises(ValueError, match='must be finite'):
         mock.step(2.0)
     assert len(mock.step(0.5)) == 3, 'same time: sample again'
+    with pytest.raises(ValueError, match='a number of seconds'):
+        mock.step('0.6')  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize('kind', ['fd', 'classic'])

@@ -120,9 +120,10 @@ class RobotPhysics:
     columns, y = +/-(sole_y + cell_y). Leg swing and lateral sway are held rigid at 0.
 
     The 8 cell forces: total Fz = N_sag * N_front / ((M + m) g - push_z), exact when the
-    ground is tilted in one plane only; the load is spread over the 2 cell rows (x) and
-    the 4 cell columns (y) by `LiftOffDistribution`, separably, so that the total, the
-    CoP x of the sagittal plant and the CoP y of the frontal plant are reproduced exactly.
+    ground is tilted in one plane only; the load is spread separably over the 2 cell rows
+    (x: the lever rule, front share = F_T / N_sag) and the 4 cell columns (y:
+    `LiftOffDistribution`), so that the total, the CoP x of the sagittal plant and the CoP
+    y of the frontal plant are reproduced exactly.
 
     Ground motion: the plant sees the slope through eq. (21); when the ground's angular
     rate changes (a piecewise-linear breakpoint), the absolute angular velocity of the

@@ -4,17 +4,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import can
 import numpy as np
 
 from balance_controller.model import Contact
 from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
+from hardware_bridge.codec.frames import FrameCodec
 from hardware_bridge.mock.config import MockConfig
 from hardware_bridge.mock.errors import MockConfigError
 from hardware_bridge.mock.faults import FaultInjector
-from hardware_bridge.mock.frames import ACK_SIGNALS, FrameMap
+from hardware_bridge.mock.frames import FrameMap
 from hardware_bridge.mock.motor import DacBoard, DriveTrain
 from hardware_bridge.mock.physics import PlaneReport, RobotPhysics
 from hardware_bridge.mock.sensors import FULL_SCALE_COUNTS, EncoderCounters, LoadCellADC
@@ -154,8 +155,10 @@ class MockHardware:
         layout = config.layout
         assert layout is not None  # MockConfig fills the default
         self.layout = layout
-        self.frames = FrameMap(layout)
-        self.codec = layout.codec
+        # A private codec: its decode counters must not mix with a bridge sharing the layout.
+        codec = FrameCodec(layout.codec.database, layout.codec.message_names)
+        self.frames = FrameMap(replace(layout, codec=codec))
+        self.codec = codec
         n_buses = len(layout.buses)
         if buses is not None:
             buses = list(buses)
@@ -178,8 +181,6 @@ class MockHardware:
         self.time_s = float(start_s)
         self._cycle_index = 0
         self._counters = {f.message: 0 for f in self.frames.sensor_frames}
-        self._payload = {f.message: {s: 0 for s in self.codec.spec(f.message).signal_names}
-                         for f in self.frames.sensor_frames}
         self._cell_counts = [0] * len(CELL_NAMES)
         self._enc_counts = [0] * len(JOINT_NAMES)
         self._motor_nm = [0.0] * len(JOINT_NAMES)
@@ -330,26 +331,31 @@ class MockHardware:
         adc_status = STATUS_OVERRANGE if (
             min(cells) <= 0 or max(cells) >= FULL_SCALE_COUNTS) else 0
         frames: list[tuple[int, str, can.Message]] = []
-        encode = self.frames.encode
+        encode = self.frames.encode_values
+        counters = self._counters
+        # scalars[-role]: rolling counter, status, last command, saturated mask
+        scalars = [0, 0, 0, 0, 0]
         for f in self.frames.sensor_frames:
             if faults is not None and faults.board_silent(f.board, now_s):
                 continue
-            payload = self._payload[f.message]
-            if f.board == 'adc':
-                for signal, i in f.values:
-                    payload[signal] = cells[i]
-                payload[f.status_signal] = adc_status
-            elif f.board == 'counter':
-                for signal, i in f.values:
-                    payload[signal] = encs[i]
-                payload[f.status_signal] = 0
+            board = f.board
+            if board == 'adc':
+                source: list[int] = cells
+                scalars[2] = adc_status
+            elif board == 'counter':
+                source = encs
+                scalars[2] = 0
             else:
-                payload[ACK_SIGNALS['last_command']] = self.dac.last_command_counter
-                payload[ACK_SIGNALS['status']] = self.dac.status_byte()
-                payload[ACK_SIGNALS['saturated']] = self.dac.saturated_mask()
-            payload[f.counter_signal] = self._counters[f.message]
-            self._counters[f.message] = (self._counters[f.message] + 1) & 0xFF
-            frames.append((f.bus, f.message, encode(f.message, payload, now_s)))
+                source = []
+                dac = self.dac
+                scalars[2] = dac.status_byte()
+                scalars[3] = dac.last_command_counter
+                scalars[4] = dac.saturated_mask()
+            name = f.message
+            scalars[1] = counters[name]
+            counters[name] = (scalars[1] + 1) & 0xFF
+            values = [source[i] if i >= 0 else scalars[-i] for i in f.plan]
+            frames.append((f.bus, name, encode(name, values, now_s)))
         if faults is None:
             return [(bus, msg) for bus, _, msg in frames]
         return faults.outgoing(frames, cycle, now_s)

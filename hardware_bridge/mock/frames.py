@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import struct
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Final
 
 import can
@@ -22,6 +22,12 @@ ACK_SIGNALS: Final[dict[str, str]] = {
     'status': 'DACACK_STATUS',
     'saturated': 'DACACK_SATURATED',
 }
+
+#: Roles of the non-data signals in `SensorFrame.plan` (index into the scalars list).
+ROLE_COUNTER: Final[int] = -1
+ROLE_STATUS: Final[int] = -2
+ROLE_LAST_COMMAND: Final[int] = -3
+ROLE_SATURATED: Final[int] = -4
 
 _NODE_BOARD: Final[dict[str, str]] = {node: board for board, node in BOARD_NODES.items()}
 
@@ -59,6 +65,8 @@ class SensorFrame:
             (counter); empty for DAC_ACK.
         counter_signal: the rolling counter signal.
         status_signal: the status signal.
+        plan: per signal, in the DBC's start-bit order: the value index (>= 0) or a role
+            (`ROLE_COUNTER`, `ROLE_STATUS`, `ROLE_LAST_COMMAND`, `ROLE_SATURATED`).
     """
 
     message: str
@@ -67,6 +75,7 @@ class SensorFrame:
     values: tuple[tuple[str, int], ...]
     counter_signal: str
     status_signal: str
+    plan: tuple[int, ...] = ()
 
 
 class FrameMap:
@@ -151,6 +160,16 @@ class FrameMap:
         if not any(f.board == 'dac' for f in sensor):
             msg = 'the layout has no DAC_ACK message (sender DAC_BOARD)'
             raise MockConfigError(msg)
+        planned = []
+        for f in sensor:
+            index = dict(f.values)
+            roles = {f.counter_signal: ROLE_COUNTER, f.status_signal: ROLE_STATUS,
+                     ACK_SIGNALS['last_command']: ROLE_LAST_COMMAND,
+                     ACK_SIGNALS['saturated']: ROLE_SATURATED}
+            plan = tuple(index[s] if s in index else roles[s]
+                         for s in self.codec.spec(f.message).signal_names)
+            planned.append(replace(f, plan=plan))
+        sensor = planned
         #: Frames the boards send, in layout order.
         self.sensor_frames: tuple[SensorFrame, ...] = tuple(sensor)
         #: D/A command frames (the first one's counter is acknowledged).
@@ -183,6 +202,18 @@ class FrameMap:
         return can.Message(timestamp=timestamp_s, arbitration_id=frame_id,
                            is_extended_id=is_ext, is_fd=is_fd, bitrate_switch=is_fd,
                            data=packer.pack(*[payload[n] for n in names]))
+
+
+    def encode_values(self, message: str, values: list[int], timestamp_s: float) -> can.Message:
+        """Encode a frame from its values in the DBC's signal order (`SensorFrame.plan`)."""
+        fast = self._fast.get(message)
+        if fast is None:
+            names = self.codec.spec(message).signal_names
+            return self.encode(message, dict(zip(names, values, strict=True)), timestamp_s)
+        packer, _, frame_id, is_fd, is_ext = fast
+        return can.Message(timestamp=timestamp_s, arbitration_id=frame_id,
+                           is_extended_id=is_ext, is_fd=is_fd, bitrate_switch=is_fd,
+                           data=packer.pack(*values))
 
 
 def _once(seen: dict[int, str], index: int, message: str, signal: str) -> None:

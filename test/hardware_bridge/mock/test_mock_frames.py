@@ -5,6 +5,7 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import can
 import pytest
@@ -293,3 +294,35 @@ def test_bus_list_must_fit_the_layout(quiet_config):
 def test_frames_carry_the_mock_time(quiet_config):
     mock = MockHardware(quiet_config)
     assert {m.timestamp for _, m in mock.step(0.004)} == {0.004}
+
+
+def test_layout_without_byte_alignment_goes_through_the_codec(tmp_path):
+    from hardware_bridge.mock import mock_config_from_dict
+
+    dbc = Path(__file__).resolve().parents[3] / 'config' / 'biped_io_fd.dbc'
+    text = dbc.read_text().replace('SG_ ADC_STATUS : 136|8@1+', 'SG_ ADC_STATUS : 140|4@1+')
+    assert 'ADC_STATUS : 140|4@1+' in text
+    (tmp_path / 'odd.dbc').write_text(text)
+    config = mock_config_from_dict({
+        'dbc_file': str(tmp_path / 'odd.dbc'), 'bus_names': ['can0'],
+        'buses': {'can0': {'interface': 'virtual', 'channel': 'x', 'fd': True,
+                           'bitrate': 1000000, 'data_bitrate': 5000000,
+                           'messages': ['ADC_LOADCELLS', 'ENC_COUNTS', 'DAC_COMMAND',
+                                        'DAC_ACK']}},
+        'load_cells': {'offset_spread_counts': 0.0, 'gain_spread': 0.0,
+                       'noise_std_counts': 0.0}})
+    mock = MockHardware(config)
+    assert mock.codec.spec('ADC_LOADCELLS').struct_format is None
+    for k in range(1, 3):
+        sig = decode_all(mock, mock.step(k * DT))
+    assert sig['ADC_LOADCELLS']['LC_R_RR'] == 10052
+    assert sig['ADC_LOADCELLS']['ADC_COUNTER'] == 1
+
+
+def test_the_mock_keeps_its_own_codec_counters():
+    layout = default_layout('fd')
+    mock = MockHardware(MockConfig(layout=layout))
+    mock.step(DT, [can.Message(arbitration_id=0x200, data=b'\x00', is_fd=True,
+                               is_extended_id=False)])
+    assert mock.codec.counters.wrong_length == 1
+    assert layout.codec.counters.wrong_length == 0, 'a bridge sharing the layout is unaffected'

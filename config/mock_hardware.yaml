@@ -34,6 +34,7 @@ mock_hardware:
       sole_y_m: 0.075             # sole centres at y = +/-0.075 in base_footprint
       initial_sagittal_theta_rad: 0.0   # ankle pitch at t = 0
       initial_frontal_theta_rad: 0.0    # -ankle roll at t = 0
+      start_balanced: false       # true: start in the posture the balance law settles to
       max_step_s: 0.001           # physics sub-step for longer cycles
 
     load_cells:                   # KYOWA LMA-A-50N class on a 16-bit A/D
@@ -74,7 +75,7 @@ mock_hardware:
       push_x: 0.0
       push_y: 0.0
       push_z: 0.0
-      # The paper's Sec. 4.2 experiment (start with initial_sagittal_theta_rad: 0.157):
+      # The paper's Sec. 4.2 experiment (with robot.start_balanced: true, pitch 0.1576 rad):
       # ground_pitch: {times_s: [0.0, 10.0, 10.5], values_rad: [-0.11, -0.11, 0.0]}
 
     # Faults, by any name: kind, target, start_s [, end_s, count, level, delay_cycles, mode,

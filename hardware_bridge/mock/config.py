@@ -65,6 +65,9 @@ class RobotParams:
         initial_sagittal_theta_rad: ankle pitch angle (paper theta, sagittal) at t = 0.
         initial_frontal_theta_rad: paper theta of the frontal plane at t = 0
             (= -ankle roll).
+        start_balanced: start both planes in the posture the balance law settles to for
+            the ground and push at t = 0 (`stationary_angle_rad`: the CoP at the support
+            centre, the ankle height included), instead of the two angles above.
         max_step_s: longest physics step; longer cycles are sub-stepped, s.
     """
 
@@ -81,10 +84,14 @@ class RobotParams:
     sole_y_m: float = 0.075
     initial_sagittal_theta_rad: float = 0.0
     initial_frontal_theta_rad: float = 0.0
+    start_balanced: bool = False
     max_step_s: float = 0.001
 
     def __post_init__(self) -> None:
         """Validate ranges; raise MockConfigError naming the field."""
+        if not isinstance(self.start_balanced, bool):
+            msg = f'robot.start_balanced must be true or false, got {self.start_balanced!r}'
+            raise MockConfigError(msg)
         _check_fields(self, 'robot', {
             'body_mass_kg': (0.1, 100.0), 'foot_mass_kg': (0.0, 20.0),
             'com_height_m': (0.01, 2.0), 'body_inertia_sagittal_kgm2': (1e-4, 100.0),

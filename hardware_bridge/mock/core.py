@@ -170,6 +170,11 @@ class MockHardware:
         self._rng = rng
         self.scenario = config.scenario
         self.physics = RobotPhysics(config.robot, config.motors, dict(config.joints))
+        sc = config.scenario
+        t0 = float(start_s)
+        push0 = (sc.push_x(t0), sc.push_y(t0), sc.push_z(t0))
+        if config.robot.start_balanced:
+            self.physics.start_balanced(sc.ground_pitch(t0), sc.ground_roll(t0), push0)
         self.drive = DriveTrain(config.motors, config.joints)
         self.dac = DacBoard(config.motors, self.frames.command_groups)
         self.adc = LoadCellADC(config.load_cells, rng)
@@ -184,12 +189,9 @@ class MockHardware:
         self._cell_counts = [0] * len(CELL_NAMES)
         self._enc_counts = [0] * len(JOINT_NAMES)
         self._motor_nm = [0.0] * len(JOINT_NAMES)
-        sc = self.scenario
-        t0 = self.time_s
         self._pitch = sc.ground_pitch(t0)
         self._roll = sc.ground_roll(t0)
-        self.physics.settle(self._pitch, self._roll, (sc.push_x(t0), sc.push_y(t0),
-                                                      sc.push_z(t0)))
+        self.physics.settle(self._pitch, self._roll, push0)
         self._command_ids = {
             (self.codec.spec(g.message).frame_id, self.codec.spec(g.message).is_extended_id):
             g.message for g in self.frames.command_groups

@@ -7,9 +7,19 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from balance_controller.model import Contact, PlaneParams, PlanePlant, PlaneState
+from balance_controller.model import (
+    Contact,
+    PlaneParams,
+    PlanePlant,
+    PlaneState,
+    stationary_angle_rad,
+)
 from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES, PLANE_SIGN
 from hardware_bridge.mock.config import JointParams, MotorParams, RobotParams
+from hardware_bridge.mock.errors import MockConfigError
+
+#: Largest initial plane angle, rad (as robot.initial_*_theta_rad accepts).
+MAX_INITIAL_THETA_RAD = 0.6
 
 _J = {name: i for i, name in enumerate(JOINT_NAMES)}
 #: Joint indices (JOINT_NAMES order) of each plane's two ankle joints.
@@ -229,6 +239,26 @@ class RobotPhysics:
         heel, toe = self._sag_forces if plane == 'sagittal' else self._front_forces
         return PlaneReport(state.theta_rad, state.dtheta_radps, state.foot_angle_rad,
                            state.contact, heel, toe)
+
+    def start_balanced(self, ground_pitch_rad: float, ground_roll_rad: float,
+                       push: tuple[float, float, float]) -> None:
+        """Put both planes at rest in the posture the balance law settles to (CoP centred).
+
+        Raises:
+            MockConfigError: no such posture (the load cannot be balanced).
+        """
+        loads = {'sagittal': (ground_pitch_rad, push[0]), 'frontal': (-ground_roll_rad, push[1])}
+        for plane, (alpha, push_n) in loads.items():
+            try:
+                theta = stationary_angle_rad(self.plane_params[plane], alpha, push_n, push[2])
+            except ValueError as exc:
+                msg = f'robot.start_balanced: {plane} plane: {exc}'
+                raise MockConfigError(msg) from None
+            if abs(theta) > MAX_INITIAL_THETA_RAD:
+                msg = (f'robot.start_balanced: {plane} plane: the balanced posture {theta:.3f} '
+                       f'rad is beyond +/-{MAX_INITIAL_THETA_RAD} rad')
+                raise MockConfigError(msg)
+            self.planes[plane].reset(PlaneState(theta, 0.0))
 
     def settle(self, ground_pitch_rad: float = 0.0, ground_roll_rad: float = 0.0,
                push: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> None:

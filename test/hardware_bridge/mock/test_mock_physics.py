@@ -251,3 +251,35 @@ def test_a_long_cycle_is_sub_stepped_like_short_ones(quiet_config):
     assert a.sagittal.theta_rad == pytest.approx(b.sagittal.theta_rad, abs=1e-12)
     assert a.sagittal.theta_rad > 0.05
     assert a.cell_force_n == pytest.approx(b.cell_force_n, abs=1e-9)
+
+
+def test_start_balanced_puts_the_com_over_the_sole_centre(quiet_config):
+    scenario = Scenario(ground_pitch=PiecewiseLinear.constant(-0.11),
+                        ground_roll=PiecewiseLinear.constant(0.05))
+    config = replace(quiet_config, scenario=scenario,
+                     robot=replace(quiet_config.robot, start_balanced=True))
+    truth = MockHardware(config).truth()
+    # on a slope alpha the CoM is over the sole centre when
+    # h sin(alpha) + L sin(theta + alpha) = 0 (A's stationary angle without pushes)
+    expected_pitch = 0.11 + math.asin(H * math.sin(0.11) / L)
+    assert truth.joint_angle_rad['left_ankle_pitch'] == pytest.approx(expected_pitch, abs=1e-9)
+    assert expected_pitch == pytest.approx(0.1576, abs=1e-4)
+    alpha_f = -0.05                         # roll + = left up: the frontal plane's alpha < 0
+    theta_f = -alpha_f - math.asin(H * math.sin(alpha_f) / L)
+    assert truth.joint_angle_rad['right_ankle_roll'] == pytest.approx(-theta_f, abs=1e-9)
+    assert truth.sagittal.dtheta_radps == 0.0
+
+
+def test_start_balanced_refuses_an_unbalanceable_load(quiet_config):
+    from hardware_bridge.mock import MockConfigError
+
+    cases = (({'push_x': 300.0}, r'sagittal plane: the balanced posture -1\.\d+ rad is beyond'),
+             ({'push_z': 40.0}, 'sagittal plane: .*cancels the weight'))
+    for push, match in cases:
+        scenario = Scenario(**{k: PiecewiseLinear.constant(v) for k, v in push.items()})
+        config = replace(quiet_config, scenario=scenario,
+                         robot=replace(quiet_config.robot, start_balanced=True))
+        with pytest.raises(MockConfigError, match=match):
+            MockHardware(config)
+    with pytest.raises(MockConfigError, match='start_balanced must be true or false'):
+        replace(quiet_config.robot, start_balanced='yes')

@@ -1,7 +1,8 @@
 """Mock hardware cycle time: read a command, physics of both planes, sensors, encode the frames.
 
 The robot is kept standing by a joint PD computed outside the timed section (so the physics
-never takes the cheap FALLEN path) on the paper's slope scenario, with noise on.
+never takes the cheap FALLEN path) on a moving ground with a lateral push, noise on. The
+first `WARMUP_CYCLES` cycles run untimed (first calls, caches).
 """
 
 from __future__ import annotations
@@ -14,8 +15,8 @@ import numpy as np
 from balance_controller.model.joints import JOINT_NAMES
 from hardware_bridge.mock import MockConfig, MockHardware, PiecewiseLinear, Scenario
 
-_PITCH = JOINT_NAMES.index('left_ankle_pitch')
-_ROLL = JOINT_NAMES.index('left_ankle_roll')
+#: Cycles run before timing starts.
+WARMUP_CYCLES = 500
 
 
 def _commands(mock: MockHardware, counter: int) -> list[can.Message]:
@@ -45,11 +46,12 @@ def _measure(cycles: int) -> np.ndarray:
     dt = 0.001
     times = np.empty(cycles)
     clock = time.perf_counter_ns
-    for k in range(1, cycles + 1):
+    for k in range(1, WARMUP_CYCLES + cycles + 1):
         cmd = _commands(mock, k)
         t0 = clock()
         mock.step(k * dt, cmd)
-        times[k - 1] = clock() - t0
+        if k > WARMUP_CYCLES:
+            times[k - 1 - WARMUP_CYCLES] = clock() - t0
     truth = mock.truth()
     if any(c.name == 'FALLEN' for c in truth.contact.values()):
         msg = 'the benchmark robot fell: the figures would not be representative'
@@ -64,12 +66,13 @@ def _measure_bus(cycles: int) -> np.ndarray:
             can.Bus(interface='virtual', channel='bench_mock', fd=True) as bridge_bus:
         mock = MockHardware(MockConfig(seed=1), buses=[mock_bus])
         clock = time.perf_counter_ns
-        for k in range(1, cycles + 1):
+        for k in range(1, WARMUP_CYCLES + cycles + 1):
             for msg in _commands(mock, k):
                 bridge_bus.send(msg)
             t0 = clock()
             mock.cycle(k * 0.001)
-            times[k - 1] = clock() - t0
+            if k > WARMUP_CYCLES:
+                times[k - 1 - WARMUP_CYCLES] = clock() - t0
             while bridge_bus.recv(timeout=0.0) is not None:
                 pass
     return times / 1000.0

@@ -326,3 +326,25 @@ def test_the_mock_keeps_its_own_codec_counters():
                                is_extended_id=False)])
     assert mock.codec.counters.wrong_length == 1
     assert layout.codec.counters.wrong_length == 0, 'a bridge sharing the layout is unaffected'
+
+
+def test_cycle_on_two_classic_buses(make_command):
+    mock_config = MockConfig(layout=default_layout('classic'))
+    with can.Bus(interface='virtual', channel='mock_t_sens') as m0, \
+            can.Bus(interface='virtual', channel='mock_t_dac') as m1, \
+            can.Bus(interface='virtual', channel='mock_t_sens') as b0, \
+            can.Bus(interface='virtual', channel='mock_t_dac') as b1:
+        mock = MockHardware(mock_config, buses=[m0, m1])
+        for msg in make_command(mock, {'left_ankle_pitch': 321}, counter=9):
+            b1.send(msg)
+        assert mock.cycle(DT) == 6
+        on0 = []
+        while (msg := b0.recv(timeout=0.0)) is not None:
+            on0.append(msg.arbitration_id)
+        on1 = []
+        while (msg := b1.recv(timeout=0.0)) is not None:
+            on1.append(msg)
+        assert on0 == [0x100, 0x101, 0x102, 0x110, 0x111]
+        assert [m.arbitration_id for m in on1] == [0x201]
+        assert mock.codec.decode(on1[0]).signals['DACACK_LAST_COMMAND'] == 9
+        assert mock.truth().dac_output_codes['left_ankle_pitch'] == 321

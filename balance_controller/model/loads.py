@@ -72,9 +72,11 @@ class PiecewiseLinearProfile:
         Returns:
             Array of values, same shape as t_s.
         """
+        t = np.asarray(t_s, dtype=float)
+        if len(self.times_s) == 1:
+            return np.full(t.shape, self.values[0])
         times = np.asarray(self.times_s)
         values = np.asarray(self.values)
-        t = np.asarray(t_s, dtype=float)
         side = 'left' if left else 'right'
         idx = np.searchsorted(times, t, side=side) - 1
         before = idx < 0

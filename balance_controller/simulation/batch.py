@@ -29,13 +29,15 @@ from balance_controller.simulation.single import (
     SUMMARY_KEYS,
     check_timing,
     final_stationary_angle,
+    load_samples,
+    stepper_for,
 )
 
 _PARAM_FIELDS = frozenset(
     f.name for f in dataclasses.fields(PlaneParams) if f.init and f.name != 'bilateral_contact'
 )
 _LAW_FIELDS = frozenset(f.name for f in dataclasses.fields(BalanceLaw) if f.name != 'kind')
-_CHUNK_STEPS = 500
+_CHUNK_STEPS = 100
 
 
 @dataclass
@@ -113,19 +115,52 @@ def _lane_profiles(value: Any, name: str, n: int) -> list[PiecewiseLinearProfile
     return [profile] * n
 
 
-def _sample_lanes(profiles: list[PiecewiseLinearProfile], t: np.ndarray, left: bool
-                  ) -> np.ndarray:
-    """Values of per-lane profiles at times t: shape (len(t), lanes)."""
-    unique: dict[int, int] = {}
-    rows = []
-    index = np.empty(len(profiles), dtype=np.intp)
-    for lane, prof in enumerate(profiles):
-        key = id(prof)
-        if key not in unique:
-            unique[key] = len(rows)
-            rows.append(prof.sample(t, left=left))
-        index[lane] = unique[key]
-    return np.stack(rows, axis=1)[:, index]
+class _LaneLoads:
+    """Per-lane body loads, sampled once per distinct (slope, push_x, push_z) triple."""
+
+    def __init__(self, slopes: list[PiecewiseLinearProfile],
+                 pushes_x: list[PiecewiseLinearProfile],
+                 pushes_z: list[PiecewiseLinearProfile], weight: float | np.ndarray) -> None:
+        groups: dict[tuple, int] = {}
+        index = np.empty(len(slopes), dtype=np.intp)
+        for lane, key in enumerate(zip(slopes, pushes_x, pushes_z, strict=True)):
+            index[lane] = groups.setdefault(key, len(groups))
+        self.groups = list(groups)
+        self.index = index
+        self.weight = weight
+        #: One group and one weight: the loads are plain floats per step (cheapest).
+        self.shared = len(self.groups) == 1 and not isinstance(weight, np.ndarray)
+
+    def sample(self, t: np.ndarray, left: bool, ids: np.ndarray) -> tuple[Any, Any]:
+        """(fx, fy) at times t for lanes ids: float lists if shared, else (len(t), len(ids))."""
+        weight = self.weight
+        if isinstance(weight, np.ndarray):
+            weight = weight[ids]
+        per_lane_weight = isinstance(weight, np.ndarray)
+        fxs, fys = [], []
+        for slope, px, pz in self.groups:
+            alpha = slope.sample(t, left=left)
+            if per_lane_weight:
+                fxs.append(np.sin(alpha))
+                fys.append(1.0 - np.cos(alpha))
+            else:
+                fxs.append(weight * np.sin(alpha) + px.sample(t, left=left))
+                fys.append(weight * (1.0 - np.cos(alpha)) + pz.sample(t, left=left))
+        if self.shared:
+            return fxs[0].tolist(), fys[0].tolist()
+        idx = self.index[ids]
+        # np.take keeps the result C-ordered: each step reads one contiguous row (fancy
+        # indexing [:, idx] would give a column-major array and strided rows).
+        fx = np.take(np.stack(fxs, axis=1), idx, axis=1)
+        fy = np.take(np.stack(fys, axis=1), idx, axis=1)
+        if per_lane_weight:
+            px = np.take(np.stack([g[1].sample(t, left=left) for g in self.groups], axis=1),
+                         idx, axis=1)
+            pz = np.take(np.stack([g[2].sample(t, left=left) for g in self.groups], axis=1),
+                         idx, axis=1)
+            fx = weight * fx + px
+            fy = weight * fy + pz
+        return fx, fy
 
 
 def simulate_batch(
@@ -139,6 +174,7 @@ def simulate_batch(
     duration_s: float = 15.0,
     dt_s: float = 0.001,
     record_every: int | None = None,
+    scalar_handoff: int | None = None,
 ) -> BatchResult:
     """Run many closed loops at once with numpy (the same equations as `simulate`).
 
@@ -157,6 +193,11 @@ def simulate_batch(
         dt_s: RK4 step, s.
         record_every: keep series every this many steps; None (default) keeps none (only
             the summaries: memory independent of the run length).
+        scalar_handoff: at most this many lanes whose foot leaves FLAT are finished by the
+            scalar stepper (the same equations, run from the state where the contact
+            switched; cheaper than the masked vector pivot path for a few lanes); the others
+            switch contact in the vector path with per-lane masks. None = max(16, n // 16);
+            0 = always masks.
 
     Returns:
         A `BatchResult`.
@@ -179,7 +220,12 @@ def simulate_batch(
     if record_every is not None and (not isinstance(record_every, int) or record_every < 1):
         msg = f'record_every must be None or an int >= 1, got {record_every!r}'
         raise ValueError(msg)
+    if scalar_handoff is not None and (not isinstance(scalar_handoff, int)
+                                       or scalar_handoff < 0):
+        msg = f'scalar_handoff must be None or an int >= 0, got {scalar_handoff!r}'
+        raise ValueError(msg)
     n = _lane_count(lanes, {'slope': slope, 'push_x': push_x, 'push_z': push_z})
+    handoff_left = max(16, n // 16) if scalar_handoff is None else scalar_handoff
     values = {name: np.asarray(v, dtype=float) for name, v in lanes.items()}
     lane_params = []
     lane_laws = []
@@ -196,324 +242,454 @@ def simulate_batch(
     pushes_x = _lane_profiles(push_x, 'push_x', n)
     pushes_z = _lane_profiles(push_z, 'push_z', n)
 
-    k = tuple(_column(col) for col in zip(*(model_constants(p) for p in lane_params),
-                                          strict=True))
-    coeffs = tuple(_column(col) for col in zip(*(law_coefficients(lw, p) for lw, p in
-                                                 zip(lane_laws, lane_params, strict=True)),
-                                               strict=True))
-    cop_form = law.kind.cop_form
-    fd = _column([lw.fd_n for lw in lane_laws])
-    pd = _column([lw.pd_m for lw in lane_laws])
-    sat = np.array([lw.torque_limit_nm if lw.torque_limit_nm is not None else np.inf
-                    for lw in lane_laws])
-    zlim = np.array([lw.integral_limit if lw.integral_limit is not None else np.inf
-                     for lw in lane_laws])
-    use_sat = bool(np.isfinite(sat).any())
-    windup = use_sat or bool(np.isfinite(zlim).any())
-    kf = coeffs[3]
-    half = k[4]
-    kflat = flat_constants(k)
-    mass = _column([p.body_mass_kg for p in lane_params])
-    grav = _column([p.gravity_mps2 for p in lane_params])
-    bilateral = np.array([p.bilateral_contact for p in lane_params])
-    fall_foot = np.array([p.fall_foot_angle_rad for p in lane_params])
-    fall_body = np.array([p.fall_body_angle_rad for p in lane_params])
     end_s = steps * dt_s
     target = np.array([final_stationary_angle(p, lw, s, px, pz, end_s) for p, lw, s, px, pz in
                        zip(lane_params, lane_laws, slopes, pushes_x, pushes_z, strict=True)])
+    band = SETTLING_FRACTION * np.maximum(np.abs(target), SETTLING_FLOOR_RAD)
+    target_ok = np.where(np.isfinite(target), target, 0.0)
+    weight = _column([p.body_mass_kg * p.gravity_mps2 for p in lane_params])
+    lane_loads = _LaneLoads(slopes, pushes_x, pushes_z, weight)
 
-    sin = np.sin
-    cos = np.cos
-    where = np.where
+    # Results per lane (filled as lanes finish: handed off, fallen, or at the end).
+    out = _Results(n, steps, record_every)
+    out.band, out.target = band, target_ok
 
-    def pivot_masks(contact: np.ndarray) -> tuple[np.ndarray, ...] | None:
+    def hand_off(i: int, step_n: int, state: tuple[float, ...]) -> None:
+        """Finish lane i with the scalar stepper from the start of step step_n."""
+        stepper, b0 = stepper_for(lane_params[i], lane_laws[i])
+        fx0l, fy0l, fxml, fyml, fx1l, fy1l = (
+            v[step_n:] for v in load_samples(lane_params[i].body_mass_kg,
+                                              lane_params[i].gravity_mps2, slopes[i],
+                                              pushes_x[i], pushes_z[i], steps, dt_s))
+        final, rows = stepper.run(*state, FLAT, dt_s, fx0l, fy0l, fxml, fyml, fx1l, fy1l, b0)
+        end = stepper.evaluate(*final, fx1l[-1], fy1l[-1], b0)
+        rows.append((final[0], final[1], final[2], final[4], end[0], end[1], end[2], end[3],
+                     end[4]))
+        out.finish_rows(i, step_n, np.array(rows, dtype=float))
+
+    vec = _VectorLanes(lane_params, lane_laws, law.kind.cop_form)
+    handoff_left = max(16, n // 16) if scalar_handoff is None else scalar_handoff
+    h = dt_s
+    hh = 0.5 * h
+    h6 = h / 6.0
+    buf = _Buffers(vec.n)
+    loads: list[Any] = []
+    for chunk_start in range(0, steps, _CHUNK_STEPS):
+        chunk = list(range(chunk_start, min(chunk_start + _CHUNK_STEPS, steps)))
+        t0 = np.asarray(chunk, dtype=float) * h
+        loads = []
+        for t, left in ((t0, False), (t0 + hh, False), (t0 + h, True)):
+            loads.extend(lane_loads.sample(t, left, vec.ids))
+        buf.start(chunk_start, vec.n)
+        for j, step_n in enumerate(chunk):
+            if vec.n == 0:
+                break
+            fx0, fy0, fxm, fym, fx1, fy1 = (a[j] for a in loads)
+            r1 = vec.stage(vec.theta, vec.omega, vec.phi, vec.dphi, vec.z, fx0, fy0)
+            # Contact resolution at the start of the step (as the scalar stepper does):
+            # only needed when a flat reaction is negative or some foot pivots.
+            if vec.masks is not None or (r1[5] < np.abs(r1[4])).any():
+                r1 = vec.resolve(fx0, fy0, r1)
+                switched = np.flatnonzero((vec.contact != FLAT) & (vec.phi == 0.0)
+                                          & (vec.dphi == 0.0))[:handoff_left]
+                if switched.size:
+                    out.flush(buf, vec.ids, j)
+                    for i in switched.tolist():
+                        hand_off(int(vec.ids[i]), step_n,
+                                 (vec.theta[i], vec.omega[i], 0.0, 0.0, vec.z[i]))
+                    handoff_left -= switched.size
+                    keep = np.ones(vec.n, dtype=bool)
+                    keep[switched] = False
+                    loads = vec.compact(keep, loads)
+                    buf.compact(keep)
+                    if vec.n == 0:
+                        break
+                    fx0, fy0, fxm, fym, fx1, fy1 = (a[j] for a in loads)
+                    r1 = tuple(x[keep] if isinstance(x, np.ndarray) else x for x in r1)
+            a1, p1, e1, tau = r1[0], r1[1], r1[2], r1[3]
+            heel, toe = edge_forces(r1[4], r1[5])
+            buf.put(j, vec.theta, heel, toe)
+            if out.record and step_n % record_every == 0:
+                out.record_row(step_n, vec.ids, (vec.theta, vec.omega, vec.phi, vec.z,
+                                                 vec.contact, tau, heel, toe))
+            theta, omega, phi, dphi, z = vec.theta, vec.omega, vec.phi, vec.dphi, vec.z
+            stage = vec.stage
+            if vec.masks is not None:
+                th2 = theta + hh * omega
+                om2 = omega + hh * a1
+                ph2 = phi + hh * dphi
+                dp2 = dphi + hh * p1
+                a2, p2, e2 = stage(th2, om2, ph2, dp2, z + hh * e1, fxm, fym, False)[:3]
+                th3 = theta + hh * om2
+                om3 = omega + hh * a2
+                ph3 = phi + hh * dp2
+                dp3 = dphi + hh * p2
+                a3, p3, e3 = stage(th3, om3, ph3, dp3, z + hh * e2, fxm, fym, False)[:3]
+                th4 = theta + h * om3
+                om4 = omega + h * a3
+                ph4 = phi + h * dp3
+                dp4 = dphi + h * p3
+                a4, p4, e4 = stage(th4, om4, ph4, dp4, z + h * e3, fx1, fy1, False)[:3]
+            else:
+                th2 = theta + hh * omega
+                om2 = omega + hh * a1
+                a2, _, e2 = stage(th2, om2, phi, dphi, z + hh * e1, fxm, fym, False)[:3]
+                th3 = theta + hh * om2
+                om3 = omega + hh * a2
+                a3, _, e3 = stage(th3, om3, phi, dphi, z + hh * e2, fxm, fym, False)[:3]
+                th4 = theta + h * om3
+                om4 = omega + h * a3
+                a4, _, e4 = stage(th4, om4, phi, dphi, z + h * e3, fx1, fy1, False)[:3]
+            vec.theta = theta + h6 * (omega + 2.0 * (om2 + om3) + om4)
+            vec.omega = omega + h6 * (a1 + 2.0 * (a2 + a3) + a4)
+            vec.z = z + h6 * (e1 + 2.0 * (e2 + e3) + e4)
+            if vec.masks is not None:
+                vec.phi = phi + h6 * (dphi + 2.0 * (dp2 + dp3) + dp4)
+                vec.dphi = dphi + h6 * (p1 + 2.0 * (p2 + p3) + p4)
+                vec.land()
+                falls = ((np.abs(vec.phi) > vec.fall_foot)
+                         | (np.abs(vec.theta + vec.phi) > vec.fall_body))
+            else:
+                falls = np.abs(vec.theta) > vec.fall_body
+            if falls.any():
+                # Fallen lanes are frozen: finish them now and drop them from the vector.
+                out.flush(buf, vec.ids, j + 1)
+                idx = np.flatnonzero(falls)
+                for i in idx.tolist():
+                    out.finish_fallen(int(vec.ids[i]), step_n + 1, (
+                        vec.theta[i], vec.omega[i], vec.phi[i], vec.z[i]))
+                keep = ~falls
+                loads = vec.compact(keep, loads)
+                buf.compact(keep)
+                vec.masks = vec.pivot_masks()
+            elif vec.masks is not None:
+                vec.masks = vec.pivot_masks()
+        out.flush(buf, vec.ids, len(chunk))
+
+    # Final sample (end of the run), contact resolved as the single run does.
+    if vec.n:
+        fx_end = loads[4][-1]
+        fy_end = loads[5][-1]
+        r = vec.stage(vec.theta, vec.omega, vec.phi, vec.dphi, vec.z, fx_end, fy_end)
+        r = vec.resolve(fx_end, fy_end, r)
+        heel, toe = edge_forces(r[4], r[5])
+        out.finish_active(vec.ids, steps, (vec.theta, vec.omega, vec.phi, vec.z, vec.contact,
+                                           r[3], heel, toe))
+    return out.result(h, target)
+
+
+class _VectorLanes:
+    """The active lanes' state and constants as arrays (a float where lanes share it)."""
+
+    def __init__(self, lane_params: list[PlaneParams], lane_laws: list[BalanceLaw],
+                 cop_form: bool) -> None:
+        n = len(lane_params)
+        self.n = n
+        self.ids = np.arange(n)
+        self.k = tuple(_column(col) for col in zip(*(model_constants(p) for p in lane_params),
+                                                   strict=True))
+        self.coeffs = tuple(_column(col) for col in zip(
+            *(law_coefficients(lw, p) for lw, p in zip(lane_laws, lane_params, strict=True)),
+            strict=True))
+        self.cop_form = cop_form
+        self.fd = _column([lw.fd_n for lw in lane_laws])
+        self.pd = _column([lw.pd_m for lw in lane_laws])
+        self.sat = _column([lw.torque_limit_nm if lw.torque_limit_nm is not None else np.inf
+                            for lw in lane_laws])
+        self.zlim = _column([lw.integral_limit if lw.integral_limit is not None else np.inf
+                             for lw in lane_laws])
+        self.use_sat = bool(np.isfinite(self.sat).any())
+        self.windup = self.use_sat or bool(np.isfinite(self.zlim).any())
+        self.not_bilateral = ~np.array([p.bilateral_contact for p in lane_params])
+        self.fall_foot = _column([p.fall_foot_angle_rad for p in lane_params])
+        self.fall_body = _column([p.fall_body_angle_rad for p in lane_params])
+        self.theta = np.zeros(n)
+        self.omega = np.zeros(n)
+        self.phi = np.zeros(n)
+        self.dphi = np.zeros(n)
+        self.z = np.zeros(n)
+        self.contact = np.full(n, FLAT, dtype=np.int8)
+        self.masks: tuple[Any, ...] | None = None
+        self._derive()
+
+    def _derive(self) -> None:
+        self.kflat = flat_constants(self.k)
+        self.half = self.k[4]
+        self.kf = self.coeffs[3]
+        self.fd_zero = isinstance(self.fd, float) and self.fd == 0.0
+        # Flat lanes have |theta| <= fall_body_angle_rad at every step start (fallen lanes
+        # leave the vector); with that limit well below pi/2, cos(theta) > 0 in every stage.
+        self.cos_from_sin = bool(np.all(np.asarray(self.fall_body) < 1.45))
+
+    def compact(self, keep: np.ndarray, loads: list[Any]) -> list[Any]:
+        """Drop the lanes where keep is False; return the loads for the kept lanes."""
+        def cut(x: Any) -> Any:
+            return x[keep] if isinstance(x, np.ndarray) else x
+        self.ids = self.ids[keep]
+        self.n = int(self.ids.size)
+        self.k = tuple(cut(x) for x in self.k)
+        self.coeffs = tuple(cut(x) for x in self.coeffs)
+        for name in ('fd', 'pd', 'sat', 'zlim', 'not_bilateral', 'fall_foot', 'fall_body',
+                     'theta', 'omega', 'phi', 'dphi', 'z', 'contact'):
+            setattr(self, name, cut(getattr(self, name)))
+        self._derive()
+        self.masks = self.pivot_masks()
+        return [x[:, keep] if isinstance(x, np.ndarray) else x for x in loads]
+
+    def pivot_masks(self, contact: np.ndarray | None = None) -> tuple[np.ndarray, ...] | None:
+        """(on_toe, on_heel, pivot, pivot_x) for the contact states, None if all flat."""
+        contact = self.contact if contact is None else contact
         on_toe = contact == ON_TOE
         on_heel = contact == ON_HEEL
         pivot = on_toe | on_heel
         if not pivot.any():
             return None
-        return on_toe, on_heel, pivot, where(on_heel, -half, half)
+        return on_toe, on_heel, pivot, np.where(on_heel, -self.half, self.half)
 
-    def stage(theta: np.ndarray, omega: np.ndarray, phi: np.ndarray, dphi: np.ndarray,
-              z: np.ndarray, fx: np.ndarray, fy: np.ndarray,
-              masks: tuple[np.ndarray, ...] | None, reactions: bool = True
-              ) -> tuple[Any, ...]:
-        # -> (theta'', phi'', integrand, tau, F_H - F_T, F_H + F_T, tangential); with
-        # reactions=False (force form, flat lanes only) the last two may be None.
-        s = sin(theta)
-        c = cos(theta)
-        tau = law_torque(s, c, theta, omega, z, coeffs)
+    def stage(self, theta: np.ndarray, omega: np.ndarray, phi: np.ndarray, dphi: np.ndarray,
+              z: np.ndarray, fx: Any, fy: Any, reactions: bool = True,
+              masks: Any = False) -> tuple[Any, ...]:
+        """(theta'', phi'', integrand, tau, F_H - F_T, F_H + F_T, tangential) per lane.
+
+        With reactions=False (force form, flat lanes) the last two may be None.
+        """
+        masks = self.masks if masks is False else masks
+        s = np.sin(theta)
+        # All lanes flat and |theta| below the fall limit (< pi/2): cos >= 0, and
+        # sqrt(1 - s^2) is cheaper than a second transcendental.
+        c = np.sqrt(1.0 - s * s) if masks is None and self.cos_from_sin else np.cos(theta)
+        tau = law_torque(s, c, theta, omega, z, self.coeffs)
         raw = tau
-        if use_sat:
-            tau = np.clip(tau, -sat, sat)
-        dd, diff, total, tan = flat_dynamics(s, c, omega, tau, fx, fy, kflat,
-                                             reactions or masks is not None)
+        if self.use_sat:
+            tau = np.clip(tau, -self.sat, self.sat)
+        dd, diff, total, tan = flat_dynamics(s, c, omega, tau, fx, fy, self.kflat,
+                                             reactions or self.cop_form or masks is not None)
         ddphi = 0.0
         if masks is not None:
             on_toe, _on_heel, pivot, pivot_x = masks
             ddp, ddphi_p, normal, tanp = pivot_dynamics(
-                s, c, sin(phi), cos(phi), omega, dphi, tau, fx, fy, pivot_x, k)
-            dd = where(pivot, ddp, dd)
-            ddphi = where(pivot, ddphi_p, 0.0)
-            diff = where(pivot, where(on_toe, -normal, normal), diff)
-            total = where(pivot, normal, total)
-            tan = where(pivot, tanp, tan)
-        e = cop_error(diff, total, half, pd) if cop_form else force_error(diff, fd)
-        if windup:
-            stop = ((z >= zlim) & (e > 0.0)) | ((z <= -zlim) & (e < 0.0))
-            stop |= (raw != tau) & (kf * e * (raw - tau) > 0.0)
-            e = where(stop, 0.0, e)
+                s, c, np.sin(phi), np.cos(phi), omega, dphi, tau, fx, fy, pivot_x, self.k)
+            dd = np.where(pivot, ddp, dd)
+            ddphi = np.where(pivot, ddphi_p, 0.0)
+            diff = np.where(pivot, np.where(on_toe, -normal, normal), diff)
+            total = np.where(pivot, normal, total)
+            tan = np.where(pivot, tanp, tan)
+        if self.cop_form:
+            e = cop_error(diff, total, self.half, self.pd)
+        elif self.fd_zero:
+            e = diff                                # force_error(diff, 0.0)
+        else:
+            e = force_error(diff, self.fd)
+        if self.windup:
+            stop = ((z >= self.zlim) & (e > 0.0)) | ((z <= -self.zlim) & (e < 0.0))
+            stop |= (raw != tau) & (self.kf * e * (raw - tau) > 0.0)
+            e = np.where(stop, 0.0, e)
         return dd, ddphi, e, tau, diff, total, tan
 
-    def resolve(theta: np.ndarray, omega: np.ndarray, phi: np.ndarray, dphi: np.ndarray,
-                z: np.ndarray, fx: np.ndarray, fy: np.ndarray, contact: np.ndarray,
-                masks: tuple[np.ndarray, ...] | None, fallen: np.ndarray,
-                r1: tuple[Any, ...]) -> tuple[np.ndarray, Any, tuple[Any, ...]]:
+    def resolve(self, fx: Any, fy: Any, r1: tuple[Any, ...]) -> tuple[Any, ...]:
         """Per-lane contact resolution from the flat reactions (`resolve_contact`)."""
-        eligible = not_bilateral & ~fallen & ((contact == FLAT) | ((phi == 0.0) & (dphi == 0.0)))
-        flat_r = r1 if masks is None else stage(theta, omega, phi, dphi, z, fx, fy, None)
+        contact = self.contact
+        eligible = self.not_bilateral & ((contact == FLAT)
+                                         | ((self.phi == 0.0) & (self.dphi == 0.0)))
+        flat_r = r1 if self.masks is None else self.stage(
+            self.theta, self.omega, self.phi, self.dphi, self.z, fx, fy, masks=None)
         heel0, toe0 = edge_forces(flat_r[4], flat_r[5])
-        new = where(heel0 < 0.0, where(heel0 <= toe0, ON_TOE, ON_HEEL),
-                    where(toe0 < 0.0, ON_HEEL, FLAT))
-        new = where(eligible, new, contact).astype(np.int8)
-        if masks is not None or (new != contact).any():
-            masks = pivot_masks(new)
-            r1 = stage(theta, omega, phi, dphi, z, fx, fy, masks)
-        return new, masks, r1
+        new = np.where(heel0 < 0.0, np.where(heel0 <= toe0, ON_TOE, ON_HEEL),
+                       np.where(toe0 < 0.0, ON_HEEL, FLAT))
+        new = np.where(eligible, new, contact).astype(np.int8)
+        if self.masks is not None or (new != contact).any():
+            self.contact = new
+            self.masks = self.pivot_masks()
+            r1 = self.stage(self.theta, self.omega, self.phi, self.dphi, self.z, fx, fy)
+        return r1
 
-    theta = np.zeros(n)
-    omega = np.zeros(n)
-    phi = np.zeros(n)
-    dphi = np.zeros(n)
-    z = np.zeros(n)
-    contact = np.full(n, FLAT, dtype=np.int8)
-    min_fh = np.full(n, np.inf)
-    min_ft = np.full(n, np.inf)
-    lost_step = np.full(n, -1)
-    fall_step = np.full(n, -1)
-    last_out = np.full(n, -1)
-    band = SETTLING_FRACTION * np.maximum(np.abs(target - theta), SETTLING_FLOOR_RAD)
-    target_ok = np.where(np.isfinite(target), target, 0.0)
-    not_bilateral = ~bilateral
+    def land(self) -> None:
+        """Inelastic landing of the lanes whose foot angle came back through 0."""
+        contact = self.contact
+        landed = (((contact == ON_TOE) & (self.phi <= 0.0))
+                  | ((contact == ON_HEEL) & (self.phi >= 0.0)))
+        if landed.any():
+            land_theta = self.theta + self.phi
+            pivot_x = np.where(contact == ON_HEEL, -self.half, self.half)
+            land_omega = landing_omega(np.sin(land_theta), np.cos(land_theta), 0.0, 1.0,
+                                       self.omega, self.dphi, pivot_x, self.k)
+            self.theta = np.where(landed, land_theta, self.theta)
+            self.omega = np.where(landed, land_omega, self.omega)
+            self.contact = np.where(landed, FLAT, contact).astype(np.int8)
+        flat_now = self.contact == FLAT
+        self.phi = np.where(flat_now, 0.0, self.phi)
+        self.dphi = np.where(flat_now, 0.0, self.dphi)
 
-    record = record_every is not None
-    if record:
-        n_rec = steps // record_every + 1
-        names = ('theta_rad', 'dtheta_radps', 'tau_nm', 'heel_n', 'toe_n', 'integral',
-                 'foot_angle_rad', 'contact')
-        series = {name: np.empty((n_rec, n)) for name in names}
-        times = []
-    shared_loads = all(p is slopes[0] for p in slopes) and all(
-        p is pushes_x[0] for p in pushes_x) and all(p is pushes_z[0] for p in pushes_z)
 
-    row = 0
-    h = dt_s
-    hh = 0.5 * h
-    h6 = h / 6.0
-    masks = None
-    any_fallen = False
-    fallen = np.zeros(n, dtype=bool)
-    buf_theta = np.empty((_CHUNK_STEPS, n))
-    buf_heel = np.empty((_CHUNK_STEPS, n))
-    buf_toe = np.empty((_CHUNK_STEPS, n))
-    for chunk_start in range(0, steps, _CHUNK_STEPS):
-        chunk = np.arange(chunk_start, min(chunk_start + _CHUNK_STEPS, steps))
-        t0 = chunk * h
-        loads = []
-        for t, left in ((t0, False), (t0 + hh, False), (t0 + h, True)):
-            if shared_loads:
-                alpha = slopes[0].sample(t, left=left)[:, None]
-                px = pushes_x[0].sample(t, left=left)[:, None]
-                pz = pushes_z[0].sample(t, left=left)[:, None]
-            else:
-                alpha = _sample_lanes(slopes, t, left)
-                px = _sample_lanes(pushes_x, t, left)
-                pz = _sample_lanes(pushes_z, t, left)
-            weight = mass * grav
-            fx_t = weight * np.sin(alpha) + px
-            fy_t = weight * (1.0 - np.cos(alpha)) + pz
-            if fx_t.shape[1] == 1:
-                # Shared loads: one float per step broadcasts cheaper than a stride-0 row.
-                loads.append(fx_t[:, 0].tolist())
-                loads.append(fy_t[:, 0].tolist())
-            else:
-                loads.append(fx_t)
-                loads.append(fy_t)
-        fx0s, fy0s, fxms, fyms, fx1s, fy1s = loads
-        m = len(chunk)
-        for j, step_n in enumerate(chunk.tolist()):
-            fx0, fy0, fxm, fym, fx1, fy1 = fx0s[j], fy0s[j], fxms[j], fyms[j], fx1s[j], fy1s[j]
-            r1 = stage(theta, omega, phi, dphi, z, fx0, fy0, masks)
-            # Contact resolution at the start of the step (as the scalar stepper does):
-            # only needed when a flat reaction is negative or some foot pivots.
-            if masks is not None or (r1[5] < np.abs(r1[4])).any():
-                contact, masks, r1 = resolve(theta, omega, phi, dphi, z, fx0, fy0, contact,
-                                             masks, fallen, r1)
-            a1, p1, e1, tau = r1[0], r1[1], r1[2], r1[3]
-            heel, toe = edge_forces(r1[4], r1[5])
-            if any_fallen:
-                tau = where(fallen, 0.0, tau)
-                heel = where(fallen, 0.0, heel)
-                toe = where(fallen, 0.0, toe)
-                buf_heel[j] = where(fallen, np.inf, heel)
-                buf_toe[j] = where(fallen, np.inf, toe)
-            else:
-                buf_heel[j] = heel
-                buf_toe[j] = toe
-            buf_theta[j] = theta
-            if record and step_n % record_every == 0:
-                for name, val in (('theta_rad', theta), ('dtheta_radps', omega),
-                                  ('tau_nm', tau), ('heel_n', heel), ('toe_n', toe),
-                                  ('integral', z), ('foot_angle_rad', phi),
-                                  ('contact', contact)):
-                    series[name][row] = val
-                times.append(step_n * h)
-                row += 1
+class _Buffers:
+    """Per-chunk samples of theta, F_H, F_T of the active lanes (for the summaries)."""
 
-            if masks is not None:
-                th2 = theta + hh * omega
-                om2 = omega + hh * a1
-                ph2 = phi + hh * dphi
-                dp2 = dphi + hh * p1
-                a2, p2, e2 = stage(th2, om2, ph2, dp2, z + hh * e1, fxm, fym, masks, cop_form)[:3]
-                th3 = theta + hh * om2
-                om3 = omega + hh * a2
-                ph3 = phi + hh * dp2
-                dp3 = dphi + hh * p2
-                a3, p3, e3 = stage(th3, om3, ph3, dp3, z + hh * e2, fxm, fym, masks, cop_form)[:3]
-                th4 = theta + h * om3
-                om4 = omega + h * a3
-                ph4 = phi + h * dp3
-                dp4 = dphi + h * p3
-                a4, p4, e4 = stage(th4, om4, ph4, dp4, z + h * e3, fx1, fy1, masks, cop_form)[:3]
-            else:
-                th2 = theta + hh * omega
-                om2 = omega + hh * a1
-                a2, _, e2 = stage(th2, om2, phi, dphi, z + hh * e1, fxm, fym, None, cop_form)[:3]
-                th3 = theta + hh * om2
-                om3 = omega + hh * a2
-                a3, _, e3 = stage(th3, om3, phi, dphi, z + hh * e2, fxm, fym, None, cop_form)[:3]
-                th4 = theta + h * om3
-                om4 = omega + h * a3
-                a4, _, e4 = stage(th4, om4, phi, dphi, z + h * e3, fx1, fy1, None, cop_form)[:3]
-            new_theta = theta + h6 * (omega + 2.0 * (om2 + om3) + om4)
-            new_omega = omega + h6 * (a1 + 2.0 * (a2 + a3) + a4)
-            new_z = z + h6 * (e1 + 2.0 * (e2 + e3) + e4)
-            if masks is not None:
-                new_phi = phi + h6 * (dphi + 2.0 * (dp2 + dp3) + dp4)
-                new_dphi = dphi + h6 * (p1 + 2.0 * (p2 + p3) + p4)
-                landed = (((contact == ON_TOE) & (new_phi <= 0.0))
-                          | ((contact == ON_HEEL) & (new_phi >= 0.0)))
-                if landed.any():
-                    land_theta = new_theta + new_phi
-                    pivot_x = where(contact == ON_HEEL, -half, half)
-                    land_omega = landing_omega(sin(land_theta), cos(land_theta), 0.0, 1.0,
-                                               new_omega, new_dphi, pivot_x, k)
-                    new_theta = where(landed, land_theta, new_theta)
-                    new_omega = where(landed, land_omega, new_omega)
-                    new_phi = where(landed, 0.0, new_phi)
-                    new_dphi = where(landed, 0.0, new_dphi)
-                    contact = where(landed, FLAT, contact).astype(np.int8)
-                flat_now = contact == FLAT
-                new_phi = where(flat_now, 0.0, new_phi)
-                new_dphi = where(flat_now, 0.0, new_dphi)
-                falls = ~fallen & ((np.abs(new_phi) > fall_foot)
-                                   | (np.abs(new_theta + new_phi) > fall_body))
-            else:
-                new_phi = phi
-                new_dphi = dphi
-                falls = ~fallen & (np.abs(new_theta) > fall_body)
-            if any_fallen:
-                new_theta = where(fallen, theta, new_theta)
-                new_omega = where(fallen, omega, new_omega)
-                new_phi = where(fallen, phi, new_phi)
-                new_dphi = where(fallen, dphi, new_dphi)
-                new_z = where(fallen, z, new_z)
-            if falls.any():
-                fall_step = where(falls, step_n + 1, fall_step)
-                contact = where(falls, FALLEN, contact).astype(np.int8)
-                fallen = fallen | falls
-                any_fallen = True
-                masks = pivot_masks(contact)
-            elif masks is not None:
-                masks = pivot_masks(contact)
-            theta, omega, phi, dphi, z = new_theta, new_omega, new_phi, new_dphi, new_z
-        # Per-chunk summary bookkeeping (vectorised over the chunk's steps).
-        hb, tb = buf_heel[:m], buf_toe[:m]
-        np.minimum(min_fh, hb.min(axis=0), out=min_fh)
-        np.minimum(min_ft, tb.min(axis=0), out=min_ft)
-        lost = (hb <= 0.0) | (tb <= 0.0)
+    def __init__(self, n: int) -> None:
+        self.theta = np.empty((_CHUNK_STEPS, n))
+        self.heel = np.empty((_CHUNK_STEPS, n))
+        self.toe = np.empty((_CHUNK_STEPS, n))
+        self.first_step = 0
+        self.flushed = 0
+
+    def start(self, first_step: int, n: int) -> None:
+        """Begin a chunk whose row 0 is step first_step."""
+        if self.theta.shape[1] != n:
+            self.__init__(n)
+        self.first_step = first_step
+        self.flushed = 0
+
+    def put(self, j: int, theta: np.ndarray, heel: np.ndarray, toe: np.ndarray) -> None:
+        """Store the samples of row j."""
+        self.theta[j] = theta
+        self.heel[j] = heel
+        self.toe[j] = toe
+
+    def compact(self, keep: np.ndarray) -> None:
+        """Drop lanes (their rows were flushed)."""
+        self.theta = self.theta[:, keep]
+        self.heel = self.heel[:, keep]
+        self.toe = self.toe[:, keep]
+
+
+class _Results:
+    """Per-lane summary quantities and series, merged as lanes finish."""
+
+    def __init__(self, n: int, steps: int, record_every: int | None) -> None:
+        self.n = n
+        self.steps = steps
+        self.min_fh = np.full(n, np.inf)
+        self.min_ft = np.full(n, np.inf)
+        self.lost_step = np.full(n, -1)
+        self.last_out = np.full(n, -1)
+        self.fall_step = np.full(n, -1)
+        self.final = np.zeros((n, 4))        # theta, tau, heel, toe at the end
+        self.band = np.zeros(n)
+        self.target = np.zeros(n)
+        self.record = record_every is not None
+        self.every = record_every or 1
+        self.names = ('theta_rad', 'dtheta_radps', 'foot_angle_rad', 'integral', 'contact',
+                      'tau_nm', 'heel_n', 'toe_n')
+        if self.record:
+            n_rec = steps // self.every + 1
+            self.series = {name: np.zeros((n_rec, n)) for name in self.names}
+
+    def flush(self, buf: _Buffers, ids: np.ndarray, upto: int) -> None:
+        """Fold buffer rows [flushed, upto) of the active lanes ids into the summaries."""
+        lo = buf.flushed
+        if upto <= lo or ids.size == 0:
+            buf.flushed = max(buf.flushed, upto)
+            return
+        hb, tb, th = buf.heel[lo:upto], buf.toe[lo:upto], buf.theta[lo:upto]
+        self.min_fh[ids] = np.minimum(self.min_fh[ids], hb.min(axis=0))
+        self.min_ft[ids] = np.minimum(self.min_ft[ids], tb.min(axis=0))
+        lost = np.minimum(hb, tb) <= 0.0
         has = lost.any(axis=0)
         if has.any():
-            first = chunk_start + np.argmax(lost, axis=0)
-            lost_step = where((lost_step < 0) & has, first, lost_step)
-        out = np.abs(buf_theta[:m] - target_ok) > band
-        has = out.any(axis=0)
+            first = buf.first_step + lo + np.argmax(lost, axis=0)
+            cur = self.lost_step[ids]
+            self.lost_step[ids] = np.where((cur < 0) & has, first, cur)
+        outside = np.abs(th - self.target[ids]) > self.band[ids]
+        has = outside.any(axis=0)
         if has.any():
-            last = chunk_start + m - 1 - np.argmax(out[::-1], axis=0)
-            last_out = where(has, last, last_out)
+            last = buf.first_step + upto - 1 - np.argmax(outside[::-1], axis=0)
+            self.last_out[ids] = np.where(has, last, self.last_out[ids])
+        buf.flushed = upto
 
-    # Final sample (end of the run), contact resolved as the single run does.
-    fx_end = loads[4][-1]
-    fy_end = loads[5][-1]
-    r = stage(theta, omega, phi, dphi, z, fx_end, fy_end, masks)
-    contact_end, _, r = resolve(theta, omega, phi, dphi, z, fx_end, fy_end, contact, masks,
-                                fallen, r)
-    tau = r[3]
-    heel, toe = edge_forces(r[4], r[5])
-    fallen_end = contact_end == FALLEN
-    tau = where(fallen_end, 0.0, tau)
-    heel = where(fallen_end, 0.0, heel)
-    toe = where(fallen_end, 0.0, toe)
-    alive = ~fallen_end
-    min_fh = where(alive, np.minimum(min_fh, heel), min_fh)
-    min_ft = where(alive, np.minimum(min_ft, toe), min_ft)
-    lost_step = where(alive & (lost_step < 0) & ((heel <= 0.0) | (toe <= 0.0)), steps,
-                      lost_step)
-    last_out = where(np.abs(theta - target) > band, steps, last_out)
-    if record and steps % record_every == 0:
-        for name, val in (('theta_rad', theta), ('dtheta_radps', omega), ('tau_nm', tau),
-                          ('heel_n', heel), ('toe_n', toe), ('integral', z),
-                          ('foot_angle_rad', phi), ('contact', contact_end)):
-            series[name][row] = val
-        times.append(steps * h)
-        row += 1
+    def record_row(self, step_n: int, ids: np.ndarray, values: tuple[Any, ...]) -> None:
+        """Store one recorded sample (theta, omega, phi, z, contact, tau, heel, toe)."""
+        r = step_n // self.every
+        for name, val in zip(self.names, values, strict=True):
+            self.series[name][r, ids] = val
 
-    fell = fall_step >= 0
-    settled = np.isfinite(target) & ~fell & (last_out < steps)
-    settle = where(settled, np.round((last_out + 1) * h, 9), np.nan)
-    lost_time = where(lost_step >= 0, np.round(lost_step * h, 9), np.nan)
-    arrays = {
-        'final_theta': theta.copy(),
-        'final_tau': np.asarray(tau, dtype=float),
-        'final_fh_minus_ft': np.asarray(heel - toe, dtype=float),
-        'min_fh': min_fh,
-        'min_ft': min_ft,
-        'contact_lost': lost_step >= 0,
-        'contact_lost_time': lost_time,
-        'settling_time': settle,
-    }
-    summaries = []
-    for i in range(n):
-        summary = {}
-        for key in SUMMARY_KEYS:
-            value = arrays[key][i]
-            if key == 'contact_lost':
-                summary[key] = bool(value)
-            elif key in ('contact_lost_time', 'settling_time'):
-                summary[key] = None if math.isnan(value) else float(value)
-            else:
-                summary[key] = float(value)
-        summaries.append(summary)
-    result = BatchResult(
-        summaries=summaries,
-        summary_arrays=arrays,
-        stationary_angle_rad=target,
-        fell=fell,
-        fall_time_s=where(fell, np.round(fall_step * h, 9), np.nan),
-    )
-    if record:
-        result.time_s = np.asarray(times)
-        result.series = {name: arr[:row] for name, arr in series.items()}
-        result.series['contact'] = result.series['contact'].astype(np.int8)
-    return result
+    def finish_rows(self, i: int, start: int, rec: np.ndarray) -> None:
+        """Lane i finished by the scalar path: rows for steps start..steps (incl. the end)."""
+        contact = rec[:, 4].astype(np.int8)
+        alive = contact != FALLEN
+        heel, toe = rec[:, 6], rec[:, 7]
+        if alive.any():
+            self.min_fh[i] = min(self.min_fh[i], heel[alive].min())
+            self.min_ft[i] = min(self.min_ft[i], toe[alive].min())
+        lost = np.flatnonzero(alive & ((heel <= 0.0) | (toe <= 0.0)))
+        if lost.size and self.lost_step[i] < 0:
+            self.lost_step[i] = start + lost[0]
+        outside = np.flatnonzero(np.abs(rec[:, 0] - self.target[i]) > self.band[i])
+        if outside.size:
+            self.last_out[i] = start + outside[-1]
+        fallen = np.flatnonzero(~alive)
+        if fallen.size:
+            self.fall_step[i] = start + fallen[0]
+        self.final[i] = (rec[-1, 0], rec[-1, 5], rec[-1, 6], rec[-1, 7])
+        if self.record:
+            first = -(-start // self.every)
+            idx = np.arange(first, self.steps + 1, self.every)
+            for col, name in enumerate(self.names):
+                self.series[name][idx // self.every, i] = rec[idx - start, col]
+
+    def finish_fallen(self, i: int, fall_step: int, frozen: tuple[float, ...]) -> None:
+        """Lane i fell during step fall_step - 1; its state stays frozen to the end."""
+        self.fall_step[i] = fall_step
+        theta, omega, phi, z = frozen
+        self.final[i] = (theta, 0.0, 0.0, 0.0)
+        if abs(theta - self.target[i]) > self.band[i]:
+            self.last_out[i] = self.steps
+        if self.record:
+            first = -(-fall_step // self.every)
+            rows = np.arange(first, self.steps + 1, self.every) // self.every
+            for name, val in zip(self.names, (theta, omega, phi, z, FALLEN, 0.0, 0.0, 0.0),
+                                 strict=True):
+                self.series[name][rows, i] = val
+
+    def finish_active(self, ids: np.ndarray, steps: int, values: tuple[Any, ...]) -> None:
+        """The lanes still in the vector at the end: their final sample."""
+        theta, _omega, _phi, _z, _contact, tau, heel, toe = values
+        self.final[ids] = np.stack([theta, tau, heel, toe], axis=1)
+        self.min_fh[ids] = np.minimum(self.min_fh[ids], heel)
+        self.min_ft[ids] = np.minimum(self.min_ft[ids], toe)
+        lost = (heel <= 0.0) | (toe <= 0.0)
+        cur = self.lost_step[ids]
+        self.lost_step[ids] = np.where(lost & (cur < 0), steps, cur)
+        outside = np.abs(theta - self.target[ids]) > self.band[ids]
+        self.last_out[ids] = np.where(outside, steps, self.last_out[ids])
+        if self.record and steps % self.every == 0:
+            self.record_row(steps, ids, values)
+
+    def result(self, h: float, target: np.ndarray) -> BatchResult:
+        """Assemble the BatchResult."""
+        fell = self.fall_step >= 0
+        settled = np.isfinite(target) & ~fell & (self.last_out < self.steps)
+        arrays = {
+            'final_theta': self.final[:, 0].copy(),
+            'final_tau': self.final[:, 1].copy(),
+            'final_fh_minus_ft': self.final[:, 2] - self.final[:, 3],
+            'min_fh': self.min_fh,
+            'min_ft': self.min_ft,
+            'contact_lost': self.lost_step >= 0,
+            'contact_lost_time': np.where(self.lost_step >= 0,
+                                          np.round(self.lost_step * h, 9), np.nan),
+            'settling_time': np.where(settled, np.round((self.last_out + 1) * h, 9), np.nan),
+        }
+        summaries = []
+        for i in range(self.n):
+            summary: dict[str, Any] = {}
+            for key in SUMMARY_KEYS:
+                value = arrays[key][i]
+                if key == 'contact_lost':
+                    summary[key] = bool(value)
+                elif key in ('contact_lost_time', 'settling_time'):
+                    summary[key] = None if math.isnan(value) else float(value)
+                else:
+                    summary[key] = float(value)
+            summaries.append(summary)
+        result = BatchResult(
+            summaries=summaries,
+            summary_arrays=arrays,
+            stationary_angle_rad=target,
+            fell=fell,
+            fall_time_s=np.where(fell, np.round(self.fall_step * h, 9), np.nan),
+        )
+        if self.record:
+            n_rec = self.steps // self.every + 1
+            result.time_s = np.arange(n_rec) * (self.every * h)
+            result.series = dict(self.series)
+            result.series['contact'] = result.series['contact'].astype(np.int8)
+        return result

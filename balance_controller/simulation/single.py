@@ -13,7 +13,7 @@ from balance_controller.control_law.laws import BalanceLaw, law_coefficients
 from balance_controller.model.dynamics import model_constants, stationary_angle_rad
 from balance_controller.model.loads import PiecewiseLinearProfile, as_profile
 from balance_controller.model.params import Contact, PlaneParams, PlaneState
-from balance_controller.model.stepper import FALLEN, make_scalar_stepper
+from balance_controller.model.stepper import FALLEN, ScalarStepper, make_scalar_stepper
 
 #: The keys of every run summary, in order.
 SUMMARY_KEYS = (
@@ -68,6 +68,17 @@ class SimulationResult:
     stationary_angle_rad: float = 0.0
     fell: bool = False
     fall_time_s: float | None = None
+
+
+def stepper_for(params: PlaneParams, law: BalanceLaw) -> tuple[ScalarStepper, float]:
+    """The scalar closed-loop stepper of a parameter set and law, and its b0 argument."""
+    coeffs = law_coefficients(law, params)
+    stepper = make_scalar_stepper(
+        model_constants(params), coeffs, cop_form=law.kind.cop_form, fd_n=law.fd_n,
+        pd_m=law.pd_m, torque_limit_nm=law.torque_limit_nm, integral_limit=law.integral_limit,
+        bilateral=params.bilateral_contact, fall_foot_angle_rad=params.fall_foot_angle_rad,
+        fall_body_angle_rad=params.fall_body_angle_rad)
+    return stepper, coeffs[0]
 
 
 def check_timing(duration_s: float, dt_s: float) -> int:
@@ -208,14 +219,7 @@ def simulate(
         msg = f'initial_state must be a PlaneState, got {type(state).__name__}'
         raise ValueError(msg)
 
-    k = model_constants(params)
-    coeffs = law_coefficients(law, params)
-    stepper = make_scalar_stepper(
-        k, coeffs, cop_form=law.kind.cop_form, fd_n=law.fd_n, pd_m=law.pd_m,
-        torque_limit_nm=law.torque_limit_nm, integral_limit=law.integral_limit,
-        bilateral=params.bilateral_contact, fall_foot_angle_rad=params.fall_foot_angle_rad,
-        fall_body_angle_rad=params.fall_body_angle_rad)
-    b0 = coeffs[0]
+    stepper, b0 = stepper_for(params, law)
     fx0, fy0, fxm, fym, fx1, fy1 = load_samples(
         params.body_mass_kg, params.gravity_mps2, slope_p, push_x_p, push_z_p, steps, dt_s)
     final, rows = stepper.run(state.theta_rad, state.dtheta_radps, state.foot_angle_rad,

@@ -620,7 +620,7 @@ class _Results:
             self.fall_step[i] = start + fallen[0]
         self.final[i] = (rec[-1, 0], rec[-1, 5], rec[-1, 6], rec[-1, 7])
         if self.record:
-            first = -(-start // self.every)
+            first = -(-start // self.every) * self.every   # first recorded step >= start
             idx = np.arange(first, self.steps + 1, self.every)
             for col, name in enumerate(self.names):
                 self.series[name][idx // self.every, i] = rec[idx - start, col]
@@ -633,8 +633,8 @@ class _Results:
         if abs(theta - self.target[i]) > self.band[i]:
             self.last_out[i] = self.steps
         if self.record:
-            first = -(-fall_step // self.every)
-            rows = np.arange(first, self.steps + 1, self.every) // self.every
+            first = -(-fall_step // self.every)            # first recorded row after
+            rows = np.arange(first, self.steps // self.every + 1)
             for name, val in zip(self.names, (theta, omega, phi, z, FALLEN, 0.0, 0.0, 0.0),
                                  strict=True):
                 self.series[name][rows, i] = val

@@ -22,7 +22,10 @@ def _same(a, b):
             assert a[key] == pytest.approx(b[key], abs=1e-9, rel=1e-9), key
 
 
-def test_lanes_agree_with_single_runs_including_contact_switching_and_falls():
+@pytest.mark.parametrize('handoff', [None, 0, 1], ids=['scalar', 'masks', 'mixed'])
+def test_lanes_agree_with_single_runs_including_contact_switching_and_falls(handoff):
+    # Lanes that lose contact are finished by the scalar stepper (default), switch in the
+    # vector path with per-lane masks (0), or both (1: the first one handed off).
     params = PlaneParams()
     lanes = {
         'kf': [0.0, 0.075, 0.3, 0.075, 0.05, 0.1],
@@ -31,14 +34,18 @@ def test_lanes_agree_with_single_runs_including_contact_switching_and_falls():
         'foot_mass_kg': [0.12, 0.0, 0.12, 0.5, 0.12, 0.12],
     }
     slopes = [0.1, 0.1, 0.1, step_profile(0.25, 1.0), ramp_profile(0.3, 1.0, 1.5), 0.1]
-    batch = simulate_batch(params, BalanceLaw(), lanes, slope=slopes, duration_s=6.0)
+    batch = simulate_batch(params, BalanceLaw(), lanes, slope=slopes, duration_s=6.0,
+                           record_every=7, scalar_handoff=handoff)
     for i in range(6):
         law = BalanceLaw(kf=lanes['kf'][i], dalpha_rad=lanes['dalpha_rad'][i])
         p = PlaneParams(body_inertia_kgm2=lanes['body_inertia_kgm2'][i],
                         foot_mass_kg=lanes['foot_mass_kg'][i])
-        single = simulate(p, law, slope=slopes[i], duration_s=6.0)
+        single = simulate(p, law, slope=slopes[i], duration_s=6.0, record_every=7)
         _same(batch.summaries[i], single.summary)
         assert bool(batch.fell[i]) == single.fell
+        assert np.allclose(batch.series['theta_rad'][:, i], single.theta_rad, atol=1e-9)
+        assert np.allclose(batch.series['heel_n'][:, i], single.heel_n, atol=1e-6)
+        assert np.array_equal(batch.series['contact'][:, i], single.contact)
         assert batch.stationary_angle_rad[i] == pytest.approx(single.stationary_angle_rad)
     assert batch.fell.tolist() == [False, False, True, True, False, False]
     assert batch.summary_arrays['final_theta'].shape == (6,)
@@ -93,6 +100,7 @@ def test_series_are_decimated_and_optional():
         ({'slope': [0.1, math.nan]}, r'slope\[1\] must be finite'),
         ({'dt_s': -0.001}, r'dt_s must be in \(0, 0.1\]'),
         ({'record_every': 0}, 'record_every must be None or an int >= 1'),
+        ({'scalar_handoff': -1}, 'scalar_handoff must be None or an int >= 0'),
     ],
 )
 def test_bad_batch_input(kwargs, words):

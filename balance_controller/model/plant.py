@@ -64,6 +64,16 @@ class PlanePlant:
         return self._state_cache
 
     @property
+    def theta_rad(self) -> float:
+        """The current ankle angle theta (cheaper than ``state.theta_rad``)."""
+        return self._x[0]
+
+    @property
+    def dtheta_radps(self) -> float:
+        """The current ankle rate (cheaper than ``state.dtheta_radps``)."""
+        return self._x[1]
+
+    @property
     def contact(self) -> Contact:
         """The current contact state (cheaper than ``state.contact``)."""
         return _CONTACTS[self._contact]

@@ -17,6 +17,7 @@ def test_upright_at_rest_stays_and_weight_is_shared():
     for _ in range(100):
         f = plant.step(0.0, DT)
     assert plant.state == PlaneState(0.0, 0.0)
+    assert (plant.theta_rad, plant.dtheta_radps, plant.contact) == (0.0, 0.0, Contact.FLAT)
     assert f.heel_n == pytest.approx(p.total_weight_n / 2, abs=1e-12)
     assert f.toe_n == pytest.approx(p.total_weight_n / 2, abs=1e-12)
     assert f.tangential_n == pytest.approx(0.0, abs=1e-12)

@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from balance_controller.control_law import BalanceLaw
 from balance_controller.model import PlaneParams
@@ -106,3 +108,21 @@ def test_series_are_decimated_and_optional():
 def test_bad_batch_input(kwargs, words):
     with pytest.raises(ValueError, match=words):
         simulate_batch(**{'duration_s': 0.1, **kwargs})
+
+
+@settings(max_examples=12, deadline=None)
+@given(
+    kd=st.floats(0.5, 3.0), kp=st.floats(5.0, 30.0), kf=st.floats(0.0, 0.4),
+    dalpha=st.floats(-0.15, 0.1), inertia=st.floats(0.09, 0.4), foot=st.floats(0.0, 1.0),
+    alpha=st.floats(-0.3, 0.3), h=st.sampled_from([0.0, 0.065]),
+)
+def test_random_lanes_agree_with_single_runs(kd, kp, kf, dalpha, inertia, foot, alpha, h):
+    params = PlaneParams(ankle_height_m=h)
+    lanes = {'kd': [kd, 1.25], 'kp': [kp, 6.0], 'kf': [kf, 0.075], 'dalpha_rad': [dalpha, 0.0],
+             'body_inertia_kgm2': [inertia, 0.15], 'foot_mass_kg': [foot, 0.12]}
+    batch = simulate_batch(params, BalanceLaw(), lanes, slope=[alpha, 0.1], duration_s=1.5)
+    single = simulate(PlaneParams(ankle_height_m=h, body_inertia_kgm2=inertia,
+                                  foot_mass_kg=foot),
+                      BalanceLaw(kd=kd, kp=kp, kf=kf, dalpha_rad=dalpha), slope=alpha,
+                      duration_s=1.5)
+    _same(batch.summaries[0], single.summary)

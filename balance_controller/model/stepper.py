@@ -109,6 +109,7 @@ def make_scalar_stepper(
     windup = sat is not None or zlim is not None
     kf = coeffs[3]
     simple = not windup and not cop_form
+    fd_zero = fd_n == 0.0
 
     def stage(theta: float, omega: float, phi: float, dphi: float, z: float, fx: float,
               fy: float, contact: int, co: tuple[float, ...]) -> tuple[float, ...]:
@@ -122,7 +123,9 @@ def make_scalar_stepper(
         if contact == FLAT:
             dd, diff, total, tan = flat_dynamics(s, c, omega, tau, fx, fy, kflat)
             if simple:
-                return dd, 0.0, force_error(diff, fd_n), tau, diff, total, tan
+                # force_error(diff, F_d) with F_d = 0 is diff itself.
+                e = diff if fd_zero else force_error(diff, fd_n)
+                return dd, 0.0, e, tau, diff, total, tan
             ddphi = 0.0
         else:
             pivot_x = half_length if contact == ON_TOE else -half_length

@@ -145,3 +145,16 @@ def test_bad_params_or_law_type():
         simulate({'M': 4}, BalanceLaw())
     with pytest.raises(ValueError, match='law must be a BalanceLaw'):
         simulate(P, 'gc')
+
+
+@pytest.mark.parametrize('theta_d', [-0.05, 0.08])
+def test_theta_d_does_not_change_the_stationary_state(theta_d):
+    # Sec. 2.2: theta_d "does not influence the stationary state" (the integral absorbs it).
+    base = simulate(P, BalanceLaw(), slope=0.1).summary
+    moved = simulate(P, BalanceLaw(theta_d_rad=theta_d), slope=0.1).summary
+    assert moved['final_theta'] == pytest.approx(base['final_theta'], abs=1e-5)
+    assert moved['final_tau'] == pytest.approx(0.0, abs=1e-4)
+    # ... but without the integral (Kf = 0) it does.
+    a = simulate(P, BalanceLaw(kf=0.0), slope=0.1).summary['final_theta']
+    b = simulate(P, BalanceLaw(kf=0.0, theta_d_rad=theta_d), slope=0.1).summary['final_theta']
+    assert abs(a - b) > 0.01

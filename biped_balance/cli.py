@@ -132,7 +132,9 @@ def _build_parser() -> argparse.ArgumentParser:
     _add_model_options(lqr)
     lqr.add_argument('--json', action='store_true', help='print JSON')
 
-    fig = sub.add_parser('figures', help="regenerate the analogues of the paper's Figs. 4-9")
+    fig = sub.add_parser('figures', help="regenerate the analogues of the paper's Figs. 4-9, "
+                         'each curve with bilateral (the paper\'s simulator) and unilateral '
+                         'contacts')
     fig.add_argument('--out', type=Path, required=True, metavar='DIR',
                      help='output directory (PNG, CSV, summary.md, summary.json)')
     fig.add_argument('--no-progress', action='store_true', help='no progress bar')
@@ -246,7 +248,8 @@ def _cmd_figures(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary))
     else:
-        print(f'wrote figures, CSV, summary.md and summary.json to {args.out}')
+        print(f'wrote figures, CSV, summary.md and summary.json (bilateral and unilateral '
+              f'contacts) to {args.out}')
     return 0
 
 

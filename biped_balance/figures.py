@@ -1,4 +1,15 @@
-"""The analogues of the paper's Figs. 4-9: run specs, CSV and PNG writers, summary tables."""
+"""The analogues of the paper's Figs. 4-9: run specs, CSV and PNG writers, summary tables.
+
+Every curve is run under both contact models of the plant:
+
+- **bilateral** (`PlaneParams(bilateral_contact=True)`): the edges never lift and the
+  reactions may go negative. This is the paper's reproduction (its Fig. 7(b) shows F_H < 0
+  while theta converges, and its Fig. 5 shows law (1) oscillating but bounded), plotted
+  with solid lines;
+- **unilateral** (the default model): an edge whose reaction would go negative lifts, the
+  foot rotates and the robot can fall. This is the physical check, plotted with thin dashed
+  lines of the same colour, with the instant it loses contact (x) and falls (o) marked.
+"""
 
 from __future__ import annotations
 
@@ -6,8 +17,8 @@ import csv
 import json
 import math
 import sys
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -31,6 +42,15 @@ STEP_ONSET_S = 1.0
 
 #: One CSV / plot sample every this many 1 ms steps (the summaries use every step).
 RECORD_EVERY = 10
+
+#: The contact models every curve is run under: the paper's reproduction first.
+CONTACT_MODELS = ('bilateral', 'unilateral')
+
+#: The window at the end of a run over which `swing_end` is measured, s.
+END_WINDOW_S = 3.0
+
+#: Paper figure number per figure file stem (for titles).
+PAPER_FIGURE = {f'fig{n}': f'Fig. {n}' for n in range(4, 10)}
 
 
 @dataclass(frozen=True)
@@ -61,6 +81,8 @@ class FigureSpec:
         panels: series plotted, one panel each ('theta', 'tau', 'heel', 'toe', 'forces',
             'slope').
         duration_s: run length.
+        ylims: panel -> (low, high) y-axis limits where a diverging curve would squash the
+            others (the axes are then clipped; the numbers are in the summary).
     """
 
     name: str
@@ -68,6 +90,7 @@ class FigureSpec:
     curves: tuple[Curve, ...]
     panels: tuple[str, ...]
     duration_s: float = 15.0
+    ylims: Mapping[str, tuple[float, float]] = field(default_factory=dict)
 
 
 def inverse_response_rad(time_s: np.ndarray, theta_rad: np.ndarray) -> float:
@@ -144,25 +167,53 @@ def figure_specs(params: PlaneParams | None = None) -> tuple[FigureSpec, ...]:
         Curve(f'Kd={fast.kd:.3g} Kp={fast.kp:.3g} Kf={fast.kf:.3g}', fast, on, p),
     )
     return (
-        FigureSpec('fig4', 'Effect of GRF feedback: law (2), alpha = 0.1, K_f swept',
-                   fig4, ('theta', 'forces', 'tau')),
-        FigureSpec('fig5', 'Removal of gravity compensation: law (1), K_f swept',
-                   fig5, ('theta',)),
-        FigureSpec('fig6', 'Robustness to the compensation error dalpha: law (22)',
-                   fig6, ('theta',)),
-        FigureSpec('fig7', 'Steps of the slope at t = 1 s: law (2)', fig7, ('theta', 'heel')),
+        FigureSpec('fig4', 'Effect of GRF feedback: law (2), alpha = 0.1 rad, K_f swept',
+                   fig4, ('theta', 'tau', 'heel', 'toe'),
+                   ylims={'theta': (-0.7, 0.5), 'tau': (-4.0, 4.0), 'heel': (-20.0, 60.0),
+                          'toe': (-20.0, 60.0)}),
+        FigureSpec('fig5', 'Removal of gravity compensation: law (1), alpha = 0.1 rad, '
+                   'K_f swept', fig5, ('theta', 'heel')),
+        FigureSpec('fig6', 'Robustness to the compensation error dalpha: law (22), '
+                   'alpha = 0.1 rad', fig6, ('theta',)),
+        FigureSpec('fig7', 'Steps of the slope alpha at t = 1 s: law (2)', fig7,
+                   ('theta', 'heel')),
         FigureSpec('fig8', 'Ramps of the slope to 0.3 rad over dT from t = 1 s: law (2)',
                    fig8, ('slope', 'theta', 'heel')),
-        FigureSpec('fig9', 'Faster response: law (2), roots of (25) placed at -13 rad/s', fig9,
-                   ('theta', 'forces'), duration_s=5.0),
+        FigureSpec('fig9', 'Faster response: law (2), roots of (25) at -13 rad/s, '
+                   'alpha = 0.1 rad', fig9, ('theta', 'heel', 'toe'), duration_s=5.0),
     )
+
+def with_contact(curve: Curve, contact_model: str) -> Curve:
+    """Return the curve with its model switched to one contact model.
+
+    Args:
+        curve: the run.
+        contact_model: 'bilateral' (edges never lift) or 'unilateral' (edges lift, the
+            robot can fall).
+
+    Returns:
+        A copy of the curve whose params have `bilateral_contact` set accordingly.
+
+    Raises:
+        ValueError: unknown contact model.
+    """
+    if contact_model not in CONTACT_MODELS:
+        msg = f'contact_model must be one of {CONTACT_MODELS}, got {contact_model!r}'
+        raise ValueError(msg)
+    bilateral = contact_model == 'bilateral'
+    return replace(curve, params=replace(curve.params, bilateral_contact=bilateral))
 
 
 def run_curve(curve: Curve, duration_s: float, dt_s: float = 0.001) -> SimulationResult:
     """Simulate one curve (the summary uses every step, the series every RECORD_EVERY).
 
+    One scalar run per curve: with 1-6 curves per figure, `simulate_batch` costs more than
+    the single runs it replaces (measured: fig4's 5 runs 1.0 s in a batch, 0.27 s single;
+    all 21 law (2) runs of 15 s in one batch 1.34 s, about 1.1 s single), so the figures
+    stay on `simulate`.
+
     Args:
-        curve: the run.
+        curve: the run (its params say which contact model).
         duration_s: run length, s.
         dt_s: RK4 step, s.
 
@@ -173,22 +224,43 @@ def run_curve(curve: Curve, duration_s: float, dt_s: float = 0.001) -> Simulatio
                     dt_s=dt_s, record_every=RECORD_EVERY)
 
 
-def curve_summary(curve: Curve, result: SimulationResult) -> dict[str, Any]:
-    """Key numbers of one run: the simulator's summary plus inverse response and margin.
+def run_summary(result: SimulationResult) -> dict[str, Any]:
+    """Key numbers of one run under one contact model.
+
+    Args:
+        result: the simulation.
+
+    Returns:
+        The simulator's summary (`SUMMARY_KEYS`) plus stationary_angle, fell, fall_time,
+        inverse_response, max_abs_theta and swing_end (the largest |theta - theta_f| over
+        the last END_WINDOW_S of the recorded series: ~0 for a settled run, the remaining
+        oscillation amplitude otherwise).
+    """
+    row: dict[str, Any] = dict(result.summary)
+    row['stationary_angle'] = result.stationary_angle_rad
+    row['fell'] = bool(result.fell)
+    row['fall_time'] = result.fall_time_s
+    row['inverse_response'] = inverse_response_rad(result.time_s, result.theta_rad)
+    theta = np.asarray(result.theta_rad, dtype=float)
+    time_s = np.asarray(result.time_s, dtype=float)
+    row['max_abs_theta'] = float(np.max(np.abs(theta)))
+    late = time_s >= time_s[-1] - END_WINDOW_S
+    row['swing_end'] = float(np.max(np.abs(theta[late] - result.stationary_angle_rad)))
+    return row
+
+
+def curve_summary(curve: Curve, results: Mapping[str, SimulationResult]) -> dict[str, Any]:
+    """Key numbers of one curve: per contact model, plus the linear gain margin.
 
     Args:
         curve: the run.
-        result: its simulation.
+        results: contact model name -> its simulation (normally both CONTACT_MODELS).
 
     Returns:
-        A JSON-friendly dict.
+        A dict with 'label', 'gain_margin' and 'routh_stable' (the linear analysis at the
+        final slope, the same for both models) and one `run_summary` per contact model.
     """
     row: dict[str, Any] = {'label': curve.label}
-    row.update(result.summary)
-    row['stationary_angle'] = result.stationary_angle_rad
-    row['fell'] = result.fell
-    row['fall_time'] = result.fall_time_s
-    row['inverse_response'] = inverse_response_rad(result.time_s, result.theta_rad)
     final_alpha = curve.slope.final_value
     try:
         report = analyze_law(curve.params, curve.law, Load(ground_tilt_rad=final_alpha))
@@ -197,6 +269,8 @@ def curve_summary(curve: Curve, result: SimulationResult) -> dict[str, Any]:
     except ValueError:
         row['gain_margin'] = math.nan
         row['routh_stable'] = None
+    for model, result in results.items():
+        row[model] = run_summary(result)
     return row
 
 
@@ -241,30 +315,46 @@ def _pyplot() -> Any:
 
 _PANEL_LABELS = {
     'theta': 'theta [rad]',
-    'tau': 'tau [N m]',
-    'heel': 'F_H [N]',
-    'toe': 'F_T [N]',
+    'tau': 'tau [N·m]',
+    'heel': 'F_H (heel) [N]',
+    'toe': 'F_T (toe) [N]',
     'forces': 'F_H, F_T [N]',
-    'slope': 'alpha [rad]',
+    'slope': 'slope alpha [rad]',
+}
+
+_PANEL_SERIES = {
+    'theta': 'theta_rad',
+    'tau': 'tau_nm',
+    'heel': 'heel_n',
+    'toe': 'toe_n',
+}
+
+#: Line styles of the two contact models in the figures.
+_STYLE = {
+    'bilateral': {'linestyle': '-', 'linewidth': 1.6},
+    'unilateral': {'linestyle': '--', 'linewidth': 0.9},
 }
 
 
+def _until_fall(result: SimulationResult, series: np.ndarray) -> np.ndarray:
+    """The series with NaN after the fall (the frozen FALLEN state is not drawn)."""
+    values = np.asarray(series, dtype=float)
+    if not result.fell or result.fall_time_s is None:
+        return values
+    return np.where(np.asarray(result.time_s) > result.fall_time_s, np.nan, values)
+
+
 def _plot_panel(ax: Any, panel: str, curve: Curve | None, result: SimulationResult,
-                label: str, color: Any) -> None:
+                label: str, color: Any, **style: Any) -> None:
     t = result.time_s
-    if panel == 'theta':
-        ax.plot(t, result.theta_rad, label=label, color=color)
-    elif panel == 'tau':
-        ax.plot(t, result.tau_nm, label=label, color=color)
-    elif panel == 'heel':
-        ax.plot(t, result.heel_n, label=label, color=color)
-    elif panel == 'toe':
-        ax.plot(t, result.toe_n, label=label, color=color)
+    if panel in _PANEL_SERIES:
+        series = _until_fall(result, getattr(result, _PANEL_SERIES[panel]))
+        ax.plot(t, series, label=label, color=color, **style)
     elif panel == 'forces':
         ax.plot(t, result.heel_n, label=f'{label} F_H', color=color)
         ax.plot(t, result.toe_n, label=f'{label} F_T', color=color, linestyle='--')
     elif panel == 'slope' and curve is not None:
-        ax.plot(t, curve.slope.sample(t), label=label, color=color)
+        ax.plot(t, curve.slope.sample(t), label=label, color=color, **style)
     ax.set_ylabel(_PANEL_LABELS[panel])
 
 
@@ -291,53 +381,136 @@ def write_series_plot(path: Path, result: SimulationResult, title: str = '') -> 
         plt.close(fig)
 
 
-def _plot_figure(path: Path, spec: FigureSpec, runs: Sequence[tuple[Curve, SimulationResult]]
-                 ) -> None:
+def unilateral_events(result: SimulationResult) -> dict[str, float | None]:
+    """The instants a unilateral run loses contact and falls (None if never).
+
+    Args:
+        result: a run.
+
+    Returns:
+        {'contact_lost': s or None, 'fell': s or None}.
+    """
+    return {'contact_lost': result.summary['contact_lost_time'],
+            'fell': result.fall_time_s if result.fell else None}
+
+
+def _mark(ax: Any, result: SimulationResult, series: np.ndarray, when: float | None,
+          marker: str, color: Any) -> None:
+    if when is None:
+        return
+    y = float(np.interp(when, result.time_s, series))
+    ax.plot([when], [y], marker=marker, color=color, markersize=8, markeredgewidth=1.8,
+            markerfacecolor='none', linestyle='none')
+
+
+def _plot_figure(path: Path, spec: FigureSpec,
+                 runs: Sequence[tuple[Curve, Mapping[str, SimulationResult]]]) -> None:
+    from matplotlib.lines import Line2D
+
     plt = _pyplot()
     n = len(spec.panels)
-    fig, axes = plt.subplots(n, 1, sharex=True, figsize=(7, 2.6 * n + 0.6), squeeze=False)
-    for i, (curve, result) in enumerate(runs):
+    fig, axes = plt.subplots(n, 1, sharex=True, figsize=(9.5, 2.4 * n + 1.2), squeeze=False)
+    handles = []
+    for i, (curve, results) in enumerate(runs):
         color = f'C{i % 10}'
+        handles.append(Line2D([], [], color=color, linewidth=2.0, label=curve.label))
         for ax, panel in zip(axes[:, 0], spec.panels, strict=True):
-            _plot_panel(ax, panel, curve, result, curve.label, color)
-    for ax in axes[:, 0]:
+            if panel == 'slope':  # the load is the same for both contact models
+                _plot_panel(ax, panel, curve, results[CONTACT_MODELS[0]], curve.label, color)
+                continue
+            for model, result in results.items():
+                _plot_panel(ax, panel, curve, result, f'{curve.label} {model}', color,
+                            **_STYLE[model])
+                series = getattr(result, _PANEL_SERIES[panel])
+                events = unilateral_events(result)
+                if model == 'unilateral':
+                    _mark(ax, result, series, events['contact_lost'], 'x', color)
+                _mark(ax, result, series, events['fell'], 'o', color)
+    for ax, panel in zip(axes[:, 0], spec.panels, strict=True):
         ax.grid(True, alpha=0.3)
-    axes[0, 0].legend(fontsize=7, ncol=2)
+        ax.axhline(0.0, color='0.4', linewidth=0.6)
+        if panel in spec.ylims:
+            ax.set_ylim(*spec.ylims[panel])
+            ax.text(0.99, 0.02, 'axis clipped', transform=ax.transAxes, ha='right',
+                    va='bottom', fontsize=7, color='0.4')
     axes[-1, 0].set_xlabel('time [s]')
-    fig.suptitle(f'{spec.name}: {spec.title}', fontsize=10)
-    fig.tight_layout()
+    gray = '0.2'
+    handles += [
+        Line2D([], [], color='none', label=''),
+        Line2D([], [], color=gray, label='bilateral\n(paper\'s simulator)', **_STYLE['bilateral']),
+        Line2D([], [], color=gray, label='unilateral\n(physical check;\nhidden under solid\n'
+               'where they agree)', **_STYLE['unilateral']),
+        Line2D([], [], color=gray, marker='x', linestyle='none', markersize=8,
+               markeredgewidth=1.8, label='unilateral:\ncontact lost'),
+        Line2D([], [], color=gray, marker='o', markerfacecolor='none', linestyle='none',
+               markersize=8, markeredgewidth=1.8, label='fell'),
+    ]
+    fig.legend(handles=handles, loc='center right', fontsize=8, frameon=False,
+               labelspacing=0.9)
+    fig.suptitle(f'{PAPER_FIGURE.get(spec.name, spec.name)} (model analogue): {spec.title}',
+                 fontsize=10)
+    fig.tight_layout(rect=(0.0, 0.0, 0.79, 1.0))
     try:
         fig.savefig(path, dpi=100)
     finally:
         plt.close(fig)
 
 
-def _figure_csv(path: Path, runs: Sequence[tuple[Curve, SimulationResult]]) -> None:
-    columns: dict[str, np.ndarray] = {'time_s': runs[0][1].time_s}
-    for curve, result in runs:
-        for name, series in (('theta_rad', result.theta_rad), ('tau_nm', result.tau_nm),
-                             ('heel_n', result.heel_n), ('toe_n', result.toe_n)):
-            columns[f'{curve.label} {name}'] = series
-    _write_columns(path, columns)
+#: Per-curve series in the figure CSVs.
+CSV_SERIES = ('theta_rad', 'tau_nm', 'heel_n', 'toe_n', 'contact')
+
+
+def _figure_csv(path: Path, runs: Sequence[tuple[Curve, Mapping[str, SimulationResult]]]
+                ) -> None:
+    names = ['contact_model', 'time_s']
+    names += [f'{curve.label} {s}' for curve, _ in runs for s in CSV_SERIES]
+    with path.open('w', newline='') as handle:
+        writer = csv.writer(handle)
+        writer.writerow(names)
+        for model in CONTACT_MODELS:
+            results = [res[model] for _, res in runs]
+            data = np.column_stack(
+                [results[0].time_s]
+                + [np.asarray(getattr(r, s), dtype=float) for r in results for s in CSV_SERIES])
+            writer.writerows([model, *(f'{v:.9g}' for v in row)] for row in data)
+
+
+#: Columns of the summary.md tables (one row per curve and contact model).
+MARKDOWN_KEYS = ('label', 'contact', 'final_theta', 'final_tau', 'min_fh', 'min_ft',
+                 'settling_time', 'contact_lost_time', 'fell', 'fall_time', 'swing_end',
+                 'inverse_response', 'gain_margin')
 
 
 def _markdown(summary: dict[str, Any]) -> str:
-    keys = ('label', 'final_theta', 'final_tau', 'min_fh', 'min_ft', 'settling_time',
-            'contact_lost_time', 'inverse_response', 'gain_margin')
     lines = ['# Figures 4-9: key numbers per curve', '']
     params = summary['params']
     lines.append('Model: ' + ', '.join(f'{k} = {v:g}' for k, v in params.items()) + '.')
-    lines.append('Times in s, angles in rad, forces in N, torque in N·m; "-" = never '
-                 '(no contact loss) or not settled.')
+    lines.append('')
+    lines.append('Each curve is run twice: **bilateral** contacts (edges never lift, reactions '
+                 'may go negative: the paper\'s simulator, solid lines in the PNGs) and '
+                 '**unilateral** contacts (an edge lifts when its reaction would go negative, '
+                 'the foot rotates, the robot can fall: the physical check, dashed lines).')
+    lines.append('')
+    lines.append('Times in s, angles in rad, forces in N, torque in N·m; "-" = never (no '
+                 'contact loss, no fall) or not settled. contact_lost_time: first sample with '
+                 'F_H <= 0 or F_T <= 0 (bilateral: a reaction went negative; unilateral: an '
+                 f'edge lifted). swing_end: max |theta - theta_f| over the last '
+                 f'{END_WINDOW_S:g} s. gain_margin: linear analysis (28), the same for both.')
     lines.append('')
     for fig in summary['figures']:
-        lines.append(f"## {fig['name']}: {fig['title']}")
+        title = PAPER_FIGURE.get(fig['name'], fig['name'])
+        lines.append(f"## {fig['name']} ({title}): {fig['title']}")
         lines.append('')
-        lines.append('| ' + ' | '.join(keys) + ' |')
-        lines.append('|' + '---|' * len(keys))
+        lines.append('| ' + ' | '.join(MARKDOWN_KEYS) + ' |')
+        lines.append('|' + '---|' * len(MARKDOWN_KEYS))
         for row in fig['curves']:
-            cells = [_cell(row.get(k)) for k in keys]
-            lines.append('| ' + ' | '.join(cells) + ' |')
+            for model in CONTACT_MODELS:
+                if model not in row:
+                    continue
+                merged = dict(row[model], label=row['label'], contact=model,
+                              gain_margin=row['gain_margin'])
+                cells = [_cell(merged.get(k)) for k in MARKDOWN_KEYS]
+                lines.append('| ' + ' | '.join(cells) + ' |')
         lines.append('')
     return '\n'.join(lines)
 
@@ -345,7 +518,7 @@ def _markdown(summary: dict[str, Any]) -> str:
 def _cell(value: Any) -> str:
     if value is None:
         return '-'
-    if isinstance(value, bool):
+    if isinstance(value, (bool, np.bool_)):
         return 'yes' if value else 'no'
     if isinstance(value, float):
         return f'{value:.4g}'
@@ -383,15 +556,22 @@ def generate_figures(
 ) -> dict[str, Any]:
     """Run Figs. 4-9 and write figN.png, figN.csv, summary.md and summary.json in out_dir.
 
+    Every curve is run under both CONTACT_MODELS (bilateral: the paper's reproduction;
+    unilateral: the physical check). figN.csv holds both, told apart by its first column
+    `contact_model` (all bilateral rows, then all unilateral rows).
+
     Args:
         out_dir: output directory (created if missing).
         progress: show a tqdm progress bar on stderr.
-        params: model parameters (default Table 1 with the default I and m).
+        params: model parameters (default Table 1 with the default I and m); its
+            `bilateral_contact` is overridden per run.
         specs: the figures to run (default `figure_specs(params)`).
         runner: runs one curve (tests pass a shorter one).
 
     Returns:
-        The summary (also written as summary.json).
+        The summary (also written as summary.json): per figure and curve, 'label',
+        'gain_margin', 'routh_stable' and a `run_summary` dict under 'bilateral' and
+        'unilateral'.
     """
     from tqdm import tqdm
 
@@ -407,20 +587,29 @@ def generate_figures(
             'I_kgm2': p.body_inertia_kgm2,
             'm_kg': p.foot_mass_kg,
         },
+        'contact_models': {
+            'bilateral': "edges never lift, reactions may go negative (the paper's simulator)",
+            'unilateral': 'an edge lifts when its reaction would go negative; the foot '
+                          'rotates and the robot can fall (the physical check)',
+        },
         'figures': [],
     }
-    total = sum(len(s.curves) for s in specs)
+    total = len(CONTACT_MODELS) * sum(len(s.curves) for s in specs)
     with tqdm(total=total, disable=not progress, file=sys.stderr, unit='run',
               desc='figures') as bar:
         for spec in specs:
             runs = []
             for curve in spec.curves:
-                runs.append((curve, runner(curve, spec.duration_s)))
-                bar.update(1)
+                results = {}
+                for model in CONTACT_MODELS:
+                    results[model] = runner(with_contact(curve, model), spec.duration_s)
+                    bar.update(1)
+                runs.append((curve, results))
             _plot_figure(out / f'{spec.name}.png', spec, runs)
             _figure_csv(out / f'{spec.name}.csv', runs)
             summary['figures'].append({
                 'name': spec.name,
+                'paper_figure': PAPER_FIGURE.get(spec.name),
                 'title': spec.title,
                 'curves': [curve_summary(c, r) for c, r in runs],
             })

@@ -198,10 +198,14 @@ def test_console_script_figures_end_to_end(tmp_path):
     assert 'Traceback' not in proc.stderr
     for n in range(4, 10):
         assert (out / f'fig{n}.png').read_bytes()[:4] == b'\x89PNG'
-        assert (out / f'fig{n}.csv').read_text().startswith('time_s,')
+        assert (out / f'fig{n}.csv').read_text().startswith('contact_model,time_s,')
     summary = json.loads((out / 'summary.json').read_text())
     assert json.loads(proc.stdout) == summary
     assert [f['name'] for f in summary['figures']] == [f'fig{n}' for n in range(4, 10)]
+    fig7 = summary['figures'][3]['curves'][-1]
+    assert fig7['label'] == 'alpha=0.25'
+    assert fig7['bilateral']['fell'] is False and fig7['bilateral']['min_fh'] < 0
+    assert fig7['unilateral']['fell'] is True
     assert '## fig9' in (out / 'summary.md').read_text()
     bad = subprocess.run([script, 'simulate', '--dt', '0'], capture_output=True, text=True,
                          timeout=60, check=False)

@@ -26,14 +26,12 @@ import numpy as np
 from balance_controller.control_law.laws import BalanceLaw
 from balance_controller.model.dynamics import slope_load, stationary_angle_rad
 from balance_controller.model.params import PlaneParams
+from balance_controller.validation import check_finite, check_non_negative, check_positive
 
 
 def _check_finite(name: str, value: float) -> float:
-    value = float(value)
-    if not math.isfinite(value):
-        msg = f'{name} must be finite, got {value!r}'
-        raise ValueError(msg)
-    return value
+    """`check_finite` of any value float() accepts (the analysis takes numpy scalars)."""
+    return check_finite(name, float(value))
 
 
 def _check_rho(rho: float) -> float:
@@ -71,10 +69,7 @@ class LoopGains:
         for name in ('kd', 'kp', 'kf', 'theta_d_rad', 'dalpha_rad', 'fd_n'):
             object.__setattr__(self, name, _check_finite(name, getattr(self, name)))
         if self.gravity_moment_nm is not None:
-            value = _check_finite('gravity_moment_nm', self.gravity_moment_nm)
-            if value < 0.0:
-                msg = f'gravity_moment_nm must be >= 0, got {value}'
-                raise ValueError(msg)
+            value = check_non_negative('gravity_moment_nm', float(self.gravity_moment_nm))
             object.__setattr__(self, 'gravity_moment_nm', value)
 
     def compensation_nm(self, params: PlaneParams) -> float:
@@ -286,9 +281,7 @@ def routh_hurwitz_stable(coefficients: tuple[float, float, float, float]) -> boo
         msg = f'expected 4 coefficients (p3, p2, p1, p0), got {len(coefficients)}'
         raise ValueError(msg)
     p3, p2, p1, p0 = (_check_finite(f'p{3 - i}', c) for i, c in enumerate(coefficients))
-    if p3 <= 0.0:
-        msg = f'p3 must be > 0, got {p3!r}'
-        raise ValueError(msg)
+    check_positive('p3', p3)
     return p2 > 0.0 and p1 > 0.0 and p0 > 0.0 and p2 * p1 > p0 * p3
 
 

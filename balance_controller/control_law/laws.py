@@ -14,6 +14,7 @@ from balance_controller.control_law.kernels import (  # noqa: F401  (re-exported
     law_torque,
 )
 from balance_controller.model.params import PlaneParams
+from balance_controller.validation import check_finite
 
 
 class LawKind(enum.StrEnum):
@@ -48,16 +49,6 @@ EQUATION_KINDS: dict[int, LawKind] = {
     20: LawKind.GC_COP,
     22: LawKind.GC,
 }
-
-
-def _finite(name: str, value: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        msg = f'{name} must be a real number, got {value!r}'
-        raise ValueError(msg)
-    if not math.isfinite(value):
-        msg = f'{name} must be finite, got {value}'
-        raise ValueError(msg)
-    return float(value)
 
 
 @dataclass(frozen=True)
@@ -107,7 +98,7 @@ class BalanceLaw:
             raise ValueError(msg) from exc
         object.__setattr__(self, 'kind', kind)
         for name in ('kd', 'kp', 'kf', 'theta_d_rad', 'fd_n', 'pd_m', 'dalpha_rad'):
-            object.__setattr__(self, name, _finite(name, getattr(self, name)))
+            object.__setattr__(self, name, check_finite(name, getattr(self, name)))
         if kind.cop_form and self.fd_n != 0.0:
             msg = 'fd_n (law 19) needs a force-form law (no-gc or gc); use pd_m with gc-cop'
             raise ValueError(msg)
@@ -121,7 +112,7 @@ class BalanceLaw:
             value = getattr(self, name)
             if value is None:
                 continue
-            value = _finite(name, value)
+            value = check_finite(name, value)
             if value <= 0.0 and name != 'gravity_moment_nm':
                 msg = f'{name} must be > 0 (or None for no limit), got {value}'
                 raise ValueError(msg)

@@ -6,6 +6,8 @@ import enum
 import math
 from dataclasses import dataclass, field
 
+from balance_controller.validation import check_finite, check_non_negative, check_positive
+
 #: Default body inertia about the ankle, kg·m² (see docs/api-balance-core.md, "Defaults").
 DEFAULT_BODY_INERTIA_KGM2 = 0.15
 #: Default foot mass, kg: 4.12 kg (the robot of Sec. 4.1) minus the 4 kg body of Table 1.
@@ -23,33 +25,6 @@ class Contact(enum.IntEnum):
     ON_TOE = 2
     #: Foot or body angle passed its limit: the robot has fallen, the state is frozen.
     FALLEN = 3
-
-
-def _check_finite(name: str, value: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        msg = f'{name} must be a real number, got {value!r}'
-        raise ValueError(msg)
-    value = float(value)
-    if not math.isfinite(value):
-        msg = f'{name} must be finite, got {value}'
-        raise ValueError(msg)
-    return value
-
-
-def _check_positive(name: str, value: float) -> float:
-    value = _check_finite(name, value)
-    if value <= 0.0:
-        msg = f'{name} must be > 0, got {value}'
-        raise ValueError(msg)
-    return value
-
-
-def _check_non_negative(name: str, value: float) -> float:
-    value = _check_finite(name, value)
-    if value < 0.0:
-        msg = f'{name} must be >= 0, got {value}'
-        raise ValueError(msg)
-    return value
 
 
 @dataclass(frozen=True)
@@ -95,14 +70,14 @@ class PlaneParams:
 
     def __post_init__(self) -> None:
         """Validate every field; raise ValueError naming the first bad one."""
-        _check_positive('body_mass_kg', self.body_mass_kg)
-        _check_positive('com_distance_m', self.com_distance_m)
-        inertia = _check_positive('body_inertia_kgm2', self.body_inertia_kgm2)
-        _check_non_negative('foot_mass_kg', self.foot_mass_kg)
-        half = _check_positive('foot_half_length_m', self.foot_half_length_m)
-        _check_non_negative('ankle_height_m', self.ankle_height_m)
-        _check_positive('gravity_mps2', self.gravity_mps2)
-        _check_non_negative('foot_com_height_m', self.foot_com_height_m)
+        check_positive('body_mass_kg', self.body_mass_kg)
+        check_positive('com_distance_m', self.com_distance_m)
+        inertia = check_positive('body_inertia_kgm2', self.body_inertia_kgm2)
+        check_non_negative('foot_mass_kg', self.foot_mass_kg)
+        half = check_positive('foot_half_length_m', self.foot_half_length_m)
+        check_non_negative('ankle_height_m', self.ankle_height_m)
+        check_positive('gravity_mps2', self.gravity_mps2)
+        check_non_negative('foot_com_height_m', self.foot_com_height_m)
         point_mass = self.body_mass_kg * self.com_distance_m**2
         if inertia < point_mass * (1.0 - 1e-12):
             msg = (
@@ -113,13 +88,13 @@ class PlaneParams:
         if self.foot_inertia_kgm2 is None:
             foot_inertia = self.foot_mass_kg * (2.0 * half) ** 2 / 12.0
         else:
-            foot_inertia = _check_non_negative('foot_inertia_kgm2', self.foot_inertia_kgm2)
+            foot_inertia = check_non_negative('foot_inertia_kgm2', self.foot_inertia_kgm2)
         object.__setattr__(self, '_foot_inertia', foot_inertia)
         if not isinstance(self.bilateral_contact, bool):
             msg = f'bilateral_contact must be a bool, got {self.bilateral_contact!r}'
             raise ValueError(msg)
-        fall_foot = _check_positive('fall_foot_angle_rad', self.fall_foot_angle_rad)
-        fall_body = _check_positive('fall_body_angle_rad', self.fall_body_angle_rad)
+        fall_foot = check_positive('fall_foot_angle_rad', self.fall_foot_angle_rad)
+        fall_body = check_positive('fall_body_angle_rad', self.fall_body_angle_rad)
         if fall_foot >= math.pi / 2 or fall_body >= math.pi / 2:
             msg = 'fall_foot_angle_rad and fall_body_angle_rad must be < pi/2'
             raise ValueError(msg)
@@ -167,7 +142,7 @@ class PlaneState:
     def __post_init__(self) -> None:
         """Validate values and the consistency of the contact with the foot angle."""
         for name in ('theta_rad', 'dtheta_radps', 'foot_angle_rad', 'dfoot_angle_radps'):
-            object.__setattr__(self, name, _check_finite(name, getattr(self, name)))
+            object.__setattr__(self, name, check_finite(name, getattr(self, name)))
         try:
             contact = Contact(self.contact)
         except ValueError as exc:

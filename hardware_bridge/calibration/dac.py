@@ -6,6 +6,8 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+from balance_controller.validation import check_positive
+
 
 class DacOutput(NamedTuple):
     """One channel's conversion.
@@ -60,10 +62,7 @@ class DacCalibration:
             'amplifier_gain_a_per_v',
             'full_scale_v',
         ):
-            v = getattr(self, name)
-            if not math.isfinite(v) or v <= 0:
-                msg = f'D/A {name} = {v} must be finite and > 0'
-                raise ValueError(msg)
+            check_positive(f'D/A {name}', getattr(self, name))
         if self.efficiency > 1:
             msg = f'D/A efficiency = {self.efficiency} must be <= 1'
             raise ValueError(msg)

@@ -2,21 +2,10 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-
-def _finite_tuple(name: str, values: Sequence[float], length: int) -> tuple[float, ...]:
-    out = tuple(float(v) for v in values)
-    if len(out) != length:
-        msg = f'{name}: expected {length} values, got {len(out)}'
-        raise ValueError(msg)
-    for i, v in enumerate(out):
-        if not math.isfinite(v):
-            msg = f'{name}[{i}] = {v} is not finite'
-            raise ValueError(msg)
-    return out
+from balance_controller.validation import check_finite_tuple
 
 
 class LoadCellCalibration:
@@ -32,12 +21,12 @@ class LoadCellCalibration:
 
     def __init__(self, newtons_per_count: Sequence[float], offset_counts: Sequence[float]) -> None:
         n = len(newtons_per_count)
-        self.newtons_per_count = _finite_tuple('newtons_per_count', newtons_per_count, n)
+        self.newtons_per_count = check_finite_tuple('newtons_per_count', newtons_per_count, n)
         for i, g in enumerate(self.newtons_per_count):
             if g <= 0:
                 msg = f'newtons_per_count[{i}] = {g} must be > 0'
                 raise ValueError(msg)
-        self.offset_counts = _finite_tuple('offset_counts', offset_counts, n)
+        self.offset_counts = check_finite_tuple('offset_counts', offset_counts, n)
 
     @property
     def n_cells(self) -> int:
@@ -57,7 +46,7 @@ class LoadCellCalibration:
         Raises:
             ValueError: wrong length or non-finite.
         """
-        self.offset_counts = _finite_tuple('offset_counts', offset_counts, self.n_cells)
+        self.offset_counts = check_finite_tuple('offset_counts', offset_counts, self.n_cells)
 
 
 class TareAccumulator:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
@@ -11,6 +10,7 @@ from typing import Any, Final
 import yaml
 
 from balance_controller.model.joints import JOINT_NAMES
+from balance_controller.validation import check_in_range, check_int_in_range
 from hardware_bridge.codec.layout import BusLayout, layout_from_params
 from hardware_bridge.codec.params import ConfigError, Params, find_config_file
 from hardware_bridge.mock.errors import MockConfigError
@@ -21,22 +21,10 @@ from hardware_bridge.mock.scenario import Scenario
 NODE_NAME: Final[str] = 'mock_hardware'
 
 
-def _check_int(name: str, value: object, lo: int, hi: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
-        msg = f'{name} must be an integer in [{lo}, {hi}], got {value!r}'
-        raise MockConfigError(msg)
-
-
 def _check_fields(obj: object, section: str, ranges: Mapping[str, tuple[float, float]]) -> None:
     for name, (lo, hi) in ranges.items():
-        value = getattr(obj, name)
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            msg = f'{section}.{name} must be a number, got {value!r}'
-            raise MockConfigError(msg)
-        x = float(value)
-        if not math.isfinite(x) or not lo <= x <= hi:
-            msg = f'{section}.{name} = {value!r} is outside [{lo}, {hi}]'
-            raise MockConfigError(msg)
+        x = check_in_range(f'{section}.{name}', getattr(obj, name), lo, hi,
+                           error=MockConfigError, expected='a number')
         object.__setattr__(obj, name, x)
 
 
@@ -226,10 +214,11 @@ class MotorParams:
             'torque_constant_nm_per_a': (1e-4, 10.0), 'rotor_inertia_kgm2': (0.0, 1e-2),
             'coulomb_smoothing_radps': (1e-5, 10.0), 'watchdog_s': (1e-4, 10.0),
         })
-        _check_int('motors.dac_bits', self.dac_bits, 1, 16)
-        _check_int('motors.actuation_delay_cycles', self.actuation_delay_cycles, 0, 100)
-        _check_int('motors.encoder_counts_per_rev', self.encoder_counts_per_rev, 1, 1 << 20)
-        _check_int('motors.encoder_start_counts', self.encoder_start_counts, -1, 65535)
+        for name, lo, hi in (('dac_bits', 1, 16), ('actuation_delay_cycles', 0, 100),
+                             ('encoder_counts_per_rev', 1, 1 << 20),
+                             ('encoder_start_counts', -1, 65535)):
+            check_int_in_range(f'motors.{name}', getattr(self, name), lo, hi,
+                               error=MockConfigError)
 
 
 def default_layout(kind: str = 'fd') -> BusLayout:
@@ -303,7 +292,7 @@ class MockConfig:
 
     def __post_init__(self) -> None:
         """Check the joint set and the types of the parts."""
-        _check_int('seed', self.seed, 0, (1 << 63) - 1)
+        check_int_in_range('seed', self.seed, 0, (1 << 63) - 1, error=MockConfigError)
         if set(self.joints) != set(JOINT_NAMES):
             missing = sorted(set(JOINT_NAMES) - set(self.joints))
             unknown = sorted(set(self.joints) - set(JOINT_NAMES))

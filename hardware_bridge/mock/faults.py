@@ -11,6 +11,7 @@ import can
 import numpy as np
 
 from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
+from balance_controller.validation import check_finite, check_int_in_range, check_real
 from hardware_bridge.mock.errors import MockConfigError
 
 #: Fault kinds and what their `target` names.
@@ -98,20 +99,19 @@ class FaultSpec:
             msg = f'{where}: unknown board (known: {", ".join(BOARDS)})'
             raise MockConfigError(msg)
         for name in ('start_s', 'end_s'):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                msg = f'{where}: {name} must be a number, got {value!r}'
-                raise MockConfigError(msg)
-            object.__setattr__(self, name, float(value))
-        if not math.isfinite(self.start_s):
-            msg = f'{where}: start_s must be finite, got {self.start_s}'
-            raise MockConfigError(msg)
+            value = check_real(f'{where}: {name}', getattr(self, name), error=MockConfigError,
+                               expected='a number')
+            object.__setattr__(self, name, value)
+        check_finite(f'{where}: start_s', self.start_s, error=MockConfigError)
         if math.isnan(self.end_s) or self.end_s <= self.start_s:
             msg = f'{where}: end_s ({self.end_s}) must be after start_s ({self.start_s})'
             raise MockConfigError(msg)
-        _check_int(where, 'count', self.count, 0, 1 << 31)
-        _check_int(where, 'delay_cycles', self.delay_cycles, 1, 1000)
-        _check_int(where, 'unknown_id', self.unknown_id, 0, 0x7FF)
+        check_int_in_range(f'{where}: count', self.count, 0, 1 << 31,
+                           error=MockConfigError)
+        check_int_in_range(f'{where}: delay_cycles', self.delay_cycles, 1, 1000,
+                           error=MockConfigError)
+        check_int_in_range(f'{where}: unknown_id', self.unknown_id, 0, 0x7FF,
+                           error=MockConfigError)
         if self.level not in DEAD_LEVELS:
             msg = f'{where}: level must be one of {DEAD_LEVELS}, got {self.level!r}'
             raise MockConfigError(msg)
@@ -146,12 +146,6 @@ class FaultSpec:
     def active(self, now_s: float) -> bool:
         """True while the fault's time window holds `now_s`."""
         return self.start_s <= now_s < self.end_s
-
-
-def _check_int(where: str, name: str, value: object, lo: int, hi: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
-        msg = f'{where}: {name} must be an integer in [{lo}, {hi}], got {value!r}'
-        raise MockConfigError(msg)
 
 
 class FaultState:

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import bisect
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
+from balance_controller.validation import check_finite
 from hardware_bridge.mock.errors import MockConfigError
 
 
@@ -95,14 +95,7 @@ class PiecewiseLinear:
 
 
 def _finite(value: object, what: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        msg = f'{what} must be a number, got {value!r}'
-        raise MockConfigError(msg)
-    out = float(value)
-    if not math.isfinite(out):
-        msg = f'{what} must be finite, got {value!r}'
-        raise MockConfigError(msg)
-    return out
+    return check_finite(what, value, error=MockConfigError, expected='a number')
 
 
 #: Profiles a scenario holds, with the unit of their values.

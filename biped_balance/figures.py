@@ -46,8 +46,8 @@ RECORD_EVERY = 10
 #: The contact models every curve is run under: the paper's reproduction first.
 CONTACT_MODELS = ('bilateral', 'unilateral')
 
-#: The window at the end of a run over which `swing_end` is measured, s.
-END_WINDOW_S = 3.0
+#: `swing_end` is measured over this final fraction of a run (5 s of the 15 s runs).
+END_FRACTION = 1.0 / 3.0
 
 #: Paper figure number per figure file stem (for titles).
 PAPER_FIGURE = {f'fig{n}': f'Fig. {n}' for n in range(4, 10)}
@@ -232,9 +232,9 @@ def run_summary(result: SimulationResult) -> dict[str, Any]:
 
     Returns:
         The simulator's summary (`SUMMARY_KEYS`) plus stationary_angle, fell, fall_time,
-        inverse_response, max_abs_theta and swing_end (the largest |theta - theta_f| over
-        the last END_WINDOW_S of the recorded series: ~0 for a settled run, the remaining
-        oscillation amplitude otherwise).
+        inverse_response, max_abs_theta and swing_end: half the peak-to-peak of theta over
+        the last END_FRACTION of the recorded series (~0 for a run at rest, the remaining
+        oscillation amplitude otherwise; None if the robot fell, its state being frozen).
     """
     row: dict[str, Any] = dict(result.summary)
     row['stationary_angle'] = result.stationary_angle_rad
@@ -244,8 +244,8 @@ def run_summary(result: SimulationResult) -> dict[str, Any]:
     theta = np.asarray(result.theta_rad, dtype=float)
     time_s = np.asarray(result.time_s, dtype=float)
     row['max_abs_theta'] = float(np.max(np.abs(theta)))
-    late = time_s >= time_s[-1] - END_WINDOW_S
-    row['swing_end'] = float(np.max(np.abs(theta[late] - result.stationary_angle_rad)))
+    late = theta[time_s >= time_s[-1] * (1.0 - END_FRACTION)]
+    row['swing_end'] = None if result.fell else float(0.5 * (np.max(late) - np.min(late)))
     return row
 
 
@@ -494,8 +494,9 @@ def _markdown(summary: dict[str, Any]) -> str:
     lines.append('Times in s, angles in rad, forces in N, torque in N·m; "-" = never (no '
                  'contact loss, no fall) or not settled. contact_lost_time: first sample with '
                  'F_H <= 0 or F_T <= 0 (bilateral: a reaction went negative; unilateral: an '
-                 f'edge lifted). swing_end: max |theta - theta_f| over the last '
-                 f'{END_WINDOW_S:g} s. gain_margin: linear analysis (28), the same for both.')
+                 'edge lifted). swing_end: half the peak-to-peak of theta over the last '
+                 'third of the run (- if fell). gain_margin: linear analysis (28), the '
+                 'same for both models.')
     lines.append('')
     for fig in summary['figures']:
         title = PAPER_FIGURE.get(fig['name'], fig['name'])

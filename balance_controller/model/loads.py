@@ -5,7 +5,8 @@ from __future__ import annotations
 import bisect
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Self
 
 import numpy as np
 
@@ -14,43 +15,59 @@ import numpy as np
 class PiecewiseLinearProfile:
     """A value over time, linear between breakpoints, constant outside them.
 
-    Used for the slope angle alpha of eq. (21), rad, or a push, N.
+    Used for the slope angle alpha of eq. (21), rad, or a push, N (and by the mock
+    hardware for its ground angles and pushes).
     Two breakpoints at the same time make a step; the profile is right-continuous there
     (the later value holds from that instant on).
 
     Attributes:
         times_s: breakpoint times, s, non-decreasing, finite, at least one.
         values: value at each breakpoint, finite.
+        name: what error messages call the profile (not compared).
     """
 
     times_s: tuple[float, ...]
     values: tuple[float, ...]
+    name: str = field(default='profile', compare=False)
+    _constant: float | None = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         """Validate: same length, at least one point, finite, times non-decreasing."""
+        name = self.name
         times = tuple(float(t) for t in self.times_s)
         values = tuple(float(v) for v in self.values)
         if not times:
-            msg = 'a profile needs at least one breakpoint'
+            msg = f'{name}: needs at least one breakpoint'
             raise ValueError(msg)
         if len(times) != len(values):
-            msg = f'times_s has {len(times)} entries but values has {len(values)}'
+            n, m = len(times), len(values)
+            msg = f'{name}: times_s has {n} entries but values has {m} ({n} times but {m} values)'
             raise ValueError(msg)
         if not all(math.isfinite(t) for t in times):
-            msg = f'profile times must be finite, got {times}'
+            msg = f'{name}: times must be finite, got {times}'
             raise ValueError(msg)
         if not all(math.isfinite(v) for v in values):
-            msg = f'profile values must be finite, got {values}'
+            msg = f'{name}: values must be finite, got {values}'
             raise ValueError(msg)
         for i in range(1, len(times)):
             if times[i] < times[i - 1]:
-                msg = f'profile times must be sorted: {times[i]} follows {times[i - 1]}'
+                msg = (f'{name}: times must be sorted (they must not decrease): '
+                       f'{times[i]} follows {times[i - 1]}')
                 raise ValueError(msg)
         object.__setattr__(self, 'times_s', times)
         object.__setattr__(self, 'values', values)
+        constant = values[0] if all(v == values[0] for v in values) else None
+        object.__setattr__(self, '_constant', constant)
+
+    @classmethod
+    def constant(cls, value: float, name: str = 'profile') -> Self:
+        """A profile that is `value` at all times."""
+        return cls((0.0,), (value,), name)
 
     def __call__(self, t_s: float) -> float:
         """The value at time t_s (right-continuous at steps)."""
+        if self._constant is not None:
+            return self._constant
         times = self.times_s
         i = bisect.bisect_right(times, t_s) - 1
         if i < 0:
@@ -60,6 +77,14 @@ class PiecewiseLinearProfile:
         t0, t1 = times[i], times[i + 1]
         v0, v1 = self.values[i], self.values[i + 1]
         return v0 + (v1 - v0) * (t_s - t0) / (t1 - t0)
+
+    def rate(self, t_s: float) -> float:
+        """The slope (per second) of the segment that holds t_s (0 outside the breakpoints)."""
+        times = self.times_s
+        i = bisect.bisect_right(times, t_s) - 1
+        if i < 0 or i >= len(times) - 1:
+            return 0.0
+        return (self.values[i + 1] - self.values[i]) / (times[i + 1] - times[i])
 
     def sample(self, t_s: np.ndarray, *, left: bool = False) -> np.ndarray:
         """The value at each time of an array (vectorised).
@@ -103,7 +128,7 @@ class PiecewiseLinearProfile:
 
 def constant_profile(value: float) -> PiecewiseLinearProfile:
     """A constant profile (e.g. the slope applied at the onset, Figs. 4-6)."""
-    return PiecewiseLinearProfile((0.0,), (value,))
+    return PiecewiseLinearProfile.constant(value)
 
 
 def step_profile(value: float, start_s: float = 0.0, initial: float = 0.0

@@ -2,19 +2,21 @@
 
 from __future__ import annotations
 
-import bisect
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
-from balance_controller.validation import check_finite
+from balance_controller.model.loads import PiecewiseLinearProfile
+from balance_controller.validation import check_finite, check_real
 from hardware_bridge.mock.errors import MockConfigError
 
 
-class PiecewiseLinear:
-    """A function of time through breakpoints, linear between them, constant outside.
+class PiecewiseLinear(PiecewiseLinearProfile):
+    """The model's `PiecewiseLinearProfile`, held to what a mock scenario may contain.
 
-    Two breakpoints may share a time (a step): just before it the first value holds, from it
-    on the second one.
+    Linear between breakpoints, constant outside them; two breakpoints may share a time (a
+    step): just before it the first value holds, from it on the second one. Stricter than
+    the model's profile: every breakpoint is an int or a float, at most two share a time,
+    and a bad profile raises MockConfigError.
 
     Args:
         times_s: breakpoint times, s, non-decreasing; at most two equal in a row.
@@ -22,80 +24,23 @@ class PiecewiseLinear:
         name: used in error messages.
 
     Raises:
-        MockConfigError: empty, length mismatch, non-finite or decreasing times.
+        MockConfigError: empty, length mismatch, not numbers, non-finite or decreasing times.
     """
 
-    __slots__ = ('_constant', '_slopes', '_times', '_values', 'name')
-
-    def __init__(self, times_s: Sequence[float], values: Sequence[float], name: str = 'profile'):
-        self.name = name
-        times = [_finite(t, f'{name}: time') for t in times_s]
-        vals = [_finite(v, f'{name}: value') for v in values]
-        if not times:
-            msg = f'{name}: needs at least one breakpoint'
-            raise MockConfigError(msg)
-        if len(times) != len(vals):
-            msg = f'{name}: {len(times)} times but {len(vals)} values'
-            raise MockConfigError(msg)
-        for k in range(1, len(times)):
-            if times[k] < times[k - 1]:
-                msg = f'{name}: times must not decrease ({times[k - 1]} then {times[k]})'
-                raise MockConfigError(msg)
-            if k >= 2 and times[k] == times[k - 1] == times[k - 2]:
+    def __init__(self, times_s: Sequence[float], values: Sequence[float],
+                 name: str = 'profile') -> None:
+        times = tuple(check_real(f'{name}: time', t, error=MockConfigError, expected='a number')
+                      for t in times_s)
+        vals = tuple(check_real(f'{name}: value', v, error=MockConfigError, expected='a number')
+                     for v in values)
+        try:
+            super().__init__(times, vals, name)
+        except ValueError as exc:
+            raise MockConfigError(str(exc)) from None
+        for k in range(2, len(times)):
+            if times[k] == times[k - 1] == times[k - 2]:
                 msg = f'{name}: three breakpoints at the same time {times[k]}'
                 raise MockConfigError(msg)
-        self._times = times
-        self._values = vals
-        self._constant = vals[0] if all(v == vals[0] for v in vals) else None
-        self._slopes = [
-            0.0 if times[k + 1] == times[k]
-            else (vals[k + 1] - vals[k]) / (times[k + 1] - times[k])
-            for k in range(len(times) - 1)
-        ]
-
-    @classmethod
-    def constant(cls, value: float, name: str = 'profile') -> PiecewiseLinear:
-        """Return a profile that is `value` at all times."""
-        return cls([0.0], [value], name)
-
-    @property
-    def times_s(self) -> tuple[float, ...]:
-        """The breakpoint times, s."""
-        return tuple(self._times)
-
-    @property
-    def values(self) -> tuple[float, ...]:
-        """The breakpoint values."""
-        return tuple(self._values)
-
-    def __call__(self, t_s: float) -> float:
-        """Return the value at time `t_s`."""
-        if self._constant is not None:
-            return self._constant
-        times = self._times
-        k = bisect.bisect_right(times, t_s) - 1
-        if k < 0:
-            return self._values[0]
-        if k >= len(times) - 1:
-            return self._values[-1]
-        return self._values[k] + self._slopes[k] * (t_s - times[k])
-
-    def rate(self, t_s: float) -> float:
-        """Return the slope (per second) of the segment that holds `t_s` (0 outside)."""
-        if self._constant is not None:
-            return 0.0
-        times = self._times
-        k = bisect.bisect_right(times, t_s) - 1
-        if k < 0 or k >= len(times) - 1:
-            return 0.0
-        return self._slopes[k]
-
-    def __repr__(self) -> str:
-        return f'PiecewiseLinear({self._times!r}, {self._values!r}, name={self.name!r})'
-
-
-def _finite(value: object, what: str) -> float:
-    return check_finite(what, value, error=MockConfigError, expected='a number')
 
 
 #: Profiles a scenario holds, with the unit of their values.
@@ -184,7 +129,8 @@ class Scenario:
 def _profile_from(name: str, spec: object) -> PiecewiseLinear:
     where = f'scenario.{name}'
     if isinstance(spec, (int, float)) and not isinstance(spec, bool):
-        return PiecewiseLinear.constant(_finite(spec, where), where)
+        return PiecewiseLinear.constant(
+            check_finite(where, spec, error=MockConfigError, expected='a number'), where)
     if not isinstance(spec, Mapping):
         msg = f'{where} must be a number or a mapping with times_s and values, got {spec!r}'
         raise MockConfigError(msg)

@@ -30,17 +30,17 @@ PLANE_JOINTS: dict[str, tuple[int, int]] = {
 
 
 def _theta_omega(plant: PlanePlant) -> tuple[float, float]:
-    """(theta, dtheta) of a plant without building a PlaneState when the plant allows it.
+    """(theta, dtheta) of a plant without building a PlaneState.
 
-    `PlanePlant.state` builds and validates a frozen PlaneState (a few µs); the plant keeps
-    its raw state tuple `_x` = (theta, dtheta, foot angle, foot rate), read here when present
-    (falls back to `.state` if that private detail changes).
+    `PlanePlant.state` builds a frozen PlaneState; the plant's public `theta_rad` and
+    `dtheta_radps` read its raw state instead (an object without them falls back to
+    `.state`).
     """
-    x = getattr(plant, '_x', None)
-    if type(x) is tuple and len(x) == 4:
-        return x[0], x[1]
-    s = plant.state
-    return s.theta_rad, s.dtheta_radps
+    try:
+        return plant.theta_rad, plant.dtheta_radps
+    except AttributeError:
+        s = plant.state
+        return s.theta_rad, s.dtheta_radps
 
 
 class LiftOffDistribution:

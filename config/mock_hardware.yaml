@@ -17,7 +17,7 @@ mock_hardware:
         channel: biped_fd
         fd: true
         bitrate: 1000000
-        data_bitrate: 5000000
+        data_bitrate: 2000000     # as config/hardware_bridge.yaml: the same bus
         messages: [ADC_LOADCELLS, ENC_COUNTS, DAC_COMMAND, DAC_ACK]
 
     robot:

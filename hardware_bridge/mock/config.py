@@ -235,7 +235,7 @@ def default_layout(kind: str = 'fd') -> BusLayout:
             'bus_names': ['can0'],
             'buses': {'can0': {
                 'interface': 'virtual', 'channel': 'biped_fd', 'fd': True,
-                'bitrate': 1_000_000, 'data_bitrate': 5_000_000,
+                'bitrate': 1_000_000, 'data_bitrate': 2_000_000,
                 'messages': ['ADC_LOADCELLS', 'ENC_COUNTS', 'DAC_COMMAND', 'DAC_ACK'],
             }},
         }

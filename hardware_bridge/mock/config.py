@@ -7,8 +7,6 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Final
 
-import yaml
-
 from balance_controller.model.joints import JOINT_NAMES
 from balance_controller.validation import check_in_range, check_int_in_range
 from hardware_bridge.codec.layout import BusLayout, layout_from_params
@@ -423,20 +421,9 @@ def load_mock_config(path: str | Path = 'mock_hardware.yaml') -> MockConfig:
     """
     try:
         file = find_config_file(str(path))
+        params = Params.load(file, NODE_NAME).values
     except ConfigError as exc:
         raise MockConfigError(str(exc)) from exc
-    try:
-        doc = yaml.safe_load(file.read_text())
-    except yaml.YAMLError as exc:
-        msg = f'{file}: invalid YAML: {exc}'
-        raise MockConfigError(msg) from exc
-    if not isinstance(doc, dict) or not isinstance(doc.get(NODE_NAME), dict):
-        msg = f'{file}: no top-level {NODE_NAME!r} section'
-        raise MockConfigError(msg)
-    params = doc[NODE_NAME].get('ros__parameters')
-    if not isinstance(params, dict):
-        msg = f'{file}: no {NODE_NAME}.ros__parameters mapping'
-        raise MockConfigError(msg)
     layout_base = file.parent
     if 'dbc_file' in params:
         dbc = Path(str(params['dbc_file']))

@@ -11,7 +11,7 @@ from balance_controller.model.joints import JOINT_NAMES
 from balance_controller.validation import check_in_range, check_int_in_range
 from hardware_bridge.codec.layout import BusLayout, layout_from_params
 from hardware_bridge.codec.params import ConfigError, Params, find_config_file
-from hardware_bridge.mock.errors import MockConfigError
+from hardware_bridge.mock.errors import MockConfigError, check_section
 from hardware_bridge.mock.faults import FaultSpec
 from hardware_bridge.mock.scenario import Scenario
 
@@ -325,14 +325,7 @@ def _section(cls: type, where: str, data: object, base: object | None = None) ->
     """Build a frozen dataclass from a mapping, refusing unknown keys (named)."""
     if data is None:
         data = {}
-    if not isinstance(data, Mapping):
-        msg = f'{where} must be a mapping, got {data!r}'
-        raise MockConfigError(msg)
-    names = {f.name for f in fields(cls)}
-    extra = sorted(set(data) - names)
-    if extra:
-        msg = f'{where}: unknown key(s) {extra} (known: {sorted(names)})'
-        raise MockConfigError(msg)
+    check_section(where, data, {f.name for f in fields(cls)})
     try:
         if base is not None:
             return replace(base, **dict(data))

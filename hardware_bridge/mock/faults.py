@@ -12,7 +12,7 @@ import numpy as np
 
 from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
 from balance_controller.validation import check_finite, check_int_in_range, check_real
-from hardware_bridge.mock.errors import MockConfigError
+from hardware_bridge.mock.errors import MockConfigError, check_section
 
 #: Fault kinds and what their `target` names.
 FAULT_TARGETS: Final[dict[str, str]] = {
@@ -126,13 +126,7 @@ class FaultSpec:
         Raises:
             MockConfigError: unknown or missing key, or a bad value (naming the fault).
         """
-        if not isinstance(data, Mapping):
-            msg = f'faults.{name} must be a mapping, got {data!r}'
-            raise MockConfigError(msg)
-        extra = sorted(set(data) - _KEYS)
-        if extra:
-            msg = f'faults.{name}: unknown key(s) {extra} (known: {sorted(_KEYS)})'
-            raise MockConfigError(msg)
+        check_section(f'faults.{name}', data, _KEYS)
         for key in ('kind', 'target', 'start_s'):
             if key not in data:
                 msg = f'faults.{name}: missing {key}'

@@ -215,11 +215,20 @@ class FaultInjector:
 
     def cell_counts(self, counts: list[int], now_s: float) -> None:
         """Apply stuck and dead cell faults to the A/D counts (CELL_NAMES order), in place."""
-        for st in self._cells:
+        self._apply_value_faults(self._cells, _CELL_INDEX, counts, now_s)
+
+    def encoder_counts(self, counts: list[int], now_s: float) -> None:
+        """Apply dead-encoder faults (frozen counts, JOINT_NAMES order), in place."""
+        self._apply_value_faults(self._encoders, _JOINT_INDEX, counts, now_s)
+
+    def _apply_value_faults(self, states: list[FaultState], index: Mapping[str, int],
+                            counts: list[int], now_s: float) -> None:
+        """Freeze (stuck cell, dead encoder) or pin (dead cell) the live faults' counts."""
+        for st in states:
             if not st.live(now_s):
                 st.frozen = None
                 continue
-            i = _CELL_INDEX[st.spec.target]
+            i = index[st.spec.target]
             if st.spec.kind == 'dead_cell':
                 counts[i] = 0 if st.spec.level == 'zero' else 65535
             else:
@@ -228,19 +237,6 @@ class FaultInjector:
                 counts[i] = st.frozen
             st.used += 1
             self.counts[st.spec.kind] += 1
-
-    def encoder_counts(self, counts: list[int], now_s: float) -> None:
-        """Apply dead-encoder faults (frozen counts, JOINT_NAMES order), in place."""
-        for st in self._encoders:
-            if not st.live(now_s):
-                st.frozen = None
-                continue
-            i = _JOINT_INDEX[st.spec.target]
-            if st.frozen is None:
-                st.frozen = counts[i]
-            counts[i] = st.frozen
-            st.used += 1
-            self.counts['dead_encoder'] += 1
 
     def board_silent(self, board: str, now_s: float) -> bool:
         """True if a silent_board fault holds the board now (counted once per frame)."""

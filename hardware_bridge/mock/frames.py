@@ -110,20 +110,10 @@ class FrameMap:
                     msg = f'message {name}: sender {spec.senders} is not one board or BRIDGE'
                     raise MockConfigError(msg)
                 names = spec.signal_names
-                counter = [s for s in names if s.endswith('_COUNTER')]
-                status = [s for s in names if s.endswith('_STATUS')]
                 if senders[0] == 'BRIDGE':
-                    channels = []
-                    for s in names:
-                        if s in DAC_SIGNALS:
-                            _once(seen_dac, DAC_SIGNALS[s], name, s)
-                            channels.append((s, DAC_SIGNALS[s]))
-                        elif s not in counter and s not in status:
-                            msg = f'command message {name}: unknown signal {s}'
-                            raise MockConfigError(msg)
-                    _one(name, 'counter', counter)
-                    _one(name, 'status', status)
-                    groups.append(CommandGroup(name, tuple(channels), counter[0], status[0]))
+                    channels, counter, status = _channels('command', name, names, DAC_SIGNALS,
+                                                          seen_dac)
+                    groups.append(CommandGroup(name, channels, counter, status))
                     self.command_bus[name] = bus_index
                     continue
                 board = _NODE_BOARD[senders[0]]
@@ -138,18 +128,8 @@ class FrameMap:
                     continue
                 table, seen = ((CELL_SIGNALS, seen_cells) if board == 'adc'
                                else (ENCODER_SIGNALS, seen_enc))
-                values = []
-                for s in names:
-                    if s in table:
-                        _once(seen, table[s], name, s)
-                        values.append((s, table[s]))
-                    elif s not in counter and s not in status:
-                        msg = f'{board} message {name}: unknown signal {s}'
-                        raise MockConfigError(msg)
-                _one(name, 'counter', counter)
-                _one(name, 'status', status)
-                sensor.append(SensorFrame(name, bus_index, board, tuple(values), counter[0],
-                                          status[0]))
+                values, counter, status = _channels(board, name, names, table, seen)
+                sensor.append(SensorFrame(name, bus_index, board, values, counter, status))
         for what, seen, total in (('cell', seen_cells, CELL_NAMES),
                                   ('encoder', seen_enc, JOINT_NAMES),
                                   ('D/A channel', seen_dac, JOINT_NAMES)):
@@ -214,6 +194,30 @@ class FrameMap:
         return can.Message(timestamp=timestamp_s, arbitration_id=frame_id,
                            is_extended_id=is_ext, is_fd=is_fd, bitrate_switch=is_fd,
                            data=packer.pack(*values))
+
+
+def _channels(what: str, message: str, names: tuple[str, ...],
+              table: Mapping[str, int], seen: dict[int, str]
+              ) -> tuple[tuple[tuple[str, int], ...], str, str]:
+    """Return a message's data channels (signal, index), its counter and status signals.
+
+    Raises:
+        MockConfigError: a signal neither in `table` nor a counter or status, a channel
+            already carried by another message, or not exactly one counter and one status.
+    """
+    counter = [s for s in names if s.endswith('_COUNTER')]
+    status = [s for s in names if s.endswith('_STATUS')]
+    channels = []
+    for s in names:
+        if s in table:
+            _once(seen, table[s], message, s)
+            channels.append((s, table[s]))
+        elif s not in counter and s not in status:
+            msg = f'{what} message {message}: unknown signal {s}'
+            raise MockConfigError(msg)
+    _one(message, 'counter', counter)
+    _one(message, 'status', status)
+    return tuple(channels), counter[0], status[0]
 
 
 def _once(seen: dict[int, str], index: int, message: str, signal: str) -> None:

@@ -74,18 +74,30 @@ def _run_memory(n_cycles: int) -> tuple[list[int], int]:
     return samples, frames
 
 
-def _run_virtual(n_cycles: int) -> list[int]:
-    """The same over python-can's virtual bus (its per-frame copies included)."""
+def _virtual_pair(prefix: str) -> tuple[BridgeCore, MockHardware, list[can.BusABC]]:
+    """An opened bridge and the mock on python-can virtual buses named `prefix` + channel."""
     config = load_bridge_config('hardware_bridge.yaml')
 
     def open_bus(bus_config) -> can.BusABC:
-        return can.Bus(interface='virtual', channel='bench-' + bus_config.channel,
+        return can.Bus(interface='virtual', channel=prefix + bus_config.channel,
                        fd=bus_config.fd)
 
     mock_buses = [open_bus(b) for b in config.layout.buses]
     mock = MockHardware(load_mock_config(), buses=mock_buses)
     core = BridgeCore(config, open_bus)
     core.open(0.0)
+    return core, mock, mock_buses
+
+
+def _close(core: BridgeCore, mock_buses: list[can.BusABC]) -> None:
+    core.close()
+    for b in mock_buses:
+        b.shutdown()
+
+
+def _run_virtual(n_cycles: int) -> list[int]:
+    """The same over python-can's virtual bus (its per-frame copies included)."""
+    core, mock, mock_buses = _virtual_pair('bench-')
     names = core.joint_names
     samples = []
     try:
@@ -100,24 +112,13 @@ def _run_virtual(n_cycles: int) -> list[int]:
             if k >= 10:
                 samples.append(t1 - t0)
     finally:
-        core.close()
-        for b in mock_buses:
-            b.shutdown()
+        _close(core, mock_buses)
     return samples
 
 
 def _run_live(n_cycles: int):
     """Bridge + mock on a virtual bus under the live loop at 1 kHz (real clock and sleep)."""
-    config = load_bridge_config('hardware_bridge.yaml')
-
-    def open_bus(bus_config) -> can.BusABC:
-        return can.Bus(interface='virtual', channel='bench-live-' + bus_config.channel,
-                       fd=bus_config.fd)
-
-    mock_buses = [open_bus(b) for b in config.layout.buses]
-    mock = MockHardware(load_mock_config(), buses=mock_buses)
-    core = BridgeCore(config, open_bus)
-    core.open(0.0)
+    core, mock, mock_buses = _virtual_pair('bench-live-')
     names = core.joint_names
     start: list[float] = []
 
@@ -133,9 +134,7 @@ def _run_live(n_cycles: int):
     try:
         return LiveLoop(step, 0.001).run(n_cycles=n_cycles)
     finally:
-        core.close()
-        for b in mock_buses:
-            b.shutdown()
+        _close(core, mock_buses)
 
 
 def run(quick: bool) -> list[dict]:

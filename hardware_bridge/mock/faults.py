@@ -260,42 +260,37 @@ class FaultInjector:
             self._held_out = [h for h in self._held_out if h[0] > cycle]
             out.extend((bus, msg) for _, bus, msg in due)
         for bus, name, msg in frames:
-            keep = True
-            extra: can.Message | None = None
-            for st in self._frames:
-                f = st.spec
-                if f.target != name or not st.live(now_s):
-                    continue
-                st.used += 1
-                self.counts[f.kind] += 1
-                if f.kind == 'drop_frame':
-                    keep = False
-                elif f.kind == 'delay_frame':
-                    self._held_out.append((cycle + f.delay_cycles, bus, msg))
-                    keep = False
-                elif f.mode == 'unknown_id':
-                    extra = _copy(msg, arbitration_id=f.unknown_id)
-                else:
-                    msg = self._corrupt(msg, f.mode)
-                break
-            if keep:
+            f = self._frame_fault(name, now_s)
+            if f is None:
                 out.append((bus, msg))
-            if extra is not None:
-                out.append((bus, extra))
+            elif f.kind == 'delay_frame':
+                self._held_out.append((cycle + f.delay_cycles, bus, msg))
+            elif f.kind == 'corrupt_frame':
+                if f.mode == 'unknown_id':
+                    out.append((bus, msg))
+                    out.append((bus, _copy(msg, arbitration_id=f.unknown_id)))
+                else:
+                    out.append((bus, self._corrupt(msg, f.mode)))
         return out
 
     def incoming(self, name: str, msg: can.Message, cycle: int, now_s: float) -> bool:
         """Apply drop/delay faults to a received command; True if it is processed now."""
+        f = self._frame_fault(name, now_s)
+        if f is None:
+            return True
+        if f.kind == 'delay_frame':
+            self._held_in.append((cycle + f.delay_cycles, msg))
+        return False
+
+    def _frame_fault(self, name: str, now_s: float) -> FaultSpec | None:
+        """The first frame fault live now on message `name`, counted as used; None if none."""
         for st in self._frames:
             f = st.spec
-            if f.target != name or not st.live(now_s):
-                continue
-            st.used += 1
-            self.counts[f.kind] += 1
-            if f.kind == 'delay_frame':
-                self._held_in.append((cycle + f.delay_cycles, msg))
-            return False
-        return True
+            if f.target == name and st.live(now_s):
+                st.used += 1
+                self.counts[f.kind] += 1
+                return f
+        return None
 
     def released_incoming(self, cycle: int) -> list[can.Message]:
         """Received commands whose delay has run out by this cycle, oldest first."""

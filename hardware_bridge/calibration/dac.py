@@ -62,7 +62,7 @@ class DacCalibration:
             'amplifier_gain_a_per_v',
             'full_scale_v',
         ):
-            check_positive(f'D/A {name}', getattr(self, name))
+            check_positive(f'D/A {name}', float(getattr(self, name)))  # numpy scalars too
         if self.efficiency > 1:
             msg = f'D/A efficiency = {self.efficiency} must be <= 1'
             raise ValueError(msg)

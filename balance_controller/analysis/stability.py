@@ -517,8 +517,11 @@ def loop_from_law(law: BalanceLaw, params: PlaneParams, load: Load) -> LawLoop:
 def analyze_law(params: PlaneParams, law: BalanceLaw, load: Load) -> StabilityReport:
     """Run `analyze` for a control-core `BalanceLaw`, reporting in the law's own units.
 
-    ``tau_f_eq`` is the law's integral at rest (N·s, or m·s for the CoP form) and
-    ``kf_critical`` its K_f units; the gain margin is a ratio and needs no conversion.
+    ``tau_f_eq`` is the law's integral at rest (N·s, or m·s for the CoP form), and
+    ``abs_h_omega_0`` and ``kf_critical`` are in the law's K_f units (for the CoP form
+    |H| is multiplied and K_f,crit divided by K_w = l / (F_H + F_T)), so that
+    ``gain_margin == -log10(law.kf * abs_h_omega_0)`` and ``kf_critical == 1 / abs_h_omega_0``
+    hold for every kind; the gain margin is a ratio and needs no conversion.
 
     Args:
         params: model parameters.
@@ -535,6 +538,7 @@ def analyze_law(params: PlaneParams, law: BalanceLaw, load: Load) -> StabilityRe
     return replace(
         report,
         tau_f_eq=report.tau_f_eq * loop.integral_scale,
+        abs_h_omega_0=report.abs_h_omega_0 * loop.integral_scale,
         kf_critical=report.kf_critical / loop.integral_scale,
     )
 

@@ -253,3 +253,12 @@ def test_cop_law_is_the_force_law_with_kw_on_flat_ground():
 def test_bad_input_raises_value_error_naming_the_problem(make, match):
     with pytest.raises(ValueError, match=match):
         make()
+
+
+@pytest.mark.parametrize('kind, kf', [('gc', 0.075), ('no-gc', 0.05), ('gc-cop', 90.0)])
+def test_printed_margin_fields_agree_in_the_laws_own_units(kind, kf):
+    # The gain margin, |H(j w0)| and K_f,crit are all in the law's K_f units (CoP units for
+    # gc-cop): -log10(K_f |H|) is the printed margin and K_f,crit = 1 / |H|.
+    report = analyze_law(PlaneParams(), BalanceLaw(kind=kind, kf=kf), Load(ground_tilt_rad=0.1))
+    assert report.gain_margin == pytest.approx(-math.log10(kf * report.abs_h_omega_0))
+    assert report.kf_critical == pytest.approx(1.0 / report.abs_h_omega_0)

@@ -96,6 +96,7 @@ class _RxMessage:
         'counter_i',
         'encoders',
         'fresh',
+        'heard',
         'name',
         'rejects_in_row',
         'status',
@@ -111,6 +112,7 @@ class _RxMessage:
         self.rejects_in_row = 0
         self.status = 0
         self.fresh = 0
+        self.heard: int | None = None  # cycle of the last frame taken
         self.cells: list[tuple[int, int]] = []  # (cell index, value position)
         self.encoders: list[tuple[int, int]] = []  # (joint index, value position)
 
@@ -446,7 +448,7 @@ class BridgeCore:
                     )
                     continue
             recv = b.bus.recv
-            for _ in range(max_frames):
+            for _ in range(max_frames):  # bounded: a backlog is never read in one cycle
                 try:
                     msg = recv(timeout=0.0)
                 except (can.CanError, OSError, ValueError) as exc:
@@ -463,6 +465,10 @@ class BridgeCore:
                     else:  # a frame the bridge sends (another sender on the bus): ignored
                         name = frame[0].name
                         self._ignored[name] = self._ignored.get(name, 0) + 1
+            else:  # the bound was hit: frames are still waiting, what was read is old
+                faults.append(
+                    f'rx_backlog: {b.config.name} has more than {max_frames} frames waiting'
+                )
 
         # 2. per-message and per-board checks (strings only built when something is wrong)
         for rx in rx_list:
@@ -611,9 +617,15 @@ class BridgeCore:
                 wcount[k] = wcount.get(k, 0) + 1
         self._active_faults = tuple(faults)
 
+        # A joint whose frame is missing this cycle holds its position and reports
+        # velocity 0 (its filter state is kept for the next sample).
+        if all(fresh):
+            vel_out = tuple(vel)
+        else:
+            vel_out = tuple(v if f else 0.0 for v, f in zip(vel, fresh, strict=True))
         return BridgeOutputs(
             now_s,
-            JointStateData(now_s, '', cfg.joint_names, tuple(pos), tuple(vel), tuple(applied)),
+            JointStateData(now_s, '', cfg.joint_names, tuple(pos), vel_out, tuple(applied)),
             WrenchStampedData(now_s, 'left_sole', (0.0, 0.0, fz), (mx, my, 0.0)),
             WrenchStampedData(now_s, 'right_sole', (0.0, 0.0, rfz), (rmx, rmy, 0.0)),
             Float64MultiArrayData(cfg.cell_names, tuple(forces)),
@@ -675,6 +687,7 @@ class BridgeCore:
                 cstep[j] += d
                 efresh[j] = True
         rx.fresh += 1
+        rx.heard = self._cycle
         self._frames_received[rx.name] += 1
         self._board_heard[rx.board] = self._cycle
         if rx.status_i is not None:
@@ -713,6 +726,17 @@ class BridgeCore:
             if rx.counter is not None:
                 self._missing[rx.name] += 1
                 events.append(f'frame_missing: {rx.name}')
+            # Freshness per message: one frame of a board that sends several may stop
+            # while the board's other frames keep it "heard" (board_silent misses that).
+            cyc = self._cycle
+            silent = self.config.board_silent_cycles
+            board_heard = self._board_heard[rx.board]
+            if board_heard is not None and cyc - board_heard <= silent:
+                if rx.heard is None:
+                    if cyc > silent:
+                        faults.append(f'frame_silent: {rx.name} never heard in {cyc} cycles')
+                elif cyc - rx.heard > silent:
+                    faults.append(f'frame_silent: {rx.name} unheard for {cyc - rx.heard} cycles')
         elif rx.fresh > 1:
             self._late[rx.name] += rx.fresh - 1
             events.append(f'frames_late: {rx.name} x{rx.fresh} in one cycle')

@@ -9,6 +9,7 @@ stuck cell <= stuck_cycles (50); dead cell <= dead_cycles (3); dead (frozen) ank
 <= encoder frozen_cycles (100) once the partner ankle moved 50 counts; dropped frame: 1
 (frame_missing in that cycle), frames_lost at the next frame; delayed frames: frame_missing
 at onset, frames_late when the backlog arrives; silent board <= board_silent_cycles + 1 (6);
+one silent message of a board that sends several (classic layout) <= board_silent_cycles + 1;
 corrupted frame: counted in the cycle it arrives (wrong_length / counter_reject /
 unknown_id).
 """
@@ -200,6 +201,21 @@ def test_dropped_frame_reported(b2b) -> None:
     assert rig.core.diagnostics().frames_lost['ENC_COUNTS'] == 1
     assert rig.out.torque_enabled  # one lost frame: reported, torque kept
 
+
+
+@pytest.mark.parametrize('message', ['ENC_COUNTS_B', 'ADC_LOADCELLS_C'])
+def test_one_dropped_message_of_a_board_detected(b2b, message) -> None:
+    """Classic layout: one frame of a board stops, its other frames keep coming."""
+    rig = b2b('classic', faults=[FaultSpec('drop_frame', message, START)])
+    k = first_fault(rig, 'frame_silent', 400)
+    assert k is not None and K0 < k <= K0 + rig.config.board_silent_cycles + 1
+    assert any(message in f for f in rig.out.faults)
+    assert 'board_silent' not in rig.out.fault_kinds()
+    assert not rig.out.torque_enabled
+    for _ in range(100):  # it stays a fault for as long as the frame is missing
+        assert 'frame_silent' in rig.step().fault_kinds()
+    if message == 'ENC_COUNTS_B':  # the frozen joints report no old velocity
+        assert rig.out.joint_state.velocity[3:] == (0.0, 0.0, 0.0)
 
 def test_delayed_frames_reported(b2b) -> None:
     rig = b2b(faults=[FaultSpec('delay_frame', 'ADC_LOADCELLS', START, START + 0.05,

@@ -357,6 +357,41 @@ def test_classic_layout_two_buses(classic_config, make_rig) -> None:
     assert core.diagnostics().buses_up == {'can0': True, 'can1': True}
 
 
+
+def test_one_stale_frame_of_a_multi_frame_board_is_a_fault(classic_config, make_rig) -> None:
+    core, boards = make_rig(classic_config)
+    for k in range(5):
+        boards.encoders[3] += 30 * k  # right ankle pitch (ENC_COUNTS_B) accelerates
+        out = step(core, boards, k)
+    assert out.torque_enabled and out.joint_state.velocity[3] > 0.0
+    held = out.joint_state.position[3]
+    boards.skip = {'ENC_COUNTS_B'}  # the counter board keeps sending ENC_COUNTS_A
+    silent = classic_config.board_silent_cycles
+    for k in range(5, 5 + silent):
+        out = step(core, boards, k)
+        assert out.torque_enabled, (k, out.faults)
+        # The frozen joints hold their angle and report velocity 0, not the old one.
+        assert out.joint_state.position[3] == held
+        assert out.joint_state.velocity[3:] == (0.0, 0.0, 0.0)
+    out = step(core, boards, 5 + silent)
+    assert not out.torque_enabled
+    assert f'frame_silent: ENC_COUNTS_B unheard for {silent + 1} cycles' in out.faults
+    assert 'board_silent' not in out.fault_kinds()  # the board itself is heard
+    boards.skip = {'ADC_LOADCELLS_C'}
+    out = step(core, boards, 6 + silent)
+    assert 'frame_silent: ENC_COUNTS_B' not in ' '.join(out.faults)
+
+
+def test_rx_backlog_over_the_bound_is_a_fault(rig) -> None:
+    core, boards = rig
+    step(core, boards, 0)
+    bound = core.config.max_frames_per_cycle
+    for _ in range(bound // 3 + 2):  # 3 sensor frames per send: more than the bound
+        boards.send()
+    out = step(core, boards, 1, send=False)
+    assert f'rx_backlog: can0 has more than {bound} frames waiting' in out.faults
+    assert not out.torque_enabled
+
 class DyingBus(can.BusABC):
     """Wraps a virtual bus; `die()` makes every send and receive raise CanOperationError."""
 

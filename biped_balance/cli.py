@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -23,6 +24,51 @@ TABLE1 = {
     'Kp': 6.0,
     'Kf': 0.075,
 }
+
+
+#: Internal parameter names -> the command-line flags that set them (error messages name
+#: the flag the user typed, not the library's parameter).
+FLAG_NAMES = {
+    'dt_s': '--dt',
+    'duration_s': '--duration',
+    'ramp_s': '--ramp-time',
+    'onset_s': '--onset',
+    'body_mass_kg': '--body-mass',
+    'com_distance_m': '--com-distance',
+    'foot_half_length_m': '--half-foot-length',
+    'body_inertia_kgm2': '--inertia',
+    'foot_mass_kg': '--foot-mass',
+    'kd': '--Kd',
+    'kp': '--Kp',
+    'kf': '--Kf',
+    'theta_d_rad': '--theta-d',
+    'dalpha_rad': '--dalpha',
+    'ground_tilt_rad': '--alpha',
+    'state_weights': '--state-weights',
+    'input_weight': '--input-weight',
+}
+_FLAG_RE = re.compile(r'\b(' + '|'.join(sorted(FLAG_NAMES, key=len, reverse=True)) + r')\b')
+_LEAD_RE = re.compile(r'^(--[A-Za-z-]+)(?: = | )')
+
+
+def flag_message(reason: str) -> str:
+    """Rewrite a library error so it names the command-line flags.
+
+    ``'dt_s must be in (0, 0.1] s, got 0.0'`` -> ``'--dt: must be in (0, 0.1] s, got 0.0'``;
+    other internal names in the text are replaced by their flags too.
+
+    Args:
+        reason: the one-line reason of a ValueError.
+
+    Returns:
+        The reason in the user's terms.
+    """
+    text = _FLAG_RE.sub(lambda m: FLAG_NAMES[m.group(1)], reason)
+    if text != reason:
+        lead = _LEAD_RE.match(text)
+        if lead is not None and reason.split(' ', 1)[0] in FLAG_NAMES:
+            text = f'{lead.group(1)}: {text[lead.end():]}'
+    return text
 
 
 class UsageError(Exception):
@@ -124,7 +170,9 @@ def _build_parser() -> argparse.ArgumentParser:
                      metavar='P1,P2,P3', help='diag of P on (theta, dtheta, tau_f) '
                      '(default 1000,1,1)')
     lqr.add_argument('--input-weight', type=_finite_float, default=30.0, metavar='Q',
-                     help='Q on the torque (default %(default)s)')
+                     help="Q, the weight on the LQR input v = -Kd dtheta - Kp theta + Kf "
+                     "tau_f: the law's feedback part, without its gravity term "
+                     '(default %(default)s)')
     lqr.add_argument('--law', choices=('no-gc', 'gc'), default='gc',
                      help='design for law (2) (rho = 1) or law (1) (default %(default)s)')
     lqr.add_argument('--alpha', type=_finite_float, default=TABLE1['alpha'], metavar='RAD',
@@ -203,7 +251,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     params = _params(args, bilateral=args.bilateral)
     law = _law(args, args.law)
     if args.onset < 0.0:
-        msg = f'--onset must be >= 0, got {args.onset}'
+        msg = f'--onset: must be >= 0, got {args.onset}'
         raise ValueError(msg)
     slope = ramp_profile(args.alpha, args.onset, args.ramp_time)
     result = simulate(params, law, slope=slope, duration_s=args.duration, dt_s=args.dt)
@@ -273,8 +321,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = _build_parser().parse_args(argv)
         return _COMMANDS[args.command](args)
-    except (UsageError, ValueError) as exc:
+    except UsageError as exc:
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f'{PROG}: error: {reason}', file=sys.stderr)
+        return 2
+    except ValueError as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        reason = flag_message(reason)
         print(f'{PROG}: error: {reason}', file=sys.stderr)
         return 2
     except OSError as exc:

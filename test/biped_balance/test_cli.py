@@ -100,7 +100,7 @@ def test_analyze_dalpha_applies_to_the_compensated_law_only(capsys):
     assert both['no-gc'] == plain['no-gc']
     assert both['gc']['tau_f_eq'] != plain['gc']['tau_f_eq']
     assert main(['analyze', '--law', 'no-gc', '--dalpha', '-0.1']) == 2
-    assert 'dalpha_rad (law 22)' in capsys.readouterr().err
+    assert '--dalpha: (law 22)' in capsys.readouterr().err
 
 
 def test_analyze_one_law_text(capsys):
@@ -132,24 +132,24 @@ def test_lqr_reproduces_the_papers_kf(capsys):
 @pytest.mark.parametrize(
     ('argv', 'reason'),
     [
-        (['simulate', '--body-mass', '-1'], 'body_mass_kg must be > 0'),
+        (['simulate', '--body-mass', '-1'], '--body-mass: must be > 0'),
         (['simulate', '--body-mass', 'nan'], "'nan' is not finite"),
         (['analyze', '--com-distance', 'inf'], "'inf' is not finite"),
-        (['simulate', '--half-foot-length', '0'], 'foot_half_length_m must be > 0'),
-        (['simulate', '--foot-mass', '-0.1'], 'foot_mass_kg must be >= 0'),
-        (['simulate', '--inertia', '0.01'], 'below M L^2'),
-        (['simulate', '--dt', '0'], 'dt_s must be in'),
-        (['simulate', '--dt', '-0.001'], 'dt_s must be in'),
-        (['simulate', '--duration', '0'], 'duration_s must be in'),
-        (['simulate', '--ramp-time', '-1'], 'ramp_s must be finite and >= 0'),
-        (['simulate', '--onset', '-1'], '--onset must be >= 0'),
+        (['simulate', '--half-foot-length', '0'], '--half-foot-length: must be > 0'),
+        (['simulate', '--foot-mass', '-0.1'], '--foot-mass: must be >= 0'),
+        (['simulate', '--inertia', '0.01'], '--inertia: 0.01 is below M L^2'),
+        (['simulate', '--dt', '0'], '--dt: must be in (0, 0.1] s, got 0'),
+        (['simulate', '--dt', '-0.001'], '--dt: must be in'),
+        (['simulate', '--duration', '0'], '--duration: must be in'),
+        (['simulate', '--ramp-time', '-1'], '--ramp-time: must be finite and >= 0'),
+        (['simulate', '--onset', '-1'], '--onset: must be >= 0'),
         (['simulate', '--law', 'pid'], "invalid choice: 'pid'"),
-        (['simulate', '--law', 'no-gc', '--dalpha', '0.1'], 'dalpha_rad (law 22)'),
+        (['simulate', '--law', 'no-gc', '--dalpha', '0.1'], '--dalpha: (law 22)'),
         (['simulate', '--Kp', 'abc'], "'abc' is not a number"),
-        (['lqr', '--state-weights', '1,2'], '3 values'),
+        (['lqr', '--state-weights', '1,2'], '--state-weights: needs 3 values'),
         (['lqr', '--state-weights', '1,x,2'], "'x' is not a number"),
-        (['lqr', '--input-weight', '0'], 'input_weight must be finite and > 0'),
-        (['analyze', '--law', 'gc-cop', '--inertia', '-1'], 'body_inertia_kgm2 must be > 0'),
+        (['lqr', '--input-weight', '0'], '--input-weight: must be finite and > 0'),
+        (['analyze', '--law', 'gc-cop', '--inertia', '-1'], '--inertia: must be > 0'),
         (['frobnicate'], "invalid choice: 'frobnicate'"),
         ([], 'required: COMMAND'),
         (['figures'], 'required: --out'),
@@ -211,3 +211,22 @@ def test_console_script_figures_end_to_end(tmp_path):
                          timeout=60, check=False)
     assert bad.returncode == 2
     assert bad.stderr.count('\n') == 1 and 'Traceback' not in bad.stderr
+
+
+def test_errors_name_the_flags_not_the_internal_parameters(capsys):
+    for argv, flag in ((['simulate', '--dt', '0'], '--dt: '),
+                       (['simulate', '--ramp-time', '-1'], '--ramp-time: '),
+                       (['simulate', '--inertia', '0.01'], '--inertia: ')):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.startswith(f'biped-balance: error: {flag}'), err
+        for internal in ('dt_s', 'ramp_s', 'body_inertia_kgm2'):
+            assert internal not in err
+
+
+def test_lqr_input_weight_help_names_the_feedback_input_v(capsys):
+    with pytest.raises(SystemExit):
+        main(['lqr', '--help'])
+    text = ' '.join(capsys.readouterr().out.split())
+    assert 'Q on the torque' not in text
+    assert 'LQR input v' in text and 'without its gravity term' in text

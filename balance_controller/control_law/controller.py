@@ -20,18 +20,37 @@ class BalanceController:
     time (forward Euler: ``z += e * dt``) and returns the law's torque with the new
     integral. The integral never assumes a nominal period.
 
+    `update` runs inside the 1 kHz cycle and never raises on a measurement: a non-finite
+    or missing measurement gives zero torque with the integral held and the reason in
+    `fault`; a dt outside (0, max_dt_s] does not advance the integral (reason in
+    `dt_fault`); a CoP outside the support polygon is clipped to it (`cop_clipped`). The
+    caller (the state machine) decides whether to latch FAULT. Parameters set at
+    construction are validated and raise ValueError.
+
     Args:
         law: the balance law (gains, kind, setpoints, options).
         params: model parameters (M g L of the compensation, l for the CoP, K_w).
         min_total_force_n: the integral is held while F_H + F_T is below this (the CoP is
             meaningless without load).
-        max_dt_s: a cycle longer than this is refused (ValueError): the integral must not
-            jump after a stall.
+        max_dt_s: a cycle longer than this does not advance the integral (flagged in
+            `dt_fault`): the integral must not jump after a stall.
+        cop_limits_m: (rear, front) edges of the support polygon along the sole from its
+            centre, m; the CoP is clipped to them (default (-l, +l), the foot's edges).
+
+    Attributes:
+        fault: None, or why the last `update` gave zero torque (a non-finite or missing
+            measurement); cleared by the next good update.
+        dt_fault: None, or why the last `update` did not advance the integral (dt out of
+            range).
+        cop_clipped: the last CoP (measured or computed) lay outside `cop_limits_m` and was
+            clipped.
+        fault_count: number of updates that gave zero torque for a fault.
     """
 
     def __init__(self, law: BalanceLaw, params: PlaneParams | None = None, *,
                  min_total_force_n: float = DEFAULT_MIN_TOTAL_FORCE_N,
-                 max_dt_s: float = 0.1) -> None:
+                 max_dt_s: float = 0.1,
+                 cop_limits_m: tuple[float, float] | None = None) -> None:
         if not isinstance(law, BalanceLaw):
             msg = f'law must be a BalanceLaw, got {type(law).__name__}'
             raise ValueError(msg)
@@ -50,6 +69,18 @@ class BalanceController:
         self.min_total_force_n = float(min_total_force_n)
         self.max_dt_s = float(max_dt_s)
         self._half = params.foot_half_length_m
+        if cop_limits_m is None:
+            cop_limits_m = (-self._half, self._half)
+        try:
+            rear, front = (float(v) for v in cop_limits_m)
+        except (TypeError, ValueError):
+            msg = f'cop_limits_m must be two numbers (rear, front), got {cop_limits_m!r}'
+            raise ValueError(msg) from None
+        if not (math.isfinite(rear) and math.isfinite(front) and rear < front):
+            msg = f'cop_limits_m must be finite with rear < front, got {cop_limits_m!r}'
+            raise ValueError(msg)
+        self.cop_limits_m = (rear, front)
+        self.fault_count = 0
         self.reset()
 
     def reset(self, integral: float = 0.0, theta_d_rad: float | None = None) -> None:
@@ -71,6 +102,9 @@ class BalanceController:
         self.last_torque_nm = 0.0
         self.last_error = 0.0
         self.saturated = False
+        self.fault: str | None = None
+        self.dt_fault: str | None = None
+        self.cop_clipped = False
 
     def torque_nm(self, theta_rad: float, dtheta_radps: float) -> float:
         """The law's torque for the current integral, without integrating (N·m)."""
@@ -101,59 +135,88 @@ class BalanceController:
                 - gs * math.sin(theta_rad) + gc * math.cos(theta_rad))
         return (torque_nm - rest) / kp
 
+    def _measurement_fault(self, theta_rad: float, dtheta_radps: float,
+                           heel_n: float | None, toe_n: float | None,
+                           cop_m: float | None) -> str | None:
+        """Why this cycle's measurements cannot be used (None if they can)."""
+        values = {'theta_rad': theta_rad, 'dtheta_radps': dtheta_radps, 'heel_n': heel_n,
+                  'toe_n': toe_n, 'cop_m': cop_m}
+        for name, value in values.items():
+            if value is None:
+                continue
+            try:
+                finite = math.isfinite(value)
+            except TypeError:
+                return f'measurement {name} is not a number: {value!r}'
+            if not finite:
+                return f'non-finite measurement {name}={value!r}'
+        if (heel_n is None) != (toe_n is None):
+            return f'heel_n and toe_n must both be given, got {heel_n}, {toe_n}'
+        if self.law.kind.cop_form:
+            if cop_m is None and heel_n is None:
+                return 'the CoP law (20) needs cop_m or heel_n and toe_n'
+        elif heel_n is None:
+            return 'the force-form laws (1), (2), (19), (22) need heel_n and toe_n'
+        return None
+
     def update(self, dt_s: float, theta_rad: float, dtheta_radps: float,
                heel_n: float | None = None, toe_n: float | None = None,
                cop_m: float | None = None) -> float:
         """One control cycle: integrate the measured error over dt_s, return the torque.
 
+        Never raises: see the class docstring for what a bad measurement or dt does.
+
         Args:
-            dt_s: measured time since the previous sample, s (> 0, <= max_dt_s).
+            dt_s: measured time since the previous sample, s (> 0, <= max_dt_s; otherwise
+                the integral is not advanced this cycle and `dt_fault` says why).
             theta_rad: measured ankle angle (paper sign).
             dtheta_radps: measured (filtered) ankle rate.
             heel_n: F_H, N (force forms need heel and toe).
             toe_n: F_T, N.
             cop_m: measured CoP along the sole from its centre, m (CoP form; if None it is
-                computed from heel_n and toe_n by eq. 16).
+                computed from heel_n and toe_n by eq. 16). Clipped to `cop_limits_m`.
 
         Returns:
-            tau, N·m (after saturation if a limit is set).
-
-        Raises:
-            ValueError: non-finite or missing measurements, dt_s out of range.
+            tau, N·m (after saturation if a limit is set); 0.0 on a fault (`fault` set).
         """
-        if not (math.isfinite(dt_s) and 0.0 < dt_s <= self.max_dt_s):
-            msg = f'dt_s must be in (0, {self.max_dt_s}] s, got {dt_s}'
-            raise ValueError(msg)
-        if not (math.isfinite(theta_rad) and math.isfinite(dtheta_radps)):
-            msg = f'non-finite state: theta_rad={theta_rad}, dtheta_radps={dtheta_radps}'
-            raise ValueError(msg)
+        reason = self._measurement_fault(theta_rad, dtheta_radps, heel_n, toe_n, cop_m)
+        self.cop_clipped = False
+        if reason is not None:
+            self.fault = reason
+            self.fault_count += 1
+            self.saturated = False
+            self.last_error = 0.0
+            self.last_torque_nm = 0.0
+            return 0.0
+        self.fault = None
+        try:
+            dt_ok = math.isfinite(dt_s) and 0.0 < dt_s <= self.max_dt_s
+        except TypeError:
+            dt_ok = False
+        if dt_ok:
+            self.dt_fault = None
+            step_s = float(dt_s)
+        else:
+            self.dt_fault = (f'dt_s must be in (0, {self.max_dt_s}] s, got {dt_s}: '
+                             'integral not advanced')
+            step_s = 0.0
         law = self.law
-        total = None
-        if heel_n is not None or toe_n is not None:
-            if heel_n is None or toe_n is None or not (math.isfinite(heel_n)
-                                                       and math.isfinite(toe_n)):
-                msg = f'heel_n and toe_n must both be finite, got {heel_n}, {toe_n}'
-                raise ValueError(msg)
-            total = heel_n + toe_n
+        total = None if heel_n is None else heel_n + toe_n  # type: ignore[operator]
         if law.kind.cop_form:
             if cop_m is None:
-                if total is None:
-                    msg = 'the CoP law (20) needs cop_m or heel_n and toe_n'
-                    raise ValueError(msg)
                 cop_m = (self._half * (toe_n - heel_n) / total  # type: ignore[operator]
-                         if total >= self.min_total_force_n else None)
-            elif not math.isfinite(cop_m):
-                msg = f'cop_m must be finite, got {cop_m}'
-                raise ValueError(msg)
+                         if total >= self.min_total_force_n else None)  # type: ignore[operator]
             trusted = cop_m is not None and (total is None or total >= self.min_total_force_n)
+            if trusted:
+                rear, front = self.cop_limits_m
+                clipped = min(front, max(rear, cop_m))  # type: ignore[type-var]
+                self.cop_clipped = clipped != cop_m
+                cop_m = clipped
             error = law.pd_m - cop_m if trusted else 0.0  # type: ignore[operator]
         else:
-            if total is None:
-                msg = 'the force-form laws (1), (2), (19), (22) need heel_n and toe_n'
-                raise ValueError(msg)
-            trusted = total >= self.min_total_force_n
+            trusted = total >= self.min_total_force_n  # type: ignore[operator]
             error = heel_n - toe_n - law.fd_n if trusted else 0.0  # type: ignore[operator]
-        candidate = self.integral + error * dt_s
+        candidate = self.integral + error * step_s
         limit_z = law.integral_limit
         if limit_z is not None:
             candidate = max(-limit_z, min(limit_z, candidate))
@@ -166,7 +229,7 @@ class BalanceController:
         if limit is not None and abs(raw) > limit:
             tau = math.copysign(limit, raw)
             self.saturated = True
-            if law.kf * error * (raw - tau) > 0.0:
+            if step_s > 0.0 and law.kf * error * (raw - tau) > 0.0:
                 # Conditional integration: integrate only up to where the torque reaches
                 # the limit (the torque is affine in the integral with slope kf), never
                 # further into the saturation.

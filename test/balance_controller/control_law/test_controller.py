@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import pytest
 
@@ -105,26 +106,74 @@ def test_closed_loop_with_the_plant_settles_at_the_stationary_angle():
 @pytest.mark.parametrize(
     ('args', 'kwargs', 'words'),
     [
-        ((0.0, 0.0, 0.0), {'heel_n': 1.0, 'toe_n': 1.0}, r'dt_s must be in \(0, 0.1\]'),
-        ((0.5, 0.0, 0.0), {'heel_n': 1.0, 'toe_n': 1.0}, r'dt_s must be in \(0, 0.1\]'),
-        ((math.nan, 0.0, 0.0), {'heel_n': 1.0, 'toe_n': 1.0}, r'dt_s must be in'),
-        ((0.001, math.nan, 0.0), {'heel_n': 1.0, 'toe_n': 1.0}, 'non-finite state'),
+        ((0.001, math.nan, 0.0), {'heel_n': 1.0, 'toe_n': 1.0}, 'non-finite measurement theta'),
+        ((0.001, 0.0, math.inf), {'heel_n': 1.0, 'toe_n': 1.0}, 'non-finite measurement dth'),
         ((0.001, 0.0, 0.0), {}, 'force-form laws .* need heel_n and toe_n'),
-        ((0.001, 0.0, 0.0), {'heel_n': 1.0}, 'heel_n and toe_n must both be finite'),
-        ((0.001, 0.0, 0.0), {'heel_n': math.inf, 'toe_n': 1.0}, 'must both be finite'),
+        ((0.001, 0.0, 0.0), {'heel_n': 1.0}, 'heel_n and toe_n must both be given'),
+        ((0.001, 0.0, 0.0), {'heel_n': math.inf, 'toe_n': 1.0}, 'non-finite measurement heel'),
+        ((0.001, 0.0, 0.0), {'heel_n': 'x', 'toe_n': 1.0}, 'heel_n is not a number'),
     ],
 )
-def test_bad_updates_raise(args, kwargs, words):
-    with pytest.raises(ValueError, match=words):
-        BalanceController(BalanceLaw(), P).update(*args, **kwargs)
+def test_bad_measurements_give_zero_torque_and_a_fault_never_raise(args, kwargs, words):
+    ctrl = BalanceController(BalanceLaw(), P)
+    ctrl.update(0.001, 0.1, 0.0, heel_n=30.0, toe_n=10.0)
+    held = ctrl.integral
+    assert ctrl.update(*args, **kwargs) == 0.0
+    assert re.search(words, ctrl.fault)
+    assert ctrl.integral == held and ctrl.last_torque_nm == 0.0 and ctrl.fault_count == 1
+    # The next good measurement clears the fault.
+    assert ctrl.update(0.001, 0.1, 0.0, heel_n=30.0, toe_n=10.0) != 0.0
+    assert ctrl.fault is None and ctrl.integral == pytest.approx(held + 0.02)
+
+
+@pytest.mark.parametrize('dt_s', [0.0, -0.001, 0.5, math.nan, math.inf])
+def test_dt_out_of_range_holds_the_integral_and_is_flagged(dt_s):
+    ctrl = BalanceController(BalanceLaw(), P)
+    ctrl.update(0.001, 0.1, 0.0, heel_n=30.0, toe_n=10.0)
+    held = ctrl.integral
+    tau = ctrl.update(dt_s, 0.1, 0.0, heel_n=30.0, toe_n=10.0)
+    assert ctrl.integral == held
+    assert ctrl.dt_fault is not None and 'dt_s must be in (0, 0.1] s' in ctrl.dt_fault
+    assert ctrl.fault is None
+    assert tau == pytest.approx(ctrl.torque_nm(0.1, 0.0))
+    ctrl.update(0.001, 0.1, 0.0, heel_n=30.0, toe_n=10.0)
+    assert ctrl.dt_fault is None and ctrl.integral == pytest.approx(held + 0.02)
+
+
+def test_dt_out_of_range_does_not_move_a_saturated_integral():
+    ctrl = BalanceController(BalanceLaw(kf=1.0, torque_limit_nm=0.5), P)
+    ctrl.update(0.001, 0.3, 0.0, heel_n=10.0, toe_n=30.0)
+    held = ctrl.integral
+    ctrl.update(0.5, 0.3, 0.0, heel_n=10.0, toe_n=30.0)
+    assert ctrl.integral == held and ctrl.dt_fault is not None
+
+
+def test_cop_is_clipped_to_the_support_polygon_and_flagged():
+    law = BalanceLaw(kind='gc-cop', kf=90.0)
+    ctrl = BalanceController(law, P)
+    ctrl.update(0.001, 0.0, 0.0, cop_m=0.5)
+    assert ctrl.cop_clipped
+    assert ctrl.last_error == pytest.approx(-P.foot_half_length_m)
+    assert ctrl.integral == pytest.approx(-P.foot_half_length_m * 0.001)
+    ctrl.update(0.001, 0.0, 0.0, cop_m=0.01)
+    assert not ctrl.cop_clipped and ctrl.last_error == pytest.approx(-0.01)
+    # Computed from heel/toe readings with a negative (offset) heel: |CoP| > l, clipped.
+    ctrl.update(0.001, 0.0, 0.0, heel_n=-5.0, toe_n=30.0)
+    assert ctrl.cop_clipped and ctrl.last_error == pytest.approx(-P.foot_half_length_m)
+    narrow = BalanceController(law, P, cop_limits_m=(-0.02, 0.03))
+    narrow.update(0.001, 0.0, 0.0, cop_m=-0.05)
+    assert narrow.cop_clipped and narrow.last_error == pytest.approx(0.02)
+    for bad in ((0.03, -0.02), (math.nan, 0.01), 'ab', (1.0,)):
+        with pytest.raises(ValueError, match='cop_limits_m'):
+            BalanceController(law, P, cop_limits_m=bad)
 
 
 def test_bad_cop_update_and_construction():
     cop = BalanceController(BalanceLaw(kind='gc-cop', kf=10.0), P)
-    with pytest.raises(ValueError, match='needs cop_m or heel_n and toe_n'):
-        cop.update(0.001, 0.0, 0.0)
-    with pytest.raises(ValueError, match='cop_m must be finite'):
-        cop.update(0.001, 0.0, 0.0, cop_m=math.nan)
+    assert cop.update(0.001, 0.0, 0.0) == 0.0
+    assert 'needs cop_m or heel_n and toe_n' in cop.fault
+    assert cop.update(0.001, 0.0, 0.0, cop_m=math.nan) == 0.0
+    assert 'non-finite measurement cop_m' in cop.fault
     with pytest.raises(ValueError, match='law must be a BalanceLaw'):
         BalanceController('gc')
     with pytest.raises(ValueError, match='min_total_force_n'):

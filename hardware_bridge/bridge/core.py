@@ -269,6 +269,10 @@ class BridgeCore:
         self._fault_cycles: dict[str, int] = {}
         self._warning_counts: dict[str, int] = {}
         self._active_faults: tuple[str, ...] = ()
+        # latching (DESIGN §6): the first fault that zeroed an enabled torque is kept
+        self._armed = False  # torque was enabled at least once since start / last reset
+        self._latched = ''  # the first reason, '' when not latched
+        self._reset_requested = False
         self._command_rejects = 0
         self._ack_lag: int | None = None
         self._ack_status = 0
@@ -330,6 +334,21 @@ class BridgeCore:
         if error:
             self._command_rejects += 1
         self._command = _Command(stamp if math.isfinite(stamp) else -math.inf, efforts, error)
+
+    @property
+    def latched_fault(self) -> str:
+        """The first fault that zeroed the torque ('' when not latched)."""
+        return self._latched
+
+    def reset_faults(self) -> None:
+        """Ask to clear the latched fault (the explicit reset of DESIGN §6).
+
+        Applied by the next `cycle`: if that cycle detects no fault, the latch is cleared
+        and torque is enabled again in the same cycle (warning `fault_reset`); if a fault
+        is still active the reset is refused (warning `fault_reset_refused`), the latch
+        stays and the reset must be asked again once the cause is gone.
+        """
+        self._reset_requested = True
 
     def clear_command(self) -> None:
         """Forget the command (the next cycles send zero torque: `command_missing`)."""
@@ -577,7 +596,20 @@ class BridgeCore:
             elif age < -timeout:
                 faults.append(f'command_stale: stamp {-age * 1e3:.1f} ms in the future')
         shutting = self._shutdown_left is not None
+        if self._reset_requested:
+            self._reset_requested = False
+            if not self._latched:
+                pass
+            elif faults:
+                events.append(f'fault_reset_refused: still active: {faults[0]}')
+            else:
+                events.append(f'fault_reset: cleared the latched {self._latched}')
+                self._latched = ''
+        if self._latched:
+            faults.append(f'fault_latched: {self._latched}')
         enabled = not faults and not shutting
+        if enabled:
+            self._armed = True
         if enabled:
             codes = []
             applied = []
@@ -595,6 +627,8 @@ class BridgeCore:
         send_errors = self._send_commands(codes, enabled=enabled, now_s=now_s)
         if send_errors:
             faults.extend(send_errors)
+        if faults and self._armed and not self._latched:
+            self._latched = faults[0]
         if shutting and self._shutdown_left:
             self._shutdown_left -= 1
 
@@ -848,6 +882,7 @@ class BridgeCore:
             fault_cycles=dict(self._fault_cycles),
             warning_counts=dict(self._warning_counts),
             active_faults=self._active_faults,
+            latched_fault=self._latched,
             command_rejects=self._command_rejects,
             dac_ack_lag=self._ack_lag,
             dac_saturated_mask=self._ack_saturated,

@@ -71,7 +71,9 @@ class BridgeOutputs:
         load_cells: for `load_cells`.
         sensors_valid: every sensor frame received and no sensor fault.
         torque_enabled: the D/A outputs were enabled with the command's torques this cycle.
-        faults: active faults (each 'kind: detail'); any fault -> zero torque.
+        faults: active faults (each 'kind: detail'); any fault -> zero torque. Once a
+            fault zeroed an enabled torque it is latched: `fault_latched: <first reason>`
+            is listed (and the torque kept at zero) until `reset_faults()`.
         warnings: things reported this cycle that do not zero the torque.
     """
 
@@ -124,6 +126,8 @@ class BridgeDiagnostics:
         dac_saturated_mask: the D/A board's last saturated-channel mask.
         tare_active: a tare is collecting samples.
         offset_counts: current load-cell offsets.
+        latched_fault: the first fault that zeroed the torque, kept until
+            `reset_faults()` ('' when not latched).
     """
 
     cycles: int
@@ -149,3 +153,4 @@ class BridgeDiagnostics:
     dac_saturated_mask: int
     tare_active: bool
     offset_counts: tuple[float, ...] = field(default=())
+    latched_fault: str = ''

@@ -11,7 +11,8 @@ stuck cell <= stuck_cycles (50); dead cell <= dead_cycles (3); dead (frozen) ank
 at onset, frames_late when the backlog arrives; silent board <= board_silent_cycles + 1 (6);
 one silent message of a board that sends several (classic layout) <= board_silent_cycles + 1;
 corrupted frame: counted in the cycle it arrives (wrong_length / counter_reject /
-unknown_id).
+unknown_id). Faults latch once the torque was enabled: each test looks for the fault's
+first cycle; `test_fault_latched_until_reset` shows the latch and its reset.
 """
 
 from __future__ import annotations
@@ -236,6 +237,22 @@ def test_silent_board_detected(b2b, board, node) -> None:
     assert any(node in f for f in rig.out.faults)
     assert not rig.out.torque_enabled
 
+
+
+def test_fault_latched_until_reset(b2b) -> None:
+    """A board silent for 20 ms: torque stays zero after it speaks again, until the reset."""
+    rig = b2b(faults=[FaultSpec('silent_board', 'adc', START, START + 0.02)])
+    k = first_fault(rig, 'board_silent', 400)
+    assert k is not None and k <= K0 + rig.config.board_silent_cycles + 1
+    for _ in range(200):  # the board is back after 20 ms
+        out = rig.step()
+        assert not out.torque_enabled
+    assert out.fault_kinds() == {'fault_latched'}
+    assert out.faults[0].startswith('fault_latched: board_silent: ADC_BOARD')
+    rig.core.reset_faults()
+    out = rig.step()
+    assert out.torque_enabled and out.faults == ()
+    assert rig.core.diagnostics().latched_fault == ''
 
 @pytest.mark.parametrize(
     ('mode', 'counter'),

@@ -101,9 +101,18 @@ def test_command_timeout_zero_torque_and_fault(rig) -> None:
     assert out.joint_state.effort == (0.0,) * 6
     _name, sig = boards.commands()[-1]
     assert sig['DAC_STATUS'] == 0 and all(sig[s] == 0 for s in core.config.dac_signals)
-    # A fresh command clears it (the bridge does not latch; the supervisor does).
+    # Latched: a fresh command does not bring the torque back by itself ...
     out = step(core, boards, 10)
-    assert out.torque_enabled
+    assert not out.torque_enabled
+    assert out.fault_kinds() == {'fault_latched'}
+    assert out.faults[0].startswith('fault_latched: command_stale: age 6.0 ms')
+    assert core.latched_fault.startswith('command_stale')
+    assert core.diagnostics().latched_fault == core.latched_fault
+    # ... the explicit reset does, in the next cycle (the cause is gone).
+    core.reset_faults()
+    out = step(core, boards, 11)
+    assert out.torque_enabled and out.faults == ()
+    assert 'fault_reset' in out.warning_kinds() and core.latched_fault == ''
 
 
 def test_missing_command_zero_torque(rig) -> None:
@@ -112,6 +121,18 @@ def test_missing_command_zero_torque(rig) -> None:
         out = step(core, boards, k, efforts=None)
     assert out.fault_kinds() == {'command_missing'} and not out.torque_enabled
     assert all(sig['DAC_STATUS'] == 0 for _, sig in boards.commands())
+    # Before the torque was ever enabled (start-up) nothing is latched.
+    out = step(core, boards, 3)
+    assert out.torque_enabled and core.latched_fault == ''
+    # Once enabled, a missing command latches; reset refused while it is still missing.
+    core.clear_command()
+    out = step(core, boards, 4, efforts=None)
+    assert not out.torque_enabled and core.latched_fault.startswith('command_missing')
+    core.reset_faults()
+    out = step(core, boards, 5, efforts=None)
+    assert 'fault_reset_refused: still active: command_missing' in out.warnings[-1]
+    out = step(core, boards, 6)
+    assert out.fault_kinds() == {'fault_latched'}  # a refused reset is not remembered
 
 
 @pytest.mark.parametrize(
@@ -206,9 +227,18 @@ def test_board_fault_status_zero_torque(rig) -> None:
     boards.status['ADC_LOADCELLS'] = 0x01
     out = step(core, boards, 1)
     assert out.fault_kinds() == {'board_fault'} and not out.torque_enabled
-    boards.status['ADC_LOADCELLS'] = 0x02
+    core.reset_faults()  # refused: the board still reports its fault
     out = step(core, boards, 2)
+    assert out.fault_kinds() == {'board_fault', 'fault_latched'}
+    assert 'fault_reset_refused' in out.warning_kinds()
+    boards.status['ADC_LOADCELLS'] = 0x02  # overrange only: a warning, not latched
+    out = step(core, boards, 3)
+    assert out.fault_kinds() == {'fault_latched'} and not out.torque_enabled
+    core.reset_faults()
+    out = step(core, boards, 4)
     assert out.torque_enabled and 'board_overrange' in out.warning_kinds()
+    out = step(core, boards, 5)
+    assert out.torque_enabled  # warnings never latch
 
 
 def test_bad_frames_counted_dropped_never_half_applied(rig) -> None:
@@ -277,6 +307,7 @@ def test_encoder_jump_frame_dropped_and_fault(rig) -> None:
     out = step(core, boards, 3)  # persistent: every later frame jumps too
     assert 'encoder_jump' in out.fault_kinds()
     core.rezero_encoders()  # the explicit way out: the next sample is the new zero
+    core.reset_faults()  # and the latched fault cleared
     out = step(core, boards, 4)
     assert out.torque_enabled and out.joint_state.position == (0.0,) * 6
     boards.encoders[4] += 1110
@@ -377,9 +408,9 @@ def test_one_stale_frame_of_a_multi_frame_board_is_a_fault(classic_config, make_
     assert not out.torque_enabled
     assert f'frame_silent: ENC_COUNTS_B unheard for {silent + 1} cycles' in out.faults
     assert 'board_silent' not in out.fault_kinds()  # the board itself is heard
-    boards.skip = {'ADC_LOADCELLS_C'}
+    boards.skip = set()
     out = step(core, boards, 6 + silent)
-    assert 'frame_silent: ENC_COUNTS_B' not in ' '.join(out.faults)
+    assert out.fault_kinds() == {'fault_latched'}  # the cause is gone, the latch stays
 
 
 def test_rx_backlog_over_the_bound_is_a_fault(rig) -> None:
@@ -453,9 +484,13 @@ def test_bus_dies_reported_and_reopened_with_backoff(fd_config, make_rig) -> Non
     assert attempts == [13, 33, 73]
     assert core.diagnostics().bus_reopens == 1
     assert 'no such device' in core.diagnostics().last_error
-    # Sensors flow again on the new bus and torque comes back.
+    # Sensors flow again on the new bus; torque comes back after the reset.
     for k in range(74, 77):
         out = step(core, boards, k)
+    assert out.fault_kinds() == {'fault_latched'}
+    assert core.latched_fault.startswith('bus_error: can0')  # the first reason
+    core.reset_faults()
+    out = step(core, boards, 77)
     assert out.torque_enabled, out.faults
     assert len(state['opened']) == 2
 

@@ -224,6 +224,17 @@ def bridge_config_from_params(params: Params, base_dir: Path | None = None) -> B
                 f'code range [{code_min}, {code_max}] exceeds signal {s} '
                 f'[{spec.raw_min}, {spec.raw_max}]',
             )
+        # The DBC [min|max] range (physical value of a code: code * scale + offset).
+        for key, code in (('code_min', code_min), ('code_max', code_max)):
+            phys = code * spec.scale + spec.offset
+            if (spec.phys_min is not None and phys < spec.phys_min) or (
+                spec.phys_max is not None and phys > spec.phys_max
+            ):
+                raise params.fail(
+                    f'{d}.{key}',
+                    f'code {code} is outside the DBC range [{spec.phys_min}, '
+                    f'{spec.phys_max}] of signal {s}',
+                )
     backoff0 = params.get_float('reopen_backoff_initial_s', 0.01, lo=1e-4, hi=60.0)
     return BridgeConfig(
         layout=layout,

@@ -294,6 +294,11 @@ class FrameCodec:
             else None
             for n, s in specs.items()
         }
+        # Encoding through struct.pack alone checks only the raw widths: a message with
+        # DBC [min|max] ranges is encoded through the checked path (`_to_raw`) instead.
+        self._fast_pack: dict[str, tuple[struct.Struct, tuple[str, ...]] | None] = {
+            n: None if specs[n].checked else fast for n, fast in self._fast_unpack.items()
+        }
         self.counters: DecodeCounters = DecodeCounters()
 
     @classmethod
@@ -353,7 +358,7 @@ class FrameCodec:
             CodecError: unknown message, missing or unknown signal names, a non-finite
                 value, or a value outside the signal's raw width or DBC range.
         """
-        fast = self._fast_unpack.get(name)
+        fast = self._fast_pack.get(name)
         if fast is not None and len(signals) == len(fast[1]):
             try:
                 return fast[0].pack(*[signals[n] for n in fast[1]])
@@ -400,7 +405,7 @@ class FrameCodec:
             CodecError: wrong number of values, or a value the checked path refuses.
         """
         spec = self._by_name.get(name) or self.spec(name)
-        fast = self._fast_unpack[name]
+        fast = self._fast_pack[name]
         data = None
         if fast is not None and len(values) == len(fast[1]):
             try:

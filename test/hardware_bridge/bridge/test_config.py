@@ -95,3 +95,22 @@ def test_config_dir_env_var(tmp_path, monkeypatch) -> None:
     assert load_bridge_config().board_silent_cycles == 7
     with pytest.raises(ConfigError, match='not found in'):
         find_config_file('no_such.yaml')
+
+
+def test_dac_code_limits_checked_against_the_dbc_range(tmp_path) -> None:
+    dbc = find_config_file('biped_io_fd.dbc').read_text()
+    old = 'SG_ DAC_LEG_SWING : 64|16@1- (1,0) [0|0]'
+    assert old in dbc
+    (tmp_path / 'biped_io_fd.dbc').write_text(
+        dbc.replace(old, 'SG_ DAC_LEG_SWING : 64|16@1- (1,0) [-20000|20000]'))
+    src = find_config_file('hardware_bridge.yaml').read_text()
+    path = tmp_path / 'hb.yaml'
+    path.write_text(src)
+    with pytest.raises(ConfigError, match=r'code -32768 is outside the DBC range '
+                                          r'\[-20000.0, 20000.0\] of signal DAC_LEG_SWING') as e:
+        load_bridge_config(path)
+    assert e.value.key == 'dac.code_min'
+    path.write_text(src.replace('code_min: -32768', 'code_min: -20000')
+                    .replace('code_max: 32767', 'code_max: 20000'))
+    cfg = load_bridge_config(path)
+    assert cfg.dacs[4].code_max == 20000

@@ -304,3 +304,30 @@ def test_encode_values_errors(fd: FrameCodec) -> None:
         fd.encode_values('DAC_COMMAND', [40000] + [0] * (n - 1))
     with pytest.raises(CodecError, match='not finite'):
         fd.encode_values('DAC_COMMAND', [math.nan] + [0] * (n - 1))
+
+
+RANGED_DBC = '''VERSION ""
+BS_:
+BU_: A B
+BO_ 512 CMD: 4 A
+ SG_ CODE : 0|16@1- (1,0) [-1000|1000] "code" B
+ SG_ COUNTER : 16|8@1+ (1,0) [0|0] "" B
+ SG_ STATUS : 24|8@1+ (1,0) [0|1] "" B
+'''
+
+
+def test_struct_fast_paths_enforce_the_dbc_range() -> None:
+    """A byte-aligned frame (struct path) with DBC [min|max]: encode refuses out of range."""
+    codec = FrameCodec(cantools.database.load_string(RANGED_DBC, database_format='dbc'))
+    assert codec.spec('CMD').struct_format is not None and codec.spec('CMD').checked
+    ok = codec.encode_values('CMD', [1000, 7, 1])
+    assert bytes(ok.data) == codec.reference_encode(
+        'CMD', {'CODE': 1000, 'COUNTER': 7, 'STATUS': 1})
+    for values, text in (([1001, 0, 0], 'CODE value 1001.0 outside DBC range'),
+                         ([-1001, 0, 0], 'CODE value -1001.0 outside'),
+                         ([0, 0, 2], 'STATUS value 2.0 outside DBC range')):
+        with pytest.raises(CodecError, match=text):
+            codec.encode_values('CMD', values)
+        with pytest.raises(CodecError, match=text):
+            codec.encode_data('CMD', dict(zip(('CODE', 'COUNTER', 'STATUS'), values,
+                                              strict=True)))

@@ -231,15 +231,14 @@ def run_summary(result: SimulationResult) -> dict[str, Any]:
         result: the simulation.
 
     Returns:
-        The simulator's summary (`SUMMARY_KEYS`) plus stationary_angle, fell, fall_time,
-        inverse_response, max_abs_theta and swing_end: half the peak-to-peak of theta over
-        the last END_FRACTION of the recorded series (~0 for a run at rest, the remaining
-        oscillation amplitude otherwise; None if the robot fell, its state being frozen).
+        The simulator's summary (`SUMMARY_KEYS`, which carries fell and fall_time) plus
+        stationary_angle, inverse_response, max_abs_theta and swing_end: half the
+        peak-to-peak of theta over the last END_FRACTION of the recorded series (~0 for a
+        run at rest, the remaining oscillation amplitude otherwise; None if the robot fell,
+        its state being frozen).
     """
     row: dict[str, Any] = dict(result.summary)
     row['stationary_angle'] = result.stationary_angle_rad
-    row['fell'] = bool(result.fell)
-    row['fall_time'] = result.fall_time_s
     row['inverse_response'] = inverse_response_rad(result.time_s, result.theta_rad)
     theta = np.asarray(result.theta_rad, dtype=float)
     time_s = np.asarray(result.time_s, dtype=float)
@@ -494,9 +493,9 @@ def _markdown(summary: dict[str, Any]) -> str:
     lines.append('Times in s, angles in rad, forces in N, torque in N·m; "-" = never (no '
                  'contact loss, no fall) or not settled. contact_lost_time: first sample with '
                  'F_H <= 0 or F_T <= 0 (bilateral: a reaction went negative; unilateral: an '
-                 'edge lifted). swing_end: half the peak-to-peak of theta over the last '
-                 'third of the run (- if fell). gain_margin: linear analysis (28), the '
-                 'same for both models.')
+                 'edge lifted; a fall counts, at the latest at its time). swing_end: half '
+                 'the peak-to-peak of theta over the last third of the run (- if fell). '
+                 'gain_margin: linear analysis (28), the same for both models.')
     lines.append('')
     for fig in summary['figures']:
         title = PAPER_FIGURE.get(fig['name'], fig['name'])

@@ -657,25 +657,30 @@ class _Results:
         """Assemble the BatchResult."""
         fell = self.fall_step >= 0
         settled = np.isfinite(target) & ~fell & (self.last_out < self.steps)
+        # A fall is a contact loss (at the latest at the fall instant), as in `simulate`.
+        lost_step = np.where(fell & ((self.lost_step < 0) | (self.fall_step < self.lost_step)),
+                             self.fall_step, self.lost_step)
+        fall_time = np.where(fell, np.round(self.fall_step * h, 9), np.nan)
         arrays = {
             'final_theta': self.final[:, 0].copy(),
             'final_tau': self.final[:, 1].copy(),
             'final_fh_minus_ft': self.final[:, 2] - self.final[:, 3],
             'min_fh': self.min_fh,
             'min_ft': self.min_ft,
-            'contact_lost': self.lost_step >= 0,
-            'contact_lost_time': np.where(self.lost_step >= 0,
-                                          np.round(self.lost_step * h, 9), np.nan),
+            'contact_lost': lost_step >= 0,
+            'contact_lost_time': np.where(lost_step >= 0, np.round(lost_step * h, 9), np.nan),
             'settling_time': np.where(settled, np.round((self.last_out + 1) * h, 9), np.nan),
+            'fell': fell,
+            'fall_time': fall_time,
         }
         summaries = []
         for i in range(self.n):
             summary: dict[str, Any] = {}
             for key in SUMMARY_KEYS:
                 value = arrays[key][i]
-                if key == 'contact_lost':
+                if key in ('contact_lost', 'fell'):
                     summary[key] = bool(value)
-                elif key in ('contact_lost_time', 'settling_time'):
+                elif key in ('contact_lost_time', 'settling_time', 'fall_time'):
                     summary[key] = None if math.isnan(value) else float(value)
                 else:
                     summary[key] = float(value)
@@ -685,7 +690,7 @@ class _Results:
             summary_arrays=arrays,
             stationary_angle_rad=target,
             fell=fell,
-            fall_time_s=np.where(fell, np.round(self.fall_step * h, 9), np.nan),
+            fall_time_s=fall_time,
         )
         if self.record:
             n_rec = self.steps // self.every + 1

@@ -25,6 +25,8 @@ SUMMARY_KEYS = (
     'contact_lost',
     'contact_lost_time',
     'settling_time',
+    'fell',
+    'fall_time',
 )
 
 #: Settling band: 2 % of the step from the initial to the stationary angle, at least
@@ -49,7 +51,8 @@ class SimulationResult:
         integral: the law's integral state tau_f (N·s or m·s).
         foot_angle_rad: foot angle about its pivot edge.
         contact: Contact values (int8).
-        summary: dict with exactly `SUMMARY_KEYS`.
+        summary: dict with exactly `SUMMARY_KEYS` (a fall counts as a contact loss:
+            contact_lost is True and contact_lost_time at the latest fall_time).
         stationary_angle_rad: the analytic stationary angle for the final load.
         fell: the run reached FALLEN.
         fall_time_s: when, or None.
@@ -239,10 +242,12 @@ def simulate(
     alive = contacts != FALLEN
     min_fh = float(heels[alive].min()) if alive.any() else math.nan
     min_ft = float(toes[alive].min()) if alive.any() else math.nan
-    lost = np.flatnonzero(alive & ((heels <= 0.0) | (toes <= 0.0)))
     fallen_idx = np.flatnonzero(~alive)
     fell = fallen_idx.size > 0
     # Rows of FALLEN steps carry zero forces; the first FALLEN row is the fall instant.
+    # A fall is a contact loss too (at the latest at the fall instant): the rows after it
+    # are not looked at for F_H, F_T, but the loss must not be hidden.
+    lost = np.flatnonzero((alive & ((heels <= 0.0) | (toes <= 0.0))) | ~alive)
     fall_time = round(float(time_s[fallen_idx[0]]), 9) if fell else None
 
     end_s = steps * dt_s
@@ -279,6 +284,8 @@ def simulate(
         'contact_lost': lost.size > 0,
         'contact_lost_time': round(float(time_s[lost[0]]), 9) if lost.size else None,
         'settling_time': settle,
+        'fell': fell,
+        'fall_time': fall_time,
     }
     return result
 

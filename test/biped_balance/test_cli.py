@@ -14,7 +14,7 @@ from biped_balance.cli import main
 
 SUMMARY_KEYS = {
     'final_theta', 'final_tau', 'final_fh_minus_ft', 'min_fh', 'min_ft', 'contact_lost',
-    'contact_lost_time', 'settling_time',
+    'contact_lost_time', 'settling_time', 'fell', 'fall_time',
 }
 ANALYZE_KEYS = {
     'theta_eq', 'tau_f_eq', 'p3', 'p2', 'p1', 'p0', 'routh_stable', 'omega_0',
@@ -49,6 +49,19 @@ def test_simulate_text_output_and_options(capsys):
     # Fig. 7: a 0.25 rad step at t = 1 s lifts the heel shortly after.
     assert table['contact_lost'] == 'true'
     assert 1.0 < float(table['contact_lost_time']) < 1.5
+
+
+def test_simulate_prints_the_fall_after_the_issue_keys(capsys):
+    # K_f = 0.3 is unstable (Fig. 4): the toe lifts, the foot rocks, the robot falls.
+    assert main(['simulate', '--Kf', '0.3', '--duration', '6']) == 0
+    lines = capsys.readouterr().out.splitlines()
+    keys = [line.split()[0] for line in lines]
+    assert keys == ['final_theta', 'final_tau', 'final_fh_minus_ft', 'min_fh', 'min_ft',
+                    'contact_lost', 'contact_lost_time', 'settling_time', 'fell', 'fall_time']
+    table = dict(line.split(None, 1) for line in lines)
+    assert table['fell'] == 'true' and table['contact_lost'] == 'true'
+    assert float(table['contact_lost_time']) < float(table['fall_time'])
+    assert table['settling_time'] == 'none'
 
 
 def test_simulate_law1_is_worse_than_law2(capsys):

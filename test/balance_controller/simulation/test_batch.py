@@ -54,6 +54,23 @@ def test_lanes_agree_with_single_runs_including_contact_switching_and_falls(hand
     assert math.isnan(batch.summary_arrays['contact_lost_time'][0])
 
 
+@pytest.mark.parametrize('bilateral', [True, False])
+def test_batch_reports_falls_like_the_single_run(bilateral):
+    # A fall while both edges push (fall limit 0.05 rad) is a contact loss in both.
+    params = PlaneParams(bilateral_contact=bilateral, fall_body_angle_rad=0.05)
+    lanes = {'kf': [0.075, 0.0]}
+    batch = simulate_batch(params, BalanceLaw(), lanes, slope=[0.1, 0.0], duration_s=3.0)
+    for i, slope in enumerate((0.1, 0.0)):
+        single = simulate(params, BalanceLaw(kf=lanes['kf'][i]), slope=slope, duration_s=3.0)
+        _same(batch.summaries[i], single.summary)
+    fallen = batch.summaries[0]
+    assert fallen['fell'] is True and fallen['fall_time'] == 0.239
+    assert fallen['contact_lost'] is True and fallen['contact_lost_time'] == 0.239
+    assert batch.summaries[1]['fell'] is False and batch.summaries[1]['fall_time'] is None
+    assert batch.summary_arrays['fell'].tolist() == [True, False]
+    assert math.isnan(batch.summary_arrays['fall_time'][1])
+
+
 def test_bilateral_cop_law_and_pushes_per_lane():
     params = PlaneParams(bilateral_contact=True, ankle_height_m=0.065)
     law = BalanceLaw(kind='gc-cop', kf=60.0)

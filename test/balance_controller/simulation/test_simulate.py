@@ -19,8 +19,8 @@ def test_summary_has_exactly_the_issue_keys():
     s = simulate(P, BalanceLaw(), slope=0.1, duration_s=2.0).summary
     assert tuple(s) == SUMMARY_KEYS == (
         'final_theta', 'final_tau', 'final_fh_minus_ft', 'min_fh', 'min_ft', 'contact_lost',
-        'contact_lost_time', 'settling_time')
-    assert isinstance(s['contact_lost'], bool)
+        'contact_lost_time', 'settling_time', 'fell', 'fall_time')
+    assert isinstance(s['contact_lost'], bool) and s['fell'] is False and s['fall_time'] is None
     assert all(isinstance(s[k], float) for k in SUMMARY_KEYS[:5])
 
 
@@ -158,3 +158,22 @@ def test_theta_d_does_not_change_the_stationary_state(theta_d):
     a = simulate(P, BalanceLaw(kf=0.0), slope=0.1).summary['final_theta']
     b = simulate(P, BalanceLaw(kf=0.0, theta_d_rad=theta_d), slope=0.1).summary['final_theta']
     assert abs(a - b) > 0.01
+
+
+def test_a_fall_is_in_the_summary_and_counts_as_a_contact_loss():
+    # Fall limit at 0.05 rad: the body passes it while both edges still push (F_H, F_T > 0),
+    # so before the fix the summary said contact_lost False and did not mention the fall.
+    params = PlaneParams(bilateral_contact=True, fall_body_angle_rad=0.05)
+    r = simulate(params, BalanceLaw(), slope=0.1, duration_s=3.0)
+    s = r.summary
+    assert r.fell and s['fell'] is True and s['fall_time'] == r.fall_time_s == 0.239
+    assert s['min_fh'] > 0.0 and s['min_ft'] > 0.0
+    assert s['contact_lost'] is True and s['contact_lost_time'] == s['fall_time']
+    assert s['settling_time'] is None
+
+
+def test_a_lift_before_the_fall_keeps_the_earlier_contact_loss_time():
+    r = simulate(P, BalanceLaw(kf=0.3), slope=0.1, duration_s=6.0)
+    s = r.summary
+    assert s['fell'] is True and s['contact_lost'] is True
+    assert s['contact_lost_time'] < s['fall_time']

@@ -114,8 +114,10 @@ class BusLayout:
 def layout_from_params(params: Params, base_dir: Path | None = None) -> BusLayout:
     """Build (without the budget check) a bus layout from the bridge's parameters.
 
-    Keys: `dbc_file` (a name looked up with `find_config_file`, or a path relative to
-    the YAML's directory), `loop_rate_hz`, `bus_names`, and per bus
+    Keys: `dbc_file` (with `base_dir`, the YAML's directory: an absolute path or a path
+    relative to that directory only, a missing file is an error naming the path tried;
+    without `base_dir`, parameters built in memory: a name looked up with
+    `find_config_file`), `loop_rate_hz`, `bus_names`, and per bus
     `buses.<name>.{interface, channel, fd, bitrate, data_bitrate, load_budget_percent,
     messages}`.
 
@@ -124,8 +126,16 @@ def layout_from_params(params: Params, base_dir: Path | None = None) -> BusLayou
     """
     dbc_name = params.get_str('dbc_file')
     dbc_path = Path(dbc_name)
-    if base_dir is not None and not dbc_path.is_absolute() and (base_dir / dbc_path).is_file():
-        dbc_path = base_dir / dbc_path
+    if base_dir is not None:
+        # From a YAML: the DBC it names, never a shipped one of the same name.
+        if not dbc_path.is_absolute():
+            dbc_path = base_dir / dbc_path
+        if not dbc_path.is_file():
+            msg = (
+                f'DBC file not found: {dbc_path} (a relative dbc_file is resolved against '
+                f"the YAML's directory {base_dir})"
+            )
+            raise params.fail('dbc_file', msg)
     else:
         try:
             dbc_path = find_config_file(dbc_name)

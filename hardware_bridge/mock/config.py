@@ -420,6 +420,6 @@ def load_mock_config(path: str | Path = 'mock_hardware.yaml') -> MockConfig:
     layout_base = file.parent
     if 'dbc_file' in params:
         dbc = Path(str(params['dbc_file']))
-        if not dbc.is_absolute() and (layout_base / dbc).is_file():
+        if not dbc.is_absolute():  # beside the YAML only, never a shipped namesake
             params = {**params, 'dbc_file': str(layout_base / dbc)}
     return mock_config_from_dict(params, str(file))

@@ -37,6 +37,9 @@ def _edited(tmp_path, old: str, new: str):
     assert old in src, old
     path = tmp_path / 'hb.yaml'
     path.write_text(src.replace(old, new, 1))
+    dbc = tmp_path / 'biped_io_fd.dbc'  # the DBC is looked up beside the YAML only
+    if not dbc.exists():
+        dbc.write_text(find_config_file('biped_io_fd.dbc').read_text())
     return path
 
 
@@ -114,3 +117,20 @@ def test_dac_code_limits_checked_against_the_dbc_range(tmp_path) -> None:
                     .replace('code_max: 32767', 'code_max: 20000'))
     cfg = load_bridge_config(path)
     assert cfg.dacs[4].code_max == 20000
+
+
+def test_missing_dbc_is_an_error_naming_the_path(tmp_path) -> None:
+    """A YAML whose DBC is missing beside it must not fall back to the shipped DBC."""
+    src = find_config_file('hardware_bridge.yaml').read_text()
+    path = tmp_path / 'hb.yaml'
+    path.write_text(src)  # dbc_file: biped_io_fd.dbc, the shipped name, absent here
+    with pytest.raises(ConfigError) as info:
+        load_bridge_config(path)
+    assert info.value.key == 'dbc_file'
+    assert f'DBC file not found: {tmp_path / "biped_io_fd.dbc"}' in str(info.value)
+    path.write_text(src.replace('dbc_file: biped_io_fd.dbc', 'dbc_file: sub/mine.dbc'))
+    with pytest.raises(ConfigError, match=f'not found: {tmp_path / "sub" / "mine.dbc"}'):
+        load_bridge_config(path)
+    (tmp_path / 'sub').mkdir()
+    (tmp_path / 'sub' / 'mine.dbc').write_text(find_config_file('biped_io_fd.dbc').read_text())
+    assert load_bridge_config(path).layout.dbc_path == tmp_path / 'sub' / 'mine.dbc'

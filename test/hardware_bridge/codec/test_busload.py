@@ -11,6 +11,7 @@ from hardware_bridge.codec import (
     ConfigError,
     classic_frame_bits,
     fd_frame_bits,
+    find_config_file,
     frame_time_s,
     load_bus_layout,
 )
@@ -74,6 +75,8 @@ def test_shipped_classic_layout_split_over_two_buses() -> None:
 
 def _write_classic_one_bus(tmp_path, budget: float = 70.0):
     path = tmp_path / 'one_bus.yaml'
+    (tmp_path / 'biped_io_classic.dbc').write_text(
+        find_config_file('biped_io_classic.dbc').read_text())
     path.write_text(
         textwrap.dedent(
             f"""\
@@ -138,6 +141,7 @@ def test_bad_layout_names_the_key(tmp_path, edit, key) -> None:
 def test_fd_frame_on_classic_bus_refused(tmp_path) -> None:
     src = load_bus_layout('hardware_bridge.yaml').dbc_path.parent / 'hardware_bridge.yaml'
     path = tmp_path / 'x.yaml'
+    (tmp_path / 'biped_io_fd.dbc').write_text(find_config_file('biped_io_fd.dbc').read_text())
     path.write_text(src.read_text().replace('fd: true', 'fd: false').replace(
         'data_bitrate: 2000000', 'data_bitrate: 1000000'))
     with pytest.raises(ConfigError, match='CAN FD frame on a classic bus'):

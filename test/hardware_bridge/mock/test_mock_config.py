@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+from hardware_bridge.codec import find_config_file
 from hardware_bridge.mock import (
     DEFAULT_JOINTS,
     MockConfig,
@@ -40,6 +41,8 @@ def test_shipped_yaml_holds_the_defaults():
 
 
 def test_yaml_scenario_faults_and_classic_layout(tmp_path):
+    (tmp_path / 'biped_io_classic.dbc').write_text(
+        find_config_file('biped_io_classic.dbc').read_text())
     path = write(tmp_path, """
 mock_hardware:
   ros__parameters:
@@ -151,3 +154,11 @@ def test_piecewise_linear_profile():
         PiecewiseLinear(['a'], [0.0])
     with pytest.raises(MockConfigError, match='must be a PiecewiseLinear'):
         Scenario(ground_pitch=0.1)  # type: ignore[arg-type]
+
+
+def test_missing_dbc_beside_the_yaml_is_refused(tmp_path):
+    path = write(tmp_path, 'mock_hardware:\n  ros__parameters:\n    dbc_file: biped_io_fd.dbc\n'
+                 '    bus_names: [a]\n    buses:\n      a: {interface: virtual, channel: s, '
+                 'fd: true, bitrate: 1000000, data_bitrate: 2000000, messages: [ADC_LOADCELLS]}\n')
+    with pytest.raises(MockConfigError, match=f'not found: {tmp_path / "biped_io_fd.dbc"}'):
+        load_mock_config(path)

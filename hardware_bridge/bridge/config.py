@@ -275,12 +275,14 @@ def load_bridge_config(
         check_budget: refuse a layout over its bus-load budget (BusLoadError).
 
     Raises:
-        ConfigError: missing file, bad key (named in the message and in `.key`).
+        ConfigError: missing file, bad or unknown key (named in the message and in
+            `.key`; a misspelt key gets the closest known one suggested).
         BusLoadError: a bus over budget.
     """
     path = find_config_file(str(path))
     params = Params.load(path, NODE_NAME)
     config = bridge_config_from_params(params, path.parent)
+    params.refuse_unused()
     if check_budget:
         config.layout.check_budget()
     return config

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import difflib
 import math
 import os
 import sys
@@ -13,6 +14,13 @@ import yaml
 
 #: Environment variable that points at a directory holding the config files.
 CONFIG_DIR_ENV: Final[str] = 'BIPED_BALANCE_CONFIG_DIR'
+
+#: Parameters every ROS 2 node may be given; never refused as unknown.
+ROS_COMMON_KEYS: Final[tuple[str, ...]] = (
+    'use_sim_time',
+    'qos_overrides',
+    'start_type_description_service',
+)
 
 
 class ConfigError(ValueError):
@@ -76,6 +84,7 @@ class Params:
         self.source = source
         self.node = node
         self.used: set[str] = set()
+        self.asked: set[str] = set()  # every key looked up, present or not
 
     @classmethod
     def load(cls, path: str | Path, node: str) -> Params:
@@ -128,6 +137,7 @@ class Params:
         Raises:
             ConfigError: the key is absent and no default was given.
         """
+        self.asked.add(key)
         try:
             value = self._lookup(key)
         except KeyError:
@@ -215,6 +225,46 @@ class Params:
         if length is not None and len(value) != length:
             raise self._fail(key, f'expected {length} entries, got {len(value)}')
         return tuple(value)
+
+    def unused_keys(self) -> list[str]:
+        """Return the dotted leaf keys of the file that no getter read (sorted).
+
+        A leaf is a non-mapping value or an empty mapping; reading a mapping (e.g. to check
+        its type) does not count as reading the keys inside it. The ROS 2 parameters of
+        every node (`ROS_COMMON_KEYS`) are never unused.
+        """
+        out: list[str] = []
+
+        def walk(prefix: str, node: Any) -> None:
+            for k, v in node.items():
+                key = f'{prefix}{k}'
+                if not prefix and k in ROS_COMMON_KEYS:
+                    continue
+                if isinstance(v, dict) and v:
+                    walk(f'{key}.', v)
+                elif key not in self.used:
+                    out.append(key)
+
+        walk('', self.values)
+        return sorted(out)
+
+    def refuse_unused(self) -> None:
+        """Refuse a key the loader did not read (a misspelt or unknown parameter).
+
+        Raises:
+            ConfigError: naming the first unused key (and the closest known key, if any).
+        """
+        unused = self.unused_keys()
+        if not unused:
+            return
+        key = unused[0]
+        reason = 'unknown parameter'
+        close = difflib.get_close_matches(key, sorted(self.asked - self.used), n=1, cutoff=0.75)
+        if close:
+            reason += f', did you mean {close[0]!r}?'
+        if len(unused) > 1:
+            reason += f' (also unknown: {", ".join(unused[1:])})'
+        raise self._fail(key, reason)
 
     def fail(self, key: str, reason: str) -> ConfigError:
         """Build (not raise) a ConfigError naming the key, for checks done by the caller."""

@@ -134,3 +134,29 @@ def test_missing_dbc_is_an_error_naming_the_path(tmp_path) -> None:
     (tmp_path / 'sub').mkdir()
     (tmp_path / 'sub' / 'mine.dbc').write_text(find_config_file('biped_io_fd.dbc').read_text())
     assert load_bridge_config(path).layout.dbc_path == tmp_path / 'sub' / 'mine.dbc'
+
+
+@pytest.mark.parametrize(
+    ('old', 'new', 'key', 'text'),
+    [
+        ('command_timeout_s: 0.005', 'command_timout_s: 0.5', 'command_timout_s',
+         "unknown parameter, did you mean 'command_timeout_s'?"),
+        ('frozen_cycles: 100', 'frozen_cycle: 100', 'encoders.frozen_cycle',
+         "unknown parameter, did you mean 'encoders.frozen_cycles'?"),
+        ('load_budget_percent: 70.0', 'load_budget_percnt: 70.0',
+         'buses.can0.load_budget_percnt',
+         "unknown parameter, did you mean 'buses.can0.load_budget_percent'?"),
+        ('max_counter_gap: 3', 'max_counter_gap: 3\n    colour: blue', 'colour',
+         'unknown parameter'),
+    ],
+)
+def test_unknown_or_misspelt_key_refused(tmp_path, old, new, key, text) -> None:
+    with pytest.raises(ConfigError) as info:
+        load_bridge_config(_edited(tmp_path, old, new))
+    assert info.value.key == key
+    assert f"'hardware_bridge.ros__parameters.{key}': {text}" in str(info.value)
+
+
+def test_ros_common_parameters_are_not_unknown(tmp_path) -> None:
+    path = _edited(tmp_path, 'max_counter_gap: 3', 'max_counter_gap: 3\n    use_sim_time: true')
+    assert load_bridge_config(path).max_counter_gap == 3

@@ -66,7 +66,8 @@ hardware_bridge:
     command_timeout_s: 0.005        # a command older than this -> zero torque + fault
     board_silent_cycles: 5          # a board unheard for more cycles -> fault, zero torque
     max_counter_gap: 3              # rolling counter may skip up to 2 lost frames; else rejected
-    shutdown_zero_cycles: 10        # zero-torque frames (outputs disabled) sent on shutdown
+    shutdown_zero_cycles: 10        # cycles of zero-torque frames (outputs disabled) delivered on shutdown
+    shutdown_max_cycles: 200        # ... giving up (reported) if they cannot be sent by then
     reopen_backoff_initial_s: 0.01  # bus reopen back-off after a python-can error ...
     reopen_backoff_max_s: 1.0       # ... doubling up to this
     max_frames_per_cycle: 64        # receive at most this many frames per bus per cycle

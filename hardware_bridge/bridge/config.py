@@ -74,7 +74,10 @@ class BridgeConfig:
         board_silent_cycles: a board unheard for more cycles than this is a fault.
         max_counter_gap: a rolling counter may advance by 1..this (lost frames); other
             values (repeat, jump) reject the frame.
-        shutdown_zero_cycles: zero-torque cycles sent on shutdown.
+        shutdown_zero_cycles: cycles whose zero-torque frames must all be delivered on
+            shutdown.
+        shutdown_max_cycles: the shutdown gives up after this many cycles (frames that
+            could not be sent are reported in the diagnostics).
         reopen_backoff_initial_s: first bus-reopen delay after an error, s.
         reopen_backoff_max_s: reopen delay cap (doubling), s.
         max_frames_per_cycle: frames read per bus per cycle at most.
@@ -100,6 +103,7 @@ class BridgeConfig:
     board_silent_cycles: int
     max_counter_gap: int
     shutdown_zero_cycles: int
+    shutdown_max_cycles: int
     reopen_backoff_initial_s: float
     reopen_backoff_max_s: float
     max_frames_per_cycle: int
@@ -236,6 +240,7 @@ def bridge_config_from_params(params: Params, base_dir: Path | None = None) -> B
                     f'{spec.phys_max}] of signal {s}',
                 )
     backoff0 = params.get_float('reopen_backoff_initial_s', 0.01, lo=1e-4, hi=60.0)
+    zero_cycles = params.get_int('shutdown_zero_cycles', 10, lo=1, hi=10_000)
     return BridgeConfig(
         layout=layout,
         joint_names=joints,
@@ -257,7 +262,10 @@ def bridge_config_from_params(params: Params, base_dir: Path | None = None) -> B
         command_timeout_s=params.get_float('command_timeout_s', 0.005, lo=1e-5, hi=10.0),
         board_silent_cycles=params.get_int('board_silent_cycles', 5, lo=1, hi=10_000),
         max_counter_gap=params.get_int('max_counter_gap', 3, lo=1, hi=254),
-        shutdown_zero_cycles=params.get_int('shutdown_zero_cycles', 10, lo=1, hi=10_000),
+        shutdown_zero_cycles=zero_cycles,
+        shutdown_max_cycles=params.get_int(
+            'shutdown_max_cycles', 200, lo=zero_cycles, hi=1_000_000
+        ),
         reopen_backoff_initial_s=backoff0,
         reopen_backoff_max_s=params.get_float('reopen_backoff_max_s', 1.0, lo=backoff0, hi=3600),
         max_frames_per_cycle=params.get_int('max_frames_per_cycle', 64, lo=1, hi=100_000),

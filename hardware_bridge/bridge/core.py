@@ -250,7 +250,10 @@ class BridgeCore:
 
         self._command: _Command | None = None
         self._cycle = 0
-        self._shutdown_left: int | None = None
+        self._shutdown_left: int | None = None  # zero rounds still to deliver
+        self._shutdown_cycles = 0  # cycles run since begin_shutdown
+        self._shutdown_frames = 0  # zero frames delivered since begin_shutdown
+        self._shutdown_error = ''
         self._events: list[str] = []  # warnings raised while receiving
 
         # diagnostics
@@ -287,8 +290,14 @@ class BridgeCore:
 
     @property
     def shutdown_complete(self) -> bool:
-        """True once the shutdown zero-torque frames were all sent."""
-        return self._shutdown_left == 0
+        """True once the shutdown is over: its zero frames delivered, or given up.
+
+        The zero-torque frames of `shutdown_zero_cycles` cycles must each be sent
+        successfully (a cycle whose send failed or whose bus was down does not count).
+        After `shutdown_max_cycles` cycles the shutdown gives up: complete, with
+        `diagnostics().shutdown_error` saying how many frames could not be delivered.
+        """
+        return self._shutdown_left == 0 or bool(self._shutdown_error)
 
     def set_command(
         self, stamp_s: float, names: Sequence[str], efforts_nm: Sequence[float]
@@ -394,11 +403,19 @@ class BridgeCore:
         """Send zero torque with outputs disabled for `shutdown_zero_cycles` more cycles."""
         if self._shutdown_left is None:
             self._shutdown_left = self.config.shutdown_zero_cycles
+            self._shutdown_cycles = 0
+            self._shutdown_frames = 0
 
     def open(self, now_s: float = 0.0) -> None:
-        """Open every bus now (a bus that fails is reported and retried with back-off)."""
+        """Open every bus now (a bus that fails is reported and retried with back-off).
+
+        Raises:
+            RuntimeError: the bridge was closed (a closed bridge never reopens its buses).
+        """
+        if self._closed:
+            msg = 'BridgeCore is closed: open() / cycle() after close() (make a new core)'
+            raise RuntimeError(msg)
         self._opened = True
-        self._closed = False
         for b in self._buses:
             if b.bus is None:
                 self._open_bus(b, now_s)
@@ -430,6 +447,7 @@ class BridgeCore:
 
         Raises:
             ValueError: now_s is not finite (a caller bug; nothing is sent).
+            RuntimeError: the bridge was closed.
         """
         if not math.isfinite(now_s):
             msg = f'cycle time {now_s} is not finite'
@@ -624,13 +642,14 @@ class BridgeCore:
         else:
             codes = [0] * n
             applied = [0.0] * n
+        sent_before = self._frames_sent
         send_errors = self._send_commands(codes, enabled=enabled, now_s=now_s)
         if send_errors:
             faults.extend(send_errors)
         if faults and self._armed and not self._latched:
             self._latched = faults[0]
-        if shutting and self._shutdown_left:
-            self._shutdown_left -= 1
+        if shutting and not self.shutdown_complete:
+            self._shutdown_step(self._frames_sent - sent_before)
 
         # 6. bookkeeping
         reset_backoff = self.config.reopen_backoff_initial_s
@@ -808,6 +827,21 @@ class BridgeCore:
 
     # -- send / bus helpers ---------------------------------------------------------------
 
+    def _shutdown_step(self, sent: int) -> None:
+        """Count a shutdown cycle: a zero round only when all its frames were sent."""
+        self._shutdown_cycles += 1
+        self._shutdown_frames += sent
+        if sent == len(self._tx):
+            self._shutdown_left -= 1  # type: ignore[operator]
+        if self._shutdown_left and self._shutdown_cycles >= self.config.shutdown_max_cycles:
+            need = self.config.shutdown_zero_cycles * len(self._tx)
+            self._shutdown_error = (
+                f'shutdown gave up after {self._shutdown_cycles} cycles: '
+                f'{self._shutdown_left} of {self.config.shutdown_zero_cycles} zero-torque '
+                f'cycles not delivered ({self._shutdown_frames} frames sent, {need} needed)'
+                f'; last error: {self._last_error or "none"}'
+            )
+
     def _send_commands(self, codes: list[int], *, enabled: bool, now_s: float) -> list[str]:
         errors = []
         encode = self._codec.encode_values
@@ -883,6 +917,8 @@ class BridgeCore:
             warning_counts=dict(self._warning_counts),
             active_faults=self._active_faults,
             latched_fault=self._latched,
+            shutdown_frames_sent=self._shutdown_frames,
+            shutdown_error=self._shutdown_error,
             command_rejects=self._command_rejects,
             dac_ack_lag=self._ack_lag,
             dac_saturated_mask=self._ack_saturated,

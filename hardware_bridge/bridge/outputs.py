@@ -128,6 +128,9 @@ class BridgeDiagnostics:
         offset_counts: current load-cell offsets.
         latched_fault: the first fault that zeroed the torque, kept until
             `reset_faults()` ('' when not latched).
+        shutdown_frames_sent: zero-torque frames delivered since `begin_shutdown()`.
+        shutdown_error: why the shutdown gave up without delivering its zero frames
+            ('' when delivered or not shutting down).
     """
 
     cycles: int
@@ -154,3 +157,5 @@ class BridgeDiagnostics:
     tare_active: bool
     offset_counts: tuple[float, ...] = field(default=())
     latched_fault: str = ''
+    shutdown_frames_sent: int = 0
+    shutdown_error: str = ''

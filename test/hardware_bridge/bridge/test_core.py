@@ -495,6 +495,75 @@ def test_bus_dies_reported_and_reopened_with_backoff(fd_config, make_rig) -> Non
     assert len(state['opened']) == 2
 
 
+class FailingSendBus(can.BusABC):
+    """Every send raises (bus-off); nothing is ever received."""
+
+    def __init__(self) -> None:
+        super().__init__(channel='failing')
+
+    def send(self, msg, timeout=None):
+        raise can.CanOperationError('bus-off (simulated)')
+
+    def _recv_internal(self, timeout):
+        return None, False
+
+
+def test_shutdown_counts_delivered_frames_and_reports_failure(fd_config) -> None:
+    core = BridgeCore(fd_config, lambda bus: FailingSendBus())
+    core.begin_shutdown()
+    n = 0
+    while not core.shutdown_complete:
+        core.cycle(n * DT)
+        n += 1
+    d = core.diagnostics()
+    assert d.frames_sent == 0 and d.shutdown_frames_sent == 0
+    assert n == fd_config.shutdown_max_cycles  # not shutdown_zero_cycles: nothing delivered
+    assert d.shutdown_error.startswith(
+        'shutdown gave up after 200 cycles: 10 of 10 zero-torque cycles not delivered '
+        '(0 frames sent, 10 needed)')
+    assert 'bus-off (simulated)' in d.shutdown_error
+    core.close()
+
+
+def test_shutdown_waits_for_a_reopened_bus(fd_config, make_rig) -> None:
+    buses = []
+
+    def wrap(inner, bus_config):
+        b = DyingBus(inner)
+        buses.append(b)
+        return b
+
+    core, boards = make_rig(fd_config, wrap)
+    step(core, boards, 0)
+    buses[-1].dead = True
+    core.begin_shutdown()
+    k = 1
+    while not core.shutdown_complete:
+        step(core, boards, k)
+        k += 1
+    d = core.diagnostics()
+    # The bus died at the first shutdown cycle and reopened 10 ms later: the ten zero
+    # rounds are all delivered on the new bus.
+    assert d.shutdown_error == '' and d.shutdown_frames_sent == fd_config.shutdown_zero_cycles
+    assert k > 1 + fd_config.shutdown_zero_cycles
+    frames = boards.commands()
+    assert len(frames) >= fd_config.shutdown_zero_cycles
+    assert all(sig['DAC_STATUS'] == 0 for _, sig in frames[-10:])
+
+
+def test_cycle_after_close_raises(rig) -> None:
+    core, boards = rig
+    step(core, boards, 0)
+    core.close()
+    boards.commands()
+    with pytest.raises(RuntimeError, match=r'closed: open\(\) / cycle\(\) after close\(\)'):
+        core.cycle(1.0)
+    with pytest.raises(RuntimeError, match='closed'):
+        core.open()
+    assert boards.commands() == []  # the buses were not reopened, nothing sent
+    assert core.diagnostics().buses_up == {'can0': False}
+    core.close()  # closing twice is harmless
+
 def test_close_without_shutdown_sends_a_zero_frame(rig) -> None:
     core, boards = rig
     for k in range(3):

@@ -260,6 +260,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if args.plot is not None:
         write_series_plot(args.plot, result, title=f'law {args.law}, alpha {args.alpha} rad')
     _emit(dict(result.summary), args.json)
+    if result.diverged:
+        print(f'{PROG}: warning: the run diverged at t = {result.fall_time_s:g} s '
+              '(non-finite or blown-up state): its final values are not a result',
+              file=sys.stderr)
     return 0
 
 

@@ -29,6 +29,7 @@ from balance_controller.simulation.single import (
     SUMMARY_KEYS,
     check_timing,
     final_stationary_angle,
+    is_diverged,
     load_samples,
     stepper_for,
 )
@@ -48,7 +49,8 @@ class BatchResult:
         summaries: one dict per lane with exactly the keys of `SUMMARY_KEYS`.
         summary_arrays: the same as arrays (None -> nan for the time keys).
         stationary_angle_rad: analytic stationary angle per lane for its final load.
-        fell: per lane, reached FALLEN.
+        fell: per lane, reached FALLEN (a diverged lane too).
+        diverged: per lane, the state became non-finite (the run ended there, as a fall).
         fall_time_s: per lane, when (nan if not).
         time_s: sample times of the series (empty if no series were asked for).
         series: name -> (samples, lanes) array, for theta_rad, dtheta_radps, tau_nm, heel_n,
@@ -60,6 +62,7 @@ class BatchResult:
     stationary_angle_rad: np.ndarray
     fell: np.ndarray
     fall_time_s: np.ndarray
+    diverged: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     time_s: np.ndarray = field(default_factory=lambda: np.empty(0))
     series: dict[str, np.ndarray] = field(default_factory=dict)
 
@@ -163,6 +166,7 @@ class _LaneLoads:
         return fx, fy
 
 
+@np.errstate(over='ignore', invalid='ignore')
 def simulate_batch(
     params: PlaneParams | None = None,
     law: BalanceLaw | None = None,
@@ -347,10 +351,11 @@ def simulate_batch(
                 vec.phi = phi + h6 * (dphi + 2.0 * (dp2 + dp3) + dp4)
                 vec.dphi = dphi + h6 * (p1 + 2.0 * (p2 + p3) + p4)
                 vec.land()
-                falls = ((np.abs(vec.phi) > vec.fall_foot)
-                         | (np.abs(vec.theta + vec.phi) > vec.fall_body))
+                # ~(x <= limit): a NaN state falls too (it is reported as diverged).
+                falls = ~((np.abs(vec.phi) <= vec.fall_foot)
+                          & (np.abs(vec.theta + vec.phi) <= vec.fall_body))
             else:
-                falls = np.abs(vec.theta) > vec.fall_body
+                falls = ~(np.abs(vec.theta) <= vec.fall_body)
             if falls.any():
                 # Fallen lanes are frozen: finish them now and drop them from the vector.
                 out.flush(buf, vec.ids, j + 1)
@@ -562,6 +567,7 @@ class _Results:
         self.lost_step = np.full(n, -1)
         self.last_out = np.full(n, -1)
         self.fall_step = np.full(n, -1)
+        self.diverged = np.zeros(n, dtype=bool)
         self.final = np.zeros((n, 4))        # theta, tau, heel, toe at the end
         self.band = np.zeros(n)
         self.target = np.zeros(n)
@@ -588,7 +594,7 @@ class _Results:
             first = buf.first_step + lo + np.argmax(lost, axis=0)
             cur = self.lost_step[ids]
             self.lost_step[ids] = np.where((cur < 0) & has, first, cur)
-        outside = np.abs(th - self.target[ids]) > self.band[ids]
+        outside = ~(np.abs(th - self.target[ids]) <= self.band[ids])   # NaN is outside
         has = outside.any(axis=0)
         if has.any():
             last = buf.first_step + upto - 1 - np.argmax(outside[::-1], axis=0)
@@ -612,12 +618,14 @@ class _Results:
         lost = np.flatnonzero(alive & ((heel <= 0.0) | (toe <= 0.0)))
         if lost.size and self.lost_step[i] < 0:
             self.lost_step[i] = start + lost[0]
-        outside = np.flatnonzero(np.abs(rec[:, 0] - self.target[i]) > self.band[i])
+        outside = np.flatnonzero(~(np.abs(rec[:, 0] - self.target[i]) <= self.band[i]))
         if outside.size:
             self.last_out[i] = start + outside[-1]
         fallen = np.flatnonzero(~alive)
         if fallen.size:
             self.fall_step[i] = start + fallen[0]
+            # rec columns: theta, omega, phi, z (the foot rate is not recorded: 0 here).
+            self.diverged[i] = is_diverged(rec[-1, 0], rec[-1, 1], rec[-1, 2], 0.0, rec[-1, 3])
         self.final[i] = (rec[-1, 0], rec[-1, 5], rec[-1, 6], rec[-1, 7])
         if self.record:
             first = -(-start // self.every) * self.every   # first recorded step >= start
@@ -630,7 +638,8 @@ class _Results:
         self.fall_step[i] = fall_step
         theta, omega, phi, z = frozen
         self.final[i] = (theta, 0.0, 0.0, 0.0)
-        if abs(theta - self.target[i]) > self.band[i]:
+        self.diverged[i] = is_diverged(theta, omega, phi, 0.0, z)
+        if not abs(theta - self.target[i]) <= self.band[i]:
             self.last_out[i] = self.steps
         if self.record:
             first = -(-fall_step // self.every)            # first recorded row after
@@ -648,7 +657,7 @@ class _Results:
         lost = (heel <= 0.0) | (toe <= 0.0)
         cur = self.lost_step[ids]
         self.lost_step[ids] = np.where(lost & (cur < 0), steps, cur)
-        outside = np.abs(theta - self.target[ids]) > self.band[ids]
+        outside = ~(np.abs(theta - self.target[ids]) <= self.band[ids])
         self.last_out[ids] = np.where(outside, steps, self.last_out[ids])
         if self.record and steps % self.every == 0:
             self.record_row(steps, ids, values)
@@ -672,13 +681,14 @@ class _Results:
             'settling_time': np.where(settled, np.round((self.last_out + 1) * h, 9), np.nan),
             'fell': fell,
             'fall_time': fall_time,
+            'diverged': self.diverged & fell,
         }
         summaries = []
         for i in range(self.n):
             summary: dict[str, Any] = {}
             for key in SUMMARY_KEYS:
                 value = arrays[key][i]
-                if key in ('contact_lost', 'fell'):
+                if key in ('contact_lost', 'fell', 'diverged'):
                     summary[key] = bool(value)
                 elif key in ('contact_lost_time', 'settling_time', 'fall_time'):
                     summary[key] = None if math.isnan(value) else float(value)
@@ -691,6 +701,7 @@ class _Results:
             stationary_angle_rad=target,
             fell=fell,
             fall_time_s=fall_time,
+            diverged=arrays['diverged'].copy(),
         )
         if self.record:
             n_rec = self.steps // self.every + 1

@@ -27,6 +27,7 @@ SUMMARY_KEYS = (
     'settling_time',
     'fell',
     'fall_time',
+    'diverged',
 )
 
 #: Settling band: 2 % of the step from the initial to the stationary angle, at least
@@ -35,6 +36,18 @@ SETTLING_FRACTION = 0.02
 SETTLING_FLOOR_RAD = 0.01
 
 ProfileLike = float | PiecewiseLinearProfile | Any
+
+#: A run that ends FALLEN with a non-finite state, or with |theta + foot angle| or |foot
+#: angle| beyond this, diverged: a real fall crosses the fall limit (1.2 rad) by a few
+#: omega * dt, only a numerical blow-up jumps past pi rad in one step.
+DIVERGED_ANGLE_RAD = math.pi
+
+
+def is_diverged(theta: float, omega: float, phi: float, dphi: float, z: float) -> bool:
+    """True if the state a FALLEN run froze at is a divergence (see DIVERGED_ANGLE_RAD)."""
+    if not all(math.isfinite(v) for v in (theta, omega, phi, dphi, z)):
+        return True
+    return abs(theta + phi) > DIVERGED_ANGLE_RAD or abs(phi) > DIVERGED_ANGLE_RAD
 
 
 @dataclass
@@ -54,8 +67,11 @@ class SimulationResult:
         summary: dict with exactly `SUMMARY_KEYS` (a fall counts as a contact loss:
             contact_lost is True and contact_lost_time at the latest fall_time).
         stationary_angle_rad: the analytic stationary angle for the final load.
-        fell: the run reached FALLEN.
+        fell: the run reached FALLEN (a diverged run too).
         fall_time_s: when, or None.
+        diverged: the state became non-finite (NaN or inf) or jumped past
+            `DIVERGED_ANGLE_RAD` in one step; the run ended there as FALLEN (fell is True)
+            and never settles (final values nan, or the blown-up angle).
     """
 
     time_s: np.ndarray
@@ -71,6 +87,7 @@ class SimulationResult:
     stationary_angle_rad: float = 0.0
     fell: bool = False
     fall_time_s: float | None = None
+    diverged: bool = False
 
 
 def stepper_for(params: PlaneParams, law: BalanceLaw) -> tuple[ScalarStepper, float]:
@@ -153,7 +170,7 @@ def settling_time(time_s: np.ndarray, theta: np.ndarray, target: float,
     if not math.isfinite(target):
         return None
     band = fraction * max(abs(target - float(theta[0])), SETTLING_FLOOR_RAD)
-    outside = np.abs(theta - target) > band
+    outside = ~(np.abs(theta - target) <= band)         # NaN is never inside the band
     if outside[-1]:
         return None
     idx = np.flatnonzero(outside)
@@ -249,13 +266,16 @@ def simulate(
     # are not looked at for F_H, F_T, but the loss must not be hidden.
     lost = np.flatnonzero((alive & ((heels <= 0.0) | (toes <= 0.0))) | ~alive)
     fall_time = round(float(time_s[fallen_idx[0]]), 9) if fell else None
+    # A non-finite state ends the run as FALLEN (the stepper's NaN-safe fall test); that,
+    # or a jump past pi rad, is a divergence, not a fall of the robot: flagged as such.
+    diverged = fell and is_diverged(theta, omega, phi, dphi, z)
 
     end_s = steps * dt_s
     target = final_stationary_angle(params, law, slope_p, push_x_p, push_z_p, end_s)
     settle = None
     if math.isfinite(target) and not fell:
         band = SETTLING_FRACTION * max(abs(target - state.theta_rad), SETTLING_FLOOR_RAD)
-        outside = np.flatnonzero(np.abs(rec[:, 0] - target) > band)
+        outside = np.flatnonzero(~(np.abs(rec[:, 0] - target) <= band))   # NaN is outside
         if outside.size == 0:
             settle = 0.0
         elif outside[-1] < steps:
@@ -274,6 +294,7 @@ def simulate(
         stationary_angle_rad=target,
         fell=fell,
         fall_time_s=fall_time,
+        diverged=diverged,
     )
     result.summary = {
         'final_theta': float(theta),
@@ -286,8 +307,10 @@ def simulate(
         'settling_time': settle,
         'fell': fell,
         'fall_time': fall_time,
+        'diverged': diverged,
     }
     return result
 
 
-__all__ = ['SUMMARY_KEYS', 'Contact', 'SimulationResult', 'settling_time', 'simulate']
+__all__ = ['DIVERGED_ANGLE_RAD', 'SUMMARY_KEYS', 'Contact', 'SimulationResult', 'is_diverged',
+           'settling_time', 'simulate']

@@ -14,7 +14,7 @@ from biped_balance.cli import main
 
 SUMMARY_KEYS = {
     'final_theta', 'final_tau', 'final_fh_minus_ft', 'min_fh', 'min_ft', 'contact_lost',
-    'contact_lost_time', 'settling_time', 'fell', 'fall_time',
+    'contact_lost_time', 'settling_time', 'fell', 'fall_time', 'diverged',
 }
 ANALYZE_KEYS = {
     'theta_eq', 'tau_f_eq', 'p3', 'p2', 'p1', 'p0', 'routh_stable', 'omega_0',
@@ -57,11 +57,22 @@ def test_simulate_prints_the_fall_after_the_issue_keys(capsys):
     lines = capsys.readouterr().out.splitlines()
     keys = [line.split()[0] for line in lines]
     assert keys == ['final_theta', 'final_tau', 'final_fh_minus_ft', 'min_fh', 'min_ft',
-                    'contact_lost', 'contact_lost_time', 'settling_time', 'fell', 'fall_time']
+                    'contact_lost', 'contact_lost_time', 'settling_time', 'fell', 'fall_time',
+                    'diverged']
     table = dict(line.split(None, 1) for line in lines)
     assert table['fell'] == 'true' and table['contact_lost'] == 'true'
     assert float(table['contact_lost_time']) < float(table['fall_time'])
     assert table['settling_time'] == 'none'
+
+
+def test_simulate_reports_a_diverged_run_never_settled(capsys):
+    assert main(['simulate', '--theta-d', '1e300', '--duration', '1', '--json']) == 0
+    captured = capsys.readouterr()
+    data = json.loads(captured.out)
+    assert data['diverged'] is True and data['settling_time'] is None
+    assert data['final_theta'] == 'nan'
+    err = captured.err.splitlines()
+    assert len(err) == 1 and 'warning: the run diverged at t = 0.001 s' in err[0]
 
 
 def test_simulate_law1_is_worse_than_law2(capsys):

@@ -71,6 +71,21 @@ def test_batch_reports_falls_like_the_single_run(bilateral):
     assert math.isnan(batch.summary_arrays['fall_time'][1])
 
 
+@pytest.mark.parametrize('handoff', [None, 0])
+def test_a_diverging_lane_ends_as_diverged_like_the_single_run(handoff):
+    lanes = {'theta_d_rad': [0.0, 1e300], 'kf': [0.075, 0.075]}
+    batch = simulate_batch(PlaneParams(), BalanceLaw(), lanes, slope=0.1, duration_s=4.0,
+                           scalar_handoff=handoff)
+    single = simulate(PlaneParams(), BalanceLaw(theta_d_rad=1e300), slope=0.1, duration_s=4.0)
+    bad = batch.summaries[1]
+    assert bad['diverged'] is True and bad['fell'] is True and bad['settling_time'] is None
+    assert bad['fall_time'] == single.summary['fall_time'] == 0.001
+    assert math.isnan(bad['final_theta'])
+    assert batch.diverged.tolist() == [False, True]
+    assert batch.summaries[0]['diverged'] is False and batch.summaries[0]['fell'] is False
+    assert batch.summaries[0]['settling_time'] is not None
+
+
 def test_bilateral_cop_law_and_pushes_per_lane():
     params = PlaneParams(bilateral_contact=True, ankle_height_m=0.065)
     law = BalanceLaw(kind='gc-cop', kf=60.0)

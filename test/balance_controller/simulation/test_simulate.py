@@ -19,7 +19,7 @@ def test_summary_has_exactly_the_issue_keys():
     s = simulate(P, BalanceLaw(), slope=0.1, duration_s=2.0).summary
     assert tuple(s) == SUMMARY_KEYS == (
         'final_theta', 'final_tau', 'final_fh_minus_ft', 'min_fh', 'min_ft', 'contact_lost',
-        'contact_lost_time', 'settling_time', 'fell', 'fall_time')
+        'contact_lost_time', 'settling_time', 'fell', 'fall_time', 'diverged')
     assert isinstance(s['contact_lost'], bool) and s['fell'] is False and s['fall_time'] is None
     assert all(isinstance(s[k], float) for k in SUMMARY_KEYS[:5])
 
@@ -177,3 +177,32 @@ def test_a_lift_before_the_fall_keeps_the_earlier_contact_loss_time():
     s = r.summary
     assert s['fell'] is True and s['contact_lost'] is True
     assert s['contact_lost_time'] < s['fall_time']
+    assert s['diverged'] is False           # a real fall is not a divergence
+
+
+def test_a_non_finite_state_ends_the_run_as_diverged_never_settled():
+    # theta_d = 1e300: the torque overflows, the state turns NaN in the first step. Before,
+    # the run went on as NaN (never "fallen") and NaN counted as inside the settling band.
+    r = simulate(P, BalanceLaw(theta_d_rad=1e300), slope=0.1, duration_s=1.0)
+    s = r.summary
+    assert r.diverged and s['diverged'] is True
+    assert s['fell'] is True and s['fall_time'] == r.fall_time_s == 0.001
+    assert s['settling_time'] is None and s['contact_lost'] is True
+    assert math.isnan(s['final_theta'])
+    assert np.all(r.contact[1:] == Contact.FALLEN)
+    ok = simulate(P, BalanceLaw(), slope=0.1, duration_s=1.0).summary
+    assert ok['diverged'] is False
+
+
+def test_settling_band_never_contains_nan():
+    t = np.arange(5) * 0.1
+    assert settling_time(t, np.array([0.0, -0.1, -0.1, -0.1, math.nan]), -0.1) is None
+    assert settling_time(t, np.array([0.0, math.nan, -0.1, -0.1, -0.1]), -0.1) == 0.2
+
+
+@pytest.mark.parametrize(('theta_d', 'kd'), [(1e50, 1.25), (1e308, 1e300)])
+def test_blow_ups_and_infinite_stages_are_diverged_not_errors(theta_d, kd):
+    # 1e50: the angle jumps to ~1e180 rad in one step (finite, past pi: diverged, not a
+    # fall); 1e308 with kd 1e300: a stage angle is inf and math.sin raised ValueError.
+    r = simulate(P, BalanceLaw(theta_d_rad=theta_d, kd=kd), duration_s=0.1)
+    assert r.diverged and r.fell and r.summary['settling_time'] is None

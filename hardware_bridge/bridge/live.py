@@ -29,6 +29,8 @@ class LoopStats:
         cycle_max_us: longest step.
         drift_us: start of the last cycle minus its ideal time t0 + k * period (bounded by
             the jitter: deadlines are absolute, so errors never accumulate).
+        step_error: '' or the exception that stopped the run ('<type>: <message> in cycle
+            <k>', k counted from 0; that cycle is not in `cycles`).
     """
 
     cycles: int
@@ -44,6 +46,7 @@ class LoopStats:
     cycle_p99_us: float
     cycle_max_us: float
     drift_us: float
+    step_error: str = ''
 
 
 def _pct(values: array, q: float) -> float:
@@ -63,7 +66,10 @@ class LiveLoop:
     lateness does not accumulate into drift) and counts overruns (a step ending after the
     next deadline). A cycle late by less than a period starts at once; if a step runs past
     more than one period, the deadlines already gone are skipped (counted as missed)
-    instead of run in a burst.
+    instead of run in a burst. An exception raised by the step (an `Exception`, not a
+    KeyboardInterrupt / SystemExit) stops the run: `run` returns normally, with the error
+    in `LoopStats.step_error` and the exception in `error`, so the caller's shutdown (the
+    zero-torque cycles) still runs; see docs/hardware-bridge.md for the try/finally form.
 
     Args:
         step: the cycle, called with the cycle start time in seconds (clock_ns / 1e9).
@@ -106,6 +112,8 @@ class LiveLoop:
         self.overruns = 0
         self.missed = 0
         self._drift_ns = 0
+        self.error: Exception | None = None
+        self._step_error = ''
 
     def stop(self) -> None:
         """Ask a running `run` to return after the current cycle (e.g. from a signal)."""
@@ -116,7 +124,9 @@ class LiveLoop:
         n_cycles: int | None = None,
         should_stop: Callable[[], bool] | None = None,
     ) -> LoopStats:
-        """Run cycles until `n_cycles` are done, `should_stop()` is true, or `stop()`.
+        """Run cycles until `n_cycles`, `should_stop()`, `stop()` or an exception in the step.
+
+        An exception in the step is recorded in `step_error` (and `error`), not re-raised.
 
         Returns:
             The timing statistics of this run.
@@ -151,7 +161,12 @@ class LiveLoop:
                 sleep((deadline - now) * 1e-9)
                 now = clock()
             start = now
-            self.step(start * 1e-9)
+            try:
+                self.step(start * 1e-9)
+            except Exception as exc:  # stop and report: the caller's shutdown must run
+                self.error = exc
+                self._step_error = f'{type(exc).__name__}: {exc} in cycle {self.cycles}'
+                break
             end = clock()
             n = self.cycles
             if n < keep:
@@ -189,4 +204,5 @@ class LiveLoop:
             cycle_p99_us=_pct(self._cycles_ns, 99),
             cycle_max_us=_max(self._cycles_ns),
             drift_us=self._drift_ns * 1e-3,
+            step_error=self._step_error,
         )

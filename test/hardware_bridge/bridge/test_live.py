@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import can
 import pytest
 
-from hardware_bridge.bridge import LiveLoop
+from hardware_bridge.bridge import BridgeCore, LiveLoop
 
 
 class FakeTime:
@@ -87,3 +88,60 @@ def test_real_clock_smoke() -> None:
     # A few real 1 ms cycles: counts only (never wall-clock speed assertions).
     stats = LiveLoop(lambda now: None, 0.001).run(n_cycles=20)
     assert stats.cycles == 20 and stats.period_p50_us > 0
+
+
+def test_step_exception_stops_the_run_and_the_shutdown_still_runs() -> None:
+    t = FakeTime()
+    calls = []
+
+    def step(now_s: float) -> None:
+        calls.append(now_s)
+        t.now += 100_000
+        if len(calls) == 5:
+            msg = 'boom'
+            raise ValueError(msg)
+
+    loop = LiveLoop(step, 0.001, clock_ns=t.clock, sleep_s=t.sleep)
+    try:
+        stats = loop.run(n_cycles=100)
+        error = loop.error
+    finally:
+        shutdown = []  # the caller's shutdown, e.g. core.begin_shutdown() + zero cycles
+        loop.step = shutdown.append
+        down = loop.run(n_cycles=3)
+    assert len(calls) == 5 and stats.cycles == 4
+    assert stats.step_error == 'ValueError: boom in cycle 4'
+    assert isinstance(error, ValueError) and loop.error is None  # reset by the next run
+    assert len(shutdown) == 3 and down.step_error == '' and down.cycles == 3
+
+
+def test_step_exception_with_the_bridge_shutdown(fd_config) -> None:
+    """A failing step in the live loop: the try/finally shutdown sends the zero frames."""
+    rx = can.Bus(interface='virtual', channel='live-exc', fd=True)
+    core = BridgeCore(fd_config, lambda b: can.Bus(interface='virtual', channel='live-exc',
+                                                   fd=True))
+    t = FakeTime()
+    k = [0]
+
+    def step(now_s: float) -> None:
+        core.cycle(k[0] * 0.001)
+        k[0] += 1
+        t.now += 100_000
+        if k[0] == 3:
+            msg = 'estimator blew up'
+            raise RuntimeError(msg)
+
+    loop = LiveLoop(step, 0.001, clock_ns=t.clock, sleep_s=t.sleep)
+    try:
+        stats = loop.run(should_stop=lambda: False)
+    finally:
+        core.begin_shutdown()
+        loop.run(should_stop=lambda: core.shutdown_complete)
+        core.close()
+    assert stats.step_error == 'RuntimeError: estimator blew up in cycle 2'
+    assert core.shutdown_complete and core.diagnostics().shutdown_frames_sent == 10
+    frames = []
+    while (m := rx.recv(0)) is not None:
+        frames.append(m)
+    rx.shutdown()
+    assert len(frames) == 3 + 10

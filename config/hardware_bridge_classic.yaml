@@ -38,6 +38,7 @@ hardware_bridge:
       newtons_per_count: 0.001      # KYOWA LMA-A-50N class: 1000 counts/N, 50 N rated
       offset_counts: 5000.0         # replaced by tare (mean of tare_samples unloaded samples)
       tare_samples: 200
+      tare_max_force_n: 5.0         # tare refused above this total force (feet must be unloaded)
       # cell positions in the sole frame (left_sole / right_sole: origin under the ankle)
       x_in_sole_m: [0.07, 0.07, -0.07, -0.07, 0.07, 0.07, -0.07, -0.07]
       y_in_sole_m: [0.04, -0.04, 0.04, -0.04, 0.04, -0.04, 0.04, -0.04]

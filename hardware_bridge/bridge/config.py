@@ -28,6 +28,7 @@ class LoadCellConfig:
         newtons_per_count: gain per cell, N/count.
         offset_counts: zero-load counts per cell (replaced by a tare).
         tare_samples: samples averaged by a tare.
+        tare_max_force_n: a tare is refused while the total measured force exceeds this, N.
         x_in_sole_m: cell x in its sole frame, m.
         y_in_sole_m: cell y in its sole frame, m.
         dead_low_counts: a cell at or below this many counts ...
@@ -40,6 +41,7 @@ class LoadCellConfig:
     newtons_per_count: tuple[float, ...]
     offset_counts: tuple[float, ...]
     tare_samples: int
+    tare_max_force_n: float
     x_in_sole_m: tuple[float, ...]
     y_in_sole_m: tuple[float, ...]
     dead_low_counts: int
@@ -174,6 +176,7 @@ def bridge_config_from_params(params: Params, base_dir: Path | None = None) -> B
         newtons_per_count=params.get_floats(f'{lc}.newtons_per_count', m, lo=1e-12),
         offset_counts=params.get_floats(f'{lc}.offset_counts', m),
         tare_samples=params.get_int(f'{lc}.tare_samples', 200, lo=1, hi=1_000_000),
+        tare_max_force_n=params.get_float(f'{lc}.tare_max_force_n', 5.0, lo=0.0, hi=1e4),
         x_in_sole_m=params.get_floats(f'{lc}.x_in_sole_m', m, lo=-1.0, hi=1.0),
         y_in_sole_m=params.get_floats(f'{lc}.y_in_sole_m', m, lo=-1.0, hi=1.0),
         dead_low_counts=dead_low,

@@ -217,6 +217,13 @@ class BridgeCore:
         self._dead_lo = lc.dead_low_counts
         self._dead_hi = lc.dead_high_counts
         self._tare: TareAccumulator | None = None
+        self._total_force_n = 0.0  # both feet, last cycle, current calibration
+        self._torque_enabled = False  # last cycle
+        # what a cell fault names: the cell messages and their boards
+        self._cell_sources = tuple(
+            sorted({r.name for r in self._rx.values() if r.cells}
+                   | {r.board for r in self._rx.values() if r.cells})
+        )
 
         # encoders (EncoderUnwrapper / DifferentiatingFilter inlined for speed; tested equal)
         self._rad_per_count = [c.rad_per_count for c in config.encoders]
@@ -383,11 +390,44 @@ class BridgeCore:
     def start_tare(self, n_samples: int | None = None) -> None:
         """Start a tare: average the next `n_samples` load-cell samples into new offsets.
 
+        Only on unloaded, healthy cells: refused while the torque is enabled, while a cell
+        fault is active (a `load_cell_*` fault or a fault of a cell frame or its board),
+        before every cell was sampled, or while the total measured force (both feet, the
+        current calibration) exceeds `load_cells.tare_max_force_n`, which would turn the
+        robot's weight into the offsets. The same conditions abort a running tare
+        (warning `tare_aborted`, offsets unchanged).
+
         Raises:
             ValueError: n_samples < 1.
+            RuntimeError: the tare is refused (the reason is in the message).
         """
         n = self.config.load_cells.tare_samples if n_samples is None else int(n_samples)
-        self._tare = TareAccumulator(self._n_cells, n)
+        accumulator = TareAccumulator(self._n_cells, n)
+        reason = self._tare_refusal(self._active_faults)
+        if reason:
+            msg = f'tare refused: {reason}'
+            raise RuntimeError(msg)
+        self._tare = accumulator
+
+    def _tare_refusal(self, faults: Sequence[str]) -> str:
+        """Why a tare must not run now ('' when it may)."""
+        if self._torque_enabled:
+            return 'the torque is enabled (disable the outputs first)'
+        for f in faults:
+            kind = f.split(':', 1)[0]
+            if kind.startswith('load_cell_') or (
+                kind != 'fault_latched' and any(s in f for s in self._cell_sources)
+            ):
+                return f'a load-cell fault is active ({f})'
+        if not all(self._cell_seen):
+            return 'no sample of every load cell yet'
+        limit = self.config.load_cells.tare_max_force_n
+        if abs(self._total_force_n) > limit:
+            return (
+                f'total measured force {self._total_force_n:.1f} N > {limit:.1f} N '
+                '(unload the feet)'
+            )
+        return ''
 
     @property
     def tare_active(self) -> bool:
@@ -579,6 +619,11 @@ class BridgeCore:
             self._check_cells(faults)
         counts = self._counts
         tare = self._tare
+        if tare is not None:
+            reason = self._tare_refusal(faults)
+            if reason:
+                self._tare = tare = None
+                events.append(f'tare_aborted: {reason}')
         if self._cells_fresh and tare is not None and self._ready and tare.add(counts):
             self._cal.set_offsets(tare.offsets())
             self._tare = None
@@ -669,6 +714,8 @@ class BridgeCore:
                 k = w.split(':', 1)[0]
                 wcount[k] = wcount.get(k, 0) + 1
         self._active_faults = tuple(faults)
+        self._torque_enabled = enabled
+        self._total_force_n = fz + rfz
 
         # A joint whose frame is missing this cycle holds its position and reports
         # velocity 0 (its filter state is kept for the next sample).

@@ -138,18 +138,40 @@ def test_healthy_loop_matches_ground_truth(b2b, layout, transport) -> None:
     assert rig.mock.stats.commands_applied > 250
 
 
-def test_tare_zeroes_the_standing_load(b2b) -> None:
+def test_tare_refused_while_standing(b2b) -> None:
     rig = b2b('fd')
+    for _ in range(3):
+        out = rig.step()
+    assert out.torque_enabled
+    with pytest.raises(RuntimeError, match='tare refused: the torque is enabled'):
+        rig.core.start_tare(200)
+    rig.core.clear_command()
+    rig.core.set_command = lambda *a: None  # the controller stops: outputs disabled
+    out = rig.step()
+    assert not out.torque_enabled
+    total = out.left_wrench.force[2] + out.right_wrench.force[2]
+    assert total == pytest.approx(rig.mock.truth().total_force_n, abs=1.6)  # ~40 N
+    with pytest.raises(RuntimeError, match=f'total measured force {total:.1f} N > 5.0 N'):
+        rig.core.start_tare(200)
+    assert not rig.core.tare_active and rig.core.offset_counts == (5000.0,) * 8
+
+
+def test_tare_mechanics_on_the_standing_mock(b2b) -> None:
+    rig = b2b('fd')
+    # The mock robot cannot be lifted: lift the force guard to see the tare work.
+    lc = dataclasses.replace(rig.config.load_cells, tare_max_force_n=1000.0)
+    rig.core.config = dataclasses.replace(rig.config, load_cells=lc)
+    rig.core.set_command = lambda *a: None  # outputs disabled during the tare
     out = rig.step()
     before = out.left_wrench.force[2] + out.right_wrench.force[2]
     assert before == pytest.approx(rig.mock.truth().total_force_n, abs=1.6)
-    # The real procedure tares the unloaded feet; the mock robot stands, so the tare takes
-    # its standing load as zero: the total force then reads ~0 (the ankles keep moving, so
-    # single cells shift load front <-> rear but the sum stays).
+    # The tare takes the standing load as zero: the total force then reads ~0 (the
+    # ankles may still move, so single cells shift load front <-> rear but the sum stays).
     rig.core.start_tare(200)
     for _ in range(260):
         out = rig.step()
     assert not rig.core.tare_active
+    assert 'tare_aborted' not in rig.core.diagnostics().warning_counts
     assert out.left_wrench.force[2] + out.right_wrench.force[2] == pytest.approx(0.0, abs=0.3)
     expected = [o + g * f for o, g, f in zip(
         rig.mock.adc.offsets_counts, rig.mock.adc.gains_counts_per_n,

@@ -355,12 +355,12 @@ def test_frozen_encoder_while_partner_moves(rig) -> None:
 
 def test_tare_replaces_offsets(rig) -> None:
     core, boards = rig
-    step(core, boards, 0)
+    step(core, boards, 0, efforts=None)  # outputs disabled, feet unloaded
     core.start_tare(4)
     assert core.tare_active
     for k, extra in enumerate([100, 102, 98, 100], start=1):
         boards.cells = [5000 + extra + i for i in range(8)]
-        out = step(core, boards, k)
+        out = step(core, boards, k, efforts=None)
     assert not core.tare_active and 'tare_done' in out.warning_kinds()
     assert core.offset_counts == pytest.approx([5100 + i for i in range(8)])
     assert core.diagnostics().offset_counts == core.offset_counts
@@ -368,6 +368,44 @@ def test_tare_replaces_offsets(rig) -> None:
     out = step(core, boards, 6)
     assert out.load_cells.data == pytest.approx([1.0] * 8)
 
+
+def test_tare_refused_with_torque_enabled_a_cell_fault_or_a_load(rig) -> None:
+    core, boards = rig
+    with pytest.raises(RuntimeError, match='tare refused: no sample of every load cell yet'):
+        core.start_tare(4)
+    step(core, boards, 0)
+    out = step(core, boards, 1)
+    assert out.torque_enabled
+    with pytest.raises(RuntimeError, match='tare refused: the torque is enabled'):
+        core.start_tare(4)
+    assert not core.tare_active
+    # Outputs disabled, but the robot stands: 8 x 1000 counts = 8 N > 5 N.
+    core.clear_command()
+    boards.cells = [6000] * 8
+    step(core, boards, 2, efforts=None)
+    with pytest.raises(RuntimeError, match=r'total measured force 8.0 N > 5.0 N'):
+        core.start_tare(4)
+    # A dead cell.
+    boards.cells = [5000] * 8
+    boards.cells[3] = 0
+    for k in range(3, 3 + core.config.load_cells.dead_cycles):
+        out = step(core, boards, k, efforts=None)
+    assert 'load_cell_dead' in out.fault_kinds()
+    with pytest.raises(RuntimeError, match=r'a load-cell fault is active \(load_cell_dead'):
+        core.start_tare(4)
+    # Healthy and unloaded (4 N < 5 N): accepted; enabling the torque aborts it.
+    boards.cells = [5500] * 8
+    k = 10
+    out = step(core, boards, k, efforts=None)
+    core.start_tare(50)
+    core.reset_faults()
+    out = step(core, boards, k + 1)  # a command: the torque comes on (after this cycle)
+    assert out.torque_enabled
+    assert core.tare_active
+    out = step(core, boards, k + 2)
+    assert not core.tare_active
+    assert 'tare_aborted: the torque is enabled (disable the outputs first)' in out.warnings
+    assert core.offset_counts == (5000.0,) * 8
 
 def test_classic_layout_two_buses(classic_config, make_rig) -> None:
     core, boards = make_rig(classic_config)

@@ -33,6 +33,11 @@ from balance_controller.simulation.single import (
     load_samples,
     stepper_for,
 )
+from balance_controller.simulation.step_size import (
+    flat_mode_eigenvalues,
+    step_size_message,
+    unstable_lanes,
+)
 
 _PARAM_FIELDS = frozenset(
     f.name for f in dataclasses.fields(PlaneParams) if f.init and f.name != 'bilateral_contact'
@@ -207,7 +212,8 @@ def simulate_batch(
         A `BatchResult`.
 
     Raises:
-        ValueError: bad lane values or parameters, naming the lane and the reason.
+        ValueError: bad lane values or parameters, naming the lane and the reason; dt_s
+            too large for RK4 in some lane (`balance_controller.simulation.step_size`).
     """
     params = PlaneParams() if params is None else params
     law = BalanceLaw() if law is None else law
@@ -272,6 +278,7 @@ def simulate_batch(
         out.finish_rows(i, step_n, np.array(rows, dtype=float))
 
     vec = _VectorLanes(lane_params, lane_laws, law.kind.cop_form)
+    _check_lane_step_sizes(vec, lane_loads, target_ok, end_s, dt_s, lane_params, lane_laws)
     handoff_left = max(16, n // 16) if scalar_handoff is None else scalar_handoff
     h = dt_s
     hh = 0.5 * h
@@ -381,6 +388,24 @@ def simulate_batch(
         out.finish_active(vec.ids, steps, (vec.theta, vec.omega, vec.phi, vec.z, vec.contact,
                                            r[3], heel, toe))
     return out.result(h, target)
+
+
+def _check_lane_step_sizes(vec: _VectorLanes, lane_loads: _LaneLoads, theta: np.ndarray,
+                           end_s: float, dt_s: float, lane_params: list[PlaneParams],
+                           lane_laws: list[BalanceLaw]) -> None:
+    """Refuse the batch if dt_s is too large for RK4 in some lane (as `simulate` does)."""
+    fx, fy = lane_loads.sample(np.array([end_s]), True, vec.ids)
+    fx = fx[0] if isinstance(fx, list) else np.asarray(fx)[0]
+    fy = fy[0] if isinstance(fy, list) else np.asarray(fy)[0]
+    eig = flat_mode_eigenvalues(vec.k, vec.coeffs, vec.cop_form, vec.fd, vec.pd, theta, fx, fy)
+    bad = np.flatnonzero(unstable_lanes(eig, dt_s))
+    if bad.size:
+        i = int(bad[0])
+        reason = step_size_message(eig[i], dt_s, lane_params[i].body_inertia_kgm2,
+                                   lane_laws[i].kd)
+        msg = f'lane {i} (and {bad.size - 1} more): {reason}' if bad.size > 1 else (
+            f'lane {i}: {reason}')
+        raise ValueError(msg)
 
 
 class _VectorLanes:

@@ -14,6 +14,7 @@ from balance_controller.model.dynamics import model_constants, stationary_angle_
 from balance_controller.model.loads import PiecewiseLinearProfile, as_profile
 from balance_controller.model.params import Contact, PlaneParams, PlaneState
 from balance_controller.model.stepper import FALLEN, ScalarStepper, make_scalar_stepper
+from balance_controller.simulation.step_size import check_step_size
 
 #: The keys of every run summary, in order.
 SUMMARY_KEYS = (
@@ -214,7 +215,8 @@ def simulate(
         A `SimulationResult`.
 
     Raises:
-        ValueError: bad parameter, with the reason.
+        ValueError: bad parameter, with the reason; dt_s too large for RK4 on the loop's
+            fastest damped mode (`balance_controller.simulation.step_size`).
     """
     params = PlaneParams() if params is None else params
     law = BalanceLaw() if law is None else law
@@ -242,6 +244,10 @@ def simulate(
     stepper, b0 = stepper_for(params, law)
     fx0, fy0, fxm, fym, fx1, fy1 = load_samples(
         params.body_mass_kg, params.gravity_mps2, slope_p, push_x_p, push_z_p, steps, dt_s)
+    end_s = steps * dt_s
+    target = final_stationary_angle(params, law, slope_p, push_x_p, push_z_p, end_s)
+    check_step_size(params, law, dt_s, target if math.isfinite(target) else state.theta_rad,
+                    fx1[-1], fy1[-1])
     final, rows = stepper.run(state.theta_rad, state.dtheta_radps, state.foot_angle_rad,
                               state.dfoot_angle_radps, float(initial_integral),
                               int(state.contact), dt_s, fx0, fy0, fxm, fym, fx1, fy1, b0)
@@ -270,8 +276,6 @@ def simulate(
     # or a jump past pi rad, is a divergence, not a fall of the robot: flagged as such.
     diverged = fell and is_diverged(theta, omega, phi, dphi, z)
 
-    end_s = steps * dt_s
-    target = final_stationary_angle(params, law, slope_p, push_x_p, push_z_p, end_s)
     settle = None
     if math.isfinite(target) and not fell:
         band = SETTLING_FRACTION * max(abs(target - state.theta_rad), SETTLING_FLOOR_RAD)

@@ -200,9 +200,10 @@ def test_settling_band_never_contains_nan():
     assert settling_time(t, np.array([0.0, math.nan, -0.1, -0.1, -0.1]), -0.1) == 0.2
 
 
-@pytest.mark.parametrize(('theta_d', 'kd'), [(1e50, 1.25), (1e308, 1e300)])
-def test_blow_ups_and_infinite_stages_are_diverged_not_errors(theta_d, kd):
-    # 1e50: the angle jumps to ~1e180 rad in one step (finite, past pi: diverged, not a
-    # fall); 1e308 with kd 1e300: a stage angle is inf and math.sin raised ValueError.
-    r = simulate(P, BalanceLaw(theta_d_rad=theta_d, kd=kd), duration_s=0.1)
+@pytest.mark.parametrize(('theta_d', 'omega'), [(1e50, 0.0), (0.0, 1.7e308)])
+def test_blow_ups_and_infinite_stages_are_diverged_not_errors(theta_d, omega):
+    # theta_d 1e50: the angle jumps to ~1e180 rad in one step (finite, past pi: diverged,
+    # not a fall); omega 1.7e308: a stage angle is -inf and math.sin raised ValueError.
+    r = simulate(P, BalanceLaw(theta_d_rad=theta_d), initial_state=PlaneState(0.0, omega),
+                 duration_s=0.1)
     assert r.diverged and r.fell and r.summary['settling_time'] is None

@@ -186,6 +186,18 @@ def bridge_config_from_params(params: Params, base_dir: Path | None = None) -> B
     )
 
     e = 'encoders'
+    # The counter width is the DBC signal's; a `counter_bits` in the YAML must agree.
+    widths = [
+        next(x for x in codec.spec(owner[s]).signals if x.name == s).length_bits for s in enc
+    ]
+    if params.has(f'{e}.counter_bits'):
+        bits = params.get_int(f'{e}.counter_bits', lo=2, hi=64)
+        for i, w in enumerate(widths):
+            if w != bits:
+                raise params.fail(
+                    f'{e}.counter_bits',
+                    f'{bits} bits, but DBC signal {enc[i]} ({joints[i]}) is {w} bits wide',
+                )
     cpr = params.get_float(f'{e}.counts_per_motor_rev', lo=1.0)
     gears = params.get_floats(f'{e}.gear_ratio', n, lo=1e-6)
     signs = params.get_floats(f'{e}.sign', n, 1.0)
@@ -193,13 +205,22 @@ def bridge_config_from_params(params: Params, base_dir: Path | None = None) -> B
     encoders = []
     for i in range(n):
         try:
-            encoders.append(EncoderCalibration(cpr, gears[i], signs[i], zeros[i]))
+            encoders.append(EncoderCalibration(cpr, gears[i], signs[i], zeros[i], widths[i]))
         except ValueError as exc:
             raise params.fail(f'{e}.sign[{i}]', str(exc)) from None
     partners = params.get_strs(f'{e}.partner_joints', [NO_PARTNER] * n, length=n)
     for i, p in enumerate(partners):
         if p != NO_PARTNER and (p not in joints or p == joints[i]):
             raise params.fail(f'{e}.partner_joints[{i}]', f'{p!r} is not another joint')
+
+    max_step = params.get_int(f'{e}.max_step_counts', 4000, lo=1, hi=1 << 62)
+    half = 1 << (min(widths) - 1)
+    if max_step >= half:
+        raise params.fail(
+            f'{e}.max_step_counts',
+            f'{max_step} must be below half the {min(widths)}-bit counter range ({half}): '
+            'a larger step cannot be told from a wrap-around',
+        )
 
     d = 'dac'
     effs = params.get_floats(f'{d}.efficiency', n, lo=1e-6, hi=1.0)
@@ -259,7 +280,7 @@ def bridge_config_from_params(params: Params, base_dir: Path | None = None) -> B
         encoder_partner_motion_counts=params.get_int(
             f'{e}.partner_motion_counts', 50, lo=1, hi=1 << 30
         ),
-        max_step_counts=params.get_int(f'{e}.max_step_counts', 4000, lo=1, hi=1 << 30),
+        max_step_counts=max_step,
         velocity_cutoff_hz=params.get_float(f'{e}.velocity_cutoff_hz', 50.0, lo=1e-3, hi=1e5),
         dacs=dacs,
         command_timeout_s=params.get_float('command_timeout_s', 0.005, lo=1e-5, hi=10.0),

@@ -51,6 +51,11 @@ def default_bus_factory(bus: BusConfig) -> can.BusABC:
     return can.Bus(**bus.bus_kwargs())
 
 
+def _wrap(counter_bits: int) -> tuple[int, int]:
+    """The mask and half range of a wrapping counter of `counter_bits` bits."""
+    return (1 << counter_bits) - 1, 1 << (counter_bits - 1)
+
+
 def _suffix(signals: Sequence[str], suffix: str) -> str | None:
     found = [s for s in signals if s.endswith(suffix)]
     return found[0] if len(found) == 1 else None
@@ -114,7 +119,8 @@ class _RxMessage:
         self.fresh = 0
         self.heard: int | None = None  # cycle of the last frame taken
         self.cells: list[tuple[int, int]] = []  # (cell index, value position)
-        self.encoders: list[tuple[int, int]] = []  # (joint index, value position)
+        # (joint index, value position, counter mask, half range)
+        self.encoders: list[tuple[int, int, int, int]] = []
 
 
 class _TxMessage:
@@ -186,7 +192,11 @@ class BridgeCore:
                     board = spec.senders[0] if spec.senders else name
                     rx = _RxMessage(name, board, counter_i, status_i)
                     rx.cells = [(cell_of[s], idx[s]) for s in sigs if s in cell_of]
-                    rx.encoders = [(enc_of[s], idx[s]) for s in sigs if s in enc_of]
+                    rx.encoders = [
+                        (enc_of[s], idx[s], *_wrap(config.encoders[enc_of[s]].counter_bits))
+                        for s in sigs
+                        if s in enc_of
+                    ]
                     self._rx[name] = rx
                     self._buses[bi].rx.append(name)
         self._rx_list = list(self._rx.values())
@@ -766,10 +776,10 @@ class BridgeCore:
         if rx.encoders:
             last_raw = self._last_raw
             steps = []
-            for j, s in rx.encoders:
-                raw = values[s] & 0xFFFF
+            for j, s, mask, half in rx.encoders:
+                raw = values[s] & mask
                 lr = last_raw[j]
-                d = 0 if lr is None else ((raw - lr + 32768) & 0xFFFF) - 32768
+                d = 0 if lr is None else ((raw - lr + half) & mask) - half
                 if d > self._max_step or d < -self._max_step:
                     self._implausible[rx.name] += 1
                     self._jump_event = (

@@ -18,7 +18,8 @@ class EncoderCalibration:
         gear_ratio: motor revolutions per joint revolution.
         sign: +1 or -1 (joint direction vs counter direction).
         zero_offset_rad: joint angle at the start-up position, rad.
-        counter_bits: width of the board's wrapping counter (16).
+        counter_bits: width of the board's wrapping counter (the bridge takes it from the
+            DBC signal's width; 16 in the shipped DBCs).
     """
 
     counts_per_motor_rev: float
@@ -56,8 +57,11 @@ class EncoderUnwrapper:
     """Unwraps one wrapping counter and converts it to a joint angle.
 
     The first sample sets the start-up zero. Between two samples the counter must move
-    less than half its range (32768 counts for 16 bits: > 16 joint revolutions at 1 kHz
-    for any gear here), so the shortest wrap-around difference is the motion.
+    less than half its range, so the shortest wrap-around difference is the motion. For
+    16 bits that is 32768 counts = 16.4 motor revolutions at 2000 counts/rev, i.e. 0.59
+    joint revolutions per sample at 28:1 (0.25 at 66:1, 0.15 at 111:1): far more than the
+    joints move in one 1 ms sample, but a bound to respect (the bridge refuses a
+    `max_step_counts` of half the counter range or more).
 
     Args:
         calibration: the joint's constants.

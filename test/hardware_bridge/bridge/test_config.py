@@ -160,3 +160,17 @@ def test_unknown_or_misspelt_key_refused(tmp_path, old, new, key, text) -> None:
 def test_ros_common_parameters_are_not_unknown(tmp_path) -> None:
     path = _edited(tmp_path, 'max_counter_gap: 3', 'max_counter_gap: 3\n    use_sim_time: true')
     assert load_bridge_config(path).max_counter_gap == 3
+
+
+def test_encoder_counter_width_and_max_step(tmp_path) -> None:
+    with pytest.raises(ConfigError, match=r'40000 must be below half the 16-bit counter range '
+                                          r'\(32768\)') as info:
+        load_bridge_config(_edited(tmp_path, 'max_step_counts: 4000', 'max_step_counts: 40000'))
+    assert info.value.key == 'encoders.max_step_counts'
+    with pytest.raises(ConfigError, match='12 bits, but DBC signal ENC_L_ANKLE_ROLL '
+                                          r'\(left_ankle_roll\) is 16 bits wide'):
+        load_bridge_config(_edited(tmp_path, 'max_step_counts: 4000',
+                                   'max_step_counts: 4000\n      counter_bits: 12'))
+    cfg = load_bridge_config(_edited(tmp_path, 'max_step_counts: 4000',
+                                     'max_step_counts: 4000\n      counter_bits: 16'))
+    assert {c.counter_bits for c in cfg.encoders} == {16}

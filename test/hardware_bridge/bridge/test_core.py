@@ -7,8 +7,9 @@ import math
 import can
 import pytest
 
-from hardware_bridge.bridge import BridgeCore
+from hardware_bridge.bridge import BridgeCore, load_bridge_config
 from hardware_bridge.calibration import DifferentiatingFilter, EncoderCalibration, EncoderUnwrapper
+from hardware_bridge.codec import find_config_file
 
 DT = 0.001
 GOOD = [0.0, 0.0, 1.0, -0.5, 10.0, 0.0]  # leg_swing 10 N m saturates at 4 N m
@@ -460,6 +461,25 @@ def test_rx_backlog_over_the_bound_is_a_fault(rig) -> None:
     out = step(core, boards, 1, send=False)
     assert f'rx_backlog: can0 has more than {bound} frames waiting' in out.faults
     assert not out.torque_enabled
+
+def test_encoder_counter_width_from_the_dbc(tmp_path, make_rig) -> None:
+    """A 12-bit counter (DBC) wraps at 4096: the bridge unwraps it at 12 bits, not 16."""
+    dbc = find_config_file('biped_io_fd.dbc').read_text()
+    old = 'SG_ ENC_L_ANKLE_ROLL : 0|16@1+'
+    assert old in dbc
+    (tmp_path / 'biped_io_fd.dbc').write_text(dbc.replace(old, 'SG_ ENC_L_ANKLE_ROLL : 0|12@1+'))
+    yaml = find_config_file('hardware_bridge.yaml').read_text()
+    (tmp_path / 'hb.yaml').write_text(yaml.replace('max_step_counts: 4000',
+                                                   'max_step_counts: 1000'))
+    config = load_bridge_config(tmp_path / 'hb.yaml')
+    assert config.encoders[0].counter_bits == 12 and config.encoders[1].counter_bits == 16
+    core, boards = make_rig(config)
+    boards.encoders[0] = 4090
+    step(core, boards, 0)
+    boards.encoders[0] = 5  # +11 counts through the 12-bit wrap
+    out = step(core, boards, 1)
+    assert 'encoder_jump' not in out.fault_kinds(), out.faults
+    assert out.joint_state.position[0] == pytest.approx(2 * math.pi * 11 / (2000 * 66))
 
 class DyingBus(can.BusABC):
     """Wraps a virtual bus; `die()` makes every send and receive raise CanOperationError."""

@@ -70,6 +70,20 @@ def find_config_file(name: str) -> Path:
     raise ConfigError(msg)
 
 
+def yaml_error_line(path: str | Path, exc: yaml.YAMLError) -> str:
+    """One line for a YAML error: `file:line:column: invalid YAML: problem (context)`.
+
+    Line and column are 1-based (as editors count); PyYAML's own text spans several
+    lines with a quoted excerpt of the file.
+    """
+    mark = getattr(exc, 'problem_mark', None) or getattr(exc, 'context_mark', None)
+    where = f'{path}:{mark.line + 1}:{mark.column + 1}' if mark is not None else str(path)
+    problem = getattr(exc, 'problem', None) or str(exc)
+    context = getattr(exc, 'context', None)
+    text = f'{problem} ({context})' if context else str(problem)
+    return f'{where}: invalid YAML: {" ".join(text.split())}'
+
+
 class Params:
     """The `ros__parameters` mapping of one node, with typed getters that name the key.
 
@@ -100,8 +114,7 @@ class Params:
         try:
             doc = yaml.safe_load(path.read_text())
         except yaml.YAMLError as exc:
-            msg = f'{path}: invalid YAML: {exc}'
-            raise ConfigError(msg) from exc
+            raise ConfigError(yaml_error_line(path, exc)) from exc
         if not isinstance(doc, dict) or not isinstance(doc.get(node), dict):
             msg = f'{path}: no top-level {node!r} section'
             raise ConfigError(msg, node)

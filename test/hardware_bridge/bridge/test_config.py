@@ -174,3 +174,24 @@ def test_encoder_counter_width_and_max_step(tmp_path) -> None:
     cfg = load_bridge_config(_edited(tmp_path, 'max_step_counts: 4000',
                                      'max_step_counts: 4000\n      counter_bits: 16'))
     assert {c.counter_bits for c in cfg.encoders} == {16}
+
+
+@pytest.mark.parametrize(
+    ('text', 'where', 'problem'),
+    [
+        ('hardware_bridge: [1, 2\n', ':2:1:', "expected ',' or ']', but got '<stream end>'"),
+        ('hardware_bridge:\n  ros__parameters:\n    a: 1\n  : : [\n', ':4:3:',
+         "expected <block end>, but found ':'"),
+        ('hardware_bridge:\n\tros__parameters: {}\n', ':2:1:',
+         "found character '\\t' that cannot start any token"),
+    ],
+)
+def test_invalid_yaml_is_one_line_with_file_line_and_column(tmp_path, text, where,
+                                                            problem) -> None:
+    path = tmp_path / 'x.yaml'
+    path.write_text(text)
+    with pytest.raises(ConfigError) as info:
+        load_bridge_config(path)
+    msg = str(info.value)
+    assert '\n' not in msg
+    assert msg.startswith(f'{path}{where} invalid YAML: {problem}'), msg

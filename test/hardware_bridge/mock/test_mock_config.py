@@ -162,3 +162,11 @@ def test_missing_dbc_beside_the_yaml_is_refused(tmp_path):
                  'fd: true, bitrate: 1000000, data_bitrate: 2000000, messages: [ADC_LOADCELLS]}\n')
     with pytest.raises(MockConfigError, match=f'not found: {tmp_path / "biped_io_fd.dbc"}'):
         load_mock_config(path)
+
+
+def test_invalid_yaml_error_is_one_line(tmp_path):
+    path = write(tmp_path, 'mock_hardware:\n  ros__parameters:\n    robot: {a: 1\n')
+    with pytest.raises(MockConfigError) as info:
+        load_mock_config(path)
+    assert '\n' not in str(info.value)
+    assert str(info.value).startswith(f'{path}:4:1: invalid YAML: ')

@@ -278,7 +278,11 @@ def test_fuzz_decoder_never_raises(frame_id, extended, is_fd, remote, error, dat
         assert kind == 'decoded'
         spec = codec.spec(out.name)
         assert set(out.signals) == set(spec.signal_names)
-        assert bytes(data) == codec.encode_data(out.name, out.signals)
+        # Re-encoding gives the same signals (not always the same bytes: padding bits
+        # outside every signal, e.g. bytes 14-15 of ENC_COUNTS, are not kept).
+        again = codec.encode_data(out.name, out.signals)
+        m.data = bytearray(again)
+        assert codec.decode(m).signals == out.signals
 
 
 @pytest.mark.parametrize('dbc', [FD_DBC, CLASSIC_DBC])

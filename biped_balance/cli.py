@@ -246,6 +246,7 @@ def _emit(data: dict[str, Any], as_json: bool) -> None:
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from balance_controller.model.loads import ramp_profile
     from balance_controller.simulation import simulate
+    from balance_controller.simulation.single import MAX_RECORDED_SAMPLES
     from biped_balance.figures import write_series_csv, write_series_plot
 
     params = _params(args, bilateral=args.bilateral)
@@ -254,7 +255,13 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         msg = f'--onset: must be >= 0, got {args.onset}'
         raise ValueError(msg)
     slope = ramp_profile(args.alpha, args.onset, args.ramp_time)
-    result = simulate(params, law, slope=slope, duration_s=args.duration, dt_s=args.dt)
+    result = simulate(params, law, slope=slope, duration_s=args.duration, dt_s=args.dt,
+                      record_every=None)
+    every = round((result.time_s[1] - result.time_s[0]) / args.dt) if result.time_s.size > 1 else 1
+    if every > 1 and (args.csv is not None or args.plot is not None):
+        print(f'{PROG}: note: {round(args.duration / args.dt)} steps: the series keep every '
+              f'{every}th step (at most {MAX_RECORDED_SAMPLES} samples); the summary uses '
+              'every step', file=sys.stderr)
     if args.csv is not None:
         write_series_csv(args.csv, result)
     if args.plot is not None:
@@ -320,7 +327,7 @@ def main(argv: list[str] | None = None) -> int:
         argv: arguments without the program name (default sys.argv[1:]).
 
     Returns:
-        0 on success, 2 on bad input.
+        0 on success, 2 on bad input (and on MemoryError), with a one-line reason.
     """
     try:
         args = _build_parser().parse_args(argv)
@@ -337,6 +344,10 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         name = f' {exc.filename}' if exc.filename else ''
         print(f'{PROG}: error: cannot write{name}: {exc.strerror or exc}', file=sys.stderr)
+        return 2
+    except MemoryError:
+        print(f'{PROG}: error: out of memory (reduce --duration or use a larger --dt)',
+              file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f'{PROG}: interrupted', file=sys.stderr)

@@ -24,6 +24,8 @@ from balance_controller.model.loads import PiecewiseLinearProfile, as_profile
 from balance_controller.model.params import PlaneParams
 from balance_controller.model.stepper import FALLEN, FLAT, ON_HEEL, ON_TOE
 from balance_controller.simulation.single import (
+    CHUNK_STEPS,
+    MAX_RECORDED_SAMPLES,
     SETTLING_FLOOR_RAD,
     SETTLING_FRACTION,
     SUMMARY_KEYS,
@@ -44,6 +46,8 @@ _PARAM_FIELDS = frozenset(
 )
 _LAW_FIELDS = frozenset(f.name for f in dataclasses.fields(BalanceLaw) if f.name != 'kind')
 _CHUNK_STEPS = 100
+#: At most this many values (samples x lanes) per recorded series (8 series x 8 B: 256 MB).
+MAX_BATCH_SERIES_VALUES = 4 * MAX_RECORDED_SAMPLES
 
 
 @dataclass
@@ -235,6 +239,12 @@ def simulate_batch(
         msg = f'scalar_handoff must be None or an int >= 0, got {scalar_handoff!r}'
         raise ValueError(msg)
     n = _lane_count(lanes, {'slope': slope, 'push_x': push_x, 'push_z': push_z})
+    if record_every is not None and (steps // record_every + 1) * n > MAX_BATCH_SERIES_VALUES:
+        msg = (f'record_every {record_every} keeps {steps // record_every + 1} samples x {n} '
+               f'lanes of duration_s {duration_s:g} s at dt_s {dt_s:g} s, above the cap of '
+               f'{MAX_BATCH_SERIES_VALUES} values per series; record less often (record_every '
+               f'>= {-(-(steps + 1) * n // MAX_BATCH_SERIES_VALUES)}) or fewer lanes')
+        raise ValueError(msg)
     handoff_left = max(16, n // 16) if scalar_handoff is None else scalar_handoff
     values = {name: np.asarray(v, dtype=float) for name, v in lanes.items()}
     lane_params = []
@@ -267,15 +277,18 @@ def simulate_batch(
     def hand_off(i: int, step_n: int, state: tuple[float, ...]) -> None:
         """Finish lane i with the scalar stepper from the start of step step_n."""
         stepper, b0 = stepper_for(lane_params[i], lane_laws[i])
-        fx0l, fy0l, fxml, fyml, fx1l, fy1l = (
-            v[step_n:] for v in load_samples(lane_params[i].body_mass_kg,
-                                              lane_params[i].gravity_mps2, slopes[i],
-                                              pushes_x[i], pushes_z[i], steps, dt_s))
-        final, rows = stepper.run(*state, FLAT, dt_s, fx0l, fy0l, fxml, fyml, fx1l, fy1l, b0)
-        end = stepper.evaluate(*final, fx1l[-1], fy1l[-1], b0)
-        rows.append((final[0], final[1], final[2], final[4], end[0], end[1], end[2], end[3],
-                     end[4]))
-        out.finish_rows(i, step_n, np.array(rows, dtype=float))
+        final = (*state, FLAT)
+        # In chunks of CHUNK_STEPS steps, as `simulate`: bounded memory on long runs.
+        for start in range(step_n, steps, CHUNK_STEPS):
+            count = min(CHUNK_STEPS, steps - start)
+            loads = load_samples(lane_params[i].body_mass_kg, lane_params[i].gravity_mps2,
+                                 slopes[i], pushes_x[i], pushes_z[i], count, dt_s, start=start)
+            final, rows = stepper.run(*final, dt_s, *loads, b0)
+            if start + count == steps:
+                end = stepper.evaluate(*final, loads[4][-1], loads[5][-1], b0)
+                rows.append((final[0], final[1], final[2], final[4], end[0], end[1], end[2],
+                             end[3], end[4]))
+            out.finish_rows(i, start, np.array(rows, dtype=float))
 
     vec = _VectorLanes(lane_params, lane_laws, law.kind.cop_form)
     _check_lane_step_sizes(vec, lane_loads, target_ok, end_s, dt_s, lane_params, lane_laws)
@@ -633,7 +646,7 @@ class _Results:
             self.series[name][r, ids] = val
 
     def finish_rows(self, i: int, start: int, rec: np.ndarray) -> None:
-        """Lane i finished by the scalar path: rows for steps start..steps (incl. the end)."""
+        """Lane i, scalar path: rows for steps start.. (a chunk; the last one ends the run)."""
         contact = rec[:, 4].astype(np.int8)
         alive = contact != FALLEN
         heel, toe = rec[:, 6], rec[:, 7]
@@ -648,13 +661,14 @@ class _Results:
             self.last_out[i] = start + outside[-1]
         fallen = np.flatnonzero(~alive)
         if fallen.size:
-            self.fall_step[i] = start + fallen[0]
+            if self.fall_step[i] < 0:
+                self.fall_step[i] = start + fallen[0]
             # rec columns: theta, omega, phi, z (the foot rate is not recorded: 0 here).
             self.diverged[i] = is_diverged(rec[-1, 0], rec[-1, 1], rec[-1, 2], 0.0, rec[-1, 3])
         self.final[i] = (rec[-1, 0], rec[-1, 5], rec[-1, 6], rec[-1, 7])
         if self.record:
             first = -(-start // self.every) * self.every   # first recorded step >= start
-            idx = np.arange(first, self.steps + 1, self.every)
+            idx = np.arange(first, start + len(rec), self.every)
             for col, name in enumerate(self.names):
                 self.series[name][idx // self.every, i] = rec[idx - start, col]
 

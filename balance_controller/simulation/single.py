@@ -36,6 +36,15 @@ SUMMARY_KEYS = (
 SETTLING_FRACTION = 0.02
 SETTLING_FLOOR_RAD = 0.01
 
+#: At most this many steps per run (3600 s at the paper's 1 ms): beyond it a run takes
+#: hours; refused with the duration, dt and the cap.
+MAX_STEPS = 3_600_000
+#: At most this many recorded samples per series (9 series x 8 B each: 72 MB); with
+#: ``record_every=None`` the decimation is chosen to stay below it.
+MAX_RECORDED_SAMPLES = 1_000_000
+#: Steps the scalar run integrates per chunk (bounds the per-step rows held at once).
+CHUNK_STEPS = 65_536
+
 ProfileLike = float | PiecewiseLinearProfile | Any
 
 #: A run that ends FALLEN with a non-finite state, or with |theta + foot angle| or |foot
@@ -111,7 +120,12 @@ def check_timing(duration_s: float, dt_s: float) -> int:
             and 0.0 < duration_s <= 3600.0):
         msg = f'duration_s must be in (0, 3600] s, got {duration_s}'
         raise ValueError(msg)
-    steps = round(duration_s / dt_s)
+    ratio = duration_s / dt_s
+    if not ratio <= MAX_STEPS + 0.5:        # also inf for a subnormal dt
+        msg = (f'duration_s {duration_s:g} s at dt_s {dt_s:g} s is {ratio:.3g} steps, above '
+               f'the cap of {MAX_STEPS} steps; use a larger dt_s or a shorter duration_s')
+        raise ValueError(msg)
+    steps = round(ratio)
     if steps < 1:
         msg = f'duration_s {duration_s} is shorter than one step of {dt_s}'
         raise ValueError(msg)
@@ -121,8 +135,12 @@ def check_timing(duration_s: float, dt_s: float) -> int:
 def load_samples(
     params_mass_kg: float, g: float, slope: PiecewiseLinearProfile,
     push_x: PiecewiseLinearProfile, push_z: PiecewiseLinearProfile, steps: int, dt_s: float,
+    start: int = 0,
 ) -> tuple[list[float], ...]:
-    """Body loads (fx, fy) at the start, middle and end (left limit) of every step, as lists."""
+    """Body loads (fx, fy) at the start, middle and end (left limit) of every step, as lists.
+
+    The steps are ``start .. start + steps - 1`` (a chunk of a longer run).
+    """
     weight = params_mass_kg * g
     profiles = (slope, push_x, push_z)
     if all(len(set(p.values)) == 1 for p in profiles):
@@ -130,7 +148,7 @@ def load_samples(
         fx = [weight * math.sin(alpha) + push_x.values[0]] * steps
         fy = [weight * (1.0 - math.cos(alpha)) + push_z.values[0]] * steps
         return fx, fy, fx, fy, fx, fy
-    t0 = np.arange(steps) * dt_s
+    t0 = np.arange(start, start + steps) * dt_s
     out: list[list[float]] = []
     for t, left in ((t0, False), (t0 + 0.5 * dt_s, False), (t0 + dt_s, True)):
         alpha = slope.sample(t, left=left)
@@ -191,7 +209,7 @@ def simulate(
     dt_s: float = 0.001,
     initial_state: PlaneState | None = None,
     initial_integral: float = 0.0,
-    record_every: int = 1,
+    record_every: int | None = 1,
 ) -> SimulationResult:
     """Simulate the closed loop of the paper's Sec. 3 (RK4, 1 ms by default).
 
@@ -209,7 +227,9 @@ def simulate(
         dt_s: RK4 step, s.
         initial_state: initial state (default upright, flat, at rest).
         initial_integral: initial tau_f.
-        record_every: keep one sample in this many steps (the summary uses every step).
+        record_every: keep one sample in this many steps (the summary uses every step);
+            None: 1, or the smallest decimation that keeps at most `MAX_RECORDED_SAMPLES`
+            samples. An int that keeps more than that is refused.
 
     Returns:
         A `SimulationResult`.
@@ -227,8 +247,8 @@ def simulate(
         msg = f'law must be a BalanceLaw, got {type(law).__name__}'
         raise ValueError(msg)
     steps = check_timing(duration_s, dt_s)
-    if not isinstance(record_every, int) or record_every < 1:
-        msg = f'record_every must be an int >= 1, got {record_every!r}'
+    if record_every is not None and (not isinstance(record_every, int) or record_every < 1):
+        msg = f'record_every must be an int >= 1 (or None: automatic), got {record_every!r}'
         raise ValueError(msg)
     if not math.isfinite(initial_integral):
         msg = f'initial_integral must be finite, got {initial_integral}'
@@ -242,49 +262,77 @@ def simulate(
         raise ValueError(msg)
 
     stepper, b0 = stepper_for(params, law)
-    fx0, fy0, fxm, fym, fx1, fy1 = load_samples(
-        params.body_mass_kg, params.gravity_mps2, slope_p, push_x_p, push_z_p, steps, dt_s)
     end_s = steps * dt_s
     target = final_stationary_angle(params, law, slope_p, push_x_p, push_z_p, end_s)
+    end_load = load_samples(params.body_mass_kg, params.gravity_mps2, slope_p, push_x_p,
+                            push_z_p, 1, dt_s, start=steps - 1)
     check_step_size(params, law, dt_s, target if math.isfinite(target) else state.theta_rad,
-                    fx1[-1], fy1[-1])
-    final, rows = stepper.run(state.theta_rad, state.dtheta_radps, state.foot_angle_rad,
-                              state.dfoot_angle_radps, float(initial_integral),
-                              int(state.contact), dt_s, fx0, fy0, fxm, fym, fx1, fy1, b0)
-    theta, omega, phi, dphi, z, contact = final
-    end_contact, tau, heel, toe, tan, _e = stepper.evaluate(
-        theta, omega, phi, dphi, z, contact, fx1[-1], fy1[-1], b0)
-    rows.append((theta, omega, phi, z, end_contact, tau, heel, toe, tan))
-    # One row per step start, plus the end of the run.
-    rec = np.fromiter(itertools.chain.from_iterable(rows), float, count=9 * len(rows))
-    rec = rec.reshape(len(rows), 9)
-    time_s = np.arange(steps + 1) * dt_s
+                    end_load[4][0], end_load[5][0])
+    if record_every is None:
+        record_every = max(1, -(-(steps + 1) // MAX_RECORDED_SAMPLES))
+    elif steps // record_every + 1 > MAX_RECORDED_SAMPLES:
+        msg = (f'record_every {record_every} keeps {steps // record_every + 1} samples of '
+               f'duration_s {duration_s} s at dt_s {dt_s} s, above the cap of '
+               f'{MAX_RECORDED_SAMPLES}; use record_every >= '
+               f'{-(-(steps + 1) // MAX_RECORDED_SAMPLES)} or None (chosen automatically)')
+        raise ValueError(msg)
+    band = SETTLING_FRACTION * max(abs(target - state.theta_rad), SETTLING_FLOOR_RAD)
+    # The run goes in chunks of CHUNK_STEPS steps: the summary folds every step in, only
+    # the recorded samples are kept, so memory is bounded whatever the run length.
+    run_state = (state.theta_rad, state.dtheta_radps, state.foot_angle_rad,
+                 state.dfoot_angle_radps, float(initial_integral), int(state.contact))
+    min_fh = min_ft = math.inf
+    first_lost = first_fallen = last_outside = -1
+    kept: list[np.ndarray] = []
+    for start in range(0, steps, CHUNK_STEPS):
+        count = min(CHUNK_STEPS, steps - start)
+        loads = load_samples(params.body_mass_kg, params.gravity_mps2, slope_p, push_x_p,
+                             push_z_p, count, dt_s, start=start)
+        run_state, rows = stepper.run(*run_state, dt_s, *loads, b0)
+        if start + count == steps:
+            theta, omega, phi, dphi, z, contact = run_state
+            end_contact, tau, heel, toe, tan, _e = stepper.evaluate(
+                theta, omega, phi, dphi, z, contact, loads[4][-1], loads[5][-1], b0)
+            # One row per step start, plus the end of the run.
+            rows.append((theta, omega, phi, z, end_contact, tau, heel, toe, tan))
+        rec = np.fromiter(itertools.chain.from_iterable(rows), float, count=9 * len(rows))
+        rec = rec.reshape(len(rows), 9)
+        alive = rec[:, 4] != FALLEN
+        if alive.any():
+            min_fh = min(min_fh, float(rec[alive, 6].min()))
+            min_ft = min(min_ft, float(rec[alive, 7].min()))
+        # Rows of FALLEN steps carry zero forces; the first FALLEN row is the fall instant.
+        # A fall is a contact loss too (at the latest at the fall instant): the rows after
+        # it are not looked at for F_H, F_T, but the loss must not be hidden.
+        if first_lost < 0:
+            lost = np.flatnonzero((alive & ((rec[:, 6] <= 0.0) | (rec[:, 7] <= 0.0))) | ~alive)
+            first_lost = start + int(lost[0]) if lost.size else -1
+        if first_fallen < 0 and not alive.all():
+            first_fallen = start + int(np.argmin(alive))
+        outside = np.flatnonzero(~(np.abs(rec[:, 0] - target) <= band))   # NaN is outside
+        if outside.size:
+            last_outside = start + int(outside[-1])
+        # A copy when decimating: a strided view would keep the whole chunk alive.
+        kept.append(rec if record_every == 1 else rec[-start % record_every::record_every].copy())
+        del rows
+    rec = np.concatenate(kept)
+    kept.clear()
     contacts = rec[:, 4].astype(np.int8)
-    heels = rec[:, 6]
-    toes = rec[:, 7]
-    alive = contacts != FALLEN
-    min_fh = float(heels[alive].min()) if alive.any() else math.nan
-    min_ft = float(toes[alive].min()) if alive.any() else math.nan
-    fallen_idx = np.flatnonzero(~alive)
-    fell = fallen_idx.size > 0
-    # Rows of FALLEN steps carry zero forces; the first FALLEN row is the fall instant.
-    # A fall is a contact loss too (at the latest at the fall instant): the rows after it
-    # are not looked at for F_H, F_T, but the loss must not be hidden.
-    lost = np.flatnonzero((alive & ((heels <= 0.0) | (toes <= 0.0))) | ~alive)
-    fall_time = round(float(time_s[fallen_idx[0]]), 9) if fell else None
+    time_s = np.arange(0, steps + 1, record_every) * dt_s
+    min_fh = min_fh if math.isfinite(min_fh) else math.nan
+    min_ft = min_ft if math.isfinite(min_ft) else math.nan
+    fell = first_fallen >= 0
+    fall_time = round(first_fallen * dt_s, 9) if fell else None
     # A non-finite state ends the run as FALLEN (the stepper's NaN-safe fall test); that,
     # or a jump past pi rad, is a divergence, not a fall of the robot: flagged as such.
     diverged = fell and is_diverged(theta, omega, phi, dphi, z)
-
     settle = None
     if math.isfinite(target) and not fell:
-        band = SETTLING_FRACTION * max(abs(target - state.theta_rad), SETTLING_FLOOR_RAD)
-        outside = np.flatnonzero(~(np.abs(rec[:, 0] - target) <= band))   # NaN is outside
-        if outside.size == 0:
+        if last_outside < 0:
             settle = 0.0
-        elif outside[-1] < steps:
-            settle = round(float(time_s[outside[-1] + 1]), 9)
-    keep = slice(None, None, record_every)
+        elif last_outside < steps:
+            settle = round((last_outside + 1) * dt_s, 9)
+    keep = slice(None)
     result = SimulationResult(
         time_s=time_s[keep].copy(),
         theta_rad=rec[keep, 0].copy(),
@@ -306,8 +354,8 @@ def simulate(
         'final_fh_minus_ft': float(heel - toe),
         'min_fh': min_fh,
         'min_ft': min_ft,
-        'contact_lost': lost.size > 0,
-        'contact_lost_time': round(float(time_s[lost[0]]), 9) if lost.size else None,
+        'contact_lost': first_lost >= 0,
+        'contact_lost_time': round(first_lost * dt_s, 9) if first_lost >= 0 else None,
         'settling_time': settle,
         'fell': fell,
         'fall_time': fall_time,

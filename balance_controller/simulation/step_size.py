@@ -38,7 +38,7 @@ def rk4_amplification(z: Any) -> Any:
 
 def flat_mode_eigenvalues(k: tuple, coeffs: tuple, cop_form: bool, fd_n: Any, pd_m: Any,
                           theta_rad: Any, fx_n: Any, fy_n: Any) -> np.ndarray:
-    """Eigenvalues of the flat-foot closed loop linearised at theta_rad, 1/s.
+    """Eigenvalues of the flat-foot closed loop linearised at theta_rad (at rest), 1/s.
 
     Args:
         k: model constants (`model_constants`), floats or per-lane arrays.
@@ -66,13 +66,22 @@ def flat_mode_eigenvalues(k: tuple, coeffs: tuple, cop_form: bool, fd_n: Any, pd
         e = cop_error(diff, total, half, pd_m) if cop_form else force_error(diff, fd_n)
         return dd, e
 
+    # The integral at rest: where the integrand vanishes at theta_rad (affine in z for the
+    # force forms, nearly so for the CoP form; z = 0 if K_f = 0).
+    z0 = zero
+    for _ in range(4):                      # Newton on e(z); exact in one for the force forms
+        e0 = rhs(theta0, zero, z0)[1]
+        slope = (rhs(theta0, zero, z0 + _EPS)[1] - e0) / _EPS
+        with np.errstate(divide='ignore', invalid='ignore'):
+            z0 = z0 + np.where(slope != 0.0, -e0 / np.where(slope != 0.0, slope, 1.0), 0.0)
+        z0 = np.where(np.isfinite(z0), z0, 0.0)
     jac = np.zeros((theta0.size, 3, 3))
     jac[:, 0, 1] = 1.0
     for col in range(3):
         d = [zero, zero, zero]
         d[col] = zero + _EPS
-        plus = rhs(theta0 + d[0], zero + d[1], zero + d[2])
-        minus = rhs(theta0 - d[0], zero - d[1], zero - d[2])
+        plus = rhs(theta0 + d[0], zero + d[1], z0 + d[2])
+        minus = rhs(theta0 - d[0], zero - d[1], z0 - d[2])
         jac[:, 1, col] = (plus[0] - minus[0]) / (2.0 * _EPS)
         jac[:, 2, col] = (plus[1] - minus[1]) / (2.0 * _EPS)
     return np.linalg.eigvals(jac)

@@ -36,10 +36,7 @@ def test_eigenvalues_are_those_of_the_linear_analysis(kind, kf):
     eig = flat_mode_eigenvalues(model_constants(P), law_coefficients(law, P), law.kind.cop_form,
                                 law.fd_n, law.pd_m, theta, fx, fy)[0]
     ref = np.array([complex(a, b) for a, b in analyze_law(P, law, Load(0.1)).eigenvalues])
-    # The CoP form's analysis freezes K_w = l / (F_H + F_T) at rest; the Jacobian of the
-    # simulated law also sees F_H + F_T move with theta: a few % apart, enough for dt.
-    tol = 0.05 if law.kind.cop_form else 1e-5
-    assert np.allclose(np.sort_complex(eig), np.sort_complex(ref), rtol=tol, atol=1e-5)
+    assert np.allclose(np.sort_complex(eig), np.sort_complex(ref), atol=1e-5)
 
 
 def test_simulate_refuses_a_step_too_large_for_the_damping_mode():

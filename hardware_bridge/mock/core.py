@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 
@@ -196,6 +197,28 @@ class MockHardware:
             (self.codec.spec(g.message).frame_id, self.codec.spec(g.message).is_extended_id):
             g.message for g in self.frames.command_groups
         }
+        # Per command frame: its name, group index and where its values sit in the decoded
+        # tuple (channels, status, counter), so a command is latched without a signal dict.
+        self._command_plan: dict[tuple[int, bool], tuple[
+            str, int, tuple[tuple[int, int], ...], int, int]] = {}
+        for g, group in enumerate(self.frames.command_groups):
+            spec = self.codec.spec(group.message)
+            names = spec.signal_names
+            self._command_plan[(spec.frame_id, spec.is_extended_id)] = (
+                group.message, g,
+                tuple((joint, names.index(signal)) for signal, joint in group.channels),
+                names.index(group.status_signal), names.index(group.counter_signal))
+        # Per sensor frame: (bus, message, board, C-level getter of its values in signal
+        # order from source values + [counter, status, last command, saturated], fast
+        # encoder (struct, frame id, fd, extended) or None).
+        self._sensor_plan = []
+        for f in self.frames.sensor_frames:
+            width = {'adc': len(CELL_NAMES), 'counter': len(JOINT_NAMES)}.get(f.board, 0)
+            index = [i if i >= 0 else width - i - 1 for i in f.plan]
+            getter = (operator.itemgetter(*index) if len(index) > 1
+                      else (lambda row, i=index[0]: (row[i],)))
+            fast = self.frames.fast_encoder(f.message)
+            self._sensor_plan.append((f.bus, f.message, f.board, getter, fast))
 
     # -- the cycle ------------------------------------------------------------------------
 
@@ -284,39 +307,53 @@ class MockHardware:
 
     def _take_command(self, message: can.Message, cycle: int, now_s: float,
                       faults: FaultInjector | None) -> None:
-        name = self._command_ids.get((message.arbitration_id, bool(message.is_extended_id)))
-        if name is None:
+        plan = self._command_plan.get((message.arbitration_id, bool(message.is_extended_id)))
+        if plan is None:
             self.stats.frames_ignored += 1
             return
+        name, g, channels, status_at, counter_at = plan
         if faults is not None and not faults.incoming(name, message, cycle, now_s):
             return
-        decoded = self.codec.decode(message)
+        decoded = self.codec.decode_values(message)
         if decoded is None:
             self.stats.frames_rejected += 1
             return
-        self.dac.receive(decoded.name, decoded.signals, now_s)
+        values = decoded[1]
+        self.dac.receive_values(g, tuple((j, int(values[i])) for j, i in channels),
+                                int(values[status_at]), int(values[counter_at]), now_s)
         self.stats.commands_applied += 1
 
     def _advance(self, motor_nm: list[float], t0: float, t1: float) -> None:
         self._motor_nm = motor_nm
         sc = self.scenario
-        max_step = self.config.robot.max_step_s
-        n = max(1, math.ceil((t1 - t0) / max_step - 1e-9))
+        ground_pitch = sc.ground_pitch
+        ground_roll = sc.ground_roll
+        step = self.physics.step
+        n = max(1, math.ceil((t1 - t0) / self.config.robot.max_step_s - 1e-9))
+        # The ground at t0 is the previous cycle's end value (same profile, same instant).
+        pitch0 = self._pitch
+        roll0 = self._roll
+        if n == 1:
+            mid = 0.5 * (t0 + t1)
+            h = t1 - t0
+            pitch1 = ground_pitch(t1)
+            roll1 = ground_roll(t1)
+            step(motor_nm, h, ground_pitch(mid), ground_roll(mid),
+                 (pitch1 - pitch0) / h, (roll1 - roll0) / h,
+                 sc.push_x(mid), sc.push_y(mid), sc.push_z(mid))
+            self._pitch = pitch1
+            self._roll = roll1
+            return
         h = (t1 - t0) / n
-        pitch0 = sc.ground_pitch(t0)
-        roll0 = sc.ground_roll(t0)
         for k in range(n):
             a = t0 + k * h
             b = t1 if k == n - 1 else a + h
             mid = 0.5 * (a + b)
-            pitch1 = sc.ground_pitch(b)
-            roll1 = sc.ground_roll(b)
-            self.physics.step(
-                motor_nm, b - a,
-                sc.ground_pitch(mid), sc.ground_roll(mid),
-                (pitch1 - pitch0) / (b - a), (roll1 - roll0) / (b - a),
-                sc.push_x(mid), sc.push_y(mid), sc.push_z(mid),
-            )
+            pitch1 = ground_pitch(b)
+            roll1 = ground_roll(b)
+            step(motor_nm, b - a, ground_pitch(mid), ground_roll(mid),
+                 (pitch1 - pitch0) / (b - a), (roll1 - roll0) / (b - a),
+                 sc.push_x(mid), sc.push_y(mid), sc.push_z(mid))
             pitch0, roll0 = pitch1, roll1
         self._pitch = pitch0
         self._roll = roll0
@@ -325,41 +362,45 @@ class MockHardware:
                        faults: FaultInjector | None) -> list[tuple[int, can.Message]]:
         cells = self.adc.sample(self.physics.cell_forces_n)
         encs = self.encoders.sample(self.physics.joint_angles_rad())
-        self._cell_counts = list(cells)
-        self._enc_counts = list(encs)
+        self._cell_counts = cells.copy()
+        self._enc_counts = encs.copy()
         if faults is not None:
             faults.cell_counts(cells, now_s)
             faults.encoder_counts(encs, now_s)
         adc_status = STATUS_OVERRANGE if (
             min(cells) <= 0 or max(cells) >= FULL_SCALE_COUNTS) else 0
         frames: list[tuple[int, str, can.Message]] = []
-        encode = self.frames.encode_values
+        out: list[tuple[int, can.Message]] = []
         counters = self._counters
-        # scalars[-role]: rolling counter, status, last command, saturated mask
-        scalars = [0, 0, 0, 0, 0]
-        for f in self.frames.sensor_frames:
-            if faults is not None and faults.board_silent(f.board, now_s):
+        message_type = can.Message
+        for bus, name, board, getter, fast in self._sensor_plan:
+            if faults is not None and faults.board_silent(board, now_s):
                 continue
-            board = f.board
+            counter = counters[name]
+            counters[name] = (counter + 1) & 0xFF
+            # source values, then the scalars [counter, status, last command, saturated]
             if board == 'adc':
-                source: list[int] = cells
-                scalars[2] = adc_status
+                row = [*cells, counter, adc_status, 0, 0]
             elif board == 'counter':
-                source = encs
-                scalars[2] = 0
+                row = [*encs, counter, 0, 0, 0]
             else:
-                source = []
                 dac = self.dac
-                scalars[2] = dac.status_byte()
-                scalars[3] = dac.last_command_counter
-                scalars[4] = dac.saturated_mask()
-            name = f.message
-            scalars[1] = counters[name]
-            counters[name] = (scalars[1] + 1) & 0xFF
-            values = [source[i] if i >= 0 else scalars[-i] for i in f.plan]
-            frames.append((f.bus, name, encode(name, values, now_s)))
+                row = [counter, dac.status_byte(), dac.last_command_counter,
+                       dac.saturated_mask()]
+            values = getter(row)
+            if fast is None:
+                msg = self.frames.encode_values(name, list(values), now_s)
+            else:
+                packer, frame_id, is_fd, is_ext = fast
+                msg = message_type(timestamp=now_s, arbitration_id=frame_id,
+                                   is_extended_id=is_ext, is_fd=is_fd, bitrate_switch=is_fd,
+                                   data=packer.pack(*values))
+            if faults is None:
+                out.append((bus, msg))
+            else:
+                frames.append((bus, name, msg))
         if faults is None:
-            return [(bus, msg) for bus, _, msg in frames]
+            return out
         return faults.outgoing(frames, cycle, now_s)
 
     # -- ground truth ---------------------------------------------------------------------

@@ -183,6 +183,18 @@ class FrameMap:
                            is_extended_id=is_ext, is_fd=is_fd, bitrate_switch=is_fd,
                            data=packer.pack(*[payload[n] for n in names]))
 
+    def fast_encoder(self, message: str) -> tuple[struct.Struct, int, bool, bool] | None:
+        """(struct, frame id, is_fd, is_extended_id) of a directly packed frame, else None.
+
+        What `encode_values` packs with: a frame is then
+        `can.Message(arbitration_id=id, is_extended_id=ext, is_fd=fd, bitrate_switch=fd,
+        data=struct.pack(*values))`.
+        """
+        fast = self._fast.get(message)
+        if fast is None:
+            return None
+        packer, _, frame_id, is_fd, is_ext = fast
+        return packer, frame_id, is_fd, is_ext
 
     def encode_values(self, message: str, values: list[int], timestamp_s: float) -> can.Message:
         """Encode a frame from its values in the DBC's signal order (`SensorFrame.plan`)."""

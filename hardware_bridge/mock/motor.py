@@ -127,6 +127,27 @@ class DacBoard:
             self.last_command_counter = int(signals[group.counter_signal])
         self.commands_received += 1
 
+    def receive_values(self, g: int, codes_at: tuple[tuple[int, int], ...], status: int,
+                       counter: int, now_s: float) -> None:
+        """`receive` for group index `g` with the values already picked out of the frame.
+
+        Args:
+            g: the group's index in `groups`.
+            codes_at: (joint index, code) of each channel the frame carries.
+            status: the frame's status signal.
+            counter: its rolling counter.
+            now_s: arrival time, s.
+        """
+        codes = self._codes[g]
+        for joint, code in codes_at:
+            codes[joint] = code
+        self._enabled[g] = bool(status & 0x01)
+        self._last_rx_s[g] = now_s
+        self._tripped[g] = False
+        if g == 0:
+            self.last_command_counter = counter
+        self.commands_received += 1
+
     def update(self, now_s: float) -> list[int]:
         """Evaluate enable and watchdog at `now_s`, push the outputs into the delay line.
 

@@ -318,9 +318,7 @@ class MockHardware:
         if decoded is None:
             self.stats.frames_rejected += 1
             return
-        values = decoded[1]
-        self.dac.receive_values(g, tuple((j, int(values[i])) for j, i in channels),
-                                int(values[status_at]), int(values[counter_at]), now_s)
+        self.dac.receive_values(g, decoded[1], channels, status_at, counter_at, now_s)
         self.stats.commands_applied += 1
 
     def _advance(self, motor_nm: list[float], t0: float, t1: float) -> None:

@@ -127,25 +127,27 @@ class DacBoard:
             self.last_command_counter = int(signals[group.counter_signal])
         self.commands_received += 1
 
-    def receive_values(self, g: int, codes_at: tuple[tuple[int, int], ...], status: int,
-                       counter: int, now_s: float) -> None:
-        """`receive` for group index `g` with the values already picked out of the frame.
+    def receive_values(self, g: int, values: Sequence[int | float],
+                       channels: tuple[tuple[int, int], ...], status_at: int, counter_at: int,
+                       now_s: float) -> None:
+        """`receive` for group index `g` from the frame's values in signal order.
 
         Args:
             g: the group's index in `groups`.
-            codes_at: (joint index, code) of each channel the frame carries.
-            status: the frame's status signal.
-            counter: its rolling counter.
+            values: the decoded values (`FrameCodec.decode_values`).
+            channels: (joint index, index in `values`) of each channel the frame carries.
+            status_at: index of the status signal in `values`.
+            counter_at: index of the rolling counter in `values`.
             now_s: arrival time, s.
         """
         codes = self._codes[g]
-        for joint, code in codes_at:
-            codes[joint] = code
-        self._enabled[g] = bool(status & 0x01)
+        for joint, i in channels:
+            codes[joint] = int(values[i])
+        self._enabled[g] = bool(int(values[status_at]) & 0x01)
         self._last_rx_s[g] = now_s
         self._tripped[g] = False
         if g == 0:
-            self.last_command_counter = counter
+            self.last_command_counter = int(values[counter_at])
         self.commands_received += 1
 
     def update(self, now_s: float) -> list[int]:
@@ -186,13 +188,19 @@ class DacBoard:
 
     def status_byte(self) -> int:
         """DACACK_STATUS: bit0 fault (never set by the mock), bit1 enabled, bit2 watchdog."""
-        return (ACK_ENABLED if self.outputs_enabled else 0) | (
-            ACK_WATCHDOG if self.watchdog_tripped else 0)
+        # Both flags are bools: `True in` / `False not in` are any() / all() without a
+        # generator.
+        tripped = True in self._tripped
+        enabled = not tripped and False not in self._enabled
+        return (ACK_ENABLED if enabled else 0) | (ACK_WATCHDOG if tripped else 0)
 
     def saturated_mask(self) -> int:
         """DACACK_SATURATED: bit k set if output channel k sits at a D/A range end."""
+        codes = self.output_codes
+        if DAC_MIN_CODE < min(codes) and max(codes) < DAC_MAX_CODE:
+            return 0
         mask = 0
-        for k, code in enumerate(self.output_codes):
+        for k, code in enumerate(codes):
             if code <= DAC_MIN_CODE or code >= DAC_MAX_CODE:
                 mask |= 1 << k
         return mask

@@ -312,19 +312,29 @@ class RobotPhysics:
         coeffs = self._friction_coeffs
         for j in self._rigid:                     # held joints: no motion, no friction
             torque[j] = motor_torque_nm[j]
-        tau = []
-        for plant, sign, joints in ((self._sag, self._sign_s, self._sag_joints),
-                                    (self._front, self._sign_f, self._front_joints)):
-            v = sign * _theta_omega(plant)[1]     # both ankles of a plane move together
-            total = 0.0
-            for j in joints:
-                b, c = coeffs[j]
-                f = b * v + c * tanh(v * inv) if v != 0.0 else 0.0
-                friction[j] = f
-                torque[j] = motor_torque_nm[j] - f
-                total += torque[j]
-            tau.append(sign * total)
-        tau_s, tau_f = tau
+        # Both ankles of a plane move together (velocity v = sign * the plant's rate).
+        sign = self._sign_s
+        v = sign * _theta_omega(self._sag)[1]
+        total = 0.0
+        for j in self._sag_joints:
+            b, c = coeffs[j]
+            f = b * v + c * tanh(v * inv) if v != 0.0 else 0.0
+            friction[j] = f
+            t = motor_torque_nm[j] - f
+            torque[j] = t
+            total += t
+        tau_s = sign * total
+        sign = self._sign_f
+        v = sign * _theta_omega(self._front)[1]
+        total = 0.0
+        for j in self._front_joints:
+            b, c = coeffs[j]
+            f = b * v + c * tanh(v * inv) if v != 0.0 else 0.0
+            friction[j] = f
+            t = motor_torque_nm[j] - f
+            torque[j] = t
+            total += t
+        tau_f = sign * total
         fs = self._sag.step(tau_s, dt_s, ground_pitch_rad, push_x_n, push_z_n)
         ff = self._front.step(tau_f, dt_s, -ground_roll_rad, push_y_n, push_z_n)
         self._sag_forces = (fs.heel_n, fs.toe_n)

@@ -197,7 +197,7 @@ class DacBoard:
     def saturated_mask(self) -> int:
         """DACACK_SATURATED: bit k set if output channel k sits at a D/A range end."""
         codes = self.output_codes
-        if DAC_MIN_CODE < min(codes) and max(codes) < DAC_MAX_CODE:
+        if min(codes) > DAC_MIN_CODE and max(codes) < DAC_MAX_CODE:
             return 0
         mask = 0
         for k, code in enumerate(codes):

@@ -30,7 +30,7 @@ class PlanePlant:
             raise ValueError(msg)
         self.params = params
         self._k = model_constants(params)
-        self._step, self._evaluate, _ = make_scalar_stepper(
+        self._step, self._evaluate, self._run = make_scalar_stepper(
             self._k,
             constant_torque_coefficients(0.0),
             bilateral=params.bilateral_contact,
@@ -102,6 +102,25 @@ class PlanePlant:
         Raises:
             ValueError: non-finite input or dt_s out of range.
         """
+        e = self.step_reactions(torque_nm, dt_s, ground_tilt_rad, push_x_n, push_z_n)
+        return ContactForces(e[0], e[1], e[2])
+
+    def step_reactions(
+        self,
+        torque_nm: float,
+        dt_s: float,
+        ground_tilt_rad: float = 0.0,
+        push_x_n: float = 0.0,
+        push_z_n: float = 0.0,
+    ) -> tuple[float, float, float]:
+        """`step` returning the reactions as a plain (heel_n, toe_n, tangential_n) tuple.
+
+        The same step (same checks, same numbers) without building a ContactForces, for
+        callers that step every cycle and read the edges only (the mock hardware).
+
+        Raises:
+            ValueError: non-finite input or dt_s out of range.
+        """
         if not (math.isfinite(torque_nm) and math.isfinite(ground_tilt_rad)
                 and math.isfinite(push_x_n) and math.isfinite(push_z_n)):
             msg = (f'non-finite plant input: torque_nm={torque_nm}, ground_tilt_rad='
@@ -114,14 +133,16 @@ class PlanePlant:
         fx = weight * math.sin(ground_tilt_rad) + push_x_n
         fy = weight * (1.0 - math.cos(ground_tilt_rad)) + push_z_n
         theta, omega, phi, dphi = self._x
-        r = self._step(theta, omega, phi, dphi, 0.0, self._contact, dt_s,
-                       fx, fy, fx, fy, fx, fy, torque_nm)
+        # One step of the stepper's `run` (what its `step` wraps, without the wrapper).
+        (theta, omega, phi, dphi, _, contact), _ = self._run(
+            theta, omega, phi, dphi, 0.0, self._contact, dt_s, [fx], [fy], [fx], [fy], [fx],
+            [fy], torque_nm)
         # Reactions at the end of the step (the contact is resolved there, for this torque).
-        e = self._evaluate(r[0], r[1], r[2], r[3], 0.0, r[5], fx, fy, torque_nm)
-        self._x = (r[0], r[1], r[2], r[3])
+        e = self._evaluate(theta, omega, phi, dphi, 0.0, contact, fx, fy, torque_nm)
+        self._x = (theta, omega, phi, dphi)
         self._contact = e[0]
         self._state_cache = None
-        return ContactForces(e[2], e[3], e[4])
+        return e[2], e[3], e[4]
 
     def forces(self, torque_nm: float, ground_tilt_rad: float = 0.0, push_x_n: float = 0.0,
                push_z_n: float = 0.0) -> ContactForces:

@@ -335,10 +335,10 @@ class RobotPhysics:
             torque[j] = t
             total += t
         tau_f = sign * total
-        fs = self._sag.step(tau_s, dt_s, ground_pitch_rad, push_x_n, push_z_n)
-        ff = self._front.step(tau_f, dt_s, -ground_roll_rad, push_y_n, push_z_n)
-        self._sag_forces = (fs.heel_n, fs.toe_n)
-        self._front_forces = (ff.heel_n, ff.toe_n)
+        fs = self._sag.step_reactions(tau_s, dt_s, ground_pitch_rad, push_x_n, push_z_n)
+        ff = self._front.step_reactions(tau_f, dt_s, -ground_roll_rad, push_y_n, push_z_n)
+        self._sag_forces = (fs[0], fs[1])
+        self._front_forces = (ff[0], ff[1])
         self._last_push_z = push_z_n
         self._distribute()
 

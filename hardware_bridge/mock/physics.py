@@ -34,7 +34,8 @@ def _theta_omega(plant: PlanePlant) -> tuple[float, float]:
 
     `PlanePlant.state` builds a frozen PlaneState; the plant's public `theta_rad` and
     `dtheta_radps` read its raw state instead (an object without them falls back to
-    `.state`).
+    `.state`). The step reads the mock's own plants' properties directly (they are
+    always PlanePlants).
     """
     try:
         return plant.theta_rad, plant.dtheta_radps
@@ -93,7 +94,10 @@ class LiftOffDistribution:
         windows = self._right if cop_m >= self._mean else self._left
         for a, b in windows:
             w = [ai + bi * cop_m for ai, bi in zip(a, b, strict=True)]
-            if min(w) >= -1e-12:
+            low = min(w)
+            if low > 0.0:                         # all points in contact: nothing to clip
+                return w
+            if low >= -1e-12:
                 return [x if x > 0.0 else 0.0 for x in w]
         a, b = windows[-1]  # two points around cop: always non-negative, kept for safety
         return [ai + bi * cop_m for ai, bi in zip(a, b, strict=True)]
@@ -223,14 +227,14 @@ class RobotPhysics:
 
     def joint_angles_rad(self) -> list[float]:
         """True joint angles (JOINT_NAMES order), rad."""
-        qs = self._sign_s * _theta_omega(self._sag)[0]
-        qf = self._sign_f * _theta_omega(self._front)[0]
+        qs = self._sign_s * self._sag.theta_rad
+        qf = self._sign_f * self._front.theta_rad
         return [qf, qf, qs, qs, 0.0, 0.0]
 
     def joint_velocities_radps(self) -> list[float]:
         """True joint velocities (JOINT_NAMES order), rad/s."""
-        ws = self._sign_s * _theta_omega(self._sag)[1]
-        wf = self._sign_f * _theta_omega(self._front)[1]
+        ws = self._sign_s * self._sag.dtheta_radps
+        wf = self._sign_f * self._front.dtheta_radps
         return [wf, wf, ws, ws, 0.0, 0.0]
 
     def report(self, plane: str) -> PlaneReport:
@@ -314,7 +318,7 @@ class RobotPhysics:
             torque[j] = motor_torque_nm[j]
         # Both ankles of a plane move together (velocity v = sign * the plant's rate).
         sign = self._sign_s
-        v = sign * _theta_omega(self._sag)[1]
+        v = sign * self._sag.dtheta_radps
         total = 0.0
         for j in self._sag_joints:
             b, c = coeffs[j]
@@ -325,7 +329,7 @@ class RobotPhysics:
             total += t
         tau_s = sign * total
         sign = self._sign_f
-        v = sign * _theta_omega(self._front)[1]
+        v = sign * self._front.dtheta_radps
         total = 0.0
         for j in self._front_joints:
             b, c = coeffs[j]

@@ -63,18 +63,14 @@ class LoadCellADC:
     def sample(self, forces_n: list[float]) -> list[int]:
         """Return this cycle's counts (CELL_NAMES order) and set `overrange` if any clipped."""
         noise = self._next_noise()
-        out = []
-        over = False
-        for o, g, f, e in zip(self.offsets_counts, self.gains_counts_per_n, forces_n, noise,
-                              strict=True):
-            c = math.floor(o + g * f + e + 0.5)
-            if c < 0:
-                c = 0
-                over = True
-            elif c > FULL_SCALE_COUNTS:
-                c = FULL_SCALE_COUNTS
-                over = True
-            out.append(c)
+        floor = math.floor
+        out = [floor(o + g * f + e + 0.5)
+               for o, g, f, e in zip(self.offsets_counts, self.gains_counts_per_n, forces_n,
+                                     noise, strict=True)]
+        over = min(out) < 0 or max(out) > FULL_SCALE_COUNTS
+        if over:
+            out = [0 if c < 0 else (FULL_SCALE_COUNTS if c > FULL_SCALE_COUNTS else c)
+                   for c in out]
         self.overrange = over
         return out
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import operator
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, replace
 
 import can
@@ -12,6 +12,7 @@ import numpy as np
 
 from balance_controller.model import Contact
 from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
+from balance_controller.model.loads import PiecewiseLinearProfile
 from hardware_bridge.codec.frames import FrameCodec
 from hardware_bridge.mock.config import MockConfig
 from hardware_bridge.mock.errors import MockConfigError
@@ -19,6 +20,7 @@ from hardware_bridge.mock.faults import FaultInjector
 from hardware_bridge.mock.frames import FrameMap
 from hardware_bridge.mock.motor import DacBoard, DriveTrain
 from hardware_bridge.mock.physics import PlaneReport, RobotPhysics
+from hardware_bridge.mock.scenario import Scenario
 from hardware_bridge.mock.sensors import FULL_SCALE_COUNTS, EncoderCounters, LoadCellADC
 
 #: Longest time step one call may cover (longer jumps are refused), s.
@@ -190,6 +192,8 @@ class MockHardware:
         self._cell_counts = [0] * len(CELL_NAMES)
         self._enc_counts = [0] * len(JOINT_NAMES)
         self._motor_nm = [0.0] * len(JOINT_NAMES)
+        self._plan_scenario: Scenario | None = None
+        self._plan: tuple[Callable[[float], float] | float, ...] = ()
         self._pitch = sc.ground_pitch(t0)
         self._roll = sc.ground_roll(t0)
         self.physics.settle(self._pitch, self._roll, push0)
@@ -321,11 +325,30 @@ class MockHardware:
         self.dac.receive_values(g, decoded[1], channels, status_at, counter_at, now_s)
         self.stats.commands_applied += 1
 
+    def _scenario_plan(self, sc: Scenario) -> tuple[
+            Callable[[float], float] | float, ...]:
+        """Per profile (pitch, roll, push x, y, z): its constant value, or the profile itself.
+
+        A constant profile returns its only value whatever the time; the cycle then skips
+        the call. Rebuilt whenever `scenario` is replaced.
+        """
+        plan: list[Callable[[float], float] | float] = []
+        for profile in (sc.ground_pitch, sc.ground_roll, sc.push_x, sc.push_y, sc.push_z):
+            values = profile.values
+            plain = type(profile).__call__ is PiecewiseLinearProfile.__call__
+            if plain and all(v == values[0] for v in values):
+                plan.append(float(profile(0.0)))
+            else:
+                plan.append(profile)
+        self._plan_scenario = sc
+        self._plan = tuple(plan)
+        return self._plan
+
     def _advance(self, motor_nm: list[float], t0: float, t1: float) -> None:
         self._motor_nm = motor_nm
         sc = self.scenario
-        ground_pitch = sc.ground_pitch
-        ground_roll = sc.ground_roll
+        plan = self._plan if sc is self._plan_scenario else self._scenario_plan(sc)
+        pitch, roll, push_x, push_y, push_z = plan
         step = self.physics.step
         n = max(1, math.ceil((t1 - t0) / self.config.robot.max_step_s - 1e-9))
         # The ground at t0 is the previous cycle's end value (same profile, same instant).
@@ -334,11 +357,21 @@ class MockHardware:
         if n == 1:
             mid = 0.5 * (t0 + t1)
             h = t1 - t0
-            pitch1 = ground_pitch(t1)
-            roll1 = ground_roll(t1)
-            step(motor_nm, h, ground_pitch(mid), ground_roll(mid),
+            if type(pitch) is float:
+                pitch1 = pitch_mid = pitch
+            else:
+                pitch1 = pitch(t1)
+                pitch_mid = pitch(mid)
+            if type(roll) is float:
+                roll1 = roll_mid = roll
+            else:
+                roll1 = roll(t1)
+                roll_mid = roll(mid)
+            step(motor_nm, h, pitch_mid, roll_mid,
                  (pitch1 - pitch0) / h, (roll1 - roll0) / h,
-                 sc.push_x(mid), sc.push_y(mid), sc.push_z(mid))
+                 push_x if type(push_x) is float else push_x(mid),
+                 push_y if type(push_y) is float else push_y(mid),
+                 push_z if type(push_z) is float else push_z(mid))
             self._pitch = pitch1
             self._roll = roll1
             return
@@ -347,9 +380,9 @@ class MockHardware:
             a = t0 + k * h
             b = t1 if k == n - 1 else a + h
             mid = 0.5 * (a + b)
-            pitch1 = ground_pitch(b)
-            roll1 = ground_roll(b)
-            step(motor_nm, b - a, ground_pitch(mid), ground_roll(mid),
+            pitch1 = sc.ground_pitch(b)
+            roll1 = sc.ground_roll(b)
+            step(motor_nm, b - a, sc.ground_pitch(mid), sc.ground_roll(mid),
                  (pitch1 - pitch0) / (b - a), (roll1 - roll0) / (b - a),
                  sc.push_x(mid), sc.push_y(mid), sc.push_z(mid))
             pitch0, roll0 = pitch1, roll1

@@ -40,15 +40,30 @@ def config_search_dirs() -> list[Path]:
 
     1. `$BIPED_BALANCE_CONFIG_DIR` when set;
     2. the repository's `config/` (source checkout or editable install);
-    3. `<sys.prefix>/share/biped_balance/config` (pip / colcon install).
+    3. `<prefix>/share/biped_balance/config` of the prefix this package is installed in
+       (`<prefix>/lib/pythonX.Y/site-packages/hardware_bridge`: a colcon install space, or a
+       pip install with `--prefix`);
+    4. `<p>/share/biped_balance/config` for each `p` of `$AMENT_PREFIX_PATH` (a sourced
+       ROS 2 workspace);
+    5. `<sys.prefix>/share/biped_balance/config` (a pip install into a venv).
     """
+    share = Path('share') / 'biped_balance' / 'config'
+    here = Path(__file__).resolve()
     dirs = []
     env = os.environ.get(CONFIG_DIR_ENV)
     if env:
         dirs.append(Path(env))
-    dirs.append(Path(__file__).resolve().parents[2] / 'config')
-    dirs.append(Path(sys.prefix) / 'share' / 'biped_balance' / 'config')
-    return dirs
+    dirs.append(here.parents[2] / 'config')
+    if here.parents[2].name in ('site-packages', 'dist-packages'):
+        dirs.append(here.parents[5] / share)
+    dirs.extend(Path(p) / share for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)
+                if p)
+    dirs.append(Path(sys.prefix) / share)
+    unique: list[Path] = []
+    for d in dirs:
+        if d not in unique:
+            unique.append(d)
+    return unique
 
 
 def find_config_file(name: str) -> Path:

@@ -2,8 +2,15 @@
 
 from __future__ import annotations
 
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
 import pytest
 
+import hardware_bridge
 from hardware_bridge.bridge import load_bridge_config
 from hardware_bridge.codec import CONFIG_DIR_ENV, ConfigError, config_search_dirs, find_config_file
 
@@ -98,6 +105,37 @@ def test_config_dir_env_var(tmp_path, monkeypatch) -> None:
     assert load_bridge_config().board_silent_cycles == 7
     with pytest.raises(ConfigError, match='not found in'):
         find_config_file('no_such.yaml')
+
+
+def test_config_found_in_a_sourced_ros_workspace(tmp_path, monkeypatch) -> None:
+    # A colcon install space: <ws>/install/biped_balance/share/biped_balance/config, on
+    # AMENT_PREFIX_PATH once the workspace is sourced (sys.prefix is then /usr).
+    prefix = tmp_path / 'install' / 'biped_balance'
+    share = prefix / 'share' / 'biped_balance' / 'config'
+    share.mkdir(parents=True)
+    (share / 'only_in_workspace.yaml').write_text('x: 1\n')
+    monkeypatch.delenv(CONFIG_DIR_ENV, raising=False)
+    monkeypatch.setenv('AMENT_PREFIX_PATH', f'/opt/ros/jazzy{os.pathsep}{prefix}')
+    assert share in config_search_dirs()
+    assert find_config_file('only_in_workspace.yaml') == share / 'only_in_workspace.yaml'
+
+
+def test_config_found_beside_a_prefix_install(tmp_path) -> None:
+    # `pip install --prefix P` (or colcon) puts the package in P/lib/pythonX.Y/site-packages
+    # and the config in P/share/biped_balance/config: found from the package's own location.
+    prefix = tmp_path / 'prefix'
+    site = prefix / 'lib' / 'python3.12' / 'site-packages'
+    shutil.copytree(Path(hardware_bridge.__file__).parent, site / 'hardware_bridge')
+    share = prefix / 'share' / 'biped_balance' / 'config'
+    share.mkdir(parents=True)
+    (share / 'only_in_prefix.yaml').write_text('x: 1\n')
+    code = ('from hardware_bridge.codec import find_config_file; '
+            "print(find_config_file('only_in_prefix.yaml'))")
+    env = {k: v for k, v in os.environ.items() if k not in (CONFIG_DIR_ENV, 'AMENT_PREFIX_PATH')}
+    env['PYTHONPATH'] = str(site)
+    out = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True,
+                         check=True, cwd=tmp_path)
+    assert Path(out.stdout.strip()) == share / 'only_in_prefix.yaml'
 
 
 def test_dac_code_limits_checked_against_the_dbc_range(tmp_path) -> None:

@@ -216,7 +216,9 @@ class BridgeCore:
         m = len(config.cell_names)
         self._n_cells = m
         self._cal = LoadCellCalibration(lc.newtons_per_count, lc.offset_counts)
-        self._counts: list[int] = [0] * m
+        # Until the first A/D frame the counts sit at the offsets, so the (invalid,
+        # `sensors_valid` False) outputs read 0 N rather than -offset N.
+        self._counts: list[int] = [round(o) for o in lc.offset_counts]
         self._cell_seen = [False] * m
         self._same_run = [0] * m
         self._dead_run = [0] * m

@@ -66,6 +66,14 @@ def test_outputs_hand_computed(rig) -> None:
     assert abs(js.effort[4] - 4.0) < k_swing
 
 
+def test_before_the_first_frames_outputs_are_flagged_invalid_and_read_zero(rig) -> None:
+    core, boards = rig
+    out = step(core, boards, 0, send=False)
+    assert not out.sensors_valid and not out.torque_enabled
+    assert out.load_cells.data == (0.0,) * 8  # not -offset * newtons_per_count = -5 N
+    assert out.left_wrench.force == (0.0, 0.0, 0.0)
+
+
 def test_positions_and_velocity_match_the_calibration_classes(rig) -> None:
     core, boards = rig
     cal = EncoderCalibration(2000, 28)

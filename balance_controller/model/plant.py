@@ -30,13 +30,16 @@ class PlanePlant:
             raise ValueError(msg)
         self.params = params
         self._k = model_constants(params)
-        self._step, self._evaluate, self._run = make_scalar_stepper(
+        stepper = make_scalar_stepper(
             self._k,
             constant_torque_coefficients(0.0),
             bilateral=params.bilateral_contact,
             fall_foot_angle_rad=params.fall_foot_angle_rad,
             fall_body_angle_rad=params.fall_body_angle_rad,
         )
+        self._step = stepper.step
+        self._evaluate = stepper.evaluate
+        self._advance = stepper.advance
         self._mass = params.body_mass_kg
         self._g = params.gravity_mps2
         self._state_cache: PlaneState | None = None
@@ -133,10 +136,10 @@ class PlanePlant:
         fx = weight * math.sin(ground_tilt_rad) + push_x_n
         fy = weight * (1.0 - math.cos(ground_tilt_rad)) + push_z_n
         theta, omega, phi, dphi = self._x
-        # One step of the stepper's `run` (what its `step` wraps, without the wrapper).
-        (theta, omega, phi, dphi, _, contact), _ = self._run(
-            theta, omega, phi, dphi, 0.0, self._contact, dt_s, [fx], [fy], [fx], [fy], [fx],
-            [fy], torque_nm)
+        # One step of the stepper's `run` (what its `step` wraps, without lists or rows).
+        theta, omega, phi, dphi, _, contact = self._advance(
+            theta, omega, phi, dphi, 0.0, self._contact, dt_s, fx, fy, fx, fy, fx, fy,
+            torque_nm)
         # Reactions at the end of the step (the contact is resolved there, for this torque).
         e = self._evaluate(theta, omega, phi, dphi, 0.0, contact, fx, fy, torque_nm)
         self._x = (theta, omega, phi, dphi)

@@ -130,3 +130,29 @@ def test_bad_construction():
         PlanePlant({'body_mass_kg': 4.0})
     with pytest.raises(ValueError, match='state must be a PlaneState'):
         PlanePlant(PlaneParams(), (0.0, 0.0))
+
+
+def test_stepper_advance_is_one_step_of_run():
+    """`advance` (the plant's per-step path) gives exactly `run`'s numbers, in every contact."""
+    import random
+
+    from balance_controller.control_law.kernels import constant_torque_coefficients
+    from balance_controller.model.dynamics import model_constants
+    from balance_controller.model.stepper import make_scalar_stepper
+
+    stepper = make_scalar_stepper(model_constants(PlaneParams()),
+                                  constant_torque_coefficients(0.0))
+    rng = random.Random(4)
+    transitions = set()
+    for _ in range(3000):
+        x = (rng.uniform(-1.3, 1.3), rng.uniform(-8, 8), rng.choice([0.0, rng.uniform(-0.6, 0.6)]),
+             rng.choice([0.0, rng.uniform(-5, 5)]), 0.0, rng.randrange(4))
+        h = rng.choice([1e-3, 1e-2, 0.1])
+        loads = [rng.uniform(-30, 30) for _ in range(6)]
+        b0 = rng.uniform(-20, 20)
+        state, _ = stepper.run(*x, h, *([v] for v in loads), b0)
+        got = stepper.advance(*x, h, *loads, b0)
+        assert [repr(v) for v in got] == [repr(v) for v in state]
+        transitions.add((x[5], state[5]))
+    assert {c for c, _ in transitions} == {0, 1, 2, 3}
+    assert {c for _, c in transitions} == {0, 1, 2, 3}

@@ -1,0 +1,430 @@
+"""Centre-of-pressure estimator core: per-foot and whole-robot CoP, trust, clipping, margin."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from balance_controller.model.joints import CELL_NAMES
+from balance_controller.validation import check_finite, check_non_negative, check_positive
+
+#: Point in a plane (x, y), m.
+Point = tuple[float, float]
+
+#: The cells of each foot in the sole frame, as `config/hardware_bridge.yaml` places them
+#: (CELL_NAMES order: front-left, front-right, rear-left, rear-right; left foot first).
+DEFAULT_CELL_X_IN_SOLE_M: tuple[float, ...] = (0.07, 0.07, -0.07, -0.07) * 2
+DEFAULT_CELL_Y_IN_SOLE_M: tuple[float, ...] = (0.04, -0.04, 0.04, -0.04) * 2
+
+_NAN = math.nan
+_NAN_POINT: Point = (_NAN, _NAN)
+_N_CELLS = len(CELL_NAMES)
+_CELLS_PER_FOOT = _N_CELLS // 2
+
+
+def _check_values(name: str, value: object, length: int) -> tuple[float, ...]:
+    """Return `value` as `length` finite floats, else raise ValueError naming the field."""
+    if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
+        msg = f'{name} must be a sequence of {length} numbers, got {value!r}'
+        raise ValueError(msg)
+    if len(value) != length:
+        msg = f'{name}: expected {length} values, got {len(value)}'
+        raise ValueError(msg)
+    return tuple(check_finite(f'{name}[{i}]', v) for i, v in enumerate(value))
+
+
+def _check_point(name: str, value: object) -> Point:
+    """Return `value` as a finite (x, y) pair, else raise ValueError naming the field."""
+    x, y = _check_values(name, value, 2)
+    return (x, y)
+
+
+def convex_hull(points: Sequence[Point]) -> tuple[Point, ...]:
+    """Return the convex hull of `points`, counter-clockwise, without collinear points.
+
+    Andrew's monotone chain; a degenerate set (fewer than 3 non-collinear points) gives
+    fewer than 3 vertices.
+    """
+    pts = sorted(set(points))
+    if len(pts) < 3:
+        return tuple(pts)
+
+    def cross(o: Point, a: Point, b: Point) -> float:
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower: list[Point] = []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0.0:
+            lower.pop()
+        lower.append(p)
+    upper: list[Point] = []
+    for p in reversed(pts):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0.0:
+            upper.pop()
+        upper.append(p)
+    return tuple(lower[:-1] + upper[:-1])
+
+
+def signed_edge_distance_m(hull: Sequence[Point], x: float, y: float) -> tuple[float, Point]:
+    """Return the signed distance of (x, y) to a convex polygon's edge, and its nearest point.
+
+    Args:
+        hull: the polygon's vertices, counter-clockwise (see `convex_hull`), at least 3.
+        x: the point's x, m.
+        y: the point's y, m.
+
+    Returns:
+        (distance, nearest): distance > 0 inside (the margin to the nearest edge), 0 on
+        the edge, < 0 outside (minus the distance to the polygon); nearest = the point
+        itself when inside or on the edge, else its projection onto the boundary.
+    """
+    inside = True
+    best_d2 = math.inf
+    best: Point = (x, y)
+    n = len(hull)
+    for i in range(n):
+        ax, ay = hull[i]
+        bx, by = hull[(i + 1) % n]
+        ex, ey = bx - ax, by - ay
+        px, py = x - ax, y - ay
+        if ex * py - ey * px < 0.0:  # right of a counter-clockwise edge: outside
+            inside = False
+        length2 = ex * ex + ey * ey
+        t = (px * ex + py * ey) / length2
+        t = 0.0 if t < 0.0 else 1.0 if t > 1.0 else t
+        qx, qy = ax + t * ex, ay + t * ey
+        d2 = (x - qx) ** 2 + (y - qy) ** 2
+        if d2 < best_d2:
+            best_d2, best = d2, (qx, qy)
+    d = math.sqrt(best_d2)
+    if inside:
+        return d, (x, y)
+    return -d, best
+
+
+@dataclass(frozen=True, slots=True)
+class CopEstimatorConfig:
+    """Geometry and trust thresholds of the CoP estimator (validated on construction).
+
+    The soles are taken parallel to base_footprint (no yaw joint), so a point (x, y) in a
+    sole frame is (sole_x + x, sole_y + y) in base_footprint.
+
+    Attributes:
+        left_sole_in_base_m: left sole centre (x, y) in base_footprint, m.
+        right_sole_in_base_m: right sole centre (x, y) in base_footprint, m.
+        cell_x_in_sole_m: x of the 8 cells in their sole frame (CELL_NAMES order), m.
+        cell_y_in_sole_m: y of the 8 cells in their sole frame, m.
+        min_foot_force_n: a foot is in contact (its CoP trusted, its cells part of the
+            support polygon) when its Fz is at least this, N (> 0).
+        min_total_force_n: the whole CoP is trusted when the feet in contact carry at least
+            this in total, N (> 0).
+        edge_warning_m: `at_edge` is set when the whole CoP's margin to the polygon edge
+            is at most this, m (>= 0): the fall-detection hint of DESIGN §6.
+
+    Raises:
+        ValueError: naming the field: a non-finite or out-of-range value, a wrong count,
+            or a foot whose cells span no area.
+    """
+
+    left_sole_in_base_m: Point = (0.0, 0.075)
+    right_sole_in_base_m: Point = (0.0, -0.075)
+    cell_x_in_sole_m: tuple[float, ...] = DEFAULT_CELL_X_IN_SOLE_M
+    cell_y_in_sole_m: tuple[float, ...] = DEFAULT_CELL_Y_IN_SOLE_M
+    min_foot_force_n: float = 2.0
+    min_total_force_n: float = 5.0
+    edge_warning_m: float = 0.005
+
+    def __post_init__(self) -> None:
+        s = object.__setattr__
+        s(self, 'left_sole_in_base_m', _check_point('left_sole_in_base_m',
+                                                    self.left_sole_in_base_m))
+        s(self, 'right_sole_in_base_m', _check_point('right_sole_in_base_m',
+                                                     self.right_sole_in_base_m))
+        for name in ('cell_x_in_sole_m', 'cell_y_in_sole_m'):
+            s(self, name, _check_values(name, getattr(self, name), _N_CELLS))
+        s(self, 'min_foot_force_n', check_positive('min_foot_force_n', self.min_foot_force_n))
+        s(self, 'min_total_force_n', check_positive('min_total_force_n',
+                                                    self.min_total_force_n))
+        s(self, 'edge_warning_m', check_non_negative('edge_warning_m', self.edge_warning_m))
+        for foot in ('left', 'right'):
+            if len(self.foot_polygon_in_sole_m(foot)) < 3:
+                msg = (f'cell_x_in_sole_m/cell_y_in_sole_m: the {foot} foot cells '
+                       f'{self.foot_cells_in_sole_m(foot)} span no area')
+                raise ValueError(msg)
+
+    def foot_cells_in_sole_m(self, foot: str) -> tuple[Point, ...]:
+        """Return the 4 cell positions (x, y) of `foot` ('left'/'right') in its sole frame."""
+        first = 0 if foot == 'left' else _CELLS_PER_FOOT
+        idx = range(first, first + _CELLS_PER_FOOT)
+        return tuple((self.cell_x_in_sole_m[i], self.cell_y_in_sole_m[i]) for i in idx)
+
+    def foot_polygon_in_sole_m(self, foot: str) -> tuple[Point, ...]:
+        """Return the convex hull of `foot`'s cells in its sole frame, counter-clockwise."""
+        return convex_hull(self.foot_cells_in_sole_m(foot))
+
+
+@dataclass(frozen=True, slots=True)
+class CopEstimate:
+    """One cycle's CoP estimate. Values that are not trusted are NaN (check the flags).
+
+    Attributes:
+        stamp_s: the sample time the wrenches were measured at, s.
+        valid: the whole CoP is trusted (finite input, the feet in contact carry at least
+            `min_total_force_n`).
+        reason: '' when valid, else 'kind: detail' (kinds: non_finite_input, bad_input,
+            low_force).
+        cop_x_in_base_m: whole-robot CoP x in base_footprint (forward), m, clipped to the
+            support polygon.
+        cop_y_in_base_m: whole-robot CoP y in base_footprint (left), m, clipped.
+        clipped: the measured whole CoP lay outside the support polygon and was clipped.
+        margin_m: signed distance of the measured (unclipped) whole CoP to the polygon
+            edge, m: > 0 inside (the stability margin), < 0 outside by that much.
+        at_edge: the whole CoP is valid and `margin_m <= edge_warning_m` (fall hint).
+        left_cop_in_sole_m: left foot CoP (x, y) in `left_sole`, m, clipped to its cells.
+        right_cop_in_sole_m: right foot CoP (x, y) in `right_sole`, m, clipped.
+        left_valid: the left foot CoP is trusted (finite, Fz >= `min_foot_force_n`).
+        right_valid: the right foot CoP is trusted.
+        left_clipped: the left foot CoP was outside its cells' polygon and was clipped.
+        right_clipped: the right foot CoP was clipped.
+        left_contact: the left foot is in contact (= `left_valid`): its cells are part of
+            the support polygon and its wrench of the whole CoP.
+        right_contact: the right foot is in contact.
+        left_force_z_n: left foot Fz, N (NaN if non-finite).
+        right_force_z_n: right foot Fz, N.
+        total_force_z_n: left + right Fz, N (both feet, in contact or not).
+    """
+
+    stamp_s: float
+    valid: bool
+    reason: str
+    cop_x_in_base_m: float
+    cop_y_in_base_m: float
+    clipped: bool
+    margin_m: float
+    at_edge: bool
+    left_cop_in_sole_m: Point
+    right_cop_in_sole_m: Point
+    left_valid: bool
+    right_valid: bool
+    left_clipped: bool
+    right_clipped: bool
+    left_contact: bool
+    right_contact: bool
+    left_force_z_n: float
+    right_force_z_n: float
+    total_force_z_n: float
+
+    @property
+    def sagittal_p_cop_m(self) -> float:
+        """The paper's P_CoP of the sagittal plane: the whole CoP x (+ = toe), m."""
+        return self.cop_x_in_base_m
+
+    @property
+    def frontal_p_cop_m(self) -> float:
+        """The paper's P_CoP of the frontal plane: the whole CoP y (+ = left), m."""
+        return self.cop_y_in_base_m
+
+    @property
+    def support(self) -> str:
+        """'double', 'left', 'right' or 'none': the feet in contact."""
+        if self.left_contact:
+            return 'double' if self.right_contact else 'left'
+        return 'right' if self.right_contact else 'none'
+
+
+class CopEstimator:
+    """Whole-robot and per-foot CoP from the two feet's wrenches, one `update` per cycle.
+
+    Per foot, with the wrench (Fz, Mx, My) about the sole centre, the CoP in the sole
+    frame is (-My/Fz, Mx/Fz); it is trusted when Fz >= `min_foot_force_n` (the foot is
+    then in contact) and clipped to the convex hull of that foot's cells. The whole CoP
+    in base_footprint is the force-weighted mean over the feet in contact,
+    x = sum(Fz*sx - My)/sum(Fz), y = sum(Fz*sy + Mx)/sum(Fz) (sx, sy = sole centre), trusted
+    when those feet carry at least `min_total_force_n` and clipped to the convex hull of
+    their cells in base_footprint.
+
+    Pure: no clock, no threads, no state between cycles. `update` never raises on a
+    measurement; a non-finite or malformed input gives an invalid estimate with the
+    reason. The configuration is validated at construction (ValueError).
+
+    Args:
+        config: geometry and thresholds (defaults: config/hardware_bridge.yaml's cells).
+    """
+
+    def __init__(self, config: CopEstimatorConfig | None = None) -> None:
+        config = CopEstimatorConfig() if config is None else config
+        if not isinstance(config, CopEstimatorConfig):
+            msg = f'config must be a CopEstimatorConfig, got {type(config).__name__}'
+            raise ValueError(msg)
+        self.config = config
+        self._min_foot = config.min_foot_force_n
+        self._min_total = config.min_total_force_n
+        self._edge = config.edge_warning_m
+        self._left_poly = config.foot_polygon_in_sole_m('left')
+        self._right_poly = config.foot_polygon_in_sole_m('right')
+        self._left_cells = config.foot_cells_in_sole_m('left')
+        self._right_cells = config.foot_cells_in_sole_m('right')
+        self._polygons = {
+            key: self._support_polygon(key[0], key[1],
+                                       config.left_sole_in_base_m, config.right_sole_in_base_m)
+            for key in ((True, True), (True, False), (False, True))
+        }
+
+    def support_polygon_in_base_m(self, left_contact: bool, right_contact: bool
+                                  ) -> tuple[Point, ...]:
+        """Return the support polygon (counter-clockwise) for the given feet in contact."""
+        if not (left_contact or right_contact):
+            return ()
+        return self._polygons[(bool(left_contact), bool(right_contact))]
+
+    def _support_polygon(self, left: bool, right: bool, left_sole: Point, right_sole: Point
+                         ) -> tuple[Point, ...]:
+        pts: list[Point] = []
+        if left:
+            pts += [(left_sole[0] + x, left_sole[1] + y) for x, y in self._left_cells]
+        if right:
+            pts += [(right_sole[0] + x, right_sole[1] + y) for x, y in self._right_cells]
+        return convex_hull(pts)
+
+    def update(self, stamp_s: float, left_wrench: Sequence[float],
+               right_wrench: Sequence[float], *, left_sole_in_base_m: Point | None = None,
+               right_sole_in_base_m: Point | None = None) -> CopEstimate:
+        """Estimate the CoP of one sample.
+
+        Args:
+            stamp_s: the sample time of the wrenches, s (copied into the estimate).
+            left_wrench: left foot (Fz N, Mx N·m, My N·m) about the left sole centre.
+            right_wrench: right foot (Fz, Mx, My) about the right sole centre.
+            left_sole_in_base_m: the left sole centre (x, y) in base_footprint this
+                cycle, m; default the configured one.
+            right_sole_in_base_m: the right sole centre this cycle; default configured.
+
+        Returns:
+            The estimate; never raises on a bad measurement (invalid, with the reason).
+        """
+        field = 'left_wrench'
+        try:
+            lf, lmx, lmy = (float(v) for v in left_wrench)
+            field = 'right_wrench'
+            rf, rmx, rmy = (float(v) for v in right_wrench)
+            field = 'stamp_s'
+            stamp = float(stamp_s)
+            field = 'left_sole_in_base_m'
+            lsx, lsy = (self.config.left_sole_in_base_m if left_sole_in_base_m is None
+                        else (float(v) for v in left_sole_in_base_m))
+            field = 'right_sole_in_base_m'
+            rsx, rsy = (self.config.right_sole_in_base_m if right_sole_in_base_m is None
+                        else (float(v) for v in right_sole_in_base_m))
+        except (TypeError, ValueError) as exc:
+            return self._invalid(stamp_s, f'bad_input: {field}: {exc}')
+        fin = math.isfinite
+        left_ok = fin(lf) and fin(lmx) and fin(lmy)
+        right_ok = fin(rf) and fin(rmx) and fin(rmy)
+        if not (left_ok and right_ok and fin(stamp) and fin(lsx) and fin(lsy) and fin(rsx)
+                and fin(rsy)):
+            bad = [name for name, v in (
+                ('stamp_s', stamp), ('left Fz', lf), ('left Mx', lmx), ('left My', lmy),
+                ('right Fz', rf), ('right Mx', rmx), ('right My', rmy),
+                ('left_sole x', lsx), ('left_sole y', lsy),
+                ('right_sole x', rsx), ('right_sole y', rsy)) if not fin(v)]
+            reason = f'non_finite_input: {", ".join(bad)}'
+        else:
+            reason = ''
+
+        left_contact = left_ok and lf >= self._min_foot
+        right_contact = right_ok and rf >= self._min_foot
+        left_cop, left_clipped = self._foot_cop(left_contact, lf, lmx, lmy, self._left_poly)
+        right_cop, right_clipped = self._foot_cop(right_contact, rf, rmx, rmy,
+                                                  self._right_poly)
+
+        x = y = margin = _NAN
+        clipped = at_edge = False
+        load = (lf if left_contact else 0.0) + (rf if right_contact else 0.0)
+        if not reason:
+            if load < self._min_total:
+                reason = (f'low_force: feet in contact carry {load:.3g} N < '
+                          f'min_total_force_n {self._min_total:g} N')
+            else:
+                mx_sum = my_sum = 0.0
+                if left_contact:
+                    mx_sum += lf * lsy + lmx
+                    my_sum += lf * lsx - lmy
+                if right_contact:
+                    mx_sum += rf * rsy + rmx
+                    my_sum += rf * rsx - rmy
+                x, y = my_sum / load, mx_sum / load
+                if left_sole_in_base_m is None and right_sole_in_base_m is None:
+                    poly = self._polygons[(left_contact, right_contact)]
+                else:
+                    poly = self._support_polygon(left_contact, right_contact,
+                                                 (lsx, lsy), (rsx, rsy))
+                margin, (cx, cy) = signed_edge_distance_m(poly, x, y)
+                clipped = margin < 0.0
+                x, y = cx, cy
+                at_edge = margin <= self._edge
+
+        return CopEstimate(
+            stamp_s=stamp, valid=not reason, reason=reason,
+            cop_x_in_base_m=x, cop_y_in_base_m=y, clipped=clipped, margin_m=margin,
+            at_edge=at_edge,
+            left_cop_in_sole_m=left_cop, right_cop_in_sole_m=right_cop,
+            left_valid=left_contact, right_valid=right_contact,
+            left_clipped=left_clipped, right_clipped=right_clipped,
+            left_contact=left_contact, right_contact=right_contact,
+            left_force_z_n=lf if left_ok else _NAN, right_force_z_n=rf if right_ok else _NAN,
+            total_force_z_n=lf + rf,
+        )
+
+    def update_from_cells(self, stamp_s: float, cell_forces_n: Sequence[float], *,
+                          left_sole_in_base_m: Point | None = None,
+                          right_sole_in_base_m: Point | None = None) -> CopEstimate:
+        """Estimate the CoP from the 8 cell forces (CELL_NAMES order, N) of one sample.
+
+        Each foot's wrench is built from its cells at the configured positions
+        (Fz = sum f, Mx = sum y f, My = -sum x f), then `update` runs. Never raises on a
+        bad measurement (a wrong count or a non-number is an invalid estimate).
+        """
+        try:
+            forces = [float(f) for f in cell_forces_n]
+        except (TypeError, ValueError) as exc:
+            return self._invalid(stamp_s, f'bad_input: cell_forces_n: {exc}')
+        if len(forces) != _N_CELLS:
+            return self._invalid(stamp_s, f'bad_input: cell_forces_n: expected {_N_CELLS} '
+                                          f'values, got {len(forces)}')
+        cx, cy = self.config.cell_x_in_sole_m, self.config.cell_y_in_sole_m
+        wrenches = []
+        for first in (0, _CELLS_PER_FOOT):
+            fz = mx = my = 0.0
+            for i in range(first, first + _CELLS_PER_FOOT):
+                f = forces[i]
+                fz += f
+                mx += cy[i] * f
+                my -= cx[i] * f
+            wrenches.append((fz, mx, my))
+        return self.update(stamp_s, wrenches[0], wrenches[1],
+                           left_sole_in_base_m=left_sole_in_base_m,
+                           right_sole_in_base_m=right_sole_in_base_m)
+
+    @staticmethod
+    def _foot_cop(contact: bool, fz: float, mx: float, my: float,
+                  poly: tuple[Point, ...]) -> tuple[Point, bool]:
+        if not contact:
+            return _NAN_POINT, False
+        margin, cop = signed_edge_distance_m(poly, -my / fz + 0.0, mx / fz + 0.0)
+        return cop, margin < 0.0
+
+    @staticmethod
+    def _invalid(stamp_s: object, reason: str) -> CopEstimate:
+        try:
+            stamp = float(stamp_s)  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            stamp = _NAN
+        return CopEstimate(
+            stamp_s=stamp, valid=False, reason=reason, cop_x_in_base_m=_NAN,
+            cop_y_in_base_m=_NAN, clipped=False, margin_m=_NAN, at_edge=False,
+            left_cop_in_sole_m=_NAN_POINT, right_cop_in_sole_m=_NAN_POINT,
+            left_valid=False, right_valid=False, left_clipped=False, right_clipped=False,
+            left_contact=False, right_contact=False, left_force_z_n=_NAN,
+            right_force_z_n=_NAN, total_force_z_n=_NAN,
+        )

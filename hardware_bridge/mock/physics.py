@@ -375,5 +375,4 @@ class RobotPhysics:
         front = ts / n_s                          # two rows: the lever rule, = wx[1]
         wx = (total * (1.0 - front), total * front)
         wy = self._y_split.weights(self._half_y * (tf - hf) / n_f)
-        for i, (row, col) in enumerate(self._cell_rc):
-            forces[i] = wx[row] * wy[col]
+        forces[:] = [wx[row] * wy[col] for row, col in self._cell_rc]  # same list object

@@ -6,6 +6,12 @@ from collections.abc import Iterator
 
 import can
 import pytest
+from hypothesis import settings
+
+# Property tests check behaviour, not speed: no per-example deadline (a loaded CI machine
+# would otherwise fail them at random).
+settings.register_profile('biped_balance', deadline=None)
+settings.load_profile('biped_balance')
 
 
 @pytest.fixture(autouse=True)

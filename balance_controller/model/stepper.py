@@ -101,8 +101,8 @@ def make_scalar_stepper(
         ``final_state = (theta, omega, phi, dphi, z, contact)`` and one row per step
         ``(theta, omega, phi, z, contact, tau, heel, toe, tangential)`` at its start;
         ``advance(theta, omega, phi, dphi, z, contact, h, fx0, fy0, fxm, fym, fx1, fy1, b0)``
-        -> ``final_state``: one step of ``run``, the same numbers, without its lists and
-        row (the plant's per-cycle path).
+        -> ``final_state``: one step of ``run`` (it calls ``run`` with one-entry lists and
+        drops the row: one step body, not a copy), the plant's per-cycle path.
     """
     half_length = k[4]
     kflat = flat_constants(k)
@@ -241,9 +241,9 @@ def make_scalar_stepper(
     def advance(theta: float, omega: float, phi: float, dphi: float, z: float, contact: int,
                 h: float, fx0: float, fy0: float, fxm: float, fym: float, fx1: float,
                 fy1: float, b0: float) -> tuple[float, float, float, float, float, int]:
-        # One step of `run` (the same operations), without its lists and start-of-step row.
-        if contact == FALLEN:
-            return theta, omega, phi, dphi, z, contact
+        # One step of `run` (the same code: its step body is not copied), row dropped.
+        return run(theta, omega, phi, dphi, z, contact, h, [fx0], [fy0], [fxm], [fym],
+                   [fx1], [fy1], b0)[0]
         co = (b0, *tail)
         hh = 0.5 * h
         h6 = h / 6.0

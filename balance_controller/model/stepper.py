@@ -244,59 +244,6 @@ def make_scalar_stepper(
         # One step of `run` (the same code: its step body is not copied), row dropped.
         return run(theta, omega, phi, dphi, z, contact, h, [fx0], [fy0], [fxm], [fym],
                    [fx1], [fy1], b0)[0]
-        co = (b0, *tail)
-        hh = 0.5 * h
-        h6 = h / 6.0
-        r1 = stage(theta, omega, phi, dphi, z, fx0, fy0, contact, co)
-        if contact != FLAT or r1[5] < abs(r1[4]):
-            contact, r1 = start(theta, omega, phi, dphi, z, contact, fx0, fy0, co)
-        a1, p1, e1 = r1[0], r1[1], r1[2]
-        try:
-            th2 = theta + hh * omega
-            om2 = omega + hh * a1
-            ph2 = phi + hh * dphi
-            dp2 = dphi + hh * p1
-            a2, p2, e2, _, _, _, _ = stage(th2, om2, ph2, dp2, z + hh * e1, fxm, fym,
-                                           contact, co)
-            th3 = theta + hh * om2
-            om3 = omega + hh * a2
-            ph3 = phi + hh * dp2
-            dp3 = dphi + hh * p2
-            a3, p3, e3, _, _, _, _ = stage(th3, om3, ph3, dp3, z + hh * e2, fxm, fym,
-                                           contact, co)
-            th4 = theta + h * om3
-            om4 = omega + h * a3
-            ph4 = phi + h * dp3
-            dp4 = dphi + h * p3
-            a4, p4, e4, _, _, _, _ = stage(th4, om4, ph4, dp4, z + h * e3, fx1, fy1,
-                                           contact, co)
-            theta = theta + h6 * (omega + 2.0 * (om2 + om3) + om4)
-            omega = omega + h6 * (a1 + 2.0 * (a2 + a3) + a4)
-            z = z + h6 * (e1 + 2.0 * (e2 + e3) + e4)
-            if contact != FLAT:
-                phi = phi + h6 * (dphi + 2.0 * (dp2 + dp3) + dp4)
-                dphi = dphi + h6 * (p1 + 2.0 * (p2 + p3) + p4)
-                if ((contact == ON_TOE and phi <= 0.0)
-                        or (contact == ON_HEEL and phi >= 0.0)):
-                    # Inelastic landing back to flat; the body keeps its absolute angle.
-                    theta += phi
-                    pivot_x = half_length if contact == ON_TOE else -half_length
-                    omega = landing_omega(sin(theta), cos(theta), 0.0, 1.0, omega, dphi,
-                                          pivot_x, k)
-                    phi = 0.0
-                    dphi = 0.0
-                    contact = FLAT
-            # Written so that NaN falls too: a non-finite state (theta and phi carry
-            # any NaN or inf of the step) ends the run like a fall (the simulator
-            # reports it as diverged).
-            if not (abs(phi) <= fall_foot_angle_rad
-                    and abs(theta + phi) <= fall_body_angle_rad):
-                contact = FALLEN
-        except (ValueError, OverflowError):
-            # As in `run`: the state diverged within the step; it ends as for NaN.
-            theta = omega = phi = dphi = z = math.nan
-            contact = FALLEN
-        return theta, omega, phi, dphi, z, contact
 
     def step(theta: float, omega: float, phi: float, dphi: float, z: float, contact: int,
              h: float, fx0: float, fy0: float, fxm: float, fym: float, fx1: float,

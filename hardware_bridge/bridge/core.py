@@ -250,6 +250,7 @@ class BridgeCore:
         self._vel_a = [0.0] * n
         self._wc = 2.0 * math.pi * config.velocity_cutoff_hz
         self._enc_fresh = [False] * n
+        self._enc_heard = [0] * n  # cycle of each joint's last encoder sample
         self._cycle_step = [0] * n
         self._cells_fresh = False
         self._frozen_run = [0] * n
@@ -729,12 +730,19 @@ class BridgeCore:
         self._torque_enabled = enabled
         self._total_force_n = fz + rfz
 
-        # A joint whose frame is missing this cycle holds its position and reports
-        # velocity 0 (its filter state is kept for the next sample).
+        # A joint whose frame is merely missing this cycle (jitter: a warning) keeps its
+        # last position and filtered velocity; once its frame is silent for more than
+        # `board_silent_cycles` (a fault, torque zero) it reports velocity 0, so a frozen
+        # velocity is never published as live.
         if all(fresh):
             vel_out = tuple(vel)
         else:
-            vel_out = tuple(v if f else 0.0 for v, f in zip(vel, fresh, strict=True))
+            silent_before = self._cycle - cfg.board_silent_cycles
+            heard = self._enc_heard
+            vel_out = tuple(
+                v if f or heard[j] >= silent_before else 0.0
+                for j, (v, f) in enumerate(zip(vel, fresh, strict=True))
+            )
         return BridgeOutputs(
             now_s,
             JointStateData(now_s, '', cfg.joint_names, tuple(pos), vel_out, tuple(applied)),
@@ -798,6 +806,7 @@ class BridgeCore:
                 unwrapped[j] += d
                 cstep[j] += d
                 efresh[j] = True
+                self._enc_heard[j] = self._cycle
         rx.fresh += 1
         rx.heard = self._cycle
         self._frames_received[rx.name] += 1

@@ -443,17 +443,21 @@ def test_one_stale_frame_of_a_multi_frame_board_is_a_fault(classic_config, make_
         out = step(core, boards, k)
     assert out.torque_enabled and out.joint_state.velocity[3] > 0.0
     held = out.joint_state.position[3]
+    held_velocity = out.joint_state.velocity[3:]
     boards.skip = {'ENC_COUNTS_B'}  # the counter board keeps sending ENC_COUNTS_A
     silent = classic_config.board_silent_cycles
     for k in range(5, 5 + silent):
         out = step(core, boards, k)
         assert out.torque_enabled, (k, out.faults)
-        # The frozen joints hold their angle and report velocity 0, not the old one.
+        # A frame merely missing (jitter, a warning): the joints hold their angle and
+        # their last filtered velocity, so the damping term sees no one-cycle step to 0.
         assert out.joint_state.position[3] == held
-        assert out.joint_state.velocity[3:] == (0.0, 0.0, 0.0)
+        assert out.joint_state.velocity[3:] == held_velocity
     out = step(core, boards, 5 + silent)
     assert not out.torque_enabled
     assert f'frame_silent: ENC_COUNTS_B unheard for {silent + 1} cycles' in out.faults
+    # Silent beyond the bound (a fault): the frozen velocity is no longer published.
+    assert out.joint_state.velocity[3:] == (0.0, 0.0, 0.0)
     assert 'board_silent' not in out.fault_kinds()  # the board itself is heard
     boards.skip = set()
     out = step(core, boards, 6 + silent)

@@ -288,7 +288,7 @@ def bridge_config_from_params(params: Params, base_dir: Path | None = None) -> B
         max_counter_gap=params.get_int('max_counter_gap', 3, lo=1, hi=254),
         shutdown_zero_cycles=zero_cycles,
         shutdown_max_cycles=params.get_int(
-            'shutdown_max_cycles', 200, lo=zero_cycles, hi=1_000_000
+            'shutdown_max_cycles', max(200, 2 * zero_cycles), lo=zero_cycles, hi=1_000_000
         ),
         reopen_backoff_initial_s=backoff0,
         reopen_backoff_max_s=params.get_float('reopen_backoff_max_s', 1.0, lo=backoff0, hi=3600),

@@ -293,7 +293,7 @@ class BridgeCore:
         self._warning_counts: dict[str, int] = {}
         self._active_faults: tuple[str, ...] = ()
         # latching (DESIGN §6): the first fault that zeroed an enabled torque is kept
-        self._armed = False  # torque was enabled at least once since start / last reset
+        self._armed = False  # torque was enabled at least once since start
         self._latched = ''  # the first reason, '' when not latched
         self._reset_requested = False
         self._command_rejects = 0
@@ -704,7 +704,9 @@ class BridgeCore:
         send_errors = self._send_commands(codes, enabled=enabled, now_s=now_s)
         if send_errors:
             faults.extend(send_errors)
-        if faults and self._armed and not self._latched:
+        # An orderly shutdown is not a fault: its stale command (no one commands any more)
+        # must not leave a latched fault behind.
+        if faults and self._armed and not self._latched and not shutting:
             self._latched = faults[0]
         if shutting and not self.shutdown_complete:
             self._shutdown_step(self._frames_sent - sent_before)

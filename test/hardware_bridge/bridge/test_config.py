@@ -157,6 +157,20 @@ def test_dac_code_limits_checked_against_the_dbc_range(tmp_path) -> None:
     assert cfg.dacs[4].code_max == 20000
 
 
+def test_long_shutdown_without_its_give_up_bound_loads(tmp_path) -> None:
+    # shutdown_max_cycles defaults to max(200, 2 * shutdown_zero_cycles): a user raising
+    # only the zero cycles must not be refused on a key they never wrote.
+    src = find_config_file('hardware_bridge.yaml').read_text()
+    lines = [ln for ln in src.splitlines() if 'shutdown_max_cycles' not in ln]
+    text = '\n'.join(lines).replace('shutdown_zero_cycles: 10', 'shutdown_zero_cycles: 500')
+    assert 'shutdown_zero_cycles: 500' in text
+    (tmp_path / 'biped_io_fd.dbc').write_text(find_config_file('biped_io_fd.dbc').read_text())
+    path = tmp_path / 'hb.yaml'
+    path.write_text(text)
+    cfg = load_bridge_config(path)
+    assert cfg.shutdown_zero_cycles == 500 and cfg.shutdown_max_cycles == 1000
+
+
 def test_missing_dbc_is_an_error_naming_the_path(tmp_path) -> None:
     """A YAML whose DBC is missing beside it must not fall back to the shipped DBC."""
     src = find_config_file('hardware_bridge.yaml').read_text()

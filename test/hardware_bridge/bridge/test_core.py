@@ -209,6 +209,11 @@ def test_shutdown_sends_zero_frames_for_configured_cycles(rig) -> None:
     for _, sig in frames:
         assert sig['DAC_STATUS'] == 0
         assert all(sig[s] == 0 for s in core.config.dac_signals)
+    # An orderly shutdown leaves no latched fault behind, even once the command went stale.
+    core.clear_command()
+    for k in range(3 + n, 10 + n):
+        step(core, boards, k, efforts=None)
+    assert core.latched_fault == ''
 
 
 def test_silent_board_detected_within_stated_cycles(rig) -> None:

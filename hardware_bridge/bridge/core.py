@@ -229,6 +229,7 @@ class BridgeCore:
         self._dead_lo = lc.dead_low_counts
         self._dead_hi = lc.dead_high_counts
         self._tare: TareAccumulator | None = None
+        self._tare_check_force = True
         self._total_force_n = 0.0  # both feet, last cycle, current calibration
         self._torque_enabled = False  # last cycle
         # what a cell fault names: the cell messages and their boards
@@ -400,7 +401,8 @@ class BridgeCore:
         self._partner_motion = [0] * n
         self._ready = False
 
-    def start_tare(self, n_samples: int | None = None) -> None:
+    def start_tare(self, n_samples: int | None = None, *, unloaded_confirmed: bool = False
+                   ) -> None:
         """Start a tare: average the next `n_samples` load-cell samples into new offsets.
 
         Only on unloaded, healthy cells: refused while the torque is enabled, while a cell
@@ -410,12 +412,20 @@ class BridgeCore:
         robot's weight into the offsets. The same conditions abort a running tare
         (warning `tare_aborted`, offsets unchanged).
 
+        Args:
+            n_samples: samples to average (default `load_cells.tare_samples`).
+            unloaded_confirmed: the operator confirms the feet carry nothing (e.g. the first
+                tare of new cells, whose real zero is far from the configured offsets so
+                that the unloaded robot reads more than `tare_max_force_n`): skips the
+                force check only; torque and cell-fault checks still apply.
+
         Raises:
             ValueError: n_samples < 1.
             RuntimeError: the tare is refused (the reason is in the message).
         """
         n = self.config.load_cells.tare_samples if n_samples is None else int(n_samples)
         accumulator = TareAccumulator(self._n_cells, n)
+        self._tare_check_force = not unloaded_confirmed
         reason = self._tare_refusal(self._active_faults)
         if reason:
             msg = f'tare refused: {reason}'
@@ -435,10 +445,10 @@ class BridgeCore:
         if not all(self._cell_seen):
             return 'no sample of every load cell yet'
         limit = self.config.load_cells.tare_max_force_n
-        if abs(self._total_force_n) > limit:
+        if self._tare_check_force and abs(self._total_force_n) > limit:
             return (
                 f'total measured force {self._total_force_n:.1f} N > {limit:.1f} N '
-                '(unload the feet)'
+                '(unload the feet, or start_tare(unloaded_confirmed=True) if they are)'
             )
         return ''
 

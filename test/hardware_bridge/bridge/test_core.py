@@ -421,6 +421,27 @@ def test_tare_refused_with_torque_enabled_a_cell_fault_or_a_load(rig) -> None:
     assert 'tare_aborted: the torque is enabled (disable the outputs first)' in out.warnings
     assert core.offset_counts == (5000.0,) * 8
 
+def test_tare_of_new_cells_far_from_their_configured_zero(rig) -> None:
+    # New cells whose real zero is 1000 counts above the configured 5000: unloaded, they
+    # read 8 N > tare_max_force_n, so a plain tare is refused; the operator confirms the
+    # feet carry nothing and the tare learns the real offsets.
+    core, boards = rig
+    boards.cells = [6000] * 8
+    step(core, boards, 0, efforts=None)
+    with pytest.raises(RuntimeError, match=r'unloaded_confirmed=True'):
+        core.start_tare(4)
+    core.start_tare(4, unloaded_confirmed=True)
+    for k in range(1, 6):
+        step(core, boards, k, efforts=None)
+    assert not core.tare_active and core.offset_counts == (6000.0,) * 8
+    assert step(core, boards, 7, efforts=None).load_cells.data == (0.0,) * 8
+    # The torque check still applies with the confirmation.
+    step(core, boards, 8)
+    assert step(core, boards, 9).torque_enabled
+    with pytest.raises(RuntimeError, match='the torque is enabled'):
+        core.start_tare(4, unloaded_confirmed=True)
+
+
 def test_classic_layout_two_buses(classic_config, make_rig) -> None:
     core, boards = make_rig(classic_config)
     boards.encoders[5] += 2220  # lateral sway: 2 pi 2220 / (2000 * 111) = 0.02 pi

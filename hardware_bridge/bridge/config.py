@@ -265,6 +265,15 @@ def bridge_config_from_params(params: Params, base_dir: Path | None = None) -> B
                 )
     backoff0 = params.get_float('reopen_backoff_initial_s', 0.01, lo=1e-4, hi=60.0)
     zero_cycles = params.get_int('shutdown_zero_cycles', 10, lo=1, hi=10_000)
+    # A bus receives one frame per board message per cycle: reading at most that many would
+    # take a full queue for a backlog (rx_backlog) in normal operation; twice leaves room
+    # for one late frame per message.
+    rx_per_cycle = max(
+        (sum(1 for m in bus.messages
+             if BRIDGE_NODE not in layout.codec.spec(m).senders) for bus in layout.buses),
+        default=1,
+    )
+    max_frames = params.get_int('max_frames_per_cycle', 64, lo=2 * rx_per_cycle, hi=100_000)
     return BridgeConfig(
         layout=layout,
         joint_names=joints,
@@ -292,7 +301,7 @@ def bridge_config_from_params(params: Params, base_dir: Path | None = None) -> B
         ),
         reopen_backoff_initial_s=backoff0,
         reopen_backoff_max_s=params.get_float('reopen_backoff_max_s', 1.0, lo=backoff0, hi=3600),
-        max_frames_per_cycle=params.get_int('max_frames_per_cycle', 64, lo=1, hi=100_000),
+        max_frames_per_cycle=max_frames,
         source=params.source,
     )
 

@@ -171,6 +171,20 @@ def test_long_shutdown_without_its_give_up_bound_loads(tmp_path) -> None:
     assert cfg.shutdown_zero_cycles == 500 and cfg.shutdown_max_cycles == 1000
 
 
+def test_frame_read_bound_below_twice_the_frames_per_cycle_refused(tmp_path) -> None:
+    # The FD bus receives 3 frames a cycle (ADC, ENC, DAC_ACK): a bound of 3 would read a
+    # full queue as a backlog every cycle and never enable the torque.
+    src = find_config_file('hardware_bridge.yaml').read_text()
+    (tmp_path / 'biped_io_fd.dbc').write_text(find_config_file('biped_io_fd.dbc').read_text())
+    path = tmp_path / 'hb.yaml'
+    path.write_text(src.replace('max_frames_per_cycle: 64', 'max_frames_per_cycle: 3'))
+    with pytest.raises(ConfigError, match='max_frames_per_cycle') as e:
+        load_bridge_config(path)
+    assert 'minimum 6' in str(e.value)
+    path.write_text(src.replace('max_frames_per_cycle: 64', 'max_frames_per_cycle: 6'))
+    assert load_bridge_config(path).max_frames_per_cycle == 6
+
+
 def test_missing_dbc_is_an_error_naming_the_path(tmp_path) -> None:
     """A YAML whose DBC is missing beside it must not fall back to the shipped DBC."""
     src = find_config_file('hardware_bridge.yaml').read_text()

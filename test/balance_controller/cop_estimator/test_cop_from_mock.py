@@ -7,6 +7,7 @@ noise 20 counts (0.02 N) rms; over ~40 N with 0.07 m levers that is a few 0.1 mm
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import can
@@ -14,7 +15,7 @@ import pytest
 
 from balance_controller.cop_estimator import CopEstimator, CopEstimatorConfig
 from hardware_bridge.bridge import BridgeCore, load_bridge_config
-from hardware_bridge.mock import MockHardware, load_mock_config
+from hardware_bridge.mock import MockHardware, PiecewiseLinear, load_mock_config
 
 DT_S = 0.001
 TOL_M = 1.5e-3  # CoP tolerance: ~3x the 0.5 mm error seen (seed 0)
@@ -25,10 +26,16 @@ def wrench(w) -> tuple[float, float, float]:
     return (w.force[2], w.torque[0], w.torque[1])
 
 
-def test_cop_from_bridge_wrenches_matches_mock_truth() -> None:
+# A constant lateral push (N along +y) moves the CoP sideways, so the frontal sign (Mx and
+# the sole offsets in y) is checked as well as the sagittal one.
+@pytest.mark.parametrize('push_y_n', [0.0, 6.0], ids=['sagittal-sway', 'lateral-push'])
+def test_cop_from_bridge_wrenches_matches_mock_truth(push_y_n: float) -> None:
     config = load_bridge_config('hardware_bridge.yaml')
     lc = config.load_cells
     mock_config = load_mock_config()
+    if push_y_n:
+        mock_config = mock_config.with_scenario(dataclasses.replace(
+            mock_config.scenario, push_y=PiecewiseLinear.constant(push_y_n, 'push_y')))
     sole_y_m = mock_config.robot.sole_y_m
     est = CopEstimator(CopEstimatorConfig(
         left_sole_in_base_m=(0.0, sole_y_m), right_sole_in_base_m=(0.0, -sole_y_m),
@@ -39,6 +46,7 @@ def test_cop_from_bridge_wrenches_matches_mock_truth() -> None:
                        fd=bus_config.fd)
 
     mock_buses = [open_bus(b) for b in config.layout.buses]
+    truth_y_m = []
     core = BridgeCore(config, open_bus)
     try:
         mock = MockHardware(mock_config, buses=mock_buses)
@@ -63,14 +71,22 @@ def test_cop_from_bridge_wrenches_matches_mock_truth() -> None:
             assert e.valid and e.support == 'double' and not e.clipped, e.reason
             assert e.stamp_s == t == truth.time_s
             truth_x_m.append(truth.cop_in_base_m[0])
+            truth_y_m.append(truth.cop_in_base_m[1])
             errors_m.append(math.dist((e.cop_x_in_base_m, e.cop_y_in_base_m),
                                       truth.cop_in_base_m))
-            assert e.left_cop_in_sole_m == pytest.approx(truth.cop_in_left_sole_m, abs=TOL_M)
-            assert e.right_cop_in_sole_m == pytest.approx(truth.cop_in_right_sole_m, abs=TOL_M)
+            # A foot's CoP error is its moment error over its load: the tolerance set for
+            # ~20 N per foot grows as a pushed foot unloads (a 6 N push leaves ~5 N on it).
+            tol_left = TOL_M * max(1.0, 20.0 / e.left_force_z_n)
+            tol_right = TOL_M * max(1.0, 20.0 / e.right_force_z_n)
+            assert e.left_cop_in_sole_m == pytest.approx(truth.cop_in_left_sole_m, abs=tol_left)
+            assert e.right_cop_in_sole_m == pytest.approx(truth.cop_in_right_sole_m,
+                                                          abs=tol_right)
             assert e.total_force_z_n == pytest.approx(truth.total_force_n, abs=8 * 0.2)
         assert out is not None and out.faults == ()
         assert max(truth_x_m) - min(truth_x_m) > 5 * TOL_M  # the CoP did move (~15 mm)
         assert len(errors_m) == 30 and max(errors_m) < TOL_M, max(errors_m)
+        if push_y_n:  # pushed to +y: the CoP sits well left of the centre line
+            assert min(truth_y_m) > 10 * TOL_M
     finally:
         core.close()
         for b in mock_buses:

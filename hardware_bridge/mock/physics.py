@@ -317,28 +317,20 @@ class RobotPhysics:
         for j in self._rigid:                     # held joints: no motion, no friction
             torque[j] = motor_torque_nm[j]
         # Both ankles of a plane move together (velocity v = sign * the plant's rate).
-        sign = self._sign_s
-        v = sign * self._sag.dtheta_radps
-        total = 0.0
-        for j in self._sag_joints:
-            b, c = coeffs[j]
-            f = b * v + c * tanh(v * inv) if v != 0.0 else 0.0
-            friction[j] = f
-            t = motor_torque_nm[j] - f
-            torque[j] = t
-            total += t
-        tau_s = sign * total
-        sign = self._sign_f
-        v = sign * self._front.dtheta_radps
-        total = 0.0
-        for j in self._front_joints:
-            b, c = coeffs[j]
-            f = b * v + c * tanh(v * inv) if v != 0.0 else 0.0
-            friction[j] = f
-            t = motor_torque_nm[j] - f
-            torque[j] = t
-            total += t
-        tau_f = sign * total
+        def plane_torque(joints: tuple[int, ...], sign: float, rate_radps: float) -> float:
+            v = sign * rate_radps
+            total = 0.0
+            for j in joints:
+                b, c = coeffs[j]
+                f = b * v + c * tanh(v * inv) if v != 0.0 else 0.0
+                friction[j] = f
+                t = motor_torque_nm[j] - f
+                torque[j] = t
+                total += t
+            return sign * total
+
+        tau_s = plane_torque(self._sag_joints, self._sign_s, self._sag.dtheta_radps)
+        tau_f = plane_torque(self._front_joints, self._sign_f, self._front.dtheta_radps)
         fs = self._sag.step_reactions(tau_s, dt_s, ground_pitch_rad, push_x_n, push_z_n)
         ff = self._front.step_reactions(tau_f, dt_s, -ground_roll_rad, push_y_n, push_z_n)
         self._sag_forces = (fs[0], fs[1])

@@ -206,6 +206,11 @@ def _console_script() -> str | None:
     candidate = Path(sys.executable).parent / 'biped-balance'
     if candidate.exists():
         return str(candidate)
+    # A colcon install space puts it in <prefix>/lib/biped_balance (what `ros2 run` runs).
+    for prefix in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
+        candidate = Path(prefix) / 'lib' / 'biped_balance' / 'biped-balance'
+        if prefix and candidate.exists():
+            return str(candidate)
     return shutil.which('biped-balance')
 
 

@@ -684,11 +684,9 @@ class BridgeCore:
         shutting = self._shutdown_left is not None
         if self._reset_requested:
             self._reset_requested = False
-            if not self._latched:
-                pass
-            elif faults:
+            if self._latched and faults:
                 events.append(f'fault_reset_refused: still active: {faults[0]}')
-            else:
+            elif self._latched:
                 events.append(f'fault_reset: cleared the latched {self._latched}')
                 self._latched = ''
         if self._latched:

@@ -6,6 +6,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from balance_controller.cop_estimator.wrench import wrench_sums
 from balance_controller.model.joints import CELL_NAMES
 from balance_controller.validation import check_finite, check_non_negative, check_positive
 
@@ -393,15 +394,10 @@ class CopEstimator:
             return self._invalid(stamp_s, f'bad_input: cell_forces_n: expected {_N_CELLS} '
                                           f'values, got {len(forces)}')
         cx, cy = self.config.cell_x_in_sole_m, self.config.cell_y_in_sole_m
-        wrenches = []
-        for first in (0, _CELLS_PER_FOOT):
-            fz = mx = my = 0.0
-            for i in range(first, first + _CELLS_PER_FOOT):
-                f = forces[i]
-                fz += f
-                mx += cy[i] * f
-                my -= cx[i] * f
-            wrenches.append((fz, mx, my))
+        wrenches = [
+            wrench_sums(forces, [(i, cx[i], cy[i]) for i in range(first, first + _CELLS_PER_FOOT)])
+            for first in (0, _CELLS_PER_FOOT)
+        ]
         return self.update(stamp_s, wrenches[0], wrenches[1],
                            left_sole_in_base_m=left_sole_in_base_m,
                            right_sole_in_base_m=right_sole_in_base_m)

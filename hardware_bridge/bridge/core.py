@@ -20,6 +20,7 @@ from hardware_bridge.bridge.outputs import (
 from hardware_bridge.calibration import (
     LoadCellCalibration,
     TareAccumulator,
+    wrench_sums,
 )
 from hardware_bridge.codec.frames import FrameCodec
 from hardware_bridge.codec.layout import BusConfig
@@ -224,8 +225,8 @@ class BridgeCore:
         self._dead_run = [0] * m
         self._left = [i for i, c in enumerate(config.cell_names) if c.startswith('left_')]
         self._right = [i for i, c in enumerate(config.cell_names) if c.startswith('right_')]
-        self._left_tab = [(i, lc.x_in_sole_m[i], lc.y_in_sole_m[i]) for i in self._left]
-        self._right_tab = [(i, lc.x_in_sole_m[i], lc.y_in_sole_m[i]) for i in self._right]
+        self._left_tab = tuple((i, lc.x_in_sole_m[i], lc.y_in_sole_m[i]) for i in self._left)
+        self._right_tab = tuple((i, lc.x_in_sole_m[i], lc.y_in_sole_m[i]) for i in self._right)
         self._dead_lo = lc.dead_low_counts
         self._dead_hi = lc.dead_high_counts
         self._tare: TareAccumulator | None = None
@@ -652,18 +653,8 @@ class BridgeCore:
             self._tare = None
             events.append('tare_done: new load-cell offsets stored')
         forces = self._cal.forces_n(counts)
-        fz = mx = my = 0.0
-        for i, x, y in self._left_tab:
-            f = forces[i]
-            fz += f
-            mx += y * f
-            my -= x * f
-        rfz = rmx = rmy = 0.0
-        for i, x, y in self._right_tab:
-            f = forces[i]
-            rfz += f
-            rmx += y * f
-            rmy -= x * f
+        fz, mx, my = wrench_sums(forces, self._left_tab)
+        rfz, rmx, rmy = wrench_sums(forces, self._right_tab)
         sensors_valid = not faults
 
         # 5. command: check, saturate (DacCalibration.convert inlined), encode, send

@@ -11,6 +11,7 @@ from hardware_bridge.calibration.loadcells import (
     LoadCellCalibration,
     TareAccumulator,
     foot_wrench,
+    wrench_sums,
 )
 
 __all__ = [
@@ -23,4 +24,5 @@ __all__ = [
     'LoadCellCalibration',
     'TareAccumulator',
     'foot_wrench',
+    'wrench_sums',
 ]

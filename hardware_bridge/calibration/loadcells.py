@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from balance_controller.cop_estimator.wrench import wrench_sums
 from balance_controller.validation import check_finite_tuple
 
 
@@ -108,14 +109,10 @@ class FootWrench:
 def foot_wrench(
     forces_n: Sequence[float], x_in_sole_m: Sequence[float], y_in_sole_m: Sequence[float]
 ) -> FootWrench:
-    """Return a foot's wrench about the sole centre from its cells' vertical forces.
-
-    A vertical force f at (x, y) gives the moment r x F = (y f, -x f, 0), so the CoP in the
-    sole frame is (-My / Fz, Mx / Fz).
-    """
-    fz = mx = my = 0.0
-    for f, x, y in zip(forces_n, x_in_sole_m, y_in_sole_m, strict=True):
-        fz += f
-        mx += y * f
-        my -= x * f
-    return FootWrench(fz, mx, my)
+    """Return a foot's wrench about the sole centre from its cells' vertical forces."""
+    if not len(forces_n) == len(x_in_sole_m) == len(y_in_sole_m):
+        msg = (f'{len(forces_n)} forces for {len(x_in_sole_m)} x and {len(y_in_sole_m)} y '
+               'cell positions')
+        raise ValueError(msg)
+    cells = [(i, x, y) for i, (x, y) in enumerate(zip(x_in_sole_m, y_in_sole_m, strict=True))]
+    return FootWrench(*wrench_sums(forces_n, cells))

@@ -1,0 +1,34 @@
+"""rosbag2 recording (MCAP, Jazzy typestore, rosbags): the bag writer, reader and recovery."""
+
+from biped_balance.recording.cdr import (
+    Float64MultiArrayEncoder,
+    JointStateEncoder,
+    Vector3LikeEncoder,
+    WrenchStampedEncoder,
+)
+from biped_balance.recording.reader import bag_summary, read_messages
+from biped_balance.recording.recover import McapMessage, iter_mcap_messages, recover_bag
+from biped_balance.recording.writer import (
+    DEFAULT_CHUNK_BYTES,
+    LATCHED_TOPICS,
+    STATE_KEY,
+    BagWriter,
+    stamp_ns_of,
+)
+
+__all__ = [
+    'DEFAULT_CHUNK_BYTES',
+    'LATCHED_TOPICS',
+    'STATE_KEY',
+    'BagWriter',
+    'Float64MultiArrayEncoder',
+    'JointStateEncoder',
+    'McapMessage',
+    'Vector3LikeEncoder',
+    'WrenchStampedEncoder',
+    'bag_summary',
+    'iter_mcap_messages',
+    'read_messages',
+    'recover_bag',
+    'stamp_ns_of',
+]

@@ -1,0 +1,390 @@
+"""The rosbag2 bag writer (MCAP storage, ROS 2 Jazzy typestore, rosbags), crash-tolerant."""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Iterable, Mapping
+from io import BytesIO
+from pathlib import Path
+from typing import Any, Final
+
+from rosbags.interfaces import (
+    Connection,
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
+from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+from rosbags.rosbag2.metadata import dump_qos_v9
+from rosbags.rosbag2.storage_mcap import McapWriter, write_channel, write_schema
+from ruamel.yaml import YAML
+
+from balance_controller.messages import TOPIC_BY_NAME, bag_topic_name
+
+#: rosbag2 metadata version written (Jazzy reads 9).
+BAG_VERSION: Final[int] = 9
+
+#: Default uncompressed chunk size: a chunk is written and flushed when it reaches this, so
+#: a crash loses at most this much (~0.1 s of a 1 kHz lockstep run's 14 topics).
+DEFAULT_CHUNK_BYTES: Final[int] = 256 * 1024
+
+#: Topics recorded latched (transient_local in the ROS graph): played back to late joiners.
+LATCHED_TOPICS: Final[frozenset[str]] = frozenset(('balance/state', 'run_info'))
+
+#: custom_data key saying whether the bag was closed cleanly.
+STATE_KEY: Final[str] = 'biped_balance.bag_state'
+STATE_OPEN: Final[str] = ('open: not closed cleanly (crash or kill); messages up to the last '
+                          'flushed chunk are in the .mcap: python -m biped_balance.recording.'
+                          'recover BAG rebuilds an indexed bag')
+STATE_CLOSED: Final[str] = 'closed'
+
+_INF_TIME: Final = QosTime(sec=2147483647, nsec=4294967295)  # rmw's "infinite" duration
+
+#: QoS offered by a latched publisher (rosbag2 plays transient_local topics latched).
+LATCHED_QOS: Final[Qos] = Qos(
+    history=QosHistory.KEEP_LAST, depth=1, reliability=QosReliability.RELIABLE,
+    durability=QosDurability.TRANSIENT_LOCAL, deadline=_INF_TIME, lifespan=_INF_TIME,
+    liveliness=QosLiveliness.AUTOMATIC, liveliness_lease_duration=_INF_TIME,
+    avoid_ros_namespace_conventions=False)
+
+_MESSAGE_HEAD = struct.Struct('<BQHIQQ')  # opcode, record length, channel, sequence, times
+
+
+class _FlushingMcapWriter(McapWriter):
+    """rosbags' MCAP storage, made to keep what it wrote when the process dies.
+
+    - Schema and Channel records go to the top level of the file at once (rosbags puts them
+      into the first chunk, which exists on disk only once that chunk is full);
+    - a chunk is closed at `chunk_bytes` (rosbags: 1 MiB) and the file flushed after it;
+    - a message record is packed with one struct (rosbags builds a BytesIO per message).
+    """
+
+    chunk_bytes = DEFAULT_CHUNK_BYTES
+
+    def add_msgtype(self, connection: Connection) -> None:
+        before = len(self.schemas)
+        pending, self.chunk.bio = self.chunk.bio, BytesIO()
+        super().add_msgtype(connection)
+        self.chunk.bio = pending
+        if len(self.schemas) > before:
+            write_schema(self.bio, self.schemas[-1])
+            self.bio.flush()
+
+    def add_connection(self, connection: Connection, offered_qos_profiles: str) -> None:
+        pending, self.chunk.bio = self.chunk.bio, BytesIO()
+        super().add_connection(connection, offered_qos_profiles)
+        self.chunk.bio = pending
+        write_channel(self.bio, self.channels[-1], self.schemas)
+        self.bio.flush()
+
+    def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
+        chunk = self.chunk
+        if timestamp < chunk.message_start_time:
+            chunk.message_start_time = timestamp
+            if timestamp < self.message_start_time:
+                self.message_start_time = timestamp
+        if timestamp > chunk.message_end_time:
+            chunk.message_end_time = timestamp
+            if timestamp > self.message_end_time:
+                self.message_end_time = timestamp
+        cid = connection.id
+        self.channel_stats[cid] += 1
+        bio = chunk.bio
+        chunk.msgs[cid].append((timestamp, bio.tell()))
+        bio.write(_MESSAGE_HEAD.pack(0x05, 22 + len(data), cid, 0, timestamp, timestamp))
+        bio.write(data)
+        if bio.tell() >= self.chunk_bytes:
+            self.close_chunk()
+
+    def close_chunk(self) -> None:
+        super().close_chunk()
+        self.bio.flush()
+
+    def flush(self) -> None:
+        """Write the pending chunk (if any) and flush the file."""
+        if self.chunk.bio.tell():
+            self.close_chunk()
+
+
+class _Rosbag2Writer(Writer):
+    """rosbags' rosbag2 writer on the flushing MCAP storage, with an O(1) `write`."""
+
+    STORAGE_PLUGINS = {StoragePlugin.MCAP: _FlushingMcapWriter}  # noqa: RUF012
+
+    def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
+        self.storage.write(connection, timestamp, data)  # type: ignore[union-attr]
+        self.counts[connection.id] += 1
+        if timestamp < self.min_timestamp:
+            self.min_timestamp = timestamp
+        if timestamp > self.max_timestamp:
+            self.max_timestamp = timestamp
+
+
+def _topic_info(name: str, msgtype: str | None) -> tuple[str, str]:
+    """(relative name, msgtype) of a topic, the type defaulting to the topic table's."""
+    rel = name[1:] if name.startswith('/') and name[1:] in TOPIC_BY_NAME else name
+    if msgtype is None:
+        spec = TOPIC_BY_NAME.get(rel) or TOPIC_BY_NAME.get('/' + rel)
+        if spec is None:
+            msg = (f'topic {name!r} is not in the topic table '
+                   '(balance_controller.messages.TOPICS): give its msgtype')
+            raise ValueError(msg)
+        msgtype = spec.msgtype
+    return rel, msgtype
+
+
+class BagWriter:
+    """Write a rosbag2 bag (MCAP storage, Jazzy message definitions) message by message.
+
+    `open()` creates the directory `path`, the MCAP file `<name>.mcap` and a provisional
+    `metadata.yaml` (custom_data `biped_balance.bag_state` = open); `write(topic, message,
+    stamp_ns)` appends one message; `close()` writes the MCAP summary and index and the
+    final `metadata.yaml` (message counts, `bag_state: closed`). No thread, no clock.
+
+    Crash tolerance: chunks of `chunk_bytes` are flushed as they fill, and schemas and
+    channels are written before any chunk, so a bag cut short (killed process, full disk)
+    keeps every message up to its last flushed chunk; `recover_bag` (python -m
+    biped_balance.recording.recover BAG) turns such a file into an indexed bag again.
+    An exception inside a `with BagWriter(...)` block still closes the bag properly.
+
+    Args:
+        path: the bag directory (must not exist).
+        namespace: topic namespace ('' : '/joint_states'; 'robot1': '/robot1/joint_states').
+        custom_data: metadata custom_data (str -> str), e.g. the run description.
+        typestore: a rosbags Typestore (default ROS 2 Jazzy).
+        chunk_bytes: uncompressed chunk size, bytes (the most a crash can lose).
+
+    Raises:
+        ValueError: chunk_bytes < 1024, custom_data not str -> str.
+    """
+
+    def __init__(self, path: str | Path, *, namespace: str = '',
+                 custom_data: Mapping[str, str] | None = None, typestore: Any = None,
+                 chunk_bytes: int = DEFAULT_CHUNK_BYTES) -> None:
+        if not isinstance(chunk_bytes, int) or chunk_bytes < 1024:
+            msg = f'chunk_bytes must be an int >= 1024, got {chunk_bytes!r}'
+            raise ValueError(msg)
+        if typestore is None:
+            from rosbags.typesys import Stores, get_typestore
+
+            typestore = get_typestore(Stores.ROS2_JAZZY)
+        self.path = Path(path)
+        self.namespace = namespace
+        self.typestore = typestore
+        self.chunk_bytes = chunk_bytes
+        self._writer: _Rosbag2Writer | None = None
+        self._custom: dict[str, str] = {}
+        for key, value in (custom_data or {}).items():
+            self.set_custom_data(key, value)
+        self._connections: dict[str, Connection] = {}
+        self._types: dict[str, str] = {}
+        self._closed = False
+
+    # -- lifecycle ------------------------------------------------------------------------
+
+    @property
+    def is_open(self) -> bool:
+        """True between `open()` and `close()`."""
+        return self._writer is not None
+
+    @property
+    def mcap_path(self) -> Path:
+        """The MCAP file inside the bag directory."""
+        return self.path / f'{self.path.name}.mcap'
+
+    def open(self) -> None:
+        """Create the bag (directory, MCAP header, provisional metadata.yaml).
+
+        Raises:
+            FileExistsError: the bag directory exists already.
+            RuntimeError: the writer was opened before.
+        """
+        if self._writer is not None or self._closed:
+            msg = f'bag {self.path} was opened before (a BagWriter writes one bag)'
+            raise RuntimeError(msg)
+        if self.path.exists():
+            msg = f'bag directory {self.path} exists already (not overwriting)'
+            raise FileExistsError(msg)
+        writer = _Rosbag2Writer(self.path, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
+        try:
+            writer.open()
+        except WriterError as exc:
+            raise FileExistsError(str(exc)) from None
+        writer.storage.chunk_bytes = self.chunk_bytes  # type: ignore[union-attr]
+        self._writer = writer
+        self._custom[STATE_KEY] = STATE_OPEN
+        self._write_provisional_metadata()
+
+    def close(self) -> None:
+        """Write the summary, the index and the final metadata.yaml (idempotent)."""
+        writer, self._writer = self._writer, None
+        if writer is None:
+            return
+        self._closed = True
+        self._custom[STATE_KEY] = STATE_CLOSED
+        for key, value in self._custom.items():
+            writer.set_custom_data(key, value)
+        writer.close()
+
+    def __enter__(self) -> BagWriter:
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- topics and messages --------------------------------------------------------------
+
+    def topic_name(self, topic: str) -> str:
+        """The absolute name a topic has in this bag ('/'+name, or under the namespace)."""
+        return bag_topic_name(topic, self.namespace)
+
+    def add_topic(self, topic: str, msgtype: str | None = None) -> str:
+        """Register a topic (done by the first `write` too); returns its name in the bag.
+
+        Args:
+            topic: relative name ('joint_states') or global ('/diagnostics').
+            msgtype: 'pkg/msg/Name'; default the type of the topic table
+                (balance_controller.messages.TOPICS).
+
+        Raises:
+            ValueError: a topic outside the topic table without msgtype, or registered
+                before with another type.
+            RuntimeError: the bag is not open.
+        """
+        writer = self._require_open()
+        rel, msgtype = _topic_info(topic, msgtype)
+        name = self.topic_name(rel)
+        known = self._types.get(name)
+        if known is not None:
+            if known != msgtype:
+                msg = f'topic {name} is recorded as {known}, not {msgtype}'
+                raise ValueError(msg)
+            return name
+        qos = [LATCHED_QOS] if rel in LATCHED_TOPICS else []
+        conn = writer.add_connection(name, msgtype, typestore=self.typestore,
+                                     offered_qos_profiles=qos)
+        self._connections[name] = conn
+        self._connections[topic] = conn
+        self._types[name] = msgtype
+        self._write_provisional_metadata()
+        return name
+
+    def add_topics(self, topics: Iterable[str]) -> None:
+        """Register several topics of the topic table."""
+        for topic in topics:
+            self.add_topic(topic)
+
+    def write(self, topic: str, message: Any, stamp_ns: int) -> None:
+        """Append one message.
+
+        Args:
+            topic: the topic (as given to `add_topic`, or its name in the bag); an
+                unregistered topic of the topic table is registered now.
+            message: a rosbags message object of the topic's type (serialised here), or
+                its CDR bytes already serialised (bytes / bytearray / memoryview).
+            stamp_ns: the bag's log time, integer nanoseconds (the runner: the sample time).
+
+        Raises:
+            RuntimeError: the bag is not open.
+            ValueError: stamp_ns not a non-negative int.
+        """
+        conn = self._connections.get(topic)
+        writer = self._writer
+        if conn is None or writer is None:
+            self.add_topic(topic)
+            conn = self._connections[topic]
+            writer = self._writer
+        if type(stamp_ns) is not int:
+            if isinstance(stamp_ns, bool) or not isinstance(stamp_ns, int):
+                msg = f'stamp_ns must be an int (nanoseconds), got {stamp_ns!r}'
+                raise ValueError(msg)
+            stamp_ns = int(stamp_ns)
+        if stamp_ns < 0:
+            msg = f'stamp_ns must be >= 0, got {stamp_ns}'
+            raise ValueError(msg)
+        if not isinstance(message, (bytes, bytearray, memoryview)):
+            message = self.typestore.serialize_cdr(message, conn.msgtype)
+        writer.write(conn, stamp_ns, message)  # type: ignore[union-attr]
+
+    def flush(self) -> None:
+        """Write the pending chunk and flush the file (what is written survives a crash)."""
+        writer = self._require_open()
+        writer.storage.flush()  # type: ignore[union-attr]
+
+    def set_custom_data(self, key: str, value: str) -> None:
+        """Set one metadata custom_data entry (both strings); kept in metadata.yaml.
+
+        Raises:
+            ValueError: key or value not a string.
+        """
+        if not isinstance(key, str) or not isinstance(value, str):
+            msg = f'custom_data must map str to str, got {key!r}: {value!r}'
+            raise ValueError(msg)
+        self._custom[key] = value
+        if self._writer is not None:
+            self._write_provisional_metadata()
+
+    @property
+    def message_counts(self) -> dict[str, int]:
+        """Messages written per topic (bag names)."""
+        writer = self._writer
+        if writer is None:
+            return {}
+        return {c.topic: writer.counts[c.id] for c in writer.connections}
+
+    # -- helpers --------------------------------------------------------------------------
+
+    def _require_open(self) -> _Rosbag2Writer:
+        if self._writer is None:
+            msg = f'bag {self.path} is not open (call open() first)'
+            raise RuntimeError(msg)
+        return self._writer
+
+    def _write_provisional_metadata(self) -> None:
+        """metadata.yaml of a bag still being written: topics, no counts, state 'open'.
+
+        `ros2 bag info` and rosbags read the bag from it while it is open or after a crash
+        (counts 0 there; the MCAP holds the messages up to the last flushed chunk).
+        """
+        writer = self._writer
+        assert writer is not None
+        name = self.mcap_path.name
+        info = {
+            'version': BAG_VERSION,
+            'storage_identifier': 'mcap',
+            'relative_file_paths': [name],
+            'duration': {'nanoseconds': 0},
+            'starting_time': {'nanoseconds_since_epoch': 0},
+            'message_count': 0,
+            'topics_with_message_count': [
+                {'topic_metadata': {
+                    'name': c.topic, 'type': c.msgtype, 'serialization_format': 'cdr',
+                    'offered_qos_profiles': dump_qos_v9(c.ext.offered_qos_profiles),
+                    'type_description_hash': c.digest}, 'message_count': 0}
+                for c in writer.connections],
+            'compression_format': '',
+            'compression_mode': '',
+            'files': [{'path': name, 'starting_time': {'nanoseconds_since_epoch': 0},
+                       'duration': {'nanoseconds': 0}, 'message_count': 0}],
+            'custom_data': dict(self._custom) or None,
+            'ros_distro': 'rosbags',
+        }
+        yaml = YAML(typ='safe')
+        yaml.default_flow_style = False
+        tmp = self.path / 'metadata.yaml.tmp'
+        with tmp.open('w', encoding='utf8') as f:
+            yaml.dump({'rosbag2_bagfile_information': info}, f)
+        tmp.replace(self.path / 'metadata.yaml')
+
+
+def stamp_ns_of(t_s: float) -> int:
+    """Integer nanoseconds of a time in seconds (rounded, as the message stamps)."""
+    if not math.isfinite(t_s):
+        msg = f'a stamp must be finite, got {t_s}'
+        raise ValueError(msg)
+    return round(t_s * 1e9)

@@ -66,14 +66,29 @@ def config_search_dirs() -> list[Path]:
     return unique
 
 
+def has_directory_part(name: str | os.PathLike[str]) -> bool:
+    """Return whether a file name, as typed, names a directory ('./x.yaml', 'a/x', '/x').
+
+    Decided on the text: `Path('./x.yaml')` drops the './' and reads as the bare name.
+    """
+    text = os.fspath(name)
+    seps = (os.sep, os.altsep) if os.altsep else (os.sep,)
+    return os.path.isabs(text) or any(sep in text for sep in seps)
+
+
 def find_config_file(name: str) -> Path:
     """Locate a config file (YAML or DBC) by name, or return an existing path unchanged.
+
+    A name with a directory part as typed ('./x.yaml', 'cfg/x.yaml', an absolute path) is
+    used as given, relative to the current directory; only a bare name ('x.yaml') is
+    looked up in `config_search_dirs()`. Pass the string as typed: `Path('./x.yaml')` has
+    already lost its './'.
 
     Raises:
         ConfigError: the file is in none of `config_search_dirs()`.
     """
     path = Path(name)
-    if path.is_absolute() or path.parent != Path('.'):
+    if has_directory_part(name):
         if path.is_file():
             return path
         msg = f'config file not found: {path}'

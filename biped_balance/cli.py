@@ -8,8 +8,24 @@ import math
 import re
 import sys
 from collections.abc import Sequence
-from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any
+
+from biped_balance.cli_support import (
+    CliError,
+    Command,
+    Parser,
+    Range,
+    blame,
+    check_distinct,
+    check_output_dir,
+    check_output_file,
+    finite_float,
+    float_list,
+    given,
+    json_dumps,
+    numeric_guard,
+    ranged_float,
+)
 
 PROG = 'biped-balance'
 
@@ -48,6 +64,8 @@ FLAG_NAMES = {
     'input_weight': '--input-weight',
 }
 _FLAG_RE = re.compile(r'\b(' + '|'.join(sorted(FLAG_NAMES, key=len, reverse=True)) + r')\b')
+#: What `simulate --plot` can write (matplotlib picks the format from the suffix).
+PLOT_SUFFIXES = ('.png', '.pdf', '.svg')
 _LEAD_RE = re.compile(r'^(--[A-Za-z-]+)(?: = | )')
 
 
@@ -71,49 +89,64 @@ def flag_message(reason: str) -> str:
     return text
 
 
-class UsageError(Exception):
-    """Bad command line input: reported on one line, exit status 2."""
+#: Stated ranges of the numeric options, in their --help and in docs/cli.md. Beyond them a
+#: value is physically meaningless for a small biped (or numerically unsolvable), so it is
+#: refused before any work. Cross-option rules are in `_check_model` and `_cmd_simulate`.
+RANGES: dict[str, Range] = {
+    '--body-mass': Range(0.01, 1000.0, 'kg'),
+    '--com-distance': Range(0.01, 10.0, 'm'),
+    '--half-foot-length': Range(0.001, 1.0, 'm'),
+    '--inertia': Range(0.0, 1e6, 'kg m^2', lo_open=True),
+    '--foot-mass': Range(0.0, 100.0, 'kg'),
+    '--Kd': Range(0.0, 1e4, 'N m s/rad'),
+    '--Kp': Range(0.0, 1e4, 'N m/rad'),
+    '--Kf': Range(0.0, 1e4),
+    '--theta-d': Range(-1.2, 1.2, 'rad'),
+    '--dalpha': Range(-math.pi / 4, math.pi / 4, 'rad'),
+    '--alpha': Range(-math.pi / 4, math.pi / 4, 'rad'),
+    '--onset': Range(0.0, 3600.0, 's'),
+    '--ramp-time': Range(0.0, 3600.0, 's'),
+    '--state-weights': Range(0.0, 1e8),
+    '--input-weight': Range(1e-6, 1e8),
+}
+
+#: I may be at most this many times M L^2 (a uniform rod from the ankle to 2 L has 4/3).
+INERTIA_FACTOR_MAX = 10.0
+
+#: The model options, which every numerical failure of simulate, analyze and lqr may be due to.
+MODEL_OPTIONS = ('--body-mass', '--com-distance', '--half-foot-length', '--inertia',
+                 '--foot-mass')
+LAW_OPTIONS = ('--Kd', '--Kp', '--Kf', '--theta-d', '--dalpha', '--alpha')
 
 
-class _Parser(argparse.ArgumentParser):
-    """ArgumentParser that reports errors on one line and exits 2 (no usage dump)."""
-
-    def error(self, message: str) -> NoReturn:
-        raise UsageError(message)
+def _ranged(flag: str) -> Any:
+    return ranged_float(RANGES[flag])
 
 
-def _finite_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        msg = f'{text!r} is not a number'
-        raise argparse.ArgumentTypeError(msg) from None
-    if not math.isfinite(value):
-        msg = f'{text!r} is not finite'
-        raise argparse.ArgumentTypeError(msg)
-    return value
-
-
-def _weights(text: str) -> tuple[float, ...]:
-    return tuple(_finite_float(part.strip()) for part in text.split(','))
+def _h(text: str, flag: str) -> str:
+    """Help text with the option's stated range and its default."""
+    return f'{text}; range {RANGES[flag].text()} (default %(default)s)'
 
 
 def _add_model_options(parser: argparse.ArgumentParser) -> None:
     from balance_controller.model.params import DEFAULT_BODY_INERTIA_KGM2, DEFAULT_FOOT_MASS_KG
 
     group = parser.add_argument_group('model (Table 1; I and m are not in the paper)')
-    group.add_argument('--body-mass', type=_finite_float, default=TABLE1['body_mass'],
-                       metavar='KG', help='M, body mass (default %(default)s kg)')
-    group.add_argument('--com-distance', type=_finite_float, default=TABLE1['com_distance'],
-                       metavar='M', help='L, ankle to body CoM (default %(default)s m)')
-    group.add_argument('--half-foot-length', type=_finite_float,
+    group.add_argument('--body-mass', type=_ranged('--body-mass'), default=TABLE1['body_mass'],
+                       metavar='KG', help=_h('M, body mass', '--body-mass'))
+    group.add_argument('--com-distance', type=_ranged('--com-distance'),
+                       default=TABLE1['com_distance'], metavar='M',
+                       help=_h('L, ankle to body CoM', '--com-distance'))
+    group.add_argument('--half-foot-length', type=_ranged('--half-foot-length'),
                        default=TABLE1['half_foot_length'], metavar='M',
-                       help='l, ankle to heel/toe edge (default %(default)s m)')
-    group.add_argument('--inertia', type=_finite_float, default=DEFAULT_BODY_INERTIA_KGM2,
-                       metavar='KGM2', help='I, body inertia about the ankle '
-                       '(default %(default)s kg m^2, >= M L^2)')
-    group.add_argument('--foot-mass', type=_finite_float, default=DEFAULT_FOOT_MASS_KG,
-                       metavar='KG', help='m, foot mass (default %(default)s kg)')
+                       help=_h('l, ankle to heel/toe edge, < L (the foot is shorter than '
+                               'the robot)', '--half-foot-length'))
+    group.add_argument('--inertia', type=_ranged('--inertia'),
+                       default=DEFAULT_BODY_INERTIA_KGM2, metavar='KGM2',
+                       help=_h(f'I, body inertia about the ankle, in [M L^2, '
+                               f'{INERTIA_FACTOR_MAX:g} M L^2]', '--inertia'))
+    group.add_argument('--foot-mass', type=_ranged('--foot-mass'), default=DEFAULT_FOOT_MASS_KG,
+                       metavar='KG', help=_h('m, foot mass, <= M', '--foot-mass'))
 
 
 def _add_law_options(parser: argparse.ArgumentParser, laws: Sequence[str], default: str) -> None:
@@ -121,72 +154,115 @@ def _add_law_options(parser: argparse.ArgumentParser, laws: Sequence[str], defau
     group.add_argument('--law', choices=laws, default=default,
                        help='no-gc: law (1); gc: law (2)/(22); gc-cop: law (20) with K_f in '
                        'CoP units (default %(default)s)')
-    group.add_argument('--Kd', type=_finite_float, default=TABLE1['Kd'],
-                       help='K_d, N m s/rad (default %(default)s)')
-    group.add_argument('--Kp', type=_finite_float, default=TABLE1['Kp'],
-                       help='K_p, N m/rad (default %(default)s)')
-    group.add_argument('--Kf', type=_finite_float, default=TABLE1['Kf'],
-                       help='K_f, N m/(N s), or N m/(m s) for gc-cop (default %(default)s)')
-    group.add_argument('--theta-d', type=_finite_float, default=TABLE1['theta_d'],
-                       metavar='RAD', help='theta_d (default %(default)s rad)')
-    group.add_argument('--dalpha', type=_finite_float, default=0.0, metavar='RAD',
-                       help='compensation error of law (22) (default %(default)s rad)')
-    group.add_argument('--alpha', type=_finite_float, default=TABLE1['alpha'], metavar='RAD',
-                       help='slope angle of eq. (21) (default %(default)s rad)')
+    group.add_argument('--Kd', type=_ranged('--Kd'), default=TABLE1['Kd'],
+                       help=_h('K_d', '--Kd'))
+    group.add_argument('--Kp', type=_ranged('--Kp'), default=TABLE1['Kp'],
+                       help=_h('K_p', '--Kp'))
+    group.add_argument('--Kf', type=_ranged('--Kf'), default=TABLE1['Kf'],
+                       help=_h('K_f, N m/(N s), or N m/(m s) for gc-cop', '--Kf'))
+    group.add_argument('--theta-d', type=_ranged('--theta-d'), default=TABLE1['theta_d'],
+                       metavar='RAD', help=_h('theta_d (within the fall angle)', '--theta-d'))
+    group.add_argument('--dalpha', type=_ranged('--dalpha'), default=0.0, metavar='RAD',
+                       help=_h('compensation error of law (22)', '--dalpha'))
+    group.add_argument('--alpha', type=_ranged('--alpha'), default=TABLE1['alpha'],
+                       metavar='RAD', help=_h('slope angle of eq. (21)', '--alpha'))
 
 
-def _build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog=PROG, description='Balance control of Ito et al. 2017: the planar '
-                     'model, its stability analysis and the paper\'s simulations.')
-    sub = parser.add_subparsers(dest='command', metavar='COMMAND', parser_class=_Parser)
-    sub.required = True
-
-    sim = sub.add_parser('simulate', help='one closed-loop run; prints its summary')
+def _add_simulate(sim: argparse.ArgumentParser) -> None:
     _add_law_options(sim, ('no-gc', 'gc', 'gc-cop'), 'gc')
     _add_model_options(sim)
     run = sim.add_argument_group('run')
-    run.add_argument('--onset', type=_finite_float, default=0.0, metavar='S',
-                     help='time the slope starts (default %(default)s s)')
-    run.add_argument('--ramp-time', type=_finite_float, default=0.0, metavar='S',
-                     help='dT: the slope ramps linearly over this time, 0 = step '
-                     '(default %(default)s s)')
-    run.add_argument('--duration', type=_finite_float, default=15.0, metavar='S',
-                     help='run length (default %(default)s s)')
-    run.add_argument('--dt', type=_finite_float, default=0.001, metavar='S',
-                     help='RK4 step (default %(default)s s)')
+    run.add_argument('--onset', type=_ranged('--onset'), default=0.0, metavar='S',
+                     help=_h('time the slope starts, <= --duration', '--onset'))
+    run.add_argument('--ramp-time', type=_ranged('--ramp-time'), default=0.0, metavar='S',
+                     help=_h('dT: the slope ramps linearly over this time, 0 = step',
+                             '--ramp-time'))
+    run.add_argument('--duration', type=finite_float, default=15.0, metavar='S',
+                     help='run length; range (0, 3600] s, at most 3,600,000 steps '
+                     '(default %(default)s)')
+    run.add_argument('--dt', type=finite_float, default=0.001, metavar='S',
+                     help='RK4 step; range (0, 0.1] s and small enough for the gains '
+                     '(default %(default)s)')
     run.add_argument('--bilateral', action='store_true',
                      help='contacts never lift (the linear analysis\' assumption)')
-    run.add_argument('--csv', type=Path, metavar='FILE', help='write the time series as CSV')
-    run.add_argument('--plot', type=Path, metavar='FILE', help='write a PNG plot')
+    run.add_argument('--csv', metavar='FILE',
+                     help='write the time series as CSV (its directory must exist)')
+    run.add_argument('--plot', metavar='FILE', help='write a plot (.png, .pdf or .svg)')
     sim.add_argument('--json', action='store_true', help='print JSON')
 
-    ana = sub.add_parser('analyze', help='equilibrium, Routh-Hurwitz and gain margin')
+
+def _add_analyze(ana: argparse.ArgumentParser) -> None:
     _add_law_options(ana, ('no-gc', 'gc', 'gc-cop', 'both'), 'both')
     _add_model_options(ana)
     ana.add_argument('--json', action='store_true', help='print JSON')
 
-    lqr = sub.add_parser('lqr', help='LQR gains (Kd, Kp, Kf) on the linearised model')
-    lqr.add_argument('--state-weights', type=_weights, default=(1000.0, 1.0, 1.0),
-                     metavar='P1,P2,P3', help='diag of P on (theta, dtheta, tau_f) '
-                     '(default 1000,1,1)')
-    lqr.add_argument('--input-weight', type=_finite_float, default=30.0, metavar='Q',
-                     help="Q, the weight on the LQR input v = -Kd dtheta - Kp theta + Kf "
-                     "tau_f: the law's feedback part, without its gravity term "
-                     '(default %(default)s)')
+
+def _add_lqr(lqr: argparse.ArgumentParser) -> None:
+    lqr.add_argument('--state-weights', type=float_list(3, RANGES['--state-weights']),
+                     default=(1000.0, 1.0, 1.0), metavar='P1,P2,P3',
+                     help='diag of P on (theta, dtheta, tau_f), P1 > 0; each in range '
+                     f'{RANGES["--state-weights"].text()} (default 1000,1,1)')
+    lqr.add_argument('--input-weight', type=_ranged('--input-weight'), default=30.0,
+                     metavar='Q',
+                     help=_h("Q, the weight on the LQR input v = -Kd dtheta - Kp theta + Kf "
+                             "tau_f: the law's feedback part, without its gravity term",
+                             '--input-weight'))
     lqr.add_argument('--law', choices=('no-gc', 'gc'), default='gc',
                      help='design for law (2) (rho = 1) or law (1) (default %(default)s)')
-    lqr.add_argument('--alpha', type=_finite_float, default=TABLE1['alpha'], metavar='RAD',
-                     help='slope of the linearisation point (default %(default)s rad)')
+    lqr.add_argument('--alpha', type=_ranged('--alpha'), default=TABLE1['alpha'], metavar='RAD',
+                     help=_h('slope of the linearisation point', '--alpha'))
     _add_model_options(lqr)
     lqr.add_argument('--json', action='store_true', help='print JSON')
 
-    fig = sub.add_parser('figures', help="regenerate the analogues of the paper's Figs. 4-9, "
-                         'each curve with bilateral (the paper\'s simulator) and unilateral '
-                         'contacts')
-    fig.add_argument('--out', type=Path, required=True, metavar='DIR',
-                     help='output directory (PNG, CSV, summary.md, summary.json)')
+
+def _add_figures(fig: argparse.ArgumentParser) -> None:
+    fig.add_argument('--out', required=True, metavar='DIR',
+                     help='output directory, created if missing (PNG, CSV, summary.md, '
+                     'summary.json); not empty')
     fig.add_argument('--no-progress', action='store_true', help='no progress bar')
     fig.add_argument('--json', action='store_true', help='print the summary as JSON')
+
+
+def _check_model(args: argparse.Namespace) -> None:
+    """Cross-option rules of the model, naming an option the user gave where one is at fault.
+
+    Raises:
+        CliError: I outside [M L^2, 10 M L^2], l >= L, or m > M.
+    """
+    mass, dist, inertia = args.body_mass, args.com_distance, args.inertia
+    point = mass * dist**2
+    lo, hi = point * (1.0 - 1e-12), INERTIA_FACTOR_MAX * point
+    if not lo <= inertia <= hi:
+        span = f'[M L^2, {INERTIA_FACTOR_MAX:g} M L^2] = [{point:.4g}, {hi:.4g}] kg m^2'
+        if '--inertia' in given(args):
+            msg = (f'{inertia:g} kg m^2 is outside {span} for M = {mass:g} kg and '
+                   f'L = {dist:g} m (M L^2: a point mass at the CoM)')
+            raise CliError('--inertia', msg)
+        msg = (f'M = {mass:g} kg and L = {dist:g} m put the default --inertia '
+               f'{inertia:g} kg m^2 outside {span}; give --inertia in that range')
+        raise CliError(', '.join(blame(args, ['--body-mass', '--com-distance'])), msg)
+    if args.half_foot_length >= dist:
+        msg = (f'l = {args.half_foot_length:g} m (--half-foot-length) is not shorter than '
+               f'L = {dist:g} m (--com-distance): the foot (2 l) would be longer than the '
+               'robot (about 2 L tall)')
+        raise CliError(', '.join(blame(args, ['--half-foot-length', '--com-distance'])), msg)
+    if args.foot_mass > mass:
+        default = '' if '--foot-mass' in given(args) else ', the default --foot-mass'
+        msg = (f'the foot (m = {args.foot_mass:g} kg{default}) is heavier than the body '
+               f'(M = {mass:g} kg); give --foot-mass <= {mass:g}')
+        raise CliError(', '.join(blame(args, ['--foot-mass', '--body-mass'])), msg)
+
+
+def _build_parser(commands: Sequence[Command] | None = None) -> argparse.ArgumentParser:
+    parser = Parser(prog=PROG, description='Balance control of Ito et al. 2017: the planar '
+                    'model, its stability analysis and the paper\'s simulations.')
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND', parser_class=Parser)
+    sub.required = True
+    for command in COMMANDS if commands is None else commands:
+        cmd = sub.add_parser(command.name, help=command.help,
+                             description=command.description or command.help)
+        command.add_arguments(cmd)
+        cmd.set_defaults(_run=command.run)
     return parser
 
 
@@ -230,9 +306,7 @@ def _print_mapping(data: dict[str, Any], indent: str = '') -> None:
 
 def _emit(data: dict[str, Any], as_json: bool) -> None:
     if as_json:
-        from biped_balance.figures import json_safe
-
-        print(json.dumps(json_safe(data)))
+        print(json_dumps(data))
         return
     flat = {k: v for k, v in data.items() if not isinstance(v, dict)}
     if flat:
@@ -249,23 +323,30 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from balance_controller.simulation.single import MAX_RECORDED_SAMPLES
     from biped_balance.figures import write_series_csv, write_series_plot
 
+    csv = None if args.csv is None else check_output_file('--csv', args.csv)
+    plot = None if args.plot is None else check_output_file('--plot', args.plot,
+                                                            suffixes=PLOT_SUFFIXES)
+    check_distinct({'--csv': csv, '--plot': plot})
+    _check_model(args)
+    if args.onset > args.duration:
+        msg = (f'the slope would start at {args.onset:g} s, after the end of the run '
+               f'(--duration {args.duration:g} s)')
+        raise CliError(', '.join(blame(args, ['--onset', '--duration'])), msg)
     params = _params(args, bilateral=args.bilateral)
     law = _law(args, args.law)
-    if args.onset < 0.0:
-        msg = f'--onset: must be >= 0, got {args.onset}'
-        raise ValueError(msg)
     slope = ramp_profile(args.alpha, args.onset, args.ramp_time)
-    result = simulate(params, law, slope=slope, duration_s=args.duration, dt_s=args.dt,
-                      record_every=None)
+    with numeric_guard(blame(args, (*LAW_OPTIONS, *MODEL_OPTIONS, '--dt')), 'the simulation'):
+        result = simulate(params, law, slope=slope, duration_s=args.duration, dt_s=args.dt,
+                          record_every=None)
     every = round((result.time_s[1] - result.time_s[0]) / args.dt) if result.time_s.size > 1 else 1
-    if every > 1 and (args.csv is not None or args.plot is not None):
+    if every > 1 and (csv is not None or plot is not None):
         print(f'{PROG}: note: {round(args.duration / args.dt)} steps: the series keep every '
               f'{every}th step (at most {MAX_RECORDED_SAMPLES} samples); the summary uses '
               'every step', file=sys.stderr)
-    if args.csv is not None:
-        write_series_csv(args.csv, result)
-    if args.plot is not None:
-        write_series_plot(args.plot, result, title=f'law {args.law}, alpha {args.alpha} rad')
+    if csv is not None:
+        write_series_csv(csv, result)
+    if plot is not None:
+        write_series_plot(plot, result, title=f'law {args.law}, alpha {args.alpha} rad')
     _emit(dict(result.summary), args.json)
     if result.diverged:
         print(f'{PROG}: warning: the run diverged at t = {result.fall_time_s:g} s '
@@ -277,14 +358,16 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 def _cmd_analyze(args: argparse.Namespace) -> int:
     from balance_controller.analysis import Load, analyze_law
 
+    _check_model(args)
     params = _params(args)
     load = Load(ground_tilt_rad=args.alpha)
     kinds = ('gc', 'no-gc') if args.law == 'both' else (args.law,)
     out: dict[str, Any] = {}
-    for kind in kinds:
-        # With both laws, --dalpha (law 22) applies to the compensated one only.
-        use_dalpha = not (args.law == 'both' and kind == 'no-gc')
-        out[kind] = analyze_law(params, _law(args, kind, use_dalpha), load).to_dict()
+    with numeric_guard(blame(args, (*LAW_OPTIONS, *MODEL_OPTIONS)), 'the stability analysis'):
+        for kind in kinds:
+            # With both laws, --dalpha (law 22) applies to the compensated one only.
+            use_dalpha = not (args.law == 'both' and kind == 'no-gc')
+            out[kind] = analyze_law(params, _law(args, kind, use_dalpha), load).to_dict()
     _emit(out if len(out) > 1 else out[kinds[0]], args.json)
     return 0
 
@@ -292,10 +375,17 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
 def _cmd_lqr(args: argparse.Namespace) -> int:
     from balance_controller.analysis import Load, lqr_gains
 
+    _check_model(args)
+    if args.state_weights[0] <= 0.0:
+        msg = ('the first (theta) weight must be > 0 so that theta is observable in the cost, '
+               f'got {args.state_weights[0]:g}')
+        raise CliError('--state-weights', msg)
     params = _params(args)
     rho = 1.0 if args.law == 'gc' else 0.0
-    result = lqr_gains(params, Load(ground_tilt_rad=args.alpha), rho, args.state_weights,
-                       args.input_weight)
+    options = ('--state-weights', '--input-weight', '--alpha', *MODEL_OPTIONS)
+    with numeric_guard(blame(args, options), 'the LQR design'):
+        result = lqr_gains(params, Load(ground_tilt_rad=args.alpha), rho, args.state_weights,
+                           args.input_weight)
     _emit(result.to_dict(), args.json)
     return 0
 
@@ -303,21 +393,34 @@ def _cmd_lqr(args: argparse.Namespace) -> int:
 def _cmd_figures(args: argparse.Namespace) -> int:
     from biped_balance.figures import generate_figures
 
-    summary = generate_figures(args.out, progress=not args.no_progress)
+    out = check_output_dir('--out', args.out)
+    summary = generate_figures(out, progress=not args.no_progress)
     if args.json:
         print(json.dumps(summary))
     else:
         print(f'wrote figures, CSV, summary.md and summary.json (bilateral and unilateral '
-              f'contacts) to {args.out}')
+              f'contacts) to {out}')
     return 0
 
 
-_COMMANDS = {
-    'simulate': _cmd_simulate,
-    'analyze': _cmd_analyze,
-    'lqr': _cmd_lqr,
-    'figures': _cmd_figures,
-}
+#: The subcommands, in --help order. A new one is one entry: a `Command(name, help,
+#: add_arguments, run)` built in its own module (e.g. `biped_balance.lockstep`), appended
+#: here; it reuses `biped_balance.cli_support` for its options, paths and JSON.
+COMMANDS: list[Command] = [
+    Command('simulate', 'one closed-loop run; prints its summary', _add_simulate,
+            _cmd_simulate),
+    Command('analyze', 'equilibrium, Routh-Hurwitz and gain margin', _add_analyze,
+            _cmd_analyze),
+    Command('lqr', 'LQR gains (Kd, Kp, Kf) on the linearised model', _add_lqr, _cmd_lqr),
+    Command('figures', "regenerate the analogues of the paper's Figs. 4-9, each curve with "
+            "bilateral (the paper's simulator) and unilateral contacts", _add_figures,
+            _cmd_figures),
+]
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc)
+    return text.splitlines()[0] if text else type(exc).__name__
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -331,15 +434,12 @@ def main(argv: list[str] | None = None) -> int:
     """
     try:
         args = _build_parser().parse_args(argv)
-        return _COMMANDS[args.command](args)
-    except UsageError as exc:
-        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        print(f'{PROG}: error: {reason}', file=sys.stderr)
+        return args._run(args)
+    except CliError as exc:
+        print(f'{PROG}: error: {_one_line(exc)}', file=sys.stderr)
         return 2
     except ValueError as exc:
-        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        reason = flag_message(reason)
-        print(f'{PROG}: error: {reason}', file=sys.stderr)
+        print(f'{PROG}: error: {flag_message(_one_line(exc))}', file=sys.stderr)
         return 2
     except OSError as exc:
         name = f' {exc.filename}' if exc.filename else ''

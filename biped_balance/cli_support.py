@@ -24,6 +24,10 @@ GIVEN_ATTR = '_given_options'
 _NEGATIVE_VALUE_RE = re.compile(r'^-(?:\d|\.\d|inf(?:inity)?(?:,|$)|nan(?:,|$))', re.IGNORECASE)
 
 
+#: argparse's error text for one option: 'argument -o/--out: reason'.
+_ARGUMENT_RE = re.compile(r'^argument (-[^:\s]*): (.*)$')
+
+
 class CliError(Exception):
     """Bad command-line input: reported as one line on stderr, exit status 2.
 
@@ -88,8 +92,16 @@ class Parser(argparse.ArgumentParser):
         self.register('action', 'store', _GivenStore)
 
     def error(self, message: str) -> NoReturn:
-        """Raise a one-line `CliError` instead of printing usage and exiting."""
-        raise CliError('', message.splitlines()[0] if message else 'bad arguments')
+        """Raise a one-line `CliError` instead of printing usage and exiting.
+
+        argparse's 'argument -o/--out: reason' becomes `CliError('--out', 'reason')`, so
+        every message reads '--out: reason'.
+        """
+        line = message.splitlines()[0] if message else 'bad arguments'
+        match = _ARGUMENT_RE.match(line)
+        if match is not None:
+            raise CliError(match.group(1).split('/')[-1], match.group(2))
+        raise CliError('', line)
 
 
 def given(args: argparse.Namespace) -> frozenset[str]:
@@ -300,7 +312,7 @@ def _check_creatable(option: str, shown: str, path: Path) -> None:
 def _non_empty(option: str, value: str | os.PathLike[str]) -> Path:
     text = os.fspath(value)
     if not text.strip():
-        msg = "empty path (give a name; '.' for the current directory is not assumed)"
+        msg = "empty path: give a name ('.' for the current directory)"
         raise CliError(option, msg)
     return Path(text)
 
@@ -350,9 +362,12 @@ def check_output_file(option: str, value: str | os.PathLike[str], *,
         The file as a Path.
 
     Raises:
-        CliError: empty, a directory, a wrong suffix, a missing or unwritable directory.
+        CliError: empty, '-', a directory, a wrong suffix, a missing or unwritable directory.
     """
     path = _non_empty(option, value)
+    if os.fspath(value).strip() == '-':
+        msg = "'-' (standard output) is not supported: give a file name"
+        raise CliError(option, msg)
     if path.is_dir() or os.fspath(value).endswith(('/', os.sep)):
         msg = f'{path} is a directory, not a file'
         raise CliError(option, msg)

@@ -29,6 +29,7 @@ from balance_controller.control_law.laws import BalanceLaw
 from balance_controller.model.loads import PiecewiseLinearProfile, constant_profile, ramp_profile
 from balance_controller.model.params import PlaneParams
 from balance_controller.simulation import SimulationResult, simulate
+from biped_balance.cli_support import json_dumps
 
 #: Fig. 9 ("about 0.6 s settling without inverse response"): law (2) with the gains that
 #: put all three roots of (25) at -FIG9_POLE_RADPS (linearised at alpha = 0.1). The
@@ -525,28 +526,6 @@ def _cell(value: Any) -> str:
     return str(value)
 
 
-def json_safe(value: Any) -> Any:
-    """Return value with numpy scalars as Python numbers and non-finite floats as strings.
-
-    Strict JSON has no NaN or Infinity: they become 'nan', 'inf', '-inf'.
-
-    Args:
-        value: a number, string, None, or nested dicts/lists/tuples of them.
-
-    Returns:
-        The JSON-safe copy.
-    """
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return str(value)
-    if isinstance(value, dict):
-        return {k: json_safe(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [json_safe(v) for v in value]
-    return value
-
-
 def generate_figures(
     out_dir: Path,
     progress: bool = True,
@@ -569,9 +548,10 @@ def generate_figures(
         runner: runs one curve (tests pass a shorter one).
 
     Returns:
-        The summary (also written as summary.json): per figure and curve, 'label',
-        'gain_margin', 'routh_stable' and a `run_summary` dict under 'bilateral' and
-        'unilateral'.
+        The summary as written to summary.json (strict JSON: a non-finite number is null,
+        and its path is under 'non_finite', see `cli_support.json_dumps`): per figure and
+        curve, 'label', 'gain_margin', 'routh_stable' and a `run_summary` dict under
+        'bilateral' and 'unilateral'.
     """
     from tqdm import tqdm
 
@@ -613,7 +593,7 @@ def generate_figures(
                 'title': spec.title,
                 'curves': [curve_summary(c, r) for c, r in runs],
             })
-    safe = json_safe(summary)
-    (out / 'summary.json').write_text(json.dumps(safe, indent=1) + '\n')
+    text = json_dumps(summary, indent=1)
+    (out / 'summary.json').write_text(text + '\n')
     (out / 'summary.md').write_text(_markdown(summary) + '\n')
-    return safe
+    return json.loads(text)

@@ -22,10 +22,14 @@ ANALYZE_KEYS = {
 }
 
 
-def _json(capsys, argv):
+def _json(capsys, argv, non_finite=None):
+    """Run argv, parse its JSON; check its `non_finite` field (default {}) and drop it."""
     assert main(argv) == 0
     out = capsys.readouterr().out
-    return json.loads(out)
+    assert 'NaN' not in out and 'Infinity' not in out  # strict JSON
+    data = json.loads(out)
+    assert data.pop('non_finite') == ({} if non_finite is None else non_finite)
+    return data
 
 
 def test_simulate_defaults_reproduce_fig4(capsys):
@@ -66,13 +70,13 @@ def test_simulate_prints_the_fall_after_the_issue_keys(capsys):
 
 
 def test_simulate_reports_a_diverged_run_never_settled(capsys):
-    assert main(['simulate', '--theta-d', '1e300', '--duration', '1', '--json']) == 0
+    # In range (K_f <= 1e4) but far too stiff for a 1 ms step: the state blows up.
+    assert main(['simulate', '--Kf', '1e4', '--duration', '1', '--json']) == 0
     captured = capsys.readouterr()
     data = json.loads(captured.out)
     assert data['diverged'] is True and data['settling_time'] is None
-    assert data['final_theta'] == 'nan'
     err = captured.err.splitlines()
-    assert len(err) == 1 and 'warning: the run diverged at t = 0.001 s' in err[0]
+    assert len(err) == 1 and 'warning: the run diverged at t = 0.002 s' in err[0]
 
 
 def test_simulate_law1_is_worse_than_law2(capsys):
@@ -135,11 +139,15 @@ def test_analyze_one_law_text(capsys):
     assert float(table['gain_margin']) < 0.0
 
 
-def test_analyze_non_finite_results_stay_valid_json(capsys):
-    # K_f = 0: the integral has no equilibrium (NaN) and the margin is infinite.
-    data = _json(capsys, ['analyze', '--law', 'gc', '--Kf', '0', '--json'])
-    assert data['tau_f_eq'] == 'nan'
-    assert data['gain_margin'] == 'inf'
+def test_analyze_non_finite_results_are_null_with_the_reason(capsys):
+    # K_f = 0: the integral has no equilibrium (NaN) and the margin is infinite. Strict
+    # JSON has no NaN/Infinity: null, and `non_finite` says what each null stands for.
+    # (Before: the strings "nan" and "inf" in a number field.)
+    data = _json(capsys, ['analyze', '--law', 'gc', '--Kf', '0', '--json'],
+                 non_finite={'tau_f_eq': 'nan', 'gain_margin': 'inf'})
+    assert data['tau_f_eq'] is None
+    assert data['gain_margin'] is None
+    assert data['kf_critical'] > 0.0
 
 
 def test_lqr_reproduces_the_papers_kf(capsys):
@@ -156,24 +164,24 @@ def test_lqr_reproduces_the_papers_kf(capsys):
 @pytest.mark.parametrize(
     ('argv', 'reason'),
     [
-        (['simulate', '--body-mass', '-1'], '--body-mass: must be > 0'),
+        (['simulate', '--body-mass', '-1'], '--body-mass: -1 is outside the stated range'),
         (['simulate', '--body-mass', 'nan'], "'nan' is not finite"),
         (['analyze', '--com-distance', 'inf'], "'inf' is not finite"),
-        (['simulate', '--half-foot-length', '0'], '--half-foot-length: must be > 0'),
-        (['simulate', '--foot-mass', '-0.1'], '--foot-mass: must be >= 0'),
-        (['simulate', '--inertia', '0.01'], '--inertia: 0.01 is below M L^2'),
+        (['simulate', '--half-foot-length', '0'], '--half-foot-length: 0 is outside'),
+        (['simulate', '--foot-mass', '-0.1'], '--foot-mass: -0.1 is outside the stated range'),
+        (['simulate', '--inertia', '0.01'], '--inertia: 0.01 kg m^2 is outside [M L^2, 10'),
         (['simulate', '--dt', '0'], '--dt: must be in (0, 0.1] s, got 0'),
         (['simulate', '--dt', '-0.001'], '--dt: must be in'),
         (['simulate', '--duration', '0'], '--duration: must be in'),
-        (['simulate', '--ramp-time', '-1'], '--ramp-time: must be finite and >= 0'),
-        (['simulate', '--onset', '-1'], '--onset: must be >= 0'),
+        (['simulate', '--ramp-time', '-1'], '--ramp-time: -1 is outside the stated range'),
+        (['simulate', '--onset', '-1'], '--onset: -1 is outside the stated range [0, 3'),
         (['simulate', '--law', 'pid'], "invalid choice: 'pid'"),
         (['simulate', '--law', 'no-gc', '--dalpha', '0.1'], '--dalpha: (law 22)'),
         (['simulate', '--Kp', 'abc'], "'abc' is not a number"),
-        (['lqr', '--state-weights', '1,2'], '--state-weights: needs 3 values'),
+        (['lqr', '--state-weights', '1,2'], '--state-weights: needs 3 comma-separated'),
         (['lqr', '--state-weights', '1,x,2'], "'x' is not a number"),
-        (['lqr', '--input-weight', '0'], '--input-weight: must be finite and > 0'),
-        (['analyze', '--law', 'gc-cop', '--inertia', '-1'], '--inertia: must be > 0'),
+        (['lqr', '--input-weight', '0'], '--input-weight: 0 is outside the stated range'),
+        (['analyze', '--law', 'gc-cop', '--inertia', '-1'], '--inertia: -1 is outside'),
         (['frobnicate'], "invalid choice: 'frobnicate'"),
         ([], 'required: COMMAND'),
         (['figures'], 'required: --out'),
@@ -194,12 +202,195 @@ def test_unwritable_output_exits_2(tmp_path, capsys):
     missing = tmp_path / 'no' / 'such' / 'dir' / 'run.csv'
     assert main(['simulate', '--duration', '0.1', '--csv', str(missing)]) == 2
     err = capsys.readouterr().err.splitlines()
-    assert len(err) == 1 and 'cannot write' in err[0] and 'run.csv' in err[0]
+    assert len(err) == 1 and '--csv: cannot write' in err[0] and 'run.csv' in err[0]
     blocker = tmp_path / 'file'
     blocker.write_text('x')
     assert main(['figures', '--out', str(blocker / 'sub'), '--no-progress']) == 2
     err = capsys.readouterr().err.splitlines()
-    assert len(err) == 1 and 'cannot write' in err[0]
+    assert len(err) == 1 and '--out: cannot create' in err[0] and 'is a file' in err[0]
+
+
+def _one_error(capsys):
+    captured = capsys.readouterr()
+    assert captured.out == ''
+    lines = captured.err.splitlines()
+    assert len(lines) == 1, captured.err
+    assert lines[0].startswith('biped-balance: error: ')
+    assert 'Traceback' not in captured.err and 'Warning' not in captured.err
+    return lines[0][len('biped-balance: error: '):]
+
+
+@pytest.fixture
+def no_work(monkeypatch):
+    """Record whether the simulator, the LQR or the figure generator ran."""
+    import balance_controller.analysis
+    import balance_controller.simulation
+    import biped_balance.figures
+
+    calls = []
+
+    def record(name):
+        def fake(*args, **kwargs):
+            calls.append(name)
+            msg = f'{name} ran'
+            raise AssertionError(msg)
+        return fake
+
+    monkeypatch.setattr(balance_controller.simulation, 'simulate', record('simulate'))
+    monkeypatch.setattr(balance_controller.analysis, 'lqr_gains', record('lqr_gains'))
+    monkeypatch.setattr(biped_balance.figures, 'generate_figures', record('figures'))
+    return calls
+
+
+@pytest.mark.parametrize(('argv', 'reason'), [
+    (['simulate', '--csv', '{tmp}/no/run.csv'], '--csv: cannot write'),
+    (['simulate', '--csv', '{tmp}'], '--csv: {tmp} is a directory, not a file'),
+    (['simulate', '--csv', ''], '--csv: empty path'),
+    (['simulate', '--plot', '{tmp}/run.txt'], '--plot: {tmp}/run.txt: the file name must end'),
+    (['simulate', '--plot', '{tmp}/run'], '--plot: {tmp}/run: the file name must end in .png or'),
+    (['simulate', '--plot', '{tmp}/file/run.png'], '--plot: cannot write'),
+    (['simulate', '--csv', '{tmp}/a.png', '--plot', '{tmp}/a.png'],
+     '--plot: {tmp}/a.png is also the --csv output'),
+    (['figures', '--out', '{tmp}/file'], '--out: {tmp}/file is an existing file'),
+    (['figures', '--out', '{tmp}/file/sub'], '--out: cannot create'),
+])
+def test_output_paths_are_checked_before_the_work(tmp_path, capsys, no_work, argv, reason):
+    # Before: the whole run (or the 54 figure runs) came first, then the write failed.
+    (tmp_path / 'file').write_text('x')
+    argv = [a.format(tmp=tmp_path) for a in argv]
+    assert main(argv) == 2
+    assert _one_error(capsys).startswith(reason.format(tmp=tmp_path))
+    assert no_work == []
+
+
+def test_empty_out_is_refused_not_the_current_directory(tmp_path, capsys, monkeypatch,
+                                                        no_work):
+    # Before: `--out ''` wrote 14 files into the current directory.
+    monkeypatch.chdir(tmp_path)
+    assert main(['figures', '--out', '', '--no-progress']) == 2
+    assert _one_error(capsys).startswith('--out: empty path')
+    assert no_work == [] and list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(('argv', 'reason'), [
+    (['simulate', '--alpha', '1e6'], '--alpha: 1e+06 is outside the stated range'),
+    (['analyze', '--alpha', '-2'], '--alpha: -2 is outside the stated range'),
+    (['simulate', '--theta-d', '1e300'], '--theta-d: 1e+300 is outside'),
+    (['simulate', '--dalpha', '3'], '--dalpha: 3 is outside'),
+    (['simulate', '--Kp', '-5'], '--Kp: -5 is outside the stated range [0, 10000]'),
+    (['simulate', '--Kd', '-1'], '--Kd: -1 is outside'),
+    (['analyze', '--Kf', '-0.1'], '--Kf: -0.1 is outside'),
+    (['simulate', '--half-foot-length', '0.5'],
+     '--half-foot-length: l = 0.5 m (--half-foot-length) is not shorter than L = 0.15 m'),
+    (['simulate', '--com-distance', '0.05', '--inertia', '0.05'],
+     '--com-distance: l = 0.06 m (--half-foot-length) is not shorter'),
+    (['simulate', '--foot-mass', '5'], '--foot-mass: the foot (m = 5 kg) is heavier'),
+    (['simulate', '--body-mass', '0.1', '--inertia', '0.003'],
+     '--body-mass: the foot (m = 0.12 kg, the default --foot-mass) is heavier'),
+    (['simulate', '--csv', '-'], "--csv: '-' (standard output) is not supported"),
+    (['simulate', '--foot-mass', '1e300'], '--foot-mass: 1e+300 is outside'),
+    (['simulate', '--onset', '1e300'], '--onset: 1e+300 is outside'),
+    (['simulate', '--onset', '20'], '--onset: the slope would start at 20 s, after the end'),
+    (['simulate', '--ramp-time', '1e300'], '--ramp-time: 1e+300 is outside'),
+    (['simulate', '--inertia', '100'], '--inertia: 100 kg m^2 is outside'),
+    (['lqr', '--state-weights', '1e300,1,1'], '--state-weights: value 1 (1e+300) is outside'),
+    (['lqr', '--state-weights', '0,1,1'], '--state-weights: the first (theta) weight'),
+    (['lqr', '--input-weight', '1e-300'], '--input-weight: 1e-300 is outside'),
+])
+def test_physically_meaningless_values_are_refused(capsys, argv, reason):
+    # Before: a slope of 10^6 rad, a 1 m foot on a 0.3 m robot, negative gains were
+    # simulated; huge LQR weights printed scipy's texts and a RuntimeWarning.
+    assert main(argv) == 2
+    assert _one_error(capsys).startswith(reason)
+
+
+@pytest.mark.parametrize(('argv', 'blamed'), [
+    (['simulate', '--body-mass', '100'], '--body-mass: '),
+    (['analyze', '--body-mass', '1e300'], '--body-mass: '),
+    (['lqr', '--com-distance', '1'], '--com-distance: '),
+    (['simulate', '--body-mass', '0.5'], '--body-mass: '),  # default I above 10 M L^2
+])
+def test_errors_name_the_option_that_was_given(capsys, argv, blamed):
+    # Before: "--inertia: 0.15 is below M L^2 = 2.25e+298", though --inertia was not given.
+    assert main(argv) == 2
+    text = _one_error(capsys)
+    assert text.startswith(blamed)
+    assert '--inertia in that range' in text or 'outside the stated range' in text
+
+
+def test_inertia_is_blamed_when_it_was_given(capsys):
+    assert main(['simulate', '--body-mass', '100', '--inertia', '0.15']) == 2
+    assert _one_error(capsys).startswith('--inertia: 0.15 kg m^2 is outside')
+
+
+@pytest.mark.parametrize('argv', [
+    ['lqr', '--state-weights', '-1,1,1'],
+    ['lqr', '--state-weights=-1,1,1'],
+])
+def test_negative_number_lists_are_read_as_values(capsys, argv):
+    # Before: "argument --state-weights: expected one argument" (read as an option), and
+    # with '=' the library's "state weight 0 must be ..." without the option's name.
+    assert main(argv) == 2
+    assert _one_error(capsys) == ('--state-weights: value 1 (-1) is outside the stated range '
+                                  '[0, 1e+08]')
+
+
+def test_negative_numbers_in_exponent_notation_are_values(capsys):
+    # Before: '-1e-2' was taken for an option ("expected one argument").
+    data = _json(capsys, ['simulate', '--alpha', '-1e-2', '--duration', '0.5', '--json'])
+    assert data['fell'] is False
+
+
+def test_numerical_failures_name_the_options_not_the_library(capsys, monkeypatch):
+    import scipy.linalg
+
+    import balance_controller.analysis
+
+    def failing_lqr(*args, **kwargs):
+        import numpy as np
+        return np.float64(1e308) * np.float64(10.0)  # RuntimeWarning: overflow
+
+    monkeypatch.setattr(balance_controller.analysis, 'lqr_gains', failing_lqr)
+    assert main(['lqr', '--input-weight', '1e-6', '--inertia', '0.5']) == 2
+    text = _one_error(capsys)
+    assert text.startswith('--input-weight, --inertia: the LQR design failed numerically '
+                           '(a number overflowed)')
+
+    def scipy_lqr(*args, **kwargs):
+        import numpy as np
+        return scipy.linalg.solve_continuous_are(np.array([[np.nan]]), np.ones((1, 1)),
+                                                 np.ones((1, 1)), np.ones((1, 1)))
+
+    monkeypatch.setattr(balance_controller.analysis, 'lqr_gains', scipy_lqr)
+    assert main(['lqr']) == 2  # nothing typed: every option it depends on is named
+    text = _one_error(capsys)
+    assert text.startswith('--state-weights, --input-weight, --alpha, --body-mass')
+    assert 'must not contain' not in text
+
+
+def test_in_range_extremes_give_a_result_or_a_one_line_error(capsys):
+    for argv in (['lqr', '--state-weights', '1e8,1e8,1e8', '--input-weight', '1e-6'],
+                 ['lqr', '--state-weights', '1e-8,0,0', '--input-weight', '1e8'],
+                 ['analyze', '--Kd', '1e4', '--Kp', '1e4', '--Kf', '1e4'],
+                 ['analyze', '--Kd', '0', '--Kp', '0', '--Kf', '0', '--alpha', '0.78'],
+                 ['lqr', '--body-mass', '1000', '--com-distance', '10', '--inertia', '1e6',
+                  '--half-foot-length', '1']):
+        status = main(argv)
+        captured = capsys.readouterr()
+        assert 'Warning' not in captured.err and 'Traceback' not in captured.err
+        if status == 2:
+            assert len(captured.err.splitlines()) == 1
+        else:
+            assert status == 0 and captured.err == ''
+
+
+def test_help_states_the_ranges(capsys):
+    with pytest.raises(SystemExit):
+        main(['simulate', '--help'])
+    text = ' '.join(capsys.readouterr().out.split())
+    assert 'range [-0.785398, 0.785398] rad' in text  # --alpha
+    assert 'range [0, 10000] N m/rad' in text  # --Kp
+    assert 'in [M L^2, 10 M L^2]' in text
 
 
 def _console_script() -> str | None:

@@ -66,7 +66,7 @@ def test_parser_errors_are_one_line_cli_errors():
     (',,', "'' is not a number"),
 ])
 def test_float_list_refuses_bad_lists(text, reason):
-    with pytest.raises(CliError, match='argument --weights: ' + reason):
+    with pytest.raises(CliError, match='^--weights: ' + reason):
         _parser().parse_args(['--weights', text])
 
 
@@ -79,7 +79,7 @@ def test_float_list_range_names_the_value():
 
 @pytest.mark.parametrize('text', ['1e6', '-0.6', 'inf', '-inf', 'nan', '', 'abc'])
 def test_ranged_float_refuses_out_of_range_and_non_numbers(text):
-    with pytest.raises(CliError, match='argument --alpha: '):
+    with pytest.raises(CliError, match=r'^--alpha: '):
         _parser().parse_args(['--alpha', text])
 
 
@@ -205,6 +205,8 @@ def test_check_output_file(tmp_path):
     with pytest.raises(CliError, match=r'^--plot: .*run.txt: the file name must end in .png'):
         check_output_file('--plot', str(tmp_path / 'run.txt'), suffixes=('.png',))
     assert check_output_file('--plot', str(tmp_path / 'R.PNG'), suffixes=('.png',))
+    with pytest.raises(CliError, match=r"^--csv: '-' \(standard output\) is not supported"):
+        check_output_file('--csv', '-')
 
 
 def test_check_distinct(tmp_path):

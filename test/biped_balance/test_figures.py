@@ -149,7 +149,10 @@ def test_generate_figures_writes_every_output(tmp_path):
             for model in CONTACT_MODELS:
                 assert set(row[model]) >= RUN_KEYS, (fig['name'], row['label'], model)
     fig4 = on_disk['figures'][0]['curves']
-    assert fig4[0]['label'] == 'Kf=0' and fig4[0]['gain_margin'] == 'inf'
+    # Strict JSON: K_f = 0's infinite gain margin is null, and `non_finite` says why.
+    assert fig4[0]['label'] == 'Kf=0' and fig4[0]['gain_margin'] is None
+    assert on_disk['non_finite']['figures.0.curves.0.gain_margin'] == 'inf'
+    assert set(on_disk['non_finite'].values()) <= {'nan', 'inf', '-inf'}
     markdown = (tmp_path / 'summary.md').read_text()
     assert markdown.count('## fig') == 6
     assert '| Kf=0 | bilateral |' in markdown and '| Kf=0 | unilateral |' in markdown

@@ -131,14 +131,19 @@ def blame(args: argparse.Namespace, candidates: Sequence[str]) -> list[str]:
     return named or list(candidates)
 
 
+def _shown(text: str, limit: int = 40) -> str:
+    """The text quoted for a message, cut to `limit` characters."""
+    return repr(text) if len(text) <= limit else repr(text[:limit]) + '...'
+
+
 def _number(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
-        msg = f'{text!r} is not a number'
+        msg = f'{_shown(text)} is not a number'
         raise argparse.ArgumentTypeError(msg) from None
     if not math.isfinite(value):
-        msg = f'{text!r} is not finite'
+        msg = f'{_shown(text)} is not finite'
         raise argparse.ArgumentTypeError(msg)
     return value
 
@@ -292,9 +297,16 @@ def config_path(option: str, name: str) -> Path:
         raise CliError(option, str(exc)) from None
 
 
+def _exists(path: Path) -> bool:
+    try:
+        return path.exists()
+    except OSError:  # e.g. ENAMETOOLONG, which Path.exists does not swallow
+        return False
+
+
 def _nearest_existing(path: Path) -> Path:
     probe = path
-    while not probe.exists() and probe != probe.parent:
+    while not _exists(probe) and probe != probe.parent:
         probe = probe.parent
     return probe
 
@@ -314,7 +326,17 @@ def _non_empty(option: str, value: str | os.PathLike[str]) -> Path:
     if not text.strip():
         msg = "empty path: give a name ('.' for the current directory)"
         raise CliError(option, msg)
-    return Path(text)
+    path = Path(text)
+    base = _nearest_existing(path.absolute())
+    try:
+        name_max = os.pathconf(base if base.is_dir() else base.parent, 'PC_NAME_MAX')
+    except (OSError, ValueError, AttributeError):  # not POSIX, or unknown
+        name_max = 255
+    for part in path.parts:
+        if len(os.fsencode(part)) > name_max:
+            msg = f'the name {_shown(part)} is longer than a file name may be ({name_max} bytes)'
+            raise CliError(option, msg)
+    return path
 
 
 def check_output_dir(option: str, value: str | os.PathLike[str], *, new: bool = False) -> Path:
@@ -334,7 +356,7 @@ def check_output_dir(option: str, value: str | os.PathLike[str], *, new: bool = 
     path = _non_empty(option, value)
     if path.exists():
         if not path.is_dir():
-            msg = f'{path} is an existing file, not a directory'
+            msg = f'{path} exists and is not a directory'
             raise CliError(option, msg)
         if new:
             msg = f'{path} exists already (give a new directory; nothing is overwritten)'

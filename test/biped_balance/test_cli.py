@@ -251,7 +251,8 @@ def no_work(monkeypatch):
     (['simulate', '--plot', '{tmp}/file/run.png'], '--plot: cannot write'),
     (['simulate', '--csv', '{tmp}/a.png', '--plot', '{tmp}/a.png'],
      '--plot: {tmp}/a.png is also the --csv output'),
-    (['figures', '--out', '{tmp}/file'], '--out: {tmp}/file is an existing file'),
+    (['figures', '--out', '{tmp}/file'], '--out: {tmp}/file exists and is not a directory'),
+    (['simulate', '--csv', '{tmp}/' + 'a' * 300 + '.csv'], "--csv: the name 'aaaa"),
     (['figures', '--out', '{tmp}/file/sub'], '--out: cannot create'),
 ])
 def test_output_paths_are_checked_before_the_work(tmp_path, capsys, no_work, argv, reason):

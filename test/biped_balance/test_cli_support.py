@@ -161,7 +161,7 @@ def test_check_output_dir(tmp_path):
     assert not (tmp_path / 'a').exists()  # nothing is created by the check
     blocker = tmp_path / 'file'
     blocker.write_text('x')
-    with pytest.raises(CliError, match=r'^--out: .*file is an existing file, not a directory'):
+    with pytest.raises(CliError, match=r'^--out: .*file exists and is not a directory'):
         check_output_dir('--out', str(blocker))
     with pytest.raises(CliError, match=r'^--out: cannot create .*: .*file is a file'):
         check_output_dir('--out', str(blocker / 'sub'))
@@ -207,6 +207,20 @@ def test_check_output_file(tmp_path):
     assert check_output_file('--plot', str(tmp_path / 'R.PNG'), suffixes=('.png',))
     with pytest.raises(CliError, match=r"^--csv: '-' \(standard output\) is not supported"):
         check_output_file('--csv', '-')
+
+
+def test_too_long_names_are_refused_before_the_work(tmp_path):
+    name = 'a' * 300
+    with pytest.raises(CliError, match=r"^--csv: the name 'a{40}'\.\.\. is longer than a file"):
+        check_output_file('--csv', str(tmp_path / f'{name}.csv'))
+    with pytest.raises(CliError, match=r'^--out: the name .* is longer than'):
+        check_output_dir('--out', str(tmp_path / name / 'x'))
+
+
+def test_long_values_are_cut_in_messages():
+    with pytest.raises(CliError) as info:
+        _parser().parse_args(['--alpha', '1' * 400])
+    assert len(str(info.value)) < 100 and "'... is not finite" in str(info.value)
 
 
 def test_check_distinct(tmp_path):

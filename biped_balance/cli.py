@@ -64,8 +64,6 @@ FLAG_NAMES = {
     'input_weight': '--input-weight',
 }
 _FLAG_RE = re.compile(r'\b(' + '|'.join(sorted(FLAG_NAMES, key=len, reverse=True)) + r')\b')
-#: What `simulate --plot` can write (matplotlib picks the format from the suffix).
-PLOT_SUFFIXES = ('.png', '.pdf', '.svg')
 _LEAD_RE = re.compile(r'^(--[A-Za-z-]+)(?: = | )')
 
 
@@ -109,6 +107,9 @@ RANGES: dict[str, Range] = {
     '--state-weights': Range(0.0, 1e8),
     '--input-weight': Range(1e-6, 1e8),
 }
+
+#: What `simulate --plot` can write (matplotlib picks the format from the suffix).
+PLOT_SUFFIXES = ('.png', '.pdf', '.svg')
 
 #: I may be at most this many times M L^2 (a uniform rod from the ankle to 2 L has 4/3).
 INERTIA_FACTOR_MAX = 10.0

@@ -417,6 +417,9 @@ COMMANDS: list[Command] = [
             "bilateral (the paper's simulator) and unilateral contacts", _add_figures,
             _cmd_figures),
 ]
+from biped_balance.lockstep.cli import RUN_COMMAND  # noqa: E402  (the `run` subcommand)
+
+COMMANDS.append(RUN_COMMAND)
 
 
 def _one_line(exc: BaseException) -> str:

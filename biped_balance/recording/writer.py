@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import math
 import struct
+from collections import defaultdict
 from collections.abc import Iterable, Mapping
 from io import BytesIO
 from pathlib import Path
 from typing import Any, Final
 
+import yaml
 from rosbags.interfaces import (
     Connection,
     Qos,
@@ -20,8 +22,12 @@ from rosbags.interfaces import (
 )
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.rosbag2.metadata import dump_qos_v9
-from rosbags.rosbag2.storage_mcap import McapWriter, write_channel, write_schema
-from ruamel.yaml import YAML
+from rosbags.rosbag2.storage_mcap import (
+    McapWriter,
+    PendingChunk,
+    write_channel,
+    write_schema,
+)
 
 from balance_controller.messages import TOPIC_BY_NAME, bag_topic_name
 
@@ -52,6 +58,10 @@ LATCHED_QOS: Final[Qos] = Qos(
     avoid_ros_namespace_conventions=False)
 
 _MESSAGE_HEAD = struct.Struct('<BQHIQQ')  # opcode, record length, channel, sequence, times
+_RECORD_HEAD = struct.Struct('<BQ')  # opcode, record length
+_CHUNK_HEAD = struct.Struct('<QQQII')  # start, end, uncompressed size, crc, compression len
+_U32 = struct.Struct('<I')
+_U64 = struct.Struct('<Q')
 
 
 class _FlushingMcapWriter(McapWriter):
@@ -101,8 +111,36 @@ class _FlushingMcapWriter(McapWriter):
             self.close_chunk()
 
     def close_chunk(self) -> None:
-        super().close_chunk()
-        self.bio.flush()
+        # rosbags' close_chunk, with each message index packed in one struct call
+        chunk = self.chunk
+        data = chunk.bio.getvalue()
+        compressed = self.compressor(data)
+        rec = _CHUNK_HEAD.pack(chunk.message_start_time, chunk.message_end_time, len(data), 0,
+                               len(self.compression)) + self.compression.encode()
+        rec += _U64.pack(len(compressed)) + compressed
+        bio = self.bio
+        chunk_start = bio.tell()
+        bio.write(_RECORD_HEAD.pack(0x06, len(rec)))
+        bio.write(rec)
+        chunk_end = bio.tell()
+        offsets: list[tuple[int, int]] = []
+        for cid, msgs in chunk.msgs.items():
+            offsets.append((cid, bio.tell()))
+            flat = [v for pair in msgs for v in pair]
+            body = struct.pack(f'<HI{len(flat)}Q', cid, 8 * len(flat), *flat)
+            bio.write(_RECORD_HEAD.pack(0x07, len(body)))
+            bio.write(body)
+        index = BytesIO()
+        index.write(struct.pack('<QQQQI', chunk.message_start_time, chunk.message_end_time,
+                                chunk_start, chunk_end - chunk_start, len(offsets) * 10))
+        for cid, offset in offsets:
+            index.write(struct.pack('<HQ', cid, offset))
+        index.write(_U64.pack(bio.tell() - chunk_end))
+        index.write(_U32.pack(len(self.compression)) + self.compression.encode())
+        index.write(struct.pack('<QQ', len(compressed), len(data)))
+        self.chunks.append(index)
+        self.chunk = PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(list))
+        bio.flush()
 
     def flush(self) -> None:
         """Write the pending chunk (if any) and flush the file."""
@@ -111,17 +149,9 @@ class _FlushingMcapWriter(McapWriter):
 
 
 class _Rosbag2Writer(Writer):
-    """rosbags' rosbag2 writer on the flushing MCAP storage, with an O(1) `write`."""
+    """rosbags' rosbag2 writer on the flushing MCAP storage."""
 
     STORAGE_PLUGINS = {StoragePlugin.MCAP: _FlushingMcapWriter}  # noqa: RUF012
-
-    def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
-        self.storage.write(connection, timestamp, data)  # type: ignore[union-attr]
-        self.counts[connection.id] += 1
-        if timestamp < self.min_timestamp:
-            self.min_timestamp = timestamp
-        if timestamp > self.max_timestamp:
-            self.max_timestamp = timestamp
 
 
 def _topic_info(name: str, msgtype: str | None) -> tuple[str, str]:
@@ -183,6 +213,7 @@ class BagWriter:
         self._connections: dict[str, Connection] = {}
         self._types: dict[str, str] = {}
         self._closed = False
+        self._meta_dirty = False
 
     # -- lifecycle ------------------------------------------------------------------------
 
@@ -215,6 +246,7 @@ class BagWriter:
         except WriterError as exc:
             raise FileExistsError(str(exc)) from None
         writer.storage.chunk_bytes = self.chunk_bytes  # type: ignore[union-attr]
+        self._storage_write = writer.storage.write  # type: ignore[union-attr]
         self._writer = writer
         self._custom[STATE_KEY] = STATE_OPEN
         self._write_provisional_metadata()
@@ -271,7 +303,7 @@ class BagWriter:
         self._connections[name] = conn
         self._connections[topic] = conn
         self._types[name] = msgtype
-        self._write_provisional_metadata()
+        self._meta_dirty = True  # rewritten before the next message (or at close)
         return name
 
     def add_topics(self, topics: Iterable[str]) -> None:
@@ -294,11 +326,11 @@ class BagWriter:
             ValueError: stamp_ns not a non-negative int.
         """
         conn = self._connections.get(topic)
-        writer = self._writer
-        if conn is None or writer is None:
+        if conn is None or self._writer is None:
             self.add_topic(topic)
             conn = self._connections[topic]
-            writer = self._writer
+        if self._meta_dirty:
+            self._write_provisional_metadata()
         if type(stamp_ns) is not int:
             if isinstance(stamp_ns, bool) or not isinstance(stamp_ns, int):
                 msg = f'stamp_ns must be an int (nanoseconds), got {stamp_ns!r}'
@@ -309,7 +341,44 @@ class BagWriter:
             raise ValueError(msg)
         if not isinstance(message, (bytes, bytearray, memoryview)):
             message = self.typestore.serialize_cdr(message, conn.msgtype)
-        writer.write(conn, stamp_ns, message)  # type: ignore[union-attr]
+        # rosbags' Writer.write without its O(connections) membership check
+        writer = self._writer
+        self._storage_write(conn, stamp_ns, message)
+        writer.counts[conn.id] += 1  # type: ignore[union-attr]
+        if stamp_ns < writer.min_timestamp:  # type: ignore[union-attr]
+            writer.min_timestamp = stamp_ns  # type: ignore[union-attr]
+        if stamp_ns > writer.max_timestamp:  # type: ignore[union-attr]
+            writer.max_timestamp = stamp_ns  # type: ignore[union-attr]
+
+    def write_many(self, stamp_ns: int, items: Iterable[tuple[str, Any]]) -> None:
+        """Append several messages with the same log time (one tick of a runner).
+
+        Args:
+            stamp_ns: log time of all of them, ns.
+            items: (topic, message or CDR bytes) pairs, as for `write`.
+        """
+        conns = self._connections
+        writer = self._writer
+        if writer is None or self._meta_dirty or type(stamp_ns) is not int or stamp_ns < 0:
+            for topic, message in items:
+                self.write(topic, message, stamp_ns)
+            return
+        store = self._storage_write
+        counts = writer.counts
+        n = 0
+        for topic, message in items:
+            conn = conns.get(topic)
+            if conn is None or not isinstance(message, (bytes, bytearray, memoryview)):
+                self.write(topic, message, stamp_ns)
+                continue
+            store(conn, stamp_ns, message)
+            counts[conn.id] += 1
+            n += 1
+        if n:
+            if stamp_ns < writer.min_timestamp:
+                writer.min_timestamp = stamp_ns
+            if stamp_ns > writer.max_timestamp:
+                writer.max_timestamp = stamp_ns
 
     def flush(self) -> None:
         """Write the pending chunk and flush the file (what is written survives a crash)."""
@@ -327,7 +396,7 @@ class BagWriter:
             raise ValueError(msg)
         self._custom[key] = value
         if self._writer is not None:
-            self._write_provisional_metadata()
+            self._meta_dirty = True
 
     @property
     def message_counts(self) -> dict[str, int]:
@@ -374,12 +443,11 @@ class BagWriter:
             'custom_data': dict(self._custom) or None,
             'ros_distro': 'rosbags',
         }
-        yaml = YAML(typ='safe')
-        yaml.default_flow_style = False
         tmp = self.path / 'metadata.yaml.tmp'
         with tmp.open('w', encoding='utf8') as f:
-            yaml.dump({'rosbag2_bagfile_information': info}, f)
+            yaml.safe_dump({'rosbag2_bagfile_information': info}, f, default_flow_style=False)
         tmp.replace(self.path / 'metadata.yaml')
+        self._meta_dirty = False
 
 
 def stamp_ns_of(t_s: float) -> int:

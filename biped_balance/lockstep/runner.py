@@ -1,0 +1,639 @@
+"""The lockstep runner: mock -> virtual CAN -> bridge -> messages -> estimator -> supervisor."""
+
+from __future__ import annotations
+
+import itertools
+import math
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field, replace
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from typing import Any, Final
+
+import can
+import numpy as np
+
+from balance_controller.control_law import BalanceLaw
+from balance_controller.cop_estimator import CopEstimator, CopEstimatorConfig
+from balance_controller.messages import (
+    BASE_FRAME,
+    DIAG_ERROR,
+    DIAG_OK,
+    DIAG_WARN,
+    LEFT_SOLE_FRAME,
+    RIGHT_SOLE_FRAME,
+    TOPIC_BY_NAME,
+    DiagnosticData,
+    cop_points,
+    diagnostic_array,
+    float64_multi_array_from,
+    joint_state,
+    joint_state_from,
+    json_string,
+    json_text,
+    point_stamped,
+    rosbags_types,
+    vector3_stamped,
+    wrench_stamped_from,
+)
+from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
+from biped_balance.lockstep.scenarios import RunSpec
+from biped_balance.lockstep.standin import (
+    BalanceSupervisor,
+    SupervisorConfig,
+    SupervisorInputs,
+    SupervisorState,
+)
+from biped_balance.recording import (
+    BagWriter,
+    Float64MultiArrayEncoder,
+    JointStateEncoder,
+    Vector3LikeEncoder,
+    WrenchStampedEncoder,
+)
+from hardware_bridge.bridge import BridgeCore, load_bridge_config
+from hardware_bridge.bridge.config import BridgeConfig
+from hardware_bridge.codec.layout import BusConfig
+from hardware_bridge.mock import MockHardware, mock_config_from_dict
+
+#: The lockstep tick, s (the bridge's 1 kHz loop).
+DT_S: Final[float] = 0.001
+_DT_NS: Final[int] = 1_000_000
+
+#: The bridge's frozen-encoder check counts the partner ankle's motion as the sum of
+#: |steps|, so a partner dithering by one count across a boundary (quantisation of a
+#: still ankle) trips it on a healthy encoder within seconds: the runner raises the
+#: threshold from 50 to this (reported to the bridge's owner; docs/lockstep.md).
+PARTNER_MOTION_COUNTS: Final[int] = 1_000_000
+
+#: Stages timed per tick (the keys of `stage_us_per_tick`).
+STAGES: Final[tuple[str, ...]] = ('mock', 'can', 'bridge', 'conversion', 'estimator',
+                                  'balance', 'bag')
+
+#: Supervisor state -> code in the series.
+STATE_CODES: Final[dict[str, int]] = {'init': 0, 'hold': 1, 'balance': 2, 'fault': 3, 'estop': 4}
+
+#: Columns of the recorded series (one row per tick).
+COLUMNS: Final[tuple[str, ...]] = (
+    't_s',
+    *(f'q_{j}' for j in JOINT_NAMES), *(f'v_{j}' for j in JOINT_NAMES),
+    'cop_x_m', 'cop_y_m', 'cop_valid', 'total_force_n',
+    *(f'cmd_{j}' for j in JOINT_NAMES), *(f'applied_{j}' for j in JOINT_NAMES),
+    'sagittal_torque_nm', 'frontal_torque_nm', 'state',
+    'true_ankle_pitch_rad', 'true_ankle_roll_rad', 'true_cop_x_m', 'true_cop_y_m',
+    'ground_pitch_rad', 'ground_roll_rad', 'push_x_n', 'push_y_n',
+    'contact_flat', 'torque_enabled',
+)
+COL: Final[dict[str, int]] = {name: i for i, name in enumerate(COLUMNS)}
+
+#: Topics written every tick at their nominal 1 kHz.
+_TICK_TOPICS: Final[tuple[str, ...]] = (
+    'joint_states', 'left_foot/wrench', 'right_foot/wrench', 'load_cells', 'cop',
+    'left_foot/cop', 'right_foot/cop', 'joint_commands', 'mock/truth/joint_states',
+    'mock/truth/cop', 'mock/truth/ground', 'mock/truth/push')
+
+_run_ids = itertools.count()
+
+
+def package_version() -> str:
+    """The installed biped_balance version ('unknown' when not installed)."""
+    try:
+        return version('biped_balance')
+    except PackageNotFoundError:
+        return 'unknown'
+
+
+class _TimedBus:
+    """A python-can bus whose recv/send time is added to the runner's CAN stage."""
+
+    __slots__ = ('_acc', '_bus', '_clock')
+
+    def __init__(self, bus: can.BusABC, acc: list[int]) -> None:
+        self._bus = bus
+        self._acc = acc
+        self._clock = time.perf_counter_ns
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        t0 = self._clock()
+        msg = self._bus.recv(timeout)
+        self._acc[0] += self._clock() - t0
+        return msg
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        t0 = self._clock()
+        self._bus.send(msg, timeout)
+        self._acc[0] += self._clock() - t0
+
+    def shutdown(self) -> None:
+        self._bus.shutdown()
+
+
+def law_of(gains: Any) -> BalanceLaw:
+    """The BalanceLaw of a scenario's PlaneGains."""
+    return BalanceLaw(kind=gains.law, kd=gains.kd, kp=gains.kp, kf=gains.kf)
+
+
+@dataclass
+class RunResult:
+    """What a run produced.
+
+    Attributes:
+        spec: the run.
+        series: one row per tick, columns `COLUMNS` (`column(name)`).
+        transitions: the supervisor's (t, state, reason) timeline.
+        summary: the JSON summary (see `summarize`).
+        bag: the bag directory (None without --bag).
+        run_info: the run description written to the bag.
+        interrupted: the run was stopped by Ctrl-C.
+    """
+
+    spec: RunSpec
+    series: np.ndarray
+    transitions: list[tuple[float, str, str]]
+    summary: dict[str, Any]
+    bag: Path | None
+    run_info: dict[str, Any]
+    interrupted: bool = False
+
+    def column(self, name: str) -> np.ndarray:
+        """One column of the series."""
+        return self.series[:, COL[name]]
+
+
+@dataclass
+class _Topics:
+    """Per bag topic: ticks between two messages (0 = not recorded)."""
+
+    every: dict[str, int] = field(default_factory=dict)
+
+
+class _Messages:
+    """Bag messages of one tick from core data: the fast CDR path or the lead's builders.
+
+    `fast=True`: `biped_balance.recording.cdr` encoders (byte-equal to serialize_cdr of the
+    builders, tested); `fast=False`: the `balance_controller.messages` builders (rosbags
+    objects serialised by the writer). Both give the same bag bytes.
+    """
+
+    def __init__(self, fast: bool, types: Any, joint_names: Sequence[str],
+                 cell_names: Sequence[str]) -> None:
+        self.fast = fast
+        self.types = types
+        n = len(joint_names)
+        self.names = tuple(joint_names)
+        self.cells = tuple(cell_names)
+        self._js = JointStateEncoder(joint_names, n, n, n)
+        self._cmd = JointStateEncoder(joint_names, 0, 0, n)
+        self._truth_js = JointStateEncoder(joint_names, n, n, 0)
+        self._lw = WrenchStampedEncoder(LEFT_SOLE_FRAME)
+        self._rw = WrenchStampedEncoder(RIGHT_SOLE_FRAME)
+        self._cells = Float64MultiArrayEncoder(cell_names)
+        self._base = Vector3LikeEncoder(BASE_FRAME)
+        self._left = Vector3LikeEncoder(LEFT_SOLE_FRAME)
+        self._right = Vector3LikeEncoder(RIGHT_SOLE_FRAME)
+
+    def bridge(self, ns: int, out: Any) -> tuple[Any, Any, Any, Any]:
+        """joint_states, left_foot/wrench, right_foot/wrench, load_cells."""
+        if self.fast:
+            js = out.joint_state
+            lw = out.left_wrench
+            rw = out.right_wrench
+            return (self._js.encode(ns, js.position, js.velocity, js.effort),
+                    self._lw.encode(ns, lw.force, lw.torque),
+                    self._rw.encode(ns, rw.force, rw.torque),
+                    self._cells.encode(out.load_cells.data))
+        t = self.types
+        return (joint_state_from(t, out.joint_state), wrench_stamped_from(t, out.left_wrench),
+                wrench_stamped_from(t, out.right_wrench),
+                float64_multi_array_from(t, out.load_cells))
+
+    def cop(self, ns: int, est: Any) -> tuple[Any, Any, Any]:
+        """cop, left_foot/cop, right_foot/cop (NaN when not trusted)."""
+        if not self.fast:
+            return cop_points(self.types, est, BASE_FRAME, LEFT_SOLE_FRAME, RIGHT_SOLE_FRAME)
+        nan = math.nan
+        if est.valid:
+            whole = self._base.encode(ns, est.cop_x_in_base_m, est.cop_y_in_base_m, 0.0)
+        else:
+            whole = self._base.encode(ns, nan, nan, 0.0)
+        lx, ly = est.left_cop_in_sole_m if est.left_valid else (nan, nan)
+        rx, ry = est.right_cop_in_sole_m if est.right_valid else (nan, nan)
+        return whole, self._left.encode(ns, lx, ly, 0.0), self._right.encode(ns, rx, ry, 0.0)
+
+    def command(self, ns: int, effort: Sequence[float]) -> Any:
+        """joint_commands (effort only, stamp = the sample's)."""
+        if self.fast:
+            return self._cmd.encode(ns, (), (), effort)
+        return joint_state(self.types, ns * 1e-9, self.names, effort=effort)
+
+    def truth(self, ns: int, q: Sequence[float], v: Sequence[float], cop: tuple[float, float],
+              ground: tuple[float, float], push: tuple[float, float, float]
+              ) -> tuple[Any, Any, Any, Any]:
+        """mock/truth/joint_states, cop, ground, push."""
+        if self.fast:
+            b = self._base
+            return (self._truth_js.encode(ns, q, v), b.encode(ns, cop[0], cop[1], 0.0),
+                    b.encode(ns, ground[0], ground[1], 0.0), b.encode(ns, *push))
+        t = self.types
+        s = ns * 1e-9
+        return (joint_state(t, s, self.names, q, v),
+                point_stamped(t, s, BASE_FRAME, cop[0], cop[1]),
+                vector3_stamped(t, s, BASE_FRAME, ground[0], ground[1]),
+                vector3_stamped(t, s, BASE_FRAME, *push))
+
+
+class LockstepRunner:
+    """One run of the closed loop over the real CAN path, in simulated time.
+
+    Per 1 ms tick k (t = k ms): the mock reads the D/A frames of the previous tick,
+    advances its physics and sends its sensor frames on python-can `virtual` buses
+    (channels unique to this runner); the bridge core decodes and calibrates them and
+    sends the D/A frames of the last command; the bag messages are built; the CoP
+    estimator and the supervisor compute the next command, handed to the bridge
+    (`set_command`, or `clear_command` when the supervisor disables the torque). No wall
+    clock in the loop: the same run gives the same series.
+
+    Calibration (a lab calibrates at a known state): the bridge's encoder zero offsets are
+    the mock's initial joint angles (the known pose the robot is set up in), so joint
+    position = the paper's ankle angle; load-cell offsets and gains are the mock's true
+    ones (a tare of the unloaded feet and a known-weight calibration).
+
+    Args:
+        spec: the run.
+        bag: the bag directory to write (None: no bag).
+        fast_cdr: bag messages through the fast CDR encoders (False: the builders).
+        stage_timing: time the stages (perf_counter; never used by the loop's logic).
+        bridge_config: the bridge's parameter file (default hardware_bridge.yaml).
+    """
+
+    def __init__(self, spec: RunSpec, bag: str | Path | None = None, *, fast_cdr: bool = True,
+                 stage_timing: bool = True,
+                 bridge_config: str = 'hardware_bridge.yaml') -> None:
+        self.spec = spec
+        mock_values: dict[str, Any] = {k: v for k, v in dict(spec.mock).items()}
+        robot = dict(mock_values.pop('robot', {}) or {})
+        robot.setdefault('start_balanced', spec.start_balanced)
+        mock_values.update(seed=spec.seed, robot=robot, scenario=spec.mock_scenario(),
+                           faults=dict(spec.faults))
+        self.mock_config = mock_config_from_dict(mock_values, f'run {spec.name}')
+        self._run_id = f'lockstep-{os.getpid()}-{next(_run_ids)}'
+        self._can_ns = [0]
+        # the mock first (its initial posture calibrates the bridge)
+        layout = self.mock_config.layout
+        assert layout is not None
+        self._mock_buses = [self._open_virtual(b) for b in layout.buses]
+        self.mock = MockHardware(self.mock_config, buses=self._mock_buses)
+        self.bridge_config = self._calibrated(load_bridge_config(bridge_config))
+        self.bridge = BridgeCore(self.bridge_config, self._bridge_bus)
+        lc = self.bridge_config.load_cells
+        sole_y = self.mock_config.robot.sole_y_m
+        self.estimator = CopEstimator(CopEstimatorConfig(
+            left_sole_in_base_m=(0.0, sole_y), right_sole_in_base_m=(0.0, -sole_y),
+            cell_x_in_sole_m=lc.x_in_sole_m, cell_y_in_sole_m=lc.y_in_sole_m))
+        params = self.mock.physics.plane_params
+        self.supervisor_config = SupervisorConfig(
+            sagittal_law=law_of(spec.sagittal), frontal_law=law_of(spec.frontal),
+            sagittal_params=params['sagittal'], frontal_params=params['frontal'],
+            hold_duration_s=spec.hold_duration_s)
+        self.supervisor = BalanceSupervisor(self.supervisor_config, self.bridge.joint_names)
+        self.joint_names = self.bridge.joint_names
+        self.n_ticks = round(spec.duration_s / DT_S)
+        self.k = 0
+        self.rows: list[tuple[float, ...]] = []
+        self.stage_ns = dict.fromkeys(STAGES, 0)
+        self._timing = stage_timing
+        self._clock = time.perf_counter_ns if stage_timing else (lambda: 0)
+        self.bag_path = None if bag is None else Path(bag)
+        self.bag: BagWriter | None = None
+        self._types = rosbags_types()
+        self._msgs = _Messages(fast_cdr, self._types, self.joint_names, CELL_NAMES)
+        self._every = self._topic_every(spec)
+        self._all_every_tick = all(self._every[name] == 1 for name in _TICK_TOPICS)
+        self._last_state = ''
+        self._cell_pos = self.mock.physics.cell_positions_m
+        self.run_info = self._run_info()
+        self._wall_start = 0.0
+        self._diag_window: dict[str, int] = dict.fromkeys(STAGES, 0)
+        self._diag_wall_ns = 0
+        self._closed = False
+
+    # -- set-up ---------------------------------------------------------------------------
+
+    def _open_virtual(self, bus: BusConfig) -> can.BusABC:
+        return can.Bus(interface='virtual', channel=f'{self._run_id}-{bus.channel}',
+                       fd=bus.fd, preserve_timestamps=True)
+
+    def _bridge_bus(self, bus: BusConfig) -> _TimedBus:
+        # the bridge's bus `can0` meets the mock's bus of the same layout position
+        names = [b.name for b in self.bridge_config.layout.buses]
+        mock_bus = self.mock_config.layout.buses[names.index(bus.name)]  # type: ignore[union-attr]
+        return _TimedBus(self._open_virtual(mock_bus), self._can_ns)
+
+    def _calibrated(self, config: BridgeConfig) -> BridgeConfig:
+        """The bridge's configuration calibrated on the mock at its initial pose."""
+        q0 = self.mock.physics.joint_angles_rad()
+        index = {j: i for i, j in enumerate(JOINT_NAMES)}
+        encoders = tuple(replace(e, zero_offset_rad=q0[index[j]])
+                         for j, e in zip(config.joint_names, config.encoders, strict=True))
+        adc = self.mock.adc
+        cell_index = {c: i for i, c in enumerate(CELL_NAMES)}
+        order = [cell_index[c] for c in config.cell_names]
+        lc = replace(config.load_cells,
+                     offset_counts=tuple(adc.offsets_counts[i] for i in order),
+                     newtons_per_count=tuple(1.0 / adc.gains_counts_per_n[i] for i in order))
+        return replace(config, encoders=encoders, load_cells=lc,
+                       encoder_partner_motion_counts=max(config.encoder_partner_motion_counts,
+                                                         PARTNER_MOTION_COUNTS))
+
+    @staticmethod
+    def _topic_every(spec: RunSpec) -> dict[str, int]:
+        every = {}
+        for name, topic in TOPIC_BY_NAME.items():
+            rate = spec.rates_hz.get(name, topic.rate_hz)
+            every[name] = 0 if rate <= 0.0 else max(1, round(1.0 / (rate * DT_S)))
+        return every
+
+    def _run_info(self) -> dict[str, Any]:
+        spec = self.spec
+        cfg = self.supervisor_config
+        bc = self.bridge_config
+        return {
+            'scenario_run': spec.name,
+            'description': spec.description,
+            'package_version': package_version(),
+            'duration_s': spec.duration_s,
+            'tick_s': DT_S,
+            'disturbance_s': spec.disturbance_time_s(),
+            'laws': {p: {'law': g.law, 'kd': g.kd, 'kp': g.kp, 'kf': g.kf,
+                         'equation': {'gc-cop': 20, 'gc': 2, 'no-gc': 1}[g.law]}
+                     for p, g in (('sagittal', spec.sagittal), ('frontal', spec.frontal))},
+            'hold_duration_s': cfg.hold_duration_s,
+            'environment': spec.mock_scenario(),
+            'faults': dict(spec.faults),
+            'model': {p: asdict(self.mock.physics.plane_params[p]) for p in ('sagittal',
+                                                                             'frontal')},
+            'mock': {'seed': spec.seed, 'robot': asdict(self.mock_config.robot),
+                     'overrides': dict(spec.mock)},
+            'calibration': {
+                'joint_names': list(bc.joint_names),
+                'encoder_zero_offset_rad': [e.zero_offset_rad for e in bc.encoders],
+                'encoder_zero': 'the mock initial pose (the known set-up pose)',
+                'cell_names': list(bc.cell_names),
+                'cell_offset_counts': list(bc.load_cells.offset_counts),
+                'cell_newtons_per_count': list(bc.load_cells.newtons_per_count),
+            },
+            'bridge': {'source': bc.source, 'board_silent_cycles': bc.board_silent_cycles,
+                       'command_timeout_s': bc.command_timeout_s},
+            'rates_hz': {k: (1.0 / (v * DT_S) if v else 0.0) for k, v in self._every.items()},
+        }
+
+    # -- lifecycle ------------------------------------------------------------------------
+
+    def open(self) -> None:
+        """Open the bridge's buses and the bag (run_info written at t = 0)."""
+        self.bridge.open(0.0)
+        if self.bag_path is not None:
+            self.bag = BagWriter(self.bag_path,
+                                 custom_data={'biped_balance.run_info': json_text(self.run_info)})
+            self.bag.open()
+            for name, every in self._every.items():
+                if every:
+                    self.bag.add_topic(name)
+            if self._every['run_info']:
+                self.bag.write('run_info', json_string(self._types, self.run_info), 0)
+        self._wall_start = time.perf_counter()
+
+    def close(self) -> None:
+        """Close the bag (summary, index, metadata.yaml) and the buses (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            if self.bag is not None:
+                self.bag.close()
+        finally:
+            self.bridge.close()
+            for b in self._mock_buses:
+                b.shutdown()
+
+    def __enter__(self) -> LockstepRunner:
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def reset_faults(self) -> str | None:
+        """Reset the supervisor and the bridge's latch (the operator's explicit reset)."""
+        self.bridge.reset_faults()
+        return self.supervisor.reset()
+
+    # -- the tick -------------------------------------------------------------------------
+
+    def step(self) -> Any:
+        """Run one tick; return the supervisor's command."""
+        k = self.k
+        t = k * DT_S
+        ns = k * _DT_NS
+        clock = self._clock
+        st = self.stage_ns
+        can_acc = self._can_ns
+        mock = self.mock
+        # 1. mock: read the D/A frames, advance, send the sensor frames (= mock.cycle(t))
+        c0 = clock()
+        received = []
+        for bus in self._mock_buses:
+            while True:
+                msg = bus.recv(0.0)
+                if msg is None:
+                    break
+                received.append(msg)
+        c1 = clock()
+        out_frames = mock.step(t, received)
+        c2 = clock()
+        buses = self._mock_buses
+        for bus_index, message in out_frames:
+            buses[bus_index if len(buses) > 1 else 0].send(message)
+        c3 = clock()
+        # 2. bridge (its bus time goes to 'can')
+        can_before = can_acc[0]
+        out = self.bridge.cycle(t)
+        c4 = clock()
+        bridge_can = can_acc[0] - can_before
+        # 3. estimator
+        lw = out.left_wrench
+        rw = out.right_wrench
+        est = self.estimator.update(t, (lw.force[2], lw.torque[0], lw.torque[1]),
+                                    (rw.force[2], rw.torque[0], rw.torque[1]))
+        c5 = clock()
+        # 4. supervisor -> bridge command
+        faults = out.faults
+        if faults:
+            faults = tuple(f for f in faults if not f.startswith('command_'))
+        js = out.joint_state
+        cmd = self.supervisor.update(t, SupervisorInputs(
+            t, js.name, js.position, js.velocity, est, out.load_cells.data,
+            out.sensors_valid, faults))
+        if cmd.enabled:
+            self.bridge.set_command(cmd.stamp_s, cmd.joint_names, cmd.effort_nm)
+        else:
+            self.bridge.clear_command()
+        c6 = clock()
+        # 5. the mock's ground truth (series and bag)
+        ph = mock.physics
+        q_true = ph.joint_angles_rad()
+        forces = ph.cell_forces_n
+        total = sum(forces)
+        if total > 1e-6:
+            pos = self._cell_pos
+            tcop = (sum(f * p[0] for f, p in zip(forces, pos, strict=True)) / total,
+                    sum(f * p[1] for f, p in zip(forces, pos, strict=True)) / total)
+        else:
+            tcop = (math.nan, math.nan)
+        sc = mock.scenario
+        ground = (sc.ground_roll(t), sc.ground_pitch(t))
+        push = (sc.push_x(t), sc.push_y(t), sc.push_z(t))
+        planes = ph.planes
+        flat = planes['sagittal'].state.contact == 0 and planes['frontal'].state.contact == 0
+        # 6. bag messages and bag
+        c7 = clock()
+        conv = bag_ns = 0
+        if self.bag is not None:
+            conv, bag_ns = self._record(k, ns, out, est, cmd,
+                                        (q_true, ph.joint_velocities_radps(), tcop, ground,
+                                         push))
+        if self._timing:
+            st['mock'] += c2 - c1
+            st['can'] += (c1 - c0) + (c3 - c2) + bridge_can
+            st['bridge'] += c4 - c3 - bridge_can
+            st['estimator'] += c5 - c4
+            st['balance'] += c6 - c5
+            st['conversion'] += conv + (c7 - c6)
+            st['bag'] += bag_ns
+        # 7. series
+        valid = est.valid
+        self.rows.append((
+            t, *js.position, *js.velocity,
+            est.cop_x_in_base_m if valid else math.nan,
+            est.cop_y_in_base_m if valid else math.nan,
+            1.0 if valid else 0.0, est.total_force_z_n,
+            *cmd.effort_nm, *js.effort,
+            cmd.sagittal_torque_nm, cmd.frontal_torque_nm, STATE_CODES[cmd.state],
+            q_true[2], q_true[0], tcop[0], tcop[1], ground[1], ground[0], push[0], push[1],
+            1.0 if flat else 0.0, 1.0 if out.torque_enabled else 0.0,
+        ))
+        self.k = k + 1
+        return cmd
+
+    def _record(self, k: int, ns: int, out: Any, est: Any, cmd: Any,
+                truth: tuple[Any, ...]) -> tuple[int, int]:
+        """Write this tick's bag messages; return (conversion ns, bag ns)."""
+        clock = self._clock
+        every = self._every
+        bag = self.bag
+        assert bag is not None
+        msgs = self._msgs
+        c0 = clock()
+        js, lw, rw, cells = msgs.bridge(ns, out)
+        cop, lcop, rcop = msgs.cop(ns, est)
+        command = msgs.command(round(cmd.stamp_s * 1e9), cmd.effort_nm)
+        tjs, tcop, tground, tpush = msgs.truth(ns, *truth)
+        c1 = clock()
+        items = (('joint_states', js), ('left_foot/wrench', lw), ('right_foot/wrench', rw),
+                 ('load_cells', cells), ('cop', cop), ('left_foot/cop', lcop),
+                 ('right_foot/cop', rcop), ('joint_commands', command),
+                 ('mock/truth/joint_states', tjs), ('mock/truth/cop', tcop),
+                 ('mock/truth/ground', tground), ('mock/truth/push', tpush))
+        if self._all_every_tick:
+            bag.write_many(ns, items)
+        else:
+            bag.write_many(ns, [(name, m) for name, m in items
+                                if every[name] and k % every[name] == 0])
+        state = str(cmd.state)
+        if state != self._last_state and every['balance/state']:
+            self._last_state = state
+            bag.write('balance/state', json_string(self._types, {
+                't': cmd.stamp_s, 'state': state, 'reason': cmd.reason}), ns)
+        e = every['/diagnostics']
+        if e and k % e == 0:
+            bag.write('/diagnostics', self._diagnostics(k * DT_S, out, cmd), ns)
+        return c1 - c0, clock() - c1
+
+    def _diagnostics(self, t: float, out: Any, cmd: Any) -> Any:
+        d = self.bridge.diagnostics()
+        level = DIAG_ERROR if out.faults else (DIAG_WARN if out.warnings else DIAG_OK)
+        bridge = DiagnosticData(
+            'biped_balance: hardware_bridge', level,
+            out.faults[0] if out.faults else 'ok', 'can',
+            (('cycles', d.cycles), ('frames_received', sum(d.frames_received.values())),
+             ('frames_sent', d.frames_sent), ('frames_lost', sum(d.frames_lost.values())),
+             ('bus_errors', d.bus_errors), ('active_faults', '; '.join(d.active_faults)),
+             ('latched_fault', d.latched_fault), ('command_rejects', d.command_rejects),
+             ('dac_ack_lag', d.dac_ack_lag)))
+        state = str(cmd.state)
+        slevel = DIAG_ERROR if state in ('fault', 'estop') else DIAG_OK
+        sup = DiagnosticData(
+            'biped_balance: balance', slevel, state if not cmd.reason else
+            f'{state}: {cmd.reason}', '',
+            (('state', state), ('reason', cmd.reason),
+             ('sagittal_torque_nm', cmd.sagittal_torque_nm),
+             ('frontal_torque_nm', cmd.frontal_torque_nm),
+             ('sagittal_integral', cmd.sagittal_integral),
+             ('frontal_integral', cmd.frontal_integral),
+             ('transitions', len(self.supervisor.transitions))))
+        ticks = max(1, self.k)
+        values = [('tick', self.k), ('sim_time_s', t)]
+        if self._timing:
+            values += [(f'{s}_us_per_tick', self.stage_ns[s] / ticks * 1e-3) for s in STAGES]
+        lock = DiagnosticData('biped_balance: lockstep', DIAG_OK, 'running', '', tuple(values))
+        return diagnostic_array(self._types, t, (bridge, sup, lock))
+
+    # -- the run --------------------------------------------------------------------------
+
+    def run(self, progress: Callable[[int], None] | None = None) -> RunResult:
+        """Open, run every tick, close; Ctrl-C closes the bag and re-raises.
+
+        Args:
+            progress: called with the number of ticks done every 100 ticks.
+
+        Raises:
+            KeyboardInterrupt: after closing the bag (`self.result` holds what ran).
+        """
+        self.open()
+        interrupted = False
+        try:
+            step = self.step
+            for k in range(self.n_ticks):
+                step()
+                if progress is not None and k % 100 == 99:
+                    progress(100)
+        except KeyboardInterrupt:
+            interrupted = True
+            raise
+        finally:
+            self.close()
+            self.result = self._result(interrupted)
+        return self.result
+
+    def _result(self, interrupted: bool) -> RunResult:
+        from biped_balance.lockstep.summary import summarize
+
+        series = (np.array(self.rows, dtype=float) if self.rows
+                  else np.zeros((0, len(COLUMNS))))
+        wall = time.perf_counter() - self._wall_start
+        summary = summarize(self.spec, series, self.supervisor.transitions, self.stage_ns,
+                            self.k, wall if self._timing else math.nan)
+        summary['bag'] = None if self.bag_path is None else str(self.bag_path)
+        summary['interrupted'] = interrupted
+        return RunResult(self.spec, series, list(self.supervisor.transitions), summary,
+                         self.bag_path, self.run_info, interrupted)
+
+
+def run_spec(spec: RunSpec, bag: str | Path | None = None, **kwargs: Any) -> RunResult:
+    """Run one RunSpec (see LockstepRunner for the keyword arguments)."""
+    return LockstepRunner(spec, bag, **kwargs).run()
+
+
+_ = SupervisorState

@@ -146,10 +146,12 @@ def recover_bag(bag: str | Path, out: str | Path | None = None) -> tuple[Path, i
         raise FileNotFoundError(msg)
     out = Path(out) if out is not None else bag.with_name(bag.name + '-recovered')
     custom = _custom_data(bag)
-    custom[STATE_KEY] = 'recovered'
+    custom.pop(STATE_KEY, None)
     custom['biped_balance.recovered_from'] = str(bag)
     n = 0
-    with BagWriter(out, custom_data=custom) as writer:
+    writer = BagWriter(out, custom_data=custom)
+    writer.final_state = 'recovered'
+    with writer:
         for path in files:
             for m in iter_mcap_messages(path):
                 writer.add_topic(m.topic, m.msgtype)

@@ -214,6 +214,8 @@ class BagWriter:
         self._types: dict[str, str] = {}
         self._closed = False
         self._meta_dirty = False
+        #: custom_data `biped_balance.bag_state` written by `close()`.
+        self.final_state = STATE_CLOSED
 
     # -- lifecycle ------------------------------------------------------------------------
 
@@ -257,7 +259,7 @@ class BagWriter:
         if writer is None:
             return
         self._closed = True
-        self._custom[STATE_KEY] = STATE_CLOSED
+        self._custom[STATE_KEY] = self.final_state
         for key, value in self._custom.items():
             writer.set_custom_data(key, value)
         writer.close()

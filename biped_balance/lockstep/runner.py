@@ -94,6 +94,10 @@ _TICK_TOPICS: Final[tuple[str, ...]] = (
     'left_foot/cop', 'right_foot/cop', 'joint_commands', 'mock/truth/joint_states',
     'mock/truth/cop', 'mock/truth/ground', 'mock/truth/push')
 
+#: Bridge faults about the runner's own command (missing while the supervisor holds it
+#: back, or latched from that): not passed to the supervisor as upstream faults.
+_OWN_COMMAND_FAULTS: Final[tuple[str, ...]] = ('command_', 'fault_latched: command_')
+
 _run_ids = itertools.count()
 
 
@@ -318,6 +322,7 @@ class LockstepRunner:
         self._diag_window: dict[str, int] = dict.fromkeys(STAGES, 0)
         self._diag_wall_ns = 0
         self._closed = False
+        self._bridge_reset_pending = False
 
     # -- set-up ---------------------------------------------------------------------------
 
@@ -352,7 +357,12 @@ class LockstepRunner:
         every = {}
         for name, topic in TOPIC_BY_NAME.items():
             rate = spec.rates_hz.get(name, topic.rate_hz)
-            every[name] = 0 if rate <= 0.0 else max(1, round(1.0 / (rate * DT_S)))
+            if name in spec.rates_hz and rate <= 0.0:
+                every[name] = 0  # not recorded
+            elif rate <= 0.0:
+                every[name] = 1  # on change (balance/state) or once (run_info)
+            else:
+                every[name] = max(1, round(1.0 / (rate * DT_S)))
         return every
 
     def _run_info(self) -> dict[str, Any]:
@@ -386,7 +396,9 @@ class LockstepRunner:
             },
             'bridge': {'source': bc.source, 'board_silent_cycles': bc.board_silent_cycles,
                        'command_timeout_s': bc.command_timeout_s},
-            'rates_hz': {k: (1.0 / (v * DT_S) if v else 0.0) for k, v in self._every.items()},
+            'rates_hz': {k: (0.0 if not v or TOPIC_BY_NAME[k].rate_hz == 0.0 else 1.0 / (v * DT_S))
+                         for k, v in self._every.items()},
+            'recorded': sorted(k for k, v in self._every.items() if v),
         }
 
     # -- lifecycle ------------------------------------------------------------------------
@@ -426,9 +438,17 @@ class LockstepRunner:
         self.close()
 
     def reset_faults(self) -> str | None:
-        """Reset the supervisor and the bridge's latch (the operator's explicit reset)."""
-        self.bridge.reset_faults()
-        return self.supervisor.reset()
+        """The operator's explicit reset: the supervisor, then the bridge's latch.
+
+        The supervisor goes back to INIT (or refuses, with the reason); the bridge's latch
+        (set when the command was withdrawn at the FAULT / ESTOP) is reset as soon as the
+        supervisor commands again (a bridge reset is refused while its command is missing).
+        """
+        reason = self.supervisor.reset()
+        if reason is None:
+            self._bridge_reset_pending = True
+            self.bridge.reset_faults()
+        return reason
 
     # -- the tick -------------------------------------------------------------------------
 
@@ -470,14 +490,19 @@ class LockstepRunner:
         c5 = clock()
         # 4. supervisor -> bridge command
         faults = out.faults
-        if faults:
-            faults = tuple(f for f in faults if not f.startswith('command_'))
+        if faults:  # the bridge's complaints about our own (withdrawn) command are not inputs
+            faults = tuple(f for f in faults if not f.startswith(_OWN_COMMAND_FAULTS))
         js = out.joint_state
         cmd = self.supervisor.update(t, SupervisorInputs(
             t, js.name, js.position, js.velocity, est, out.load_cells.data,
             out.sensors_valid, faults))
         if cmd.enabled:
             self.bridge.set_command(cmd.stamp_s, cmd.joint_names, cmd.effort_nm)
+            if self._bridge_reset_pending:  # the latch of the withdrawn command, once commanded
+                if self.bridge.latched_fault:
+                    self.bridge.reset_faults()
+                else:
+                    self._bridge_reset_pending = False
         else:
             self.bridge.clear_command()
         c6 = clock()

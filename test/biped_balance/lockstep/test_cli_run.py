@@ -23,7 +23,7 @@ def test_json_bag_and_plot(tmp_path, capsys) -> None:
     out = capsys.readouterr().out
     assert rc == 0
     summary = json.loads(out)
-    assert SUMMARY_KEYS <= set(summary)
+    assert set(summary) >= SUMMARY_KEYS
     assert summary['fault'] is None and summary['contact_lost'] is False
     assert [s['state'] for s in summary['states']] == ['hold', 'balance']
     assert set(summary['stage_us_per_tick']) == {'mock', 'can', 'bridge', 'conversion',

@@ -1,4 +1,4 @@
-"""Scenarios: the built-ins, the YAML overrides (unknown keys refused), gc-vs-nogc, reproducibility."""
+"""Scenarios: built-ins, YAML overrides (unknown keys refused), gc-vs-nogc, reproducibility."""
 
 from __future__ import annotations
 

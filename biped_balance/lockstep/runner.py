@@ -39,6 +39,7 @@ from balance_controller.messages import (
     wrench_stamped_from,
 )
 from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
+from biped_balance.lockstep.canbus import open_virtual_bus
 from biped_balance.lockstep.scenarios import RunSpec
 from biped_balance.lockstep.standin import (
     BalanceSupervisor,
@@ -268,14 +269,17 @@ class LockstepRunner:
         spec: the run.
         bag: the bag directory to write (None: no bag).
         fast_cdr: bag messages through the fast CDR encoders (False: the builders).
+        fast_can: `LockstepVirtualBus` (python-can's virtual bus, cheaper copy and
+            receive) rather than python-can's stock `virtual` interface (same frames).
         stage_timing: time the stages (perf_counter; never used by the loop's logic).
         bridge_config: the bridge's parameter file (default hardware_bridge.yaml).
     """
 
     def __init__(self, spec: RunSpec, bag: str | Path | None = None, *, fast_cdr: bool = True,
-                 stage_timing: bool = True,
+                 stage_timing: bool = True, fast_can: bool = True,
                  bridge_config: str = 'hardware_bridge.yaml') -> None:
         self.spec = spec
+        self._fast_can = fast_can
         mock_values: dict[str, Any] = {k: v for k, v in dict(spec.mock).items()}
         robot = dict(mock_values.pop('robot', {}) or {})
         robot.setdefault('start_balanced', spec.start_balanced)
@@ -327,8 +331,8 @@ class LockstepRunner:
     # -- set-up ---------------------------------------------------------------------------
 
     def _open_virtual(self, bus: BusConfig) -> can.BusABC:
-        return can.Bus(interface='virtual', channel=f'{self._run_id}-{bus.channel}',
-                       fd=bus.fd, preserve_timestamps=True)
+        return open_virtual_bus(f'{self._run_id}-{bus.channel}', fd=bus.fd,
+                                fast=self._fast_can)
 
     def _bridge_bus(self, bus: BusConfig) -> _TimedBus:
         # the bridge's bus `can0` meets the mock's bus of the same layout position

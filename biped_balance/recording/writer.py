@@ -110,6 +110,35 @@ class _FlushingMcapWriter(McapWriter):
         if bio.tell() >= self.chunk_bytes:
             self.close_chunk()
 
+    def write_many(self, timestamp: int, pairs: list[tuple[Connection, bytes]]) -> None:
+        """`write` of several messages with one log time: one buffer write for all."""
+        chunk = self.chunk
+        if timestamp < chunk.message_start_time:
+            chunk.message_start_time = timestamp
+            if timestamp < self.message_start_time:
+                self.message_start_time = timestamp
+        if timestamp > chunk.message_end_time:
+            chunk.message_end_time = timestamp
+            if timestamp > self.message_end_time:
+                self.message_end_time = timestamp
+        bio = chunk.bio
+        pos = bio.tell()
+        stats = self.channel_stats
+        index = chunk.msgs
+        pack = _MESSAGE_HEAD.pack
+        parts = []
+        for conn, data in pairs:
+            cid = conn.id
+            stats[cid] += 1
+            index[cid].append((timestamp, pos))
+            head = pack(0x05, 22 + len(data), cid, 0, timestamp, timestamp)
+            parts.append(head)
+            parts.append(data)
+            pos += 31 + len(data)
+        bio.write(b''.join(parts))
+        if pos >= self.chunk_bytes:
+            self.close_chunk()
+
     def close_chunk(self) -> None:
         # rosbags' close_chunk, with each message index packed in one struct call
         chunk = self.chunk
@@ -365,18 +394,17 @@ class BagWriter:
             for topic, message in items:
                 self.write(topic, message, stamp_ns)
             return
-        store = self._storage_write
         counts = writer.counts
-        n = 0
+        batch = []
         for topic, message in items:
             conn = conns.get(topic)
             if conn is None or not isinstance(message, (bytes, bytearray, memoryview)):
                 self.write(topic, message, stamp_ns)
                 continue
-            store(conn, stamp_ns, message)
+            batch.append((conn, message))
             counts[conn.id] += 1
-            n += 1
-        if n:
+        if batch:
+            writer.storage.write_many(stamp_ns, batch)  # type: ignore[union-attr]
             if stamp_ns < writer.min_timestamp:
                 writer.min_timestamp = stamp_ns
             if stamp_ns > writer.max_timestamp:

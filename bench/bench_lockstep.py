@@ -1,4 +1,4 @@
-"""Lockstep runner speed on pilot-slope: realtime factor (bag included) and cost per stage per tick."""
+"""Lockstep runner speed on pilot-slope: realtime factor (bag included), cost per stage per tick."""
 
 from __future__ import annotations
 

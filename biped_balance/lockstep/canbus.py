@@ -1,4 +1,4 @@
-"""python-can's `virtual` bus with a cheaper frame copy and non-blocking receive for the lockstep loop."""
+"""python-can's `virtual` bus with a cheaper frame copy and receive, for the lockstep loop."""
 
 from __future__ import annotations
 

@@ -46,13 +46,19 @@ hardware_bridge:
       dead_high_counts: 65535       # ... or at/above this (full scale) ...
       dead_cycles: 3                # ... for this many samples in a row is dead
       stuck_cycles: 50              # identical counts this many samples while another cell varies
+                                    # (or all cells of one frame identical: frozen board)
+      rail_margin_counts: 655       # within 655 counts (1 %) of a rail counts as at the rail
 
     encoders:
       counts_per_motor_rev: 2000    # 500 CPT x4 quadrature (Maxon RE25)
       gear_ratio: [66.0, 66.0, 28.0, 28.0, 111.0, 111.0]
       sign: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
       zero_offset_rad: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-      max_step_counts: 4000         # larger jumps between two samples are implausible (fault)
+      # fastest plausible joint speed: a frame whose encoder step exceeds
+      # ceil(speed * counts_per_rad / loop_rate_hz) per cycle since the joint's last accepted
+      # sample is dropped (fault encoder_jump): 179 counts (pitch, gear 28), 421 (roll, 66),
+      # 707 (swing, sway, 111) at 20 rad/s, 1 kHz. (~3x a falling robot's ankle speed.)
+      max_joint_speed_radps: 20.0
       # dead (frozen) encoder: counter unchanged for frozen_cycles samples while the partner
       # joint (the other ankle of the same plane, coupled through the body) moved
       # partner_motion_counts or more; 'none' = no partner, not checked
@@ -73,7 +79,9 @@ hardware_bridge:
 
     command_timeout_s: 0.005        # a command older than this -> zero torque + fault
     board_silent_cycles: 5          # a board unheard for more cycles -> fault, zero torque
-    max_counter_gap: 3              # rolling counter may skip up to 2 lost frames; else rejected
+    max_counter_gap: 6              # rolling counter may skip up to 5 lost frames (= board_silent_cycles)
+    counter_conflict_rejects: 4     # counter rejects of one message in 4 distinct cycles ...
+    counter_conflict_window_cycles: 16  # ... within 16 cycles: a second sender (fault)
     shutdown_zero_cycles: 10        # cycles of zero-torque frames (outputs disabled) delivered on shutdown
     shutdown_max_cycles: 200        # ... giving up (reported) if they cannot be sent by then
     reopen_backoff_initial_s: 0.01  # bus reopen back-off after a python-can error ...

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Final
@@ -19,6 +20,13 @@ BRIDGE_NODE: Final[str] = 'BRIDGE'
 #: Partner value meaning "no partner joint".
 NO_PARTNER: Final[str] = 'none'
 
+#: Default fastest plausible joint speed, rad/s: about 3x the ~6 rad/s at which a 0.5 m
+#: tall robot hits the ground when it falls (sqrt(2 g / L)), far above balancing motion.
+DEFAULT_MAX_JOINT_SPEED_RADPS: Final[float] = 20.0
+
+#: Default rail margin of the load-cell dead check: 1 % of a 16-bit converter's range.
+DEFAULT_RAIL_MARGIN_COUNTS: Final[int] = 655
+
 
 @dataclass(frozen=True)
 class LoadCellConfig:
@@ -35,7 +43,11 @@ class LoadCellConfig:
         dead_high_counts: ... or at or above this many ...
         dead_cycles: ... for this many samples in a row is dead (fault).
         stuck_cycles: identical counts for this many samples while another cell varies:
-            stuck (fault).
+            stuck (fault); every cell of one frame identical for this many samples (its
+            counter advancing): the frame's cells are frozen (fault).
+        rail_margin_counts: a cell within this many counts of a rail (at or below
+            `dead_low_counts + margin`, at or above `dead_high_counts - margin`) counts as
+            at the rail for the dead check (a saturated amplifier reads just off the rail).
     """
 
     newtons_per_count: tuple[float, ...]
@@ -48,6 +60,7 @@ class LoadCellConfig:
     dead_high_counts: int
     dead_cycles: int
     stuck_cycles: int
+    rail_margin_counts: int = 0
 
 
 @dataclass(frozen=True)
@@ -69,13 +82,21 @@ class BridgeConfig:
         encoder_frozen_cycles: counter unchanged this many samples while the partner moved
             `encoder_partner_motion_counts`: dead encoder (fault).
         encoder_partner_motion_counts: see above.
-        max_step_counts: a counter step larger than this between two samples is a fault.
+        max_step_counts: per joint, the largest plausible counter step in one cycle
+            (`ceil(max_joint_speed_radps * counts_per_rad / loop_rate_hz)`, or the YAML's
+            `encoders.max_step_counts` for every joint); a frame whose step exceeds it times
+            the cycles since the joint's last accepted sample is rejected (`encoder_jump`).
         velocity_cutoff_hz: differentiating filter cut-off, Hz.
         dacs: per-joint D/A conversion.
         command_timeout_s: maximum command age, s.
         board_silent_cycles: a board unheard for more cycles than this is a fault.
         max_counter_gap: a rolling counter may advance by 1..this (lost frames); other
-            values (repeat, jump) reject the frame.
+            values (repeat, jump) reject the frame. At least `board_silent_cycles + 1`, so a
+            board back within the silence tolerance is accepted on its first frame.
+        counter_conflict_rejects: counter rejects of one message in this many distinct
+            cycles ...
+        counter_conflict_window_cycles: ... within this many cycles: two senders on one id
+            (fault `counter_conflict`).
         shutdown_zero_cycles: cycles whose zero-torque frames must all be delivered on
             shutdown.
         shutdown_max_cycles: the shutdown gives up after this many cycles (frames that
@@ -98,7 +119,7 @@ class BridgeConfig:
     encoder_partners: tuple[str, ...]
     encoder_frozen_cycles: int
     encoder_partner_motion_counts: int
-    max_step_counts: int
+    max_step_counts: tuple[int, ...]
     velocity_cutoff_hz: float
     dacs: tuple[DacCalibration, ...]
     command_timeout_s: float
@@ -110,11 +131,18 @@ class BridgeConfig:
     reopen_backoff_max_s: float
     max_frames_per_cycle: int
     source: str = ''
+    counter_conflict_rejects: int = 4
+    counter_conflict_window_cycles: int = 16
 
     @property
     def loop_rate_hz(self) -> float:
         """The cycle rate, Hz."""
         return self.layout.loop_rate_hz
+
+    @property
+    def command_timeout_cycles(self) -> int:
+        """Cycles a command is used for at most: `round(command_timeout_s * loop_rate_hz)`."""
+        return max(1, round(self.command_timeout_s * self.layout.loop_rate_hz))
 
 
 def _signal_owner(layout: BusLayout) -> dict[str, str]:
@@ -183,6 +211,9 @@ def bridge_config_from_params(params: Params, base_dir: Path | None = None) -> B
         dead_high_counts=dead_high,
         dead_cycles=params.get_int(f'{lc}.dead_cycles', 3, lo=1, hi=100_000),
         stuck_cycles=params.get_int(f'{lc}.stuck_cycles', 50, lo=2, hi=1_000_000),
+        rail_margin_counts=params.get_int(
+            f'{lc}.rail_margin_counts', DEFAULT_RAIL_MARGIN_COUNTS, lo=0,
+            hi=max(0, (dead_high - dead_low) // 4)),
     )
 
     e = 'encoders'
@@ -213,14 +244,27 @@ def bridge_config_from_params(params: Params, base_dir: Path | None = None) -> B
         if p != NO_PARTNER and (p not in joints or p == joints[i]):
             raise params.fail(f'{e}.partner_joints[{i}]', f'{p!r} is not another joint')
 
-    max_step = params.get_int(f'{e}.max_step_counts', 4000, lo=1, hi=1 << 62)
-    half = 1 << (min(widths) - 1)
-    if max_step >= half:
-        raise params.fail(
-            f'{e}.max_step_counts',
-            f'{max_step} must be below half the {min(widths)}-bit counter range ({half}): '
-            'a larger step cannot be told from a wrap-around',
+    rate = layout.loop_rate_hz
+    if params.has(f'{e}.max_step_counts'):
+        max_step = (params.get_int(f'{e}.max_step_counts', lo=1, hi=1 << 62),) * n
+        step_key = f'{e}.max_step_counts'
+    else:
+        speeds = params.get_floats(f'{e}.max_joint_speed_radps', n, DEFAULT_MAX_JOINT_SPEED_RADPS,
+                                   lo=1e-3, hi=1e5)
+        max_step = tuple(
+            max(1, math.ceil(speeds[i] / abs(encoders[i].rad_per_count) / rate - 1e-9))
+            for i in range(n)
         )
+        step_key = f'{e}.max_joint_speed_radps'
+    for i, w in enumerate(widths):
+        half = 1 << (w - 1)
+        if max_step[i] >= half:
+            raise params.fail(
+                step_key,
+                f'{joints[i]}: a step of {max_step[i]} counts per cycle must be below half the '
+                f'{w}-bit counter range ({half}): a larger step cannot be told from a '
+                'wrap-around',
+            )
 
     d = 'dac'
     effs = params.get_floats(f'{d}.efficiency', n, lo=1e-6, hi=1.0)
@@ -274,6 +318,20 @@ def bridge_config_from_params(params: Params, base_dir: Path | None = None) -> B
         default=1,
     )
     max_frames = params.get_int('max_frames_per_cycle', 64, lo=2 * rx_per_cycle, hi=100_000)
+    silent = params.get_int('board_silent_cycles', 5, lo=1, hi=126)
+    # A board silent for up to `silent` cycles is tolerated (a warning); the counter of its
+    # first frame back then skips `silent` frames: that gap must be accepted, or the frame
+    # is dropped and the tolerance is one cycle shorter than configured.
+    gap = params.get_int('max_counter_gap', silent + 1, lo=1, hi=127)
+    if gap < silent + 1:
+        raise params.fail(
+            'max_counter_gap',
+            f'{gap} is below board_silent_cycles + 1 = {silent + 1}: the first frame of a '
+            f'board back after {silent} silent cycles (tolerated) would be dropped',
+        )
+    conflict_n = params.get_int('counter_conflict_rejects', 4, lo=2, hi=1000)
+    conflict_w = params.get_int('counter_conflict_window_cycles', 16, lo=conflict_n,
+                                hi=100_000)
     return BridgeConfig(
         layout=layout,
         joint_names=joints,
@@ -293,8 +351,8 @@ def bridge_config_from_params(params: Params, base_dir: Path | None = None) -> B
         velocity_cutoff_hz=params.get_float(f'{e}.velocity_cutoff_hz', 50.0, lo=1e-3, hi=1e5),
         dacs=dacs,
         command_timeout_s=params.get_float('command_timeout_s', 0.005, lo=1e-5, hi=10.0),
-        board_silent_cycles=params.get_int('board_silent_cycles', 5, lo=1, hi=10_000),
-        max_counter_gap=params.get_int('max_counter_gap', 3, lo=1, hi=254),
+        board_silent_cycles=silent,
+        max_counter_gap=gap,
         shutdown_zero_cycles=zero_cycles,
         shutdown_max_cycles=params.get_int(
             'shutdown_max_cycles', max(200, 2 * zero_cycles), lo=zero_cycles, hi=1_000_000
@@ -303,6 +361,8 @@ def bridge_config_from_params(params: Params, base_dir: Path | None = None) -> B
         reopen_backoff_max_s=params.get_float('reopen_backoff_max_s', 1.0, lo=backoff0, hi=3600),
         max_frames_per_cycle=max_frames,
         source=params.source,
+        counter_conflict_rejects=conflict_n,
+        counter_conflict_window_cycles=conflict_w,
     )
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Final
@@ -40,8 +41,25 @@ CMD_OUTPUTS_ENABLED: Final[int] = 0x01
 #: the previous cycle's command: lag 0).
 _ACK_LAG_WARN: Final[int] = 2
 
+#: DAC_ACK lag (frames) from which it is a fault (`dac_ack_mismatch`): the D/A board's
+#: own watchdog (10 ms) zeroes its outputs by then, so the board is not following us.
+ACK_LAG_FAULT: Final[int] = 10
+
+#: Consecutive cycles with a failed send on a bus (its sockets kept open and the zero
+#: frames retried every cycle) after which the bus is closed and reopened with back-off.
+#: 10 cycles: the D/A board's watchdog (10 ms) has zeroed the outputs by then.
+SEND_FAILS_BEFORE_REOPEN: Final[int] = 10
+
 #: Tolerance on scheduled times (float sums of cycle times), s.
 _TIME_EPS_S: Final[float] = 1e-9
+
+#: Rejected encoder samples in a row from which a joint is "off track" (an offset, not a
+#: spike): only a frame that jumps back within the joint's reach is accepted again.
+OFFSET_FRAMES: Final[int] = 3
+
+#: A repeated or older rolling counter keeps the sequence unless it happens this many
+#: times in a row (then the sequence is resynchronised to the new counter).
+RESYNC_REJECTS: Final[int] = 3
 
 #: Cycles a bus must run without error before its reopen back-off is reset.
 _BACKOFF_RESET_CYCLES: Final[int] = 100
@@ -67,6 +85,20 @@ class _Command:
     stamp_s: float
     efforts_nm: list[float]  # in configured joint order
     error: str  # '' when valid
+    cycle: int = 0  # cycles run when it was set
+
+
+def _real(value: object) -> float | None:
+    """`value` as a float if it is a finite real number (not a bool), else None."""
+    if type(value) is float:  # the common case, first
+        return value if math.isfinite(value) else None
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        return None  # str, None, complex, numpy.bool_, Decimal ...
+    try:
+        x = float(value)
+    except (OverflowError, TypeError, ValueError):  # 10**400
+        return None
+    return x if math.isfinite(x) else None
 
 
 class _BusState:
@@ -77,6 +109,9 @@ class _BusState:
         'good_cycles',
         'reopen_at_s',
         'rx',
+        'rx_failed',
+        'send_fail_run',
+        'send_failed',
         'tx',
         'was_open',
     )
@@ -90,6 +125,9 @@ class _BusState:
         self.was_open = False
         self.rx: list[str] = []
         self.tx: list[str] = []
+        self.rx_failed = False  # a receive failed this cycle: closed after the send
+        self.send_failed = False  # a send failed this cycle
+        self.send_fail_run = 0  # consecutive cycles with a failed send
 
 
 class _RxMessage:
@@ -104,6 +142,7 @@ class _RxMessage:
         'fresh',
         'heard',
         'name',
+        'reject_cycles',
         'rejects_in_row',
         'status',
         'status_i',
@@ -116,6 +155,7 @@ class _RxMessage:
         self.status_i = status_i
         self.counter: int | None = None
         self.rejects_in_row = 0
+        self.reject_cycles: list[int] = []  # distinct cycles of the last counter rejects
         self.status = 0
         self.fresh = 0
         self.heard: int | None = None  # cycle of the last frame taken
@@ -212,6 +252,17 @@ class BridgeCore:
             sat_sig = _suffix(ack_sigs, '_SATURATED')
             self._ack_last_i = ack_sigs.index(last_sig) if last_sig else None
             self._ack_sat_i = ack_sigs.index(sat_sig) if sat_sig else None
+        # The enable bit sent with each counter of the first D/A frame (what DAC_ACK's
+        # LAST_COMMAND names); None: not sent in the last 128 frames.
+        self._sent_enabled: list[bool | None] = [None] * 256
+        self._ack_fault = ''  # this cycle's DAC_ACK mismatch ('' if none)
+        self._ack_mismatches = 0
+        self._conflicts: list[str] = []  # this cycle's counter_conflict faults
+        self._foreign: dict[str, int] = {}  # this cycle's frames on ids the bridge sends
+        self._last_now_s: float | None = None
+        self._clock_stalls = 0
+        self._close_sent: bool | None = None
+        self._close_error = ''
 
         lc = config.load_cells
         m = len(config.cell_names)
@@ -227,8 +278,10 @@ class BridgeCore:
         self._right = [i for i, c in enumerate(config.cell_names) if c.startswith('right_')]
         self._left_tab = tuple((i, lc.x_in_sole_m[i], lc.y_in_sole_m[i]) for i in self._left)
         self._right_tab = tuple((i, lc.x_in_sole_m[i], lc.y_in_sole_m[i]) for i in self._right)
-        self._dead_lo = lc.dead_low_counts
-        self._dead_hi = lc.dead_high_counts
+        # rail zones of the dead check (a cell at or beyond them counts as at the rail)
+        self._dead_lo = lc.dead_low_counts + lc.rail_margin_counts
+        self._dead_hi = lc.dead_high_counts - lc.rail_margin_counts
+        self._cell_msgs = [r for r in self._rx.values() if r.cells]
         self._tare: TareAccumulator | None = None
         self._tare_check_force = True
         self._total_force_n = 0.0  # both feet, last cycle, current calibration
@@ -244,7 +297,7 @@ class BridgeCore:
         self._zero_rad = [c.zero_offset_rad for c in config.encoders]
         self._last_raw: list[int | None] = [None] * n
         self._unwrapped = [0] * n
-        self._max_step = config.max_step_counts
+        self._max_step = list(config.max_step_counts)
         self._pos = list(self._zero_rad)
         self._vel = [0.0] * n
         self._vel_t: list[float | None] = [None] * n
@@ -253,6 +306,9 @@ class BridgeCore:
         self._wc = 2.0 * math.pi * config.velocity_cutoff_hz
         self._enc_fresh = [False] * n
         self._enc_heard = [0] * n  # cycle of each joint's last encoder sample
+        self._off_run = [0] * n  # consecutive rejected (implausible) samples per joint
+        self._rej_raw = [0] * n  # raw counts of the last rejected sample
+        self._rej_cycle = [0] * n  # ... and its cycle
         self._cycle_step = [0] * n
         self._cells_fresh = False
         self._frozen_run = [0] * n
@@ -269,6 +325,7 @@ class BridgeCore:
             (d.torque_per_code_nm, d.torque_limit_nm, d.code_min, d.code_max) for d in config.dacs
         ]
         self._ready = False
+        self._timeout_cycles = config.command_timeout_cycles
 
         self._command: _Command | None = None
         self._cycle = 0
@@ -326,9 +383,16 @@ class BridgeCore:
     ) -> None:
         """Store the latest joint torque command (checked now, applied by `cycle`).
 
-        A command naming other joints than the configured set, with a length mismatch or a
-        non-finite value replaces the previous one as an invalid command: the next cycles
-        send zero torque with a `command_invalid` fault until a valid command arrives.
+        A command naming other joints than the configured set, with a length mismatch, or
+        with an effort or stamp that is not a finite real number (a bool, a string, None,
+        a complex, an int too large for a float, NaN, inf) replaces the previous one as an
+        invalid command: the next cycles send zero torque with a `command_invalid` fault
+        until a valid command arrives. Never raises.
+
+        A valid command is used by the next `config.command_timeout_cycles` cycles at most
+        (5 at 1 kHz and 5 ms: counted in cycles, so the count does not depend on the float
+        rounding of absolute times) and only while its stamp is at most
+        `command_timeout_s` old.
 
         Args:
             stamp_s: stamp of the sample the command was computed from, s.
@@ -337,34 +401,38 @@ class BridgeCore:
         """
         error = ''
         efforts = [0.0] * self._n_joints
+        stamp = _real(stamp_s)
         try:
             names = list(names)
-            values = [float(v) for v in efforts_nm]
-            stamp = float(stamp_s)
-        except (TypeError, ValueError) as exc:
-            names, values, stamp = [], [], math.nan
-            error = f'command_invalid: not numbers ({exc})'
-        if not error and not math.isfinite(stamp):
-            error = f'command_invalid: stamp {stamp} is not finite'
-        if not error and len(names) != len(values):
-            error = f'command_invalid: {len(names)} names but {len(values)} efforts'
-        if not error and (len(set(names)) != len(names) or set(names) != self._joint_set):
-            missing = sorted(self._joint_set - set(names))
-            unknown = sorted(set(names) - self._joint_set)
+            raw = list(efforts_nm)
+            name_set = set(names)
+        except Exception as exc:  # not iterables, unhashable names ...
+            names, raw, name_set = [], [], set()
+            error = f'command_invalid: names / efforts are not sequences ({exc})'
+        if not error and stamp is None:
+            error = f'command_invalid: stamp {stamp_s!r} is not a finite real number'
+        if not error and len(names) != len(raw):
+            error = f'command_invalid: {len(names)} names but {len(raw)} efforts'
+        if not error and (len(name_set) != len(names) or name_set != self._joint_set):
+            missing = sorted(self._joint_set - name_set, key=str)
+            unknown = sorted(name_set - self._joint_set, key=str)
             error = (
                 f'command_invalid: joint names {names} are not the configured set '
                 f'(missing {missing}, unknown {unknown}, duplicates '
-                f'{len(names) != len(set(names))})'
+                f'{len(names) != len(name_set)})'
             )
         if not error:
-            for name, v in zip(names, values, strict=True):
-                if not math.isfinite(v):
-                    error = f'command_invalid: effort of {name} is {v}'
+            index = self._joint_index
+            for name, v in zip(names, raw, strict=True):
+                x = _real(v)
+                if x is None:
+                    error = f'command_invalid: effort of {name} is {v!r}, not a finite real number'
                     break
-                efforts[self._joint_index[name]] = v
+                efforts[index[name]] = x
         if error:
             self._command_rejects += 1
-        self._command = _Command(stamp if math.isfinite(stamp) else -math.inf, efforts, error)
+        self._command = _Command(-math.inf if stamp is None or error else stamp, efforts,
+                                 error, self._cycle)
 
     @property
     def latched_fault(self) -> str:
@@ -388,10 +456,18 @@ class BridgeCore:
     def rezero_encoders(self) -> None:
         """Make the next encoder sample the new zero of every joint (as at start-up).
 
-        The way out of a persistent `encoder_jump` (e.g. a counter board reset, or an outage
-        long enough for a counter to move more than `max_step_counts`): the angles restart
-        at their zero offsets, the velocity filters at 0.
+        For a counter board that restarted (its counts no longer relate to the old zero):
+        the angles restart at their zero offsets, the velocity filters at 0. Not needed
+        after a spike or an outage: the step limit grows with the cycles since a joint's
+        last accepted sample, so the true counts are accepted again by themselves.
+
+        Raises:
+            RuntimeError: the torque is enabled (moving the angles under a running
+                controller would make it jump); disable the outputs first.
         """
+        if self._torque_enabled:
+            msg = 'rezero refused: the torque is enabled (disable the outputs first)'
+            raise RuntimeError(msg)
         n = self._n_joints
         self._last_raw = [None] * n
         self._unwrapped = [0] * n
@@ -400,6 +476,7 @@ class BridgeCore:
         self._vel_t = [None] * n
         self._frozen_run = [0] * n
         self._partner_motion = [0] * n
+        self._off_run = [0] * n
         self._ready = False
 
     def start_tare(self, n_samples: int | None = None, *, unloaded_confirmed: bool = False
@@ -484,19 +561,37 @@ class BridgeCore:
             if b.bus is None:
                 self._open_bus(b, now_s)
 
-    def close(self) -> None:
-        """Close the buses; if the shutdown frames were not all sent, send one zero frame each."""
-        if self._opened and not self.shutdown_complete:
-            self._send_commands([0] * self._n_joints, enabled=False, now_s=math.nan)
+    def close(self) -> bool | None:
+        """Send one round of zero-torque frames (outputs disabled), then close the buses.
+
+        The zero frames are always tried, also after a completed shutdown and during a
+        reopen back-off (a closed bus is opened once more for them, ignoring the
+        back-off). Never raises for a bus error: the outcome is returned and kept in
+        `diagnostics().close_zero_sent` / `close_error`.
+
+        Returns:
+            True if every zero frame went out, False if one could not be sent, None if the
+            core was never opened (nothing was ever sent) or was already closed.
+        """
+        if self._closed:
+            return None
+        sent: bool | None = None
+        if self._opened:
+            for b in self._buses:
+                if b.bus is None:
+                    self._open_bus(b, math.nan)
+            before = self._frames_sent
+            errors = self._send_round([0] * self._n_joints, enabled=False, now_s=math.nan)
+            sent = not errors and self._frames_sent - before == len(self._tx)
+            if not sent:
+                down = [b.config.name for b in self._buses if b.bus is None]
+                self._close_error = '; '.join(errors) or f'bus(es) {down} could not be opened'
         for b in self._buses:
-            if b.bus is not None:
-                try:
-                    b.bus.shutdown()
-                except Exception as exc:  # closing must not raise; report it
-                    self._last_error = f'{b.config.name}: shutdown failed: {exc}'
-                b.bus = None
+            self._shutdown_bus(b)
         self._closed = True
         self._opened = False
+        self._close_sent = sent
+        return sent
 
     def __enter__(self) -> BridgeCore:
         return self
@@ -508,6 +603,10 @@ class BridgeCore:
 
     def cycle(self, now_s: float) -> BridgeOutputs:
         """Run one cycle at time `now_s` and return its outputs.
+
+        No exception raised by a bus (python-can, OS or any other error of its `recv` /
+        `send` / factory) escapes: it is reported as a fault and the outputs are returned.
+        A `now_s` not later than the previous cycle's is the fault `clock_stalled`.
 
         Raises:
             ValueError: now_s is not finite (a caller bug; nothing is sent).
@@ -532,6 +631,19 @@ class BridgeCore:
         self._enc_fresh = [False] * n
         self._cells_fresh = False
         self._jump_event = ''
+        self._ack_fault = ''
+        if self._conflicts:
+            self._conflicts = []
+        if self._foreign:
+            self._foreign = {}
+        last_now = self._last_now_s
+        self._last_now_s = now_s
+        if last_now is not None and now_s <= last_now:
+            self._clock_stalls += 1
+            faults.append(
+                f'clock_stalled: cycle time {now_s!r} s does not advance past the previous '
+                f'{last_now!r} s'
+            )
 
         # 1. receive and apply the frames waiting on every bus
         max_frames = cfg.max_frames_per_cycle
@@ -539,6 +651,7 @@ class BridgeCore:
         rx_map = self._rx
         take = self._take
         for b in self._buses:
+            b.rx_failed = b.send_failed = False
             if b.bus is None:
                 if now_s >= b.reopen_at_s - _TIME_EPS_S:
                     self._open_bus(b, now_s)
@@ -549,27 +662,37 @@ class BridgeCore:
                     )
                     continue
             recv = b.bus.recv
-            for _ in range(max_frames):  # bounded: a backlog is never read in one cycle
+            # One frame more than the bound is read: exactly `max_frames` waiting is no
+            # backlog; a (max_frames + 1)-th frame is (it is still used).
+            for _ in range(max_frames + 1):
                 try:
                     msg = recv(timeout=0.0)
-                except (can.CanError, OSError, ValueError) as exc:
-                    self._bus_error(b, now_s, 'receive', exc)
-                    faults.append(f'bus_error: {b.config.name} receive: {exc}')
+                    if msg is None:
+                        break
+                    frame = decode(msg)
+                except Exception as exc:  # any bus error: reported, never raised
+                    self._bus_error(b, now_s, 'receive', exc, close=False)
+                    b.rx_failed = True
+                    faults.append(f'bus_error: {b.config.name} receive: '
+                                  f'{type(exc).__name__}: {exc}')
                     break
-                if msg is None:
-                    break
-                frame = decode(msg)
                 if frame is not None:
                     rx = rx_map.get(frame[0].name)
                     if rx is not None:
                         take(rx, frame[1])
-                    else:  # a frame the bridge sends (another sender on the bus): ignored
+                    else:  # a frame on an id the bridge sends: another sender on the bus
                         name = frame[0].name
                         self._ignored[name] = self._ignored.get(name, 0) + 1
-            else:  # the bound was hit: frames are still waiting, what was read is old
+                        self._foreign[name] = self._foreign.get(name, 0) + 1
+            else:  # more than the bound was waiting: what was read is old
                 faults.append(
                     f'rx_backlog: {b.config.name} has more than {max_frames} frames waiting'
                 )
+        if self._foreign:
+            faults.extend(
+                f'foreign_command: {k} x{v} received from another sender (the bridge alone '
+                'sends this id)' for k, v in self._foreign.items()
+            )
 
         # 2. per-message and per-board checks (strings only built when something is wrong)
         for rx in rx_list:
@@ -592,6 +715,10 @@ class BridgeCore:
                 self._ready = True
         if self._jump_event:
             faults.append(self._jump_event)
+        if self._conflicts:
+            faults.extend(self._conflicts)
+        if self._ack_fault:
+            faults.append(self._ack_fault)
 
         # 3. encoders: angle, velocity (DifferentiatingFilter inlined), frozen counter
         pos = self._pos
@@ -664,13 +791,21 @@ class BridgeCore:
         elif cmd.error:
             faults.append(cmd.error)
         else:
+            # Counted in cycles (exact, and immune to a frozen clock) and in stamp age
+            # (a command computed from an old sample), with 1 ns of float tolerance.
             age = now_s - cmd.stamp_s
             timeout = cfg.command_timeout_s
-            if age > timeout:
+            held = cyc - cmd.cycle
+            if held > self._timeout_cycles:
+                faults.append(
+                    f'command_stale: set {held} cycles ago > timeout '
+                    f'{self._timeout_cycles} cycles'
+                )
+            elif age > timeout + _TIME_EPS_S:
                 faults.append(
                     f'command_stale: age {age * 1e3:.1f} ms > timeout {timeout * 1e3:.1f} ms'
                 )
-            elif age < -timeout:
+            elif age < -timeout - _TIME_EPS_S:
                 faults.append(f'command_stale: stamp {-age * 1e3:.1f} ms in the future')
         shutting = self._shutdown_left is not None
         if self._reset_requested:
@@ -700,9 +835,17 @@ class BridgeCore:
             codes = [0] * n
             applied = [0.0] * n
         sent_before = self._frames_sent
-        send_errors = self._send_commands(codes, enabled=enabled, now_s=now_s)
+        send_errors = self._send_round(codes, enabled=enabled, now_s=now_s)
         if send_errors:
             faults.extend(send_errors)
+            if enabled:
+                # A frame of this round failed: the round's frames already out (classic
+                # layout: DAC_COMMAND_A before a failed _B) are superseded at once by zero
+                # frames with the outputs disabled, on every command id; the cycle reports
+                # the fault with the torque disabled.
+                enabled = False
+                applied = [0.0] * n
+                faults.extend(self._send_round([0] * n, enabled=False, now_s=now_s))
         # An orderly shutdown is not a fault: its stale command (no one commands any more)
         # must not leave a latched fault behind.
         if faults and self._armed and not self._latched and not shutting:
@@ -710,10 +853,24 @@ class BridgeCore:
         if shutting and not self.shutdown_complete:
             self._shutdown_step(self._frames_sent - sent_before)
 
-        # 6. bookkeeping
+        # 6. bookkeeping. A bus whose receive failed, or whose sends failed for
+        # SEND_FAILS_BEFORE_REOPEN cycles in a row, is closed now (after this cycle's zero
+        # frames were tried on it) and reopened with back-off; a send error alone keeps
+        # the bus open so that the zero frames are retried every cycle.
         reset_backoff = self.config.reopen_backoff_initial_s
         for b in self._buses:
-            if b.bus is not None:
+            if b.bus is None:
+                continue
+            if b.send_failed:
+                b.send_fail_run += 1
+            elif b.send_fail_run:
+                b.send_fail_run = 0
+            if b.rx_failed or b.send_fail_run >= SEND_FAILS_BEFORE_REOPEN:
+                self._close_failed(b, now_s)
+                continue
+            if b.send_failed:
+                b.good_cycles = 0
+            else:
                 b.good_cycles += 1
                 if b.good_cycles == _BACKOFF_RESET_CYCLES:
                     b.backoff_s = reset_backoff
@@ -772,13 +929,14 @@ class BridgeCore:
                         # frame) keeps the sequence, unless it happens 3 times in a row;
                         # a jump ahead resynchronises at once (the next frame must follow).
                         rx.rejects_in_row += 1
-                        if (step != 0 and step <= 128) or rx.rejects_in_row >= 3:
+                        if (step != 0 and step <= 128) or rx.rejects_in_row >= RESYNC_REJECTS:
                             rx.counter = c
                             rx.rejects_in_row = 0
                         self._counter_rejects[rx.name] += 1
                         self._events.append(
                             f'counter_reject: {rx.name} counter {c} after {last} (frame dropped)'
                         )
+                        self._note_reject(rx)
                         return
                     self._frames_lost[rx.name] += step - 1
                     self._events.append(f'frames_lost: {rx.name} {step - 1} before counter {c}')
@@ -786,17 +944,26 @@ class BridgeCore:
             rx.rejects_in_row = 0
         if rx.encoders:
             last_raw = self._last_raw
+            heard = self._enc_heard
+            max_step = self._max_step
+            off = self._off_run
+            cyc = self._cycle
             steps = []
             for j, s, mask, half in rx.encoders:
                 raw = values[s] & mask
                 lr = last_raw[j]
                 d = 0 if lr is None else ((raw - lr + half) & mask) - half
-                if d > self._max_step or d < -self._max_step:
-                    self._implausible[rx.name] += 1
-                    self._jump_event = (
-                        f'encoder_jump: {self.config.joint_names[j]} jumped {d} counts '
-                        f'(> {self._max_step}) in {rx.name} (frame dropped)'
-                    )
+                # plausible: the joint's fastest motion over the cycles since its last
+                # accepted sample (so the true counts are accepted again after a spike
+                # or an outage, however the joint moved meanwhile)
+                gap = cyc - heard[j]
+                lim = max_step[j] * gap if gap > 1 else max_step[j]
+                if off[j]:
+                    if not self._back_on_track(j, raw, d, lim, mask, half):
+                        self._reject_step(rx, j, raw, d, lim, gap)
+                        return
+                elif d > lim or d < -lim:
+                    self._reject_step(rx, j, raw, d, lim, gap)
                     return
                 steps.append((j, raw, d))
             unwrapped = self._unwrapped
@@ -807,7 +974,8 @@ class BridgeCore:
                 unwrapped[j] += d
                 cstep[j] += d
                 efresh[j] = True
-                self._enc_heard[j] = self._cycle
+                heard[j] = cyc
+                off[j] = 0
         rx.fresh += 1
         rx.heard = self._cycle
         self._frames_received[rx.name] += 1
@@ -828,19 +996,92 @@ class BridgeCore:
                 counts[i] = c
                 seen[i] = True
         if rx is self._ack:
-            if self._ack_last_i is not None and self._tx and self._frames_sent:
-                lag = (self._tx[0].counter - 1 - values[self._ack_last_i]) % 256
-                self._ack_lag = lag
-                if lag >= _ACK_LAG_WARN:
-                    self._events.append(
-                        f'dac_ack_lag: the D/A board applies commands {lag} frames behind'
-                    )
+            if self._ack_last_i is not None and self._tx:
+                self._check_ack(values[self._ack_last_i], rx.status)
             if self._ack_sat_i is not None:
                 self._ack_saturated = values[self._ack_sat_i]
                 if self._ack_saturated:
                     self._events.append(
                         f'dac_saturated: channel mask 0x{self._ack_saturated:02X}'
                     )
+
+    def _back_on_track(self, j: int, raw: int, d: int, lim: int, mask: int, half: int) -> bool:
+        """After rejected frames of joint j: is this one plausible again?
+
+        It must lie within the joint's reach from its last accepted sample (`d` within
+        `lim`). After `OFFSET_FRAMES` or more rejected frames that followed each other
+        smoothly (an offset, e.g. a counter board reset, not a spike), it must also jump
+        back from them: a smooth continuation of the offset track is never taken for
+        motion, however long the outage made the reach.
+        """
+        if d > lim or d < -lim:
+            return False
+        if self._off_run[j] < OFFSET_FRAMES:
+            return True
+        gap = self._cycle - self._rej_cycle[j]
+        back = ((raw - self._rej_raw[j] + half) & mask) - half
+        reach = self._max_step[j] * (gap if gap > 1 else 1)
+        return back > reach or back < -reach
+
+    def _reject_step(self, rx: _RxMessage, j: int, raw: int, d: int, lim: int, gap: int) -> None:
+        """Drop a frame whose step of joint j is implausible; report it (fault)."""
+        self._implausible[rx.name] += 1
+        run = self._off_run[j] + 1
+        self._off_run[j] = run
+        self._rej_raw[j] = raw
+        self._rej_cycle[j] = self._cycle
+        held = (f'; {run} frames off track: counter board reset? rezero_encoders() with '
+                'the outputs disabled' if run >= OFFSET_FRAMES else '')
+        self._jump_event = (
+            f'encoder_jump: {self.config.joint_names[j]} jumped {d} counts '
+            f'(> {lim} in {max(gap, 1)} cycle(s)) in {rx.name} (frame dropped{held})'
+        )
+
+    def _note_reject(self, rx: _RxMessage) -> None:
+        """Count a counter reject; rejects in many recent cycles: two senders on one id."""
+        cyc = self._cycle
+        log = rx.reject_cycles
+        if log and log[-1] == cyc:
+            return
+        log.append(cyc)
+        n = self.config.counter_conflict_rejects
+        if len(log) > n:
+            del log[0]
+        window = self.config.counter_conflict_window_cycles
+        if len(log) == n and cyc - log[0] < window:
+            self._conflicts.append(
+                f'counter_conflict: {rx.name} counters rejected in {n} of the last '
+                f'{cyc - log[0] + 1} cycles (<= {window}): a second sender on this id?'
+            )
+
+    def _check_ack(self, last: int, status: int) -> None:
+        """Compare DAC_ACK (last applied counter, outputs-enabled bit) with what was sent."""
+        if self._frames_sent:
+            lag = (self._tx[0].counter - 1 - last) % 256
+            self._ack_lag = lag
+            if lag >= _ACK_LAG_WARN:
+                self._events.append(
+                    f'dac_ack_lag: the D/A board applies commands {lag} frames behind'
+                )
+        else:
+            lag = 0
+        ack_on = bool(status & ACK_OUTPUTS_ENABLED)
+        sent = self._sent_enabled[last]
+        if sent is None:
+            if not ack_on:
+                return  # idle board (start-up): nothing to compare
+            why = f'outputs enabled by a command {last} this bridge did not send'
+        elif ack_on != sent:
+            if not ack_on and status & STATUS_WATCHDOG:
+                return  # its watchdog zeroed the outputs: reported as dac_watchdog
+            why = (f'outputs {"enabled" if ack_on else "disabled"} by command {last}, '
+                   f'sent with the outputs {"enabled" if sent else "disabled"}')
+        elif lag >= ACK_LAG_FAULT:
+            why = f'its last applied command {last} is {lag} frames old'
+        else:
+            return
+        self._ack_mismatches += 1
+        self._ack_fault = f'dac_ack_mismatch: the D/A board reports {why}'
 
     def _check_message(self, rx: _RxMessage, faults: list[str]) -> None:
         events = self._events
@@ -884,7 +1125,8 @@ class BridgeCore:
             if self._dead_run[i] >= lc.dead_cycles:
                 faults.append(
                     f'load_cell_dead: {names[i]} at {self._counts[i]} counts '
-                    f'for {self._dead_run[i]} samples'
+                    f'for {self._dead_run[i]} samples (rail zones <= {self._dead_lo}, '
+                    f'>= {self._dead_hi})'
                 )
             if same[i] >= lc.stuck_cycles:
                 others = min(same[k] for k in range(self._n_cells) if k != i)
@@ -893,6 +1135,15 @@ class BridgeCore:
                         f'load_cell_stuck: {names[i]} frozen at {self._counts[i]} counts '
                         f'for {same[i]} samples while other cells vary'
                     )
+        # A frozen board (or frame): every cell of a frame identical while its counter
+        # advances; real converters always show some noise.
+        for rx in self._cell_msgs:
+            run = min(same[i] for i, _ in rx.cells)
+            if run >= lc.stuck_cycles:
+                faults.append(
+                    f'load_cells_frozen: all {len(rx.cells)} cells of {rx.name} ({rx.board}) '
+                    f'unchanged for {run} samples while its counter advanced'
+                )
 
     # -- send / bus helpers ---------------------------------------------------------------
 
@@ -911,12 +1162,20 @@ class BridgeCore:
                 f'; last error: {self._last_error or "none"}'
             )
 
-    def _send_commands(self, codes: list[int], *, enabled: bool, now_s: float) -> list[str]:
+    def _send_round(self, codes: list[int], *, enabled: bool, now_s: float) -> list[str]:
+        """Send one D/A frame per command message; return the errors ('' list if none).
+
+        With `enabled`, the round stops at the first failure (no later frame goes out
+        enabled); the caller then sends a zero round. Never raises.
+        """
         errors = []
         encode = self._codec.encode_values
         status = CMD_OUTPUTS_ENABLED if enabled else 0
+        sent_enabled = self._sent_enabled
         for tx in self._tx:
             b = self._buses[tx.bus_index]
+            if b.bus is None:
+                continue
             values = [0] * tx.n_values
             for j, k in tx.joints:
                 values[k] = codes[j]
@@ -924,42 +1183,62 @@ class BridgeCore:
                 values[tx.counter_i] = tx.counter
             if tx.status_i is not None:
                 values[tx.status_i] = status
-            msg = encode(tx.name, values)
-            if b.bus is None:
-                continue
             try:
-                b.bus.send(msg, timeout=0.0)
-            except (can.CanError, OSError, ValueError) as exc:
-                errors.append(f'bus_error: {b.config.name} send {tx.name}: {exc}')
-                self._bus_error(b, now_s, f'send {tx.name}', exc)
+                b.bus.send(encode(tx.name, values), timeout=0.0)
+            except Exception as exc:  # any bus error: reported, never raised
+                errors.append(f'bus_error: {b.config.name} send {tx.name}: '
+                              f'{type(exc).__name__}: {exc}')
+                self._bus_error(b, now_s, f'send {tx.name}', exc, close=False)
+                b.send_failed = True
+                if enabled:
+                    break
                 continue
             self._frames_sent += 1
-            tx.counter = (tx.counter + 1) % 256
+            c = tx.counter
+            if tx is self._tx[0]:
+                sent_enabled[c] = enabled
+                sent_enabled[(c + 128) & 0xFF] = None
+            tx.counter = (c + 1) & 0xFF
         return errors
 
     def _open_bus(self, b: _BusState, now_s: float) -> None:
         try:
             b.bus = self._factory(b.config)
-        except (can.CanError, OSError, ValueError) as exc:
+        except Exception as exc:  # any error of the factory: reported, retried with back-off
             self._bus_error(b, now_s, 'open', exc)
             return
         b.good_cycles = 0
+        b.send_fail_run = 0
         if b.was_open:
             self._bus_reopens += 1
         b.was_open = True
 
-    def _bus_error(self, b: _BusState, now_s: float, op: str, exc: BaseException) -> None:
+    def _bus_error(
+        self, b: _BusState, now_s: float, op: str, exc: BaseException, *, close: bool = True
+    ) -> None:
+        """Count and describe a bus error; `close`: close the bus and schedule a reopen."""
         self._bus_errors += 1
         self._last_error = f'{b.config.name}: {op} failed: {type(exc).__name__}: {exc}'
-        if b.bus is not None:
-            try:
-                b.bus.shutdown()
-            except Exception as close_exc:  # a dead bus may fail to close; keep going
-                self._last_error += f' (and shutdown failed: {close_exc})'
-            b.bus = None
+        if close:
+            self._close_failed(b, now_s)
+
+    def _close_failed(self, b: _BusState, now_s: float) -> None:
+        """Close a failed bus and schedule its reopen after the back-off (doubling)."""
+        self._shutdown_bus(b)
         b.reopen_at_s = (now_s if math.isfinite(now_s) else 0.0) + b.backoff_s
         b.backoff_s = min(2.0 * b.backoff_s, self.config.reopen_backoff_max_s)
         b.good_cycles = 0
+        b.send_fail_run = 0
+
+    def _shutdown_bus(self, b: _BusState) -> None:
+        """Shut a bus down (a dead bus may fail to: reported, never raised)."""
+        if b.bus is None:
+            return
+        try:
+            b.bus.shutdown()
+        except Exception as exc:
+            self._last_error += f' ({b.config.name}: shutdown failed: {type(exc).__name__}: {exc})'
+        b.bus = None
 
     # -- diagnostics ----------------------------------------------------------------------
 
@@ -988,6 +1267,10 @@ class BridgeCore:
             latched_fault=self._latched,
             shutdown_frames_sent=self._shutdown_frames,
             shutdown_error=self._shutdown_error,
+            close_zero_sent=self._close_sent,
+            close_error=self._close_error,
+            clock_stalls=self._clock_stalls,
+            dac_ack_mismatches=self._ack_mismatches,
             command_rejects=self._command_rejects,
             dac_ack_lag=self._ack_lag,
             dac_saturated_mask=self._ack_saturated,

@@ -112,7 +112,8 @@ class BridgeDiagnostics:
         late_frames: extra frames of a message arriving in one cycle, per message.
         frames_sent: frames sent.
         ignored_frames: frames of messages the bridge itself sends, received from another
-            sender on the bus (e.g. a second commander), ignored, per message.
+            sender on the bus (e.g. a second commander), per message: never used, and
+            each cycle that receives one reports the fault `foreign_command`.
         bus_errors: python-can errors (send, receive, open).
         bus_reopens: successful reopens.
         buses_up: bus name -> open.
@@ -131,6 +132,12 @@ class BridgeDiagnostics:
         shutdown_frames_sent: zero-torque frames delivered since `begin_shutdown()`.
         shutdown_error: why the shutdown gave up without delivering its zero frames
             ('' when delivered or not shutting down).
+        close_zero_sent: `close()` delivered its zero-torque frames (True), could not
+            (False), or was not called on an opened core (None).
+        close_error: why `close()` could not deliver them ('' otherwise).
+        clock_stalls: cycles whose `now_s` did not advance (fault `clock_stalled`).
+        dac_ack_mismatches: D/A acknowledgements that disagreed with what was sent
+            (fault `dac_ack_mismatch`).
     """
 
     cycles: int
@@ -159,3 +166,7 @@ class BridgeDiagnostics:
     latched_fault: str = ''
     shutdown_frames_sent: int = 0
     shutdown_error: str = ''
+    close_zero_sent: bool | None = None
+    close_error: str = ''
+    clock_stalls: int = 0
+    dac_ack_mismatches: int = 0

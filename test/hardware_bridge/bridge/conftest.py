@@ -18,7 +18,10 @@ class FakeBoards:
     """The A/D, counter and D/A boards as scripted senders on virtual buses.
 
     `cells` (counts per cell, config order) and `encoders` (raw counters per joint) are
-    sent by `send()`; `commands()` returns the D/A frames the bridge sent, decoded.
+    sent by `send()`; `commands()` returns the D/A frames the bridge sent, decoded. Like
+    the real D/A board, the DAC_ACK names the counter of the last first-command frame
+    received and sets its outputs-enabled bit (0x02) when every command frame's last
+    status enabled the outputs (unless `status['DAC_ACK']` is set by the test).
     """
 
     def __init__(self, config: BridgeConfig, prefix: str) -> None:
@@ -35,6 +38,10 @@ class FakeBoards:
         self.counters: dict[str, int] = {}
         self.last_command = 0
         self.skip: set[str] = set()
+        self.tx_names = [m for b in config.layout.buses for m in b.messages
+                         if 'BRIDGE' in self.codec.spec(m).senders]
+        self.enabled = dict.fromkeys(self.tx_names, False)
+        self._pending: list[tuple[str, dict]] = []
 
     def factory(self, bus) -> can.BusABC:
         return can.Bus(interface='virtual', channel=self.prefix + bus.channel, fd=bus.fd)
@@ -53,7 +60,8 @@ class FakeBoards:
                 c = self.counters.get(name, 0) if counter is None else counter
                 values[s] = c % 256
             elif s.endswith('_STATUS'):
-                values[s] = self.status.get(name, 2 if name == 'DAC_ACK' else 0)
+                ack = 2 if all(self.enabled.values()) else 0
+                values[s] = self.status.get(name, ack if name == 'DAC_ACK' else 0)
             elif s.endswith('_LAST_COMMAND'):
                 values[s] = self.last_command % 256
             else:
@@ -62,6 +70,7 @@ class FakeBoards:
 
     def send(self, names=None) -> None:
         """Send one frame of every board message (or of `names`), counters +1."""
+        self._pump()
         for bus_cfg in self.config.layout.buses:
             for name in bus_cfg.messages:
                 if 'BRIDGE' in self.codec.spec(name).senders:
@@ -74,14 +83,25 @@ class FakeBoards:
     def send_raw(self, bus_name: str, msg: can.Message) -> None:
         self.buses[bus_name].send(msg)
 
-    def commands(self) -> list[tuple[str, dict]]:
-        """Drain the D/A frames the bridge sent: [(message name, signals)]."""
-        out = []
+    def _pump(self) -> None:
+        """Read the frames the bridge sent and latch them as the D/A board would."""
         for bus in self.buses.values():
             while (m := bus.recv(timeout=0.0)) is not None:
                 d = self.codec.decode(m)
                 assert d is not None, self.codec.counters.last_error
-                out.append((d.name, d.signals))
+                self._pending.append((d.name, d.signals))
+                if d.name in self.enabled:
+                    sig = d.signals
+                    status = next(v for k, v in sig.items() if k.endswith('_STATUS'))
+                    self.enabled[d.name] = bool(status & 1)
+                    if d.name == self.tx_names[0]:
+                        self.last_command = next(
+                            v for k, v in sig.items() if k.endswith('_COUNTER'))
+
+    def commands(self) -> list[tuple[str, dict]]:
+        """Drain the D/A frames the bridge sent: [(message name, signals)]."""
+        self._pump()
+        out, self._pending = self._pending, []
         return out
 
     def close(self) -> None:

@@ -97,12 +97,12 @@ def test_missing_file_and_section(tmp_path) -> None:
 def test_config_dir_env_var(tmp_path, monkeypatch) -> None:
     src = find_config_file('hardware_bridge.yaml').read_text()
     (tmp_path / 'hardware_bridge.yaml').write_text(src.replace('board_silent_cycles: 5',
-                                                               'board_silent_cycles: 7'))
+                                                               'board_silent_cycles: 3'))
     (tmp_path / 'biped_io_fd.dbc').write_text(find_config_file('biped_io_fd.dbc').read_text())
     monkeypatch.setenv(CONFIG_DIR_ENV, str(tmp_path))
     assert config_search_dirs()[0] == tmp_path
     assert find_config_file('hardware_bridge.yaml') == tmp_path / 'hardware_bridge.yaml'
-    assert load_bridge_config().board_silent_cycles == 7
+    assert load_bridge_config().board_silent_cycles == 3
     with pytest.raises(ConfigError, match='not found in'):
         find_config_file('no_such.yaml')
 
@@ -212,7 +212,7 @@ def test_missing_dbc_is_an_error_naming_the_path(tmp_path) -> None:
         ('load_budget_percent: 70.0', 'load_budget_percnt: 70.0',
          'buses.can0.load_budget_percnt',
          "unknown parameter, did you mean 'buses.can0.load_budget_percent'?"),
-        ('max_counter_gap: 3', 'max_counter_gap: 3\n    colour: blue', 'colour',
+        ('max_counter_gap: 6', 'max_counter_gap: 6\n    colour: blue', 'colour',
          'unknown parameter'),
     ],
 )
@@ -224,22 +224,42 @@ def test_unknown_or_misspelt_key_refused(tmp_path, old, new, key, text) -> None:
 
 
 def test_ros_common_parameters_are_not_unknown(tmp_path) -> None:
-    path = _edited(tmp_path, 'max_counter_gap: 3', 'max_counter_gap: 3\n    use_sim_time: true')
-    assert load_bridge_config(path).max_counter_gap == 3
+    path = _edited(tmp_path, 'max_counter_gap: 6', 'max_counter_gap: 6\n    use_sim_time: true')
+    assert load_bridge_config(path).max_counter_gap == 6
+
+
+SPEED = 'max_joint_speed_radps: 20.0'
 
 
 def test_encoder_counter_width_and_max_step(tmp_path) -> None:
-    with pytest.raises(ConfigError, match=r'40000 must be below half the 16-bit counter range '
-                                          r'\(32768\)') as info:
-        load_bridge_config(_edited(tmp_path, 'max_step_counts: 4000', 'max_step_counts: 40000'))
+    with pytest.raises(ConfigError, match=r'a step of 40000 counts per cycle must be below half '
+                                          r'the 16-bit counter range \(32768\)') as info:
+        load_bridge_config(_edited(tmp_path, SPEED, 'max_step_counts: 40000'))
     assert info.value.key == 'encoders.max_step_counts'
     with pytest.raises(ConfigError, match='12 bits, but DBC signal ENC_L_ANKLE_ROLL '
                                           r'\(left_ankle_roll\) is 16 bits wide'):
-        load_bridge_config(_edited(tmp_path, 'max_step_counts: 4000',
-                                   'max_step_counts: 4000\n      counter_bits: 12'))
-    cfg = load_bridge_config(_edited(tmp_path, 'max_step_counts: 4000',
-                                     'max_step_counts: 4000\n      counter_bits: 16'))
+        load_bridge_config(_edited(tmp_path, SPEED, f'{SPEED}\n      counter_bits: 12'))
+    cfg = load_bridge_config(_edited(tmp_path, SPEED, f'{SPEED}\n      counter_bits: 16'))
     assert {c.counter_bits for c in cfg.encoders} == {16}
+    # An explicit max_step_counts applies to every joint.
+    cfg = load_bridge_config(_edited(tmp_path, SPEED, 'max_step_counts: 300'))
+    assert cfg.max_step_counts == (300,) * 6
+
+
+def test_max_step_derived_from_the_joint_speed() -> None:
+    """ceil(20 rad/s * 2000 * gear / (2 pi) / 1000 Hz), computed here by hand per gear."""
+    cfg = load_bridge_config('hardware_bridge.yaml')
+    # gear 66: 420.17 -> 421; gear 28: 178.25 -> 179; gear 111: 706.62 -> 707
+    assert cfg.max_step_counts == (421, 421, 179, 179, 707, 707)
+
+
+def test_counter_gap_must_cover_the_silence_tolerance(tmp_path) -> None:
+    with pytest.raises(ConfigError, match=r'5 is below board_silent_cycles \+ 1 = 6') as info:
+        load_bridge_config(_edited(tmp_path, 'max_counter_gap: 6', 'max_counter_gap: 5'))
+    assert info.value.key == 'max_counter_gap'
+    cfg = load_bridge_config(_edited(tmp_path, 'board_silent_cycles: 5', 'board_silent_cycles: 2'))
+    assert cfg.max_counter_gap == 6 and cfg.board_silent_cycles == 2
+    assert cfg.command_timeout_cycles == 5
 
 
 @pytest.mark.parametrize(

@@ -31,15 +31,22 @@ def test_outputs_hand_computed(rig) -> None:
     core, boards = rig
     out = step(core, boards, 0)
     assert out.torque_enabled  # start-up sample: zero of the encoders
+    # left_ankle_pitch +560 counts: 2 pi 560 / (2000 * 28) = 0.02 pi rad; left_ankle_roll
+    # -1320 counts: -2 pi 1320 / (2000 * 66) = -0.02 pi rad; both in 4 cycles (140 and 330
+    # counts per cycle, under the 179 / 421 counts of 20 rad/s).
+    for k in range(1, 4):
+        boards.encoders[2] += 140
+        boards.encoders[0] -= 330
+        assert step(core, boards, k).faults == ()
+    boards.encoders[2] += 140
+    boards.encoders[0] -= 330
     boards.cells[0] = 15000  # left_front_left: (15000 - 5000) * 0.001 = 10 N
     boards.cells[5] = 7000  # right_front_right: 2 N at (0.07, -0.04)
-    boards.encoders[2] += 560  # left_ankle_pitch: 2 pi 560 / (2000 * 28) = 0.02 pi rad
-    boards.encoders[0] -= 1320  # left_ankle_roll: -2 pi 1320 / (2000 * 66) = -0.02 pi rad
     boards.commands()
-    out = step(core, boards, 1)
+    out = step(core, boards, 4)
     assert out.faults == () and out.torque_enabled and out.sensors_valid
     js = out.joint_state
-    assert js.stamp_s == pytest.approx(0.001) and js.name == core.joint_names
+    assert js.stamp_s == pytest.approx(0.004) and js.name == core.joint_names
     assert js.position[2] == pytest.approx(0.02 * math.pi)
     assert js.position[0] == pytest.approx(-0.02 * math.pi)
     assert js.position[1] == 0.0
@@ -60,7 +67,7 @@ def test_outputs_hand_computed(rig) -> None:
     assert sig['DAC_R_ANKLE_PITCH'] == round(-0.5 / k_pitch)
     assert sig['DAC_LEG_SWING'] == round(4.0 / k_swing)
     assert sig['DAC_L_ANKLE_ROLL'] == 0 and sig['DAC_STATUS'] == 1
-    assert sig['DAC_COUNTER'] == 1  # the second command frame
+    assert sig['DAC_COUNTER'] == 4  # the fifth command frame
     assert js.effort[2] == pytest.approx(20838 * k_pitch)
     assert js.effort[4] == pytest.approx(round(4.0 / k_swing) * k_swing)
     assert abs(js.effort[4] - 4.0) < k_swing
@@ -106,7 +113,7 @@ def test_command_timeout_zero_torque_and_fault(rig) -> None:
     out = core.cycle(9 * DT)
     assert not out.torque_enabled
     assert out.fault_kinds() == {'command_stale'}
-    assert 'age 6.0 ms > timeout 5.0 ms' in out.faults[0]
+    assert out.faults[0] == 'command_stale: set 6 cycles ago > timeout 5 cycles'
     assert out.joint_state.effort == (0.0,) * 6
     _name, sig = boards.commands()[-1]
     assert sig['DAC_STATUS'] == 0 and all(sig[s] == 0 for s in core.config.dac_signals)
@@ -114,7 +121,7 @@ def test_command_timeout_zero_torque_and_fault(rig) -> None:
     out = step(core, boards, 10)
     assert not out.torque_enabled
     assert out.fault_kinds() == {'fault_latched'}
-    assert out.faults[0].startswith('fault_latched: command_stale: age 6.0 ms')
+    assert out.faults[0].startswith('fault_latched: command_stale: set 6 cycles ago')
     assert core.latched_fault.startswith('command_stale')
     assert core.diagnostics().latched_fault == core.latched_fault
     # ... the explicit reset does, in the next cycle (the cause is gone).
@@ -152,7 +159,7 @@ def test_missing_command_zero_torque(rig) -> None:
         (None, [0.0] * 5, '6 names but 5 efforts'),
         (None, [0.0, math.nan, 0, 0, 0, 0], 'effort of right_ankle_roll is nan'),
         (None, [0.0, 0, 0, math.inf, 0, 0], 'is inf'),
-        (None, ['x'] * 6, 'not numbers'),
+        (None, ['x'] * 6, "effort of left_ankle_roll is 'x', not a finite real number"),
     ],
 )
 def test_bad_command_zero_torque_and_fault(rig, names, efforts, text) -> None:
@@ -170,14 +177,17 @@ def test_bad_command_zero_torque_and_fault(rig, names, efforts, text) -> None:
     assert core.diagnostics().command_rejects == 1
 
 
-def test_foreign_command_frame_ignored_and_counted(rig) -> None:
+def test_foreign_command_frame_is_a_fault_and_counted(rig) -> None:
     core, boards = rig
     step(core, boards, 0)
+    assert step(core, boards, 1).torque_enabled
     foreign = {s: 30000 for s in core.config.dac_signals}
     foreign.update({'DAC_COUNTER': 0, 'DAC_STATUS': 1})
     boards.send_raw('can0', boards.codec.encode('DAC_COMMAND', foreign))
-    out = step(core, boards, 1)
-    assert out.torque_enabled
+    out = step(core, boards, 2)
+    assert not out.torque_enabled
+    assert out.faults == ('foreign_command: DAC_COMMAND x1 received from another sender (the '
+                          'bridge alone sends this id)',)
     assert core.diagnostics().ignored_frames == {'DAC_COMMAND': 1}
 
 
@@ -313,20 +323,27 @@ def test_encoder_jump_frame_dropped_and_fault(rig) -> None:
     core, boards = rig
     for k in range(2):
         step(core, boards, k)
-    boards.encoders[4] += 20000  # > max_step_counts 4000 in one sample
+    boards.encoders[4] += 20000  # a counter board reset: far beyond 707 counts per cycle
     out = step(core, boards, 2)
     assert out.fault_kinds() == {'encoder_jump'} and not out.torque_enabled
     assert out.joint_state.position[4] == 0.0
     assert core.diagnostics().implausible_frames['ENC_COUNTS'] == 1
-    out = step(core, boards, 3)  # persistent: every later frame jumps too
-    assert 'encoder_jump' in out.fault_kinds()
-    core.rezero_encoders()  # the explicit way out: the next sample is the new zero
+    # Persistent: every later frame follows the offset smoothly. From the 3rd such frame
+    # on the joint is off track, and stays so although 20000 counts are within reach of
+    # 707 counts/cycle after 29 cycles: only a jump back (or a rezero) ends it.
+    for k in range(3, 40):
+        boards.encoders[4] += 5
+        out = step(core, boards, k)
+        assert 'encoder_jump' in out.fault_kinds(), k
+        assert out.joint_state.position[4] == 0.0
+    assert 'frames off track: counter board reset? rezero_encoders()' in ' '.join(out.faults)
+    core.rezero_encoders()  # the explicit way out (the outputs are disabled): new zero
     core.reset_faults()  # and the latched fault cleared
-    out = step(core, boards, 4)
+    out = step(core, boards, 40)
     assert out.torque_enabled and out.joint_state.position == (0.0,) * 6
-    boards.encoders[4] += 1110
-    out = step(core, boards, 5)
-    assert out.joint_state.position[4] == pytest.approx(2 * math.pi * 1110 / (2000 * 111))
+    boards.encoders[4] += 555
+    out = step(core, boards, 41)
+    assert out.joint_state.position[4] == pytest.approx(2 * math.pi * 555 / (2000 * 111))
 
 
 def test_dead_and_stuck_cells(rig) -> None:
@@ -340,7 +357,7 @@ def test_dead_and_stuck_cells(rig) -> None:
         dead = [f for f in out.faults if f.startswith('load_cell_dead')]
         if k + 1 >= lc.dead_cycles:
             assert dead == ['load_cell_dead: right_rear_left at 0 counts for '
-                            f'{k + 1} samples'], k
+                            f'{k + 1} samples (rail zones <= 655, >= 64880)'], k
         else:
             assert not dead
         stuck = sorted(f.split()[1] for f in out.faults if f.startswith('load_cell_stuck'))
@@ -449,8 +466,9 @@ def test_classic_layout_two_buses(classic_config, make_rig) -> None:
         out = step(core, boards, k)
     assert out.faults == () and out.torque_enabled
     assert out.joint_state.position[5] == 0.0  # zero at start-up
-    boards.encoders[5] += 2220
-    out = step(core, boards, 3)
+    for k in range(3, 7):
+        boards.encoders[5] += 555  # 2220 in 4 cycles (707 counts per cycle at most)
+        out = step(core, boards, k)
     assert out.joint_state.position[5] == pytest.approx(0.02 * math.pi)
     frames = boards.commands()
     names = sorted({n for n, _ in frames})
@@ -563,7 +581,8 @@ def test_bus_dies_reported_and_reopened_with_backoff(fd_config, make_rig) -> Non
     assert 'bus_error' in out.fault_kinds() and not out.torque_enabled
     assert out.joint_state.stamp_s == pytest.approx(0.003)  # outputs still produced
     d = core.diagnostics()
-    assert d.bus_errors == 1 and d.buses_up == {'can0': False}
+    # the receive, then this cycle's zero frame tried on it before it is closed
+    assert d.bus_errors == 2 and d.buses_up == {'can0': False}
     assert 'bus-off (simulated)' in d.last_error
     # Back-off 10 ms, then 20 ms, then 40 ms: attempts at t = 13 ms (refused),
     # 33 ms (refused), 73 ms (succeeds).

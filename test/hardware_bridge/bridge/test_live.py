@@ -144,4 +144,4 @@ def test_step_exception_with_the_bridge_shutdown(fd_config) -> None:
     while (m := rx.recv(0)) is not None:
         frames.append(m)
     rx.shutdown()
-    assert len(frames) == 3 + 10
+    assert len(frames) == 3 + 10 + 1  # close() always sends one more zero frame

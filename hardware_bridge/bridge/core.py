@@ -1067,21 +1067,19 @@ class BridgeCore:
             lag = 0
         ack_on = bool(status & ACK_OUTPUTS_ENABLED)
         sent = self._sent_enabled[last]
+        why = ''
         if sent is None:
-            if not ack_on:
-                return  # idle board (start-up): nothing to compare
-            why = f'outputs enabled by a command {last} this bridge did not send'
-        elif ack_on != sent:
-            if not ack_on and status & STATUS_WATCHDOG:
-                return  # its watchdog zeroed the outputs: reported as dac_watchdog
+            if ack_on:  # (an idle board at start-up reports disabled: nothing to compare)
+                why = f'outputs enabled by a command {last} this bridge did not send'
+        elif ack_on != sent and (ack_on or not status & STATUS_WATCHDOG):
+            # (disabled by its watchdog: reported as the warning dac_watchdog)
             why = (f'outputs {"enabled" if ack_on else "disabled"} by command {last}, '
                    f'sent with the outputs {"enabled" if sent else "disabled"}')
-        elif lag >= ACK_LAG_FAULT:
+        if not why and lag >= ACK_LAG_FAULT:
             why = f'its last applied command {last} is {lag} frames old'
-        else:
-            return
-        self._ack_mismatches += 1
-        self._ack_fault = f'dac_ack_mismatch: the D/A board reports {why}'
+        if why:
+            self._ack_mismatches += 1
+            self._ack_fault = f'dac_ack_mismatch: the D/A board reports {why}'
 
     def _check_message(self, rx: _RxMessage, faults: list[str]) -> None:
         events = self._events

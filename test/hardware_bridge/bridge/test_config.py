@@ -260,6 +260,7 @@ def test_counter_gap_must_cover_the_silence_tolerance(tmp_path) -> None:
     cfg = load_bridge_config(_edited(tmp_path, 'board_silent_cycles: 5', 'board_silent_cycles: 2'))
     assert cfg.max_counter_gap == 6 and cfg.board_silent_cycles == 2
     assert cfg.command_timeout_cycles == 5
+    assert (cfg.counter_conflict_rejects, cfg.counter_conflict_window_cycles) == (4, 16)
 
 
 @pytest.mark.parametrize(

@@ -1,0 +1,601 @@
+"""Issue 6: the bridge's safety holes, each driven against the real bridge and mock over `virtual`.
+
+Every test runs BridgeCore and MockHardware back to back (test_back_to_back.BackToBack) and
+attacks them from the test: frames injected by another node on the same virtual channel
+(`rig.intruder()`), a tap on the bridge's own bus (`TapBus`: records what the bridge sent,
+makes a send or receive fail, or rewrites a received frame like a man in the middle), or
+a bad call. The worst cases asserted here are the ones in docs/hardware-bridge.md.
+"""
+
+from __future__ import annotations
+
+import math
+from fractions import Fraction
+
+import can
+import numpy as np
+import pytest
+
+from hardware_bridge.bridge.core import ACK_LAG_FAULT, SEND_FAILS_BEFORE_REOPEN
+from hardware_bridge.codec import FrameCodec
+from hardware_bridge.mock import FaultSpec
+
+DT = 0.001
+WARM = 50  # cycles before an attack: the torque is enabled by then
+
+
+class TapBus(can.BusABC):
+    """The bridge's bus, tapped: records sends, can fail them, can rewrite received frames.
+
+    Attributes:
+        sent: (cycle tag, message) of every frame the bridge sent successfully.
+        failed: (cycle tag, message) of every send that was made to fail.
+        tag: set by the test before each cycle (the rig's cycle index).
+        send_hook: called with each frame before it is sent; may raise.
+        recv_hook: called with each received frame; returns the frame to deliver (or
+            None to drop it); may raise.
+        shutdown_error: raised by `shutdown()` (after the inner bus is closed) if set.
+    """
+
+    def __init__(self, inner: can.BusABC, send_hook=None, recv_hook=None) -> None:
+        super().__init__(channel=inner.channel_info)
+        self.inner = inner
+        self.sent: list[tuple[int, can.Message]] = []
+        self.failed: list[tuple[int, can.Message]] = []
+        self.tag = 0
+        self.send_hook = send_hook
+        self.recv_hook = recv_hook
+        self.shutdown_error: BaseException | None = None
+
+    def send(self, msg, timeout=None):
+        try:
+            if self.send_hook is not None:
+                self.send_hook(msg)
+        except BaseException:
+            self.failed.append((self.tag, msg))
+            raise
+        self.inner.send(msg, timeout)
+        self.sent.append((self.tag, msg))
+
+    def _recv_internal(self, timeout):
+        while True:
+            msg = self.inner.recv(timeout)
+            if msg is None or self.recv_hook is None:
+                return msg, False
+            msg = self.recv_hook(msg)
+            if msg is not None:
+                return msg, False
+
+    def shutdown(self):
+        super().shutdown()
+        self.inner.shutdown()
+        if self.shutdown_error is not None:
+            raise self.shutdown_error
+
+
+def tapped(layout: str = 'fd', send_hook=None, recv_hook=None, **kwargs):
+    """(rig kwargs, list of the TapBus objects the bridge opened)."""
+    taps: list[TapBus] = []
+
+    def wrap(bus, _bus_config):
+        tap = TapBus(bus, send_hook, recv_hook)
+        taps.append(tap)
+        return tap
+
+    return dict(layout=layout, wrap=wrap, **kwargs), taps
+
+
+def warm_up(rig, n: int = WARM):
+    for _ in range(n):
+        out = rig.step()
+    assert out.torque_enabled and out.faults == (), out.faults
+    return out
+
+
+def decoded(codec: FrameCodec, frames) -> list[tuple[str, dict]]:
+    return [(d.name, d.signals) for _, m in frames if (d := codec.decode(m)) is not None]
+
+
+def enabled_torque(name: str, sig: dict) -> bool:
+    """An enabled D/A frame with a non-zero code."""
+    if not name.startswith('DAC_COMMAND'):
+        return False
+    status = next(v for k, v in sig.items() if k.endswith('_STATUS'))
+    codes = [v for k, v in sig.items() if not k.endswith(('_STATUS', '_COUNTER'))]
+    return bool(status & 1) and any(codes)
+
+
+def is_zero(name: str, sig: dict) -> bool:
+    status = next(v for k, v in sig.items() if k.endswith('_STATUS'))
+    codes = [v for k, v in sig.items() if not k.endswith(('_STATUS', '_COUNTER'))]
+    return name.startswith('DAC_COMMAND') and not status & 1 and not any(codes)
+
+
+def step_tagged(rig, taps, between=None):
+    for tap in taps:
+        tap.tag = rig.k
+    return rig.step(between)
+
+
+# -- 1. send errors: zero torque at once and every cycle, never an enabled frame ------------
+
+def test_transient_send_error_retries_the_zero_frame_at_once_and_every_cycle(b2b) -> None:
+    fail = {'n': 0}
+
+    def hook(msg):
+        if fail['n'] > 0:
+            fail['n'] -= 1
+            raise OSError(105, 'No buffer space available')
+
+    kwargs, taps = tapped(send_hook=hook)
+    rig = b2b(**kwargs)
+    warm_up(rig)
+    codec = rig.core._codec
+    fail['n'] = 1  # one transient ENOBUFS on the next send (the enabled frame)
+    k = rig.k
+    out = step_tagged(rig, taps)
+    assert not out.torque_enabled and 'bus_error' in out.fault_kinds()
+    assert out.joint_state.effort == (0.0,) * 6
+    this = decoded(codec, [f for f in taps[0].sent if f[0] == k])
+    # the enabled frame failed; the zero frame (outputs disabled) went out in the same cycle
+    assert [is_zero(n, s) for n, s in this] == [True]
+    assert rig.core.diagnostics().buses_up == {'can0': True}  # not closed for a back-off
+    for _ in range(5):  # latched: a zero frame every cycle
+        k = rig.k
+        out = step_tagged(rig, taps)
+        this = decoded(codec, [f for f in taps[0].sent if f[0] == k])
+        assert [is_zero(n, s) for n, s in this] == [True]
+        assert not out.torque_enabled
+    truth = rig.mock.truth()
+    assert not truth.outputs_enabled and set(truth.dac_output_codes.values()) == {0}
+
+
+def test_classic_failed_second_frame_leaves_no_enabled_first_frame(b2b) -> None:
+    fail = {'n': 0}
+
+    def hook(msg):
+        if fail['n'] > 0 and msg.arbitration_id == 0x202:  # DAC_COMMAND_B
+            fail['n'] -= 1
+            raise can.CanOperationError('Transmit buffer full (simulated)')
+
+    kwargs, taps = tapped('classic', send_hook=hook)
+    rig = b2b(**kwargs)
+    warm_up(rig)
+    codec = rig.core._codec
+    can1 = taps[1]
+    fail['n'] = 1
+    k = rig.k
+    out = step_tagged(rig, taps)
+    assert not out.torque_enabled and 'bus_error' in out.fault_kinds()
+    this = decoded(codec, [f for f in can1.sent if f[0] == k])
+    names = [n for n, _ in this]
+    # A went out enabled before B failed; it is followed at once by zero A and zero B.
+    assert names == ['DAC_COMMAND_A', 'DAC_COMMAND_A', 'DAC_COMMAND_B']
+    assert [is_zero(n, s) for n, s in this] == [False, True, True]
+    last = {n: s for n, s in this}
+    assert all(is_zero(n, s) for n, s in last.items())
+    rig.step()  # the mock latches this cycle's frames: A's last frame is the zero one
+    truth = rig.mock.truth()
+    assert not truth.outputs_enabled and set(truth.dac_output_codes.values()) == {0}
+
+
+def test_persistent_send_failure_zero_retried_every_cycle_then_reopened(b2b) -> None:
+    broken = {'on': False}
+
+    def hook(msg):
+        if broken['on']:
+            raise can.CanOperationError('bus-off (simulated)')
+
+    kwargs, taps = tapped(send_hook=hook)
+    rig = b2b(**kwargs)
+    warm_up(rig)
+    broken['on'] = True
+    k0 = rig.k
+    for i in range(SEND_FAILS_BEFORE_REOPEN):
+        out = step_tagged(rig, taps)
+        assert not out.torque_enabled
+        tries = [m for t, m in taps[0].failed if t == k0 + i]
+        assert tries, i  # a (zero) frame tried in every cycle
+        assert rig.core.diagnostics().buses_up['can0'] == (i < SEND_FAILS_BEFORE_REOPEN - 1)
+    # closed after 10 failed cycles, reopened after the back-off (10 ms): a new tap
+    for _ in range(15):
+        out = step_tagged(rig, taps)
+        assert not out.torque_enabled
+    assert len(taps) == 2 and rig.core.diagnostics().bus_reopens == 1
+
+
+# -- 2. a second sender on a sensor id ----------------------------------------------------
+
+@pytest.mark.parametrize('period', [1, 2, 4])
+def test_second_sender_on_a_sensor_id_is_a_fault(b2b, period) -> None:
+    rig = b2b('fd')
+    codec = FrameCodec(rig.config.layout.codec.database)
+    evil = rig.intruder()
+    warm_up(rig)
+    n = 4  # counter_conflict_rejects (config/hardware_bridge.yaml)
+
+    def forge():
+        frames = []
+        while (m := evil.recv(0.0)) is not None:
+            frames.append(m)
+        if (rig.k - onset) % period:
+            return
+        d = next(codec.decode(m) for m in frames if m.arbitration_id == 0x110)
+        sig = dict(d.signals)
+        sig['ENC_COUNTER'] = (sig['ENC_COUNTER'] + 1) % 256  # right after the board's
+        sig['ENC_L_ANKLE_PITCH'] = (sig['ENC_L_ANKLE_PITCH'] + 100) % 65536
+        evil.send(codec.encode('ENC_COUNTS', sig))
+
+    onset = rig.k
+    first = None
+    for _ in range(40):
+        out = rig.step(forge)
+        if 'counter_conflict' in out.fault_kinds():
+            first = rig.k - 1
+            break
+    # The first forged frame is taken (it is the next in sequence); the board's next frame
+    # is then a repeat: a reject every `period` cycles, the fault at the n-th.
+    assert first == onset + 1 + period * (n - 1)
+    assert 'ENC_COUNTS counters rejected in 4 of the last' in ' '.join(out.faults)
+    assert not out.torque_enabled
+
+
+# -- 3. foreign frames on the bridge's own ids; the D/A acknowledgement ----------------------
+
+def test_intruder_on_the_dac_id_and_the_ack_it_causes_are_faults(b2b) -> None:
+    rig = b2b('fd')
+    codec = FrameCodec(rig.config.layout.codec.database)
+    evil = rig.intruder()
+    warm_up(rig)
+    rig.commanding = False
+    rig.core.clear_command()
+    out = rig.step()
+    assert rig.core.latched_fault.startswith('command_missing')  # latched at zero torque
+    forged = {s: 20000 for s in rig.config.dac_signals}
+    forged.update({'DAC_COUNTER': 200, 'DAC_STATUS': 1})
+    evil.send(codec.encode('DAC_COMMAND', forged))  # after the bridge's zero frame
+    out = rig.step()
+    truth = rig.mock.truth()
+    assert truth.outputs_enabled and set(truth.dac_output_codes.values()) == {20000}
+    kinds = out.fault_kinds()
+    assert {'foreign_command', 'dac_ack_mismatch'} <= kinds
+    assert any('DAC_COMMAND x1 received from another sender' in f for f in out.faults)
+    assert any('reports outputs enabled by' in f for f in out.faults)
+    out = rig.step()  # the bridge's zero frame wins again; the ack agrees
+    assert 'dac_ack_mismatch' not in out.fault_kinds()
+    assert not rig.mock.truth().outputs_enabled
+    while (evil.recv(0.0)) is not None:
+        pass
+    assert rig.core.diagnostics().dac_ack_mismatches == 1
+
+
+def test_forged_ack_enable_bit_is_compared_with_what_was_sent(b2b) -> None:
+    rig = b2b('fd')
+    codec = FrameCodec(rig.config.layout.codec.database)
+    evil = rig.intruder()
+    warm_up(rig)
+    rig.commanding = False
+    rig.core.clear_command()
+    rig.step()
+    rig.step()  # the bridge now sends zero frames with the outputs disabled
+    seen = {}
+
+    def forge_ack():
+        while (m := evil.recv(0.0)) is not None:
+            if (d := codec.decode(m)) is not None:
+                seen[d.name] = d.signals
+        ack = dict(seen['DAC_ACK'])
+        ack['DACACK_COUNTER'] = (ack['DACACK_COUNTER'] + 1) % 256
+        ack['DACACK_STATUS'] = 0x02  # "outputs enabled" for the bridge's last zero frame
+        evil.send(codec.encode('DAC_ACK', ack))
+
+    out = rig.step(forge_ack)
+    last = seen['DAC_COMMAND']['DAC_COUNTER']
+    assert (f'dac_ack_mismatch: the D/A board reports outputs enabled by command {last}, '
+            'sent with the outputs disabled') in out.faults
+
+
+def test_ack_lag_beyond_the_bound_is_a_fault(b2b) -> None:
+    k0 = 200
+    rig = b2b(faults=[FaultSpec('drop_frame', 'DAC_COMMAND', k0 * DT, (k0 + 30) * DT)])
+    first = rig.run_until(lambda out: 'dac_ack_mismatch' in out.fault_kinds(), 400)
+    # The mock drops the frames it reads from cycle k0 on: those the bridge sent from
+    # cycle k0 - 1 on. The ack of cycle k names the command of cycle k0 - 2, whose lag
+    # behind the bridge's last frame (cycle k - 1) is k - k0 + 1.
+    assert first == k0 + ACK_LAG_FAULT - 1
+    assert f'is {ACK_LAG_FAULT} frames old' in ' '.join(rig.out.faults)
+
+
+# -- 4. time ------------------------------------------------------------------------------
+
+def test_frozen_clock_is_a_fault(b2b) -> None:
+    rig = b2b('fd')
+    warm_up(rig)
+    t = rig.start_s + (rig.k - 1) * DT
+    for i in range(2000):
+        rig.mock.cycle(t)
+        out = rig.core.cycle(t)
+        rig.core.set_command(t, rig.core.joint_names, [0.1] * 6)  # a "fresh" command
+        assert not out.torque_enabled, i
+        assert 'clock_stalled' in out.fault_kinds()
+    assert rig.core.diagnostics().clock_stalls == 2000
+
+
+def test_command_timeout_counts_cycles_under_a_crawling_clock(b2b) -> None:
+    rig = b2b('fd')
+    warm_up(rig)
+    rig.commanding = False
+    t = rig.start_s + (rig.k - 1) * DT
+    rig.core.set_command(t, rig.core.joint_names, [0.1] * 6)
+    enabled = []
+    for _ in range(50):  # 1 us per cycle: the stamp never gets 5 ms old
+        t += 1e-6
+        rig.mock.cycle(t)
+        enabled.append(rig.core.cycle(t).torque_enabled)
+    assert enabled == [True] * 5 + [False] * 45  # command_timeout_cycles = 5
+
+
+@pytest.mark.parametrize('start_s', [0.0, 0.1, 1.7, 123.456, 10000.7])
+def test_enabled_cycles_after_the_last_command_do_not_depend_on_rounding(b2b, start_s) -> None:
+    """4 or 5 with the age in seconds alone (float sums of absolute times); always 5 now."""
+    counts = set()
+    for stop in range(WARM, WARM + 12):
+        rig = b2b('fd', start_s=start_s)
+        for _ in range(stop):
+            rig.step()
+        rig.commanding = False
+        after = [rig.step().torque_enabled for _ in range(8)]
+        rig.close()
+        counts.add(after.index(False))
+    assert counts == {5}  # command_timeout_cycles = round(5 ms x 1 kHz)
+
+
+# -- 5. encoders: plausible motion, and recovery without a rezero ---------------------------
+
+def _mitm(rig_holder, name: str, edit):
+    """A receive hook that rewrites frame `name` with edit(signals, cycle) (None: as is)."""
+    def hook(msg):
+        rig = rig_holder[0]
+        spec_id = rig.config.layout.codec.spec(name).frame_id
+        if msg.arbitration_id != spec_id:
+            return msg
+        d = rig.core._codec.decode(msg)
+        if d is None:
+            return msg
+        sig = edit(dict(d.signals), rig.k)
+        return msg if sig is None else rig.core._codec.encode(name, sig)
+    return hook
+
+
+def test_encoder_spike_inside_the_old_limit_is_rejected_and_recovered(b2b) -> None:
+    holder = []
+    spike = {'at': -1, 'frames': 0}
+
+    def edit(sig, k):
+        if spike['at'] <= k < spike['at'] + spike['frames']:
+            sig['ENC_L_ANKLE_PITCH'] = (sig['ENC_L_ANKLE_PITCH'] + 3999) % 65536
+            return sig
+        return None
+
+    kwargs, _ = tapped(recv_hook=_mitm(holder, 'ENC_COUNTS', edit))
+    rig = b2b(**kwargs)
+    holder.append(rig)
+    warm_up(rig)
+    before = rig.out.joint_state
+    spike.update(at=rig.k, frames=3)  # +3999 counts = 0.449 rad in 1 ms, for 3 frames
+    for _ in range(3):
+        out = rig.step()
+        assert 'encoder_jump' in ' '.join(out.faults) and not out.torque_enabled
+        assert abs(out.joint_state.position[2] - before.position[2]) < 0.01
+        assert abs(out.joint_state.velocity[2]) < 2.0  # not the 120 rad/s of the spike
+    for _ in range(3):  # true frames again: taken at once, no rezero
+        out = rig.step()
+        assert 'encoder_jump' not in out.fault_kinds()
+    truth = rig.mock.truth()
+    k = 2 * math.pi / (2000 * 28)
+    assert out.joint_state.position[2] == pytest.approx(
+        truth.joint_angle_rad['left_ankle_pitch'], abs=2 * k)
+    assert out.fault_kinds() == {'fault_latched'}
+    rig.core.reset_faults()
+    out = rig.step()
+    assert out.torque_enabled and out.faults == ()
+
+
+# -- 6. load cells: a frozen board, cells near the rails ------------------------------------
+
+def test_frozen_load_cell_board_is_a_fault(b2b) -> None:
+    holder = []
+    frozen: dict = {}
+
+    def edit(sig, k):
+        if k < onset[0]:
+            return None
+        if not frozen:
+            frozen.update({s: v for s, v in sig.items() if s.startswith('LC_')})
+        sig.update(frozen)  # every cell stuck, the counter keeps counting
+        return sig
+
+    onset = [10**9]
+    kwargs, _ = tapped(recv_hook=_mitm(holder, 'ADC_LOADCELLS', edit))
+    rig = b2b(**kwargs)
+    holder.append(rig)
+    warm_up(rig)
+    onset[0] = rig.k
+    first = rig.run_until(lambda out: 'load_cells_frozen' in out.fault_kinds(), 200)
+    assert first == onset[0] + rig.config.load_cells.stuck_cycles
+    assert 'all 8 cells of ADC_LOADCELLS (ADC_BOARD) unchanged for 50 samples' in ' '.join(
+        rig.out.faults)
+
+
+def test_load_cell_near_full_scale_is_dead(b2b) -> None:
+    holder = []
+    onset = [10**9]
+
+    def edit(sig, k):
+        if k < onset[0]:
+            return None
+        sig['LC_R_FL'] = 65534  # one count below the rail: a saturated amplifier
+        return sig
+
+    kwargs, _ = tapped(recv_hook=_mitm(holder, 'ADC_LOADCELLS', edit))
+    rig = b2b(**kwargs)
+    holder.append(rig)
+    warm_up(rig)
+    onset[0] = rig.k
+    first = rig.run_until(lambda out: 'load_cell_dead' in out.fault_kinds(), 20)
+    assert first == onset[0] + rig.config.load_cells.dead_cycles - 1
+    assert 'right_front_left at 65534 counts for 3 samples' in ' '.join(rig.out.faults)
+
+
+# -- 7. command types -----------------------------------------------------------------------
+
+BAD = [True, np.bool_(True), '1e3', 10**400, 1 + 0j, None, math.nan, np.float64('inf'),
+       np.float32('nan'), [1.0], object()]
+
+
+@pytest.mark.parametrize('where', ['effort', 'stamp'])
+@pytest.mark.parametrize('bad', BAD, ids=lambda v: type(v).__name__ + ':' + repr(v)[:12])
+def test_command_that_is_not_a_finite_real_is_invalid(b2b, bad, where) -> None:
+    rig = b2b('fd')
+    warm_up(rig)
+    rig.commanding = False
+    t = rig.start_s + (rig.k - 1) * DT
+    efforts = [0.1] * 6
+    if where == 'effort':
+        efforts[3] = bad
+        rig.core.set_command(t, rig.core.joint_names, efforts)  # never raises
+    else:
+        rig.core.set_command(bad, rig.core.joint_names, efforts)
+    out = rig.step()
+    assert out.fault_kinds() == {'command_invalid'} and not out.torque_enabled
+    rig.step()
+    truth = rig.mock.truth()
+    assert not truth.outputs_enabled and set(truth.dac_output_codes.values()) == {0}
+
+
+@pytest.mark.parametrize('good', [np.float32(0.5), np.int64(1), Fraction(1, 2), 1])
+def test_real_numbers_of_other_types_are_accepted(b2b, good) -> None:
+    rig = b2b('fd')
+    warm_up(rig)
+    rig.commanding = False
+    t = rig.start_s + (rig.k - 1) * DT
+    rig.core.set_command(np.float64(t), rig.core.joint_names, [0.0, 0.0, good, 0, 0, 0])
+    out = rig.step()
+    assert out.torque_enabled, out.faults
+    assert out.joint_state.effort[2] == pytest.approx(float(good), abs=1e-4)
+
+
+# -- 8. no bus exception escapes; close() always tries the zero frames ----------------------
+
+@pytest.mark.parametrize('exc', [RuntimeError('driver bug'), TypeError('bad arg'),
+                                 AttributeError('no socket'), OSError(105, 'ENOBUFS'),
+                                 can.CanError('bus-off')])
+def test_no_exception_from_a_bus_escapes_cycle_or_close(b2b, exc) -> None:
+    state = {'send': False, 'recv': False}
+
+    def send_hook(msg):
+        if state['send']:
+            raise exc
+
+    def recv_hook(msg):
+        if state['recv']:
+            raise exc
+        return msg
+
+    kwargs, taps = tapped(send_hook=send_hook, recv_hook=recv_hook)
+    rig = b2b(**kwargs)
+    warm_up(rig)
+    state['recv'] = True
+    k = rig.k
+    out = step_tagged(rig, taps)
+    assert 'bus_error' in out.fault_kinds() and not out.torque_enabled
+    assert [m for t, m in taps[0].sent if t == k]  # the zero frame still went out
+    state['recv'] = False
+    for _ in range(20):
+        rig.step()
+    state['send'] = True
+    for _ in range(3):
+        out = rig.step()
+        assert 'bus_error' in out.fault_kinds()
+    taps[-1].shutdown_error = exc
+    assert rig.core.close() is False  # tried, could not send: reported, not raised
+    d = rig.core.diagnostics()
+    assert d.close_zero_sent is False and type(exc).__name__ in d.close_error
+    assert d.buses_up == {'can0': False}
+
+
+def test_close_during_a_backoff_still_sends_the_zero_frames(b2b) -> None:
+    state = {'recv': False}
+
+    def recv_hook(msg):
+        if state['recv']:
+            raise can.CanOperationError('bus-off (simulated)')
+        return msg
+
+    kwargs, taps = tapped(recv_hook=recv_hook)
+    rig = b2b(**kwargs)
+    warm_up(rig)
+    state['recv'] = True
+    rig.step()
+    state['recv'] = False
+    assert rig.core.diagnostics().buses_up == {'can0': False}  # in its 10 ms back-off
+    assert rig.core.close() is True
+    assert rig.core.diagnostics().close_zero_sent is True
+    assert len(taps) == 2 and [m for _, m in taps[1].sent]  # reopened for the zero frame
+    rig.mock.cycle(rig.start_s + rig.k * DT)
+    truth = rig.mock.truth()
+    assert not truth.outputs_enabled and set(truth.dac_output_codes.values()) == {0}
+
+
+# -- 9. edges ---------------------------------------------------------------------------
+
+@pytest.mark.parametrize(('extra', 'backlog'), [(0, False), (1, True)])
+def test_exactly_max_frames_waiting_is_not_a_backlog(b2b, extra, backlog) -> None:
+    rig = b2b('fd')
+    evil = rig.intruder()
+    warm_up(rig)
+    bound = rig.config.max_frames_per_cycle
+    junk = can.Message(arbitration_id=0x7F0, data=bytes(8), is_fd=True)
+
+    def flood():  # the mock sent its 3 frames: fill up to the bound (+ extra)
+        for _ in range(bound - 3 + extra):
+            evil.send(junk)
+
+    out = rig.step(flood)
+    assert ('rx_backlog' in out.fault_kinds()) == backlog, out.faults
+    assert out.torque_enabled == (not backlog)
+    while evil.recv(0.0) is not None:
+        pass
+
+
+@pytest.mark.parametrize(('lost', 'fault'), [(5, False), (6, True)])
+def test_lost_frames_tolerated_up_to_board_silent_cycles(b2b, lost, fault) -> None:
+    k0 = 200
+    rig = b2b(faults=[FaultSpec('drop_frame', 'ENC_COUNTS', k0 * DT, count=lost)])
+    warm_up(rig)
+    faults = set()
+    for _ in range(k0 + lost + 5 - WARM):
+        faults |= rig.step().fault_kinds()
+    d = rig.core.diagnostics()
+    assert rig.config.board_silent_cycles == 5
+    if fault:
+        assert 'board_silent' in faults
+    else:
+        assert faults == set(), faults
+        assert rig.out.torque_enabled
+        assert d.frames_lost['ENC_COUNTS'] == lost  # the first frame back is taken
+        assert d.counter_rejects['ENC_COUNTS'] == 0
+
+
+def test_rezero_refused_while_the_torque_is_enabled(b2b) -> None:
+    rig = b2b('fd')
+    warm_up(rig, 100)
+    pos = rig.out.joint_state.position
+    with pytest.raises(RuntimeError, match='rezero refused: the torque is enabled'):
+        rig.core.rezero_encoders()
+    assert rig.step().joint_state.position[2] == pytest.approx(pos[2], abs=0.01)
+    rig.commanding = False
+    rig.core.clear_command()
+    rig.step()
+    rig.core.rezero_encoders()  # outputs disabled: allowed
+    assert rig.step().joint_state.position == (0.0,) * 6

@@ -599,3 +599,148 @@ def test_rezero_refused_while_the_torque_is_enabled(b2b) -> None:
     rig.step()
     rig.core.rezero_encoders()  # outputs disabled: allowed
     assert rig.step().joint_state.position == (0.0,) * 6
+
+
+# -- fuzz: the invariant under mixed hostile traffic ----------------------------------------
+
+def _fuzz_frames(rng, codec: FrameCodec, latest: dict, sensor_names, dac_names):
+    """One cycle's hostile frames: a mix of forged, foreign, malformed and error frames."""
+    out = []
+    for _ in range(rng.poisson(8.0)):
+        kind = rng.integers(9)
+        if kind <= 2 and latest:  # a board's frame replayed with a forged counter / values
+            name = sensor_names[rng.integers(len(sensor_names))]
+            if name not in latest:
+                continue
+            sig = dict(latest[name])
+            top = {x.name: x.raw_max for x in codec.spec(name).signals}
+            for s in sig:
+                if s.endswith('_COUNTER'):
+                    sig[s] = (sig[s] + int(rng.choice([0, 1, 1, 2, -1, 7, 128]))) % 256
+                elif kind == 1 and not s.endswith('_STATUS'):
+                    sig[s] = int(rng.integers(0, top[s] + 1))
+                elif kind == 2 and s.endswith('_STATUS'):
+                    sig[s] = int(rng.integers(0, 8))
+            out.append(codec.encode(name, sig))
+        elif kind == 3:  # a foreign D/A command, enabled, random codes
+            name = dac_names[rng.integers(len(dac_names))]
+            sig = {s.name: int(rng.integers(s.raw_min, s.raw_max + 1))
+                   for s in codec.spec(name).signals}
+            out.append(codec.encode(name, sig))
+        elif kind == 4:  # a known id with the wrong length
+            name = sensor_names[rng.integers(len(sensor_names))]
+            spec = codec.spec(name)
+            n = int(rng.choice([0, 1, 7, 8, 12, 24, 32, 64]))
+            if n != spec.length:
+                out.append(can.Message(arbitration_id=spec.frame_id, is_fd=True,
+                                       data=rng.bytes(n)))
+        elif kind == 5:  # an error frame
+            out.append(can.Message(is_error_frame=True, arbitration_id=0x20000004,
+                                   is_extended_id=True, data=bytes(8)))
+        elif kind == 6:  # right length, random bytes
+            name = sensor_names[rng.integers(len(sensor_names))]
+            spec = codec.spec(name)
+            out.append(can.Message(arbitration_id=spec.frame_id, is_fd=spec.is_fd,
+                                   data=rng.bytes(spec.length)))
+        elif kind == 7:  # unknown / extended / remote frames
+            if rng.random() < 0.5:
+                out.append(can.Message(arbitration_id=int(rng.integers(0x300, 0x7FF)),
+                                       is_fd=True, data=rng.bytes(16)))
+            else:
+                out.append(can.Message(arbitration_id=0x110, is_extended_id=True,
+                                       is_remote_frame=True, dlc=8))
+        else:  # a valid frame with plausible values, counter right after the board's
+            name = sensor_names[rng.integers(len(sensor_names))]
+            if name in latest:
+                sig = dict(latest[name])
+                for s in sig:
+                    if s.endswith('_COUNTER'):
+                        sig[s] = (sig[s] + 1) % 256
+                    elif s.startswith(('LC_', 'ENC_')) and not s.endswith('_STATUS'):
+                        sig[s] = (sig[s] + int(rng.integers(-20, 21))) % 65536
+                    elif s == 'DACACK_STATUS':
+                        sig[s] = int(rng.choice([0, 2, 4]))
+                out.append(codec.encode(name, sig))
+    return out
+
+
+def test_fuzz_no_enabled_torque_in_a_faulted_cycle_and_no_exception(b2b) -> None:
+    """Seeded: >= 20,000 hostile frames, garbage commands, bus errors, stalled clock.
+
+    Attacks come in bursts of 50 cycles with 50 quiet cycles between them (resets asked
+    for), so the invariant is checked while the torque is being enabled and disabled.
+    """
+    rng = np.random.default_rng(20261216)
+    flaky = {'p': 0.0}
+    errors = [OSError(105, 'ENOBUFS'), can.CanOperationError('bus-off'), RuntimeError('x'),
+              TypeError('y')]
+
+    def send_hook(msg):
+        if rng.random() < flaky['p']:
+            raise errors[rng.integers(len(errors))]
+
+    def recv_hook(msg):
+        if rng.random() < flaky['p'] / 20:
+            raise errors[rng.integers(len(errors))]
+        return msg
+
+    kwargs, taps = tapped(send_hook=send_hook, recv_hook=recv_hook)
+    rig = b2b(**kwargs)
+    codec = FrameCodec(rig.config.layout.codec.database)
+    evil = rig.intruder()
+    sensor = [m for m in rig.config.layout.buses[0].messages
+              if 'BRIDGE' not in codec.spec(m).senders]
+    dac = [m for m in rig.config.layout.buses[0].messages if m.startswith('DAC_COMMAND')]
+    warm_up(rig)
+    for tap in taps:
+        tap.sent.clear()
+    flaky['p'] = 0.003
+    latest: dict = {}
+    injected = enabled_cycles = faulted_cycles = 0
+    t = rig.start_s + (rig.k - 1) * DT
+    bad_commands = [True, '1', 10**400, None, math.nan, 1j]
+    for cycle in range(6000):
+        if rng.random() > 0.002:  # now and then the clock stalls
+            t += DT
+        rig.mock.cycle(t)
+        while (m := evil.recv(0.0)) is not None:
+            if (d := codec.decode(m)) is not None and d.name in sensor:
+                latest[d.name] = d.signals
+        attack = (cycle // 50) % 2 == 0
+        frames = _fuzz_frames(rng, codec, latest, sensor, dac) if attack else []
+        flaky['p'] = 0.003 if attack else 0.0
+        for m in frames:
+            evil.send(m)
+        injected += len(frames)
+        for tap in taps:
+            tap.tag = cycle
+        out = rig.core.cycle(t)
+        sent = decoded(codec, [f for tap in taps for f in tap.sent if f[0] == cycle])
+        if out.faults:
+            faulted_cycles += 1
+            assert not out.torque_enabled
+            assert not [f for f in sent if enabled_torque(*f)], (cycle, out.faults)
+            assert out.joint_state.effort == (0.0,) * 6
+        else:
+            enabled_cycles += out.torque_enabled
+        assert all(map(math.isfinite, out.joint_state.position + out.joint_state.velocity))
+        assert all(map(math.isfinite, out.load_cells.data))
+        r = rng.random()
+        if r < 0.01 and attack:
+            rig.core.set_command(t, rig.core.joint_names,
+                                 [bad_commands[rng.integers(len(bad_commands))]] * 6)
+        else:
+            rig.core.set_command(t, rig.core.joint_names, rig.command(t))
+        if not attack and cycle % 10 == 0:
+            rig.core.reset_faults()
+        for tap in taps:  # keep memory flat
+            tap.sent.clear()
+            tap.failed.clear()
+    print(f"fuzz: {injected} frames injected, {faulted_cycles} faulted cycles, "
+          f"{enabled_cycles} enabled cycles")
+    assert injected >= 20_000
+    # both states were exercised: the invariant was checked on many faulted cycles, and
+    # the torque came back between the attacks
+    assert faulted_cycles > 1000 and enabled_cycles > 100, (faulted_cycles, enabled_cycles)
+    flaky['p'] = 0.0
+    assert rig.core.close() in (True, False)

@@ -555,7 +555,7 @@ def test_exactly_max_frames_waiting_is_not_a_backlog(b2b, extra, backlog) -> Non
     evil = rig.intruder()
     warm_up(rig)
     bound = rig.config.max_frames_per_cycle
-    junk = can.Message(arbitration_id=0x7F0, data=bytes(8), is_fd=True)
+    junk = can.Message(arbitration_id=0x7F0, is_extended_id=False, data=bytes(8), is_fd=True)
 
     def flood():  # the mock sent its 3 frames: fill up to the bound (+ extra)
         for _ in range(bound - 3 + extra):
@@ -633,7 +633,7 @@ def _fuzz_frames(rng, codec: FrameCodec, latest: dict, sensor_names, dac_names):
             n = int(rng.choice([0, 1, 7, 8, 12, 24, 32, 64]))
             if n != spec.length:
                 out.append(can.Message(arbitration_id=spec.frame_id, is_fd=True,
-                                       data=rng.bytes(n)))
+                                       is_extended_id=False, data=rng.bytes(n)))
         elif kind == 5:  # an error frame
             out.append(can.Message(is_error_frame=True, arbitration_id=0x20000004,
                                    is_extended_id=True, data=bytes(8)))
@@ -641,11 +641,12 @@ def _fuzz_frames(rng, codec: FrameCodec, latest: dict, sensor_names, dac_names):
             name = sensor_names[rng.integers(len(sensor_names))]
             spec = codec.spec(name)
             out.append(can.Message(arbitration_id=spec.frame_id, is_fd=spec.is_fd,
-                                   data=rng.bytes(spec.length)))
+                                   is_extended_id=False, data=rng.bytes(spec.length)))
         elif kind == 7:  # unknown / extended / remote frames
             if rng.random() < 0.5:
                 out.append(can.Message(arbitration_id=int(rng.integers(0x300, 0x7FF)),
-                                       is_fd=True, data=rng.bytes(16)))
+                                       is_extended_id=False, is_fd=True,
+                                       data=rng.bytes(16)))
             else:
                 out.append(can.Message(arbitration_id=0x110, is_extended_id=True,
                                        is_remote_frame=True, dlc=8))

@@ -244,34 +244,43 @@ def test_load_errors(tmp_path) -> None:
 FUZZ_CODEC = FrameCodec.from_dbc(FD_DBC)
 
 
-@settings(max_examples=400, deadline=None)
-@given(
-    frame_id=st.one_of(st.sampled_from([0x100, 0x110, 0x200, 0x201]), st.integers(0, 0x7FF)),
-    extended=st.booleans(),
-    is_fd=st.booleans(),
-    remote=st.booleans(),
-    error=st.booleans(),
-    data=st.binary(min_size=0, max_size=64),
-    dlc_delta=st.integers(-2, 2),
-)
-def test_fuzz_decoder_never_raises(frame_id, extended, is_fd, remote, error, data, dlc_delta):
-    codec = FUZZ_CODEC
-    before = dict(codec.counters.as_dict())
+FUZZ_SPECS = [FUZZ_CODEC.spec(n) for n in FUZZ_CODEC.message_names]
+
+
+@st.composite
+def fuzz_frames(draw) -> tuple[can.Message, bool]:
+    """(frame, valid): half valid frames of the DBC (any payload), half anything at all."""
+    if draw(st.booleans()):
+        spec = draw(st.sampled_from(FUZZ_SPECS))
+        data = draw(st.binary(min_size=spec.length, max_size=spec.length))
+        return can.Message(arbitration_id=spec.frame_id, is_extended_id=False,
+                           is_fd=spec.is_fd, bitrate_switch=spec.is_fd, data=data), True
     m = can.Message(
-        arbitration_id=frame_id,
-        is_extended_id=extended,
-        is_fd=is_fd,
-        is_remote_frame=remote and not is_fd,
-        is_error_frame=error,
-        data=data,
+        arbitration_id=draw(st.one_of(st.sampled_from([0x100, 0x110, 0x200, 0x201]),
+                                      st.integers(0, 0x7FF))),
+        is_extended_id=draw(st.booleans()),
+        is_fd=(fd := draw(st.booleans())),
+        is_remote_frame=draw(st.booleans()) and not fd,
+        is_error_frame=draw(st.booleans()),
+        data=(data := draw(st.binary(min_size=0, max_size=64))),
         check=False,
     )
-    m.dlc = max(0, len(data) + dlc_delta)
+    m.dlc = max(0, len(data) + draw(st.integers(-2, 2)))
+    return m, False
+
+
+@settings(max_examples=400, deadline=None)
+@given(frame=fuzz_frames())
+def test_fuzz_decoder_never_raises(frame):
+    m, valid = frame
+    codec = FUZZ_CODEC
+    before = dict(codec.counters.as_dict())
     out = codec.decode(m)
     after = codec.counters.as_dict()
     changed = {k: after[k] - before[k] for k in after if after[k] != before[k]}
     assert len(changed) == 1 and next(iter(changed.values())) == 1  # exactly one count
     kind = next(iter(changed))
+    assert (out is not None) or not valid  # every valid frame decodes
     if out is None:
         assert kind in BAD_FRAME_KINDS
     else:
@@ -283,6 +292,50 @@ def test_fuzz_decoder_never_raises(frame_id, extended, is_fd, remote, error, dat
         again = codec.encode_data(out.name, out.signals)
         m.data = bytearray(again)
         assert codec.decode(m).signals == out.signals
+
+
+@pytest.mark.parametrize('dbc', [FD_DBC, CLASSIC_DBC])
+def test_seeded_fuzz_decodes_exactly_the_valid_frames(dbc) -> None:
+    """2,000 frames: 1,000 valid (random payloads), 1,000 of them broken one way each."""
+    import random
+
+    rng = random.Random(6)
+    codec = FrameCodec.from_dbc(dbc)
+    specs = [codec.spec(n) for n in codec.message_names]
+    known = {s.frame_id for s in specs}
+    decoded = 0
+    for _ in range(1000):
+        spec = rng.choice(specs)
+        data = bytes(rng.getrandbits(8) for _ in range(spec.length))
+        good = can.Message(arbitration_id=spec.frame_id, is_extended_id=False,
+                           is_fd=spec.is_fd, bitrate_switch=spec.is_fd, data=data)
+        out = codec.decode(good)
+        assert out is not None and out.name == spec.name, codec.counters.last_error
+        decoded += 1
+        again = codec.encode_data(out.name, out.signals)
+        assert codec.decode(can.Message(arbitration_id=spec.frame_id, is_fd=spec.is_fd,
+                                        is_extended_id=False, data=again)).signals == out.signals
+        how = rng.randrange(5)
+        bad = can.Message(arbitration_id=spec.frame_id, is_fd=spec.is_fd, data=data,
+                          is_extended_id=False, check=False)
+        if how == 0:
+            bad.data = bytearray(data[:-1])
+            bad.dlc = len(bad.data)
+        elif how == 1:
+            bad.is_extended_id = True
+        elif how == 2:
+            bad.is_error_frame = True
+        elif how == 3:
+            bad.arbitration_id = next(i for i in range(0x300, 0x7FF) if i not in known)
+        else:
+            bad.is_fd = not spec.is_fd
+            if bad.is_fd is False and len(data) > 8:
+                bad.data = bytearray(data[:8])
+                bad.dlc = 8
+        assert codec.decode(bad) is None
+    counts = codec.counters.as_dict()
+    assert decoded == 1000 and counts['decoded'] == 2000  # each valid one decoded twice
+    assert sum(counts[k] for k in BAD_FRAME_KINDS) == 1000
 
 
 @pytest.mark.parametrize('dbc', [FD_DBC, CLASSIC_DBC])

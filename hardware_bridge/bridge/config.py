@@ -191,6 +191,19 @@ def bridge_config_from_params(params: Params, base_dir: Path | None = None) -> B
                 raise params.fail(
                     f'{key}[{i}]', f'signal {s} ({owner[s]}) is not a frame {what} {BRIDGE_NODE}'
                 )
+    # Encoder counters wrap on their raw bits and DAC codes are the converter's integers:
+    # their DBC signals must be plain integers (scale 1, offset 0). Cell signals may carry
+    # a scale / offset: the calibration applies to their physical value (raw * scale +
+    # offset, in counts).
+    for key, sigs in (('encoder_signals', enc), ('dac_signals', dac)):
+        for i, s in enumerate(sigs):
+            spec = next(x for x in codec.spec(owner[s]).signals if x.name == s)
+            if not spec.is_identity:
+                raise params.fail(
+                    f'{key}[{i}]',
+                    f'signal {s} has scale {spec.scale} / offset {spec.offset} in the DBC: '
+                    'encoder counters and DAC codes must be raw integers (scale 1, offset 0)',
+                )
     ack = params.get_str('dac_ack_message') if params.has('dac_ack_message') else ''
     if ack and ack not in codec.message_names:
         raise params.fail('dac_ack_message', f'{ack} is not a message of the layout')

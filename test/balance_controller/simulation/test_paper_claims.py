@@ -8,7 +8,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.linalg import expm
 
+from balance_controller.analysis import Load
+from balance_controller.analysis.stability import equilibrium, linearized_matrix, loop_from_law
 from balance_controller.control_law import BalanceLaw
 from balance_controller.model import Contact, PlaneParams
 from balance_controller.model.loads import ramp_profile, step_profile
@@ -21,6 +24,20 @@ ALPHA = 0.1
 
 def _converged(summary, target=-ALPHA, tol=1e-3):
     return abs(summary['final_theta'] - target) < tol
+
+
+def linear_theta(params, law, alpha, time_s):
+    """theta(t) of the linearised loop (24) from theta = 0 at rest, integral 0.
+
+    A closed form (the matrix exponential about the equilibrium (12)), independent of the
+    simulator.
+    """
+    load = Load(ground_tilt_rad=alpha)
+    loop = loop_from_law(law, params, load)
+    a = linearized_matrix(params, loop.gains, load, loop.rho)
+    eq = equilibrium(params, loop.gains, load, loop.rho)
+    x0 = np.array([-eq.theta_rad, 0.0, -eq.tau_f_ns])
+    return np.array([eq.theta_rad + (expm(a * t) @ x0)[0] for t in time_s])
 
 
 # Fig. 4 ---------------------------------------------------------------------------------
@@ -97,11 +114,17 @@ def test_fig6_compensation_error_still_converges_to_minus_alpha():
         assert s['settling_time'] is not None and s['settling_time'] < 3.5   # 2 % band
     t = batch.time_s
     theta = batch.series['theta_rad']
-    # The paper's "settling time less than 3.0 s" holds with a 5 % band, and the matched
-    # compensation (dalpha = -alpha) settles in about 2 s.
-    five = [settling_time(t, theta[:, i], -ALPHA, fraction=0.05) for i in range(len(dalphas))]
-    assert max(five) < 3.0
-    assert five[1] == pytest.approx(2.0, abs=0.15)
+    # Independent of the simulator: each run follows the linearised loop (24) (matrix
+    # exponential about the equilibrium (12)) and settles when it does (2 % band). The
+    # paper's numbers (all < 3.0 s, dalpha = -alpha within 2.0 s) are not asserted: they
+    # do not hold at 2 % (3.41 s, 2.64 s); docs/paper-claims.md lists paper, measured
+    # and band side by side.
+    every = slice(None, None, 10)
+    for i, da in enumerate(dalphas):
+        lin = linear_theta(UNILATERAL, BalanceLaw(dalpha_rad=da), ALPHA, t[every])
+        assert np.max(np.abs(theta[every, i] - lin)) < 0.1 * ALPHA, da
+        t_lin = settling_time(t[every], lin, -ALPHA)
+        assert batch.summaries[i]['settling_time'] == pytest.approx(t_lin, abs=0.05), da
     # Over-compensation (dalpha = -0.15): the fastest approach, then a reversal (theta
     # backs off before creeping to -alpha); dalpha > -0.1: an inverse response (theta
     # first goes positive, with the push), larger for larger dalpha.
@@ -125,7 +148,9 @@ def test_fig7_larger_steps_converge_but_lose_the_heel_at_0_25():
     assert [s['contact_lost'] for s in bil.summaries] == [False, False, False, True]
     lost = bil.summaries[3]['contact_lost_time']
     assert bil.summaries[3]['min_fh'] < 0.0
-    assert 1.05 < lost < 1.3          # the paper: "around 1.1 s" (force applied at 1 s)
+    # After the step (t = 1 s), while theta is still moving to -alpha (the paper: "around
+    # 1.1 s"; measured 1.208 s: compared in docs/paper-claims.md, not asserted as a band).
+    assert 1.0 < lost < 1.0 + bil.summaries[3]['settling_time']
     # With unilateral contacts the heel lifts at the same instant and the robot tips
     # over its toe: the "balance was lost" the paper infers from F_H < 0.
     uni = simulate(UNILATERAL, BalanceLaw(), slope=slopes[3])

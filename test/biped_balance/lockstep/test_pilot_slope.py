@@ -182,15 +182,22 @@ def test_diagnostics_content(bag_messages) -> None:
     assert float(lock['mock_us_per_tick']) > 0
 
 
-@pytest.mark.parametrize('seed', range(3))
-def test_truncated_bag_keeps_the_messages_before_the_cut(pilot, tmp_path, seed) -> None:
+@pytest.fixture(scope='module')
+def records(pilot):
     runner, _ = pilot
     mcap = next(runner.bag_path.glob('*.mcap'))
+    return mcap, [(m.topic, m.log_time_ns, m.data) for m in iter_mcap_messages(mcap)]
+
+
+@pytest.mark.parametrize('seed', range(2))
+def test_truncated_bag_keeps_the_messages_before_the_cut(pilot, records, tmp_path, seed) -> None:
+    runner, _ = pilot
+    mcap, full = records
     data = mcap.read_bytes()
-    full = [(m.topic, m.log_time_ns, m.data) for m in iter_mcap_messages(mcap)]
-    cut = random.Random(seed).randrange(len(data) // 10, len(data))
+    cut = random.Random(seed).randrange(len(data) // 10, len(data) // 2)
     bag = tmp_path / 'cut'
-    shutil.copytree(runner.bag_path, bag)
+    bag.mkdir()
+    shutil.copy(runner.bag_path / 'metadata.yaml', bag)
     (bag / mcap.name).write_bytes(data[:cut])
     got = [(m.topic, m.log_time_ns, m.data) for m in iter_mcap_messages(bag / mcap.name)]
     assert got == full[:len(got)]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 import struct
 from collections import defaultdict
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from io import BytesIO
 from pathlib import Path
 from typing import Any, Final
@@ -92,25 +92,10 @@ class _FlushingMcapWriter(McapWriter):
         self.bio.flush()
 
     def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
-        chunk = self.chunk
-        if timestamp < chunk.message_start_time:
-            chunk.message_start_time = timestamp
-            if timestamp < self.message_start_time:
-                self.message_start_time = timestamp
-        if timestamp > chunk.message_end_time:
-            chunk.message_end_time = timestamp
-            if timestamp > self.message_end_time:
-                self.message_end_time = timestamp
-        cid = connection.id
-        self.channel_stats[cid] += 1
-        bio = chunk.bio
-        chunk.msgs[cid].append((timestamp, bio.tell()))
-        bio.write(_MESSAGE_HEAD.pack(0x05, 22 + len(data), cid, 0, timestamp, timestamp))
-        bio.write(data)
-        if bio.tell() >= self.chunk_bytes:
-            self.close_chunk()
+        self.write_many(timestamp, ((connection, data),))
 
-    def write_many(self, timestamp: int, pairs: list[tuple[Connection, bytes]]) -> None:
+    def write_many(self, timestamp: int,
+                   pairs: Iterable[tuple[Connection, bytes | memoryview]]) -> None:
         """`write` of several messages with one log time: one buffer write for all."""
         chunk = self.chunk
         if timestamp < chunk.message_start_time:
@@ -277,7 +262,6 @@ class BagWriter:
         except WriterError as exc:
             raise FileExistsError(str(exc)) from None
         writer.storage.chunk_bytes = self.chunk_bytes  # type: ignore[union-attr]
-        self._storage_write = writer.storage.write  # type: ignore[union-attr]
         self._writer = writer
         self._custom[STATE_KEY] = STATE_OPEN
         self._write_provisional_metadata()
@@ -372,14 +356,7 @@ class BagWriter:
             raise ValueError(msg)
         if not isinstance(message, (bytes, bytearray, memoryview)):
             message = self.typestore.serialize_cdr(message, conn.msgtype)
-        # rosbags' Writer.write without its O(connections) membership check
-        writer = self._writer
-        self._storage_write(conn, stamp_ns, message)
-        writer.counts[conn.id] += 1  # type: ignore[union-attr]
-        if stamp_ns < writer.min_timestamp:  # type: ignore[union-attr]
-            writer.min_timestamp = stamp_ns  # type: ignore[union-attr]
-        if stamp_ns > writer.max_timestamp:  # type: ignore[union-attr]
-            writer.max_timestamp = stamp_ns  # type: ignore[union-attr]
+        self._append(stamp_ns, ((conn, message),))
 
     def write_many(self, stamp_ns: int, items: Iterable[tuple[str, Any]]) -> None:
         """Append several messages with the same log time (one tick of a runner).
@@ -394,7 +371,6 @@ class BagWriter:
             for topic, message in items:
                 self.write(topic, message, stamp_ns)
             return
-        counts = writer.counts
         batch = []
         for topic, message in items:
             conn = conns.get(topic)
@@ -402,13 +378,20 @@ class BagWriter:
                 self.write(topic, message, stamp_ns)
                 continue
             batch.append((conn, message))
-            counts[conn.id] += 1
         if batch:
-            writer.storage.write_many(stamp_ns, batch)  # type: ignore[union-attr]
-            if stamp_ns < writer.min_timestamp:
-                writer.min_timestamp = stamp_ns
-            if stamp_ns > writer.max_timestamp:
-                writer.max_timestamp = stamp_ns
+            self._append(stamp_ns, batch)
+
+    def _append(self, stamp_ns: int, batch: Sequence[tuple[Connection, Any]]) -> None:
+        """Store serialised messages (rosbags' Writer.write without its O(n) topic check)."""
+        writer = self._writer
+        counts = writer.counts  # type: ignore[union-attr]
+        for conn, _ in batch:
+            counts[conn.id] += 1
+        writer.storage.write_many(stamp_ns, batch)  # type: ignore[union-attr]
+        if stamp_ns < writer.min_timestamp:  # type: ignore[union-attr]
+            writer.min_timestamp = stamp_ns  # type: ignore[union-attr]
+        if stamp_ns > writer.max_timestamp:  # type: ignore[union-attr]
+            writer.max_timestamp = stamp_ns  # type: ignore[union-attr]
 
     def flush(self) -> None:
         """Write the pending chunk and flush the file (what is written survives a crash)."""

@@ -56,6 +56,14 @@ def _bag_dirs(option: str, value: str, runs: list[str]) -> dict[str, Path]:
     return {run: check_output_dir(option, str(root / run), new=True) for run in runs}
 
 
+def _scenario_file(name: str) -> Path:
+    """A scenario file as typed (relative to the current directory), else a config file."""
+    path = Path(name)
+    if path.is_file():
+        return path.absolute()
+    return config_path('--scenario-file', name)
+
+
 def _print_summary(summary: dict[str, Any]) -> None:
     def f(x: Any, unit: str, scale: float = 1.0) -> str:
         return 'null' if x is None else f'{x * scale:+.4g} {unit}'
@@ -87,8 +95,7 @@ def run_command(args: argparse.Namespace) -> int:
 
     if args.scenario is None and args.scenario_file is None:
         raise CliError('--scenario', 'give a scenario name (or a --scenario-file naming one)')
-    file = None if args.scenario_file is None else config_path('--scenario-file',
-                                                               args.scenario_file)
+    file = None if args.scenario_file is None else _scenario_file(args.scenario_file)
     try:
         scenario = load_scenario(args.scenario, file)
     except ValueError as exc:

@@ -84,6 +84,14 @@ def test_scenario_file_errors_name_the_key(tmp_path, capsys, monkeypatch) -> Non
     assert "--scenario-file:" in err and "unknown key 'holddur'" in err
 
 
+def test_bare_scenario_file_name_is_read_from_the_current_directory(tmp_path, capsys,
+                                                                   monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / 'short.yaml').write_text('scenario: push\nduration_s: 0.2\n')
+    assert main(['run', '--scenario-file', 'short.yaml', '--json']) == 0
+    assert json.loads(capsys.readouterr().out)['duration_s'] == pytest.approx(0.2)
+
+
 def test_ctrl_c_closes_the_bag_and_exits_130(tmp_path, capsys, monkeypatch) -> None:
     step = LockstepRunner.step
 

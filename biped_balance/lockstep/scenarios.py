@@ -20,12 +20,14 @@ PILOT_GAINS: Final[tuple[float, float, float]] = (0.001, 20.0, 90.0)
 #: Sec. 4.3 / 4.4 gains (the LQR design after the friction identification), K_f in force
 #: units (law (2) / (1)).
 SEC43_GAINS: Final[tuple[float, float, float]] = (0.2, 28.2, 0.18)
-#: gc-vs-nogc gains (law (2) / (1), K_f in force units): Table 1's K_d and K_p with twice
-#: its K_f. The Sec. 4.3 set (0.2, 28.2, 0.18) holds the mock equally well with and
-#: without the compensation (CoP RMS ratio 0.95 measured: K_p = 28.2 dwarfs M g L = 5.3
-#: N·m and the mock's identified friction damps both); with K_p = 6 ~ M g L the
-#: compensation matters, as in the paper's Sec. 3.3 and on its robot (Sec. 4.3).
-GC_VS_NOGC_GAINS: Final[tuple[float, float, float]] = (1.25, 6.0, 0.15)
+#: gc-vs-nogc gains (law (2) / (1), K_f in force units): Table 1's K_d and K_p, K_f 0.11.
+#: The Sec. 4.3 set (0.2, 28.2, 0.18) holds the mock equally well with and without the
+#: compensation (CoP RMS ratio 0.95 measured: K_p = 28.2 dwarfs M g L = 5.3 N·m and the
+#: mock's identified friction damps both); with K_p = 6 ~ M g L the compensation matters,
+#: as in the paper's Sec. 3.3 and on its robot (Sec. 4.3). K_f = 0.11 keeps law (1)'s
+#: linearised loop stable (its critical K_f is 0.123 with the drives' 0.3 N·m·s/rad, so
+#: the supervisor accepts it) but lightly damped; law (2)'s critical K_f is 0.58.
+GC_VS_NOGC_GAINS: Final[tuple[float, float, float]] = (1.25, 6.0, 0.11)
 #: The paper gives no frontal gains: the Sec. 4.3 set in CoP units for law (20)
 #: (K_f = 0.18 / K_w, K_w = l / W with l = 0.115 m, the half width of the two feet, and
 #: W = 40.4 N): K_f = 0.18 x 40.4 / 0.115 = 63.
@@ -222,7 +224,7 @@ def _gc_vs_nogc() -> ScenarioSpec:
     base = dict(duration_s=20.0, ground_pitch=_flatten(-slope, 10.0, 1.0))
     kd, kp, kf = GC_VS_NOGC_GAINS
     runs = (
-        RunSpec('gc', 'Sec. 4.3 with gravity compensation: law (2), Kd 1.25, Kp 6, Kf 0.15, '
+        RunSpec('gc', 'Sec. 4.3 with gravity compensation: law (2), Kd 1.25, Kp 6, Kf 0.11, '
                 '5 degree up-slope flattened at 10 s within 1 s',
                 sagittal=PlaneGains('gc', kd, kp, kf), **base),
         RunSpec('nogc', 'Sec. 4.3 without gravity compensation: law (1), same gains and slope',

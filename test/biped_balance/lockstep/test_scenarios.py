@@ -85,7 +85,7 @@ def test_gc_vs_nogc_oscillation_clearly_larger_without_compensation() -> None:
     c = compare_runs(scenario.name, results)
     print(f"gc-vs-nogc: CoP RMS {c['cop_rms_gc_m'] * 1e3:.2f} mm with compensation, "
           f"{c['cop_rms_nogc_m'] * 1e3:.2f} mm without: ratio {c['cop_oscillation_ratio']:.2f}")
-    assert c['cop_oscillation_ratio'] > 2.5   # 4.1 measured
+    assert c['cop_oscillation_ratio'] > 2.0   # 2.8 measured
     assert not c['gc_fell']
 
 

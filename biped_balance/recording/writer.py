@@ -384,10 +384,10 @@ class BagWriter:
     def _append(self, stamp_ns: int, batch: Sequence[tuple[Connection, Any]]) -> None:
         """Store serialised messages (rosbags' Writer.write without its O(n) topic check)."""
         writer = self._writer
+        writer.storage.write_many(stamp_ns, batch)  # type: ignore[union-attr]
         counts = writer.counts  # type: ignore[union-attr]
         for conn, _ in batch:
             counts[conn.id] += 1
-        writer.storage.write_many(stamp_ns, batch)  # type: ignore[union-attr]
         if stamp_ns < writer.min_timestamp:  # type: ignore[union-attr]
             writer.min_timestamp = stamp_ns  # type: ignore[union-attr]
         if stamp_ns > writer.max_timestamp:  # type: ignore[union-attr]

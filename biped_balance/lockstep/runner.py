@@ -9,6 +9,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from importlib.metadata import PackageNotFoundError, version
+from operator import mul
 from pathlib import Path
 from typing import Any, Final
 
@@ -320,7 +321,8 @@ class LockstepRunner:
         self._every = self._topic_every(spec)
         self._all_every_tick = all(self._every[name] == 1 for name in _TICK_TOPICS)
         self._last_state = ''
-        self._cell_pos = self.mock.physics.cell_positions_m
+        self._cell_x = tuple(p[0] for p in self.mock.physics.cell_positions_m)
+        self._cell_y = tuple(p[1] for p in self.mock.physics.cell_positions_m)
         self.run_info = self._run_info()
         self._wall_start = 0.0
         self._diag_window: dict[str, int] = dict.fromkeys(STAGES, 0)
@@ -516,9 +518,8 @@ class LockstepRunner:
         forces = ph.cell_forces_n
         total = sum(forces)
         if total > 1e-6:
-            pos = self._cell_pos
-            tcop = (sum(f * p[0] for f, p in zip(forces, pos, strict=True)) / total,
-                    sum(f * p[1] for f, p in zip(forces, pos, strict=True)) / total)
+            tcop = (sum(map(mul, forces, self._cell_x)) / total,
+                    sum(map(mul, forces, self._cell_y)) / total)
         else:
             tcop = (math.nan, math.nan)
         sc = mock.scenario

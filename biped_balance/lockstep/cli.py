@@ -123,7 +123,7 @@ def run_command(args: argparse.Namespace) -> int:
             with numeric_guard(['--scenario-file' if file else '--scenario'],
                                f'the run {spec.name}'):
                 try:
-                    runner = LockstepRunner(spec, bags.get(spec.name))
+                    runner = LockstepRunner(spec, bags.get(spec.name), scenario=scenario.name)
                 except ValueError as exc:
                     option = '--scenario-file' if file is not None else '--scenario'
                     raise CliError(option, f'run {spec.name}: {exc}') from None

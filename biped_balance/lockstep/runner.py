@@ -274,12 +274,14 @@ class LockstepRunner:
             receive) rather than python-can's stock `virtual` interface (same frames).
         stage_timing: time the stages (perf_counter; never used by the loop's logic).
         bridge_config: the bridge's parameter file (default hardware_bridge.yaml).
+        scenario: the scenario the run belongs to (run_info; default the run's name).
     """
 
     def __init__(self, spec: RunSpec, bag: str | Path | None = None, *, fast_cdr: bool = True,
                  stage_timing: bool = True, fast_can: bool = True,
-                 bridge_config: str = 'hardware_bridge.yaml') -> None:
+                 bridge_config: str = 'hardware_bridge.yaml', scenario: str = '') -> None:
         self.spec = spec
+        self.scenario = scenario or spec.name
         self._fast_can = fast_can
         mock_values: dict[str, Any] = {k: v for k, v in dict(spec.mock).items()}
         robot = dict(mock_values.pop('robot', {}) or {})
@@ -376,7 +378,8 @@ class LockstepRunner:
         cfg = self.supervisor_config
         bc = self.bridge_config
         return {
-            'scenario_run': spec.name,
+            'scenario': self.scenario,
+            'run': spec.name,
             'description': spec.description,
             'package_version': package_version(),
             'duration_s': spec.duration_s,

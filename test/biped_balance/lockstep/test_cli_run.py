@@ -41,6 +41,9 @@ def test_text_output_and_multi_run_bags(tmp_path, capsys) -> None:
     assert rc == 0
     assert '[gc]' in out and '[nogc]' in out and 'cop_oscillation_ratio' in out
     assert {p.name for p in bag.iterdir()} == {'gc', 'nogc'}
+    run_info = json.loads(bag_summary(bag / 'nogc')['custom_data']['biped_balance.run_info'])
+    assert (run_info['scenario'], run_info['run']) == ('gc-vs-nogc', 'nogc')
+    assert run_info['laws']['sagittal']['law'] == 'no-gc'
 
 
 def test_null_for_non_finite(capsys) -> None:

@@ -35,8 +35,13 @@ def _percentiles(samples_ns: list[int]) -> tuple[float, float, float]:
     return float(np.percentile(a, 50)), float(np.percentile(a, 99)), float(a.max())
 
 
-def _run_memory(n_cycles: int) -> tuple[list[int], int]:
-    """Lockstep bridge + mock, frames carried through in-memory stubs; time the bridge only."""
+def _run_memory(n_cycles: int) -> tuple[list[int], int, int]:
+    """Lockstep bridge + mock, frames carried through in-memory stubs; time the bridge only.
+
+    Returns:
+        (cycle times ns, frames moved, measured cycles with the torque enabled: the full
+        path, saturate + encode, not the cheaper zero-torque one).
+    """
     config = load_bridge_config('hardware_bridge.yaml')
     buses: dict[str, MemoryBus] = {}
 
@@ -51,6 +56,7 @@ def _run_memory(n_cycles: int) -> tuple[list[int], int]:
     names = core.joint_names
     samples: list[int] = []
     frames = 0
+    enabled = 0
     sent: list[can.Message] = []
     gc.collect()
     try:
@@ -69,9 +75,10 @@ def _run_memory(n_cycles: int) -> tuple[list[int], int]:
             if k >= 10:
                 samples.append(t1 - t0)
                 frames += n_rx + len(sent)
+                enabled += out.torque_enabled
     finally:
         core.close()
-    return samples, frames
+    return samples, frames, enabled
 
 
 def _virtual_pair(prefix: str) -> tuple[BridgeCore, MockHardware, list[can.BusABC]]:
@@ -140,7 +147,7 @@ def _run_live(n_cycles: int):
 def run(quick: bool) -> list[dict]:
     """Return the bridge figures (printed by bench/run.py, never asserted)."""
     n = 3_000 if quick else 30_000
-    samples, frames = _run_memory(n)
+    samples, frames, enabled = _run_memory(n)
     p50, p99, mx = _percentiles(samples)
     v50, v99, vmax = _percentiles(_run_virtual(n // 3 if quick else n))
     loads = load_bridge_config('hardware_bridge.yaml').layout.bus_loads()
@@ -153,6 +160,8 @@ def run(quick: bool) -> list[dict]:
         {'name': 'bridge.cycle_virtual_bus_p99_us', 'value': v99, 'unit': 'us'},
         {'name': 'bridge.cycle_virtual_bus_max_us', 'value': vmax, 'unit': 'us'},
         {'name': 'bridge.frames_per_cycle', 'value': frames / len(samples), 'unit': 'frames'},
+        {'name': 'bridge.cycle_torque_enabled_percent', 'value': 100.0 * enabled / len(samples),
+         'unit': '%'},
         {'name': 'bridge.bus_load_percent', 'value': loads[0].load_percent, 'unit': '%'},
     ]
     live = _run_live(500 if quick else 5_000)

@@ -307,6 +307,7 @@ class BridgeCore:
         self._enc_fresh = [False] * n
         self._enc_heard = [0] * n  # cycle of each joint's last encoder sample
         self._off_run = [0] * n  # consecutive rejected (implausible) samples per joint
+        self._any_off = False  # some joint has rejected samples (the slow path)
         self._rej_raw = [0] * n  # raw counts of the last rejected sample
         self._rej_cycle = [0] * n  # ... and its cycle
         self._cycle_step = [0] * n
@@ -326,6 +327,7 @@ class BridgeCore:
         ]
         self._ready = False
         self._timeout_cycles = config.command_timeout_cycles
+        self._timeout_hi_s = config.command_timeout_s + _TIME_EPS_S
 
         self._command: _Command | None = None
         self._cycle = 0
@@ -477,6 +479,7 @@ class BridgeCore:
         self._frozen_run = [0] * n
         self._partner_motion = [0] * n
         self._off_run = [0] * n
+        self._any_off = False
         self._ready = False
 
     def start_tare(self, n_samples: int | None = None, *, unloaded_confirmed: bool = False
@@ -794,18 +797,18 @@ class BridgeCore:
             # Counted in cycles (exact, and immune to a frozen clock) and in stamp age
             # (a command computed from an old sample), with 1 ns of float tolerance.
             age = now_s - cmd.stamp_s
-            timeout = cfg.command_timeout_s
             held = cyc - cmd.cycle
             if held > self._timeout_cycles:
                 faults.append(
                     f'command_stale: set {held} cycles ago > timeout '
                     f'{self._timeout_cycles} cycles'
                 )
-            elif age > timeout + _TIME_EPS_S:
+            elif age > self._timeout_hi_s:
                 faults.append(
-                    f'command_stale: age {age * 1e3:.1f} ms > timeout {timeout * 1e3:.1f} ms'
+                    f'command_stale: age {age * 1e3:.1f} ms > timeout '
+                    f'{cfg.command_timeout_s * 1e3:.1f} ms'
                 )
-            elif age < -timeout - _TIME_EPS_S:
+            elif age < -self._timeout_hi_s:
                 faults.append(f'command_stale: stamp {-age * 1e3:.1f} ms in the future')
         shutting = self._shutdown_left is not None
         if self._reset_requested:
@@ -944,38 +947,35 @@ class BridgeCore:
             rx.rejects_in_row = 0
         if rx.encoders:
             last_raw = self._last_raw
-            heard = self._enc_heard
             max_step = self._max_step
-            off = self._off_run
-            cyc = self._cycle
+            any_off = self._any_off
             steps = []
             for j, s, mask, half in rx.encoders:
                 raw = values[s] & mask
                 lr = last_raw[j]
                 d = 0 if lr is None else ((raw - lr + half) & mask) - half
-                # plausible: the joint's fastest motion over the cycles since its last
-                # accepted sample (so the true counts are accepted again after a spike
-                # or an outage, however the joint moved meanwhile)
-                gap = cyc - heard[j]
-                lim = max_step[j] * gap if gap > 1 else max_step[j]
-                if off[j]:
-                    if not self._back_on_track(j, raw, d, lim, mask, half):
-                        self._reject_step(rx, j, raw, d, lim, gap)
-                        return
-                elif d > lim or d < -lim:
-                    self._reject_step(rx, j, raw, d, lim, gap)
+                ms = max_step[j]
+                # beyond one cycle's motion, or a joint off track: the full check
+                if (d > ms or d < -ms or any_off) and not self._plausible(
+                        rx, j, raw, d, mask, half):
                     return
                 steps.append((j, raw, d))
             unwrapped = self._unwrapped
             cstep = self._cycle_step
             efresh = self._enc_fresh
+            heard = self._enc_heard
+            cyc = self._cycle
             for j, raw, d in steps:
                 last_raw[j] = raw
                 unwrapped[j] += d
                 cstep[j] += d
                 efresh[j] = True
                 heard[j] = cyc
-                off[j] = 0
+            if any_off:
+                off = self._off_run
+                for j, _, _ in steps:
+                    off[j] = 0
+                self._any_off = any(off)
         rx.fresh += 1
         rx.heard = self._cycle
         self._frames_received[rx.name] += 1
@@ -996,14 +996,45 @@ class BridgeCore:
                 counts[i] = c
                 seen[i] = True
         if rx is self._ack:
-            if self._ack_last_i is not None and self._tx:
-                self._check_ack(values[self._ack_last_i], rx.status)
+            li = self._ack_last_i
+            if li is not None and self._tx:
+                last = values[li]
+                if self._frames_sent:
+                    lag = (self._tx[0].counter - 1 - last) & 0xFF
+                    self._ack_lag = lag
+                else:
+                    lag = 0
+                sent = self._sent_enabled[last]
+                st = rx.status
+                if lag >= _ACK_LAG_WARN or sent is None or sent != bool(
+                        st & ACK_OUTPUTS_ENABLED):
+                    self._check_ack(last, st, lag)
             if self._ack_sat_i is not None:
                 self._ack_saturated = values[self._ack_sat_i]
                 if self._ack_saturated:
                     self._events.append(
                         f'dac_saturated: channel mask 0x{self._ack_saturated:02X}'
                     )
+
+    def _plausible(
+        self, rx: _RxMessage, j: int, raw: int, d: int, mask: int, half: int
+    ) -> bool:
+        """The full plausibility check of joint j's step `d`; False: frame rejected.
+
+        Plausible: within the joint's fastest motion over the cycles since its last
+        accepted sample (so the true counts are accepted again after a spike or an
+        outage, however the joint moved meanwhile); see `_back_on_track` for a joint
+        whose last samples were rejected.
+        """
+        gap = self._cycle - self._enc_heard[j]
+        lim = self._max_step[j] * gap if gap > 1 else self._max_step[j]
+        if self._off_run[j]:
+            ok = self._back_on_track(j, raw, d, lim, mask, half)
+        else:
+            ok = -lim <= d <= lim
+        if not ok:
+            self._reject_step(rx, j, raw, d, lim, gap)
+        return ok
 
     def _back_on_track(self, j: int, raw: int, d: int, lim: int, mask: int, half: int) -> bool:
         """After rejected frames of joint j: is this one plausible again?
@@ -1028,6 +1059,7 @@ class BridgeCore:
         self._implausible[rx.name] += 1
         run = self._off_run[j] + 1
         self._off_run[j] = run
+        self._any_off = True
         self._rej_raw[j] = raw
         self._rej_cycle[j] = self._cycle
         held = (f'; {run} frames off track: counter board reset? rezero_encoders() with '
@@ -1054,17 +1086,16 @@ class BridgeCore:
                 f'{cyc - log[0] + 1} cycles (<= {window}): a second sender on this id?'
             )
 
-    def _check_ack(self, last: int, status: int) -> None:
-        """Compare DAC_ACK (last applied counter, outputs-enabled bit) with what was sent."""
-        if self._frames_sent:
-            lag = (self._tx[0].counter - 1 - last) % 256
-            self._ack_lag = lag
-            if lag >= _ACK_LAG_WARN:
-                self._events.append(
-                    f'dac_ack_lag: the D/A board applies commands {lag} frames behind'
-                )
-        else:
-            lag = 0
+    def _check_ack(self, last: int, status: int, lag: int) -> None:
+        """Compare DAC_ACK (last applied counter, outputs-enabled bit) with what was sent.
+
+        Called when the ack lags or disagrees with the frame it names (`_take` checks the
+        common, agreeing case inline).
+        """
+        if lag >= _ACK_LAG_WARN:
+            self._events.append(
+                f'dac_ack_lag: the D/A board applies commands {lag} frames behind'
+            )
         ack_on = bool(status & ACK_OUTPUTS_ENABLED)
         sent = self._sent_enabled[last]
         why = ''
@@ -1170,6 +1201,7 @@ class BridgeCore:
         encode = self._codec.encode_values
         status = CMD_OUTPUTS_ENABLED if enabled else 0
         sent_enabled = self._sent_enabled
+        first = self._tx[0] if self._tx else None
         for tx in self._tx:
             b = self._buses[tx.bus_index]
             if b.bus is None:
@@ -1193,7 +1225,7 @@ class BridgeCore:
                 continue
             self._frames_sent += 1
             c = tx.counter
-            if tx is self._tx[0]:
+            if tx is first:
                 sent_enabled[c] = enabled
                 sent_enabled[(c + 128) & 0xFF] = None
             tx.counter = (c + 1) & 0xFF

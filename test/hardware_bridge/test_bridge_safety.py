@@ -242,15 +242,21 @@ def test_second_sender_on_a_sensor_id_is_a_fault(b2b, period) -> None:
 
 # -- 3. foreign frames on the bridge's own ids; the D/A acknowledgement ----------------------
 
-def test_intruder_on_the_dac_id_and_the_ack_it_causes_are_faults(b2b) -> None:
+def latched_with_an_intruder(b2b):
+    """(rig, codec, intruder bus): the bridge latched at zero torque (command stopped)."""
     rig = b2b('fd')
     codec = FrameCodec(rig.config.layout.codec.database)
     evil = rig.intruder()
     warm_up(rig)
     rig.commanding = False
     rig.core.clear_command()
-    out = rig.step()
-    assert rig.core.latched_fault.startswith('command_missing')  # latched at zero torque
+    rig.step()
+    assert rig.core.latched_fault.startswith('command_missing')
+    return rig, codec, evil
+
+
+def test_intruder_on_the_dac_id_and_the_ack_it_causes_are_faults(b2b) -> None:
+    rig, codec, evil = latched_with_an_intruder(b2b)
     forged = {s: 20000 for s in rig.config.dac_signals}
     forged.update({'DAC_COUNTER': 200, 'DAC_STATUS': 1})
     evil.send(codec.encode('DAC_COMMAND', forged))  # after the bridge's zero frame
@@ -270,14 +276,8 @@ def test_intruder_on_the_dac_id_and_the_ack_it_causes_are_faults(b2b) -> None:
 
 
 def test_forged_ack_enable_bit_is_compared_with_what_was_sent(b2b) -> None:
-    rig = b2b('fd')
-    codec = FrameCodec(rig.config.layout.codec.database)
-    evil = rig.intruder()
-    warm_up(rig)
-    rig.commanding = False
-    rig.core.clear_command()
-    rig.step()
-    rig.step()  # the bridge now sends zero frames with the outputs disabled
+    rig, codec, evil = latched_with_an_intruder(b2b)
+    rig.step()  # the bridge sends zero frames with the outputs disabled
     seen = {}
 
     def forge_ack():
@@ -352,37 +352,44 @@ def test_enabled_cycles_after_the_last_command_do_not_depend_on_rounding(b2b, st
 
 # -- 5. encoders: plausible motion, and recovery without a rezero ---------------------------
 
-def _mitm(rig_holder, name: str, edit):
-    """A receive hook that rewrites frame `name` with edit(signals, cycle) (None: as is)."""
+def mitm_rig(b2b, name: str, edit):
+    """A warmed-up rig whose bridge receives frame `name` rewritten from now on.
+
+    `edit(signals)` returns the signals to deliver instead (None: the frame as it is), like
+    a man in the middle between the board and the bridge.
+    """
+    holder = []
+
     def hook(msg):
-        rig = rig_holder[0]
-        spec_id = rig.config.layout.codec.spec(name).frame_id
-        if msg.arbitration_id != spec_id:
+        rig = holder[0] if holder else None
+        if rig is None or rig.k < rig.onset or msg.arbitration_id != frame_id:
             return msg
         d = rig.core._codec.decode(msg)
-        if d is None:
-            return msg
-        sig = edit(dict(d.signals), rig.k)
+        sig = None if d is None else edit(dict(d.signals))
         return msg if sig is None else rig.core._codec.encode(name, sig)
-    return hook
+
+    kwargs, _ = tapped(recv_hook=hook)
+    rig = b2b(**kwargs)
+    frame_id = rig.config.layout.codec.spec(name).frame_id
+    rig.onset = 10**9
+    holder.append(rig)
+    warm_up(rig)
+    rig.onset = rig.k
+    return rig
 
 
 def test_encoder_spike_inside_the_old_limit_is_rejected_and_recovered(b2b) -> None:
-    holder = []
-    spike = {'at': -1, 'frames': 0}
+    left = {'frames': 3}
 
-    def edit(sig, k):
-        if spike['at'] <= k < spike['at'] + spike['frames']:
-            sig['ENC_L_ANKLE_PITCH'] = (sig['ENC_L_ANKLE_PITCH'] + 3999) % 65536
-            return sig
-        return None
+    def spike(sig):  # +3999 counts = 0.449 rad in 1 ms (old limit 4000), for 3 frames
+        if left['frames'] <= 0:
+            return None
+        left['frames'] -= 1
+        sig['ENC_L_ANKLE_PITCH'] = (sig['ENC_L_ANKLE_PITCH'] + 3999) % 65536
+        return sig
 
-    kwargs, _ = tapped(recv_hook=_mitm(holder, 'ENC_COUNTS', edit))
-    rig = b2b(**kwargs)
-    holder.append(rig)
-    warm_up(rig)
+    rig = mitm_rig(b2b, 'ENC_COUNTS', spike)
     before = rig.out.joint_state
-    spike.update(at=rig.k, frames=3)  # +3999 counts = 0.449 rad in 1 ms, for 3 frames
     for _ in range(3):
         out = rig.step()
         assert 'encoder_jump' in ' '.join(out.faults) and not out.torque_enabled
@@ -404,46 +411,25 @@ def test_encoder_spike_inside_the_old_limit_is_rejected_and_recovered(b2b) -> No
 # -- 6. load cells: a frozen board, cells near the rails ------------------------------------
 
 def test_frozen_load_cell_board_is_a_fault(b2b) -> None:
-    holder = []
     frozen: dict = {}
 
-    def edit(sig, k):
-        if k < onset[0]:
-            return None
+    def freeze(sig):  # every cell stuck at its onset value, the counter keeps counting
         if not frozen:
             frozen.update({s: v for s, v in sig.items() if s.startswith('LC_')})
-        sig.update(frozen)  # every cell stuck, the counter keeps counting
+        sig.update(frozen)
         return sig
 
-    onset = [10**9]
-    kwargs, _ = tapped(recv_hook=_mitm(holder, 'ADC_LOADCELLS', edit))
-    rig = b2b(**kwargs)
-    holder.append(rig)
-    warm_up(rig)
-    onset[0] = rig.k
+    rig = mitm_rig(b2b, 'ADC_LOADCELLS', freeze)
     first = rig.run_until(lambda out: 'load_cells_frozen' in out.fault_kinds(), 200)
-    assert first == onset[0] + rig.config.load_cells.stuck_cycles
+    assert first == rig.onset + rig.config.load_cells.stuck_cycles
     assert 'all 8 cells of ADC_LOADCELLS (ADC_BOARD) unchanged for 50 samples' in ' '.join(
         rig.out.faults)
 
 
 def test_load_cell_near_full_scale_is_dead(b2b) -> None:
-    holder = []
-    onset = [10**9]
-
-    def edit(sig, k):
-        if k < onset[0]:
-            return None
-        sig['LC_R_FL'] = 65534  # one count below the rail: a saturated amplifier
-        return sig
-
-    kwargs, _ = tapped(recv_hook=_mitm(holder, 'ADC_LOADCELLS', edit))
-    rig = b2b(**kwargs)
-    holder.append(rig)
-    warm_up(rig)
-    onset[0] = rig.k
+    rig = mitm_rig(b2b, 'ADC_LOADCELLS', lambda sig: {**sig, 'LC_R_FL': 65534})  # 1 below
     first = rig.run_until(lambda out: 'load_cell_dead' in out.fault_kinds(), 20)
-    assert first == onset[0] + rig.config.load_cells.dead_cycles - 1
+    assert first == rig.onset + rig.config.load_cells.dead_cycles - 1
     assert 'right_front_left at 65534 counts for 3 samples' in ' '.join(rig.out.faults)
 
 

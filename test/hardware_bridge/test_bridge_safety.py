@@ -651,7 +651,14 @@ def _fuzz_frames(rng, codec: FrameCodec, latest: dict, sensor_names, dac_names):
     return out
 
 
-def test_fuzz_no_enabled_torque_in_a_faulted_cycle_and_no_exception(b2b) -> None:
+@pytest.mark.parametrize(('layout', 'cycles', 'p_error', 'min_frames'), [
+    ('fd', 6000, 0.003, 20_000),
+    # Classic: its two D/A frames are sent one after the other, and a failed second one
+    # cannot recall the first (docs: limits), so this run has no send errors.
+    ('classic', 2000, 0.0, 6_000),
+])
+def test_fuzz_no_enabled_torque_in_a_faulted_cycle_and_no_exception(
+        b2b, layout, cycles, p_error, min_frames) -> None:
     """Seeded: >= 20,000 hostile frames, garbage commands, bus errors, stalled clock.
 
     Attacks come in bursts of 50 cycles with 50 quiet cycles between them (resets asked
@@ -671,33 +678,35 @@ def test_fuzz_no_enabled_torque_in_a_faulted_cycle_and_no_exception(b2b) -> None
             raise errors[rng.integers(len(errors))]
         return msg
 
-    kwargs, taps = tapped(send_hook=send_hook, recv_hook=recv_hook)
+    kwargs, taps = tapped(layout, send_hook=send_hook, recv_hook=recv_hook)
     rig = b2b(**kwargs)
     codec = FrameCodec(rig.config.layout.codec.database)
-    evil = rig.intruder()
-    sensor = [m for m in rig.config.layout.buses[0].messages
-              if 'BRIDGE' not in codec.spec(m).senders]
-    dac = [m for m in rig.config.layout.buses[0].messages if m.startswith('DAC_COMMAND')]
+    buses = rig.config.layout.buses
+    evil = [rig.intruder(i) for i in range(len(buses))]
+    bus_of = {m: i for i, b in enumerate(buses) for m in b.messages}
+    sensor = [m for b in buses for m in b.messages if 'BRIDGE' not in codec.spec(m).senders]
+    dac = [m for b in buses for m in b.messages if m.startswith('DAC_COMMAND')]
+    by_id = {codec.spec(m).frame_id: bus_of[m] for m in bus_of}
     warm_up(rig)
     for tap in taps:
         tap.sent.clear()
-    flaky['p'] = 0.003
     latest: dict = {}
     injected = enabled_cycles = faulted_cycles = 0
     t = rig.start_s + (rig.k - 1) * DT
     bad_commands = [True, '1', 10**400, None, math.nan, 1j]
-    for cycle in range(6000):
+    for cycle in range(cycles):
         if rng.random() > 0.002:  # now and then the clock stalls
             t += DT
         rig.mock.cycle(t)
-        while (m := evil.recv(0.0)) is not None:
-            if (d := codec.decode(m)) is not None and d.name in sensor:
-                latest[d.name] = d.signals
+        for bus in evil:
+            while (m := bus.recv(0.0)) is not None:
+                if (d := codec.decode(m)) is not None and d.name in sensor:
+                    latest[d.name] = d.signals
         attack = (cycle // 50) % 2 == 0
         frames = _fuzz_frames(rng, codec, latest, sensor, dac) if attack else []
-        flaky['p'] = 0.003 if attack else 0.0
-        for m in frames:
-            evil.send(m)
+        flaky['p'] = p_error if attack else 0.0
+        for m in frames:  # on the bus of its id (unknown ids: any bus)
+            evil[by_id.get(m.arbitration_id, int(rng.integers(len(evil))))].send(m)
         injected += len(frames)
         for tap in taps:
             tap.tag = cycle
@@ -725,9 +734,10 @@ def test_fuzz_no_enabled_torque_in_a_faulted_cycle_and_no_exception(b2b) -> None
             tap.failed.clear()
     print(f"fuzz: {injected} frames injected, {faulted_cycles} faulted cycles, "
           f"{enabled_cycles} enabled cycles")
-    assert injected >= 20_000
+    assert injected >= min_frames
     # both states were exercised: the invariant was checked on many faulted cycles, and
     # the torque came back between the attacks
-    assert faulted_cycles > 1000 and enabled_cycles > 100, (faulted_cycles, enabled_cycles)
+    assert faulted_cycles > cycles // 6 and enabled_cycles > cycles // 60, (
+        faulted_cycles, enabled_cycles)
     flaky['p'] = 0.0
     assert rig.core.close() in (True, False)

@@ -1,0 +1,234 @@
+"""Supervisor states, configuration (validated) and the plain-data inputs and command."""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+from typing import Final
+
+from balance_controller.control_law.laws import BalanceLaw, LawKind
+from balance_controller.cop_estimator.estimator import CopEstimate
+from balance_controller.model.joints import JOINT_NAMES
+from balance_controller.model.params import PlaneParams
+from balance_controller.supervisor.gains import gain_value_refusal, stability_refusal
+from balance_controller.validation import (
+    check_finite_tuple,
+    check_int_in_range,
+    check_non_negative,
+    check_positive,
+)
+
+#: The two planes, in the order the supervisor reports them.
+PLANES: Final[tuple[str, str]] = ('sagittal', 'frontal')
+
+#: Per-joint torque limits, N·m, JOINT_NAMES order: the bridge's D/A limits
+#: (config/hardware_bridge.yaml `dac.torque_limit_nm`).
+DEFAULT_TORQUE_LIMIT_NM: Final[tuple[float, ...]] = (2.5, 2.5, 1.2, 1.2, 4.0, 4.0)
+
+#: Viscous damping of one plane's drives (two ankles x 0.15 N·m·s/rad, the mock's
+#: identified friction), added to K_d in the stability check only.
+DEFAULT_PLANT_DAMPING_NMS_PER_RAD: Final[float] = 0.3
+
+#: The law (20) gains of the paper's Sec. 4.2 experiment (K_d = 0.001, K_p = 20, K_f = 90).
+PAPER_PILOT_LAW: Final[BalanceLaw] = BalanceLaw(kind=LawKind.GC_COP, kd=0.001, kp=20.0,
+                                                kf=90.0)
+
+#: What `unstable_gains` accepts.
+UNSTABLE_GAIN_POLICIES: Final[tuple[str, str]] = ('refuse', 'warn')
+
+
+class SupervisorState(enum.StrEnum):
+    """The supervisor's states (DESIGN §6)."""
+
+    INIT = 'init'
+    HOLD = 'hold'
+    BALANCE = 'balance'
+    FAULT = 'fault'
+    ESTOP = 'estop'
+
+
+@dataclass(frozen=True)
+class SupervisorConfig:
+    """Everything the supervisor needs, validated on construction (ValueError naming the field).
+
+    Attributes:
+        sagittal_law: law of the sagittal plane (ankle pitch), e.g. law (20).
+        frontal_law: law of the frontal plane (ankle roll).
+        sagittal_params: model parameters of the sagittal plane (M g L, l, I).
+        frontal_params: model parameters of the frontal plane.
+        hold_duration_s: time in HOLD before BALANCE, s (the paper's 2 s).
+        hold_kp_nm_per_rad: per ankle joint PD stiffness in HOLD, N·m/rad.
+        hold_kd_nms_per_rad: per ankle joint PD damping in HOLD, N·m·s/rad.
+        hip_kp_nm_per_rad: PD stiffness holding leg_swing and lateral_sway on the posture
+            captured at INIT -> HOLD, in HOLD and BALANCE, N·m/rad.
+        hip_kd_nms_per_rad: PD damping of the hip joints, N·m·s/rad.
+        auto_start: INIT -> HOLD on the first valid inputs; False: wait for `start()`.
+        bumpless: choose theta_d at HOLD -> BALANCE (and on `set_gains` in BALANCE) so the
+            plane torque is continuous; False uses the law's own theta_d_rad.
+        torque_limit_nm: per-joint symmetric torque limit, N·m, JOINT_NAMES order (a plane's
+            law is limited to twice the smaller limit of its two ankles, with the law's
+            conditional-integration anti-windup).
+        integral_limit: |integral| bound of both laws (anti-windup, on top of the
+            conditional integration at the torque limit); None (default) = per plane
+            ``(plane torque limit + M g L + K_p * 2 * fall_angle_limit_rad) / K_f``: enough
+            to cancel the full torque, the gravity moment and the PD term anywhere in the
+            allowed angle range, no more (a law's own integral_limit takes precedence).
+        max_dt_s: a measured dt above this (or <= 0) does not advance the integral, s.
+        max_input_age_s: inputs whose stamp is older than now_s by more than this -> FAULT.
+        stale_cycles: a stamp that does not advance for this many cycles in a row -> FAULT.
+        fall_angle_limit_rad: any ankle joint angle with |q| beyond this -> FAULT.
+        edge_cycles: CoP `at_edge` this many cycles in a row -> FAULT.
+        edge_zero_force_n: an edge of the support (heel, toe, left, right) carrying less
+            than this while the CoP is valid (the rest carries the weight) is "at zero", N.
+        edge_zero_cycles: an edge at zero this many cycles in a row -> FAULT.
+        low_force_cycles: an invalid CoP (low force, bad estimate) in HOLD or BALANCE this
+            many cycles in a row -> FAULT (before that the integral is held).
+        plant_damping_nms_per_rad: the drives' viscous damping per plane, added to K_d in
+            the stability check (not to the law).
+        unstable_gains: 'refuse' (default): gains with an unstable linearised loop are
+            refused; 'warn': accepted, the reason kept in `BalanceSupervisor.gain_warnings`.
+    """
+
+    sagittal_law: BalanceLaw
+    frontal_law: BalanceLaw
+    sagittal_params: PlaneParams
+    frontal_params: PlaneParams
+    hold_duration_s: float = 2.0
+    hold_kp_nm_per_rad: float = 10.0
+    hold_kd_nms_per_rad: float = 0.2
+    hip_kp_nm_per_rad: float = 10.0
+    hip_kd_nms_per_rad: float = 0.2
+    auto_start: bool = True
+    bumpless: bool = True
+    torque_limit_nm: tuple[float, ...] = DEFAULT_TORQUE_LIMIT_NM
+    integral_limit: float | None = None
+    max_dt_s: float = 0.01
+    max_input_age_s: float = 0.02
+    stale_cycles: int = 5
+    fall_angle_limit_rad: float = 0.5
+    edge_cycles: int = 10
+    edge_zero_force_n: float = 0.5
+    edge_zero_cycles: int = 10
+    low_force_cycles: int = 50
+    plant_damping_nms_per_rad: float = DEFAULT_PLANT_DAMPING_NMS_PER_RAD
+    unstable_gains: str = 'refuse'
+
+    def __post_init__(self) -> None:
+        """Validate every field; raise ValueError naming the first bad one."""
+        for plane in PLANES:
+            law = getattr(self, f'{plane}_law')
+            if not isinstance(law, BalanceLaw):
+                msg = f'{plane}_law must be a BalanceLaw, got {type(law).__name__}'
+                raise ValueError(msg)
+            params = getattr(self, f'{plane}_params')
+            if not isinstance(params, PlaneParams):
+                msg = f'{plane}_params must be a PlaneParams, got {type(params).__name__}'
+                raise ValueError(msg)
+        s = object.__setattr__
+        s(self, 'hold_duration_s', check_non_negative('hold_duration_s', self.hold_duration_s))
+        for name in ('hold_kp_nm_per_rad', 'hold_kd_nms_per_rad', 'hip_kp_nm_per_rad',
+                     'hip_kd_nms_per_rad', 'edge_zero_force_n', 'plant_damping_nms_per_rad'):
+            s(self, name, check_non_negative(name, getattr(self, name)))
+        for name in ('max_dt_s', 'max_input_age_s', 'fall_angle_limit_rad'):
+            s(self, name, check_positive(name, getattr(self, name)))
+        for name in ('stale_cycles', 'edge_cycles', 'edge_zero_cycles', 'low_force_cycles'):
+            check_int_in_range(name, getattr(self, name), 1, 1_000_000)
+        for name in ('auto_start', 'bumpless'):
+            if not isinstance(getattr(self, name), bool):
+                msg = f'{name} must be a bool, got {getattr(self, name)!r}'
+                raise ValueError(msg)
+        try:
+            limits = check_finite_tuple('torque_limit_nm', self.torque_limit_nm,
+                                        len(JOINT_NAMES))
+        except TypeError:
+            msg = (f'torque_limit_nm must be {len(JOINT_NAMES)} numbers (JOINT_NAMES order), '
+                   f'got {self.torque_limit_nm!r}')
+            raise ValueError(msg) from None
+        if min(limits) <= 0.0:
+            msg = f'torque_limit_nm must all be > 0, got {limits}'
+            raise ValueError(msg)
+        s(self, 'torque_limit_nm', limits)
+        if self.integral_limit is not None:
+            s(self, 'integral_limit', check_positive('integral_limit', self.integral_limit))
+        if self.unstable_gains not in UNSTABLE_GAIN_POLICIES:
+            msg = (f'unstable_gains must be one of {", ".join(UNSTABLE_GAIN_POLICIES)}, '
+                   f'got {self.unstable_gains!r}')
+            raise ValueError(msg)
+        for plane in PLANES:
+            law = getattr(self, f'{plane}_law')
+            reason = gain_value_refusal(plane, law)
+            if reason is None and self.unstable_gains == 'refuse':
+                reason = self.stability_refusal(plane, law)
+            if reason is not None:
+                msg = f'{plane}_law refused: {reason}'
+                raise ValueError(msg)
+
+    def params(self, plane: str) -> PlaneParams:
+        """The model parameters of `plane`."""
+        return self.sagittal_params if plane == 'sagittal' else self.frontal_params
+
+    def stability_refusal(self, plane: str, law: BalanceLaw) -> str | None:
+        """Why `law`'s linearised loop on `plane` is unstable (`gains.stability_refusal`)."""
+        return stability_refusal(plane, law, self.params(plane),
+                                 damping_nms_per_rad=self.plant_damping_nms_per_rad)
+
+
+@dataclass(frozen=True, slots=True)
+class SupervisorInputs:
+    """One cycle's measurements, plain data (what the bridge and the estimator produce).
+
+    Attributes:
+        stamp_s: sample time of the sensor data, s.
+        joint_names: names of the joints, the order of position_rad and velocity_radps.
+        position_rad: joint angles, rad (the bridge's calibrated encoder angles = the
+            paper's ankle angles, REP-103 signs).
+        velocity_radps: filtered joint velocities, rad/s.
+        cop: the CoP estimate of this sample.
+        cell_forces_n: the 8 calibrated cell forces, N, CELL_NAMES order.
+        sensors_valid: every sensor frame received and no sensor fault (the bridge's).
+        upstream_faults: active upstream faults, e.g. the bridge's, each 'kind: detail'.
+    """
+
+    stamp_s: float
+    joint_names: tuple[str, ...]
+    position_rad: tuple[float, ...]
+    velocity_radps: tuple[float, ...]
+    cop: CopEstimate
+    cell_forces_n: tuple[float, ...]
+    sensors_valid: bool
+    upstream_faults: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
+class SupervisorCommand:
+    """One cycle's command, plain data.
+
+    Attributes:
+        stamp_s: stamp of the inputs it was computed from, s.
+        joint_names: the supervisor's joint order.
+        effort_nm: torque per joint, N·m (all zero unless HOLD or BALANCE).
+        enabled: False: the caller sends zero torque / clears the command.
+        state: the state after this update.
+        reason: '' or why FAULT / ESTOP (or why INIT is still waiting: 'waiting: ...').
+        sagittal_torque_nm: the sagittal plane torque tau (paper sign), N·m.
+        frontal_torque_nm: the frontal plane torque tau (paper sign), N·m.
+        sagittal_integral: the sagittal law's integral (m·s for law (20), N·s otherwise).
+        frontal_integral: the frontal law's integral.
+        dt_s: measured time since the previous sample (NaN on the first), s.
+        sagittal_theta_rad: the sagittal plane angle theta (mean ankle pitch), rad.
+        frontal_theta_rad: the frontal plane angle theta (minus mean ankle roll), rad.
+    """
+
+    stamp_s: float
+    joint_names: tuple[str, ...]
+    effort_nm: tuple[float, ...]
+    enabled: bool
+    state: SupervisorState
+    reason: str
+    sagittal_torque_nm: float
+    frontal_torque_nm: float
+    sagittal_integral: float
+    frontal_integral: float
+    dt_s: float
+    sagittal_theta_rad: float = float('nan')
+    frontal_theta_rad: float = float('nan')

@@ -1,0 +1,520 @@
+"""The balance supervisor: law (20) in both planes, hip PD, the state machine, one call a cycle."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+
+from balance_controller.control_law.controller import BalanceController
+from balance_controller.control_law.kernels import law_torque
+from balance_controller.control_law.laws import BalanceLaw, law_coefficients
+from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES, PLANE_SIGN
+from balance_controller.supervisor.config import (
+    PLANES,
+    SupervisorCommand,
+    SupervisorConfig,
+    SupervisorInputs,
+    SupervisorState,
+)
+from balance_controller.supervisor.gains import gain_value_refusal
+
+_INIT = SupervisorState.INIT
+_HOLD = SupervisorState.HOLD
+_BALANCE = SupervisorState.BALANCE
+_FAULT = SupervisorState.FAULT
+_ESTOP = SupervisorState.ESTOP
+_NAN = math.nan
+_ISFINITE = math.isfinite
+_N_JOINTS = len(JOINT_NAMES)
+_N_CELLS = len(CELL_NAMES)
+# Canonical joint indices (JOINT_NAMES order).
+_LR, _RR, _LP, _RP, _SW, _SY = (JOINT_NAMES.index(n) for n in (
+    'left_ankle_roll', 'right_ankle_roll', 'left_ankle_pitch', 'right_ankle_pitch',
+    'leg_swing', 'lateral_sway'))
+_ANKLES = (_LR, _RR, _LP, _RP)
+# Paper theta and tau of a plane from its ankles (model.joints: plane_angle_rad, joint_torques_nm).
+_SIGN_S = PLANE_SIGN['sagittal']
+_SIGN_F = PLANE_SIGN['frontal']
+# The support edges: (name, cell indices). Sagittal heel/toe = all rear/front cells;
+# frontal: the left edge is the left foot's left cells, the right edge the right foot's
+# right cells (the outer edges of the double support, the paper's F_T/F_H of that plane).
+_EDGES = tuple((label, tuple(i for i, c in enumerate(CELL_NAMES) if pick(c))) for label, pick in (
+    ('heel', lambda c: '_rear_' in c),
+    ('toe', lambda c: '_front_' in c),
+    ('left edge', lambda c: c.startswith('left_') and c.endswith('_left')),
+    ('right edge', lambda c: c.startswith('right_') and c.endswith('_right')),
+))
+#: BalanceLaw fields `set_gains` accepts.
+LAW_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(BalanceLaw))
+
+
+class BalanceSupervisor:
+    """The balance core of the loop: state machine, law (20) in both planes, hip PD, checks.
+
+    One `update` per control cycle with the time passed in; plain data in and out; no
+    clock, no threads; `update` never raises. See docs/supervisor.md for the states, the
+    faults and their bounds in cycles, the bumpless switch and the gain validation.
+
+    Args:
+        config: the validated configuration (gains checked there).
+        joint_names: the joint order of the commands: a permutation of JOINT_NAMES.
+
+    Raises:
+        ValueError: a bad `config` type or `joint_names`.
+
+    Attributes:
+        state: the current SupervisorState.
+        fault_reason: '' or why FAULT / ESTOP ('kind: detail').
+        transitions: (t, state, reason) of every state entered (the first is INIT at the
+            first update).
+        laws: the accepted law of each plane (as set; theta_d is the bumpless one in
+            `theta_d_rad`).
+        gain_warnings: plane -> why its gains were accepted although their linearised loop
+            is unstable (only with `unstable_gains='warn'`).
+    """
+
+    def __init__(self, config: SupervisorConfig,
+                 joint_names: Sequence[str] = JOINT_NAMES) -> None:
+        if not isinstance(config, SupervisorConfig):
+            msg = f'config must be a SupervisorConfig, got {type(config).__name__}'
+            raise ValueError(msg)
+        names = tuple(joint_names)
+        if sorted(names) != sorted(JOINT_NAMES):
+            msg = f'joint_names must be a permutation of {JOINT_NAMES}, got {names}'
+            raise ValueError(msg)
+        self.config = config
+        self.joint_names = names
+        #: canonical index of each output joint, None when the order is JOINT_NAMES.
+        self._out_idx = (None if names == JOINT_NAMES
+                         else tuple(JOINT_NAMES.index(n) for n in names))
+        self._limits = config.torque_limit_nm
+        self.laws: dict[str, BalanceLaw] = {'sagittal': config.sagittal_law,
+                                            'frontal': config.frontal_law}
+        self.gain_warnings: dict[str, str] = {}
+        if config.unstable_gains == 'warn':
+            for plane in PLANES:
+                reason = config.stability_refusal(plane, self.laws[plane])
+                if reason is not None:
+                    self.gain_warnings[plane] = reason
+        self._ctrl: dict[str, BalanceController] = {
+            plane: BalanceController(self._effective_law(plane, self.laws[plane]),
+                                     config.params(plane), max_dt_s=config.max_dt_s)
+            for plane in PLANES}
+        self._sag = self._ctrl['sagittal']
+        self._front = self._ctrl['frontal']
+        self._cop_form = {p: self.laws[p].kind.cop_form for p in PLANES}
+        self.transitions: list[tuple[float, str, str]] = []
+        self.state = _INIT
+        self.fault_reason = ''
+        self._last_now = _NAN
+        self._armed = config.auto_start
+        self._in_names: object = None
+        self._in_idx: tuple[int, ...] | None = None
+        self._in_error = ''
+        self._clear_tracking()
+
+    # -- public control ------------------------------------------------------------------
+
+    def start(self) -> str | None:
+        """Arm INIT -> HOLD (needed with ``auto_start=False``); None = accepted, else why not."""
+        if self.state in (_FAULT, _ESTOP):
+            return f'cannot start in {self.state.value}: reset() first ({self.fault_reason})'
+        if self.state is not _INIT:
+            return f'already started (state {self.state.value})'
+        self._armed = True
+        return None
+
+    def stop(self, reason: str = 'estop requested', now_s: float | None = None) -> None:
+        """Enter ESTOP from any state: latched, zero torque until `reset()`.
+
+        Args:
+            reason: why, kept in `fault_reason` and the transition.
+            now_s: the time of the request, s (default: the last update's now_s).
+        """
+        t = self._last_now if now_s is None else now_s
+        self._enter(t, _ESTOP, str(reason) or 'estop requested')
+
+    def reset(self) -> str | None:
+        """Clear FAULT / ESTOP and go to INIT; None = accepted, else why refused.
+
+        Always accepted from FAULT or ESTOP (and a no-op in INIT): INIT commands zero
+        torque and moves on only once the inputs are valid again (and, with
+        ``auto_start=False``, after `start()`), so a cause that persists keeps the robot in
+        INIT with the reason in the command ('waiting: ...'). Refused in HOLD and BALANCE
+        (a reset would drop the torque of a standing robot).
+        """
+        if self.state in (_HOLD, _BALANCE):
+            return f'nothing to reset: state is {self.state.value} (use stop() to stop)'
+        if self.state is _INIT:
+            return None
+        self._enter(self._last_now, _INIT, 'reset')
+        self._armed = self.config.auto_start
+        self._clear_tracking()
+        return None
+
+    def set_gains(self, plane: str, **gains: object) -> str | None:
+        """Change the law of `plane` (any BalanceLaw field: kd, kp, kf, pd_m, dalpha_rad, ...).
+
+        Validated first: unknown fields, non-finite or negative gains, anything BalanceLaw
+        refuses, and (with ``unstable_gains='refuse'``) gains whose linearised loop is not
+        Routh-Hurwitz stable are refused with the reason and change nothing. Accepted in
+        BALANCE, the switch is bumpless (theta_d re-chosen so the torque is continuous,
+        the integral kept).
+
+        Returns:
+            None if applied, else the reason it was refused.
+        """
+        if plane not in PLANES:
+            return f'unknown plane {plane!r} (expected sagittal or frontal)'
+        unknown = sorted(set(gains) - set(LAW_FIELDS))
+        if unknown:
+            return f'{plane}: unknown law field(s) {", ".join(unknown)}'
+        try:
+            law = dataclasses.replace(self.laws[plane], **gains)
+        except (TypeError, ValueError) as exc:
+            return f'{plane}: {exc}'
+        reason = gain_value_refusal(plane, law)
+        if reason is not None:
+            return reason
+        stability = self.config.stability_refusal(plane, law)
+        if stability is not None and self.config.unstable_gains == 'refuse':
+            return stability
+        try:
+            effective = self._effective_law(plane, law)
+        except ValueError as exc:
+            return f'{plane}: {exc}'
+        old = self._ctrl[plane]
+        ctrl = BalanceController(effective, self.config.params(plane),
+                                 max_dt_s=self.config.max_dt_s)
+        integral = old.integral
+        limit_z = effective.integral_limit
+        if limit_z is not None:
+            integral = max(-limit_z, min(limit_z, integral))
+        ctrl.reset(integral)
+        if self.state is _BALANCE and self.config.bumpless:
+            theta, omega = self._last_plane[plane]
+            self._bumpless(ctrl, theta, omega, old.last_torque_nm)
+        ctrl.last_torque_nm = old.last_torque_nm
+        self.laws[plane] = law
+        self._ctrl[plane] = ctrl
+        self._sag = self._ctrl['sagittal']
+        self._front = self._ctrl['frontal']
+        self._cop_form[plane] = law.kind.cop_form
+        if stability is None:
+            self.gain_warnings.pop(plane, None)
+        else:
+            self.gain_warnings[plane] = stability
+        return None
+
+    def theta_d_rad(self, plane: str) -> float:
+        """The theta_d the law of `plane` runs with (the bumpless one in BALANCE), rad."""
+        return self._ctrl[plane].law.theta_d_rad
+
+    def integral(self, plane: str) -> float:
+        """The integral of the law of `plane`."""
+        return self._ctrl[plane].integral
+
+    # -- the cycle -----------------------------------------------------------------------
+
+    def update(self, now_s: float, inputs: SupervisorInputs) -> SupervisorCommand:
+        """One control cycle: check the inputs, step the state machine, compute the torques.
+
+        Never raises: any bad input is a FAULT (in HOLD / BALANCE) or a reason to wait (in
+        INIT), and an unexpected error is a FAULT 'internal: ...'.
+
+        Args:
+            now_s: the time of this cycle, s (the clock the input age is measured on).
+            inputs: this cycle's measurements.
+
+        Returns:
+            The command (zero and disabled unless HOLD or BALANCE).
+        """
+        try:
+            return self._update(now_s, inputs)
+        except Exception as exc:  # the cycle must never raise
+            stamp = getattr(inputs, 'stamp_s', _NAN)
+            return self._problem(now_s, stamp, f'internal: {type(exc).__name__}: {exc}')
+
+    def _update(self, now_s: float, inputs: SupervisorInputs) -> SupervisorCommand:
+        if not self.transitions:
+            self.transitions.append((now_s, _INIT, ''))
+        self._last_now = now_s
+        state = self.state
+        if state is _FAULT or state is _ESTOP:
+            stamp = getattr(inputs, 'stamp_s', _NAN)
+            return self._zero(stamp, self.fault_reason)
+        if type(inputs) is not SupervisorInputs:
+            return self._problem(now_s, _NAN, 'bad_input: inputs must be SupervisorInputs, '
+                                              f'got {type(inputs).__name__}')
+        stamp = inputs.stamp_s
+        names = inputs.joint_names
+        if names is not self._in_names:
+            self._map_names(names)
+        if self._in_error:
+            return self._problem(now_s, stamp, self._in_error)
+        q = inputs.position_rad
+        w = inputs.velocity_radps
+        cells = inputs.cell_forces_n
+        if len(q) != _N_JOINTS or len(w) != _N_JOINTS or len(cells) != _N_CELLS:
+            return self._problem(now_s, stamp, (
+                f'bad_input: expected {_N_JOINTS} positions, {_N_JOINTS} velocities and '
+                f'{_N_CELLS} cell forces, got {len(q)}, {len(w)}, {len(cells)}'))
+        idx = self._in_idx
+        if idx is not None:
+            q = [q[i] for i in idx]
+            w = [w[i] for i in idx]
+        try:
+            finite = _ISFINITE(now_s + stamp + sum(q) + sum(w) + sum(cells))
+        except TypeError:
+            finite = False
+        if not finite:
+            return self._problem(now_s, stamp, self._non_finite(now_s, inputs))
+        if not inputs.sensors_valid or inputs.upstream_faults:
+            faults = '; '.join(inputs.upstream_faults) or 'sensors_valid is False'
+            return self._problem(now_s, stamp, f'upstream: {faults}')
+        cfg = self.config
+        # Freshness and the measured dt.
+        last = self._last_stamp
+        age = now_s - stamp
+        if age > cfg.max_input_age_s:
+            return self._problem(now_s, stamp, (
+                f'stale: input stamp {stamp:.6f} s is {age * 1e3:.3g} ms older than now '
+                f'(max_input_age_s {cfg.max_input_age_s:g})'))
+        if last is None:
+            dt = _NAN
+            self._last_stamp = stamp
+        else:
+            dt = stamp - last
+            if dt > 0.0:
+                self._last_stamp = stamp
+                self._repeats = 0
+            else:
+                self._repeats += 1
+                if self._repeats >= cfg.stale_cycles:
+                    return self._problem(now_s, stamp, (
+                        f'stale: input stamp has not advanced for {self._repeats} cycles '
+                        f'(stale_cycles {cfg.stale_cycles}, last {last:.6f} s)'))
+        # Fall detection.
+        limit = cfg.fall_angle_limit_rad
+        for j in _ANKLES:
+            if abs(q[j]) > limit:
+                return self._problem(now_s, stamp, (
+                    f'fall: {JOINT_NAMES[j]} angle {q[j]:.4g} rad beyond the limit '
+                    f'{limit:g} rad'))
+        cop = inputs.cop
+        cop_x = cop.cop_x_in_base_m
+        cop_y = cop.cop_y_in_base_m
+        cop_ok = cop.valid and _ISFINITE(cop_x + cop_y)
+        if cop_ok:
+            self._low_cycles = 0
+            if cop.at_edge:
+                self._edge_run += 1
+                if self._edge_run >= cfg.edge_cycles or state is _INIT:
+                    return self._problem(now_s, stamp, (
+                        f'fall: CoP at the support polygon edge for {self._edge_run} cycles '
+                        f'(margin {cop.margin_m * 1e3:.3g} mm, edge_cycles {cfg.edge_cycles})'))
+            else:
+                self._edge_run = 0
+            zero = cfg.edge_zero_force_n
+            low_edge = ''
+            for label, cell_idx in _EDGES:
+                force = 0.0
+                for i in cell_idx:
+                    force += cells[i]
+                if force < zero:
+                    low_edge = f'{label} force {force:.3g} N'
+                    break
+            if low_edge:
+                self._zero_run += 1
+                if self._zero_run >= cfg.edge_zero_cycles or state is _INIT:
+                    return self._problem(now_s, stamp, (
+                        f'fall: {low_edge} at zero (< {zero:g} N) for {self._zero_run} '
+                        f'cycles while the CoP is valid (edge_zero_cycles '
+                        f'{cfg.edge_zero_cycles})'))
+            else:
+                self._zero_run = 0
+        else:
+            self._edge_run = self._zero_run = 0
+            self._low_cycles += 1
+            if state is _INIT or self._low_cycles >= cfg.low_force_cycles:
+                return self._problem(now_s, stamp, (
+                    f'low_force: CoP invalid for {self._low_cycles} cycles '
+                    f'(low_force_cycles {cfg.low_force_cycles}): {cop.reason}'))
+        th_s = _SIGN_S * 0.5 * (q[_LP] + q[_RP])
+        om_s = _SIGN_S * 0.5 * (w[_LP] + w[_RP])
+        th_f = _SIGN_F * 0.5 * (q[_LR] + q[_RR])
+        om_f = _SIGN_F * 0.5 * (w[_LR] + w[_RR])
+        self._last_plane['sagittal'] = (th_s, om_s)
+        self._last_plane['frontal'] = (th_f, om_f)
+        lim = self._limits
+        if state is _INIT:
+            if not self._armed:
+                return self._zero(stamp, 'waiting: start() not called', dt, th_s, th_f)
+            self._posture = tuple(q)
+            self._hold_start = now_s
+            self._enter(now_s, _HOLD, '')
+            state = _HOLD
+        q0 = self._posture
+        hkp = cfg.hip_kp_nm_per_rad
+        hkd = cfg.hip_kd_nms_per_rad
+        eff = [0.0] * _N_JOINTS
+        for j in (_SW, _SY):
+            e = hkp * (q0[j] - q[j]) - hkd * w[j]
+            eff[j] = e if -lim[j] <= e <= lim[j] else math.copysign(lim[j], e)
+        sag = self._sag
+        front = self._front
+        if state is _HOLD:
+            kp = cfg.hold_kp_nm_per_rad
+            kd = cfg.hold_kd_nms_per_rad
+            for j in _ANKLES:
+                e = kp * (q0[j] - q[j]) - kd * w[j]
+                eff[j] = e if -lim[j] <= e <= lim[j] else math.copysign(lim[j], e)
+            tau_s = _SIGN_S * (eff[_LP] + eff[_RP])
+            tau_f = _SIGN_F * (eff[_LR] + eff[_RR])
+            if now_s - self._hold_start < cfg.hold_duration_s:
+                return self._command(stamp, eff, _HOLD, tau_s, tau_f, dt, th_s, th_f)
+            # HOLD -> BALANCE: the law takes over from this sample, integral 0.
+            for ctrl, th, om, tau in ((sag, th_s, om_s, tau_s), (front, th_f, om_f, tau_f)):
+                ctrl.reset(0.0)
+                if cfg.bumpless:
+                    self._bumpless(ctrl, th, om, tau)
+            self._enter(now_s, _BALANCE, '')
+            tau_s = sag.torque_nm(th_s, om_s)
+            tau_f = front.torque_nm(th_f, om_f)
+            sag.last_torque_nm = tau_s
+            front.last_torque_nm = tau_f
+        else:
+            if cop_ok:
+                tau_s = self._law_step(sag, self._cop_form['sagittal'], dt, th_s, om_s, cop_x,
+                                       cop.total_force_z_n)
+                tau_f = self._law_step(front, self._cop_form['frontal'], dt, th_f, om_f, cop_y,
+                                       cop.total_force_z_n)
+                if sag.fault or front.fault:
+                    return self._problem(now_s, stamp, f'internal: {sag.fault or front.fault}')
+            else:  # the CoP is not trusted this cycle: the integral is held
+                tau_s = sag.torque_nm(th_s, om_s)
+                tau_f = front.torque_nm(th_f, om_f)
+                sag.last_torque_nm = tau_s
+                front.last_torque_nm = tau_f
+        eff[_LP] = eff[_RP] = _SIGN_S * 0.5 * tau_s
+        eff[_LR] = eff[_RR] = _SIGN_F * 0.5 * tau_f
+        return self._command(stamp, eff, _BALANCE, tau_s, tau_f, dt, th_s, th_f)
+
+    # -- helpers -------------------------------------------------------------------------
+
+    @staticmethod
+    def _law_step(ctrl: BalanceController, cop_form: bool, dt: float, theta: float,
+                  omega: float, p_cop: float, total_n: float) -> float:
+        """One law update from the whole CoP (CoP form) or its two-edge equivalent forces."""
+        if cop_form:
+            return ctrl.update(dt, theta, omega, cop_m=p_cop)
+        # The two edge forces at -l, +l with the measured total and CoP.
+        ratio = p_cop / ctrl.params.foot_half_length_m
+        return ctrl.update(dt, theta, omega, heel_n=0.5 * total_n * (1.0 - ratio),
+                           toe_n=0.5 * total_n * (1.0 + ratio))
+
+    @staticmethod
+    def _bumpless(ctrl: BalanceController, theta: float, omega: float, torque: float) -> None:
+        """Make `ctrl` output `torque` now: through theta_d (K_p > 0), else the integral."""
+        law = ctrl.law
+        if law.kp > 0.0:
+            ctrl.reset(ctrl.integral, ctrl.theta_d_for_torque(theta, omega, torque))
+        elif law.kf > 0.0:
+            base = law_torque(math.sin(theta), math.cos(theta), theta, omega, 0.0,
+                              law_coefficients(law, ctrl.params))
+            z = (torque - base) / law.kf
+            if law.integral_limit is not None:
+                z = max(-law.integral_limit, min(law.integral_limit, z))
+            ctrl.reset(z)
+        # K_p = K_f = 0: nothing can absorb the step (documented).
+
+    def _effective_law(self, plane: str, law: BalanceLaw) -> BalanceLaw:
+        """The law the controller runs: the joint limits and anti-windup applied."""
+        left, right = (_LP, _RP) if plane == 'sagittal' else (_LR, _RR)
+        plane_limit = 2.0 * min(self._limits[left], self._limits[right])
+        if law.torque_limit_nm is not None:
+            plane_limit = min(plane_limit, law.torque_limit_nm)
+        integral_limit = law.integral_limit
+        if integral_limit is None:
+            integral_limit = self.config.integral_limit
+        if integral_limit is None and law.kf > 0.0:
+            # Enough to cancel the full torque, the gravity moment and the PD term over
+            # twice the allowed angle range (theta_d and theta both within it), no more.
+            params = self.config.params(plane)
+            need = (plane_limit + params.gravity_moment_nm
+                    + law.kp * 2.0 * self.config.fall_angle_limit_rad)
+            integral_limit = need / law.kf
+        return dataclasses.replace(law, torque_limit_nm=plane_limit,
+                                   integral_limit=integral_limit)
+
+    def _clear_tracking(self) -> None:
+        self._last_stamp: float | None = None
+        self._repeats = 0
+        self._edge_run = 0
+        self._zero_run = 0
+        self._low_cycles = 0
+        self._posture: tuple[float, ...] = (0.0,) * _N_JOINTS
+        self._hold_start = _NAN
+        self._last_plane: dict[str, tuple[float, float]] = {p: (0.0, 0.0) for p in PLANES}
+        for plane, ctrl in self._ctrl.items():
+            ctrl.reset(0.0, self.laws[plane].theta_d_rad)
+
+    def _map_names(self, names: object) -> None:
+        """Cache how the inputs' joint order maps onto JOINT_NAMES (or why it cannot)."""
+        self._in_names = names
+        self._in_error = ''
+        self._in_idx = None
+        try:
+            given = tuple(names)  # type: ignore[arg-type]
+        except TypeError:
+            given = ()
+        if given == JOINT_NAMES:
+            return
+        if len(given) != _N_JOINTS or sorted(given) != sorted(JOINT_NAMES):
+            self._in_error = f'bad_input: joint names {given!r} are not the joints {JOINT_NAMES}'
+            return
+        self._in_idx = tuple(given.index(n) for n in JOINT_NAMES)
+
+    @staticmethod
+    def _non_finite(now_s: object, inputs: SupervisorInputs) -> str:
+        """Name the first non-finite (or non-numeric) value of the inputs."""
+        groups = (('now_s', (now_s,)), ('stamp_s', (inputs.stamp_s,)),
+                  ('position_rad', inputs.position_rad), ('velocity_radps', inputs.velocity_radps),
+                  ('cell_forces_n', inputs.cell_forces_n))
+        for name, values in groups:
+            for i, v in enumerate(values):
+                try:
+                    ok = _ISFINITE(v)
+                except TypeError:
+                    return f'bad_input: {name}[{i}] is not a number: {v!r}'
+                if not ok:
+                    return f'non_finite: {name}[{i}] = {v!r}'
+        return 'non_finite: the inputs sum to a non-finite value'
+
+    def _enter(self, t: float, state: SupervisorState, reason: str) -> None:
+        self.state = state
+        self.fault_reason = reason if state in (_FAULT, _ESTOP) else ''
+        self.transitions.append((t, state, reason))
+
+    def _problem(self, now_s: float, stamp: float, reason: str) -> SupervisorCommand:
+        """A bad cycle: FAULT (latched) from HOLD / BALANCE; INIT waits with the reason."""
+        if self.state is _INIT:
+            return self._zero(stamp, f'waiting: {reason}')
+        if self.state not in (_FAULT, _ESTOP):
+            self._enter(now_s, _FAULT, reason)
+        return self._zero(stamp, self.fault_reason)
+
+    def _zero(self, stamp: float, reason: str, dt: float = _NAN, th_s: float = _NAN,
+              th_f: float = _NAN) -> SupervisorCommand:
+        return SupervisorCommand(stamp, self.joint_names, (0.0,) * _N_JOINTS, False,
+                                 self.state, reason, 0.0, 0.0, self._sag.integral,
+                                 self._front.integral, dt, th_s, th_f)
+
+    def _command(self, stamp: float, eff: list[float], state: SupervisorState, tau_s: float,
+                 tau_f: float, dt: float, th_s: float, th_f: float) -> SupervisorCommand:
+        out = self._out_idx
+        effort = tuple(eff) if out is None else tuple(eff[i] for i in out)
+        return SupervisorCommand(stamp, self.joint_names, effort, True, state, '', tau_s,
+                                 tau_f, self._sag.integral, self._front.integral, dt, th_s,
+                                 th_f)

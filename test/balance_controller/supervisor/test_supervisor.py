@@ -1,0 +1,520 @@
+"""The balance supervisor: states, bumpless switch, faults and their bounds, gains, dt, limits.
+
+Inputs are synthetic: a robot standing on both feet (cells -> the CoP estimator).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+
+from balance_controller.control_law import BalanceLaw, LawKind
+from balance_controller.cop_estimator import CopEstimator
+from balance_controller.model import PlaneParams
+from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
+from balance_controller.supervisor import (
+    BalanceSupervisor,
+    SupervisorConfig,
+    SupervisorInputs,
+)
+
+DT = 0.001
+#: Stable with the default plant damping on the default PlaneParams (checked by a test).
+TEST_LAW = BalanceLaw(kind=LawKind.GC_COP, kd=0.5, kp=20.0, kf=90.0)
+ESTIMATOR = CopEstimator()
+#: |x| of the default cells in the sole frame (CopEstimatorConfig defaults), m.
+CELL_X_M = 0.07
+
+
+def make_config(**overrides) -> SupervisorConfig:
+    fields = {'sagittal_law': TEST_LAW, 'frontal_law': TEST_LAW,
+              'sagittal_params': PlaneParams(), 'frontal_params': PlaneParams()}
+    fields.update(overrides)
+    return SupervisorConfig(**fields)
+
+
+def standing_cells(cop_x_m: float = 0.0, total_n: float = 40.0) -> tuple[float, ...]:
+    """Cell forces of both feet flat with the whole CoP at (cop_x_m, 0)."""
+    front = 0.5 + cop_x_m / (2.0 * CELL_X_M)
+    return tuple(total_n * (front if '_front_' in c else 1.0 - front) / 4.0 for c in CELL_NAMES)
+
+
+def make_inputs(stamp_s: float, *, q=None, w=None, cells=None, names=JOINT_NAMES,
+                sensors_valid: bool = True, upstream_faults=(), cop=None) -> SupervisorInputs:
+    cells = standing_cells() if cells is None else tuple(cells)
+    if cop is None:
+        cop = ESTIMATOR.update_from_cells(stamp_s, cells)
+    return SupervisorInputs(
+        stamp_s=stamp_s, joint_names=tuple(names),
+        position_rad=tuple([0.0] * 6 if q is None else q),
+        velocity_radps=tuple([0.0] * 6 if w is None else w),
+        cop=cop, cell_forces_n=cells, sensors_valid=sensors_valid,
+        upstream_faults=tuple(upstream_faults))
+
+
+def run(sup: BalanceSupervisor, t0: float, t1: float, **kw):
+    """Update once per ms from t0 (inclusive) to t1 (exclusive); return the commands."""
+    out = []
+    k0, k1 = round(t0 / DT), round(t1 / DT)
+    for k in range(k0, k1):
+        t = k * DT
+        out.append(sup.update(t, make_inputs(t, **kw)))
+    return out
+
+
+def in_balance(**overrides) -> BalanceSupervisor:
+    """A supervisor brought to BALANCE on standing inputs (hold 0.01 s)."""
+    sup = BalanceSupervisor(make_config(**{'hold_duration_s': 0.01, **overrides}))
+    run(sup, DT, 0.02)
+    assert sup.state == 'balance'
+    return sup
+
+def zero_and_disabled(cmd) -> bool:
+    return not cmd.enabled and all(e == 0.0 for e in cmd.effort_nm)
+
+
+# -- configuration ---------------------------------------------------------------------
+
+def test_test_law_is_stable_and_the_config_keeps_documented_defaults():
+    cfg = make_config()
+    assert cfg.hold_duration_s == 2.0
+    assert cfg.torque_limit_nm == (2.5, 2.5, 1.2, 1.2, 4.0, 4.0)
+    assert cfg.auto_start and cfg.bumpless and cfg.unstable_gains == 'refuse'
+    assert cfg.stability_refusal('sagittal', TEST_LAW) is None
+
+
+@pytest.mark.parametrize(('field', 'value'), [
+    ('hold_duration_s', -1.0), ('hold_kp_nm_per_rad', math.nan), ('max_dt_s', 0.0),
+    ('max_input_age_s', -0.1), ('stale_cycles', 0), ('edge_cycles', 1.5),
+    ('torque_limit_nm', (1.0,) * 5), ('torque_limit_nm', (1.0, 1.0, 1.0, 1.0, 1.0, 0.0)),
+    ('integral_limit', -1.0), ('unstable_gains', 'ignore'), ('auto_start', 1),
+    ('fall_angle_limit_rad', math.inf), ('sagittal_law', 'gc-cop'), ('frontal_params', None),
+])
+def test_config_refuses_bad_fields_naming_them(field, value):
+    with pytest.raises(ValueError, match=field):
+        make_config(**{field: value})
+
+
+def test_negative_gain_is_refused_at_construction_even_with_warn():
+    law = BalanceLaw(kind=LawKind.GC_COP, kd=0.5, kp=-1.0, kf=90.0)
+    with pytest.raises(ValueError, match='kp must be finite and >= 0'):
+        make_config(sagittal_law=law, unstable_gains='warn')
+
+
+def test_unstable_gains_refused_at_construction_with_the_critical_kf():
+    # The paper's K_d = 0.001 without the drives' damping: p2 = Kd l - Kf I < 0.
+    from balance_controller.supervisor import PAPER_PILOT_LAW
+    with pytest.raises(ValueError, match=r'sagittal_law refused: .*Routh-Hurwitz: p2 = Kd l '
+                                         r'- Kf I = .*critical K_f = 0\.2082'):
+        make_config(sagittal_law=PAPER_PILOT_LAW, plant_damping_nms_per_rad=0.0)
+
+
+def test_warn_policy_accepts_unstable_gains_and_keeps_the_reason():
+    from balance_controller.supervisor import PAPER_PILOT_LAW
+    sup = BalanceSupervisor(make_config(frontal_law=PAPER_PILOT_LAW,
+                                        plant_damping_nms_per_rad=0.0, unstable_gains='warn',
+                                        sagittal_law=TEST_LAW))
+    assert set(sup.gain_warnings) == {'frontal'}
+    assert 'critical K_f' in sup.gain_warnings['frontal']
+
+
+def test_joint_names_must_be_the_six_joints():
+    with pytest.raises(ValueError, match='permutation'):
+        BalanceSupervisor(make_config(), joint_names=JOINT_NAMES[:5])
+    with pytest.raises(ValueError, match='SupervisorConfig'):
+        BalanceSupervisor({'sagittal_law': TEST_LAW})
+
+
+# -- state sequence --------------------------------------------------------------------
+
+def test_init_hold_balance_with_times():
+    sup = BalanceSupervisor(make_config())
+    cmds = run(sup, DT, 2.5)
+    assert [(round(t, 6), s) for t, s, _ in sup.transitions] == [
+        (0.001, 'init'), (0.001, 'hold'), (2.001, 'balance')]
+    assert all(c.state == 'hold' and c.enabled for c in cmds[:2000])
+    assert all(c.state == 'balance' and c.enabled for c in cmds[2000:])
+    assert sup.fault_reason == ''
+
+
+def test_without_auto_start_init_waits_for_start():
+    sup = BalanceSupervisor(make_config(auto_start=False, hold_duration_s=0.005))
+    cmds = run(sup, DT, 0.01)
+    assert sup.state == 'init' and all(zero_and_disabled(c) for c in cmds)
+    assert cmds[-1].reason == 'waiting: start() not called'
+    assert sup.start() is None
+    run(sup, 0.01, 0.02)
+    assert [s for _, s, _ in sup.transitions] == ['init', 'hold', 'balance']
+    assert sup.start() == 'already started (state balance)'
+
+
+def test_init_waits_while_the_inputs_are_not_valid_and_starts_when_they_are():
+    sup = BalanceSupervisor(make_config())
+    cmds = run(sup, DT, 0.005, upstream_faults=('board_silent: AD1',))
+    assert sup.state == 'init' and all(zero_and_disabled(c) for c in cmds)
+    assert cmds[-1].reason == 'waiting: upstream: board_silent: AD1'
+    cmds = run(sup, 0.005, 0.01, cells=[0.0] * 8)
+    assert sup.state == 'init' and cmds[-1].reason.startswith('waiting: low_force')
+    run(sup, 0.01, 0.011)
+    assert sup.state == 'hold'
+
+
+def test_hold_holds_the_posture_captured_at_its_start():
+    q0 = [0.01, 0.02, 0.15, 0.16, 0.05, -0.03]
+    sup = BalanceSupervisor(make_config())
+    first = sup.update(DT, make_inputs(DT, q=q0))
+    assert first.state == 'hold' and first.effort_nm == (0.0,) * 6
+    moved = [q + 0.01 for q in q0]
+    cmd = sup.update(2 * DT, make_inputs(2 * DT, q=moved))
+    cfg = sup.config
+    assert cmd.effort_nm[:4] == pytest.approx([-cfg.hold_kp_nm_per_rad * 0.01] * 4)
+    assert cmd.effort_nm[4:] == pytest.approx([-cfg.hip_kp_nm_per_rad * 0.01] * 2)
+    assert cmd.sagittal_torque_nm == pytest.approx(2 * -cfg.hold_kp_nm_per_rad * 0.01)
+    assert cmd.frontal_torque_nm == pytest.approx(-2 * -cfg.hold_kp_nm_per_rad * 0.01)
+
+
+def test_hips_are_held_on_the_initial_posture_in_balance():
+    sup = BalanceSupervisor(make_config(hold_duration_s=0.002))
+    q0 = [0.0, 0.0, 0.0, 0.0, 0.1, -0.2]
+    run(sup, DT, 0.005, q=q0)
+    assert sup.state == 'balance'
+    cmd = sup.update(0.005, make_inputs(0.005, q=[0, 0, 0, 0, 0.12, -0.2],
+                                        w=[0, 0, 0, 0, 0.0, 0.5]))
+    kp, kd = sup.config.hip_kp_nm_per_rad, sup.config.hip_kd_nms_per_rad
+    assert cmd.effort_nm[4] == pytest.approx(-kp * 0.02)
+    assert cmd.effort_nm[5] == pytest.approx(-kd * 0.5)
+
+
+# -- bumpless switch -------------------------------------------------------------------
+
+def _torque_jump_at_switch(bumpless: bool) -> tuple[float, float]:
+    """The robot leans 0.12 rad forward, its ankles turning at 0.5 rad/s: plane torque jump."""
+    sup = BalanceSupervisor(make_config(hold_duration_s=0.05, bumpless=bumpless))
+    jumps = []
+    prev = None
+    for k in range(1, 80):
+        t = k * DT
+        lean = 0.12
+        q = [0.02, 0.02, lean, lean, 0.0, 0.0]
+        w = [0.0, 0.0, 0.5, 0.5, 0.0, 0.0]
+        cmd = sup.update(t, make_inputs(t, q=q, w=w, cells=standing_cells(0.004)))
+        if prev is not None and prev.state == 'hold' and cmd.state == 'balance':
+            jumps = [abs(cmd.sagittal_torque_nm - prev.sagittal_torque_nm),
+                     abs(cmd.frontal_torque_nm - prev.frontal_torque_nm)]
+        prev = cmd
+    assert jumps, 'no switch seen'
+    return jumps[0], jumps[1]
+
+
+def test_bumpless_switch_keeps_the_plane_torque_continuous():
+    smooth = _torque_jump_at_switch(bumpless=True)
+    rough = _torque_jump_at_switch(bumpless=False)
+    assert smooth[0] < 1e-9 and smooth[1] < 1e-9
+    assert rough[0] > 1.0 and rough[0] > 100 * smooth[0]
+    assert rough[1] > 0.3
+
+
+def test_bumpless_theta_d_is_chosen_at_the_switch_and_the_law_then_runs_from_it():
+    sup = BalanceSupervisor(make_config(hold_duration_s=0.002))
+    q = [0.0, 0.0, 0.15, 0.15, 0.0, 0.0]
+    run(sup, DT, 0.004, q=q)
+    assert sup.state == 'balance'
+    g = PlaneParams().gravity_moment_nm
+    # Hold torque 0 at the switch: Kp (theta_d - theta) = G sin(theta) (integral 0).
+    assert sup.theta_d_rad('sagittal') == pytest.approx(0.15 + g * math.sin(0.15) / 20.0)
+    assert sup.theta_d_rad('frontal') == pytest.approx(0.0)
+    assert sup.laws['sagittal'].theta_d_rad == 0.0
+
+
+# -- ESTOP and reset -------------------------------------------------------------------
+
+def test_estop_is_latched_with_zero_torque_until_reset():
+    sup = in_balance()
+    sup.stop('operator pressed stop', now_s=0.02)
+    assert sup.state == 'estop' and sup.fault_reason == 'operator pressed stop'
+    cmds = run(sup, 0.02, 0.05)
+    assert all(zero_and_disabled(c) and c.state == 'estop' for c in cmds)
+    assert cmds[-1].reason == 'operator pressed stop'
+    assert sup.start().startswith('cannot start in estop')
+    assert sup.reset() is None
+    assert sup.state == 'init' and sup.fault_reason == ''
+    run(sup, 0.05, 0.07)
+    assert sup.state == 'balance'
+    assert [s for _, s, _ in sup.transitions] == [
+        'init', 'hold', 'balance', 'estop', 'init', 'hold', 'balance']
+
+
+def test_reset_is_refused_while_standing_and_a_persisting_cause_keeps_init_waiting():
+    sup = in_balance()
+    assert sup.reset() == 'nothing to reset: state is balance (use stop() to stop)'
+    run(sup, 0.02, 0.021, upstream_faults=('dac_timeout: D/A board silent',))
+    assert sup.state == 'fault'
+    assert sup.reset() is None
+    cmds = run(sup, 0.021, 0.03, upstream_faults=('dac_timeout: D/A board silent',))
+    assert sup.state == 'init' and all(zero_and_disabled(c) for c in cmds)
+    assert cmds[-1].reason == 'waiting: upstream: dac_timeout: D/A board silent'
+    run(sup, 0.03, 0.031)
+    assert sup.state == 'hold'
+
+
+def test_reset_clears_the_integral_and_restores_the_laws_theta_d():
+    sup = in_balance()
+    run(sup, 0.02, 0.1, cells=standing_cells(0.01))
+    assert sup.integral('sagittal') != 0.0
+    sup.stop()
+    sup.reset()
+    assert sup.integral('sagittal') == 0.0 and sup.theta_d_rad('sagittal') == 0.0
+
+
+# -- faults ----------------------------------------------------------------------------
+
+def _fault_after(sup, t0: float, n: int, **kw):
+    """Run n cycles with the fault injected; return the index of the first FAULT (or None)."""
+    cmds = run(sup, t0, t0 + n * DT, **kw)
+    for i, c in enumerate(cmds):
+        if c.state == 'fault':
+            assert zero_and_disabled(c)
+            assert all(zero_and_disabled(x) for x in cmds[i:])
+            return i + 1, c.reason
+    return None, cmds[-1].reason
+
+
+@pytest.mark.parametrize(('kw', 'cycles', 'reason'), [
+    ({'q': [0.0, 0.0, 0.6, 0.6, 0.0, 0.0]}, 1,
+     'fall: left_ankle_pitch angle 0.6 rad beyond the limit 0.5 rad'),
+    ({'q': [-0.55, 0.0, 0.0, 0.0, 0.0, 0.0]}, 1, 'fall: left_ankle_roll angle'),
+    ({'q': [0.0, 0.0, math.nan, 0.0, 0.0, 0.0]}, 1, 'non_finite: position_rad[2] = nan'),
+    ({'w': [0.0, math.inf, 0.0, 0.0, 0.0, 0.0]}, 1, 'non_finite: velocity_radps[1] = inf'),
+    ({'cells': (5.0,) * 7 + (math.nan,)}, 1, 'non_finite: cell_forces_n[7] = nan'),
+    ({'cells': (5.0,) * 7}, 1, 'bad_input: expected 6 positions, 6 velocities and 8 cell'),
+    ({'q': [0.0] * 5}, 1, 'bad_input: expected 6 positions'),
+    ({'q': [0.0, 0.0, 'x', 0.0, 0.0, 0.0]}, 1, "bad_input: position_rad[2] is not a number"),
+    ({'names': ('a', 'b', 'c', 'd', 'e', 'f')}, 1, 'bad_input: joint names'),
+    ({'upstream_faults': ('board_silent: encoder board 2 unheard for 6 cycles',)}, 1,
+     'upstream: board_silent: encoder board 2 unheard for 6 cycles'),
+    ({'sensors_valid': False}, 1, 'upstream: sensors_valid is False'),
+    ({'cells': standing_cells(0.068)}, 10, 'fall: CoP at the support polygon edge for 10 cycles'),
+    ({'cells': standing_cells(-0.07 + 0.0005)}, 10, 'fall: CoP at the support polygon edge'),
+    ({'cells': [0.0] * 8}, 50, 'low_force: CoP invalid for 50 cycles'),
+])
+def test_each_fault_gives_zero_effort_within_its_bound(kw, cycles, reason):
+    sup = in_balance()
+    n, got = _fault_after(sup, 0.02, cycles + 5, **kw)
+    assert n == cycles, (n, got)
+    assert got.startswith(reason), got
+    assert sup.fault_reason == got and sup.transitions[-1][1:] == ('fault', got)
+
+
+def test_heel_at_zero_while_the_toe_carries_the_weight_faults_after_edge_zero_cycles():
+    # Heel cells ~0, toe cells loaded: a CoP inside the margin band is still not at_edge
+    # when the edge warning is set to 0, so only the heel-at-zero check can trip.
+    from balance_controller.cop_estimator import CopEstimatorConfig
+    est = CopEstimator(CopEstimatorConfig(edge_warning_m=0.0))
+    cells = tuple(0.1 if '_rear_' in c else 10.0 for c in CELL_NAMES)
+    sup = in_balance()
+    cmds = []
+    for k in range(20, 40):
+        t = k * DT
+        cmds.append(sup.update(t, make_inputs(t, cells=cells,
+                                              cop=est.update_from_cells(t, cells))))
+    first = next(i for i, c in enumerate(cmds) if c.state == 'fault') + 1
+    assert first == sup.config.edge_zero_cycles
+    assert cmds[first - 1].reason.startswith('fall: heel force 0.4 N at zero (< 0.5 N) for 10')
+
+
+def test_left_edge_at_zero_faults():
+    from balance_controller.cop_estimator import CopEstimatorConfig
+    est = CopEstimator(CopEstimatorConfig(edge_warning_m=0.0))
+    cells = tuple(0.0 if c.startswith('left_') and c.endswith('_left') else 6.0
+                  for c in CELL_NAMES)
+    sup = in_balance(edge_zero_cycles=3)
+    reasons = [sup.update(t, make_inputs(t, cells=cells, cop=est.update_from_cells(t, cells)))
+               .reason for t in (0.02, 0.021, 0.022)]
+    assert reasons[:2] == ['', ''] and reasons[2].startswith('fall: left edge force 0 N at zero')
+
+
+def test_stale_stamp_not_advancing_faults_after_stale_cycles():
+    sup = in_balance()
+    stamp = 0.019
+    cmds = [sup.update(0.02 + k * DT, make_inputs(stamp)) for k in range(10)]
+    states = [c.state for c in cmds]
+    # 0.019 s was the last fresh sample (in_balance ran to it): its 5th repeat -> FAULT.
+    assert states[:4] == ['balance'] * 4 and states[4] == 'fault'
+    assert cmds[4].reason.startswith('stale: input stamp has not advanced for 5 cycles')
+    assert all(c.dt_s == 0.0 for c in cmds[:4])
+
+
+def test_old_stamp_faults_at_once():
+    sup = in_balance()
+    cmd = sup.update(0.1, make_inputs(0.05))
+    assert cmd.state == 'fault' and cmd.reason.startswith('stale: input stamp 0.050000 s is 50')
+
+
+def test_update_never_raises_on_garbage():
+    sup = in_balance()
+    cmd = sup.update(0.02, None)
+    assert cmd.state == 'fault' and cmd.reason.startswith('bad_input: inputs must be')
+    sup.reset()
+    cmd = sup.update(0.03, make_inputs(0.03, cop='not an estimate'))
+    assert cmd.state == 'init' and cmd.reason.startswith('waiting: internal: AttributeError')
+    assert sup.update(math.nan, make_inputs(0.03)).reason.startswith('waiting: non_finite: now_s')
+
+
+def test_invalid_cop_in_balance_holds_the_integral_then_faults():
+    sup = in_balance()
+    run(sup, 0.02, 0.05, cells=standing_cells(0.01))
+    z = sup.integral('sagittal')
+    assert z < 0.0
+    cmds = run(sup, 0.05, 0.05 + 49 * DT, cells=[0.1] * 8)
+    assert all(c.state == 'balance' and c.enabled for c in cmds)
+    assert all(c.sagittal_integral == z for c in cmds)
+    assert sup.update(0.099, make_inputs(0.099, cells=[0.1] * 8)).state == 'fault'
+
+
+def test_faults_also_apply_in_hold():
+    sup = BalanceSupervisor(make_config())
+    run(sup, DT, 0.01)
+    assert sup.state == 'hold'
+    n, reason = _fault_after(sup, 0.01, 3, q=[0.0, 0.0, 0.7, 0.7, 0.0, 0.0])
+    assert n == 1 and reason.startswith('fall:')
+
+
+def test_fault_is_latched_after_the_cause_goes():
+    sup = in_balance()
+    run(sup, 0.02, 0.021, sensors_valid=False)
+    cmds = run(sup, 0.021, 0.05)
+    assert all(zero_and_disabled(c) and c.state == 'fault' for c in cmds)
+    assert cmds[-1].reason == 'upstream: sensors_valid is False'
+
+
+# -- gains -----------------------------------------------------------------------------
+
+def _kf_critical(params: PlaneParams, law: BalanceLaw, damping: float) -> float:
+    from balance_controller.analysis import Load, analyze_law
+    return analyze_law(params, dataclasses.replace(law, kd=law.kd + damping), Load()).kf_critical
+
+
+@pytest.mark.parametrize(('gains', 'reason'), [
+    ({'kf': math.nan}, 'sagittal: kf must be finite'),
+    ({'kd': math.inf}, 'sagittal: kd must be finite'),
+    ({'kp': -1.0}, 'sagittal: kp must be finite and >= 0, got -1.0'),
+    ({'kq': 1.0}, 'sagittal: unknown law field(s) kq'),
+    ({'kind': 'pid'}, "sagittal: unknown law kind 'pid'"),
+])
+def test_set_gains_refuses_bad_values_and_changes_nothing(gains, reason):
+    sup = in_balance()
+    before = (sup.laws['sagittal'], sup.theta_d_rad('sagittal'), sup.integral('sagittal'))
+    got = sup.set_gains('sagittal', **gains)
+    assert got is not None and got.startswith(reason), got
+    assert (sup.laws['sagittal'], sup.theta_d_rad('sagittal'),
+            sup.integral('sagittal')) == before
+
+
+def test_set_gains_refuses_kf_above_the_critical_value_and_applies_a_stable_one():
+    sup = in_balance()
+    crit = _kf_critical(PlaneParams(), TEST_LAW, sup.config.plant_damping_nms_per_rad)
+    assert 100.0 < crit < 1000.0
+    got = sup.set_gains('sagittal', kf=1.1 * crit)
+    assert got is not None and 'Routh-Hurwitz' in got and f'critical K_f = {crit:.4g}' in got
+    assert sup.laws['sagittal'].kf == 90.0
+    assert sup.set_gains('sagittal', kf=0.9 * crit) is None
+    assert sup.laws['sagittal'].kf == pytest.approx(0.9 * crit)
+    assert sup.set_gains('plane', kf=1.0).startswith('unknown plane')
+
+
+def test_set_gains_in_balance_is_bumpless():
+    sup = in_balance()
+    cmds = run(sup, 0.02, 0.06, q=[0, 0, 0.1, 0.1, 0, 0], cells=standing_cells(0.005))
+    before = cmds[-1].sagittal_torque_nm
+    assert sup.set_gains('sagittal', kp=30.0, kd=0.8) is None
+    after = sup.update(0.06, make_inputs(0.06, q=[0, 0, 0.1, 0.1, 0, 0],
+                                         cells=standing_cells(0.005))).sagittal_torque_nm
+    # Only one cycle of integration (5 mm for 1 ms times K_f = 90) separates them.
+    assert after == pytest.approx(before, abs=1e-3)
+
+
+def test_set_gains_with_warn_policy_records_the_warning():
+    sup = in_balance(unstable_gains='warn')
+    crit = _kf_critical(PlaneParams(), TEST_LAW, sup.config.plant_damping_nms_per_rad)
+    assert sup.set_gains('frontal', kf=2.0 * crit) is None
+    assert 'critical K_f' in sup.gain_warnings['frontal']
+    assert sup.set_gains('frontal', kf=90.0) is None
+    assert sup.gain_warnings == {}
+
+
+# -- dt, limits, orders ----------------------------------------------------------------
+
+def test_integral_uses_the_measured_dt_from_the_stamps():
+    sup = in_balance()
+    cop = 0.01
+    z0 = sup.integral('sagittal')
+    # Samples 3 ms apart: the integral grows by e * 0.003 each (e = P_d - P_CoP).
+    for k in range(1, 5):
+        t = 0.019 + 0.003 * k
+        cmd = sup.update(t, make_inputs(t, cells=standing_cells(cop)))
+        assert cmd.dt_s == pytest.approx(0.003)
+    assert sup.integral('sagittal') == pytest.approx(z0 - 4 * 0.003 * cop)
+
+
+def test_too_long_or_non_positive_dt_does_not_advance_the_integral():
+    sup = in_balance(max_dt_s=0.005, max_input_age_s=1.0)
+    cells = standing_cells(0.01)
+    sup.update(0.02, make_inputs(0.02, cells=cells))
+    z = sup.integral('sagittal')
+    cmd = sup.update(0.03, make_inputs(0.03, cells=cells))     # dt = 10 ms > 5 ms
+    assert cmd.dt_s == pytest.approx(0.01) and sup.integral('sagittal') == z
+    assert cmd.state == 'balance' and cmd.enabled
+    cmd = sup.update(0.031, make_inputs(0.025, cells=cells))   # backwards
+    assert cmd.dt_s < 0.0 and sup.integral('sagittal') == z
+    sup.update(0.032, make_inputs(0.032, cells=cells))
+    assert sup.integral('sagittal') == pytest.approx(z - 0.002 * 0.01)
+
+
+def test_per_joint_torque_limits_hold_in_hold_and_balance():
+    sup = BalanceSupervisor(make_config(hold_duration_s=0.003))
+    sup.update(DT, make_inputs(DT))
+    cmd = sup.update(2 * DT, make_inputs(2 * DT, q=[0.4, 0.4, 0.4, 0.4, 0.45, 0.45]))
+    assert cmd.effort_nm == pytest.approx((-2.5, -2.5, -1.2, -1.2, -4.0, -4.0))
+    cmds = run(sup, 0.003, 0.01, q=[0.45] * 6, w=[-3.0] * 6)
+    assert cmds[-1].state == 'balance'
+    for c in cmds:
+        assert all(abs(e) <= lim + 1e-12 for e, lim in zip(c.effort_nm, (2.5, 2.5, 1.2, 1.2,
+                                                                        4.0, 4.0), strict=True))
+
+
+def test_torque_split_equally_over_the_ankles_with_the_joint_signs():
+    sup = in_balance()
+    cmd = sup.update(0.02, make_inputs(0.02, q=[0.05, 0.05, 0.1, 0.1, 0, 0],
+                                       cells=standing_cells(0.003)))
+    e = dict(zip(cmd.joint_names, cmd.effort_nm, strict=True))
+    assert e['left_ankle_pitch'] == e['right_ankle_pitch'] == pytest.approx(
+        0.5 * cmd.sagittal_torque_nm)
+    assert e['left_ankle_roll'] == e['right_ankle_roll'] == pytest.approx(
+        -0.5 * cmd.frontal_torque_nm)
+    assert cmd.sagittal_theta_rad == pytest.approx(0.1)
+    assert cmd.frontal_theta_rad == pytest.approx(-0.05)
+
+
+def test_input_and_output_joint_orders_are_mapped_by_name():
+    order = tuple(reversed(JOINT_NAMES))
+    sup = BalanceSupervisor(make_config(hold_duration_s=1.0), joint_names=order)
+    q = dict(zip(JOINT_NAMES, [0.0, 0.0, 0.1, 0.1, 0.2, 0.0], strict=True))
+    sup.update(DT, make_inputs(DT, q=[q[n] for n in JOINT_NAMES]))
+    shuffled = ('leg_swing', 'left_ankle_pitch', 'right_ankle_roll', 'lateral_sway',
+                'left_ankle_roll', 'right_ankle_pitch')
+    moved = {**q, 'leg_swing': 0.21}
+    cmd = sup.update(2 * DT, make_inputs(2 * DT, names=shuffled, q=[moved[n] for n in shuffled]))
+    assert cmd.state == 'hold' and cmd.joint_names == order
+    e = dict(zip(order, cmd.effort_nm, strict=True))
+    assert e['leg_swing'] == pytest.approx(-sup.config.hip_kp_nm_per_rad * 0.01)
+    assert e['left_ankle_pitch'] == 0.0
+
+
+def test_force_form_law_runs_from_the_equivalent_edge_forces():
+    law = BalanceLaw(kind=LawKind.GC, kd=0.5, kp=20.0, kf=0.2)
+    sup = in_balance(sagittal_law=law, frontal_law=law)
+    run(sup, 0.02, 0.03, cells=standing_cells(0.006))
+    # F_H - F_T = -T P / l = -40 * 0.006 / 0.06 = -4 N for 10 ms.
+    assert sup.integral('sagittal') == pytest.approx(-4.0 * 0.010, rel=1e-6)

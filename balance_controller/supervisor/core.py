@@ -187,7 +187,8 @@ class BalanceSupervisor:
         old = self._ctrl[plane]
         ctrl = BalanceController(effective, self.config.params(plane),
                                  max_dt_s=self.config.max_dt_s)
-        integral = old.integral
+        # A change of kind changes the integral's units (m·s <-> N·s): start it from 0.
+        integral = old.integral if law.kind is old.law.kind else 0.0
         limit_z = effective.integral_limit
         if limit_z is not None:
             integral = max(-limit_z, min(limit_z, integral))

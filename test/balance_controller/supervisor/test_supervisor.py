@@ -424,15 +424,21 @@ def test_set_gains_refuses_kf_above_the_critical_value_and_applies_a_stable_one(
     assert sup.set_gains('plane', kf=1.0).startswith('unknown plane')
 
 
+def _torque_step_on_set_gains(bumpless: bool, **gains) -> float:
+    sup = in_balance(bumpless=bumpless)
+    lean = [0, 0, 0.01, 0.01, 0, 0]
+    cmds = run(sup, 0.02, 0.06, q=lean, cells=standing_cells(0.005))
+    assert abs(cmds[-1].sagittal_torque_nm) < 0.5 * 2.4, 'not saturated'
+    assert sup.set_gains('sagittal', **gains) is None
+    after = sup.update(0.06, make_inputs(0.06, q=lean, cells=standing_cells(0.005)))
+    return abs(after.sagittal_torque_nm - cmds[-1].sagittal_torque_nm)
+
+
 def test_set_gains_in_balance_is_bumpless():
-    sup = in_balance()
-    cmds = run(sup, 0.02, 0.06, q=[0, 0, 0.1, 0.1, 0, 0], cells=standing_cells(0.005))
-    before = cmds[-1].sagittal_torque_nm
-    assert sup.set_gains('sagittal', kp=30.0, kd=0.8) is None
-    after = sup.update(0.06, make_inputs(0.06, q=[0, 0, 0.1, 0.1, 0, 0],
-                                         cells=standing_cells(0.005))).sagittal_torque_nm
-    # Only one cycle of integration (5 mm for 1 ms times K_f = 90) separates them.
-    assert after == pytest.approx(before, abs=1e-3)
+    # One cycle of integration (5 mm for 1 ms times K_f = 90: 4.5e-4 N m) is all that
+    # changes with the bumpless rule; without it K_p's step times the lean shows.
+    assert _torque_step_on_set_gains(True, kp=30.0, kd=0.8) < 1e-3
+    assert _torque_step_on_set_gains(False, kp=30.0, kd=0.8) > 0.09
 
 
 def test_set_gains_with_warn_policy_records_the_warning():
@@ -518,3 +524,16 @@ def test_force_form_law_runs_from_the_equivalent_edge_forces():
     run(sup, 0.02, 0.03, cells=standing_cells(0.006))
     # F_H - F_T = -T P / l = -40 * 0.006 / 0.06 = -4 N for 10 ms.
     assert sup.integral('sagittal') == pytest.approx(-4.0 * 0.010, rel=1e-6)
+
+
+def test_a_change_of_law_kind_restarts_the_integral_and_stays_bumpless():
+    sup = in_balance()
+    lean = [0, 0, 0.01, 0.01, 0, 0]
+    cmds = run(sup, 0.02, 0.06, q=lean, cells=standing_cells(0.005))
+    assert sup.integral('sagittal') == pytest.approx(-0.005 * 0.04)
+    assert sup.set_gains('sagittal', kind='gc', kf=0.2) is None
+    assert sup.integral('sagittal') == 0.0
+    after = sup.update(0.06, make_inputs(0.06, q=lean, cells=standing_cells(0.005)))
+    # One cycle of the force-form integral (0.2 * 3.3 N * 1 ms) against K_f z = 0.018 N m.
+    assert after.sagittal_torque_nm == pytest.approx(cmds[-1].sagittal_torque_nm, abs=1e-3)
+    assert _torque_step_on_set_gains(False, kind='gc', kf=0.2) > 0.015

@@ -10,7 +10,11 @@ from balance_controller.control_law.laws import BalanceLaw, LawKind
 from balance_controller.cop_estimator.estimator import CopEstimate
 from balance_controller.model.joints import JOINT_NAMES
 from balance_controller.model.params import PlaneParams
-from balance_controller.supervisor.gains import gain_value_refusal, stability_refusal
+from balance_controller.supervisor.gains import (
+    gain_value_refusal,
+    sampling_refusal,
+    stability_refusal,
+)
 from balance_controller.validation import (
     check_finite_tuple,
     check_int_in_range,
@@ -74,6 +78,8 @@ class SupervisorConfig:
             to cancel the full torque, the gravity moment and the PD term anywhere in the
             allowed angle range, no more (a law's own integral_limit takes precedence).
         max_dt_s: a measured dt above this (or <= 0) does not advance the integral, s.
+        max_clock_step_s: `now_s` advancing more than this between two updates, or going
+            backwards, is a FAULT 'clock: ...' (a jump must not skip HOLD), s.
         max_input_age_s: inputs whose stamp is older than now_s by more than this -> FAULT.
         stale_cycles: a stamp that does not advance for this many cycles in a row -> FAULT.
         fall_angle_limit_rad: any ankle joint angle with |q| beyond this -> FAULT.
@@ -83,10 +89,18 @@ class SupervisorConfig:
         edge_zero_cycles: an edge at zero this many cycles in a row -> FAULT.
         low_force_cycles: an invalid CoP (low force, bad estimate) in HOLD or BALANCE this
             many cycles in a row -> FAULT (before that the integral is held).
+        edge_zero_window_cycles: the window of the rocking check, cycles.
+        edge_zero_window_max: an edge at zero force in this many cycles of the last
+            `edge_zero_window_cycles` (not necessarily in a row: a robot rocking heel to
+            toe) -> FAULT.
         plant_damping_nms_per_rad: the drives' viscous damping per plane, added to K_d in
             the stability check (not to the law).
         unstable_gains: 'refuse' (default): gains with an unstable linearised loop are
             refused; 'warn': accepted, the reason kept in `BalanceSupervisor.gain_warnings`.
+            Unstable means: not Routh-Hurwitz stable, or a closed-loop mode too fast for
+            the sampling (|lambda| `control_period_s` > `gains.MAX_MODE_TIMES_PERIOD`).
+        control_period_s: the loop's nominal period, s (the sampling check of the gains;
+            the integral always uses the measured dt).
     """
 
     sagittal_law: BalanceLaw
@@ -103,15 +117,19 @@ class SupervisorConfig:
     torque_limit_nm: tuple[float, ...] = DEFAULT_TORQUE_LIMIT_NM
     integral_limit: float | None = None
     max_dt_s: float = 0.01
+    max_clock_step_s: float = 0.1
     max_input_age_s: float = 0.02
     stale_cycles: int = 5
     fall_angle_limit_rad: float = 0.5
     edge_cycles: int = 10
     edge_zero_force_n: float = 0.5
     edge_zero_cycles: int = 10
+    edge_zero_window_cycles: int = 500
+    edge_zero_window_max: int = 25
     low_force_cycles: int = 50
     plant_damping_nms_per_rad: float = DEFAULT_PLANT_DAMPING_NMS_PER_RAD
     unstable_gains: str = 'refuse'
+    control_period_s: float = 0.001
 
     def __post_init__(self) -> None:
         """Validate every field; raise ValueError naming the first bad one."""
@@ -129,9 +147,11 @@ class SupervisorConfig:
         for name in ('hold_kp_nm_per_rad', 'hold_kd_nms_per_rad', 'hip_kp_nm_per_rad',
                      'hip_kd_nms_per_rad', 'edge_zero_force_n', 'plant_damping_nms_per_rad'):
             s(self, name, check_non_negative(name, getattr(self, name)))
-        for name in ('max_dt_s', 'max_input_age_s', 'fall_angle_limit_rad'):
+        for name in ('max_dt_s', 'max_clock_step_s', 'max_input_age_s', 'fall_angle_limit_rad',
+                     'control_period_s'):
             s(self, name, check_positive(name, getattr(self, name)))
-        for name in ('stale_cycles', 'edge_cycles', 'edge_zero_cycles', 'low_force_cycles'):
+        for name in ('stale_cycles', 'edge_cycles', 'edge_zero_cycles', 'low_force_cycles',
+                     'edge_zero_window_cycles', 'edge_zero_window_max'):
             check_int_in_range(name, getattr(self, name), 1, 1_000_000)
         for name in ('auto_start', 'bumpless'):
             if not isinstance(getattr(self, name), bool):
@@ -147,6 +167,19 @@ class SupervisorConfig:
         if min(limits) <= 0.0:
             msg = f'torque_limit_nm must all be > 0, got {limits}'
             raise ValueError(msg)
+        if self.max_clock_step_s < self.max_dt_s:
+            msg = (f'max_clock_step_s must be >= max_dt_s {self.max_dt_s:g}, got '
+                   f'{self.max_clock_step_s:g}')
+            raise ValueError(msg)
+        for left, right in (('left_ankle_pitch', 'right_ankle_pitch'),
+                            ('left_ankle_roll', 'right_ankle_roll')):
+            a, b = limits[JOINT_NAMES.index(left)], limits[JOINT_NAMES.index(right)]
+            if a != b:
+                # The plane torque is split equally: unequal limits would cap the law below
+                # what HOLD can command and make the HOLD -> BALANCE switch step.
+                msg = (f'torque_limit_nm of {left} and {right} must be equal (the plane '
+                       f'torque is split equally), got {a:g} and {b:g}')
+                raise ValueError(msg)
         s(self, 'torque_limit_nm', limits)
         if self.integral_limit is not None:
             s(self, 'integral_limit', check_positive('integral_limit', self.integral_limit))
@@ -156,7 +189,7 @@ class SupervisorConfig:
             raise ValueError(msg)
         for plane in PLANES:
             law = getattr(self, f'{plane}_law')
-            reason = gain_value_refusal(plane, law)
+            reason = self.value_refusal(plane, law)
             if reason is None and self.unstable_gains == 'refuse':
                 reason = self.stability_refusal(plane, law)
             if reason is not None:
@@ -167,10 +200,22 @@ class SupervisorConfig:
         """The model parameters of `plane`."""
         return self.sagittal_params if plane == 'sagittal' else self.frontal_params
 
+    def value_refusal(self, plane: str, law: BalanceLaw) -> str | None:
+        """Why `law`'s gains or setpoints are refused on `plane` (`gains.gain_value_refusal`)."""
+        return gain_value_refusal(plane, law, self.params(plane),
+                                  fall_angle_limit_rad=self.fall_angle_limit_rad)
+
     def stability_refusal(self, plane: str, law: BalanceLaw) -> str | None:
-        """Why `law`'s linearised loop on `plane` is unstable (`gains.stability_refusal`)."""
-        return stability_refusal(plane, law, self.params(plane),
-                                 damping_nms_per_rad=self.plant_damping_nms_per_rad)
+        """Why `law`'s linearised loop on `plane` is unstable, or too fast for the sampling.
+
+        `gains.stability_refusal` (Routh-Hurwitz), then `gains.sampling_refusal` at
+        `control_period_s`.
+        """
+        params = self.params(plane)
+        damping = self.plant_damping_nms_per_rad
+        return (stability_refusal(plane, law, params, damping_nms_per_rad=damping)
+                or sampling_refusal(plane, law, params, period_s=self.control_period_s,
+                                    damping_nms_per_rad=damping))
 
 
 @dataclass(frozen=True, slots=True)

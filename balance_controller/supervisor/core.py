@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections import deque
 from collections.abc import Sequence
 
 from balance_controller.control_law.controller import BalanceController
@@ -17,7 +18,6 @@ from balance_controller.supervisor.config import (
     SupervisorInputs,
     SupervisorState,
 )
-from balance_controller.supervisor.gains import gain_value_refusal
 
 _INIT = SupervisorState.INIT
 _HOLD = SupervisorState.HOLD
@@ -133,7 +133,14 @@ class BalanceSupervisor:
             now_s: the time of the request, s (default: the last update's now_s).
         """
         t = self._last_now if now_s is None else now_s
-        self._enter(t, _ESTOP, str(reason) or 'estop requested')
+        if not self.transitions:
+            self.transitions.append((t, _INIT, ''))
+        text = 'estop requested' if reason is None or not str(reason) else str(reason)
+        if self.state is _FAULT:
+            text = f'{text} (after fault: {self.fault_reason})'
+        elif self.state is _ESTOP:
+            return  # already latched: keep the first reason
+        self._enter(t, _ESTOP, text)
 
     def reset(self) -> str | None:
         """Clear FAULT / ESTOP and go to INIT; None = accepted, else why refused.
@@ -174,7 +181,7 @@ class BalanceSupervisor:
             law = dataclasses.replace(self.laws[plane], **gains)
         except (TypeError, ValueError) as exc:
             return f'{plane}: {exc}'
-        reason = gain_value_refusal(plane, law)
+        reason = self.config.value_refusal(plane, law)
         if reason is not None:
             return reason
         stability = self.config.stability_refusal(plane, law)
@@ -250,7 +257,7 @@ class BalanceSupervisor:
                                               f'got {type(inputs).__name__}')
         stamp = inputs.stamp_s
         names = inputs.joint_names
-        if names is not self._in_names:
+        if names is not self._in_names and names != self._in_names:
             self._map_names(names)
         if self._in_error:
             return self._problem(now_s, stamp, self._in_error)
@@ -271,17 +278,39 @@ class BalanceSupervisor:
             finite = False
         if not finite:
             return self._problem(now_s, stamp, self._non_finite(now_s, inputs))
-        if not inputs.sensors_valid or inputs.upstream_faults:
-            faults = '; '.join(inputs.upstream_faults) or 'sensors_valid is False'
+        upstream = inputs.upstream_faults
+        if type(inputs.sensors_valid) is not bool or not isinstance(upstream, (tuple, list)):
+            return self._problem(now_s, stamp, (
+                'bad_input: sensors_valid must be a bool and upstream_faults a tuple of '
+                f'str, got {inputs.sensors_valid!r}, {upstream!r}'))
+        if not inputs.sensors_valid or upstream:
+            faults = '; '.join(str(f) for f in upstream) or 'sensors_valid is False'
             return self._problem(now_s, stamp, f'upstream: {faults}')
         cfg = self.config
         # Freshness and the measured dt.
         last = self._last_stamp
         age = now_s - stamp
+        if age < -cfg.max_input_age_s:
+            return self._problem(now_s, stamp, (
+                f'stale: input stamp {stamp:.6f} s is {-age * 1e3:.3g} ms ahead of now '
+                f'(max_input_age_s {cfg.max_input_age_s:g})'))
         if age > cfg.max_input_age_s:
             return self._problem(now_s, stamp, (
                 f'stale: input stamp {stamp:.6f} s is {age * 1e3:.3g} ms older than now '
                 f'(max_input_age_s {cfg.max_input_age_s:g})'))
+        # The clock: it must not run backwards nor jump (a jump would skip HOLD or age the
+        # integral); `_last_now` is the previous update's now_s.
+        prev_now = self._prev_now
+        self._prev_now = now_s
+        if prev_now is not None:
+            step = now_s - prev_now
+            if step < 0.0:
+                return self._problem(now_s, stamp, (
+                    f'clock: now_s went backwards by {-step * 1e3:.3g} ms'))
+            if step > cfg.max_clock_step_s:
+                return self._problem(now_s, stamp, (
+                    f'clock: now_s jumped {step * 1e3:.3g} ms (max_clock_step_s '
+                    f'{cfg.max_clock_step_s:g})'))
         if last is None:
             dt = _NAN
             self._last_stamp = stamp
@@ -326,13 +355,23 @@ class BalanceSupervisor:
                 if force < zero:
                     low_edge = f'{label} force {force:.3g} N'
                     break
+            window = self._zero_window
+            if len(window) == window.maxlen:
+                self._zero_in_window -= window[0]
+            window.append(1 if low_edge else 0)
             if low_edge:
                 self._zero_run += 1
+                self._zero_in_window += 1
                 if self._zero_run >= cfg.edge_zero_cycles or state is _INIT:
                     return self._problem(now_s, stamp, (
                         f'fall: {low_edge} at zero (< {zero:g} N) for {self._zero_run} '
                         f'cycles while the CoP is valid (edge_zero_cycles '
                         f'{cfg.edge_zero_cycles})'))
+                if self._zero_in_window >= cfg.edge_zero_window_max:
+                    return self._problem(now_s, stamp, (
+                        f'fall: rocking: an edge force at zero (< {zero:g} N) in '
+                        f'{self._zero_in_window} of the last {window.maxlen} cycles '
+                        f'(edge_zero_window_max {cfg.edge_zero_window_max}; last: {low_edge})'))
             else:
                 self._zero_run = 0
         else:
@@ -398,8 +437,20 @@ class BalanceSupervisor:
                 tau_f = front.torque_nm(th_f, om_f)
                 sag.last_torque_nm = tau_s
                 front.last_torque_nm = tau_f
-        eff[_LP] = eff[_RP] = _SIGN_S * 0.5 * tau_s
-        eff[_LR] = eff[_RR] = _SIGN_F * 0.5 * tau_f
+        # The plane torque split equally, plus the HOLD PD on the left-right difference of
+        # each ankle pair (the same term HOLD applies), so every joint is continuous at
+        # the switch and the two feet keep their relative posture.
+        kp = cfg.hold_kp_nm_per_rad
+        kd = cfg.hold_kd_nms_per_rad
+        for left, right, half in ((_LP, _RP, _SIGN_S * 0.5 * tau_s),
+                                  (_LR, _RR, _SIGN_F * 0.5 * tau_f)):
+            d = 0.5 * (kp * ((q0[left] - q[left]) - (q0[right] - q[right]))
+                       - kd * (w[left] - w[right]))
+            lim_j = lim[left]
+            a = half + d
+            b = half - d
+            eff[left] = a if -lim_j <= a <= lim_j else math.copysign(lim_j, a)
+            eff[right] = b if -lim_j <= b <= lim_j else math.copysign(lim_j, b)
         return self._command(stamp, eff, _BALANCE, tau_s, tau_f, dt, th_s, th_f)
 
     # -- helpers -------------------------------------------------------------------------
@@ -451,6 +502,9 @@ class BalanceSupervisor:
 
     def _clear_tracking(self) -> None:
         self._last_stamp: float | None = None
+        self._prev_now: float | None = None
+        self._zero_window: deque[int] = deque(maxlen=self.config.edge_zero_window_cycles)
+        self._zero_in_window = 0
         self._repeats = 0
         self._edge_run = 0
         self._zero_run = 0
@@ -463,7 +517,8 @@ class BalanceSupervisor:
 
     def _map_names(self, names: object) -> None:
         """Cache how the inputs' joint order maps onto JOINT_NAMES (or why it cannot)."""
-        self._in_names = names
+        # A copy: a caller reusing (and reordering) one list must not keep a stale mapping.
+        self._in_names = tuple(names) if isinstance(names, (list, tuple)) else names
         self._in_error = ''
         self._in_idx = None
         try:

@@ -5,12 +5,27 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from balance_controller.analysis.stability import Load, analyze_law
+import numpy as np
+
+from balance_controller.analysis.stability import (
+    Load,
+    analyze_law,
+    linearized_matrix,
+    loop_from_law,
+)
 from balance_controller.control_law.laws import BalanceLaw
 from balance_controller.model.params import PlaneParams
 
 #: The gains that must be finite and >= 0.
 GAIN_NAMES: tuple[str, str, str] = ('kd', 'kp', 'kf')
+
+#: Largest |lambda| * T of the linearised closed loop sampled at period T. The continuous
+#: Routh test has no upper bound on the gains; the 1 kHz loop with its one-cycle delay has:
+#: at |lambda| T = 0.3 the delay already costs 17 degrees of phase at that mode.
+MAX_MODE_TIMES_PERIOD = 0.3
+
+#: Largest compensation amplitude G accepted, as a multiple of the model's M g L.
+MAX_GRAVITY_MOMENT_FACTOR = 2.0
 
 
 def _routh_failures(p3: float, p2: float, p1: float, p0: float) -> list[str]:
@@ -27,12 +42,59 @@ def _routh_failures(p3: float, p2: float, p1: float, p0: float) -> list[str]:
     return out
 
 
-def gain_value_refusal(plane: str, law: BalanceLaw) -> str | None:
-    """Why the gains of `law` are refused outright (non-finite or negative), or None."""
+def gain_value_refusal(plane: str, law: BalanceLaw, params: PlaneParams | None = None, *,
+                       fall_angle_limit_rad: float | None = None) -> str | None:
+    """Why the gains or setpoints of `law` are refused outright, or None.
+
+    Gains must be finite and >= 0. With `params` and `fall_angle_limit_rad` the setpoints
+    are held to what the robot can stand on: |theta_d| and |dalpha| within the fall limit,
+    |P_d| strictly inside the foot (< l), G at most `MAX_GRAVITY_MOMENT_FACTOR` M g L.
+    """
     for name in GAIN_NAMES:
         value = getattr(law, name)
-        if not math.isfinite(value) or value < 0.0:
+        if isinstance(value, bool) or not math.isfinite(value) or value < 0.0:
             return f'{plane}: {name} must be finite and >= 0, got {value!r}'
+    if fall_angle_limit_rad is not None:
+        for name in ('theta_d_rad', 'dalpha_rad'):
+            value = getattr(law, name)
+            if abs(value) > fall_angle_limit_rad:
+                return (f'{plane}: |{name}| must be <= fall_angle_limit_rad '
+                        f'{fall_angle_limit_rad:g} rad, got {value:g}')
+    if params is not None:
+        half = params.foot_half_length_m
+        if abs(law.pd_m) >= half:
+            return (f'{plane}: |pd_m| must be < the foot half length {half:g} m (inside the '
+                    f'support), got {law.pd_m:g}')
+        g_max = MAX_GRAVITY_MOMENT_FACTOR * params.gravity_moment_nm
+        if law.gravity_moment_nm is not None and law.gravity_moment_nm > g_max:
+            return (f'{plane}: gravity_moment_nm must be <= {g_max:.4g} N·m '
+                    f'({MAX_GRAVITY_MOMENT_FACTOR:g} x the model M g L), '
+                    f'got {law.gravity_moment_nm:g}')
+    return None
+
+
+def sampling_refusal(plane: str, law: BalanceLaw, params: PlaneParams, *, period_s: float,
+                     damping_nms_per_rad: float = 0.0, load: Load | None = None) -> str | None:
+    """Why `law` is too fast for a loop sampled every `period_s`, or None.
+
+    The fastest eigenvalue of the linearised closed loop (the matrix of (24), corrected,
+    as in `stability_refusal`) must satisfy |lambda| * period_s <= MAX_MODE_TIMES_PERIOD:
+    large K_p or K_d pass Routh-Hurwitz (continuous time) but make the sampled loop with
+    its one-cycle delay ring or diverge (K_p = 1e5 rocked the mock robot heel to toe).
+    """
+    load = Load() if load is None else load
+    linear = dataclasses.replace(law, kd=law.kd + damping_nms_per_rad, pd_m=0.0)
+    flat = dataclasses.replace(params, ankle_height_m=0.0)
+    try:
+        loop = loop_from_law(linear, flat, load)
+        matrix = linearized_matrix(flat, loop.gains, load, loop.rho)
+        fastest = float(np.max(np.abs(np.linalg.eigvals(matrix))))
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        return f'{plane}: the linear analysis refused the gains: {exc}'
+    if not math.isfinite(fastest) or fastest * period_s > MAX_MODE_TIMES_PERIOD:
+        return (f'{plane}: gains too fast for the {1.0 / period_s:g} Hz loop: the fastest '
+                f'closed-loop mode |lambda| = {fastest:.4g} rad/s gives |lambda| T = '
+                f'{fastest * period_s:.3g} > {MAX_MODE_TIMES_PERIOD:g}')
     return None
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 
 import pytest
 
@@ -537,3 +538,116 @@ def test_a_change_of_law_kind_restarts_the_integral_and_stays_bumpless():
     # One cycle of the force-form integral (0.2 * 3.3 N * 1 ms) against K_f z = 0.018 N m.
     assert after.sagittal_torque_nm == pytest.approx(cmds[-1].sagittal_torque_nm, abs=1e-3)
     assert _torque_step_on_set_gains(False, kind='gc', kf=0.2) > 0.015
+
+
+# -- found by the adversarial review ----------------------------------------------------
+
+def test_gains_too_fast_for_the_1khz_loop_are_refused_though_routh_stable():
+    sup = in_balance()
+    cfg = sup.config
+    law = dataclasses.replace(TEST_LAW, kp=1e5)
+    # the continuous-time test alone passes: only the sampling bound refuses it
+    from balance_controller.supervisor.gains import stability_refusal
+    assert stability_refusal('sagittal', law, cfg.sagittal_params,
+                             damping_nms_per_rad=cfg.plant_damping_nms_per_rad) is None
+    reason = sup.set_gains('sagittal', kp=1e5)
+    assert reason is not None and 'too fast for the 1000 Hz loop' in reason
+    assert sup.laws['sagittal'].kp == TEST_LAW.kp
+    assert sup.set_gains('sagittal', kd=1000.0) is not None     # K_d dt / I = 6.7
+
+
+@pytest.mark.parametrize(('gains', 'reason'), [
+    ({'theta_d_rad': 5.0}, '|theta_d_rad| must be <= fall_angle_limit_rad'),
+    ({'dalpha_rad': 3.0}, '|dalpha_rad| must be <= fall_angle_limit_rad'),
+    ({'pd_m': 3.0}, '|pd_m| must be < the foot half length'),
+    ({'gravity_moment_nm': 1e6}, 'gravity_moment_nm must be <='),
+    ({'kp': True}, 'kp must be a real number'),
+])
+def test_setpoints_the_robot_cannot_stand_on_are_refused(gains, reason):
+    sup = in_balance(bumpless=False)
+    assert reason in (sup.set_gains('sagittal', **gains) or '')
+    with pytest.raises(ValueError, match=re.escape(reason)):
+        make_config(sagittal_law=dataclasses.replace(TEST_LAW, **gains))
+
+
+def test_rocking_heel_to_toe_in_short_bursts_faults_within_the_window():
+    sup = in_balance()
+    heel_up = tuple(0.0 if '_rear_' in c else 10.0 for c in CELL_NAMES)
+    standing = standing_cells()
+    t = 0.02
+    cfg = sup.config
+    for k in range(cfg.edge_zero_window_cycles):
+        burst = k % 10 < cfg.edge_zero_cycles - 2      # never edge_zero_cycles in a row
+        cmd = sup.update(t, make_inputs(t, cells=heel_up if burst else standing))
+        t += DT
+        if cmd.state == 'fault':
+            break
+    assert cmd.state == 'fault' and 'rocking' in cmd.reason
+    assert k < 4 * cfg.edge_zero_window_max // 3, k
+
+
+def test_each_ankle_is_continuous_at_the_switch_not_only_the_plane_torque():
+    sup = BalanceSupervisor(make_config(hold_duration_s=0.01))
+    sup.update(DT, make_inputs(DT))                        # posture captured at 0
+    q = [0.0, 0.0, 0.05, -0.05, 0.0, 0.0]                 # the ankles pulled apart
+    cmds = run(sup, 2 * DT, 0.02, q=q)
+    switch = next(i for i, c in enumerate(cmds) if c.state == 'balance')
+    before, after = cmds[switch - 1].effort_nm, cmds[switch].effort_nm
+    assert abs(before[2] - before[3]) > 0.5               # HOLD pulls them back together
+    assert after == pytest.approx(before, abs=1e-9)
+
+
+def test_unequal_ankle_limits_of_a_plane_are_refused():
+    with pytest.raises(ValueError, match='must be equal'):
+        make_config(torque_limit_nm=(2.5, 2.5, 1.2, 0.6, 4.0, 4.0))
+
+
+def test_a_joint_name_list_reordered_in_place_is_mapped_again():
+    sup = BalanceSupervisor(make_config(hold_duration_s=0.0))
+    names = list(JOINT_NAMES)
+    q = [0.0] * 6
+    sup.update(DT, make_inputs(DT, names=names))
+    names.reverse()                                       # same list object, new order
+    q[0] = 0.3                                            # the first name is now lateral_sway
+    inputs = dataclasses.replace(make_inputs(2 * DT, q=q), joint_names=names)
+    cmd = sup.update(2 * DT, inputs)
+    hip = JOINT_NAMES.index('lateral_sway')
+    assert cmd.effort_nm[hip] < 0.0 and cmd.effort_nm[JOINT_NAMES.index('left_ankle_roll')] == 0
+
+
+@pytest.mark.parametrize(('now_s', 'stamp_s', 'reason'), [
+    (1e6, 1e6, 'clock: now_s jumped'),
+    (0.001, 0.001, 'clock: now_s went backwards'),
+    (0.006, 0.5, 'ahead of now'),
+])
+def test_a_clock_that_jumps_or_runs_back_or_a_future_stamp_faults(now_s, stamp_s, reason):
+    sup = BalanceSupervisor(make_config())
+    run(sup, DT, 0.006)
+    assert sup.state == 'hold'
+    cmd = sup.update(now_s, make_inputs(stamp_s))
+    assert cmd.state == 'fault' and reason in cmd.reason and zero_and_disabled(cmd)
+
+
+def test_stop_in_fault_keeps_the_fault_cause_and_a_second_stop_keeps_the_first():
+    sup = in_balance()
+    sup.update(0.02, make_inputs(0.02, q=[0.0, 0.0, 0.9, 0.9, 0.0, 0.0]))
+    cause = sup.fault_reason
+    assert cause.startswith('fall:')
+    sup.stop(None)
+    assert sup.state == 'estop' and sup.fault_reason == f'estop requested (after fault: {cause})'
+    sup.stop('again')
+    assert 'again' not in sup.fault_reason
+
+
+def test_stop_before_any_update_logs_init_first():
+    sup = BalanceSupervisor(make_config())
+    sup.stop('operator', now_s=0.0)
+    assert [s for _, s, _ in sup.transitions] == ['init', 'estop']
+
+
+@pytest.mark.parametrize('kw', [{'sensors_valid': 'False'}, {'upstream_faults': 'bridge: x'}])
+def test_mistyped_validity_flags_fault_instead_of_passing(kw):
+    sup = in_balance()
+    inputs = dataclasses.replace(make_inputs(0.02), **kw)
+    cmd = sup.update(0.02, inputs)
+    assert cmd.state == 'fault' and cmd.reason.startswith('bad_input') and zero_and_disabled(cmd)

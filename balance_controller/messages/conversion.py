@@ -19,6 +19,8 @@ DIAG_ERROR: Final = 2
 DIAG_STALE: Final = 3
 
 _NS_PER_S: Final = 1_000_000_000
+_INT32_MIN: Final = -(2**31)
+_INT32_MAX: Final = 2**31 - 1
 
 
 class MessageTypes:
@@ -108,14 +110,34 @@ def split_stamp(t_s: float) -> tuple[int, int]:
     if not math.isfinite(t_s):
         msg = f'a stamp must be finite, got {t_s}'
         raise ValueError(msg)
-    ns = round(t_s * _NS_PER_S)
-    sec, nanosec = divmod(ns, _NS_PER_S)
+    return split_stamp_ns(round(t_s * _NS_PER_S))
+
+
+def split_stamp_ns(t_ns: int) -> tuple[int, int]:
+    """Split integer nanoseconds into (sec, nanosec), exactly (copy stamps with this).
+
+    A float of seconds since the epoch keeps only ~0.2 µs: a stamp copied through it
+    changes. Keep `time_ns(msg)` and rebuild with `stamp_ns` to copy one exactly.
+
+    Raises:
+        ValueError: sec outside builtin_interfaces/Time's int32 range.
+    """
+    sec, nanosec = divmod(int(t_ns), _NS_PER_S)
+    if not _INT32_MIN <= sec <= _INT32_MAX:
+        msg = f'a stamp of {sec} s is outside the int32 seconds of builtin_interfaces/Time'
+        raise ValueError(msg)
     return int(sec), int(nanosec)
 
 
 def stamp(types: MessageTypes, t_s: float) -> Any:
     """builtin_interfaces/Time of a time in seconds."""
     sec, nanosec = split_stamp(t_s)
+    return types.Time(sec=sec, nanosec=nanosec)
+
+
+def stamp_ns(types: MessageTypes, t_ns: int) -> Any:
+    """builtin_interfaces/Time of integer nanoseconds (exact)."""
+    sec, nanosec = split_stamp_ns(t_ns)
     return types.Time(sec=sec, nanosec=nanosec)
 
 
@@ -163,12 +185,25 @@ def wrench_stamped_from(types: MessageTypes, data: Any) -> Any:
 
 def float64_multi_array(types: MessageTypes, labels: Sequence[str],
                         data: Sequence[float]) -> Any:
-    """std_msgs/Float64MultiArray: one dimension per label (size 1, stride 1), offset 0."""
-    dim = types.MultiArrayDimension
-    return types.Float64MultiArray(
-        layout=types.MultiArrayLayout(dim=[dim(label=s, size=1, stride=1) for s in labels],
-                                      data_offset=0),
-        data=types.float_array(data))
+    """std_msgs/Float64MultiArray: one dimension of len(data), its label the comma-joined labels.
+
+    A single dimension (size = stride = n, offset 0) is the layout stock tools read as a
+    vector of n values; the element names travel in its label ('a,b,c').
+
+    Raises:
+        ValueError: labels and data of different lengths, or a label with a comma.
+    """
+    labels = tuple(labels)
+    if len(labels) != len(data):
+        msg = f'{len(labels)} labels for {len(data)} values'
+        raise ValueError(msg)
+    if any(',' in s for s in labels):
+        msg = f'labels must not contain commas, got {labels!r}'
+        raise ValueError(msg)
+    n = len(labels)
+    dim = types.MultiArrayDimension(label=','.join(labels), size=n, stride=n)
+    return types.Float64MultiArray(layout=types.MultiArrayLayout(dim=[dim], data_offset=0),
+                                   data=types.float_array(data))
 
 
 def float64_multi_array_from(types: MessageTypes, data: Any) -> Any:
@@ -266,6 +301,13 @@ class DiagnosticData:
     hardware_id: str = ''
     values: tuple[tuple[str, Any], ...] = ()
 
+    def __post_init__(self) -> None:
+        """Refuse a level that is not one of the four (the backends disagree on others)."""
+        if type(self.level) is not int or self.level not in (DIAG_OK, DIAG_WARN, DIAG_ERROR,
+                                                              DIAG_STALE):
+            msg = f'level must be DIAG_OK, DIAG_WARN, DIAG_ERROR or DIAG_STALE, got {self.level!r}'
+            raise ValueError(msg)
+
 
 def _diag_value(value: Any) -> str:
     if isinstance(value, float):
@@ -289,8 +331,13 @@ def diagnostic_array(types: MessageTypes, stamp_s: float,
 
 
 def time_s(time_msg: Any) -> float:
-    """Seconds of a builtin_interfaces/Time."""
+    """Seconds of a builtin_interfaces/Time (a float: ~0.2 µs near the epoch's now)."""
     return time_msg.sec + time_msg.nanosec * 1e-9
+
+
+def time_ns(time_msg: Any) -> int:
+    """Integer nanoseconds of a builtin_interfaces/Time (exact)."""
+    return time_msg.sec * _NS_PER_S + time_msg.nanosec
 
 
 class JointStateFields(NamedTuple):
@@ -334,8 +381,13 @@ def read_vector3(msg: Any) -> tuple[float, str, tuple[float, float, float]]:
 
 
 def read_float64_multi_array(msg: Any) -> tuple[tuple[str, ...], tuple[float, ...]]:
-    """(labels, data) of a Float64MultiArray."""
-    return (tuple(d.label for d in msg.layout.dim), tuple(float(v) for v in msg.data))
+    """(labels, data) of a Float64MultiArray written by `float64_multi_array`.
+
+    Labels are the first dimension's comma-separated label (empty when it has none).
+    """
+    dims = msg.layout.dim
+    labels = tuple(dims[0].label.split(',')) if dims and dims[0].label else ()
+    return labels, tuple(float(v) for v in msg.data)
 
 
 def read_diagnostics(msg: Any) -> tuple[float, tuple[DiagnosticData, ...]]:
@@ -349,10 +401,15 @@ def read_diagnostics(msg: Any) -> tuple[float, tuple[DiagnosticData, ...]]:
     return time_s(msg.header.stamp), tuple(out)
 
 
+def _refuse_constant(name: str) -> Any:
+    msg = f'std_msgs/String holds {name}, which strict JSON does not have'
+    raise ValueError(msg)
+
+
 def read_json_string(message: Any) -> Any:
     """The JSON object held by a std_msgs/String (ValueError if it is not JSON)."""
     try:
-        return json.loads(message.data)
+        return json.loads(message.data, parse_constant=_refuse_constant)
     except json.JSONDecodeError as exc:
         msg = f'std_msgs/String does not hold JSON: {exc}'
         raise ValueError(msg) from None

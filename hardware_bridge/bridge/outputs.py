@@ -47,8 +47,8 @@ class WrenchStampedData:
 class Float64MultiArrayData:
     """Maps onto std_msgs/Float64MultiArray.
 
-    `layout.dim` gets one MultiArrayDimension per label (label = cell name, size 1,
-    stride 1), `layout.data_offset` = 0, `data` = the values.
+    `balance_controller.messages.float64_multi_array` writes one dimension of size and
+    stride len(data), its label the comma-joined cell names, `data_offset` 0.
 
     Attributes:
         labels: the cell names.

@@ -127,3 +127,39 @@ def test_float_arrays_are_the_backends_own_kinds():
     msg = joint_state(BAG, 0.0, ('a',), (1.0,))
     assert isinstance(msg.position, np.ndarray) and msg.position.dtype == np.float64
     assert len(msg.velocity) == 0
+
+
+def test_stamps_outside_int32_seconds_are_refused_naming_the_stamp():
+    with pytest.raises(ValueError, match='int32'):
+        split_stamp(5e9)
+    with pytest.raises(ValueError, match='int32'):
+        split_stamp(-3e9)
+
+
+def test_an_epoch_stamp_copied_through_nanoseconds_is_exact():
+    from balance_controller.messages import stamp_ns, time_ns
+
+    t = BAG.Time(sec=1_700_000_000, nanosec=7_777_777)
+    again = stamp_ns(BAG, time_ns(t))
+    assert (again.sec, again.nanosec) == (1_700_000_000, 7_777_777)
+
+
+@pytest.mark.parametrize('level', [255, -1, 2.0, True])
+def test_diagnostic_levels_outside_the_four_are_refused(level):
+    with pytest.raises(ValueError, match='level must be'):
+        DiagnosticData('x', level, 'm')
+
+
+def test_multi_array_is_one_vector_dimension_carrying_the_labels():
+    msg = float64_multi_array(BAG, ('a', 'b', 'c'), (1.0, 2.0, 3.0))
+    (dim,) = msg.layout.dim
+    assert (dim.size, dim.stride, dim.label) == (3, 3, 'a,b,c')
+    with pytest.raises(ValueError, match='2 labels for 3 values'):
+        float64_multi_array(BAG, ('a', 'b'), (1.0, 2.0, 3.0))
+    with pytest.raises(ValueError, match='commas'):
+        float64_multi_array(BAG, ('a,b',), (1.0,))
+
+
+def test_read_json_string_refuses_nan_like_the_writer():
+    with pytest.raises(ValueError, match='NaN'):
+        read_json_string(BAG.String(data='{"t": NaN}'))

@@ -44,7 +44,7 @@ TOPICS: Final[tuple[TopicSpec, ...]] = (
               'hardware_bridge', RIGHT_SOLE_FRAME,
               'Fz N, Mx and My N·m about the right sole centre'),
     TopicSpec('load_cells', 'std_msgs/msg/Float64MultiArray', 1000.0, 'hardware_bridge', '',
-              'the 8 calibrated cell forces, N; layout.dim labels = cell names'),
+              'the 8 cell forces, N; layout.dim[0].label = the cell names, comma-joined'),
     TopicSpec('cop', 'geometry_msgs/msg/PointStamped', 1000.0, 'cop_estimator', BASE_FRAME,
               'whole-robot CoP, m (NaN when not trusted); stamp = sample time'),
     TopicSpec('left_foot/cop', 'geometry_msgs/msg/PointStamped', 1000.0, 'cop_estimator',

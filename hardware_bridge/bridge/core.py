@@ -255,6 +255,14 @@ class BridgeCore:
         # The enable bit sent with each counter of the first D/A frame (what DAC_ACK's
         # LAST_COMMAND names); None: not sent in the last 128 frames.
         self._sent_enabled: list[bool | None] = [None] * 256
+        self._sent_codes: list[list[int] | None] = [None] * 256  # ... and the codes
+        # each DAC channel's converter range (DACACK_SATURATED bit k: channel k at an end)
+        self._dac_rails = []
+        for sig in config.dac_signals:
+            owner = next(m for m in layout.codec.message_names
+                         if sig in self._codec.spec(m).signal_names)
+            spec = next(x for x in self._codec.spec(owner).signals if x.name == sig)
+            self._dac_rails.append((spec.raw_min, spec.raw_max))
         self._ack_fault = ''  # this cycle's DAC_ACK mismatch ('' if none)
         self._ack_mismatches = 0
         self._conflicts: list[str] = []  # this cycle's counter_conflict faults
@@ -1010,11 +1018,11 @@ class BridgeCore:
                         st & ACK_OUTPUTS_ENABLED):
                     self._check_ack(last, st, lag)
             if self._ack_sat_i is not None:
-                self._ack_saturated = values[self._ack_sat_i]
-                if self._ack_saturated:
-                    self._events.append(
-                        f'dac_saturated: channel mask 0x{self._ack_saturated:02X}'
-                    )
+                self._ack_saturated = sat = values[self._ack_sat_i]
+                if sat:
+                    self._events.append(f'dac_saturated: channel mask 0x{sat:02X}')
+                    if li is not None:
+                        self._check_saturation(values[li], sat)
 
     def _plausible(
         self, rx: _RxMessage, j: int, raw: int, d: int, mask: int, half: int
@@ -1112,6 +1120,22 @@ class BridgeCore:
             self._ack_mismatches += 1
             self._ack_fault = f'dac_ack_mismatch: the D/A board reports {why}'
 
+    def _check_saturation(self, last: int, sat: int) -> None:
+        """DAC_ACK's saturated channels must be ones command `last` put at a range end."""
+        codes = self._sent_codes[last]
+        commanded = 0
+        if codes is not None:
+            for j, (lo, hi) in enumerate(self._dac_rails):
+                if codes[j] <= lo or codes[j] >= hi:
+                    commanded |= 1 << j
+        extra = sat & ~commanded
+        if extra and not self._ack_fault:
+            self._ack_mismatches += 1
+            self._ack_fault = (
+                f'dac_ack_mismatch: the D/A board reports channels 0x{extra:02X} at the end '
+                f'of their range, which command {last} did not put there'
+            )
+
     def _check_message(self, rx: _RxMessage, faults: list[str]) -> None:
         events = self._events
         if rx.fresh == 0:
@@ -1201,6 +1225,7 @@ class BridgeCore:
         encode = self._codec.encode_values
         status = CMD_OUTPUTS_ENABLED if enabled else 0
         sent_enabled = self._sent_enabled
+        sent_codes = self._sent_codes
         first = self._tx[0] if self._tx else None
         for tx in self._tx:
             b = self._buses[tx.bus_index]
@@ -1227,7 +1252,9 @@ class BridgeCore:
             c = tx.counter
             if tx is first:
                 sent_enabled[c] = enabled
-                sent_enabled[(c + 128) & 0xFF] = None
+                sent_codes[c] = codes
+                old = (c + 128) & 0xFF
+                sent_enabled[old] = sent_codes[old] = None
             tx.counter = (c + 1) & 0xFF
         return errors
 

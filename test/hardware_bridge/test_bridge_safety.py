@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from hardware_bridge.bridge.core import ACK_LAG_FAULT, SEND_FAILS_BEFORE_REOPEN
-from hardware_bridge.codec import FrameCodec
+from hardware_bridge.codec import CONFIG_DIR_ENV, FrameCodec, find_config_file
 from hardware_bridge.mock import FaultSpec
 
 DT = 0.001
@@ -293,6 +293,51 @@ def test_forged_ack_enable_bit_is_compared_with_what_was_sent(b2b) -> None:
     last = seen['DAC_COMMAND']['DAC_COUNTER']
     assert (f'dac_ack_mismatch: the D/A board reports outputs enabled by command {last}, '
             'sent with the outputs disabled') in out.faults
+
+
+def test_forged_ack_saturation_is_compared_with_the_codes_sent(b2b) -> None:
+    rig, codec, evil = latched_with_an_intruder(b2b)
+    rig.step()
+    seen = {}
+
+    def forge_ack():  # consistent enable bit and counter, but every channel "at full scale"
+        while (m := evil.recv(0.0)) is not None:
+            if (d := codec.decode(m)) is not None:
+                seen[d.name] = d.signals
+        ack = dict(seen['DAC_ACK'])
+        ack['DACACK_COUNTER'] = (ack['DACACK_COUNTER'] + 1) % 256
+        ack['DACACK_SATURATED'] = 0x3F
+        evil.send(codec.encode('DAC_ACK', ack))
+
+    out = rig.step(forge_ack)
+    last = seen['DAC_ACK']['DACACK_LAST_COMMAND']
+    assert (f'dac_ack_mismatch: the D/A board reports channels 0x3F at the end of their '
+            f'range, which command {last} did not put there') in out.faults
+
+
+def test_commanded_saturation_acknowledged_is_no_mismatch(b2b, tmp_path, monkeypatch) -> None:
+    # Pitch limits above the D/A range (1.572 N m at 10 V): the codes clip at 32767 and the
+    # mock's ack reports those channels saturated, as commanded.
+    for name in ('hardware_bridge.yaml', 'biped_io_fd.dbc', 'mock_hardware.yaml'):
+        text = find_config_file(name).read_text()
+        if name == 'hardware_bridge.yaml':
+            old = 'torque_limit_nm: [2.5, 2.5, 1.2, 1.2, 4.0, 4.0]'
+            assert old in text
+            text = text.replace(old, 'torque_limit_nm: [2.5, 2.5, 2.0, 2.0, 4.0, 4.0]')
+        (tmp_path / name).write_text(text)
+    monkeypatch.setenv(CONFIG_DIR_ENV, str(tmp_path))
+    rig = b2b('fd')
+    warm_up(rig)
+    rig.commanding = False
+    saturated = set()
+    for _ in range(4):
+        t = rig.start_s + (rig.k - 1) * DT
+        rig.core.set_command(t, rig.core.joint_names, [0.0, 0.0, 2.0, 2.0, 0.0, 0.0])
+        out = rig.step()
+        assert out.faults == () and out.torque_enabled, out.faults
+        saturated |= out.warning_kinds()
+    assert 'dac_saturated' in saturated
+    assert rig.core.diagnostics().dac_saturated_mask == 0b1100
 
 
 def test_ack_lag_beyond_the_bound_is_a_fault(b2b) -> None:

@@ -192,26 +192,33 @@ class Vector3LikeEncoder(_StampedFixed):
 
 
 class Float64MultiArrayEncoder:
-    """std_msgs/Float64MultiArray with one dimension per label (size 1, stride 1), offset 0.
+    """std_msgs/Float64MultiArray of `balance_controller.messages.float64_multi_array`.
 
-    The layout of `balance_controller.messages.float64_multi_array`.
+    One dimension of size = stride = n, its label the comma-joined labels, offset 0.
+
+    Raises:
+        ValueError: a label with a comma.
     """
 
     def __init__(self, labels: Sequence[str]) -> None:
+        labels = tuple(labels)
+        if any(',' in s for s in labels):
+            msg = f'labels must not contain commas, got {labels!r}'
+            raise ValueError(msg)
+        n = len(labels)
         lay = _Layout()
-        lay.const_uint32(len(labels))
-        for label in labels:
-            lay.const_string(label)
-            lay.const_uint32(1)  # size
-            lay.const_uint32(1)  # stride
-        lay.const_uint32(0)      # data_offset
-        lay.const_uint32(len(labels))
-        lay.var('d', 8, len(labels))
+        lay.const_uint32(1)              # one dimension
+        lay.const_string(','.join(labels))
+        lay.const_uint32(n)              # size
+        lay.const_uint32(n)              # stride
+        lay.const_uint32(0)              # data_offset
+        lay.const_uint32(n)
+        lay.var('d', 8, n)
         self._struct, consts = lay.build()
         (self._c,) = consts
         self._pack = self._struct.pack
-        self.n = len(labels)
+        self.n = n
 
     def encode(self, data: Sequence[float]) -> bytes:
-        """CDR bytes of one array."""
+        """CDR bytes of one array (len(data) must be the number of labels)."""
         return self._pack(self._c, *data)

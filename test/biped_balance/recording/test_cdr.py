@@ -67,7 +67,8 @@ def test_point_and_vector(ns, frame, xyz) -> None:
                                           'geometry_msgs/msg/Vector3Stamped')
 
 
-@given(labels=st.lists(st.text(alphabet='abc_xyz', max_size=17), min_size=1, max_size=9),
+@given(labels=st.lists(st.text(alphabet='abc_xyz', min_size=1, max_size=17), min_size=1,
+                       max_size=9),
        data=st.data())
 def test_float64_multi_array(labels, data) -> None:
     values = data.draw(st.lists(floats, min_size=len(labels), max_size=len(labels)))
@@ -84,6 +85,11 @@ def test_nan_is_kept_bit_for_bit() -> None:
     cells = Float64MultiArrayEncoder(CELL_NAMES)
     assert cells.encode([math.nan] * 8) == ser(
         float64_multi_array(TYPES, CELL_NAMES, [math.nan] * 8), 'std_msgs/msg/Float64MultiArray')
+
+
+def test_comma_in_a_label_refused() -> None:
+    with pytest.raises(ValueError, match='commas'):
+        Float64MultiArrayEncoder(['a,b'])
 
 
 def test_unsupported_joint_state_layout_refused() -> None:

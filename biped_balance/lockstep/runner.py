@@ -40,14 +40,14 @@ from balance_controller.messages import (
     wrench_stamped_from,
 )
 from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
-from biped_balance.lockstep.canbus import open_virtual_bus
-from biped_balance.lockstep.scenarios import RunSpec
-from biped_balance.lockstep.standin import (
+from balance_controller.supervisor import (
     BalanceSupervisor,
     SupervisorConfig,
     SupervisorInputs,
     SupervisorState,
 )
+from biped_balance.lockstep.canbus import open_virtual_bus
+from biped_balance.lockstep.scenarios import RunSpec
 from biped_balance.recording import (
     BagWriter,
     Float64MultiArrayEncoder,
@@ -322,7 +322,7 @@ class LockstepRunner:
         self._msgs = _Messages(fast_cdr, self._types, self.joint_names, CELL_NAMES)
         self._every = self._topic_every(spec)
         self._all_every_tick = all(self._every[name] == 1 for name in _TICK_TOPICS)
-        self._last_state = ''
+        self._transitions_recorded = 0
         self._cell_x = tuple(p[0] for p in self.mock.physics.cell_positions_m)
         self._cell_y = tuple(p[1] for p in self.mock.physics.cell_positions_m)
         self.run_info = self._run_info()
@@ -584,11 +584,12 @@ class LockstepRunner:
         else:
             bag.write_many(ns, [(name, m) for name, m in items
                                 if every[name] and k % every[name] == 0])
-        state = str(cmd.state)
-        if state != self._last_state and every['balance/state']:
-            self._last_state = state
-            bag.write('balance/state', json_string(self._types, {
-                't': cmd.stamp_s, 'state': state, 'reason': cmd.reason}), ns)
+        transitions = self.supervisor.transitions
+        if len(transitions) > self._transitions_recorded and every['balance/state']:
+            for t, state, reason in transitions[self._transitions_recorded:]:
+                bag.write('balance/state', json_string(self._types, {
+                    't': t, 'state': str(state), 'reason': reason}), ns)
+            self._transitions_recorded = len(transitions)
         e = every['/diagnostics']
         if e and k % e == 0:
             bag.write('/diagnostics', self._diagnostics(k * DT_S, out, cmd), ns)

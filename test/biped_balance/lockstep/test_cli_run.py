@@ -25,7 +25,7 @@ def test_json_bag_and_plot(tmp_path, capsys) -> None:
     summary = json.loads(out)
     assert set(summary) >= SUMMARY_KEYS
     assert summary['fault'] is None and summary['contact_lost'] is False
-    assert [s['state'] for s in summary['states']] == ['hold', 'balance']
+    assert [s['state'] for s in summary['states']] == ['init', 'hold', 'balance']
     assert set(summary['stage_us_per_tick']) == {'mock', 'can', 'bridge', 'conversion',
                                                  'estimator', 'balance', 'bag'}
     assert summary['non_finite'] == {}

@@ -79,7 +79,8 @@ def test_no_contact_lost_no_fault(pilot) -> None:
     _, result = pilot
     assert not result.summary['contact_lost']
     assert result.summary['fault'] is None
-    assert [(t, s) for t, s, _ in result.transitions] == [(0.0, 'hold'), (2.0, 'balance')]
+    assert [(t, s) for t, s, _ in result.transitions] == [(0.0, 'init'), (0.0, 'hold'),
+                                                          (2.0, 'balance')]
 
 
 def test_torque_near_zero_at_rest(pilot) -> None:
@@ -137,7 +138,9 @@ def test_every_topic_at_its_rate(pilot, bag_messages) -> None:
 def test_stamps_monotonic(bag_messages) -> None:
     for topic, msgs in bag_messages.items():
         stamps = [ns for ns, _ in msgs]
-        assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps), topic
+        assert stamps == sorted(stamps), topic
+        if topic != '/balance/state':  # INIT and HOLD are both at t = 0
+            assert len(set(stamps)) == len(stamps), topic
         if hasattr(msgs[0][1], 'header'):
             header = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, m in msgs]
             assert header == stamps, topic
@@ -168,7 +171,8 @@ def test_bag_series_equal_the_runner_series(pilot, bag_messages) -> None:
     labels, cells = read_float64_multi_array(bag_messages['/load_cells'][5][1])
     assert labels[0] == 'left_front_left' and len(cells) == 8
     states = [json.loads(m.data) for _, m in bag_messages['/balance/state']]
-    assert [(d['t'], d['state']) for d in states] == [(t, st) for t, st, _ in result.transitions]
+    assert [(d['t'], d['state'], d['reason']) for d in states] == [
+        (t, str(st), r) for t, st, r in result.transitions]
 
 
 def test_diagnostics_content(bag_messages) -> None:

@@ -294,8 +294,8 @@ class LockstepRunner:
         # the mock first (its initial posture calibrates the bridge)
         layout = self.mock_config.layout
         assert layout is not None
-        self._mock_buses = [self._open_virtual(b) for b in layout.buses]
-        self.mock = MockHardware(self.mock_config, buses=self._mock_buses)
+        self._mock_buses: list[can.BusABC] = []  # opened by open(); the runner steps the mock
+        self.mock = MockHardware(self.mock_config)
         self.bridge_config = self._calibrated(load_bridge_config(bridge_config))
         self.bridge = BridgeCore(self.bridge_config, self._bridge_bus)
         lc = self.bridge_config.load_cells
@@ -413,17 +413,27 @@ class LockstepRunner:
     # -- lifecycle ------------------------------------------------------------------------
 
     def open(self) -> None:
-        """Open the bridge's buses and the bag (run_info written at t = 0)."""
-        self.bridge.open(0.0)
-        if self.bag_path is not None:
-            self.bag = BagWriter(self.bag_path,
-                                 custom_data={'biped_balance.run_info': json_text(self.run_info)})
-            self.bag.open()
-            for name, every in self._every.items():
-                if every:
-                    self.bag.add_topic(name)
-            if self._every['run_info']:
-                self.bag.write('run_info', json_string(self._types, self.run_info), 0)
+        """Open the buses (the mock's, then the bridge's) and the bag (run_info at t = 0).
+
+        Nothing is left open when it fails (FileExistsError: the bag exists).
+        """
+        try:
+            layout = self.mock_config.layout
+            assert layout is not None
+            self._mock_buses = [self._open_virtual(b) for b in layout.buses]
+            self.bridge.open(0.0)
+            if self.bag_path is not None:
+                self.bag = BagWriter(self.bag_path, custom_data={
+                    'biped_balance.run_info': json_text(self.run_info)})
+                self.bag.open()
+                for name, every in self._every.items():
+                    if every:
+                        self.bag.add_topic(name)
+                if self._every['run_info']:
+                    self.bag.write('run_info', json_string(self._types, self.run_info), 0)
+        except BaseException:
+            self.close()
+            raise
         self._wall_start = time.perf_counter()
 
     def close(self) -> None:
@@ -432,7 +442,7 @@ class LockstepRunner:
             return
         self._closed = True
         try:
-            if self.bag is not None:
+            if self.bag is not None and self.bag.is_open:
                 self.bag.close()
         finally:
             self.bridge.close()
@@ -635,9 +645,9 @@ class LockstepRunner:
         Raises:
             KeyboardInterrupt: after closing the bag (`self.result` holds what ran).
         """
-        self.open()
         interrupted = False
         try:
+            self.open()
             step = self.step
             for k in range(self.n_ticks):
                 step()

@@ -112,3 +112,13 @@ def test_ctrl_c_closes_the_bag_and_exits_130(tmp_path, capsys, monkeypatch) -> N
     info = bag_summary(bag)
     assert info['custom_data'][STATE_KEY] == 'closed'
     assert info['topics']['/joint_states'][1] == 700
+
+
+def test_unstable_gains_exit_2(tmp_path, capsys) -> None:
+    path = tmp_path / 'unstable.yaml'
+    path.write_text('scenario: pilot-slope\nsagittal: {kf: 400}\n')
+    assert main(['run', '--scenario-file', str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith('biped-balance: error: --scenario-file: run pilot-slope: '
+                          'sagittal_law refused: sagittal: gains make the linearised loop '
+                          'unstable')

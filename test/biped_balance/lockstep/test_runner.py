@@ -122,3 +122,30 @@ def test_estop_latched_until_reset() -> None:
     assert 'init' in states[:2] or states[0] == 'hold'
     assert states[-1] == 'hold'
     assert runner.supervisor.transitions[-1][1] == 'hold'
+
+
+def test_unstable_gains_refused() -> None:
+    """At set-up (nothing opened) and while running (the law unchanged)."""
+    from biped_balance.lockstep.scenarios import PlaneGains
+
+    unstable = replace(SHORT, sagittal=PlaneGains('gc-cop', 0.001, 20.0, 400.0))
+    with pytest.raises(ValueError, match=r'sagittal.*unstable.*Routh-Hurwitz'):
+        LockstepRunner(unstable)
+    runner = LockstepRunner(SHORT, stage_timing=False)
+    with runner:
+        for _ in range(700):
+            runner.step()
+        reason = runner.supervisor.set_gains('sagittal', kf=400.0)
+        assert reason is not None and 'unstable' in reason
+        assert runner.supervisor.set_gains('frontal', kd=-1.0) is not None
+        for _ in range(100):
+            cmd = runner.step()
+        assert str(cmd.state) == 'balance'
+        assert runner.supervisor.set_gains('sagittal', kf=80.0) is None
+
+
+def test_open_failure_leaves_nothing_open(tmp_path) -> None:
+    (tmp_path / 'bag').mkdir()
+    runner = LockstepRunner(SHORT, tmp_path / 'bag')
+    with pytest.raises(FileExistsError):
+        runner.open()

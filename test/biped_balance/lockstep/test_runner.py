@@ -85,24 +85,34 @@ def test_fault_zero_torque_within_the_bound(name, fault, kind, bound) -> None:
     assert not runner.mock.dac.outputs_enabled
 
 
-def test_dropped_dac_commands_zero_the_motors() -> None:
-    """D/A command frames that stop: the D/A board's own watchdog zeroes its outputs."""
+def test_dropped_dac_commands_zero_the_motors_and_fault() -> None:
+    """D/A command frames that stop: the D/A board's watchdog zeroes its outputs.
+
+    The bridge sees the acknowledgement lag (dac_ack_mismatch at 10 frames): FAULT.
+    """
+    from hardware_bridge.bridge.core import ACK_LAG_FAULT
+
     spec = replace(SHORT, duration_s=1.1,
                    faults={'f': {'kind': 'drop_frame', 'target': 'DAC_COMMAND',
                                  'start_s': FAULT_AT}})
     runner = LockstepRunner(spec, stage_timing=False)
-    applied = []
+    outputs = []
     runner.open()
     try:
         for _ in range(runner.n_ticks):
             runner.step()
-            applied.append(runner.mock.dac.outputs_enabled)
+            outputs.append(runner.mock.dac.outputs_enabled)
     finally:
         runner.close()
     k0 = round(FAULT_AT * 1000)
-    k_off = k0 + applied[k0:].index(False)
-    print(f'dropped D/A commands: the D/A board zeroes its outputs {k_off - k0} cycles after')
+    k_off = k0 + outputs[k0:].index(False)
+    t_fault, state, reason = runner.supervisor.transitions[-1]
+    k_fault = round(t_fault * 1000)
+    print(f'dropped D/A commands: the D/A board zeroes its outputs {k_off - k0} cycles after, '
+          f'the supervisor FAULTs {k_fault - k0} cycles after ({reason[:40]}...)')
     assert k_off - k0 <= runner.mock_config.motors.watchdog_s * 1000 + 1
+    assert str(state) == 'fault' and 'dac_ack_mismatch' in reason
+    assert k_fault - k0 <= ACK_LAG_FAULT
 
 
 def test_estop_latched_until_reset() -> None:

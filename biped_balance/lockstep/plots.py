@@ -9,6 +9,16 @@ import numpy as np
 
 from biped_balance.lockstep.runner import STATE_CODES
 
+#: The line panels: (column, label) per curve, and their y labels (the CoP in mm).
+_PANELS = (
+    (('q_left_ankle_pitch', 'ankle pitch (sagittal)'),
+     ('q_left_ankle_roll', 'ankle roll (frontal)')),
+    (('cop_x_m', 'CoP x (anterior-posterior)'), ('cop_y_m', 'CoP y (lateral)')),
+    (('sagittal_torque_nm', 'sagittal tau (both ankles)'),
+     ('frontal_torque_nm', 'frontal tau (both ankles)')),
+)
+_PANELS_Y = ('(a) ankle angle [rad]', '(b) CoP [mm]', '(c) torque [N m]')
+
 
 def _events(result: Any) -> list[tuple[float, str, str]]:
     """(time, label, line style) of the control switch, the disturbance and any fault."""
@@ -44,22 +54,14 @@ def plot_run(result: Any, path: str | Path) -> Path:
     t = result.column('t_s')
     fig, axes = plt.subplots(4, 1, figsize=(9, 10), sharex=True,
                              gridspec_kw={'height_ratios': [3, 3, 3, 1.4]})
-    ax = axes[0]
-    ax.plot(t, result.column('q_left_ankle_pitch'), label='ankle pitch (sagittal)')
-    ax.plot(t, result.column('q_left_ankle_roll'), label='ankle roll (frontal)')
-    ax.set_ylabel('(a) ankle angle [rad]')
-    ax.legend(loc='best', fontsize=8)
-    ax = axes[1]
-    ax.plot(t, 1e3 * result.column('cop_x_m'), label='CoP x (anterior-posterior)')
-    ax.plot(t, 1e3 * result.column('cop_y_m'), label='CoP y (lateral)')
-    ax.axhspan(-5, 5, color='0.9', zorder=0, label='+-5 mm')
-    ax.set_ylabel('(b) CoP [mm]')
-    ax.legend(loc='best', fontsize=8)
-    ax = axes[2]
-    ax.plot(t, result.column('sagittal_torque_nm'), label='sagittal tau (both ankles)')
-    ax.plot(t, result.column('frontal_torque_nm'), label='frontal tau (both ankles)')
-    ax.set_ylabel('(c) torque [N m]')
-    ax.legend(loc='best', fontsize=8)
+    for ax, ylabel, scale, curves in zip(axes[:3], _PANELS_Y, (1.0, 1e3, 1.0), _PANELS,
+                                         strict=True):
+        for column, label in curves:
+            ax.plot(t, scale * result.column(column), label=label)
+        if column.startswith('cop'):
+            ax.axhspan(-5, 5, color='0.9', zorder=0, label='+-5 mm')
+        ax.set_ylabel(ylabel)
+        ax.legend(loc='best', fontsize=8)
     ax = axes[3]
     ax.step(t, result.column('state'), where='post', color='k')
     ax.set_yticks(list(STATE_CODES.values()), [s.upper() for s in STATE_CODES])

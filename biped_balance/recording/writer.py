@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import math
 import struct
+import sys
+from array import array
 from collections import defaultdict
 from collections.abc import Iterable, Mapping, Sequence
 from io import BytesIO
+from itertools import chain
 from pathlib import Path
 from typing import Any, Final
 
@@ -129,21 +132,24 @@ class _FlushingMcapWriter(McapWriter):
         chunk = self.chunk
         data = chunk.bio.getvalue()
         compressed = self.compressor(data)
-        rec = _CHUNK_HEAD.pack(chunk.message_start_time, chunk.message_end_time, len(data), 0,
-                               len(self.compression)) + self.compression.encode()
-        rec += _U64.pack(len(compressed)) + compressed
+        head = _CHUNK_HEAD.pack(chunk.message_start_time, chunk.message_end_time, len(data), 0,
+                                len(self.compression)) + self.compression.encode()
+        head += _U64.pack(len(compressed))
         bio = self.bio
         chunk_start = bio.tell()
-        bio.write(_RECORD_HEAD.pack(0x06, len(rec)))
-        bio.write(rec)
+        bio.write(_RECORD_HEAD.pack(0x06, len(head) + len(compressed)))
+        bio.write(head)
+        bio.write(compressed)
         chunk_end = bio.tell()
         offsets: list[tuple[int, int]] = []
         for cid, msgs in chunk.msgs.items():
             offsets.append((cid, bio.tell()))
-            flat = [v for pair in msgs for v in pair]
-            body = struct.pack(f'<HI{len(flat)}Q', cid, 8 * len(flat), *flat)
-            bio.write(_RECORD_HEAD.pack(0x07, len(body)))
-            bio.write(body)
+            flat = array('Q', chain.from_iterable(msgs))  # (log time, offset) pairs
+            if sys.byteorder != 'little':
+                flat.byteswap()
+            bio.write(_RECORD_HEAD.pack(0x07, 6 + 8 * len(flat)))
+            bio.write(struct.pack('<HI', cid, 8 * len(flat)))
+            bio.write(flat.tobytes())
         index = BytesIO()
         index.write(struct.pack('<QQQQI', chunk.message_start_time, chunk.message_end_time,
                                 chunk_start, chunk_end - chunk_start, len(offsets) * 10))

@@ -7,7 +7,7 @@ import math
 import os
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 from importlib.metadata import PackageNotFoundError, version
 from operator import mul
 from pathlib import Path
@@ -44,7 +44,6 @@ from balance_controller.supervisor import (
     BalanceSupervisor,
     SupervisorConfig,
     SupervisorInputs,
-    SupervisorState,
 )
 from biped_balance.lockstep.canbus import open_virtual_bus
 from biped_balance.lockstep.scenarios import RunSpec
@@ -166,13 +165,6 @@ class RunResult:
     def column(self, name: str) -> np.ndarray:
         """One column of the series."""
         return self.series[:, COL[name]]
-
-
-@dataclass
-class _Topics:
-    """Per bag topic: ticks between two messages (0 = not recorded)."""
-
-    every: dict[str, int] = field(default_factory=dict)
 
 
 class _Messages:
@@ -679,5 +671,3 @@ def run_spec(spec: RunSpec, bag: str | Path | None = None, **kwargs: Any) -> Run
     """Run one RunSpec (see LockstepRunner for the keyword arguments)."""
     return LockstepRunner(spec, bag, **kwargs).run()
 
-
-_ = SupervisorState

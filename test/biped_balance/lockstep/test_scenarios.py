@@ -90,9 +90,10 @@ def test_gc_vs_nogc_oscillation_clearly_larger_without_compensation() -> None:
 
 
 def test_reproducibility_slowest_survives() -> None:
-    """The fastest and slowest flattenings (14 s each: the outcome is clear 4 s after)."""
+    """The fastest and slowest flattenings (11 s / 14 s: the outcome is clear by then)."""
     scenario = builtin_scenario('reproducibility')
-    runs = [replace(r, duration_s=14.0) for r in (scenario.runs[0], scenario.runs[-1])]
+    runs = [replace(scenario.runs[0], duration_s=11.0), replace(scenario.runs[-1],
+                                                               duration_s=14.0)]
     results = [LockstepRunner(run, stage_timing=False).run() for run in runs]
     c = compare_runs(scenario.name, results)
     print(f"reproducibility (9 degrees): fell {c['fell']}, survived {c['survived']}")

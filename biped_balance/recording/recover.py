@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Final
 
-from ruamel.yaml import YAML
+import yaml
 
 MCAP_MAGIC: Final[bytes] = b'\x89MCAP0\r\n'
 
@@ -118,7 +118,7 @@ def _custom_data(bag: Path) -> dict[str, str]:
     meta = bag / 'metadata.yaml'
     if not meta.exists():
         return {}
-    data = YAML(typ='safe').load(meta.read_text(encoding='utf8')) or {}
+    data = yaml.safe_load(meta.read_text(encoding='utf8')) or {}
     custom = data.get('rosbag2_bagfile_information', {}).get('custom_data') or {}
     return {str(k): str(v) for k, v in custom.items()}
 

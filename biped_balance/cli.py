@@ -1,4 +1,4 @@
-"""Command line entry point `biped-balance`: simulate, analyze, lqr, figures."""
+"""Command line entry point `biped-balance`: simulate, analyze, lqr, figures, report, runs."""
 
 from __future__ import annotations
 
@@ -187,6 +187,11 @@ def _build_parser() -> argparse.ArgumentParser:
                      help='output directory (PNG, CSV, summary.md, summary.json)')
     fig.add_argument('--no-progress', action='store_true', help='no progress bar')
     fig.add_argument('--json', action='store_true', help='print the summary as JSON')
+
+    from biped_balance.report.command import add_report_parser, add_runs_parser
+
+    add_report_parser(sub)
+    add_runs_parser(sub)
     return parser
 
 
@@ -317,7 +322,15 @@ _COMMANDS = {
     'analyze': _cmd_analyze,
     'lqr': _cmd_lqr,
     'figures': _cmd_figures,
+    'report': lambda args: _report_command('run_report', args),
+    'runs': lambda args: _report_command('run_runs', args),
 }
+
+
+def _report_command(name: str, args: argparse.Namespace) -> int:
+    from biped_balance.report import command
+
+    return getattr(command, name)(args)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,354 @@
+"""The report of a set of bags: figures, aligned CSV, metrics, report.md and report.json."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import re
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from biped_balance.report.align import ALIGNED_SERIES, CONFIDENCE, Aligned, AlignInput, align
+from biped_balance.report.bagio import Bag, open_bag
+from biped_balance.report.metrics import MetricOptions, run_metrics
+from biped_balance.report.plots import plot_aligned, plot_run
+from biped_balance.report.series import RunSeries, check_topics, find_namespace, series_of_bag
+
+#: The paper's chosen time (Sec. 4.4: "9.5 s, right before the slope change").
+PAPER_ALIGN_TIME_S = 9.5
+#: The paper's |CoP| threshold of the second alignment, m.
+PAPER_ALIGN_THRESHOLD_M = 0.05
+#: Default chosen time before the earliest known disturbance, s.
+ALIGN_LEAD_S = 0.5
+
+
+@dataclass(frozen=True)
+class ReportOptions:
+    """What the report computes (see docs/report.md).
+
+    Attributes:
+        metrics: thresholds of the per-run metrics.
+        align_time_s: the chosen time of the alignment (None: ALIGN_LEAD_S before the
+            earliest known disturbance, else PAPER_ALIGN_TIME_S).
+        align_threshold_m: |CoP| threshold of the second alignment, m.
+        grid_step_s: step of the aligned series, s.
+        namespace: graph namespace of the topics (None: found per bag).
+    """
+
+    metrics: MetricOptions = field(default_factory=MetricOptions)
+    align_time_s: float | None = None
+    align_threshold_m: float = PAPER_ALIGN_THRESHOLD_M
+    grid_step_s: float = 0.005
+    namespace: str | None = None
+
+
+def json_ready(value: Any) -> Any:
+    """Numpy scalars as Python numbers, non-finite floats as None (strict JSON null)."""
+    if isinstance(value, dict):
+        return {str(k): json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def _slug(name: str, used: set[str]) -> str:
+    base = re.sub(r'[^A-Za-z0-9_.-]+', '_', name).strip('._') or 'bag'
+    slug, k = base, 2
+    while slug in used:
+        slug, k = f'{base}_{k}', k + 1
+    used.add(slug)
+    return slug
+
+
+def check_bags(paths: Sequence[str | Path], namespace: str | None = None) -> list[Bag]:
+    """Open every bag and check its required topics before any work is done.
+
+    Raises:
+        BagError: the first bag that is not a bag or lacks a required topic (named).
+    """
+    bags = []
+    for path in paths:
+        bag = open_bag(path)
+        check_topics(bag, find_namespace(bag.topics, namespace))
+        bags.append(bag)
+    return bags
+
+
+def _fmt(value: Any, digits: int = 4) -> str:
+    if value is None:
+        return 'unknown'
+    if isinstance(value, bool):
+        return 'yes' if value else 'no'
+    if isinstance(value, float):
+        return f'{value:.{digits}g}' if math.isfinite(value) else 'n/a'
+    return str(value)
+
+
+def _unknowns(run: RunSeries, m: dict[str, Any]) -> list[str]:
+    out = []
+    if run.run_info is None:
+        out.append('run description (scenario, gains, law variant, model and calibration '
+                   'parameters, package version): the bag carries no run_info')
+    if m['disturbance_s'] is None:
+        out.append('disturbance time (no mock/truth/ground or push change, none in '
+                   'run_info): settling time and displacement not computed; give '
+                   '--disturbance-time')
+    if m['control_switch_s'] is None:
+        out.append('control switch (no HOLD -> BALANCE in balance/state)')
+    if not run.states:
+        out.append('supervisor state and outcome (no balance/state)')
+    if not run.command_t_s.size:
+        out.append('commanded torques (no joint_commands): the plot shows joint_states effort')
+    if not run.foot_t_s:
+        out.append('contact losses (no left_foot/wrench, right_foot/wrench)')
+    if run.diagnostics_count == 0:
+        out.append('/diagnostics (none recorded)')
+    return out
+
+
+def _across(values: list[float | None]) -> dict[str, Any]:
+    vals = np.array([v for v in values if v is not None], dtype=float)
+    if vals.size == 0:
+        return {'n': 0, 'mean': None, 'std': None, 'min': None, 'max': None}
+    return {'n': int(vals.size), 'mean': float(vals.mean()),
+            'std': float(vals.std(ddof=1)) if vals.size > 1 else None,
+            'min': float(vals.min()), 'max': float(vals.max())}
+
+
+def write_aligned_csv(path: Path, aligned: Aligned) -> Path:
+    """CSV of an aligned set: tau_s, then per series every run, mean, ci_low, ci_high, n."""
+    header = ['tau_s']
+    columns = [aligned.tau_s]
+    for key, _, _, _ in ALIGNED_SERIES:
+        if key not in aligned.runs:
+            continue
+        for name, row in zip(aligned.names, aligned.runs[key], strict=True):
+            header.append(f'{key}[{name}]')
+            columns.append(row)
+        header += [f'{key}_mean', f'{key}_ci95_low', f'{key}_ci95_high', f'{key}_n']
+        columns += [aligned.mean[key], aligned.low[key], aligned.high[key],
+                    aligned.count[key]]
+    data = np.column_stack(columns) if aligned.tau_s.size else np.empty((0, len(header)))
+    with path.open('w', newline='') as f:
+        writer = csv.writer(f)
+        writer.writerow(header)
+        for row in data:
+            writer.writerow(['' if not math.isfinite(v) else f'{v:.9g}' for v in row])
+    return path
+
+
+def _aligned_summary(aligned: Aligned, edge_x: float) -> dict[str, Any]:
+    out: dict[str, Any] = {
+        'mode': aligned.mode, 'ref_s': aligned.ref_s, 'threshold_m': aligned.threshold_m,
+        'runs': aligned.names, 'origins_s': aligned.origins_s,
+        'excluded': [{'run': n, 'reason': r} for n, r in aligned.excluded],
+        'grid_points': int(aligned.tau_s.size),
+        'band': f'two-sided {CONFIDENCE:.0%} confidence interval of the mean, Student t with '
+                'n-1 degrees of freedom',
+    }
+    if aligned.tau_s.size and 'cop_x_m' in aligned.mean:
+        low, high = aligned.low['cop_x_m'], aligned.high['cop_x_m']
+        out['band_beyond_foot_edge_x'] = bool(np.nanmax(np.abs(np.concatenate([low, high])),
+                                                        initial=0.0) > edge_x)
+        mean = aligned.mean['cop_x_m']
+        out['mean_peak_cop_x_m'] = float(mean[np.nanargmax(np.abs(mean))]) if np.any(
+            np.isfinite(mean)) else None
+    return out
+
+
+def build_report(paths: Sequence[str | Path], out_dir: str | Path,
+                 options: ReportOptions | None = None, *, progress: bool = True,
+                 warn: Callable[[str], None] | None = None) -> dict[str, Any]:
+    """Analyse bags and write the report into `out_dir`.
+
+    Writes `run_<name>.png` per bag, with two or more bags `aligned_time.{png,csv}` and
+    `aligned_threshold.{png,csv}`, and `report.md` + `report.json` (the returned summary).
+
+    Args:
+        paths: the bags (one experiment when several).
+        out_dir: output directory (created if missing).
+        options: what to compute.
+        progress: show a progress bar on a terminal (stderr).
+        warn: called with each warning line (default: printed to stderr).
+
+    Returns:
+        The summary (JSON-ready).
+
+    Raises:
+        BagError: a bag that is not a bag or lacks a needed topic (checked before any
+            output is written).
+    """
+    options = options or ReportOptions()
+    warn = warn or (lambda text: print(f'biped-balance: warning: {text}', file=sys.stderr))
+    bags = check_bags(paths, options.namespace)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    from tqdm import tqdm
+
+    runs: list[RunSeries] = []
+    metrics: list[dict[str, Any]] = []
+    slugs: set[str] = set()
+    bar = tqdm(bags, desc='bags', unit='bag', disable=not (progress and sys.stderr.isatty()),
+               file=sys.stderr)
+    for bag in bar:
+        bar.set_postfix_str(bag.path.name)
+        run = series_of_bag(bag, namespace=options.namespace)
+        run.name = _slug(run.name, slugs)
+        for text in run.warnings:
+            warn(text)
+        m = run_metrics(run, options.metrics)
+        m['figure'] = plot_run(out / f'run_{run.name}.png', run, m).name
+        m['unknown'] = _unknowns(run, m)
+        m['warnings'] = list(run.warnings)
+        m['run_info'] = run.run_info
+        m['run_info_source'] = run.run_info_source or None
+        runs.append(run)
+        metrics.append(m)
+    bar.close()
+    summary: dict[str, Any] = {
+        'generated': datetime.now(UTC).isoformat(timespec='seconds'),
+        'bags': len(runs), 'runs': metrics,
+        'definitions': 'docs/report.md (settling band, edges, contact losses, alignment, band)',
+    }
+    if len(runs) >= 2:
+        summary['experiment'] = _experiment(runs, metrics, options, out)
+    (out / 'report.json').write_text(json.dumps(json_ready(summary), indent=1) + '\n')
+    (out / 'report.md').write_text(render_markdown(json_ready(summary)))
+    return json_ready(summary)
+
+
+def _experiment(runs: list[RunSeries], metrics: list[dict[str, Any]], options: ReportOptions,
+                out: Path) -> dict[str, Any]:
+    dists = [m['disturbance_s'] for m in metrics]
+    if options.align_time_s is not None:
+        ref, ref_source = options.align_time_s, 'option'
+    elif all(d is not None for d in dists):
+        ref, ref_source = min(dists) - ALIGN_LEAD_S, f'{ALIGN_LEAD_S:g} s before the earliest ' \
+            'disturbance'
+    else:
+        ref, ref_source = PAPER_ALIGN_TIME_S, "the paper's 9.5 s (a disturbance time is unknown)"
+    inputs = [AlignInput(r.name, r.joint_t_s, r.ankle_pitch_rad(), r.ankle_roll_rad(),
+                         r.cop_t_s, r.cop_x_m, r.cop_y_m) for r in runs]
+    edge_x = max(m['foot_edge_x_m'] for m in metrics)
+    edge_y = max(m['foot_edge_y_m'] for m in metrics)
+    exp: dict[str, Any] = {
+        'runs': len(runs), 'align_ref_s': ref, 'align_ref_source': ref_source,
+        'runs_exceeding_foot_edge': sum(1 for m in metrics if m['exceeded_foot_edge']),
+        'runs_exceeding_foot_edge_names': [m['name'] for m in metrics
+                                           if m['exceeded_foot_edge']],
+        'across_runs': {key: _across([m[key] for m in metrics]) for key in (
+            'settling_time_x_s', 'peak_cop_x_m', 'ankle_pitch_displacement_rad',
+            'time_beyond_edge_x_s', 'settling_time_y_s', 'peak_cop_y_m')},
+        'alignments': {},
+    }
+    scenarios = {m['scenario'] for m in metrics}
+    if len(scenarios) > 1:
+        exp['note'] = f'the bags name different scenarios: {sorted(map(str, scenarios))}'
+    for mode in ('time', 'threshold'):
+        aligned = align(inputs, mode, ref, options.grid_step_s,
+                        options.align_threshold_m if mode == 'threshold' else None)
+        info = _aligned_summary(aligned, edge_x)
+        info['csv'] = write_aligned_csv(out / f'aligned_{mode}.csv', aligned).name
+        info['figure'] = plot_aligned(out / f'aligned_{mode}.png', aligned, edge_x,
+                                      edge_y).name
+        exp['alignments'][mode] = info
+    return exp
+
+
+_TABLE = (
+    ('run', 'name', None), ('scenario', 'scenario', None), ('duration s', 'duration_s', 4),
+    ('outcome', 'outcome', None), ('switch s', 'control_switch_s', 4),
+    ('disturbance s', 'disturbance_s', 4), ('settling x s', 'settling_time_x_s', 3),
+    ('peak CoP x m', 'peak_cop_x_m', 3), ('final CoP x m', 'final_cop_x_m', 2),
+    ('pitch displ. rad', 'ankle_pitch_displacement_rad', 3),
+    ('beyond edge x s', 'time_beyond_edge_x_s', 3), ('settling y s', 'settling_time_y_s', 3),
+    ('peak CoP y m', 'peak_cop_y_m', 3), ('contact losses', 'contact_losses', None),
+)
+
+
+def _row(cells: Sequence[str]) -> str:
+    return '| ' + ' | '.join(c.replace('|', '/') for c in cells) + ' |'
+
+
+def render_markdown(summary: dict[str, Any]) -> str:
+    """The report as Markdown (figures beside it, linked by file name)."""
+    runs = summary['runs']
+    lines = ['# Bag report', '',
+             f'{summary["bags"]} bag(s), generated {summary["generated"]} by '
+             '`biped-balance report`. Metric definitions: docs/report.md; in short: settling '
+             'time = time after the disturbance until |CoP| stays within the band around 0 '
+             '(unknown = not settled or no disturbance time); peak = largest |CoP| after the '
+             'disturbance; displacement = ankle angle, last 0.5 s minus the 0.5 s before the '
+             'disturbance; beyond edge = time with |CoP| past the foot edge; contact loss = '
+             'a foot Fz dropping below the contact force.', '',
+             '## Metrics', '', _row([h for h, _, _ in _TABLE]),
+             _row(['---'] * len(_TABLE))]
+    for m in runs:
+        lines.append(_row([_fmt(m.get(k), d or 4) if d else _fmt(m.get(k))
+                           for _, k, d in _TABLE]))
+    if runs:
+        m0 = runs[0]
+        lines += ['', f'Settling band +-{_fmt(m0["settle_band_m"])} m; foot edge '
+                  f'x +-{_fmt(m0["foot_edge_x_m"])} m, y +-{_fmt(m0["foot_edge_y_m"])} m '
+                  f'({m0["foot_edge_source"]}).']
+    exp = summary.get('experiment')
+    if exp:
+        lines += ['', '## Experiment: runs aligned (Fig. 14 (c)(d))', '',
+                  f'{exp["runs"]} runs; chosen time {_fmt(exp["align_ref_s"])} s '
+                  f'({exp["align_ref_source"]}). '
+                  f'Runs whose CoP went beyond the foot edge: '
+                  f'**{exp["runs_exceeding_foot_edge"]} of {exp["runs"]}**'
+                  + (f' ({", ".join(exp["runs_exceeding_foot_edge_names"])})'
+                     if exp['runs_exceeding_foot_edge_names'] else '') + '.']
+        if exp.get('note'):
+            lines += ['', f'Note: {exp["note"]}.']
+        lines += ['', _row(['metric', 'n', 'mean', 'std', 'min', 'max']),
+                  _row(['---'] * 6)]
+        for key, a in exp['across_runs'].items():
+            lines.append(_row([key, str(a['n'])] + [_fmt(a[k]) for k in ('mean', 'std', 'min',
+                                                                           'max')]))
+        for mode, a in exp['alignments'].items():
+            title = ('on the chosen time' if mode == 'time'
+                     else f'on the first |CoP| > {_fmt(a["threshold_m"])} m after it')
+            lines += ['', f'### Aligned {title}', '',
+                      f'Runs: {", ".join(a["runs"]) or "none"}; band: {a["band"]}. '
+                      f'Angles are based at the chosen time, the CoP is as measured. '
+                      f'CSV: [{a["csv"]}]({a["csv"]}).']
+            if 'band_beyond_foot_edge_x' in a:
+                lines.append(f'The 95 % band of CoP x goes beyond the foot edge: '
+                             f'{_fmt(a["band_beyond_foot_edge_x"])}.')
+            for ex in a['excluded']:
+                lines.append(f'- left out: {ex["run"]}: {ex["reason"]}')
+            lines += ['', f'![aligned {mode}]({a["figure"]})']
+    for m in runs:
+        lines += ['', f'## Run {m["name"]}', '', f'Bag: `{m["bag"]}`; {m["messages"]} '
+                  f'messages; outcome: {m["outcome"]}; control switch '
+                  f'{_fmt(m["control_switch_s"])} s; disturbance {_fmt(m["disturbance_s"])} s '
+                  f'({m["disturbance_source"]}).', '']
+        info = m.get('run_info')
+        if info is not None:
+            lines += [f'Run description (from {m["run_info_source"]}):', '', '```json',
+                      json.dumps(info, indent=1, sort_keys=True), '```', '']
+        if m['unknown']:
+            lines.append('Unknown:')
+            lines += [f'- {u}' for u in m['unknown']]
+            lines.append('')
+        if m['warnings']:
+            lines.append('Warnings:')
+            lines += [f'- {w}' for w in m['warnings']]
+            lines.append('')
+        lines.append(f'![{m["name"]}]({m["figure"]})')
+    return '\n'.join(lines) + '\n'

@@ -1,0 +1,387 @@
+"""Time series of one bag: joints, CoP, torques, foot forces, ground, supervisor state."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from balance_controller.messages import (
+    TOPICS,
+    bag_topic_name,
+    read_diagnostics,
+    read_joint_state,
+    read_json_string,
+    read_point,
+    read_vector3,
+    read_wrench,
+)
+from balance_controller.model.joints import JOINT_NAMES
+from biped_balance.report.bagio import Bag, BagError, open_bag, typestore
+
+#: Topics the report cannot do without (relative names of the table).
+REQUIRED_TOPICS: tuple[str, ...] = ('joint_states', 'cop')
+
+#: Topics the report reads when present (others are skipped without being deserialised).
+READ_TOPICS: tuple[str, ...] = (
+    'joint_states', 'cop', 'joint_commands', 'left_foot/wrench', 'right_foot/wrench',
+    'balance/state', 'run_info', '/diagnostics', 'mock/truth/ground', 'mock/truth/push',
+)
+
+#: Stamps below this are a simulated clock started at 0 (kept as they are); larger ones
+#: are wall-clock (epoch) times, shifted so the bag's first sample is t = 0.
+EPOCH_CLOCK_S = 1e8
+
+
+@dataclass
+class RunSeries:
+    """Everything the report uses from one bag, times in s from the run's time origin.
+
+    Arrays are empty when their topic is missing from the bag.
+
+    Attributes:
+        path: the bag.
+        name: a short label (the bag directory name).
+        namespace: the graph namespace its topics were found under ('' for none).
+        run_info: the run description (None: the bag carries none).
+        run_info_source: 'topic', 'metadata' or '' (none).
+        time_origin_s: bag stamp of t = 0 (0 for a simulated clock).
+        joint_names: column order of the joint arrays (JOINT_NAMES).
+        joint_t_s, joint_position_rad, joint_effort_nm: `joint_states` (n, 6 columns).
+        cop_t_s, cop_x_m, cop_y_m: `cop` (NaN while not trusted).
+        command_t_s, command_effort_nm: `joint_commands`.
+        foot_t_s, foot_force_z_n: per foot ('left'/'right'): the wrench Fz, N.
+        ground_t_s, ground_roll_rad, ground_pitch_rad: `mock/truth/ground`.
+        push_t_s, push_n: `mock/truth/push` (n, 3).
+        states: supervisor transitions (t_s, state, reason) from `balance/state`.
+        diagnostics_count: `/diagnostics` arrays read; diagnostics_worst: highest level
+            seen (-1: none); diagnostics_faults: distinct non-OK status messages.
+        message_count: messages in the bag (all topics).
+        topics: bag topic -> type.
+        warnings: what was odd (cut short, unknown topics, bad JSON, ...).
+        truncated: the bag was cut short.
+        starting_time_ns: the bag's first message time from its metadata (None: unknown).
+    """
+
+    path: Path
+    name: str
+    namespace: str = ''
+    run_info: dict[str, Any] | None = None
+    run_info_source: str = ''
+    time_origin_s: float = 0.0
+    joint_names: tuple[str, ...] = JOINT_NAMES
+    joint_t_s: np.ndarray = field(default_factory=lambda: np.empty(0))
+    joint_position_rad: np.ndarray = field(default_factory=lambda: np.empty((0, 6)))
+    joint_effort_nm: np.ndarray = field(default_factory=lambda: np.empty((0, 6)))
+    cop_t_s: np.ndarray = field(default_factory=lambda: np.empty(0))
+    cop_x_m: np.ndarray = field(default_factory=lambda: np.empty(0))
+    cop_y_m: np.ndarray = field(default_factory=lambda: np.empty(0))
+    command_t_s: np.ndarray = field(default_factory=lambda: np.empty(0))
+    command_effort_nm: np.ndarray = field(default_factory=lambda: np.empty((0, 6)))
+    foot_t_s: dict[str, np.ndarray] = field(default_factory=dict)
+    foot_force_z_n: dict[str, np.ndarray] = field(default_factory=dict)
+    ground_t_s: np.ndarray = field(default_factory=lambda: np.empty(0))
+    ground_roll_rad: np.ndarray = field(default_factory=lambda: np.empty(0))
+    ground_pitch_rad: np.ndarray = field(default_factory=lambda: np.empty(0))
+    push_t_s: np.ndarray = field(default_factory=lambda: np.empty(0))
+    push_n: np.ndarray = field(default_factory=lambda: np.empty((0, 3)))
+    states: list[tuple[float, str, str]] = field(default_factory=list)
+    diagnostics_count: int = 0
+    diagnostics_worst: int = -1
+    diagnostics_faults: list[str] = field(default_factory=list)
+    message_count: int = 0
+    topics: dict[str, str] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+    truncated: bool = False
+    starting_time_ns: int | None = None
+
+    def joint(self, name: str) -> np.ndarray:
+        """Position series of one joint (rad)."""
+        return self.joint_position_rad[:, self.joint_names.index(name)]
+
+    def ankle_pitch_rad(self) -> np.ndarray:
+        """Mean of the two ankle pitch joint angles (rad, joint sign = the paper's theta)."""
+        return 0.5 * (self.joint('left_ankle_pitch') + self.joint('right_ankle_pitch'))
+
+    def ankle_roll_rad(self) -> np.ndarray:
+        """Mean of the two ankle roll joint angles (rad, joint sign)."""
+        return 0.5 * (self.joint('left_ankle_roll') + self.joint('right_ankle_roll'))
+
+    def torque_source(self) -> tuple[np.ndarray, np.ndarray, str]:
+        """(t, effort (n, 6), source): the commanded torques, else the applied ones."""
+        if self.command_t_s.size:
+            return self.command_t_s, self.command_effort_nm, 'joint_commands'
+        return self.joint_t_s, self.joint_effort_nm, 'joint_states effort'
+
+    def duration_s(self) -> float:
+        """Span of the joint_states stamps, s (0 if fewer than two)."""
+        t = self.joint_t_s
+        return float(t[-1] - t[0]) if t.size > 1 else 0.0
+
+
+def find_namespace(topics: dict[str, str], preferred: str | None = None) -> str:
+    """Return the namespace under which a bag holds the table's relative topics.
+
+    Args:
+        topics: bag topic -> type.
+        preferred: a namespace the user chose (None: the one matching most topics).
+
+    Returns:
+        The namespace without slashes ('' for the root).
+    """
+    if preferred is not None:
+        return preferred.strip('/')
+    best, best_hits = '', -1
+    candidates = {''}
+    for topic in topics:
+        for spec in TOPICS:
+            if not spec.name.startswith('/') and topic.endswith('/' + spec.name):
+                candidates.add(topic[:-len(spec.name) - 1].strip('/'))
+    for ns in sorted(candidates):
+        hits = sum(1 for spec in TOPICS
+                   if topics.get(bag_topic_name(spec.name, ns)) == spec.msgtype)
+        if hits > best_hits:
+            best, best_hits = ns, hits
+    return best
+
+
+def _find_value(obj: Any, keys: tuple[str, ...]) -> Any:
+    """First value under any of `keys` in a nested JSON object (depth first)."""
+    if isinstance(obj, dict):
+        for key in keys:
+            if key in obj:
+                return obj[key]
+        for value in obj.values():
+            found = _find_value(value, keys)
+            if found is not None:
+                return found
+    return None
+
+
+def run_info_value(info: dict[str, Any] | None, *keys: str) -> Any:
+    """A value of the run description by any of its possible keys (None if absent)."""
+    return None if info is None else _find_value(info, keys)
+
+
+def load_series(path: str | Path, *, namespace: str | None = None, name: str = '',
+                progress: Callable[[int], None] | None = None) -> RunSeries:
+    """Read one bag into a `RunSeries`.
+
+    Args:
+        path: the bag directory (or a .mcap / .db3 file).
+        namespace: graph namespace of its topics (None: found from the topics).
+        name: label for the report (default: the bag's name).
+        progress: called with the count of messages read since the last call.
+
+    Returns:
+        The series.
+
+    Raises:
+        BagError: not a bag, unreadable, or lacking a required topic (named with the bag).
+    """
+    bag = open_bag(path)
+    return series_of_bag(bag, namespace=namespace, name=name, progress=progress)
+
+
+def check_topics(bag: Bag, namespace: str) -> None:
+    """Check a bag holds the required topics, and the table's types on those it has.
+
+    Raises:
+        BagError: naming the bag and the missing (or mistyped) topic.
+    """
+    for rel in REQUIRED_TOPICS:
+        name = bag_topic_name(rel, namespace)
+        if name not in bag.topics:
+            where = f' (namespace {namespace!r})' if namespace else ''
+            cut = ' (it was cut short before any such message)' if bag.truncated else ''
+            msg = f'{bag.path}: the bag has no topic {name}{where}, which the report needs{cut}'
+            raise BagError(msg)
+    for spec in TOPICS:
+        name = bag_topic_name(spec.name, namespace)
+        got = bag.topics.get(name)
+        if got is not None and got != spec.msgtype and spec.name in READ_TOPICS:
+            msg = f'{bag.path}: topic {name} has type {got}, expected {spec.msgtype}'
+            raise BagError(msg)
+
+
+def series_of_bag(bag: Bag, *, namespace: str | None = None, name: str = '',
+                  progress: Callable[[int], None] | None = None) -> RunSeries:
+    """Extract the series of an opened bag (see `load_series`)."""
+    ns = find_namespace(bag.topics, namespace)
+    names = {spec.name: bag_topic_name(spec.name, ns) for spec in TOPICS}
+    check_topics(bag, ns)
+    out = RunSeries(path=bag.path, name=name or bag.path.name.removesuffix('.mcap'),
+                    namespace=ns, topics=dict(bag.topics), warnings=list(bag.warnings),
+                    truncated=bag.truncated, starting_time_ns=bag.starting_time_ns)
+    by_topic = {names[r]: r for r in READ_TOPICS if names[r] in bag.topics}
+    acc = _Accumulator()
+    ts = typestore()
+    deserialize = ts.deserialize_cdr
+    count = 0
+    pending = 0
+    for topic, msgtype, log_ns, raw in bag.messages(set(by_topic)):
+        count += 1
+        pending += 1
+        if progress is not None and pending >= 5000:
+            progress(pending)
+            pending = 0
+        try:
+            msg = deserialize(raw, msgtype)
+        except Exception as exc:
+            acc.bad += 1
+            if acc.bad == 1:
+                out.warnings.append(f'{bag.path}: a {topic} message cannot be decoded '
+                                    f'({exc}); skipped')
+            continue
+        acc.add(by_topic[topic], msg, log_ns, out)
+    if progress is not None and pending:
+        progress(pending)
+    out.message_count = bag.message_count if bag.message_count is not None else count
+    acc.finish(out, bag)
+    return out
+
+
+class _Accumulator:
+    """Per-topic lists filled message by message, turned into arrays at the end."""
+
+    def __init__(self) -> None:
+        self.bad = 0
+        self.joint_t: list[float] = []
+        self.joint_pos: list[list[float]] = []
+        self.joint_eff: list[list[float]] = []
+        self.cmd_t: list[float] = []
+        self.cmd_eff: list[list[float]] = []
+        self.cop: list[tuple[float, float, float]] = []
+        self.foot: dict[str, list[tuple[float, float]]] = {'left': [], 'right': []}
+        self.ground: list[tuple[float, float, float]] = []
+        self.push: list[tuple[float, float, float, float]] = []
+        self.states: list[tuple[float, str, str]] = []
+        self.run_info: dict[str, Any] | None = None
+        self.diag_count = 0
+        self.diag_worst = -1
+        self.diag_faults: list[str] = []
+        self._index: dict[tuple[str, ...], list[int]] = {}
+
+    def _columns(self, names: tuple[str, ...]) -> list[int]:
+        cols = self._index.get(names)
+        if cols is None:
+            cols = [names.index(j) if j in names else -1 for j in JOINT_NAMES]
+            self._index[names] = cols
+        return cols
+
+    @staticmethod
+    def _pick(values: tuple[float, ...], cols: list[int]) -> list[float]:
+        n = len(values)
+        return [values[c] if 0 <= c < n else math.nan for c in cols]
+
+    def add(self, rel: str, msg: Any, log_ns: int, out: RunSeries) -> None:
+        if rel in ('joint_states', 'joint_commands'):
+            fields = read_joint_state(msg)
+            cols = self._columns(fields.name)
+            if rel == 'joint_states':
+                self.joint_t.append(fields.stamp_s)
+                self.joint_pos.append(self._pick(fields.position, cols))
+                self.joint_eff.append(self._pick(fields.effort, cols))
+            else:
+                self.cmd_t.append(fields.stamp_s)
+                self.cmd_eff.append(self._pick(fields.effort, cols))
+        elif rel == 'cop':
+            t, _, (x, y, _) = read_point(msg)
+            self.cop.append((t, x, y))
+        elif rel in ('left_foot/wrench', 'right_foot/wrench'):
+            t, _, force, _ = read_wrench(msg)
+            self.foot[rel.split('_', 1)[0]].append((t, force[2]))
+        elif rel == 'mock/truth/ground':
+            t, _, (roll, pitch, _) = read_vector3(msg)
+            self.ground.append((t, roll, pitch))
+        elif rel == 'mock/truth/push':
+            t, _, (fx, fy, fz) = read_vector3(msg)
+            self.push.append((t, fx, fy, fz))
+        elif rel == 'balance/state':
+            self._state(msg, log_ns, out)
+        elif rel == 'run_info':
+            if self.run_info is None:
+                try:
+                    info = read_json_string(msg)
+                except ValueError as exc:
+                    out.warnings.append(f'{out.path}: run_info is not JSON ({exc})')
+                    return
+                self.run_info = info if isinstance(info, dict) else {'value': info}
+        elif rel == '/diagnostics':
+            _, statuses = read_diagnostics(msg)
+            self.diag_count += 1
+            for s in statuses:
+                self.diag_worst = max(self.diag_worst, s.level)
+                if s.level > 0 and len(self.diag_faults) < 20:
+                    text = f'{s.name}: {s.message}'
+                    if text not in self.diag_faults:
+                        self.diag_faults.append(text)
+
+    def _state(self, msg: Any, log_ns: int, out: RunSeries) -> None:
+        try:
+            data = read_json_string(msg)
+            state = str(data['state'])
+        except (ValueError, KeyError, TypeError) as exc:
+            out.warnings.append(f'{out.path}: a balance/state message is not '
+                                f'{{"state", "reason", "t"}} JSON ({exc}); skipped')
+            return
+        t = data.get('t')
+        t_s = float(t) if isinstance(t, (int, float)) and math.isfinite(t) else log_ns * 1e-9
+        self.states.append((t_s, state, str(data.get('reason', ''))))
+
+    def finish(self, out: RunSeries, bag: Bag) -> None:
+        if self.bad > 1:
+            out.warnings.append(f'{bag.path}: {self.bad} messages could not be decoded')
+        joint_t = np.asarray(self.joint_t, dtype=float)
+        cop = np.asarray(self.cop, dtype=float).reshape(-1, 3)
+        firsts = [a[0] for a in (joint_t, cop[:, 0]) if a.size]
+        first = min(firsts) if firsts else 0.0
+        origin = first if first >= EPOCH_CLOCK_S else 0.0
+        out.time_origin_s = origin
+
+        def order(t: np.ndarray) -> np.ndarray:
+            return np.argsort(t, kind='stable')
+
+        idx = order(joint_t)
+        out.joint_t_s = joint_t[idx] - origin
+        out.joint_position_rad = np.asarray(self.joint_pos, dtype=float).reshape(-1, 6)[idx]
+        out.joint_effort_nm = np.asarray(self.joint_eff, dtype=float).reshape(-1, 6)[idx]
+        idx = order(cop[:, 0])
+        cop = cop[idx]
+        out.cop_t_s, out.cop_x_m, out.cop_y_m = cop[:, 0] - origin, cop[:, 1], cop[:, 2]
+        cmd_t = np.asarray(self.cmd_t, dtype=float)
+        idx = order(cmd_t)
+        out.command_t_s = cmd_t[idx] - origin
+        out.command_effort_nm = np.asarray(self.cmd_eff, dtype=float).reshape(-1, 6)[idx]
+        for foot, rows in self.foot.items():
+            arr = np.asarray(rows, dtype=float).reshape(-1, 2)
+            arr = arr[order(arr[:, 0])]
+            if arr.size:
+                out.foot_t_s[foot] = arr[:, 0] - origin
+                out.foot_force_z_n[foot] = arr[:, 1]
+        ground = np.asarray(self.ground, dtype=float).reshape(-1, 3)
+        ground = ground[order(ground[:, 0])]
+        out.ground_t_s = ground[:, 0] - origin
+        out.ground_roll_rad, out.ground_pitch_rad = ground[:, 1], ground[:, 2]
+        push = np.asarray(self.push, dtype=float).reshape(-1, 4)
+        push = push[order(push[:, 0])]
+        out.push_t_s, out.push_n = push[:, 0] - origin, push[:, 1:]
+        out.states = sorted(((t - origin, s, r) for t, s, r in self.states),
+                            key=lambda x: x[0])
+        out.diagnostics_count = self.diag_count
+        out.diagnostics_worst = self.diag_worst
+        out.diagnostics_faults = self.diag_faults
+        if self.run_info is not None:
+            out.run_info, out.run_info_source = self.run_info, 'topic'
+        elif 'run_info' in bag.custom_data:
+            try:
+                info = json.loads(bag.custom_data['run_info'])
+                out.run_info = info if isinstance(info, dict) else {'value': info}
+                out.run_info_source = 'metadata'
+            except json.JSONDecodeError as exc:
+                out.warnings.append(f'{bag.path}: metadata run_info is not JSON ({exc})')

@@ -115,7 +115,10 @@ def resample(t: np.ndarray, v: np.ndarray, grid: np.ndarray) -> np.ndarray:
     span = t[i + 1] - t[i]
     with np.errstate(invalid='ignore', divide='ignore'):
         w = np.clip(np.where(span > 0, (g - t[i]) / span, 0.0), 0.0, 1.0)
-    out[inside] = v[i] * (1.0 - w) + v[i + 1] * w
+    with np.errstate(invalid='ignore'):
+        blend = v[i] * (1.0 - w) + v[i + 1] * w
+    # On a sample the value is that sample's, even next to a NaN one.
+    out[inside] = np.where(w == 0.0, v[i], np.where(w == 1.0, v[i + 1], blend))
     return out
 
 

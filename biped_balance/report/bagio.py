@@ -151,7 +151,9 @@ def _dir_storage(path: Path) -> str:
 def _custom_from_metadata_text(text: str) -> dict[str, str]:
     try:
         meta = yaml.safe_load(text)
-        custom = meta['rosbag2_bagfile_information'].get('custom_data') or {}
+        # metadata.yaml wraps the fields; the MCAP metadata record holds them bare.
+        meta = meta.get('rosbag2_bagfile_information', meta)
+        custom = meta.get('custom_data') or {}
     except Exception:
         return {}
     return {str(k): str(v) for k, v in custom.items()}

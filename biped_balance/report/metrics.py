@@ -28,7 +28,6 @@ Definitions (times in s from the run's origin, CoP in m in base_footprint):
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -141,8 +140,8 @@ def foot_edges_m(run: RunSeries, options: MetricOptions) -> tuple[float, float, 
             sources.append('option')
             continue
         value = run_info_value(info, f'foot_edge_{axis}_m')
-        if value is None and isinstance(info, dict):
-            value = run_info_value(_sub(info, plane), 'foot_half_length_m')
+        if value is None:
+            value = _value_under(info, plane, 'foot_half_length_m')
         if isinstance(value, (int, float)) and value > 0:
             sources.append('run_info')
             if axis == 'x':
@@ -156,10 +155,17 @@ def foot_edges_m(run: RunSeries, options: MetricOptions) -> tuple[float, float, 
     return ex, ey, '/'.join(sources)
 
 
-def _sub(info: Mapping[str, Any], key: str) -> Any:
-    """The first sub-object under `key` at any depth (None if none)."""
-    value = run_info_value(dict(info), key)
-    return value if isinstance(value, dict) else None
+def _value_under(obj: Any, parent: str, key: str) -> Any:
+    """The first `key` inside any object stored under `parent`, at any depth (None if none)."""
+    if isinstance(obj, dict):
+        inner = obj.get(parent)
+        if isinstance(inner, dict) and key in inner:
+            return inner[key]
+        for value in obj.values():
+            found = _value_under(value, parent, key)
+            if found is not None:
+                return found
+    return None
 
 
 def sample_durations_s(t: np.ndarray) -> np.ndarray:

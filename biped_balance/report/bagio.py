@@ -167,6 +167,9 @@ def _open_scan(path: Path, mcaps: list[Path], reason: str, has_metadata: bool) -
         except McapError as exc:
             msg = f'{path} is not a readable bag: {exc}'
             raise BagError(msg) from None
+        except OSError as exc:
+            msg = f'{path}: cannot read {exc.filename or file}: {exc.strerror or exc}'
+            raise BagError(msg) from None
     custom: dict[str, str] = {}
     if has_metadata:
         custom = _custom_from_metadata_text((path / 'metadata.yaml').read_text())

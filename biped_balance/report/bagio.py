@@ -30,7 +30,7 @@ class Bag:
         reader: 'rosbags' (the bag opened cleanly) or 'mcap-scan' (salvaged by `McapScan`).
         topics: topic -> ROS type name ('sensor_msgs/msg/JointState').
         message_count: messages in the bag (None until a salvage scan has run).
-        custom_data: metadata.yaml `custom_data` (the runner puts `run_info` there).
+        custom_data: metadata.yaml `custom_data` (the runner puts the run description there).
         starting_time_ns: first message time from the metadata (None if unknown).
         warnings: what was odd about the bag (printed and put in the report).
         truncated: the bag was cut short (no MCAP summary / footer); read to the cut.

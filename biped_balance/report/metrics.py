@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from biped_balance.report.series import RunSeries, run_info_value
+from biped_balance.report.series import RunSeries, run_info_value, scenario_of
 
 #: A true ground roll/pitch change larger than this marks the slope change, rad.
 GROUND_CHANGE_RAD = 1e-4
@@ -257,7 +257,7 @@ def run_metrics(run: RunSeries, options: MetricOptions) -> dict[str, Any]:
     end = float(run.joint_t_s[-1]) if run.joint_t_s.size else math.nan
     out: dict[str, Any] = {
         'bag': str(run.path), 'name': run.name,
-        'scenario': run_info_value(run.run_info, 'scenario'),
+        'scenario': scenario_of(run.run_info),
         'duration_s': run.duration_s(), 'messages': run.message_count,
         'truncated': run.truncated, 'outcome': outcome(run),
         'control_switch_s': switch, 'disturbance_s': dist, 'disturbance_source': dist_source,

@@ -33,6 +33,12 @@ READ_TOPICS: tuple[str, ...] = (
     'balance/state', 'run_info', '/diagnostics', 'mock/truth/ground', 'mock/truth/push',
 )
 
+#: metadata custom_data keys that may hold the run description (JSON text).
+RUN_INFO_KEYS: tuple[str, ...] = ('biped_balance.run_info', 'run_info')
+
+#: Top-level run-description keys that may name the scenario / run.
+SCENARIO_KEYS: tuple[str, ...] = ('scenario', 'scenario_run', 'run', 'name')
+
 #: Stamps below this are a simulated clock started at 0 (kept as they are); larger ones
 #: are wall-clock (epoch) times, shifted so the bag's first sample is t = 0.
 EPOCH_CLOCK_S = 1e8
@@ -160,6 +166,16 @@ def _find_value(obj: Any, keys: tuple[str, ...]) -> Any:
             found = _find_value(value, keys)
             if found is not None:
                 return found
+    return None
+
+
+def scenario_of(info: dict[str, Any] | None) -> str | None:
+    """The scenario (or run) name of a run description (None if it names none)."""
+    if info is None:
+        return None
+    for key in SCENARIO_KEYS:
+        if isinstance(info.get(key), str) and info[key]:
+            return info[key]
     return None
 
 
@@ -378,9 +394,9 @@ class _Accumulator:
         out.diagnostics_faults = self.diag_faults
         if self.run_info is not None:
             out.run_info, out.run_info_source = self.run_info, 'topic'
-        elif 'run_info' in bag.custom_data:
+        elif (key := next((k for k in RUN_INFO_KEYS if k in bag.custom_data), None)):
             try:
-                info = json.loads(bag.custom_data['run_info'])
+                info = json.loads(bag.custom_data[key])
                 out.run_info = info if isinstance(info, dict) else {'value': info}
                 out.run_info_source = 'metadata'
             except json.JSONDecodeError as exc:

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from balance_controller.messages import (
+    TOPIC_BY_NAME,
     TOPICS,
     bag_topic_name,
     read_diagnostics,
@@ -23,6 +24,7 @@ from balance_controller.messages import (
 )
 from balance_controller.model.joints import JOINT_NAMES
 from biped_balance.report.bagio import Bag, BagError, open_bag, typestore
+from biped_balance.report.cdr import decode_stamped
 
 #: Topics the report cannot do without (relative names of the table).
 REQUIRED_TOPICS: tuple[str, ...] = ('joint_states', 'cop')
@@ -38,6 +40,11 @@ RUN_INFO_KEYS: tuple[str, ...] = ('biped_balance.run_info', 'run_info')
 
 #: Top-level run-description keys that may name the scenario / run.
 SCENARIO_KEYS: tuple[str, ...] = ('scenario', 'scenario_run', 'run', 'name')
+
+#: Fixed-layout topics read in bulk (biped_balance.report.cdr), then checked per message
+#: only when their layout is not uniform.
+BULK_TOPICS: tuple[str, ...] = ('cop', 'left_foot/wrench', 'right_foot/wrench',
+                                'mock/truth/ground', 'mock/truth/push')
 
 #: Stamps below this are a simulated clock started at 0 (kept as they are); larger ones
 #: are wall-clock (epoch) times, shifted so the bag's first sample is t = 0.
@@ -246,18 +253,21 @@ def series_of_bag(bag: Bag, *, namespace: str | None = None, name: str = '',
         if progress is not None and pending >= 5000:
             progress(pending)
             pending = 0
-        try:
-            msg = deserialize(raw, msgtype)
-        except Exception as exc:
-            acc.bad += 1
-            if acc.bad == 1:
-                out.warnings.append(f'{bag.path}: a {topic} message cannot be decoded '
-                                    f'({exc}); skipped')
+        rel = by_topic[topic]
+        if rel in acc.raw:
+            acc.raw[rel].append(raw)
             continue
-        acc.add(by_topic[topic], msg, log_ns, out)
+        acc.decode(rel, msgtype, raw, log_ns, out, deserialize)
     if progress is not None and pending:
         progress(pending)
     out.message_count = bag.message_count if bag.message_count is not None else count
+    for rel, raws in acc.raw.items():
+        decoded = decode_stamped(raws, TOPIC_BY_NAME[rel].msgtype)
+        if decoded is not None:
+            acc.add_bulk(rel, *decoded)
+        else:
+            for raw in raws:
+                acc.decode(rel, TOPIC_BY_NAME[rel].msgtype, raw, 0, out, deserialize)
     acc.finish(out, bag)
     return out
 
@@ -272,16 +282,38 @@ class _Accumulator:
         self.joint_eff: list[list[float]] = []
         self.cmd_t: list[float] = []
         self.cmd_eff: list[list[float]] = []
-        self.cop: list[tuple[float, float, float]] = []
-        self.foot: dict[str, list[tuple[float, float]]] = {'left': [], 'right': []}
-        self.ground: list[tuple[float, float, float]] = []
-        self.push: list[tuple[float, float, float, float]] = []
+        # rows (t, values...) per message, or one array per topic from the bulk decoder
+        self.cop: list[tuple[float, float, float]] | np.ndarray = []
+        self.foot: dict[str, list[tuple[float, float]] | np.ndarray] = {'left': [],
+                                                                         'right': []}
+        self.ground: list[tuple[float, float, float]] | np.ndarray = []
+        self.push: list[tuple[float, float, float, float]] | np.ndarray = []
         self.states: list[tuple[float, str, str]] = []
         self.run_info: dict[str, Any] | None = None
         self.diag_count = 0
         self.diag_worst = -1
         self.diag_faults: list[str] = []
         self._index: dict[tuple[str, ...], list[int]] = {}
+        #: Raw messages of the fixed-layout topics, decoded in bulk at the end.
+        self.raw: dict[str, list[bytes]] = {rel: [] for rel in BULK_TOPICS}
+        self.bulk: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+
+    def decode(self, rel: str, msgtype: str, raw: bytes, log_ns: int, out: RunSeries,
+               deserialize: Callable[[bytes, str], Any]) -> None:
+        """Deserialise one message and add it (a message that cannot be decoded is counted)."""
+        try:
+            msg = deserialize(raw, msgtype)
+        except Exception as exc:
+            self.bad += 1
+            if self.bad == 1:
+                out.warnings.append(f'{out.path}: a {rel} message cannot be decoded '
+                                    f'({exc}); skipped')
+            return
+        self.add(rel, msg, log_ns, out)
+
+    def add_bulk(self, rel: str, stamp_s: np.ndarray, values: np.ndarray) -> None:
+        """Add a whole fixed-layout topic decoded by `decode_stamped`."""
+        self.bulk[rel] = (stamp_s, values)
 
     def _columns(self, names: tuple[str, ...]) -> list[int]:
         cols = self._index.get(names)
@@ -350,9 +382,22 @@ class _Accumulator:
         t_s = float(t) if isinstance(t, (int, float)) and math.isfinite(t) else log_ns * 1e-9
         self.states.append((t_s, state, str(data.get('reason', ''))))
 
+    def _merge_bulk(self) -> None:
+        """Turn the bulk-decoded topics into the per-topic rows `finish` expects."""
+        for rel, (t, v) in self.bulk.items():
+            if rel == 'cop':
+                self.cop = np.column_stack([t, v[:, 0], v[:, 1]])
+            elif rel.endswith('/wrench'):
+                self.foot[rel.split('_', 1)[0]] = np.column_stack([t, v[:, 2]])
+            elif rel == 'mock/truth/ground':
+                self.ground = np.column_stack([t, v[:, 0], v[:, 1]])
+            elif rel == 'mock/truth/push':
+                self.push = np.column_stack([t, v])
+
     def finish(self, out: RunSeries, bag: Bag) -> None:
         if self.bad > 1:
             out.warnings.append(f'{bag.path}: {self.bad} messages could not be decoded')
+        self._merge_bulk()
         joint_t = np.asarray(self.joint_t, dtype=float)
         cop = np.asarray(self.cop, dtype=float).reshape(-1, 3)
         firsts = [a[0] for a in (joint_t, cop[:, 0]) if a.size]

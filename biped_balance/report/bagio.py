@@ -34,6 +34,7 @@ class Bag:
         starting_time_ns: first message time from the metadata (None if unknown).
         warnings: what was odd about the bag (printed and put in the report).
         truncated: the bag was cut short (no MCAP summary / footer); read to the cut.
+        topic_counts: messages per topic (for a progress bar).
     """
 
     path: Path
@@ -45,6 +46,7 @@ class Bag:
     starting_time_ns: int | None = None
     warnings: list[str] = field(default_factory=list)
     truncated: bool = False
+    topic_counts: dict[str, int] = field(default_factory=dict)
     _iterate: Callable[[set[str]], Iterator[tuple[str, str, int, bytes]]] | None = None
 
     def messages(self, topics: set[str]) -> Iterator[tuple[str, str, int, bytes]]:
@@ -105,10 +107,20 @@ def open_bag(path: str | Path) -> Bag:
     except Exception as exc:
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
     mcaps = [f for f in files if f.suffix == '.mcap']
-    if not mcaps:
-        msg = f'{path}: cannot read the bag ({reason})'
-        raise BagError(msg)
-    return _open_scan(path, mcaps, reason, has_metadata)
+    if mcaps:
+        return _open_scan(path, mcaps, reason, has_metadata)
+    if path.is_dir() and len(files) == 1:           # a .db3 without its metadata.yaml
+        try:
+            bag = _open_rosbags(files[0])
+        except Exception:
+            pass
+        else:
+            bag.path = path
+            bag.warnings.append(f'{path}: rosbags could not open the directory ({reason}); '
+                                f'read {files[0].name} directly')
+            return bag
+    msg = f'{path}: cannot read the bag ({reason})'
+    raise BagError(msg)
 
 
 def _open_rosbags(path: Path) -> Bag:
@@ -118,6 +130,9 @@ def _open_rosbags(path: Path) -> Bag:
     reader.open()
     try:
         topics = {c.topic: c.msgtype for c in reader.connections}
+        counts: dict[str, int] = {}
+        for c in reader.connections:
+            counts[c.topic] = counts.get(c.topic, 0) + c.msgcount
         count = reader.message_count
         start = reader.start_time if count else None
         custom = getattr(reader.storage.metadata, 'custom', None) or {}
@@ -136,7 +151,7 @@ def _open_rosbags(path: Path) -> Bag:
 
     return Bag(path=path, storage=storage, reader='rosbags', topics=topics,
                message_count=count, custom_data=dict(custom), starting_time_ns=start,
-               _iterate=iterate)
+               topic_counts=counts, _iterate=iterate)
 
 
 def _dir_storage(path: Path) -> str:
@@ -177,11 +192,18 @@ def _open_scan(path: Path, mcaps: list[Path], reason: str, has_metadata: bool) -
     # once here (schemas and channels come before their messages) without keeping data.
     topics: dict[str, str] = {}
     count = 0
+    counts: dict[str, int] = {}
+    per_channel: dict[int, int] = {}
     truncated = False
     stops = []
     for scan in scans:
-        for _ in scan.messages():
+        for message in scan.messages():
             count += 1
+            per_channel[message.channel_id] = per_channel.get(message.channel_id, 0) + 1
+        for cid, n in per_channel.items():
+            topic = scan.channels[cid].topic if cid in scan.channels else ''
+            counts[topic] = counts.get(topic, 0) + n
+        per_channel.clear()
         topics.update({c.topic: scan.msgtype(c.id) for c in scan.channels.values()})
         if 'rosbag2' in scan.metadata and not custom:
             custom = _custom_from_metadata_text(
@@ -190,7 +212,8 @@ def _open_scan(path: Path, mcaps: list[Path], reason: str, has_metadata: bool) -
             truncated = True
             stops.append(f'{scan.path.name}: {scan.stop_reason}')
     bag = Bag(path=path, storage='mcap', reader='mcap-scan', topics=topics,
-              message_count=count, custom_data=custom, truncated=truncated)
+              message_count=count, custom_data=custom, truncated=truncated,
+              topic_counts=counts)
     if truncated:
         bag.warnings.append(
             f'{path}: the bag was cut short (no MCAP summary/index: {"; ".join(stops)}); '

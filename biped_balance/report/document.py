@@ -15,11 +15,25 @@ from typing import Any
 
 import numpy as np
 
-from biped_balance.report.align import ALIGNED_SERIES, CONFIDENCE, Aligned, AlignInput, align
+from balance_controller.messages import bag_topic_name
+from biped_balance.report.align import (
+    ALIGNED_SERIES,
+    CONFIDENCE,
+    Aligned,
+    AlignInput,
+    align,
+    resample,
+)
 from biped_balance.report.bagio import Bag, open_bag
 from biped_balance.report.metrics import MetricOptions, run_metrics
-from biped_balance.report.plots import plot_aligned, plot_run
-from biped_balance.report.series import RunSeries, check_topics, find_namespace, series_of_bag
+from biped_balance.report.plots import STATE_LEVELS, plot_aligned, plot_run
+from biped_balance.report.series import (
+    READ_TOPICS,
+    RunSeries,
+    check_topics,
+    find_namespace,
+    series_of_bag,
+)
 
 #: The paper's chosen time (Sec. 4.4: "9.5 s, right before the slope change").
 PAPER_ALIGN_TIME_S = 9.5
@@ -128,6 +142,39 @@ def _across(values: list[float | None]) -> dict[str, Any]:
             'min': float(vals.min()), 'max': float(vals.max())}
 
 
+def _messages_to_read(bag: Bag, namespace: str | None) -> int:
+    ns = find_namespace(bag.topics, namespace)
+    return sum(bag.topic_counts.get(bag_topic_name(rel, ns), 0) for rel in READ_TOPICS)
+
+
+def write_run_csv(path: Path, run: RunSeries) -> Path:
+    """CSV of one run on its joint_states stamps: angles, CoP, ankle torques, state code.
+
+    The CoP and torques are linearly interpolated onto those stamps (equal stamps in the
+    runner's bags: the values themselves); the state code is that of STATE_LEVELS
+    (init 0, hold 1, balance 2, fault 3, estop 4; -1 before the first transition).
+    """
+    t = run.joint_t_s
+    names = run.joint_names
+    tt, effort, _ = run.torque_source()
+    cols = {'t_s': t}
+    for j in ('left_ankle_pitch', 'right_ankle_pitch', 'left_ankle_roll', 'right_ankle_roll'):
+        cols[f'{j}_rad'] = run.joint(j)
+    cols['cop_x_m'] = resample(run.cop_t_s, run.cop_x_m, t)
+    cols['cop_y_m'] = resample(run.cop_t_s, run.cop_y_m, t)
+    for plane in ('pitch', 'roll'):
+        total = effort[:, names.index(f'left_ankle_{plane}')] + \
+            effort[:, names.index(f'right_ankle_{plane}')] if tt.size else np.empty(0)
+        cols[f'ankle_{plane}_torque_nm'] = resample(tt, total, t)
+    code = np.full(t.shape, -1.0)
+    for ts, state, _ in run.states:
+        code[t >= ts] = STATE_LEVELS.index(state) if state in STATE_LEVELS else -1
+    cols['state'] = code
+    np.savetxt(path, np.column_stack(list(cols.values())), delimiter=',', fmt='%.9g',
+               header=','.join(cols), comments='')
+    return path
+
+
 def write_aligned_csv(path: Path, aligned: Aligned) -> Path:
     """CSV of an aligned set: tau_s, then per series every run, mean, ci_low, ci_high, n."""
     header = ['tau_s']
@@ -174,8 +221,9 @@ def build_report(paths: Sequence[str | Path], out_dir: str | Path,
                  warn: Callable[[str], None] | None = None) -> dict[str, Any]:
     """Analyse bags and write the report into `out_dir`.
 
-    Writes `run_<name>.png` per bag, with two or more bags `aligned_time.{png,csv}` and
-    `aligned_threshold.{png,csv}`, and `report.md` + `report.json` (the returned summary).
+    Writes `run_<name>.png` and `run_<name>.csv` per bag, with two or more bags
+    `aligned_time.{png,csv}` and `aligned_threshold.{png,csv}`, and `report.md` +
+    `report.json` (the returned summary).
 
     Args:
         paths: the bags (one experiment when several).
@@ -201,16 +249,22 @@ def build_report(paths: Sequence[str | Path], out_dir: str | Path,
     runs: list[RunSeries] = []
     metrics: list[dict[str, Any]] = []
     slugs: set[str] = set()
-    bar = tqdm(bags, desc='bags', unit='bag', disable=not (progress and sys.stderr.isatty()),
-               file=sys.stderr)
-    for bag in bar:
+    total = sum(_messages_to_read(bag, options.namespace) for bag in bags)
+    show = progress and sys.stderr.isatty()
+    bar = tqdm(total=total, desc='reading bags', unit='msg', unit_scale=True,
+               disable=not show, file=sys.stderr)
+    for bag in bags:
         bar.set_postfix_str(bag.path.name)
-        run = series_of_bag(bag, namespace=options.namespace)
+        run = series_of_bag(bag, namespace=options.namespace, progress=bar.update)
         run.name = _slug(run.name, slugs)
         for text in run.warnings:
-            warn(text)
+            if show:
+                tqdm.write(f'biped-balance: warning: {text}', file=sys.stderr)
+            else:
+                warn(text)
         m = run_metrics(run, options.metrics)
         m['figure'] = plot_run(out / f'run_{run.name}.png', run, m).name
+        m['csv'] = write_run_csv(out / f'run_{run.name}.csv', run).name
         m['unknown'] = _unknowns(run, m)
         m['warnings'] = list(run.warnings)
         m['run_info'] = run.run_info

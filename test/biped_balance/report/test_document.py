@@ -1,0 +1,59 @@
+"""Report pieces: the per-run CSV, the progress count, a sqlite3 bag without metadata.yaml."""
+
+from __future__ import annotations
+
+import csv
+import shutil
+
+import numpy as np
+import pytest
+
+from biped_balance.report.bagio import open_bag
+from biped_balance.report.document import _messages_to_read, build_report, write_run_csv
+from biped_balance.report.series import load_series, series_of_bag
+
+
+def test_run_csv_holds_the_series(mcap_bag, tmp_path, short_run):
+    run = load_series(mcap_bag)
+    path = write_run_csv(tmp_path / 'run.csv', run)
+    with path.open() as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == ['t_s', 'left_ankle_pitch_rad', 'right_ankle_pitch_rad',
+                       'left_ankle_roll_rad', 'right_ankle_roll_rad', 'cop_x_m', 'cop_y_m',
+                       'ankle_pitch_torque_nm', 'ankle_roll_torque_nm', 'state']
+    data = np.array(rows[1:], dtype=float)
+    t = short_run.times_s()
+    assert data.shape == (t.size, 10)
+    np.testing.assert_allclose(data[:, 5], short_run.cop_x_m(t), rtol=1e-8, atol=1e-12)
+    np.testing.assert_array_equal(data[:, 9], np.where(t >= short_run.switch_s, 2, 1))
+
+
+def test_progress_counts_every_message_read(mcap_bag):
+    bag = open_bag(mcap_bag)
+    seen = []
+    series_of_bag(bag, progress=seen.append)
+    assert sum(seen) == _messages_to_read(bag, None) > 0
+
+
+def test_a_sqlite3_bag_without_metadata_yaml(make_bag, tmp_path):
+    src = make_bag('db', storage='sqlite3')
+    bag = tmp_path / 'nometa_db'
+    bag.mkdir()
+    for f in src.glob('*.db3'):
+        shutil.copy(f, bag)
+    run = load_series(bag)
+    assert run.joint_t_s.size > 0 and any('read' in w and '.db3' in w for w in run.warnings)
+    out = build_report([bag], tmp_path / 'out', progress=False, warn=lambda _: None)
+    assert out['runs'][0]['csv'] == 'run_nometa_db.csv'
+
+
+def test_report_refuses_nothing_it_can_read_and_names_runs_uniquely(mcap_bag, tmp_path):
+    out = build_report([mcap_bag, mcap_bag], tmp_path / 'o', progress=False,
+                       warn=lambda _: None)
+    names = [m['name'] for m in out['runs']]
+    assert names == ['short_mcap', 'short_mcap_2']
+    exp = out['experiment']
+    band = exp['alignments']['time']
+    assert band['runs'] == names and band['grid_points'] > 0
+    # two identical runs: a zero-width band equal to the run
+    assert exp['across_runs']['peak_cop_x_m']['std'] == pytest.approx(0.0)

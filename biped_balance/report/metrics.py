@@ -18,8 +18,9 @@ Definitions (times in s from the run's origin, CoP in m in base_footprint):
 - final displacement: the ankle angle's mean over the last `window_s` of the record
   minus its mean over the `window_s` before the disturbance (None without a disturbance);
   the CoP's final value is its mean over the last `window_s`.
-- time beyond the foot edge: the summed sample durations with |CoP x| > edge_x (and,
-  separately, |CoP y| > edge_y).
+- time beyond the foot edge: the summed sample durations with |CoP x| at or beyond edge_x
+  (within EDGE_TOLERANCE_M: the estimator clips the CoP to the support polygon, so a CoP
+  past an edge of the polygon reads as on it), and separately |CoP y| and edge_y.
 - contact losses: per foot, how many times its wrench Fz falls below `contact_force_n`
   after having been at or above it (the estimator's `min_foot_force_n`, 2 N), and the
   total time it spent below.
@@ -215,9 +216,14 @@ def window_mean(t: np.ndarray, x: np.ndarray, start_s: float, end_s: float) -> f
     return float(np.mean(x[mask])) if np.any(mask) else None
 
 
+#: |CoP| within this of the edge counts as at the edge, m: the CoP estimator clips the CoP
+#: to the support polygon, so a CoP beyond an edge on the polygon reads as on it.
+EDGE_TOLERANCE_M = 1e-6
+
+
 def time_beyond_s(t: np.ndarray, x: np.ndarray, edge: float) -> float:
-    """Summed sample durations with |x| > edge (NaN samples are not counted)."""
-    beyond = np.abs(x) > edge
+    """Summed sample durations with |x| >= edge - EDGE_TOLERANCE_M (NaN: not counted)."""
+    beyond = np.abs(x) >= edge - EDGE_TOLERANCE_M
     return float(np.sum(sample_durations_s(t)[beyond]))
 
 
@@ -236,12 +242,19 @@ def contact_losses(t: np.ndarray, fz: np.ndarray, threshold_n: float) -> tuple[i
 
 
 def outcome(run: RunSeries) -> str:
-    """'balance' / 'fault: reason' / ... : the last supervisor state, or 'unknown'."""
-    if not run.states:
-        text = 'unknown (no balance/state)'
-    else:
+    """'balance' / 'fault: reason' / ... : the last supervisor state, or 'unknown'.
+
+    From `balance/state`; without it, the last state `/diagnostics` reported (marked so).
+    """
+    if run.states:
         _, state, reason = run.states[-1]
         text = f'{state}: {reason}' if state in ('fault', 'estop') and reason else state
+    elif run.diagnostics_state is not None:
+        _, state, reason = run.diagnostics_state
+        text = f'{state}: {reason}' if state in ('fault', 'estop') and reason else state
+        text += ' (from /diagnostics)'
+    else:
+        text = 'unknown (no balance/state)'
     return f'{text} (cut short)' if run.truncated else text
 
 

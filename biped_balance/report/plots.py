@@ -139,11 +139,19 @@ def plot_aligned(path: Path, aligned: Aligned, edge_x_m: float, edge_y_m: float)
               else f'|CoP| > {aligned.threshold_m:g} m')
     for ax, (key, label, unit, _) in zip(axes.T.ravel(), ALIGNED_SERIES, strict=True):
         if tau.size and key in aligned.runs:
-            for name, row in zip(aligned.names, aligned.runs[key], strict=True):
-                ax.plot(tau, row, linewidth=0.7, alpha=0.6, label=name)
-            ax.fill_between(tau, aligned.low[key], aligned.high[key], color='0.5', alpha=0.35,
+            rows = aligned.runs[key]
+            ax.fill_between(tau, aligned.low[key], aligned.high[key], color='0.75', alpha=0.6,
                             linewidth=0, label='95 % CI of the mean')
+            for name, row in zip(aligned.names, rows, strict=True):
+                ax.plot(tau, row, linewidth=0.8, alpha=0.8, label=name)
             ax.plot(tau, aligned.mean[key], color='k', linewidth=1.6, label='mean')
+            # the band of few runs can be far wider than the runs: show the runs' range
+            edge = edge_x_m if key == 'cop_x_m' else edge_y_m if key == 'cop_y_m' else 0.0
+            if np.any(np.isfinite(rows)):
+                lo = min(float(np.nanmin(rows)), -edge)
+                hi = max(float(np.nanmax(rows)), edge)
+                pad = 0.15 * (hi - lo) or 1e-3
+                ax.set_ylim(lo - pad, hi + pad)
         else:
             ax.text(0.5, 0.5, 'no runs to align', transform=ax.transAxes, ha='center')
         if key == 'cop_x_m':
@@ -160,8 +168,10 @@ def plot_aligned(path: Path, aligned: Aligned, edge_x_m: float, edge_y_m: float)
     handles, labels = axes[0, 1].get_legend_handles_labels()
     if handles:
         axes[0, 1].legend(handles, labels, fontsize=6, loc='upper right')
+    left_out = f'; left out: {", ".join(n for n, _ in aligned.excluded)}' if aligned.excluded \
+        else ''
     fig.suptitle(f'{len(aligned.names)} runs aligned on {origin} (ref {aligned.ref_s:g} s); '
-                 'angles based at the ref', fontsize=10)
+                 f'angles based at the ref{left_out}', fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)

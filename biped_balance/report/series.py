@@ -107,6 +107,7 @@ class RunSeries:
     diagnostics_count: int = 0
     diagnostics_worst: int = -1
     diagnostics_faults: list[str] = field(default_factory=list)
+    diagnostics_state: tuple[float, str, str] | None = None
     message_count: int = 0
     topics: dict[str, str] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
@@ -293,6 +294,7 @@ class _Accumulator:
         self.diag_count = 0
         self.diag_worst = -1
         self.diag_faults: list[str] = []
+        self.diag_state: tuple[float, str, str] | None = None
         self._index: dict[tuple[str, ...], list[int]] = {}
         #: Raw messages of the fixed-layout topics, decoded in bulk at the end.
         self.raw: dict[str, list[bytes]] = {rel: [] for rel in BULK_TOPICS}
@@ -361,9 +363,12 @@ class _Accumulator:
                     return
                 self.run_info = info if isinstance(info, dict) else {'value': info}
         elif rel == '/diagnostics':
-            _, statuses = read_diagnostics(msg)
+            t_diag, statuses = read_diagnostics(msg)
             self.diag_count += 1
             for s in statuses:
+                values = dict(s.values)
+                if 'state' in values:
+                    self.diag_state = (t_diag, values['state'], values.get('reason', ''))
                 self.diag_worst = max(self.diag_worst, s.level)
                 if s.level > 0 and len(self.diag_faults) < 20:
                     text = f'{s.name}: {s.message}'
@@ -437,6 +442,9 @@ class _Accumulator:
         out.diagnostics_count = self.diag_count
         out.diagnostics_worst = self.diag_worst
         out.diagnostics_faults = self.diag_faults
+        if self.diag_state is not None:
+            t_d, st, reason = self.diag_state
+            out.diagnostics_state = (t_d - origin, st, reason)
         if self.run_info is not None:
             out.run_info, out.run_info_source = self.run_info, 'topic'
         elif (key := next((k for k in RUN_INFO_KEYS if k in bag.custom_data), None)):

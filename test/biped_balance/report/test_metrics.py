@@ -41,6 +41,8 @@ def test_peak_beyond_edge_and_contact_by_hand():
     assert peak_excursion(t, x, 3.0) is None
     # durations 1, 2, 2 (gap to the next), median 2 for the last; |x| > 0.06 at 0 and 2
     assert time_beyond_s(t, x, 0.06) == 3.0
+    # a CoP clipped onto the edge (the estimator's support polygon) counts as beyond it
+    assert time_beyond_s(t, np.array([0.06, 0.0599, -0.06, 0.0]), 0.06) == 3.0
     fz = np.array([0, 5, 5, 1, 1, 5, 0, 5], dtype=float)
     assert contact_losses(np.arange(8.0), fz, 2.0) == (2, 3.0)   # not counted before first contact
     assert contact_losses(np.arange(3.0), np.zeros(3), 2.0) == (0, 3.0)
@@ -103,3 +105,11 @@ def test_foot_edges_from_the_run_description_and_options(make_bag, short_run):
 def test_fault_outcome(make_bag, short_run):
     run = load_series(make_bag('fault', dataclasses.replace(short_run, fault_s=4.0)))
     assert run_metrics(run, MetricOptions())['outcome'] == 'fault: fall: cop at the edge'
+
+
+def test_outcome_from_diagnostics_without_balance_state(make_bag, short_run):
+    topics = [t.name for t in TOPICS if t.name != 'balance/state']
+    run = load_series(make_bag('nostate', dataclasses.replace(short_run, fault_s=4.5),
+                               topics=topics))
+    m = run_metrics(run, MetricOptions())
+    assert m['outcome'] == 'fault (from /diagnostics)' and m['control_switch_s'] is None

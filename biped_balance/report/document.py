@@ -308,7 +308,9 @@ def _experiment(runs: list[RunSeries], metrics: list[dict[str, Any]], options: R
             'time_beyond_edge_x_s', 'settling_time_y_s', 'peak_cop_y_m')},
         'alignments': {},
     }
-    scenarios = {m['scenario'] for m in metrics}
+    # runs of one scenario carry different run names: compare the scenario key only
+    scenarios = {str(r.run_info.get('scenario')) for r in runs
+                 if r.run_info is not None and 'scenario' in r.run_info}
     if len(scenarios) > 1:
         exp['note'] = f'the bags name different scenarios: {sorted(map(str, scenarios))}'
     for mode in ('time', 'threshold'):

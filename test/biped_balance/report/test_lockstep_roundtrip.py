@@ -15,11 +15,8 @@ from biped_balance.report.bagio import open_bag
 from biped_balance.report.metrics import MetricOptions, run_metrics
 from biped_balance.report.series import load_series, series_of_bag
 
-# The event topics (rate 0 in the topic table) are given a rate: the runner at the time of
-# writing records a rate-0 topic never (balance/state, run_info; reported to the lead).
 SPEC = RunSpec(name='roundtrip', duration_s=4.0, hold_duration_s=1.0,
-               ground_pitch={'times_s': [0.0, 2.5, 2.52], 'values': [-0.06, -0.06, 0.0]},
-               rates_hz={'balance/state': 1000.0, 'run_info': 1000.0})
+               ground_pitch={'times_s': [0.0, 2.5, 2.52], 'values': [-0.06, -0.06, 0.0]})
 
 
 @pytest.fixture(scope='module')
@@ -83,9 +80,10 @@ def test_a_runner_bag_killed_mid_run_is_read_to_the_cut(runner_bag, tmp_path):
     assert math.isfinite(run.duration_s())
 
 
-def test_a_default_runner_bag_has_its_run_info_in_the_metadata(tmp_path):
-    spec = RunSpec(name='defaults', duration_s=0.5, hold_duration_s=0.2)
-    result = run_spec(spec, bag=tmp_path / 'defaults')
-    run = load_series(tmp_path / 'defaults')
-    assert run.run_info == result.run_info
-    assert run.run_info_source in ('topic', 'metadata')
+def test_the_runner_bag_without_its_run_info_topic_uses_the_metadata(tmp_path):
+    spec = RunSpec(name='meta', duration_s=0.5, hold_duration_s=0.2,
+                   rates_hz={'run_info': 0.0})        # run_info not recorded as a topic
+    result = run_spec(spec, bag=tmp_path / 'meta')
+    run = load_series(tmp_path / 'meta')
+    assert '/run_info' not in run.topics
+    assert run.run_info == result.run_info and run.run_info_source == 'metadata'

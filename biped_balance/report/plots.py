@@ -113,7 +113,8 @@ def plot_run(path: Path, run: RunSeries, metrics: dict[str, Any]) -> Path:
     axes[0].legend(loc='upper right', fontsize=7)
     for a in axes:
         a.grid(True, linewidth=0.3)
-    fig.suptitle(f'{run.name}: {metrics.get("scenario") or "scenario unknown"}', fontsize=10)
+    scenario = metrics.get('scenario') or 'scenario unknown'
+    fig.suptitle(run.name if scenario == run.name else f'{run.name}: {scenario}', fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+from array import array
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,6 +46,9 @@ SCENARIO_KEYS: tuple[str, ...] = ('scenario', 'scenario_run', 'run', 'name')
 #: only when their layout is not uniform.
 BULK_TOPICS: tuple[str, ...] = ('cop', 'left_foot/wrench', 'right_foot/wrench',
                                 'mock/truth/ground', 'mock/truth/push')
+
+#: Fixed-layout messages decoded per batch of this many (bounds the raw bytes held).
+BULK_BATCH = 50_000
 
 #: Stamps below this are a simulated clock started at 0 (kept as they are); larger ones
 #: are wall-clock (epoch) times, shifted so the bag's first sample is t = 0.
@@ -255,22 +259,34 @@ def series_of_bag(bag: Bag, *, namespace: str | None = None, name: str = '',
             progress(pending)
             pending = 0
         rel = by_topic[topic]
-        if rel in acc.raw:
-            acc.raw[rel].append(raw)
+        pending_raw = acc.raw.get(rel)
+        if pending_raw is not None:
+            pending_raw.append(raw)
+            if len(pending_raw) >= BULK_BATCH:
+                acc.flush_raw(rel, out, deserialize)
             continue
         acc.decode(rel, msgtype, raw, log_ns, out, deserialize)
     if progress is not None and pending:
         progress(pending)
     out.message_count = bag.message_count if bag.message_count is not None else count
-    for rel, raws in acc.raw.items():
-        decoded = decode_stamped(raws, TOPIC_BY_NAME[rel].msgtype)
-        if decoded is not None:
-            acc.add_bulk(rel, *decoded)
-        else:
-            for raw in raws:
-                acc.decode(rel, TOPIC_BY_NAME[rel].msgtype, raw, 0, out, deserialize)
+    for rel in acc.raw:
+        acc.flush_raw(rel, out, deserialize)
     acc.finish(out, bag)
     return out
+
+
+def _rows(batches: list[np.ndarray], first: int, last: int | None,
+          others: list[tuple[float, ...]] | np.ndarray) -> np.ndarray:
+    """Rows (t, v[first], ..., v[last]) of bulk batches (t, v0, v1, ...) + per-message rows.
+
+    `last` None: v[first] only.
+    """
+    stop = (last if last is not None else first) + 2
+    parts = [b[:, [0, *range(first + 1, stop)]] for b in batches]
+    width = parts[0].shape[1]
+    if len(others):
+        parts.append(np.asarray(others, dtype=float).reshape(-1, width))
+    return np.concatenate(parts)
 
 
 class _Accumulator:
@@ -279,10 +295,10 @@ class _Accumulator:
     def __init__(self) -> None:
         self.bad = 0
         self.joint_t: list[float] = []
-        self.joint_pos: list[list[float]] = []
-        self.joint_eff: list[list[float]] = []
+        self.joint_pos = array('d')                 # 6 values per message, JOINT_NAMES order
+        self.joint_eff = array('d')
         self.cmd_t: list[float] = []
-        self.cmd_eff: list[list[float]] = []
+        self.cmd_eff = array('d')
         # rows (t, values...) per message, or one array per topic from the bulk decoder
         self.cop: list[tuple[float, float, float]] | np.ndarray = []
         self.foot: dict[str, list[tuple[float, float]] | np.ndarray] = {'left': [],
@@ -298,7 +314,7 @@ class _Accumulator:
         self._index: dict[tuple[str, ...], list[int]] = {}
         #: Raw messages of the fixed-layout topics, decoded in bulk at the end.
         self.raw: dict[str, list[bytes]] = {rel: [] for rel in BULK_TOPICS}
-        self.bulk: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        self.bulk: dict[str, list[np.ndarray]] = {rel: [] for rel in BULK_TOPICS}
 
     def decode(self, rel: str, msgtype: str, raw: bytes, log_ns: int, out: RunSeries,
                deserialize: Callable[[bytes, str], Any]) -> None:
@@ -313,9 +329,21 @@ class _Accumulator:
             return
         self.add(rel, msg, log_ns, out)
 
-    def add_bulk(self, rel: str, stamp_s: np.ndarray, values: np.ndarray) -> None:
-        """Add a whole fixed-layout topic decoded by `decode_stamped`."""
-        self.bulk[rel] = (stamp_s, values)
+    def flush_raw(self, rel: str, out: RunSeries, deserialize: Callable[[bytes, str], Any]
+                  ) -> None:
+        """Decode the pending raw messages of a fixed-layout topic (in bulk if uniform)."""
+        raws = self.raw[rel]
+        if not raws:
+            return
+        msgtype = TOPIC_BY_NAME[rel].msgtype
+        decoded = decode_stamped(raws, msgtype)
+        if decoded is not None:
+            t, v = decoded
+            self.bulk[rel].append(np.column_stack([t, v]))
+        else:
+            for raw in raws:
+                self.decode(rel, msgtype, raw, 0, out, deserialize)
+        raws.clear()
 
     def _columns(self, names: tuple[str, ...]) -> list[int]:
         cols = self._index.get(names)
@@ -335,11 +363,11 @@ class _Accumulator:
             cols = self._columns(fields.name)
             if rel == 'joint_states':
                 self.joint_t.append(fields.stamp_s)
-                self.joint_pos.append(self._pick(fields.position, cols))
-                self.joint_eff.append(self._pick(fields.effort, cols))
+                self.joint_pos.extend(self._pick(fields.position, cols))
+                self.joint_eff.extend(self._pick(fields.effort, cols))
             else:
                 self.cmd_t.append(fields.stamp_s)
-                self.cmd_eff.append(self._pick(fields.effort, cols))
+                self.cmd_eff.extend(self._pick(fields.effort, cols))
         elif rel == 'cop':
             t, _, (x, y, _) = read_point(msg)
             self.cop.append((t, x, y))
@@ -388,16 +416,19 @@ class _Accumulator:
         self.states.append((t_s, state, str(data.get('reason', ''))))
 
     def _merge_bulk(self) -> None:
-        """Turn the bulk-decoded topics into the per-topic rows `finish` expects."""
-        for rel, (t, v) in self.bulk.items():
+        """Join the bulk-decoded batches (rows t, values...) with the per-message rows."""
+        for rel, batches in self.bulk.items():
+            if not batches:
+                continue
             if rel == 'cop':
-                self.cop = np.column_stack([t, v[:, 0], v[:, 1]])
+                self.cop = _rows(batches, 0, 1, self.cop)
             elif rel.endswith('/wrench'):
-                self.foot[rel.split('_', 1)[0]] = np.column_stack([t, v[:, 2]])
+                foot = rel.split('_', 1)[0]
+                self.foot[foot] = _rows(batches, 2, None, self.foot[foot])  # Fz
             elif rel == 'mock/truth/ground':
-                self.ground = np.column_stack([t, v[:, 0], v[:, 1]])
+                self.ground = _rows(batches, 0, 1, self.ground)
             elif rel == 'mock/truth/push':
-                self.push = np.column_stack([t, v])
+                self.push = _rows(batches, 0, 2, self.push)
 
     def finish(self, out: RunSeries, bag: Bag) -> None:
         if self.bad > 1:

@@ -90,3 +90,26 @@ def test_a_bag_with_mixed_frame_ids_still_reads(tmp_path):
     run = load_series(bag)
     np.testing.assert_array_equal(run.cop_x_m, [0.0, 1.0, 2.0, 3.0])
     np.testing.assert_array_equal(run.cop_y_m, [0.0, -1.0, -2.0, -3.0])
+
+
+def test_bulk_batches_and_a_mixed_batch_join_in_order(mcap_bag, monkeypatch, short_run):
+    """Batches of a few messages (one of them decoded per message) give the same series."""
+    from biped_balance.report import series as series_module
+    from biped_balance.report.series import load_series
+
+    whole = load_series(mcap_bag)
+    monkeypatch.setattr(series_module, 'BULK_BATCH', 7)
+    real = series_module.decode_stamped
+    calls = []
+
+    def flaky(raws, msgtype):
+        calls.append(len(raws))
+        return None if len(calls) == 3 else real(raws, msgtype)   # one batch falls back
+
+    monkeypatch.setattr(series_module, 'decode_stamped', flaky)
+    batched = load_series(mcap_bag)
+    assert len(calls) > 10
+    for name in ('cop_t_s', 'cop_x_m', 'cop_y_m', 'ground_t_s', 'ground_pitch_rad', 'push_n'):
+        np.testing.assert_array_equal(getattr(batched, name), getattr(whole, name), name)
+    for foot in ('left', 'right'):
+        np.testing.assert_array_equal(batched.foot_force_z_n[foot], whole.foot_force_z_n[foot])

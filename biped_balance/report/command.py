@@ -105,8 +105,9 @@ def run_report(args: argparse.Namespace) -> int:
         return 0
     for m in summary['runs']:
         print(f"{m['name']}: outcome {m['outcome']}, settling x "
-              f"{_text(m['settling_time_x_s'])} s, peak CoP x {_text(m['peak_cop_x_m'])} m, "
-              f"beyond edge {_text(m['time_beyond_edge_x_s'])} s")
+              f"{_text(m['settling_time_x_s'], 's')}, peak CoP x "
+              f"{_text(m['peak_cop_x_m'], 'm')}, beyond edge "
+              f"{_text(m['time_beyond_edge_x_s'], 's')}")
     exp = summary.get('experiment')
     if exp:
         print(f"{exp['runs_exceeding_foot_edge']} of {exp['runs']} runs went beyond the "
@@ -115,10 +116,10 @@ def run_report(args: argparse.Namespace) -> int:
     return 0
 
 
-def _text(value: Any) -> str:
+def _text(value: Any, unit: str) -> str:
     if value is None:
         return 'unknown'
-    return f'{value:.4g}' if isinstance(value, float) else str(value)
+    return f'{value:.4g} {unit}' if isinstance(value, float) else f'{value} {unit}'
 
 
 def run_runs(args: argparse.Namespace) -> int:

@@ -339,6 +339,33 @@ def _row(cells: Sequence[str]) -> str:
     return '| ' + ' | '.join(c.replace('|', '/') for c in cells) + ' |'
 
 
+def _seconds(value: Any) -> str:
+    return 'unknown' if value is None else f'{_fmt(value)} s'
+
+
+#: A nested run-description value shown inline when its JSON is at most this long.
+_INLINE_JSON = 120
+
+
+def _run_info_lines(info: dict[str, Any]) -> list[str]:
+    """Key facts of a run description as a list, then all of it folded as JSON."""
+    lines = []
+    for key, value in info.items():
+        if isinstance(value, (dict, list)):
+            text = json.dumps(value, sort_keys=True)
+            if len(text) <= _INLINE_JSON:
+                lines.append(f'- {key}: `{text}`')
+            elif isinstance(value, dict):          # one level down: laws.sagittal, ...
+                parts = {k: json.dumps(v, sort_keys=True) for k, v in value.items()}
+                if all(len(t) <= _INLINE_JSON for t in parts.values()):
+                    lines += [f'- {key}.{k}: `{t}`' for k, t in parts.items()]
+        else:
+            lines.append(f'- {key}: {_fmt(value)}')
+    lines += ['', '<details><summary>the whole run description (JSON)</summary>', '',
+              '```json', json.dumps(info, indent=1, sort_keys=True), '```', '', '</details>', '']
+    return lines
+
+
 def render_markdown(summary: dict[str, Any]) -> str:
     """The report as Markdown (figures beside it, linked by file name)."""
     runs = summary['runs']
@@ -392,12 +419,12 @@ def render_markdown(summary: dict[str, Any]) -> str:
     for m in runs:
         lines += ['', f'## Run {m["name"]}', '', f'Bag: `{m["bag"]}`; {m["messages"]} '
                   f'messages; outcome: {m["outcome"]}; control switch '
-                  f'{_fmt(m["control_switch_s"])} s; disturbance {_fmt(m["disturbance_s"])} s '
-                  f'({m["disturbance_source"]}).', '']
+                  f'{_seconds(m["control_switch_s"])}; disturbance '
+                  f'{_seconds(m["disturbance_s"])} ({m["disturbance_source"]}).', '']
         info = m.get('run_info')
         if info is not None:
-            lines += [f'Run description (from {m["run_info_source"]}):', '', '```json',
-                      json.dumps(info, indent=1, sort_keys=True), '```', '']
+            lines += [f'Run description (from {m["run_info_source"]}):', '']
+            lines += _run_info_lines(info)
         if m['unknown']:
             lines.append('Unknown:')
             lines += [f'- {u}' for u in m['unknown']]

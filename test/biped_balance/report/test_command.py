@@ -52,7 +52,7 @@ def test_report_text_output_of_one_plain_recording(make_bag, tmp_path, capsys):
     out = tmp_path / 'o'
     assert main(['report', str(bag), '--out', str(out), '--no-progress']) == 0
     text = capsys.readouterr().out
-    assert 'plain: outcome balance, settling x unknown' in text
+    assert 'plain: outcome balance, settling x unknown, peak CoP x 0.04 m' in text
     md = (out / 'report.md').read_text()
     assert 'the bag carries no run_info' in md and 'give --disturbance-time' in md
     assert main(['report', str(bag), '--out', str(out), '--disturbance-time', '3',

@@ -144,7 +144,10 @@ class McapScan:
                 msg = f'{self.path} is not an MCAP file (no MCAP magic at its start)'
                 raise McapError(msg)
             rec = bio.read(_RECORD_HEAD.size)
-            if len(rec) < _RECORD_HEAD.size or rec[0] != OP_HEADER:
+            if len(rec) < _RECORD_HEAD.size:        # cut in the header: no data at all
+                self._data_start = len(MAGIC) + len(rec)
+                return
+            if rec[0] != OP_HEADER:
                 msg = f'{self.path} is not an MCAP file (no Header record after the magic)'
                 raise McapError(msg)
             (_, length) = _RECORD_HEAD.unpack(rec)

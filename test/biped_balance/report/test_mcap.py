@@ -57,7 +57,7 @@ def test_cut_anywhere_keeps_every_message_before_the_cut(mcap_bag, tmp_path):
     ends = _ends_in_file(data, full)
     # Cut points: in the header, in the first chunk's header, inside each chunk (several
     # places), just after a chunk, in the summary, one byte short of the end.
-    cuts = [20, 60, 1000, 123_457, 700_001, len(data) // 2, 2_000_003, ends[-1] - 1,
+    cuts = [8, 12, 20, 60, 1000, 123_457, 700_001, len(data) // 2, 2_000_003, ends[-1] - 1,
             ends[-1], ends[-1] + 5, len(data) - 1]
     for cut in cuts:
         scan, got = _scan(_cut(src, tmp_path / f'cut_{cut}.mcap', cut))
@@ -65,7 +65,8 @@ def test_cut_anywhere_keeps_every_message_before_the_cut(mcap_bag, tmp_path):
         assert got == full[:expected], cut
         if cut < ends[-1]:
             assert scan.truncated and scan.stop_reason, cut
-    # A cut inside a chunk still yields that chunk's complete messages.
+    # A cut inside a chunk still yields that chunk's complete messages; a file of the magic
+    # alone is an MCAP file cut before any data, not a foreign file.
     assert 0 < sum(1 for e in ends if e <= 700_001) < len(full)
 
 

@@ -1,4 +1,4 @@
-"""Command line entry point `biped-balance`: simulate, analyze, lqr, figures."""
+"""Command line entry point `biped-balance`: simulate, analyze, lqr, figures, report, runs."""
 
 from __future__ import annotations
 
@@ -420,6 +420,10 @@ COMMANDS: list[Command] = [
 from biped_balance.lockstep.cli import RUN_COMMAND  # noqa: E402  (the `run` subcommand)
 
 COMMANDS.append(RUN_COMMAND)
+
+from biped_balance.report.command import REPORT_COMMAND, RUNS_COMMAND  # noqa: E402
+
+COMMANDS += [REPORT_COMMAND, RUNS_COMMAND]
 
 
 def _one_line(exc: BaseException) -> str:

@@ -1,0 +1,663 @@
+"""Shared pieces of the rclpy adapters: DDS set-up, signals, executor, hand-off, cycle, stats."""
+
+from __future__ import annotations
+
+import collections
+import math
+import os
+import signal
+import threading
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any, Final
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+from balance_controller.messages import (
+    DIAG_ERROR,
+    DIAG_OK,
+    DIAG_WARN,
+    DiagnosticData,
+    diagnostic_array,
+    ros_types,
+)
+
+#: The Fast DDS profile that keeps DDS on loopback (config/fastdds_localhost.xml).
+DDS_PROFILE_NAME: Final = 'fastdds_localhost.xml'
+
+#: QoS of the 1 kHz streams: the latest samples matter, a slow reader must not stall them.
+SENSOR_QOS: Final = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                               reliability=ReliabilityPolicy.RELIABLE)
+#: QoS of balance/state and run_info: a late joiner gets the last messages.
+LATCHED_QOS: Final = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20,
+                                reliability=ReliabilityPolicy.RELIABLE,
+                                durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: Executors the nodes accept for their `executor` parameter.
+EXECUTORS: Final = ('events', 'single')
+
+
+# -- environment, init, signals, executor ----------------------------------------------------
+
+
+def dds_profile_path() -> Path | None:
+    """The shipped loopback Fast DDS profile (source tree or install share), None if absent."""
+    from hardware_bridge.codec.params import config_search_dirs
+
+    for d in config_search_dirs():
+        if (d / DDS_PROFILE_NAME).is_file():
+            return d / DDS_PROFILE_NAME
+    return None
+
+
+def dds_environment() -> dict[str, str]:
+    """The environment variables that decide where DDS traffic goes ('' when unset)."""
+    keys = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'ROS_AUTOMATIC_DISCOVERY_RANGE', 'ROS_DOMAIN_ID',
+            'ROS_LOCALHOST_ONLY', 'RMW_IMPLEMENTATION')
+    return {k: os.environ.get(k, '') for k in keys}
+
+
+def log_dds_environment(node: Node) -> None:
+    """Log where DDS traffic may go; warn when the graph is not confined to this host."""
+    env = dds_environment()
+    text = ', '.join(f'{k}={v or "<unset>"}' for k, v in env.items())
+    if env['ROS_AUTOMATIC_DISCOVERY_RANGE'] != 'LOCALHOST' or not env[
+            'FASTRTPS_DEFAULT_PROFILES_FILE']:
+        node.get_logger().warning(
+            f'DDS is not confined to this host ({text}); for a private graph set '
+            f'FASTRTPS_DEFAULT_PROFILES_FILE={dds_profile_path()} '
+            'ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a ROS_DOMAIN_ID (docs/ros.md)')
+    else:
+        node.get_logger().info(f'DDS: {text}')
+
+
+def init_context(args: Sequence[str] | None = None,
+                 context: rclpy.context.Context | None = None) -> rclpy.context.Context:
+    """rclpy.init without rclpy's signal handlers (ours stop the cycle first, DESIGN §6).
+
+    Args:
+        args: command-line arguments (with --ros-args); None for sys.argv.
+        context: a context to initialise; None for the default one.
+
+    Returns:
+        The initialised context.
+    """
+    ctx = rclpy.get_default_context() if context is None else context
+    rclpy.init(args=None if args is None else list(args), context=ctx,
+               signal_handler_options=SignalHandlerOptions.NO)
+    return ctx
+
+
+class StopSignals:
+    """SIGINT / SIGTERM set an event instead of raising (the main thread then shuts down).
+
+    Use as a context manager in the main thread; the previous handlers are restored.
+
+    Attributes:
+        event: set by the first signal.
+        received: the signals received, in order.
+    """
+
+    def __init__(self) -> None:
+        self.event = threading.Event()
+        self.received: list[int] = []
+        self._old: dict[int, Any] = {}
+
+    def _handler(self, signum: int, _frame: object) -> None:
+        self.received.append(signum)
+        self.event.set()
+
+    def __enter__(self) -> StopSignals:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._old[sig] = signal.signal(sig, self._handler)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+
+def make_executor(kind: str, context: rclpy.context.Context) -> Any:
+    """An executor of `kind` ('events': rclpy.experimental.EventsExecutor, 'single').
+
+    Raises:
+        ValueError: an unknown kind.
+    """
+    if kind == 'events':
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    if kind == 'single':
+        return SingleThreadedExecutor(context=context)
+    msg = f'executor must be one of {EXECUTORS}, got {kind!r}'
+    raise ValueError(msg)
+
+
+class ExecutorThread:
+    """Spins an executor (`spin_once` with a short timeout) in a daemon thread until `stop()`.
+
+    `spin_once` rather than `spin`: EventsExecutor.shutdown() waits for a `spin()` that
+    only ends with the context, so the thread checks its own stop flag instead.
+
+    Args:
+        executor: the executor (nodes already added).
+        poll_s: spin_once timeout, s (how fast `stop()` is noticed).
+    """
+
+    def __init__(self, executor: Any, poll_s: float = 0.05) -> None:
+        self.executor = executor
+        self.poll_s = poll_s
+        self.error = ''
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name='ros-executor', daemon=True)
+
+    def _run(self) -> None:
+        try:
+            while not self._stop.is_set():
+                self.executor.spin_once(timeout_sec=self.poll_s)
+        except Exception as exc:  # report, never a traceback at exit
+            self.error = f'{type(exc).__name__}: {exc}'
+
+    def start(self) -> ExecutorThread:
+        """Start spinning."""
+        self._thread.start()
+        return self
+
+    def stop(self, timeout_s: float = 2.0) -> None:
+        """Stop spinning, join the thread, shut the executor down."""
+        self._stop.set()
+        self._thread.join(timeout_s)
+        try:
+            self.executor.shutdown()
+        except Exception as exc:  # an executor already shut down by the context
+            self.error = self.error or f'shutdown: {exc}'
+
+
+# -- hand-off, requests, timing --------------------------------------------------------------
+
+
+class HandOff:
+    """Bounded FIFO from the cycle thread to a publisher: `put` never blocks.
+
+    A full queue drops the new item and counts it. deque append/popleft are atomic, so
+    no lock is taken on either side.
+
+    Args:
+        capacity: items held at most.
+    """
+
+    def __init__(self, capacity: int = 256) -> None:
+        if capacity < 1:
+            msg = f'hand-off capacity must be >= 1, got {capacity}'
+            raise ValueError(msg)
+        self.capacity = capacity
+        self._q: collections.deque[Any] = collections.deque()
+        self.dropped = 0
+        self.put_count = 0
+
+    def put(self, item: Any) -> bool:
+        """Queue `item`; False (and counted in `dropped`) when full."""
+        if len(self._q) >= self.capacity:
+            self.dropped += 1
+            return False
+        self._q.append(item)
+        self.put_count += 1
+        return True
+
+    def drain(self, limit: int | None = None) -> list[Any]:
+        """Take the queued items (at most `limit`), oldest first."""
+        out = []
+        q = self._q
+        n = len(q) if limit is None else min(limit, len(q))
+        for _ in range(n):
+            out.append(q.popleft())
+        return out
+
+    def __len__(self) -> int:
+        return len(self._q)
+
+
+class Drainer:
+    """A thread that hands the items of a `HandOff` to `consume`, polling every `poll_s`.
+
+    Polling (instead of an event the cycle would set) keeps the cycle side free of locks.
+
+    Args:
+        handoff: the queue.
+        consume: called with each item; an exception is counted, never raised.
+        poll_s: sleep between polls when the queue is empty, s.
+        name: thread name.
+    """
+
+    def __init__(self, handoff: HandOff, consume: Callable[[Any], object],
+                 poll_s: float = 0.001, name: str = 'publisher') -> None:
+        self.handoff = handoff
+        self.consume = consume
+        self.poll_s = poll_s
+        self.errors = 0
+        self.last_error = ''
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            items = self.handoff.drain()
+            if not items:
+                time.sleep(self.poll_s)
+                continue
+            self._consume(items)
+        self._consume(self.handoff.drain())  # the last items (e.g. the final state)
+
+    def _consume(self, items: list[Any]) -> None:
+        for item in items:
+            try:
+                self.consume(item)
+            except Exception as exc:  # a publish on a shut-down context, a bad message
+                self.errors += 1
+                self.last_error = f'{type(exc).__name__}: {exc}'
+
+    def start(self) -> Drainer:
+        """Start the thread."""
+        self._thread.start()
+        return self
+
+    def stop(self, timeout_s: float = 2.0) -> None:
+        """Consume what is queued, then stop."""
+        self._stop.set()
+        self._thread.join(timeout_s)
+
+
+class CoreGate:
+    """Runs calls on a core in the thread that owns it (the cycle thread), from any thread.
+
+    A service or parameter callback calls `call(fn)`: while a cycle thread is attached the
+    call is queued, run by that thread at the start of its next cycle (`run_pending`), and
+    its result returned (or its exception re-raised); without one it runs at once.
+
+    Args:
+        timeout_s: how long `call` waits for the cycle thread.
+    """
+
+    def __init__(self, timeout_s: float = 2.0) -> None:
+        self.timeout_s = timeout_s
+        self.attached = False
+        self._q: collections.deque[tuple[Callable[[], Any], threading.Event, list]] = (
+            collections.deque())
+
+    def call(self, fn: Callable[[], Any]) -> Any:
+        """Run `fn()` in the core's thread and return its result.
+
+        Raises:
+            TimeoutError: the cycle thread did not run it within `timeout_s`.
+        """
+        if not self.attached:
+            return fn()
+        done = threading.Event()
+        box: list = []
+        self._q.append((fn, done, box))
+        if not done.wait(self.timeout_s):
+            msg = f'the cycle thread did not answer within {self.timeout_s} s'
+            raise TimeoutError(msg)
+        ok, value = box[0]
+        if not ok:
+            raise value
+        return value
+
+    def run_pending(self) -> None:
+        """Run the queued calls (the cycle thread, at a cycle start)."""
+        q = self._q
+        while q:
+            fn, done, box = q.popleft()
+            try:
+                box.append((True, fn()))
+            except Exception as exc:  # handed back to the caller
+                box.append((False, exc))
+            done.set()
+
+
+class WindowStats:
+    """Samples of one quantity (µs) since the last `summary()`: mean, p99, max.
+
+    The writer (cycle thread) stores into a preallocated ring and never allocates or
+    locks; the reader copies. At most `size` samples of a window are kept (the latest).
+
+    Args:
+        size: ring size.
+    """
+
+    def __init__(self, size: int = 4096) -> None:
+        self._ring = np.zeros(size, dtype=np.float64)
+        self._size = size
+        self._n = 0
+        self._read = 0
+        self.total = 0
+
+    def add(self, value_us: float) -> None:
+        """Record one sample."""
+        self._ring[self._n % self._size] = value_us
+        self._n += 1
+
+    def summary(self) -> tuple[int, float, float, float]:
+        """(count, mean, p99, max) of the samples since the previous call (NaN when none)."""
+        n, start = self._n, self._read
+        self._read = n
+        count = n - start
+        if count <= 0:
+            return 0, math.nan, math.nan, math.nan
+        k = min(count, self._size)
+        idx = np.arange(n - k, n) % self._size
+        v = self._ring[idx]
+        return count, float(v.mean()), float(np.percentile(v, 99)), float(v.max())
+
+
+def try_realtime(priority: int) -> str:
+    """Ask SCHED_FIFO `priority` for the calling thread; return what was granted (text).
+
+    Args:
+        priority: 0 = do not ask (keep SCHED_OTHER).
+    """
+    if priority <= 0:
+        return 'SCHED_OTHER (not requested)'
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (OSError, AttributeError) as exc:
+        return f'SCHED_OTHER (SCHED_FIFO {priority} refused: {exc})'
+    return f'SCHED_FIFO {priority}'
+
+
+class DeadlineLoop:
+    """A thread calling `step(now_s)` at absolute monotonic deadlines t0 + k * period.
+
+    Like hardware_bridge.bridge.LiveLoop (sleep to the next absolute deadline, a late
+    cycle starts at once, deadlines more than a period gone are skipped and counted) but
+    running in its own thread with windowed statistics readable while it runs.
+
+    Args:
+        step: the cycle, called with time.monotonic() at the cycle start; an exception
+            stops the loop (kept in `error`) so the owner's shutdown still runs.
+        period_s: the period, s.
+        name: thread name.
+        realtime_priority: SCHED_FIFO priority asked by the thread (0: none).
+        before: called once in the thread before the first cycle (e.g. open the buses).
+        after: called once in the thread after the last cycle (e.g. the zero-torque
+            shutdown cycles), also when `step` raised.
+
+    Attributes:
+        period_err: |start - deadline| per cycle, µs.
+        period: start-to-start period, µs.
+        busy: step duration, µs.
+        overruns: cycles ending after the next deadline.
+        missed: deadlines skipped.
+        cycles: cycles run.
+        granted: the scheduling policy granted.
+    """
+
+    def __init__(self, step: Callable[[float], object], period_s: float = 0.001,
+                 name: str = 'cycle', realtime_priority: int = 0,
+                 before: Callable[[], object] | None = None,
+                 after: Callable[[], object] | None = None) -> None:
+        if not (period_s > 0 and math.isfinite(period_s)):
+            msg = f'cycle period must be finite and > 0 s, got {period_s}'
+            raise ValueError(msg)
+        self.step = step
+        self.period_ns = round(period_s * 1e9)
+        self.realtime_priority = realtime_priority
+        self.before = before
+        self.after = after
+        self.period_err = WindowStats()
+        self.period = WindowStats()
+        self.busy = WindowStats()
+        self.overruns = 0
+        self.missed = 0
+        self.cycles = 0
+        self.granted = ''
+        self.error: BaseException | None = None
+        self.after_error: BaseException | None = None
+        self._stop = threading.Event()
+        self._started = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+
+    def start(self) -> DeadlineLoop:
+        """Start the thread (returns once it runs)."""
+        self._thread.start()
+        self._started.wait(5.0)
+        return self
+
+    def stop(self, timeout_s: float = 5.0) -> None:
+        """Stop after the current cycle, run `after`, join."""
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout_s)
+
+    @property
+    def running(self) -> bool:
+        """The thread is alive."""
+        return self._thread.is_alive()
+
+    def _run(self) -> None:
+        self.granted = try_realtime(self.realtime_priority)
+        try:
+            if self.before is not None:
+                self.before()
+        except BaseException as exc:
+            self.error = exc
+            self._started.set()
+            return
+        self._started.set()
+        clock = time.monotonic_ns
+        period = self.period_ns
+        stop = self._stop
+        t0 = clock()
+        k = 0
+        last = None
+        try:
+            while not stop.is_set():
+                deadline = t0 + k * period
+                now = clock()
+                if now < deadline:
+                    time.sleep((deadline - now) * 1e-9)
+                    now = clock()
+                self.step(now * 1e-9)
+                end = clock()
+                self.period_err.add((now - deadline) * 1e-3)
+                self.busy.add((end - now) * 1e-3)
+                if last is not None:
+                    self.period.add((now - last) * 1e-3)
+                last = now
+                self.cycles += 1
+                k += 1
+                if end > t0 + k * period:
+                    self.overruns += 1
+                    behind = (end - t0) // period
+                    if behind > k:
+                        self.missed += behind - k
+                        k = behind
+        except BaseException as exc:  # kept for the owner; the shutdown below still runs
+            self.error = exc
+        finally:
+            if self.after is not None:
+                try:
+                    self.after()
+                except BaseException as exc:
+                    self.after_error = exc
+
+
+# -- parameters ------------------------------------------------------------------------------
+
+
+def describe(description: str, unit: str = '', lo: float | None = None,
+             hi: float | None = None, *, integer: bool = False,
+             read_only: bool = False) -> ParameterDescriptor:
+    """A ParameterDescriptor: description with its unit and range (checked by rclpy too)."""
+    text = description + (f' [{unit}]' if unit else '')
+    kwargs: dict[str, Any] = {'description': text, 'read_only': read_only}
+    if lo is not None and hi is not None:
+        if integer:
+            kwargs['integer_range'] = [IntegerRange(from_value=int(lo), to_value=int(hi),
+                                                    step=0)]
+        else:
+            kwargs['floating_point_range'] = [FloatingPointRange(
+                from_value=float(lo), to_value=float(hi), step=0.0)]
+        kwargs['additional_constraints'] = f'{lo} <= value <= {hi}'
+    return ParameterDescriptor(**kwargs)
+
+
+def declare(node: Node, name: str, default: Any, description: str, unit: str = '',
+            lo: float | None = None, hi: float | None = None, *,
+            read_only: bool = False) -> Any:
+    """Declare a parameter with a descriptor and return its value (overrides applied)."""
+    integer = isinstance(default, int) and not isinstance(default, bool)
+    desc = describe(description, unit, lo, hi, integer=integer, read_only=read_only)
+    return node.declare_parameter(name, default, desc).value
+
+
+def refuse(reason: str) -> SetParametersResult:
+    """A parameter callback's refusal with its reason."""
+    return SetParametersResult(successful=False, reason=reason)
+
+
+def accept() -> SetParametersResult:
+    """A parameter callback's acceptance."""
+    return SetParametersResult(successful=True, reason='')
+
+
+def finite_refusal(params: Sequence[Any]) -> str | None:
+    """Why a parameter change must be refused for a non-finite number (None if all finite)."""
+    for p in params:
+        v = p.value
+        values = v if isinstance(v, (list, tuple)) else [v]
+        for x in values:
+            if isinstance(x, float) and not math.isfinite(x):
+                return f'{p.name}: {x} is not finite'
+    return None
+
+
+# -- diagnostics -----------------------------------------------------------------------------
+
+
+class Diagnostics:
+    """Publishes diagnostic_msgs/DiagnosticArray on /diagnostics from plain statuses.
+
+    Args:
+        node: the publishing node.
+    """
+
+    def __init__(self, node: Node) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        self.types = ros_types()
+        self._pub = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
+
+    def publish(self, stamp_s: float, statuses: Sequence[DiagnosticData]) -> None:
+        """Publish one array."""
+        self._pub.publish(diagnostic_array(self.types, stamp_s, statuses))
+
+
+def loop_values(loop: DeadlineLoop) -> tuple[tuple[str, Any], ...]:
+    """The /diagnostics key-values of a cycle loop over the last window (µs)."""
+    n, err_mean, err_p99, err_max = loop.period_err.summary()
+    _, per_mean, per_p99, per_max = loop.period.summary()
+    _, busy_mean, busy_p99, busy_max = loop.busy.summary()
+    return (('cycles_in_window', n), ('period_mean_us', per_mean), ('period_p99_us', per_p99),
+            ('period_max_us', per_max), ('period_error_mean_us', err_mean),
+            ('period_error_p99_us', err_p99), ('period_error_max_us', err_max),
+            ('cycle_busy_mean_us', busy_mean), ('cycle_busy_p99_us', busy_p99),
+            ('cycle_busy_max_us', busy_max), ('overruns', loop.overruns),
+            ('missed_deadlines', loop.missed), ('cycles', loop.cycles),
+            ('scheduling', loop.granted))
+
+
+def level_of(faults: Sequence[str], warnings: Sequence[str] = ()) -> int:
+    """DIAG_ERROR with faults, DIAG_WARN with warnings only, else DIAG_OK."""
+    if faults:
+        return DIAG_ERROR
+    return DIAG_WARN if warnings else DIAG_OK
+
+
+# -- executables -----------------------------------------------------------------------------
+
+
+def executor_kind(node: Node) -> str:
+    """Declare (once) and return the node's `executor` parameter."""
+    if not node.has_parameter('executor'):
+        node.declare_parameter('executor', 'events', describe(
+            "executor spinning the node: 'events' (rclpy.experimental.EventsExecutor) or "
+            "'single' (SingleThreadedExecutor)", read_only=True))
+    kind = node.get_parameter('executor').value
+    if kind not in EXECUTORS:
+        msg = f'executor must be one of {EXECUTORS}, got {kind!r}'
+        raise ValueError(msg)
+    return kind
+
+
+def run_standalone(make_nodes: Callable[..., Any], args: Sequence[str]) -> int:
+    """Run nodes until SIGINT / SIGTERM, then stop them in order and exit 0 (no traceback).
+
+    Order on a signal: the nodes' `stop()` (a cycle thread ends, the bridge sends its
+    zero-torque frames), the executor, `destroy_node()`, `rclpy.shutdown()`.
+
+    Args:
+        make_nodes: called with `context=`; returns a node or a list of nodes (each may
+            have `start()` / `stop()`).
+        args: the command line (sys.argv).
+
+    Returns:
+        The exit code: 0 after a signal, 1 when start-up failed (reason on stderr).
+    """
+    import faulthandler
+    import sys
+
+    from hardware_bridge.codec.params import ConfigError
+
+    faulthandler.register(signal.SIGUSR1, all_threads=True)  # kill -USR1: thread stacks
+    with StopSignals() as signals:
+        ctx = init_context(args)
+        nodes: list[Any] = []
+        runner = None
+        code = 0
+        try:
+            made = make_nodes(context=ctx)
+            nodes = list(made) if isinstance(made, (list, tuple)) else [made]
+            executor = make_executor(executor_kind(nodes[0]), ctx)
+            for n in nodes:
+                executor.add_node(n)
+            for n in nodes:
+                if hasattr(n, 'start'):
+                    n.start()
+            runner = ExecutorThread(executor).start()
+            while not signals.event.wait(0.2):
+                if any(getattr(getattr(n, 'loop', None), 'error', None) for n in nodes):
+                    code = 1
+                    break
+        except (ConfigError, ValueError, OSError, RuntimeError) as exc:
+            print(f'error: {exc}', file=sys.stderr)
+            code = 1
+        finally:
+            for n in reversed(nodes):
+                if hasattr(n, 'stop'):
+                    n.stop()
+            for n in nodes:
+                loop = getattr(n, 'loop', None)
+                if loop is not None and loop.error is not None:
+                    print(f'error: cycle stopped: {type(loop.error).__name__}: {loop.error}',
+                          file=sys.stderr)
+                    code = 1
+            if runner is not None:
+                runner.stop()
+            for n in nodes:
+                n.destroy_node()
+            if ctx.ok():
+                rclpy.shutdown(context=ctx)
+    return code

@@ -1,0 +1,307 @@
+"""hardware_bridge node: BridgeCore on python-can in its own 1 kHz cycle thread (DESIGN §2)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import struct
+import sys
+import time
+from collections.abc import Sequence
+from typing import Any
+
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from balance_controller.messages import (
+    DiagnosticData,
+    float64_multi_array_from,
+    joint_state_from,
+    read_joint_state,
+    ros_types,
+    wrench_stamped_from,
+)
+from balance_controller.nodes.common import (
+    SENSOR_QOS,
+    CoreGate,
+    DeadlineLoop,
+    Diagnostics,
+    Drainer,
+    HandOff,
+    accept,
+    declare,
+    finite_refusal,
+    level_of,
+    log_dds_environment,
+    loop_values,
+    refuse,
+)
+from hardware_bridge.bridge import BridgeCore, BridgeOutputs, load_bridge_config
+from hardware_bridge.mock import load_mock_config
+from hardware_bridge.nodes.rig import Rig, with_bus_override
+
+#: Command faults: consequences of what the controller sends, not of the sensors.
+COMMAND_FAULT_KINDS = frozenset({'command_missing', 'command_stale', 'command_invalid'})
+
+_STAMP = struct.Struct('<iI')  # CDR: 4-byte encapsulation header, then header.stamp
+
+
+def sensor_faults(faults: Sequence[str]) -> tuple[str, ...]:
+    """The bridge faults that are not about the command (what a controller must react to)."""
+    out = []
+    for f in faults:
+        kind, _, rest = f.partition(':')
+        if kind == 'fault_latched':
+            kind = rest.strip().partition(':')[0]
+        if kind not in COMMAND_FAULT_KINDS:
+            out.append(f)
+    return tuple(out)
+
+
+def raw_stamp_s(data: bytes) -> float:
+    """header.stamp (s) of a serialised message that starts with a std_msgs/Header."""
+    sec, nanosec = _STAMP.unpack_from(data, 4)
+    return sec + nanosec * 1e-9
+
+
+class BridgePublisher:
+    """The bridge's publishers: BridgeOutputs -> joint_states, wrenches, load_cells.
+
+    Args:
+        node: the node that owns the publishers.
+    """
+
+    def __init__(self, node: Node) -> None:
+        from geometry_msgs.msg import WrenchStamped
+        from std_msgs.msg import Float64MultiArray
+
+        self.types = ros_types()
+        self.joint_states = node.create_publisher(JointState, 'joint_states', SENSOR_QOS)
+        self.left = node.create_publisher(WrenchStamped, 'left_foot/wrench', SENSOR_QOS)
+        self.right = node.create_publisher(WrenchStamped, 'right_foot/wrench', SENSOR_QOS)
+        self.cells = node.create_publisher(Float64MultiArray, 'load_cells', SENSOR_QOS)
+
+    def publish(self, out: BridgeOutputs) -> None:
+        """Publish one cycle's outputs."""
+        t = self.types
+        self.joint_states.publish(joint_state_from(t, out.joint_state))
+        self.left.publish(wrench_stamped_from(t, out.left_wrench))
+        self.right.publish(wrench_stamped_from(t, out.right_wrench))
+        self.cells.publish(float64_multi_array_from(t, out.load_cells))
+
+
+def bridge_status(name: str, bridge: BridgeCore, out: BridgeOutputs | None,
+                  extra: Sequence[tuple[str, Any]] = ()) -> DiagnosticData:
+    """The /diagnostics status of a bridge core (faults, counters, shutdown)."""
+    d = bridge.diagnostics()
+    faults = out.faults if out is not None else ()
+    warnings = out.warnings if out is not None else ()
+    values = [
+        ('torque_enabled', out.torque_enabled if out is not None else False),
+        ('sensors_valid', out.sensors_valid if out is not None else False),
+        ('faults', '; '.join(faults)), ('warnings', '; '.join(warnings)),
+        ('latched_fault', d.latched_fault), ('frames_sent', d.frames_sent),
+        ('frames_received', sum(d.frames_received.values())),
+        ('frames_lost', sum(d.frames_lost.values())), ('bus_errors', d.bus_errors),
+        ('last_error', d.last_error), ('command_rejects', d.command_rejects),
+        ('dac_ack_lag', d.dac_ack_lag), ('tare_active', d.tare_active),
+        ('buses_up', ','.join(f'{k}={v}' for k, v in d.buses_up.items())),
+        ('shutdown_frames_sent', d.shutdown_frames_sent),
+        ('shutdown_error', d.shutdown_error), *extra]
+    message = faults[0] if faults else ('warnings: ' + warnings[0] if warnings else 'ok')
+    return DiagnosticData(name=name, level=level_of(faults, warnings), message=message,
+                          hardware_id='can:' + ','.join(
+                              f'{b.interface}/{b.channel}' for b in bridge.config.layout.buses),
+                          values=tuple(values))
+
+
+def tare(gate: CoreGate, bridge: BridgeCore, response: Any) -> Any:
+    """Serve ~/tare: start a tare in the cycle thread; the refusal reason on failure."""
+    def start() -> str:
+        bridge.start_tare()
+        return 'tare started'
+
+    try:
+        response.message = gate.call(start)
+        response.success = True
+    except (RuntimeError, ValueError, TimeoutError) as exc:
+        response.success = False
+        response.message = str(exc)
+    return response
+
+
+def shutdown_cycles(bridge: BridgeCore, period_s: float, max_s: float = 5.0) -> None:
+    """begin_shutdown() and run cycles at the period until the zero frames are delivered."""
+    bridge.begin_shutdown()
+    deadline = time.monotonic() + max_s
+    next_t = time.monotonic()
+    while not bridge.shutdown_complete and time.monotonic() < deadline:
+        bridge.cycle(time.monotonic())
+        next_t += period_s
+        pause = next_t - time.monotonic()
+        if pause > 0:
+            time.sleep(pause)
+
+
+class HardwareBridgeNode(Node):
+    """The bridge as a node: a cycle thread at the layout's rate runs BridgeCore.cycle.
+
+    Standalone (`hardware_bridge` executable, distributed mode): joint_commands from the
+    graph are handed to the cycle thread (the core is only touched there) and applied by
+    its next cycle; with `mock: true` the mock robot runs in the same thread on a private
+    virtual bus (python-can `virtual` buses exist inside one process only).
+
+    Args:
+        context: the rclpy context.
+        parameter_overrides: parameters instead of the command line.
+        cli_args: ROS arguments (e.g. --params-file).
+    """
+
+    def __init__(self, *, context: Any = None, parameter_overrides: list | None = None,
+                 cli_args: list[str] | None = None) -> None:
+        super().__init__('hardware_bridge', context=context,
+                         parameter_overrides=parameter_overrides, cli_args=cli_args)
+        self.config_file = declare(self, 'config_file', 'hardware_bridge.yaml',
+                                   'bridge parameter YAML (path or name in config/)',
+                                   read_only=True)
+        self.interface = declare(self, 'interface', '', "python-can interface override "
+                                 "('' = the file's; 'socketcan', 'virtual')", read_only=True)
+        self.channel = declare(self, 'channel', '', "CAN channel override ('' = the file's; "
+                               'comma-separated for several buses)', read_only=True)
+        self.command_publisher = declare(
+            self, 'command_publisher', '', "fully qualified node allowed to publish "
+            "joint_commands ('' = any; another publisher on the topic blocks every command)")
+        self.publish_rate_hz = declare(self, 'publish_rate_hz', 1000.0,
+                                       'rate of the sensor topics', 'Hz', 1.0, 1000.0)
+        self.mock_enabled = declare(self, 'mock', False, 'host the mock robot on a private '
+                                    'virtual bus in this process', read_only=True)
+        self.mock_config_file = declare(self, 'mock_config_file', 'mock_hardware.yaml',
+                                        'mock parameter YAML', read_only=True)
+        self.realtime_priority = declare(self, 'realtime_priority', 0, 'SCHED_FIFO priority '
+                                         'of the cycle thread (0 = none)', '', 0, 99,
+                                         read_only=True)
+        self.add_on_set_parameters_callback(self._on_parameters)
+        log_dds_environment(self)
+
+        config = load_bridge_config(self.config_file)
+        config = dataclasses.replace(config, layout=with_bus_override(
+            config.layout, self.interface, self.channel))
+        mock_config = load_mock_config(self.mock_config_file) if self.mock_enabled else None
+        self.rig = Rig(config, mock_config)
+        self.bridge = self.rig.bridge
+        self.period_s = 1.0 / config.loop_rate_hz
+        self.gate = CoreGate()
+        self.handoff = HandOff(256)
+        self.publisher = BridgePublisher(self)
+        self.diagnostics = Diagnostics(self)
+        self._pending_command: tuple[float, tuple[str, ...], tuple[float, ...]] | None = None
+        self._blocked_reason = ''
+        self.commands_received = 0
+        self.commands_blocked = 0
+        self._last_out: BridgeOutputs | None = None
+        self._next_publish_s = -math.inf
+        self.create_subscription(JointState, 'joint_commands', self._on_command, SENSOR_QOS)
+        self.create_service(Trigger, '~/tare', lambda _req, res: tare(self.gate, self.bridge,
+                                                                      res))
+        self.create_timer(1.0, self._publish_diagnostics)
+        self.loop = DeadlineLoop(self._cycle, self.period_s, name='bridge-cycle',
+                                 realtime_priority=self.realtime_priority,
+                                 before=lambda: self.bridge.open(time.monotonic()),
+                                 after=self._shutdown)
+        self.drainer = Drainer(self.handoff, self.publisher.publish, name='bridge-publish')
+
+    def start(self) -> None:
+        """Start the cycle and publisher threads."""
+        self.gate.attached = True
+        self.drainer.start()
+        self.loop.start()
+        self.get_logger().info(
+            f'cycle at {1 / self.period_s:.0f} Hz ({self.loop.granted}); buses '
+            f'{[f"{b.interface}/{b.channel}" for b in self.rig.config.layout.buses]}'
+            f'{"; mock robot in-process" if self.rig.mock else ""}')
+
+    def stop(self) -> None:
+        """Stop the cycle (zero-torque shutdown cycles), then the publisher; close buses."""
+        self.loop.stop()
+        self.gate.attached = False
+        self.drainer.stop()
+        self.rig.close()
+
+    # -- cycle thread ---------------------------------------------------------------------
+
+    def _cycle(self, now_s: float) -> None:
+        self.gate.run_pending()
+        cmd = self._pending_command
+        if cmd is not None:
+            self._pending_command = None
+            self.bridge.set_command(*cmd)
+        self.rig.mock_cycle(now_s)
+        out = self.bridge.cycle(now_s)
+        self._last_out = out
+        if now_s >= self._next_publish_s:
+            self._next_publish_s = max(self._next_publish_s + 1.0 / self.publish_rate_hz,
+                                       now_s - self.period_s)
+            self.handoff.put(out)
+
+    def _shutdown(self) -> None:
+        shutdown_cycles(self.bridge, self.period_s)
+
+    # -- executor thread ------------------------------------------------------------------
+
+    def _on_command(self, msg: JointState) -> None:
+        self.commands_received += 1
+        if self._blocked_reason:
+            self.commands_blocked += 1
+            return
+        f = read_joint_state(msg)
+        self._pending_command = (f.stamp_s, f.name, f.effort)
+
+    def _check_command_sources(self) -> None:
+        allowed = self.command_publisher.strip()
+        if not allowed:
+            self._blocked_reason = ''
+            return
+        allowed = allowed if allowed.startswith('/') else '/' + allowed
+        others = sorted({_fq(i.node_namespace, i.node_name)
+                         for i in self.get_publishers_info_by_topic(
+                             self.resolve_topic_name('joint_commands'))} - {allowed})
+        self._blocked_reason = (f'joint_commands has publishers other than {allowed}: '
+                                f'{", ".join(others)}' if others else '')
+
+    def _on_parameters(self, params: list) -> Any:
+        reason = finite_refusal(params)
+        if reason:
+            return refuse(reason)
+        for p in params:
+            if p.name == 'publish_rate_hz':
+                self.publish_rate_hz = float(p.value)
+            elif p.name == 'command_publisher':
+                self.command_publisher = str(p.value)
+        return accept()
+
+    def _publish_diagnostics(self) -> None:
+        self._check_command_sources()
+        extra = (*loop_values(self.loop), ('handoff_dropped', self.handoff.dropped),
+                 ('publish_errors', self.drainer.errors),
+                 ('commands_received', self.commands_received),
+                 ('commands_blocked', self.commands_blocked),
+                 ('command_source_block', self._blocked_reason))
+        status = bridge_status(f'{self.get_fully_qualified_name()}: bridge', self.bridge,
+                               self._last_out, extra)
+        self.diagnostics.publish(time.monotonic(), [status])
+
+
+def _fq(namespace: str, name: str) -> str:
+    return (namespace.rstrip('/') + '/' + name) if namespace != '/' else '/' + name
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of the `hardware_bridge` executable."""
+    from balance_controller.nodes.common import run_standalone
+
+    return run_standalone(HardwareBridgeNode, sys.argv if args is None else args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -37,7 +37,7 @@ from balance_controller.nodes.common import (
     loop_values,
     refuse,
 )
-from hardware_bridge.bridge import BridgeCore, BridgeOutputs, load_bridge_config
+from hardware_bridge.bridge import BridgeConfig, BridgeCore, BridgeOutputs, load_bridge_config
 from hardware_bridge.mock import load_mock_config
 from hardware_bridge.nodes.rig import Rig, with_bus_override
 
@@ -47,22 +47,21 @@ COMMAND_FAULT_KINDS = frozenset({'command_missing', 'command_stale', 'command_in
 _STAMP = struct.Struct('<iI')  # CDR: 4-byte encapsulation header, then header.stamp
 
 
-def sensor_faults(faults: Sequence[str]) -> tuple[str, ...]:
-    """The bridge faults that are not about the command (what a controller must react to)."""
-    out = []
-    for f in faults:
-        kind, _, rest = f.partition(':')
-        if kind == 'fault_latched':
-            kind = rest.strip().partition(':')[0]
-        if kind not in COMMAND_FAULT_KINDS:
-            out.append(f)
-    return tuple(out)
+def upstream_faults(faults: Sequence[str]) -> tuple[str, ...]:
+    """The bridge faults a controller must react to: all but this cycle's command faults.
+
+    `command_missing` / `command_stale` / `command_invalid` describe what the controller
+    itself sent (nothing, while it waits in INIT): passing them back would keep it waiting
+    forever. A latched fault (`fault_latched: ...`, whatever its cause) stays: the bridge
+    holds zero torque until its reset.
+    """
+    return tuple(f for f in faults if f.partition(':')[0] not in COMMAND_FAULT_KINDS)
 
 
-def raw_stamp_s(data: bytes) -> float:
-    """header.stamp (s) of a serialised message that starts with a std_msgs/Header."""
+def raw_stamp_ns(data: bytes) -> int:
+    """header.stamp (integer ns) of a serialised message that starts with a std_msgs/Header."""
     sec, nanosec = _STAMP.unpack_from(data, 4)
-    return sec + nanosec * 1e-9
+    return sec * 1_000_000_000 + nanosec
 
 
 class BridgePublisher:
@@ -116,6 +115,39 @@ def bridge_status(name: str, bridge: BridgeCore, out: BridgeOutputs | None,
                           values=tuple(values))
 
 
+def declare_bridge(node: Node) -> dict[str, Any]:
+    """Declare the bridge's configuration parameters (read-only) and return their values."""
+    return {
+        'config_file': declare(node, 'config_file', 'hardware_bridge.yaml',
+                               'bridge parameter YAML (path or name in config/)',
+                               read_only=True),
+        'interface': declare(node, 'interface', '', "python-can interface override "
+                             "('' = the file's; 'socketcan', 'virtual')", read_only=True),
+        'channel': declare(node, 'channel', '', "CAN channel override ('' = the file's; "
+                           'comma-separated for several buses)', read_only=True),
+    }
+
+
+def bridge_config(params: dict[str, Any]) -> BridgeConfig:
+    """The bridge configuration of `declare_bridge`'s values (file + bus override).
+
+    Raises:
+        ConfigError: a bad file; ValueError: a bad override.
+    """
+    config = load_bridge_config(params['config_file'])
+    return dataclasses.replace(config, layout=with_bus_override(
+        config.layout, params['interface'], params['channel']))
+
+
+def reset_faults(gate: CoreGate, bridge: BridgeCore, response: Any) -> Any:
+    """Serve ~/reset: ask the bridge to clear its latched fault (applied by the next cycle)."""
+    latched = gate.call(lambda: (bridge.latched_fault, bridge.reset_faults())[0])
+    response.success = True
+    response.message = (f'reset requested: clears {latched!r} if no fault is active in the '
+                        'next cycle' if latched else 'no latched fault')
+    return response
+
+
 def tare(gate: CoreGate, bridge: BridgeCore, response: Any) -> Any:
     """Serve ~/tare: start a tare in the cycle thread; the refusal reason on failure."""
     def start() -> str:
@@ -162,13 +194,10 @@ class HardwareBridgeNode(Node):
                  cli_args: list[str] | None = None) -> None:
         super().__init__('hardware_bridge', context=context,
                          parameter_overrides=parameter_overrides, cli_args=cli_args)
-        self.config_file = declare(self, 'config_file', 'hardware_bridge.yaml',
-                                   'bridge parameter YAML (path or name in config/)',
-                                   read_only=True)
-        self.interface = declare(self, 'interface', '', "python-can interface override "
-                                 "('' = the file's; 'socketcan', 'virtual')", read_only=True)
-        self.channel = declare(self, 'channel', '', "CAN channel override ('' = the file's; "
-                               'comma-separated for several buses)', read_only=True)
+        p = declare_bridge(self)
+        self.config_file = p['config_file']
+        self.interface = p['interface']
+        self.channel = p['channel']
         self.command_publisher = declare(
             self, 'command_publisher', '', "fully qualified node allowed to publish "
             "joint_commands ('' = any; another publisher on the topic blocks every command)")
@@ -184,9 +213,7 @@ class HardwareBridgeNode(Node):
         self.add_on_set_parameters_callback(self._on_parameters)
         log_dds_environment(self)
 
-        config = load_bridge_config(self.config_file)
-        config = dataclasses.replace(config, layout=with_bus_override(
-            config.layout, self.interface, self.channel))
+        config = bridge_config(p)
         mock_config = load_mock_config(self.mock_config_file) if self.mock_enabled else None
         self.rig = Rig(config, mock_config)
         self.bridge = self.rig.bridge
@@ -204,6 +231,8 @@ class HardwareBridgeNode(Node):
         self.create_subscription(JointState, 'joint_commands', self._on_command, SENSOR_QOS)
         self.create_service(Trigger, '~/tare', lambda _req, res: tare(self.gate, self.bridge,
                                                                       res))
+        self.create_service(Trigger, '~/reset', lambda _req, res: reset_faults(
+            self.gate, self.bridge, res))
         self.create_timer(1.0, self._publish_diagnostics)
         self.loop = DeadlineLoop(self._cycle, self.period_s, name='bridge-cycle',
                                  realtime_priority=self.realtime_priority,

@@ -80,9 +80,11 @@ class Rig:
                  bus_factory: Callable[[BusConfig], can.BusABC] | None = None) -> None:
         self.mock: MockHardware | None = None
         self._mock_buses: list[can.BusABC] = []
+        self.prefix = ''
+
         factory = bus_factory or default_bus_factory
         if mock_config is not None:
-            prefix = f'biped-rig{next(_ids)}-'
+            prefix = self.prefix = f'biped-rig{next(_ids)}-'
 
             def factory(bus: BusConfig) -> can.BusABC:
                 return can.Bus(interface='virtual', channel=prefix + bus.channel, fd=bus.fd,
@@ -108,6 +110,10 @@ class Rig:
         if self.mock_origin_s is None:
             self.mock_origin_s = now_s
         self.mock.cycle(now_s - self.mock_origin_s)
+
+    def channel_of(self, bus: BusConfig) -> str:
+        """The python-can channel a bus of the layout is opened on (private with a mock)."""
+        return self.prefix + bus.channel if self.mock is not None else bus.channel
 
     def close(self) -> None:
         """Close the bridge (its last zero frames) and the mock's buses."""

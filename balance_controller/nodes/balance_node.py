@@ -1,0 +1,348 @@
+"""balance node: BalanceSupervisor between the sensor topics and joint_commands (DESIGN §2, §6)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import time
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, Final
+
+from geometry_msgs.msg import WrenchStamped
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, String
+from std_srvs.srv import Trigger
+
+from balance_controller.control_law import BalanceLaw, LawKind
+from balance_controller.cop_estimator import CopEstimate, CopEstimator
+from balance_controller.messages import (
+    DIAG_ERROR,
+    DIAG_OK,
+    DIAG_WARN,
+    DiagnosticData,
+    joint_state,
+    json_string,
+    read_float64_multi_array,
+    read_joint_state,
+    read_wrench,
+    ros_types,
+)
+from balance_controller.model import PlaneParams
+from balance_controller.model.joints import CELL_NAMES
+from balance_controller.nodes.common import (
+    LATCHED_QOS,
+    SENSOR_QOS,
+    CoreGate,
+    Diagnostics,
+    accept,
+    declare,
+    finite_refusal,
+    log_dds_environment,
+    refuse,
+)
+from balance_controller.nodes.cop_estimator_node import declare_estimator
+from balance_controller.supervisor import (
+    PAPER_PILOT_LAW,
+    PLANES,
+    BalanceSupervisor,
+    SupervisorCommand,
+    SupervisorConfig,
+    SupervisorInputs,
+    SupervisorState,
+)
+
+#: Gains settable at run time, per plane: field -> (description, unit, lo, hi).
+GAIN_PARAMETERS: Final[dict[str, tuple[str, str, float, float]]] = {
+    'kd': ('K_d, damping of law (20)', 'N·m·s/rad', 0.0, 100.0),
+    'kp': ('K_p, stiffness of law (20)', 'N·m/rad', 0.0, 1000.0),
+    'kf': ('K_f, integral gain on the CoP error (CoP form) or force error', 'N·m/(m·s)',
+           0.0, 100000.0),
+    'pd_m': ('P_d, desired CoP of law (20)', 'm', -0.2, 0.2),
+    'dalpha_rad': ('dalpha, gravity compensation angle error of law (22)', 'rad', -0.5, 0.5),
+}
+
+#: Model parameters per plane (read-only): PlaneParams field -> (description, unit, lo, hi).
+MODEL_PARAMETERS: Final[dict[str, tuple[str, str, float, float]]] = {
+    'body_mass_kg': ('M, body mass above the ankles', 'kg', 0.01, 1000.0),
+    'com_distance_m': ('L, ankle to body CoM', 'm', 0.001, 10.0),
+    'body_inertia_kgm2': ('I, body inertia about the ankle axis', 'kg·m²', 1e-6, 1000.0),
+    'foot_mass_kg': ('m, foot mass', 'kg', 0.0, 100.0),
+    'foot_half_length_m': ('l, ankle to heel or toe edge (half-width in the frontal plane)',
+                           'm', 0.001, 1.0),
+    'ankle_height_m': ('h, ankle axis above the sole', 'm', 0.0, 1.0),
+}
+
+#: Supervisor options (read-only): SupervisorConfig field -> (description, unit, lo, hi).
+SUPERVISOR_PARAMETERS: Final[dict[str, tuple[str, str, float | None, float | None]]] = {
+    'hold_duration_s': ('time in HOLD before BALANCE', 's', 0.0, 600.0),
+    'hold_kp_nm_per_rad': ('ankle PD stiffness in HOLD', 'N·m/rad', 0.0, 1000.0),
+    'hold_kd_nms_per_rad': ('ankle PD damping in HOLD', 'N·m·s/rad', 0.0, 100.0),
+    'hip_kp_nm_per_rad': ('hip PD stiffness (leg_swing, lateral_sway)', 'N·m/rad', 0.0,
+                          1000.0),
+    'hip_kd_nms_per_rad': ('hip PD damping', 'N·m·s/rad', 0.0, 100.0),
+    'auto_start': ('INIT -> HOLD on the first valid inputs (false: wait for ~/start)', '',
+                   None, None),
+    'max_input_age_s': ('inputs older than this -> FAULT', 's', 1e-4, 10.0),
+    'fall_angle_limit_rad': ('|ankle angle| beyond this -> FAULT', 'rad', 0.01, 1.5),
+    'unstable_gains': ("'refuse' or 'warn' gains whose linearised loop is unstable", '',
+                       None, None),
+}
+
+
+def default_frontal_law(params: Mapping[str, PlaneParams]) -> BalanceLaw:
+    """The frontal law: the paper's pilot gains with the same force-unit K_f (DESIGN §9)."""
+    scale = params['sagittal'].foot_half_length_m / params['frontal'].foot_half_length_m
+    return dataclasses.replace(PAPER_PILOT_LAW, kf=PAPER_PILOT_LAW.kf * scale)
+
+
+def declare_supervisor(node: Node, plane_params: Mapping[str, PlaneParams],
+                       laws: Mapping[str, BalanceLaw] | None = None) -> SupervisorConfig:
+    """Declare the balance parameters on `node`; return the validated SupervisorConfig.
+
+    Args:
+        node: the node.
+        plane_params: default model parameters per plane (overridden by parameters).
+        laws: default law per plane (default: the paper's pilot gains, DESIGN §9 frontal).
+
+    Raises:
+        ValueError: the configuration is refused (SupervisorConfig's reason).
+    """
+    if laws is None:
+        laws = {'sagittal': PAPER_PILOT_LAW, 'frontal': default_frontal_law(plane_params)}
+    kwargs: dict[str, Any] = {}
+    for plane in PLANES:
+        base = laws[plane]
+        kind = declare(node, f'{plane}.law', str(base.kind.value),
+                       "law kind: 'gc-cop' (20), 'gc' (2)/(19)/(22), 'no-gc' (1)",
+                       read_only=True)
+        gains = {name: declare(node, f'{plane}.{name}', float(getattr(base, name)),
+                               f'{plane}: {d}', unit, lo, hi)
+                 for name, (d, unit, lo, hi) in GAIN_PARAMETERS.items()}
+        kwargs[f'{plane}_law'] = dataclasses.replace(base, kind=LawKind(kind), **gains)
+        p = plane_params[plane]
+        model = {name: declare(node, f'{plane}.{name}', float(getattr(p, name)),
+                               f'{plane}: {d}', unit, lo, hi, read_only=True)
+                 for name, (d, unit, lo, hi) in MODEL_PARAMETERS.items()}
+        kwargs[f'{plane}_params'] = dataclasses.replace(p, **model)
+    base_cfg = SupervisorConfig(**kwargs)
+    for name, (d, unit, lo, hi) in SUPERVISOR_PARAMETERS.items():
+        default = getattr(base_cfg, name)
+        kwargs[name] = declare(node, name, default, d, unit, lo, hi, read_only=True)
+    return SupervisorConfig(**kwargs)
+
+
+def gain_changes(params: Sequence[Any]) -> dict[str, dict[str, float]]:
+    """Plane -> {field: value} of the gain parameters among `params`."""
+    out: dict[str, dict[str, float]] = {}
+    for p in params:
+        plane, _, name = p.name.partition('.')
+        if plane in PLANES and name in GAIN_PARAMETERS:
+            out.setdefault(plane, {})[name] = float(p.value)
+    return out
+
+
+def apply_gains(supervisor: BalanceSupervisor, changes: Mapping[str, Mapping[str, float]]
+                ) -> str | None:
+    """Apply gain changes of one or both planes atomically; the refusal reason or None."""
+    done: list[tuple[str, dict[str, float]]] = []
+    for plane, gains in changes.items():
+        old = {k: float(getattr(supervisor.laws[plane], k)) for k in gains}
+        reason = supervisor.set_gains(plane, **gains)
+        if reason is not None:
+            for p, previous in done:  # undo the planes already changed
+                supervisor.set_gains(p, **previous)
+            return reason
+        done.append((plane, old))
+    return None
+
+
+def gains_callback(gate: CoreGate, supervisor: Callable[[], BalanceSupervisor]
+                   ) -> Callable[[list], Any]:
+    """A parameter callback: refuses non-finite values, else applies gains via set_gains."""
+    def callback(params: list) -> Any:
+        reason = finite_refusal(params)
+        if reason:
+            return refuse(reason)
+        changes = gain_changes(params)
+        if not changes:
+            return accept()
+        try:
+            reason = gate.call(lambda: apply_gains(supervisor(), changes))
+        except TimeoutError as exc:
+            return refuse(str(exc))
+        return refuse(reason) if reason else accept()
+
+    return callback
+
+
+def supervisor_inputs(stamp_s: float, names: Sequence[str], position: Sequence[float],
+                      velocity: Sequence[float], cop: CopEstimate, cell_names: Sequence[str],
+                      cell_forces_n: Sequence[float], sensors_valid: bool,
+                      upstream_faults: Sequence[str] = ()) -> SupervisorInputs:
+    """SupervisorInputs with the cells put in CELL_NAMES order (a missing cell is NaN)."""
+    by_name = dict(zip(cell_names, cell_forces_n, strict=False))
+    cells = tuple(float(by_name.get(c, math.nan)) for c in CELL_NAMES)
+    return SupervisorInputs(stamp_s, tuple(names), tuple(position), tuple(velocity), cop,
+                            cells, bool(sensors_valid), tuple(upstream_faults))
+
+
+class SupervisorPublisher:
+    """joint_commands (effort = torque, stamp = its sample) and balance/state (latched JSON).
+
+    Args:
+        node: the node that owns the publishers.
+    """
+
+    def __init__(self, node: Node) -> None:
+        self.types = ros_types()
+        self.commands = node.create_publisher(JointState, 'joint_commands', SENSOR_QOS)
+        self.state = node.create_publisher(String, 'balance/state', LATCHED_QOS)
+
+    def publish_command(self, cmd: SupervisorCommand) -> None:
+        """Publish one command."""
+        self.commands.publish(joint_state(self.types, cmd.stamp_s, cmd.joint_names,
+                                          effort=cmd.effort_nm))
+
+    def publish_transition(self, t: float, state: str, reason: str) -> None:
+        """Publish one state transition."""
+        self.state.publish(json_string(self.types, {'t': t, 'state': state,
+                                                    'reason': reason}))
+
+
+def supervisor_status(name: str, sup: BalanceSupervisor, cmd: SupervisorCommand | None,
+                      extra: Sequence[tuple[str, Any]] = ()) -> DiagnosticData:
+    """The /diagnostics status of the supervisor (state, reason, gains, torques)."""
+    state = sup.state
+    level = {SupervisorState.FAULT: DIAG_ERROR, SupervisorState.ESTOP: DIAG_WARN}.get(
+        state, DIAG_OK)
+    reason = sup.fault_reason or (cmd.reason if cmd is not None else '')
+    values: list[tuple[str, Any]] = [('state', state.value), ('fault_reason', sup.fault_reason),
+                                     ('reason', cmd.reason if cmd is not None else '')]
+    if cmd is not None:
+        values += [('sagittal_torque_nm', cmd.sagittal_torque_nm),
+                   ('frontal_torque_nm', cmd.frontal_torque_nm),
+                   ('sagittal_integral', cmd.sagittal_integral),
+                   ('frontal_integral', cmd.frontal_integral), ('dt_s', cmd.dt_s)]
+    for plane in PLANES:
+        law = sup.laws[plane]
+        values += [(f'{plane}.{k}', float(getattr(law, k))) for k in GAIN_PARAMETERS]
+    values += [(f'gain_warning.{p}', w) for p, w in sup.gain_warnings.items()]
+    message = f'{state.value}' + (f': {reason}' if reason else '')
+    return DiagnosticData(name=name, level=level, message=message, values=(*values, *extra))
+
+
+def trigger(gate: CoreGate, fn: Callable[[], str | None], ok: str) -> Callable:
+    """A std_srvs/Trigger callback running `fn` in the core's thread (None = success)."""
+    def callback(_request: Any, response: Any) -> Any:
+        try:
+            reason = gate.call(fn)
+        except TimeoutError as exc:
+            reason = str(exc)
+        response.success = reason is None
+        response.message = ok if reason is None else reason
+        return response
+
+    return callback
+
+
+class BalanceNode(Node):
+    """The supervisor as a node (distributed mode): one update per complete sample.
+
+    A sample is complete when joint_states and both foot wrenches with the same stamp have
+    arrived (load_cells, which has no stamp, is the latest received). The CopEstimate the
+    supervisor needs (trust flags, edge margin, contact) is computed here from the
+    wrenches by the same core as the cop_estimator node, which a PointStamped could not
+    carry. The command is published at once, stamped with the sample's stamp.
+
+    Args:
+        context: the rclpy context.
+        parameter_overrides: parameters instead of the command line.
+        plane_params: default model parameters per plane (default PlaneParams()).
+    """
+
+    def __init__(self, *, context: Any = None, parameter_overrides: list | None = None,
+                 plane_params: Mapping[str, PlaneParams] | None = None) -> None:
+        super().__init__('balance', context=context, parameter_overrides=parameter_overrides)
+        params = plane_params or {p: PlaneParams() for p in PLANES}
+        self.supervisor = BalanceSupervisor(declare_supervisor(self, params))
+        self.estimator = CopEstimator(declare_estimator(self))
+        self.gate = CoreGate()
+        self.add_on_set_parameters_callback(gains_callback(self.gate, lambda: self.supervisor))
+        log_dds_environment(self)
+        self.publisher = SupervisorPublisher(self)
+        self.diagnostics = Diagnostics(self)
+        self._js: Any = None
+        self._wrench: dict[str, tuple[float, tuple[float, float, float]]] = {}
+        self._cells: tuple[tuple[str, ...], tuple[float, ...]] | None = None
+        self._published_transitions = 0
+        self.last: SupervisorCommand | None = None
+        self.updates = 0
+        self.create_subscription(JointState, 'joint_states', self._on_joint_states, SENSOR_QOS)
+        self.create_subscription(Float64MultiArray, 'load_cells', self._on_cells, SENSOR_QOS)
+        for foot in ('left', 'right'):
+            self.create_subscription(WrenchStamped, f'{foot}_foot/wrench',
+                                     lambda m, f=foot: self._on_wrench(m, f), SENSOR_QOS)
+        sup = lambda: self.supervisor  # noqa: E731
+        self.create_service(Trigger, '~/start', trigger(self.gate, lambda: sup().start(),
+                                                        'started'))
+        self.create_service(Trigger, '~/stop', trigger(
+            self.gate, lambda: sup().stop('estop requested (~/stop)', time.monotonic()),
+            'stopped: zero torque, latched until ~/reset'))
+        self.create_service(Trigger, '~/reset', trigger(self.gate, lambda: sup().reset(),
+                                                        'reset: INIT'))
+        self.create_timer(1.0, self._publish_diagnostics)
+
+    def _on_joint_states(self, msg: JointState) -> None:
+        self._js = read_joint_state(msg)
+        self._maybe_update()
+
+    def _on_cells(self, msg: Float64MultiArray) -> None:
+        self._cells = read_float64_multi_array(msg)
+
+    def _on_wrench(self, msg: WrenchStamped, foot: str) -> None:
+        stamp, _frame, force, torque = read_wrench(msg)
+        self._wrench[foot] = (stamp, (force[2], torque[0], torque[1]))
+        self._maybe_update()
+
+    def _maybe_update(self) -> None:
+        js, left, right = self._js, self._wrench.get('left'), self._wrench.get('right')
+        if js is None or left is None or right is None or self._cells is None:
+            return
+        if not (js.stamp_s == left[0] == right[0]):
+            return
+        self._js = None
+        self._wrench.clear()
+        est = self.estimator.update(js.stamp_s, left[1], right[1])
+        inputs = supervisor_inputs(js.stamp_s, js.name, js.position, js.velocity, est,
+                                   self._cells[0], self._cells[1], True)
+        cmd = self.supervisor.update(time.monotonic(), inputs)
+        self.last = cmd
+        self.updates += 1
+        self.publisher.publish_command(cmd)
+        self.publish_transitions()
+
+    def publish_transitions(self) -> None:
+        """Publish the transitions not published yet."""
+        tr = self.supervisor.transitions
+        while self._published_transitions < len(tr):
+            self.publisher.publish_transition(*tr[self._published_transitions])
+            self._published_transitions += 1
+
+    def _publish_diagnostics(self) -> None:
+        self.publish_transitions()
+        status = supervisor_status(f'{self.get_fully_qualified_name()}: balance',
+                                   self.supervisor, self.last, (('updates', self.updates),))
+        self.diagnostics.publish(time.monotonic(), [status])
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """Entry point of the `balance` executable."""
+    from balance_controller.nodes.common import run_standalone
+
+    return run_standalone(BalanceNode, sys.argv if args is None else args)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

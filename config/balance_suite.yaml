@@ -1,0 +1,23 @@
+# balance_suite (composed mode) parameters, ROS 2 parameter YAML. One process hosts the
+# nodes balance_suite, hardware_bridge, cop_estimator, balance (and mock_hardware):
+#   ros2 run biped_balance balance_suite --ros-args --params-file config/balance_suite.yaml \
+#       --params-file config/balance.yaml
+# Details: docs/ros.md.
+balance_suite:
+  ros__parameters:
+    mock: false                   # true: the mock robot on a private virtual bus (simulation)
+    mock_config_file: mock_hardware.yaml
+    scenario: ''                  # with mock: a named scenario (pilot-slope, flat, ...)
+    publish_rate_hz: 1000.0       # every 1 kHz topic (cycles decimated below 1000)
+    record_dir: ''                # '' = no bag; else an MCAP bag is written there
+    executor: events              # events (EventsExecutor) | single (SingleThreadedExecutor)
+    realtime_priority: 0          # SCHED_FIFO priority of the cycle thread (0 = none)
+    gil_switch_interval_us: 5000.0  # sys.setswitchinterval (Python default 5000 µs)
+    handoff_capacity: 256         # cycles queued for the publisher thread (full: dropped, counted)
+    bus_log: ''                   # test aid (mock only): last frames on the bus, JSON, at exit
+hardware_bridge:
+  ros__parameters:
+    config_file: hardware_bridge.yaml   # CAN layout, calibration, checks
+    interface: ''                 # '' = the file's (socketcan); virtual for tests
+    channel: ''                   # '' = the file's (can0)
+    composed_command_timeout_s: 0.05

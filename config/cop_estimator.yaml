@@ -1,0 +1,9 @@
+# cop_estimator node parameters (ROS 2 parameter YAML). Units SI; frames: base_footprint
+# (x forward, y left), left_sole / right_sole (origin at the sole centre).
+cop_estimator:
+  ros__parameters:
+    left_sole_in_base_m: [0.0, 0.075]     # m
+    right_sole_in_base_m: [0.0, -0.075]   # m
+    min_foot_force_n: 2.0                 # N: a foot is in contact from this Fz
+    min_total_force_n: 5.0                # N: the whole CoP is trusted from this total
+    edge_warning_m: 0.005                 # m: at_edge when the margin is at most this

@@ -137,3 +137,126 @@ def _ros_environment_guard(request: pytest.FixtureRequest) -> None:
     path = str(getattr(request.node, 'path', ''))
     if f'{os.sep}nodes{os.sep}' in path or request.node.get_closest_marker('ros'):
         import_rclpy()
+
+
+class RosProbe:
+    """A test node that records every topic of the table and calls services / parameters.
+
+    Messages are kept as (receive monotonic time, message) per topic; the suite's executor
+    thread (or the probe's own) spins it.
+    """
+
+    def __init__(self, context, namespace: str = '', keep: int = 1500) -> None:
+        import threading
+
+        from rclpy.node import Node
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+        from balance_controller.messages import TOPICS, ros_types
+
+        self.node = Node('test_probe', context=context, namespace=namespace or None)
+        self.types = ros_types()
+        self.lock = threading.Lock()
+        import collections
+
+        # Bounded: a long list of messages makes the garbage collector's full passes slow,
+        # and a GC pause stalls every thread of the process (the suite's cycle too).
+        self.messages: dict[str, collections.deque] = {
+            t.name: collections.deque(maxlen=keep) for t in TOPICS}
+        for spec in TOPICS:
+            cls = getattr(self.types, spec.msgtype.rsplit('/', 1)[1])
+            latched = spec.name in ('balance/state', 'run_info')
+            qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
+                                         else DurabilityPolicy.VOLATILE))
+            self.node.create_subscription(cls, spec.name,
+                                          lambda m, n=spec.name: self._record(n, m), qos)
+
+    def _record(self, name: str, msg) -> None:
+        import time
+
+        with self.lock:
+            self.messages[name].append((time.monotonic(), msg))
+
+    def count(self, name: str) -> int:
+        with self.lock:
+            return len(self.messages[name])
+
+    def since(self, name: str, t0: float) -> list:
+        with self.lock:
+            return [m for t, m in self.messages[name] if t >= t0]
+
+    def last(self, name: str):
+        with self.lock:
+            return self.messages[name][-1][1] if self.messages[name] else None
+
+    def wait_for(self, predicate, timeout_s: float, poll_s: float = 0.05) -> bool:
+        """Poll `predicate()` until true or the timeout (returns the last value)."""
+        import time
+
+        end = time.monotonic() + timeout_s
+        while True:
+            value = predicate()
+            if value or time.monotonic() > end:
+                return value
+            time.sleep(poll_s)
+
+    def call(self, srv_type, name: str, request=None, timeout_s: float = 10.0):
+        """Call a service through the graph and return its response (fails on a timeout)."""
+        client = self.node.create_client(srv_type, name)
+        try:
+            assert client.wait_for_service(timeout_sec=timeout_s), f'no service {name}'
+            future = client.call_async(request if request is not None else srv_type.Request())
+            assert self.wait_for(future.done, timeout_s), f'{name} did not answer'
+            return future.result()
+        finally:
+            self.node.destroy_client(client)
+
+    def trigger(self, name: str, timeout_s: float = 10.0):
+        from std_srvs.srv import Trigger
+
+        return self.call(Trigger, name, timeout_s=timeout_s)
+
+    def set_parameters(self, node_name: str, params: dict, timeout_s: float = 10.0) -> list:
+        """Set parameters of a remote node through its parameter service; the results."""
+        from rclpy.parameter import Parameter
+        from rclpy.parameter_client import AsyncParameterClient
+
+        clients = self.__dict__.setdefault('_param_clients', {})
+        if node_name not in clients:
+            clients[node_name] = AsyncParameterClient(self.node, node_name)
+        client = clients[node_name]
+        assert client.wait_for_services(timeout_sec=timeout_s), f'no {node_name} params'
+        future = client.set_parameters([Parameter(k, value=v) for k, v in params.items()])
+        assert self.wait_for(future.done, timeout_s), f'{node_name}: no answer'
+        return list(future.result().results)
+
+    def diagnostics(self, status_suffix: str, since: float = 0.0) -> list[dict]:
+        """The values (as a dict, plus 'level' and 'message') of matching statuses."""
+        from balance_controller.messages import read_diagnostics
+
+        out = []
+        for msg in self.since('/diagnostics', since):
+            for s in read_diagnostics(msg)[1]:
+                if s.name.endswith(status_suffix):
+                    out.append({**dict(s.values), 'level': s.level, 'message': s.message})
+        return out
+
+
+@pytest.fixture(scope='module')
+def module_ros_context() -> Iterator[object]:
+    """A fresh rclpy context shared by the tests of one module, shut down after."""
+    rclpy = import_rclpy()
+    from rclpy.signals import SignalHandlerOptions
+
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+    yield ctx
+    if ctx.ok():
+        rclpy.shutdown(context=ctx)
+
+
+@pytest.fixture(scope='session')
+def ros_probe_class() -> type[RosProbe]:
+    """The RosProbe class (a test node recording every topic of the table)."""
+    return RosProbe

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import gc
 import json
 import math
 import sys
@@ -166,7 +167,7 @@ class BalanceSuite(Node):
                                "last frames seen on the virtual bus at exit (JSON) ('' = off)",
                                read_only=True)
         self.switch_interval_us = declare(
-            self, 'gil_switch_interval_us', 100.0, "Python's thread switch interval "
+            self, 'gil_switch_interval_us', 5000.0, "Python's thread switch interval "
             '(sys.setswitchinterval): how long another thread may hold the GIL before the '
             'cycle thread gets it (Python default 5000)', 'µs', 10.0, 5000.0, read_only=True)
         executor_kind(self)
@@ -261,6 +262,10 @@ class BalanceSuite(Node):
         """Publish run_info, start the publisher and the cycle threads."""
         self.run_info_pub.publish(json_string(self.sup_pub.types, self.run_info()))
         sys.setswitchinterval(self.switch_interval_us * 1e-6)
+        # What exists now lives as long as the process: keep it out of the collector's
+        # passes, so a full collection (which holds the GIL: the cycle waits) stays short.
+        gc.collect()
+        gc.freeze()
         self.gate.attached = True
         self.drainer.start()
         self.loop.start()

@@ -1,0 +1,191 @@
+"""balance_suite in-process with the mock on a virtual bus: topics, balance, parameters, services.
+
+One suite runs for the whole module on the pilot-slope scenario (the slope flattens at 6 s).
+Tests run in file order: what they change (gains, the e-stop) comes last.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import pytest
+
+from balance_controller.messages import (
+    TOPIC_BY_NAME,
+    read_float64_multi_array,
+    read_joint_state,
+    read_json_string,
+    read_point,
+    read_wrench,
+    time_s,
+)
+from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
+
+#: Topics at a reduced rate here (a loaded 2-core CI machine); the default is 1000 Hz.
+PUBLISH_RATE_HZ = 250.0
+#: A stall of the cycle thread longer than this latches command_stale (default 0.05 s); a
+#: CI machine shared with other jobs stalls threads for tens of ms, the robot PC does not.
+TEST_COMMAND_TIMEOUT_S = 0.5
+FLATTEN_S = 6.0
+
+
+@pytest.fixture(scope='module')
+def suite(module_ros_context, ros_probe_class):
+    from rclpy.parameter import Parameter
+
+    from balance_controller.nodes.common import ExecutorThread, make_executor
+    from biped_balance.nodes.suite import BalanceSuite
+
+    s = BalanceSuite(context=module_ros_context, parameter_overrides=[
+        Parameter('mock', value=True), Parameter('scenario', value='pilot-slope'),
+        Parameter('publish_rate_hz', value=PUBLISH_RATE_HZ)], node_overrides={
+            'hardware_bridge': [Parameter('composed_command_timeout_s',
+                                          value=TEST_COMMAND_TIMEOUT_S)]})
+    probe = ros_probe_class(module_ros_context)
+    executor = make_executor('events', module_ros_context)
+    for n in [*s.nodes, probe.node]:
+        executor.add_node(n)
+    runner = ExecutorThread(executor).start()
+    s.start()
+    s.t_start = time.monotonic()
+    yield s, probe
+    s.stop()
+    runner.stop()
+    for n in [*s.nodes, probe.node]:
+        n.destroy_node()
+
+
+def test_every_topic_arrives_with_its_type_frame_names_and_monotonic_stamps(suite):
+    s, probe = suite
+    names = [t.name for t in TOPIC_BY_NAME.values() if t.rate_hz != 1.0]
+    assert probe.wait_for(lambda: all(probe.count(n) >= 20 for n in names
+                                      if n not in ('balance/state', 'run_info')), 30.0), (
+        {n: probe.count(n) for n in names})
+    assert probe.wait_for(lambda: probe.count('/diagnostics') >= 1, 10.0)
+    assert probe.count('run_info') == 1 and probe.count('balance/state') >= 2
+    for name, spec in TOPIC_BY_NAME.items():
+        msgs = probe.since(name, 0.0)
+        cls = getattr(probe.types, spec.msgtype.rsplit('/', 1)[1])
+        assert all(isinstance(m, cls) for m in msgs), name
+        if hasattr(msgs[0], 'header') and name != '/diagnostics':
+            assert {m.header.frame_id for m in msgs} == {spec.frame_id}, name
+            stamps = [time_s(m.header.stamp) for m in msgs]
+            assert all(b > a for a, b in zip(stamps, stamps[1:], strict=False)), name
+            assert abs(stamps[-1] - time.monotonic()) < 5.0, f'{name}: monotonic clock'
+    js = read_joint_state(probe.last('joint_states'))
+    assert js.name == JOINT_NAMES and len(js.position) == len(js.velocity) == len(js.effort) == 6
+    cmd = read_joint_state(probe.last('joint_commands'))
+    assert set(cmd.name) == set(JOINT_NAMES) and len(cmd.effort) == 6 and not cmd.position
+    labels, data = read_float64_multi_array(probe.last('load_cells'))
+    assert labels == CELL_NAMES and len(data) == 8
+    stamp, frame, force, _ = read_wrench(probe.last('left_foot/wrench'))
+    assert frame == 'left_sole' and force[2] > 5.0
+    info = read_json_string(probe.last('run_info'))
+    assert info['scenario'] == 'pilot-slope' and info['mode'] == 'composed'
+    states = [read_json_string(m)['state'] for m in probe.since('balance/state', 0.0)]
+    assert states[:2] == ['init', 'hold']
+
+
+def test_the_mock_balances_on_the_pilot_slope_and_the_cop_comes_back(suite):
+    s, probe = suite
+    # HOLD 2 s, BALANCE on the slope, the slope flattens at 6 s (0.5 s ramp), then law (20)
+    # brings the CoP back over the sole centre. Generous bounds, no timing asserted.
+    assert probe.wait_for(lambda: time.monotonic() - s.t_start > FLATTEN_S + 9.0, 60.0)
+    assert s.supervisor.state.value == 'balance', s.supervisor.transitions
+    t_end = probe.since('cop', 0.0)
+    recent = [read_point(m)[2][0] for m in t_end[-int(PUBLISH_RATE_HZ):]]  # the last ~1 s
+    assert all(math.isfinite(x) for x in recent)
+    assert max(abs(x) for x in recent) < 0.005, f'CoP x in the last second: {recent[-5:]}'
+    truth = [read_point(m)[2][0] for m in probe.since('mock/truth/cop', 0.0)[-50:]]
+    assert max(abs(x) for x in truth) < 0.005
+    ground = probe.last('mock/truth/ground').vector
+    assert ground.y == pytest.approx(0.0, abs=1e-9), 'the slope was flattened'
+
+
+def test_diagnostics_report_the_cycle_the_bridge_and_the_supervisor(suite):
+    s, probe = suite
+    t0 = time.monotonic()
+    assert probe.wait_for(lambda: probe.diagnostics(': balance', t0), 5.0)
+    cycle = probe.diagnostics('balance_suite: cycle', t0)[-1]
+    for key in ('period_mean_us', 'period_p99_us', 'period_max_us', 'overruns',
+                'sample_to_command_p99_us', 'handoff_dropped', 'scheduling'):
+        assert key in cycle, key
+    assert float(cycle['period_mean_us']) == pytest.approx(1000.0, rel=0.5)
+    balance = probe.diagnostics('/balance: balance', t0)[-1]
+    assert balance['state'] == 'balance'
+    bridge = probe.diagnostics('/hardware_bridge: bridge', t0)[-1]
+    assert bridge['torque_enabled'] == 'True' and bridge['faults'] == ''
+
+
+def test_parameters_valid_gain_applies_bad_ones_are_refused_with_the_reason(suite):
+    s, probe = suite
+    [ok] = probe.set_parameters('/balance', {'sagittal.kf': 80.0})
+    assert ok.successful, ok.reason
+    assert s.supervisor.laws['sagittal'].kf == 80.0  # in the core the cycle runs
+    [nan] = probe.set_parameters('/balance', {'sagittal.kf': math.nan})
+    assert not nan.successful and 'finite' in nan.reason
+    [out_of_range] = probe.set_parameters('/balance', {'sagittal.kp': -1.0})
+    assert not out_of_range.successful and out_of_range.reason
+    [unstable] = probe.set_parameters('/balance', {'sagittal.kf': 500.0})
+    assert not unstable.successful and 'unstable' in unstable.reason
+    assert s.supervisor.laws['sagittal'].kf == 80.0 and s.supervisor.laws['sagittal'].kp == 20.0
+    [ro] = probe.set_parameters('/balance', {'hold_duration_s': 1.0})
+    assert not ro.successful  # read-only
+    time.sleep(0.3)
+    assert s.supervisor.state.value == 'balance'
+
+
+def test_an_outside_joint_commands_publisher_moves_nothing(suite):
+    from sensor_msgs.msg import JointState
+
+    from balance_controller.messages import joint_state
+
+    s, probe = suite
+    pub = probe.node.create_publisher(JointState, 'joint_commands', 10)
+    before = s.outside_commands
+    t0 = time.monotonic()
+    huge = [2.0] * 6
+    while time.monotonic() - t0 < 1.0:
+        pub.publish(joint_state(probe.types, time.monotonic(), JOINT_NAMES, effort=huge))
+        time.sleep(0.005)
+    assert probe.wait_for(lambda: s.outside_commands - before >= 50, 5.0), s.outside_commands
+    applied = [read_joint_state(m).effort for m in probe.since('joint_states', t0)]
+    assert applied and all(list(e) != huge for e in applied)
+    assert s.supervisor.state.value == 'balance'
+    probe.node.destroy_publisher(pub)
+    t1 = time.monotonic()
+    assert probe.wait_for(lambda: probe.diagnostics('balance_suite: cycle', t1), 5.0)
+    assert int(probe.diagnostics('balance_suite: cycle', t1)[-1][
+        'outside_joint_commands_ignored']) >= 50
+
+
+def test_services_tare_refused_while_standing_start_refused_once_started(suite):
+    s, probe = suite
+    tare = probe.trigger('/hardware_bridge/tare')
+    assert not tare.success and 'tare refused' in tare.message
+    start = probe.trigger('/balance/start')
+    assert not start.success and 'already started' in start.message
+
+
+def test_stop_gives_zero_torque_at_once_latched_then_reset_restarts(suite):
+    s, probe = suite
+    stop = probe.trigger('/balance/stop')
+    assert stop.success, stop.message
+    t0 = time.monotonic()
+    assert s.supervisor.state.value == 'estop'
+    time.sleep(0.5)
+    for m in probe.since('joint_commands', t0):
+        assert all(e == 0.0 for e in read_joint_state(m).effort)
+    applied = [read_joint_state(m).effort for m in probe.since('joint_states', t0 + 0.05)]
+    assert applied and all(all(e == 0.0 for e in eff) for eff in applied)
+    assert s.supervisor.state.value == 'estop', 'latched'
+    assert not probe.trigger('/balance/start').success
+    states = [read_json_string(m) for m in probe.since('balance/state', t0 - 1.0)]
+    assert states[-1]['state'] == 'estop' and 'stop' in states[-1]['reason']
+    reset = probe.trigger('/balance/reset')
+    assert reset.success, reset.message
+    assert probe.wait_for(lambda: s.supervisor.state.value == 'hold', 10.0), (
+        s.supervisor.transitions[-3:], s.bridge.latched_fault)
+    assert probe.wait_for(lambda: any(e != 0.0 for e in read_joint_state(
+        probe.last('joint_states')).effort), 5.0), 'torque back after the reset'

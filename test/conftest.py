@@ -163,20 +163,29 @@ class RosProbe:
         # and a GC pause stalls every thread of the process (the suite's cycle too).
         self.messages: dict[str, collections.deque] = {
             t.name: collections.deque(maxlen=keep) for t in TOPICS}
+        self.classes = {}
         for spec in TOPICS:
-            cls = getattr(self.types, spec.msgtype.rsplit('/', 1)[1])
+            cls = self.classes[spec.name] = getattr(self.types, spec.msgtype.rsplit('/', 1)[1])
             latched = spec.name in ('balance/state', 'run_info')
             qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
                              durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
                                          else DurabilityPolicy.VOLATILE))
+            # raw: serialised bytes are kept (not tracked by the garbage collector, whose
+            # full passes over many message objects stall the suite's cycle in-process)
             self.node.create_subscription(cls, spec.name,
-                                          lambda m, n=spec.name: self._record(n, m), qos)
+                                          lambda m, n=spec.name: self._record(n, m), qos,
+                                          raw=True)
 
-    def _record(self, name: str, msg) -> None:
+    def _record(self, name: str, data: bytes) -> None:
         import time
 
         with self.lock:
-            self.messages[name].append((time.monotonic(), msg))
+            self.messages[name].append((time.monotonic(), data))
+
+    def _msg(self, name: str, data: bytes):
+        from rclpy.serialization import deserialize_message
+
+        return deserialize_message(data, self.classes[name])
 
     def count(self, name: str) -> int:
         with self.lock:
@@ -184,11 +193,13 @@ class RosProbe:
 
     def since(self, name: str, t0: float) -> list:
         with self.lock:
-            return [m for t, m in self.messages[name] if t >= t0]
+            raw = [m for t, m in self.messages[name] if t >= t0]
+        return [self._msg(name, m) for m in raw]
 
     def last(self, name: str):
         with self.lock:
-            return self.messages[name][-1][1] if self.messages[name] else None
+            raw = self.messages[name][-1][1] if self.messages[name] else None
+        return None if raw is None else self._msg(name, raw)
 
     def wait_for(self, predicate, timeout_s: float, poll_s: float = 0.05) -> bool:
         """Poll `predicate()` until true or the timeout (returns the last value)."""

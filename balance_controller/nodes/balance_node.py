@@ -85,6 +85,8 @@ SUPERVISOR_PARAMETERS: Final[dict[str, tuple[str, str, float | None, float | Non
     'auto_start': ('INIT -> HOLD on the first valid inputs (false: wait for ~/start)', '',
                    None, None),
     'max_input_age_s': ('inputs older than this -> FAULT', 's', 1e-4, 10.0),
+    'max_clock_step_s': ('a cycle later than this after the previous one -> FAULT', 's',
+                         1e-3, 10.0),
     'fall_angle_limit_rad': ('|ankle angle| beyond this -> FAULT', 'rad', 0.01, 1.5),
     'unstable_gains': ("'refuse' or 'warn' gains whose linearised loop is unstable", '',
                        None, None),
@@ -98,13 +100,15 @@ def default_frontal_law(params: Mapping[str, PlaneParams]) -> BalanceLaw:
 
 
 def declare_supervisor(node: Node, plane_params: Mapping[str, PlaneParams],
-                       laws: Mapping[str, BalanceLaw] | None = None) -> SupervisorConfig:
+                       laws: Mapping[str, BalanceLaw] | None = None,
+                       options: Mapping[str, Any] | None = None) -> SupervisorConfig:
     """Declare the balance parameters on `node`; return the validated SupervisorConfig.
 
     Args:
         node: the node.
         plane_params: default model parameters per plane (overridden by parameters).
         laws: default law per plane (default: the paper's pilot gains, DESIGN §9 frontal).
+        options: defaults of SUPERVISOR_PARAMETERS fields (e.g. hold_duration_s).
 
     Raises:
         ValueError: the configuration is refused (SupervisorConfig's reason).
@@ -128,7 +132,7 @@ def declare_supervisor(node: Node, plane_params: Mapping[str, PlaneParams],
         kwargs[f'{plane}_params'] = dataclasses.replace(p, **model)
     base_cfg = SupervisorConfig(**kwargs)
     for name, (d, unit, lo, hi) in SUPERVISOR_PARAMETERS.items():
-        default = getattr(base_cfg, name)
+        default = (options or {}).get(name, getattr(base_cfg, name))
         kwargs[name] = declare(node, name, default, d, unit, lo, hi, read_only=True)
     return SupervisorConfig(**kwargs)
 

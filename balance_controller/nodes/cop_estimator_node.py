@@ -62,13 +62,18 @@ class CopPublisher:
         self.right.publish(right)
 
 
-def declare_estimator(node: Node) -> CopEstimatorConfig:
+def declare_estimator(node: Node, base: CopEstimatorConfig | None = None
+                      ) -> CopEstimatorConfig:
     """Declare the estimator parameters on `node` and return the validated config.
+
+    Args:
+        node: the node.
+        base: the defaults (and the cell positions, which are not parameters).
 
     Raises:
         ValueError: a bad value (CopEstimatorConfig's reason).
     """
-    base = CopEstimatorConfig()
+    base = CopEstimatorConfig() if base is None else base
     values = {}
     for name, (description, unit) in ESTIMATOR_PARAMETERS.items():
         default = getattr(base, name)

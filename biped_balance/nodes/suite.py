@@ -31,14 +31,21 @@ from typing import Any
 import can
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from balance_controller.cop_estimator import CopEstimator
-from balance_controller.messages import DiagnosticData, json_string, split_stamp
+from balance_controller.cop_estimator import CopEstimator, CopEstimatorConfig
+from balance_controller.messages import (
+    TOPICS,
+    DiagnosticData,
+    diagnostic_array,
+    float64_multi_array_from,
+    json_string,
+    json_text,
+    rosbags_types,
+    split_stamp,
+)
 from balance_controller.model import PlaneParams
 from balance_controller.nodes.balance_node import (
-    SupervisorPublisher,
     declare_supervisor,
     gains_callback,
     supervisor_inputs,
@@ -65,16 +72,18 @@ from balance_controller.nodes.common import (
     run_standalone,
 )
 from balance_controller.nodes.cop_estimator_node import (
-    CopPublisher,
     declare_estimator,
     estimate_status,
     estimator_refusal,
 )
 from balance_controller.supervisor import PLANES, BalanceSupervisor
+from biped_balance.lockstep.canbus import open_virtual_bus
+from biped_balance.lockstep.runner import _Messages, law_of, package_version
+from biped_balance.lockstep.scenarios import RunSpec, builtin_scenario
+from biped_balance.recording import BagWriter, stamp_ns_of
 from hardware_bridge.codec.frames import FrameCodec
-from hardware_bridge.mock import MockConfig, load_mock_config
+from hardware_bridge.mock import MockConfig, mock_config_from_dict
 from hardware_bridge.nodes.bridge_node import (
-    BridgePublisher,
     bridge_config,
     bridge_status,
     declare_bridge,
@@ -83,7 +92,7 @@ from hardware_bridge.nodes.bridge_node import (
     tare,
     upstream_faults,
 )
-from hardware_bridge.nodes.mock_node import TruthPublisher, mock_status
+from hardware_bridge.nodes.mock_node import mock_status
 from hardware_bridge.nodes.rig import Rig
 
 #: Seconds during which a ~/reset keeps asking the bridge to clear its latched fault.
@@ -92,18 +101,27 @@ BRIDGE_RESET_WINDOW_S = 2.0
 OWN_STAMPS = 8192
 
 
-def mock_config_for(name: str, scenario: str) -> MockConfig:
-    """The mock configuration of a file and an optional named scenario.
+#: The 1 kHz topics of one cycle, in the order `_Messages` encodes them.
+CYCLE_TOPICS = ('joint_states', 'left_foot/wrench', 'right_foot/wrench', 'load_cells', 'cop',
+                'left_foot/cop', 'right_foot/cop', 'joint_commands',
+                'mock/truth/joint_states', 'mock/truth/cop', 'mock/truth/ground',
+                'mock/truth/push')
+#: The node that publishes each topic in the suite.
+PUBLISHER_NODE = {'joint_states': 'hardware_bridge', 'left_foot/wrench': 'hardware_bridge',
+                  'right_foot/wrench': 'hardware_bridge', 'load_cells': 'hardware_bridge',
+                  'cop': 'cop_estimator', 'left_foot/cop': 'cop_estimator',
+                  'right_foot/cop': 'cop_estimator', 'joint_commands': 'balance',
+                  'balance/state': 'balance', 'run_info': 'balance_suite'}
 
-    Raises:
-        ConfigError / MockConfigError: a bad file; ValueError: an unknown scenario.
-    """
-    config = load_mock_config(name)
-    if scenario:
-        from biped_balance.nodes.scenarios import scenario_mock_config
 
-        config = scenario_mock_config(config, scenario)
-    return config
+def mock_config_of(spec: RunSpec) -> MockConfig:
+    """The mock configuration of a lockstep run (as biped_balance.lockstep's runner builds it)."""
+    values = dict(spec.mock)
+    robot = dict(values.pop('robot', {}) or {})
+    robot.setdefault('start_balanced', spec.start_balanced)
+    values.update(seed=spec.seed, robot=robot, scenario=spec.mock_scenario(),
+                  faults=dict(spec.faults))
+    return mock_config_from_dict(values, f'scenario {spec.name}')
 
 
 class FrameSniffer:
@@ -133,16 +151,20 @@ class FrameSniffer:
 class BalanceSuite(Node):
     """The composed suite: node `balance_suite` plus hardware_bridge, cop_estimator, balance.
 
+    With `mock: true` the run is a lockstep scenario (biped_balance.lockstep.scenarios:
+    environment, faults, gains, hold time) played in real time: the mock, its calibration
+    of the bridge and the estimator's geometry are set up as the lockstep runner does.
+
     Args:
         context: the rclpy context.
         parameter_overrides: parameters of the `balance_suite` node (tests).
-        mock_config: a mock configuration to use instead of the `mock_config_file` /
-            `scenario` parameters (tests: fault injection).
+        run_spec: the lockstep run to simulate instead of the `scenario` parameter (tests:
+            fault injection); implies the mock.
         node_overrides: parameter overrides per hosted node name ('balance', ...).
     """
 
     def __init__(self, *, context: Any = None, parameter_overrides: list | None = None,
-                 mock_config: MockConfig | None = None,
+                 run_spec: RunSpec | None = None,
                  node_overrides: dict[str, list] | None = None) -> None:
         super().__init__('balance_suite', context=context,
                          parameter_overrides=parameter_overrides)
@@ -152,12 +174,11 @@ class BalanceSuite(Node):
                                        1.0, 1000.0)
         self.mock_enabled = declare(self, 'mock', False, 'simulate: the mock robot on a '
                                     'private virtual bus in this process', read_only=True)
-        self.mock_config_file = declare(self, 'mock_config_file', 'mock_hardware.yaml',
-                                        'mock parameter YAML', read_only=True)
-        self.scenario = declare(self, 'scenario', '', "named mock scenario ('' = the mock "
-                                "file's), e.g. pilot-slope", read_only=True)
-        self.record_dir = declare(self, 'record_dir', '', "write an MCAP bag here ('' = "
-                                  'off)', read_only=True)
+        self.scenario = declare(self, 'scenario', 'pilot-slope', 'with mock: the lockstep '
+                                'scenario (pilot-slope, gc-vs-nogc, frontal-slope, push, ...; '
+                                'its first run)', read_only=True)
+        self.record_dir = declare(self, 'record_dir', '', "record an MCAP bag in a new "
+                                  "directory under this one ('' = off)", read_only=True)
         self.realtime_priority = declare(self, 'realtime_priority', 0, 'SCHED_FIFO priority '
                                          'of the cycle thread (0 = none)', '', 0, 99,
                                          read_only=True)
@@ -181,12 +202,13 @@ class BalanceSuite(Node):
                              parameter_overrides=node_overrides.get('cop_estimator'))
         self.balance_node = Node('balance', context=ctx,
                                  parameter_overrides=node_overrides.get('balance'))
-        self.mock_node = (Node('mock_hardware', context=ctx)
-                          if self.mock_enabled or mock_config is not None else None)
+        if run_spec is None and self.mock_enabled:
+            run_spec = builtin_scenario(self.scenario).runs[0]
+        self.run_spec = run_spec
+        self.mock_node = Node('mock_hardware', context=ctx) if run_spec is not None else None
 
         # cores
-        if mock_config is None and self.mock_enabled:
-            mock_config = mock_config_for(self.mock_config_file, self.scenario)
+        mock_config = mock_config_of(run_spec) if run_spec is not None else None
         self.command_timeout_s = declare(
             self.bridge_node, 'composed_command_timeout_s', 0.05, 'command age limit in '
             "composed mode (0 = the bridge file's command_timeout_s): the command comes from "
@@ -195,24 +217,38 @@ class BalanceSuite(Node):
         config = bridge_config(declare_bridge(self.bridge_node))
         if self.command_timeout_s > 0:
             config = dataclasses.replace(config, command_timeout_s=self.command_timeout_s)
-        self.rig = Rig(config, mock_config)
+        self.rig = Rig(config, mock_config,
+                       open_virtual=lambda channel, fd: open_virtual_bus(channel, fd=fd))
         self.bridge = self.rig.bridge
         self.period_s = 1.0 / self.rig.config.loop_rate_hz
-        plane_params = (self.rig.mock.physics.plane_params if self.rig.mock is not None
-                        else {p: PlaneParams() for p in PLANES})
-        self.supervisor = BalanceSupervisor(declare_supervisor(self.balance_node,
-                                                               plane_params))
-        self.estimator = CopEstimator(declare_estimator(self.cop_node))
+        lc = self.rig.config.load_cells
+        cop_base = CopEstimatorConfig(cell_x_in_sole_m=lc.x_in_sole_m,
+                                      cell_y_in_sole_m=lc.y_in_sole_m)
+        if run_spec is not None:
+            plane_params = self.rig.mock.physics.plane_params
+            laws = {p: law_of(getattr(run_spec, p)) for p in PLANES}
+            options = {'hold_duration_s': run_spec.hold_duration_s}
+            sole_y = mock_config.robot.sole_y_m
+            cop_base = dataclasses.replace(cop_base, left_sole_in_base_m=(0.0, sole_y),
+                                           right_sole_in_base_m=(0.0, -sole_y))
+        else:
+            plane_params, laws, options = {p: PlaneParams() for p in PLANES}, None, None
+        self.supervisor = BalanceSupervisor(declare_supervisor(
+            self.balance_node, plane_params, laws, options), self.bridge.joint_names)
+        self.estimator = CopEstimator(declare_estimator(self.cop_node, cop_base))
 
         # adapters
         self.gate = CoreGate()
         self.handoff = HandOff(self.handoff_capacity)
-        self.bridge_pub = BridgePublisher(self.bridge_node)
-        self.cop_pub = CopPublisher(self.cop_node)
-        self.sup_pub = SupervisorPublisher(self.balance_node)
-        self.truth_pub = TruthPublisher(self.mock_node) if self.mock_node else None
+        from rosbags.typesys import Stores, get_typestore
+
+        self.bag_types_store = get_typestore(Stores.ROS2_JAZZY)
+        self.bag_types = rosbags_types(self.bag_types_store)
+        self.encode = _Messages(True, self.bag_types, self.bridge.joint_names,
+                                self.rig.config.cell_names)
+        self.pubs = self._make_publishers()
         self.diagnostics = Diagnostics(self)
-        self.run_info_pub = self.create_publisher(String, 'run_info', LATCHED_QOS)
+        self.bag: BagWriter | None = None
         self.balance_node.add_on_set_parameters_callback(
             gains_callback(self.gate, lambda: self.supervisor))
         self.cop_node.add_on_set_parameters_callback(self._on_estimator_parameters)
@@ -241,6 +277,8 @@ class BalanceSuite(Node):
         self._cmd: Any = None
         self._est: Any = None
         self._published_transitions = 0
+        self._cell_positions = (self.rig.mock.physics.cell_positions_m
+                                if self.rig.mock is not None else ())
         self.sniffer = (FrameSniffer([self.rig.channel_of(b) for b in
                                       self.rig.config.layout.buses])
                         if self.bus_log and self.rig.mock is not None else None)
@@ -249,6 +287,25 @@ class BalanceSuite(Node):
                                  before=lambda: self.bridge.open(time.monotonic()),
                                  after=self._shutdown)
         self.drainer = Drainer(self.handoff, self._publish, name='suite-publish')
+
+    def _make_publishers(self) -> dict[str, Any]:
+        """A publisher per topic on the node that owns it (serialised bytes are published)."""
+        from balance_controller.messages import ros_types
+
+        types = self.ros_types = ros_types()
+        nodes = {'hardware_bridge': self.bridge_node, 'cop_estimator': self.cop_node,
+                 'balance': self.balance_node, 'balance_suite': self}
+        pubs = {}
+        for spec in TOPICS:
+            if spec.name == '/diagnostics' or (spec.name.startswith('mock/')
+                                               and self.mock_node is None):
+                continue
+            node = self.mock_node if spec.name.startswith('mock/') else nodes[
+                PUBLISHER_NODE[spec.name]]
+            cls = getattr(types, spec.msgtype.rsplit('/', 1)[1])
+            qos = LATCHED_QOS if spec.rate_hz == 0.0 else SENSOR_QOS
+            pubs[spec.name] = node.create_publisher(cls, spec.name, qos)
+        return pubs
 
     @property
     def nodes(self) -> list[Node]:
@@ -260,7 +317,10 @@ class BalanceSuite(Node):
 
     def start(self) -> None:
         """Publish run_info, start the publisher and the cycle threads."""
-        self.run_info_pub.publish(json_string(self.sup_pub.types, self.run_info()))
+        info = self.run_info()
+        self.pubs['run_info'].publish(json_string(self.ros_types, info))
+        if self.record_dir:
+            self._open_bag(info)
         sys.setswitchinterval(self.switch_interval_us * 1e-6)
         # What exists now lives as long as the process: keep it out of the collector's
         # passes, so a full collection (which holds the GIL: the cycle waits) stays short.
@@ -281,6 +341,10 @@ class BalanceSuite(Node):
         self.loop.stop()
         self.gate.attached = False
         self.drainer.stop()
+        if self.bag is not None:
+            self._publish_transitions()
+            self.bag.close()
+            self.get_logger().info(f'bag written: {self.bag.path}')
         self.rig.close()
         if self.sniffer is not None:
             self.sniffer.drain()
@@ -293,21 +357,42 @@ class BalanceSuite(Node):
             + (f' ({d.shutdown_error})' if d.shutdown_error else ''))
 
     def run_info(self) -> dict[str, Any]:
-        """The run description published once on run_info."""
-        from importlib.metadata import PackageNotFoundError, version
+        """The run description published once on run_info (and the bag's custom_data)."""
+        spec = self.run_spec
+        laws = {p: {'law': str(self.supervisor.laws[p].kind.value)}
+                | {k: float(getattr(self.supervisor.laws[p], k))
+                   for k in ('kd', 'kp', 'kf', 'pd_m', 'dalpha_rad')} for p in PLANES}
+        cfg = self.rig.config
+        return {
+            'mode': 'composed', 'scenario_run': spec.name if spec else '',
+            'description': spec.description if spec else 'robot (no mock)',
+            'package_version': package_version(), 'tick_s': self.period_s,
+            'laws': laws, 'hold_duration_s': self.supervisor.config.hold_duration_s,
+            'environment': spec.mock_scenario() if spec else {},
+            'faults': dict(spec.faults) if spec else {},
+            'model': {p: dataclasses.asdict(self.supervisor.config.params(p)) for p in PLANES},
+            'calibration': {
+                'joint_names': list(cfg.joint_names),
+                'encoder_zero_offset_rad': [e.zero_offset_rad for e in cfg.encoders],
+                'cell_names': list(cfg.cell_names),
+                'cell_offset_counts': list(cfg.load_cells.offset_counts),
+                'cell_newtons_per_count': list(cfg.load_cells.newtons_per_count)},
+            'bridge': {'source': cfg.source, 'command_timeout_s': cfg.command_timeout_s,
+                       'buses': [f'{b.interface}/{b.channel}' for b in cfg.layout.buses]},
+            'publish_rate_hz': self.publish_rate_hz,
+        }
 
-        try:
-            package_version = version('biped_balance')
-        except PackageNotFoundError:
-            package_version = 'unknown'
-        laws = {p: {k: float(getattr(self.supervisor.laws[p], k))
-                    for k in ('kd', 'kp', 'kf', 'pd_m', 'dalpha_rad')}
-                | {'kind': str(self.supervisor.laws[p].kind.value)} for p in PLANES}
-        return {'mode': 'composed', 'scenario': self.scenario, 'mock': self.rig.mock is not None,
-                'gains': laws, 'loop_rate_hz': 1 / self.period_s,
-                'publish_rate_hz': self.publish_rate_hz, 'version': package_version,
-                'bridge_config': self.rig.config.source,
-                'zero_offset_rad': [e.zero_offset_rad for e in self.rig.config.encoders]}
+    def _open_bag(self, info: dict[str, Any]) -> None:
+        stamp = time.strftime('%Y%m%d-%H%M%S', time.gmtime())
+        name = f'{self.run_spec.name if self.run_spec else "robot"}-{stamp}'
+        self.bag = BagWriter(Path(self.record_dir) / name,
+                             custom_data={'biped_balance.run_info': json_text(info)})
+        self.bag.open()
+        for spec in TOPICS:
+            if spec.name in self.pubs or spec.name == '/diagnostics':
+                self.bag.add_topic(spec.name)
+        self.bag.write('run_info', json_string(self.bag_types, info),
+                       stamp_ns_of(time.monotonic()))
 
     # -- the cycle thread -----------------------------------------------------------------
 
@@ -338,8 +423,19 @@ class BalanceSuite(Node):
         if now_s >= self._next_publish_s:
             self._next_publish_s = max(self._next_publish_s + 1.0 / self.publish_rate_hz,
                                        now_s - self.period_s)
-            truth = self.rig.mock.truth() if self.rig.mock is not None else None
-            self.handoff.put((out, est, cmd, truth))
+            self.handoff.put((out, est, cmd, self._truth(now_s)))
+
+    def _truth(self, now_s: float) -> tuple | None:
+        """The mock's truth of this cycle as plain values (messages built off the cycle)."""
+        mock = self.rig.mock
+        if mock is None:
+            return None
+        ph = mock.physics
+        sc = mock.scenario
+        t = mock.time_s
+        return (ph.joint_angles_rad(), ph.joint_velocities_radps(), tuple(ph.cell_forces_n),
+                (sc.ground_roll(t), sc.ground_pitch(t)),
+                (sc.push_x(t), sc.push_y(t), sc.push_z(t)))
 
     def _shutdown(self) -> None:
         shutdown_cycles(self.bridge, self.period_s)
@@ -360,19 +456,47 @@ class BalanceSuite(Node):
     # -- publisher thread -----------------------------------------------------------------
 
     def _publish(self, item: tuple) -> None:
+        """Serialise one cycle once (CDR bytes), publish every topic, append to the bag."""
+        if item[0] == 'diagnostics':
+            self.bag.write('/diagnostics', item[2], item[1])
+            return
         out, est, cmd, truth = item
-        self.bridge_pub.publish(out)
-        self.cop_pub.publish(est)
+        ns = stamp_ns_of(out.stamp_s)
+        enc = self.encode
+        items = [*zip(CYCLE_TOPICS, (*enc.bridge(ns, out), *enc.cop(ns, est),
+                                     enc.command(stamp_ns_of(cmd.stamp_s), cmd.effort_nm)),
+                      strict=False)]
+        if truth is not None:
+            q, v, forces, ground, push = truth
+            total = sum(forces)
+            pos = self._cell_positions
+            cop = ((sum(f * p[0] for f, p in zip(forces, pos, strict=True)) / total,
+                    sum(f * p[1] for f, p in zip(forces, pos, strict=True)) / total)
+                   if total > 1e-6 else (math.nan, math.nan))
+            items += zip(CYCLE_TOPICS[8:], enc.truth(ns, q, v, cop, ground, push),
+                         strict=True)
+        # lockstep's Float64MultiArrayEncoder still writes the old one-dimension-per-cell
+        # layout: load_cells from the builder (main's single dimension) until it follows
+        items[3] = ('load_cells', self.bag_types_store.serialize_cdr(
+            float64_multi_array_from(self.bag_types, out.load_cells),
+            'std_msgs/msg/Float64MultiArray'))
         self._remember(cmd.stamp_s)
-        self.sup_pub.publish_command(cmd)
-        if truth is not None and self.truth_pub is not None:
-            self.truth_pub.publish(out.stamp_s, truth)
+        pubs = self.pubs
+        for name, data in items:
+            pubs[name].publish(bytes(data))
+        if self.bag is not None:
+            self.bag.write_many(ns, items)
         self._publish_transitions()
 
     def _publish_transitions(self) -> None:
         tr = self.supervisor.transitions
         while self._published_transitions < len(tr):
-            self.sup_pub.publish_transition(*tr[self._published_transitions])
+            t, state, reason = tr[self._published_transitions]
+            obj = {'t': t, 'state': str(state), 'reason': reason}
+            self.pubs['balance/state'].publish(json_string(self.ros_types, obj))
+            if self.bag is not None:
+                self.bag.write('balance/state', json_string(self.bag_types, obj),
+                               stamp_ns_of(time.monotonic()))
             self._published_transitions += 1
 
     def _remember(self, stamp_s: float) -> None:
@@ -419,7 +543,6 @@ class BalanceSuite(Node):
         return refuse(reason) if reason else accept()
 
     def _publish_diagnostics(self) -> None:
-        self._publish_transitions()
         try:
             statuses = self.gate.call(self._statuses)
         except TimeoutError as exc:
@@ -427,7 +550,11 @@ class BalanceSuite(Node):
                                        f'cycle thread not answering: {exc}')]
         if self.sniffer is not None:
             self.sniffer.drain()
-        self.diagnostics.publish(time.monotonic(), statuses)
+        now = time.monotonic()
+        self.diagnostics.publish(now, statuses)
+        if self.bag is not None:  # the publisher thread owns the bag: hand it over
+            msg = diagnostic_array(self.bag_types, now, statuses)
+            self.handoff.put(('diagnostics', stamp_ns_of(now), msg))
 
     def _statuses(self) -> list[DiagnosticData]:
         """Every status (runs in the cycle thread: the cores are not shared)."""

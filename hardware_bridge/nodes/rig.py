@@ -9,7 +9,7 @@ from typing import Any
 
 import can
 
-from balance_controller.model.joints import JOINT_NAMES
+from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
 from hardware_bridge.bridge import BridgeConfig, BridgeCore, default_bus_factory
 from hardware_bridge.codec.layout import BusConfig, BusLayout
 from hardware_bridge.mock import MockConfig, MockHardware
@@ -47,16 +47,36 @@ def with_bus_override(layout: BusLayout, interface: str = '', channel: str = ''
     return dataclasses.replace(layout, buses=tuple(new))
 
 
-def calibrated_to_mock(config: BridgeConfig, mock: MockHardware) -> BridgeConfig:
-    """The bridge configuration with encoder zero offsets = the mock's initial joint angles.
+#: The bridge's frozen-encoder check sums the partner ankle's |steps|, so a still partner
+#: dithering across a count boundary trips it on a healthy encoder within seconds (seen
+#: here in real time); with the mock the threshold is raised as the lockstep runner does.
+MOCK_PARTNER_MOTION_COUNTS = 1_000_000
 
-    As a lab calibrates at a known pose: joint position then reads the paper's ankle
-    angle (the mock's counters start at an arbitrary count for the start-up posture).
+
+def calibrated_to_mock(config: BridgeConfig, mock: MockHardware) -> BridgeConfig:
+    """The bridge configuration calibrated on the mock at its initial pose (as a lab does).
+
+    As biped_balance.lockstep's runner: encoder zero offsets = the mock's initial joint
+    angles (joint position = the paper's ankle angle), load-cell offsets and gains = the
+    mock's true ones (a tare of the unloaded feet and a known-weight calibration), the
+    partner-motion threshold raised (MOCK_PARTNER_MOTION_COUNTS).
     """
-    angles = dict(zip(JOINT_NAMES, mock.physics.joint_angles_rad(), strict=True))
-    encoders = tuple(dataclasses.replace(e, zero_offset_rad=float(angles[name]))
+    q0 = dict(zip(JOINT_NAMES, mock.physics.joint_angles_rad(), strict=True))
+    encoders = tuple(dataclasses.replace(e, zero_offset_rad=float(q0[name]))
                      for e, name in zip(config.encoders, config.joint_names, strict=True))
-    return dataclasses.replace(config, encoders=encoders)
+    adc = mock.adc
+    order = [CELL_NAMES.index(c) for c in config.cell_names]
+    cells = dataclasses.replace(
+        config.load_cells, offset_counts=tuple(adc.offsets_counts[i] for i in order),
+        newtons_per_count=tuple(1.0 / adc.gains_counts_per_n[i] for i in order))
+    return dataclasses.replace(
+        config, encoders=encoders, load_cells=cells,
+        encoder_partner_motion_counts=max(config.encoder_partner_motion_counts,
+                                          MOCK_PARTNER_MOTION_COUNTS))
+
+
+def _open_virtual(channel: str, fd: bool) -> can.BusABC:
+    return can.Bus(interface='virtual', channel=channel, fd=fd, receive_own_messages=False)
 
 
 class Rig:
@@ -69,6 +89,8 @@ class Rig:
         config: the bridge configuration.
         mock_config: the mock's configuration, or None (real boards / another process).
         bus_factory: opens a bus of the layout (default python-can from the config).
+        open_virtual: with a mock, opens a virtual bus (channel, fd) (default python-can's
+            stock `virtual` interface).
 
     Attributes:
         config: the bridge configuration used (calibrated to the mock when there is one).
@@ -77,7 +99,8 @@ class Rig:
     """
 
     def __init__(self, config: BridgeConfig, mock_config: MockConfig | None = None,
-                 bus_factory: Callable[[BusConfig], can.BusABC] | None = None) -> None:
+                 bus_factory: Callable[[BusConfig], can.BusABC] | None = None,
+                 open_virtual: Callable[[str, bool], can.BusABC] | None = None) -> None:
         self.mock: MockHardware | None = None
         self._mock_buses: list[can.BusABC] = []
         self.prefix = ''
@@ -86,9 +109,10 @@ class Rig:
         if mock_config is not None:
             prefix = self.prefix = f'biped-rig{next(_ids)}-'
 
+            opener = open_virtual or _open_virtual
+
             def factory(bus: BusConfig) -> can.BusABC:
-                return can.Bus(interface='virtual', channel=prefix + bus.channel, fd=bus.fd,
-                               receive_own_messages=False)
+                return opener(prefix + bus.channel, bus.fd)
 
             layout = mock_config.layout or config.layout
             self._mock_buses = [factory(b) for b in config.layout.buses]
@@ -103,13 +127,25 @@ class Rig:
         self.bridge = BridgeCore(config, factory)
         self.mock_origin_s: float | None = None
 
-    def mock_cycle(self, now_s: float) -> None:
-        """Run the mock's cycle at `now_s`; mock (scenario) time is 0 at the first call."""
+    def mock_cycle(self, now_s: float, max_catch_up: int = 10) -> None:
+        """Run the mock up to `now_s`; mock (scenario) time is 0 at the first call.
+
+        The boards send every period whatever the PC does: when the caller comes late
+        (a stalled thread), the mock runs the periods it missed (at most `max_catch_up`,
+        a backlog the bridge reads within its per-cycle frame bound) so the bridge sees
+        one frame per period, not one frame with several periods of motion.
+        """
         if self.mock is None:
             return
         if self.mock_origin_s is None:
             self.mock_origin_s = now_s
-        self.mock.cycle(now_s - self.mock_origin_s)
+        t = now_s - self.mock_origin_s
+        period = 1.0 / self.config.loop_rate_hz
+        last = self.mock.time_s
+        missed = min(int((t - last) / period + 1e-9) - 1, max_catch_up)
+        for i in range(1, missed + 1):
+            self.mock.cycle(last + i * period)
+        self.mock.cycle(t)
 
     def channel_of(self, bus: BusConfig) -> str:
         """The python-can channel a bus of the layout is opened on (private with a mock)."""

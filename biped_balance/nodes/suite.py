@@ -129,18 +129,27 @@ class FrameSniffer:
 
     Args:
         channels: the python-can virtual channels.
+        codec: decodes the frames (its own counters).
+        code_signals: the D/A code signals (a frame with one non-zero commands torque).
         keep: frames kept.
     """
 
-    def __init__(self, channels: Sequence[str], keep: int = 64) -> None:
+    def __init__(self, channels: Sequence[str], codec: FrameCodec, code_signals: Sequence[str],
+                 keep: int = 64) -> None:
         self.buses = [can.Bus(interface='virtual', channel=c, fd=True) for c in channels]
         self.frames: collections.deque[can.Message] = collections.deque(maxlen=keep)
+        self.codec = codec
+        self.code_signals = frozenset(code_signals)
+        self.torque_frames = 0  # D/A command frames with a non-zero code seen
 
     def drain(self) -> None:
         """Move what the buses received into `frames` (the latest kept)."""
         for b in self.buses:
             while (m := b.recv(timeout=0.0)) is not None:
                 self.frames.append(m)
+                d = self.codec.decode(m)
+                if d is not None and any(d.signals.get(k) for k in self.code_signals):
+                    self.torque_frames += 1
 
     def close(self) -> None:
         """Shut the buses down."""
@@ -279,8 +288,11 @@ class BalanceSuite(Node):
         self._published_transitions = 0
         self._cell_positions = (self.rig.mock.physics.cell_positions_m
                                 if self.rig.mock is not None else ())
-        self.sniffer = (FrameSniffer([self.rig.channel_of(b) for b in
-                                      self.rig.config.layout.buses])
+        layout = self.rig.config.layout
+        self.sniffer = (FrameSniffer([self.rig.channel_of(b) for b in layout.buses],
+                                     FrameCodec(layout.codec.database,
+                                                layout.codec.message_names),
+                                     self.rig.config.dac_signals)
                         if self.bus_log and self.rig.mock is not None else None)
         self.loop = DeadlineLoop(self._cycle, self.period_s, name='suite-cycle',
                                  realtime_priority=self.realtime_priority,
@@ -586,16 +598,15 @@ class BalanceSuite(Node):
         return out
 
     def _write_bus_log(self) -> None:
-        layout = self.rig.config.layout
-        codec = FrameCodec(layout.codec.database, layout.codec.message_names)  # own counters
         rows = []
         for m in self.sniffer.frames:
-            decoded = codec.decode(m)
+            decoded = self.sniffer.codec.decode(m)
             name, signals = ((decoded.name, dict(decoded.signals)) if decoded is not None
                              else ('?', {}))
             rows.append({'t': m.timestamp, 'id': m.arbitration_id, 'name': name,
                          'data': m.data.hex(), 'signals': signals})
-        Path(self.bus_log).write_text(json.dumps(rows, indent=1))
+        Path(self.bus_log).write_text(json.dumps(
+            {'frames': rows, 'torque_frames_seen': self.sniffer.torque_frames}, indent=1))
 
 
 def main(args: Sequence[str] | None = None) -> int:

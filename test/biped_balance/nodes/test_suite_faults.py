@@ -1,0 +1,71 @@
+"""Faults through the composed graph: the mock's fault injection -> FAULT, zero torque, reason.
+
+The fault starts at mock time 3.5 s (HOLD 0-2 s, then BALANCE); the bridge detects it
+within its bounds (dead cell: 3 samples, silent board: 5 cycles), the supervisor faults on
+the upstream fault, the torque is zero and /diagnostics names the reason.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import pytest
+
+from balance_controller.messages import read_joint_state
+
+FAULT_AT_S = 3.5
+CASES = {
+    'dead_load_cell': ({'kind': 'dead_cell', 'target': 'left_front_left',
+                        'start_s': FAULT_AT_S}, 'load_cell_dead'),
+    'silent_encoder_board': ({'kind': 'silent_board', 'target': 'counter',
+                              'start_s': FAULT_AT_S}, 'board_silent'),
+}
+
+
+@pytest.fixture
+def faulty_suite(ros_context, ros_probe_class, request):
+    from rclpy.parameter import Parameter
+
+    from balance_controller.nodes.common import ExecutorThread, make_executor
+    from biped_balance.lockstep.scenarios import builtin_scenario
+    from biped_balance.nodes.suite import BalanceSuite
+
+    fault, _ = CASES[request.param]
+    spec = dataclasses.replace(builtin_scenario('pilot-slope').runs[0],
+                               faults={request.param: fault})
+    stall = [Parameter('composed_command_timeout_s', value=0.5)]
+    s = BalanceSuite(context=ros_context, run_spec=spec, parameter_overrides=[
+        Parameter('publish_rate_hz', value=100.0)], node_overrides={
+            'hardware_bridge': stall, 'balance': [Parameter('max_clock_step_s', value=0.5)]})
+    probe = ros_probe_class(ros_context)
+    executor = make_executor('events', ros_context)
+    for n in [*s.nodes, probe.node]:
+        executor.add_node(n)
+    runner = ExecutorThread(executor).start()
+    s.start()
+    yield s, probe, CASES[request.param][1]
+    s.stop()
+    runner.stop()
+    for n in [*s.nodes, probe.node]:
+        n.destroy_node()
+
+
+@pytest.mark.parametrize('faulty_suite', list(CASES), indirect=True)
+def test_fault_gives_fault_zero_torque_and_the_reason_on_diagnostics(faulty_suite):
+    s, probe, kind = faulty_suite
+    assert probe.wait_for(lambda: s.supervisor.state.value == 'balance', 30.0), (
+        s.supervisor.transitions)
+    assert probe.wait_for(lambda: s.supervisor.state.value == 'fault', 30.0), (
+        s.supervisor.transitions)
+    assert kind in s.supervisor.fault_reason
+    t_fault = time.monotonic()
+    time.sleep(0.5)
+    applied = [read_joint_state(m).effort for m in probe.since('joint_states', t_fault)]
+    assert applied and all(all(e == 0.0 for e in eff) for eff in applied)
+    assert probe.wait_for(lambda: probe.diagnostics('/balance: balance', t_fault), 5.0)
+    balance = probe.diagnostics('/balance: balance', t_fault)[-1]
+    assert balance['state'] == 'fault' and kind in balance['message']
+    assert balance['level'] == 2
+    bridge = probe.diagnostics('/hardware_bridge: bridge', t_fault)[-1]
+    assert kind in bridge['faults'] + bridge['latched_fault']

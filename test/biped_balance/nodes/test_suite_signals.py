@@ -1,0 +1,65 @@
+"""SIGINT / SIGTERM on the balance_suite executable: exit 0, no traceback, zero torque last.
+
+The suite runs as a subprocess with the mock on its private virtual bus. A virtual bus
+exists only inside that process, so the bus is observed from inside it as candump would:
+`bus_log` opens one more bus on the same virtual channel (a listener that every sender's
+frames reach, in order) and writes the last frames it saw to a JSON file after the shutdown;
+the test reads the file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[3]
+
+
+def run_and_signal(tmp_path: Path, signum: int) -> tuple[int, str, dict]:
+    log = tmp_path / 'bus.json'
+    env = dict(os.environ, PYTHONPATH=f'{REPO}{os.pathsep}{os.environ.get("PYTHONPATH", "")}')
+    cmd = [sys.executable, '-m', 'biped_balance.nodes.suite', '--ros-args',
+           '-p', 'mock:=true', '-p', 'scenario:=pilot-slope', '-p', 'publish_rate_hz:=100.0',
+           '-p', f'bus_log:={log}', '-p', 'composed_command_timeout_s:=0.5',
+           '-p', 'max_clock_step_s:=0.5']
+    err_path = tmp_path / 'stderr.txt'
+    with err_path.open('w') as err:
+        proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=err)
+        try:
+            deadline = time.monotonic() + 60.0
+            while 'composed cycle at' not in err_path.read_text():
+                assert proc.poll() is None, err_path.read_text()
+                assert time.monotonic() < deadline, 'the suite did not start'
+                time.sleep(0.1)
+            time.sleep(3.0)  # INIT -> HOLD: torque on the D/A board
+            proc.send_signal(signum)
+            code = proc.wait(timeout=30.0)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    return code, err_path.read_text(), json.loads(log.read_text())
+
+
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_signal_exits_zero_without_traceback_zero_torque_frames_last(tmp_path, signum):
+    code, stderr, bus = run_and_signal(tmp_path, signum)
+    assert code == 0, stderr
+    assert 'Traceback' not in stderr and 'Error' not in stderr, stderr
+    assert bus['torque_frames_seen'] > 0, 'torque was commanded before the signal'
+    dac = [f for f in bus['frames'] if f['name'] == 'DAC_COMMAND']
+    assert len(dac) >= 10, bus['frames'][-5:]
+    last_frames = bus['frames'][-10:]
+    assert all(f['name'] == 'DAC_COMMAND' for f in last_frames), 'zero frames are the last'
+    for f in last_frames:
+        codes = {k: v for k, v in f['signals'].items() if k not in ('DAC_STATUS', 'DAC_COUNTER')}
+        assert all(v == 0 for v in codes.values()), f
+        assert f['signals']['DAC_STATUS'] == 0, 'outputs disabled'
+    assert 'shutdown sent 10 zero-torque frames' in stderr

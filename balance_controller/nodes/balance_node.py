@@ -41,6 +41,7 @@ from balance_controller.nodes.common import (
     finite_refusal,
     log_dds_environment,
     refuse,
+    shipped_config,
 )
 from balance_controller.nodes.cop_estimator_node import declare_estimator
 from balance_controller.supervisor import (
@@ -341,11 +342,29 @@ class BalanceNode(Node):
         self.diagnostics.publish(time.monotonic(), [status])
 
 
+def with_default_params_file(args: Sequence[str], name: str) -> list[str]:
+    """The command line with `--params-file <config>/<name>` when it names no params file.
+
+    The shipped file describes the robot (its model and the paper's gains); a user's own
+    --params-file replaces it, `-p` overrides still apply on top.
+    """
+    args = list(args)
+    path = shipped_config(name)
+    if '--params-file' in args or path is None:
+        return args
+    extra = ['--params-file', str(path)]
+    if '--ros-args' in args:
+        i = args.index('--ros-args') + 1
+        return [*args[:i], *extra, *args[i:]]
+    return [*args, '--ros-args', *extra]
+
+
 def main(args: Sequence[str] | None = None) -> int:
-    """Entry point of the `balance` executable."""
+    """Entry point of the `balance` executable (config/balance.yaml unless --params-file)."""
     from balance_controller.nodes.common import run_standalone
 
-    return run_standalone(BalanceNode, sys.argv if args is None else args)
+    return run_standalone(BalanceNode, with_default_params_file(
+        sys.argv if args is None else args, 'balance.yaml'))
 
 
 if __name__ == '__main__':

@@ -52,14 +52,23 @@ EXECUTORS: Final = ('events', 'single')
 # -- environment, init, signals, executor ----------------------------------------------------
 
 
-def dds_profile_path() -> Path | None:
-    """The shipped loopback Fast DDS profile (source tree or install share), None if absent."""
-    from hardware_bridge.codec.params import config_search_dirs
+def shipped_config(name: str) -> Path | None:
+    """A file of the package's config/ (None if absent).
 
-    for d in config_search_dirs():
-        if (d / DDS_PROFILE_NAME).is_file():
-            return d / DDS_PROFILE_NAME
-    return None
+    Looked up in $BIPED_BALANCE_CONFIG_DIR, the source tree, then
+    `<prefix>/share/biped_balance/config` of $AMENT_PREFIX_PATH and sys.prefix (the order of
+    hardware_bridge.codec.params.config_search_dirs, which balance_controller may not import).
+    """
+    import sys
+
+    share = Path('share') / 'biped_balance' / 'config'
+    dirs = [Path(os.environ['BIPED_BALANCE_CONFIG_DIR'])] if os.environ.get(
+        'BIPED_BALANCE_CONFIG_DIR') else []
+    dirs.append(Path(__file__).resolve().parents[2] / 'config')
+    dirs += [Path(p) / share for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)
+             if p]
+    dirs.append(Path(sys.prefix) / share)
+    return next((d / name for d in dirs if (d / name).is_file()), None)
 
 
 def dds_environment() -> dict[str, str]:
@@ -77,7 +86,7 @@ def log_dds_environment(node: Node) -> None:
             'FASTRTPS_DEFAULT_PROFILES_FILE']:
         node.get_logger().warning(
             f'DDS is not confined to this host ({text}); for a private graph set '
-            f'FASTRTPS_DEFAULT_PROFILES_FILE={dds_profile_path()} '
+            f'FASTRTPS_DEFAULT_PROFILES_FILE={shipped_config(DDS_PROFILE_NAME)} '
             'ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST and a ROS_DOMAIN_ID (docs/ros.md)')
     else:
         node.get_logger().info(f'DDS: {text}')
@@ -619,8 +628,6 @@ def run_standalone(make_nodes: Callable[..., Any], args: Sequence[str]) -> int:
     import faulthandler
     import sys
 
-    from hardware_bridge.codec.params import ConfigError
-
     faulthandler.register(signal.SIGUSR1, all_threads=True)  # kill -USR1: thread stacks
     with StopSignals() as signals:
         ctx = init_context(args)
@@ -641,7 +648,7 @@ def run_standalone(make_nodes: Callable[..., Any], args: Sequence[str]) -> int:
                 if any(getattr(getattr(n, 'loop', None), 'error', None) for n in nodes):
                     code = 1
                     break
-        except (ConfigError, ValueError, OSError, RuntimeError) as exc:
+        except (ValueError, OSError, RuntimeError) as exc:  # ConfigError is a ValueError
             print(f'error: {exc}', file=sys.stderr)
             code = 1
         finally:

@@ -1,0 +1,93 @@
+"""balance node standalone: a complete sample in, a command with its stamp out; gains; services."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from balance_controller.messages import (
+    float64_multi_array,
+    joint_state,
+    read_joint_state,
+    read_json_string,
+    wrench_stamped,
+)
+from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
+
+
+@pytest.fixture
+def balance(ros_context, ros_probe_class):
+    from balance_controller.nodes.balance_node import BalanceNode
+    from balance_controller.nodes.common import ExecutorThread, make_executor
+    from hardware_bridge.mock import MockHardware
+
+    # the robot's model (the shipped config/balance.yaml holds the same numbers)
+    node = BalanceNode(context=ros_context,
+                       plane_params=MockHardware().physics.plane_params)
+    probe = ros_probe_class(ros_context)
+    executor = make_executor('events', ros_context)
+    for n in (node, probe.node):
+        executor.add_node(n)
+    runner = ExecutorThread(executor).start()
+    yield node, probe
+    runner.stop()
+    for n in (node, probe.node):
+        n.destroy_node()
+
+
+def test_sample_to_command_gains_and_services(balance):
+    import time
+
+    from geometry_msgs.msg import WrenchStamped
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    node, probe = balance
+    t = probe.types
+    pubs = {'js': probe.node.create_publisher(JointState, 'joint_states', 10),
+            'l': probe.node.create_publisher(WrenchStamped, 'left_foot/wrench', 10),
+            'r': probe.node.create_publisher(WrenchStamped, 'right_foot/wrench', 10),
+            'c': probe.node.create_publisher(Float64MultiArray, 'load_cells', 10)}
+
+    def sample() -> float:
+        s = time.monotonic()
+        pubs['c'].publish(float64_multi_array(t, CELL_NAMES, [5.0] * 8))
+        pubs['js'].publish(joint_state(t, s, JOINT_NAMES, [0.0] * 6, [0.0] * 6, [0.0] * 6))
+        for foot, key in (('left', 'l'), ('right', 'r')):
+            pubs[key].publish(wrench_stamped(t, s, f'{foot}_sole', (0, 0, 20.0), (0, 0, 0)))
+        return s
+
+    stamps = []
+    assert probe.wait_for(lambda: stamps.append(sample()) or probe.count('joint_commands') > 20,
+                          15.0, poll_s=0.002)
+    cmd = read_joint_state(probe.last('joint_commands'))
+    assert set(cmd.name) == set(JOINT_NAMES) and cmd.stamp_s in {
+        round(s * 1e9) / 1e9 for s in stamps} | set(stamps)
+    assert node.supervisor.state.value == 'hold'
+    [ok] = probe.set_parameters('/balance', {'frontal.kp': 25.0})
+    assert ok.successful and node.supervisor.laws['frontal'].kp == 25.0
+    [unstable] = probe.set_parameters('/balance', {'sagittal.kf': 500.0})
+    assert not unstable.successful and 'unstable' in unstable.reason
+    [nan] = probe.set_parameters('/balance', {'sagittal.kd': math.nan})
+    assert not nan.successful
+    stop = probe.trigger('/balance/stop')
+    assert stop.success and node.supervisor.state.value == 'estop'
+    assert probe.wait_for(lambda: stamps.append(sample()) or all(
+        e == 0.0 for e in read_joint_state(probe.last('joint_commands')).effort), 5.0)
+    assert probe.trigger('/balance/reset').success
+    assert probe.wait_for(lambda: stamps.append(sample()) or
+                          node.supervisor.state.value == 'hold', 5.0, poll_s=0.002)
+    states = [read_json_string(m)['state'] for m in probe.since('balance/state', 0.0)]
+    assert states[:2] == ['init', 'hold'] and 'estop' in states
+
+
+def test_the_executable_loads_the_shipped_parameters_unless_given_a_file(ros_env):
+    from balance_controller.nodes.balance_node import with_default_params_file
+
+    args = with_default_params_file(['balance', '--ros-args', '-p', 'sagittal.kf:=80.0'],
+                                    'balance.yaml')
+    assert args[:3] == ['balance', '--ros-args', '--params-file']
+    assert args[3].endswith('balance.yaml') and args[4:] == ['-p', 'sagittal.kf:=80.0']
+    mine = ['balance', '--ros-args', '--params-file', 'mine.yaml']
+    assert with_default_params_file(mine, 'balance.yaml') == mine

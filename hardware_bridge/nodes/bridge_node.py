@@ -210,10 +210,15 @@ class HardwareBridgeNode(Node):
         self.realtime_priority = declare(self, 'realtime_priority', 0, 'SCHED_FIFO priority '
                                          'of the cycle thread (0 = none)', '', 0, 99,
                                          read_only=True)
+        timeout = declare(self, 'command_timeout_s', 0.0, "command age limit (0 = the file's "
+                          'command_timeout_s); in distributed mode it covers the hop from the '
+                          'balance node', 's', 0.0, 1.0, read_only=True)
         self.add_on_set_parameters_callback(self._on_parameters)
         log_dds_environment(self)
 
         config = bridge_config(p)
+        if timeout > 0:
+            config = dataclasses.replace(config, command_timeout_s=timeout)
         mock_config = load_mock_config(self.mock_config_file) if self.mock_enabled else None
         self.rig = Rig(config, mock_config)
         self.bridge = self.rig.bridge

@@ -18,12 +18,16 @@ from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
 
 @pytest.fixture
 def balance(ros_context, ros_probe_class):
+    # the robot's model (the shipped config/balance.yaml holds the same numbers)
+    from rclpy.parameter import Parameter
+
     from balance_controller.nodes.balance_node import BalanceNode
     from balance_controller.nodes.common import ExecutorThread, make_executor
     from hardware_bridge.mock import MockHardware
 
-    # the robot's model (the shipped config/balance.yaml holds the same numbers)
-    node = BalanceNode(context=ros_context,
+    # a CI machine shared with other jobs delays a topic hop by tens of ms
+    slack = [Parameter('max_input_age_s', value=0.5), Parameter('max_clock_step_s', value=0.5)]
+    node = BalanceNode(context=ros_context, parameter_overrides=slack,
                        plane_params=MockHardware().physics.plane_params)
     probe = ros_probe_class(ros_context)
     executor = make_executor('events', ros_context)

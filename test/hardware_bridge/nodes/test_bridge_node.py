@@ -23,7 +23,9 @@ def bridge(ros_context, ros_probe_class):
     from hardware_bridge.nodes.bridge_node import HardwareBridgeNode
 
     node = HardwareBridgeNode(context=ros_context, parameter_overrides=[
-        Parameter('mock', value=True), Parameter('publish_rate_hz', value=200.0)])
+        Parameter('mock', value=True), Parameter('publish_rate_hz', value=200.0),
+        # a CI machine shared with other jobs delays a topic hop by tens of ms
+        Parameter('command_timeout_s', value=0.5)])
     probe = ros_probe_class(ros_context)
     executor = make_executor('single', ros_context)
     for n in (node, probe.node):

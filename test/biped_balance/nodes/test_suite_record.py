@@ -1,0 +1,49 @@
+"""balance_suite record_dir: an MCAP bag written in-process from the publisher thread."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import pytest
+
+
+def test_record_dir_writes_a_bag_with_the_topics_and_the_run_info(ros_context, tmp_path):
+    from rclpy.parameter import Parameter
+
+    from balance_controller.messages import read_json_string
+    from balance_controller.nodes.common import ExecutorThread, make_executor
+    from biped_balance.nodes.suite import BalanceSuite
+    from biped_balance.recording import bag_summary, read_messages
+
+    s = BalanceSuite(context=ros_context, parameter_overrides=[
+        Parameter('mock', value=True), Parameter('publish_rate_hz', value=100.0),
+        Parameter('record_dir', value=str(tmp_path))], node_overrides={
+            'hardware_bridge': [Parameter('composed_command_timeout_s', value=0.5)],
+            'balance': [Parameter('max_clock_step_s', value=0.5)]})
+    executor = make_executor('events', ros_context)
+    for n in s.nodes:
+        executor.add_node(n)
+    runner = ExecutorThread(executor).start()
+    s.start()
+    try:
+        time.sleep(3.5)  # HOLD, then BALANCE, a /diagnostics or three
+    finally:
+        s.stop()
+        runner.stop()
+        for n in s.nodes:
+            n.destroy_node()
+    [bag] = list(tmp_path.iterdir())
+    summary = bag_summary(bag)
+    run_info = json.loads(summary['custom_data']['biped_balance.run_info'])
+    assert run_info['scenario_run'] == 'pilot-slope'
+    msgs = list(read_messages(bag))
+    topics = {m[0] for m in msgs}
+    for name in ('/joint_states', '/left_foot/wrench', '/load_cells', '/cop',
+                 '/joint_commands', '/balance/state', '/run_info', '/diagnostics',
+                 '/mock/truth/cop'):
+        assert name in topics, (name, sorted(topics))
+    info = next(m for m in msgs if m[0] == '/run_info')
+    assert read_json_string(info[2])['mode'] == 'composed'
+    n_js = sum(1 for m in msgs if m[0] == '/joint_states')
+    assert n_js == pytest.approx(3.5 * 100, rel=0.5)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 from collections.abc import Iterator
@@ -77,9 +78,8 @@ def ros_env() -> dict[str, str]:
     return dict(ROS_TEST_ENV)
 
 
-@pytest.fixture
-def ros_context() -> Iterator[object]:
-    """A fresh rclpy context for one test (no rclpy signal handlers), shut down after."""
+def _context() -> Iterator[object]:
+    """A fresh rclpy context (no rclpy signal handlers), shut down after."""
     rclpy = import_rclpy()
     from rclpy.signals import SignalHandlerOptions
 
@@ -88,6 +88,43 @@ def ros_context() -> Iterator[object]:
     yield ctx
     if ctx.ok():
         rclpy.shutdown(context=ctx)
+
+
+@pytest.fixture
+def ros_context() -> Iterator[object]:
+    """A fresh rclpy context for one test."""
+    yield from _context()
+
+
+@pytest.fixture(scope='module')
+def module_ros_context() -> Iterator[object]:
+    """A fresh rclpy context shared by the tests of one module."""
+    yield from _context()
+
+
+@contextlib.contextmanager
+def _spinning(context, nodes, executor: str = 'events') -> Iterator[None]:
+    from balance_controller.nodes.common import ExecutorThread, make_executor
+
+    ex = make_executor(executor, context)
+    for n in nodes:
+        ex.add_node(n)
+    runner = ExecutorThread(ex).start()
+    try:
+        yield
+    finally:
+        runner.stop()
+        for n in nodes:
+            n.destroy_node()
+
+
+@pytest.fixture(scope='session')
+def ros_spinning():
+    """A context manager factory: spin nodes in a thread, destroy them after.
+
+    Use: `with ros_spinning(context, nodes, executor='events'): ...`.
+    """
+    return _spinning
 
 # Property tests check behaviour, not speed: no per-example deadline (a loaded CI machine
 # would otherwise fail them at random).
@@ -252,19 +289,6 @@ class RosProbe:
                 if s.name.endswith(status_suffix):
                     out.append({**dict(s.values), 'level': s.level, 'message': s.message})
         return out
-
-
-@pytest.fixture(scope='module')
-def module_ros_context() -> Iterator[object]:
-    """A fresh rclpy context shared by the tests of one module, shut down after."""
-    rclpy = import_rclpy()
-    from rclpy.signals import SignalHandlerOptions
-
-    ctx = rclpy.context.Context()
-    rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
-    yield ctx
-    if ctx.ok():
-        rclpy.shutdown(context=ctx)
 
 
 @pytest.fixture(scope='session')

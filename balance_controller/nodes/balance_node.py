@@ -12,7 +12,7 @@ from typing import Any, Final
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from balance_controller.control_law import BalanceLaw, LawKind
@@ -32,11 +32,11 @@ from balance_controller.messages import (
 from balance_controller.model import PlaneParams
 from balance_controller.model.joints import CELL_NAMES
 from balance_controller.nodes.common import (
-    LATCHED_QOS,
     SENSOR_QOS,
     CoreGate,
     Diagnostics,
     accept,
+    create_publishers,
     declare,
     finite_refusal,
     log_dds_environment,
@@ -202,8 +202,8 @@ class SupervisorPublisher:
 
     def __init__(self, node: Node) -> None:
         self.types = ros_types()
-        self.commands = node.create_publisher(JointState, 'joint_commands', SENSOR_QOS)
-        self.state = node.create_publisher(String, 'balance/state', LATCHED_QOS)
+        pubs = create_publishers(node, ('joint_commands', 'balance/state'))
+        self.commands, self.state = pubs['joint_commands'], pubs['balance/state']
 
     def publish_command(self, cmd: SupervisorCommand) -> None:
         """Publish one command."""

@@ -8,7 +8,7 @@ import os
 import signal
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Final
 
@@ -29,6 +29,7 @@ from balance_controller.messages import (
     DIAG_ERROR,
     DIAG_OK,
     DIAG_WARN,
+    TOPIC_BY_NAME,
     DiagnosticData,
     diagnostic_array,
     ros_types,
@@ -540,6 +541,58 @@ def refuse(reason: str) -> SetParametersResult:
 def accept() -> SetParametersResult:
     """A parameter callback's acceptance."""
     return SetParametersResult(successful=True, reason='')
+
+
+def settable(target: Any, attributes: Mapping[str, str]) -> Callable[[list], SetParametersResult]:
+    """A parameter callback: refuses non-finite values, copies parameters onto `target`.
+
+    Args:
+        target: the object updated.
+        attributes: parameter name -> attribute of `target`.
+    """
+    def callback(params: list) -> SetParametersResult:
+        reason = finite_refusal(params)
+        if reason:
+            return refuse(reason)
+        for p in params:
+            if p.name in attributes:
+                setattr(target, attributes[p.name], p.value)
+        return accept()
+
+    return callback
+
+
+class RateGate:
+    """Decimates the 1 kHz cycles to `rate_hz` (never a burst after a stall).
+
+    Args:
+        rate_hz: the publishing rate, Hz (may be changed at any time).
+        period_s: the cycle period, s.
+    """
+
+    def __init__(self, rate_hz: float, period_s: float) -> None:
+        self.rate_hz = rate_hz
+        self.period_s = period_s
+        self._next_s = -math.inf
+
+    def due(self, now_s: float) -> bool:
+        """True when the cycle at `now_s` is to be published."""
+        if now_s < self._next_s:
+            return False
+        self._next_s = max(self._next_s + 1.0 / self.rate_hz, now_s - self.period_s)
+        return True
+
+
+def create_publishers(node: Node, names: Sequence[str]) -> dict[str, Any]:
+    """A publisher per topic of the table on `node` (latched QoS for on-change topics)."""
+    types = ros_types()
+    pubs = {}
+    for name in names:
+        spec = TOPIC_BY_NAME[name]
+        cls = getattr(types, spec.msgtype.rsplit('/', 1)[1])
+        pubs[name] = node.create_publisher(cls, name, LATCHED_QOS if spec.rate_hz == 0.0
+                                           else SENSOR_QOS)
+    return pubs
 
 
 def finite_refusal(params: Sequence[Any]) -> str | None:

@@ -8,7 +8,7 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from geometry_msgs.msg import PointStamped, WrenchStamped
+from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 
 from balance_controller.cop_estimator import CopEstimate, CopEstimator, CopEstimatorConfig
@@ -24,6 +24,7 @@ from balance_controller.nodes.common import (
     SENSOR_QOS,
     Diagnostics,
     accept,
+    create_publishers,
     declare,
     finite_refusal,
     log_dds_environment,
@@ -41,6 +42,10 @@ ESTIMATOR_PARAMETERS = {
 }
 
 
+#: The estimator's topics, in cop_points order.
+COP_TOPICS = ('cop', 'left_foot/cop', 'right_foot/cop')
+
+
 class CopPublisher:
     """cop, left_foot/cop, right_foot/cop from CopEstimate.
 
@@ -50,16 +55,12 @@ class CopPublisher:
 
     def __init__(self, node: Node) -> None:
         self.types = ros_types()
-        self.cop = node.create_publisher(PointStamped, 'cop', SENSOR_QOS)
-        self.left = node.create_publisher(PointStamped, 'left_foot/cop', SENSOR_QOS)
-        self.right = node.create_publisher(PointStamped, 'right_foot/cop', SENSOR_QOS)
+        self.pubs = list(create_publishers(node, COP_TOPICS).values())
 
     def publish(self, estimate: CopEstimate) -> None:
         """Publish one estimate (untrusted values are NaN)."""
-        whole, left, right = cop_points(self.types, estimate)
-        self.cop.publish(whole)
-        self.left.publish(left)
-        self.right.publish(right)
+        for pub, msg in zip(self.pubs, cop_points(self.types, estimate), strict=True):
+            pub.publish(msg)
 
 
 def declare_estimator(node: Node, base: CopEstimatorConfig | None = None

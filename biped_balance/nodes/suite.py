@@ -53,23 +53,24 @@ from balance_controller.nodes.balance_node import (
     trigger,
 )
 from balance_controller.nodes.common import (
-    LATCHED_QOS,
     SENSOR_QOS,
     CoreGate,
     DeadlineLoop,
     Diagnostics,
     Drainer,
     HandOff,
+    RateGate,
     WindowStats,
     accept,
+    create_publishers,
     declare,
     executor_kind,
-    finite_refusal,
     level_of,
     log_dds_environment,
     loop_values,
     refuse,
     run_standalone,
+    settable,
 )
 from balance_controller.nodes.cop_estimator_node import (
     declare_estimator,
@@ -178,9 +179,8 @@ class BalanceSuite(Node):
         super().__init__('balance_suite', context=context,
                          parameter_overrides=parameter_overrides)
         node_overrides = node_overrides or {}
-        self.publish_rate_hz = declare(self, 'publish_rate_hz', 1000.0,
-                                       'rate of every 1 kHz topic (decimated cycles)', 'Hz',
-                                       1.0, 1000.0)
+        rate_hz = declare(self, 'publish_rate_hz', 1000.0, 'rate of every 1 kHz topic '
+                          '(decimated cycles)', 'Hz', 1.0, 1000.0)
         self.mock_enabled = declare(self, 'mock', False, 'simulate: the mock robot on a '
                                     'private virtual bus in this process', read_only=True)
         self.scenario = declare(self, 'scenario', 'pilot-slope', 'with mock: the lockstep '
@@ -201,7 +201,8 @@ class BalanceSuite(Node):
             '(sys.setswitchinterval): how long another thread may hold the GIL before the '
             'cycle thread gets it (Python default 5000)', 'µs', 10.0, 5000.0, read_only=True)
         executor_kind(self)
-        self.add_on_set_parameters_callback(self._on_parameters)
+        self.rate = RateGate(rate_hz, 0.001)  # the period once the layout is loaded
+        self.add_on_set_parameters_callback(settable(self.rate, {'publish_rate_hz': 'rate_hz'}))
         log_dds_environment(self)
 
         ctx = context
@@ -280,7 +281,7 @@ class BalanceSuite(Node):
         self.outside_commands = 0
         self._own_stamps: collections.deque[int] = collections.deque(maxlen=OWN_STAMPS)
         self._own_set: set[int] = set()
-        self._next_publish_s = -math.inf
+        self.rate.period_s = self.period_s
         self._bridge_reset_until = -math.inf
         self._out: Any = None
         self._cmd: Any = None
@@ -304,19 +305,17 @@ class BalanceSuite(Node):
         """A publisher per topic on the node that owns it (serialised bytes are published)."""
         from balance_controller.messages import ros_types
 
-        types = self.ros_types = ros_types()
+        self.ros_types = ros_types()
         nodes = {'hardware_bridge': self.bridge_node, 'cop_estimator': self.cop_node,
-                 'balance': self.balance_node, 'balance_suite': self}
-        pubs = {}
-        for spec in TOPICS:
-            if spec.name == '/diagnostics' or (spec.name.startswith('mock/')
-                                               and self.mock_node is None):
-                continue
-            node = self.mock_node if spec.name.startswith('mock/') else nodes[
-                PUBLISHER_NODE[spec.name]]
-            cls = getattr(types, spec.msgtype.rsplit('/', 1)[1])
-            qos = LATCHED_QOS if spec.rate_hz == 0.0 else SENSOR_QOS
-            pubs[spec.name] = node.create_publisher(cls, spec.name, qos)
+                 'balance': self.balance_node, 'balance_suite': self,
+                 'mock_hardware': self.mock_node}
+        owner = dict(PUBLISHER_NODE)
+        if self.mock_node is not None:
+            owner.update(dict.fromkeys(CYCLE_TOPICS[8:], 'mock_hardware'))
+        pubs: dict[str, Any] = {}
+        for node_name in set(owner.values()):
+            pubs.update(create_publishers(nodes[node_name], [
+                t for t, n in owner.items() if n == node_name]))
         return pubs
 
     @property
@@ -343,7 +342,7 @@ class BalanceSuite(Node):
         self.loop.start()
         self.get_logger().info(
             f'composed cycle at {1 / self.period_s:.0f} Hz ({self.loop.granted}); topics at '
-            f'{self.publish_rate_hz:.0f} Hz; buses '
+            f'{self.rate.rate_hz:.0f} Hz; buses '
             f'{[f"{b.interface}/{b.channel}" for b in self.rig.config.layout.buses]}'
             + (f'; mock robot in-process (scenario {self.scenario or "from file"})'
                if self.rig.mock else ''))
@@ -391,7 +390,7 @@ class BalanceSuite(Node):
                 'cell_newtons_per_count': list(cfg.load_cells.newtons_per_count)},
             'bridge': {'source': cfg.source, 'command_timeout_s': cfg.command_timeout_s,
                        'buses': [f'{b.interface}/{b.channel}' for b in cfg.layout.buses]},
-            'publish_rate_hz': self.publish_rate_hz,
+            'publish_rate_hz': self.rate.rate_hz,
         }
 
     def _open_bag(self, info: dict[str, Any]) -> None:
@@ -432,9 +431,7 @@ class BalanceSuite(Node):
             bridge.clear_command()
         self.latency.add((time.monotonic() - now_s) * 1e6)
         self._out, self._est, self._cmd = out, est, cmd
-        if now_s >= self._next_publish_s:
-            self._next_publish_s = max(self._next_publish_s + 1.0 / self.publish_rate_hz,
-                                       now_s - self.period_s)
+        if self.rate.due(now_s):
             self.handoff.put((out, est, cmd, self._truth(now_s)))
 
     def _truth(self, now_s: float) -> tuple | None:
@@ -535,15 +532,6 @@ class BalanceSuite(Node):
                     f'ignored {self.outside_commands} joint_commands from outside the process '
                     '(composed mode: only the in-process balance core commands torque)')
 
-    def _on_parameters(self, params: list) -> Any:
-        reason = finite_refusal(params)
-        if reason:
-            return refuse(reason)
-        for p in params:
-            if p.name == 'publish_rate_hz':
-                self.publish_rate_hz = float(p.value)
-        return accept()
-
     def _on_estimator_parameters(self, params: list) -> Any:
         def apply() -> str | None:
             reason, config = estimator_refusal(self.estimator.config, params)
@@ -579,7 +567,7 @@ class BalanceSuite(Node):
                   ('publish_errors', self.drainer.errors),
                   ('last_publish_error', self.drainer.last_error),
                   ('outside_joint_commands_ignored', self.outside_commands),
-                  ('publish_rate_hz', self.publish_rate_hz),
+                  ('publish_rate_hz', self.rate.rate_hz),
                   ('executor', self.get_parameter('executor').value))
         faults = () if self.loop.error is None else (f'cycle stopped: {self.loop.error}',)
         warn = ('hand-off drops',) if self.handoff.dropped else ()

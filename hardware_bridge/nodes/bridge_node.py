@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 import struct
 import sys
 import time
@@ -29,13 +28,13 @@ from balance_controller.nodes.common import (
     Diagnostics,
     Drainer,
     HandOff,
-    accept,
+    RateGate,
+    create_publishers,
     declare,
-    finite_refusal,
     level_of,
     log_dds_environment,
     loop_values,
-    refuse,
+    settable,
 )
 from hardware_bridge.bridge import BridgeConfig, BridgeCore, BridgeOutputs, load_bridge_config
 from hardware_bridge.mock import load_mock_config
@@ -64,6 +63,10 @@ def raw_stamp_ns(data: bytes) -> int:
     return sec * 1_000_000_000 + nanosec
 
 
+#: The bridge's sensor topics.
+BRIDGE_TOPICS = ('joint_states', 'left_foot/wrench', 'right_foot/wrench', 'load_cells')
+
+
 class BridgePublisher:
     """The bridge's publishers: BridgeOutputs -> joint_states, wrenches, load_cells.
 
@@ -72,22 +75,17 @@ class BridgePublisher:
     """
 
     def __init__(self, node: Node) -> None:
-        from geometry_msgs.msg import WrenchStamped
-        from std_msgs.msg import Float64MultiArray
-
         self.types = ros_types()
-        self.joint_states = node.create_publisher(JointState, 'joint_states', SENSOR_QOS)
-        self.left = node.create_publisher(WrenchStamped, 'left_foot/wrench', SENSOR_QOS)
-        self.right = node.create_publisher(WrenchStamped, 'right_foot/wrench', SENSOR_QOS)
-        self.cells = node.create_publisher(Float64MultiArray, 'load_cells', SENSOR_QOS)
+        self.pubs = create_publishers(node, BRIDGE_TOPICS)
 
     def publish(self, out: BridgeOutputs) -> None:
         """Publish one cycle's outputs."""
         t = self.types
-        self.joint_states.publish(joint_state_from(t, out.joint_state))
-        self.left.publish(wrench_stamped_from(t, out.left_wrench))
-        self.right.publish(wrench_stamped_from(t, out.right_wrench))
-        self.cells.publish(float64_multi_array_from(t, out.load_cells))
+        p = self.pubs
+        p['joint_states'].publish(joint_state_from(t, out.joint_state))
+        p['left_foot/wrench'].publish(wrench_stamped_from(t, out.left_wrench))
+        p['right_foot/wrench'].publish(wrench_stamped_from(t, out.right_wrench))
+        p['load_cells'].publish(float64_multi_array_from(t, out.load_cells))
 
 
 def bridge_status(name: str, bridge: BridgeCore, out: BridgeOutputs | None,
@@ -201,8 +199,8 @@ class HardwareBridgeNode(Node):
         self.command_publisher = declare(
             self, 'command_publisher', '', "fully qualified node allowed to publish "
             "joint_commands ('' = any; another publisher on the topic blocks every command)")
-        self.publish_rate_hz = declare(self, 'publish_rate_hz', 1000.0,
-                                       'rate of the sensor topics', 'Hz', 1.0, 1000.0)
+        rate_hz = declare(self, 'publish_rate_hz', 1000.0, 'rate of the sensor topics', 'Hz',
+                          1.0, 1000.0)
         self.mock_enabled = declare(self, 'mock', False, 'host the mock robot on a private '
                                     'virtual bus in this process', read_only=True)
         self.mock_config_file = declare(self, 'mock_config_file', 'mock_hardware.yaml',
@@ -213,7 +211,8 @@ class HardwareBridgeNode(Node):
         timeout = declare(self, 'command_timeout_s', 0.0, "command age limit (0 = the file's "
                           'command_timeout_s); in distributed mode it covers the hop from the '
                           'balance node', 's', 0.0, 1.0, read_only=True)
-        self.add_on_set_parameters_callback(self._on_parameters)
+        self.add_on_set_parameters_callback(
+            settable(self, {'command_publisher': 'command_publisher'}))
         log_dds_environment(self)
 
         config = bridge_config(p)
@@ -232,7 +231,8 @@ class HardwareBridgeNode(Node):
         self.commands_received = 0
         self.commands_blocked = 0
         self._last_out: BridgeOutputs | None = None
-        self._next_publish_s = -math.inf
+        self.rate = RateGate(rate_hz, self.period_s)
+        self.add_on_set_parameters_callback(settable(self.rate, {'publish_rate_hz': 'rate_hz'}))
         self.create_subscription(JointState, 'joint_commands', self._on_command, SENSOR_QOS)
         self.create_service(Trigger, '~/tare', lambda _req, res: tare(self.gate, self.bridge,
                                                                       res))
@@ -273,9 +273,7 @@ class HardwareBridgeNode(Node):
         self.rig.mock_cycle(now_s)
         out = self.bridge.cycle(now_s)
         self._last_out = out
-        if now_s >= self._next_publish_s:
-            self._next_publish_s = max(self._next_publish_s + 1.0 / self.publish_rate_hz,
-                                       now_s - self.period_s)
+        if self.rate.due(now_s):
             self.handoff.put(out)
 
     def _shutdown(self) -> None:
@@ -302,17 +300,6 @@ class HardwareBridgeNode(Node):
                              self.resolve_topic_name('joint_commands'))} - {allowed})
         self._blocked_reason = (f'joint_commands has publishers other than {allowed}: '
                                 f'{", ".join(others)}' if others else '')
-
-    def _on_parameters(self, params: list) -> Any:
-        reason = finite_refusal(params)
-        if reason:
-            return refuse(reason)
-        for p in params:
-            if p.name == 'publish_rate_hz':
-                self.publish_rate_hz = float(p.value)
-            elif p.name == 'command_publisher':
-                self.command_publisher = str(p.value)
-        return accept()
 
     def _publish_diagnostics(self) -> None:
         self._check_command_sources()

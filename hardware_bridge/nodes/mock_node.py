@@ -10,9 +10,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import can
-from geometry_msgs.msg import PointStamped, Vector3Stamped
 from rclpy.node import Node
-from sensor_msgs.msg import JointState
 
 from balance_controller.messages import (
     BASE_FRAME,
@@ -23,21 +21,24 @@ from balance_controller.messages import (
     vector3_stamped,
 )
 from balance_controller.nodes.common import (
-    SENSOR_QOS,
     DeadlineLoop,
     Diagnostics,
     Drainer,
     HandOff,
-    accept,
+    RateGate,
+    create_publishers,
     declare,
-    finite_refusal,
     level_of,
     log_dds_environment,
     loop_values,
-    refuse,
+    settable,
 )
 from hardware_bridge.mock import GroundTruth, MockConfig, MockHardware, load_mock_config
 from hardware_bridge.nodes.rig import with_bus_override
+
+#: The mock's truth topics.
+TRUTH_TOPICS = ('mock/truth/joint_states', 'mock/truth/cop', 'mock/truth/ground',
+                'mock/truth/push')
 
 
 class TruthPublisher:
@@ -49,10 +50,8 @@ class TruthPublisher:
 
     def __init__(self, node: Node) -> None:
         self.types = ros_types()
-        self.joints = node.create_publisher(JointState, 'mock/truth/joint_states', SENSOR_QOS)
-        self.cop = node.create_publisher(PointStamped, 'mock/truth/cop', SENSOR_QOS)
-        self.ground = node.create_publisher(Vector3Stamped, 'mock/truth/ground', SENSOR_QOS)
-        self.push = node.create_publisher(Vector3Stamped, 'mock/truth/push', SENSOR_QOS)
+        pubs = create_publishers(node, TRUTH_TOPICS)
+        self.joints, self.cop, self.ground, self.push = (pubs[n] for n in TRUTH_TOPICS)
 
     def publish(self, stamp_s: float, truth: GroundTruth) -> None:
         """Publish one truth sample stamped `stamp_s` (the cycle's sample time)."""
@@ -104,9 +103,8 @@ class MockHardwareNode(Node):
                                  read_only=True)
         self.channel = declare(self, 'channel', 'vcan0', 'CAN channel(s), comma-separated '
                                'per bus', read_only=True)
-        self.publish_rate_hz = declare(self, 'publish_rate_hz', 1000.0,
-                                       'rate of the mock/truth topics', 'Hz', 1.0, 1000.0)
-        self.add_on_set_parameters_callback(self._on_parameters)
+        rate_hz = declare(self, 'publish_rate_hz', 1000.0, 'rate of the mock/truth topics',
+                          'Hz', 1.0, 1000.0)
         log_dds_environment(self)
         config = load_mock_config(self.config_file)
         self.config: MockConfig = dataclasses.replace(config, layout=with_bus_override(
@@ -120,7 +118,8 @@ class MockHardwareNode(Node):
         self.drainer = Drainer(self.handoff, lambda item: self.truth.publish(*item),
                                name='mock-publish')
         self._origin: float | None = None
-        self._next_publish_s = -math.inf
+        self.rate = RateGate(rate_hz, self.period_s)
+        self.add_on_set_parameters_callback(settable(self.rate, {'publish_rate_hz': 'rate_hz'}))
         self.loop = DeadlineLoop(self._cycle, self.period_s, name='mock-cycle')
         self.create_timer(1.0, self._publish_diagnostics)
 
@@ -141,19 +140,8 @@ class MockHardwareNode(Node):
         if self._origin is None:
             self._origin = now_s
         self.mock.cycle(now_s - self._origin)
-        if now_s >= self._next_publish_s:
-            self._next_publish_s = max(self._next_publish_s + 1.0 / self.publish_rate_hz,
-                                       now_s - self.period_s)
+        if self.rate.due(now_s):
             self.handoff.put((now_s, self.mock.truth()))
-
-    def _on_parameters(self, params: list) -> Any:
-        reason = finite_refusal(params)
-        if reason:
-            return refuse(reason)
-        for p in params:
-            if p.name == 'publish_rate_hz':
-                self.publish_rate_hz = float(p.value)
-        return accept()
 
     def _publish_diagnostics(self) -> None:
         extra = (*loop_values(self.loop), ('handoff_dropped', self.handoff.dropped))

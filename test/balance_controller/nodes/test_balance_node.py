@@ -17,27 +17,20 @@ from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
 
 
 @pytest.fixture
-def balance(ros_context, ros_probe_class):
-    # the robot's model (the shipped config/balance.yaml holds the same numbers)
+def balance(ros_context, ros_probe_class, ros_spinning):
     from rclpy.parameter import Parameter
 
     from balance_controller.nodes.balance_node import BalanceNode
-    from balance_controller.nodes.common import ExecutorThread, make_executor
     from hardware_bridge.mock import MockHardware
 
     # a CI machine shared with other jobs delays a topic hop by tens of ms
     slack = [Parameter('max_input_age_s', value=0.5), Parameter('max_clock_step_s', value=0.5)]
+    # the robot's model (the shipped config/balance.yaml holds the same numbers)
     node = BalanceNode(context=ros_context, parameter_overrides=slack,
                        plane_params=MockHardware().physics.plane_params)
     probe = ros_probe_class(ros_context)
-    executor = make_executor('events', ros_context)
-    for n in (node, probe.node):
-        executor.add_node(n)
-    runner = ExecutorThread(executor).start()
-    yield node, probe
-    runner.stop()
-    for n in (node, probe.node):
-        n.destroy_node()
+    with ros_spinning(ros_context, [node, probe.node]):
+        yield node, probe
 
 
 def test_sample_to_command_gains_and_services(balance):

@@ -12,20 +12,13 @@ from balance_controller.messages import read_point, wrench_stamped
 
 
 @pytest.fixture
-def estimator(ros_context, ros_probe_class):
-    from balance_controller.nodes.common import ExecutorThread, make_executor
+def estimator(ros_context, ros_probe_class, ros_spinning):
     from balance_controller.nodes.cop_estimator_node import CopEstimatorNode
 
     node = CopEstimatorNode(context=ros_context)
     probe = ros_probe_class(ros_context)
-    executor = make_executor('events', ros_context)
-    for n in (node, probe.node):
-        executor.add_node(n)
-    runner = ExecutorThread(executor).start()
-    yield node, probe
-    runner.stop()
-    for n in (node, probe.node):
-        n.destroy_node()
+    with ros_spinning(ros_context, [node, probe.node]):
+        yield node, probe
 
 
 def test_cop_of_each_wrench_pair_with_its_stamp(estimator):

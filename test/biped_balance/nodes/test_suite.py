@@ -34,10 +34,9 @@ FLATTEN_S = 11.0  # pilot-slope: flattened from 10 s within 1 s
 
 
 @pytest.fixture(scope='module')
-def suite(module_ros_context, ros_probe_class):
+def suite(module_ros_context, ros_probe_class, ros_spinning):
     from rclpy.parameter import Parameter
 
-    from balance_controller.nodes.common import ExecutorThread, make_executor
     from biped_balance.nodes.suite import BalanceSuite
 
     s = BalanceSuite(context=module_ros_context, parameter_overrides=[
@@ -46,17 +45,11 @@ def suite(module_ros_context, ros_probe_class):
             'hardware_bridge': [Parameter('composed_command_timeout_s', value=TEST_STALL_S)],
             'balance': [Parameter('max_clock_step_s', value=TEST_STALL_S)]})
     probe = ros_probe_class(module_ros_context)
-    executor = make_executor('events', module_ros_context)
-    for n in [*s.nodes, probe.node]:
-        executor.add_node(n)
-    runner = ExecutorThread(executor).start()
-    s.start()
-    s.t_start = time.monotonic()
-    yield s, probe
-    s.stop()
-    runner.stop()
-    for n in [*s.nodes, probe.node]:
-        n.destroy_node()
+    with ros_spinning(module_ros_context, [*s.nodes, probe.node]):
+        s.start()
+        s.t_start = time.monotonic()
+        yield s, probe
+        s.stop()
 
 
 def test_every_topic_arrives_with_its_type_frame_names_and_monotonic_stamps(suite):

@@ -24,10 +24,9 @@ CASES = {
 
 
 @pytest.fixture
-def faulty_suite(ros_context, ros_probe_class, request):
+def faulty_suite(ros_context, ros_probe_class, ros_spinning, request):
     from rclpy.parameter import Parameter
 
-    from balance_controller.nodes.common import ExecutorThread, make_executor
     from biped_balance.lockstep.scenarios import builtin_scenario
     from biped_balance.nodes.suite import BalanceSuite
 
@@ -39,16 +38,10 @@ def faulty_suite(ros_context, ros_probe_class, request):
         Parameter('publish_rate_hz', value=100.0)], node_overrides={
             'hardware_bridge': stall, 'balance': [Parameter('max_clock_step_s', value=0.5)]})
     probe = ros_probe_class(ros_context)
-    executor = make_executor('events', ros_context)
-    for n in [*s.nodes, probe.node]:
-        executor.add_node(n)
-    runner = ExecutorThread(executor).start()
-    s.start()
-    yield s, probe, CASES[request.param][1]
-    s.stop()
-    runner.stop()
-    for n in [*s.nodes, probe.node]:
-        n.destroy_node()
+    with ros_spinning(ros_context, [*s.nodes, probe.node]):
+        s.start()
+        yield s, probe, CASES[request.param][1]
+        s.stop()
 
 
 @pytest.mark.parametrize('faulty_suite', list(CASES), indirect=True)

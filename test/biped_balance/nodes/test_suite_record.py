@@ -8,11 +8,11 @@ import time
 import pytest
 
 
-def test_record_dir_writes_a_bag_with_the_topics_and_the_run_info(ros_context, tmp_path):
+def test_record_dir_writes_a_bag_with_the_topics_and_the_run_info(ros_context, ros_spinning,
+                                                                 tmp_path):
     from rclpy.parameter import Parameter
 
     from balance_controller.messages import read_json_string
-    from balance_controller.nodes.common import ExecutorThread, make_executor
     from biped_balance.nodes.suite import BalanceSuite
     from biped_balance.recording import bag_summary, read_messages
 
@@ -21,18 +21,12 @@ def test_record_dir_writes_a_bag_with_the_topics_and_the_run_info(ros_context, t
         Parameter('record_dir', value=str(tmp_path))], node_overrides={
             'hardware_bridge': [Parameter('composed_command_timeout_s', value=0.5)],
             'balance': [Parameter('max_clock_step_s', value=0.5)]})
-    executor = make_executor('events', ros_context)
-    for n in s.nodes:
-        executor.add_node(n)
-    runner = ExecutorThread(executor).start()
-    s.start()
-    try:
-        time.sleep(3.5)  # HOLD, then BALANCE, a /diagnostics or three
-    finally:
-        s.stop()
-        runner.stop()
-        for n in s.nodes:
-            n.destroy_node()
+    with ros_spinning(ros_context, s.nodes):
+        s.start()
+        try:
+            time.sleep(3.5)  # HOLD, then BALANCE, a /diagnostics or three
+        finally:
+            s.stop()
     [bag] = list(tmp_path.iterdir())
     summary = bag_summary(bag)
     run_info = json.loads(summary['custom_data']['biped_balance.run_info'])

@@ -16,10 +16,9 @@ from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
 
 
 @pytest.fixture
-def bridge(ros_context, ros_probe_class):
+def bridge(ros_context, ros_probe_class, ros_spinning):
     from rclpy.parameter import Parameter
 
-    from balance_controller.nodes.common import ExecutorThread, make_executor
     from hardware_bridge.nodes.bridge_node import HardwareBridgeNode
 
     node = HardwareBridgeNode(context=ros_context, parameter_overrides=[
@@ -27,16 +26,10 @@ def bridge(ros_context, ros_probe_class):
         # a CI machine shared with other jobs delays a topic hop by tens of ms
         Parameter('command_timeout_s', value=0.5)])
     probe = ros_probe_class(ros_context)
-    executor = make_executor('single', ros_context)
-    for n in (node, probe.node):
-        executor.add_node(n)
-    runner = ExecutorThread(executor).start()
-    node.start()
-    yield node, probe
-    node.stop()
-    runner.stop()
-    for n in (node, probe.node):
-        n.destroy_node()
+    with ros_spinning(ros_context, [node, probe.node], 'single'):
+        node.start()
+        yield node, probe
+        node.stop()
 
 
 def test_sensor_topics_tare_reset_and_commands_from_the_graph(bridge):

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from hardware_bridge.bridge.core import ACK_LAG_FAULT, SEND_FAILS_BEFORE_REOPEN
-from hardware_bridge.codec import FrameCodec
+from hardware_bridge.codec import CONFIG_DIR_ENV, FrameCodec, find_config_file
 from hardware_bridge.mock import FaultSpec
 
 DT = 0.001
@@ -242,15 +242,21 @@ def test_second_sender_on_a_sensor_id_is_a_fault(b2b, period) -> None:
 
 # -- 3. foreign frames on the bridge's own ids; the D/A acknowledgement ----------------------
 
-def test_intruder_on_the_dac_id_and_the_ack_it_causes_are_faults(b2b) -> None:
+def latched_with_an_intruder(b2b):
+    """(rig, codec, intruder bus): the bridge latched at zero torque (command stopped)."""
     rig = b2b('fd')
     codec = FrameCodec(rig.config.layout.codec.database)
     evil = rig.intruder()
     warm_up(rig)
     rig.commanding = False
     rig.core.clear_command()
-    out = rig.step()
-    assert rig.core.latched_fault.startswith('command_missing')  # latched at zero torque
+    rig.step()
+    assert rig.core.latched_fault.startswith('command_missing')
+    return rig, codec, evil
+
+
+def test_intruder_on_the_dac_id_and_the_ack_it_causes_are_faults(b2b) -> None:
+    rig, codec, evil = latched_with_an_intruder(b2b)
     forged = {s: 20000 for s in rig.config.dac_signals}
     forged.update({'DAC_COUNTER': 200, 'DAC_STATUS': 1})
     evil.send(codec.encode('DAC_COMMAND', forged))  # after the bridge's zero frame
@@ -270,14 +276,8 @@ def test_intruder_on_the_dac_id_and_the_ack_it_causes_are_faults(b2b) -> None:
 
 
 def test_forged_ack_enable_bit_is_compared_with_what_was_sent(b2b) -> None:
-    rig = b2b('fd')
-    codec = FrameCodec(rig.config.layout.codec.database)
-    evil = rig.intruder()
-    warm_up(rig)
-    rig.commanding = False
-    rig.core.clear_command()
-    rig.step()
-    rig.step()  # the bridge now sends zero frames with the outputs disabled
+    rig, codec, evil = latched_with_an_intruder(b2b)
+    rig.step()  # the bridge sends zero frames with the outputs disabled
     seen = {}
 
     def forge_ack():
@@ -293,6 +293,51 @@ def test_forged_ack_enable_bit_is_compared_with_what_was_sent(b2b) -> None:
     last = seen['DAC_COMMAND']['DAC_COUNTER']
     assert (f'dac_ack_mismatch: the D/A board reports outputs enabled by command {last}, '
             'sent with the outputs disabled') in out.faults
+
+
+def test_forged_ack_saturation_is_compared_with_the_codes_sent(b2b) -> None:
+    rig, codec, evil = latched_with_an_intruder(b2b)
+    rig.step()
+    seen = {}
+
+    def forge_ack():  # consistent enable bit and counter, but every channel "at full scale"
+        while (m := evil.recv(0.0)) is not None:
+            if (d := codec.decode(m)) is not None:
+                seen[d.name] = d.signals
+        ack = dict(seen['DAC_ACK'])
+        ack['DACACK_COUNTER'] = (ack['DACACK_COUNTER'] + 1) % 256
+        ack['DACACK_SATURATED'] = 0x3F
+        evil.send(codec.encode('DAC_ACK', ack))
+
+    out = rig.step(forge_ack)
+    last = seen['DAC_ACK']['DACACK_LAST_COMMAND']
+    assert (f'dac_ack_mismatch: the D/A board reports channels 0x3F at the end of their '
+            f'range, which command {last} did not put there') in out.faults
+
+
+def test_commanded_saturation_acknowledged_is_no_mismatch(b2b, tmp_path, monkeypatch) -> None:
+    # Pitch limits above the D/A range (1.572 N m at 10 V): the codes clip at 32767 and the
+    # mock's ack reports those channels saturated, as commanded.
+    for name in ('hardware_bridge.yaml', 'biped_io_fd.dbc', 'mock_hardware.yaml'):
+        text = find_config_file(name).read_text()
+        if name == 'hardware_bridge.yaml':
+            old = 'torque_limit_nm: [2.5, 2.5, 1.2, 1.2, 4.0, 4.0]'
+            assert old in text
+            text = text.replace(old, 'torque_limit_nm: [2.5, 2.5, 2.0, 2.0, 4.0, 4.0]')
+        (tmp_path / name).write_text(text)
+    monkeypatch.setenv(CONFIG_DIR_ENV, str(tmp_path))
+    rig = b2b('fd')
+    warm_up(rig)
+    rig.commanding = False
+    saturated = set()
+    for _ in range(4):
+        t = rig.start_s + (rig.k - 1) * DT
+        rig.core.set_command(t, rig.core.joint_names, [0.0, 0.0, 2.0, 2.0, 0.0, 0.0])
+        out = rig.step()
+        assert out.faults == () and out.torque_enabled, out.faults
+        saturated |= out.warning_kinds()
+    assert 'dac_saturated' in saturated
+    assert rig.core.diagnostics().dac_saturated_mask == 0b1100
 
 
 def test_ack_lag_beyond_the_bound_is_a_fault(b2b) -> None:
@@ -352,37 +397,44 @@ def test_enabled_cycles_after_the_last_command_do_not_depend_on_rounding(b2b, st
 
 # -- 5. encoders: plausible motion, and recovery without a rezero ---------------------------
 
-def _mitm(rig_holder, name: str, edit):
-    """A receive hook that rewrites frame `name` with edit(signals, cycle) (None: as is)."""
+def mitm_rig(b2b, name: str, edit):
+    """A warmed-up rig whose bridge receives frame `name` rewritten from now on.
+
+    `edit(signals)` returns the signals to deliver instead (None: the frame as it is), like
+    a man in the middle between the board and the bridge.
+    """
+    holder = []
+
     def hook(msg):
-        rig = rig_holder[0]
-        spec_id = rig.config.layout.codec.spec(name).frame_id
-        if msg.arbitration_id != spec_id:
+        rig = holder[0] if holder else None
+        if rig is None or rig.k < rig.onset or msg.arbitration_id != frame_id:
             return msg
         d = rig.core._codec.decode(msg)
-        if d is None:
-            return msg
-        sig = edit(dict(d.signals), rig.k)
+        sig = None if d is None else edit(dict(d.signals))
         return msg if sig is None else rig.core._codec.encode(name, sig)
-    return hook
+
+    kwargs, _ = tapped(recv_hook=hook)
+    rig = b2b(**kwargs)
+    frame_id = rig.config.layout.codec.spec(name).frame_id
+    rig.onset = 10**9
+    holder.append(rig)
+    warm_up(rig)
+    rig.onset = rig.k
+    return rig
 
 
 def test_encoder_spike_inside_the_old_limit_is_rejected_and_recovered(b2b) -> None:
-    holder = []
-    spike = {'at': -1, 'frames': 0}
+    left = {'frames': 3}
 
-    def edit(sig, k):
-        if spike['at'] <= k < spike['at'] + spike['frames']:
-            sig['ENC_L_ANKLE_PITCH'] = (sig['ENC_L_ANKLE_PITCH'] + 3999) % 65536
-            return sig
-        return None
+    def spike(sig):  # +3999 counts = 0.449 rad in 1 ms (old limit 4000), for 3 frames
+        if left['frames'] <= 0:
+            return None
+        left['frames'] -= 1
+        sig['ENC_L_ANKLE_PITCH'] = (sig['ENC_L_ANKLE_PITCH'] + 3999) % 65536
+        return sig
 
-    kwargs, _ = tapped(recv_hook=_mitm(holder, 'ENC_COUNTS', edit))
-    rig = b2b(**kwargs)
-    holder.append(rig)
-    warm_up(rig)
+    rig = mitm_rig(b2b, 'ENC_COUNTS', spike)
     before = rig.out.joint_state
-    spike.update(at=rig.k, frames=3)  # +3999 counts = 0.449 rad in 1 ms, for 3 frames
     for _ in range(3):
         out = rig.step()
         assert 'encoder_jump' in ' '.join(out.faults) and not out.torque_enabled
@@ -404,46 +456,25 @@ def test_encoder_spike_inside_the_old_limit_is_rejected_and_recovered(b2b) -> No
 # -- 6. load cells: a frozen board, cells near the rails ------------------------------------
 
 def test_frozen_load_cell_board_is_a_fault(b2b) -> None:
-    holder = []
     frozen: dict = {}
 
-    def edit(sig, k):
-        if k < onset[0]:
-            return None
+    def freeze(sig):  # every cell stuck at its onset value, the counter keeps counting
         if not frozen:
             frozen.update({s: v for s, v in sig.items() if s.startswith('LC_')})
-        sig.update(frozen)  # every cell stuck, the counter keeps counting
+        sig.update(frozen)
         return sig
 
-    onset = [10**9]
-    kwargs, _ = tapped(recv_hook=_mitm(holder, 'ADC_LOADCELLS', edit))
-    rig = b2b(**kwargs)
-    holder.append(rig)
-    warm_up(rig)
-    onset[0] = rig.k
+    rig = mitm_rig(b2b, 'ADC_LOADCELLS', freeze)
     first = rig.run_until(lambda out: 'load_cells_frozen' in out.fault_kinds(), 200)
-    assert first == onset[0] + rig.config.load_cells.stuck_cycles
+    assert first == rig.onset + rig.config.load_cells.stuck_cycles
     assert 'all 8 cells of ADC_LOADCELLS (ADC_BOARD) unchanged for 50 samples' in ' '.join(
         rig.out.faults)
 
 
 def test_load_cell_near_full_scale_is_dead(b2b) -> None:
-    holder = []
-    onset = [10**9]
-
-    def edit(sig, k):
-        if k < onset[0]:
-            return None
-        sig['LC_R_FL'] = 65534  # one count below the rail: a saturated amplifier
-        return sig
-
-    kwargs, _ = tapped(recv_hook=_mitm(holder, 'ADC_LOADCELLS', edit))
-    rig = b2b(**kwargs)
-    holder.append(rig)
-    warm_up(rig)
-    onset[0] = rig.k
+    rig = mitm_rig(b2b, 'ADC_LOADCELLS', lambda sig: {**sig, 'LC_R_FL': 65534})  # 1 below
     first = rig.run_until(lambda out: 'load_cell_dead' in out.fault_kinds(), 20)
-    assert first == onset[0] + rig.config.load_cells.dead_cycles - 1
+    assert first == rig.onset + rig.config.load_cells.dead_cycles - 1
     assert 'right_front_left at 65534 counts for 3 samples' in ' '.join(rig.out.faults)
 
 
@@ -665,7 +696,14 @@ def _fuzz_frames(rng, codec: FrameCodec, latest: dict, sensor_names, dac_names):
     return out
 
 
-def test_fuzz_no_enabled_torque_in_a_faulted_cycle_and_no_exception(b2b) -> None:
+@pytest.mark.parametrize(('layout', 'cycles', 'p_error', 'min_frames'), [
+    ('fd', 6000, 0.003, 20_000),
+    # Classic: its two D/A frames are sent one after the other, and a failed second one
+    # cannot recall the first (docs: limits), so this run has no send errors.
+    ('classic', 2000, 0.0, 6_000),
+])
+def test_fuzz_no_enabled_torque_in_a_faulted_cycle_and_no_exception(
+        b2b, layout, cycles, p_error, min_frames) -> None:
     """Seeded: >= 20,000 hostile frames, garbage commands, bus errors, stalled clock.
 
     Attacks come in bursts of 50 cycles with 50 quiet cycles between them (resets asked
@@ -685,33 +723,35 @@ def test_fuzz_no_enabled_torque_in_a_faulted_cycle_and_no_exception(b2b) -> None
             raise errors[rng.integers(len(errors))]
         return msg
 
-    kwargs, taps = tapped(send_hook=send_hook, recv_hook=recv_hook)
+    kwargs, taps = tapped(layout, send_hook=send_hook, recv_hook=recv_hook)
     rig = b2b(**kwargs)
     codec = FrameCodec(rig.config.layout.codec.database)
-    evil = rig.intruder()
-    sensor = [m for m in rig.config.layout.buses[0].messages
-              if 'BRIDGE' not in codec.spec(m).senders]
-    dac = [m for m in rig.config.layout.buses[0].messages if m.startswith('DAC_COMMAND')]
+    buses = rig.config.layout.buses
+    evil = [rig.intruder(i) for i in range(len(buses))]
+    bus_of = {m: i for i, b in enumerate(buses) for m in b.messages}
+    sensor = [m for b in buses for m in b.messages if 'BRIDGE' not in codec.spec(m).senders]
+    dac = [m for b in buses for m in b.messages if m.startswith('DAC_COMMAND')]
+    by_id = {codec.spec(m).frame_id: bus_of[m] for m in bus_of}
     warm_up(rig)
     for tap in taps:
         tap.sent.clear()
-    flaky['p'] = 0.003
     latest: dict = {}
     injected = enabled_cycles = faulted_cycles = 0
     t = rig.start_s + (rig.k - 1) * DT
     bad_commands = [True, '1', 10**400, None, math.nan, 1j]
-    for cycle in range(6000):
+    for cycle in range(cycles):
         if rng.random() > 0.002:  # now and then the clock stalls
             t += DT
         rig.mock.cycle(t)
-        while (m := evil.recv(0.0)) is not None:
-            if (d := codec.decode(m)) is not None and d.name in sensor:
-                latest[d.name] = d.signals
+        for bus in evil:
+            while (m := bus.recv(0.0)) is not None:
+                if (d := codec.decode(m)) is not None and d.name in sensor:
+                    latest[d.name] = d.signals
         attack = (cycle // 50) % 2 == 0
         frames = _fuzz_frames(rng, codec, latest, sensor, dac) if attack else []
-        flaky['p'] = 0.003 if attack else 0.0
-        for m in frames:
-            evil.send(m)
+        flaky['p'] = p_error if attack else 0.0
+        for m in frames:  # on the bus of its id (unknown ids: any bus)
+            evil[by_id.get(m.arbitration_id, int(rng.integers(len(evil))))].send(m)
         injected += len(frames)
         for tap in taps:
             tap.tag = cycle
@@ -739,9 +779,10 @@ def test_fuzz_no_enabled_torque_in_a_faulted_cycle_and_no_exception(b2b) -> None
             tap.failed.clear()
     print(f"fuzz: {injected} frames injected, {faulted_cycles} faulted cycles, "
           f"{enabled_cycles} enabled cycles")
-    assert injected >= 20_000
+    assert injected >= min_frames
     # both states were exercised: the invariant was checked on many faulted cycles, and
     # the torque came back between the attacks
-    assert faulted_cycles > 1000 and enabled_cycles > 100, (faulted_cycles, enabled_cycles)
+    assert faulted_cycles > cycles // 6 and enabled_cycles > cycles // 60, (
+        faulted_cycles, enabled_cycles)
     flaky['p'] = 0.0
     assert rig.core.close() in (True, False)

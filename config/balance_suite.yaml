@@ -6,13 +6,12 @@
 balance_suite:
   ros__parameters:
     mock: false                   # true: the mock robot on a private virtual bus (simulation)
-    mock_config_file: mock_hardware.yaml
-    scenario: ''                  # with mock: a named scenario (pilot-slope, flat, ...)
+    scenario: pilot-slope         # with mock: a lockstep scenario (gc-vs-nogc, frontal-slope, push, ...)
     publish_rate_hz: 1000.0       # every 1 kHz topic (cycles decimated below 1000)
     record_dir: ''                # '' = no bag; else an MCAP bag is written there
     executor: events              # events (EventsExecutor) | single (SingleThreadedExecutor)
-    realtime_priority: 0          # SCHED_FIFO priority of the cycle thread (0 = none)
-    gil_switch_interval_us: 5000.0  # sys.setswitchinterval (Python default 5000 µs)
+    realtime_priority: 10         # SCHED_FIFO of the cycle thread (0 = none); measured better here (docs/ros.md)
+    gil_switch_interval_us: 5000.0  # sys.setswitchinterval (Python default; 1000 measured worse)
     handoff_capacity: 256         # cycles queued for the publisher thread (full: dropped, counted)
     bus_log: ''                   # test aid (mock only): last frames on the bus, JSON, at exit
 hardware_bridge:

@@ -343,9 +343,14 @@ class BalanceSuite(Node):
         self.get_logger().info(
             f'composed cycle at {1 / self.period_s:.0f} Hz ({self.loop.granted}); topics at '
             f'{self.rate.rate_hz:.0f} Hz; buses '
-            f'{[f"{b.interface}/{b.channel}" for b in self.rig.config.layout.buses]}'
+            f'{[self._bus_name(b) for b in self.rig.config.layout.buses]}'
             + (f'; mock robot in-process (scenario {self.scenario or "from file"})'
                if self.rig.mock else ''))
+
+    def _bus_name(self, bus: Any) -> str:
+        if self.rig.mock is not None:
+            return f'virtual/{self.rig.channel_of(bus)}'
+        return f'{bus.interface}/{bus.channel}'
 
     def stop(self) -> None:
         """Stop the cycle (the bridge's zero-torque shutdown cycles), publisher, buses."""

@@ -34,16 +34,18 @@ def _session_domain_id() -> str:
     return str(1 + os.getpid() % 100)
 
 
-if 'rclpy' in sys.modules:  # too late: Fast DDS may have read another profile already
-    raise pytest.UsageError('rclpy was imported before test/conftest.py set the DDS '
-                            'environment (FASTRTPS_DEFAULT_PROFILES_FILE, ROS_DOMAIN_ID)')
 ROS_TEST_ENV = {
     'FASTRTPS_DEFAULT_PROFILES_FILE': str(DDS_PROFILE),
     'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
     'ROS_DOMAIN_ID': _session_domain_id(),
     'RMW_IMPLEMENTATION': 'rmw_fastrtps_cpp',
 }
-os.environ.update(ROS_TEST_ENV)
+if DDS_PROFILE.is_file() and any(os.environ.get(k) != v for k, v in ROS_TEST_ENV.items()):
+    # (a copy of this file outside the repository, e.g. pytester's, leaves it alone)
+    if 'rclpy' in sys.modules:  # too late: Fast DDS may have read another profile already
+        raise pytest.UsageError('rclpy was imported before test/conftest.py set the DDS '
+                                'environment (FASTRTPS_DEFAULT_PROFILES_FILE, ROS_DOMAIN_ID)')
+    os.environ.update(ROS_TEST_ENV)
 os.environ.pop('ROS_LOCALHOST_ONLY', None)  # deprecated in Jazzy; the range above replaces it
 os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)  # ament_index_python in a venv
 

@@ -1,0 +1,160 @@
+"""Bridge core + (optional) mock on shared python-can buses, as the nodes host them (no rclpy)."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from collections.abc import Callable
+from typing import Any
+
+import can
+
+from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
+from hardware_bridge.bridge import BridgeConfig, BridgeCore, default_bus_factory
+from hardware_bridge.codec.layout import BusConfig, BusLayout
+from hardware_bridge.mock import MockConfig, MockHardware
+
+_ids = itertools.count()
+
+
+def with_bus_override(layout: BusLayout, interface: str = '', channel: str = ''
+                      ) -> BusLayout:
+    """A bus layout with the python-can interface / channel replaced.
+
+    Args:
+        layout: the loaded layout (BridgeConfig.layout, MockConfig.layout).
+        interface: '' keeps the file's; else every bus uses it ('socketcan', 'virtual').
+        channel: '' keeps the file's; else the channel of the (single) bus, or a
+            comma-separated list, one per bus in configuration order.
+
+    Raises:
+        ValueError: a channel list that does not match the number of buses.
+    """
+    buses = layout.buses
+    channels = [c.strip() for c in channel.split(',')] if channel else []
+    if channels and len(channels) != len(buses):
+        msg = (f'channel {channel!r} names {len(channels)} channel(s) but the layout has '
+               f'{len(buses)} bus(es) ({", ".join(b.name for b in buses)})')
+        raise ValueError(msg)
+    new = []
+    for i, b in enumerate(buses):
+        changes: dict[str, Any] = {}
+        if interface:
+            changes['interface'] = interface
+        if channels:
+            changes['channel'] = channels[i]
+        new.append(dataclasses.replace(b, **changes))
+    return dataclasses.replace(layout, buses=tuple(new))
+
+
+#: The bridge's frozen-encoder check sums the partner ankle's |steps|, so a still partner
+#: dithering across a count boundary trips it on a healthy encoder within seconds (seen
+#: here in real time); with the mock the threshold is raised as the lockstep runner does.
+MOCK_PARTNER_MOTION_COUNTS = 1_000_000
+
+
+def calibrated_to_mock(config: BridgeConfig, mock: MockHardware) -> BridgeConfig:
+    """The bridge configuration calibrated on the mock at its initial pose (as a lab does).
+
+    As biped_balance.lockstep's runner: encoder zero offsets = the mock's initial joint
+    angles (joint position = the paper's ankle angle), load-cell offsets and gains = the
+    mock's true ones (a tare of the unloaded feet and a known-weight calibration), the
+    partner-motion threshold raised (MOCK_PARTNER_MOTION_COUNTS).
+    """
+    q0 = dict(zip(JOINT_NAMES, mock.physics.joint_angles_rad(), strict=True))
+    encoders = tuple(dataclasses.replace(e, zero_offset_rad=float(q0[name]))
+                     for e, name in zip(config.encoders, config.joint_names, strict=True))
+    adc = mock.adc
+    order = [CELL_NAMES.index(c) for c in config.cell_names]
+    cells = dataclasses.replace(
+        config.load_cells, offset_counts=tuple(adc.offsets_counts[i] for i in order),
+        newtons_per_count=tuple(1.0 / adc.gains_counts_per_n[i] for i in order))
+    return dataclasses.replace(
+        config, encoders=encoders, load_cells=cells,
+        encoder_partner_motion_counts=max(config.encoder_partner_motion_counts,
+                                          MOCK_PARTNER_MOTION_COUNTS))
+
+
+def _open_virtual(channel: str, fd: bool) -> can.BusABC:
+    return can.Bus(interface='virtual', channel=channel, fd=fd, receive_own_messages=False)
+
+
+class Rig:
+    """A bridge core, and with a mock its simulated robot on the same buses.
+
+    With a mock the buses are python-can `virtual` ones private to this rig (a unique
+    channel prefix), so several rigs in one process never hear each other.
+
+    Args:
+        config: the bridge configuration.
+        mock_config: the mock's configuration, or None (real boards / another process).
+        bus_factory: opens a bus of the layout (default python-can from the config).
+        open_virtual: with a mock, opens a virtual bus (channel, fd) (default python-can's
+            stock `virtual` interface).
+
+    Attributes:
+        config: the bridge configuration used (calibrated to the mock when there is one).
+        bridge: the bridge core (not opened yet).
+        mock: the mock or None.
+    """
+
+    def __init__(self, config: BridgeConfig, mock_config: MockConfig | None = None,
+                 bus_factory: Callable[[BusConfig], can.BusABC] | None = None,
+                 open_virtual: Callable[[str, bool], can.BusABC] | None = None) -> None:
+        self.mock: MockHardware | None = None
+        self._mock_buses: list[can.BusABC] = []
+        self.prefix = ''
+
+        factory = bus_factory or default_bus_factory
+        if mock_config is not None:
+            prefix = self.prefix = f'biped-rig{next(_ids)}-'
+
+            opener = open_virtual or _open_virtual
+
+            def factory(bus: BusConfig) -> can.BusABC:
+                return opener(prefix + bus.channel, bus.fd)
+
+            layout = mock_config.layout or config.layout
+            self._mock_buses = [factory(b) for b in config.layout.buses]
+            try:
+                self.mock = MockHardware(dataclasses.replace(mock_config, layout=layout),
+                                         buses=self._mock_buses)
+            except Exception:
+                self.close()
+                raise
+            config = calibrated_to_mock(config, self.mock)
+        self.config = config
+        self.bridge = BridgeCore(config, factory)
+        self.mock_origin_s: float | None = None
+
+    def mock_cycle(self, now_s: float, max_catch_up: int = 10) -> None:
+        """Run the mock up to `now_s`; mock (scenario) time is 0 at the first call.
+
+        The boards send every period whatever the PC does: when the caller comes late
+        (a stalled thread), the mock runs the periods it missed (at most `max_catch_up`,
+        a backlog the bridge reads within its per-cycle frame bound) so the bridge sees
+        one frame per period, not one frame with several periods of motion.
+        """
+        if self.mock is None:
+            return
+        if self.mock_origin_s is None:
+            self.mock_origin_s = now_s
+        t = now_s - self.mock_origin_s
+        period = 1.0 / self.config.loop_rate_hz
+        last = self.mock.time_s
+        missed = min(int((t - last) / period + 1e-9) - 1, max_catch_up)
+        for i in range(1, missed + 1):
+            self.mock.cycle(last + i * period)
+        self.mock.cycle(t)
+
+    def channel_of(self, bus: BusConfig) -> str:
+        """The python-can channel a bus of the layout is opened on (private with a mock)."""
+        return self.prefix + bus.channel if self.mock is not None else bus.channel
+
+    def close(self) -> None:
+        """Close the bridge (its last zero frames) and the mock's buses."""
+        if getattr(self, 'bridge', None) is not None:
+            self.bridge.close()
+        for b in self._mock_buses:
+            b.shutdown()
+        self._mock_buses = []

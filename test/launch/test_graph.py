@@ -1,0 +1,90 @@
+"""The launch files' process lists as plain data (no launch needed: runs everywhere)."""
+
+from __future__ import annotations
+
+import pytest
+
+
+@pytest.fixture
+def mock(launch_files):
+    return launch_files['mock']
+
+
+@pytest.fixture
+def robot(launch_files):
+    return launch_files['robot']
+
+
+def _args(module, **over: str) -> dict[str, str]:
+    args = {name: default for name, (default, _, _) in module.ARGUMENTS.items()}
+    args.update(over)
+    return args
+
+
+def _names(processes: list[dict]) -> list[str]:
+    return [p['executable'] for p in processes]
+
+
+def test_mock_composed_is_one_suite_process_with_the_mock(mock) -> None:
+    (suite,) = mock.graph(_args(mock))
+    assert suite['executable'] == 'balance_suite'
+    assert suite['parameters'] == [{'mock': True, 'record': False}]
+    assert suite['ros_arguments'] == ['--log-level', 'info']
+
+
+def test_mock_distributed_puts_the_mock_in_the_bridge_process(mock) -> None:
+    processes = mock.graph(_args(mock, mode='distributed', scenario='pilot-slope'))
+    assert _names(processes) == ['hardware_bridge', 'cop_estimator', 'balance']
+    assert processes[0]['parameters'] == [{'mock': True, 'scenario': 'pilot-slope'}]
+    assert processes[1]['parameters'] == processes[2]['parameters'] == []
+
+
+def test_mock_record_scenario_and_bag_dir_reach_the_suite(mock) -> None:
+    (suite,) = mock.graph(_args(mock, record='true', scenario='pilot-slope', bag_dir='/tmp/b'))
+    assert suite['parameters'] == [
+        {'mock': True, 'scenario': 'pilot-slope', 'record': True, 'bag_dir': '/tmp/b'}]
+
+
+@pytest.mark.parametrize('which', ['mock', 'robot'])
+@pytest.mark.parametrize('mode', ['composed', 'distributed'])
+def test_params_file_comes_last_in_every_process(launch_files, which, mode):
+    module = launch_files[which]
+    processes = module.graph(_args(module, mode=mode, params_file='/x/gains.yaml'))
+    assert processes
+    assert all(p['parameters'][-1] == '/x/gains.yaml' for p in processes)
+
+
+@pytest.mark.parametrize('which', ['mock', 'robot'])
+@pytest.mark.parametrize(('name', 'value'), [('mode', 'compose'), ('record', 'yes'),
+                                             ('log_level', 'loud')])
+def test_a_value_outside_its_choices_is_refused_by_name(launch_files, which, name, value):
+    module = launch_files[which]
+    with pytest.raises(ValueError, match=f"{name}:='{value}' is not one of"):
+        module.graph(_args(module, **{name: value}))
+
+
+def test_robot_composed_runs_the_suite_on_socketcan_with_the_channel(robot) -> None:
+    (suite,) = robot.graph(_args(robot, channel='can1'))
+    assert suite['executable'] == 'balance_suite'
+    params = suite['parameters'][0]
+    assert params['mock'] is False
+    assert (params['can_interface'], params['can_channel']) == ('socketcan', 'can1')
+
+
+def test_robot_distributed_has_no_mock(robot) -> None:
+    processes = robot.graph(_args(robot, mode='distributed'))
+    assert _names(processes) == ['hardware_bridge', 'cop_estimator', 'balance']
+    assert processes[0]['parameters'][0]['mock'] is False
+
+
+def test_robot_refuses_an_empty_channel(robot) -> None:
+    with pytest.raises(ValueError, match='channel'):
+        robot.graph(_args(robot, channel=' '))
+
+
+@pytest.mark.parametrize('which', ['mock', 'robot'])
+@pytest.mark.parametrize('mode', ['composed', 'distributed'])
+def test_every_executable_launched_is_installed(launch_files, installed_scripts, which, mode):
+    module = launch_files[which]
+    for name in _names(module.graph(_args(module, mode=mode))):
+        assert name in installed_scripts, f'{name} is launched but setup.py does not install it'

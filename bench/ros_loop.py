@@ -27,6 +27,7 @@ Run: `python bench/ros_loop.py [--quick] [--duration S] [--modes baseline,compos
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import signal
@@ -34,7 +35,6 @@ import subprocess
 import sys
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -160,17 +160,22 @@ def find_executable(name: str) -> str | None:
     return shutil.which(name)
 
 
-@dataclass
 class Proc:
-    """One started process of a graph, its command, log files and stats file."""
+    """One process of a graph: its command, log files and stats file.
 
-    name: str
-    cmd: list[str]
-    stats_file: Path
-    log_dir: Path
-    popen: subprocess.Popen | None = None
-    rc: int | None = None
-    _files: list = field(default_factory=list)
+    Args:
+        name: label (log file names).
+        cmd: the command line.
+        log_dir: where `<name>.out` / `<name>.err` go.
+    """
+
+    def __init__(self, name: str, cmd: list[str], log_dir: Path) -> None:
+        self.name = name
+        self.cmd = cmd
+        self.log_dir = log_dir
+        self.popen: subprocess.Popen | None = None
+        self.rc: int | None = None
+        self._files: list = []
 
     def start(self, env: dict[str, str]) -> None:
         """Start it (own process group, stdout/stderr to files in log_dir)."""
@@ -201,3 +206,155 @@ class Proc:
         """What it wrote on stderr so far."""
         path = self.log_dir / f'{self.name}.err'
         return path.read_text(errors='replace') if path.exists() else ''
+
+    def output_text(self) -> str:
+        """What it wrote on stdout and stderr so far."""
+        path = self.log_dir / f'{self.name}.out'
+        out = path.read_text(errors='replace') if path.exists() else ''
+        return out + self.stderr_text()
+
+
+def console_scripts() -> dict[str, str]:
+    """setup.py's console_scripts: executable name -> 'module:function'."""
+    import ast
+
+    tree = ast.parse((REPO / 'setup.py').read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Dict):
+            for key, value in zip(node.keys, node.values, strict=True):
+                if isinstance(key, ast.Constant) and key.value == 'console_scripts':
+                    entries = ast.literal_eval(value)
+                    return {e.split('=')[0].strip(): e.split('=')[1].strip() for e in entries}
+    return {}
+
+
+def script_command(name: str) -> list[str]:
+    """The command running console script `name` of this checkout.
+
+    The installed script when it is beside `sys.executable` (a venv with the package
+    installed; PYTHONPATH from `dds_env` puts this checkout first), else this interpreter
+    running the entry point named in setup.py.
+
+    Raises:
+        LookupError: setup.py has no such console script.
+    """
+    beside = Path(sys.executable).parent / name
+    if beside.is_file() and os.access(beside, os.X_OK):
+        return [str(beside)]
+    target = console_scripts().get(name)
+    if target is None:
+        msg = f'setup.py installs no console script {name!r}'
+        raise LookupError(msg)
+    module, func = target.split(':')
+    return [sys.executable, '-c', f'import sys; from {module} import {func}; sys.exit({func}())']
+
+
+def load_launch_graph():
+    """launch/mock.launch.py as a module (its `graph` and `ARGUMENTS`, no launch import)."""
+    import importlib.util
+
+    path = REPO / 'launch' / 'mock.launch.py'
+    spec = importlib.util.spec_from_file_location('biped_balance_mock_launch', path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def mock_graph(mode: str, **launch_args: str) -> list[dict]:
+    """The processes of the mock graph, as `ros2 launch biped_balance mock.launch.py` runs them."""
+    module = load_launch_graph()
+    args = {name: default for name, (default, _, _) in module.ARGUMENTS.items()}
+    args.update(mode=mode, **launch_args)
+    return module.graph(args)
+
+
+def _param_text(value: object) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, list | tuple):
+        return '[' + ','.join(_param_text(v) for v in value) + ']'
+    return str(value)
+
+
+def process_command(process: dict, extra_params: dict | None = None) -> list[str]:
+    """The command line of one `graph()` process (+ `extra_params` as `-p name:=value`)."""
+    cmd = [*script_command(process['executable']), '--ros-args', *process['ros_arguments']]
+    for params in [*process['parameters'], extra_params or {}]:
+        if isinstance(params, dict):
+            for name, value in params.items():
+                cmd += ['-p', f'{name}:={_param_text(value)}']
+        else:
+            cmd += ['--params-file', str(params)]
+    return cmd
+
+
+class Graph:
+    """The mock graph of one mode as subprocesses, started and ended by PID.
+
+    Args:
+        mode: 'composed' or 'distributed'.
+        log_dir: where each process's stdout / stderr go.
+        env: the environment (default `dds_env()`).
+        extra_params: `-p` parameters given to every process.
+        launch_args: more mock.launch.py arguments (scenario=..., namespace=...).
+    """
+
+    def __init__(self, mode: str, log_dir: Path, env: dict[str, str] | None = None,
+                 extra_params: dict | None = None, **launch_args: str) -> None:
+        self.mode = mode
+        self.env = dds_env() if env is None else env
+        self.procs = [Proc(p['executable'], process_command(p, extra_params), log_dir)
+                      for p in mock_graph(mode, **launch_args)]
+
+    def __enter__(self) -> Graph:
+        try:
+            for p in self.procs:
+                p.start(self.env)
+        except BaseException:
+            self.stop()
+            raise
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def proc(self, name: str) -> Proc:
+        """The process running executable `name`."""
+        return next(p for p in self.procs if p.name == name)
+
+    @property
+    def pids(self) -> list[int]:
+        """PIDs of the processes still running."""
+        return [p.popen.pid for p in self.procs if p.popen is not None and p.popen.poll() is None]
+
+    def dead(self) -> list[str]:
+        """'name (exit code)' of every process that has ended."""
+        return [f'{p.name} (exit {p.popen.returncode})' for p in self.procs
+                if p.popen is not None and p.popen.poll() is not None]
+
+    def wait_logged(self, name: str, text: str, timeout_s: float = START_TIMEOUT_S) -> bool:
+        """Wait until process `name` has written `text` (stdout or stderr) or ended."""
+        p = self.proc(name)
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if text in p.output_text():
+                return True
+            if p.popen is None or p.popen.poll() is not None:
+                return False
+            time.sleep(0.05)
+        return False
+
+    def cpu_s(self) -> float:
+        """CPU time of the running processes, s."""
+        total = 0.0
+        for pid in self.pids:
+            with contextlib.suppress(OSError):  # ended between the two reads
+                total += proc_cpu_s(pid)
+        return total
+
+    def stop(self, sig: int = signal.SIGINT) -> dict[str, int | None]:
+        """Signal every process by PID (reverse order: the bridge last), then reap them."""
+        codes = {}
+        for p in reversed(self.procs):
+            codes[p.name] = p.stop(sig)
+        return codes

@@ -56,7 +56,7 @@ def graph(args: dict[str, str]) -> list[dict]:
         raise ValueError(msg)
     extra = [args['params_file']] if args['params_file'] else []
     ros_arguments = ['--log-level', args['log_level']]
-    bus = {'mock': False, 'can_interface': 'socketcan', 'can_channel': args['channel']}
+    bus = {'mock': False, 'interface': 'socketcan', 'channel': args['channel']}
     if args['mode'] == 'composed':
         suite = {**bus, 'record': args['record'] == 'true'}
         if args['bag_dir']:

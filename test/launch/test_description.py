@@ -117,6 +117,6 @@ def test_robot_launch_resolves_each_mode(launch_files, ament_prefix, mode, expec
     nodes, logs = resolve(launch_files['robot'], mode=mode, channel='vcan0')
     assert [Path(n.resolved_cmd[0]).name for n in nodes] == expected
     bridge_params = params_given(nodes[0])['/**']
-    assert bridge_params['can_channel'] == 'vcan0'
+    assert bridge_params['channel'] == 'vcan0'
     assert bridge_params['mock'] is False
     assert any('SocketCAN vcan0' in line for line in logs)

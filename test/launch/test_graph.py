@@ -68,7 +68,7 @@ def test_robot_composed_runs_the_suite_on_socketcan_with_the_channel(robot) -> N
     assert suite['executable'] == 'balance_suite'
     params = suite['parameters'][0]
     assert params['mock'] is False
-    assert (params['can_interface'], params['can_channel']) == ('socketcan', 'can1')
+    assert (params['interface'], params['channel']) == ('socketcan', 'can1')
 
 
 def test_robot_distributed_has_no_mock(robot) -> None:

@@ -1,0 +1,94 @@
+"""Distributed-mode fixtures: the mock graph as three processes, and an observer node."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+import time
+from collections import defaultdict
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from types import ModuleType
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[3]
+
+
+@pytest.fixture(scope='session')
+def ros_loop() -> ModuleType:
+    """bench/ros_loop.py (the graph runner the benchmark uses too)."""
+    path = REPO / 'bench' / 'ros_loop.py'
+    spec = importlib.util.spec_from_file_location('biped_balance_bench_ros_loop', path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+class Observer:
+    """A node in the test process that records what the graph publishes (bounded waits).
+
+    Args:
+        context: an initialised rclpy context.
+        topics: name -> message class; '/diagnostics' and transient-local 'balance/state'
+            are subscribed with the matching QoS.
+        namespace: the graph's namespace ('' = none).
+    """
+
+    def __init__(self, context, topics: dict[str, type], namespace: str = '') -> None:
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from rclpy.qos import DurabilityPolicy, QoSProfile
+
+        self.node = Node('distributed_test_observer', context=context,
+                         namespace=namespace or '/')
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.messages: dict[str, list] = defaultdict(list)
+        self.received_s: dict[str, list[float]] = defaultdict(list)
+        self.hooks: list[Callable[[str, object], None]] = []
+        latched = QoSProfile(depth=20, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        for name, msg_type in topics.items():
+            qos = latched if name == 'balance/state' else 10
+            self.node.create_subscription(msg_type, name, self._callback(name), qos)
+
+    def _callback(self, name: str):
+        def store(msg) -> None:
+            self.messages[name].append(msg)
+            self.received_s[name].append(time.monotonic())
+            for hook in self.hooks:
+                hook(name, msg)
+        return store
+
+    def spin_until(self, predicate: Callable[[], bool], timeout_s: float) -> bool:
+        """Spin until predicate() or timeout_s; return predicate()."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if predicate():
+                return True
+            self.executor.spin_once(timeout_sec=0.05)
+        return predicate()
+
+    def node_names(self) -> set[str]:
+        """Names of the nodes seen in the graph."""
+        return {name for name, _ in self.node.get_node_names_and_namespaces()}
+
+    def close(self) -> None:
+        """Destroy the node and the executor."""
+        self.executor.shutdown()
+        self.node.destroy_node()
+
+
+@pytest.fixture
+def observer_factory(ros_context) -> Iterator[Callable[..., Observer]]:
+    """Make Observers on the test's rclpy context; destroyed after the test."""
+    made: list[Observer] = []
+
+    def make(topics: dict[str, type], namespace: str = '') -> Observer:
+        made.append(Observer(ros_context, topics, namespace))
+        return made[-1]
+
+    yield make
+    for o in made:
+        o.close()

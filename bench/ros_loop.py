@@ -27,12 +27,15 @@ Run: `python bench/ros_loop.py [--quick] [--duration S] [--modes baseline,compos
 
 from __future__ import annotations
 
+import argparse
 import contextlib
+import json
 import os
 import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -276,9 +279,16 @@ def _param_text(value: object) -> str:
     return str(value)
 
 
-def process_command(process: dict, extra_params: dict | None = None) -> list[str]:
-    """The command line of one `graph()` process (+ `extra_params` as `-p name:=value`)."""
-    cmd = [*script_command(process['executable']), '--ros-args', *process['ros_arguments']]
+def process_command(process: dict, extra_params: dict | None = None,
+                    stats_file: Path | None = None) -> list[str]:
+    """The command line of one `graph()` process (+ `extra_params` as `-p name:=value`).
+
+    With `stats_file` the process runs under `recorded_main` (this file's `--record`).
+    """
+    exe = process['executable']
+    run = ([sys.executable, str(Path(__file__).resolve()), '--record', str(stats_file), exe]
+           if stats_file is not None else script_command(exe))
+    cmd = [*run, '--ros-args', *process['ros_arguments']]
     for params in [*process['parameters'], extra_params or {}]:
         if isinstance(params, dict):
             for name, value in params.items():
@@ -296,15 +306,21 @@ class Graph:
         log_dir: where each process's stdout / stderr go.
         env: the environment (default `dds_env()`).
         extra_params: `-p` parameters given to every process.
+        record: run each process under `recorded_main` (stats in log_dir/<name>.json).
         launch_args: more mock.launch.py arguments (scenario=..., namespace=...).
     """
 
     def __init__(self, mode: str, log_dir: Path, env: dict[str, str] | None = None,
-                 extra_params: dict | None = None, **launch_args: str) -> None:
+                 extra_params: dict | None = None, record: bool = False,
+                 **launch_args: str) -> None:
         self.mode = mode
         self.env = dds_env() if env is None else env
-        self.procs = [Proc(p['executable'], process_command(p, extra_params), log_dir)
-                      for p in mock_graph(mode, **launch_args)]
+        self.log_dir = log_dir
+        self.procs = []
+        for p in mock_graph(mode, **launch_args):
+            stats = log_dir / f"{p['executable']}.json" if record else None
+            self.procs.append(Proc(p['executable'], process_command(p, extra_params, stats),
+                                   log_dir))
 
     def __enter__(self) -> Graph:
         try:
@@ -358,3 +374,213 @@ class Graph:
         for p in reversed(self.procs):
             codes[p.name] = p.stop(sig)
         return codes
+
+
+# --- in the measured processes: record the cycle and the D/A writes -------------------------
+
+#: The marker a recorded process prints on stderr when a cycle thread starts.
+CYCLE_STARTED = 'ros_loop: cycle started'
+
+
+def install_recorders() -> dict:
+    """Record, in this process, every cycle start and every D/A write's sample age.
+
+    Wraps the step of each `balance_controller.nodes.common.DeadlineLoop` (the nodes'
+    1 kHz cycle threads) to store its start time (the time the loop hands the step, ns,
+    CLOCK_MONOTONIC), and `BridgeCore.set_command` / `cycle` to store, after every cycle
+    that sent torque, now - the stamp of the command's sample: bus read of the sample (its
+    stamp is the monotonic start of the cycle that read it) to the D/A write (the end of
+    the cycle that wrote the frames), across processes when the command came over DDS.
+
+    Returns:
+        {'loops': {loop name: array of start ns}, 'dac_t_ns': array of D/A write times ns,
+        's2c_ns': array (same length), 'bad_stamps': [count of ages out of 0..1 s]}.
+    """
+    from array import array
+
+    from balance_controller.nodes import common
+
+    from hardware_bridge.bridge import BridgeCore
+
+    rec: dict = {'loops': {}, 'dac_t_ns': array('q'), 's2c_ns': array('q'), 'bad_stamps': [0]}
+    loop_init = common.DeadlineLoop.__init__
+    loop_start = common.DeadlineLoop.start
+
+    def init(self, step, *args, **kwargs) -> None:
+        starts = array('q')
+        name = kwargs.get('name', 'cycle')
+        while name in rec['loops']:
+            name += "'"
+        rec['loops'][name] = starts
+
+        def timed(now_s: float, _step=step, _append=starts.append):
+            _append(round(now_s * 1e9))
+            return _step(now_s)
+
+        loop_init(self, timed, *args, **kwargs)
+
+    def start(self):
+        out = loop_start(self)
+        print(f'{CYCLE_STARTED}: {self._thread.name}', file=sys.stderr, flush=True)
+        return out
+
+    set_command = BridgeCore.set_command
+    cycle = BridgeCore.cycle
+
+    def recording_set_command(self, stamp_s, names, efforts_nm):
+        self._bench_stamp_s = stamp_s
+        return set_command(self, stamp_s, names, efforts_nm)
+
+    def recording_cycle(self, now_s):
+        out = cycle(self, now_s)
+        stamp = getattr(self, '_bench_stamp_s', None)
+        if out.torque_enabled and stamp is not None:
+            t_ns = time.monotonic_ns()
+            age_ns = t_ns - round(stamp * 1e9)
+            if 0 <= age_ns < 10**9:
+                rec['dac_t_ns'].append(t_ns)
+                rec['s2c_ns'].append(age_ns)
+            else:  # not on CLOCK_MONOTONIC: not a latency
+                rec['bad_stamps'][0] += 1
+        return out
+
+    common.DeadlineLoop.__init__ = init
+    common.DeadlineLoop.start = start
+    BridgeCore.set_command = recording_set_command
+    BridgeCore.cycle = recording_cycle
+    return rec
+
+
+def recorded_main(stats_file: str, executable: str, args: list[str]) -> int:
+    """Run console script `executable` with `args`, recording; write stats_file at exit."""
+    import importlib
+
+    rec = install_recorders()
+    module, func = console_scripts()[executable].split(':')
+    sys.argv = [executable, *args]
+    try:
+        return getattr(importlib.import_module(module), func)()
+    finally:
+        Path(stats_file).write_text(json.dumps({
+            'loops': {k: list(v) for k, v in rec['loops'].items()},
+            'dac_t_ns': list(rec['dac_t_ns']), 's2c_ns': list(rec['s2c_ns']),
+            'bad_stamps': rec['bad_stamps'][0]}))
+
+
+# --- the benchmark --------------------------------------------------------------------------
+
+
+def _window(values: Sequence[int], lo_ns: int, hi_ns: int) -> np.ndarray:
+    a = np.asarray(values, dtype=np.int64)
+    return a[(a >= lo_ns) & (a <= hi_ns)]
+
+
+def measure_mode(mode: str, duration_s: float, log_dir: Path) -> dict[str, float]:
+    """Run the mock graph of `mode` for duration_s (after start-up) and return its figures.
+
+    Raises:
+        RuntimeError: the graph did not start its cycle, or a process died while measured.
+    """
+    owner = 'balance_suite' if mode == 'composed' else 'hardware_bridge'
+    graph = Graph(mode, log_dir, record=True)
+    with graph:
+        if not graph.wait_logged(owner, CYCLE_STARTED):
+            tail = graph.proc(owner).output_text()[-2000:]
+            msg = f'{mode}: {owner} did not start its cycle ({graph.dead()}):\n{tail}'
+            raise RuntimeError(msg)
+        time.sleep(WARMUP_S if mode == 'composed' else 2 * WARMUP_S)  # discovery settles
+        cpu0, t0 = graph.cpu_s(), time.monotonic_ns()
+        time.sleep(duration_s)
+        cpu1, t1 = graph.cpu_s(), time.monotonic_ns()
+        dead = graph.dead()
+    if dead:
+        msg = f'{mode}: processes ended while measured: {dead}'
+        raise RuntimeError(msg)
+    stats = json.loads((log_dir / f'{owner}.json').read_text())
+    loops = stats['loops']
+    if not loops:
+        msg = f'{mode}: {owner} ran no DeadlineLoop (nothing recorded)'
+        raise RuntimeError(msg)
+    starts = _window(max(loops.values(), key=len), t0, t1)
+    dac_t = np.asarray(stats['dac_t_ns'], dtype=np.int64)
+    s2c = np.asarray(stats['s2c_ns'], dtype=np.int64)[(dac_t >= t0) & (dac_t <= t1)]
+    out: dict[str, float] = {'cycles': int(starts.size)}
+    out.update(period_figures(np.diff(starts)))
+    out.update(latency_figures(s2c))
+    out['commanded_fraction'] = s2c.size / max(1, starts.size)
+    out['cpu_percent'] = 100.0 * (cpu1 - cpu0) / ((t1 - t0) * 1e-9)
+    return out
+
+
+#: Units of the figures.
+UNITS = {'period_err_p50_us': 'us', 'period_err_p99_us': 'us', 'period_err_max_us': 'us',
+         'lost_cycles': 'cycles', 'sample_to_command_p50_us': 'us',
+         'sample_to_command_p99_us': 'us', 'cpu_percent': '%', 'cycles': 'cycles',
+         'commanded_fraction': ''}
+
+
+def run(quick: bool, duration_s: float | None = None,
+        modes: Sequence[str] = MODES) -> list[dict]:
+    """Measure each mode; rows {name, value, unit} (a mode that cannot run is reported).
+
+    The ROS modes need rclpy (the package's `ros` extra) and the node executables; without
+    them only the baseline runs (a note on stderr says why).
+    """
+    duration = duration_s if duration_s is not None else (3.0 if quick else 30.0)
+    rows = []
+    with tempfile.TemporaryDirectory(prefix='ros_loop_') as tmp:
+        for mode in modes:
+            try:
+                if mode == 'baseline':
+                    figures = baseline(duration)
+                else:
+                    _check_ros(mode)
+                    log_dir = Path(tmp) / mode
+                    log_dir.mkdir()
+                    figures = measure_mode(mode, duration, log_dir)
+            except (RuntimeError, LookupError, ImportError, OSError) as exc:
+                print(f'ros_loop: {mode} not measured: {exc}', file=sys.stderr)
+                continue
+            rows += [{'name': f'ros.{mode}.{k}', 'value': float(v), 'unit': UNITS[k]}
+                     for k, v in figures.items()]
+    return rows
+
+
+def _check_ros(mode: str) -> None:
+    """Raise ImportError / LookupError when the ROS modes cannot run here."""
+    import importlib.util
+
+    if importlib.util.find_spec('rclpy') is None:
+        msg = 'rclpy is not installed (pip install -e ".[ros]")'
+        raise ImportError(msg)
+    for p in mock_graph(mode):
+        if p['executable'] not in console_scripts():
+            msg = f"setup.py installs no {p['executable']!r} executable"
+            raise LookupError(msg)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Print the figures (or, with --record, run one recorded process: internal)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ['--record']:
+        return recorded_main(argv[1], argv[2], argv[3:])
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--quick', action='store_true', help='3 s per mode instead of 30 s')
+    parser.add_argument('--duration', type=float, default=None, help='seconds per mode')
+    parser.add_argument('--modes', default=','.join(MODES), help='comma-separated modes')
+    parser.add_argument('--json', action='store_true', help='one JSON object per line')
+    args = parser.parse_args(argv)
+    modes = [m.strip() for m in args.modes.split(',') if m.strip()]
+    unknown = sorted(set(modes) - set(MODES))
+    if unknown:
+        parser.error(f'unknown modes {unknown}; choose from {list(MODES)}')
+    for row in run(args.quick, args.duration, modes):
+        if args.json:
+            print(json.dumps(row), flush=True)
+        else:
+            print(f"{row['name']:<44} {row['value']:>14.6g} {row['unit']}", flush=True)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -16,6 +16,9 @@ calls, what the robot runs); `mode:=distributed` runs `hardware_bridge` | `cop_e
 
 from __future__ import annotations
 
+import os
+import time
+
 PACKAGE = 'biped_balance'
 
 #: Launch arguments: name -> (default, choices or None, description).
@@ -26,7 +29,8 @@ ARGUMENTS: dict[str, tuple[str, list[str] | None, str]] = {
              'hardware_bridge | cop_estimator | balance'),
     'record': ('false', ['true', 'false'],
                'record a rosbag2 MCAP bag in-process (balance_suite, composed mode)'),
-    'bag_dir': ('', None, "bag directory when record:=true ('' = the suite's default)"),
+    'bag_dir': ('', None, "bag directory when record:=true ('' = "
+                          'biped_balance_<date>-<time> in the current directory)'),
     'namespace': ('', None, "ROS namespace of the whole graph ('' = none)"),
     'params_file': ('', None, 'extra parameter YAML given to every process after the defaults'),
     'log_level': ('info', ['debug', 'info', 'warn', 'error', 'fatal'],
@@ -58,14 +62,24 @@ def graph(args: dict[str, str]) -> list[dict]:
     ros_arguments = ['--log-level', args['log_level']]
     bus = {'mock': False, 'interface': 'socketcan', 'channel': args['channel']}
     if args['mode'] == 'composed':
-        suite = {**bus, 'record': args['record'] == 'true'}
-        if args['bag_dir']:
-            suite['bag_dir'] = args['bag_dir']
+        suite = {**bus, **record_dir(args)}
         processes = [('balance_suite', suite)]
     else:
         processes = [('hardware_bridge', bus), ('cop_estimator', {}), ('balance', {})]
     return [{'executable': exe, 'parameters': [params, *extra] if params else extra,
              'ros_arguments': list(ros_arguments)} for exe, params in processes]
+
+
+def record_dir(args: dict[str, str]) -> dict[str, str]:
+    """{'record_dir': absolute bag directory} when record:=true, else {}.
+
+    The default name is `ros2 bag record`'s pattern with the package name:
+    biped_balance_YYYY_MM_DD-HH_MM_SS in the current directory.
+    """
+    if args['record'] != 'true':
+        return {}
+    name = args['bag_dir'] or time.strftime('biped_balance_%Y_%m_%d-%H_%M_%S')
+    return {'record_dir': os.path.abspath(name)}
 
 
 def _launch_graph(context):

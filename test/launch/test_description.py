@@ -80,10 +80,12 @@ def test_mock_launch_resolves_each_mode(launch_files, ament_prefix, mode, expect
 
 
 def test_mock_launch_hands_scenario_and_record_to_the_suite(launch_files, ament_prefix) -> None:
-    (suite,) = resolve(launch_files['mock'], scenario='pilot-slope', record='true')[0]
+    (suite,) = resolve(launch_files['mock'], scenario='pilot-slope', record='true',
+                       bag_dir='/tmp/bag')[0]
     params = params_given(suite)
     # no node name is forced on the suite (it hosts several nodes): a wildcard rule
-    assert params == {'/**': {'mock': True, 'scenario': 'pilot-slope', 'record': True}}
+    assert params == {'/**': {'mock': True, 'scenario': 'pilot-slope',
+                              'record_dir': '/tmp/bag'}}
     assert '--log-level' in suite.resolved_cmd
 
 

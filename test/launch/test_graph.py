@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import re
+from pathlib import Path
+
 import pytest
 
 
@@ -28,7 +31,7 @@ def _names(processes: list[dict]) -> list[str]:
 def test_mock_composed_is_one_suite_process_with_the_mock(mock) -> None:
     (suite,) = mock.graph(_args(mock))
     assert suite['executable'] == 'balance_suite'
-    assert suite['parameters'] == [{'mock': True, 'record': False}]
+    assert suite['parameters'] == [{'mock': True}]
     assert suite['ros_arguments'] == ['--log-level', 'info']
 
 
@@ -42,7 +45,29 @@ def test_mock_distributed_puts_the_mock_in_the_bridge_process(mock) -> None:
 def test_mock_record_scenario_and_bag_dir_reach_the_suite(mock) -> None:
     (suite,) = mock.graph(_args(mock, record='true', scenario='pilot-slope', bag_dir='/tmp/b'))
     assert suite['parameters'] == [
-        {'mock': True, 'scenario': 'pilot-slope', 'record': True, 'bag_dir': '/tmp/b'}]
+        {'mock': True, 'scenario': 'pilot-slope', 'record_dir': '/tmp/b'}]
+
+
+@pytest.mark.parametrize('which', ['mock', 'robot'])
+def test_record_without_bag_dir_names_a_dated_bag_in_the_cwd(launch_files, which, tmp_path,
+                                                             monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    module = launch_files[which]
+    (suite,) = module.graph(_args(module, record='true'))
+    bag = Path(suite['parameters'][0]['record_dir'])
+    assert bag.parent == tmp_path
+    assert re.fullmatch(r'biped_balance_\d{4}_\d\d_\d\d-\d\d_\d\d_\d\d', bag.name)
+
+
+def test_a_relative_bag_dir_is_made_absolute(mock, tmp_path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    (suite,) = mock.graph(_args(mock, record='true', bag_dir='runs/a'))
+    assert suite['parameters'][0]['record_dir'] == str(tmp_path / 'runs' / 'a')
+
+
+def test_no_bag_is_asked_without_record(mock) -> None:
+    (suite,) = mock.graph(_args(mock, bag_dir='/tmp/b'))
+    assert 'record_dir' not in suite['parameters'][0]
 
 
 @pytest.mark.parametrize('which', ['mock', 'robot'])

@@ -399,7 +399,6 @@ def install_recorders() -> dict:
     from array import array
 
     from balance_controller.nodes import common
-
     from hardware_bridge.bridge import BridgeCore
 
     rec: dict = {'loops': {}, 'dac_t_ns': array('q'), 's2c_ns': array('q'), 'bad_stamps': [0]}
@@ -543,6 +542,9 @@ def run(quick: bool, duration_s: float | None = None,
                 continue
             rows += [{'name': f'ros.{mode}.{k}', 'value': float(v), 'unit': UNITS[k]}
                      for k, v in figures.items()]
+            # the machine is shared: its load says how much the figures are worth
+            rows.append({'name': f'ros.{mode}.loadavg_1min', 'value': os.getloadavg()[0],
+                         'unit': ''})
     return rows
 
 

@@ -263,12 +263,26 @@ def load_launch_graph():
     return module
 
 
-def mock_graph(mode: str, **launch_args: str) -> list[dict]:
-    """The processes of the mock graph, as `ros2 launch biped_balance mock.launch.py` runs them."""
+def mock_graph(mode: str, params_dir: Path | None = None, **launch_args: str) -> list[dict]:
+    """The processes of the mock graph, as `ros2 launch biped_balance mock.launch.py` runs them.
+
+    Args:
+        mode: 'composed' or 'distributed'.
+        params_dir: where the namespaced copies of the YAMLs go (with namespace=...).
+        launch_args: more mock.launch.py arguments.
+    """
     module = load_launch_graph()
     args = {name: default for name, (default, _, _) in module.ARGUMENTS.items()}
     args.update(mode=mode, **launch_args)
-    return module.graph(args)
+    processes = module.graph(args, REPO / 'config')
+    ns = args['namespace']
+    if ns:  # what PushROSNamespace and the launch's YAML re-keying do
+        out = Path(tempfile.mkdtemp(prefix='params_', dir=params_dir))
+        for p in processes:
+            p['ros_arguments'] += ['-r', f"__ns:={ns if ns.startswith('/') else '/' + ns}"]
+            p['parameters'] = [module.any_namespace(x, out) if isinstance(x, Path) else x
+                               for x in p['parameters']]
+    return processes
 
 
 def _param_text(value: object) -> str:
@@ -298,6 +312,7 @@ def process_command(process: dict, extra_params: dict | None = None,
     return cmd
 
 
+
 class Graph:
     """The mock graph of one mode as subprocesses, started and ended by PID.
 
@@ -317,7 +332,7 @@ class Graph:
         self.env = dds_env() if env is None else env
         self.log_dir = log_dir
         self.procs = []
-        for p in mock_graph(mode, **launch_args):
+        for p in mock_graph(mode, log_dir, **launch_args):
             stats = log_dir / f"{p['executable']}.json" if record else None
             self.procs.append(Proc(p['executable'], process_command(p, extra_params, stats),
                                    log_dir))

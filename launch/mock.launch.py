@@ -11,17 +11,20 @@
   with the mock in its own process (a python-can `virtual` bus only joins buses of one
   process), `cop_estimator` and `balance`. The slower shape (docs/ros-launch.md).
 
-`params_file` (ROS 2 parameter YAML, `node_name: ros__parameters: ...`) is given to every
-process after the package defaults. `namespace` pushes a ROS namespace on the whole graph
-(the topic names are relative; /diagnostics stays global).
+Each process gets the package's parameter YAMLs (config/), then the launch's own values,
+then `params_file`. Under a `namespace` the YAMLs' node keys (`balance:`) are handed over
+as `/**/balance:` so they still apply (rcl matches a plain key only outside a namespace).
 
-`graph(args)` is the plain-data description (no launch import) the tests read.
+`graph(args, config_dir)` is the plain-data description (no launch import) that the tests
+and bench/ros_loop.py read; robot.launch.py reuses this file's helpers.
 """
 
 from __future__ import annotations
 
 import os
+import tempfile
 import time
+from pathlib import Path
 
 PACKAGE = 'biped_balance'
 
@@ -42,35 +45,22 @@ ARGUMENTS: dict[str, tuple[str, list[str] | None, str]] = {
                   'ROS log level of every process'),
 }
 
+#: The package parameter YAMLs (config/) each executable starts with, in order. The
+#: composed mock suite takes the robot model from the mock, so not balance.yaml's.
+MOCK_CONFIG_FILES: dict[str, list[str]] = {
+    'balance_suite': ['balance_suite.yaml'],
+    'hardware_bridge': [],
+    'cop_estimator': ['cop_estimator.yaml'],
+    'balance': ['balance.yaml'],
+}
 
-def graph(args: dict[str, str]) -> list[dict]:
-    """The processes to start for resolved launch arguments (plain data).
 
-    Args:
-        args: every name of ARGUMENTS -> its value (strings, as launch gives them).
-
-    Returns:
-        One dict per process: `executable`, `parameters` (a list of dicts and YAML paths,
-        in order), `ros_arguments`.
-
-    Raises:
-        ValueError: a value outside its choices.
-    """
-    for name, (_, choices, _) in ARGUMENTS.items():
+def check_choices(arguments: dict, args: dict[str, str]) -> None:
+    """Raise ValueError naming the first argument outside its choices."""
+    for name, (_, choices, _) in arguments.items():
         if choices is not None and args[name] not in choices:
             msg = f'{name}:={args[name]!r} is not one of {choices}'
             raise ValueError(msg)
-    extra = [args['params_file']] if args['params_file'] else []
-    ros_arguments = ['--log-level', args['log_level']]
-    scenario = {'scenario': args['scenario']} if args['scenario'] else {}
-    if args['mode'] == 'composed':
-        suite = {'mock': True, **scenario, **record_dir(args)}
-        processes = [('balance_suite', suite)]
-    else:
-        processes = [('hardware_bridge', {'mock': True, **scenario}),
-                     ('cop_estimator', {}), ('balance', {})]
-    return [{'executable': exe, 'parameters': [params, *extra] if params else extra,
-             'ros_arguments': list(ros_arguments)} for exe, params in processes]
 
 
 def record_dir(args: dict[str, str]) -> dict[str, str]:
@@ -85,26 +75,99 @@ def record_dir(args: dict[str, str]) -> dict[str, str]:
     return {'record_dir': os.path.abspath(name)}
 
 
-def _launch_graph(context):
+def processes(executables: list[tuple[str, dict]], files: dict[str, list[str]],
+              args: dict[str, str], config_dir: Path) -> list[dict]:
+    """The process dicts of (executable, launch parameters) pairs.
+
+    Returns:
+        One dict per process: `executable`, `parameters` (the package YAMLs of `files`,
+        the launch's dict, the user's params_file: the order rcl applies them, the last
+        wins), `ros_arguments`.
+    """
+    extra = [Path(args['params_file'])] if args['params_file'] else []
+    return [{'executable': exe,
+             'parameters': [*(config_dir / f for f in files[exe]), *([params] if params else []),
+                            *extra],
+             'ros_arguments': ['--log-level', args['log_level']]}
+            for exe, params in executables]
+
+
+def graph(args: dict[str, str], config_dir: Path) -> list[dict]:
+    """The processes to start for resolved launch arguments (plain data).
+
+    Args:
+        args: every name of ARGUMENTS -> its value (strings, as launch gives them).
+        config_dir: the package's config directory (installed share or checkout).
+
+    Returns:
+        See `processes`.
+
+    Raises:
+        ValueError: a value outside its choices.
+    """
+    check_choices(ARGUMENTS, args)
+    scenario = {'scenario': args['scenario']} if args['scenario'] else {}
+    if args['mode'] == 'composed':
+        executables = [('balance_suite', {'mock': True, **scenario, **record_dir(args)})]
+    else:
+        executables = [('hardware_bridge', {'mock': True, **scenario}),
+                       ('cop_estimator', {}), ('balance', {})]
+    return processes(executables, MOCK_CONFIG_FILES, args, config_dir)
+
+
+def any_namespace(path: Path, out_dir: Path) -> Path:
+    """A copy of a parameter YAML whose plain node keys (`balance:`) read `/**/balance:`.
+
+    rcl applies a key `balance` to the node `/balance` only; `/**/balance` matches the
+    node in any namespace. Keys already starting with '/' are kept.
+    """
+    import yaml
+
+    data = yaml.safe_load(Path(path).read_text()) or {}
+    if not isinstance(data, dict):
+        msg = f'{path}: a parameter YAML maps node names to ros__parameters'
+        raise ValueError(msg)
+    rekeyed = {k if str(k).startswith('/') else f'/**/{k}': v for k, v in data.items()}
+    out = Path(tempfile.mkstemp(prefix=f'{Path(path).stem}_', suffix='.yaml',
+                                dir=out_dir)[1])
+    out.write_text(yaml.safe_dump(rekeyed, sort_keys=False))
+    return out
+
+
+def launch_actions(context, arguments: dict, make_graph, title: str) -> list:
+    """The launch actions of `make_graph(args, config_dir)` (used by both launch files).
+
+    `title` is logged first, formatted with the arguments (`{channel}`).
+    """
+    from ament_index_python.packages import get_package_share_directory
     from launch.actions import GroupAction, LogInfo
     from launch_ros.actions import Node, PushROSNamespace
 
-    args = {name: context.launch_configurations[name] for name in ARGUMENTS}
-    processes = graph(args)
-    actions = [PushROSNamespace(args['namespace'])] if args['namespace'] else []
-    actions += [Node(package=PACKAGE, executable=p['executable'], parameters=p['parameters'],
-                     ros_arguments=p['ros_arguments'], output='screen', emulate_tty=True)
-                for p in processes]
-    note = ['biped_balance mock graph: mode ', args['mode'], ', processes ',
-            ' | '.join(p['executable'] for p in processes)]
+    args = {name: context.launch_configurations[name] for name in arguments}
+    config_dir = Path(get_package_share_directory(PACKAGE)) / 'config'
+    procs = make_graph(args, config_dir)
+    actions: list = []
+    if args['namespace']:
+        actions.append(PushROSNamespace(args['namespace']))
+        out_dir = Path(tempfile.mkdtemp(prefix='biped_balance_params_'))
+        for p in procs:
+            p['parameters'] = [any_namespace(x, out_dir) if isinstance(x, Path) else x
+                               for x in p['parameters']]
+    for p in procs:
+        # no `name=`: balance_suite hosts several nodes, a name would rename them all
+        actions.append(Node(package=PACKAGE, executable=p['executable'],
+                            parameters=p['parameters'], ros_arguments=p['ros_arguments'],
+                            output='screen', emulate_tty=True))
+    names = ' | '.join(p['executable'] for p in procs)
+    note = f"{title.format(**args)}: mode {args['mode']}, processes {names}"
     if args['mode'] == 'distributed' and args['record'] == 'true':
-        note.append(' (record:=true ignored: the in-process recorder is balance_suite\'s; '
-                    'use ros2 bag record)')
-    return [LogInfo(msg=''.join(note)), GroupAction(actions)]
+        note += (" (record:=true ignored: the in-process recorder is balance_suite's; "
+                 'use ros2 bag record)')
+    return [LogInfo(msg=note), GroupAction(actions)]
 
 
-def generate_launch_description():
-    """The mock graph in the chosen mode."""
+def launch_description(arguments: dict, make_graph, title: str):
+    """DeclareLaunchArgument for each argument, then the graph (an OpaqueFunction)."""
     from launch.actions import DeclareLaunchArgument, OpaqueFunction
 
     from launch import LaunchDescription
@@ -112,6 +175,12 @@ def generate_launch_description():
     return LaunchDescription([
         *(DeclareLaunchArgument(name, default_value=default, choices=choices,
                                 description=text)
-          for name, (default, choices, text) in ARGUMENTS.items()),
-        OpaqueFunction(function=_launch_graph),
+          for name, (default, choices, text) in arguments.items()),
+        OpaqueFunction(function=lambda context: launch_actions(context, arguments,
+                                                               make_graph, title)),
     ])
+
+
+def generate_launch_description():
+    """The mock graph in the chosen mode."""
+    return launch_description(ARGUMENTS, graph, 'biped_balance mock graph')

@@ -7,19 +7,19 @@
 The CAN I/O boards answer on the SocketCAN interface `channel` (`can0` on the robot;
 `vcan0` with `mock_hardware` as its own process for a dry run, docs/ros-launch.md). Bring
 the interface up first (`ip link set can0 up type can bitrate 1000000 dbitrate 2000000 fd
-on`). `mode:=composed` runs the one `balance_suite` process (the 1 ms cycle by direct
-calls, what the robot runs); `mode:=distributed` runs `hardware_bridge` | `cop_estimator` |
-`balance` as three processes over the topics (slower; docs/ros-launch.md).
+on`). `mode:=composed` (default) runs the one `balance_suite` process (the 1 ms cycle by
+direct calls, what the robot runs); `mode:=distributed` runs `hardware_bridge` |
+`cop_estimator` | `balance` as three processes over the topics (slower).
 
-`graph(args)` is the plain-data description (no launch import) the tests read.
+Every process gets the package's parameter YAMLs (config/; the robot model and gains of
+balance.yaml), then the bus, then `params_file`. The helpers are mock.launch.py's (same
+directory); `graph(args, config_dir)` is the plain-data description the tests read.
 """
 
 from __future__ import annotations
 
-import os
-import time
-
-PACKAGE = 'biped_balance'
+import importlib.util
+from pathlib import Path
 
 #: Launch arguments: name -> (default, choices or None, description).
 ARGUMENTS: dict[str, tuple[str, list[str] | None, str]] = {
@@ -37,75 +37,52 @@ ARGUMENTS: dict[str, tuple[str, list[str] | None, str]] = {
                   'ROS log level of every process'),
 }
 
+#: The package parameter YAMLs (config/) each executable starts with, in order.
+ROBOT_CONFIG_FILES: dict[str, list[str]] = {
+    'balance_suite': ['balance_suite.yaml', 'cop_estimator.yaml', 'balance.yaml'],
+    'hardware_bridge': [],
+    'cop_estimator': ['cop_estimator.yaml'],
+    'balance': ['balance.yaml'],
+}
 
-def graph(args: dict[str, str]) -> list[dict]:
+
+def _mock_launch():
+    path = Path(__file__).resolve().parent / 'mock.launch.py'
+    spec = importlib.util.spec_from_file_location('biped_balance_mock_launch', path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+_shared = _mock_launch()
+
+
+def graph(args: dict[str, str], config_dir: Path) -> list[dict]:
     """The processes to start for resolved launch arguments (plain data).
 
     Args:
         args: every name of ARGUMENTS -> its value (strings, as launch gives them).
+        config_dir: the package's config directory (installed share or checkout).
 
     Returns:
-        One dict per process: `executable`, `parameters` (a list of dicts and YAML paths,
-        in order), `ros_arguments`.
+        One dict per process (mock.launch.py's `processes`).
 
     Raises:
         ValueError: a value outside its choices, or an empty channel.
     """
-    for name, (_, choices, _) in ARGUMENTS.items():
-        if choices is not None and args[name] not in choices:
-            msg = f'{name}:={args[name]!r} is not one of {choices}'
-            raise ValueError(msg)
+    _shared.check_choices(ARGUMENTS, args)
     if not args['channel'].strip():
         msg = 'channel:= must name a SocketCAN interface (e.g. can0)'
         raise ValueError(msg)
-    extra = [args['params_file']] if args['params_file'] else []
-    ros_arguments = ['--log-level', args['log_level']]
-    bus = {'mock': False, 'interface': 'socketcan', 'channel': args['channel']}
+    bus = {'mock': False, 'interface': 'socketcan', 'channel': args['channel'].strip()}
     if args['mode'] == 'composed':
-        suite = {**bus, **record_dir(args)}
-        processes = [('balance_suite', suite)]
+        executables = [('balance_suite', {**bus, **_shared.record_dir(args)})]
     else:
-        processes = [('hardware_bridge', bus), ('cop_estimator', {}), ('balance', {})]
-    return [{'executable': exe, 'parameters': [params, *extra] if params else extra,
-             'ros_arguments': list(ros_arguments)} for exe, params in processes]
-
-
-def record_dir(args: dict[str, str]) -> dict[str, str]:
-    """{'record_dir': absolute bag directory} when record:=true, else {}.
-
-    The default name is `ros2 bag record`'s pattern with the package name:
-    biped_balance_YYYY_MM_DD-HH_MM_SS in the current directory.
-    """
-    if args['record'] != 'true':
-        return {}
-    name = args['bag_dir'] or time.strftime('biped_balance_%Y_%m_%d-%H_%M_%S')
-    return {'record_dir': os.path.abspath(name)}
-
-
-def _launch_graph(context):
-    from launch.actions import GroupAction, LogInfo
-    from launch_ros.actions import Node, PushROSNamespace
-
-    args = {name: context.launch_configurations[name] for name in ARGUMENTS}
-    processes = graph(args)
-    actions = [PushROSNamespace(args['namespace'])] if args['namespace'] else []
-    actions += [Node(package=PACKAGE, executable=p['executable'], parameters=p['parameters'],
-                     ros_arguments=p['ros_arguments'], output='screen', emulate_tty=True)
-                for p in processes]
-    note = (f"biped_balance robot graph on SocketCAN {args['channel']}: mode {args['mode']}, "
-            f"processes {' | '.join(p['executable'] for p in processes)}")
-    return [LogInfo(msg=note), GroupAction(actions)]
+        executables = [('hardware_bridge', bus), ('cop_estimator', {}), ('balance', {})]
+    return _shared.processes(executables, ROBOT_CONFIG_FILES, args, config_dir)
 
 
 def generate_launch_description():
     """The robot graph in the chosen mode."""
-    from launch.actions import DeclareLaunchArgument, OpaqueFunction
-
-    from launch import LaunchDescription
-
-    return LaunchDescription([
-        *(DeclareLaunchArgument(name, default_value=default, choices=choices,
-                                description=text)
-          for name, (default, choices, text) in ARGUMENTS.items()),
-        OpaqueFunction(function=_launch_graph),
-    ])
+    return _shared.launch_description(ARGUMENTS, graph,
+                                      'biped_balance robot graph on SocketCAN {channel}')

@@ -84,8 +84,11 @@ def test_mock_launch_hands_scenario_and_record_to_the_suite(launch_files, ament_
                        bag_dir='/tmp/bag')[0]
     params = params_given(suite)
     # no node name is forced on the suite (it hosts several nodes): a wildcard rule
-    assert params == {'/**': {'mock': True, 'scenario': 'pilot-slope',
-                              'record_dir': '/tmp/bag'}}
+    assert params['/**'] == {'mock': True, 'scenario': 'pilot-slope', 'record_dir': '/tmp/bag'}
+    # after the installed package YAML
+    files = [suite.resolved_cmd[i + 1] for i, p in enumerate(suite.resolved_cmd)
+             if p == '--params-file']
+    assert Path(files[0]) == ament_prefix / 'share/biped_balance/config/balance_suite.yaml'
     assert '--log-level' in suite.resolved_cmd
 
 
@@ -94,6 +97,11 @@ def test_namespace_is_pushed_on_every_process(launch_files, ament_prefix, mode) 
     nodes, _ = resolve(launch_files['mock'], mode=mode, namespace='left_robot')
     assert nodes
     assert {n.expanded_node_namespace for n in nodes} == {'/left_robot'}
+    # the package YAMLs' node keys are handed over so that they match in the namespace
+    keys = {k for n in nodes for k in params_given(n)}
+    assert keys <= {'/**'} | {k for k in keys if k.startswith('/**/')}, keys
+    if mode == 'distributed':
+        assert {'/**/balance', '/**/cop_estimator'} <= keys
 
 
 def test_params_file_is_passed_after_the_defaults(launch_files, ament_prefix, tmp_path) -> None:
@@ -118,7 +126,7 @@ def test_a_bad_mode_is_refused_before_anything_starts(launch_files, ament_prefix
 def test_robot_launch_resolves_each_mode(launch_files, ament_prefix, mode, expected) -> None:
     nodes, logs = resolve(launch_files['robot'], mode=mode, channel='vcan0')
     assert [Path(n.resolved_cmd[0]).name for n in nodes] == expected
-    bridge_params = params_given(nodes[0])['/**']
+    bridge_params = params_given(nodes[0])['/**']  # the launch's dict
     assert bridge_params['channel'] == 'vcan0'
     assert bridge_params['mock'] is False
     assert any('SocketCAN vcan0' in line for line in logs)

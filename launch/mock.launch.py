@@ -43,6 +43,10 @@ ARGUMENTS: dict[str, tuple[str, list[str] | None, str]] = {
     'params_file': ('', None, 'extra parameter YAML given to every process after the defaults'),
     'log_level': ('info', ['debug', 'info', 'warn', 'error', 'fatal'],
                   'ROS log level of every process'),
+    'distributed_timeout_s': (
+        '0.05', None, "distributed mode: the bridge's command timeout and the balance "
+        "node's max input age, s (each crosses a DDS hop; the robot YAML's 0.005 s "
+        'latches a fault within the first second)'),
 }
 
 #: The package parameter YAMLs (config/) each executable starts with, in order. The
@@ -75,6 +79,39 @@ def record_dir(args: dict[str, str]) -> dict[str, str]:
     return {'record_dir': os.path.abspath(name)}
 
 
+def timeout_s(args: dict[str, str]) -> float:
+    """The distributed_timeout_s argument as a number (ValueError unless 0 < t <= 1 s)."""
+    try:
+        value = float(args['distributed_timeout_s'])
+    except ValueError:
+        value = float('nan')
+    if not 0.0 < value <= 1.0:
+        msg = (f"distributed_timeout_s:={args['distributed_timeout_s']!r} must be a number "
+               'of seconds in (0, 1]')
+        raise ValueError(msg)
+    return value
+
+
+def distributed_bridge_yaml(config_dir: Path, work_dir: Path, command_timeout_s: float,
+                            name: str = 'hardware_bridge.yaml') -> Path:
+    """A copy of the bridge YAML with `command_timeout_s` set (the node has no parameter).
+
+    Written to work_dir, its `dbc_file` made absolute (a relative one is resolved beside
+    the YAML). Returns the copy's path, for the node's `config_file` parameter.
+    """
+    import yaml
+
+    src = config_dir / name
+    data = yaml.safe_load(src.read_text())
+    params = data['hardware_bridge']['ros__parameters']
+    params['command_timeout_s'] = command_timeout_s
+    params['dbc_file'] = str((config_dir / params['dbc_file']).resolve())
+    out = Path(tempfile.mkstemp(prefix='hardware_bridge_distributed_', suffix='.yaml',
+                                dir=work_dir)[1])
+    out.write_text(yaml.safe_dump(data, sort_keys=False))
+    return out
+
+
 def processes(executables: list[tuple[str, dict]], files: dict[str, list[str]],
               args: dict[str, str], config_dir: Path) -> list[dict]:
     """The process dicts of (executable, launch parameters) pairs.
@@ -92,26 +129,30 @@ def processes(executables: list[tuple[str, dict]], files: dict[str, list[str]],
             for exe, params in executables]
 
 
-def graph(args: dict[str, str], config_dir: Path) -> list[dict]:
+def graph(args: dict[str, str], config_dir: Path, work_dir: Path) -> list[dict]:
     """The processes to start for resolved launch arguments (plain data).
 
     Args:
         args: every name of ARGUMENTS -> its value (strings, as launch gives them).
         config_dir: the package's config directory (installed share or checkout).
+        work_dir: where generated parameter files go (distributed: the bridge YAML).
 
     Returns:
         See `processes`.
 
     Raises:
-        ValueError: a value outside its choices.
+        ValueError: a value outside its choices or a bad distributed_timeout_s.
     """
     check_choices(ARGUMENTS, args)
     scenario = {'scenario': args['scenario']} if args['scenario'] else {}
     if args['mode'] == 'composed':
         executables = [('balance_suite', {'mock': True, **scenario, **record_dir(args)})]
     else:
-        executables = [('hardware_bridge', {'mock': True, **scenario}),
-                       ('cop_estimator', {}), ('balance', {})]
+        timeout = timeout_s(args)
+        bridge_yaml = distributed_bridge_yaml(config_dir, work_dir, timeout)
+        executables = [('hardware_bridge', {'mock': True, **scenario,
+                                            'config_file': str(bridge_yaml)}),
+                       ('cop_estimator', {}), ('balance', {'max_input_age_s': timeout})]
     return processes(executables, MOCK_CONFIG_FILES, args, config_dir)
 
 
@@ -135,7 +176,7 @@ def any_namespace(path: Path, out_dir: Path) -> Path:
 
 
 def launch_actions(context, arguments: dict, make_graph, title: str) -> list:
-    """The launch actions of `make_graph(args, config_dir)` (used by both launch files).
+    """The launch actions of `make_graph(args, config_dir, work_dir)` (both launch files).
 
     `title` is logged first, formatted with the arguments (`{channel}`).
     """
@@ -145,11 +186,11 @@ def launch_actions(context, arguments: dict, make_graph, title: str) -> list:
 
     args = {name: context.launch_configurations[name] for name in arguments}
     config_dir = Path(get_package_share_directory(PACKAGE)) / 'config'
-    procs = make_graph(args, config_dir)
+    out_dir = Path(tempfile.mkdtemp(prefix='biped_balance_params_'))
+    procs = make_graph(args, config_dir, out_dir)
     actions: list = []
     if args['namespace']:
         actions.append(PushROSNamespace(args['namespace']))
-        out_dir = Path(tempfile.mkdtemp(prefix='biped_balance_params_'))
         for p in procs:
             p['parameters'] = [any_namespace(x, out_dir) if isinstance(x, Path) else x
                                for x in p['parameters']]

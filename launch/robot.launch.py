@@ -35,6 +35,9 @@ ARGUMENTS: dict[str, tuple[str, list[str] | None, str]] = {
     'params_file': ('', None, 'extra parameter YAML given to every process after the defaults'),
     'log_level': ('info', ['debug', 'info', 'warn', 'error', 'fatal'],
                   'ROS log level of every process'),
+    'distributed_timeout_s': (
+        '0.05', None, "distributed mode: the bridge's command timeout and the balance "
+        "node's max input age, s (each crosses a DDS hop)"),
 }
 
 #: The package parameter YAMLs (config/) each executable starts with, in order.
@@ -57,18 +60,20 @@ def _mock_launch():
 _shared = _mock_launch()
 
 
-def graph(args: dict[str, str], config_dir: Path) -> list[dict]:
+def graph(args: dict[str, str], config_dir: Path, work_dir: Path) -> list[dict]:
     """The processes to start for resolved launch arguments (plain data).
 
     Args:
         args: every name of ARGUMENTS -> its value (strings, as launch gives them).
         config_dir: the package's config directory (installed share or checkout).
+        work_dir: where generated parameter files go (distributed: the bridge YAML).
 
     Returns:
         One dict per process (mock.launch.py's `processes`).
 
     Raises:
-        ValueError: a value outside its choices, or an empty channel.
+        ValueError: a value outside its choices, an empty channel or a bad
+            distributed_timeout_s.
     """
     _shared.check_choices(ARGUMENTS, args)
     if not args['channel'].strip():
@@ -78,7 +83,10 @@ def graph(args: dict[str, str], config_dir: Path) -> list[dict]:
     if args['mode'] == 'composed':
         executables = [('balance_suite', {**bus, **_shared.record_dir(args)})]
     else:
-        executables = [('hardware_bridge', bus), ('cop_estimator', {}), ('balance', {})]
+        timeout = _shared.timeout_s(args)
+        bridge_yaml = _shared.distributed_bridge_yaml(config_dir, work_dir, timeout)
+        executables = [('hardware_bridge', {**bus, 'config_file': str(bridge_yaml)}),
+                       ('cop_estimator', {}), ('balance', {'max_input_age_s': timeout})]
     return _shared.processes(executables, ROBOT_CONFIG_FILES, args, config_dir)
 
 

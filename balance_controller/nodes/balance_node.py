@@ -41,6 +41,7 @@ from balance_controller.nodes.common import (
     finite_refusal,
     log_dds_environment,
     refuse,
+    shipped_config,
 )
 from balance_controller.nodes.cop_estimator_node import declare_estimator
 from balance_controller.supervisor import (
@@ -85,6 +86,8 @@ SUPERVISOR_PARAMETERS: Final[dict[str, tuple[str, str, float | None, float | Non
     'auto_start': ('INIT -> HOLD on the first valid inputs (false: wait for ~/start)', '',
                    None, None),
     'max_input_age_s': ('inputs older than this -> FAULT', 's', 1e-4, 10.0),
+    'max_clock_step_s': ('a cycle later than this after the previous one -> FAULT', 's',
+                         1e-3, 10.0),
     'fall_angle_limit_rad': ('|ankle angle| beyond this -> FAULT', 'rad', 0.01, 1.5),
     'unstable_gains': ("'refuse' or 'warn' gains whose linearised loop is unstable", '',
                        None, None),
@@ -98,13 +101,15 @@ def default_frontal_law(params: Mapping[str, PlaneParams]) -> BalanceLaw:
 
 
 def declare_supervisor(node: Node, plane_params: Mapping[str, PlaneParams],
-                       laws: Mapping[str, BalanceLaw] | None = None) -> SupervisorConfig:
+                       laws: Mapping[str, BalanceLaw] | None = None,
+                       options: Mapping[str, Any] | None = None) -> SupervisorConfig:
     """Declare the balance parameters on `node`; return the validated SupervisorConfig.
 
     Args:
         node: the node.
         plane_params: default model parameters per plane (overridden by parameters).
         laws: default law per plane (default: the paper's pilot gains, DESIGN §9 frontal).
+        options: defaults of SUPERVISOR_PARAMETERS fields (e.g. hold_duration_s).
 
     Raises:
         ValueError: the configuration is refused (SupervisorConfig's reason).
@@ -128,7 +133,7 @@ def declare_supervisor(node: Node, plane_params: Mapping[str, PlaneParams],
         kwargs[f'{plane}_params'] = dataclasses.replace(p, **model)
     base_cfg = SupervisorConfig(**kwargs)
     for name, (d, unit, lo, hi) in SUPERVISOR_PARAMETERS.items():
-        default = getattr(base_cfg, name)
+        default = (options or {}).get(name, getattr(base_cfg, name))
         kwargs[name] = declare(node, name, default, d, unit, lo, hi, read_only=True)
     return SupervisorConfig(**kwargs)
 
@@ -337,11 +342,29 @@ class BalanceNode(Node):
         self.diagnostics.publish(time.monotonic(), [status])
 
 
+def with_default_params_file(args: Sequence[str], name: str) -> list[str]:
+    """The command line with `--params-file <config>/<name>` when it names no params file.
+
+    The shipped file describes the robot (its model and the paper's gains); a user's own
+    --params-file replaces it, `-p` overrides still apply on top.
+    """
+    args = list(args)
+    path = shipped_config(name)
+    if '--params-file' in args or path is None:
+        return args
+    extra = ['--params-file', str(path)]
+    if '--ros-args' in args:
+        i = args.index('--ros-args') + 1
+        return [*args[:i], *extra, *args[i:]]
+    return [*args, '--ros-args', *extra]
+
+
 def main(args: Sequence[str] | None = None) -> int:
-    """Entry point of the `balance` executable."""
+    """Entry point of the `balance` executable (config/balance.yaml unless --params-file)."""
     from balance_controller.nodes.common import run_standalone
 
-    return run_standalone(BalanceNode, sys.argv if args is None else args)
+    return run_standalone(BalanceNode, with_default_params_file(
+        sys.argv if args is None else args, 'balance.yaml'))
 
 
 if __name__ == '__main__':

@@ -268,16 +268,16 @@ def mock_graph(mode: str, params_dir: Path | None = None, **launch_args: str) ->
 
     Args:
         mode: 'composed' or 'distributed'.
-        params_dir: where generated parameter files go (default: a new temporary directory).
+        params_dir: where the namespaced YAML copies go (default: a new temporary directory).
         launch_args: more mock.launch.py arguments.
     """
     module = load_launch_graph()
     args = {name: default for name, (default, _, _) in module.ARGUMENTS.items()}
     args.update(mode=mode, **launch_args)
-    out = Path(tempfile.mkdtemp(prefix='params_', dir=params_dir))
-    processes = module.graph(args, REPO / 'config', out)
+    processes = module.graph(args, REPO / 'config')
     ns = args['namespace']
     if ns:  # what PushROSNamespace and the launch's YAML re-keying do
+        out = Path(tempfile.mkdtemp(prefix='params_', dir=params_dir))
         for p in processes:
             p['ros_arguments'] += ['-r', f"__ns:={ns if ns.startswith('/') else '/' + ns}"]
             p['parameters'] = [module.any_namespace(x, out) if isinstance(x, Path) else x

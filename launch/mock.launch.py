@@ -33,8 +33,9 @@ ARGUMENTS: dict[str, tuple[str, list[str] | None, str]] = {
     'mode': ('composed', ['composed', 'distributed'],
              'composed: one balance_suite process (default); distributed: '
              'hardware_bridge (+mock in-process) | cop_estimator | balance'),
-    'scenario': ('', None, "mock scenario, e.g. pilot-slope ('' = the mock's default: "
-                           'standing on level ground)'),
+    'scenario': ('', None, 'composed mode: the scenario the mock plays (pilot-slope, '
+                           "gc-vs-nogc, frontal-slope, push, ...; '' = the suite's default, "
+                           'pilot-slope)'),
     'record': ('false', ['true', 'false'],
                'record a rosbag2 MCAP bag in-process (balance_suite, composed mode)'),
     'bag_dir': ('', None, "bag directory when record:=true ('' = "
@@ -50,9 +51,10 @@ ARGUMENTS: dict[str, tuple[str, list[str] | None, str]] = {
 }
 
 #: The package parameter YAMLs (config/) each executable starts with, in order. The
-#: composed mock suite takes the robot model from the mock, so not balance.yaml's.
+#: composed mock suite runs on its own defaults (the robot model from the mock's scenario;
+#: balance_suite.yaml is the robot's: its `scenario: ''` is refused with mock:=true).
 MOCK_CONFIG_FILES: dict[str, list[str]] = {
-    'balance_suite': ['balance_suite.yaml'],
+    'balance_suite': [],
     'hardware_bridge': [],
     'cop_estimator': ['cop_estimator.yaml'],
     'balance': ['balance.yaml'],
@@ -92,26 +94,6 @@ def timeout_s(args: dict[str, str]) -> float:
     return value
 
 
-def distributed_bridge_yaml(config_dir: Path, work_dir: Path, command_timeout_s: float,
-                            name: str = 'hardware_bridge.yaml') -> Path:
-    """A copy of the bridge YAML with `command_timeout_s` set (the node has no parameter).
-
-    Written to work_dir, its `dbc_file` made absolute (a relative one is resolved beside
-    the YAML). Returns the copy's path, for the node's `config_file` parameter.
-    """
-    import yaml
-
-    src = config_dir / name
-    data = yaml.safe_load(src.read_text())
-    params = data['hardware_bridge']['ros__parameters']
-    params['command_timeout_s'] = command_timeout_s
-    params['dbc_file'] = str((config_dir / params['dbc_file']).resolve())
-    out = Path(tempfile.mkstemp(prefix='hardware_bridge_distributed_', suffix='.yaml',
-                                dir=work_dir)[1])
-    out.write_text(yaml.safe_dump(data, sort_keys=False))
-    return out
-
-
 def processes(executables: list[tuple[str, dict]], files: dict[str, list[str]],
               args: dict[str, str], config_dir: Path) -> list[dict]:
     """The process dicts of (executable, launch parameters) pairs.
@@ -129,29 +111,31 @@ def processes(executables: list[tuple[str, dict]], files: dict[str, list[str]],
             for exe, params in executables]
 
 
-def graph(args: dict[str, str], config_dir: Path, work_dir: Path) -> list[dict]:
+def graph(args: dict[str, str], config_dir: Path) -> list[dict]:
     """The processes to start for resolved launch arguments (plain data).
 
     Args:
         args: every name of ARGUMENTS -> its value (strings, as launch gives them).
         config_dir: the package's config directory (installed share or checkout).
-        work_dir: where generated parameter files go (distributed: the bridge YAML).
 
     Returns:
         See `processes`.
 
     Raises:
-        ValueError: a value outside its choices or a bad distributed_timeout_s.
+        ValueError: a value outside its choices, a bad distributed_timeout_s, or a
+            scenario in distributed mode.
     """
     check_choices(ARGUMENTS, args)
-    scenario = {'scenario': args['scenario']} if args['scenario'] else {}
     if args['mode'] == 'composed':
+        scenario = {'scenario': args['scenario']} if args['scenario'] else {}
         executables = [('balance_suite', {'mock': True, **scenario, **record_dir(args)})]
     else:
+        if args['scenario']:
+            msg = (f"scenario:={args['scenario']} needs mode:=composed: the hardware_bridge "
+                   'node hosts the mock of its mock_config_file only (no scenario parameter)')
+            raise ValueError(msg)
         timeout = timeout_s(args)
-        bridge_yaml = distributed_bridge_yaml(config_dir, work_dir, timeout)
-        executables = [('hardware_bridge', {'mock': True, **scenario,
-                                            'config_file': str(bridge_yaml)}),
+        executables = [('hardware_bridge', {'mock': True, 'command_timeout_s': timeout}),
                        ('cop_estimator', {}), ('balance', {'max_input_age_s': timeout})]
     return processes(executables, MOCK_CONFIG_FILES, args, config_dir)
 
@@ -176,7 +160,7 @@ def any_namespace(path: Path, out_dir: Path) -> Path:
 
 
 def launch_actions(context, arguments: dict, make_graph, title: str) -> list:
-    """The launch actions of `make_graph(args, config_dir, work_dir)` (both launch files).
+    """The launch actions of `make_graph(args, config_dir)` (used by both launch files).
 
     `title` is logged first, formatted with the arguments (`{channel}`).
     """
@@ -186,11 +170,11 @@ def launch_actions(context, arguments: dict, make_graph, title: str) -> list:
 
     args = {name: context.launch_configurations[name] for name in arguments}
     config_dir = Path(get_package_share_directory(PACKAGE)) / 'config'
-    out_dir = Path(tempfile.mkdtemp(prefix='biped_balance_params_'))
-    procs = make_graph(args, config_dir, out_dir)
+    procs = make_graph(args, config_dir)
     actions: list = []
     if args['namespace']:
         actions.append(PushROSNamespace(args['namespace']))
+        out_dir = Path(tempfile.mkdtemp(prefix='biped_balance_params_'))
         for p in procs:
             p['parameters'] = [any_namespace(x, out_dir) if isinstance(x, Path) else x
                                for x in p['parameters']]

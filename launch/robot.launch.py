@@ -60,13 +60,12 @@ def _mock_launch():
 _shared = _mock_launch()
 
 
-def graph(args: dict[str, str], config_dir: Path, work_dir: Path) -> list[dict]:
+def graph(args: dict[str, str], config_dir: Path) -> list[dict]:
     """The processes to start for resolved launch arguments (plain data).
 
     Args:
         args: every name of ARGUMENTS -> its value (strings, as launch gives them).
         config_dir: the package's config directory (installed share or checkout).
-        work_dir: where generated parameter files go (distributed: the bridge YAML).
 
     Returns:
         One dict per process (mock.launch.py's `processes`).
@@ -84,8 +83,7 @@ def graph(args: dict[str, str], config_dir: Path, work_dir: Path) -> list[dict]:
         executables = [('balance_suite', {**bus, **_shared.record_dir(args)})]
     else:
         timeout = _shared.timeout_s(args)
-        bridge_yaml = _shared.distributed_bridge_yaml(config_dir, work_dir, timeout)
-        executables = [('hardware_bridge', {**bus, 'config_file': str(bridge_yaml)}),
+        executables = [('hardware_bridge', {**bus, 'command_timeout_s': timeout}),
                        ('cop_estimator', {}), ('balance', {'max_input_age_s': timeout})]
     return _shared.processes(executables, ROBOT_CONFIG_FILES, args, config_dir)
 

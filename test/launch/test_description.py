@@ -85,10 +85,7 @@ def test_mock_launch_hands_scenario_and_record_to_the_suite(launch_files, ament_
     params = params_given(suite)
     # no node name is forced on the suite (it hosts several nodes): a wildcard rule
     assert params['/**'] == {'mock': True, 'scenario': 'pilot-slope', 'record_dir': '/tmp/bag'}
-    # after the installed package YAML
-    files = [suite.resolved_cmd[i + 1] for i, p in enumerate(suite.resolved_cmd)
-             if p == '--params-file']
-    assert Path(files[0]) == ament_prefix / 'share/biped_balance/config/balance_suite.yaml'
+    # no package YAML: the mock suite runs on its defaults
     assert '--log-level' in suite.resolved_cmd
 
 
@@ -127,6 +124,13 @@ def test_robot_launch_resolves_each_mode(launch_files, ament_prefix, mode, expec
     nodes, logs = resolve(launch_files['robot'], mode=mode, channel='vcan0')
     assert [Path(n.resolved_cmd[0]).name for n in nodes] == expected
     bridge_params = params_given(nodes[0])['/**']  # the launch's dict
+    if mode == 'composed':  # the robot's model and gains, from the installed share
+        files = [nodes[0].resolved_cmd[i + 1] for i, p in enumerate(nodes[0].resolved_cmd)
+                 if p == '--params-file']
+        share = ament_prefix / 'share' / 'biped_balance' / 'config'
+        assert [Path(f) for f in files[:3]] == [share / 'balance_suite.yaml',
+                                                share / 'cop_estimator.yaml',
+                                                share / 'balance.yaml']
     assert bridge_params['channel'] == 'vcan0'
     assert bridge_params['mock'] is False
     assert any('SocketCAN vcan0' in line for line in logs)

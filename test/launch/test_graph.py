@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import re
 from pathlib import Path
 
@@ -10,13 +9,6 @@ import pytest
 import yaml
 
 CONFIG = Path(__file__).resolve().parents[2] / 'config'
-WORK: dict[str, Path] = {}
-
-
-@pytest.fixture(autouse=True)
-def _work_dir(tmp_path):
-    """Generated parameter files of each test go to its tmp_path."""
-    WORK['dir'] = tmp_path
 
 
 @pytest.fixture
@@ -36,7 +28,7 @@ def _args(module, **over: str) -> dict[str, str]:
 
 
 def _graph(module, **over: str) -> list[dict]:
-    return module.graph(_args(module, **over), CONFIG, WORK['dir'])
+    return module.graph(_args(module, **over), CONFIG)
 
 
 def _names(processes: list[dict]) -> list[str]:
@@ -46,36 +38,27 @@ def _names(processes: list[dict]) -> list[str]:
 def test_mock_composed_is_one_suite_process_with_the_mock(mock) -> None:
     (suite,) = _graph(mock)
     assert suite['executable'] == 'balance_suite'
-    assert suite['parameters'] == [CONFIG / 'balance_suite.yaml', {'mock': True}]
+    assert suite['parameters'] == [{'mock': True}]
     assert suite['ros_arguments'] == ['--log-level', 'info']
 
 
 def test_mock_distributed_puts_the_mock_in_the_bridge_process(mock) -> None:
-    processes = _graph(mock, mode='distributed', scenario='pilot-slope')
+    processes = _graph(mock, mode='distributed')
     assert _names(processes) == ['hardware_bridge', 'cop_estimator', 'balance']
-    (bridge,) = processes[0]['parameters']
-    assert bridge == {'mock': True, 'scenario': 'pilot-slope',
-                      'config_file': bridge['config_file']}
+    assert processes[0]['parameters'] == [{'mock': True, 'command_timeout_s': 0.05}]
     assert processes[1]['parameters'] == [CONFIG / 'cop_estimator.yaml']
     assert processes[2]['parameters'] == [CONFIG / 'balance.yaml', {'max_input_age_s': 0.05}]
 
 
-@pytest.mark.parametrize('which', ['mock', 'robot'])
-def test_distributed_bridge_gets_a_valid_yaml_with_the_longer_command_timeout(
-        launch_files, which) -> None:
-    from hardware_bridge.bridge import load_bridge_config
+def test_a_scenario_in_distributed_mode_is_refused_not_ignored(mock) -> None:
+    with pytest.raises(ValueError, match='scenario:=pilot-slope needs mode:=composed'):
+        _graph(mock, mode='distributed', scenario='pilot-slope')
 
+
+@pytest.mark.parametrize('which', ['mock', 'robot'])
+def test_distributed_timeout_reaches_the_bridge_and_the_balance_node(launch_files, which):
     processes = _graph(launch_files[which], mode='distributed', distributed_timeout_s='0.02')
-    path = Path(processes[0]['parameters'][0]['config_file'])
-    assert path.parent == WORK['dir']
-    config = load_bridge_config(path)  # the loader's own checks: the DBC is found, keys known
-    assert config.command_timeout_s == 0.02
-    ref = load_bridge_config(CONFIG / 'hardware_bridge.yaml')
-    assert (config.layout.dbc_path, config.layout.buses) == (ref.layout.dbc_path,
-                                                             ref.layout.buses)
-    # everything else as the package's file (the codec object and the source path aside)
-    assert dataclasses.replace(config, layout=ref.layout, source=ref.source,
-                               command_timeout_s=ref.command_timeout_s) == ref
+    assert processes[0]['parameters'][0]['command_timeout_s'] == 0.02
     assert processes[2]['parameters'][-1] == {'max_input_age_s': 0.02}
 
 

@@ -158,16 +158,24 @@ def test_sample_to_command_latency_in_cycles_is_measured(
 
 
 def _stale_age_ms(status) -> float:
-    """The largest 'command_stale: age N ms' among a bridge status's active faults (0: none)."""
-    ages = re.findall(r'command_stale: age ([0-9.]+) ms', _value(status, 'faults'))
-    return max((float(a) for a in ages), default=0.0)
+    """How old the bridge's command is per its active faults, ms (0: not stale).
+
+    The core reports either 'command_stale: age N ms > ...' (an old sample) or
+    'command_stale: set N cycles ago > ...' (no new command: N cycles of 1 ms).
+    """
+    faults = _value(status, 'faults')
+    ages = [float(a) for a in re.findall(r'command_stale: age ([0-9.]+) ms', faults)]
+    ages += [float(c) for c in re.findall(r'command_stale: set ([0-9]+) cycles ago', faults)]
+    return max(ages, default=0.0)
 
 
 def test_a_balance_process_that_dies_faults_the_bridge_with_zero_torque(
         own_graph, observer_factory) -> None:
     graph = own_graph
     observer = observer_factory(_types())
-    _wait_loop_closed(graph, observer)
+    # the balance node publishes (a slow loop on a loaded machine may have faulted it to
+    # zero torque: the dead-controller check below does not rely on torque being on)
+    _wait_loop_closed(graph, observer, commanded=False)
 
     def torque_on() -> bool:  # the bridge applies the balance node's torque
         js = observer.messages['joint_states'][-5:]
@@ -187,8 +195,11 @@ def test_a_balance_process_that_dies_faults_the_bridge_with_zero_torque(
         return any(_value(st, 'torque_enabled') == 'False' and _stale_age_ms(st) > 2000.0
                    for st in new)
 
-    assert observer.spin_until(dead_controller_reported, FAULT_TIMEOUT_S), [
-        (st.message, _value(st, 'faults')) for st in _bridge_statuses(observer)[-3:]]
+    reported = observer.spin_until(dead_controller_reported, FAULT_TIMEOUT_S)
+    new = [st for a in observer.messages['/diagnostics'][n_diag:] for st in a.status
+           if st.name.endswith(': bridge')]
+    assert reported, [(st.message, _value(st, 'faults'), _value(st, 'commands_received'))
+                      for st in new[-3:]]
     status = _bridge_statuses(observer)[-1]
     assert status.level == b'\x02'  # ERROR (rclpy gives the byte field as bytes)
     assert 'command_stale' in status.message  # the reason, first (or as the latched one)

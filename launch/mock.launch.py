@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import os
 import tempfile
-import time
 from pathlib import Path
 
 PACKAGE = 'biped_balance'
@@ -38,8 +37,8 @@ ARGUMENTS: dict[str, tuple[str, list[str] | None, str]] = {
                            'pilot-slope)'),
     'record': ('false', ['true', 'false'],
                'record a rosbag2 MCAP bag in-process (balance_suite, composed mode)'),
-    'bag_dir': ('', None, "bag directory when record:=true ('' = "
-                          'biped_balance_<date>-<time> in the current directory)'),
+    'bag_dir': ('', None, 'record:=true: the directory the suite writes its bag in (named '
+                          "<scenario>-<date>-<time>; '' = the current directory)"),
     'namespace': ('', None, "ROS namespace of the whole graph ('' = none)"),
     'params_file': ('', None, 'extra parameter YAML given to every process after the defaults'),
     'log_level': ('info', ['debug', 'info', 'warn', 'error', 'fatal'],
@@ -70,15 +69,14 @@ def check_choices(arguments: dict, args: dict[str, str]) -> None:
 
 
 def record_dir(args: dict[str, str]) -> dict[str, str]:
-    """{'record_dir': absolute bag directory} when record:=true, else {}.
+    """{'record_dir': absolute directory} when record:=true, else {}.
 
-    The default name is `ros2 bag record`'s pattern with the package name:
-    biped_balance_YYYY_MM_DD-HH_MM_SS in the current directory.
+    The suite writes its bag in a new `<scenario>-<date>-<time>` directory inside
+    record_dir; bag_dir '' is the directory `ros2 launch` was started in.
     """
     if args['record'] != 'true':
         return {}
-    name = args['bag_dir'] or time.strftime('biped_balance_%Y_%m_%d-%H_%M_%S')
-    return {'record_dir': os.path.abspath(name)}
+    return {'record_dir': os.path.abspath(args['bag_dir'] or '.')}
 
 
 def timeout_s(args: dict[str, str]) -> float:

@@ -29,8 +29,8 @@ ARGUMENTS: dict[str, tuple[str, list[str] | None, str]] = {
              'hardware_bridge | cop_estimator | balance'),
     'record': ('false', ['true', 'false'],
                'record a rosbag2 MCAP bag in-process (balance_suite, composed mode)'),
-    'bag_dir': ('', None, "bag directory when record:=true ('' = "
-                          'biped_balance_<date>-<time> in the current directory)'),
+    'bag_dir': ('', None, 'record:=true: the directory the suite writes its bag in (named '
+                          "<scenario>-<date>-<time>; '' = the current directory)"),
     'namespace': ('', None, "ROS namespace of the whole graph ('' = none)"),
     'params_file': ('', None, 'extra parameter YAML given to every process after the defaults'),
     'log_level': ('info', ['debug', 'info', 'warn', 'error', 'fatal'],

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import pytest
@@ -75,13 +74,11 @@ def test_mock_record_scenario_and_bag_dir_reach_the_suite(mock) -> None:
 
 
 @pytest.mark.parametrize('which', ['mock', 'robot'])
-def test_record_without_bag_dir_names_a_dated_bag_in_the_cwd(launch_files, which, tmp_path,
-                                                             monkeypatch) -> None:
+def test_record_without_bag_dir_records_in_the_cwd(launch_files, which, tmp_path,
+                                                   monkeypatch) -> None:
     monkeypatch.chdir(tmp_path)
     (suite,) = _graph(launch_files[which], record='true')
-    bag = Path(suite['parameters'][-1]['record_dir'])
-    assert bag.parent == tmp_path
-    assert re.fullmatch(r'biped_balance_\d{4}_\d\d_\d\d-\d\d_\d\d_\d\d', bag.name)
+    assert suite['parameters'][-1]['record_dir'] == str(tmp_path)
 
 
 def test_a_relative_bag_dir_is_made_absolute(mock, tmp_path, monkeypatch) -> None:

@@ -5,7 +5,7 @@ Issue 8 §7. In one run it measures, on this machine and at the same time of day
 - `baseline`: a plain Python absolute-deadline 1 kHz sleep loop (the bridge's `LiveLoop`
   with an empty step): what the VM gives any Python loop;
 - `composed`: the `balance_suite` executable with the mock on a python-can `virtual` bus
-  (one process, the cycle by direct calls);
+  (one process, the cycle by direct calls), every topic at 1 kHz and its bag recording;
 - `distributed`: `hardware_bridge` (mock in-process on the virtual bus) | `cop_estimator` |
   `balance`, three processes closing the loop over the topics.
 
@@ -14,13 +14,16 @@ start-to-start period - 1 ms|), `lost_cycles` (periods longer than 2 ms),
 `sample_to_command_p50_us` / `_p99_us` (bus read of a sample to the D/A write of the command
 computed from it; distributed: across the processes, matched by the stamps; not measured for
 the baseline, which has no sample), `cpu_percent` (utime + stime of all the mode's processes
-over the measured window, from /proc/<pid>/stat, in % of one core), plus `cycles` measured.
+over the measured window, from /proc/<pid>/stat, in % of one core), `cycles` measured,
+`commanded_fraction` (cycles that sent torque / cycles) and `loadavg_1min` (shared machine).
 
-The ROS processes are the package's console scripts (found beside `sys.executable`, then on
-PATH), started with the DDS kept on loopback (`config/fastdds_localhost.xml`,
-`ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`, a private `ROS_DOMAIN_ID`), each with a
-`stats_file` parameter: the cycle writes its raw period and latency samples there at exit.
-Every process is ended by its PID (SIGINT, then SIGKILL after a timeout): nothing can hang.
+The processes are launch/mock.launch.py's (`graph()`), each the package's console script's
+entry point run under this file's `--record` (`recorded_main`): inside the process it wraps
+the nodes' cycle threads (`DeadlineLoop`) and `BridgeCore.cycle` to keep the raw cycle start
+times and D/A sample ages, written as JSON at exit, so all modes share one definition. DDS
+stays on loopback (`config/fastdds_localhost.xml`, `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`,
+a private `ROS_DOMAIN_ID`). Every process is ended by its PID (SIGINT, then SIGKILL after
+a timeout): nothing can hang.
 
 Run: `python bench/ros_loop.py [--quick] [--duration S] [--modes baseline,composed]`.
 """
@@ -496,7 +499,9 @@ def measure_mode(mode: str, duration_s: float, log_dir: Path) -> dict[str, float
         RuntimeError: the graph did not start its cycle, or a process died while measured.
     """
     owner = 'balance_suite' if mode == 'composed' else 'hardware_bridge'
-    graph = Graph(mode, log_dir, record=True)
+    # composed as issue 8 sets its targets: every topic at 1 kHz and the in-process bag on
+    bag = {'record': 'true', 'bag_dir': str(log_dir / 'bag')} if mode == 'composed' else {}
+    graph = Graph(mode, log_dir, record=True, **bag)
     with graph:
         if not graph.wait_logged(owner, CYCLE_STARTED):
             tail = graph.proc(owner).output_text()[-2000:]

@@ -324,19 +324,19 @@ class Graph:
         log_dir: where each process's stdout / stderr go.
         env: the environment (default `dds_env()`).
         extra_params: `-p` parameters given to every process.
-        record: run each process under `recorded_main` (stats in log_dir/<name>.json).
+        recorded: run each process under `recorded_main` (stats in log_dir/<name>.json).
         launch_args: more mock.launch.py arguments (scenario=..., namespace=...).
     """
 
     def __init__(self, mode: str, log_dir: Path, env: dict[str, str] | None = None,
-                 extra_params: dict | None = None, record: bool = False,
+                 extra_params: dict | None = None, recorded: bool = False,
                  **launch_args: str) -> None:
         self.mode = mode
         self.env = dds_env() if env is None else env
         self.log_dir = log_dir
         self.procs = []
         for p in mock_graph(mode, log_dir, **launch_args):
-            stats = log_dir / f"{p['executable']}.json" if record else None
+            stats = log_dir / f"{p['executable']}.json" if recorded else None
             self.procs.append(Proc(p['executable'], process_command(p, extra_params, stats),
                                    log_dir))
 
@@ -501,7 +501,7 @@ def measure_mode(mode: str, duration_s: float, log_dir: Path) -> dict[str, float
     owner = 'balance_suite' if mode == 'composed' else 'hardware_bridge'
     # composed as issue 8 sets its targets: every topic at 1 kHz and the in-process bag on
     bag = {'record': 'true', 'bag_dir': str(log_dir / 'bag')} if mode == 'composed' else {}
-    graph = Graph(mode, log_dir, record=True, **bag)
+    graph = Graph(mode, log_dir, recorded=True, **bag)
     with graph:
         if not graph.wait_logged(owner, CYCLE_STARTED):
             tail = graph.proc(owner).output_text()[-2000:]

@@ -141,7 +141,7 @@ def test_sample_to_command_latency_in_cycles_is_measured(
     old the torque on the motors is (printed and documented in docs/ros-launch.md).
     """
     g = ros_loop.Graph('distributed', tmp_path, env=ros_loop.dds_env(base=dict(os.environ)),
-                       record=True, distributed_timeout_s=TEST_TIMEOUT_S)
+                       recorded=True, distributed_timeout_s=TEST_TIMEOUT_S)
     with g:
         observer = observer_factory(_types())
         _wait_loop_closed(g, observer)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 from collections.abc import Iterator
@@ -33,16 +34,18 @@ def _session_domain_id() -> str:
     return str(1 + os.getpid() % 100)
 
 
-if 'rclpy' in sys.modules:  # too late: Fast DDS may have read another profile already
-    raise pytest.UsageError('rclpy was imported before test/conftest.py set the DDS '
-                            'environment (FASTRTPS_DEFAULT_PROFILES_FILE, ROS_DOMAIN_ID)')
 ROS_TEST_ENV = {
     'FASTRTPS_DEFAULT_PROFILES_FILE': str(DDS_PROFILE),
     'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
     'ROS_DOMAIN_ID': _session_domain_id(),
     'RMW_IMPLEMENTATION': 'rmw_fastrtps_cpp',
 }
-os.environ.update(ROS_TEST_ENV)
+if DDS_PROFILE.is_file() and any(os.environ.get(k) != v for k, v in ROS_TEST_ENV.items()):
+    # (a copy of this file outside the repository, e.g. pytester's, leaves it alone)
+    if 'rclpy' in sys.modules:  # too late: Fast DDS may have read another profile already
+        raise pytest.UsageError('rclpy was imported before test/conftest.py set the DDS '
+                                'environment (FASTRTPS_DEFAULT_PROFILES_FILE, ROS_DOMAIN_ID)')
+    os.environ.update(ROS_TEST_ENV)
 os.environ.pop('ROS_LOCALHOST_ONLY', None)  # deprecated in Jazzy; the range above replaces it
 os.environ.setdefault('AMENT_PREFIX_PATH', sys.prefix)  # ament_index_python in a venv
 
@@ -77,9 +80,8 @@ def ros_env() -> dict[str, str]:
     return dict(ROS_TEST_ENV)
 
 
-@pytest.fixture
-def ros_context() -> Iterator[object]:
-    """A fresh rclpy context for one test (no rclpy signal handlers), shut down after."""
+def _context() -> Iterator[object]:
+    """A fresh rclpy context (no rclpy signal handlers), shut down after."""
     rclpy = import_rclpy()
     from rclpy.signals import SignalHandlerOptions
 
@@ -88,6 +90,43 @@ def ros_context() -> Iterator[object]:
     yield ctx
     if ctx.ok():
         rclpy.shutdown(context=ctx)
+
+
+@pytest.fixture
+def ros_context() -> Iterator[object]:
+    """A fresh rclpy context for one test."""
+    yield from _context()
+
+
+@pytest.fixture(scope='module')
+def module_ros_context() -> Iterator[object]:
+    """A fresh rclpy context shared by the tests of one module."""
+    yield from _context()
+
+
+@contextlib.contextmanager
+def _spinning(context, nodes, executor: str = 'events') -> Iterator[None]:
+    from balance_controller.nodes.common import ExecutorThread, make_executor
+
+    ex = make_executor(executor, context)
+    for n in nodes:
+        ex.add_node(n)
+    runner = ExecutorThread(ex).start()
+    try:
+        yield
+    finally:
+        runner.stop()
+        for n in nodes:
+            n.destroy_node()
+
+
+@pytest.fixture(scope='session')
+def ros_spinning():
+    """A context manager factory: spin nodes in a thread, destroy them after.
+
+    Use: `with ros_spinning(context, nodes, executor='events'): ...`.
+    """
+    return _spinning
 
 # Property tests check behaviour, not speed: no per-example deadline (a loaded CI machine
 # would otherwise fail them at random).
@@ -252,19 +291,6 @@ class RosProbe:
                 if s.name.endswith(status_suffix):
                     out.append({**dict(s.values), 'level': s.level, 'message': s.message})
         return out
-
-
-@pytest.fixture(scope='module')
-def module_ros_context() -> Iterator[object]:
-    """A fresh rclpy context shared by the tests of one module, shut down after."""
-    rclpy = import_rclpy()
-    from rclpy.signals import SignalHandlerOptions
-
-    ctx = rclpy.context.Context()
-    rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
-    yield ctx
-    if ctx.ok():
-        rclpy.shutdown(context=ctx)
 
 
 @pytest.fixture(scope='session')

@@ -9,6 +9,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from importlib.metadata import PackageNotFoundError, version
+from operator import mul
 from pathlib import Path
 from typing import Any, Final
 
@@ -273,12 +274,14 @@ class LockstepRunner:
             receive) rather than python-can's stock `virtual` interface (same frames).
         stage_timing: time the stages (perf_counter; never used by the loop's logic).
         bridge_config: the bridge's parameter file (default hardware_bridge.yaml).
+        scenario: the scenario the run belongs to (run_info; default the run's name).
     """
 
     def __init__(self, spec: RunSpec, bag: str | Path | None = None, *, fast_cdr: bool = True,
                  stage_timing: bool = True, fast_can: bool = True,
-                 bridge_config: str = 'hardware_bridge.yaml') -> None:
+                 bridge_config: str = 'hardware_bridge.yaml', scenario: str = '') -> None:
         self.spec = spec
+        self.scenario = scenario or spec.name
         self._fast_can = fast_can
         mock_values: dict[str, Any] = {k: v for k, v in dict(spec.mock).items()}
         robot = dict(mock_values.pop('robot', {}) or {})
@@ -320,7 +323,8 @@ class LockstepRunner:
         self._every = self._topic_every(spec)
         self._all_every_tick = all(self._every[name] == 1 for name in _TICK_TOPICS)
         self._last_state = ''
-        self._cell_pos = self.mock.physics.cell_positions_m
+        self._cell_x = tuple(p[0] for p in self.mock.physics.cell_positions_m)
+        self._cell_y = tuple(p[1] for p in self.mock.physics.cell_positions_m)
         self.run_info = self._run_info()
         self._wall_start = 0.0
         self._diag_window: dict[str, int] = dict.fromkeys(STAGES, 0)
@@ -374,7 +378,8 @@ class LockstepRunner:
         cfg = self.supervisor_config
         bc = self.bridge_config
         return {
-            'scenario_run': spec.name,
+            'scenario': self.scenario,
+            'run': spec.name,
             'description': spec.description,
             'package_version': package_version(),
             'duration_s': spec.duration_s,
@@ -516,9 +521,8 @@ class LockstepRunner:
         forces = ph.cell_forces_n
         total = sum(forces)
         if total > 1e-6:
-            pos = self._cell_pos
-            tcop = (sum(f * p[0] for f, p in zip(forces, pos, strict=True)) / total,
-                    sum(f * p[1] for f, p in zip(forces, pos, strict=True)) / total)
+            tcop = (sum(map(mul, forces, self._cell_x)) / total,
+                    sum(map(mul, forces, self._cell_y)) / total)
         else:
             tcop = (math.nan, math.nan)
         sc = mock.scenario

@@ -48,6 +48,8 @@ class Observer:
         self.messages: dict[str, list] = defaultdict(list)
         self.received_s: dict[str, list[float]] = defaultdict(list)
         self.hooks: list[Callable[[str, object], None]] = []
+        #: some joint_commands message carried a non-zero effort
+        self.torque_commanded = False
         latched = QoSProfile(depth=20, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         for name, msg_type in topics.items():
             qos = latched if name == 'balance/state' else 10
@@ -57,6 +59,8 @@ class Observer:
         def store(msg) -> None:
             self.messages[name].append(msg)
             self.received_s[name].append(time.monotonic())
+            if name == 'joint_commands' and not self.torque_commanded:
+                self.torque_commanded = any(e != 0.0 for e in msg.effort)
             for hook in self.hooks:
                 hook(name, msg)
         return store
@@ -69,10 +73,6 @@ class Observer:
                 return True
             self.executor.spin_once(timeout_sec=0.05)
         return predicate()
-
-    def node_names(self) -> set[str]:
-        """Names of the nodes seen in the graph."""
-        return {name for name, _ in self.node.get_node_names_and_namespaces()}
 
     def close(self) -> None:
         """Destroy the node and the executor."""

@@ -10,7 +10,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import re
 import signal
 
 import numpy as np
@@ -23,16 +22,19 @@ pytestmark = pytest.mark.ros
 
 #: Generous bound for three Python processes to import, discover each other and cycle.
 UP_TIMEOUT_S = 60.0
-#: Bound for a dead controller (command older than 2 s) to reach /diagnostics (1 Hz).
+#: Bound for a dead controller (no new command, stale) to reach /diagnostics (1 Hz).
 FAULT_TIMEOUT_S = 20.0
 #: Loop topics of DESIGN §2 checked here (publisher in brackets in the table).
 LOOP_TOPICS = ('joint_states', 'left_foot/wrench', 'right_foot/wrench', 'load_cells', 'cop',
                'left_foot/cop', 'right_foot/cop', 'joint_commands')
 PERIOD_S = 1e-3
-#: The bridge's command timeout and the balance node's max input age in these tests: the
-#: launch default (0.05 s) latches a stale-command fault now and then on a loaded 2-core CI
-#: machine (seen here at load 5-10), which would leave nothing for the death test to show.
-TEST_TIMEOUT_S = '0.5'
+#: The bridge's command timeout and the balance node's max input age in these tests (the
+#: largest distributed_timeout_s allowed): the launch default (0.05 s) latches a stale-
+#: command fault within seconds on a loaded 2-core machine (seen here at load 5-15, where
+#: commands arrived up to 0.5 s late), which would leave nothing for the tests to show.
+TEST_TIMEOUT_S = '1.0'
+#: Namespaces of the shared graph, the latency test's and the death test's.
+SHARED_NS, LATENCY_NS, OWN_NS = 'shared', 'latency', 'own'
 
 
 def _types() -> dict[str, type]:
@@ -55,18 +57,20 @@ def _stamp_s(msg) -> float:
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
 
-def _bridge_statuses(observer) -> list:
-    return [s for a in observer.messages['/diagnostics'] for s in a.status
-            if s.name.endswith(': bridge')]
+def _is_bridge(status, namespace: str) -> bool:
+    """A status of this graph's bridge (/diagnostics is global: several graphs share it)."""
+    return status.name == f'/{namespace}/hardware_bridge: bridge'
+
 
 
 def _value(status, key: str) -> str:
     return next((kv.value for kv in status.values if kv.key == key), '')
 
 
-def _run_graph(ros_loop, log_dir):
+def _run_graph(ros_loop, log_dir, namespace: str, **kwargs):
+    """A distributed graph in its own namespace (graphs of one session never cross-talk)."""
     g = ros_loop.Graph('distributed', log_dir, env=ros_loop.dds_env(base=dict(os.environ)),
-                       distributed_timeout_s=TEST_TIMEOUT_S)
+                       distributed_timeout_s=TEST_TIMEOUT_S, namespace=namespace, **kwargs)
     with g:
         yield g
     for p in g.procs:
@@ -77,41 +81,47 @@ def _run_graph(ros_loop, log_dir):
 @pytest.fixture(scope='module')
 def graph(ros_loop, tmp_path_factory):
     """The distributed mock graph shared by the read-only tests, ended by PID after."""
-    yield from _run_graph(ros_loop, tmp_path_factory.mktemp('distributed'))
+    yield from _run_graph(ros_loop, tmp_path_factory.mktemp('distributed'), SHARED_NS)
 
 
 @pytest.fixture
 def own_graph(ros_loop, tmp_path):
     """A distributed mock graph of its own (for a test that kills a process)."""
-    yield from _run_graph(ros_loop, tmp_path)
+    yield from _run_graph(ros_loop, tmp_path, OWN_NS)
 
 
 def _wait_loop_closed(graph, observer, commanded: bool = True) -> None:
     """Every loop topic arrives (and, if `commanded`, the balance node commands torque)."""
     def closed() -> bool:
         assert not graph.dead(), f'processes ended: {graph.dead()}'
+        # commanded: some command carried torque (HOLD/BALANCE) - a slow loop on a loaded
+        # machine may fault later, which the death test tells apart on its own
         return (all(len(observer.messages[t]) >= 50 for t in LOOP_TOPICS)
-                and (not commanded or any(any(e != 0.0 for e in m.effort)
-                                          for m in observer.messages['joint_commands'][-20:])))
+                and (not commanded or observer.torque_commanded))
 
-    missing = observer.spin_until(closed, UP_TIMEOUT_S)
+    closed_in_time = observer.spin_until(closed, UP_TIMEOUT_S)
     counts = {t: len(observer.messages[t]) for t in LOOP_TOPICS}
-    logs = {p.name: p.output_text()[-1500:] for p in graph.procs}
-    assert missing, f'loop did not close within {UP_TIMEOUT_S} s: {counts}\nlogs: {logs}'
+    states = [m.data for m in observer.messages['balance/state']]
+    diags = [(st.name, st.message) for a in observer.messages['/diagnostics'][-4:]
+             for st in a.status]
+    logs = {p.name: p.output_text()[-800:] for p in graph.procs}
+    assert closed_in_time, (f'loop did not close within {UP_TIMEOUT_S} s: {counts}\n'
+                            f'states: {states}\ndiagnostics: {diags}\nlogs: {logs}')
 
 
 def test_graph_comes_up_across_three_processes_and_closes_the_loop(
         graph, observer_factory) -> None:
-    observer = observer_factory(_types())
+    observer = observer_factory(_types(), SHARED_NS)
     _wait_loop_closed(graph, observer)
-    names = observer.node_names()
-    assert {'hardware_bridge', 'cop_estimator', 'balance'} <= names, names
+    names = {(ns, n) for n, ns in observer.node.get_node_names_and_namespaces()}
+    assert {(f'/{SHARED_NS}', n) for n in ('hardware_bridge', 'cop_estimator', 'balance')
+            } <= names, names
     assert len(graph.pids) == 3  # three processes, none hosting another's node
 
 
 def test_loop_topics_arrive_with_their_frames_names_and_monotonic_stamps(
         graph, observer_factory) -> None:
-    observer = observer_factory(_types())
+    observer = observer_factory(_types(), SHARED_NS)
     _wait_loop_closed(graph, observer, commanded=False)
     for topic in LOOP_TOPICS:
         msgs = observer.messages[topic]
@@ -141,9 +151,10 @@ def test_sample_to_command_latency_in_cycles_is_measured(
     old the torque on the motors is (printed and documented in docs/ros-launch.md).
     """
     g = ros_loop.Graph('distributed', tmp_path, env=ros_loop.dds_env(base=dict(os.environ)),
-                       recorded=True, distributed_timeout_s=TEST_TIMEOUT_S)
+                       recorded=True, distributed_timeout_s=TEST_TIMEOUT_S,
+                       namespace=LATENCY_NS)
     with g:
-        observer = observer_factory(_types())
+        observer = observer_factory(_types(), LATENCY_NS)
         _wait_loop_closed(g, observer)
         n = len(observer.messages['joint_commands'])
         observer.spin_until(lambda: len(observer.messages['joint_commands']) >= n + 2000, 20.0)
@@ -157,52 +168,38 @@ def test_sample_to_command_latency_in_cycles_is_measured(
     assert np.all(cycles >= 0.0)
 
 
-def _stale_age_ms(status) -> float:
-    """How old the bridge's command is per its active faults, ms (0: not stale).
-
-    The core reports either 'command_stale: age N ms > ...' (an old sample) or
-    'command_stale: set N cycles ago > ...' (no new command: N cycles of 1 ms).
-    """
-    faults = _value(status, 'faults')
-    ages = [float(a) for a in re.findall(r'command_stale: age ([0-9.]+) ms', faults)]
-    ages += [float(c) for c in re.findall(r'command_stale: set ([0-9]+) cycles ago', faults)]
-    return max(ages, default=0.0)
+def _received(status) -> int:
+    return int(_value(status, 'commands_received') or 0)
 
 
 def test_a_balance_process_that_dies_faults_the_bridge_with_zero_torque(
         own_graph, observer_factory) -> None:
     graph = own_graph
-    observer = observer_factory(_types())
+    observer = observer_factory(_types(), OWN_NS)
     # the balance node publishes (a slow loop on a loaded machine may have faulted it to
-    # zero torque: the dead-controller check below does not rely on torque being on)
+    # zero torque: the checks below do not rely on torque being on before the kill)
     _wait_loop_closed(graph, observer, commanded=False)
-
-    def torque_on() -> bool:  # the bridge applies the balance node's torque
-        js = observer.messages['joint_states'][-5:]
-        return bool(js) and all(any(e != 0.0 for e in m.effort) for m in js)
-
-    # normally at once; a heavily loaded machine may fault the slow loop first, which the
-    # checks below tell apart from a dead controller (the command's age keeps growing)
-    observer.spin_until(torque_on, 30.0)
     balance = graph.proc('balance')
     os.kill(balance.popen.pid, signal.SIGKILL)  # no clean shutdown: a crash
     balance.popen.wait(timeout=10)
     n_diag = len(observer.messages['/diagnostics'])
 
+    def new_statuses() -> list:
+        return [st for a in observer.messages['/diagnostics'][n_diag:] for st in a.status
+                if _is_bridge(st, OWN_NS)]
+
     def dead_controller_reported() -> bool:
-        new = [st for a in observer.messages['/diagnostics'][n_diag:] for st in a.status
-               if st.name.endswith(': bridge')]
-        return any(_value(st, 'torque_enabled') == 'False' and _stale_age_ms(st) > 2000.0
-                   for st in new)
+        """Two reports in a row with no new command, torque off, command_stale named."""
+        new = new_statuses()
+        return len(new) >= 2 and _received(new[-1]) == _received(new[-2]) and all(
+            _value(st, 'torque_enabled') == 'False' and 'command_stale' in st.message
+            for st in new[-2:])
 
     reported = observer.spin_until(dead_controller_reported, FAULT_TIMEOUT_S)
-    new = [st for a in observer.messages['/diagnostics'][n_diag:] for st in a.status
-           if st.name.endswith(': bridge')]
-    assert reported, [(st.message, _value(st, 'faults'), _value(st, 'commands_received'))
-                      for st in new[-3:]]
-    status = _bridge_statuses(observer)[-1]
+    assert reported, [(st.message, _value(st, 'torque_enabled'), _received(st))
+                      for st in new_statuses()[-3:]]
+    status = new_statuses()[-1]
     assert status.level == b'\x02'  # ERROR (rclpy gives the byte field as bytes)
-    assert 'command_stale' in status.message  # the reason, first (or as the latched one)
     # the applied torque the bridge reports is zero from then on
     n_js = len(observer.messages['joint_states'])
     observer.spin_until(lambda: len(observer.messages['joint_states']) >= n_js + 100, 10.0)

@@ -21,33 +21,6 @@ from __future__ import annotations
 import importlib.util
 from pathlib import Path
 
-#: Launch arguments: name -> (default, choices or None, description).
-ARGUMENTS: dict[str, tuple[str, list[str] | None, str]] = {
-    'channel': ('can0', None, 'SocketCAN interface of the I/O boards (can0, vcan0, ...)'),
-    'mode': ('composed', ['composed', 'distributed'],
-             'composed: one balance_suite process (default); distributed: '
-             'hardware_bridge | cop_estimator | balance'),
-    'record': ('false', ['true', 'false'],
-               'record a rosbag2 MCAP bag in-process (balance_suite, composed mode)'),
-    'bag_dir': ('', None, 'record:=true: the directory the suite writes its bag in (named '
-                          "<scenario>-<date>-<time>; '' = the current directory)"),
-    'namespace': ('', None, "ROS namespace of the whole graph ('' = none)"),
-    'params_file': ('', None, 'extra parameter YAML given to every process after the defaults'),
-    'log_level': ('info', ['debug', 'info', 'warn', 'error', 'fatal'],
-                  'ROS log level of every process'),
-    'distributed_timeout_s': (
-        '0.05', None, "distributed mode: the bridge's command timeout and the balance "
-        "node's max input age, s (each crosses a DDS hop)"),
-}
-
-#: The package parameter YAMLs (config/) each executable starts with, in order.
-ROBOT_CONFIG_FILES: dict[str, list[str]] = {
-    'balance_suite': ['balance_suite.yaml', 'cop_estimator.yaml', 'balance.yaml'],
-    'hardware_bridge': [],
-    'cop_estimator': ['cop_estimator.yaml'],
-    'balance': ['balance.yaml'],
-}
-
 
 def _mock_launch():
     path = Path(__file__).resolve().parent / 'mock.launch.py'
@@ -58,6 +31,24 @@ def _mock_launch():
 
 
 _shared = _mock_launch()
+
+#: Launch arguments: name -> (default, choices or None, description); the ones both launch
+#: files take are mock.launch.py's (its `scenario` is the mock's only).
+ARGUMENTS: dict[str, tuple[str, list[str] | None, str]] = {
+    'channel': ('can0', None, 'SocketCAN interface of the I/O boards (can0, vcan0, ...)'),
+    **{k: v for k, v in _shared.ARGUMENTS.items() if k != 'scenario'},
+    'mode': ('composed', ['composed', 'distributed'],
+             'composed: one balance_suite process (default); distributed: '
+             'hardware_bridge | cop_estimator | balance'),
+}
+
+#: The package parameter YAMLs (config/) each executable starts with, in order.
+ROBOT_CONFIG_FILES: dict[str, list[str]] = {
+    'balance_suite': ['balance_suite.yaml', 'cop_estimator.yaml', 'balance.yaml'],
+    'hardware_bridge': [],
+    'cop_estimator': ['cop_estimator.yaml'],
+    'balance': ['balance.yaml'],
+}
 
 
 def graph(args: dict[str, str], config_dir: Path) -> list[dict]:

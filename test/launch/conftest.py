@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import ast
 import importlib.util
 import os
 import stat
@@ -28,15 +27,13 @@ def load_launch_file(name: str) -> ModuleType:
 
 
 def console_scripts() -> dict[str, str]:
-    """setup.py's console_scripts: executable name -> 'module:function'."""
-    tree = ast.parse((REPO / 'setup.py').read_text())
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Dict):
-            for key, value in zip(node.keys, node.values, strict=True):
-                if isinstance(key, ast.Constant) and key.value == 'console_scripts':
-                    entries = ast.literal_eval(value)
-                    return {e.split('=')[0].strip(): e.split('=')[1].strip() for e in entries}
-    return {}
+    """setup.py's console_scripts: executable name -> 'module:function' (bench/ros_loop.py's)."""
+    path = REPO / 'bench' / 'ros_loop.py'
+    spec = importlib.util.spec_from_file_location('biped_balance_bench_ros_loop', path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module.console_scripts()
 
 
 def write_wrapper(path: Path, target: str) -> None:

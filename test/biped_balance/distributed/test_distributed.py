@@ -155,7 +155,9 @@ def test_sample_to_command_latency_in_cycles_is_measured(
                        namespace=LATENCY_NS)
     with g:
         observer = observer_factory(_types(), LATENCY_NS)
-        _wait_loop_closed(g, observer)
+        # the bridge writes D/A frames of fresh commands even if the supervisor has faulted
+        # the slow loop to zero torque (seen under load: 'clock: now_s jumped 113 ms')
+        _wait_loop_closed(g, observer, commanded=False)
         n = len(observer.messages['joint_commands'])
         observer.spin_until(lambda: len(observer.messages['joint_commands']) >= n + 2000, 20.0)
     stats = json.loads((tmp_path / 'hardware_bridge.json').read_text())

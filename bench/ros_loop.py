@@ -1,0 +1,608 @@
+"""The live 1 kHz mock graph on real rclpy (composed, distributed) against a plain sleep loop.
+
+Issue 8 §7. In one run it measures, on this machine and at the same time of day:
+
+- `baseline`: a plain Python absolute-deadline 1 kHz sleep loop (the bridge's `LiveLoop`
+  with an empty step): what the VM gives any Python loop;
+- `composed`: the `balance_suite` executable with the mock on a python-can `virtual` bus
+  (one process, the cycle by direct calls), every topic at 1 kHz and its bag recording;
+- `distributed`: `hardware_bridge` (mock in-process on the virtual bus) | `cop_estimator` |
+  `balance`, three processes closing the loop over the topics.
+
+Figures per mode (`ros.<mode>.`): `period_err_p50_us` / `_p99_us` / `_max_us` (|cycle
+start-to-start period - 1 ms|), `lost_cycles` (periods longer than 2 ms),
+`sample_to_command_p50_us` / `_p99_us` (bus read of a sample to the D/A write of the command
+computed from it; distributed: across the processes, matched by the stamps; not measured for
+the baseline, which has no sample), `cpu_percent` (utime + stime of all the mode's processes
+over the measured window, from /proc/<pid>/stat, in % of one core), `cycles` measured,
+`commanded_fraction` (cycles that sent torque / cycles) and `loadavg_1min` (shared machine).
+
+The processes are launch/mock.launch.py's (`graph()`), each the package's console script's
+entry point run under this file's `--record` (`recorded_main`): inside the process it wraps
+the nodes' cycle threads (`DeadlineLoop`) and `BridgeCore.cycle` to keep the raw cycle start
+times and D/A sample ages, written as JSON at exit, so all modes share one definition. DDS
+stays on loopback (`config/fastdds_localhost.xml`, `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`,
+a private `ROS_DOMAIN_ID`). Every process is ended by its PID (SIGINT, then SIGKILL after
+a timeout): nothing can hang.
+
+Run: `python bench/ros_loop.py [--quick] [--duration S] [--modes baseline,composed]`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:  # run as a script from a checkout
+    sys.path.insert(0, str(REPO))
+
+from hardware_bridge.bridge import LiveLoop  # noqa: E402
+
+#: The loop period, ns.
+PERIOD_NS = 1_000_000
+#: A start-to-start period longer than this loses at least one cycle.
+LOST_PERIOD_NS = 2_000_000
+#: Modes in the order they run.
+MODES = ('baseline', 'composed', 'distributed')
+#: Seconds a ROS process may take to start its cycle (imports, DDS discovery).
+START_TIMEOUT_S = 20.0
+#: Seconds a process may take to end after SIGINT before it is killed.
+STOP_TIMEOUT_S = 10.0
+#: Seconds run before the measured window starts (first cycles, discovery settling).
+WARMUP_S = 1.0
+
+
+def period_figures(periods_ns: Sequence[int] | np.ndarray) -> dict[str, float]:
+    """Period-error and lost-cycle figures of a series of start-to-start periods.
+
+    Args:
+        periods_ns: cycle start-to-start periods, ns.
+
+    Returns:
+        `period_err_p50_us`, `period_err_p99_us`, `period_err_max_us` (|period - 1 ms|) and
+        `lost_cycles` (periods > 2 ms); zeros for an empty series.
+    """
+    p = np.asarray(periods_ns, dtype=np.int64)
+    if p.size == 0:
+        return {'period_err_p50_us': 0.0, 'period_err_p99_us': 0.0, 'period_err_max_us': 0.0,
+                'lost_cycles': 0}
+    err_us = np.abs(p - PERIOD_NS) * 1e-3
+    return {
+        'period_err_p50_us': float(np.percentile(err_us, 50)),
+        'period_err_p99_us': float(np.percentile(err_us, 99)),
+        'period_err_max_us': float(err_us.max()),
+        'lost_cycles': int(np.count_nonzero(p > LOST_PERIOD_NS)),
+    }
+
+
+def latency_figures(latency_ns: Sequence[int] | np.ndarray) -> dict[str, float]:
+    """Sample-to-command p50 / p99 in µs (zeros for an empty series)."""
+    a = np.asarray(latency_ns, dtype=np.float64) * 1e-3
+    if a.size == 0:
+        return {'sample_to_command_p50_us': 0.0, 'sample_to_command_p99_us': 0.0}
+    return {'sample_to_command_p50_us': float(np.percentile(a, 50)),
+            'sample_to_command_p99_us': float(np.percentile(a, 99))}
+
+
+def proc_cpu_s(pid: int) -> float:
+    """CPU time (utime + stime, all threads) of a live process, s, from /proc/<pid>/stat.
+
+    Raises:
+        OSError: no such process (or no /proc).
+    """
+    text = Path(f'/proc/{pid}/stat').read_text()
+    # comm (field 2) may hold spaces and parentheses: split after its closing one
+    rest = text[text.rindex(')') + 2:].split()
+    utime, stime = int(rest[11]), int(rest[12])  # fields 14 and 15 of proc(5)
+    return (utime + stime) / os.sysconf('SC_CLK_TCK')
+
+
+def baseline(duration_s: float) -> dict[str, float]:
+    """The plain Python 1 kHz absolute-deadline sleep loop (LiveLoop, empty step)."""
+    starts: list[int] = []
+    n = max(2, round(duration_s * 1e9 / PERIOD_NS))
+    loop = LiveLoop(lambda now_s: starts.append(time.perf_counter_ns()), PERIOD_NS * 1e-9)
+    cpu0, wall0 = proc_cpu_s(os.getpid()), time.perf_counter()
+    loop.run(n_cycles=n)
+    cpu1, wall1 = proc_cpu_s(os.getpid()), time.perf_counter()
+    out: dict[str, float] = {'cycles': loop.cycles}
+    out.update(period_figures(np.diff(np.asarray(starts, dtype=np.int64))))
+    out['cpu_percent'] = 100.0 * (cpu1 - cpu0) / (wall1 - wall0)
+    return out
+
+
+# --- the ROS graph as subprocesses -----------------------------------------------------------
+
+
+def dds_env(domain_id: int | None = None, base: dict[str, str] | None = None) -> dict[str, str]:
+    """The environment of a ROS process kept on this machine.
+
+    `FASTRTPS_DEFAULT_PROFILES_FILE` (and its FASTDDS_ twin) = the package's loopback
+    profile, `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`, `ROS_DOMAIN_ID` = `domain_id` (else
+    the one already set, else 60 + pid % 40), no static peers.
+
+    Raises:
+        FileNotFoundError: the package's profile is missing.
+    """
+    env = dict(os.environ if base is None else base)
+    profile = REPO / 'config' / 'fastdds_localhost.xml'
+    if not profile.is_file():
+        msg = f'the loopback DDS profile {profile} is missing: DDS would leave the machine'
+        raise FileNotFoundError(msg)
+    env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(profile)
+    env['FASTDDS_DEFAULT_PROFILES_FILE'] = str(profile)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env.pop('ROS_STATIC_PEERS', None)
+    env.pop('ROS_LOCALHOST_ONLY', None)
+    if domain_id is not None:
+        env['ROS_DOMAIN_ID'] = str(domain_id)
+    else:
+        env.setdefault('ROS_DOMAIN_ID', str(60 + os.getpid() % 40))
+    env['PYTHONUNBUFFERED'] = '1'
+    # the repository first, as `PYTHONPATH=$PWD` in a worktree
+    env['PYTHONPATH'] = os.pathsep.join(
+        p for p in (str(REPO), env.get('PYTHONPATH', '')) if p)
+    return env
+
+
+def find_executable(name: str) -> str | None:
+    """A console script of this package: beside `sys.executable` first, then on PATH."""
+    beside = Path(sys.executable).parent / name
+    if beside.is_file() and os.access(beside, os.X_OK):
+        return str(beside)
+    return shutil.which(name)
+
+
+class Proc:
+    """One process of a graph: its command, log files and stats file.
+
+    Args:
+        name: label (log file names).
+        cmd: the command line.
+        log_dir: where `<name>.out` / `<name>.err` go.
+    """
+
+    def __init__(self, name: str, cmd: list[str], log_dir: Path) -> None:
+        self.name = name
+        self.cmd = cmd
+        self.log_dir = log_dir
+        self.popen: subprocess.Popen | None = None
+        self.rc: int | None = None
+        self._files: list = []
+
+    def start(self, env: dict[str, str]) -> None:
+        """Start it (own process group, stdout/stderr to files in log_dir)."""
+        out = open(self.log_dir / f'{self.name}.out', 'wb')  # noqa: SIM115 (closed in stop)
+        err = open(self.log_dir / f'{self.name}.err', 'wb')  # noqa: SIM115
+        self._files = [out, err]
+        self.popen = subprocess.Popen(self.cmd, env=env, stdout=out, stderr=err,
+                                      stdin=subprocess.DEVNULL, start_new_session=True)
+
+    def stop(self, sig: int = signal.SIGINT, timeout_s: float = STOP_TIMEOUT_S) -> int | None:
+        """Send `sig` by PID, wait up to timeout_s, then SIGKILL; return the exit code."""
+        p = self.popen
+        if p is not None and p.poll() is None:
+            try:
+                p.send_signal(sig)
+                p.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout=5.0)
+        if p is not None:
+            self.rc = p.returncode
+        for f in self._files:
+            f.close()
+        self._files = []
+        return self.rc
+
+    def stderr_text(self) -> str:
+        """What it wrote on stderr so far."""
+        path = self.log_dir / f'{self.name}.err'
+        return path.read_text(errors='replace') if path.exists() else ''
+
+    def output_text(self) -> str:
+        """What it wrote on stdout and stderr so far."""
+        path = self.log_dir / f'{self.name}.out'
+        out = path.read_text(errors='replace') if path.exists() else ''
+        return out + self.stderr_text()
+
+
+def console_scripts() -> dict[str, str]:
+    """setup.py's console_scripts: executable name -> 'module:function'."""
+    import ast
+
+    tree = ast.parse((REPO / 'setup.py').read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Dict):
+            for key, value in zip(node.keys, node.values, strict=True):
+                if isinstance(key, ast.Constant) and key.value == 'console_scripts':
+                    entries = ast.literal_eval(value)
+                    return {e.split('=')[0].strip(): e.split('=')[1].strip() for e in entries}
+    return {}
+
+
+def script_command(name: str) -> list[str]:
+    """The command running console script `name` of this checkout.
+
+    The installed script when it is beside `sys.executable` (a venv with the package
+    installed; PYTHONPATH from `dds_env` puts this checkout first), else this interpreter
+    running the entry point named in setup.py.
+
+    Raises:
+        LookupError: setup.py has no such console script.
+    """
+    beside = Path(sys.executable).parent / name
+    if beside.is_file() and os.access(beside, os.X_OK):
+        return [str(beside)]
+    target = console_scripts().get(name)
+    if target is None:
+        msg = f'setup.py installs no console script {name!r}'
+        raise LookupError(msg)
+    module, func = target.split(':')
+    return [sys.executable, '-c', f'import sys; from {module} import {func}; sys.exit({func}())']
+
+
+def load_launch_graph():
+    """launch/mock.launch.py as a module (its `graph` and `ARGUMENTS`, no launch import)."""
+    import importlib.util
+
+    path = REPO / 'launch' / 'mock.launch.py'
+    spec = importlib.util.spec_from_file_location('biped_balance_mock_launch', path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def mock_graph(mode: str, params_dir: Path | None = None, **launch_args: str) -> list[dict]:
+    """The processes of the mock graph, as `ros2 launch biped_balance mock.launch.py` runs them.
+
+    Args:
+        mode: 'composed' or 'distributed'.
+        params_dir: where the namespaced YAML copies go (default: a new temporary directory).
+        launch_args: more mock.launch.py arguments.
+    """
+    module = load_launch_graph()
+    args = {name: default for name, (default, _, _) in module.ARGUMENTS.items()}
+    args.update(mode=mode, **launch_args)
+    processes = module.graph(args, REPO / 'config')
+    ns = args['namespace']
+    if ns:  # what PushROSNamespace and the launch's YAML re-keying do
+        out = Path(tempfile.mkdtemp(prefix='params_', dir=params_dir))
+        for p in processes:
+            p['ros_arguments'] += ['-r', f"__ns:={ns if ns.startswith('/') else '/' + ns}"]
+            p['parameters'] = [module.any_namespace(x, out) if isinstance(x, Path) else x
+                               for x in p['parameters']]
+    return processes
+
+
+def _param_text(value: object) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, list | tuple):
+        return '[' + ','.join(_param_text(v) for v in value) + ']'
+    return str(value)
+
+
+def process_command(process: dict, extra_params: dict | None = None,
+                    stats_file: Path | None = None) -> list[str]:
+    """The command line of one `graph()` process (+ `extra_params` as `-p name:=value`).
+
+    With `stats_file` the process runs under `recorded_main` (this file's `--record`).
+    """
+    exe = process['executable']
+    run = ([sys.executable, str(Path(__file__).resolve()), '--record', str(stats_file), exe]
+           if stats_file is not None else script_command(exe))
+    cmd = [*run, '--ros-args', *process['ros_arguments']]
+    for params in [*process['parameters'], extra_params or {}]:
+        if isinstance(params, dict):
+            for name, value in params.items():
+                cmd += ['-p', f'{name}:={_param_text(value)}']
+        else:
+            cmd += ['--params-file', str(params)]
+    return cmd
+
+
+
+class Graph:
+    """The mock graph of one mode as subprocesses, started and ended by PID.
+
+    Args:
+        mode: 'composed' or 'distributed'.
+        log_dir: where each process's stdout / stderr go.
+        env: the environment (default `dds_env()`).
+        extra_params: `-p` parameters given to every process.
+        recorded: run each process under `recorded_main` (stats in log_dir/<name>.json).
+        launch_args: more mock.launch.py arguments (scenario=..., namespace=...).
+    """
+
+    def __init__(self, mode: str, log_dir: Path, env: dict[str, str] | None = None,
+                 extra_params: dict | None = None, recorded: bool = False,
+                 **launch_args: str) -> None:
+        self.mode = mode
+        self.env = dds_env() if env is None else env
+        self.log_dir = log_dir
+        self.procs = []
+        for p in mock_graph(mode, log_dir, **launch_args):
+            stats = log_dir / f"{p['executable']}.json" if recorded else None
+            self.procs.append(Proc(p['executable'], process_command(p, extra_params, stats),
+                                   log_dir))
+
+    def __enter__(self) -> Graph:
+        try:
+            for p in self.procs:
+                p.start(self.env)
+        except BaseException:
+            self.stop()
+            raise
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def proc(self, name: str) -> Proc:
+        """The process running executable `name`."""
+        return next(p for p in self.procs if p.name == name)
+
+    @property
+    def pids(self) -> list[int]:
+        """PIDs of the processes still running."""
+        return [p.popen.pid for p in self.procs if p.popen is not None and p.popen.poll() is None]
+
+    def dead(self) -> list[str]:
+        """'name (exit code)' of every process that has ended."""
+        return [f'{p.name} (exit {p.popen.returncode})' for p in self.procs
+                if p.popen is not None and p.popen.poll() is not None]
+
+    def wait_logged(self, name: str, text: str, timeout_s: float = START_TIMEOUT_S) -> bool:
+        """Wait until process `name` has written `text` (stdout or stderr) or ended."""
+        p = self.proc(name)
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if text in p.output_text():
+                return True
+            if p.popen is None or p.popen.poll() is not None:
+                return False
+            time.sleep(0.05)
+        return False
+
+    def cpu_s(self) -> float:
+        """CPU time of the running processes, s."""
+        total = 0.0
+        for pid in self.pids:
+            with contextlib.suppress(OSError):  # ended between the two reads
+                total += proc_cpu_s(pid)
+        return total
+
+    def stop(self, sig: int = signal.SIGINT) -> dict[str, int | None]:
+        """Signal every process by PID (reverse order: the bridge last), then reap them."""
+        codes = {}
+        for p in reversed(self.procs):
+            codes[p.name] = p.stop(sig)
+        return codes
+
+
+# --- in the measured processes: record the cycle and the D/A writes -------------------------
+
+#: The marker a recorded process prints on stderr when a cycle thread starts.
+CYCLE_STARTED = 'ros_loop: cycle started'
+
+
+def install_recorders() -> dict:
+    """Record, in this process, every cycle start and every D/A write's sample age.
+
+    Wraps the step of each `balance_controller.nodes.common.DeadlineLoop` (the nodes'
+    1 kHz cycle threads) to store its start time (the time the loop hands the step, ns,
+    CLOCK_MONOTONIC), and `BridgeCore.set_command` / `cycle` to store, after every cycle
+    that sent torque, now - the stamp of the command's sample: bus read of the sample (its
+    stamp is the monotonic start of the cycle that read it) to the D/A write (the end of
+    the cycle that wrote the frames), across processes when the command came over DDS.
+
+    Returns:
+        {'loops': {loop name: array of start ns}, 'dac_t_ns': array of D/A write times ns,
+        's2c_ns': array (same length), 'bad_stamps': [count of ages out of 0..1 s]}.
+    """
+    from array import array
+
+    from balance_controller.nodes import common
+    from hardware_bridge.bridge import BridgeCore
+
+    rec: dict = {'loops': {}, 'dac_t_ns': array('q'), 's2c_ns': array('q'), 'bad_stamps': [0]}
+    loop_init = common.DeadlineLoop.__init__
+    loop_start = common.DeadlineLoop.start
+
+    def init(self, step, *args, **kwargs) -> None:
+        starts = array('q')
+        name = kwargs.get('name', 'cycle')
+        while name in rec['loops']:
+            name += "'"
+        rec['loops'][name] = starts
+
+        def timed(now_s: float, _step=step, _append=starts.append):
+            _append(round(now_s * 1e9))
+            return _step(now_s)
+
+        loop_init(self, timed, *args, **kwargs)
+
+    def start(self):
+        out = loop_start(self)
+        print(f'{CYCLE_STARTED}: {self._thread.name}', file=sys.stderr, flush=True)
+        return out
+
+    set_command = BridgeCore.set_command
+    cycle = BridgeCore.cycle
+
+    def recording_set_command(self, stamp_s, names, efforts_nm):
+        self._bench_stamp_s = stamp_s
+        return set_command(self, stamp_s, names, efforts_nm)
+
+    def recording_cycle(self, now_s):
+        out = cycle(self, now_s)
+        stamp = getattr(self, '_bench_stamp_s', None)
+        if out.torque_enabled and stamp is not None:
+            t_ns = time.monotonic_ns()
+            age_ns = t_ns - round(stamp * 1e9)
+            if 0 <= age_ns < 10**9:
+                rec['dac_t_ns'].append(t_ns)
+                rec['s2c_ns'].append(age_ns)
+            else:  # not on CLOCK_MONOTONIC: not a latency
+                rec['bad_stamps'][0] += 1
+        return out
+
+    common.DeadlineLoop.__init__ = init
+    common.DeadlineLoop.start = start
+    BridgeCore.set_command = recording_set_command
+    BridgeCore.cycle = recording_cycle
+    return rec
+
+
+def recorded_main(stats_file: str, executable: str, args: list[str]) -> int:
+    """Run console script `executable` with `args`, recording; write stats_file at exit."""
+    import importlib
+
+    rec = install_recorders()
+    module, func = console_scripts()[executable].split(':')
+    sys.argv = [executable, *args]
+    try:
+        return getattr(importlib.import_module(module), func)()
+    finally:
+        Path(stats_file).write_text(json.dumps({
+            'loops': {k: list(v) for k, v in rec['loops'].items()},
+            'dac_t_ns': list(rec['dac_t_ns']), 's2c_ns': list(rec['s2c_ns']),
+            'bad_stamps': rec['bad_stamps'][0]}))
+
+
+# --- the benchmark --------------------------------------------------------------------------
+
+
+def _window(values: Sequence[int], lo_ns: int, hi_ns: int) -> np.ndarray:
+    a = np.asarray(values, dtype=np.int64)
+    return a[(a >= lo_ns) & (a <= hi_ns)]
+
+
+def measure_mode(mode: str, duration_s: float, log_dir: Path) -> dict[str, float]:
+    """Run the mock graph of `mode` for duration_s (after start-up) and return its figures.
+
+    Raises:
+        RuntimeError: the graph did not start its cycle, or a process died while measured.
+    """
+    owner = 'balance_suite' if mode == 'composed' else 'hardware_bridge'
+    # composed as issue 8 sets its targets: every topic at 1 kHz and the in-process bag on
+    bag = {'record': 'true', 'bag_dir': str(log_dir / 'bag')} if mode == 'composed' else {}
+    graph = Graph(mode, log_dir, recorded=True, **bag)
+    with graph:
+        if not graph.wait_logged(owner, CYCLE_STARTED):
+            tail = graph.proc(owner).output_text()[-2000:]
+            msg = f'{mode}: {owner} did not start its cycle ({graph.dead()}):\n{tail}'
+            raise RuntimeError(msg)
+        time.sleep(WARMUP_S if mode == 'composed' else 2 * WARMUP_S)  # discovery settles
+        cpu0, t0 = graph.cpu_s(), time.monotonic_ns()
+        time.sleep(duration_s)
+        cpu1, t1 = graph.cpu_s(), time.monotonic_ns()
+        dead = graph.dead()
+    if dead:
+        msg = f'{mode}: processes ended while measured: {dead}'
+        raise RuntimeError(msg)
+    stats = json.loads((log_dir / f'{owner}.json').read_text())
+    loops = stats['loops']
+    if not loops:
+        msg = f'{mode}: {owner} ran no DeadlineLoop (nothing recorded)'
+        raise RuntimeError(msg)
+    starts = _window(max(loops.values(), key=len), t0, t1)
+    dac_t = np.asarray(stats['dac_t_ns'], dtype=np.int64)
+    s2c = np.asarray(stats['s2c_ns'], dtype=np.int64)[(dac_t >= t0) & (dac_t <= t1)]
+    out: dict[str, float] = {'cycles': int(starts.size)}
+    out.update(period_figures(np.diff(starts)))
+    out.update(latency_figures(s2c))
+    out['commanded_fraction'] = s2c.size / max(1, starts.size)
+    out['cpu_percent'] = 100.0 * (cpu1 - cpu0) / ((t1 - t0) * 1e-9)
+    return out
+
+
+#: Units of the figures.
+UNITS = {'period_err_p50_us': 'us', 'period_err_p99_us': 'us', 'period_err_max_us': 'us',
+         'lost_cycles': 'cycles', 'sample_to_command_p50_us': 'us',
+         'sample_to_command_p99_us': 'us', 'cpu_percent': '%', 'cycles': 'cycles',
+         'commanded_fraction': ''}
+
+
+def run(quick: bool, duration_s: float | None = None,
+        modes: Sequence[str] = MODES) -> list[dict]:
+    """Measure each mode; rows {name, value, unit} (a mode that cannot run is reported).
+
+    The ROS modes need rclpy (the package's `ros` extra) and the node executables; without
+    them only the baseline runs (a note on stderr says why).
+    """
+    duration = duration_s if duration_s is not None else (3.0 if quick else 30.0)
+    rows = []
+    with tempfile.TemporaryDirectory(prefix='ros_loop_') as tmp:
+        for mode in modes:
+            try:
+                if mode == 'baseline':
+                    figures = baseline(duration)
+                else:
+                    _check_ros(mode)
+                    log_dir = Path(tmp) / mode
+                    log_dir.mkdir()
+                    figures = measure_mode(mode, duration, log_dir)
+            except (RuntimeError, LookupError, ImportError, OSError) as exc:
+                print(f'ros_loop: {mode} not measured: {exc}', file=sys.stderr)
+                continue
+            rows += [{'name': f'ros.{mode}.{k}', 'value': float(v), 'unit': UNITS[k]}
+                     for k, v in figures.items()]
+            # the machine is shared: its load says how much the figures are worth
+            rows.append({'name': f'ros.{mode}.loadavg_1min', 'value': os.getloadavg()[0],
+                         'unit': ''})
+    return rows
+
+
+def _check_ros(mode: str) -> None:
+    """Raise ImportError / LookupError when the ROS modes cannot run here."""
+    import importlib.util
+
+    if importlib.util.find_spec('rclpy') is None:
+        msg = 'rclpy is not installed (pip install -e ".[ros]")'
+        raise ImportError(msg)
+    for p in mock_graph(mode):
+        if p['executable'] not in console_scripts():
+            msg = f"setup.py installs no {p['executable']!r} executable"
+            raise LookupError(msg)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Print the figures (or, with --record, run one recorded process: internal)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ['--record']:
+        return recorded_main(argv[1], argv[2], argv[3:])
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--quick', action='store_true', help='3 s per mode instead of 30 s')
+    parser.add_argument('--duration', type=float, default=None, help='seconds per mode')
+    parser.add_argument('--modes', default=','.join(MODES), help='comma-separated modes')
+    parser.add_argument('--json', action='store_true', help='one JSON object per line')
+    args = parser.parse_args(argv)
+    modes = [m.strip() for m in args.modes.split(',') if m.strip()]
+    unknown = sorted(set(modes) - set(MODES))
+    if unknown:
+        parser.error(f'unknown modes {unknown}; choose from {list(MODES)}')
+    for row in run(args.quick, args.duration, modes):
+        if args.json:
+            print(json.dumps(row), flush=True)
+        else:
+            print(f"{row['name']:<44} {row['value']:>14.6g} {row['unit']}", flush=True)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

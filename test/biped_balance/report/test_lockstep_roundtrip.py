@@ -52,7 +52,9 @@ def test_series_from_the_runner_bag_equal_the_runner_series(runner_bag):
 def test_metrics_of_the_runner_bag(runner_bag):
     bag, result = runner_bag
     m = run_metrics(load_series(bag), MetricOptions())
-    assert m['scenario'] == 'roundtrip' and m['outcome'] == result.summary['final_state']
+    assert m['scenario'] == 'roundtrip'
+    # the outcome is the last state, with the reason after ': ' when it is FAULT / ESTOP
+    assert m['outcome'].split(':')[0] == result.summary['final_state']
     assert m['control_switch_s'] == pytest.approx(1.0)
     assert m['disturbance_s'] == pytest.approx(2.5, abs=0.0015)   # the ground's first change
     # the edges are the model's foot half lengths the runner's run_info carries

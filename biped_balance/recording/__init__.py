@@ -6,8 +6,9 @@ from biped_balance.recording.cdr import (
     Vector3LikeEncoder,
     WrenchStampedEncoder,
 )
+from biped_balance.recording.mcap import McapError, McapScan, TopicMessage, iter_mcap_messages
 from biped_balance.recording.reader import bag_summary, read_messages
-from biped_balance.recording.recover import McapMessage, iter_mcap_messages, recover_bag
+from biped_balance.recording.recover import recover_bag
 from biped_balance.recording.writer import (
     DEFAULT_CHUNK_BYTES,
     LATCHED_TOPICS,
@@ -23,7 +24,9 @@ __all__ = [
     'BagWriter',
     'Float64MultiArrayEncoder',
     'JointStateEncoder',
-    'McapMessage',
+    'McapError',
+    'McapScan',
+    'TopicMessage',
     'Vector3LikeEncoder',
     'WrenchStampedEncoder',
     'bag_summary',

@@ -13,7 +13,6 @@ _EXPORTS = {
     'resample': 'align',
     'Bag': 'bagio', 'BagError': 'bagio', 'open_bag': 'bagio',
     'ReportOptions': 'document', 'build_report': 'document',
-    'McapError': 'mcap', 'McapScan': 'mcap',
     'MetricOptions': 'metrics', 'run_metrics': 'metrics',
     'list_runs': 'runs',
     'RunSeries': 'series', 'load_series': 'series',

@@ -10,7 +10,7 @@ from typing import Any
 
 import yaml
 
-from biped_balance.report.mcap import McapError, McapScan
+from biped_balance.recording.mcap import McapError, McapScan
 
 #: Storage files a rosbag2 directory may hold.
 _STORAGE_SUFFIXES = ('.mcap', '.db3')

@@ -8,8 +8,8 @@ from pathlib import Path
 import pytest
 from rosbags.rosbag2 import Reader
 
+from biped_balance.recording.mcap import McapError, McapScan
 from biped_balance.report.bagio import open_bag
-from biped_balance.report.mcap import McapError, McapScan
 from biped_balance.report.series import series_of_bag
 
 

@@ -306,3 +306,26 @@ def _zstd():
     except ImportError:
         from backports import zstd
     return zstd
+
+
+class TopicMessage(NamedTuple):
+    """One message with its topic and type resolved (what `iter_mcap_messages` yields)."""
+
+    topic: str
+    msgtype: str
+    log_time_ns: int
+    data: bytes
+
+
+def iter_mcap_messages(path: str | Path) -> Iterator[TopicMessage]:
+    """Yield the messages of an MCAP file, complete or cut short, in file order (`McapScan`).
+
+    Raises:
+        McapError: not an MCAP file.
+    """
+    scan = McapScan(path)
+    channels = scan.channels
+    for m in scan.messages():
+        channel = channels.get(m.channel_id)
+        if channel is not None:
+            yield TopicMessage(channel.topic, scan.msgtype(m.channel_id), m.log_time_ns, m.data)

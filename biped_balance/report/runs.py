@@ -15,8 +15,19 @@ from biped_balance.report.series import EPOCH_CLOCK_S, run_info_value, series_of
 DATE_KEYS = ('date', 'started', 'start_time', 'started_at', 'created', 'wall_time')
 
 
+#: How deep `find_bags` looks below the directory (a lab's DIR/experiment/run/bag).
+MAX_DEPTH = 4
+
+
+def _is_bag_dir(path: Path) -> bool:
+    return (path / 'metadata.yaml').is_file() or any(
+        p.suffix in ('.mcap', '.db3') for p in path.iterdir())
+
+
 def find_bags(directory: Path) -> list[Path]:
-    """Bags directly inside `directory`: bag directories and bare .mcap / .db3 files.
+    """Bags inside `directory`, up to `MAX_DEPTH` levels down: bag directories, bare files.
+
+    A bag directory is not searched further (its .mcap is the bag, not another one).
 
     Raises:
         BagError: `directory` does not exist or is not a directory.
@@ -27,15 +38,19 @@ def find_bags(directory: Path) -> list[Path]:
     if not directory.is_dir():
         msg = f'{directory} is not a directory'
         raise BagError(msg)
-    out = []
-    for entry in sorted(directory.iterdir()):
-        if entry.is_dir():
-            is_bag = (entry / 'metadata.yaml').is_file() or any(
-                p.suffix in ('.mcap', '.db3') for p in entry.iterdir())
-        else:
-            is_bag = entry.suffix in ('.mcap', '.db3')
-        if is_bag:
-            out.append(entry)
+    out: list[Path] = []
+
+    def walk(folder: Path, depth: int) -> None:
+        for entry in sorted(folder.iterdir()):
+            if entry.is_dir():
+                if _is_bag_dir(entry):
+                    out.append(entry)
+                elif depth < MAX_DEPTH:
+                    walk(entry, depth + 1)
+            elif entry.suffix in ('.mcap', '.db3'):
+                out.append(entry)
+
+    walk(directory, 1)
     return out
 
 
@@ -64,10 +79,12 @@ def list_runs(directory: str | Path, *, settle_band_m: float = 0.005,
     from tqdm import tqdm
 
     rows = []
-    bags = find_bags(Path(directory))
+    directory = Path(directory)
+    bags = find_bags(directory)
     for path in tqdm(bags, desc='bags', unit='bag', file=sys.stderr,
                      disable=not (progress and sys.stderr.isatty())):
-        row: dict[str, Any] = {'bag': path.name, 'scenario': None, 'date': None,
+        row: dict[str, Any] = {'bag': path.relative_to(directory).as_posix(),
+                               'scenario': None, 'date': None,
                                'duration_s': None, 'outcome': None, 'settling_time_s': None}
         try:
             run = series_of_bag(open_bag(path))

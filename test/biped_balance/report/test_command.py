@@ -133,3 +133,14 @@ def test_runs_lists_a_directory_of_bags(make_bag, short_run, tmp_path, capsys):
     assert rows[0]['duration_s'] == pytest.approx(5.995) and rows[0]['settling_time_s'] > 0
     assert main(['runs', str(tmp_path / 'nowhere')]) == 2
     assert 'no such directory' in _err_line(capsys)
+
+
+def test_runs_finds_bags_in_experiment_folders_below_the_directory(make_bag, short_run,
+                                                                   tmp_path, capsys):
+    lab = tmp_path / 'lab'
+    (lab / 'slope' / 'run1').mkdir(parents=True)
+    shutil.move(make_bag('b', short_run), lab / 'slope' / 'run1' / 'bag')
+    (lab / 'empty' / 'deeper').mkdir(parents=True)
+    assert main(['runs', str(lab), '--json']) == 0
+    rows = json.loads(capsys.readouterr().out)['runs']
+    assert [r['bag'] for r in rows] == ['slope/run1/bag']

@@ -63,6 +63,8 @@ START_TIMEOUT_S = 20.0
 STOP_TIMEOUT_S = 10.0
 #: Seconds run before the measured window starts (first cycles, discovery settling).
 WARMUP_S = 1.0
+#: A D/A write whose command stamp is older than this is not a CLOCK_MONOTONIC latency.
+MAX_PLAUSIBLE_AGE_NS = 3600 * 10**9
 
 
 def period_figures(periods_ns: Sequence[int] | np.ndarray) -> dict[str, float]:
@@ -412,7 +414,7 @@ def install_recorders() -> dict:
 
     Returns:
         {'loops': {loop name: array of start ns}, 'dac_t_ns': array of D/A write times ns,
-        's2c_ns': array (same length), 'bad_stamps': [count of ages out of 0..1 s]}.
+        's2c_ns': array (same length), 'bad_stamps': [ages outside 0..1 h: another clock]}.
     """
     from array import array
 
@@ -454,7 +456,9 @@ def install_recorders() -> dict:
         if out.torque_enabled and stamp is not None:
             t_ns = time.monotonic_ns()
             age_ns = t_ns - round(stamp * 1e9)
-            if 0 <= age_ns < 10**9:
+            # A stamp of another clock (wall time: ~1.7e9 s) is negative or hours old; a
+            # loaded machine can make a true CLOCK_MONOTONIC age exceed a second.
+            if 0 <= age_ns < MAX_PLAUSIBLE_AGE_NS:
                 rec['dac_t_ns'].append(t_ns)
                 rec['s2c_ns'].append(age_ns)
             else:  # not on CLOCK_MONOTONIC: not a latency

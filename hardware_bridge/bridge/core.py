@@ -85,7 +85,7 @@ class _Command:
     stamp_s: float
     efforts_nm: list[float]  # in configured joint order
     error: str  # '' when valid
-    cycle: int = 0  # cycles run when it was set
+    cycle: int = 0  # cycles transmitted when it was set
 
 
 def _real(value: object) -> float | None:
@@ -338,7 +338,10 @@ class BridgeCore:
         self._timeout_hi_s = config.command_timeout_s + _TIME_EPS_S
 
         self._command: _Command | None = None
-        self._cycle = 0
+        self._cycle = 0  # cycles begun (receive)
+        self._transmits = 0  # cycles whose transmit ran (a command's age counts from them)
+        # receive's results awaiting transmit (None: no cycle half-way)
+        self._pending: tuple | None = None
         self._shutdown_left: int | None = None  # zero rounds still to deliver
         self._shutdown_cycles = 0  # cycles run since begin_shutdown
         self._shutdown_frames = 0  # zero frames delivered since begin_shutdown
@@ -391,7 +394,10 @@ class BridgeCore:
     def set_command(
         self, stamp_s: float, names: Sequence[str], efforts_nm: Sequence[float]
     ) -> None:
-        """Store the latest joint torque command (checked now, applied by `cycle`).
+        """Store the latest joint torque command (checked now, applied by the next transmit).
+
+        The next transmit is `cycle`'s, or, set between `receive` and `transmit`, this
+        cycle's (its D/A frames go out in the period of the sample they were computed from).
 
         A command naming other joints than the configured set, with a length mismatch, or
         with an effort or stamp that is not a finite real number (a bool, a string, None,
@@ -402,7 +408,8 @@ class BridgeCore:
         A valid command is used by the next `config.command_timeout_cycles` cycles at most
         (5 at 1 kHz and 5 ms: counted in cycles, so the count does not depend on the float
         rounding of absolute times) and only while its stamp is at most
-        `command_timeout_s` old.
+        `command_timeout_s` old. The cycles count from the last transmit before the call:
+        set between `receive` and `transmit`, the command's first cycle is that one.
 
         Args:
             stamp_s: stamp of the sample the command was computed from, s.
@@ -442,7 +449,7 @@ class BridgeCore:
         if error:
             self._command_rejects += 1
         self._command = _Command(-math.inf if stamp is None or error else stamp, efforts,
-                                 error, self._cycle)
+                                 error, self._transmits)
 
     @property
     def latched_fault(self) -> str:
@@ -452,8 +459,9 @@ class BridgeCore:
     def reset_faults(self) -> None:
         """Ask to clear the latched fault (the explicit reset of DESIGN §6).
 
-        Applied by the next `cycle`: if that cycle detects no fault, the latch is cleared
-        and torque is enabled again in the same cycle (warning `fault_reset`); if a fault
+        Applied by the next transmit (`cycle`'s or `transmit`'s): if that cycle detects no
+        fault, the latch is cleared and torque is enabled again in the same cycle (warning
+        `fault_reset`); if a fault
         is still active the reset is refused (warning `fault_reset_refused`), the latch
         stays and the reset must be asked again once the cause is gone.
         """
@@ -473,10 +481,14 @@ class BridgeCore:
 
         Raises:
             RuntimeError: the torque is enabled (moving the angles under a running
-                controller would make it jump); disable the outputs first.
+                controller would make it jump); disable the outputs first. Or a
+                `receive` awaits its `transmit` (whose command used the old zero).
         """
         if self._torque_enabled:
             msg = 'rezero refused: the torque is enabled (disable the outputs first)'
+            raise RuntimeError(msg)
+        if self._pending is not None:
+            msg = 'rezero refused: between receive() and transmit() (call it between cycles)'
             raise RuntimeError(msg)
         n = self._n_joints
         self._last_raw = [None] * n
@@ -599,6 +611,7 @@ class BridgeCore:
                 self._close_error = '; '.join(errors) or f'bus(es) {down} could not be opened'
         for b in self._buses:
             self._shutdown_bus(b)
+        self._pending = None  # a receive without its transmit: nothing of it is sent
         self._closed = True
         self._opened = False
         self._close_sent = sent
@@ -613,16 +626,81 @@ class BridgeCore:
     # -- the cycle ------------------------------------------------------------------------
 
     def cycle(self, now_s: float) -> BridgeOutputs:
-        """Run one cycle at time `now_s` and return its outputs.
+        """Run one cycle at time `now_s` and return its outputs: `receive` then `transmit`.
 
+        The D/A frames carry the command stored before the call (the previous cycle's).
         No exception raised by a bus (python-can, OS or any other error of its `recv` /
         `send` / factory) escapes: it is reported as a fault and the outputs are returned.
         A `now_s` not later than the previous cycle's is the fault `clock_stalled`.
 
         Raises:
             ValueError: now_s is not finite (a caller bug; nothing is sent).
-            RuntimeError: the bridge was closed.
+            RuntimeError: the bridge was closed, or a `receive` awaits its `transmit`.
         """
+        self._receive(now_s)
+        return self._transmit()
+
+    def receive(self, now_s: float) -> BridgeOutputs:
+        """First half of a cycle at `now_s`: receive, decode, check the sensors, calibrate.
+
+        Nothing is sent: `transmit()` must follow, after the command of this very sample
+        was stored (`set_command` / `clear_command`), to check it and send its D/A frames
+        in the same period. `cycle(now_s)` is exactly `receive(now_s)` then `transmit()`.
+
+        The returned outputs are provisional, for the controller: the sensor fields are
+        final, `faults` holds the faults found so far plus `fault_latched: <reason>` if a
+        latch is held from earlier cycles (`transmit` may still clear it by a pending
+        `reset_faults()`), `torque_enabled` is False and the efforts are zero (the outputs
+        are not decided yet). Publish the outputs `transmit()` returns instead.
+
+        Raises:
+            ValueError: now_s is not finite (a caller bug; nothing is sent).
+            RuntimeError: the bridge was closed, or the previous `receive` awaits its
+                `transmit`.
+        """
+        self._receive(now_s)
+        p = self._pending
+        faults = tuple(p[1])
+        if self._latched:
+            faults += (f'fault_latched: {self._latched}',)
+        cfg = self.config
+        now_s = p[0]
+        return BridgeOutputs(
+            now_s,
+            JointStateData(now_s, '', cfg.joint_names, p[3], p[4], (0.0,) * self._n_joints),
+            p[5], p[6], p[7], p[2], False, faults, tuple(self._events),
+        )
+
+    def transmit(self) -> BridgeOutputs:
+        """Second half of the cycle begun by `receive`: check the command, send, report.
+
+        Checks the latest command (missing, invalid, `command_timeout_cycles` / stamp age),
+        the latch and its reset, saturates, encodes and sends the D/A frame(s) (zero
+        frames, outputs disabled, on any fault or during the shutdown), latches the first
+        fault that zeroed an enabled torque, and counts the shutdown's zero rounds. A
+        command set between `receive` and `transmit` counts this cycle as the first of
+        its `command_timeout_cycles`, as a command set just before `cycle` does.
+
+        Returns:
+            The cycle's final outputs, the same as `cycle` returns: receive's sensor
+            fields, `faults` = receive's faults then the command, latch and send faults,
+            `warnings` with the reset warnings appended, `torque_enabled` and the efforts
+            of what was sent (False and zero in any faulted cycle).
+
+        Raises:
+            RuntimeError: no `receive` awaits its `transmit`.
+        """
+        if self._pending is None:
+            msg = 'transmit() without a receive() before it (or twice for one receive)'
+            raise RuntimeError(msg)
+        return self._transmit()
+
+    def _receive(self, now_s: float) -> None:
+        """Steps 1-4 of a cycle; what `_transmit` needs is kept in `_pending`."""
+        if self._pending is not None:
+            msg = 'receive() / cycle() while a receive() awaits its transmit()'
+            raise RuntimeError(msg)
+
         if not math.isfinite(now_s):
             msg = f'cycle time {now_s} is not finite'
             raise ValueError(msg)
@@ -795,6 +873,36 @@ class BridgeCore:
         rfz, rmx, rmy = wrench_sums(forces, self._right_tab)
         sensors_valid = not faults
 
+        # A joint whose frame is merely missing this cycle (jitter: a warning) keeps its
+        # last position and filtered velocity; once its frame is silent for more than
+        # `board_silent_cycles` (a fault, torque zero) it reports velocity 0, so a frozen
+        # velocity is never published as live.
+        if all(fresh):
+            vel_out = tuple(vel)
+        else:
+            silent_before = self._cycle - cfg.board_silent_cycles
+            heard = self._enc_heard
+            vel_out = tuple(
+                v if f or heard[j] >= silent_before else 0.0
+                for j, (v, f) in enumerate(zip(vel, fresh, strict=True))
+            )
+        self._pending = (
+            now_s, faults, sensors_valid, tuple(pos), vel_out,
+            WrenchStampedData(now_s, 'left_sole', (0.0, 0.0, fz), (mx, my, 0.0)),
+            WrenchStampedData(now_s, 'right_sole', (0.0, 0.0, rfz), (rmx, rmy, 0.0)),
+            Float64MultiArrayData(cfg.cell_names, tuple(forces)),
+            fz + rfz,
+        )
+
+    def _transmit(self) -> BridgeOutputs:
+        """Step 5-6 of the cycle `_receive` began: command, send, latch, bookkeeping."""
+        now_s, faults, sensors_valid, pos, vel_out, left, right, cells, total = self._pending
+        self._pending = None
+        cyc = self._cycle
+        cfg = self.config
+        n = self._n_joints
+        events = self._events
+
         # 5. command: check, saturate (DacCalibration.convert inlined), encode, send
         cmd = self._command
         if cmd is None:
@@ -897,27 +1005,15 @@ class BridgeCore:
                 wcount[k] = wcount.get(k, 0) + 1
         self._active_faults = tuple(faults)
         self._torque_enabled = enabled
-        self._total_force_n = fz + rfz
+        self._total_force_n = total
+        self._transmits = cyc
 
-        # A joint whose frame is merely missing this cycle (jitter: a warning) keeps its
-        # last position and filtered velocity; once its frame is silent for more than
-        # `board_silent_cycles` (a fault, torque zero) it reports velocity 0, so a frozen
-        # velocity is never published as live.
-        if all(fresh):
-            vel_out = tuple(vel)
-        else:
-            silent_before = self._cycle - cfg.board_silent_cycles
-            heard = self._enc_heard
-            vel_out = tuple(
-                v if f or heard[j] >= silent_before else 0.0
-                for j, (v, f) in enumerate(zip(vel, fresh, strict=True))
-            )
         return BridgeOutputs(
             now_s,
-            JointStateData(now_s, '', cfg.joint_names, tuple(pos), vel_out, tuple(applied)),
-            WrenchStampedData(now_s, 'left_sole', (0.0, 0.0, fz), (mx, my, 0.0)),
-            WrenchStampedData(now_s, 'right_sole', (0.0, 0.0, rfz), (rmx, rmy, 0.0)),
-            Float64MultiArrayData(cfg.cell_names, tuple(forces)),
+            JointStateData(now_s, '', cfg.joint_names, pos, vel_out, tuple(applied)),
+            left,
+            right,
+            cells,
             sensors_valid,
             enabled,
             tuple(faults),

@@ -709,6 +709,25 @@ def test_fuzz_no_enabled_torque_in_a_faulted_cycle_and_no_exception(
     Attacks come in bursts of 50 cycles with 50 quiet cycles between them (resets asked
     for), so the invariant is checked while the torque is being enabled and disabled.
     """
+    fuzz(b2b, layout, cycles, p_error, min_frames, split=False)
+
+
+@pytest.mark.parametrize(('layout', 'cycles', 'p_error', 'min_frames'), [
+    ('fd', 6000, 0.003, 20_000),
+    ('classic', 2000, 0.0, 6_000),
+])
+def test_fuzz_split_path_no_enabled_torque_in_a_faulted_cycle(
+        b2b, layout, cycles, p_error, min_frames) -> None:
+    """The same fuzz through receive -> set_command -> transmit (the composed suite's cycle).
+
+    Each cycle's command is set between its receive and its transmit; receive's
+    provisional outputs never report the torque enabled and nothing is sent before transmit.
+    """
+    fuzz(b2b, layout, cycles, p_error, min_frames, split=True)
+
+
+def fuzz(b2b, layout: str, cycles: int, p_error: float, min_frames: int, *, split: bool):
+    """Run the seeded fuzz; `split`: drive receive / set_command / transmit, else cycle."""
     rng = np.random.default_rng(20261216)
     flaky = {'p': 0.0}
     errors = [OSError(105, 'ENOBUFS'), can.CanOperationError('bus-off'), RuntimeError('x'),
@@ -739,6 +758,16 @@ def test_fuzz_no_enabled_torque_in_a_faulted_cycle_and_no_exception(
     injected = enabled_cycles = faulted_cycles = 0
     t = rig.start_s + (rig.k - 1) * DT
     bad_commands = [True, '1', 10**400, None, math.nan, 1j]
+
+    def command(t: float, attack: bool) -> list:
+        r = rng.random()
+        if r < 0.01 and attack:
+            efforts = [bad_commands[rng.integers(len(bad_commands))]] * 6
+        else:
+            efforts = rig.command(t)
+        rig.core.set_command(t, rig.core.joint_names, efforts)
+        return efforts
+
     for cycle in range(cycles):
         if rng.random() > 0.002:  # now and then the clock stalls
             t += DT
@@ -755,7 +784,22 @@ def test_fuzz_no_enabled_torque_in_a_faulted_cycle_and_no_exception(
         injected += len(frames)
         for tap in taps:
             tap.tag = cycle
-        out = rig.core.cycle(t)
+        if split:
+            last_latch = rig.core.latched_fault
+            sample = rig.core.receive(t)
+            assert not sample.torque_enabled
+            assert not [f for tap in taps for f in tap.sent if f[0] == cycle]  # nothing yet
+            efforts = command(t, attack)
+            out = rig.core.transmit()
+            assert out.joint_state.position == sample.joint_state.position
+            # transmit keeps receive's faults (and adds its own); only a reset drops the latch
+            gone = [f for f in sample.faults if f not in out.faults]
+            assert not gone or (gone == [f'fault_latched: {last_latch}']
+                                and 'fault_reset' in out.warning_kinds()), (gone, out.faults)
+            if out.torque_enabled:  # this sample's command, in this very cycle
+                assert out.joint_state.effort == pytest.approx(efforts, abs=1e-3)
+        else:
+            out = rig.core.cycle(t)
         sent = decoded(codec, [f for tap in taps for f in tap.sent if f[0] == cycle])
         if out.faults:
             faulted_cycles += 1
@@ -766,12 +810,8 @@ def test_fuzz_no_enabled_torque_in_a_faulted_cycle_and_no_exception(
             enabled_cycles += out.torque_enabled
         assert all(map(math.isfinite, out.joint_state.position + out.joint_state.velocity))
         assert all(map(math.isfinite, out.load_cells.data))
-        r = rng.random()
-        if r < 0.01 and attack:
-            rig.core.set_command(t, rig.core.joint_names,
-                                 [bad_commands[rng.integers(len(bad_commands))]] * 6)
-        else:
-            rig.core.set_command(t, rig.core.joint_names, rig.command(t))
+        if not split:
+            command(t, attack)
         if not attack and cycle % 10 == 0:
             rig.core.reset_faults()
         for tap in taps:  # keep memory flat
@@ -786,3 +826,170 @@ def test_fuzz_no_enabled_torque_in_a_faulted_cycle_and_no_exception(
         faulted_cycles, enabled_cycles)
     flaky['p'] = 0.0
     assert rig.core.close() in (True, False)
+
+
+# -- 10. the split cycle: receive -> set_command -> transmit (the composed suite) -----------
+
+def split_step(rig, taps, efforts=None, between=None):
+    """One cycle through the split path: the command of this sample sent by its transmit.
+
+    Returns (receive's outputs, transmit's outputs, the frames sent in the cycle decoded).
+    `efforts`: the command set between receive and transmit (None: rig.command of the
+    sample); `between(sample)`: called there instead of set_command when given.
+    """
+    t = rig.start_s + rig.k * DT
+    for tap in taps:
+        tap.tag = rig.k
+    rig.mock.cycle(t)
+    sample = rig.core.receive(t)
+    assert not [f for tap in taps for f in tap.sent if f[0] == rig.k]  # nothing sent yet
+    if between is not None:
+        between(sample)
+    else:
+        rig.out = sample
+        rig.core.set_command(t, rig.core.joint_names,
+                             rig.command(t) if efforts is None else efforts)
+    out = rig.core.transmit()
+    rig.out = out
+    codec = rig.core._codec
+    sent = decoded(codec, [f for tap in taps for f in tap.sent if f[0] == rig.k])
+    rig.k += 1
+    return sample, out, sent
+
+
+def dac_codes(config, sent) -> list[int]:
+    """The D/A codes per joint (configured order) of a cycle's enabled frames."""
+    codes = {}
+    for name, sig in sent:
+        if name.startswith('DAC_COMMAND'):
+            codes.update({k: v for k, v in sig.items() if k in config.dac_signals})
+    return [codes[s] for s in config.dac_signals]
+
+
+@pytest.mark.parametrize('layout', ['fd', 'classic'])
+def test_split_sends_the_command_of_the_sample_in_the_same_cycle(b2b, layout) -> None:
+    kwargs, taps = tapped(layout)
+    rig = b2b(**kwargs)
+    warm_up(rig)
+    efforts = [0.3, -0.2, 0.5, -0.5, 1.0, -1.0]
+    sample, out, sent = split_step(rig, taps, efforts)
+    assert not sample.torque_enabled and sample.joint_state.effort == (0.0,) * 6
+    assert sample.faults == () and out.faults == () and out.torque_enabled
+    expected = [round(e / d.torque_per_code_nm) for e, d in zip(efforts, rig.config.dacs,
+                                                               strict=True)]
+    assert all(is_zero(n, s) is False for n, s in sent) and sent
+    assert dac_codes(rig.config, sent) == expected
+    assert out.joint_state.effort == pytest.approx(efforts, abs=1e-3)
+    # a new command next cycle: its own codes, not the previous one's
+    sample, out, sent = split_step(rig, taps, [-e for e in efforts])
+    assert dac_codes(rig.config, sent) == [-c for c in expected]
+
+
+def test_split_outputs_and_diagnostics_equal_the_cycle_path(b2b) -> None:
+    """receive() then transmit() with the command set between cycles is cycle() exactly."""
+    a, b = b2b('fd'), b2b('fd')
+    for k in range(300):
+        if k == 120:  # the controller stops (latched command_missing), then resets
+            for rig in (a, b):
+                rig.commanding = False
+                rig.core.clear_command()
+        if k >= 160:  # a reset asked every cycle, refused until the command is back
+            for rig in (a, b):
+                rig.commanding = True
+                rig.core.reset_faults()
+        out_a = a.step()
+        t = b.start_s + b.k * DT
+        b.mock.cycle(t)
+        b.core.receive(t)
+        out_b = b.out = b.core.transmit()
+        if b.commanding:
+            b.core.set_command(t, b.core.joint_names, b.command(t))
+        b.k += 1
+        assert out_b == out_a, k
+    assert b.core.diagnostics() == a.core.diagnostics()
+    assert a.out.torque_enabled and a.core.diagnostics().fault_cycles['command_missing'] > 0
+
+
+def test_split_command_timeout_counts_the_cycle_it_was_set_in(b2b) -> None:
+    kwargs, taps = tapped()
+    rig = b2b(**kwargs)
+    warm_up(rig)
+    rig.commanding = False
+    _, out, _ = split_step(rig, taps, [0.1] * 6)  # the last command
+    enabled = [out.torque_enabled]
+    for _ in range(10):
+        _, out, sent = split_step(rig, taps, between=lambda sample: None)
+        enabled.append(out.torque_enabled)
+        if not out.torque_enabled:
+            assert not [f for f in sent if enabled_torque(*f)]
+    assert enabled == [True] * 5 + [False] * 6  # command_timeout_cycles = 5, as cycle()
+    assert 'command_stale' in out.fault_kinds()
+
+
+def test_split_faulted_cycle_sends_no_enabled_frame(b2b) -> None:
+    kwargs, taps = tapped()
+    rig = b2b(**kwargs)
+    warm_up(rig)
+    # a command fault found by transmit: reported, zero frame, no enabled one
+    sample, out, sent = split_step(rig, taps, [0.1, 0.1, math.nan, 0.1, 0.1, 0.1])
+    assert sample.faults == ()
+    assert out.fault_kinds() == {'command_invalid'} and not out.torque_enabled
+    assert out.joint_state.effort == (0.0,) * 6
+    assert sent and all(is_zero(n, s) for n, s in sent)
+    # the latch shows in the next receive; a sensor fault found by receive (stalled
+    # clock) keeps a valid command of the sample at zero too
+    rig.k -= 1  # the same time again
+    taps[0].sent.clear()
+    sample, out, sent = split_step(rig, taps, [0.1] * 6)
+    assert {'clock_stalled', 'fault_latched'} <= sample.fault_kinds()
+    assert 'clock_stalled' in out.fault_kinds() and not out.torque_enabled
+    assert sent and all(is_zero(n, s) for n, s in sent)
+
+
+def test_split_reset_clears_the_latch_and_enables_in_the_same_cycle(b2b) -> None:
+    kwargs, taps = tapped()
+    rig = b2b(**kwargs)
+    warm_up(rig)
+    rig.core.clear_command()
+    _, out, _ = split_step(rig, taps, between=lambda sample: None)
+    latch = rig.core.latched_fault
+    assert latch.startswith('command_missing')
+    rig.core.reset_faults()
+    sample, out, sent = split_step(rig, taps, [0.2] * 6)
+    assert sample.faults == (f'fault_latched: {latch}',)  # as of the last cycle
+    assert out.torque_enabled and out.faults == () and 'fault_reset' in out.warning_kinds()
+    assert any(enabled_torque(*f) for f in sent)
+
+
+def test_split_misuse_is_refused(b2b) -> None:
+    rig = b2b('fd')
+    warm_up(rig)
+    with pytest.raises(RuntimeError, match='transmit\\(\\) without a receive'):
+        rig.core.transmit()
+    t = rig.start_s + rig.k * DT
+    rig.core.receive(t)
+    for call in (lambda: rig.core.receive(t + DT), lambda: rig.core.cycle(t + DT)):
+        with pytest.raises(RuntimeError, match='awaits its transmit'):
+            call()
+    rig.core.clear_command()
+    rig.core._torque_enabled = False  # (the outputs were disabled before this receive)
+    with pytest.raises(RuntimeError, match='between receive\\(\\) and transmit\\(\\)'):
+        rig.core.rezero_encoders()
+    rig.core.transmit()
+    with pytest.raises(RuntimeError, match='transmit\\(\\) without a receive'):
+        rig.core.transmit()
+    with pytest.raises(ValueError, match='not finite'):
+        rig.core.receive(math.nan)
+
+
+def test_split_shutdown_sends_zero_frames(b2b) -> None:
+    kwargs, taps = tapped()
+    rig = b2b(**kwargs)
+    warm_up(rig)
+    rig.core.begin_shutdown()
+    n = rig.config.shutdown_zero_cycles
+    for _ in range(n):
+        assert not rig.core.shutdown_complete
+        _, out, sent = split_step(rig, taps, [0.1] * 6)  # a valid command: still zero
+        assert not out.torque_enabled and sent and all(is_zero(nm, s) for nm, s in sent)
+    assert rig.core.shutdown_complete and rig.core.latched_fault == ''

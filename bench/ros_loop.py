@@ -19,8 +19,9 @@ over the measured window, from /proc/<pid>/stat, in % of one core), `cycles` mea
 
 The processes are launch/mock.launch.py's (`graph()`), each the package's console script's
 entry point run under this file's `--record` (`recorded_main`): inside the process it wraps
-the nodes' cycle threads (`DeadlineLoop`) and `BridgeCore.cycle` to keep the raw cycle start
-times and D/A sample ages, written as JSON at exit, so all modes share one definition. DDS
+the nodes' cycle threads (`DeadlineLoop`) and `BridgeCore.cycle` / `.transmit` (the
+composed suite's D/A write) to keep the raw cycle start times and D/A sample ages, written
+as JSON at exit, so all modes share one definition. DDS
 stays on loopback (`config/fastdds_localhost.xml`, `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`,
 a private `ROS_DOMAIN_ID`). Every process is ended by its PID (SIGINT, then SIGKILL after
 a timeout): nothing can hang.
@@ -443,13 +444,19 @@ def install_recorders() -> dict:
 
     set_command = BridgeCore.set_command
     cycle = BridgeCore.cycle
+    transmit = BridgeCore.transmit  # the composed suite's D/A write (receive ... transmit)
 
     def recording_set_command(self, stamp_s, names, efforts_nm):
         self._bench_stamp_s = stamp_s
         return set_command(self, stamp_s, names, efforts_nm)
 
     def recording_cycle(self, now_s):
-        out = cycle(self, now_s)
+        return record(self, cycle(self, now_s))
+
+    def recording_transmit(self):
+        return record(self, transmit(self))
+
+    def record(self, out):
         stamp = getattr(self, '_bench_stamp_s', None)
         if out.torque_enabled and stamp is not None:
             t_ns = time.monotonic_ns()
@@ -465,6 +472,7 @@ def install_recorders() -> dict:
     common.DeadlineLoop.start = start
     BridgeCore.set_command = recording_set_command
     BridgeCore.cycle = recording_cycle
+    BridgeCore.transmit = recording_transmit
     return rec
 
 

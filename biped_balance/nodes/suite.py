@@ -2,15 +2,15 @@
 
 One thread runs the 1 ms cycle by direct calls against absolute monotonic deadlines:
 
-    (mock.cycle) -> BridgeCore.cycle -> CopEstimator.update -> BalanceSupervisor.update
-    -> BridgeCore.set_command / clear_command
+    (mock.cycle) -> BridgeCore.receive -> CopEstimator.update -> BalanceSupervisor.update
+    -> BridgeCore.set_command / clear_command -> BridgeCore.transmit
 
-`BridgeCore.cycle` reads the bus and then writes the D/A frames of the command stored by
-the previous cycle: the D/A write of a sample's command happens at the start of the next
-cycle (one period after the sample; `sample_to_command` is measured from the bus read to
-the command being stored). The nodes' topics, parameters, services and /diagnostics are
-served off the critical path: the cycle hands plain data to a bounded queue (a full queue
-drops and counts) drained by a publisher thread; an executor spins in a third thread;
+`BridgeCore.receive` reads and decodes the bus; `transmit` checks the command just stored
+and writes its D/A frames: a sample's command goes out in the sample's own period
+(`sample_to_command` is measured from the bus read to the D/A write). The nodes' topics,
+parameters, services and /diagnostics are served off the critical path: the cycle hands
+plain data to a bounded queue (a full queue drops and counts) drained by a publisher
+thread; an executor spins in a third thread;
 service and parameter calls that touch a core run in the cycle thread at the start of a
 cycle (CoreGate), so every core stays single-threaded.
 """
@@ -419,22 +419,27 @@ class BalanceSuite(Node):
         if resetting and bridge.latched_fault:
             bridge.reset_faults()
         self.rig.mock_cycle(now_s)
-        out = bridge.cycle(now_s)
-        lw, rw = out.left_wrench, out.right_wrench
-        est = self.estimator.update(out.stamp_s, (lw.force[2], lw.torque[0], lw.torque[1]),
+        read_s = time.monotonic()
+        # receive's outputs are provisional (torque_enabled False, the latch as of the last
+        # cycle in faults): the controller's input; transmit's are the cycle's final ones
+        sample = bridge.receive(now_s)
+        lw, rw = sample.left_wrench, sample.right_wrench
+        est = self.estimator.update(sample.stamp_s,
+                                    (lw.force[2], lw.torque[0], lw.torque[1]),
                                     (rw.force[2], rw.torque[0], rw.torque[1]))
-        js = out.joint_state
+        js = sample.joint_state
         cmd = self.supervisor.update(now_s, supervisor_inputs(
-            out.stamp_s, js.name, js.position, js.velocity, est,
-            self.rig.config.cell_names, out.load_cells.data, out.sensors_valid,
-            upstream_faults(out.faults)))
+            sample.stamp_s, js.name, js.position, js.velocity, est,
+            self.rig.config.cell_names, sample.load_cells.data, sample.sensors_valid,
+            upstream_faults(sample.faults)))
         if cmd.enabled:
             bridge.set_command(cmd.stamp_s, cmd.joint_names, cmd.effort_nm)
         elif resetting:  # a valid zero command lets the bridge clear its latch
             bridge.set_command(cmd.stamp_s, cmd.joint_names, [0.0] * len(cmd.joint_names))
         else:
             bridge.clear_command()
-        self.latency.add((time.monotonic() - now_s) * 1e6)
+        out = bridge.transmit()  # this sample's command: its D/A frames now
+        self.latency.add((time.monotonic() - read_s) * 1e6)
         self._out, self._est, self._cmd = out, est, cmd
         if self.rate.due(now_s):
             self.handoff.put((out, est, cmd, self._truth(now_s)))
@@ -456,7 +461,7 @@ class BalanceSuite(Node):
 
     def _stop(self) -> None:
         self.supervisor.stop('estop requested (~/stop)', time.monotonic())
-        self.bridge.clear_command()  # this very cycle's D/A frames already carry zero
+        self.bridge.clear_command()  # (before the cycle's receive: its D/A frames carry zero)
 
     def _reset(self) -> str | None:
         reason = self.supervisor.reset()
@@ -566,7 +571,7 @@ class BalanceSuite(Node):
         _, lat_mean, lat_p99, lat_max = self.latency.summary()
         values = (*loop_values(self.loop), ('sample_to_command_mean_us', lat_mean),
                   ('sample_to_command_p99_us', lat_p99), ('sample_to_command_max_us', lat_max),
-                  ('dac_write', 'next cycle (one period after the sample)'),
+                  ('dac_write', 'same cycle (bus read -> D/A write of its command)'),
                   ('handoff_dropped', self.handoff.dropped),
                   ('handoff_queued', len(self.handoff)),
                   ('publish_errors', self.drainer.errors),

@@ -114,6 +114,33 @@ def test_diagnostics_report_the_cycle_the_bridge_and_the_supervisor(suite):
     assert bridge['torque_enabled'] == 'True' and bridge['faults'] == ''
 
 
+def test_joint_states_carry_the_torque_commanded_from_the_same_sample(suite):
+    """The D/A write of a sample's command is in the sample's own cycle (receive/transmit).
+
+    joint_states (stamp t) reports the torque the bridge sent in cycle t; joint_commands
+    (stamp t) the command computed from sample t: equal to within one D/A code.
+    """
+    s, probe = suite
+    t0 = time.monotonic()
+    assert probe.wait_for(lambda: len(probe.since('joint_commands', t0)) >= 100, 10.0)
+    sent = {time_s(m.header.stamp): read_joint_state(m).effort
+            for m in probe.since('joint_states', t0)}
+    code_nm = [d.torque_per_code_nm for d in s.bridge.config.dacs]
+    limit_nm = [d.torque_limit_nm for d in s.bridge.config.dacs]
+    pairs = 0
+    for m in probe.since('joint_commands', t0):
+        applied = sent.get(time_s(m.header.stamp))
+        cmd = read_joint_state(m)
+        if applied is None or not any(applied):
+            continue
+        assert tuple(cmd.name) == tuple(s.bridge.joint_names)
+        for j, e in enumerate(cmd.effort):
+            if abs(e) < limit_nm[j]:  # (beyond the limit the bridge saturates)
+                assert abs(applied[j] - e) <= code_nm[j], (j, applied[j], e)
+        pairs += 1
+    assert pairs >= 50, pairs
+
+
 def test_parameters_valid_gain_applies_bad_ones_are_refused_with_the_reason(suite):
     s, probe = suite
     [ok] = probe.set_parameters('/balance', {'sagittal.kf': 80.0})

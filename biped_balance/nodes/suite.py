@@ -423,6 +423,23 @@ class BalanceSuite(Node):
         # receive's outputs are provisional (torque_enabled False, the latch as of the last
         # cycle in faults): the controller's input; transmit's are the cycle's final ones
         sample = bridge.receive(now_s)
+        try:
+            est, cmd = self._control(now_s, sample, resetting)
+        except BaseException:
+            # The cycle stops (DeadlineLoop.error): finish it at zero torque, so that the
+            # bridge is not left half-way and the shutdown's zero cycles can run.
+            bridge.clear_command()
+            bridge.transmit()
+            raise
+        out = bridge.transmit()  # this sample's command: its D/A frames now
+        self.latency.add((time.monotonic() - read_s) * 1e6)
+        self._out, self._est, self._cmd = out, est, cmd
+        if self.rate.due(now_s):
+            self.handoff.put((out, est, cmd, self._truth(now_s)))
+
+    def _control(self, now_s: float, sample: Any, resetting: bool) -> tuple[Any, Any]:
+        """Estimator and supervisor on receive's outputs; store (or clear) the command."""
+        bridge = self.bridge
         lw, rw = sample.left_wrench, sample.right_wrench
         est = self.estimator.update(sample.stamp_s,
                                     (lw.force[2], lw.torque[0], lw.torque[1]),
@@ -438,11 +455,7 @@ class BalanceSuite(Node):
             bridge.set_command(cmd.stamp_s, cmd.joint_names, [0.0] * len(cmd.joint_names))
         else:
             bridge.clear_command()
-        out = bridge.transmit()  # this sample's command: its D/A frames now
-        self.latency.add((time.monotonic() - read_s) * 1e6)
-        self._out, self._est, self._cmd = out, est, cmd
-        if self.rate.due(now_s):
-            self.handoff.put((out, est, cmd, self._truth(now_s)))
+        return est, cmd
 
     def _truth(self, now_s: float) -> tuple | None:
         """The mock's truth of this cycle as plain values (messages built off the cycle)."""

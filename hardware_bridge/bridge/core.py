@@ -461,9 +461,9 @@ class BridgeCore:
 
         Applied by the next transmit (`cycle`'s or `transmit`'s): if that cycle detects no
         fault, the latch is cleared and torque is enabled again in the same cycle (warning
-        `fault_reset`); if a fault
-        is still active the reset is refused (warning `fault_reset_refused`), the latch
-        stays and the reset must be asked again once the cause is gone.
+        `fault_reset`); if a fault is still active the reset is refused (warning
+        `fault_reset_refused`), the latch stays and the reset must be asked again once the
+        cause is gone.
         """
         self._reset_requested = True
 

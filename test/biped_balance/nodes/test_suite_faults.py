@@ -62,3 +62,36 @@ def test_fault_gives_fault_zero_torque_and_the_reason_on_diagnostics(faulty_suit
     assert balance['level'] == 2
     bridge = probe.diagnostics('/hardware_bridge: bridge', t_fault)[-1]
     assert kind in bridge['faults'] + bridge['latched_fault']
+
+
+def test_an_exception_in_the_controller_still_ends_in_the_zero_torque_shutdown(
+        ros_context, ros_spinning):
+    """A controller that raises between receive and transmit stops the cycle cleanly.
+
+    The cycle finishes at zero torque, and the bridge's shutdown cycles still deliver
+    their zero frames (no receive is left awaiting its transmit).
+    """
+    from rclpy.parameter import Parameter
+
+    from biped_balance.nodes.suite import BalanceSuite
+
+    s = BalanceSuite(context=ros_context, parameter_overrides=[
+        Parameter('mock', value=True), Parameter('publish_rate_hz', value=100.0)],
+        node_overrides={'hardware_bridge': [
+            Parameter('composed_command_timeout_s', value=0.5)]})
+    with ros_spinning(ros_context, s.nodes):
+        s.start()
+        time.sleep(0.3)
+
+        def broken(*_args):
+            raise RuntimeError('controller bug (test)')
+
+        s.supervisor.update = broken
+        deadline = time.monotonic() + 10.0
+        while s.loop.error is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+        s.stop()
+    assert isinstance(s.loop.error, RuntimeError) and s.loop.after_error is None
+    d = s.bridge.diagnostics()
+    assert d.shutdown_error == '' and d.shutdown_frames_sent >= (
+        s.rig.config.shutdown_zero_cycles)

@@ -7,7 +7,7 @@ import math
 import os
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from importlib.metadata import PackageNotFoundError, version
 from operator import mul
 from pathlib import Path
@@ -55,19 +55,13 @@ from biped_balance.recording import (
     WrenchStampedEncoder,
 )
 from hardware_bridge.bridge import BridgeCore, load_bridge_config
-from hardware_bridge.bridge.config import BridgeConfig
 from hardware_bridge.codec.layout import BusConfig
-from hardware_bridge.mock import MockHardware, mock_config_from_dict
+from hardware_bridge.mock import MockHardware
+from hardware_bridge.mock.calibrate import calibrated_to_mock
 
 #: The lockstep tick, s (the bridge's 1 kHz loop).
 DT_S: Final[float] = 0.001
 _DT_NS: Final[int] = 1_000_000
-
-#: The bridge's frozen-encoder check counts the partner ankle's motion as the sum of
-#: |steps|, so a partner dithering by one count across a boundary (quantisation of a
-#: still ankle) trips it on a healthy encoder within seconds: the runner raises the
-#: threshold from 50 to this (reported to the bridge's owner; docs/lockstep.md).
-PARTNER_MOTION_COUNTS: Final[int] = 1_000_000
 
 #: Stages timed per tick (the keys of `stage_us_per_tick`).
 STAGES: Final[tuple[str, ...]] = ('mock', 'can', 'bridge', 'conversion', 'estimator',
@@ -275,12 +269,7 @@ class LockstepRunner:
         self.spec = spec
         self.scenario = scenario or spec.name
         self._fast_can = fast_can
-        mock_values: dict[str, Any] = {k: v for k, v in dict(spec.mock).items()}
-        robot = dict(mock_values.pop('robot', {}) or {})
-        robot.setdefault('start_balanced', spec.start_balanced)
-        mock_values.update(seed=spec.seed, robot=robot, scenario=spec.mock_scenario(),
-                           faults=dict(spec.faults))
-        self.mock_config = mock_config_from_dict(mock_values, f'run {spec.name}')
+        self.mock_config = spec.mock_config()
         self._run_id = f'lockstep-{os.getpid()}-{next(_run_ids)}'
         self._can_ns = [0]
         # the mock first (its initial posture calibrates the bridge)
@@ -288,7 +277,7 @@ class LockstepRunner:
         assert layout is not None
         self._mock_buses: list[can.BusABC] = []  # opened by open(); the runner steps the mock
         self.mock = MockHardware(self.mock_config)
-        self.bridge_config = self._calibrated(load_bridge_config(bridge_config))
+        self.bridge_config = calibrated_to_mock(load_bridge_config(bridge_config), self.mock)
         self.bridge = BridgeCore(self.bridge_config, self._bridge_bus)
         lc = self.bridge_config.load_cells
         sole_y = self.mock_config.robot.sole_y_m
@@ -335,22 +324,6 @@ class LockstepRunner:
         names = [b.name for b in self.bridge_config.layout.buses]
         mock_bus = self.mock_config.layout.buses[names.index(bus.name)]  # type: ignore[union-attr]
         return _TimedBus(self._open_virtual(mock_bus), self._can_ns)
-
-    def _calibrated(self, config: BridgeConfig) -> BridgeConfig:
-        """The bridge's configuration calibrated on the mock at its initial pose."""
-        q0 = self.mock.physics.joint_angles_rad()
-        index = {j: i for i, j in enumerate(JOINT_NAMES)}
-        encoders = tuple(replace(e, zero_offset_rad=q0[index[j]])
-                         for j, e in zip(config.joint_names, config.encoders, strict=True))
-        adc = self.mock.adc
-        cell_index = {c: i for i, c in enumerate(CELL_NAMES)}
-        order = [cell_index[c] for c in config.cell_names]
-        lc = replace(config.load_cells,
-                     offset_counts=tuple(adc.offsets_counts[i] for i in order),
-                     newtons_per_count=tuple(1.0 / adc.gains_counts_per_n[i] for i in order))
-        return replace(config, encoders=encoders, load_cells=lc,
-                       encoder_partner_motion_counts=max(config.encoder_partner_motion_counts,
-                                                         PARTNER_MOTION_COUNTS))
 
     @staticmethod
     def _topic_every(spec: RunSpec) -> dict[str, int]:

@@ -14,6 +14,7 @@ import yaml
 from balance_controller.control_law.laws import LawKind
 from balance_controller.messages import TOPIC_BY_NAME
 from balance_controller.validation import check_finite, check_int_in_range, check_positive
+from hardware_bridge.mock import MockConfig, mock_config_from_dict
 
 #: Law (20) gains of the paper's Sec. 4.2 pilot experiment (K_f in CoP units).
 PILOT_GAINS: Final[tuple[float, float, float]] = (0.001, 20.0, 90.0)
@@ -153,6 +154,19 @@ class RunSpec:
                 raise ValueError(msg)
         if self.disturbance_s is not None:
             check_finite('disturbance_s', self.disturbance_s)
+
+    def mock_config(self) -> MockConfig:
+        """The mock's configuration of this run: `mock` overrides, seed, start, scenario, faults.
+
+        Raises:
+            MockConfigError: a bad `mock` section (naming the run).
+        """
+        values: dict[str, Any] = dict(self.mock)
+        robot = dict(values.pop('robot', {}) or {})
+        robot.setdefault('start_balanced', self.start_balanced)
+        values.update(seed=self.seed, robot=robot, scenario=self.mock_scenario(),
+                      faults=dict(self.faults))
+        return mock_config_from_dict(values, f'run {self.name}')
 
     def mock_scenario(self) -> dict[str, Any]:
         """The mock's `scenario` section (config/mock_hardware.yaml format)."""

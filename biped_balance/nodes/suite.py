@@ -83,7 +83,6 @@ from biped_balance.lockstep.runner import _Messages, law_of, package_version
 from biped_balance.lockstep.scenarios import RunSpec, builtin_scenario
 from biped_balance.recording import BagWriter, stamp_ns_of
 from hardware_bridge.codec.frames import FrameCodec
-from hardware_bridge.mock import MockConfig, mock_config_from_dict
 from hardware_bridge.nodes.bridge_node import (
     bridge_config,
     bridge_status,
@@ -113,16 +112,6 @@ PUBLISHER_NODE = {'joint_states': 'hardware_bridge', 'left_foot/wrench': 'hardwa
                   'cop': 'cop_estimator', 'left_foot/cop': 'cop_estimator',
                   'right_foot/cop': 'cop_estimator', 'joint_commands': 'balance',
                   'balance/state': 'balance', 'run_info': 'balance_suite'}
-
-
-def mock_config_of(spec: RunSpec) -> MockConfig:
-    """The mock configuration of a lockstep run (as biped_balance.lockstep's runner builds it)."""
-    values = dict(spec.mock)
-    robot = dict(values.pop('robot', {}) or {})
-    robot.setdefault('start_balanced', spec.start_balanced)
-    values.update(seed=spec.seed, robot=robot, scenario=spec.mock_scenario(),
-                  faults=dict(spec.faults))
-    return mock_config_from_dict(values, f'scenario {spec.name}')
 
 
 class FrameSniffer:
@@ -218,7 +207,7 @@ class BalanceSuite(Node):
         self.mock_node = Node('mock_hardware', context=ctx) if run_spec is not None else None
 
         # cores
-        mock_config = mock_config_of(run_spec) if run_spec is not None else None
+        mock_config = run_spec.mock_config() if run_spec is not None else None
         self.command_timeout_s = declare(
             self.bridge_node, 'composed_command_timeout_s', 0.05, 'command age limit in '
             "composed mode (0 = the bridge file's command_timeout_s): the command comes from "

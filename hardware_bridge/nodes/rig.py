@@ -9,10 +9,10 @@ from typing import Any
 
 import can
 
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
 from hardware_bridge.bridge import BridgeConfig, BridgeCore, default_bus_factory
 from hardware_bridge.codec.layout import BusConfig, BusLayout
 from hardware_bridge.mock import MockConfig, MockHardware
+from hardware_bridge.mock.calibrate import calibrated_to_mock
 
 _ids = itertools.count()
 
@@ -45,34 +45,6 @@ def with_bus_override(layout: BusLayout, interface: str = '', channel: str = ''
             changes['channel'] = channels[i]
         new.append(dataclasses.replace(b, **changes))
     return dataclasses.replace(layout, buses=tuple(new))
-
-
-#: The bridge's frozen-encoder check sums the partner ankle's |steps|, so a still partner
-#: dithering across a count boundary trips it on a healthy encoder within seconds (seen
-#: here in real time); with the mock the threshold is raised as the lockstep runner does.
-MOCK_PARTNER_MOTION_COUNTS = 1_000_000
-
-
-def calibrated_to_mock(config: BridgeConfig, mock: MockHardware) -> BridgeConfig:
-    """The bridge configuration calibrated on the mock at its initial pose (as a lab does).
-
-    As biped_balance.lockstep's runner: encoder zero offsets = the mock's initial joint
-    angles (joint position = the paper's ankle angle), load-cell offsets and gains = the
-    mock's true ones (a tare of the unloaded feet and a known-weight calibration), the
-    partner-motion threshold raised (MOCK_PARTNER_MOTION_COUNTS).
-    """
-    q0 = dict(zip(JOINT_NAMES, mock.physics.joint_angles_rad(), strict=True))
-    encoders = tuple(dataclasses.replace(e, zero_offset_rad=float(q0[name]))
-                     for e, name in zip(config.encoders, config.joint_names, strict=True))
-    adc = mock.adc
-    order = [CELL_NAMES.index(c) for c in config.cell_names]
-    cells = dataclasses.replace(
-        config.load_cells, offset_counts=tuple(adc.offsets_counts[i] for i in order),
-        newtons_per_count=tuple(1.0 / adc.gains_counts_per_n[i] for i in order))
-    return dataclasses.replace(
-        config, encoders=encoders, load_cells=cells,
-        encoder_partner_motion_counts=max(config.encoder_partner_motion_counts,
-                                          MOCK_PARTNER_MOTION_COUNTS))
 
 
 def _open_virtual(channel: str, fd: bool) -> can.BusABC:

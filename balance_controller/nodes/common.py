@@ -9,7 +9,6 @@ import signal
 import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
-from pathlib import Path
 from typing import Any, Final
 
 import numpy as np
@@ -25,6 +24,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
+from balance_controller.config_files import shipped_config
 from balance_controller.messages import (
     DIAG_ERROR,
     DIAG_OK,
@@ -51,25 +51,6 @@ EXECUTORS: Final = ('events', 'single')
 
 
 # -- environment, init, signals, executor ----------------------------------------------------
-
-
-def shipped_config(name: str) -> Path | None:
-    """A file of the package's config/ (None if absent).
-
-    Looked up in $BIPED_BALANCE_CONFIG_DIR, the source tree, then
-    `<prefix>/share/biped_balance/config` of $AMENT_PREFIX_PATH and sys.prefix (the order of
-    hardware_bridge.codec.params.config_search_dirs, which balance_controller may not import).
-    """
-    import sys
-
-    share = Path('share') / 'biped_balance' / 'config'
-    dirs = [Path(os.environ['BIPED_BALANCE_CONFIG_DIR'])] if os.environ.get(
-        'BIPED_BALANCE_CONFIG_DIR') else []
-    dirs.append(Path(__file__).resolve().parents[2] / 'config')
-    dirs += [Path(p) / share for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)
-             if p]
-    dirs.append(Path(sys.prefix) / share)
-    return next((d / name for d in dirs if (d / name).is_file()), None)
 
 
 def dds_environment() -> dict[str, str]:

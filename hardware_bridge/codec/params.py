@@ -5,15 +5,14 @@ from __future__ import annotations
 import difflib
 import math
 import os
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Final
 
 import yaml
 
-#: Environment variable that points at a directory holding the config files.
-CONFIG_DIR_ENV: Final[str] = 'BIPED_BALANCE_CONFIG_DIR'
+from balance_controller.config_files import CONFIG_DIR_ENV  # noqa: F401  (re-exported)
+from balance_controller.config_files import config_search_dirs as _search_dirs
 
 #: Parameters every ROS 2 node may be given; never refused as unknown.
 ROS_COMMON_KEYS: Final[tuple[str, ...]] = (
@@ -38,32 +37,11 @@ class ConfigError(ValueError):
 def config_search_dirs() -> list[Path]:
     """Return the directories searched for config files, in order.
 
-    1. `$BIPED_BALANCE_CONFIG_DIR` when set;
-    2. the repository's `config/` (source checkout or editable install);
-    3. `<prefix>/share/biped_balance/config` of the prefix this package is installed in
-       (`<prefix>/lib/pythonX.Y/site-packages/hardware_bridge`: a colcon install space, or a
-       pip install with `--prefix`);
-    4. `<p>/share/biped_balance/config` for each `p` of `$AMENT_PREFIX_PATH` (a sourced
-       ROS 2 workspace);
-    5. `<sys.prefix>/share/biped_balance/config` (a pip install into a venv).
+    `balance_controller.config_files.config_search_dirs` from this package's location:
+    $BIPED_BALANCE_CONFIG_DIR, the repository's config/, the install prefix's, each
+    $AMENT_PREFIX_PATH entry's and sys.prefix's share/biped_balance/config.
     """
-    share = Path('share') / 'biped_balance' / 'config'
-    here = Path(__file__).resolve()
-    dirs = []
-    env = os.environ.get(CONFIG_DIR_ENV)
-    if env:
-        dirs.append(Path(env))
-    dirs.append(here.parents[2] / 'config')
-    if here.parents[2].name in ('site-packages', 'dist-packages'):
-        dirs.append(here.parents[5] / share)
-    dirs.extend(Path(p) / share for p in os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)
-                if p)
-    dirs.append(Path(sys.prefix) / share)
-    unique: list[Path] = []
-    for d in dirs:
-        if d not in unique:
-            unique.append(d)
-    return unique
+    return _search_dirs(Path(__file__).resolve().parents[2])
 
 
 def has_directory_part(name: str | os.PathLike[str]) -> bool:

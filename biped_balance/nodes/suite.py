@@ -38,7 +38,6 @@ from balance_controller.messages import (
     TOPICS,
     DiagnosticData,
     diagnostic_array,
-    float64_multi_array_from,
     json_string,
     json_text,
     rosbags_types,
@@ -241,8 +240,7 @@ class BalanceSuite(Node):
         self.handoff = HandOff(self.handoff_capacity)
         from rosbags.typesys import Stores, get_typestore
 
-        self.bag_types_store = get_typestore(Stores.ROS2_JAZZY)
-        self.bag_types = rosbags_types(self.bag_types_store)
+        self.bag_types = rosbags_types(get_typestore(Stores.ROS2_JAZZY))
         self.encode = _Messages(True, self.bag_types, self.bridge.joint_names,
                                 self.rig.config.cell_names)
         self.pubs = self._make_publishers()
@@ -261,8 +259,11 @@ class BalanceSuite(Node):
             self.gate, self._stop, 'stopped: zero torque, latched until ~/reset'))
         self.balance_node.create_service(Trigger, '~/reset', trigger(
             self.gate, self._reset, 'reset: INIT (HOLD once the inputs are valid)'))
-        self.bridge_node.create_subscription(JointState, 'joint_commands',
-                                             self._on_joint_commands, SENSOR_QOS, raw=True)
+        # Outside joint_commands are counted by a subscription made once another publisher
+        # is on the graph (checked at 10 Hz): a standing one would take the suite's own
+        # 1 kHz commands through the executor for nothing (5 % of a core measured here).
+        self._commands_subscription: Any = None
+        self.create_timer(0.1, self._watch_joint_commands)
         self.create_timer(1.0, self._publish_diagnostics)
 
         # cycle state
@@ -407,13 +408,18 @@ class BalanceSuite(Node):
         resetting = now_s < self._bridge_reset_until
         if resetting and bridge.latched_fault:
             bridge.reset_faults()
-        self.rig.mock_cycle(now_s)
-        read_s = time.monotonic()
+        if self.rig.mock is not None:
+            # the simulated boards first (hardware's time, not the PC's): the sample is
+            # stamped at the bus read that follows
+            self.rig.mock_cycle(now_s)
+            read_s = time.monotonic()
+        else:
+            read_s = now_s
         # receive's outputs are provisional (torque_enabled False, the latch as of the last
         # cycle in faults): the controller's input; transmit's are the cycle's final ones
-        sample = bridge.receive(now_s)
+        sample = bridge.receive(read_s)
         try:
-            est, cmd = self._control(now_s, sample, resetting)
+            est, cmd = self._control(read_s, sample, resetting)
         except BaseException:
             # The cycle stops (DeadlineLoop.error): finish it at zero torque, so that the
             # bridge is not left half-way and the shutdown's zero cycles can run.
@@ -496,11 +502,6 @@ class BalanceSuite(Node):
                    if total > 1e-6 else (math.nan, math.nan))
             items += zip(CYCLE_TOPICS[8:], enc.truth(ns, q, v, cop, ground, push),
                          strict=True)
-        # lockstep's Float64MultiArrayEncoder still writes the old one-dimension-per-cell
-        # layout: load_cells from the builder (main's single dimension) until it follows
-        items[3] = ('load_cells', self.bag_types_store.serialize_cdr(
-            float64_multi_array_from(self.bag_types, out.load_cells),
-            'std_msgs/msg/Float64MultiArray'))
         self._remember(cmd.stamp_s)
         pubs = self.pubs
         for name, data in items:
@@ -530,6 +531,17 @@ class BalanceSuite(Node):
         self._own_set.add(key)
 
     # -- executor thread ------------------------------------------------------------------
+
+    def _watch_joint_commands(self) -> None:
+        """Subscribe to joint_commands once a publisher other than the suite's appears."""
+        if self._commands_subscription is not None:
+            return
+        topic = self.pubs['joint_commands'].topic_name  # resolved and remapped
+        if self.bridge_node.count_publishers(topic) > 1:
+            self._commands_subscription = self.bridge_node.create_subscription(
+                JointState, topic, self._on_joint_commands, SENSOR_QOS, raw=True)
+            self.get_logger().info(f'another publisher on {topic}: its messages are '
+                                   'ignored and counted (composed mode)')
 
     def _on_joint_commands(self, data: bytes) -> None:
         """Count joint_commands not published by this suite: they are ignored (DESIGN §6)."""

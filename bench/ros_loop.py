@@ -2,8 +2,12 @@
 
 Issue 8 §7. In one run it measures, on this machine and at the same time of day:
 
-- `baseline`: a plain Python absolute-deadline 1 kHz sleep loop (the bridge's `LiveLoop`
-  with an empty step): what the VM gives any Python loop;
+- `baseline_plain`: a plain Python absolute-deadline 1 kHz sleep loop (the bridge's
+  `LiveLoop` with an empty step) in a thread of its own: what the VM gives any Python loop;
+- `baseline`: the same loop with the cycle-thread settings config/balance_suite.yaml gives
+  the suite (`realtime_priority`: SCHED_FIFO, `cpu_latency_us`: the PM QoS CPU wake-up
+  latency held): the reference of the composed targets, so that they measure what ROS and
+  the suite's work add, not what the settings buy (that is plain vs baseline);
 - `composed`: the `balance_suite` executable with the mock on a python-can `virtual` bus
   (one process, the cycle by direct calls), every topic at 1 kHz and its bag recording;
 - `distributed`: `hardware_bridge` (mock in-process on the virtual bus) | `cop_estimator` |
@@ -40,6 +44,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -57,7 +62,7 @@ PERIOD_NS = 1_000_000
 #: A start-to-start period longer than this loses at least one cycle.
 LOST_PERIOD_NS = 2_000_000
 #: Modes in the order they run.
-MODES = ('baseline', 'composed', 'distributed')
+MODES = ('baseline_plain', 'baseline', 'composed', 'distributed')
 #: Seconds a ROS process may take to start its cycle (imports, DDS discovery).
 START_TIMEOUT_S = 20.0
 #: Seconds a process may take to end after SIGINT before it is killed.
@@ -113,17 +118,56 @@ def proc_cpu_s(pid: int) -> float:
     return (utime + stime) / os.sysconf('SC_CLK_TCK')
 
 
-def baseline(duration_s: float) -> dict[str, float]:
-    """The plain Python 1 kHz absolute-deadline sleep loop (LiveLoop, empty step)."""
+def suite_loop_settings() -> dict[str, int]:
+    """The cycle-thread settings config/balance_suite.yaml gives balance_suite.
+
+    Returns:
+        {'realtime_priority': SCHED_FIFO priority, 'cpu_latency_us': PM QoS latency}
+        (0 / -1, nothing asked, for a key the file does not set).
+    """
+    import yaml
+
+    data = yaml.safe_load((REPO / 'config' / 'balance_suite.yaml').read_text()) or {}
+    params = next((v.get('ros__parameters', {}) for k, v in data.items()
+                   if str(k).rsplit('/', 1)[-1] == 'balance_suite'), {})
+    return {'realtime_priority': int(params.get('realtime_priority', 0)),
+            'cpu_latency_us': int(params.get('cpu_latency_us', -1))}
+
+
+def baseline(duration_s: float, realtime_priority: int = 0,
+             cpu_latency_us: int = -1) -> dict[str, float]:
+    """The plain Python 1 kHz absolute-deadline sleep loop (LiveLoop, empty step).
+
+    It runs in a thread of its own with the settings given (SCHED_FIFO priority, CPU
+    wake-up latency held; `balance_controller.nodes.realtime`), as the suite's cycle
+    thread does; `granted` says what the kernel gave.
+    """
+    from balance_controller.nodes.realtime import hold_cpu_latency, try_realtime
+
     starts: list[int] = []
     n = max(2, round(duration_s * 1e9 / PERIOD_NS))
     loop = LiveLoop(lambda now_s: starts.append(time.perf_counter_ns()), PERIOD_NS * 1e-9)
-    cpu0, wall0 = proc_cpu_s(os.getpid()), time.perf_counter()
-    loop.run(n_cycles=n)
-    cpu1, wall1 = proc_cpu_s(os.getpid()), time.perf_counter()
+    box: dict[str, float] = {}
+
+    def run() -> None:
+        fd, latency = hold_cpu_latency(cpu_latency_us)
+        try:
+            box['granted'] = f'{try_realtime(realtime_priority)}, {latency}'
+            cpu0, wall0 = proc_cpu_s(os.getpid()), time.perf_counter()
+            loop.run(n_cycles=n)
+            cpu1, wall1 = proc_cpu_s(os.getpid()), time.perf_counter()
+            box['cpu_percent'] = 100.0 * (cpu1 - cpu0) / (wall1 - wall0)
+        finally:
+            if fd is not None:
+                os.close(fd)
+
+    thread = threading.Thread(target=run, name='baseline')
+    thread.start()
+    thread.join()
+    print(f"ros_loop: baseline loop thread: {box.get('granted')}", file=sys.stderr)
     out: dict[str, float] = {'cycles': loop.cycles}
     out.update(period_figures(np.diff(np.asarray(starts, dtype=np.int64))))
-    out['cpu_percent'] = 100.0 * (cpu1 - cpu0) / (wall1 - wall0)
+    out['cpu_percent'] = box['cpu_percent']
     return out
 
 
@@ -563,6 +607,8 @@ def run(quick: bool, duration_s: float | None = None,
         for mode in modes:
             try:
                 if mode == 'baseline':
+                    figures = baseline(duration, **suite_loop_settings())
+                elif mode == 'baseline_plain':
                     figures = baseline(duration)
                 else:
                     _check_ros(mode)

@@ -11,6 +11,7 @@ balance_suite:
     record_dir: ''                # '' = no bag; else an MCAP bag is written there
     executor: events              # events (EventsExecutor) | single (SingleThreadedExecutor)
     realtime_priority: 10         # SCHED_FIFO of the cycle thread (0 = none); measured better here (docs/ros.md)
+    cpu_latency_us: 0             # PM QoS CPU wake-up latency held while running (-1 = not asked; needs write access to /dev/cpu_dma_latency); measured better here (docs/ros.md)
     gil_switch_interval_us: 5000.0  # sys.setswitchinterval (Python default; 1000 measured worse)
     handoff_capacity: 256         # cycles queued for the publisher thread (full: dropped, counted)
     bus_log: ''                   # test aid (mock only): last frames on the bus, JSON, at exit

@@ -37,6 +37,7 @@ from balance_controller.messages import (
     diagnostic_array,
     ros_types,
 )
+from balance_controller.nodes.realtime import hold_cpu_latency, try_realtime
 
 #: The Fast DDS profile that keeps DDS on loopback (config/fastdds_localhost.xml).
 DDS_PROFILE_NAME: Final = 'fastdds_localhost.xml'
@@ -387,21 +388,6 @@ class WindowStats:
         return count, float(v.mean()), float(np.percentile(v, 99)), float(v.max())
 
 
-def try_realtime(priority: int) -> str:
-    """Ask SCHED_FIFO `priority` for the calling thread; return what was granted (text).
-
-    Args:
-        priority: 0 = do not ask (keep SCHED_OTHER).
-    """
-    if priority <= 0:
-        return 'SCHED_OTHER (not requested)'
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    except (OSError, AttributeError) as exc:
-        return f'SCHED_OTHER (SCHED_FIFO {priority} refused: {exc})'
-    return f'SCHED_FIFO {priority}'
-
-
 class DeadlineLoop:
     """A thread calling `step(now_s)` at absolute monotonic deadlines t0 + k * period.
 
@@ -415,6 +401,8 @@ class DeadlineLoop:
         period_s: the period, s.
         name: thread name.
         realtime_priority: SCHED_FIFO priority asked by the thread (0: none).
+        cpu_latency_us: CPU wake-up latency held while the loop runs (`hold_cpu_latency`;
+            < 0: none).
         before: called once in the thread before the first cycle (e.g. open the buses).
         after: called once in the thread after the last cycle (e.g. the zero-torque
             shutdown cycles), also when `step` raised.
@@ -426,17 +414,19 @@ class DeadlineLoop:
         overruns: cycles ending after the next deadline.
         missed: deadlines skipped.
         cycles: cycles run.
-        granted: the scheduling policy granted.
+        granted: the scheduling policy and CPU latency granted (text).
     """
 
     def __init__(self, step: Callable[[float], object], period_s: float = 0.001,
                  name: str = 'cycle', realtime_priority: int = 0,
                  before: Callable[[], object] | None = None,
-                 after: Callable[[], object] | None = None) -> None:
+                 after: Callable[[], object] | None = None,
+                 cpu_latency_us: int = -1) -> None:
         if not (period_s > 0 and math.isfinite(period_s)):
             msg = f'cycle period must be finite and > 0 s, got {period_s}'
             raise ValueError(msg)
         self.step = step
+        self.cpu_latency_us = cpu_latency_us
         self.period_ns = round(period_s * 1e9)
         self.realtime_priority = realtime_priority
         self.before = before
@@ -472,7 +462,15 @@ class DeadlineLoop:
         return self._thread.is_alive()
 
     def _run(self) -> None:
-        self.granted = try_realtime(self.realtime_priority)
+        latency_fd, latency = hold_cpu_latency(self.cpu_latency_us)
+        try:
+            self._run_held(latency)
+        finally:
+            if latency_fd is not None:
+                os.close(latency_fd)
+
+    def _run_held(self, latency: str) -> None:
+        self.granted = f'{try_realtime(self.realtime_priority)}, {latency}'
         try:
             if self.before is not None:
                 self.before()

@@ -179,6 +179,9 @@ class BalanceSuite(Node):
         self.realtime_priority = declare(self, 'realtime_priority', 0, 'SCHED_FIFO priority '
                                          'of the cycle thread (0 = none)', '', 0, 99,
                                          read_only=True)
+        self.cpu_latency_us = declare(self, 'cpu_latency_us', -1, 'CPU wake-up latency held '
+                                      'while the cycle runs (/dev/cpu_dma_latency, PM QoS; '
+                                      '-1 = not asked)', 'µs', -1, 10000, read_only=True)
         self.handoff_capacity = declare(self, 'handoff_capacity', 256, 'hand-off queue '
                                         'length (cycles)', '', 1, 100000, read_only=True)
         self.bus_log = declare(self, 'bus_log', '', "test aid: with the mock, write the "
@@ -244,6 +247,8 @@ class BalanceSuite(Node):
         self.encode = _Messages(True, self.bag_types, self.bridge.joint_names,
                                 self.rig.config.cell_names)
         self.pubs = self._make_publishers()
+        self._handles = {name: self.pubs[name].handle for name in CYCLE_TOPICS
+                         if name in self.pubs}
         self.diagnostics = Diagnostics(self)
         self.bag: BagWriter | None = None
         self.balance_node.add_on_set_parameters_callback(
@@ -263,6 +268,7 @@ class BalanceSuite(Node):
         # is on the graph (checked at 10 Hz): a standing one would take the suite's own
         # 1 kHz commands through the executor for nothing (5 % of a core measured here).
         self._commands_subscription: Any = None
+        self._remember_own = False
         self.create_timer(0.1, self._watch_joint_commands)
         self.create_timer(1.0, self._publish_diagnostics)
 
@@ -287,6 +293,7 @@ class BalanceSuite(Node):
                         if self.bus_log and self.rig.mock is not None else None)
         self.loop = DeadlineLoop(self._cycle, self.period_s, name='suite-cycle',
                                  realtime_priority=self.realtime_priority,
+                                 cpu_latency_us=self.cpu_latency_us,
                                  before=lambda: self.bridge.open(time.monotonic()),
                                  after=self._shutdown)
         self.drainer = Drainer(self.handoff, self._publish, name='suite-publish')
@@ -502,10 +509,15 @@ class BalanceSuite(Node):
                    if total > 1e-6 else (math.nan, math.nan))
             items += zip(CYCLE_TOPICS[8:], enc.truth(ns, q, v, cop, ground, push),
                          strict=True)
-        self._remember(cmd.stamp_s)
-        pubs = self.pubs
+        if self._remember_own:
+            self._remember(cmd.stamp_s)
+        # rclpy's Publisher.publish(bytes) is this plus type checks; kept: the handle's
+        # context, which holds off its destruction while in use
+        handles = self._handles
         for name, data in items:
-            pubs[name].publish(bytes(data))
+            h = handles[name]
+            with h:
+                h.publish_raw(data)
         if self.bag is not None:
             self.bag.write_many(ns, items)
         self._publish_transitions()
@@ -538,6 +550,7 @@ class BalanceSuite(Node):
             return
         topic = self.pubs['joint_commands'].topic_name  # resolved and remapped
         if self.bridge_node.count_publishers(topic) > 1:
+            self._remember_own = True  # before: every own message it receives is known
             self._commands_subscription = self.bridge_node.create_subscription(
                 JointState, topic, self._on_joint_commands, SENSOR_QOS, raw=True)
             self.get_logger().info(f'another publisher on {topic}: its messages are '

@@ -80,3 +80,84 @@ def test_deadline_loop_runs_after_even_when_the_step_raises(ros_env):
     loop.stop()
     assert calls == ['step', 'step', 'step', 'after']
     assert isinstance(loop.error, RuntimeError) and loop.cycles == 2
+
+
+def test_handoff_wakes_a_waiting_consumer_at_once_and_times_out_without_items(ros_env):
+    from balance_controller.nodes.common import HandOff
+
+    q = HandOff(4)
+    assert q.wait(0.01) is False  # nothing put: a timeout
+    woke: list[float] = []
+
+    def consumer() -> None:
+        woke.append(float(q.wait(10.0)))
+
+    t = threading.Thread(target=consumer)
+    t.start()
+    time.sleep(0.05)
+    q.put('x')
+    t.join(5.0)
+    assert not t.is_alive() and woke == [1.0]  # woken by the put, not by the 10 s timeout
+    assert q.drain() == ['x']
+    for i in range(3):  # several puts: one wake-up drains them all, the next wait times out
+        q.put(i)
+    assert q.wait(0.0) is True and q.drain() == [0, 1, 2]
+    assert q.wait(0.01) is False
+
+
+def test_drainer_consumes_each_item_once_counts_errors_and_stops_promptly(ros_env):
+    from balance_controller.nodes.common import Drainer, HandOff
+
+    q = HandOff(100)
+    seen: list[int] = []
+
+    def consume(item: int) -> None:
+        if item == 3:
+            msg = 'bad item'
+            raise ValueError(msg)
+        seen.append(item)
+
+    d = Drainer(q, consume, poll_s=30.0).start()  # a long poll: only the puts wake it
+    for i in range(6):
+        q.put(i)
+    deadline = time.monotonic() + 5.0
+    while len(seen) < 5 and time.monotonic() < deadline:
+        time.sleep(0.005)
+    assert seen == [0, 1, 2, 4, 5] and d.errors == 1 and 'bad item' in d.last_error
+    t0 = time.monotonic()
+    d.stop(timeout_s=5.0)  # the stop wakes it: no 30 s poll to wait for
+    assert not d._thread.is_alive() and time.monotonic() - t0 < 5.0
+
+
+def test_hold_cpu_latency_writes_the_value_and_reports_a_refusal(tmp_path):
+    import os
+    import sys
+
+    from balance_controller.nodes.realtime import hold_cpu_latency
+
+    assert hold_cpu_latency(-1) == (None, 'cpu latency not requested')
+    dev = tmp_path / 'cpu_dma_latency'
+    dev.write_bytes(b'')
+    fd, text = hold_cpu_latency(25, str(dev))
+    assert fd is not None and text == 'cpu latency <= 25 us held'
+    os.close(fd)
+    assert int.from_bytes(dev.read_bytes(), sys.byteorder, signed=True) == 25
+    fd, text = hold_cpu_latency(0, str(tmp_path / 'missing'))
+    assert fd is None and 'refused' in text and 'No such file' in text
+
+
+def test_deadline_loop_reports_what_was_granted(ros_env, tmp_path, monkeypatch):
+    import sys
+
+    from balance_controller.nodes import realtime
+    from balance_controller.nodes.common import DeadlineLoop
+
+    dev = tmp_path / 'cpu_dma_latency'
+    dev.write_bytes(b'')
+    monkeypatch.setattr(realtime, 'CPU_LATENCY_DEVICE', str(dev))
+    loop = DeadlineLoop(lambda now_s: None, 0.001, cpu_latency_us=7).start()
+    time.sleep(0.02)
+    loop.stop()
+    assert loop.cycles > 0
+    assert loop.granted == 'SCHED_OTHER (not requested), cpu latency <= 7 us held'
+    assert int.from_bytes(dev.read_bytes(), sys.byteorder, signed=True) == 7

@@ -165,6 +165,9 @@ def test_an_outside_joint_commands_publisher_moves_nothing(suite):
     from balance_controller.messages import joint_state
 
     s, probe = suite
+    # the suite's own 1 kHz commands are not fed back through its executor: no
+    # subscription until another publisher is on the graph
+    assert s._commands_subscription is None and s.outside_commands == 0
     pub = probe.node.create_publisher(JointState, 'joint_commands', 10)
     before = s.outside_commands
     t0 = time.monotonic()

@@ -95,3 +95,31 @@ def test_an_exception_in_the_controller_still_ends_in_the_zero_torque_shutdown(
     d = s.bridge.diagnostics()
     assert d.shutdown_error == '' and d.shutdown_frames_sent >= (
         s.rig.config.shutdown_zero_cycles)
+
+
+def test_a_cycle_stamps_its_sample_at_the_bus_read_after_the_simulated_boards(ros_context):
+    """sample_to_command is the PC's latency: the mock's own time is not part of it."""
+    from rclpy.parameter import Parameter
+
+    from biped_balance.nodes.suite import BalanceSuite
+
+    s = BalanceSuite(context=ros_context, parameter_overrides=[Parameter('mock', value=True)])
+    try:
+        s.bridge.open(time.monotonic())
+        mock_cycle = s.rig.mock_cycle
+        handed: list[float] = []
+
+        def slow_boards(now_s: float) -> None:
+            handed.append(now_s)
+            mock_cycle(now_s)
+            time.sleep(0.003)  # the boards take 3 ms (a slow simulation)
+
+        s.rig.mock_cycle = slow_boards
+        for _ in range(3):
+            s._cycle(time.monotonic())
+        # stamped at the read after the boards: their 3 ms are not in sample_to_command
+        assert s._out.stamp_s >= handed[-1] + 0.003
+    finally:
+        s.rig.close()
+        for n in s.nodes:
+            n.destroy_node()

@@ -575,6 +575,41 @@ def settable(target: Any, attributes: Mapping[str, str]) -> Callable[[list], Set
     return callback
 
 
+class BusWatch:
+    """Logs each bus of a bridge that goes down or comes back, as it happens.
+
+    The bridge keeps the torque off and reopens a dead bus by itself; without this the
+    only trace is in /diagnostics (a missing can0 showed in the log only at exit). A bus
+    still down is logged again every `repeat` updates.
+
+    Args:
+        logger: an rclpy logger.
+        describe: bus name -> how to name it in the log (e.g. 'socketcan/can0').
+        repeat: updates between two reports of a bus that stays down.
+    """
+
+    def __init__(self, logger: Any, describe: Callable[[str], str] = str,
+                 repeat: int = 30) -> None:
+        self.logger = logger
+        self.describe = describe
+        self.repeat = repeat
+        self._down_for: dict[str, int] = {}
+
+    def update(self, buses_up: Mapping[str, bool], last_error: str) -> None:
+        """Log the changes since the last call (buses_up: bus name -> open)."""
+        for name, up in buses_up.items():
+            if up:
+                if self._down_for.pop(name, None) is not None:
+                    self.logger.info(f'bus {self.describe(name)} is up again')
+                continue
+            n = self._down_for.get(name, 0)
+            if n % self.repeat == 0:
+                self.logger.error(
+                    f'bus {self.describe(name)} is down ({last_error or "not opened"}): '
+                    'no sensor data, torque off; the bridge keeps trying to reopen it')
+            self._down_for[name] = n + 1
+
+
 class RateGate:
     """Decimates the 1 kHz cycles to `rate_hz` (never a burst after a stall).
 

@@ -53,6 +53,7 @@ from balance_controller.nodes.balance_node import (
 )
 from balance_controller.nodes.common import (
     SENSOR_QOS,
+    BusWatch,
     CoreGate,
     DeadlineLoop,
     Diagnostics,
@@ -297,6 +298,8 @@ class BalanceSuite(Node):
                                  before=lambda: self.bridge.open(time.monotonic()),
                                  after=self._shutdown)
         self.drainer = Drainer(self.handoff, self._publish, name='suite-publish')
+        buses = {b.name: self._bus_name(b) for b in layout.buses}
+        self.bus_watch = BusWatch(self.get_logger(), lambda name: buses.get(name, name))
 
     def _make_publishers(self) -> dict[str, Any]:
         """A publisher per topic on the node that owns it (serialised bytes are published)."""
@@ -337,12 +340,17 @@ class BalanceSuite(Node):
         self.gate.attached = True
         self.drainer.start()
         self.loop.start()
+        self.bus_watch.update(*self.gate.call(self._bus_states))
         self.get_logger().info(
             f'composed cycle at {1 / self.period_s:.0f} Hz ({self.loop.granted}); topics at '
             f'{self.rate.rate_hz:.0f} Hz; buses '
             f'{[self._bus_name(b) for b in self.rig.config.layout.buses]}'
             + (f'; mock robot in-process (scenario {self.scenario or "from file"})'
                if self.rig.mock else ''))
+
+    def _bus_states(self) -> tuple[dict[str, bool], str]:
+        d = self.bridge.diagnostics()
+        return d.buses_up, d.last_error
 
     def _bus_name(self, bus: Any) -> str:
         if self.rig.mock is not None:
@@ -582,6 +590,7 @@ class BalanceSuite(Node):
     def _publish_diagnostics(self) -> None:
         try:
             statuses = self.gate.call(self._statuses)
+            self.bus_watch.update(*self.gate.call(self._bus_states))
         except TimeoutError as exc:
             statuses = [DiagnosticData(f'{self.get_fully_qualified_name()}: cycle', 2,
                                        f'cycle thread not answering: {exc}')]

@@ -161,3 +161,33 @@ def test_deadline_loop_reports_what_was_granted(ros_env, tmp_path, monkeypatch):
     assert loop.cycles > 0
     assert loop.granted == 'SCHED_OTHER (not requested), cpu latency <= 7 us held'
     assert int.from_bytes(dev.read_bytes(), sys.byteorder, signed=True) == 7
+
+
+def test_bus_watch_logs_a_bus_going_down_at_once_again_while_down_and_back_up(ros_env):
+    from balance_controller.nodes.common import BusWatch
+
+    class Log:
+        def __init__(self) -> None:
+            self.lines: list[tuple[str, str]] = []
+
+        def error(self, text: str) -> None:
+            self.lines.append(('error', text))
+
+        def info(self, text: str) -> None:
+            self.lines.append(('info', text))
+
+    log = Log()
+    watch = BusWatch(log, lambda name: f'socketcan/{name}', repeat=3)
+    watch.update({'can0': True}, '')
+    assert log.lines == []
+    watch.update({'can0': False}, 'can0: open failed: OSError: [Errno 19] No such device')
+    assert log.lines == [('error', 'bus socketcan/can0 is down (can0: open failed: OSError: '
+                          '[Errno 19] No such device): no sensor data, torque off; the bridge '
+                          'keeps trying to reopen it')]
+    for _ in range(3):
+        watch.update({'can0': False}, '')
+    assert [k for k, _ in log.lines] == ['error', 'error']  # once more after `repeat` updates
+    watch.update({'can0': True}, '')
+    assert log.lines[-1] == ('info', 'bus socketcan/can0 is up again')
+    watch.update({'can0': True}, '')
+    assert len(log.lines) == 3

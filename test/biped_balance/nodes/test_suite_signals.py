@@ -63,3 +63,30 @@ def test_signal_exits_zero_without_traceback_zero_torque_frames_last(tmp_path, s
         assert all(v == 0 for v in codes.values()), f
         assert f['signals']['DAC_STATUS'] == 0, 'outputs disabled'
     assert 'shutdown sent 10 zero-torque frames' in stderr
+
+
+def test_a_bus_that_cannot_be_opened_is_logged_at_start_not_only_at_exit(tmp_path):
+    """On the robot PC without can0 the suite says so at once (it keeps retrying)."""
+    env = dict(os.environ, PYTHONPATH=f'{REPO}{os.pathsep}{os.environ.get("PYTHONPATH", "")}')
+    cmd = [sys.executable, '-m', 'biped_balance.nodes.suite', '--ros-args',
+           '--params-file', str(REPO / 'config' / 'balance.yaml'),
+           '-p', 'interface:=socketcan', '-p', 'channel:=nosuchcan7', '-p', 'cpu_latency_us:=-1']
+    err_path = tmp_path / 'stderr.txt'
+    with err_path.open('w') as err:
+        proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=err)
+        try:
+            deadline = time.monotonic() + 60.0
+            while 'composed cycle at' not in err_path.read_text():
+                assert proc.poll() is None, err_path.read_text()
+                assert time.monotonic() < deadline, 'the suite did not start'
+                time.sleep(0.1)
+            text = err_path.read_text()  # before any signal: logged at start
+            proc.send_signal(signal.SIGINT)
+            code = proc.wait(timeout=30.0)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    assert 'bus socketcan/nosuchcan7 is down (' in text and 'open failed' in text, text
+    assert text.index('is down') < text.index('composed cycle at')
+    assert code == 0 and 'Traceback' not in err_path.read_text()

@@ -48,13 +48,15 @@ hardware_bridge:
       sign: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
       zero_offset_rad: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
       # fastest plausible joint speed: a frame whose encoder step exceeds
-      # ceil(speed * counts_per_rad / loop_rate_hz) per cycle since the joint's last accepted
-      # sample is dropped (fault encoder_jump): 179 counts (pitch, gear 28), 421 (roll, 66),
-      # 707 (swing, sway, 111) at 20 rad/s, 1 kHz. (~3x a falling robot's ankle speed.)
+      # ceil(speed * counts_per_rad / loop_rate_hz) per sample period since the joint's last
+      # accepted sample (cycles, board frames or stamps: most) is dropped (fault
+      # encoder_jump): 179 counts (pitch, gear 28), 421 (roll, 66), 707 (swing, sway, 111)
+      # at 20 rad/s, 1 kHz. (~3x a falling robot's ankle speed.)
       max_joint_speed_radps: 20.0
       # dead (frozen) encoder: counter unchanged for frozen_cycles samples while the partner
-      # joint (the other ankle of the same plane, coupled through the body) moved
-      # partner_motion_counts or more; 'none' = no partner, not checked
+      # joint (the other ankle of the same plane, coupled through the body) covered a range
+      # of partner_motion_counts or more since the joint's last change (a +-1 dither covers
+      # 1); 'none' = no partner, not checked
       partner_joints: [right_ankle_roll, left_ankle_roll, right_ankle_pitch, left_ankle_pitch,
                        none, none]
       frozen_cycles: 100

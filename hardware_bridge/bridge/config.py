@@ -79,13 +79,16 @@ class BridgeConfig:
         encoders: per-joint encoder calibration.
         encoder_partners: per joint, the joint that must move with it (the other ankle of
             its plane), or 'none'.
-        encoder_frozen_cycles: counter unchanged this many samples while the partner moved
+        encoder_frozen_cycles: counter unchanged this many samples while the partner
+            covered a range (highest - lowest count since the joint's last change) of
             `encoder_partner_motion_counts`: dead encoder (fault).
         encoder_partner_motion_counts: see above.
         max_step_counts: per joint, the largest plausible counter step in one cycle
             (`ceil(max_joint_speed_radps * counts_per_rad / loop_rate_hz)`, or the YAML's
             `encoders.max_step_counts` for every joint); a frame whose step exceeds it times
-            the cycles since the joint's last accepted sample is rejected (`encoder_jump`).
+            the sample periods since the joint's last accepted sample (bridge cycles, board
+            frames by the rolling counter or the stamps' time, whichever is most) is
+            rejected (`encoder_jump`).
         velocity_cutoff_hz: differentiating filter cut-off, Hz.
         dacs: per-joint D/A conversion.
         command_timeout_s: maximum command age, s.

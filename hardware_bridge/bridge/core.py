@@ -53,6 +53,9 @@ SEND_FAILS_BEFORE_REOPEN: Final[int] = 10
 #: Tolerance on scheduled times (float sums of cycle times), s.
 _TIME_EPS_S: Final[float] = 1e-9
 
+#: Tolerance on a step limit computed from a float number of sample periods, counts.
+_PERIOD_EPS: Final[float] = 1e-6
+
 #: Rejected encoder samples in a row from which a joint is "off track" (an offset, not a
 #: spike): only a frame that jumps back within the joint's reach is accepted again.
 OFFSET_FRAMES: Final[int] = 3
@@ -141,9 +144,12 @@ class _RxMessage:
         'encoders',
         'fresh',
         'heard',
+        'heard_s',
+        'heard_seq',
         'name',
         'reject_cycles',
         'rejects_in_row',
+        'seq',
         'status',
         'status_i',
     )
@@ -159,6 +165,12 @@ class _RxMessage:
         self.status = 0
         self.fresh = 0
         self.heard: int | None = None  # cycle of the last frame taken
+        # frames the board sent (by its rolling counter, lost ones included) up to the last
+        # one that passed the counter check; its value when the last frame was taken, and
+        # the stamp (now_s) of that cycle
+        self.seq = 0
+        self.heard_seq = 0
+        self.heard_s: float | None = None
         self.cells: list[tuple[int, int]] = []  # (cell index, value position)
         # (joint index, value position, counter mask, half range)
         self.encoders: list[tuple[int, int, int, int]] = []
@@ -318,10 +330,15 @@ class BridgeCore:
         self._any_off = False  # some joint has rejected samples (the slow path)
         self._rej_raw = [0] * n  # raw counts of the last rejected sample
         self._rej_cycle = [0] * n  # ... and its cycle
+        self._rej_seq = [0] * n  # ... its message's frame sequence number
+        self._rej_s = [0.0] * n  # ... and the stamp of its cycle
+        self._rate_hz = config.loop_rate_hz
         self._cycle_step = [0] * n
         self._cells_fresh = False
         self._frozen_run = [0] * n
-        self._partner_motion = [0] * n
+        # the partner's lowest / highest unwrapped counts since the joint's last change
+        self._partner_lo = [0] * n
+        self._partner_hi = [0] * n
         self._partner_pairs = [
             (j, self._joint_index[p])
             for j, p in enumerate(config.encoder_partners)
@@ -476,8 +493,8 @@ class BridgeCore:
 
         For a counter board that restarted (its counts no longer relate to the old zero):
         the angles restart at their zero offsets, the velocity filters at 0. Not needed
-        after a spike or an outage: the step limit grows with the cycles since a joint's
-        last accepted sample, so the true counts are accepted again by themselves.
+        after a spike or an outage: the step limit grows with the sample periods since a
+        joint's last accepted sample, so the true counts are accepted again by themselves.
 
         Raises:
             RuntimeError: the torque is enabled (moving the angles under a running
@@ -497,7 +514,8 @@ class BridgeCore:
         self._vel = [0.0] * n
         self._vel_t = [None] * n
         self._frozen_run = [0] * n
-        self._partner_motion = [0] * n
+        self._partner_lo = [0] * n
+        self._partner_hi = [0] * n
         self._off_run = [0] * n
         self._any_off = False
         self._ready = False
@@ -813,7 +831,6 @@ class BridgeCore:
         pos = self._pos
         vel = self._vel
         fresh = self._enc_fresh
-        step = self._cycle_step
         vel_t = self._vel_t
         vel_dt = self._vel_dt
         vel_a = self._vel_a
@@ -834,24 +851,8 @@ class BridgeCore:
                         a = vel_a[j]
                         vel[j] = a * vel[j] + (1.0 - a) * (x - pos[j]) / dt
                 pos[j] = x
-        frozen_n = cfg.encoder_frozen_cycles
-        for j, p in self._partner_pairs:
-            if fresh[j]:
-                if step[j] == 0:
-                    self._frozen_run[j] += 1
-                    self._partner_motion[j] += abs(step[p])
-                else:
-                    self._frozen_run[j] = 0
-                    self._partner_motion[j] = 0
-            if (
-                self._frozen_run[j] >= frozen_n
-                and self._partner_motion[j] >= cfg.encoder_partner_motion_counts
-            ):
-                faults.append(
-                    f'encoder_frozen: {cfg.joint_names[j]} unchanged for '
-                    f'{self._frozen_run[j]} samples while {cfg.joint_names[p]} moved '
-                    f'{self._partner_motion[j]} counts'
-                )
+        if self._partner_pairs:
+            self._check_frozen(faults)
 
         # 4. load cells: plausibility, tare, forces, wrenches
         lc = cfg.load_cells
@@ -1047,8 +1048,11 @@ class BridgeCore:
                         return
                     self._frames_lost[rx.name] += step - 1
                     self._events.append(f'frames_lost: {rx.name} {step - 1} before counter {c}')
+                rx.seq += step
             rx.counter = c
             rx.rejects_in_row = 0
+        else:
+            rx.seq += 1
         if rx.encoders:
             last_raw = self._last_raw
             max_step = self._max_step
@@ -1082,6 +1086,8 @@ class BridgeCore:
                 self._any_off = any(off)
         rx.fresh += 1
         rx.heard = self._cycle
+        rx.heard_seq = rx.seq
+        rx.heard_s = self._last_now_s
         self._frames_received[rx.name] += 1
         self._board_heard[rx.board] = self._cycle
         if rx.status_i is not None:
@@ -1120,27 +1126,92 @@ class BridgeCore:
                     if li is not None:
                         self._check_saturation(values[li], sat)
 
+    def _check_frozen(self, faults: list[str]) -> None:
+        """The dead-encoder check: a joint unchanged while its partner ankle really moved.
+
+        The partner's motion is the range (highest - lowest unwrapped counts) it covered
+        since the joint's last change, not the sum of its |steps|: a still partner
+        dithering across a count boundary (+1, -1, +1 ...) covers 1 count however long it
+        dithers, so it never trips the check on a healthy, still joint, while real motion
+        counts in full. The range rather than the net displacement |now - then|: a partner
+        that swings out and back (rocking) while the joint shows nothing is caught too, and
+        the range only grows, so once the partner moved `encoder_partner_motion_counts` the
+        fault stays until the joint changes.
+        """
+        cfg = self.config
+        fresh = self._enc_fresh
+        step = self._cycle_step
+        unwrapped = self._unwrapped
+        run = self._frozen_run
+        lo = self._partner_lo
+        hi = self._partner_hi
+        frozen_n = cfg.encoder_frozen_cycles
+        motion_n = cfg.encoder_partner_motion_counts
+        for j, p in self._partner_pairs:
+            u = unwrapped[p]
+            if fresh[j] and step[j]:
+                run[j] = 0
+                lo[j] = hi[j] = u
+                continue
+            if fresh[j]:
+                run[j] += 1
+            if u < lo[j]:
+                lo[j] = u
+            elif u > hi[j]:
+                hi[j] = u
+            moved = hi[j] - lo[j]
+            if run[j] >= frozen_n and moved >= motion_n:
+                faults.append(
+                    f'encoder_frozen: {cfg.joint_names[j]} unchanged for {run[j]} samples '
+                    f'while {cfg.joint_names[p]} moved through a range of {moved} counts'
+                )
+
     def _plausible(
         self, rx: _RxMessage, j: int, raw: int, d: int, mask: int, half: int
     ) -> bool:
         """The full plausibility check of joint j's step `d`; False: frame rejected.
 
-        Plausible: within the joint's fastest motion over the cycles since its last
-        accepted sample (so the true counts are accepted again after a spike or an
-        outage, however the joint moved meanwhile); see `_back_on_track` for a joint
-        whose last samples were rejected.
+        Plausible: within the joint's fastest motion over the sample periods since its
+        last accepted sample (`_periods_since`: so the true counts are accepted again
+        after a spike, an outage or a stall of the bridge's own cycle, however the joint
+        moved meanwhile); see `_back_on_track` for a joint whose last samples were
+        rejected.
         """
-        gap = self._cycle - self._enc_heard[j]
-        lim = self._max_step[j] * gap if gap > 1 else self._max_step[j]
+        periods = self._periods_since(rx, self._enc_heard[j], rx.heard_seq, rx.heard_s)
+        lim = math.ceil(self._max_step[j] * periods - _PERIOD_EPS)
         if self._off_run[j]:
-            ok = self._back_on_track(j, raw, d, lim, mask, half)
+            ok = self._back_on_track(rx, j, raw, d, lim, mask, half)
         else:
             ok = -lim <= d <= lim
         if not ok:
-            self._reject_step(rx, j, raw, d, lim, gap)
+            self._reject_step(rx, j, raw, d, lim, periods)
         return ok
 
-    def _back_on_track(self, j: int, raw: int, d: int, lim: int, mask: int, half: int) -> bool:
+    def _periods_since(self, rx: _RxMessage, cycle: int, seq: int, stamp_s: float | None
+                       ) -> float:
+        """Sample periods (at least 1) since a sample of `rx` taken in `cycle` at `stamp_s`.
+
+        The most of three counts, each a lower bound of the time between the two samples
+        that one failure mode hides from the others: the bridge's cycles (a board outage:
+        its counter resumes +1 after it, but the joint moved meanwhile), the frames the
+        board sent by its rolling counter, `seq` then (frames queued during a stall of
+        the bridge's cycle and read in one cycle, one of them lost on the wire), and the
+        time between the two cycles' stamps x the loop rate (a stall whose old frames were
+        not queued: the newest frame's counter jump is a reject and resynchronises, so
+        only the stamps tell that 50 ms went by in one cycle).
+        """
+        k = self._cycle - cycle
+        frames = rx.seq - seq
+        if frames > k:
+            k = frames
+        if stamp_s is not None:
+            t = (self._last_now_s - stamp_s) * self._rate_hz  # type: ignore[operator]
+            if t > k:
+                return t
+        return k if k > 1 else 1
+
+    def _back_on_track(self, rx: _RxMessage, j: int, raw: int, d: int, lim: int, mask: int,
+                       half: int) -> bool:
         """After rejected frames of joint j: is this one plausible again?
 
         It must lie within the joint's reach from its last accepted sample (`d` within
@@ -1153,12 +1224,13 @@ class BridgeCore:
             return False
         if self._off_run[j] < OFFSET_FRAMES:
             return True
-        gap = self._cycle - self._rej_cycle[j]
+        periods = self._periods_since(rx, self._rej_cycle[j], self._rej_seq[j], self._rej_s[j])
         back = ((raw - self._rej_raw[j] + half) & mask) - half
-        reach = self._max_step[j] * (gap if gap > 1 else 1)
+        reach = math.ceil(self._max_step[j] * periods - _PERIOD_EPS)
         return back > reach or back < -reach
 
-    def _reject_step(self, rx: _RxMessage, j: int, raw: int, d: int, lim: int, gap: int) -> None:
+    def _reject_step(self, rx: _RxMessage, j: int, raw: int, d: int, lim: int, periods: float
+                     ) -> None:
         """Drop a frame whose step of joint j is implausible; report it (fault)."""
         self._implausible[rx.name] += 1
         run = self._off_run[j] + 1
@@ -1166,11 +1238,13 @@ class BridgeCore:
         self._any_off = True
         self._rej_raw[j] = raw
         self._rej_cycle[j] = self._cycle
+        self._rej_seq[j] = rx.seq
+        self._rej_s[j] = self._last_now_s  # type: ignore[assignment]
         held = (f'; {run} frames off track: counter board reset? rezero_encoders() with '
                 'the outputs disabled' if run >= OFFSET_FRAMES else '')
         self._jump_event = (
             f'encoder_jump: {self.config.joint_names[j]} jumped {d} counts '
-            f'(> {lim} in {max(gap, 1)} cycle(s)) in {rx.name} (frame dropped{held})'
+            f'(> {lim} in {periods:.4g} sample period(s)) in {rx.name} (frame dropped{held})'
         )
 
     def _note_reject(self, rx: _RxMessage) -> None:

@@ -993,3 +993,170 @@ def test_split_shutdown_sends_zero_frames(b2b) -> None:
         _, out, sent = split_step(rig, taps, [0.1] * 6)  # a valid command: still zero
         assert not out.torque_enabled and sent and all(is_zero(nm, s) for nm, s in sent)
     assert rig.core.shutdown_complete and rig.core.latched_fault == ''
+
+
+# -- 11. encoder checks without false trips: a dithering partner, a stalled PC --------------
+
+class EncoderRewrite:
+    """The bridge's receive hook: ENC_COUNTS values rewritten per frame, frames dropped.
+
+    From `start()` on, `edit(i, signals)` rewrites the i-th ENC_COUNTS frame since then
+    (i counted by the frame's own rolling counter, so frames dropped later still count);
+    `drop[frame_id]` frames of that id are dropped next (a stall whose frames were not
+    queued: only the newest reach the bridge); `drop_enc` lists ENC frame indices lost.
+    """
+
+    def __init__(self, edit=None) -> None:
+        self.edit = edit
+        self.codec: FrameCodec | None = None
+        self.enc_id = -1
+        self.i: int | None = None
+        self.last_counter = 0
+        self.drop: dict[int, int] = {}
+        self.drop_enc: set[int] = set()
+
+    def start(self, rig) -> None:
+        self.codec = rig.core._codec
+        self.enc_id = rig.config.layout.codec.spec('ENC_COUNTS').frame_id
+        self.i = -1
+
+    def __call__(self, msg):
+        if self.i is not None and msg.arbitration_id == self.enc_id:
+            sig = dict(self.codec.decode(msg).signals)
+            c = sig['ENC_COUNTER']
+            self.i = 0 if self.i < 0 else self.i + (c - self.last_counter) % 256
+            self.last_counter = c
+            if self.edit is not None:
+                self.edit(self.i, sig)
+                msg = self.codec.encode('ENC_COUNTS', sig)
+            if self.i in self.drop_enc:
+                return None
+        left = self.drop.get(msg.arbitration_id, 0)
+        if left:
+            self.drop[msg.arbitration_id] = left - 1
+            return None
+        return msg
+
+
+def rewrite_rig(b2b, hook: EncoderRewrite):
+    kwargs, _ = tapped(recv_hook=hook)
+    rig = b2b(**kwargs)
+    warm_up(rig)
+    hook.start(rig)
+    return rig
+
+
+def test_partner_dither_for_60_s_does_not_trip_the_frozen_check(b2b) -> None:
+    """A still ankle whose partner dithers +-1 count for 60 s: never `encoder_frozen`.
+
+    Fails on the old check, which summed the partner's |steps| (50 after 50 cycles: the
+    fault at the 100th unchanged sample).
+    """
+    held = {}
+
+    def still_and_dither(i, sig):
+        if i == 0:
+            held.update(L=sig['ENC_L_ANKLE_ROLL'], R=sig['ENC_R_ANKLE_ROLL'])
+        sig['ENC_L_ANKLE_ROLL'] = held['L']
+        sig['ENC_R_ANKLE_ROLL'] = (held['R'] + i % 2) % 65536  # +1, -1, +1 ...
+
+    rig = rewrite_rig(b2b, EncoderRewrite(still_and_dither))
+    assert rig.config.encoder_partner_motion_counts == 50
+    faults = set()
+    for _ in range(60_000):
+        faults |= rig.step().fault_kinds()
+    assert faults == set(), faults
+    assert rig.out.torque_enabled
+
+
+@pytest.mark.parametrize(('frames_per_count', 'fault_at'), [(1, 100), (4, 200)])
+def test_frozen_encoder_trips_once_the_partner_really_moved(b2b, frames_per_count,
+                                                            fault_at) -> None:
+    """A frozen ankle whose partner really moves 50 counts: `encoder_frozen` in the bound.
+
+    left_ankle_pitch frozen (one count after its last true value), the right ankle moves
+    1 count per `frames_per_count` frames up to 50 counts then dithers: the fault comes with
+    the 100th unchanged sample, or with the sample the partner's range reaches 50 if later.
+    """
+    held = {}
+
+    def frozen_and_moving(i, sig):
+        if i == 0:  # a last change of the frozen joint at i = 0 (+1 count)
+            held.update(L=(sig['ENC_L_ANKLE_PITCH'] + 1) % 65536, R=sig['ENC_R_ANKLE_PITCH'])
+        moved = min(i // frames_per_count, 50)
+        if moved == 50:
+            moved -= i % 2  # dithering at the far end adds nothing
+        sig['ENC_L_ANKLE_PITCH'] = held['L']
+        sig['ENC_R_ANKLE_PITCH'] = (held['R'] + moved) % 65536
+
+    rig = rewrite_rig(b2b, EncoderRewrite(frozen_and_moving))
+    onset = rig.k
+    k = rig.run_until(lambda out: 'encoder_frozen' in out.fault_kinds(), 400)
+    assert k == onset + fault_at
+    assert ('encoder_frozen: left_ankle_pitch unchanged for 100 samples' in ' '.join(
+        rig.out.faults)) is (fault_at == 100)
+    assert 'right_ankle_pitch moved through a range of 50 counts' in ' '.join(rig.out.faults)
+    assert not rig.out.torque_enabled
+
+
+STALL_CASES = [
+    # (bridge cycle gap ms, frames queued, ENC frames of the gap lost on the wire)
+    (20, True, ()),
+    (50, True, ()),
+    (20, True, (9,)),  # queued, one lost: two frames 2 ms apart read in one cycle
+    (20, False, ()),
+    (50, False, ()),
+    (5, False, ()),  # fewer lost than max_counter_gap: the newest frame is taken at once
+]
+
+
+@pytest.mark.parametrize(('gap_ms', 'queued', 'lost'), STALL_CASES)
+def test_encoder_jump_not_tripped_by_a_stalled_bridge_cycle(b2b, gap_ms, queued, lost) -> None:
+    """A stall of the bridge's own cycle never makes a healthy encoder an `encoder_jump`.
+
+    The PC stalls `gap_ms` between two bridge cycles while the mock keeps sending and
+    left_ankle_pitch moves at the largest plausible speed (`max_step_counts` = 179 counts per
+    counter-board frame, 20 rad/s): the true samples are taken. Before the fix every case
+    but the queued ones without a loss tripped it (and the joint then stayed off track).
+
+    Queued: every frame of the gap waits on the bus (read in the resumed cycle, up to
+    `max_frames_per_cycle`: a 50 ms gap is 153 frames, `rx_backlog` for the cycles that read
+    the backlog, as specified). Not queued: only each board's newest frame is left (the
+    counter jump over more than `max_counter_gap` frames is a reject, so the encoder's first
+    sample after the gap is taken one cycle later). The split cycle keeps the command fresh.
+    """
+    step_counts = 179
+    base = {}
+
+    def max_speed(i, sig):
+        if i == 0:
+            base['L'] = sig['ENC_L_ANKLE_PITCH']
+        sig['ENC_L_ANKLE_PITCH'] = (base['L'] + step_counts * i) % 65536
+
+    hook = EncoderRewrite(max_speed)
+    hook.drop_enc = set(lost)
+    rig = rewrite_rig(b2b, hook)
+    taps: list = []
+    assert rig.config.max_step_counts[2] == step_counts
+    rad = 2 * math.pi / (2000 * 28)
+    for _ in range(5):
+        _, out, _ = split_step(rig, taps)
+    assert out.faults == ()
+    p0 = out.joint_state.position[2] - step_counts * 4 * rad  # the position at frame 0
+    for _ in range(gap_ms - 1):  # the bridge stalls, the boards keep sending
+        rig.mock.cycle(rig.start_s + rig.k * DT)
+        rig.k += 1
+    if not queued:
+        for name in ('ADC_LOADCELLS', 'ENC_COUNTS', 'DAC_ACK'):
+            hook.drop[rig.config.layout.codec.spec(name).frame_id] = gap_ms - 1
+    faults = []
+    for _ in range(10):
+        _, out, _ = split_step(rig, taps)
+        faults.append(out.fault_kinds())
+    assert not [f for f in faults if 'encoder_jump' in f], faults
+    if queued and gap_ms == 50:
+        assert faults[0] == {'rx_backlog'}
+    else:
+        assert faults == [set()] * 10, faults
+    # the angle of the last frame read: the true samples were all taken
+    assert out.joint_state.position[2] == pytest.approx(p0 + step_counts * hook.i * rad)

@@ -114,3 +114,44 @@ def test_frozen_board_after_stuck_cycles_samples(rig, samples, fault) -> None:
     for i in range(samples + 1):  # the first frozen frame, then `samples` unchanged ones
         out = step(core, boards, k + i)
     assert ('load_cells_frozen' in out.fault_kinds()) is fault
+
+
+@pytest.mark.parametrize(('moved', 'fault'), [(49, False), (50, True), (51, True)])
+def test_frozen_encoder_partner_range_at_below_above(rig, moved, fault) -> None:
+    """`encoder_frozen` iff the partner's range reaches partner_motion_counts (50).
+
+    left_ankle_pitch frozen; its partner moves `moved` counts, then dithers +-1 for 400
+    cycles (covering no more range).
+
+    Fails on the old check (the sum of the partner's |steps| passed 50 while dithering).
+    """
+    core, boards = rig
+    cfg = core.config
+    assert cfg.encoder_partner_motion_counts == 50 and cfg.encoder_frozen_cycles == 100
+    start = boards.encoders[3]
+    faults = set()
+    for k in range(500):
+        ramp = min(k, moved)
+        boards.encoders[3] = start + (ramp - k % 2 if ramp == moved else ramp)
+        faults |= step(core, boards, k).fault_kinds()
+    assert ('encoder_frozen' in faults) is fault
+
+
+def test_frozen_encoder_partner_out_and_back_counts(rig) -> None:
+    """The range, not the net displacement, of the partner counts.
+
+    A partner that swings 50 counts out and back while the joint shows nothing trips the
+    check (net displacement 0 at the end).
+    """
+    core, boards = rig
+    start = boards.encoders[3]
+    for k in range(150):
+        boards.encoders[3] = start + (k if k <= 50 else max(0, 100 - k))
+        out = step(core, boards, k)
+    assert boards.encoders[3] == start
+    assert 'encoder_frozen' in out.fault_kinds()
+    assert any('left_ankle_pitch unchanged for 150 samples while right_ankle_pitch moved '
+               'through a range of 50 counts' in f for f in out.faults), out.faults
+    boards.encoders[2] += 1  # the joint changes: its window starts again
+    out = step(core, boards, 150)
+    assert 'encoder_frozen' not in out.fault_kinds()

@@ -49,6 +49,7 @@ class MockStats:
         frames_rejected: received frames the codec rejected (see `codec.counters`).
         send_errors: python-can errors while sending.
         receive_errors: python-can errors while receiving (the bus is read again next cycle).
+        frames_lost: sensor frames of the periods `skip` ran past (never on the bus).
     """
 
     cycles: int = 0
@@ -59,6 +60,7 @@ class MockStats:
     frames_rejected: int = 0
     send_errors: int = 0
     receive_errors: int = 0
+    frames_lost: int = 0
 
 
 @dataclass(frozen=True)
@@ -241,6 +243,45 @@ class MockHardware:
         if self.buses is None:
             msg = 'cycle() needs buses; use step(now_s, frames) without them'
             raise ValueError(msg)
+        out = self.step(now_s, self._read_buses())
+        single = len(self.buses) == 1
+        sent = 0
+        for bus_index, message in out:
+            bus = self.buses[0 if single else bus_index]
+            try:
+                bus.send(message)
+                sent += 1
+            except can.CanError:
+                self.stats.send_errors += 1
+        return sent
+
+    def skip(self, now_s: float, periods: int) -> None:
+        """Advance to `now_s` as `periods` cycles whose sensor frames never reach the bus.
+
+        What the boards do while nobody reads them for a long time: they go on sampling
+        and sending, and the frames are lost (a receive queue overflows). The commands on
+        the buses are read as in `cycle`; the physics runs the whole span; every sensor
+        frame's rolling counter advances by `periods`, so the next frame a reader sees
+        shows the gap (lost frames) instead of one frame carrying the motion of many
+        periods.
+
+        Raises:
+            ValueError: as `cycle`, or `periods` < 1.
+        """
+        if self.buses is None:
+            msg = 'skip() needs buses'
+            raise ValueError(msg)
+        if periods < 1:
+            msg = f'periods must be >= 1, got {periods}'
+            raise ValueError(msg)
+        dropped = self.step(now_s, self._read_buses())  # built (counters + 1), not sent
+        self.stats.frames_sent -= len(dropped)
+        self.stats.frames_lost += len(dropped) * periods
+        counters = self._counters
+        for name in counters:
+            counters[name] = (counters[name] + periods - 1) & 0xFF
+
+    def _read_buses(self) -> list[can.Message]:
         received: list[can.Message] = []
         for bus in self.buses:
             for _ in range(MAX_FRAMES_PER_BUS):
@@ -252,17 +293,7 @@ class MockHardware:
                 if msg is None:
                     break
                 received.append(msg)
-        out = self.step(now_s, received)
-        single = len(self.buses) == 1
-        sent = 0
-        for bus_index, message in out:
-            bus = self.buses[0 if single else bus_index]
-            try:
-                bus.send(message)
-                sent += 1
-            except can.CanError:
-                self.stats.send_errors += 1
-        return sent
+        return received
 
     def step(self, now_s: float, received: Iterable[can.Message] = ()) -> list[
             tuple[int, can.Message]]:

@@ -105,7 +105,9 @@ class Rig:
         The boards send every period whatever the PC does: when the caller comes late
         (a stalled thread), the mock runs the periods it missed (at most `max_catch_up`,
         a backlog the bridge reads within its per-cycle frame bound) so the bridge sees
-        one frame per period, not one frame with several periods of motion.
+        one frame per period, not one frame with several periods of motion; the periods
+        before those are run by `MockHardware.skip` (their frames lost on the bus, the
+        counters showing the gap).
         """
         if self.mock is None:
             return
@@ -114,7 +116,11 @@ class Rig:
         t = now_s - self.mock_origin_s
         period = 1.0 / self.config.loop_rate_hz
         last = self.mock.time_s
-        missed = min(int((t - last) / period + 1e-9) - 1, max_catch_up)
+        missed = int((t - last) / period + 1e-9) - 1
+        if missed > max_catch_up:  # a longer stall: the older frames are lost on the bus
+            last = t - (max_catch_up + 1) * period
+            self.mock.skip(last, missed - max_catch_up)
+            missed = max_catch_up
         for i in range(1, missed + 1):
             self.mock.cycle(last + i * period)
         self.mock.cycle(t)

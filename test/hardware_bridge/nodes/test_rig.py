@@ -1,0 +1,68 @@
+"""The rig's mock after a long stall of its caller: lost frames, never one frame of many periods."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from biped_balance.lockstep.canbus import open_virtual_bus
+from biped_balance.lockstep.scenarios import builtin_scenario
+from hardware_bridge.bridge import load_bridge_config
+from hardware_bridge.nodes.rig import Rig
+
+
+def make_rig() -> Rig:
+    spec = builtin_scenario('push').runs[0]  # the push moves the ankles
+    config = dataclasses.replace(load_bridge_config(), command_timeout_s=1.0)
+    return Rig(config, spec.mock_config(),
+               open_virtual=lambda channel, fd: open_virtual_bus(channel, fd=fd))
+
+
+def test_a_stall_beyond_the_catch_up_shows_as_lost_frames_not_an_encoder_jump():
+    rig = make_rig()
+    try:
+        bridge, mock = rig.bridge, rig.mock
+        t0 = 100.0
+        bridge.open(t0)
+        per_period = None
+        k = 0
+        for k in range(1, 3000):  # to the push (ankles moving)
+            rig.mock_cycle(t0 + k * 1e-3)
+            bridge.receive(t0 + k * 1e-3)
+            bridge.clear_command()
+            bridge.transmit()
+            per_period = mock.stats.frames_sent / mock.stats.cycles
+        sent_before = mock.stats.frames_sent
+        stall = 60  # periods: 49 beyond the 10-period catch-up
+        now = t0 + (k + stall) * 1e-3
+        rig.mock_cycle(now)
+        assert mock.stats.frames_lost == round(per_period * (stall - 1 - 10))
+        assert mock.stats.frames_sent - sent_before == round(per_period * 11)
+        faults: list[str] = []
+        for j in range(1, 6):  # the bridge reads the backlog over the next cycles
+            out = bridge.receive(now)
+            faults += out.faults
+            bridge.clear_command()
+            bridge.transmit()
+            rig.mock_cycle(now + j * 1e-3)
+            now += 1e-3
+        assert not [f for f in faults if f.startswith('encoder_jump')], faults
+        d = bridge.diagnostics()
+        # the gap is seen: beyond max_counter_gap a frame is refused, then the counter resyncs
+        assert sum(d.counter_rejects.values()) + sum(d.frames_lost.values()) > 0
+    finally:
+        rig.close()
+
+
+def test_skip_refuses_no_periods_and_a_mock_without_buses():
+    import pytest
+
+    from hardware_bridge.mock import MockHardware
+
+    rig = make_rig()
+    try:
+        with pytest.raises(ValueError, match='periods must be >= 1'):
+            rig.mock.skip(0.01, 0)
+    finally:
+        rig.close()
+    with pytest.raises(ValueError, match='needs buses'):
+        MockHardware(builtin_scenario('push').runs[0].mock_config()).skip(0.01, 3)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import gc
 import math
 import sys
 import time
@@ -32,7 +33,7 @@ from balance_controller.messages import (
 from balance_controller.model import PlaneParams
 from balance_controller.model.joints import CELL_NAMES
 from balance_controller.nodes.common import (
-    SENSOR_QOS,
+    CONTROL_QOS,
     CoreGate,
     Diagnostics,
     accept,
@@ -284,11 +285,11 @@ class BalanceNode(Node):
         self._published_transitions = 0
         self.last: SupervisorCommand | None = None
         self.updates = 0
-        self.create_subscription(JointState, 'joint_states', self._on_joint_states, SENSOR_QOS)
-        self.create_subscription(Float64MultiArray, 'load_cells', self._on_cells, SENSOR_QOS)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_states, CONTROL_QOS)
+        self.create_subscription(Float64MultiArray, 'load_cells', self._on_cells, CONTROL_QOS)
         for foot in ('left', 'right'):
             self.create_subscription(WrenchStamped, f'{foot}_foot/wrench',
-                                     lambda m, f=foot: self._on_wrench(m, f), SENSOR_QOS)
+                                     lambda m, f=foot: self._on_wrench(m, f), CONTROL_QOS)
         sup = lambda: self.supervisor  # noqa: E731
         self.create_service(Trigger, '~/start', trigger(self.gate, lambda: sup().start(),
                                                         'started'))
@@ -363,7 +364,13 @@ def main(args: Sequence[str] | None = None) -> int:
     """Entry point of the `balance` executable (config/balance.yaml unless --params-file)."""
     from balance_controller.nodes.common import run_standalone
 
-    return run_standalone(BalanceNode, with_default_params_file(
+    def make(context: Any) -> BalanceNode:
+        node = BalanceNode(context=context)
+        gc.collect()  # a full collection holds the GIL for tens of ms: freeze the heap
+        gc.freeze()
+        return node
+
+    return run_standalone(make, with_default_params_file(
         sys.argv if args is None else args, 'balance.yaml'))
 
 

@@ -41,6 +41,13 @@ DDS_PROFILE_NAME: Final = 'fastdds_localhost.xml'
 #: QoS of the 1 kHz streams: the latest samples matter, a slow reader must not stall them.
 SENSOR_QOS: Final = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                                reliability=ReliabilityPolicy.RELIABLE)
+#: QoS of the control path's subscriptions (balance, cop_estimator, the bridge's commands):
+#: act on the newest sample only (a reader that fell behind skips the stale ones instead of
+#: working through a queue, each answer older than the last) and ask no retransmission.
+#: Matches the RELIABLE publishers of SENSOR_QOS (a BEST_EFFORT reader of a RELIABLE writer
+#: is compatible; the writers stay RELIABLE for `ros2 bag record` and remote tools).
+CONTROL_QOS: Final = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                                reliability=ReliabilityPolicy.BEST_EFFORT)
 #: QoS of balance/state and run_info: a late joiner gets the last messages.
 LATCHED_QOS: Final = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20,
                                 reliability=ReliabilityPolicy.RELIABLE,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import gc
 import sys
 import time
 from collections.abc import Sequence
@@ -21,7 +22,7 @@ from balance_controller.messages import (
     ros_types,
 )
 from balance_controller.nodes.common import (
-    SENSOR_QOS,
+    CONTROL_QOS,
     Diagnostics,
     accept,
     create_publishers,
@@ -139,9 +140,9 @@ class CopEstimatorNode(Node):
         self.estimates = 0
         self.unpaired = 0
         self.create_subscription(WrenchStamped, 'left_foot/wrench',
-                                 lambda m: self._on_wrench(m, 'left'), SENSOR_QOS)
+                                 lambda m: self._on_wrench(m, 'left'), CONTROL_QOS)
         self.create_subscription(WrenchStamped, 'right_foot/wrench',
-                                 lambda m: self._on_wrench(m, 'right'), SENSOR_QOS)
+                                 lambda m: self._on_wrench(m, 'right'), CONTROL_QOS)
         self.create_timer(1.0, self._publish_diagnostics)
 
     def _on_wrench(self, msg: WrenchStamped, foot: str) -> None:
@@ -181,7 +182,13 @@ def main(args: Sequence[str] | None = None) -> int:
     """Entry point of the `cop_estimator` executable."""
     from balance_controller.nodes.common import run_standalone
 
-    return run_standalone(CopEstimatorNode, sys.argv if args is None else args)
+    def make(context: Any) -> CopEstimatorNode:
+        node = CopEstimatorNode(context=context)
+        gc.collect()  # a full collection holds the GIL for tens of ms: freeze the heap
+        gc.freeze()
+        return node
+
+    return run_standalone(make, sys.argv if args is None else args)
 
 
 if __name__ == '__main__':

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import gc
 import struct
 import sys
 import time
@@ -22,12 +23,10 @@ from balance_controller.messages import (
     wrench_stamped_from,
 )
 from balance_controller.nodes.common import (
-    SENSOR_QOS,
+    CONTROL_QOS,
     CoreGate,
     DeadlineLoop,
     Diagnostics,
-    Drainer,
-    HandOff,
     RateGate,
     create_publishers,
     declare,
@@ -62,6 +61,11 @@ def raw_stamp_ns(data: bytes) -> int:
     sec, nanosec = _STAMP.unpack_from(data, 4)
     return sec * 1_000_000_000 + nanosec
 
+
+#: Default Python thread switch interval of the standalone bridge, µs. A cycle thread waking
+#: from its sleep waits up to this long for the GIL while the executor thread (joint_commands
+#: callbacks) runs; Python's 5000 µs default showed as a period error p99 of ~4 ms here.
+SWITCH_INTERVAL_US = 500.0
 
 #: The bridge's sensor topics.
 BRIDGE_TOPICS = ('joint_states', 'left_foot/wrench', 'right_foot/wrench', 'load_cells')
@@ -179,8 +183,9 @@ class HardwareBridgeNode(Node):
 
     Standalone (`hardware_bridge` executable, distributed mode): joint_commands from the
     graph are handed to the cycle thread (the core is only touched there) and applied by
-    its next cycle; with `mock: true` the mock robot runs in the same thread on a private
-    virtual bus (python-can `virtual` buses exist inside one process only).
+    its next cycle, which publishes its sample at once (`_publish`); with `mock: true` the
+    mock robot runs in the same thread on a private virtual bus (python-can `virtual`
+    buses exist inside one process only).
 
     Args:
         context: the rclpy context.
@@ -208,6 +213,11 @@ class HardwareBridgeNode(Node):
         self.realtime_priority = declare(self, 'realtime_priority', 0, 'SCHED_FIFO priority '
                                          'of the cycle thread (0 = none)', '', 0, 99,
                                          read_only=True)
+        self.switch_interval_us = declare(
+            self, 'gil_switch_interval_us', SWITCH_INTERVAL_US, "Python's thread switch "
+            'interval (sys.setswitchinterval, set by the executable): how long the executor '
+            'thread may hold the GIL before the cycle thread gets it', 'µs', 10.0, 5000.0,
+            read_only=True)
         timeout = declare(self, 'command_timeout_s', 0.0, "command age limit (0 = the file's "
                           'command_timeout_s); in distributed mode it covers the hop from the '
                           'balance node', 's', 0.0, 1.0, read_only=True)
@@ -223,17 +233,18 @@ class HardwareBridgeNode(Node):
         self.bridge = self.rig.bridge
         self.period_s = 1.0 / config.loop_rate_hz
         self.gate = CoreGate()
-        self.handoff = HandOff(256)
         self.publisher = BridgePublisher(self)
         self.diagnostics = Diagnostics(self)
         self._pending_command: tuple[float, tuple[str, ...], tuple[float, ...]] | None = None
         self._blocked_reason = ''
         self.commands_received = 0
+        self.publish_errors = 0
+        self.last_publish_error = ''
         self.commands_blocked = 0
         self._last_out: BridgeOutputs | None = None
         self.rate = RateGate(rate_hz, self.period_s)
         self.add_on_set_parameters_callback(settable(self.rate, {'publish_rate_hz': 'rate_hz'}))
-        self.create_subscription(JointState, 'joint_commands', self._on_command, SENSOR_QOS)
+        self.create_subscription(JointState, 'joint_commands', self._on_command, CONTROL_QOS)
         self.create_service(Trigger, '~/tare', lambda _req, res: tare(self.gate, self.bridge,
                                                                       res))
         self.create_service(Trigger, '~/reset', lambda _req, res: reset_faults(
@@ -243,12 +254,10 @@ class HardwareBridgeNode(Node):
                                  realtime_priority=self.realtime_priority,
                                  before=lambda: self.bridge.open(time.monotonic()),
                                  after=self._shutdown)
-        self.drainer = Drainer(self.handoff, self.publisher.publish, name='bridge-publish')
 
     def start(self) -> None:
-        """Start the cycle and publisher threads."""
+        """Start the cycle thread."""
         self.gate.attached = True
-        self.drainer.start()
         self.loop.start()
         self.get_logger().info(
             f'cycle at {1 / self.period_s:.0f} Hz ({self.loop.granted}); buses '
@@ -256,10 +265,9 @@ class HardwareBridgeNode(Node):
             f'{"; mock robot in-process" if self.rig.mock else ""}')
 
     def stop(self) -> None:
-        """Stop the cycle (zero-torque shutdown cycles), then the publisher; close buses."""
+        """Stop the cycle (zero-torque shutdown cycles); close the buses."""
         self.loop.stop()
         self.gate.attached = False
-        self.drainer.stop()
         self.rig.close()
 
     # -- cycle thread ---------------------------------------------------------------------
@@ -274,7 +282,22 @@ class HardwareBridgeNode(Node):
         out = self.bridge.cycle(now_s)
         self._last_out = out
         if self.rate.due(now_s):
-            self.handoff.put(out)
+            self._publish(out)
+
+    def _publish(self, out: BridgeOutputs) -> None:
+        """Publish this cycle's sample at once (in the cycle thread; an error is counted).
+
+        The sensor topics are the loop in distributed mode: a sample is worth most when it
+        is new. A FIFO hand-off to a publisher thread (the composed suite's) polled every
+        1 ms and, after a stall, worked through its backlog oldest first, so the balance
+        node answered samples each older than the last (measured: the command age ramping
+        up to the 50 ms timeout). A RELIABLE KEEP_LAST writer never blocks.
+        """
+        try:
+            self.publisher.publish(out)
+        except Exception as exc:  # a publish on a context being shut down, a bad value
+            self.publish_errors += 1
+            self.last_publish_error = f'{type(exc).__name__}: {exc}'
 
     def _shutdown(self) -> None:
         shutdown_cycles(self.bridge, self.period_s)
@@ -303,8 +326,8 @@ class HardwareBridgeNode(Node):
 
     def _publish_diagnostics(self) -> None:
         self._check_command_sources()
-        extra = (*loop_values(self.loop), ('handoff_dropped', self.handoff.dropped),
-                 ('publish_errors', self.drainer.errors),
+        extra = (*loop_values(self.loop), ('publish_errors', self.publish_errors),
+                 ('last_publish_error', self.last_publish_error),
                  ('commands_received', self.commands_received),
                  ('commands_blocked', self.commands_blocked),
                  ('command_source_block', self._blocked_reason))
@@ -321,7 +344,14 @@ def main(args: Sequence[str] | None = None) -> int:
     """Entry point of the `hardware_bridge` executable."""
     from balance_controller.nodes.common import run_standalone
 
-    return run_standalone(HardwareBridgeNode, sys.argv if args is None else args)
+    def make(context: Any) -> HardwareBridgeNode:
+        node = HardwareBridgeNode(context=context)
+        sys.setswitchinterval(node.switch_interval_us * 1e-6)
+        gc.collect()  # a full collection holds the GIL for tens of ms: freeze the heap
+        gc.freeze()
+        return node
+
+    return run_standalone(make, sys.argv if args is None else args)
 
 
 if __name__ == '__main__':

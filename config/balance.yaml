@@ -4,7 +4,10 @@
 # (ros2 param set /balance sagittal.kf 80.0); a non-finite, out-of-range or unstable
 # (Routh-Hurwitz on the linearised loop) value is refused with the reason. Everything else
 # is read-only (set at start-up). Units SI; details in docs/ros.md and docs/supervisor.md.
-balance:
+# Keyed `/**/<node>:` (the node in any namespace): rcl applies a plain `<node>:` key to
+# the node `/<node>` only, so under `-r __ns:=/robot1` or a launch namespace it would be
+# silently ignored.
+/**/balance:
   ros__parameters:
     # law (20): the paper's Sec. 4.2 pilot gains; frontal K_f = 90 x l_sagittal / l_frontal
     sagittal.law: gc-cop

@@ -3,7 +3,10 @@
 #   ros2 run biped_balance balance_suite --ros-args --params-file config/balance_suite.yaml \
 #       --params-file config/balance.yaml
 # Details: docs/ros.md.
-balance_suite:
+# Keyed `/**/<node>:` (the node in any namespace): rcl applies a plain `<node>:` key to
+# the node `/<node>` only, so under `-r __ns:=/robot1` or a launch namespace it would be
+# silently ignored.
+/**/balance_suite:
   ros__parameters:
     mock: false                   # true: the mock robot on a private virtual bus (simulation)
     scenario: pilot-slope         # with mock: a lockstep scenario (gc-vs-nogc, frontal-slope, push, ...)
@@ -14,7 +17,7 @@ balance_suite:
     gil_switch_interval_us: 5000.0  # sys.setswitchinterval (Python default; 1000 measured worse)
     handoff_capacity: 256         # cycles queued for the publisher thread (full: dropped, counted)
     bus_log: ''                   # test aid (mock only): last frames on the bus, JSON, at exit
-hardware_bridge:
+/**/hardware_bridge:
   ros__parameters:
     config_file: hardware_bridge.yaml   # CAN layout, calibration, checks
     interface: ''                 # '' = the file's (socketcan); virtual for tests

@@ -1,6 +1,9 @@
 # cop_estimator node parameters (ROS 2 parameter YAML). Units SI; frames: base_footprint
 # (x forward, y left), left_sole / right_sole (origin at the sole centre).
-cop_estimator:
+# Keyed `/**/<node>:` (the node in any namespace): rcl applies a plain `<node>:` key to
+# the node `/<node>` only, so under `-r __ns:=/robot1` or a launch namespace it would be
+# silently ignored.
+/**/cop_estimator:
   ros__parameters:
     left_sole_in_base_m: [0.0, 0.075]     # m
     right_sole_in_base_m: [0.0, -0.075]   # m

@@ -12,8 +12,10 @@
   process), `cop_estimator` and `balance`. The slower shape (docs/ros-launch.md).
 
 Each process gets the package's parameter YAMLs (config/), then the launch's own values,
-then `params_file`. Under a `namespace` the YAMLs' node keys (`balance:`) are handed over
-as `/**/balance:` so they still apply (rcl matches a plain key only outside a namespace).
+then `params_file`. The package's YAMLs are keyed `/**/<node>:` and apply in any
+namespace as shipped; under a `namespace` the plain node keys of `params_file`
+(`balance:`) are handed over as `/**/balance:` so they still apply (rcl matches a plain key
+only outside a namespace).
 
 `graph(args, config_dir)` is the plain-data description (no launch import) that the tests
 and bench/ros_loop.py read; robot.launch.py reuses this file's helpers.
@@ -157,6 +159,21 @@ def any_namespace(path: Path, out_dir: Path) -> Path:
     return out
 
 
+def namespaced(procs: list[dict], args: dict[str, str], out_dir: Path) -> list[dict]:
+    """The processes with the user's `params_file` re-keyed for a `namespace` (plain data).
+
+    The package's YAMLs are keyed `/**/<node>:` and go as they are; only `params_file`,
+    whose keys the user wrote, is replaced by an `any_namespace` copy (in `out_dir`), and
+    only when a namespace is pushed.
+    """
+    if not (args['namespace'] and args['params_file']):
+        return procs
+    user = Path(args['params_file'])
+    copy = any_namespace(user, out_dir)
+    return [{**p, 'parameters': [copy if x == user else x for x in p['parameters']]}
+            for p in procs]
+
+
 def launch_actions(context, arguments: dict, make_graph, title: str) -> list:
     """The launch actions of `make_graph(args, config_dir)` (used by both launch files).
 
@@ -172,10 +189,9 @@ def launch_actions(context, arguments: dict, make_graph, title: str) -> list:
     actions: list = []
     if args['namespace']:
         actions.append(PushROSNamespace(args['namespace']))
-        out_dir = Path(tempfile.mkdtemp(prefix='biped_balance_params_'))
-        for p in procs:
-            p['parameters'] = [any_namespace(x, out_dir) if isinstance(x, Path) else x
-                               for x in p['parameters']]
+        if args['params_file']:
+            procs = namespaced(procs, args,
+                               Path(tempfile.mkdtemp(prefix='biped_balance_params_')))
     for p in procs:
         # no `name=`: balance_suite hosts several nodes, a name would rename them all
         actions.append(Node(package=PACKAGE, executable=p['executable'],

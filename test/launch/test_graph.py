@@ -159,3 +159,33 @@ def test_any_namespace_refuses_a_yaml_that_is_not_a_mapping(mock, tmp_path) -> N
 def test_every_executable_launched_is_installed(launch_files, installed_scripts, which, mode):
     for name in _names(_graph(launch_files[which], mode=mode)):
         assert name in installed_scripts, f'{name} is launched but setup.py does not install it'
+
+
+@pytest.mark.parametrize('which', ['mock', 'robot'])
+@pytest.mark.parametrize('mode', ['composed', 'distributed'])
+def test_every_package_yaml_applies_in_any_namespace_as_shipped(launch_files, which, mode):
+    for p in _graph(launch_files[which], mode=mode):
+        for f in p['parameters']:
+            if isinstance(f, Path):
+                assert all(k.startswith('/**/') for k in yaml.safe_load(f.read_text())), f
+
+
+def test_a_namespace_rekeys_only_the_users_params_file(mock, tmp_path) -> None:
+    user = tmp_path / 'gains.yaml'
+    user.write_text('balance:\n  ros__parameters:\n    sagittal.kf: 80.0\n')
+    args = _args(mock, mode='distributed', namespace='left', params_file=str(user))
+    procs = mock.namespaced(mock.graph(args, CONFIG), args, tmp_path)
+    copies = {p['parameters'][-1] for p in procs}
+    (copy,) = copies  # one copy for every process
+    assert copy != user and yaml.safe_load(copy.read_text()) == {
+        '/**/balance': {'ros__parameters': {'sagittal.kf': 80.0}}}
+    shipped = [f for p in procs for f in p['parameters'][:-1] if isinstance(f, Path)]
+    assert shipped and all(f.parent == CONFIG for f in shipped)  # handed over as they are
+
+
+@pytest.mark.parametrize(('namespace', 'params_file'), [('', '/x/gains.yaml'), ('left', '')])
+def test_no_copy_without_a_namespace_or_a_params_file(mock, tmp_path, namespace, params_file):
+    args = _args(mock, mode='distributed', namespace=namespace, params_file=params_file)
+    procs = mock.graph(args, CONFIG)
+    assert mock.namespaced(procs, args, tmp_path) == procs
+    assert not list(tmp_path.iterdir())

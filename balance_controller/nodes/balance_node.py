@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import gc
 import math
 import sys
 import time
@@ -40,6 +39,7 @@ from balance_controller.nodes.common import (
     create_publishers,
     declare,
     finite_refusal,
+    freeze_heap,
     log_dds_environment,
     refuse,
     shipped_config,
@@ -366,8 +366,7 @@ def main(args: Sequence[str] | None = None) -> int:
 
     def make(context: Any) -> BalanceNode:
         node = BalanceNode(context=context)
-        gc.collect()  # a full collection holds the GIL for tens of ms: freeze the heap
-        gc.freeze()
+        freeze_heap()
         return node
 
     return run_standalone(make, with_default_params_file(

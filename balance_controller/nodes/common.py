@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import gc
 import math
 import os
 import select
@@ -100,6 +101,17 @@ def init_context(args: Sequence[str] | None = None,
     rclpy.init(args=None if args is None else list(args), context=ctx,
                signal_handler_options=SignalHandlerOptions.NO)
     return ctx
+
+
+def freeze_heap() -> None:
+    """Collect, then move every object alive now out of the collector's passes.
+
+    What a node builds at start-up lives as long as the process; a full collection over it
+    holds the GIL for tens of ms (30-90 ms seen in the balance process, longer than the
+    50 ms command watchdog), during which no cycle thread runs.
+    """
+    gc.collect()
+    gc.freeze()
 
 
 class StopSignals:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import gc
 import sys
 import time
 from collections.abc import Sequence
@@ -28,6 +27,7 @@ from balance_controller.nodes.common import (
     create_publishers,
     declare,
     finite_refusal,
+    freeze_heap,
     log_dds_environment,
     refuse,
 )
@@ -184,8 +184,7 @@ def main(args: Sequence[str] | None = None) -> int:
 
     def make(context: Any) -> CopEstimatorNode:
         node = CopEstimatorNode(context=context)
-        gc.collect()  # a full collection holds the GIL for tens of ms: freeze the heap
-        gc.freeze()
+        freeze_heap()
         return node
 
     return run_standalone(make, sys.argv if args is None else args)

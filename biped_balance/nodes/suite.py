@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import collections
 import dataclasses
-import gc
 import json
 import math
 import sys
@@ -65,6 +64,7 @@ from balance_controller.nodes.common import (
     create_publishers,
     declare,
     executor_kind,
+    freeze_heap,
     level_of,
     log_dds_environment,
     loop_values,
@@ -333,10 +333,7 @@ class BalanceSuite(Node):
         if self.record_dir:
             self._open_bag(info)
         sys.setswitchinterval(self.switch_interval_us * 1e-6)
-        # What exists now lives as long as the process: keep it out of the collector's
-        # passes, so a full collection (which holds the GIL: the cycle waits) stays short.
-        gc.collect()
-        gc.freeze()
+        freeze_heap()
         self.gate.attached = True
         self.drainer.start()
         self.loop.start()

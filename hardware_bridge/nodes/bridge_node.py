@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import gc
 import struct
 import sys
 import time
@@ -30,6 +29,7 @@ from balance_controller.nodes.common import (
     RateGate,
     create_publishers,
     declare,
+    freeze_heap,
     level_of,
     log_dds_environment,
     loop_values,
@@ -213,6 +213,9 @@ class HardwareBridgeNode(Node):
         self.realtime_priority = declare(self, 'realtime_priority', 0, 'SCHED_FIFO priority '
                                          'of the cycle thread (0 = none)', '', 0, 99,
                                          read_only=True)
+        self.cpu_latency_us = declare(self, 'cpu_latency_us', -1, 'CPU wake-up latency held '
+                                      'while the cycle runs (/dev/cpu_dma_latency, PM QoS; '
+                                      '-1 = not asked)', 'µs', -1, 10000, read_only=True)
         self.switch_interval_us = declare(
             self, 'gil_switch_interval_us', SWITCH_INTERVAL_US, "Python's thread switch "
             'interval (sys.setswitchinterval, set by the executable): how long the executor '
@@ -252,6 +255,7 @@ class HardwareBridgeNode(Node):
         self.create_timer(1.0, self._publish_diagnostics)
         self.loop = DeadlineLoop(self._cycle, self.period_s, name='bridge-cycle',
                                  realtime_priority=self.realtime_priority,
+                                 cpu_latency_us=self.cpu_latency_us,
                                  before=lambda: self.bridge.open(time.monotonic()),
                                  after=self._shutdown)
 
@@ -347,8 +351,7 @@ def main(args: Sequence[str] | None = None) -> int:
     def make(context: Any) -> HardwareBridgeNode:
         node = HardwareBridgeNode(context=context)
         sys.setswitchinterval(node.switch_interval_us * 1e-6)
-        gc.collect()  # a full collection holds the GIL for tens of ms: freeze the heap
-        gc.freeze()
+        freeze_heap()
         return node
 
     return run_standalone(make, sys.argv if args is None else args)

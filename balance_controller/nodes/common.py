@@ -23,6 +23,7 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
+from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -768,7 +769,10 @@ def run_standalone(make_nodes: Callable[..., Any], args: Sequence[str]) -> int:
                 if any(getattr(getattr(n, 'loop', None), 'error', None) for n in nodes):
                     code = 1
                     break
-        except (ValueError, OSError, RuntimeError) as exc:  # ConfigError is a ValueError
+        except (ValueError, OSError, RuntimeError, ParameterException,
+                NameValidationException) as exc:  # ConfigError is a ValueError; a -p of
+            # the wrong type (`-p gil_switch_interval_us:=500` for a double) is a
+            # ParameterException
             print(f'error: {exc}', file=sys.stderr)
             code = 1
         finally:

@@ -90,3 +90,14 @@ def test_a_bus_that_cannot_be_opened_is_logged_at_start_not_only_at_exit(tmp_pat
     assert 'bus socketcan/nosuchcan7 is down (' in text and 'open failed' in text, text
     assert text.index('is down') < text.index('composed cycle at')
     assert code == 0 and 'Traceback' not in err_path.read_text()
+
+
+def test_a_parameter_of_the_wrong_type_is_one_error_line_and_exit_1():
+    env = dict(os.environ, PYTHONPATH=f'{REPO}{os.pathsep}{os.environ.get("PYTHONPATH", "")}')
+    cmd = [sys.executable, '-m', 'biped_balance.nodes.suite', '--ros-args',
+           '-p', 'mock:=true', '-p', 'gil_switch_interval_us:=500']  # an integer for a double
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=60.0,
+                          check=False)
+    assert proc.returncode == 1, proc.stderr
+    assert 'Traceback' not in proc.stderr, proc.stderr
+    assert "error: Trying to set parameter 'gil_switch_interval_us' to '500'" in proc.stderr

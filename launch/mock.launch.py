@@ -52,10 +52,11 @@ ARGUMENTS: dict[str, tuple[str, list[str] | None, str]] = {
 }
 
 #: The package parameter YAMLs (config/) each executable starts with, in order. The
-#: composed mock suite runs on its own defaults (the robot model from the mock's scenario;
-#: balance_suite.yaml is the robot's: its `scenario: ''` is refused with mock:=true).
+#: composed mock suite takes balance_suite.yaml for the cycle thread's real-time settings
+#: (the launch's mock / scenario / record_dir come after it and win); its robot model and
+#: gains come from the mock's scenario, not balance.yaml.
 MOCK_CONFIG_FILES: dict[str, list[str]] = {
-    'balance_suite': [],
+    'balance_suite': ['balance_suite.yaml'],  # the cycle thread's real-time settings
     'hardware_bridge': [],
     'cop_estimator': ['cop_estimator.yaml'],
     'balance': ['balance.yaml'],

@@ -403,8 +403,9 @@ class WindowStats:
         if count <= 0:
             return 0, math.nan, math.nan, math.nan
         k = min(count, self._size)
-        idx = np.arange(n - k, n) % self._size
-        v = self._ring[idx]
+        lo, hi = (n - k) % self._size, n % self._size
+        ring = self._ring
+        v = ring[lo:hi].copy() if lo < hi else np.concatenate((ring[lo:], ring[:hi]))
         return count, float(v.mean()), float(np.percentile(v, 99)), float(v.max())
 
 

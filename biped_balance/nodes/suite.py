@@ -585,8 +585,11 @@ class BalanceSuite(Node):
         return refuse(reason) if reason else accept()
 
     def _publish_diagnostics(self) -> None:
+        # The rings of the cycle's statistics are read here (lock-free readers: numpy
+        # percentiles, ~0.1 ms each); only the cores' snapshots run in the cycle thread.
+        timing = self._timing_values()
         try:
-            statuses = self.gate.call(self._statuses)
+            statuses = self.gate.call(lambda: self._statuses(timing))
             self.bus_watch.update(*self.gate.call(self._bus_states))
         except TimeoutError as exc:
             statuses = [DiagnosticData(f'{self.get_fully_qualified_name()}: cycle', 2,
@@ -599,11 +602,15 @@ class BalanceSuite(Node):
             msg = diagnostic_array(self.bag_types, now, statuses)
             self.handoff.put(('diagnostics', stamp_ns_of(now), msg))
 
-    def _statuses(self) -> list[DiagnosticData]:
-        """Every status (runs in the cycle thread: the cores are not shared)."""
+    def _timing_values(self) -> tuple[tuple[str, Any], ...]:
+        """The cycle's timing over the last window (any thread: the rings are lock-free)."""
         _, lat_mean, lat_p99, lat_max = self.latency.summary()
-        values = (*loop_values(self.loop), ('sample_to_command_mean_us', lat_mean),
-                  ('sample_to_command_p99_us', lat_p99), ('sample_to_command_max_us', lat_max),
+        return (*loop_values(self.loop), ('sample_to_command_mean_us', lat_mean),
+                ('sample_to_command_p99_us', lat_p99), ('sample_to_command_max_us', lat_max))
+
+    def _statuses(self, timing: tuple[tuple[str, Any], ...]) -> list[DiagnosticData]:
+        """Every status (runs in the cycle thread: the cores are not shared)."""
+        values = (*timing,
                   ('dac_write', 'same cycle (bus read -> D/A write of its command)'),
                   ('handoff_dropped', self.handoff.dropped),
                   ('handoff_queued', len(self.handoff)),

@@ -23,6 +23,7 @@ from balance_controller.messages import (
 )
 from balance_controller.nodes.common import (
     CONTROL_QOS,
+    BusWatch,
     CoreGate,
     DeadlineLoop,
     Diagnostics,
@@ -253,6 +254,8 @@ class HardwareBridgeNode(Node):
         self.create_service(Trigger, '~/reset', lambda _req, res: reset_faults(
             self.gate, self.bridge, res))
         self.create_timer(1.0, self._publish_diagnostics)
+        buses = {b.name: f'{b.interface}/{b.channel}' for b in self.rig.config.layout.buses}
+        self.bus_watch = BusWatch(self.get_logger(), lambda name: buses.get(name, name))
         self.loop = DeadlineLoop(self._cycle, self.period_s, name='bridge-cycle',
                                  realtime_priority=self.realtime_priority,
                                  cpu_latency_us=self.cpu_latency_us,
@@ -263,6 +266,7 @@ class HardwareBridgeNode(Node):
         """Start the cycle thread."""
         self.gate.attached = True
         self.loop.start()
+        self._watch_buses()
         self.get_logger().info(
             f'cycle at {1 / self.period_s:.0f} Hz ({self.loop.granted}); buses '
             f'{[f"{b.interface}/{b.channel}" for b in self.rig.config.layout.buses]}'
@@ -328,8 +332,16 @@ class HardwareBridgeNode(Node):
         self._blocked_reason = (f'joint_commands has publishers other than {allowed}: '
                                 f'{", ".join(others)}' if others else '')
 
+    def _watch_buses(self) -> None:
+        try:
+            d = self.gate.call(self.bridge.diagnostics)
+        except TimeoutError:  # the cycle thread is not answering: /diagnostics says so
+            return
+        self.bus_watch.update(d.buses_up, d.last_error)
+
     def _publish_diagnostics(self) -> None:
         self._check_command_sources()
+        self._watch_buses()
         extra = (*loop_values(self.loop), ('publish_errors', self.publish_errors),
                  ('last_publish_error', self.last_publish_error),
                  ('commands_received', self.commands_received),

@@ -37,7 +37,8 @@ def _names(processes: list[dict]) -> list[str]:
 def test_mock_composed_is_one_suite_process_with_the_mock(mock) -> None:
     (suite,) = _graph(mock)
     assert suite['executable'] == 'balance_suite'
-    assert suite['parameters'] == [{'mock': True}]
+    # the robot's real-time settings first (SCHED_FIFO, CPU latency), the mock after: it wins
+    assert suite['parameters'] == [CONFIG / 'balance_suite.yaml', {'mock': True}]
     assert suite['ros_arguments'] == ['--log-level', 'info']
 
 

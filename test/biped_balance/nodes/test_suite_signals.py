@@ -22,13 +22,15 @@ import pytest
 REPO = Path(__file__).resolve().parents[3]
 
 
-def run_and_signal(tmp_path: Path, signum: int) -> tuple[int, str, dict]:
-    log = tmp_path / 'bus.json'
+def run_suite(tmp_path: Path, params: list[str], signum: int = signal.SIGINT,
+              run_s: float = 0.0) -> tuple[int, str, str]:
+    """Start the suite executable, wait for its cycle, run run_s, send signum.
+
+    Returns:
+        (exit code, stderr when the cycle had started, the whole stderr).
+    """
     env = dict(os.environ, PYTHONPATH=f'{REPO}{os.pathsep}{os.environ.get("PYTHONPATH", "")}')
-    cmd = [sys.executable, '-m', 'biped_balance.nodes.suite', '--ros-args',
-           '-p', 'mock:=true', '-p', 'scenario:=pilot-slope', '-p', 'publish_rate_hz:=100.0',
-           '-p', f'bus_log:={log}', '-p', 'composed_command_timeout_s:=0.5',
-           '-p', 'max_clock_step_s:=0.5']
+    cmd = [sys.executable, '-m', 'biped_balance.nodes.suite', '--ros-args', *params]
     err_path = tmp_path / 'stderr.txt'
     with err_path.open('w') as err:
         proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=err)
@@ -38,14 +40,24 @@ def run_and_signal(tmp_path: Path, signum: int) -> tuple[int, str, dict]:
                 assert proc.poll() is None, err_path.read_text()
                 assert time.monotonic() < deadline, 'the suite did not start'
                 time.sleep(0.1)
-            time.sleep(3.0)  # INIT -> HOLD: torque on the D/A board
+            at_start = err_path.read_text()
+            time.sleep(run_s)
             proc.send_signal(signum)
             code = proc.wait(timeout=30.0)
         finally:
             if proc.poll() is None:
                 proc.kill()
                 proc.wait()
-    return code, err_path.read_text(), json.loads(log.read_text())
+    return code, at_start, err_path.read_text()
+
+
+def run_and_signal(tmp_path: Path, signum: int) -> tuple[int, str, dict]:
+    log = tmp_path / 'bus.json'
+    code, _, stderr = run_suite(tmp_path, [
+        '-p', 'mock:=true', '-p', 'scenario:=pilot-slope', '-p', 'publish_rate_hz:=100.0',
+        '-p', f'bus_log:={log}', '-p', 'composed_command_timeout_s:=0.5',
+        '-p', 'max_clock_step_s:=0.5'], signum, run_s=3.0)  # INIT -> HOLD: torque on
+    return code, stderr, json.loads(log.read_text())
 
 
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
@@ -67,29 +79,12 @@ def test_signal_exits_zero_without_traceback_zero_torque_frames_last(tmp_path, s
 
 def test_a_bus_that_cannot_be_opened_is_logged_at_start_not_only_at_exit(tmp_path):
     """On the robot PC without can0 the suite says so at once (it keeps retrying)."""
-    env = dict(os.environ, PYTHONPATH=f'{REPO}{os.pathsep}{os.environ.get("PYTHONPATH", "")}')
-    cmd = [sys.executable, '-m', 'biped_balance.nodes.suite', '--ros-args',
-           '--params-file', str(REPO / 'config' / 'balance.yaml'),
-           '-p', 'interface:=socketcan', '-p', 'channel:=nosuchcan7', '-p', 'cpu_latency_us:=-1']
-    err_path = tmp_path / 'stderr.txt'
-    with err_path.open('w') as err:
-        proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=err)
-        try:
-            deadline = time.monotonic() + 60.0
-            while 'composed cycle at' not in err_path.read_text():
-                assert proc.poll() is None, err_path.read_text()
-                assert time.monotonic() < deadline, 'the suite did not start'
-                time.sleep(0.1)
-            text = err_path.read_text()  # before any signal: logged at start
-            proc.send_signal(signal.SIGINT)
-            code = proc.wait(timeout=30.0)
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
+    code, text, stderr = run_suite(tmp_path, [
+        '--params-file', str(REPO / 'config' / 'balance.yaml'), '-p', 'interface:=socketcan',
+        '-p', 'channel:=nosuchcan7', '-p', 'cpu_latency_us:=-1'])
     assert 'bus socketcan/nosuchcan7 is down (' in text and 'open failed' in text, text
     assert text.index('is down') < text.index('composed cycle at')
-    assert code == 0 and 'Traceback' not in err_path.read_text()
+    assert code == 0 and 'Traceback' not in stderr
 
 
 def test_a_parameter_of_the_wrong_type_is_one_error_line_and_exit_1():

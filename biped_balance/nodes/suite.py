@@ -89,6 +89,7 @@ from hardware_bridge.nodes.bridge_node import (
     declare_bridge,
     raw_stamp_ns,
     shutdown_cycles,
+    stopped_line,
     tare,
     upstream_faults,
 )
@@ -298,7 +299,7 @@ class BalanceSuite(Node):
                                  before=lambda: self.bridge.open(time.monotonic()),
                                  after=self._shutdown)
         self.drainer = Drainer(self.handoff, self._publish, name='suite-publish')
-        buses = {b.name: self._bus_name(b) for b in layout.buses}
+        buses = {b.name: self.rig.bus_label(b) for b in layout.buses}
         self.bus_watch = BusWatch(self.get_logger(), lambda name: buses.get(name, name))
 
     def _make_publishers(self) -> dict[str, Any]:
@@ -341,18 +342,13 @@ class BalanceSuite(Node):
         self.get_logger().info(
             f'composed cycle at {1 / self.period_s:.0f} Hz ({self.loop.granted}); topics at '
             f'{self.rate.rate_hz:.0f} Hz; buses '
-            f'{[self._bus_name(b) for b in self.rig.config.layout.buses]}'
+            f'{[self.rig.bus_label(b) for b in self.rig.config.layout.buses]}'
             + (f'; mock robot in-process (scenario {self.scenario or "from file"})'
                if self.rig.mock else ''))
 
     def _bus_states(self) -> tuple[dict[str, bool], str]:
         d = self.bridge.diagnostics()
         return d.buses_up, d.last_error
-
-    def _bus_name(self, bus: Any) -> str:
-        if self.rig.mock is not None:
-            return f'virtual/{self.rig.channel_of(bus)}'
-        return f'{bus.interface}/{bus.channel}'
 
     def stop(self) -> None:
         """Stop the cycle (the bridge's zero-torque shutdown cycles), publisher, buses."""
@@ -368,11 +364,7 @@ class BalanceSuite(Node):
             self.sniffer.drain()
             self._write_bus_log()
             self.sniffer.close()
-        d = self.bridge.diagnostics()
-        self.get_logger().info(
-            f'stopped: {self.loop.cycles} cycles, {self.loop.overruns} overruns; shutdown '
-            f'sent {d.shutdown_frames_sent} zero-torque frames'
-            + (f' ({d.shutdown_error})' if d.shutdown_error else ''))
+        self.get_logger().info(stopped_line(self.loop, self.bridge))
 
     def run_info(self) -> dict[str, Any]:
         """The run description published once on run_info (and the bag's custom_data)."""

@@ -118,6 +118,14 @@ def bridge_status(name: str, bridge: BridgeCore, out: BridgeOutputs | None,
                           values=tuple(values))
 
 
+def stopped_line(loop: Any, bridge: BridgeCore) -> str:
+    """The log line of a stopped cycle: cycles, overruns, the zero-torque frames sent."""
+    d = bridge.diagnostics()
+    return (f'stopped: {loop.cycles} cycles, {loop.overruns} overruns; shutdown sent '
+            f'{d.shutdown_frames_sent} zero-torque frames'
+            + (f' ({d.shutdown_error})' if d.shutdown_error else ''))
+
+
 def declare_bridge(node: Node) -> dict[str, Any]:
     """Declare the bridge's configuration parameters (read-only) and return their values."""
     return {
@@ -254,7 +262,7 @@ class HardwareBridgeNode(Node):
         self.create_service(Trigger, '~/reset', lambda _req, res: reset_faults(
             self.gate, self.bridge, res))
         self.create_timer(1.0, self._publish_diagnostics)
-        buses = {b.name: f'{b.interface}/{b.channel}' for b in self.rig.config.layout.buses}
+        buses = {b.name: self.rig.bus_label(b) for b in self.rig.config.layout.buses}
         self.bus_watch = BusWatch(self.get_logger(), lambda name: buses.get(name, name))
         self.loop = DeadlineLoop(self._cycle, self.period_s, name='bridge-cycle',
                                  realtime_priority=self.realtime_priority,
@@ -269,7 +277,7 @@ class HardwareBridgeNode(Node):
         self._watch_buses()
         self.get_logger().info(
             f'cycle at {1 / self.period_s:.0f} Hz ({self.loop.granted}); buses '
-            f'{[f"{b.interface}/{b.channel}" for b in self.rig.config.layout.buses]}'
+            f'{[self.rig.bus_label(b) for b in self.rig.config.layout.buses]}'
             f'{"; mock robot in-process" if self.rig.mock else ""}')
 
     def stop(self) -> None:
@@ -277,6 +285,7 @@ class HardwareBridgeNode(Node):
         self.loop.stop()
         self.gate.attached = False
         self.rig.close()
+        self.get_logger().info(stopped_line(self.loop, self.bridge))
 
     # -- cycle thread ---------------------------------------------------------------------
 
@@ -286,7 +295,10 @@ class HardwareBridgeNode(Node):
         if cmd is not None:
             self._pending_command = None
             self.bridge.set_command(*cmd)
-        self.rig.mock_cycle(now_s)
+        if self.rig.mock is not None:
+            # the simulated boards first (hardware's time): the sample is stamped at the read
+            self.rig.mock_cycle(now_s)
+            now_s = time.monotonic()
         out = self.bridge.cycle(now_s)
         self._last_out = out
         if self.rate.due(now_s):

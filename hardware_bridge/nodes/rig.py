@@ -125,6 +125,12 @@ class Rig:
             self.mock.cycle(last + i * period)
         self.mock.cycle(t)
 
+    def bus_label(self, bus: BusConfig) -> str:
+        """The bus as the logs name it: 'socketcan/can0', or 'virtual/<private channel>'."""
+        if self.mock is not None:
+            return f'virtual/{self.channel_of(bus)}'
+        return f'{bus.interface}/{bus.channel}'
+
     def channel_of(self, bus: BusConfig) -> str:
         """The python-can channel a bus of the layout is opened on (private with a mock)."""
         return self.prefix + bus.channel if self.mock is not None else bus.channel

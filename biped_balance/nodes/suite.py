@@ -516,6 +516,7 @@ class BalanceSuite(Node):
             with h:
                 h.publish_raw(data)
         if self.bag is not None:
+            time.sleep(0)  # offer the GIL to the cycle thread between the two halves
             self.bag.write_many(ns, items)
         self._publish_transitions()
 
@@ -579,7 +580,10 @@ class BalanceSuite(Node):
     def _publish_diagnostics(self) -> None:
         # The rings of the cycle's statistics are read here (lock-free readers: numpy
         # percentiles, ~0.1 ms each); only the cores' snapshots run in the cycle thread.
+        # Between the steps the GIL is offered (sleep(0)): a cycle thread waking meanwhile
+        # starts at once instead of waiting for this thread's switch interval (5 ms).
         timing = self._timing_values()
+        time.sleep(0)
         try:
             statuses = self.gate.call(lambda: self._statuses(timing))
             self.bus_watch.update(*self.gate.call(self._bus_states))
@@ -589,7 +593,9 @@ class BalanceSuite(Node):
         if self.sniffer is not None:
             self.sniffer.drain()
         now = time.monotonic()
+        time.sleep(0)
         self.diagnostics.publish(now, statuses)
+        time.sleep(0)
         if self.bag is not None:  # the publisher thread owns the bag: hand it over
             msg = diagnostic_array(self.bag_types, now, statuses)
             self.handoff.put(('diagnostics', stamp_ns_of(now), msg))
@@ -597,6 +603,7 @@ class BalanceSuite(Node):
     def _timing_values(self) -> tuple[tuple[str, Any], ...]:
         """The cycle's timing over the last window (any thread: the rings are lock-free)."""
         _, lat_mean, lat_p99, lat_max = self.latency.summary()
+        time.sleep(0)  # offer the GIL to the cycle thread (see _publish_diagnostics)
         return (*loop_values(self.loop), ('sample_to_command_mean_us', lat_mean),
                 ('sample_to_command_p99_us', lat_p99), ('sample_to_command_max_us', lat_max))
 

@@ -516,7 +516,6 @@ class BalanceSuite(Node):
             with h:
                 h.publish_raw(data)
         if self.bag is not None:
-            time.sleep(0)  # offer the GIL to the cycle thread between the two halves
             self.bag.write_many(ns, items)
         self._publish_transitions()
 
@@ -580,8 +579,10 @@ class BalanceSuite(Node):
     def _publish_diagnostics(self) -> None:
         # The rings of the cycle's statistics are read here (lock-free readers: numpy
         # percentiles, ~0.1 ms each); only the cores' snapshots run in the cycle thread.
-        # Between the steps the GIL is offered (sleep(0)): a cycle thread waking meanwhile
-        # starts at once instead of waiting for this thread's switch interval (5 ms).
+        # Between the steps the GIL is offered (sleep(0): 50-100 µs of wall time, the timer
+        # slack, no CPU): a cycle thread waking meanwhile starts at once instead of waiting
+        # for this thread's switch interval (5 ms). Not in the 1 kHz publisher: there the
+        # gap would push its work towards the next deadline.
         timing = self._timing_values()
         time.sleep(0)
         try:

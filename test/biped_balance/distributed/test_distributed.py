@@ -147,8 +147,9 @@ def test_sample_to_command_latency_in_cycles_is_measured(
 
     The bridge process runs under bench/ros_loop.py's recorder (as the benchmark does):
     after every cycle that sent torque it keeps now - the command's stamp, the stamp
-    being the bus read of the sample (after the in-process mock's boards). In cycles of 1 ms: how many samples
-    old the torque on the motors is (printed and documented in docs/ros-launch.md).
+    being the bus read of the sample (after the in-process mock's boards). In cycles of
+    1 ms: how many samples old the torque on the motors is (printed and documented in
+    docs/ros-launch.md).
     """
     g = ros_loop.Graph('distributed', tmp_path, env=ros_loop.dds_env(base=dict(os.environ)),
                        recorded=True, distributed_timeout_s=TEST_TIMEOUT_S,

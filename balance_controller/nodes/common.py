@@ -664,6 +664,21 @@ def create_publishers(node: Node, names: Sequence[str]) -> dict[str, Any]:
     return pubs
 
 
+def declare_realtime(node: Node) -> tuple[int, int]:
+    """Declare a cycle thread's real-time settings (read-only); return their values.
+
+    Returns:
+        (`realtime_priority`: SCHED_FIFO priority, 0 = none; `cpu_latency_us`: the PM QoS
+        CPU wake-up latency held while the cycle runs, -1 = not asked).
+    """
+    priority = declare(node, 'realtime_priority', 0, 'SCHED_FIFO priority of the cycle '
+                       'thread (0 = none)', '', 0, 99, read_only=True)
+    latency = declare(node, 'cpu_latency_us', -1, 'CPU wake-up latency held while the cycle '
+                      'runs (/dev/cpu_dma_latency, PM QoS; -1 = not asked)', 'µs', -1, 10000,
+                      read_only=True)
+    return priority, latency
+
+
 def finite_refusal(params: Sequence[Any]) -> str | None:
     """Why a parameter change must be refused for a non-finite number (None if all finite)."""
     for p in params:

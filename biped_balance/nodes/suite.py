@@ -63,6 +63,7 @@ from balance_controller.nodes.common import (
     accept,
     create_publishers,
     declare,
+    declare_realtime,
     executor_kind,
     freeze_heap,
     level_of,
@@ -178,12 +179,7 @@ class BalanceSuite(Node):
                                 'its first run)', read_only=True)
         self.record_dir = declare(self, 'record_dir', '', "record an MCAP bag in a new "
                                   "directory under this one ('' = off)", read_only=True)
-        self.realtime_priority = declare(self, 'realtime_priority', 0, 'SCHED_FIFO priority '
-                                         'of the cycle thread (0 = none)', '', 0, 99,
-                                         read_only=True)
-        self.cpu_latency_us = declare(self, 'cpu_latency_us', -1, 'CPU wake-up latency held '
-                                      'while the cycle runs (/dev/cpu_dma_latency, PM QoS; '
-                                      '-1 = not asked)', 'µs', -1, 10000, read_only=True)
+        self.realtime_priority, self.cpu_latency_us = declare_realtime(self)
         self.handoff_capacity = declare(self, 'handoff_capacity', 256, 'hand-off queue '
                                         'length (cycles)', '', 1, 100000, read_only=True)
         self.bus_log = declare(self, 'bus_log', '', "test aid: with the mock, write the "

@@ -30,6 +30,7 @@ from balance_controller.nodes.common import (
     RateGate,
     create_publishers,
     declare,
+    declare_realtime,
     freeze_heap,
     level_of,
     log_dds_environment,
@@ -219,12 +220,7 @@ class HardwareBridgeNode(Node):
                                     'virtual bus in this process', read_only=True)
         self.mock_config_file = declare(self, 'mock_config_file', 'mock_hardware.yaml',
                                         'mock parameter YAML', read_only=True)
-        self.realtime_priority = declare(self, 'realtime_priority', 0, 'SCHED_FIFO priority '
-                                         'of the cycle thread (0 = none)', '', 0, 99,
-                                         read_only=True)
-        self.cpu_latency_us = declare(self, 'cpu_latency_us', -1, 'CPU wake-up latency held '
-                                      'while the cycle runs (/dev/cpu_dma_latency, PM QoS; '
-                                      '-1 = not asked)', 'µs', -1, 10000, read_only=True)
+        self.realtime_priority, self.cpu_latency_us = declare_realtime(self)
         self.switch_interval_us = declare(
             self, 'gil_switch_interval_us', SWITCH_INTERVAL_US, "Python's thread switch "
             'interval (sys.setswitchinterval, set by the executable): how long the executor '

@@ -605,14 +605,15 @@ class BusWatch:
 
     Args:
         logger: an rclpy logger.
-        describe: bus name -> how to name it in the log (e.g. 'socketcan/can0').
+        labels: bus name -> how to name it in the log (e.g. 'socketcan/can0'); a bus
+            without one is named as is.
         repeat: updates between two reports of a bus that stays down.
     """
 
-    def __init__(self, logger: Any, describe: Callable[[str], str] = str,
+    def __init__(self, logger: Any, labels: Mapping[str, str] | None = None,
                  repeat: int = 30) -> None:
         self.logger = logger
-        self.describe = describe
+        self.labels = dict(labels or {})
         self.repeat = repeat
         self._down_for: dict[str, int] = {}
 
@@ -621,12 +622,12 @@ class BusWatch:
         for name, up in buses_up.items():
             if up:
                 if self._down_for.pop(name, None) is not None:
-                    self.logger.info(f'bus {self.describe(name)} is up again')
+                    self.logger.info(f'bus {self.labels.get(name, name)} is up again')
                 continue
             n = self._down_for.get(name, 0)
             if n % self.repeat == 0:
                 self.logger.error(
-                    f'bus {self.describe(name)} is down ({last_error or "not opened"}): '
+                    f'bus {self.labels.get(name, name)} is down ({last_error or "not opened"}): '
                     'no sensor data, torque off; the bridge keeps trying to reopen it')
             self._down_for[name] = n + 1
 

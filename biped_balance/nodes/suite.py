@@ -93,6 +93,7 @@ from hardware_bridge.nodes.bridge_node import (
     stopped_line,
     tare,
     upstream_faults,
+    watch_buses,
 )
 from hardware_bridge.nodes.mock_node import mock_status
 from hardware_bridge.nodes.rig import Rig
@@ -295,8 +296,7 @@ class BalanceSuite(Node):
                                  before=lambda: self.bridge.open(time.monotonic()),
                                  after=self._shutdown)
         self.drainer = Drainer(self.handoff, self._publish, name='suite-publish')
-        buses = {b.name: self.rig.bus_label(b) for b in layout.buses}
-        self.bus_watch = BusWatch(self.get_logger(), lambda name: buses.get(name, name))
+        self.bus_watch = BusWatch(self.get_logger(), self.rig.bus_labels())
 
     def _make_publishers(self) -> dict[str, Any]:
         """A publisher per topic on the node that owns it (serialised bytes are published)."""
@@ -334,17 +334,13 @@ class BalanceSuite(Node):
         self.gate.attached = True
         self.drainer.start()
         self.loop.start()
-        self.bus_watch.update(*self.gate.call(self._bus_states))
+        watch_buses(self.gate, self.bridge, self.bus_watch)
         self.get_logger().info(
             f'composed cycle at {1 / self.period_s:.0f} Hz ({self.loop.granted}); topics at '
             f'{self.rate.rate_hz:.0f} Hz; buses '
             f'{[self.rig.bus_label(b) for b in self.rig.config.layout.buses]}'
             + (f'; mock robot in-process (scenario {self.scenario or "from file"})'
                if self.rig.mock else ''))
-
-    def _bus_states(self) -> tuple[dict[str, bool], str]:
-        d = self.bridge.diagnostics()
-        return d.buses_up, d.last_error
 
     def stop(self) -> None:
         """Stop the cycle (the bridge's zero-torque shutdown cycles), publisher, buses."""
@@ -583,10 +579,10 @@ class BalanceSuite(Node):
         time.sleep(0)
         try:
             statuses = self.gate.call(lambda: self._statuses(timing))
-            self.bus_watch.update(*self.gate.call(self._bus_states))
         except TimeoutError as exc:
             statuses = [DiagnosticData(f'{self.get_fully_qualified_name()}: cycle', 2,
                                        f'cycle thread not answering: {exc}')]
+        watch_buses(self.gate, self.bridge, self.bus_watch)
         if self.sniffer is not None:
             self.sniffer.drain()
         now = time.monotonic()

@@ -119,6 +119,15 @@ def bridge_status(name: str, bridge: BridgeCore, out: BridgeOutputs | None,
                           values=tuple(values))
 
 
+def watch_buses(gate: CoreGate, bridge: BridgeCore, watch: BusWatch) -> None:
+    """Log the bridge's buses that went down or came back (its state read in its thread)."""
+    try:
+        d = gate.call(bridge.diagnostics)
+    except TimeoutError:  # the cycle thread is not answering: /diagnostics says so
+        return
+    watch.update(d.buses_up, d.last_error)
+
+
 def stopped_line(loop: Any, bridge: BridgeCore) -> str:
     """The log line of a stopped cycle: cycles, overruns, the zero-torque frames sent."""
     d = bridge.diagnostics()
@@ -258,8 +267,7 @@ class HardwareBridgeNode(Node):
         self.create_service(Trigger, '~/reset', lambda _req, res: reset_faults(
             self.gate, self.bridge, res))
         self.create_timer(1.0, self._publish_diagnostics)
-        buses = {b.name: self.rig.bus_label(b) for b in self.rig.config.layout.buses}
-        self.bus_watch = BusWatch(self.get_logger(), lambda name: buses.get(name, name))
+        self.bus_watch = BusWatch(self.get_logger(), self.rig.bus_labels())
         self.loop = DeadlineLoop(self._cycle, self.period_s, name='bridge-cycle',
                                  realtime_priority=self.realtime_priority,
                                  cpu_latency_us=self.cpu_latency_us,
@@ -270,7 +278,7 @@ class HardwareBridgeNode(Node):
         """Start the cycle thread."""
         self.gate.attached = True
         self.loop.start()
-        self._watch_buses()
+        watch_buses(self.gate, self.bridge, self.bus_watch)
         self.get_logger().info(
             f'cycle at {1 / self.period_s:.0f} Hz ({self.loop.granted}); buses '
             f'{[self.rig.bus_label(b) for b in self.rig.config.layout.buses]}'
@@ -340,16 +348,9 @@ class HardwareBridgeNode(Node):
         self._blocked_reason = (f'joint_commands has publishers other than {allowed}: '
                                 f'{", ".join(others)}' if others else '')
 
-    def _watch_buses(self) -> None:
-        try:
-            d = self.gate.call(self.bridge.diagnostics)
-        except TimeoutError:  # the cycle thread is not answering: /diagnostics says so
-            return
-        self.bus_watch.update(d.buses_up, d.last_error)
-
     def _publish_diagnostics(self) -> None:
         self._check_command_sources()
-        self._watch_buses()
+        watch_buses(self.gate, self.bridge, self.bus_watch)
         extra = (*loop_values(self.loop), ('publish_errors', self.publish_errors),
                  ('last_publish_error', self.last_publish_error),
                  ('commands_received', self.commands_received),

@@ -125,6 +125,10 @@ class Rig:
             self.mock.cycle(last + i * period)
         self.mock.cycle(t)
 
+    def bus_labels(self) -> dict[str, str]:
+        """Every bus of the layout: its name -> `bus_label`."""
+        return {b.name: self.bus_label(b) for b in self.config.layout.buses}
+
     def bus_label(self, bus: BusConfig) -> str:
         """The bus as the logs name it: 'socketcan/can0', or 'virtual/<private channel>'."""
         if self.mock is not None:

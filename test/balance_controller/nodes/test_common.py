@@ -177,7 +177,7 @@ def test_bus_watch_logs_a_bus_going_down_at_once_again_while_down_and_back_up(ro
             self.lines.append(('info', text))
 
     log = Log()
-    watch = BusWatch(log, lambda name: f'socketcan/{name}', repeat=3)
+    watch = BusWatch(log, {'can0': 'socketcan/can0'}, repeat=3)
     watch.update({'can0': True}, '')
     assert log.lines == []
     watch.update({'can0': False}, 'can0: open failed: OSError: [Errno 19] No such device')

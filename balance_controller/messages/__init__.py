@@ -1,5 +1,13 @@
-"""Message conversion written once (rosbags or rclpy classes) and the topic table as data."""
+"""Message conversion written once (rosbags or rclpy classes), CDR encoders, the topic table."""
 
+from balance_controller.messages.cdr import (
+    FieldsEncoder,
+    Float64MultiArrayEncoder,
+    JointStateEncoder,
+    Vector3LikeEncoder,
+    WrenchStampedEncoder,
+    stamp_ns_of,
+)
 from balance_controller.messages.conversion import (
     DIAG_ERROR,
     DIAG_OK,
@@ -59,9 +67,14 @@ __all__ = [
     'TOPICS',
     'TOPIC_BY_NAME',
     'DiagnosticData',
+    'FieldsEncoder',
+    'Float64MultiArrayEncoder',
+    'JointStateEncoder',
     'JointStateFields',
     'MessageTypes',
     'TopicSpec',
+    'Vector3LikeEncoder',
+    'WrenchStampedEncoder',
     'bag_topic_name',
     'cop_points',
     'diagnostic_array',
@@ -86,6 +99,7 @@ __all__ = [
     'split_stamp_ns',
     'stamp',
     'stamp_ns',
+    'stamp_ns_of',
     'string',
     'time_ns',
     'time_s',

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import struct
 import sys
 from array import array
@@ -468,10 +467,3 @@ class BagWriter:
         tmp.replace(self.path / 'metadata.yaml')
         self._meta_dirty = False
 
-
-def stamp_ns_of(t_s: float) -> int:
-    """Integer nanoseconds of a time in seconds (rounded, as the message stamps)."""
-    if not math.isfinite(t_s):
-        msg = f'a stamp must be finite, got {t_s}'
-        raise ValueError(msg)
-    return round(t_s * 1e9)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import struct
+from types import SimpleNamespace
 
 import pytest
 from hypothesis import given
@@ -10,20 +12,23 @@ from hypothesis import strategies as st
 from rosbags.typesys import Stores, get_typestore
 
 from balance_controller.messages import (
-    float64_multi_array,
-    joint_state,
-    point_stamped,
-    rosbags_types,
-    vector3_stamped,
-    wrench_stamped,
-)
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
-from biped_balance.recording import (
+    FieldsEncoder,
     Float64MultiArrayEncoder,
     JointStateEncoder,
     Vector3LikeEncoder,
     WrenchStampedEncoder,
+    float64_multi_array,
+    float64_multi_array_from,
+    joint_state,
+    joint_state_from,
+    point_stamped,
+    rosbags_types,
+    stamp_ns_of,
+    vector3_stamped,
+    wrench_stamped,
+    wrench_stamped_from,
 )
+from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 TYPES = rosbags_types(STORE)
@@ -95,3 +100,61 @@ def test_comma_in_a_label_refused() -> None:
 def test_unsupported_joint_state_layout_refused() -> None:
     with pytest.raises(ValueError, match='unsupported array lengths'):
         JointStateEncoder(JOINT_NAMES, 0, 6, 0)
+
+
+stamps_s = st.floats(min_value=0.0, max_value=2.0**31 - 1.0)
+
+
+@given(t=stamps_s, frame=frames, data=st.data())
+def test_fields_encoder_is_the_builders_serialised(t, frame, data) -> None:
+    """FieldsEncoder(x) == serialize_cdr(*_from(x)): same stamp rounding, same layout."""
+    def vec(n: int) -> tuple[float, ...]:
+        return tuple(data.draw(st.lists(floats, min_size=n, max_size=n)))
+
+    enc = FieldsEncoder()
+    js = SimpleNamespace(stamp_s=t, frame_id=frame, name=JOINT_NAMES, position=vec(6),
+                         velocity=vec(6), effort=vec(6))
+    wr = SimpleNamespace(stamp_s=t, frame_id=frame, force=vec(3), torque=vec(3))
+    cells = SimpleNamespace(labels=CELL_NAMES, data=vec(8))
+    assert enc.joint_state(js) == ser(joint_state_from(TYPES, js), 'sensor_msgs/msg/JointState')
+    assert enc.wrench_stamped(wr) == ser(wrench_stamped_from(TYPES, wr),
+                                         'geometry_msgs/msg/WrenchStamped')
+    assert enc.float64_multi_array(cells) == ser(float64_multi_array_from(TYPES, cells),
+                                                 'std_msgs/msg/Float64MultiArray')
+
+
+def test_fields_encoder_follows_a_changed_layout_and_bounds_its_cache() -> None:
+    enc = FieldsEncoder()
+    for k in range(3 * FieldsEncoder.MAX_LAYOUTS):
+        frame = f'frame{k}'
+        wr = SimpleNamespace(stamp_s=1.5, frame_id=frame, force=(1.0, 2.0, 3.0),
+                             torque=(4.0, 5.0, 6.0))
+        assert enc.wrench_stamped(wr) == ser(wrench_stamped_from(TYPES, wr),
+                                             'geometry_msgs/msg/WrenchStamped')
+        assert len(enc._wrenches) <= FieldsEncoder.MAX_LAYOUTS
+    names = JOINT_NAMES[:2]
+    js = SimpleNamespace(stamp_s=2.0, frame_id='', name=list(names), position=(0.1, 0.2),
+                         velocity=(0.3, 0.4), effort=(0.5, 0.6))
+    assert enc.joint_state(js) == ser(joint_state_from(TYPES, js), 'sensor_msgs/msg/JointState')
+
+
+def test_fields_encoder_refuses_what_the_builders_refuse() -> None:
+    enc = FieldsEncoder()
+    for t in (math.nan, math.inf):
+        wr = SimpleNamespace(stamp_s=t, frame_id='x', force=(0.0,) * 3, torque=(0.0,) * 3)
+        with pytest.raises(ValueError, match='finite'):
+            enc.wrench_stamped(wr)
+    with pytest.raises(ValueError, match='commas'):
+        enc.float64_multi_array(SimpleNamespace(labels=('a,b',), data=(1.0,)))
+    with pytest.raises(struct.error):  # 8 labels, 7 values
+        enc.float64_multi_array(SimpleNamespace(labels=CELL_NAMES, data=(1.0,) * 7))
+    with pytest.raises(struct.error):  # beyond builtin_interfaces/Time's int32 seconds
+        enc.wrench_stamped(SimpleNamespace(stamp_s=2.0**31, frame_id='x', force=(0.0,) * 3,
+                                           torque=(0.0,) * 3))
+
+
+def test_stamp_ns_of_rounds_to_the_nearest_ns_and_refuses_non_finite() -> None:
+    assert stamp_ns_of(1.0000000004) == 1_000_000_000
+    assert stamp_ns_of(1.0000000006) == 1_000_000_001
+    with pytest.raises(ValueError, match='finite'):
+        stamp_ns_of(math.nan)

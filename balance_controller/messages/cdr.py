@@ -1,12 +1,15 @@
-"""Fast CDR encoders of the fixed-layout bag messages (byte-equal to rosbags' serialize_cdr).
+"""Fast CDR encoders of the fixed-layout 1 kHz messages (byte-equal to rosbags' and rclpy's).
 
-rosbags' `serialize_cdr` walks the message object field by field (~2-8 us a message here);
-at 1 kHz with a dozen topics that alone would use most of the lockstep tick. The layouts of
-the sensor topics are fixed for a run (same joint names, frame ids, array lengths), so each
-encoder here precompiles its message into one `struct.Struct`: the constant parts (frame
-id, names, counts, alignment padding) are baked in once, a message is one `pack` of the
-stamp and the numbers. Tests check every encoder byte for byte against `serialize_cdr` of
-the `balance_controller.messages` builders.
+rosbags' `serialize_cdr` walks the message object field by field (~2-8 us a message here),
+and rclpy builds a message object and serialises it in C; at 1 kHz with a dozen topics that
+alone would use most of the cycle. The layouts of the sensor topics are fixed for a run
+(same joint names, frame ids, array lengths), so each encoder here precompiles its message
+into one `struct.Struct`: the constant parts (frame id, names, counts, alignment padding)
+are baked in once, a message is one `pack` of the stamp and the numbers. The bytes go to a
+bag (the lockstep runner, the suite) or to rclpy's `Publisher.publish(bytes)` (the suite,
+the standalone bridge). Tests check every encoder byte for byte against `serialize_cdr` of
+the `balance_controller.messages` builders, and `FieldsEncoder` against
+`rclpy.serialization.serialize_message` (test/hardware_bridge/nodes).
 
 CDR here is what ROS 2 stores in bags: XCDR1 little endian, a 4-byte encapsulation header
 (00 01 00 00), every primitive aligned to its size relative to the end of that header,
@@ -15,9 +18,10 @@ strings as uint32 length (NUL included) + bytes + NUL, sequences as uint32 count
 
 from __future__ import annotations
 
+import math
 import struct
 from collections.abc import Sequence
-from typing import Final
+from typing import Any, Final
 
 #: Encapsulation header of little-endian plain CDR.
 CDR_HEADER: Final[bytes] = b'\x00\x01\x00\x00'
@@ -80,11 +84,6 @@ def _start() -> _Layout:
     lay.var('i', 4)   # header.stamp.sec
     lay.var('I', 4)   # header.stamp.nanosec
     return lay
-
-
-def split_stamp_ns(stamp_ns: int) -> tuple[int, int]:
-    """(sec, nanosec) of a time in integer nanoseconds (0 <= nanosec < 1e9)."""
-    return divmod(stamp_ns, _NS_PER_S)
 
 
 class JointStateEncoder:
@@ -222,3 +221,75 @@ class Float64MultiArrayEncoder:
     def encode(self, data: Sequence[float]) -> bytes:
         """CDR bytes of one array (len(data) must be the number of labels)."""
         return self._pack(self._c, *data)
+
+
+
+def stamp_ns_of(t_s: float) -> int:
+    """Integer nanoseconds of a time in seconds (rounded, as the message stamps).
+
+    The rounding of `conversion.split_stamp`: the encoders given this make the stamp the
+    builders make.
+
+    Raises:
+        ValueError: a non-finite time.
+    """
+    if not math.isfinite(t_s):
+        msg = f'a stamp must be finite, got {t_s}'
+        raise ValueError(msg)
+    return round(t_s * _NS_PER_S)
+
+
+class FieldsEncoder:
+    """CDR bytes of the field objects the `*_from` builders of `conversion` take.
+
+    `joint_state(data)` is the bytes of `joint_state_from(types, data)` serialised, and so
+    on (stamps through `stamp_ns_of`). The encoder of each constant layout (names, frame
+    id, labels, array lengths) is compiled on first use and kept: at most `MAX_LAYOUTS`
+    per message type, then the cache starts again.
+
+    Raises (from the methods):
+        ValueError: a non-finite stamp, a comma in a label, a JointState layout the
+            encoder does not support; struct.error: a stamp outside int32 seconds, a value
+            that is not a number, a data length other than the labels'.
+    """
+
+    #: Layouts kept per message type.
+    MAX_LAYOUTS: Final[int] = 8
+
+    def __init__(self) -> None:
+        self._joint_states: dict[tuple, JointStateEncoder] = {}
+        self._wrenches: dict[str, WrenchStampedEncoder] = {}
+        self._arrays: dict[tuple[str, ...], Float64MultiArrayEncoder] = {}
+
+    def joint_state(self, data: Any) -> bytes:
+        """sensor_msgs/JointState of an object with stamp_s, frame_id, name, position, ..."""
+        pos, vel, eff = data.position, data.velocity, data.effort
+        key = (data.frame_id, tuple(data.name), len(pos), len(vel), len(eff))
+        enc = self._joint_states.get(key)
+        if enc is None:
+            enc = _keep(self._joint_states, key,
+                        JointStateEncoder(key[1], *key[2:], frame_id=key[0]))
+        return enc.encode(stamp_ns_of(data.stamp_s), pos, vel, eff)
+
+    def wrench_stamped(self, data: Any) -> bytes:
+        """geometry_msgs/WrenchStamped of an object with stamp_s, frame_id, force, torque."""
+        enc = self._wrenches.get(data.frame_id)
+        if enc is None:
+            enc = _keep(self._wrenches, data.frame_id, WrenchStampedEncoder(data.frame_id))
+        return enc.encode(stamp_ns_of(data.stamp_s), data.force, data.torque)
+
+    def float64_multi_array(self, data: Any) -> bytes:
+        """std_msgs/Float64MultiArray of an object with labels and data."""
+        key = tuple(data.labels)
+        enc = self._arrays.get(key)
+        if enc is None:
+            enc = _keep(self._arrays, key, Float64MultiArrayEncoder(key))
+        return enc.encode(data.data)
+
+
+def _keep(cache: dict, key: Any, encoder: Any) -> Any:
+    """Store `encoder` under `key` (emptying a full cache first); return it."""
+    if len(cache) >= FieldsEncoder.MAX_LAYOUTS:
+        cache.clear()
+    cache[key] = encoder
+    return encoder

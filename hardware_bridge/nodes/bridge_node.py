@@ -13,14 +13,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from balance_controller.messages import (
-    DiagnosticData,
-    float64_multi_array_from,
-    joint_state_from,
-    read_joint_state,
-    ros_types,
-    wrench_stamped_from,
-)
+from balance_controller.messages import DiagnosticData, FieldsEncoder, read_joint_state
 from balance_controller.nodes.common import (
     CONTROL_QOS,
     BusWatch,
@@ -74,24 +67,36 @@ BRIDGE_TOPICS = ('joint_states', 'left_foot/wrench', 'right_foot/wrench', 'load_
 
 
 class BridgePublisher:
-    """The bridge's publishers: BridgeOutputs -> joint_states, wrenches, load_cells.
+    """The bridge's publishers: BridgeOutputs -> joint_states, wrenches, load_cells, raw CDR.
+
+    Each message is packed by a precompiled encoder (`FieldsEncoder`: the bytes rclpy's own
+    serialisation of `joint_state_from(...)` etc. gives, tested) and handed to
+    `Publisher.publish(bytes)`: no rclpy message object is built in the cycle thread. With
+    message objects, a subscriber on /joint_states held the standalone bridge at 611 Hz
+    (11,539 overruns in 22 s).
 
     Args:
         node: the node that owns the publishers.
     """
 
     def __init__(self, node: Node) -> None:
-        self.types = ros_types()
         self.pubs = create_publishers(node, BRIDGE_TOPICS)
+        self.encode = FieldsEncoder()
+
+    def messages(self, out: BridgeOutputs) -> tuple[bytes, bytes, bytes, bytes]:
+        """The CDR bytes of one cycle's topics, in `BRIDGE_TOPICS` order."""
+        e = self.encode
+        return (e.joint_state(out.joint_state), e.wrench_stamped(out.left_wrench),
+                e.wrench_stamped(out.right_wrench), e.float64_multi_array(out.load_cells))
 
     def publish(self, out: BridgeOutputs) -> None:
-        """Publish one cycle's outputs."""
-        t = self.types
+        """Publish one cycle's outputs (every message encoded before the first is sent)."""
+        js, lw, rw, cells = self.messages(out)
         p = self.pubs
-        p['joint_states'].publish(joint_state_from(t, out.joint_state))
-        p['left_foot/wrench'].publish(wrench_stamped_from(t, out.left_wrench))
-        p['right_foot/wrench'].publish(wrench_stamped_from(t, out.right_wrench))
-        p['load_cells'].publish(float64_multi_array_from(t, out.load_cells))
+        p['joint_states'].publish(js)
+        p['left_foot/wrench'].publish(lw)
+        p['right_foot/wrench'].publish(rw)
+        p['load_cells'].publish(cells)
 
 
 def bridge_status(name: str, bridge: BridgeCore, out: BridgeOutputs | None,

@@ -67,3 +67,117 @@ def test_sensor_topics_tare_reset_and_commands_from_the_graph(bridge):
     diag = probe.diagnostics('hardware_bridge: bridge', t0)[-1]
     assert 'test_probe' in diag['command_source_block']
     assert any(k.startswith('period_p99') for k in diag)
+
+
+def rig_outputs(n_cycles: int = 400) -> list:
+    """BridgeOutputs of a bridge on the mock: the first cycles (nothing read yet) onwards."""
+    import dataclasses
+
+    from biped_balance.lockstep.canbus import open_virtual_bus
+    from hardware_bridge.bridge import load_bridge_config
+    from hardware_bridge.mock import load_mock_config
+    from hardware_bridge.nodes.rig import Rig
+
+    rig = Rig(load_bridge_config(), load_mock_config(),
+              open_virtual=lambda channel, fd: open_virtual_bus(channel, fd=fd))
+    try:
+        t0 = 1234.000_000_000_6  # a stamp that rounds up to the next ns
+        rig.bridge.open(t0)
+        outs = [rig.bridge.cycle(t0 - 1e-3)]  # before the boards sent anything
+        for k in range(n_cycles):
+            rig.mock_cycle(t0 + k * 1e-3)
+            outs.append(rig.bridge.cycle(t0 + k * 1e-3 + 2e-5))
+    finally:
+        rig.close()
+    last = outs[-1]
+    nan = float('nan')
+    outs.append(dataclasses.replace(  # untrusted values and a negative stamp
+        last, joint_state=dataclasses.replace(last.joint_state, stamp_s=-1.5,
+                                              velocity=(nan, -0.0, 1e300, -1e-300, 0.0, 1.0)),
+        load_cells=dataclasses.replace(last.load_cells, data=(nan,) * 8)))
+    return outs
+
+
+def fields(msg) -> tuple:
+    """Every field of a message, recursively; floats as their 8 bytes (NaN == NaN)."""
+    import array
+    import struct
+
+    if hasattr(msg, 'get_fields_and_field_types'):
+        return tuple((name, fields(getattr(msg, name)))
+                     for name in msg.get_fields_and_field_types())
+    if isinstance(msg, float):
+        return (struct.pack('<d', msg),)
+    if isinstance(msg, list | tuple | array.array):
+        return tuple(fields(x) for x in msg)
+    return (msg,)
+
+
+def test_the_raw_cdr_published_is_rclpy_serialisation_of_each_topic(ros_context):
+    """BridgePublisher's bytes are serialize_message's of the rclpy message of each topic.
+
+    Byte for byte except the alignment padding, which Fast CDR leaves uninitialised (seen
+    here: `53 84 00` after a frame id's NUL) and the encoders write as zeros; and rclpy reads
+    them back as the same message, field for field, bit for bit.
+    """
+    import rclpy
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from balance_controller.messages import (
+        float64_multi_array_from,
+        joint_state_from,
+        ros_types,
+        wrench_stamped_from,
+    )
+    from hardware_bridge.nodes.bridge_node import BRIDGE_TOPICS, BridgePublisher
+
+    node = rclpy.create_node('cdr_check', context=ros_context)
+    try:
+        publisher = BridgePublisher(node)
+        types = ros_types()
+        outs = rig_outputs()
+        assert any(o.sensors_valid for o in outs) and not outs[0].sensors_valid
+        for out in outs:
+            ref = (joint_state_from(types, out.joint_state),
+                   wrench_stamped_from(types, out.left_wrench),
+                   wrench_stamped_from(types, out.right_wrench),
+                   float64_multi_array_from(types, out.load_cells))
+            for topic, data, msg in zip(BRIDGE_TOPICS, publisher.messages(out), ref,
+                                        strict=True):
+                theirs = serialize_message(msg)
+                assert len(data) == len(theirs), topic
+                differ = [i for i, (a, b) in enumerate(zip(data, theirs, strict=True))
+                          if a != b]
+                # padding: zeros, at most 7 in a row (aligning to 8), never the stamp
+                assert all(data[i] == 0 and i >= 12 for i in differ), (topic, differ)
+                assert not any(differ[j + 7] == differ[j] + 7 for j in range(len(differ) - 7))
+                assert fields(deserialize_message(data, type(msg))) == fields(msg), topic
+    finally:
+        node.destroy_node()
+
+
+def test_a_bad_sample_publishes_none_of_its_topics(ros_context):
+    """Every topic is encoded before the first is sent: a bad value sends nothing."""
+    import dataclasses
+    import struct
+
+    import rclpy
+
+    from hardware_bridge.nodes.bridge_node import BridgePublisher
+
+    node = rclpy.create_node('cdr_bad', context=ros_context)
+    try:
+        publisher = BridgePublisher(node)
+        sent = []
+        publisher.pubs = {name: type('P', (), {'publish': lambda _s, d, n=name: sent.append(n)})()
+                          for name in publisher.pubs}
+        out = rig_outputs(3)[-2]
+        publisher.publish(out)
+        assert len(sent) == 4
+        bad = dataclasses.replace(out, load_cells=dataclasses.replace(out.load_cells,
+                                                                      data=(1.0,) * 7))
+        with pytest.raises(struct.error):
+            publisher.publish(bad)
+        assert len(sent) == 4
+    finally:
+        node.destroy_node()

@@ -164,7 +164,7 @@ class RunResult:
 class _Messages:
     """Bag messages of one tick from core data: the fast CDR path or the lead's builders.
 
-    `fast=True`: `biped_balance.recording.cdr` encoders (byte-equal to serialize_cdr of the
+    `fast=True`: `balance_controller.messages.cdr` encoders (byte-equal to serialize_cdr of the
     builders, tested); `fast=False`: the `balance_controller.messages` builders (rosbags
     objects serialised by the writer). Both give the same bag bytes.
     """

@@ -7,6 +7,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from balance_controller.cop_estimator.wrench import wrench_sums
+from balance_controller.fast_init import positional_maker
 from balance_controller.model.joints import CELL_NAMES
 from balance_controller.validation import check_finite, check_non_negative, check_positive
 
@@ -19,6 +20,7 @@ DEFAULT_CELL_X_IN_SOLE_M: tuple[float, ...] = (0.07, 0.07, -0.07, -0.07) * 2
 DEFAULT_CELL_Y_IN_SOLE_M: tuple[float, ...] = (0.04, -0.04, 0.04, -0.04) * 2
 
 _NAN = math.nan
+_ISFINITE = math.isfinite
 _NAN_POINT: Point = (_NAN, _NAN)
 _N_CELLS = len(CELL_NAMES)
 _CELLS_PER_FOOT = _N_CELLS // 2
@@ -102,6 +104,76 @@ def signed_edge_distance_m(hull: Sequence[Point], x: float, y: float) -> tuple[f
     if inside:
         return d, (x, y)
     return -d, best
+
+
+#: A convex polygon's edges for `inside_margin_m`: (ax, ay, ex, ey, length) per edge,
+#: from vertex a along e = b - a.
+EdgeTable = tuple[tuple[float, float, float, float, float], ...]
+
+
+def edge_table(hull: Sequence[Point]) -> EdgeTable | None:
+    """Return the edges of a counter-clockwise convex polygon for `inside_margin_m`.
+
+    None for a degenerate polygon (fewer than 3 vertices, or an edge of zero length):
+    use `signed_edge_distance_m` for it.
+    """
+    n = len(hull)
+    if n < 3:
+        return None
+    edges = []
+    for i in range(n):
+        ax, ay = hull[i]
+        bx, by = hull[(i + 1) % n]
+        ex, ey = bx - ax, by - ay
+        length = math.sqrt(ex * ex + ey * ey)
+        if not length > 0.0:
+            return None
+        edges.append((ax, ay, ex, ey, length))
+    return tuple(edges)
+
+
+def inside_margin_m(edges: EdgeTable, x: float, y: float) -> float:
+    """Return the margin of (x, y) inside a convex polygon, or -1.0 if it is not inside.
+
+    The fast path of `signed_edge_distance_m` for the common case: inside a convex polygon
+    the distance to the boundary is the smallest distance to an edge's line (the cross
+    product over the edge length). The inside test is `signed_edge_distance_m`'s own
+    (the same cross products), so on the edge the margin is 0; the distance may differ
+    from its projection-based one in the last bits. A non-finite point gives -1.0.
+
+    Args:
+        edges: `edge_table` of the polygon.
+        x: the point's x, m.
+        y: the point's y, m.
+    """
+    if not _ISFINITE(x + y):
+        return -1.0
+    best = math.inf
+    for ax, ay, ex, ey, length in edges:
+        cross = ex * (y - ay) - ey * (x - ax)
+        if cross < 0.0:  # right of a counter-clockwise edge: outside
+            return -1.0
+        d = cross / length
+        if d < best:
+            best = d
+    return best
+
+
+def edge_distance_m(hull: Sequence[Point], edges: EdgeTable | None, x: float, y: float
+                    ) -> tuple[float, Point]:
+    """`signed_edge_distance_m(hull, x, y)`, through `inside_margin_m` when inside.
+
+    Args:
+        hull: the polygon, counter-clockwise (see `convex_hull`).
+        edges: `edge_table(hull)` (None: always `signed_edge_distance_m`).
+        x: the point's x, m.
+        y: the point's y, m.
+    """
+    if edges is not None:
+        margin = inside_margin_m(edges, x, y)
+        if margin >= 0.0:
+            return margin, (x, y)
+    return signed_edge_distance_m(hull, x, y)
 
 
 @dataclass(frozen=True, slots=True)
@@ -234,6 +306,10 @@ class CopEstimate:
         return 'right' if self.right_contact else 'none'
 
 
+#: CopEstimate(*fields) without the frozen __init__'s per-field cost (the cycle's path).
+_make_estimate = positional_maker(CopEstimate)
+
+
 class CopEstimator:
     """Whole-robot and per-foot CoP from the two feet's wrenches, one `update` per cycle.
 
@@ -271,6 +347,11 @@ class CopEstimator:
                                        config.left_sole_in_base_m, config.right_sole_in_base_m)
             for key in ((True, True), (True, False), (False, True))
         }
+        # The edge tables of the fast inside test, per polygon.
+        self._left_edges = edge_table(self._left_poly)
+        self._right_edges = edge_table(self._right_poly)
+        self._polygon_edges = {key: (poly, edge_table(poly))
+                               for key, poly in self._polygons.items()}
 
     def support_polygon_in_base_m(self, left_contact: bool, right_contact: bool
                                   ) -> tuple[Point, ...]:
@@ -304,40 +385,43 @@ class CopEstimator:
         Returns:
             The estimate; never raises on a bad measurement (invalid, with the reason).
         """
+        # map(float, ...) converts in order and unpacks exactly as a generator would.
         field = 'left_wrench'
         try:
-            lf, lmx, lmy = (float(v) for v in left_wrench)
+            lf, lmx, lmy = map(float, left_wrench)
             field = 'right_wrench'
-            rf, rmx, rmy = (float(v) for v in right_wrench)
+            rf, rmx, rmy = map(float, right_wrench)
             field = 'stamp_s'
             stamp = float(stamp_s)
             field = 'left_sole_in_base_m'
             lsx, lsy = (self.config.left_sole_in_base_m if left_sole_in_base_m is None
-                        else (float(v) for v in left_sole_in_base_m))
+                        else map(float, left_sole_in_base_m))
             field = 'right_sole_in_base_m'
             rsx, rsy = (self.config.right_sole_in_base_m if right_sole_in_base_m is None
-                        else (float(v) for v in right_sole_in_base_m))
+                        else map(float, right_sole_in_base_m))
         except (TypeError, ValueError) as exc:
             return self._invalid(stamp_s, f'bad_input: {field}: {exc}')
-        fin = math.isfinite
-        left_ok = fin(lf) and fin(lmx) and fin(lmy)
-        right_ok = fin(rf) and fin(rmx) and fin(rmy)
-        if not (left_ok and right_ok and fin(stamp) and fin(lsx) and fin(lsy) and fin(rsx)
-                and fin(rsy)):
+        fin = _ISFINITE
+        # A finite sum has finite terms: one test in the common case.
+        if fin(lf + lmx + lmy + rf + rmx + rmy + stamp + lsx + lsy + rsx + rsy):
+            left_ok = right_ok = True
+            reason = ''
+        else:
+            left_ok = fin(lf) and fin(lmx) and fin(lmy)
+            right_ok = fin(rf) and fin(rmx) and fin(rmy)
             bad = [name for name, v in (
                 ('stamp_s', stamp), ('left Fz', lf), ('left Mx', lmx), ('left My', lmy),
                 ('right Fz', rf), ('right Mx', rmx), ('right My', rmy),
                 ('left_sole x', lsx), ('left_sole y', lsy),
                 ('right_sole x', rsx), ('right_sole y', rsy)) if not fin(v)]
-            reason = f'non_finite_input: {", ".join(bad)}'
-        else:
-            reason = ''
+            reason = f'non_finite_input: {", ".join(bad)}' if bad else ''
 
         left_contact = left_ok and lf >= self._min_foot
         right_contact = right_ok and rf >= self._min_foot
-        left_cop, left_clipped = self._foot_cop(left_contact, lf, lmx, lmy, self._left_poly)
+        left_cop, left_clipped = self._foot_cop(left_contact, lf, lmx, lmy, self._left_poly,
+                                                self._left_edges)
         right_cop, right_clipped = self._foot_cop(right_contact, rf, rmx, rmy,
-                                                  self._right_poly)
+                                                  self._right_poly, self._right_edges)
 
         x = y = margin = _NAN
         clipped = at_edge = False
@@ -356,26 +440,22 @@ class CopEstimator:
                     my_sum += rf * rsx - rmy
                 x, y = my_sum / load, mx_sum / load
                 if left_sole_in_base_m is None and right_sole_in_base_m is None:
-                    poly = self._polygons[(left_contact, right_contact)]
+                    poly, edges = self._polygon_edges[(left_contact, right_contact)]
+                    margin, (cx, cy) = edge_distance_m(poly, edges, x, y)
                 else:
                     poly = self._support_polygon(left_contact, right_contact,
                                                  (lsx, lsy), (rsx, rsy))
-                margin, (cx, cy) = signed_edge_distance_m(poly, x, y)
+                    margin, (cx, cy) = signed_edge_distance_m(poly, x, y)
                 clipped = margin < 0.0
                 x, y = cx, cy
                 at_edge = margin <= self._edge
 
-        return CopEstimate(
-            stamp_s=stamp, valid=not reason, reason=reason,
-            cop_x_in_base_m=x, cop_y_in_base_m=y, clipped=clipped, margin_m=margin,
-            at_edge=at_edge,
-            left_cop_in_sole_m=left_cop, right_cop_in_sole_m=right_cop,
-            left_valid=left_contact, right_valid=right_contact,
-            left_clipped=left_clipped, right_clipped=right_clipped,
-            left_contact=left_contact, right_contact=right_contact,
-            left_force_z_n=lf if left_ok else _NAN, right_force_z_n=rf if right_ok else _NAN,
-            total_force_z_n=lf + rf,
-        )
+        # CopEstimate's fields in order (stamp_s, valid, reason, cop x, y, clipped, margin,
+        # at_edge, foot CoPs, foot valid, foot clipped, foot contact, forces).
+        return _make_estimate(
+            stamp, not reason, reason, x, y, clipped, margin, at_edge, left_cop, right_cop,
+            left_contact, right_contact, left_clipped, right_clipped, left_contact,
+            right_contact, lf if left_ok else _NAN, rf if right_ok else _NAN, lf + rf)
 
     def update_from_cells(self, stamp_s: float, cell_forces_n: Sequence[float], *,
                           left_sole_in_base_m: Point | None = None,
@@ -404,10 +484,13 @@ class CopEstimator:
 
     @staticmethod
     def _foot_cop(contact: bool, fz: float, mx: float, my: float,
-                  poly: tuple[Point, ...]) -> tuple[Point, bool]:
+                  poly: tuple[Point, ...], edges: EdgeTable | None) -> tuple[Point, bool]:
         if not contact:
             return _NAN_POINT, False
-        margin, cop = signed_edge_distance_m(poly, -my / fz + 0.0, mx / fz + 0.0)
+        x, y = -my / fz + 0.0, mx / fz + 0.0
+        if edges is not None and inside_margin_m(edges, x, y) >= 0.0:
+            return (x, y), False
+        margin, cop = signed_edge_distance_m(poly, x, y)
         return cop, margin < 0.0
 
     @staticmethod

@@ -6,11 +6,15 @@ import dataclasses
 import math
 
 from balance_controller.control_law.kernels import law_torque
-from balance_controller.control_law.laws import BalanceLaw, law_coefficients
+from balance_controller.control_law.laws import BalanceLaw, LawKind, law_coefficients
 from balance_controller.model.params import PlaneParams
 
 #: Below this total normal force (N) the measured CoP is not trusted (integral held).
 DEFAULT_MIN_TOTAL_FORCE_N = 1.0
+
+_SIN = math.sin
+_COS = math.cos
+_GC_COP = LawKind.GC_COP
 
 
 class BalanceController:
@@ -202,14 +206,17 @@ class BalanceController:
             step_s = 0.0
         law = self.law
         total = None if heel_n is None else heel_n + toe_n  # type: ignore[operator]
-        if law.kind.cop_form:
+        if law.kind is _GC_COP:  # law.kind.cop_form
             if cop_m is None:
                 cop_m = (self._half * (toe_n - heel_n) / total  # type: ignore[operator]
                          if total >= self.min_total_force_n else None)  # type: ignore[operator]
             trusted = cop_m is not None and (total is None or total >= self.min_total_force_n)
             if trusted:
                 rear, front = self.cop_limits_m
-                clipped = min(front, max(rear, cop_m))  # type: ignore[type-var]
+                # min(front, max(rear, cop_m)) without the two calls: the same value.
+                clipped = cop_m if cop_m > rear else rear  # type: ignore[operator]
+                if not clipped < front:
+                    clipped = front
                 self.cop_clipped = clipped != cop_m
                 cop_m = clipped
             error = law.pd_m - cop_m if trusted else 0.0  # type: ignore[operator]
@@ -218,10 +225,13 @@ class BalanceController:
             error = heel_n - toe_n - law.fd_n if trusted else 0.0  # type: ignore[operator]
         candidate = self.integral + error * step_s
         limit_z = law.integral_limit
-        if limit_z is not None:
-            candidate = max(-limit_z, min(limit_z, candidate))
-        s = math.sin(theta_rad)
-        c = math.cos(theta_rad)
+        if limit_z is not None:  # max(-limit_z, min(limit_z, candidate))
+            if not candidate < limit_z:
+                candidate = limit_z
+            if not candidate > -limit_z:
+                candidate = -limit_z
+        s = _SIN(theta_rad)
+        c = _COS(theta_rad)
         raw = law_torque(s, c, theta_rad, dtheta_radps, candidate, self._coeffs)
         tau = raw
         limit = law.torque_limit_nm

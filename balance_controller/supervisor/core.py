@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from balance_controller.control_law.controller import BalanceController
 from balance_controller.control_law.kernels import law_torque
 from balance_controller.control_law.laws import BalanceLaw, law_coefficients
+from balance_controller.fast_init import positional_maker
 from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES, PLANE_SIGN
 from balance_controller.supervisor.config import (
     PLANES,
@@ -28,6 +29,7 @@ _NAN = math.nan
 _ISFINITE = math.isfinite
 _N_JOINTS = len(JOINT_NAMES)
 _N_CELLS = len(CELL_NAMES)
+_ZERO_EFFORT = (0.0,) * _N_JOINTS
 # Canonical joint indices (JOINT_NAMES order).
 _LR, _RR, _LP, _RP, _SW, _SY = (JOINT_NAMES.index(n) for n in (
     'left_ankle_roll', 'right_ankle_roll', 'left_ankle_pitch', 'right_ankle_pitch',
@@ -45,8 +47,14 @@ _EDGES = tuple((label, tuple(i for i, c in enumerate(CELL_NAMES) if pick(c))) fo
     ('left edge', lambda c: c.startswith('left_') and c.endswith('_left')),
     ('right edge', lambda c: c.startswith('right_') and c.endswith('_right')),
 ))
+# The same cells as plain indices, for the per-cycle sums (heel, toe: 4 cells; the side
+# edges: 2).
+(_H0, _H1, _H2, _H3), (_T0, _T1, _T2, _T3), (_L0, _L1), (_R0, _R1) = (
+    cells for _, cells in _EDGES)
 #: BalanceLaw fields `set_gains` accepts.
 LAW_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(BalanceLaw))
+#: SupervisorCommand(*fields) without the frozen __init__'s per-field cost (every cycle).
+_make_command = positional_maker(SupervisorCommand)
 
 
 class BalanceSupervisor:
@@ -327,11 +335,13 @@ class BalanceSupervisor:
                         f'(stale_cycles {cfg.stale_cycles}, last {last:.6f} s)'))
         # Fall detection.
         limit = cfg.fall_angle_limit_rad
-        for j in _ANKLES:
-            if abs(q[j]) > limit:
-                return self._problem(now_s, stamp, (
-                    f'fall: {JOINT_NAMES[j]} angle {q[j]:.4g} rad beyond the limit '
-                    f'{limit:g} rad'))
+        if (abs(q[_LR]) > limit or abs(q[_RR]) > limit or abs(q[_LP]) > limit
+                or abs(q[_RP]) > limit):
+            for j in _ANKLES:
+                if abs(q[j]) > limit:
+                    return self._problem(now_s, stamp, (
+                        f'fall: {JOINT_NAMES[j]} angle {q[j]:.4g} rad beyond the limit '
+                        f'{limit:g} rad'))
         cop = inputs.cop
         cop_x = cop.cop_x_in_base_m
         cop_y = cop.cop_y_in_base_m
@@ -347,30 +357,34 @@ class BalanceSupervisor:
             else:
                 self._edge_run = 0
             zero = cfg.edge_zero_force_n
-            low_edge = ''
-            for label, cell_idx in _EDGES:
-                force = 0.0
-                for i in cell_idx:
-                    force += cells[i]
-                if force < zero:
-                    low_edge = f'{label} force {force:.3g} N'
-                    break
-            window = self._zero_window
-            if len(window) == window.maxlen:
-                self._zero_in_window -= window[0]
-            window.append(1 if low_edge else 0)
+            # Each edge force summed from 0.0 in cell order, as `_low_edge` sums it.
+            if (0.0 + cells[_H0] + cells[_H1] + cells[_H2] + cells[_H3] < zero
+                    or 0.0 + cells[_T0] + cells[_T1] + cells[_T2] + cells[_T3] < zero
+                    or 0.0 + cells[_L0] + cells[_L1] < zero
+                    or 0.0 + cells[_R0] + cells[_R1] < zero):
+                low_edge = self._low_edge(cells, zero)
+            else:
+                low_edge = ''
+            # The rocking window: the CoP-valid cycles are numbered, and those with an edge
+            # at zero kept while within the last `edge_zero_window_cycles`.
+            cycle = self._valid_cycles + 1
+            self._valid_cycles = cycle
             if low_edge:
+                zero_cycles = self._zero_cycles
+                zero_cycles.append(cycle)
+                oldest = cycle - self._window_cycles
+                while zero_cycles[0] <= oldest:
+                    zero_cycles.popleft()
                 self._zero_run += 1
-                self._zero_in_window += 1
                 if self._zero_run >= cfg.edge_zero_cycles or state is _INIT:
                     return self._problem(now_s, stamp, (
                         f'fall: {low_edge} at zero (< {zero:g} N) for {self._zero_run} '
                         f'cycles while the CoP is valid (edge_zero_cycles '
                         f'{cfg.edge_zero_cycles})'))
-                if self._zero_in_window >= cfg.edge_zero_window_max:
+                if len(zero_cycles) >= cfg.edge_zero_window_max:
                     return self._problem(now_s, stamp, (
                         f'fall: rocking: an edge force at zero (< {zero:g} N) in '
-                        f'{self._zero_in_window} of the last {window.maxlen} cycles '
+                        f'{len(zero_cycles)} of the last {self._window_cycles} cycles '
                         f'(edge_zero_window_max {cfg.edge_zero_window_max}; last: {low_edge})'))
             else:
                 self._zero_run = 0
@@ -456,11 +470,22 @@ class BalanceSupervisor:
     # -- helpers -------------------------------------------------------------------------
 
     @staticmethod
+    def _low_edge(cells: Sequence[float], zero: float) -> str:
+        """The first support edge whose force is below `zero`, as text ('' if none)."""
+        for label, cell_idx in _EDGES:
+            force = 0.0
+            for i in cell_idx:
+                force += cells[i]
+            if force < zero:
+                return f'{label} force {force:.3g} N'
+        return ''
+
+    @staticmethod
     def _law_step(ctrl: BalanceController, cop_form: bool, dt: float, theta: float,
                   omega: float, p_cop: float, total_n: float) -> float:
         """One law update from the whole CoP (CoP form) or its two-edge equivalent forces."""
         if cop_form:
-            return ctrl.update(dt, theta, omega, cop_m=p_cop)
+            return ctrl.update(dt, theta, omega, None, None, p_cop)
         # The two edge forces at -l, +l with the measured total and CoP.
         ratio = p_cop / ctrl.params.foot_half_length_m
         return ctrl.update(dt, theta, omega, heel_n=0.5 * total_n * (1.0 - ratio),
@@ -503,8 +528,9 @@ class BalanceSupervisor:
     def _clear_tracking(self) -> None:
         self._last_stamp: float | None = None
         self._prev_now: float | None = None
-        self._zero_window: deque[int] = deque(maxlen=self.config.edge_zero_window_cycles)
-        self._zero_in_window = 0
+        self._window_cycles = self.config.edge_zero_window_cycles
+        self._valid_cycles = 0
+        self._zero_cycles: deque[int] = deque()
         self._repeats = 0
         self._edge_run = 0
         self._zero_run = 0
@@ -563,14 +589,13 @@ class BalanceSupervisor:
 
     def _zero(self, stamp: float, reason: str, dt: float = _NAN, th_s: float = _NAN,
               th_f: float = _NAN) -> SupervisorCommand:
-        return SupervisorCommand(stamp, self.joint_names, (0.0,) * _N_JOINTS, False,
-                                 self.state, reason, 0.0, 0.0, self._sag.integral,
-                                 self._front.integral, dt, th_s, th_f)
+        return _make_command(stamp, self.joint_names, _ZERO_EFFORT, False, self.state, reason,
+                             0.0, 0.0, self._sag.integral, self._front.integral, dt, th_s,
+                             th_f)
 
     def _command(self, stamp: float, eff: list[float], state: SupervisorState, tau_s: float,
                  tau_f: float, dt: float, th_s: float, th_f: float) -> SupervisorCommand:
         out = self._out_idx
         effort = tuple(eff) if out is None else tuple(eff[i] for i in out)
-        return SupervisorCommand(stamp, self.joint_names, effort, True, state, '', tau_s,
-                                 tau_f, self._sag.integral, self._front.integral, dt, th_s,
-                                 th_f)
+        return _make_command(stamp, self.joint_names, effort, True, state, '', tau_s, tau_f,
+                             self._sag.integral, self._front.integral, dt, th_s, th_f)

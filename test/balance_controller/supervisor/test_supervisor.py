@@ -7,11 +7,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import random
 import re
+from collections import deque
 
 import pytest
 
-from balance_controller.control_law import BalanceLaw, LawKind
+from balance_controller.control_law import BalanceController, BalanceLaw, LawKind
 from balance_controller.cop_estimator import CopEstimator
 from balance_controller.model import PlaneParams
 from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
@@ -20,6 +22,7 @@ from balance_controller.supervisor import (
     SupervisorConfig,
     SupervisorInputs,
 )
+from balance_controller.supervisor.core import _EDGES
 
 DT = 0.001
 #: Stable with the default plant damping on the default PlaneParams (checked by a test).
@@ -651,3 +654,109 @@ def test_mistyped_validity_flags_fault_instead_of_passing(kw):
     inputs = dataclasses.replace(make_inputs(0.02), **kw)
     cmd = sup.update(0.02, inputs)
     assert cmd.state == 'fault' and cmd.reason.startswith('bad_input') and zero_and_disabled(cmd)
+
+
+# -- the per-cycle shortcuts against the plain loops they stand in for -------------------
+
+
+def reference_low_edge(cells, zero: float) -> str:
+    for label, idx in _EDGES:
+        force = 0.0
+        for i in idx:
+            force += cells[i]
+        if force < zero:
+            return f'{label} force {force:.3g} N'
+    return ''
+
+
+def test_edges_are_the_heel_toe_and_outer_side_cells():
+    names = {label: {CELL_NAMES[i] for i in idx} for label, idx in _EDGES}
+    assert names['heel'] == {c for c in CELL_NAMES if '_rear_' in c}
+    assert names['toe'] == {c for c in CELL_NAMES if '_front_' in c}
+    assert names['left edge'] == {'left_front_left', 'left_rear_left'}
+    assert names['right edge'] == {'right_front_right', 'right_rear_right'}
+
+
+def _rocking_reference(lows: list[bool], window_cycles: int, window_max: int,
+                       zero_cycles: int) -> tuple[int, str] | None:
+    """The first cycle a deque(maxlen) window faults at, and the kind, or None."""
+    window: deque[int] = deque(maxlen=window_cycles)
+    run_length = 0
+    for k, low in enumerate(lows):
+        window.append(1 if low else 0)
+        if low:
+            run_length += 1
+            if run_length >= zero_cycles:
+                return k, 'at zero'
+            if sum(window) >= window_max:
+                return k, f'rocking: an edge force at zero (< 0.5 N) in {sum(window)} of the '\
+                          f'last {window_cycles} cycles'
+        else:
+            run_length = 0
+    return None
+
+
+@pytest.mark.parametrize('seed', range(8))
+def test_rocking_window_faults_when_a_deque_window_would(seed):
+    rng = random.Random(seed)
+    window_cycles, window_max, zero_cycles = rng.choice([(20, 4, 3), (50, 6, 4), (7, 3, 5)])
+    sup = BalanceSupervisor(make_config(hold_duration_s=0.01, edge_zero_force_n=0.5,
+                                        edge_zero_window_cycles=window_cycles,
+                                        edge_zero_window_max=window_max,
+                                        edge_zero_cycles=zero_cycles))
+    run(sup, DT, 0.02)
+    assert sup.state == 'balance'
+    side_up = tuple(0.2 if c in ('left_front_left', 'left_rear_left') else 10.0
+                    for c in CELL_NAMES)
+    lows = [rng.random() < 0.15 for _ in range(400)]
+    expected = _rocking_reference(lows, window_cycles, window_max, zero_cycles)
+    t = 0.02
+    fault_at = None
+    for k, low in enumerate(lows):
+        cmd = sup.update(t, make_inputs(t, cells=side_up if low else standing_cells()))
+        t += DT
+        if cmd.state == 'fault':
+            fault_at = k
+            break
+    if expected is None:
+        assert fault_at is None, cmd.reason
+    else:
+        assert fault_at == expected[0]
+        assert expected[1] in cmd.reason
+        assert 'left edge force 0.4 N' in cmd.reason
+
+
+def test_a_low_edge_reason_is_the_loops_including_signed_zeros():
+    sup = BalanceSupervisor(make_config(hold_duration_s=0.01, edge_zero_cycles=1))
+    run(sup, DT, 0.02)
+    cells = list(standing_cells())
+    for c in ('left_front_left', 'left_rear_left'):
+        cells[CELL_NAMES.index(c)] = -0.0
+    cmd = sup.update(0.02, make_inputs(0.02, cells=cells))
+    assert cmd.state == 'fault'
+    assert reference_low_edge(cells, sup.config.edge_zero_force_n) in cmd.reason
+    assert 'left edge force 0 N' in cmd.reason
+
+
+def test_the_controllers_clamps_are_min_and_max():
+    law = BalanceLaw(kind=LawKind.GC_COP, kd=0.5, kp=20.0, kf=90.0, integral_limit=0.002)
+    ctrl = BalanceController(law, cop_limits_m=(-0.05, 0.07))
+    rng = random.Random(2)
+    integral = 0.0
+    for _ in range(2000):
+        cop = rng.choice([-0.05, 0.07, -0.0, 0.0, rng.uniform(-0.2, 0.2)])
+        ctrl.update(0.01, 0.0, 0.0, cop_m=cop)
+        clipped = min(0.07, max(-0.05, cop))
+        assert ctrl.cop_clipped == (clipped != cop)
+        assert repr(ctrl.last_error) == repr(law.pd_m - clipped)
+        integral = max(-0.002, min(0.002, integral + (law.pd_m - clipped) * 0.01))
+        assert repr(ctrl.integral) == repr(integral)
+
+
+def test_fast_paths_keep_the_supervisor_reason_for_a_fallen_ankle():
+    sup = BalanceSupervisor(make_config(hold_duration_s=0.01))
+    run(sup, DT, 0.02)
+    limit = sup.config.fall_angle_limit_rad
+    cmd = sup.update(0.02, make_inputs(0.02, q=[0.0, 0.0, 0.0, -1.01 * limit, 0.0, 0.0]))
+    assert cmd.reason.startswith('fall: right_ankle_pitch angle')
+    assert TEST_LAW.kind is LawKind.GC_COP

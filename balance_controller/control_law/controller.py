@@ -12,6 +12,7 @@ from balance_controller.model.params import PlaneParams
 #: Below this total normal force (N) the measured CoP is not trusted (integral held).
 DEFAULT_MIN_TOTAL_FORCE_N = 1.0
 
+_ISFINITE = math.isfinite
 _SIN = math.sin
 _COS = math.cos
 _GC_COP = LawKind.GC_COP
@@ -183,7 +184,14 @@ class BalanceController:
         Returns:
             tau, N·m (after saturation if a limit is set); 0.0 on a fault (`fault` set).
         """
-        reason = self._measurement_fault(theta_rad, dtheta_radps, heel_n, toe_n, cop_m)
+        try:  # the common case, the CoP law given finite numbers, in one test
+            usable = (heel_n is None and toe_n is None and cop_m is not None
+                      and self.law.kind is _GC_COP and _ISFINITE(theta_rad)
+                      and _ISFINITE(dtheta_radps) and _ISFINITE(cop_m))
+        except TypeError:  # a non-number: named by the checks
+            usable = False
+        reason = (None if usable else
+                  self._measurement_fault(theta_rad, dtheta_radps, heel_n, toe_n, cop_m))
         self.cop_clipped = False
         if reason is not None:
             self.fault = reason

@@ -336,6 +336,8 @@ class CopEstimator:
             raise ValueError(msg)
         self.config = config
         self._min_foot = config.min_foot_force_n
+        self._left_sole = config.left_sole_in_base_m
+        self._right_sole = config.right_sole_in_base_m
         self._min_total = config.min_total_force_n
         self._edge = config.edge_warning_m
         self._left_poly = config.foot_polygon_in_sole_m('left')
@@ -394,10 +396,10 @@ class CopEstimator:
             field = 'stamp_s'
             stamp = float(stamp_s)
             field = 'left_sole_in_base_m'
-            lsx, lsy = (self.config.left_sole_in_base_m if left_sole_in_base_m is None
+            lsx, lsy = (self._left_sole if left_sole_in_base_m is None
                         else map(float, left_sole_in_base_m))
             field = 'right_sole_in_base_m'
-            rsx, rsy = (self.config.right_sole_in_base_m if right_sole_in_base_m is None
+            rsx, rsy = (self._right_sole if right_sole_in_base_m is None
                         else map(float, right_sole_in_base_m))
         except (TypeError, ValueError) as exc:
             return self._invalid(stamp_s, f'bad_input: {field}: {exc}')

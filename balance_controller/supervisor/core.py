@@ -209,7 +209,8 @@ class BalanceSupervisor:
             integral = max(-limit_z, min(limit_z, integral))
         ctrl.reset(integral)
         if self.state is _BALANCE and self.config.bumpless:
-            theta, omega = self._last_plane[plane]
+            th_s, om_s, th_f, om_f = self._last_planes
+            theta, omega = (th_s, om_s) if plane == 'sagittal' else (th_f, om_f)
             self._bumpless(ctrl, theta, omega, old.last_torque_nm)
         ctrl.last_torque_nm = old.last_torque_nm
         self.laws[plane] = law
@@ -399,8 +400,7 @@ class BalanceSupervisor:
         om_s = _SIGN_S * 0.5 * (w[_LP] + w[_RP])
         th_f = _SIGN_F * 0.5 * (q[_LR] + q[_RR])
         om_f = _SIGN_F * 0.5 * (w[_LR] + w[_RR])
-        self._last_plane['sagittal'] = (th_s, om_s)
-        self._last_plane['frontal'] = (th_f, om_f)
+        self._last_planes = (th_s, om_s, th_f, om_f)
         lim = self._limits
         if state is _INIT:
             if not self._armed:
@@ -440,10 +440,14 @@ class BalanceSupervisor:
             front.last_torque_nm = tau_f
         else:
             if cop_ok:
-                tau_s = self._law_step(sag, self._cop_form['sagittal'], dt, th_s, om_s, cop_x,
-                                       cop.total_force_z_n)
-                tau_f = self._law_step(front, self._cop_form['frontal'], dt, th_f, om_f, cop_y,
-                                       cop.total_force_z_n)
+                cop_form = self._cop_form
+                tau_s = (sag.update(dt, th_s, om_s, None, None, cop_x)
+                         if cop_form['sagittal'] else
+                         self._law_step(sag, False, dt, th_s, om_s, cop_x, cop.total_force_z_n))
+                tau_f = (front.update(dt, th_f, om_f, None, None, cop_y)
+                         if cop_form['frontal'] else
+                         self._law_step(front, False, dt, th_f, om_f, cop_y,
+                                        cop.total_force_z_n))
                 if sag.fault or front.fault:
                     return self._problem(now_s, stamp, f'internal: {sag.fault or front.fault}')
             else:  # the CoP is not trusted this cycle: the integral is held
@@ -537,7 +541,8 @@ class BalanceSupervisor:
         self._low_cycles = 0
         self._posture: tuple[float, ...] = (0.0,) * _N_JOINTS
         self._hold_start = _NAN
-        self._last_plane: dict[str, tuple[float, float]] = {p: (0.0, 0.0) for p in PLANES}
+        #: the last (theta, omega) of the sagittal, then the frontal plane.
+        self._last_planes: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
         for plane, ctrl in self._ctrl.items():
             ctrl.reset(0.0, self.laws[plane].theta_d_rad)
 

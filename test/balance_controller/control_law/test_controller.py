@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import re
 
+import numpy as np
 import pytest
 
 from balance_controller.control_law import BalanceController, BalanceLaw, cop_gain_from_force_gain
@@ -180,3 +181,33 @@ def test_bad_cop_update_and_construction():
         BalanceController(BalanceLaw(), P, min_total_force_n=-1.0)
     with pytest.raises(ValueError, match='integral must be finite'):
         BalanceController(BalanceLaw(), P).reset(integral=math.nan)
+
+
+@pytest.mark.parametrize(('args', 'kwargs', 'words'), [
+    ((0.001, 'x', 0.0), {'cop_m': 0.01}, 'measurement theta_rad is not a number'),
+    ((0.001, 0.0, None), {'cop_m': 0.01}, None),          # None is skipped, as before
+    ((0.001, 0.0, math.nan), {'cop_m': 'x'}, 'non-finite measurement dtheta_radps'),
+    ((0.001, 0.0, 0.0), {'cop_m': 'x'}, 'measurement cop_m is not a number'),
+    ((0.001, 0.0, 0.0), {'cop_m': math.inf}, 'non-finite measurement cop_m'),
+    ((0.001, 0.0, 0.0), {'cop_m': 0.01, 'heel_n': 1.0}, 'heel_n and toe_n must both be'),
+])
+def test_the_cop_laws_one_test_path_reports_as_the_checks(args, kwargs, words):
+    # The CoP law's common case skips the per-value checks; any doubt goes through them.
+    ctrl = BalanceController(BalanceLaw(kind='gc-cop', kf=10.0), P)
+    try:
+        ctrl.update(*args, **kwargs)
+    except TypeError:  # None for dtheta reaches the arithmetic, as it always did
+        assert words is None
+        return
+    assert words is not None and words in ctrl.fault
+
+
+def test_the_cop_laws_one_test_path_gives_the_same_torque_for_any_real_type():
+    law = BalanceLaw(kind='gc-cop', kd=0.5, kp=20.0, kf=90.0)
+    ref = BalanceController(law, P)
+    for value in (0.01, 1, True, np.float64(0.01), np.float32(0.01)):
+        ctrl = BalanceController(law, P)
+        assert ctrl.update(0.001, value, value, cop_m=value) == pytest.approx(
+            ref.update(0.001, float(value), float(value), cop_m=float(value)), rel=1e-6)
+        ref.reset()
+        assert ctrl.fault is None

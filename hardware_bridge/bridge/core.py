@@ -137,6 +137,7 @@ class _RxMessage:
     """Per received message: its board, counter/status signals and what it carries."""
 
     __slots__ = (
+        'alarm_mask',
         'board',
         'cells',
         'counter',
@@ -163,6 +164,8 @@ class _RxMessage:
         self.rejects_in_row = 0
         self.reject_cycles: list[int] = []  # distinct cycles of the last counter rejects
         self.status = 0
+        # the status bits `_check_message` reports (the D/A ack's 0x02 is its enable bit)
+        self.alarm_mask = STATUS_FAULT | STATUS_OVERRANGE | STATUS_WATCHDOG
         self.fresh = 0
         self.heard: int | None = None  # cycle of the last frame taken
         # frames the board sent (by its rolling counter, lost ones included) up to the last
@@ -218,6 +221,7 @@ class BridgeCore:
         self._n_joints = n
         self._joint_index = {j: i for i, j in enumerate(config.joint_names)}
         self._joint_set = frozenset(config.joint_names)
+        self._joint_order = tuple(config.joint_names)
         self._buses = [_BusState(b, config.reopen_backoff_initial_s) for b in layout.buses]
         self._opened = False
         self._closed = False
@@ -256,6 +260,8 @@ class BridgeCore:
         self._boards = sorted({r.board for r in self._rx.values()})
         self._board_heard: dict[str, int | None] = dict.fromkeys(self._boards)
         self._ack = self._rx.get(config.dac_ack_message) if config.dac_ack_message else None
+        if self._ack is not None:
+            self._ack.alarm_mask = STATUS_FAULT | STATUS_WATCHDOG
         self._ack_last_i: int | None = None
         self._ack_sat_i: int | None = None
         if self._ack is not None:
@@ -433,9 +439,22 @@ class BridgeCore:
             names: joint names (any order, exactly the configured set).
             efforts_nm: torque per named joint, N·m.
         """
+        stamp = _real(stamp_s)
+        if (type(names) is tuple and names == self._joint_order and stamp is not None
+                and type(efforts_nm) in (tuple, list)):
+            # the common case (the in-process supervisor): the configured order, floats;
+            # anything else takes the full check below
+            efforts = list(efforts_nm)
+            if len(efforts) == self._n_joints:
+                isfinite = math.isfinite
+                for v in efforts:
+                    if type(v) is not float or not isfinite(v):
+                        break
+                else:
+                    self._command = _Command(stamp, efforts, '', self._transmits)
+                    return
         error = ''
         efforts = [0.0] * self._n_joints
-        stamp = _real(stamp_s)
         try:
             names = list(names)
             raw = list(efforts_nm)
@@ -803,7 +822,7 @@ class BridgeCore:
 
         # 2. per-message and per-board checks (strings only built when something is wrong)
         for rx in rx_list:
-            if rx.fresh != 1 or rx.status:
+            if rx.fresh != 1 or rx.status & rx.alarm_mask:
                 self._check_message(rx, faults)
         silent = cfg.board_silent_cycles
         for board, heard in self._board_heard.items():

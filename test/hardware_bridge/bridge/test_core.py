@@ -202,6 +202,41 @@ def test_command_in_any_joint_order(rig) -> None:
     assert out.joint_state.effort[2] == pytest.approx(1.0, abs=1e-4)
 
 
+@pytest.mark.parametrize('form', ['tuple', 'list', 'generator', 'ints', 'list_names'])
+def test_command_fast_path_and_full_check_agree(rig, form) -> None:
+    """Every accepted command form (the supervisor's tuple fast path too) sends the same codes."""
+    core, boards = rig
+    step(core, boards, 0)
+    efforts = [0.0, -0.25, 1.0, -0.5, 3.0, 0.125]
+    names = tuple(core.joint_names)
+    given = {'tuple': tuple(efforts), 'list': list(efforts), 'generator': iter(efforts),
+             'ints': [round(e) for e in efforts], 'list_names': tuple(efforts)}[form]
+    if form == 'ints':
+        efforts = [float(round(e)) for e in efforts]
+    boards.send()
+    boards.commands()
+    core.set_command(DT, list(names) if form == 'list_names' else names, given)
+    out = core.cycle(DT)
+    assert out.torque_enabled
+    assert out.faults == ()
+    sent = boards.commands()[-1][1]
+    reference = BridgeCore(core.config)  # the arithmetic of a fresh core, full check path
+    reference._command = None
+    reference.set_command(DT, list(reversed(names)), list(reversed(efforts)))
+    codes = [round(max(-lim, min(lim, e)) / k) for e, (k, lim, _, _) in
+             zip(reference._command.efforts_nm, reference._dac_tab, strict=True)]
+    assert [sent[s] for s in core.config.dac_signals] == codes
+
+
+def test_ack_enable_bit_alone_reports_nothing_and_its_fault_bit_faults(rig) -> None:
+    core, boards = rig
+    step(core, boards, 0)
+    assert step(core, boards, 1).warnings == ()  # DAC_ACK status 0x02: outputs enabled
+    boards.status['DAC_ACK'] = 0x02 | 0x01
+    out = step(core, boards, 2)
+    assert 'dac_fault: D/A board status 0x03' in out.faults
+
+
 def test_shutdown_sends_zero_frames_for_configured_cycles(rig) -> None:
     core, boards = rig
     for k in range(3):

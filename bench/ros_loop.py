@@ -452,10 +452,11 @@ def install_recorders() -> dict:
 
     Wraps the step of each `balance_controller.nodes.common.DeadlineLoop` (the nodes'
     1 kHz cycle threads) to store its start time (the time the loop hands the step, ns,
-    CLOCK_MONOTONIC), and `BridgeCore.set_command` / `cycle` to store, after every cycle
-    that sent torque, now - the stamp of the command's sample: bus read of the sample (its
-    stamp is the monotonic start of the cycle that read it) to the D/A write (the end of
-    the cycle that wrote the frames), across processes when the command came over DDS.
+    CLOCK_MONOTONIC), and `BridgeCore.set_command` / `_send_round` to store, after every
+    round of D/A frames sent with the torque enabled, now - the stamp of the command's
+    sample: bus read of the sample (its stamp is the monotonic time of that read) to the
+    D/A write (the return of the last frame's send; the bridge's bookkeeping after it is
+    not in it), across processes when the command came over DDS.
 
     Returns:
         {'loops': {loop name: array of start ns}, 'dac_t_ns': array of D/A write times ns,
@@ -489,22 +490,16 @@ def install_recorders() -> dict:
         return out
 
     set_command = BridgeCore.set_command
-    cycle = BridgeCore.cycle
-    transmit = BridgeCore.transmit  # the composed suite's D/A write (receive ... transmit)
+    send_round = BridgeCore._send_round  # the D/A frames of cycle() and transmit()
 
     def recording_set_command(self, stamp_s, names, efforts_nm):
         self._bench_stamp_s = stamp_s
         return set_command(self, stamp_s, names, efforts_nm)
 
-    def recording_cycle(self, now_s):
-        return record(self, cycle(self, now_s))
-
-    def recording_transmit(self):
-        return record(self, transmit(self))
-
-    def record(self, out):
+    def recording_send_round(self, codes, *, enabled, now_s):
+        errors = send_round(self, codes, enabled=enabled, now_s=now_s)
         stamp = getattr(self, '_bench_stamp_s', None)
-        if out.torque_enabled and stamp is not None:
+        if enabled and not errors and stamp is not None:
             t_ns = time.monotonic_ns()
             age_ns = t_ns - round(stamp * 1e9)
             # A stamp of another clock (wall time: ~1.7e9 s) is negative or hours old; a
@@ -514,13 +509,12 @@ def install_recorders() -> dict:
                 rec['s2c_ns'].append(age_ns)
             else:  # not on CLOCK_MONOTONIC: not a latency
                 rec['bad_stamps'][0] += 1
-        return out
+        return errors
 
     common.DeadlineLoop.__init__ = init
     common.DeadlineLoop.start = start
     BridgeCore.set_command = recording_set_command
-    BridgeCore.cycle = recording_cycle
-    BridgeCore.transmit = recording_transmit
+    BridgeCore._send_round = recording_send_round
     return rec
 
 

@@ -48,6 +48,8 @@ def upstream_faults(faults: Sequence[str]) -> tuple[str, ...]:
     forever. A latched fault (`fault_latched: ...`, whatever its cause) stays: the bridge
     holds zero torque until its reset.
     """
+    if not faults:  # the common case, every cycle: no generator
+        return ()
     return tuple(f for f in faults if f.partition(':')[0] not in COMMAND_FAULT_KINDS)
 
 

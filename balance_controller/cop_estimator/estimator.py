@@ -418,46 +418,49 @@ class CopEstimator:
                 ('right_sole x', rsx), ('right_sole y', rsy)) if not fin(v)]
             reason = f'non_finite_input: {", ".join(bad)}' if bad else ''
 
-        left_contact = left_ok and lf >= self._min_foot
-        right_contact = right_ok and rf >= self._min_foot
-        left_cop, left_clipped = self._foot_cop(left_contact, lf, lmx, lmy, self._left_poly,
-                                                self._left_edges)
-        right_cop, right_clipped = self._foot_cop(right_contact, rf, rmx, rmy,
-                                                  self._right_poly, self._right_edges)
+        try:
+            left_contact = left_ok and lf >= self._min_foot
+            right_contact = right_ok and rf >= self._min_foot
+            left_cop, left_clipped = self._foot_cop(left_contact, lf, lmx, lmy, self._left_poly,
+                                                    self._left_edges)
+            right_cop, right_clipped = self._foot_cop(right_contact, rf, rmx, rmy,
+                                                      self._right_poly, self._right_edges)
 
-        x = y = margin = _NAN
-        clipped = at_edge = False
-        load = (lf if left_contact else 0.0) + (rf if right_contact else 0.0)
-        if not reason:
-            if load < self._min_total:
-                reason = (f'low_force: feet in contact carry {load:.3g} N < '
-                          f'min_total_force_n {self._min_total:g} N')
-            else:
-                mx_sum = my_sum = 0.0
-                if left_contact:
-                    mx_sum += lf * lsy + lmx
-                    my_sum += lf * lsx - lmy
-                if right_contact:
-                    mx_sum += rf * rsy + rmx
-                    my_sum += rf * rsx - rmy
-                x, y = my_sum / load, mx_sum / load
-                if left_sole_in_base_m is None and right_sole_in_base_m is None:
-                    poly, edges = self._polygon_edges[(left_contact, right_contact)]
-                    margin, (cx, cy) = edge_distance_m(poly, edges, x, y)
+            x = y = margin = _NAN
+            clipped = at_edge = False
+            load = (lf if left_contact else 0.0) + (rf if right_contact else 0.0)
+            if not reason:
+                if load < self._min_total:
+                    reason = (f'low_force: feet in contact carry {load:.3g} N < '
+                              f'min_total_force_n {self._min_total:g} N')
                 else:
-                    poly = self._support_polygon(left_contact, right_contact,
-                                                 (lsx, lsy), (rsx, rsy))
-                    margin, (cx, cy) = signed_edge_distance_m(poly, x, y)
-                clipped = margin < 0.0
-                x, y = cx, cy
-                at_edge = margin <= self._edge
+                    mx_sum = my_sum = 0.0
+                    if left_contact:
+                        mx_sum += lf * lsy + lmx
+                        my_sum += lf * lsx - lmy
+                    if right_contact:
+                        mx_sum += rf * rsy + rmx
+                        my_sum += rf * rsx - rmy
+                    x, y = my_sum / load, mx_sum / load
+                    if left_sole_in_base_m is None and right_sole_in_base_m is None:
+                        poly, edges = self._polygon_edges[(left_contact, right_contact)]
+                        margin, (cx, cy) = edge_distance_m(poly, edges, x, y)
+                    else:
+                        poly = self._support_polygon(left_contact, right_contact,
+                                                     (lsx, lsy), (rsx, rsy))
+                        margin, (cx, cy) = signed_edge_distance_m(poly, x, y)
+                    clipped = margin < 0.0
+                    x, y = cx, cy
+                    at_edge = margin <= self._edge
 
-        # CopEstimate's fields in order (stamp_s, valid, reason, cop x, y, clipped, margin,
-        # at_edge, foot CoPs, foot valid, foot clipped, foot contact, forces).
-        return _make_estimate(
-            stamp, not reason, reason, x, y, clipped, margin, at_edge, left_cop, right_cop,
-            left_contact, right_contact, left_clipped, right_clipped, left_contact,
-            right_contact, lf if left_ok else _NAN, rf if right_ok else _NAN, lf + rf)
+            # CopEstimate's fields in order (stamp_s, valid, reason, cop x, y, clipped, margin,
+            # at_edge, foot CoPs, foot valid, foot clipped, foot contact, forces).
+            return _make_estimate(
+                stamp, not reason, reason, x, y, clipped, margin, at_edge, left_cop, right_cop,
+                left_contact, right_contact, left_clipped, right_clipped, left_contact,
+                right_contact, lf if left_ok else _NAN, rf if right_ok else _NAN, lf + rf)
+        except OverflowError as exc:  # finite but huge moments: a CoP beyond any float
+            return self._invalid(stamp, f'bad_input: CoP out of range: {exc}')
 
     def update_from_cells(self, stamp_s: float, cell_forces_n: Sequence[float], *,
                           left_sole_in_base_m: Point | None = None,

@@ -255,3 +255,16 @@ def test_bad_config_type_rejected() -> None:
 def test_config_normalises_to_floats() -> None:
     c = CopEstimatorConfig(left_sole_in_base_m=[0, 1], min_foot_force_n=3)
     assert c.left_sole_in_base_m == (0.0, 1.0) and isinstance(c.min_foot_force_n, float)
+
+
+@pytest.mark.parametrize(('left', 'right', 'sole'), [
+    ((20.0, 1e308, 1e308), (20.0, 0.0, 0.0), None),  # a foot CoP ~5e306 m: its squared
+    ((20.0, 0.0, 0.0), (20.0, -1e308, 1e308), None),  # distance overflows
+    ((20.0, 0.0, 0.0), (20.0, 0.0, 0.0), (1e300, 0.0)),  # the whole CoP's (a sole far away)
+])
+def test_finite_but_huge_values_give_an_invalid_estimate_not_an_exception(est, left, right,
+                                                                          sole):
+    e = est.update(0.5, left, right, left_sole_in_base_m=sole)
+    assert not e.valid
+    assert e.stamp_s == 0.5
+    assert e.reason.startswith('bad_input: CoP out of range'), e.reason

@@ -153,6 +153,8 @@ class BalanceController:
                 finite = math.isfinite(value)
             except TypeError:
                 return f'measurement {name} is not a number: {value!r}'
+            except OverflowError:  # an int too large for a float (its repr may be too long)
+                return f'measurement {name} is an int too large for a float'
             if not finite:
                 return f'non-finite measurement {name}={value!r}'
         if (heel_n is None) != (toe_n is None):
@@ -188,7 +190,7 @@ class BalanceController:
             usable = (heel_n is None and toe_n is None and cop_m is not None
                       and self.law.kind is _GC_COP and _ISFINITE(theta_rad)
                       and _ISFINITE(dtheta_radps) and _ISFINITE(cop_m))
-        except TypeError:  # a non-number: named by the checks
+        except (TypeError, OverflowError):  # a non-number, an int too large: named below
             usable = False
         reason = (None if usable else
                   self._measurement_fault(theta_rad, dtheta_radps, heel_n, toe_n, cop_m))
@@ -201,15 +203,19 @@ class BalanceController:
             self.last_torque_nm = 0.0
             return 0.0
         self.fault = None
+        huge = False
         try:
             dt_ok = math.isfinite(dt_s) and 0.0 < dt_s <= self.max_dt_s
         except TypeError:
             dt_ok = False
+        except OverflowError:  # an int too large for a float (too long to print, maybe)
+            dt_ok, huge = False, True
         if dt_ok:
             self.dt_fault = None
             step_s = float(dt_s)
         else:
-            self.dt_fault = (f'dt_s must be in (0, {self.max_dt_s}] s, got {dt_s}: '
+            shown = 'an int too large for a float' if huge else dt_s
+            self.dt_fault = (f'dt_s must be in (0, {self.max_dt_s}] s, got {shown}: '
                              'integral not advanced')
             step_s = 0.0
         law = self.law

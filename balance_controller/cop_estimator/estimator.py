@@ -401,7 +401,7 @@ class CopEstimator:
             field = 'right_sole_in_base_m'
             rsx, rsy = (self._right_sole if right_sole_in_base_m is None
                         else map(float, right_sole_in_base_m))
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:  # an int too large for a float
             return self._invalid(stamp_s, f'bad_input: {field}: {exc}')
         fin = _ISFINITE
         # A finite sum has finite terms: one test in the common case.
@@ -473,7 +473,7 @@ class CopEstimator:
         """
         try:
             forces = [float(f) for f in cell_forces_n]
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, OverflowError) as exc:  # OverflowError: a huge int
             return self._invalid(stamp_s, f'bad_input: cell_forces_n: {exc}')
         if len(forces) != _N_CELLS:
             return self._invalid(stamp_s, f'bad_input: cell_forces_n: expected {_N_CELLS} '
@@ -502,7 +502,7 @@ class CopEstimator:
     def _invalid(stamp_s: object, reason: str) -> CopEstimate:
         try:
             stamp = float(stamp_s)  # type: ignore[arg-type]
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             stamp = _NAN
         return CopEstimate(
             stamp_s=stamp, valid=False, reason=reason, cop_x_in_base_m=_NAN,

@@ -8,7 +8,12 @@ import re
 import numpy as np
 import pytest
 
-from balance_controller.control_law import BalanceController, BalanceLaw, cop_gain_from_force_gain
+from balance_controller.control_law import (
+    BalanceController,
+    BalanceLaw,
+    LawKind,
+    cop_gain_from_force_gain,
+)
 from balance_controller.model import Contact, PlaneParams, PlanePlant, stationary_angle_rad
 
 P = PlaneParams()
@@ -113,6 +118,10 @@ def test_closed_loop_with_the_plant_settles_at_the_stationary_angle():
         ((0.001, 0.0, 0.0), {'heel_n': 1.0}, 'heel_n and toe_n must both be given'),
         ((0.001, 0.0, 0.0), {'heel_n': math.inf, 'toe_n': 1.0}, 'non-finite measurement heel'),
         ((0.001, 0.0, 0.0), {'heel_n': 'x', 'toe_n': 1.0}, 'heel_n is not a number'),
+        # an int too large for a float: math.isfinite raises OverflowError, not TypeError
+        ((0.001, 10**400, 0.0), {'heel_n': 1.0, 'toe_n': 1.0}, 'theta_rad is an int too large'),
+        pytest.param((0.001, 0.0, 0.0), {'heel_n': 1.0, 'toe_n': 10**5000},
+                     'toe_n is an int too large', id='int_beyond_the_digit_limit'),
     ],
 )
 def test_bad_measurements_give_zero_torque_and_a_fault_never_raise(args, kwargs, words):
@@ -127,7 +136,8 @@ def test_bad_measurements_give_zero_torque_and_a_fault_never_raise(args, kwargs,
     assert ctrl.fault is None and ctrl.integral == pytest.approx(held + 0.02)
 
 
-@pytest.mark.parametrize('dt_s', [0.0, -0.001, 0.5, math.nan, math.inf])
+@pytest.mark.parametrize('dt_s', [0.0, -0.001, 0.5, math.nan, math.inf, 10**400,
+                                  pytest.param(10**5000, id='int_beyond_the_digit_limit')])
 def test_dt_out_of_range_holds_the_integral_and_is_flagged(dt_s):
     ctrl = BalanceController(BalanceLaw(), P)
     ctrl.update(0.001, 0.1, 0.0, heel_n=30.0, toe_n=10.0)
@@ -139,6 +149,16 @@ def test_dt_out_of_range_holds_the_integral_and_is_flagged(dt_s):
     assert tau == pytest.approx(ctrl.torque_nm(0.1, 0.0))
     ctrl.update(0.001, 0.1, 0.0, heel_n=30.0, toe_n=10.0)
     assert ctrl.dt_fault is None and ctrl.integral == pytest.approx(held + 0.02)
+
+
+def test_cop_law_given_an_int_too_large_for_a_float_faults_never_raises():
+    # the CoP law's one-test fast path catches OverflowError as well as TypeError
+    ctrl = BalanceController(BalanceLaw(kind=LawKind.GC_COP), P)
+    for args in ((0.001, 10**400, 0.0), (0.001, 0.0, -(10**400))):
+        assert ctrl.update(*args, cop_m=0.0) == 0.0
+        assert 'is an int too large for a float' in ctrl.fault
+    assert ctrl.update(0.001, 0.0, 0.0, cop_m=10**400) == 0.0
+    assert ctrl.fault == 'measurement cop_m is an int too large for a float'
 
 
 def test_dt_out_of_range_does_not_move_a_saturated_integral():

@@ -216,6 +216,13 @@ def test_non_finite_stamp_and_cells_invalid(est) -> None:
     (lambda est: est.update('now', (20.0, 0.0, 0.0), (20.0, 0.0, 0.0)), 'bad_input: stamp_s'),
     (lambda est: est.update_from_cells(0.0, [1.0] * 7), 'bad_input: cell_forces_n'),
     (lambda est: est.update_from_cells(0.0, ['x'] * 8), 'bad_input: cell_forces_n'),
+    # an int too large for a float: float() raises OverflowError
+    (lambda est: est.update(0.0, (10**400, 0.0, 0.0), (20.0, 0.0, 0.0)), 'bad_input: left_wrench'),
+    (lambda est: est.update(10**400, (20.0, 0.0, 0.0), (20.0, 0.0, 0.0)), 'bad_input: stamp_s'),
+    (lambda est: est.update(0.0, (20.0, 0.0, 0.0), (20.0, 0.0, 0.0),
+                            right_sole_in_base_m=(0.0, -(10**400))),
+     'bad_input: right_sole_in_base_m'),
+    (lambda est: est.update_from_cells(0.0, [10**400] + [1.0] * 7), 'bad_input: cell_forces_n'),
 ])
 def test_malformed_input_never_raises(est, call, kind) -> None:
     e = call(est)

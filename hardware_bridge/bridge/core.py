@@ -440,8 +440,12 @@ class BridgeCore:
             efforts_nm: torque per named joint, N·m.
         """
         stamp = _real(stamp_s)
-        if (type(names) is tuple and names == self._joint_order and stamp is not None
-                and type(efforts_nm) in (tuple, list)):
+        try:  # names' elements compare themselves: an array's or a foreign __eq__ may raise
+            fast = (type(names) is tuple and names == self._joint_order and stamp is not None
+                    and type(efforts_nm) in (tuple, list))
+        except Exception:  # the full check below names what is wrong
+            fast = False
+        if fast:
             # the common case (the in-process supervisor): the configured order, floats;
             # anything else takes the full check below
             efforts = list(efforts_nm)

@@ -729,3 +729,25 @@ def test_non_finite_cycle_time_refused(fd_config) -> None:
     core = BridgeCore(fd_config)  # no bus opened before the first cycle
     with pytest.raises(ValueError, match='cycle time nan is not finite'):
         core.cycle(math.nan)
+
+
+def test_command_names_whose_comparison_raises_are_an_invalid_command(rig) -> None:
+    """The fast path's ``names == configured`` may raise (an array, a foreign __eq__): never out."""
+    core, boards = rig
+    step(core, boards, 0)
+    assert step(core, boards, 1).torque_enabled
+
+    class Raising:
+        def __eq__(self, other: object) -> bool:
+            raise RuntimeError('compared')
+
+        __hash__ = object.__hash__
+
+    n = len(core.joint_names)
+    for k, names in enumerate((tuple(Raising() for _ in range(n)),
+                               tuple([1, 2] for _ in range(n))), start=2):
+        boards.send()
+        core.set_command(k * DT, names, [0.0] * n)
+        out = core.cycle(k * DT)
+        assert not out.torque_enabled
+        assert 'command_invalid' in out.fault_kinds()

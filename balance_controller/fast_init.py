@@ -20,7 +20,8 @@ def positional_maker(cls: type[T]) -> Callable[..., T]:
     The result is the same as ``cls(*values)``: same type, fields, equality, hash, frozen.
 
     Only for what ``__init__`` would do nothing more than store: `cls` must be a frozen
-    dataclass with ``slots=True``, no ``__post_init__``, every field in ``__init__``.
+    dataclass with ``slots=True``, no ``__post_init__``, every field in ``__init__`` and
+    positional.
 
     Raises:
         ValueError: `cls` is not such a dataclass.
@@ -33,9 +34,10 @@ def positional_maker(cls: type[T]) -> Callable[..., T]:
     if not cls.__dataclass_params__.frozen or cls.__dict__.get('__slots__') != names:  # type: ignore[attr-defined]
         msg = f'positional_maker needs a frozen dataclass with slots=True, got {cls.__name__}'
         raise ValueError(msg)
-    if hasattr(cls, '__post_init__') or not all(f.init for f in fields):
-        msg = (f'positional_maker: {cls.__name__} has a __post_init__ or a field outside '
-               '__init__: its __init__ does more than store the values')
+    if (hasattr(cls, '__post_init__') or not all(f.init for f in fields)
+            or any(f.kw_only for f in fields)):
+        msg = (f'positional_maker: {cls.__name__} has a __post_init__, a field outside '
+               "__init__ or a keyword-only one: it is not __init__'s positional store")
         raise ValueError(msg)
     twin = type(f'_{cls.__name__}Fill', (), {'__slots__': names})
     body = ''.join(f'    obj.{name} = {name}\n' for name in names)

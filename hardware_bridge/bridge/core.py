@@ -104,6 +104,19 @@ def _real(value: object) -> float | None:
     return x if math.isfinite(x) else None
 
 
+def _safe_repr(value: object, limit: int = 80) -> str:
+    """`repr(value)` for a message, cut to `limit` characters; never raises.
+
+    An int beyond Python's digit limit (10**5000) raises ValueError in repr, and any object's
+    __repr__ may raise: the message then names the type.
+    """
+    try:
+        text = repr(value)
+    except Exception:  # the int digit limit, a broken __repr__
+        return f'<{type(value).__name__} that cannot be shown>'
+    return text if len(text) <= limit else text[:limit - 3] + '...'
+
+
 class _BusState:
     __slots__ = (
         'backoff_s',
@@ -467,15 +480,18 @@ class BridgeCore:
             names, raw, name_set = [], [], set()
             error = f'command_invalid: names / efforts are not sequences ({exc})'
         if not error and stamp is None:
-            error = f'command_invalid: stamp {stamp_s!r} is not a finite real number'
+            error = f'command_invalid: stamp {_safe_repr(stamp_s)} is not a finite real number'
         if not error and len(names) != len(raw):
             error = f'command_invalid: {len(names)} names but {len(raw)} efforts'
         if not error and (len(name_set) != len(names) or name_set != self._joint_set):
             missing = sorted(self._joint_set - name_set, key=str)
-            unknown = sorted(name_set - self._joint_set, key=str)
+            try:
+                unknown = _safe_repr(sorted(name_set - self._joint_set, key=str), 400)
+            except Exception:  # str() of a name raises (an int beyond the digit limit)
+                unknown = '<names that cannot be shown>'
             error = (
-                f'command_invalid: joint names {names} are not the configured set '
-                f'(missing {missing}, unknown {unknown}, duplicates '
+                f'command_invalid: joint names {_safe_repr(names, 400)} are not the configured '
+                f'set (missing {missing}, unknown {unknown}, duplicates '
                 f'{len(names) != len(name_set)})'
             )
         if not error:
@@ -483,7 +499,8 @@ class BridgeCore:
             for name, v in zip(names, raw, strict=True):
                 x = _real(v)
                 if x is None:
-                    error = f'command_invalid: effort of {name} is {v!r}, not a finite real number'
+                    error = (f'command_invalid: effort of {name} is {_safe_repr(v)}, not a finite '
+                             'real number')
                     break
                 efforts[index[name]] = x
         if error:

@@ -56,7 +56,14 @@ class _NotInInit:
     b: int = dataclasses.field(default=0, init=False)
 
 
-@pytest.mark.parametrize('cls', [int, _NoSlots, _NotFrozen, _PostInit, _NotInInit])
+@dataclasses.dataclass(frozen=True, slots=True)
+class _KeywordOnly:
+    a: int
+    b: int = dataclasses.field(kw_only=True)
+
+
+@pytest.mark.parametrize('cls', [int, _NoSlots, _NotFrozen, _PostInit, _NotInInit,
+                                 _KeywordOnly])
 def test_refuses_what_init_does_more_for(cls) -> None:
     with pytest.raises(ValueError, match='positional_maker'):
         positional_maker(cls)

@@ -160,6 +160,9 @@ def test_missing_command_zero_torque(rig) -> None:
         (None, [0.0, math.nan, 0, 0, 0, 0], 'effort of right_ankle_roll is nan'),
         (None, [0.0, 0, 0, math.inf, 0, 0], 'is inf'),
         (None, ['x'] * 6, "effort of left_ankle_roll is 'x', not a finite real number"),
+        # repr() of an int beyond Python's 4300-digit limit raises: the message must not
+        (None, [10**5000] + [0.0] * 5, 'effort of left_ankle_roll is <int that cannot be shown>'),
+        ([10**5000, 'b', 'c', 'd', 'e', 'f'], [0.0] * 6, 'unknown <names that cannot be shown>'),
     ],
 )
 def test_bad_command_zero_torque_and_fault(rig, names, efforts, text) -> None:
@@ -200,6 +203,16 @@ def test_command_in_any_joint_order(rig) -> None:
     out = core.cycle(DT)
     assert out.torque_enabled
     assert out.joint_state.effort[2] == pytest.approx(1.0, abs=1e-4)
+
+
+def test_command_stamp_that_cannot_be_shown_is_invalid_not_raised(rig) -> None:
+    core, boards = rig
+    step(core, boards, 0)
+    boards.send()
+    core.set_command(10**5000, core.joint_names, [0.0] * 6)
+    out = core.cycle(DT)
+    assert out.faults[0] == ('command_invalid: stamp <int that cannot be shown> is not a finite '
+                             'real number')
 
 
 @pytest.mark.parametrize('form', ['tuple', 'list', 'generator', 'ints', 'list_names'])

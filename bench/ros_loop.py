@@ -9,7 +9,10 @@ Issue 8 §7. In one run it measures, on this machine and at the same time of day
   latency held): the reference of the composed targets, so that they measure what ROS and
   the suite's work add, not what the settings buy (that is plain vs baseline);
 - `composed`: the `balance_suite` executable with the mock on a python-can `virtual` bus
-  (one process, the cycle by direct calls), every topic at 1 kHz and its bag recording;
+  (one process, the cycle by direct calls), every topic at 1 kHz and its bag recording; the
+  simulated boards run in the cycle thread just before the bus read;
+- `composed_robot_order`: the same with the boards run right after the D/A write
+  (`mock_after_write`), so the read follows the sleep as on the robot;
 - `distributed`: `hardware_bridge` (mock in-process on the virtual bus) | `cop_estimator` |
   `balance`, three processes closing the loop over the topics.
 
@@ -23,8 +26,8 @@ over the measured window, from /proc/<pid>/stat, in % of one core), `cycles` mea
 
 The processes are launch/mock.launch.py's (`graph()`), each the package's console script's
 entry point run under this file's `--record` (`recorded_main`): inside the process it wraps
-the nodes' cycle threads (`DeadlineLoop`) and `BridgeCore.cycle` / `.transmit` (the
-composed suite's D/A write) to keep the raw cycle start times and D/A sample ages, written
+the nodes' cycle threads (`DeadlineLoop`) and `BridgeCore.set_command` / `._send_round` (the
+D/A write, in `cycle` and `transmit`) to keep the raw cycle start times and D/A sample ages, written
 as JSON at exit, so all modes share one definition. DDS
 stays on loopback (`config/fastdds_localhost.xml`, `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`,
 a private `ROS_DOMAIN_ID`). Every process is ended by its PID (SIGINT, then SIGKILL after
@@ -62,7 +65,14 @@ PERIOD_NS = 1_000_000
 #: A start-to-start period longer than this loses at least one cycle.
 LOST_PERIOD_NS = 2_000_000
 #: Modes in the order they run.
-MODES = ('baseline_plain', 'baseline', 'composed', 'distributed')
+MODES = ('baseline_plain', 'baseline', 'composed', 'composed_robot_order', 'distributed')
+
+#: Modes measured on another mode's graph with more parameters: `composed_robot_order` is
+#: the composed suite with the simulated boards run right after the D/A write, so that the
+#: bus read follows the sleep as on the robot (`mock_after_write`).
+GRAPH_OF: dict[str, tuple[str, dict]] = {
+    'composed_robot_order': ('composed', {'mock_after_write': True}),
+}
 #: Seconds a ROS process may take to start its cycle (imports, DDS discovery).
 START_TIMEOUT_S = 20.0
 #: Seconds a process may take to end after SIGINT before it is killed.
@@ -548,10 +558,11 @@ def measure_mode(mode: str, duration_s: float, log_dir: Path) -> dict[str, float
     Raises:
         RuntimeError: the graph did not start its cycle, or a process died while measured.
     """
+    mode, extra = GRAPH_OF.get(mode, (mode, {}))
     owner = 'balance_suite' if mode == 'composed' else 'hardware_bridge'
     # composed as issue 8 sets its targets: every topic at 1 kHz and the in-process bag on
     bag = {'record': 'true', 'bag_dir': str(log_dir / 'bag')} if mode == 'composed' else {}
-    graph = Graph(mode, log_dir, recorded=True, **bag)
+    graph = Graph(mode, log_dir, recorded=True, extra_params=extra or None, **bag)
     with graph:
         if not graph.wait_logged(owner, CYCLE_STARTED):
             tail = graph.proc(owner).output_text()[-2000:]
@@ -627,7 +638,7 @@ def _check_ros(mode: str) -> None:
     if importlib.util.find_spec('rclpy') is None:
         msg = 'rclpy is not installed (pip install -e ".[ros]")'
         raise ImportError(msg)
-    for p in mock_graph(mode):
+    for p in mock_graph(GRAPH_OF.get(mode, (mode,))[0]):
         if p['executable'] not in console_scripts():
             msg = f"setup.py installs no {p['executable']!r} executable"
             raise LookupError(msg)

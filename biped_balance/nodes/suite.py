@@ -180,6 +180,11 @@ class BalanceSuite(Node):
                                 'its first run)', read_only=True)
         self.record_dir = declare(self, 'record_dir', '', "record an MCAP bag in a new "
                                   "directory under this one ('' = off)", read_only=True)
+        self.mock_after_write = declare(
+            self, 'mock_after_write', False, "with mock: run the simulated boards right after "
+            "the D/A write (their frames wait on the bus through the sleep, read at the next "
+            "cycle's start, as the real boards' are) instead of just before the read",
+            read_only=True)
         self.realtime_priority, self.cpu_latency_us = declare_realtime(self)
         self.handoff_capacity = declare(self, 'handoff_capacity', 256, 'hand-off queue '
                                         'length (cycles)', '', 1, 100000, read_only=True)
@@ -339,7 +344,8 @@ class BalanceSuite(Node):
             f'composed cycle at {1 / self.period_s:.0f} Hz ({self.loop.granted}); topics at '
             f'{self.rate.rate_hz:.0f} Hz; buses '
             f'{[self.rig.bus_label(b) for b in self.rig.config.layout.buses]}'
-            + (f'; mock robot in-process (scenario {self.scenario or "from file"})'
+            + (f'; mock robot in-process (scenario {self.scenario or "from file"}, boards '
+               f'{"after the D/A write" if self.mock_after_write else "before the read"})'
                if self.rig.mock else ''))
 
     def stop(self) -> None:
@@ -404,7 +410,8 @@ class BalanceSuite(Node):
         resetting = now_s < self._bridge_reset_until
         if resetting and bridge.latched_fault:
             bridge.reset_faults()
-        if self.rig.mock is not None:
+        boards_first = self.rig.mock is not None and not self.mock_after_write
+        if boards_first:
             # the simulated boards first (hardware's time, not the PC's): the sample is
             # stamped at the bus read that follows
             self.rig.mock_cycle(now_s)
@@ -427,6 +434,9 @@ class BalanceSuite(Node):
         self._out, self._est, self._cmd = out, est, cmd
         if self.rate.due(now_s):
             self.handoff.put((out, est, cmd, self._truth(now_s)))
+        if self.mock_after_write and self.rig.mock is not None:
+            # the boards' frames of the next period, on the bus before its deadline
+            self.rig.mock_cycle(now_s + self.period_s)
 
     def _control(self, now_s: float, sample: Any, resetting: bool) -> tuple[Any, Any]:
         """Estimator and supervisor on receive's outputs; store (or clear) the command."""

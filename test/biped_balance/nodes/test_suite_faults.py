@@ -123,3 +123,40 @@ def test_a_cycle_stamps_its_sample_at_the_bus_read_after_the_simulated_boards(ro
         s.rig.close()
         for n in s.nodes:
             n.destroy_node()
+
+
+def test_mock_after_write_runs_the_boards_after_the_d_a_write_for_the_next_read(ros_context):
+    """Robot order: read what the boards sent before, write, then the boards' next period."""
+    from rclpy.parameter import Parameter
+
+    from biped_balance.nodes.suite import BalanceSuite
+
+    s = BalanceSuite(context=ros_context, parameter_overrides=[
+        Parameter('mock', value=True), Parameter('mock_after_write', value=True)])
+    try:
+        s.bridge.open(time.monotonic())
+        order: list[str] = []
+        mock_cycle, transmit = s.rig.mock_cycle, s.bridge.transmit
+
+        def boards(now_s: float) -> None:
+            order.append('boards')
+            mock_cycle(now_s)
+
+        def write():
+            order.append('write')
+            return transmit()
+
+        s.rig.mock_cycle, s.bridge.transmit = boards, write
+        t0 = time.monotonic()
+        for k in range(20):
+            s._cycle(t0 + k * s.period_s)
+        assert order[:4] == ['write', 'boards', 'write', 'boards']
+        assert s._out.stamp_s == t0 + 19 * s.period_s  # stamped at the cycle's start (read)
+        # the boards ran one period ahead: this cycle's sample is the previous boards' run
+        assert s.rig.mock_origin_s + s.rig.mock.time_s == pytest.approx(
+            t0 + 20 * s.period_s, abs=1e-9)
+        assert s._out.sensors_valid, s._out.faults
+    finally:
+        s.rig.close()
+        for n in s.nodes:
+            n.destroy_node()

@@ -43,6 +43,7 @@ from balance_controller.nodes.common import (
     finite_refusal,
     freeze_heap,
     log_dds_environment,
+    log_transition,
     refuse,
     shipped_config,
 )
@@ -374,7 +375,9 @@ class BalanceNode(Node):
         """Publish the transitions not published yet."""
         tr = self.supervisor.transitions
         while self._published_transitions < len(tr):
-            self.publisher.publish_transition(*tr[self._published_transitions])
+            t, state, reason = tr[self._published_transitions]
+            self.publisher.publish_transition(t, state, reason)
+            log_transition(self.get_logger(), t, state, reason)
             self._published_transitions += 1
 
     def _publish_diagnostics(self) -> None:

@@ -596,6 +596,23 @@ def settable(target: Any, attributes: Mapping[str, str]) -> Callable[[list], Set
     return callback
 
 
+#: Supervisor states whose entry zeroes the torque: logged as a warning with the reason.
+STOP_STATES: Final = frozenset({'fault', 'estop'})
+
+
+def log_transition(logger: Any, t_s: float, state: str, reason: str) -> None:
+    """Log one supervisor state transition: FAULT / ESTOP as a warning, the rest as info.
+
+    The reason of a stop is then in the process's log (and `ros2 launch`'s output), not only
+    on balance/state and /diagnostics.
+    """
+    text = f'balance state {state} at {t_s:.3f} s' + (f': {reason}' if reason else '')
+    if str(state) in STOP_STATES:
+        logger.warning(text)
+    else:
+        logger.info(text)
+
+
 class BusWatch:
     """Logs each bus of a bridge that goes down or comes back, as it happens.
 

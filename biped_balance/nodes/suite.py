@@ -68,6 +68,7 @@ from balance_controller.nodes.common import (
     freeze_heap,
     level_of,
     log_dds_environment,
+    log_transition,
     loop_values,
     refuse,
     run_standalone,
@@ -527,6 +528,7 @@ class BalanceSuite(Node):
             t, state, reason = tr[self._published_transitions]
             obj = {'t': t, 'state': str(state), 'reason': reason}
             self.pubs['balance/state'].publish(json_string(self.ros_types, obj))
+            log_transition(self.get_logger(), t, state, reason)
             if self.bag is not None:
                 self.bag.write('balance/state', json_string(self.bag_types, obj),
                                stamp_ns_of(time.monotonic()))

@@ -191,3 +191,25 @@ def test_bus_watch_logs_a_bus_going_down_at_once_again_while_down_and_back_up(ro
     assert log.lines[-1] == ('info', 'bus socketcan/can0 is up again')
     watch.update({'can0': True}, '')
     assert len(log.lines) == 3
+
+
+class _Logger:
+    def __init__(self) -> None:
+        self.lines: list[tuple[str, str]] = []
+
+    def info(self, text: str) -> None:
+        self.lines.append(('info', text))
+
+    def warning(self, text: str) -> None:
+        self.lines.append(('warning', text))
+
+
+@pytest.mark.parametrize(('state', 'level'), [
+    ('fault', 'warning'), ('estop', 'warning'), ('hold', 'info'), ('balance', 'info')])
+def test_a_stop_is_logged_as_a_warning_with_its_reason(state, level) -> None:
+    from balance_controller.nodes.common import log_transition
+    from balance_controller.supervisor import SupervisorState
+
+    logger = _Logger()
+    log_transition(logger, 12.3456, SupervisorState(state), 'fall: CoP at the edge')
+    assert logger.lines == [(level, f'balance state {state} at 12.346 s: fall: CoP at the edge')]

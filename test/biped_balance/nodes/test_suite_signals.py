@@ -75,6 +75,7 @@ def test_signal_exits_zero_without_traceback_zero_torque_frames_last(tmp_path, s
         assert all(v == 0 for v in codes.values()), f
         assert f['signals']['DAC_STATUS'] == 0, 'outputs disabled'
     assert 'shutdown sent 10 zero-torque frames' in stderr
+    assert 'balance state hold at ' in stderr  # the supervisor's transitions are logged
 
 
 def test_a_bus_that_cannot_be_opened_is_logged_at_start_not_only_at_exit(tmp_path):

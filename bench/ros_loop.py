@@ -588,6 +588,12 @@ def measure_mode(mode: str, duration_s: float, log_dir: Path) -> dict[str, float
     out.update(period_figures(np.diff(starts)))
     out.update(latency_figures(s2c))
     out['commanded_fraction'] = s2c.size / max(1, starts.size)
+    if out['commanded_fraction'] < 0.99:  # the loop stopped commanding: say why, from the logs
+        for p in graph.procs:
+            lines = [ln for ln in p.output_text().splitlines()
+                     if 'balance state' in ln or '[WARN]' in ln or '[ERROR]' in ln]
+            for ln in lines[-5:]:
+                print(f'ros_loop: {mode}: {p.name}: {ln}', file=sys.stderr)
     out['cpu_percent'] = 100.0 * (cpu1 - cpu0) / ((t1 - t0) * 1e-9)
     return out
 

@@ -163,20 +163,20 @@ def test_deadline_loop_reports_what_was_granted(ros_env, tmp_path, monkeypatch):
     assert int.from_bytes(dev.read_bytes(), sys.byteorder, signed=True) == 7
 
 
+class _Logger:
+    """An rclpy logger stand-in that keeps (level, text)."""
+
+    def __init__(self) -> None:
+        self.lines: list[tuple[str, str]] = []
+
+    def __getattr__(self, level: str):
+        return lambda text: self.lines.append((level, text))
+
+
 def test_bus_watch_logs_a_bus_going_down_at_once_again_while_down_and_back_up(ros_env):
     from balance_controller.nodes.common import BusWatch
 
-    class Log:
-        def __init__(self) -> None:
-            self.lines: list[tuple[str, str]] = []
-
-        def error(self, text: str) -> None:
-            self.lines.append(('error', text))
-
-        def info(self, text: str) -> None:
-            self.lines.append(('info', text))
-
-    log = Log()
+    log = _Logger()
     watch = BusWatch(log, {'can0': 'socketcan/can0'}, repeat=3)
     watch.update({'can0': True}, '')
     assert log.lines == []
@@ -191,17 +191,6 @@ def test_bus_watch_logs_a_bus_going_down_at_once_again_while_down_and_back_up(ro
     assert log.lines[-1] == ('info', 'bus socketcan/can0 is up again')
     watch.update({'can0': True}, '')
     assert len(log.lines) == 3
-
-
-class _Logger:
-    def __init__(self) -> None:
-        self.lines: list[tuple[str, str]] = []
-
-    def info(self, text: str) -> None:
-        self.lines.append(('info', text))
-
-    def warning(self, text: str) -> None:
-        self.lines.append(('warning', text))
 
 
 @pytest.mark.parametrize(('state', 'level'), [

@@ -227,6 +227,9 @@ class BalanceSuite(Node):
                        open_virtual=lambda channel, fd: open_virtual_bus(channel, fd=fd))
         self.bridge = self.rig.bridge
         self.period_s = 1.0 / self.rig.config.loop_rate_hz
+        # where in the cycle the simulated boards run (fixed: the parameter is read-only)
+        self._boards_after_write = self.rig.mock is not None and self.mock_after_write
+        self._boards_before_read = self.rig.mock is not None and not self.mock_after_write
         lc = self.rig.config.load_cells
         cop_base = CopEstimatorConfig(cell_x_in_sole_m=lc.x_in_sole_m,
                                       cell_y_in_sole_m=lc.y_in_sole_m)
@@ -411,8 +414,7 @@ class BalanceSuite(Node):
         resetting = now_s < self._bridge_reset_until
         if resetting and bridge.latched_fault:
             bridge.reset_faults()
-        boards_first = self.rig.mock is not None and not self.mock_after_write
-        if boards_first:
+        if self._boards_before_read:
             # the simulated boards first (hardware's time, not the PC's): the sample is
             # stamped at the bus read that follows
             self.rig.mock_cycle(now_s)
@@ -435,7 +437,7 @@ class BalanceSuite(Node):
         self._out, self._est, self._cmd = out, est, cmd
         if self.rate.due(now_s):
             self.handoff.put((out, est, cmd, self._truth(now_s)))
-        if self.mock_after_write and self.rig.mock is not None:
+        if self._boards_after_write:
             # the boards' frames of the next period, on the bus before its deadline
             self.rig.mock_cycle(now_s + self.period_s)
 

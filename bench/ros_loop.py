@@ -24,6 +24,12 @@ the baseline, which has no sample), `cpu_percent` (utime + stime of all the mode
 over the measured window, from /proc/<pid>/stat, in % of one core), `cycles` measured,
 `commanded_fraction` (cycles that sent torque / cycles) and `loadavg_1min` (shared machine).
 
+What the machine itself did in the same window (this VM's hypervisor preempts a virtual CPU
+for ~5 ms at a time, which no code in it can avoid): `steal_ms` (the `steal` column of
+/proc/stat, all CPUs, every mode) and, for the ROS modes, `sentinel_lost_cycles` /
+`sentinel_period_err_p99_us`: the `baseline` loop run in a process of its own (no GIL shared)
+during the mode's measured window, the lost cycles any loop had then.
+
 The processes are launch/mock.launch.py's (`graph()`), each the package's console script's
 entry point run under this file's `--record` (`recorded_main`): inside the process it wraps
 the nodes' cycle threads (`DeadlineLoop`) and `BridgeCore.set_command` / `._send_round` (the
@@ -33,7 +39,8 @@ stays on loopback (`config/fastdds_localhost.xml`, `ROS_AUTOMATIC_DISCOVERY_RANG
 a private `ROS_DOMAIN_ID`). Every process is ended by its PID (SIGINT, then SIGKILL after
 a timeout): nothing can hang.
 
-Run: `python bench/ros_loop.py [--quick] [--duration S] [--modes baseline,composed]`.
+Run: `python bench/ros_loop.py [--quick] [--duration S] [--modes baseline,composed]`
+(`--sentinel S FILE`: internal, the sentinel process).
 """
 
 from __future__ import annotations
@@ -42,6 +49,7 @@ import argparse
 import contextlib
 import json
 import os
+import select
 import shutil
 import signal
 import subprocess
@@ -49,7 +57,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -144,29 +152,57 @@ def suite_loop_settings() -> dict[str, int]:
             'cpu_latency_us': int(params.get('cpu_latency_us', -1))}
 
 
-def baseline(duration_s: float, realtime_priority: int = 0,
-             cpu_latency_us: int = -1) -> dict[str, float]:
-    """The plain Python 1 kHz absolute-deadline sleep loop (LiveLoop, empty step).
+def steal_s(stat_path: str | Path = '/proc/stat') -> float:
+    """CPU time the hypervisor gave to others while this machine's CPUs wanted to run, s.
 
-    It runs in a thread of its own with the settings given (SCHED_FIFO priority, CPU
-    wake-up latency held; `balance_controller.nodes.realtime`), as the suite's cycle
-    thread does; `granted` says what the kernel gave.
+    The `steal` column (the 8th value) of the aggregate `cpu` line of proc(5)'s /proc/stat,
+    summed over the CPUs; 0.0 where the line has no such column (bare metal reports 0 too).
+    A virtual CPU taken away stops every thread on it: a cycle thread's wake-up, or the
+    thread holding the GIL that the cycle thread waits for.
+
+    Raises:
+        OSError: the file cannot be read.
+        ValueError: it has no aggregate `cpu` line.
+    """
+    for line in Path(stat_path).read_text().splitlines():
+        fields = line.split()
+        if fields and fields[0] == 'cpu':
+            ticks = int(fields[8]) if len(fields) > 8 else 0
+            return ticks / os.sysconf('SC_CLK_TCK')
+    msg = f'{stat_path}: no aggregate cpu line'
+    raise ValueError(msg)
+
+
+def loop_starts(duration_s: float, realtime_priority: int = 0,
+                cpu_latency_us: int = -1, on_start: Callable[[], object] | None = None) -> dict:
+    """Run the plain 1 kHz sleep loop (LiveLoop, empty step) in a thread of its own.
+
+    The thread has the settings given (SCHED_FIFO priority, CPU wake-up latency held;
+    `balance_controller.nodes.realtime`), as the suite's cycle thread has.
+
+    Returns:
+        {'starts_ns': CLOCK_MONOTONIC cycle starts, 'granted': what the kernel gave,
+        'cpu_percent': this process over the loop, 'steal_ms': the machine's steal then}.
+        `on_start` is called in the loop's thread just before the first cycle.
     """
     from balance_controller.nodes.realtime import hold_cpu_latency, try_realtime
 
     starts: list[int] = []
     n = max(2, round(duration_s * 1e9 / PERIOD_NS))
-    loop = LiveLoop(lambda now_s: starts.append(time.perf_counter_ns()), PERIOD_NS * 1e-9)
-    box: dict[str, float] = {}
+    loop = LiveLoop(lambda now_s: starts.append(time.monotonic_ns()), PERIOD_NS * 1e-9)
+    box: dict = {'starts_ns': starts}
 
     def run() -> None:
         fd, latency = hold_cpu_latency(cpu_latency_us)
         try:
             box['granted'] = f'{try_realtime(realtime_priority)}, {latency}'
-            cpu0, wall0 = proc_cpu_s(os.getpid()), time.perf_counter()
+            if on_start is not None:
+                on_start()
+            cpu0, wall0, steal0 = proc_cpu_s(os.getpid()), time.perf_counter(), steal_s()
             loop.run(n_cycles=n)
-            cpu1, wall1 = proc_cpu_s(os.getpid()), time.perf_counter()
+            cpu1, wall1, steal1 = proc_cpu_s(os.getpid()), time.perf_counter(), steal_s()
             box['cpu_percent'] = 100.0 * (cpu1 - cpu0) / (wall1 - wall0)
+            box['steal_ms'] = 1e3 * (steal1 - steal0)
         finally:
             if fd is not None:
                 os.close(fd)
@@ -174,11 +210,90 @@ def baseline(duration_s: float, realtime_priority: int = 0,
     thread = threading.Thread(target=run, name='baseline')
     thread.start()
     thread.join()
+    return box
+
+
+def baseline(duration_s: float, realtime_priority: int = 0,
+             cpu_latency_us: int = -1) -> dict[str, float]:
+    """The plain Python 1 kHz absolute-deadline sleep loop's figures (`loop_starts`)."""
+    box = loop_starts(duration_s, realtime_priority, cpu_latency_us)
     print(f"ros_loop: baseline loop thread: {box.get('granted')}", file=sys.stderr)
-    out: dict[str, float] = {'cycles': loop.cycles}
-    out.update(period_figures(np.diff(np.asarray(starts, dtype=np.int64))))
+    out: dict[str, float] = {'cycles': len(box['starts_ns'])}
+    out.update(period_figures(np.diff(np.asarray(box['starts_ns'], dtype=np.int64))))
     out['cpu_percent'] = box['cpu_percent']
+    out['steal_ms'] = box['steal_ms']
     return out
+
+
+def sentinel_main(duration_s: float, out_file: str) -> int:
+    """The sentinel process: the `baseline` loop for duration_s; its starts as JSON."""
+    def running() -> None:
+        print(SENTINEL_RUNNING, flush=True)
+
+    box = loop_starts(duration_s, **suite_loop_settings(), on_start=running)
+    Path(out_file).write_text(json.dumps({'starts_ns': box['starts_ns'],
+                                          'granted': box['granted']}))
+    return 0
+
+
+#: The line the sentinel process prints on stdout when its loop starts.
+SENTINEL_RUNNING = 'sentinel running'
+
+
+class Sentinel:
+    """The `baseline` loop in a process of its own while a mode is measured.
+
+    It shares no GIL with the measured processes: the cycles it loses in the window are
+    the machine's (a hypervisor's preemption, another process), not the suite's.
+
+    Args:
+        duration_s: how long its loop runs (longer than the window it watches); the
+            constructor returns once the loop runs.
+        log_dir: where its starts file goes.
+
+    Raises:
+        RuntimeError: its loop did not start within START_TIMEOUT_S.
+    """
+
+    def __init__(self, duration_s: float, log_dir: Path) -> None:
+        self.out_file = log_dir / 'sentinel.json'
+        self.duration_s = duration_s
+        self.proc = subprocess.Popen(
+            [sys.executable, str(Path(__file__).resolve()), '--sentinel', str(duration_s),
+             str(self.out_file)], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        ready, _, _ = select.select([self.proc.stdout], [], [], START_TIMEOUT_S)
+        line = self.proc.stdout.readline().decode().strip() if ready else ''  # type: ignore[union-attr]
+        if line != SENTINEL_RUNNING:
+            self.kill()
+            msg = f'the sentinel loop did not start: {line!r}'
+            raise RuntimeError(msg)
+
+    def figures(self, lo_ns: int, hi_ns: int) -> dict[str, float]:
+        """Wait for the sentinel's end; its lost cycles and period-error p99 in the window.
+
+        Raises:
+            RuntimeError: it failed or did not end in time.
+        """
+        try:
+            _, err = self.proc.communicate(timeout=self.duration_s + STOP_TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.communicate()
+            msg = 'the sentinel loop did not end in time'
+            raise RuntimeError(msg) from None
+        if self.proc.returncode != 0 or not self.out_file.is_file():
+            msg = f'the sentinel loop failed ({self.proc.returncode}): {err.decode()[-500:]}'
+            raise RuntimeError(msg)
+        starts = _window(json.loads(self.out_file.read_text())['starts_ns'], lo_ns, hi_ns)
+        fig = period_figures(np.diff(starts))
+        return {'sentinel_lost_cycles': fig['lost_cycles'],
+                'sentinel_period_err_p99_us': fig['period_err_p99_us']}
+
+    def kill(self) -> None:
+        """End it now (a failed measurement)."""
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.communicate()
 
 
 # --- the ROS graph as subprocesses -----------------------------------------------------------
@@ -568,11 +683,18 @@ def measure_mode(mode: str, duration_s: float, log_dir: Path) -> dict[str, float
             tail = graph.proc(owner).output_text()[-2000:]
             msg = f'{mode}: {owner} did not start its cycle ({graph.dead()}):\n{tail}'
             raise RuntimeError(msg)
-        time.sleep(WARMUP_S if mode == 'composed' else 2 * WARMUP_S)  # discovery settles
-        cpu0, t0 = graph.cpu_s(), time.monotonic_ns()
-        time.sleep(duration_s)
-        cpu1, t1 = graph.cpu_s(), time.monotonic_ns()
-        dead = graph.dead()
+        warmup_s = WARMUP_S if mode == 'composed' else 2 * WARMUP_S  # discovery settles
+        sentinel = Sentinel(warmup_s + duration_s + 1.0, log_dir)  # returns once it runs
+        try:
+            time.sleep(warmup_s)
+            cpu0, t0, steal0 = graph.cpu_s(), time.monotonic_ns(), steal_s()
+            time.sleep(duration_s)
+            cpu1, t1, steal1 = graph.cpu_s(), time.monotonic_ns(), steal_s()
+            dead = graph.dead()
+        except BaseException:
+            sentinel.kill()
+            raise
+    machine = sentinel.figures(t0, t1)
     if dead:
         msg = f'{mode}: processes ended while measured: {dead}'
         raise RuntimeError(msg)
@@ -595,6 +717,8 @@ def measure_mode(mode: str, duration_s: float, log_dir: Path) -> dict[str, float
             for ln in lines[-5:]:
                 print(f'ros_loop: {mode}: {p.name}: {ln}', file=sys.stderr)
     out['cpu_percent'] = 100.0 * (cpu1 - cpu0) / ((t1 - t0) * 1e-9)
+    out['steal_ms'] = 1e3 * (steal1 - steal0)
+    out.update(machine)
     return out
 
 
@@ -602,7 +726,8 @@ def measure_mode(mode: str, duration_s: float, log_dir: Path) -> dict[str, float
 UNITS = {'period_err_p50_us': 'us', 'period_err_p99_us': 'us', 'period_err_max_us': 'us',
          'lost_cycles': 'cycles', 'sample_to_command_p50_us': 'us',
          'sample_to_command_p99_us': 'us', 'cpu_percent': '%', 'cycles': 'cycles',
-         'commanded_fraction': ''}
+         'commanded_fraction': '', 'steal_ms': 'ms', 'sentinel_lost_cycles': 'cycles',
+         'sentinel_period_err_p99_us': 'us'}
 
 
 def run(quick: bool, duration_s: float | None = None,
@@ -655,6 +780,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ['--record']:
         return recorded_main(argv[1], argv[2], argv[3:])
+    if argv[:1] == ['--sentinel'] and len(argv) == 3:
+        return sentinel_main(float(argv[1]), argv[2])
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--quick', action='store_true', help='3 s per mode instead of 30 s')
     parser.add_argument('--duration', type=float, default=None, help='seconds per mode')

@@ -427,6 +427,11 @@ class DeadlineLoop:
         before: called once in the thread before the first cycle (e.g. open the buses).
         after: called once in the thread after the last cycle (e.g. the zero-torque
             shutdown cycles), also when `step` raised.
+        busy_wait_us: the last µs before each deadline are spent polling the clock instead
+            of sleeping: the thread wakes that much early and holds the GIL until the
+            deadline, so a wake-up delayed by the scheduler or by another thread holding
+            the GIL (up to that long) still starts the cycle on time; costs that share of
+            a core (0: sleep all the way).
 
     Attributes:
         period_err: |start - deadline| per cycle, µs.
@@ -442,10 +447,15 @@ class DeadlineLoop:
                  name: str = 'cycle', realtime_priority: int = 0,
                  before: Callable[[], object] | None = None,
                  after: Callable[[], object] | None = None,
-                 cpu_latency_us: int = -1) -> None:
+                 cpu_latency_us: int = -1, busy_wait_us: float = 0.0) -> None:
         if not (period_s > 0 and math.isfinite(period_s)):
             msg = f'cycle period must be finite and > 0 s, got {period_s}'
             raise ValueError(msg)
+        if not (0.0 <= busy_wait_us < period_s * 1e6):
+            msg = (f'busy_wait_us must be >= 0 and below the period ({period_s * 1e6:g} µs), '
+                   f'got {busy_wait_us}')
+            raise ValueError(msg)
+        self.busy_wait_ns = round(busy_wait_us * 1e3)
         self.step = step
         self.cpu_latency_us = cpu_latency_us
         self.period_ns = round(period_s * 1e9)
@@ -502,6 +512,7 @@ class DeadlineLoop:
         self._started.set()
         clock = time.monotonic_ns
         period = self.period_ns
+        busy_wait = self.busy_wait_ns
         stop = self._stop
         t0 = clock()
         k = 0
@@ -510,8 +521,10 @@ class DeadlineLoop:
             while not stop.is_set():
                 deadline = t0 + k * period
                 now = clock()
-                if now < deadline:
-                    time.sleep((deadline - now) * 1e-9)
+                if now < deadline - busy_wait:
+                    time.sleep((deadline - busy_wait - now) * 1e-9)
+                    now = clock()
+                while now < deadline:  # busy_wait_us: the GIL is held from here on
                     now = clock()
                 self.step(now * 1e-9)
                 end = clock()

@@ -196,6 +196,11 @@ class BalanceSuite(Node):
             self, 'gil_switch_interval_us', 5000.0, "Python's thread switch interval "
             '(sys.setswitchinterval): how long another thread may hold the GIL before the '
             'cycle thread gets it (Python default 5000)', 'µs', 10.0, 5000.0, read_only=True)
+        self.busy_wait_us = declare(
+            self, 'busy_wait_us', 0.0, 'the cycle thread polls the clock instead of sleeping '
+            'for the last this-many µs before each deadline (holding the GIL: a wake-up '
+            'delayed by the scheduler or another thread starts the cycle on time; costs that '
+            'share of a core; 0 = sleep all the way)', 'µs', 0.0, 500.0, read_only=True)
         executor_kind(self)
         self.rate = RateGate(rate_hz, 0.001)  # the period once the layout is loaded
         self.add_on_set_parameters_callback(settable(self.rate, {'publish_rate_hz': 'rate_hz'}))
@@ -302,6 +307,7 @@ class BalanceSuite(Node):
         self.loop = DeadlineLoop(self._cycle, self.period_s, name='suite-cycle',
                                  realtime_priority=self.realtime_priority,
                                  cpu_latency_us=self.cpu_latency_us,
+                                 busy_wait_us=self.busy_wait_us,
                                  before=lambda: self.bridge.open(time.monotonic()),
                                  after=self._shutdown)
         self.drainer = Drainer(self.handoff, self._publish, name='suite-publish')
@@ -345,7 +351,9 @@ class BalanceSuite(Node):
         self.loop.start()
         watch_buses(self.gate, self.bridge, self.bus_watch)
         self.get_logger().info(
-            f'composed cycle at {1 / self.period_s:.0f} Hz ({self.loop.granted}); topics at '
+            f'composed cycle at {1 / self.period_s:.0f} Hz ({self.loop.granted}'
+            + (f', busy-waits the last {self.busy_wait_us:g} us' if self.busy_wait_us else '')
+            + '); topics at '
             f'{self.rate.rate_hz:.0f} Hz; buses '
             f'{[self.rig.bus_label(b) for b in self.rig.config.layout.buses]}'
             + (f'; mock robot in-process (scenario {self.scenario or "from file"}, boards '

@@ -82,6 +82,62 @@ def test_deadline_loop_runs_after_even_when_the_step_raises(ros_env):
     assert isinstance(loop.error, RuntimeError) and loop.cycles == 2
 
 
+class _FakeTime:
+    """The `time` functions DeadlineLoop uses, on a clock that only sleeps and polls move.
+
+    A sleep lands `wake_late_ns` after the time asked; each clock read advances 1 µs.
+    """
+
+    def __init__(self, wake_late_ns: int) -> None:
+        self.now_ns = 10**12
+        self.wake_late_ns = wake_late_ns
+        self.sleeps_until: list[int] = []
+        self.reads = 0
+
+    def monotonic_ns(self) -> int:
+        self.reads += 1
+        self.now_ns += 1_000
+        return self.now_ns
+
+    def sleep(self, seconds: float) -> None:
+        until = self.now_ns + round(seconds * 1e9)
+        self.sleeps_until.append(until)
+        self.now_ns = until + self.wake_late_ns
+
+
+@pytest.mark.parametrize(('busy_wait_us', 'wake_late_us', 'start_late_max_us'), [
+    (0.0, 40, 42),    # sleep all the way: every start as late as the wake-up
+    (60.0, 40, 2),    # wake 60 µs early, poll to the deadline: on time
+    (60.0, 100, 42),  # a wake-up later than the busy wait: late by the difference only
+])
+def test_deadline_loop_busy_waits_the_last_microseconds(ros_env, monkeypatch, busy_wait_us,
+                                                       wake_late_us, start_late_max_us):
+    from balance_controller.nodes import common
+
+    fake = _FakeTime(wake_late_us * 1000)
+    monkeypatch.setattr(common, 'time', fake)
+    starts: list[int] = []
+    loop = common.DeadlineLoop(lambda now_s: starts.append(round(now_s * 1e9)), 0.001,
+                               busy_wait_us=busy_wait_us)
+    loop._stop.is_set = lambda: len(starts) >= 20  # a bounded run in this thread
+    loop._run_held('test')
+    t0 = starts[0] - 1_000  # the first cycle starts at once: one clock read after t0
+    late_us = [(s - (t0 + k * 1_000_000)) / 1e3 for k, s in enumerate(starts)]
+    assert min(late_us) >= 0  # never before its deadline
+    assert max(late_us[1:]) <= start_late_max_us
+    # every sleep was asked to end busy_wait_us before its deadline
+    assert all((t0 + k * 1_000_000 - u) == round(busy_wait_us * 1000)
+               for k, u in enumerate(fake.sleeps_until, start=1))
+
+
+@pytest.mark.parametrize('busy_wait_us', [-1.0, 1000.0, math.nan, math.inf])
+def test_deadline_loop_refuses_a_busy_wait_outside_the_period(ros_env, busy_wait_us):
+    from balance_controller.nodes.common import DeadlineLoop
+
+    with pytest.raises(ValueError, match='busy_wait_us must be >= 0 and below the period'):
+        DeadlineLoop(lambda now_s: None, 0.001, busy_wait_us=busy_wait_us)
+
+
 def test_handoff_wakes_a_waiting_consumer_at_once_and_times_out_without_items(ros_env):
     from balance_controller.nodes.common import HandOff
 

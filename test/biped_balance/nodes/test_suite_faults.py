@@ -160,3 +160,24 @@ def test_mock_after_write_runs_the_boards_after_the_d_a_write_for_the_next_read(
         s.rig.close()
         for n in s.nodes:
             n.destroy_node()
+
+
+@pytest.mark.parametrize(('value', 'busy_wait_ns'), [(None, 0), (60.0, 60_000)])
+def test_busy_wait_parameter_reaches_the_cycle_loop(ros_context, value, busy_wait_ns):
+    """`busy_wait_us` (read-only) is the cycle loop's; the default sleeps all the way."""
+    from rclpy.parameter import Parameter
+
+    from biped_balance.nodes.suite import BalanceSuite
+
+    overrides = [Parameter('mock', value=True)]
+    if value is not None:
+        overrides.append(Parameter('busy_wait_us', value=value))
+    s = BalanceSuite(context=ros_context, parameter_overrides=overrides)
+    try:
+        assert s.loop.busy_wait_ns == busy_wait_ns
+        descriptor = s.describe_parameter('busy_wait_us')
+        assert descriptor.read_only and '[µs]' in descriptor.description
+    finally:
+        s.rig.close()
+        for n in s.nodes:
+            n.destroy_node()

@@ -7,6 +7,7 @@ import os
 import sys
 from collections.abc import Iterator
 from pathlib import Path
+from types import ModuleType
 
 import can
 import pytest
@@ -297,3 +298,17 @@ class RosProbe:
 def ros_probe_class() -> type[RosProbe]:
     """The RosProbe class (a test node recording every topic of the table)."""
     return RosProbe
+
+
+@pytest.fixture(scope='session')
+def ros_loop() -> ModuleType:
+    """bench/ros_loop.py as a module: the graph runner and figures the benchmark uses too."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / 'bench' / 'ros_loop.py'
+    spec = importlib.util.spec_from_file_location('biped_balance_bench_ros_loop', path)
+    assert spec is not None and spec.loader is not None, path
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module

@@ -1,27 +1,14 @@
-"""Tests of bench/ros_loop.py's machine figures: steal from /proc/stat, the sentinel loop."""
+"""Tests of bench/ros_loop.py's machine figures: steal from /proc/stat, the sentinel loop.
+
+`ros_loop` is test/conftest.py's fixture (the script loaded as a module).
+"""
 
 from __future__ import annotations
 
-import importlib.util
 import os
-import sys
 from pathlib import Path
-from types import ModuleType
 
 import pytest
-
-REPO = Path(__file__).resolve().parents[2]
-
-
-@pytest.fixture(scope='module')
-def ros_loop() -> ModuleType:
-    """bench/ros_loop.py as a module (it is a script, not a package)."""
-    path = REPO / 'bench' / 'ros_loop.py'
-    spec = importlib.util.spec_from_file_location('biped_balance_bench_ros_loop_t', path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_steal_is_the_eighth_value_of_the_cpu_line(ros_loop, tmp_path: Path) -> None:

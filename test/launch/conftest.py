@@ -26,16 +26,6 @@ def load_launch_file(name: str) -> ModuleType:
     return module
 
 
-def console_scripts() -> dict[str, str]:
-    """setup.py's console_scripts: executable name -> 'module:function' (bench/ros_loop.py's)."""
-    path = REPO / 'bench' / 'ros_loop.py'
-    spec = importlib.util.spec_from_file_location('biped_balance_bench_ros_loop', path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module.console_scripts()
-
-
 def write_wrapper(path: Path, target: str) -> None:
     """An executable that runs `module:function` of this checkout with this interpreter."""
     module, func = target.split(':')
@@ -49,7 +39,8 @@ def write_wrapper(path: Path, target: str) -> None:
 
 
 @pytest.fixture
-def ament_prefix(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+def ament_prefix(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                 installed_scripts: dict[str, str]) -> Path:
     """A throw-away install prefix where ament_index finds this checkout as biped_balance.
 
     share/ament_index marker, share/biped_balance/{package.xml,config,launch} (symlinks to the
@@ -66,7 +57,7 @@ def ament_prefix(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
         (share / name).symlink_to(REPO / name)
     lib = prefix / 'lib' / PACKAGE
     lib.mkdir(parents=True)
-    for exe, target in console_scripts().items():
+    for exe, target in installed_scripts.items():
         write_wrapper(lib / exe, target)
     old = os.environ.get('AMENT_PREFIX_PATH', '')
     monkeypatch.setenv('AMENT_PREFIX_PATH', os.pathsep.join(p for p in (str(prefix), old) if p))
@@ -81,6 +72,6 @@ def launch_files() -> dict[str, ModuleType]:
 
 
 @pytest.fixture(scope='session')
-def installed_scripts() -> dict[str, str]:
-    """setup.py's console_scripts (name -> 'module:function')."""
-    return console_scripts()
+def installed_scripts(ros_loop: ModuleType) -> dict[str, str]:
+    """setup.py's console_scripts (name -> 'module:function'), as bench/ros_loop.py reads them."""
+    return ros_loop.console_scripts()

@@ -2,28 +2,11 @@
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 import time
 from collections import defaultdict
 from collections.abc import Callable, Iterator
-from pathlib import Path
-from types import ModuleType
 
 import pytest
-
-REPO = Path(__file__).resolve().parents[3]
-
-
-@pytest.fixture(scope='session')
-def ros_loop() -> ModuleType:
-    """bench/ros_loop.py (the graph runner the benchmark uses too)."""
-    path = REPO / 'bench' / 'ros_loop.py'
-    spec = importlib.util.spec_from_file_location('biped_balance_bench_ros_loop', path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
 
 
 class Observer:

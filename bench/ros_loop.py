@@ -231,8 +231,7 @@ def sentinel_main(duration_s: float, out_file: str) -> int:
         print(SENTINEL_RUNNING, flush=True)
 
     box = loop_starts(duration_s, **suite_loop_settings(), on_start=running)
-    Path(out_file).write_text(json.dumps({'starts_ns': box['starts_ns'],
-                                          'granted': box['granted']}))
+    Path(out_file).write_text(json.dumps({'starts_ns': box['starts_ns']}))
     return 0
 
 

@@ -501,7 +501,8 @@ class DeadlineLoop:
                 os.close(latency_fd)
 
     def _run_held(self, latency: str) -> None:
-        self.granted = f'{try_realtime(self.realtime_priority)}, {latency}'
+        self.granted = f'{try_realtime(self.realtime_priority)}, {latency}' + (
+            f', busy-waits the last {self.busy_wait_ns / 1e3:g} us' if self.busy_wait_ns else '')
         try:
             if self.before is not None:
                 self.before()
@@ -695,19 +696,26 @@ def create_publishers(node: Node, names: Sequence[str]) -> dict[str, Any]:
     return pubs
 
 
-def declare_realtime(node: Node) -> tuple[int, int]:
-    """Declare a cycle thread's real-time settings (read-only); return their values.
+def declare_realtime(node: Node) -> dict[str, Any]:
+    """Declare a cycle thread's real-time settings (read-only); return them as keywords.
 
     Returns:
-        (`realtime_priority`: SCHED_FIFO priority, 0 = none; `cpu_latency_us`: the PM QoS
-        CPU wake-up latency held while the cycle runs, -1 = not asked).
+        `DeadlineLoop`'s keywords: `realtime_priority` (SCHED_FIFO priority, 0 = none),
+        `cpu_latency_us` (the PM QoS CPU wake-up latency held while the cycle runs, -1 = not
+        asked), `busy_wait_us` (the clock polled instead of sleeping for the last µs before
+        each deadline, 0 = sleep all the way).
     """
     priority = declare(node, 'realtime_priority', 0, 'SCHED_FIFO priority of the cycle '
                        'thread (0 = none)', '', 0, 99, read_only=True)
     latency = declare(node, 'cpu_latency_us', -1, 'CPU wake-up latency held while the cycle '
                       'runs (/dev/cpu_dma_latency, PM QoS; -1 = not asked)', 'µs', -1, 10000,
                       read_only=True)
-    return priority, latency
+    busy_wait = declare(node, 'busy_wait_us', 0.0, 'the cycle thread polls the clock instead '
+                        'of sleeping for the last this-many µs before each deadline (holding '
+                        'the GIL: a wake-up delayed by the scheduler or another thread starts '
+                        'the cycle on time; costs that share of a core; 0 = sleep all the way)',
+                        'µs', 0.0, 500.0, read_only=True)
+    return {'realtime_priority': priority, 'cpu_latency_us': latency, 'busy_wait_us': busy_wait}
 
 
 def finite_refusal(params: Sequence[Any]) -> str | None:

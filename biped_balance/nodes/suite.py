@@ -186,7 +186,7 @@ class BalanceSuite(Node):
             "the D/A write (their frames wait on the bus through the sleep, read at the next "
             "cycle's start, as the real boards' are) instead of just before the read",
             read_only=True)
-        self.realtime_priority, self.cpu_latency_us = declare_realtime(self)
+        self.realtime = declare_realtime(self)  # the cycle loop's keywords
         self.handoff_capacity = declare(self, 'handoff_capacity', 256, 'hand-off queue '
                                         'length (cycles)', '', 1, 100000, read_only=True)
         self.bus_log = declare(self, 'bus_log', '', "test aid: with the mock, write the "
@@ -196,11 +196,6 @@ class BalanceSuite(Node):
             self, 'gil_switch_interval_us', 5000.0, "Python's thread switch interval "
             '(sys.setswitchinterval): how long another thread may hold the GIL before the '
             'cycle thread gets it (Python default 5000)', 'µs', 10.0, 5000.0, read_only=True)
-        self.busy_wait_us = declare(
-            self, 'busy_wait_us', 0.0, 'the cycle thread polls the clock instead of sleeping '
-            'for the last this-many µs before each deadline (holding the GIL: a wake-up '
-            'delayed by the scheduler or another thread starts the cycle on time; costs that '
-            'share of a core; 0 = sleep all the way)', 'µs', 0.0, 500.0, read_only=True)
         executor_kind(self)
         self.rate = RateGate(rate_hz, 0.001)  # the period once the layout is loaded
         self.add_on_set_parameters_callback(settable(self.rate, {'publish_rate_hz': 'rate_hz'}))
@@ -305,9 +300,7 @@ class BalanceSuite(Node):
                                      self.rig.config.dac_signals)
                         if self.bus_log and self.rig.mock is not None else None)
         self.loop = DeadlineLoop(self._cycle, self.period_s, name='suite-cycle',
-                                 realtime_priority=self.realtime_priority,
-                                 cpu_latency_us=self.cpu_latency_us,
-                                 busy_wait_us=self.busy_wait_us,
+                                 **self.realtime,
                                  before=lambda: self.bridge.open(time.monotonic()),
                                  after=self._shutdown)
         self.drainer = Drainer(self.handoff, self._publish, name='suite-publish')
@@ -351,9 +344,7 @@ class BalanceSuite(Node):
         self.loop.start()
         watch_buses(self.gate, self.bridge, self.bus_watch)
         self.get_logger().info(
-            f'composed cycle at {1 / self.period_s:.0f} Hz ({self.loop.granted}'
-            + (f', busy-waits the last {self.busy_wait_us:g} us' if self.busy_wait_us else '')
-            + '); topics at '
+            f'composed cycle at {1 / self.period_s:.0f} Hz ({self.loop.granted}); topics at '
             f'{self.rate.rate_hz:.0f} Hz; buses '
             f'{[self.rig.bus_label(b) for b in self.rig.config.layout.buses]}'
             + (f'; mock robot in-process (scenario {self.scenario or "from file"}, boards '

@@ -236,7 +236,7 @@ class HardwareBridgeNode(Node):
                                     'virtual bus in this process', read_only=True)
         self.mock_config_file = declare(self, 'mock_config_file', 'mock_hardware.yaml',
                                         'mock parameter YAML', read_only=True)
-        self.realtime_priority, self.cpu_latency_us = declare_realtime(self)
+        self.realtime = declare_realtime(self)  # the cycle loop's keywords
         self.switch_interval_us = declare(
             self, 'gil_switch_interval_us', SWITCH_INTERVAL_US, "Python's thread switch "
             'interval (sys.setswitchinterval, set by the executable): how long the executor '
@@ -276,8 +276,7 @@ class HardwareBridgeNode(Node):
         self.create_timer(1.0, self._publish_diagnostics)
         self.bus_watch = BusWatch(self.get_logger(), self.rig.bus_labels())
         self.loop = DeadlineLoop(self._cycle, self.period_s, name='bridge-cycle',
-                                 realtime_priority=self.realtime_priority,
-                                 cpu_latency_us=self.cpu_latency_us,
+                                 **self.realtime,
                                  before=lambda: self.bridge.open(time.monotonic()),
                                  after=self._shutdown)
 

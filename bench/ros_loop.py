@@ -178,14 +178,14 @@ def loop_starts(duration_s: float, realtime_priority: int = 0,
     """Run the plain 1 kHz sleep loop (LiveLoop, empty step) in a thread of its own.
 
     The thread has the settings given (SCHED_FIFO priority, CPU wake-up latency held;
-    `balance_controller.nodes.realtime`), as the suite's cycle thread has.
+    `balance_controller.realtime`), as the suite's cycle thread has.
 
     Returns:
         {'starts_ns': CLOCK_MONOTONIC cycle starts, 'granted': what the kernel gave,
         'cpu_percent': this process over the loop, 'steal_ms': the machine's steal then}.
         `on_start` is called in the loop's thread just before the first cycle.
     """
-    from balance_controller.nodes.realtime import hold_cpu_latency, try_realtime
+    from balance_controller.realtime import hold_cpu_latency, try_realtime
 
     starts: list[int] = []
     n = max(2, round(duration_s * 1e9 / PERIOD_NS))

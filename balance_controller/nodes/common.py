@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import collections
 import contextlib
-import gc
 import math
 import os
 import select
@@ -15,7 +14,6 @@ import weakref
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, Final
 
-import numpy as np
 import rclpy
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -39,7 +37,15 @@ from balance_controller.messages import (
     diagnostic_array,
     ros_types,
 )
-from balance_controller.nodes.realtime import hold_cpu_latency, try_realtime
+from balance_controller.realtime import (  # noqa: F401 (re-exported: the adapters' names)
+    CPU_LATENCY_DEVICE,
+    DeadlineLoop,
+    WindowStats,
+    freeze_heap,
+    hold_cpu_latency,
+    loop_values,
+    try_realtime,
+)
 
 #: The Fast DDS profile that keeps DDS on loopback (config/fastdds_localhost.xml).
 DDS_PROFILE_NAME: Final = 'fastdds_localhost.xml'
@@ -102,17 +108,6 @@ def init_context(args: Sequence[str] | None = None,
     rclpy.init(args=None if args is None else list(args), context=ctx,
                signal_handler_options=SignalHandlerOptions.NO)
     return ctx
-
-
-def freeze_heap() -> None:
-    """Collect, then move every object alive now out of the collector's passes.
-
-    What a node builds at start-up lives as long as the process; a full collection over it
-    holds the GIL for tens of ms (30-90 ms seen in the balance process, longer than the
-    50 ms command watchdog), during which no cycle thread runs.
-    """
-    gc.collect()
-    gc.freeze()
 
 
 class StopSignals:
@@ -373,185 +368,6 @@ class CoreGate:
             done.set()
 
 
-class WindowStats:
-    """Samples of one quantity (µs) since the last `summary()`: mean, p99, max.
-
-    The writer (cycle thread) stores into a preallocated ring and never allocates or
-    locks; the reader copies. At most `size` samples of a window are kept (the latest).
-
-    Args:
-        size: ring size.
-    """
-
-    def __init__(self, size: int = 4096) -> None:
-        self._ring = np.zeros(size, dtype=np.float64)
-        self._size = size
-        self._n = 0
-        self._read = 0
-        self.total = 0
-
-    def add(self, value_us: float) -> None:
-        """Record one sample."""
-        self._ring[self._n % self._size] = value_us
-        self._n += 1
-
-    def summary(self) -> tuple[int, float, float, float]:
-        """(count, mean, p99, max) of the samples since the previous call (NaN when none)."""
-        n, start = self._n, self._read
-        self._read = n
-        count = n - start
-        if count <= 0:
-            return 0, math.nan, math.nan, math.nan
-        k = min(count, self._size)
-        lo, hi = (n - k) % self._size, n % self._size
-        ring = self._ring
-        v = ring[lo:hi].copy() if lo < hi else np.concatenate((ring[lo:], ring[:hi]))
-        return count, float(v.mean()), float(np.percentile(v, 99)), float(v.max())
-
-
-class DeadlineLoop:
-    """A thread calling `step(now_s)` at absolute monotonic deadlines t0 + k * period.
-
-    Like hardware_bridge.bridge.LiveLoop (sleep to the next absolute deadline, a late
-    cycle starts at once, deadlines more than a period gone are skipped and counted) but
-    running in its own thread with windowed statistics readable while it runs.
-
-    Args:
-        step: the cycle, called with time.monotonic() at the cycle start; an exception
-            stops the loop (kept in `error`) so the owner's shutdown still runs.
-        period_s: the period, s.
-        name: thread name.
-        realtime_priority: SCHED_FIFO priority asked by the thread (0: none).
-        cpu_latency_us: CPU wake-up latency held while the loop runs (`hold_cpu_latency`;
-            < 0: none).
-        before: called once in the thread before the first cycle (e.g. open the buses).
-        after: called once in the thread after the last cycle (e.g. the zero-torque
-            shutdown cycles), also when `step` raised.
-        busy_wait_us: the last µs before each deadline are spent polling the clock instead
-            of sleeping: the thread wakes that much early and holds the GIL until the
-            deadline, so a wake-up delayed by the scheduler or by another thread holding
-            the GIL (up to that long) still starts the cycle on time; costs that share of
-            a core (0: sleep all the way).
-
-    Attributes:
-        period_err: |start - deadline| per cycle, µs.
-        period: start-to-start period, µs.
-        busy: step duration, µs.
-        overruns: cycles ending after the next deadline.
-        missed: deadlines skipped.
-        cycles: cycles run.
-        granted: the scheduling policy and CPU latency granted (text).
-    """
-
-    def __init__(self, step: Callable[[float], object], period_s: float = 0.001,
-                 name: str = 'cycle', realtime_priority: int = 0,
-                 before: Callable[[], object] | None = None,
-                 after: Callable[[], object] | None = None,
-                 cpu_latency_us: int = -1, busy_wait_us: float = 0.0) -> None:
-        if not (period_s > 0 and math.isfinite(period_s)):
-            msg = f'cycle period must be finite and > 0 s, got {period_s}'
-            raise ValueError(msg)
-        if not (0.0 <= busy_wait_us < period_s * 1e6):
-            msg = (f'busy_wait_us must be >= 0 and below the period ({period_s * 1e6:g} µs), '
-                   f'got {busy_wait_us}')
-            raise ValueError(msg)
-        self.busy_wait_ns = round(busy_wait_us * 1e3)
-        self.step = step
-        self.cpu_latency_us = cpu_latency_us
-        self.period_ns = round(period_s * 1e9)
-        self.realtime_priority = realtime_priority
-        self.before = before
-        self.after = after
-        self.period_err = WindowStats()
-        self.period = WindowStats()
-        self.busy = WindowStats()
-        self.overruns = 0
-        self.missed = 0
-        self.cycles = 0
-        self.granted = ''
-        self.error: BaseException | None = None
-        self.after_error: BaseException | None = None
-        self._stop = threading.Event()
-        self._started = threading.Event()
-        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
-
-    def start(self) -> DeadlineLoop:
-        """Start the thread (returns once it runs)."""
-        self._thread.start()
-        self._started.wait(5.0)
-        return self
-
-    def stop(self, timeout_s: float = 5.0) -> None:
-        """Stop after the current cycle, run `after`, join."""
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(timeout_s)
-
-    @property
-    def running(self) -> bool:
-        """The thread is alive."""
-        return self._thread.is_alive()
-
-    def _run(self) -> None:
-        latency_fd, latency = hold_cpu_latency(self.cpu_latency_us)
-        try:
-            self._run_held(latency)
-        finally:
-            if latency_fd is not None:
-                os.close(latency_fd)
-
-    def _run_held(self, latency: str) -> None:
-        self.granted = f'{try_realtime(self.realtime_priority)}, {latency}' + (
-            f', busy-waits the last {self.busy_wait_ns / 1e3:g} us' if self.busy_wait_ns else '')
-        try:
-            if self.before is not None:
-                self.before()
-        except BaseException as exc:
-            self.error = exc
-            self._started.set()
-            return
-        self._started.set()
-        clock = time.monotonic_ns
-        period = self.period_ns
-        busy_wait = self.busy_wait_ns
-        stop = self._stop
-        t0 = clock()
-        k = 0
-        last = None
-        try:
-            while not stop.is_set():
-                deadline = t0 + k * period
-                now = clock()
-                if now < deadline - busy_wait:
-                    time.sleep((deadline - busy_wait - now) * 1e-9)
-                    now = clock()
-                while now < deadline:  # busy_wait_us: the GIL is held from here on
-                    now = clock()
-                self.step(now * 1e-9)
-                end = clock()
-                self.period_err.add((now - deadline) * 1e-3)
-                self.busy.add((end - now) * 1e-3)
-                if last is not None:
-                    self.period.add((now - last) * 1e-3)
-                last = now
-                self.cycles += 1
-                k += 1
-                if end > t0 + k * period:
-                    self.overruns += 1
-                    behind = (end - t0) // period
-                    if behind > k:
-                        self.missed += behind - k
-                        k = behind
-        except BaseException as exc:  # kept for the owner; the shutdown below still runs
-            self.error = exc
-        finally:
-            if self.after is not None:
-                try:
-                    self.after()
-                except BaseException as exc:
-                    self.after_error = exc
-
-
 # -- parameters ------------------------------------------------------------------------------
 
 
@@ -748,20 +564,6 @@ class Diagnostics:
     def publish(self, stamp_s: float, statuses: Sequence[DiagnosticData]) -> None:
         """Publish one array."""
         self._pub.publish(diagnostic_array(self.types, stamp_s, statuses))
-
-
-def loop_values(loop: DeadlineLoop) -> tuple[tuple[str, Any], ...]:
-    """The /diagnostics key-values of a cycle loop over the last window (µs)."""
-    n, err_mean, err_p99, err_max = loop.period_err.summary()
-    _, per_mean, per_p99, per_max = loop.period.summary()
-    _, busy_mean, busy_p99, busy_max = loop.busy.summary()
-    return (('cycles_in_window', n), ('period_mean_us', per_mean), ('period_p99_us', per_p99),
-            ('period_max_us', per_max), ('period_error_mean_us', err_mean),
-            ('period_error_p99_us', err_p99), ('period_error_max_us', err_max),
-            ('cycle_busy_mean_us', busy_mean), ('cycle_busy_p99_us', busy_p99),
-            ('cycle_busy_max_us', busy_max), ('overruns', loop.overruns),
-            ('missed_deadlines', loop.missed), ('cycles', loop.cycles),
-            ('scheduling', loop.granted))
 
 
 def level_of(faults: Sequence[str], warnings: Sequence[str] = ()) -> int:

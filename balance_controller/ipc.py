@@ -174,9 +174,10 @@ class _Ring:
                 msg = 'not a record ring (bad magic): the writer has not initialised it'
                 raise ValueError(msg)
             slots = int(self.header[_SLOTS])
-            if int(self.header[_RECORD_BYTES]) != layout.size:
+            record_bytes = int(self.header[_RECORD_BYTES])
+            if record_bytes != layout.size:
                 self.close()
-                msg = (f'the ring holds {int(self.header[_RECORD_BYTES])}-byte records, the '
+                msg = (f'the ring holds {record_bytes}-byte records, the '
                        f'layout is {layout.size} bytes: writer and reader disagree')
                 raise ValueError(msg)
         if size < ring_bytes(layout, slots):

@@ -470,10 +470,12 @@ def targets(figures: dict) -> list[tuple[str, bool | None, str]]:
            ('0 falls', figures['falls'] == 0, f"{figures['falls']}")]
     out.append(('longest period <= sentinel longest + 1 ms',
                 None if period is None else bool(period <= smax + PERIOD_MARGIN_US),
-                f'{period} us vs {smax:.0f} + {PERIOD_MARGIN_US:.0f} us'))
+                f'{period:.0f} us vs {smax:.0f} + {PERIOD_MARGIN_US:.0f} us'
+                if period is not None else 'no period figures'))
     out.append(('period-error p99 <= sentinel p99 + 50 us',
                 None if p99 is None else bool(p99 <= sp99 + ERROR_P99_MARGIN_US),
-                f'{p99} us vs {sp99:.1f} + {ERROR_P99_MARGIN_US:.0f} us'))
+                f'{p99:.1f} us vs {sp99:.1f} + {ERROR_P99_MARGIN_US:.0f} us'
+                if p99 is not None else 'no cycle start times (diagnostics only)'))
     return out
 
 

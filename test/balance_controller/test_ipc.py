@@ -211,3 +211,34 @@ def test_the_fields_travel_to_the_other_process_by_pickle():
 
     again = pickle.loads(pickle.dumps(LAYOUT.fields))
     assert RecordLayout(again).dtype == LAYOUT.dtype
+
+
+def test_the_balance_cycle_record_has_every_1khz_topic_and_fits_a_ring():
+    from balance_controller.cycle_process import ProcessSpec
+    from balance_controller.cycle_record import cycle_fields
+
+    with pytest.raises(ValueError, match='>= 1'):
+        cycle_fields(0, 8)
+    fields = cycle_fields(4, 8, truth=True)
+    layout = ProcessSpec(factory='m:f', fields=fields).layout()
+    names = set(layout.dtype.names)
+    for name in ('joint_position_rad', 'left_force_n', 'load_cells_n', 'cop_m',
+                 'command_effort_nm', 'faults', 'truth_ground_rad', 'sample_to_command_ns',
+                 'seq', 'period_ns'):
+        assert name in names
+    assert layout.dtype['joint_position_rad'].shape == (4,)
+    assert layout.dtype['load_cells_n'].shape == (8,)
+    assert 'truth_push_n' not in {f.name for f in cycle_fields(4, 8)}
+    assert all(f.unit for f in fields if f.kind == 'f8')  # every float has its unit
+    fd = create_ring_file(layout, 4096)  # four seconds at 1 kHz
+    try:
+        w = RingWriter(fd, layout, 4096)
+        w.put({'faults': 'bridge: ' + 'x' * 400, 'joint_position_rad': (1, 2, 3, 4)})
+        r = RingReader(fd, layout, from_start=True)
+        rec = r.read()[0]
+        assert rec['joint_position_rad'].tolist() == [1.0, 2.0, 3.0, 4.0]
+        assert len(RecordLayout.text(rec['faults'])) == 256
+        r.close()
+        w.close()
+    finally:
+        os.close(fd)

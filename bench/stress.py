@@ -454,6 +454,9 @@ def run(args: argparse.Namespace) -> dict[str, float | str]:
     figures['sentinel_lost_cycles'] = machine['sentinel_lost_cycles']
     figures['joiners_started'] = len(joiners)
     figures['joiners_ok'] = sum(1 for _, j in joiners if j.popen.returncode == 0)
+    for _, j in joiners:
+        if j.popen.returncode != 0:  # e.g. ended by the stress's end while still starting
+            print(f'stress: {j.name} exit {j.popen.returncode}', file=sys.stderr)
     if flood is not None:
         figures['flood_rate_hz'] = float(flood.report.get('rate_hz', 0.0))
     figures['suite_alive_at_end'] = int(not suite_dead)

@@ -282,6 +282,7 @@ class Role:
 def _schedule(duration_s: float, joiners: int, pause_s: float,
               flood_s: float) -> dict[str, float]:
     pause_at = max(5.0, 0.2 * duration_s)
+    pause_s = min(pause_s, 0.25 * duration_s)  # a short smoke run keeps room for the flood
     flood_at = pause_at + pause_s + 2.0
     flood_s = max(0.0, min(flood_s, duration_s - 1.0 - flood_at))
     span = max(1.0, duration_s - 8.0)

@@ -516,7 +516,9 @@ class EchoCycle:
     """A stand-in cycle: counts, answers requests, can fail; for tests and bench/ipc.py.
 
     Requests: 'set' (a finite number: accepted, written in `value`; else refused),
-    'refuse' (always refused), 'fail' (the next step raises), 'emit' (an event with args).
+    'refuse' (always refused), 'fail' (the next step raises), 'emit' (an event with args),
+    'module_loaded' (refused with '<args> is imported' when module `args` is in this
+    process's sys.modules, accepted when not).
 
     Args:
         progress_path: a file where the step count is written every 50 steps ('' = none).
@@ -567,6 +569,8 @@ class EchoCycle:
         if name == 'fail':
             self._fail = True
             return None
+        if name == 'module_loaded':
+            return f'{args} is imported' if args in sys.modules else None
         if name == 'emit':
             return None if self._emit is not None and self._emit('log', str(args)) else (
                 'emit: the event was dropped')

@@ -10,7 +10,6 @@ import os
 import signal
 import subprocess
 import sys
-import textwrap
 import time
 from pathlib import Path
 
@@ -146,18 +145,11 @@ def test_the_child_never_imports_rclpy_even_when_the_face_has(ros_env, tmp_path)
 
     cp = CycleProcess(echo_spec()).start()
     try:
-        # the interpreter's own view, asked through /proc: the child's loaded files
+        for name in ('rclpy', 'rcl_interfaces', 'rclpy._rclpy_pybind11'):
+            assert cp.request('module_loaded', name) is None  # not in the child's sys.modules
+        assert cp.request('module_loaded', 'numpy') == 'numpy is imported'  # the check works
         maps = Path(f'/proc/{cp.pid}/maps').read_text()
-        assert 'rclpy' not in maps and '_rclpy_pybind11' not in maps
-        code = textwrap.dedent('''
-            import sys
-            import balance_controller.cycle_process as m
-            import balance_controller.ipc, balance_controller.realtime
-            print(sorted(k for k in sys.modules if k.split('.')[0] in ('rclpy', 'rcl_interfaces')))
-        ''')
-        out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                             check=True, timeout=LIVENESS_S)
-        assert out.stdout.strip() == '[]'
+        assert '_rclpy_pybind11' not in maps
     finally:
         assert cp.stop() == 0
 

@@ -117,7 +117,8 @@ class ProcessSpec:
         kwargs: the factory's keyword arguments (picklable).
         fields: the cycle's record fields (after `HOST_FIELDS`).
         pack: 'module:callable' `pack(record, out)` writing a step's record into the slot
-            (`out`, a 0-d array of the layout); '' = the record is a mapping.
+            (`out`, a 0-d array of the layout, holding the record of a lap ago: write every
+            field); '' = the record is a mapping (fields it leaves out are zero).
         period_s: the cycle period, s.
         slots: records the ring holds (the face may fall this many periods behind).
         realtime_priority: SCHED_FIFO priority of the cycle thread (0: none).
@@ -236,7 +237,8 @@ class _Host:
         out = self.writer.slot()
         if self.pack is not None:
             self.pack(record, out)
-        else:
+        else:  # fields the mapping leaves out are zero, not a lap-old value
+            out[()] = 0
             self.layout.pack(record, out)
         start_ns = round(now_s * 1e9)
         period = start_ns - self._last_start_ns if self._last_start_ns else 0

@@ -12,7 +12,12 @@ Figures (`ipc.`):
   `CycleProcess.records` in this process, woken by the eventfd (the newest record of each
   wake-up: the one the wake-up was for); `records_lost` over the run;
 - `request_rtt_p50_us` / `_p99_us`: a `process.ping` request sent to its answer received
-  (the cycle polls requests once per period, so about half a period on average).
+  (the cycle polls requests once per period, so back-to-back requests take about one);
+- with `--face`, what the cycle did while its face (a process of its own running
+  `CycleProcess`) was stopped with SIGSTOP for `--face-s` seconds (`face_stop_*`: cycles
+  and longest period in that window, from the records the face reads after SIGCONT; the
+  records it lost) and after the face was killed with SIGKILL (`face_kill_*`: from the
+  ring read through /proc/<cycle pid>/fd, the records of the `--face-s` seconds after).
 
 Run: `python bench/ipc.py [--duration S] [--json]`. The machine's load is in the figures
 (a shared machine's figures are not the design's).
@@ -21,6 +26,7 @@ Run: `python bench/ipc.py [--duration S] [--json]`. The machine's load is in the
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -108,14 +114,104 @@ def cross_process(duration_s: float, pings: int = 500) -> dict[str, float]:
     return out
 
 
+#: The face of `face_figures`: starts the cycle process, says its pid and ring descriptor,
+#: reads the ring until stdin closes, then saves the start times and periods it read.
+FACE = '''
+import json, select, sys
+import numpy as np
+from balance_controller.cycle_process import CycleProcess, echo_spec
+cp = CycleProcess(echo_spec(spec_slots=int(sys.argv[2]))).start()
+print(json.dumps({'child': cp.pid, 'ring_fd': cp._fds[0]}), flush=True)
+starts, periods = [], []
+while not select.select([sys.stdin], [], [], 0)[0]:
+    got = cp.records(0.05)
+    starts.append(got['t_start_ns'].copy())
+    periods.append(got['period_ns'].copy())
+np.savez(sys.argv[1], starts=np.concatenate(starts), periods=np.concatenate(periods),
+         lost=cp.reader.lost)
+cp.stop()
+'''
+
+
+def _window_figures(starts: np.ndarray, periods: np.ndarray, lo: int, hi: int,
+                    prefix: str) -> dict[str, float]:
+    inside = (starts >= lo) & (starts <= hi)
+    p = periods[inside]
+    return {f'{prefix}_cycles': float(inside.sum()),
+            f'{prefix}_period_max_us': float(p.max()) * 1e-3 if p.size else float('nan')}
+
+
+def face_figures(window_s: float, tmp: Path) -> dict[str, float]:
+    """The cycle while its face is stopped (SIGSTOP), then after it is killed (SIGKILL)."""
+    import json
+    import signal
+    import subprocess
+
+    from balance_controller.ipc import RingReader
+
+    out: dict[str, float] = {}
+    slots = int(window_s * 1000 * 2 + 2000)  # the whole window stays in the ring
+    layout = echo_spec(spec_slots=slots).layout()
+    for mode in ('stop', 'kill'):
+        saved = tmp / f'face_{mode}.npz'
+        face = subprocess.Popen([sys.executable, '-c', FACE, str(saved), str(slots)],
+                                stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        info = json.loads(face.stdout.readline())
+        child = info['child']
+        try:
+            time.sleep(1.0)
+            if mode == 'stop':
+                lo = time.monotonic_ns()
+                face.send_signal(signal.SIGSTOP)
+                time.sleep(window_s)
+                hi = time.monotonic_ns()
+                face.send_signal(signal.SIGCONT)
+                time.sleep(0.5)
+                face.stdin.close()
+                face.wait(30)
+                data = np.load(saved)
+                out.update(_window_figures(data['starts'], data['periods'], lo, hi,
+                                           'face_stop'))
+                out['face_stop_records_lost'] = float(data['lost'])
+            else:
+                fd = os.open(f"/proc/{child}/fd/{info['ring_fd']}", os.O_RDWR)
+                lo = time.monotonic_ns()
+                face.kill()
+                face.wait()
+                time.sleep(window_s)
+                hi = time.monotonic_ns()
+                reader = RingReader(fd, layout, from_start=True)
+                got = reader.read()
+                out.update(_window_figures(got['t_start_ns'], got['period_ns'], lo, hi,
+                                           'face_kill'))
+                out['face_kill_cycle_alive'] = float(Path(f'/proc/{child}').exists())
+                reader.close()
+                os.close(fd)
+        finally:
+            if face.poll() is None:
+                face.kill()
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(child, signal.SIGTERM)
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Print the figures."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--duration', type=float, default=10.0,
                         help='seconds of the cross-process run (default 10)')
+    parser.add_argument('--face', action='store_true',
+                        help="also the cycle while its face is SIGSTOPped, then SIGKILLed")
+    parser.add_argument('--face-s', type=float, default=5.0,
+                        help='seconds of each face window (default 5)')
     parser.add_argument('--json', action='store_true', help='one JSON object per line')
     args = parser.parse_args(argv)
     figures = {**put_cost(), **cross_process(args.duration)}
+    if args.face:
+        import tempfile
+
+        with tempfile.TemporaryDirectory(prefix='ipc_face_') as tmp:
+            figures.update(face_figures(args.face_s, Path(tmp)))
     figures['loadavg_1min'] = os.getloadavg()[0]
     for name, value in figures.items():
         unit = 'us' if name.endswith('_us') else ''

@@ -369,10 +369,10 @@ class CycleProcess:
             RuntimeError: it did not start (its reason, from its error event or exit code).
         """
         ring_fd = create_ring_file(self.layout, self.spec.slots)
+        self._fds = [ring_fd]
         self.wakeup = Wakeup()
         req_r, req_w = os.pipe()
         evt_r, evt_w = os.pipe()
-        self._fds = [ring_fd]
         cmd = [self.python, '-m', 'balance_controller.cycle_process', '--ring-fd', str(ring_fd),
                '--wake-fd', str(self.wakeup.fd), '--req-fd', str(req_r), '--evt-fd', str(evt_w),
                '--parent-pid', str(os.getpid())]
@@ -380,6 +380,11 @@ class CycleProcess:
             self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=self.stderr,
                                          env=self.env,
                                          pass_fds=(ring_fd, self.wakeup.fd, req_r, evt_w))
+        except BaseException:
+            for fd in (req_w, evt_r):
+                os.close(fd)
+            self.close()
+            raise
         finally:
             os.close(req_r)
             os.close(evt_w)

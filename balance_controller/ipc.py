@@ -148,7 +148,7 @@ def ring_bytes(layout: RecordLayout, slots: int) -> int:
 
 
 def create_ring_file(layout: RecordLayout, slots: int, name: str = 'cycle-ring') -> int:
-    """A new anonymous shared memory file sized for the ring; its descriptor (inheritable).
+    """A new anonymous shared memory file sized for the ring; its descriptor.
 
     Raises:
         ValueError: fewer than 2 slots.
@@ -156,7 +156,8 @@ def create_ring_file(layout: RecordLayout, slots: int, name: str = 'cycle-ring')
     if slots < 2:
         msg = f'a ring needs at least 2 slots, got {slots}'
         raise ValueError(msg)
-    fd = os.memfd_create(name, 0)  # no MFD_CLOEXEC: handed to the cycle process
+    # close-on-exec: only a process started with it in pass_fds gets it
+    fd = os.memfd_create(name, os.MFD_CLOEXEC)
     os.ftruncate(fd, ring_bytes(layout, slots))
     return fd
 
@@ -357,13 +358,12 @@ class Wakeup:
     """An eventfd: `wake()` never blocks, `wait(timeout_s)` sleeps until woken.
 
     Args:
-        fd: an existing eventfd (inherited); None: a new one (inheritable, non-blocking).
+        fd: an existing eventfd (inherited); None: a new one (non-blocking, close-on-exec).
     """
 
     def __init__(self, fd: int | None = None) -> None:
         if fd is None:
-            fd = os.eventfd(0, os.EFD_NONBLOCK)
-            os.set_inheritable(fd, True)
+            fd = os.eventfd(0, os.EFD_NONBLOCK | os.EFD_CLOEXEC)  # given by pass_fds only
         else:
             os.set_blocking(fd, False)
         self.fd = fd

@@ -262,3 +262,22 @@ def test_parent_sigkill_leaves_no_segment_after_the_child_ends(tmp_path):
     os.kill(child, signal.SIGKILL)  # both gone without any clean-up
     assert _wait_for(lambda: not _alive(child))
     assert _new_shm(before) == set()
+
+
+def test_the_ring_and_the_wakeup_reach_only_the_cycle_process(tmp_path):
+    cp = CycleProcess(echo_spec()).start()
+    try:
+        ring_fd, wake_fd = cp._fds[0], cp.wakeup.fd
+        assert not os.get_inheritable(ring_fd) and not os.get_inheritable(wake_fd)
+        # another child of the face (close_fds off on purpose) does not get them
+        code = ('import os; print(sorted(os.readlink(f"/proc/self/fd/{n}") '
+                'for n in os.listdir("/proc/self/fd") if os.path.exists(f"/proc/self/fd/{n}")))')
+        out = subprocess.run([sys.executable, '-c', code], close_fds=False,
+                             capture_output=True, text=True, check=True, timeout=LIVENESS_S)
+        assert 'memfd:cycle-ring' not in out.stdout and 'eventfd' not in out.stdout
+        links = [os.readlink(f'/proc/{cp.pid}/fd/{n}') for n in os.listdir(f'/proc/{cp.pid}/fd')]
+        assert any('memfd:cycle-ring' in x for x in links)
+        assert any('eventfd' in x for x in links)
+        assert cp.request('process.ping') is None  # the cycle process has them
+    finally:
+        assert cp.stop() == 0

@@ -281,3 +281,20 @@ def test_the_ring_and_the_wakeup_reach_only_the_cycle_process(tmp_path):
         assert cp.request('process.ping') is None  # the cycle process has them
     finally:
         assert cp.stop() == 0
+
+
+def test_a_killed_cycle_process_is_seen_by_the_face_and_leaves_no_segment():
+    before = _shm_names()
+    cp = CycleProcess(echo_spec()).start()
+    try:
+        assert _wait_for(lambda: cp.reader.head > 0)
+        os.kill(cp.pid, signal.SIGKILL)
+        assert _wait_for(lambda: not cp.alive)
+        assert cp.returncode == -signal.SIGKILL
+        head = cp.reader.head
+        time.sleep(0.05)
+        assert cp.reader.head == head  # nobody writes any more
+        assert cp.request('set', 1.0) == 'set: the cycle process is not running'
+    finally:
+        cp.stop()
+    assert _new_shm(before) == set()

@@ -260,8 +260,9 @@ def _build_parser(commands: Sequence[Command] | None = None) -> argparse.Argumen
     sub = parser.add_subparsers(dest='command', metavar='COMMAND', parser_class=Parser)
     sub.required = True
     for command in COMMANDS if commands is None else commands:
+        # help is %-formatted by argparse (95 %% band), a description is printed as it is
         cmd = sub.add_parser(command.name, help=command.help,
-                             description=command.description or command.help)
+                             description=command.description or command.help.replace('%%', '%'))
         command.add_arguments(cmd)
         cmd.set_defaults(_run=command.run)
     return parser

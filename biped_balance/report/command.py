@@ -105,8 +105,9 @@ def run_report(args: argparse.Namespace) -> int:
         return 0
     for m in summary['runs']:
         print(f"{m['name']}: outcome {m['outcome']}, settling x "
-              f"{_text(m['settling_time_x_s'], 's')}, peak CoP x "
-              f"{_text(m['peak_cop_x_m'], 'm')}, beyond edge "
+              f"{_text(m['settling_time_x_s'], 's')}, y {_text(m['settling_time_y_s'], 's')}, "
+              f"peak CoP x {_text(m['peak_cop_x_m'], 'mm', 1e3)}, y "
+              f"{_text(m['peak_cop_y_m'], 'mm', 1e3)}, beyond edge "
               f"{_text(m['time_beyond_edge_x_s'], 's')}")
     exp = summary.get('experiment')
     if exp:
@@ -116,10 +117,10 @@ def run_report(args: argparse.Namespace) -> int:
     return 0
 
 
-def _text(value: Any, unit: str) -> str:
+def _text(value: Any, unit: str, scale: float = 1.0) -> str:
     if value is None:
         return 'unknown'
-    return f'{value:.4g} {unit}' if isinstance(value, float) else f'{value} {unit}'
+    return f'{value * scale:.4g} {unit}' if isinstance(value, float) else f'{value} {unit}'
 
 
 def run_runs(args: argparse.Namespace) -> int:
@@ -150,7 +151,7 @@ REPORT_COMMAND = Command(
     description='Analyse rosbag2 bags (lockstep runner, balance_suite or ros2 bag record; '
     'MCAP or sqlite3; a bag cut short is read to the cut): per-run time courses and '
     'metrics, and with several bags the runs realigned as in Fig. 14 (c)(d) with their '
-    'mean and 95 %% band. Definitions: docs/report.md.')
+    'mean and 95 % band. Definitions: docs/report.md.')
 
 RUNS_COMMAND = Command('runs', 'list a directory of bags: scenario, date, duration, outcome, '
-                       'settling time', add_runs_arguments, run_runs)
+                       'settling time of CoP x and y', add_runs_arguments, run_runs)

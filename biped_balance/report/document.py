@@ -324,15 +324,29 @@ def _experiment(runs: list[RunSeries], metrics: list[dict[str, Any]], options: R
     return exp
 
 
+#: The metrics table: (header, key, significant digits, scale); the CoP in mm as on the
+#: plots (report.json keeps m).
 _TABLE = (
-    ('run', 'name', None), ('scenario', 'scenario', None), ('duration s', 'duration_s', 4),
-    ('outcome', 'outcome', None), ('switch s', 'control_switch_s', 4),
-    ('disturbance s', 'disturbance_s', 4), ('settling x s', 'settling_time_x_s', 3),
-    ('peak CoP x m', 'peak_cop_x_m', 3), ('final CoP x m', 'final_cop_x_m', 2),
-    ('pitch displ. rad', 'ankle_pitch_displacement_rad', 3),
-    ('beyond edge x s', 'time_beyond_edge_x_s', 3), ('settling y s', 'settling_time_y_s', 3),
-    ('peak CoP y m', 'peak_cop_y_m', 3), ('contact losses', 'contact_losses', None),
+    ('run', 'name', None, 1.0), ('scenario', 'scenario', None, 1.0),
+    ('duration s', 'duration_s', 4, 1.0), ('outcome', 'outcome', None, 1.0),
+    ('switch s', 'control_switch_s', 4, 1.0), ('disturbance s', 'disturbance_s', 4, 1.0),
+    ('settling x s', 'settling_time_x_s', 3, 1.0), ('peak CoP x mm', 'peak_cop_x_m', 3, 1e3),
+    ('final CoP x mm', 'final_cop_x_m', 2, 1e3),
+    ('pitch displ. rad', 'ankle_pitch_displacement_rad', 3, 1.0),
+    ('beyond edge x s', 'time_beyond_edge_x_s', 3, 1.0),
+    ('settling y s', 'settling_time_y_s', 3, 1.0), ('peak CoP y mm', 'peak_cop_y_m', 3, 1e3),
+    ('contact losses', 'contact_losses', None, 1.0),
 )
+
+
+def _cell(m: dict[str, Any], key: str, digits: int | None, scale: float) -> str:
+    value = m.get(key)
+    if isinstance(value, float) and scale != 1.0:
+        value *= scale
+    text = _fmt(value, digits) if digits else _fmt(value)
+    if key == 'disturbance_s' and value is not None and m.get('disturbance_kind'):
+        text += f' ({m["disturbance_kind"]})'
+    return text
 
 
 def _row(cells: Sequence[str]) -> str:
@@ -377,15 +391,16 @@ def render_markdown(summary: dict[str, Any]) -> str:
              'disturbance; displacement = ankle angle, last 0.5 s minus the 0.5 s before the '
              'disturbance; beyond edge = time with |CoP| past the foot edge; contact loss = '
              'a foot Fz dropping below the contact force.', '',
-             '## Metrics', '', _row([h for h, _, _ in _TABLE]),
+             '## Metrics', '', 'Times in s from the run\'s start (its first sample), CoP in mm.',
+             '', _row([h for h, _, _, _ in _TABLE]),
              _row(['---'] * len(_TABLE))]
     for m in runs:
-        lines.append(_row([_fmt(m.get(k), d or 4) if d else _fmt(m.get(k))
-                           for _, k, d in _TABLE]))
+        lines.append(_row([_cell(m, k, d, scale) for _, k, d, scale in _TABLE]))
     if runs:
         m0 = runs[0]
-        lines += ['', f'Settling band +-{_fmt(m0["settle_band_m"])} m; foot edge '
-                  f'x +-{_fmt(m0["foot_edge_x_m"])} m, y +-{_fmt(m0["foot_edge_y_m"])} m '
+        lines += ['', f'Settling band +-{_fmt(m0["settle_band_m"] * 1e3)} mm; foot edge '
+                  f'x +-{_fmt(m0["foot_edge_x_m"] * 1e3)} mm, '
+                  f'y +-{_fmt(m0["foot_edge_y_m"] * 1e3)} mm '
                   f'({m0["foot_edge_source"]}).']
     exp = summary.get('experiment')
     if exp:
@@ -419,8 +434,9 @@ def render_markdown(summary: dict[str, Any]) -> str:
     for m in runs:
         lines += ['', f'## Run {m["name"]}', '', f'Bag: `{m["bag"]}`; {m["messages"]} '
                   f'messages; outcome: {m["outcome"]}; control switch '
-                  f'{_seconds(m["control_switch_s"])}; disturbance '
-                  f'{_seconds(m["disturbance_s"])} ({m["disturbance_source"]}).', '']
+                  f'{_seconds(m["control_switch_s"])}; {m["disturbance_kind"]} '
+                  f'{_seconds(m["disturbance_s"])} ({m["disturbance_source"]}); times from '
+                  "the run's start.", '']
         info = m.get('run_info')
         if info is not None:
             lines += [f'Run description (from {m["run_info_source"]}):', '']

@@ -1,13 +1,15 @@
 """Events (control switch, disturbance) and the per-run metrics of the report.
 
-Definitions (times in s from the run's origin, CoP in m in base_footprint):
+Definitions (times in s from the run's start: its first `joint_states` / `cop` sample; CoP
+in m in base_footprint):
 
 - control switch: the first supervisor transition into BALANCE from HOLD (`balance/state`).
 - disturbance: `--disturbance-time` if given; else the first sample where the true ground
   (`mock/truth/ground`, roll or pitch) differs from its first value by more than
   `GROUND_CHANGE_RAD`, or the true push (`mock/truth/push`) by more than
   `PUSH_CHANGE_N`; else a time the run description names (`disturbance_time_s`,
-  `slope_change_s`, ...); else unknown.
+  `slope_change_s`, ...); else unknown. Its kind (`disturbance_kind`): 'slope change'
+  (from the ground), 'push' (from the push), else 'disturbance'.
 - settling time: the CoP enters the band |CoP - 0| <= `band_m` (the law's reference is the
   sole centre, P_d = 0) and stays in it to the end of the record; the settling time is that
   entry time minus the disturbance time (0 if the CoP never leaves the band after the
@@ -125,6 +127,19 @@ def disturbance_s(run: RunSeries, override_s: float | None = None) -> tuple[floa
     if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
         return float(value) - run.time_origin_s if value >= 1e8 else float(value), 'run_info'
     return None, 'unknown'
+
+
+#: What kind of disturbance each source of `disturbance_s` marks.
+DISTURBANCE_KINDS = {'mock/truth/ground': 'slope change', 'mock/truth/push': 'push'}
+
+
+def disturbance_kind(source: str) -> str:
+    """The kind of the disturbance found from `source`.
+
+    'slope change' (the true ground changed), 'push' (the true push did), else
+    'disturbance' (a time given by the option or the run description).
+    """
+    return DISTURBANCE_KINDS.get(source, 'disturbance')
 
 
 def foot_edges_m(run: RunSeries, options: MetricOptions) -> tuple[float, float, str]:
@@ -274,6 +289,7 @@ def run_metrics(run: RunSeries, options: MetricOptions) -> dict[str, Any]:
         'duration_s': run.duration_s(), 'messages': run.message_count,
         'truncated': run.truncated, 'outcome': outcome(run),
         'control_switch_s': switch, 'disturbance_s': dist, 'disturbance_source': dist_source,
+        'disturbance_kind': disturbance_kind(dist_source),
         'settle_band_m': options.settle_band_m,
         'foot_edge_x_m': edge_x, 'foot_edge_y_m': edge_y, 'foot_edge_source': edge_source,
         'peak_window': peak_window,

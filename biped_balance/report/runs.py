@@ -1,4 +1,4 @@
-"""`runs DIR`: a table of the bags in a directory (scenario, date, duration, outcome, settling)."""
+"""`runs DIR`: the bags of a directory as a table (scenario, date, outcome, settling x and y)."""
 
 from __future__ import annotations
 
@@ -74,7 +74,8 @@ def list_runs(directory: str | Path, *, settle_band_m: float = 0.005,
     """One row per bag in `directory` (a bag that cannot be read gets a row saying why).
 
     Returns:
-        Rows with bag, scenario, date, duration_s, outcome, settling_time_s (CoP x).
+        Rows with bag, scenario, date, duration_s, outcome, settling_time_x_s and
+        settling_time_y_s (CoP x and y, `run_metrics`).
     """
     from tqdm import tqdm
 
@@ -85,7 +86,8 @@ def list_runs(directory: str | Path, *, settle_band_m: float = 0.005,
                      disable=not (progress and sys.stderr.isatty())):
         row: dict[str, Any] = {'bag': path.relative_to(directory).as_posix(),
                                'scenario': None, 'date': None,
-                               'duration_s': None, 'outcome': None, 'settling_time_s': None}
+                               'duration_s': None, 'outcome': None,
+                               'settling_time_x_s': None, 'settling_time_y_s': None}
         try:
             run = series_of_bag(open_bag(path))
         except BagError as exc:
@@ -94,15 +96,17 @@ def list_runs(directory: str | Path, *, settle_band_m: float = 0.005,
             continue
         m = run_metrics(run, MetricOptions(settle_band_m=settle_band_m))
         row.update(scenario=m['scenario'], date=_date(run, path), duration_s=m['duration_s'],
-                   outcome=m['outcome'], settling_time_s=m['settling_time_x_s'])
+                   outcome=m['outcome'], settling_time_x_s=m['settling_time_x_s'],
+                   settling_time_y_s=m['settling_time_y_s'])
         rows.append(row)
     return rows
 
 
 def format_table(rows: list[dict[str, Any]]) -> str:
     """A plain-text table of `list_runs` rows."""
-    head = ('bag', 'scenario', 'date', 'duration s', 'outcome', 'settling s')
-    keys = ('bag', 'scenario', 'date', 'duration_s', 'outcome', 'settling_time_s')
+    head = ('bag', 'scenario', 'date', 'duration s', 'outcome', 'settling x s', 'settling y s')
+    keys = ('bag', 'scenario', 'date', 'duration_s', 'outcome', 'settling_time_x_s',
+            'settling_time_y_s')
 
     def cell(value: Any) -> str:
         if value is None:

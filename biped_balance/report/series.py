@@ -50,8 +50,8 @@ BULK_TOPICS: tuple[str, ...] = ('cop', 'left_foot/wrench', 'right_foot/wrench',
 #: Fixed-layout messages decoded per batch of this many (bounds the raw bytes held).
 BULK_BATCH = 50_000
 
-#: Stamps below this are a simulated clock started at 0 (kept as they are); larger ones
-#: are wall-clock (epoch) times, shifted so the bag's first sample is t = 0.
+#: Stamps at or above this are wall-clock (epoch) times: the bag's date (`runs`), and
+#: run-description times that large are taken as stamps on the bag's clock.
 EPOCH_CLOCK_S = 1e8
 
 
@@ -67,7 +67,9 @@ class RunSeries:
         namespace: the graph namespace its topics were found under ('' for none).
         run_info: the run description (None: the bag carries none).
         run_info_source: 'topic', 'metadata' or '' (none).
-        time_origin_s: bag stamp of t = 0 (0 for a simulated clock).
+        time_origin_s: bag stamp of t = 0: the first `joint_states` or `cop` sample, whatever
+            the clock (a simulated one from 0, `time.monotonic()` of `balance_suite`, epoch
+            time of a `ros2 bag record`).
         joint_names: column order of the joint arrays (JOINT_NAMES).
         joint_t_s, joint_position_rad, joint_effort_nm: `joint_states` (n, 6 columns).
         cop_t_s, cop_x_m, cop_y_m: `cop` (NaN while not trusted).
@@ -437,8 +439,10 @@ class _Accumulator:
         joint_t = np.asarray(self.joint_t, dtype=float)
         cop = np.asarray(self.cop, dtype=float).reshape(-1, 3)
         firsts = [a[0] for a in (joint_t, cop[:, 0]) if a.size]
-        first = min(firsts) if firsts else 0.0
-        origin = first if first >= EPOCH_CLOCK_S else 0.0
+        # time from the run's start on every clock: the runner's simulated one starts at
+        # 0 (no shift), balance_suite stamps time.monotonic() (1032 s ...), a recording of a
+        # live graph epoch time
+        origin = min(firsts) if firsts else 0.0
         out.time_origin_s = origin
 
         def order(t: np.ndarray) -> np.ndarray:

@@ -52,7 +52,8 @@ def test_report_text_output_of_one_plain_recording(make_bag, tmp_path, capsys):
     out = tmp_path / 'o'
     assert main(['report', str(bag), '--out', str(out), '--no-progress']) == 0
     text = capsys.readouterr().out
-    assert 'plain: outcome balance, settling x unknown, peak CoP x 0.04 m' in text
+    assert ('plain: outcome balance, settling x unknown, y unknown, peak CoP x 40 mm, y 0 mm'
+            in text)
     md = (out / 'report.md').read_text()
     assert 'the bag carries no run_info' in md and 'give --disturbance-time' in md
     assert main(['report', str(bag), '--out', str(out), '--disturbance-time', '3',
@@ -116,21 +117,28 @@ def test_runs_lists_a_directory_of_bags(make_bag, short_run, tmp_path, capsys):
     lab = tmp_path / 'lab'
     lab.mkdir()
     for k in range(2):
-        shutil.move(make_bag(f'b{k}', dataclasses.replace(short_run, scenario=f'slope{k}')),
-                    lab / f'b{k}')
+        # b1's CoP y stays 10 mm off the centre: its y plane never settles
+        shutil.move(make_bag(f'b{k}', dataclasses.replace(short_run, scenario=f'slope{k}',
+                                                          cop_y_m=0.01 * k)), lab / f'b{k}')
     (lab / 'broken').mkdir()
     (lab / 'broken' / 'metadata.yaml').write_text('not: a bag')
     (lab / 'notes.txt').write_text('ignored')
     assert main(['runs', str(lab)]) == 0
     lines = capsys.readouterr().out.splitlines()
     assert lines[0].split() == ['bag', 'scenario', 'date', 'duration', 's', 'outcome',
-                                'settling', 's']
+                                'settling', 'x', 's', 'settling', 'y', 's']
     assert lines[1].startswith('b0') and 'slope0' in lines[1] and 'balance' in lines[1]
     assert lines[3].startswith('broken') and 'unreadable' in lines[3]
     assert main(['runs', str(lab), '--json']) == 0
     rows = json.loads(capsys.readouterr().out)['runs']
     assert [r['bag'] for r in rows] == ['b0', 'b1', 'broken']
-    assert rows[0]['duration_s'] == pytest.approx(5.995) and rows[0]['settling_time_s'] > 0
+    assert rows[0]['duration_s'] == pytest.approx(5.995) and rows[0]['settling_time_x_s'] > 0
+    # both planes: x settles after the slope change in both, y never leaves the band in b0
+    # and never enters it in b1 (a table settling only x would show b1 as settled)
+    assert rows[0]['settling_time_y_s'] == 0.0 and rows[1]['settling_time_y_s'] is None
+    assert rows[1]['settling_time_x_s'] == pytest.approx(rows[0]['settling_time_x_s'])
+    assert lines[1].split()[-2:] == [f"{rows[0]['settling_time_x_s']:.3f}", '0.000']
+    assert lines[2].split()[-2:] == [f"{rows[1]['settling_time_x_s']:.3f}", '-']
     assert main(['runs', str(tmp_path / 'nowhere')]) == 2
     assert 'no such directory' in _err_line(capsys)
 

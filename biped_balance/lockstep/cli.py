@@ -11,7 +11,6 @@ from biped_balance.cli_support import (
     CliError,
     Command,
     Range,
-    check_distinct,
     check_output_dir,
     config_name,
     config_path,
@@ -40,20 +39,32 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f'simulated time of each run, {DURATION_RANGE.text()} '
                         '(default: the scenario\'s)')
     parser.add_argument('--bag', metavar='DIR',
-                        help='write a rosbag2 bag (MCAP): DIR is the bag of a one-run '
-                        'scenario, or holds one bag per run (DIR/<run>)')
+                        help='write one rosbag2 bag (MCAP) per run, DIR/<run> (must not '
+                        'exist; DIR is created if needed)')
     parser.add_argument('--plot', metavar='DIR',
-                        help='write PNG time courses, DIR/<run>.png (created if needed)')
+                        help='write PNG time courses, DIR/<run>.png (must not exist; DIR is '
+                        'created if needed; may be the --bag DIR)')
     parser.add_argument('--json', action='store_true', help='print one JSON summary object')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
 
 
 def _bag_dirs(option: str, value: str, runs: list[str]) -> dict[str, Path]:
-    """The bag directory of each run, checked before any work."""
-    if len(runs) == 1:
-        return {runs[0]: check_output_dir(option, value, new=True)}
+    """The bag directory of each run, DIR/<run>, checked before any work (none may exist)."""
     root = check_output_dir(option, value)
     return {run: check_output_dir(option, str(root / run), new=True) for run in runs}
+
+
+def _plot_files(option: str, value: str, runs: list[str]) -> dict[str, Path]:
+    """The PNG of each run, DIR/<run>.png, checked before any work (none may exist)."""
+    root = check_output_dir(option, value)
+    out = {}
+    for run in runs:
+        path = root / f'{run}.png'
+        if path.exists():
+            msg = f'{path} exists already (give a new directory; nothing is overwritten)'
+            raise CliError(option, msg)
+        out[run] = path
+    return out
 
 
 def _scenario_file(name: str) -> Path:
@@ -106,8 +117,8 @@ def run_command(args: argparse.Namespace) -> int:
         runs = [replace(r, duration_s=args.duration) for r in runs]
     names = [r.name for r in runs]
     bags = {} if args.bag is None else _bag_dirs('--bag', args.bag, names)
-    plot_dir = None if args.plot is None else check_output_dir('--plot', args.plot)
-    check_distinct({'--bag': Path(args.bag) if args.bag else None, '--plot': plot_dir})
+    # the plots may go beside the bags (DIR/<run>.png next to DIR/<run>/)
+    plots = {} if args.plot is None else _plot_files('--plot', args.plot, names)
 
     total_s = sum(r.duration_s for r in runs)
     bar = None
@@ -140,12 +151,13 @@ def run_command(args: argparse.Namespace) -> int:
         return 130
     if bar is not None:
         bar.close()
-    if plot_dir is not None:
+    if plots:
         from biped_balance.lockstep.plots import plot_run
 
-        plot_dir.mkdir(parents=True, exist_ok=True)
         for result in results:
-            plot_run(result, plot_dir / f'{result.spec.name}.png')
+            path = plots[result.spec.name]
+            path.parent.mkdir(parents=True, exist_ok=True)
+            plot_run(result, path)
     comparison = compare_runs(scenario.name, results)
     if args.json:
         if len(results) == 1:
@@ -163,8 +175,8 @@ def run_command(args: argparse.Namespace) -> int:
         print(f'{key}: {value}')
     if bags:
         print('bags: ' + ', '.join(str(p) for p in bags.values()))
-    if plot_dir is not None:
-        print(f'plots: {plot_dir}/' + ', '.join(f'{n}.png' for n in names))
+    if plots:
+        print('plots: ' + ', '.join(str(p) for p in plots.values()))
     return 0
 
 

@@ -16,10 +16,12 @@ SUMMARY_KEYS = {'final_cop_x', 'final_cop_y', 'final_ankle_pitch', 'final_ankle_
 
 
 def test_json_bag_and_plot(tmp_path, capsys) -> None:
-    bag = tmp_path / 'bag'
-    plots = tmp_path / 'plots'
-    rc = main(['run', '--scenario', 'pilot-slope', '--duration', '2.5', '--bag', str(bag),
-               '--plot', str(plots), '--json'])
+    # the README's pattern: the bag and the plot in one directory, both named after the run
+    out_dir = tmp_path / 'out' / 'pilot-slope'
+    bag = out_dir / 'pilot-slope'
+    plots = out_dir
+    rc = main(['run', '--scenario', 'pilot-slope', '--duration', '2.5', '--bag', str(out_dir),
+               '--plot', str(out_dir), '--json'])
     out = capsys.readouterr().out
     assert rc == 0
     summary = json.loads(out)
@@ -32,6 +34,58 @@ def test_json_bag_and_plot(tmp_path, capsys) -> None:
     assert bag_summary(bag)['topics']['/joint_states'][1] == 2500
     png = (plots / 'pilot-slope.png').read_bytes()
     assert png[:8] == b'\x89PNG\r\n\x1a\n' and len(png) > 20_000
+    assert sorted(p.name for p in out_dir.iterdir()) == ['pilot-slope', 'pilot-slope.png']
+    # run never overwrites: the same command again is refused before the work
+    assert main(['run', '--scenario', 'pilot-slope', '--bag', str(out_dir), '--plot',
+                 str(out_dir)]) == 2
+    assert 'exists already' in capsys.readouterr().err
+
+
+@pytest.mark.parametrize('scenario', ['pilot-slope', 'gc-vs-nogc', 'reproducibility',
+                                      'frontal-slope', 'push'])
+def test_the_readme_pattern_works_for_every_scenario(scenario, tmp_path, capsys,
+                                                     monkeypatch) -> None:
+    """`--bag out/X --plot out/X`: bags out/X/<run>/, plots out/X/<run>.png."""
+    from biped_balance.lockstep.scenarios import builtin_scenario
+
+    monkeypatch.chdir(tmp_path)
+    target = f'out/{scenario}'
+    assert main(['run', '--scenario', scenario, '--duration', '0.05', '--bag', target,
+                 '--plot', target]) == 0
+    out = capsys.readouterr().out
+    runs = [r.name for r in builtin_scenario(scenario).runs]
+    assert sorted(p.name for p in (tmp_path / target).iterdir()) == sorted(
+        [*runs, *(f'{r}.png' for r in runs)])
+    assert f'bags: {target}/{runs[0]}' in out and f'plots: {target}/{runs[0]}.png' in out
+
+
+def test_run_plot_in_mm_with_the_push_drawn_and_labelled(tmp_path, monkeypatch) -> None:
+    import matplotlib.figure
+
+    figures = []
+    original = matplotlib.figure.Figure.savefig
+
+    def savefig(fig, *args, **kwargs):
+        figures.append(fig)
+        return original(fig, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, 'savefig', savefig)
+    assert main(['run', '--scenario', 'push', '--duration', '5.3', '--plot',
+                 str(tmp_path)]) == 0
+    fig = figures[-1]
+    by_label = {ax.get_ylabel(): ax for ax in fig.axes}
+    assert '(b) CoP [mm]' in by_label
+    angle = by_label['(a) ankle angle [rad]']
+    lo, hi = angle.get_ylim()
+    assert hi - lo >= 0.02                       # still joints: not one encoder count tall
+    labels = [t.get_text() for t in angle.get_legend().get_texts()]
+    assert 'push' in labels and 'disturbance starts' not in labels
+    slope = by_label['(c) slope [rad]']
+    legend = [t.get_text() for t in slope.get_legend().get_texts()]
+    assert {'ground pitch (slope)', 'push x'} <= set(legend)
+    push_axis = next(ax for ax in fig.axes if ax.get_ylabel().startswith('push'))
+    push_x = next(ln for ln in push_axis.get_lines() if ln.get_label() == 'push x')
+    assert max(push_x.get_ydata()) == pytest.approx(2.4, abs=0.1)   # 4 N ramped 5-5.5 s
 
 
 def test_text_output_and_multi_run_bags(tmp_path, capsys) -> None:
@@ -70,13 +124,17 @@ def test_bad_input_exit_2(args, match, capsys) -> None:
     assert match in err and err.count('\n') == 1
 
 
-def test_existing_bag_refused_before_the_work(tmp_path, capsys, monkeypatch) -> None:
-    (tmp_path / 'bag').mkdir()
+def test_existing_bag_or_plot_refused_before_the_work(tmp_path, capsys, monkeypatch) -> None:
+    (tmp_path / 'out' / 'push').mkdir(parents=True)
+    (tmp_path / 'plots').mkdir()
+    (tmp_path / 'plots' / 'nogc.png').write_bytes(b'old')
     ran = []
     monkeypatch.setattr(LockstepRunner, 'run', lambda self, *a: ran.append(1))
-    assert main(['run', '--scenario', 'push', '--bag', str(tmp_path / 'bag')]) == 2
+    assert main(['run', '--scenario', 'push', '--bag', str(tmp_path / 'out')]) == 2
     assert 'exists already' in capsys.readouterr().err
-    assert not ran
+    assert main(['run', '--scenario', 'gc-vs-nogc', '--plot', str(tmp_path / 'plots')]) == 2
+    assert f"--plot: {tmp_path / 'plots' / 'nogc.png'} exists already" in capsys.readouterr().err
+    assert not ran and (tmp_path / 'plots' / 'nogc.png').read_bytes() == b'old'
 
 
 def test_scenario_file_errors_name_the_key(tmp_path, capsys, monkeypatch) -> None:
@@ -104,8 +162,8 @@ def test_ctrl_c_closes_the_bag_and_exits_130(tmp_path, capsys, monkeypatch) -> N
         return step(self)
 
     monkeypatch.setattr(LockstepRunner, 'step', interrupted)
-    bag = tmp_path / 'bag'
-    assert main(['run', '--scenario', 'pilot-slope', '--bag', str(bag)]) == 130
+    bag = tmp_path / 'out' / 'pilot-slope'
+    assert main(['run', '--scenario', 'pilot-slope', '--bag', str(tmp_path / 'out')]) == 130
     err = capsys.readouterr().err.strip()
     assert err == (f'biped-balance: interrupted after 0.7 of 20 s of run pilot-slope; '
                    f'bag {bag} closed')

@@ -106,7 +106,17 @@ RANGES: dict[str, Range] = {
     '--ramp-time': Range(0.0, 3600.0, 's'),
     '--state-weights': Range(0.0, 1e8),
     '--input-weight': Range(1e-6, 1e8),
+    '--damping': Range(0.0, 100.0, 'N m s/rad'),
 }
+
+#: `analyze --model` presets: the mock robot's planes (what `run` simulates and its
+#: supervisor checks the gains on) and the paper's Table 1 model (Sec. 3's simulations).
+MODEL_PRESETS = ('mock', 'mock-frontal', 'paper')
+
+#: The model options a preset fills, and the PlaneParams field of each.
+MODEL_FIELDS = {'body_mass': 'body_mass_kg', 'com_distance': 'com_distance_m',
+                'half_foot_length': 'foot_half_length_m', 'inertia': 'body_inertia_kgm2',
+                'foot_mass': 'foot_mass_kg'}
 
 #: What `simulate --plot` can write (matplotlib picks the format from the suffix).
 PLOT_SUFFIXES = ('.png', '.pdf', '.svg')
@@ -148,6 +158,83 @@ def _add_model_options(parser: argparse.ArgumentParser) -> None:
                                f'{INERTIA_FACTOR_MAX:g} M L^2]', '--inertia'))
     group.add_argument('--foot-mass', type=_ranged('--foot-mass'), default=DEFAULT_FOOT_MASS_KG,
                        metavar='KG', help=_h('m, foot mass, <= M', '--foot-mass'))
+
+
+def _add_preset_model_options(parser: argparse.ArgumentParser) -> None:
+    """The model options of `analyze`: a --model preset, each value overridable, --damping."""
+    group = parser.add_argument_group(
+        'model (default: the mock robot\'s sagittal plane, the one `run` simulates and its '
+        'supervisor checks the gains on)')
+    group.add_argument('--model', choices=MODEL_PRESETS, default='mock',
+                       help='mock: the mock robot\'s sagittal plane (M 3.62 kg, m 0.5 kg, '
+                       'L 0.15 m, l 0.07 m, I 0.0987 kg m^2 with the motors\' rotors); '
+                       'mock-frontal: its frontal plane (l 0.115 m, I 0.124 kg m^2); '
+                       'paper: Table 1 (M 4 kg, L 0.15 m, l 0.06 m; I 0.15 kg m^2, m 0.12 kg '
+                       'stated defaults) (default %(default)s)')
+    for flag, dest, metavar, text in (
+            ('--body-mass', 'body_mass', 'KG', 'M, body mass'),
+            ('--com-distance', 'com_distance', 'M', 'L, ankle to body CoM'),
+            ('--half-foot-length', 'half_foot_length', 'M',
+             'l, ankle to heel/toe edge, < L'),
+            ('--inertia', 'inertia', 'KGM2',
+             f'I, body inertia about the ankle, in [M L^2, {INERTIA_FACTOR_MAX:g} M L^2]'),
+            ('--foot-mass', 'foot_mass', 'KG', 'm, foot mass, <= M')):
+        group.add_argument(flag, dest=dest, type=_ranged(flag), default=None, metavar=metavar,
+                           help=f"{text}; range {RANGES[flag].text()} (default: the "
+                           "--model's)")
+    group.add_argument('--damping', type=_ranged('--damping'), default=None, metavar='NMS',
+                       help="the drives' viscous damping of the plane, added to K_d as the "
+                       "supervisor's check does; range "
+                       f"{RANGES['--damping'].text()} (default: {DEFAULT_DAMPING_TEXT})")
+
+
+#: --damping's default per preset, N m s/rad (the supervisor's plant_damping_nms_per_rad:
+#: two ankles x the mock's identified 0.15 N m s/rad; the paper's model has no friction).
+DEFAULT_DAMPING_TEXT = '0.3 for the mock models (two ankles x 0.15), 0 for paper'
+
+
+def preset_params(name: str) -> Any:
+    """The PlaneParams of a --model preset (ankle on the sole: the paper's linearisation).
+
+    Args:
+        name: one of MODEL_PRESETS.
+
+    Returns:
+        The plane's parameters.
+    """
+    import dataclasses
+
+    from balance_controller.model.params import PlaneParams
+
+    if name == 'paper':
+        return PlaneParams(body_mass_kg=TABLE1['body_mass'],
+                           com_distance_m=TABLE1['com_distance'],
+                           foot_half_length_m=TABLE1['half_foot_length'])
+    from hardware_bridge.mock.config import DEFAULT_JOINTS, MotorParams, RobotParams
+    from hardware_bridge.mock.physics import RobotPhysics
+
+    plane = 'frontal' if name == 'mock-frontal' else 'sagittal'
+    params = RobotPhysics(RobotParams(), MotorParams(), dict(DEFAULT_JOINTS)).plane_params[plane]
+    return dataclasses.replace(params, ankle_height_m=0.0)
+
+
+def preset_damping(name: str) -> float:
+    """--damping's default for a --model preset, N m s/rad."""
+    if name == 'paper':
+        return 0.0
+    from balance_controller.supervisor.config import DEFAULT_PLANT_DAMPING_NMS_PER_RAD
+
+    return DEFAULT_PLANT_DAMPING_NMS_PER_RAD
+
+
+def _resolve_model(args: argparse.Namespace) -> None:
+    """Fill the model options the user did not give from the --model preset."""
+    base = preset_params(args.model)
+    for dest, field_name in MODEL_FIELDS.items():
+        if getattr(args, dest) is None:
+            setattr(args, dest, getattr(base, field_name))
+    if args.damping is None:
+        args.damping = preset_damping(args.model)
 
 
 def _add_law_options(parser: argparse.ArgumentParser, laws: Sequence[str], default: str) -> None:
@@ -194,7 +281,7 @@ def _add_simulate(sim: argparse.ArgumentParser) -> None:
 
 def _add_analyze(ana: argparse.ArgumentParser) -> None:
     _add_law_options(ana, ('no-gc', 'gc', 'gc-cop', 'both'), 'both')
-    _add_model_options(ana)
+    _add_preset_model_options(ana)
     ana.add_argument('--json', action='store_true', help='print JSON')
 
 
@@ -357,21 +444,83 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_analyze(args: argparse.Namespace) -> int:
-    from balance_controller.analysis import Load, analyze_law
+#: Units of the analysis values as `analyze` prints them (JSON keeps the bare numbers);
+#: a pair: (force-unit laws (1), (2), (22); the CoP law (20)).
+ANALYSIS_UNITS: dict[str, tuple[str, str]] = {
+    'rho': ('(1: gravity compensated; 0: law (1))',) * 2,
+    'theta_eq': ('rad',) * 2,
+    'tau_f_eq': ('N s (the integral at rest)', 'm s (the integral at rest)'),
+    'p3': ('kg m^3 (I l)',) * 2,
+    'p2': ('kg m^3/s (K_d l - K_f I)',) * 2,
+    'p1': ('N m^2',) * 2,
+    'p0': ('N m^2/s',) * 2,
+    'routh_stable': ('(Routh-Hurwitz of (25), at --alpha)',) * 2,
+    'eigenvalues': ('1/s',) * 2,
+    'omega_0': ('rad/s (phase crossover)',) * 2,
+    'abs_h_omega_0': ('s/m (|H(j omega_0)|, 1/K_f units)', 's/N (|H(j omega_0)|, 1/K_f units)'),
+    'gain_margin': ('decades (-log10(K_f |H(j omega_0)|))',) * 2,
+    'kf_critical': ('N m/(N s)', 'N m/(m s)'),
+    'kd_with_damping': ('N m s/rad (K_d + --damping, what the analysis uses)',) * 2,
+    'supervisor': ('(its check at start-up: flat ground, --damping, 1 kHz sampling)',) * 2,
+}
 
+
+def _with_units(data: dict[str, Any], kind: str) -> dict[str, str]:
+    """The values of one law's analysis as text, each with its unit."""
+    column = 1 if kind == 'gc-cop' else 0
+    out = {}
+    for key, value in data.items():
+        unit = ANALYSIS_UNITS.get(key, ('', ''))[column]
+        out[key] = f'{_fmt(value)} {unit}'.rstrip()
+    return out
+
+
+def _cmd_analyze(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from balance_controller.analysis import Load, analyze_law
+    from balance_controller.supervisor.gains import sampling_refusal, stability_refusal
+
+    _resolve_model(args)
     _check_model(args)
     params = _params(args)
     load = Load(ground_tilt_rad=args.alpha)
     kinds = ('gc', 'no-gc') if args.law == 'both' else (args.law,)
+    plane = 'frontal' if args.model == 'mock-frontal' else 'sagittal'
     out: dict[str, Any] = {}
-    with numeric_guard(blame(args, (*LAW_OPTIONS, *MODEL_OPTIONS)), 'the stability analysis'):
+    with numeric_guard(blame(args, (*LAW_OPTIONS, *MODEL_OPTIONS, '--damping')),
+                       'the stability analysis'):
         for kind in kinds:
             # With both laws, --dalpha (law 22) applies to the compensated one only.
             use_dalpha = not (args.law == 'both' and kind == 'no-gc')
-            out[kind] = analyze_law(params, _law(args, kind, use_dalpha), load).to_dict()
-    _emit(out if len(out) > 1 else out[kinds[0]], args.json)
+            law = _law(args, kind, use_dalpha)
+            # the supervisor's model of the loop: the drives' damping adds to K_d
+            damped = dataclasses.replace(law, kd=law.kd + args.damping)
+            data = analyze_law(params, damped, load).to_dict()
+            data['kd_with_damping'] = damped.kd
+            # exactly the supervisor's check (SupervisorConfig.stability_refusal): flat
+            # ground, the damping added to K_d, the 1 kHz sampling bound
+            reason = (stability_refusal(plane, law, params, damping_nms_per_rad=args.damping)
+                      or sampling_refusal(plane, law, params, period_s=SUPERVISOR_PERIOD_S,
+                                          damping_nms_per_rad=args.damping))
+            data['supervisor'] = ('accepts the gains' if reason is None
+                                  else 'refuses: ' + reason.split(': ', 1)[1])
+            out[kind] = data
+    header = {'model': args.model, 'damping': args.damping}
+    if args.json:
+        _emit({**header, **(out if len(out) > 1 else out[kinds[0]])}, True)
+        return 0
+    print(f'model {args.model}: M {args.body_mass:g} kg, m {args.foot_mass:g} kg, '
+          f'L {args.com_distance:g} m, l {args.half_foot_length:g} m, '
+          f'I {args.inertia:.4g} kg m^2; damping {args.damping:g} N m s/rad; '
+          f'slope alpha {args.alpha:g} rad')
+    shown = {kind: _with_units(data, kind) for kind, data in out.items()}
+    _emit(shown if len(shown) > 1 else shown[kinds[0]], False)
     return 0
+
+
+#: The loop period the supervisor's sampling check assumes (its control_period_s), s.
+SUPERVISOR_PERIOD_S = 0.001
 
 
 def _cmd_lqr(args: argparse.Namespace) -> int:

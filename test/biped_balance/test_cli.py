@@ -111,8 +111,9 @@ def test_simulate_writes_csv_and_png(tmp_path, capsys):
 
 
 def test_analyze_both_laws(capsys):
-    data = _json(capsys, ['analyze', '--json'])
-    assert set(data) == {'gc', 'no-gc'}
+    data = _json(capsys, ['analyze', '--model', 'paper', '--json'])
+    assert set(data) == {'model', 'damping', 'gc', 'no-gc'}
+    assert (data.pop('model'), data.pop('damping')) == ('paper', 0.0)
     for report in data.values():
         assert set(report) >= ANALYZE_KEYS
         assert report['theta_eq'] == pytest.approx(-0.1)
@@ -123,8 +124,8 @@ def test_analyze_both_laws(capsys):
 
 
 def test_analyze_dalpha_applies_to_the_compensated_law_only(capsys):
-    both = _json(capsys, ['analyze', '--dalpha', '-0.1', '--json'])
-    plain = _json(capsys, ['analyze', '--json'])
+    both = _json(capsys, ['analyze', '--model', 'paper', '--dalpha', '-0.1', '--json'])
+    plain = _json(capsys, ['analyze', '--model', 'paper', '--json'])
     assert both['no-gc'] == plain['no-gc']
     assert both['gc']['tau_f_eq'] != plain['gc']['tau_f_eq']
     assert main(['analyze', '--law', 'no-gc', '--dalpha', '-0.1']) == 2
@@ -132,11 +133,63 @@ def test_analyze_dalpha_applies_to_the_compensated_law_only(capsys):
 
 
 def test_analyze_one_law_text(capsys):
-    assert main(['analyze', '--law', 'gc', '--Kf', '0.3']) == 0
+    assert main(['analyze', '--model', 'paper', '--law', 'gc', '--Kf', '0.3']) == 0
     table = dict(line.split(None, 1) for line in capsys.readouterr().out.splitlines())
     assert set(table) >= ANALYZE_KEYS
-    assert table['routh_stable'] == 'false'  # Fig. 4: K_f = 0.3 is unstable
-    assert float(table['gain_margin']) < 0.0
+    assert table['routh_stable'].split()[0] == 'false'  # Fig. 4: K_f = 0.3 is unstable
+    assert float(table['gain_margin'].split()[0]) < 0.0
+    assert table['supervisor'].startswith('refuses: gains make the linearised loop unstable')
+
+
+def _text_table(capsys) -> dict[str, str]:
+    lines = capsys.readouterr().out.splitlines()
+    return dict(line.split(None, 1) for line in lines[1:])
+
+
+def test_analyze_the_paper_pilot_gains_as_run_and_the_supervisor_do(capsys):
+    """The default model is the mock robot's, with the drives' damping: one verdict."""
+    import dataclasses
+
+    from balance_controller.supervisor.config import PAPER_PILOT_LAW
+    from biped_balance.lockstep.runner import LockstepRunner
+    from biped_balance.lockstep.scenarios import builtin_scenario
+
+    pilot = ['analyze', '--law', 'gc-cop', '--Kd', '0.001', '--Kp', '20', '--Kf', '90']
+    assert main(pilot) == 0
+    head = capsys.readouterr().out.splitlines()[0]
+    assert head.startswith('model mock: M 3.62 kg, m 0.5 kg, L 0.15 m, l 0.07 m, I 0.09869')
+    assert 'damping 0.3 N m s/rad' in head
+    assert main(pilot) == 0
+    table = _text_table(capsys)
+    assert table['routh_stable'].startswith('true ')
+    assert table['supervisor'].startswith('accepts the gains')
+    # every printed value carries its unit (the CoP law's K_f in N m/(m s))
+    assert table['kf_critical'].endswith('N m/(m s)') and table['theta_eq'].endswith('rad')
+    assert all(len(v.split()) >= 2 for v in table.values()), table
+    # the supervisor `run` builds accepts them on the same model: the same check
+    runner = LockstepRunner(builtin_scenario('pilot-slope').runs[0])
+    config = runner.supervisor.config
+    assert config.sagittal_law.kf == PAPER_PILOT_LAW.kf == 90.0
+    assert config.stability_refusal('sagittal', PAPER_PILOT_LAW) is None
+    params = config.sagittal_params
+    data = _json(capsys, [*pilot, '--json'])
+    assert data['p3'] == pytest.approx(params.body_inertia_kgm2 * params.foot_half_length_m)
+    # without the drives' damping K_d = 0.001 is unstable, and both say so
+    assert main([*pilot, '--damping', '0']) == 0
+    table = _text_table(capsys)
+    assert table['routh_stable'].startswith('false')
+    assert table['supervisor'].startswith('refuses: gains make the linearised loop unstable')
+    no_damping = dataclasses.replace(config, plant_damping_nms_per_rad=0.0,
+                                     unstable_gains='warn')
+    assert no_damping.stability_refusal('sagittal', PAPER_PILOT_LAW) is not None
+
+
+def test_analyze_model_options_override_the_preset(capsys):
+    data = _json(capsys, ['analyze', '--law', 'gc', '--half-foot-length', '0.06', '--json'])
+    mock = _json(capsys, ['analyze', '--law', 'gc', '--json'])
+    assert data['p3'] == pytest.approx(mock['p3'] * 0.06 / 0.07)
+    frontal = _json(capsys, ['analyze', '--law', 'gc', '--model', 'mock-frontal', '--json'])
+    assert frontal['p3'] > mock['p3']
 
 
 def test_analyze_non_finite_results_are_null_with_the_reason(capsys):

@@ -306,8 +306,9 @@ def _add_lqr(lqr: argparse.ArgumentParser) -> None:
 def _add_figures(fig: argparse.ArgumentParser) -> None:
     fig.add_argument('--out', required=True, metavar='DIR',
                      help='output directory, created if missing (PNG, CSV, summary.md, '
-                     'summary.json); not empty')
-    fig.add_argument('--no-progress', action='store_true', help='no progress bar')
+                     'summary.json); refused if it holds a previous output')
+    fig.add_argument('--no-progress', action='store_true',
+                     help='no progress bar (there is none unless stderr is a terminal)')
     fig.add_argument('--json', action='store_true', help='print the summary as JSON')
 
 
@@ -542,9 +543,16 @@ def _cmd_lqr(args: argparse.Namespace) -> int:
 
 
 def _cmd_figures(args: argparse.Namespace) -> int:
-    from biped_balance.figures import generate_figures
+    from biped_balance.figures import generate_figures, output_names
 
     out = check_output_dir('--out', args.out)
+    # like `run`, never overwrite: a previous output in DIR is refused before the work
+    previous = [name for name in output_names() if (out / name).exists()]
+    if previous:
+        shown = ', '.join(previous[:3]) + (', ...' if len(previous) > 3 else '')
+        msg = (f'{out} holds a previous output ({shown}); give a new directory or remove '
+               'it (nothing is overwritten)')
+        raise CliError('--out', msg)
     summary = generate_figures(out, progress=not args.no_progress)
     if args.json:
         print(json.dumps(summary))

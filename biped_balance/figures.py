@@ -526,6 +526,13 @@ def _cell(value: Any) -> str:
     return str(value)
 
 
+def output_names(specs: Sequence[FigureSpec] | None = None) -> list[str]:
+    """The files `generate_figures` writes into its directory (figN.png, figN.csv, summaries)."""
+    specs = figure_specs() if specs is None else specs
+    return [f'{s.name}.{ext}' for s in specs for ext in ('png', 'csv')] + [
+        'summary.json', 'summary.md']
+
+
 def generate_figures(
     out_dir: Path,
     progress: bool = True,
@@ -541,7 +548,8 @@ def generate_figures(
 
     Args:
         out_dir: output directory (created if missing).
-        progress: show a tqdm progress bar on stderr.
+        progress: show a tqdm progress bar on stderr when it is a terminal (never into a
+            pipe or a log file).
         params: model parameters (default Table 1 with the default I and m); its
             `bilateral_contact` is overridden per run.
         specs: the figures to run (default `figure_specs(params)`).
@@ -575,7 +583,8 @@ def generate_figures(
         'figures': [],
     }
     total = len(CONTACT_MODELS) * sum(len(s.curves) for s in specs)
-    with tqdm(total=total, disable=not progress, file=sys.stderr, unit='run',
+    with tqdm(total=total, disable=not (progress and sys.stderr.isatty()), file=sys.stderr,
+              unit='run',
               desc='figures') as bar:
         for spec in specs:
             runs = []

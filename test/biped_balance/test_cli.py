@@ -468,8 +468,7 @@ def test_console_script_figures_end_to_end(tmp_path):
     proc = subprocess.run([script, 'figures', '--out', str(out), '--json'], capture_output=True,
                           text=True, timeout=120, env=env, check=False)
     assert proc.returncode == 0, proc.stderr
-    assert 'figures' in proc.stderr  # the tqdm bar goes to stderr
-    assert 'Traceback' not in proc.stderr
+    assert proc.stderr == ''  # stderr is a pipe: no progress bar in it
     for n in range(4, 10):
         assert (out / f'fig{n}.png').read_bytes()[:4] == b'\x89PNG'
         assert (out / f'fig{n}.csv').read_text().startswith('contact_model,time_s,')
@@ -478,6 +477,15 @@ def test_console_script_figures_end_to_end(tmp_path):
     assert [f['name'] for f in summary['figures']] == [f'fig{n}' for n in range(4, 10)]
     fig7 = summary['figures'][3]['curves'][-1]
     assert fig7['label'] == 'alpha=0.25'
+    # a second run into the same directory is refused before the work, nothing rewritten
+    before = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    again = subprocess.run([script, 'figures', '--out', str(out)], capture_output=True,
+                           text=True, timeout=120, env=env, check=False)
+    assert again.returncode == 2
+    assert again.stderr == (f'biped-balance: error: --out: {out} holds a previous output '
+                            '(fig4.png, fig4.csv, fig5.png, ...); give a new directory or '
+                            'remove it (nothing is overwritten)\n')
+    assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before
     assert fig7['bilateral']['fell'] is False and fig7['bilateral']['min_fh'] < 0
     assert fig7['unilateral']['fell'] is True
     assert '## fig9' in (out / 'summary.md').read_text()
@@ -504,3 +512,21 @@ def test_lqr_input_weight_help_names_the_feedback_input_v(capsys):
     text = ' '.join(capsys.readouterr().out.split())
     assert 'Q on the torque' not in text
     assert 'LQR input v' in text and 'without its gravity term' in text
+
+
+def test_figures_refuses_a_previous_output_before_the_work(tmp_path, capsys, monkeypatch):
+    import biped_balance.figures
+
+    ran = []
+    monkeypatch.setattr(biped_balance.figures, 'generate_figures',
+                        lambda *a, **k: ran.append(1) or {})
+    (tmp_path / 'summary.md').write_text('old')
+    (tmp_path / 'notes.txt').write_text('mine')
+    assert main(['figures', '--out', str(tmp_path), '--no-progress']) == 2
+    assert capsys.readouterr().err == (
+        f'biped-balance: error: --out: {tmp_path} holds a previous output (summary.md); give '
+        'a new directory or remove it (nothing is overwritten)\n')
+    assert not ran and (tmp_path / 'summary.md').read_text() == 'old'
+    (tmp_path / 'summary.md').unlink()
+    assert main(['figures', '--out', str(tmp_path), '--no-progress']) == 0   # other files: fine
+    assert ran == [1]

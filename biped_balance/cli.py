@@ -568,7 +568,8 @@ def _cmd_figures(args: argparse.Namespace) -> int:
 COMMANDS: list[Command] = [
     Command('simulate', 'one closed-loop run; prints its summary', _add_simulate,
             _cmd_simulate),
-    Command('analyze', 'equilibrium, Routh-Hurwitz and gain margin', _add_analyze,
+    Command('analyze', "equilibrium, Routh-Hurwitz, gain margin and the supervisor's verdict "
+            "(default: the mock robot's model)", _add_analyze,
             _cmd_analyze),
     Command('lqr', 'LQR gains (Kd, Kp, Kf) on the linearised model', _add_lqr, _cmd_lqr),
     Command('figures', "regenerate the analogues of the paper's Figs. 4-9, each curve with "

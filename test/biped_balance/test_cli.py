@@ -111,8 +111,9 @@ def test_simulate_writes_csv_and_png(tmp_path, capsys):
 
 
 def test_analyze_both_laws(capsys):
-    data = _json(capsys, ['analyze', '--json'])
-    assert set(data) == {'gc', 'no-gc'}
+    data = _json(capsys, ['analyze', '--model', 'paper', '--json'])
+    assert set(data) == {'model', 'damping', 'gc', 'no-gc'}
+    assert (data.pop('model'), data.pop('damping')) == ('paper', 0.0)
     for report in data.values():
         assert set(report) >= ANALYZE_KEYS
         assert report['theta_eq'] == pytest.approx(-0.1)
@@ -123,8 +124,8 @@ def test_analyze_both_laws(capsys):
 
 
 def test_analyze_dalpha_applies_to_the_compensated_law_only(capsys):
-    both = _json(capsys, ['analyze', '--dalpha', '-0.1', '--json'])
-    plain = _json(capsys, ['analyze', '--json'])
+    both = _json(capsys, ['analyze', '--model', 'paper', '--dalpha', '-0.1', '--json'])
+    plain = _json(capsys, ['analyze', '--model', 'paper', '--json'])
     assert both['no-gc'] == plain['no-gc']
     assert both['gc']['tau_f_eq'] != plain['gc']['tau_f_eq']
     assert main(['analyze', '--law', 'no-gc', '--dalpha', '-0.1']) == 2
@@ -132,11 +133,63 @@ def test_analyze_dalpha_applies_to_the_compensated_law_only(capsys):
 
 
 def test_analyze_one_law_text(capsys):
-    assert main(['analyze', '--law', 'gc', '--Kf', '0.3']) == 0
+    assert main(['analyze', '--model', 'paper', '--law', 'gc', '--Kf', '0.3']) == 0
     table = dict(line.split(None, 1) for line in capsys.readouterr().out.splitlines())
     assert set(table) >= ANALYZE_KEYS
-    assert table['routh_stable'] == 'false'  # Fig. 4: K_f = 0.3 is unstable
-    assert float(table['gain_margin']) < 0.0
+    assert table['routh_stable'].split()[0] == 'false'  # Fig. 4: K_f = 0.3 is unstable
+    assert float(table['gain_margin'].split()[0]) < 0.0
+    assert table['supervisor'].startswith('refuses: gains make the linearised loop unstable')
+
+
+def _text_table(capsys) -> dict[str, str]:
+    lines = capsys.readouterr().out.splitlines()
+    return dict(line.split(None, 1) for line in lines[1:])
+
+
+def test_analyze_the_paper_pilot_gains_as_run_and_the_supervisor_do(capsys):
+    """The default model is the mock robot's, with the drives' damping: one verdict."""
+    import dataclasses
+
+    from balance_controller.supervisor.config import PAPER_PILOT_LAW
+    from biped_balance.lockstep.runner import LockstepRunner
+    from biped_balance.lockstep.scenarios import builtin_scenario
+
+    pilot = ['analyze', '--law', 'gc-cop', '--Kd', '0.001', '--Kp', '20', '--Kf', '90']
+    assert main(pilot) == 0
+    head = capsys.readouterr().out.splitlines()[0]
+    assert head.startswith('model mock: M 3.62 kg, m 0.5 kg, L 0.15 m, l 0.07 m, I 0.09869')
+    assert 'damping 0.3 N m s/rad' in head
+    assert main(pilot) == 0
+    table = _text_table(capsys)
+    assert table['routh_stable'].startswith('true ')
+    assert table['supervisor'].startswith('accepts the gains')
+    # every printed value carries its unit (the CoP law's K_f in N m/(m s))
+    assert table['kf_critical'].endswith('N m/(m s)') and table['theta_eq'].endswith('rad')
+    assert all(len(v.split()) >= 2 for v in table.values()), table
+    # the supervisor `run` builds accepts them on the same model: the same check
+    runner = LockstepRunner(builtin_scenario('pilot-slope').runs[0])
+    config = runner.supervisor.config
+    assert config.sagittal_law.kf == PAPER_PILOT_LAW.kf == 90.0
+    assert config.stability_refusal('sagittal', PAPER_PILOT_LAW) is None
+    params = config.sagittal_params
+    data = _json(capsys, [*pilot, '--json'])
+    assert data['p3'] == pytest.approx(params.body_inertia_kgm2 * params.foot_half_length_m)
+    # without the drives' damping K_d = 0.001 is unstable, and both say so
+    assert main([*pilot, '--damping', '0']) == 0
+    table = _text_table(capsys)
+    assert table['routh_stable'].startswith('false')
+    assert table['supervisor'].startswith('refuses: gains make the linearised loop unstable')
+    no_damping = dataclasses.replace(config, plant_damping_nms_per_rad=0.0,
+                                     unstable_gains='warn')
+    assert no_damping.stability_refusal('sagittal', PAPER_PILOT_LAW) is not None
+
+
+def test_analyze_model_options_override_the_preset(capsys):
+    data = _json(capsys, ['analyze', '--law', 'gc', '--half-foot-length', '0.06', '--json'])
+    mock = _json(capsys, ['analyze', '--law', 'gc', '--json'])
+    assert data['p3'] == pytest.approx(mock['p3'] * 0.06 / 0.07)
+    frontal = _json(capsys, ['analyze', '--law', 'gc', '--model', 'mock-frontal', '--json'])
+    assert frontal['p3'] > mock['p3']
 
 
 def test_analyze_non_finite_results_are_null_with_the_reason(capsys):
@@ -415,8 +468,7 @@ def test_console_script_figures_end_to_end(tmp_path):
     proc = subprocess.run([script, 'figures', '--out', str(out), '--json'], capture_output=True,
                           text=True, timeout=120, env=env, check=False)
     assert proc.returncode == 0, proc.stderr
-    assert 'figures' in proc.stderr  # the tqdm bar goes to stderr
-    assert 'Traceback' not in proc.stderr
+    assert proc.stderr == ''  # stderr is a pipe: no progress bar in it
     for n in range(4, 10):
         assert (out / f'fig{n}.png').read_bytes()[:4] == b'\x89PNG'
         assert (out / f'fig{n}.csv').read_text().startswith('contact_model,time_s,')
@@ -425,6 +477,15 @@ def test_console_script_figures_end_to_end(tmp_path):
     assert [f['name'] for f in summary['figures']] == [f'fig{n}' for n in range(4, 10)]
     fig7 = summary['figures'][3]['curves'][-1]
     assert fig7['label'] == 'alpha=0.25'
+    # a second run into the same directory is refused before the work, nothing rewritten
+    before = {p.name: p.stat().st_mtime_ns for p in out.iterdir()}
+    again = subprocess.run([script, 'figures', '--out', str(out)], capture_output=True,
+                           text=True, timeout=120, env=env, check=False)
+    assert again.returncode == 2
+    assert again.stderr == (f'biped-balance: error: --out: {out} holds a previous output '
+                            '(fig4.png, fig4.csv, fig5.png, ...); give a new directory or '
+                            'remove it (nothing is overwritten)\n')
+    assert {p.name: p.stat().st_mtime_ns for p in out.iterdir()} == before
     assert fig7['bilateral']['fell'] is False and fig7['bilateral']['min_fh'] < 0
     assert fig7['unilateral']['fell'] is True
     assert '## fig9' in (out / 'summary.md').read_text()
@@ -451,3 +512,21 @@ def test_lqr_input_weight_help_names_the_feedback_input_v(capsys):
     text = ' '.join(capsys.readouterr().out.split())
     assert 'Q on the torque' not in text
     assert 'LQR input v' in text and 'without its gravity term' in text
+
+
+def test_figures_refuses_a_previous_output_before_the_work(tmp_path, capsys, monkeypatch):
+    import biped_balance.figures
+
+    ran = []
+    monkeypatch.setattr(biped_balance.figures, 'generate_figures',
+                        lambda *a, **k: ran.append(1) or {})
+    (tmp_path / 'summary.md').write_text('old')
+    (tmp_path / 'notes.txt').write_text('mine')
+    assert main(['figures', '--out', str(tmp_path), '--no-progress']) == 2
+    assert capsys.readouterr().err == (
+        f'biped-balance: error: --out: {tmp_path} holds a previous output (summary.md); give '
+        'a new directory or remove it (nothing is overwritten)\n')
+    assert not ran and (tmp_path / 'summary.md').read_text() == 'old'
+    (tmp_path / 'summary.md').unlink()
+    assert main(['figures', '--out', str(tmp_path), '--no-progress']) == 0   # other files: fine
+    assert ran == [1]

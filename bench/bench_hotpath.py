@@ -58,10 +58,7 @@ def _child(cycles: int) -> dict[str, list[float]]:
         SupervisorConfig,
         SupervisorInputs,
     )
-    try:
-        from balance_controller.nodes.balance_node import supervisor_inputs
-    except ImportError:  # no rclpy: build the inputs directly, the stage is not timed
-        supervisor_inputs = None
+    from balance_controller.supervisor.inputs import supervisor_inputs
 
     law = BalanceLaw(kind=LawKind.GC_COP, kd=0.5, kp=20.0, kf=90.0)
     sup = BalanceSupervisor(SupervisorConfig(law, law, PlaneParams(), PlaneParams(),

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import math
-import operator
 import sys
 import time
 from collections.abc import Callable, Mapping, Sequence
@@ -17,8 +15,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from balance_controller.control_law import BalanceLaw, LawKind
-from balance_controller.cop_estimator import CopEstimate, CopEstimator
-from balance_controller.fast_init import positional_maker
+from balance_controller.cop_estimator import CopEstimator
 from balance_controller.messages import (
     DIAG_ERROR,
     DIAG_OK,
@@ -32,7 +29,6 @@ from balance_controller.messages import (
     ros_types,
 )
 from balance_controller.model import PlaneParams
-from balance_controller.model.joints import CELL_NAMES
 from balance_controller.nodes.common import (
     CONTROL_QOS,
     CoreGate,
@@ -54,9 +50,9 @@ from balance_controller.supervisor import (
     BalanceSupervisor,
     SupervisorCommand,
     SupervisorConfig,
-    SupervisorInputs,
     SupervisorState,
 )
+from balance_controller.supervisor.inputs import supervisor_inputs
 
 #: Gains settable at run time, per plane: field -> (description, unit, lo, hi).
 GAIN_PARAMETERS: Final[dict[str, tuple[str, str, float, float]]] = {
@@ -184,56 +180,6 @@ def gains_callback(gate: CoreGate, supervisor: Callable[[], BalanceSupervisor]
         return refuse(reason) if reason else accept()
 
     return callback
-
-
-#: SupervisorInputs(*fields) without the frozen __init__'s per-field cost (every cycle).
-_make_inputs = positional_maker(SupervisorInputs)
-
-#: The last cell order seen by `supervisor_inputs`: (cell_names, number of forces, getter
-#: of the forces in CELL_NAMES order). One tuple, swapped whole: safe across threads.
-_cell_order: tuple[tuple[str, ...], int, Callable[[Sequence[float]], tuple]] = ((), -1, tuple)
-
-
-def _cell_getter(cell_names: tuple[str, ...], count: int
-                 ) -> Callable[[Sequence[float]], tuple] | None:
-    """Return the getter of the forces in CELL_NAMES order, or None if a cell is missing.
-
-    A repeated name takes its last force, as the dict of the general path keeps; only the
-    first `count` names have a force (zip stops there).
-    """
-    if not all(type(c) is str for c in cell_names):
-        return None
-    index = {c: i for i, c in enumerate(cell_names[:count])}
-    if any(c not in index for c in CELL_NAMES):
-        return None
-    return operator.itemgetter(*(index[c] for c in CELL_NAMES))
-
-
-def supervisor_inputs(stamp_s: float, names: Sequence[str], position: Sequence[float],
-                      velocity: Sequence[float], cop: CopEstimate, cell_names: Sequence[str],
-                      cell_forces_n: Sequence[float], sensors_valid: bool,
-                      upstream_faults: Sequence[str] = ()) -> SupervisorInputs:
-    """SupervisorInputs with the cells put in CELL_NAMES order (a missing cell is NaN)."""
-    global _cell_order
-    getter = None
-    if type(cell_forces_n) in (tuple, list) and type(cell_names) in (tuple, list):
-        # The cell order rarely changes: its index map is kept while the names are equal.
-        key = cell_names if type(cell_names) is tuple else tuple(cell_names)
-        count = len(cell_forces_n)
-        known, known_count, known_getter = _cell_order
-        if known_count == count and (known is key or known == key):
-            getter = known_getter
-        else:
-            getter = _cell_getter(key, count)
-            if getter is not None:
-                _cell_order = (key, count, getter)
-    if getter is not None:
-        cells = tuple(map(float, getter(cell_forces_n)))
-    else:
-        by_name = dict(zip(cell_names, cell_forces_n, strict=False))
-        cells = tuple(float(by_name.get(c, math.nan)) for c in CELL_NAMES)
-    return _make_inputs(stamp_s, tuple(names), tuple(position), tuple(velocity), cop, cells,
-                        bool(sensors_valid), tuple(upstream_faults))
 
 
 class SupervisorPublisher:

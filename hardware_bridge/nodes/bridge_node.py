@@ -30,27 +30,15 @@ from balance_controller.nodes.common import (
     loop_values,
     settable,
 )
+from balance_controller.supervisor.handover import controller_faults
 from hardware_bridge.bridge import BridgeConfig, BridgeCore, BridgeOutputs, load_bridge_config
 from hardware_bridge.mock import load_mock_config
 from hardware_bridge.nodes.rig import Rig, with_bus_override
 
-#: Command faults: consequences of what the controller sends, not of the sensors.
-COMMAND_FAULT_KINDS = frozenset({'command_missing', 'command_stale', 'command_invalid'})
+#: The controller's fault filter (the one rule of every driver; see controller_faults).
+upstream_faults = controller_faults
 
 _STAMP = struct.Struct('<iI')  # CDR: 4-byte encapsulation header, then header.stamp
-
-
-def upstream_faults(faults: Sequence[str]) -> tuple[str, ...]:
-    """The bridge faults a controller must react to: all but this cycle's command faults.
-
-    `command_missing` / `command_stale` / `command_invalid` describe what the controller
-    itself sent (nothing, while it waits in INIT): passing them back would keep it waiting
-    forever. A latched fault (`fault_latched: ...`, whatever its cause) stays: the bridge
-    holds zero torque until its reset.
-    """
-    if not faults:  # the common case, every cycle: no generator
-        return ()
-    return tuple(f for f in faults if f.partition(':')[0] not in COMMAND_FAULT_KINDS)
 
 
 def raw_stamp_ns(data: bytes) -> int:

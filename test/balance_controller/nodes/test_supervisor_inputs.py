@@ -10,9 +10,9 @@ import pytest
 
 from balance_controller.cop_estimator import CopEstimator
 from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
-from balance_controller.nodes import balance_node
 from balance_controller.nodes.balance_node import supervisor_inputs
 from balance_controller.supervisor import SupervisorInputs
+from balance_controller.supervisor import inputs as inputs_module
 
 COP = CopEstimator().update(0.0, (20.0, 0.0, 0.0), (20.0, 0.0, 0.0))
 Q = (0.0,) * len(JOINT_NAMES)
@@ -56,7 +56,7 @@ def test_a_changed_or_reordered_cell_names_object_is_remapped() -> None:
     assert cells_of(tuple(names), forces) == forces[::-1]
     equal = tuple(reversed(CELL_NAMES))  # another object, equal names: same mapping
     assert cells_of(equal, forces) == forces[::-1]
-    assert balance_node._cell_order[0] == equal
+    assert inputs_module._cell_order[0] == equal
     assert cells_of(CELL_NAMES, forces) == forces
 
 

@@ -1,10 +1,8 @@
-"""The lockstep runner: mock -> virtual CAN -> bridge -> messages -> estimator -> supervisor."""
+"""The lockstep runner: the ControlCycle in simulated time, with the mock, a bag and a series."""
 
 from __future__ import annotations
 
-import itertools
 import math
-import os
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
@@ -16,8 +14,6 @@ from typing import Any, Final
 import can
 import numpy as np
 
-from balance_controller.control_law import BalanceLaw
-from balance_controller.cop_estimator import CopEstimator, CopEstimatorConfig
 from balance_controller.messages import (
     BASE_FRAME,
     DIAG_ERROR,
@@ -40,13 +36,10 @@ from balance_controller.messages import (
     wrench_stamped_from,
 )
 from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
-from balance_controller.supervisor import (
-    BalanceSupervisor,
-    SupervisorConfig,
-    SupervisorInputs,
-)
 from biped_balance.lockstep.canbus import open_virtual_bus
 from biped_balance.lockstep.scenarios import RunSpec
+from biped_balance.loop import ControlCycle, build_cycle, lockstep_spec
+from biped_balance.loop import law_of as law_of  # re-exported (the suite, older callers)
 from biped_balance.recording import (
     BagWriter,
     Float64MultiArrayEncoder,
@@ -54,10 +47,6 @@ from biped_balance.recording import (
     Vector3LikeEncoder,
     WrenchStampedEncoder,
 )
-from hardware_bridge.bridge import BridgeCore, load_bridge_config
-from hardware_bridge.codec.layout import BusConfig
-from hardware_bridge.mock import MockHardware
-from hardware_bridge.mock.calibrate import calibrated_to_mock
 
 #: The lockstep tick, s (the bridge's 1 kHz loop).
 DT_S: Final[float] = 0.001
@@ -88,13 +77,6 @@ _TICK_TOPICS: Final[tuple[str, ...]] = (
     'joint_states', 'left_foot/wrench', 'right_foot/wrench', 'load_cells', 'cop',
     'left_foot/cop', 'right_foot/cop', 'joint_commands', 'mock/truth/joint_states',
     'mock/truth/cop', 'mock/truth/ground', 'mock/truth/push')
-
-#: Bridge faults about the runner's own command (missing while the supervisor holds it
-#: back, or latched from that): not passed to the supervisor as upstream faults.
-_OWN_COMMAND_FAULTS: Final[tuple[str, ...]] = ('command_', 'fault_latched: command_')
-
-_run_ids = itertools.count()
-
 
 def package_version() -> str:
     """The installed biped_balance version ('unknown' when not installed)."""
@@ -127,11 +109,6 @@ class _TimedBus:
 
     def shutdown(self) -> None:
         self._bus.shutdown()
-
-
-def law_of(gains: Any) -> BalanceLaw:
-    """The BalanceLaw of a scenario's PlaneGains."""
-    return BalanceLaw(kind=gains.law, kd=gains.kd, kp=gains.kp, kf=gains.kf)
 
 
 @dataclass
@@ -239,13 +216,14 @@ class _Messages:
 class LockstepRunner:
     """One run of the closed loop over the real CAN path, in simulated time.
 
-    Per 1 ms tick k (t = k ms): the mock reads the D/A frames of the previous tick,
-    advances its physics and sends its sensor frames on python-can `virtual` buses
-    (channels unique to this runner); the bridge core decodes and calibrates them and
-    sends the D/A frames of the last command; the bag messages are built; the CoP
-    estimator and the supervisor compute the next command, handed to the bridge
-    (`set_command`, or `clear_command` when the supervisor disables the torque). No wall
-    clock in the loop: the same run gives the same series.
+    The loop is the robot's `ControlCycle` (biped_balance.loop), built from the run by
+    `lockstep_spec` and stepped at t = k ms: the mock reads the D/A frames of the previous
+    tick, advances its physics and sends its sensor frames on python-can `virtual` buses
+    (channels private to this runner); the bridge core reads and calibrates them; the CoP
+    estimator and the supervisor compute this sample's command, handed to the bridge (the
+    one fault filter and reset protocol of the cycle), whose D/A frames go out in the same
+    tick. Then the runner records the tick: the mock's ground truth, the series row and
+    the bag messages. No wall clock in the loop: the same run gives the same series.
 
     Calibration (a lab calibrates at a known state): the bridge's encoder zero offsets are
     the mock's initial joint angles (the known pose the robot is set up in), so joint
@@ -261,6 +239,10 @@ class LockstepRunner:
         stage_timing: time the stages (perf_counter; never used by the loop's logic).
         bridge_config: the bridge's parameter file (default hardware_bridge.yaml).
         scenario: the scenario the run belongs to (run_info; default the run's name).
+
+    Attributes:
+        cycle: the ControlCycle the runner drives.
+        cycle_spec: its spec (`lockstep_spec` of the run).
     """
 
     def __init__(self, spec: RunSpec, bag: str | Path | None = None, *, fast_cdr: bool = True,
@@ -270,33 +252,29 @@ class LockstepRunner:
         self.scenario = scenario or spec.name
         self._fast_can = fast_can
         self.mock_config = spec.mock_config()
-        self._run_id = f'lockstep-{os.getpid()}-{next(_run_ids)}'
-        self._can_ns = [0]
-        # the mock first (its initial posture calibrates the bridge)
-        layout = self.mock_config.layout
-        assert layout is not None
-        self._mock_buses: list[can.BusABC] = []  # opened by open(); the runner steps the mock
-        self.mock = MockHardware(self.mock_config)
-        self.bridge_config = calibrated_to_mock(load_bridge_config(bridge_config), self.mock)
-        self.bridge = BridgeCore(self.bridge_config, self._bridge_bus)
-        lc = self.bridge_config.load_cells
-        sole_y = self.mock_config.robot.sole_y_m
-        self.estimator = CopEstimator(CopEstimatorConfig(
-            left_sole_in_base_m=(0.0, sole_y), right_sole_in_base_m=(0.0, -sole_y),
-            cell_x_in_sole_m=lc.x_in_sole_m, cell_y_in_sole_m=lc.y_in_sole_m))
-        params = self.mock.physics.plane_params
-        self.supervisor_config = SupervisorConfig(
-            sagittal_law=law_of(spec.sagittal), frontal_law=law_of(spec.frontal),
-            sagittal_params=params['sagittal'], frontal_params=params['frontal'],
-            hold_duration_s=spec.hold_duration_s)
-        self.supervisor = BalanceSupervisor(self.supervisor_config, self.bridge.joint_names)
+        self._timing = stage_timing
+        self._clock = time.perf_counter_ns if stage_timing else (lambda: 0)
+        # bus time, the mock's buses (opened while building) then the bridge's (at open)
+        self._mock_can = [0]
+        self._bridge_can = [0]
+        self._bus_acc = self._mock_can
+        self.cycle_spec = lockstep_spec(spec, bridge_config, fast_can=fast_can)
+        self.cycle: ControlCycle
+        self.cycle, rig = build_cycle(
+            self.cycle_spec, open_virtual=self._open_virtual,
+            stage_clock=time.perf_counter_ns if stage_timing else None)
+        self._bus_acc = self._bridge_can
+        self.rig = rig
+        assert rig.mock is not None
+        self.mock = rig.mock
+        self.bridge_config = rig.config
+        self.bridge = self.cycle.bridge
+        self.supervisor_config = self.cycle_spec.supervisor
         self.joint_names = self.bridge.joint_names
         self.n_ticks = round(spec.duration_s / DT_S)
         self.k = 0
         self.rows: list[tuple[float, ...]] = []
-        self.stage_ns = dict.fromkeys(STAGES, 0)
-        self._timing = stage_timing
-        self._clock = time.perf_counter_ns if stage_timing else (lambda: 0)
+        self._own_ns = dict.fromkeys(('conversion', 'bag'), 0)
         self.bag_path = None if bag is None else Path(bag)
         self.bag: BagWriter | None = None
         self._types = rosbags_types()
@@ -308,22 +286,37 @@ class LockstepRunner:
         self._cell_y = tuple(p[1] for p in self.mock.physics.cell_positions_m)
         self.run_info = self._run_info()
         self._wall_start = 0.0
-        self._diag_window: dict[str, int] = dict.fromkeys(STAGES, 0)
-        self._diag_wall_ns = 0
         self._closed = False
-        self._bridge_reset_pending = False
+
+    @property
+    def supervisor(self) -> Any:
+        """The cycle's BalanceSupervisor."""
+        return self.cycle.supervisor
+
+    @property
+    def estimator(self) -> Any:
+        """The cycle's CopEstimator."""
+        return self.cycle.estimator
+
+    @property
+    def stage_ns(self) -> dict[str, int]:
+        """Time spent per stage so far, ns (`STAGES`; zeros without stage timing).
+
+        The cycle's stages split by the bus time: 'mock' is the simulated boards without
+        their bus calls, 'can' every recv/send, 'bridge' the bridge core without its bus.
+        """
+        c = self.cycle.stage_ns
+        mock_can, bridge_can = self._mock_can[0], self._bridge_can[0]
+        return {'mock': c['boards'] - mock_can, 'can': mock_can + bridge_can,
+                'bridge': c['bridge'] - bridge_can, 'conversion': self._own_ns['conversion'],
+                'estimator': c['estimator'], 'balance': c['balance'],
+                'bag': self._own_ns['bag']}
 
     # -- set-up ---------------------------------------------------------------------------
 
-    def _open_virtual(self, bus: BusConfig) -> can.BusABC:
-        return open_virtual_bus(f'{self._run_id}-{bus.channel}', fd=bus.fd,
-                                fast=self._fast_can)
-
-    def _bridge_bus(self, bus: BusConfig) -> _TimedBus:
-        # the bridge's bus `can0` meets the mock's bus of the same layout position
-        names = [b.name for b in self.bridge_config.layout.buses]
-        mock_bus = self.mock_config.layout.buses[names.index(bus.name)]  # type: ignore[union-attr]
-        return _TimedBus(self._open_virtual(mock_bus), self._can_ns)
+    def _open_virtual(self, channel: str, fd: bool) -> can.BusABC:
+        bus = open_virtual_bus(channel, fd=fd, fast=self._fast_can)
+        return _TimedBus(bus, self._bus_acc) if self._timing else bus
 
     @staticmethod
     def _topic_every(spec: RunSpec) -> dict[str, int]:
@@ -378,15 +371,12 @@ class LockstepRunner:
     # -- lifecycle ------------------------------------------------------------------------
 
     def open(self) -> None:
-        """Open the buses (the mock's, then the bridge's) and the bag (run_info at t = 0).
+        """Open the bridge's buses (the mock's are open) and the bag (run_info at t = 0).
 
         Nothing is left open when it fails (FileExistsError: the bag exists).
         """
         try:
-            layout = self.mock_config.layout
-            assert layout is not None
-            self._mock_buses = [self._open_virtual(b) for b in layout.buses]
-            self.bridge.open(0.0)
+            self.cycle.open(0.0)
             if self.bag_path is not None:
                 self.bag = BagWriter(self.bag_path, custom_data={
                     'biped_balance.run_info': json_text(self.run_info)})
@@ -402,7 +392,7 @@ class LockstepRunner:
         self._wall_start = time.perf_counter()
 
     def close(self) -> None:
-        """Close the bag (summary, index, metadata.yaml) and the buses (idempotent)."""
+        """Close the bag (summary, index, metadata.yaml) and the cycle's buses (idempotent)."""
         if self._closed:
             return
         self._closed = True
@@ -410,9 +400,7 @@ class LockstepRunner:
             if self.bag is not None and self.bag.is_open:
                 self.bag.close()
         finally:
-            self.bridge.close()
-            for b in self._mock_buses:
-                b.shutdown()
+            self.cycle.close()
 
     def __enter__(self) -> LockstepRunner:
         self.open()
@@ -422,73 +410,25 @@ class LockstepRunner:
         self.close()
 
     def reset_faults(self) -> str | None:
-        """The operator's explicit reset: the supervisor, then the bridge's latch.
+        """The operator's explicit reset (`ControlCycle.reset`): the supervisor, the latch.
 
-        The supervisor goes back to INIT (or refuses, with the reason); the bridge's latch
-        (set when the command was withdrawn at the FAULT / ESTOP) is reset as soon as the
-        supervisor commands again (a bridge reset is refused while its command is missing).
+        The supervisor goes back to INIT (or refuses: the reason is returned); the cycle's
+        reset protocol then clears the bridge's latch (see docs/cycle.md).
         """
-        reason = self.supervisor.reset()
-        if reason is None:
-            self._bridge_reset_pending = True
-            self.bridge.reset_faults()
-        return reason
+        return self.cycle.reset()
 
     # -- the tick -------------------------------------------------------------------------
 
     def step(self) -> Any:
-        """Run one tick; return the supervisor's command."""
+        """Run one tick (one ControlCycle period, then the record); return the command."""
         k = self.k
         t = k * DT_S
         ns = k * _DT_NS
         clock = self._clock
-        st = self.stage_ns
-        can_acc = self._can_ns
         mock = self.mock
-        # 1. mock: read the D/A frames, advance, send the sensor frames (= mock.cycle(t))
-        c0 = clock()
-        received = []
-        for bus in self._mock_buses:
-            while True:
-                msg = bus.recv(0.0)
-                if msg is None:
-                    break
-                received.append(msg)
-        c1 = clock()
-        out_frames = mock.step(t, received)
-        c2 = clock()
-        buses = self._mock_buses
-        for bus_index, message in out_frames:
-            buses[bus_index if len(buses) > 1 else 0].send(message)
-        c3 = clock()
-        # 2. bridge (its bus time goes to 'can')
-        can_before = can_acc[0]
-        out = self.bridge.cycle(t)
-        c4 = clock()
-        bridge_can = can_acc[0] - can_before
-        # 3. estimator
-        lw = out.left_wrench
-        rw = out.right_wrench
-        est = self.estimator.update(t, (lw.force[2], lw.torque[0], lw.torque[1]),
-                                    (rw.force[2], rw.torque[0], rw.torque[1]))
-        c5 = clock()
-        # 4. supervisor -> bridge command
-        faults = out.faults
-        if faults:  # the bridge's complaints about our own (withdrawn) command are not inputs
-            faults = tuple(f for f in faults if not f.startswith(_OWN_COMMAND_FAULTS))
+        rec = self.cycle.step(t)
+        out, est, cmd = rec.out, rec.est, rec.cmd
         js = out.joint_state
-        cmd = self.supervisor.update(t, SupervisorInputs(
-            t, js.name, js.position, js.velocity, est, out.load_cells.data,
-            out.sensors_valid, faults))
-        if cmd.enabled:
-            self.bridge.set_command(cmd.stamp_s, cmd.joint_names, cmd.effort_nm)
-            if self._bridge_reset_pending:  # the latch of the withdrawn command, once commanded
-                if self.bridge.latched_fault:
-                    self.bridge.reset_faults()
-                else:
-                    self._bridge_reset_pending = False
-        else:
-            self.bridge.clear_command()
         c6 = clock()
         # 5. the mock's ground truth (series and bag)
         ph = mock.physics
@@ -513,11 +453,7 @@ class LockstepRunner:
                                         (q_true, ph.joint_velocities_radps(), tcop, ground,
                                          push))
         if self._timing:
-            st['mock'] += c2 - c1
-            st['can'] += (c1 - c0) + (c3 - c2) + bridge_can
-            st['bridge'] += c4 - c3 - bridge_can
-            st['estimator'] += c5 - c4
-            st['balance'] += c6 - c5
+            st = self._own_ns
             st['conversion'] += conv + (c7 - c6)
             st['bag'] += bag_ns
         # 7. series
@@ -595,7 +531,8 @@ class LockstepRunner:
         ticks = max(1, self.k)
         values = [('tick', self.k), ('sim_time_s', t)]
         if self._timing:
-            values += [(f'{s}_us_per_tick', self.stage_ns[s] / ticks * 1e-3) for s in STAGES]
+            stage_ns = self.stage_ns
+            values += [(f'{s}_us_per_tick', stage_ns[s] / ticks * 1e-3) for s in STAGES]
         lock = DiagnosticData('biped_balance: lockstep', DIAG_OK, 'running', '', tuple(values))
         return diagnostic_array(self._types, t, (bridge, sup, lock))
 

@@ -82,6 +82,9 @@ class ControlCycle:
         stage_clock: with stage timing, an integer ns clock (time.perf_counter_ns) whose
             deltas add up in `stage_ns`; None: no timing.
         on_close: called by `close` after the bridge is closed (e.g. the mock's buses).
+        after_write: called with the cycle's record right after the D/A write, before the
+            boards that run after it (a driver's bookkeeping: latency, hand-off of the
+            sample with the mock's truth of that sample); None: nothing.
 
     Raises:
         ValueError: a bad `boards_at`, or boards without a placement.
@@ -94,7 +97,8 @@ class ControlCycle:
                  clock: Callable[[], float] | None = None,
                  reset_window_cycles: int = RESET_WINDOW_CYCLES,
                  stage_clock: Callable[[], int] | None = None,
-                 on_close: Callable[[], Any] | None = None) -> None:
+                 on_close: Callable[[], Any] | None = None,
+                 after_write: Callable[[CycleRecord], Any] | None = None) -> None:
         if boards_at not in BOARDS_PLACEMENTS:
             msg = f'boards_at must be one of {BOARDS_PLACEMENTS}, got {boards_at!r}'
             raise ValueError(msg)
@@ -113,6 +117,7 @@ class ControlCycle:
         self._stage_clock = stage_clock or _no_clock
         self.stage_ns = dict.fromkeys(CYCLE_STAGES, 0)
         self._on_close = on_close
+        self.after_write = after_write
         self._closed = False
 
     # -- life cycle ---------------------------------------------------------------------
@@ -174,6 +179,9 @@ class ControlCycle:
         c4 = tick()
         out = bridge.transmit()
         c5 = tick()
+        record = self.last = CycleRecord(now_s, read_s, out, est, cmd)
+        if self.after_write is not None:
+            self.after_write(record)
         if at == BOARDS_AFTER_WRITE:
             # the boards' frames of the next period, on the bus before its deadline
             self.boards(now_s + self.period_s)  # type: ignore[misc]
@@ -185,7 +193,6 @@ class ControlCycle:
             st['estimator'] += c3 - c2
             st['balance'] += c4 - c3
         self.cycles += 1
-        record = self.last = CycleRecord(now_s, read_s, out, est, cmd)
         return record
 
     # -- requests (between steps) -------------------------------------------------------

@@ -1,13 +1,15 @@
 """balance_suite: bridge, estimator, balance (and mock) in one process, one real-time cycle.
 
-One thread runs the 1 ms cycle by direct calls against absolute monotonic deadlines:
+One thread steps the robot's `ControlCycle` (biped_balance.loop, docs/cycle.md) against
+absolute monotonic deadlines:
 
-    (mock.cycle) -> BridgeCore.receive -> CopEstimator.update -> BalanceSupervisor.update
-    -> BridgeCore.set_command / clear_command -> BridgeCore.transmit
+    (simulated boards) -> BridgeCore.receive -> CopEstimator.update -> controller_faults
+    -> BalanceSupervisor.update -> CommandHandover (set / clear, the reset protocol)
+    -> BridgeCore.transmit
 
-`BridgeCore.receive` reads and decodes the bus; `transmit` checks the command just stored
-and writes its D/A frames: a sample's command goes out in the sample's own period
-(`sample_to_command` is measured from the bus read to the D/A write). The nodes' topics,
+built by `build_cycle` from the `CycleSpec` of the nodes' parameters (`suite_spec`). A
+sample's command goes out in the sample's own period (`sample_to_command` is measured from
+the bus read to the D/A write). The nodes' topics,
 parameters, services and /diagnostics are served off the critical path: the cycle hands
 plain data to a bounded queue (a full queue drops and counts) drained by a publisher
 thread; an executor spins in a third thread;
@@ -32,7 +34,6 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from balance_controller.cop_estimator import CopEstimator, CopEstimatorConfig
 from balance_controller.messages import (
     TOPICS,
     DiagnosticData,
@@ -42,11 +43,9 @@ from balance_controller.messages import (
     rosbags_types,
     split_stamp,
 )
-from balance_controller.model import PlaneParams
 from balance_controller.nodes.balance_node import (
     declare_supervisor,
     gains_callback,
-    supervisor_inputs,
     supervisor_status,
     trigger,
 )
@@ -79,28 +78,22 @@ from balance_controller.nodes.cop_estimator_node import (
     estimate_status,
     estimator_refusal,
 )
-from balance_controller.supervisor import PLANES, BalanceSupervisor
-from biped_balance.lockstep.canbus import open_virtual_bus
-from biped_balance.lockstep.runner import _Messages, law_of, package_version
+from balance_controller.supervisor import PLANES
+from biped_balance.lockstep.runner import _Messages, package_version
 from biped_balance.lockstep.scenarios import RunSpec, builtin_scenario
+from biped_balance.loop import CycleRecord, build_cycle, core_defaults, load_bridge, suite_spec
 from biped_balance.recording import BagWriter, stamp_ns_of
 from hardware_bridge.codec.frames import FrameCodec
 from hardware_bridge.nodes.bridge_node import (
-    bridge_config,
     bridge_status,
     declare_bridge,
     raw_stamp_ns,
     shutdown_cycles,
     stopped_line,
-    tare,
-    upstream_faults,
     watch_buses,
 )
 from hardware_bridge.nodes.mock_node import mock_status
-from hardware_bridge.nodes.rig import Rig
 
-#: Seconds during which a ~/reset keeps asking the bridge to clear its latched fault.
-BRIDGE_RESET_WINDOW_S = 2.0
 #: Own joint_commands stamps remembered to tell them from an outside publisher's.
 OWN_STAMPS = 8192
 
@@ -213,38 +206,24 @@ class BalanceSuite(Node):
         self.run_spec = run_spec
         self.mock_node = Node('mock_hardware', context=ctx) if run_spec is not None else None
 
-        # cores
-        mock_config = run_spec.mock_config() if run_spec is not None else None
+        # cores: the cycle of the parameters (defaults from the bridge file and the run)
         self.command_timeout_s = declare(
             self.bridge_node, 'composed_command_timeout_s', 0.05, 'command age limit in '
             "composed mode (0 = the bridge file's command_timeout_s): the command comes from "
             'this thread, so its age is the thread\'s own scheduling gap; the D/A board '
             'watchdog guards a dead process', 's', 0.0, 1.0, read_only=True)
-        config = bridge_config(declare_bridge(self.bridge_node))
-        if self.command_timeout_s > 0:
-            config = dataclasses.replace(config, command_timeout_s=self.command_timeout_s)
-        self.rig = Rig(config, mock_config,
-                       open_virtual=lambda channel, fd: open_virtual_bus(channel, fd=fd))
-        self.bridge = self.rig.bridge
-        self.period_s = 1.0 / self.rig.config.loop_rate_hz
-        # where in the cycle the simulated boards run (fixed: the parameter is read-only)
-        self._boards_after_write = self.rig.mock is not None and self.mock_after_write
-        self._boards_before_read = self.rig.mock is not None and not self.mock_after_write
-        lc = self.rig.config.load_cells
-        cop_base = CopEstimatorConfig(cell_x_in_sole_m=lc.x_in_sole_m,
-                                      cell_y_in_sole_m=lc.y_in_sole_m)
-        if run_spec is not None:
-            plane_params = self.rig.mock.physics.plane_params
-            laws = {p: law_of(getattr(run_spec, p)) for p in PLANES}
-            options = {'hold_duration_s': run_spec.hold_duration_s}
-            sole_y = mock_config.robot.sole_y_m
-            cop_base = dataclasses.replace(cop_base, left_sole_in_base_m=(0.0, sole_y),
-                                           right_sole_in_base_m=(0.0, -sole_y))
-        else:
-            plane_params, laws, options = {p: PlaneParams() for p in PLANES}, None, None
-        self.supervisor = BalanceSupervisor(declare_supervisor(
-            self.balance_node, plane_params, laws, options), self.bridge.joint_names)
-        self.estimator = CopEstimator(declare_estimator(self.cop_node, cop_base))
+        bridge_params = declare_bridge(self.bridge_node)
+        defaults = core_defaults(load_bridge(bridge_params['config_file'], bridge_params[
+            'interface'], bridge_params['channel']), run_spec)
+        self.cycle_spec = suite_spec(
+            bridge_params, run_spec,
+            supervisor=declare_supervisor(self.balance_node, defaults.plane_params,
+                                          defaults.laws, defaults.options),
+            estimator=declare_estimator(self.cop_node, defaults.estimator),
+            command_timeout_s=self.command_timeout_s, boards_after_write=self.mock_after_write)
+        self.cycle, self.rig = build_cycle(self.cycle_spec, clock=time.monotonic)
+        self.cycle.after_write = self._written
+        self.period_s = self.cycle.period_s
 
         # adapters
         self.gate = CoreGate()
@@ -262,16 +241,17 @@ class BalanceSuite(Node):
         self.balance_node.add_on_set_parameters_callback(
             gains_callback(self.gate, lambda: self.supervisor))
         self.cop_node.add_on_set_parameters_callback(self._on_estimator_parameters)
-        self.bridge_node.create_service(Trigger, '~/tare', lambda _q, r: tare(
-            self.gate, self.bridge, r))
+        cycle = self.cycle
+        self.bridge_node.create_service(Trigger, '~/tare', trigger(
+            self.gate, cycle.tare, 'tare started'))
         self.bridge_node.create_service(Trigger, '~/reset', trigger(
-            self.gate, self._reset_bridge, 'reset requested'))
+            self.gate, cycle.reset_bridge, 'reset requested'))
         self.balance_node.create_service(Trigger, '~/start', trigger(
-            self.gate, lambda: self.supervisor.start(), 'started'))
+            self.gate, cycle.start, 'started'))
         self.balance_node.create_service(Trigger, '~/stop', trigger(
             self.gate, self._stop, 'stopped: zero torque, latched until ~/reset'))
         self.balance_node.create_service(Trigger, '~/reset', trigger(
-            self.gate, self._reset, 'reset: INIT (HOLD once the inputs are valid)'))
+            self.gate, cycle.reset, 'reset: INIT (HOLD once the inputs are valid)'))
         # Outside joint_commands are counted by a subscription made once another publisher
         # is on the graph (checked at 10 Hz): a standing one would take the suite's own
         # 1 kHz commands through the executor for nothing (5 % of a core measured here).
@@ -286,7 +266,6 @@ class BalanceSuite(Node):
         self._own_stamps: collections.deque[int] = collections.deque(maxlen=OWN_STAMPS)
         self._own_set: set[int] = set()
         self.rate.period_s = self.period_s
-        self._bridge_reset_until = -math.inf
         self._out: Any = None
         self._cmd: Any = None
         self._est: Any = None
@@ -301,10 +280,25 @@ class BalanceSuite(Node):
                         if self.bus_log and self.rig.mock is not None else None)
         self.loop = DeadlineLoop(self._cycle, self.period_s, name='suite-cycle',
                                  **self.realtime,
-                                 before=lambda: self.bridge.open(time.monotonic()),
+                                 before=lambda: self.cycle.open(time.monotonic()),
                                  after=self._shutdown)
         self.drainer = Drainer(self.handoff, self._publish, name='suite-publish')
         self.bus_watch = BusWatch(self.get_logger(), self.rig.bus_labels())
+
+    @property
+    def bridge(self) -> Any:
+        """The cycle's BridgeCore."""
+        return self.cycle.bridge
+
+    @property
+    def supervisor(self) -> Any:
+        """The cycle's BalanceSupervisor."""
+        return self.cycle.supervisor
+
+    @property
+    def estimator(self) -> Any:
+        """The cycle's CopEstimator."""
+        return self.cycle.estimator
 
     def _make_publishers(self) -> dict[str, Any]:
         """A publisher per topic on the node that owns it (serialised bytes are published)."""
@@ -360,7 +354,7 @@ class BalanceSuite(Node):
             self._publish_transitions()
             self.bag.close()
             self.get_logger().info(f'bag written: {self.bag.path}')
-        self.rig.close()
+        self.cycle.close()
         if self.sniffer is not None:
             self.sniffer.drain()
             self._write_bus_log()
@@ -408,57 +402,15 @@ class BalanceSuite(Node):
     # -- the cycle thread -----------------------------------------------------------------
 
     def _cycle(self, now_s: float) -> None:
-        self.gate.run_pending()
-        bridge = self.bridge
-        resetting = now_s < self._bridge_reset_until
-        if resetting and bridge.latched_fault:
-            bridge.reset_faults()
-        if self._boards_before_read:
-            # the simulated boards first (hardware's time, not the PC's): the sample is
-            # stamped at the bus read that follows
-            self.rig.mock_cycle(now_s)
-            read_s = time.monotonic()
-        else:
-            read_s = now_s
-        # receive's outputs are provisional (torque_enabled False, the latch as of the last
-        # cycle in faults): the controller's input; transmit's are the cycle's final ones
-        sample = bridge.receive(read_s)
-        try:
-            est, cmd = self._control(read_s, sample, resetting)
-        except BaseException:
-            # The cycle stops (DeadlineLoop.error): finish it at zero torque, so that the
-            # bridge is not left half-way and the shutdown's zero cycles can run.
-            bridge.clear_command()
-            bridge.transmit()
-            raise
-        out = bridge.transmit()  # this sample's command: its D/A frames now
-        self.latency.add((time.monotonic() - read_s) * 1e6)
-        self._out, self._est, self._cmd = out, est, cmd
-        if self.rate.due(now_s):
-            self.handoff.put((out, est, cmd, self._truth(now_s)))
-        if self._boards_after_write:
-            # the boards' frames of the next period, on the bus before its deadline
-            self.rig.mock_cycle(now_s + self.period_s)
+        self.gate.run_pending()  # the requests that touch the cores, between two periods
+        self.cycle.step(now_s)  # -> _written after its D/A write
 
-    def _control(self, now_s: float, sample: Any, resetting: bool) -> tuple[Any, Any]:
-        """Estimator and supervisor on receive's outputs; store (or clear) the command."""
-        bridge = self.bridge
-        lw, rw = sample.left_wrench, sample.right_wrench
-        est = self.estimator.update(sample.stamp_s,
-                                    (lw.force[2], lw.torque[0], lw.torque[1]),
-                                    (rw.force[2], rw.torque[0], rw.torque[1]))
-        js = sample.joint_state
-        cmd = self.supervisor.update(now_s, supervisor_inputs(
-            sample.stamp_s, js.name, js.position, js.velocity, est,
-            self.rig.config.cell_names, sample.load_cells.data, sample.sensors_valid,
-            upstream_faults(sample.faults)))
-        if cmd.enabled:
-            bridge.set_command(cmd.stamp_s, cmd.joint_names, cmd.effort_nm)
-        elif resetting:  # a valid zero command lets the bridge clear its latch
-            bridge.set_command(cmd.stamp_s, cmd.joint_names, [0.0] * len(cmd.joint_names))
-        else:
-            bridge.clear_command()
-        return est, cmd
+    def _written(self, rec: CycleRecord) -> None:
+        """After the cycle's D/A write: latency, and the sample to the publisher thread."""
+        self.latency.add((time.monotonic() - rec.read_s) * 1e6)
+        self._out, self._est, self._cmd = rec.out, rec.est, rec.cmd
+        if self.rate.due(rec.now_s):
+            self.handoff.put((rec.out, rec.est, rec.cmd, self._truth(rec.now_s)))
 
     def _truth(self, now_s: float) -> tuple | None:
         """The mock's truth of this cycle as plain values (messages built off the cycle)."""
@@ -476,17 +428,7 @@ class BalanceSuite(Node):
         shutdown_cycles(self.bridge, self.period_s)
 
     def _stop(self) -> None:
-        self.supervisor.stop('estop requested (~/stop)', time.monotonic())
-        self.bridge.clear_command()  # (before the cycle's receive: its D/A frames carry zero)
-
-    def _reset(self) -> str | None:
-        reason = self.supervisor.reset()
-        if reason is None:
-            self._reset_bridge()
-        return reason
-
-    def _reset_bridge(self) -> None:
-        self._bridge_reset_until = time.monotonic() + BRIDGE_RESET_WINDOW_S
+        self.cycle.stop('estop requested (~/stop)', time.monotonic())
 
     # -- publisher thread -----------------------------------------------------------------
 
@@ -574,8 +516,8 @@ class BalanceSuite(Node):
     def _on_estimator_parameters(self, params: list) -> Any:
         def apply() -> str | None:
             reason, config = estimator_refusal(self.estimator.config, params)
-            if reason is None and config is not self.estimator.config:
-                self.estimator = CopEstimator(config)
+            if reason is None:
+                reason = self.cycle.set_estimator_config(config)
             return reason
 
         reason = self.gate.call(apply)

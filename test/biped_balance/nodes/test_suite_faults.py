@@ -106,7 +106,7 @@ def test_a_cycle_stamps_its_sample_at_the_bus_read_after_the_simulated_boards(ro
     s = BalanceSuite(context=ros_context, parameter_overrides=[Parameter('mock', value=True)])
     try:
         s.bridge.open(time.monotonic())
-        mock_cycle = s.rig.mock_cycle
+        mock_cycle = s.cycle.boards
         handed: list[float] = []
 
         def slow_boards(now_s: float) -> None:
@@ -114,7 +114,7 @@ def test_a_cycle_stamps_its_sample_at_the_bus_read_after_the_simulated_boards(ro
             mock_cycle(now_s)
             time.sleep(0.003)  # the boards take 3 ms (a slow simulation)
 
-        s.rig.mock_cycle = slow_boards
+        s.cycle.boards = slow_boards
         for _ in range(3):
             s._cycle(time.monotonic())
         # stamped at the read after the boards: their 3 ms are not in sample_to_command
@@ -136,7 +136,7 @@ def test_mock_after_write_runs_the_boards_after_the_d_a_write_for_the_next_read(
     try:
         s.bridge.open(time.monotonic())
         order: list[str] = []
-        mock_cycle, transmit = s.rig.mock_cycle, s.bridge.transmit
+        mock_cycle, transmit = s.cycle.boards, s.bridge.transmit
 
         def boards(now_s: float) -> None:
             order.append('boards')
@@ -146,7 +146,7 @@ def test_mock_after_write_runs_the_boards_after_the_d_a_write_for_the_next_read(
             order.append('write')
             return transmit()
 
-        s.rig.mock_cycle, s.bridge.transmit = boards, write
+        s.cycle.boards, s.bridge.transmit = boards, write
         t0 = time.monotonic()
         for k in range(20):
             s._cycle(t0 + k * s.period_s)

@@ -417,6 +417,10 @@ class LockstepRunner:
         """
         return self.cycle.reset()
 
+    def stop(self, reason: str = 'estop requested') -> None:
+        """The operator's e-stop (`ControlCycle.stop`) at this tick's time: ESTOP, zero torque."""
+        self.cycle.stop(reason, self.k * DT_S)
+
     # -- the tick -------------------------------------------------------------------------
 
     def step(self) -> Any:

@@ -181,3 +181,29 @@ def test_busy_wait_parameter_reaches_the_cycle_loop(ros_context, value, busy_wai
         s.rig.close()
         for n in s.nodes:
             n.destroy_node()
+
+
+def test_the_suites_cycle_spec_is_the_one_the_differential_test_builds(ros_context):
+    """The suite's parameter path at its defaults = suite_spec of core_defaults (no ROS).
+
+    test/biped_balance/loop/test_differential.py builds the suite's cycle that way without
+    rclpy; this ties it to what BalanceSuite really builds.
+    """
+    from rclpy.parameter import Parameter
+
+    from biped_balance.lockstep.scenarios import builtin_scenario
+    from biped_balance.loop import core_defaults, load_bridge, suite_spec, supervisor_config_of
+    from biped_balance.nodes.suite import BalanceSuite
+
+    s = BalanceSuite(context=ros_context, parameter_overrides=[Parameter('mock', value=True)])
+    try:
+        run = builtin_scenario('pilot-slope').runs[0]
+        d = core_defaults(load_bridge(), run)
+        params = {'config_file': 'hardware_bridge.yaml', 'interface': '', 'channel': ''}
+        assert s.cycle_spec == suite_spec(params, run, supervisor=supervisor_config_of(d),
+                                          estimator=d.estimator, command_timeout_s=0.05)
+        assert s.cycle.clock is not None  # real time: the read is stamped by the clock
+    finally:
+        s.cycle.close()
+        for n in s.nodes:
+            n.destroy_node()

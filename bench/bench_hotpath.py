@@ -58,7 +58,13 @@ def _child(cycles: int) -> dict[str, list[float]]:
         SupervisorConfig,
         SupervisorInputs,
     )
-    from balance_controller.supervisor.inputs import supervisor_inputs
+    try:  # this tree: ROS-free; a baseline tree: in the balance node (needs rclpy)
+        from balance_controller.supervisor.inputs import supervisor_inputs
+    except ImportError:
+        try:
+            from balance_controller.nodes.balance_node import supervisor_inputs
+        except ImportError:  # no rclpy: build the inputs directly, the stage is not timed
+            supervisor_inputs = None
 
     law = BalanceLaw(kind=LawKind.GC_COP, kd=0.5, kp=20.0, kf=90.0)
     sup = BalanceSupervisor(SupervisorConfig(law, law, PlaneParams(), PlaneParams(),

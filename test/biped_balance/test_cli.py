@@ -169,6 +169,7 @@ def test_analyze_the_paper_pilot_gains_as_run_and_the_supervisor_do(capsys):
     # the supervisor `run` builds accepts them on the same model: the same check
     runner = LockstepRunner(builtin_scenario('pilot-slope').runs[0])
     config = runner.supervisor.config
+    runner.close()  # the cycle's buses are opened when it is built
     assert config.sagittal_law.kf == PAPER_PILOT_LAW.kf == 90.0
     assert config.stability_refusal('sagittal', PAPER_PILOT_LAW) is None
     params = config.sagittal_params

@@ -160,6 +160,7 @@ class _RxMessage:
         'heard',
         'heard_s',
         'heard_seq',
+        'late_gap',
         'name',
         'reject_cycles',
         'rejects_in_row',
@@ -180,6 +181,9 @@ class _RxMessage:
         # the status bits `_check_message` reports (the D/A ack's 0x02 is its enable bit)
         self.alarm_mask = STATUS_FAULT | STATUS_OVERRANGE | STATUS_WATCHDOG
         self.fresh = 0
+        # in a late cycle, until its first frame: the largest counter step that is frames
+        # the board sent while the PC was late (0: not late, the normal counter check)
+        self.late_gap = 0
         self.heard: int | None = None  # cycle of the last frame taken
         # frames the board sent (by its rolling counter, lost ones included) up to the last
         # one that passed the counter check; its value when the last frame was taken, and
@@ -295,11 +299,16 @@ class BridgeCore:
             spec = next(x for x in self._codec.spec(owner).signals if x.name == sig)
             self._dac_rails.append((spec.raw_min, spec.raw_max))
         self._ack_fault = ''  # this cycle's DAC_ACK mismatch ('' if none)
+        self._ack_lag_only = False  # ... and it is only the lag (old acks of a backlog?)
+        self._late_at = 0  # the cycle of the last late cycle
         self._ack_mismatches = 0
         self._conflicts: list[str] = []  # this cycle's counter_conflict faults
         self._foreign: dict[str, int] = {}  # this cycle's frames on ids the bridge sends
         self._last_now_s: float | None = None
         self._clock_stalls = 0
+        self._late_cycles = 0  # cycles that came late (a period or more missed)
+        self._late_max_missed = 0  # the most periods one late cycle missed
+        self._late_missed = 0  # periods this cycle missed (0: on time)
         self._close_sent: bool | None = None
         self._close_error = ''
 
@@ -372,6 +381,8 @@ class BridgeCore:
         self._ready = False
         self._timeout_cycles = config.command_timeout_cycles
         self._timeout_hi_s = config.command_timeout_s + _TIME_EPS_S
+        # a cycle this long after the previous one missed a period: `cycle_late`
+        self._late_after_s = 1.5 / config.loop_rate_hz
 
         self._command: _Command | None = None
         self._cycle = 0  # cycles begun (receive)
@@ -774,26 +785,33 @@ class BridgeCore:
         rx_list = self._rx_list
         for rx in rx_list:
             rx.fresh = 0
+            rx.late_gap = 0
         self._cycle_step = [0] * n
         self._enc_fresh = [False] * n
         self._cells_fresh = False
         self._jump_event = ''
         self._ack_fault = ''
+        self._ack_lag_only = False
         if self._conflicts:
             self._conflicts = []
         if self._foreign:
             self._foreign = {}
         last_now = self._last_now_s
         self._last_now_s = now_s
-        if last_now is not None and now_s <= last_now:
-            self._clock_stalls += 1
-            faults.append(
-                f'clock_stalled: cycle time {now_s!r} s does not advance past the previous '
-                f'{last_now!r} s'
-            )
+        self._late_missed = 0
+        if last_now is not None:
+            if now_s <= last_now:
+                self._clock_stalls += 1
+                faults.append(
+                    f'clock_stalled: cycle time {now_s!r} s does not advance past the '
+                    f'previous {last_now!r} s'
+                )
+            elif now_s - last_now > self._late_after_s:
+                self._late_cycle(now_s - last_now, faults)
 
         # 1. receive and apply the frames waiting on every bus
         max_frames = cfg.max_frames_per_cycle
+        backlog = False
         decode = self._codec.decode_values
         rx_map = self._rx
         take = self._take
@@ -832,9 +850,17 @@ class BridgeCore:
                         self._ignored[name] = self._ignored.get(name, 0) + 1
                         self._foreign[name] = self._foreign.get(name, 0) + 1
             else:  # more than the bound was waiting: what was read is old
+                backlog = True
+                late = (f' (the frames of the late cycle {cyc - self._late_at} cycle(s) ago)'
+                        if self._late_at and cyc - self._late_at <= 256 else '')
                 faults.append(
-                    f'rx_backlog: {b.config.name} has more than {max_frames} frames waiting'
+                    f'rx_backlog: {b.config.name} has more than {max_frames} frames '
+                    f'waiting{late}'
                 )
+        if backlog and self._ack_lag_only:
+            # the acks read are old ones of the backlog, not a board that stopped following:
+            # the backlog is the fault (its frames are old); the lag is judged once read
+            self._ack_fault = ''
         if self._foreign:
             faults.extend(
                 f'foreign_command: {k} x{v} received from another sender (the bridge alone '
@@ -1063,16 +1089,62 @@ class BridgeCore:
 
     # -- receive helpers ------------------------------------------------------------------
 
+    def _late_cycle(self, gap_s: float, faults: list[str]) -> None:
+        """This cycle comes `gap_s` after the previous one: one period or more missed.
+
+        The boards went on sending: the counters of their first frames of this cycle may
+        jump over the frames lost meanwhile (`_take` allows it: `late_gap`), and the frames
+        of the missed periods may all be waiting (read in order; beyond the per-cycle
+        bound `rx_backlog`). A gap up to the command timeout is a warning `cycle_late`
+        (the newest frame of each board is used, the command of this sample is sent). A
+        longer gap is the fault `cycle_late` (first of the cycle's faults: the latched
+        reason): the D/A board held the last command for longer than a command may be
+        used at all; its watchdog zeroes the outputs after 10 ms anyway.
+        """
+        missed = round(gap_s * self._rate_hz) - 1
+        if missed < 1:
+            return
+        self._late_missed = missed
+        self._late_at = self._cycle
+        self._late_cycles += 1
+        if missed > self._late_max_missed:
+            self._late_max_missed = missed
+        allow = missed + self.config.max_counter_gap
+        for rx in self._rx_list:
+            rx.late_gap = allow
+        if gap_s > self._timeout_hi_s:
+            faults.insert(0, (
+                f'cycle_late: {gap_s * 1e3:.1f} ms since the previous cycle ({missed} periods '
+                f'missed) > command timeout {self.config.command_timeout_s * 1e3:.1f} ms: the '
+                'D/A outputs were held that long'
+            ))
+        else:
+            self._events.append(
+                f'cycle_late: {missed} period(s) missed ({gap_s * 1e3:.1f} ms since the '
+                'previous cycle)'
+            )
+
     def _take(self, rx: _RxMessage, values: tuple[int | float, ...]) -> None:
         """Check one decoded frame (counter, plausibility) and apply all of it or none."""
         ci = rx.counter_i
+        late_gap = rx.late_gap
+        if late_gap:
+            rx.late_gap = 0  # the first frame of a late cycle only
         if ci is not None:
             c = values[ci]
             last = rx.counter
             if last is not None:
                 step = (c - last) % 256
                 if step != 1:
-                    if step == 0 or step > self.config.max_counter_gap:
+                    if late_gap and (0 < step <= late_gap or late_gap >= 255):
+                        # the first frame after a late cycle: the frames the board sent
+                        # while the PC was late are lost, not a second sender's
+                        step = step or 256
+                        self._frames_lost[rx.name] += step - 1
+                        self._events.append(
+                            f'frames_lost: {rx.name} {step - 1} before counter {c} '
+                            '(late cycle)')
+                    elif step == 0 or step > self.config.max_counter_gap:
                         # A repeat or an older counter (step > 128: a stale, out-of-order
                         # frame) keeps the sequence, unless it happens 3 times in a row;
                         # a jump ahead resynchronises at once (the next frame must follow).
@@ -1086,8 +1158,10 @@ class BridgeCore:
                         )
                         self._note_reject(rx)
                         return
-                    self._frames_lost[rx.name] += step - 1
-                    self._events.append(f'frames_lost: {rx.name} {step - 1} before counter {c}')
+                    else:
+                        self._frames_lost[rx.name] += step - 1
+                        self._events.append(
+                            f'frames_lost: {rx.name} {step - 1} before counter {c}')
                 rx.seq += step
             rx.counter = c
             rx.rejects_in_row = 0
@@ -1326,6 +1400,9 @@ class BridgeCore:
                    f'sent with the outputs {"enabled" if sent else "disabled"}')
         if not why and lag >= ACK_LAG_FAULT:
             why = f'its last applied command {last} is {lag} frames old'
+            self._ack_lag_only = True
+        elif why:
+            self._ack_lag_only = False
         if why:
             self._ack_mismatches += 1
             self._ack_fault = f'dac_ack_mismatch: the D/A board reports {why}'
@@ -1365,7 +1442,8 @@ class BridgeCore:
                     faults.append(f'frame_silent: {rx.name} unheard for {cyc - rx.heard} cycles')
         elif rx.fresh > 1:
             self._late[rx.name] += rx.fresh - 1
-            events.append(f'frames_late: {rx.name} x{rx.fresh} in one cycle')
+            if rx.fresh > self._late_missed + 1:  # more than a late cycle explains
+                events.append(f'frames_late: {rx.name} x{rx.fresh} in one cycle')
         st = rx.status
         if rx is self._ack:
             if st & STATUS_FAULT:
@@ -1537,6 +1615,8 @@ class BridgeCore:
             close_zero_sent=self._close_sent,
             close_error=self._close_error,
             clock_stalls=self._clock_stalls,
+            late_cycles=self._late_cycles,
+            late_max_missed_periods=self._late_max_missed,
             dac_ack_mismatches=self._ack_mismatches,
             command_rejects=self._command_rejects,
             dac_ack_lag=self._ack_lag,

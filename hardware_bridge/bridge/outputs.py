@@ -136,6 +136,9 @@ class BridgeDiagnostics:
             (False), or was not called on an opened core (None).
         close_error: why `close()` could not deliver them ('' otherwise).
         clock_stalls: cycles whose `now_s` did not advance (fault `clock_stalled`).
+        late_cycles: cycles that came a period or more late (`cycle_late`, a warning up to
+            the command timeout, a fault beyond).
+        late_max_missed_periods: the most periods one late cycle missed.
         dac_ack_mismatches: D/A acknowledgements that disagreed with what was sent
             (fault `dac_ack_mismatch`).
     """
@@ -169,4 +172,6 @@ class BridgeDiagnostics:
     close_zero_sent: bool | None = None
     close_error: str = ''
     clock_stalls: int = 0
+    late_cycles: int = 0
+    late_max_missed_periods: int = 0
     dac_ack_mismatches: int = 0

@@ -1122,8 +1122,9 @@ def test_encoder_jump_not_tripped_by_a_stalled_bridge_cycle(b2b, gap_ms, queued,
     Queued: every frame of the gap waits on the bus (read in the resumed cycle, up to
     `max_frames_per_cycle`: a 50 ms gap is 153 frames, `rx_backlog` for the cycles that read
     the backlog, as specified). Not queued: only each board's newest frame is left (the
-    counter jump over more than `max_counter_gap` frames is a reject, so the encoder's first
-    sample after the gap is taken one cycle later). The split cycle keeps the command fresh.
+    counter jump is frames lost in the late cycle, so the newest frame is taken at once).
+    The split cycle keeps the command fresh; a gap beyond the command timeout is the fault
+    `cycle_late` (and nothing else).
     """
     step_counts = 179
     base = {}
@@ -1154,9 +1155,16 @@ def test_encoder_jump_not_tripped_by_a_stalled_bridge_cycle(b2b, gap_ms, queued,
         _, out, _ = split_step(rig, taps)
         faults.append(out.fault_kinds())
     assert not [f for f in faults if 'encoder_jump' in f], faults
-    if queued and gap_ms == 50:
-        assert faults[0] == {'rx_backlog'}
-    else:
+    # a gap beyond the command timeout (5 ms) is the fault cycle_late (latched), no other
+    if gap_ms <= 5:
         assert faults == [set()] * 10, faults
+    else:
+        assert out.faults[-1].startswith('fault_latched: cycle_late'), out.faults
+        assert faults[0] == ({'cycle_late', 'rx_backlog'} if queued and gap_ms == 50
+                             else {'cycle_late'}), faults
+        # (queued 50 ms: 153 frames, two cycles read the backlog)
+        backlog = 1 if queued and gap_ms == 50 else 0
+        assert faults[1:] == ([{'fault_latched', 'rx_backlog'}] * backlog
+                              + [{'fault_latched'}] * (9 - backlog)), faults
     # the angle of the last frame read: the true samples were all taken
     assert out.joint_state.position[2] == pytest.approx(p0 + step_counts * hook.i * rad)

@@ -318,8 +318,9 @@ class BalanceSupervisor:
                     f'clock: now_s went backwards by {-step * 1e3:.3g} ms'))
             if step > cfg.max_clock_step_s:
                 return self._problem(now_s, stamp, (
-                    f'clock: now_s jumped {step * 1e3:.3g} ms (max_clock_step_s '
-                    f'{cfg.max_clock_step_s:g})'))
+                    f'clock: now_s jumped {step * 1e3:.3g} ms, '
+                    f'{round(step / cfg.control_period_s) - 1} control periods missed: a late '
+                    f'cycle or a clock jump (max_clock_step_s {cfg.max_clock_step_s:g})'))
         if last is None:
             dt = _NAN
             self._last_stamp = stamp

@@ -484,6 +484,35 @@ BAD = [True, np.bool_(True), '1e3', 10**400, 1 + 0j, None, math.nan, np.float64(
        np.float32('nan'), [1.0], object()]
 
 
+@pytest.mark.parametrize(('offset_s', 'text'), [(-0.0061, 'command_stale: age 6.1 ms'),
+                                                (+0.0061, 'command_stale: stamp 6.1 ms in')])
+@pytest.mark.parametrize('armed', [True, False])
+def test_a_fresh_command_of_an_old_or_future_sample_is_never_tried(b2b, offset_s, text,
+                                                                   armed) -> None:
+    """Set every cycle (never held too long) but stamped 6.1 ms before (or after) the sample.
+
+    Only the stamp-age check can refuse it: no enabled D/A frame, whether the torque was on
+    before (latched) or never (not armed: refused every cycle, nothing latched).
+    """
+    kwargs, taps = tapped()
+    rig = b2b(**kwargs)
+    if armed:
+        warm_up(rig)
+    rig.commanding = False
+    codec = rig.core._codec
+    k0 = rig.k
+    for _ in range(20):
+        t = rig.start_s + rig.k * DT
+        rig.core.set_command(t + offset_s, rig.core.joint_names, [0.5] * 6)
+        out = step_tagged(rig, taps)
+        assert not out.torque_enabled and out.joint_state.effort == (0.0,) * 6
+        assert any(f.startswith(text) for f in out.faults), out.faults
+    sent = decoded(codec, [f for f in taps[0].sent if f[0] >= k0])
+    assert sent and not [n for n, s in sent if enabled_torque(n, s)]
+    assert rig.core.latched_fault.startswith(text if armed else '')
+    assert bool(rig.core.latched_fault) == armed
+
+
 @pytest.mark.parametrize('where', ['effort', 'stamp'])
 @pytest.mark.parametrize('bad', BAD, ids=lambda v: type(v).__name__ + ':' + repr(v)[:12])
 def test_command_that_is_not_a_finite_real_is_invalid(b2b, bad, where) -> None:

@@ -154,6 +154,21 @@ def test_without_auto_start_init_waits_for_start():
     assert sup.start() == 'already started (state balance)'
 
 
+def test_reset_disarms_without_auto_start():
+    """start, stop, reset: INIT waits for a new start() (20 cycles at zero torque)."""
+    sup = BalanceSupervisor(make_config(auto_start=False, hold_duration_s=0.005))
+    assert sup.start() is None
+    run(sup, DT, 0.02)
+    assert sup.state == 'balance'
+    sup.stop('test stop')
+    assert sup.state == 'estop'
+    assert sup.reset() is None and sup.state == 'init'
+    cmds = run(sup, 0.02, 0.04)
+    assert len(cmds) == 20
+    assert sup.state == 'init' and all(zero_and_disabled(c) for c in cmds)
+    assert {c.reason for c in cmds} == {'waiting: start() not called'}
+
+
 def test_init_waits_while_the_inputs_are_not_valid_and_starts_when_they_are():
     sup = BalanceSupervisor(make_config())
     cmds = run(sup, DT, 0.005, upstream_faults=('board_silent: AD1',))

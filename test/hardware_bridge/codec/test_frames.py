@@ -168,6 +168,32 @@ def test_shift_mask_path_matches_cantools(synth: FrameCodec) -> None:
             assert out.signals[k] == pytest.approx(v)
 
 
+UNRANGED_DBC = '''VERSION ""
+BS_:
+BU_: A B
+BO_ 292 SIGNED: 8 A
+ SG_ PAD : 0|3@1+ (1,0) [0|0] "" B
+ SG_ ANGLE : 3|12@1- (1,0) [0|0] "" B
+ SG_ RATE : 15|9@1- (0.5,1) [0|0] "" B
+'''
+
+
+@pytest.mark.parametrize('raw', [-2048, 2047, -1, 0, 1])
+def test_unaligned_signed_decode_at_the_raw_ends_matches_cantools(raw: int) -> None:
+    """The shift/mask path's sign extension at the raw min and max (no DBC range to hide it)."""
+    codec = FrameCodec(cantools.database.load_string(UNRANGED_DBC, database_format='dbc'))
+    spec = codec.spec('SIGNED')
+    assert spec.struct_format is None  # shift/mask path
+    rate = -256 if raw < 0 else 255  # RATE (9 bits) at its own end, next to ANGLE
+    word = (0b101 | ((raw & 0xFFF) << 3) | ((rate & 0x1FF) << 15))
+    data = word.to_bytes(8, 'little')
+    ref = codec.reference_decode('SIGNED', data)
+    assert ref['ANGLE'] == raw and ref['RATE'] == rate * 0.5 + 1
+    out = codec.decode(std(arbitration_id=292, data=data, is_fd=False))
+    assert out is not None, codec.counters.last_error
+    assert out.signals == ref
+
+
 def test_decode_out_of_range_counted_and_dropped(synth: FrameCodec) -> None:
     synth.counters.out_of_range = 0
     # TAIL raw 127 > DBC max 100: dropped whole, nothing returned.

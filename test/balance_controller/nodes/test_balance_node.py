@@ -88,3 +88,41 @@ def test_the_executable_loads_the_shipped_parameters_unless_given_a_file(ros_env
     assert args[3].endswith('balance.yaml') and args[4:] == ['-p', 'sagittal.kf:=80.0']
     mine = ['balance', '--ros-args', '--params-file', 'mine.yaml']
     assert with_default_params_file(mine, 'balance.yaml') == mine
+
+
+def test_wrenches_of_different_stamps_are_never_combined(balance):
+    """joint_states and the left wrench at t, the right wrench at t + 1 ms: no sample, no update.
+
+    Each of the three stamps must match: a node that compared only two would combine them.
+    """
+    import time
+
+    from geometry_msgs.msg import WrenchStamped
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    node, probe = balance
+    t = probe.types
+    pubs = {'js': probe.node.create_publisher(JointState, 'joint_states', 10),
+            'l': probe.node.create_publisher(WrenchStamped, 'left_foot/wrench', 10),
+            'r': probe.node.create_publisher(WrenchStamped, 'right_foot/wrench', 10),
+            'c': probe.node.create_publisher(Float64MultiArray, 'load_cells', 10)}
+    assert probe.wait_for(lambda: all(p.get_subscription_count() for p in pubs.values()), 10.0)
+
+    def sample(right_offset_s: float) -> None:
+        s = time.monotonic()
+        pubs['c'].publish(float64_multi_array(t, CELL_NAMES, [5.0] * 8))
+        pubs['js'].publish(joint_state(t, s, JOINT_NAMES, [0.0] * 6, [0.0] * 6, [0.0] * 6))
+        pubs['l'].publish(wrench_stamped(t, s, 'left_sole', (0, 0, 20.0), (0, 0, 0)))
+        pubs['r'].publish(wrench_stamped(t, s + right_offset_s, 'right_sole', (0, 0, 20.0),
+                                         (0, 0, 0)))
+        time.sleep(0.004)
+
+    before = node.updates
+    for _ in range(100):
+        sample(0.001)
+    time.sleep(0.3)  # anything in flight is delivered
+    assert node.updates == before
+    assert probe.count('joint_commands') == 0
+    # the same samples with matching stamps are combined (the node was listening)
+    assert probe.wait_for(lambda: sample(0.0) or node.updates > before, 10.0)

@@ -186,6 +186,40 @@ def test_an_outside_joint_commands_publisher_moves_nothing(suite):
         'outside_joint_commands_ignored']) >= 50
 
 
+def test_the_outside_count_is_exactly_what_the_outside_publisher_sent(suite):
+    """The guard counts the outside messages only: N sent, N counted, none once it stops.
+
+    The suite's own 1 kHz joint_commands reach the same subscription: counting them too
+    would make the count run far past N and go on after the outside publisher stopped.
+    """
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    from balance_controller.messages import joint_state
+
+    s, probe = suite
+    pub = probe.node.create_publisher(
+        JointState, 'joint_commands',
+        QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE))
+    assert probe.wait_for(lambda: s._commands_subscription is not None
+                          and pub.get_subscription_count() > 0, 10.0)
+    time.sleep(0.3)  # the subscription matched the publisher
+    before = s.outside_commands
+    n = 100
+    for i in range(n):
+        # stamps no suite message carries (the suite's are its samples' monotonic stamps)
+        pub.publish(joint_state(probe.types, 1.0 + i * 1e-3, JOINT_NAMES, effort=[0.0] * 6))
+        time.sleep(0.002)
+    assert probe.wait_for(lambda: s.outside_commands - before >= n, 10.0), (
+        s.outside_commands - before)
+    time.sleep(0.5)  # the suite keeps publishing its own commands meanwhile
+    assert s.outside_commands - before == n
+    probe.node.destroy_publisher(pub)
+    time.sleep(0.5)
+    assert s.outside_commands - before == n
+    assert s.supervisor.state.value == 'balance'
+
+
 def test_services_tare_refused_while_standing_start_refused_once_started(suite):
     _, probe = suite
     tare = probe.trigger('/hardware_bridge/tare')

@@ -95,6 +95,16 @@ def timeout_s(args: dict[str, str]) -> float:
     return value
 
 
+def commander(args: dict[str, str]) -> str:
+    """The fully qualified name of the graph's balance node: the one node that commands.
+
+    The bridge refuses joint_commands from any other publisher (its read-only parameter
+    `command_publisher`); the balance node runs in the launch's `namespace`.
+    """
+    ns = args['namespace'].strip('/')
+    return f'/{ns}/balance' if ns else '/balance'
+
+
 def processes(executables: list[tuple[str, dict]], files: dict[str, list[str]],
               args: dict[str, str], config_dir: Path) -> list[dict]:
     """The process dicts of (executable, launch parameters) pairs.
@@ -136,7 +146,8 @@ def graph(args: dict[str, str], config_dir: Path) -> list[dict]:
                    'node hosts the mock of its mock_config_file only (no scenario parameter)')
             raise ValueError(msg)
         timeout = timeout_s(args)
-        executables = [('hardware_bridge', {'mock': True, 'command_timeout_s': timeout}),
+        executables = [('hardware_bridge', {'mock': True, 'command_timeout_s': timeout,
+                                            'command_publisher': commander(args)}),
                        ('cop_estimator', {}), ('balance', {'max_input_age_s': timeout})]
     return processes(executables, MOCK_CONFIG_FILES, args, config_dir)
 

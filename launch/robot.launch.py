@@ -74,7 +74,8 @@ def graph(args: dict[str, str], config_dir: Path) -> list[dict]:
         executables = [('balance_suite', {**bus, **_shared.record_dir(args)})]
     else:
         timeout = _shared.timeout_s(args)
-        executables = [('hardware_bridge', {**bus, 'command_timeout_s': timeout}),
+        executables = [('hardware_bridge', {**bus, 'command_timeout_s': timeout,
+                                            'command_publisher': _shared.commander(args)}),
                        ('cop_estimator', {}), ('balance', {'max_input_age_s': timeout})]
     return _shared.processes(executables, ROBOT_CONFIG_FILES, args, config_dir)
 

@@ -13,7 +13,7 @@ from typing import Any, Final
 from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
 from balance_controller.control_law import BalanceLaw, LawKind
@@ -28,6 +28,7 @@ from balance_controller.messages import (
     json_string,
     read_float64_multi_array,
     read_joint_state,
+    read_json_string,
     read_wrench,
     ros_types,
 )
@@ -236,6 +237,42 @@ def supervisor_inputs(stamp_s: float, names: Sequence[str], position: Sequence[f
                         bool(sensors_valid), tuple(upstream_faults))
 
 
+#: Lease of the liveliness balance/state and hardware_bridge/state offer, s: a monitor
+#: subscribing with `SubscriptionEventCallbacks(liveliness=...)` sees the publisher's
+#: alive_count drop to 0 at most this long after its process died (SIGKILL included).
+STATE_LEASE_S = 1.0
+
+
+def state_qos() -> Any:
+    """QoS of the state topics: latched (TRANSIENT_LOCAL, RELIABLE, last 20) and alive.
+
+    Liveliness AUTOMATIC with a lease of `STATE_LEASE_S`: the middleware asserts it while
+    the process runs. A subscriber with the default QoS (no lease) is still compatible.
+    """
+    from rclpy.duration import Duration
+    from rclpy.qos import (
+        DurabilityPolicy,
+        HistoryPolicy,
+        LivelinessPolicy,
+        QoSProfile,
+        ReliabilityPolicy,
+    )
+
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                      liveliness=LivelinessPolicy.AUTOMATIC,
+                      liveliness_lease_duration=Duration(seconds=STATE_LEASE_S))
+
+
+def bridge_fault(state: Any) -> str:
+    """The fault a hardware_bridge/state JSON reports ('' when none, or not understood)."""
+    if not isinstance(state, dict):
+        return ''
+    latched = state.get('latched_fault', '')
+    return f'fault_latched: {latched}' if isinstance(latched, str) and latched else ''
+
+
 class SupervisorPublisher:
     """joint_commands (effort = torque, stamp = its sample) and balance/state (latched JSON).
 
@@ -245,8 +282,8 @@ class SupervisorPublisher:
 
     def __init__(self, node: Node) -> None:
         self.types = ros_types()
-        pubs = create_publishers(node, ('joint_commands', 'balance/state'))
-        self.commands, self.state = pubs['joint_commands'], pubs['balance/state']
+        self.commands = create_publishers(node, ('joint_commands',))['joint_commands']
+        self.state = node.create_publisher(String, 'balance/state', state_qos())
 
     def publish_command(self, cmd: SupervisorCommand) -> None:
         """Publish one command."""
@@ -327,6 +364,11 @@ class BalanceNode(Node):
         self._published_transitions = 0
         self.last: SupervisorCommand | None = None
         self.updates = 0
+        #: the bridge's latched fault (hardware_bridge/state), an upstream fault while set
+        self.bridge_fault = ''
+        self._upstream: tuple[str, ...] = ()
+        self.create_subscription(String, 'hardware_bridge/state', self._on_bridge_state,
+                                 state_qos())
         self.create_subscription(JointState, 'joint_states', self._on_joint_states, CONTROL_QOS)
         self.create_subscription(Float64MultiArray, 'load_cells', self._on_cells, CONTROL_QOS)
         for foot in ('left', 'right'):
@@ -364,12 +406,26 @@ class BalanceNode(Node):
         self._wrench.clear()
         est = self.estimator.update(js.stamp_s, left[1], right[1])
         inputs = supervisor_inputs(js.stamp_s, js.name, js.position, js.velocity, est,
-                                   self._cells[0], self._cells[1], True)
+                                   self._cells[0], self._cells[1], True, self._upstream)
         cmd = self.supervisor.update(time.monotonic(), inputs)
         self.last = cmd
         self.updates += 1
         self.publisher.publish_command(cmd)
         self.publish_transitions()
+
+    def _on_bridge_state(self, msg: String) -> None:
+        try:
+            fault = bridge_fault(read_json_string(msg))
+        except ValueError:
+            return
+        if fault != self.bridge_fault:
+            self.bridge_fault = fault
+            self._upstream = (fault,) if fault else ()
+            if fault:
+                self.get_logger().error(f'{fault}: the supervisor faults on it at the next '
+                                        'sample')
+            else:
+                self.get_logger().info('the bridge reports no latched fault')
 
     def publish_transitions(self) -> None:
         """Publish the transitions not published yet."""

@@ -415,6 +415,7 @@ class BridgeCore:
         self._armed = False  # torque was enabled at least once since start
         self._latched = ''  # the first reason, '' when not latched
         self._reset_requested = False
+        self._external = ''  # a fault the caller holds (hold_fault), '' when none
         self._command_rejects = 0
         self._ack_lag: int | None = None
         self._ack_status = 0
@@ -534,6 +535,26 @@ class BridgeCore:
         cause is gone.
         """
         self._reset_requested = True
+
+    def hold_fault(self, reason: str) -> None:
+        """Hold a fault the caller found (e.g. its controller reports FAULT); '' releases it.
+
+        While held, every transmit sends zero torque with the outputs disabled and reports
+        `reason` as a fault (latched like any other once the torque was enabled; a release
+        does not clear the latch: `reset_faults()` does). Takes effect at the next transmit.
+
+        Raises:
+            ValueError: `reason` is not a string, or does not start with `kind:` ('' releases).
+        """
+        if not isinstance(reason, str) or (reason and ':' not in reason):
+            msg = f"hold_fault reason must be '' or 'kind: text', got {_safe_repr(reason)}"
+            raise ValueError(msg)
+        self._external = reason
+
+    @property
+    def held_fault(self) -> str:
+        """The fault held by `hold_fault` ('' when none)."""
+        return self._external
 
     def clear_command(self) -> None:
         """Forget the command (the next cycles send zero torque: `command_missing`)."""
@@ -993,6 +1014,8 @@ class BridgeCore:
                 )
             elif age < -self._timeout_hi_s:
                 faults.append(f'command_stale: stamp {-age * 1e3:.1f} ms in the future')
+        if self._external:
+            faults.append(self._external)
         shutting = self._shutdown_left is not None
         if self._reset_requested:
             self._reset_requested = False

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import struct
 import sys
 import time
@@ -11,11 +12,14 @@ from typing import Any
 
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
 from balance_controller.messages import DiagnosticData, FieldsEncoder, read_joint_state
+from balance_controller.nodes.balance_node import state_qos
 from balance_controller.nodes.common import (
     CONTROL_QOS,
+    LATCHED_QOS,
     BusWatch,
     CoreGate,
     DeadlineLoop,
@@ -32,6 +36,7 @@ from balance_controller.nodes.common import (
 )
 from hardware_bridge.bridge import BridgeConfig, BridgeCore, BridgeOutputs, load_bridge_config
 from hardware_bridge.mock import load_mock_config
+from hardware_bridge.nodes.command_guard import CommandGuard, normalise_node_name
 from hardware_bridge.nodes.rig import Rig, with_bus_override
 
 #: Command faults: consequences of what the controller sends, not of the sensors.
@@ -227,9 +232,11 @@ class HardwareBridgeNode(Node):
         self.config_file = p['config_file']
         self.interface = p['interface']
         self.channel = p['channel']
-        self.command_publisher = declare(
-            self, 'command_publisher', '', "fully qualified node allowed to publish "
-            "joint_commands ('' = any; another publisher on the topic blocks every command)")
+        self.command_publisher = normalise_node_name(declare(
+            self, 'command_publisher', '/balance', 'fully qualified name of the one node '
+            'allowed to publish joint_commands (any other publisher on the topic refuses '
+            'every command; its FAULT / ESTOP on balance/state stops the torque)',
+            read_only=True))
         rate_hz = declare(self, 'publish_rate_hz', 1000.0, 'rate of the sensor topics', 'Hz',
                           1.0, 1000.0)
         self.mock_enabled = declare(self, 'mock', False, 'host the mock robot on a private '
@@ -245,8 +252,6 @@ class HardwareBridgeNode(Node):
         timeout = declare(self, 'command_timeout_s', 0.0, "command age limit (0 = the file's "
                           'command_timeout_s); in distributed mode it covers the hop from the '
                           'balance node', 's', 0.0, 1.0, read_only=True)
-        self.add_on_set_parameters_callback(
-            settable(self, {'command_publisher': 'command_publisher'}))
         log_dds_environment(self)
 
         config = bridge_config(p)
@@ -260,7 +265,6 @@ class HardwareBridgeNode(Node):
         self.publisher = BridgePublisher(self)
         self.diagnostics = Diagnostics(self)
         self._pending_command: tuple[float, tuple[str, ...], tuple[float, ...]] | None = None
-        self._blocked_reason = ''
         self.commands_received = 0
         self.publish_errors = 0
         self.last_publish_error = ''
@@ -268,7 +272,16 @@ class HardwareBridgeNode(Node):
         self._last_out: BridgeOutputs | None = None
         self.rate = RateGate(rate_hz, self.period_s)
         self.add_on_set_parameters_callback(settable(self.rate, {'publish_rate_hz': 'rate_hz'}))
-        self.create_subscription(JointState, 'joint_commands', self._on_command, CONTROL_QOS)
+        commands = self.create_subscription(JointState, 'joint_commands', self._on_command,
+                                            CONTROL_QOS)
+        self.guard = CommandGuard(self, self.command_publisher,
+                                  self.resolve_topic_name('joint_commands'), commands)
+        self._held_fault: str | None = None  # the guard's fault for the cycle thread
+        self.create_subscription(String, 'balance/state', self._on_commander_state,
+                                 LATCHED_QOS)
+        # the latched fault, for the commanding node's supervisor (distributed mode)
+        self._state_pub = self.create_publisher(String, '~/state', state_qos())
+        self._state_sent: str | None = None
         self.create_service(Trigger, '~/tare', lambda _req, res: tare(self.gate, self.bridge,
                                                                       res))
         self.create_service(Trigger, '~/reset', lambda _req, res: reset_faults(
@@ -301,6 +314,13 @@ class HardwareBridgeNode(Node):
 
     def _cycle(self, now_s: float) -> None:
         self.gate.run_pending()
+        held = self._held_fault
+        if held is not None:
+            self._held_fault = None
+            self.bridge.hold_fault(held)
+            if not held and self.bridge.latched_fault.startswith('commander_fault'):
+                # the commanding node was reset: its reset clears the latch of its fault
+                self.bridge.reset_faults()
         cmd = self._pending_command
         if cmd is not None:
             self._pending_command = None
@@ -311,6 +331,9 @@ class HardwareBridgeNode(Node):
             now_s = time.monotonic()
         out = self.bridge.cycle(now_s)
         self._last_out = out
+        latched = self.bridge.latched_fault
+        if latched != self._state_sent:
+            self._publish_state(now_s, latched)
         if self.rate.due(now_s):
             self._publish(out)
 
@@ -329,6 +352,16 @@ class HardwareBridgeNode(Node):
             self.publish_errors += 1
             self.last_publish_error = f'{type(exc).__name__}: {exc}'
 
+    def _publish_state(self, now_s: float, latched: str) -> None:
+        """hardware_bridge/state (latched JSON): the bridge's latched fault, on each change."""
+        try:
+            self._state_pub.publish(String(data=json.dumps(
+                {'t': now_s, 'latched_fault': latched, 'held_fault': self.bridge.held_fault})))
+            self._state_sent = latched
+        except Exception as exc:  # a publish on a context being shut down
+            self.publish_errors += 1
+            self.last_publish_error = f'{type(exc).__name__}: {exc}'
+
     def _shutdown(self) -> None:
         shutdown_cycles(self.bridge, self.period_s)
 
@@ -336,23 +369,35 @@ class HardwareBridgeNode(Node):
 
     def _on_command(self, msg: JointState) -> None:
         self.commands_received += 1
-        if self._blocked_reason:
-            self.commands_blocked += 1
+        if not self.guard.accept():
+            self.commands_blocked = self.guard.refused
+            if self.guard.refused in (1, 10, 100, 1000) or self.guard.refused % 10000 == 0:
+                self.get_logger().warning(
+                    f'refused {self.guard.refused} joint_commands: {self.guard.blocked_reason}')
             return
+        if self.guard.commander_fault:
+            return  # the commanding node is in FAULT / ESTOP: its commands are not used
         f = read_joint_state(msg)
         self._pending_command = (f.stamp_s, f.name, f.effort)
 
+    def _on_commander_state(self, msg: String) -> None:
+        before = self.guard.commander_fault
+        fault = self.guard.on_state(msg.data)
+        if fault != before:
+            self._pending_command = None
+            self._held_fault = fault
+            if fault:
+                self.get_logger().error(f'{fault}: zero torque, latched')
+            else:
+                self.get_logger().info(f'{self.command_publisher} is {self.guard.commander_state}'
+                                       ': its commands are used again')
+
+    @property
+    def _blocked_reason(self) -> str:
+        return self.guard.blocked_reason
+
     def _check_command_sources(self) -> None:
-        allowed = self.command_publisher.strip()
-        if not allowed:
-            self._blocked_reason = ''
-            return
-        allowed = allowed if allowed.startswith('/') else '/' + allowed
-        others = sorted({_fq(i.node_namespace, i.node_name)
-                         for i in self.get_publishers_info_by_topic(
-                             self.resolve_topic_name('joint_commands'))} - {allowed})
-        self._blocked_reason = (f'joint_commands has publishers other than {allowed}: '
-                                f'{", ".join(others)}' if others else '')
+        self.guard.vet()
 
     def _publish_diagnostics(self) -> None:
         self._check_command_sources()
@@ -361,14 +406,13 @@ class HardwareBridgeNode(Node):
                  ('last_publish_error', self.last_publish_error),
                  ('commands_received', self.commands_received),
                  ('commands_blocked', self.commands_blocked),
-                 ('command_source_block', self._blocked_reason))
+                 ('command_source_block', self._blocked_reason),
+                 ('command_publisher', self.command_publisher),
+                 ('commander_state', self.guard.commander_state),
+                 ('commander_fault', self.guard.commander_fault))
         status = bridge_status(f'{self.get_fully_qualified_name()}: bridge', self.bridge,
                                self._last_out, extra)
         self.diagnostics.publish(time.monotonic(), [status])
-
-
-def _fq(namespace: str, name: str) -> str:
-    return (namespace.rstrip('/') + '/' + name) if namespace != '/' else '/' + name
 
 
 def main(args: Sequence[str] | None = None) -> int:

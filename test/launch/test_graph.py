@@ -45,7 +45,8 @@ def test_mock_composed_is_one_suite_process_with_the_mock(mock) -> None:
 def test_mock_distributed_puts_the_mock_in_the_bridge_process(mock) -> None:
     processes = _graph(mock, mode='distributed')
     assert _names(processes) == ['hardware_bridge', 'cop_estimator', 'balance']
-    assert processes[0]['parameters'] == [{'mock': True, 'command_timeout_s': 0.05}]
+    assert processes[0]['parameters'] == [{'mock': True, 'command_timeout_s': 0.05,
+                                           'command_publisher': '/balance'}]
     assert processes[1]['parameters'] == [CONFIG / 'cop_estimator.yaml']
     assert processes[2]['parameters'] == [CONFIG / 'balance.yaml', {'max_input_age_s': 0.05}]
 
@@ -132,6 +133,17 @@ def test_robot_distributed_has_no_mock(robot) -> None:
     processes = _graph(robot, mode='distributed')
     assert _names(processes) == ['hardware_bridge', 'cop_estimator', 'balance']
     assert processes[0]['parameters'][0]['mock'] is False
+
+
+@pytest.mark.parametrize('which', ['mock', 'robot'])
+@pytest.mark.parametrize(('namespace', 'name'), [('', '/balance'), ('robot', '/robot/balance'),
+                                                 ('/a/b/', '/a/b/balance')])
+def test_the_bridge_takes_commands_from_the_graphs_balance_node_only(launch_files, which,
+                                                                      namespace, name):
+    processes = _graph(launch_files[which], mode='distributed', namespace=namespace)
+    assert processes[0]['executable'] == 'hardware_bridge'
+    assert [p for p in processes[0]['parameters'] if isinstance(p, dict)][0][
+        'command_publisher'] == name
 
 
 def test_robot_refuses_an_empty_channel(robot) -> None:

@@ -107,6 +107,8 @@ def test_the_control_subscriptions_keep_only_the_newest_sample(ros_context, quie
                  add(CopEstimatorNode(context=ros_context))):
         assert node.subscriptions, node.get_name()
         for sub in node.subscriptions:
+            if sub.topic_name.endswith('/state'):
+                continue  # the latched state topics (the bridge's, for the supervisor)
             qos = sub.qos_profile
             assert (qos.history, qos.depth) == (HistoryPolicy.KEEP_LAST, 1), sub.topic_name
             # a BEST_EFFORT reader matches the RELIABLE writers (SENSOR_QOS) and asks no
@@ -150,9 +152,10 @@ def test_the_bridge_applies_the_newest_command_of_a_burst(ros_context, quiet) ->
 
     pub_node, types, executor, add = quiet
     node = add(HardwareBridgeNode(context=ros_context, parameter_overrides=[
-        Parameter('mock', value=True)]))  # not started: the rig's buses stay closed
+        Parameter('mock', value=True),  # not started: the rig's buses stay closed
+        Parameter('command_publisher', value='/burst_publisher')]))
     try:
-        (sub,) = node.subscriptions
+        (sub,) = [s for s in node.subscriptions if s.topic_name == '/joint_commands']
         assert sub.qos_profile.depth == 1
         assert sub.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
         pub = pub_node.create_publisher(JointState, 'joint_commands', SENSOR_QOS)

@@ -15,16 +15,23 @@ from balance_controller.messages import (
 from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
 
 
-@pytest.fixture
-def bridge(ros_context, ros_probe_class, ros_spinning):
+def bridge_node(ros_context, **extra):
     from rclpy.parameter import Parameter
 
     from hardware_bridge.nodes.bridge_node import HardwareBridgeNode
 
-    node = HardwareBridgeNode(context=ros_context, parameter_overrides=[
-        Parameter('mock', value=True), Parameter('publish_rate_hz', value=200.0),
-        # a CI machine shared with other jobs delays a topic hop by tens of ms
-        Parameter('command_timeout_s', value=0.5)])
+    params = {'mock': True, 'publish_rate_hz': 200.0,
+              # a CI machine shared with other jobs delays a topic hop by tens of ms
+              'command_timeout_s': 0.5,
+              # the test's probe node commands (the launch names the balance node)
+              'command_publisher': '/test_probe', **extra}
+    return HardwareBridgeNode(context=ros_context, parameter_overrides=[
+        Parameter(k, value=v) for k, v in params.items()])
+
+
+@pytest.fixture
+def bridge(ros_context, ros_probe_class, ros_spinning):
+    node = bridge_node(ros_context)
     probe = ros_probe_class(ros_context)
     with ros_spinning(ros_context, [node, probe.node], 'single'):
         node.start()
@@ -32,9 +39,32 @@ def bridge(ros_context, ros_probe_class, ros_spinning):
         node.stop()
 
 
-def test_sensor_topics_tare_reset_and_commands_from_the_graph(bridge):
+@pytest.fixture
+def intruder(ros_context):
+    """Another node on the graph (its publishers are not the commanding node's)."""
+    from rclpy.node import Node
+
+    node = Node('intruder', context=ros_context)
+    yield node
+    node.destroy_node()
+
+
+def commander(probe):
+    """(publish(effort) -> None, applied effort of the last joint_states) for the probe."""
     from sensor_msgs.msg import JointState
 
+    pub = probe.node.create_publisher(JointState, 'joint_commands', 10)
+
+    def send(effort) -> None:
+        pub.publish(joint_state(probe.types, time.monotonic(), JOINT_NAMES, effort=effort))
+
+    def applied() -> tuple[float, ...]:
+        return read_joint_state(probe.last('joint_states')).effort
+
+    return send, applied
+
+
+def test_sensor_topics_tare_reset_and_commands_from_the_graph(bridge):
     node, probe = bridge
     assert probe.wait_for(lambda: probe.count('load_cells') >= 10, 20.0)
     js = read_joint_state(probe.last('joint_states'))
@@ -46,27 +76,115 @@ def test_sensor_topics_tare_reset_and_commands_from_the_graph(bridge):
     assert not tare.success and 'total measured force' in tare.message  # standing robot
     reset = probe.trigger('/hardware_bridge/reset')
     assert reset.success
-    # a commander on the graph: its torque is applied (joint_states effort)
-    pub = probe.node.create_publisher(JointState, 'joint_commands', 10)
+    # the commanding node (named at start): its torque is applied (joint_states effort)
+    send, applied = commander(probe)
     effort = [0.0, 0.0, 0.2, 0.2, 0.0, 0.0]
-
-    def applied() -> bool:
-        pub.publish(joint_state(probe.types, time.monotonic(), JOINT_NAMES, effort=effort))
-        return read_joint_state(probe.last('joint_states')).effort[2] > 0.1
-
-    assert probe.wait_for(applied, 10.0, poll_s=0.002)
-    # only the configured commander: another publisher on the topic blocks every command
-    [ok] = probe.set_parameters('/hardware_bridge', {'command_publisher': '/balance'})
-    assert ok.successful
-    assert probe.wait_for(lambda: (pub.publish(joint_state(
-        probe.types, time.monotonic(), JOINT_NAMES, effort=effort)) or
-        node.commands_blocked > 20), 10.0, poll_s=0.002)
-    assert 'test_probe' in node._blocked_reason
+    assert probe.wait_for(lambda: send(effort) or applied()[2] > 0.1, 10.0, poll_s=0.002)
+    assert node.guard.refused == 0
     t0 = time.monotonic()
     assert probe.wait_for(lambda: probe.diagnostics('hardware_bridge: bridge', t0), 5.0)
     diag = probe.diagnostics('hardware_bridge: bridge', t0)[-1]
-    assert 'test_probe' in diag['command_source_block']
+    assert diag['command_publisher'] == '/test_probe' and diag['command_source_block'] == ''
     assert any(k.startswith('period_p99') for k in diag)
+
+
+def test_command_publisher_is_refused_at_run_time(bridge):
+    node, probe = bridge
+    for value in ('/evil', '', '/test_probe'):
+        [res] = probe.set_parameters('/hardware_bridge', {'command_publisher': value})
+        assert not res.successful
+        assert res.reason == 'Trying to set a read-only parameter: command_publisher.'
+    assert node.command_publisher == '/test_probe'
+    assert node.get_parameter('command_publisher').value == '/test_probe'
+
+
+def test_an_empty_command_publisher_is_refused_at_start(ros_context):
+    with pytest.raises(ValueError, match='command_publisher is empty'):
+        bridge_node(ros_context, command_publisher='')
+
+
+def test_an_outside_publisher_is_refused_counted_and_never_applied(bridge, intruder):
+    """3 N·m from another node: refused and counted, the torque never follows it.
+
+    While it publishes, every command is refused (the commanding node's too: the bridge
+    cannot tell whose message it took, rclpy gives no publisher per message), the bridge's
+    command goes stale and the torque is zero; once it is gone the commander's torque is
+    applied again.
+    """
+    from sensor_msgs.msg import JointState
+
+    node, probe = bridge
+    send, applied = commander(probe)
+    effort = [0.0, 0.0, 0.2, 0.2, 0.0, 0.0]
+    assert probe.wait_for(lambda: send(effort) or applied()[2] > 0.1, 10.0, poll_s=0.002)
+    evil = intruder.create_publisher(JointState, 'joint_commands', 10)
+    huge = [3.0] * 6
+    t0 = time.monotonic()
+    sent = 0
+
+    def attack() -> bool:
+        nonlocal sent
+        evil.publish(joint_state(probe.types, time.monotonic(), JOINT_NAMES, effort=huge))
+        sent += 1
+        send(effort)
+        return node.guard.refused >= 200 and sent >= 200
+
+    assert probe.wait_for(attack, 20.0, poll_s=0.002), (node.guard.refused, sent)
+    efforts = [read_joint_state(m).effort for m in probe.since('joint_states', t0)]
+    assert efforts and not [e for e in efforts if any(abs(x) > 0.25 for x in e)]
+    assert probe.wait_for(lambda: send(effort) or evil.publish(joint_state(
+        probe.types, time.monotonic(), JOINT_NAMES, effort=huge)) or applied() == (0.0,) * 6,
+        10.0, poll_s=0.002)
+    assert '/intruder' in node.guard.blocked_reason
+    assert node.commands_blocked == node.guard.refused
+    t1 = time.monotonic()
+    assert probe.wait_for(lambda: probe.diagnostics('hardware_bridge: bridge', t1), 5.0)
+    diag = probe.diagnostics('hardware_bridge: bridge', t1)[-1]
+    assert '/intruder' in diag['command_source_block'] and int(diag['commands_blocked']) > 0
+    # gone: the commander's torque is used again (after a reset of the stale latch)
+    intruder.destroy_publisher(evil)
+    assert probe.wait_for(lambda: send(effort) or not node.guard.blocked_reason, 10.0,
+                          poll_s=0.002)
+    refused = node.guard.refused
+
+    def resumed() -> bool:
+        send(effort)
+        if node.bridge.latched_fault:  # command_stale, latched while the intruder was on
+            probe.trigger('/hardware_bridge/reset')
+        return applied()[2] > 0.1
+
+    assert probe.wait_for(resumed, 10.0, poll_s=0.01)
+    assert node.guard.refused == refused
+
+
+def test_the_commanders_fault_stops_the_torque_latched_with_the_reason(bridge):
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    from std_msgs.msg import String
+
+    node, probe = bridge
+    send, applied = commander(probe)
+    state = probe.node.create_publisher(
+        String, 'balance/state', QoSProfile(depth=20, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    effort = [0.0, 0.0, 0.2, 0.2, 0.0, 0.0]
+    assert probe.trigger('/hardware_bridge/reset').success
+    assert probe.wait_for(lambda: send(effort) or applied()[2] > 0.1, 10.0, poll_s=0.002)
+    state.publish(String(data='{"t": 1.0, "state": "fault", "reason": "fall: test"}'))
+    # the commander keeps sending torque: none of it is applied
+    assert probe.wait_for(lambda: send(effort) or applied() == (0.0,) * 6, 10.0,
+                          poll_s=0.002)
+    assert node.bridge.latched_fault == (
+        'commander_fault: /test_probe reports FAULT (fall: test)')
+    t0 = time.monotonic()
+    for _ in range(50):
+        send(effort)
+        time.sleep(0.004)
+    assert all(read_joint_state(m).effort == (0.0,) * 6 for m in probe.since('joint_states', t0))
+    # the bridge says so on its state topic (latched)
+    assert probe.wait_for(lambda: node._state_sent == node.bridge.latched_fault, 5.0)
+    # the commander's reset (INIT) releases it and resets that latch
+    state.publish(String(data='{"t": 2.0, "state": "init", "reason": "reset"}'))
+    assert probe.wait_for(lambda: send(effort) or applied()[2] > 0.1, 10.0, poll_s=0.002)
+    assert node.bridge.latched_fault == ''
 
 
 def rig_outputs(n_cycles: int = 400) -> list:

@@ -142,7 +142,7 @@ def test_the_bridge_takes_commands_from_the_graphs_balance_node_only(launch_file
                                                                       namespace, name):
     processes = _graph(launch_files[which], mode='distributed', namespace=namespace)
     assert processes[0]['executable'] == 'hardware_bridge'
-    assert [p for p in processes[0]['parameters'] if isinstance(p, dict)][0][
+    assert next(p for p in processes[0]['parameters'] if isinstance(p, dict))[
         'command_publisher'] == name
 
 

@@ -212,3 +212,95 @@ def test_a_balance_process_that_dies_faults_the_bridge_with_zero_torque(
     for m in observer.messages['joint_states'][n_js:]:
         assert all(e == 0.0 for e in m.effort), m.effort
     assert not [d for d in graph.dead() if not d.startswith('balance')]
+
+
+def _states(observer, since: int = 0) -> list[dict]:
+    return [json.loads(m.data) for m in observer.messages['balance/state'][since:]]
+
+
+def test_an_outside_commander_is_refused_and_the_bridge_fault_reaches_the_balance_state(
+        own_graph, observer_factory) -> None:
+    """3 N·m from a node that is not the graph's balance node: never applied.
+
+    The bridge refuses every command while the outside publisher is on joint_commands
+    (counted, named on /diagnostics), its command goes stale and it latches `command_stale`;
+    that latched fault reaches the balance node (hardware_bridge/state), whose supervisor
+    goes to FAULT naming it on balance/state: the state does not read `balance` with the
+    torque off.
+    """
+    from sensor_msgs.msg import JointState
+
+    from balance_controller.messages import joint_state, ros_types
+
+    graph = own_graph
+    observer = observer_factory(_types(), OWN_NS)
+    _wait_loop_closed(graph, observer)
+    # the bridge applied the balance node's torque (it is armed: a stale command latches)
+    assert observer.spin_until(lambda: any(
+        any(e != 0.0 for e in m.effort) for m in observer.messages['joint_states'][-50:]),
+        UP_TIMEOUT_S)
+    n_js = len(observer.messages['joint_states'])
+    n_state = len(observer.messages['balance/state'])
+    n_diag = len(observer.messages['/diagnostics'])
+    pub = observer.node.create_publisher(JointState, 'joint_commands', 10)
+    types = ros_types()
+    huge = [3.0] * 6
+    import time
+
+    def attack_until(predicate, timeout_s: float) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            pub.publish(joint_state(types, time.monotonic(), JOINT_NAMES, effort=huge))
+            if observer.spin_until(predicate, 0.005):
+                return True
+        return predicate()
+
+    def balance_faulted() -> bool:
+        return any(s['state'] == 'fault' for s in _states(observer, n_state))
+
+    assert attack_until(balance_faulted, FAULT_TIMEOUT_S), _states(observer, n_state)
+    fault = next(s for s in _states(observer, n_state) if s['state'] == 'fault')
+    # the bridge's own latched fault (its command went stale: every command refused), not
+    # a silent zero torque under a 'balance' state
+    assert 'upstream: fault_latched: command_stale' in fault['reason'], fault
+
+    def blocked_reported() -> bool:
+        return any(_is_bridge(st, OWN_NS) and int(_value(st, 'commands_blocked') or 0) > 0
+                   and 'distributed_test_observer' in _value(st, 'command_source_block')
+                   for a in observer.messages['/diagnostics'][n_diag:] for st in a.status)
+
+    assert attack_until(blocked_reported, FAULT_TIMEOUT_S)
+    # the outside torque was never applied: no joint_states with its (clamped) six efforts
+    applied = [tuple(m.effort) for m in observer.messages['joint_states'][n_js:]]
+    assert applied and not [e for e in applied if min(abs(x) for x in e) >= 1.0], applied[-3:]
+    assert 'fault_latched: command_stale' in graph.proc('balance').output_text()
+    assert not graph.dead()
+
+
+def test_the_state_topic_liveliness_is_lost_when_the_balance_process_is_killed(
+        own_graph, observer_factory) -> None:
+    """balance/state is latched (a late joiner still reads `balance` from a dead node), and
+    alive: its liveliness (AUTOMATIC, lease 1 s) is lost within the lease after a SIGKILL."""
+    from rclpy.duration import Duration
+    from rclpy.event_handler import SubscriptionEventCallbacks
+    from rclpy.qos import DurabilityPolicy, LivelinessPolicy, QoSProfile
+    from std_msgs.msg import String
+
+    graph = own_graph
+    observer = observer_factory(_types(), OWN_NS)
+    events = []
+    # the monitor asks for liveliness with a finite lease (>= the offered 1 s): a reader
+    # with the default (infinite) lease is matched but Fast DDS reports no liveliness to it
+    observer.node.create_subscription(
+        String, 'balance/state', lambda _m: None,
+        QoSProfile(depth=20, durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                   liveliness=LivelinessPolicy.AUTOMATIC,
+                   liveliness_lease_duration=Duration(seconds=2.0)),
+        event_callbacks=SubscriptionEventCallbacks(
+            liveliness=lambda info: events.append((info.alive_count, info.not_alive_count))))
+    _wait_loop_closed(graph, observer, commanded=False)
+    assert observer.spin_until(lambda: events and events[-1][0] == 1, 10.0), events
+    balance = graph.proc('balance')
+    os.kill(balance.popen.pid, signal.SIGKILL)
+    balance.popen.wait(timeout=10)
+    assert observer.spin_until(lambda: events[-1][0] == 0, FAULT_TIMEOUT_S), events

@@ -280,7 +280,8 @@ def test_an_outside_commander_is_refused_and_the_bridge_fault_reaches_the_balanc
 def test_the_state_topic_liveliness_is_lost_when_the_balance_process_is_killed(
         own_graph, observer_factory) -> None:
     """balance/state is latched (a late joiner still reads `balance` from a dead node), and
-    alive: its liveliness (AUTOMATIC, lease 1 s) is lost within the lease after a SIGKILL."""
+    alive: its liveliness (AUTOMATIC, lease 1 s) is lost within the lease after a SIGKILL.
+    """
     from rclpy.duration import Duration
     from rclpy.event_handler import SubscriptionEventCallbacks
     from rclpy.qos import DurabilityPolicy, LivelinessPolicy, QoSProfile

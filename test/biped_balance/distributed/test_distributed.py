@@ -279,8 +279,10 @@ def test_an_outside_commander_is_refused_and_the_bridge_fault_reaches_the_balanc
 
 def test_the_state_topic_liveliness_is_lost_when_the_balance_process_is_killed(
         own_graph, observer_factory) -> None:
-    """balance/state is latched (a late joiner still reads `balance` from a dead node), and
-    alive: its liveliness (AUTOMATIC, lease 1 s) is lost within the lease after a SIGKILL.
+    """balance/state's liveliness (AUTOMATIC, lease 1 s) is lost after a SIGKILL.
+
+    The topic is latched: a late joiner still reads the dead node's last state; its
+    liveliness tells a monitor whether that state's publisher is alive.
     """
     from rclpy.duration import Duration
     from rclpy.event_handler import SubscriptionEventCallbacks

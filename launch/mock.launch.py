@@ -186,13 +186,41 @@ def namespaced(procs: list[dict], args: dict[str, str], out_dir: Path) -> list[d
             for p in procs]
 
 
+def exit_check(executable: str):
+    """`on_exit` of one process: a death while the graph runs is the launch's failure.
+
+    `ros2 launch` (LaunchService.run) exits 0 however its processes ended: its return code
+    is 1 only when an exception escapes the launch's event loop. So a process that ends
+    while the launch is not shutting down (no Ctrl-C, no Shutdown yet) raises here with a
+    non-zero return code (a crash, SIGKILL = -9): the launch logs `Caught exception in
+    launch`, shuts the other processes down and exits 1, which a supervisor such as
+    systemd sees. A process that ends by itself with 0 shuts the launch down (exit 0): the
+    graph is incomplete without it.
+    """
+    def on_exit(event, context):
+        from launch.actions import Shutdown
+
+        if context.is_shutdown:  # Ctrl-C / a Shutdown: its processes end as asked
+            return None
+        code = event.returncode
+        if code != 0:
+            how = f'signal {-code}' if code < 0 else f'code {code}'
+            msg = (f'{executable} (pid {event.pid}) died with {how} while the graph ran: '
+                   'the launch shuts down and exits 1')
+            raise RuntimeError(msg)
+        return Shutdown(reason=f'{executable} exited: the graph is incomplete without it')
+
+    return on_exit
+
+
 def launch_actions(context, arguments: dict, make_graph, title: str) -> list:
     """The launch actions of `make_graph(args, config_dir)` (used by both launch files).
 
     `title` is logged first, formatted with the arguments (`{channel}`).
     """
     from ament_index_python.packages import get_package_share_directory
-    from launch.actions import GroupAction, LogInfo
+    from launch.actions import GroupAction, LogInfo, RegisterEventHandler
+    from launch.event_handlers import OnProcessExit
     from launch_ros.actions import Node, PushROSNamespace
 
     args = {name: context.launch_configurations[name] for name in arguments}
@@ -206,9 +234,12 @@ def launch_actions(context, arguments: dict, make_graph, title: str) -> list:
                                Path(tempfile.mkdtemp(prefix='biped_balance_params_')))
     for p in procs:
         # no `name=`: balance_suite hosts several nodes, a name would rename them all
-        actions.append(Node(package=PACKAGE, executable=p['executable'],
-                            parameters=p['parameters'], ros_arguments=p['ros_arguments'],
-                            output='screen', emulate_tty=True))
+        node = Node(package=PACKAGE, executable=p['executable'],
+                    parameters=p['parameters'], ros_arguments=p['ros_arguments'],
+                    output='screen', emulate_tty=True)
+        actions.append(node)
+        actions.append(RegisterEventHandler(OnProcessExit(
+            target_action=node, on_exit=exit_check(p['executable']))))
     names = ' | '.join(p['executable'] for p in procs)
     note = f"{title.format(**args)}: mode {args['mode']}, processes {names}"
     if args['mode'] == 'distributed' and args['record'] == 'true':

@@ -277,6 +277,7 @@ class HardwareBridgeNode(Node):
         self.guard = CommandGuard(self, self.command_publisher,
                                   self.resolve_topic_name('joint_commands'), commands)
         self._held_fault: str | None = None  # the guard's fault for the cycle thread
+        self._release_cycles = 0  # cycles left to reset a released commander_fault latch
         self.create_subscription(String, 'balance/state', self._on_commander_state,
                                  LATCHED_QOS)
         # the latched fault, for the commanding node's supervisor (distributed mode)
@@ -318,9 +319,16 @@ class HardwareBridgeNode(Node):
         if held is not None:
             self._held_fault = None
             self.bridge.hold_fault(held)
-            if not held and self.bridge.latched_fault.startswith('commander_fault'):
-                # the commanding node was reset: its reset clears the latch of its fault
+            # the commanding node was reset: its reset clears the latch of its fault, once
+            # the fault's consequences are gone (its commands are fresh again): asked every
+            # cycle for up to 1 s while that fault is the latched one
+            self._release_cycles = 0 if held else round(1.0 / self.period_s)
+        if self._release_cycles:
+            self._release_cycles -= 1
+            if self.bridge.latched_fault.startswith('commander_fault'):
                 self.bridge.reset_faults()
+            else:
+                self._release_cycles = 0
         cmd = self._pending_command
         if cmd is not None:
             self._pending_command = None

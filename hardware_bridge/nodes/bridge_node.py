@@ -383,8 +383,8 @@ class HardwareBridgeNode(Node):
                 self.get_logger().warning(
                     f'refused {self.guard.refused} joint_commands: {self.guard.blocked_reason}')
             return
-        if self.guard.commander_fault:
-            return  # the commanding node is in FAULT / ESTOP: its commands are not used
+        # (while the commanding node is in FAULT / ESTOP its commands are still taken: the
+        # held commander_fault zeroes the torque, and the command's age stays tracked)
         f = read_joint_state(msg)
         self._pending_command = (f.stamp_s, f.name, f.effort)
 
@@ -392,7 +392,6 @@ class HardwareBridgeNode(Node):
         before = self.guard.commander_fault
         fault = self.guard.on_state(msg.data)
         if fault != before:
-            self._pending_command = None
             self._held_fault = fault
             if fault:
                 self.get_logger().error(f'{fault}: zero torque, latched')

@@ -484,6 +484,35 @@ BAD = [True, np.bool_(True), '1e3', 10**400, 1 + 0j, None, math.nan, np.float64(
        np.float32('nan'), [1.0], object()]
 
 
+@pytest.mark.parametrize(('offset_s', 'text'), [(-0.0061, 'command_stale: age 6.1 ms'),
+                                                (+0.0061, 'command_stale: stamp 6.1 ms in')])
+@pytest.mark.parametrize('armed', [True, False])
+def test_a_fresh_command_of_an_old_or_future_sample_is_never_tried(b2b, offset_s, text,
+                                                                   armed) -> None:
+    """Set every cycle (never held too long) but stamped 6.1 ms before (or after) the sample.
+
+    Only the stamp-age check can refuse it: no enabled D/A frame, whether the torque was on
+    before (latched) or never (not armed: refused every cycle, nothing latched).
+    """
+    kwargs, taps = tapped()
+    rig = b2b(**kwargs)
+    if armed:
+        warm_up(rig)
+    rig.commanding = False
+    codec = rig.core._codec
+    k0 = rig.k
+    for _ in range(20):
+        t = rig.start_s + rig.k * DT
+        rig.core.set_command(t + offset_s, rig.core.joint_names, [0.5] * 6)
+        out = step_tagged(rig, taps)
+        assert not out.torque_enabled and out.joint_state.effort == (0.0,) * 6
+        assert any(f.startswith(text) for f in out.faults), out.faults
+    sent = decoded(codec, [f for f in taps[0].sent if f[0] >= k0])
+    assert sent and not [n for n, s in sent if enabled_torque(n, s)]
+    assert rig.core.latched_fault.startswith(text if armed else '')
+    assert bool(rig.core.latched_fault) == armed
+
+
 @pytest.mark.parametrize('where', ['effort', 'stamp'])
 @pytest.mark.parametrize('bad', BAD, ids=lambda v: type(v).__name__ + ':' + repr(v)[:12])
 def test_command_that_is_not_a_finite_real_is_invalid(b2b, bad, where) -> None:
@@ -1122,8 +1151,9 @@ def test_encoder_jump_not_tripped_by_a_stalled_bridge_cycle(b2b, gap_ms, queued,
     Queued: every frame of the gap waits on the bus (read in the resumed cycle, up to
     `max_frames_per_cycle`: a 50 ms gap is 153 frames, `rx_backlog` for the cycles that read
     the backlog, as specified). Not queued: only each board's newest frame is left (the
-    counter jump over more than `max_counter_gap` frames is a reject, so the encoder's first
-    sample after the gap is taken one cycle later). The split cycle keeps the command fresh.
+    counter jump is frames lost in the late cycle, so the newest frame is taken at once).
+    The split cycle keeps the command fresh; a gap beyond the command timeout is the fault
+    `cycle_late` (and nothing else).
     """
     step_counts = 179
     base = {}
@@ -1154,9 +1184,16 @@ def test_encoder_jump_not_tripped_by_a_stalled_bridge_cycle(b2b, gap_ms, queued,
         _, out, _ = split_step(rig, taps)
         faults.append(out.fault_kinds())
     assert not [f for f in faults if 'encoder_jump' in f], faults
-    if queued and gap_ms == 50:
-        assert faults[0] == {'rx_backlog'}
-    else:
+    # a gap beyond the command timeout (5 ms) is the fault cycle_late (latched), no other
+    if gap_ms <= 5:
         assert faults == [set()] * 10, faults
+    else:
+        assert out.faults[-1].startswith('fault_latched: cycle_late'), out.faults
+        assert faults[0] == ({'cycle_late', 'rx_backlog'} if queued and gap_ms == 50
+                             else {'cycle_late'}), faults
+        # (queued 50 ms: 153 frames, two cycles read the backlog)
+        backlog = 1 if queued and gap_ms == 50 else 0
+        assert faults[1:] == ([{'fault_latched', 'rx_backlog'}] * backlog
+                              + [{'fault_latched'}] * (9 - backlog)), faults
     # the angle of the last frame read: the true samples were all taken
     assert out.joint_state.position[2] == pytest.approx(p0 + step_counts * hook.i * rad)

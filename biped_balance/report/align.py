@@ -17,7 +17,10 @@ and plots their mean with "the shaded 95 % confident area". Here:
 - at each grid point with n >= 2 finite values: mean m, sample standard deviation s
   (n - 1 in the denominator), and the two-sided 95 % confidence interval of the mean,
   m +- t_{0.975, n-1} s / sqrt(n), with Student's t quantile for n - 1 degrees of freedom.
-  With fewer than 2 values the band is NaN.
+  With fewer than 2 values the band is NaN;
+- runs that fell are never averaged with runs that survived (`align_by_outcome`): the runs
+  are grouped by outcome (kept balance / fell or faulted / unknown) and each group is
+  aligned on its own, the other groups' runs listed as left out.
 """
 
 from __future__ import annotations
@@ -42,6 +45,13 @@ _EDGE_S = 1e-9
 
 #: Confidence level of the band.
 CONFIDENCE = 0.95
+
+#: Outcome groups, in report order: kept balance, outcome unknown, fell or faulted.
+OUTCOME_GROUPS: tuple[str, ...] = ('survived', 'unknown', 'fell')
+
+#: How each group is named in the left-out reasons and the report.
+GROUP_TEXT: dict[str, str] = {'survived': 'kept balance', 'unknown': 'outcome unknown',
+                              'fell': 'fell or faulted'}
 
 
 @dataclass
@@ -230,4 +240,58 @@ def align(runs: Sequence[AlignInput], mode: str, ref_s: float, step_s: float,
         values = np.vstack(rows)
         out.runs[key] = values
         out.mean[key], out.low[key], out.high[key], out.count[key] = mean_band(values)
+    return out
+
+
+def outcome_group(outcome: str | None) -> str:
+    """'fell' (FAULT or ESTOP), 'survived' (any other known state) or 'unknown'.
+
+    Args:
+        outcome: a run's outcome as the report's metrics give it ('balance', 'fault: fall:
+            ...', 'estop: ...', '... (from /diagnostics)', '... (cut short)', 'unknown ...').
+    """
+    text = (outcome or '').strip()
+    if not text or text.startswith('unknown'):
+        return 'unknown'
+    state = text.split(':', 1)[0].split(' ', 1)[0]
+    return 'fell' if state in ('fault', 'estop') else 'survived'
+
+
+def align_by_outcome(runs: Sequence[AlignInput], outcomes: Sequence[str | None], mode: str,
+                     ref_s: float, step_s: float, threshold_m: float | None = None
+                     ) -> dict[str, Aligned]:
+    """`align` per outcome group, so that runs that fell never enter the survivors' mean.
+
+    Args:
+        runs: the runs.
+        outcomes: each run's outcome (see `outcome_group`), same order.
+        mode: as `align`.
+        ref_s: as `align`.
+        step_s: as `align`.
+        threshold_m: as `align`.
+
+    Returns:
+        group -> its aligned set, in OUTCOME_GROUPS order, for every group with a run; the
+        runs of the other groups are listed in its `excluded` with their group.
+
+    Raises:
+        ValueError: as `align`, or outcomes not one per run.
+    """
+    if len(outcomes) != len(runs):
+        msg = f'outcomes: expected one per run ({len(runs)}), got {len(outcomes)}'
+        raise ValueError(msg)
+    groups = [outcome_group(o) for o in outcomes]
+    out: dict[str, Aligned] = {}
+    for group in OUTCOME_GROUPS:
+        members = [r for r, g in zip(runs, groups, strict=True) if g == group]
+        if not members:
+            continue
+        aligned = align(members, mode, ref_s, step_s, threshold_m)
+        aligned.excluded = [
+            *((r.name, f'{GROUP_TEXT[g]}: not averaged with the runs that '
+                       f'{GROUP_TEXT[group]}' if group != 'unknown' else
+               f'{GROUP_TEXT[g]}: not averaged with the runs of unknown outcome')
+              for r, g in zip(runs, groups, strict=True) if g != group),
+            *aligned.excluded]
+        out[group] = aligned
     return out

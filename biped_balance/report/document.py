@@ -19,9 +19,11 @@ from balance_controller.messages import bag_topic_name
 from biped_balance.report.align import (
     ALIGNED_SERIES,
     CONFIDENCE,
+    GROUP_TEXT,
     Aligned,
     AlignInput,
-    align,
+    align_by_outcome,
+    outcome_group,
     resample,
 )
 from biped_balance.report.bagio import Bag, open_bag
@@ -210,6 +212,9 @@ def _aligned_summary(aligned: Aligned, edge_x: float) -> dict[str, Any]:
         low, high = aligned.low['cop_x_m'], aligned.high['cop_x_m']
         out['band_beyond_foot_edge_x'] = bool(np.nanmax(np.abs(np.concatenate([low, high])),
                                                         initial=0.0) > edge_x)
+        both = np.fmax(np.abs(low), np.abs(high))
+        out['band_max_abs_cop_x_m'] = (float(np.nanmax(both)) if np.any(np.isfinite(both))
+                                       else None)
         mean = aligned.mean['cop_x_m']
         out['mean_peak_cop_x_m'] = float(mean[np.nanargmax(np.abs(mean))]) if np.any(
             np.isfinite(mean)) else None
@@ -313,14 +318,34 @@ def _experiment(runs: list[RunSeries], metrics: list[dict[str, Any]], options: R
                  if r.run_info is not None and 'scenario' in r.run_info}
     if len(scenarios) > 1:
         exp['note'] = f'the bags name different scenarios: {sorted(map(str, scenarios))}'
+    # Runs that fell are never averaged with runs that survived: one alignment per outcome
+    # group. The plain file names hold the runs that kept balance (or every run when no
+    # outcome is known); the others carry the group (aligned_time_fell.png).
+    outcomes = [m['outcome'] for m in metrics]
+    groups: dict[str, list[str]] = {}
+    for m in metrics:
+        groups.setdefault(outcome_group(m['outcome']), []).append(m['name'])
+    primary = 'survived' if 'survived' in groups else (
+        next(iter(groups)) if len(groups) == 1 else None)
+    exp['alignment_groups'] = {}
     for mode in ('time', 'threshold'):
-        aligned = align(inputs, mode, ref, options.grid_step_s,
-                        options.align_threshold_m if mode == 'threshold' else None)
-        info = _aligned_summary(aligned, edge_x)
-        info['csv'] = write_aligned_csv(out / f'aligned_{mode}.csv', aligned).name
-        info['figure'] = plot_aligned(out / f'aligned_{mode}.png', aligned, edge_x,
-                                      edge_y).name
-        exp['alignments'][mode] = info
+        by_group = align_by_outcome(inputs, outcomes, mode, ref, options.grid_step_s,
+                                    options.align_threshold_m if mode == 'threshold'
+                                    else None)
+        for group, aligned in by_group.items():
+            entry = exp['alignment_groups'].setdefault(group, {
+                'outcome': GROUP_TEXT[group], 'runs': groups[group],
+                'file_suffix': '' if group == primary else f'_{group}', 'alignments': {}})
+            if len(groups[group]) < 2:
+                entry['note'] = 'one run: nothing to average'
+                continue
+            stem = f'aligned_{mode}{entry["file_suffix"]}'
+            info = _aligned_summary(aligned, edge_x)
+            info['csv'] = write_aligned_csv(out / f'{stem}.csv', aligned).name
+            info['figure'] = plot_aligned(out / f'{stem}.png', aligned, edge_x, edge_y).name
+            entry['alignments'][mode] = info
+            if group == primary:
+                exp['alignments'][mode] = info
     return exp
 
 
@@ -403,19 +428,30 @@ def render_markdown(summary: dict[str, Any]) -> str:
         for key, a in exp['across_runs'].items():
             lines.append(_row([key, str(a['n'])] + [_fmt(a[k]) for k in ('mean', 'std', 'min',
                                                                            'max')]))
-        for mode, a in exp['alignments'].items():
-            title = ('on the chosen time' if mode == 'time'
-                     else f'on the first |CoP| > {_fmt(a["threshold_m"])} m after it')
-            lines += ['', f'### Aligned {title}', '',
-                      f'Runs: {", ".join(a["runs"]) or "none"}; band: {a["band"]}. '
-                      f'Angles are based at the chosen time, the CoP is as measured. '
-                      f'CSV: [{a["csv"]}]({a["csv"]}).']
-            if 'band_beyond_foot_edge_x' in a:
-                lines.append(f'The 95 % band of CoP x goes beyond the foot edge: '
-                             f'{_fmt(a["band_beyond_foot_edge_x"])}.')
-            for ex in a['excluded']:
-                lines.append(f'- left out: {ex["run"]}: {ex["reason"]}')
-            lines += ['', f'![aligned {mode}]({a["figure"]})']
+        groups = exp.get('alignment_groups') or {}
+        if len(groups) > 1:
+            lines += ['', 'Runs of different outcomes are aligned apart, never averaged '
+                      'together: ' + '; '.join(f'{g["outcome"]}: {", ".join(g["runs"])}'
+                                               for g in groups.values()) + '.']
+        for group in groups.values():
+            if group.get('note'):
+                lines += ['', f'Runs that {group["outcome"]} ({", ".join(group["runs"])}): '
+                          f'{group["note"]}.']
+            for mode, a in group['alignments'].items():
+                title = ('on the chosen time' if mode == 'time'
+                         else f'on the first |CoP| > {_fmt(a["threshold_m"])} m after it')
+                who = f', runs that {group["outcome"]}' if len(groups) > 1 else ''
+                lines += ['', f'### Aligned {title}{who}', '',
+                          f'Runs: {", ".join(a["runs"]) or "none"}; band: {a["band"]}. '
+                          f'Angles are based at the chosen time, the CoP is as measured. '
+                          f'CSV: [{a["csv"]}]({a["csv"]}).']
+                if 'band_beyond_foot_edge_x' in a:
+                    lines.append(f'The 95 % band of CoP x goes beyond the foot edge: '
+                                 f'{_fmt(a["band_beyond_foot_edge_x"])} (its largest |CoP x| '
+                                 f'{_fmt(a.get("band_max_abs_cop_x_m"))} m).')
+                for ex in a['excluded']:
+                    lines.append(f'- left out: {ex["run"]}: {ex["reason"]}')
+                lines += ['', f'![aligned {mode}]({a["figure"]})']
     for m in runs:
         lines += ['', f'## Run {m["name"]}', '', f'Bag: `{m["bag"]}`; {m["messages"]} '
                   f'messages; outcome: {m["outcome"]}; control switch '

@@ -7,7 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from biped_balance.report.align import AlignInput, align, mean_band, resample
+from biped_balance.report.align import (
+    AlignInput,
+    align,
+    align_by_outcome,
+    mean_band,
+    outcome_group,
+    resample,
+)
 
 #: Student's t quantile t_{0.975, 2} (two-sided 95 %, 3 runs), from a table.
 T_0975_DF2 = 4.302652729911275
@@ -93,3 +100,35 @@ def test_resample_is_nan_outside_and_next_to_nan():
     out = resample(t, v, np.array([-0.5, 0.5, 1.0, 1.5, 3.0, 3.5]))
     assert out[1] == 5.0 and out[2] == 10.0 and out[4] == 30.0
     assert math.isnan(out[0]) and math.isnan(out[3]) and math.isnan(out[5])
+
+
+@pytest.mark.parametrize(('outcome', 'group'), [
+    ('balance', 'survived'), ('hold', 'survived'), ('balance (cut short)', 'survived'),
+    ('fault: fall: CoP at the support polygon edge', 'fell'), ('estop: operator', 'fell'),
+    ('fault: stale input (from /diagnostics)', 'fell'), ('unknown (no balance/state)', 'unknown'),
+    (None, 'unknown'), ('', 'unknown'),
+])
+def test_outcome_group(outcome, group):
+    assert outcome_group(outcome) == group
+
+
+def test_runs_that_fell_are_never_averaged_with_runs_that_survived():
+    """Two survivors near 0 and a fall at 1: the survivors' mean stays theirs, never 1/3."""
+    t = np.arange(41) * 0.25
+    flat = np.zeros_like(t)
+    runs = [AlignInput('ok0', t, flat, flat, t, flat + 0.01, flat),
+            AlignInput('down', t, flat + 1.0, flat, t, flat + 0.07, flat),
+            AlignInput('ok1', t, flat, flat, t, flat + 0.03, flat)]
+    groups = align_by_outcome(runs, ['balance', 'fault: fall', 'balance'], 'time', 2.0, 0.25)
+    assert list(groups) == ['survived', 'fell']
+    ok = groups['survived']
+    assert ok.names == ['ok0', 'ok1']
+    assert np.allclose(ok.mean['cop_x_m'], 0.02)          # (0.01 + 0.03) / 2, not 0.11 / 3
+    assert ok.excluded == [('down', 'fell or faulted: not averaged with the runs that kept '
+                                    'balance')]
+    down = groups['fell']
+    assert down.names == ['down'] and np.allclose(down.mean['cop_x_m'], 0.07)
+    assert np.all(np.isnan(down.low['cop_x_m']))           # one run: no band
+    assert {name for name, _ in down.excluded} == {'ok0', 'ok1'}
+    with pytest.raises(ValueError, match='one per run'):
+        align_by_outcome(runs, ['balance'], 'time', 2.0, 0.25)

@@ -57,3 +57,31 @@ def test_report_refuses_nothing_it_can_read_and_names_runs_uniquely(mcap_bag, tm
     assert band['runs'] == names and band['grid_points'] > 0
     # two identical runs: a zero-width band equal to the run
     assert exp['across_runs']['peak_cop_x_m']['std'] == pytest.approx(0.0)
+
+
+def test_report_aligns_runs_that_fell_apart_from_runs_that_survived(make_bag, short_run,
+                                                                    tmp_path):
+    """The survivors' aligned CSV holds only them; the falls get their own files."""
+    import dataclasses
+
+    ok = [make_bag(f'ok{k}', dataclasses.replace(short_run, cop_peak_m=0.055 + 0.005 * k))
+          for k in range(2)]
+    down = [make_bag(f'down{k}', dataclasses.replace(short_run, cop_peak_m=0.07,
+                                                     fault_s=3.5 + 0.1 * k))
+            for k in range(2)]
+    out = tmp_path / 'o'
+    summary = build_report([ok[0], down[0], ok[1], down[1]], out, progress=False,
+                           warn=lambda _: None)
+    exp = summary['experiment']
+    groups = exp['alignment_groups']
+    assert groups['survived']['runs'] == ['ok0', 'ok1']
+    assert groups['fell']['runs'] == ['down0', 'down1']
+    assert exp['alignments']['time']['runs'] == ['ok0', 'ok1']
+    for mode in ('time', 'threshold'):
+        header = (out / f'aligned_{mode}.csv').read_text().splitlines()[0]
+        assert '[ok0]' in header and '[ok1]' in header and 'down' not in header
+        fell_header = (out / f'aligned_{mode}_fell.csv').read_text().splitlines()[0]
+        assert '[down0]' in fell_header and 'ok' not in fell_header
+        assert (out / f'aligned_{mode}_fell.png').stat().st_size > 0
+    md = (out / 'report.md').read_text()
+    assert 'never averaged together' in md and 'aligned_time_fell.png' in md

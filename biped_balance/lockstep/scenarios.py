@@ -21,14 +21,14 @@ PILOT_GAINS: Final[tuple[float, float, float]] = (0.001, 20.0, 90.0)
 #: Sec. 4.3 / 4.4 gains (the LQR design after the friction identification), K_f in force
 #: units (law (2) / (1)).
 SEC43_GAINS: Final[tuple[float, float, float]] = (0.2, 28.2, 0.18)
-#: gc-vs-nogc gains (law (2) / (1), K_f in force units): Table 1's K_d and K_p, K_f 0.11.
-#: The Sec. 4.3 set (0.2, 28.2, 0.18) holds the mock equally well with and without the
-#: compensation (CoP RMS ratio 0.95 measured: K_p = 28.2 dwarfs M g L = 5.3 N·m and the
-#: mock's identified friction damps both); with K_p = 6 ~ M g L the compensation matters,
-#: as in the paper's Sec. 3.3 and on its robot (Sec. 4.3). K_f = 0.11 keeps law (1)'s
-#: linearised loop stable (its critical K_f is 0.123 with the drives' 0.3 N·m·s/rad, so
-#: the supervisor accepts it) but lightly damped; law (2)'s critical K_f is 0.58.
-GC_VS_NOGC_GAINS: Final[tuple[float, float, float]] = (1.25, 6.0, 0.11)
+#: Gains of the Sec. 3.3 demonstration in gc-vs-nogc (law (2) / (1), K_f in force units):
+#: Table 1's K_d and K_p, K_f 0.11, chosen near law (1)'s limit. At the paper's Sec. 4.3 gains
+#: the analysis predicts nearly equal loops with and without the compensation (critical K_f
+#: 0.288 with law (1), 0.298 with law (2), with the drives' 0.3 N·m·s/rad: K_p = 28.2 dwarfs
+#: M g L = 5.3 N·m), so the mock shows no difference there; with K_p = 6 ~ M g L it matters as
+#: in Sec. 3.3: law (1)'s critical K_f is 0.123, law (2)'s 0.58, and K_f = 0.11 keeps law
+#: (1) stable (the supervisor accepts it) but lightly damped.
+SEC33_DEMO_GAINS: Final[tuple[float, float, float]] = (1.25, 6.0, 0.11)
 #: The paper gives no frontal gains: the Sec. 4.3 set in CoP units for law (20)
 #: (K_f = 0.18 / K_w, K_w = l / W with l = 0.115 m, the half width of the two feet, and
 #: W = 40.4 N): K_f = 0.18 x 40.4 / 0.115 = 63.
@@ -205,7 +205,7 @@ class RunSpec:
 
 @dataclass(frozen=True)
 class ScenarioSpec:
-    """A named set of runs (one for most scenarios; gc-vs-nogc and reproducibility have more).
+    """A named set of runs (one for most; gc-vs-nogc, reproducibility, flatten-speed have more).
 
     Attributes:
         name: the scenario's name.
@@ -233,36 +233,91 @@ def _pilot_slope() -> ScenarioSpec:
     return ScenarioSpec('pilot-slope', run.description, (run,))
 
 
+#: The Sec. 4.3 slopes, degrees: 6.3 (the pilot's, where the paper's robot fell without the
+#: compensation) and 5 (Figs. 12 and 13).
+SEC43_SLOPES_DEG: Final[tuple[float, ...]] = (6.3, 5.0)
+
+#: The law of each gc-vs-nogc run-name suffix.
+GC_LAWS: Final[dict[str, str]] = {'gc': 'gc', 'nogc': 'no-gc'}
+
+
+def _slope_name(deg: float) -> str:
+    return f'{deg:g}deg'
+
+
 def _gc_vs_nogc() -> ScenarioSpec:
-    slope = math.radians(5.0)
-    base = dict(duration_s=20.0, ground_pitch=_flatten(-slope, 10.0, 1.0))
-    kd, kp, kf = GC_VS_NOGC_GAINS
-    runs = (
-        RunSpec('gc', 'Sec. 4.3 with gravity compensation: law (2), Kd 1.25, Kp 6, Kf 0.11, '
-                '5 degree up-slope flattened at 10 s within 1 s',
-                sagittal=PlaneGains('gc', kd, kp, kf), **base),
-        RunSpec('nogc', 'Sec. 4.3 without gravity compensation: law (1), same gains and slope',
-                sagittal=PlaneGains('no-gc', kd, kp, kf), **base),
-    )
-    return ScenarioSpec('gc-vs-nogc', 'Sec. 4.3: the same 5 degree slope with law (2) and '
-                        'law (1) (no gravity compensation)', runs)
+    runs = []
+    kd, kp, kf = SEC43_GAINS
+    for deg in SEC43_SLOPES_DEG:
+        for suffix, law in GC_LAWS.items():
+            what = ('with gravity compensation, law (2)' if suffix == 'gc'
+                    else 'without gravity compensation, law (1)')
+            runs.append(RunSpec(
+                f'sec43-{_slope_name(deg)}-{suffix}',
+                f"Sec. 4.3, the paper's gains (Kd 0.2, Kp 28.2, Kf 0.18), {what}: {deg:g} "
+                'degree up-slope flattened at 10 s within 1 s',
+                duration_s=20.0, sagittal=PlaneGains(law, kd, kp, kf),
+                ground_pitch=_flatten(-math.radians(deg), 10.0, 1.0)))
+    kd, kp, kf = SEC33_DEMO_GAINS
+    for suffix, law in GC_LAWS.items():
+        runs.append(RunSpec(
+            f'sec33-effect-{suffix}',
+            "Sec. 3.3 effect, gains chosen near law (1)'s limit (Kd 1.25, Kp 6, Kf 0.11; not "
+            f"the paper's experiment), law {'(2)' if suffix == 'gc' else '(1)'}: 5 degree "
+            'up-slope flattened at 10 s within 1 s',
+            duration_s=20.0, sagittal=PlaneGains(law, kd, kp, kf),
+            ground_pitch=_flatten(-math.radians(5.0), 10.0, 1.0)))
+    return ScenarioSpec(
+        'gc-vs-nogc', "Sec. 4.3 at the paper's gains on the 6.3 and 5 degree slopes, law (2) "
+        "and law (1) (no gravity compensation); then the Sec. 3.3 effect with gains chosen "
+        "near law (1)'s limit", tuple(runs))
 
 
-#: Flattening times of the reproducibility runs, s.
-REPRODUCIBILITY_FLATTEN_S: Final[tuple[float, ...]] = (0.02, 0.1, 0.3, 1.0, 3.0)
+#: Fig. 14's five runs: (flattening start, flattening time), s. The slope was flattened by
+#: hand, fast but survivable, so start and speed varied. With law (1) and the Sec. 4.3
+#: gains on 9 degrees the mock falls when flattened within 0.32 s and its |CoP| stays below
+#: the paper's 0.05 m alignment threshold from 0.38 s on: the five lie in between.
+FIG14_FLATTENINGS: Final[tuple[tuple[float, float], ...]] = (
+    (10.0, 0.34), (10.15, 0.345), (9.9, 0.35), (10.3, 0.355), (10.05, 0.36))
+
+#: Flattening times of the speed sweep (flatten-speed), s.
+FLATTEN_SPEED_S: Final[tuple[float, ...]] = (0.02, 0.1, 0.3, 1.0, 3.0)
+
+#: The Sec. 4.4 slope, degrees ("on the steeper slope than this, the robot has slipped").
+SEC44_SLOPE_DEG: Final[float] = 9.0
+
+#: Fig. 14's law: its caption says "without gravity compensation" (law (1)); the text says
+#: the conditions were Sec. 4.3's, which ran both laws.
+FIG14_LAW: Final[str] = 'no-gc'
 
 
 def _reproducibility() -> ScenarioSpec:
-    slope = math.radians(9.0)
+    slope = math.radians(SEC44_SLOPE_DEG)
+    kd, kp, kf = SEC43_GAINS
+    runs = tuple(
+        RunSpec(f'fig14-{k}', f'Sec. 4.4 / Fig. 14 run {k}: 9 degree up-slope flattened at '
+                f'{at:g} s within {dt:g} s, law (1) (Fig. 14: without gravity compensation), '
+                'Sec. 4.3 gains', duration_s=20.0, seed=k - 1,
+                sagittal=PlaneGains(FIG14_LAW, kd, kp, kf),
+                ground_pitch=_flatten(-slope, at, dt))
+        for k, (at, dt) in enumerate(FIG14_FLATTENINGS, start=1))
+    return ScenarioSpec('reproducibility', "Sec. 4.4 / Fig. 14: five fast flattenings of a 9 "
+                        'degree slope that the robot survives, law (1), Sec. 4.3 gains (the '
+                        'report realigns them and draws the mean and 95 % band)', runs)
+
+
+def _flatten_speed() -> ScenarioSpec:
+    slope = math.radians(SEC44_SLOPE_DEG)
     kd, kp, kf = SEC43_GAINS
     runs = tuple(
         RunSpec(f'flatten-{dt:g}s', f'Sec. 4.4: 9 degree up-slope flattened at 10 s within '
-                f'{dt:g} s, law (2), Sec. 4.3 gains', duration_s=20.0,
-                sagittal=PlaneGains('gc', kd, kp, kf),
+                f'{dt:g} s, law (1), Sec. 4.3 gains', duration_s=20.0,
+                sagittal=PlaneGains(FIG14_LAW, kd, kp, kf),
                 ground_pitch=_flatten(-slope, 10.0, dt))
-        for dt in REPRODUCIBILITY_FLATTEN_S)
-    return ScenarioSpec('reproducibility', 'Sec. 4.4: a 9 degree slope flattened at several '
-                        'speeds (fast ones may fall, slow ones must not)', runs)
+        for dt in FLATTEN_SPEED_S)
+    return ScenarioSpec('flatten-speed', 'Sec. 4.4: the 9 degree slope flattened at several '
+                        'speeds ("depending on the slope-flattening speed, the robot sometimes '
+                        'fell over: it never did at an intentional slow change")', runs)
 
 
 def _frontal_slope() -> ScenarioSpec:
@@ -292,6 +347,7 @@ SCENARIOS: Final[dict[str, Any]] = {
     'pilot-slope': _pilot_slope,
     'gc-vs-nogc': _gc_vs_nogc,
     'reproducibility': _reproducibility,
+    'flatten-speed': _flatten_speed,
     'frontal-slope': _frontal_slope,
     'push': _push,
 }

@@ -39,10 +39,14 @@ def test_text_output_and_multi_run_bags(tmp_path, capsys) -> None:
     rc = main(['run', '--scenario', 'gc-vs-nogc', '--duration', '0.3', '--bag', str(bag)])
     out = capsys.readouterr().out
     assert rc == 0
-    assert '[gc]' in out and '[nogc]' in out and 'cop_oscillation_ratio' in out
-    assert {p.name for p in bag.iterdir()} == {'gc', 'nogc'}
-    run_info = json.loads(bag_summary(bag / 'nogc')['custom_data']['biped_balance.run_info'])
-    assert (run_info['scenario'], run_info['run']) == ('gc-vs-nogc', 'nogc')
+    assert '[sec43-6.3deg-gc]' in out and '[sec33-effect-nogc]' in out
+    assert 'sec43-5deg:' in out and 'cop_oscillation_ratio' in out
+    assert {p.name for p in bag.iterdir()} == {
+        'sec43-6.3deg-gc', 'sec43-6.3deg-nogc', 'sec43-5deg-gc', 'sec43-5deg-nogc',
+        'sec33-effect-gc', 'sec33-effect-nogc'}
+    run_info = json.loads(bag_summary(bag / 'sec43-5deg-nogc')['custom_data'][
+        'biped_balance.run_info'])
+    assert (run_info['scenario'], run_info['run']) == ('gc-vs-nogc', 'sec43-5deg-nogc')
     assert run_info['laws']['sagittal']['law'] == 'no-gc'
 
 

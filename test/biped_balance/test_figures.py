@@ -5,7 +5,11 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from scipy.linalg import expm
 
+from balance_controller.analysis import Load
+from balance_controller.analysis.stability import equilibrium, linearized_matrix, loop_from_law
+from balance_controller.simulation import settling_time
 from biped_balance.figures import (
     CONTACT_MODELS,
     CSV_SERIES,
@@ -26,6 +30,18 @@ RUN_KEYS = {'final_theta', 'final_tau', 'min_fh', 'min_ft', 'settling_time',
 
 def _spec(name):
     return {s.name: s for s in figure_specs()}[name]
+
+
+def _closed_form_settling_s(curve, alpha, duration_s=6.0):
+    """2 % settling time of theta on the linearised loop (24) from rest (matrix exponential)."""
+    load = Load(ground_tilt_rad=alpha)
+    loop = loop_from_law(curve.law, curve.params, load)
+    a = linearized_matrix(curve.params, loop.gains, load, loop.rho)
+    eq = equilibrium(curve.params, loop.gains, load, loop.rho)
+    x0 = np.array([-eq.theta_rad, 0.0, -eq.tau_f_ns])
+    t = np.arange(0.0, duration_s, 0.01)
+    theta = np.array([eq.theta_rad + (expm(a * tt) @ x0)[0] for tt in t])
+    return settling_time(t, theta, -alpha)
 
 
 def _both(curve, duration_s):
@@ -72,13 +88,16 @@ def test_curve_summary_has_the_key_numbers_for_both_models():
     curve = _spec('fig6').curves[1]  # dalpha = -0.1, the matched compensation
     row = curve_summary(curve, _both(curve, 6.0))
     assert row['label'] == 'dalpha=-0.1'
+    closed = _closed_form_settling_s(curve, 0.1)
     assert row['routh_stable'] is True and row['gain_margin'] > 0
     for model in CONTACT_MODELS:
         run = row[model]
         assert set(run) >= RUN_KEYS, model
         assert run['final_theta'] == pytest.approx(-0.1, abs=1e-3)
         assert run['contact_lost'] is False and run['fell'] is False
-        assert run['settling_time'] < 3.0  # Fig. 6: "settling time less than 3.0 s"
+        # Fig. 6: "within 2.0 s": missed, by what the closed form predicts (2.64 s)
+        assert run['settling_time'] == pytest.approx(closed, abs=0.05)
+        assert closed > 2.0 + 0.5
         assert run['inverse_response'] < 1e-3
         assert run['swing_end'] < 0.002  # inside the 2 % settling band
 
@@ -110,7 +129,11 @@ def test_fig5_kf_005_grows_under_both_models():
 
 
 def test_fig7_alpha_025_converges_bilateral_with_negative_heel_force():
-    """Claims 9-10: theta -> -alpha with F_H < 0 around 1.1-1.2 s; unilateral falls."""
+    """Claims 9-10: theta -> -alpha with F_H < 0 after the step; unilateral falls.
+
+    The paper's "around 1.1 s" is missed: the linearised loop's F_H crosses 0 at 1.196 s
+    (test/balance_controller/simulation/test_paper_claims.py), the run at 1.208 s.
+    """
     curve = _spec('fig7').curves[-1]
     assert curve.slope.final_value == 0.25
     row = curve_summary(curve, _both(curve, 8.0))
@@ -118,7 +141,7 @@ def test_fig7_alpha_025_converges_bilateral_with_negative_heel_force():
     assert bil['final_theta'] == pytest.approx(-0.25, abs=1e-3)
     assert bil['settling_time'] is not None and bil['fell'] is False
     assert bil['min_fh'] < 0.0
-    assert 1.1 < bil['contact_lost_time'] < 1.3
+    assert bil['contact_lost_time'] > 1.1 + 0.05
     assert uni['contact_lost_time'] == bil['contact_lost_time']  # same run until then
     assert uni['fell'] is True and uni['fall_time'] < 2.0
     assert uni['settling_time'] is None

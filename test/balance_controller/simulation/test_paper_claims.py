@@ -40,6 +40,35 @@ def linear_theta(params, law, alpha, time_s):
     return np.array([eq.theta_rad + (expm(a * t) @ x0)[0] for t in time_s])
 
 
+def linear_heel_force(params, law, alpha, time_s):
+    """F_H(t) on the linearised loop (24) after a step of the slope to alpha at t = 0.
+
+    theta, its rate and acceleration and the integral from the matrix exponential (as
+    `linear_theta`), the torque from the law, F_H from the reactions (4)-(5) evaluated on
+    them: a closed form, independent of the simulator (the reactions' algebra is the
+    model's).
+    """
+    load = Load(ground_tilt_rad=alpha)
+    loop = loop_from_law(law, params, load)
+    g = loop.gains
+    a = linearized_matrix(params, g, load, loop.rho)
+    eq = equilibrium(params, g, load, loop.rho)
+    x0 = np.array([-eq.theta_rad, 0.0, -eq.tau_f_ns])
+    big_m, m, length = params.body_mass_kg, params.foot_mass_kg, params.com_distance_m
+    grav, half = params.gravity_mps2, params.foot_half_length_m
+    out = []
+    for t in time_s:
+        x = expm(a * t) @ x0
+        accel = (a @ x)[1]
+        theta, omega, tau_f = eq.theta_rad + x[0], x[1], eq.tau_f_ns + x[2]
+        tau = (-g.kd * omega + g.kp * (g.theta_d_rad - theta) + g.kf * tau_f
+               - big_m * grav * length * np.sin(theta))
+        f_y = (big_m * grav * np.cos(alpha)
+               - big_m * length * (accel * np.sin(theta) + omega ** 2 * np.cos(theta)))
+        out.append(0.5 * (m * grav + f_y + tau / half))
+    return np.array(out)
+
+
 # Fig. 4 ---------------------------------------------------------------------------------
 
 def test_fig4_integral_feedback_brings_theta_to_minus_alpha_with_zero_torque_and_fh_eq_ft():
@@ -111,20 +140,24 @@ def test_fig6_compensation_error_still_converges_to_minus_alpha():
     for s in batch.summaries:
         assert s['final_theta'] == pytest.approx(-ALPHA, abs=1e-5)
         assert not s['contact_lost']
-        assert s['settling_time'] is not None and s['settling_time'] < 3.5   # 2 % band
+        assert s['settling_time'] is not None                              # 2 % band
     t = batch.time_s
     theta = batch.series['theta_rad']
     # Independent of the simulator: each run follows the linearised loop (24) (matrix
-    # exponential about the equilibrium (12)) and settles when it does (2 % band). The
-    # paper's numbers (all < 3.0 s, dalpha = -alpha within 2.0 s) are not asserted: they
-    # do not hold at 2 % (3.41 s, 2.64 s); docs/paper-claims.md lists paper, measured
-    # and band side by side.
+    # exponential about the equilibrium (12)) and settles when it does (2 % band).
     every = slice(None, None, 10)
+    t_lin = []
     for i, da in enumerate(dalphas):
         lin = linear_theta(UNILATERAL, BalanceLaw(dalpha_rad=da), ALPHA, t[every])
         assert np.max(np.abs(theta[every, i] - lin)) < 0.1 * ALPHA, da
-        t_lin = settling_time(t[every], lin, -ALPHA)
-        assert batch.summaries[i]['settling_time'] == pytest.approx(t_lin, abs=0.05), da
+        t_lin.append(settling_time(t[every], lin, -ALPHA))
+        assert batch.summaries[i]['settling_time'] == pytest.approx(t_lin[-1], abs=0.05), da
+    # The paper: all settle "less than 3.0 s", dalpha = -0.1 "within 2.0 s". Both are
+    # missed, by what the closed form predicts: its worst 3.41 s (dalpha = 0.1) and 2.64 s
+    # (dalpha = -0.1), the simulated runs within 0.05 s of it (above). With a 5 % band the
+    # 3.0 s holds, the 2.0 s not (docs/paper-claims.md).
+    assert max(t_lin) > 3.0 + 0.3
+    assert t_lin[dalphas.index(-0.1)] > 2.0 + 0.5
     # Over-compensation (dalpha = -0.15): the fastest approach, then a reversal (theta
     # backs off before creeping to -alpha); dalpha > -0.1: an inverse response (theta
     # first goes positive, with the push), larger for larger dalpha.
@@ -148,9 +181,20 @@ def test_fig7_larger_steps_converge_but_lose_the_heel_at_0_25():
     assert [s['contact_lost'] for s in bil.summaries] == [False, False, False, True]
     lost = bil.summaries[3]['contact_lost_time']
     assert bil.summaries[3]['min_fh'] < 0.0
-    # After the step (t = 1 s), while theta is still moving to -alpha (the paper: "around
-    # 1.1 s"; measured 1.208 s: compared in docs/paper-claims.md, not asserted as a band).
     assert 1.0 < lost < 1.0 + bil.summaries[3]['settling_time']
+    # The paper: F_H < 0 "around 1.1 s" for 0.25, and not for 0.2. The closed form (the
+    # linearised loop's F_H) crosses 0 at 1.196 s: the paper's 1.1 s is missed by what it
+    # predicts, the simulated 1.208 s within 0.03 s of it.
+    tau = np.arange(0.0, 3.0, 0.001)
+    fh_025 = linear_heel_force(BILATERAL, BalanceLaw(), 0.25, tau)
+    t_cross = 1.0 + tau[np.argmax(fh_025 < 0.0)]
+    assert lost == pytest.approx(t_cross, abs=0.03)
+    assert t_cross > 1.1 + 0.05
+    # 0.2 keeps the heel by 0.117 N only: the boundary between 0.2 and 0.25 is inside the
+    # linearisation's own error (its closed form even takes 0.2 to -0.78 N), so the claim
+    # holds on this model with I = 0.15, m = 0.12 and not on every I, m (docs).
+    assert 0.0 < bil.summaries[2]['min_fh'] < 0.5
+    assert linear_heel_force(BILATERAL, BalanceLaw(), 0.2, tau).min() < 0.5
     # With unilateral contacts the heel lifts at the same instant and the robot tips
     # over its toe: the "balance was lost" the paper infers from F_H < 0.
     uni = simulate(UNILATERAL, BalanceLaw(), slope=slopes[3])
@@ -170,5 +214,8 @@ def test_fig8_slower_ramps_keep_the_heel_down_at_alpha_0_3():
     min_fh = [s['min_fh'] for s in batch.summaries]
     assert all(f > 0.0 for f in min_fh[2:])
     assert min_fh[2] < min_fh[3] < min_fh[4] < min_fh[5]     # slower = more margin
+    # The paper: "if dT is set larger than 1 s" F_H stays positive. dT = 1 s itself keeps
+    # the heel by 0.80 N only (negative for I = 0.25 kg m^2: docs/paper-claims.md).
+    assert 0.0 < min_fh[2] < 1.0
     for s in batch.summaries[2:]:
         assert s['final_theta'] == pytest.approx(-0.3, abs=1e-4)

@@ -81,9 +81,29 @@ def fig14_alignment(results: Sequence[Any], threshold_m: float = 0.05,
                     step_s: float = 0.005) -> dict[str, Any]:
     """Fig. 14 (c)(d) of lockstep runs: the survivors realigned on |CoP| > threshold_m.
 
+    See `fig14_band`; the runs that fell are listed, never averaged.
+    """
+    alive = [r for r in results if not fell(r)]
+    return fig14_band([align_input(r) for r in alive],
+                      [r.spec.disturbance_time_s() for r in alive],
+                      [r.spec.name for r in results if fell(r)], threshold_m, step_s)
+
+
+def fig14_band(survivors: Sequence[Any], disturbances_s: Sequence[float | None],
+               fell_names: Sequence[str] = (), threshold_m: float = 0.05,
+               step_s: float = 0.005) -> dict[str, Any]:
+    """Fig. 14 (c)(d): runs that survived, realigned on |CoP| > threshold_m, mean and band.
+
     As `biped-balance report` does it (`biped_balance.report.align`): the chosen time is
-    0.5 s before the earliest flattening, every run's origin its first |CoP| > threshold_m
-    after it; runs that fell are never averaged with those that survived.
+    0.5 s before the earliest disturbance, every run's origin its first |CoP| > threshold_m
+    after it.
+
+    Args:
+        survivors: `AlignInput` of each run that kept balance (never one that fell).
+        disturbances_s: each survivor's disturbance (flattening) time, s.
+        fell_names: the runs that fell (listed only).
+        threshold_m: the paper's 0.05 m.
+        step_s: grid step, s.
 
     Returns:
         `aligned` (run names), `excluded` ([name, reason]), `fell`, `ref_s`,
@@ -94,16 +114,14 @@ def fig14_alignment(results: Sequence[Any], threshold_m: float = 0.05,
     from biped_balance.report.align import align
     from biped_balance.report.document import ALIGN_LEAD_S
 
-    alive = [r for r in results if not fell(r)]
-    out: dict[str, Any] = {'fell': [r.spec.name for r in results if fell(r)],
-                           'aligned': [], 'excluded': [], 'ref_s': None,
-                           'mean_peak_cop_x_m': None, 'band_max_abs_cop_x_m': None,
-                           'band_beyond_paper_limit_s': None, 'mean_final_cop_x_m': None}
-    dists = [r.spec.disturbance_time_s() for r in alive]
-    if len(alive) < 2 or any(d is None for d in dists):
+    out: dict[str, Any] = {'fell': list(fell_names), 'aligned': [], 'excluded': [],
+                           'ref_s': None, 'mean_peak_cop_x_m': None,
+                           'band_max_abs_cop_x_m': None, 'band_beyond_paper_limit_s': None,
+                           'mean_final_cop_x_m': None}
+    if len(survivors) < 2 or any(d is None for d in disturbances_s):
         return out
-    ref = min(dists) - ALIGN_LEAD_S
-    aligned = align([align_input(r) for r in alive], 'threshold', ref, step_s, threshold_m)
+    ref = min(float(d) for d in disturbances_s if d is not None) - ALIGN_LEAD_S
+    aligned = align(list(survivors), 'threshold', ref, step_s, threshold_m)
     out.update(aligned=aligned.names, excluded=[list(e) for e in aligned.excluded], ref_s=ref)
     if aligned.tau_s.size and 'cop_x_m' in aligned.mean:
         mean = aligned.mean['cop_x_m']

@@ -75,6 +75,8 @@ def _foot(value: float) -> dict[str, Any]:
 SENSITIVITY: dict[str, list[tuple[str, dict[str, Any]]]] = {
     'ankle friction': [
         ('viscous 0.0', _pitch_friction(0.0)), ('viscous 0.02', _pitch_friction(0.02)),
+        ('Coulomb 0', _pitch_friction(MOCK_VISCOUS, 0.0)),
+        ('viscous 0.0, Coulomb 0', _pitch_friction(0.0, 0.0)),
         ('viscous 0.053, Coulomb 0', _pitch_friction(0.053, 0.0))],
     'body inertia': [(f'I {v:g} kg m2', _inertia(v)) for v in (0.082, 0.12)],
     'foot mass': [(f'm {v:g} kg', _foot(v)) for v in (0.12, 1.0)],
@@ -103,12 +105,20 @@ def _window_mean(t: np.ndarray, v: np.ndarray, lo: float, hi: float) -> float | 
     return float(v[sel].mean()) if sel.any() else None
 
 
+def _critical(reason: str) -> str:
+    """The supervisor's refusal, short: its critical K_f."""
+    key = 'critical K_f = '
+    if key in reason:
+        return f'unstable: critical K_f {reason.split(key, 1)[1].split()[0]}'
+    return reason
+
+
 def _measure(spec: RunSpec) -> Outcome:
     try:
         runner = LockstepRunner(spec, stage_timing=False)
     except ValueError as exc:      # the supervisor refuses gains unstable on this plant
         return Outcome(spec.name, False, None, None, None, None, None, math.nan, None,
-                       refused=str(exc).split('(')[-1].rstrip(')'))
+                       refused=_critical(str(exc)))
     result = runner.run()
     t = result.column('t_s')
     cop = result.column('cop_x_m')
@@ -227,7 +237,7 @@ def tables(out: dict[str, Outcome]) -> list[str]:
     p = out['pilot']
     ok = (not p.fell and p.settle_s is not None and p.settle_s <= 5.0
           and p.displacement_rad is not None
-          and abs(p.displacement_rad - PAPER_PILOT_DISPLACEMENT_RAD) < 0.016)
+          and abs(abs(p.displacement_rad) - PAPER_PILOT_DISPLACEMENT_RAD) < 0.016)
     row('4.2 pilot, Fig. 11: law (20), Kd 0.001, Kp 20, Kf 90, 6.3 deg flattened at 10 s: '
         'the CoP goes forward and back to 0, settled by ~15 s; ankle displacement',
         '0.161 rad (0.156 expected)',

@@ -116,7 +116,7 @@ def test_sec43_gains_the_analysis_predicts_little_difference_and_the_mock_shows_
     The paper's Sec. 5 analysis on the mock's plane (with the drives' 0.3 N·m·s/rad):
     critical K_f 0.288 with law (1), 0.298 with law (2), both above 0.18; the gain margins
     0.20 and 0.22; the closed-loop poles within 15 %. K_p = 28.2 dwarfs M g L = 5.3 N·m, so
-    taking the compensation out changes p1' of (27) by 16 % and |H(j w0)| by 3 %. So both
+    taking the compensation out changes p1' of (27) by 19 % and |H(j w0)| by 3.7 %. So both
     runs keep balance on the 6.3 degree slope (where the paper's robot fell without the
     compensation: not reproduced) and their CoP oscillations differ by far less than the
     2x of the Sec. 3.3 demonstration: asserted within 25 %.

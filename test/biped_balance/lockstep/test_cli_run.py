@@ -8,6 +8,7 @@ import pytest
 
 from biped_balance.cli import main
 from biped_balance.lockstep.runner import LockstepRunner
+from biped_balance.lockstep.scenarios import builtin_scenario
 from biped_balance.recording import STATE_KEY, bag_summary
 
 SUMMARY_KEYS = {'final_cop_x', 'final_cop_y', 'final_ankle_pitch', 'final_ankle_roll',
@@ -131,14 +132,15 @@ def test_bad_input_exit_2(args, match, capsys) -> None:
 def test_existing_bag_or_plot_refused_before_the_work(tmp_path, capsys, monkeypatch) -> None:
     (tmp_path / 'out' / 'push').mkdir(parents=True)
     (tmp_path / 'plots').mkdir()
-    (tmp_path / 'plots' / 'nogc.png').write_bytes(b'old')
+    old_plot = tmp_path / 'plots' / f"{builtin_scenario('gc-vs-nogc').runs[-1].name}.png"
+    old_plot.write_bytes(b'old')
     ran = []
     monkeypatch.setattr(LockstepRunner, 'run', lambda self, *a: ran.append(1))
     assert main(['run', '--scenario', 'push', '--bag', str(tmp_path / 'out')]) == 2
     assert 'exists already' in capsys.readouterr().err
     assert main(['run', '--scenario', 'gc-vs-nogc', '--plot', str(tmp_path / 'plots')]) == 2
-    assert f"--plot: {tmp_path / 'plots' / 'nogc.png'} exists already" in capsys.readouterr().err
-    assert not ran and (tmp_path / 'plots' / 'nogc.png').read_bytes() == b'old'
+    assert f'--plot: {old_plot} exists already' in capsys.readouterr().err
+    assert not ran and old_plot.read_bytes() == b'old'
 
 
 def test_scenario_file_errors_name_the_key(tmp_path, capsys, monkeypatch) -> None:

@@ -20,6 +20,7 @@ from biped_balance.lockstep.scenarios import (
     load_scenario,
     scenario_from_mapping,
 )
+from biped_balance.loop.spec import mock_plane_params
 
 
 @pytest.mark.parametrize('name', list(SCENARIOS))
@@ -88,7 +89,7 @@ def test_bad_mock_value_refused_at_run_setup() -> None:
 def _loop(law: str, gains: tuple[float, float, float], slope_deg: float = 5.0):
     """The analysis of a law on the mock robot's sagittal plane, with the drives' damping."""
     spec = builtin_scenario('pilot-slope').runs[0]
-    params = LockstepRunner(spec).mock.physics.plane_params['sagittal']
+    params = mock_plane_params(spec)['sagittal']
     flat = replace(params, ankle_height_m=0.0)          # the paper's linearisation
     kd, kp, kf = gains
     law_ = BalanceLaw(kind=law, kd=kd + DEFAULT_PLANT_DAMPING_NMS_PER_RAD, kp=kp, kf=kf)

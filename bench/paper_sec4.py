@@ -41,6 +41,7 @@ from biped_balance.lockstep.scenarios import (
     RunSpec,
     builtin_scenario,
 )
+from biped_balance.loop.spec import mock_plane_params
 
 #: CoP band of the settling time, m (the report's default).
 SETTLE_BAND_M = 0.005
@@ -314,7 +315,7 @@ def tables(out: dict[str, Outcome]) -> list[str]:
 
 def analysis_lines() -> list[str]:
     """Sec. 5's gain margin at the Sec. 4.3 gains on the mock's sagittal plane."""
-    params = LockstepRunner(_pilot()).mock.physics.plane_params['sagittal']
+    params = mock_plane_params(_pilot())['sagittal']
     flat = replace(params, ankle_height_m=0.0)
     kd, kp, kf = SEC43_GAINS
     lines = ['', 'Sec. 5 on the mock\'s sagittal plane (I '

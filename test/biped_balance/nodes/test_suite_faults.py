@@ -106,7 +106,7 @@ def test_a_cycle_stamps_its_sample_at_the_bus_read_after_the_simulated_boards(ro
     s = BalanceSuite(context=ros_context, parameter_overrides=[Parameter('mock', value=True)])
     try:
         s.bridge.open(time.monotonic())
-        mock_cycle = s.rig.mock_cycle
+        mock_cycle = s.cycle.boards
         handed: list[float] = []
 
         def slow_boards(now_s: float) -> None:
@@ -114,7 +114,7 @@ def test_a_cycle_stamps_its_sample_at_the_bus_read_after_the_simulated_boards(ro
             mock_cycle(now_s)
             time.sleep(0.003)  # the boards take 3 ms (a slow simulation)
 
-        s.rig.mock_cycle = slow_boards
+        s.cycle.boards = slow_boards
         for _ in range(3):
             s._cycle(time.monotonic())
         # stamped at the read after the boards: their 3 ms are not in sample_to_command
@@ -136,7 +136,7 @@ def test_mock_after_write_runs_the_boards_after_the_d_a_write_for_the_next_read(
     try:
         s.bridge.open(time.monotonic())
         order: list[str] = []
-        mock_cycle, transmit = s.rig.mock_cycle, s.bridge.transmit
+        mock_cycle, transmit = s.cycle.boards, s.bridge.transmit
 
         def boards(now_s: float) -> None:
             order.append('boards')
@@ -146,7 +146,7 @@ def test_mock_after_write_runs_the_boards_after_the_d_a_write_for_the_next_read(
             order.append('write')
             return transmit()
 
-        s.rig.mock_cycle, s.bridge.transmit = boards, write
+        s.cycle.boards, s.bridge.transmit = boards, write
         t0 = time.monotonic()
         for k in range(20):
             s._cycle(t0 + k * s.period_s)
@@ -179,5 +179,31 @@ def test_busy_wait_parameter_reaches_the_cycle_loop(ros_context, value, busy_wai
         assert descriptor.read_only and '[µs]' in descriptor.description
     finally:
         s.rig.close()
+        for n in s.nodes:
+            n.destroy_node()
+
+
+def test_the_suites_cycle_spec_is_the_one_the_differential_test_builds(ros_context):
+    """The suite's parameter path at its defaults = suite_spec of core_defaults (no ROS).
+
+    test/biped_balance/loop/test_differential.py builds the suite's cycle that way without
+    rclpy; this ties it to what BalanceSuite really builds.
+    """
+    from rclpy.parameter import Parameter
+
+    from biped_balance.lockstep.scenarios import builtin_scenario
+    from biped_balance.loop import core_defaults, load_bridge, suite_spec, supervisor_config_of
+    from biped_balance.nodes.suite import BalanceSuite
+
+    s = BalanceSuite(context=ros_context, parameter_overrides=[Parameter('mock', value=True)])
+    try:
+        run = builtin_scenario('pilot-slope').runs[0]
+        d = core_defaults(load_bridge(), run)
+        params = {'config_file': 'hardware_bridge.yaml', 'interface': '', 'channel': ''}
+        assert s.cycle_spec == suite_spec(params, run, supervisor=supervisor_config_of(d),
+                                          estimator=d.estimator, command_timeout_s=0.05)
+        assert s.cycle.clock is not None  # real time: the read is stamped by the clock
+    finally:
+        s.cycle.close()
         for n in s.nodes:
             n.destroy_node()

@@ -52,6 +52,7 @@ from balance_controller.supervisor import (
     SupervisorConfig,
     SupervisorState,
 )
+from balance_controller.supervisor.gains import apply_gains
 from balance_controller.supervisor.inputs import supervisor_inputs
 
 #: Gains settable at run time, per plane: field -> (description, unit, lo, hi).
@@ -146,21 +147,6 @@ def gain_changes(params: Sequence[Any]) -> dict[str, dict[str, float]]:
         if plane in PLANES and name in GAIN_PARAMETERS:
             out.setdefault(plane, {})[name] = float(p.value)
     return out
-
-
-def apply_gains(supervisor: BalanceSupervisor, changes: Mapping[str, Mapping[str, float]]
-                ) -> str | None:
-    """Apply gain changes of one or both planes atomically; the refusal reason or None."""
-    done: list[tuple[str, dict[str, float]]] = []
-    for plane, gains in changes.items():
-        old = {k: float(getattr(supervisor.laws[plane], k)) for k in gains}
-        reason = supervisor.set_gains(plane, **gains)
-        if reason is not None:
-            for p, previous in done:  # undo the planes already changed
-                supervisor.set_gains(p, **previous)
-            return reason
-        done.append((plane, old))
-    return None
 
 
 def gains_callback(gate: CoreGate, supervisor: Callable[[], BalanceSupervisor]

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 
@@ -153,3 +155,18 @@ def gain_refusal(plane: str, law: BalanceLaw, params: PlaneParams, *,
         reason = stability_refusal(plane, law, params, damping_nms_per_rad=damping_nms_per_rad,
                                    load=load)
     return reason
+
+
+def apply_gains(supervisor: Any, changes: Mapping[str, Mapping[str, float]]
+                ) -> str | None:
+    """Apply gain changes of one or both planes atomically; the refusal reason or None."""
+    done: list[tuple[str, dict[str, float]]] = []
+    for plane, gains in changes.items():
+        old = {k: float(getattr(supervisor.laws[plane], k)) for k in gains}
+        reason = supervisor.set_gains(plane, **gains)
+        if reason is not None:
+            for p, previous in done:  # undo the planes already changed
+                supervisor.set_gains(p, **previous)
+            return reason
+        done.append((plane, old))
+    return None

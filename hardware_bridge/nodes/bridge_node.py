@@ -32,6 +32,7 @@ from balance_controller.nodes.common import (
 )
 from balance_controller.supervisor.handover import controller_faults
 from hardware_bridge.bridge import BridgeConfig, BridgeCore, BridgeOutputs, load_bridge_config
+from hardware_bridge.bridge.shutdown import shutdown_cycles
 from hardware_bridge.mock import load_mock_config
 from hardware_bridge.nodes.rig import Rig, with_bus_override
 
@@ -177,19 +178,6 @@ def tare(gate: CoreGate, bridge: BridgeCore, response: Any) -> Any:
         response.success = False
         response.message = str(exc)
     return response
-
-
-def shutdown_cycles(bridge: BridgeCore, period_s: float, max_s: float = 5.0) -> None:
-    """begin_shutdown() and run cycles at the period until the zero frames are delivered."""
-    bridge.begin_shutdown()
-    deadline = time.monotonic() + max_s
-    next_t = time.monotonic()
-    while not bridge.shutdown_complete and time.monotonic() < deadline:
-        bridge.cycle(time.monotonic())
-        next_t += period_s
-        pause = next_t - time.monotonic()
-        if pause > 0:
-            time.sleep(pause)
 
 
 class HardwareBridgeNode(Node):

@@ -1,0 +1,554 @@
+"""The suite's ControlCycle in the cycle process (no ROS), and what its ROS face reads back.
+
+`SuiteCycle` is the cycle object `balance_controller.cycle_process` runs in the child: it
+builds the robot's `ControlCycle` from the suite's `CycleSpec` (`build_cycle`, the bus
+read stamped by the clock), steps it, packs each period into the record the face
+publishes every 1 kHz topic and the bag from (`cycle_fields`, plus the mock's true CoP),
+answers the face's requests with the cycle's own answers (None = accepted, else the
+refusal's reason), emits the supervisor's transitions as events (never lost: one the
+event pipe refuses is sent again the next period) and runs the bridge's zero-torque
+shutdown cycles as `shutdown()`.
+
+Requests (`SUITE_REQUESTS`): start, stop, reset, reset_bridge, tare, set_gains
+({plane: {gain: value}}, both planes or none), set_estimator_config (a
+CopEstimatorConfig), snapshot (the cores' state for /diagnostics, run_info and the bus
+watch, sent as 'snapshot' events: see `SnapshotAssembler`).
+
+The face's side, also ROS-free: `suite_process_spec` (the `ProcessSpec` of a suite),
+`CycleLink` (the child's handle shared by the face's threads: a reader thread takes the
+records and events, requests wait for their answers), `RecordWindow` (the cycle's timing
+figures of a /diagnostics window, from the records' host fields).
+
+Never imports rclpy (a test checks it in the child).
+"""
+
+from __future__ import annotations
+
+import base64
+import collections
+import json
+import math
+import os
+import pickle
+import sys
+import threading
+import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any, Final
+
+import can
+import numpy as np
+
+from balance_controller.cop_estimator import CopEstimatorConfig
+from balance_controller.cycle_process import CycleProcess, ProcessSpec
+from balance_controller.cycle_record import SUPERVISOR_STATES, cycle_fields
+from balance_controller.ipc import Field, RecordLayout
+from balance_controller.supervisor.gains import apply_gains
+from biped_balance.loop.cycle import CycleRecord
+from biped_balance.loop.spec import CycleSpec, build_cycle, load_bridge
+from hardware_bridge.bridge.shutdown import shutdown_cycles
+from hardware_bridge.codec.frames import FrameCodec
+
+#: The cycle object the child builds ('module:callable').
+SUITE_FACTORY: Final = 'biped_balance.loop.process:SuiteCycle'
+#: The record's pack hook ('module:callable').
+SUITE_PACK: Final = 'biped_balance.loop.process:pack_record'
+#: Requests the suite's cycle answers.
+SUITE_REQUESTS: Final = ('start', 'stop', 'reset', 'reset_bridge', 'tare', 'set_gains',
+                         'set_estimator_config', 'snapshot')
+#: Record fields after `cycle_fields` with the mock.
+TRUTH_COP_FIELD: Final = Field('truth_cop_m', 'f8', 2, 'm', 'mock/truth/cop x, y (base frame; '
+                               'NaN: no load)')
+#: Characters of base64 per snapshot event (an event is one pipe frame).
+SNAPSHOT_CHUNK: Final = 2400
+#: The e-stop reason of the ~/stop service.
+STOP_REASON: Final = 'estop requested (~/stop)'
+_STATE_INDEX = {s: i for i, s in enumerate(SUPERVISOR_STATES)}
+
+
+def suite_fields(n_joints: int, n_cells: int, truth: bool) -> tuple[Field, ...]:
+    """The suite cycle's record fields (`cycle_fields`, and with the mock its true CoP)."""
+    fields = cycle_fields(n_joints, n_cells, truth=truth)
+    return (*fields, TRUTH_COP_FIELD) if truth else fields
+
+
+class FrameSniffer:
+    """A third bus on each virtual channel of a rig, like candump: the last frames on it.
+
+    Args:
+        channels: the python-can virtual channels.
+        codec: decodes the frames (its own counters).
+        code_signals: the D/A code signals (a frame with one non-zero commands torque).
+        keep: frames kept.
+    """
+
+    def __init__(self, channels: Sequence[str], codec: FrameCodec, code_signals: Sequence[str],
+                 keep: int = 64) -> None:
+        self.buses = [can.Bus(interface='virtual', channel=c, fd=True) for c in channels]
+        self.frames: collections.deque[can.Message] = collections.deque(maxlen=keep)
+        self.codec = codec
+        self.code_signals = frozenset(code_signals)
+        self.torque_frames = 0  # D/A command frames with a non-zero code seen
+
+    def drain(self) -> None:
+        """Move what the buses received into `frames` (the latest kept)."""
+        for b in self.buses:
+            while (m := b.recv(timeout=0.0)) is not None:
+                self.frames.append(m)
+                d = self.codec.decode(m)
+                if d is not None and any(d.signals.get(k) for k in self.code_signals):
+                    self.torque_frames += 1
+
+    def write(self, path: str | Path) -> None:
+        """The frames kept and the torque frames seen, as JSON."""
+        rows = []
+        for m in self.frames:
+            decoded = self.codec.decode(m)
+            name, signals = ((decoded.name, dict(decoded.signals)) if decoded is not None
+                             else ('?', {}))
+            rows.append({'t': m.timestamp, 'id': m.arbitration_id, 'name': name,
+                         'data': m.data.hex(), 'signals': signals})
+        Path(path).write_text(json.dumps(
+            {'frames': rows, 'torque_frames_seen': self.torque_frames}, indent=1))
+
+    def close(self) -> None:
+        """Shut the buses down."""
+        for b in self.buses:
+            b.shutdown()
+
+
+class SuiteCycle:
+    """The suite's cycle in the cycle process: ControlCycle, record, requests, events.
+
+    Args:
+        spec: the suite's cycle (`suite_spec` of its parameters).
+        bus_log: with the mock, a JSON file the last frames seen on the virtual bus are
+            written to after the shutdown ('' = none; a test aid, like candump).
+        clock: the bus read's stamp after the simulated boards (default time.monotonic).
+    """
+
+    def __init__(self, spec: CycleSpec, bus_log: str = '',
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.spec = spec
+        self.cycle, self.rig = build_cycle(spec, clock=clock)
+        self.cycle.after_write = self._written
+        self.period_s = self.cycle.period_s
+        self.truth = self.rig.mock is not None
+        self.layout = RecordLayout(suite_fields(len(self.rig.bridge.joint_names),
+                                                len(self.rig.config.cell_names), self.truth))
+        self._cell_positions = (tuple(self.rig.mock.physics.cell_positions_m)
+                                if self.truth else ())
+        self._emit: Callable[[str, str], bool] | None = None
+        self._sent_transitions = 0
+        self._s2c_ns = 0
+        self._values: tuple = ()
+        self.bus_log = bus_log
+        self.sniffer: FrameSniffer | None = None
+        if bus_log and self.truth:
+            layout = self.rig.config.layout
+            self.sniffer = FrameSniffer([self.rig.channel_of(b) for b in layout.buses],
+                                        FrameCodec(layout.codec.database,
+                                                   layout.codec.message_names),
+                                        self.rig.config.dac_signals)
+        self._sniffing = threading.Event()
+        self._sniff_thread: threading.Thread | None = None
+        self.shutdown_done = False
+
+    # -- the host's protocol ------------------------------------------------------------
+
+    def bind_events(self, emit: Callable[[str, str], bool]) -> None:
+        """Keep the host's event sender; say hello (pid, whether rclpy is imported here)."""
+        self._emit = emit
+        emit('hello', json.dumps({'pid': os.getpid(), 'rclpy_imported': 'rclpy' in sys.modules,
+                                  'bus_labels': [self.rig.bus_label(b)
+                                                 for b in self.rig.config.layout.buses]}))
+
+    def open(self, now_s: float) -> None:
+        """Open the buses (loop thread, before the first cycle); start the sniffer."""
+        self.cycle.open(now_s)
+        if self.sniffer is not None:
+            self._sniffing.set()
+            self._sniff_thread = threading.Thread(target=self._sniff, name='bus-sniffer',
+                                                  daemon=True)
+            self._sniff_thread.start()
+
+    def step(self, now_s: float) -> SuiteCycle:
+        """One period of the cycle; self (its record is packed by `pack_record`)."""
+        self.cycle.step(now_s)  # -> _written after its D/A write
+        emit = self._emit
+        tr = self.cycle.supervisor.transitions
+        while self._sent_transitions < len(tr) and emit is not None:
+            t, state, reason = tr[self._sent_transitions]
+            if not emit('transition', json.dumps({'t': t, 'state': str(state),
+                                                   'reason': reason})):
+                break  # the pipe is full: sent again next period
+            self._sent_transitions += 1
+        return self
+
+    def request(self, name: str, args: Any) -> str | None:
+        """A request of the face (`SUITE_REQUESTS`); None = accepted, else why not."""
+        c = self.cycle
+        if name == 'start':
+            return c.start()
+        if name == 'stop':
+            return c.stop(str(args) if args else STOP_REASON, time.monotonic())
+        if name == 'reset':
+            return c.reset()
+        if name == 'reset_bridge':
+            return c.reset_bridge()
+        if name == 'tare':
+            return c.tare()
+        if name == 'set_gains':
+            return apply_gains(c.supervisor, args)
+        if name == 'set_estimator_config':
+            if not isinstance(args, CopEstimatorConfig):
+                return f'set_estimator_config: needs a CopEstimatorConfig, got {type(args)}'
+            return c.set_estimator_config(args)
+        if name == 'snapshot':
+            return self._send_snapshot(int(args or 0))
+        return f'unknown request {name!r}'
+
+    def shutdown(self) -> None:
+        """The zero-torque shutdown cycles, the buses closed, the bus log; a 'shutdown' event."""
+        try:
+            shutdown_cycles(self.cycle.bridge, self.period_s)
+        finally:
+            d = self.cycle.bridge.diagnostics()
+            self.cycle.close()
+            self.shutdown_done = True
+            if self.sniffer is not None:
+                self._sniffing.clear()
+                if self._sniff_thread is not None:
+                    self._sniff_thread.join(2.0)
+                self.sniffer.drain()
+                self.sniffer.write(self.bus_log)
+                self.sniffer.close()
+            if self._emit is not None:
+                self._emit('shutdown', json.dumps({
+                    'cycles': self.cycle.cycles, 'shutdown_frames_sent': d.shutdown_frames_sent,
+                    'shutdown_error': d.shutdown_error}))
+
+    # -- the record -----------------------------------------------------------------------
+
+    def _written(self, rec: CycleRecord) -> None:
+        """Right after the D/A write: sample-to-command, and the record's values."""
+        self._s2c_ns = round((time.monotonic() - rec.read_s) * 1e9)
+        self._values = self._record_values(rec)
+
+    def _record_values(self, rec: CycleRecord) -> tuple:
+        out, est, cmd = rec.out, rec.est, rec.cmd
+        js = out.joint_state
+        lw, rw = out.left_wrench, out.right_wrench
+        nan = math.nan
+        cop = ((est.cop_x_in_base_m, est.cop_y_in_base_m, 0.0) if est.valid
+               else (nan, nan, 0.0))
+        lx, ly = est.left_cop_in_sole_m if est.left_valid else (nan, nan)
+        rx, ry = est.right_cop_in_sole_m if est.right_valid else (nan, nan)
+        bridge = self.cycle.bridge
+        values = (out.stamp_s, js.position, js.velocity, js.effort, lw.force, lw.torque,
+                  rw.force, rw.torque, out.load_cells.data, int(out.sensors_valid),
+                  int(out.torque_enabled), int(bool(bridge.latched_fault)), len(out.faults),
+                  '; '.join(out.faults).encode()[:256], cop, (lx, ly, 0.0), (rx, ry, 0.0),
+                  cmd.stamp_s, cmd.effort_nm, int(cmd.enabled),
+                  _STATE_INDEX.get(str(cmd.state), -1),
+                  len(self.cycle.supervisor.transitions), self._s2c_ns)
+        if not self.truth:
+            return values
+        mock = self.rig.mock
+        ph, sc, t = mock.physics, mock.scenario, mock.time_s
+        forces = tuple(ph.cell_forces_n)
+        total = sum(forces)
+        pos = self._cell_positions
+        truth_cop = ((sum(f * p[0] for f, p in zip(forces, pos, strict=True)) / total,
+                      sum(f * p[1] for f, p in zip(forces, pos, strict=True)) / total)
+                     if total > 1e-6 else (nan, nan))
+        return (*values, ph.joint_angles_rad(), ph.joint_velocities_radps(), forces,
+                (sc.ground_roll(t), sc.ground_pitch(t)), (sc.push_x(t), sc.push_y(t),
+                                                          sc.push_z(t)), truth_cop)
+
+    def pack_into(self, out: np.ndarray) -> None:
+        """Write this period's record into the slot (after the host's fields)."""
+        for name, value in zip(self.layout.by_name, self._values, strict=True):
+            out[name] = value
+
+    # -- snapshot -----------------------------------------------------------------------
+
+    def snapshot(self) -> dict[str, Any]:
+        """The cores' state, plain picklable data (what /diagnostics and run_info show)."""
+        c = self.cycle
+        sup = c.supervisor
+        last = c.last
+        mock = self.rig.mock
+        return {
+            'pid': os.getpid(), 'cycles': c.cycles,
+            'rclpy_modules': sorted(m for m in sys.modules if m.split('.')[0] == 'rclpy'),
+            'bridge': c.bridge.diagnostics(), 'latched_fault': c.bridge.latched_fault,
+            'out': last.out if last is not None else None,
+            'est': last.est if last is not None else None,
+            'cmd': last.cmd if last is not None else None,
+            'supervisor': {'state': sup.state, 'fault_reason': sup.fault_reason,
+                           'laws': dict(sup.laws), 'gain_warnings': dict(sup.gain_warnings),
+                           'config': sup.config, 'transitions': len(sup.transitions)},
+            'estimator_config': c.estimator.config,
+            'mock': None if mock is None else {
+                'time_s': mock.time_s, 'stats': mock.stats,
+                'faults': tuple(mock.config.faults)},
+            'bus_labels': self.rig.bus_labels(),
+        }
+
+    def _send_snapshot(self, seq: int) -> str | None:
+        if self._emit is None:
+            return 'snapshot: no event pipe'
+        text = base64.b64encode(pickle.dumps(self.snapshot(), pickle.HIGHEST_PROTOCOL)).decode()
+        chunks = [text[i:i + SNAPSHOT_CHUNK] for i in range(0, len(text), SNAPSHOT_CHUNK)]
+        for i, chunk in enumerate(chunks):
+            if not self._emit('snapshot', f'{seq} {i} {len(chunks)} {chunk}'):
+                return 'snapshot: the event pipe is full (the face is not reading)'
+        return None
+
+    def _sniff(self) -> None:
+        while self._sniffing.is_set():
+            self.sniffer.drain()
+            time.sleep(0.05)
+
+
+def pack_record(record: SuiteCycle, out: np.ndarray) -> None:
+    """The host's pack hook: the cycle's record of this period into the slot."""
+    record.pack_into(out)
+
+
+class SnapshotAssembler:
+    """Puts a snapshot's 'snapshot' events back together (face side)."""
+
+    def __init__(self) -> None:
+        self._parts: dict[int, dict[int, str]] = {}
+        self.done: dict[int, dict[str, Any]] = {}
+
+    def add(self, text: str) -> None:
+        """One event's text: 'seq index count chunk'."""
+        seq, index, count, chunk = text.split(' ', 3)
+        parts = self._parts.setdefault(int(seq), {})
+        parts[int(index)] = chunk
+        if len(parts) == int(count):
+            del self._parts[int(seq)]
+            data = ''.join(parts[i] for i in range(int(count)))
+            self.done[int(seq)] = pickle.loads(base64.b64decode(data))
+            while len(self.done) > 8:
+                self.done.pop(next(iter(self.done)))
+
+
+def suite_process_spec(spec: CycleSpec, *, n_joints: int, n_cells: int,
+                       realtime: Mapping[str, Any] | None = None, bus_log: str = '',
+                       slots: int = 4096, on_face_lost: str = 'keep') -> ProcessSpec:
+    """The ProcessSpec of the suite's cycle: its factory, record and real-time settings.
+
+    Args:
+        spec: the cycle.
+        n_joints: the bridge's joints.
+        n_cells: the bridge's load cells.
+        realtime: `realtime_priority`, `cpu_latency_us`, `busy_wait_us` (the parameters).
+        bus_log: `SuiteCycle`'s bus_log.
+        slots: records the ring holds.
+        on_face_lost: what the child does once the face is gone ('keep' / 'stop').
+    """
+    rt = dict(realtime or {})
+    return ProcessSpec(
+        factory=SUITE_FACTORY, kwargs={'spec': spec, 'bus_log': bus_log},
+        fields=suite_fields(n_joints, n_cells, spec.run is not None), pack=SUITE_PACK,
+        period_s=_period_of(spec),
+        slots=slots, realtime_priority=int(rt.get('realtime_priority', 0)),
+        cpu_latency_us=int(rt.get('cpu_latency_us', -1)),
+        busy_wait_us=float(rt.get('busy_wait_us', 0.0)), on_face_lost=on_face_lost,
+        name='suite-cycle')
+
+
+def _period_of(spec: CycleSpec) -> float:
+    return 1.0 / load_bridge(spec.bridge_file, spec.interface, spec.channel).loop_rate_hz
+
+
+# --- the face's side ----------------------------------------------------------------------
+
+
+class CycleLink:
+    """The face's handle on the cycle process, shared by its threads.
+
+    One reader thread (`run_reader`) waits on the ring's wake-up and hands each batch of
+    records and the events to callbacks; any thread may `request` (the answer is waited
+    for, never longer than timeout_s). The pipe ends are read under one lock.
+
+    Args:
+        process: the started cycle process.
+        on_records: called by the reader thread with each batch (numpy records).
+        on_event: called by the reader thread with each event (kind, text, t_s).
+
+    Attributes:
+        error: why the cycle ended on its own (its error event, or its exit), else None.
+    """
+
+    def __init__(self, process: CycleProcess,
+                 on_records: Callable[[np.ndarray], object],
+                 on_event: Callable[[str, str, float], object]) -> None:
+        self.process = process
+        self.on_records = on_records
+        self.on_event = on_event
+        self.snapshots = SnapshotAssembler()
+        self.error: str | None = None
+        self.stopped = threading.Event()
+        self._lock = threading.Lock()
+        self._answered = threading.Condition(self._lock)
+        self._thread: threading.Thread | None = None
+        self._seq = 0
+
+    def start_reader(self) -> CycleLink:
+        """Start the reader thread."""
+        self._thread = threading.Thread(target=self.run_reader, name='face-reader',
+                                        daemon=True)
+        self._thread.start()
+        return self
+
+    def _poll(self) -> list[tuple[str, str, float]]:
+        with self._lock:
+            new = self.process.poll()
+            self.process.events.clear()
+            for kind, text, _ in new:
+                if kind == 'snapshot':
+                    self.snapshots.add(text)
+            self._answered.notify_all()
+        return [e for e in new if e[0] != 'snapshot']
+
+    def run_reader(self) -> None:
+        """The reader thread: records and events until the child ends or `stop_reader`."""
+        p = self.process
+        while not self.stopped.is_set():
+            p.wakeup.wait(0.1)
+            self.deliver()
+            if not p.alive:
+                self.deliver()
+                code = p.returncode
+                if self.error is None and not self.stopped.is_set():
+                    self.error = f'the cycle process ended (exit {code})'
+                break
+
+    def deliver(self) -> None:
+        """Read the records and events now there and hand them over (reader thread)."""
+        reader = self.process.reader
+        if reader is None:
+            return
+        records = reader.read()
+        for kind, text, t_s in self._poll():
+            if kind == 'error':
+                self.error = text
+            self.on_event(kind, text, t_s)
+        if records.size:
+            self.on_records(records)
+
+    def stop_reader(self) -> None:
+        """Stop the reader thread (after its current batch)."""
+        self.stopped.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(5.0)
+
+    def request(self, name: str, args: Any = None, timeout_s: float = 2.0) -> str | None:
+        """Send a request, wait for its answer: None = accepted, else the refusal's reason."""
+        p = self.process
+        if not p.alive:
+            return f'{name}: the cycle process is not running'
+        with self._lock:
+            rid = p.send_request(name, args)
+        if rid is None:
+            return f'{name}: the cycle process is not taking requests (queue full)'
+        deadline = time.monotonic() + timeout_s
+        while True:
+            with self._lock:
+                done, reason = p.answer(rid)
+                if done:
+                    return reason
+            left = deadline - time.monotonic()
+            if left <= 0 or not p.alive:
+                return f'{name}: no answer from the cycle process within {timeout_s:g} s'
+            if self._thread is None or not self._thread.is_alive():
+                p.event_pipe.wait(min(left, 0.05))
+                self._poll_into_events()
+            else:
+                with self._lock:
+                    self._answered.wait(min(left, 0.05))
+
+    def _poll_into_events(self) -> None:
+        for kind, text, t_s in self._poll():
+            if kind == 'error':
+                self.error = text
+            self.on_event(kind, text, t_s)
+
+    def snapshot(self, timeout_s: float = 2.0) -> dict[str, Any] | str:
+        """The cores' state (`SuiteCycle.snapshot`), or the reason there is none."""
+        with self._lock:
+            self._seq += 1
+            seq = self._seq
+        reason = self.request('snapshot', seq, timeout_s)
+        if reason is not None:
+            return reason
+        with self._lock:
+            snap = self.snapshots.done.pop(seq, None)
+        return snap if snap is not None else 'snapshot: incomplete (events dropped)'
+
+
+class RecordWindow:
+    """The cycle's timing over a /diagnostics window, from the records' host fields.
+
+    The same keys as `loop_values` of a DeadlineLoop (period, period error, busy,
+    overruns, missed deadlines), sample-to-command, and the records the face lost.
+    """
+
+    def __init__(self, size: int = 8192) -> None:
+        self.size = size
+        self._cols: collections.deque[np.ndarray] = collections.deque()
+        self._n = 0
+        self.last: np.ndarray | None = None
+        self._lock = threading.Lock()
+
+    def add(self, records: np.ndarray) -> None:
+        """A batch of records (reader thread)."""
+        cols = np.stack([records['period_ns'], records['t_start_ns'] - records['deadline_ns'],
+                         records['step_ns'], records['sample_to_command_ns']], axis=1)
+        with self._lock:
+            self._cols.append(cols)
+            self._n += len(cols)
+            while self._n - len(self._cols[0]) >= self.size:
+                self._n -= len(self._cols.popleft())
+            self.last = records[-1].copy()
+
+    def take(self) -> np.ndarray:
+        """The window's columns (period, error, busy, s2c in ns) since the last take."""
+        with self._lock:
+            cols = list(self._cols)
+            self._cols.clear()
+            self._n = 0
+        return np.concatenate(cols) if cols else np.zeros((0, 4), dtype=np.int64)
+
+    def values(self, scheduling: str, lost: int) -> tuple[tuple[str, Any], ...]:
+        """The /diagnostics key-values of the window (µs), then takes a new one."""
+        cols = self.take()
+
+        def stats(col: np.ndarray) -> tuple[float, float, float]:
+            if not col.size:
+                return math.nan, math.nan, math.nan
+            v = col.astype(np.float64) * 1e-3
+            return float(v.mean()), float(np.percentile(v, 99)), float(v.max())
+
+        per = stats(cols[:, 0][cols[:, 0] > 0])
+        err = stats(np.abs(cols[:, 1]))
+        busy = stats(cols[:, 2])
+        s2c = stats(cols[:, 3])
+        last = self.last
+        get = (lambda k: int(last[k])) if last is not None else (lambda _k: 0)
+        return (('cycles_in_window', len(cols)), ('period_mean_us', per[0]),
+                ('period_p99_us', per[1]), ('period_max_us', per[2]),
+                ('period_error_mean_us', err[0]), ('period_error_p99_us', err[1]),
+                ('period_error_max_us', err[2]), ('cycle_busy_mean_us', busy[0]),
+                ('cycle_busy_p99_us', busy[1]), ('cycle_busy_max_us', busy[2]),
+                ('overruns', get('overruns')), ('missed_deadlines', get('missed')),
+                ('cycles', get('seq')), ('scheduling', scheduling),
+                ('sample_to_command_mean_us', s2c[0]), ('sample_to_command_p99_us', s2c[1]),
+                ('sample_to_command_max_us', s2c[2]), ('face_records_lost', lost),
+                ('cycle_events_dropped', get('events_dropped')))

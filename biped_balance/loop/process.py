@@ -280,6 +280,7 @@ class SuiteCycle:
         sup = c.supervisor
         last = c.last
         mock = self.rig.mock
+        cfg = self.rig.config
         return {
             'pid': os.getpid(), 'cycles': c.cycles,
             'rclpy_modules': sorted(m for m in sys.modules if m.split('.')[0] == 'rclpy'),
@@ -295,6 +296,13 @@ class SuiteCycle:
                 'time_s': mock.time_s, 'stats': mock.stats,
                 'faults': tuple(mock.config.faults)},
             'bus_labels': self.rig.bus_labels(),
+            'command_timeout_s': cfg.command_timeout_s,
+            'calibration': {
+                'joint_names': list(cfg.joint_names),
+                'encoder_zero_offset_rad': [e.zero_offset_rad for e in cfg.encoders],
+                'cell_names': list(cfg.cell_names),
+                'cell_offset_counts': list(cfg.load_cells.offset_counts),
+                'cell_newtons_per_count': list(cfg.load_cells.newtons_per_count)},
         }
 
     def _send_snapshot(self, seq: int) -> str | None:

@@ -1,20 +1,23 @@
-"""balance_suite: bridge, estimator, balance (and mock) in one process, one real-time cycle.
+"""balance_suite: the ROS face of the composed cycle, which runs in a process of its own.
 
-One thread steps the robot's `ControlCycle` (biped_balance.loop, docs/cycle.md) against
-absolute monotonic deadlines:
+The robot's `ControlCycle` (biped_balance.loop, docs/cycle.md):
 
     (simulated boards) -> BridgeCore.receive -> CopEstimator.update -> controller_faults
     -> BalanceSupervisor.update -> CommandHandover (set / clear, the reset protocol)
     -> BridgeCore.transmit
 
-built by `build_cycle` from the `CycleSpec` of the nodes' parameters (`suite_spec`). A
-sample's command goes out in the sample's own period (`sample_to_command` is measured from
-the bus read to the D/A write). The nodes' topics,
-parameters, services and /diagnostics are served off the critical path: the cycle hands
-plain data to a bounded queue (a full queue drops and counts) drained by a publisher
-thread; an executor spins in a third thread;
-service and parameter calls that touch a core run in the cycle thread at the start of a
-cycle (CoreGate), so every core stays single-threaded.
+runs in a child process that never imports rclpy (`balance_controller.cycle_process`
+hosting `biped_balance.loop.process.SuiteCycle`, built from the `CycleSpec` of the nodes'
+parameters, `suite_spec`), with the real-time settings, against absolute monotonic
+deadlines. rclpy holds the GIL inside a publish that Fast DDS may block for hundreds of
+ms: nothing in this process can stall the cycle any more. This process is the face: the
+nodes' parameters, services, topics, the bag and /diagnostics. It reads each period's
+record from the shared ring (a face that falls behind loses records, counted as
+`face_records_lost`; the cycle never waits), publishes every 1 kHz topic from it as raw
+CDR, and sends the requests that touch the cores (services, gains, estimator parameters)
+to the cycle, which answers with the cores' own accept or refusal. A sample's command
+goes out in the sample's own period (`sample_to_command`: from the bus read to the D/A
+write, measured in the cycle process). See docs/processes.md.
 """
 
 from __future__ import annotations
@@ -22,19 +25,24 @@ from __future__ import annotations
 import collections
 import dataclasses
 import json
-import math
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
-import can
+import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from balance_controller.cycle_process import CycleProcess
+from balance_controller.ipc import RecordLayout
 from balance_controller.messages import (
+    BASE_FRAME,
+    LEFT_SOLE_FRAME,
+    RIGHT_SOLE_FRAME,
     TOPICS,
     DiagnosticData,
     diagnostic_array,
@@ -45,7 +53,7 @@ from balance_controller.messages import (
 )
 from balance_controller.nodes.balance_node import (
     declare_supervisor,
-    gains_callback,
+    gain_changes,
     supervisor_status,
     trigger,
 )
@@ -53,22 +61,18 @@ from balance_controller.nodes.common import (
     SENSOR_QOS,
     BusWatch,
     CoreGate,
-    DeadlineLoop,
     Diagnostics,
-    Drainer,
-    HandOff,
     RateGate,
-    WindowStats,
     accept,
     create_publishers,
     declare,
     declare_realtime,
     executor_kind,
+    finite_refusal,
     freeze_heap,
     level_of,
     log_dds_environment,
     log_transition,
-    loop_values,
     refuse,
     run_standalone,
     settable,
@@ -79,18 +83,28 @@ from balance_controller.nodes.cop_estimator_node import (
     estimator_refusal,
 )
 from balance_controller.supervisor import PLANES
-from biped_balance.lockstep.runner import _Messages, package_version
+from biped_balance.lockstep.runner import package_version
 from biped_balance.lockstep.scenarios import RunSpec, builtin_scenario
-from biped_balance.loop import CycleRecord, build_cycle, core_defaults, load_bridge, suite_spec
-from biped_balance.recording import BagWriter, stamp_ns_of
-from hardware_bridge.codec.frames import FrameCodec
+from biped_balance.loop import core_defaults, load_bridge, suite_spec
+from biped_balance.loop.process import (
+    STOP_REASON,
+    CycleLink,
+    RecordWindow,
+    suite_process_spec,
+)
+from biped_balance.recording import (
+    BagWriter,
+    Float64MultiArrayEncoder,
+    JointStateEncoder,
+    Vector3LikeEncoder,
+    WrenchStampedEncoder,
+    stamp_ns_of,
+)
 from hardware_bridge.nodes.bridge_node import (
     bridge_status,
     declare_bridge,
     raw_stamp_ns,
-    shutdown_cycles,
     stopped_line,
-    watch_buses,
 )
 from hardware_bridge.nodes.mock_node import mock_status
 
@@ -98,7 +112,7 @@ from hardware_bridge.nodes.mock_node import mock_status
 OWN_STAMPS = 8192
 
 
-#: The 1 kHz topics of one cycle, in the order `_Messages` encodes them.
+#: The 1 kHz topics of one cycle, in the order they are published.
 CYCLE_TOPICS = ('joint_states', 'left_foot/wrench', 'right_foot/wrench', 'load_cells', 'cop',
                 'left_foot/cop', 'right_foot/cop', 'joint_commands',
                 'mock/truth/joint_states', 'mock/truth/cop', 'mock/truth/ground',
@@ -111,45 +125,65 @@ PUBLISHER_NODE = {'joint_states': 'hardware_bridge', 'left_foot/wrench': 'hardwa
                   'balance/state': 'balance', 'run_info': 'balance_suite'}
 
 
-class FrameSniffer:
-    """A third bus on each virtual channel of a rig, like candump: the last frames on it.
+class _NotStarted:
+    """The cycle's health before `start()` (run_standalone reads `loop.error`)."""
+
+    error = None
+
+
+class RecordEncoder:
+    """The CDR bytes of every 1 kHz topic of one period's record (the cycle process's).
 
     Args:
-        channels: the python-can virtual channels.
-        codec: decodes the frames (its own counters).
-        code_signals: the D/A code signals (a frame with one non-zero commands torque).
-        keep: frames kept.
+        joint_names: the bridge's joint order.
+        cell_names: the bridge's load cells.
     """
 
-    def __init__(self, channels: Sequence[str], codec: FrameCodec, code_signals: Sequence[str],
-                 keep: int = 64) -> None:
-        self.buses = [can.Bus(interface='virtual', channel=c, fd=True) for c in channels]
-        self.frames: collections.deque[can.Message] = collections.deque(maxlen=keep)
-        self.codec = codec
-        self.code_signals = frozenset(code_signals)
-        self.torque_frames = 0  # D/A command frames with a non-zero code seen
+    def __init__(self, joint_names: Sequence[str], cell_names: Sequence[str]) -> None:
+        n = len(joint_names)
+        self._js = JointStateEncoder(joint_names, n, n, n)
+        self._cmd = JointStateEncoder(joint_names, 0, 0, n)
+        self._truth_js = JointStateEncoder(joint_names, n, n, 0)
+        self._lw = WrenchStampedEncoder(LEFT_SOLE_FRAME)
+        self._rw = WrenchStampedEncoder(RIGHT_SOLE_FRAME)
+        self._cells = Float64MultiArrayEncoder(cell_names)
+        self._base = Vector3LikeEncoder(BASE_FRAME)
+        self._left = Vector3LikeEncoder(LEFT_SOLE_FRAME)
+        self._right = Vector3LikeEncoder(RIGHT_SOLE_FRAME)
 
-    def drain(self) -> None:
-        """Move what the buses received into `frames` (the latest kept)."""
-        for b in self.buses:
-            while (m := b.recv(timeout=0.0)) is not None:
-                self.frames.append(m)
-                d = self.codec.decode(m)
-                if d is not None and any(d.signals.get(k) for k in self.code_signals):
-                    self.torque_frames += 1
-
-    def close(self) -> None:
-        """Shut the buses down."""
-        for b in self.buses:
-            b.shutdown()
+    def messages(self, r: Any, truth: bool) -> list[tuple[str, bytes]]:
+        """(topic, CDR bytes) of record `r`, in `CYCLE_TOPICS` order."""
+        ns = stamp_ns_of(float(r['sample_stamp_s']))
+        cop, lcop, rcop = r['cop_m'].tolist(), r['left_cop_m'].tolist(), r['right_cop_m'].tolist()
+        data = [
+            self._js.encode(ns, r['joint_position_rad'].tolist(),
+                            r['joint_velocity_radps'].tolist(), r['joint_effort_nm'].tolist()),
+            self._lw.encode(ns, r['left_force_n'].tolist(), r['left_torque_nm'].tolist()),
+            self._rw.encode(ns, r['right_force_n'].tolist(), r['right_torque_nm'].tolist()),
+            self._cells.encode(r['load_cells_n'].tolist()),
+            self._base.encode(ns, *cop), self._left.encode(ns, *lcop),
+            self._right.encode(ns, *rcop),
+            self._cmd.encode(stamp_ns_of(float(r['command_stamp_s'])), (), (),
+                             r['command_effort_nm'].tolist())]
+        if truth:
+            b = self._base
+            data += [self._truth_js.encode(ns, r['truth_position_rad'].tolist(),
+                                           r['truth_velocity_radps'].tolist()),
+                     b.encode(ns, *r['truth_cop_m'].tolist(), 0.0),
+                     b.encode(ns, *r['truth_ground_rad'].tolist(), 0.0),
+                     b.encode(ns, *r['truth_push_n'].tolist())]
+        return list(zip(CYCLE_TOPICS, data, strict=False))
 
 
 class BalanceSuite(Node):
-    """The composed suite: node `balance_suite` plus hardware_bridge, cop_estimator, balance.
+    """The composed suite's face: node `balance_suite` plus hardware_bridge, cop_estimator, balance.
 
-    With `mock: true` the run is a lockstep scenario (biped_balance.lockstep.scenarios:
-    environment, faults, gains, hold time) played in real time: the mock, its calibration
-    of the bridge and the estimator's geometry are set up as the lockstep runner does.
+    The cycle runs in the cycle process `start()` launches (docs/processes.md); this
+    object holds the nodes, their parameters, services, publishers, the bag and
+    /diagnostics. With `mock: true` the run is a lockstep scenario
+    (biped_balance.lockstep.scenarios: environment, faults, gains, hold time) played in
+    real time: the mock, its calibration of the bridge and the estimator's geometry are set
+    up in the cycle process as the lockstep runner does.
 
     Args:
         context: the rclpy context.
@@ -168,7 +202,7 @@ class BalanceSuite(Node):
         rate_hz = declare(self, 'publish_rate_hz', 1000.0, 'rate of every 1 kHz topic '
                           '(decimated cycles)', 'Hz', 1.0, 1000.0)
         self.mock_enabled = declare(self, 'mock', False, 'simulate: the mock robot on a '
-                                    'private virtual bus in this process', read_only=True)
+                                    'private virtual bus in the cycle process', read_only=True)
         self.scenario = declare(self, 'scenario', 'pilot-slope', 'with mock: the lockstep '
                                 'scenario (pilot-slope, gc-vs-nogc, frontal-slope, push, ...; '
                                 'its first run)', read_only=True)
@@ -179,16 +213,18 @@ class BalanceSuite(Node):
             "the D/A write (their frames wait on the bus through the sleep, read at the next "
             "cycle's start, as the real boards' are) instead of just before the read",
             read_only=True)
-        self.realtime = declare_realtime(self)  # the cycle loop's keywords
-        self.handoff_capacity = declare(self, 'handoff_capacity', 256, 'hand-off queue '
-                                        'length (cycles)', '', 1, 100000, read_only=True)
+        self.realtime = declare_realtime(self)  # the cycle process's DeadlineLoop
+        self.handoff_capacity = declare(self, 'handoff_capacity', 4096, 'records the shared '
+                                        'ring from the cycle process holds (cycles the face '
+                                        'may fall behind before it loses records)', '', 2,
+                                        100000, read_only=True)
         self.bus_log = declare(self, 'bus_log', '', "test aid: with the mock, write the "
                                "last frames seen on the virtual bus at exit (JSON) ('' = off)",
                                read_only=True)
         self.switch_interval_us = declare(
-            self, 'gil_switch_interval_us', 5000.0, "Python's thread switch interval "
-            '(sys.setswitchinterval): how long another thread may hold the GIL before the '
-            'cycle thread gets it (Python default 5000)', 'µs', 10.0, 5000.0, read_only=True)
+            self, 'gil_switch_interval_us', 5000.0, "Python's thread switch interval of this "
+            '(the face\'s) process (sys.setswitchinterval; the cycle runs in its own process)',
+            'µs', 10.0, 5000.0, read_only=True)
         executor_kind(self)
         self.rate = RateGate(rate_hz, 0.001)  # the period once the layout is loaded
         self.add_on_set_parameters_callback(settable(self.rate, {'publish_rate_hz': 'rate_hz'}))
@@ -206,52 +242,57 @@ class BalanceSuite(Node):
         self.run_spec = run_spec
         self.mock_node = Node('mock_hardware', context=ctx) if run_spec is not None else None
 
-        # cores: the cycle of the parameters (defaults from the bridge file and the run)
+        # the cycle of the parameters (defaults from the bridge file and the run)
         self.command_timeout_s = declare(
             self.bridge_node, 'composed_command_timeout_s', 0.05, 'command age limit in '
             "composed mode (0 = the bridge file's command_timeout_s): the command comes from "
-            'this thread, so its age is the thread\'s own scheduling gap; the D/A board '
+            'the same cycle, so its age is that cycle\'s own scheduling gap; the D/A board '
             'watchdog guards a dead process', 's', 0.0, 1.0, read_only=True)
         bridge_params = declare_bridge(self.bridge_node)
-        defaults = core_defaults(load_bridge(bridge_params['config_file'], bridge_params[
-            'interface'], bridge_params['channel']), run_spec)
+        self.bridge_config = load_bridge(bridge_params['config_file'],
+                                         bridge_params['interface'], bridge_params['channel'])
+        defaults = core_defaults(self.bridge_config, run_spec)
         self.cycle_spec = suite_spec(
             bridge_params, run_spec,
             supervisor=declare_supervisor(self.balance_node, defaults.plane_params,
                                           defaults.laws, defaults.options),
             estimator=declare_estimator(self.cop_node, defaults.estimator),
             command_timeout_s=self.command_timeout_s, boards_after_write=self.mock_after_write)
-        self.cycle, self.rig = build_cycle(self.cycle_spec, clock=time.monotonic)
-        self.cycle.after_write = self._written
-        self.period_s = self.cycle.period_s
+        cfg = self.bridge_config
+        self.joint_names = tuple(cfg.joint_names)
+        self.process_spec = suite_process_spec(
+            self.cycle_spec, n_joints=len(self.joint_names), n_cells=len(cfg.cell_names),
+            realtime=self.realtime, bus_log=self.bus_log if run_spec is not None else '',
+            slots=self.handoff_capacity)
+        self.layout = RecordLayout(self.process_spec.layout().fields)
+        self.period_s = self.process_spec.period_s
+        self.rate.period_s = self.period_s
+        self._estimator_config = self.cycle_spec.estimator
 
-        # adapters
-        self.gate = CoreGate()
-        self.handoff = HandOff(self.handoff_capacity)
+        # the face
         from rosbags.typesys import Stores, get_typestore
 
         self.bag_types = rosbags_types(get_typestore(Stores.ROS2_JAZZY))
-        self.encode = _Messages(True, self.bag_types, self.bridge.joint_names,
-                                self.rig.config.cell_names)
+        self.encode = RecordEncoder(self.joint_names, cfg.cell_names)
         self.pubs = self._make_publishers()
         self._handles = {name: self.pubs[name].handle for name in CYCLE_TOPICS
                          if name in self.pubs}
         self.diagnostics = Diagnostics(self)
         self.bag: BagWriter | None = None
-        self.balance_node.add_on_set_parameters_callback(
-            gains_callback(self.gate, lambda: self.supervisor))
+        self.balance_node.add_on_set_parameters_callback(self._on_gain_parameters)
         self.cop_node.add_on_set_parameters_callback(self._on_estimator_parameters)
-        cycle = self.cycle
+        now = CoreGate()  # not attached: a Trigger callback asks the cycle at once
         self.bridge_node.create_service(Trigger, '~/tare', trigger(
-            self.gate, cycle.tare, 'tare started'))
+            now, lambda: self.ask('tare'), 'tare started'))
         self.bridge_node.create_service(Trigger, '~/reset', trigger(
-            self.gate, cycle.reset_bridge, 'reset requested'))
+            now, lambda: self.ask('reset_bridge'), 'reset requested'))
         self.balance_node.create_service(Trigger, '~/start', trigger(
-            self.gate, cycle.start, 'started'))
+            now, lambda: self.ask('start'), 'started'))
         self.balance_node.create_service(Trigger, '~/stop', trigger(
-            self.gate, self._stop, 'stopped: zero torque, latched until ~/reset'))
+            now, lambda: self.ask('stop', STOP_REASON),
+            'stopped: zero torque, latched until ~/reset'))
         self.balance_node.create_service(Trigger, '~/reset', trigger(
-            self.gate, cycle.reset, 'reset: INIT (HOLD once the inputs are valid)'))
+            now, lambda: self.ask('reset'), 'reset: INIT (HOLD once the inputs are valid)'))
         # Outside joint_commands are counted by a subscription made once another publisher
         # is on the graph (checked at 10 Hz): a standing one would take the suite's own
         # 1 kHz commands through the executor for nothing (5 % of a core measured here).
@@ -260,45 +301,26 @@ class BalanceSuite(Node):
         self.create_timer(0.1, self._watch_joint_commands)
         self.create_timer(1.0, self._publish_diagnostics)
 
-        # cycle state
-        self.latency = WindowStats()
+        # state of the face
+        self.process: CycleProcess | None = None
+        self.link: CycleLink | None = None
+        self.window = RecordWindow()
         self.outside_commands = 0
+        self.transitions: list[tuple[float, str, str]] = []
+        self.last_record: np.ndarray | None = None
+        self.hello: dict[str, Any] = {}
+        self.granted = ''
+        self.publish_errors = 0
+        self.last_publish_error = ''
+        self.records_published = 0
         self._own_stamps: collections.deque[int] = collections.deque(maxlen=OWN_STAMPS)
         self._own_set: set[int] = set()
-        self.rate.period_s = self.period_s
-        self._out: Any = None
-        self._cmd: Any = None
-        self._est: Any = None
-        self._published_transitions = 0
-        self._cell_positions = (self.rig.mock.physics.cell_positions_m
-                                if self.rig.mock is not None else ())
-        layout = self.rig.config.layout
-        self.sniffer = (FrameSniffer([self.rig.channel_of(b) for b in layout.buses],
-                                     FrameCodec(layout.codec.database,
-                                                layout.codec.message_names),
-                                     self.rig.config.dac_signals)
-                        if self.bus_log and self.rig.mock is not None else None)
-        self.loop = DeadlineLoop(self._cycle, self.period_s, name='suite-cycle',
-                                 **self.realtime,
-                                 before=lambda: self.cycle.open(time.monotonic()),
-                                 after=self._shutdown)
-        self.drainer = Drainer(self.handoff, self._publish, name='suite-publish')
-        self.bus_watch = BusWatch(self.get_logger(), self.rig.bus_labels())
-
-    @property
-    def bridge(self) -> Any:
-        """The cycle's BridgeCore."""
-        return self.cycle.bridge
-
-    @property
-    def supervisor(self) -> Any:
-        """The cycle's BalanceSupervisor."""
-        return self.cycle.supervisor
-
-    @property
-    def estimator(self) -> Any:
-        """The cycle's CopEstimator."""
-        return self.cycle.estimator
+        self._publishing = False
+        self._held_events: list[tuple[str, str, float]] = []
+        self._bag_queue: collections.deque[tuple[str, Any, int]] = collections.deque()
+        self._shutdown_report: dict[str, Any] | None = None
+        self._lost_reported = 0
+        self.bus_watch = BusWatch(self.get_logger(), {})
 
     def _make_publishers(self) -> dict[str, Any]:
         """A publisher per topic on the node that owns it (serialised bytes are published)."""
@@ -323,66 +345,116 @@ class BalanceSuite(Node):
         return [n for n in (self, self.bridge_node, self.cop_node, self.balance_node,
                             self.mock_node) if n is not None]
 
+    @property
+    def loop(self) -> Any:
+        """The cycle's health for run_standalone: `.error` once the cycle ended on its own."""
+        return self.link if self.link is not None else _NotStarted()
+
+    @property
+    def state(self) -> str:
+        """The supervisor's state of the newest record ('' before the first)."""
+        from balance_controller.cycle_record import SUPERVISOR_STATES
+
+        r = self.last_record
+        return '' if r is None else SUPERVISOR_STATES[int(r['supervisor_state'])]
+
+    @property
+    def cycle_pid(self) -> int:
+        """The cycle process's pid (0 before `start()`)."""
+        return self.process.pid if self.process is not None else 0
+
     # -- life cycle -----------------------------------------------------------------------
 
     def start(self) -> None:
-        """Publish run_info, start the publisher and the cycle threads."""
-        info = self.run_info()
+        """Start the cycle process; publish run_info, open the bag, read the records.
+
+        Raises:
+            RuntimeError: the cycle process did not start (its reason).
+        """
+        self.process = CycleProcess(self.process_spec).start()
+        self.link = CycleLink(self.process, self._on_records, self._on_event)
+        for kind, text, t_s in list(self.process.events):  # hello, ready, first transitions
+            self._on_event(kind, text, t_s)
+        self.process.events.clear()
+        snap = self.link.snapshot(timeout_s=10.0)
+        if isinstance(snap, str):
+            self.process.stop()
+            msg = f'the cycle process does not answer: {snap}'
+            raise RuntimeError(msg)
+        self.bus_watch.labels = dict(snap['bus_labels'])
+        self._watch_buses(snap)
+        info = self.run_info(snap)
         self.pubs['run_info'].publish(json_string(self.ros_types, info))
         if self.record_dir:
             self._open_bag(info)
         sys.setswitchinterval(self.switch_interval_us * 1e-6)
         freeze_heap()
-        self.gate.attached = True
-        self.drainer.start()
-        self.loop.start()
-        watch_buses(self.gate, self.bridge, self.bus_watch)
+        self._publishing = True
+        held, self._held_events = self._held_events, []
+        for event in held:
+            self._on_event(*event)
+        self.link.start_reader()
+        labels = self.hello.get('bus_labels', [])
         self.get_logger().info(
-            f'composed cycle at {1 / self.period_s:.0f} Hz ({self.loop.granted}); topics at '
-            f'{self.rate.rate_hz:.0f} Hz; buses '
-            f'{[self.rig.bus_label(b) for b in self.rig.config.layout.buses]}'
-            + (f'; mock robot in-process (scenario {self.scenario or "from file"}, boards '
-               f'{"after the D/A write" if self.mock_after_write else "before the read"})'
-               if self.rig.mock else ''))
+            f'composed cycle at {1 / self.period_s:.0f} Hz ({self.granted}) in process '
+            f'{self.process.pid} (no rclpy); topics at {self.rate.rate_hz:.0f} Hz; buses '
+            f'{labels}'
+            + (f'; mock robot in the cycle process (scenario {self.scenario or "from file"}, '
+               f'boards {"after the D/A write" if self.mock_after_write else "before the read"})'
+               if self.run_spec is not None else ''))
 
     def stop(self) -> None:
-        """Stop the cycle (the bridge's zero-torque shutdown cycles), publisher, buses."""
-        self.loop.stop()
-        self.gate.attached = False
-        self.drainer.stop()
+        """Stop the cycle process (its zero-torque shutdown cycles), then the face."""
+        if self.process is None:
+            return
+        link, process = self.link, self.process
+        link.stop_reader()
+        code = process.stop()
+        for kind, text, t_s in list(process.events):  # its last transitions, shutdown
+            self._on_event(kind, text, t_s)
+        process.events.clear()
+        self._drain_bag_queue()
         if self.bag is not None:
-            self._publish_transitions()
             self.bag.close()
             self.get_logger().info(f'bag written: {self.bag.path}')
-        self.cycle.close()
-        if self.sniffer is not None:
-            self.sniffer.drain()
-            self._write_bus_log()
-            self.sniffer.close()
-        self.get_logger().info(stopped_line(self.loop, self.bridge))
+            self.bag = None
+        rep = self._shutdown_report
+        if rep is None:
+            self.get_logger().error(
+                f'the cycle process ended (exit {code}) without its shutdown report: its '
+                'zero-torque shutdown is not confirmed (the D/A watchdog zeroes the outputs)')
+        else:
+            last = self.last_record
+            loop = SimpleNamespace(cycles=rep['cycles'],
+                                   overruns=int(last['overruns']) if last is not None else 0)
+            diag = SimpleNamespace(shutdown_frames_sent=rep['shutdown_frames_sent'],
+                                   shutdown_error=rep['shutdown_error'])
+            self.get_logger().info(stopped_line(loop, SimpleNamespace(diagnostics=lambda: diag)))
 
-    def run_info(self) -> dict[str, Any]:
+    def ask(self, name: str, args: Any = None) -> str | None:
+        """A request to the cycle; None = accepted, else the refusal's reason."""
+        if self.link is None:
+            return f'{name}: the cycle process is not running'
+        return self.link.request(name, args)
+
+    def run_info(self, snap: dict[str, Any]) -> dict[str, Any]:
         """The run description published once on run_info (and the bag's custom_data)."""
         spec = self.run_spec
-        laws = {p: {'law': str(self.supervisor.laws[p].kind.value)}
-                | {k: float(getattr(self.supervisor.laws[p], k))
+        sup = snap['supervisor']
+        laws = {p: {'law': str(sup['laws'][p].kind.value)}
+                | {k: float(getattr(sup['laws'][p], k))
                    for k in ('kd', 'kp', 'kf', 'pd_m', 'dalpha_rad')} for p in PLANES}
-        cfg = self.rig.config
+        cfg = self.bridge_config
         return {
             'mode': 'composed', 'scenario_run': spec.name if spec else '',
             'description': spec.description if spec else 'robot (no mock)',
             'package_version': package_version(), 'tick_s': self.period_s,
-            'laws': laws, 'hold_duration_s': self.supervisor.config.hold_duration_s,
+            'laws': laws, 'hold_duration_s': sup['config'].hold_duration_s,
             'environment': spec.mock_scenario() if spec else {},
             'faults': dict(spec.faults) if spec else {},
-            'model': {p: dataclasses.asdict(self.supervisor.config.params(p)) for p in PLANES},
-            'calibration': {
-                'joint_names': list(cfg.joint_names),
-                'encoder_zero_offset_rad': [e.zero_offset_rad for e in cfg.encoders],
-                'cell_names': list(cfg.cell_names),
-                'cell_offset_counts': list(cfg.load_cells.offset_counts),
-                'cell_newtons_per_count': list(cfg.load_cells.newtons_per_count)},
-            'bridge': {'source': cfg.source, 'command_timeout_s': cfg.command_timeout_s,
+            'model': {p: dataclasses.asdict(sup['config'].params(p)) for p in PLANES},
+            'calibration': snap['calibration'],
+            'bridge': {'source': cfg.source, 'command_timeout_s': snap['command_timeout_s'],
                        'buses': [f'{b.interface}/{b.channel}' for b in cfg.layout.buses]},
             'publish_rate_hz': self.rate.rate_hz,
         }
@@ -399,83 +471,65 @@ class BalanceSuite(Node):
         self.bag.write('run_info', json_string(self.bag_types, info),
                        stamp_ns_of(time.monotonic()))
 
-    # -- the cycle thread -----------------------------------------------------------------
+    # -- the reader thread: records and events of the cycle process ----------------------
 
-    def _cycle(self, now_s: float) -> None:
-        self.gate.run_pending()  # the requests that touch the cores, between two periods
-        self.cycle.step(now_s)  # -> _written after its D/A write
-
-    def _written(self, rec: CycleRecord) -> None:
-        """After the cycle's D/A write: latency, and the sample to the publisher thread."""
-        self.latency.add((time.monotonic() - rec.read_s) * 1e6)
-        self._out, self._est, self._cmd = rec.out, rec.est, rec.cmd
-        if self.rate.due(rec.now_s):
-            self.handoff.put((rec.out, rec.est, rec.cmd, self._truth(rec.now_s)))
-
-    def _truth(self, now_s: float) -> tuple | None:
-        """The mock's truth of this cycle as plain values (messages built off the cycle)."""
-        mock = self.rig.mock
-        if mock is None:
-            return None
-        ph = mock.physics
-        sc = mock.scenario
-        t = mock.time_s
-        return (ph.joint_angles_rad(), ph.joint_velocities_radps(), tuple(ph.cell_forces_n),
-                (sc.ground_roll(t), sc.ground_pitch(t)),
-                (sc.push_x(t), sc.push_y(t), sc.push_z(t)))
-
-    def _shutdown(self) -> None:
-        shutdown_cycles(self.bridge, self.period_s)
-
-    def _stop(self) -> None:
-        self.cycle.stop('estop requested (~/stop)', time.monotonic())
-
-    # -- publisher thread -----------------------------------------------------------------
-
-    def _publish(self, item: tuple) -> None:
-        """Serialise one cycle once (CDR bytes), publish every topic, append to the bag."""
-        if item[0] == 'diagnostics':
-            self.bag.write('/diagnostics', item[2], item[1])
-            return
-        out, est, cmd, truth = item
-        ns = stamp_ns_of(out.stamp_s)
-        enc = self.encode
-        items = [*zip(CYCLE_TOPICS, (*enc.bridge(ns, out), *enc.cop(ns, est),
-                                     enc.command(stamp_ns_of(cmd.stamp_s), cmd.effort_nm)),
-                      strict=False)]
-        if truth is not None:
-            q, v, forces, ground, push = truth
-            total = sum(forces)
-            pos = self._cell_positions
-            cop = ((sum(f * p[0] for f, p in zip(forces, pos, strict=True)) / total,
-                    sum(f * p[1] for f, p in zip(forces, pos, strict=True)) / total)
-                   if total > 1e-6 else (math.nan, math.nan))
-            items += zip(CYCLE_TOPICS[8:], enc.truth(ns, q, v, cop, ground, push),
-                         strict=True)
-        if self._remember_own:
-            self._remember(cmd.stamp_s)
-        # rclpy's Publisher.publish(bytes) is this plus type checks; kept: the handle's
-        # context, which holds off its destruction while in use
+    def _on_records(self, records: np.ndarray) -> None:
+        """A batch of records: statistics, then every due one published and bagged."""
+        self.window.add(records)
+        self.last_record = records[-1]
+        truth = self.run_spec is not None
         handles = self._handles
-        for name, data in items:
-            h = handles[name]
-            with h:
-                h.publish_raw(data)
-        if self.bag is not None:
-            self.bag.write_many(ns, items)
-        self._publish_transitions()
+        bag = self.bag
+        for r in records:
+            if not self.rate.due(int(r['t_start_ns']) * 1e-9):
+                continue
+            items = self.encode.messages(r, truth)
+            if self._remember_own:
+                self._remember(float(r['command_stamp_s']))
+            # rclpy's Publisher.publish(bytes) is this plus type checks; kept: the handle's
+            # context, which holds off its destruction while in use
+            try:
+                for name, data in items:
+                    h = handles[name]
+                    with h:
+                        h.publish_raw(data)
+            except Exception as exc:  # counted on /diagnostics; the next record is tried
+                self.publish_errors += 1
+                self.last_publish_error = f'{type(exc).__name__}: {exc}'
+            if bag is not None:
+                bag.write_many(stamp_ns_of(float(r['sample_stamp_s'])), items)
+            self.records_published += 1
+        self._drain_bag_queue()
 
-    def _publish_transitions(self) -> None:
-        tr = self.supervisor.transitions
-        while self._published_transitions < len(tr):
-            t, state, reason = tr[self._published_transitions]
-            obj = {'t': t, 'state': str(state), 'reason': reason}
+    def _drain_bag_queue(self) -> None:
+        q = self._bag_queue
+        while q:
+            topic, msg, ns = q.popleft()
+            if self.bag is not None:
+                self.bag.write(topic, msg, ns)
+
+    def _on_event(self, kind: str, text: str, _t_s: float) -> None:
+        """An event of the cycle process (reader thread; start and stop: the caller's)."""
+        if kind == 'transition' and not self._publishing:
+            self._held_events.append((kind, text, _t_s))
+        elif kind == 'transition':
+            obj = json.loads(text)
+            self.transitions.append((obj['t'], obj['state'], obj['reason']))
             self.pubs['balance/state'].publish(json_string(self.ros_types, obj))
-            log_transition(self.get_logger(), t, state, reason)
+            log_transition(self.get_logger(), obj['t'], obj['state'], obj['reason'])
             if self.bag is not None:
                 self.bag.write('balance/state', json_string(self.bag_types, obj),
                                stamp_ns_of(time.monotonic()))
-            self._published_transitions += 1
+        elif kind == 'hello':
+            self.hello = json.loads(text)
+        elif kind == 'ready':
+            self.granted = text.split(' ', 1)[1] if ' ' in text else text
+        elif kind == 'shutdown':
+            self._shutdown_report = json.loads(text)
+        elif kind == 'error':
+            self.get_logger().error(f'cycle process: {text}')
+        elif kind == 'stopped':
+            self.get_logger().info(f'cycle process stopped ({text})')
 
     def _remember(self, stamp_s: float) -> None:
         sec, nanosec = split_stamp(stamp_s)
@@ -501,7 +555,7 @@ class BalanceSuite(Node):
                                    'ignored and counted (composed mode)')
 
     def _on_joint_commands(self, data: bytes) -> None:
-        """Count joint_commands not published by this suite: they are ignored (DESIGN §6)."""
+        """Count joint_commands not published by this suite: they are ignored."""
         try:
             key = raw_stamp_ns(data)
         except Exception:  # a malformed message is an outside one too
@@ -511,87 +565,82 @@ class BalanceSuite(Node):
             if self.outside_commands in (1, 10, 100, 1000) or self.outside_commands % 10000 == 0:
                 self.get_logger().warning(
                     f'ignored {self.outside_commands} joint_commands from outside the process '
-                    '(composed mode: only the in-process balance core commands torque)')
+                    '(composed mode: only the balance core of the cycle commands torque)')
 
-    def _on_estimator_parameters(self, params: list) -> Any:
-        def apply() -> str | None:
-            reason, config = estimator_refusal(self.estimator.config, params)
-            if reason is None:
-                reason = self.cycle.set_estimator_config(config)
-            return reason
-
-        reason = self.gate.call(apply)
+    def _on_gain_parameters(self, params: list) -> Any:
+        """Gains: non-finite refused here, the rest answered by the cycle's supervisor."""
+        reason = finite_refusal(params)
+        if reason:
+            return refuse(reason)
+        changes = gain_changes(params)
+        if not changes:
+            return accept()
+        reason = self.ask('set_gains', changes)
         return refuse(reason) if reason else accept()
 
+    def _on_estimator_parameters(self, params: list) -> Any:
+        reason, config = estimator_refusal(self._estimator_config, params)
+        if reason is None and config is not self._estimator_config:
+            reason = self.ask('set_estimator_config', config)
+            if reason is None:
+                self._estimator_config = config
+        return refuse(reason) if reason else accept()
+
+    def _watch_buses(self, snap: dict[str, Any]) -> None:
+        d = snap['bridge']
+        self.bus_watch.update(d.buses_up, d.last_error)
+
     def _publish_diagnostics(self) -> None:
-        # The rings of the cycle's statistics are read here (lock-free readers: numpy
-        # percentiles, ~0.1 ms each); only the cores' snapshots run in the cycle thread.
-        # Between the steps the GIL is offered (sleep(0): 50-100 µs of wall time, the timer
-        # slack, no CPU): a cycle thread waking meanwhile starts at once instead of waiting
-        # for this thread's switch interval (5 ms). Not in the 1 kHz publisher: there the
-        # gap would push its work towards the next deadline.
-        timing = self._timing_values()
-        time.sleep(0)
-        try:
-            statuses = self.gate.call(lambda: self._statuses(timing))
-        except TimeoutError as exc:
-            statuses = [DiagnosticData(f'{self.get_fully_qualified_name()}: cycle', 2,
-                                       f'cycle thread not answering: {exc}')]
-        watch_buses(self.gate, self.bridge, self.bus_watch)
-        if self.sniffer is not None:
-            self.sniffer.drain()
+        if self.link is None:
+            return
+        snap = self.link.snapshot()
         now = time.monotonic()
-        time.sleep(0)
+        statuses = self._statuses(snap)
+        if not isinstance(snap, str):
+            self._watch_buses(snap)
         self.diagnostics.publish(now, statuses)
-        time.sleep(0)
-        if self.bag is not None:  # the publisher thread owns the bag: hand it over
-            msg = diagnostic_array(self.bag_types, now, statuses)
-            self.handoff.put(('diagnostics', stamp_ns_of(now), msg))
+        if self.bag is not None:  # the reader thread owns the bag: hand it over
+            self._bag_queue.append(('/diagnostics', diagnostic_array(self.bag_types, now,
+                                                                    statuses),
+                                    stamp_ns_of(now)))
 
-    def _timing_values(self) -> tuple[tuple[str, Any], ...]:
-        """The cycle's timing over the last window (any thread: the rings are lock-free)."""
-        _, lat_mean, lat_p99, lat_max = self.latency.summary()
-        time.sleep(0)  # offer the GIL to the cycle thread (see _publish_diagnostics)
-        return (*loop_values(self.loop), ('sample_to_command_mean_us', lat_mean),
-                ('sample_to_command_p99_us', lat_p99), ('sample_to_command_max_us', lat_max))
-
-    def _statuses(self, timing: tuple[tuple[str, Any], ...]) -> list[DiagnosticData]:
-        """Every status (runs in the cycle thread: the cores are not shared)."""
+    def _statuses(self, snap: dict[str, Any] | str) -> list[DiagnosticData]:
+        """Every status: the cycle's timing from the records, the cores' from the snapshot."""
+        lost = self.process.reader.lost if self.process.reader is not None else 0
+        timing = self.window.values(self.granted, lost)
         values = (*timing,
+                  ('cycle_pid', self.cycle_pid),
                   ('dac_write', 'same cycle (bus read -> D/A write of its command)'),
-                  ('handoff_dropped', self.handoff.dropped),
-                  ('handoff_queued', len(self.handoff)),
-                  ('publish_errors', self.drainer.errors),
-                  ('last_publish_error', self.drainer.last_error),
+                  ('publish_errors', self.publish_errors),
+                  ('last_publish_error', self.last_publish_error),
                   ('outside_joint_commands_ignored', self.outside_commands),
                   ('publish_rate_hz', self.rate.rate_hz),
                   ('executor', self.get_parameter('executor').value))
-        faults = () if self.loop.error is None else (f'cycle stopped: {self.loop.error}',)
-        warn = ('hand-off drops',) if self.handoff.dropped else ()
         ns = self.get_fully_qualified_name()
+        error = self.link.error if self.link is not None else None
+        faults = ((f'cycle stopped: {error}',) if error is not None
+                  else (f'cycle process not answering: {snap}',) if isinstance(snap, str)
+                  else ())
+        warn = ('face records lost',) if lost > self._lost_reported else ()
+        self._lost_reported = lost
         out = [DiagnosticData(f'{ns}: cycle', level_of(faults, warn),
                               faults[0] if faults else ('ok' if not warn else warn[0]),
-                              values=values),
-               bridge_status(f'{self.bridge_node.get_fully_qualified_name()}: bridge',
-                             self.bridge, self._out),
-               estimate_status(f'{self.cop_node.get_fully_qualified_name()}: cop', self._est),
-               supervisor_status(f'{self.balance_node.get_fully_qualified_name()}: balance',
-                                 self.supervisor, self._cmd)]
-        if self.rig.mock is not None:
+                              values=values)]
+        if isinstance(snap, str):
+            return out
+        bridge = SimpleNamespace(diagnostics=lambda: snap['bridge'], config=self.bridge_config)
+        sup = snap['supervisor']
+        out += [bridge_status(f'{self.bridge_node.get_fully_qualified_name()}: bridge',
+                              bridge, snap['out']),
+                estimate_status(f'{self.cop_node.get_fully_qualified_name()}: cop', snap['est']),
+                supervisor_status(f'{self.balance_node.get_fully_qualified_name()}: balance',
+                                  SimpleNamespace(**sup), snap['cmd'])]
+        if snap['mock'] is not None and self.mock_node is not None:
+            m = snap['mock']
             out.append(mock_status(f'{self.mock_node.get_fully_qualified_name()}: mock',
-                                   self.rig.mock))
+                                   SimpleNamespace(stats=m['stats'], time_s=m['time_s'],
+                                                   config=SimpleNamespace(faults=m['faults']))))
         return out
-
-    def _write_bus_log(self) -> None:
-        rows = []
-        for m in self.sniffer.frames:
-            decoded = self.sniffer.codec.decode(m)
-            name, signals = ((decoded.name, dict(decoded.signals)) if decoded is not None
-                             else ('?', {}))
-            rows.append({'t': m.timestamp, 'id': m.arbitration_id, 'name': name,
-                         'data': m.data.hex(), 'signals': signals})
-        Path(self.bus_log).write_text(json.dumps(
-            {'frames': rows, 'torque_frames_seen': self.sniffer.torque_frames}, indent=1))
 
 
 def main(args: Sequence[str] | None = None) -> int:
@@ -604,4 +653,3 @@ def main(args: Sequence[str] | None = None) -> int:
 
 if __name__ == '__main__':
     sys.exit(main())
-

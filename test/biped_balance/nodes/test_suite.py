@@ -1,14 +1,18 @@
 """balance_suite in-process with the mock on a virtual bus: topics, balance, parameters, services.
 
 One suite runs for the whole module on the pilot-slope scenario (the slope flattens at 6 s).
-Tests run in file order: what they change (gains, the e-stop) comes last.
+Tests run in file order: what they change (gains, the e-stop) comes last. The cycle runs
+in the suite's cycle process: what the tests know of the cores comes through the face
+(the newest record's state, the transitions, a snapshot of the cores).
 """
 
 from __future__ import annotations
 
 import itertools
 import math
+import os
 import time
+from pathlib import Path
 
 import pytest
 
@@ -31,6 +35,13 @@ PUBLISH_RATE_HZ = 250.0
 #: PC does not: the tests allow this much.
 TEST_STALL_S = 0.5
 FLATTEN_S = 11.0  # pilot-slope: flattened from 10 s within 1 s
+
+
+def laws(s):
+    """The gains of the supervisor the cycle process runs (a snapshot of its cores)."""
+    snap = s.link.snapshot()
+    assert isinstance(snap, dict), snap
+    return snap['supervisor']['laws']
 
 
 @pytest.fixture(scope='module')
@@ -88,7 +99,7 @@ def test_the_mock_balances_on_the_pilot_slope_and_the_cop_comes_back(suite):
     # HOLD 2 s, BALANCE on the slope, the slope flattens at 6 s (0.5 s ramp), then law (20)
     # brings the CoP back over the sole centre. Generous bounds, no timing asserted.
     assert probe.wait_for(lambda: time.monotonic() - s.t_start > FLATTEN_S + 6.0, 60.0)
-    assert s.supervisor.state.value == 'balance', s.supervisor.transitions
+    assert s.state == 'balance', s.transitions
     t_end = probe.since('cop', 0.0)
     recent = [read_point(m)[2][0] for m in t_end[-int(PUBLISH_RATE_HZ):]]  # the last ~1 s
     assert all(math.isfinite(x) for x in recent)
@@ -105,7 +116,7 @@ def test_diagnostics_report_the_cycle_the_bridge_and_the_supervisor(suite):
     assert probe.wait_for(lambda: probe.diagnostics(': balance', t0), 5.0)
     cycle = probe.diagnostics('balance_suite: cycle', t0)[-1]
     for key in ('period_mean_us', 'period_p99_us', 'period_max_us', 'overruns',
-                'sample_to_command_p99_us', 'handoff_dropped', 'scheduling'):
+                'sample_to_command_p99_us', 'face_records_lost', 'scheduling', 'cycle_pid'):
         assert key in cycle, key
     assert float(cycle['period_mean_us']) > 0.0  # a figure, not asserted (bench/ has them)
     balance = probe.diagnostics('/balance: balance', t0)[-1]
@@ -125,15 +136,15 @@ def test_joint_states_carry_the_torque_commanded_from_the_same_sample(suite):
     assert probe.wait_for(lambda: len(probe.since('joint_commands', t0)) >= 100, 10.0)
     sent = {time_s(m.header.stamp): read_joint_state(m).effort
             for m in probe.since('joint_states', t0)}
-    code_nm = [d.torque_per_code_nm for d in s.bridge.config.dacs]
-    limit_nm = [d.torque_limit_nm for d in s.bridge.config.dacs]
+    code_nm = [d.torque_per_code_nm for d in s.bridge_config.dacs]
+    limit_nm = [d.torque_limit_nm for d in s.bridge_config.dacs]
     pairs = 0
     for m in probe.since('joint_commands', t0):
         applied = sent.get(time_s(m.header.stamp))
         cmd = read_joint_state(m)
         if applied is None or not any(applied):
             continue
-        assert tuple(cmd.name) == tuple(s.bridge.joint_names)
+        assert tuple(cmd.name) == tuple(s.joint_names)
         for j, e in enumerate(cmd.effort):
             if abs(e) < limit_nm[j]:  # (beyond the limit the bridge saturates)
                 assert abs(applied[j] - e) <= code_nm[j], (j, applied[j], e)
@@ -141,22 +152,46 @@ def test_joint_states_carry_the_torque_commanded_from_the_same_sample(suite):
     assert pairs >= 50, pairs
 
 
+
+def test_the_cycle_runs_in_a_process_of_its_own_that_never_imported_rclpy(suite):
+    s, probe = suite
+    pid = s.cycle_pid
+    assert pid and pid != os.getpid() and s.process.alive
+    assert s.hello['pid'] == pid and s.hello['rclpy_imported'] is False  # at its start
+    snap = s.link.snapshot()
+    assert snap['pid'] == pid and snap['rclpy_modules'] == []  # now, while it runs
+    maps = Path(f'/proc/{pid}/maps').read_text()
+    assert 'rclpy' not in maps and 'librcl' not in maps and 'fastrtps' not in maps.lower()
+    own = Path(f'/proc/{os.getpid()}/maps').read_text()
+    assert 'rclpy' in own  # the face has it (the check above could fail)
+    t0 = time.monotonic()
+    assert probe.wait_for(lambda: probe.diagnostics('balance_suite: cycle', t0), 5.0)
+    assert int(probe.diagnostics('balance_suite: cycle', t0)[-1]['cycle_pid']) == pid
+
+
 def test_parameters_valid_gain_applies_bad_ones_are_refused_with_the_reason(suite):
     s, probe = suite
     [ok] = probe.set_parameters('/balance', {'sagittal.kf': 80.0})
     assert ok.successful, ok.reason
-    assert s.supervisor.laws['sagittal'].kf == 80.0  # in the core the cycle runs
+    assert laws(s)['sagittal'].kf == 80.0  # in the core the cycle process runs
     [nan] = probe.set_parameters('/balance', {'sagittal.kf': math.nan})
     assert not nan.successful and 'nan' in nan.reason  # rclpy's range check comes first
     [out_of_range] = probe.set_parameters('/balance', {'sagittal.kp': -1.0})
     assert not out_of_range.successful and out_of_range.reason
     [unstable] = probe.set_parameters('/balance', {'sagittal.kf': 500.0})
     assert not unstable.successful and 'unstable' in unstable.reason
-    assert s.supervisor.laws['sagittal'].kf == 80.0 and s.supervisor.laws['sagittal'].kp == 20.0
+    # the reason is the cycle's supervisor's own (the same text as a core of that config)
+    from balance_controller.supervisor import BalanceSupervisor
+
+    twin = BalanceSupervisor(s.cycle_spec.supervisor, s.joint_names)
+    assert twin.set_gains('sagittal', kf=80.0) is None
+    assert unstable.reason == twin.set_gains('sagittal', kf=500.0)
+    now = laws(s)
+    assert now['sagittal'].kf == 80.0 and now['sagittal'].kp == 20.0
     [ro] = probe.set_parameters('/balance', {'hold_duration_s': 1.0})
     assert not ro.successful  # read-only
     time.sleep(0.3)
-    assert s.supervisor.state.value == 'balance'
+    assert s.state == 'balance'
 
 
 def test_an_outside_joint_commands_publisher_moves_nothing(suite):
@@ -178,7 +213,7 @@ def test_an_outside_joint_commands_publisher_moves_nothing(suite):
     assert probe.wait_for(lambda: s.outside_commands - before >= 50, 5.0), s.outside_commands
     applied = [read_joint_state(m).effort for m in probe.since('joint_states', t0)]
     assert applied and all(list(e) != huge for e in applied)
-    assert s.supervisor.state.value == 'balance'
+    assert s.state == 'balance'
     probe.node.destroy_publisher(pub)
     t1 = time.monotonic()
     assert probe.wait_for(lambda: probe.diagnostics('balance_suite: cycle', t1), 5.0)
@@ -199,19 +234,18 @@ def test_stop_gives_zero_torque_at_once_latched_then_reset_restarts(suite):
     stop = probe.trigger('/balance/stop')
     assert stop.success, stop.message
     t0 = time.monotonic()
-    assert s.supervisor.state.value == 'estop'
+    assert probe.wait_for(lambda: s.state == 'estop', 5.0), s.transitions[-3:]
     time.sleep(0.5)
     for m in probe.since('joint_commands', t0):
         assert all(e == 0.0 for e in read_joint_state(m).effort)
     applied = [read_joint_state(m).effort for m in probe.since('joint_states', t0 + 0.05)]
     assert applied and all(all(e == 0.0 for e in eff) for eff in applied)
-    assert s.supervisor.state.value == 'estop', 'latched'
+    assert s.state == 'estop', 'latched'
     assert not probe.trigger('/balance/start').success
     states = [read_json_string(m) for m in probe.since('balance/state', t0 - 1.0)]
     assert states[-1]['state'] == 'estop' and 'stop' in states[-1]['reason']
     reset = probe.trigger('/balance/reset')
     assert reset.success, reset.message
-    assert probe.wait_for(lambda: s.supervisor.state.value == 'hold', 10.0), (
-        s.supervisor.transitions[-3:], s.bridge.latched_fault)
+    assert probe.wait_for(lambda: s.state == 'hold', 10.0), s.transitions[-3:]
     assert probe.wait_for(lambda: any(e != 0.0 for e in read_joint_state(
         probe.last('joint_states')).effort), 5.0), 'torque back after the reset'

@@ -44,14 +44,20 @@ def faulty_suite(ros_context, ros_probe_class, ros_spinning, request):
         s.stop()
 
 
+def fault_reason(s) -> str:
+    """The fault reason of the supervisor the cycle process runs (a snapshot of its cores)."""
+    snap = s.link.snapshot()
+    assert isinstance(snap, dict), snap
+    return snap['supervisor']['fault_reason']
+
+
 @pytest.mark.parametrize('faulty_suite', list(CASES), indirect=True)
 def test_fault_gives_fault_zero_torque_and_the_reason_on_diagnostics(faulty_suite):
     s, probe, kind = faulty_suite
-    assert probe.wait_for(lambda: s.supervisor.state.value == 'balance', 30.0), (
-        s.supervisor.transitions)
-    assert probe.wait_for(lambda: s.supervisor.state.value == 'fault', 30.0), (
-        s.supervisor.transitions)
-    assert kind in s.supervisor.fault_reason
+    assert probe.wait_for(lambda: s.state == 'balance', 30.0), s.transitions
+    assert probe.wait_for(lambda: s.state == 'fault', 30.0), s.transitions
+    assert kind in fault_reason(s)
+    assert kind in s.transitions[-1][2]  # balance/state's reason, from the cycle's event
     t_fault = time.monotonic()
     time.sleep(0.5)
     applied = [read_joint_state(m).effort for m in probe.since('joint_states', t_fault)]
@@ -64,49 +70,58 @@ def test_fault_gives_fault_zero_torque_and_the_reason_on_diagnostics(faulty_suit
     assert kind in bridge['faults'] + bridge['latched_fault']
 
 
-def test_an_exception_in_the_controller_still_ends_in_the_zero_torque_shutdown(
-        ros_context, ros_spinning):
-    """A controller that raises between receive and transmit stops the cycle cleanly.
-
-    The cycle finishes at zero torque, and the bridge's shutdown cycles still deliver
-    their zero frames (no receive is left awaiting its transmit).
-    """
+def suite_cycle(ros_context, **params):
+    """A suite's parameters, and the cycle its cycle process would run, in this process."""
     from rclpy.parameter import Parameter
 
+    from biped_balance.loop.process import SuiteCycle
     from biped_balance.nodes.suite import BalanceSuite
 
     s = BalanceSuite(context=ros_context, parameter_overrides=[
-        Parameter('mock', value=True), Parameter('publish_rate_hz', value=100.0)],
-        node_overrides={'hardware_bridge': [
-            Parameter('composed_command_timeout_s', value=0.5)]})
-    with ros_spinning(ros_context, s.nodes):
-        s.start()
-        time.sleep(0.3)
+        Parameter(k, value=v) for k, v in params.items()])
+    return s, SuiteCycle(**s.process_spec.kwargs)
+
+
+def destroy(s) -> None:
+    for n in s.nodes:
+        n.destroy_node()
+
+
+def test_an_exception_in_the_controller_still_ends_in_the_zero_torque_shutdown(ros_context):
+    """A controller that raises between receive and transmit stops the cycle cleanly.
+
+    The suite's cycle (built from the suite's spec, as its cycle process does) finishes
+    that period at zero torque, and the shutdown the host then runs still delivers the
+    bridge's zero frames (no receive is left awaiting its transmit).
+    """
+    s, sc = suite_cycle(ros_context, mock=True)
+    try:
+        sc.open(time.monotonic())
+        t0 = time.monotonic()
+        for k in range(300):
+            sc.step(t0 + k * sc.period_s)
 
         def broken(*_args):
             raise RuntimeError('controller bug (test)')
 
-        s.supervisor.update = broken
-        deadline = time.monotonic() + 10.0
-        while s.loop.error is None and time.monotonic() < deadline:
-            time.sleep(0.01)
-        s.stop()
-    assert isinstance(s.loop.error, RuntimeError) and s.loop.after_error is None
-    d = s.bridge.diagnostics()
-    assert d.shutdown_error == '' and d.shutdown_frames_sent >= (
-        s.rig.config.shutdown_zero_cycles)
+        sc.cycle.supervisor.update = broken
+        with pytest.raises(RuntimeError, match='controller bug'):
+            sc.step(t0 + 300 * sc.period_s)
+        sc.shutdown()
+        d = sc.cycle.bridge.diagnostics()
+        assert d.shutdown_error == '' and d.shutdown_frames_sent >= (
+            sc.rig.config.shutdown_zero_cycles)
+    finally:
+        sc.cycle.close()
+        destroy(s)
 
 
 def test_a_cycle_stamps_its_sample_at_the_bus_read_after_the_simulated_boards(ros_context):
     """sample_to_command is the PC's latency: the mock's own time is not part of it."""
-    from rclpy.parameter import Parameter
-
-    from biped_balance.nodes.suite import BalanceSuite
-
-    s = BalanceSuite(context=ros_context, parameter_overrides=[Parameter('mock', value=True)])
+    s, sc = suite_cycle(ros_context, mock=True)
     try:
-        s.bridge.open(time.monotonic())
-        mock_cycle = s.cycle.boards
+        sc.open(time.monotonic())
+        mock_cycle = sc.cycle.boards
         handed: list[float] = []
 
         def slow_boards(now_s: float) -> None:
@@ -114,29 +129,24 @@ def test_a_cycle_stamps_its_sample_at_the_bus_read_after_the_simulated_boards(ro
             mock_cycle(now_s)
             time.sleep(0.003)  # the boards take 3 ms (a slow simulation)
 
-        s.cycle.boards = slow_boards
+        sc.cycle.boards = slow_boards
         for _ in range(3):
-            s._cycle(time.monotonic())
+            sc.step(time.monotonic())
         # stamped at the read after the boards: their 3 ms are not in sample_to_command
-        assert s._out.stamp_s >= handed[-1] + 0.003
+        assert sc.cycle.last.out.stamp_s >= handed[-1] + 0.003
     finally:
-        s.rig.close()
-        for n in s.nodes:
-            n.destroy_node()
+        sc.cycle.close()
+        destroy(s)
 
 
 def test_mock_after_write_runs_the_boards_after_the_d_a_write_for_the_next_read(ros_context):
     """Robot order: read what the boards sent before, write, then the boards' next period."""
-    from rclpy.parameter import Parameter
-
-    from biped_balance.nodes.suite import BalanceSuite
-
-    s = BalanceSuite(context=ros_context, parameter_overrides=[
-        Parameter('mock', value=True), Parameter('mock_after_write', value=True)])
+    s, sc = suite_cycle(ros_context, mock=True, mock_after_write=True)
     try:
-        s.bridge.open(time.monotonic())
+        sc.open(time.monotonic())
         order: list[str] = []
-        mock_cycle, transmit = s.cycle.boards, s.bridge.transmit
+        cycle = sc.cycle
+        mock_cycle, transmit = cycle.boards, cycle.bridge.transmit
 
         def boards(now_s: float) -> None:
             order.append('boards')
@@ -146,27 +156,28 @@ def test_mock_after_write_runs_the_boards_after_the_d_a_write_for_the_next_read(
             order.append('write')
             return transmit()
 
-        s.cycle.boards, s.bridge.transmit = boards, write
+        cycle.boards, cycle.bridge.transmit = boards, write
         t0 = time.monotonic()
         for k in range(20):
-            s._cycle(t0 + k * s.period_s)
+            sc.step(t0 + k * sc.period_s)
         assert order[:4] == ['write', 'boards', 'write', 'boards']
-        assert s._out.stamp_s == t0 + 19 * s.period_s  # stamped at the cycle's start (read)
+        out = cycle.last.out
+        assert out.stamp_s == t0 + 19 * sc.period_s  # stamped at the cycle's start (read)
         # the boards ran one period ahead: this cycle's sample is the previous boards' run
-        assert s.rig.mock_origin_s + s.rig.mock.time_s == pytest.approx(
-            t0 + 20 * s.period_s, abs=1e-9)
-        assert s._out.sensors_valid, s._out.faults
+        assert sc.rig.mock_origin_s + sc.rig.mock.time_s == pytest.approx(
+            t0 + 20 * sc.period_s, abs=1e-9)
+        assert out.sensors_valid, out.faults
     finally:
-        s.rig.close()
-        for n in s.nodes:
-            n.destroy_node()
+        sc.cycle.close()
+        destroy(s)
 
 
-@pytest.mark.parametrize(('value', 'busy_wait_ns'), [(None, 0), (60.0, 60_000)])
-def test_busy_wait_parameter_reaches_the_cycle_loop(ros_context, value, busy_wait_ns):
-    """`busy_wait_us` (read-only) is the cycle loop's; the default sleeps all the way."""
+@pytest.mark.parametrize(('value', 'busy_wait_us'), [(None, 0.0), (60.0, 60.0)])
+def test_busy_wait_parameter_reaches_the_cycle_loop(ros_context, value, busy_wait_us):
+    """`busy_wait_us` (read-only) is the cycle process's loop's; the default sleeps all the way."""
     from rclpy.parameter import Parameter
 
+    from balance_controller.cycle_process import CycleProcess
     from biped_balance.nodes.suite import BalanceSuite
 
     overrides = [Parameter('mock', value=True)]
@@ -174,13 +185,18 @@ def test_busy_wait_parameter_reaches_the_cycle_loop(ros_context, value, busy_wai
         overrides.append(Parameter('busy_wait_us', value=value))
     s = BalanceSuite(context=ros_context, parameter_overrides=overrides)
     try:
-        assert s.loop.busy_wait_ns == busy_wait_ns
+        assert s.process_spec.busy_wait_us == busy_wait_us
         descriptor = s.describe_parameter('busy_wait_us')
         assert descriptor.read_only and '[µs]' in descriptor.description
+        if value is not None:  # what the cycle process's DeadlineLoop says it does
+            p = CycleProcess(s.process_spec).start()
+            try:
+                ready = next(e[1] for e in p.events if e[0] == 'ready')
+                assert 'busy-waits the last 60 us' in ready, ready
+            finally:
+                assert p.stop() == 0
     finally:
-        s.rig.close()
-        for n in s.nodes:
-            n.destroy_node()
+        destroy(s)
 
 
 def test_the_suites_cycle_spec_is_the_one_the_differential_test_builds(ros_context):
@@ -189,21 +205,18 @@ def test_the_suites_cycle_spec_is_the_one_the_differential_test_builds(ros_conte
     test/biped_balance/loop/test_differential.py builds the suite's cycle that way without
     rclpy; this ties it to what BalanceSuite really builds.
     """
-    from rclpy.parameter import Parameter
-
     from biped_balance.lockstep.scenarios import builtin_scenario
     from biped_balance.loop import core_defaults, load_bridge, suite_spec, supervisor_config_of
-    from biped_balance.nodes.suite import BalanceSuite
 
-    s = BalanceSuite(context=ros_context, parameter_overrides=[Parameter('mock', value=True)])
+    s, sc = suite_cycle(ros_context, mock=True)
     try:
         run = builtin_scenario('pilot-slope').runs[0]
         d = core_defaults(load_bridge(), run)
         params = {'config_file': 'hardware_bridge.yaml', 'interface': '', 'channel': ''}
         assert s.cycle_spec == suite_spec(params, run, supervisor=supervisor_config_of(d),
                                           estimator=d.estimator, command_timeout_s=0.05)
-        assert s.cycle.clock is not None  # real time: the read is stamped by the clock
+        assert s.process_spec.kwargs['spec'] == s.cycle_spec  # what the cycle process gets
+        assert sc.cycle.clock is not None  # real time: the read is stamped by the clock
     finally:
-        s.cycle.close()
-        for n in s.nodes:
-            n.destroy_node()
+        sc.cycle.close()
+        destroy(s)

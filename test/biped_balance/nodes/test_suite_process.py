@@ -1,0 +1,200 @@
+"""The suite's two processes: the cycle keeps balancing when its ROS face dies or hangs.
+
+The suite executable runs as a subprocess with the mock. Its cycle process is found by the
+pid it logs; its record ring is read here through /proc/<pid>/fd (the same memory file
+the face maps), so what the cycle did while the face was killed or stopped is seen from
+the cycle's own records.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from balance_controller.cycle_process import HOST_FIELDS
+from balance_controller.cycle_record import SUPERVISOR_STATES
+from balance_controller.ipc import RecordLayout, RingReader
+from biped_balance.loop.process import suite_fields
+
+REPO = Path(__file__).resolve().parents[3]
+RUNNING = {SUPERVISOR_STATES.index('hold'), SUPERVISOR_STATES.index('balance')}
+BALANCE = SUPERVISOR_STATES.index('balance')
+#: generous stall allowances of a loaded 2-core CI machine (see test_suite.py)
+STALL = ['-p', 'composed_command_timeout_s:=0.5', '-p', 'max_clock_step_s:=0.5']
+
+
+class Suite:
+    """The suite executable with the mock; its stderr in a file."""
+
+    def __init__(self, tmp_path: Path, params: list[str]) -> None:
+        env = dict(os.environ,
+                   PYTHONPATH=f'{REPO}{os.pathsep}{os.environ.get("PYTHONPATH", "")}')
+        self.err_path = tmp_path / 'stderr.txt'
+        self.bus_log = tmp_path / 'bus.json'
+        self._err = self.err_path.open('w')
+        cmd = [sys.executable, '-m', 'biped_balance.nodes.suite', '--ros-args', '-p',
+               'mock:=true', '-p', 'publish_rate_hz:=100.0', '-p', f'bus_log:={self.bus_log}',
+               *STALL, *params]
+        self.proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=self._err)
+        self.cycle_pid = 0
+
+    def text(self) -> str:
+        return self.err_path.read_text()
+
+    def wait_text(self, text: str, timeout_s: float = 60.0) -> None:
+        deadline = time.monotonic() + timeout_s
+        while text not in self.text():
+            assert time.monotonic() < deadline, f'{text!r} not logged:\n{self.text()}'
+            time.sleep(0.1)
+
+    def started(self) -> Suite:
+        self.wait_text('composed cycle at')
+        self.cycle_pid = int(re.search(r'cycle process (\d+):', self.text()).group(1))
+        assert self.cycle_pid != self.proc.pid
+        return self
+
+    def ring(self) -> RingReader:
+        """The cycle process's ring, opened through /proc (from its newest record on)."""
+        cmdline = Path(f'/proc/{self.cycle_pid}/cmdline').read_bytes().split(b'\0')
+        ring_fd = int(cmdline[cmdline.index(b'--ring-fd') + 1])
+        fd = os.open(f'/proc/{self.cycle_pid}/fd/{ring_fd}', os.O_RDWR)
+        try:
+            return RingReader(fd, RecordLayout((*HOST_FIELDS, *suite_fields(6, 8, True))))
+        finally:
+            os.close(fd)  # the mapping stays
+
+    def cycle_alive(self) -> bool:
+        try:
+            os.kill(self.cycle_pid, 0)
+        except ProcessLookupError:
+            return False
+        stat = Path(f'/proc/{self.cycle_pid}/stat').read_text()
+        return stat.rsplit(')', 1)[1].split()[0] != 'Z'
+
+    def close(self) -> None:
+        """End what is left of it (by pid)."""
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+        if self.cycle_pid and self.cycle_alive():
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(self.cycle_pid, signal.SIGKILL)
+        self._err.close()
+
+
+@pytest.fixture
+def suite_process(tmp_path):
+    made: list[Suite] = []
+
+    def start(*params: str) -> Suite:
+        s = Suite(tmp_path, list(params))
+        made.append(s)
+        return s.started()
+
+    yield start
+    for s in made:
+        s.close()
+
+
+def records_for(ring: RingReader, seconds: float):
+    """The records the cycle wrote over `seconds` (read every 0.1 s: none lost here)."""
+    import numpy as np
+
+    out = []
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        time.sleep(0.1)
+        out.append(ring.read())
+    return np.concatenate(out)
+
+
+def assert_balancing(recs) -> None:
+    assert recs.size > 100, recs.size
+    assert (recs['seq'][1:] > recs['seq'][:-1]).all()
+    states = set(recs['supervisor_state'].tolist())
+    assert states <= RUNNING, states
+    assert (recs['torque_enabled'] == 1).all() and (recs['fault_count'] == 0).all()
+    assert abs(recs['truth_position_rad'][-1]).max() < 0.5  # the mock robot stands
+
+
+def wait_balance(ring: RingReader, timeout_s: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        recs = ring.read()
+        if recs.size and int(recs['supervisor_state'][-1]) == BALANCE:
+            return
+        time.sleep(0.1)
+    pytest.fail('the cycle did not reach BALANCE')
+
+
+def test_sigkill_of_the_face_the_cycle_keeps_balancing_then_stops_with_zero_torque_on_sigterm(
+        suite_process):
+    s = suite_process()
+    ring = s.ring()
+    wait_balance(ring)
+    s.proc.send_signal(signal.SIGKILL)
+    s.proc.wait(timeout=10.0)
+    s.wait_text('is gone: the cycle keeps running', 10.0)  # it says so, with how to stop it
+    assert f'SIGINT or SIGTERM to pid {s.cycle_pid}' in s.text()
+    recs = records_for(ring, 3.0)
+    assert_balancing(recs)
+    assert recs['face_lost'][-1] == 1
+    assert int(recs['supervisor_state'][-1]) == BALANCE
+    os.kill(s.cycle_pid, signal.SIGTERM)
+    deadline = time.monotonic() + 30.0
+    while s.cycle_alive():
+        assert time.monotonic() < deadline, 'the cycle process did not stop on SIGTERM'
+        time.sleep(0.1)
+    assert 'stopped (SIGTERM) after' in s.text() and 'zero-torque shutdown done' in s.text()
+    bus = json.loads(s.bus_log.read_text())
+    last = bus['frames'][-10:]
+    assert all(f['name'] == 'DAC_COMMAND' for f in last), 'zero frames are the last'
+    for f in last:
+        codes = {k: v for k, v in f['signals'].items() if k not in ('DAC_STATUS', 'DAC_COUNTER')}
+        assert all(v == 0 for v in codes.values()) and f['signals']['DAC_STATUS'] == 0, f
+    ring.close()
+
+
+def test_sigstop_of_the_face_no_fault_the_robot_stays_up_lost_records_counted(
+        suite_process, ros_context, ros_probe_class, ros_spinning):
+    s = suite_process('-p', 'handoff_capacity:=256')  # a ring of 256 ms: a 3 s stop laps it
+    probe = ros_probe_class(ros_context)
+    with ros_spinning(ros_context, [probe.node]):
+        ring = s.ring()
+        wait_balance(ring)
+        t0 = time.monotonic()
+        assert probe.wait_for(lambda: probe.diagnostics('balance_suite: cycle', t0), 30.0)
+        s.proc.send_signal(signal.SIGSTOP)
+        try:
+            recs = records_for(ring, 3.0)  # the cycle's records while its face is stopped
+        finally:
+            s.proc.send_signal(signal.SIGCONT)
+        assert_balancing(recs)
+        assert recs['face_lost'][-1] == 0  # stopped is not gone
+        t1 = time.monotonic()
+
+        def lost() -> int:
+            d = probe.diagnostics('balance_suite: cycle', t1)
+            return int(d[-1]['face_records_lost']) if d else 0
+
+        assert probe.wait_for(lambda: lost() > 0, 30.0), probe.diagnostics(
+            'balance_suite: cycle', t1)
+        assert probe.wait_for(lambda: probe.diagnostics('/balance: balance', t1), 10.0)
+        assert probe.diagnostics('/balance: balance', t1)[-1]['state'] == 'balance'
+        states = [json.loads(m.data)['state'] for m in probe.since('balance/state', 0.0)]
+        assert states and 'fault' not in states and 'estop' not in states, states
+        assert_balancing(records_for(ring, 1.0))
+        ring.close()
+    s.proc.send_signal(signal.SIGINT)
+    assert s.proc.wait(timeout=30.0) == 0, s.text()
+    assert 'shutdown sent 10 zero-torque frames' in s.text()
+    assert 'balance state fault' not in s.text() and 'Traceback' not in s.text()

@@ -151,8 +151,6 @@ class SuiteCycle:
                                         FrameCodec(layout.codec.database,
                                                    layout.codec.message_names),
                                         self.rig.config.dac_signals)
-        self._sniffing = threading.Event()
-        self._sniff_thread: threading.Thread | None = None
         self.shutdown_done = False
 
     # -- the host's protocol ------------------------------------------------------------
@@ -165,17 +163,14 @@ class SuiteCycle:
                                                  for b in self.rig.config.layout.buses]}))
 
     def open(self, now_s: float) -> None:
-        """Open the buses (loop thread, before the first cycle); start the sniffer."""
+        """Open the buses (loop thread, before the first cycle)."""
         self.cycle.open(now_s)
-        if self.sniffer is not None:
-            self._sniffing.set()
-            self._sniff_thread = threading.Thread(target=self._sniff, name='bus-sniffer',
-                                                  daemon=True)
-            self._sniff_thread.start()
 
     def step(self, now_s: float) -> SuiteCycle:
         """One period of the cycle; self (its record is packed by `pack_record`)."""
         self.cycle.step(now_s)  # -> _written after its D/A write
+        if self.sniffer is not None:  # (in this thread: a second one would hold the GIL)
+            self.sniffer.drain()
         emit = self._emit
         tr = self.cycle.supervisor.transitions
         while self._sent_transitions < len(tr) and emit is not None:
@@ -218,9 +213,6 @@ class SuiteCycle:
             self.cycle.close()
             self.shutdown_done = True
             if self.sniffer is not None:
-                self._sniffing.clear()
-                if self._sniff_thread is not None:
-                    self._sniff_thread.join(2.0)
                 self.sniffer.drain()
                 self.sniffer.write(self.bus_log)
                 self.sniffer.close()
@@ -314,11 +306,6 @@ class SuiteCycle:
             if not self._emit('snapshot', f'{seq} {i} {len(chunks)} {chunk}'):
                 return 'snapshot: the event pipe is full (the face is not reading)'
         return None
-
-    def _sniff(self) -> None:
-        while self._sniffing.is_set():
-            self.sniffer.drain()
-            time.sleep(0.05)
 
 
 def pack_record(record: SuiteCycle, out: np.ndarray) -> None:

@@ -32,18 +32,39 @@ BALANCE = SUPERVISOR_STATES.index('balance')
 STALL = ['-p', 'composed_command_timeout_s:=0.5', '-p', 'max_clock_step_s:=0.5']
 
 
+def tolerant_bridge_file(tmp_path: Path) -> Path:
+    """The shipped bridge file without its counter-conflict fault (stalls of a loaded CI).
+
+    A stall of the cycle longer than `max_counter_gap` periods is one counter reject per
+    board; four in 16 cycles read as a second sender on the bus (a fault), which a CI
+    machine at load 8 on 2 cores does produce. What these tests judge is the face.
+    """
+    text = (REPO / 'config' / 'hardware_bridge.yaml').read_text()
+    text = text.replace('dbc_file: biped_io_fd.dbc',
+                        f'dbc_file: {REPO / "config" / "biped_io_fd.dbc"}')
+    for key, value in (('counter_conflict_rejects', 1000),
+                       ('counter_conflict_window_cycles', 1000)):
+        text, n = re.subn(rf'{key}: \d+', f'{key}: {value}', text)
+        assert n == 1, key
+    path = tmp_path / 'hardware_bridge.yaml'
+    path.write_text(text)
+    return path
+
+
 class Suite:
     """The suite executable with the mock; its stderr in a file."""
 
-    def __init__(self, tmp_path: Path, params: list[str]) -> None:
+    def __init__(self, tmp_path: Path, params: list[str], bus_log: bool) -> None:
         env = dict(os.environ,
                    PYTHONPATH=f'{REPO}{os.pathsep}{os.environ.get("PYTHONPATH", "")}')
         self.err_path = tmp_path / 'stderr.txt'
         self.bus_log = tmp_path / 'bus.json'
         self._err = self.err_path.open('w')
         cmd = [sys.executable, '-m', 'biped_balance.nodes.suite', '--ros-args', '-p',
-               'mock:=true', '-p', 'publish_rate_hz:=100.0', '-p', f'bus_log:={self.bus_log}',
-               *STALL, *params]
+               'mock:=true', '-p', 'publish_rate_hz:=100.0', *STALL, '-p',
+               f'config_file:={tolerant_bridge_file(tmp_path)}', *params]
+        if bus_log:
+            cmd += ['-p', f'bus_log:={self.bus_log}']
         self.proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=self._err)
         self.cycle_pid = 0
 
@@ -95,8 +116,8 @@ class Suite:
 def suite_process(tmp_path):
     made: list[Suite] = []
 
-    def start(*params: str) -> Suite:
-        s = Suite(tmp_path, list(params))
+    def start(*params: str, bus_log: bool = False) -> Suite:
+        s = Suite(tmp_path, list(params), bus_log)
         made.append(s)
         return s.started()
 
@@ -126,21 +147,24 @@ def assert_balancing(recs) -> None:
     assert abs(recs['truth_position_rad'][-1]).max() < 0.5  # the mock robot stands
 
 
-def wait_balance(ring: RingReader, timeout_s: float = 60.0) -> None:
+def wait_balance(s: Suite, ring: RingReader, timeout_s: float = 60.0) -> None:
     deadline = time.monotonic() + timeout_s
+    state = -1
     while time.monotonic() < deadline:
         recs = ring.read()
-        if recs.size and int(recs['supervisor_state'][-1]) == BALANCE:
-            return
+        if recs.size:
+            state = int(recs['supervisor_state'][-1])
+            if state == BALANCE:
+                return
         time.sleep(0.1)
-    pytest.fail('the cycle did not reach BALANCE')
+    pytest.fail(f'the cycle did not reach BALANCE (state {state}):\n{s.text()}')
 
 
 def test_sigkill_of_the_face_the_cycle_keeps_balancing_then_stops_with_zero_torque_on_sigterm(
         suite_process):
-    s = suite_process()
+    s = suite_process(bus_log=True)
     ring = s.ring()
-    wait_balance(ring)
+    wait_balance(s, ring)
     s.proc.send_signal(signal.SIGKILL)
     s.proc.wait(timeout=10.0)
     s.wait_text('is gone: the cycle keeps running', 10.0)  # it says so, with how to stop it
@@ -170,7 +194,7 @@ def test_sigstop_of_the_face_no_fault_the_robot_stays_up_lost_records_counted(
     probe = ros_probe_class(ros_context)
     with ros_spinning(ros_context, [probe.node]):
         ring = s.ring()
-        wait_balance(ring)
+        wait_balance(s, ring)
         t0 = time.monotonic()
         assert probe.wait_for(lambda: probe.diagnostics('balance_suite: cycle', t0), 30.0)
         s.proc.send_signal(signal.SIGSTOP)

@@ -339,7 +339,8 @@ class CycleProcess:
         spec: what the child runs.
         stderr: the child's stderr (None: the parent's, e.g. the terminal or the launch log).
         env: the child's environment (None: the parent's).
-        python: the interpreter.
+        python: the interpreter, or a command prefix that runs `-m module args` as it
+            would (e.g. a recording wrapper of bench/ros_loop.py).
 
     Attributes:
         reader: the ring's reader (after `start()`).
@@ -348,7 +349,8 @@ class CycleProcess:
     """
 
     def __init__(self, spec: ProcessSpec, *, stderr: Any = None,
-                 env: Mapping[str, str] | None = None, python: str = sys.executable) -> None:
+                 env: Mapping[str, str] | None = None,
+                 python: str | Sequence[str] = sys.executable) -> None:
         self.spec = spec
         self.layout = spec.layout()
         self.stderr = stderr
@@ -373,7 +375,8 @@ class CycleProcess:
         self.wakeup = Wakeup()
         req_r, req_w = os.pipe()
         evt_r, evt_w = os.pipe()
-        cmd = [self.python, '-m', 'balance_controller.cycle_process', '--ring-fd', str(ring_fd),
+        prefix = [self.python] if isinstance(self.python, str) else list(self.python)
+        cmd = [*prefix, '-m', 'balance_controller.cycle_process', '--ring-fd', str(ring_fd),
                '--wake-fd', str(self.wakeup.fd), '--req-fd', str(req_r), '--evt-fd', str(evt_w),
                '--parent-pid', str(os.getpid())]
         try:

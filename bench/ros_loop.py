@@ -588,7 +588,7 @@ def install_recorders() -> dict:
     """
     from array import array
 
-    from balance_controller.nodes import common
+    from balance_controller import realtime as common  # the class the nodes re-export
     from hardware_bridge.bridge import BridgeCore
 
     rec: dict = {'loops': {}, 'dac_t_ns': array('q'), 's2c_ns': array('q'), 'bad_stamps': [0]}
@@ -642,20 +642,67 @@ def install_recorders() -> dict:
     return rec
 
 
+def _write_stats(stats_file: str, rec: dict) -> None:
+    Path(stats_file).write_text(json.dumps({
+        'loops': {k: list(v) for k, v in rec['loops'].items()},
+        'dac_t_ns': list(rec['dac_t_ns']), 's2c_ns': list(rec['s2c_ns']),
+        'bad_stamps': rec['bad_stamps'][0]}))
+
+
 def recorded_main(stats_file: str, executable: str, args: list[str]) -> int:
-    """Run console script `executable` with `args`, recording; write stats_file at exit."""
+    """Run console script `executable` with `args`, recording; write stats_file at exit.
+
+    A cycle process it starts (`CycleProcess`: the composed suite's) runs recorded too
+    (`--record-child`); its figures are merged into stats_file at exit.
+    """
     import importlib
 
+    from balance_controller.cycle_process import CycleProcess
+
     rec = install_recorders()
+    child_file = f'{stats_file}.child'
+    cp_init = CycleProcess.__init__
+
+    def recorded_child(self, *a, **kw) -> None:
+        cp_init(self, *a, **kw)
+        self.python = [sys.executable, str(Path(__file__).resolve()), '--record-child',
+                       child_file, '--']
+
+    CycleProcess.__init__ = recorded_child
     module, func = console_scripts()[executable].split(':')
     sys.argv = [executable, *args]
     try:
         return getattr(importlib.import_module(module), func)()
     finally:
-        Path(stats_file).write_text(json.dumps({
-            'loops': {k: list(v) for k, v in rec['loops'].items()},
-            'dac_t_ns': list(rec['dac_t_ns']), 's2c_ns': list(rec['s2c_ns']),
-            'bad_stamps': rec['bad_stamps'][0]}))
+        child = Path(child_file)
+        if child.is_file():
+            data = json.loads(child.read_text())
+            for name, starts in data['loops'].items():
+                while name in rec['loops']:
+                    name += "'"
+                rec['loops'][name] = starts
+            rec['dac_t_ns'].extend(data['dac_t_ns'])
+            rec['s2c_ns'].extend(data['s2c_ns'])
+            rec['bad_stamps'][0] += data['bad_stamps']
+        _write_stats(stats_file, rec)
+
+
+def recorded_child_main(stats_file: str, args: list[str]) -> int:
+    """Run `-m module args` (a cycle process) recording, as `recorded_main` does."""
+    import runpy
+
+    if args[:1] != ['-m'] or len(args) < 2:
+        print(f'--record-child needs -m module ..., got {args}', file=sys.stderr)
+        return 2
+    rec = install_recorders()
+    sys.argv = [args[1], *args[2:]]
+    try:
+        runpy.run_module(args[1], run_name='__main__', alter_sys=True)
+    except SystemExit as exc:
+        return exc.code if isinstance(exc.code, int) else 1
+    finally:
+        _write_stats(stats_file, rec)
+    return 0
 
 
 # --- the benchmark --------------------------------------------------------------------------
@@ -779,6 +826,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ['--record']:
         return recorded_main(argv[1], argv[2], argv[3:])
+    if argv[:1] == ['--record-child'] and argv[2:3] == ['--']:
+        return recorded_child_main(argv[1], argv[3:])
     if argv[:1] == ['--sentinel'] and len(argv) == 3:
         return sentinel_main(float(argv[1]), argv[2])
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])

@@ -151,28 +151,43 @@ class RecordEncoder:
         self._left = Vector3LikeEncoder(LEFT_SOLE_FRAME)
         self._right = Vector3LikeEncoder(RIGHT_SOLE_FRAME)
 
-    def messages(self, r: Any, truth: bool) -> list[tuple[str, bytes]]:
-        """(topic, CDR bytes) of record `r`, in `CYCLE_TOPICS` order."""
-        ns = stamp_ns_of(float(r['sample_stamp_s']))
-        cop, lcop, rcop = r['cop_m'].tolist(), r['left_cop_m'].tolist(), r['right_cop_m'].tolist()
-        data = [
-            self._js.encode(ns, r['joint_position_rad'].tolist(),
-                            r['joint_velocity_radps'].tolist(), r['joint_effort_nm'].tolist()),
-            self._lw.encode(ns, r['left_force_n'].tolist(), r['left_torque_nm'].tolist()),
-            self._rw.encode(ns, r['right_force_n'].tolist(), r['right_torque_nm'].tolist()),
-            self._cells.encode(r['load_cells_n'].tolist()),
-            self._base.encode(ns, *cop), self._left.encode(ns, *lcop),
-            self._right.encode(ns, *rcop),
-            self._cmd.encode(stamp_ns_of(float(r['command_stamp_s'])), (), (),
-                             r['command_effort_nm'].tolist())]
-        if truth:
-            b = self._base
-            data += [self._truth_js.encode(ns, r['truth_position_rad'].tolist(),
-                                           r['truth_velocity_radps'].tolist()),
-                     b.encode(ns, *r['truth_cop_m'].tolist(), 0.0),
-                     b.encode(ns, *r['truth_ground_rad'].tolist(), 0.0),
-                     b.encode(ns, *r['truth_push_n'].tolist())]
-        return list(zip(CYCLE_TOPICS, data, strict=False))
+    def batch(self, recs: np.ndarray, truth: bool) -> list[tuple[int, list[tuple[str, bytes]]]]:
+        """(sample stamp ns, [(topic, CDR bytes)] in `CYCLE_TOPICS` order) of each record.
+
+        The fields are taken out of the batch column by column (one numpy call each), then
+        encoded record by record.
+        """
+        col = {name: recs[name].tolist() for name in self.FIELDS + (self.TRUTH if truth else ())}
+        out = []
+        for i, stamp in enumerate(col['sample_stamp_s']):
+            ns = stamp_ns_of(stamp)
+            cop, lcop, rcop = col['cop_m'][i], col['left_cop_m'][i], col['right_cop_m'][i]
+            data = [
+                self._js.encode(ns, col['joint_position_rad'][i], col['joint_velocity_radps'][i],
+                                col['joint_effort_nm'][i]),
+                self._lw.encode(ns, col['left_force_n'][i], col['left_torque_nm'][i]),
+                self._rw.encode(ns, col['right_force_n'][i], col['right_torque_nm'][i]),
+                self._cells.encode(col['load_cells_n'][i]),
+                self._base.encode(ns, *cop), self._left.encode(ns, *lcop),
+                self._right.encode(ns, *rcop),
+                self._cmd.encode(stamp_ns_of(col['command_stamp_s'][i]), (), (),
+                                 col['command_effort_nm'][i])]
+            if truth:
+                b = self._base
+                data += [self._truth_js.encode(ns, col['truth_position_rad'][i],
+                                               col['truth_velocity_radps'][i]),
+                         b.encode(ns, *col['truth_cop_m'][i], 0.0),
+                         b.encode(ns, *col['truth_ground_rad'][i], 0.0),
+                         b.encode(ns, *col['truth_push_n'][i])]
+            out.append((ns, list(zip(CYCLE_TOPICS, data, strict=False))))
+        return out
+
+    FIELDS = ('sample_stamp_s', 'joint_position_rad', 'joint_velocity_radps', 'joint_effort_nm',
+              'left_force_n', 'left_torque_nm', 'right_force_n', 'right_torque_nm',
+              'load_cells_n', 'cop_m', 'left_cop_m', 'right_cop_m', 'command_stamp_s',
+              'command_effort_nm')
+    TRUTH = ('truth_position_rad', 'truth_velocity_radps', 'truth_cop_m', 'truth_ground_rad',
+             'truth_push_n')
 
 
 class BalanceSuite(Node):
@@ -480,12 +495,17 @@ class BalanceSuite(Node):
         truth = self.run_spec is not None
         handles = self._handles
         bag = self.bag
-        for r in records:
-            if not self.rate.due(int(r['t_start_ns']) * 1e-9):
-                continue
-            items = self.encode.messages(r, truth)
-            if self._remember_own:
-                self._remember(float(r['command_stamp_s']))
+        due = self.rate.due
+        starts = records['t_start_ns'].tolist()
+        picked = records[[i for i, t in enumerate(starts) if due(t * 1e-9)]]
+        if not picked.size:
+            self._drain_bag_queue()
+            return
+        remember = self._remember_own
+        stamps = picked['command_stamp_s'].tolist()
+        for (ns, items), cmd_stamp in zip(self.encode.batch(picked, truth), stamps, strict=True):
+            if remember:
+                self._remember(cmd_stamp)
             # rclpy's Publisher.publish(bytes) is this plus type checks; kept: the handle's
             # context, which holds off its destruction while in use
             try:
@@ -497,7 +517,7 @@ class BalanceSuite(Node):
                 self.publish_errors += 1
                 self.last_publish_error = f'{type(exc).__name__}: {exc}'
             if bag is not None:
-                bag.write_many(stamp_ns_of(float(r['sample_stamp_s'])), items)
+                bag.write_many(ns, items)
             self.records_published += 1
         self._drain_bag_queue()
 

@@ -378,7 +378,8 @@ class CycleLink:
         on_event: called by the reader thread with each event (kind, text, t_s).
 
     Attributes:
-        error: why the cycle ended on its own (its error event, or its exit), else None.
+        error: why the cycle ended on its own (its error event, or its exit: a
+            RuntimeError), else None.
     """
 
     def __init__(self, process: CycleProcess,
@@ -388,7 +389,7 @@ class CycleLink:
         self.on_records = on_records
         self.on_event = on_event
         self.snapshots = SnapshotAssembler()
-        self.error: str | None = None
+        self.error: RuntimeError | None = None
         self.stopped = threading.Event()
         self._lock = threading.Lock()
         self._answered = threading.Condition(self._lock)
@@ -422,7 +423,7 @@ class CycleLink:
                 self.deliver()
                 code = p.returncode
                 if self.error is None and not self.stopped.is_set():
-                    self.error = f'the cycle process ended (exit {code})'
+                    self.error = RuntimeError(f'the cycle process ended (exit {code})')
                 break
 
     def deliver(self) -> None:
@@ -431,10 +432,7 @@ class CycleLink:
         if reader is None:
             return
         records = reader.read()
-        for kind, text, t_s in self._poll():
-            if kind == 'error':
-                self.error = text
-            self.on_event(kind, text, t_s)
+        self._poll_into_events()
         if records.size:
             self.on_records(records)
 
@@ -472,7 +470,7 @@ class CycleLink:
     def _poll_into_events(self) -> None:
         for kind, text, t_s in self._poll():
             if kind == 'error':
-                self.error = text
+                self.error = RuntimeError(text)
             self.on_event(kind, text, t_s)
 
     def snapshot(self, timeout_s: float = 2.0) -> dict[str, Any] | str:

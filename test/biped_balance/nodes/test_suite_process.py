@@ -222,3 +222,13 @@ def test_sigstop_of_the_face_no_fault_the_robot_stays_up_lost_records_counted(
     assert s.proc.wait(timeout=30.0) == 0, s.text()
     assert 'shutdown sent 10 zero-torque frames' in s.text()
     assert 'balance state fault' not in s.text() and 'Traceback' not in s.text()
+
+
+def test_a_cycle_process_that_dies_ends_the_suite_with_exit_1_and_the_reason(suite_process):
+    s = suite_process()
+    os.kill(s.cycle_pid, signal.SIGKILL)
+    assert s.proc.wait(timeout=30.0) == 1, s.text()
+    text = s.text()
+    assert 'error: cycle stopped: RuntimeError: the cycle process ended (exit -9)' in text, text
+    assert 'without its shutdown report' in text  # no zero-torque report: said, not invented
+    assert 'Traceback' not in text

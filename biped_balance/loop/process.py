@@ -376,6 +376,8 @@ class CycleLink:
         process: the started cycle process.
         on_records: called by the reader thread with each batch (numpy records).
         on_event: called by the reader thread with each event (kind, text, t_s).
+        on_end: called by the reader thread with the exit code when the child ended
+            without `stop_reader` (e.g. a Ctrl-C reached it first); None: nothing.
 
     Attributes:
         error: why the cycle ended on its own (its error event, or its exit: a
@@ -384,8 +386,10 @@ class CycleLink:
 
     def __init__(self, process: CycleProcess,
                  on_records: Callable[[np.ndarray], object],
-                 on_event: Callable[[str, str, float], object]) -> None:
+                 on_event: Callable[[str, str, float], object],
+                 on_end: Callable[[int | None], object] | None = None) -> None:
         self.process = process
+        self.on_end = on_end
         self.on_records = on_records
         self.on_event = on_event
         self.snapshots = SnapshotAssembler()
@@ -422,8 +426,11 @@ class CycleLink:
             if not p.alive:
                 self.deliver()
                 code = p.returncode
-                if self.error is None and not self.stopped.is_set():
-                    self.error = RuntimeError(f'the cycle process ended (exit {code})')
+                if not self.stopped.is_set():
+                    if self.error is None and code != 0:
+                        self.error = RuntimeError(f'the cycle process ended (exit {code})')
+                    if self.on_end is not None:
+                        self.on_end(code)
                 break
 
     def deliver(self) -> None:

@@ -25,6 +25,8 @@ from __future__ import annotations
 import collections
 import dataclasses
 import json
+import os
+import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -387,7 +389,7 @@ class BalanceSuite(Node):
             RuntimeError: the cycle process did not start (its reason).
         """
         self.process = CycleProcess(self.process_spec).start()
-        self.link = CycleLink(self.process, self._on_records, self._on_event)
+        self.link = CycleLink(self.process, self._on_records, self._on_event, self._on_end)
         for kind, text, t_s in list(self.process.events):  # hello, ready, first transitions
             self._on_event(kind, text, t_s)
         self.process.events.clear()
@@ -550,6 +552,20 @@ class BalanceSuite(Node):
             self.get_logger().error(f'cycle process: {text}')
         elif kind == 'stopped':
             self.get_logger().info(f'cycle process stopped ({text})')
+
+    def _on_end(self, code: int | None) -> None:
+        """The cycle process ended by itself (reader thread).
+
+        Exit 0 is an orderly stop (SIGINT / SIGTERM reached it first, e.g. Ctrl-C, which the
+        face gets too): the face stops as on its own signal. Anything else is an error
+        (`link.error`: run_standalone exits 1 with it).
+        """
+        handled = signal.getsignal(signal.SIGINT) not in (signal.default_int_handler,
+                                                            signal.SIG_DFL, None)
+        if code == 0 and handled:  # (a handler that stops: run_standalone's, not Python's)
+            self.get_logger().info('the cycle process stopped (zero-torque shutdown done): '
+                                   'stopping the face')
+            os.kill(os.getpid(), signal.SIGINT)  # run_standalone's orderly stop, exit 0
 
     def _remember(self, stamp_s: float) -> None:
         sec, nanosec = split_stamp(stamp_s)

@@ -65,7 +65,9 @@ class Suite:
                f'config_file:={tolerant_bridge_file(tmp_path)}', *params]
         if bus_log:
             cmd += ['-p', f'bus_log:={self.bus_log}']
-        self.proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=self._err)
+        # a session of its own: a Ctrl-C (SIGINT to the process group) can be sent to it
+        self.proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=self._err,
+                                     start_new_session=True)
         self.cycle_pid = 0
 
     def text(self) -> str:
@@ -232,3 +234,18 @@ def test_a_cycle_process_that_dies_ends_the_suite_with_exit_1_and_the_reason(sui
     assert 'error: cycle stopped: RuntimeError: the cycle process ended (exit -9)' in text, text
     assert 'without its shutdown report' in text  # no zero-torque report: said, not invented
     assert 'Traceback' not in text
+
+
+def test_ctrl_c_reaches_both_processes_exit_0_zero_torque_frames_last(suite_process):
+    """A terminal's Ctrl-C: SIGINT to the process group, face and cycle process both get it."""
+    s = suite_process(bus_log=True)
+    ring = s.ring()
+    wait_balance(s, ring)
+    ring.close()
+    os.killpg(s.proc.pid, signal.SIGINT)
+    assert s.proc.wait(timeout=30.0) == 0, s.text()
+    text = s.text()
+    assert 'stopped (SIGINT) after' in text and 'shutdown sent 10 zero-torque frames' in text
+    assert 'Traceback' not in text and 'error:' not in text, text
+    last = json.loads(s.bus_log.read_text())['frames'][-10:]
+    assert all(f['name'] == 'DAC_COMMAND' and f['signals']['DAC_STATUS'] == 0 for f in last)

@@ -45,7 +45,7 @@ def laws(s):
 
 
 @pytest.fixture(scope='module')
-def suite(module_ros_context, ros_probe_class, ros_spinning):
+def suite(module_ros_context, ros_probe_class, ros_spinning, tolerant_bridge):
     from rclpy.parameter import Parameter
 
     from biped_balance.nodes.suite import BalanceSuite
@@ -53,7 +53,8 @@ def suite(module_ros_context, ros_probe_class, ros_spinning):
     s = BalanceSuite(context=module_ros_context, parameter_overrides=[
         Parameter('mock', value=True), Parameter('scenario', value='pilot-slope'),
         Parameter('publish_rate_hz', value=PUBLISH_RATE_HZ)], node_overrides={
-            'hardware_bridge': [Parameter('composed_command_timeout_s', value=TEST_STALL_S)],
+            'hardware_bridge': [Parameter('composed_command_timeout_s', value=TEST_STALL_S),
+                                Parameter('config_file', value=str(tolerant_bridge))],
             'balance': [Parameter('max_clock_step_s', value=TEST_STALL_S)]})
     probe = ros_probe_class(module_ros_context)
     with ros_spinning(module_ros_context, [*s.nodes, probe.node]):

@@ -3,7 +3,8 @@
 The suite executable runs as a subprocess with the mock. Its cycle process is found by the
 pid it logs; its record ring is read here through /proc/<pid>/fd (the same memory file
 the face maps), so what the cycle did while the face was killed or stopped is seen from
-the cycle's own records.
+the cycle's own records. The bridge file has no counter-conflict fault (conftest.py: what a
+loaded CI machine's stalls trigger is not what these tests judge).
 """
 
 from __future__ import annotations
@@ -32,29 +33,11 @@ BALANCE = SUPERVISOR_STATES.index('balance')
 STALL = ['-p', 'composed_command_timeout_s:=0.5', '-p', 'max_clock_step_s:=0.5']
 
 
-def tolerant_bridge_file(tmp_path: Path) -> Path:
-    """The shipped bridge file without its counter-conflict fault (stalls of a loaded CI).
-
-    A stall of the cycle longer than `max_counter_gap` periods is one counter reject per
-    board; four in 16 cycles read as a second sender on the bus (a fault), which a CI
-    machine at load 8 on 2 cores does produce. What these tests judge is the face.
-    """
-    text = (REPO / 'config' / 'hardware_bridge.yaml').read_text()
-    text = text.replace('dbc_file: biped_io_fd.dbc',
-                        f'dbc_file: {REPO / "config" / "biped_io_fd.dbc"}')
-    for key, value in (('counter_conflict_rejects', 1000),
-                       ('counter_conflict_window_cycles', 1000)):
-        text, n = re.subn(rf'{key}: \d+', f'{key}: {value}', text)
-        assert n == 1, key
-    path = tmp_path / 'hardware_bridge.yaml'
-    path.write_text(text)
-    return path
-
-
 class Suite:
     """The suite executable with the mock; its stderr in a file."""
 
-    def __init__(self, tmp_path: Path, params: list[str], bus_log: bool) -> None:
+    def __init__(self, tmp_path: Path, params: list[str], bus_log: bool,
+                 bridge_file: Path) -> None:
         env = dict(os.environ,
                    PYTHONPATH=f'{REPO}{os.pathsep}{os.environ.get("PYTHONPATH", "")}')
         self.err_path = tmp_path / 'stderr.txt'
@@ -62,7 +45,7 @@ class Suite:
         self._err = self.err_path.open('w')
         cmd = [sys.executable, '-m', 'biped_balance.nodes.suite', '--ros-args', '-p',
                'mock:=true', '-p', 'publish_rate_hz:=100.0', *STALL, '-p',
-               f'config_file:={tolerant_bridge_file(tmp_path)}', *params]
+               f'config_file:={bridge_file}', *params]
         if bus_log:
             cmd += ['-p', f'bus_log:={self.bus_log}']
         # a session of its own: a Ctrl-C (SIGINT to the process group) can be sent to it
@@ -115,11 +98,11 @@ class Suite:
 
 
 @pytest.fixture
-def suite_process(tmp_path):
+def suite_process(tmp_path, tolerant_bridge):
     made: list[Suite] = []
 
     def start(*params: str, bus_log: bool = False) -> Suite:
-        s = Suite(tmp_path, list(params), bus_log)
+        s = Suite(tmp_path, list(params), bus_log, tolerant_bridge)
         made.append(s)
         return s.started()
 

@@ -601,7 +601,9 @@ def run_standalone(make_nodes: Callable[..., Any], args: Sequence[str]) -> int:
         args: the command line (sys.argv).
 
     Returns:
-        The exit code: 0 after a signal, 1 when start-up failed (reason on stderr).
+        The exit code: 0 after a signal; 2 when a parameter or configuration is refused at
+        start (bad input, as the `biped-balance` command exits); 1 when start-up failed
+        otherwise or the cycle stopped (the reason on stderr, one line).
     """
     import faulthandler
     import sys
@@ -626,10 +628,13 @@ def run_standalone(make_nodes: Callable[..., Any], args: Sequence[str]) -> int:
                 if any(getattr(getattr(n, 'loop', None), 'error', None) for n in nodes):
                     code = 1
                     break
-        except (ValueError, OSError, RuntimeError, ParameterException,
-                NameValidationException) as exc:  # ConfigError is a ValueError; a -p of
-            # the wrong type (`-p gil_switch_interval_us:=500` for a double) is a
+        except (ValueError, ParameterException, NameValidationException) as exc:
+            # bad input: ConfigError is a ValueError (an unknown scenario too); a -p of the
+            # wrong type (`-p gil_switch_interval_us:=500` for a double) is a
             # ParameterException
+            print(f'error: {exc}', file=sys.stderr)
+            code = 2
+        except (OSError, RuntimeError) as exc:
             print(f'error: {exc}', file=sys.stderr)
             code = 1
         finally:

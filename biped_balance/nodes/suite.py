@@ -472,7 +472,8 @@ class BalanceSuite(Node):
             'model': {p: dataclasses.asdict(sup['config'].params(p)) for p in PLANES},
             'calibration': snap['calibration'],
             'bridge': {'source': cfg.source, 'command_timeout_s': snap['command_timeout_s'],
-                       'buses': [f'{b.interface}/{b.channel}' for b in cfg.layout.buses]},
+                       # as opened: 'virtual/<private channel>' with the mock
+                       'buses': list(snap['bus_labels'].values())},
             'publish_rate_hz': self.rate.rate_hz,
         }
 

@@ -32,6 +32,9 @@ def test_record_dir_writes_a_bag_with_the_topics_and_the_run_info(ros_context, r
     summary = bag_summary(bag)
     run_info = json.loads(summary['custom_data']['biped_balance.run_info'])
     assert run_info['scenario_run'] == 'pilot-slope'
+    # the buses as the run opened them: the mock's private virtual bus, not the file's can0
+    assert run_info['bridge']['buses'] and all(
+        b.startswith('virtual/biped-rig') for b in run_info['bridge']['buses']), run_info
     msgs = list(read_messages(bag))
     topics = {m[0] for m in msgs}
     for name in ('/joint_states', '/left_foot/wrench', '/load_cells', '/cop',

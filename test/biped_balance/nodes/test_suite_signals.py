@@ -88,12 +88,25 @@ def test_a_bus_that_cannot_be_opened_is_logged_at_start_not_only_at_exit(tmp_pat
     assert code == 0 and 'Traceback' not in stderr
 
 
-def test_a_parameter_of_the_wrong_type_is_one_error_line_and_exit_1():
+def test_a_parameter_of_the_wrong_type_is_one_error_line_and_exit_2():
     env = dict(os.environ, PYTHONPATH=f'{REPO}{os.pathsep}{os.environ.get("PYTHONPATH", "")}')
     cmd = [sys.executable, '-m', 'biped_balance.nodes.suite', '--ros-args',
            '-p', 'mock:=true', '-p', 'gil_switch_interval_us:=500']  # an integer for a double
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=60.0,
                           check=False)
-    assert proc.returncode == 1, proc.stderr
+    assert proc.returncode == 2, proc.stderr
     assert 'Traceback' not in proc.stderr, proc.stderr
     assert "error: Trying to set parameter 'gil_switch_interval_us' to '500'" in proc.stderr
+
+
+def test_an_unknown_scenario_is_one_error_line_naming_the_closest_and_exit_2():
+    """Bad input exits 2, as the biped-balance command's does."""
+    env = dict(os.environ, PYTHONPATH=f'{REPO}{os.pathsep}{os.environ.get("PYTHONPATH", "")}')
+    cmd = [sys.executable, '-m', 'biped_balance.nodes.suite', '--ros-args',
+           '-p', 'mock:=true', '-p', 'scenario:=pilot-slop']
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=60.0,
+                          check=False)
+    assert proc.returncode == 2, proc.stderr
+    assert 'Traceback' not in proc.stderr, proc.stderr
+    assert "error: unknown scenario 'pilot-slop'" in proc.stderr, proc.stderr
+    assert 'pilot-slope' in proc.stderr

@@ -32,6 +32,7 @@ from balance_controller.messages import (
 from balance_controller.model import PlaneParams
 from balance_controller.nodes.common import (
     CONTROL_QOS,
+    STATE_LEASE_S,  # noqa: F401 (re-exported: the state topics' contract)
     CoreGate,
     Diagnostics,
     accept,
@@ -43,6 +44,7 @@ from balance_controller.nodes.common import (
     log_transition,
     refuse,
     shipped_config,
+    state_qos,
 )
 from balance_controller.nodes.cop_estimator_node import declare_estimator
 from balance_controller.supervisor import (
@@ -167,34 +169,6 @@ def gains_callback(gate: CoreGate, supervisor: Callable[[], BalanceSupervisor]
         return refuse(reason) if reason else accept()
 
     return callback
-
-
-#: Lease of the liveliness balance/state and hardware_bridge/state offer, s: a monitor
-#: subscribing with `SubscriptionEventCallbacks(liveliness=...)` sees the publisher's
-#: alive_count drop to 0 at most this long after its process died (SIGKILL included).
-STATE_LEASE_S = 1.0
-
-
-def state_qos() -> Any:
-    """QoS of the state topics: latched (TRANSIENT_LOCAL, RELIABLE, last 20) and alive.
-
-    Liveliness AUTOMATIC with a lease of `STATE_LEASE_S`: the middleware asserts it while
-    the process runs. A subscriber with the default QoS (no lease) is still compatible.
-    """
-    from rclpy.duration import Duration
-    from rclpy.qos import (
-        DurabilityPolicy,
-        HistoryPolicy,
-        LivelinessPolicy,
-        QoSProfile,
-        ReliabilityPolicy,
-    )
-
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20,
-                      reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                      liveliness=LivelinessPolicy.AUTOMATIC,
-                      liveliness_lease_duration=Duration(seconds=STATE_LEASE_S))
 
 
 def bridge_fault(state: Any) -> str:

@@ -21,10 +21,17 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
+from rclpy.duration import Duration
 from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    LivelinessPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
 from rclpy.signals import SignalHandlerOptions
 
 from balance_controller.config_files import shipped_config
@@ -64,6 +71,26 @@ CONTROL_QOS: Final = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 LATCHED_QOS: Final = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20,
                                 reliability=ReliabilityPolicy.RELIABLE,
                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+#: Lease of the liveliness the state topics (balance/state, hardware_bridge/state) offer, s:
+#: a monitor subscribing with `SubscriptionEventCallbacks(liveliness=...)` and a finite
+#: lease sees the publisher's alive_count drop to 0 at most this long after its process
+#: died (SIGKILL included).
+STATE_LEASE_S: Final = 1.0
+
+
+def state_qos() -> QoSProfile:
+    """QoS of the state topics: latched (TRANSIENT_LOCAL, RELIABLE, last 20) and alive.
+
+    Liveliness AUTOMATIC with a lease of `STATE_LEASE_S`: the middleware asserts it while
+    the process runs. A subscriber with the default QoS (no lease) is still compatible.
+    """
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                      liveliness=LivelinessPolicy.AUTOMATIC,
+                      liveliness_lease_duration=Duration(seconds=STATE_LEASE_S))
+
 
 #: Executors the nodes accept for their `executor` parameter.
 EXECUTORS: Final = ('events', 'single')
@@ -501,14 +528,18 @@ class RateGate:
 
 
 def create_publishers(node: Node, names: Sequence[str]) -> dict[str, Any]:
-    """A publisher per topic of the table on `node` (latched QoS for on-change topics)."""
+    """A publisher per topic of the table on `node` (latched QoS for on-change topics).
+
+    balance/state also offers liveliness (`state_qos`), in every mode.
+    """
     types = ros_types()
     pubs = {}
     for name in names:
         spec = TOPIC_BY_NAME[name]
         cls = getattr(types, spec.msgtype.rsplit('/', 1)[1])
-        pubs[name] = node.create_publisher(cls, name, LATCHED_QOS if spec.rate_hz == 0.0
-                                           else SENSOR_QOS)
+        qos = (SENSOR_QOS if spec.rate_hz != 0.0 else
+               state_qos() if name == 'balance/state' else LATCHED_QOS)
+        pubs[name] = node.create_publisher(cls, name, qos)
     return pubs
 
 

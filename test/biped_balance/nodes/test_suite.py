@@ -284,3 +284,20 @@ def test_stop_gives_zero_torque_at_once_latched_then_reset_restarts(suite):
     assert probe.wait_for(lambda: s.state == 'hold', 10.0), s.transitions[-3:]
     assert probe.wait_for(lambda: any(e != 0.0 for e in read_joint_state(
         probe.last('joint_states')).effort), 5.0), 'torque back after the reset'
+
+
+def test_the_state_topic_offers_liveliness_as_in_distributed_mode(suite):
+    """balance/state is latched and alive (AUTOMATIC liveliness, a 1 s lease).
+
+    So a monitor can tell a state whose publisher died from a standing one.
+    """
+    from rclpy.qos import DurabilityPolicy, LivelinessPolicy
+
+    _, probe = suite
+    topic = '/balance/state'
+    assert probe.wait_for(lambda: probe.node.get_publishers_info_by_topic(topic), 10.0)
+    [info] = probe.node.get_publishers_info_by_topic(topic)
+    qos = info.qos_profile
+    assert qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
+    assert qos.liveliness == LivelinessPolicy.AUTOMATIC
+    assert qos.liveliness_lease_duration.nanoseconds == 1_000_000_000

@@ -39,8 +39,18 @@ stays on loopback (`config/fastdds_localhost.xml`, `ROS_AUTOMATIC_DISCOVERY_RANG
 a private `ROS_DOMAIN_ID`). Every process is ended by its PID (SIGINT, then SIGKILL after
 a timeout): nothing can hang.
 
-Run: `python bench/ros_loop.py [--quick] [--duration S] [--modes baseline,composed]`
-(`--sentinel S FILE`: internal, the sentinel process).
+Under load (`--hogs 0,2,4`): each mode is measured once per count of CPU hogs
+(`python -c 'while True: pass'` processes, started by PID just before the mode's warm-up and
+killed by PID right after its window: the graph starts on a machine without them). Figures
+of N > 0 hogs are named `ros.<mode>.hogs<N>.<figure>`; every window has its `hogs` count,
+`faults` (FAULT / ESTOP transitions its processes logged, start-up included),
+`realtime_granted` / `cpu_latency_held` (1 / 0: the cycle thread's SCHED_FIFO and PM QoS
+latency as the process logged them; the sentinel's beside them) and, for N >= 2, the
+stress targets printed below the figures: no fault, lost cycles <= 2x the sentinel's, the
+settings refused said so.
+
+Run: `python bench/ros_loop.py [--quick] [--duration S] [--modes baseline,composed]
+[--hogs 0,2,4]` (`--sentinel S FILE`: internal, the sentinel process).
 """
 
 from __future__ import annotations
@@ -49,6 +59,7 @@ import argparse
 import contextlib
 import json
 import os
+import re
 import select
 import shutil
 import signal
@@ -173,6 +184,89 @@ def steal_s(stat_path: str | Path = '/proc/stat') -> float:
     raise ValueError(msg)
 
 
+#: What a CPU hog runs: one core's worth of pure Python, forever.
+HOG_CODE = 'while True: pass'
+#: Stop transitions of the supervisor as the nodes log them (`log_transition`).
+STOP_LOG_TEXTS = ('balance state fault', 'balance state estop')
+
+
+class Hogs:
+    """`n` CPU hogs (`python -c 'while True: pass'`) while the `with` block runs.
+
+    Each is a process of its own (own session, nothing inherited on stdin/stdout), ended by
+    its PID (SIGKILL) when the block ends, however it ends.
+
+    Args:
+        n: how many (0: none, a no-op).
+
+    Raises:
+        ValueError: n < 0.
+    """
+
+    def __init__(self, n: int) -> None:
+        if n < 0:
+            msg = f'hogs must be >= 0, got {n}'
+            raise ValueError(msg)
+        self.n = n
+        self.procs: list[subprocess.Popen] = []
+
+    def __enter__(self) -> Hogs:
+        try:
+            for _ in range(self.n):
+                self.procs.append(subprocess.Popen(
+                    [sys.executable, '-c', HOG_CODE], stdin=subprocess.DEVNULL,
+                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                    start_new_session=True))
+        except BaseException:
+            self.stop()
+            raise
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def running(self) -> int:
+        """How many are still running."""
+        return sum(1 for p in self.procs if p.poll() is None)
+
+    def stop(self) -> None:
+        """Kill each by its PID and reap it."""
+        for p in self.procs:
+            if p.poll() is None:
+                p.kill()
+            p.wait(timeout=STOP_TIMEOUT_S)
+        self.procs = []
+
+
+def settings_granted(text: str) -> dict[str, float]:
+    """The real-time settings a cycle thread's `granted` text (or a log holding it) says.
+
+    `try_realtime` writes `SCHED_FIFO <p>` (granted), `SCHED_OTHER (not requested)` or
+    `SCHED_OTHER (SCHED_FIFO <p> refused: ...)`; `hold_cpu_latency` writes `cpu latency
+    <= <n> us held`, `... refused (...)` or `cpu latency not requested`.
+
+    Returns:
+        {'realtime_granted': 1 / 0, 'cpu_latency_held': 1 / 0}; -1 for a setting the text
+        does not mention.
+    """
+    sched = re.search(r'SCHED_OTHER \([^)]*\)|SCHED_FIFO \d+', text)
+    latency = re.search(r'cpu latency (<= \d+ us held|\d+ us refused|not requested)', text)
+    return {'realtime_granted': -1 if sched is None else
+            float(sched.group(0).startswith('SCHED_FIFO')),
+            'cpu_latency_held': -1 if latency is None else
+            float(latency.group(1).endswith('held'))}
+
+
+def cycle_settings_logged(log_text: str) -> str:
+    """The granted text a node logged with its cycle ('cycle at 1000 Hz (<granted>); ...').
+
+    Returns:
+        the text, or '' when the log has no such line.
+    """
+    m = re.search(r'cycle at \d+ Hz \((.*?)\); ', log_text)
+    return m.group(1) if m else ''
+
+
 def loop_starts(duration_s: float, realtime_priority: int = 0,
                 cpu_latency_us: int = -1, on_start: Callable[[], object] | None = None) -> dict:
     """Run the plain 1 kHz sleep loop (LiveLoop, empty step) in a thread of its own.
@@ -214,14 +308,23 @@ def loop_starts(duration_s: float, realtime_priority: int = 0,
 
 
 def baseline(duration_s: float, realtime_priority: int = 0,
-             cpu_latency_us: int = -1) -> dict[str, float]:
-    """The plain Python 1 kHz absolute-deadline sleep loop's figures (`loop_starts`)."""
-    box = loop_starts(duration_s, realtime_priority, cpu_latency_us)
+             cpu_latency_us: int = -1, hogs: int = 0) -> dict[str, float]:
+    """The plain Python 1 kHz absolute-deadline sleep loop's figures (`loop_starts`).
+
+    With `hogs` CPU hogs (`Hogs`) running while it loops.
+    """
+    with Hogs(hogs) as hog:
+        box = loop_starts(duration_s, realtime_priority, cpu_latency_us)
+        if hog.running() != hogs:
+            msg = f'{hogs - hog.running()} of {hogs} CPU hogs ended during the window'
+            raise RuntimeError(msg)
     print(f"ros_loop: baseline loop thread: {box.get('granted')}", file=sys.stderr)
-    out: dict[str, float] = {'cycles': len(box['starts_ns'])}
+    out: dict[str, float] = {'hogs': hogs, 'cycles': len(box['starts_ns'])}
     out.update(period_figures(np.diff(np.asarray(box['starts_ns'], dtype=np.int64))))
     out['cpu_percent'] = box['cpu_percent']
     out['steal_ms'] = box['steal_ms']
+    out.update(settings_granted(box.get('granted', '')))
+    out['settings'] = box.get('granted', '')
     return out
 
 
@@ -231,7 +334,8 @@ def sentinel_main(duration_s: float, out_file: str) -> int:
         print(SENTINEL_RUNNING, flush=True)
 
     box = loop_starts(duration_s, **suite_loop_settings(), on_start=running)
-    Path(out_file).write_text(json.dumps({'starts_ns': box['starts_ns']}))
+    Path(out_file).write_text(json.dumps({'starts_ns': box['starts_ns'],
+                                          'granted': box.get('granted', '')}))
     return 0
 
 
@@ -283,8 +387,11 @@ class Sentinel:
         if self.proc.returncode != 0 or not self.out_file.is_file():
             msg = f'the sentinel loop failed ({self.proc.returncode}): {err.decode()[-500:]}'
             raise RuntimeError(msg)
-        starts = _window(json.loads(self.out_file.read_text())['starts_ns'], lo_ns, hi_ns)
+        data = json.loads(self.out_file.read_text())
+        starts = _window(data['starts_ns'], lo_ns, hi_ns)
         fig = period_figures(np.diff(starts))
+        #: what its loop thread was granted (the suite's settings, asked the same way)
+        self.granted = str(data.get('granted', ''))
         return {'sentinel_lost_cycles': fig['lost_cycles'],
                 'sentinel_period_err_p99_us': fig['period_err_p99_us']}
 
@@ -666,11 +773,16 @@ def _window(values: Sequence[int], lo_ns: int, hi_ns: int) -> np.ndarray:
     return a[(a >= lo_ns) & (a <= hi_ns)]
 
 
-def measure_mode(mode: str, duration_s: float, log_dir: Path) -> dict[str, float]:
+def measure_mode(mode: str, duration_s: float, log_dir: Path,
+                 hogs: int = 0) -> dict[str, float]:
     """Run the mock graph of `mode` for duration_s (after start-up) and return its figures.
 
+    With `hogs` CPU hogs (`Hogs`) from the end of the start-up (the cycle runs) to the end
+    of the measured window: warm-up, sentinel and window under the same load.
+
     Raises:
-        RuntimeError: the graph did not start its cycle, or a process died while measured.
+        RuntimeError: the graph did not start its cycle, a process (or a hog) died while
+            measured.
     """
     mode, extra = GRAPH_OF.get(mode, (mode, {}))
     owner = 'balance_suite' if mode == 'composed' else 'hardware_bridge'
@@ -683,19 +795,24 @@ def measure_mode(mode: str, duration_s: float, log_dir: Path) -> dict[str, float
             msg = f'{mode}: {owner} did not start its cycle ({graph.dead()}):\n{tail}'
             raise RuntimeError(msg)
         warmup_s = WARMUP_S if mode == 'composed' else 2 * WARMUP_S  # discovery settles
-        sentinel = Sentinel(warmup_s + duration_s + 1.0, log_dir)  # returns once it runs
-        try:
-            time.sleep(warmup_s)
-            cpu0, t0, steal0 = graph.cpu_s(), time.monotonic_ns(), steal_s()
-            time.sleep(duration_s)
-            cpu1, t1, steal1 = graph.cpu_s(), time.monotonic_ns(), steal_s()
-            dead = graph.dead()
-        except BaseException:
-            sentinel.kill()
-            raise
+        with Hogs(hogs) as hog:
+            sentinel = Sentinel(warmup_s + duration_s + 1.0, log_dir)  # returns once it runs
+            try:
+                time.sleep(warmup_s)
+                cpu0, t0, steal0 = graph.cpu_s(), time.monotonic_ns(), steal_s()
+                time.sleep(duration_s)
+                cpu1, t1, steal1 = graph.cpu_s(), time.monotonic_ns(), steal_s()
+                dead = graph.dead()
+                hogs_running = hog.running()
+            except BaseException:
+                sentinel.kill()
+                raise
     machine = sentinel.figures(t0, t1)
     if dead:
         msg = f'{mode}: processes ended while measured: {dead}'
+        raise RuntimeError(msg)
+    if hogs_running != hogs:
+        msg = f'{mode}: {hogs - hogs_running} of {hogs} CPU hogs ended during the window'
         raise RuntimeError(msg)
     stats = json.loads((log_dir / f'{owner}.json').read_text())
     loops = stats['loops']
@@ -705,7 +822,7 @@ def measure_mode(mode: str, duration_s: float, log_dir: Path) -> dict[str, float
     starts = _window(max(loops.values(), key=len), t0, t1)
     dac_t = np.asarray(stats['dac_t_ns'], dtype=np.int64)
     s2c = np.asarray(stats['s2c_ns'], dtype=np.int64)[(dac_t >= t0) & (dac_t <= t1)]
-    out: dict[str, float] = {'cycles': int(starts.size)}
+    out: dict[str, float] = {'hogs': hogs, 'cycles': int(starts.size)}
     out.update(period_figures(np.diff(starts)))
     out.update(latency_figures(s2c))
     out['commanded_fraction'] = s2c.size / max(1, starts.size)
@@ -718,6 +835,18 @@ def measure_mode(mode: str, duration_s: float, log_dir: Path) -> dict[str, float
     out['cpu_percent'] = 100.0 * (cpu1 - cpu0) / ((t1 - t0) * 1e-9)
     out['steal_ms'] = 1e3 * (steal1 - steal0)
     out.update(machine)
+    # stops of the supervisor (start-up included: a fault in the warm-up counts too)
+    stops = [ln for p in graph.procs for ln in p.output_text().splitlines()
+             if any(t in ln for t in STOP_LOG_TEXTS)]
+    out['faults'] = len(stops)
+    for ln in stops[:5]:
+        print(f'ros_loop: {mode}: {ln}', file=sys.stderr)
+    granted = cycle_settings_logged(graph.proc(owner).output_text())
+    out.update(settings_granted(granted))
+    out['settings'] = granted or f'not found in the {owner} log'
+    sentinel_settings = settings_granted(getattr(sentinel, 'granted', ''))
+    out['sentinel_realtime_granted'] = sentinel_settings['realtime_granted']
+    out['sentinel_cpu_latency_held'] = sentinel_settings['cpu_latency_held']
     return out
 
 
@@ -726,39 +855,93 @@ UNITS = {'period_err_p50_us': 'us', 'period_err_p99_us': 'us', 'period_err_max_u
          'lost_cycles': 'cycles', 'sample_to_command_p50_us': 'us',
          'sample_to_command_p99_us': 'us', 'cpu_percent': '%', 'cycles': 'cycles',
          'commanded_fraction': '', 'steal_ms': 'ms', 'sentinel_lost_cycles': 'cycles',
-         'sentinel_period_err_p99_us': 'us'}
+         'sentinel_period_err_p99_us': 'us', 'hogs': 'processes', 'faults': 'stops',
+         'realtime_granted': '', 'cpu_latency_held': '', 'sentinel_realtime_granted': '',
+         'sentinel_cpu_latency_held': '', 'settings': ''}
+
+
+def window_name(mode: str, hogs: int) -> str:
+    """The figures' prefix of a mode's window: `ros.<mode>` (no hog), `ros.<mode>.hogs<N>`."""
+    return f'ros.{mode}' if hogs == 0 else f'ros.{mode}.hogs{hogs}'
+
+
+def _row(prefix: str, key: str, value: object) -> dict:
+    if isinstance(value, str):  # what the settings were, in words: value 0, the text beside
+        return {'name': f'{prefix}.{key}', 'value': 0.0, 'unit': '', 'text': value}
+    return {'name': f'{prefix}.{key}', 'value': float(value), 'unit': UNITS[key]}
 
 
 def run(quick: bool, duration_s: float | None = None,
-        modes: Sequence[str] = MODES) -> list[dict]:
-    """Measure each mode; rows {name, value, unit} (a mode that cannot run is reported).
+        modes: Sequence[str] = MODES, hogs: Sequence[int] = (0,)) -> list[dict]:
+    """Measure each mode once per count of CPU hogs; rows {name, value, unit[, text]}.
 
-    The ROS modes need rclpy (the package's `ros` extra) and the node executables; without
-    them only the baseline runs (a note on stderr says why).
+    A mode that cannot run is reported on stderr and skipped. The ROS modes need rclpy
+    (the package's `ros` extra) and the node executables; without them only the baseline
+    runs (a note on stderr says why). Rows of N > 0 hogs are named `window_name(mode, N)`.
     """
     duration = duration_s if duration_s is not None else (3.0 if quick else 30.0)
     rows = []
     with tempfile.TemporaryDirectory(prefix='ros_loop_') as tmp:
-        for mode in modes:
-            try:
-                if mode == 'baseline':
-                    figures = baseline(duration, **suite_loop_settings())
-                elif mode == 'baseline_plain':
-                    figures = baseline(duration)
-                else:
-                    _check_ros(mode)
-                    log_dir = Path(tmp) / mode
-                    log_dir.mkdir()
-                    figures = measure_mode(mode, duration, log_dir)
-            except (RuntimeError, LookupError, ImportError, OSError) as exc:
-                print(f'ros_loop: {mode} not measured: {exc}', file=sys.stderr)
-                continue
-            rows += [{'name': f'ros.{mode}.{k}', 'value': float(v), 'unit': UNITS[k]}
-                     for k, v in figures.items()]
-            # the machine is shared: its load says how much the figures are worth
-            rows.append({'name': f'ros.{mode}.loadavg_1min', 'value': os.getloadavg()[0],
-                         'unit': ''})
+        for n in hogs:
+            for mode in modes:
+                prefix = window_name(mode, n)
+                try:
+                    if mode == 'baseline':
+                        figures = baseline(duration, **suite_loop_settings(), hogs=n)
+                    elif mode == 'baseline_plain':
+                        figures = baseline(duration, hogs=n)
+                    else:
+                        _check_ros(mode)
+                        log_dir = Path(tmp) / f'{mode}_hogs{n}'
+                        log_dir.mkdir()
+                        figures = measure_mode(mode, duration, log_dir, hogs=n)
+                except (RuntimeError, LookupError, ImportError, OSError) as exc:
+                    print(f'ros_loop: {prefix} not measured: {exc}', file=sys.stderr)
+                    continue
+                rows += [_row(prefix, k, v) for k, v in figures.items()]
+                # the machine is shared: its load says how much the figures are worth
+                rows.append({'name': f'{prefix}.loadavg_1min', 'value': os.getloadavg()[0],
+                             'unit': ''})
     return rows
+
+
+#: Hog counts from which the stress targets apply.
+STRESS_MIN_HOGS = 2
+#: Lost cycles allowed under stress, in multiples of the same-window sentinel's.
+STRESS_LOST_FACTOR = 2.0
+
+
+def stress_targets(rows: Sequence[dict], duration_s: float) -> list[tuple[str, bool, str]]:
+    """The stress targets of every ROS window with >= STRESS_MIN_HOGS hogs.
+
+    Each: no fault in the window; lost cycles <= 2x the sentinel's in the same window; and
+    whether the real-time settings were granted (the first two assume them: refused, the
+    line says so, with what the process logged).
+
+    Returns:
+        (target, met, the figures compared) per window and target.
+    """
+    by_prefix: dict[str, dict] = {}
+    for row in rows:
+        prefix, key = row['name'].rsplit('.', 1)
+        by_prefix.setdefault(prefix, {})[key] = row.get('text', row['value'])
+    out = []
+    for prefix, f in by_prefix.items():
+        if f.get('hogs', 0) < STRESS_MIN_HOGS or 'sentinel_lost_cycles' not in f:
+            continue
+        hogs = int(f['hogs'])
+        granted = f.get('realtime_granted') == 1 and f.get('cpu_latency_held') == 1
+        note = '' if granted else f"; settings refused: {f.get('settings', '?')}"
+        out.append((f'{prefix}: no fault in {duration_s:g} s beside {hogs} hogs',
+                    f['faults'] == 0, f"{f['faults']:.0f} stops{note}"))
+        allowed = STRESS_LOST_FACTOR * f['sentinel_lost_cycles']
+        out.append((f'{prefix}: lost cycles <= {STRESS_LOST_FACTOR:g}x the sentinel\'s',
+                    f['lost_cycles'] <= allowed,
+                    f"{f['lost_cycles']:.0f} vs {STRESS_LOST_FACTOR:g} x "
+                    f"{f['sentinel_lost_cycles']:.0f}{note}"))
+        out.append((f'{prefix}: real-time settings granted', granted,
+                    str(f.get('settings', '?'))))
+    return out
 
 
 def _check_ros(mode: str) -> None:
@@ -785,17 +968,35 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--quick', action='store_true', help='3 s per mode instead of 30 s')
     parser.add_argument('--duration', type=float, default=None, help='seconds per mode')
     parser.add_argument('--modes', default=','.join(MODES), help='comma-separated modes')
+    parser.add_argument('--hogs', default='0',
+                        help='comma-separated counts of CPU hogs beside each mode (0,2,4)')
     parser.add_argument('--json', action='store_true', help='one JSON object per line')
     args = parser.parse_args(argv)
     modes = [m.strip() for m in args.modes.split(',') if m.strip()]
     unknown = sorted(set(modes) - set(MODES))
     if unknown:
         parser.error(f'unknown modes {unknown}; choose from {list(MODES)}')
-    for row in run(args.quick, args.duration, modes):
+    try:
+        hogs = [int(h) for h in args.hogs.split(',') if h.strip()]
+    except ValueError:
+        parser.error(f'--hogs takes comma-separated integers, got {args.hogs!r}')
+    if not hogs or min(hogs) < 0:
+        parser.error(f'--hogs takes counts >= 0, got {args.hogs!r}')
+    rows = run(args.quick, args.duration, modes, hogs)
+    for row in rows:
         if args.json:
             print(json.dumps(row), flush=True)
+        elif 'text' in row:
+            print(f"{row['name']:<44} {row['text']}", flush=True)
         else:
             print(f"{row['name']:<44} {row['value']:>14.6g} {row['unit']}", flush=True)
+    duration = args.duration if args.duration is not None else (3.0 if args.quick else 30.0)
+    for target, met, compared in stress_targets(rows, duration):
+        if args.json:
+            print(json.dumps({'target': target, 'met': met, 'figures': compared}), flush=True)
+        else:
+            print(f"target: {target:<58} {'met' if met else 'MISSED':<7} ({compared})",
+                  flush=True)
     return 0
 
 

@@ -73,3 +73,96 @@ def test_sentinel_that_fails_is_an_error(ros_loop, tmp_path: Path) -> None:
     sentinel.out_file = tmp_path / 'elsewhere' / 'sentinel.json'  # never written
     with pytest.raises(RuntimeError, match='sentinel loop failed'):
         sentinel.figures(0, 2**62)
+
+
+# --- the CPU hogs and the stress figures ----------------------------------------------------
+
+
+def test_hogs_run_the_hog_code_while_the_block_runs_and_are_killed_after(ros_loop) -> None:
+    with ros_loop.Hogs(2) as hogs:
+        assert hogs.running() == 2
+        pids = [p.pid for p in hogs.procs]
+        for pid in pids:
+            cmdline = Path(f'/proc/{pid}/cmdline').read_bytes().split(b'\0')
+            assert cmdline[-2:] == [ros_loop.HOG_CODE.encode(), b'']
+    assert hogs.procs == []
+    for pid in pids:  # reaped: no such process (nor a zombie left behind)
+        assert not Path(f'/proc/{pid}').exists() or \
+            b'while True' not in Path(f'/proc/{pid}/cmdline').read_bytes()
+
+
+def test_hogs_are_killed_when_the_block_raises_and_a_negative_count_is_refused(
+        ros_loop) -> None:
+    with pytest.raises(ZeroDivisionError), ros_loop.Hogs(1) as hogs:
+        popen = hogs.procs[0]
+        1 / 0  # noqa: B018
+    assert popen.poll() is not None
+    with ros_loop.Hogs(0) as none:
+        assert none.running() == 0
+    with pytest.raises(ValueError, match='hogs must be >= 0'):
+        ros_loop.Hogs(-1)
+
+
+def test_settings_granted_reads_what_the_cycle_thread_was_given(ros_loop) -> None:
+    from balance_controller.realtime import hold_cpu_latency, try_realtime
+
+    assert ros_loop.settings_granted('SCHED_FIFO 10, cpu latency <= 0 us held') == {
+        'realtime_granted': 1.0, 'cpu_latency_held': 1.0}
+    refused = ('SCHED_OTHER (SCHED_FIFO 10 refused: [Errno 1] Operation not permitted), '
+               'cpu latency 0 us refused (/dev/cpu_dma_latency: Permission denied)')
+    assert ros_loop.settings_granted(refused) == {
+        'realtime_granted': 0.0, 'cpu_latency_held': 0.0}
+    _, latency = hold_cpu_latency(-1)
+    asked_nothing = f'{try_realtime(0)}, {latency}'
+    assert ros_loop.settings_granted(asked_nothing) == {
+        'realtime_granted': 0.0, 'cpu_latency_held': 0.0}
+    assert ros_loop.settings_granted('no such line') == {
+        'realtime_granted': -1, 'cpu_latency_held': -1}
+    log = ('[INFO] [1.0] [balance_suite]: composed cycle at 1000 Hz (' + refused +
+           '); topics at 1000 Hz\n')
+    assert ros_loop.cycle_settings_logged(log) == refused
+    assert ros_loop.cycle_settings_logged('[INFO] started\n') == ''
+
+
+def _rows(ros_loop, prefix: str, **figures) -> list[dict]:
+    return [ros_loop._row(prefix, k, v) for k, v in figures.items()]
+
+
+def test_stress_targets_judge_the_windows_with_two_hogs_or_more(ros_loop) -> None:
+    granted = 'SCHED_FIFO 10, cpu latency <= 0 us held'
+    common = {'realtime_granted': 1, 'cpu_latency_held': 1, 'settings': granted}
+    rows = (_rows(ros_loop, 'ros.composed', hogs=0, faults=3, lost_cycles=99,
+                  sentinel_lost_cycles=0, **common)
+            + _rows(ros_loop, 'ros.composed.hogs2', hogs=2, faults=0, lost_cycles=10,
+                    sentinel_lost_cycles=5, **common)
+            + _rows(ros_loop, 'ros.composed.hogs4', hogs=4, faults=1, lost_cycles=11,
+                    sentinel_lost_cycles=5, realtime_granted=0, cpu_latency_held=1,
+                    settings='SCHED_OTHER (SCHED_FIFO 10 refused: x), cpu latency <= 0 us held')
+            + _rows(ros_loop, 'ros.baseline.hogs4', hogs=4, lost_cycles=50))
+    got = ros_loop.stress_targets(rows, 60.0)
+    assert [(t, met) for t, met, _ in got] == [
+        ('ros.composed.hogs2: no fault in 60 s beside 2 hogs', True),
+        ("ros.composed.hogs2: lost cycles <= 2x the sentinel's", True),
+        ('ros.composed.hogs2: real-time settings granted', True),
+        ('ros.composed.hogs4: no fault in 60 s beside 4 hogs', False),
+        ("ros.composed.hogs4: lost cycles <= 2x the sentinel's", False),
+        ('ros.composed.hogs4: real-time settings granted', False)]
+    # refused: every line of that window says so
+    assert all('SCHED_FIFO 10 refused' in compared for _, _, compared in got[3:])
+    assert not any('refused' in compared for _, _, compared in got[:3])
+
+
+def test_the_baseline_beside_a_hog_is_named_and_counted(ros_loop) -> None:
+    rows = {r['name']: r for r in ros_loop.run(False, 0.2, ['baseline_plain'], hogs=[0, 1])}
+    assert rows['ros.baseline_plain.hogs']['value'] == 0.0
+    assert rows['ros.baseline_plain.hogs1.hogs']['value'] == 1.0
+    assert rows['ros.baseline_plain.hogs1.cycles']['value'] >= 2
+    assert rows['ros.baseline_plain.hogs1.realtime_granted']['value'] == 0.0  # not asked
+    assert 'not requested' in rows['ros.baseline_plain.hogs1.settings']['text']
+
+
+@pytest.mark.parametrize('hogs', ['x', '-1', ''])
+def test_bad_hog_counts_are_refused(ros_loop, hogs: str, capsys) -> None:
+    with pytest.raises(SystemExit):
+        ros_loop.main(['--hogs', hogs, '--modes', 'baseline_plain'])
+    assert '--hogs' in capsys.readouterr().err

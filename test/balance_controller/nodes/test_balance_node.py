@@ -15,6 +15,14 @@ from balance_controller.messages import (
 )
 from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
 
+#: Deadline of every wait on the graph, s: generous (a loaded machine makes a test slower,
+#: never red; what is waited for must happen, and be right).
+DEADLINE_S = 60.0
+#: Input age and clock step the node tolerates here, s: a loaded machine (two copies of the
+#: tests beside four CPU hogs on 2 cores) delays a topic hop or the node's callback by up to
+#: seconds, and a stale-input or late-cycle FAULT is not what these tests are about.
+SLACK_S = 5.0
+
 
 @pytest.fixture
 def balance(ros_context, ros_probe_class, ros_spinning):
@@ -23,8 +31,8 @@ def balance(ros_context, ros_probe_class, ros_spinning):
     from balance_controller.nodes.balance_node import BalanceNode
     from hardware_bridge.mock import MockHardware
 
-    # a CI machine shared with other jobs delays a topic hop by tens of ms
-    slack = [Parameter('max_input_age_s', value=0.5), Parameter('max_clock_step_s', value=0.5)]
+    slack = [Parameter('max_input_age_s', value=SLACK_S),
+             Parameter('max_clock_step_s', value=SLACK_S)]
     # the robot's model (the shipped config/balance.yaml holds the same numbers)
     node = BalanceNode(context=ros_context, parameter_overrides=slack,
                        plane_params=MockHardware().physics.plane_params)
@@ -57,7 +65,7 @@ def test_sample_to_command_gains_and_services(balance):
 
     stamps = []
     assert probe.wait_for(lambda: stamps.append(sample()) or probe.count('joint_commands') > 20,
-                          15.0, poll_s=0.002)
+                          DEADLINE_S, poll_s=0.002)
     cmd = read_joint_state(probe.last('joint_commands'))
     assert set(cmd.name) == set(JOINT_NAMES) and cmd.stamp_s in {
         round(s * 1e9) / 1e9 for s in stamps} | set(stamps)
@@ -71,10 +79,10 @@ def test_sample_to_command_gains_and_services(balance):
     stop = probe.trigger('/balance/stop')
     assert stop.success and node.supervisor.state.value == 'estop'
     assert probe.wait_for(lambda: stamps.append(sample()) or all(
-        e == 0.0 for e in read_joint_state(probe.last('joint_commands')).effort), 5.0)
+        e == 0.0 for e in read_joint_state(probe.last('joint_commands')).effort), DEADLINE_S)
     assert probe.trigger('/balance/reset').success
     assert probe.wait_for(lambda: stamps.append(sample()) or
-                          node.supervisor.state.value == 'hold', 5.0, poll_s=0.002)
+                          node.supervisor.state.value == 'hold', DEADLINE_S, poll_s=0.002)
     states = [read_json_string(m)['state'] for m in probe.since('balance/state', 0.0)]
     assert states[:2] == ['init', 'hold'] and 'estop' in states
 
@@ -107,9 +115,10 @@ def test_wrenches_of_different_stamps_are_never_combined(balance):
             'l': probe.node.create_publisher(WrenchStamped, 'left_foot/wrench', 10),
             'r': probe.node.create_publisher(WrenchStamped, 'right_foot/wrench', 10),
             'c': probe.node.create_publisher(Float64MultiArray, 'load_cells', 10)}
-    assert probe.wait_for(lambda: all(p.get_subscription_count() for p in pubs.values()), 10.0)
+    assert probe.wait_for(lambda: all(p.get_subscription_count() for p in pubs.values()),
+                          DEADLINE_S)
 
-    def sample(right_offset_s: float) -> None:
+    def sample(right_offset_s: float) -> float:
         s = time.monotonic()
         pubs['c'].publish(float64_multi_array(t, CELL_NAMES, [5.0] * 8))
         pubs['js'].publish(joint_state(t, s, JOINT_NAMES, [0.0] * 6, [0.0] * 6, [0.0] * 6))
@@ -117,12 +126,20 @@ def test_wrenches_of_different_stamps_are_never_combined(balance):
         pubs['r'].publish(wrench_stamped(t, s + right_offset_s, 'right_sole', (0, 0, 20.0),
                                          (0, 0, 0)))
         time.sleep(0.004)
+        return s
 
     before = node.updates
-    for _ in range(100):
-        sample(0.001)
-    time.sleep(0.3)  # anything in flight is delivered
-    assert node.updates == before
-    assert probe.count('joint_commands') == 0
-    # the same samples with matching stamps are combined (the node was listening)
-    assert probe.wait_for(lambda: sample(0.0) or node.updates > before, 10.0)
+    mismatched = {sample(0.001) for _ in range(100)}
+    # then the same samples with matching stamps: each topic delivers in order, so once the
+    # node has combined one of these, every mismatched sample before it has been seen (no
+    # fixed wait for the ones in flight)
+    matched: set[float] = set()
+    assert probe.wait_for(lambda: matched.add(sample(0.0)) or node.updates > before,
+                          DEADLINE_S)
+    assert probe.wait_for(lambda: probe.count('joint_commands') >= 1, DEADLINE_S)
+    # every command is of a matched sample: none was computed from the mismatched ones
+    sent = {read_joint_state(m).stamp_s for m in probe.since('joint_commands', 0.0)}
+    ns = {round(x * 1e9) / 1e9 for x in matched} | matched
+    assert sent and sent <= ns, sorted(sent - ns)[:3]
+    assert not sent & ({round(x * 1e9) / 1e9 for x in mismatched} | mismatched)
+    assert node.last.stamp_s in ns

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import math
-import time
 
 import pytest
 
 from balance_controller.cop_estimator import CopEstimator
 from balance_controller.messages import read_point, wrench_stamped
+
+#: Deadline of every wait on the graph, s: generous (a loaded machine makes the test
+#: slower, never red; what is waited for must happen, and be right).
+DEADLINE_S = 60.0
 
 
 @pytest.fixture
@@ -37,7 +40,7 @@ def test_cop_of_each_wrench_pair_with_its_stamp(estimator):
         right.publish(wrench_stamped(t, stamp, 'right_sole', (0, 0, 20.0), (0.1, -0.2, 0.0)))
         return probe.count('cop') >= 5
 
-    assert probe.wait_for(send, 10.0, poll_s=0.01)
+    assert probe.wait_for(send, DEADLINE_S, poll_s=0.01)
     want = CopEstimator().update(0.0, (20.0, 0.1, -0.2), (20.0, 0.1, -0.2))
     got_stamp, frame, (x, y, _) = read_point(probe.last('cop'))
     assert frame == 'base_footprint' and 100.0 < got_stamp <= stamp
@@ -45,11 +48,13 @@ def test_cop_of_each_wrench_pair_with_its_stamp(estimator):
     _, lframe, (lx, ly, _) = read_point(probe.last('left_foot/cop'))
     assert lframe == 'left_sole' and (lx, ly) == pytest.approx(want.left_cop_in_sole_m)
     # an unloaded robot: untrusted, NaN
-    for _ in range(3):
+    def send_unloaded() -> bool:
+        nonlocal stamp
         stamp += 0.001
         left.publish(wrench_stamped(t, stamp, 'left_sole', (0, 0, 0.1), (0, 0, 0)))
         right.publish(wrench_stamped(t, stamp, 'right_sole', (0, 0, 0.1), (0, 0, 0)))
-        time.sleep(0.05)
-    assert probe.wait_for(lambda: math.isnan(read_point(probe.last('cop'))[2][0]), 5.0)
+        return math.isnan(read_point(probe.last('cop'))[2][0])
+
+    assert probe.wait_for(send_unloaded, DEADLINE_S, poll_s=0.05)
     [bad] = probe.set_parameters('/cop_estimator', {'min_total_force_n': 0.0})
     assert not bad.successful and 'min_total_force_n' in bad.reason

@@ -19,9 +19,11 @@ from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
 
 #: Samples in a burst (SENSOR_QOS keeps 10: the old queue held all of them).
 BURST = 10
+#: Deadline of every wait, s: generous (a loaded machine makes a test slower, never red).
+DEADLINE_S = 60.0
 
 
-def _matched(publishers, timeout_s: float = 10.0) -> bool:
+def _matched(publishers, timeout_s: float = DEADLINE_S) -> bool:
     """Every publisher has matched a subscription (bounded wait)."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
@@ -31,11 +33,48 @@ def _matched(publishers, timeout_s: float = 10.0) -> bool:
     return False
 
 
-def _spin_until(executor, predicate, timeout_s: float = 10.0) -> bool:
+def _spin_until(executor, predicate, timeout_s: float = DEADLINE_S) -> bool:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline and not predicate():
         executor.spin_once(timeout_sec=0.05)
     return predicate()
+
+
+class Witness:
+    """Readers of the burst's topics, spun on an executor of their own.
+
+    They are in the test's process, so in the same DDS participant as the node under test:
+    a sample that reached them has reached that node's reader too (one receive path hands
+    it to both). Waiting until they hold the burst's last stamp replaces a fixed sleep.
+    """
+
+    def __init__(self, context) -> None:
+        from geometry_msgs.msg import WrenchStamped
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from sensor_msgs.msg import JointState
+
+        from balance_controller.nodes.common import SENSOR_QOS
+
+        self.node = Node('burst_witness', context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(self.node)
+        self.stamps: dict[str, list[float]] = {}
+        for topic, cls in (('joint_states', JointState), ('left_foot/wrench', WrenchStamped),
+                           ('right_foot/wrench', WrenchStamped),
+                           ('joint_commands', JointState)):
+            self.stamps[topic] = []
+            self.node.create_subscription(cls, topic, lambda m, t=topic: self.stamps[t].append(
+                m.header.stamp.sec + m.header.stamp.nanosec * 1e-9), SENSOR_QOS)
+
+    def wait_for_stamp(self, topics, stamp_s: float) -> bool:
+        """Spin until each topic delivered `stamp_s` (bounded by DEADLINE_S)."""
+        return _spin_until(self.executor, lambda: all(
+            any(abs(x - stamp_s) < 1e-9 for x in self.stamps[t]) for t in topics))
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self.node.destroy_node()
 
 
 @pytest.fixture
@@ -48,6 +87,7 @@ def quiet(ros_context):
 
     pub_node = Node('burst_publisher', context=ros_context)
     executor = SingleThreadedExecutor(context=ros_context)
+    witness = Witness(ros_context)
     made = []
 
     def add(node):
@@ -55,8 +95,10 @@ def quiet(ros_context):
         executor.add_node(node)
         return node
 
+    pub_node.witness = witness
     yield pub_node, ros_types(), executor, add
     executor.shutdown()
+    witness.close()
     for n in [*made, pub_node]:
         n.destroy_node()
 
@@ -83,7 +125,8 @@ def _sensor_publishers(pub_node):
             'cells': pub_node.create_publisher(Float64MultiArray, 'load_cells', SENSOR_QOS)}
 
 
-def _burst(pubs, types, first_s: float, feet_only: bool = False) -> list[float]:
+def _burst(pubs, types, first_s: float, witness: Witness,
+           feet_only: bool = False) -> list[float]:
     stamps = [first_s + 0.001 * k for k in range(BURST)]
     for s in stamps:
         if not feet_only:
@@ -93,7 +136,10 @@ def _burst(pubs, types, first_s: float, feet_only: bool = False) -> list[float]:
         for foot in ('left', 'right'):
             pubs[foot].publish(wrench_stamped(types, s, f'{foot}_sole', (0, 0, 20.0),
                                               (0, 0, 0)))
-    time.sleep(0.3)  # delivered into the readers' histories meanwhile
+    topics = ['left_foot/wrench', 'right_foot/wrench'] + ([] if feet_only else ['joint_states'])
+    # delivered into the readers' histories (the node under test's too) before it spins
+    assert witness.wait_for_stamp(topics, stamps[-1]), {t: witness.stamps[t][-3:]
+                                                        for t in topics}
     return stamps
 
 
@@ -123,7 +169,7 @@ def test_cop_estimator_answers_a_burst_with_the_newest_pair(ros_context, quiet) 
     node = add(CopEstimatorNode(context=ros_context))
     pubs = _sensor_publishers(pub_node)
     assert _matched([pubs['left'], pubs['right']])
-    stamps = _burst(pubs, types, 50.0, feet_only=True)
+    stamps = _burst(pubs, types, 50.0, pub_node.witness, feet_only=True)
     assert _spin_until(executor, lambda: node.estimates >= 1)
     assert node.last.stamp_s == pytest.approx(stamps[-1], abs=1e-9)
 
@@ -137,7 +183,7 @@ def test_balance_answers_a_burst_with_a_command_for_the_newest_sample(ros_contex
         Parameter('max_input_age_s', value=5.0), Parameter('max_clock_step_s', value=5.0)]))
     pubs = _sensor_publishers(pub_node)
     assert _matched(list(pubs.values()))
-    stamps = _burst(pubs, types, time.monotonic())
+    stamps = _burst(pubs, types, time.monotonic(), pub_node.witness)
     assert _spin_until(executor, lambda: node.updates >= 1)
     assert node.last.stamp_s == pytest.approx(stamps[-1], abs=1e-9)
 
@@ -164,7 +210,7 @@ def test_the_bridge_applies_the_newest_command_of_a_burst(ros_context, quiet) ->
         for k in range(BURST):
             pub.publish(joint_state(types, first + 0.001 * k, JOINT_NAMES,
                                     effort=[0.01 * k] * 6))
-        time.sleep(0.3)
+        assert pub_node.witness.wait_for_stamp(['joint_commands'], first + 0.001 * (BURST - 1))
         assert _spin_until(executor, lambda: node.commands_received >= 1)
         stamp_s, _names, effort = node._pending_command
         assert stamp_s == pytest.approx(first + 0.001 * (BURST - 1), abs=1e-9)

@@ -14,6 +14,11 @@ from balance_controller.messages import (
 )
 from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
 
+#: Deadline of every wait on the graph, s: generous, so that a loaded machine (two copies
+#: of these tests beside four CPU hogs on 2 cores) only makes a test slower, never red.
+#: No test asserts how fast anything came: what it waits for must happen, and be right.
+DEADLINE_S = 60.0
+
 
 def bridge_node(ros_context, **extra):
     from rclpy.parameter import Parameter
@@ -21,8 +26,9 @@ def bridge_node(ros_context, **extra):
     from hardware_bridge.nodes.bridge_node import HardwareBridgeNode
 
     params = {'mock': True, 'publish_rate_hz': 200.0,
-              # a CI machine shared with other jobs delays a topic hop by tens of ms
-              'command_timeout_s': 0.5,
+              # a loaded machine delays a topic hop by up to seconds (the test process may
+              # not run for that long): a command stale that late is not what these tests are about
+              'command_timeout_s': 1.0,  # the most the node takes
               # the test's probe node commands (the launch names the balance node)
               'command_publisher': '/test_probe', **extra}
     return HardwareBridgeNode(context=ros_context, parameter_overrides=[
@@ -66,7 +72,7 @@ def commander(probe):
 
 def test_sensor_topics_tare_reset_and_commands_from_the_graph(bridge):
     node, probe = bridge
-    assert probe.wait_for(lambda: probe.count('load_cells') >= 10, 20.0)
+    assert probe.wait_for(lambda: probe.count('load_cells') >= 10, DEADLINE_S)
     js = read_joint_state(probe.last('joint_states'))
     assert js.name == JOINT_NAMES
     _, frame, force, _ = read_wrench(probe.last('right_foot/wrench'))
@@ -79,10 +85,10 @@ def test_sensor_topics_tare_reset_and_commands_from_the_graph(bridge):
     # the commanding node (named at start): its torque is applied (joint_states effort)
     send, applied = commander(probe)
     effort = [0.0, 0.0, 0.2, 0.2, 0.0, 0.0]
-    assert probe.wait_for(lambda: send(effort) or applied()[2] > 0.1, 10.0, poll_s=0.002)
+    assert probe.wait_for(lambda: send(effort) or applied()[2] > 0.1, DEADLINE_S, poll_s=0.002)
     assert node.guard.refused == 0
     t0 = time.monotonic()
-    assert probe.wait_for(lambda: probe.diagnostics('hardware_bridge: bridge', t0), 5.0)
+    assert probe.wait_for(lambda: probe.diagnostics('hardware_bridge: bridge', t0), DEADLINE_S)
     diag = probe.diagnostics('hardware_bridge: bridge', t0)[-1]
     assert diag['command_publisher'] == '/test_probe' and diag['command_source_block'] == ''
     assert any(k.startswith('period_p99') for k in diag)
@@ -116,7 +122,7 @@ def test_an_outside_publisher_is_refused_counted_and_never_applied(bridge, intru
     node, probe = bridge
     send, applied = commander(probe)
     effort = [0.0, 0.0, 0.2, 0.2, 0.0, 0.0]
-    assert probe.wait_for(lambda: send(effort) or applied()[2] > 0.1, 10.0, poll_s=0.002)
+    assert probe.wait_for(lambda: send(effort) or applied()[2] > 0.1, DEADLINE_S, poll_s=0.002)
     evil = intruder.create_publisher(JointState, 'joint_commands', 10)
     huge = [3.0] * 6
     t0 = time.monotonic()
@@ -129,21 +135,21 @@ def test_an_outside_publisher_is_refused_counted_and_never_applied(bridge, intru
         send(effort)
         return node.guard.refused >= 200 and sent >= 200
 
-    assert probe.wait_for(attack, 20.0, poll_s=0.002), (node.guard.refused, sent)
+    assert probe.wait_for(attack, DEADLINE_S, poll_s=0.002), (node.guard.refused, sent)
     efforts = [read_joint_state(m).effort for m in probe.since('joint_states', t0)]
     assert efforts and not [e for e in efforts if any(abs(x) > 0.25 for x in e)]
     assert probe.wait_for(lambda: send(effort) or evil.publish(joint_state(
         probe.types, time.monotonic(), JOINT_NAMES, effort=huge)) or applied() == (0.0,) * 6,
-        10.0, poll_s=0.002)
+        DEADLINE_S, poll_s=0.002)
     assert '/intruder' in node.guard.blocked_reason
     assert node.commands_blocked == node.guard.refused
     t1 = time.monotonic()
-    assert probe.wait_for(lambda: probe.diagnostics('hardware_bridge: bridge', t1), 5.0)
+    assert probe.wait_for(lambda: probe.diagnostics('hardware_bridge: bridge', t1), DEADLINE_S)
     diag = probe.diagnostics('hardware_bridge: bridge', t1)[-1]
     assert '/intruder' in diag['command_source_block'] and int(diag['commands_blocked']) > 0
     # gone: the commander's torque is used again (after a reset of the stale latch)
     intruder.destroy_publisher(evil)
-    assert probe.wait_for(lambda: send(effort) or not node.guard.blocked_reason, 10.0,
+    assert probe.wait_for(lambda: send(effort) or not node.guard.blocked_reason, DEADLINE_S,
                           poll_s=0.002)
     refused = node.guard.refused
 
@@ -153,7 +159,7 @@ def test_an_outside_publisher_is_refused_counted_and_never_applied(bridge, intru
             probe.trigger('/hardware_bridge/reset')
         return applied()[2] > 0.1
 
-    assert probe.wait_for(resumed, 10.0, poll_s=0.01)
+    assert probe.wait_for(resumed, DEADLINE_S, poll_s=0.01)
     assert node.guard.refused == refused
 
 
@@ -167,10 +173,10 @@ def test_the_commanders_fault_stops_the_torque_latched_with_the_reason(bridge):
         String, 'balance/state', QoSProfile(depth=20, durability=DurabilityPolicy.TRANSIENT_LOCAL))
     effort = [0.0, 0.0, 0.2, 0.2, 0.0, 0.0]
     assert probe.trigger('/hardware_bridge/reset').success
-    assert probe.wait_for(lambda: send(effort) or applied()[2] > 0.1, 10.0, poll_s=0.002)
+    assert probe.wait_for(lambda: send(effort) or applied()[2] > 0.1, DEADLINE_S, poll_s=0.002)
     state.publish(String(data='{"t": 1.0, "state": "fault", "reason": "fall: test"}'))
     # the commander keeps sending torque: none of it is applied
-    assert probe.wait_for(lambda: send(effort) or applied() == (0.0,) * 6, 10.0,
+    assert probe.wait_for(lambda: send(effort) or applied() == (0.0,) * 6, DEADLINE_S,
                           poll_s=0.002)
     assert node.bridge.latched_fault == (
         'commander_fault: /test_probe reports FAULT (fall: test)')
@@ -180,10 +186,10 @@ def test_the_commanders_fault_stops_the_torque_latched_with_the_reason(bridge):
         time.sleep(0.004)
     assert all(read_joint_state(m).effort == (0.0,) * 6 for m in probe.since('joint_states', t0))
     # the bridge says so on its state topic (latched)
-    assert probe.wait_for(lambda: node._state_sent == node.bridge.latched_fault, 5.0)
+    assert probe.wait_for(lambda: node._state_sent == node.bridge.latched_fault, DEADLINE_S)
     # the commander's reset (INIT) releases it and resets that latch
     state.publish(String(data='{"t": 2.0, "state": "init", "reason": "reset"}'))
-    assert probe.wait_for(lambda: send(effort) or applied()[2] > 0.1, 10.0, poll_s=0.002)
+    assert probe.wait_for(lambda: send(effort) or applied()[2] > 0.1, DEADLINE_S, poll_s=0.002)
     assert node.bridge.latched_fault == ''
 
 

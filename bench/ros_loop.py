@@ -931,7 +931,10 @@ def stress_targets(rows: Sequence[dict], duration_s: float) -> list[tuple[str, b
             continue
         hogs = int(f['hogs'])
         granted = f.get('realtime_granted') == 1 and f.get('cpu_latency_held') == 1
-        note = '' if granted else f"; settings refused: {f.get('settings', '?')}"
+        settings = str(f.get('settings', '?'))
+        word = next((w for w in ('refused', 'not requested') if w in settings),
+                    'not granted')
+        note = '' if granted else f'; settings {word}: {settings}'
         out.append((f'{prefix}: no fault in {duration_s:g} s beside {hogs} hogs',
                     f['faults'] == 0, f"{f['faults']:.0f} stops{note}"))
         allowed = STRESS_LOST_FACTOR * f['sentinel_lost_cycles']

@@ -149,7 +149,15 @@ def test_stress_targets_judge_the_windows_with_two_hogs_or_more(ros_loop) -> Non
         ('ros.composed.hogs4: real-time settings granted', False)]
     # refused: every line of that window says so
     assert all('SCHED_FIFO 10 refused' in compared for _, _, compared in got[3:])
+    assert all('settings refused' in compared for _, _, compared in got[3:5])
     assert not any('refused' in compared for _, _, compared in got[:3])
+    # not asked (the distributed bridge's cycle): said so, not called refused
+    unasked = _rows(ros_loop, 'ros.distributed.hogs2', hogs=2, faults=0, lost_cycles=0,
+                    sentinel_lost_cycles=0, realtime_granted=0, cpu_latency_held=0,
+                    settings='SCHED_OTHER (not requested), cpu latency not requested')
+    got = ros_loop.stress_targets(unasked, 10.0)
+    assert [met for _, met, _ in got] == [True, True, False]
+    assert all('settings not requested' in compared for _, _, compared in got[:2])
 
 
 def test_the_baseline_beside_a_hog_is_named_and_counted(ros_loop) -> None:

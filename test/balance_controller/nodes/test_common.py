@@ -83,16 +83,16 @@ def test_drainer_consumes_each_item_once_counts_errors_and_stops_promptly(ros_en
             raise ValueError(msg)
         seen.append(item)
 
-    d = Drainer(q, consume, poll_s=30.0).start()  # a long poll: only the puts wake it
+    # a poll far longer than any wait here: only the puts (and the stop) can wake it
+    d = Drainer(q, consume, poll_s=3600.0).start()
     for i in range(6):
         q.put(i)
-    deadline = time.monotonic() + 5.0
+    deadline = time.monotonic() + 60.0  # generous: a loaded machine is slower, not wrong
     while len(seen) < 5 and time.monotonic() < deadline:
         time.sleep(0.005)
     assert seen == [0, 1, 2, 4, 5] and d.errors == 1 and 'bad item' in d.last_error
-    t0 = time.monotonic()
-    d.stop(timeout_s=5.0)  # the stop wakes it: no 30 s poll to wait for
-    assert not d._thread.is_alive() and time.monotonic() - t0 < 5.0
+    d.stop(timeout_s=60.0)  # the stop wakes it: ended long before the hour-long poll
+    assert not d._thread.is_alive()
 
 
 class _Logger:

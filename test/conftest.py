@@ -179,6 +179,12 @@ def _ros_environment_guard(request: pytest.FixtureRequest) -> None:
         import_rclpy()
 
 
+#: How long a probe waits for a service or its answer, s: generous, so that a loaded
+#: machine (two copies of the node tests beside four CPU hogs on 2 cores) makes a call
+#: slower, never a failure; a service that never answers still fails the test.
+SERVICE_TIMEOUT_S = 60.0
+
+
 class RosProbe:
     """A test node that records every topic of the table and calls services / parameters.
 
@@ -252,7 +258,7 @@ class RosProbe:
                 return value
             time.sleep(poll_s)
 
-    def call(self, srv_type, name: str, request=None, timeout_s: float = 10.0):
+    def call(self, srv_type, name: str, request=None, timeout_s: float = SERVICE_TIMEOUT_S):
         """Call a service through the graph and return its response (fails on a timeout)."""
         client = self.node.create_client(srv_type, name)
         try:
@@ -263,12 +269,13 @@ class RosProbe:
         finally:
             self.node.destroy_client(client)
 
-    def trigger(self, name: str, timeout_s: float = 10.0):
+    def trigger(self, name: str, timeout_s: float = SERVICE_TIMEOUT_S):
         from std_srvs.srv import Trigger
 
         return self.call(Trigger, name, timeout_s=timeout_s)
 
-    def set_parameters(self, node_name: str, params: dict, timeout_s: float = 10.0) -> list:
+    def set_parameters(self, node_name: str, params: dict,
+                       timeout_s: float = SERVICE_TIMEOUT_S) -> list:
         """Set parameters of a remote node through its parameter service; the results."""
         from rclpy.parameter import Parameter
         from rclpy.parameter_client import AsyncParameterClient

@@ -1151,8 +1151,6 @@ class BridgeCore:
         """Check one decoded frame (counter, plausibility) and apply all of it or none."""
         ci = rx.counter_i
         late_gap = rx.late_gap
-        if late_gap:
-            rx.late_gap = 0  # the first frame of a late cycle only
         if ci is not None:
             c = values[ci]
             last = rx.counter
@@ -1160,8 +1158,11 @@ class BridgeCore:
                 step = (c - last) % 256
                 if step != 1:
                     if late_gap and (0 < step <= late_gap or late_gap >= 255):
-                        # the first frame after a late cycle: the frames the board sent
-                        # while the PC was late are lost, not a second sender's
+                        # one jump per message in a late cycle, wherever it falls in the
+                        # backlog (a frame sent before the stall may come first): the
+                        # frames the board sent while the PC was late are lost, not a
+                        # second sender's
+                        rx.late_gap = 0
                         step = step or 256
                         self._frames_lost[rx.name] += step - 1
                         self._events.append(

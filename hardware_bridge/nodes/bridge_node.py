@@ -325,6 +325,7 @@ class HardwareBridgeNode(Node):
             # the simulated boards first (hardware's time): the sample is stamped at the read
             self.rig.mock_cycle(now_s)
             now_s = time.monotonic()
+            self.rig.mock_catch_up(now_s)  # stalled since: the boards kept sending
         out = self.bridge.cycle(now_s)
         self._last_out = out
         latched = self.bridge.latched_fault

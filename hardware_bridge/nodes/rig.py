@@ -125,6 +125,23 @@ class Rig:
             self.mock.cycle(last + i * period)
         self.mock.cycle(t)
 
+    def mock_catch_up(self, read_s: float) -> None:
+        """Before the bus read at `read_s`: the periods the boards sent since `mock_cycle`.
+
+        A caller runs the mock, then takes the read's time; a thread stalled in between
+        (preempted on a loaded machine) reads a bus on which real boards would have kept
+        sending every period. Without them the late read finds the frames of one period
+        and the next cycle, on time, the frames of the stall with their counters jumped:
+        counter rejects that are no forger's (4 such stalls within 16 cycles read as
+        `counter_conflict`). Nothing is run while `read_s` is within the period the mock
+        last ran.
+        """
+        if self.mock is None or self.mock_origin_s is None:
+            return
+        period = 1.0 / self.config.loop_rate_hz
+        if read_s - self.mock_origin_s - self.mock.time_s >= period * (1.0 - 1e-6):
+            self.mock_cycle(read_s)
+
     def bus_labels(self) -> dict[str, str]:
         """Every bus of the layout: its name -> `bus_label`."""
         return {b.name: self.bus_label(b) for b in self.config.layout.buses}

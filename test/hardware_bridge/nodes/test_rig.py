@@ -66,3 +66,56 @@ def test_skip_refuses_no_periods_and_a_mock_without_buses():
         rig.close()
     with pytest.raises(ValueError, match='needs buses'):
         MockHardware(builtin_scenario('push').runs[0].mock_config()).skip(0.01, 3)
+
+
+def _stalled_between_mock_and_read(catch_up: bool, stall: int = 20, every: int = 3) -> tuple:
+    """The bridge node's cycle (mock, then the read's time, then the read) on a fake clock.
+
+    Every `every`-th cycle the thread stalls `stall` periods after the mock ran (a loaded
+    machine preempting it between the two): faults and counter rejects of 400 cycles.
+    """
+    from hardware_bridge.mock import load_mock_config
+
+    config = dataclasses.replace(load_bridge_config(), command_timeout_s=1.0)
+    rig = Rig(config, load_mock_config(),
+              open_virtual=lambda channel, fd: open_virtual_bus(channel, fd=fd))
+    try:
+        t = 100.0
+        rig.bridge.open(t)
+        faults: list[str] = []
+        for k in range(400):
+            t += 1e-3
+            rig.mock_cycle(t)
+            if k > 50 and k % every == 0:
+                t += (stall - 1) * 1e-3
+            if catch_up:
+                rig.mock_catch_up(t + 2e-5)
+            faults += rig.bridge.cycle(t + 2e-5).faults
+        return faults, dict(rig.bridge.diagnostics().counter_rejects)
+    finally:
+        rig.close()
+
+
+def test_a_stall_between_the_mock_and_the_read_is_a_late_cycle_not_a_second_sender():
+    # what the node did before the catch-up: the frames of each stall came a cycle late,
+    # their counters jumped, and four of them in 16 cycles read as a forger
+    faults, rejects = _stalled_between_mock_and_read(catch_up=False)
+    assert any(f.startswith('counter_conflict') for f in faults) and rejects['ADC_LOADCELLS']
+    faults, rejects = _stalled_between_mock_and_read(catch_up=True)
+    assert not any(f.startswith(('counter_conflict', 'encoder_jump')) for f in faults), faults
+    assert set(rejects.values()) == {0}, rejects
+
+
+def test_catch_up_runs_nothing_within_the_period_the_mock_last_ran():
+    rig = make_rig()
+    try:
+        rig.mock_catch_up(5.0)  # before the first mock_cycle: nothing to catch up
+        assert rig.mock_origin_s is None
+        rig.mock_cycle(10.0)
+        cycles = rig.mock.stats.cycles
+        rig.mock_catch_up(10.0009)
+        assert rig.mock.stats.cycles == cycles
+        rig.mock_catch_up(10.003)  # three periods on: the boards sent three times
+        assert rig.mock.stats.cycles == cycles + 3
+    finally:
+        rig.close()

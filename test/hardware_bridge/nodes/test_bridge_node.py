@@ -189,7 +189,9 @@ def test_the_commanders_fault_stops_the_torque_latched_with_the_reason(bridge):
     assert probe.wait_for(lambda: node._state_sent == node.bridge.latched_fault, DEADLINE_S)
     # the commander's reset (INIT) releases it and resets that latch
     state.publish(String(data='{"t": 2.0, "state": "init", "reason": "reset"}'))
-    assert probe.wait_for(lambda: send(effort) or applied()[2] > 0.1, DEADLINE_S, poll_s=0.002)
+    assert probe.wait_for(lambda: send(effort) or applied()[2] > 0.1, DEADLINE_S,
+                          poll_s=0.002), (node.bridge.latched_fault, node._release_cycles,
+                                          node._last_out.faults if node._last_out else None)
     assert node.bridge.latched_fault == ''
 
 

@@ -75,6 +75,8 @@ class ControlCycle:
         boards: runs the simulated boards up to a time, s (e.g. `Rig.mock_cycle`); None:
             none.
         boards_at: where `boards` runs (`BOARDS_PLACEMENTS`).
+        boards_catch_up: with boards before the read, runs the periods they sent between
+            `now_s` and a later read stamp (`Rig.mock_catch_up`); None: none.
         clock: the read stamp after boards that ran before the read (e.g. time.monotonic:
             the boards' own time is not the PC's latency); None: the read is stamped
             `now_s` (simulated time, or no boards before the read).
@@ -94,6 +96,7 @@ class ControlCycle:
                  supervisor: BalanceSupervisor, *,
                  boards: Callable[[float], Any] | None = None,
                  boards_at: str = BOARDS_BEFORE_READ,
+                 boards_catch_up: Callable[[float], Any] | None = None,
                  clock: Callable[[], float] | None = None,
                  reset_window_cycles: int = RESET_WINDOW_CYCLES,
                  stage_clock: Callable[[], int] | None = None,
@@ -107,6 +110,7 @@ class ControlCycle:
         self.supervisor = supervisor
         self.boards = boards
         self.boards_at = boards_at if boards is not None else BOARDS_NONE
+        self.boards_catch_up = boards_catch_up if boards is not None else None
         self.clock = clock
         self.period_s = 1.0 / bridge.config.loop_rate_hz
         self.cell_names = tuple(bridge.config.cell_names)
@@ -155,6 +159,12 @@ class ControlCycle:
             self.boards(now_s)  # type: ignore[misc]
             clock = self.clock
             read_s = now_s if clock is None else clock()
+            if self.boards_catch_up is not None and read_s - now_s >= self.period_s:
+                # the thread stalled between the boards and the read (a loaded machine):
+                # real boards kept sending, so their frames of the stall are on the bus
+                # now, for this late read, not for the next cycle's, which is on time and
+                # would take their counter jump for a second sender's
+                self.boards_catch_up(read_s)
         else:
             read_s = now_s
         c1 = tick()

@@ -192,6 +192,7 @@ def build_cycle(spec: CycleSpec, *, clock: Callable[[], float] | None = None,
         boards = rig.mock_cycle if rig.mock is not None and spec.boards != BOARDS_NONE else None
         cycle = ControlCycle(rig.bridge, estimator, supervisor, boards=boards,
                              boards_at=spec.boards, clock=clock,
+                             boards_catch_up=rig.mock_catch_up if boards else None,
                              reset_window_cycles=spec.reset_window_cycles,
                              stage_clock=stage_clock, on_close=rig.close)
     except BaseException:

@@ -98,6 +98,7 @@ class Rig:
         self.config = config
         self.bridge = BridgeCore(config, factory)
         self.mock_origin_s: float | None = None
+        self._periods_run = 0  # by the last mock_cycle
 
     def mock_cycle(self, now_s: float, max_catch_up: int = 10) -> None:
         """Run the mock up to `now_s`; mock (scenario) time is 0 at the first call.
@@ -124,8 +125,9 @@ class Rig:
         for i in range(1, missed + 1):
             self.mock.cycle(last + i * period)
         self.mock.cycle(t)
+        self._periods_run = max(0, missed) + 1
 
-    def mock_catch_up(self, read_s: float) -> None:
+    def mock_catch_up(self, read_s: float, max_catch_up: int = 10) -> None:
         """Before the bus read at `read_s`: the periods the boards sent since `mock_cycle`.
 
         A caller runs the mock, then takes the read's time; a thread stalled in between
@@ -134,13 +136,15 @@ class Rig:
         and the next cycle, on time, the frames of the stall with their counters jumped:
         counter rejects that are no forger's (4 such stalls within 16 cycles read as
         `counter_conflict`). Nothing is run while `read_s` is within the period the mock
-        last ran.
+        last ran. The periods run by the last `mock_cycle` count against `max_catch_up`:
+        one read never finds more than `max_catch_up` + 2 periods of frames (within the
+        bridge's per-cycle frame bound, `rx_backlog`), the older ones lost on the bus.
         """
         if self.mock is None or self.mock_origin_s is None:
             return
         period = 1.0 / self.config.loop_rate_hz
         if read_s - self.mock_origin_s - self.mock.time_s >= period * (1.0 - 1e-6):
-            self.mock_cycle(read_s)
+            self.mock_cycle(read_s, max(0, max_catch_up - self._periods_run))
 
     def bus_labels(self) -> dict[str, str]:
         """Every bus of the layout: its name -> `bus_label`."""

@@ -253,3 +253,32 @@ def test_a_spec_without_a_run_has_no_boards() -> None:
         assert rig.mock is None and cycle.boards is None and cycle.boards_at == BOARDS_NONE
     finally:
         cycle.close()
+
+
+def test_a_stall_between_the_boards_and_the_read_is_a_late_cycle_not_a_second_sender() -> None:
+    """The composed suite's cycle on a fake clock, stalled after the boards ran.
+
+    Every 3rd cycle the read's clock is 20 periods on from the boards' time (a loaded
+    machine preempting the cycle thread between the two): the boards are run up to the
+    read, so the late read has the stall's frames, and no counter is rejected (before:
+    the next cycle, on time, got them with their counters jumped, and four such stalls in
+    16 cycles latched `counter_conflict: ... a second sender on this id?`).
+    """
+    now = [0.0]
+    cycle, rig = build_cycle(lockstep_spec(RUN), clock=lambda: now[0])
+    cycle.open(0.0)
+    try:
+        faults: list[str] = []
+        t = 0.0
+        for k in range(300):
+            t += 0.001
+            now[0] = t + (0.019 if k > 50 and k % 3 == 0 else 0.0)
+            faults += cycle.step(t).out.faults
+            t = now[0]
+        rejects = rig.bridge.diagnostics().counter_rejects
+    finally:
+        cycle.close()
+    assert not [f for f in faults if f.startswith(('counter_conflict', 'encoder_jump',
+                                                   'rx_backlog'))], \
+        sorted({f.split(':')[0] for f in faults})
+    assert set(rejects.values()) == {0}, rejects

@@ -68,11 +68,13 @@ def test_skip_refuses_no_periods_and_a_mock_without_buses():
         MockHardware(builtin_scenario('push').runs[0].mock_config()).skip(0.01, 3)
 
 
-def _stalled_between_mock_and_read(catch_up: bool, stall: int = 20, every: int = 3) -> tuple:
+def _stalled_between_mock_and_read(catch_up: bool, stall: int = 20, every: int = 3,
+                                   before: int = 0) -> tuple:
     """The bridge node's cycle (mock, then the read's time, then the read) on a fake clock.
 
     Every `every`-th cycle the thread stalls `stall` periods after the mock ran (a loaded
-    machine preempting it between the two): faults and counter rejects of 400 cycles.
+    machine preempting it between the two), and `before` periods before the mock ran too
+    (0: on time): faults and counter rejects of 400 cycles.
     """
     from hardware_bridge.mock import load_mock_config
 
@@ -84,9 +86,10 @@ def _stalled_between_mock_and_read(catch_up: bool, stall: int = 20, every: int =
         rig.bridge.open(t)
         faults: list[str] = []
         for k in range(400):
-            t += 1e-3
+            stalled = k > 50 and k % every == 0
+            t += (before if stalled and before else 1) * 1e-3
             rig.mock_cycle(t)
-            if k > 50 and k % every == 0:
+            if stalled:
                 t += (stall - 1) * 1e-3
             if catch_up:
                 rig.mock_catch_up(t + 2e-5)
@@ -102,8 +105,14 @@ def test_a_stall_between_the_mock_and_the_read_is_a_late_cycle_not_a_second_send
     faults, rejects = _stalled_between_mock_and_read(catch_up=False)
     assert any(f.startswith('counter_conflict') for f in faults) and rejects['ADC_LOADCELLS']
     faults, rejects = _stalled_between_mock_and_read(catch_up=True)
-    assert not any(f.startswith(('counter_conflict', 'encoder_jump')) for f in faults), faults
+    assert not any(f.startswith(('counter_conflict', 'encoder_jump', 'rx_backlog'))
+                   for f in faults), sorted({f.split(':')[0] for f in faults})
     assert set(rejects.values()) == {0}, rejects
+    # stalled before the mock too (its own catch-up ran first): the read's backlog stays
+    # within the bridge's per-cycle bound. What this cannot fix: two stalls in one cycle
+    # leave two counter jumps in one read, and the second is a reject
+    faults, _ = _stalled_between_mock_and_read(catch_up=True, before=30)
+    assert not any(f.startswith('rx_backlog') for f in faults)
 
 
 def test_catch_up_runs_nothing_within_the_period_the_mock_last_ran():

@@ -1158,11 +1158,11 @@ class BridgeCore:
                 step = (c - last) % 256
                 if step != 1:
                     if late_gap and (0 < step <= late_gap or late_gap >= 255):
-                        # one jump per message in a late cycle, wherever it falls in the
-                        # backlog (a frame sent before the stall may come first): the
-                        # frames the board sent while the PC was late are lost, not a
-                        # second sender's
-                        rx.late_gap = 0
+                        # jumps in a late cycle, wherever they fall in the backlog (a frame
+                        # sent before the stall may come first, a stall may come twice),
+                        # up to the missed periods in all: the frames the board sent while
+                        # the PC was late are lost, not a second sender's
+                        rx.late_gap = 0 if late_gap >= 255 else late_gap - step
                         step = step or 256
                         self._frames_lost[rx.name] += step - 1
                         self._events.append(

@@ -108,11 +108,13 @@ def test_a_stall_between_the_mock_and_the_read_is_a_late_cycle_not_a_second_send
     assert not any(f.startswith(('counter_conflict', 'encoder_jump', 'rx_backlog'))
                    for f in faults), sorted({f.split(':')[0] for f in faults})
     assert set(rejects.values()) == {0}, rejects
-    # stalled before the mock too (its own catch-up ran first): the read's backlog stays
-    # within the bridge's per-cycle bound. What this cannot fix: two stalls in one cycle
-    # leave two counter jumps in one read, and the second is a reject
-    faults, _ = _stalled_between_mock_and_read(catch_up=True, before=30)
-    assert not any(f.startswith('rx_backlog') for f in faults)
+    # stalled before the mock too (its own catch-up ran first: two counter jumps in one
+    # read, within the missed periods in all): the read's backlog stays within the bridge's
+    # per-cycle bound, and neither jump is a reject
+    faults, rejects = _stalled_between_mock_and_read(catch_up=True, before=30)
+    assert not any(f.startswith(('counter_conflict', 'encoder_jump', 'rx_backlog'))
+                   for f in faults), sorted({f.split(':')[0] for f in faults})
+    assert set(rejects.values()) == {0}, rejects
 
 
 def test_catch_up_runs_nothing_within_the_period_the_mock_last_ran():

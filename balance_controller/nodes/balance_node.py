@@ -152,9 +152,15 @@ def gain_changes(params: Sequence[Any]) -> dict[str, dict[str, float]]:
     return out
 
 
-def gains_callback(gate: CoreGate, supervisor: Callable[[], BalanceSupervisor]
+def gains_callback(apply_changes: Callable[[dict[str, dict[str, float]]], str | None]
                    ) -> Callable[[list], Any]:
-    """A parameter callback: refuses non-finite values, else applies gains via set_gains."""
+    """A parameter callback: refuses non-finite values, else hands the gain changes on.
+
+    Args:
+        apply_changes: applies {plane: {gain: value}} to the supervisor wherever it runs (a
+            thread of this process through its CoreGate, or the suite's cycle process);
+            returns None or the refusal's reason; TimeoutError when it does not answer.
+    """
     def callback(params: list) -> Any:
         reason = finite_refusal(params)
         if reason:
@@ -163,7 +169,7 @@ def gains_callback(gate: CoreGate, supervisor: Callable[[], BalanceSupervisor]
         if not changes:
             return accept()
         try:
-            reason = gate.call(lambda: apply_gains(supervisor(), changes))
+            reason = apply_changes(changes)
         except TimeoutError as exc:
             return refuse(str(exc))
         return refuse(reason) if reason else accept()
@@ -260,7 +266,8 @@ class BalanceNode(Node):
         self.supervisor = BalanceSupervisor(declare_supervisor(self, params))
         self.estimator = CopEstimator(declare_estimator(self))
         self.gate = CoreGate()
-        self.add_on_set_parameters_callback(gains_callback(self.gate, lambda: self.supervisor))
+        self.add_on_set_parameters_callback(gains_callback(lambda changes: self.gate.call(
+            lambda: apply_gains(self.supervisor, changes))))
         log_dds_environment(self)
         self.publisher = SupervisorPublisher(self)
         self.diagnostics = Diagnostics(self)

@@ -55,7 +55,7 @@ from balance_controller.messages import (
 )
 from balance_controller.nodes.balance_node import (
     declare_supervisor,
-    gain_changes,
+    gains_callback,
     supervisor_status,
     trigger,
 )
@@ -70,7 +70,6 @@ from balance_controller.nodes.common import (
     declare,
     declare_realtime,
     executor_kind,
-    finite_refusal,
     freeze_heap,
     level_of,
     log_dds_environment,
@@ -296,7 +295,9 @@ class BalanceSuite(Node):
                          if name in self.pubs}
         self.diagnostics = Diagnostics(self)
         self.bag: BagWriter | None = None
-        self.balance_node.add_on_set_parameters_callback(self._on_gain_parameters)
+        # gains: non-finite refused here, the rest answered by the cycle's supervisor
+        self.balance_node.add_on_set_parameters_callback(
+            gains_callback(lambda changes: self.ask('set_gains', changes)))
         self.cop_node.add_on_set_parameters_callback(self._on_estimator_parameters)
         now = CoreGate()  # not attached: a Trigger callback asks the cycle at once
         self.bridge_node.create_service(Trigger, '~/tare', trigger(
@@ -603,17 +604,6 @@ class BalanceSuite(Node):
                 self.get_logger().warning(
                     f'ignored {self.outside_commands} joint_commands from outside the process '
                     '(composed mode: only the balance core of the cycle commands torque)')
-
-    def _on_gain_parameters(self, params: list) -> Any:
-        """Gains: non-finite refused here, the rest answered by the cycle's supervisor."""
-        reason = finite_refusal(params)
-        if reason:
-            return refuse(reason)
-        changes = gain_changes(params)
-        if not changes:
-            return accept()
-        reason = self.ask('set_gains', changes)
-        return refuse(reason) if reason else accept()
 
     def _on_estimator_parameters(self, params: list) -> Any:
         reason, config = estimator_refusal(self._estimator_config, params)

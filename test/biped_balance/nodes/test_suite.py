@@ -192,7 +192,7 @@ def test_parameters_valid_gain_applies_bad_ones_are_refused_with_the_reason(suit
     [ro] = probe.set_parameters('/balance', {'hold_duration_s': 1.0})
     assert not ro.successful  # read-only
     time.sleep(0.3)
-    assert s.state == 'balance'
+    assert s.state in ('hold', 'balance')  # no fault from the changes (HOLD if run alone)
 
 
 def test_an_outside_joint_commands_publisher_moves_nothing(suite):

@@ -332,6 +332,18 @@ def child_main(argv: Sequence[str] | None = None) -> int:
 # --- the parent -------------------------------------------------------------------------
 
 
+def stop_process(proc: subprocess.Popen, sig: int, timeout_s: float) -> int | None:
+    """Send `sig` to a running child, wait up to timeout_s, then SIGKILL; its exit code."""
+    if proc.poll() is None:
+        try:
+            proc.send_signal(sig)
+            proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=5.0)
+    return proc.returncode
+
+
 class CycleProcess:
     """The parent's handle on the cycle process: the ring's reader, requests, events, stop.
 
@@ -484,13 +496,8 @@ class CycleProcess:
     def stop(self, timeout_s: float = 10.0, sig: int = signal.SIGTERM) -> int | None:
         """Signal the child (its zero-torque shutdown), wait, SIGKILL after timeout_s; exit code."""
         p = self.proc
-        if p is not None and p.poll() is None:
-            try:
-                p.send_signal(sig)
-                p.wait(timeout=timeout_s)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(timeout=5.0)
+        if p is not None:
+            stop_process(p, sig, timeout_s)
         if p is not None and 'event_pipe' in self.__dict__:
             self.poll()  # its last events (stopped, error)
         self.close()

@@ -77,6 +77,7 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:  # run as a script from a checkout
     sys.path.insert(0, str(REPO))
 
+from balance_controller.cycle_process import stop_process  # noqa: E402
 from hardware_bridge.bridge import LiveLoop  # noqa: E402
 
 #: The loop period, ns.
@@ -472,15 +473,8 @@ class Proc:
     def stop(self, sig: int = signal.SIGINT, timeout_s: float = STOP_TIMEOUT_S) -> int | None:
         """Send `sig` by PID, wait up to timeout_s, then SIGKILL; return the exit code."""
         p = self.popen
-        if p is not None and p.poll() is None:
-            try:
-                p.send_signal(sig)
-                p.wait(timeout=timeout_s)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(timeout=5.0)
         if p is not None:
-            self.rc = p.returncode
+            self.rc = stop_process(p, sig, timeout_s)
         for f in self._files:
             f.close()
         self._files = []

@@ -293,3 +293,34 @@ def _keep(cache: dict, key: Any, encoder: Any) -> Any:
         cache.clear()
     cache[key] = encoder
     return encoder
+
+
+class CycleEncoders:
+    """The encoders of one cycle's 1 kHz topics, built once for a joint and cell order.
+
+    The lockstep runner's bag messages and the suite face's published bytes come from the
+    same set: joint_states, joint_commands and the mock's truth joint states, both wrenches,
+    load_cells, the whole-robot CoP (`base_footprint`) and the two per-foot CoPs.
+
+    Args:
+        joint_names: the bridge's joint order.
+        cell_names: the bridge's load cells.
+    """
+
+    def __init__(self, joint_names: Sequence[str], cell_names: Sequence[str]) -> None:
+        from balance_controller.messages.topics import (
+            BASE_FRAME,
+            LEFT_SOLE_FRAME,
+            RIGHT_SOLE_FRAME,
+        )
+
+        n = len(joint_names)
+        self._js = JointStateEncoder(joint_names, n, n, n)
+        self._cmd = JointStateEncoder(joint_names, 0, 0, n)
+        self._truth_js = JointStateEncoder(joint_names, n, n, 0)
+        self._lw = WrenchStampedEncoder(LEFT_SOLE_FRAME)
+        self._rw = WrenchStampedEncoder(RIGHT_SOLE_FRAME)
+        self._cells = Float64MultiArrayEncoder(cell_names)
+        self._base = Vector3LikeEncoder(BASE_FRAME)
+        self._left = Vector3LikeEncoder(LEFT_SOLE_FRAME)
+        self._right = Vector3LikeEncoder(RIGHT_SOLE_FRAME)

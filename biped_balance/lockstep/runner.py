@@ -35,6 +35,7 @@ from balance_controller.messages import (
     vector3_stamped,
     wrench_stamped_from,
 )
+from balance_controller.messages.cdr import CycleEncoders
 from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
 from biped_balance.lockstep.canbus import open_virtual_bus
 from biped_balance.lockstep.scenarios import RunSpec
@@ -42,10 +43,6 @@ from biped_balance.loop import ControlCycle, build_cycle, lockstep_spec
 from biped_balance.loop import law_of as law_of  # re-exported (the suite, older callers)
 from biped_balance.recording import (
     BagWriter,
-    Float64MultiArrayEncoder,
-    JointStateEncoder,
-    Vector3LikeEncoder,
-    WrenchStampedEncoder,
 )
 
 #: The lockstep tick, s (the bridge's 1 kHz loop).
@@ -138,7 +135,7 @@ class RunResult:
         return self.series[:, COL[name]]
 
 
-class _Messages:
+class _Messages(CycleEncoders):
     """Bag messages of one tick from core data: the fast CDR path or the lead's builders.
 
     `fast=True`: `balance_controller.messages.cdr` encoders (byte-equal to serialize_cdr of the
@@ -150,18 +147,9 @@ class _Messages:
                  cell_names: Sequence[str]) -> None:
         self.fast = fast
         self.types = types
-        n = len(joint_names)
+        super().__init__(joint_names, cell_names)
         self.names = tuple(joint_names)
         self.cells = tuple(cell_names)
-        self._js = JointStateEncoder(joint_names, n, n, n)
-        self._cmd = JointStateEncoder(joint_names, 0, 0, n)
-        self._truth_js = JointStateEncoder(joint_names, n, n, 0)
-        self._lw = WrenchStampedEncoder(LEFT_SOLE_FRAME)
-        self._rw = WrenchStampedEncoder(RIGHT_SOLE_FRAME)
-        self._cells = Float64MultiArrayEncoder(cell_names)
-        self._base = Vector3LikeEncoder(BASE_FRAME)
-        self._left = Vector3LikeEncoder(LEFT_SOLE_FRAME)
-        self._right = Vector3LikeEncoder(RIGHT_SOLE_FRAME)
 
     def bridge(self, ns: int, out: Any) -> tuple[Any, Any, Any, Any]:
         """joint_states, left_foot/wrench, right_foot/wrench, load_cells."""

@@ -42,9 +42,6 @@ from std_srvs.srv import Trigger
 from balance_controller.cycle_process import CycleProcess
 from balance_controller.ipc import RecordLayout
 from balance_controller.messages import (
-    BASE_FRAME,
-    LEFT_SOLE_FRAME,
-    RIGHT_SOLE_FRAME,
     TOPICS,
     DiagnosticData,
     diagnostic_array,
@@ -53,6 +50,7 @@ from balance_controller.messages import (
     rosbags_types,
     split_stamp,
 )
+from balance_controller.messages.cdr import CycleEncoders
 from balance_controller.nodes.balance_node import (
     declare_supervisor,
     gains_callback,
@@ -95,10 +93,6 @@ from biped_balance.loop.process import (
 )
 from biped_balance.recording import (
     BagWriter,
-    Float64MultiArrayEncoder,
-    JointStateEncoder,
-    Vector3LikeEncoder,
-    WrenchStampedEncoder,
     stamp_ns_of,
 )
 from hardware_bridge.nodes.bridge_node import (
@@ -132,7 +126,7 @@ class _NotStarted:
     error = None
 
 
-class RecordEncoder:
+class RecordEncoder(CycleEncoders):
     """The CDR bytes of every 1 kHz topic of one period's record (the cycle process's).
 
     Args:
@@ -141,16 +135,7 @@ class RecordEncoder:
     """
 
     def __init__(self, joint_names: Sequence[str], cell_names: Sequence[str]) -> None:
-        n = len(joint_names)
-        self._js = JointStateEncoder(joint_names, n, n, n)
-        self._cmd = JointStateEncoder(joint_names, 0, 0, n)
-        self._truth_js = JointStateEncoder(joint_names, n, n, 0)
-        self._lw = WrenchStampedEncoder(LEFT_SOLE_FRAME)
-        self._rw = WrenchStampedEncoder(RIGHT_SOLE_FRAME)
-        self._cells = Float64MultiArrayEncoder(cell_names)
-        self._base = Vector3LikeEncoder(BASE_FRAME)
-        self._left = Vector3LikeEncoder(LEFT_SOLE_FRAME)
-        self._right = Vector3LikeEncoder(RIGHT_SOLE_FRAME)
+        super().__init__(joint_names, cell_names)
 
     def batch(self, recs: np.ndarray, truth: bool) -> list[tuple[int, list[tuple[str, bytes]]]]:
         """(sample stamp ns, [(topic, CDR bytes)] in `CYCLE_TOPICS` order) of each record.

@@ -1,7 +1,7 @@
 """Equilibrium (11)-(12), linearised loop (24), Routh-Hurwitz and the gain margin (25)-(30).
 
-Everything here is derived from the paper's eqs. 3-5 with the errata of DESIGN §9 and two
-more found while deriving (see docs/analysis.md):
+Everything here is derived from the paper's eqs. 3-5 with its errata (docs/conventions.md)
+and two more found while deriving (see docs/analysis.md):
 
 * (6) is ``F_H - F_T = tau / l``; the integral state obeys ``d tau_f/dt = tau / l``.
 * (24) row 3, column 1 is ``-(rho*C_g + K_p)/l`` (printed ``(rho*C_g - K_p)/l``, which
@@ -473,7 +473,7 @@ def loop_from_law(law: BalanceLaw, params: PlaneParams, load: Load) -> LawLoop:
 
     The CoP form (20) integrates ``P_d - P_CoP = tau / (F_T + F_H)`` (P_d = 0), which to
     first order is ``(l / T) * (F_H - F_T)`` with ``T = m g + M g - F_y`` the normal force
-    at rest: its K_f is the force-unit ``K_f * l / T`` (DESIGN §9's K_w, taken at the
+    at rest: its K_f is the force-unit ``K_f * l / T`` (the K_w of docs/conventions.md, taken at the
     operating point). Saturation and anti-windup are ignored (the analysis is linear).
 
     Args:

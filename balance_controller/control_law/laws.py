@@ -63,7 +63,7 @@ class BalanceLaw:
         kind: LawKind (or its string value).
         kd: K_d, N·m·s/rad.
         kp: K_p, N·m/rad.
-        kf: K_f; N·m/(N·s) for the force form, N·m/(m·s) for the CoP form (DESIGN §9:
+        kf: K_f; N·m/(N·s) for the force form, N·m/(m·s) for the CoP form (docs/conventions.md:
             the CoP-unit gain is the force-unit gain divided by K_w = l / (F_T + F_H)).
         theta_d_rad: theta_d, rad.
         fd_n: F_d of law (19), N (force forms only).

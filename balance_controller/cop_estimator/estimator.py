@@ -193,7 +193,7 @@ class CopEstimatorConfig:
         min_total_force_n: the whole CoP is trusted when the feet in contact carry at least
             this in total, N (> 0).
         edge_warning_m: `at_edge` is set when the whole CoP's margin to the polygon edge
-            is at most this, m (>= 0): the fall-detection hint of DESIGN §6.
+            is at most this, m (>= 0): the supervisor's fall-detection hint.
 
     Raises:
         ValueError: naming the field: a non-finite or out-of-range value, a wrong count,

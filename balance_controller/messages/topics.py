@@ -34,7 +34,7 @@ class TopicSpec:
     content: str
 
 
-#: Every topic of DESIGN §2 plus the supervisor state and run description.
+#: Every topic of the loop (the README's topic table) plus the supervisor state and run description.
 TOPICS: Final[tuple[TopicSpec, ...]] = (
     TopicSpec('joint_states', 'sensor_msgs/msg/JointState', 1000.0, 'hardware_bridge', '',
               '6 joints: position rad, filtered velocity rad/s, applied effort N·m'),

@@ -1,4 +1,4 @@
-"""balance node: BalanceSupervisor between the sensor topics and joint_commands (DESIGN §2, §6)."""
+"""balance node: BalanceSupervisor between the sensor topics and joint_commands (docs/ros.md)."""
 
 from __future__ import annotations
 
@@ -99,7 +99,7 @@ SUPERVISOR_PARAMETERS: Final[dict[str, tuple[str, str, float | None, float | Non
 
 
 def default_frontal_law(params: Mapping[str, PlaneParams]) -> BalanceLaw:
-    """The frontal law: the paper's pilot gains with the same force-unit K_f (DESIGN §9)."""
+    """The frontal law: the paper's pilot gains, the same force-unit K_f (conventions.md)."""
     scale = params['sagittal'].foot_half_length_m / params['frontal'].foot_half_length_m
     return dataclasses.replace(PAPER_PILOT_LAW, kf=PAPER_PILOT_LAW.kf * scale)
 
@@ -112,7 +112,7 @@ def declare_supervisor(node: Node, plane_params: Mapping[str, PlaneParams],
     Args:
         node: the node.
         plane_params: default model parameters per plane (overridden by parameters).
-        laws: default law per plane (default: the paper's pilot gains, DESIGN §9 frontal).
+        laws: default law per plane (default: the paper's pilot gains, docs/conventions.md).
         options: defaults of SUPERVISOR_PARAMETERS fields (e.g. hold_duration_s).
 
     Raises:

@@ -122,7 +122,7 @@ def log_dds_environment(node: Node) -> None:
 
 def init_context(args: Sequence[str] | None = None,
                  context: rclpy.context.Context | None = None) -> rclpy.context.Context:
-    """rclpy.init without rclpy's signal handlers (ours stop the cycle first, DESIGN §6).
+    """rclpy.init without rclpy's signal handlers (ours stop the cycle first).
 
     Args:
         args: command-line arguments (with --ros-args); None for sys.argv.

@@ -42,7 +42,7 @@ UNSTABLE_GAIN_POLICIES: Final[tuple[str, str]] = ('refuse', 'warn')
 
 
 class SupervisorState(enum.StrEnum):
-    """The supervisor's states (DESIGN §6)."""
+    """The supervisor's states (docs/supervisor.md)."""
 
     INIT = 'init'
     HOLD = 'hold'

@@ -105,7 +105,7 @@ def stability_refusal(plane: str, law: BalanceLaw, params: PlaneParams, *,
     """Why the linearised loop of `law` on `params` is not stable, or None if it is.
 
     The loop linearised by the analysis core (`analyze_law`, the paper's (25) with the
-    errata of DESIGN §9) must be Routh-Hurwitz stable. The linearisation is the paper's:
+    errata: docs/conventions.md) must be Routh-Hurwitz stable. The linearisation is the paper's:
     the ankle on the sole (``ankle_height_m`` taken as 0), P_d taken as 0 (it only moves
     the operating point), the plant's joint viscous damping added to K_d (the drives'
     friction acts as a damping of the plane; without it the paper's K_d = 0.001 is

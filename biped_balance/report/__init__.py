@@ -1,4 +1,4 @@
-"""Bag analysis (issue 9): from rosbag2 bags of the robot or the simulator to the paper's figures.
+"""Bag analysis: from rosbag2 bags of the robot or the simulator to the paper's figures.
 
 The names below are imported on first use, so `biped-balance --help` stays quick.
 """

@@ -411,7 +411,7 @@ class BridgeCore:
         self._fault_cycles: dict[str, int] = {}
         self._warning_counts: dict[str, int] = {}
         self._active_faults: tuple[str, ...] = ()
-        # latching (DESIGN §6): the first fault that zeroed an enabled torque is kept
+        # latching (docs/hardware-bridge.md): the first fault that zeroed an enabled torque is kept
         self._armed = False  # torque was enabled at least once since start
         self._latched = ''  # the first reason, '' when not latched
         self._reset_requested = False
@@ -526,7 +526,7 @@ class BridgeCore:
         return self._latched
 
     def reset_faults(self) -> None:
-        """Ask to clear the latched fault (the explicit reset of DESIGN §6).
+        """Ask to clear the latched fault (the operator's explicit reset).
 
         Applied by the next transmit (`cycle`'s or `transmit`'s): if that cycle detects no
         fault, the latch is cleared and torque is enabled again in the same cycle (warning

@@ -1,4 +1,4 @@
-"""hardware_bridge node: BridgeCore on python-can in its own 1 kHz cycle thread (DESIGN §2)."""
+"""hardware_bridge node: BridgeCore on python-can in its own 1 kHz cycle thread."""
 
 from __future__ import annotations
 

@@ -16,6 +16,7 @@ from std_srvs.srv import Trigger
 
 from balance_controller.control_law import BalanceLaw, LawKind
 from balance_controller.cop_estimator import CopEstimator
+from balance_controller.faults import Fault, FaultSource
 from balance_controller.messages import (
     DIAG_ERROR,
     DIAG_OK,
@@ -177,12 +178,18 @@ def gains_callback(apply_changes: Callable[[dict[str, dict[str, float]]], str | 
     return callback
 
 
-def bridge_fault(state: Any) -> str:
-    """The fault a hardware_bridge/state JSON reports ('' when none, or not understood)."""
+def bridge_fault(state: Any) -> Fault | str:
+    """The fault a hardware_bridge/state JSON reports ('' when none, or not understood).
+
+    The bridge's latched fault, as its latch (`Fault.latched`, text
+    `fault_latched: <reason>`); its kind read back from the reason's text.
+    """
     if not isinstance(state, dict):
         return ''
     latched = state.get('latched_fault', '')
-    return f'fault_latched: {latched}' if isinstance(latched, str) and latched else ''
+    if not isinstance(latched, str) or not latched:
+        return ''
+    return Fault.parse(latched, FaultSource.BRIDGE).as_latched()
 
 
 class SupervisorPublisher:

@@ -11,6 +11,7 @@ from balance_controller.control_law.controller import BalanceController
 from balance_controller.control_law.kernels import law_torque
 from balance_controller.control_law.laws import BalanceLaw, law_coefficients
 from balance_controller.fast_init import positional_maker
+from balance_controller.faults import Fault, FaultKind, FaultSource
 from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES, PLANE_SIGN
 from balance_controller.supervisor.config import (
     PLANES,
@@ -26,6 +27,7 @@ _BALANCE = SupervisorState.BALANCE
 _FAULT = SupervisorState.FAULT
 _ESTOP = SupervisorState.ESTOP
 _NAN = math.nan
+_K = FaultKind
 _ISFINITE = math.isfinite
 _N_JOINTS = len(JOINT_NAMES)
 _N_CELLS = len(CELL_NAMES)
@@ -56,6 +58,11 @@ LAW_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(BalanceLa
 #: SupervisorCommand(*fields) without the frozen __init__'s per-field cost (every cycle).
 _make_command = positional_maker(SupervisorCommand)
 
+
+
+def _fault(kind: FaultKind, detail: str) -> Fault:
+    """A fault the supervisor found (a FAULT reason, or a reason INIT waits for)."""
+    return Fault(kind, detail, source=FaultSource.SUPERVISOR)
 
 class BalanceSupervisor:
     """The balance core of the loop: state machine, law (20) in both planes, hip PD, checks.
@@ -119,7 +126,7 @@ class BalanceSupervisor:
         self._armed = config.auto_start
         self._in_names: object = None
         self._in_idx: tuple[int, ...] | None = None
-        self._in_error = ''
+        self._in_error: Fault | str = ''
         self._clear_tracking()
 
     # -- public control ------------------------------------------------------------------
@@ -251,7 +258,7 @@ class BalanceSupervisor:
             return self._update(now_s, inputs)
         except Exception as exc:  # the cycle must never raise
             stamp = getattr(inputs, 'stamp_s', _NAN)
-            return self._problem(now_s, stamp, f'internal: {type(exc).__name__}: {exc}')
+            return self._problem(now_s, stamp, _fault(_K.INTERNAL, f'{type(exc).__name__}: {exc}'))
 
     def _update(self, now_s: float, inputs: SupervisorInputs) -> SupervisorCommand:
         if not self.transitions:
@@ -262,8 +269,8 @@ class BalanceSupervisor:
             stamp = getattr(inputs, 'stamp_s', _NAN)
             return self._zero(stamp, self.fault_reason)
         if type(inputs) is not SupervisorInputs:
-            return self._problem(now_s, _NAN, 'bad_input: inputs must be SupervisorInputs, '
-                                              f'got {type(inputs).__name__}')
+            return self._problem(now_s, _NAN, _fault(
+                _K.BAD_INPUT, f'inputs must be SupervisorInputs, got {type(inputs).__name__}'))
         stamp = inputs.stamp_s
         names = inputs.joint_names
         if names is not self._in_names and names != self._in_names:
@@ -274,8 +281,8 @@ class BalanceSupervisor:
         w = inputs.velocity_radps
         cells = inputs.cell_forces_n
         if len(q) != _N_JOINTS or len(w) != _N_JOINTS or len(cells) != _N_CELLS:
-            return self._problem(now_s, stamp, (
-                f'bad_input: expected {_N_JOINTS} positions, {_N_JOINTS} velocities and '
+            return self._problem(now_s, stamp, _fault(_K.BAD_INPUT,
+                f'expected {_N_JOINTS} positions, {_N_JOINTS} velocities and '
                 f'{_N_CELLS} cell forces, got {len(q)}, {len(w)}, {len(cells)}'))
         idx = self._in_idx
         if idx is not None:
@@ -289,23 +296,23 @@ class BalanceSupervisor:
             return self._problem(now_s, stamp, self._non_finite(now_s, inputs))
         upstream = inputs.upstream_faults
         if type(inputs.sensors_valid) is not bool or not isinstance(upstream, (tuple, list)):
-            return self._problem(now_s, stamp, (
-                'bad_input: sensors_valid must be a bool and upstream_faults a tuple of '
+            return self._problem(now_s, stamp, _fault(_K.BAD_INPUT,
+                'sensors_valid must be a bool and upstream_faults a tuple of '
                 f'str, got {inputs.sensors_valid!r}, {upstream!r}'))
         if not inputs.sensors_valid or upstream:
             faults = '; '.join(str(f) for f in upstream) or 'sensors_valid is False'
-            return self._problem(now_s, stamp, f'upstream: {faults}')
+            return self._problem(now_s, stamp, _fault(_K.UPSTREAM, faults))
         cfg = self.config
         # Freshness and the measured dt.
         last = self._last_stamp
         age = now_s - stamp
         if age < -cfg.max_input_age_s:
-            return self._problem(now_s, stamp, (
-                f'stale: input stamp {stamp:.6f} s is {-age * 1e3:.3g} ms ahead of now '
+            return self._problem(now_s, stamp, _fault(_K.STALE,
+                f'input stamp {stamp:.6f} s is {-age * 1e3:.3g} ms ahead of now '
                 f'(max_input_age_s {cfg.max_input_age_s:g})'))
         if age > cfg.max_input_age_s:
-            return self._problem(now_s, stamp, (
-                f'stale: input stamp {stamp:.6f} s is {age * 1e3:.3g} ms older than now '
+            return self._problem(now_s, stamp, _fault(_K.STALE,
+                f'input stamp {stamp:.6f} s is {age * 1e3:.3g} ms older than now '
                 f'(max_input_age_s {cfg.max_input_age_s:g})'))
         # The clock: it must not run backwards nor jump (a jump would skip HOLD or age the
         # integral); `_last_now` is the previous update's now_s.
@@ -314,11 +321,11 @@ class BalanceSupervisor:
         if prev_now is not None:
             step = now_s - prev_now
             if step < 0.0:
-                return self._problem(now_s, stamp, (
-                    f'clock: now_s went backwards by {-step * 1e3:.3g} ms'))
+                return self._problem(now_s, stamp, _fault(_K.CLOCK,
+                    f'now_s went backwards by {-step * 1e3:.3g} ms'))
             if step > cfg.max_clock_step_s:
-                return self._problem(now_s, stamp, (
-                    f'clock: now_s jumped {step * 1e3:.3g} ms, '
+                return self._problem(now_s, stamp, _fault(_K.CLOCK,
+                    f'now_s jumped {step * 1e3:.3g} ms, '
                     f'{round(step / cfg.control_period_s) - 1} control periods missed: a late '
                     f'cycle or a clock jump (max_clock_step_s {cfg.max_clock_step_s:g})'))
         if last is None:
@@ -332,8 +339,8 @@ class BalanceSupervisor:
             else:
                 self._repeats += 1
                 if self._repeats >= cfg.stale_cycles:
-                    return self._problem(now_s, stamp, (
-                        f'stale: input stamp has not advanced for {self._repeats} cycles '
+                    return self._problem(now_s, stamp, _fault(_K.STALE,
+                        f'input stamp has not advanced for {self._repeats} cycles '
                         f'(stale_cycles {cfg.stale_cycles}, last {last:.6f} s)'))
         # Fall detection.
         limit = cfg.fall_angle_limit_rad
@@ -341,8 +348,8 @@ class BalanceSupervisor:
                 or abs(q[_RP]) > limit):
             for j in _ANKLES:
                 if abs(q[j]) > limit:
-                    return self._problem(now_s, stamp, (
-                        f'fall: {JOINT_NAMES[j]} angle {q[j]:.4g} rad beyond the limit '
+                    return self._problem(now_s, stamp, _fault(_K.FALL,
+                        f'{JOINT_NAMES[j]} angle {q[j]:.4g} rad beyond the limit '
                         f'{limit:g} rad'))
         cop = inputs.cop
         cop_x = cop.cop_x_in_base_m
@@ -353,8 +360,8 @@ class BalanceSupervisor:
             if cop.at_edge:
                 self._edge_run += 1
                 if self._edge_run >= cfg.edge_cycles or state is _INIT:
-                    return self._problem(now_s, stamp, (
-                        f'fall: CoP at the support polygon edge for {self._edge_run} cycles '
+                    return self._problem(now_s, stamp, _fault(_K.FALL,
+                        f'CoP at the support polygon edge for {self._edge_run} cycles '
                         f'(margin {cop.margin_m * 1e3:.3g} mm, edge_cycles {cfg.edge_cycles})'))
             else:
                 self._edge_run = 0
@@ -379,13 +386,13 @@ class BalanceSupervisor:
                     zero_cycles.popleft()
                 self._zero_run += 1
                 if self._zero_run >= cfg.edge_zero_cycles or state is _INIT:
-                    return self._problem(now_s, stamp, (
-                        f'fall: {low_edge} at zero (< {zero:g} N) for {self._zero_run} '
+                    return self._problem(now_s, stamp, _fault(_K.FALL,
+                        f'{low_edge} at zero (< {zero:g} N) for {self._zero_run} '
                         f'cycles while the CoP is valid (edge_zero_cycles '
                         f'{cfg.edge_zero_cycles})'))
                 if len(zero_cycles) >= cfg.edge_zero_window_max:
-                    return self._problem(now_s, stamp, (
-                        f'fall: rocking: an edge force at zero (< {zero:g} N) in '
+                    return self._problem(now_s, stamp, _fault(_K.FALL,
+                        f'rocking: an edge force at zero (< {zero:g} N) in '
                         f'{len(zero_cycles)} of the last {self._window_cycles} cycles '
                         f'(edge_zero_window_max {cfg.edge_zero_window_max}; last: {low_edge})'))
             else:
@@ -394,8 +401,8 @@ class BalanceSupervisor:
             self._edge_run = self._zero_run = 0
             self._low_cycles += 1
             if state is _INIT or self._low_cycles >= cfg.low_force_cycles:
-                return self._problem(now_s, stamp, (
-                    f'low_force: CoP invalid for {self._low_cycles} cycles '
+                return self._problem(now_s, stamp, _fault(_K.LOW_FORCE,
+                    f'CoP invalid for {self._low_cycles} cycles '
                     f'(low_force_cycles {cfg.low_force_cycles}): {cop.reason}'))
         th_s = _SIGN_S * 0.5 * (q[_LP] + q[_RP])
         om_s = _SIGN_S * 0.5 * (w[_LP] + w[_RP])
@@ -450,7 +457,8 @@ class BalanceSupervisor:
                          self._law_step(front, False, dt, th_f, om_f, cop_y,
                                         cop.total_force_z_n))
                 if sag.fault or front.fault:
-                    return self._problem(now_s, stamp, f'internal: {sag.fault or front.fault}')
+                    why = str(sag.fault or front.fault)
+                    return self._problem(now_s, stamp, _fault(_K.INTERNAL, why))
             else:  # the CoP is not trusted this cycle: the integral is held
                 tau_s = sag.torque_nm(th_s, om_s)
                 tau_f = front.torque_nm(th_f, om_f)
@@ -560,12 +568,13 @@ class BalanceSupervisor:
         if given == JOINT_NAMES:
             return
         if len(given) != _N_JOINTS or sorted(given) != sorted(JOINT_NAMES):
-            self._in_error = f'bad_input: joint names {given!r} are not the joints {JOINT_NAMES}'
+            self._in_error = _fault(
+                _K.BAD_INPUT, f'joint names {given!r} are not the joints {JOINT_NAMES}')
             return
         self._in_idx = tuple(given.index(n) for n in JOINT_NAMES)
 
     @staticmethod
-    def _non_finite(now_s: object, inputs: SupervisorInputs) -> str:
+    def _non_finite(now_s: object, inputs: SupervisorInputs) -> Fault:
         """Name the first non-finite (or non-numeric) value of the inputs."""
         groups = (('now_s', (now_s,)), ('stamp_s', (inputs.stamp_s,)),
                   ('position_rad', inputs.position_rad), ('velocity_radps', inputs.velocity_radps),
@@ -575,17 +584,17 @@ class BalanceSupervisor:
                 try:
                     ok = _ISFINITE(v)
                 except TypeError:
-                    return f'bad_input: {name}[{i}] is not a number: {v!r}'
+                    return _fault(_K.BAD_INPUT, f'{name}[{i}] is not a number: {v!r}')
                 if not ok:
-                    return f'non_finite: {name}[{i}] = {v!r}'
-        return 'non_finite: the inputs sum to a non-finite value'
+                    return _fault(_K.NON_FINITE, f'{name}[{i}] = {v!r}')
+        return _fault(_K.NON_FINITE, 'the inputs sum to a non-finite value')
 
-    def _enter(self, t: float, state: SupervisorState, reason: str) -> None:
+    def _enter(self, t: float, state: SupervisorState, reason: Fault | str) -> None:
         self.state = state
         self.fault_reason = reason if state in (_FAULT, _ESTOP) else ''
         self.transitions.append((t, state, reason))
 
-    def _problem(self, now_s: float, stamp: float, reason: str) -> SupervisorCommand:
+    def _problem(self, now_s: float, stamp: float, reason: Fault) -> SupervisorCommand:
         """A bad cycle: FAULT (latched) from HOLD / BALANCE; INIT waits with the reason."""
         if self.state is _INIT:
             return self._zero(stamp, f'waiting: {reason}')

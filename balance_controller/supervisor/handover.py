@@ -10,12 +10,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any, Final
 
+from balance_controller.faults import COMMAND_FAULT_KINDS, Fault, as_fault
 from balance_controller.supervisor.config import SupervisorCommand, SupervisorState
-
-#: Bridge fault kinds about the controller's own command in this cycle (what it sent, or did
-#: not send): consequences of the controller, not inputs to it.
-COMMAND_FAULT_KINDS: Final[frozenset[str]] = frozenset(
-    {'command_missing', 'command_stale', 'command_invalid'})
 
 #: Cycles a reset keeps asking the bridge to clear its latched fault (2 s at 1 kHz).
 RESET_WINDOW_CYCLES: Final[int] = 2000
@@ -23,27 +19,33 @@ RESET_WINDOW_CYCLES: Final[int] = 2000
 _INIT = SupervisorState.INIT
 
 
-def controller_faults(bridge_faults: Sequence[str]) -> tuple[str, ...]:
+def controller_faults(bridge_faults: Sequence[Fault | str]) -> tuple[Fault, ...]:
     """The bridge faults the controller must react to: all but this cycle's command faults.
 
-    The rule, the same in every driver: a fault whose kind (the text before the first ':')
-    is `command_missing`, `command_stale` or `command_invalid` is dropped: it describes what
-    the controller itself sent (nothing, while it waits in INIT), and passing it back would
-    keep the controller waiting forever. Every other fault stays, a latched one
-    (`fault_latched: <reason>`) whatever its reason, a command fault included: the bridge
+    The rule, the same in every driver: a fault (not latched) whose kind is one of
+    `COMMAND_FAULT_KINDS` (`command_missing`, `command_stale`, `command_invalid`) is
+    dropped: it describes what the controller itself sent (nothing, while it waits in
+    INIT), and passing it back would keep the controller waiting forever. Every other fault
+    stays, a latched one (`fault_latched: <reason>`) whatever its kind: the bridge
     holds zero torque until its latch is reset, and a controller that ignored it would
     command (and integrate) into a dead output. The reset protocol (`CommandHandover`)
     clears such a latch.
 
     Args:
-        bridge_faults: the bridge's faults, each 'kind: detail'.
+        bridge_faults: the bridge's faults (`Fault` values; text 'kind: detail' is read
+            with `Fault.parse`).
 
     Returns:
         The faults to pass as `SupervisorInputs.upstream_faults`, in their order.
     """
     if not bridge_faults:  # the common case, every cycle: no generator
         return ()
-    return tuple(f for f in bridge_faults if f.partition(':')[0] not in COMMAND_FAULT_KINDS)
+    kept = []
+    for f in bridge_faults:
+        fault = as_fault(f)
+        if fault.latched or fault.kind not in COMMAND_FAULT_KINDS:
+            kept.append(fault)
+    return tuple(kept)
 
 
 class CommandHandover:

@@ -10,6 +10,7 @@ from typing import Final
 
 import can
 
+from balance_controller.faults import LOAD_CELL_FAULT_KINDS, Fault, FaultKind, FaultSource
 from hardware_bridge.bridge.config import BRIDGE_NODE, NO_PARTNER, BridgeConfig
 from hardware_bridge.bridge.outputs import (
     BridgeDiagnostics,
@@ -68,6 +69,12 @@ RESYNC_REJECTS: Final[int] = 3
 _BACKOFF_RESET_CYCLES: Final[int] = 100
 
 
+_K = FaultKind
+
+#: The fault of every cycle without a command (one value, built once).
+_COMMAND_MISSING: Final[Fault] = Fault(FaultKind.COMMAND_MISSING, 'no command received')
+
+
 def default_bus_factory(bus: BusConfig) -> can.BusABC:
     """Open a bus with python-can from its layout entry."""
     return can.Bus(**bus.bus_kwargs())
@@ -87,7 +94,7 @@ def _suffix(signals: Sequence[str], suffix: str) -> str | None:
 class _Command:
     stamp_s: float
     efforts_nm: list[float]  # in configured joint order
-    error: str  # '' when valid
+    error: Fault | None  # None when valid
     cycle: int = 0  # cycles transmitted when it was set
 
 
@@ -298,11 +305,11 @@ class BridgeCore:
                          if sig in self._codec.spec(m).signal_names)
             spec = next(x for x in self._codec.spec(owner).signals if x.name == sig)
             self._dac_rails.append((spec.raw_min, spec.raw_max))
-        self._ack_fault = ''  # this cycle's DAC_ACK mismatch ('' if none)
+        self._ack_fault: Fault | None = None  # this cycle's DAC_ACK mismatch
         self._ack_lag_only = False  # ... and it is only the lag (old acks of a backlog?)
         self._late_at = 0  # the cycle of the last late cycle
         self._ack_mismatches = 0
-        self._conflicts: list[str] = []  # this cycle's counter_conflict faults
+        self._conflicts: list[Fault] = []  # this cycle's counter_conflict faults
         self._foreign: dict[str, int] = {}  # this cycle's frames on ids the bridge sends
         self._last_now_s: float | None = None
         self._clock_stalls = 0
@@ -372,7 +379,7 @@ class BridgeCore:
             for j, p in enumerate(config.encoder_partners)
             if p != NO_PARTNER
         ]
-        self._jump_event: str = ''
+        self._jump_event: Fault | None = None
         self._dacs = config.dacs
         # (N m per code, torque limit, code min, code max) per joint, for the inline convert
         self._dac_tab = [
@@ -410,12 +417,13 @@ class BridgeCore:
         self._last_error = ''
         self._fault_cycles: dict[str, int] = {}
         self._warning_counts: dict[str, int] = {}
-        self._active_faults: tuple[str, ...] = ()
+        self._active_faults: tuple[Fault, ...] = ()
         # latching (docs/hardware-bridge.md): the first fault that zeroed an enabled torque is kept
         self._armed = False  # torque was enabled at least once since start
-        self._latched = ''  # the first reason, '' when not latched
+        self._latched: Fault | None = None  # the first reason, None when not latched
+        self._latched_listing: Fault | None = None  # ... as listed: fault_latched: <reason>
         self._reset_requested = False
-        self._external = ''  # a fault the caller holds (hold_fault), '' when none
+        self._external: Fault | None = None  # a fault the caller holds (hold_fault)
         self._command_rejects = 0
         self._ack_lag: int | None = None
         self._ack_status = 0
@@ -480,9 +488,9 @@ class BridgeCore:
                     if type(v) is not float or not isfinite(v):
                         break
                 else:
-                    self._command = _Command(stamp, efforts, '', self._transmits)
+                    self._command = _Command(stamp, efforts, None, self._transmits)
                     return
-        error = ''
+        error = ''  # the detail of a command_invalid fault
         efforts = [0.0] * self._n_joints
         try:
             names = list(names)
@@ -490,11 +498,11 @@ class BridgeCore:
             name_set = set(names)
         except Exception as exc:  # not iterables, unhashable names ...
             names, raw, name_set = [], [], set()
-            error = f'command_invalid: names / efforts are not sequences ({exc})'
+            error = f'names / efforts are not sequences ({exc})'
         if not error and stamp is None:
-            error = f'command_invalid: stamp {_safe_repr(stamp_s)} is not a finite real number'
+            error = f'stamp {_safe_repr(stamp_s)} is not a finite real number'
         if not error and len(names) != len(raw):
-            error = f'command_invalid: {len(names)} names but {len(raw)} efforts'
+            error = f'{len(names)} names but {len(raw)} efforts'
         if not error and (len(name_set) != len(names) or name_set != self._joint_set):
             missing = sorted(self._joint_set - name_set, key=str)
             try:
@@ -502,7 +510,7 @@ class BridgeCore:
             except Exception:  # str() of a name raises (an int beyond the digit limit)
                 unknown = '<names that cannot be shown>'
             error = (
-                f'command_invalid: joint names {_safe_repr(names, 400)} are not the configured '
+                f'joint names {_safe_repr(names, 400)} are not the configured '
                 f'set (missing {missing}, unknown {unknown}, duplicates '
                 f'{len(names) != len(name_set)})'
             )
@@ -511,19 +519,21 @@ class BridgeCore:
             for name, v in zip(names, raw, strict=True):
                 x = _real(v)
                 if x is None:
-                    error = (f'command_invalid: effort of {name} is {_safe_repr(v)}, not a finite '
+                    error = (f'effort of {name} is {_safe_repr(v)}, not a finite '
                              'real number')
                     break
                 efforts[index[name]] = x
+        fault = None
         if error:
             self._command_rejects += 1
+            fault = Fault(_K.COMMAND_INVALID, error)
         self._command = _Command(-math.inf if stamp is None or error else stamp, efforts,
-                                 error, self._transmits)
+                                 fault, self._transmits)
 
     @property
-    def latched_fault(self) -> str:
-        """The first fault that zeroed the torque ('' when not latched)."""
-        return self._latched
+    def latched_fault(self) -> Fault | str:
+        """The first fault that zeroed the torque (a `Fault`; '' when not latched)."""
+        return self._latched or ''
 
     def reset_faults(self) -> None:
         """Ask to clear the latched fault (the operator's explicit reset).
@@ -536,12 +546,13 @@ class BridgeCore:
         """
         self._reset_requested = True
 
-    def hold_fault(self, reason: str) -> None:
+    def hold_fault(self, reason: Fault | str) -> None:
         """Hold a fault the caller found (e.g. its controller reports FAULT); '' releases it.
 
         While held, every transmit sends zero torque with the outputs disabled and reports
         `reason` as a fault (latched like any other once the torque was enabled; a release
         does not clear the latch: `reset_faults()` does). Takes effect at the next transmit.
+        A `Fault` is held as it is; text becomes one (`Fault.parse`, source HELD).
 
         Raises:
             ValueError: `reason` is not a string, or does not start with `kind:` ('' releases).
@@ -549,12 +560,12 @@ class BridgeCore:
         if not isinstance(reason, str) or (reason and ':' not in reason):
             msg = f"hold_fault reason must be '' or 'kind: text', got {_safe_repr(reason)}"
             raise ValueError(msg)
-        self._external = reason
+        self._external = Fault.parse(reason, FaultSource.HELD) if reason else None
 
     @property
-    def held_fault(self) -> str:
+    def held_fault(self) -> Fault | str:
         """The fault held by `hold_fault` ('' when none)."""
-        return self._external
+        return self._external or ''
 
     def clear_command(self) -> None:
         """Forget the command (the next cycles send zero torque: `command_missing`)."""
@@ -623,14 +634,18 @@ class BridgeCore:
             raise RuntimeError(msg)
         self._tare = accumulator
 
-    def _tare_refusal(self, faults: Sequence[str]) -> str:
-        """Why a tare must not run now ('' when it may)."""
+    def _tare_refusal(self, faults: Sequence[Fault]) -> str:
+        """Why a tare must not run now ('' when it may).
+
+        A load-cell fault is one of `LOAD_CELL_FAULT_KINDS` (latched or not), or an active
+        (not latched) fault about a load-cell frame or its board (its `subjects`).
+        """
         if self._torque_enabled:
             return 'the torque is enabled (disable the outputs first)'
+        sources = self._cell_sources
         for f in faults:
-            kind = f.split(':', 1)[0]
-            if kind.startswith('load_cell_') or (
-                kind != 'fault_latched' and any(s in f for s in self._cell_sources)
+            if f.kind in LOAD_CELL_FAULT_KINDS or (
+                not f.latched and any(s in sources for s in f.subjects)
             ):
                 return f'a load-cell fault is active ({f})'
         if not all(self._cell_seen):
@@ -752,7 +767,7 @@ class BridgeCore:
         p = self._pending
         faults = tuple(p[1])
         if self._latched:
-            faults += (f'fault_latched: {self._latched}',)
+            faults += (self._latched_listing,)
         cfg = self.config
         now_s = p[0]
         return BridgeOutputs(
@@ -802,7 +817,7 @@ class BridgeCore:
         n = self._n_joints
         events = self._events
         events.clear()
-        faults: list[str] = []
+        faults: list[Fault] = []
         rx_list = self._rx_list
         for rx in rx_list:
             rx.fresh = 0
@@ -810,8 +825,8 @@ class BridgeCore:
         self._cycle_step = [0] * n
         self._enc_fresh = [False] * n
         self._cells_fresh = False
-        self._jump_event = ''
-        self._ack_fault = ''
+        self._jump_event = None
+        self._ack_fault = None
         self._ack_lag_only = False
         if self._conflicts:
             self._conflicts = []
@@ -823,10 +838,10 @@ class BridgeCore:
         if last_now is not None:
             if now_s <= last_now:
                 self._clock_stalls += 1
-                faults.append(
-                    f'clock_stalled: cycle time {now_s!r} s does not advance past the '
-                    f'previous {last_now!r} s'
-                )
+                faults.append(Fault(
+                    _K.CLOCK_STALLED,
+                    f'cycle time {now_s!r} s does not advance past the previous {last_now!r} s'
+                ))
             elif now_s - last_now > self._late_after_s:
                 self._late_cycle(now_s - last_now, faults)
 
@@ -842,10 +857,10 @@ class BridgeCore:
                 if now_s >= b.reopen_at_s - _TIME_EPS_S:
                     self._open_bus(b, now_s)
                 if b.bus is None:
-                    faults.append(
-                        f'bus_down: {b.config.name} (reopen in '
-                        f'{max(0.0, b.reopen_at_s - now_s) * 1e3:.0f} ms): {self._last_error}'
-                    )
+                    faults.append(Fault(
+                        _K.BUS_DOWN, f'{b.config.name} (reopen in '
+                        f'{max(0.0, b.reopen_at_s - now_s) * 1e3:.0f} ms): {self._last_error}',
+                        subjects=(b.config.name,)))
                     continue
             recv = b.bus.recv
             # One frame more than the bound is read: exactly `max_frames` waiting is no
@@ -859,8 +874,9 @@ class BridgeCore:
                 except Exception as exc:  # any bus error: reported, never raised
                     self._bus_error(b, now_s, 'receive', exc, close=False)
                     b.rx_failed = True
-                    faults.append(f'bus_error: {b.config.name} receive: '
-                                  f'{type(exc).__name__}: {exc}')
+                    faults.append(Fault(
+                        _K.BUS_ERROR, f'{b.config.name} receive: {type(exc).__name__}: {exc}',
+                        subjects=(b.config.name,)))
                     break
                 if frame is not None:
                     rx = rx_map.get(frame[0].name)
@@ -874,18 +890,17 @@ class BridgeCore:
                 backlog = True
                 late = (f' (the frames of the late cycle {cyc - self._late_at} cycle(s) ago)'
                         if self._late_at and cyc - self._late_at <= 256 else '')
-                faults.append(
-                    f'rx_backlog: {b.config.name} has more than {max_frames} frames '
-                    f'waiting{late}'
-                )
+                faults.append(Fault(
+                    _K.RX_BACKLOG, f'{b.config.name} has more than {max_frames} frames '
+                    f'waiting{late}', subjects=(b.config.name,)))
         if backlog and self._ack_lag_only:
             # the acks read are old ones of the backlog, not a board that stopped following:
             # the backlog is the fault (its frames are old); the lag is judged once read
-            self._ack_fault = ''
+            self._ack_fault = None
         if self._foreign:
             faults.extend(
-                f'foreign_command: {k} x{v} received from another sender (the bridge alone '
-                'sends this id)' for k, v in self._foreign.items()
+                Fault(_K.FOREIGN_COMMAND, f'{k} x{v} received from another sender (the bridge '
+                      'alone sends this id)', subjects=(k,)) for k, v in self._foreign.items()
             )
 
         # 2. per-message and per-board checks (strings only built when something is wrong)
@@ -896,15 +911,18 @@ class BridgeCore:
         for board, heard in self._board_heard.items():
             if heard is None:
                 if cyc > silent:
-                    faults.append(f'board_silent: {board} never heard in {cyc} cycles')
+                    faults.append(Fault(_K.BOARD_SILENT, f'{board} never heard in {cyc} cycles',
+                                        subjects=(board,)))
             elif cyc - heard > silent:
-                faults.append(f'board_silent: {board} unheard for {cyc - heard} cycles')
+                faults.append(Fault(_K.BOARD_SILENT, f'{board} unheard for {cyc - heard} cycles',
+                                    subjects=(board,)))
         if not self._ready:
             waiting = [
                 r.name for r in rx_list if r.counter is None and (r.cells or r.encoders)
             ]
             if waiting or not all(self._cell_seen) or None in self._last_raw:
-                faults.append(f'sensors_not_ready: waiting for {waiting}')
+                faults.append(Fault(_K.SENSORS_NOT_READY, f'waiting for {waiting}',
+                                    subjects=waiting))
             else:
                 self._ready = True
         if self._jump_event:
@@ -994,8 +1012,8 @@ class BridgeCore:
         # 5. command: check, saturate (DacCalibration.convert inlined), encode, send
         cmd = self._command
         if cmd is None:
-            faults.append('command_missing: no command received')
-        elif cmd.error:
+            faults.append(_COMMAND_MISSING)
+        elif cmd.error is not None:
             faults.append(cmd.error)
         else:
             # Counted in cycles (exact, and immune to a frozen clock) and in stamp age
@@ -1003,18 +1021,16 @@ class BridgeCore:
             age = now_s - cmd.stamp_s
             held = cyc - cmd.cycle
             if held > self._timeout_cycles:
-                faults.append(
-                    f'command_stale: set {held} cycles ago > timeout '
-                    f'{self._timeout_cycles} cycles'
-                )
+                faults.append(Fault(
+                    _K.COMMAND_STALE,
+                    f'set {held} cycles ago > timeout {self._timeout_cycles} cycles'))
             elif age > self._timeout_hi_s:
-                faults.append(
-                    f'command_stale: age {age * 1e3:.1f} ms > timeout '
-                    f'{cfg.command_timeout_s * 1e3:.1f} ms'
-                )
+                faults.append(Fault(
+                    _K.COMMAND_STALE,
+                    f'age {age * 1e3:.1f} ms > timeout {cfg.command_timeout_s * 1e3:.1f} ms'))
             elif age < -self._timeout_hi_s:
-                faults.append(f'command_stale: stamp {-age * 1e3:.1f} ms in the future')
-        if self._external:
+                faults.append(Fault(_K.COMMAND_STALE, f'stamp {-age * 1e3:.1f} ms in the future'))
+        if self._external is not None:
             faults.append(self._external)
         shutting = self._shutdown_left is not None
         if self._reset_requested:
@@ -1023,9 +1039,9 @@ class BridgeCore:
                 events.append(f'fault_reset_refused: still active: {faults[0]}')
             elif self._latched:
                 events.append(f'fault_reset: cleared the latched {self._latched}')
-                self._latched = ''
+                self._latched = self._latched_listing = None
         if self._latched:
-            faults.append(f'fault_latched: {self._latched}')
+            faults.append(self._latched_listing)
         enabled = not faults and not shutting
         if enabled:
             self._armed = True
@@ -1059,6 +1075,7 @@ class BridgeCore:
         # must not leave a latched fault behind.
         if faults and self._armed and not self._latched and not shutting:
             self._latched = faults[0]
+            self._latched_listing = faults[0].as_latched()
         if shutting and not self.shutdown_complete:
             self._shutdown_step(self._frames_sent - sent_before)
 
@@ -1086,7 +1103,7 @@ class BridgeCore:
         if faults:
             fc = self._fault_cycles
             for f in faults:
-                k = f.split(':', 1)[0]
+                k = f.list_label
                 fc[k] = fc.get(k, 0) + 1
         if events:
             wcount = self._warning_counts
@@ -1112,7 +1129,7 @@ class BridgeCore:
 
     # -- receive helpers ------------------------------------------------------------------
 
-    def _late_cycle(self, gap_s: float, faults: list[str]) -> None:
+    def _late_cycle(self, gap_s: float, faults: list[Fault]) -> None:
         """This cycle comes `gap_s` after the previous one: one period or more missed.
 
         The boards went on sending: the counters of their first frames of this cycle may
@@ -1136,10 +1153,11 @@ class BridgeCore:
         for rx in self._rx_list:
             rx.late_gap = allow
         if gap_s > self._timeout_hi_s:
-            faults.insert(0, (
-                f'cycle_late: {gap_s * 1e3:.1f} ms since the previous cycle ({missed} periods '
-                f'missed) > command timeout {self.config.command_timeout_s * 1e3:.1f} ms: the '
-                'D/A outputs were held that long'
+            faults.insert(0, Fault(
+                _K.CYCLE_LATE,
+                f'{gap_s * 1e3:.1f} ms since the previous cycle ({missed} periods missed) > '
+                f'command timeout {self.config.command_timeout_s * 1e3:.1f} ms: the D/A outputs '
+                'were held that long'
             ))
         else:
             self._events.append(
@@ -1264,7 +1282,7 @@ class BridgeCore:
                     if li is not None:
                         self._check_saturation(values[li], sat)
 
-    def _check_frozen(self, faults: list[str]) -> None:
+    def _check_frozen(self, faults: list[Fault]) -> None:
         """The dead-encoder check: a joint unchanged while its partner ankle really moved.
 
         The partner's motion is the range (highest - lowest unwrapped counts) it covered
@@ -1299,10 +1317,11 @@ class BridgeCore:
                 hi[j] = u
             moved = hi[j] - lo[j]
             if run[j] >= frozen_n and moved >= motion_n:
-                faults.append(
-                    f'encoder_frozen: {cfg.joint_names[j]} unchanged for {run[j]} samples '
-                    f'while {cfg.joint_names[p]} moved through a range of {moved} counts'
-                )
+                faults.append(Fault(
+                    _K.ENCODER_FROZEN,
+                    f'{cfg.joint_names[j]} unchanged for {run[j]} samples while '
+                    f'{cfg.joint_names[p]} moved through a range of {moved} counts'
+                ))
 
     def _plausible(
         self, rx: _RxMessage, j: int, raw: int, d: int, mask: int, half: int
@@ -1380,10 +1399,10 @@ class BridgeCore:
         self._rej_s[j] = self._last_now_s  # type: ignore[assignment]
         held = (f'; {run} frames off track: counter board reset? rezero_encoders() with '
                 'the outputs disabled' if run >= OFFSET_FRAMES else '')
-        self._jump_event = (
-            f'encoder_jump: {self.config.joint_names[j]} jumped {d} counts '
-            f'(> {lim} in {periods:.4g} sample period(s)) in {rx.name} (frame dropped{held})'
-        )
+        self._jump_event = Fault(
+            _K.ENCODER_JUMP,
+            f'{self.config.joint_names[j]} jumped {d} counts (> {lim} in {periods:.4g} sample '
+            f'period(s)) in {rx.name} (frame dropped{held})', subjects=(rx.name,))
 
     def _note_reject(self, rx: _RxMessage) -> None:
         """Count a counter reject; rejects in many recent cycles: two senders on one id."""
@@ -1397,10 +1416,10 @@ class BridgeCore:
             del log[0]
         window = self.config.counter_conflict_window_cycles
         if len(log) == n and cyc - log[0] < window:
-            self._conflicts.append(
-                f'counter_conflict: {rx.name} counters rejected in {n} of the last '
-                f'{cyc - log[0] + 1} cycles (<= {window}): a second sender on this id?'
-            )
+            self._conflicts.append(Fault(
+                _K.COUNTER_CONFLICT,
+                f'{rx.name} counters rejected in {n} of the last {cyc - log[0] + 1} cycles '
+                f'(<= {window}): a second sender on this id?', subjects=(rx.name,)))
 
     def _check_ack(self, last: int, status: int, lag: int) -> None:
         """Compare DAC_ACK (last applied counter, outputs-enabled bit) with what was sent.
@@ -1429,7 +1448,7 @@ class BridgeCore:
             self._ack_lag_only = False
         if why:
             self._ack_mismatches += 1
-            self._ack_fault = f'dac_ack_mismatch: the D/A board reports {why}'
+            self._ack_fault = Fault(_K.DAC_ACK_MISMATCH, f'the D/A board reports {why}')
 
     def _check_saturation(self, last: int, sat: int) -> None:
         """DAC_ACK's saturated channels must be ones command `last` put at a range end."""
@@ -1442,12 +1461,12 @@ class BridgeCore:
         extra = sat & ~commanded
         if extra and not self._ack_fault:
             self._ack_mismatches += 1
-            self._ack_fault = (
-                f'dac_ack_mismatch: the D/A board reports channels 0x{extra:02X} at the end '
-                f'of their range, which command {last} did not put there'
-            )
+            self._ack_fault = Fault(
+                _K.DAC_ACK_MISMATCH,
+                f'the D/A board reports channels 0x{extra:02X} at the end of their range, which '
+                f'command {last} did not put there')
 
-    def _check_message(self, rx: _RxMessage, faults: list[str]) -> None:
+    def _check_message(self, rx: _RxMessage, faults: list[Fault]) -> None:
         events = self._events
         if rx.fresh == 0:
             if rx.counter is not None:
@@ -1461,9 +1480,11 @@ class BridgeCore:
             if board_heard is not None and cyc - board_heard <= silent:
                 if rx.heard is None:
                     if cyc > silent:
-                        faults.append(f'frame_silent: {rx.name} never heard in {cyc} cycles')
+                        faults.append(Fault(_K.FRAME_SILENT, f'{rx.name} never heard in {cyc} '
+                                            'cycles', subjects=(rx.name,)))
                 elif cyc - rx.heard > silent:
-                    faults.append(f'frame_silent: {rx.name} unheard for {cyc - rx.heard} cycles')
+                    faults.append(Fault(_K.FRAME_SILENT, f'{rx.name} unheard for '
+                                        f'{cyc - rx.heard} cycles', subjects=(rx.name,)))
         elif rx.fresh > 1:
             self._late[rx.name] += rx.fresh - 1
             if rx.fresh > self._late_missed + 1:  # more than a late cycle explains
@@ -1471,44 +1492,47 @@ class BridgeCore:
         st = rx.status
         if rx is self._ack:
             if st & STATUS_FAULT:
-                faults.append(f'dac_fault: D/A board status 0x{st:02X}')
+                faults.append(Fault(_K.DAC_FAULT, f'D/A board status 0x{st:02X}',
+                                    subjects=(rx.name,)))
             if st & STATUS_WATCHDOG:
                 events.append(f'dac_watchdog: D/A board status 0x{st:02X}')
         elif st:
             if st & STATUS_FAULT:
-                faults.append(f'board_fault: {rx.board} status 0x{st:02X} in {rx.name}')
+                faults.append(Fault(_K.BOARD_FAULT, f'{rx.board} status 0x{st:02X} in {rx.name}',
+                                    subjects=(rx.board, rx.name)))
             if st & STATUS_OVERRANGE:
                 events.append(f'board_overrange: {rx.board} in {rx.name}')
             if st & STATUS_WATCHDOG:
                 events.append(f'board_watchdog: {rx.board} in {rx.name}')
 
-    def _check_cells(self, faults: list[str]) -> None:
+    def _check_cells(self, faults: list[Fault]) -> None:
         lc = self.config.load_cells
         names = self.config.cell_names
         same = self._same_run
         for i in range(self._n_cells):
             if self._dead_run[i] >= lc.dead_cycles:
-                faults.append(
-                    f'load_cell_dead: {names[i]} at {self._counts[i]} counts '
-                    f'for {self._dead_run[i]} samples (rail zones <= {self._dead_lo}, '
-                    f'>= {self._dead_hi})'
-                )
+                faults.append(Fault(
+                    _K.LOAD_CELL_DEAD,
+                    f'{names[i]} at {self._counts[i]} counts for {self._dead_run[i]} samples '
+                    f'(rail zones <= {self._dead_lo}, >= {self._dead_hi})'
+                ))
             if same[i] >= lc.stuck_cycles:
                 others = min(same[k] for k in range(self._n_cells) if k != i)
                 if others < lc.stuck_cycles:
-                    faults.append(
-                        f'load_cell_stuck: {names[i]} frozen at {self._counts[i]} counts '
-                        f'for {same[i]} samples while other cells vary'
-                    )
+                    faults.append(Fault(
+                        _K.LOAD_CELL_STUCK,
+                        f'{names[i]} frozen at {self._counts[i]} counts for {same[i]} samples '
+                        'while other cells vary'
+                    ))
         # A frozen board (or frame): every cell of a frame identical while its counter
         # advances; real converters always show some noise.
         for rx in self._cell_msgs:
             run = min(same[i] for i, _ in rx.cells)
             if run >= lc.stuck_cycles:
-                faults.append(
-                    f'load_cells_frozen: all {len(rx.cells)} cells of {rx.name} ({rx.board}) '
-                    f'unchanged for {run} samples while its counter advanced'
-                )
+                faults.append(Fault(
+                    _K.LOAD_CELLS_FROZEN,
+                    f'all {len(rx.cells)} cells of {rx.name} ({rx.board}) unchanged for {run} '
+                    'samples while its counter advanced', subjects=(rx.name, rx.board)))
 
     # -- send / bus helpers ---------------------------------------------------------------
 
@@ -1527,7 +1551,7 @@ class BridgeCore:
                 f'; last error: {self._last_error or "none"}'
             )
 
-    def _send_round(self, codes: list[int], *, enabled: bool, now_s: float) -> list[str]:
+    def _send_round(self, codes: list[int], *, enabled: bool, now_s: float) -> list[Fault]:
         """Send one D/A frame per command message; return the errors ('' list if none).
 
         With `enabled`, the round stops at the first failure (no later frame goes out
@@ -1553,8 +1577,9 @@ class BridgeCore:
             try:
                 b.bus.send(encode(tx.name, values), timeout=0.0)
             except Exception as exc:  # any bus error: reported, never raised
-                errors.append(f'bus_error: {b.config.name} send {tx.name}: '
-                              f'{type(exc).__name__}: {exc}')
+                errors.append(Fault(
+                    _K.BUS_ERROR, f'{b.config.name} send {tx.name}: {type(exc).__name__}: {exc}',
+                    subjects=(b.config.name, tx.name)))
                 self._bus_error(b, now_s, f'send {tx.name}', exc, close=False)
                 b.send_failed = True
                 if enabled:
@@ -1633,7 +1658,7 @@ class BridgeCore:
             fault_cycles=dict(self._fault_cycles),
             warning_counts=dict(self._warning_counts),
             active_faults=self._active_faults,
-            latched_fault=self._latched,
+            latched_fault=self._latched or '',
             shutdown_frames_sent=self._shutdown_frames,
             shutdown_error=self._shutdown_error,
             close_zero_sent=self._close_sent,

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from balance_controller.faults import Fault, as_fault
+
 
 @dataclass(slots=True)
 class JointStateData:
@@ -71,9 +73,10 @@ class BridgeOutputs:
         load_cells: for `load_cells`.
         sensors_valid: every sensor frame received and no sensor fault.
         torque_enabled: the D/A outputs were enabled with the command's torques this cycle.
-        faults: active faults (each 'kind: detail'); any fault -> zero torque. Once a
-            fault zeroed an enabled torque it is latched: `fault_latched: <first reason>`
-            is listed (and the torque kept at zero) until `reset_faults()`.
+        faults: active faults (`Fault` values, each a str 'kind: detail'); any fault ->
+            zero torque. Once a fault zeroed an enabled torque it is latched: its latch
+            (`latched` True, text `fault_latched: <first reason>`) is listed (and the
+            torque kept at zero) until `reset_faults()`.
         warnings: things reported this cycle that do not zero the torque.
     """
 
@@ -84,12 +87,12 @@ class BridgeOutputs:
     load_cells: Float64MultiArrayData
     sensors_valid: bool
     torque_enabled: bool
-    faults: tuple[str, ...]
+    faults: tuple[Fault, ...]
     warnings: tuple[str, ...]
 
     def fault_kinds(self) -> set[str]:
-        """The kinds (text before ':') of the active faults."""
-        return {f.split(':', 1)[0] for f in self.faults}
+        """The words the active faults' texts start with ('fault_latched' for a latch)."""
+        return {as_fault(f).list_label for f in self.faults}
 
     def warning_kinds(self) -> set[str]:
         """The kinds of this cycle's warnings."""

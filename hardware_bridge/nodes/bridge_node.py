@@ -15,6 +15,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
+from balance_controller.faults import FaultKind
 from balance_controller.messages import DiagnosticData, FieldsEncoder, read_joint_state
 from balance_controller.nodes.balance_node import state_qos
 from balance_controller.nodes.common import (
@@ -301,7 +302,8 @@ class HardwareBridgeNode(Node):
             self._release_cycles = 0 if held else round(1.0 / self.period_s)
         if self._release_cycles:
             self._release_cycles -= 1
-            if self.bridge.latched_fault.startswith('commander_fault'):
+            latched = self.bridge.latched_fault
+            if latched and latched.kind is FaultKind.COMMANDER_FAULT:
                 self.bridge.reset_faults()
             else:
                 self._release_cycles = 0

@@ -23,6 +23,8 @@ from __future__ import annotations
 import json
 from typing import Any
 
+from balance_controller.faults import Fault, FaultKind, FaultSource
+
 #: balance/state values that stop the torque.
 STOP_STATES = frozenset({'fault', 'estop'})
 
@@ -66,8 +68,8 @@ class CommandGuard:
         self.blocked_reason = 'not vetted yet'
         self.refused = 0  # commands refused (another publisher on the topic)
         self._vetted: tuple[int, tuple] | None = None  # (match count, publisher gids) vetted
-        #: the stop the commanding node's state asks for ('' = none): a bridge fault text
-        self.commander_fault = ''
+        #: the stop the commanding node's state asks for ('' = none): a `commander_fault`
+        self.commander_fault: Fault | str = ''
         self.commander_state = ''
 
     def accept(self) -> bool:
@@ -100,7 +102,7 @@ class CommandGuard:
         # the graph may lag the match: vet again on the next message until they agree
         self._vetted = (count, gids) if len(infos) == count else None
 
-    def on_state(self, data: str) -> str:
+    def on_state(self, data: str) -> Fault | str:
         """A balance/state message (JSON {'t', 'state', 'reason'}): the fault it asks for.
 
         FAULT or ESTOP -> `commander_fault` set ('commander_fault: ...'), whoever published
@@ -114,8 +116,10 @@ class CommandGuard:
             return self.commander_fault
         self.commander_state = value
         if value in STOP_STATES:
-            self.commander_fault = (f'commander_fault: {self.allowed} reports {value.upper()}'
-                                    + (f' ({reason})' if reason else ''))
+            self.commander_fault = Fault(
+                FaultKind.COMMANDER_FAULT,
+                f'{self.allowed} reports {value.upper()}' + (f' ({reason})' if reason else ''),
+                source=FaultSource.GUARD)
         else:
             self.commander_fault = ''
         return self.commander_fault

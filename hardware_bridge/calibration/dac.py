@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -24,6 +25,10 @@ class DacOutput(NamedTuple):
     applied_torque_nm: float
     torque_limited: bool
     dac_saturated: bool
+
+
+_isfinite = math.isfinite
+_new_output = tuple.__new__  # a DacOutput without its generated __new__'s argument parsing
 
 
 @dataclass(frozen=True)
@@ -75,9 +80,9 @@ class DacCalibration:
         """DAC volts per code: full_scale_v / |code_min|."""
         return self.full_scale_v / -self.code_min
 
-    @property
+    @functools.cached_property
     def torque_per_code_nm(self) -> float:
-        """Joint torque per DAC code, N·m."""
+        """Joint torque per DAC code, N·m (computed once: `convert` runs every cycle)."""
         return (
             self.volts_per_code
             * self.amplifier_gain_a_per_v
@@ -89,23 +94,33 @@ class DacCalibration:
     def convert(self, torque_nm: float) -> DacOutput:
         """Convert a requested joint torque to a saturated DAC code.
 
+        The bridge calls it for every joint every cycle: written for speed (one comparison
+        chain, the output tuple built directly).
+
         Raises:
             ValueError: a non-finite torque (the bridge zeroes those before).
         """
-        if not math.isfinite(torque_nm):
+        if not _isfinite(torque_nm):
             msg = f'torque {torque_nm} is not finite'
             raise ValueError(msg)
         lim = self.torque_limit_nm
-        limited = torque_nm > lim or torque_nm < -lim
-        t = lim if torque_nm > lim else (-lim if torque_nm < -lim else torque_nm)
+        if torque_nm > lim:
+            t, limited = lim, True
+        elif torque_nm < -lim:
+            t, limited = -lim, True
+        else:
+            t, limited = torque_nm, False
         k = self.torque_per_code_nm
         code = round(t / k)
-        saturated = code > self.code_max or code < self.code_min
         if code > self.code_max:
             code = self.code_max
+            saturated = True
         elif code < self.code_min:
             code = self.code_min
-        return DacOutput(code, code * k, limited, saturated)
+            saturated = True
+        else:
+            saturated = False
+        return _new_output(DacOutput, (code, code * k, limited, saturated))
 
     def code_to_torque_nm(self, code: int) -> float:
         """The joint torque a DAC code produces, N·m."""

@@ -234,10 +234,10 @@ def test_command_fast_path_and_full_check_agree(rig, form) -> None:
     assert out.faults == ()
     sent = boards.commands()[-1][1]
     reference = BridgeCore(core.config)  # the arithmetic of a fresh core, full check path
-    reference._command = None
     reference.set_command(DT, list(reversed(names)), list(reversed(efforts)))
-    codes = [round(max(-lim, min(lim, e)) / k) for e, (k, lim, _, _) in
-             zip(reference._command.efforts_nm, reference._dac_tab, strict=True)]
+    stored = reference._commands.command.efforts_nm  # the full check's, in joint order
+    codes = [round(max(-d.torque_limit_nm, min(d.torque_limit_nm, e)) / d.torque_per_code_nm)
+             for e, d in zip(stored, core.config.dacs, strict=True)]
     assert [sent[s] for s in core.config.dac_signals] == codes
 
 

@@ -764,3 +764,19 @@ def test_command_names_whose_comparison_raises_are_an_invalid_command(rig) -> No
         out = core.cycle(k * DT)
         assert not out.torque_enabled
         assert 'command_invalid' in out.fault_kinds()
+
+
+def test_sent_codes_are_the_dac_calibrations(rig) -> None:
+    """The D/A stage is calibration/dac.py's convert: the codes sent are exactly its codes."""
+    core, boards = rig
+    step(core, boards, 0)
+    efforts = [0.3, -1.7, 9.0, -0.004, -9.0, 1.25]  # some beyond the torque limits
+    boards.send()
+    boards.commands()
+    core.set_command(DT, core.joint_names, efforts)
+    out = core.cycle(DT)
+    assert out.torque_enabled
+    sent = boards.commands()[-1][1]
+    converted = [d.convert(e) for d, e in zip(core.config.dacs, efforts, strict=True)]
+    assert [sent[s] for s in core.config.dac_signals] == [c.code for c in converted]
+    assert out.joint_state.effort == tuple(c.applied_torque_nm for c in converted)

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import math
+import random
 
 import pytest
 
 from hardware_bridge.calibration import (
     DacCalibration,
+    DacOutput,
     DifferentiatingFilter,
     EncoderCalibration,
     EncoderUnwrapper,
@@ -160,3 +162,27 @@ def test_dac_range_saturation() -> None:
         DacCalibration(gear_ratio=66, efficiency=1.5, torque_limit_nm=1.0)
     with pytest.raises(ValueError, match='torque_limit_nm'):
         DacCalibration(gear_ratio=66, efficiency=0.5, torque_limit_nm=-1.0)
+
+
+def _reference_convert(d: DacCalibration, torque_nm: float) -> tuple:
+    """The conversion written plainly from its definition (limit, quantise, clip)."""
+    k = (d.full_scale_v / -d.code_min * d.amplifier_gain_a_per_v * d.torque_constant_nm_per_a
+         * d.gear_ratio * d.efficiency)
+    t = max(-d.torque_limit_nm, min(d.torque_limit_nm, torque_nm))
+    raw = round(t / k)
+    code = max(d.code_min, min(d.code_max, raw))
+    return (code, code * k, abs(torque_nm) > d.torque_limit_nm, code != raw)
+
+
+@pytest.mark.parametrize('limit_nm', [4.0, 1e6])  # the torque limit or the DAC range binds
+def test_dac_convert_matches_its_definition(limit_nm) -> None:
+    d = DacCalibration(28.0, 0.8, limit_nm)
+    rng = random.Random(7)
+    torques = [0.0, -0.0, limit_nm, -limit_nm, 1e9, -1e9, 5e-324]
+    torques += [rng.uniform(-2 * limit_nm, 2 * limit_nm) for _ in range(2000)]
+    torques += [rng.uniform(-3.0, 3.0) for _ in range(2000)]
+    for t in torques:
+        out = d.convert(t)
+        assert type(out) is DacOutput and tuple(out) == _reference_convert(d, t), t
+        assert (out.code, out.applied_torque_nm) == (out[0], out[1])
+    assert d.torque_per_code_nm == d.code_to_torque_nm(1)

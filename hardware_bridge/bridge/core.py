@@ -66,7 +66,7 @@ class BridgeCore:
     """
 
     def __init__(self, config: BridgeConfig, bus_factory: BusFactory | None = None) -> None:
-        self.config = config
+        self._config = config
         layout = config.layout
         # A private codec: its decode counters are this bridge's own.
         self._codec = FrameCodec(layout.codec.database, layout.codec.message_names)
@@ -100,6 +100,25 @@ class BridgeCore:
         self._close_error = ''
 
     # -- public API -----------------------------------------------------------------------
+
+    @property
+    def config(self) -> BridgeConfig:
+        """The configuration the stages read.
+
+        Replacing it reaches every stage: the values they read each cycle (limits, cycle
+        counts, the tare's force guard, the back-off) follow; what the core derived once at
+        construction (the layout, calibrations, joint and cell order) does not.
+        """
+        return self._config
+
+    @config.setter
+    def config(self, config: BridgeConfig) -> None:
+        self._config = config
+        for stage in (self._decoder, self._encoders, self._cells, self._commands,
+                      self._sender):
+            stage.config = config
+        self._buses.backoff_initial_s = config.reopen_backoff_initial_s
+        self._buses.backoff_max_s = config.reopen_backoff_max_s
 
     @property
     def joint_names(self) -> tuple[str, ...]:

@@ -32,9 +32,9 @@ during the mode's measured window, the lost cycles any loop had then.
 
 The processes are launch/mock.launch.py's (`graph()`), each the package's console script's
 entry point run under this file's `--record` (`recorded_main`): inside the process it wraps
-the nodes' cycle threads (`DeadlineLoop`) and `BridgeCore.set_command` / `._send_round` (the
-D/A write, in `cycle` and `transmit`) to keep the raw cycle start times and D/A sample ages, written
-as JSON at exit, so all modes share one definition. DDS
+the nodes' cycle threads (`DeadlineLoop`), `BridgeCore.set_command` and the bridge's send stage
+(`Sender.send_round`: the D/A write, in `cycle` and `transmit`) to keep the raw cycle start
+times and D/A sample ages, written as JSON at exit, so all modes share one definition. DDS
 stays on loopback (`config/fastdds_localhost.xml`, `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`,
 a private `ROS_DOMAIN_ID`). Every process is ended by its PID (SIGINT, then SIGKILL after
 a timeout): nothing can hang.
@@ -677,7 +677,7 @@ def install_recorders() -> dict:
 
     Wraps the step of each `balance_controller.nodes.common.DeadlineLoop` (the nodes'
     1 kHz cycle threads) to store its start time (the time the loop hands the step, ns,
-    CLOCK_MONOTONIC), and `BridgeCore.set_command` / `_send_round` to store, after every
+    CLOCK_MONOTONIC), and `BridgeCore.set_command` / `Sender.send_round` to store, after every
     round of D/A frames sent with the torque enabled, now - the stamp of the command's
     sample: bus read of the sample (its stamp is the monotonic time of that read) to the
     D/A write (the return of the last frame's send; the bridge's bookkeeping after it is
@@ -691,6 +691,7 @@ def install_recorders() -> dict:
 
     from balance_controller import realtime as common  # the class the nodes re-export
     from hardware_bridge.bridge import BridgeCore
+    from hardware_bridge.bridge.send import Sender
 
     rec: dict = {'loops': {}, 'dac_t_ns': array('q'), 's2c_ns': array('q'), 'bad_stamps': [0]}
     loop_init = common.DeadlineLoop.__init__
@@ -715,15 +716,16 @@ def install_recorders() -> dict:
         return out
 
     set_command = BridgeCore.set_command
-    send_round = BridgeCore._send_round  # the D/A frames of cycle() and transmit()
+    send_round = Sender.send_round  # the D/A frames of cycle() and transmit()
+    last_stamp: list[float | None] = [None]  # the last command's (one bridge per process)
 
     def recording_set_command(self, stamp_s, names, efforts_nm):
-        self._bench_stamp_s = stamp_s
+        last_stamp[0] = stamp_s
         return set_command(self, stamp_s, names, efforts_nm)
 
     def recording_send_round(self, codes, *, enabled, now_s):
         errors = send_round(self, codes, enabled=enabled, now_s=now_s)
-        stamp = getattr(self, '_bench_stamp_s', None)
+        stamp = last_stamp[0]
         if enabled and not errors and stamp is not None:
             t_ns = time.monotonic_ns()
             age_ns = t_ns - round(stamp * 1e9)
@@ -739,7 +741,7 @@ def install_recorders() -> dict:
     common.DeadlineLoop.__init__ = init
     common.DeadlineLoop.start = start
     BridgeCore.set_command = recording_set_command
-    BridgeCore._send_round = recording_send_round
+    Sender.send_round = recording_send_round
     return rec
 
 

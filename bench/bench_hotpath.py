@@ -31,7 +31,7 @@ _HERE = Path(__file__).resolve().parent
 
 def _workload(cycles: int) -> list[tuple[float, tuple, tuple, tuple]]:
     """(t, left wrench, right wrench, cells) of a standing robot, CoP x moving +/-5 mm."""
-    from balance_controller.model.joints import CELL_NAMES
+    from biped_common.joints import CELL_NAMES
 
     out = []
     for k in range(1, cycles + 1):
@@ -51,13 +51,13 @@ def _child(cycles: int) -> dict[str, list[float]]:
 
     from balance_controller.control_law import BalanceLaw, LawKind
     from balance_controller.cop_estimator import CopEstimator
-    from balance_controller.model import PlaneParams
-    from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
     from balance_controller.supervisor import (
         BalanceSupervisor,
         SupervisorConfig,
         SupervisorInputs,
     )
+    from biped_common.joints import CELL_NAMES, JOINT_NAMES
+    from biped_common.model import PlaneParams
     try:  # this tree: ROS-free; a baseline tree: in the balance node (needs rclpy)
         from balance_controller.supervisor.inputs import supervisor_inputs
     except ImportError:

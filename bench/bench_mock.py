@@ -12,7 +12,7 @@ import time
 import can
 import numpy as np
 
-from balance_controller.model.joints import JOINT_NAMES
+from biped_common.joints import JOINT_NAMES
 from hardware_bridge.mock import MockConfig, MockHardware, PiecewiseLinear, Scenario
 
 #: Cycles run before timing starts.

@@ -11,9 +11,9 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from balance_controller.control_law.laws import BalanceLaw
-from balance_controller.model.loads import PiecewiseLinearProfile, ramp_profile
-from balance_controller.model.params import PlaneParams
 from balance_controller.simulation import simulate, simulate_batch
+from biped_common.model.loads import PiecewiseLinearProfile, ramp_profile
+from biped_common.model.params import PlaneParams
 
 SEED = 20170101
 #: Distinct slope profiles shared by the lanes (half steps, half ramps).

@@ -13,9 +13,9 @@ import numpy as np
 
 from balance_controller.control_law import BalanceLaw, LawKind
 from balance_controller.cop_estimator import CopEstimator
-from balance_controller.model import PlaneParams
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
 from balance_controller.supervisor import BalanceSupervisor, SupervisorConfig, SupervisorInputs
+from biped_common.joints import CELL_NAMES, JOINT_NAMES
+from biped_common.model import PlaneParams
 
 #: Updates run before timing starts (first calls, caches).
 WARMUP_CYCLES = 200

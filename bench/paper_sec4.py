@@ -339,8 +339,8 @@ def chosen_parameter_lines() -> list[str]:
     from scipy.optimize import brentq
 
     from balance_controller.analysis import pole_placement_gains
-    from balance_controller.model import PlaneParams
     from balance_controller.simulation import simulate
+    from biped_common.model import PlaneParams
 
     lines = ['', 'Chosen parameters behind Sec. 3 verdicts (the model, Table 1, alpha 0.1):', '',
              '| claim | parameter | value | result |', '|---|---|---|---|']

@@ -140,7 +140,7 @@ def _h(text: str, flag: str) -> str:
 
 
 def _add_model_options(parser: argparse.ArgumentParser) -> None:
-    from balance_controller.model.params import DEFAULT_BODY_INERTIA_KGM2, DEFAULT_FOOT_MASS_KG
+    from biped_common.model.params import DEFAULT_BODY_INERTIA_KGM2, DEFAULT_FOOT_MASS_KG
 
     group = parser.add_argument_group('model (Table 1; I and m are not in the paper)')
     group.add_argument('--body-mass', type=_ranged('--body-mass'), default=TABLE1['body_mass'],
@@ -204,7 +204,7 @@ def preset_params(name: str) -> Any:
     """
     import dataclasses
 
-    from balance_controller.model.params import PlaneParams
+    from biped_common.model.params import PlaneParams
 
     if name == 'paper':
         return PlaneParams(body_mass_kg=TABLE1['body_mass'],
@@ -357,7 +357,7 @@ def _build_parser(commands: Sequence[Command] | None = None) -> argparse.Argumen
 
 
 def _params(args: argparse.Namespace, bilateral: bool = False) -> Any:
-    from balance_controller.model.params import PlaneParams
+    from biped_common.model.params import PlaneParams
 
     return PlaneParams(
         body_mass_kg=args.body_mass,
@@ -408,10 +408,10 @@ def _emit(data: dict[str, Any], as_json: bool) -> None:
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
-    from balance_controller.model.loads import ramp_profile
     from balance_controller.simulation import simulate
     from balance_controller.simulation.single import MAX_RECORDED_SAMPLES
     from biped_balance.figures import write_series_csv, write_series_plot
+    from biped_common.model.loads import ramp_profile
 
     csv = None if args.csv is None else check_output_file('--csv', args.csv)
     plot = None if args.plot is None else check_output_file('--plot', args.plot,

@@ -26,10 +26,10 @@ import numpy as np
 
 from balance_controller.analysis import Load, analyze_law, pole_placement_gains
 from balance_controller.control_law.laws import BalanceLaw
-from balance_controller.model.loads import PiecewiseLinearProfile, constant_profile, ramp_profile
-from balance_controller.model.params import PlaneParams
 from balance_controller.simulation import SimulationResult, simulate
 from biped_balance.cli_support import json_dumps
+from biped_common.model.loads import PiecewiseLinearProfile, constant_profile, ramp_profile
+from biped_common.model.params import PlaneParams
 
 #: Fig. 9 ("about 0.6 s settling without inverse response"): law (2) with the gains that
 #: put all three roots of (25) at -FIG9_POLE_RADPS (linearised at alpha = 0.1). The

@@ -198,7 +198,7 @@ class RosProbe:
         from rclpy.node import Node
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-        from balance_controller.messages import TOPICS, ros_types
+        from biped_common.messages import TOPICS, ros_types
 
         self.node = Node('test_probe', context=context, namespace=namespace or None)
         self.types = ros_types()
@@ -291,7 +291,7 @@ class RosProbe:
 
     def diagnostics(self, status_suffix: str, since: float = 0.0) -> list[dict]:
         """The values (as a dict, plus 'level' and 'message') of matching statuses."""
-        from balance_controller.messages import read_diagnostics
+        from biped_common.messages import read_diagnostics
 
         out = []
         for msg in self.since('/diagnostics', since):

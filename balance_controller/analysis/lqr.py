@@ -15,7 +15,7 @@ from balance_controller.analysis.stability import (
     linearized_matrix,
     open_loop_matrices,
 )
-from balance_controller.model.params import PlaneParams
+from biped_common.model.params import PlaneParams
 
 #: Sec. 4.3: P = diag[1000, 1, 1] on (theta, dtheta, tau_f), Q = 30 on the torque.
 PAPER_STATE_WEIGHTS: tuple[float, float, float] = (1000.0, 1.0, 1.0)

@@ -24,9 +24,9 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 
 from balance_controller.control_law.laws import BalanceLaw
-from balance_controller.model.dynamics import slope_load, stationary_angle_rad
-from balance_controller.model.params import PlaneParams
-from balance_controller.validation import check_finite, check_non_negative, check_positive
+from biped_common.model.dynamics import slope_load, stationary_angle_rad
+from biped_common.model.params import PlaneParams
+from biped_common.validation import check_finite, check_non_negative, check_positive
 
 
 def _check_finite(name: str, value: float) -> float:

@@ -5,9 +5,9 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from balance_controller.control_law.kernels import law_torque
 from balance_controller.control_law.laws import BalanceLaw, LawKind, law_coefficients
-from balance_controller.model.params import PlaneParams
+from biped_common.law_kernels import law_torque
+from biped_common.model.params import PlaneParams
 
 #: Below this total normal force (N) the measured CoP is not trusted (integral held).
 DEFAULT_MIN_TOTAL_FORCE_N = 1.0

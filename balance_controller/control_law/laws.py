@@ -7,14 +7,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from balance_controller.control_law.kernels import (  # noqa: F401  (re-exported)
-    constant_torque_coefficients,
-    cop_error,
-    force_error,
-    law_torque,
-)
-from balance_controller.model.params import PlaneParams
-from balance_controller.validation import check_finite
+from biped_common.model.params import PlaneParams
+from biped_common.validation import check_finite
 
 
 class LawKind(enum.StrEnum):

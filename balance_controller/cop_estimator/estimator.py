@@ -6,10 +6,10 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from balance_controller.cop_estimator.wrench import wrench_sums
 from balance_controller.fast_init import positional_maker
-from balance_controller.model.joints import CELL_NAMES
-from balance_controller.validation import check_finite, check_non_negative, check_positive
+from biped_common.joints import CELL_NAMES
+from biped_common.validation import check_finite, check_non_negative, check_positive
+from biped_common.wrench import wrench_sums
 
 #: Point in a plane (x, y), m.
 Point = tuple[float, float]

@@ -16,20 +16,6 @@ from std_srvs.srv import Trigger
 
 from balance_controller.control_law import BalanceLaw, LawKind
 from balance_controller.cop_estimator import CopEstimator
-from balance_controller.messages import (
-    DIAG_ERROR,
-    DIAG_OK,
-    DIAG_WARN,
-    DiagnosticData,
-    joint_state,
-    json_string,
-    read_float64_multi_array,
-    read_joint_state,
-    read_json_string,
-    read_wrench,
-    ros_types,
-)
-from balance_controller.model import PlaneParams
 from balance_controller.nodes.common import (
     CONTROL_QOS,
     STATE_LEASE_S,  # noqa: F401 (re-exported: the state topics' contract)
@@ -57,6 +43,20 @@ from balance_controller.supervisor import (
 )
 from balance_controller.supervisor.gains import apply_gains
 from balance_controller.supervisor.inputs import supervisor_inputs
+from biped_common.messages import (
+    DIAG_ERROR,
+    DIAG_OK,
+    DIAG_WARN,
+    DiagnosticData,
+    joint_state,
+    json_string,
+    read_float64_multi_array,
+    read_joint_state,
+    read_json_string,
+    read_wrench,
+    ros_types,
+)
+from biped_common.model import PlaneParams
 
 #: Gains settable at run time, per plane: field -> (description, unit, lo, hi).
 GAIN_PARAMETERS: Final[dict[str, tuple[str, str, float, float]]] = {

@@ -34,16 +34,6 @@ from rclpy.qos import (
 )
 from rclpy.signals import SignalHandlerOptions
 
-from balance_controller.config_files import shipped_config
-from balance_controller.messages import (
-    DIAG_ERROR,
-    DIAG_OK,
-    DIAG_WARN,
-    TOPIC_BY_NAME,
-    DiagnosticData,
-    diagnostic_array,
-    ros_types,
-)
 from balance_controller.realtime import (  # noqa: F401 (re-exported: the adapters' names)
     CPU_LATENCY_DEVICE,
     DeadlineLoop,
@@ -52,6 +42,16 @@ from balance_controller.realtime import (  # noqa: F401 (re-exported: the adapte
     hold_cpu_latency,
     loop_values,
     try_realtime,
+)
+from biped_common.config_files import shipped_config
+from biped_common.messages import (
+    DIAG_ERROR,
+    DIAG_OK,
+    DIAG_WARN,
+    TOPIC_BY_NAME,
+    DiagnosticData,
+    diagnostic_array,
+    ros_types,
 )
 
 #: The Fast DDS profile that keeps DDS on loopback (config/fastdds_localhost.xml).

@@ -12,14 +12,6 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 
 from balance_controller.cop_estimator import CopEstimate, CopEstimator, CopEstimatorConfig
-from balance_controller.messages import (
-    DIAG_OK,
-    DIAG_WARN,
-    DiagnosticData,
-    cop_points,
-    read_wrench,
-    ros_types,
-)
 from balance_controller.nodes.common import (
     CONTROL_QOS,
     Diagnostics,
@@ -30,6 +22,14 @@ from balance_controller.nodes.common import (
     freeze_heap,
     log_dds_environment,
     refuse,
+)
+from biped_common.messages import (
+    DIAG_OK,
+    DIAG_WARN,
+    DiagnosticData,
+    cop_points,
+    read_wrench,
+    ros_types,
 )
 
 #: Parameters of the estimator: name -> (CopEstimatorConfig field, description, unit).

@@ -10,19 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from balance_controller.control_law.kernels import cop_error, force_error, law_torque
 from balance_controller.control_law.laws import BalanceLaw, law_coefficients
-from balance_controller.model.dynamics import (
-    edge_forces,
-    flat_constants,
-    flat_dynamics,
-    landing_omega,
-    model_constants,
-    pivot_dynamics,
-)
-from balance_controller.model.loads import PiecewiseLinearProfile, as_profile
-from balance_controller.model.params import PlaneParams
-from balance_controller.model.stepper import FALLEN, FLAT, ON_HEEL, ON_TOE
 from balance_controller.simulation.single import (
     CHUNK_STEPS,
     MAX_RECORDED_SAMPLES,
@@ -40,6 +28,18 @@ from balance_controller.simulation.step_size import (
     step_size_message,
     unstable_lanes,
 )
+from biped_common.law_kernels import cop_error, force_error, law_torque
+from biped_common.model.dynamics import (
+    edge_forces,
+    flat_constants,
+    flat_dynamics,
+    landing_omega,
+    model_constants,
+    pivot_dynamics,
+)
+from biped_common.model.loads import PiecewiseLinearProfile, as_profile
+from biped_common.model.params import PlaneParams
+from biped_common.model.stepper import FALLEN, FLAT, ON_HEEL, ON_TOE
 
 _PARAM_FIELDS = frozenset(
     f.name for f in dataclasses.fields(PlaneParams) if f.init and f.name != 'bilateral_contact'

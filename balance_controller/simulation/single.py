@@ -10,11 +10,11 @@ from typing import Any
 import numpy as np
 
 from balance_controller.control_law.laws import BalanceLaw, law_coefficients
-from balance_controller.model.dynamics import model_constants, stationary_angle_rad
-from balance_controller.model.loads import PiecewiseLinearProfile, as_profile
-from balance_controller.model.params import Contact, PlaneParams, PlaneState
-from balance_controller.model.stepper import FALLEN, ScalarStepper, make_scalar_stepper
 from balance_controller.simulation.step_size import check_step_size
+from biped_common.model.dynamics import model_constants, stationary_angle_rad
+from biped_common.model.loads import PiecewiseLinearProfile, as_profile
+from biped_common.model.params import Contact, PlaneParams, PlaneState
+from biped_common.model.stepper import FALLEN, ScalarStepper, make_scalar_stepper
 
 #: The keys of every run summary, in order.
 SUMMARY_KEYS = (

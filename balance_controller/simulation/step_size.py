@@ -19,10 +19,10 @@ from typing import Any
 
 import numpy as np
 
-from balance_controller.control_law.kernels import cop_error, force_error, law_torque
 from balance_controller.control_law.laws import BalanceLaw, law_coefficients
-from balance_controller.model.dynamics import flat_constants, flat_dynamics, model_constants
-from balance_controller.model.params import PlaneParams
+from biped_common.law_kernels import cop_error, force_error, law_torque
+from biped_common.model.dynamics import flat_constants, flat_dynamics, model_constants
+from biped_common.model.params import PlaneParams
 
 #: Where RK4's stability region meets the negative real axis (|R(z)| = 1), dimensionless.
 RK4_REAL_AXIS_BOUND = 2.785293563405282

@@ -8,14 +8,14 @@ from typing import Final
 
 from balance_controller.control_law.laws import BalanceLaw, LawKind
 from balance_controller.cop_estimator.estimator import CopEstimate
-from balance_controller.model.joints import JOINT_NAMES
-from balance_controller.model.params import PlaneParams
 from balance_controller.supervisor.gains import (
     gain_value_refusal,
     sampling_refusal,
     stability_refusal,
 )
-from balance_controller.validation import (
+from biped_common.joints import JOINT_NAMES
+from biped_common.model.params import PlaneParams
+from biped_common.validation import (
     check_finite_tuple,
     check_int_in_range,
     check_non_negative,

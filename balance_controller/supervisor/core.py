@@ -8,10 +8,8 @@ from collections import deque
 from collections.abc import Sequence
 
 from balance_controller.control_law.controller import BalanceController
-from balance_controller.control_law.kernels import law_torque
 from balance_controller.control_law.laws import BalanceLaw, law_coefficients
 from balance_controller.fast_init import positional_maker
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES, PLANE_SIGN
 from balance_controller.supervisor.config import (
     PLANES,
     SupervisorCommand,
@@ -19,6 +17,8 @@ from balance_controller.supervisor.config import (
     SupervisorInputs,
     SupervisorState,
 )
+from biped_common.joints import CELL_NAMES, JOINT_NAMES, PLANE_SIGN
+from biped_common.law_kernels import law_torque
 
 _INIT = SupervisorState.INIT
 _HOLD = SupervisorState.HOLD

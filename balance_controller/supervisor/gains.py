@@ -16,7 +16,7 @@ from balance_controller.analysis.stability import (
     loop_from_law,
 )
 from balance_controller.control_law.laws import BalanceLaw
-from balance_controller.model.params import PlaneParams
+from biped_common.model.params import PlaneParams
 
 #: The gains that must be finite and >= 0.
 GAIN_NAMES: tuple[str, str, str] = ('kd', 'kp', 'kf')

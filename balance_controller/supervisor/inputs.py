@@ -8,8 +8,8 @@ from collections.abc import Callable, Sequence
 
 from balance_controller.cop_estimator import CopEstimate
 from balance_controller.fast_init import positional_maker
-from balance_controller.model.joints import CELL_NAMES
 from balance_controller.supervisor.config import SupervisorInputs
+from biped_common.joints import CELL_NAMES
 
 #: SupervisorInputs(*fields) without the frozen __init__'s per-field cost (every cycle).
 _make_inputs = positional_maker(SupervisorInputs)

@@ -14,7 +14,15 @@ from typing import Any, Final
 import can
 import numpy as np
 
-from balance_controller.messages import (
+from biped_balance.lockstep.canbus import open_virtual_bus
+from biped_balance.lockstep.scenarios import RunSpec
+from biped_balance.loop import ControlCycle, build_cycle, lockstep_spec
+from biped_balance.loop import law_of as law_of  # re-exported (the suite, older callers)
+from biped_balance.recording import (
+    BagWriter,
+)
+from biped_common.joints import CELL_NAMES, JOINT_NAMES
+from biped_common.messages import (
     BASE_FRAME,
     DIAG_ERROR,
     DIAG_OK,
@@ -35,15 +43,7 @@ from balance_controller.messages import (
     vector3_stamped,
     wrench_stamped_from,
 )
-from balance_controller.messages.cdr import CycleEncoders
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
-from biped_balance.lockstep.canbus import open_virtual_bus
-from biped_balance.lockstep.scenarios import RunSpec
-from biped_balance.loop import ControlCycle, build_cycle, lockstep_spec
-from biped_balance.loop import law_of as law_of  # re-exported (the suite, older callers)
-from biped_balance.recording import (
-    BagWriter,
-)
+from biped_common.messages.cdr import CycleEncoders
 
 #: The lockstep tick, s (the bridge's 1 kHz loop).
 DT_S: Final[float] = 0.001
@@ -138,8 +138,8 @@ class RunResult:
 class _Messages(CycleEncoders):
     """Bag messages of one tick from core data: the fast CDR path or the lead's builders.
 
-    `fast=True`: `balance_controller.messages.cdr` encoders (byte-equal to serialize_cdr of the
-    builders, tested); `fast=False`: the `balance_controller.messages` builders (rosbags
+    `fast=True`: `biped_common.messages.cdr` encoders (byte-equal to serialize_cdr of the
+    builders, tested); `fast=False`: the `biped_common.messages` builders (rosbags
     objects serialised by the writer). Both give the same bag bytes.
     """
 

@@ -12,8 +12,8 @@ from typing import Any, Final
 import yaml
 
 from balance_controller.control_law.laws import LawKind
-from balance_controller.messages import TOPIC_BY_NAME
-from balance_controller.validation import check_finite, check_int_in_range, check_positive
+from biped_common.messages import TOPIC_BY_NAME
+from biped_common.validation import check_finite, check_int_in_range, check_positive
 from hardware_bridge.mock import MockConfig, mock_config_from_dict
 
 #: Law (20) gains of the paper's Sec. 4.2 pilot experiment (K_f in CoP units).

@@ -17,7 +17,6 @@ import can
 
 from balance_controller.control_law import BalanceLaw
 from balance_controller.cop_estimator import CopEstimator, CopEstimatorConfig
-from balance_controller.model import PlaneParams
 from balance_controller.supervisor import (
     PLANES,
     RESET_WINDOW_CYCLES,
@@ -33,6 +32,7 @@ from biped_balance.loop.cycle import (
     BOARDS_PLACEMENTS,
     ControlCycle,
 )
+from biped_common.model import PlaneParams
 from hardware_bridge.bridge import BridgeConfig, load_bridge_config
 from hardware_bridge.codec.layout import BusConfig
 from hardware_bridge.mock.physics import RobotPhysics

@@ -41,16 +41,6 @@ from std_srvs.srv import Trigger
 
 from balance_controller.cycle_process import CycleProcess
 from balance_controller.ipc import RecordLayout
-from balance_controller.messages import (
-    TOPICS,
-    DiagnosticData,
-    diagnostic_array,
-    json_string,
-    json_text,
-    rosbags_types,
-    split_stamp,
-)
-from balance_controller.messages.cdr import CycleEncoders
 from balance_controller.nodes.balance_node import (
     declare_supervisor,
     gains_callback,
@@ -95,6 +85,16 @@ from biped_balance.recording import (
     BagWriter,
     stamp_ns_of,
 )
+from biped_common.messages import (
+    TOPICS,
+    DiagnosticData,
+    diagnostic_array,
+    json_string,
+    json_text,
+    rosbags_types,
+    split_stamp,
+)
+from biped_common.messages.cdr import CycleEncoders
 from hardware_bridge.nodes.bridge_node import (
     bridge_status,
     declare_bridge,
@@ -327,7 +327,7 @@ class BalanceSuite(Node):
 
     def _make_publishers(self) -> dict[str, Any]:
         """A publisher per topic on the node that owns it (serialised bytes are published)."""
-        from balance_controller.messages import ros_types
+        from biped_common.messages import ros_types
 
         self.ros_types = ros_types()
         nodes = {'hardware_bridge': self.bridge_node, 'cop_estimator': self.cop_node,

@@ -1,12 +1,5 @@
 """rosbag2 recording (MCAP, Jazzy typestore, rosbags): the bag writer, reader and recovery."""
 
-from balance_controller.messages.cdr import (  # their home since the bridge publishes CDR too
-    Float64MultiArrayEncoder,
-    JointStateEncoder,
-    Vector3LikeEncoder,
-    WrenchStampedEncoder,
-    stamp_ns_of,
-)
 from biped_balance.recording.mcap import McapError, McapScan, TopicMessage, iter_mcap_messages
 from biped_balance.recording.reader import bag_summary, read_messages
 from biped_balance.recording.recover import recover_bag
@@ -15,6 +8,13 @@ from biped_balance.recording.writer import (
     LATCHED_TOPICS,
     STATE_KEY,
     BagWriter,
+)
+from biped_common.messages.cdr import (  # their home since the bridge publishes CDR too
+    Float64MultiArrayEncoder,
+    JointStateEncoder,
+    Vector3LikeEncoder,
+    WrenchStampedEncoder,
+    stamp_ns_of,
 )
 
 __all__ = [

@@ -31,7 +31,7 @@ from rosbags.rosbag2.storage_mcap import (
     write_schema,
 )
 
-from balance_controller.messages import TOPIC_BY_NAME, bag_topic_name
+from biped_common.messages import TOPIC_BY_NAME, bag_topic_name
 
 #: rosbag2 metadata version written (Jazzy reads 9).
 BAG_VERSION: Final[int] = 9
@@ -180,7 +180,7 @@ def _topic_info(name: str, msgtype: str | None) -> tuple[str, str]:
         spec = TOPIC_BY_NAME.get(rel) or TOPIC_BY_NAME.get('/' + rel)
         if spec is None:
             msg = (f'topic {name!r} is not in the topic table '
-                   '(balance_controller.messages.TOPICS): give its msgtype')
+                   '(biped_common.messages.TOPICS): give its msgtype')
             raise ValueError(msg)
         msgtype = spec.msgtype
     return rel, msgtype
@@ -301,7 +301,7 @@ class BagWriter:
         Args:
             topic: relative name ('joint_states') or global ('/diagnostics').
             msgtype: 'pkg/msg/Name'; default the type of the topic table
-                (balance_controller.messages.TOPICS).
+                (biped_common.messages.TOPICS).
 
         Raises:
             ValueError: a topic outside the topic table without msgtype, or registered

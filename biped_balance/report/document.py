@@ -15,7 +15,6 @@ from typing import Any
 
 import numpy as np
 
-from balance_controller.messages import bag_topic_name
 from biped_balance.report.align import (
     ALIGNED_SERIES,
     CONFIDENCE,
@@ -36,6 +35,7 @@ from biped_balance.report.series import (
     find_namespace,
     series_of_bag,
 )
+from biped_common.messages import bag_topic_name
 
 #: The paper's chosen time (Sec. 4.4: "9.5 s, right before the slope change").
 PAPER_ALIGN_TIME_S = 9.5

@@ -12,7 +12,10 @@ from typing import Any
 
 import numpy as np
 
-from balance_controller.messages import (
+from biped_balance.report.bagio import Bag, BagError, open_bag, typestore
+from biped_balance.report.cdr import decode_stamped
+from biped_common.joints import JOINT_NAMES
+from biped_common.messages import (
     TOPIC_BY_NAME,
     TOPICS,
     bag_topic_name,
@@ -23,9 +26,6 @@ from balance_controller.messages import (
     read_vector3,
     read_wrench,
 )
-from balance_controller.model.joints import JOINT_NAMES
-from biped_balance.report.bagio import Bag, BagError, open_bag, typestore
-from biped_balance.report.cdr import decode_stamped
 
 #: Topics the report cannot do without (relative names of the table).
 REQUIRED_TOPICS: tuple[str, ...] = ('joint_states', 'cop')

@@ -18,7 +18,9 @@ from typing import Any
 
 import numpy as np
 
-from balance_controller.messages import (
+from biped_balance.report.bagio import typestore
+from biped_common.joints import CELL_NAMES, JOINT_NAMES
+from biped_common.messages import (
     BASE_FRAME,
     LEFT_SOLE_FRAME,
     RIGHT_SOLE_FRAME,
@@ -35,8 +37,6 @@ from balance_controller.messages import (
     vector3_stamped,
     wrench_stamped,
 )
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
-from biped_balance.report.bagio import typestore
 
 
 @dataclass(frozen=True)

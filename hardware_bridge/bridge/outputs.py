@@ -47,7 +47,7 @@ class WrenchStampedData:
 class Float64MultiArrayData:
     """Maps onto std_msgs/Float64MultiArray.
 
-    `balance_controller.messages.float64_multi_array` writes one dimension of size and
+    `biped_common.messages.float64_multi_array` writes one dimension of size and
     stride len(data), its label the comma-joined cell names, `data_offset` 0.
 
     Attributes:

@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from balance_controller.validation import check_positive
+from biped_common.validation import check_positive
 
 
 class DacOutput(NamedTuple):

@@ -5,8 +5,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from balance_controller.cop_estimator.wrench import wrench_sums
-from balance_controller.validation import check_finite_tuple
+from biped_common.validation import check_finite_tuple
+from biped_common.wrench import wrench_sums
 
 
 class LoadCellCalibration:

@@ -11,8 +11,8 @@ from typing import Any, Final
 
 import yaml
 
-from balance_controller.config_files import CONFIG_DIR_ENV  # noqa: F401  (re-exported)
-from balance_controller.config_files import config_search_dirs as _search_dirs
+from biped_common.config_files import CONFIG_DIR_ENV  # noqa: F401  (re-exported)
+from biped_common.config_files import config_search_dirs as _search_dirs
 
 #: Parameters every ROS 2 node may be given; never refused as unknown.
 ROS_COMMON_KEYS: Final[tuple[str, ...]] = (
@@ -37,7 +37,7 @@ class ConfigError(ValueError):
 def config_search_dirs() -> list[Path]:
     """Return the directories searched for config files, in order.
 
-    `balance_controller.config_files.config_search_dirs` from this package's location:
+    `biped_common.config_files.config_search_dirs` from this package's location:
     $BIPED_BALANCE_CONFIG_DIR, the repository's config/, the install prefix's, each
     $AMENT_PREFIX_PATH entry's and sys.prefix's share/biped_balance/config.
     """

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
+from biped_common.joints import CELL_NAMES, JOINT_NAMES
 from hardware_bridge.bridge import BridgeConfig
 from hardware_bridge.mock.core import MockHardware
 

@@ -7,8 +7,8 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Final
 
-from balance_controller.model.joints import JOINT_NAMES
-from balance_controller.validation import check_in_range, check_int_in_range
+from biped_common.joints import JOINT_NAMES
+from biped_common.validation import check_in_range, check_int_in_range
 from hardware_bridge.codec.layout import BusLayout, layout_from_params
 from hardware_bridge.codec.params import ConfigError, Params, find_config_file
 from hardware_bridge.mock.errors import MockConfigError, check_section

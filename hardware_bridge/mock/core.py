@@ -10,9 +10,9 @@ from dataclasses import dataclass, replace
 import can
 import numpy as np
 
-from balance_controller.model import Contact
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
-from balance_controller.model.loads import PiecewiseLinearProfile
+from biped_common.joints import CELL_NAMES, JOINT_NAMES
+from biped_common.model import Contact
+from biped_common.model.loads import PiecewiseLinearProfile
 from hardware_bridge.codec.frames import FrameCodec
 from hardware_bridge.mock.config import MockConfig
 from hardware_bridge.mock.errors import MockConfigError

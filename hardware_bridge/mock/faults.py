@@ -10,8 +10,8 @@ from typing import Final
 import can
 import numpy as np
 
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
-from balance_controller.validation import check_finite, check_int_in_range, check_real
+from biped_common.joints import CELL_NAMES, JOINT_NAMES
+from biped_common.validation import check_finite, check_int_in_range, check_real
 from hardware_bridge.mock.errors import MockConfigError, check_section
 
 #: Fault kinds and what their `target` names.

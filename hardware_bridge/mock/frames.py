@@ -9,7 +9,7 @@ from typing import Final
 
 import can
 
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
+from biped_common.joints import CELL_NAMES, JOINT_NAMES
 from hardware_bridge.codec.layout import BusLayout
 from hardware_bridge.mock.errors import MockConfigError
 from hardware_bridge.mock.faults import BOARD_NODES

@@ -6,7 +6,7 @@ from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
-from balance_controller.model.joints import JOINT_NAMES
+from biped_common.joints import JOINT_NAMES
 from hardware_bridge.mock.config import JointParams, MotorParams
 
 #: Smallest and largest D/A code.

@@ -7,14 +7,14 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from balance_controller.model import (
+from biped_common.joints import CELL_NAMES, JOINT_NAMES, PLANE_SIGN
+from biped_common.model import (
     Contact,
     PlaneParams,
     PlanePlant,
     PlaneState,
     stationary_angle_rad,
 )
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES, PLANE_SIGN
 from hardware_bridge.mock.config import JointParams, MotorParams, RobotParams
 from hardware_bridge.mock.errors import MockConfigError
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
-from balance_controller.model.loads import PiecewiseLinearProfile
-from balance_controller.validation import check_finite, check_real
+from biped_common.model.loads import PiecewiseLinearProfile
+from biped_common.validation import check_finite, check_real
 from hardware_bridge.mock.errors import MockConfigError
 
 

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
+from biped_common.joints import CELL_NAMES, JOINT_NAMES
 from hardware_bridge.mock.config import JointParams, LoadCellParams, MotorParams
 
 #: Largest count of the 16-bit converters.

@@ -15,7 +15,6 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from balance_controller.messages import DiagnosticData, FieldsEncoder, read_joint_state
 from balance_controller.nodes.balance_node import state_qos
 from balance_controller.nodes.common import (
     CONTROL_QOS,
@@ -35,6 +34,7 @@ from balance_controller.nodes.common import (
     settable,
 )
 from balance_controller.supervisor.handover import controller_faults
+from biped_common.messages import DiagnosticData, FieldsEncoder, read_joint_state
 from hardware_bridge.bridge import BridgeConfig, BridgeCore, BridgeOutputs, load_bridge_config
 from hardware_bridge.bridge.shutdown import shutdown_cycles
 from hardware_bridge.mock import load_mock_config

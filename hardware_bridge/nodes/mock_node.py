@@ -12,14 +12,6 @@ from typing import Any
 import can
 from rclpy.node import Node
 
-from balance_controller.messages import (
-    BASE_FRAME,
-    DiagnosticData,
-    joint_state,
-    point_stamped,
-    ros_types,
-    vector3_stamped,
-)
 from balance_controller.nodes.common import (
     DeadlineLoop,
     Diagnostics,
@@ -32,6 +24,14 @@ from balance_controller.nodes.common import (
     log_dds_environment,
     loop_values,
     settable,
+)
+from biped_common.messages import (
+    BASE_FRAME,
+    DiagnosticData,
+    joint_state,
+    point_stamped,
+    ros_types,
+    vector3_stamped,
 )
 from hardware_bridge.mock import GroundTruth, MockConfig, MockHardware, load_mock_config
 from hardware_bridge.nodes.rig import with_bus_override

@@ -9,9 +9,9 @@ from scipy.linalg import expm
 from balance_controller.analysis import Load, analyze_law
 from balance_controller.analysis.stability import equilibrium, linearized_matrix, loop_from_law
 from balance_controller.control_law.laws import BalanceLaw
-from balance_controller.model.params import PlaneParams
 from balance_controller.simulation import settling_time, simulate, simulate_batch
 from biped_balance.figures import FIG9_POLE_RADPS, fig9_law, inverse_response_rad
+from biped_common.model.params import PlaneParams
 
 ALPHA = 0.1
 

@@ -15,7 +15,7 @@ from balance_controller.analysis import (
     lqr_gains,
     open_loop_matrices,
 )
-from balance_controller.model.params import PlaneParams
+from biped_common.model.params import PlaneParams
 
 
 def _cost(params, load, rho, gains, weights, r):

@@ -21,7 +21,7 @@ from balance_controller.analysis import (
     routh_hurwitz_stable,
 )
 from balance_controller.control_law.laws import BalanceLaw, cop_gain_from_force_gain
-from balance_controller.model.params import PlaneParams
+from biped_common.model.params import PlaneParams
 
 TABLE1 = LoopGains(kd=1.25, kp=6.0, kf=0.075)
 

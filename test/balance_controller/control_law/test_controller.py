@@ -14,7 +14,7 @@ from balance_controller.control_law import (
     LawKind,
     cop_gain_from_force_gain,
 )
-from balance_controller.model import Contact, PlaneParams, PlanePlant, stationary_angle_rad
+from biped_common.model import Contact, PlaneParams, PlanePlant, stationary_angle_rad
 
 P = PlaneParams()
 

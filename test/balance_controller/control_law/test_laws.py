@@ -13,8 +13,8 @@ from balance_controller.control_law import (
     cop_gain_from_force_gain,
     law_coefficients,
 )
-from balance_controller.control_law.kernels import cop_error, force_error, law_torque
-from balance_controller.model import PlaneParams
+from biped_common.law_kernels import cop_error, force_error, law_torque
+from biped_common.model import PlaneParams
 
 P = PlaneParams()
 

@@ -6,14 +6,14 @@ import math
 
 import pytest
 
-from balance_controller.messages import (
+from biped_common.joints import CELL_NAMES, JOINT_NAMES
+from biped_common.messages import (
     float64_multi_array,
     joint_state,
     read_joint_state,
     read_json_string,
     wrench_stamped,
 )
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
 
 #: Deadline of every wait on the graph, s: generous (a loaded machine makes a test slower,
 #: never red; what is waited for must happen, and be right).

@@ -7,7 +7,7 @@ import math
 import pytest
 
 from balance_controller.cop_estimator import CopEstimator
-from balance_controller.messages import read_point, wrench_stamped
+from biped_common.messages import read_point, wrench_stamped
 
 #: Deadline of every wait on the graph, s: generous (a loaded machine makes the test
 #: slower, never red; what is waited for must happen, and be right).

@@ -74,8 +74,8 @@ def test_each_section_of_a_shipped_yaml_reaches_its_node_in_a_namespace(namespac
 
 def test_the_balance_node_in_a_namespace_gets_the_robot_model_of_balance_yaml(
         namespaced) -> None:
-    from balance_controller.model import PlaneParams
     from balance_controller.nodes.balance_node import BalanceNode
+    from biped_common.model import PlaneParams
 
     ctx = namespaced(CONFIG / 'balance.yaml', namespace='/robot1/left')
     # without the YAML the node would start on PlaneParams() (4 kg): with the paper's

@@ -10,12 +10,12 @@ import time
 
 import pytest
 
-from balance_controller.messages import (
+from biped_common.joints import CELL_NAMES, JOINT_NAMES
+from biped_common.messages import (
     float64_multi_array,
     joint_state,
     wrench_stamped,
 )
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
 
 #: Samples in a burst (SENSOR_QOS keeps 10: the old queue held all of them).
 BURST = 10
@@ -83,7 +83,7 @@ def quiet(ros_context):
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
 
-    from balance_controller.messages import ros_types
+    from biped_common.messages import ros_types
 
     pub_node = Node('burst_publisher', context=ros_context)
     executor = SingleThreadedExecutor(context=ros_context)

@@ -9,10 +9,10 @@ import re
 import pytest
 
 from balance_controller.cop_estimator import CopEstimator
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
 from balance_controller.nodes.balance_node import supervisor_inputs
 from balance_controller.supervisor import SupervisorInputs
 from balance_controller.supervisor import inputs as inputs_module
+from biped_common.joints import CELL_NAMES, JOINT_NAMES
 
 COP = CopEstimator().update(0.0, (20.0, 0.0, 0.0), (20.0, 0.0, 0.0))
 Q = (0.0,) * len(JOINT_NAMES)

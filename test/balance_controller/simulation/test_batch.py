@@ -10,9 +10,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from balance_controller.control_law import BalanceLaw
-from balance_controller.model import PlaneParams
-from balance_controller.model.loads import ramp_profile, step_profile
 from balance_controller.simulation import SUMMARY_KEYS, simulate, simulate_batch
+from biped_common.model import PlaneParams
+from biped_common.model.loads import ramp_profile, step_profile
 
 
 def _same(a, b):

@@ -8,10 +8,10 @@ import pytest
 import balance_controller.simulation.batch as batch_mod
 import balance_controller.simulation.single as single_mod
 from balance_controller.control_law import BalanceLaw
-from balance_controller.model import PlaneParams
-from balance_controller.model.loads import ramp_profile
 from balance_controller.simulation import simulate, simulate_batch
 from biped_balance.cli import main
+from biped_common.model import PlaneParams
+from biped_common.model.loads import ramp_profile
 
 P = PlaneParams()
 

@@ -13,9 +13,9 @@ from scipy.linalg import expm
 from balance_controller.analysis import Load
 from balance_controller.analysis.stability import equilibrium, linearized_matrix, loop_from_law
 from balance_controller.control_law import BalanceLaw
-from balance_controller.model import Contact, PlaneParams
-from balance_controller.model.loads import ramp_profile, step_profile
 from balance_controller.simulation import settling_time, simulate, simulate_batch
+from biped_common.model import Contact, PlaneParams
+from biped_common.model.loads import ramp_profile, step_profile
 
 UNILATERAL = PlaneParams()
 BILATERAL = PlaneParams(bilateral_contact=True)

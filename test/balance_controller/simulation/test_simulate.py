@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from balance_controller.control_law import BalanceLaw, cop_gain_from_force_gain
-from balance_controller.model import Contact, PlaneParams, PlanePlant, PlaneState
-from balance_controller.model.loads import step_profile
 from balance_controller.simulation import SUMMARY_KEYS, settling_time, simulate
+from biped_common.model import Contact, PlaneParams, PlanePlant, PlaneState
+from biped_common.model.loads import step_profile
 
 P = PlaneParams()
 

@@ -8,8 +8,6 @@ import pytest
 from balance_controller.analysis import Load, analyze_law
 from balance_controller.control_law import BalanceLaw
 from balance_controller.control_law.laws import law_coefficients
-from balance_controller.model import PlaneParams
-from balance_controller.model.dynamics import model_constants, slope_load, stationary_angle_rad
 from balance_controller.simulation import simulate, simulate_batch
 from balance_controller.simulation.step_size import (
     RK4_REAL_AXIS_BOUND,
@@ -18,6 +16,8 @@ from balance_controller.simulation.step_size import (
     rk4_amplification,
 )
 from biped_balance.cli import main
+from biped_common.model import PlaneParams
+from biped_common.model.dynamics import model_constants, slope_load, stationary_angle_rad
 
 P = PlaneParams()
 

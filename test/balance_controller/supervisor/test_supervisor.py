@@ -15,14 +15,14 @@ import pytest
 
 from balance_controller.control_law import BalanceController, BalanceLaw, LawKind
 from balance_controller.cop_estimator import CopEstimator
-from balance_controller.model import PlaneParams
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
 from balance_controller.supervisor import (
     BalanceSupervisor,
     SupervisorConfig,
     SupervisorInputs,
 )
 from balance_controller.supervisor.core import _EDGES
+from biped_common.joints import CELL_NAMES, JOINT_NAMES
+from biped_common.model import PlaneParams
 
 DT = 0.001
 #: Stable with the default plant damping on the default PlaneParams (checked by a test).

@@ -14,13 +14,13 @@ import pytest
 
 from balance_controller.control_law import BalanceLaw, LawKind
 from balance_controller.cop_estimator import CopEstimator
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
 from balance_controller.supervisor import (
     PAPER_PILOT_LAW,
     BalanceSupervisor,
     SupervisorConfig,
     SupervisorInputs,
 )
+from biped_common.joints import CELL_NAMES, JOINT_NAMES
 from hardware_bridge.mock import (
     DEFAULT_JOINTS,
     MockConfig,

@@ -22,8 +22,8 @@ import signal
 import numpy as np
 import pytest
 
-from balance_controller.messages import TOPIC_BY_NAME
-from balance_controller.model.joints import JOINT_NAMES
+from biped_common.joints import JOINT_NAMES
+from biped_common.messages import TOPIC_BY_NAME
 
 pytestmark = pytest.mark.ros
 
@@ -294,7 +294,7 @@ def test_an_outside_commander_is_refused_and_the_bridge_fault_reaches_the_balanc
     """
     from sensor_msgs.msg import JointState
 
-    from balance_controller.messages import joint_state, ros_types
+    from biped_common.messages import joint_state, ros_types
 
     graph = own_graph
     observer = observer_factory(_types(), OWN_NS)

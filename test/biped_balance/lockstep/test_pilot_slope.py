@@ -14,7 +14,10 @@ from collections import defaultdict
 import numpy as np
 import pytest
 
-from balance_controller.messages import (
+from biped_balance.lockstep.runner import COL, LockstepRunner
+from biped_balance.lockstep.scenarios import PILOT_SLOPE_RAD, builtin_scenario
+from biped_balance.recording import bag_summary, iter_mcap_messages, read_messages, recover_bag
+from biped_common.messages import (
     TOPIC_BY_NAME,
     read_float64_multi_array,
     read_joint_state,
@@ -22,10 +25,7 @@ from balance_controller.messages import (
     read_vector3,
     read_wrench,
 )
-from balance_controller.model.dynamics import stationary_angle_rad
-from biped_balance.lockstep.runner import COL, LockstepRunner
-from biped_balance.lockstep.scenarios import PILOT_SLOPE_RAD, builtin_scenario
-from biped_balance.recording import bag_summary, iter_mcap_messages, read_messages, recover_bag
+from biped_common.model.dynamics import stationary_angle_rad
 
 SPEC = builtin_scenario('pilot-slope').runs[0]
 DISTURBANCE_S = 10.0

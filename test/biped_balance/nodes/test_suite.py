@@ -16,7 +16,8 @@ from pathlib import Path
 
 import pytest
 
-from balance_controller.messages import (
+from biped_common.joints import CELL_NAMES, JOINT_NAMES
+from biped_common.messages import (
     TOPIC_BY_NAME,
     read_float64_multi_array,
     read_joint_state,
@@ -25,7 +26,6 @@ from balance_controller.messages import (
     read_wrench,
     time_s,
 )
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
 
 #: Topics at a reduced rate here (a loaded 2-core CI machine); the default is 1000 Hz.
 PUBLISH_RATE_HZ = 250.0
@@ -198,7 +198,7 @@ def test_parameters_valid_gain_applies_bad_ones_are_refused_with_the_reason(suit
 def test_an_outside_joint_commands_publisher_moves_nothing(suite):
     from sensor_msgs.msg import JointState
 
-    from balance_controller.messages import joint_state
+    from biped_common.messages import joint_state
 
     s, probe = suite
     # the suite's own 1 kHz commands are not fed back through its executor: no
@@ -231,7 +231,7 @@ def test_the_outside_count_is_exactly_what_the_outside_publisher_sent(suite):
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
 
-    from balance_controller.messages import joint_state
+    from biped_common.messages import joint_state
 
     s, probe = suite
     pub = probe.node.create_publisher(

@@ -12,7 +12,7 @@ import time
 
 import pytest
 
-from balance_controller.messages import read_joint_state
+from biped_common.messages import read_joint_state
 
 FAULT_AT_S = 3.5
 CASES = {

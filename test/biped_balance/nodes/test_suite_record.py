@@ -12,9 +12,9 @@ def test_record_dir_writes_a_bag_with_the_topics_and_the_run_info(ros_context, r
                                                                  tmp_path, tolerant_bridge):
     from rclpy.parameter import Parameter
 
-    from balance_controller.messages import read_json_string
     from biped_balance.nodes.suite import BalanceSuite
     from biped_balance.recording import bag_summary, read_messages
+    from biped_common.messages import read_json_string
 
     s = BalanceSuite(context=ros_context, parameter_overrides=[
         Parameter('mock', value=True), Parameter('publish_rate_hz', value=100.0),

@@ -10,7 +10,6 @@ import yaml
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_typestore
 
-from balance_controller.messages import json_string, point_stamped, read_point, rosbags_types
 from biped_balance.recording import (
     STATE_KEY,
     BagWriter,
@@ -20,6 +19,7 @@ from biped_balance.recording import (
     read_messages,
     recover_bag,
 )
+from biped_common.messages import json_string, point_stamped, read_point, rosbags_types
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 TYPES = rosbags_types(STORE)

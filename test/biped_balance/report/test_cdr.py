@@ -8,7 +8,9 @@ import numpy as np
 from hypothesis import given
 from hypothesis import strategies as st
 
-from balance_controller.messages import (
+from biped_balance.report.bagio import typestore
+from biped_balance.report.cdr import decode_stamped
+from biped_common.messages import (
     point_stamped,
     read_point,
     read_vector3,
@@ -17,8 +19,6 @@ from balance_controller.messages import (
     vector3_stamped,
     wrench_stamped,
 )
-from biped_balance.report.bagio import typestore
-from biped_balance.report.cdr import decode_stamped
 
 TS = typestore()
 TYPES = rosbags_types(TS)
@@ -78,8 +78,8 @@ def test_a_bag_with_mixed_frame_ids_still_reads(tmp_path):
     w.open()
     js = w.add_connection('/joint_states', 'sensor_msgs/msg/JointState', typestore=TS)
     cop = w.add_connection('/cop', 'geometry_msgs/msg/PointStamped', typestore=TS)
-    from balance_controller.messages import joint_state
-    from balance_controller.model.joints import JOINT_NAMES
+    from biped_common.joints import JOINT_NAMES
+    from biped_common.messages import joint_state
     for k in range(4):
         t = k * 0.001
         w.write(js, k, TS.serialize_cdr(joint_state(TYPES, t, JOINT_NAMES, [0.0] * 6),

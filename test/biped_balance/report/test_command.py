@@ -8,8 +8,8 @@ import shutil
 
 import pytest
 
-from balance_controller.messages import TOPICS
 from biped_balance.cli import main
+from biped_common.messages import TOPICS
 
 
 def _err_line(capsys) -> str:

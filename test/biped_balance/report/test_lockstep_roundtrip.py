@@ -8,12 +8,12 @@ import shutil
 import numpy as np
 import pytest
 
-from balance_controller.model.joints import JOINT_NAMES
 from biped_balance.lockstep.runner import STATE_CODES, run_spec
 from biped_balance.lockstep.scenarios import RunSpec
 from biped_balance.report.bagio import open_bag
 from biped_balance.report.metrics import MetricOptions, run_metrics
 from biped_balance.report.series import load_series, series_of_bag
+from biped_common.joints import JOINT_NAMES
 
 SPEC = RunSpec(name='roundtrip', duration_s=4.0, hold_duration_s=1.0,
                ground_pitch={'times_s': [0.0, 2.5, 2.52], 'values': [-0.06, -0.06, 0.0]})

@@ -8,7 +8,6 @@ import math
 import numpy as np
 import pytest
 
-from balance_controller.messages import TOPICS
 from biped_balance.report.metrics import (
     MetricOptions,
     contact_losses,
@@ -20,6 +19,7 @@ from biped_balance.report.metrics import (
     time_beyond_s,
 )
 from biped_balance.report.series import load_series
+from biped_common.messages import TOPICS
 
 
 def test_settling_time_by_hand():

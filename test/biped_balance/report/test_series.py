@@ -76,7 +76,7 @@ def test_a_plain_recording_has_no_run_info(make_bag):
 
 @pytest.mark.parametrize('missing', ['joint_states', 'cop'])
 def test_a_missing_topic_names_the_topic_and_the_bag(make_bag, missing):
-    from balance_controller.messages import TOPICS
+    from biped_common.messages import TOPICS
 
     bag = make_bag('partial', topics=[t.name for t in TOPICS if t.name != missing])
     with pytest.raises(BagError, match=rf'{bag}: the bag has no topic /{missing}\b'):

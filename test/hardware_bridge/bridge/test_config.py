@@ -32,7 +32,7 @@ def test_shipped_configs_use_the_robot_constants() -> None:
 
 
 def test_joint_and_cell_names_match_the_model() -> None:
-    from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
+    from biped_common.joints import CELL_NAMES, JOINT_NAMES
 
     cfg = load_bridge_config()
     assert cfg.joint_names == JOINT_NAMES

@@ -5,7 +5,7 @@ from __future__ import annotations
 import can
 import pytest
 
-from balance_controller.model.joints import JOINT_NAMES
+from biped_common.joints import JOINT_NAMES
 from hardware_bridge.mock import LoadCellParams, MockConfig, MockHardware, MotorParams
 from hardware_bridge.mock.frames import DAC_SIGNALS
 

@@ -13,7 +13,7 @@ from dataclasses import replace
 import pytest
 
 from balance_controller.control_law import BalanceController, BalanceLaw, LawKind
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
+from biped_common.joints import CELL_NAMES, JOINT_NAMES
 from hardware_bridge.mock import (
     DEFAULT_JOINTS,
     MockConfig,

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from balance_controller.model.joints import CELL_NAMES
+from biped_common.joints import CELL_NAMES
 from hardware_bridge.mock import FaultSpec, MockConfig, MockConfigError, MockHardware
 from hardware_bridge.mock import default_layout as layout
 

@@ -10,7 +10,7 @@ from pathlib import Path
 import can
 import pytest
 
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
+from biped_common.joints import CELL_NAMES, JOINT_NAMES
 from hardware_bridge.mock import FaultSpec, MockConfig, MockHardware, default_layout
 from hardware_bridge.mock.frames import CELL_SIGNALS, ENCODER_SIGNALS, cell_signal, joint_token
 

@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from balance_controller.model import Contact
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
+from biped_common.joints import CELL_NAMES, JOINT_NAMES
+from biped_common.model import Contact
 from hardware_bridge.mock import MockHardware, PiecewiseLinear, Scenario
 from hardware_bridge.mock.frames import cell_signal
 from hardware_bridge.mock.physics import LiftOffDistribution

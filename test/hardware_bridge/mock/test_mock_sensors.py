@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
+from biped_common.joints import CELL_NAMES, JOINT_NAMES
 from hardware_bridge.mock import LoadCellParams, MockConfig, MockHardware
 from hardware_bridge.mock.frames import cell_signal
 

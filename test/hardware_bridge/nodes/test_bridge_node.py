@@ -6,13 +6,13 @@ import time
 
 import pytest
 
-from balance_controller.messages import (
+from biped_common.joints import CELL_NAMES, JOINT_NAMES
+from biped_common.messages import (
     joint_state,
     read_float64_multi_array,
     read_joint_state,
     read_wrench,
 )
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
 
 #: Deadline of every wait on the graph, s: generous, so that a loaded machine (two copies
 #: of these tests beside four CPU hogs on 2 cores) only makes a test slower, never red.
@@ -249,7 +249,7 @@ def test_the_raw_cdr_published_is_rclpy_serialisation_of_each_topic(ros_context)
     import rclpy
     from rclpy.serialization import deserialize_message, serialize_message
 
-    from balance_controller.messages import (
+    from biped_common.messages import (
         float64_multi_array_from,
         joint_state_from,
         ros_types,

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import math
 
-from balance_controller.control_law.kernels import constant_torque_coefficients
-from balance_controller.model.dynamics import model_constants, slope_load
-from balance_controller.model.params import Contact, ContactForces, PlaneParams, PlaneState
-from balance_controller.model.stepper import make_scalar_stepper
+from biped_common.law_kernels import constant_torque_coefficients
+from biped_common.model.dynamics import model_constants, slope_load
+from biped_common.model.params import Contact, ContactForces, PlaneParams, PlaneState
+from biped_common.model.stepper import make_scalar_stepper
 
 _CONTACTS = tuple(Contact)
 
@@ -17,7 +17,7 @@ class PlanePlant:
 
     ``step`` holds the torque over the step (zero-order hold, as a digital controller
     does) and advances the model by one RK4 step; the contact state switches between
-    steps (see `balance_controller.model.stepper`).
+    steps (see `biped_common.model.stepper`).
 
     Args:
         params: model parameters.

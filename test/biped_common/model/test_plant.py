@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from balance_controller.model import Contact, PlaneParams, PlanePlant, PlaneState
+from biped_common.model import Contact, PlaneParams, PlanePlant, PlaneState
 
 DT = 0.001
 
@@ -136,9 +136,9 @@ def test_stepper_advance_is_one_step_of_run():
     """`advance` (the plant's per-step path) gives exactly `run`'s numbers, in every contact."""
     import random
 
-    from balance_controller.control_law.kernels import constant_torque_coefficients
-    from balance_controller.model.dynamics import model_constants
-    from balance_controller.model.stepper import make_scalar_stepper
+    from biped_common.law_kernels import constant_torque_coefficients
+    from biped_common.model.dynamics import model_constants
+    from biped_common.model.stepper import make_scalar_stepper
 
     stepper = make_scalar_stepper(model_constants(PlaneParams()),
                                   constant_torque_coefficients(0.0))

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from balance_controller.model.loads import (
+from biped_common.model.loads import (
     PiecewiseLinearProfile,
     as_profile,
     constant_profile,

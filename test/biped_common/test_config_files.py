@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from balance_controller.config_files import CONFIG_DIR_ENV, config_search_dirs, shipped_config
+from biped_common.config_files import CONFIG_DIR_ENV, config_search_dirs, shipped_config
 
 
 def test_env_dir_first_then_the_source_tree(tmp_path, monkeypatch):

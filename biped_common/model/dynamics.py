@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from balance_controller.model.params import PlaneParams
+from biped_common.model.params import PlaneParams
 
 #: Index of each entry of the constants tuple returned by `model_constants`.
 CONSTANT_NAMES = (

@@ -1,4 +1,4 @@
-"""The law's arithmetic for floats and numpy arrays (no model import: the plant uses it)."""
+"""The law's arithmetic (floats or numpy arrays), shared by the model's stepper and the law."""
 
 from __future__ import annotations
 

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from balance_controller.model import PlaneParams, PlanePlant, PlaneState, stationary_angle_rad
-from balance_controller.model.dynamics import (
+from biped_common.model import PlaneParams, PlanePlant, PlaneState, stationary_angle_rad
+from biped_common.model.dynamics import (
     edge_forces,
     flat_constants,
     flat_dynamics,

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from balance_controller.model import (
+from biped_common.model import (
     DEFAULT_BODY_INERTIA_KGM2,
     DEFAULT_FOOT_MASS_KG,
     Contact,

@@ -12,15 +12,15 @@ import math
 from collections.abc import Callable
 from typing import NamedTuple
 
-from balance_controller.control_law.kernels import cop_error, force_error, law_torque
-from balance_controller.model.dynamics import (
+from biped_common.law_kernels import cop_error, force_error, law_torque
+from biped_common.model.dynamics import (
     edge_forces,
     flat_constants,
     flat_dynamics,
     landing_omega,
     pivot_dynamics,
 )
-from balance_controller.model.params import Contact
+from biped_common.model.params import Contact
 
 FLAT = int(Contact.FLAT)
 ON_HEEL = int(Contact.ON_HEEL)
@@ -76,7 +76,7 @@ def make_scalar_stepper(
     """Build the RK4 step function of the closed loop for one parameter set (floats only).
 
     Args:
-        k: model constants (`balance_controller.model.dynamics.model_constants`).
+        k: model constants (`biped_common.model.dynamics.model_constants`).
         coeffs: law constants (`law_coefficients`); their first entry b0 is replaced by the
             ``b0`` argument of each call (the plant passes its torque there).
         cop_form: integrate the CoP error (law 20) instead of the force error.

@@ -1,7 +1,7 @@
 """Robot model of the paper's Fig. 2 and the joint/cell conventions."""
 
-from balance_controller.model.dynamics import stationary_angle_rad
-from balance_controller.model.params import (
+from biped_common.model.dynamics import stationary_angle_rad
+from biped_common.model.params import (
     DEFAULT_BODY_INERTIA_KGM2,
     DEFAULT_FOOT_MASS_KG,
     Contact,
@@ -9,7 +9,7 @@ from balance_controller.model.params import (
     PlaneParams,
     PlaneState,
 )
-from balance_controller.model.plant import PlanePlant
+from biped_common.model.plant import PlanePlant
 
 __all__ = [
     'DEFAULT_BODY_INERTIA_KGM2',

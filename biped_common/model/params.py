@@ -6,7 +6,7 @@ import enum
 import math
 from dataclasses import dataclass, field
 
-from balance_controller.validation import check_finite, check_non_negative, check_positive
+from biped_common.validation import check_finite, check_non_negative, check_positive
 
 #: Default body inertia about the ankle, kg·m² (see docs/api-balance-core.md, "Defaults").
 DEFAULT_BODY_INERTIA_KGM2 = 0.15

@@ -25,7 +25,7 @@ def config_search_dirs(packages_dir: Path | None = None) -> list[Path]:
 
     Args:
         packages_dir: the directory holding the calling top-level package (the repository
-            root, or a site-packages); default: balance_controller's.
+            root, or a site-packages); default: biped_common's.
     """
     share = Path('share') / 'biped_balance' / 'config'
     root = Path(__file__).resolve().parents[1] if packages_dir is None else packages_dir

@@ -8,7 +8,7 @@ into one `struct.Struct`: the constant parts (frame id, names, counts, alignment
 are baked in once, a message is one `pack` of the stamp and the numbers. The bytes go to a
 bag (the lockstep runner, the suite) or to rclpy's `Publisher.publish(bytes)` (the suite,
 the standalone bridge). Tests check every encoder byte for byte against `serialize_cdr` of
-the `balance_controller.messages` builders, and `FieldsEncoder` against
+the `biped_common.messages` builders, and `FieldsEncoder` against
 `rclpy.serialization.serialize_message` (test/hardware_bridge/nodes).
 
 CDR here is what ROS 2 stores in bags: XCDR1 little endian, a 4-byte encapsulation header
@@ -191,7 +191,7 @@ class Vector3LikeEncoder(_StampedFixed):
 
 
 class Float64MultiArrayEncoder:
-    """std_msgs/Float64MultiArray of `balance_controller.messages.float64_multi_array`.
+    """std_msgs/Float64MultiArray of `biped_common.messages.float64_multi_array`.
 
     One dimension of size = stride = n, its label the comma-joined labels, offset 0.
 
@@ -308,7 +308,7 @@ class CycleEncoders:
     """
 
     def __init__(self, joint_names: Sequence[str], cell_names: Sequence[str]) -> None:
-        from balance_controller.messages.topics import (
+        from biped_common.messages.topics import (
             BASE_FRAME,
             LEFT_SOLE_FRAME,
             RIGHT_SOLE_FRAME,

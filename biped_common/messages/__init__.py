@@ -1,6 +1,6 @@
 """Message conversion written once (rosbags or rclpy classes), CDR encoders, the topic table."""
 
-from balance_controller.messages.cdr import (
+from biped_common.messages.cdr import (
     FieldsEncoder,
     Float64MultiArrayEncoder,
     JointStateEncoder,
@@ -8,7 +8,7 @@ from balance_controller.messages.cdr import (
     WrenchStampedEncoder,
     stamp_ns_of,
 )
-from balance_controller.messages.conversion import (
+from biped_common.messages.conversion import (
     DIAG_ERROR,
     DIAG_OK,
     DIAG_STALE,
@@ -46,7 +46,7 @@ from balance_controller.messages.conversion import (
     wrench_stamped,
     wrench_stamped_from,
 )
-from balance_controller.messages.topics import (
+from biped_common.messages.topics import (
     BASE_FRAME,
     LEFT_SOLE_FRAME,
     RIGHT_SOLE_FRAME,

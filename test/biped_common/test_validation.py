@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from balance_controller.validation import (
+from biped_common.validation import (
     check_finite,
     check_finite_tuple,
     check_in_range,

@@ -11,7 +11,8 @@ from hypothesis import given
 from hypothesis import strategies as st
 from rosbags.typesys import Stores, get_typestore
 
-from balance_controller.messages import (
+from biped_common.joints import CELL_NAMES, JOINT_NAMES
+from biped_common.messages import (
     FieldsEncoder,
     Float64MultiArrayEncoder,
     JointStateEncoder,
@@ -28,7 +29,6 @@ from balance_controller.messages import (
     wrench_stamped,
     wrench_stamped_from,
 )
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
 
 STORE = get_typestore(Stores.ROS2_JAZZY)
 TYPES = rosbags_types(STORE)

@@ -9,7 +9,7 @@ import pytest
 from rosbags.typesys import Stores, get_typestore
 
 from balance_controller.cop_estimator import CopEstimator
-from balance_controller.messages import (
+from biped_common.messages import (
     DIAG_WARN,
     TOPICS,
     DiagnosticData,
@@ -112,7 +112,7 @@ def test_topic_table_types_exist_in_jazzy_and_names_are_relative():
 
 def test_rclpy_classes_give_the_same_bytes_as_rosbags():
     serialization = pytest.importorskip('rclpy.serialization')
-    from balance_controller.messages import ros_types
+    from biped_common.messages import ros_types
 
     ros = ros_types()
     for (msgtype, bag_msg), (_, ros_msg) in zip(samples(BAG), samples(ros), strict=True):
@@ -137,7 +137,7 @@ def test_stamps_outside_int32_seconds_are_refused_naming_the_stamp():
 
 
 def test_an_epoch_stamp_copied_through_nanoseconds_is_exact():
-    from balance_controller.messages import stamp_ns, time_ns
+    from biped_common.messages import stamp_ns, time_ns
 
     t = BAG.Time(sec=1_700_000_000, nanosec=7_777_777)
     again = stamp_ns(BAG, time_ns(t))

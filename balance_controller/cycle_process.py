@@ -70,7 +70,7 @@ from balance_controller.ipc import (
     create_ring_file,
     fit_text,
 )
-from balance_controller.realtime import DeadlineLoop, freeze_heap
+from biped_common.realtime import DeadlineLoop, freeze_heap
 
 #: The fields the host writes at the start of every record (all int64 scalars).
 HOST_FIELDS: Final = (

@@ -273,14 +273,14 @@ def loop_starts(duration_s: float, realtime_priority: int = 0,
     """Run the plain 1 kHz sleep loop (LiveLoop, empty step) in a thread of its own.
 
     The thread has the settings given (SCHED_FIFO priority, CPU wake-up latency held;
-    `balance_controller.realtime`), as the suite's cycle thread has.
+    `biped_common.realtime`), as the suite's cycle thread has.
 
     Returns:
         {'starts_ns': CLOCK_MONOTONIC cycle starts, 'granted': what the kernel gave,
         'cpu_percent': this process over the loop, 'steal_ms': the machine's steal then}.
         `on_start` is called in the loop's thread just before the first cycle.
     """
-    from balance_controller.realtime import hold_cpu_latency, try_realtime
+    from biped_common.realtime import hold_cpu_latency, try_realtime
 
     starts: list[int] = []
     n = max(2, round(duration_s * 1e9 / PERIOD_NS))
@@ -675,7 +675,7 @@ CYCLE_STARTED = 'ros_loop: cycle started'
 def install_recorders() -> dict:
     """Record, in this process, every cycle start and every D/A write's sample age.
 
-    Wraps the step of each `balance_controller.nodes.common.DeadlineLoop` (the nodes'
+    Wraps the step of each `biped_common.realtime.DeadlineLoop` (the nodes'
     1 kHz cycle threads) to store its start time (the time the loop hands the step, ns,
     CLOCK_MONOTONIC), and `BridgeCore.set_command` / `_send_round` to store, after every
     round of D/A frames sent with the torque enabled, now - the stamp of the command's

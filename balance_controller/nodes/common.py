@@ -34,15 +34,6 @@ from rclpy.qos import (
 )
 from rclpy.signals import SignalHandlerOptions
 
-from balance_controller.realtime import (  # noqa: F401 (re-exported: the adapters' names)
-    CPU_LATENCY_DEVICE,
-    DeadlineLoop,
-    WindowStats,
-    freeze_heap,
-    hold_cpu_latency,
-    loop_values,
-    try_realtime,
-)
 from biped_common.config_files import shipped_config
 from biped_common.messages import (
     DIAG_ERROR,
@@ -52,6 +43,15 @@ from biped_common.messages import (
     DiagnosticData,
     diagnostic_array,
     ros_types,
+)
+from biped_common.realtime import (  # noqa: F401 (re-exported: the adapters' names)
+    CPU_LATENCY_DEVICE,
+    DeadlineLoop,
+    WindowStats,
+    freeze_heap,
+    hold_cpu_latency,
+    loop_values,
+    try_realtime,
 )
 
 #: The Fast DDS profile that keeps DDS on loopback (config/fastdds_localhost.xml).

@@ -19,7 +19,6 @@ from balance_controller.nodes.common import (
     create_publishers,
     declare,
     finite_refusal,
-    freeze_heap,
     log_dds_environment,
     refuse,
 )
@@ -31,6 +30,7 @@ from biped_common.messages import (
     read_wrench,
     ros_types,
 )
+from biped_common.realtime import freeze_heap
 
 #: Parameters of the estimator: name -> (CopEstimatorConfig field, description, unit).
 ESTIMATOR_PARAMETERS = {

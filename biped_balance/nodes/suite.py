@@ -58,7 +58,6 @@ from balance_controller.nodes.common import (
     declare,
     declare_realtime,
     executor_kind,
-    freeze_heap,
     level_of,
     log_dds_environment,
     log_transition,
@@ -95,6 +94,7 @@ from biped_common.messages import (
     split_stamp,
 )
 from biped_common.messages.cdr import CycleEncoders
+from biped_common.realtime import freeze_heap
 from hardware_bridge.nodes.bridge_node import (
     bridge_status,
     declare_bridge,

@@ -21,20 +21,18 @@ from balance_controller.nodes.common import (
     LATCHED_QOS,
     BusWatch,
     CoreGate,
-    DeadlineLoop,
     Diagnostics,
     RateGate,
     create_publishers,
     declare,
     declare_realtime,
-    freeze_heap,
     level_of,
     log_dds_environment,
-    loop_values,
     settable,
 )
 from balance_controller.supervisor.handover import controller_faults
 from biped_common.messages import DiagnosticData, FieldsEncoder, read_joint_state
+from biped_common.realtime import DeadlineLoop, freeze_heap, loop_values
 from hardware_bridge.bridge import BridgeConfig, BridgeCore, BridgeOutputs, load_bridge_config
 from hardware_bridge.bridge.shutdown import shutdown_cycles
 from hardware_bridge.mock import load_mock_config

@@ -13,7 +13,6 @@ import can
 from rclpy.node import Node
 
 from balance_controller.nodes.common import (
-    DeadlineLoop,
     Diagnostics,
     Drainer,
     HandOff,
@@ -22,7 +21,6 @@ from balance_controller.nodes.common import (
     declare,
     level_of,
     log_dds_environment,
-    loop_values,
     settable,
 )
 from biped_common.messages import (
@@ -33,6 +31,7 @@ from biped_common.messages import (
     ros_types,
     vector3_stamped,
 )
+from biped_common.realtime import DeadlineLoop, loop_values
 from hardware_bridge.mock import GroundTruth, MockConfig, MockHardware, load_mock_config
 from hardware_bridge.nodes.rig import with_bus_override
 

@@ -104,7 +104,7 @@ def test_hogs_are_killed_when_the_block_raises_and_a_negative_count_is_refused(
 
 
 def test_settings_granted_reads_what_the_cycle_thread_was_given(ros_loop) -> None:
-    from balance_controller.realtime import hold_cpu_latency, try_realtime
+    from biped_common.realtime import hold_cpu_latency, try_realtime
 
     assert ros_loop.settings_granted('SCHED_FIFO 10, cpu latency <= 0 us held') == {
         'realtime_granted': 1.0, 'cpu_latency_held': 1.0}

@@ -12,7 +12,7 @@ import pytest
 
 
 def test_window_stats_cover_the_samples_since_the_last_summary():
-    from balance_controller.realtime import WindowStats
+    from biped_common.realtime import WindowStats
 
     w = WindowStats(size=8)
     assert math.isnan(w.summary()[1])
@@ -26,7 +26,7 @@ def test_window_stats_cover_the_samples_since_the_last_summary():
 
 
 def test_deadline_loop_runs_after_even_when_the_step_raises():
-    from balance_controller.realtime import DeadlineLoop
+    from biped_common.realtime import DeadlineLoop
 
     calls: list[str] = []
 
@@ -74,7 +74,7 @@ class _FakeTime:
 ])
 def test_deadline_loop_busy_waits_the_last_microseconds(monkeypatch, busy_wait_us,
                                                        wake_late_us, start_late_max_us):
-    from balance_controller import realtime
+    from biped_common import realtime
 
     fake = _FakeTime(wake_late_us * 1000)
     monkeypatch.setattr(realtime, 'time', fake)
@@ -94,7 +94,7 @@ def test_deadline_loop_busy_waits_the_last_microseconds(monkeypatch, busy_wait_u
 
 @pytest.mark.parametrize('busy_wait_us', [-1.0, 1000.0, math.nan, math.inf])
 def test_deadline_loop_refuses_a_busy_wait_outside_the_period(busy_wait_us):
-    from balance_controller.realtime import DeadlineLoop
+    from biped_common.realtime import DeadlineLoop
 
     with pytest.raises(ValueError, match='busy_wait_us must be >= 0 and below the period'):
         DeadlineLoop(lambda now_s: None, 0.001, busy_wait_us=busy_wait_us)
@@ -104,7 +104,7 @@ def test_hold_cpu_latency_writes_the_value_and_reports_a_refusal(tmp_path):
     import os
     import sys
 
-    from balance_controller.realtime import hold_cpu_latency
+    from biped_common.realtime import hold_cpu_latency
 
     assert hold_cpu_latency(-1) == (None, 'cpu latency not requested')
     dev = tmp_path / 'cpu_dma_latency'
@@ -120,8 +120,8 @@ def test_hold_cpu_latency_writes_the_value_and_reports_a_refusal(tmp_path):
 def test_deadline_loop_reports_what_was_granted(tmp_path, monkeypatch):
     import sys
 
-    from balance_controller import realtime
-    from balance_controller.realtime import DeadlineLoop
+    from biped_common import realtime
+    from biped_common.realtime import DeadlineLoop
 
     dev = tmp_path / 'cpu_dma_latency'
     dev.write_bytes(b'')
@@ -135,26 +135,15 @@ def test_deadline_loop_reports_what_was_granted(tmp_path, monkeypatch):
 
 
 def test_the_realtime_module_imports_no_ros():
-    code = ('import sys, balance_controller.realtime; print(sorted('
+    code = ('import sys, biped_common.realtime; print(sorted('
             'm for m in sys.modules if m.split(".")[0] in ("rclpy", "rcl_interfaces")))')
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          check=True, timeout=60)
     assert out.stdout.strip() == '[]'
 
 
-def test_the_adapters_re_export_the_moved_names(ros_env):
-    from balance_controller import realtime
-    from balance_controller.nodes import common
-    from balance_controller.nodes import realtime as old_realtime
-
-    for name in ('DeadlineLoop', 'WindowStats', 'freeze_heap', 'loop_values',
-                 'hold_cpu_latency', 'try_realtime'):
-        assert getattr(common, name) is getattr(realtime, name)
-    assert old_realtime.hold_cpu_latency is realtime.hold_cpu_latency
-
-
 def test_deadline_loop_exposes_the_deadline_of_the_running_cycle():
-    from balance_controller.realtime import DeadlineLoop
+    from biped_common.realtime import DeadlineLoop
 
     seen: list[tuple[int, int]] = []
     holder: list[DeadlineLoop] = []

@@ -3,8 +3,7 @@
 `DeadlineLoop` runs a step at absolute monotonic deadlines in a thread of its own, with
 windowed statistics; `try_realtime` (SCHED_FIFO), `hold_cpu_latency` (the PM QoS CPU
 wake-up latency) and `freeze_heap` are the settings a cycle thread asks for. The rclpy
-adapters (`balance_controller.nodes.common`) re-export these names; the cycle process
-(`balance_controller.cycle_process`) uses them without rclpy.
+adapters' cycle threads and the cycle process (`balance_controller.cycle_process`) use them.
 """
 
 from __future__ import annotations

@@ -689,12 +689,12 @@ def install_recorders() -> dict:
     """
     from array import array
 
-    from balance_controller import realtime as common  # the class the nodes re-export
+    from biped_common import realtime  # the class the nodes' cycle threads run
     from hardware_bridge.bridge import BridgeCore
 
     rec: dict = {'loops': {}, 'dac_t_ns': array('q'), 's2c_ns': array('q'), 'bad_stamps': [0]}
-    loop_init = common.DeadlineLoop.__init__
-    loop_start = common.DeadlineLoop.start
+    loop_init = realtime.DeadlineLoop.__init__
+    loop_start = realtime.DeadlineLoop.start
 
     def init(self, step, *args, **kwargs) -> None:
         starts = array('q')
@@ -736,8 +736,8 @@ def install_recorders() -> dict:
                 rec['bad_stamps'][0] += 1
         return errors
 
-    common.DeadlineLoop.__init__ = init
-    common.DeadlineLoop.start = start
+    realtime.DeadlineLoop.__init__ = init
+    realtime.DeadlineLoop.start = start
     BridgeCore.set_command = recording_set_command
     BridgeCore._send_round = recording_send_round
     return rec

@@ -107,7 +107,7 @@ def module_ros_context() -> Iterator[object]:
 
 @contextlib.contextmanager
 def _spinning(context, nodes, executor: str = 'events') -> Iterator[None]:
-    from balance_controller.nodes.common import ExecutorThread, make_executor
+    from biped_common.nodes.executors import ExecutorThread, make_executor
 
     ex = make_executor(executor, context)
     for n in nodes:

@@ -16,22 +16,6 @@ from std_srvs.srv import Trigger
 
 from balance_controller.control_law import BalanceLaw, LawKind
 from balance_controller.cop_estimator import CopEstimator
-from balance_controller.nodes.common import (
-    CONTROL_QOS,
-    STATE_LEASE_S,  # noqa: F401 (re-exported: the state topics' contract)
-    CoreGate,
-    Diagnostics,
-    accept,
-    create_publishers,
-    declare,
-    finite_refusal,
-    freeze_heap,
-    log_dds_environment,
-    log_transition,
-    refuse,
-    shipped_config,
-    state_qos,
-)
 from balance_controller.nodes.cop_estimator_node import declare_estimator
 from balance_controller.supervisor import (
     PAPER_PILOT_LAW,
@@ -43,6 +27,7 @@ from balance_controller.supervisor import (
 )
 from balance_controller.supervisor.gains import apply_gains
 from balance_controller.supervisor.inputs import supervisor_inputs
+from biped_common.config_files import shipped_config
 from biped_common.messages import (
     DIAG_ERROR,
     DIAG_OK,
@@ -57,6 +42,11 @@ from biped_common.messages import (
     ros_types,
 )
 from biped_common.model import PlaneParams
+from biped_common.nodes.dds import CONTROL_QOS, create_publishers, log_dds_environment, state_qos
+from biped_common.nodes.handoff import CoreGate
+from biped_common.nodes.health import Diagnostics, log_transition
+from biped_common.nodes.parameters import accept, declare, finite_refusal, refuse
+from biped_common.realtime import freeze_heap
 
 #: Gains settable at run time, per plane: field -> (description, unit, lo, hi).
 GAIN_PARAMETERS: Final[dict[str, tuple[str, str, float, float]]] = {
@@ -375,7 +365,7 @@ def with_default_params_file(args: Sequence[str], name: str) -> list[str]:
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of the `balance` executable (config/balance.yaml unless --params-file)."""
-    from balance_controller.nodes.common import run_standalone
+    from biped_common.nodes.executors import run_standalone
 
     def make(context: Any) -> BalanceNode:
         node = BalanceNode(context=context)

@@ -12,16 +12,6 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.node import Node
 
 from balance_controller.cop_estimator import CopEstimate, CopEstimator, CopEstimatorConfig
-from balance_controller.nodes.common import (
-    CONTROL_QOS,
-    Diagnostics,
-    accept,
-    create_publishers,
-    declare,
-    finite_refusal,
-    log_dds_environment,
-    refuse,
-)
 from biped_common.messages import (
     DIAG_OK,
     DIAG_WARN,
@@ -30,6 +20,9 @@ from biped_common.messages import (
     read_wrench,
     ros_types,
 )
+from biped_common.nodes.dds import CONTROL_QOS, create_publishers, log_dds_environment
+from biped_common.nodes.health import Diagnostics
+from biped_common.nodes.parameters import accept, declare, finite_refusal, refuse
 from biped_common.realtime import freeze_heap
 
 #: Parameters of the estimator: name -> (CopEstimatorConfig field, description, unit).
@@ -180,7 +173,7 @@ class CopEstimatorNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of the `cop_estimator` executable."""
-    from balance_controller.nodes.common import run_standalone
+    from biped_common.nodes.executors import run_standalone
 
     def make(context: Any) -> CopEstimatorNode:
         node = CopEstimatorNode(context=context)

@@ -47,24 +47,6 @@ from balance_controller.nodes.balance_node import (
     supervisor_status,
     trigger,
 )
-from balance_controller.nodes.common import (
-    SENSOR_QOS,
-    BusWatch,
-    CoreGate,
-    Diagnostics,
-    RateGate,
-    accept,
-    create_publishers,
-    declare,
-    declare_realtime,
-    executor_kind,
-    level_of,
-    log_dds_environment,
-    log_transition,
-    refuse,
-    run_standalone,
-    settable,
-)
 from balance_controller.nodes.cop_estimator_node import (
     declare_estimator,
     estimate_status,
@@ -94,6 +76,11 @@ from biped_common.messages import (
     split_stamp,
 )
 from biped_common.messages.cdr import CycleEncoders
+from biped_common.nodes.dds import SENSOR_QOS, create_publishers, log_dds_environment
+from biped_common.nodes.executors import executor_kind, run_standalone
+from biped_common.nodes.handoff import CoreGate, RateGate
+from biped_common.nodes.health import BusWatch, Diagnostics, level_of, log_transition
+from biped_common.nodes.parameters import accept, declare, declare_realtime, refuse, settable
 from biped_common.realtime import freeze_heap
 from hardware_bridge.nodes.bridge_node import (
     bridge_status,

@@ -15,23 +15,18 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from balance_controller.nodes.balance_node import state_qos
-from balance_controller.nodes.common import (
-    CONTROL_QOS,
-    LATCHED_QOS,
-    BusWatch,
-    CoreGate,
-    Diagnostics,
-    RateGate,
-    create_publishers,
-    declare,
-    declare_realtime,
-    level_of,
-    log_dds_environment,
-    settable,
-)
 from balance_controller.supervisor.handover import controller_faults
 from biped_common.messages import DiagnosticData, FieldsEncoder, read_joint_state
+from biped_common.nodes.dds import (
+    CONTROL_QOS,
+    LATCHED_QOS,
+    create_publishers,
+    log_dds_environment,
+    state_qos,
+)
+from biped_common.nodes.handoff import CoreGate, RateGate
+from biped_common.nodes.health import BusWatch, Diagnostics, level_of
+from biped_common.nodes.parameters import declare, declare_realtime, settable
 from biped_common.realtime import DeadlineLoop, freeze_heap, loop_values
 from hardware_bridge.bridge import BridgeConfig, BridgeCore, BridgeOutputs, load_bridge_config
 from hardware_bridge.bridge.shutdown import shutdown_cycles
@@ -399,7 +394,7 @@ class HardwareBridgeNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of the `hardware_bridge` executable."""
-    from balance_controller.nodes.common import run_standalone
+    from biped_common.nodes.executors import run_standalone
 
     def make(context: Any) -> HardwareBridgeNode:
         node = HardwareBridgeNode(context=context)

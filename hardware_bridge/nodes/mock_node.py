@@ -12,17 +12,6 @@ from typing import Any
 import can
 from rclpy.node import Node
 
-from balance_controller.nodes.common import (
-    Diagnostics,
-    Drainer,
-    HandOff,
-    RateGate,
-    create_publishers,
-    declare,
-    level_of,
-    log_dds_environment,
-    settable,
-)
 from biped_common.messages import (
     BASE_FRAME,
     DiagnosticData,
@@ -31,6 +20,10 @@ from biped_common.messages import (
     ros_types,
     vector3_stamped,
 )
+from biped_common.nodes.dds import create_publishers, log_dds_environment
+from biped_common.nodes.handoff import Drainer, HandOff, RateGate
+from biped_common.nodes.health import Diagnostics, level_of
+from biped_common.nodes.parameters import declare, settable
 from biped_common.realtime import DeadlineLoop, loop_values
 from hardware_bridge.mock import GroundTruth, MockConfig, MockHardware, load_mock_config
 from hardware_bridge.nodes.rig import with_bus_override
@@ -150,7 +143,7 @@ class MockHardwareNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of the `mock_hardware` executable."""
-    from balance_controller.nodes.common import run_standalone
+    from biped_common.nodes.executors import run_standalone
 
     return run_standalone(MockHardwareNode, sys.argv if args is None else args)
 

@@ -54,7 +54,7 @@ class Witness:
         from rclpy.node import Node
         from sensor_msgs.msg import JointState
 
-        from balance_controller.nodes.common import SENSOR_QOS
+        from biped_common.nodes.dds import SENSOR_QOS
 
         self.node = Node('burst_witness', context=context)
         self.executor = SingleThreadedExecutor(context=context)
@@ -117,7 +117,7 @@ def _sensor_publishers(pub_node):
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from balance_controller.nodes.common import SENSOR_QOS
+    from biped_common.nodes.dds import SENSOR_QOS
 
     return {'js': pub_node.create_publisher(JointState, 'joint_states', SENSOR_QOS),
             'left': pub_node.create_publisher(WrenchStamped, 'left_foot/wrench', SENSOR_QOS),
@@ -193,7 +193,7 @@ def test_the_bridge_applies_the_newest_command_of_a_burst(ros_context, quiet) ->
     from rclpy.qos import ReliabilityPolicy
     from sensor_msgs.msg import JointState
 
-    from balance_controller.nodes.common import SENSOR_QOS
+    from biped_common.nodes.dds import SENSOR_QOS
     from hardware_bridge.nodes.bridge_node import HardwareBridgeNode
 
     pub_node, types, executor, add = quiet

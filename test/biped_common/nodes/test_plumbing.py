@@ -9,7 +9,7 @@ import pytest
 
 
 def test_handoff_drops_and_counts_when_full(ros_env):
-    from balance_controller.nodes.common import HandOff
+    from biped_common.nodes.handoff import HandOff
 
     q = HandOff(3)
     assert [q.put(i) for i in range(5)] == [True, True, True, False, False]
@@ -20,7 +20,7 @@ def test_handoff_drops_and_counts_when_full(ros_env):
 
 
 def test_core_gate_runs_calls_in_the_owner_thread_and_hands_errors_back(ros_env):
-    from balance_controller.nodes.common import CoreGate
+    from biped_common.nodes.handoff import CoreGate
 
     gate = CoreGate(timeout_s=5.0)
     assert gate.call(threading.get_ident) == threading.get_ident()  # not attached: at once
@@ -49,7 +49,7 @@ def test_core_gate_runs_calls_in_the_owner_thread_and_hands_errors_back(ros_env)
 
 
 def test_handoff_wakes_a_waiting_consumer_at_once_and_times_out_without_items(ros_env):
-    from balance_controller.nodes.common import HandOff
+    from biped_common.nodes.handoff import HandOff
 
     q = HandOff(4)
     assert q.wait(0.01) is False  # nothing put: a timeout
@@ -72,7 +72,7 @@ def test_handoff_wakes_a_waiting_consumer_at_once_and_times_out_without_items(ro
 
 
 def test_drainer_consumes_each_item_once_counts_errors_and_stops_promptly(ros_env):
-    from balance_controller.nodes.common import Drainer, HandOff
+    from biped_common.nodes.handoff import Drainer, HandOff
 
     q = HandOff(100)
     seen: list[int] = []
@@ -106,7 +106,7 @@ class _Logger:
 
 
 def test_bus_watch_logs_a_bus_going_down_at_once_again_while_down_and_back_up(ros_env):
-    from balance_controller.nodes.common import BusWatch
+    from biped_common.nodes.health import BusWatch
 
     log = _Logger()
     watch = BusWatch(log, {'can0': 'socketcan/can0'}, repeat=3)
@@ -128,8 +128,8 @@ def test_bus_watch_logs_a_bus_going_down_at_once_again_while_down_and_back_up(ro
 @pytest.mark.parametrize(('state', 'level'), [
     ('fault', 'warning'), ('estop', 'warning'), ('hold', 'info'), ('balance', 'info')])
 def test_a_stop_is_logged_as_a_warning_with_its_reason(state, level) -> None:
-    from balance_controller.nodes.common import log_transition
     from balance_controller.supervisor import SupervisorState
+    from biped_common.nodes.health import log_transition
 
     logger = _Logger()
     log_transition(logger, 12.3456, SupervisorState(state), 'fall: CoP at the edge')

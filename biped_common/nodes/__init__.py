@@ -1,0 +1,1 @@
+"""The rclpy plumbing both packages' nodes share, one module per concern."""

@@ -40,8 +40,8 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:  # run as a script from a checkout
     sys.path.insert(0, str(REPO))
 
-from balance_controller.cycle_process import HOST_FIELDS, CycleProcess, echo_spec  # noqa: E402
-from balance_controller.ipc import RingWriter, Wakeup, create_ring_file  # noqa: E402
+from biped_balance.loop.ipc import RingWriter, Wakeup, create_ring_file  # noqa: E402
+from biped_balance.loop.process_host import HOST_FIELDS, CycleProcess, echo_spec  # noqa: E402
 
 
 def _pcts(values_ns: Sequence[float] | np.ndarray, name: str,
@@ -119,7 +119,7 @@ def cross_process(duration_s: float, pings: int = 500) -> dict[str, float]:
 FACE = '''
 import json, select, sys
 import numpy as np
-from balance_controller.cycle_process import CycleProcess, echo_spec
+from biped_balance.loop.process_host import CycleProcess, echo_spec
 cp = CycleProcess(echo_spec(spec_slots=int(sys.argv[2]))).start()
 print(json.dumps({'child': cp.pid, 'ring_fd': cp._fds[0]}), flush=True)
 starts, periods = [], []
@@ -147,7 +147,7 @@ def face_figures(window_s: float, tmp: Path) -> dict[str, float]:
     import signal
     import subprocess
 
-    from balance_controller.ipc import RingReader
+    from biped_balance.loop.ipc import RingReader
 
     out: dict[str, float] = {}
     slots = int(window_s * 1000 * 2 + 2000)  # the whole window stays in the ring

@@ -77,7 +77,7 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:  # run as a script from a checkout
     sys.path.insert(0, str(REPO))
 
-from balance_controller.cycle_process import stop_process  # noqa: E402
+from biped_balance.loop.process_host import stop_process  # noqa: E402
 from hardware_bridge.bridge import LiveLoop  # noqa: E402
 
 #: The loop period, ns.
@@ -758,7 +758,7 @@ def recorded_main(stats_file: str, executable: str, args: list[str]) -> int:
     """
     import importlib
 
-    from balance_controller.cycle_process import CycleProcess
+    from biped_balance.loop.process_host import CycleProcess
 
     rec = install_recorders()
     child_file = f'{stats_file}.child'

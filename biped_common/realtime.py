@@ -3,7 +3,7 @@
 `DeadlineLoop` runs a step at absolute monotonic deadlines in a thread of its own, with
 windowed statistics; `try_realtime` (SCHED_FIFO), `hold_cpu_latency` (the PM QoS CPU
 wake-up latency) and `freeze_heap` are the settings a cycle thread asks for. The rclpy
-adapters' cycle threads and the cycle process (`balance_controller.cycle_process`) use them.
+adapters' cycle threads and the cycle process (`biped_balance.loop.process_host`) use them.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """The suite's ControlCycle in the cycle process (no ROS), and what its ROS face reads back.
 
-`SuiteCycle` is the cycle object `balance_controller.cycle_process` runs in the child: it
+`SuiteCycle` is the cycle object `biped_balance.loop.process_host` runs in the child: it
 builds the robot's `ControlCycle` from the suite's `CycleSpec` (`build_cycle`, the bus
 read stamped by the clock), steps it, packs each period into the record the face
 publishes every 1 kHz topic and the bag from (`cycle_fields`, plus the mock's true CoP),
@@ -41,11 +41,11 @@ import can
 import numpy as np
 
 from balance_controller.cop_estimator import CopEstimatorConfig
-from balance_controller.cycle_process import CycleProcess, ProcessSpec
-from balance_controller.cycle_record import SUPERVISOR_STATES, cycle_fields
-from balance_controller.ipc import Field, RecordLayout
 from balance_controller.supervisor.gains import apply_gains
 from biped_balance.loop.cycle import CycleRecord
+from biped_balance.loop.cycle_record import SUPERVISOR_STATES, cycle_fields
+from biped_balance.loop.ipc import Field, RecordLayout
+from biped_balance.loop.process_host import CycleProcess, ProcessSpec
 from biped_balance.loop.spec import CycleSpec, build_cycle, load_bridge
 from hardware_bridge.bridge.shutdown import shutdown_cycles
 from hardware_bridge.codec.frames import FrameCodec

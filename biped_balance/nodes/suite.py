@@ -6,7 +6,7 @@ The robot's `ControlCycle` (biped_balance.loop, docs/cycle.md):
     -> BalanceSupervisor.update -> CommandHandover (set / clear, the reset protocol)
     -> BridgeCore.transmit
 
-runs in a child process that never imports rclpy (`balance_controller.cycle_process`
+runs in a child process that never imports rclpy (`biped_balance.loop.process_host`
 hosting `biped_balance.loop.process.SuiteCycle`, built from the `CycleSpec` of the nodes'
 parameters, `suite_spec`), with the real-time settings, against absolute monotonic
 deadlines. rclpy holds the GIL inside a publish that Fast DDS may block for hundreds of
@@ -39,8 +39,6 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from balance_controller.cycle_process import CycleProcess
-from balance_controller.ipc import RecordLayout
 from balance_controller.nodes.balance_node import (
     declare_supervisor,
     gains_callback,
@@ -56,12 +54,14 @@ from balance_controller.supervisor import PLANES
 from biped_balance.lockstep.runner import package_version
 from biped_balance.lockstep.scenarios import RunSpec, builtin_scenario
 from biped_balance.loop import core_defaults, load_bridge, suite_spec
+from biped_balance.loop.ipc import RecordLayout
 from biped_balance.loop.process import (
     STOP_REASON,
     CycleLink,
     RecordWindow,
     suite_process_spec,
 )
+from biped_balance.loop.process_host import CycleProcess
 from biped_balance.recording import (
     BagWriter,
     stamp_ns_of,
@@ -343,7 +343,7 @@ class BalanceSuite(Node):
     @property
     def state(self) -> str:
         """The supervisor's state of the newest record ('' before the first)."""
-        from balance_controller.cycle_record import SUPERVISOR_STATES
+        from biped_balance.loop.cycle_record import SUPERVISOR_STATES
 
         r = self.last_record
         return '' if r is None else SUPERVISOR_STATES[int(r['supervisor_state'])]

@@ -178,7 +178,7 @@ def test_busy_wait_parameter_reaches_the_cycle_loop(ros_context, value, busy_wai
     """`busy_wait_us` (read-only) is the cycle process's loop's; the default sleeps all the way."""
     from rclpy.parameter import Parameter
 
-    from balance_controller.cycle_process import CycleProcess
+    from biped_balance.loop.process_host import CycleProcess
     from biped_balance.nodes.suite import BalanceSuite
 
     overrides = [Parameter('mock', value=True)]

@@ -21,10 +21,10 @@ from pathlib import Path
 
 import pytest
 
-from balance_controller.cycle_process import HOST_FIELDS
-from balance_controller.cycle_record import SUPERVISOR_STATES
-from balance_controller.ipc import RecordLayout, RingReader
+from biped_balance.loop.cycle_record import SUPERVISOR_STATES
+from biped_balance.loop.ipc import RecordLayout, RingReader
 from biped_balance.loop.process import suite_fields
+from biped_balance.loop.process_host import HOST_FIELDS
 
 REPO = Path(__file__).resolve().parents[3]
 RUNNING = {SUPERVISOR_STATES.index('hold'), SUPERVISOR_STATES.index('balance')}

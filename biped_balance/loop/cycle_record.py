@@ -1,7 +1,7 @@
 """The period record of the balance cycle: what the ROS face needs for every 1 kHz topic.
 
 One record per period, written by the cycle process into the ring after the D/A write
-(`balance_controller.cycle_process` puts its host fields, timing and counters, in front).
+(`biped_balance.loop.process_host` puts its host fields, timing and counters, in front).
 From it the face builds joint_states, the two wrenches, load_cells, the three CoP topics,
 joint_commands, the mock's truth topics and the bag, without asking the cycle anything.
 Faults travel as a short UTF-8 text (the full list, cut to `fault_text_bytes`); supervisor
@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from typing import Final
 
-from balance_controller.ipc import Field
+from biped_balance.loop.ipc import Field
 
 #: Supervisor states as the record's `supervisor_state` integer (the index).
 SUPERVISOR_STATES: Final = ('init', 'hold', 'balance', 'fault', 'estop')

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from balance_controller.cycle_process import (
+from biped_balance.loop.process_host import (
     HOST_FIELDS,
     CycleProcess,
     ProcessSpec,
@@ -135,7 +135,7 @@ def test_a_failing_cycle_runs_its_shutdown_at_once_and_exits_1(tmp_path):
 
 
 def test_a_cycle_that_cannot_be_built_is_reported_by_start():
-    spec = ProcessSpec(factory='balance_controller.cycle_process:NoSuchCycle')
+    spec = ProcessSpec(factory='biped_balance.loop.process_host:NoSuchCycle')
     with pytest.raises(RuntimeError, match=r'did not start.*NoSuchCycle'):
         CycleProcess(spec, stderr=subprocess.DEVNULL).start()
 
@@ -158,7 +158,7 @@ def test_the_child_never_imports_rclpy_even_when_the_face_has(ros_env, tmp_path)
 #: says its pid, then reads the ring until told to end (stdin closed) and reports.
 FACE = '''
 import json, sys, numpy as np
-from balance_controller.cycle_process import CycleProcess, echo_spec
+from biped_balance.loop.process_host import CycleProcess, echo_spec
 kwargs = json.loads(sys.argv[1])
 cp = CycleProcess(echo_spec(**kwargs)).start()
 print(json.dumps({'child': cp.pid}), flush=True)

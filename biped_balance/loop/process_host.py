@@ -2,11 +2,11 @@
 
 The parent (the ROS face: publishers, bag, parameters, services, diagnostics) starts the
 child with `CycleProcess(spec).start()`; the child (`python -m
-balance_controller.cycle_process`, started explicitly: no multiprocessing, which would
+biped_balance.loop.process_host`, started explicitly: no multiprocessing, which would
 re-import the parent's `__main__` or fork a process with DDS threads) builds its cycle from
 the factory named in the picklable `ProcessSpec`, runs it in a `DeadlineLoop` with the
 real-time settings, and after every period writes one record (this module's host fields,
-then the cycle's) into the shared ring (`balance_controller.ipc`). Requests go the other
+then the cycle's) into the shared ring (`biped_balance.loop.ipc`). Requests go the other
 way through a pipe the cycle polls without blocking at the start of each period and are
 answered with None (accepted) or the refusal's reason; answers and rare events go back
 through a pipe the cycle never waits on (full: dropped and counted).
@@ -59,7 +59,7 @@ from typing import Any, Final, Protocol
 
 import numpy as np
 
-from balance_controller.ipc import (
+from biped_balance.loop.ipc import (
     PIPE_BUF,
     Field,
     MessagePipe,
@@ -388,7 +388,7 @@ class CycleProcess:
         req_r, req_w = os.pipe()
         evt_r, evt_w = os.pipe()
         prefix = [self.python] if isinstance(self.python, str) else list(self.python)
-        cmd = [*prefix, '-m', 'balance_controller.cycle_process', '--ring-fd', str(ring_fd),
+        cmd = [*prefix, '-m', 'biped_balance.loop.process_host', '--ring-fd', str(ring_fd),
                '--wake-fd', str(self.wakeup.fd), '--req-fd', str(req_r), '--evt-fd', str(evt_w),
                '--parent-pid', str(os.getpid())]
         try:
@@ -607,12 +607,12 @@ def echo_spec(**kwargs: Any) -> ProcessSpec:
     """A `ProcessSpec` of `EchoCycle` (keywords: EchoCycle's, or ProcessSpec's after 'spec_')."""
     spec_kw = {k[5:]: v for k, v in kwargs.items() if k.startswith('spec_')}
     cycle_kw = {k: v for k, v in kwargs.items() if not k.startswith('spec_')}
-    return ProcessSpec(factory='balance_controller.cycle_process:EchoCycle', kwargs=cycle_kw,
+    return ProcessSpec(factory='biped_balance.loop.process_host:EchoCycle', kwargs=cycle_kw,
                        fields=ECHO_FIELDS, **spec_kw)
 
 
 if __name__ == '__main__':
     # through the package's module, not this __main__ copy (one set of classes)
-    from balance_controller.cycle_process import child_main as _main
+    from biped_balance.loop.process_host import child_main as _main
 
     sys.exit(_main())

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from balance_controller.ipc import (
+from biped_balance.loop.ipc import (
     PIPE_BUF,
     Field,
     MessagePipe,
@@ -114,7 +114,7 @@ def test_a_reader_and_a_reader_layout_that_disagree_are_refused():
 #: A writer process lapping a 4-slot ring as fast as it can; every field of record n is n.
 RACER = '''
 import sys, time
-from balance_controller.ipc import RingWriter
+from biped_balance.loop.ipc import RingWriter
 from test_ipc_layout import LAYOUT, SLOTS
 fd, seconds = int(sys.argv[1]), float(sys.argv[2])
 w = RingWriter(fd, LAYOUT, SLOTS)
@@ -135,7 +135,7 @@ print(w.n, flush=True)
 def test_a_reader_racing_a_writer_never_returns_a_torn_record(tmp_path):
     slots = 4
     (tmp_path / 'test_ipc_layout.py').write_text(
-        'from balance_controller.ipc import Field, RecordLayout\n'
+        'from biped_balance.loop.ipc import Field, RecordLayout\n'
         "LAYOUT = RecordLayout((Field('seq', 'i8'), Field('q_rad', 'f8', 3, 'rad', 'joint "
         "angles'), Field('note', 'text', 10)))\n"
         f'SLOTS = {slots}\n')
@@ -214,8 +214,8 @@ def test_the_fields_travel_to_the_other_process_by_pickle():
 
 
 def test_the_balance_cycle_record_has_every_1khz_topic_and_fits_a_ring():
-    from balance_controller.cycle_process import ProcessSpec
-    from balance_controller.cycle_record import cycle_fields
+    from biped_balance.loop.cycle_record import cycle_fields
+    from biped_balance.loop.process_host import ProcessSpec
 
     with pytest.raises(ValueError, match='>= 1'):
         cycle_fields(0, 8)

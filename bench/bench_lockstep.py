@@ -9,7 +9,8 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from biped_balance.lockstep.runner import STAGES, LockstepRunner
+from biped_balance.lockstep.columns import STAGES
+from biped_balance.lockstep.runner import LockstepRunner
 from biped_balance.lockstep.scenarios import builtin_scenario
 
 

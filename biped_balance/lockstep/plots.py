@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from biped_balance.lockstep.runner import STATE_CODES
+from biped_balance.lockstep.columns import STATE_CODES
 
 #: The line panels: (column, label) per curve, and their y labels (the CoP in mm).
 _PANELS = (

@@ -15,13 +15,15 @@ import can
 import numpy as np
 
 from biped_balance.lockstep.canbus import open_virtual_bus
+from biped_balance.lockstep.columns import COL, COLUMNS, STAGES, STATE_CODES
 from biped_balance.lockstep.scenarios import RunSpec
+from biped_balance.lockstep.summary import summarize
 from biped_balance.loop import ControlCycle, build_cycle, lockstep_spec
 from biped_balance.loop import law_of as law_of  # re-exported (the suite, older callers)
 from biped_balance.recording import (
     BagWriter,
 )
-from biped_common.joints import CELL_NAMES, JOINT_NAMES
+from biped_common.joints import CELL_NAMES
 from biped_common.messages import (
     BASE_FRAME,
     DIAG_ERROR,
@@ -48,26 +50,6 @@ from biped_common.messages.cdr import CycleEncoders
 #: The lockstep tick, s (the bridge's 1 kHz loop).
 DT_S: Final[float] = 0.001
 _DT_NS: Final[int] = 1_000_000
-
-#: Stages timed per tick (the keys of `stage_us_per_tick`).
-STAGES: Final[tuple[str, ...]] = ('mock', 'can', 'bridge', 'conversion', 'estimator',
-                                  'balance', 'bag')
-
-#: Supervisor state -> code in the series.
-STATE_CODES: Final[dict[str, int]] = {'init': 0, 'hold': 1, 'balance': 2, 'fault': 3, 'estop': 4}
-
-#: Columns of the recorded series (one row per tick).
-COLUMNS: Final[tuple[str, ...]] = (
-    't_s',
-    *(f'q_{j}' for j in JOINT_NAMES), *(f'v_{j}' for j in JOINT_NAMES),
-    'cop_x_m', 'cop_y_m', 'cop_valid', 'total_force_n',
-    *(f'cmd_{j}' for j in JOINT_NAMES), *(f'applied_{j}' for j in JOINT_NAMES),
-    'sagittal_torque_nm', 'frontal_torque_nm', 'state',
-    'true_ankle_pitch_rad', 'true_ankle_roll_rad', 'true_cop_x_m', 'true_cop_y_m',
-    'ground_pitch_rad', 'ground_roll_rad', 'push_x_n', 'push_y_n',
-    'contact_flat', 'torque_enabled',
-)
-COL: Final[dict[str, int]] = {name: i for i, name in enumerate(COLUMNS)}
 
 #: Topics written every tick at their nominal 1 kHz.
 _TICK_TOPICS: Final[tuple[str, ...]] = (
@@ -556,8 +538,6 @@ class LockstepRunner:
         return self.result
 
     def _result(self, interrupted: bool) -> RunResult:
-        from biped_balance.lockstep.summary import summarize
-
         series = (np.array(self.rows, dtype=float) if self.rows
                   else np.zeros((0, len(COLUMNS))))
         wall = time.perf_counter() - self._wall_start

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from biped_balance.lockstep.columns import COL, STAGES
 from biped_balance.lockstep.scenarios import RunSpec
 
 
@@ -34,8 +35,6 @@ def summarize(spec: RunSpec, series: np.ndarray, transitions: Sequence[tuple[flo
     stage_us_per_tick, realtime_factor (simulated s per wall s), notes (why a value is
     null).
     """
-    from biped_balance.lockstep.runner import COL, STAGES
-
     out: dict[str, Any] = {'run': spec.name, 'duration_s': ticks * 1e-3}
     n = series.shape[0]
     notes = []

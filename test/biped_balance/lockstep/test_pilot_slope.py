@@ -14,7 +14,8 @@ from collections import defaultdict
 import numpy as np
 import pytest
 
-from biped_balance.lockstep.runner import COL, LockstepRunner
+from biped_balance.lockstep.columns import COL
+from biped_balance.lockstep.runner import LockstepRunner
 from biped_balance.lockstep.scenarios import PILOT_SLOPE_RAD, builtin_scenario
 from biped_balance.recording import bag_summary, iter_mcap_messages, read_messages, recover_bag
 from biped_common.messages import (

@@ -7,7 +7,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from biped_balance.lockstep.runner import COL, LockstepRunner
+from biped_balance.lockstep.columns import COL
+from biped_balance.lockstep.runner import LockstepRunner
 from biped_balance.lockstep.scenarios import builtin_scenario
 from biped_balance.recording import bag_summary, iter_mcap_messages
 

@@ -8,7 +8,8 @@ import shutil
 import numpy as np
 import pytest
 
-from biped_balance.lockstep.runner import STATE_CODES, run_spec
+from biped_balance.lockstep.columns import STATE_CODES
+from biped_balance.lockstep.runner import run_spec
 from biped_balance.lockstep.scenarios import RunSpec
 from biped_balance.report.bagio import open_bag
 from biped_balance.report.metrics import MetricOptions, run_metrics

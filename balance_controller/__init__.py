@@ -1,1 +1,1 @@
-"""Balance core: robot model, control law, CoP estimation, analysis, simulation (no rclpy)."""
+"""The controller: control law, CoP estimator, supervisor, stability analysis, simulator (no rclpy)."""

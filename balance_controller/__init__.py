@@ -1,1 +1,1 @@
-"""The controller: control law, CoP estimator, supervisor, stability analysis, simulator (no rclpy)."""
+"""The controller: control law, CoP estimator, supervisor, analysis, simulator (no rclpy)."""

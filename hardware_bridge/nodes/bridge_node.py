@@ -15,7 +15,6 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from balance_controller.supervisor.handover import controller_faults
 from biped_common.messages import DiagnosticData, FieldsEncoder, read_joint_state
 from biped_common.nodes.dds import (
     CONTROL_QOS,
@@ -33,9 +32,6 @@ from hardware_bridge.bridge.shutdown import shutdown_cycles
 from hardware_bridge.mock import load_mock_config
 from hardware_bridge.nodes.command_guard import CommandGuard, normalise_node_name
 from hardware_bridge.nodes.rig import Rig, with_bus_override
-
-#: The controller's fault filter (the one rule of every driver; see controller_faults).
-upstream_faults = controller_faults
 
 _STAMP = struct.Struct('<iI')  # CDR: 4-byte encapsulation header, then header.stamp
 

@@ -101,6 +101,7 @@ def test_the_boards_run_after_the_write_for_the_next_period() -> None:
 
 @pytest.mark.parametrize(('faults', 'kept'), [
     ((), ()),
+    ([], ()),
     (('command_missing: no command received',), ()),
     (('command_stale: set 6 cycles ago > timeout 5 cycles', 'board_silent: AD1'),
      ('board_silent: AD1',)),
@@ -113,7 +114,9 @@ def test_the_boards_run_after_the_write_for_the_next_period() -> None:
     (('command_missingness: not a command kind',), ('command_missingness: not a command kind',)),
 ])
 def test_controller_faults_drop_only_this_cycles_command_faults(faults, kept) -> None:
-    assert controller_faults(faults) == kept
+    out = controller_faults(faults)
+    assert out == kept
+    assert type(out) is tuple
     assert {'command_missing', 'command_stale', 'command_invalid'} == COMMAND_FAULT_KINDS
 
 

@@ -307,19 +307,3 @@ def test_a_bad_sample_publishes_none_of_its_topics(ros_context):
         assert len(sent) == 4
     finally:
         node.destroy_node()
-
-
-@pytest.mark.parametrize(('faults', 'expected'), [
-    ((), ()),
-    ([], ()),
-    (['command_missing: no command received'], ()),
-    (('command_stale: set 6 cycles ago > timeout 5 cycles', 'fault_latched: command_stale: x',
-      'board_silent: ENC unheard for 6 cycles'),
-     ('fault_latched: command_stale: x', 'board_silent: ENC unheard for 6 cycles')),
-])
-def test_upstream_faults_drop_the_controllers_own_command_faults(faults, expected):
-    from hardware_bridge.nodes.bridge_node import upstream_faults
-
-    out = upstream_faults(faults)
-    assert out == expected
-    assert type(out) is tuple

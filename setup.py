@@ -29,6 +29,7 @@ setup(
         'rosbags>=0.10',
         'PyYAML>=6',
         'tqdm>=4.64',
+        'mcap>=1.1',
     ],
     extras_require={
         'test': ['pytest>=7', 'hypothesis>=6.80', 'ruff>=0.5'],

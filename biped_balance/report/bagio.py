@@ -11,6 +11,7 @@ from typing import Any
 import yaml
 
 from biped_balance.recording.mcap import McapError, McapScan
+from biped_balance.report.indexed import IndexedMcap, McapIndexError, TopicBatch
 
 #: Storage files a rosbag2 directory may hold.
 _STORAGE_SUFFIXES = ('.mcap', '.db3')
@@ -48,6 +49,17 @@ class Bag:
     truncated: bool = False
     topic_counts: dict[str, int] = field(default_factory=dict)
     _iterate: Callable[[set[str]], Iterator[tuple[str, str, int, bytes]]] | None = None
+    _indexed: list[IndexedMcap] = field(default_factory=list)
+
+    @property
+    def indexed(self) -> bool:
+        """Whole topics can be read as arrays (`batches`): clean, uncompressed MCAP files."""
+        return bool(self._indexed)
+
+    def batches(self, topics: set[str]) -> Iterator[TopicBatch]:
+        """Yield the given topics' messages as arrays, topic by topic (only if `indexed`)."""
+        for indexed in self._indexed:
+            yield from indexed.batches(topics)
 
     def messages(self, topics: set[str]) -> Iterator[tuple[str, str, int, bytes]]:
         """Yield (topic, msgtype, log_time_ns, cdr_bytes) of the given topics, in bag order.
@@ -151,7 +163,18 @@ def _open_rosbags(path: Path) -> Bag:
 
     return Bag(path=path, storage=storage, reader='rosbags', topics=topics,
                message_count=count, custom_data=dict(custom), starting_time_ns=start,
-               topic_counts=counts, _iterate=iterate)
+               topic_counts=counts, _iterate=iterate, _indexed=_indexed_files(path))
+
+
+def _indexed_files(path: Path) -> list[IndexedMcap]:
+    """The bag's MCAP files as `IndexedMcap`, or [] if any of them is not indexed so."""
+    files = _storage_files(path) if path.is_dir() else [path]
+    if not files or any(f.suffix != '.mcap' for f in files):
+        return []
+    try:
+        return [IndexedMcap(f) for f in files]
+    except (McapIndexError, OSError):
+        return []
 
 
 def _dir_storage(path: Path) -> str:

@@ -15,7 +15,6 @@ from typing import Any
 
 import numpy as np
 
-from balance_controller.messages import bag_topic_name
 from biped_balance.report.align import (
     ALIGNED_SERIES,
     CONFIDENCE,
@@ -30,11 +29,11 @@ from biped_balance.report.bagio import Bag, open_bag
 from biped_balance.report.metrics import MetricOptions, run_metrics
 from biped_balance.report.plots import STATE_LEVELS, plot_aligned, plot_run
 from biped_balance.report.series import (
-    READ_TOPICS,
     RunSeries,
     check_topics,
     find_namespace,
     series_of_bag,
+    topics_read,
 )
 
 #: The paper's chosen time (Sec. 4.4: "9.5 s, right before the slope change").
@@ -146,7 +145,7 @@ def _across(values: list[float | None]) -> dict[str, Any]:
 
 def _messages_to_read(bag: Bag, namespace: str | None) -> int:
     ns = find_namespace(bag.topics, namespace)
-    return sum(bag.topic_counts.get(bag_topic_name(rel, ns), 0) for rel in READ_TOPICS)
+    return sum(bag.topic_counts.get(name, 0) for name in topics_read(bag, ns))
 
 
 def write_run_csv(path: Path, run: RunSeries) -> Path:
@@ -274,6 +273,7 @@ def build_report(paths: Sequence[str | Path], out_dir: str | Path,
         m['warnings'] = list(run.warnings)
         m['run_info'] = run.run_info
         m['run_info_source'] = run.run_info_source or None
+        m['integrity'] = run.integrity
         runs.append(run)
         metrics.append(m)
     bar.close()
@@ -405,6 +405,18 @@ def _run_info_lines(info: dict[str, Any]) -> list[str]:
     return lines
 
 
+def _integrity_lines(integrity: dict[str, dict[str, float]]) -> list[str]:
+    """The recording's integrity table: per 1 kHz topic, messages and stamp gaps."""
+    lost = sum(v['missing'] for v in integrity.values())
+    lines = [f'Recording integrity ({"no message lost" if not lost else f"{lost:.0f} lost"}'
+             ' by the stamps: a step over 1.5 periods is a gap):', '',
+             '| topic | messages | gaps | missing | longest step (ms) |', '|---|---|---|---|---|']
+    for topic, v in integrity.items():
+        lines.append(f'| {topic} | {v["messages"]:.0f} | {v["gaps"]:.0f} | {v["missing"]:.0f}'
+                     f' | {1e3 * v["max_gap_s"]:.3g} |')
+    return [*lines, '']
+
+
 def render_markdown(summary: dict[str, Any]) -> str:
     """The report as Markdown (figures beside it, linked by file name)."""
     runs = summary['runs']
@@ -485,5 +497,7 @@ def render_markdown(summary: dict[str, Any]) -> str:
             lines.append('Warnings:')
             lines += [f'- {w}' for w in m['warnings']]
             lines.append('')
+        if m.get('integrity'):
+            lines += _integrity_lines(m['integrity'])
         lines.append(f'![{m["name"]}]({m["figure"]})')
     return '\n'.join(lines) + '\n'

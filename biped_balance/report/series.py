@@ -25,7 +25,13 @@ from balance_controller.messages import (
 )
 from balance_controller.model.joints import JOINT_NAMES
 from biped_balance.report.bagio import Bag, BagError, open_bag, typestore
-from biped_balance.report.cdr import decode_stamped
+from biped_balance.report.cdr import (
+    JointStateRows,
+    decode_joint_state_rows,
+    decode_stamped,
+    decode_stamped_rows,
+    header_stamps_rows,
+)
 
 #: Topics the report cannot do without (relative names of the table).
 REQUIRED_TOPICS: tuple[str, ...] = ('joint_states', 'cop')
@@ -85,6 +91,8 @@ class RunSeries:
         warnings: what was odd (cut short, unknown topics, bad JSON, ...).
         truncated: the bag was cut short.
         starting_time_ns: the bag's first message time from its metadata (None: unknown).
+        integrity: per 1 kHz topic read, `stamp_gaps` of its stamps (messages, gaps,
+            missing, longest gap): what the recording lost.
     """
 
     path: Path
@@ -119,6 +127,7 @@ class RunSeries:
     warnings: list[str] = field(default_factory=list)
     truncated: bool = False
     starting_time_ns: int | None = None
+    integrity: dict[str, dict[str, float]] = field(default_factory=dict)
 
     def joint(self, name: str) -> np.ndarray:
         """Position series of one joint (rad)."""
@@ -252,6 +261,10 @@ def series_of_bag(bag: Bag, *, namespace: str | None = None, name: str = '',
     acc = _Accumulator()
     ts = typestore()
     deserialize = ts.deserialize_cdr
+    if bag.indexed:
+        _read_indexed(bag, by_topic, names, acc, out, deserialize, progress)
+        acc.finish(out, bag)
+        return out
     count = 0
     pending = 0
     for topic, msgtype, log_ns, raw in bag.messages(set(by_topic)):
@@ -275,6 +288,76 @@ def series_of_bag(bag: Bag, *, namespace: str | None = None, name: str = '',
         acc.flush_raw(rel, out, deserialize)
     acc.finish(out, bag)
     return out
+
+
+def stamp_gaps(t_s: np.ndarray, period_s: float | None = None) -> dict[str, float]:
+    """What a topic's sorted stamps say of messages lost between them.
+
+    Args:
+        t_s: the stamps, sorted, s.
+        period_s: the topic's period (default: the median step of the stamps).
+
+    Returns:
+        messages; gaps (steps longer than 1.5 periods); missing (the periods those gaps
+        skip: a step of k periods misses k - 1 messages); max_gap_s (the longest step).
+    """
+    steps = np.diff(t_s)
+    if not steps.size:
+        return {'messages': float(t_s.size), 'gaps': 0.0, 'missing': 0.0, 'max_gap_s': 0.0}
+    period = float(period_s) if period_s else float(np.median(steps))
+    over = steps[steps > 1.5 * period] if period > 0 else steps[:0]
+    return {'messages': float(t_s.size), 'gaps': float(over.size),
+            'missing': float(np.sum(np.rint(over / period) - 1.0)) if over.size else 0.0,
+            'max_gap_s': float(steps.max())}
+
+
+def topics_read(bag: Bag, namespace: str) -> set[str]:
+    """The bag topics `series_of_bag` reads.
+
+    The report's, and on an indexed bag the other 1 kHz topics of the table too (for
+    their stamps: the recording's integrity).
+    """
+    wanted = [s.name for s in TOPICS if s.name in READ_TOPICS
+              or (bag.indexed and s.rate_hz >= 1000.0)]
+    return {n for n in (bag_topic_name(r, namespace) for r in wanted) if n in bag.topics}
+
+
+def _read_indexed(bag: Bag, by_topic: dict[str, str], names: dict[str, str],
+                  acc: _Accumulator, out: RunSeries, deserialize: Callable[[bytes, str], Any],
+                  progress: Callable[[int], None] | None) -> None:
+    """Fill `acc` from an indexed bag: whole topics as arrays, the rest message by message.
+
+    The 1 kHz topics the report does not plot are read too, for their stamps only (the
+    recording's integrity: gaps in a topic's stamps).
+    """
+    rated = {names[s.name]: s.name for s in TOPICS if s.rate_hz >= 1000.0}
+    count = 0
+    for batch in bag.batches(topics_read(bag, out.namespace)):
+        n = batch.log_ns.size
+        count += n
+        if progress is not None:
+            progress(n)
+        rel = by_topic.get(batch.topic)
+        rows = batch.fixed
+        if rel is None:                     # read for its stamps only
+            stamps = header_stamps_rows(rows) if rows is not None else None
+            acc.stamps.setdefault(rated[batch.topic], []).append(
+                stamps if stamps is not None else batch.log_ns * 1e-9)
+            continue
+        if rows is not None and rel in BULK_TOPICS:
+            decoded = decode_stamped_rows(rows, batch.msgtype)
+            if decoded is not None:
+                acc.bulk[rel].append(np.column_stack(decoded))
+                continue
+        if rows is not None and rel in ('joint_states', 'joint_commands'):
+            joints = decode_joint_state_rows(rows)
+            if joints is not None:
+                acc.add_joint_rows(rel, joints)
+                continue
+        raws = batch.raws if rows is None else [r.tobytes() for r in rows]
+        for raw, log_ns in zip(raws, batch.log_ns.tolist(), strict=True):
+            acc.decode(rel, batch.msgtype, raw, log_ns, out, deserialize)
+    out.message_count = bag.message_count if bag.message_count is not None else count
 
 
 def _rows(batches: list[np.ndarray], first: int, last: int | None,
@@ -317,6 +400,26 @@ class _Accumulator:
         #: Raw messages of the fixed-layout topics, decoded in bulk at the end.
         self.raw: dict[str, list[bytes]] = {rel: [] for rel in BULK_TOPICS}
         self.bulk: dict[str, list[np.ndarray]] = {rel: [] for rel in BULK_TOPICS}
+        #: Stamps (s) of the 1 kHz topics read for the recording's integrity only.
+        self.stamps: dict[str, list[np.ndarray]] = {}
+        #: (stamp_s, position, effort) arrays of bulk-decoded JointState topics.
+        self.joint_rows: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {
+            'joint_states': [], 'joint_commands': []}
+
+    def add_joint_rows(self, rel: str, rows: JointStateRows) -> None:
+        """JointState messages decoded at once (`decode_joint_state_rows`)."""
+        cols = self._columns(rows.names)
+        n = rows.stamp_s.size
+
+        def pick(values: np.ndarray) -> np.ndarray:
+            out = np.full((n, len(cols)), math.nan)
+            for j, c in enumerate(cols):
+                if 0 <= c < values.shape[1]:
+                    out[:, j] = values[:, c]
+            return out
+
+        effort = pick(rows.effort)
+        self.joint_rows[rel].append((rows.stamp_s, pick(rows.position), effort))
 
     def decode(self, rel: str, msgtype: str, raw: bytes, log_ns: int, out: RunSeries,
                deserialize: Callable[[bytes, str], Any]) -> None:
@@ -432,11 +535,28 @@ class _Accumulator:
             elif rel == 'mock/truth/push':
                 self.push = _rows(batches, 0, 2, self.push)
 
+    def _joints(self, rel: str, t: list[float], pos: array, eff: array
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(t, position (n, 6), effort (n, 6)) of a JointState topic: per message + bulk."""
+        ts = [np.asarray(t, dtype=float)]
+        n = ts[0].size
+        ps = [np.asarray(pos, dtype=float).reshape(-1, 6) if len(pos) else np.full((n, 6),
+                                                                                     math.nan)]
+        es = [np.asarray(eff, dtype=float).reshape(-1, 6)]
+        for bt, bp, be in self.joint_rows[rel]:
+            ts.append(bt)
+            ps.append(bp)
+            es.append(be)
+        return np.concatenate(ts), np.concatenate(ps), np.concatenate(es)
+
     def finish(self, out: RunSeries, bag: Bag) -> None:
         if self.bad > 1:
             out.warnings.append(f'{bag.path}: {self.bad} messages could not be decoded')
         self._merge_bulk()
-        joint_t = np.asarray(self.joint_t, dtype=float)
+        joint_t, joint_pos, joint_eff = self._joints('joint_states', self.joint_t,
+                                                     self.joint_pos, self.joint_eff)
+        cmd_t, _, cmd_eff = self._joints('joint_commands', self.cmd_t, array('d'),
+                                         self.cmd_eff)
         cop = np.asarray(self.cop, dtype=float).reshape(-1, 3)
         firsts = [a[0] for a in (joint_t, cop[:, 0]) if a.size]
         # time from the run's start on every clock: the runner's simulated one starts at
@@ -450,15 +570,14 @@ class _Accumulator:
 
         idx = order(joint_t)
         out.joint_t_s = joint_t[idx] - origin
-        out.joint_position_rad = np.asarray(self.joint_pos, dtype=float).reshape(-1, 6)[idx]
-        out.joint_effort_nm = np.asarray(self.joint_eff, dtype=float).reshape(-1, 6)[idx]
+        out.joint_position_rad = joint_pos[idx]
+        out.joint_effort_nm = joint_eff[idx]
         idx = order(cop[:, 0])
         cop = cop[idx]
         out.cop_t_s, out.cop_x_m, out.cop_y_m = cop[:, 0] - origin, cop[:, 1], cop[:, 2]
-        cmd_t = np.asarray(self.cmd_t, dtype=float)
         idx = order(cmd_t)
         out.command_t_s = cmd_t[idx] - origin
-        out.command_effort_nm = np.asarray(self.cmd_eff, dtype=float).reshape(-1, 6)[idx]
+        out.command_effort_nm = cmd_eff[idx]
         for foot, rows in self.foot.items():
             arr = np.asarray(rows, dtype=float).reshape(-1, 2)
             arr = arr[order(arr[:, 0])]
@@ -489,3 +608,13 @@ class _Accumulator:
                 out.run_info_source = 'metadata'
             except json.JSONDecodeError as exc:
                 out.warnings.append(f'{bag.path}: metadata run_info is not JSON ({exc})')
+        rate = run_info_value(out.run_info, 'publish_rate_hz')
+        period = 1.0 / float(rate) if isinstance(rate, (int, float)) and rate > 0 else None
+        stamped = {'joint_states': joint_t, 'joint_commands': cmd_t, 'cop': cop[:, 0],
+                   'mock/truth/ground': ground[:, 0], 'mock/truth/push': push[:, 0]}
+        for foot, rows in self.foot.items():
+            stamped[f'{foot}_foot/wrench'] = np.asarray(rows, dtype=float).reshape(-1, 2)[:, 0]
+        for rel, parts in self.stamps.items():
+            stamped[rel] = np.concatenate(parts)
+        out.integrity = {rel: stamp_gaps(np.sort(s), period)
+                         for rel, s in sorted(stamped.items()) if s.size > 1}

@@ -36,6 +36,9 @@ def test_sqlite3_bag_reads_like_the_mcap_one(make_bag, mcap_bag):
         a, b = getattr(mcap, f.name), getattr(sqlite, f.name)
         if f.name in ('path', 'name', 'starting_time_ns'):
             continue
+        if f.name == 'integrity':   # the indexed MCAP read adds the unplotted 1 kHz topics
+            assert b and {k: a[k] for k in b} == b
+            continue
         if isinstance(a, np.ndarray):
             np.testing.assert_array_equal(a, b, err_msg=f.name)
         elif isinstance(a, dict) and a and isinstance(next(iter(a.values())), np.ndarray):

@@ -53,6 +53,11 @@ SCENARIO_KEYS: tuple[str, ...] = ('scenario', 'scenario_run', 'run', 'name')
 BULK_TOPICS: tuple[str, ...] = ('cop', 'left_foot/wrench', 'right_foot/wrench',
                                 'mock/truth/ground', 'mock/truth/push')
 
+#: Types whose messages start with a std_msgs/Header (their stamps are the samples').
+STAMPED_TYPES: frozenset[str] = frozenset({
+    'sensor_msgs/msg/JointState', 'geometry_msgs/msg/PointStamped',
+    'geometry_msgs/msg/Vector3Stamped', 'geometry_msgs/msg/WrenchStamped'})
+
 #: Fixed-layout messages decoded per batch of this many (bounds the raw bytes held).
 BULK_BATCH = 50_000
 
@@ -340,7 +345,8 @@ def _read_indexed(bag: Bag, by_topic: dict[str, str], names: dict[str, str],
         rel = by_topic.get(batch.topic)
         rows = batch.fixed
         if rel is None:                     # read for its stamps only
-            stamps = header_stamps_rows(rows) if rows is not None else None
+            stamps = header_stamps_rows(rows) if rows is not None and \
+                batch.msgtype in STAMPED_TYPES else None
             acc.stamps.setdefault(rated[batch.topic], []).append(
                 stamps if stamps is not None else batch.log_ns * 1e-9)
             continue

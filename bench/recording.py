@@ -1,0 +1,194 @@
+"""A long recording of the composed suite: does the bag keep every message, and can it be read?
+
+The `balance_suite` executable runs with the mock (`mock:=true`, `--scenario`, default
+pilot-slope; after the scenario's 20 s the mock keeps its last ground and the suite keeps
+balancing) and `record:=true` for `--duration` seconds (default 60; `--long`: one hour),
+then is stopped with SIGINT as an operator would (Ctrl-C), which closes the bag. Then:
+
+- the bag: size, messages, duration, write throughput (MB/s and messages/s over the run);
+- integrity: per 1 kHz topic, the messages and the gaps in their stamps (a step over 1.5
+  publish periods), read by the report itself (`biped-balance report`), and the suite's own
+  count of records its ROS face lost (`face_records_lost` on /diagnostics, in the bag);
+- the report: the wall time of `build_report` on the bag (target for an hour: < 60 s).
+
+Targets printed beside the figures: 0 messages missing on every 1 kHz topic, 0 face records
+lost, the report of a one-hour bag in under 60 s. A machine busy with other work starves
+the face's thread (records lost, counted): the figures say the load average they ran under.
+
+DDS stays on loopback (bench/ros_loop.py's `dds_env`). The bag goes to `--bag-dir` (default
+a temporary directory, removed at the end unless `--keep`): an hour is about 7.5 GB.
+
+Run: `python bench/recording.py [--duration S | --long] [--keep] [--json]`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+for _p in (str(REPO), str(REPO / 'bench')):
+    if _p not in sys.path:  # run as a script from a checkout
+        sys.path.insert(0, _p)
+
+import contextlib
+
+import ros_loop  # noqa: E402 (bench/ros_loop.py: the graph, the env)
+
+#: Seconds the suite may take to open its bag (rclpy import, DDS discovery, the child).
+START_TIMEOUT_S = 90.0
+#: An hour, the issue's long run.
+LONG_S = 3600.0
+#: The report of a one-hour bag should take less than this, s.
+REPORT_TARGET_S = 60.0
+
+
+def _bag_dirs(root: Path) -> list[Path]:
+    return sorted(p for p in root.iterdir() if p.is_dir() and any(p.glob('*.mcap')))
+
+
+def _size(path: Path) -> int:
+    return sum(f.stat().st_size for f in path.rglob('*') if f.is_file())
+
+
+def face_counters(bag: Path) -> dict[str, float]:
+    """The last /diagnostics values of the suite's cycle status (face_records_lost ...)."""
+    from balance_controller.messages import read_diagnostics
+    from biped_balance.report.bagio import open_bag, typestore
+
+    opened = open_bag(bag)
+    topic = next((t for t in opened.topics if t.endswith('/diagnostics')), None)
+    if topic is None:
+        return {}
+    ts = typestore()
+    last: dict[str, float] = {}
+    for _, msgtype, _, raw in opened.messages({topic}):
+        _, statuses = read_diagnostics(ts.deserialize_cdr(raw, msgtype))
+        for s in statuses:
+            if s.name.endswith(': cycle'):
+                values = dict(s.values)
+                for key in ('face_records_lost', 'cycle_events_dropped', 'publish_errors',
+                            'overruns', 'missed_deadlines', 'cycles'):
+                    if key in values:
+                        with contextlib.suppress(ValueError):
+                            last[key] = float(values[key])
+    return last
+
+
+def run(args: argparse.Namespace) -> dict[str, float | str]:
+    """The recording; its figures."""
+    env = ros_loop.dds_env(args.domain_id)
+    root = Path(args.bag_dir) if args.bag_dir else Path(tempfile.mkdtemp(prefix='recording_'))
+    root.mkdir(parents=True, exist_ok=True)
+    log_dir = root / 'logs'
+    log_dir.mkdir(exist_ok=True)
+    print(f'recording: {args.duration:g} s, bag under {root}, ROS_DOMAIN_ID='
+          f'{env["ROS_DOMAIN_ID"]}, loopback only', file=sys.stderr)
+    figures: dict[str, float | str] = {'duration_s': args.duration}
+    graph = ros_loop.Graph('composed', log_dir, env=env, record='true', bag_dir=str(root),
+                           scenario=args.scenario)
+    loads = []
+    with graph:
+        deadline = time.monotonic() + START_TIMEOUT_S
+        while not _bag_dirs(root):
+            if graph.dead() or time.monotonic() > deadline:
+                tail = graph.proc('balance_suite').output_text()[-2000:]
+                msg = f'balance_suite opened no bag ({graph.dead()}):\n{tail}'
+                raise RuntimeError(msg)
+            time.sleep(0.1)
+        bag = _bag_dirs(root)[0]
+        start = time.monotonic()
+        next_note = start + 60.0
+        while (now := time.monotonic()) - start < args.duration:
+            if graph.dead():
+                figures['ended_early'] = ', '.join(graph.dead())
+                break
+            if now >= next_note:
+                loads.append(os.getloadavg()[0])
+                print(f'recording: {now - start:6.0f} s, bag {_size(bag) / 1e6:8.0f} MB, '
+                      f'load {loads[-1]:.1f}', file=sys.stderr)
+                next_note += 60.0
+            time.sleep(0.5)
+        recorded_s = time.monotonic() - start
+        loads.append(os.getloadavg()[0])
+        codes = graph.stop()
+    figures['suite_exit'] = float(codes.get('balance_suite') or 0)
+    size = _size(bag)
+    from biped_balance.report.bagio import open_bag
+    from biped_balance.report.document import build_report
+
+    opened = open_bag(bag)
+    messages = opened.message_count or 0
+    figures['bag_mb'] = size / 1e6
+    figures['bag_messages'] = float(messages)
+    figures['bag_indexed'] = float(opened.indexed)
+    figures['write_mb_per_s'] = size / 1e6 / recorded_s
+    figures['write_messages_per_s'] = messages / recorded_s
+    t0 = time.perf_counter()
+    summary = build_report([bag], root / 'report', progress=False, warn=lambda _: None)
+    figures['report_wall_s'] = time.perf_counter() - t0
+    integrity = summary['runs'][0].get('integrity') or {}
+    for topic, v in integrity.items():
+        figures[f'missing.{topic}'] = v['missing']
+    figures['missing_total'] = float(sum(v['missing'] for v in integrity.values()))
+    figures['topics_checked'] = float(len(integrity))
+    for key, value in face_counters(bag).items():
+        figures[f'suite.{key}'] = value
+    figures['loadavg_max'] = max(loads)
+    if not args.keep and not args.bag_dir:
+        shutil.rmtree(root, ignore_errors=True)
+    else:
+        figures['bag'] = str(bag)
+    return figures
+
+
+def targets(figures: dict, duration_s: float) -> list[tuple[str, bool | None, str]]:
+    """(target, met (None: not measured), the figures compared)."""
+    report_target = REPORT_TARGET_S * duration_s / LONG_S
+    lost = figures.get('suite.face_records_lost')
+    return [
+        ('0 messages missing on every 1 kHz topic',
+         figures['missing_total'] == 0 and figures['topics_checked'] > 0,
+         f"missing {figures['missing_total']:g} over {figures['topics_checked']:g} topics"),
+        ('0 face records lost', None if lost is None else lost == 0, f'lost {lost}'),
+        (f'report < {REPORT_TARGET_S:g} s per hour of bag ({report_target:.3g} s here)',
+         figures['report_wall_s'] < report_target, f"{figures['report_wall_s']:.2f} s"),
+    ]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--duration', type=float, default=60.0, help='seconds recorded')
+    parser.add_argument('--long', action='store_true', help=f'record {LONG_S:g} s')
+    parser.add_argument('--scenario', default='pilot-slope')
+    parser.add_argument('--bag-dir', default='', help='where the bag goes (kept)')
+    parser.add_argument('--keep', action='store_true', help='keep the temporary bag')
+    parser.add_argument('--domain-id', type=int, default=None)
+    parser.add_argument('--json', action='store_true', help='one JSON object')
+    args = parser.parse_args(argv)
+    if args.long:
+        args.duration = LONG_S
+    if not args.duration > 0:
+        parser.error('--duration must be > 0')
+    figures = run(args)
+    if args.json:
+        print(json.dumps(figures))
+    else:
+        for key, value in figures.items():
+            print(f'recording.{key:<40} {value:.6g}' if isinstance(value, float)
+                  else f'recording.{key:<40} {value}')
+    for name, met, text in targets(figures, args.duration):
+        verdict = 'not measured' if met is None else 'met' if met else 'NOT met'
+        print(f'target: {name}: {verdict} ({text})')
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -24,6 +24,7 @@ Run: `python bench/recording.py [--duration S | --long] [--keep] [--json]`.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import shutil
@@ -37,8 +38,6 @@ REPO = Path(__file__).resolve().parents[1]
 for _p in (str(REPO), str(REPO / 'bench')):
     if _p not in sys.path:  # run as a script from a checkout
         sys.path.insert(0, _p)
-
-import contextlib
 
 import ros_loop  # noqa: E402 (bench/ros_loop.py: the graph, the env)
 

@@ -105,6 +105,10 @@ from hardware_bridge.nodes.mock_node import mock_status
 
 #: Own joint_commands stamps remembered to tell them from an outside publisher's.
 OWN_STAMPS = 8192
+#: A face that reads more due records than this at once is behind (starved of CPU): it
+#: publishes only the newest this many and writes every one to the bag, so the recording
+#: stays whole and the face catches up before the ring overwrites records it has not read.
+PUBLISH_BACKLOG_RECORDS = 50
 
 
 #: The 1 kHz topics of one cycle, in the order they are published.
@@ -316,6 +320,7 @@ class BalanceSuite(Node):
         self.publish_errors = 0
         self.last_publish_error = ''
         self.records_published = 0
+        self.publishes_skipped_behind = 0
         self._own_stamps: collections.deque[int] = collections.deque(maxlen=OWN_STAMPS)
         self._own_set: set[int] = set()
         self._publishing = False
@@ -492,7 +497,14 @@ class BalanceSuite(Node):
             return
         remember = self._remember_own
         stamps = picked['command_stamp_s'].tolist()
-        for (ns, items), cmd_stamp in zip(self.encode.batch(picked, truth), stamps, strict=True):
+        # Behind (a starved face): the live topics get the newest records, the bag every one.
+        live_from = picked.size - PUBLISH_BACKLOG_RECORDS if bag is not None else 0
+        for i, ((ns, items), cmd_stamp) in enumerate(zip(self.encode.batch(picked, truth),
+                                                         stamps, strict=True)):
+            if i < live_from:
+                bag.write_many(ns, items)
+                self.publishes_skipped_behind += 1
+                continue
             if remember:
                 self._remember(cmd_stamp)
             # rclpy's Publisher.publish(bytes) is this plus type checks; kept: the handle's
@@ -624,6 +636,7 @@ class BalanceSuite(Node):
                   ('cycle_pid', self.cycle_pid),
                   ('dac_write', 'same cycle (bus read -> D/A write of its command)'),
                   ('publish_errors', self.publish_errors),
+                  ('publishes_skipped_behind', self.publishes_skipped_behind),
                   ('last_publish_error', self.last_publish_error),
                   ('outside_joint_commands_ignored', self.outside_commands),
                   ('publish_rate_hz', self.rate.rate_hz),

@@ -71,8 +71,12 @@ def test_fault_gives_fault_zero_torque_and_the_reason_on_diagnostics(faulty_suit
     assert kind in bridge['faults'] + bridge['latched_fault']
 
 
-def suite_cycle(ros_context, **params):
-    """A suite's parameters, and the cycle its cycle process would run, in this process."""
+def suite_cycle(ros_context, clock=None, **params):
+    """A suite's parameters, and the cycle its cycle process would run, in this process.
+
+    `clock`: the bus read's stamp (default the process's, time.monotonic); a test that
+    steps in simulated time gives its own, so the boards are not caught up to the wall.
+    """
     from rclpy.parameter import Parameter
 
     from biped_balance.loop.process import SuiteCycle
@@ -80,7 +84,10 @@ def suite_cycle(ros_context, **params):
 
     s = BalanceSuite(context=ros_context, parameter_overrides=[
         Parameter(k, value=v) for k, v in params.items()])
-    return s, SuiteCycle(**s.process_spec.kwargs)
+    kwargs = dict(s.process_spec.kwargs)
+    if clock is not None:
+        kwargs['clock'] = clock
+    return s, SuiteCycle(**kwargs)
 
 
 def destroy(s) -> None:
@@ -95,19 +102,22 @@ def test_an_exception_in_the_controller_still_ends_in_the_zero_torque_shutdown(r
     that period at zero torque, and the shutdown the host then runs still delivers the
     bridge's zero frames (no receive is left awaiting its transmit).
     """
-    s, sc = suite_cycle(ros_context, mock=True)
+    now = [time.monotonic()]   # simulated time, the bus read's stamp too
+    s, sc = suite_cycle(ros_context, clock=lambda: now[0], mock=True)
     try:
-        sc.open(time.monotonic())
-        t0 = time.monotonic()
-        for k in range(300):
-            sc.step(t0 + k * sc.period_s)
+        t0 = now[0]
+        sc.open(t0)
+        for k in range(1, 301):
+            now[0] = t0 + k * sc.period_s
+            sc.step(now[0])
 
         def broken(*_args):
             raise RuntimeError('controller bug (test)')
 
         sc.cycle.supervisor.update = broken
         with pytest.raises(RuntimeError, match='controller bug'):
-            sc.step(t0 + 300 * sc.period_s)
+            now[0] = t0 + 301 * sc.period_s
+            sc.step(now[0])
         sc.shutdown()
         d = sc.cycle.bridge.diagnostics()
         assert d.shutdown_error == '' and d.shutdown_frames_sent >= (

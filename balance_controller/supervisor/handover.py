@@ -10,8 +10,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any, Final
 
-from balance_controller.faults import COMMAND_FAULT_KINDS, Fault, as_fault
 from balance_controller.supervisor.config import SupervisorCommand, SupervisorState
+from biped_common.faults import COMMAND_FAULT_KINDS, Fault, as_fault
 
 #: Cycles a reset keeps asking the bridge to clear its latched fault (2 s at 1 kHz).
 RESET_WINDOW_CYCLES: Final[int] = 2000

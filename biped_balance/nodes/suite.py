@@ -6,7 +6,7 @@ The robot's `ControlCycle` (biped_balance.loop, docs/cycle.md):
     -> BalanceSupervisor.update -> CommandHandover (set / clear, the reset protocol)
     -> BridgeCore.transmit
 
-runs in a child process that never imports rclpy (`balance_controller.cycle_process`
+runs in a child process that never imports rclpy (`biped_balance.loop.process_host`
 hosting `biped_balance.loop.process.SuiteCycle`, built from the `CycleSpec` of the nodes'
 parameters, `suite_spec`), with the real-time settings, against absolute monotonic
 deadlines. rclpy holds the GIL inside a publish that Fast DDS may block for hundreds of
@@ -39,42 +39,11 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from balance_controller.cycle_process import CycleProcess
-from balance_controller.ipc import RecordLayout
-from balance_controller.messages import (
-    TOPICS,
-    DiagnosticData,
-    diagnostic_array,
-    json_string,
-    json_text,
-    rosbags_types,
-    split_stamp,
-)
-from balance_controller.messages.cdr import CycleEncoders
 from balance_controller.nodes.balance_node import (
     declare_supervisor,
     gains_callback,
     supervisor_status,
     trigger,
-)
-from balance_controller.nodes.common import (
-    SENSOR_QOS,
-    BusWatch,
-    CoreGate,
-    Diagnostics,
-    RateGate,
-    accept,
-    create_publishers,
-    declare,
-    declare_realtime,
-    executor_kind,
-    freeze_heap,
-    level_of,
-    log_dds_environment,
-    log_transition,
-    refuse,
-    run_standalone,
-    settable,
 )
 from balance_controller.nodes.cop_estimator_node import (
     declare_estimator,
@@ -85,16 +54,34 @@ from balance_controller.supervisor import PLANES
 from biped_balance.lockstep.runner import package_version
 from biped_balance.lockstep.scenarios import RunSpec, builtin_scenario
 from biped_balance.loop import core_defaults, load_bridge, suite_spec
+from biped_balance.loop.ipc import RecordLayout
 from biped_balance.loop.process import (
     STOP_REASON,
     CycleLink,
     RecordWindow,
     suite_process_spec,
 )
+from biped_balance.loop.process_host import CycleProcess
 from biped_balance.recording import (
     BagWriter,
     stamp_ns_of,
 )
+from biped_common.messages import (
+    TOPICS,
+    DiagnosticData,
+    diagnostic_array,
+    json_string,
+    json_text,
+    rosbags_types,
+    split_stamp,
+)
+from biped_common.messages.cdr import CycleEncoders
+from biped_common.nodes.dds import SENSOR_QOS, create_publishers, log_dds_environment
+from biped_common.nodes.executors import executor_kind, run_standalone
+from biped_common.nodes.handoff import CoreGate, RateGate
+from biped_common.nodes.health import BusWatch, Diagnostics, level_of, log_transition
+from biped_common.nodes.parameters import accept, declare, declare_realtime, refuse, settable
+from biped_common.realtime import freeze_heap
 from hardware_bridge.nodes.bridge_node import (
     bridge_status,
     declare_bridge,
@@ -105,6 +92,10 @@ from hardware_bridge.nodes.mock_node import mock_status
 
 #: Own joint_commands stamps remembered to tell them from an outside publisher's.
 OWN_STAMPS = 8192
+#: A face that reads more due records than this at once is behind (starved of CPU): it
+#: publishes only the newest this many and writes every one to the bag, so the recording
+#: stays whole and the face catches up before the ring overwrites records it has not read.
+PUBLISH_BACKLOG_RECORDS = 50
 
 
 #: The 1 kHz topics of one cycle, in the order they are published.
@@ -316,6 +307,7 @@ class BalanceSuite(Node):
         self.publish_errors = 0
         self.last_publish_error = ''
         self.records_published = 0
+        self.publishes_skipped_behind = 0
         self._own_stamps: collections.deque[int] = collections.deque(maxlen=OWN_STAMPS)
         self._own_set: set[int] = set()
         self._publishing = False
@@ -327,7 +319,7 @@ class BalanceSuite(Node):
 
     def _make_publishers(self) -> dict[str, Any]:
         """A publisher per topic on the node that owns it (serialised bytes are published)."""
-        from balance_controller.messages import ros_types
+        from biped_common.messages import ros_types
 
         self.ros_types = ros_types()
         nodes = {'hardware_bridge': self.bridge_node, 'cop_estimator': self.cop_node,
@@ -356,7 +348,7 @@ class BalanceSuite(Node):
     @property
     def state(self) -> str:
         """The supervisor's state of the newest record ('' before the first)."""
-        from balance_controller.cycle_record import SUPERVISOR_STATES
+        from biped_balance.loop.cycle_record import SUPERVISOR_STATES
 
         r = self.last_record
         return '' if r is None else SUPERVISOR_STATES[int(r['supervisor_state'])]
@@ -492,7 +484,14 @@ class BalanceSuite(Node):
             return
         remember = self._remember_own
         stamps = picked['command_stamp_s'].tolist()
-        for (ns, items), cmd_stamp in zip(self.encode.batch(picked, truth), stamps, strict=True):
+        # Behind (a starved face): the live topics get the newest records, the bag every one.
+        live_from = picked.size - PUBLISH_BACKLOG_RECORDS if bag is not None else 0
+        for i, ((ns, items), cmd_stamp) in enumerate(zip(self.encode.batch(picked, truth),
+                                                         stamps, strict=True)):
+            if i < live_from:
+                bag.write_many(ns, items)
+                self.publishes_skipped_behind += 1
+                continue
             if remember:
                 self._remember(cmd_stamp)
             # rclpy's Publisher.publish(bytes) is this plus type checks; kept: the handle's
@@ -624,6 +623,7 @@ class BalanceSuite(Node):
                   ('cycle_pid', self.cycle_pid),
                   ('dac_write', 'same cycle (bus read -> D/A write of its command)'),
                   ('publish_errors', self.publish_errors),
+                  ('publishes_skipped_behind', self.publishes_skipped_behind),
                   ('last_publish_error', self.last_publish_error),
                   ('outside_joint_commands_ignored', self.outside_commands),
                   ('publish_rate_hz', self.rate.rate_hz),

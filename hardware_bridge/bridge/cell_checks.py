@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-from balance_controller.faults import LOAD_CELL_FAULT_KINDS, Fault, FaultKind
+from biped_common.faults import LOAD_CELL_FAULT_KINDS, Fault, FaultKind
 from hardware_bridge.bridge.config import BridgeConfig
 from hardware_bridge.bridge.frames import RxMessage
 from hardware_bridge.calibration import LoadCellCalibration, TareAccumulator, wrench_sums

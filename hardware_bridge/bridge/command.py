@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Final
 
-from balance_controller.faults import Fault, FaultKind
+from biped_common.faults import Fault, FaultKind
 from hardware_bridge.bridge.buses import TIME_EPS_S
 from hardware_bridge.bridge.config import BridgeConfig
 

@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from balance_controller.faults import Fault
+from biped_common.faults import Fault
 from hardware_bridge.bridge.buses import (
     SEND_FAILS_BEFORE_REOPEN,
     Buses,

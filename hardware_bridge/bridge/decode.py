@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from typing import Final
 
-from balance_controller.faults import Fault, FaultKind
+from biped_common.faults import Fault, FaultKind
 from hardware_bridge.bridge.buses import TIME_EPS_S, Buses
 from hardware_bridge.bridge.cell_checks import CellStage
 from hardware_bridge.bridge.config import BridgeConfig

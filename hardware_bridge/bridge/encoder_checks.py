@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Final
 
-from balance_controller.faults import Fault, FaultKind
+from biped_common.faults import Fault, FaultKind
 from hardware_bridge.bridge.buses import TIME_EPS_S
 from hardware_bridge.bridge.config import NO_PARTNER, BridgeConfig
 

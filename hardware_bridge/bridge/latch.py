@@ -9,7 +9,7 @@ orderly shutdown latches nothing.
 
 from __future__ import annotations
 
-from balance_controller.faults import Fault, FaultSource
+from biped_common.faults import Fault, FaultSource
 from hardware_bridge.bridge.command import safe_repr
 
 

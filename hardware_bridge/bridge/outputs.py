@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from balance_controller.faults import Fault, as_fault
+from biped_common.faults import Fault, as_fault
 
 
 @dataclass(slots=True)
@@ -49,7 +49,7 @@ class WrenchStampedData:
 class Float64MultiArrayData:
     """Maps onto std_msgs/Float64MultiArray.
 
-    `balance_controller.messages.float64_multi_array` writes one dimension of size and
+    `biped_common.messages.float64_multi_array` writes one dimension of size and
     stride len(data), its label the comma-joined cell names, `data_offset` 0.
 
     Attributes:

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from typing import Final
 
-from balance_controller.faults import Fault, FaultKind
+from biped_common.faults import Fault, FaultKind
 from hardware_bridge.bridge.buses import Buses
 from hardware_bridge.bridge.config import BridgeConfig
 from hardware_bridge.bridge.frames import (

@@ -23,7 +23,7 @@ from __future__ import annotations
 import json
 from typing import Any
 
-from balance_controller.faults import Fault, FaultKind, FaultSource
+from biped_common.faults import Fault, FaultKind, FaultSource
 
 #: balance/state values that stop the torque.
 STOP_STATES = frozenset({'fault', 'estop'})

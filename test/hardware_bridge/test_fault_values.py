@@ -10,8 +10,8 @@ import pickle
 
 import pytest
 
-from balance_controller.faults import Fault, FaultKind, FaultSource
 from balance_controller.supervisor import controller_faults
+from biped_common.faults import Fault, FaultKind, FaultSource
 from hardware_bridge.mock import FaultSpec
 
 START = 0.2  # the mock's fault starts at cycle 200

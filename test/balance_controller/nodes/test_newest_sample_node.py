@@ -10,12 +10,12 @@ import time
 
 import pytest
 
-from balance_controller.messages import (
+from biped_common.joints import CELL_NAMES, JOINT_NAMES
+from biped_common.messages import (
     float64_multi_array,
     joint_state,
     wrench_stamped,
 )
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
 
 #: Samples in a burst (SENSOR_QOS keeps 10: the old queue held all of them).
 BURST = 10
@@ -54,7 +54,7 @@ class Witness:
         from rclpy.node import Node
         from sensor_msgs.msg import JointState
 
-        from balance_controller.nodes.common import SENSOR_QOS
+        from biped_common.nodes.dds import SENSOR_QOS
 
         self.node = Node('burst_witness', context=context)
         self.executor = SingleThreadedExecutor(context=context)
@@ -83,7 +83,7 @@ def quiet(ros_context):
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
 
-    from balance_controller.messages import ros_types
+    from biped_common.messages import ros_types
 
     pub_node = Node('burst_publisher', context=ros_context)
     executor = SingleThreadedExecutor(context=ros_context)
@@ -117,7 +117,7 @@ def _sensor_publishers(pub_node):
     from sensor_msgs.msg import JointState
     from std_msgs.msg import Float64MultiArray
 
-    from balance_controller.nodes.common import SENSOR_QOS
+    from biped_common.nodes.dds import SENSOR_QOS
 
     return {'js': pub_node.create_publisher(JointState, 'joint_states', SENSOR_QOS),
             'left': pub_node.create_publisher(WrenchStamped, 'left_foot/wrench', SENSOR_QOS),
@@ -193,7 +193,7 @@ def test_the_bridge_applies_the_newest_command_of_a_burst(ros_context, quiet) ->
     from rclpy.qos import ReliabilityPolicy
     from sensor_msgs.msg import JointState
 
-    from balance_controller.nodes.common import SENSOR_QOS
+    from biped_common.nodes.dds import SENSOR_QOS
     from hardware_bridge.nodes.bridge_node import HardwareBridgeNode
 
     pub_node, types, executor, add = quiet

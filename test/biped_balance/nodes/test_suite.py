@@ -27,6 +27,7 @@ from balance_controller.messages import (
 )
 from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
 
+REPO = Path(__file__).resolve().parents[3]
 #: Topics at a reduced rate here (a loaded 2-core CI machine); the default is 1000 Hz.
 PUBLISH_RATE_HZ = 250.0
 #: A stall of the cycle thread longer than the bridge's composed command timeout (default
@@ -45,7 +46,7 @@ def laws(s):
 
 
 @pytest.fixture(scope='module')
-def suite(module_ros_context, ros_probe_class, ros_spinning, tolerant_bridge):
+def suite(module_ros_context, ros_probe_class, ros_spinning):
     from rclpy.parameter import Parameter
 
     from biped_balance.nodes.suite import BalanceSuite
@@ -53,8 +54,7 @@ def suite(module_ros_context, ros_probe_class, ros_spinning, tolerant_bridge):
     s = BalanceSuite(context=module_ros_context, parameter_overrides=[
         Parameter('mock', value=True), Parameter('scenario', value='pilot-slope'),
         Parameter('publish_rate_hz', value=PUBLISH_RATE_HZ)], node_overrides={
-            'hardware_bridge': [Parameter('composed_command_timeout_s', value=TEST_STALL_S),
-                                Parameter('config_file', value=str(tolerant_bridge))],
+            'hardware_bridge': [Parameter('composed_command_timeout_s', value=TEST_STALL_S)],
             'balance': [Parameter('max_clock_step_s', value=TEST_STALL_S)]})
     probe = ros_probe_class(module_ros_context)
     with ros_spinning(module_ros_context, [*s.nodes, probe.node]):
@@ -254,6 +254,31 @@ def test_the_outside_count_is_exactly_what_the_outside_publisher_sent(suite):
     time.sleep(0.5)
     assert s.outside_commands - before == n
     assert s.state in ('hold', 'balance')  # the outside commands changed nothing
+
+
+def test_the_shipped_bridge_file_and_no_fault_in_the_whole_run(suite):
+    """The suite runs the shipped bridge file; however late its cycles came, nothing faulted.
+
+    A loaded machine delays cycles: those are counted as late cycles (warnings, their
+    frames lost or caught up), never a counter reject of a second sender. Behaviour only:
+    how many cycles came late depends on the machine and is not judged.
+    """
+    import yaml
+
+    s, _ = suite
+    shipped = yaml.safe_load((REPO / 'config' / 'hardware_bridge.yaml').read_text())
+    shipped = shipped['hardware_bridge']['ros__parameters']
+    cfg = s.bridge_config
+    assert cfg.counter_conflict_rejects == shipped['counter_conflict_rejects'] == 4
+    assert cfg.counter_conflict_window_cycles == shipped['counter_conflict_window_cycles']
+    assert cfg.max_counter_gap == shipped['max_counter_gap']
+    snap = s.link.snapshot()
+    assert isinstance(snap, dict), snap
+    d = snap['bridge']
+    assert d.latched_fault == '' and snap['supervisor']['fault_reason'] == '', d.fault_cycles
+    assert 'counter_conflict' not in d.fault_cycles, d.fault_cycles
+    assert sum(d.counter_rejects.values()) == 0, (d.counter_rejects, d.late_cycles)
+    assert not {'fault', 'estop'} & {state for _, state, _ in s.transitions}, s.transitions
 
 
 def test_services_tare_refused_while_standing_start_refused_once_started(suite):

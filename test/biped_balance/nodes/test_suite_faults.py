@@ -24,7 +24,7 @@ CASES = {
 
 
 @pytest.fixture
-def faulty_suite(ros_context, ros_probe_class, ros_spinning, request, tolerant_bridge):
+def faulty_suite(ros_context, ros_probe_class, ros_spinning, request):
     from rclpy.parameter import Parameter
 
     from biped_balance.lockstep.scenarios import builtin_scenario
@@ -33,8 +33,7 @@ def faulty_suite(ros_context, ros_probe_class, ros_spinning, request, tolerant_b
     fault, _ = CASES[request.param]
     spec = dataclasses.replace(builtin_scenario('pilot-slope').runs[0],
                                faults={request.param: fault})
-    stall = [Parameter('composed_command_timeout_s', value=0.5),
-             Parameter('config_file', value=str(tolerant_bridge))]  # see conftest.py
+    stall = [Parameter('composed_command_timeout_s', value=0.5)]
     s = BalanceSuite(context=ros_context, run_spec=spec, parameter_overrides=[
         Parameter('publish_rate_hz', value=100.0)], node_overrides={
             'hardware_bridge': stall, 'balance': [Parameter('max_clock_step_s', value=0.5)]})

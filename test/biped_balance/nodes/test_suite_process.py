@@ -3,8 +3,7 @@
 The suite executable runs as a subprocess with the mock. Its cycle process is found by the
 pid it logs; its record ring is read here through /proc/<pid>/fd (the same memory file
 the face maps), so what the cycle did while the face was killed or stopped is seen from
-the cycle's own records. The bridge file has no counter-conflict fault (conftest.py: what a
-loaded CI machine's stalls trigger is not what these tests judge).
+the cycle's own records. The bridge file is the shipped config/hardware_bridge.yaml.
 """
 
 from __future__ import annotations
@@ -36,8 +35,7 @@ STALL = ['-p', 'composed_command_timeout_s:=0.5', '-p', 'max_clock_step_s:=0.5']
 class Suite:
     """The suite executable with the mock; its stderr in a file."""
 
-    def __init__(self, tmp_path: Path, params: list[str], bus_log: bool,
-                 bridge_file: Path) -> None:
+    def __init__(self, tmp_path: Path, params: list[str], bus_log: bool) -> None:
         env = dict(os.environ,
                    PYTHONPATH=f'{REPO}{os.pathsep}{os.environ.get("PYTHONPATH", "")}')
         self.err_path = tmp_path / 'stderr.txt'
@@ -45,7 +43,7 @@ class Suite:
         self._err = self.err_path.open('w')
         cmd = [sys.executable, '-m', 'biped_balance.nodes.suite', '--ros-args', '-p',
                'mock:=true', '-p', 'publish_rate_hz:=100.0', *STALL, '-p',
-               f'config_file:={bridge_file}', *params]
+               f'config_file:={REPO / "config" / "hardware_bridge.yaml"}', *params]
         if bus_log:
             cmd += ['-p', f'bus_log:={self.bus_log}']
         # a session of its own: a Ctrl-C (SIGINT to the process group) can be sent to it
@@ -98,11 +96,11 @@ class Suite:
 
 
 @pytest.fixture
-def suite_process(tmp_path, tolerant_bridge):
+def suite_process(tmp_path):
     made: list[Suite] = []
 
     def start(*params: str, bus_log: bool = False) -> Suite:
-        s = Suite(tmp_path, list(params), bus_log, tolerant_bridge)
+        s = Suite(tmp_path, list(params), bus_log)
         made.append(s)
         return s.started()
 

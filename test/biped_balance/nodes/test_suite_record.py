@@ -9,7 +9,7 @@ import pytest
 
 
 def test_record_dir_writes_a_bag_with_the_topics_and_the_run_info(ros_context, ros_spinning,
-                                                                 tmp_path, tolerant_bridge):
+                                                                 tmp_path):
     from rclpy.parameter import Parameter
 
     from balance_controller.messages import read_json_string
@@ -19,8 +19,7 @@ def test_record_dir_writes_a_bag_with_the_topics_and_the_run_info(ros_context, r
     s = BalanceSuite(context=ros_context, parameter_overrides=[
         Parameter('mock', value=True), Parameter('publish_rate_hz', value=100.0),
         Parameter('record_dir', value=str(tmp_path))], node_overrides={
-            'hardware_bridge': [Parameter('composed_command_timeout_s', value=0.5),
-                                Parameter('config_file', value=str(tolerant_bridge))],
+            'hardware_bridge': [Parameter('composed_command_timeout_s', value=0.5)],
             'balance': [Parameter('max_clock_step_s', value=0.5)]})
     with ros_spinning(ros_context, s.nodes):
         s.start()

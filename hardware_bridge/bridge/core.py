@@ -1161,13 +1161,22 @@ class BridgeCore:
                         # jumps in a late cycle, wherever they fall in the backlog (a frame
                         # sent before the stall may come first, a stall may come twice),
                         # up to the missed periods in all: the frames the board sent while
-                        # the PC was late are lost, not a second sender's
-                        rx.late_gap = 0 if late_gap >= 255 else late_gap - step
+                        # the PC was late are lost, not a second sender's. A jump is seen
+                        # modulo 256, never more than the frames it stands for, so what is
+                        # left of the allowance still bounds the next jump; from 255 left
+                        # on, any jump is explained (the counter may have wrapped).
                         step = step or 256
+                        rx.late_gap = max(0, late_gap - step)
                         self._frames_lost[rx.name] += step - 1
                         self._events.append(
                             f'frames_lost: {rx.name} {step - 1} before counter {c} '
                             '(late cycle)')
+                        if late_gap >= 255:
+                            # the sequence (the encoders' reach, `_periods_since`) counts
+                            # the most frames the allowance holds that this jump, seen
+                            # modulo 256, can stand for: a late cycle's joints moved
+                            rx.seq += step + 256 * max(0, (late_gap - step) // 256)
+                            step = 0
                     elif step == 0 or step > self.config.max_counter_gap:
                         # A repeat or an older counter (step > 128: a stale, out-of-order
                         # frame) keeps the sequence, unless it happens 3 times in a row;

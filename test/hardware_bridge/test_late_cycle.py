@@ -189,3 +189,38 @@ def test_a_real_second_sender_is_still_caught_while_cycles_run_late(b2b) -> None
     # fault at the 4th reject (counter_conflict_rejects), as with no late cycle
     assert first == 4, first
     assert not out.torque_enabled
+
+
+@pytest.mark.parametrize('missed', [2, 5, 20, 200])
+@pytest.mark.parametrize('read_stall', [3, 60, 300])
+def test_a_late_cycle_stalled_again_before_its_read_is_not_a_second_sender(b2b, missed,
+                                                                           read_stall) -> None:
+    """Two jumps of the counters in one late cycle, the sum beyond a counter's wrap or not.
+
+    The composed suite's cycle runs the boards up to its start (`missed` periods late: the
+    periods before the last 10 lost on the bus), then is preempted before its read, and the
+    boards are run again up to the read (`read_stall` periods more, lost the same way): the
+    read finds a counter jump, the caught-up frames, a second jump, the newest frame. With
+    `missed + read_stall` of 255 or more the first jump (counted modulo 256) used to spend
+    the whole allowance, and the second jump was a counter reject of every message.
+    """
+    rig = b2b('fd')
+    warm_up(rig)
+    seen: set[str] = set()
+    for _ in range(5):  # four rejects in 16 cycles would be counter_conflict
+        boards_run(rig, missed, 'suite')
+        out = late_cycle(rig, read_stall, 'suite')
+        seen |= out.fault_kinds()
+        total = missed + read_stall
+        late = f'cycle_late: {total + 1:.1f} ms since the previous cycle ({total} periods'
+        assert out.faults[0].startswith(late), out.faults
+        assert not out.torque_enabled and out.joint_state.effort == (0.0,) * 6
+        for _ in range(3):
+            out = split_cycle(rig)
+            seen |= out.fault_kinds()
+        rig.core.reset_faults()
+        out = split_cycle(rig)
+        assert out.faults == () and out.torque_enabled, out.faults
+    d = rig.core.diagnostics()
+    assert sum(d.counter_rejects.values()) == 0, d.counter_rejects
+    assert not seen & MISNAMED, seen

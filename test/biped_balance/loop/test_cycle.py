@@ -282,3 +282,36 @@ def test_a_stall_between_the_boards_and_the_read_is_a_late_cycle_not_a_second_se
                                                    'rx_backlog'))], \
         sorted({f.split(':')[0] for f in faults})
     assert set(rejects.values()) == {0}, rejects
+
+
+@pytest.mark.parametrize('missed', [2, 5, 20, 200])
+def test_a_late_start_then_a_stall_before_the_read_is_a_late_cycle_not_a_second_sender(
+        missed) -> None:
+    """The composed suite's cycle on a fake clock: late by `missed` periods, then preempted.
+
+    Every 10th cycle starts `missed` periods late (the boards are run up to its start) and
+    its read comes 60 periods after that (the boards are run again up to the read): one
+    read with two counter jumps, 62 to 262 periods in all. A late cycle's faults only
+    (cycle_late, then what a falling robot gives), never a counter reject: with 255 periods
+    or more the first jump used to spend the whole allowance of the late cycle.
+    """
+    now = [0.0]
+    cycle, rig = build_cycle(lockstep_spec(RUN), clock=lambda: now[0])
+    cycle.open(0.0)
+    try:
+        kinds: set[str] = set()
+        late = 0
+        t = 0.0
+        for k in range(200):
+            t += 0.001 * (1 + (missed if k > 50 and k % 10 == 0 else 0))
+            now[0] = t + (0.060 if k > 50 and k % 10 == 0 else 0.0)
+            out = cycle.step(t).out
+            kinds |= {f.split(':')[0] for f in out.faults}
+            late += any(f.startswith('cycle_late') for f in out.faults)
+            t = now[0]
+        rejects = rig.bridge.diagnostics().counter_rejects
+    finally:
+        cycle.close()
+    assert late == 14, late  # cycles 60, 70, ..., 190
+    assert not kinds & {'counter_conflict', 'encoder_jump', 'board_silent', 'frame_silent'}, kinds
+    assert set(rejects.values()) == {0}, rejects

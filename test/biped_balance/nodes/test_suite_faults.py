@@ -99,14 +99,18 @@ def test_an_exception_in_the_controller_still_ends_in_the_zero_torque_shutdown(r
         sc.open(time.monotonic())
         t0 = time.monotonic()
         for k in range(300):
-            sc.step(t0 + k * sc.period_s)
+            # on the machine's clock, as the cycle process's loop: its read stamp is that
+            # clock's, and a late read runs the boards up to it (a schedule of its own
+            # would fall behind the boards on a loaded machine)
+            time.sleep(max(0.0, t0 + k * sc.period_s - time.monotonic()))
+            sc.step(time.monotonic())
 
         def broken(*_args):
             raise RuntimeError('controller bug (test)')
 
         sc.cycle.supervisor.update = broken
         with pytest.raises(RuntimeError, match='controller bug'):
-            sc.step(t0 + 300 * sc.period_s)
+            sc.step(time.monotonic())
         sc.shutdown()
         d = sc.cycle.bridge.diagnostics()
         assert d.shutdown_error == '' and d.shutdown_frames_sent >= (

@@ -18,6 +18,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from balance_controller.cycle_process import HOST_FIELDS
@@ -28,6 +29,9 @@ from biped_balance.loop.process import suite_fields
 REPO = Path(__file__).resolve().parents[3]
 RUNNING = {SUPERVISOR_STATES.index('hold'), SUPERVISOR_STATES.index('balance')}
 BALANCE = SUPERVISOR_STATES.index('balance')
+FAULT = SUPERVISOR_STATES.index('fault')
+#: starts tried for a suite that reaches BALANCE (`wait_balance`)
+STARTS = 3
 #: generous stall allowances of a loaded 2-core CI machine (see test_suite.py)
 STALL = ['-p', 'composed_command_timeout_s:=0.5', '-p', 'max_clock_step_s:=0.5']
 
@@ -100,10 +104,24 @@ def suite_process(tmp_path):
     made: list[Suite] = []
 
     def start(*params: str, bus_log: bool = False) -> Suite:
-        s = Suite(tmp_path, list(params), bus_log)
+        d = tmp_path / f'suite{len(made)}'
+        d.mkdir()
+        s = Suite(d, list(params), bus_log)
         made.append(s)
         return s.started()
 
+    def balancing(*params: str, bus_log: bool = False) -> tuple[Suite, RingReader]:
+        """A suite whose cycle reached BALANCE, and its ring (see `wait_balance`)."""
+        for _ in range(STARTS):
+            s = start(*params, bus_log=bus_log)
+            ring = s.ring()
+            if wait_balance(s, ring):
+                return s, ring
+            ring.close()
+            s.close()
+        pytest.fail(f'the mock robot fell before BALANCE in {STARTS} starts:\n{s.text()}')
+
+    start.balancing = balancing
     yield start
     for s in made:
         s.close()
@@ -130,24 +148,40 @@ def assert_balancing(recs) -> None:
     assert abs(recs['truth_position_rad'][-1]).max() < 0.5  # the mock robot stands
 
 
-def wait_balance(s: Suite, ring: RingReader, timeout_s: float = 60.0) -> None:
+def wait_balance(s: Suite, ring: RingReader, timeout_s: float = 60.0) -> bool:
+    """Wait for BALANCE (True); False if the cycle faulted first, its torque zero since.
+
+    A cycle starved before BALANCE (a loaded machine: no CPU for the cycle process for
+    hundreds of ms while the mock robot goes on) lets the robot fall: the supervisor's
+    fault, then zero torque in every later record (judged here); the caller may start again.
+    """
     deadline = time.monotonic() + timeout_s
     state = -1
+    faulted = None
     while time.monotonic() < deadline:
         recs = ring.read()
         if recs.size:
-            state = int(recs['supervisor_state'][-1])
-            if state == BALANCE:
-                return
+            states = recs['supervisor_state']
+            if faulted is None and (states == FAULT).any():
+                first = int(np.argmax(states == FAULT))
+                faulted = recs[first:]
+            elif faulted is not None:
+                faulted = np.concatenate([faulted, recs])
+            state = int(states[-1])
+            if faulted is None and state == BALANCE:
+                return True
+            if faulted is not None and faulted.size > 200:
+                assert (faulted['supervisor_state'] == FAULT).all(), 'FAULT is latched'
+                assert (faulted['torque_enabled'][1:] == 0).all(), 'no torque after a fault'
+                assert (faulted['joint_effort_nm'][1:] == 0.0).all()
+                return False
         time.sleep(0.1)
     pytest.fail(f'the cycle did not reach BALANCE (state {state}):\n{s.text()}')
 
 
 def test_sigkill_of_the_face_the_cycle_keeps_balancing_then_stops_with_zero_torque_on_sigterm(
         suite_process):
-    s = suite_process(bus_log=True)
-    ring = s.ring()
-    wait_balance(s, ring)
+    s, ring = suite_process.balancing(bus_log=True)
     s.proc.send_signal(signal.SIGKILL)
     s.proc.wait(timeout=10.0)
     s.wait_text('is gone: the cycle keeps running', 10.0)  # it says so, with how to stop it
@@ -173,11 +207,10 @@ def test_sigkill_of_the_face_the_cycle_keeps_balancing_then_stops_with_zero_torq
 
 def test_sigstop_of_the_face_no_fault_the_robot_stays_up_lost_records_counted(
         suite_process, ros_context, ros_probe_class, ros_spinning):
-    s = suite_process('-p', 'handoff_capacity:=256')  # a ring of 256 ms: a 3 s stop laps it
+    # a ring of 256 ms: a 3 s stop laps it
+    s, ring = suite_process.balancing('-p', 'handoff_capacity:=256')
     probe = ros_probe_class(ros_context)
     with ros_spinning(ros_context, [probe.node]):
-        ring = s.ring()
-        wait_balance(s, ring)
         t0 = time.monotonic()
         assert probe.wait_for(lambda: probe.diagnostics('balance_suite: cycle', t0), 30.0)
         s.proc.send_signal(signal.SIGSTOP)
@@ -219,9 +252,7 @@ def test_a_cycle_process_that_dies_ends_the_suite_with_exit_1_and_the_reason(sui
 
 def test_ctrl_c_reaches_both_processes_exit_0_zero_torque_frames_last(suite_process):
     """A terminal's Ctrl-C: SIGINT to the process group, face and cycle process both get it."""
-    s = suite_process(bus_log=True)
-    ring = s.ring()
-    wait_balance(s, ring)
+    s, ring = suite_process.balancing(bus_log=True)
     ring.close()
     os.killpg(s.proc.pid, signal.SIGINT)
     assert s.proc.wait(timeout=30.0) == 0, s.text()

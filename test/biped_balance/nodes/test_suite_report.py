@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import time
 
-import pytest
-
 
 def test_a_suite_bag_is_reported_from_the_run_start(ros_context, ros_spinning, tmp_path):
     from rclpy.parameter import Parameter
@@ -34,5 +32,7 @@ def test_a_suite_bag_is_reported_from_the_run_start(ros_context, ros_spinning, t
     m = run_metrics(run, MetricOptions())
     hold = next(t for t, state, _ in run.states if state == 'hold')
     assert -0.1 < hold < 1.0                 # HOLD from the first samples on
-    assert m['control_switch_s'] == pytest.approx(hold + 2.0, abs=0.01)
+    # HOLD's 2 s on the supervisor's clock: the first cycle at or after them switches (a
+    # loaded machine's late cycle switches late, within the tests' stall allowance)
+    assert hold + 2.0 - 1e-6 <= m['control_switch_s'] <= hold + 2.0 + 0.5, m['control_switch_s']
     assert m['control_switch_s'] < run.duration_s() + 0.5

@@ -159,11 +159,14 @@ class JointParams:
 
 
 #: Default drive trains: the robot's ratios and efficiencies. Ankle friction: Coulomb
-#: 0.03 N m (the issue's figure) and viscous 0.15 N m s/rad per joint, chosen so that the
-#: paper's experimental gains behave as on the robot in the mock (Sec. 4.2 gains through
-#: the 6.3 deg flattening, Sec. 4.3 gains through 5, 6.3 and 9 deg; docs/mock-hardware.md);
-#: with 0.02 N m s/rad the Sec. 4.2 gains fall within 3 s. The hip joints are held rigid,
-#: their friction is never used.
+#: 0.03 N m (the specified figure) and viscous 0.15 N m s/rad per joint. In the composed
+#: cycle's pilot-slope scenario (bridge, estimator, supervisor; slope flattened within
+#: 1 s) the Coulomb term is what holds the robot: viscous 0.0, 0.02 or 0.15 all hold it,
+#: without the Coulomb term it falls (5 s, 12.7 s). The viscous 0.15 matters for the
+#: harsher 0.5 s flattening through the frames with a minimal bridge (the Sec. 4.2 gains
+#: fall within 3 s with 0.0 or 0.02, hold with 0.15; test_mock_closed_loop.py) and for
+#: the Sec. 4.3 gains through 5, 6.3 and 9 deg (docs/mock-hardware.md). The hip joints
+#: are held rigid, their friction is never used.
 DEFAULT_JOINTS: Final[dict[str, JointParams]] = {
     'left_ankle_roll': JointParams(66.0, 0.75, 0.15, 0.03),
     'right_ankle_roll': JointParams(66.0, 0.75, 0.15, 0.03),

@@ -26,6 +26,8 @@ from balance_controller.supervisor import (
 )
 from balance_controller.supervisor.inputs import supervisor_inputs
 from hardware_bridge.bridge import BridgeCore, BridgeOutputs
+from hardware_bridge.calibration.calfile import LoadCellCalibrationRecord
+from hardware_bridge.calibration.scale import cell_positions_in_base_m
 
 #: Where the simulated boards run in a cycle: before the bus read (their frames of this
 #: period, then the read), after the D/A write (their frames wait on the bus for the next
@@ -244,6 +246,33 @@ class ControlCycle:
         """Start a load-cell tare; None = started, else the bridge's refusal."""
         try:
             self.bridge.start_tare()
+        except (RuntimeError, ValueError) as exc:
+            return str(exc)
+        return None
+
+    def calibrate_scale(self, mass_kg: float, cop_in_base_m: tuple[float, float] | None = None,
+                        n_samples: int | None = None) -> str | None:
+        """Start a known-weight stance of the scale calibration (`BridgeCore.start_scale_stance`).
+
+        The cells' positions in base_footprint are the estimator's (its soles and cells).
+        None = started (the outcome is in `bridge.scale_status` once the samples are in),
+        else the bridge's refusal.
+        """
+        est = self.estimator.config
+        lc = self.bridge.config.load_cells
+        try:
+            positions = cell_positions_in_base_m(self.cell_names, lc.x_in_sole_m,
+                                                 lc.y_in_sole_m, est.left_sole_in_base_m,
+                                                 est.right_sole_in_base_m)
+            self.bridge.start_scale_stance(mass_kg, positions, cop_in_base_m, n_samples)
+        except (RuntimeError, ValueError, TypeError) as exc:
+            return str(exc)
+        return None
+
+    def set_calibration(self, record: LoadCellCalibrationRecord) -> str | None:
+        """Use a stored load-cell calibration; None = accepted, else the bridge's refusal."""
+        try:
+            self.bridge.set_calibration(record)
         except (RuntimeError, ValueError) as exc:
             return str(exc)
         return None

@@ -23,6 +23,8 @@ from hardware_bridge.calibration import (
     TareAccumulator,
     wrench_sums,
 )
+from hardware_bridge.calibration.calfile import LoadCellCalibrationRecord, utc_now_iso
+from hardware_bridge.calibration.scale import ScaleCalibrationError, Stance, solve_scale
 from hardware_bridge.codec.frames import FrameCodec
 from hardware_bridge.codec.layout import BusConfig
 
@@ -332,6 +334,19 @@ class BridgeCore:
         self._cell_msgs = [r for r in self._rx.values() if r.cells]
         self._tare: TareAccumulator | None = None
         self._tare_check_force = True
+        # known-weight scale calibration: the stance being averaged, its request, the
+        # stances kept for the solve, the calibration in use and its revision
+        self._stance: TareAccumulator | None = None
+        self._stance_request: tuple[float, tuple[float, float] | None,
+                                    tuple[tuple[float, float], ...]] | None = None
+        self._stances: list[Stance] = []
+        #: The calibration in use (the configured one until a tare, a scale or a file).
+        self.calibration_record = LoadCellCalibrationRecord(
+            tuple(config.cell_names), tuple(lc.newtons_per_count), tuple(lc.offset_counts))
+        #: Incremented by every change of the calibration in use (tare, scale, set).
+        self.calibration_revision = 0
+        #: The last scale calibration's outcome ('' before any).
+        self.scale_status = ''
         self._total_force_n = 0.0  # both feet, last cycle, current calibration
         self._torque_enabled = False  # last cycle
         # what a cell fault names: the cell messages and their boards
@@ -653,6 +668,149 @@ class BridgeCore:
         """The current load-cell offsets, counts."""
         return self._cal.offset_counts
 
+    @property
+    def newtons_per_count(self) -> tuple[float, ...]:
+        """The current load-cell gains, N/count."""
+        return self._cal.newtons_per_count
+
+    # -- known-weight scale calibration ---------------------------------------------------
+
+    def start_scale_stance(self, mass_kg: float,
+                           cell_positions_in_base_m: Sequence[tuple[float, float]],
+                           cop_in_base_m: Sequence[float] | None = None,
+                           n_samples: int | None = None) -> None:
+        """Average the next `n_samples` samples of a still stance, then solve the gains.
+
+        The robot stands still on its cells with the torque off, `mass_kg` on them
+        (hardware_bridge.calibration.scale: what one stance identifies). When the samples
+        are in, the stance joins the ones kept and the gains are solved from all of them:
+        applied if identified (the stances are then cleared), else kept for the next
+        stance, the reason in `scale_status` and a `scale_calibration_failed` warning.
+        Refused, and aborted, as a tare is (torque on, a cell fault, a cell not sampled
+        yet) and while a tare runs or the measured load is far from `mass_kg`.
+
+        Args:
+            mass_kg: the total mass on the cells, kg.
+            cell_positions_in_base_m: (x, y) of each cell in base_footprint, m.
+            cop_in_base_m: the stance's known CoP (x, y) in base_footprint, m; None: unknown.
+            n_samples: samples to average (default `load_cells.tare_samples`).
+
+        Raises:
+            ValueError: a bad mass, CoP, positions or sample count.
+            RuntimeError: refused now (the reason is in the message).
+        """
+        if isinstance(mass_kg, bool) or not isinstance(mass_kg, numbers.Real) or not (
+                math.isfinite(mass_kg) and mass_kg > 0.0):
+            msg = f'scale calibration needs the mass on the cells > 0 kg, got {mass_kg!r}'
+            raise ValueError(msg)
+        positions = tuple((float(x), float(y)) for x, y in cell_positions_in_base_m)
+        if len(positions) != self._n_cells:
+            msg = f'{len(positions)} cell positions for {self._n_cells} cells'
+            raise ValueError(msg)
+        cop = None
+        if cop_in_base_m is not None and len(cop_in_base_m) > 0:
+            cop = tuple(float(v) for v in cop_in_base_m)
+            if len(cop) != 2 or not all(math.isfinite(v) for v in cop):
+                msg = f'the known CoP must be two finite numbers (x, y) in m, got {cop!r}'
+                raise ValueError(msg)
+        n = self.config.load_cells.tare_samples if n_samples is None else int(n_samples)
+        accumulator = TareAccumulator(self._n_cells, n)
+        request = (float(mass_kg), cop, positions)
+        self._stance_request = request
+        reason = self._stance_refusal(self._active_faults)
+        if reason:
+            msg = f'scale calibration refused: {reason}'
+            raise RuntimeError(msg)
+        self._stance = accumulator
+        self.scale_status = f'collecting {n} samples of a stance with {mass_kg:g} kg'
+
+    def clear_stances(self) -> int:
+        """Forget the stances kept for the next solve; return how many there were."""
+        n = len(self._stances)
+        self._stances.clear()
+        return n
+
+    @property
+    def scale_stance_active(self) -> bool:
+        """True while a stance is collecting samples."""
+        return self._stance is not None
+
+    @property
+    def scale_stances(self) -> int:
+        """Stances kept for the next solve."""
+        return len(self._stances)
+
+    def set_calibration(self, record: LoadCellCalibrationRecord) -> None:
+        """Use a stored calibration (a file's): its gains and offsets, from the next sample.
+
+        Raises:
+            ValueError: other cells than the bridge's.
+            RuntimeError: the torque is enabled, or a tare or a stance is running.
+        """
+        if tuple(record.cell_names) != tuple(self.config.cell_names):
+            msg = (f'calibration cells {list(record.cell_names)} are not the bridge\'s '
+                   f'{list(self.config.cell_names)} (in order)')
+            raise ValueError(msg)
+        if self._torque_enabled:
+            msg = 'calibration refused: the torque is enabled (disable the outputs first)'
+            raise RuntimeError(msg)
+        if self._tare is not None or self._stance is not None:
+            msg = 'calibration refused: a tare or a scale stance is running'
+            raise RuntimeError(msg)
+        self._cal = LoadCellCalibration(record.newtons_per_count, record.offset_counts)
+        self.calibration_record = record
+        self.calibration_revision += 1
+
+    def _stance_refusal(self, faults: Sequence[str]) -> str:
+        """Why a scale stance must not run now ('' when it may)."""
+        if self._tare is not None:
+            return 'a tare is running'
+        check, self._tare_check_force = self._tare_check_force, False
+        try:
+            reason = self._tare_refusal(faults)  # torque, cell faults, cells seen
+        finally:
+            self._tare_check_force = check
+        if reason:
+            return reason
+        req = self._stance_request
+        if req is not None:
+            weight = req[0] * 9.80665
+            if not 0.5 * weight <= self._total_force_n <= 1.5 * weight:
+                return (f'the measured load {self._total_force_n:.1f} N is not the weight of '
+                        f'{req[0]:g} kg ({weight:.1f} N) within 50 % (robot on its feet? '
+                        'tared?)')
+        return ''
+
+    def _finish_stance(self, accumulator: TareAccumulator) -> str:
+        """A stance is in: keep it, solve, apply if identified; the event's text."""
+        assert self._stance_request is not None
+        mass, cop, positions = self._stance_request
+        self._stances.append(Stance(accumulator.offsets(), mass, cop, accumulator.count))
+        cal = self._cal
+        try:
+            sol = solve_scale(self._stances, cal.newtons_per_count, cal.offset_counts,
+                              positions)
+        except ScaleCalibrationError as exc:
+            self.scale_status = f'not applied ({len(self._stances)} stance(s) kept): {exc}'
+            return f'scale_calibration_failed: {exc}'
+        self._cal = LoadCellCalibration(sol.newtons_per_count, cal.offset_counts)
+        self._stances.clear()
+        self._calibration_changed('scale', {
+            'mass_kg': mass, 'known_cop_in_base_m': list(cop) if cop else None,
+            'stances': sol.stances, 'rank': sol.rank, 'unknowns': sol.unknowns,
+            'residual_rms_n': sol.residual_rms_n, 'relative_change': list(sol.relative_change),
+            'samples': accumulator.count})
+        change = max(abs(u - 1.0) for u in sol.relative_change)
+        self.scale_status = (f'applied: gains from {sol.stances} stance(s), largest change '
+                             f'{change:.2%}, residual {sol.residual_rms_n:.3g} N')
+        return f'scale_calibration_done: {self.scale_status}'
+
+    def _calibration_changed(self, method: str, details: dict) -> None:
+        self.calibration_record = LoadCellCalibrationRecord(
+            tuple(self.config.cell_names), self._cal.newtons_per_count, self._cal.offset_counts,
+            utc_now_iso(), method, details)
+        self.calibration_revision += 1
+
     def begin_shutdown(self) -> None:
         """Send zero torque with outputs disabled for `shutdown_zero_cycles` more cycles."""
         if self._shutdown_left is None:
@@ -955,7 +1113,18 @@ class BridgeCore:
         if self._cells_fresh and tare is not None and self._ready and tare.add(counts):
             self._cal.set_offsets(tare.offsets())
             self._tare = None
+            self._calibration_changed('tare', {'samples': tare.count})
             events.append('tare_done: new load-cell offsets stored')
+        stance = self._stance
+        if stance is not None:
+            reason = self._stance_refusal(faults)
+            if reason:
+                self._stance = stance = None
+                self.scale_status = f'stance aborted: {reason}'
+                events.append(f'scale_stance_aborted: {reason}')
+        if self._cells_fresh and stance is not None and self._ready and stance.add(counts):
+            self._stance = None
+            events.append(self._finish_stance(stance))
         forces = self._cal.forces_n(counts)
         fz, mx, my = wrench_sums(forces, self._left_tab)
         rfz, rmx, rmy = wrench_sums(forces, self._right_tab)

@@ -11,8 +11,9 @@ shutdown cycles as `shutdown()`.
 
 Requests (`SUITE_REQUESTS`): start, stop, reset, reset_bridge, tare, set_gains
 ({plane: {gain: value}}, both planes or none), set_estimator_config (a
-CopEstimatorConfig), snapshot (the cores' state for /diagnostics, run_info and the bus
-watch, sent as 'snapshot' events: see `SnapshotAssembler`).
+CopEstimatorConfig), calibrate_scale ({mass_kg, cop_in_base_m, n_samples}: one stance of
+the known-weight calibration), clear_stances, snapshot (the cores' state for /diagnostics,
+run_info and the bus watch, sent as 'snapshot' events: see `SnapshotAssembler`).
 
 The face's side, also ROS-free: `suite_process_spec` (the `ProcessSpec` of a suite),
 `CycleLink` (the child's handle shared by the face's threads: a reader thread takes the
@@ -56,7 +57,8 @@ SUITE_FACTORY: Final = 'biped_balance.loop.process:SuiteCycle'
 SUITE_PACK: Final = 'biped_balance.loop.process:pack_record'
 #: Requests the suite's cycle answers.
 SUITE_REQUESTS: Final = ('start', 'stop', 'reset', 'reset_bridge', 'tare', 'set_gains',
-                         'set_estimator_config', 'snapshot')
+                         'set_estimator_config', 'calibrate_scale', 'clear_stances',
+                         'snapshot')
 #: Record fields after `cycle_fields` with the mock.
 TRUTH_COP_FIELD: Final = Field('truth_cop_m', 'f8', 2, 'm', 'mock/truth/cop x, y (base frame; '
                                'NaN: no load)')
@@ -200,6 +202,14 @@ class SuiteCycle:
             if not isinstance(args, CopEstimatorConfig):
                 return f'set_estimator_config: needs a CopEstimatorConfig, got {type(args)}'
             return c.set_estimator_config(args)
+        if name == 'calibrate_scale':
+            if not isinstance(args, dict) or 'mass_kg' not in args:
+                return f'calibrate_scale: needs {{mass_kg, cop_in_base_m, n_samples}}, got {args!r}'
+            return c.calibrate_scale(args['mass_kg'], args.get('cop_in_base_m'),
+                                     args.get('n_samples'))
+        if name == 'clear_stances':
+            c.bridge.clear_stances()
+            return None
         if name == 'snapshot':
             return self._send_snapshot(int(args or 0))
         return f'unknown request {name!r}'
@@ -293,8 +303,13 @@ class SuiteCycle:
                 'joint_names': list(cfg.joint_names),
                 'encoder_zero_offset_rad': [e.zero_offset_rad for e in cfg.encoders],
                 'cell_names': list(cfg.cell_names),
-                'cell_offset_counts': list(cfg.load_cells.offset_counts),
-                'cell_newtons_per_count': list(cfg.load_cells.newtons_per_count)},
+                'cell_offset_counts': list(c.bridge.offset_counts),
+                'cell_newtons_per_count': list(c.bridge.newtons_per_count)},
+            'load_cells': {
+                'record': c.bridge.calibration_record,
+                'revision': c.bridge.calibration_revision,
+                'status': c.bridge.scale_status, 'stances': c.bridge.scale_stances,
+                'stance_active': c.bridge.scale_stance_active},
         }
 
     def _send_snapshot(self, seq: int) -> str | None:

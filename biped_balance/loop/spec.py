@@ -34,6 +34,7 @@ from biped_balance.loop.cycle import (
     ControlCycle,
 )
 from hardware_bridge.bridge import BridgeConfig, load_bridge_config
+from hardware_bridge.calibration.calfile import LoadCellCalibrationRecord
 from hardware_bridge.codec.layout import BusConfig
 from hardware_bridge.mock.physics import RobotPhysics
 from hardware_bridge.nodes.rig import Rig, with_bus_override
@@ -56,6 +57,9 @@ class CycleSpec:
         reset_window_cycles: cycles a reset asks the bridge to clear its latch.
         fast_can: with a run, python-can's virtual bus with the cheaper copy and receive
             (`LockstepVirtualBus`) rather than the stock `virtual` interface (same frames).
+        calibration: a stored load-cell calibration the bridge starts with (a
+            `calibration_file`'s; with a run, it replaces the calibration on the mock);
+            None: the bridge file's (or the mock's).
     """
 
     supervisor: SupervisorConfig
@@ -68,6 +72,7 @@ class CycleSpec:
     boards: str = BOARDS_BEFORE_READ
     reset_window_cycles: int = RESET_WINDOW_CYCLES
     fast_can: bool = True
+    calibration: LoadCellCalibrationRecord | None = None
 
     def __post_init__(self) -> None:
         if self.boards not in BOARDS_PLACEMENTS:
@@ -187,6 +192,8 @@ def build_cycle(spec: CycleSpec, *, clock: Callable[[], float] | None = None,
 
     rig = Rig(config, mock_config, bus_factory=bus_factory, open_virtual=open_virtual)
     try:
+        if spec.calibration is not None:
+            rig.bridge.set_calibration(spec.calibration)
         supervisor = BalanceSupervisor(spec.supervisor, rig.bridge.joint_names)
         estimator = CopEstimator(spec.estimator)
         boards = rig.mock_cycle if rig.mock is not None and spec.boards != BOARDS_NONE else None
@@ -224,7 +231,8 @@ def supervisor_config_of(defaults: CoreDefaults,
 def suite_spec(bridge_params: Mapping[str, str], run: RunSpec | None, *,
                supervisor: SupervisorConfig, estimator: CopEstimatorConfig,
                command_timeout_s: float = 0.0, boards_after_write: bool = False,
-               reset_window_cycles: int = RESET_WINDOW_CYCLES) -> CycleSpec:
+               reset_window_cycles: int = RESET_WINDOW_CYCLES,
+               calibration: LoadCellCalibrationRecord | None = None) -> CycleSpec:
     """The composed suite's cycle of its parameters (the values its nodes declared).
 
     Args:
@@ -235,6 +243,7 @@ def suite_spec(bridge_params: Mapping[str, str], run: RunSpec | None, *,
         command_timeout_s: the composed command age limit, s (0 = the file's).
         boards_after_write: with a run, the boards run after the D/A write.
         reset_window_cycles: cycles a reset asks the bridge to clear its latch.
+        calibration: the load-cell calibration loaded from `calibration_file` (None: none).
     """
     boards = (BOARDS_NONE if run is None
               else BOARDS_AFTER_WRITE if boards_after_write else BOARDS_BEFORE_READ)
@@ -242,4 +251,5 @@ def suite_spec(bridge_params: Mapping[str, str], run: RunSpec | None, *,
                      interface=bridge_params.get('interface', ''),
                      channel=bridge_params.get('channel', ''),
                      command_timeout_s=command_timeout_s, run=run, boards=boards,
-                     reset_window_cycles=reset_window_cycles, fast_can=True)
+                     reset_window_cycles=reset_window_cycles, fast_can=True,
+                     calibration=calibration)

@@ -101,6 +101,13 @@ from hardware_bridge.nodes.bridge_node import (
     raw_stamp_ns,
     stopped_line,
 )
+from hardware_bridge.nodes.calibration import (
+    CalibrationSaver,
+    calibration_values,
+    declare_calibration,
+    load_calibration,
+    stance_request,
+)
 from hardware_bridge.nodes.mock_node import mock_status
 
 #: Own joint_commands stamps remembered to tell them from an outside publisher's.
@@ -252,13 +259,20 @@ class BalanceSuite(Node):
         bridge_params = declare_bridge(self.bridge_node)
         self.bridge_config = load_bridge(bridge_params['config_file'],
                                          bridge_params['interface'], bridge_params['channel'])
+        cal = declare_calibration(self.bridge_node)
+        self.calibration_file = cal['file']
+        self.calibration_save_file = cal['save_file'] or cal['file']
+        # (a missing or malformed file stops here, the reason naming it; nothing is written)
+        loaded = load_calibration(self.calibration_file, self.bridge_config.cell_names)
+        self.saver: CalibrationSaver | None = None
         defaults = core_defaults(self.bridge_config, run_spec)
         self.cycle_spec = suite_spec(
             bridge_params, run_spec,
             supervisor=declare_supervisor(self.balance_node, defaults.plane_params,
                                           defaults.laws, defaults.options),
             estimator=declare_estimator(self.cop_node, defaults.estimator),
-            command_timeout_s=self.command_timeout_s, boards_after_write=self.mock_after_write)
+            command_timeout_s=self.command_timeout_s, boards_after_write=self.mock_after_write,
+            calibration=loaded)
         cfg = self.bridge_config
         self.joint_names = tuple(cfg.joint_names)
         self.process_spec = suite_process_spec(
@@ -289,6 +303,11 @@ class BalanceSuite(Node):
             now, lambda: self.ask('tare'), 'tare started'))
         self.bridge_node.create_service(Trigger, '~/reset', trigger(
             now, lambda: self.ask('reset_bridge'), 'reset requested'))
+        self.bridge_node.create_service(Trigger, '~/calibrate_scale', trigger(
+            now, self._calibrate_scale, 'stance started: keep the robot still; the outcome '
+            'is on /diagnostics (calibration_status) and in the log'))
+        self.bridge_node.create_service(Trigger, '~/clear_calibration_stances', trigger(
+            now, lambda: self.ask('clear_stances'), 'stances cleared'))
         self.balance_node.create_service(Trigger, '~/start', trigger(
             now, lambda: self.ask('start'), 'started'))
         self.balance_node.create_service(Trigger, '~/stop', trigger(
@@ -386,6 +405,8 @@ class BalanceSuite(Node):
             raise RuntimeError(msg)
         self.bus_watch.labels = dict(snap['bus_labels'])
         self._watch_buses(snap)
+        self.saver = CalibrationSaver(self.calibration_save_file,
+                                      snap['load_cells']['revision'], self.get_logger())
         info = self.run_info(snap)
         self.pubs['run_info'].publish(json_string(self.ros_types, info))
         if self.record_dir:
@@ -457,6 +478,8 @@ class BalanceSuite(Node):
             'faults': dict(spec.faults) if spec else {},
             'model': {p: dataclasses.asdict(sup['config'].params(p)) for p in PLANES},
             'calibration': snap['calibration'],
+            'load_cell_calibration': snap['load_cells']['record'].as_dict()
+            | {'revision': snap['load_cells']['revision'], 'file': self.calibration_file},
             'bridge': {'source': cfg.source, 'command_timeout_s': snap['command_timeout_s'],
                        # as opened: 'virtual/<private channel>' with the mock
                        'buses': list(snap['bus_labels'].values())},
@@ -598,6 +621,23 @@ class BalanceSuite(Node):
                 self._estimator_config = config
         return refuse(reason) if reason else accept()
 
+    def _calibrate_scale(self) -> str | None:
+        args, reason = stance_request(self.bridge_node)
+        return self.ask('calibrate_scale', args) if args is not None else reason
+
+    def _on_calibration(self, snap: dict[str, Any]) -> None:
+        """A new calibration in the cycle: write it, publish (and bag) run_info again."""
+        lc = snap['load_cells']
+        if self.saver is None or lc['revision'] == self.saver.revision:
+            return
+        self.saver.update(lc['revision'], lc['record'])
+        self.get_logger().info(f"load-cell calibration: {lc['status'] or lc['record'].method}")
+        info = self.run_info(snap)
+        self.pubs['run_info'].publish(json_string(self.ros_types, info))
+        if self.bag is not None:
+            self._bag_queue.append(('run_info', json_string(self.bag_types, info),
+                                    stamp_ns_of(time.monotonic())))
+
     def _watch_buses(self, snap: dict[str, Any]) -> None:
         d = snap['bridge']
         self.bus_watch.update(d.buses_up, d.last_error)
@@ -610,6 +650,7 @@ class BalanceSuite(Node):
         statuses = self._statuses(snap)
         if not isinstance(snap, str):
             self._watch_buses(snap)
+            self._on_calibration(snap)
         self.diagnostics.publish(now, statuses)
         if self.bag is not None:  # the reader thread owns the bag: hand it over
             self._bag_queue.append(('/diagnostics', diagnostic_array(self.bag_types, now,
@@ -642,8 +683,11 @@ class BalanceSuite(Node):
             return out
         bridge = SimpleNamespace(diagnostics=lambda: snap['bridge'], config=self.bridge_config)
         sup = snap['supervisor']
+        lc = snap['load_cells']
         out += [bridge_status(f'{self.bridge_node.get_fully_qualified_name()}: bridge',
-                              bridge, snap['out']),
+                              bridge, snap['out'], calibration_values(
+                                  lc['record'], lc['revision'], lc['status'], lc['stances'],
+                                  self.saver)),
                 estimate_status(f'{self.cop_node.get_fully_qualified_name()}: cop', snap['est']),
                 supervisor_status(f'{self.balance_node.get_fully_qualified_name()}: balance',
                                   SimpleNamespace(**sup), snap['cmd'])]

@@ -37,7 +37,15 @@ from balance_controller.nodes.common import (
 from balance_controller.supervisor.handover import controller_faults
 from hardware_bridge.bridge import BridgeConfig, BridgeCore, BridgeOutputs, load_bridge_config
 from hardware_bridge.bridge.shutdown import shutdown_cycles
+from hardware_bridge.calibration.scale import cell_positions_in_base_m
 from hardware_bridge.mock import load_mock_config
+from hardware_bridge.nodes.calibration import (
+    CalibrationSaver,
+    calibration_values,
+    declare_calibration,
+    load_calibration,
+    stance_request,
+)
 from hardware_bridge.nodes.command_guard import CommandGuard, normalise_node_name
 from hardware_bridge.nodes.rig import Rig, with_bus_override
 
@@ -170,6 +178,47 @@ def reset_faults(gate: CoreGate, bridge: BridgeCore, response: Any) -> Any:
     return response
 
 
+def calibrate_scale(node: Node, gate: CoreGate, bridge: BridgeCore, response: Any) -> Any:
+    """Serve ~/calibrate_scale: start a still stance of the known-weight calibration.
+
+    The mass and the stance's CoP are the node's `calibration.*` parameters; the cells'
+    positions in base_footprint are the bridge file's in their soles, the soles at
+    +/-`calibration.sole_y_m`.
+    """
+    args, reason = stance_request(node)
+    if args is None:
+        response.success, response.message = False, reason
+        return response
+    lc = bridge.config.load_cells
+    sole_y = float(node.get_parameter('calibration.sole_y_m').value)
+    positions = cell_positions_in_base_m(bridge.config.cell_names, lc.x_in_sole_m,
+                                         lc.y_in_sole_m, (0.0, sole_y), (0.0, -sole_y))
+
+    def start() -> str:
+        bridge.start_scale_stance(args['mass_kg'], positions, args['cop_in_base_m'],
+                                  args['n_samples'])
+        return ('stance started: keep the robot still; the outcome is on /diagnostics '
+                '(calibration_status) and in the log')
+
+    try:
+        response.message = gate.call(start)
+        response.success = True
+    except (RuntimeError, ValueError, TimeoutError) as exc:
+        response.success = False
+        response.message = str(exc)
+    return response
+
+
+def clear_stances(gate: CoreGate, bridge: BridgeCore, response: Any) -> Any:
+    """Serve ~/clear_calibration_stances: forget the stances kept for the next solve."""
+    try:
+        n = gate.call(bridge.clear_stances)
+        response.success, response.message = True, f'{n} stance(s) cleared'
+    except TimeoutError as exc:
+        response.success, response.message = False, str(exc)
+    return response
+
+
 def tare(gate: CoreGate, bridge: BridgeCore, response: Any) -> Any:
     """Serve ~/tare: start a tare in the cycle thread; the refusal reason on failure."""
     def start() -> str:
@@ -234,8 +283,15 @@ class HardwareBridgeNode(Node):
         if timeout > 0:
             config = dataclasses.replace(config, command_timeout_s=timeout)
         mock_config = load_mock_config(self.mock_config_file) if self.mock_enabled else None
+        cal = declare_calibration(self)
+        # (a missing or malformed file stops here, the reason naming it; nothing is written)
+        loaded = load_calibration(cal['file'], config.cell_names)
         self.rig = Rig(config, mock_config)
         self.bridge = self.rig.bridge
+        if loaded is not None:
+            self.bridge.set_calibration(loaded)
+        self.saver = CalibrationSaver(cal['save_file'] or cal['file'],
+                                      self.bridge.calibration_revision, self.get_logger())
         self.period_s = 1.0 / config.loop_rate_hz
         self.gate = CoreGate()
         self.publisher = BridgePublisher(self)
@@ -263,6 +319,10 @@ class HardwareBridgeNode(Node):
                                                                       res))
         self.create_service(Trigger, '~/reset', lambda _req, res: reset_faults(
             self.gate, self.bridge, res))
+        self.create_service(Trigger, '~/calibrate_scale', lambda _req, res: calibrate_scale(
+            self, self.gate, self.bridge, res))
+        self.create_service(Trigger, '~/clear_calibration_stances', lambda _req, res: (
+            clear_stances(self.gate, self.bridge, res)))
         self.create_timer(1.0, self._publish_diagnostics)
         self.bus_watch = BusWatch(self.get_logger(), self.rig.bus_labels())
         self.loop = DeadlineLoop(self._cycle, self.period_s, name='bridge-cycle',
@@ -383,10 +443,24 @@ class HardwareBridgeNode(Node):
     def _check_command_sources(self) -> None:
         self.guard.vet()
 
+    def _calibration_values(self) -> tuple[tuple[str, Any], ...]:
+        """The calibration in use (read in the cycle thread); a new one is saved."""
+        b = self.bridge
+        try:
+            rev, record, status, stances = self.gate.call(lambda: (
+                b.calibration_revision, b.calibration_record, b.scale_status, b.scale_stances))
+        except TimeoutError:
+            return ()
+        if self.saver.revision != rev:
+            self.get_logger().info(f'load-cell calibration: {status or record.method}')
+        self.saver.update(rev, record)
+        return calibration_values(record, rev, status, stances, self.saver)
+
     def _publish_diagnostics(self) -> None:
         self._check_command_sources()
         watch_buses(self.gate, self.bridge, self.bus_watch)
-        extra = (*loop_values(self.loop), ('publish_errors', self.publish_errors),
+        extra = (*loop_values(self.loop), *self._calibration_values(),
+                 ('publish_errors', self.publish_errors),
                  ('last_publish_error', self.last_publish_error),
                  ('commands_received', self.commands_received),
                  ('commands_blocked', self.commands_blocked),

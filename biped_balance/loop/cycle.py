@@ -255,9 +255,13 @@ class ControlCycle:
         """Start a known-weight stance of the scale calibration (`BridgeCore.start_scale_stance`).
 
         The cells' positions in base_footprint are the estimator's (its soles and cells).
-        None = started (the outcome is in `bridge.scale_status` once the samples are in),
-        else the bridge's refusal.
+        Refused while the supervisor holds or balances (the torque is on, or comes on with
+        its next command). None = started (the outcome is in `bridge.scale_status` once
+        the samples are in), else the refusal's reason.
         """
+        running = self._torque_refusal('scale calibration')
+        if running:
+            return running
         est = self.estimator.config
         lc = self.bridge.config.load_cells
         try:
@@ -270,12 +274,23 @@ class ControlCycle:
         return None
 
     def set_calibration(self, record: LoadCellCalibrationRecord) -> str | None:
-        """Use a stored load-cell calibration; None = accepted, else the bridge's refusal."""
+        """Use a stored load-cell calibration; None = accepted, else the refusal's reason."""
+        running = self._torque_refusal('calibration')
+        if running:
+            return running
         try:
             self.bridge.set_calibration(record)
         except (RuntimeError, ValueError) as exc:
             return str(exc)
         return None
+
+    def _torque_refusal(self, what: str) -> str:
+        """Why a calibration must wait: the supervisor commands torque ('' if it does not)."""
+        state = str(self.supervisor.state)
+        if state in ('hold', 'balance'):
+            return (f'{what} refused: the torque is enabled (the balance controller is in '
+                    f'{state}: ~/stop, then ~/reset to INIT with auto_start false)')
+        return ''
 
     def set_gains(self, plane: str, **gains: object) -> str | None:
         """Change a plane's gains (`BalanceSupervisor.set_gains`); None = accepted."""

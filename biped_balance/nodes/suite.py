@@ -83,7 +83,7 @@ from balance_controller.nodes.cop_estimator_node import (
 )
 from balance_controller.supervisor import PLANES
 from biped_balance.lockstep.runner import package_version
-from biped_balance.lockstep.scenarios import RunSpec, builtin_scenario
+from biped_balance.lockstep.scenarios import RunSpec, load_scenario
 from biped_balance.loop import core_defaults, load_bridge, suite_spec
 from biped_balance.loop.process import (
     STOP_REASON,
@@ -214,6 +214,9 @@ class BalanceSuite(Node):
         self.scenario = declare(self, 'scenario', 'pilot-slope', 'with mock: the lockstep '
                                 'scenario (pilot-slope, gc-vs-nogc, frontal-slope, push, ...; '
                                 'its first run)', read_only=True)
+        self.scenario_file = declare(self, 'scenario_file', '', "with mock: a scenario YAML "
+                                     "overriding the scenario's runs (the lockstep CLI's "
+                                     "--scenario-file format; '' = none)", read_only=True)
         self.record_dir = declare(self, 'record_dir', '', "record an MCAP bag in a new "
                                   "directory under this one ('' = off)", read_only=True)
         self.mock_after_write = declare(
@@ -246,7 +249,7 @@ class BalanceSuite(Node):
         self.balance_node = Node('balance', context=ctx,
                                  parameter_overrides=node_overrides.get('balance'))
         if run_spec is None and self.mock_enabled:
-            run_spec = builtin_scenario(self.scenario).runs[0]
+            run_spec = load_scenario(self.scenario, self.scenario_file or None).runs[0]
         self.run_spec = run_spec
         self.mock_node = Node('mock_hardware', context=ctx) if run_spec is not None else None
 
@@ -479,7 +482,8 @@ class BalanceSuite(Node):
             'model': {p: dataclasses.asdict(sup['config'].params(p)) for p in PLANES},
             'calibration': snap['calibration'],
             'load_cell_calibration': snap['load_cells']['record'].as_dict()
-            | {'revision': snap['load_cells']['revision'], 'file': self.calibration_file},
+            | {'revision': snap['load_cells']['revision'], 'file': self.calibration_file,
+               'save_file': self.calibration_save_file},
             'bridge': {'source': cfg.source, 'command_timeout_s': snap['command_timeout_s'],
                        # as opened: 'virtual/<private channel>' with the mock
                        'buses': list(snap['bus_labels'].values())},

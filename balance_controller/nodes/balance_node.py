@@ -95,6 +95,13 @@ SUPERVISOR_PARAMETERS: Final[dict[str, tuple[str, str, float | None, float | Non
     'fall_angle_limit_rad': ('|ankle angle| beyond this -> FAULT', 'rad', 0.01, 1.5),
     'unstable_gains': ("'refuse' or 'warn' gains whose linearised loop is unstable", '',
                        None, None),
+    'gravity_model': ("M g L of the compensation: 'model' (the model parameters') or "
+                      "'identified' (estimated in HOLD; needs hold_excitation_rad)", '', None,
+                      None),
+    'hold_excitation_rad': ('amplitude of the sine on the ankle PD setpoint in HOLD (two '
+                            'periods; 0 = none)', 'rad', 0.0, 0.1),
+    'identification_max_relative_ci': ('an identified M g L is used when its 95 % '
+                                       'half-width is at most this fraction', '', 1e-4, 1.0),
 }
 
 

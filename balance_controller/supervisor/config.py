@@ -37,6 +37,9 @@ DEFAULT_PLANT_DAMPING_NMS_PER_RAD: Final[float] = 0.3
 PAPER_PILOT_LAW: Final[BalanceLaw] = BalanceLaw(kind=LawKind.GC_COP, kd=0.001, kp=20.0,
                                                 kf=90.0)
 
+#: What `gravity_model` accepts.
+GRAVITY_MODELS: Final[tuple[str, str]] = ('model', 'identified')
+
 #: What `unstable_gains` accepts.
 UNSTABLE_GAIN_POLICIES: Final[tuple[str, str]] = ('refuse', 'warn')
 
@@ -101,6 +104,15 @@ class SupervisorConfig:
             the sampling (|lambda| `control_period_s` > `gains.MAX_MODE_TIMES_PERIOD`).
         control_period_s: the loop's nominal period, s (the sampling check of the gains;
             the integral always uses the measured dt).
+        gravity_model: the M g L of the gravity compensation: 'model' (default: the model
+            parameters') or 'identified' (each plane's estimate from the hold, when it is
+            identified within `identification_max_relative_ci`; else the model's, the
+            reason in `BalanceSupervisor.identification`).
+        hold_excitation_rad: amplitude of a sine added to the ankle PD setpoint in HOLD
+            (two periods over `hold_duration_s`, both planes), which the identification
+            needs (0, default: none; the hold as the paper's).
+        identification_max_relative_ci: the 95 % half-width of an identified M g L must be
+            at most this fraction of it.
     """
 
     sagittal_law: BalanceLaw
@@ -130,6 +142,9 @@ class SupervisorConfig:
     plant_damping_nms_per_rad: float = DEFAULT_PLANT_DAMPING_NMS_PER_RAD
     unstable_gains: str = 'refuse'
     control_period_s: float = 0.001
+    gravity_model: str = 'model'
+    hold_excitation_rad: float = 0.0
+    identification_max_relative_ci: float = 0.05
 
     def __post_init__(self) -> None:
         """Validate every field; raise ValueError naming the first bad one."""
@@ -183,6 +198,21 @@ class SupervisorConfig:
         s(self, 'torque_limit_nm', limits)
         if self.integral_limit is not None:
             s(self, 'integral_limit', check_positive('integral_limit', self.integral_limit))
+        if self.gravity_model not in GRAVITY_MODELS:
+            msg = (f'gravity_model must be one of {", ".join(GRAVITY_MODELS)}, '
+                   f'got {self.gravity_model!r}')
+            raise ValueError(msg)
+        exc = check_non_negative('hold_excitation_rad', self.hold_excitation_rad)
+        if exc > 0.1:
+            msg = f'hold_excitation_rad must be <= 0.1 rad, got {exc}'
+            raise ValueError(msg)
+        s(self, 'hold_excitation_rad', exc)
+        ci = check_positive('identification_max_relative_ci',
+                            self.identification_max_relative_ci)
+        if ci > 1.0:
+            msg = f'identification_max_relative_ci must be <= 1, got {ci}'
+            raise ValueError(msg)
+        s(self, 'identification_max_relative_ci', ci)
         if self.unstable_gains not in UNSTABLE_GAIN_POLICIES:
             msg = (f'unstable_gains must be one of {", ".join(UNSTABLE_GAIN_POLICIES)}, '
                    f'got {self.unstable_gains!r}')

@@ -11,6 +11,7 @@ from balance_controller.control_law.controller import BalanceController
 from balance_controller.control_law.kernels import law_torque
 from balance_controller.control_law.laws import BalanceLaw, law_coefficients
 from balance_controller.fast_init import positional_maker
+from balance_controller.identification import HoldEstimate, HoldIdentifier
 from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES, PLANE_SIGN
 from balance_controller.supervisor.config import (
     PLANES,
@@ -80,6 +81,10 @@ class BalanceSupervisor:
             `theta_d_rad`).
         gain_warnings: plane -> why its gains were accepted although their linearised loop
             is unstable (only with `unstable_gains='warn'`).
+        identification: plane -> the M g L estimate of the last hold (empty before the
+            first HOLD -> BALANCE; `balance_controller.identification`).
+        identified_gravity_moment_nm: plane -> the identified M g L the compensation uses
+            (`gravity_model='identified'` and identified within the bound; else absent).
     """
 
     def __init__(self, config: SupervisorConfig,
@@ -100,6 +105,10 @@ class BalanceSupervisor:
         self.laws: dict[str, BalanceLaw] = {'sagittal': config.sagittal_law,
                                             'frontal': config.frontal_law}
         self.gain_warnings: dict[str, str] = {}
+        self.identification: dict[str, HoldEstimate] = {}
+        self.identified_gravity_moment_nm: dict[str, float] = {}
+        self._ident = {p: HoldIdentifier(max_relative_ci=config.identification_max_relative_ci)
+                       for p in PLANES}
         if config.unstable_gains == 'warn':
             for plane in PLANES:
                 reason = config.stability_refusal(plane, self.laws[plane])
@@ -408,6 +417,8 @@ class BalanceSupervisor:
                 return self._zero(stamp, 'waiting: start() not called', dt, th_s, th_f)
             self._posture = tuple(q)
             self._hold_start = now_s
+            for ident in self._ident.values():
+                ident.reset()
             self._enter(now_s, _HOLD, '')
             state = _HOLD
         q0 = self._posture
@@ -422,14 +433,30 @@ class BalanceSupervisor:
         if state is _HOLD:
             kp = cfg.hold_kp_nm_per_rad
             kd = cfg.hold_kd_nms_per_rad
+            amp = cfg.hold_excitation_rad
+            if amp:  # the identification's excitation: a sine on the setpoint
+                held = now_s - self._hold_start
+                x = amp * math.sin(4.0 * math.pi * held / cfg.hold_duration_s)
+                ref = list(q0)
+                for j, sign in ((_LP, _SIGN_S), (_RP, _SIGN_S), (_LR, _SIGN_F),
+                                (_RR, _SIGN_F)):
+                    ref[j] = q0[j] + sign * x
+            else:
+                ref = q0
             for j in _ANKLES:
-                e = kp * (q0[j] - q[j]) - kd * w[j]
+                e = kp * (ref[j] - q[j]) - kd * w[j]
                 eff[j] = e if -lim[j] <= e <= lim[j] else math.copysign(lim[j], e)
             tau_s = _SIGN_S * (eff[_LP] + eff[_RP])
             tau_f = _SIGN_F * (eff[_LR] + eff[_RR])
+            force = cop.total_force_z_n if cop_ok else _NAN
+            self._ident['sagittal'].add(stamp, th_s, om_s, tau_s, cop_x if cop_ok else _NAN,
+                                        force, amp)
+            self._ident['frontal'].add(stamp, th_f, om_f, tau_f, cop_y if cop_ok else _NAN,
+                                       force, amp)
             if now_s - self._hold_start < cfg.hold_duration_s:
                 return self._command(stamp, eff, _HOLD, tau_s, tau_f, dt, th_s, th_f)
             # HOLD -> BALANCE: the law takes over from this sample, integral 0.
+            self._identify()
             for ctrl, th, om, tau in ((sag, th_s, om_s, tau_s), (front, th_f, om_f, tau_f)):
                 ctrl.reset(0.0)
                 if cfg.bumpless:
@@ -511,8 +538,21 @@ class BalanceSupervisor:
             ctrl.reset(z)
         # K_p = K_f = 0: nothing can absorb the step (documented).
 
+    def _identify(self) -> None:
+        """The hold's estimates; with `gravity_model='identified'`, the laws' new M g L."""
+        self.identification = {p: self._ident[p].estimate() for p in PLANES}
+        if self.config.gravity_model != 'identified':
+            return
+        self.identified_gravity_moment_nm = {
+            p: e.gravity_moment_nm for p, e in self.identification.items() if e.identified}
+        for plane in PLANES:
+            self._ctrl[plane].law = self._effective_law(plane, self.laws[plane])
+
     def _effective_law(self, plane: str, law: BalanceLaw) -> BalanceLaw:
         """The law the controller runs: the joint limits and anti-windup applied."""
+        if law.gravity_moment_nm is None and plane in self.identified_gravity_moment_nm:
+            law = dataclasses.replace(
+                law, gravity_moment_nm=self.identified_gravity_moment_nm[plane])
         left, right = (_LP, _RP) if plane == 'sagittal' else (_LR, _RR)
         plane_limit = 2.0 * min(self._limits[left], self._limits[right])
         if law.torque_limit_nm is not None:

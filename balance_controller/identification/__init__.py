@@ -1,0 +1,5 @@
+"""Identification of the robot's gravity load from what the balance loop measures."""
+
+from balance_controller.identification.hold import HoldEstimate, HoldIdentifier
+
+__all__ = ['HoldEstimate', 'HoldIdentifier']

@@ -1,0 +1,238 @@
+"""M g L and the offsets of one plane from the PD hold: least squares with a confidence interval.
+
+During the hold the body is held by the ankle PD. One plane's rigid-body balance about the
+ankle, integrated over a window [t0, t1] of the samples (no acceleration needed):
+
+    I (w1 - w0) = int tau dt + G int sin(theta) dt - c (t1 - t0) - b (theta1 - theta0)
+                  - F_c int tanh(w / w_s) dt
+
+with tau the commanded ankle torque of the plane, G = M g L, c the torque that holds the
+body at theta = 0 (a CoM not over the ankle, or the unknown ground slope: the gravity
+moment is G sin(theta + alpha) ~ G sin(theta) + G alpha), b the drives' viscous damping,
+F_c their Coulomb friction. Rearranged as
+``int tau dt = I dw - G int sin dt + c T + b dtheta + F_c int tanh(w / w_s) dt``, linear in
+(I, G, c, b, F_c):
+one row per window, solved by least squares. The 95 % confidence half-widths come from the
+residual variance and (X^T X)^-1, the windows taken as independent (their noise is not
+quite: the figures are a guide, not a guarantee).
+
+The CoP offset: in the still foot the ankle torque goes to the ground,
+``F_z (p - p0) = k tau`` (k = +-1 by the plane's sign convention), so the CoP of each window
+regressed on tau / F_z gives p0 (where the CoP sits with no ankle torque) and k.
+
+What the hold can tell. With theta constant, sin(theta) is a constant column, and G cannot
+be told from c (the torque holding a leaning body is the same for a heavy body at a small
+lean as for a light one at a larger lean). And the hold is a closed loop: without a change
+of the PD's setpoint its torque is ``kp (theta0 - theta) - kd w``, a function of theta
+alone, so any motion (noise, a slow sag) is fitted as well by the PD's own stiffness as by
+the plant's G; least squares then returns about the PD stiffness with a small, meaningless
+interval (measured on the mock: 20.3 N m/rad for a G of 5.3 N m). The estimate needs a
+setpoint excitation (the supervisor's `hold_excitation_rad`); without one it is reported
+as not identified, whatever its interval.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+#: The rate scale of the Coulomb friction column, tanh(w / this), rad/s.
+COULOMB_SMOOTHING_RADPS = 0.02
+#: 95 % two-sided normal quantile.
+Z95 = 1.959963984540054
+
+
+@dataclass(frozen=True)
+class HoldEstimate:
+    """The estimate of one plane.
+
+    Attributes:
+        gravity_moment_nm: G = M g L, N m.
+        gravity_moment_ci_nm: its 95 % half-width, N m.
+        offset_torque_nm: c, N m (the torque holding the body at theta = 0).
+        offset_torque_ci_nm: its 95 % half-width.
+        inertia_kgm2: I about the ankle, kg m^2.
+        damping_nms_per_rad: b, N m s/rad.
+        cop_offset_m: p0, the CoP with no ankle torque, m (nan without load).
+        cop_offset_ci_m: its 95 % half-width, m.
+        cop_torque_sign: k of the CoP regression (about +-1 when the torque and the CoP agree).
+        windows: windows used.
+        theta_span_rad: max - min of theta over the hold (the excitation).
+        residual_rms_nms: RMS residual of the momentum rows, N m s.
+        reason: '' when G is identified within the bound, else why not.
+    """
+
+    gravity_moment_nm: float
+    gravity_moment_ci_nm: float
+    offset_torque_nm: float
+    offset_torque_ci_nm: float
+    inertia_kgm2: float
+    damping_nms_per_rad: float
+    cop_offset_m: float
+    cop_offset_ci_m: float
+    cop_torque_sign: float
+    windows: int
+    theta_span_rad: float
+    residual_rms_nms: float
+    reason: str
+
+    @property
+    def identified(self) -> bool:
+        """True when G is identified within the bound."""
+        return not self.reason
+
+    def as_dict(self) -> dict[str, float | int | str]:
+        """Plain data (diagnostics, run_info)."""
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+class HoldIdentifier:
+    """Collects one plane's samples during the hold; `estimate()` solves.
+
+    `add` appends a sample (at most `max_samples` kept: the hold's first ones). `estimate`
+    works on the whole hold, afterwards: the rate is the centred difference of the angle
+    (no filter lag, which would bias the momentum rows), the rows are windows of
+    `window_s`.
+
+    Args:
+        window_s: length of one window, s.
+        max_relative_ci: G is identified when its 95 % half-width is at most this fraction.
+        min_windows: fewer windows give no estimate.
+        max_samples: samples kept.
+        rate_span: samples on each side of the centred difference of the angle.
+    """
+
+    def __init__(self, window_s: float = 0.02, max_relative_ci: float = 0.05,
+                 min_windows: int = 10, max_samples: int = 60000, rate_span: int = 5) -> None:
+        if not (math.isfinite(window_s) and window_s > 0.0):
+            msg = f'window_s must be > 0, got {window_s!r}'
+            raise ValueError(msg)
+        if not (math.isfinite(max_relative_ci) and max_relative_ci > 0.0):
+            msg = f'max_relative_ci must be > 0, got {max_relative_ci!r}'
+            raise ValueError(msg)
+        self.window_s = float(window_s)
+        self.max_relative_ci = float(max_relative_ci)
+        self.min_windows = int(min_windows)
+        self.max_samples = int(max_samples)
+        self.rate_span = int(rate_span)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every sample."""
+        self._samples: list[tuple[float, float, float, float, float]] = []
+        self._excitation = 0.0
+
+    def add(self, t_s: float, theta_rad: float, omega_radps: float, torque_nm: float,
+            cop_m: float = math.nan, force_z_n: float = math.nan,
+            excitation_rad: float = 0.0) -> None:
+        """One sample of the hold (a non-finite angle, torque or time is skipped).
+
+        Args:
+            t_s: the sample's time, s.
+            theta_rad: the plane angle.
+            omega_radps: its rate (filtered; not used: see the class docstring).
+            torque_nm: the plane torque commanded.
+            cop_m: the CoP along the plane, m (nan: none).
+            force_z_n: the total vertical force, N.
+            excitation_rad: the amplitude of the setpoint excitation (0: none).
+        """
+        del omega_radps
+        if excitation_rad > self._excitation:
+            self._excitation = excitation_rad
+        if (len(self._samples) < self.max_samples and math.isfinite(t_s)
+                and math.isfinite(theta_rad) and math.isfinite(torque_nm)):
+            self._samples.append((t_s, theta_rad, torque_nm, cop_m, force_z_n))
+
+    @property
+    def samples(self) -> int:
+        """Samples collected."""
+        return len(self._samples)
+
+    def estimate(self) -> HoldEstimate:
+        """Solve the hold so far (never raises: `reason` says what is missing)."""
+        nan = math.nan
+        a = np.asarray(self._samples, dtype=float).reshape(-1, 5)
+        spanned = float(a[:, 1].max() - a[:, 1].min()) if len(a) else 0.0
+        rows, cop_rows = self._windows(a)
+        n = len(rows)
+        if n < self.min_windows:
+            return HoldEstimate(nan, nan, nan, nan, nan, nan, nan, nan, nan, n, spanned, nan,
+                                f'{n} windows of {self.window_s * 1e3:g} ms (at least '
+                                f'{self.min_windows} needed): the hold is too short')
+        x, y = rows[:, :5], rows[:, 5]
+        g, ci, rms = _least_squares(x, y)
+        p0 = p0_ci = k = nan
+        if len(cop_rows) >= 3:
+            xc = np.column_stack([np.ones(len(cop_rows)), cop_rows[:, 0]])
+            pc, pci, _ = _least_squares(xc, cop_rows[:, 1])
+            p0, p0_ci, k = float(pc[0]), float(pci[0]), float(pc[1])
+        big = float(g[1])
+        half = float(ci[1])
+        reason = ''
+        if not self._excitation:
+            reason = (f'not identifiable without a setpoint excitation (hold_excitation_rad '
+                      f'0): the PD hold\'s torque is a function of theta alone, the fit '
+                      f'({big:.4g} N m) is the PD stiffness rather than G (theta spanned '
+                      f'{spanned:.3g} rad)')
+        elif not (math.isfinite(big) and math.isfinite(half)):
+            reason = (f'G not identifiable: theta spanned {spanned:.3g} rad over the hold '
+                      '(one still posture: G and the offset torque are the same column)')
+        elif big <= 0.0 or half > self.max_relative_ci * abs(big):
+            rel = half / abs(big) if big else math.inf
+            reason = (f'G = {big:.4g} +/- {half:.3g} N m (95 %, {rel:.1%} > '
+                      f'{self.max_relative_ci:.0%}): the excitation is too weak (theta spanned '
+                      f'{spanned:.3g} rad over the hold)')
+        return HoldEstimate(big, half, float(g[2]), float(ci[2]), float(g[0]), float(g[3]),
+                            p0, p0_ci, k, n, spanned, rms, reason)
+
+    def _windows(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Momentum rows (dw, -int sin, T, dtheta, int sgn w | int tau), CoP rows (tau/F_z | p)."""
+        h = self.rate_span
+        if len(a) < 2 * h + 3:
+            return np.zeros((0, 6)), np.zeros((0, 2))
+        t, th, tau, cop, fz = a.T
+        w = np.full(len(a), np.nan)
+        w[h:-h] = (th[2 * h:] - th[:-2 * h]) / (t[2 * h:] - t[:-2 * h])
+        s = np.sin(th)
+        dt = np.diff(t)
+        int_tau = np.concatenate([[0.0], np.cumsum(0.5 * (tau[1:] + tau[:-1]) * dt)])
+        int_sin = np.concatenate([[0.0], np.cumsum(0.5 * (s[1:] + s[:-1]) * dt)])
+        sgn = np.tanh(np.nan_to_num(w) / COULOMB_SMOOTHING_RADPS)
+        int_sgn = np.concatenate([[0.0], np.cumsum(0.5 * (sgn[1:] + sgn[:-1]) * dt)])
+        rows = []
+        cop_rows = []
+        i = h
+        last = len(a) - h - 1
+        while i < last:
+            j = int(np.searchsorted(t, t[i] + self.window_s - 1e-9))
+            if j > last:
+                break
+            if np.all((dt[i:j] > 0.0) & (dt[i:j] < 0.1)):
+                rows.append((w[j] - w[i], -(int_sin[j] - int_sin[i]), t[j] - t[i],
+                             th[j] - th[i], int_sgn[j] - int_sgn[i],
+                             int_tau[j] - int_tau[i]))
+                ok = np.isfinite(cop[i:j]) & np.isfinite(fz[i:j]) & (fz[i:j] > 1.0)
+                if ok.any():
+                    cop_rows.append((float(np.mean(tau[i:j][ok] / fz[i:j][ok])),
+                                     float(np.mean(cop[i:j][ok]))))
+            i = j
+        return np.asarray(rows).reshape(-1, 6), np.asarray(cop_rows).reshape(-1, 2)
+
+
+def _least_squares(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Solution, 95 % half-widths (nan where not identifiable) and RMS residual."""
+    n, m = x.shape
+    norms = np.linalg.norm(x, axis=0)
+    norms[norms == 0.0] = 1.0
+    xs = x / norms
+    sol, _res, rank, sv = np.linalg.lstsq(xs, y, rcond=None)
+    resid = y - xs @ sol
+    rms = float(np.sqrt(np.mean(resid ** 2)))
+    sol = sol / norms
+    if rank < m or n <= m or sv[-1] <= 1e-9 * sv[0]:
+        return sol, np.full(m, math.nan), rms
+    sigma2 = float(resid @ resid) / (n - m)
+    cov = sigma2 * np.linalg.inv(xs.T @ xs)
+    return sol, Z95 * np.sqrt(np.diag(cov)) / norms, rms

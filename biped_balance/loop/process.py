@@ -292,7 +292,11 @@ class SuiteCycle:
             'cmd': last.cmd if last is not None else None,
             'supervisor': {'state': sup.state, 'fault_reason': sup.fault_reason,
                            'laws': dict(sup.laws), 'gain_warnings': dict(sup.gain_warnings),
-                           'config': sup.config, 'transitions': len(sup.transitions)},
+                           'config': sup.config, 'transitions': len(sup.transitions),
+                           'identification': {p: e.as_dict()
+                                              for p, e in sup.identification.items()},
+                           'identified_gravity_moment_nm': dict(
+                               sup.identified_gravity_moment_nm)},
             'estimator_config': c.estimator.config,
             'mock': None if mock is None else {
                 'time_s': mock.time_s, 'stats': mock.stats,

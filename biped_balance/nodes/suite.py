@@ -268,6 +268,7 @@ class BalanceSuite(Node):
         # (a missing or malformed file stops here, the reason naming it; nothing is written)
         loaded = load_calibration(self.calibration_file, self.bridge_config.cell_names)
         self.saver: CalibrationSaver | None = None
+        self._identification_seen: dict[str, Any] = {}
         defaults = core_defaults(self.bridge_config, run_spec)
         self.cycle_spec = suite_spec(
             bridge_params, run_spec,
@@ -481,6 +482,11 @@ class BalanceSuite(Node):
             'faults': dict(spec.faults) if spec else {},
             'model': {p: dataclasses.asdict(sup['config'].params(p)) for p in PLANES},
             'calibration': snap['calibration'],
+            'identification': {
+                'gravity_model': sup['config'].gravity_model,
+                'hold_excitation_rad': sup['config'].hold_excitation_rad,
+                'planes': sup['identification'],
+                'gravity_moment_nm_used': sup['identified_gravity_moment_nm']},
             'load_cell_calibration': snap['load_cells']['record'].as_dict()
             | {'revision': snap['load_cells']['revision'], 'file': self.calibration_file,
                'save_file': self.calibration_save_file},
@@ -632,10 +638,22 @@ class BalanceSuite(Node):
     def _on_calibration(self, snap: dict[str, Any]) -> None:
         """A new calibration in the cycle: write it, publish (and bag) run_info again."""
         lc = snap['load_cells']
-        if self.saver is None or lc['revision'] == self.saver.revision:
+        ident = snap['supervisor']['identification']
+        new_ident = bool(ident) and ident != self._identification_seen
+        if self.saver is None or (lc['revision'] == self.saver.revision and not new_ident):
             return
-        self.saver.update(lc['revision'], lc['record'])
-        self.get_logger().info(f"load-cell calibration: {lc['status'] or lc['record'].method}")
+        if new_ident:
+            self._identification_seen = ident
+            for plane, e in ident.items():
+                self.get_logger().info(
+                    f"identified in HOLD, {plane}: M g L {e['gravity_moment_nm']:.4g} +/- "
+                    f"{e['gravity_moment_ci_nm']:.3g} N m, CoP offset "
+                    f"{e['cop_offset_m'] * 1e3:.3g} mm" + (f" ({e['reason']})"
+                                                          if e['reason'] else ''))
+        if lc['revision'] != self.saver.revision:
+            self.saver.update(lc['revision'], lc['record'])
+            self.get_logger().info(
+                f"load-cell calibration: {lc['status'] or lc['record'].method}")
         info = self.run_info(snap)
         self.pubs['run_info'].publish(json_string(self.ros_types, info))
         if self.bag is not None:
@@ -695,6 +713,19 @@ class BalanceSuite(Node):
                 estimate_status(f'{self.cop_node.get_fully_qualified_name()}: cop', snap['est']),
                 supervisor_status(f'{self.balance_node.get_fully_qualified_name()}: balance',
                                   SimpleNamespace(**sup), snap['cmd'])]
+        ident = sup['identification']
+        if ident:
+            vals: list[tuple[str, Any]] = [('gravity_model', sup['config'].gravity_model)]
+            for plane, e in ident.items():
+                vals += [(f'{plane}_{k}', v) for k, v in e.items()]
+            vals += [(f'{p}_gravity_moment_nm_used', g)
+                     for p, g in sup['identified_gravity_moment_nm'].items()]
+            unidentified = [f"{p}: {e['reason']}" for p, e in ident.items() if e['reason']]
+            out.append(DiagnosticData(
+                f'{self.balance_node.get_fully_qualified_name()}: identification',
+                level_of((), tuple(unidentified) if sup['config'].gravity_model == 'identified'
+                         else ()),
+                unidentified[0] if unidentified else 'identified', values=tuple(vals)))
         if snap['mock'] is not None and self.mock_node is not None:
             m = snap['mock']
             out.append(mock_status(f'{self.mock_node.get_fully_qualified_name()}: mock',

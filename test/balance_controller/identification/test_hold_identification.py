@@ -1,0 +1,117 @@
+"""M g L identified in HOLD on the mock (its true parameters perturbed), and its use."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from balance_controller.identification import HoldIdentifier
+from balance_controller.supervisor import PLANES
+from biped_balance.lockstep.scenarios import builtin_scenario
+from biped_balance.loop import build_cycle, lockstep_spec
+
+#: 'push' is flat ground and still until 5 s: the hold (2 s) sees no disturbance.
+FLAT = builtin_scenario('push').runs[0]
+
+
+def hold(mass_f: float = 1.0, height_f: float = 1.0, **supervisor):
+    """Run the hold and the first 0.1 s of BALANCE; the supervisor and the true M g L."""
+    robot = {'body_mass_kg': 3.62 * mass_f, 'com_height_m': 0.15 * height_f}
+    if height_f > 1.0:  # keep the body inertia above M L^2
+        robot |= {'body_inertia_sagittal_kgm2': 0.097 * height_f ** 2,
+                  'body_inertia_frontal_kgm2': 0.119 * height_f ** 2}
+    spec = lockstep_spec(FLAT)  # the supervisor's model: the nominal robot's
+    run = dataclasses.replace(FLAT, mock={'robot': robot}, duration_s=3.0)
+    spec = dataclasses.replace(spec, run=run, supervisor=dataclasses.replace(
+        spec.supervisor, unstable_gains='warn', **supervisor))
+    cycle, rig = build_cycle(spec)
+    cycle.open(0.0)
+    try:
+        for k in range(2100):
+            cycle.step(k * 0.001)
+    finally:
+        cycle.close()
+    truth = {p: rig.mock.physics.plane_params[p].gravity_moment_nm for p in PLANES}
+    return cycle.supervisor, truth
+
+
+def test_without_a_setpoint_excitation_the_hold_does_not_identify_g() -> None:
+    sup, truth = hold()
+    for plane in PLANES:
+        e = sup.identification[plane]
+        assert not e.identified
+        assert 'setpoint excitation' in e.reason
+        # still on flat ground, nothing to fit (0); sagging on a slope, the PD's stiffness
+        # (docs/identification.md): never G, and reported so
+        g = e.gravity_moment_nm
+        assert not math.isfinite(g) or abs(g / truth[plane] - 1.0) > 0.5
+
+
+@pytest.mark.parametrize(('mass_f', 'height_f'), [(1.2, 1.0), (0.8, 1.0), (1.0, 1.2),
+                                                  (1.0, 0.8)])
+def test_with_the_excitation_g_is_within_5_percent_of_the_perturbed_mock(
+        mass_f: float, height_f: float) -> None:
+    sup, truth = hold(mass_f, height_f, hold_excitation_rad=0.05)
+    for plane in PLANES:
+        e = sup.identification[plane]
+        err = e.gravity_moment_nm / truth[plane] - 1.0
+        assert abs(err) < 0.05, (plane, e)
+        assert e.identified, e.reason
+        assert abs(e.gravity_moment_nm - truth[plane]) < 1.5 * e.gravity_moment_ci_nm + 0.05
+        assert abs(e.cop_offset_m) < 2e-3  # flat ground, CoM over the ankle: no offset
+
+
+def test_gravity_model_identified_uses_the_estimate_and_model_keeps_the_model() -> None:
+    sup, truth = hold(1.2, 1.0, hold_excitation_rad=0.05, gravity_model='identified')
+    for plane in PLANES:
+        g = sup.identified_gravity_moment_nm[plane]
+        assert g == sup.identification[plane].gravity_moment_nm
+        assert sup._ctrl[plane].law.gravity_moment_nm == g
+        assert abs(g / truth[plane] - 1.0) < 0.05
+    sup, _ = hold(1.2, 1.0, hold_excitation_rad=0.05)  # gravity_model 'model' (default)
+    assert sup.identified_gravity_moment_nm == {}
+    assert all(sup._ctrl[p].law.gravity_moment_nm is None for p in PLANES)
+
+
+def test_identified_without_excitation_falls_back_to_the_model_with_the_reason() -> None:
+    sup, _ = hold(gravity_model='identified')
+    assert sup.identified_gravity_moment_nm == {}
+    assert all(sup._ctrl[p].law.gravity_moment_nm is None for p in PLANES)
+    assert all(not e.identified for e in sup.identification.values())
+
+
+def test_the_new_supervisor_options_are_validated() -> None:
+    spec = lockstep_spec(FLAT)
+    for kwargs, match in (({'gravity_model': 'guessed'}, 'gravity_model must be one of'),
+                          ({'hold_excitation_rad': 0.2}, 'hold_excitation_rad must be <= 0.1'),
+                          ({'hold_excitation_rad': -0.01}, 'hold_excitation_rad'),
+                          ({'identification_max_relative_ci': 0.0},
+                           'identification_max_relative_ci')):
+        with pytest.raises(ValueError, match=match):
+            dataclasses.replace(spec.supervisor, **kwargs)
+
+
+def test_the_identifier_on_a_synthetic_excited_plant() -> None:
+    """An exact plant with a known G: the estimate and its interval cover it."""
+    rng = np.random.default_rng(1)
+    g_true, inertia, b, c = 5.0, 0.1, 0.3, 0.02
+    ident = HoldIdentifier()
+    theta, omega, t = 0.0, 0.0, 0.0
+    for k in range(2000):
+        ref = 0.05 * math.sin(4 * math.pi * k / 2000)
+        tau = 20.0 * (ref - theta) - 0.4 * omega
+        acc = (tau + g_true * math.sin(theta) - c - b * omega) / inertia
+        ident.add(t, theta + 1e-5 * rng.standard_normal(), omega, tau, excitation_rad=0.05)
+        omega += acc * 1e-3
+        theta += omega * 1e-3
+        t += 1e-3
+    e = ident.estimate()
+    assert e.identified, e.reason
+    assert e.gravity_moment_nm == pytest.approx(g_true, rel=0.02)
+    assert e.offset_torque_nm == pytest.approx(c, abs=0.01)
+    short = HoldIdentifier()
+    short.add(0.0, 0.0, 0.0, 0.0, excitation_rad=0.05)
+    assert 'too short' in short.estimate().reason

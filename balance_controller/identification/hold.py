@@ -145,6 +145,16 @@ class HoldIdentifier:
                 and math.isfinite(theta_rad) and math.isfinite(torque_nm)):
             self._samples.append((t_s, theta_rad, torque_nm, cop_m, force_z_n))
 
+    @staticmethod
+    def warm_up() -> None:
+        """Solve a small synthetic hold once (numpy's first least squares is slow)."""
+        ident = HoldIdentifier(min_windows=2)
+        for k in range(200):
+            x = 1e-3 * k
+            ident.add(x, 0.01 * math.sin(30.0 * x), 0.0, 0.1 * math.cos(20.0 * x), 0.0, 40.0,
+                      0.01)
+        ident.estimate()
+
     @property
     def samples(self) -> int:
         """Samples collected."""
@@ -188,37 +198,48 @@ class HoldIdentifier:
                             p0, p0_ci, k, n, spanned, rms, reason)
 
     def _windows(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Momentum rows (dw, -int sin, T, dtheta, int sgn w | int tau), CoP rows (tau/F_z | p)."""
+        """Momentum rows (dw, -int sin, T, dtheta, int sgn w | int tau), CoP rows (tau/F_z | p).
+
+        Windows of a whole number of samples (`window_s` at the median sample period),
+        vectorised: a hold of 2000 samples is solved in about a millisecond.
+        """
         h = self.rate_span
         if len(a) < 2 * h + 3:
             return np.zeros((0, 6)), np.zeros((0, 2))
         t, th, tau, cop, fz = a.T
+        dt = np.diff(t)
+        period = float(np.median(dt))
+        if not period > 0.0:
+            return np.zeros((0, 6)), np.zeros((0, 2))
+        step = max(1, round(self.window_s / period))
         w = np.full(len(a), np.nan)
         w[h:-h] = (th[2 * h:] - th[:-2 * h]) / (t[2 * h:] - t[:-2 * h])
         s = np.sin(th)
-        dt = np.diff(t)
-        int_tau = np.concatenate([[0.0], np.cumsum(0.5 * (tau[1:] + tau[:-1]) * dt)])
-        int_sin = np.concatenate([[0.0], np.cumsum(0.5 * (s[1:] + s[:-1]) * dt)])
         sgn = np.tanh(np.nan_to_num(w) / COULOMB_SMOOTHING_RADPS)
-        int_sgn = np.concatenate([[0.0], np.cumsum(0.5 * (sgn[1:] + sgn[:-1]) * dt)])
-        rows = []
-        cop_rows = []
-        i = h
-        last = len(a) - h - 1
-        while i < last:
-            j = int(np.searchsorted(t, t[i] + self.window_s - 1e-9))
-            if j > last:
-                break
-            if np.all((dt[i:j] > 0.0) & (dt[i:j] < 0.1)):
-                rows.append((w[j] - w[i], -(int_sin[j] - int_sin[i]), t[j] - t[i],
-                             th[j] - th[i], int_sgn[j] - int_sgn[i],
-                             int_tau[j] - int_tau[i]))
-                ok = np.isfinite(cop[i:j]) & np.isfinite(fz[i:j]) & (fz[i:j] > 1.0)
-                if ok.any():
-                    cop_rows.append((float(np.mean(tau[i:j][ok] / fz[i:j][ok])),
-                                     float(np.mean(cop[i:j][ok]))))
-            i = j
-        return np.asarray(rows).reshape(-1, 6), np.asarray(cop_rows).reshape(-1, 2)
+
+        def integral(v: np.ndarray) -> np.ndarray:
+            return np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * dt)])
+
+        int_tau, int_sin, int_sgn = integral(tau), integral(s), integral(sgn)
+        edges = np.arange(h, len(a) - h, step)
+        i, j = edges[:-1], edges[1:]
+        if not len(i):
+            return np.zeros((0, 6)), np.zeros((0, 2))
+        # a window with a gap (a sample period outside (0, 0.1) s) is dropped
+        bad = np.concatenate([[0], np.cumsum((dt <= 0.0) | (dt >= 0.1))])
+        keep = bad[j] == bad[i]
+        i, j = i[keep], j[keep]
+        rows = np.column_stack([w[j] - w[i], -(int_sin[j] - int_sin[i]), t[j] - t[i],
+                                th[j] - th[i], int_sgn[j] - int_sgn[i],
+                                int_tau[j] - int_tau[i]])
+        ok = np.isfinite(cop) & np.isfinite(fz) & (fz > 1.0)
+        u = np.where(ok, tau / np.where(ok, fz, 1.0), 0.0)
+        p = np.where(ok, cop, 0.0)
+        cu, cp, cn = (np.concatenate([[0.0], np.cumsum(v)]) for v in (u, p, ok.astype(float)))
+        n = cn[j] - cn[i]
+        has = n > 0
+        cop_rows = np.column_stack([(cu[j] - cu[i])[has] / n[has], (cp[j] - cp[i])[has] / n[has]])
+        return rows, cop_rows
 
 
 def _least_squares(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:

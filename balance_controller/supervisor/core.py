@@ -82,7 +82,9 @@ class BalanceSupervisor:
         gain_warnings: plane -> why its gains were accepted although their linearised loop
             is unstable (only with `unstable_gains='warn'`).
         identification: plane -> the M g L estimate of the last hold (empty before the
-            first HOLD -> BALANCE; `balance_controller.identification`).
+            first HOLD -> BALANCE, and always without `hold_excitation_rad` and with
+            `gravity_model='model'`: the paper's hold identifies nothing, see
+            `balance_controller.identification`).
         identified_gravity_moment_nm: plane -> the identified M g L the compensation uses
             (`gravity_model='identified'` and identified within the bound; else absent).
     """
@@ -109,6 +111,11 @@ class BalanceSupervisor:
         self.identified_gravity_moment_nm: dict[str, float] = {}
         self._ident = {p: HoldIdentifier(max_relative_ci=config.identification_max_relative_ci)
                        for p in PLANES}
+        #: the hold is identified only when asked (an excitation, or the identified model)
+        self._identifying = (config.hold_excitation_rad > 0.0
+                             or config.gravity_model == 'identified')
+        if self._identifying:  # numpy's first solve costs ~50 ms: not in the cycle
+            HoldIdentifier.warm_up()
         if config.unstable_gains == 'warn':
             for plane in PLANES:
                 reason = config.stability_refusal(plane, self.laws[plane])
@@ -448,15 +455,17 @@ class BalanceSupervisor:
                 eff[j] = e if -lim[j] <= e <= lim[j] else math.copysign(lim[j], e)
             tau_s = _SIGN_S * (eff[_LP] + eff[_RP])
             tau_f = _SIGN_F * (eff[_LR] + eff[_RR])
-            force = cop.total_force_z_n if cop_ok else _NAN
-            self._ident['sagittal'].add(stamp, th_s, om_s, tau_s, cop_x if cop_ok else _NAN,
-                                        force, amp)
-            self._ident['frontal'].add(stamp, th_f, om_f, tau_f, cop_y if cop_ok else _NAN,
-                                       force, amp)
+            if self._identifying:  # (not by default: the paper's hold costs nothing more)
+                force = cop.total_force_z_n if cop_ok else _NAN
+                self._ident['sagittal'].add(stamp, th_s, om_s, tau_s,
+                                            cop_x if cop_ok else _NAN, force, amp)
+                self._ident['frontal'].add(stamp, th_f, om_f, tau_f,
+                                           cop_y if cop_ok else _NAN, force, amp)
             if now_s - self._hold_start < cfg.hold_duration_s:
                 return self._command(stamp, eff, _HOLD, tau_s, tau_f, dt, th_s, th_f)
             # HOLD -> BALANCE: the law takes over from this sample, integral 0.
-            self._identify()
+            if self._identifying:
+                self._identify()
             for ctrl, th, om, tau in ((sag, th_s, om_s, tau_s), (front, th_f, om_f, tau_f)):
                 ctrl.reset(0.0)
                 if cfg.bumpless:

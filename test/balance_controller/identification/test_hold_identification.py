@@ -38,8 +38,13 @@ def hold(mass_f: float = 1.0, height_f: float = 1.0, **supervisor):
     return cycle.supervisor, truth
 
 
+def test_the_paper_hold_by_default_collects_nothing() -> None:
+    sup, _ = hold()
+    assert sup.identification == {} and not sup._identifying
+
+
 def test_without_a_setpoint_excitation_the_hold_does_not_identify_g() -> None:
-    sup, truth = hold()
+    sup, truth = hold(gravity_model='identified')
     for plane in PLANES:
         e = sup.identification[plane]
         assert not e.identified

@@ -23,7 +23,7 @@ from typing import Any
 
 from rclpy.node import Node
 
-from balance_controller.nodes.common import declare
+from biped_common.nodes.parameters import declare
 from hardware_bridge.calibration.calfile import (
     LoadCellCalibrationRecord,
     read_calibration_file,

@@ -11,10 +11,10 @@ from pathlib import Path
 
 import pytest
 
-from balance_controller.messages import read_json_string
-from balance_controller.model.joints import CELL_NAMES
 from biped_balance.lockstep.scenarios import RunSpec
 from biped_balance.loop import build_cycle, lockstep_spec
+from biped_common.joints import CELL_NAMES
+from biped_common.messages import read_json_string
 from hardware_bridge.calibration.calfile import (
     CalibrationFileError,
     LoadCellCalibrationRecord,

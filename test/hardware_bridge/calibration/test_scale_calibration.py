@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from balance_controller.model.joints import CELL_NAMES
 from biped_balance.lockstep.scenarios import RunSpec
 from biped_balance.loop import build_cycle, lockstep_spec
+from biped_common.joints import CELL_NAMES
 from hardware_bridge.calibration.calfile import (
     CalibrationFileError,
     LoadCellCalibrationRecord,

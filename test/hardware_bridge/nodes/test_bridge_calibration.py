@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from balance_controller.model.joints import CELL_NAMES
+from biped_common.joints import CELL_NAMES
 from hardware_bridge.calibration.calfile import (
     LoadCellCalibrationRecord,
     read_calibration_file,

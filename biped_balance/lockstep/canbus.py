@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import queue
 import time
 from typing import Any
 
@@ -32,17 +33,26 @@ class LockstepVirtualBus(VirtualBus):
 
     Frames go through python-can's channel registry and receive queues exactly as with
     `can.Bus(interface='virtual')` (a stock virtual bus on the same channel sees them and
-    is seen); what differs: a frame is copied field by field instead of `deepcopy`
-    (4.4 -> 0.3 us here) and `recv(timeout=0)` pops the queue without the blocking
-    `Queue.get` (and its `Empty` exception when nothing waits). Meant for one thread (the
-    lockstep loop); with filters set, or a timeout, it falls back to python-can's `recv`.
+    is seen). It keeps to python-can's subclassing contract: `send` (abstract in `BusABC`)
+    and `_recv_internal` are overridden, `recv`, the software filters (`set_filters`, as
+    `BusABC.recv` applies them) and the rest are python-can's. What differs: a frame is
+    copied field by field instead of `deepcopy` (4.4 -> 0.3 us here) and a receive with
+    timeout 0 takes a waiting frame with `Queue.get_nowait` after `Queue.empty` (no
+    blocking `get` and no `Empty` exception when nothing waits). Meant for one thread
+    (the lockstep loop); with a timeout, the receive is python-can's blocking one.
     """
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        """Deliver a copy of `msg` to every other bus of the channel."""
+        """Deliver a copy of `msg` to every other bus of the channel (never blocks).
+
+        Raises:
+            can.CanOperationError: the bus is shut down, or a receiver's queue (of a
+                bounded `rx_queue_size`) is full.
+        """
         self._check_if_open()
         timestamp = msg.timestamp if self.preserve_timestamps else time.time()
         own = self.queue
+        all_sent = True
         for bus_queue in self.channel:
             if bus_queue is own and not self.receive_own_messages:
                 continue
@@ -50,15 +60,26 @@ class LockstepVirtualBus(VirtualBus):
             c.timestamp = timestamp
             c.channel = self.channel_id
             c.is_rx = bus_queue is not own
-            bus_queue.put_nowait(c)
+            try:
+                bus_queue.put_nowait(c)
+            except queue.Full:
+                all_sent = False
+        if not all_sent:
+            msg_ = 'Could not send message to one or more recipients'
+            raise can.CanOperationError(msg_)
 
-    def recv(self, timeout: float | None = None) -> can.Message | None:
-        """The next frame, or None; non-blocking fast path for timeout 0 without filters."""
-        if timeout != 0.0 or self._filters is not None:
-            return super().recv(timeout)
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        """The next frame or None, and False (`BusABC.recv` applies the filters)."""
+        if timeout != 0.0:
+            return super()._recv_internal(timeout)
         self._check_if_open()
-        waiting = self.queue.queue
-        return waiting.popleft() if waiting else None
+        waiting = self.queue
+        if waiting.empty():
+            return None, False
+        try:
+            return waiting.get_nowait(), False
+        except queue.Empty:  # taken by another thread between the two calls
+            return None, False
 
 
 def open_virtual_bus(channel: str, *, fd: bool, fast: bool = True, **kwargs: Any) -> can.BusABC:

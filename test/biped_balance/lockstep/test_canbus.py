@@ -6,6 +6,7 @@ from dataclasses import replace
 
 import can
 import numpy as np
+import pytest
 
 from biped_balance.lockstep.canbus import LockstepVirtualBus, copy_message, open_virtual_bus
 from biped_balance.lockstep.runner import LockstepRunner
@@ -54,3 +55,98 @@ def test_runner_series_identical_with_the_stock_interface() -> None:
     a = LockstepRunner(spec, stage_timing=False).run()
     b = LockstepRunner(spec, stage_timing=False, fast_can=False).run()
     np.testing.assert_array_equal(a.series, b.series)
+
+
+# -- back to back: the same operations on LockstepVirtualBus and on python-can's stock bus --
+
+def _frame(i: int, *, extended: bool = False) -> can.Message:
+    return can.Message(arbitration_id=(0x1ABCD00 if extended else 0x100) + i,
+                       is_extended_id=extended, data=bytes([i, i + 1, i + 2]),
+                       timestamp=0.5 + i, is_fd=False)
+
+
+def _seen(got: can.Message | None) -> tuple | None:
+    if got is None:
+        return None
+    return (got.arbitration_id, got.is_extended_id, bytes(got.data), got.timestamp,
+            got.is_rx)
+
+
+def _script(a: can.BusABC, b: can.BusABC) -> list:
+    """A series of sends, receives and filter changes; what each receive returned."""
+    out: list = []
+    for i in range(3):
+        a.send(_frame(i))
+    out += [_seen(b.recv(0.0)) for _ in range(4)]          # three frames, then None
+    out.append(_seen(a.recv(0.0)))                          # not its own frames
+    b.set_filters([{'can_id': 0x101, 'can_mask': 0x7FF, 'extended': False}])
+    for i in range(3):
+        a.send(_frame(i))
+    a.send(_frame(1, extended=True))
+    # python-can's recv(0): a frame the filters drop is popped and None returned
+    out += [_seen(b.recv(0.0)) for _ in range(5)]           # None, 0x101, None, None, None
+    b.set_filters([{'can_id': 0x1ABCD01, 'can_mask': 0x1FFFFFFF, 'extended': True}])
+    a.send(_frame(1, extended=True))
+    out.append(_seen(b.recv(0.0)))
+    b.set_filters(None)
+    b.send(_frame(7))
+    out.append(_seen(a.recv(0.05)))                         # a timeout with a frame waiting
+    out.append(_seen(a.recv(0.01)))                         # a timeout with nothing
+    return out
+
+
+def _pair(channel: str, *, fast: bool, **kw) -> tuple[can.BusABC, can.BusABC]:
+    return (open_virtual_bus(channel, fd=False, fast=fast, **kw),
+            open_virtual_bus(channel, fd=False, fast=False, **kw))
+
+
+def test_back_to_back_receives_and_filters_match_the_stock_bus() -> None:
+    results = []
+    for fast in (True, False):
+        a, b = _pair(f'canbus-b2b-{fast}', fast=fast)
+        try:
+            results.append(_script(a, b))
+            results.append(_script(b, a))      # the lockstep bus on the receiving side
+        finally:
+            a.shutdown()
+            b.shutdown()
+    assert results[0] == results[2] and results[1] == results[3]
+    assert results[0][:4] == [(0x100 + i, False, bytes([i, i + 1, i + 2]), 0.5 + i, True)
+                              for i in range(3)] + [None]
+    assert results[0][4] is None and [f and f[0] for f in results[0][5:10]] == [
+        None, 0x101, None, None, None]
+    assert results[0][10][0] == 0x1ABCD01 and results[0][11][0] == 0x107
+    assert results[0][12] is None
+
+
+def test_back_to_back_receive_own_messages() -> None:
+    seen = []
+    for fast in (True, False):
+        a, b = _pair(f'canbus-own-{fast}', fast=fast, receive_own_messages=True)
+        try:
+            a.send(_frame(3))
+            own, other = a.recv(0.0), b.recv(0.0)
+            seen.append((_seen(own)[:5], _seen(other)[:5], a.recv(0.0), b.recv(0.0)))
+        finally:
+            a.shutdown()
+            b.shutdown()
+    assert seen[0] == seen[1]
+    assert seen[0][0][4] is False and seen[0][1][4] is True   # own frame is not rx
+
+
+def test_back_to_back_a_full_receiver_and_a_shut_down_bus_raise() -> None:
+    for fast in (True, False):
+        a = open_virtual_bus(f'canbus-full-{fast}', fd=False, fast=fast)
+        b = open_virtual_bus(f'canbus-full-{fast}', fd=False, fast=False, rx_queue_size=1)
+        try:
+            a.send(_frame(0), timeout=0.01)
+            with pytest.raises(can.CanOperationError, match='one or more recipients'):
+                a.send(_frame(1), timeout=0.01)
+            assert _seen(b.recv(0.0))[0] == 0x100 and b.recv(0.0) is None
+        finally:
+            b.shutdown()
+        a.shutdown()
+        with pytest.raises(can.CanOperationError, match='closed bus'):
+            a.send(_frame(0))
+        with pytest.raises(can.CanOperationError, match='closed bus'):
+            a.recv(0.0)

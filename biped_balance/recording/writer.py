@@ -8,7 +8,7 @@ from array import array
 from collections import defaultdict
 from collections.abc import Iterable, Mapping, Sequence
 from io import BytesIO
-from itertools import chain
+from itertools import chain, takewhile
 from pathlib import Path
 from typing import Any, Final
 
@@ -49,6 +49,41 @@ STATE_OPEN: Final[str] = ('open: not closed cleanly (crash or kill); messages up
                           'flushed chunk are in the .mcap: python -m biped_balance.recording.'
                           'recover BAG rebuilds an indexed bag')
 STATE_CLOSED: Final[str] = 'closed'
+
+#: The rosbags releases this writer is tested with: `_FlushingMcapWriter` builds on rosbags'
+#: MCAP storage class (its chunk, schema and channel bookkeeping), which rosbags does not
+#: promise to keep; setup.py pins the same range (test/test_dependencies.py checks both).
+ROSBAGS_TESTED: Final[tuple[tuple[int, ...], tuple[int, ...]]] = ((0, 11, 9), (0, 12))
+
+
+def rosbags_version() -> tuple[int, ...]:
+    """The installed rosbags release as a tuple of ints ('0.11.9' -> (0, 11, 9))."""
+    from importlib.metadata import version
+
+    parts = []
+    for part in version('rosbags').split('.'):
+        digits = ''.join(takewhile(str.isdigit, part))
+        if not digits:
+            break
+        parts.append(int(digits))
+    return tuple(parts)
+
+
+def check_rosbags_version(found: tuple[int, ...] | None = None) -> None:
+    """Refuse a rosbags release outside `ROSBAGS_TESTED` (a clear error, not a broken bag).
+
+    Raises:
+        RuntimeError: the installed (or `found`) release is outside the tested range.
+    """
+    found = rosbags_version() if found is None else found
+    low, below = ROSBAGS_TESTED
+    if not low <= found < below:
+        def text(v: tuple[int, ...]) -> str:
+            return '.'.join(map(str, v))
+        msg = (f'rosbags {text(found)} is outside the range the bag writer is tested with '
+               f'(>={text(low)},<{text(below)}): install that range')
+        raise RuntimeError(msg)
+
 
 _INF_TIME: Final = QosTime(sec=2147483647, nsec=4294967295)  # rmw's "infinite" duration
 
@@ -209,6 +244,7 @@ class BagWriter:
 
     Raises:
         ValueError: chunk_bytes < 1024, custom_data not str -> str.
+        RuntimeError: the installed rosbags is outside `ROSBAGS_TESTED`.
     """
 
     def __init__(self, path: str | Path, *, namespace: str = '',
@@ -217,6 +253,7 @@ class BagWriter:
         if not isinstance(chunk_bytes, int) or chunk_bytes < 1024:
             msg = f'chunk_bytes must be an int >= 1024, got {chunk_bytes!r}'
             raise ValueError(msg)
+        check_rosbags_version()
         if typestore is None:
             from rosbags.typesys import Stores, get_typestore
 

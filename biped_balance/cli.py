@@ -352,7 +352,7 @@ def _build_parser(commands: Sequence[Command] | None = None) -> argparse.Argumen
         cmd = sub.add_parser(command.name, help=command.help,
                              description=command.description or command.help.replace('%%', '%'))
         command.add_arguments(cmd)
-        cmd.set_defaults(_run=command.run)
+        cmd.set_defaults(run_command=command.run)
     return parser
 
 
@@ -601,7 +601,7 @@ def main(argv: list[str] | None = None) -> int:
     """
     try:
         args = _build_parser().parse_args(argv)
-        return args._run(args)
+        return args.run_command(args)
     except CliError as exc:
         print(f'{PROG}: error: {_one_line(exc)}', file=sys.stderr)
         return 2

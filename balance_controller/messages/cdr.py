@@ -9,7 +9,10 @@ are baked in once, a message is one `pack` of the stamp and the numbers. The byt
 bag (the lockstep runner, the suite) or to rclpy's `Publisher.publish(bytes)` (the suite,
 the standalone bridge). Tests check every encoder byte for byte against `serialize_cdr` of
 the `balance_controller.messages` builders, and `FieldsEncoder` against
-`rclpy.serialization.serialize_message` (test/hardware_bridge/nodes).
+`rclpy.serialization.serialize_message` (test/hardware_bridge/nodes). Why they stay:
+`bench/bench_cdr.py` prints each encoder against rosbags' build + `serialize_cdr` (a
+loaded 2-core machine, quick run: 6.5-12.5x per message, one tick's 11 messages 88 us
+with rosbags against 10 us).
 
 CDR here is what ROS 2 stores in bags: XCDR1 little endian, a 4-byte encapsulation header
 (00 01 00 00), every primitive aligned to its size relative to the end of that header,
@@ -315,12 +318,12 @@ class CycleEncoders:
         )
 
         n = len(joint_names)
-        self._js = JointStateEncoder(joint_names, n, n, n)
-        self._cmd = JointStateEncoder(joint_names, 0, 0, n)
-        self._truth_js = JointStateEncoder(joint_names, n, n, 0)
-        self._lw = WrenchStampedEncoder(LEFT_SOLE_FRAME)
-        self._rw = WrenchStampedEncoder(RIGHT_SOLE_FRAME)
-        self._cells = Float64MultiArrayEncoder(cell_names)
-        self._base = Vector3LikeEncoder(BASE_FRAME)
-        self._left = Vector3LikeEncoder(LEFT_SOLE_FRAME)
-        self._right = Vector3LikeEncoder(RIGHT_SOLE_FRAME)
+        self.joint_states = JointStateEncoder(joint_names, n, n, n)
+        self.joint_commands = JointStateEncoder(joint_names, 0, 0, n)
+        self.truth_joint_states = JointStateEncoder(joint_names, n, n, 0)
+        self.left_wrench = WrenchStampedEncoder(LEFT_SOLE_FRAME)
+        self.right_wrench = WrenchStampedEncoder(RIGHT_SOLE_FRAME)
+        self.load_cells = Float64MultiArrayEncoder(cell_names)
+        self.base_cop = Vector3LikeEncoder(BASE_FRAME)
+        self.left_cop = Vector3LikeEncoder(LEFT_SOLE_FRAME)
+        self.right_cop = Vector3LikeEncoder(RIGHT_SOLE_FRAME)

@@ -38,19 +38,20 @@ _ANKLES = (_LR, _RR, _LP, _RP)
 # Paper theta and tau of a plane from its ankles (model.joints: plane_angle_rad, joint_torques_nm).
 _SIGN_S = PLANE_SIGN['sagittal']
 _SIGN_F = PLANE_SIGN['frontal']
-# The support edges: (name, cell indices). Sagittal heel/toe = all rear/front cells;
-# frontal: the left edge is the left foot's left cells, the right edge the right foot's
-# right cells (the outer edges of the double support, the paper's F_T/F_H of that plane).
-_EDGES = tuple((label, tuple(i for i, c in enumerate(CELL_NAMES) if pick(c))) for label, pick in (
-    ('heel', lambda c: '_rear_' in c),
-    ('toe', lambda c: '_front_' in c),
-    ('left edge', lambda c: c.startswith('left_') and c.endswith('_left')),
-    ('right edge', lambda c: c.startswith('right_') and c.endswith('_right')),
-))
+#: The support edges: (name, cell indices). Sagittal heel/toe = all rear/front cells;
+#: frontal: the left edge is the left foot's left cells, the right edge the right foot's
+#: right cells (the outer edges of the double support, the paper's F_T/F_H of that plane).
+SUPPORT_EDGES: tuple[tuple[str, tuple[int, ...]], ...] = tuple(
+    (label, tuple(i for i, c in enumerate(CELL_NAMES) if pick(c))) for label, pick in (
+        ('heel', lambda c: '_rear_' in c),
+        ('toe', lambda c: '_front_' in c),
+        ('left edge', lambda c: c.startswith('left_') and c.endswith('_left')),
+        ('right edge', lambda c: c.startswith('right_') and c.endswith('_right')),
+    ))
 # The same cells as plain indices, for the per-cycle sums (heel, toe: 4 cells; the side
 # edges: 2).
 (_H0, _H1, _H2, _H3), (_T0, _T1, _T2, _T3), (_L0, _L1), (_R0, _R1) = (
-    cells for _, cells in _EDGES)
+    cells for _, cells in SUPPORT_EDGES)
 #: BalanceLaw fields `set_gains` accepts.
 LAW_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(BalanceLaw))
 #: SupervisorCommand(*fields) without the frozen __init__'s per-field cost (every cycle).
@@ -477,7 +478,7 @@ class BalanceSupervisor:
     @staticmethod
     def _low_edge(cells: Sequence[float], zero: float) -> str:
         """The first support edge whose force is below `zero`, as text ('' if none)."""
-        for label, cell_idx in _EDGES:
+        for label, cell_idx in SUPPORT_EDGES:
             force = 0.0
             for i in cell_idx:
                 force += cells[i]

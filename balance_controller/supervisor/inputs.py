@@ -14,13 +14,28 @@ from balance_controller.supervisor.config import SupervisorInputs
 #: SupervisorInputs(*fields) without the frozen __init__'s per-field cost (every cycle).
 _make_inputs = positional_maker(SupervisorInputs)
 
-#: The last cell order seen by `supervisor_inputs`: (cell_names, number of forces, getter
-#: of the forces in CELL_NAMES order). One tuple, swapped whole: safe across threads.
-_cell_order: tuple[tuple[str, ...], int, Callable[[Sequence[float]], tuple]] = ((), -1, tuple)
+#: (cell_names, number of forces, getter of the forces in CELL_NAMES order).
+CellOrderEntry = tuple[tuple[str, ...], int, Callable[[Sequence[float]], tuple[float, ...]]]
+
+
+class CellOrderCache:
+    """The last cell order `supervisor_inputs` saw, kept while the names stay equal.
+
+    `last` is one tuple (`CellOrderEntry`), swapped whole: safe across threads.
+    """
+
+    __slots__ = ('last',)
+
+    def __init__(self) -> None:
+        self.last: CellOrderEntry = ((), -1, tuple)
+
+
+#: The cache `supervisor_inputs` uses (one per process: the cell order of its bridge).
+CELL_ORDER_CACHE = CellOrderCache()
 
 
 def _cell_getter(cell_names: tuple[str, ...], count: int
-                 ) -> Callable[[Sequence[float]], tuple] | None:
+                 ) -> Callable[[Sequence[float]], tuple[float, ...]] | None:
     """Return the getter of the forces in CELL_NAMES order, or None if a cell is missing.
 
     A repeated name takes its last force, as the dict of the general path keeps; only the
@@ -39,19 +54,18 @@ def supervisor_inputs(stamp_s: float, names: Sequence[str], position: Sequence[f
                       cell_forces_n: Sequence[float], sensors_valid: bool,
                       upstream_faults: Sequence[str] = ()) -> SupervisorInputs:
     """SupervisorInputs with the cells put in CELL_NAMES order (a missing cell is NaN)."""
-    global _cell_order
     getter = None
     if type(cell_forces_n) in (tuple, list) and type(cell_names) in (tuple, list):
         # The cell order rarely changes: its index map is kept while the names are equal.
         key = cell_names if type(cell_names) is tuple else tuple(cell_names)
         count = len(cell_forces_n)
-        known, known_count, known_getter = _cell_order
+        known, known_count, known_getter = CELL_ORDER_CACHE.last
         if known_count == count and (known is key or known == key):
             getter = known_getter
         else:
             getter = _cell_getter(key, count)
             if getter is not None:
-                _cell_order = (key, count, getter)
+                CELL_ORDER_CACHE.last = (key, count, getter)
     if getter is not None:
         cells = tuple(map(float, getter(cell_forces_n)))
     else:

@@ -157,10 +157,10 @@ class _Messages(CycleEncoders):
             js = out.joint_state
             lw = out.left_wrench
             rw = out.right_wrench
-            return (self._js.encode(ns, js.position, js.velocity, js.effort),
-                    self._lw.encode(ns, lw.force, lw.torque),
-                    self._rw.encode(ns, rw.force, rw.torque),
-                    self._cells.encode(out.load_cells.data))
+            return (self.joint_states.encode(ns, js.position, js.velocity, js.effort),
+                    self.left_wrench.encode(ns, lw.force, lw.torque),
+                    self.right_wrench.encode(ns, rw.force, rw.torque),
+                    self.load_cells.encode(out.load_cells.data))
         t = self.types
         return (joint_state_from(t, out.joint_state), wrench_stamped_from(t, out.left_wrench),
                 wrench_stamped_from(t, out.right_wrench),
@@ -172,17 +172,17 @@ class _Messages(CycleEncoders):
             return cop_points(self.types, est, BASE_FRAME, LEFT_SOLE_FRAME, RIGHT_SOLE_FRAME)
         nan = math.nan
         if est.valid:
-            whole = self._base.encode(ns, est.cop_x_in_base_m, est.cop_y_in_base_m, 0.0)
+            whole = self.base_cop.encode(ns, est.cop_x_in_base_m, est.cop_y_in_base_m, 0.0)
         else:
-            whole = self._base.encode(ns, nan, nan, 0.0)
+            whole = self.base_cop.encode(ns, nan, nan, 0.0)
         lx, ly = est.left_cop_in_sole_m if est.left_valid else (nan, nan)
         rx, ry = est.right_cop_in_sole_m if est.right_valid else (nan, nan)
-        return whole, self._left.encode(ns, lx, ly, 0.0), self._right.encode(ns, rx, ry, 0.0)
+        return whole, self.left_cop.encode(ns, lx, ly, 0.0), self.right_cop.encode(ns, rx, ry, 0.0)
 
     def command(self, ns: int, effort: Sequence[float]) -> Any:
         """joint_commands (effort only, stamp = the sample's)."""
         if self.fast:
-            return self._cmd.encode(ns, (), (), effort)
+            return self.joint_commands.encode(ns, (), (), effort)
         return joint_state(self.types, ns * 1e-9, self.names, effort=effort)
 
     def truth(self, ns: int, q: Sequence[float], v: Sequence[float], cop: tuple[float, float],
@@ -190,8 +190,8 @@ class _Messages(CycleEncoders):
               ) -> tuple[Any, Any, Any, Any]:
         """mock/truth/joint_states, cop, ground, push."""
         if self.fast:
-            b = self._base
-            return (self._truth_js.encode(ns, q, v), b.encode(ns, cop[0], cop[1], 0.0),
+            b = self.base_cop
+            return (self.truth_joint_states.encode(ns, q, v), b.encode(ns, cop[0], cop[1], 0.0),
                     b.encode(ns, ground[0], ground[1], 0.0), b.encode(ns, *push))
         t = self.types
         s = ns * 1e-9

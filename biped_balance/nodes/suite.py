@@ -149,18 +149,19 @@ class RecordEncoder(CycleEncoders):
             ns = stamp_ns_of(stamp)
             cop, lcop, rcop = col['cop_m'][i], col['left_cop_m'][i], col['right_cop_m'][i]
             data = [
-                self._js.encode(ns, col['joint_position_rad'][i], col['joint_velocity_radps'][i],
-                                col['joint_effort_nm'][i]),
-                self._lw.encode(ns, col['left_force_n'][i], col['left_torque_nm'][i]),
-                self._rw.encode(ns, col['right_force_n'][i], col['right_torque_nm'][i]),
-                self._cells.encode(col['load_cells_n'][i]),
-                self._base.encode(ns, *cop), self._left.encode(ns, *lcop),
-                self._right.encode(ns, *rcop),
-                self._cmd.encode(stamp_ns_of(col['command_stamp_s'][i]), (), (),
+                self.joint_states.encode(ns, col['joint_position_rad'][i],
+                                         col['joint_velocity_radps'][i],
+                                         col['joint_effort_nm'][i]),
+                self.left_wrench.encode(ns, col['left_force_n'][i], col['left_torque_nm'][i]),
+                self.right_wrench.encode(ns, col['right_force_n'][i], col['right_torque_nm'][i]),
+                self.load_cells.encode(col['load_cells_n'][i]),
+                self.base_cop.encode(ns, *cop), self.left_cop.encode(ns, *lcop),
+                self.right_cop.encode(ns, *rcop),
+                self.joint_commands.encode(stamp_ns_of(col['command_stamp_s'][i]), (), (),
                                  col['command_effort_nm'][i])]
             if truth:
-                b = self._base
-                data += [self._truth_js.encode(ns, col['truth_position_rad'][i],
+                b = self.base_cop
+                data += [self.truth_joint_states.encode(ns, col['truth_position_rad'][i],
                                                col['truth_velocity_radps'][i]),
                          b.encode(ns, *col['truth_cop_m'][i], 0.0),
                          b.encode(ns, *col['truth_ground_rad'][i], 0.0),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import re
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -235,14 +236,9 @@ def _open_scan(path: Path, mcaps: list[Path], reason: str, has_metadata: bool) -
     return bag
 
 
+@functools.cache
 def typestore() -> Any:
-    """The ROS 2 Jazzy typestore (cached)."""
-    global _TYPESTORE
-    if _TYPESTORE is None:
-        from rosbags.typesys import Stores, get_typestore
+    """The ROS 2 Jazzy typestore (built once)."""
+    from rosbags.typesys import Stores, get_typestore
 
-        _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
-    return _TYPESTORE
-
-
-_TYPESTORE: Any = None
+    return get_typestore(Stores.ROS2_JAZZY)

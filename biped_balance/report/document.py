@@ -144,7 +144,8 @@ def _across(values: list[float | None]) -> dict[str, Any]:
             'min': float(vals.min()), 'max': float(vals.max())}
 
 
-def _messages_to_read(bag: Bag, namespace: str | None) -> int:
+def messages_to_read(bag: Bag, namespace: str | None) -> int:
+    """How many messages of the bag the report reads (its progress total)."""
     ns = find_namespace(bag.topics, namespace)
     return sum(bag.topic_counts.get(bag_topic_name(rel, ns), 0) for rel in READ_TOPICS)
 
@@ -254,7 +255,7 @@ def build_report(paths: Sequence[str | Path], out_dir: str | Path,
     runs: list[RunSeries] = []
     metrics: list[dict[str, Any]] = []
     slugs: set[str] = set()
-    total = sum(_messages_to_read(bag, options.namespace) for bag in bags)
+    total = sum(messages_to_read(bag, options.namespace) for bag in bags)
     show = progress and sys.stderr.isatty()
     bar = tqdm(total=total, desc='reading bags', unit='msg', unit_scale=True,
                disable=not show, file=sys.stderr)

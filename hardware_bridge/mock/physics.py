@@ -29,7 +29,7 @@ PLANE_JOINTS: dict[str, tuple[int, int]] = {
 }
 
 
-def _theta_omega(plant: PlanePlant) -> tuple[float, float]:
+def theta_omega(plant: PlanePlant) -> tuple[float, float]:
     """(theta, dtheta) of a plant without building a PlaneState.
 
     `PlanePlant.state` builds a frozen PlaneState; the plant's public `theta_rad` and

@@ -158,3 +158,38 @@ def test_stamp_ns_of_rounds_to_the_nearest_ns_and_refuses_non_finite() -> None:
     assert stamp_ns_of(1.0000000006) == 1_000_000_001
     with pytest.raises(ValueError, match='finite'):
         stamp_ns_of(math.nan)
+
+
+@given(t=st.floats(min_value=0.0, max_value=1e6), data=st.data())
+def test_cycle_encoders_each_topic_is_rosbags_bytes(t, data) -> None:
+    """Every message CycleEncoders makes, against serialize_cdr of the builders' message."""
+    from balance_controller.messages.cdr import CycleEncoders
+    from balance_controller.messages.topics import BASE_FRAME, LEFT_SOLE_FRAME, RIGHT_SOLE_FRAME
+
+    def vec(n: int) -> list[float]:
+        return data.draw(st.lists(floats, min_size=n, max_size=n))
+
+    enc = CycleEncoders(JOINT_NAMES, CELL_NAMES)
+    ns = stamp_ns_of(t)
+    s = ns * 1e-9
+    q, v, e, f, m, c = vec(6), vec(6), vec(6), vec(3), vec(3), vec(8)
+    x, y = vec(2)
+    js, wr = 'sensor_msgs/msg/JointState', 'geometry_msgs/msg/WrenchStamped'
+    pt = 'geometry_msgs/msg/PointStamped'
+    assert enc.joint_states.encode(ns, q, v, e) == ser(
+        joint_state(TYPES, s, JOINT_NAMES, q, v, e), js)
+    assert enc.joint_commands.encode(ns, (), (), e) == ser(
+        joint_state(TYPES, s, JOINT_NAMES, effort=e), js)
+    assert enc.truth_joint_states.encode(ns, q, v) == ser(
+        joint_state(TYPES, s, JOINT_NAMES, q, v), js)
+    assert enc.left_wrench.encode(ns, f, m) == ser(
+        wrench_stamped(TYPES, s, LEFT_SOLE_FRAME, f, m), wr)
+    assert enc.right_wrench.encode(ns, f, m) == ser(
+        wrench_stamped(TYPES, s, RIGHT_SOLE_FRAME, f, m), wr)
+    assert enc.load_cells.encode(c) == ser(float64_multi_array(TYPES, CELL_NAMES, c),
+                                           'std_msgs/msg/Float64MultiArray')
+    for point, frame in ((enc.base_cop, BASE_FRAME), (enc.left_cop, LEFT_SOLE_FRAME),
+                         (enc.right_cop, RIGHT_SOLE_FRAME)):
+        assert point.encode(ns, x, y, 0.0) == ser(point_stamped(TYPES, s, frame, x, y), pt)
+    assert enc.base_cop.encode(ns, x, y, f[0]) == ser(
+        vector3_stamped(TYPES, s, BASE_FRAME, x, y, f[0]), 'geometry_msgs/msg/Vector3Stamped')

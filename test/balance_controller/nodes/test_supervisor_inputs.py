@@ -56,7 +56,7 @@ def test_a_changed_or_reordered_cell_names_object_is_remapped() -> None:
     assert cells_of(tuple(names), forces) == forces[::-1]
     equal = tuple(reversed(CELL_NAMES))  # another object, equal names: same mapping
     assert cells_of(equal, forces) == forces[::-1]
-    assert inputs_module._cell_order[0] == equal
+    assert inputs_module.CELL_ORDER_CACHE.last[0] == equal
     assert cells_of(CELL_NAMES, forces) == forces
 
 

@@ -22,7 +22,7 @@ from balance_controller.supervisor import (
     SupervisorConfig,
     SupervisorInputs,
 )
-from balance_controller.supervisor.core import _EDGES
+from balance_controller.supervisor.core import SUPPORT_EDGES
 
 DT = 0.001
 #: Stable with the default plant damping on the default PlaneParams (checked by a test).
@@ -675,7 +675,7 @@ def test_mistyped_validity_flags_fault_instead_of_passing(kw):
 
 
 def test_edges_are_the_heel_toe_and_outer_side_cells():
-    names = {label: {CELL_NAMES[i] for i in idx} for label, idx in _EDGES}
+    names = {label: {CELL_NAMES[i] for i in idx} for label, idx in SUPPORT_EDGES}
     assert names['heel'] == {c for c in CELL_NAMES if '_rear_' in c}
     assert names['toe'] == {c for c in CELL_NAMES if '_front_' in c}
     assert names['left edge'] == {'left_front_left', 'left_rear_left'}

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from biped_balance.report.bagio import open_bag
-from biped_balance.report.document import _messages_to_read, build_report, write_run_csv
+from biped_balance.report.document import build_report, messages_to_read, write_run_csv
 from biped_balance.report.series import load_series, series_of_bag
 
 
@@ -32,7 +32,7 @@ def test_progress_counts_every_message_read(mcap_bag):
     bag = open_bag(mcap_bag)
     seen = []
     series_of_bag(bag, progress=seen.append)
-    assert sum(seen) == _messages_to_read(bag, None) > 0
+    assert sum(seen) == messages_to_read(bag, None) > 0
 
 
 def test_a_sqlite3_bag_without_metadata_yaml(make_bag, tmp_path):

@@ -204,7 +204,7 @@ def test_lift_off_distribution_is_continuous():
 
 
 def test_raw_state_read_matches_the_plant_state(quiet_config):
-    from hardware_bridge.mock.physics import _theta_omega
+    from hardware_bridge.mock.physics import theta_omega
 
     config = replace(quiet_config, robot=replace(quiet_config.robot,
                                                  initial_sagittal_theta_rad=0.02))
@@ -212,14 +212,14 @@ def test_raw_state_read_matches_the_plant_state(quiet_config):
     run(mock, 30, [])
     plant = mock.physics.planes['sagittal']
     state = plant.state
-    assert _theta_omega(plant) == (state.theta_rad, state.dtheta_radps)
+    assert theta_omega(plant) == (state.theta_rad, state.dtheta_radps)
     assert state.dtheta_radps > 0.0
 
     class Opaque:  # a plant without the raw tuple falls back to .state
         def __init__(self, s):
             self.state = s
 
-    assert _theta_omega(Opaque(state)) == (state.theta_rad, state.dtheta_radps)
+    assert theta_omega(Opaque(state)) == (state.theta_rad, state.dtheta_radps)
 
 
 def test_large_roll_torque_lifts_the_right_foot(quiet_config, make_command):

@@ -225,10 +225,10 @@ class BalanceController:
                 cop_m = (self._half * (toe_n - heel_n) / total  # type: ignore[operator]
                          if total >= self.min_total_force_n else None)  # type: ignore[operator]
             trusted = cop_m is not None and (total is None or total >= self.min_total_force_n)
-            if trusted:
+            if trusted and cop_m is not None:  # (trusted implies a CoP: for the checker)
                 rear, front = self.cop_limits_m
                 # min(front, max(rear, cop_m)) without the two calls: the same value.
-                clipped = cop_m if cop_m > rear else rear  # type: ignore[operator]
+                clipped = cop_m if cop_m > rear else rear
                 if not clipped < front:
                     clipped = front
                 self.cop_clipped = clipped != cop_m

@@ -5,7 +5,6 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass
-from typing import Any
 
 from balance_controller.control_law.kernels import (  # noqa: F401  (re-exported)
     constant_torque_coefficients,
@@ -122,7 +121,7 @@ class BalanceLaw:
             object.__setattr__(self, name, value)
 
     @classmethod
-    def for_equation(cls, equation: int, **kwargs: Any) -> BalanceLaw:
+    def for_equation(cls, equation: int, **kwargs: float) -> BalanceLaw:
         """Build the law of the paper's equation number (1, 2, 19, 20 or 22)."""
         if equation not in EQUATION_KINDS:
             msg = f'no balance law with equation number {equation!r} (use 1, 2, 19, 20, 22)'

@@ -16,9 +16,18 @@ paper, by its equivalent force on the body).
 from __future__ import annotations
 
 import math
-from typing import Any
+from collections.abc import Callable
+from typing import Literal, TypeVar, overload
+
+import numpy as np
+import numpy.typing as npt
 
 from balance_controller.model.params import PlaneParams
+
+#: A float or a numpy array of floats: these lines run on both (one lane or a batch). The
+#: constants tuples (`model_constants`) are typed for the scalar path (floats); a batch
+#: passes per-lane arrays among them, with the same arithmetic.
+Real = TypeVar('Real', float, npt.NDArray[np.float64])
 
 #: Index of each entry of the constants tuple returned by `model_constants`.
 CONSTANT_NAMES = (
@@ -41,20 +50,36 @@ def model_constants(params: PlaneParams) -> tuple[float, ...]:
     )
 
 
-def flat_constants(k: tuple) -> tuple:
+def flat_constants(k: tuple[float, ...]) -> tuple[float, ...]:
     """The subset of the constants `flat_dynamics` takes: (L, h, ML, Mg, mg, 1/I, 1/l)."""
     return (k[1], k[5], k[9], k[10], k[11], k[12], k[13])
 
 
-def slope_load(sin: Any, cos: Any, mass_kg: Any, g: Any, alpha: Any) -> tuple[Any, Any]:
+def slope_load(sin: Callable[[Real], Real], cos: Callable[[Real], Real], mass_kg: Real, g: Real,
+               alpha: Real) -> tuple[Real, Real]:
     """Eq. (21): the body load (fx, fy) equivalent to a ground tilted by alpha, N."""
     weight = mass_kg * g
     return weight * sin(alpha), weight * (1.0 - cos(alpha))
 
 
+@overload
 def flat_dynamics(
-    s: Any, c: Any, omega: Any, tau: Any, fx: Any, fy: Any, k: tuple, reactions: bool = True
-) -> tuple[Any, Any, Any, Any]:
+    s: Real, c: Real, omega: Real, tau: Real, fx: Real, fy: Real, k: tuple[float, ...],
+    reactions: Literal[True] = True,
+) -> tuple[Real, Real, Real, Real]: ...
+
+
+@overload
+def flat_dynamics(
+    s: Real, c: Real, omega: Real, tau: Real, fx: Real, fy: Real, k: tuple[float, ...],
+    reactions: bool,
+) -> tuple[Real, Real, Real | None, Real | None]: ...
+
+
+def flat_dynamics(
+    s: Real, c: Real, omega: Real, tau: Real, fx: Real, fy: Real, k: tuple[float, ...],
+    reactions: bool = True,
+) -> tuple[Real, Real, Real | None, Real | None]:
     """Body acceleration and ground reactions while both edges hold (eqs. 3-5, with h).
 
     Args:
@@ -88,24 +113,24 @@ def flat_dynamics(
     return ddtheta, diff, mg_foot + f_y, f_x
 
 
-def edge_forces(diff: Any, total: Any) -> tuple[Any, Any]:
+def edge_forces(diff: Real, total: Real) -> tuple[Real, Real]:
     """(F_H, F_T) from their difference and sum, N (eq. 5)."""
     return 0.5 * (total + diff), 0.5 * (total - diff)
 
 
 def pivot_dynamics(
-    s: Any,
-    c: Any,
-    sp: Any,
-    cp: Any,
-    omega: Any,
-    dphi: Any,
-    tau: Any,
-    fx: Any,
-    fy: Any,
-    pivot_x: Any,
-    k: tuple,
-) -> tuple[Any, Any, Any, Any]:
+    s: Real,
+    c: Real,
+    sp: Real,
+    cp: Real,
+    omega: Real,
+    dphi: Real,
+    tau: Real,
+    fx: Real,
+    fy: Real,
+    pivot_x: Real,
+    k: tuple[float, ...],
+) -> tuple[Real, Real, Real, Real]:
     """Accelerations and pivot reaction while the foot rotates about one edge (2 DOF).
 
     Coordinates: phi, the foot angle about the pivot edge at ``x = pivot_x`` (+l: toe,
@@ -161,8 +186,9 @@ def pivot_dynamics(
 
 
 def landing_omega(
-    s: Any, c: Any, sp: Any, cp: Any, omega: Any, dphi: Any, pivot_x: Any, k: tuple
-) -> Any:
+    s: Real, c: Real, sp: Real, cp: Real, omega: Real, dphi: Real, pivot_x: Real,
+    k: tuple[float, ...],
+) -> Real:
     """Ankle velocity just after an inelastic landing back to flat.
 
     The landing impulses act on the foot only; the ankle passes no impulsive moment, so
@@ -174,7 +200,8 @@ def landing_omega(
     ux = h * sp - pivot_x * cp
     uz = pivot_x * sp + h * cp
     m12 = ml * (ux * (s * cp + c * sp) + uz * (c * cp - s * sp))
-    return (m12 * dphi + inertia * (omega + dphi)) * inv_i
+    omega_after: Real = (m12 * dphi + inertia * (omega + dphi)) * inv_i
+    return omega_after
 
 
 def stationary_angle_rad(

@@ -6,9 +6,10 @@ import bisect
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Self
+from typing import Literal, Self
 
 import numpy as np
+import numpy.typing as npt
 
 
 @dataclass(frozen=True)
@@ -86,7 +87,7 @@ class PiecewiseLinearProfile:
             return 0.0
         return (self.values[i + 1] - self.values[i]) / (times[i + 1] - times[i])
 
-    def sample(self, t_s: np.ndarray, *, left: bool = False) -> np.ndarray:
+    def sample(self, t_s: npt.ArrayLike, *, left: bool = False) -> npt.NDArray[np.float64]:
         """The value at each time of an array (vectorised).
 
         Args:
@@ -102,7 +103,7 @@ class PiecewiseLinearProfile:
             return np.full(t.shape, self.values[0])
         times = np.asarray(self.times_s)
         values = np.asarray(self.values)
-        side = 'left' if left else 'right'
+        side: Literal['left', 'right'] = 'left' if left else 'right'
         idx = np.searchsorted(times, t, side=side) - 1
         before = idx < 0
         after = idx >= len(times) - 1
@@ -114,7 +115,8 @@ class PiecewiseLinearProfile:
         frac = np.where(dt > 0.0, (t - t0) / safe, 1.0)
         out = values[i0] + (values[i1] - values[i0]) * np.clip(frac, 0.0, 1.0)
         out = np.where(before, values[0], out)
-        return np.where(after, values[-1], out)
+        sampled: npt.NDArray[np.float64] = np.where(after, values[-1], out)
+        return sampled
 
     @property
     def final_value(self) -> float:

@@ -27,13 +27,29 @@ ON_HEEL = int(Contact.ON_HEEL)
 ON_TOE = int(Contact.ON_TOE)
 FALLEN = int(Contact.FALLEN)
 
+#: (theta, omega, phi, dphi, integral, contact): the state a step ends in.
+StepState = tuple[float, float, float, float, float, int]
+_F = float
+#: step(theta, omega, phi, dphi, z, contact, h, fx0, fy0, fxm, fym, fx1, fy1, b0).
+StepFn = Callable[[_F, _F, _F, _F, _F, int, _F, _F, _F, _F, _F, _F, _F, _F], 'StepResult']
+#: evaluate(theta, omega, phi, dphi, z, contact, fx, fy, b0) -> (contact, tau, heel, toe, ...).
+EvaluateFn = Callable[[_F, _F, _F, _F, _F, int, _F, _F, _F],
+                      tuple[int, float, float, float, float, float]]
+#: run(theta, omega, phi, dphi, z, contact, h, fx0s, fy0s, fxms, fyms, fx1s, fy1s, b0).
+RunFn = Callable[[_F, _F, _F, _F, _F, int, _F, list[float], list[float], list[float],
+                  list[float], list[float], list[float], _F],
+                 tuple[StepState, list[tuple[float, ...]]]]
+#: advance(theta, omega, phi, dphi, z, contact, h, fx0, fy0, fxm, fym, fx1, fy1, b0).
+AdvanceFn = Callable[[_F, _F, _F, _F, _F, int, _F, _F, _F, _F, _F, _F, _F, _F], StepState]
+
+
 class ScalarStepper(NamedTuple):
     """The functions `make_scalar_stepper` returns (see there)."""
 
-    step: Callable[..., tuple]
-    evaluate: Callable[..., tuple]
-    run: Callable[..., tuple]
-    advance: Callable[..., tuple]
+    step: StepFn
+    evaluate: EvaluateFn
+    run: RunFn
+    advance: AdvanceFn
 
 
 #: (theta, dtheta, phi, dphi, integral, contact, tau, heel, toe, tangential): the state after

@@ -83,6 +83,21 @@ class BalanceSupervisor:
             is unstable (only with `unstable_gains='warn'`).
     """
 
+    # The per-run tracking state (set by `_clear_tracking`, from `__init__` and `reset`).
+    _last_stamp: float | None
+    _prev_now: float | None
+    _window_cycles: int
+    _valid_cycles: int
+    _zero_cycles: deque[int]
+    _repeats: int
+    _edge_run: int
+    _zero_run: int
+    _low_cycles: int
+    _posture: tuple[float, ...]
+    _hold_start: float
+    #: the last (theta, omega) of the sagittal, then the frontal plane.
+    _last_planes: tuple[float, float, float, float]
+
     def __init__(self, config: SupervisorConfig,
                  joint_names: Sequence[str] = JOINT_NAMES) -> None:
         if not isinstance(config, SupervisorConfig):
@@ -187,7 +202,7 @@ class BalanceSupervisor:
         if unknown:
             return f'{plane}: unknown law field(s) {", ".join(unknown)}'
         try:
-            law = dataclasses.replace(self.laws[plane], **gains)
+            law = dataclasses.replace(self.laws[plane], **gains)  # type: ignore[arg-type]
         except (TypeError, ValueError) as exc:
             return f'{plane}: {exc}'
         reason = self.config.value_refusal(plane, law)
@@ -271,8 +286,8 @@ class BalanceSupervisor:
             self._map_names(names)
         if self._in_error:
             return self._problem(now_s, stamp, self._in_error)
-        q = inputs.position_rad
-        w = inputs.velocity_radps
+        q: Sequence[float] = inputs.position_rad
+        w: Sequence[float] = inputs.velocity_radps
         cells = inputs.cell_forces_n
         if len(q) != _N_JOINTS or len(w) != _N_JOINTS or len(cells) != _N_CELLS:
             return self._problem(now_s, stamp, (
@@ -532,19 +547,18 @@ class BalanceSupervisor:
                                    integral_limit=integral_limit)
 
     def _clear_tracking(self) -> None:
-        self._last_stamp: float | None = None
-        self._prev_now: float | None = None
+        self._last_stamp = None
+        self._prev_now = None
         self._window_cycles = self.config.edge_zero_window_cycles
         self._valid_cycles = 0
-        self._zero_cycles: deque[int] = deque()
+        self._zero_cycles = deque()
         self._repeats = 0
         self._edge_run = 0
         self._zero_run = 0
         self._low_cycles = 0
-        self._posture: tuple[float, ...] = (0.0,) * _N_JOINTS
+        self._posture = (0.0,) * _N_JOINTS
         self._hold_start = _NAN
-        #: the last (theta, omega) of the sagittal, then the frontal plane.
-        self._last_planes: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+        self._last_planes = (0.0, 0.0, 0.0, 0.0)
         for plane, ctrl in self._ctrl.items():
             ctrl.reset(0.0, self.laws[plane].theta_d_rad)
 
@@ -555,7 +569,7 @@ class BalanceSupervisor:
         self._in_error = ''
         self._in_idx = None
         try:
-            given = tuple(names)  # type: ignore[arg-type]
+            given: tuple[str, ...] = tuple(names)  # type: ignore[arg-type]
         except TypeError:
             given = ()
         if given == JOINT_NAMES:
@@ -574,7 +588,7 @@ class BalanceSupervisor:
         for name, values in groups:
             for i, v in enumerate(values):
                 try:
-                    ok = _ISFINITE(v)
+                    ok = _ISFINITE(v)  # type: ignore[arg-type]  # any object: TypeError below
                 except TypeError:
                     return f'bad_input: {name}[{i}] is not a number: {v!r}'
                 if not ok:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Mapping
-from typing import Any
+from typing import Protocol
 
 import numpy as np
 
@@ -157,7 +157,20 @@ def gain_refusal(plane: str, law: BalanceLaw, params: PlaneParams, *,
     return reason
 
 
-def apply_gains(supervisor: Any, changes: Mapping[str, Mapping[str, float]]
+class GainsTarget(Protocol):
+    """What `apply_gains` changes: a supervisor's laws and its validated `set_gains`."""
+
+    @property
+    def laws(self) -> Mapping[str, BalanceLaw]:
+        """The accepted law of each plane."""
+        ...
+
+    def set_gains(self, plane: str, **gains: float) -> str | None:
+        """Change the law of `plane`; the refusal reason or None."""
+        ...
+
+
+def apply_gains(supervisor: GainsTarget, changes: Mapping[str, Mapping[str, float]]
                 ) -> str | None:
     """Apply gain changes of one or both planes atomically; the refusal reason or None."""
     done: list[tuple[str, dict[str, float]]] = []

@@ -8,9 +8,31 @@ the distributed nodes). No bridge import: the bridge is used through four member
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, Final
+from typing import Final, Protocol
 
 from balance_controller.supervisor.config import SupervisorCommand, SupervisorState
+
+
+class CommandSink(Protocol):
+    """What the hand-over drives: the bridge core's command and fault-reset API."""
+
+    @property
+    def latched_fault(self) -> str:
+        """The latched fault ('' when none)."""
+        ...
+
+    def reset_faults(self) -> None:
+        """Ask the bridge to clear its latched fault."""
+        ...
+
+    def set_command(self, stamp_s: float, names: Sequence[str],
+                    efforts_nm: Sequence[float]) -> None:
+        """Store a joint torque command."""
+        ...
+
+    def clear_command(self) -> None:
+        """Withdraw the command."""
+        ...
 
 #: Bridge fault kinds about the controller's own command in this cycle (what it sent, or did
 #: not send): consequences of the controller, not inputs to it.
@@ -101,7 +123,7 @@ class CommandHandover:
         self._left = 0
         self._resetting = False
 
-    def before_receive(self, bridge: Any) -> None:
+    def before_receive(self, bridge: CommandSink) -> None:
         """Start of a cycle: during a reset, ask the bridge to reset its latched fault."""
         if self._resetting and bridge.latched_fault:
             if self._left > 0:
@@ -109,7 +131,7 @@ class CommandHandover:
             else:
                 self.cancel()  # refused for the whole window: the cause is still there
 
-    def hand_over(self, bridge: Any, cmd: SupervisorCommand) -> None:
+    def hand_over(self, bridge: CommandSink, cmd: SupervisorCommand) -> None:
         """Store (or withdraw) this sample's command; one cycle of the reset protocol."""
         if not self._resetting:
             if cmd.enabled:

@@ -12,7 +12,7 @@ from typing import Final, NamedTuple
 
 import can
 import cantools
-from cantools.database.can import Database
+from cantools.database.can import Database, Signal
 from cantools.database.can import Message as DbcMessage
 
 #: The kinds of rejected frames the decoder counts (plus `decoded` for the good ones).
@@ -171,7 +171,7 @@ class DecodeCounters:
         }
 
 
-def _compile_signal(sig) -> SignalSpec:
+def _compile_signal(sig: Signal) -> SignalSpec:
     if sig.byte_order != 'little_endian':
         msg = f'signal {sig.name}: only little-endian (Intel, @1) signals are supported'
         raise CodecError(msg)
@@ -289,8 +289,8 @@ class FrameCodec:
             for n, s in specs.items()
         }
         self._fast_unpack: dict[str, tuple[struct.Struct, tuple[str, ...]] | None] = {
-            n: (self._structs[n], s.signal_names)
-            if self._structs[n] is not None and all(x.is_identity for x in s.signals)
+            n: (st, s.signal_names)
+            if (st := self._structs[n]) is not None and all(x.is_identity for x in s.signals)
             else None
             for n, s in specs.items()
         }
@@ -317,6 +317,9 @@ class FrameCodec:
         except Exception as exc:  # cantools raises several parser exception types
             msg = f'cannot parse DBC file {path}: {exc}'
             raise CodecError(msg) from exc
+        if not isinstance(database, Database):
+            msg = f'{path} is not a CAN database'
+            raise CodecError(msg)
         return cls(database, message_names)
 
     # -- tables ---------------------------------------------------------------------------
@@ -543,11 +546,12 @@ class FrameCodec:
 
     def _unpack(self, spec: FrameSpec, data: bytes) -> tuple[int | float, ...]:
         unpacker = self._structs[spec.name]
+        raws: Sequence[int | float]
         if unpacker is not None:
             raws = unpacker.unpack(data)
         else:
             word = int.from_bytes(data, 'little')
-            out = []
+            out: list[int] = []
             for s in spec.signals:
                 raw = (word >> s.start_bit) & ((1 << s.length_bits) - 1)
                 if s.is_signed and raw > s.raw_max:
@@ -568,4 +572,8 @@ class FrameCodec:
     def reference_decode(self, name: str, data: bytes) -> dict[str, int | float]:
         """Decode with cantools (raw-integer choices off, scaling on)."""
         message = self.database.get_message_by_name(name)
-        return dict(message.decode(data, decode_choices=False, scaling=True))
+        decoded = message.decode(data, decode_choices=False, scaling=True)
+        if not isinstance(decoded, dict):  # a container message decodes to a list
+            msg = f'{name} is a container message: no reference decode'
+            raise CodecError(msg)
+        return {k: v for k, v in decoded.items() if isinstance(v, (int, float))}

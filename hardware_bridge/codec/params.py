@@ -7,7 +7,7 @@ import math
 import os
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Final
+from typing import Final
 
 import yaml
 
@@ -101,7 +101,7 @@ class Params:
         node: node name, for error messages.
     """
 
-    def __init__(self, values: dict[str, Any], source: str = '<dict>', node: str = '') -> None:
+    def __init__(self, values: dict[str, object], source: str = '<dict>', node: str = '') -> None:
         self.values = values
         self.source = source
         self.node = node
@@ -144,15 +144,15 @@ class Params:
             return False
         return True
 
-    def _lookup(self, key: str) -> Any:
-        node: Any = self.values
+    def _lookup(self, key: str) -> object:
+        node: object = self.values
         for part in key.split('.'):
             if not isinstance(node, dict) or part not in node:
                 raise KeyError(key)
             node = node[part]
         return node
 
-    def raw(self, key: str, default: Any = ...) -> Any:
+    def raw(self, key: str, default: object = ...) -> object:
         """Return the value at a dotted key (or `default` when given and absent).
 
         Raises:
@@ -168,7 +168,7 @@ class Params:
         self.used.add(key)
         return value
 
-    def get_str(self, key: str, default: Any = ..., choices: Sequence[str] | None = None) -> str:
+    def get_str(self, key: str, default: object = ..., choices: Sequence[str] | None = None) -> str:
         """Return a non-empty string parameter."""
         value = self.raw(key, default)
         if not isinstance(value, str) or not value:
@@ -177,14 +177,14 @@ class Params:
             raise self._fail(key, f'{value!r} is not one of {list(choices)}')
         return value
 
-    def get_bool(self, key: str, default: Any = ...) -> bool:
+    def get_bool(self, key: str, default: object = ...) -> bool:
         """Return a boolean parameter."""
         value = self.raw(key, default)
         if not isinstance(value, bool):
             raise self._fail(key, f'expected true/false, got {value!r}')
         return value
 
-    def _number(self, key: str, value: Any, lo: float | None, hi: float | None) -> float:
+    def _number(self, key: str, value: object, lo: float | None, hi: float | None) -> float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise self._fail(key, f'expected a number, got {value!r}')
         x = float(value)
@@ -197,12 +197,12 @@ class Params:
         return x
 
     def get_float(
-        self, key: str, default: Any = ..., lo: float | None = None, hi: float | None = None
+        self, key: str, default: object = ..., lo: float | None = None, hi: float | None = None
     ) -> float:
         """Return a finite float parameter within [lo, hi]."""
         return self._number(key, self.raw(key, default), lo, hi)
 
-    def get_positive(self, key: str, default: Any = ...) -> float:
+    def get_positive(self, key: str, default: object = ...) -> float:
         """Return a finite float parameter > 0."""
         x = self.get_float(key, default)
         if x <= 0:
@@ -210,7 +210,7 @@ class Params:
         return x
 
     def get_int(
-        self, key: str, default: Any = ..., lo: int | None = None, hi: int | None = None
+        self, key: str, default: object = ..., lo: int | None = None, hi: int | None = None
     ) -> int:
         """Return an integer parameter within [lo, hi]."""
         value = self.raw(key, default)
@@ -223,7 +223,7 @@ class Params:
         self,
         key: str,
         length: int,
-        default: Any = ...,
+        default: object = ...,
         lo: float | None = None,
         hi: float | None = None,
     ) -> tuple[float, ...]:
@@ -238,7 +238,8 @@ class Params:
             raise self._fail(key, f'expected a list of {length} numbers, got {value!r}')
         return tuple(self._number(f'{key}[{i}]', v, lo, hi) for i, v in enumerate(value))
 
-    def get_strs(self, key: str, default: Any = ..., length: int | None = None) -> tuple[str, ...]:
+    def get_strs(self, key: str, default: object = ...,
+                 length: int | None = None) -> tuple[str, ...]:
         """Return a list parameter of non-empty strings (of `length` entries when given)."""
         value = self.raw(key, default)
         if not isinstance(value, list | tuple) or not all(isinstance(v, str) and v for v in value):
@@ -256,7 +257,7 @@ class Params:
         """
         out: list[str] = []
 
-        def walk(prefix: str, node: Any) -> None:
+        def walk(prefix: str, node: dict[str, object]) -> None:
             for k, v in node.items():
                 key = f'{prefix}{k}'
                 if not prefix and k in ROS_COMMON_KEYS:

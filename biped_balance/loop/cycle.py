@@ -14,7 +14,7 @@ each returns None when accepted or the refusal's reason.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, Final, NamedTuple
+from typing import Final, NamedTuple
 
 from balance_controller.cop_estimator import CopEstimate, CopEstimator, CopEstimatorConfig
 from balance_controller.supervisor import (
@@ -94,14 +94,14 @@ class ControlCycle:
 
     def __init__(self, bridge: BridgeCore, estimator: CopEstimator,
                  supervisor: BalanceSupervisor, *,
-                 boards: Callable[[float], Any] | None = None,
+                 boards: Callable[[float], object] | None = None,
                  boards_at: str = BOARDS_BEFORE_READ,
-                 boards_catch_up: Callable[[float], Any] | None = None,
+                 boards_catch_up: Callable[[float], object] | None = None,
                  clock: Callable[[], float] | None = None,
                  reset_window_cycles: int = RESET_WINDOW_CYCLES,
                  stage_clock: Callable[[], int] | None = None,
-                 on_close: Callable[[], Any] | None = None,
-                 after_write: Callable[[CycleRecord], Any] | None = None) -> None:
+                 on_close: Callable[[], object] | None = None,
+                 after_write: Callable[[CycleRecord], object] | None = None) -> None:
         if boards_at not in BOARDS_PLACEMENTS:
             msg = f'boards_at must be one of {BOARDS_PLACEMENTS}, got {boards_at!r}'
             raise ValueError(msg)

@@ -35,10 +35,11 @@ import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Final
+from typing import Final
 
 import can
 import numpy as np
+import numpy.typing as npt
 
 from balance_controller.cop_estimator import CopEstimatorConfig
 from balance_controller.cycle_process import CycleProcess, ProcessSpec
@@ -49,6 +50,11 @@ from biped_balance.loop.cycle import CycleRecord
 from biped_balance.loop.spec import CycleSpec, build_cycle, load_bridge
 from hardware_bridge.bridge.shutdown import shutdown_cycles
 from hardware_bridge.codec.frames import FrameCodec
+
+#: Records of the shared ring (one numpy structured row per period, `RecordLayout`).
+Records = npt.NDArray[np.void]
+#: The timing columns of a window (ns).
+Columns = npt.NDArray[np.int64]
 
 #: The cycle object the child builds ('module:callable').
 SUITE_FACTORY: Final = 'biped_balance.loop.process:SuiteCycle'
@@ -137,8 +143,9 @@ class SuiteCycle:
         self.truth = self.rig.mock is not None
         self.layout = RecordLayout(suite_fields(len(self.rig.bridge.joint_names),
                                                 len(self.rig.config.cell_names), self.truth))
-        self._cell_positions = (tuple(self.rig.mock.physics.cell_positions_m)
-                                if self.truth else ())
+        mock = self.rig.mock
+        self._cell_positions = (tuple(mock.physics.cell_positions_m)
+                                if mock is not None else ())
         self._emit: Callable[[str, str], bool] | None = None
         self._sent_transitions = 0
         self._s2c_ns = 0
@@ -181,27 +188,31 @@ class SuiteCycle:
             self._sent_transitions += 1
         return self
 
-    def request(self, name: str, args: Any) -> str | None:
+    def request(self, name: str, args: object) -> str | None:
         """A request of the face (`SUITE_REQUESTS`); None = accepted, else why not."""
         c = self.cycle
         if name == 'start':
             return c.start()
         if name == 'stop':
-            return c.stop(str(args) if args else STOP_REASON, time.monotonic())
+            c.stop(str(args) if args else STOP_REASON, time.monotonic())
+            return None
         if name == 'reset':
             return c.reset()
         if name == 'reset_bridge':
-            return c.reset_bridge()
+            c.reset_bridge()
+            return None
         if name == 'tare':
             return c.tare()
         if name == 'set_gains':
+            if not isinstance(args, Mapping):
+                return f'set_gains: expected plane -> gains, got {type(args).__name__}'
             return apply_gains(c.supervisor, args)
         if name == 'set_estimator_config':
             if not isinstance(args, CopEstimatorConfig):
                 return f'set_estimator_config: needs a CopEstimatorConfig, got {type(args)}'
             return c.set_estimator_config(args)
         if name == 'snapshot':
-            return self._send_snapshot(int(args or 0))
+            return self._send_snapshot(args if isinstance(args, int) else 0)
         return f'unknown request {name!r}'
 
     def shutdown(self) -> None:
@@ -245,9 +256,9 @@ class SuiteCycle:
                   cmd.stamp_s, cmd.effort_nm, int(cmd.enabled),
                   _STATE_INDEX.get(str(cmd.state), -1),
                   len(self.cycle.supervisor.transitions), self._s2c_ns)
-        if not self.truth:
-            return values
         mock = self.rig.mock
+        if mock is None:  # no truth fields without the mock
+            return values
         ph, sc, t = mock.physics, mock.scenario, mock.time_s
         forces = tuple(ph.cell_forces_n)
         total = sum(forces)
@@ -259,14 +270,14 @@ class SuiteCycle:
                 (sc.ground_roll(t), sc.ground_pitch(t)), (sc.push_x(t), sc.push_y(t),
                                                           sc.push_z(t)), truth_cop)
 
-    def pack_into(self, out: np.ndarray) -> None:
+    def pack_into(self, out: Records) -> None:
         """Write this period's record into the slot (after the host's fields)."""
         for name, value in zip(self.layout.by_name, self._values, strict=True):
             out[name] = value
 
     # -- snapshot -----------------------------------------------------------------------
 
-    def snapshot(self) -> dict[str, Any]:
+    def snapshot(self) -> dict[str, object]:
         """The cores' state, plain picklable data (what /diagnostics and run_info show)."""
         c = self.cycle
         sup = c.supervisor
@@ -308,7 +319,7 @@ class SuiteCycle:
         return None
 
 
-def pack_record(record: SuiteCycle, out: np.ndarray) -> None:
+def pack_record(record: SuiteCycle, out: Records) -> None:
     """The host's pack hook: the cycle's record of this period into the slot."""
     record.pack_into(out)
 
@@ -318,7 +329,7 @@ class SnapshotAssembler:
 
     def __init__(self) -> None:
         self._parts: dict[int, dict[int, str]] = {}
-        self.done: dict[int, dict[str, Any]] = {}
+        self.done: dict[int, dict[str, object]] = {}
 
     def add(self, text: str) -> None:
         """One event's text: 'seq index count chunk'."""
@@ -334,7 +345,7 @@ class SnapshotAssembler:
 
 
 def suite_process_spec(spec: CycleSpec, *, n_joints: int, n_cells: int,
-                       realtime: Mapping[str, Any] | None = None, bus_log: str = '',
+                       realtime: Mapping[str, float] | None = None, bus_log: str = '',
                        slots: int = 4096, on_face_lost: str = 'keep') -> ProcessSpec:
     """The ProcessSpec of the suite's cycle: its factory, record and real-time settings.
 
@@ -385,7 +396,7 @@ class CycleLink:
     """
 
     def __init__(self, process: CycleProcess,
-                 on_records: Callable[[np.ndarray], object],
+                 on_records: Callable[[Records], object],
                  on_event: Callable[[str, str, float], object],
                  on_end: Callable[[int | None], object] | None = None) -> None:
         self.process = process
@@ -449,7 +460,7 @@ class CycleLink:
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(5.0)
 
-    def request(self, name: str, args: Any = None, timeout_s: float = 2.0) -> str | None:
+    def request(self, name: str, args: object = None, timeout_s: float = 2.0) -> str | None:
         """Send a request, wait for its answer: None = accepted, else the refusal's reason."""
         p = self.process
         if not p.alive:
@@ -480,7 +491,7 @@ class CycleLink:
                 self.error = RuntimeError(text)
             self.on_event(kind, text, t_s)
 
-    def snapshot(self, timeout_s: float = 2.0) -> dict[str, Any] | str:
+    def snapshot(self, timeout_s: float = 2.0) -> dict[str, object] | str:
         """The cores' state (`SuiteCycle.snapshot`), or the reason there is none."""
         with self._lock:
             self._seq += 1
@@ -502,12 +513,12 @@ class RecordWindow:
 
     def __init__(self, size: int = 8192) -> None:
         self.size = size
-        self._cols: collections.deque[np.ndarray] = collections.deque()
+        self._cols: collections.deque[Columns] = collections.deque()
         self._n = 0
-        self.last: np.ndarray | None = None
+        self.last: Records | None = None
         self._lock = threading.Lock()
 
-    def add(self, records: np.ndarray) -> None:
+    def add(self, records: Records) -> None:
         """A batch of records (reader thread)."""
         cols = np.stack([records['period_ns'], records['t_start_ns'] - records['deadline_ns'],
                          records['step_ns'], records['sample_to_command_ns']], axis=1)
@@ -518,7 +529,7 @@ class RecordWindow:
                 self._n -= len(self._cols.popleft())
             self.last = records[-1].copy()
 
-    def take(self) -> np.ndarray:
+    def take(self) -> Columns:
         """The window's columns (period, error, busy, s2c in ns) since the last take."""
         with self._lock:
             cols = list(self._cols)
@@ -526,11 +537,11 @@ class RecordWindow:
             self._n = 0
         return np.concatenate(cols) if cols else np.zeros((0, 4), dtype=np.int64)
 
-    def values(self, scheduling: str, lost: int) -> tuple[tuple[str, Any], ...]:
+    def values(self, scheduling: str, lost: int) -> tuple[tuple[str, object], ...]:
         """The /diagnostics key-values of the window (µs), then takes a new one."""
         cols = self.take()
 
-        def stats(col: np.ndarray) -> tuple[float, float, float]:
+        def stats(col: Columns) -> tuple[float, float, float]:
             if not col.size:
                 return math.nan, math.nan, math.nan
             v = col.astype(np.float64) * 1e-3

@@ -11,7 +11,6 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any
 
 import can
 
@@ -25,7 +24,7 @@ from balance_controller.supervisor import (
     SupervisorConfig,
 )
 from biped_balance.lockstep.canbus import open_virtual_bus
-from biped_balance.lockstep.scenarios import RunSpec
+from biped_balance.lockstep.scenarios import PlaneGains, RunSpec
 from biped_balance.loop.cycle import (
     BOARDS_AFTER_WRITE,
     BOARDS_BEFORE_READ,
@@ -78,9 +77,10 @@ class CycleSpec:
             raise ValueError(msg)
 
 
-def law_of(gains: Any) -> BalanceLaw:
+def law_of(gains: PlaneGains) -> BalanceLaw:
     """The BalanceLaw of a scenario's PlaneGains."""
-    return BalanceLaw(kind=gains.law, kd=gains.kd, kp=gains.kp, kf=gains.kf)
+    # BalanceLaw takes a kind's string value ('gc-cop') and makes it the LawKind
+    return BalanceLaw(kind=gains.law, kd=gains.kd, kp=gains.kp, kf=gains.kf)  # type: ignore[arg-type]
 
 
 def load_bridge(bridge_file: str = 'hardware_bridge.yaml', interface: str = '',
@@ -122,7 +122,7 @@ class CoreDefaults:
 
     plane_params: dict[str, PlaneParams]
     laws: dict[str, BalanceLaw] | None
-    options: dict[str, Any] | None
+    options: dict[str, object] | None
     estimator: CopEstimatorConfig
 
 
@@ -148,7 +148,7 @@ def lockstep_spec(run: RunSpec, bridge_file: str = 'hardware_bridge.yaml', *,
     supervisor = SupervisorConfig(
         sagittal_law=d.laws['sagittal'], frontal_law=d.laws['frontal'],
         sagittal_params=d.plane_params['sagittal'], frontal_params=d.plane_params['frontal'],
-        **d.options)
+        **d.options)  # type: ignore[arg-type]  # the run's fields, checked by its __init__
     return CycleSpec(supervisor, d.estimator, bridge_file=bridge_file, run=run,
                      boards=BOARDS_BEFORE_READ, fast_can=fast_can)
 
@@ -202,7 +202,7 @@ def build_cycle(spec: CycleSpec, *, clock: Callable[[], float] | None = None,
 
 
 def supervisor_config_of(defaults: CoreDefaults,
-                         values: Mapping[str, Any] | None = None) -> SupervisorConfig:
+                         values: Mapping[str, object] | None = None) -> SupervisorConfig:
     """The SupervisorConfig of a run's defaults, every parameter at its default value.
 
     What the suite's balance parameters give when none is overridden (`declare_supervisor`
@@ -214,11 +214,11 @@ def supervisor_config_of(defaults: CoreDefaults,
     if defaults.laws is None:
         msg = 'supervisor_config_of needs the laws of a run (core_defaults with a run)'
         raise ValueError(msg)
-    kwargs: dict[str, Any] = {f'{p}_law': defaults.laws[p] for p in PLANES}
+    kwargs: dict[str, object] = {f'{p}_law': defaults.laws[p] for p in PLANES}
     kwargs |= {f'{p}_params': defaults.plane_params[p] for p in PLANES}
     kwargs |= defaults.options or {}
     kwargs |= values or {}
-    return SupervisorConfig(**kwargs)
+    return SupervisorConfig(**kwargs)  # type: ignore[arg-type]  # checked by its __init__
 
 
 def suite_spec(bridge_params: Mapping[str, str], run: RunSpec | None, *,

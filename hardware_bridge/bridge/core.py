@@ -6,7 +6,7 @@ import math
 import numbers
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Final
+from typing import Final, cast
 
 import can
 
@@ -70,7 +70,7 @@ _BACKOFF_RESET_CYCLES: Final[int] = 100
 
 def default_bus_factory(bus: BusConfig) -> can.BusABC:
     """Open a bus with python-can from its layout entry."""
-    return can.Bus(**bus.bus_kwargs())
+    return can.Bus(**bus.bus_kwargs())  # type: ignore[arg-type]  # python-can checks them
 
 
 def _wrap(counter_bits: int) -> tuple[int, int]:
@@ -81,6 +81,12 @@ def _wrap(counter_bits: int) -> tuple[int, int]:
 def _suffix(signals: Sequence[str], suffix: str) -> str | None:
     found = [s for s in signals if s.endswith(suffix)]
     return found[0] if len(found) == 1 else None
+
+
+#: What `_receive` leaves for `_transmit`: now, faults, sensors valid, positions,
+#: velocities, the two wrenches, the cells and the total vertical force.
+_Pending = tuple[float, list[str], bool, tuple[float, ...], tuple[float, ...],
+                 WrenchStampedData, WrenchStampedData, Float64MultiArrayData, float]
 
 
 @dataclass
@@ -296,8 +302,8 @@ class BridgeCore:
         for sig in config.dac_signals:
             owner = next(m for m in layout.codec.message_names
                          if sig in self._codec.spec(m).signal_names)
-            spec = next(x for x in self._codec.spec(owner).signals if x.name == sig)
-            self._dac_rails.append((spec.raw_min, spec.raw_max))
+            signal = next(x for x in self._codec.spec(owner).signals if x.name == sig)
+            self._dac_rails.append((signal.raw_min, signal.raw_max))
         self._ack_fault = ''  # this cycle's DAC_ACK mismatch ('' if none)
         self._ack_lag_only = False  # ... and it is only the lag (old acks of a backlog?)
         self._late_at = 0  # the cycle of the last late cycle
@@ -388,7 +394,7 @@ class BridgeCore:
         self._cycle = 0  # cycles begun (receive)
         self._transmits = 0  # cycles whose transmit ran (a command's age counts from them)
         # receive's results awaiting transmit (None: no cycle half-way)
-        self._pending: tuple | None = None
+        self._pending: _Pending | None = None
         self._shutdown_left: int | None = None  # zero rounds still to deliver
         self._shutdown_cycles = 0  # cycles run since begin_shutdown
         self._shutdown_frames = 0  # zero frames delivered since begin_shutdown
@@ -470,7 +476,7 @@ class BridgeCore:
                     and type(efforts_nm) in (tuple, list))
         except Exception:  # the full check below names what is wrong
             fast = False
-        if fast:
+        if fast and stamp is not None:
             # the common case (the in-process supervisor): the configured order, floats;
             # anything else takes the full check below
             efforts = list(efforts_nm)
@@ -750,6 +756,7 @@ class BridgeCore:
         """
         self._receive(now_s)
         p = self._pending
+        assert p is not None  # set by _receive
         faults = tuple(p[1])
         if self._latched:
             faults += (f'fault_latched: {self._latched}',)
@@ -852,10 +859,10 @@ class BridgeCore:
             # backlog; a (max_frames + 1)-th frame is (it is still used).
             for _ in range(max_frames + 1):
                 try:
-                    msg = recv(timeout=0.0)
-                    if msg is None:
+                    got = recv(timeout=0.0)
+                    if got is None:
                         break
-                    frame = decode(msg)
+                    frame = decode(got)
                 except Exception as exc:  # any bus error: reported, never raised
                     self._bus_error(b, now_s, 'receive', exc, close=False)
                     b.rx_failed = True
@@ -863,9 +870,10 @@ class BridgeCore:
                                   f'{type(exc).__name__}: {exc}')
                     break
                 if frame is not None:
-                    rx = rx_map.get(frame[0].name)
-                    if rx is not None:
-                        take(rx, frame[1])
+                    target = rx_map.get(frame[0].name)
+                    if target is not None:
+                        # the bridge's received signals are raw integers (identity scaling)
+                        take(target, cast('tuple[int, ...]', frame[1]))
                     else:  # a frame on an id the bridge sends: another sender on the bus
                         name = frame[0].name
                         self._ignored[name] = self._ignored.get(name, 0) + 1
@@ -969,9 +977,9 @@ class BridgeCore:
             vel_out = tuple(vel)
         else:
             silent_before = self._cycle - cfg.board_silent_cycles
-            heard = self._enc_heard
+            enc_heard = self._enc_heard
             vel_out = tuple(
-                v if f or heard[j] >= silent_before else 0.0
+                v if f or enc_heard[j] >= silent_before else 0.0
                 for j, (v, f) in enumerate(zip(vel, fresh, strict=True))
             )
         self._pending = (
@@ -984,7 +992,9 @@ class BridgeCore:
 
     def _transmit(self) -> BridgeOutputs:
         """Step 5-6 of the cycle `_receive` began: command, send, latch, bookkeeping."""
-        now_s, faults, sensors_valid, pos, vel_out, left, right, cells, total = self._pending
+        pending = self._pending
+        assert pending is not None  # set by _receive
+        now_s, faults, sensors_valid, pos, vel_out, left, right, cells, total = pending
         self._pending = None
         cyc = self._cycle
         cfg = self.config
@@ -1086,13 +1096,13 @@ class BridgeCore:
         if faults:
             fc = self._fault_cycles
             for f in faults:
-                k = f.split(':', 1)[0]
-                fc[k] = fc.get(k, 0) + 1
+                kind = f.split(':', 1)[0]
+                fc[kind] = fc.get(kind, 0) + 1
         if events:
             wcount = self._warning_counts
             for w in events:
-                k = w.split(':', 1)[0]
-                wcount[k] = wcount.get(k, 0) + 1
+                kind = w.split(':', 1)[0]
+                wcount[kind] = wcount.get(kind, 0) + 1
         self._active_faults = tuple(faults)
         self._torque_enabled = enabled
         self._total_force_n = total
@@ -1147,7 +1157,7 @@ class BridgeCore:
                 'previous cycle)'
             )
 
-    def _take(self, rx: _RxMessage, values: tuple[int | float, ...]) -> None:
+    def _take(self, rx: _RxMessage, values: tuple[int, ...]) -> None:
         """Check one decoded frame (counter, plausibility) and apply all of it or none."""
         ci = rx.counter_i
         late_gap = rx.late_gap

@@ -3,13 +3,13 @@
 For every message the cycle records at 1 kHz (`CycleEncoders`: joint_states, joint_commands,
 the truth joint states, both wrenches, load_cells, three CoPs), two ways to its CDR bytes:
 
-- rosbags: the message object built with the `balance_controller.messages` builders and
+- rosbags: the message object built with the `biped_common.messages` builders and
   serialised with the Jazzy typestore's `serialize_cdr` (what the bag would cost without
   the encoders);
-- encoder: one `encode` of the precompiled `balance_controller.messages.cdr` encoder.
+- encoder: one `encode` of the precompiled `biped_common.messages.cdr` encoder.
 
 Both give the same bytes (checked here before timing, and byte for byte in
-test/balance_controller/messages/test_cdr.py). Each way is timed over the same inputs with
+test/biped_common/messages/test_cdr.py). Each way is timed over the same inputs with
 perf_counter_ns; the figures are the median per message (us) and the ratio rosbags /
 encoder; `tick` is the sum over one tick's 11 messages. Run: `python bench/run.py --only cdr`
 (quiet machine: the ratio is what decides whether the encoder stays).
@@ -24,7 +24,8 @@ from collections.abc import Callable
 import numpy as np
 from rosbags.typesys import Stores, get_typestore
 
-from balance_controller.messages import (
+from biped_common.joints import CELL_NAMES, JOINT_NAMES
+from biped_common.messages import (
     Float64MultiArrayEncoder,
     JointStateEncoder,
     Vector3LikeEncoder,
@@ -35,8 +36,7 @@ from balance_controller.messages import (
     rosbags_types,
     wrench_stamped,
 )
-from balance_controller.messages.topics import BASE_FRAME, LEFT_SOLE_FRAME
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
+from biped_common.messages.topics import BASE_FRAME, LEFT_SOLE_FRAME
 
 _STORE = get_typestore(Stores.ROS2_JAZZY)
 _TYPES = rosbags_types(_STORE)

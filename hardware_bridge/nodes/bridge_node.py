@@ -15,34 +15,23 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from balance_controller.messages import DiagnosticData, FieldsEncoder, read_joint_state
-from balance_controller.nodes.balance_node import state_qos
-from balance_controller.nodes.common import (
+from biped_common.messages import DiagnosticData, FieldsEncoder, read_joint_state
+from biped_common.nodes.dds import (
     CONTROL_QOS,
     LATCHED_QOS,
-    BusWatch,
-    CoreGate,
-    DeadlineLoop,
-    Diagnostics,
-    RateGate,
     create_publishers,
-    declare,
-    declare_realtime,
-    freeze_heap,
-    level_of,
     log_dds_environment,
-    loop_values,
-    settable,
+    state_qos,
 )
-from balance_controller.supervisor.handover import controller_faults
+from biped_common.nodes.handoff import CoreGate, RateGate
+from biped_common.nodes.health import BusWatch, Diagnostics, level_of
+from biped_common.nodes.parameters import declare, declare_realtime, settable
+from biped_common.realtime import DeadlineLoop, freeze_heap, loop_values
 from hardware_bridge.bridge import BridgeConfig, BridgeCore, BridgeOutputs, load_bridge_config
 from hardware_bridge.bridge.shutdown import shutdown_cycles
 from hardware_bridge.mock import load_mock_config
 from hardware_bridge.nodes.command_guard import CommandGuard, normalise_node_name
 from hardware_bridge.nodes.rig import Rig, with_bus_override
-
-#: The controller's fault filter (the one rule of every driver; see controller_faults).
-upstream_faults = controller_faults
 
 _STAMP = struct.Struct('<iI')  # CDR: 4-byte encapsulation header, then header.stamp
 
@@ -401,7 +390,7 @@ class HardwareBridgeNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of the `hardware_bridge` executable."""
-    from balance_controller.nodes.common import run_standalone
+    from biped_common.nodes.executors import run_standalone
 
     def make(context: Any) -> HardwareBridgeNode:
         node = HardwareBridgeNode(context=context)

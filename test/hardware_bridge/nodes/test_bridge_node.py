@@ -6,13 +6,13 @@ import time
 
 import pytest
 
-from balance_controller.messages import (
+from biped_common.joints import CELL_NAMES, JOINT_NAMES
+from biped_common.messages import (
     joint_state,
     read_float64_multi_array,
     read_joint_state,
     read_wrench,
 )
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
 
 #: Deadline of every wait on the graph, s: generous, so that a loaded machine (two copies
 #: of these tests beside four CPU hogs on 2 cores) only makes a test slower, never red.
@@ -249,7 +249,7 @@ def test_the_raw_cdr_published_is_rclpy_serialisation_of_each_topic(ros_context)
     import rclpy
     from rclpy.serialization import deserialize_message, serialize_message
 
-    from balance_controller.messages import (
+    from biped_common.messages import (
         float64_multi_array_from,
         joint_state_from,
         ros_types,
@@ -307,19 +307,3 @@ def test_a_bad_sample_publishes_none_of_its_topics(ros_context):
         assert len(sent) == 4
     finally:
         node.destroy_node()
-
-
-@pytest.mark.parametrize(('faults', 'expected'), [
-    ((), ()),
-    ([], ()),
-    (['command_missing: no command received'], ()),
-    (('command_stale: set 6 cycles ago > timeout 5 cycles', 'fault_latched: command_stale: x',
-      'board_silent: ENC unheard for 6 cycles'),
-     ('fault_latched: command_stale: x', 'board_silent: ENC unheard for 6 cycles')),
-])
-def test_upstream_faults_drop_the_controllers_own_command_faults(faults, expected):
-    from hardware_bridge.nodes.bridge_node import upstream_faults
-
-    out = upstream_faults(faults)
-    assert out == expected
-    assert type(out) is tuple

@@ -39,19 +39,20 @@ _ANKLES = (_LR, _RR, _LP, _RP)
 # Paper theta and tau of a plane from its ankles (model.joints: plane_angle_rad, joint_torques_nm).
 _SIGN_S = PLANE_SIGN['sagittal']
 _SIGN_F = PLANE_SIGN['frontal']
-# The support edges: (name, cell indices). Sagittal heel/toe = all rear/front cells;
-# frontal: the left edge is the left foot's left cells, the right edge the right foot's
-# right cells (the outer edges of the double support, the paper's F_T/F_H of that plane).
-_EDGES = tuple((label, tuple(i for i, c in enumerate(CELL_NAMES) if pick(c))) for label, pick in (
-    ('heel', lambda c: '_rear_' in c),
-    ('toe', lambda c: '_front_' in c),
-    ('left edge', lambda c: c.startswith('left_') and c.endswith('_left')),
-    ('right edge', lambda c: c.startswith('right_') and c.endswith('_right')),
-))
+#: The support edges: (name, cell indices). Sagittal heel/toe = all rear/front cells;
+#: frontal: the left edge is the left foot's left cells, the right edge the right foot's
+#: right cells (the outer edges of the double support, the paper's F_T/F_H of that plane).
+SUPPORT_EDGES: tuple[tuple[str, tuple[int, ...]], ...] = tuple(
+    (label, tuple(i for i, c in enumerate(CELL_NAMES) if pick(c))) for label, pick in (
+        ('heel', lambda c: '_rear_' in c),
+        ('toe', lambda c: '_front_' in c),
+        ('left edge', lambda c: c.startswith('left_') and c.endswith('_left')),
+        ('right edge', lambda c: c.startswith('right_') and c.endswith('_right')),
+    ))
 # The same cells as plain indices, for the per-cycle sums (heel, toe: 4 cells; the side
 # edges: 2).
 (_H0, _H1, _H2, _H3), (_T0, _T1, _T2, _T3), (_L0, _L1), (_R0, _R1) = (
-    cells for _, cells in _EDGES)
+    cells for _, cells in SUPPORT_EDGES)
 #: BalanceLaw fields `set_gains` accepts.
 LAW_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(BalanceLaw))
 #: SupervisorCommand(*fields) without the frozen __init__'s per-field cost (every cycle).
@@ -88,6 +89,21 @@ class BalanceSupervisor:
         identified_gravity_moment_nm: plane -> the identified M g L the compensation uses
             (`gravity_model='identified'` and identified within the bound; else absent).
     """
+
+    # The per-run tracking state (set by `_clear_tracking`, from `__init__` and `reset`).
+    _last_stamp: float | None
+    _prev_now: float | None
+    _window_cycles: int
+    _valid_cycles: int
+    _zero_cycles: deque[int]
+    _repeats: int
+    _edge_run: int
+    _zero_run: int
+    _low_cycles: int
+    _posture: tuple[float, ...]
+    _hold_start: float
+    #: the last (theta, omega) of the sagittal, then the frontal plane.
+    _last_planes: tuple[float, float, float, float]
 
     def __init__(self, config: SupervisorConfig,
                  joint_names: Sequence[str] = JOINT_NAMES) -> None:
@@ -202,7 +218,7 @@ class BalanceSupervisor:
         if unknown:
             return f'{plane}: unknown law field(s) {", ".join(unknown)}'
         try:
-            law = dataclasses.replace(self.laws[plane], **gains)
+            law = dataclasses.replace(self.laws[plane], **gains)  # type: ignore[arg-type]
         except (TypeError, ValueError) as exc:
             return f'{plane}: {exc}'
         reason = self.config.value_refusal(plane, law)
@@ -286,8 +302,8 @@ class BalanceSupervisor:
             self._map_names(names)
         if self._in_error:
             return self._problem(now_s, stamp, self._in_error)
-        q = inputs.position_rad
-        w = inputs.velocity_radps
+        q: Sequence[float] = inputs.position_rad
+        w: Sequence[float] = inputs.velocity_radps
         cells = inputs.cell_forces_n
         if len(q) != _N_JOINTS or len(w) != _N_JOINTS or len(cells) != _N_CELLS:
             return self._problem(now_s, stamp, (
@@ -513,7 +529,7 @@ class BalanceSupervisor:
     @staticmethod
     def _low_edge(cells: Sequence[float], zero: float) -> str:
         """The first support edge whose force is below `zero`, as text ('' if none)."""
-        for label, cell_idx in _EDGES:
+        for label, cell_idx in SUPPORT_EDGES:
             force = 0.0
             for i in cell_idx:
                 force += cells[i]
@@ -580,19 +596,18 @@ class BalanceSupervisor:
                                    integral_limit=integral_limit)
 
     def _clear_tracking(self) -> None:
-        self._last_stamp: float | None = None
-        self._prev_now: float | None = None
+        self._last_stamp = None
+        self._prev_now = None
         self._window_cycles = self.config.edge_zero_window_cycles
         self._valid_cycles = 0
-        self._zero_cycles: deque[int] = deque()
+        self._zero_cycles = deque()
         self._repeats = 0
         self._edge_run = 0
         self._zero_run = 0
         self._low_cycles = 0
-        self._posture: tuple[float, ...] = (0.0,) * _N_JOINTS
+        self._posture = (0.0,) * _N_JOINTS
         self._hold_start = _NAN
-        #: the last (theta, omega) of the sagittal, then the frontal plane.
-        self._last_planes: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+        self._last_planes = (0.0, 0.0, 0.0, 0.0)
         for plane, ctrl in self._ctrl.items():
             ctrl.reset(0.0, self.laws[plane].theta_d_rad)
 
@@ -603,7 +618,7 @@ class BalanceSupervisor:
         self._in_error = ''
         self._in_idx = None
         try:
-            given = tuple(names)  # type: ignore[arg-type]
+            given: tuple[str, ...] = tuple(names)  # type: ignore[arg-type]
         except TypeError:
             given = ()
         if given == JOINT_NAMES:
@@ -622,7 +637,7 @@ class BalanceSupervisor:
         for name, values in groups:
             for i, v in enumerate(values):
                 try:
-                    ok = _ISFINITE(v)
+                    ok = _ISFINITE(v)  # type: ignore[arg-type]  # any object: TypeError below
                 except TypeError:
                     return f'bad_input: {name}[{i}] is not a number: {v!r}'
                 if not ok:

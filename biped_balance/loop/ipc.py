@@ -31,9 +31,13 @@ import select
 import struct
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Final
+from typing import Final
 
 import numpy as np
+import numpy.typing as npt
+
+#: Records of a layout: numpy structured rows (or one row, a 0-d array).
+Records = npt.NDArray[np.void]
 
 #: Kinds of a record field: float64, int64, fixed-size UTF-8 text.
 FIELD_KINDS: Final = ('f8', 'i8', 'text')
@@ -109,11 +113,11 @@ class RecordLayout:
         self.size = self.dtype.itemsize
         self.by_name = {f.name: f for f in self.fields}
 
-    def empty(self) -> np.ndarray:
+    def empty(self) -> Records:
         """A zeroed record (a numpy array of shape ())."""
         return np.zeros((), dtype=self.dtype)
 
-    def pack(self, values: Mapping[str, Any], out: np.ndarray) -> None:
+    def pack(self, values: Mapping[str, object], out: Records) -> None:
         """Write `values` (field name -> value) into record `out`; text is UTF-8, cut to fit.
 
         Raises:
@@ -122,7 +126,7 @@ class RecordLayout:
         for name, value in values.items():
             f = self.by_name[name]
             if f.kind == 'text':
-                raw = value.encode() if isinstance(value, str) else bytes(value)
+                raw = value.encode() if isinstance(value, str) else bytes(value)  # type: ignore[call-overload]  # bytes-like
                 out[name] = raw[:f.count]
             else:
                 out[name] = value
@@ -230,7 +234,7 @@ class RingWriter:
         """Slots in the ring."""
         return self._ring.n_slots
 
-    def slot(self) -> np.ndarray:
+    def slot(self) -> Records:
         """The next record's slot, marked as being written: fill it, then `commit()`.
 
         The view is the shared memory itself (shape ()): no copy.
@@ -259,7 +263,7 @@ class RingWriter:
         """The slot index of the record `slot()` hands out next."""
         return (self.n + 1) % self._ring.n_slots
 
-    def fields_view(self, names: Sequence[str]) -> np.ndarray:
+    def fields_view(self, names: Sequence[str]) -> Records:
         """A (slots,) view of some fields of every slot (numpy multi-field index: no copy).
 
         Writing `view[next_index] = (v1, v2, ...)` between `slot()` and `commit()` sets
@@ -267,7 +271,7 @@ class RingWriter:
         """
         return self._ring.rec[list(names)]
 
-    def put(self, record: np.ndarray | Mapping[str, Any]) -> int:
+    def put(self, record: Records | Mapping[str, object]) -> int:
         """Write one record (an array of the layout's dtype, or field name -> value)."""
         out = self.slot()
         if isinstance(record, np.ndarray):
@@ -314,7 +318,7 @@ class RingReader:
         """The writer's process id, as it wrote it."""
         return int(self._ring.header[_WRITER_PID])
 
-    def read(self, limit: int | None = None) -> np.ndarray:
+    def read(self, limit: int | None = None) -> Records:
         """The records committed since the last call, oldest first (a copy).
 
         At most n_slots - 1 are available (the slot after the head may be being written);
@@ -410,7 +414,7 @@ class MessagePipe:
         self.broken = False
         self._buf = bytearray()
 
-    def send(self, message: Any) -> bool:
+    def send(self, message: object) -> bool:
         """Write one message; False (and counted in `dropped`) when the pipe is full or gone.
 
         Raises:
@@ -433,7 +437,7 @@ class MessagePipe:
         self.sent += 1
         return True
 
-    def receive(self) -> list[Any]:
+    def receive(self) -> list[object]:
         """The complete messages available now (never blocks); sets `eof` at the writer's end."""
         while True:
             try:

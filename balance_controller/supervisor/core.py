@@ -460,10 +460,11 @@ class BalanceSupervisor:
             if amp:  # the identification's excitation: a sine on the setpoint
                 held = now_s - self._hold_start
                 x = amp * math.sin(4.0 * math.pi * held / cfg.hold_duration_s)
-                ref = list(q0)
+                shifted = list(q0)
                 for j, sign in ((_LP, _SIGN_S), (_RP, _SIGN_S), (_LR, _SIGN_F),
                                 (_RR, _SIGN_F)):
-                    ref[j] = q0[j] + sign * x
+                    shifted[j] = q0[j] + sign * x
+                ref: Sequence[float] = shifted
             else:
                 ref = q0
             for j in _ANKLES:

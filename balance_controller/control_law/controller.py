@@ -107,6 +107,7 @@ class BalanceController:
         self.last_torque_nm = 0.0
         self.last_error = 0.0
         self.saturated = False
+        self.bound_active = False
         self.fault: str | None = None
         self.dt_fault: str | None = None
         self.cop_clipped = False
@@ -168,7 +169,8 @@ class BalanceController:
 
     def update(self, dt_s: float, theta_rad: float, dtheta_radps: float,
                heel_n: float | None = None, toe_n: float | None = None,
-               cop_m: float | None = None) -> float:
+               cop_m: float | None = None,
+               bounds: tuple[float, float] | None = None) -> float:
         """One control cycle: integrate the measured error over dt_s, return the torque.
 
         Never raises: see the class docstring for what a bad measurement or dt does.
@@ -182,6 +184,12 @@ class BalanceController:
             toe_n: F_T, N.
             cop_m: measured CoP along the sole from its centre, m (CoP form; if None it is
                 computed from heel_n and toe_n by eq. 16). Clipped to `cop_limits_m`.
+            bounds: (lo, hi), N·m: this cycle's torque bounds on top of the symmetric
+                limit (the constrained law's polygon bounds); None: the limit alone (the
+                paper's law, unchanged). While the torque sits on a bound the integral is
+                integrated only up to where the torque reaches it and then stops (the same
+                conditional integration as at the limit), so it does not wind up and the
+                torque leaves the bound continuously; `bound_active` tells.
 
         Returns:
             tau, N·m (after saturation if a limit is set); 0.0 on a fault (`fault` set).
@@ -250,6 +258,9 @@ class BalanceController:
         tau = raw
         limit = law.torque_limit_nm
         self.saturated = False
+        if bounds is not None:
+            return self._bounded(bounds, step_s, error, candidate, raw, s, c, theta_rad,
+                                 dtheta_radps)
         if limit is not None and abs(raw) > limit:
             tau = math.copysign(limit, raw)
             self.saturated = True
@@ -264,6 +275,42 @@ class BalanceController:
                     candidate = self.integral
                 raw = law_torque(s, c, theta_rad, dtheta_radps, candidate, self._coeffs)
                 tau = max(-limit, min(limit, raw))
+        self.integral = candidate
+        self.last_error = error
+        self.last_torque_nm = tau
+        return tau
+
+    def _bounded(self, bounds: tuple[float, float], step_s: float, error: float,
+                 candidate: float, raw: float, s: float, c: float, theta_rad: float,
+                 dtheta_radps: float) -> float:
+        """The end of `update` with torque bounds (lo, hi) on top of the limit."""
+        lo, hi = bounds
+        limit = self.law.torque_limit_nm
+        if limit is not None:
+            lo = max(lo, -limit)
+            hi = min(hi, limit)
+        if not lo <= hi:  # empty (a bound beyond the opposite limit): the nearer limit
+            lo = hi = max(-limit, min(limit, 0.5 * (lo + hi))) if limit is not None else 0.0
+        tau = raw
+        active = False
+        if not lo <= raw <= hi:
+            tau = hi if raw > hi else lo
+            active = True
+            kf = self.law.kf
+            if step_s > 0.0 and kf * error * (raw - tau) > 0.0:
+                # integrate up to where the torque reaches the bound, never further
+                old = law_torque(s, c, theta_rad, dtheta_radps, self.integral, self._coeffs)
+                if lo < old < hi:
+                    candidate = self.integral + (tau - old) / kf
+                else:
+                    candidate = self.integral
+                limit_z = self.law.integral_limit
+                if limit_z is not None:
+                    candidate = max(-limit_z, min(limit_z, candidate))
+                raw = law_torque(s, c, theta_rad, dtheta_radps, candidate, self._coeffs)
+                tau = max(lo, min(hi, raw))
+        self.saturated = active
+        self.bound_active = active
         self.integral = candidate
         self.last_error = error
         self.last_torque_nm = tau

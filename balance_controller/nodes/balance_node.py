@@ -95,6 +95,15 @@ SUPERVISOR_PARAMETERS: Final[dict[str, tuple[str, str, float | None, float | Non
     'fall_angle_limit_rad': ('|ankle angle| beyond this -> FAULT', 'rad', 0.01, 1.5),
     'unstable_gains': ("'refuse' or 'warn' gains whose linearised loop is unstable", '',
                        None, None),
+    'control_law': ("'paper' (law (20) as configured) or 'constrained' (the torque bounded "
+                    'so its CoP stays inside the support polygon shrunk by cop_margin_m)', '',
+                    None, None),
+    'cop_margin_m': ('the constrained law: margin inside each support edge', 'm', 0.0, 0.5),
+    'margin_warn_edge_fraction': ('balance/margin warns when the CoP is within this fraction '
+                                  'of the half length of an edge', '', 0.0, 0.99),
+    'margin_warn_headroom_fraction': ('balance/margin warns when the torque headroom is '
+                                      'below this fraction of the no-tip bound', '', 0.0,
+                                      0.99),
 }
 
 

@@ -6,6 +6,11 @@ import enum
 from dataclasses import dataclass
 from typing import Final
 
+from balance_controller.control_law.constrained import (
+    CONTROL_LAWS,
+    DEFAULT_COP_MARGIN_M,
+    MarginConfig,
+)
 from balance_controller.control_law.laws import BalanceLaw, LawKind
 from balance_controller.cop_estimator.estimator import CopEstimate
 from balance_controller.model.joints import JOINT_NAMES
@@ -101,6 +106,18 @@ class SupervisorConfig:
             the sampling (|lambda| `control_period_s` > `gains.MAX_MODE_TIMES_PERIOD`).
         control_period_s: the loop's nominal period, s (the sampling check of the gains;
             the integral always uses the measured dt).
+        control_law: 'paper' (default): the laws as configured, limited by the joints'
+            torque limits; 'constrained': in BALANCE each plane's torque is also bounded
+            so that the CoP it implies (measured vertical force, the model's lever: see
+            `control_law.constrained`) stays inside the support polygon shrunk by
+            `cop_margin_m`, the integral stopping while the bound holds
+            (docs/constrained-law.md).
+        cop_margin_m: the constrained law's margin inside each support edge, m (>= 0 and
+            below either plane's half length).
+        margin_warn_edge_fraction: the stability margin warns of a tip when the CoP is
+            within this fraction of the half length of an edge.
+        margin_warn_headroom_fraction: ... or when the torque's headroom to the no-tip
+            bound is below this fraction of the bound.
     """
 
     sagittal_law: BalanceLaw
@@ -130,6 +147,10 @@ class SupervisorConfig:
     plant_damping_nms_per_rad: float = DEFAULT_PLANT_DAMPING_NMS_PER_RAD
     unstable_gains: str = 'refuse'
     control_period_s: float = 0.001
+    control_law: str = 'paper'
+    cop_margin_m: float = DEFAULT_COP_MARGIN_M
+    margin_warn_edge_fraction: float = 0.2
+    margin_warn_headroom_fraction: float = 0.2
 
     def __post_init__(self) -> None:
         """Validate every field; raise ValueError naming the first bad one."""
@@ -187,6 +208,23 @@ class SupervisorConfig:
             msg = (f'unstable_gains must be one of {", ".join(UNSTABLE_GAIN_POLICIES)}, '
                    f'got {self.unstable_gains!r}')
             raise ValueError(msg)
+        if self.control_law not in CONTROL_LAWS:
+            msg = (f'control_law must be one of {", ".join(CONTROL_LAWS)}, got '
+                   f'{self.control_law!r}')
+            raise ValueError(msg)
+        margin = check_non_negative('cop_margin_m', self.cop_margin_m)
+        half = min(self.sagittal_params.foot_half_length_m,
+                   self.frontal_params.foot_half_length_m)
+        if margin >= half:
+            msg = (f'cop_margin_m must be below the support half length {half:g} m (the '
+                   f'smaller plane\'s), got {margin:g}')
+            raise ValueError(msg)
+        s(self, 'cop_margin_m', margin)
+        try:
+            MarginConfig(self.margin_warn_edge_fraction, self.margin_warn_headroom_fraction)
+        except ValueError as exc:
+            msg = f'margin_{exc}'
+            raise ValueError(msg) from None
         for plane in PLANES:
             law = getattr(self, f'{plane}_law')
             reason = self.value_refusal(plane, law)
@@ -195,6 +233,10 @@ class SupervisorConfig:
             if reason is not None:
                 msg = f'{plane}_law refused: {reason}'
                 raise ValueError(msg)
+
+    def margin_config(self) -> MarginConfig:
+        """The stability margin's warning thresholds."""
+        return MarginConfig(self.margin_warn_edge_fraction, self.margin_warn_headroom_fraction)
 
     def params(self, plane: str) -> PlaneParams:
         """The model parameters of `plane`."""

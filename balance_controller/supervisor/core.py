@@ -7,6 +7,11 @@ import math
 from collections import deque
 from collections.abc import Sequence
 
+from balance_controller.control_law.constrained import (
+    CopLever,
+    PlaneMargin,
+    plane_margin,
+)
 from balance_controller.control_law.controller import BalanceController
 from balance_controller.control_law.kernels import law_torque
 from balance_controller.control_law.laws import BalanceLaw, law_coefficients
@@ -53,6 +58,9 @@ _EDGES = tuple((label, tuple(i for i, c in enumerate(CELL_NAMES) if pick(c))) fo
     cells for _, cells in _EDGES)
 #: BalanceLaw fields `set_gains` accepts.
 LAW_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(BalanceLaw))
+#: The margin of a cycle without a command (INIT, FAULT, ESTOP): unknown, no warning.
+NO_MARGIN: PlaneMargin = PlaneMargin(_NAN, _NAN, _NAN, False)
+_ZERO_HISTORY: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 0.0), (0.0, 0.0))
 #: SupervisorCommand(*fields) without the frozen __init__'s per-field cost (every cycle).
 _make_command = positional_maker(SupervisorCommand)
 
@@ -80,6 +88,11 @@ class BalanceSupervisor:
             `theta_d_rad`).
         gain_warnings: plane -> why its gains were accepted although their linearised loop
             is unstable (only with `unstable_gains='warn'`).
+        margin: (sagittal, frontal) `PlaneMargin` of the last update: the CoP's distance to
+            the support edge, the torque's headroom to the no-tip bound, the tip warning
+            (NO_MARGIN in both without a command).
+        bound_active: (sagittal, frontal): the constrained law's polygon bound held the
+            torque in the last update (always False with the paper's law).
     """
 
     def __init__(self, config: SupervisorConfig,
@@ -112,6 +125,16 @@ class BalanceSupervisor:
         self._sag = self._ctrl['sagittal']
         self._front = self._ctrl['frontal']
         self._cop_form = {p: self.laws[p].kind.cop_form for p in PLANES}
+        self._constrained = config.control_law == 'constrained'
+        self._cop_margin_m = config.cop_margin_m
+        self._lever_s = CopLever.of(config.params('sagittal'))
+        self._lever_f = CopLever.of(config.params('frontal'))
+        self._margin_cfg = config.margin_config()
+        self.margin: tuple[PlaneMargin, PlaneMargin] = (NO_MARGIN, NO_MARGIN)
+        #: per plane (sagittal, frontal): the plane torques of the last two commands, oldest
+        #: first (what the measured CoP shows: `_anchor`).
+        self._torque_history: tuple[tuple[float, float], tuple[float, float]] = _ZERO_HISTORY
+        self.bound_active: tuple[bool, bool] = (False, False)
         self.transitions: list[tuple[float, str, str]] = []
         self.state = _INIT
         self.fault_reason = ''
@@ -428,6 +451,7 @@ class BalanceSupervisor:
             tau_s = _SIGN_S * (eff[_LP] + eff[_RP])
             tau_f = _SIGN_F * (eff[_LR] + eff[_RR])
             if now_s - self._hold_start < cfg.hold_duration_s:
+                self._margins(cop, cop_ok, tau_s, tau_f)
                 return self._command(stamp, eff, _HOLD, tau_s, tau_f, dt, th_s, th_f)
             # HOLD -> BALANCE: the law takes over from this sample, integral 0.
             for ctrl, th, om, tau in ((sag, th_s, om_s, tau_s), (front, th_f, om_f, tau_f)):
@@ -440,7 +464,11 @@ class BalanceSupervisor:
             sag.last_torque_nm = tau_s
             front.last_torque_nm = tau_f
         else:
-            if cop_ok:
+            if cop_ok and self._constrained:
+                tau_s, tau_f = self._constrained_step(dt, th_s, om_s, th_f, om_f, cop)
+                if sag.fault or front.fault:
+                    return self._problem(now_s, stamp, f'internal: {sag.fault or front.fault}')
+            elif cop_ok:
                 cop_form = self._cop_form
                 tau_s = (sag.update(dt, th_s, om_s, None, None, cop_x)
                          if cop_form['sagittal'] else
@@ -470,9 +498,48 @@ class BalanceSupervisor:
             b = half - d
             eff[left] = a if -lim_j <= a <= lim_j else math.copysign(lim_j, a)
             eff[right] = b if -lim_j <= b <= lim_j else math.copysign(lim_j, b)
+        self._margins(cop, cop_ok, tau_s, tau_f)
         return self._command(stamp, eff, _BALANCE, tau_s, tau_f, dt, th_s, th_f)
 
     # -- helpers -------------------------------------------------------------------------
+
+    def _constrained_step(self, dt: float, th_s: float, om_s: float, th_f: float,
+                          om_f: float, cop: object) -> tuple[float, float]:
+        """One law update per plane with the polygon bounds of the constrained law."""
+        fz = cop.total_force_z_n  # type: ignore[attr-defined]
+        margin = self._cop_margin_m
+        torques = []
+        for ctrl, lever, th, om, p_cop, plane in (
+                (self._sag, self._lever_s, th_s, om_s, cop.cop_x_in_base_m,  # type: ignore[attr-defined]
+                 'sagittal'),
+                (self._front, self._lever_f, th_f, om_f, cop.cop_y_in_base_m,  # type: ignore[attr-defined]
+                 'frontal')):
+            bounds = lever.anchored_bounds(th, fz, margin, p_cop, self._anchor(plane))
+            if self._cop_form[plane]:
+                torques.append(ctrl.update(dt, th, om, None, None, p_cop, bounds))
+            else:
+                ratio = p_cop / ctrl.params.foot_half_length_m
+                torques.append(ctrl.update(dt, th, om, 0.5 * fz * (1.0 - ratio),
+                                           0.5 * fz * (1.0 + ratio), None, bounds))
+        self.bound_active = (self._sag.bound_active, self._front.bound_active)
+        return torques[0], torques[1]
+
+    def _anchor(self, plane: str) -> float:
+        """The plane torque whose effect this sample shows: the command of two cycles back."""
+        return self._torque_history[0 if plane == 'sagittal' else 1][0]
+
+    def _margins(self, cop: object, cop_ok: bool, tau_s: float, tau_f: float) -> None:
+        """This cycle's stability margin per plane (`margin`), then the torque history."""
+        th_s, _om_s, th_f, _om_f = self._last_planes
+        fz = cop.total_force_z_n  # type: ignore[attr-defined]
+        cfg = self._margin_cfg
+        hist_s, hist_f = self._torque_history
+        self.margin = (
+            plane_margin(self._lever_s, cfg, cop.cop_x_in_base_m, tau_s, th_s, fz,  # type: ignore[attr-defined]
+                         hist_s[0], cop_ok),
+            plane_margin(self._lever_f, cfg, cop.cop_y_in_base_m, tau_f, th_f, fz,  # type: ignore[attr-defined]
+                         hist_f[0], cop_ok))
+        self._torque_history = ((hist_s[1], tau_s), (hist_f[1], tau_f))
 
     @staticmethod
     def _low_edge(cells: Sequence[float], zero: float) -> str:
@@ -595,6 +662,9 @@ class BalanceSupervisor:
 
     def _zero(self, stamp: float, reason: str, dt: float = _NAN, th_s: float = _NAN,
               th_f: float = _NAN) -> SupervisorCommand:
+        self.margin = (NO_MARGIN, NO_MARGIN)
+        self.bound_active = (False, False)
+        self._torque_history = _ZERO_HISTORY
         return _make_command(stamp, self.joint_names, _ZERO_EFFORT, False, self.state, reason,
                              0.0, 0.0, self._sag.integral, self._front.integral, dt, th_s,
                              th_f)

@@ -11,6 +11,7 @@ from typing import Any, Final
 
 import yaml
 
+from balance_controller.control_law.constrained import CONTROL_LAWS, DEFAULT_COP_MARGIN_M
 from balance_controller.control_law.laws import LawKind
 from balance_controller.messages import TOPIC_BY_NAME
 from balance_controller.validation import check_finite, check_int_in_range, check_positive
@@ -106,6 +107,10 @@ class RunSpec:
             change of a profile after t = 0.
         rates_hz: per-topic bag rate, Hz (default: each topic's nominal rate); 0 = not
             recorded.
+        control_law: 'paper' (default: the laws as given) or 'constrained' (the torque
+            bounded so that its CoP stays inside the support polygon shrunk by
+            `cop_margin_m`: docs/constrained-law.md).
+        cop_margin_m: the constrained law's margin inside each support edge, m.
     """
 
     name: str
@@ -125,6 +130,8 @@ class RunSpec:
     mock: Mapping[str, Any] = field(default_factory=dict)
     disturbance_s: float | None = None
     rates_hz: Mapping[str, float] = field(default_factory=dict)
+    control_law: str = 'paper'
+    cop_margin_m: float = DEFAULT_COP_MARGIN_M
 
     def __post_init__(self) -> None:
         """Validate what does not need the mock (ValueError naming the field)."""
@@ -154,6 +161,13 @@ class RunSpec:
                 raise ValueError(msg)
         if self.disturbance_s is not None:
             check_finite('disturbance_s', self.disturbance_s)
+        if self.control_law not in CONTROL_LAWS:
+            msg = (f'control_law must be one of {", ".join(CONTROL_LAWS)}, got '
+                   f'{self.control_law!r}')
+            raise ValueError(msg)
+        if check_finite('cop_margin_m', self.cop_margin_m) < 0.0:
+            msg = f'cop_margin_m must be >= 0, got {self.cop_margin_m}'
+            raise ValueError(msg)
 
     def mock_config(self) -> MockConfig:
         """The mock's configuration of this run: `mock` overrides, seed, start, scenario, faults.

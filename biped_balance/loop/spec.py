@@ -137,7 +137,9 @@ def core_defaults(bridge: BridgeConfig, run: RunSpec | None) -> CoreDefaults:
     estimator = dataclasses.replace(estimator, left_sole_in_base_m=(0.0, sole_y),
                                     right_sole_in_base_m=(0.0, -sole_y))
     return CoreDefaults(mock_plane_params(run), {p: law_of(getattr(run, p)) for p in PLANES},
-                        {'hold_duration_s': run.hold_duration_s}, estimator)
+                        {'hold_duration_s': run.hold_duration_s,
+                         'control_law': run.control_law, 'cop_margin_m': run.cop_margin_m},
+                        estimator)
 
 
 def lockstep_spec(run: RunSpec, bridge_file: str = 'hardware_bridge.yaml', *,

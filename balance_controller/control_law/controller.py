@@ -300,10 +300,8 @@ class BalanceController:
             if step_s > 0.0 and kf * error * (raw - tau) > 0.0:
                 # integrate up to where the torque reaches the bound, never further
                 old = law_torque(s, c, theta_rad, dtheta_radps, self.integral, self._coeffs)
-                if lo < old < hi:
-                    candidate = self.integral + (tau - old) / kf
-                else:
-                    candidate = self.integral
+                candidate = (self.integral + (tau - old) / kf if lo < old < hi
+                             else self.integral)
                 limit_z = self.law.integral_limit
                 if limit_z is not None:
                     candidate = max(-limit_z, min(limit_z, candidate))

@@ -19,6 +19,9 @@ def _load(path: Path):
         msg = f'cannot load benchmark module {path}'
         raise ImportError(msg)
     module = importlib.util.module_from_spec(spec)
+    # registered by name, so that dataclasses and process pools (pickling by module name)
+    # find the module
+    sys.modules[path.stem] = module
     spec.loader.exec_module(module)
     return module
 

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Final, NamedTuple
+from typing import Any, Final, NamedTuple
 
 from balance_controller.model.params import PlaneParams
 
@@ -185,12 +185,23 @@ MARGIN_FIELDS: Final[tuple[str, ...]] = ('edge_distance_m', 'headroom_nm', 'boun
                                          'warning')
 
 
+#: The labels of `balance/margin`'s one dimension (comma-joined in its layout), in order.
+MARGIN_LABELS: Final[tuple[str, ...]] = tuple(f'{plane}.{name}' for plane in
+                                              ('sagittal', 'frontal') for name in MARGIN_FIELDS)
+
+
 def margin_values(sagittal: PlaneMargin, frontal: PlaneMargin) -> list[float]:
     """The flat array of `balance/margin`: MARGIN_FIELDS of the sagittal, then the frontal."""
     return [sagittal.edge_distance_m, sagittal.headroom_nm, sagittal.bound_nm,
             1.0 if sagittal.warning else 0.0,
             frontal.edge_distance_m, frontal.headroom_nm, frontal.bound_nm,
             1.0 if frontal.warning else 0.0]
+
+
+def margin_diagnostics(margin: tuple[PlaneMargin, PlaneMargin]) -> tuple[tuple[str, Any], ...]:
+    """The margin as /diagnostics key-values: `margin.<plane>.<field>` (the warning 0/1)."""
+    return tuple((f'margin.{label}', value) for label, value in
+                 zip(MARGIN_LABELS, margin_values(*margin), strict=True))
 
 
 def no_tip_step_rad(params: PlaneParams, force_z_n: float | None = None) -> float:

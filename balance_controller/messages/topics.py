@@ -53,6 +53,11 @@ TOPICS: Final[tuple[TopicSpec, ...]] = (
               RIGHT_SOLE_FRAME, 'right foot CoP in its sole frame, m (NaN when not trusted)'),
     TopicSpec('joint_commands', 'sensor_msgs/msg/JointState', 1000.0, 'balance', '',
               'effort = commanded torque per joint, N·m; stamp = stamp of its sample'),
+    TopicSpec('balance/margin', 'std_msgs/msg/Float64MultiArray', 100.0, 'balance', '',
+              'per plane (sagittal, frontal): the CoP distance to the support edge m, the '
+              'torque headroom to the no-tip bound N·m, that bound N·m, the tip warning 0/1; '
+              'layout.dim[0].label = the 8 labels, comma-joined; every margin_decimation '
+              'cycles (default 10)'),
     TopicSpec('balance/state', 'std_msgs/msg/String', 0.0, 'balance', '',
               'JSON {"t": s, "state": ..., "reason": ...} on every supervisor transition'),
     TopicSpec('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', 1.0, 'every node', '',

@@ -14,6 +14,11 @@ from typing import Any, Final
 import can
 import numpy as np
 
+from balance_controller.control_law.constrained import (
+    MARGIN_LABELS,
+    margin_diagnostics,
+    margin_values,
+)
 from balance_controller.messages import (
     BASE_FRAME,
     DIAG_ERROR,
@@ -25,6 +30,7 @@ from balance_controller.messages import (
     DiagnosticData,
     cop_points,
     diagnostic_array,
+    float64_multi_array,
     float64_multi_array_from,
     joint_state,
     joint_state_from,
@@ -66,6 +72,7 @@ COLUMNS: Final[tuple[str, ...]] = (
     'true_ankle_pitch_rad', 'true_ankle_roll_rad', 'true_cop_x_m', 'true_cop_y_m',
     'ground_pitch_rad', 'ground_roll_rad', 'push_x_n', 'push_y_n',
     'contact_flat', 'torque_enabled',
+    *(f'margin_{label}' for label in MARGIN_LABELS),
 )
 COL: Final[dict[str, int]] = {name: i for i, name in enumerate(COLUMNS)}
 
@@ -335,6 +342,8 @@ class LockstepRunner:
                          'equation': {'gc-cop': 20, 'gc': 2, 'no-gc': 1}[g.law]}
                      for p, g in (('sagittal', spec.sagittal), ('frontal', spec.frontal))},
             'hold_duration_s': cfg.hold_duration_s,
+            'control_law': cfg.control_law,
+            'cop_margin_m': cfg.cop_margin_m,
             'environment': spec.mock_scenario(),
             'faults': dict(spec.faults),
             'model': {p: asdict(self.mock.physics.plane_params[p]) for p in ('sagittal',
@@ -459,6 +468,7 @@ class LockstepRunner:
             cmd.sagittal_torque_nm, cmd.frontal_torque_nm, STATE_CODES[cmd.state],
             q_true[2], q_true[0], tcop[0], tcop[1], ground[1], ground[0], push[0], push[1],
             1.0 if flat else 0.0, 1.0 if out.torque_enabled else 0.0,
+            *margin_values(*self.supervisor.margin),
         ))
         self.k = k + 1
         return cmd
@@ -493,6 +503,10 @@ class LockstepRunner:
                 bag.write('balance/state', json_string(self._types, {
                     't': t, 'state': str(state), 'reason': reason}), ns)
             self._transitions_recorded = len(transitions)
+        e = every['balance/margin']
+        if e and k % e == 0:
+            bag.write('balance/margin', float64_multi_array(
+                self._types, MARGIN_LABELS, margin_values(*self.supervisor.margin)), ns)
         e = every['/diagnostics']
         if e and k % e == 0:
             bag.write('/diagnostics', self._diagnostics(k * DT_S, out, cmd), ns)
@@ -519,7 +533,8 @@ class LockstepRunner:
              ('frontal_torque_nm', cmd.frontal_torque_nm),
              ('sagittal_integral', cmd.sagittal_integral),
              ('frontal_integral', cmd.frontal_integral),
-             ('transitions', len(self.supervisor.transitions))))
+             ('transitions', len(self.supervisor.transitions)),
+             *margin_diagnostics(self.supervisor.margin)))
         ticks = max(1, self.k)
         values = [('tick', self.k), ('sim_time_s', t)]
         if self._timing:

@@ -40,6 +40,7 @@ from typing import Any, Final
 import can
 import numpy as np
 
+from balance_controller.control_law.constrained import margin_values
 from balance_controller.cop_estimator import CopEstimatorConfig
 from balance_controller.cycle_process import CycleProcess, ProcessSpec
 from balance_controller.cycle_record import SUPERVISOR_STATES, cycle_fields
@@ -244,7 +245,8 @@ class SuiteCycle:
                   '; '.join(out.faults).encode()[:256], cop, (lx, ly, 0.0), (rx, ry, 0.0),
                   cmd.stamp_s, cmd.effort_nm, int(cmd.enabled),
                   _STATE_INDEX.get(str(cmd.state), -1),
-                  len(self.cycle.supervisor.transitions), self._s2c_ns)
+                  len(self.cycle.supervisor.transitions), self._s2c_ns,
+                  margin_values(*self.cycle.supervisor.margin))
         if not self.truth:
             return values
         mock = self.rig.mock

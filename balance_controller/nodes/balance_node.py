@@ -15,12 +15,18 @@ from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
 from balance_controller.control_law import BalanceLaw, LawKind
+from balance_controller.control_law.constrained import (
+    MARGIN_LABELS,
+    margin_diagnostics,
+    margin_values,
+)
 from balance_controller.cop_estimator import CopEstimator
 from balance_controller.messages import (
     DIAG_ERROR,
     DIAG_OK,
     DIAG_WARN,
     DiagnosticData,
+    float64_multi_array,
     joint_state,
     json_string,
     read_float64_multi_array,
@@ -105,6 +111,22 @@ SUPERVISOR_PARAMETERS: Final[dict[str, tuple[str, str, float | None, float | Non
                                       'below this fraction of the no-tip bound', '', 0.0,
                                       0.99),
 }
+
+
+#: The default decimation of balance/margin (every 10th cycle: 100 Hz at 1 kHz).
+DEFAULT_MARGIN_DECIMATION: Final[int] = 10
+
+
+def declare_margin_decimation(node: Node) -> int:
+    """Declare `margin_decimation` (balance/margin every N cycles, read-only); its value."""
+    return declare(node, 'margin_decimation', DEFAULT_MARGIN_DECIMATION,
+                   'balance/margin is published every this-many control cycles', 'cycles',
+                   1, 100000, read_only=True)
+
+
+def margin_message(types: Any, values: Sequence[float]) -> Any:
+    """The balance/margin message of a margin's values (MARGIN_LABELS order)."""
+    return float64_multi_array(types, MARGIN_LABELS, values)
 
 
 def default_frontal_law(params: Mapping[str, PlaneParams]) -> BalanceLaw:
@@ -235,6 +257,13 @@ def supervisor_status(name: str, sup: BalanceSupervisor, cmd: SupervisorCommand 
         law = sup.laws[plane]
         values += [(f'{plane}.{k}', float(getattr(law, k))) for k in GAIN_PARAMETERS]
     values += [(f'gain_warning.{p}', w) for p, w in sup.gain_warnings.items()]
+    margin = getattr(sup, 'margin', None)
+    if margin is not None:
+        values += margin_diagnostics(margin)
+        config = getattr(sup, 'config', None)
+        if config is not None:
+            values += [('control_law', config.control_law),
+                       ('cop_margin_m', config.cop_margin_m)]
     message = f'{state.value}' + (f': {reason}' if reason else '')
     return DiagnosticData(name=name, level=level, message=message, values=(*values, *extra))
 
@@ -279,6 +308,8 @@ class BalanceNode(Node):
             lambda: apply_gains(self.supervisor, changes))))
         log_dds_environment(self)
         self.publisher = SupervisorPublisher(self)
+        self.margin_decimation = declare_margin_decimation(self)
+        self.margin_pub = create_publishers(self, ('balance/margin',))['balance/margin']
         self.diagnostics = Diagnostics(self)
         self._js: Any = None
         self._wrench: dict[str, tuple[float, tuple[float, float, float]]] = {}
@@ -333,6 +364,9 @@ class BalanceNode(Node):
         self.last = cmd
         self.updates += 1
         self.publisher.publish_command(cmd)
+        if self.updates % self.margin_decimation == 0:
+            self.margin_pub.publish(margin_message(self.publisher.types,
+                                                   margin_values(*self.supervisor.margin)))
         self.publish_transitions()
 
     def _on_bridge_state(self, msg: String) -> None:

@@ -284,7 +284,8 @@ class SuiteCycle:
             'cmd': last.cmd if last is not None else None,
             'supervisor': {'state': sup.state, 'fault_reason': sup.fault_reason,
                            'laws': dict(sup.laws), 'gain_warnings': dict(sup.gain_warnings),
-                           'config': sup.config, 'transitions': len(sup.transitions)},
+                           'config': sup.config, 'transitions': len(sup.transitions),
+                           'margin': sup.margin},
             'estimator_config': c.estimator.config,
             'mock': None if mock is None else {
                 'time_s': mock.time_s, 'stats': mock.stats,

@@ -39,6 +39,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from balance_controller.control_law.constrained import MARGIN_LABELS
 from balance_controller.cycle_process import CycleProcess
 from balance_controller.ipc import RecordLayout
 from balance_controller.messages import (
@@ -50,8 +51,9 @@ from balance_controller.messages import (
     rosbags_types,
     split_stamp,
 )
-from balance_controller.messages.cdr import CycleEncoders
+from balance_controller.messages.cdr import CycleEncoders, Float64MultiArrayEncoder
 from balance_controller.nodes.balance_node import (
+    declare_margin_decimation,
     declare_supervisor,
     gains_callback,
     supervisor_status,
@@ -117,7 +119,8 @@ PUBLISHER_NODE = {'joint_states': 'hardware_bridge', 'left_foot/wrench': 'hardwa
                   'right_foot/wrench': 'hardware_bridge', 'load_cells': 'hardware_bridge',
                   'cop': 'cop_estimator', 'left_foot/cop': 'cop_estimator',
                   'right_foot/cop': 'cop_estimator', 'joint_commands': 'balance',
-                  'balance/state': 'balance', 'run_info': 'balance_suite'}
+                  'balance/state': 'balance', 'balance/margin': 'balance',
+                  'run_info': 'balance_suite'}
 
 
 class _NotStarted:
@@ -278,6 +281,11 @@ class BalanceSuite(Node):
         self.pubs = self._make_publishers()
         self._handles = {name: self.pubs[name].handle for name in CYCLE_TOPICS
                          if name in self.pubs}
+        # balance/margin: every margin_decimation-th record, whatever publish_rate_hz
+        self.margin_decimation = declare_margin_decimation(self.balance_node)
+        self._margin_handle = self.pubs['balance/margin'].handle
+        self._margin_encoder = Float64MultiArrayEncoder(MARGIN_LABELS)
+        self._margin_seen = 0
         self.diagnostics = Diagnostics(self)
         self.bag: BagWriter | None = None
         # gains: non-finite refused here, the rest answered by the cycle's supervisor
@@ -486,6 +494,7 @@ class BalanceSuite(Node):
         bag = self.bag
         due = self.rate.due
         starts = records['t_start_ns'].tolist()
+        self._publish_margins(records)
         picked = records[[i for i, t in enumerate(starts) if due(t * 1e-9)]]
         if not picked.size:
             self._drain_bag_queue()
@@ -509,6 +518,28 @@ class BalanceSuite(Node):
                 bag.write_many(ns, items)
             self.records_published += 1
         self._drain_bag_queue()
+
+    def _publish_margins(self, records: np.ndarray) -> None:
+        """balance/margin of every margin_decimation-th record (and into the bag)."""
+        dec = self.margin_decimation
+        seen = self._margin_seen
+        self._margin_seen = seen + len(records)
+        rows = range((-seen) % dec, len(records), dec)
+        if not rows:
+            return
+        margins = records['margin']
+        stamps = records['sample_stamp_s']
+        h = self._margin_handle
+        for i in rows:
+            data = self._margin_encoder.encode(margins[i].tolist())
+            try:
+                with h:
+                    h.publish_raw(data)
+            except Exception as exc:  # counted on /diagnostics, as the cycle topics'
+                self.publish_errors += 1
+                self.last_publish_error = f'{type(exc).__name__}: {exc}'
+            if self.bag is not None:
+                self.bag.write_many(stamp_ns_of(float(stamps[i])), [('balance/margin', data)])
 
     def _drain_bag_queue(self) -> None:
         q = self._bag_queue

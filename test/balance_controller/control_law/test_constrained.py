@@ -1,0 +1,141 @@
+"""The constrained law's bounds, its anti-windup, the stability margin and the no-tip bounds."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from balance_controller.control_law import BalanceController, BalanceLaw, LawKind
+from balance_controller.control_law.constrained import (
+    MARGIN_LABELS,
+    CopLever,
+    MarginConfig,
+    margin_values,
+    no_tip_push_n,
+    no_tip_step_rad,
+    plane_margin,
+)
+from balance_controller.model import PlaneParams
+from balance_controller.model.dynamics import flat_constants, flat_dynamics, model_constants
+
+PARAMS = PlaneParams(body_mass_kg=3.62, com_distance_m=0.15, body_inertia_kgm2=0.0987,
+                     foot_mass_kg=0.5, foot_half_length_m=0.07, ankle_height_m=0.065)
+
+
+@pytest.mark.parametrize(('theta', 'omega', 'fz', 'margin'),
+                         [(0.0, 0.0, 40.0, 0.0), (0.1, -0.5, 38.0, 0.01),
+                          (-0.2, 1.5, 42.0, 0.02)])
+def test_bounds_put_the_implied_cop_on_the_shrunk_edges(theta, omega, fz, margin):
+    lever = CopLever.of(PARAMS)
+    lo, hi = lever.bounds(theta, omega, fz, margin)
+    assert lo < hi
+    reach = PARAMS.foot_half_length_m - margin
+    # tau > 0 tips the body to the toe and pushes the CoP to the heel
+    assert lever.implied_cop_m(hi, theta, omega, fz) == pytest.approx(-reach, abs=1e-12)
+    assert lever.implied_cop_m(lo, theta, omega, fz) == pytest.approx(reach, abs=1e-12)
+
+
+def test_implied_cop_is_the_models_reactions_on_flat_ground():
+    """P(tau) is the model's eq. (3)-(5) CoP: -(tau + h f_x) / F_z (no external load)."""
+    lever = CopLever.of(PARAMS)
+    k = flat_constants(model_constants(PARAMS))
+    for theta, omega, tau in ((0.05, 0.3, 1.2), (-0.1, -1.0, -0.7)):
+        _dd, diff, _total, _fx = flat_dynamics(math.sin(theta), math.cos(theta), omega, tau,
+                                               0.0, 0.0, k)
+        fz = 40.0
+        expected = -PARAMS.foot_half_length_m * diff / fz  # P = l (F_T - F_H) / F_z
+        assert lever.implied_cop_m(tau, theta, omega, fz) == pytest.approx(expected, rel=1e-12)
+
+
+def test_anchored_bounds_move_the_measured_cop_by_the_models_slope():
+    lever = CopLever.of(PARAMS)
+    theta, fz, anchor, cop = 0.05, 40.0, 0.8, -0.02
+    lo, hi = lever.anchored_bounds(theta, fz, 0.01, cop, anchor)
+    a = 1.0 + lever.h_ml_over_i * math.cos(theta)
+    assert cop - a * (hi - anchor) / fz == pytest.approx(-0.06)
+    assert cop - a * (lo - anchor) / fz == pytest.approx(0.06)
+    assert lever.anchored_bounds(theta, 0.0, 0.01, cop, anchor) == (0.0, 0.0)
+
+
+def _law() -> BalanceLaw:
+    return BalanceLaw(kind=LawKind.GC_COP, kd=0.001, kp=20.0, kf=90.0, torque_limit_nm=2.4,
+                      integral_limit=1.0)
+
+
+def test_bounded_update_never_leaves_the_bounds_and_stops_the_integral():
+    """On the bound, the integral stops where the torque reaches it: no wind-up."""
+    ctrl = BalanceController(_law(), PARAMS)
+    free = BalanceController(_law(), PARAMS)
+    bounds = (-0.5, 0.5)
+    taus = []
+    for _ in range(2000):  # a CoP error held for 2 s pushes the torque up
+        taus.append(ctrl.update(0.001, 0.0, 0.0, cop_m=-0.03, bounds=bounds))
+        free.update(0.001, 0.0, 0.0, cop_m=-0.03)
+    assert max(taus) == pytest.approx(0.5)
+    assert all(-0.5 <= t <= 0.5 for t in taus)
+    assert ctrl.bound_active
+    # the integral stopped where kf z = 0.5 (theta = 0: the law's torque is kf z)
+    assert ctrl.integral == pytest.approx(0.5 / 90.0, rel=1e-9)
+    assert free.integral == pytest.approx(2.4 / 90.0)  # the paper law: its torque limit
+    assert free.integral > 4 * ctrl.integral
+    # the error reverses: the torque leaves the bound at once, continuously
+    first = ctrl.update(0.001, 0.0, 0.0, cop_m=0.03, bounds=bounds)
+    assert 0.5 - first == pytest.approx(90.0 * 0.03 * 0.001, rel=1e-9)
+    assert not ctrl.bound_active
+
+
+def test_bound_entry_and_exit_are_continuous_when_the_bound_moves():
+    """A bound sweeping across the torque: the torque never steps more than the bound moves."""
+    ctrl = BalanceController(_law(), PARAMS)
+    ctrl.reset(0.01)  # kf z = 0.9 N·m
+    prev = ctrl.torque_nm(0.0, 0.0)
+    for k in range(400):
+        hi = 1.5 - 0.005 * k if k < 200 else 0.5 + 0.005 * (k - 200)
+        tau = ctrl.update(0.001, 0.0, 0.0, cop_m=0.0, bounds=(-2.0, hi))
+        assert abs(tau - prev) <= 0.005 + 1e-12
+        prev = tau
+    assert prev == pytest.approx(0.9, abs=1e-9)
+
+
+def test_without_bounds_the_update_is_the_papers_law_unchanged():
+    a = BalanceController(_law(), PARAMS)
+    b = BalanceController(_law(), PARAMS)
+    for k in range(500):
+        cop = 0.02 * math.sin(k * 0.01)
+        assert a.update(0.001, 0.01, 0.0, cop_m=cop) == b.update(0.001, 0.01, 0.0, cop_m=cop,
+                                                                 bounds=None)
+    assert a.integral == b.integral
+
+
+def test_margin_warns_near_the_edge_and_near_the_no_tip_bound():
+    lever = CopLever.of(PARAMS)
+    cfg = MarginConfig(0.2, 0.2)
+    calm = plane_margin(lever, cfg, 0.0, 0.0, 0.0, 40.0, 0.0, True)
+    assert not calm.warning
+    assert calm.edge_distance_m == pytest.approx(0.07)
+    assert calm.headroom_nm == pytest.approx(calm.bound_nm)
+    near_edge = plane_margin(lever, cfg, -0.06, 0.0, 0.0, 40.0, 0.0, True)
+    assert near_edge.warning and near_edge.edge_distance_m == pytest.approx(0.01)
+    # a torque that will push the CoP past 80 % of the heel side
+    hot = plane_margin(lever, cfg, 0.0, 0.9 * calm.bound_nm, 0.0, 40.0, 0.0, True)
+    assert hot.warning and hot.headroom_nm == pytest.approx(0.1 * calm.bound_nm)
+    invalid = plane_margin(lever, cfg, 0.0, 0.0, 0.0, 40.0, 0.0, False)
+    assert not invalid.warning and math.isnan(invalid.edge_distance_m)
+    values = margin_values(hot, calm)
+    assert len(values) == len(MARGIN_LABELS) == 8
+    assert values[3] == 1.0 and values[7] == 0.0
+
+
+@pytest.mark.parametrize('value', [-0.1, 1.0, math.nan, 'x', True])
+def test_margin_config_refuses_bad_fractions(value):
+    with pytest.raises(ValueError, match='warn_edge_fraction'):
+        MarginConfig(warn_edge_fraction=value)
+
+
+def test_no_tip_bounds_of_the_model():
+    fz = PARAMS.total_weight_n
+    assert math.sin(no_tip_step_rad(PARAMS)) * PARAMS.gravity_moment_nm == pytest.approx(
+        fz * 0.07)
+    assert no_tip_push_n(PARAMS) == pytest.approx(fz * 0.07 / (0.15 + 0.065))
+    assert no_tip_step_rad(PARAMS, force_z_n=1000.0) == pytest.approx(math.pi / 2)

@@ -136,17 +136,26 @@ class MarginConfig:
     """When the margin warns of a tip, per plane.
 
     Attributes:
-        warn_edge_fraction: warn when the CoP is within this fraction of the half length
-            of an edge (0.2: the outer 20 % of the support).
+        warn_edge_fraction: warn when the CoP, or the CoP extrapolated `horizon_s` ahead
+            at its (filtered) rate, is within this fraction of the half length of an edge
+            (0.2: the outer 20 % of the support).
         warn_headroom_fraction: warn when the torque's headroom to the no-tip bound is
             below this fraction of the bound.
+        horizon_s: how far ahead the CoP is extrapolated, s (0: not at all).
     """
 
     warn_edge_fraction: float = 0.2
     warn_headroom_fraction: float = 0.2
+    horizon_s: float = 0.1
 
     def __post_init__(self) -> None:
         """Validate (ValueError naming the field)."""
+        h = self.horizon_s
+        if (isinstance(h, bool) or not isinstance(h, (int, float)) or not math.isfinite(h)
+                or not 0.0 <= h <= 1.0):
+            msg = f'horizon_s must be a number in [0, 1] s, got {h!r}'
+            raise ValueError(msg)
+        object.__setattr__(self, 'horizon_s', float(h))
         for name in ('warn_edge_fraction', 'warn_headroom_fraction'):
             value = getattr(self, name)
             if (isinstance(value, bool) or not isinstance(value, (int, float))
@@ -158,11 +167,12 @@ class MarginConfig:
 
 def plane_margin(lever: CopLever, config: MarginConfig, cop_m: float, torque_nm: float,
                  theta_rad: float, force_z_n: float, anchor_nm: float,
-                 valid: bool) -> PlaneMargin:
+                 valid: bool, cop_rate_mps: float = 0.0) -> PlaneMargin:
     """The margin of one plane from this sample's CoP, torque, state and vertical force.
 
     The no-tip bounds are `CopLever.anchored_bounds` without a margin: `anchor_nm` is the
-    torque whose effect the measured CoP shows.
+    torque whose effect the measured CoP shows. `cop_rate_mps` is the CoP's filtered rate
+    (the warning extrapolates the CoP `config.horizon_s` ahead with it).
     """
     half = lever.half_length_m
     if not valid or not math.isfinite(cop_m) or not force_z_n > 0.0:
@@ -174,7 +184,9 @@ def plane_margin(lever: CopLever, config: MarginConfig, cop_m: float, torque_nm:
         bound, headroom = abs(hi), hi - torque_nm
     else:
         bound, headroom = abs(lo), torque_nm - lo
-    warning = (distance < config.warn_edge_fraction * half
+    edge = config.warn_edge_fraction * half
+    ahead = half - abs(cop_m + config.horizon_s * cop_rate_mps)
+    warning = (distance < edge or ahead < edge
                or headroom < config.warn_headroom_fraction * bound)
     return PlaneMargin(distance, headroom, bound, warning)
 
@@ -188,6 +200,10 @@ MARGIN_FIELDS: Final[tuple[str, ...]] = ('edge_distance_m', 'headroom_nm', 'boun
 #: The labels of `balance/margin`'s one dimension (comma-joined in its layout), in order.
 MARGIN_LABELS: Final[tuple[str, ...]] = tuple(f'{plane}.{name}' for plane in
                                               ('sagittal', 'frontal') for name in MARGIN_FIELDS)
+
+
+#: Time constant of the CoP rate's low-pass filter in the margin, s.
+COP_RATE_FILTER_S: Final[float] = 0.02
 
 
 def margin_values(sagittal: PlaneMargin, frontal: PlaneMargin) -> list[float]:

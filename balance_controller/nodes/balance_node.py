@@ -110,6 +110,8 @@ SUPERVISOR_PARAMETERS: Final[dict[str, tuple[str, str, float | None, float | Non
     'margin_warn_headroom_fraction': ('balance/margin warns when the torque headroom is '
                                       'below this fraction of the no-tip bound', '', 0.0,
                                       0.99),
+    'margin_horizon_s': ('balance/margin also warns when the CoP extrapolated this far ahead '
+                         'at its filtered rate is near an edge', 's', 0.0, 1.0),
 }
 
 

@@ -118,6 +118,8 @@ class SupervisorConfig:
             within this fraction of the half length of an edge.
         margin_warn_headroom_fraction: ... or when the torque's headroom to the no-tip
             bound is below this fraction of the bound.
+        margin_horizon_s: ... or when the CoP extrapolated this far ahead at its filtered
+            rate is within `margin_warn_edge_fraction` of an edge, s.
     """
 
     sagittal_law: BalanceLaw
@@ -151,6 +153,7 @@ class SupervisorConfig:
     cop_margin_m: float = DEFAULT_COP_MARGIN_M
     margin_warn_edge_fraction: float = 0.2
     margin_warn_headroom_fraction: float = 0.2
+    margin_horizon_s: float = 0.1
 
     def __post_init__(self) -> None:
         """Validate every field; raise ValueError naming the first bad one."""
@@ -221,7 +224,8 @@ class SupervisorConfig:
             raise ValueError(msg)
         s(self, 'cop_margin_m', margin)
         try:
-            MarginConfig(self.margin_warn_edge_fraction, self.margin_warn_headroom_fraction)
+            MarginConfig(self.margin_warn_edge_fraction, self.margin_warn_headroom_fraction,
+                         self.margin_horizon_s)
         except ValueError as exc:
             msg = f'margin_{exc}'
             raise ValueError(msg) from None
@@ -236,7 +240,8 @@ class SupervisorConfig:
 
     def margin_config(self) -> MarginConfig:
         """The stability margin's warning thresholds."""
-        return MarginConfig(self.margin_warn_edge_fraction, self.margin_warn_headroom_fraction)
+        return MarginConfig(self.margin_warn_edge_fraction, self.margin_warn_headroom_fraction,
+                            self.margin_horizon_s)
 
     def params(self, plane: str) -> PlaneParams:
         """The model parameters of `plane`."""

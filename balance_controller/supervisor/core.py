@@ -8,6 +8,7 @@ from collections import deque
 from collections.abc import Sequence
 
 from balance_controller.control_law.constrained import (
+    COP_RATE_FILTER_S,
     CopLever,
     PlaneMargin,
     plane_margin,
@@ -134,6 +135,11 @@ class BalanceSupervisor:
         #: per plane (sagittal, frontal): the plane torques of the last two commands, oldest
         #: first (what the measured CoP shows: `_anchor`).
         self._torque_history: tuple[tuple[float, float], tuple[float, float]] = _ZERO_HISTORY
+        self._cop_prev: tuple[float, float] | None = None
+        self._cop_rate = (0.0, 0.0)
+        period = config.control_period_s
+        self._inv_period = 1.0 / period
+        self._rate_gain = period / (COP_RATE_FILTER_S + period)
         self.bound_active: tuple[bool, bool] = (False, False)
         self.transitions: list[tuple[float, str, str]] = []
         self.state = _INIT
@@ -534,11 +540,21 @@ class BalanceSupervisor:
         fz = cop.total_force_z_n  # type: ignore[attr-defined]
         cfg = self._margin_cfg
         hist_s, hist_f = self._torque_history
+        px = cop.cop_x_in_base_m  # type: ignore[attr-defined]
+        py = cop.cop_y_in_base_m  # type: ignore[attr-defined]
+        prev = self._cop_prev
+        rate_x, rate_y = self._cop_rate
+        if cop_ok and prev is not None:  # the CoP's rate, low-pass filtered (nominal period)
+            k = self._rate_gain
+            rate_x += k * ((px - prev[0]) * self._inv_period - rate_x)
+            rate_y += k * ((py - prev[1]) * self._inv_period - rate_y)
+        else:
+            rate_x = rate_y = 0.0
+        self._cop_prev = (px, py) if cop_ok else None
+        self._cop_rate = (rate_x, rate_y)
         self.margin = (
-            plane_margin(self._lever_s, cfg, cop.cop_x_in_base_m, tau_s, th_s, fz,  # type: ignore[attr-defined]
-                         hist_s[0], cop_ok),
-            plane_margin(self._lever_f, cfg, cop.cop_y_in_base_m, tau_f, th_f, fz,  # type: ignore[attr-defined]
-                         hist_f[0], cop_ok))
+            plane_margin(self._lever_s, cfg, px, tau_s, th_s, fz, hist_s[0], cop_ok, rate_x),
+            plane_margin(self._lever_f, cfg, py, tau_f, th_f, fz, hist_f[0], cop_ok, rate_y))
         self._torque_history = ((hist_s[1], tau_s), (hist_f[1], tau_f))
 
     @staticmethod
@@ -665,6 +681,8 @@ class BalanceSupervisor:
         self.margin = (NO_MARGIN, NO_MARGIN)
         self.bound_active = (False, False)
         self._torque_history = _ZERO_HISTORY
+        self._cop_prev = None
+        self._cop_rate = (0.0, 0.0)
         return _make_command(stamp, self.joint_names, _ZERO_EFFORT, False, self.state, reason,
                              0.0, 0.0, self._sag.integral, self._front.integral, dt, th_s,
                              th_f)

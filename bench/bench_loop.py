@@ -8,7 +8,7 @@ Survived: the supervisor never leaves BALANCE (no fall, no lost contact) to the 
 `loop.no_tip_step_rad` and `loop.no_tip_push_n` are the bounds of the mock's model
 (`balance_controller.control_law.constrained`). Each bisection starts from a bracket
 [0, hi] whose hi must fall (checked; if it survives, hi is reported as a lower bound);
-quick mode bisects twice (a 0.1 rad / 5 N resolution), full mode six times. The plot of the
+quick mode bisects twice, full mode six times (`BRACKETS`). The plot of the
 largest step each law survives is written to `BENCH_LOOP_PLOT` (default
 `<tmp>/bench_loop_max_step.png`) and its path printed on stderr. Figures are printed,
 never asserted.
@@ -35,6 +35,10 @@ START_S = 2.5
 #: Simulated time after the disturbance, s.
 AFTER_S = 3.0
 LAWS = ('paper', 'constrained')
+#: The bisection's brackets [0, hi] (hi: a step, rad, and a push, N, both laws fall at):
+#: full mode bisects them six times (4.7 mrad, 0.25 N), quick mode twice (50 mrad, 3 N).
+BRACKETS = {'step': 0.3, 'push': 16.0}
+BRACKETS_QUICK = {'step': 0.2, 'push': 12.0}
 
 
 @dataclass(frozen=True)
@@ -131,9 +135,9 @@ def run(quick: bool) -> list[dict]:
 
     params = mock_plane_params(RunSpec(name='model'))['sagittal']
     steps = 2 if quick else 6
+    brackets = BRACKETS_QUICK if quick else BRACKETS
     jobs = [(law, kind, sign, hi, steps)
-            for law in LAWS for kind, hi in (('step', 0.4), ('push', 20.0))
-            for sign in (1.0, -1.0)]
+            for law in LAWS for kind, hi in brackets.items() for sign in (1.0, -1.0)]
     with ProcessPoolExecutor(max_workers=2) as pool:
         found = list(pool.map(_bisect_args, jobs))
     got = {(law, kind, sign): value
@@ -153,8 +157,10 @@ def run(quick: bool) -> list[dict]:
     rows.append({'name': 'loop.no_tip_step_rad', 'value': no_tip_step_rad(params),
                  'unit': 'rad'})
     rows.append({'name': 'loop.no_tip_push_n', 'value': no_tip_push_n(params), 'unit': 'N'})
-    rows.append({'name': 'loop.bisection_resolution_rad', 'value': 0.4 / 2 ** steps,
-                 'unit': 'rad'})
+    rows.append({'name': 'loop.bisection_resolution_rad',
+                 'value': brackets['step'] / 2 ** steps, 'unit': 'rad'})
+    rows.append({'name': 'loop.bisection_resolution_n',
+                 'value': brackets['push'] / 2 ** steps, 'unit': 'N'})
     # the plot: the largest toe-down step each law survives
     sizes = {law: got[(law, 'step', 1.0)] for law in LAWS}
     results = {law: survives(Trial(law, 'step', sizes[law]), keep=True)[1] for law in LAWS}

@@ -485,5 +485,22 @@ def render_markdown(summary: dict[str, Any]) -> str:
             lines.append('Warnings:')
             lines += [f'- {w}' for w in m['warnings']]
             lines.append('')
+        if m.get('margin_samples'):
+            lines += [f'Stability margin (`balance/margin`, {m["margin_samples"]} samples): '
+                      f'smallest CoP distance to the edge '
+                      f'{_fmt(_mm(m["margin_sagittal_min_edge_distance_m"]))} mm sagittal, '
+                      f'{_fmt(_mm(m["margin_frontal_min_edge_distance_m"]))} mm frontal; '
+                      f'smallest torque headroom to the no-tip bound '
+                      f'{_fmt(m["margin_sagittal_min_headroom_nm"])} N·m sagittal, '
+                      f'{_fmt(m["margin_frontal_min_headroom_nm"])} N·m frontal; '
+                      f'tip warnings in {m["margin_warning_samples"]} samples'
+                      + (f', the first at {_seconds(m["margin_first_warning_s"])}'
+                         if m['margin_first_warning_s'] is not None else '')
+                      + (f', {_fmt(m["margin_warning_lead_s"] * 1e3)} ms before the FAULT'
+                         if m['margin_warning_lead_s'] is not None else '') + '.', '']
         lines.append(f'![{m["name"]}]({m["figure"]})')
     return '\n'.join(lines) + '\n'
+
+
+def _mm(value: float | None) -> float | None:
+    return None if value is None else value * 1e3

@@ -327,4 +327,32 @@ def run_metrics(run: RunSeries, options: MetricOptions) -> dict[str, Any]:
     out['contact_losses'] = (total_losses if any(f in run.foot_t_s for f in ('left', 'right'))
                              else None)
     out['cop_invalid_s'] = float(np.sum(sample_durations_s(t_cop)[~np.isfinite(cx)]))
+    out.update(margin_metrics(run))
+    return out
+
+
+def margin_metrics(run: RunSeries) -> dict[str, Any]:
+    """The stability margin's figures (`balance/margin`; None without the topic).
+
+    Per plane the smallest CoP distance to the edge and torque headroom; the samples with a
+    tip warning (either plane), the first one's time and the FAULT that followed it.
+    """
+    out: dict[str, Any] = {'margin_samples': int(run.margin_t_s.size) or None}
+    m = run.margin
+    for j, plane in enumerate(('sagittal', 'frontal')):
+        for k, name in ((0, 'min_edge_distance_m'), (1, 'min_headroom_nm')):
+            col = m[:, 4 * j + k] if m.size else np.empty(0)
+            col = col[np.isfinite(col)]
+            out[f'margin_{plane}_{name}'] = float(col.min()) if col.size else None
+    if not m.size:
+        out.update(margin_warning_samples=None, margin_first_warning_s=None,
+                   margin_warning_lead_s=None)
+        return out
+    warn = (m[:, 3] > 0.5) | (m[:, 7] > 0.5)
+    out['margin_warning_samples'] = int(warn.sum())
+    first = float(run.margin_t_s[warn][0]) if warn.any() else None
+    out['margin_first_warning_s'] = first
+    fault = next((t for t, state, _ in run.states if state == 'fault'), None)
+    out['margin_warning_lead_s'] = (fault - first if fault is not None and first is not None
+                                    and first <= fault else None)
     return out

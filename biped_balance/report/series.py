@@ -17,6 +17,7 @@ from balance_controller.messages import (
     TOPICS,
     bag_topic_name,
     read_diagnostics,
+    read_float64_multi_array,
     read_joint_state,
     read_json_string,
     read_point,
@@ -34,6 +35,7 @@ REQUIRED_TOPICS: tuple[str, ...] = ('joint_states', 'cop')
 READ_TOPICS: tuple[str, ...] = (
     'joint_states', 'cop', 'joint_commands', 'left_foot/wrench', 'right_foot/wrench',
     'balance/state', 'run_info', '/diagnostics', 'mock/truth/ground', 'mock/truth/push',
+    'balance/margin',
 )
 
 #: metadata custom_data keys that may hold the run description (JSON text).
@@ -77,6 +79,10 @@ class RunSeries:
         foot_t_s, foot_force_z_n: per foot ('left'/'right'): the wrench Fz, N.
         ground_t_s, ground_roll_rad, ground_pitch_rad: `mock/truth/ground`.
         push_t_s, push_n: `mock/truth/push` (n, 3).
+        margin_t_s, margin: `balance/margin` (its log times; n rows of the 8 values in
+            `margin_labels` order: per plane the CoP's distance to the support edge m, the
+            torque headroom to the no-tip bound N·m, that bound N·m, the tip warning 0/1).
+        margin_labels: the labels of its layout (empty without the topic).
         states: supervisor transitions (t_s, state, reason) from `balance/state`.
         diagnostics_count: `/diagnostics` arrays read; diagnostics_worst: highest level
             seen (-1: none); diagnostics_faults: distinct non-OK status messages.
@@ -109,6 +115,9 @@ class RunSeries:
     ground_pitch_rad: np.ndarray = field(default_factory=lambda: np.empty(0))
     push_t_s: np.ndarray = field(default_factory=lambda: np.empty(0))
     push_n: np.ndarray = field(default_factory=lambda: np.empty((0, 3)))
+    margin_t_s: np.ndarray = field(default_factory=lambda: np.empty(0))
+    margin: np.ndarray = field(default_factory=lambda: np.empty((0, 8)))
+    margin_labels: tuple[str, ...] = ()
     states: list[tuple[float, str, str]] = field(default_factory=list)
     diagnostics_count: int = 0
     diagnostics_worst: int = -1
@@ -308,6 +317,8 @@ class _Accumulator:
         self.ground: list[tuple[float, float, float]] | np.ndarray = []
         self.push: list[tuple[float, float, float, float]] | np.ndarray = []
         self.states: list[tuple[float, str, str]] = []
+        self.margin: list[tuple[float, ...]] = []
+        self.margin_labels: tuple[str, ...] = ()
         self.run_info: dict[str, Any] | None = None
         self.diag_count = 0
         self.diag_worst = -1
@@ -384,6 +395,11 @@ class _Accumulator:
             self.push.append((t, fx, fy, fz))
         elif rel == 'balance/state':
             self._state(msg, log_ns, out)
+        elif rel == 'balance/margin':
+            labels, values = read_float64_multi_array(msg)
+            if len(values) == 8:
+                self.margin_labels = labels
+                self.margin.append((log_ns * 1e-9, *values))
         elif rel == 'run_info':
             if self.run_info is None:
                 try:
@@ -465,6 +481,11 @@ class _Accumulator:
             if arr.size:
                 out.foot_t_s[foot] = arr[:, 0] - origin
                 out.foot_force_z_n[foot] = arr[:, 1]
+        margin = np.asarray(self.margin, dtype=float).reshape(-1, 9)
+        margin = margin[order(margin[:, 0])]
+        out.margin_t_s = margin[:, 0] - origin
+        out.margin = margin[:, 1:]
+        out.margin_labels = self.margin_labels
         ground = np.asarray(self.ground, dtype=float).reshape(-1, 3)
         ground = ground[order(ground[:, 0])]
         out.ground_t_s = ground[:, 0] - origin

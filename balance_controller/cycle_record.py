@@ -62,8 +62,8 @@ def cycle_fields(n_joints: int, n_cells: int, *, truth: bool = False,
         Field('supervisor_state', 'i8', 1, '', f'index in {SUPERVISOR_STATES}'),
         Field('transitions', 'i8', 1, '', 'supervisor transitions so far (texts: events)'),
         Field('sample_to_command_ns', 'i8', 1, 'ns', 'bus read to D/A write of its command'),
-        Field('margin', 'f8', 8, '', 'balance/margin: the stability margin per plane '
-              '(control_law.constrained.MARGIN_LABELS order)'),
+        Field('margin', 'f8', 8, 'm, N m, N m, 0/1 per plane', 'balance/margin: the '
+              'stability margin per plane (control_law.constrained.MARGIN_LABELS order)'),
     ]
     if truth:
         fields += [

@@ -143,3 +143,56 @@ def test_wrenches_of_different_stamps_are_never_combined(balance):
     assert sent and sent <= ns, sorted(sent - ns)[:3]
     assert not sent & ({round(x * 1e9) / 1e9 for x in mismatched} | mismatched)
     assert node.last.stamp_s in ns
+
+
+def test_balance_margin_is_published_every_margin_decimation_cycles(balance):
+    import time
+
+    from geometry_msgs.msg import WrenchStamped
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from balance_controller.control_law.constrained import MARGIN_LABELS
+    from balance_controller.messages import read_float64_multi_array
+
+    node, probe = balance
+    assert node.margin_decimation == 10
+    t = probe.types
+    pubs = {'js': probe.node.create_publisher(JointState, 'joint_states', 10),
+            'l': probe.node.create_publisher(WrenchStamped, 'left_foot/wrench', 10),
+            'r': probe.node.create_publisher(WrenchStamped, 'right_foot/wrench', 10),
+            'c': probe.node.create_publisher(Float64MultiArray, 'load_cells', 10)}
+
+    def sample() -> None:
+        s = time.monotonic()
+        pubs['c'].publish(float64_multi_array(t, CELL_NAMES, [5.0] * 8))
+        pubs['js'].publish(joint_state(t, s, JOINT_NAMES, [0.0] * 6, [0.0] * 6, [0.0] * 6))
+        for foot, key in (('left', 'l'), ('right', 'r')):
+            pubs[key].publish(wrench_stamped(t, s, f'{foot}_sole', (0, 0, 20.0), (0, 0, 0)))
+
+    assert probe.wait_for(lambda: sample() or probe.count('balance/margin') >= 3, DEADLINE_S,
+                          poll_s=0.002)
+    assert node.supervisor.state.value == 'hold'
+    labels, values = read_float64_multi_array(probe.last('balance/margin'))
+    assert labels == MARGIN_LABELS
+    # the CoP at the centre, no torque: the whole half length and the whole bound, no warning
+    assert values[0] == pytest.approx(0.07, abs=1e-3)
+    assert values[1] == pytest.approx(values[2]) and values[2] > 1.0
+    assert values[3] == 0.0 and values[7] == 0.0
+    # decimated: one margin per 10 updates (a margin at updates 0, 10, 20, ...)
+    assert probe.count('balance/margin') <= node.updates // 10 + 1
+
+
+def test_a_bad_control_law_or_margin_is_refused_at_start(ros_context):
+    from rclpy.parameter import Parameter
+
+    from balance_controller.nodes.balance_node import BalanceNode
+    from hardware_bridge.mock import MockHardware
+
+    params = MockHardware().physics.plane_params
+    for name, value, match in (('control_law', 'bogus', 'control_law must be one of paper, '
+                                                         'constrained'),
+                               ('cop_margin_m', 0.2, 'cop_margin_m must be below')):
+        with pytest.raises(ValueError, match=match):
+            BalanceNode(context=ros_context, plane_params=params,
+                        parameter_overrides=[Parameter(name, value=value)]).destroy_node()

@@ -107,7 +107,13 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=args.workers) as pool:
         sweep = list(pool.map(judge_trial, trials))
-        runs = list(pool.map(normal_run, normal))
+        runs = []
+        for r in pool.map(normal_run, normal):  # in order, each as it is done
+            runs.append(r)
+            if not args.json:
+                print(f"normal {r['law']:<12} {r['scenario']:<12} seed {r['seed']:<3} "
+                      f"{r['duration_s']:5.1f} s  warning cycles {r['warning_cycles']}  "
+                      f"fault {r['fault']}", flush=True)
     wall = time.perf_counter() - t0
     falls = [r for r in sweep if not r['survived']]
     leads = [r['lead_s'] for r in falls]

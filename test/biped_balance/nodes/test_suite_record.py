@@ -39,7 +39,7 @@ def test_record_dir_writes_a_bag_with_the_topics_and_the_run_info(ros_context, r
     topics = {m[0] for m in msgs}
     for name in ('/joint_states', '/left_foot/wrench', '/load_cells', '/cop',
                  '/joint_commands', '/balance/state', '/run_info', '/diagnostics',
-                 '/mock/truth/cop'):
+                 '/mock/truth/cop', '/balance/margin'):
         assert name in topics, (name, sorted(topics))
     info = next(m for m in msgs if m[0] == '/run_info')
     assert read_json_string(info[2])['mode'] == 'composed'

@@ -123,6 +123,8 @@ def test_every_topic_at_its_rate(pilot, bag_messages) -> None:
             assert got == round(SPEC.duration_s), topic       # 1 Hz, at t = 0, 1, ... 19 s
         elif name == 'balance/state':
             assert got == len(result.transitions), topic
+        elif name == 'balance/margin':
+            assert got == n // 10, topic                        # 100 Hz, every 10th tick
         else:
             assert got == 1, topic
     info = bag_summary(runner.bag_path)

@@ -8,7 +8,8 @@ Survived: the supervisor never leaves BALANCE (no fall, no lost contact) to the 
 `loop.no_tip_step_rad` and `loop.no_tip_push_n` are the bounds of the mock's model
 (`balance_controller.control_law.constrained`). Each bisection starts from a bracket
 [0, hi] whose hi must fall (checked; if it survives, hi is reported as a lower bound);
-quick mode bisects twice, full mode six times (`BRACKETS`). The plot of the
+quick mode bisects twice and the positive sign only (toe down, forward), full mode six
+times and both signs (`BRACKETS`). The plot of the
 largest step each law survives is written to `BENCH_LOOP_PLOT` (default
 `<tmp>/bench_loop_max_step.png`) and its path printed on stderr. Figures are printed,
 never asserted.
@@ -136,8 +137,9 @@ def run(quick: bool) -> list[dict]:
     params = mock_plane_params(RunSpec(name='model'))['sagittal']
     steps = 2 if quick else 6
     brackets = BRACKETS_QUICK if quick else BRACKETS
+    signs = (1.0,) if quick else (1.0, -1.0)
     jobs = [(law, kind, sign, hi, steps)
-            for law in LAWS for kind, hi in brackets.items() for sign in (1.0, -1.0)]
+            for law in LAWS for kind, hi in brackets.items() for sign in signs]
     with ProcessPoolExecutor(max_workers=2) as pool:
         found = list(pool.map(_bisect_args, jobs))
     got = {(law, kind, sign): value
@@ -147,10 +149,10 @@ def run(quick: bool) -> list[dict]:
              ('push', -1.0): 'backward'}
     for kind, unit in (('step', 'rad'), ('push', 'n')):
         for law in LAWS:
-            both = [got[(law, kind, s)] for s in (1.0, -1.0)]
+            both = [got[(law, kind, s)] for s in signs]
             rows.append({'name': f'loop.max_{kind}_{unit}.{law}', 'value': min(both),
                          'unit': 'rad' if kind == 'step' else 'N'})
-            for s in (1.0, -1.0):
+            for s in signs:
                 rows.append({'name': f'loop.max_{kind}_{unit}.{law}.{names[(kind, s)]}',
                              'value': got[(law, kind, s)],
                              'unit': 'rad' if kind == 'step' else 'N'})

@@ -85,12 +85,14 @@ def main(argv: list[str] | None = None) -> int:
                         help='simulated seconds of normal balancing per law (default 3600)')
     parser.add_argument('--laws', default='paper,constrained')
     parser.add_argument('--quick', action='store_true', help='half the sweep (one sign)')
+    parser.add_argument('--negative', action='store_true',
+                        help='the other half: toe-up steps and backward pushes only')
     parser.add_argument('--no-sweep', action='store_true')
     parser.add_argument('--json', action='store_true')
     parser.add_argument('--workers', type=int, default=2)
     args = parser.parse_args(argv)
     laws = [s for s in args.laws.split(',') if s]
-    signs = (1.0,) if args.quick else (1.0, -1.0)
+    signs = (-1.0,) if args.negative else (1.0,) if args.quick else (1.0, -1.0)
     trials = [] if args.no_sweep else [
         Trial(law, kind, sign * size) for law in laws
         for kind, sizes in (('step', STEPS_RAD), ('push', PUSHES_N))

@@ -77,7 +77,7 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:  # run as a script from a checkout
     sys.path.insert(0, str(REPO))
 
-from balance_controller.cycle_process import stop_process  # noqa: E402
+from biped_balance.loop.process_host import stop_process  # noqa: E402
 from hardware_bridge.bridge import LiveLoop  # noqa: E402
 
 #: The loop period, ns.
@@ -273,14 +273,14 @@ def loop_starts(duration_s: float, realtime_priority: int = 0,
     """Run the plain 1 kHz sleep loop (LiveLoop, empty step) in a thread of its own.
 
     The thread has the settings given (SCHED_FIFO priority, CPU wake-up latency held;
-    `balance_controller.realtime`), as the suite's cycle thread has.
+    `biped_common.realtime`), as the suite's cycle thread has.
 
     Returns:
         {'starts_ns': CLOCK_MONOTONIC cycle starts, 'granted': what the kernel gave,
         'cpu_percent': this process over the loop, 'steal_ms': the machine's steal then}.
         `on_start` is called in the loop's thread just before the first cycle.
     """
-    from balance_controller.realtime import hold_cpu_latency, try_realtime
+    from biped_common.realtime import hold_cpu_latency, try_realtime
 
     starts: list[int] = []
     n = max(2, round(duration_s * 1e9 / PERIOD_NS))
@@ -675,7 +675,7 @@ CYCLE_STARTED = 'ros_loop: cycle started'
 def install_recorders() -> dict:
     """Record, in this process, every cycle start and every D/A write's sample age.
 
-    Wraps the step of each `balance_controller.nodes.common.DeadlineLoop` (the nodes'
+    Wraps the step of each `biped_common.realtime.DeadlineLoop` (the nodes'
     1 kHz cycle threads) to store its start time (the time the loop hands the step, ns,
     CLOCK_MONOTONIC), and `BridgeCore.set_command` / `_send_round` to store, after every
     round of D/A frames sent with the torque enabled, now - the stamp of the command's
@@ -689,12 +689,12 @@ def install_recorders() -> dict:
     """
     from array import array
 
-    from balance_controller import realtime as common  # the class the nodes re-export
+    from biped_common import realtime  # the class the nodes' cycle threads run
     from hardware_bridge.bridge import BridgeCore
 
     rec: dict = {'loops': {}, 'dac_t_ns': array('q'), 's2c_ns': array('q'), 'bad_stamps': [0]}
-    loop_init = common.DeadlineLoop.__init__
-    loop_start = common.DeadlineLoop.start
+    loop_init = realtime.DeadlineLoop.__init__
+    loop_start = realtime.DeadlineLoop.start
 
     def init(self, step, *args, **kwargs) -> None:
         starts = array('q')
@@ -736,8 +736,8 @@ def install_recorders() -> dict:
                 rec['bad_stamps'][0] += 1
         return errors
 
-    common.DeadlineLoop.__init__ = init
-    common.DeadlineLoop.start = start
+    realtime.DeadlineLoop.__init__ = init
+    realtime.DeadlineLoop.start = start
     BridgeCore.set_command = recording_set_command
     BridgeCore._send_round = recording_send_round
     return rec
@@ -758,7 +758,7 @@ def recorded_main(stats_file: str, executable: str, args: list[str]) -> int:
     """
     import importlib
 
-    from balance_controller.cycle_process import CycleProcess
+    from biped_balance.loop.process_host import CycleProcess
 
     rec = install_recorders()
     child_file = f'{stats_file}.child'

@@ -23,7 +23,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Final, NamedTuple
 
-from balance_controller.model.params import PlaneParams
+from biped_common.model.params import PlaneParams
 
 #: What the `control_law` option accepts: the paper's law (20) alone, or law (20) with the
 #: CoP-constrained torque and its anti-windup.

@@ -16,8 +16,8 @@ from balance_controller.control_law.constrained import (
     no_tip_step_rad,
     plane_margin,
 )
-from balance_controller.model import PlaneParams
-from balance_controller.model.dynamics import flat_constants, flat_dynamics, model_constants
+from biped_common.model import PlaneParams
+from biped_common.model.dynamics import flat_constants, flat_dynamics, model_constants
 
 PARAMS = PlaneParams(body_mass_kg=3.62, com_distance_m=0.15, body_inertia_kgm2=0.0987,
                      foot_mass_kg=0.5, foot_half_length_m=0.07, ankle_height_m=0.065)

@@ -6,14 +6,14 @@ import math
 
 import pytest
 
-from balance_controller.messages import (
+from biped_common.joints import CELL_NAMES, JOINT_NAMES
+from biped_common.messages import (
     float64_multi_array,
     joint_state,
     read_joint_state,
     read_json_string,
     wrench_stamped,
 )
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
 
 #: Deadline of every wait on the graph, s: generous (a loaded machine makes a test slower,
 #: never red; what is waited for must happen, and be right).
@@ -153,7 +153,7 @@ def test_balance_margin_is_published_every_margin_decimation_cycles(balance):
     from std_msgs.msg import Float64MultiArray
 
     from balance_controller.control_law.constrained import MARGIN_LABELS
-    from balance_controller.messages import read_float64_multi_array
+    from biped_common.messages import read_float64_multi_array
 
     node, probe = balance
     assert node.margin_decimation == 10

@@ -6,6 +6,11 @@ import enum
 from dataclasses import dataclass
 from typing import Final
 
+from balance_controller.control_law.constrained import (
+    CONTROL_LAWS,
+    DEFAULT_COP_MARGIN_M,
+    MarginConfig,
+)
 from balance_controller.control_law.laws import BalanceLaw, LawKind
 from balance_controller.cop_estimator.estimator import CopEstimate
 from balance_controller.supervisor.gains import (
@@ -113,6 +118,20 @@ class SupervisorConfig:
             needs (0, default: none; the hold as the paper's).
         identification_max_relative_ci: the 95 % half-width of an identified M g L must be
             at most this fraction of it.
+        control_law: 'paper' (default): the laws as configured, limited by the joints'
+            torque limits; 'constrained': in BALANCE each plane's torque is also bounded
+            so that the CoP it implies (measured vertical force, the model's lever: see
+            `control_law.constrained`) stays inside the support polygon shrunk by
+            `cop_margin_m`, the integral stopping while the bound holds
+            (docs/constrained-law.md).
+        cop_margin_m: the constrained law's margin inside each support edge, m (>= 0 and
+            below either plane's half length).
+        margin_warn_edge_fraction: the stability margin warns of a tip when the CoP is
+            within this fraction of the half length of an edge.
+        margin_warn_headroom_fraction: ... or when the torque's headroom to the no-tip
+            bound is below this fraction of the bound.
+        margin_horizon_s: ... or when the CoP extrapolated this far ahead at its filtered
+            rate is within `margin_warn_edge_fraction` of an edge, s.
     """
 
     sagittal_law: BalanceLaw
@@ -145,6 +164,11 @@ class SupervisorConfig:
     gravity_model: str = 'model'
     hold_excitation_rad: float = 0.0
     identification_max_relative_ci: float = 0.05
+    control_law: str = 'paper'
+    cop_margin_m: float = DEFAULT_COP_MARGIN_M
+    margin_warn_edge_fraction: float = 0.2
+    margin_warn_headroom_fraction: float = 0.2
+    margin_horizon_s: float = 0.1
 
     def __post_init__(self) -> None:
         """Validate every field; raise ValueError naming the first bad one."""
@@ -217,6 +241,24 @@ class SupervisorConfig:
             msg = (f'unstable_gains must be one of {", ".join(UNSTABLE_GAIN_POLICIES)}, '
                    f'got {self.unstable_gains!r}')
             raise ValueError(msg)
+        if self.control_law not in CONTROL_LAWS:
+            msg = (f'control_law must be one of {", ".join(CONTROL_LAWS)}, got '
+                   f'{self.control_law!r}')
+            raise ValueError(msg)
+        margin = check_non_negative('cop_margin_m', self.cop_margin_m)
+        half = min(self.sagittal_params.foot_half_length_m,
+                   self.frontal_params.foot_half_length_m)
+        if margin >= half:
+            msg = (f'cop_margin_m must be below the support half length {half:g} m (the '
+                   f'smaller plane\'s), got {margin:g}')
+            raise ValueError(msg)
+        s(self, 'cop_margin_m', margin)
+        try:
+            MarginConfig(self.margin_warn_edge_fraction, self.margin_warn_headroom_fraction,
+                         self.margin_horizon_s)
+        except ValueError as exc:
+            msg = f'margin_{exc}'
+            raise ValueError(msg) from None
         for plane in PLANES:
             law = getattr(self, f'{plane}_law')
             reason = self.value_refusal(plane, law)
@@ -225,6 +267,11 @@ class SupervisorConfig:
             if reason is not None:
                 msg = f'{plane}_law refused: {reason}'
                 raise ValueError(msg)
+
+    def margin_config(self) -> MarginConfig:
+        """The stability margin's warning thresholds."""
+        return MarginConfig(self.margin_warn_edge_fraction, self.margin_warn_headroom_fraction,
+                            self.margin_horizon_s)
 
     def params(self, plane: str) -> PlaneParams:
         """The model parameters of `plane`."""

@@ -14,6 +14,11 @@ from typing import Any, Final
 import can
 import numpy as np
 
+from balance_controller.control_law.constrained import (
+    MARGIN_LABELS,
+    margin_diagnostics,
+    margin_values,
+)
 from biped_balance.lockstep.canbus import open_virtual_bus
 from biped_balance.lockstep.columns import COL, COLUMNS, STAGES, STATE_CODES
 from biped_balance.lockstep.scenarios import RunSpec
@@ -35,6 +40,7 @@ from biped_common.messages import (
     DiagnosticData,
     cop_points,
     diagnostic_array,
+    float64_multi_array,
     float64_multi_array_from,
     joint_state,
     joint_state_from,
@@ -317,6 +323,8 @@ class LockstepRunner:
                          'equation': {'gc-cop': 20, 'gc': 2, 'no-gc': 1}[g.law]}
                      for p, g in (('sagittal', spec.sagittal), ('frontal', spec.frontal))},
             'hold_duration_s': cfg.hold_duration_s,
+            'control_law': cfg.control_law,
+            'cop_margin_m': cfg.cop_margin_m,
             'environment': spec.mock_scenario(),
             'faults': dict(spec.faults),
             'model': {p: asdict(self.mock.physics.plane_params[p]) for p in ('sagittal',
@@ -441,6 +449,7 @@ class LockstepRunner:
             cmd.sagittal_torque_nm, cmd.frontal_torque_nm, STATE_CODES[cmd.state],
             q_true[2], q_true[0], tcop[0], tcop[1], ground[1], ground[0], push[0], push[1],
             1.0 if flat else 0.0, 1.0 if out.torque_enabled else 0.0,
+            *margin_values(*self.supervisor.margin),
         ))
         self.k = k + 1
         return cmd
@@ -475,6 +484,10 @@ class LockstepRunner:
                 bag.write('balance/state', json_string(self._types, {
                     't': t, 'state': str(state), 'reason': reason}), ns)
             self._transitions_recorded = len(transitions)
+        e = every['balance/margin']
+        if e and k % e == 0:
+            bag.write('balance/margin', float64_multi_array(
+                self._types, MARGIN_LABELS, margin_values(*self.supervisor.margin)), ns)
         e = every['/diagnostics']
         if e and k % e == 0:
             bag.write('/diagnostics', self._diagnostics(k * DT_S, out, cmd), ns)
@@ -501,7 +514,8 @@ class LockstepRunner:
              ('frontal_torque_nm', cmd.frontal_torque_nm),
              ('sagittal_integral', cmd.sagittal_integral),
              ('frontal_integral', cmd.frontal_integral),
-             ('transitions', len(self.supervisor.transitions))))
+             ('transitions', len(self.supervisor.transitions)),
+             *margin_diagnostics(self.supervisor.margin)))
         ticks = max(1, self.k)
         values = [('tick', self.k), ('sim_time_s', t)]
         if self._timing:

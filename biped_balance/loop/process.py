@@ -42,6 +42,7 @@ import can
 import numpy as np
 import numpy.typing as npt
 
+from balance_controller.control_law.constrained import margin_values
 from balance_controller.cop_estimator import CopEstimatorConfig
 from balance_controller.supervisor.gains import apply_gains
 from biped_balance.loop.cycle import CycleRecord
@@ -265,7 +266,8 @@ class SuiteCycle:
                   '; '.join(out.faults).encode()[:256], cop, (lx, ly, 0.0), (rx, ry, 0.0),
                   cmd.stamp_s, cmd.effort_nm, int(cmd.enabled),
                   _STATE_INDEX.get(str(cmd.state), -1),
-                  len(self.cycle.supervisor.transitions), self._s2c_ns)
+                  len(self.cycle.supervisor.transitions), self._s2c_ns,
+                  margin_values(*self.cycle.supervisor.margin))
         mock = self.rig.mock
         if mock is None:  # no truth fields without the mock
             return values
@@ -307,7 +309,8 @@ class SuiteCycle:
                            'identification': {p: e.as_dict()
                                               for p, e in sup.identification.items()},
                            'identified_gravity_moment_nm': dict(
-                               sup.identified_gravity_moment_nm)},
+                               sup.identified_gravity_moment_nm),
+                           'margin': sup.margin},
             'estimator_config': c.estimator.config,
             'mock': None if mock is None else {
                 'time_s': mock.time_s, 'stats': mock.stats,

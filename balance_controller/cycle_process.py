@@ -8,7 +8,8 @@ the factory named in the picklable `ProcessSpec`, runs it in a `DeadlineLoop` wi
 real-time settings, and after every period writes one record (this module's host fields,
 then the cycle's) into the shared ring (`balance_controller.ipc`). Requests go the other
 way through a pipe the cycle polls without blocking at the start of each period and are
-answered with None (accepted) or the refusal's reason; answers and rare events go back
+answered with None (accepted) or the refusal's reason (notifications, request id 0, are
+not answered); answers and rare events go back
 through a pipe the cycle never waits on (full: dropped and counted).
 
 A cycle is any object with:
@@ -220,8 +221,9 @@ class _Host:
                     reason = self.cycle.request(name, args)
                 except Exception as exc:  # a refusal, never the cycle's end
                     reason = f'{name}: {type(exc).__name__}: {exc}'
-            self.events.send(('answer', rid, None if reason is None
-                              else fit_text(str(reason), MAX_TEXT_BYTES)))
+            if rid:  # 0: a notification (`CycleProcess.notify`), never answered
+                self.events.send(('answer', rid, None if reason is None
+                                  else fit_text(str(reason), MAX_TEXT_BYTES)))
         if self.requests.eof:
             self.face_lost = True
 
@@ -457,6 +459,14 @@ class CycleProcess:
         self._next_id += 1
         rid = self._next_id
         return rid if self.requests.send(('request', rid, name, args)) else None
+
+    def notify(self, name: str, args: Any = None) -> bool:
+        """Send a request nobody waits for (no answer comes back); False: the pipe is full.
+
+        For the many small messages of a face (e.g. each torque command received): the cycle
+        runs it as a request at the start of its next period; a refusal is dropped.
+        """
+        return self.requests.send(('request', 0, name, args))
 
     def answer(self, rid: int) -> tuple[bool, str | None]:
         """(answered, reason) of request `rid` (poll first); an answer is taken once."""

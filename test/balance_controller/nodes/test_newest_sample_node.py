@@ -198,22 +198,20 @@ def test_the_bridge_applies_the_newest_command_of_a_burst(ros_context, quiet) ->
 
     pub_node, types, executor, add = quiet
     node = add(HardwareBridgeNode(context=ros_context, parameter_overrides=[
-        Parameter('mock', value=True),  # not started: the rig's buses stay closed
+        Parameter('mock', value=True),  # not started: no cycle process
         Parameter('command_publisher', value='/burst_publisher')]))
-    try:
-        (sub,) = [s for s in node.subscriptions if s.topic_name == '/joint_commands']
-        assert sub.qos_profile.depth == 1
-        assert sub.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
-        pub = pub_node.create_publisher(JointState, 'joint_commands', SENSOR_QOS)
-        assert _matched([pub])
-        first = time.monotonic()
-        for k in range(BURST):
-            pub.publish(joint_state(types, first + 0.001 * k, JOINT_NAMES,
-                                    effort=[0.01 * k] * 6))
-        assert pub_node.witness.wait_for_stamp(['joint_commands'], first + 0.001 * (BURST - 1))
-        assert _spin_until(executor, lambda: node.commands_received >= 1)
-        stamp_s, _names, effort = node._pending_command
-        assert stamp_s == pytest.approx(first + 0.001 * (BURST - 1), abs=1e-9)
-        assert effort == pytest.approx([0.01 * (BURST - 1)] * 6)
-    finally:
-        node.rig.close()
+    # the face only: what it forwards to the cycle process is `last_command`
+    (sub,) = [s for s in node.subscriptions if s.topic_name == '/joint_commands']
+    assert sub.qos_profile.depth == 1
+    assert sub.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
+    pub = pub_node.create_publisher(JointState, 'joint_commands', SENSOR_QOS)
+    assert _matched([pub])
+    first = time.monotonic()
+    for k in range(BURST):
+        pub.publish(joint_state(types, first + 0.001 * k, JOINT_NAMES,
+                                effort=[0.01 * k] * 6))
+    assert pub_node.witness.wait_for_stamp(['joint_commands'], first + 0.001 * (BURST - 1))
+    assert _spin_until(executor, lambda: node.commands_received >= 1)
+    stamp_s, _names, effort = node.last_command
+    assert stamp_s == pytest.approx(first + 0.001 * (BURST - 1), abs=1e-9)
+    assert effort == pytest.approx([0.01 * (BURST - 1)] * 6)

@@ -155,7 +155,7 @@ def test_an_outside_publisher_is_refused_counted_and_never_applied(bridge, intru
 
     def resumed() -> bool:
         send(effort)
-        if node.bridge.latched_fault:  # command_stale, latched while the intruder was on
+        if node.latched_fault:  # command_stale, latched while the intruder was on
             probe.trigger('/hardware_bridge/reset')
         return applied()[2] > 0.1
 
@@ -178,21 +178,21 @@ def test_the_commanders_fault_stops_the_torque_latched_with_the_reason(bridge):
     # the commander keeps sending torque: none of it is applied
     assert probe.wait_for(lambda: send(effort) or applied() == (0.0,) * 6, DEADLINE_S,
                           poll_s=0.002)
-    assert node.bridge.latched_fault == (
-        'commander_fault: /test_probe reports FAULT (fall: test)')
+    assert probe.wait_for(lambda: node.latched_fault == (
+        'commander_fault: /test_probe reports FAULT (fall: test)'), DEADLINE_S), \
+        node.latched_fault
     t0 = time.monotonic()
     for _ in range(50):
         send(effort)
         time.sleep(0.004)
     assert all(read_joint_state(m).effort == (0.0,) * 6 for m in probe.since('joint_states', t0))
     # the bridge says so on its state topic (latched)
-    assert probe.wait_for(lambda: node._state_sent == node.bridge.latched_fault, DEADLINE_S)
+    assert probe.wait_for(lambda: node._state_sent == node.latched_fault != '', DEADLINE_S)
     # the commander's reset (INIT) releases it and resets that latch
     state.publish(String(data='{"t": 2.0, "state": "init", "reason": "reset"}'))
     assert probe.wait_for(lambda: send(effort) or applied()[2] > 0.1, DEADLINE_S,
-                          poll_s=0.002), (node.bridge.latched_fault, node._release_cycles,
-                                          node._last_out.faults if node._last_out else None)
-    assert node.bridge.latched_fault == ''
+                          poll_s=0.002), (node.latched_fault, node.faults)
+    assert node.latched_fault == ''
 
 
 def rig_outputs(n_cycles: int = 400) -> list:
@@ -217,9 +217,13 @@ def rig_outputs(n_cycles: int = 400) -> list:
         rig.close()
     last = outs[-1]
     nan = float('nan')
-    outs.append(dataclasses.replace(  # untrusted values and a negative stamp
-        last, joint_state=dataclasses.replace(last.joint_state, stamp_s=-1.5,
-                                              velocity=(nan, -0.0, 1e300, -1e-300, 0.0, 1.0)),
+    outs.append(dataclasses.replace(  # untrusted values and a negative stamp (the core
+        # stamps every topic of a cycle with its now_s, as the record carries it: once)
+        last, stamp_s=-1.5,
+        joint_state=dataclasses.replace(last.joint_state, stamp_s=-1.5,
+                                        velocity=(nan, -0.0, 1e300, -1e-300, 0.0, 1.0)),
+        left_wrench=dataclasses.replace(last.left_wrench, stamp_s=-1.5),
+        right_wrench=dataclasses.replace(last.right_wrench, stamp_s=-1.5),
         load_cells=dataclasses.replace(last.load_cells, data=(nan,) * 8)))
     return outs
 
@@ -239,12 +243,25 @@ def fields(msg) -> tuple:
     return (msg,)
 
 
-def test_the_raw_cdr_published_is_rclpy_serialisation_of_each_topic(ros_context):
-    """BridgePublisher's bytes are serialize_message's of the rclpy message of each topic.
+def bridge_record(out):
+    """The cycle process's record of one cycle's outputs (what the face publishes from)."""
+    from balance_controller.ipc import RecordLayout
+    from hardware_bridge.nodes.bridge_cycle import bridge_fields, record_values
 
-    Byte for byte except the alignment padding, which Fast CDR leaves uninitialised (seen
-    here: `53 84 00` after a frame id's NUL) and the encoders write as zeros; and rclpy reads
-    them back as the same message, field for field, bit for bit.
+    layout = RecordLayout(bridge_fields(len(JOINT_NAMES), len(CELL_NAMES)))
+    rec = layout.empty()
+    layout.pack(dict(zip(layout.by_name, record_values(out), strict=True)), rec)
+    return rec
+
+
+def test_the_raw_cdr_published_is_rclpy_serialisation_of_each_topic(ros_context):
+    """BridgePublisher's bytes of a cycle record are serialize_message's of each topic.
+
+    The record is the cycle process's (`bridge_cycle.record_values` of the bridge's
+    outputs), the reference the rclpy message of the outputs themselves. Byte for byte
+    except the alignment padding, which Fast CDR leaves uninitialised (seen here: `53 84
+    00` after a frame id's NUL) and the encoders write as zeros; and rclpy reads them back
+    as the same message, field for field, bit for bit.
     """
     import rclpy
     from rclpy.serialization import deserialize_message, serialize_message
@@ -259,7 +276,7 @@ def test_the_raw_cdr_published_is_rclpy_serialisation_of_each_topic(ros_context)
 
     node = rclpy.create_node('cdr_check', context=ros_context)
     try:
-        publisher = BridgePublisher(node)
+        publisher = BridgePublisher(node, JOINT_NAMES, CELL_NAMES)
         types = ros_types()
         outs = rig_outputs()
         assert any(o.sensors_valid for o in outs) and not outs[0].sensors_valid
@@ -268,8 +285,8 @@ def test_the_raw_cdr_published_is_rclpy_serialisation_of_each_topic(ros_context)
                    wrench_stamped_from(types, out.left_wrench),
                    wrench_stamped_from(types, out.right_wrench),
                    float64_multi_array_from(types, out.load_cells))
-            for topic, data, msg in zip(BRIDGE_TOPICS, publisher.messages(out), ref,
-                                        strict=True):
+            for topic, data, msg in zip(BRIDGE_TOPICS, publisher.messages(bridge_record(out)),
+                                        ref, strict=True):
                 theirs = serialize_message(msg)
                 assert len(data) == len(theirs), topic
                 differ = [i for i, (a, b) in enumerate(zip(data, theirs, strict=True))
@@ -283,27 +300,33 @@ def test_the_raw_cdr_published_is_rclpy_serialisation_of_each_topic(ros_context)
 
 
 def test_a_bad_sample_publishes_none_of_its_topics(ros_context):
-    """Every topic is encoded before the first is sent: a bad value sends nothing."""
-    import dataclasses
-    import struct
-
+    """Every topic is encoded before the first is sent: an encoder's error sends nothing."""
     import rclpy
 
     from hardware_bridge.nodes.bridge_node import BridgePublisher
 
     node = rclpy.create_node('cdr_bad', context=ros_context)
     try:
-        publisher = BridgePublisher(node)
+        publisher = BridgePublisher(node, JOINT_NAMES, CELL_NAMES)
         sent = []
         publisher.pubs = {name: type('P', (), {'publish': lambda _s, d, n=name: sent.append(n)})()
                           for name in publisher.pubs}
-        out = rig_outputs(3)[-2]
-        publisher.publish(out)
+        rec = bridge_record(rig_outputs(3)[-2])
+        publisher.publish(rec)
         assert len(sent) == 4
-        bad = dataclasses.replace(out, load_cells=dataclasses.replace(out.load_cells,
-                                                                      data=(1.0,) * 7))
-        with pytest.raises(struct.error):
-            publisher.publish(bad)
+
+        class Broken:
+            def encode(self, *_args):
+                raise ValueError('cannot encode')
+
+        publisher._cells = Broken()  # the last topic's encoder
+        with pytest.raises(ValueError, match='cannot encode'):
+            publisher.publish(rec)
+        assert len(sent) == 4
+        rec['sample_stamp_s'] = float('nan')  # a stamp no message can carry
+        del publisher._cells
+        with pytest.raises(ValueError, match='finite'):
+            publisher.publish(rec)
         assert len(sent) == 4
     finally:
         node.destroy_node()

@@ -145,6 +145,7 @@ class BridgeCycle:
         self._command_stamp_s = math.nan
         self._s2c_ns = 0
         self._values: tuple = ()
+        self.shutdown_done = False
 
     # -- the host's protocol ------------------------------------------------------------
 
@@ -231,6 +232,7 @@ class BridgeCycle:
         finally:
             d = self.bridge.diagnostics()
             self.rig.close()
+            self.shutdown_done = True
             print(f'cycle process {os.getpid()}: bridge shutdown sent '
                   f'{d.shutdown_frames_sent} zero-torque frames'
                   + (f' ({d.shutdown_error})' if d.shutdown_error else ''),

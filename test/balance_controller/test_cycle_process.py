@@ -111,6 +111,26 @@ def test_requests_are_answered_and_records_flow_then_sigterm_shuts_down_and_exit
     assert _new_shm(before) == set()
 
 
+def test_a_notification_is_run_by_the_cycle_and_never_answered():
+    """notify: the cycle runs it like a request; no answer comes back, a refusal is dropped."""
+    cp = CycleProcess(echo_spec()).start()
+    try:
+        for value in (1.0, float('nan'), 7.5):  # nan: refused by the cycle, nobody told
+            assert cp.notify('set', value)
+        seen: list[np.ndarray] = []
+
+        def value_seen() -> bool:
+            seen.append(cp.records(1.0))
+            return bool(seen[-1].size) and seen[-1]['value'][-1] == 7.5
+
+        assert _wait_for(value_seen)
+        assert cp.request('process.ping') is None  # answered after the notifications ran
+        assert cp._answers == {}  # nothing kept for the notifications
+        assert cp.request('set', 3.0) is None  # the ids of requests go on as before
+    finally:
+        assert cp.stop() == 0
+
+
 def test_sigint_also_stops_with_the_shutdown_and_exit_0(tmp_path):
     done = tmp_path / 'shutdown'
     cp = CycleProcess(echo_spec(shutdown_path=str(done))).start()

@@ -1,0 +1,93 @@
+"""BridgeCycle, the standalone bridge's cycle, stepped here without a process or ROS.
+
+What the cycle process runs every period: the face's notifications (commands, the held
+commander fault) applied at the start, the mock's boards, the bridge's cycle, the record.
+Stepped at about 1 ms in real time (the cycle stamps its read with the clock); every wait
+is bounded by a count of cycles, not a speed.
+"""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+
+from balance_controller.ipc import RecordLayout
+from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
+from hardware_bridge.nodes.bridge_cycle import BRIDGE_REQUESTS, BridgeCycle, bridge_fields
+
+EFFORT = (0.0, 0.0, 0.2, 0.2, 0.0, 0.0)
+#: Cycles a state may take to show (a loaded machine stalls the loop: a bound, not a speed).
+BOUND = 3000
+
+
+@pytest.fixture
+def cycle(tolerant_bridge):
+    c = BridgeCycle(str(tolerant_bridge), command_timeout_s=1.0,
+                    mock_config_file='mock_hardware.yaml')
+    c.open(time.monotonic())
+    yield c
+    if not c.shutdown_done:
+        c.shutdown()
+
+
+def step_until(c: BridgeCycle, done, command: bool = True) -> bool:
+    for _ in range(BOUND):
+        if command:
+            assert c.request('command', (time.monotonic(), JOINT_NAMES, EFFORT)) is None
+        c.step(time.monotonic())
+        if done(c.last):
+            return True
+        time.sleep(0.001)
+    return False
+
+
+def record(c: BridgeCycle):
+    layout = RecordLayout(bridge_fields(len(JOINT_NAMES), len(CELL_NAMES)))
+    assert tuple(layout.by_name) == tuple(c.layout.by_name)
+    rec = layout.empty()
+    c.pack_into(rec)
+    return rec
+
+
+def test_commands_torque_the_held_fault_and_its_release_shutdown(cycle):
+    c = cycle
+    applied = step_until(c, lambda out: out.torque_enabled and out.joint_state.effort[2] > 0.1)
+    assert applied, c.last.faults
+    rec = record(c)
+    assert rec['torque_enabled'] == 1 and rec['commands_applied'] == c.commands_applied > 0
+    assert rec['sample_to_command_ns'] > 0  # the command's age at its D/A write
+    assert rec['joint_effort_nm'][2] == pytest.approx(c.last.joint_state.effort[2])
+    assert RecordLayout.text(rec['latched_fault']) == ''
+    # the tare is refused with the core's reason (torque on)
+    reason = c.request('tare', None)
+    assert isinstance(reason, str) and reason
+    assert c.request('warp', None) == "unknown request 'warp'"
+    assert set(BRIDGE_REQUESTS) == {'reset', 'tare', 'snapshot'}
+    # the commanding node's FAULT: held, zero torque, latched, although commands go on
+    fault = 'commander_fault: /balance reports FAULT (fall: test)'
+    assert c.request('hold_fault', fault) is None
+    assert step_until(c, lambda out: not out.torque_enabled)
+    rec = record(c)
+    assert RecordLayout.text(rec['held_fault']) == fault
+    assert RecordLayout.text(rec['latched_fault']) == fault
+    assert rec['fault_latched'] == 1 and rec['sample_to_command_ns'] == 0
+    # its release (the node was reset): the latch of that fault is reset, torque again
+    assert c.request('hold_fault', '') is None
+    assert step_until(c, lambda out: out.torque_enabled)
+    assert c.bridge.latched_fault == '' and c.bridge.held_fault == ''
+    # no command any more: stale after command_timeout_s, zero torque, latched
+    assert step_until(c, lambda out: not out.torque_enabled, command=False)
+    assert c.bridge.latched_fault.startswith('command_stale'), c.bridge.latched_fault
+    assert c.request('reset', None) is None  # accepted; refused by the core while stale
+    c.shutdown()
+    assert c.bridge.diagnostics().shutdown_frames_sent > 0
+
+
+def test_a_snapshot_without_an_event_pipe_is_refused(cycle):
+    assert cycle.request('snapshot', 1) == 'snapshot: no event pipe'
+    sent = []
+    cycle.bind_events(lambda kind, text: sent.append((kind, text)) or True)
+    assert sent[0][0] == 'hello' and '"rclpy_imported"' in sent[0][1]
+    assert cycle.request('snapshot', 2) is None
+    assert [k for k, _ in sent[1:]] and all(k == 'snapshot' for k, _ in sent[1:])

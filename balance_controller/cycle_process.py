@@ -466,7 +466,8 @@ class CycleProcess:
         For the many small messages of a face (e.g. each torque command received): the cycle
         runs it as a request at the start of its next period; a refusal is dropped.
         """
-        return self.requests.send(('request', 0, name, args))
+        requests = self.__dict__.get('requests')  # None once stopped (closed)
+        return requests is not None and requests.send(('request', 0, name, args))
 
     def answer(self, rid: int) -> tuple[bool, str | None]:
         """(answered, reason) of request `rid` (poll first); an answer is taken once."""

@@ -13,8 +13,9 @@ Issue 8 §7. In one run it measures, on this machine and at the same time of day
   simulated boards run in the cycle thread just before the bus read;
 - `composed_robot_order`: the same with the boards run right after the D/A write
   (`mock_after_write`), so the read follows the sleep as on the robot;
-- `distributed`: `hardware_bridge` (mock in-process on the virtual bus) | `cop_estimator` |
-  `balance`, three processes closing the loop over the topics.
+- `distributed`: `hardware_bridge` (its cycle, with the mock on the virtual bus, in a cycle
+  process of its own, recorded as the suite's is) | `cop_estimator` | `balance`, three
+  executables closing the loop over the topics.
 
 Figures per mode (`ros.<mode>.`): `period_err_p50_us` / `_p99_us` / `_max_us` (|cycle
 start-to-start period - 1 ms|), `lost_cycles` (periods longer than 2 ms),

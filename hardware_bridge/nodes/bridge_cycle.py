@@ -31,6 +31,7 @@ Never imports rclpy (a test checks it in the child).
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import os
 import sys
@@ -151,8 +152,6 @@ class BridgeCycle:
 
     def bind_events(self, emit: Callable[[str, str], bool]) -> None:
         """Keep the host's event sender; say hello (pid, whether rclpy is imported here)."""
-        import json
-
         self._emit = emit
         emit('hello', json.dumps({'pid': os.getpid(), 'rclpy_imported': 'rclpy' in sys.modules,
                                   'bus_labels': self.rig.bus_labels()}))
@@ -225,8 +224,6 @@ class BridgeCycle:
 
     def shutdown(self) -> None:
         """The zero-torque shutdown cycles, the buses closed; said on stderr and as an event."""
-        import json
-
         try:
             shutdown_cycles(self.bridge, self.period_s)
         finally:

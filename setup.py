@@ -42,7 +42,7 @@ setup(
     entry_points={
         'console_scripts': [
             'biped-balance = biped_balance.cli:main',
-            'hardware_bridge = hardware_bridge.nodes.bridge_node:main',
+            'hardware_bridge = biped_balance.nodes.bridge:main',
             'mock_hardware = hardware_bridge.nodes.mock_node:main',
             'cop_estimator = balance_controller.nodes.cop_estimator_node:main',
             'balance = balance_controller.nodes.balance_node:main',

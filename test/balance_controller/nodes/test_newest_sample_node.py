@@ -194,7 +194,7 @@ def test_the_bridge_applies_the_newest_command_of_a_burst(ros_context, quiet) ->
     from sensor_msgs.msg import JointState
 
     from balance_controller.nodes.common import SENSOR_QOS
-    from hardware_bridge.nodes.bridge_node import HardwareBridgeNode
+    from biped_balance.nodes.bridge import HardwareBridgeNode
 
     pub_node, types, executor, add = quiet
     node = add(HardwareBridgeNode(context=ros_context, parameter_overrides=[

@@ -14,7 +14,7 @@ import pytest
 
 from balance_controller.ipc import RecordLayout
 from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
-from hardware_bridge.nodes.bridge_cycle import BRIDGE_REQUESTS, BridgeCycle, bridge_fields
+from biped_balance.loop.bridge import BRIDGE_REQUESTS, BridgeCycle, bridge_fields
 
 EFFORT = (0.0, 0.0, 0.2, 0.2, 0.0, 0.0)
 #: Cycles a state may take to show (a loaded machine stalls the loop: a bound, not a speed).

@@ -23,7 +23,7 @@ DEADLINE_S = 60.0
 def bridge_node(ros_context, **extra):
     from rclpy.parameter import Parameter
 
-    from hardware_bridge.nodes.bridge_node import HardwareBridgeNode
+    from biped_balance.nodes.bridge import HardwareBridgeNode
 
     params = {'mock': True, 'publish_rate_hz': 200.0,
               # a loaded machine delays a topic hop by up to seconds (the test process may
@@ -246,7 +246,7 @@ def fields(msg) -> tuple:
 def bridge_record(out):
     """The cycle process's record of one cycle's outputs (what the face publishes from)."""
     from balance_controller.ipc import RecordLayout
-    from hardware_bridge.nodes.bridge_cycle import bridge_fields, record_values
+    from biped_balance.loop.bridge import bridge_fields, record_values
 
     layout = RecordLayout(bridge_fields(len(JOINT_NAMES), len(CELL_NAMES)))
     rec = layout.empty()
@@ -257,7 +257,7 @@ def bridge_record(out):
 def test_the_raw_cdr_published_is_rclpy_serialisation_of_each_topic(ros_context):
     """BridgePublisher's bytes of a cycle record are serialize_message's of each topic.
 
-    The record is the cycle process's (`bridge_cycle.record_values` of the bridge's
+    The record is the cycle process's (`biped_balance.loop.bridge.record_values` of the bridge's
     outputs), the reference the rclpy message of the outputs themselves. Byte for byte
     except the alignment padding, which Fast CDR leaves uninitialised (seen here: `53 84
     00` after a frame id's NUL) and the encoders write as zeros; and rclpy reads them back

@@ -28,7 +28,7 @@ from balance_controller.cycle_process import HOST_FIELDS
 from balance_controller.ipc import RecordLayout, RingReader
 from balance_controller.messages import joint_state
 from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
-from hardware_bridge.nodes.bridge_cycle import bridge_fields
+from biped_balance.loop.bridge import bridge_fields
 
 REPO = Path(__file__).resolve().parents[3]
 #: Deadline of every wait, s (a loaded machine makes a test slower, never red).
@@ -44,7 +44,7 @@ def test_the_cycle_process_never_imports_rclpy(ros_context, ros_spinning, tolera
     """The face imported rclpy; its cycle process has none of it, in sys.modules or mapped."""
     from rclpy.parameter import Parameter
 
-    from hardware_bridge.nodes.bridge_node import HardwareBridgeNode
+    from biped_balance.nodes.bridge import HardwareBridgeNode
 
     node = HardwareBridgeNode(context=ros_context, parameter_overrides=[
         Parameter(k, value=v) for k, v in {
@@ -84,7 +84,7 @@ class BridgeProcess:
                    PYTHONPATH=f'{REPO}{os.pathsep}{os.environ.get("PYTHONPATH", "")}')
         self.err_path = tmp_path / 'stderr.txt'
         self._err = self.err_path.open('w')
-        cmd = [sys.executable, '-m', 'hardware_bridge.nodes.bridge_node', '--ros-args',
+        cmd = [sys.executable, '-m', 'biped_balance.nodes.bridge', '--ros-args',
                '-p', 'mock:=true', '-p', 'publish_rate_hz:=200.0', '-p',
                'command_publisher:=/test_probe', '-p', f'command_timeout_s:={TIMEOUT}',
                '-p', f'config_file:={bridge_file}']

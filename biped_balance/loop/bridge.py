@@ -3,7 +3,7 @@
 `BridgeCycle` is the cycle object `balance_controller.cycle_process` runs in the child of
 the `hardware_bridge` executable (distributed mode, docs/processes.md): the bridge core on
 its buses (and with `mock: true` the mock robot on a private virtual bus, `Rig`), one
-`BridgeCore.cycle` per period. Its ROS face (`hardware_bridge.nodes.bridge_node`) keeps
+`BridgeCore.cycle` per period. Its ROS face (`biped_balance.nodes.bridge`) keeps
 the publishers, the joint_commands subscription and its command guard, the parameters,
 the services and /diagnostics, and talks to it through:
 
@@ -51,9 +51,9 @@ from hardware_bridge.mock import load_mock_config
 from hardware_bridge.nodes.rig import Rig, with_bus_override
 
 #: The cycle object the child builds ('module:callable').
-BRIDGE_FACTORY: Final = 'hardware_bridge.nodes.bridge_cycle:BridgeCycle'
+BRIDGE_FACTORY: Final = 'biped_balance.loop.bridge:BridgeCycle'
 #: The record's pack hook ('module:callable').
-BRIDGE_PACK: Final = 'hardware_bridge.nodes.bridge_cycle:pack_record'
+BRIDGE_PACK: Final = 'biped_balance.loop.bridge:pack_record'
 #: Notifications (unanswered) and requests (answered) the bridge's cycle takes.
 BRIDGE_NOTIFICATIONS: Final = ('command', 'hold_fault')
 BRIDGE_REQUESTS: Final = ('reset', 'tare', 'snapshot')

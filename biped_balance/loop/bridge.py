@@ -1,6 +1,6 @@
 """The standalone bridge's 1 kHz cycle in the cycle process (no ROS), and its record.
 
-`BridgeCycle` is the cycle object `balance_controller.cycle_process` runs in the child of
+`BridgeCycle` is the cycle object `biped_balance.loop.process_host` runs in the child of
 the `hardware_bridge` executable (distributed mode, docs/processes.md): the bridge core on
 its buses (and with `mock: true` the mock robot on a private virtual bus, `Rig`), one
 `BridgeCore.cycle` per period. Its ROS face (`biped_balance.nodes.bridge`) keeps
@@ -41,10 +41,10 @@ from typing import Any, Final
 
 import numpy as np
 
-from balance_controller.cycle_link import send_snapshot
-from balance_controller.cycle_process import ProcessSpec
-from balance_controller.cycle_record import cycle_fields
-from balance_controller.ipc import Field, RecordLayout
+from biped_balance.loop.cycle_link import send_snapshot
+from biped_balance.loop.cycle_record import cycle_fields
+from biped_balance.loop.ipc import Field, RecordLayout
+from biped_balance.loop.process_host import ProcessSpec
 from hardware_bridge.bridge import BridgeConfig, BridgeOutputs, load_bridge_config
 from hardware_bridge.bridge.shutdown import shutdown_cycles
 from hardware_bridge.mock import load_mock_config

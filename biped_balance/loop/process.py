@@ -1,6 +1,6 @@
 """The suite's ControlCycle in the cycle process (no ROS), and what its ROS face reads back.
 
-`SuiteCycle` is the cycle object `balance_controller.cycle_process` runs in the child: it
+`SuiteCycle` is the cycle object `biped_balance.loop.process_host` runs in the child: it
 builds the robot's `ControlCycle` from the suite's `CycleSpec` (`build_cycle`, the bus
 read stamped by the clock), steps it, packs each period into the record the face
 publishes every 1 kHz topic and the bag from (`cycle_fields`, plus the mock's true CoP),
@@ -16,7 +16,7 @@ watch, sent as 'snapshot' events: see `SnapshotAssembler`).
 
 The face's side, also ROS-free: `suite_process_spec` (the `ProcessSpec` of a suite);
 `CycleLink` (the child's handle shared by the face's threads) and `RecordWindow` (the
-cycle's timing figures of a /diagnostics window) are `balance_controller.cycle_link`'s,
+cycle's timing figures of a /diagnostics window) are `biped_balance.loop.cycle_link`'s,
 shared with the standalone bridge's face, and re-exported here.
 
 Never imports rclpy (a test checks it in the child).
@@ -38,17 +38,17 @@ import can
 import numpy as np
 
 from balance_controller.cop_estimator import CopEstimatorConfig
-from balance_controller.cycle_link import (  # noqa: F401  (re-exported)
+from balance_controller.supervisor.gains import apply_gains
+from biped_balance.loop.cycle import CycleRecord
+from biped_balance.loop.cycle_link import (  # noqa: F401  (re-exported)
     CycleLink,
     RecordWindow,
     SnapshotAssembler,
     send_snapshot,
 )
-from balance_controller.cycle_process import ProcessSpec
-from balance_controller.cycle_record import SUPERVISOR_STATES, cycle_fields
-from balance_controller.ipc import Field, RecordLayout
-from balance_controller.supervisor.gains import apply_gains
-from biped_balance.loop.cycle import CycleRecord
+from biped_balance.loop.cycle_record import SUPERVISOR_STATES, cycle_fields
+from biped_balance.loop.ipc import Field, RecordLayout
+from biped_balance.loop.process_host import ProcessSpec
 from biped_balance.loop.spec import CycleSpec, build_cycle, load_bridge
 from hardware_bridge.bridge.shutdown import shutdown_cycles
 from hardware_bridge.codec.frames import FrameCodec

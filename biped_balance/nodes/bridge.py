@@ -29,25 +29,16 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from balance_controller.cycle_link import CycleLink, RecordWindow
-from balance_controller.cycle_process import CycleProcess
-from balance_controller.ipc import RecordLayout
-from balance_controller.messages import DiagnosticData, read_joint_state
-from balance_controller.nodes.balance_node import state_qos
-from balance_controller.nodes.common import (
-    CONTROL_QOS,
-    LATCHED_QOS,
-    BusWatch,
-    Diagnostics,
-    RateGate,
-    declare,
-    declare_realtime,
-    freeze_heap,
-    level_of,
-    log_dds_environment,
-    settable,
-)
 from biped_balance.loop.bridge import bridge_process_spec, load_config
+from biped_balance.loop.cycle_link import CycleLink, RecordWindow
+from biped_balance.loop.ipc import RecordLayout
+from biped_balance.loop.process_host import CycleProcess
+from biped_common.messages import DiagnosticData, read_joint_state
+from biped_common.nodes.dds import CONTROL_QOS, LATCHED_QOS, log_dds_environment, state_qos
+from biped_common.nodes.handoff import RateGate
+from biped_common.nodes.health import BusWatch, Diagnostics, level_of
+from biped_common.nodes.parameters import declare, declare_realtime, settable
+from biped_common.realtime import freeze_heap
 from hardware_bridge.mock import load_mock_config
 from hardware_bridge.nodes.bridge_node import (
     SWITCH_INTERVAL_US,
@@ -412,7 +403,7 @@ class HardwareBridgeNode(Node):
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of the `hardware_bridge` executable."""
-    from balance_controller.nodes.common import run_standalone
+    from biped_common.nodes.executors import run_standalone
 
     def make(context: Any) -> HardwareBridgeNode:
         node = HardwareBridgeNode(context=context)

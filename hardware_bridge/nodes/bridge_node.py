@@ -14,18 +14,12 @@ from typing import Any
 import numpy as np
 from rclpy.node import Node
 
-from balance_controller.messages import DiagnosticData
-from balance_controller.messages.cdr import CycleEncoders, stamp_ns_of
-from balance_controller.nodes.common import (
-    create_publishers,
-    declare,
-    level_of,
-)
-from balance_controller.supervisor.handover import controller_faults
+from biped_common.messages import DiagnosticData
+from biped_common.messages.cdr import CycleEncoders, stamp_ns_of
+from biped_common.nodes.dds import create_publishers
+from biped_common.nodes.health import level_of
+from biped_common.nodes.parameters import declare
 from hardware_bridge.bridge import BridgeConfig, BridgeCore, BridgeOutputs
-
-#: The controller's fault filter (the one rule of every driver; see controller_faults).
-upstream_faults = controller_faults
 
 _STAMP = struct.Struct('<iI')  # CDR: 4-byte encapsulation header, then header.stamp
 

@@ -36,6 +36,9 @@ def test_sqlite3_bag_reads_like_the_mcap_one(make_bag, mcap_bag):
         a, b = getattr(mcap, f.name), getattr(sqlite, f.name)
         if f.name in ('path', 'name', 'starting_time_ns'):
             continue
+        if f.name == 'integrity':   # the indexed MCAP read adds the unplotted 1 kHz topics
+            assert b and {k: a[k] for k in b} == b
+            continue
         if isinstance(a, np.ndarray):
             np.testing.assert_array_equal(a, b, err_msg=f.name)
         elif isinstance(a, dict) and a and isinstance(next(iter(a.values())), np.ndarray):
@@ -76,7 +79,7 @@ def test_a_plain_recording_has_no_run_info(make_bag):
 
 @pytest.mark.parametrize('missing', ['joint_states', 'cop'])
 def test_a_missing_topic_names_the_topic_and_the_bag(make_bag, missing):
-    from balance_controller.messages import TOPICS
+    from biped_common.messages import TOPICS
 
     bag = make_bag('partial', topics=[t.name for t in TOPICS if t.name != missing])
     with pytest.raises(BagError, match=rf'{bag}: the bag has no topic /{missing}\b'):

@@ -23,12 +23,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from balance_controller.cycle_process import HOST_FIELDS
-from balance_controller.ipc import RecordLayout, RingReader
-from balance_controller.messages import joint_state
 from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
+
 from biped_balance.loop.bridge import bridge_fields
+from biped_balance.loop.ipc import RecordLayout, RingReader
+from biped_balance.loop.process_host import HOST_FIELDS
+from biped_common.messages import joint_state
 
 REPO = Path(__file__).resolve().parents[3]
 #: Deadline of every wait, s (a loaded machine makes a test slower, never red).
@@ -64,7 +64,7 @@ def test_the_cycle_process_never_imports_rclpy(ros_context, ros_spinning, tolera
             assert 'rclpy' not in maps and '_rclpy_pybind11' not in maps
             assert '_rclpy_pybind11' in Path(f'/proc/{os.getpid()}/maps').read_text()
             cmdline = Path(f'/proc/{pid}/cmdline').read_bytes().split(b'\0')
-            assert b'balance_controller.cycle_process' in cmdline
+            assert b'biped_balance.loop.process_host' in cmdline
             # and it is the bridge's cycle: its records come in, numbered without a gap
             deadline = time.monotonic() + DEADLINE_S
             while node.last_record is None or int(node.last_record['seq']) < 50:

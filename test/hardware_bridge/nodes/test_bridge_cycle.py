@@ -11,10 +11,10 @@ from __future__ import annotations
 import time
 
 import pytest
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
 
 from biped_balance.loop.bridge import BRIDGE_REQUESTS, BridgeCycle, bridge_fields
 from biped_balance.loop.ipc import RecordLayout
+from biped_common.joints import CELL_NAMES, JOINT_NAMES
 
 EFFORT = (0.0, 0.0, 0.2, 0.2, 0.0, 0.0)
 #: Cycles a state may take to show (a loaded machine stalls the loop: a bound, not a speed).

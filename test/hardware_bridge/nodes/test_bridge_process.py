@@ -23,11 +23,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
 
 from biped_balance.loop.bridge import bridge_fields
 from biped_balance.loop.ipc import RecordLayout, RingReader
 from biped_balance.loop.process_host import HOST_FIELDS
+from biped_common.joints import CELL_NAMES, JOINT_NAMES
 from biped_common.messages import joint_state
 
 REPO = Path(__file__).resolve().parents[3]

@@ -57,27 +57,10 @@ from balance_controller.supervisor import (
 )
 from balance_controller.supervisor.gains import apply_gains
 from balance_controller.supervisor.inputs import supervisor_inputs
-
-#: Gains settable at run time, per plane: field -> (description, unit, lo, hi).
-GAIN_PARAMETERS: Final[dict[str, tuple[str, str, float, float]]] = {
-    'kd': ('K_d, damping of law (20)', 'N·m·s/rad', 0.0, 100.0),
-    'kp': ('K_p, stiffness of law (20)', 'N·m/rad', 0.0, 1000.0),
-    'kf': ('K_f, integral gain on the CoP error (CoP form) or force error', 'N·m/(m·s)',
-           0.0, 100000.0),
-    'pd_m': ('P_d, desired CoP of law (20)', 'm', -0.2, 0.2),
-    'dalpha_rad': ('dalpha, gravity compensation angle error of law (22)', 'rad', -0.5, 0.5),
-}
-
-#: Model parameters per plane (read-only): PlaneParams field -> (description, unit, lo, hi).
-MODEL_PARAMETERS: Final[dict[str, tuple[str, str, float, float]]] = {
-    'body_mass_kg': ('M, body mass above the ankles', 'kg', 0.01, 1000.0),
-    'com_distance_m': ('L, ankle to body CoM', 'm', 0.001, 10.0),
-    'body_inertia_kgm2': ('I, body inertia about the ankle axis', 'kg·m²', 1e-6, 1000.0),
-    'foot_mass_kg': ('m, foot mass', 'kg', 0.0, 100.0),
-    'foot_half_length_m': ('l, ankle to heel or toe edge (half-width in the frontal plane)',
-                           'm', 0.001, 1.0),
-    'ankle_height_m': ('h, ankle axis above the sole', 'm', 0.0, 1.0),
-}
+from balance_controller.supervisor.parameters import (
+    GAIN_PARAMETERS,
+    MODEL_PARAMETERS,
+)
 
 #: Supervisor options (read-only): SupervisorConfig field -> (description, unit, lo, hi).
 SUPERVISOR_PARAMETERS: Final[dict[str, tuple[str, str, float | None, float | None]]] = {

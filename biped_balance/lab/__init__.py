@@ -1,0 +1,1 @@
+"""The lab's tools: tune gains, replay bags offline, the Foxglove layout (no ROS)."""

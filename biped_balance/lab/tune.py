@@ -26,7 +26,7 @@ from balance_controller.control_law import BalanceLaw, LawKind
 from balance_controller.model import PlaneParams
 from balance_controller.supervisor import (
     DEFAULT_PLANT_DAMPING_NMS_PER_RAD,
-    PAPER_PILOT_LAW,
+    PAPER_PILOT_LAW,  # noqa: F401 (the shipped default law, for the tools' callers)
     PLANES,
     BalanceSupervisor,
     SupervisorConfig,
@@ -327,13 +327,9 @@ def node_refusal(parameters: Mapping[str, Any]) -> str | None:
         SupervisorConfig(**{f'{p}_law': laws[p] for p in PLANES}, **kwargs)
     except ValueError as exc:
         return str(exc)
-    # run time: `ros2 param set` on a node that started with the paper's pilot gains
-    # (or, if this model refuses those, with the tuned ones: the same checks either way)
-    try:
-        base = SupervisorConfig(sagittal_law=PAPER_PILOT_LAW, frontal_law=PAPER_PILOT_LAW,
-                                **kwargs)
-    except ValueError:
-        base = SupervisorConfig(**{f'{p}_law': laws[p] for p in PLANES}, **kwargs)
+    # run time: `ros2 param set` of these gains on a node of that configuration (its
+    # parameter callback's `apply_gains`: the supervisor's `set_gains` validation)
+    base = SupervisorConfig(**{f'{p}_law': laws[p] for p in PLANES}, **kwargs)
     supervisor = BalanceSupervisor(base)
     changes = {p: {f: float(getattr(laws[p], f)) for f in GAIN_PARAMETERS} for p in PLANES}
     return apply_gains(supervisor, changes)

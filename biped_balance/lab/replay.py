@@ -150,7 +150,8 @@ def _topic_names(bag: Bag) -> dict[str, str]:
             out[name] = prefix + name
     missing = [n for n in SENSOR_TOPICS if n not in out]
     if missing:
-        msg = f'{bag.path}: no {", ".join(prefix + n for n in missing)}: the sensor stream is incomplete'
+        shown = ', '.join(prefix + n for n in missing)
+        msg = f'{bag.path}: no {shown}: the sensor stream is incomplete'
         raise ReplayError(msg)
     return out
 
@@ -429,7 +430,7 @@ class ReplayResult:
         cop_same = bool(np.array_equal(self.cop_recorded, self.cop_replayed, equal_nan=True))
         return {
             'parameters': self.parameters, 'samples': self.samples,
-            'compared': int(len(self.t_s)), 'incomplete': self.incomplete,
+            'compared': len(self.t_s), 'incomplete': self.incomplete,
             'uncommanded': self.uncommanded, 'identical': self.identical,
             'differing_commands': int(np.any(bits, axis=1).sum()) if len(bits) else 0,
             'first_difference_s': self.first_difference_s, 'exact_inputs': self.exact_inputs,

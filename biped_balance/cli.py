@@ -584,9 +584,10 @@ from biped_balance.report.command import REPORT_COMMAND, RUNS_COMMAND  # noqa: E
 
 COMMANDS += [REPORT_COMMAND, RUNS_COMMAND]
 
+from biped_balance.lab.replay import replay_command  # noqa: E402
 from biped_balance.lab.tune_command import TUNE_COMMAND  # noqa: E402
 
-COMMANDS.append(TUNE_COMMAND)
+COMMANDS += [TUNE_COMMAND, replay_command()]
 
 
 def _one_line(exc: BaseException) -> str:

@@ -207,19 +207,16 @@ def read_recording(path: str | Path) -> Recording:
             info = json.loads(custom)
         except ValueError:
             info = {}
-    last_js: int | None = None
-    pending_cells: list[tuple[float, ...]] = []
+    cells_in_order: list[tuple[float, ...]] = []
+    js_in_order: list[int] = []
+    cells_after_js: list[tuple[int | None, tuple[float, ...]]] = []
     for topic, msgtype, _log_ns, raw in bag.messages(set(names.values())):
         name = relative[topic]
         msg = store.deserialize_cdr(raw, msgtype)
         if name == 'load_cells':
-            # no stamp: the cells of the latest joint_states (each period writes the
-            # bridge's messages together; a recorder receives them in that order)
             cells = tuple(float(v) for v in msg.data)
-            if last_js is None:
-                pending_cells.append(cells)
-            elif samples[last_js].cells is None:
-                samples[last_js].cells = cells
+            cells_in_order.append(cells)
+            cells_after_js.append((js_in_order[-1] if js_in_order else None, cells))
             continue
         if name in ('balance/state', 'run_info'):
             data = json.loads(msg.data)
@@ -241,10 +238,7 @@ def read_recording(path: str | Path) -> Recording:
             s.names = tuple(msg.name)
             s.position = tuple(float(v) for v in msg.position)
             s.velocity = tuple(float(v) for v in msg.velocity)
-            last_js = ns
-            if pending_cells and s.cells is None:
-                s.cells = pending_cells.pop()
-                pending_cells.clear()
+            js_in_order.append(ns)
         else:
             w = (tuple(float(v) for v in (msg.wrench.force.x, msg.wrench.force.y,
                                          msg.wrench.force.z)),
@@ -254,8 +248,23 @@ def read_recording(path: str | Path) -> Recording:
                 s.left = w
             else:
                 s.right = w
+    # load_cells has no stamp. Each period publishes it with its joint_states, in that
+    # period's order: with as many of each, the n-th cells are the n-th joint_states'
+    # (each topic's messages keep their publishing order in any recorder); otherwise
+    # (messages lost) the cells go to the joint_states logged just before them.
+    warnings = list(bag.warnings)
+    if len(cells_in_order) == len(js_in_order):
+        for ns, cells in zip(js_in_order, cells_in_order, strict=True):
+            samples[ns].cells = cells
+    else:
+        warnings.append(f'{len(js_in_order)} joint_states but {len(cells_in_order)} '
+                        'load_cells: the cells paired with the joint_states logged before '
+                        'them')
+        for ns, cells in cells_after_js:
+            if ns is not None and samples[ns].cells is None:
+                samples[ns].cells = cells
     ordered = dict(sorted(samples.items()))
-    return Recording(ordered, commands, cop, states, info, bag.truncated, list(bag.warnings))
+    return Recording(ordered, commands, cop, states, info, bag.truncated, warnings)
 
 
 # -- the parameters -------------------------------------------------------------------------
@@ -362,9 +371,12 @@ def apply_parameters(config: SupervisorConfig, path: str | Path) -> SupervisorCo
 def recorded_clock(info: Mapping[str, Any], stamps_ns: Iterable[int]) -> tuple[Any, bool]:
     """The function rebuilding a sample's float stamp from its integer ns, and if it is exact.
 
-    The lockstep runner's clock is ``k * tick_s`` (simulated time, every stamp a whole
-    tick): rebuilt exactly. Any other clock (the suite's ``time.monotonic()``) was rounded
-    to whole ns when written: ``ns / 1e9`` is within 0.5 ns of it, not the same float.
+    A stamp is written as whole ns (``round(t * 1e9)``); the cycle computed with the float
+    ``t``. The lockstep runner's clock is ``k * tick_s`` (simulated time, every stamp a
+    whole tick): rebuilt as that product, exactly. The suite's is ``time.monotonic()``,
+    which CPython computes as the kernel's integer ns divided by 1e9: ``ns / 1e9`` is that
+    float again, exactly. A bag without run_info (an unknown clock) gets ``ns / 1e9``, not
+    known to be exact.
     """
     tick_s = info.get('tick_s')
     lockstep = 'mode' not in info and isinstance(tick_s, float) and tick_s > 0.0
@@ -372,7 +384,7 @@ def recorded_clock(info: Mapping[str, Any], stamps_ns: Iterable[int]) -> tuple[A
         tick_ns = round(tick_s * _NS)
         if all(ns % tick_ns == 0 for ns in stamps_ns):
             return (lambda ns: (ns // tick_ns) * tick_s), True
-    return (lambda ns: ns / _NS), False
+    return (lambda ns: ns / _NS), info.get('mode') in ('composed', 'distributed')
 
 
 @dataclass
@@ -389,7 +401,8 @@ class ReplayResult:
             at a cut); uncommanded: replayed samples without a recorded command.
         identical: every compared command bit-identical (NaN = NaN).
         first_difference_s: time of the first differing command (None: none).
-        exact_inputs: the bag lets the cycle's float stamps be rebuilt exactly.
+        exact_inputs: the cycle's float stamps are known to be rebuilt exactly
+            (`recorded_clock`).
         states_recorded / states_replayed: the supervisor's transitions (t from the first
             sample, state).
         gaps: stamp gaps longer than 1.5 periods (samples missing from the bag).
@@ -590,3 +603,75 @@ def plot_difference(result: ReplayResult, out: str | Path, title: str = '') -> P
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+# -- the command ----------------------------------------------------------------------------
+
+
+def _add_replay_arguments(rep: Any) -> None:
+    rep.add_argument('bag', metavar='BAG',
+                     help='a rosbag2 bag (lockstep runner, balance_suite or ros2 bag record; '
+                     'MCAP or sqlite3; a bag cut short replays to the cut)')
+    rep.add_argument('--params', metavar='FILE',
+                     help='a balance parameters YAML (biped-balance tune output, '
+                     'config/balance.yaml layout) replacing the recorded gains / model; '
+                     'default: the recorded parameters (run_info)')
+    rep.add_argument('--plot', metavar='FILE',
+                     help='write the recorded and replayed plane torques and their '
+                     'difference (.png, .pdf or .svg)')
+    rep.add_argument('--json', action='store_true', help='print the summary as JSON')
+
+
+def _run_replay(args: Any) -> int:
+    from biped_balance.cli_support import CliError, check_output_file, json_dumps
+
+    plot = None if args.plot is None else check_output_file(
+        '--plot', args.plot, suffixes=('.png', '.pdf', '.svg'))
+    try:
+        result = replay_bag(args.bag, args.params)
+    except ReplayError as exc:
+        option = '--params' if args.params and str(args.params) in str(exc) else 'BAG'
+        raise CliError(option, str(exc)) from None
+    summary = result.summary()
+    if plot is not None:
+        plot_difference(result, plot, title=f'replay of {args.bag} ({result.parameters})')
+        summary['plot'] = str(plot)
+    if args.json:
+        print(json_dumps(summary))
+        return 0 if args.params or result.identical else 1
+    cut = ' (cut short: replayed to the cut)' if result.truncated else ''
+    print(f'{args.bag}: {result.samples} samples{cut}, {summary["compared"]} commands '
+          f'compared over {summary["duration_s"]:.3f} s; parameters: {result.parameters}')
+    if result.incomplete:
+        print(f'  {result.incomplete} incomplete samples dropped (a message missing)')
+    if result.gaps:
+        print(f'  {result.gaps} stamp gaps > 1.5 periods (periods the cycle did not run, '
+              'or the bag lost)')
+    if result.identical:
+        print('  commands bit-identical to the recorded ones'
+              + ('' if result.exact_inputs else ' (clock not known: stamps as ns / 1e9)'))
+    else:
+        print(f'  {summary["differing_commands"]} commands differ, the first at '
+              f'{result.first_difference_s:.3f} s; max |difference| '
+              f'{summary["max_abs_difference_nm"]:.6g} N·m')
+        for name, v in summary['per_joint'].items():
+            print(f'    {name:<18} max {v["max_abs_nm"]:.6g} N·m, rms {v["rms_nm"]:.6g} N·m')
+    print(f'  CoP estimate {"bit-identical" if summary["cop_identical"] else "differs"}')
+    states = lambda seq: ' -> '.join(f'{s}@{t:.3f}s' for t, s in seq)  # noqa: E731
+    print(f'  states recorded: {states(result.states_recorded)}')
+    print(f'  states replayed: {states(result.states_replayed)}')
+    for w in result.warnings:
+        print(f'  warning: {w}')
+    if plot is not None:
+        print(f'plot: {plot}')
+    # with the recorded parameters a difference is a regression: exit 1
+    return 0 if args.params or result.identical else 1
+
+
+def replay_command() -> Any:
+    """The `replay` subcommand."""
+    from biped_balance.cli_support import Command
+
+    return Command('replay', "a bag's sensor stream through the control cycle offline "
+                   '(open loop), its commands compared with the recorded ones',
+                   _add_replay_arguments, _run_replay)

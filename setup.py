@@ -18,7 +18,8 @@ setup(
         (f'share/{PACKAGE}', ['package.xml']),
         (f'share/{PACKAGE}/launch', glob('launch/*.launch.py')),
         (f'share/{PACKAGE}/config',
-         glob('config/*.yaml') + glob('config/*.dbc') + glob('config/*.xml')),
+         glob('config/*.yaml') + glob('config/*.dbc') + glob('config/*.xml')
+         + glob('config/*.json')),
     ],
     install_requires=[
         'numpy>=1.26',

@@ -46,7 +46,8 @@ def add_tune_arguments(tune: argparse.ArgumentParser) -> None:
                      help='diag of P on (theta, dtheta, tau_f), P1 > 0; each in range '
                      f'{_WEIGHT.text()} (default 1000,1,1: the paper\'s)')
     lqr.add_argument('--input-weight', type=ranged_float(_INPUT), default=30.0, metavar='Q',
-                     help=f"Q on the feedback torque; range {_INPUT.text()} (default "
+                     help=f"Q on the LQR input (the law's feedback part, see lqr); range "
+                     f"{_INPUT.text()} (default "
                      "%(default)s: the paper's)")
     poles = tune.add_argument_group('poles')
     poles.add_argument('--settling-time', type=ranged_float(_SETTLE), default=None,

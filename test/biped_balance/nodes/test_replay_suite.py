@@ -32,12 +32,16 @@ def test_a_suite_bag_replays_bit_identical(ros_context, ros_spinning, tmp_path,
             time.sleep(3.0)  # HOLD 1 s, then the law
         finally:
             s.stop()
+    cycles = int(s.last_record['seq'])  # the cycle's own count (the face's newest record)
     [bag] = list(tmp_path.iterdir())
     r = replay_bag(bag)
     summary = r.summary()
     assert summary['exact_inputs'] and summary['compared'] > 200, summary
+    # a record the face lost would be a sample missing from the bag: the replay's dt then
+    # differs from the cycle's (the reason is then in `samples` vs `cycles`)
     assert r.identical, {k: summary[k] for k in ('differing_commands', 'first_difference_s',
-                                                  'max_abs_difference_nm', 'gaps')}
+                                                  'max_abs_difference_nm', 'gaps',
+                                                  'samples')} | {'cycles': cycles}
     assert summary['cop_identical']
     assert [st for _, st in r.states_replayed][:3] == ['init', 'hold', 'balance']
     assert np.max(np.abs(r.recorded)) > 0.01  # the law's torques, not zeros

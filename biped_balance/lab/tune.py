@@ -394,8 +394,8 @@ def header_text(designs: Mapping[str, PlaneDesign], model_source: str) -> str:
 # -- --simulate -----------------------------------------------------------------------------
 
 
-def simulate_pilot(laws: Mapping[str, BalanceLaw], model: Mapping[str, PlaneParams] | None = None,
-                   *, duration_s: float = 20.0, settle_band_m: float = 0.005) -> dict[str, Any]:
+def simulate_pilot(laws: Mapping[str, BalanceLaw], *, duration_s: float = 20.0,
+                   settle_band_m: float = 0.005) -> dict[str, Any]:
     """The laws on the lockstep pilot slope: settling time and peak CoP after the change.
 
     The mock robot is the shipped one (its physics is not changed by a model file; the
@@ -411,7 +411,6 @@ def simulate_pilot(laws: Mapping[str, BalanceLaw], model: Mapping[str, PlanePara
     from biped_balance.lockstep.scenarios import PlaneGains, builtin_scenario
     from biped_balance.report.metrics import peak_excursion, settling_time_s
 
-    del model  # the mock's physics is the shipped robot
     run = builtin_scenario('pilot-slope').runs[0]
     gains = {p: PlaneGains(str(laws[p].kind.value), laws[p].kd, laws[p].kp, laws[p].kf)
              for p in PLANES}

@@ -147,7 +147,7 @@ def run_tune(args: argparse.Namespace) -> int:
         if not args.json:
             print(f'wrote {out}')
     if args.simulate:
-        sim = core.simulate_pilot({p: d.law for p, d in designs.items()}, model)
+        sim = core.simulate_pilot({p: d.law for p, d in designs.items()})
         result['simulate'] = sim
         if not args.json:
             def mm(v: float | None) -> str:

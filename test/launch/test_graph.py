@@ -202,3 +202,22 @@ def test_no_copy_without_a_namespace_or_a_params_file(mock, tmp_path, namespace,
     procs = mock.graph(args, CONFIG)
     assert mock.namespaced(procs, args, tmp_path) == procs
     assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize('mode', ['composed', 'distributed'])
+@pytest.mark.parametrize('namespace', ['', 'left'])
+def test_a_tune_file_reaches_the_balance_node_unchanged(mock, tmp_path, mode, namespace):
+    """`biped-balance tune --out` is a params_file as it is, with or without a namespace."""
+    from biped_balance.lab import tune
+
+    model = tune.shipped_model()
+    laws = {p: tune.design_plane(p, model[p], method='lqr').law for p in ('sagittal', 'frontal')}
+    user = tmp_path / 'tuned.yaml'
+    tune.write_parameters(user, tune.parameters_yaml(tune.parameters_of(laws, model), 'test'))
+    args = _args(mock, mode=mode, namespace=namespace, params_file=str(user))
+    procs = mock.namespaced(mock.graph(args, CONFIG), args, tmp_path / 'ns')
+    runs_balance = [p for p in procs if p['executable'] in ('balance_suite', 'balance')]
+    assert runs_balance
+    for p in runs_balance:
+        last = p['parameters'][-1]  # the user's file comes last: its values win
+        assert yaml.safe_load(Path(last).read_text()) == yaml.safe_load(user.read_text())

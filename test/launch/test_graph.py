@@ -215,7 +215,7 @@ def test_a_tune_file_reaches_the_balance_node_unchanged(mock, tmp_path, mode, na
     user = tmp_path / 'tuned.yaml'
     tune.write_parameters(user, tune.parameters_yaml(tune.parameters_of(laws, model), 'test'))
     args = _args(mock, mode=mode, namespace=namespace, params_file=str(user))
-    procs = mock.namespaced(mock.graph(args, CONFIG), args, tmp_path / 'ns')
+    procs = mock.namespaced(mock.graph(args, CONFIG), args, tmp_path)
     runs_balance = [p for p in procs if p['executable'] in ('balance_suite', 'balance')]
     assert runs_balance
     for p in runs_balance:

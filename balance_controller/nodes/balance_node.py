@@ -16,36 +16,6 @@ from std_srvs.srv import Trigger
 
 from balance_controller.control_law import BalanceLaw, LawKind
 from balance_controller.cop_estimator import CopEstimator
-from balance_controller.messages import (
-    DIAG_ERROR,
-    DIAG_OK,
-    DIAG_WARN,
-    DiagnosticData,
-    joint_state,
-    json_string,
-    read_float64_multi_array,
-    read_joint_state,
-    read_json_string,
-    read_wrench,
-    ros_types,
-)
-from balance_controller.model import PlaneParams
-from balance_controller.nodes.common import (
-    CONTROL_QOS,
-    STATE_LEASE_S,  # noqa: F401 (re-exported: the state topics' contract)
-    CoreGate,
-    Diagnostics,
-    accept,
-    create_publishers,
-    declare,
-    finite_refusal,
-    freeze_heap,
-    log_dds_environment,
-    log_transition,
-    refuse,
-    shipped_config,
-    state_qos,
-)
 from balance_controller.nodes.cop_estimator_node import declare_estimator
 from balance_controller.supervisor import (
     PAPER_PILOT_LAW,
@@ -61,6 +31,26 @@ from balance_controller.supervisor.parameters import (
     GAIN_PARAMETERS,
     MODEL_PARAMETERS,
 )
+from biped_common.config_files import shipped_config
+from biped_common.messages import (
+    DIAG_ERROR,
+    DIAG_OK,
+    DIAG_WARN,
+    DiagnosticData,
+    joint_state,
+    json_string,
+    read_float64_multi_array,
+    read_joint_state,
+    read_json_string,
+    read_wrench,
+    ros_types,
+)
+from biped_common.model import PlaneParams
+from biped_common.nodes.dds import CONTROL_QOS, create_publishers, log_dds_environment, state_qos
+from biped_common.nodes.handoff import CoreGate
+from biped_common.nodes.health import Diagnostics, log_transition
+from biped_common.nodes.parameters import accept, declare, finite_refusal, refuse
+from biped_common.realtime import freeze_heap
 
 #: Supervisor options (read-only): SupervisorConfig field -> (description, unit, lo, hi).
 SUPERVISOR_PARAMETERS: Final[dict[str, tuple[str, str, float | None, float | None]]] = {
@@ -358,7 +348,7 @@ def with_default_params_file(args: Sequence[str], name: str) -> list[str]:
 
 def main(args: Sequence[str] | None = None) -> int:
     """Entry point of the `balance` executable (config/balance.yaml unless --params-file)."""
-    from balance_controller.nodes.common import run_standalone
+    from biped_common.nodes.executors import run_standalone
 
     def make(context: Any) -> BalanceNode:
         node = BalanceNode(context=context)

@@ -157,8 +157,8 @@ def check_layout(layout: dict[str, Any], readme: str) -> list[str]:
         layout: the layout JSON.
         readme: the README text holding the topic table.
     """
-    from balance_controller.messages import TOPIC_BY_NAME
     from biped_balance.report.bagio import typestore
+    from biped_common.messages import TOPIC_BY_NAME
 
     store = typestore()
     table = table_topics(readme)

@@ -29,12 +29,12 @@ import yaml
 
 from balance_controller.control_law import BalanceLaw, LawKind
 from balance_controller.cop_estimator import CopEstimator, CopEstimatorConfig
-from balance_controller.model import PlaneParams
-from balance_controller.model.joints import CELL_NAMES
 from balance_controller.supervisor import PLANES, BalanceSupervisor, SupervisorConfig
 from balance_controller.supervisor.parameters import GAIN_PARAMETERS, MODEL_PARAMETERS
 from biped_balance.loop.cycle import ControlCycle
 from biped_balance.report.bagio import Bag, BagError, open_bag, typestore
+from biped_common.joints import CELL_NAMES
+from biped_common.model import PlaneParams
 
 #: The sensor topics a sample is made of and the command topic (relative names).
 SENSOR_TOPICS: Final[tuple[str, ...]] = ('joint_states', 'left_foot/wrench',

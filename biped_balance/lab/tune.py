@@ -23,7 +23,6 @@ import yaml
 from balance_controller.analysis import Load, analyze_law, loop_from_law, lqr_gains
 from balance_controller.analysis.stability import pole_placement_gains
 from balance_controller.control_law import BalanceLaw, LawKind
-from balance_controller.model import PlaneParams
 from balance_controller.supervisor import (
     DEFAULT_PLANT_DAMPING_NMS_PER_RAD,
     PAPER_PILOT_LAW,  # noqa: F401 (the shipped default law, for the tools' callers)
@@ -42,6 +41,7 @@ from balance_controller.supervisor.parameters import (
     MODEL_PARAMETERS,
     range_refusal,
 )
+from biped_common.model import PlaneParams
 
 #: The node whose parameters the file sets (the composed suite's and the distributed graph's
 #: balance node), keyed to apply in any namespace.

@@ -35,8 +35,8 @@ def test_tune_yaml_loads_unchanged_in_balance_suite_and_settles_the_pilot_slope(
     from rclpy.parameter import parameter_value_to_python
     from rclpy.parameter_client import AsyncParameterClient
 
-    from balance_controller.messages import read_json_string
     from biped_balance.nodes.suite import BalanceSuite
+    from biped_common.messages import read_json_string
 
     out = tmp_path / 'tuned.yaml'
     assert main(['tune', '--method', 'poles', '--settling-time', '1.5', '--out',

@@ -18,7 +18,8 @@ setup(
         (f'share/{PACKAGE}', ['package.xml']),
         (f'share/{PACKAGE}/launch', glob('launch/*.launch.py')),
         (f'share/{PACKAGE}/config',
-         glob('config/*.yaml') + glob('config/*.dbc') + glob('config/*.xml')),
+         glob('config/*.yaml') + glob('config/*.dbc') + glob('config/*.xml')
+         + glob('config/*.json')),
     ],
     # Each runtime dependency capped below the next minor release after the one the suite
     # was run with (test/test_dependencies.py checks every one has a cap and the installed

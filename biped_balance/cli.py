@@ -352,7 +352,7 @@ def _build_parser(commands: Sequence[Command] | None = None) -> argparse.Argumen
         cmd = sub.add_parser(command.name, help=command.help,
                              description=command.description or command.help.replace('%%', '%'))
         command.add_arguments(cmd)
-        cmd.set_defaults(_run=command.run)
+        cmd.set_defaults(run_command=command.run)
     return parser
 
 
@@ -584,6 +584,11 @@ from biped_balance.report.command import REPORT_COMMAND, RUNS_COMMAND  # noqa: E
 
 COMMANDS += [REPORT_COMMAND, RUNS_COMMAND]
 
+from biped_balance.lab.replay import replay_command  # noqa: E402
+from biped_balance.lab.tune_command import TUNE_COMMAND  # noqa: E402
+
+COMMANDS += [TUNE_COMMAND, replay_command()]
+
 
 def _one_line(exc: BaseException) -> str:
     text = str(exc)
@@ -601,7 +606,7 @@ def main(argv: list[str] | None = None) -> int:
     """
     try:
         args = _build_parser().parse_args(argv)
-        return args._run(args)
+        return args.run_command(args)
     except CliError as exc:
         print(f'{PROG}: error: {_one_line(exc)}', file=sys.stderr)
         return 2

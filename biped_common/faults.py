@@ -48,6 +48,10 @@ class FaultKind(StrEnum):
     COMMAND_MISSING = 'command_missing'
     COMMAND_STALE = 'command_stale'
     COMMAND_INVALID = 'command_invalid'
+    # the bridge's load-cell scale calibration: warnings (its `warnings`), never faults
+    SCALE_CALIBRATION_DONE = 'scale_calibration_done'
+    SCALE_CALIBRATION_FAILED = 'scale_calibration_failed'
+    SCALE_STANCE_ABORTED = 'scale_stance_aborted'
     # the distributed bridge's command guard: the commanding node reports FAULT / ESTOP
     COMMANDER_FAULT = 'commander_fault'
     # the supervisor

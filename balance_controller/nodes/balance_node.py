@@ -15,6 +15,11 @@ from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
 from balance_controller.control_law import BalanceLaw, LawKind
+from balance_controller.control_law.constrained import (
+    MARGIN_LABELS,
+    margin_diagnostics,
+    margin_values,
+)
 from balance_controller.cop_estimator import CopEstimator
 from balance_controller.nodes.cop_estimator_node import declare_estimator
 from balance_controller.supervisor import (
@@ -27,6 +32,10 @@ from balance_controller.supervisor import (
 )
 from balance_controller.supervisor.gains import apply_gains
 from balance_controller.supervisor.inputs import supervisor_inputs
+from balance_controller.supervisor.parameters import (
+    GAIN_PARAMETERS,
+    MODEL_PARAMETERS,
+)
 from biped_common.config_files import shipped_config
 from biped_common.faults import Fault, FaultSource
 from biped_common.messages import (
@@ -34,6 +43,7 @@ from biped_common.messages import (
     DIAG_OK,
     DIAG_WARN,
     DiagnosticData,
+    float64_multi_array,
     joint_state,
     json_string,
     read_float64_multi_array,
@@ -48,27 +58,6 @@ from biped_common.nodes.handoff import CoreGate
 from biped_common.nodes.health import Diagnostics, log_transition
 from biped_common.nodes.parameters import accept, declare, finite_refusal, refuse
 from biped_common.realtime import freeze_heap
-
-#: Gains settable at run time, per plane: field -> (description, unit, lo, hi).
-GAIN_PARAMETERS: Final[dict[str, tuple[str, str, float, float]]] = {
-    'kd': ('K_d, damping of law (20)', 'N·m·s/rad', 0.0, 100.0),
-    'kp': ('K_p, stiffness of law (20)', 'N·m/rad', 0.0, 1000.0),
-    'kf': ('K_f, integral gain on the CoP error (CoP form) or force error', 'N·m/(m·s)',
-           0.0, 100000.0),
-    'pd_m': ('P_d, desired CoP of law (20)', 'm', -0.2, 0.2),
-    'dalpha_rad': ('dalpha, gravity compensation angle error of law (22)', 'rad', -0.5, 0.5),
-}
-
-#: Model parameters per plane (read-only): PlaneParams field -> (description, unit, lo, hi).
-MODEL_PARAMETERS: Final[dict[str, tuple[str, str, float, float]]] = {
-    'body_mass_kg': ('M, body mass above the ankles', 'kg', 0.01, 1000.0),
-    'com_distance_m': ('L, ankle to body CoM', 'm', 0.001, 10.0),
-    'body_inertia_kgm2': ('I, body inertia about the ankle axis', 'kg·m²', 1e-6, 1000.0),
-    'foot_mass_kg': ('m, foot mass', 'kg', 0.0, 100.0),
-    'foot_half_length_m': ('l, ankle to heel or toe edge (half-width in the frontal plane)',
-                           'm', 0.001, 1.0),
-    'ankle_height_m': ('h, ankle axis above the sole', 'm', 0.0, 1.0),
-}
 
 #: Supervisor options (read-only): SupervisorConfig field -> (description, unit, lo, hi).
 SUPERVISOR_PARAMETERS: Final[dict[str, tuple[str, str, float | None, float | None]]] = {
@@ -86,7 +75,41 @@ SUPERVISOR_PARAMETERS: Final[dict[str, tuple[str, str, float | None, float | Non
     'fall_angle_limit_rad': ('|ankle angle| beyond this -> FAULT', 'rad', 0.01, 1.5),
     'unstable_gains': ("'refuse' or 'warn' gains whose linearised loop is unstable", '',
                        None, None),
+    'gravity_model': ("M g L of the compensation: 'model' (the model parameters') or "
+                      "'identified' (estimated in HOLD; needs hold_excitation_rad)", '', None,
+                      None),
+    'hold_excitation_rad': ('amplitude of the sine on the ankle PD setpoint in HOLD (two '
+                            'periods; 0 = none)', 'rad', 0.0, 0.1),
+    'identification_max_relative_ci': ('an identified M g L is used when its 95 % '
+                                       'half-width is at most this fraction', '', 1e-4, 1.0),
+    'control_law': ("'paper' (law (20) as configured) or 'constrained' (the torque bounded "
+                    'so its CoP stays inside the support polygon shrunk by cop_margin_m)', '',
+                    None, None),
+    'cop_margin_m': ('the constrained law: margin inside each support edge', 'm', 0.0, 0.5),
+    'margin_warn_edge_fraction': ('balance/margin warns when the CoP is within this fraction '
+                                  'of the half length of an edge', '', 0.0, 0.99),
+    'margin_warn_headroom_fraction': ('balance/margin warns when the torque headroom is '
+                                      'below this fraction of the no-tip bound', '', 0.0,
+                                      0.99),
+    'margin_horizon_s': ('balance/margin also warns when the CoP extrapolated this far ahead '
+                         'at its filtered rate is near an edge', 's', 0.0, 1.0),
 }
+
+
+#: The default decimation of balance/margin (every 10th cycle: 100 Hz at 1 kHz).
+DEFAULT_MARGIN_DECIMATION: Final[int] = 10
+
+
+def declare_margin_decimation(node: Node) -> int:
+    """Declare `margin_decimation` (balance/margin every N cycles, read-only); its value."""
+    return declare(node, 'margin_decimation', DEFAULT_MARGIN_DECIMATION,
+                   'balance/margin is published every this-many control cycles', 'cycles',
+                   1, 100000, read_only=True)
+
+
+def margin_message(types: Any, values: Sequence[float]) -> Any:
+    """The balance/margin message of a margin's values (MARGIN_LABELS order)."""
+    return float64_multi_array(types, MARGIN_LABELS, values)
 
 
 def default_frontal_law(params: Mapping[str, PlaneParams]) -> BalanceLaw:
@@ -223,6 +246,13 @@ def supervisor_status(name: str, sup: BalanceSupervisor, cmd: SupervisorCommand 
         law = sup.laws[plane]
         values += [(f'{plane}.{k}', float(getattr(law, k))) for k in GAIN_PARAMETERS]
     values += [(f'gain_warning.{p}', w) for p, w in sup.gain_warnings.items()]
+    margin = getattr(sup, 'margin', None)
+    if margin is not None:
+        values += margin_diagnostics(margin)
+        config = getattr(sup, 'config', None)
+        if config is not None:
+            values += [('control_law', config.control_law),
+                       ('cop_margin_m', config.cop_margin_m)]
     message = f'{state.value}' + (f': {reason}' if reason else '')
     return DiagnosticData(name=name, level=level, message=message, values=(*values, *extra))
 
@@ -267,6 +297,8 @@ class BalanceNode(Node):
             lambda: apply_gains(self.supervisor, changes))))
         log_dds_environment(self)
         self.publisher = SupervisorPublisher(self)
+        self.margin_decimation = declare_margin_decimation(self)
+        self.margin_pub = create_publishers(self, ('balance/margin',))['balance/margin']
         self.diagnostics = Diagnostics(self)
         self._js: Any = None
         self._wrench: dict[str, tuple[float, tuple[float, float, float]]] = {}
@@ -321,6 +353,9 @@ class BalanceNode(Node):
         self.last = cmd
         self.updates += 1
         self.publisher.publish_command(cmd)
+        if self.updates % self.margin_decimation == 0:
+            self.margin_pub.publish(margin_message(self.publisher.types,
+                                                   margin_values(*self.supervisor.margin)))
         self.publish_transitions()
 
     def _on_bridge_state(self, msg: String) -> None:

@@ -6,6 +6,11 @@ import enum
 from dataclasses import dataclass
 from typing import Final
 
+from balance_controller.control_law.constrained import (
+    CONTROL_LAWS,
+    DEFAULT_COP_MARGIN_M,
+    MarginConfig,
+)
 from balance_controller.control_law.laws import BalanceLaw, LawKind
 from balance_controller.cop_estimator.estimator import CopEstimate
 from balance_controller.supervisor.gains import (
@@ -36,6 +41,9 @@ DEFAULT_PLANT_DAMPING_NMS_PER_RAD: Final[float] = 0.3
 #: The law (20) gains of the paper's Sec. 4.2 experiment (K_d = 0.001, K_p = 20, K_f = 90).
 PAPER_PILOT_LAW: Final[BalanceLaw] = BalanceLaw(kind=LawKind.GC_COP, kd=0.001, kp=20.0,
                                                 kf=90.0)
+
+#: What `gravity_model` accepts.
+GRAVITY_MODELS: Final[tuple[str, str]] = ('model', 'identified')
 
 #: What `unstable_gains` accepts.
 UNSTABLE_GAIN_POLICIES: Final[tuple[str, str]] = ('refuse', 'warn')
@@ -101,6 +109,29 @@ class SupervisorConfig:
             the sampling (|lambda| `control_period_s` > `gains.MAX_MODE_TIMES_PERIOD`).
         control_period_s: the loop's nominal period, s (the sampling check of the gains;
             the integral always uses the measured dt).
+        gravity_model: the M g L of the gravity compensation: 'model' (default: the model
+            parameters') or 'identified' (each plane's estimate from the hold, when it is
+            identified within `identification_max_relative_ci`; else the model's, the
+            reason in `BalanceSupervisor.identification`).
+        hold_excitation_rad: amplitude of a sine added to the ankle PD setpoint in HOLD
+            (two periods over `hold_duration_s`, both planes), which the identification
+            needs (0, default: none; the hold as the paper's).
+        identification_max_relative_ci: the 95 % half-width of an identified M g L must be
+            at most this fraction of it.
+        control_law: 'paper' (default): the laws as configured, limited by the joints'
+            torque limits; 'constrained': in BALANCE each plane's torque is also bounded
+            so that the CoP it implies (measured vertical force, the model's lever: see
+            `control_law.constrained`) stays inside the support polygon shrunk by
+            `cop_margin_m`, the integral stopping while the bound holds
+            (docs/constrained-law.md).
+        cop_margin_m: the constrained law's margin inside each support edge, m (>= 0 and
+            below either plane's half length).
+        margin_warn_edge_fraction: the stability margin warns of a tip when the CoP is
+            within this fraction of the half length of an edge.
+        margin_warn_headroom_fraction: ... or when the torque's headroom to the no-tip
+            bound is below this fraction of the bound.
+        margin_horizon_s: ... or when the CoP extrapolated this far ahead at its filtered
+            rate is within `margin_warn_edge_fraction` of an edge, s.
     """
 
     sagittal_law: BalanceLaw
@@ -130,6 +161,14 @@ class SupervisorConfig:
     plant_damping_nms_per_rad: float = DEFAULT_PLANT_DAMPING_NMS_PER_RAD
     unstable_gains: str = 'refuse'
     control_period_s: float = 0.001
+    gravity_model: str = 'model'
+    hold_excitation_rad: float = 0.0
+    identification_max_relative_ci: float = 0.05
+    control_law: str = 'paper'
+    cop_margin_m: float = DEFAULT_COP_MARGIN_M
+    margin_warn_edge_fraction: float = 0.2
+    margin_warn_headroom_fraction: float = 0.2
+    margin_horizon_s: float = 0.1
 
     def __post_init__(self) -> None:
         """Validate every field; raise ValueError naming the first bad one."""
@@ -183,10 +222,43 @@ class SupervisorConfig:
         s(self, 'torque_limit_nm', limits)
         if self.integral_limit is not None:
             s(self, 'integral_limit', check_positive('integral_limit', self.integral_limit))
+        if self.gravity_model not in GRAVITY_MODELS:
+            msg = (f'gravity_model must be one of {", ".join(GRAVITY_MODELS)}, '
+                   f'got {self.gravity_model!r}')
+            raise ValueError(msg)
+        exc = check_non_negative('hold_excitation_rad', self.hold_excitation_rad)
+        if exc > 0.1:
+            msg = f'hold_excitation_rad must be <= 0.1 rad, got {exc}'
+            raise ValueError(msg)
+        s(self, 'hold_excitation_rad', exc)
+        ci = check_positive('identification_max_relative_ci',
+                            self.identification_max_relative_ci)
+        if ci > 1.0:
+            msg = f'identification_max_relative_ci must be <= 1, got {ci}'
+            raise ValueError(msg)
+        s(self, 'identification_max_relative_ci', ci)
         if self.unstable_gains not in UNSTABLE_GAIN_POLICIES:
             msg = (f'unstable_gains must be one of {", ".join(UNSTABLE_GAIN_POLICIES)}, '
                    f'got {self.unstable_gains!r}')
             raise ValueError(msg)
+        if self.control_law not in CONTROL_LAWS:
+            msg = (f'control_law must be one of {", ".join(CONTROL_LAWS)}, got '
+                   f'{self.control_law!r}')
+            raise ValueError(msg)
+        margin = check_non_negative('cop_margin_m', self.cop_margin_m)
+        half = min(self.sagittal_params.foot_half_length_m,
+                   self.frontal_params.foot_half_length_m)
+        if margin >= half:
+            msg = (f'cop_margin_m must be below the support half length {half:g} m (the '
+                   f'smaller plane\'s), got {margin:g}')
+            raise ValueError(msg)
+        s(self, 'cop_margin_m', margin)
+        try:
+            MarginConfig(self.margin_warn_edge_fraction, self.margin_warn_headroom_fraction,
+                         self.margin_horizon_s)
+        except ValueError as exc:
+            msg = f'margin_{exc}'
+            raise ValueError(msg) from None
         for plane in PLANES:
             law = getattr(self, f'{plane}_law')
             reason = self.value_refusal(plane, law)
@@ -195,6 +267,11 @@ class SupervisorConfig:
             if reason is not None:
                 msg = f'{plane}_law refused: {reason}'
                 raise ValueError(msg)
+
+    def margin_config(self) -> MarginConfig:
+        """The stability margin's warning thresholds."""
+        return MarginConfig(self.margin_warn_edge_fraction, self.margin_warn_headroom_fraction,
+                            self.margin_horizon_s)
 
     def params(self, plane: str) -> PlaneParams:
         """The model parameters of `plane`."""

@@ -7,9 +7,16 @@ import math
 from collections import deque
 from collections.abc import Sequence
 
+from balance_controller.control_law.constrained import (
+    COP_RATE_FILTER_S,
+    CopLever,
+    PlaneMargin,
+    plane_margin,
+)
 from balance_controller.control_law.controller import BalanceController
 from balance_controller.control_law.laws import BalanceLaw, law_coefficients
 from balance_controller.fast_init import positional_maker
+from balance_controller.identification import HoldEstimate, HoldIdentifier
 from balance_controller.supervisor.config import (
     PLANES,
     SupervisorCommand,
@@ -40,21 +47,25 @@ _ANKLES = (_LR, _RR, _LP, _RP)
 # Paper theta and tau of a plane from its ankles (model.joints: plane_angle_rad, joint_torques_nm).
 _SIGN_S = PLANE_SIGN['sagittal']
 _SIGN_F = PLANE_SIGN['frontal']
-# The support edges: (name, cell indices). Sagittal heel/toe = all rear/front cells;
-# frontal: the left edge is the left foot's left cells, the right edge the right foot's
-# right cells (the outer edges of the double support, the paper's F_T/F_H of that plane).
-_EDGES = tuple((label, tuple(i for i, c in enumerate(CELL_NAMES) if pick(c))) for label, pick in (
-    ('heel', lambda c: '_rear_' in c),
-    ('toe', lambda c: '_front_' in c),
-    ('left edge', lambda c: c.startswith('left_') and c.endswith('_left')),
-    ('right edge', lambda c: c.startswith('right_') and c.endswith('_right')),
-))
+#: The support edges: (name, cell indices). Sagittal heel/toe = all rear/front cells;
+#: frontal: the left edge is the left foot's left cells, the right edge the right foot's
+#: right cells (the outer edges of the double support, the paper's F_T/F_H of that plane).
+SUPPORT_EDGES: tuple[tuple[str, tuple[int, ...]], ...] = tuple(
+    (label, tuple(i for i, c in enumerate(CELL_NAMES) if pick(c))) for label, pick in (
+        ('heel', lambda c: '_rear_' in c),
+        ('toe', lambda c: '_front_' in c),
+        ('left edge', lambda c: c.startswith('left_') and c.endswith('_left')),
+        ('right edge', lambda c: c.startswith('right_') and c.endswith('_right')),
+    ))
 # The same cells as plain indices, for the per-cycle sums (heel, toe: 4 cells; the side
 # edges: 2).
 (_H0, _H1, _H2, _H3), (_T0, _T1, _T2, _T3), (_L0, _L1), (_R0, _R1) = (
-    cells for _, cells in _EDGES)
+    cells for _, cells in SUPPORT_EDGES)
 #: BalanceLaw fields `set_gains` accepts.
 LAW_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(BalanceLaw))
+#: The margin of a cycle without a command (INIT, FAULT, ESTOP): unknown, no warning.
+NO_MARGIN: PlaneMargin = PlaneMargin(_NAN, _NAN, _NAN, False)
+_ZERO_HISTORY: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 0.0), (0.0, 0.0))
 #: SupervisorCommand(*fields) without the frozen __init__'s per-field cost (every cycle).
 _make_command = positional_maker(SupervisorCommand)
 
@@ -87,7 +98,33 @@ class BalanceSupervisor:
             `theta_d_rad`).
         gain_warnings: plane -> why its gains were accepted although their linearised loop
             is unstable (only with `unstable_gains='warn'`).
+        identification: plane -> the M g L estimate of the last hold (empty before the
+            first HOLD -> BALANCE, and always without `hold_excitation_rad` and with
+            `gravity_model='model'`: the paper's hold identifies nothing, see
+            `balance_controller.identification`).
+        identified_gravity_moment_nm: plane -> the identified M g L the compensation uses
+            (`gravity_model='identified'` and identified within the bound; else absent).
+        margin: (sagittal, frontal) `PlaneMargin` of the last update: the CoP's distance to
+            the support edge, the torque's headroom to the no-tip bound, the tip warning
+            (NO_MARGIN in both without a command).
+        bound_active: (sagittal, frontal): the constrained law's polygon bound held the
+            torque in the last update (always False with the paper's law).
     """
+
+    # The per-run tracking state (set by `_clear_tracking`, from `__init__` and `reset`).
+    _last_stamp: float | None
+    _prev_now: float | None
+    _window_cycles: int
+    _valid_cycles: int
+    _zero_cycles: deque[int]
+    _repeats: int
+    _edge_run: int
+    _zero_run: int
+    _low_cycles: int
+    _posture: tuple[float, ...]
+    _hold_start: float
+    #: the last (theta, omega) of the sagittal, then the frontal plane.
+    _last_planes: tuple[float, float, float, float]
 
     def __init__(self, config: SupervisorConfig,
                  joint_names: Sequence[str] = JOINT_NAMES) -> None:
@@ -107,6 +144,15 @@ class BalanceSupervisor:
         self.laws: dict[str, BalanceLaw] = {'sagittal': config.sagittal_law,
                                             'frontal': config.frontal_law}
         self.gain_warnings: dict[str, str] = {}
+        self.identification: dict[str, HoldEstimate] = {}
+        self.identified_gravity_moment_nm: dict[str, float] = {}
+        self._ident = {p: HoldIdentifier(max_relative_ci=config.identification_max_relative_ci)
+                       for p in PLANES}
+        #: the hold is identified only when asked (an excitation, or the identified model)
+        self._identifying = (config.hold_excitation_rad > 0.0
+                             or config.gravity_model == 'identified')
+        if self._identifying:  # numpy's first solve costs ~50 ms: not in the cycle
+            HoldIdentifier.warm_up()
         if config.unstable_gains == 'warn':
             for plane in PLANES:
                 reason = config.stability_refusal(plane, self.laws[plane])
@@ -119,6 +165,21 @@ class BalanceSupervisor:
         self._sag = self._ctrl['sagittal']
         self._front = self._ctrl['frontal']
         self._cop_form = {p: self.laws[p].kind.cop_form for p in PLANES}
+        self._constrained = config.control_law == 'constrained'
+        self._cop_margin_m = config.cop_margin_m
+        self._lever_s = CopLever.of(config.params('sagittal'))
+        self._lever_f = CopLever.of(config.params('frontal'))
+        self._margin_cfg = config.margin_config()
+        self.margin: tuple[PlaneMargin, PlaneMargin] = (NO_MARGIN, NO_MARGIN)
+        #: per plane (sagittal, frontal): the plane torques of the last two commands, oldest
+        #: first (what the measured CoP shows: `_anchor`).
+        self._torque_history: tuple[tuple[float, float], tuple[float, float]] = _ZERO_HISTORY
+        self._cop_prev: tuple[float, float] | None = None
+        self._cop_rate = (0.0, 0.0)
+        period = config.control_period_s
+        self._inv_period = 1.0 / period
+        self._rate_gain = period / (COP_RATE_FILTER_S + period)
+        self.bound_active: tuple[bool, bool] = (False, False)
         self.transitions: list[tuple[float, str, str]] = []
         self.state = _INIT
         self.fault_reason = ''
@@ -126,7 +187,7 @@ class BalanceSupervisor:
         self._armed = config.auto_start
         self._in_names: object = None
         self._in_idx: tuple[int, ...] | None = None
-        self._in_error: Fault | str = ''
+        self._in_error: Fault | None = None
         self._clear_tracking()
 
     # -- public control ------------------------------------------------------------------
@@ -193,7 +254,7 @@ class BalanceSupervisor:
         if unknown:
             return f'{plane}: unknown law field(s) {", ".join(unknown)}'
         try:
-            law = dataclasses.replace(self.laws[plane], **gains)
+            law = dataclasses.replace(self.laws[plane], **gains)  # type: ignore[arg-type]
         except (TypeError, ValueError) as exc:
             return f'{plane}: {exc}'
         reason = self.config.value_refusal(plane, law)
@@ -275,10 +336,10 @@ class BalanceSupervisor:
         names = inputs.joint_names
         if names is not self._in_names and names != self._in_names:
             self._map_names(names)
-        if self._in_error:
+        if self._in_error is not None:
             return self._problem(now_s, stamp, self._in_error)
-        q = inputs.position_rad
-        w = inputs.velocity_radps
+        q: Sequence[float] = inputs.position_rad
+        w: Sequence[float] = inputs.velocity_radps
         cells = inputs.cell_forces_n
         if len(q) != _N_JOINTS or len(w) != _N_JOINTS or len(cells) != _N_CELLS:
             return self._problem(now_s, stamp, _fault(_K.BAD_INPUT,
@@ -415,6 +476,8 @@ class BalanceSupervisor:
                 return self._zero(stamp, 'waiting: start() not called', dt, th_s, th_f)
             self._posture = tuple(q)
             self._hold_start = now_s
+            for ident in self._ident.values():
+                ident.reset()
             self._enter(now_s, _HOLD, '')
             state = _HOLD
         q0 = self._posture
@@ -429,14 +492,34 @@ class BalanceSupervisor:
         if state is _HOLD:
             kp = cfg.hold_kp_nm_per_rad
             kd = cfg.hold_kd_nms_per_rad
+            amp = cfg.hold_excitation_rad
+            if amp:  # the identification's excitation: a sine on the setpoint
+                held = now_s - self._hold_start
+                x = amp * math.sin(4.0 * math.pi * held / cfg.hold_duration_s)
+                shifted = list(q0)
+                for j, sign in ((_LP, _SIGN_S), (_RP, _SIGN_S), (_LR, _SIGN_F),
+                                (_RR, _SIGN_F)):
+                    shifted[j] = q0[j] + sign * x
+                ref: Sequence[float] = shifted
+            else:
+                ref = q0
             for j in _ANKLES:
-                e = kp * (q0[j] - q[j]) - kd * w[j]
+                e = kp * (ref[j] - q[j]) - kd * w[j]
                 eff[j] = e if -lim[j] <= e <= lim[j] else math.copysign(lim[j], e)
             tau_s = _SIGN_S * (eff[_LP] + eff[_RP])
             tau_f = _SIGN_F * (eff[_LR] + eff[_RR])
+            if self._identifying:  # (not by default: the paper's hold costs nothing more)
+                force = cop.total_force_z_n if cop_ok else _NAN
+                self._ident['sagittal'].add(stamp, th_s, om_s, tau_s,
+                                            cop_x if cop_ok else _NAN, force, amp)
+                self._ident['frontal'].add(stamp, th_f, om_f, tau_f,
+                                           cop_y if cop_ok else _NAN, force, amp)
             if now_s - self._hold_start < cfg.hold_duration_s:
+                self._margins(cop, cop_ok, tau_s, tau_f)
                 return self._command(stamp, eff, _HOLD, tau_s, tau_f, dt, th_s, th_f)
             # HOLD -> BALANCE: the law takes over from this sample, integral 0.
+            if self._identifying:
+                self._identify()
             for ctrl, th, om, tau in ((sag, th_s, om_s, tau_s), (front, th_f, om_f, tau_f)):
                 ctrl.reset(0.0)
                 if cfg.bumpless:
@@ -447,7 +530,12 @@ class BalanceSupervisor:
             sag.last_torque_nm = tau_s
             front.last_torque_nm = tau_f
         else:
-            if cop_ok:
+            if cop_ok and self._constrained:
+                tau_s, tau_f = self._constrained_step(dt, th_s, om_s, th_f, om_f, cop)
+                if sag.fault or front.fault:
+                    return self._problem(now_s, stamp, _fault(
+                        _K.INTERNAL, str(sag.fault or front.fault)))
+            elif cop_ok:
                 cop_form = self._cop_form
                 tau_s = (sag.update(dt, th_s, om_s, None, None, cop_x)
                          if cop_form['sagittal'] else
@@ -478,14 +566,63 @@ class BalanceSupervisor:
             b = half - d
             eff[left] = a if -lim_j <= a <= lim_j else math.copysign(lim_j, a)
             eff[right] = b if -lim_j <= b <= lim_j else math.copysign(lim_j, b)
+        self._margins(cop, cop_ok, tau_s, tau_f)
         return self._command(stamp, eff, _BALANCE, tau_s, tau_f, dt, th_s, th_f)
 
     # -- helpers -------------------------------------------------------------------------
 
+    def _constrained_step(self, dt: float, th_s: float, om_s: float, th_f: float,
+                          om_f: float, cop: object) -> tuple[float, float]:
+        """One law update per plane with the polygon bounds of the constrained law."""
+        fz = cop.total_force_z_n  # type: ignore[attr-defined]
+        margin = self._cop_margin_m
+        torques = []
+        for ctrl, lever, th, om, p_cop, plane in (
+                (self._sag, self._lever_s, th_s, om_s, cop.cop_x_in_base_m,  # type: ignore[attr-defined]
+                 'sagittal'),
+                (self._front, self._lever_f, th_f, om_f, cop.cop_y_in_base_m,  # type: ignore[attr-defined]
+                 'frontal')):
+            bounds = lever.anchored_bounds(th, fz, margin, p_cop, self._anchor(plane))
+            if self._cop_form[plane]:
+                torques.append(ctrl.update(dt, th, om, None, None, p_cop, bounds))
+            else:
+                ratio = p_cop / ctrl.params.foot_half_length_m
+                torques.append(ctrl.update(dt, th, om, 0.5 * fz * (1.0 - ratio),
+                                           0.5 * fz * (1.0 + ratio), None, bounds))
+        self.bound_active = (self._sag.bound_active, self._front.bound_active)
+        return torques[0], torques[1]
+
+    def _anchor(self, plane: str) -> float:
+        """The plane torque whose effect this sample shows: the command of two cycles back."""
+        return self._torque_history[0 if plane == 'sagittal' else 1][0]
+
+    def _margins(self, cop: object, cop_ok: bool, tau_s: float, tau_f: float) -> None:
+        """This cycle's stability margin per plane (`margin`), then the torque history."""
+        th_s, _om_s, th_f, _om_f = self._last_planes
+        fz = cop.total_force_z_n  # type: ignore[attr-defined]
+        cfg = self._margin_cfg
+        hist_s, hist_f = self._torque_history
+        px = cop.cop_x_in_base_m  # type: ignore[attr-defined]
+        py = cop.cop_y_in_base_m  # type: ignore[attr-defined]
+        prev = self._cop_prev
+        rate_x, rate_y = self._cop_rate
+        if cop_ok and prev is not None:  # the CoP's rate, low-pass filtered (nominal period)
+            k = self._rate_gain
+            rate_x += k * ((px - prev[0]) * self._inv_period - rate_x)
+            rate_y += k * ((py - prev[1]) * self._inv_period - rate_y)
+        else:
+            rate_x = rate_y = 0.0
+        self._cop_prev = (px, py) if cop_ok else None
+        self._cop_rate = (rate_x, rate_y)
+        self.margin = (
+            plane_margin(self._lever_s, cfg, px, tau_s, th_s, fz, hist_s[0], cop_ok, rate_x),
+            plane_margin(self._lever_f, cfg, py, tau_f, th_f, fz, hist_f[0], cop_ok, rate_y))
+        self._torque_history = ((hist_s[1], tau_s), (hist_f[1], tau_f))
+
     @staticmethod
     def _low_edge(cells: Sequence[float], zero: float) -> str:
         """The first support edge whose force is below `zero`, as text ('' if none)."""
-        for label, cell_idx in _EDGES:
+        for label, cell_idx in SUPPORT_EDGES:
             force = 0.0
             for i in cell_idx:
                 force += cells[i]
@@ -519,8 +656,21 @@ class BalanceSupervisor:
             ctrl.reset(z)
         # K_p = K_f = 0: nothing can absorb the step (documented).
 
+    def _identify(self) -> None:
+        """The hold's estimates; with `gravity_model='identified'`, the laws' new M g L."""
+        self.identification = {p: self._ident[p].estimate() for p in PLANES}
+        if self.config.gravity_model != 'identified':
+            return
+        self.identified_gravity_moment_nm = {
+            p: e.gravity_moment_nm for p, e in self.identification.items() if e.identified}
+        for plane in PLANES:
+            self._ctrl[plane].law = self._effective_law(plane, self.laws[plane])
+
     def _effective_law(self, plane: str, law: BalanceLaw) -> BalanceLaw:
         """The law the controller runs: the joint limits and anti-windup applied."""
+        if law.gravity_moment_nm is None and plane in self.identified_gravity_moment_nm:
+            law = dataclasses.replace(
+                law, gravity_moment_nm=self.identified_gravity_moment_nm[plane])
         left, right = (_LP, _RP) if plane == 'sagittal' else (_LR, _RR)
         plane_limit = 2.0 * min(self._limits[left], self._limits[right])
         if law.torque_limit_nm is not None:
@@ -539,19 +689,18 @@ class BalanceSupervisor:
                                    integral_limit=integral_limit)
 
     def _clear_tracking(self) -> None:
-        self._last_stamp: float | None = None
-        self._prev_now: float | None = None
+        self._last_stamp = None
+        self._prev_now = None
         self._window_cycles = self.config.edge_zero_window_cycles
         self._valid_cycles = 0
-        self._zero_cycles: deque[int] = deque()
+        self._zero_cycles = deque()
         self._repeats = 0
         self._edge_run = 0
         self._zero_run = 0
         self._low_cycles = 0
-        self._posture: tuple[float, ...] = (0.0,) * _N_JOINTS
+        self._posture = (0.0,) * _N_JOINTS
         self._hold_start = _NAN
-        #: the last (theta, omega) of the sagittal, then the frontal plane.
-        self._last_planes: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+        self._last_planes = (0.0, 0.0, 0.0, 0.0)
         for plane, ctrl in self._ctrl.items():
             ctrl.reset(0.0, self.laws[plane].theta_d_rad)
 
@@ -559,10 +708,10 @@ class BalanceSupervisor:
         """Cache how the inputs' joint order maps onto JOINT_NAMES (or why it cannot)."""
         # A copy: a caller reusing (and reordering) one list must not keep a stale mapping.
         self._in_names = tuple(names) if isinstance(names, (list, tuple)) else names
-        self._in_error = ''
+        self._in_error = None
         self._in_idx = None
         try:
-            given = tuple(names)  # type: ignore[arg-type]
+            given: tuple[str, ...] = tuple(names)  # type: ignore[arg-type]
         except TypeError:
             given = ()
         if given == JOINT_NAMES:
@@ -582,7 +731,7 @@ class BalanceSupervisor:
         for name, values in groups:
             for i, v in enumerate(values):
                 try:
-                    ok = _ISFINITE(v)
+                    ok = _ISFINITE(v)  # type: ignore[arg-type]  # any object: TypeError below
                 except TypeError:
                     return _fault(_K.BAD_INPUT, f'{name}[{i}] is not a number: {v!r}')
                 if not ok:
@@ -604,6 +753,11 @@ class BalanceSupervisor:
 
     def _zero(self, stamp: float, reason: str, dt: float = _NAN, th_s: float = _NAN,
               th_f: float = _NAN) -> SupervisorCommand:
+        self.margin = (NO_MARGIN, NO_MARGIN)
+        self.bound_active = (False, False)
+        self._torque_history = _ZERO_HISTORY
+        self._cop_prev = None
+        self._cop_rate = (0.0, 0.0)
         return _make_command(stamp, self.joint_names, _ZERO_EFFORT, False, self.state, reason,
                              0.0, 0.0, self._sag.integral, self._front.integral, dt, th_s,
                              th_f)

@@ -8,10 +8,33 @@ the distributed nodes). No bridge import: the bridge is used through four member
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, Final
+from typing import Final, Protocol
 
 from balance_controller.supervisor.config import SupervisorCommand, SupervisorState
 from biped_common.faults import COMMAND_FAULT_KINDS, Fault, as_fault
+
+
+class CommandSink(Protocol):
+    """What the hand-over drives: the bridge core's command and fault-reset API."""
+
+    @property
+    def latched_fault(self) -> Fault | str:
+        """The latched fault ('' when none)."""
+        ...
+
+    def reset_faults(self) -> None:
+        """Ask the bridge to clear its latched fault."""
+        ...
+
+    def set_command(self, stamp_s: float, names: Sequence[str],
+                    efforts_nm: Sequence[float]) -> None:
+        """Store a joint torque command."""
+        ...
+
+    def clear_command(self) -> None:
+        """Withdraw the command."""
+        ...
+
 
 #: Cycles a reset keeps asking the bridge to clear its latched fault (2 s at 1 kHz).
 RESET_WINDOW_CYCLES: Final[int] = 2000
@@ -103,7 +126,7 @@ class CommandHandover:
         self._left = 0
         self._resetting = False
 
-    def before_receive(self, bridge: Any) -> None:
+    def before_receive(self, bridge: CommandSink) -> None:
         """Start of a cycle: during a reset, ask the bridge to reset its latched fault."""
         if self._resetting and bridge.latched_fault:
             if self._left > 0:
@@ -111,7 +134,7 @@ class CommandHandover:
             else:
                 self.cancel()  # refused for the whole window: the cause is still there
 
-    def hand_over(self, bridge: Any, cmd: SupervisorCommand) -> None:
+    def hand_over(self, bridge: CommandSink, cmd: SupervisorCommand) -> None:
         """Store (or withdraw) this sample's command; one cycle of the reset protocol."""
         if not self._resetting:
             if cmd.enabled:

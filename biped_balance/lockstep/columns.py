@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from typing import Final
 
+from balance_controller.control_law.constrained import MARGIN_LABELS
 from biped_common.joints import JOINT_NAMES
 
 #: Stages timed per tick (the keys of `stage_us_per_tick`).
@@ -26,5 +27,6 @@ COLUMNS: Final[tuple[str, ...]] = (
     'true_ankle_pitch_rad', 'true_ankle_roll_rad', 'true_cop_x_m', 'true_cop_y_m',
     'ground_pitch_rad', 'ground_roll_rad', 'push_x_n', 'push_y_n',
     'contact_flat', 'torque_enabled',
+    *(f'margin_{label}' for label in MARGIN_LABELS),
 )
 COL: Final[dict[str, int]] = {name: i for i, name in enumerate(COLUMNS)}

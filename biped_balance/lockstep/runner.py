@@ -14,6 +14,11 @@ from typing import Any, Final
 import can
 import numpy as np
 
+from balance_controller.control_law.constrained import (
+    MARGIN_LABELS,
+    margin_diagnostics,
+    margin_values,
+)
 from biped_balance.lockstep.canbus import open_virtual_bus
 from biped_balance.lockstep.columns import COL, COLUMNS, STAGES, STATE_CODES
 from biped_balance.lockstep.scenarios import RunSpec
@@ -35,6 +40,7 @@ from biped_common.messages import (
     DiagnosticData,
     cop_points,
     diagnostic_array,
+    float64_multi_array,
     float64_multi_array_from,
     joint_state,
     joint_state_from,
@@ -139,10 +145,10 @@ class _Messages(CycleEncoders):
             js = out.joint_state
             lw = out.left_wrench
             rw = out.right_wrench
-            return (self._js.encode(ns, js.position, js.velocity, js.effort),
-                    self._lw.encode(ns, lw.force, lw.torque),
-                    self._rw.encode(ns, rw.force, rw.torque),
-                    self._cells.encode(out.load_cells.data))
+            return (self.joint_states.encode(ns, js.position, js.velocity, js.effort),
+                    self.left_wrench.encode(ns, lw.force, lw.torque),
+                    self.right_wrench.encode(ns, rw.force, rw.torque),
+                    self.load_cells.encode(out.load_cells.data))
         t = self.types
         return (joint_state_from(t, out.joint_state), wrench_stamped_from(t, out.left_wrench),
                 wrench_stamped_from(t, out.right_wrench),
@@ -154,17 +160,17 @@ class _Messages(CycleEncoders):
             return cop_points(self.types, est, BASE_FRAME, LEFT_SOLE_FRAME, RIGHT_SOLE_FRAME)
         nan = math.nan
         if est.valid:
-            whole = self._base.encode(ns, est.cop_x_in_base_m, est.cop_y_in_base_m, 0.0)
+            whole = self.base_cop.encode(ns, est.cop_x_in_base_m, est.cop_y_in_base_m, 0.0)
         else:
-            whole = self._base.encode(ns, nan, nan, 0.0)
+            whole = self.base_cop.encode(ns, nan, nan, 0.0)
         lx, ly = est.left_cop_in_sole_m if est.left_valid else (nan, nan)
         rx, ry = est.right_cop_in_sole_m if est.right_valid else (nan, nan)
-        return whole, self._left.encode(ns, lx, ly, 0.0), self._right.encode(ns, rx, ry, 0.0)
+        return whole, self.left_cop.encode(ns, lx, ly, 0.0), self.right_cop.encode(ns, rx, ry, 0.0)
 
     def command(self, ns: int, effort: Sequence[float]) -> Any:
         """joint_commands (effort only, stamp = the sample's)."""
         if self.fast:
-            return self._cmd.encode(ns, (), (), effort)
+            return self.joint_commands.encode(ns, (), (), effort)
         return joint_state(self.types, ns * 1e-9, self.names, effort=effort)
 
     def truth(self, ns: int, q: Sequence[float], v: Sequence[float], cop: tuple[float, float],
@@ -172,8 +178,8 @@ class _Messages(CycleEncoders):
               ) -> tuple[Any, Any, Any, Any]:
         """mock/truth/joint_states, cop, ground, push."""
         if self.fast:
-            b = self._base
-            return (self._truth_js.encode(ns, q, v), b.encode(ns, cop[0], cop[1], 0.0),
+            b = self.base_cop
+            return (self.truth_joint_states.encode(ns, q, v), b.encode(ns, cop[0], cop[1], 0.0),
                     b.encode(ns, ground[0], ground[1], 0.0), b.encode(ns, *push))
         t = self.types
         s = ns * 1e-9
@@ -317,6 +323,8 @@ class LockstepRunner:
                          'equation': {'gc-cop': 20, 'gc': 2, 'no-gc': 1}[g.law]}
                      for p, g in (('sagittal', spec.sagittal), ('frontal', spec.frontal))},
             'hold_duration_s': cfg.hold_duration_s,
+            'control_law': cfg.control_law,
+            'cop_margin_m': cfg.cop_margin_m,
             'environment': spec.mock_scenario(),
             'faults': dict(spec.faults),
             'model': {p: asdict(self.mock.physics.plane_params[p]) for p in ('sagittal',
@@ -441,6 +449,7 @@ class LockstepRunner:
             cmd.sagittal_torque_nm, cmd.frontal_torque_nm, STATE_CODES[cmd.state],
             q_true[2], q_true[0], tcop[0], tcop[1], ground[1], ground[0], push[0], push[1],
             1.0 if flat else 0.0, 1.0 if out.torque_enabled else 0.0,
+            *margin_values(*self.supervisor.margin),
         ))
         self.k = k + 1
         return cmd
@@ -475,6 +484,10 @@ class LockstepRunner:
                 bag.write('balance/state', json_string(self._types, {
                     't': t, 'state': str(state), 'reason': reason}), ns)
             self._transitions_recorded = len(transitions)
+        e = every['balance/margin']
+        if e and k % e == 0:
+            bag.write('balance/margin', float64_multi_array(
+                self._types, MARGIN_LABELS, margin_values(*self.supervisor.margin)), ns)
         e = every['/diagnostics']
         if e and k % e == 0:
             bag.write('/diagnostics', self._diagnostics(k * DT_S, out, cmd), ns)
@@ -501,7 +514,8 @@ class LockstepRunner:
              ('frontal_torque_nm', cmd.frontal_torque_nm),
              ('sagittal_integral', cmd.sagittal_integral),
              ('frontal_integral', cmd.frontal_integral),
-             ('transitions', len(self.supervisor.transitions))))
+             ('transitions', len(self.supervisor.transitions)),
+             *margin_diagnostics(self.supervisor.margin)))
         ticks = max(1, self.k)
         values = [('tick', self.k), ('sim_time_s', t)]
         if self._timing:

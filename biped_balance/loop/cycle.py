@@ -14,7 +14,7 @@ each returns None when accepted or the refusal's reason.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, Final, NamedTuple
+from typing import Final, NamedTuple
 
 from balance_controller.cop_estimator import CopEstimate, CopEstimator, CopEstimatorConfig
 from balance_controller.supervisor import (
@@ -26,6 +26,8 @@ from balance_controller.supervisor import (
 )
 from balance_controller.supervisor.inputs import supervisor_inputs
 from hardware_bridge.bridge import BridgeCore, BridgeOutputs
+from hardware_bridge.calibration.calfile import LoadCellCalibrationRecord
+from hardware_bridge.calibration.scale import cell_positions_in_base_m
 
 #: Where the simulated boards run in a cycle: before the bus read (their frames of this
 #: period, then the read), after the D/A write (their frames wait on the bus for the next
@@ -94,14 +96,14 @@ class ControlCycle:
 
     def __init__(self, bridge: BridgeCore, estimator: CopEstimator,
                  supervisor: BalanceSupervisor, *,
-                 boards: Callable[[float], Any] | None = None,
+                 boards: Callable[[float], object] | None = None,
                  boards_at: str = BOARDS_BEFORE_READ,
-                 boards_catch_up: Callable[[float], Any] | None = None,
+                 boards_catch_up: Callable[[float], object] | None = None,
                  clock: Callable[[], float] | None = None,
                  reset_window_cycles: int = RESET_WINDOW_CYCLES,
                  stage_clock: Callable[[], int] | None = None,
-                 on_close: Callable[[], Any] | None = None,
-                 after_write: Callable[[CycleRecord], Any] | None = None) -> None:
+                 on_close: Callable[[], object] | None = None,
+                 after_write: Callable[[CycleRecord], object] | None = None) -> None:
         if boards_at not in BOARDS_PLACEMENTS:
             msg = f'boards_at must be one of {BOARDS_PLACEMENTS}, got {boards_at!r}'
             raise ValueError(msg)
@@ -247,6 +249,48 @@ class ControlCycle:
         except (RuntimeError, ValueError) as exc:
             return str(exc)
         return None
+
+    def calibrate_scale(self, mass_kg: float, cop_in_base_m: tuple[float, float] | None = None,
+                        n_samples: int | None = None) -> str | None:
+        """Start a known-weight stance of the scale calibration (`BridgeCore.start_scale_stance`).
+
+        The cells' positions in base_footprint are the estimator's (its soles and cells).
+        Refused while the supervisor holds or balances (the torque is on, or comes on with
+        its next command). None = started (the outcome is in `bridge.scale_status` once
+        the samples are in), else the refusal's reason.
+        """
+        running = self._torque_refusal('scale calibration')
+        if running:
+            return running
+        est = self.estimator.config
+        lc = self.bridge.config.load_cells
+        try:
+            positions = cell_positions_in_base_m(self.cell_names, lc.x_in_sole_m,
+                                                 lc.y_in_sole_m, est.left_sole_in_base_m,
+                                                 est.right_sole_in_base_m)
+            self.bridge.start_scale_stance(mass_kg, positions, cop_in_base_m, n_samples)
+        except (RuntimeError, ValueError, TypeError) as exc:
+            return str(exc)
+        return None
+
+    def set_calibration(self, record: LoadCellCalibrationRecord) -> str | None:
+        """Use a stored load-cell calibration; None = accepted, else the refusal's reason."""
+        running = self._torque_refusal('calibration')
+        if running:
+            return running
+        try:
+            self.bridge.set_calibration(record)
+        except (RuntimeError, ValueError) as exc:
+            return str(exc)
+        return None
+
+    def _torque_refusal(self, what: str) -> str:
+        """Why a calibration must wait: the supervisor commands torque ('' if it does not)."""
+        state = str(self.supervisor.state)
+        if state in ('hold', 'balance'):
+            return (f'{what} refused: the torque is enabled (the balance controller is in '
+                    f'{state}: ~/stop, then ~/reset to INIT with auto_start false)')
+        return ''
 
     def set_gains(self, plane: str, **gains: object) -> str | None:
         """Change a plane's gains (`BalanceSupervisor.set_gains`); None = accepted."""

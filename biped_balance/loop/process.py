@@ -11,44 +11,55 @@ shutdown cycles as `shutdown()`.
 
 Requests (`SUITE_REQUESTS`): start, stop, reset, reset_bridge, tare, set_gains
 ({plane: {gain: value}}, both planes or none), set_estimator_config (a
-CopEstimatorConfig), snapshot (the cores' state for /diagnostics, run_info and the bus
-watch, sent as 'snapshot' events: see `SnapshotAssembler`).
+CopEstimatorConfig), calibrate_scale ({mass_kg, cop_in_base_m, n_samples}: one stance of
+the known-weight calibration), clear_stances, snapshot (the cores' state for /diagnostics,
+run_info and the bus watch, sent as 'snapshot' events: see `SnapshotAssembler`).
 
-The face's side, also ROS-free: `suite_process_spec` (the `ProcessSpec` of a suite),
-`CycleLink` (the child's handle shared by the face's threads: a reader thread takes the
-records and events, requests wait for their answers), `RecordWindow` (the cycle's timing
-figures of a /diagnostics window, from the records' host fields).
+The face's side, also ROS-free: `suite_process_spec` (the `ProcessSpec` of a suite);
+`CycleLink` (the child's handle shared by the face's threads) and `RecordWindow` (the
+cycle's timing figures of a /diagnostics window) are `biped_balance.loop.cycle_link`'s,
+shared with the standalone bridge's face, and re-exported here.
 
 Never imports rclpy (a test checks it in the child).
 """
 
 from __future__ import annotations
 
-import base64
 import collections
 import json
 import math
 import os
-import pickle
 import sys
-import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Final
+from typing import Final
 
 import can
 import numpy as np
+import numpy.typing as npt
 
+from balance_controller.control_law.constrained import margin_values
 from balance_controller.cop_estimator import CopEstimatorConfig
 from balance_controller.supervisor.gains import apply_gains
 from biped_balance.loop.cycle import CycleRecord
+from biped_balance.loop.cycle_link import (  # noqa: F401  (re-exported)
+    CycleLink,
+    RecordWindow,
+    SnapshotAssembler,
+    send_snapshot,
+)
 from biped_balance.loop.cycle_record import SUPERVISOR_STATES, cycle_fields
 from biped_balance.loop.ipc import Field, RecordLayout
-from biped_balance.loop.process_host import CycleProcess, ProcessSpec
+from biped_balance.loop.process_host import ProcessSpec
 from biped_balance.loop.spec import CycleSpec, build_cycle, load_bridge
 from hardware_bridge.bridge.shutdown import shutdown_cycles
 from hardware_bridge.codec.frames import FrameCodec
+
+#: Records of the shared ring (one numpy structured row per period, `RecordLayout`).
+Records = npt.NDArray[np.void]
+#: The timing columns of a window (ns).
+Columns = npt.NDArray[np.int64]
 
 #: The cycle object the child builds ('module:callable').
 SUITE_FACTORY: Final = 'biped_balance.loop.process:SuiteCycle'
@@ -56,12 +67,11 @@ SUITE_FACTORY: Final = 'biped_balance.loop.process:SuiteCycle'
 SUITE_PACK: Final = 'biped_balance.loop.process:pack_record'
 #: Requests the suite's cycle answers.
 SUITE_REQUESTS: Final = ('start', 'stop', 'reset', 'reset_bridge', 'tare', 'set_gains',
-                         'set_estimator_config', 'snapshot')
+                         'set_estimator_config', 'calibrate_scale', 'clear_stances',
+                         'snapshot')
 #: Record fields after `cycle_fields` with the mock.
 TRUTH_COP_FIELD: Final = Field('truth_cop_m', 'f8', 2, 'm', 'mock/truth/cop x, y (base frame; '
                                'NaN: no load)')
-#: Characters of base64 per snapshot event (an event is one pipe frame).
-SNAPSHOT_CHUNK: Final = 2400
 #: The e-stop reason of the ~/stop service.
 STOP_REASON: Final = 'estop requested (~/stop)'
 _STATE_INDEX = {s: i for i, s in enumerate(SUPERVISOR_STATES)}
@@ -137,8 +147,9 @@ class SuiteCycle:
         self.truth = self.rig.mock is not None
         self.layout = RecordLayout(suite_fields(len(self.rig.bridge.joint_names),
                                                 len(self.rig.config.cell_names), self.truth))
-        self._cell_positions = (tuple(self.rig.mock.physics.cell_positions_m)
-                                if self.truth else ())
+        mock = self.rig.mock
+        self._cell_positions = (tuple(mock.physics.cell_positions_m)
+                                if mock is not None else ())
         self._emit: Callable[[str, str], bool] | None = None
         self._sent_transitions = 0
         self._s2c_ns = 0
@@ -181,27 +192,39 @@ class SuiteCycle:
             self._sent_transitions += 1
         return self
 
-    def request(self, name: str, args: Any) -> str | None:
+    def request(self, name: str, args: object) -> str | None:
         """A request of the face (`SUITE_REQUESTS`); None = accepted, else why not."""
         c = self.cycle
         if name == 'start':
             return c.start()
         if name == 'stop':
-            return c.stop(str(args) if args else STOP_REASON, time.monotonic())
+            c.stop(str(args) if args else STOP_REASON, time.monotonic())
+            return None
         if name == 'reset':
             return c.reset()
         if name == 'reset_bridge':
-            return c.reset_bridge()
+            c.reset_bridge()
+            return None
         if name == 'tare':
             return c.tare()
         if name == 'set_gains':
+            if not isinstance(args, Mapping):
+                return f'set_gains: expected plane -> gains, got {type(args).__name__}'
             return apply_gains(c.supervisor, args)
         if name == 'set_estimator_config':
             if not isinstance(args, CopEstimatorConfig):
                 return f'set_estimator_config: needs a CopEstimatorConfig, got {type(args)}'
             return c.set_estimator_config(args)
+        if name == 'calibrate_scale':
+            if not isinstance(args, dict) or 'mass_kg' not in args:
+                return f'calibrate_scale: needs {{mass_kg, cop_in_base_m, n_samples}}, got {args!r}'
+            return c.calibrate_scale(args['mass_kg'], args.get('cop_in_base_m'),
+                                     args.get('n_samples'))
+        if name == 'clear_stances':
+            c.bridge.clear_stances()
+            return None
         if name == 'snapshot':
-            return self._send_snapshot(int(args or 0))
+            return self._send_snapshot(args if isinstance(args, int) else 0)
         return f'unknown request {name!r}'
 
     def shutdown(self) -> None:
@@ -244,10 +267,11 @@ class SuiteCycle:
                   '; '.join(out.faults).encode()[:256], cop, (lx, ly, 0.0), (rx, ry, 0.0),
                   cmd.stamp_s, cmd.effort_nm, int(cmd.enabled),
                   _STATE_INDEX.get(str(cmd.state), -1),
-                  len(self.cycle.supervisor.transitions), self._s2c_ns)
-        if not self.truth:
-            return values
+                  len(self.cycle.supervisor.transitions), self._s2c_ns,
+                  margin_values(*self.cycle.supervisor.margin))
         mock = self.rig.mock
+        if mock is None:  # no truth fields without the mock
+            return values
         ph, sc, t = mock.physics, mock.scenario, mock.time_s
         forces = tuple(ph.cell_forces_n)
         total = sum(forces)
@@ -259,14 +283,14 @@ class SuiteCycle:
                 (sc.ground_roll(t), sc.ground_pitch(t)), (sc.push_x(t), sc.push_y(t),
                                                           sc.push_z(t)), truth_cop)
 
-    def pack_into(self, out: np.ndarray) -> None:
+    def pack_into(self, out: Records) -> None:
         """Write this period's record into the slot (after the host's fields)."""
         for name, value in zip(self.layout.by_name, self._values, strict=True):
             out[name] = value
 
     # -- snapshot -----------------------------------------------------------------------
 
-    def snapshot(self) -> dict[str, Any]:
+    def snapshot(self) -> dict[str, object]:
         """The cores' state, plain picklable data (what /diagnostics and run_info show)."""
         c = self.cycle
         sup = c.supervisor
@@ -282,7 +306,12 @@ class SuiteCycle:
             'cmd': last.cmd if last is not None else None,
             'supervisor': {'state': sup.state, 'fault_reason': sup.fault_reason,
                            'laws': dict(sup.laws), 'gain_warnings': dict(sup.gain_warnings),
-                           'config': sup.config, 'transitions': len(sup.transitions)},
+                           'config': sup.config, 'transitions': len(sup.transitions),
+                           'identification': {p: e.as_dict()
+                                              for p, e in sup.identification.items()},
+                           'identified_gravity_moment_nm': dict(
+                               sup.identified_gravity_moment_nm),
+                           'margin': sup.margin},
             'estimator_config': c.estimator.config,
             'mock': None if mock is None else {
                 'time_s': mock.time_s, 'stats': mock.stats,
@@ -293,48 +322,26 @@ class SuiteCycle:
                 'joint_names': list(cfg.joint_names),
                 'encoder_zero_offset_rad': [e.zero_offset_rad for e in cfg.encoders],
                 'cell_names': list(cfg.cell_names),
-                'cell_offset_counts': list(cfg.load_cells.offset_counts),
-                'cell_newtons_per_count': list(cfg.load_cells.newtons_per_count)},
+                'cell_offset_counts': list(c.bridge.offset_counts),
+                'cell_newtons_per_count': list(c.bridge.newtons_per_count)},
+            'load_cells': {
+                'record': c.bridge.calibration_record,
+                'revision': c.bridge.calibration_revision,
+                'status': c.bridge.scale_status, 'stances': c.bridge.scale_stances,
+                'stance_active': c.bridge.scale_stance_active},
         }
 
     def _send_snapshot(self, seq: int) -> str | None:
-        if self._emit is None:
-            return 'snapshot: no event pipe'
-        text = base64.b64encode(pickle.dumps(self.snapshot(), pickle.HIGHEST_PROTOCOL)).decode()
-        chunks = [text[i:i + SNAPSHOT_CHUNK] for i in range(0, len(text), SNAPSHOT_CHUNK)]
-        for i, chunk in enumerate(chunks):
-            if not self._emit('snapshot', f'{seq} {i} {len(chunks)} {chunk}'):
-                return 'snapshot: the event pipe is full (the face is not reading)'
-        return None
+        return send_snapshot(self._emit, seq, self.snapshot())
 
 
-def pack_record(record: SuiteCycle, out: np.ndarray) -> None:
+def pack_record(record: SuiteCycle, out: Records) -> None:
     """The host's pack hook: the cycle's record of this period into the slot."""
     record.pack_into(out)
 
 
-class SnapshotAssembler:
-    """Puts a snapshot's 'snapshot' events back together (face side)."""
-
-    def __init__(self) -> None:
-        self._parts: dict[int, dict[int, str]] = {}
-        self.done: dict[int, dict[str, Any]] = {}
-
-    def add(self, text: str) -> None:
-        """One event's text: 'seq index count chunk'."""
-        seq, index, count, chunk = text.split(' ', 3)
-        parts = self._parts.setdefault(int(seq), {})
-        parts[int(index)] = chunk
-        if len(parts) == int(count):
-            del self._parts[int(seq)]
-            data = ''.join(parts[i] for i in range(int(count)))
-            self.done[int(seq)] = pickle.loads(base64.b64decode(data))
-            while len(self.done) > 8:
-                self.done.pop(next(iter(self.done)))
-
-
 def suite_process_spec(spec: CycleSpec, *, n_joints: int, n_cells: int,
-                       realtime: Mapping[str, Any] | None = None, bus_log: str = '',
+                       realtime: Mapping[str, float] | None = None, bus_log: str = '',
                        slots: int = 4096, on_face_lost: str = 'keep') -> ProcessSpec:
     """The ProcessSpec of the suite's cycle: its factory, record and real-time settings.
 
@@ -360,195 +367,3 @@ def suite_process_spec(spec: CycleSpec, *, n_joints: int, n_cells: int,
 
 def _period_of(spec: CycleSpec) -> float:
     return 1.0 / load_bridge(spec.bridge_file, spec.interface, spec.channel).loop_rate_hz
-
-
-# --- the face's side ----------------------------------------------------------------------
-
-
-class CycleLink:
-    """The face's handle on the cycle process, shared by its threads.
-
-    One reader thread (`run_reader`) waits on the ring's wake-up and hands each batch of
-    records and the events to callbacks; any thread may `request` (the answer is waited
-    for, never longer than timeout_s). The pipe ends are read under one lock.
-
-    Args:
-        process: the started cycle process.
-        on_records: called by the reader thread with each batch (numpy records).
-        on_event: called by the reader thread with each event (kind, text, t_s).
-        on_end: called by the reader thread with the exit code when the child ended
-            without `stop_reader` (e.g. a Ctrl-C reached it first); None: nothing.
-
-    Attributes:
-        error: why the cycle ended on its own (its error event, or its exit: a
-            RuntimeError), else None.
-    """
-
-    def __init__(self, process: CycleProcess,
-                 on_records: Callable[[np.ndarray], object],
-                 on_event: Callable[[str, str, float], object],
-                 on_end: Callable[[int | None], object] | None = None) -> None:
-        self.process = process
-        self.on_end = on_end
-        self.on_records = on_records
-        self.on_event = on_event
-        self.snapshots = SnapshotAssembler()
-        self.error: RuntimeError | None = None
-        self.stopped = threading.Event()
-        self._lock = threading.Lock()
-        self._answered = threading.Condition(self._lock)
-        self._thread: threading.Thread | None = None
-        self._seq = 0
-
-    def start_reader(self) -> CycleLink:
-        """Start the reader thread."""
-        self._thread = threading.Thread(target=self.run_reader, name='face-reader',
-                                        daemon=True)
-        self._thread.start()
-        return self
-
-    def _poll(self) -> list[tuple[str, str, float]]:
-        with self._lock:
-            new = self.process.poll()
-            self.process.events.clear()
-            for kind, text, _ in new:
-                if kind == 'snapshot':
-                    self.snapshots.add(text)
-            self._answered.notify_all()
-        return [e for e in new if e[0] != 'snapshot']
-
-    def run_reader(self) -> None:
-        """The reader thread: records and events until the child ends or `stop_reader`."""
-        p = self.process
-        while not self.stopped.is_set():
-            p.wakeup.wait(0.1)
-            self.deliver()
-            if not p.alive:
-                self.deliver()
-                code = p.returncode
-                if not self.stopped.is_set():
-                    if self.error is None and code != 0:
-                        self.error = RuntimeError(f'the cycle process ended (exit {code})')
-                    if self.on_end is not None:
-                        self.on_end(code)
-                break
-
-    def deliver(self) -> None:
-        """Read the records and events now there and hand them over (reader thread)."""
-        reader = self.process.reader
-        if reader is None:
-            return
-        records = reader.read()
-        self._poll_into_events()
-        if records.size:
-            self.on_records(records)
-
-    def stop_reader(self) -> None:
-        """Stop the reader thread (after its current batch)."""
-        self.stopped.set()
-        if self._thread is not None and self._thread is not threading.current_thread():
-            self._thread.join(5.0)
-
-    def request(self, name: str, args: Any = None, timeout_s: float = 2.0) -> str | None:
-        """Send a request, wait for its answer: None = accepted, else the refusal's reason."""
-        p = self.process
-        if not p.alive:
-            return f'{name}: the cycle process is not running'
-        with self._lock:
-            rid = p.send_request(name, args)
-        if rid is None:
-            return f'{name}: the cycle process is not taking requests (queue full)'
-        deadline = time.monotonic() + timeout_s
-        while True:
-            with self._lock:
-                done, reason = p.answer(rid)
-                if done:
-                    return reason
-            left = deadline - time.monotonic()
-            if left <= 0 or not p.alive:
-                return f'{name}: no answer from the cycle process within {timeout_s:g} s'
-            if self._thread is None or not self._thread.is_alive():
-                p.event_pipe.wait(min(left, 0.05))
-                self._poll_into_events()
-            else:
-                with self._lock:
-                    self._answered.wait(min(left, 0.05))
-
-    def _poll_into_events(self) -> None:
-        for kind, text, t_s in self._poll():
-            if kind == 'error':
-                self.error = RuntimeError(text)
-            self.on_event(kind, text, t_s)
-
-    def snapshot(self, timeout_s: float = 2.0) -> dict[str, Any] | str:
-        """The cores' state (`SuiteCycle.snapshot`), or the reason there is none."""
-        with self._lock:
-            self._seq += 1
-            seq = self._seq
-        reason = self.request('snapshot', seq, timeout_s)
-        if reason is not None:
-            return reason
-        with self._lock:
-            snap = self.snapshots.done.pop(seq, None)
-        return snap if snap is not None else 'snapshot: incomplete (events dropped)'
-
-
-class RecordWindow:
-    """The cycle's timing over a /diagnostics window, from the records' host fields.
-
-    The same keys as `loop_values` of a DeadlineLoop (period, period error, busy,
-    overruns, missed deadlines), sample-to-command, and the records the face lost.
-    """
-
-    def __init__(self, size: int = 8192) -> None:
-        self.size = size
-        self._cols: collections.deque[np.ndarray] = collections.deque()
-        self._n = 0
-        self.last: np.ndarray | None = None
-        self._lock = threading.Lock()
-
-    def add(self, records: np.ndarray) -> None:
-        """A batch of records (reader thread)."""
-        cols = np.stack([records['period_ns'], records['t_start_ns'] - records['deadline_ns'],
-                         records['step_ns'], records['sample_to_command_ns']], axis=1)
-        with self._lock:
-            self._cols.append(cols)
-            self._n += len(cols)
-            while self._n - len(self._cols[0]) >= self.size:
-                self._n -= len(self._cols.popleft())
-            self.last = records[-1].copy()
-
-    def take(self) -> np.ndarray:
-        """The window's columns (period, error, busy, s2c in ns) since the last take."""
-        with self._lock:
-            cols = list(self._cols)
-            self._cols.clear()
-            self._n = 0
-        return np.concatenate(cols) if cols else np.zeros((0, 4), dtype=np.int64)
-
-    def values(self, scheduling: str, lost: int) -> tuple[tuple[str, Any], ...]:
-        """The /diagnostics key-values of the window (µs), then takes a new one."""
-        cols = self.take()
-
-        def stats(col: np.ndarray) -> tuple[float, float, float]:
-            if not col.size:
-                return math.nan, math.nan, math.nan
-            v = col.astype(np.float64) * 1e-3
-            return float(v.mean()), float(np.percentile(v, 99)), float(v.max())
-
-        per = stats(cols[:, 0][cols[:, 0] > 0])
-        err = stats(np.abs(cols[:, 1]))
-        busy = stats(cols[:, 2])
-        s2c = stats(cols[:, 3])
-        last = self.last
-        get = (lambda k: int(last[k])) if last is not None else (lambda _k: 0)
-        return (('cycles_in_window', len(cols)), ('period_mean_us', per[0]),
-                ('period_p99_us', per[1]), ('period_max_us', per[2]),
-                ('period_error_mean_us', err[0]), ('period_error_p99_us', err[1]),
-                ('period_error_max_us', err[2]), ('cycle_busy_mean_us', busy[0]),
-                ('cycle_busy_p99_us', busy[1]), ('cycle_busy_max_us', busy[2]),
-                ('overruns', get('overruns')), ('missed_deadlines', get('missed')),
-                ('cycles', get('seq')), ('scheduling', scheduling),
-                ('sample_to_command_mean_us', s2c[0]), ('sample_to_command_p99_us', s2c[1]),
-                ('sample_to_command_max_us', s2c[2]), ('face_records_lost', lost),
-                ('cycle_events_dropped', get('events_dropped')))

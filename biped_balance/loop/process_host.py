@@ -8,7 +8,8 @@ the factory named in the picklable `ProcessSpec`, runs it in a `DeadlineLoop` wi
 real-time settings, and after every period writes one record (this module's host fields,
 then the cycle's) into the shared ring (`biped_balance.loop.ipc`). Requests go the other
 way through a pipe the cycle polls without blocking at the start of each period and are
-answered with None (accepted) or the refusal's reason; answers and rare events go back
+answered with None (accepted) or the refusal's reason (notifications, request id 0, are
+not answered); answers and rare events go back
 through a pipe the cycle never waits on (full: dropped and counted).
 
 A cycle is any object with:
@@ -55,15 +56,14 @@ import time
 from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Final, Protocol
-
-import numpy as np
+from typing import IO, Final, Protocol, cast
 
 from biped_balance.loop.ipc import (
     PIPE_BUF,
     Field,
     MessagePipe,
     RecordLayout,
+    Records,
     RingReader,
     RingWriter,
     Wakeup,
@@ -98,10 +98,10 @@ START_TIMEOUT_S: Final = 30.0
 class Cycle(Protocol):
     """What a cycle object offers the host (see the module's docstring)."""
 
-    def step(self, now_s: float) -> Any:
+    def step(self, now_s: float) -> object:
         """One period; the record (or None)."""
 
-    def request(self, name: str, args: Any) -> str | None:
+    def request(self, name: str, args: object) -> str | None:
         """A request of the face; None = accepted, else the refusal's reason."""
 
     def shutdown(self) -> None:
@@ -129,7 +129,7 @@ class ProcessSpec:
     """
 
     factory: str
-    kwargs: Mapping[str, Any] = field(default_factory=dict)
+    kwargs: Mapping[str, object] = field(default_factory=dict)
     fields: tuple[Field, ...] = ()
     pack: str = ''
     period_s: float = 0.001
@@ -162,10 +162,22 @@ class ProcessSpec:
         return RecordLayout((*HOST_FIELDS, *self.fields))
 
 
-def resolve(target: str) -> Callable[..., Any]:
+class Resolved(Protocol):
+    """A callable named by a `ProcessSpec` (its factory or its pack)."""
+
+    def __call__(self, *args: object, **kwargs: object) -> object:
+        """Call it."""
+        ...
+
+
+def resolve(target: str) -> Resolved:
     """The callable named 'module:attribute'."""
     module, _, attr = target.partition(':')
-    return getattr(importlib.import_module(module), attr)
+    found = getattr(importlib.import_module(module), attr)
+    if not callable(found):
+        msg = f'{target} is not callable'
+        raise TypeError(msg)
+    return cast('Resolved', found)
 
 
 # --- the child --------------------------------------------------------------------------
@@ -174,7 +186,7 @@ def resolve(target: str) -> Callable[..., Any]:
 class _Host:
     """The child's side: polls requests, steps the cycle, writes its record (loop thread)."""
 
-    def __init__(self, spec: ProcessSpec, cycle: Any, writer: RingWriter,
+    def __init__(self, spec: ProcessSpec, cycle: Cycle, writer: RingWriter,
                  requests: MessagePipe, events: MessagePipe) -> None:
         self.spec = spec
         self.cycle = cycle
@@ -220,8 +232,9 @@ class _Host:
                     reason = self.cycle.request(name, args)
                 except Exception as exc:  # a refusal, never the cycle's end
                     reason = f'{name}: {type(exc).__name__}: {exc}'
-            self.events.send(('answer', rid, None if reason is None
-                              else fit_text(str(reason), MAX_TEXT_BYTES)))
+            if rid:  # 0: a notification (`CycleProcess.notify`), never answered
+                self.events.send(('answer', rid, None if reason is None
+                                  else fit_text(str(reason), MAX_TEXT_BYTES)))
         if self.requests.eof:
             self.face_lost = True
 
@@ -239,7 +252,7 @@ class _Host:
             self.pack(record, out)
         else:  # fields the mapping leaves out are zero, not a lap-old value
             out[()] = 0
-            self.layout.pack(record, out)
+            self.layout.pack(record, out)  # type: ignore[arg-type]  # a mapping, without pack
         start_ns = round(now_s * 1e9)
         period = start_ns - self._last_start_ns if self._last_start_ns else 0
         self._last_start_ns = start_ns
@@ -278,7 +291,7 @@ def child_main(argv: Sequence[str] | None = None) -> int:
     try:
         spec: ProcessSpec = pickle.loads(sys.stdin.buffer.read())
         layout = spec.layout()
-        cycle = resolve(spec.factory)(**dict(spec.kwargs))
+        cycle = cast('Cycle', resolve(spec.factory)(**dict(spec.kwargs)))
         writer = RingWriter(args.ring_fd, layout, spec.slots, Wakeup(args.wake_fd))
     except Exception as exc:  # reported to the face, which raises it
         text = f'could not start: {type(exc).__name__}: {exc}'
@@ -360,7 +373,7 @@ class CycleProcess:
         pid: the child's pid (after `start()`).
     """
 
-    def __init__(self, spec: ProcessSpec, *, stderr: Any = None,
+    def __init__(self, spec: ProcessSpec, *, stderr: int | IO[bytes] | None = None,
                  env: Mapping[str, str] | None = None,
                  python: str | Sequence[str] = sys.executable) -> None:
         self.spec = spec
@@ -407,8 +420,10 @@ class CycleProcess:
         self.requests = MessagePipe(req_w)
         self.event_pipe = MessagePipe(evt_r)
         try:
-            self.proc.stdin.write(pickle.dumps(self.spec))
-            self.proc.stdin.close()
+            stdin = self.proc.stdin
+            assert stdin is not None  # opened with stdin=PIPE
+            stdin.write(pickle.dumps(self.spec))
+            stdin.close()
         except BrokenPipeError:
             pass  # it died at once: its exit code says why below
         deadline = time.monotonic() + timeout_s
@@ -443,20 +458,31 @@ class CycleProcess:
 
     def poll(self) -> list[tuple[str, str, float]]:
         """Take the answers and events the child sent (never blocks); the new events."""
-        new = []
+        new: list[tuple[str, str, float]] = []
         for message in self.event_pipe.receive():
-            if message[0] == 'answer':
-                self._answers[message[1]] = message[2]
-            elif message[0] == 'event':
-                new.append(tuple(message[1:]))
+            # the child sends ('answer', id, reason) and ('event', kind, text, t_s) tuples
+            m = cast('tuple[object, ...]', message)
+            if m[0] == 'answer':
+                self._answers[m[1]] = m[2]  # type: ignore[index,assignment]
+            elif m[0] == 'event':
+                new.append(cast('tuple[str, str, float]', m[1:]))
         self.events.extend(new)
         return new
 
-    def send_request(self, name: str, args: Any = None) -> int | None:
+    def send_request(self, name: str, args: object = None) -> int | None:
         """Send a request without waiting; its id (None: the pipe is full, not sent)."""
         self._next_id += 1
         rid = self._next_id
         return rid if self.requests.send(('request', rid, name, args)) else None
+
+    def notify(self, name: str, args: object = None) -> bool:
+        """Send a request nobody waits for (no answer comes back); False: the pipe is full.
+
+        For the many small messages of a face (e.g. each torque command received): the cycle
+        runs it as a request at the start of its next period; a refusal is dropped.
+        """
+        requests = self.__dict__.get('requests')  # None once stopped (closed)
+        return requests is not None and requests.send(('request', 0, name, args))
 
     def answer(self, rid: int) -> tuple[bool, str | None]:
         """(answered, reason) of request `rid` (poll first); an answer is taken once."""
@@ -464,7 +490,7 @@ class CycleProcess:
             return True, self._answers.pop(rid)
         return False, None
 
-    def request(self, name: str, args: Any = None, timeout_s: float = 2.0) -> str | None:
+    def request(self, name: str, args: object = None, timeout_s: float = 2.0) -> str | None:
         """Send a request and wait for its answer: None = accepted, else the reason.
 
         A request the child cannot take or does not answer in time gets a reason saying so.
@@ -485,13 +511,15 @@ class CycleProcess:
                 return f'{name}: no answer from the cycle process within {timeout_s:g} s'
             self.event_pipe.wait(min(left, 0.05))
 
-    def records(self, timeout_s: float, limit: int | None = None) -> np.ndarray:
+    def records(self, timeout_s: float, limit: int | None = None) -> Records:
         """Wait (eventfd) up to timeout_s for records; the ones not read yet."""
-        out = self.reader.read(limit)
+        reader = self.reader
+        assert reader is not None  # set by start()
+        out = reader.read(limit)
         if out.size:
             return out
         self.wakeup.wait(timeout_s)
-        return self.reader.read(limit)
+        return reader.read(limit)
 
     def stop(self, timeout_s: float = 10.0, sig: int = signal.SIGTERM) -> int | None:
         """Signal the child (its zero-torque shutdown), wait, SIGKILL after timeout_s; exit code."""
@@ -561,7 +589,7 @@ class EchoCycle:
         """Keep the host's event sender."""
         self._emit = emit
 
-    def step(self, now_s: float) -> dict[str, Any]:
+    def step(self, now_s: float) -> dict[str, object]:
         """Count; the record."""
         if self._fail or (self.fail_after and self.count >= self.fail_after):
             msg = f'EchoCycle failing as asked at step {self.count + 1}'
@@ -574,7 +602,7 @@ class EchoCycle:
             self._emit('log', f'step {n}')
         return {'count': n, 'value': self.value, 'values': (n, n, n, n), 'note': str(n)}
 
-    def request(self, name: str, args: Any) -> str | None:
+    def request(self, name: str, args: object) -> str | None:
         """Accept or refuse (see the class's docstring)."""
         if name == 'set':
             if isinstance(args, (int, float)) and math.isfinite(args):
@@ -603,12 +631,12 @@ class EchoCycle:
             self._progress_fd = None
 
 
-def echo_spec(**kwargs: Any) -> ProcessSpec:
+def echo_spec(**kwargs: object) -> ProcessSpec:
     """A `ProcessSpec` of `EchoCycle` (keywords: EchoCycle's, or ProcessSpec's after 'spec_')."""
     spec_kw = {k[5:]: v for k, v in kwargs.items() if k.startswith('spec_')}
     cycle_kw = {k: v for k, v in kwargs.items() if not k.startswith('spec_')}
     return ProcessSpec(factory='biped_balance.loop.process_host:EchoCycle', kwargs=cycle_kw,
-                       fields=ECHO_FIELDS, **spec_kw)
+                       fields=ECHO_FIELDS, **spec_kw)  # type: ignore[arg-type]  # checked there
 
 
 if __name__ == '__main__':

@@ -11,7 +11,6 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any
 
 import can
 
@@ -24,7 +23,7 @@ from balance_controller.supervisor import (
     SupervisorConfig,
 )
 from biped_balance.lockstep.canbus import open_virtual_bus
-from biped_balance.lockstep.scenarios import RunSpec
+from biped_balance.lockstep.scenarios import PlaneGains, RunSpec
 from biped_balance.loop.cycle import (
     BOARDS_AFTER_WRITE,
     BOARDS_BEFORE_READ,
@@ -34,6 +33,7 @@ from biped_balance.loop.cycle import (
 )
 from biped_common.model import PlaneParams
 from hardware_bridge.bridge import BridgeConfig, load_bridge_config
+from hardware_bridge.calibration.calfile import LoadCellCalibrationRecord
 from hardware_bridge.codec.layout import BusConfig
 from hardware_bridge.mock.physics import RobotPhysics
 from hardware_bridge.nodes.rig import Rig, with_bus_override
@@ -56,6 +56,9 @@ class CycleSpec:
         reset_window_cycles: cycles a reset asks the bridge to clear its latch.
         fast_can: with a run, python-can's virtual bus with the cheaper copy and receive
             (`LockstepVirtualBus`) rather than the stock `virtual` interface (same frames).
+        calibration: a stored load-cell calibration the bridge starts with (a
+            `calibration_file`'s; with a run, it replaces the calibration on the mock);
+            None: the bridge file's (or the mock's).
     """
 
     supervisor: SupervisorConfig
@@ -68,6 +71,7 @@ class CycleSpec:
     boards: str = BOARDS_BEFORE_READ
     reset_window_cycles: int = RESET_WINDOW_CYCLES
     fast_can: bool = True
+    calibration: LoadCellCalibrationRecord | None = None
 
     def __post_init__(self) -> None:
         if self.boards not in BOARDS_PLACEMENTS:
@@ -78,9 +82,10 @@ class CycleSpec:
             raise ValueError(msg)
 
 
-def law_of(gains: Any) -> BalanceLaw:
+def law_of(gains: PlaneGains) -> BalanceLaw:
     """The BalanceLaw of a scenario's PlaneGains."""
-    return BalanceLaw(kind=gains.law, kd=gains.kd, kp=gains.kp, kf=gains.kf)
+    # BalanceLaw takes a kind's string value ('gc-cop') and makes it the LawKind
+    return BalanceLaw(kind=gains.law, kd=gains.kd, kp=gains.kp, kf=gains.kf)  # type: ignore[arg-type]
 
 
 def load_bridge(bridge_file: str = 'hardware_bridge.yaml', interface: str = '',
@@ -122,7 +127,7 @@ class CoreDefaults:
 
     plane_params: dict[str, PlaneParams]
     laws: dict[str, BalanceLaw] | None
-    options: dict[str, Any] | None
+    options: dict[str, object] | None
     estimator: CopEstimatorConfig
 
 
@@ -137,7 +142,9 @@ def core_defaults(bridge: BridgeConfig, run: RunSpec | None) -> CoreDefaults:
     estimator = dataclasses.replace(estimator, left_sole_in_base_m=(0.0, sole_y),
                                     right_sole_in_base_m=(0.0, -sole_y))
     return CoreDefaults(mock_plane_params(run), {p: law_of(getattr(run, p)) for p in PLANES},
-                        {'hold_duration_s': run.hold_duration_s}, estimator)
+                        {'hold_duration_s': run.hold_duration_s,
+                         'control_law': run.control_law, 'cop_margin_m': run.cop_margin_m},
+                        estimator)
 
 
 def lockstep_spec(run: RunSpec, bridge_file: str = 'hardware_bridge.yaml', *,
@@ -148,7 +155,7 @@ def lockstep_spec(run: RunSpec, bridge_file: str = 'hardware_bridge.yaml', *,
     supervisor = SupervisorConfig(
         sagittal_law=d.laws['sagittal'], frontal_law=d.laws['frontal'],
         sagittal_params=d.plane_params['sagittal'], frontal_params=d.plane_params['frontal'],
-        **d.options)
+        **d.options)  # type: ignore[arg-type]  # the run's fields, checked by its __init__
     return CycleSpec(supervisor, d.estimator, bridge_file=bridge_file, run=run,
                      boards=BOARDS_BEFORE_READ, fast_can=fast_can)
 
@@ -187,6 +194,8 @@ def build_cycle(spec: CycleSpec, *, clock: Callable[[], float] | None = None,
 
     rig = Rig(config, mock_config, bus_factory=bus_factory, open_virtual=open_virtual)
     try:
+        if spec.calibration is not None:
+            rig.bridge.set_calibration(spec.calibration)
         supervisor = BalanceSupervisor(spec.supervisor, rig.bridge.joint_names)
         estimator = CopEstimator(spec.estimator)
         boards = rig.mock_cycle if rig.mock is not None and spec.boards != BOARDS_NONE else None
@@ -202,7 +211,7 @@ def build_cycle(spec: CycleSpec, *, clock: Callable[[], float] | None = None,
 
 
 def supervisor_config_of(defaults: CoreDefaults,
-                         values: Mapping[str, Any] | None = None) -> SupervisorConfig:
+                         values: Mapping[str, object] | None = None) -> SupervisorConfig:
     """The SupervisorConfig of a run's defaults, every parameter at its default value.
 
     What the suite's balance parameters give when none is overridden (`declare_supervisor`
@@ -214,17 +223,18 @@ def supervisor_config_of(defaults: CoreDefaults,
     if defaults.laws is None:
         msg = 'supervisor_config_of needs the laws of a run (core_defaults with a run)'
         raise ValueError(msg)
-    kwargs: dict[str, Any] = {f'{p}_law': defaults.laws[p] for p in PLANES}
+    kwargs: dict[str, object] = {f'{p}_law': defaults.laws[p] for p in PLANES}
     kwargs |= {f'{p}_params': defaults.plane_params[p] for p in PLANES}
     kwargs |= defaults.options or {}
     kwargs |= values or {}
-    return SupervisorConfig(**kwargs)
+    return SupervisorConfig(**kwargs)  # type: ignore[arg-type]  # checked by its __init__
 
 
 def suite_spec(bridge_params: Mapping[str, str], run: RunSpec | None, *,
                supervisor: SupervisorConfig, estimator: CopEstimatorConfig,
                command_timeout_s: float = 0.0, boards_after_write: bool = False,
-               reset_window_cycles: int = RESET_WINDOW_CYCLES) -> CycleSpec:
+               reset_window_cycles: int = RESET_WINDOW_CYCLES,
+               calibration: LoadCellCalibrationRecord | None = None) -> CycleSpec:
     """The composed suite's cycle of its parameters (the values its nodes declared).
 
     Args:
@@ -235,6 +245,7 @@ def suite_spec(bridge_params: Mapping[str, str], run: RunSpec | None, *,
         command_timeout_s: the composed command age limit, s (0 = the file's).
         boards_after_write: with a run, the boards run after the D/A write.
         reset_window_cycles: cycles a reset asks the bridge to clear its latch.
+        calibration: the load-cell calibration loaded from `calibration_file` (None: none).
     """
     boards = (BOARDS_NONE if run is None
               else BOARDS_AFTER_WRITE if boards_after_write else BOARDS_BEFORE_READ)
@@ -242,4 +253,5 @@ def suite_spec(bridge_params: Mapping[str, str], run: RunSpec | None, *,
                      interface=bridge_params.get('interface', ''),
                      channel=bridge_params.get('channel', ''),
                      command_timeout_s=command_timeout_s, run=run, boards=boards,
-                     reset_window_cycles=reset_window_cycles, fast_can=True)
+                     reset_window_cycles=reset_window_cycles, fast_can=True,
+                     calibration=calibration)

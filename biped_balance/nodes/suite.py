@@ -39,7 +39,9 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
+from balance_controller.control_law.constrained import MARGIN_LABELS
 from balance_controller.nodes.balance_node import (
+    declare_margin_decimation,
     declare_supervisor,
     gains_callback,
     supervisor_status,
@@ -52,7 +54,7 @@ from balance_controller.nodes.cop_estimator_node import (
 )
 from balance_controller.supervisor import PLANES
 from biped_balance.lockstep.runner import package_version
-from biped_balance.lockstep.scenarios import RunSpec, builtin_scenario
+from biped_balance.lockstep.scenarios import RunSpec, load_scenario
 from biped_balance.loop import core_defaults, load_bridge, suite_spec
 from biped_balance.loop.ipc import RecordLayout
 from biped_balance.loop.process import (
@@ -75,7 +77,7 @@ from biped_common.messages import (
     rosbags_types,
     split_stamp,
 )
-from biped_common.messages.cdr import CycleEncoders
+from biped_common.messages.cdr import CycleEncoders, Float64MultiArrayEncoder
 from biped_common.nodes.dds import SENSOR_QOS, create_publishers, log_dds_environment
 from biped_common.nodes.executors import executor_kind, run_standalone
 from biped_common.nodes.handoff import CoreGate, RateGate
@@ -87,6 +89,13 @@ from hardware_bridge.nodes.bridge_node import (
     declare_bridge,
     raw_stamp_ns,
     stopped_line,
+)
+from hardware_bridge.nodes.calibration import (
+    CalibrationSaver,
+    calibration_values,
+    declare_calibration,
+    load_calibration,
+    stance_request,
 )
 from hardware_bridge.nodes.mock_node import mock_status
 
@@ -108,7 +117,8 @@ PUBLISHER_NODE = {'joint_states': 'hardware_bridge', 'left_foot/wrench': 'hardwa
                   'right_foot/wrench': 'hardware_bridge', 'load_cells': 'hardware_bridge',
                   'cop': 'cop_estimator', 'left_foot/cop': 'cop_estimator',
                   'right_foot/cop': 'cop_estimator', 'joint_commands': 'balance',
-                  'balance/state': 'balance', 'run_info': 'balance_suite'}
+                  'balance/state': 'balance', 'balance/margin': 'balance',
+                  'run_info': 'balance_suite'}
 
 
 class _NotStarted:
@@ -140,18 +150,19 @@ class RecordEncoder(CycleEncoders):
             ns = stamp_ns_of(stamp)
             cop, lcop, rcop = col['cop_m'][i], col['left_cop_m'][i], col['right_cop_m'][i]
             data = [
-                self._js.encode(ns, col['joint_position_rad'][i], col['joint_velocity_radps'][i],
-                                col['joint_effort_nm'][i]),
-                self._lw.encode(ns, col['left_force_n'][i], col['left_torque_nm'][i]),
-                self._rw.encode(ns, col['right_force_n'][i], col['right_torque_nm'][i]),
-                self._cells.encode(col['load_cells_n'][i]),
-                self._base.encode(ns, *cop), self._left.encode(ns, *lcop),
-                self._right.encode(ns, *rcop),
-                self._cmd.encode(stamp_ns_of(col['command_stamp_s'][i]), (), (),
+                self.joint_states.encode(ns, col['joint_position_rad'][i],
+                                         col['joint_velocity_radps'][i],
+                                         col['joint_effort_nm'][i]),
+                self.left_wrench.encode(ns, col['left_force_n'][i], col['left_torque_nm'][i]),
+                self.right_wrench.encode(ns, col['right_force_n'][i], col['right_torque_nm'][i]),
+                self.load_cells.encode(col['load_cells_n'][i]),
+                self.base_cop.encode(ns, *cop), self.left_cop.encode(ns, *lcop),
+                self.right_cop.encode(ns, *rcop),
+                self.joint_commands.encode(stamp_ns_of(col['command_stamp_s'][i]), (), (),
                                  col['command_effort_nm'][i])]
             if truth:
-                b = self._base
-                data += [self._truth_js.encode(ns, col['truth_position_rad'][i],
+                b = self.base_cop
+                data += [self.truth_joint_states.encode(ns, col['truth_position_rad'][i],
                                                col['truth_velocity_radps'][i]),
                          b.encode(ns, *col['truth_cop_m'][i], 0.0),
                          b.encode(ns, *col['truth_ground_rad'][i], 0.0),
@@ -198,6 +209,9 @@ class BalanceSuite(Node):
         self.scenario = declare(self, 'scenario', 'pilot-slope', 'with mock: the lockstep '
                                 'scenario (pilot-slope, gc-vs-nogc, frontal-slope, push, ...; '
                                 'its first run)', read_only=True)
+        self.scenario_file = declare(self, 'scenario_file', '', "with mock: a scenario YAML "
+                                     "overriding the scenario's runs (the lockstep CLI's "
+                                     "--scenario-file format; '' = none)", read_only=True)
         self.record_dir = declare(self, 'record_dir', '', "record an MCAP bag in a new "
                                   "directory under this one ('' = off)", read_only=True)
         self.mock_after_write = declare(
@@ -230,7 +244,7 @@ class BalanceSuite(Node):
         self.balance_node = Node('balance', context=ctx,
                                  parameter_overrides=node_overrides.get('balance'))
         if run_spec is None and self.mock_enabled:
-            run_spec = builtin_scenario(self.scenario).runs[0]
+            run_spec = load_scenario(self.scenario, self.scenario_file or None).runs[0]
         self.run_spec = run_spec
         self.mock_node = Node('mock_hardware', context=ctx) if run_spec is not None else None
 
@@ -243,13 +257,21 @@ class BalanceSuite(Node):
         bridge_params = declare_bridge(self.bridge_node)
         self.bridge_config = load_bridge(bridge_params['config_file'],
                                          bridge_params['interface'], bridge_params['channel'])
+        cal = declare_calibration(self.bridge_node)
+        self.calibration_file = cal['file']
+        self.calibration_save_file = cal['save_file'] or cal['file']
+        # (a missing or malformed file stops here, the reason naming it; nothing is written)
+        loaded = load_calibration(self.calibration_file, self.bridge_config.cell_names)
+        self.saver: CalibrationSaver | None = None
+        self._identification_seen: dict[str, Any] = {}
         defaults = core_defaults(self.bridge_config, run_spec)
         self.cycle_spec = suite_spec(
             bridge_params, run_spec,
             supervisor=declare_supervisor(self.balance_node, defaults.plane_params,
                                           defaults.laws, defaults.options),
             estimator=declare_estimator(self.cop_node, defaults.estimator),
-            command_timeout_s=self.command_timeout_s, boards_after_write=self.mock_after_write)
+            command_timeout_s=self.command_timeout_s, boards_after_write=self.mock_after_write,
+            calibration=loaded)
         cfg = self.bridge_config
         self.joint_names = tuple(cfg.joint_names)
         self.process_spec = suite_process_spec(
@@ -269,6 +291,11 @@ class BalanceSuite(Node):
         self.pubs = self._make_publishers()
         self._handles = {name: self.pubs[name].handle for name in CYCLE_TOPICS
                          if name in self.pubs}
+        # balance/margin: every margin_decimation-th record, whatever publish_rate_hz
+        self.margin_decimation = declare_margin_decimation(self.balance_node)
+        self._margin_handle = self.pubs['balance/margin'].handle
+        self._margin_encoder = Float64MultiArrayEncoder(MARGIN_LABELS)
+        self._margin_seen = 0
         self.diagnostics = Diagnostics(self)
         self.bag: BagWriter | None = None
         # gains: non-finite refused here, the rest answered by the cycle's supervisor
@@ -280,6 +307,11 @@ class BalanceSuite(Node):
             now, lambda: self.ask('tare'), 'tare started'))
         self.bridge_node.create_service(Trigger, '~/reset', trigger(
             now, lambda: self.ask('reset_bridge'), 'reset requested'))
+        self.bridge_node.create_service(Trigger, '~/calibrate_scale', trigger(
+            now, self._calibrate_scale, 'stance started: keep the robot still; the outcome '
+            'is on /diagnostics (calibration_status) and in the log'))
+        self.bridge_node.create_service(Trigger, '~/clear_calibration_stances', trigger(
+            now, lambda: self.ask('clear_stances'), 'stances cleared'))
         self.balance_node.create_service(Trigger, '~/start', trigger(
             now, lambda: self.ask('start'), 'started'))
         self.balance_node.create_service(Trigger, '~/stop', trigger(
@@ -378,6 +410,8 @@ class BalanceSuite(Node):
             raise RuntimeError(msg)
         self.bus_watch.labels = dict(snap['bus_labels'])
         self._watch_buses(snap)
+        self.saver = CalibrationSaver(self.calibration_save_file,
+                                      snap['load_cells']['revision'], self.get_logger())
         info = self.run_info(snap)
         self.pubs['run_info'].publish(json_string(self.ros_types, info))
         if self.record_dir:
@@ -449,6 +483,14 @@ class BalanceSuite(Node):
             'faults': dict(spec.faults) if spec else {},
             'model': {p: dataclasses.asdict(sup['config'].params(p)) for p in PLANES},
             'calibration': snap['calibration'],
+            'identification': {
+                'gravity_model': sup['config'].gravity_model,
+                'hold_excitation_rad': sup['config'].hold_excitation_rad,
+                'planes': sup['identification'],
+                'gravity_moment_nm_used': sup['identified_gravity_moment_nm']},
+            'load_cell_calibration': snap['load_cells']['record'].as_dict()
+            | {'revision': snap['load_cells']['revision'], 'file': self.calibration_file,
+               'save_file': self.calibration_save_file},
             'bridge': {'source': cfg.source, 'command_timeout_s': snap['command_timeout_s'],
                        # as opened: 'virtual/<private channel>' with the mock
                        'buses': list(snap['bus_labels'].values())},
@@ -478,6 +520,7 @@ class BalanceSuite(Node):
         bag = self.bag
         due = self.rate.due
         starts = records['t_start_ns'].tolist()
+        self._publish_margins(records)
         picked = records[[i for i, t in enumerate(starts) if due(t * 1e-9)]]
         if not picked.size:
             self._drain_bag_queue()
@@ -508,6 +551,28 @@ class BalanceSuite(Node):
                 bag.write_many(ns, items)
             self.records_published += 1
         self._drain_bag_queue()
+
+    def _publish_margins(self, records: np.ndarray) -> None:
+        """balance/margin of every margin_decimation-th record (and into the bag)."""
+        dec = self.margin_decimation
+        seen = self._margin_seen
+        self._margin_seen = seen + len(records)
+        rows = range((-seen) % dec, len(records), dec)
+        if not rows:
+            return
+        margins = records['margin']
+        stamps = records['sample_stamp_s']
+        h = self._margin_handle
+        for i in rows:
+            data = self._margin_encoder.encode(margins[i].tolist())
+            try:
+                with h:
+                    h.publish_raw(data)
+            except Exception as exc:  # counted on /diagnostics, as the cycle topics'
+                self.publish_errors += 1
+                self.last_publish_error = f'{type(exc).__name__}: {exc}'
+            if self.bag is not None:
+                self.bag.write_many(stamp_ns_of(float(stamps[i])), [('balance/margin', data)])
 
     def _drain_bag_queue(self) -> None:
         q = self._bag_queue
@@ -597,6 +662,35 @@ class BalanceSuite(Node):
                 self._estimator_config = config
         return refuse(reason) if reason else accept()
 
+    def _calibrate_scale(self) -> str | None:
+        args, reason = stance_request(self.bridge_node)
+        return self.ask('calibrate_scale', args) if args is not None else reason
+
+    def _on_calibration(self, snap: dict[str, Any]) -> None:
+        """A new calibration in the cycle: write it, publish (and bag) run_info again."""
+        lc = snap['load_cells']
+        ident = snap['supervisor']['identification']
+        new_ident = bool(ident) and ident != self._identification_seen
+        if self.saver is None or (lc['revision'] == self.saver.revision and not new_ident):
+            return
+        if new_ident:
+            self._identification_seen = ident
+            for plane, e in ident.items():
+                self.get_logger().info(
+                    f"identified in HOLD, {plane}: M g L {e['gravity_moment_nm']:.4g} +/- "
+                    f"{e['gravity_moment_ci_nm']:.3g} N m, CoP offset "
+                    f"{e['cop_offset_m'] * 1e3:.3g} mm" + (f" ({e['reason']})"
+                                                          if e['reason'] else ''))
+        if lc['revision'] != self.saver.revision:
+            self.saver.update(lc['revision'], lc['record'])
+            self.get_logger().info(
+                f"load-cell calibration: {lc['status'] or lc['record'].method}")
+        info = self.run_info(snap)
+        self.pubs['run_info'].publish(json_string(self.ros_types, info))
+        if self.bag is not None:
+            self._bag_queue.append(('run_info', json_string(self.bag_types, info),
+                                    stamp_ns_of(time.monotonic())))
+
     def _watch_buses(self, snap: dict[str, Any]) -> None:
         d = snap['bridge']
         self.bus_watch.update(d.buses_up, d.last_error)
@@ -609,6 +703,7 @@ class BalanceSuite(Node):
         statuses = self._statuses(snap)
         if not isinstance(snap, str):
             self._watch_buses(snap)
+            self._on_calibration(snap)
         self.diagnostics.publish(now, statuses)
         if self.bag is not None:  # the reader thread owns the bag: hand it over
             self._bag_queue.append(('/diagnostics', diagnostic_array(self.bag_types, now,
@@ -642,11 +737,27 @@ class BalanceSuite(Node):
             return out
         bridge = SimpleNamespace(diagnostics=lambda: snap['bridge'], config=self.bridge_config)
         sup = snap['supervisor']
+        lc = snap['load_cells']
         out += [bridge_status(f'{self.bridge_node.get_fully_qualified_name()}: bridge',
-                              bridge, snap['out']),
+                              bridge, snap['out'], calibration_values(
+                                  lc['record'], lc['revision'], lc['status'], lc['stances'],
+                                  self.saver)),
                 estimate_status(f'{self.cop_node.get_fully_qualified_name()}: cop', snap['est']),
                 supervisor_status(f'{self.balance_node.get_fully_qualified_name()}: balance',
                                   SimpleNamespace(**sup), snap['cmd'])]
+        ident = sup['identification']
+        if ident:
+            vals: list[tuple[str, Any]] = [('gravity_model', sup['config'].gravity_model)]
+            for plane, e in ident.items():
+                vals += [(f'{plane}_{k}', v) for k, v in e.items()]
+            vals += [(f'{p}_gravity_moment_nm_used', g)
+                     for p, g in sup['identified_gravity_moment_nm'].items()]
+            unidentified = [f"{p}: {e['reason']}" for p, e in ident.items() if e['reason']]
+            out.append(DiagnosticData(
+                f'{self.balance_node.get_fully_qualified_name()}: identification',
+                level_of((), tuple(unidentified) if sup['config'].gravity_model == 'identified'
+                         else ()),
+                unidentified[0] if unidentified else 'identified', values=tuple(vals)))
         if snap['mock'] is not None and self.mock_node is not None:
             m = snap['mock']
             out.append(mock_status(f'{self.mock_node.get_fully_qualified_name()}: mock',

@@ -143,7 +143,8 @@ def _across(values: list[float | None]) -> dict[str, Any]:
             'min': float(vals.min()), 'max': float(vals.max())}
 
 
-def _messages_to_read(bag: Bag, namespace: str | None) -> int:
+def messages_to_read(bag: Bag, namespace: str | None) -> int:
+    """How many messages of the bag the report reads (its progress total)."""
     ns = find_namespace(bag.topics, namespace)
     return sum(bag.topic_counts.get(name, 0) for name in topics_read(bag, ns))
 
@@ -253,7 +254,7 @@ def build_report(paths: Sequence[str | Path], out_dir: str | Path,
     runs: list[RunSeries] = []
     metrics: list[dict[str, Any]] = []
     slugs: set[str] = set()
-    total = sum(_messages_to_read(bag, options.namespace) for bag in bags)
+    total = sum(messages_to_read(bag, options.namespace) for bag in bags)
     show = progress and sys.stderr.isatty()
     bar = tqdm(total=total, desc='reading bags', unit='msg', unit_scale=True,
                disable=not show, file=sys.stderr)
@@ -497,7 +498,24 @@ def render_markdown(summary: dict[str, Any]) -> str:
             lines.append('Warnings:')
             lines += [f'- {w}' for w in m['warnings']]
             lines.append('')
+        if m.get('margin_samples'):
+            lines += [f'Stability margin (`balance/margin`, {m["margin_samples"]} samples): '
+                      f'smallest CoP distance to the edge '
+                      f'{_fmt(_mm(m["margin_sagittal_min_edge_distance_m"]))} mm sagittal, '
+                      f'{_fmt(_mm(m["margin_frontal_min_edge_distance_m"]))} mm frontal; '
+                      f'smallest torque headroom to the no-tip bound '
+                      f'{_fmt(m["margin_sagittal_min_headroom_nm"])} N·m sagittal, '
+                      f'{_fmt(m["margin_frontal_min_headroom_nm"])} N·m frontal; '
+                      f'tip warnings in {m["margin_warning_samples"]} samples'
+                      + (f', the first at {_seconds(m["margin_first_warning_s"])}'
+                         if m['margin_first_warning_s'] is not None else '')
+                      + (f', {_fmt(m["margin_warning_lead_s"] * 1e3)} ms before the FAULT'
+                         if m['margin_warning_lead_s'] is not None else '') + '.', '']
         if m.get('integrity'):
             lines += _integrity_lines(m['integrity'])
         lines.append(f'![{m["name"]}]({m["figure"]})')
     return '\n'.join(lines) + '\n'
+
+
+def _mm(value: float | None) -> float | None:
+    return None if value is None else value * 1e3

@@ -34,7 +34,7 @@ _BACKOFF_RESET_CYCLES: Final[int] = 100
 
 def default_bus_factory(bus: BusConfig) -> can.BusABC:
     """Open a bus with python-can from its layout entry."""
-    return can.Bus(**bus.bus_kwargs())
+    return can.Bus(**bus.bus_kwargs())  # type: ignore[arg-type]  # python-can checks them
 
 
 class BusState:

@@ -43,7 +43,13 @@ from hardware_bridge.bridge.outputs import (
     WrenchStampedData,
 )
 from hardware_bridge.bridge.send import ACK_LAG_FAULT, AckCheck, Sender
+from hardware_bridge.calibration.calfile import LoadCellCalibrationRecord
 from hardware_bridge.codec.frames import FrameCodec
+
+#: What `_receive` leaves for `_transmit`: now, faults, sensors valid, positions,
+#: velocities, the two wrenches, the cells and the total vertical force.
+_Pending = tuple[float, list[Fault], bool, tuple[float, ...], tuple[float, ...],
+                 WrenchStampedData, WrenchStampedData, Float64MultiArrayData, float]
 
 #: Re-exported: the thresholds callers (tests, tools) name through the core.
 __all__ = ['ACK_LAG_FAULT', 'SEND_FAILS_BEFORE_REOPEN', 'BridgeCore', 'BusFactory',
@@ -91,7 +97,7 @@ class BridgeCore:
 
         self._transmits = 0  # cycles whose transmit ran (a command's age counts from them)
         # receive's results awaiting transmit (None: no cycle half-way)
-        self._pending: tuple | None = None
+        self._pending: _Pending | None = None
         self._torque_enabled = False  # last cycle
         self._active_faults: tuple[Fault, ...] = ()
         self._fault_cycles: dict[str, int] = {}
@@ -258,6 +264,78 @@ class BridgeCore:
         """The current load-cell offsets, counts."""
         return self._cells.cal.offset_counts
 
+    @property
+    def newtons_per_count(self) -> tuple[float, ...]:
+        """The current load-cell gains, N/count."""
+        return self._cells.cal.newtons_per_count
+
+    # -- known-weight scale calibration ---------------------------------------------------
+
+    def start_scale_stance(self, mass_kg: float,
+                           cell_positions_in_base_m: Sequence[tuple[float, float]],
+                           cop_in_base_m: Sequence[float] | None = None,
+                           n_samples: int | None = None) -> None:
+        """Average the next `n_samples` samples of a still stance, then solve the gains.
+
+        The robot stands still on its cells with the torque off, `mass_kg` on them
+        (hardware_bridge.calibration.scale: what one stance identifies). When the samples
+        are in, the stance joins the ones kept and the gains are solved from all of them:
+        applied if identified (the stances are then cleared), else kept for the next
+        stance, the reason in `scale_status` and a `scale_calibration_failed` warning.
+        Refused, and aborted, as a tare is (torque on, a cell fault, a cell not sampled
+        yet) and while a tare runs or the measured load is far from `mass_kg`.
+
+        Args:
+            mass_kg: the total mass on the cells, kg.
+            cell_positions_in_base_m: (x, y) of each cell in base_footprint, m.
+            cop_in_base_m: the stance's known CoP (x, y) in base_footprint, m; None: unknown.
+            n_samples: samples to average (default `load_cells.tare_samples`).
+
+        Raises:
+            ValueError: a bad mass, CoP, positions or sample count.
+            RuntimeError: refused now (the reason is in the message).
+        """
+        self._cells.start_stance(mass_kg, cell_positions_in_base_m, cop_in_base_m, n_samples,
+                                 self._active_faults, self._torque_enabled)
+
+    def clear_stances(self) -> int:
+        """Forget the stances kept for the next solve; return how many there were."""
+        return self._cells.clear_stances()
+
+    @property
+    def scale_stance_active(self) -> bool:
+        """True while a stance is collecting samples."""
+        return self._cells.stance is not None
+
+    @property
+    def scale_stances(self) -> int:
+        """Stances kept for the next solve."""
+        return self._cells.stances_kept
+
+    @property
+    def scale_status(self) -> str:
+        """The last scale calibration's outcome ('' before any)."""
+        return self._cells.scale_status
+
+    @property
+    def calibration_record(self) -> LoadCellCalibrationRecord:
+        """The calibration in use (the configured one until a tare, a scale or a file)."""
+        return self._cells.calibration_record
+
+    @property
+    def calibration_revision(self) -> int:
+        """Incremented by every change of the calibration in use (tare, scale, set)."""
+        return self._cells.calibration_revision
+
+    def set_calibration(self, record: LoadCellCalibrationRecord) -> None:
+        """Use a stored calibration (a file's): its gains and offsets, from the next sample.
+
+        Raises:
+            ValueError: other cells than the bridge's.
+            RuntimeError: the torque is enabled, or a tare or a stance is running.
+        """
+        self._cells.set_calibration(record, self._torque_enabled)
+
     def begin_shutdown(self) -> None:
         """Send zero torque with outputs disabled for `shutdown_zero_cycles` more cycles."""
         self._sender.begin_shutdown()
@@ -344,6 +422,7 @@ class BridgeCore:
         """
         self._receive(now_s)
         p = self._pending
+        assert p is not None  # set by _receive
         faults = tuple(p[1])
         listing = self._latch.listing
         if listing is not None:
@@ -400,6 +479,7 @@ class BridgeCore:
         cells = self._cells
         cells.check(faults)  # dead, stuck, frozen cells
         cells.tare_step(faults, self._torque_enabled, decoder.ready, self._events)
+        cells.stance_step(faults, self._torque_enabled, decoder.ready, self._events)
         forces, (fz, mx, my), (rfz, rmx, rmy) = cells.wrenches()
         self._pending = (
             now_s, faults, not faults, tuple(self._encoders.pos), self._encoders.velocities(),
@@ -411,7 +491,9 @@ class BridgeCore:
 
     def _transmit(self) -> BridgeOutputs:
         """Stages 2-5 of the cycle `_receive` began: command, latch, D/A, send; bookkeeping."""
-        now_s, faults, sensors_valid, pos, vel_out, left, right, cells, total = self._pending
+        pending = self._pending
+        assert pending is not None  # set by _receive
+        now_s, faults, sensors_valid, pos, vel_out, left, right, cells, total = pending
         self._pending = None
         cyc = self._decoder.cycle
         events = self._events

@@ -10,7 +10,7 @@ per-message and per-board checks (`frame_silent`, `board_silent`, board status b
 
 from __future__ import annotations
 
-from typing import Final
+from typing import Final, cast
 
 from biped_common.faults import Fault, FaultKind
 from hardware_bridge.bridge.buses import TIME_EPS_S, Buses
@@ -144,9 +144,10 @@ class Decoder:
                         subjects=(b.config.name,)))
                     break
                 if frame is not None:
-                    rx = rx_map.get(frame[0].name)
-                    if rx is not None:
-                        take(rx, frame[1])
+                    target = rx_map.get(frame[0].name)
+                    if target is not None:
+                        # the bridge's received signals are raw integers (identity scaling)
+                        take(target, cast('tuple[int, ...]', frame[1]))
                     else:  # a frame on an id the bridge sends: another sender on the bus
                         name = frame[0].name
                         self.ignored[name] = self.ignored.get(name, 0) + 1
@@ -239,7 +240,7 @@ class Decoder:
                 'previous cycle)'
             )
 
-    def _take(self, rx: RxMessage, values: tuple[int | float, ...]) -> None:
+    def _take(self, rx: RxMessage, values: tuple[int, ...]) -> None:
         """Check one decoded frame (counter, plausibility) and apply all of it or none."""
         ci = rx.counter_i
         late_gap = rx.late_gap
@@ -253,20 +254,29 @@ class Decoder:
                         # jumps in a late cycle, wherever they fall in the backlog (a frame
                         # sent before the stall may come first, a stall may come twice),
                         # up to the missed periods in all: the frames the board sent while
-                        # the PC was late are lost, not a second sender's
-                        rx.late_gap = 0 if late_gap >= 255 else late_gap - step
+                        # the PC was late are lost, not a second sender's. A jump is seen
+                        # modulo 256, never more than the frames it stands for, so what is
+                        # left of the allowance still bounds the next jump; from 255 left
+                        # on, any jump is explained (the counter may have wrapped).
                         step = step or 256
+                        rx.late_gap = max(0, late_gap - step)
                         self.frames_lost[rx.name] += step - 1
                         self._events.append(
                             f'frames_lost: {rx.name} {step - 1} before counter {c} '
                             '(late cycle)')
+                        if late_gap >= 255:
+                            # the sequence (the encoders' reach, `_periods_since`) counts
+                            # the most frames the allowance holds that this jump, seen
+                            # modulo 256, can stand for: a late cycle's joints moved
+                            rx.seq += step + 256 * max(0, (late_gap - step) // 256)
+                            step = 0
                     elif step == 0 or step > self.config.max_counter_gap:
                         # A repeat or an older counter (step > 128: a stale, out-of-order
                         # frame) keeps the sequence, unless it happens 3 times in a row;
                         # a jump ahead resynchronises at once (the next frame must follow).
                         rx.rejects_in_row += 1
                         if (step != 0 and step <= 128) or rx.rejects_in_row >= RESYNC_REJECTS:
-                            rx.counter = c  # type: ignore[assignment]
+                            rx.counter = c
                             rx.rejects_in_row = 0
                         self.counter_rejects[rx.name] += 1
                         self._events.append(
@@ -279,7 +289,7 @@ class Decoder:
                         self._events.append(
                             f'frames_lost: {rx.name} {step - 1} before counter {c}')
                 rx.seq += step
-            rx.counter = c  # type: ignore[assignment]
+            rx.counter = c
             rx.rejects_in_row = 0
         else:
             rx.seq += 1
@@ -293,7 +303,7 @@ class Decoder:
         self.frames_received[rx.name] += 1
         self._board_heard[rx.board] = cyc
         if rx.status_i is not None:
-            rx.status = values[rx.status_i]  # type: ignore[assignment]
+            rx.status = values[rx.status_i]
         if rx.cells:
             self._cells.take(rx, values)
         if rx is self._ack_rx:

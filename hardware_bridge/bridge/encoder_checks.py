@@ -101,14 +101,14 @@ class EncoderStage:
         self._off_run = [0] * n
         self._any_off = False
 
-    def take(self, rx: RxMessage, values: tuple[int | float, ...]) -> bool:
+    def take(self, rx: RxMessage, values: tuple[int, ...]) -> bool:
         """Check a frame's encoder counts; apply them all, or none (False: frame dropped)."""
         last_raw = self.last_raw
         max_step = self._max_step
         any_off = self._any_off
         steps = []
         for j, s, mask, half in rx.encoders:
-            raw = values[s] & mask  # type: ignore[operator]
+            raw = values[s] & mask
             lr = last_raw[j]
             d = 0 if lr is None else ((raw - lr + half) & mask) - half
             ms = max_step[j]

@@ -193,27 +193,27 @@ class AckCheck:
         self.lag: int | None = None
         self.saturated = 0
 
-    def take(self, values: tuple[int | float, ...], status: int) -> None:
+    def take(self, values: tuple[int, ...], status: int) -> None:
         """An accepted acknowledgement frame: compare it (cheaply when it agrees)."""
         sender = self._sender
         li = self._last_i
         if li is not None and sender.tx:
             last = values[li]
             if sender.frames_sent:
-                lag = (sender.tx[0].counter - 1 - last) & 0xFF  # type: ignore[operator]
+                lag = (sender.tx[0].counter - 1 - last) & 0xFF
                 self.lag = lag
             else:
                 lag = 0
-            sent = sender.sent_enabled[last]  # type: ignore[index]
+            sent = sender.sent_enabled[last]
             if lag >= _ACK_LAG_WARN or sent is None or sent != bool(
                     status & ACK_OUTPUTS_ENABLED):
-                self._check_ack(last, status, lag)  # type: ignore[arg-type]
+                self._check_ack(last, status, lag)
         if self._sat_i is not None:
-            self.saturated = sat = values[self._sat_i]  # type: ignore[assignment]
+            self.saturated = sat = values[self._sat_i]
             if sat:
                 self._events.append(f'dac_saturated: channel mask 0x{sat:02X}')
                 if li is not None:
-                    self._check_saturation(values[li], sat)  # type: ignore[arg-type]
+                    self._check_saturation(values[li], sat)
 
     def _check_ack(self, last: int, status: int, lag: int) -> None:
         """Compare DAC_ACK (last applied counter, outputs-enabled bit) with what was sent.

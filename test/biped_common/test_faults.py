@@ -72,6 +72,13 @@ GOLDEN = [
     (K.COMMAND_STALE, 'set 6 cycles ago > timeout 5 cycles',
      'command_stale: set 6 cycles ago > timeout 5 cycles'),
     (K.COMMAND_INVALID, '5 names but 6 efforts', 'command_invalid: 5 names but 6 efforts'),
+    (K.SCALE_CALIBRATION_DONE, 'applied: gains from 1 stance(s), largest change 10.00%, '
+     'residual 0.5 N', 'scale_calibration_done: applied: gains from 1 stance(s), largest '
+     'change 10.00%, residual 0.5 N'),
+    (K.SCALE_CALIBRATION_FAILED, 'one stance without its CoP identifies only the total gain',
+     'scale_calibration_failed: one stance without its CoP identifies only the total gain'),
+    (K.SCALE_STANCE_ABORTED, 'the torque is enabled (disable the outputs first)',
+     'scale_stance_aborted: the torque is enabled (disable the outputs first)'),
     (K.COMMANDER_FAULT, '/balance reports FAULT (fall: CoP at the support polygon edge)',
      'commander_fault: /balance reports FAULT (fall: CoP at the support polygon edge)'),
     (K.UPSTREAM, 'board_silent: AD1 never heard in 6 cycles',

@@ -13,8 +13,12 @@ the services and /diagnostics, and talks to it through:
   stamp's age and its count of cycles as for any command), `hold_fault` (the guard's
   commander fault, '' releases it);
 - **requests** (answered: None = accepted, else the refusal's reason): `reset`
-  (`BridgeCore.reset_faults`), `tare` (`BridgeCore.start_tare`'s refusal), `snapshot`
-  (the core's diagnostics for /diagnostics and the bus watch, as 'snapshot' events);
+  (`BridgeCore.reset_faults`), `tare` (`BridgeCore.start_tare`'s refusal),
+  `calibrate_scale` ({mass_kg, cop_in_base_m, n_samples, sole_y_m}: one still stance of
+  the known-weight calibration, `BridgeCore.start_scale_stance`'s refusal),
+  `clear_stances` (the stances kept for the next solve forgotten), `snapshot` (the core's
+  diagnostics and its load-cell calibration for /diagnostics, the bus watch and the
+  calibration file, as 'snapshot' events);
 - **one record per period** (`bridge_fields`): the sample the face publishes as
   joint_states, the two wrenches and load_cells, the flags, the faults, the latched and
   held faults (hardware_bridge/state), the command's age at its D/A write.
@@ -47,6 +51,8 @@ from biped_balance.loop.ipc import Field, RecordLayout
 from biped_balance.loop.process_host import ProcessSpec
 from hardware_bridge.bridge import BridgeConfig, BridgeOutputs, load_bridge_config
 from hardware_bridge.bridge.shutdown import shutdown_cycles
+from hardware_bridge.calibration.calfile import LoadCellCalibrationRecord
+from hardware_bridge.calibration.scale import cell_positions_in_base_m
 from hardware_bridge.mock import load_mock_config
 from hardware_bridge.nodes.rig import Rig, with_bus_override
 
@@ -56,7 +62,7 @@ BRIDGE_FACTORY: Final = 'biped_balance.loop.bridge:BridgeCycle'
 BRIDGE_PACK: Final = 'biped_balance.loop.bridge:pack_record'
 #: Notifications (unanswered) and requests (answered) the bridge's cycle takes.
 BRIDGE_NOTIFICATIONS: Final = ('command', 'hold_fault')
-BRIDGE_REQUESTS: Final = ('reset', 'tare', 'snapshot')
+BRIDGE_REQUESTS: Final = ('reset', 'tare', 'calibrate_scale', 'clear_stances', 'snapshot')
 #: The sample's fields, as the balance cycle's record names them (`cycle_fields`).
 _SAMPLE_FIELDS: Final = ('sample_stamp_s', 'joint_position_rad', 'joint_velocity_radps',
                          'joint_effort_nm', 'left_force_n', 'left_torque_nm', 'right_force_n',
@@ -124,15 +130,27 @@ class BridgeCycle:
         mock_config_file: host the mock robot on a private virtual bus with this file
             ('' = no mock: real boards, or a mock in another process).
         open_virtual: with a mock, opens a virtual bus (channel, fd) (tests).
+        calibration: the load-cell calibration to use instead of the bridge file's gains
+            and offsets (the face's `calibration_file`, read there; None = the file's).
+
+    Raises:
+        ValueError: `calibration` is of other cells than the bridge's.
     """
 
     def __init__(self, config_file: str, interface: str = '', channel: str = '',
                  command_timeout_s: float = 0.0, mock_config_file: str = '',
-                 open_virtual: Callable[[str, bool], Any] | None = None) -> None:
+                 open_virtual: Callable[[str, bool], Any] | None = None,
+                 calibration: LoadCellCalibrationRecord | None = None) -> None:
         config = load_config(config_file, interface, channel, command_timeout_s)
         mock_config = load_mock_config(mock_config_file) if mock_config_file else None
         self.rig = Rig(config, mock_config, open_virtual=open_virtual)
         self.bridge = self.rig.bridge
+        if calibration is not None:
+            try:
+                self.bridge.set_calibration(calibration)  # (torque off: not refused)
+            except ValueError:
+                self.rig.close()
+                raise
         self.period_s = 1.0 / config.loop_rate_hz
         self.layout = RecordLayout(bridge_fields(len(self.bridge.joint_names),
                                                  len(self.rig.config.cell_names)))
@@ -218,9 +236,39 @@ class BridgeCycle:
             except (RuntimeError, ValueError) as exc:
                 return str(exc)
             return None
+        if name == 'calibrate_scale':
+            return self.calibrate_scale(args)
+        if name == 'clear_stances':
+            self.bridge.clear_stances()
+            return None
         if name == 'snapshot':
             return send_snapshot(self._emit, int(args or 0), self.snapshot())
         return f'unknown request {name!r}'
+
+    def calibrate_scale(self, args: object) -> str | None:
+        """Start a still stance of the known-weight calibration; None, or the refusal's reason.
+
+        The cells' positions in base_footprint are the bridge file's in their soles, the
+        soles at +/-`sole_y_m` (the node's `calibration.sole_y_m`). Refused by the core as a
+        tare is (torque on, a cell fault, a cell not sampled yet, a tare running).
+
+        Args:
+            args: {mass_kg, cop_in_base_m ((x, y) or None: unknown), n_samples, sole_y_m}.
+        """
+        if not isinstance(args, Mapping) or 'mass_kg' not in args:
+            return ('calibrate_scale: needs {mass_kg, cop_in_base_m, n_samples, sole_y_m}, '
+                    f'got {args!r}')
+        lc = self.bridge.config.load_cells
+        try:
+            sole_y_m = float(args.get('sole_y_m', 0.0))
+            positions = cell_positions_in_base_m(self.bridge.config.cell_names, lc.x_in_sole_m,
+                                                 lc.y_in_sole_m, (0.0, sole_y_m),
+                                                 (0.0, -sole_y_m))
+            self.bridge.start_scale_stance(float(args['mass_kg']), positions,
+                                           args.get('cop_in_base_m'), args.get('n_samples'))
+        except (RuntimeError, ValueError, TypeError) as exc:
+            return str(exc)
+        return None
 
     def shutdown(self) -> None:
         """The zero-torque shutdown cycles, the buses closed; said on stderr and as an event."""
@@ -252,14 +300,23 @@ class BridgeCycle:
             out[name] = value
 
     def snapshot(self) -> dict[str, Any]:
-        """The core's state, plain picklable data (/diagnostics and the bus watch)."""
+        """The core's state, plain picklable data (/diagnostics, the bus watch, the calibration)."""
+        b = self.bridge
         return {'pid': os.getpid(), 'cycles': self.cycles,
                 'rclpy_modules': sorted(m for m in sys.modules if m.split('.')[0] == 'rclpy'),
-                'bridge': self.bridge.diagnostics(), 'out': self.last,
-                'latched_fault': self.bridge.latched_fault,
-                'held_fault': self.bridge.held_fault,
+                'bridge': b.diagnostics(), 'out': self.last,
+                'latched_fault': b.latched_fault,
+                'held_fault': b.held_fault,
                 'release_cycles': self._release_cycles,
-                'bus_labels': self.rig.bus_labels()}
+                'bus_labels': self.rig.bus_labels(),
+                'calibration': {
+                    'cell_names': list(b.config.cell_names),
+                    'cell_offset_counts': list(b.offset_counts),
+                    'cell_newtons_per_count': list(b.newtons_per_count)},
+                'load_cells': {
+                    'record': b.calibration_record, 'revision': b.calibration_revision,
+                    'status': b.scale_status, 'stances': b.scale_stances,
+                    'stance_active': b.scale_stance_active}}
 
 
 def pack_record(record: BridgeCycle, out: np.ndarray) -> None:

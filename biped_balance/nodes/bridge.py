@@ -48,6 +48,13 @@ from hardware_bridge.nodes.bridge_node import (
     declare_bridge,
     stopped_line,
 )
+from hardware_bridge.nodes.calibration import (
+    CalibrationSaver,
+    calibration_values,
+    declare_calibration,
+    load_calibration,
+    stance_request,
+)
 from hardware_bridge.nodes.command_guard import CommandGuard, normalise_node_name
 
 
@@ -109,12 +116,20 @@ class HardwareBridgeNode(Node):
         self.config = load_config(self.config_file, self.interface, self.channel, timeout)
         if self.mock_enabled:
             load_mock_config(self.mock_config_file)
+        cal = declare_calibration(self)
+        self.calibration_file = cal['file']
+        self.calibration_save_file = cal['save_file'] or cal['file']
+        # (a missing or malformed file stops here, the reason naming it; nothing is written;
+        # the cycle process uses the record read here)
+        loaded = load_calibration(self.calibration_file, self.config.cell_names)
+        self.saver: CalibrationSaver | None = None  # at start: the cycle's revision
         self.period_s = 1.0 / self.config.loop_rate_hz
         self.joint_names = tuple(self.config.joint_names)
         self.process_spec = bridge_process_spec(
             {'config_file': self.config_file, 'interface': self.interface,
              'channel': self.channel, 'command_timeout_s': timeout,
-             'mock_config_file': self.mock_config_file if self.mock_enabled else ''},
+             'mock_config_file': self.mock_config_file if self.mock_enabled else '',
+             'calibration': loaded},
             n_joints=len(self.joint_names), n_cells=len(self.config.cell_names),
             period_s=self.period_s, realtime=self.realtime)
         self.publisher = BridgePublisher(self, self.joint_names, self.config.cell_names)
@@ -141,6 +156,8 @@ class HardwareBridgeNode(Node):
         self._state_sent: str | None = None
         self.create_service(Trigger, '~/tare', self._on_tare)
         self.create_service(Trigger, '~/reset', self._on_reset)
+        self.create_service(Trigger, '~/calibrate_scale', self._on_calibrate_scale)
+        self.create_service(Trigger, '~/clear_calibration_stances', self._on_clear_stances)
         self.create_timer(1.0, self._publish_diagnostics)
         self.bus_watch = BusWatch(self.get_logger(), {})  # labels: the cycle's (hello)
 
@@ -204,6 +221,8 @@ class HardwareBridgeNode(Node):
             raise RuntimeError(msg)
         self.bus_watch.labels = dict(snap['bus_labels'])
         self._watch_buses(snap)
+        self.saver = CalibrationSaver(self.calibration_save_file,
+                                      snap['load_cells']['revision'], self.get_logger())
         self._send_held()
         self.link.start_reader()
         self.get_logger().info(
@@ -361,6 +380,41 @@ class HardwareBridgeNode(Node):
             if latched else 'no latched fault')
         return response
 
+    def _on_calibrate_scale(self, _request: Any, response: Any) -> Any:
+        """~/calibrate_scale: a still stance of the known-weight calibration, or why not.
+
+        The mass and the stance's CoP are the node's `calibration.*` parameters; the cells'
+        positions in base_footprint are the bridge file's in their soles, the soles at
+        +/-`calibration.sole_y_m` (computed in the cycle, which refuses with the torque on).
+        """
+        args, reason = stance_request(self)
+        if args is not None:
+            args['sole_y_m'] = float(self.get_parameter('calibration.sole_y_m').value)
+            reason = self.ask('calibrate_scale', args)
+        response.success = reason is None
+        response.message = reason if reason is not None else (
+            'stance started: keep the robot still; the outcome is on /diagnostics '
+            '(calibration_status) and in the log')
+        return response
+
+    def _on_clear_stances(self, _request: Any, response: Any) -> Any:
+        """~/clear_calibration_stances: forget the stances kept for the next solve."""
+        reason = self.ask('clear_stances')
+        response.success = reason is None
+        response.message = 'stances cleared' if reason is None else reason
+        return response
+
+    def _calibration_values(self, snap: dict[str, Any]) -> tuple[tuple[str, Any], ...]:
+        """The calibration in use (the snapshot's); a new revision is written to its file."""
+        lc = snap['load_cells']
+        saver = self.saver
+        if saver is not None and lc['revision'] != saver.revision:
+            self.get_logger().info(
+                f"load-cell calibration: {lc['status'] or lc['record'].method}")
+            saver.update(lc['revision'], lc['record'])
+        return calibration_values(lc['record'], lc['revision'], lc['status'], lc['stances'],
+                                  saver)
+
     def _watch_buses(self, snap: dict[str, Any]) -> None:
         d = snap['bridge']
         self.bus_watch.update(d.buses_up, d.last_error)
@@ -395,6 +449,7 @@ class HardwareBridgeNode(Node):
                                     values=tuple(extra))
         else:
             self._watch_buses(snap)
+            extra = (*self._calibration_values(snap), *extra)
             status = bridge_status(name, SimpleNamespace(diagnostics=lambda: snap['bridge'],
                                                          config=self.config),
                                    snap['out'], extra)

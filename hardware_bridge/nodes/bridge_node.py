@@ -63,13 +63,14 @@ class BridgePublisher(CycleEncoders):
     def messages(self, rec: np.ndarray) -> tuple[bytes, bytes, bytes, bytes]:
         """The CDR bytes of one record's topics, in `BRIDGE_TOPICS` order."""
         ns = stamp_ns_of(float(rec['sample_stamp_s']))
-        return (self._js.encode(ns, rec['joint_position_rad'].tolist(),
-                                rec['joint_velocity_radps'].tolist(),
-                                rec['joint_effort_nm'].tolist()),
-                self._lw.encode(ns, rec['left_force_n'].tolist(), rec['left_torque_nm'].tolist()),
-                self._rw.encode(ns, rec['right_force_n'].tolist(),
-                                rec['right_torque_nm'].tolist()),
-                self._cells.encode(rec['load_cells_n'].tolist()))
+        return (self.joint_states.encode(ns, rec['joint_position_rad'].tolist(),
+                                         rec['joint_velocity_radps'].tolist(),
+                                         rec['joint_effort_nm'].tolist()),
+                self.left_wrench.encode(ns, rec['left_force_n'].tolist(),
+                                        rec['left_torque_nm'].tolist()),
+                self.right_wrench.encode(ns, rec['right_force_n'].tolist(),
+                                         rec['right_torque_nm'].tolist()),
+                self.load_cells.encode(rec['load_cells_n'].tolist()))
 
     def publish(self, rec: np.ndarray) -> None:
         """Publish one record's sample (every message encoded before the first is sent)."""

@@ -63,7 +63,12 @@ def test_commands_torque_the_held_fault_and_its_release_shutdown(cycle):
     reason = c.request('tare', None)
     assert isinstance(reason, str) and reason
     assert c.request('warp', None) == "unknown request 'warp'"
-    assert set(BRIDGE_REQUESTS) == {'reset', 'tare', 'snapshot'}
+    assert set(BRIDGE_REQUESTS) == {'reset', 'tare', 'calibrate_scale', 'clear_stances',
+                                    'snapshot'}
+    # a scale stance is refused too, with the core's reason (torque on)
+    reason = c.request('calibrate_scale', {'mass_kg': 4.0, 'cop_in_base_m': (0.0, 0.0),
+                                           'n_samples': 10, 'sole_y_m': 0.075})
+    assert isinstance(reason, str) and 'torque' in reason, reason
     # the commanding node's FAULT: held, zero torque, latched, although commands go on
     fault = 'commander_fault: /balance reports FAULT (fall: test)'
     assert c.request('hold_fault', fault) is None
@@ -91,3 +96,30 @@ def test_a_snapshot_without_an_event_pipe_is_refused(cycle):
     assert sent[0][0] == 'hello' and '"rclpy_imported"' in sent[0][1]
     assert cycle.request('snapshot', 2) is None
     assert [k for k, _ in sent[1:]] and all(k == 'snapshot' for k, _ in sent[1:])
+
+
+def test_a_stored_calibration_is_used_and_the_stance_requests_are_checked(tolerant_bridge):
+    """The face's calibration_file record is the cycle's from the start; bad stances refused."""
+    from hardware_bridge.calibration.calfile import LoadCellCalibrationRecord
+
+    plain = BridgeCycle(str(tolerant_bridge), mock_config_file='mock_hardware.yaml')
+    b = plain.bridge
+    stored = LoadCellCalibrationRecord(tuple(b.config.cell_names),
+                                       tuple(g * 1.1 for g in b.newtons_per_count),
+                                       b.offset_counts, '2026-01-01T00:00:00Z', 'scale')
+    plain.rig.close()
+    c = BridgeCycle(str(tolerant_bridge), mock_config_file='mock_hardware.yaml',
+                    calibration=stored)
+    c.open(time.monotonic())
+    try:
+        lc = c.snapshot()['load_cells']
+        assert lc['record'].newtons_per_count == pytest.approx(stored.newtons_per_count)
+        assert c.snapshot()['calibration']['cell_newtons_per_count'] == pytest.approx(
+            list(stored.newtons_per_count))
+        assert 'needs {mass_kg' in c.request('calibrate_scale', None)
+        assert 'mass on the cells > 0' in c.request('calibrate_scale', {
+            'mass_kg': -1.0, 'cop_in_base_m': None, 'n_samples': 10, 'sole_y_m': 0.075})
+        assert c.request('clear_stances', None) is None
+        assert not c.snapshot()['load_cells']['stance_active']
+    finally:
+        c.shutdown()

@@ -319,12 +319,13 @@ def test_a_bad_sample_publishes_none_of_its_topics(ros_context):
             def encode(self, *_args):
                 raise ValueError('cannot encode')
 
-        publisher._cells = Broken()  # the last topic's encoder
+        cells = publisher.load_cells
+        publisher.load_cells = Broken()  # the last topic's encoder
         with pytest.raises(ValueError, match='cannot encode'):
             publisher.publish(rec)
         assert len(sent) == 4
         rec['sample_stamp_s'] = float('nan')  # a stamp no message can carry
-        del publisher._cells
+        publisher.load_cells = cells
         with pytest.raises(ValueError, match='finite'):
             publisher.publish(rec)
         assert len(sent) == 4

@@ -41,15 +41,20 @@ import os
 import sys
 import time
 from collections.abc import Callable, Mapping
-from typing import Any, Final
+from typing import Final, TypedDict
 
-import numpy as np
+import can
 
-from biped_balance.loop.cycle_link import send_snapshot
+from biped_balance.loop.cycle_link import Records, send_snapshot
 from biped_balance.loop.cycle_record import cycle_fields
 from biped_balance.loop.ipc import Field, RecordLayout
 from biped_balance.loop.process_host import ProcessSpec
-from hardware_bridge.bridge import BridgeConfig, BridgeOutputs, load_bridge_config
+from hardware_bridge.bridge import (
+    BridgeConfig,
+    BridgeDiagnostics,
+    BridgeOutputs,
+    load_bridge_config,
+)
 from hardware_bridge.bridge.shutdown import shutdown_cycles
 from hardware_bridge.calibration.calfile import LoadCellCalibrationRecord
 from hardware_bridge.calibration.scale import cell_positions_in_base_m
@@ -72,6 +77,40 @@ _SAMPLE_FIELDS: Final = ('sample_stamp_s', 'joint_position_rad', 'joint_velocity
 FAULT_TEXT_BYTES: Final = 256
 #: Cycles the release of a commander fault keeps asking to reset its latch (1 s at 1 kHz).
 RELEASE_S: Final = 1.0
+
+
+class LoadCellsState(TypedDict):
+    """The load-cell calibration in use (a snapshot's `load_cells`)."""
+
+    record: LoadCellCalibrationRecord
+    revision: int  # counts each new calibration (a tare, a scale solve, a file's)
+    status: str  # the last scale calibration's outcome ('' before any)
+    stances: int  # stances kept for the next solve
+    stance_active: bool  # a stance is collecting samples
+
+
+class CellCalibration(TypedDict):
+    """The cells' gains and offsets in use, per cell (a snapshot's `calibration`)."""
+
+    cell_names: list[str]
+    cell_offset_counts: list[float]
+    cell_newtons_per_count: list[float]
+
+
+class BridgeSnapshot(TypedDict):
+    """`BridgeCycle.snapshot`: the core's state, plain picklable data."""
+
+    pid: int
+    cycles: int
+    rclpy_modules: list[str]  # rclpy modules imported in the cycle process (none)
+    bridge: BridgeDiagnostics
+    out: BridgeOutputs | None  # the last cycle's (None before the first)
+    latched_fault: str
+    held_fault: str
+    release_cycles: int  # cycles left asking to reset a released commander fault
+    bus_labels: dict[str, str]
+    calibration: CellCalibration
+    load_cells: LoadCellsState
 
 
 def bridge_fields(n_joints: int, n_cells: int) -> tuple[Field, ...]:
@@ -139,7 +178,7 @@ class BridgeCycle:
 
     def __init__(self, config_file: str, interface: str = '', channel: str = '',
                  command_timeout_s: float = 0.0, mock_config_file: str = '',
-                 open_virtual: Callable[[str, bool], Any] | None = None,
+                 open_virtual: Callable[[str, bool], can.BusABC] | None = None,
                  calibration: LoadCellCalibrationRecord | None = None) -> None:
         config = load_config(config_file, interface, channel, command_timeout_s)
         mock_config = load_mock_config(mock_config_file) if mock_config_file else None
@@ -218,11 +257,13 @@ class BridgeCycle:
         self._values = self.record_values(out)
         return self
 
-    def request(self, name: str, args: Any) -> str | None:
+    def request(self, name: str, args: object) -> str | None:
         """A notification or request of the face; None = accepted, else why not."""
         if name == 'command':
+            if not (isinstance(args, (tuple, list)) and len(args) == 3):
+                return f'command: needs (stamp_s, names, efforts_nm), got {args!r}'
             stamp_s, names, efforts = args
-            self._pending = (stamp_s, tuple(names), tuple(efforts))
+            self._pending = (float(stamp_s), tuple(names), tuple(efforts))
             return None
         if name == 'hold_fault':
             self._held = str(args or '')
@@ -242,7 +283,8 @@ class BridgeCycle:
             self.bridge.clear_stances()
             return None
         if name == 'snapshot':
-            return send_snapshot(self._emit, int(args or 0), self.snapshot())
+            return send_snapshot(self._emit, args if isinstance(args, int) else 0,
+                                 self.snapshot())
         return f'unknown request {name!r}'
 
     def calibrate_scale(self, args: object) -> str | None:
@@ -294,12 +336,12 @@ class BridgeCycle:
         return record_values(out, self.bridge.latched_fault, self.bridge.held_fault,
                              self.commands_applied, self._command_stamp_s, self._s2c_ns)
 
-    def pack_into(self, out: np.ndarray) -> None:
+    def pack_into(self, out: Records) -> None:
         """Write this period's record into the slot (after the host's fields)."""
         for name, value in zip(self.layout.by_name, self._values, strict=True):
             out[name] = value
 
-    def snapshot(self) -> dict[str, Any]:
+    def snapshot(self) -> BridgeSnapshot:
         """The core's state, plain picklable data (/diagnostics, the bus watch, the calibration)."""
         b = self.bridge
         return {'pid': os.getpid(), 'cycles': self.cycles,
@@ -319,19 +361,19 @@ class BridgeCycle:
                     'stance_active': b.scale_stance_active}}
 
 
-def pack_record(record: BridgeCycle, out: np.ndarray) -> None:
+def pack_record(record: BridgeCycle, out: Records) -> None:
     """The host's pack hook: the cycle's record of this period into the slot."""
     record.pack_into(out)
 
 
-def bridge_process_spec(params: Mapping[str, Any], *, n_joints: int, n_cells: int,
-                        period_s: float, realtime: Mapping[str, Any] | None = None,
+def bridge_process_spec(params: Mapping[str, object], *, n_joints: int, n_cells: int,
+                        period_s: float, realtime: Mapping[str, float] | None = None,
                         slots: int = 4096) -> ProcessSpec:
     """The ProcessSpec of the standalone bridge's cycle.
 
     Args:
         params: `BridgeCycle`'s keyword arguments (config_file, interface, channel,
-            command_timeout_s, mock_config_file).
+            command_timeout_s, mock_config_file, calibration).
         n_joints: the bridge's joints.
         n_cells: the bridge's load cells.
         period_s: the layout's period, s.

@@ -1,7 +1,7 @@
 """The face's side of a cycle process, without ROS: its handle, snapshots, timing window.
 
 Shared by the ROS faces of the composed suite (`biped_balance.nodes.suite`) and of the
-standalone bridge (`hardware_bridge.nodes.bridge_node`), whose cycles run in a process of
+standalone bridge (`biped_balance.nodes.bridge`), whose cycles run in a process of
 their own (`biped_balance.loop.process_host`, docs/processes.md):
 
 - `CycleLink`: the child's handle shared by the face's threads (a reader thread takes the
@@ -22,19 +22,27 @@ import math
 import pickle
 import threading
 import time
-from collections.abc import Callable
-from typing import Any, Final
+from collections.abc import Callable, Mapping
+from typing import Final
 
 import numpy as np
+import numpy.typing as npt
 
 from biped_balance.loop.process_host import CycleProcess
+
+#: Records of the shared ring (one numpy structured row per period, `RecordLayout`).
+Records = npt.NDArray[np.void]
+#: The timing columns of a window (ns).
+Columns = npt.NDArray[np.int64]
+#: A snapshot as the face gets it back (the cycle's plain data; the face knows its keys).
+Snapshot = Mapping[str, object]
 
 #: Characters of base64 per snapshot event (an event is one pipe frame).
 SNAPSHOT_CHUNK: Final = 2400
 
 
 def send_snapshot(emit: Callable[[str, str], bool] | None, seq: int,
-                  data: dict[str, Any]) -> str | None:
+                  data: Snapshot) -> str | None:
     """Send `data` (picklable) as 'snapshot' events of request `seq`; None, or why not.
 
     Called in the child, by a cycle's 'snapshot' request; the face's `CycleLink.snapshot`
@@ -55,7 +63,7 @@ class SnapshotAssembler:
 
     def __init__(self) -> None:
         self._parts: dict[int, dict[int, str]] = {}
-        self.done: dict[int, dict[str, Any]] = {}
+        self.done: dict[int, Snapshot] = {}
 
     def add(self, text: str) -> None:
         """One event's text: 'seq index count chunk'."""
@@ -65,7 +73,7 @@ class SnapshotAssembler:
         if len(parts) == int(count):
             del self._parts[int(seq)]
             data = ''.join(parts[i] for i in range(int(count)))
-            self.done[int(seq)] = pickle.loads(base64.b64decode(data))
+            self.done[int(seq)] = pickle.loads(base64.b64decode(data))  # (the child's dict)
             while len(self.done) > 8:
                 self.done.pop(next(iter(self.done)))
 
@@ -91,7 +99,7 @@ class CycleLink:
     """
 
     def __init__(self, process: CycleProcess,
-                 on_records: Callable[[np.ndarray], object],
+                 on_records: Callable[[Records], object],
                  on_event: Callable[[str, str, float], object],
                  on_end: Callable[[int | None], object] | None = None) -> None:
         self.process = process
@@ -155,7 +163,7 @@ class CycleLink:
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(5.0)
 
-    def notify(self, name: str, args: Any = None) -> bool:
+    def notify(self, name: str, args: object = None) -> bool:
         """Send a request without an answer (never blocks); False: not sent.
 
         Not sent: the request pipe is full (the child is not reading) or the child is gone.
@@ -166,7 +174,7 @@ class CycleLink:
         with self._lock:
             return p.notify(name, args)
 
-    def request(self, name: str, args: Any = None, timeout_s: float = 2.0) -> str | None:
+    def request(self, name: str, args: object = None, timeout_s: float = 2.0) -> str | None:
         """Send a request, wait for its answer: None = accepted, else the refusal's reason."""
         p = self.process
         if not p.alive:
@@ -197,8 +205,8 @@ class CycleLink:
                 self.error = RuntimeError(text)
             self.on_event(kind, text, t_s)
 
-    def snapshot(self, timeout_s: float = 2.0) -> dict[str, Any] | str:
-        """The cores' state (`SuiteCycle.snapshot`), or the reason there is none."""
+    def snapshot(self, timeout_s: float = 2.0) -> Snapshot | str:
+        """The cores' state (`SuiteCycle.snapshot`, `BridgeCycle.snapshot`), or why none."""
         with self._lock:
             self._seq += 1
             seq = self._seq
@@ -220,12 +228,12 @@ class RecordWindow:
 
     def __init__(self, size: int = 8192) -> None:
         self.size = size
-        self._cols: collections.deque[np.ndarray] = collections.deque()
+        self._cols: collections.deque[Columns] = collections.deque()
         self._n = 0
-        self.last: np.ndarray | None = None
+        self.last: Records | None = None
         self._lock = threading.Lock()
 
-    def add(self, records: np.ndarray) -> None:
+    def add(self, records: Records) -> None:
         """A batch of records (reader thread)."""
         cols = np.stack([records['period_ns'], records['t_start_ns'] - records['deadline_ns'],
                          records['step_ns'], records['sample_to_command_ns']], axis=1)
@@ -236,7 +244,7 @@ class RecordWindow:
                 self._n -= len(self._cols.popleft())
             self.last = records[-1].copy()
 
-    def take(self) -> np.ndarray:
+    def take(self) -> Columns:
         """The window's columns (period, error, busy, s2c in ns) since the last take."""
         with self._lock:
             cols = list(self._cols)
@@ -244,11 +252,11 @@ class RecordWindow:
             self._n = 0
         return np.concatenate(cols) if cols else np.zeros((0, 4), dtype=np.int64)
 
-    def values(self, scheduling: str, lost: int) -> tuple[tuple[str, Any], ...]:
+    def values(self, scheduling: str, lost: int) -> tuple[tuple[str, object], ...]:
         """The /diagnostics key-values of the window (µs), then takes a new one."""
         cols = self.take()
 
-        def stats(col: np.ndarray) -> tuple[float, float, float]:
+        def stats(col: Columns) -> tuple[float, float, float]:
             if not col.size:
                 return math.nan, math.nan, math.nan
             v = col.astype(np.float64) * 1e-3

@@ -13,8 +13,12 @@ the services and /diagnostics, and talks to it through:
   stamp's age and its count of cycles as for any command), `hold_fault` (the guard's
   commander fault, '' releases it);
 - **requests** (answered: None = accepted, else the refusal's reason): `reset`
-  (`BridgeCore.reset_faults`), `tare` (`BridgeCore.start_tare`'s refusal), `snapshot`
-  (the core's diagnostics for /diagnostics and the bus watch, as 'snapshot' events);
+  (`BridgeCore.reset_faults`), `tare` (`BridgeCore.start_tare`'s refusal),
+  `calibrate_scale` ({mass_kg, cop_in_base_m, n_samples, sole_y_m}: one still stance of
+  the known-weight calibration, `BridgeCore.start_scale_stance`'s refusal),
+  `clear_stances` (the stances kept for the next solve forgotten), `snapshot` (the core's
+  diagnostics and its load-cell calibration for /diagnostics, the bus watch and the
+  calibration file, as 'snapshot' events);
 - **one record per period** (`bridge_fields`): the sample the face publishes as
   joint_states, the two wrenches and load_cells, the flags, the faults, the latched and
   held faults (hardware_bridge/state), the command's age at its D/A write.
@@ -37,17 +41,24 @@ import os
 import sys
 import time
 from collections.abc import Callable, Mapping
-from typing import Any, Final
+from typing import Final, TypedDict
 
-import numpy as np
+import can
 
-from biped_balance.loop.cycle_link import send_snapshot
+from biped_balance.loop.cycle_link import Records, send_snapshot
 from biped_balance.loop.cycle_record import cycle_fields
 from biped_balance.loop.ipc import Field, RecordLayout
 from biped_balance.loop.process_host import ProcessSpec
 from biped_common.faults import Fault, FaultKind
-from hardware_bridge.bridge import BridgeConfig, BridgeOutputs, load_bridge_config
+from hardware_bridge.bridge import (
+    BridgeConfig,
+    BridgeDiagnostics,
+    BridgeOutputs,
+    load_bridge_config,
+)
 from hardware_bridge.bridge.shutdown import shutdown_cycles
+from hardware_bridge.calibration.calfile import LoadCellCalibrationRecord
+from hardware_bridge.calibration.scale import cell_positions_in_base_m
 from hardware_bridge.mock import load_mock_config
 from hardware_bridge.nodes.rig import Rig, with_bus_override
 
@@ -57,7 +68,7 @@ BRIDGE_FACTORY: Final = 'biped_balance.loop.bridge:BridgeCycle'
 BRIDGE_PACK: Final = 'biped_balance.loop.bridge:pack_record'
 #: Notifications (unanswered) and requests (answered) the bridge's cycle takes.
 BRIDGE_NOTIFICATIONS: Final = ('command', 'hold_fault')
-BRIDGE_REQUESTS: Final = ('reset', 'tare', 'snapshot')
+BRIDGE_REQUESTS: Final = ('reset', 'tare', 'calibrate_scale', 'clear_stances', 'snapshot')
 #: The sample's fields, as the balance cycle's record names them (`cycle_fields`).
 _SAMPLE_FIELDS: Final = ('sample_stamp_s', 'joint_position_rad', 'joint_velocity_radps',
                          'joint_effort_nm', 'left_force_n', 'left_torque_nm', 'right_force_n',
@@ -67,6 +78,40 @@ _SAMPLE_FIELDS: Final = ('sample_stamp_s', 'joint_position_rad', 'joint_velocity
 FAULT_TEXT_BYTES: Final = 256
 #: Cycles the release of a commander fault keeps asking to reset its latch (1 s at 1 kHz).
 RELEASE_S: Final = 1.0
+
+
+class LoadCellsState(TypedDict):
+    """The load-cell calibration in use (a snapshot's `load_cells`)."""
+
+    record: LoadCellCalibrationRecord
+    revision: int  # counts each new calibration (a tare, a scale solve, a file's)
+    status: str  # the last scale calibration's outcome ('' before any)
+    stances: int  # stances kept for the next solve
+    stance_active: bool  # a stance is collecting samples
+
+
+class CellCalibration(TypedDict):
+    """The cells' gains and offsets in use, per cell (a snapshot's `calibration`)."""
+
+    cell_names: list[str]
+    cell_offset_counts: list[float]
+    cell_newtons_per_count: list[float]
+
+
+class BridgeSnapshot(TypedDict):
+    """`BridgeCycle.snapshot`: the core's state, plain picklable data."""
+
+    pid: int
+    cycles: int
+    rclpy_modules: list[str]  # rclpy modules imported in the cycle process (none)
+    bridge: BridgeDiagnostics
+    out: BridgeOutputs | None  # the last cycle's (None before the first)
+    latched_fault: str
+    held_fault: str
+    release_cycles: int  # cycles left asking to reset a released commander fault
+    bus_labels: dict[str, str]
+    calibration: CellCalibration
+    load_cells: LoadCellsState
 
 
 def bridge_fields(n_joints: int, n_cells: int) -> tuple[Field, ...]:
@@ -125,15 +170,27 @@ class BridgeCycle:
         mock_config_file: host the mock robot on a private virtual bus with this file
             ('' = no mock: real boards, or a mock in another process).
         open_virtual: with a mock, opens a virtual bus (channel, fd) (tests).
+        calibration: the load-cell calibration to use instead of the bridge file's gains
+            and offsets (the face's `calibration_file`, read there; None = the file's).
+
+    Raises:
+        ValueError: `calibration` is of other cells than the bridge's.
     """
 
     def __init__(self, config_file: str, interface: str = '', channel: str = '',
                  command_timeout_s: float = 0.0, mock_config_file: str = '',
-                 open_virtual: Callable[[str, bool], Any] | None = None) -> None:
+                 open_virtual: Callable[[str, bool], can.BusABC] | None = None,
+                 calibration: LoadCellCalibrationRecord | None = None) -> None:
         config = load_config(config_file, interface, channel, command_timeout_s)
         mock_config = load_mock_config(mock_config_file) if mock_config_file else None
         self.rig = Rig(config, mock_config, open_virtual=open_virtual)
         self.bridge = self.rig.bridge
+        if calibration is not None:
+            try:
+                self.bridge.set_calibration(calibration)  # (torque off: not refused)
+            except ValueError:
+                self.rig.close()
+                raise
         self.period_s = 1.0 / config.loop_rate_hz
         self.layout = RecordLayout(bridge_fields(len(self.bridge.joint_names),
                                                  len(self.rig.config.cell_names)))
@@ -202,11 +259,13 @@ class BridgeCycle:
         self._values = self.record_values(out)
         return self
 
-    def request(self, name: str, args: Any) -> str | None:
+    def request(self, name: str, args: object) -> str | None:
         """A notification or request of the face; None = accepted, else why not."""
         if name == 'command':
+            if not (isinstance(args, (tuple, list)) and len(args) == 3):
+                return f'command: needs (stamp_s, names, efforts_nm), got {args!r}'
             stamp_s, names, efforts = args
-            self._pending = (stamp_s, tuple(names), tuple(efforts))
+            self._pending = (float(stamp_s), tuple(names), tuple(efforts))
             return None
         if name == 'hold_fault':
             self._held = str(args or '')
@@ -220,9 +279,40 @@ class BridgeCycle:
             except (RuntimeError, ValueError) as exc:
                 return str(exc)
             return None
+        if name == 'calibrate_scale':
+            return self.calibrate_scale(args)
+        if name == 'clear_stances':
+            self.bridge.clear_stances()
+            return None
         if name == 'snapshot':
-            return send_snapshot(self._emit, int(args or 0), self.snapshot())
+            return send_snapshot(self._emit, args if isinstance(args, int) else 0,
+                                 self.snapshot())
         return f'unknown request {name!r}'
+
+    def calibrate_scale(self, args: object) -> str | None:
+        """Start a still stance of the known-weight calibration; None, or the refusal's reason.
+
+        The cells' positions in base_footprint are the bridge file's in their soles, the
+        soles at +/-`sole_y_m` (the node's `calibration.sole_y_m`). Refused by the core as a
+        tare is (torque on, a cell fault, a cell not sampled yet, a tare running).
+
+        Args:
+            args: {mass_kg, cop_in_base_m ((x, y) or None: unknown), n_samples, sole_y_m}.
+        """
+        if not isinstance(args, Mapping) or 'mass_kg' not in args:
+            return ('calibrate_scale: needs {mass_kg, cop_in_base_m, n_samples, sole_y_m}, '
+                    f'got {args!r}')
+        lc = self.bridge.config.load_cells
+        try:
+            sole_y_m = float(args.get('sole_y_m', 0.0))
+            positions = cell_positions_in_base_m(self.bridge.config.cell_names, lc.x_in_sole_m,
+                                                 lc.y_in_sole_m, (0.0, sole_y_m),
+                                                 (0.0, -sole_y_m))
+            self.bridge.start_scale_stance(float(args['mass_kg']), positions,
+                                           args.get('cop_in_base_m'), args.get('n_samples'))
+        except (RuntimeError, ValueError, TypeError) as exc:
+            return str(exc)
+        return None
 
     def shutdown(self) -> None:
         """The zero-torque shutdown cycles, the buses closed; said on stderr and as an event."""
@@ -248,35 +338,44 @@ class BridgeCycle:
         return record_values(out, self.bridge.latched_fault, self.bridge.held_fault,
                              self.commands_applied, self._command_stamp_s, self._s2c_ns)
 
-    def pack_into(self, out: np.ndarray) -> None:
+    def pack_into(self, out: Records) -> None:
         """Write this period's record into the slot (after the host's fields)."""
         for name, value in zip(self.layout.by_name, self._values, strict=True):
             out[name] = value
 
-    def snapshot(self) -> dict[str, Any]:
-        """The core's state, plain picklable data (/diagnostics and the bus watch)."""
+    def snapshot(self) -> BridgeSnapshot:
+        """The core's state, plain picklable data (/diagnostics, the bus watch, the calibration)."""
+        b = self.bridge
         return {'pid': os.getpid(), 'cycles': self.cycles,
                 'rclpy_modules': sorted(m for m in sys.modules if m.split('.')[0] == 'rclpy'),
-                'bridge': self.bridge.diagnostics(), 'out': self.last,
-                'latched_fault': self.bridge.latched_fault,
-                'held_fault': self.bridge.held_fault,
+                'bridge': b.diagnostics(), 'out': self.last,
+                'latched_fault': b.latched_fault,
+                'held_fault': b.held_fault,
                 'release_cycles': self._release_cycles,
-                'bus_labels': self.rig.bus_labels()}
+                'bus_labels': self.rig.bus_labels(),
+                'calibration': {
+                    'cell_names': list(b.config.cell_names),
+                    'cell_offset_counts': list(b.offset_counts),
+                    'cell_newtons_per_count': list(b.newtons_per_count)},
+                'load_cells': {
+                    'record': b.calibration_record, 'revision': b.calibration_revision,
+                    'status': b.scale_status, 'stances': b.scale_stances,
+                    'stance_active': b.scale_stance_active}}
 
 
-def pack_record(record: BridgeCycle, out: np.ndarray) -> None:
+def pack_record(record: BridgeCycle, out: Records) -> None:
     """The host's pack hook: the cycle's record of this period into the slot."""
     record.pack_into(out)
 
 
-def bridge_process_spec(params: Mapping[str, Any], *, n_joints: int, n_cells: int,
-                        period_s: float, realtime: Mapping[str, Any] | None = None,
+def bridge_process_spec(params: Mapping[str, object], *, n_joints: int, n_cells: int,
+                        period_s: float, realtime: Mapping[str, float] | None = None,
                         slots: int = 4096) -> ProcessSpec:
     """The ProcessSpec of the standalone bridge's cycle.
 
     Args:
         params: `BridgeCycle`'s keyword arguments (config_file, interface, channel,
-            command_timeout_s, mock_config_file).
+            command_timeout_s, mock_config_file, calibration).
         n_joints: the bridge's joints.
         n_cells: the bridge's load cells.
         period_s: the layout's period, s.

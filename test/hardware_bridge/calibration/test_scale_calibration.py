@@ -237,3 +237,31 @@ def test_a_stance_without_its_cop_is_kept_and_the_reason_given() -> None:
         assert bad is not None and 'not the weight of 40 kg' in bad
     finally:
         cycle.close()
+
+
+def test_the_scale_warnings_are_fault_values_of_their_kinds() -> None:
+    """A stance kept unsolved, then one solved, then one aborted: each warning's kind."""
+    from biped_common.faults import Fault, FaultKind
+
+    cycle, rig = miscalibrated_cycle(dict.fromkeys(CELL_NAMES, 1.0))
+    found: list[str] = []
+    cycle.open(0.0)
+    try:
+        for k in range(1500):
+            if k == 100:  # no CoP: kept, not identified
+                assert cycle.calibrate_scale(4.12, None, 200) is None
+            if k == 500:  # with its CoP: solved from both stances
+                assert cycle.calibrate_scale(4.12, (0.0, 0.0), 200) is None
+            if k == 900:
+                assert cycle.calibrate_scale(4.12, (0.0, 0.0), 400) is None
+            if k == 1000:  # the robot is lifted off its cells: the stance stops
+                rig.mock.adc.gains_counts_per_n = (0.0,) * len(CELL_NAMES)
+            found.extend(w for w in cycle.step(k * 0.001).out.warnings
+                         if w.startswith('scale_'))
+    finally:
+        cycle.close()
+    kinds = [w.kind for w in found if isinstance(w, Fault)]
+    assert len(kinds) == len(found), found
+    assert kinds[:2] == [FaultKind.SCALE_CALIBRATION_FAILED, FaultKind.SCALE_CALIBRATION_DONE]
+    assert kinds[2:] == [FaultKind.SCALE_STANCE_ABORTED], found
+    assert 'not the weight of 4.12 kg' in found[2].detail

@@ -15,8 +15,6 @@ torque. See docs/processes.md.
 from __future__ import annotations
 
 import json
-import os
-import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -33,6 +31,7 @@ from biped_balance.loop.bridge import bridge_process_spec, load_config
 from biped_balance.loop.cycle_link import CycleLink, RecordWindow
 from biped_balance.loop.ipc import RecordLayout
 from biped_balance.loop.process_host import CycleProcess
+from biped_balance.nodes.face import CycleFace
 from biped_common.messages import DiagnosticData, read_joint_state
 from biped_common.nodes.dds import CONTROL_QOS, LATCHED_QOS, log_dds_environment, state_qos
 from biped_common.nodes.handoff import RateGate
@@ -64,7 +63,7 @@ class _NotStarted:
     error = None
 
 
-class HardwareBridgeNode(Node):
+class HardwareBridgeNode(CycleFace, Node):
     """The bridge's ROS face; its 1 kHz cycle runs in the cycle process `start()` launches.
 
     Standalone (`hardware_bridge` executable, distributed mode). The cycle process
@@ -300,30 +299,7 @@ class HardwareBridgeNode(Node):
 
     def _on_event(self, kind: str, text: str, _t_s: float) -> None:
         """An event of the cycle process (reader thread; start and stop: the caller's)."""
-        if kind == 'hello':
-            self.hello = json.loads(text)
-        elif kind == 'ready':
-            self.granted = text.split(' ', 1)[1] if ' ' in text else text
-        elif kind == 'shutdown':
-            self._shutdown_report = json.loads(text)
-        elif kind == 'error':
-            self.get_logger().error(f'cycle process: {text}')
-        elif kind == 'stopped':
-            self.get_logger().info(f'cycle process stopped ({text})')
-
-    def _on_end(self, code: int | None) -> None:
-        """The cycle process ended by itself (reader thread).
-
-        Exit 0 is an orderly stop (SIGINT / SIGTERM reached it first, e.g. Ctrl-C, which the
-        face gets too): the face stops as on its own signal. Anything else is an error
-        (`link.error`: run_standalone exits 1 with it).
-        """
-        handled = signal.getsignal(signal.SIGINT) not in (signal.default_int_handler,
-                                                            signal.SIG_DFL, None)
-        if code == 0 and handled:  # (a handler that stops: run_standalone's, not Python's)
-            self.get_logger().info('the cycle process stopped (zero-torque shutdown done): '
-                                   'stopping the face')
-            os.kill(os.getpid(), signal.SIGINT)  # run_standalone's orderly stop, exit 0
+        self.host_event(kind, text)
 
     # -- executor thread ------------------------------------------------------------------
 

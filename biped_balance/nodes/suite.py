@@ -25,8 +25,6 @@ from __future__ import annotations
 import collections
 import dataclasses
 import json
-import os
-import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -64,6 +62,7 @@ from biped_balance.loop.process import (
     suite_process_spec,
 )
 from biped_balance.loop.process_host import CycleProcess
+from biped_balance.nodes.face import CycleFace
 from biped_balance.recording import (
     BagWriter,
     stamp_ns_of,
@@ -178,7 +177,7 @@ class RecordEncoder(CycleEncoders):
              'truth_push_n')
 
 
-class BalanceSuite(Node):
+class BalanceSuite(CycleFace, Node):
     """The composed suite's face: node `balance_suite` plus hardware_bridge, cop_estimator, balance.
 
     The cycle runs in the cycle process `start()` launches (docs/processes.md); this
@@ -593,30 +592,8 @@ class BalanceSuite(Node):
             if self.bag is not None:
                 self.bag.write('balance/state', json_string(self.bag_types, obj),
                                stamp_ns_of(time.monotonic()))
-        elif kind == 'hello':
-            self.hello = json.loads(text)
-        elif kind == 'ready':
-            self.granted = text.split(' ', 1)[1] if ' ' in text else text
-        elif kind == 'shutdown':
-            self._shutdown_report = json.loads(text)
-        elif kind == 'error':
-            self.get_logger().error(f'cycle process: {text}')
-        elif kind == 'stopped':
-            self.get_logger().info(f'cycle process stopped ({text})')
-
-    def _on_end(self, code: int | None) -> None:
-        """The cycle process ended by itself (reader thread).
-
-        Exit 0 is an orderly stop (SIGINT / SIGTERM reached it first, e.g. Ctrl-C, which the
-        face gets too): the face stops as on its own signal. Anything else is an error
-        (`link.error`: run_standalone exits 1 with it).
-        """
-        handled = signal.getsignal(signal.SIGINT) not in (signal.default_int_handler,
-                                                            signal.SIG_DFL, None)
-        if code == 0 and handled:  # (a handler that stops: run_standalone's, not Python's)
-            self.get_logger().info('the cycle process stopped (zero-torque shutdown done): '
-                                   'stopping the face')
-            os.kill(os.getpid(), signal.SIGINT)  # run_standalone's orderly stop, exit 0
+        else:
+            self.host_event(kind, text)
 
     def _remember(self, stamp_s: float) -> None:
         sec, nanosec = split_stamp(stamp_s)

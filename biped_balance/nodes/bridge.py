@@ -45,7 +45,6 @@ from hardware_bridge.nodes.bridge_node import (
     bridge_status,
     bus_hardware_id,
     declare_bridge,
-    stopped_line,
 )
 from hardware_bridge.nodes.calibration import (
     CalibrationSaver,
@@ -239,24 +238,7 @@ class HardwareBridgeNode(CycleFace, Node):
         for kind, text, t_s in list(process.events):  # shutdown, stopped
             self._on_event(kind, text, t_s)
         process.events.clear()
-        rep = self._shutdown_report
-        if rep is None:
-            self.get_logger().error(
-                f'the cycle process ended (exit {code}) without its shutdown report: its '
-                'zero-torque shutdown is not confirmed (the D/A watchdog zeroes the outputs)')
-            return
-        last = self.last_record
-        loop = SimpleNamespace(cycles=rep['cycles'],
-                               overruns=int(last['overruns']) if last is not None else 0)
-        diag = SimpleNamespace(shutdown_frames_sent=rep['shutdown_frames_sent'],
-                               shutdown_error=rep['shutdown_error'])
-        self.get_logger().info(stopped_line(loop, SimpleNamespace(diagnostics=lambda: diag)))
-
-    def ask(self, name: str, args: Any = None) -> str | None:
-        """A request to the cycle; None = accepted, else the refusal's reason."""
-        if self.link is None:
-            return f'{name}: the cycle process is not running'
-        return self.link.request(name, args)
+        self.log_shutdown(code)
 
     # -- the reader thread: records and events of the cycle process ----------------------
 

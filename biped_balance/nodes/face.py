@@ -11,7 +11,10 @@ from __future__ import annotations
 import json
 import os
 import signal
+from types import SimpleNamespace
 from typing import Any
+
+from hardware_bridge.nodes.bridge_node import stopped_line
 
 
 class CycleFace:
@@ -24,7 +27,30 @@ class CycleFace:
 
     hello: dict[str, Any]
     granted: str
+    last_record: Any
+    link: Any
     _shutdown_report: dict[str, Any] | None
+
+    def ask(self, name: str, args: Any = None) -> str | None:
+        """A request to the cycle; None = accepted, else the refusal's reason."""
+        if self.link is None:
+            return f'{name}: the cycle process is not running'
+        return self.link.request(name, args)
+
+    def log_shutdown(self, code: int | None) -> None:
+        """Log the child's zero-torque shutdown from its report (or that none came)."""
+        rep = self._shutdown_report
+        if rep is None:
+            self.get_logger().error(
+                f'the cycle process ended (exit {code}) without its shutdown report: its '
+                'zero-torque shutdown is not confirmed (the D/A watchdog zeroes the outputs)')
+            return
+        last = self.last_record
+        loop = SimpleNamespace(cycles=rep['cycles'],
+                               overruns=int(last['overruns']) if last is not None else 0)
+        diag = SimpleNamespace(shutdown_frames_sent=rep['shutdown_frames_sent'],
+                               shutdown_error=rep['shutdown_error'])
+        self.get_logger().info(stopped_line(loop, SimpleNamespace(diagnostics=lambda: diag)))
 
     def host_event(self, kind: str, text: str) -> bool:
         """Take one of the process host's own events; False: not one of them."""

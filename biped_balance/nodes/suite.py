@@ -87,7 +87,6 @@ from hardware_bridge.nodes.bridge_node import (
     bridge_status,
     declare_bridge,
     raw_stamp_ns,
-    stopped_line,
 )
 from hardware_bridge.nodes.calibration import (
     CalibrationSaver,
@@ -446,24 +445,7 @@ class BalanceSuite(CycleFace, Node):
             self.bag.close()
             self.get_logger().info(f'bag written: {self.bag.path}')
             self.bag = None
-        rep = self._shutdown_report
-        if rep is None:
-            self.get_logger().error(
-                f'the cycle process ended (exit {code}) without its shutdown report: its '
-                'zero-torque shutdown is not confirmed (the D/A watchdog zeroes the outputs)')
-        else:
-            last = self.last_record
-            loop = SimpleNamespace(cycles=rep['cycles'],
-                                   overruns=int(last['overruns']) if last is not None else 0)
-            diag = SimpleNamespace(shutdown_frames_sent=rep['shutdown_frames_sent'],
-                                   shutdown_error=rep['shutdown_error'])
-            self.get_logger().info(stopped_line(loop, SimpleNamespace(diagnostics=lambda: diag)))
-
-    def ask(self, name: str, args: Any = None) -> str | None:
-        """A request to the cycle; None = accepted, else the refusal's reason."""
-        if self.link is None:
-            return f'{name}: the cycle process is not running'
-        return self.link.request(name, args)
+        self.log_shutdown(code)
 
     def run_info(self, snap: dict[str, Any]) -> dict[str, Any]:
         """The run description published once on run_info (and the bag's custom_data)."""

@@ -207,20 +207,7 @@ class HardwareBridgeNode(CycleFace, Node):
         Raises:
             RuntimeError: the cycle process did not start or does not answer (its reason).
         """
-        self.process = CycleProcess(self.process_spec).start()
-        self.link = CycleLink(self.process, self._on_records, self._on_event, self._on_end)
-        for kind, text, t_s in list(self.process.events):  # hello, ready
-            self._on_event(kind, text, t_s)
-        self.process.events.clear()
-        snap = self.link.snapshot(timeout_s=10.0)
-        if isinstance(snap, str):
-            self.process.stop()
-            msg = f'the cycle process does not answer: {snap}'
-            raise RuntimeError(msg)
-        self.bus_watch.labels = dict(snap['bus_labels'])
-        self._watch_buses(snap)
-        self.saver = CalibrationSaver(self.calibration_save_file,
-                                      snap['load_cells']['revision'], self.get_logger())
+        self.start_cycle()
         self._send_held()
         self.link.start_reader()
         self.get_logger().info(

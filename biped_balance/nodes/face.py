@@ -14,7 +14,10 @@ import signal
 from types import SimpleNamespace
 from typing import Any
 
+from biped_balance.loop.cycle_link import CycleLink
+from biped_balance.loop.process_host import CycleProcess
 from hardware_bridge.nodes.bridge_node import stopped_line
+from hardware_bridge.nodes.calibration import CalibrationSaver
 
 
 class CycleFace:
@@ -29,7 +32,34 @@ class CycleFace:
     granted: str
     last_record: Any
     link: Any
+    process: Any
+    process_spec: Any
+    bus_watch: Any
+    saver: Any
+    calibration_save_file: str
     _shutdown_report: dict[str, Any] | None
+
+    def start_cycle(self) -> dict[str, Any]:
+        """Start the cycle process and its link; its first events; its first snapshot.
+
+        Raises:
+            RuntimeError: the cycle process did not start or does not answer (its reason).
+        """
+        self.process = CycleProcess(self.process_spec).start()
+        self.link = CycleLink(self.process, self._on_records, self._on_event, self._on_end)
+        for kind, text, t_s in list(self.process.events):  # hello, ready, first transitions
+            self._on_event(kind, text, t_s)
+        self.process.events.clear()
+        snap = self.link.snapshot(timeout_s=10.0)
+        if isinstance(snap, str):
+            self.process.stop()
+            msg = f'the cycle process does not answer: {snap}'
+            raise RuntimeError(msg)
+        self.bus_watch.labels = dict(snap['bus_labels'])
+        self._watch_buses(snap)
+        self.saver = CalibrationSaver(self.calibration_save_file,
+                                      snap['load_cells']['revision'], self.get_logger())
+        return dict(snap)
 
     def ask(self, name: str, args: Any = None) -> str | None:
         """A request to the cycle; None = accepted, else the refusal's reason."""

@@ -396,20 +396,7 @@ class BalanceSuite(CycleFace, Node):
         Raises:
             RuntimeError: the cycle process did not start (its reason).
         """
-        self.process = CycleProcess(self.process_spec).start()
-        self.link = CycleLink(self.process, self._on_records, self._on_event, self._on_end)
-        for kind, text, t_s in list(self.process.events):  # hello, ready, first transitions
-            self._on_event(kind, text, t_s)
-        self.process.events.clear()
-        snap = self.link.snapshot(timeout_s=10.0)
-        if isinstance(snap, str):
-            self.process.stop()
-            msg = f'the cycle process does not answer: {snap}'
-            raise RuntimeError(msg)
-        self.bus_watch.labels = dict(snap['bus_labels'])
-        self._watch_buses(snap)
-        self.saver = CalibrationSaver(self.calibration_save_file,
-                                      snap['load_cells']['revision'], self.get_logger())
+        snap = self.start_cycle()
         info = self.run_info(snap)
         self.pubs['run_info'].publish(json_string(self.ros_types, info))
         if self.record_dir:

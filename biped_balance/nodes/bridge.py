@@ -15,8 +15,6 @@ torque. See docs/processes.md.
 from __future__ import annotations
 
 import json
-import os
-import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -33,6 +31,7 @@ from biped_balance.loop.bridge import bridge_process_spec, load_config
 from biped_balance.loop.cycle_link import CycleLink, RecordWindow
 from biped_balance.loop.ipc import RecordLayout
 from biped_balance.loop.process_host import CycleProcess
+from biped_balance.nodes.face import CycleFace
 from biped_common.messages import DiagnosticData, read_joint_state
 from biped_common.nodes.dds import CONTROL_QOS, LATCHED_QOS, log_dds_environment, state_qos
 from biped_common.nodes.handoff import RateGate
@@ -46,7 +45,6 @@ from hardware_bridge.nodes.bridge_node import (
     bridge_status,
     bus_hardware_id,
     declare_bridge,
-    stopped_line,
 )
 from hardware_bridge.nodes.calibration import (
     CalibrationSaver,
@@ -64,7 +62,7 @@ class _NotStarted:
     error = None
 
 
-class HardwareBridgeNode(Node):
+class HardwareBridgeNode(CycleFace, Node):
     """The bridge's ROS face; its 1 kHz cycle runs in the cycle process `start()` launches.
 
     Standalone (`hardware_bridge` executable, distributed mode). The cycle process
@@ -209,20 +207,7 @@ class HardwareBridgeNode(Node):
         Raises:
             RuntimeError: the cycle process did not start or does not answer (its reason).
         """
-        self.process = CycleProcess(self.process_spec).start()
-        self.link = CycleLink(self.process, self._on_records, self._on_event, self._on_end)
-        for kind, text, t_s in list(self.process.events):  # hello, ready
-            self._on_event(kind, text, t_s)
-        self.process.events.clear()
-        snap = self.link.snapshot(timeout_s=10.0)
-        if isinstance(snap, str):
-            self.process.stop()
-            msg = f'the cycle process does not answer: {snap}'
-            raise RuntimeError(msg)
-        self.bus_watch.labels = dict(snap['bus_labels'])
-        self._watch_buses(snap)
-        self.saver = CalibrationSaver(self.calibration_save_file,
-                                      snap['load_cells']['revision'], self.get_logger())
+        self.start_cycle()
         self._send_held()
         self.link.start_reader()
         self.get_logger().info(
@@ -240,24 +225,7 @@ class HardwareBridgeNode(Node):
         for kind, text, t_s in list(process.events):  # shutdown, stopped
             self._on_event(kind, text, t_s)
         process.events.clear()
-        rep = self._shutdown_report
-        if rep is None:
-            self.get_logger().error(
-                f'the cycle process ended (exit {code}) without its shutdown report: its '
-                'zero-torque shutdown is not confirmed (the D/A watchdog zeroes the outputs)')
-            return
-        last = self.last_record
-        loop = SimpleNamespace(cycles=rep['cycles'],
-                               overruns=int(last['overruns']) if last is not None else 0)
-        diag = SimpleNamespace(shutdown_frames_sent=rep['shutdown_frames_sent'],
-                               shutdown_error=rep['shutdown_error'])
-        self.get_logger().info(stopped_line(loop, SimpleNamespace(diagnostics=lambda: diag)))
-
-    def ask(self, name: str, args: Any = None) -> str | None:
-        """A request to the cycle; None = accepted, else the refusal's reason."""
-        if self.link is None:
-            return f'{name}: the cycle process is not running'
-        return self.link.request(name, args)
+        self.log_shutdown(code)
 
     # -- the reader thread: records and events of the cycle process ----------------------
 
@@ -300,30 +268,7 @@ class HardwareBridgeNode(Node):
 
     def _on_event(self, kind: str, text: str, _t_s: float) -> None:
         """An event of the cycle process (reader thread; start and stop: the caller's)."""
-        if kind == 'hello':
-            self.hello = json.loads(text)
-        elif kind == 'ready':
-            self.granted = text.split(' ', 1)[1] if ' ' in text else text
-        elif kind == 'shutdown':
-            self._shutdown_report = json.loads(text)
-        elif kind == 'error':
-            self.get_logger().error(f'cycle process: {text}')
-        elif kind == 'stopped':
-            self.get_logger().info(f'cycle process stopped ({text})')
-
-    def _on_end(self, code: int | None) -> None:
-        """The cycle process ended by itself (reader thread).
-
-        Exit 0 is an orderly stop (SIGINT / SIGTERM reached it first, e.g. Ctrl-C, which the
-        face gets too): the face stops as on its own signal. Anything else is an error
-        (`link.error`: run_standalone exits 1 with it).
-        """
-        handled = signal.getsignal(signal.SIGINT) not in (signal.default_int_handler,
-                                                            signal.SIG_DFL, None)
-        if code == 0 and handled:  # (a handler that stops: run_standalone's, not Python's)
-            self.get_logger().info('the cycle process stopped (zero-torque shutdown done): '
-                                   'stopping the face')
-            os.kill(os.getpid(), signal.SIGINT)  # run_standalone's orderly stop, exit 0
+        self.host_event(kind, text)
 
     # -- executor thread ------------------------------------------------------------------
 

@@ -25,8 +25,6 @@ from __future__ import annotations
 import collections
 import dataclasses
 import json
-import os
-import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -64,6 +62,7 @@ from biped_balance.loop.process import (
     suite_process_spec,
 )
 from biped_balance.loop.process_host import CycleProcess
+from biped_balance.nodes.face import CycleFace
 from biped_balance.recording import (
     BagWriter,
     stamp_ns_of,
@@ -88,7 +87,6 @@ from hardware_bridge.nodes.bridge_node import (
     bridge_status,
     declare_bridge,
     raw_stamp_ns,
-    stopped_line,
 )
 from hardware_bridge.nodes.calibration import (
     CalibrationSaver,
@@ -178,7 +176,7 @@ class RecordEncoder(CycleEncoders):
              'truth_push_n')
 
 
-class BalanceSuite(Node):
+class BalanceSuite(CycleFace, Node):
     """The composed suite's face: node `balance_suite` plus hardware_bridge, cop_estimator, balance.
 
     The cycle runs in the cycle process `start()` launches (docs/processes.md); this
@@ -398,20 +396,7 @@ class BalanceSuite(Node):
         Raises:
             RuntimeError: the cycle process did not start (its reason).
         """
-        self.process = CycleProcess(self.process_spec).start()
-        self.link = CycleLink(self.process, self._on_records, self._on_event, self._on_end)
-        for kind, text, t_s in list(self.process.events):  # hello, ready, first transitions
-            self._on_event(kind, text, t_s)
-        self.process.events.clear()
-        snap = self.link.snapshot(timeout_s=10.0)
-        if isinstance(snap, str):
-            self.process.stop()
-            msg = f'the cycle process does not answer: {snap}'
-            raise RuntimeError(msg)
-        self.bus_watch.labels = dict(snap['bus_labels'])
-        self._watch_buses(snap)
-        self.saver = CalibrationSaver(self.calibration_save_file,
-                                      snap['load_cells']['revision'], self.get_logger())
+        snap = self.start_cycle()
         info = self.run_info(snap)
         self.pubs['run_info'].publish(json_string(self.ros_types, info))
         if self.record_dir:
@@ -447,24 +432,7 @@ class BalanceSuite(Node):
             self.bag.close()
             self.get_logger().info(f'bag written: {self.bag.path}')
             self.bag = None
-        rep = self._shutdown_report
-        if rep is None:
-            self.get_logger().error(
-                f'the cycle process ended (exit {code}) without its shutdown report: its '
-                'zero-torque shutdown is not confirmed (the D/A watchdog zeroes the outputs)')
-        else:
-            last = self.last_record
-            loop = SimpleNamespace(cycles=rep['cycles'],
-                                   overruns=int(last['overruns']) if last is not None else 0)
-            diag = SimpleNamespace(shutdown_frames_sent=rep['shutdown_frames_sent'],
-                                   shutdown_error=rep['shutdown_error'])
-            self.get_logger().info(stopped_line(loop, SimpleNamespace(diagnostics=lambda: diag)))
-
-    def ask(self, name: str, args: Any = None) -> str | None:
-        """A request to the cycle; None = accepted, else the refusal's reason."""
-        if self.link is None:
-            return f'{name}: the cycle process is not running'
-        return self.link.request(name, args)
+        self.log_shutdown(code)
 
     def run_info(self, snap: dict[str, Any]) -> dict[str, Any]:
         """The run description published once on run_info (and the bag's custom_data)."""
@@ -593,30 +561,8 @@ class BalanceSuite(Node):
             if self.bag is not None:
                 self.bag.write('balance/state', json_string(self.bag_types, obj),
                                stamp_ns_of(time.monotonic()))
-        elif kind == 'hello':
-            self.hello = json.loads(text)
-        elif kind == 'ready':
-            self.granted = text.split(' ', 1)[1] if ' ' in text else text
-        elif kind == 'shutdown':
-            self._shutdown_report = json.loads(text)
-        elif kind == 'error':
-            self.get_logger().error(f'cycle process: {text}')
-        elif kind == 'stopped':
-            self.get_logger().info(f'cycle process stopped ({text})')
-
-    def _on_end(self, code: int | None) -> None:
-        """The cycle process ended by itself (reader thread).
-
-        Exit 0 is an orderly stop (SIGINT / SIGTERM reached it first, e.g. Ctrl-C, which the
-        face gets too): the face stops as on its own signal. Anything else is an error
-        (`link.error`: run_standalone exits 1 with it).
-        """
-        handled = signal.getsignal(signal.SIGINT) not in (signal.default_int_handler,
-                                                            signal.SIG_DFL, None)
-        if code == 0 and handled:  # (a handler that stops: run_standalone's, not Python's)
-            self.get_logger().info('the cycle process stopped (zero-torque shutdown done): '
-                                   'stopping the face')
-            os.kill(os.getpid(), signal.SIGINT)  # run_standalone's orderly stop, exit 0
+        else:
+            self.host_event(kind, text)
 
     def _remember(self, stamp_s: float) -> None:
         sec, nanosec = split_stamp(stamp_s)

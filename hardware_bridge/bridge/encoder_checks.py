@@ -12,14 +12,12 @@ DifferentiatingFilter inlined for speed; tested equal), then the dead-encoder ch
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Final
+from typing import Final
 
 from biped_common.faults import Fault, FaultKind
 from hardware_bridge.bridge.buses import TIME_EPS_S
 from hardware_bridge.bridge.config import NO_PARTNER, BridgeConfig
-
-if TYPE_CHECKING:
-    from hardware_bridge.bridge.decode import RxMessage
+from hardware_bridge.bridge.frames import RxMessage
 
 #: Rejected encoder samples in a row from which a joint is "off track" (an offset, not a
 #: spike): only a frame that jumps back within the joint's reach is accepted again.

@@ -65,7 +65,11 @@ def commander(probe):
         pub.publish(joint_state(probe.types, time.monotonic(), JOINT_NAMES, effort=effort))
 
     def applied() -> tuple[float, ...]:
-        return read_joint_state(probe.last('joint_states')).effort
+        """(NaN, ...) before the first joint_states has arrived (nothing applied seen yet)."""
+        last = probe.last('joint_states')
+        if last is None:
+            return (float('nan'),) * len(JOINT_NAMES)
+        return read_joint_state(last).effort
 
     return send, applied
 

@@ -29,9 +29,24 @@ _DT = 0.001
 _HERE = Path(__file__).resolve().parent
 
 
+def _names() -> tuple:
+    """(CELL_NAMES, JOINT_NAMES, PlaneParams) of the tree on sys.path.
+
+    The baseline tree (before the ground floor) has them in balance_controller; this tree in
+    biped_common. The baseline's own are used with its controller.
+    """
+    try:
+        from balance_controller.model import PlaneParams
+        from balance_controller.model.joints import CELL_NAMES, JOINT_NAMES
+    except ImportError:
+        from biped_common.joints import CELL_NAMES, JOINT_NAMES
+        from biped_common.model import PlaneParams
+    return CELL_NAMES, JOINT_NAMES, PlaneParams
+
+
 def _workload(cycles: int) -> list[tuple[float, tuple, tuple, tuple]]:
     """(t, left wrench, right wrench, cells) of a standing robot, CoP x moving +/-5 mm."""
-    from biped_common.joints import CELL_NAMES
+    CELL_NAMES = _names()[0]  # noqa: N806
 
     out = []
     for k in range(1, cycles + 1):
@@ -56,8 +71,7 @@ def _child(cycles: int) -> dict[str, list[float]]:
         SupervisorConfig,
         SupervisorInputs,
     )
-    from biped_common.joints import CELL_NAMES, JOINT_NAMES
-    from biped_common.model import PlaneParams
+    CELL_NAMES, JOINT_NAMES, PlaneParams = _names()  # noqa: N806
     try:  # this tree: ROS-free; a baseline tree: in the balance node (needs rclpy)
         from balance_controller.supervisor.inputs import supervisor_inputs
     except ImportError:
@@ -112,7 +126,11 @@ def _baseline_tree(into: str) -> str | None:
 def _run_child(tree: str, cycles: int) -> dict[str, list[float]]:
     env = {**os.environ, 'PYTHONPATH': tree}
     out = subprocess.run([sys.executable, str(Path(__file__).resolve()), '--child',
-                          str(cycles)], env=env, capture_output=True, text=True, check=True)
+                          str(cycles)], env=env, capture_output=True, text=True, check=False)
+    if out.returncode != 0:
+        tail = out.stderr.strip().splitlines()[-1:] or ['(no output)']
+        msg = f'bench_hotpath: the child on {tree} failed: {tail[0]}'
+        raise RuntimeError(msg)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -128,7 +146,11 @@ def run(quick: bool = False) -> list[dict]:
         for _ in range(rounds):  # alternate, so both see the same machine load
             new.append(_run_child(tree, cycles))
             if base is not None:
-                old.append(_run_child(base, cycles))
+                try:
+                    old.append(_run_child(base, cycles))
+                except RuntimeError as exc:  # the baseline no longer runs: no ratio
+                    print(f'{exc}; no baseline figures', file=sys.stderr)
+                    base = None
     rows = []
     for stage in new[0]:
         p50 = min(r[stage][0] for r in new)

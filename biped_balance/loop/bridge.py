@@ -34,7 +34,6 @@ Never imports rclpy (a test checks it in the child).
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import os
@@ -49,18 +48,17 @@ from biped_balance.loop.cycle_link import Records, send_snapshot
 from biped_balance.loop.cycle_record import cycle_fields
 from biped_balance.loop.ipc import Field, RecordLayout
 from biped_balance.loop.process_host import ProcessSpec
+from biped_balance.loop.spec import load_bridge
 from biped_common.faults import Fault, FaultKind
 from hardware_bridge.bridge import (
-    BridgeConfig,
     BridgeDiagnostics,
     BridgeOutputs,
-    load_bridge_config,
 )
 from hardware_bridge.bridge.shutdown import shutdown_cycles
 from hardware_bridge.calibration.calfile import LoadCellCalibrationRecord
 from hardware_bridge.calibration.scale import cell_positions_in_base_m
 from hardware_bridge.mock import load_mock_config
-from hardware_bridge.nodes.rig import Rig, with_bus_override
+from hardware_bridge.nodes.rig import Rig
 
 #: The cycle object the child builds ('module:callable').
 BRIDGE_FACTORY: Final = 'biped_balance.loop.bridge:BridgeCycle'
@@ -144,21 +142,6 @@ def record_values(out: BridgeOutputs, latched_fault: str = '', held_fault: str =
             commands_applied, command_stamp_s, sample_to_command_ns)
 
 
-def load_config(config_file: str, interface: str = '', channel: str = '',
-                command_timeout_s: float = 0.0) -> BridgeConfig:
-    """The bridge configuration of the node's parameters (file, bus override, timeout).
-
-    Raises:
-        ConfigError: a bad file; ValueError: a bad override.
-    """
-    config = load_bridge_config(config_file)
-    config = dataclasses.replace(config, layout=with_bus_override(config.layout, interface,
-                                                                  channel))
-    if command_timeout_s > 0:
-        config = dataclasses.replace(config, command_timeout_s=command_timeout_s)
-    return config
-
-
 class BridgeCycle:
     """The standalone bridge's cycle in the cycle process: commands in, its record out.
 
@@ -181,7 +164,7 @@ class BridgeCycle:
                  command_timeout_s: float = 0.0, mock_config_file: str = '',
                  open_virtual: Callable[[str, bool], can.BusABC] | None = None,
                  calibration: LoadCellCalibrationRecord | None = None) -> None:
-        config = load_config(config_file, interface, channel, command_timeout_s)
+        config = load_bridge(config_file, interface, channel, command_timeout_s)
         mock_config = load_mock_config(mock_config_file) if mock_config_file else None
         self.rig = Rig(config, mock_config, open_virtual=open_virtual)
         self.bridge = self.rig.bridge

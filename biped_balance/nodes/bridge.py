@@ -27,10 +27,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
 
-from biped_balance.loop.bridge import bridge_process_spec, load_config
+from biped_balance.loop.bridge import bridge_process_spec
 from biped_balance.loop.cycle_link import CycleLink, RecordWindow
 from biped_balance.loop.ipc import RecordLayout
 from biped_balance.loop.process_host import CycleProcess
+from biped_balance.loop.spec import load_bridge
 from biped_balance.nodes.face import CycleFace
 from biped_common.messages import DiagnosticData, read_joint_state
 from biped_common.nodes.dds import CONTROL_QOS, LATCHED_QOS, log_dds_environment, state_qos
@@ -111,7 +112,7 @@ class HardwareBridgeNode(CycleFace, Node):
         log_dds_environment(self)
 
         # the configuration is checked here (a bad file or override: exit 2 at start)
-        self.config = load_config(self.config_file, self.interface, self.channel, timeout)
+        self.config = load_bridge(self.config_file, self.interface, self.channel, timeout)
         if self.mock_enabled:
             load_mock_config(self.mock_config_file)
         cal = declare_calibration(self)

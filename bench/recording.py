@@ -6,19 +6,27 @@ balancing) and `record:=true` for `--duration` seconds (default 60; `--long`: on
 then is stopped with SIGINT as an operator would (Ctrl-C), which closes the bag. Then:
 
 - the bag: size, messages, duration, write throughput (MB/s and messages/s over the run);
-- integrity: per 1 kHz topic, the messages and the gaps in their stamps (a step over 1.5
-  publish periods), read by the report itself (`biped-balance report`), and the suite's own
-  count of records its ROS face lost (`face_records_lost` on /diagnostics, in the bag);
+- integrity, read by the report itself (`biped-balance report`): per 1 kHz topic the
+  messages, the sequence gaps (each message's MCAP sequence is the number of the cycle
+  record it was made from: a skipped number is a message the recorder lost) and the stamp
+  gaps (a step over 1.5 publish periods) whose sequence is contiguous (periods the cycle
+  itself missed: deadlines, no message lost); and from the bag's /diagnostics the suite's
+  own counts: the records its ROS face lost (`face_records_lost`) and the cycle's missed
+  deadlines (`missed_deadlines`);
 - the report: the wall time of `build_report` on the bag (target for an hour: < 60 s).
 
-Targets printed beside the figures: 0 messages missing on every 1 kHz topic, 0 face records
+Targets printed beside the figures: 0 messages lost on every 1 kHz topic, 0 face records
 lost, the report of a one-hour bag in under 60 s. A machine busy with other work starves
-the face's thread (records lost, counted): the figures say the load average they ran under.
+the face's thread: the suite runs with a ring of `--handoff-capacity` records (default
+65536, 65 s of a 1 kHz cycle, about 74 MB of shared memory with the mock's record; the
+suite's own default is 4096, 4 s) so that a face stalled for tens of seconds catches up
+instead of losing records. The figures say the load average they ran under.
 
 DDS stays on loopback (bench/ros_loop.py's `dds_env`). The bag goes to `--bag-dir` (default
 a temporary directory, removed at the end unless `--keep`): an hour is about 7.5 GB.
 
-Run: `python bench/recording.py [--duration S | --long] [--keep] [--json]`.
+Run: `python bench/recording.py [--duration S | --long] [--handoff-capacity N] [--keep]
+[--json]`.
 """
 
 from __future__ import annotations
@@ -47,6 +55,10 @@ START_TIMEOUT_S = 90.0
 LONG_S = 3600.0
 #: The report of a one-hour bag should take less than this, s.
 REPORT_TARGET_S = 60.0
+#: Records of the suite's shared ring here (its `handoff_capacity`; the suite's default 4096).
+HANDOFF_CAPACITY = 65536
+#: Bytes of one ring slot beside the record: its sequence number.
+SLOT_HEAD_BYTES = 8
 
 
 def _bag_dirs(root: Path) -> list[Path]:
@@ -91,8 +103,13 @@ def run(args: argparse.Namespace) -> dict[str, float | str]:
     print(f'recording: {args.duration:g} s, bag under {root}, ROS_DOMAIN_ID='
           f'{env["ROS_DOMAIN_ID"]}, loopback only', file=sys.stderr)
     figures: dict[str, float | str] = {'duration_s': args.duration}
+    figures['handoff_capacity'] = float(args.handoff_capacity)
+    record_bytes = suite_record_bytes()
+    if record_bytes:
+        figures['ring_mb'] = args.handoff_capacity * (SLOT_HEAD_BYTES + record_bytes) / 1e6
     graph = ros_loop.Graph('composed', log_dir, env=env, record='true', bag_dir=str(root),
-                           scenario=args.scenario)
+                           scenario=args.scenario,
+                           extra_params={'handoff_capacity': args.handoff_capacity})
     loads = []
     with graph:
         deadline = time.monotonic() + START_TIMEOUT_S
@@ -134,13 +151,23 @@ def run(args: argparse.Namespace) -> dict[str, float | str]:
     summary = build_report([bag], root / 'report', progress=False, warn=lambda _: None)
     figures['report_wall_s'] = time.perf_counter() - t0
     integrity = summary['runs'][0].get('integrity') or {}
+    sequenced = bool(integrity) and all(v.get('sequenced') for v in integrity.values())
+    figures['bag_sequenced'] = float(sequenced)
     for topic, v in integrity.items():
-        figures[f'missing.{topic}'] = v['missing']
-    figures['missing_total'] = float(sum(v['missing'] for v in integrity.values()))
+        figures[f'topic.{topic}.messages'] = v['messages']
+        if v.get('sequenced'):
+            figures[f'topic.{topic}.lost_seq'] = v['lost']
+            figures[f'topic.{topic}.seq_gaps'] = v['seq_gaps']
+            figures[f'topic.{topic}.missed_stamp_gaps'] = v['missed_gaps']
+            figures[f'topic.{topic}.missed_periods'] = v['missed_periods']
+        figures[f'topic.{topic}.stamp_gaps'] = v['gaps']
+    figures['lost_total'] = float(sum(v['lost'] if v.get('sequenced') else v['missing']
+                                      for v in integrity.values()))
     figures['topics_checked'] = float(len(integrity))
     for key, value in face_counters(bag).items():
         figures[f'suite.{key}'] = value
     figures['loadavg_max'] = max(loads)
+    figures['loadavg_mean'] = sum(loads) / len(loads)
     if not args.keep and not args.bag_dir:
         shutil.rmtree(root, ignore_errors=True)
     else:
@@ -148,14 +175,31 @@ def run(args: argparse.Namespace) -> dict[str, float | str]:
     return figures
 
 
+def suite_record_bytes() -> int:
+    """Bytes of one record of the suite's cycle with the mock (0 if it cannot be built)."""
+    try:
+        from biped_balance.loop.ipc import RecordLayout
+        from biped_balance.loop.process import suite_fields
+        from biped_balance.loop.process_host import HOST_FIELDS
+        from biped_common.joints import CELL_NAMES, JOINT_NAMES
+
+        layout = RecordLayout((*HOST_FIELDS, *suite_fields(len(JOINT_NAMES), len(CELL_NAMES),
+                                                           True)))
+    except Exception:  # a figure, not the run
+        return 0
+    return int(layout.dtype.itemsize)
+
+
 def targets(figures: dict, duration_s: float) -> list[tuple[str, bool | None, str]]:
     """(target, met (None: not measured), the figures compared)."""
     report_target = REPORT_TARGET_S * duration_s / LONG_S
     lost = figures.get('suite.face_records_lost')
+    how = 'by the sequences' if figures.get('bag_sequenced') else \
+        'by the stamps (no sequences: missed periods count as lost)'
     return [
-        ('0 messages missing on every 1 kHz topic',
-         figures['missing_total'] == 0 and figures['topics_checked'] > 0,
-         f"missing {figures['missing_total']:g} over {figures['topics_checked']:g} topics"),
+        ('0 messages lost on every 1 kHz topic',
+         figures['lost_total'] == 0 and figures['topics_checked'] > 0,
+         f"lost {figures['lost_total']:g} {how} over {figures['topics_checked']:g} topics"),
         ('0 face records lost', None if lost is None else lost == 0, f'lost {lost}'),
         (f'report < {REPORT_TARGET_S:g} s per hour of bag ({report_target:.3g} s here)',
          figures['report_wall_s'] < report_target, f"{figures['report_wall_s']:.2f} s"),
@@ -170,12 +214,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--bag-dir', default='', help='where the bag goes (kept)')
     parser.add_argument('--keep', action='store_true', help='keep the temporary bag')
     parser.add_argument('--domain-id', type=int, default=None)
+    parser.add_argument('--handoff-capacity', type=int, default=HANDOFF_CAPACITY,
+                        help='the suite ring\'s records (its handoff_capacity parameter, '
+                        '2..100000)')
     parser.add_argument('--json', action='store_true', help='one JSON object')
     args = parser.parse_args(argv)
     if args.long:
         args.duration = LONG_S
     if not args.duration > 0:
         parser.error('--duration must be > 0')
+    if not 2 <= args.handoff_capacity <= 100000:
+        parser.error('--handoff-capacity must be in 2..100000')
     figures = run(args)
     if args.json:
         print(json.dumps(figures))

@@ -473,11 +473,12 @@ class LockstepRunner:
                  ('right_foot/cop', rcop), ('joint_commands', command),
                  ('mock/truth/joint_states', tjs), ('mock/truth/cop', tcop),
                  ('mock/truth/ground', tground), ('mock/truth/push', tpush))
+        seq = k % 2**32  # the tick: the bag's message sequence (a step over one: lost)
         if self._all_every_tick:
-            bag.write_many(ns, items)
+            bag.write_many(ns, items, seq)
         else:
             bag.write_many(ns, [(name, m) for name, m in items
-                                if every[name] and k % every[name] == 0])
+                                if every[name] and k % every[name] == 0], seq)
         transitions = self.supervisor.transitions
         if len(transitions) > self._transitions_recorded and every['balance/state']:
             for t, state, reason in transitions[self._transitions_recorded:]:
@@ -487,7 +488,7 @@ class LockstepRunner:
         e = every['balance/margin']
         if e and k % e == 0:
             bag.write('balance/margin', float64_multi_array(
-                self._types, MARGIN_LABELS, margin_values(*self.supervisor.margin)), ns)
+                self._types, MARGIN_LABELS, margin_values(*self.supervisor.margin)), ns, seq)
         e = every['/diagnostics']
         if e and k % e == 0:
             bag.write('/diagnostics', self._diagnostics(k * DT_S, out, cmd), ns)

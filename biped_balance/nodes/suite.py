@@ -495,12 +495,14 @@ class BalanceSuite(CycleFace, Node):
             return
         remember = self._remember_own
         stamps = picked['command_stamp_s'].tolist()
+        # the bag's message sequence: the record's number (a step over one is a lost record)
+        seqs = (picked['seq'] % 2**32).tolist()
         # Behind (a starved face): the live topics get the newest records, the bag every one.
         live_from = picked.size - PUBLISH_BACKLOG_RECORDS if bag is not None else 0
-        for i, ((ns, items), cmd_stamp) in enumerate(zip(self.encode.batch(picked, truth),
-                                                         stamps, strict=True)):
+        for i, ((ns, items), cmd_stamp, seq) in enumerate(zip(self.encode.batch(picked, truth),
+                                                              stamps, seqs, strict=True)):
             if i < live_from:
-                bag.write_many(ns, items)
+                bag.write_many(ns, items, seq)
                 self.publishes_skipped_behind += 1
                 continue
             if remember:
@@ -516,7 +518,7 @@ class BalanceSuite(CycleFace, Node):
                 self.publish_errors += 1
                 self.last_publish_error = f'{type(exc).__name__}: {exc}'
             if bag is not None:
-                bag.write_many(ns, items)
+                bag.write_many(ns, items, seq)
             self.records_published += 1
         self._drain_bag_queue()
 
@@ -530,6 +532,7 @@ class BalanceSuite(CycleFace, Node):
             return
         margins = records['margin']
         stamps = records['sample_stamp_s']
+        seqs = records['seq']
         h = self._margin_handle
         for i in rows:
             data = self._margin_encoder.encode(margins[i].tolist())
@@ -540,7 +543,8 @@ class BalanceSuite(CycleFace, Node):
                 self.publish_errors += 1
                 self.last_publish_error = f'{type(exc).__name__}: {exc}'
             if self.bag is not None:
-                self.bag.write_many(stamp_ns_of(float(stamps[i])), [('balance/margin', data)])
+                self.bag.write_many(stamp_ns_of(float(stamps[i])), [('balance/margin', data)],
+                                    int(seqs[i]) % 2**32)
 
     def _drain_bag_queue(self) -> None:
         q = self._bag_queue

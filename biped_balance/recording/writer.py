@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import operator
 import struct
 import sys
 from array import array
@@ -101,6 +102,25 @@ _U32 = struct.Struct('<I')
 _U64 = struct.Struct('<Q')
 
 
+_U32_MAX = 2**32 - 1
+
+
+def _sequence(value: int) -> int:
+    """A message sequence as the MCAP record holds it: an integer modulo 2**32.
+
+    Raises:
+        ValueError: not an integer (numpy integers are; bools and floats are not).
+    """
+    if isinstance(value, bool):
+        msg = f'sequence must be an int, got {value!r}'
+        raise ValueError(msg)
+    try:
+        return operator.index(value) % 2**32
+    except TypeError:
+        msg = f'sequence must be an int, got {value!r}'
+        raise ValueError(msg) from None
+
+
 class _FlushingMcapWriter(McapWriter):
     """rosbags' MCAP storage, made to keep what it wrote when the process dies.
 
@@ -132,8 +152,12 @@ class _FlushingMcapWriter(McapWriter):
         self.write_many(timestamp, ((connection, data),))
 
     def write_many(self, timestamp: int,
-                   pairs: Iterable[tuple[Connection, bytes | memoryview]]) -> None:
-        """`write` of several messages with one log time: one buffer write for all."""
+                   pairs: Iterable[tuple[Connection, bytes | memoryview]],
+                   sequence: int = 0) -> None:
+        """`write` of several messages with one log time: one buffer write for all.
+
+        `sequence` (uint32) goes into every message record's sequence field.
+        """
         chunk = self.chunk
         if timestamp < chunk.message_start_time:
             chunk.message_start_time = timestamp
@@ -153,7 +177,7 @@ class _FlushingMcapWriter(McapWriter):
             cid = conn.id
             stats[cid] += 1
             index[cid].append((timestamp, pos))
-            head = pack(0x05, 22 + len(data), cid, 0, timestamp, timestamp)
+            head = pack(0x05, 22 + len(data), cid, sequence, timestamp, timestamp)
             parts.append(head)
             parts.append(data)
             pos += 31 + len(data)
@@ -368,7 +392,7 @@ class BagWriter:
         for topic in topics:
             self.add_topic(topic)
 
-    def write(self, topic: str, message: Any, stamp_ns: int) -> None:
+    def write(self, topic: str, message: Any, stamp_ns: int, sequence: int = 0) -> None:
         """Append one message.
 
         Args:
@@ -377,10 +401,14 @@ class BagWriter:
             message: a rosbags message object of the topic's type (serialised here), or
                 its CDR bytes already serialised (bytes / bytearray / memoryview).
             stamp_ns: the bag's log time, integer nanoseconds (the runner: the sample time).
+            sequence: the MCAP message record's sequence: the number of the cycle record
+                the message was made from (the suite: the record's `seq`; the lockstep
+                runner: the tick), taken modulo 2**32; 0 for a message made from no
+                record. The report counts a step of it over one as lost messages.
 
         Raises:
             RuntimeError: the bag is not open.
-            ValueError: stamp_ns not a non-negative int.
+            ValueError: stamp_ns not a non-negative int, sequence not an int.
         """
         conn = self._connections.get(topic)
         if conn is None or self._writer is None:
@@ -398,35 +426,40 @@ class BagWriter:
             raise ValueError(msg)
         if not isinstance(message, (bytes, bytearray, memoryview)):
             message = self.typestore.serialize_cdr(message, conn.msgtype)
-        self._append(stamp_ns, ((conn, message),))
+        self._append(stamp_ns, ((conn, message),), _sequence(sequence))
 
-    def write_many(self, stamp_ns: int, items: Iterable[tuple[str, Any]]) -> None:
+    def write_many(self, stamp_ns: int, items: Iterable[tuple[str, Any]],
+                   sequence: int = 0) -> None:
         """Append several messages with the same log time (one tick of a runner).
 
         Args:
             stamp_ns: log time of all of them, ns.
             items: (topic, message or CDR bytes) pairs, as for `write`.
+            sequence: the sequence of all of them (the record they were made from), as
+                for `write`.
         """
         conns = self._connections
         writer = self._writer
-        if writer is None or self._meta_dirty or type(stamp_ns) is not int or stamp_ns < 0:
+        if writer is None or self._meta_dirty or type(stamp_ns) is not int or stamp_ns < 0 \
+                or type(sequence) is not int or not 0 <= sequence <= _U32_MAX:
             for topic, message in items:
-                self.write(topic, message, stamp_ns)
+                self.write(topic, message, stamp_ns, sequence)
             return
         batch = []
         for topic, message in items:
             conn = conns.get(topic)
             if conn is None or not isinstance(message, (bytes, bytearray, memoryview)):
-                self.write(topic, message, stamp_ns)
+                self.write(topic, message, stamp_ns, sequence)
                 continue
             batch.append((conn, message))
         if batch:
-            self._append(stamp_ns, batch)
+            self._append(stamp_ns, batch, sequence)
 
-    def _append(self, stamp_ns: int, batch: Sequence[tuple[Connection, Any]]) -> None:
+    def _append(self, stamp_ns: int, batch: Sequence[tuple[Connection, Any]],
+                sequence: int = 0) -> None:
         """Store serialised messages (rosbags' Writer.write without its O(n) topic check)."""
         writer = self._writer
-        writer.storage.write_many(stamp_ns, batch)  # type: ignore[union-attr]
+        writer.storage.write_many(stamp_ns, batch, sequence)  # type: ignore[union-attr]
         counts = writer.counts  # type: ignore[union-attr]
         for conn, _ in batch:
             counts[conn.id] += 1

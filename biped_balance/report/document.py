@@ -26,6 +26,7 @@ from biped_balance.report.align import (
     resample,
 )
 from biped_balance.report.bagio import Bag, open_bag
+from biped_balance.report.csvtext import write_csv
 from biped_balance.report.metrics import MetricOptions, run_metrics
 from biped_balance.report.plots import STATE_LEVELS, plot_aligned, plot_run
 from biped_balance.report.series import (
@@ -172,9 +173,8 @@ def write_run_csv(path: Path, run: RunSeries) -> Path:
     for ts, state, _ in run.states:
         code[t >= ts] = STATE_LEVELS.index(state) if state in STATE_LEVELS else -1
     cols['state'] = code
-    np.savetxt(path, np.column_stack(list(cols.values())), delimiter=',', fmt='%.9g',
-               header=','.join(cols), comments='')
-    return path
+    # the text of np.savetxt(fmt='%.9g', delimiter=','), formatted by array arithmetic
+    return write_csv(path, np.column_stack(list(cols.values())), ','.join(cols))
 
 
 def write_aligned_csv(path: Path, aligned: Aligned) -> Path:
@@ -407,10 +407,31 @@ def _run_info_lines(info: dict[str, Any]) -> list[str]:
 
 
 def _integrity_lines(integrity: dict[str, dict[str, float]]) -> list[str]:
-    """The recording's integrity table: per 1 kHz topic, messages and stamp gaps."""
+    """The recording's integrity table: per 1 kHz topic, messages, losses, stamp gaps.
+
+    With sequences (the cycle record's number in each message's MCAP sequence): lost =
+    the records the sequence skips (what the recorder lost), and the stamp gaps whose
+    sequence is contiguous are the cycle's own missed periods. Without: stamp gaps only.
+    """
+    if integrity and all(v.get('sequenced') for v in integrity.values()):
+        lost = sum(v['lost'] for v in integrity.values())
+        missed = sum(v['missed_periods'] for v in integrity.values())
+        lines = [f'Recording integrity ({"no message lost" if not lost else f"{lost:.0f} lost"}'
+                 f' by the sequences; {missed:.0f} periods the cycle missed): lost = records'
+                 ' the message sequence skips (what the recorder lost); a stamp gap (a step'
+                 ' over 1.5 periods) with a contiguous sequence is a period the cycle itself'
+                 ' missed (a deadline), not a loss:', '',
+                 '| topic | messages | lost (sequence gaps) | stamp gaps | missed by the cycle'
+                 ' (gaps, periods) | longest step (ms) |', '|---|---|---|---|---|---|']
+        for topic, v in integrity.items():
+            lines.append(f'| {topic} | {v["messages"]:.0f} | {v["lost"]:.0f} '
+                         f'({v["seq_gaps"]:.0f}) | {v["gaps"]:.0f} | {v["missed_gaps"]:.0f}, '
+                         f'{v["missed_periods"]:.0f} | {1e3 * v["max_gap_s"]:.3g} |')
+        return [*lines, '']
     lost = sum(v['missing'] for v in integrity.values())
     lines = [f'Recording integrity ({"no message lost" if not lost else f"{lost:.0f} lost"}'
-             ' by the stamps: a step over 1.5 periods is a gap):', '',
+             ' by the stamps: a step over 1.5 periods is a gap; the bag carries no message'
+             ' sequences, so a period the cycle missed counts as lost too):', '',
              '| topic | messages | gaps | missing | longest step (ms) |', '|---|---|---|---|---|']
     for topic, v in integrity.items():
         lines.append(f'| {topic} | {v["messages"]:.0f} | {v["gaps"]:.0f} | {v["missing"]:.0f}'

@@ -27,8 +27,8 @@ import numpy as np
 #: MCAP opcodes (mcap specification).
 _OP_MESSAGE = 0x05
 _OP_MESSAGE_INDEX = 0x07
-#: A message record: opcode (1), record length (8), channel (2), sequence (4), log time (8),
-#: publish time (8), then the data.
+#: A message record: opcode (1), record length (8), channel (2), sequence (4, bytes 11:15),
+#: log time (8), publish time (8), then the data.
 _MESSAGE_HEAD_BYTES = 31
 _MESSAGE_FIELDS_BYTES = 22
 #: Rows gathered at once (bounds the index array: rows x message length x 8 bytes).
@@ -49,6 +49,9 @@ class TopicBatch:
         log_ns: log times, ns (n,).
         fixed: (n, length) uint8 rows when the messages share one length, else None.
         raws: the messages as bytes when they do not (else empty).
+        sequence: the message records' sequence fields (n,) uint32 (the recorders of this
+            package: the number of the cycle record a message was made from; 0 when the
+            recorder numbers none), None when not read.
     """
 
     topic: str
@@ -56,6 +59,7 @@ class TopicBatch:
     log_ns: np.ndarray
     fixed: np.ndarray | None
     raws: tuple[bytes, ...] = ()
+    sequence: np.ndarray | None = None
 
 
 class IndexedMcap:
@@ -174,6 +178,7 @@ class IndexedMcap:
             if not segs:
                 continue
             lengths = []
+            sequences = []
             for _, at in segs:
                 head = self._gather(at, _MESSAGE_HEAD_BYTES)
                 if np.any(head[:, 0] != _OP_MESSAGE) or \
@@ -182,7 +187,9 @@ class IndexedMcap:
                     raise McapIndexError(msg)
                 n = np.ascontiguousarray(head[:, 1:9]).view('<u8')[:, 0].astype(np.int64)
                 lengths.append(n - _MESSAGE_FIELDS_BYTES)
+                sequences.append(np.ascontiguousarray(head[:, 11:15]).view('<u4')[:, 0])
             length = np.concatenate(lengths)
+            sequence = np.concatenate(sequences).astype(np.uint32)
             data_at = np.concatenate([at for _, at in segs]) + _MESSAGE_HEAD_BYTES
             log_ns = np.concatenate([s[0] for s in segs])
             if length.min() < 0 or (data_at + length).max() > m.size:
@@ -194,7 +201,7 @@ class IndexedMcap:
                 raws = tuple(bytes(m[a:a + n]) for a, n in zip(data_at[order].tolist(),
                                                                length[order].tolist(),
                                                                strict=True))
-                yield TopicBatch(topic, msgtype, log_ns[order], None, raws)
+                yield TopicBatch(topic, msgtype, log_ns[order], None, raws, sequence[order])
                 continue
             width = int(length[0])
             if not in_order:                      # rare: one gather in log-time order
@@ -202,7 +209,8 @@ class IndexedMcap:
                 for lo in range(0, order.size, BATCH_ROWS):
                     pick = order[lo:lo + BATCH_ROWS]
                     yield TopicBatch(topic, msgtype, log_ns[pick],
-                                     m[data_at[pick][:, None] + np.arange(width)])
+                                     m[data_at[pick][:, None] + np.arange(width)],
+                                     sequence=sequence[pick])
                 continue
             pending: list[np.ndarray] = []
             first = done = 0
@@ -210,7 +218,9 @@ class IndexedMcap:
                 pending.append(self._gather(at + _MESSAGE_HEAD_BYTES, width))
                 done += at.size
                 if done - first >= BATCH_ROWS:
-                    yield TopicBatch(topic, msgtype, log_ns[first:done], np.concatenate(pending))
+                    yield TopicBatch(topic, msgtype, log_ns[first:done], np.concatenate(pending),
+                                     sequence=sequence[first:done])
                     pending, first = [], done
             if pending:
-                yield TopicBatch(topic, msgtype, log_ns[first:done], np.concatenate(pending))
+                yield TopicBatch(topic, msgtype, log_ns[first:done], np.concatenate(pending),
+                                 sequence=sequence[first:done])

@@ -103,7 +103,12 @@ class RunSeries:
         truncated: the bag was cut short.
         starting_time_ns: the bag's first message time from its metadata (None: unknown).
         integrity: per 1 kHz topic read, `stamp_gaps` of its stamps (messages, gaps,
-            missing, longest gap): what the recording lost.
+            missing, longest gap) and, on a bag whose messages carry the cycle record's
+            number in their MCAP sequence, `sequence_gaps` (lost: messages the recorder
+            lost; missed_gaps / missed_periods: stamp gaps with a contiguous sequence, the
+            periods the cycle itself missed); `sequenced` 0 when the bag carries no
+            sequences (older bags, `ros2 bag record`, bags read without their index): then
+            the stamp gaps are all there is, losses and missed periods together.
     """
 
     path: Path
@@ -325,6 +330,54 @@ def stamp_gaps(t_s: np.ndarray, period_s: float | None = None) -> dict[str, floa
             'max_gap_s': float(steps.max())}
 
 
+#: Sequences are uint32 and wrap: a step is taken modulo this.
+SEQUENCE_MODULO = 2**32
+
+
+def sequence_gaps(log_s: np.ndarray, sequence: np.ndarray,
+                  period_s: float | None = None) -> dict[str, float]:
+    """What a topic's message sequences say: messages lost, and periods the cycle missed.
+
+    The recorders of this package put the number of the cycle record a message was made
+    from in its MCAP sequence (uint32, wrapping). Messages in log-time order: a sequence
+    step of one expected step (one record; at a decimated publish rate the median step)
+    is contiguous, a longer one skips records the recorder lost. A log-time step over 1.5
+    periods whose sequence is contiguous is a period the cycle itself missed (a deadline,
+    no message lost).
+
+    Args:
+        log_s: the messages' log times, s (the sample stamps on this package's bags).
+        sequence: their sequence fields, same order.
+        period_s: the topic's period (default: the median log-time step).
+
+    Returns:
+        sequenced (1: the topic carries sequences, 0: all are 0 and nothing else is
+        returned); seq_gaps (sequence steps over the expected one); lost (the records
+        those skip); missed_gaps (log-time gaps with a contiguous sequence); missed_periods
+        (the periods those skip); out_of_order (steps of 0 or backwards).
+    """
+    seq = np.asarray(sequence).astype(np.int64)
+    if seq.size < 2 or not np.any(seq):
+        return {'sequenced': 0.0}
+    order = np.argsort(log_s, kind='stable')
+    t = np.asarray(log_s, dtype=float)[order]
+    d = np.diff(seq[order]) % SEQUENCE_MODULO
+    forward = (d > 0) & (d < SEQUENCE_MODULO // 2)
+    expected = max(1.0, float(np.median(d[forward]))) if np.any(forward) else 1.0
+    k = np.where(forward, np.rint(d / expected), 0.0)
+    skipped = forward & (k > 1)
+    steps = np.diff(t)
+    period = float(period_s) if period_s else float(np.median(steps))
+    missed = (steps > 1.5 * period) & forward & (k == 1) if period > 0 else \
+        np.zeros(steps.shape, bool)
+    return {'sequenced': 1.0, 'seq_gaps': float(np.count_nonzero(skipped)),
+            'lost': float(np.sum(k[skipped] - 1.0)),
+            'missed_gaps': float(np.count_nonzero(missed)),
+            'missed_periods': float(np.sum(np.rint(steps[missed] / period) - 1.0))
+            if np.any(missed) else 0.0,
+            'out_of_order': float(np.count_nonzero(~forward))}
+
+
 def topics_read(bag: Bag, namespace: str) -> set[str]:
     """The bag topics `series_of_bag` reads.
 
@@ -351,6 +404,9 @@ def _read_indexed(bag: Bag, by_topic: dict[str, str], names: dict[str, str],
         count += n
         if progress is not None:
             progress(n)
+        if batch.topic in rated and batch.sequence is not None:
+            acc.sequences.setdefault(rated[batch.topic], []).append(
+                (batch.log_ns, batch.sequence))
         rel = by_topic.get(batch.topic)
         rows = batch.fixed
         if rel is None:                     # read for its stamps only
@@ -419,6 +475,8 @@ class _Accumulator:
         self.bulk: dict[str, list[np.ndarray]] = {rel: [] for rel in BULK_TOPICS}
         #: Stamps (s) of the 1 kHz topics read for the recording's integrity only.
         self.stamps: dict[str, list[np.ndarray]] = {}
+        #: (log_ns, MCAP sequence) arrays of the 1 kHz topics (indexed bags).
+        self.sequences: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
         #: (stamp_s, position, effort) arrays of bulk-decoded JointState topics.
         self.joint_rows: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray]]] = {
             'joint_states': [], 'joint_commands': []}
@@ -643,5 +701,15 @@ class _Accumulator:
             stamped[f'{foot}_foot/wrench'] = np.asarray(rows, dtype=float).reshape(-1, 2)[:, 0]
         for rel, parts in self.stamps.items():
             stamped[rel] = np.concatenate(parts)
-        out.integrity = {rel: stamp_gaps(np.sort(s), period)
-                         for rel, s in sorted(stamped.items()) if s.size > 1}
+        out.integrity = {}
+        for rel, s in sorted(stamped.items()):
+            if s.size <= 1:
+                continue
+            gaps = stamp_gaps(np.sort(s), period)
+            parts = self.sequences.get(rel)
+            if parts:
+                gaps |= sequence_gaps(np.concatenate([p[0] for p in parts]) * 1e-9,
+                                      np.concatenate([p[1] for p in parts]), period)
+            else:
+                gaps['sequenced'] = 0.0
+            out.integrity[rel] = gaps

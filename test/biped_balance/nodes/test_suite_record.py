@@ -44,3 +44,24 @@ def test_record_dir_writes_a_bag_with_the_topics_and_the_run_info(ros_context, r
     assert read_json_string(info[2])['mode'] == 'composed'
     n_js = sum(1 for m in msgs if m[0] == '/joint_states')
     assert n_js == pytest.approx(3.5 * 100, rel=0.5)
+    # the MCAP sequence: the number (seq) of the cycle record each message was made from
+    import numpy as np
+    from mcap.reader import make_reader
+
+    [mcap] = list(bag.glob('*.mcap'))
+    by_topic: dict[str, list[tuple[int, int]]] = {}
+    with mcap.open('rb') as f:
+        for _, channel, message in make_reader(f).iter_messages(log_time_order=False):
+            by_topic.setdefault(channel.topic, []).append((message.log_time, message.sequence))
+    js = by_topic['/joint_states']
+    seqs = np.array([q for _, q in js])
+    assert seqs.min() >= 1 and np.all(np.diff(seqs) > 0), seqs[:20]
+    # 100 Hz of a 1 kHz cycle: every 10th record
+    assert np.median(np.diff(seqs)) == 10
+    assert seqs[-1] <= int(s.last_record['seq'])
+    for topic in ('/cop', '/joint_commands', '/left_foot/wrench', '/mock/truth/cop'):
+        assert by_topic[topic] == js, topic        # one record: one log time, one sequence
+    assert {q for _, q in by_topic['/run_info']} == {0}     # not made from a record
+    assert {q for _, q in by_topic['/diagnostics']} == {0}
+    margin = np.array([q for _, q in by_topic['/balance/margin']])
+    assert margin.min() >= 1 and np.all(np.diff(margin) > 0)

@@ -167,3 +167,40 @@ def test_namespace(tmp_path) -> None:
         w.write('cop', Vector3LikeEncoder('base_footprint').encode(0, 1.0, 2.0), 0)
         w.write('/diagnostics', b'\x00\x01\x00\x00' + bytes(12), 0)
     assert set(bag_summary(tmp_path / 'bag')['topics']) == {'/robot1/cop', '/diagnostics'}
+
+
+def test_sequence_field_carries_the_record_number(tmp_path) -> None:
+    """What write / write_many are given as sequence is what the mcap reader reads back."""
+    import numpy as np
+    from mcap.reader import make_reader
+
+    enc = Vector3LikeEncoder('base_footprint')
+    bag = tmp_path / 'bag'
+    records = [1, 2, 3, 7, 2**32 - 1, 2**32, 2**32 + 5, np.int64(9)]
+    with BagWriter(bag, chunk_bytes=1024) as w:     # small chunks: several chunks
+        w.write('run_info', json_string(TYPES, {'scenario': 'test'}), 0)   # no record: 0
+        for k, seq in enumerate(records):
+            ns = (k + 1) * 1_000_000
+            data = enc.encode(ns, 0.0, 0.0, 0.0)
+            w.write_many(ns, [('cop', data), ('left_foot/cop', data)], seq)
+        w.write('mock/truth/cop', point_stamped(TYPES, 0.5, 'base_footprint', 1.0, 2.0),
+                10**9, -1)                                                   # object, -1
+    with (bag / 'bag.mcap').open('rb') as f:
+        read = [(channel.topic, message.sequence)
+                for _, channel, message in make_reader(f).iter_messages(log_time_order=False)]
+    wrapped = [int(s) % 2**32 for s in records]
+    assert [s for t, s in read if t == '/cop'] == wrapped
+    assert [s for t, s in read if t == '/left_foot/cop'] == wrapped
+    assert [s for t, s in read if t == '/run_info'] == [0]
+    assert [s for t, s in read if t == '/mock/truth/cop'] == [2**32 - 1]
+
+
+@pytest.mark.parametrize('bad', [True, 1.5, 'seven'])
+def test_a_sequence_that_is_no_integer_is_refused(tmp_path, bad) -> None:
+    enc = Vector3LikeEncoder('base_footprint')
+    with BagWriter(tmp_path / 'bag') as w:
+        data = enc.encode(0, 0.0, 0.0, 0.0)
+        with pytest.raises(ValueError, match='sequence must be an int'):
+            w.write_many(1000, [('cop', data)], bad)
+        with pytest.raises(ValueError, match='sequence must be an int'):
+            w.write('cop', data, 1000, bad)

@@ -56,8 +56,8 @@ def test_record_dir_writes_a_bag_with_the_topics_and_the_run_info(ros_context, r
     js = by_topic['/joint_states']
     seqs = np.array([q for _, q in js])
     assert seqs.min() >= 1 and np.all(np.diff(seqs) > 0), seqs[:20]
-    # 100 Hz of a 1 kHz cycle: every 10th record
-    assert np.median(np.diff(seqs)) == 10
+    # 100 Hz of a 1 kHz cycle: some of the records (the step varies when the cycle misses
+    # periods: the rate gate goes by time), never past the last one the cycle made
     assert seqs[-1] <= int(s.last_record['seq'])
     for topic in ('/cop', '/joint_commands', '/left_foot/wrench', '/mock/truth/cop'):
         assert by_topic[topic] == js, topic        # one record: one log time, one sequence

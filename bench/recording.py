@@ -110,7 +110,7 @@ def run(args: argparse.Namespace) -> dict[str, float | str]:
     graph = ros_loop.Graph('composed', log_dir, env=env, record='true', bag_dir=str(root),
                            scenario=args.scenario,
                            extra_params={'handoff_capacity': args.handoff_capacity})
-    loads = []
+    loads = [os.getloadavg()[0]]
     with graph:
         deadline = time.monotonic() + START_TIMEOUT_S
         while not _bag_dirs(root):

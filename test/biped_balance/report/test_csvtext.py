@@ -43,13 +43,14 @@ def test_one_column_one_row_and_empty():
     assert format_rows(np.array([[1.5]])) == b'1.5\n'
     assert format_rows(np.array([[-2.0], [0.25]])) == b'-2\n0.25\n'
     assert format_rows(np.empty((0, 3))) == b''
+    assert format_rows(np.array([[1.0, 2.0]]), ';') == b'1;2\n'
     with pytest.raises(ValueError, match='2-D'):
         format_rows(np.zeros(3))
 
 
 def test_write_csv_is_savetxt_with_a_header(tmp_path):
     rng = np.random.default_rng(3)
-    a = rng.normal(size=(10_000, 4)) * 0.05           # several blocks
+    a = rng.normal(size=(45_000, 4)) * 0.05           # several blocks
     path = write_csv(tmp_path / 'a.csv', a, 't,x,y,z')
     ref = tmp_path / 'ref.csv'
     np.savetxt(ref, a, fmt='%.9g', delimiter=',', header='t,x,y,z', comments='')

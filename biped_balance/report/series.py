@@ -359,9 +359,11 @@ def sequence_gaps(log_s: np.ndarray, sequence: np.ndarray,
     seq = np.asarray(sequence).astype(np.int64)
     if seq.size < 2 or not np.any(seq):
         return {'sequenced': 0.0}
-    order = np.argsort(log_s, kind='stable')
-    t = np.asarray(log_s, dtype=float)[order]
-    d = np.diff(seq[order]) % SEQUENCE_MODULO
+    t = np.asarray(log_s, dtype=float)
+    if np.any(np.diff(t) < 0):                   # a bag's topic is in log-time order
+        order = np.argsort(t, kind='stable')
+        t, seq = t[order], seq[order]
+    d = np.diff(seq) % SEQUENCE_MODULO
     forward = (d > 0) & (d < SEQUENCE_MODULO // 2)
     expected = max(1.0, float(np.median(d[forward]))) if np.any(forward) else 1.0
     k = np.where(forward, np.rint(d / expected), 0.0)

@@ -415,9 +415,10 @@ def _integrity_lines(integrity: dict[str, dict[str, float]]) -> list[str]:
     """
     if integrity and all(v.get('sequenced') for v in integrity.values()):
         lost = sum(v['lost'] for v in integrity.values())
-        missed = sum(v['missed_periods'] for v in integrity.values())
+        missed = max(v['missed_periods'] for v in integrity.values())
         lines = [f'Recording integrity ({"no message lost" if not lost else f"{lost:.0f} lost"}'
-                 f' by the sequences; {missed:.0f} periods the cycle missed): lost = records'
+                 f' by the sequences, all topics; the cycle missed {missed:.0f} periods, the'
+                 ' most on one topic): lost = records'
                  ' the message sequence skips (what the recorder lost); a stamp gap (a step'
                  ' over 1.5 periods) with a contiguous sequence is a period the cycle itself'
                  ' missed (a deadline), not a loss:', '',

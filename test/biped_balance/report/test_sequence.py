@@ -100,7 +100,7 @@ def test_report_md_says_lost_and_missed(tmp_path):
     v = summary['runs'][0]['integrity']['joint_states']
     assert (v['lost'], v['missed_periods']) == (1, 1)
     text = (tmp_path / 'out' / 'report.md').read_text()
-    assert '2 lost by the sequences; 2 periods the cycle missed' in text
+    assert '2 lost by the sequences, all topics; the cycle missed 1 periods' in text
     assert '| joint_states | 398 | 1 (1) | 2 | 1, 1 |' in text
 
 

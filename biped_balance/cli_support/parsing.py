@@ -8,6 +8,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, NoReturn
 
+#: The command's name, in its usage and in every message it prints.
+PROG = 'biped-balance'
+
 #: Where the options the user typed are recorded on the parsed namespace (see `given`).
 GIVEN_ATTR = '_given_options'
 

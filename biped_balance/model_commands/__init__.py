@@ -1,0 +1,1 @@
+"""The model's subcommands (`simulate`, `analyze`, `lqr`, `figures`) and their shared options."""

@@ -94,21 +94,21 @@ def test_a_bag_with_mixed_frame_ids_still_reads(tmp_path):
 
 def test_bulk_batches_and_a_mixed_batch_join_in_order(mcap_bag, monkeypatch, short_run):
     """Batches of a few messages (one of them decoded per message) give the same series."""
-    from biped_balance.report import bagio
+    from biped_balance.report import accumulate, bagio
     from biped_balance.report import series as series_module
     from biped_balance.report.series import load_series
 
     monkeypatch.setattr(bagio, '_indexed_files', lambda _path: [])  # message by message
     whole = load_series(mcap_bag)
     monkeypatch.setattr(series_module, 'BULK_BATCH', 7)
-    real = series_module.decode_stamped
+    real = accumulate.decode_stamped
     calls = []
 
     def flaky(raws, msgtype):
         calls.append(len(raws))
         return None if len(calls) == 3 else real(raws, msgtype)   # one batch falls back
 
-    monkeypatch.setattr(series_module, 'decode_stamped', flaky)
+    monkeypatch.setattr(accumulate, 'decode_stamped', flaky)
     batched = load_series(mcap_bag)
     assert len(calls) > 10
     for name in ('cop_t_s', 'cop_x_m', 'cop_y_m', 'ground_t_s', 'ground_pitch_rad', 'push_n'):

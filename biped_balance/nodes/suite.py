@@ -24,17 +24,12 @@ from __future__ import annotations
 
 import collections
 import dataclasses
-import json
 import sys
-import time
 from collections.abc import Sequence
-from pathlib import Path
-from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 from rclpy.node import Node
-from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from balance_controller.control_law.constrained import MARGIN_LABELS
@@ -42,12 +37,10 @@ from balance_controller.nodes.balance_node import (
     declare_margin_decimation,
     declare_supervisor,
     gains_callback,
-    supervisor_status,
     trigger,
 )
 from balance_controller.nodes.cop_estimator_node import (
     declare_estimator,
-    estimate_status,
     estimator_refusal,
 )
 from balance_controller.supervisor import PLANES
@@ -63,60 +56,40 @@ from biped_balance.loop.process import (
 )
 from biped_balance.loop.process_host import CycleProcess
 from biped_balance.nodes.face import CycleFace
+from biped_balance.nodes.suite_diagnostics import SuiteDiagnostics
+from biped_balance.nodes.suite_publishing import PUBLISH_BACKLOG_RECORDS, SuitePublishing
+from biped_balance.nodes.suite_records import CYCLE_TOPICS, PUBLISHER_NODE, RecordEncoder
 from biped_balance.recording import (
     BagWriter,
-    stamp_ns_of,
 )
 from biped_common.messages import (
-    TOPICS,
-    DiagnosticData,
-    diagnostic_array,
     json_string,
-    json_text,
     rosbags_types,
-    split_stamp,
 )
-from biped_common.messages.cdr import CycleEncoders, Float64MultiArrayEncoder
-from biped_common.nodes.dds import SENSOR_QOS, create_publishers, log_dds_environment
+from biped_common.messages.cdr import Float64MultiArrayEncoder
+from biped_common.nodes.dds import log_dds_environment
 from biped_common.nodes.executors import executor_kind, run_standalone
 from biped_common.nodes.handoff import CoreGate, RateGate
-from biped_common.nodes.health import BusWatch, Diagnostics, level_of, log_transition
+from biped_common.nodes.health import BusWatch, Diagnostics
 from biped_common.nodes.parameters import accept, declare, declare_realtime, refuse, settable
 from biped_common.realtime import freeze_heap
 from hardware_bridge.nodes.bridge_node import (
-    bridge_status,
     declare_bridge,
-    raw_stamp_ns,
 )
 from hardware_bridge.nodes.calibration import (
     CalibrationSaver,
-    calibration_values,
     declare_calibration,
     load_calibration,
     stance_request,
 )
-from hardware_bridge.nodes.mock_node import mock_status
+
+#: The suite and what its parts hold (the records' topics and their encoder in
+#: `suite_records`, the publishing in `suite_publishing`, /diagnostics in `suite_diagnostics`).
+__all__ = ['CYCLE_TOPICS', 'OWN_STAMPS', 'PUBLISHER_NODE', 'PUBLISH_BACKLOG_RECORDS',
+           'BalanceSuite', 'RecordEncoder', 'main']
 
 #: Own joint_commands stamps remembered to tell them from an outside publisher's.
 OWN_STAMPS = 8192
-#: A face that reads more due records than this at once is behind (starved of CPU): it
-#: publishes only the newest this many and writes every one to the bag, so the recording
-#: stays whole and the face catches up before the ring overwrites records it has not read.
-PUBLISH_BACKLOG_RECORDS = 50
-
-
-#: The 1 kHz topics of one cycle, in the order they are published.
-CYCLE_TOPICS = ('joint_states', 'left_foot/wrench', 'right_foot/wrench', 'load_cells', 'cop',
-                'left_foot/cop', 'right_foot/cop', 'joint_commands',
-                'mock/truth/joint_states', 'mock/truth/cop', 'mock/truth/ground',
-                'mock/truth/push')
-#: The node that publishes each topic in the suite.
-PUBLISHER_NODE = {'joint_states': 'hardware_bridge', 'left_foot/wrench': 'hardware_bridge',
-                  'right_foot/wrench': 'hardware_bridge', 'load_cells': 'hardware_bridge',
-                  'cop': 'cop_estimator', 'left_foot/cop': 'cop_estimator',
-                  'right_foot/cop': 'cop_estimator', 'joint_commands': 'balance',
-                  'balance/state': 'balance', 'balance/margin': 'balance',
-                  'run_info': 'balance_suite'}
 
 
 class _NotStarted:
@@ -125,58 +98,7 @@ class _NotStarted:
     error = None
 
 
-class RecordEncoder(CycleEncoders):
-    """The CDR bytes of every 1 kHz topic of one period's record (the cycle process's).
-
-    Args:
-        joint_names: the bridge's joint order.
-        cell_names: the bridge's load cells.
-    """
-
-    def __init__(self, joint_names: Sequence[str], cell_names: Sequence[str]) -> None:
-        super().__init__(joint_names, cell_names)
-
-    def batch(self, recs: np.ndarray, truth: bool) -> list[tuple[int, list[tuple[str, bytes]]]]:
-        """(sample stamp ns, [(topic, CDR bytes)] in `CYCLE_TOPICS` order) of each record.
-
-        The fields are taken out of the batch column by column (one numpy call each), then
-        encoded record by record.
-        """
-        col = {name: recs[name].tolist() for name in self.FIELDS + (self.TRUTH if truth else ())}
-        out = []
-        for i, stamp in enumerate(col['sample_stamp_s']):
-            ns = stamp_ns_of(stamp)
-            cop, lcop, rcop = col['cop_m'][i], col['left_cop_m'][i], col['right_cop_m'][i]
-            data = [
-                self.joint_states.encode(ns, col['joint_position_rad'][i],
-                                         col['joint_velocity_radps'][i],
-                                         col['joint_effort_nm'][i]),
-                self.left_wrench.encode(ns, col['left_force_n'][i], col['left_torque_nm'][i]),
-                self.right_wrench.encode(ns, col['right_force_n'][i], col['right_torque_nm'][i]),
-                self.load_cells.encode(col['load_cells_n'][i]),
-                self.base_cop.encode(ns, *cop), self.left_cop.encode(ns, *lcop),
-                self.right_cop.encode(ns, *rcop),
-                self.joint_commands.encode(stamp_ns_of(col['command_stamp_s'][i]), (), (),
-                                 col['command_effort_nm'][i])]
-            if truth:
-                b = self.base_cop
-                data += [self.truth_joint_states.encode(ns, col['truth_position_rad'][i],
-                                               col['truth_velocity_radps'][i]),
-                         b.encode(ns, *col['truth_cop_m'][i], 0.0),
-                         b.encode(ns, *col['truth_ground_rad'][i], 0.0),
-                         b.encode(ns, *col['truth_push_n'][i])]
-            out.append((ns, list(zip(CYCLE_TOPICS, data, strict=False))))
-        return out
-
-    FIELDS = ('sample_stamp_s', 'joint_position_rad', 'joint_velocity_radps', 'joint_effort_nm',
-              'left_force_n', 'left_torque_nm', 'right_force_n', 'right_torque_nm',
-              'load_cells_n', 'cop_m', 'left_cop_m', 'right_cop_m', 'command_stamp_s',
-              'command_effort_nm')
-    TRUTH = ('truth_position_rad', 'truth_velocity_radps', 'truth_cop_m', 'truth_ground_rad',
-             'truth_push_n')
-
-
-class BalanceSuite(CycleFace, Node):
+class BalanceSuite(SuitePublishing, SuiteDiagnostics, CycleFace, Node):
     """The composed suite's face: node `balance_suite` plus hardware_bridge, cop_estimator, balance.
 
     The cycle runs in the cycle process `start()` launches (docs/processes.md); this
@@ -347,23 +269,6 @@ class BalanceSuite(CycleFace, Node):
         self._lost_reported = 0
         self.bus_watch = BusWatch(self.get_logger(), {})
 
-    def _make_publishers(self) -> dict[str, Any]:
-        """A publisher per topic on the node that owns it (serialised bytes are published)."""
-        from biped_common.messages import ros_types
-
-        self.ros_types = ros_types()
-        nodes = {'hardware_bridge': self.bridge_node, 'cop_estimator': self.cop_node,
-                 'balance': self.balance_node, 'balance_suite': self,
-                 'mock_hardware': self.mock_node}
-        owner = dict(PUBLISHER_NODE)
-        if self.mock_node is not None:
-            owner.update(dict.fromkeys(CYCLE_TOPICS[8:], 'mock_hardware'))
-        pubs: dict[str, Any] = {}
-        for node_name in set(owner.values()):
-            pubs.update(create_publishers(nodes[node_name], [
-                t for t, n in owner.items() if n == node_name]))
-        return pubs
-
     @property
     def nodes(self) -> list[Node]:
         """Every node of the suite (this one first)."""
@@ -465,144 +370,9 @@ class BalanceSuite(CycleFace, Node):
             'publish_rate_hz': self.rate.rate_hz,
         }
 
-    def _open_bag(self, info: dict[str, Any]) -> None:
-        stamp = time.strftime('%Y%m%d-%H%M%S', time.gmtime())
-        name = f'{self.run_spec.name if self.run_spec else "robot"}-{stamp}'
-        self.bag = BagWriter(Path(self.record_dir) / name,
-                             custom_data={'biped_balance.run_info': json_text(info)})
-        self.bag.open()
-        for spec in TOPICS:
-            if spec.name in self.pubs or spec.name == '/diagnostics':
-                self.bag.add_topic(spec.name)
-        self.bag.write('run_info', json_string(self.bag_types, info),
-                       stamp_ns_of(time.monotonic()))
-
     # -- the reader thread: records and events of the cycle process ----------------------
 
-    def _on_records(self, records: np.ndarray) -> None:
-        """A batch of records: statistics, then every due one published and bagged."""
-        self.window.add(records)
-        self.last_record = records[-1]
-        truth = self.run_spec is not None
-        handles = self._handles
-        bag = self.bag
-        due = self.rate.due
-        starts = records['t_start_ns'].tolist()
-        self._publish_margins(records)
-        picked = records[[i for i, t in enumerate(starts) if due(t * 1e-9)]]
-        if not picked.size:
-            self._drain_bag_queue()
-            return
-        remember = self._remember_own
-        stamps = picked['command_stamp_s'].tolist()
-        # the bag's message sequence: the record's number (a step over one is a lost record)
-        seqs = (picked['seq'] % 2**32).tolist()
-        # Behind (a starved face): the live topics get the newest records, the bag every one.
-        live_from = picked.size - PUBLISH_BACKLOG_RECORDS if bag is not None else 0
-        for i, ((ns, items), cmd_stamp, seq) in enumerate(zip(self.encode.batch(picked, truth),
-                                                              stamps, seqs, strict=True)):
-            if i < live_from:
-                bag.write_many(ns, items, seq)
-                self.publishes_skipped_behind += 1
-                continue
-            if remember:
-                self._remember(cmd_stamp)
-            # rclpy's Publisher.publish(bytes) is this plus type checks; kept: the handle's
-            # context, which holds off its destruction while in use
-            try:
-                for name, data in items:
-                    h = handles[name]
-                    with h:
-                        h.publish_raw(data)
-            except Exception as exc:  # counted on /diagnostics; the next record is tried
-                self.publish_errors += 1
-                self.last_publish_error = f'{type(exc).__name__}: {exc}'
-            if bag is not None:
-                bag.write_many(ns, items, seq)
-            self.records_published += 1
-        self._drain_bag_queue()
-
-    def _publish_margins(self, records: np.ndarray) -> None:
-        """balance/margin of every margin_decimation-th record (and into the bag)."""
-        dec = self.margin_decimation
-        seen = self._margin_seen
-        self._margin_seen = seen + len(records)
-        rows = range((-seen) % dec, len(records), dec)
-        if not rows:
-            return
-        margins = records['margin']
-        stamps = records['sample_stamp_s']
-        seqs = records['seq']
-        h = self._margin_handle
-        for i in rows:
-            data = self._margin_encoder.encode(margins[i].tolist())
-            try:
-                with h:
-                    h.publish_raw(data)
-            except Exception as exc:  # counted on /diagnostics, as the cycle topics'
-                self.publish_errors += 1
-                self.last_publish_error = f'{type(exc).__name__}: {exc}'
-            if self.bag is not None:
-                self.bag.write_many(stamp_ns_of(float(stamps[i])), [('balance/margin', data)],
-                                    int(seqs[i]) % 2**32)
-
-    def _drain_bag_queue(self) -> None:
-        q = self._bag_queue
-        while q:
-            topic, msg, ns = q.popleft()
-            if self.bag is not None:
-                self.bag.write(topic, msg, ns)
-
-    def _on_event(self, kind: str, text: str, _t_s: float) -> None:
-        """An event of the cycle process (reader thread; start and stop: the caller's)."""
-        if kind == 'transition' and not self._publishing:
-            self._held_events.append((kind, text, _t_s))
-        elif kind == 'transition':
-            obj = json.loads(text)
-            self.transitions.append((obj['t'], obj['state'], obj['reason']))
-            self.pubs['balance/state'].publish(json_string(self.ros_types, obj))
-            log_transition(self.get_logger(), obj['t'], obj['state'], obj['reason'])
-            if self.bag is not None:
-                self.bag.write('balance/state', json_string(self.bag_types, obj),
-                               stamp_ns_of(time.monotonic()))
-        else:
-            self.host_event(kind, text)
-
-    def _remember(self, stamp_s: float) -> None:
-        sec, nanosec = split_stamp(stamp_s)
-        key = sec * 1_000_000_000 + nanosec
-        own = self._own_stamps
-        if len(own) == own.maxlen:
-            self._own_set.discard(own[0])
-        own.append(key)
-        self._own_set.add(key)
-
     # -- executor thread ------------------------------------------------------------------
-
-    def _watch_joint_commands(self) -> None:
-        """Subscribe to joint_commands once a publisher other than the suite's appears."""
-        if self._commands_subscription is not None:
-            return
-        topic = self.pubs['joint_commands'].topic_name  # resolved and remapped
-        if self.bridge_node.count_publishers(topic) > 1:
-            self._remember_own = True  # before: every own message it receives is known
-            self._commands_subscription = self.bridge_node.create_subscription(
-                JointState, topic, self._on_joint_commands, SENSOR_QOS, raw=True)
-            self.get_logger().info(f'another publisher on {topic}: its messages are '
-                                   'ignored and counted (composed mode)')
-
-    def _on_joint_commands(self, data: bytes) -> None:
-        """Count joint_commands not published by this suite: they are ignored."""
-        try:
-            key = raw_stamp_ns(data)
-        except Exception:  # a malformed message is an outside one too
-            key = -1
-        if key not in self._own_set:
-            self.outside_commands += 1
-            if self.outside_commands in (1, 10, 100, 1000) or self.outside_commands % 10000 == 0:
-                self.get_logger().warning(
-                    f'ignored {self.outside_commands} joint_commands from outside the process '
-                    '(composed mode: only the balance core of the cycle commands torque)')
 
     def _on_estimator_parameters(self, params: list) -> Any:
         reason, config = estimator_refusal(self._estimator_config, params)
@@ -615,105 +385,6 @@ class BalanceSuite(CycleFace, Node):
     def _calibrate_scale(self) -> str | None:
         args, reason = stance_request(self.bridge_node)
         return self.ask('calibrate_scale', args) if args is not None else reason
-
-    def _on_calibration(self, snap: dict[str, Any]) -> None:
-        """A new calibration in the cycle: write it, publish (and bag) run_info again."""
-        lc = snap['load_cells']
-        ident = snap['supervisor']['identification']
-        new_ident = bool(ident) and ident != self._identification_seen
-        if self.saver is None or (lc['revision'] == self.saver.revision and not new_ident):
-            return
-        if new_ident:
-            self._identification_seen = ident
-            for plane, e in ident.items():
-                self.get_logger().info(
-                    f"identified in HOLD, {plane}: M g L {e['gravity_moment_nm']:.4g} +/- "
-                    f"{e['gravity_moment_ci_nm']:.3g} N m, CoP offset "
-                    f"{e['cop_offset_m'] * 1e3:.3g} mm" + (f" ({e['reason']})"
-                                                          if e['reason'] else ''))
-        if lc['revision'] != self.saver.revision:
-            self.saver.update(lc['revision'], lc['record'])
-            self.get_logger().info(
-                f"load-cell calibration: {lc['status'] or lc['record'].method}")
-        info = self.run_info(snap)
-        self.pubs['run_info'].publish(json_string(self.ros_types, info))
-        if self.bag is not None:
-            self._bag_queue.append(('run_info', json_string(self.bag_types, info),
-                                    stamp_ns_of(time.monotonic())))
-
-    def _watch_buses(self, snap: dict[str, Any]) -> None:
-        d = snap['bridge']
-        self.bus_watch.update(d.buses_up, d.last_error)
-
-    def _publish_diagnostics(self) -> None:
-        if self.link is None:
-            return
-        snap = self.link.snapshot()
-        now = time.monotonic()
-        statuses = self._statuses(snap)
-        if not isinstance(snap, str):
-            self._watch_buses(snap)
-            self._on_calibration(snap)
-        self.diagnostics.publish(now, statuses)
-        if self.bag is not None:  # the reader thread owns the bag: hand it over
-            self._bag_queue.append(('/diagnostics', diagnostic_array(self.bag_types, now,
-                                                                    statuses),
-                                    stamp_ns_of(now)))
-
-    def _statuses(self, snap: dict[str, Any] | str) -> list[DiagnosticData]:
-        """Every status: the cycle's timing from the records, the cores' from the snapshot."""
-        lost = self.process.reader.lost if self.process.reader is not None else 0
-        timing = self.window.values(self.granted, lost)
-        values = (*timing,
-                  ('cycle_pid', self.cycle_pid),
-                  ('dac_write', 'same cycle (bus read -> D/A write of its command)'),
-                  ('publish_errors', self.publish_errors),
-                  ('publishes_skipped_behind', self.publishes_skipped_behind),
-                  ('last_publish_error', self.last_publish_error),
-                  ('outside_joint_commands_ignored', self.outside_commands),
-                  ('publish_rate_hz', self.rate.rate_hz),
-                  ('executor', self.get_parameter('executor').value))
-        ns = self.get_fully_qualified_name()
-        error = self.link.error if self.link is not None else None
-        faults = ((f'cycle stopped: {error}',) if error is not None
-                  else (f'cycle process not answering: {snap}',) if isinstance(snap, str)
-                  else ())
-        warn = ('face records lost',) if lost > self._lost_reported else ()
-        self._lost_reported = lost
-        out = [DiagnosticData(f'{ns}: cycle', level_of(faults, warn),
-                              faults[0] if faults else ('ok' if not warn else warn[0]),
-                              values=values)]
-        if isinstance(snap, str):
-            return out
-        bridge = SimpleNamespace(diagnostics=lambda: snap['bridge'], config=self.bridge_config)
-        sup = snap['supervisor']
-        lc = snap['load_cells']
-        out += [bridge_status(f'{self.bridge_node.get_fully_qualified_name()}: bridge',
-                              bridge, snap['out'], calibration_values(
-                                  lc['record'], lc['revision'], lc['status'], lc['stances'],
-                                  self.saver)),
-                estimate_status(f'{self.cop_node.get_fully_qualified_name()}: cop', snap['est']),
-                supervisor_status(f'{self.balance_node.get_fully_qualified_name()}: balance',
-                                  SimpleNamespace(**sup), snap['cmd'])]
-        ident = sup['identification']
-        if ident:
-            vals: list[tuple[str, Any]] = [('gravity_model', sup['config'].gravity_model)]
-            for plane, e in ident.items():
-                vals += [(f'{plane}_{k}', v) for k, v in e.items()]
-            vals += [(f'{p}_gravity_moment_nm_used', g)
-                     for p, g in sup['identified_gravity_moment_nm'].items()]
-            unidentified = [f"{p}: {e['reason']}" for p, e in ident.items() if e['reason']]
-            out.append(DiagnosticData(
-                f'{self.balance_node.get_fully_qualified_name()}: identification',
-                level_of((), tuple(unidentified) if sup['config'].gravity_model == 'identified'
-                         else ()),
-                unidentified[0] if unidentified else 'identified', values=tuple(vals)))
-        if snap['mock'] is not None and self.mock_node is not None:
-            m = snap['mock']
-            out.append(mock_status(f'{self.mock_node.get_fully_qualified_name()}: mock',
-                                   SimpleNamespace(stats=m['stats'], time_s=m['time_s'],
-                                                   config=SimpleNamespace(faults=m['faults']))))
-        return out
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -3,13 +3,7 @@
 from __future__ import annotations
 
 import operator
-import struct
-import sys
-from array import array
-from collections import defaultdict
 from collections.abc import Iterable, Mapping, Sequence
-from io import BytesIO
-from itertools import chain, takewhile
 from pathlib import Path
 from typing import Any, Final
 
@@ -23,23 +17,30 @@ from rosbags.interfaces import (
     QosReliability,
     QosTime,
 )
-from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+from rosbags.rosbag2 import StoragePlugin, WriterError
 from rosbags.rosbag2.metadata import dump_qos_v9
-from rosbags.rosbag2.storage_mcap import (
-    McapWriter,
-    PendingChunk,
-    write_channel,
-    write_schema,
-)
 
+from biped_balance.recording.mcap_storage import (
+    DEFAULT_CHUNK_BYTES,
+    ROSBAGS_TESTED,
+    Rosbag2Writer,
+    check_rosbags_version,
+    rosbags_version,
+)
 from biped_common.messages import TOPIC_BY_NAME, bag_topic_name
+
+#: What others import from here (the MCAP storage, and the rosbags range it is tested on,
+#: live in `mcap_storage`).
+__all__ = [
+    'BAG_VERSION', 'DEFAULT_CHUNK_BYTES', 'LATCHED_TOPICS', 'ROSBAGS_TESTED', 'STATE_CLOSED',
+    'STATE_KEY', 'STATE_OPEN', 'BagWriter', 'check_rosbags_version', 'rosbags_version',
+]
+
+_U32_MAX = 2**32 - 1
 
 #: rosbag2 metadata version written (Jazzy reads 9).
 BAG_VERSION: Final[int] = 9
 
-#: Default uncompressed chunk size: a chunk is written and flushed when it reaches this, so
-#: a crash loses at most this much (~0.1 s of a 1 kHz lockstep run's 14 topics).
-DEFAULT_CHUNK_BYTES: Final[int] = 256 * 1024
 
 #: Topics recorded latched (transient_local in the ROS graph): played back to late joiners.
 LATCHED_TOPICS: Final[frozenset[str]] = frozenset(('balance/state', 'run_info'))
@@ -51,40 +52,6 @@ STATE_OPEN: Final[str] = ('open: not closed cleanly (crash or kill); messages up
                           'recover BAG rebuilds an indexed bag')
 STATE_CLOSED: Final[str] = 'closed'
 
-#: The rosbags releases this writer is tested with: `_FlushingMcapWriter` builds on rosbags'
-#: MCAP storage class (its chunk, schema and channel bookkeeping), which rosbags does not
-#: promise to keep; setup.py pins the same range (test/test_dependencies.py checks both).
-ROSBAGS_TESTED: Final[tuple[tuple[int, ...], tuple[int, ...]]] = ((0, 11, 9), (0, 12))
-
-
-def rosbags_version() -> tuple[int, ...]:
-    """The installed rosbags release as a tuple of ints ('0.11.9' -> (0, 11, 9))."""
-    from importlib.metadata import version
-
-    parts = []
-    for part in version('rosbags').split('.'):
-        digits = ''.join(takewhile(str.isdigit, part))
-        if not digits:
-            break
-        parts.append(int(digits))
-    return tuple(parts)
-
-
-def check_rosbags_version(found: tuple[int, ...] | None = None) -> None:
-    """Refuse a rosbags release outside `ROSBAGS_TESTED` (a clear error, not a broken bag).
-
-    Raises:
-        RuntimeError: the installed (or `found`) release is outside the tested range.
-    """
-    found = rosbags_version() if found is None else found
-    low, below = ROSBAGS_TESTED
-    if not low <= found < below:
-        def text(v: tuple[int, ...]) -> str:
-            return '.'.join(map(str, v))
-        msg = (f'rosbags {text(found)} is outside the range the bag writer is tested with '
-               f'(>={text(low)},<{text(below)}): install that range')
-        raise RuntimeError(msg)
-
 
 _INF_TIME: Final = QosTime(sec=2147483647, nsec=4294967295)  # rmw's "infinite" duration
 
@@ -94,15 +61,6 @@ LATCHED_QOS: Final[Qos] = Qos(
     durability=QosDurability.TRANSIENT_LOCAL, deadline=_INF_TIME, lifespan=_INF_TIME,
     liveliness=QosLiveliness.AUTOMATIC, liveliness_lease_duration=_INF_TIME,
     avoid_ros_namespace_conventions=False)
-
-_MESSAGE_HEAD = struct.Struct('<BQHIQQ')  # opcode, record length, channel, sequence, times
-_RECORD_HEAD = struct.Struct('<BQ')  # opcode, record length
-_CHUNK_HEAD = struct.Struct('<QQQII')  # start, end, uncompressed size, crc, compression len
-_U32 = struct.Struct('<I')
-_U64 = struct.Struct('<Q')
-
-
-_U32_MAX = 2**32 - 1
 
 
 def _sequence(value: int) -> int:
@@ -119,117 +77,6 @@ def _sequence(value: int) -> int:
     except TypeError:
         msg = f'sequence must be an int, got {value!r}'
         raise ValueError(msg) from None
-
-
-class _FlushingMcapWriter(McapWriter):
-    """rosbags' MCAP storage, made to keep what it wrote when the process dies.
-
-    - Schema and Channel records go to the top level of the file at once (rosbags puts them
-      into the first chunk, which exists on disk only once that chunk is full);
-    - a chunk is closed at `chunk_bytes` (rosbags: 1 MiB) and the file flushed after it;
-    - a message record is packed with one struct (rosbags builds a BytesIO per message).
-    """
-
-    chunk_bytes = DEFAULT_CHUNK_BYTES
-
-    def add_msgtype(self, connection: Connection) -> None:
-        before = len(self.schemas)
-        pending, self.chunk.bio = self.chunk.bio, BytesIO()
-        super().add_msgtype(connection)
-        self.chunk.bio = pending
-        if len(self.schemas) > before:
-            write_schema(self.bio, self.schemas[-1])
-            self.bio.flush()
-
-    def add_connection(self, connection: Connection, offered_qos_profiles: str) -> None:
-        pending, self.chunk.bio = self.chunk.bio, BytesIO()
-        super().add_connection(connection, offered_qos_profiles)
-        self.chunk.bio = pending
-        write_channel(self.bio, self.channels[-1], self.schemas)
-        self.bio.flush()
-
-    def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
-        self.write_many(timestamp, ((connection, data),))
-
-    def write_many(self, timestamp: int,
-                   pairs: Iterable[tuple[Connection, bytes | memoryview]],
-                   sequence: int = 0) -> None:
-        """`write` of several messages with one log time: one buffer write for all.
-
-        `sequence` (uint32) goes into every message record's sequence field.
-        """
-        chunk = self.chunk
-        if timestamp < chunk.message_start_time:
-            chunk.message_start_time = timestamp
-            if timestamp < self.message_start_time:
-                self.message_start_time = timestamp
-        if timestamp > chunk.message_end_time:
-            chunk.message_end_time = timestamp
-            if timestamp > self.message_end_time:
-                self.message_end_time = timestamp
-        bio = chunk.bio
-        pos = bio.tell()
-        stats = self.channel_stats
-        index = chunk.msgs
-        pack = _MESSAGE_HEAD.pack
-        parts = []
-        for conn, data in pairs:
-            cid = conn.id
-            stats[cid] += 1
-            index[cid].append((timestamp, pos))
-            head = pack(0x05, 22 + len(data), cid, sequence, timestamp, timestamp)
-            parts.append(head)
-            parts.append(data)
-            pos += 31 + len(data)
-        bio.write(b''.join(parts))
-        if pos >= self.chunk_bytes:
-            self.close_chunk()
-
-    def close_chunk(self) -> None:
-        # rosbags' close_chunk, with each message index packed in one struct call
-        chunk = self.chunk
-        data = chunk.bio.getvalue()
-        compressed = self.compressor(data)
-        head = _CHUNK_HEAD.pack(chunk.message_start_time, chunk.message_end_time, len(data), 0,
-                                len(self.compression)) + self.compression.encode()
-        head += _U64.pack(len(compressed))
-        bio = self.bio
-        chunk_start = bio.tell()
-        bio.write(_RECORD_HEAD.pack(0x06, len(head) + len(compressed)))
-        bio.write(head)
-        bio.write(compressed)
-        chunk_end = bio.tell()
-        offsets: list[tuple[int, int]] = []
-        for cid, msgs in chunk.msgs.items():
-            offsets.append((cid, bio.tell()))
-            flat = array('Q', chain.from_iterable(msgs))  # (log time, offset) pairs
-            if sys.byteorder != 'little':
-                flat.byteswap()
-            bio.write(_RECORD_HEAD.pack(0x07, 6 + 8 * len(flat)))
-            bio.write(struct.pack('<HI', cid, 8 * len(flat)))
-            bio.write(flat.tobytes())
-        index = BytesIO()
-        index.write(struct.pack('<QQQQI', chunk.message_start_time, chunk.message_end_time,
-                                chunk_start, chunk_end - chunk_start, len(offsets) * 10))
-        for cid, offset in offsets:
-            index.write(struct.pack('<HQ', cid, offset))
-        index.write(_U64.pack(bio.tell() - chunk_end))
-        index.write(_U32.pack(len(self.compression)) + self.compression.encode())
-        index.write(struct.pack('<QQ', len(compressed), len(data)))
-        self.chunks.append(index)
-        self.chunk = PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(list))
-        bio.flush()
-
-    def flush(self) -> None:
-        """Write the pending chunk (if any) and flush the file."""
-        if self.chunk.bio.tell():
-            self.close_chunk()
-
-
-class _Rosbag2Writer(Writer):
-    """rosbags' rosbag2 writer on the flushing MCAP storage."""
-
-    STORAGE_PLUGINS = {StoragePlugin.MCAP: _FlushingMcapWriter}  # noqa: RUF012
 
 
 def _topic_info(name: str, msgtype: str | None) -> tuple[str, str]:
@@ -286,7 +133,7 @@ class BagWriter:
         self.namespace = namespace
         self.typestore = typestore
         self.chunk_bytes = chunk_bytes
-        self._writer: _Rosbag2Writer | None = None
+        self._writer: Rosbag2Writer | None = None
         self._custom: dict[str, str] = {}
         for key, value in (custom_data or {}).items():
             self.set_custom_data(key, value)
@@ -322,7 +169,7 @@ class BagWriter:
         if self.path.exists():
             msg = f'bag directory {self.path} exists already (not overwriting)'
             raise FileExistsError(msg)
-        writer = _Rosbag2Writer(self.path, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
+        writer = Rosbag2Writer(self.path, version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP)
         try:
             writer.open()
         except WriterError as exc:
@@ -496,7 +343,7 @@ class BagWriter:
 
     # -- helpers --------------------------------------------------------------------------
 
-    def _require_open(self) -> _Rosbag2Writer:
+    def _require_open(self) -> Rosbag2Writer:
         if self._writer is None:
             msg = f'bag {self.path} is not open (call open() first)'
             raise RuntimeError(msg)

@@ -36,10 +36,12 @@ class LockstepVirtualBus(VirtualBus):
     is seen). It keeps to python-can's subclassing contract: `send` (abstract in `BusABC`)
     and `_recv_internal` are overridden, `recv`, the software filters (`set_filters`, as
     `BusABC.recv` applies them) and the rest are python-can's. What differs: a frame is
-    copied field by field instead of `deepcopy` (4.4 -> 0.3 us here) and a receive with
-    timeout 0 takes a waiting frame with `Queue.get_nowait` after `Queue.empty` (no
-    blocking `get` and no `Empty` exception when nothing waits). Meant for one thread
-    (the lockstep loop); with a timeout, the receive is python-can's blocking one.
+    copied field by field instead of `deepcopy` (4.4 -> 0.3 us here); a receive with
+    timeout 0 pops a waiting frame from the (unbounded) receive queue's deque, without the
+    queue's lock, its blocking `get` and the `Empty` exception when nothing waits; and
+    with no filters set, `_recv_internal` tells `BusABC.recv` that the frame needs no
+    filtering. Meant for one thread (the lockstep loop); with a timeout, the receive is
+    python-can's blocking one.
     """
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
@@ -68,18 +70,34 @@ class LockstepVirtualBus(VirtualBus):
             msg_ = 'Could not send message to one or more recipients'
             raise can.CanOperationError(msg_)
 
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        # An unbounded receive queue (rx_queue_size 0) never blocks a sender, so a frame
+        # may be taken from its deque without the queue's lock and its not_full wake-up:
+        # Queue.put appends to that deque; the lockstep loop is one thread.
+        self._rx_deque = self.queue.queue if self.queue.maxsize <= 0 else None
+
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
-        """The next frame or None, and False (`BusABC.recv` applies the filters)."""
+        """The next frame or None, and whether it needs no more filtering.
+
+        With no filters set (`set_filters(None)`), a frame matches: True is returned and
+        `BusABC.recv` skips its `_matches_filters`; with filters, False (it applies them).
+        """
         if timeout != 0.0:
             return super()._recv_internal(timeout)
         self._check_if_open()
-        waiting = self.queue
-        if waiting.empty():
-            return None, False
-        try:
-            return waiting.get_nowait(), False
-        except queue.Empty:  # taken by another thread between the two calls
-            return None, False
+        waiting = self._rx_deque
+        if waiting is None:  # a bounded queue: its own get, which wakes blocked senders
+            try:
+                return self.queue.get_nowait(), self._filters is None
+            except queue.Empty:
+                return None, False
+        if waiting:
+            try:
+                return waiting.popleft(), self._filters is None
+            except IndexError:  # taken by another thread since the test
+                pass
+        return None, False
 
 
 def open_virtual_bus(channel: str, *, fd: bool, fast: bool = True, **kwargs: Any) -> can.BusABC:

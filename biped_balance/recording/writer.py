@@ -132,8 +132,13 @@ class _FlushingMcapWriter(McapWriter):
         self.write_many(timestamp, ((connection, data),))
 
     def write_many(self, timestamp: int,
-                   pairs: Iterable[tuple[Connection, bytes | memoryview]]) -> None:
-        """`write` of several messages with one log time: one buffer write for all."""
+                   pairs: Iterable[tuple[Connection, bytes | memoryview]],
+                   counts: dict[int, int] | None = None) -> None:
+        """`write` of several messages with one log time: one buffer write for all.
+
+        `counts`: the rosbag2 writer's message counts per connection id, counted in the
+        same pass (None: not counted here).
+        """
         chunk = self.chunk
         if timestamp < chunk.message_start_time:
             chunk.message_start_time = timestamp
@@ -148,15 +153,18 @@ class _FlushingMcapWriter(McapWriter):
         stats = self.channel_stats
         index = chunk.msgs
         pack = _MESSAGE_HEAD.pack
-        parts = []
+        parts: list[bytes | memoryview] = []
+        append = parts.append
         for conn, data in pairs:
             cid = conn.id
             stats[cid] += 1
+            if counts is not None:
+                counts[cid] += 1
             index[cid].append((timestamp, pos))
-            head = pack(0x05, 22 + len(data), cid, 0, timestamp, timestamp)
-            parts.append(head)
-            parts.append(data)
-            pos += 31 + len(data)
+            n = len(data)
+            append(pack(0x05, 22 + n, cid, 0, timestamp, timestamp))
+            append(data)
+            pos += 31 + n
         bio.write(b''.join(parts))
         if pos >= self.chunk_bytes:
             self.close_chunk()
@@ -414,22 +422,21 @@ class BagWriter:
                 self.write(topic, message, stamp_ns)
             return
         batch = []
+        append = batch.append
         for topic, message in items:
             conn = conns.get(topic)
             if conn is None or not isinstance(message, (bytes, bytearray, memoryview)):
                 self.write(topic, message, stamp_ns)
                 continue
-            batch.append((conn, message))
+            append((conn, message))
         if batch:
             self._append(stamp_ns, batch)
 
     def _append(self, stamp_ns: int, batch: Sequence[tuple[Connection, Any]]) -> None:
         """Store serialised messages (rosbags' Writer.write without its O(n) topic check)."""
         writer = self._writer
-        writer.storage.write_many(stamp_ns, batch)  # type: ignore[union-attr]
-        counts = writer.counts  # type: ignore[union-attr]
-        for conn, _ in batch:
-            counts[conn.id] += 1
+        # the storage counts the rosbag2 writer's messages too, in its one pass
+        writer.storage.write_many(stamp_ns, batch, writer.counts)  # type: ignore[union-attr]
         if stamp_ns < writer.min_timestamp:  # type: ignore[union-attr]
             writer.min_timestamp = stamp_ns  # type: ignore[union-attr]
         if stamp_ns > writer.max_timestamp:  # type: ignore[union-attr]

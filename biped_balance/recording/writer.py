@@ -100,6 +100,10 @@ _CHUNK_HEAD = struct.Struct('<QQQII')  # start, end, uncompressed size, crc, com
 _U32 = struct.Struct('<I')
 _U64 = struct.Struct('<Q')
 
+#: yaml.safe_dump's dumper, in C when PyYAML has libyaml (the same text, ~50x faster on
+#: the run description's long custom_data string, written at open and at the first write).
+_YAML_DUMPER = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)
+
 
 class _FlushingMcapWriter(McapWriter):
     """rosbags' MCAP storage, made to keep what it wrote when the process dies.
@@ -507,7 +511,8 @@ class BagWriter:
         }
         tmp = self.path / 'metadata.yaml.tmp'
         with tmp.open('w', encoding='utf8') as f:
-            yaml.safe_dump({'rosbag2_bagfile_information': info}, f, default_flow_style=False)
+            yaml.dump({'rosbag2_bagfile_information': info}, f, Dumper=_YAML_DUMPER,
+                      default_flow_style=False)
         tmp.replace(self.path / 'metadata.yaml')
         self._meta_dirty = False
 

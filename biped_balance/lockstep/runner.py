@@ -51,7 +51,7 @@ from biped_common.messages import (
     vector3_stamped,
     wrench_stamped_from,
 )
-from biped_common.messages.cdr import CycleEncoders
+from biped_common.messages.cdr import CycleEncoders, Float64MultiArrayEncoder
 
 #: The lockstep tick, s (the bridge's 1 kHz loop).
 DT_S: Final[float] = 0.001
@@ -138,6 +138,7 @@ class _Messages(CycleEncoders):
         super().__init__(joint_names, cell_names)
         self.names = tuple(joint_names)
         self.cells = tuple(cell_names)
+        self.margins = Float64MultiArrayEncoder(MARGIN_LABELS)
 
     def bridge(self, ns: int, out: Any) -> tuple[Any, Any, Any, Any]:
         """joint_states, left_foot/wrench, right_foot/wrench, load_cells."""
@@ -166,6 +167,12 @@ class _Messages(CycleEncoders):
         lx, ly = est.left_cop_in_sole_m if est.left_valid else (nan, nan)
         rx, ry = est.right_cop_in_sole_m if est.right_valid else (nan, nan)
         return whole, self.left_cop.encode(ns, lx, ly, 0.0), self.right_cop.encode(ns, rx, ry, 0.0)
+
+    def margin(self, values: Sequence[float]) -> Any:
+        """balance/margin (`MARGIN_LABELS`)."""
+        if self.fast:
+            return self.margins.encode(values)
+        return float64_multi_array(self.types, MARGIN_LABELS, values)
 
     def command(self, ns: int, effort: Sequence[float]) -> Any:
         """joint_commands (effort only, stamp = the sample's)."""
@@ -486,8 +493,8 @@ class LockstepRunner:
             self._transitions_recorded = len(transitions)
         e = every['balance/margin']
         if e and k % e == 0:
-            bag.write('balance/margin', float64_multi_array(
-                self._types, MARGIN_LABELS, margin_values(*self.supervisor.margin)), ns)
+            bag.write('balance/margin', msgs.margin(margin_values(*self.supervisor.margin)),
+                      ns)
         e = every['/diagnostics']
         if e and k % e == 0:
             bag.write('/diagnostics', self._diagnostics(k * DT_S, out, cmd), ns)

@@ -101,6 +101,10 @@ _CHUNK_HEAD = struct.Struct('<QQQII')  # start, end, uncompressed size, crc, com
 _U32 = struct.Struct('<I')
 _U64 = struct.Struct('<Q')
 
+#: yaml.safe_dump's dumper, in C when PyYAML has libyaml (the same text, ~50x faster on
+#: the run description's long custom_data string, written at open and at the first write).
+_YAML_DUMPER = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)
+
 
 _U32_MAX = 2**32 - 1
 
@@ -153,10 +157,12 @@ class _FlushingMcapWriter(McapWriter):
 
     def write_many(self, timestamp: int,
                    pairs: Iterable[tuple[Connection, bytes | memoryview]],
-                   sequence: int = 0) -> None:
+                   sequence: int = 0, counts: dict[int, int] | None = None) -> None:
         """`write` of several messages with one log time: one buffer write for all.
 
-        `sequence` (uint32) goes into every message record's sequence field.
+        `sequence` (uint32) goes into every message record's sequence field. `counts`: the
+        rosbag2 writer's message counts per connection id, counted in the same pass (None:
+        not counted here).
         """
         chunk = self.chunk
         if timestamp < chunk.message_start_time:
@@ -172,15 +178,18 @@ class _FlushingMcapWriter(McapWriter):
         stats = self.channel_stats
         index = chunk.msgs
         pack = _MESSAGE_HEAD.pack
-        parts = []
+        parts: list[bytes | memoryview] = []
+        append = parts.append
         for conn, data in pairs:
             cid = conn.id
             stats[cid] += 1
+            if counts is not None:
+                counts[cid] += 1
             index[cid].append((timestamp, pos))
-            head = pack(0x05, 22 + len(data), cid, sequence, timestamp, timestamp)
-            parts.append(head)
-            parts.append(data)
-            pos += 31 + len(data)
+            n = len(data)
+            append(pack(0x05, 22 + n, cid, sequence, timestamp, timestamp))
+            append(data)
+            pos += 31 + n
         bio.write(b''.join(parts))
         if pos >= self.chunk_bytes:
             self.close_chunk()
@@ -446,12 +455,13 @@ class BagWriter:
                 self.write(topic, message, stamp_ns, sequence)
             return
         batch = []
+        append = batch.append
         for topic, message in items:
             conn = conns.get(topic)
             if conn is None or not isinstance(message, (bytes, bytearray, memoryview)):
                 self.write(topic, message, stamp_ns, sequence)
                 continue
-            batch.append((conn, message))
+            append((conn, message))
         if batch:
             self._append(stamp_ns, batch, sequence)
 
@@ -459,10 +469,9 @@ class BagWriter:
                 sequence: int = 0) -> None:
         """Store serialised messages (rosbags' Writer.write without its O(n) topic check)."""
         writer = self._writer
-        writer.storage.write_many(stamp_ns, batch, sequence)  # type: ignore[union-attr]
-        counts = writer.counts  # type: ignore[union-attr]
-        for conn, _ in batch:
-            counts[conn.id] += 1
+        # the storage counts the rosbag2 writer's messages too, in its one pass
+        writer.storage.write_many(stamp_ns, batch, sequence,  # type: ignore[union-attr]
+                                  writer.counts)  # type: ignore[union-attr]
         if stamp_ns < writer.min_timestamp:  # type: ignore[union-attr]
             writer.min_timestamp = stamp_ns  # type: ignore[union-attr]
         if stamp_ns > writer.max_timestamp:  # type: ignore[union-attr]
@@ -533,7 +542,8 @@ class BagWriter:
         }
         tmp = self.path / 'metadata.yaml.tmp'
         with tmp.open('w', encoding='utf8') as f:
-            yaml.safe_dump({'rosbag2_bagfile_information': info}, f, default_flow_style=False)
+            yaml.dump({'rosbag2_bagfile_information': info}, f, Dumper=_YAML_DUMPER,
+                      default_flow_style=False)
         tmp.replace(self.path / 'metadata.yaml')
         self._meta_dirty = False
 

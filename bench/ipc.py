@@ -133,8 +133,9 @@ cp.stop()
 '''
 
 
-def _window_figures(starts: np.ndarray, periods: np.ndarray, lo: int, hi: int,
-                    prefix: str) -> dict[str, float]:
+def window_figures(starts: np.ndarray, periods: np.ndarray, lo: int, hi: int,
+                   prefix: str) -> dict[str, float]:
+    """Cycles started in [lo, hi] (ns) and their longest period, µs, named `prefix_*`."""
     inside = (starts >= lo) & (starts <= hi)
     p = periods[inside]
     return {f'{prefix}_cycles': float(inside.sum()),
@@ -170,7 +171,7 @@ def face_figures(window_s: float, tmp: Path) -> dict[str, float]:
                 face.stdin.close()
                 face.wait(30)
                 data = np.load(saved)
-                out.update(_window_figures(data['starts'], data['periods'], lo, hi,
+                out.update(window_figures(data['starts'], data['periods'], lo, hi,
                                            'face_stop'))
                 out['face_stop_records_lost'] = float(data['lost'])
             else:
@@ -182,7 +183,7 @@ def face_figures(window_s: float, tmp: Path) -> dict[str, float]:
                 hi = time.monotonic_ns()
                 reader = RingReader(fd, layout, from_start=True)
                 got = reader.read()
-                out.update(_window_figures(got['t_start_ns'], got['period_ns'], lo, hi,
+                out.update(window_figures(got['t_start_ns'], got['period_ns'], lo, hi,
                                            'face_kill'))
                 out['face_kill_cycle_alive'] = float(Path(f'/proc/{child}').exists())
                 reader.close()

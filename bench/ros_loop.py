@@ -909,7 +909,8 @@ def window_name(mode: str, hogs: int) -> str:
     return f'ros.{mode}' if hogs == 0 else f'ros.{mode}.hogs{hogs}'
 
 
-def _row(prefix: str, key: str, value: object) -> dict:
+def figure_row(prefix: str, key: str, value: object) -> dict:
+    """One row {name, value, unit[, text]} of figure `key` (a text: value 0, the text beside)."""
     if isinstance(value, str):  # what the settings were, in words: value 0, the text beside
         return {'name': f'{prefix}.{key}', 'value': 0.0, 'unit': '', 'text': value}
     return {'name': f'{prefix}.{key}', 'value': float(value), 'unit': UNITS[key]}
@@ -942,7 +943,7 @@ def run(quick: bool, duration_s: float | None = None,
                 except (RuntimeError, LookupError, ImportError, OSError) as exc:
                     print(f'ros_loop: {prefix} not measured: {exc}', file=sys.stderr)
                     continue
-                rows += [_row(prefix, k, v) for k, v in figures.items()]
+                rows += [figure_row(prefix, k, v) for k, v in figures.items()]
                 # the machine is shared: its load says how much the figures are worth
                 rows.append({'name': f'{prefix}.loadavg_1min', 'value': os.getloadavg()[0],
                              'unit': ''})

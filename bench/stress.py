@@ -279,8 +279,14 @@ class Role:
         return p.returncode
 
 
-def _schedule(duration_s: float, joiners: int, pause_s: float,
-              flood_s: float) -> dict[str, float]:
+def schedule(duration_s: float, joiners: int, pause_s: float,
+             flood_s: float) -> dict[str, float]:
+    """When each stress starts and how long it lasts, s, fitted into a run of duration_s.
+
+    Returns:
+        pause_at / pause_s (the face stopped), flood_at / flood_s (the topic flood),
+        joiner_every / joiner_life (a node joining the graph, and how long it stays).
+    """
     pause_at = max(5.0, 0.2 * duration_s)
     pause_s = min(pause_s, 0.25 * duration_s)  # a short smoke run keeps room for the flood
     flood_at = pause_at + pause_s + 2.0
@@ -291,7 +297,8 @@ def _schedule(duration_s: float, joiners: int, pause_s: float,
             'joiner_life': min(6.0, max(2.0, 3.0 * span / max(1, joiners)))}
 
 
-def _state_events(lines: list[dict]) -> list[tuple[int, str, str]]:
+def state_events(lines: list[dict]) -> list[tuple[int, str, str]]:
+    """(t_ns, state, reason) of each readable 'state' line of the probe's log."""
     out = []
     for ln in lines:
         if ln['kind'] == 'state':
@@ -303,7 +310,8 @@ def _state_events(lines: list[dict]) -> list[tuple[int, str, str]]:
     return out
 
 
-def _cycle_windows(lines: list[dict], t0: int, t1: int) -> list[dict]:
+def cycle_windows(lines: list[dict], t0: int, t1: int) -> list[dict]:
+    """The key-values of the cycle's /diagnostics lines stamped t0 <= t_ns <= t1."""
     out = []
     for ln in lines:
         if ln['kind'] == 'diag' and ln['name'].endswith(': cycle') and t0 <= ln['t_ns'] <= t1:
@@ -311,7 +319,8 @@ def _cycle_windows(lines: list[dict], t0: int, t1: int) -> list[dict]:
     return out
 
 
-def _num(values: dict, key: str) -> float:
+def number_of(values: dict, key: str) -> float:
+    """values[key] as a float; NaN when it is missing or not a number."""
     try:
         return float(values.get(key, 'nan'))
     except ValueError:
@@ -325,7 +334,7 @@ def run(args: argparse.Namespace) -> dict[str, float | str]:
     log_dir.mkdir(parents=True, exist_ok=True)
     print(f'stress: logs in {log_dir}, ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]}, loopback only',
           file=sys.stderr)
-    plan = _schedule(args.duration, args.joiners, args.pause_s, args.flood_s)
+    plan = schedule(args.duration, args.joiners, args.pause_s, args.flood_s)
     graph = ros_loop.Graph('composed', log_dir, env=env, recorded=True,
                            scenario=args.scenario)
     roles: list[Role] = []
@@ -404,7 +413,7 @@ def run(args: argparse.Namespace) -> dict[str, float | str]:
         else float('nan')
 
     lines = [json.loads(x) for x in monitor_file.read_text().splitlines() if x.strip()]
-    states = _state_events(lines)
+    states = state_events(lines)
     log = graph.proc('balance_suite').output_text()
     in_window = [s for s in states if t0 <= s[0] <= t1]
     reached_balance = any(s[1] == 'balance' for s in states if s[0] <= t1)
@@ -436,20 +445,20 @@ def run(args: argparse.Namespace) -> dict[str, float | str]:
         figures['cycle_lost_cycles'] = fig['lost_cycles']
         figures['cycle_periods_over_50ms'] = int(np.count_nonzero(periods > 50_000_000))
     # what the suite says of its cycle on /diagnostics (1 s windows)
-    windows = _cycle_windows(lines, t0, t1)
+    windows = cycle_windows(lines, t0, t1)
     figures['diag_windows'] = len(windows)
     if windows:
-        figures['diag_period_max_us'] = float(np.nanmax([_num(w, 'period_max_us')
+        figures['diag_period_max_us'] = float(np.nanmax([number_of(w, 'period_max_us')
                                                          for w in windows]))
         figures['diag_period_error_p99_us_worst'] = float(np.nanmax(
-            [_num(w, 'period_error_p99_us') for w in windows]))
+            [number_of(w, 'period_error_p99_us') for w in windows]))
         for key in ('overruns', 'missed_deadlines'):
-            vals = [_num(w, key) for w in windows]
+            vals = [number_of(w, key) for w in windows]
             figures[f'diag_{key}'] = float(vals[-1] - vals[0])
         last = windows[-1]
         for key in sorted(last):
             if 'dropped' in key or 'lost' in key:
-                figures[f'face_{key}'] = _num(last, key) - _num(windows[0], key)
+                figures[f'face_{key}'] = number_of(last, key) - number_of(windows[0], key)
     figures['sentinel_period_max_us'] = sentinel_max_us
     figures['sentinel_period_err_p99_us'] = machine['sentinel_period_err_p99_us']
     figures['sentinel_lost_cycles'] = machine['sentinel_lost_cycles']

@@ -187,7 +187,7 @@ class DeadlineLoop:
         self.after_error: BaseException | None = None
         self._stop = threading.Event()
         self._started = threading.Event()
-        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._thread = threading.Thread(target=self.run, name=name, daemon=True)
 
     def start(self) -> DeadlineLoop:
         """Start the thread (returns once it runs)."""
@@ -196,9 +196,13 @@ class DeadlineLoop:
         return self
 
     def stop(self, timeout_s: float = 5.0) -> None:
-        """Stop after the current cycle, run `after`, join."""
+        """Stop after the current cycle, run `after`, join.
+
+        Called from `step` (in the loop's own thread), it only asks: the loop ends after
+        that cycle.
+        """
         self._stop.set()
-        if self._thread.is_alive():
+        if self._thread.is_alive() and threading.current_thread() is not self._thread:
             self._thread.join(timeout_s)
 
     @property
@@ -206,7 +210,12 @@ class DeadlineLoop:
         """The thread is alive."""
         return self._thread.is_alive()
 
-    def _run(self) -> None:
+    def run(self) -> None:
+        """Run the cycles in the calling thread until `stop` (what `start`'s thread runs).
+
+        `start` is the way to run the loop; calling `run` directly runs it in the caller's
+        thread (e.g. a test with a fake clock, whose `step` calls `stop` to end it).
+        """
         latency_fd, latency = hold_cpu_latency(self.cpu_latency_us)
         try:
             self._run_held(latency)

@@ -355,6 +355,16 @@ class CopEstimator:
         self._polygon_edges = {key: (poly, edge_table(poly))
                                for key, poly in self._polygons.items()}
 
+    @property
+    def uses_edge_tables(self) -> bool:
+        """Margins inside a polygon take the fast path (`inside_margin_m` on edge tables).
+
+        False when a polygon has no edge table (degenerate): its margins all go through
+        `signed_edge_distance_m`.
+        """
+        return (self._left_edges is not None and self._right_edges is not None
+                and all(edges is not None for _, edges in self._polygon_edges.values()))
+
     def support_polygon_in_base_m(self, left_contact: bool, right_contact: bool
                                   ) -> tuple[Point, ...]:
         """Return the support polygon (counter-clockwise) for the given feet in contact."""

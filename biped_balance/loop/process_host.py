@@ -456,6 +456,16 @@ class CycleProcess:
         """The child's exit code (None while it runs)."""
         return None if self.proc is None else self.proc.poll()
 
+    @property
+    def ring_fd(self) -> int:
+        """The shared ring's descriptor in this process (-1 before `start` and after `close`)."""
+        return self._fds[0] if self._fds else -1
+
+    @property
+    def unclaimed_answers(self) -> int:
+        """Answers received (`poll`) and not taken yet (`answer`); notifications get none."""
+        return len(self._answers)
+
     def poll(self) -> list[tuple[str, str, float]]:
         """Take the answers and events the child sent (never blocks); the new events."""
         new: list[tuple[str, str, float]] = []

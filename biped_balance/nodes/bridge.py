@@ -171,6 +171,11 @@ class HardwareBridgeNode(CycleFace, Node):
 
     # -- what the face knows of the cycle (its newest record) -----------------------------
 
+    @property
+    def state_sent(self) -> str | None:
+        """The latched fault last published on ~/state ('' = none; None before the first)."""
+        return self._state_sent
+
     def _text(self, name: str) -> str:
         r = self.last_record
         return '' if r is None else RecordLayout.text(r[name])

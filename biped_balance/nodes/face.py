@@ -39,6 +39,14 @@ class CycleFace:
     calibration_save_file: str
     _shutdown_report: dict[str, Any] | None
 
+    @property
+    def shutdown_report(self) -> dict[str, Any] | None:
+        """The child's zero-torque shutdown report; None until its 'shutdown' event came.
+
+        Keys: cycles, shutdown_frames_sent, shutdown_error.
+        """
+        return self._shutdown_report
+
     def start_cycle(self) -> dict[str, Any]:
         """Start the cycle process and its link; its first events; its first snapshot.
 

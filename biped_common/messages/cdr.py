@@ -264,6 +264,11 @@ class FieldsEncoder:
         self._wrenches: dict[str, WrenchStampedEncoder] = {}
         self._arrays: dict[tuple[str, ...], Float64MultiArrayEncoder] = {}
 
+    def layouts_kept(self) -> dict[str, int]:
+        """How many compiled layouts are kept per message type (each <= `MAX_LAYOUTS`)."""
+        return {'JointState': len(self._joint_states), 'WrenchStamped': len(self._wrenches),
+                'Float64MultiArray': len(self._arrays)}
+
     def joint_state(self, data: Any) -> bytes:
         """sensor_msgs/JointState of an object with stamp_s, frame_id, name, position, ..."""
         pos, vel, eff = data.position, data.velocity, data.effort

@@ -141,6 +141,11 @@ class Drainer:
         self.handoff.wake()
         self._thread.join(timeout_s)
 
+    @property
+    def running(self) -> bool:
+        """The thread is alive (False before `start` and once `stop` has ended it)."""
+        return self._thread.is_alive()
+
 
 class CoreGate:
     """Runs calls on a core in the thread that owns it (the cycle thread), from any thread.

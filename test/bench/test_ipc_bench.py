@@ -26,7 +26,7 @@ def test_put_cost_and_the_window_figures_are_computed():
     assert 0 < fig['put_p50_us'] <= fig['put_p99_us'] and math.isfinite(fig['put_p99_us'])
     starts = np.array([10, 20, 30, 40])
     periods = np.array([0, 10_000, 30_000, 10_000])
-    assert bench._window_figures(starts, periods, 15, 35, 'w') == {
+    assert bench.window_figures(starts, periods, 15, 35, 'w') == {
         'w_cycles': 2.0, 'w_period_max_us': 30.0}
-    empty = bench._window_figures(starts, periods, 50, 60, 'w')
+    empty = bench.window_figures(starts, periods, 50, 60, 'w')
     assert empty['w_cycles'] == 0.0 and math.isnan(empty['w_period_max_us'])

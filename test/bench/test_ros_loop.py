@@ -125,7 +125,7 @@ def test_settings_granted_reads_what_the_cycle_thread_was_given(ros_loop) -> Non
 
 
 def _rows(ros_loop, prefix: str, **figures) -> list[dict]:
-    return [ros_loop._row(prefix, k, v) for k, v in figures.items()]
+    return [ros_loop.figure_row(prefix, k, v) for k, v in figures.items()]
 
 
 def test_stress_targets_judge_the_windows_with_two_hogs_or_more(ros_loop) -> None:

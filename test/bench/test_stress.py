@@ -21,7 +21,7 @@ def stress():
 
 @pytest.mark.parametrize('duration_s', [20.0, 60.0, 600.0])
 def test_the_pause_and_the_flood_fit_in_the_window(stress, duration_s):
-    plan = stress._schedule(duration_s, 50, 15.0, 30.0)
+    plan = stress.schedule(duration_s, 50, 15.0, 30.0)
     assert plan['pause_at'] + plan['pause_s'] < plan['flood_at']
     assert plan['flood_at'] + plan['flood_s'] <= duration_s - 1.0 + 1e-9
     assert plan['flood_s'] > 0 and plan['pause_s'] > 0
@@ -48,6 +48,6 @@ def test_state_events_and_cycle_windows_are_read_from_the_monitor_lines(stress):
              {'t_ns': 9, 'kind': 'diag', 'name': '/balance_suite: cycle',
               'values': {'period_max_us': '1200.5'}},
              {'t_ns': 9, 'kind': 'diag', 'name': '/hardware_bridge: bridge', 'values': {}}]
-    assert stress._state_events(lines) == [(5, 'balance', '')]
-    assert stress._cycle_windows(lines, 0, 10) == [{'period_max_us': '1200.5'}]
-    assert stress._num({'x': 'nan?'}, 'x') != stress._num({'x': 'nan?'}, 'x')  # NaN
+    assert stress.state_events(lines) == [(5, 'balance', '')]
+    assert stress.cycle_windows(lines, 0, 10) == [{'period_max_us': '1200.5'}]
+    assert stress.number_of({'x': 'nan?'}, 'x') != stress.number_of({'x': 'nan?'}, 'x')  # NaN

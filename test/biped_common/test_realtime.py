@@ -79,10 +79,15 @@ def test_deadline_loop_busy_waits_the_last_microseconds(monkeypatch, busy_wait_u
     fake = _FakeTime(wake_late_us * 1000)
     monkeypatch.setattr(realtime, 'time', fake)
     starts: list[int] = []
-    loop = realtime.DeadlineLoop(lambda now_s: starts.append(round(now_s * 1e9)), 0.001,
-                               busy_wait_us=busy_wait_us)
-    loop._stop.is_set = lambda: len(starts) >= 20  # a bounded run in this thread
-    loop._run_held('test')
+
+    def step(now_s: float) -> None:
+        starts.append(round(now_s * 1e9))
+        if len(starts) >= 20:
+            loop.stop()  # from the step: ends after this cycle (a bounded run)
+
+    loop = realtime.DeadlineLoop(step, 0.001, busy_wait_us=busy_wait_us)
+    loop.run()  # in this thread, on the fake clock
+    assert len(starts) == 20 and loop.error is None
     t0 = starts[0] - 1_000  # the first cycle starts at once: one clock read after t0
     late_us = [(s - (t0 + k * 1_000_000)) / 1e3 for k, s in enumerate(starts)]
     assert min(late_us) >= 0  # never before its deadline

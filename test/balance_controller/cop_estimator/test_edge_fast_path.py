@@ -106,9 +106,9 @@ def _same_estimate(a, b) -> None:
 
 
 def test_estimates_match_the_reference_estimator(reference_estimator) -> None:
-    assert reference_estimator._left_edges is None
+    assert not reference_estimator.uses_edge_tables
     fast = CopEstimator()
-    assert fast._left_edges is not None
+    assert fast.uses_edge_tables
     rng = random.Random(3)
     specials = (math.nan, math.inf, 0.0, 2.0, 1.999, 5.0, 1e308)
     for k in range(4000):

@@ -125,7 +125,7 @@ def test_a_notification_is_run_by_the_cycle_and_never_answered():
 
         assert _wait_for(value_seen)
         assert cp.request('process.ping') is None  # answered after the notifications ran
-        assert cp._answers == {}  # nothing kept for the notifications
+        assert cp.unclaimed_answers == 0  # nothing kept for the notifications
         assert cp.request('set', 3.0) is None  # the ids of requests go on as before
     finally:
         assert cp.stop() == 0
@@ -287,7 +287,8 @@ def test_parent_sigkill_leaves_no_segment_after_the_child_ends(tmp_path):
 def test_the_ring_and_the_wakeup_reach_only_the_cycle_process(tmp_path):
     cp = CycleProcess(echo_spec()).start()
     try:
-        ring_fd, wake_fd = cp._fds[0], cp.wakeup.fd
+        ring_fd, wake_fd = cp.ring_fd, cp.wakeup.fd
+        assert ring_fd >= 0
         assert not os.get_inheritable(ring_fd) and not os.get_inheritable(wake_fd)
         # another child of the face (close_fds off on purpose) does not get them
         code = ('import os; print(sorted(os.readlink(f"/proc/self/fd/{n}") '

@@ -131,7 +131,7 @@ def test_fields_encoder_follows_a_changed_layout_and_bounds_its_cache() -> None:
                              torque=(4.0, 5.0, 6.0))
         assert enc.wrench_stamped(wr) == ser(wrench_stamped_from(TYPES, wr),
                                              'geometry_msgs/msg/WrenchStamped')
-        assert len(enc._wrenches) <= FieldsEncoder.MAX_LAYOUTS
+        assert 1 <= enc.layouts_kept()['WrenchStamped'] <= FieldsEncoder.MAX_LAYOUTS
     names = JOINT_NAMES[:2]
     js = SimpleNamespace(stamp_s=2.0, frame_id='', name=list(names), position=(0.1, 0.2),
                          velocity=(0.3, 0.4), effort=(0.5, 0.6))

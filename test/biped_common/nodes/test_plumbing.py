@@ -85,6 +85,7 @@ def test_drainer_consumes_each_item_once_counts_errors_and_stops_promptly(ros_en
 
     # a poll far longer than any wait here: only the puts (and the stop) can wake it
     d = Drainer(q, consume, poll_s=3600.0).start()
+    assert d.running
     for i in range(6):
         q.put(i)
     deadline = time.monotonic() + 60.0  # generous: a loaded machine is slower, not wrong
@@ -92,7 +93,7 @@ def test_drainer_consumes_each_item_once_counts_errors_and_stops_promptly(ros_en
         time.sleep(0.005)
     assert seen == [0, 1, 2, 4, 5] and d.errors == 1 and 'bad item' in d.last_error
     d.stop(timeout_s=60.0)  # the stop wakes it: ended long before the hour-long poll
-    assert not d._thread.is_alive()
+    assert not d.running
 
 
 class _Logger:

@@ -191,7 +191,7 @@ def test_the_commanders_fault_stops_the_torque_latched_with_the_reason(bridge):
         time.sleep(0.004)
     assert all(read_joint_state(m).effort == (0.0,) * 6 for m in probe.since('joint_states', t0))
     # the bridge says so on its state topic (latched)
-    assert probe.wait_for(lambda: node._state_sent == node.latched_fault != '', DEADLINE_S)
+    assert probe.wait_for(lambda: node.state_sent == node.latched_fault != '', DEADLINE_S)
     # the commander's reset (INIT) releases it and resets that latch
     state.publish(String(data='{"t": 2.0, "state": "init", "reason": "reset"}'))
     assert probe.wait_for(lambda: send(effort) or applied()[2] > 0.1, DEADLINE_S,

@@ -72,8 +72,8 @@ def test_the_cycle_process_never_imports_rclpy(ros_context, ros_spinning, tolera
                 time.sleep(0.05)
         finally:
             node.stop()
-    assert node._shutdown_report is not None
-    assert node._shutdown_report['shutdown_frames_sent'] > 0
+    assert node.shutdown_report is not None
+    assert node.shutdown_report['shutdown_frames_sent'] > 0
 
 
 class BridgeProcess:

@@ -8,25 +8,21 @@ the cycle's own records. The bridge file is the shipped config/hardware_bridge.y
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
-import re
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from face_process import REPO, FaceProcess
 
 from biped_balance.loop.cycle_record import SUPERVISOR_STATES
 from biped_balance.loop.ipc import RecordLayout, RingReader
 from biped_balance.loop.process import suite_fields
 from biped_balance.loop.process_host import HOST_FIELDS
 
-REPO = Path(__file__).resolve().parents[3]
 RUNNING = {SUPERVISOR_STATES.index('hold'), SUPERVISOR_STATES.index('balance')}
 BALANCE = SUPERVISOR_STATES.index('balance')
 FAULT = SUPERVISOR_STATES.index('fault')
@@ -36,67 +32,18 @@ STARTS = 3
 STALL = ['-p', 'composed_command_timeout_s:=0.5', '-p', 'max_clock_step_s:=0.5']
 
 
-class Suite:
+class Suite(FaceProcess):
     """The suite executable with the mock; its stderr in a file."""
 
     def __init__(self, tmp_path: Path, params: list[str], bus_log: bool) -> None:
-        env = dict(os.environ,
-                   PYTHONPATH=f'{REPO}{os.pathsep}{os.environ.get("PYTHONPATH", "")}')
-        self.err_path = tmp_path / 'stderr.txt'
         self.bus_log = tmp_path / 'bus.json'
-        self._err = self.err_path.open('w')
-        cmd = [sys.executable, '-m', 'biped_balance.nodes.suite', '--ros-args', '-p',
-               'mock:=true', '-p', 'publish_rate_hz:=100.0', *STALL, '-p',
-               f'config_file:={REPO / "config" / "hardware_bridge.yaml"}', *params]
+        ros_args = ['-p', 'mock:=true', '-p', 'publish_rate_hz:=100.0', *STALL, '-p',
+                    f'config_file:={REPO / "config" / "hardware_bridge.yaml"}', *params]
         if bus_log:
-            cmd += ['-p', f'bus_log:={self.bus_log}']
-        # a session of its own: a Ctrl-C (SIGINT to the process group) can be sent to it
-        self.proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=self._err,
-                                     start_new_session=True)
-        self.cycle_pid = 0
-
-    def text(self) -> str:
-        return self.err_path.read_text()
-
-    def wait_text(self, text: str, timeout_s: float = 60.0) -> None:
-        deadline = time.monotonic() + timeout_s
-        while text not in self.text():
-            assert time.monotonic() < deadline, f'{text!r} not logged:\n{self.text()}'
-            time.sleep(0.1)
-
-    def started(self) -> Suite:
-        self.wait_text('composed cycle at')
-        self.cycle_pid = int(re.search(r'cycle process (\d+):', self.text()).group(1))
-        assert self.cycle_pid != self.proc.pid
-        return self
-
-    def ring(self) -> RingReader:
-        """The cycle process's ring, opened through /proc (from its newest record on)."""
-        cmdline = Path(f'/proc/{self.cycle_pid}/cmdline').read_bytes().split(b'\0')
-        ring_fd = int(cmdline[cmdline.index(b'--ring-fd') + 1])
-        fd = os.open(f'/proc/{self.cycle_pid}/fd/{ring_fd}', os.O_RDWR)
-        try:
-            return RingReader(fd, RecordLayout((*HOST_FIELDS, *suite_fields(6, 8, True))))
-        finally:
-            os.close(fd)  # the mapping stays
-
-    def cycle_alive(self) -> bool:
-        try:
-            os.kill(self.cycle_pid, 0)
-        except ProcessLookupError:
-            return False
-        stat = Path(f'/proc/{self.cycle_pid}/stat').read_text()
-        return stat.rsplit(')', 1)[1].split()[0] != 'Z'
-
-    def close(self) -> None:
-        """End what is left of it (by pid)."""
-        if self.proc.poll() is None:
-            self.proc.kill()
-            self.proc.wait()
-        if self.cycle_pid and self.cycle_alive():
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(self.cycle_pid, signal.SIGKILL)
-        self._err.close()
+            ros_args += ['-p', f'bus_log:={self.bus_log}']
+        super().__init__(tmp_path, 'biped_balance.nodes.suite', ros_args,
+                         RecordLayout((*HOST_FIELDS, *suite_fields(6, 8, True))),
+                         'composed cycle at')
 
 
 @pytest.fixture

@@ -12,25 +12,23 @@ stalls trigger is not what these tests judge).
 
 from __future__ import annotations
 
-import contextlib
 import os
 import re
 import signal
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from face_process import FaceProcess
 
 from biped_balance.loop.bridge import bridge_fields
-from biped_balance.loop.ipc import RecordLayout, RingReader
+from biped_balance.loop.ipc import RecordLayout
 from biped_balance.loop.process_host import HOST_FIELDS
 from biped_common.joints import CELL_NAMES, JOINT_NAMES
 from biped_common.messages import joint_state
 
-REPO = Path(__file__).resolve().parents[3]
 #: Deadline of every wait, s (a loaded machine makes a test slower, never red).
 DEADLINE_S = 60.0
 #: The command age limit of these tests (the most the node takes): a loaded machine delays
@@ -76,72 +74,21 @@ def test_the_cycle_process_never_imports_rclpy(ros_context, ros_spinning, tolera
     assert node.shutdown_report['shutdown_frames_sent'] > 0
 
 
-class BridgeProcess:
+class BridgeProcess(FaceProcess):
     """The `hardware_bridge` executable with the mock (the face); its stderr in a file."""
 
     def __init__(self, tmp_path: Path, bridge_file: Path) -> None:
-        env = dict(os.environ,
-                   PYTHONPATH=f'{REPO}{os.pathsep}{os.environ.get("PYTHONPATH", "")}')
-        self.err_path = tmp_path / 'stderr.txt'
-        self._err = self.err_path.open('w')
-        cmd = [sys.executable, '-m', 'biped_balance.nodes.bridge', '--ros-args',
-               '-p', 'mock:=true', '-p', 'publish_rate_hz:=200.0', '-p',
-               'command_publisher:=/test_probe', '-p', f'command_timeout_s:={TIMEOUT}',
-               '-p', f'config_file:={bridge_file}']
-        self.proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=self._err,
-                                     start_new_session=True)
-        self.cycle_pid = 0
-
-    def text(self) -> str:
-        return self.err_path.read_text()
-
-    def wait_text(self, text: str, timeout_s: float = DEADLINE_S) -> None:
-        deadline = time.monotonic() + timeout_s
-        while text not in self.text():
-            assert time.monotonic() < deadline, f'{text!r} not logged:\n{self.text()}'
-            assert self.proc.poll() is None, f'the bridge ended:\n{self.text()}'
-            time.sleep(0.1)
-
-    def started(self) -> BridgeProcess:
-        self.wait_text(']: cycle at')
-        self.cycle_pid = int(re.search(r'cycle process (\d+):', self.text()).group(1))
-        assert self.cycle_pid != self.proc.pid
-        return self
-
-    def ring(self) -> RingReader:
-        """The cycle process's ring, opened through /proc (from its newest record on)."""
-        cmdline = Path(f'/proc/{self.cycle_pid}/cmdline').read_bytes().split(b'\0')
-        ring_fd = int(cmdline[cmdline.index(b'--ring-fd') + 1])
-        fd = os.open(f'/proc/{self.cycle_pid}/fd/{ring_fd}', os.O_RDWR)
-        try:
-            return RingReader(fd, LAYOUT)
-        finally:
-            os.close(fd)  # the mapping stays
-
-    def cycle_alive(self) -> bool:
-        try:
-            os.kill(self.cycle_pid, 0)
-        except ProcessLookupError:
-            return False
-        stat = Path(f'/proc/{self.cycle_pid}/stat').read_text()
-        return stat.rsplit(')', 1)[1].split()[0] != 'Z'
-
-    def close(self) -> None:
-        """End what is left of it (by pid)."""
-        if self.proc.poll() is None:
-            self.proc.kill()
-            self.proc.wait()
-        if self.cycle_pid and self.cycle_alive():
-            with contextlib.suppress(ProcessLookupError):
-                os.kill(self.cycle_pid, signal.SIGKILL)
-        self._err.close()
+        super().__init__(tmp_path, 'biped_balance.nodes.bridge', [
+            '-p', 'mock:=true', '-p', 'publish_rate_hz:=200.0', '-p',
+            'command_publisher:=/test_probe', '-p', f'command_timeout_s:={TIMEOUT}',
+            '-p', f'config_file:={bridge_file}'], LAYOUT, ']: cycle at')
 
 
 @pytest.fixture
 def bridge_process(tmp_path, tolerant_bridge):
     b = BridgeProcess(tmp_path, tolerant_bridge)
     try:
-        yield b.started()
+        yield b.started(DEADLINE_S)
     finally:
         b.close()
 

@@ -584,7 +584,7 @@ from biped_balance.report.command import REPORT_COMMAND, RUNS_COMMAND  # noqa: E
 
 COMMANDS += [REPORT_COMMAND, RUNS_COMMAND]
 
-from biped_balance.lab.replay import replay_command  # noqa: E402
+from biped_balance.lab.replay_command import replay_command  # noqa: E402
 from biped_balance.lab.tune_command import TUNE_COMMAND  # noqa: E402
 
 COMMANDS += [TUNE_COMMAND, replay_command()]

@@ -38,311 +38,64 @@ What the child does when the face dies or hangs, and on signals:
   zero-torque cycles, the child exits 0.
 - **The cycle fails** (a step raises): `shutdown()` runs at once in the loop thread
   (zero torque), the error goes to stderr and to the face as an event, exit code 1.
+
+The parts: the spec and the host's fields (`process_spec`), the child's host and entry
+(`process_child`), the stand-in `EchoCycle` (`echo`); this module is the parent's handle
+(`CycleProcess`), the child's command (``python -m biped_balance.loop.process_host``) and
+re-exports their names.
 """
 
 from __future__ import annotations
 
-import argparse
 import contextlib
-import importlib
-import math
 import os
 import pickle
 import signal
 import subprocess
 import sys
-import threading
 import time
 from collections import deque
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
-from typing import IO, Final, Protocol, cast
+from collections.abc import Mapping, Sequence
+from typing import IO, cast
 
+from biped_balance.loop.echo import ECHO_FIELDS, EchoCycle, echo_spec
 from biped_balance.loop.ipc import (
-    PIPE_BUF,
-    Field,
     MessagePipe,
-    RecordLayout,
     Records,
     RingReader,
-    RingWriter,
     Wakeup,
     create_ring_file,
-    fit_text,
 )
-from biped_common.realtime import DeadlineLoop, freeze_heap
-
-#: The fields the host writes at the start of every record (all int64 scalars).
-HOST_FIELDS: Final = (
-    Field('seq', 'i8', description='record number, 1, 2, ...: a gap is a lost record'),
-    Field('t_start_ns', 'i8', unit='ns', description='cycle start (CLOCK_MONOTONIC)'),
-    Field('deadline_ns', 'i8', unit='ns', description="the cycle's deadline (CLOCK_MONOTONIC)"),
-    Field('period_ns', 'i8', unit='ns', description='start-to-start period (0: first cycle)'),
-    Field('step_ns', 'i8', unit='ns', description="the cycle's step, start to record"),
-    Field('put_ns', 'i8', unit='ns', description='record written (CLOCK_MONOTONIC)'),
-    Field('overruns', 'i8', description='cycles so far that ended after the next deadline'),
-    Field('missed', 'i8', description='deadlines skipped so far'),
-    Field('events_dropped', 'i8', description='answers / events dropped so far (pipe full)'),
-    Field('face_lost', 'i8', description='1 once the face (parent) is gone'),
+from biped_balance.loop.process_child import child_main
+from biped_balance.loop.process_spec import (
+    FACE_LOST_POLICIES,
+    HOST_FIELDS,
+    HOST_REQUESTS,
+    MAX_TEXT_BYTES,
+    START_TIMEOUT_S,
+    Cycle,
+    ProcessSpec,
+    Resolved,
+    resolve,
 )
-#: Requests the host answers itself (the cycle never sees them).
-HOST_REQUESTS: Final = ('process.ping', 'process.exit')
-#: What the child does once the face is gone.
-FACE_LOST_POLICIES: Final = ('keep', 'stop')
-#: Largest event / answer text, UTF-8 bytes (a message stays one atomic pipe write).
-MAX_TEXT_BYTES: Final = PIPE_BUF - 512
-#: Seconds the child may take from its start to its first cycle.
-START_TIMEOUT_S: Final = 30.0
 
-
-class Cycle(Protocol):
-    """What a cycle object offers the host (see the module's docstring)."""
-
-    def step(self, now_s: float) -> object:
-        """One period; the record (or None)."""
-
-    def request(self, name: str, args: object) -> str | None:
-        """A request of the face; None = accepted, else the refusal's reason."""
-
-    def shutdown(self) -> None:
-        """The zero-torque shutdown cycles."""
-
-
-@dataclass(frozen=True)
-class ProcessSpec:
-    """Everything the child needs, picklable.
-
-    Args:
-        factory: 'module:callable' returning the cycle (called with `kwargs`).
-        kwargs: the factory's keyword arguments (picklable).
-        fields: the cycle's record fields (after `HOST_FIELDS`).
-        pack: 'module:callable' `pack(record, out)` writing a step's record into the slot
-            (`out`, a 0-d array of the layout, holding the record of a lap ago: write every
-            field); '' = the record is a mapping (fields it leaves out are zero).
-        period_s: the cycle period, s.
-        slots: records the ring holds (the face may fall this many periods behind).
-        realtime_priority: SCHED_FIFO priority of the cycle thread (0: none).
-        cpu_latency_us: PM QoS CPU wake-up latency held (-1: none).
-        busy_wait_us: the clock polled instead of sleeping the last µs before a deadline.
-        on_face_lost: 'keep' (run on, the default) or 'stop' (zero-torque stop, exit 0).
-        name: the cycle thread's name (and the log's).
-    """
-
-    factory: str
-    kwargs: Mapping[str, object] = field(default_factory=dict)
-    fields: tuple[Field, ...] = ()
-    pack: str = ''
-    period_s: float = 0.001
-    slots: int = 4096
-    realtime_priority: int = 0
-    cpu_latency_us: int = -1
-    busy_wait_us: float = 0.0
-    on_face_lost: str = 'keep'
-    name: str = 'cycle'
-
-    def __post_init__(self) -> None:
-        for name in ('factory', *(('pack',) if self.pack else ())):
-            value = getattr(self, name)
-            if value.count(':') != 1 or not all(value.split(':')):
-                msg = f"{name} must be 'module:callable', got {value!r}"
-                raise ValueError(msg)
-        if not (self.period_s > 0 and math.isfinite(self.period_s)):
-            msg = f'period_s must be finite and > 0, got {self.period_s}'
-            raise ValueError(msg)
-        if self.slots < 2:
-            msg = f'slots must be >= 2, got {self.slots}'
-            raise ValueError(msg)
-        if self.on_face_lost not in FACE_LOST_POLICIES:
-            msg = f'on_face_lost must be one of {FACE_LOST_POLICIES}, got {self.on_face_lost!r}'
-            raise ValueError(msg)
-        self.layout()  # field errors now, in the parent
-
-    def layout(self) -> RecordLayout:
-        """The record layout: `HOST_FIELDS`, then the cycle's fields."""
-        return RecordLayout((*HOST_FIELDS, *self.fields))
-
-
-class Resolved(Protocol):
-    """A callable named by a `ProcessSpec` (its factory or its pack)."""
-
-    def __call__(self, *args: object, **kwargs: object) -> object:
-        """Call it."""
-        ...
-
-
-def resolve(target: str) -> Resolved:
-    """The callable named 'module:attribute'."""
-    module, _, attr = target.partition(':')
-    found = getattr(importlib.import_module(module), attr)
-    if not callable(found):
-        msg = f'{target} is not callable'
-        raise TypeError(msg)
-    return cast('Resolved', found)
-
-
-# --- the child --------------------------------------------------------------------------
-
-
-class _Host:
-    """The child's side: polls requests, steps the cycle, writes its record (loop thread)."""
-
-    def __init__(self, spec: ProcessSpec, cycle: Cycle, writer: RingWriter,
-                 requests: MessagePipe, events: MessagePipe) -> None:
-        self.spec = spec
-        self.cycle = cycle
-        self.writer = writer
-        self.requests = requests
-        self.events = events
-        self.loop: DeadlineLoop | None = None
-        self.pack = resolve(spec.pack) if spec.pack else None
-        self.layout = writer.layout
-        self.face_lost = False
-        self.exit_requested = threading.Event()
-        self._last_start_ns = 0
-        self._host = writer.fields_view([f.name for f in HOST_FIELDS])
-
-    def emit(self, kind: str, text: str) -> bool:
-        """Queue an event for the face; never blocks (False: dropped, counted)."""
-        return self.events.send(('event', kind, fit_text(text, MAX_TEXT_BYTES),
-                                 time.monotonic()))
-
-    def open(self) -> None:
-        """Before the first cycle (loop thread)."""
-        opener = getattr(self.cycle, 'open', None)
-        if opener is not None:
-            opener(time.monotonic())
-
-    def after(self) -> None:
-        """After the last cycle (loop thread; also after a failed step): zero torque."""
-        self.cycle.shutdown()
-
-    def _poll_requests(self) -> None:
-        for message in self.requests.receive():
-            if not (isinstance(message, tuple) and len(message) == 4
-                    and message[0] == 'request'):
-                continue
-            _, rid, name, args = message
-            if name == 'process.ping':
-                reason = None
-            elif name == 'process.exit':
-                self.exit_requested.set()
-                reason = None
-            else:
-                try:
-                    reason = self.cycle.request(name, args)
-                except Exception as exc:  # a refusal, never the cycle's end
-                    reason = f'{name}: {type(exc).__name__}: {exc}'
-            if rid:  # 0: a notification (`CycleProcess.notify`), never answered
-                self.events.send(('answer', rid, None if reason is None
-                                  else fit_text(str(reason), MAX_TEXT_BYTES)))
-        if self.requests.eof:
-            self.face_lost = True
-
-    def step(self, now_s: float) -> None:
-        """One period (the DeadlineLoop's step)."""
-        if not self.face_lost:
-            self._poll_requests()
-        record = self.cycle.step(now_s)
-        if record is None:
-            return
-        loop = self.loop
-        index = self.writer.next_index
-        out = self.writer.slot()
-        if self.pack is not None:
-            self.pack(record, out)
-        else:  # fields the mapping leaves out are zero, not a lap-old value
-            out[()] = 0
-            self.layout.pack(record, out)  # type: ignore[arg-type]  # a mapping, without pack
-        start_ns = round(now_s * 1e9)
-        period = start_ns - self._last_start_ns if self._last_start_ns else 0
-        self._last_start_ns = start_ns
-        put_ns = time.monotonic_ns()
-        self._host[index] = (self.writer.n + 1, start_ns, loop.deadline_ns if loop else 0, period,
-                   put_ns - start_ns, put_ns, loop.overruns if loop else 0,
-                   loop.missed if loop else 0, self.events.dropped, int(self.face_lost))
-        self.writer.commit()
-
-
-def _stderr(text: str) -> None:
-    print(f'cycle process {os.getpid()}: {text}', file=sys.stderr, flush=True)
-
-
-def child_main(argv: Sequence[str] | None = None) -> int:
-    """The child's entry point: the spec on stdin (pickle), descriptors on the command line.
-
-    Returns:
-        0 after a signal, a `process.exit` request or (with on_face_lost='stop') the face's
-        end; 1 when the cycle failed; 2 when it could not start.
-    """
-    parser = argparse.ArgumentParser(description='the cycle process (started by CycleProcess)')
-    for name in ('ring-fd', 'wake-fd', 'req-fd', 'evt-fd', 'parent-pid'):
-        parser.add_argument(f'--{name}', type=int, required=True)
-    args = parser.parse_args(argv)
-    stop = threading.Event()
-    received: list[int] = []
-
-    def on_signal(signum: int, _frame: object) -> None:
-        received.append(signum)
-        stop.set()
-
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, on_signal)
-    events = MessagePipe(args.evt_fd)
-    try:
-        spec: ProcessSpec = pickle.loads(sys.stdin.buffer.read())
-        layout = spec.layout()
-        cycle = cast('Cycle', resolve(spec.factory)(**dict(spec.kwargs)))
-        writer = RingWriter(args.ring_fd, layout, spec.slots, Wakeup(args.wake_fd))
-    except Exception as exc:  # reported to the face, which raises it
-        text = f'could not start: {type(exc).__name__}: {exc}'
-        _stderr(text)
-        events.send(('event', 'error', fit_text(text, MAX_TEXT_BYTES), time.monotonic()))
-        return 2
-    host = _Host(spec, cycle, writer, MessagePipe(args.req_fd), events)
-    bind = getattr(cycle, 'bind_events', None)
-    if bind is not None:
-        bind(host.emit)
-    loop = DeadlineLoop(host.step, spec.period_s, name=spec.name,
-                        realtime_priority=spec.realtime_priority,
-                        cpu_latency_us=spec.cpu_latency_us, busy_wait_us=spec.busy_wait_us,
-                        before=host.open, after=host.after)
-    host.loop = loop
-    freeze_heap()
-    loop.start()
-    _stderr(f'{spec.name} at {1 / spec.period_s:g} Hz ({loop.granted}); no rclpy in this '
-            f'process; face pid {args.parent_pid}')
-    host.emit('ready', f'{os.getpid()} {loop.granted}')
-    told = False
-    while not stop.wait(0.05):
-        if not loop.running or host.exit_requested.is_set():
-            break
-        if not host.face_lost and os.getppid() != args.parent_pid:
-            host.face_lost = True
-        if host.face_lost and not told:
-            told = True
-            if spec.on_face_lost == 'stop':
-                _stderr(f'the face (pid {args.parent_pid}) is gone: zero-torque stop')
-                break
-            _stderr(f'the face (pid {args.parent_pid}) is gone: the cycle keeps running '
-                    f'(no topics, no services); stop it with SIGINT or SIGTERM to pid '
-                    f'{os.getpid()} (zero-torque shutdown)')
-    loop.stop()
-    if loop.error is not None or loop.after_error is not None:
-        err = loop.error or loop.after_error
-        text = f'cycle stopped: {type(err).__name__}: {err} (zero torque sent: shutdown ran)'
-        if loop.after_error is not None:
-            text = f'shutdown failed: {type(loop.after_error).__name__}: {loop.after_error}'
-        _stderr(text)
-        host.emit('error', text)
-        return 1
-    why = (signal.Signals(received[0]).name if received
-           else 'exit requested' if host.exit_requested.is_set() else 'face gone')
-    _stderr(f'stopped ({why}) after {loop.cycles} cycles, zero-torque shutdown done')
-    host.emit('stopped', why)
-    return 0
-
-
-# --- the parent -------------------------------------------------------------------------
+__all__ = [
+    'ECHO_FIELDS',
+    'FACE_LOST_POLICIES',
+    'HOST_FIELDS',
+    'HOST_REQUESTS',
+    'MAX_TEXT_BYTES',
+    'START_TIMEOUT_S',
+    'Cycle',
+    'CycleProcess',
+    'EchoCycle',
+    'ProcessSpec',
+    'Resolved',
+    'child_main',
+    'echo_spec',
+    'resolve',
+    'stop_process',
+]
 
 
 def stop_process(proc: subprocess.Popen, sig: int, timeout_s: float) -> int | None:
@@ -556,101 +309,5 @@ class CycleProcess:
                 obj.close()
 
 
-# --- a cycle for the tests and the benchmark ------------------------------------------------
-
-#: The record fields of `EchoCycle`.
-ECHO_FIELDS: Final = (
-    Field('count', 'i8', description='steps so far'),
-    Field('value', 'f8', description="the last accepted 'set' request's value"),
-    Field('values', 'f8', count=4, description='count, four times (a torn record shows)'),
-    Field('note', 'text', count=24, description='str(count)'),
-)
-
-
-class EchoCycle:
-    """A stand-in cycle: counts, answers requests, can fail; for tests and bench/ipc.py.
-
-    Requests: 'set' (a finite number: accepted, written in `value`; else refused),
-    'refuse' (always refused), 'fail' (the next step raises), 'emit' (an event with args),
-    'module_loaded' (refused with '<args> is imported' when module `args` is in this
-    process's sys.modules, accepted when not).
-
-    Args:
-        progress_path: a file where the step count is written every 50 steps ('' = none).
-        shutdown_path: a file written by `shutdown()` ('shutdown <count>').
-        fail_after: the step after this many raises (0: never).
-        chatty: emit an event every step (fills the event pipe when nobody reads).
-    """
-
-    def __init__(self, progress_path: str = '', shutdown_path: str = '',
-                 fail_after: int = 0, chatty: bool = False) -> None:
-        self.count = 0
-        self.value = 0.0
-        self.fail_after = fail_after
-        self.chatty = chatty
-        self.progress_path = progress_path
-        self.shutdown_path = shutdown_path
-        self._emit: Callable[[str, str], bool] | None = None
-        self._fail = False
-        self._progress_fd = (os.open(progress_path, os.O_WRONLY | os.O_CREAT, 0o644)
-                             if progress_path else None)
-
-    def bind_events(self, emit: Callable[[str, str], bool]) -> None:
-        """Keep the host's event sender."""
-        self._emit = emit
-
-    def step(self, now_s: float) -> dict[str, object]:
-        """Count; the record."""
-        if self._fail or (self.fail_after and self.count >= self.fail_after):
-            msg = f'EchoCycle failing as asked at step {self.count + 1}'
-            raise RuntimeError(msg)
-        self.count += 1
-        n = self.count
-        if self._progress_fd is not None and n % 50 == 0:
-            os.pwrite(self._progress_fd, f'{n:>20}\n'.encode(), 0)
-        if self.chatty and self._emit is not None:
-            self._emit('log', f'step {n}')
-        return {'count': n, 'value': self.value, 'values': (n, n, n, n), 'note': str(n)}
-
-    def request(self, name: str, args: object) -> str | None:
-        """Accept or refuse (see the class's docstring)."""
-        if name == 'set':
-            if isinstance(args, (int, float)) and math.isfinite(args):
-                self.value = float(args)
-                return None
-            return f'set: needs a finite number, got {args!r}'
-        if name == 'refuse':
-            return 'refused as asked'
-        if name == 'fail':
-            self._fail = True
-            return None
-        if name == 'module_loaded':
-            return f'{args} is imported' if args in sys.modules else None
-        if name == 'emit':
-            return None if self._emit is not None and self._emit('log', str(args)) else (
-                'emit: the event was dropped')
-        return f'unknown request {name!r}'
-
-    def shutdown(self) -> None:
-        """Write the shutdown file (a real cycle sends its zero-torque frames here)."""
-        if self.shutdown_path:
-            with open(self.shutdown_path, 'w') as f:
-                f.write(f'shutdown {self.count}\n')
-        if self._progress_fd is not None:
-            os.close(self._progress_fd)
-            self._progress_fd = None
-
-
-def echo_spec(**kwargs: object) -> ProcessSpec:
-    """A `ProcessSpec` of `EchoCycle` (keywords: EchoCycle's, or ProcessSpec's after 'spec_')."""
-    spec_kw = {k[5:]: v for k, v in kwargs.items() if k.startswith('spec_')}
-    cycle_kw = {k: v for k, v in kwargs.items() if not k.startswith('spec_')}
-    return ProcessSpec(factory='biped_balance.loop.process_host:EchoCycle', kwargs=cycle_kw,
-                       fields=ECHO_FIELDS, **spec_kw)  # type: ignore[arg-type]  # checked there
-
-
 if __name__ == '__main__':
-    # through the package's module, not this __main__ copy (one set of classes)
-    from biped_balance.loop.process_host import child_main as _main
-
-    sys.exit(_main())
+    sys.exit(child_main())

@@ -105,10 +105,12 @@ class FlushingMcapWriter(McapWriter):
 
     def write_many(self, timestamp: int,
                    pairs: Iterable[tuple[Connection, bytes | memoryview]],
-                   sequence: int = 0) -> None:
+                   sequence: int = 0, counts: dict[int, int] | None = None) -> None:
         """`write` of several messages with one log time: one buffer write for all.
 
-        `sequence` (uint32) goes into every message record's sequence field.
+        `sequence` (uint32) goes into every message record's sequence field. `counts`: the
+        rosbag2 writer's message counts per connection id, counted in the same pass (None:
+        not counted here).
         """
         chunk = self.chunk
         if timestamp < chunk.message_start_time:
@@ -124,15 +126,18 @@ class FlushingMcapWriter(McapWriter):
         stats = self.channel_stats
         index = chunk.msgs
         pack = _MESSAGE_HEAD.pack
-        parts = []
+        parts: list[bytes | memoryview] = []
+        append = parts.append
         for conn, data in pairs:
             cid = conn.id
             stats[cid] += 1
+            if counts is not None:
+                counts[cid] += 1
             index[cid].append((timestamp, pos))
-            head = pack(0x05, 22 + len(data), cid, sequence, timestamp, timestamp)
-            parts.append(head)
-            parts.append(data)
-            pos += 31 + len(data)
+            n = len(data)
+            append(pack(0x05, 22 + n, cid, sequence, timestamp, timestamp))
+            append(data)
+            pos += 31 + n
         bio.write(b''.join(parts))
         if pos >= self.chunk_bytes:
             self.close_chunk()

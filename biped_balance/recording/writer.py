@@ -38,6 +38,10 @@ __all__ = [
 
 _U32_MAX = 2**32 - 1
 
+#: yaml.safe_dump's dumper, in C when PyYAML has libyaml (the same text, ~50x faster on
+#: the run description's long custom_data string, written at open and at the first write).
+_YAML_DUMPER = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)
+
 #: rosbag2 metadata version written (Jazzy reads 9).
 BAG_VERSION: Final[int] = 9
 
@@ -293,12 +297,13 @@ class BagWriter:
                 self.write(topic, message, stamp_ns, sequence)
             return
         batch = []
+        append = batch.append
         for topic, message in items:
             conn = conns.get(topic)
             if conn is None or not isinstance(message, (bytes, bytearray, memoryview)):
                 self.write(topic, message, stamp_ns, sequence)
                 continue
-            batch.append((conn, message))
+            append((conn, message))
         if batch:
             self._append(stamp_ns, batch, sequence)
 
@@ -306,10 +311,9 @@ class BagWriter:
                 sequence: int = 0) -> None:
         """Store serialised messages (rosbags' Writer.write without its O(n) topic check)."""
         writer = self._writer
-        writer.storage.write_many(stamp_ns, batch, sequence)  # type: ignore[union-attr]
-        counts = writer.counts  # type: ignore[union-attr]
-        for conn, _ in batch:
-            counts[conn.id] += 1
+        # the storage counts the rosbag2 writer's messages too, in its one pass
+        writer.storage.write_many(stamp_ns, batch, sequence,  # type: ignore[union-attr]
+                                  writer.counts)  # type: ignore[union-attr]
         if stamp_ns < writer.min_timestamp:  # type: ignore[union-attr]
             writer.min_timestamp = stamp_ns  # type: ignore[union-attr]
         if stamp_ns > writer.max_timestamp:  # type: ignore[union-attr]
@@ -380,7 +384,8 @@ class BagWriter:
         }
         tmp = self.path / 'metadata.yaml.tmp'
         with tmp.open('w', encoding='utf8') as f:
-            yaml.safe_dump({'rosbag2_bagfile_information': info}, f, default_flow_style=False)
+            yaml.dump({'rosbag2_bagfile_information': info}, f, Dumper=_YAML_DUMPER,
+                      default_flow_style=False)
         tmp.replace(self.path / 'metadata.yaml')
         self._meta_dirty = False
 

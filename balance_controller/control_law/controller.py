@@ -297,11 +297,11 @@ class BalanceController:
             tau = hi if raw > hi else lo
             active = True
             kf = self.law.kf
-            if step_s > 0.0 and kf * error * (raw - tau) > 0.0:
-                # integrate up to where the torque reaches the bound, never further
-                old = law_torque(s, c, theta_rad, dtheta_radps, self.integral, self._coeffs)
-                candidate = (self.integral + (tau - old) / kf if lo < old < hi
-                             else self.integral)
+            if step_s > 0.0 and kf > 0.0:
+                # Back-calculation (tracking): the integral absorbs the excess of the rest
+                # of the law, so the law's unbounded torque equals the bounded one. The
+                # torque is affine in the integral with slope kf.
+                candidate += (tau - raw) / kf
                 limit_z = self.law.integral_limit
                 if limit_z is not None:
                     candidate = max(-limit_z, min(limit_z, candidate))

@@ -106,7 +106,11 @@ class BalanceSupervisor:
             (`gravity_model='identified'` and identified within the bound; else absent).
         margin: (sagittal, frontal) `PlaneMargin` of the last update: the CoP's distance to
             the support edge, the torque's headroom to the no-tip bound, the tip warning
-            (NO_MARGIN in both without a command).
+            (NO_MARGIN in both without a command). Computed when read (the cycle keeps
+            only its inputs), so a reader that publishes it every N cycles pays for it
+            every N cycles.
+        margin_warning: (sagittal, frontal) tip warning of the last update, computed every
+            cycle (the same value as `margin`'s warnings, at the same cycle).
         bound_active: (sagittal, frontal): the constrained law's polygon bound held the
             torque in the last update (always False with the paper's law).
     """
@@ -169,8 +173,21 @@ class BalanceSupervisor:
         self._cop_margin_m = config.cop_margin_m
         self._lever_s = CopLever.of(config.params('sagittal'))
         self._lever_f = CopLever.of(config.params('frontal'))
-        self._margin_cfg = config.margin_config()
-        self.margin: tuple[PlaneMargin, PlaneMargin] = (NO_MARGIN, NO_MARGIN)
+        self._margin_cfg = cfg_m = config.margin_config()
+        # The warning's constants per plane (the same expressions as `plane_margin`'s, so
+        # the per-cycle warning is that function's to the bit): half length, the edge
+        # distance that warns, h M L / I.
+        self._warn_s = (self._lever_s.half_length_m,
+                        cfg_m.warn_edge_fraction * self._lever_s.half_length_m,
+                        self._lever_s.h_ml_over_i)
+        self._warn_f = (self._lever_f.half_length_m,
+                        cfg_m.warn_edge_fraction * self._lever_f.half_length_m,
+                        self._lever_f.h_ml_over_i)
+        #: the inputs of this cycle's full margin (computed when `margin` is read), or None
+        #: without a command; the computed margin, or None until read.
+        self._margin_inputs: tuple[float, ...] | None = None
+        self._margin_value: tuple[PlaneMargin, PlaneMargin] | None = None
+        self.margin_warning: tuple[bool, bool] = (False, False)
         #: per plane (sagittal, frontal): the plane torques of the last two commands, oldest
         #: first (what the measured CoP shows: `_anchor`).
         self._torque_history: tuple[tuple[float, float], tuple[float, float]] = _ZERO_HISTORY
@@ -597,10 +614,13 @@ class BalanceSupervisor:
         return self._torque_history[0 if plane == 'sagittal' else 1][0]
 
     def _margins(self, cop: object, cop_ok: bool, tau_s: float, tau_f: float) -> None:
-        """This cycle's stability margin per plane (`margin`), then the torque history."""
+        """This cycle's tip warning per plane and the full margin's inputs, then the history.
+
+        Per cycle only what the warning needs (the CoP's filtered rate, the three tests);
+        the full `margin` is computed from the kept inputs when read.
+        """
         th_s, _om_s, th_f, _om_f = self._last_planes
         fz = cop.total_force_z_n  # type: ignore[attr-defined]
-        cfg = self._margin_cfg
         hist_s, hist_f = self._torque_history
         px = cop.cop_x_in_base_m  # type: ignore[attr-defined]
         py = cop.cop_y_in_base_m  # type: ignore[attr-defined]
@@ -614,10 +634,56 @@ class BalanceSupervisor:
             rate_x = rate_y = 0.0
         self._cop_prev = (px, py) if cop_ok else None
         self._cop_rate = (rate_x, rate_y)
-        self.margin = (
-            plane_margin(self._lever_s, cfg, px, tau_s, th_s, fz, hist_s[0], cop_ok, rate_x),
-            plane_margin(self._lever_f, cfg, py, tau_f, th_f, fz, hist_f[0], cop_ok, rate_y))
+        anchor_s = hist_s[0]
+        anchor_f = hist_f[0]
+        self._margin_inputs = (px, py, tau_s, tau_f, th_s, th_f, fz, anchor_s, anchor_f,
+                               rate_x, rate_y) if cop_ok else None
+        self._margin_value = None
+        if cop_ok and fz > 0.0:
+            cfg = self._margin_cfg
+            horizon = cfg.horizon_s
+            frac = cfg.warn_headroom_fraction
+            self.margin_warning = (
+                self._plane_warning(self._warn_s, frac, horizon, px, tau_s, th_s, fz,
+                                    anchor_s, rate_x),
+                self._plane_warning(self._warn_f, frac, horizon, py, tau_f, th_f, fz,
+                                    anchor_f, rate_y))
+        else:
+            self.margin_warning = (False, False)
         self._torque_history = ((hist_s[1], tau_s), (hist_f[1], tau_f))
+
+    @staticmethod
+    def _plane_warning(consts: tuple[float, float, float], frac: float, horizon: float,
+                       cop_m: float, torque_nm: float, theta_rad: float, force_z_n: float,
+                       anchor_nm: float, rate_mps: float) -> bool:
+        """`plane_margin`'s warning, the same expressions (valid CoP, F_z > 0), no more."""
+        half, edge, k = consts
+        if half - abs(cop_m) < edge or half - abs(cop_m + horizon * rate_mps) < edge:
+            return True
+        gain = force_z_n / (1.0 + k * math.cos(theta_rad))
+        if torque_nm >= 0.0:
+            hi = anchor_nm + (cop_m + half) * gain
+            return hi - torque_nm < frac * abs(hi)
+        lo = anchor_nm + (cop_m - half) * gain
+        return torque_nm - lo < frac * abs(lo)
+
+    @property
+    def margin(self) -> tuple[PlaneMargin, PlaneMargin]:
+        """(sagittal, frontal) `PlaneMargin` of the last update (computed on first read)."""
+        value = self._margin_value
+        if value is None:
+            inputs = self._margin_inputs
+            if inputs is None:
+                value = (NO_MARGIN, NO_MARGIN)
+            else:
+                px, py, tau_s, tau_f, th_s, th_f, fz, anchor_s, anchor_f, rate_x, rate_y = inputs
+                cfg = self._margin_cfg
+                value = (plane_margin(self._lever_s, cfg, px, tau_s, th_s, fz, anchor_s, True,
+                                      rate_x),
+                         plane_margin(self._lever_f, cfg, py, tau_f, th_f, fz, anchor_f, True,
+                                      rate_y))
+            self._margin_value = value
+        return value
 
     @staticmethod
     def _low_edge(cells: Sequence[float], zero: float) -> str:
@@ -753,7 +819,9 @@ class BalanceSupervisor:
 
     def _zero(self, stamp: float, reason: str, dt: float = _NAN, th_s: float = _NAN,
               th_f: float = _NAN) -> SupervisorCommand:
-        self.margin = (NO_MARGIN, NO_MARGIN)
+        self._margin_inputs = None
+        self._margin_value = None
+        self.margin_warning = (False, False)
         self.bound_active = (False, False)
         self._torque_history = _ZERO_HISTORY
         self._cop_prev = None

@@ -86,7 +86,11 @@ def test_bounded_update_never_leaves_the_bounds_and_stops_the_integral():
 
 
 def test_bound_entry_and_exit_are_continuous_when_the_bound_moves():
-    """A bound sweeping across the torque: the torque never steps more than the bound moves."""
+    """A bound sweeping across the torque: the torque never steps more than the bound moves.
+
+    The integral tracks the bound on the way down (back-calculation), so when the bound
+    moves back up the torque stays where the bound left it: the law keeps what it accepted.
+    """
     ctrl = BalanceController(_law(), PARAMS)
     ctrl.reset(0.01)  # kf z = 0.9 N·m
     prev = ctrl.torque_nm(0.0, 0.0)
@@ -95,7 +99,40 @@ def test_bound_entry_and_exit_are_continuous_when_the_bound_moves():
         tau = ctrl.update(0.001, 0.0, 0.0, cop_m=0.0, bounds=(-2.0, hi))
         assert abs(tau - prev) <= 0.005 + 1e-12
         prev = tau
-    assert prev == pytest.approx(0.9, abs=1e-9)
+    assert prev == pytest.approx(0.5, abs=1e-9)
+    assert ctrl.integral == pytest.approx(0.5 / 90.0, rel=1e-9)
+
+
+def test_on_the_bound_the_integral_tracks_so_the_law_equals_the_bounded_torque():
+    """The PD's excess beyond the bound goes into the integral; leaving is bumpless."""
+    law = _law()
+    ctrl = BalanceController(law, PARAMS)
+    theta, omega, cop = -0.1, 0.0, 0.0  # the ankle 0.1 rad off: the PD asks for ~2.5 N·m
+    free = ctrl.torque_nm(theta, omega)
+    assert free > 1.0
+    for k in range(50):
+        tau = ctrl.update(0.001, theta, omega, cop_m=cop, bounds=(-1.0, 1.0))
+        assert tau == pytest.approx(1.0)
+        # entered on the first cycle; then the law sits on the bound without pushing past
+        assert ctrl.bound_active == (k == 0)
+        # the law's own (unbounded) torque is the bounded one: nothing wound up
+        assert ctrl.torque_nm(theta, omega) == pytest.approx(1.0, abs=1e-12)
+    # the bound opens: the torque goes on from 1.0 by the one cycle's K_f e dt only
+    ctrl_e = 0.01  # CoP 10 mm behind P_d: K_f e dt = 0.0009 N·m
+    tau = ctrl.update(0.001, theta, omega, cop_m=-ctrl_e, bounds=(-2.4, 2.4))
+    assert not ctrl.bound_active
+    assert tau - 1.0 == pytest.approx(90.0 * ctrl_e * 0.001, rel=1e-9)
+    # conditional integration (the old rule) would have kept the PD's excess instead
+    assert free - tau > 1.0
+
+
+def test_tracking_waits_for_a_valid_dt():
+    """A bad dt never advances the integral, not even by tracking (`dt_fault`)."""
+    ctrl = BalanceController(_law(), PARAMS)
+    ctrl.update(0.0, -0.1, 0.0, cop_m=0.0, bounds=(-1.0, 1.0))
+    assert ctrl.dt_fault is not None
+    assert ctrl.integral == 0.0
+    assert ctrl.last_torque_nm == pytest.approx(1.0)
 
 
 def test_without_bounds_the_update_is_the_papers_law_unchanged():

@@ -36,6 +36,7 @@ _ESTOP = SupervisorState.ESTOP
 _NAN = math.nan
 _K = FaultKind
 _ISFINITE = math.isfinite
+_COS = math.cos
 _N_JOINTS = len(JOINT_NAMES)
 _N_CELLS = len(CELL_NAMES)
 _ZERO_EFFORT = (0.0,) * _N_JOINTS
@@ -183,6 +184,7 @@ class BalanceSupervisor:
         self._warn_f = (self._lever_f.half_length_m,
                         cfg_m.warn_edge_fraction * self._lever_f.half_length_m,
                         self._lever_f.h_ml_over_i)
+        self._warn_common = (cfg_m.horizon_s, cfg_m.warn_headroom_fraction)
         #: the inputs of this cycle's full margin (computed when `margin` is read), or None
         #: without a command; the computed margin, or None until read.
         self._margin_inputs: tuple[float, ...] | None = None
@@ -616,56 +618,68 @@ class BalanceSupervisor:
     def _margins(self, cop: object, cop_ok: bool, tau_s: float, tau_f: float) -> None:
         """This cycle's tip warning per plane and the full margin's inputs, then the history.
 
-        Per cycle only what the warning needs (the CoP's filtered rate, the three tests);
-        the full `margin` is computed from the kept inputs when read.
+        Per cycle only what the warning needs (the CoP's filtered rate and the three tests
+        of `plane_margin`, written out with the same expressions so the warning is its to
+        the bit); the full `margin` is computed from the kept inputs when read.
         """
-        th_s, _om_s, th_f, _om_f = self._last_planes
-        fz = cop.total_force_z_n  # type: ignore[attr-defined]
-        hist_s, hist_f = self._torque_history
+        (anchor_s, last_s), (anchor_f, last_f) = self._torque_history
+        self._torque_history = ((last_s, tau_s), (last_f, tau_f))
+        self._margin_value = None
+        if not cop_ok:
+            self._cop_prev = None
+            self._cop_rate = (0.0, 0.0)
+            self._margin_inputs = None
+            self.margin_warning = (False, False)
+            return
         px = cop.cop_x_in_base_m  # type: ignore[attr-defined]
         py = cop.cop_y_in_base_m  # type: ignore[attr-defined]
+        fz = cop.total_force_z_n  # type: ignore[attr-defined]
         prev = self._cop_prev
-        rate_x, rate_y = self._cop_rate
-        if cop_ok and prev is not None:  # the CoP's rate, low-pass filtered (nominal period)
-            k = self._rate_gain
-            rate_x += k * ((px - prev[0]) * self._inv_period - rate_x)
-            rate_y += k * ((py - prev[1]) * self._inv_period - rate_y)
-        else:
+        if prev is None:
             rate_x = rate_y = 0.0
-        self._cop_prev = (px, py) if cop_ok else None
+        else:  # the CoP's rate, low-pass filtered (nominal period)
+            k = self._rate_gain
+            inv = self._inv_period
+            rate_x, rate_y = self._cop_rate
+            rate_x += k * ((px - prev[0]) * inv - rate_x)
+            rate_y += k * ((py - prev[1]) * inv - rate_y)
+        self._cop_prev = (px, py)
         self._cop_rate = (rate_x, rate_y)
-        anchor_s = hist_s[0]
-        anchor_f = hist_f[0]
+        th_s, _om_s, th_f, _om_f = self._last_planes
         self._margin_inputs = (px, py, tau_s, tau_f, th_s, th_f, fz, anchor_s, anchor_f,
-                               rate_x, rate_y) if cop_ok else None
-        self._margin_value = None
-        if cop_ok and fz > 0.0:
-            cfg = self._margin_cfg
-            horizon = cfg.horizon_s
-            frac = cfg.warn_headroom_fraction
-            self.margin_warning = (
-                self._plane_warning(self._warn_s, frac, horizon, px, tau_s, th_s, fz,
-                                    anchor_s, rate_x),
-                self._plane_warning(self._warn_f, frac, horizon, py, tau_f, th_f, fz,
-                                    anchor_f, rate_y))
-        else:
+                               rate_x, rate_y)
+        if not fz > 0.0:
             self.margin_warning = (False, False)
-        self._torque_history = ((hist_s[1], tau_s), (hist_f[1], tau_f))
-
-    @staticmethod
-    def _plane_warning(consts: tuple[float, float, float], frac: float, horizon: float,
-                       cop_m: float, torque_nm: float, theta_rad: float, force_z_n: float,
-                       anchor_nm: float, rate_mps: float) -> bool:
-        """`plane_margin`'s warning, the same expressions (valid CoP, F_z > 0), no more."""
-        half, edge, k = consts
-        if half - abs(cop_m) < edge or half - abs(cop_m + horizon * rate_mps) < edge:
-            return True
-        gain = force_z_n / (1.0 + k * math.cos(theta_rad))
-        if torque_nm >= 0.0:
-            hi = anchor_nm + (cop_m + half) * gain
-            return hi - torque_nm < frac * abs(hi)
-        lo = anchor_nm + (cop_m - half) * gain
-        return torque_nm - lo < frac * abs(lo)
+            return
+        # abs(x) written as a comparison (the same value, without the call)
+        horizon, frac = self._warn_common
+        half, edge, k_lever = self._warn_s
+        ahead = px + horizon * rate_x
+        if (half - (px if px >= 0.0 else -px) < edge
+                or half - (ahead if ahead >= 0.0 else -ahead) < edge):
+            warn_s = True
+        else:
+            gain = fz / (1.0 + k_lever * _COS(th_s))
+            if tau_s >= 0.0:
+                bound = anchor_s + (px + half) * gain
+                warn_s = bound - tau_s < frac * (bound if bound >= 0.0 else -bound)
+            else:
+                bound = anchor_s + (px - half) * gain
+                warn_s = tau_s - bound < frac * (bound if bound >= 0.0 else -bound)
+        half, edge, k_lever = self._warn_f
+        ahead = py + horizon * rate_y
+        if (half - (py if py >= 0.0 else -py) < edge
+                or half - (ahead if ahead >= 0.0 else -ahead) < edge):
+            warn_f = True
+        else:
+            gain = fz / (1.0 + k_lever * _COS(th_f))
+            if tau_f >= 0.0:
+                bound = anchor_f + (py + half) * gain
+                warn_f = bound - tau_f < frac * (bound if bound >= 0.0 else -bound)
+            else:
+                bound = anchor_f + (py - half) * gain
+                warn_f = tau_f - bound < frac * (bound if bound >= 0.0 else -bound)
+        self.margin_warning = (warn_s, warn_f)
 
     @property
     def margin(self) -> tuple[PlaneMargin, PlaneMargin]:

@@ -102,8 +102,14 @@ def test_the_cheap_warning_and_the_lazy_margin_equal_the_per_cycle_margin(law):
 
 
 def test_the_cheap_warning_is_plane_margins_on_random_samples():
-    """Each of the three tests (edge, extrapolated edge, headroom) decides some samples."""
+    """Each of the three tests (edge, extrapolated edge, headroom) decides some samples.
+
+    The supervisor's per-cycle step (`_margins`) is driven directly with a crafted state
+    (angles, the torque of two commands back, the previous CoP, so its rate filter gives a
+    rate) and its warning compared with `plane_margin`'s; the lazy `margin` is that too.
+    """
     import random
+    from types import SimpleNamespace
 
     from balance_controller.control_law import BalanceLaw, LawKind
     from balance_controller.supervisor import BalanceSupervisor, SupervisorConfig
@@ -113,25 +119,34 @@ def test_the_cheap_warning_is_plane_margins_on_random_samples():
     frontal = PlaneParams(foot_half_length_m=0.115)
     sup = BalanceSupervisor(SupervisorConfig(law, law, PlaneParams(), frontal))
     cfg = sup.config.margin_config()
+    levers = (CopLever.of(sup.config.params('sagittal')), CopLever.of(frontal))
     rng = random.Random(7)
     decided = {'edge': 0, 'ahead': 0, 'headroom': 0}
-    for lever, consts, reach in ((CopLever.of(sup.config.params('sagittal')), sup._warn_s, 0.08),
-                                 (CopLever.of(frontal), sup._warn_f, 0.13)):
-        for _ in range(20000):
-            cop = rng.uniform(-reach, reach)
-            tau = rng.uniform(-3.0, 3.0)
-            theta = rng.uniform(-0.5, 0.5)
-            fz = rng.uniform(1.0, 60.0)
-            anchor = tau + rng.uniform(-1.0, 1.0)
-            rate = rng.uniform(-0.5, 0.5)
-            ref = plane_margin(lever, cfg, cop, tau, theta, fz, anchor, True, rate)
-            cheap = BalanceSupervisor._plane_warning(
-                consts, cfg.warn_headroom_fraction, cfg.horizon_s, cop, tau, theta, fz,
-                anchor, rate)
-            assert cheap == ref.warning, (cop, tau, theta, fz, anchor, rate)
+    for _ in range(20000):
+        cop = (rng.uniform(-0.08, 0.08), rng.uniform(-0.13, 0.13))
+        tau = (rng.uniform(-3.0, 3.0), rng.uniform(-3.0, 3.0))
+        theta = (rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5))
+        fz = rng.uniform(1.0, 60.0)
+        anchor = (tau[0] + rng.uniform(-1.0, 1.0), tau[1] + rng.uniform(-1.0, 1.0))
+        step = (rng.uniform(-0.002, 0.002), rng.uniform(-0.002, 0.002))
+        sup._last_planes = (theta[0], 0.0, theta[1], 0.0)
+        sup._torque_history = ((anchor[0], 0.0), (anchor[1], 0.0))
+        sup._cop_prev = (cop[0] - step[0], cop[1] - step[1])
+        sup._cop_rate = (0.0, 0.0)
+        sample = SimpleNamespace(cop_x_in_base_m=cop[0], cop_y_in_base_m=cop[1],
+                                 total_force_z_n=fz)
+        sup._margins(sample, True, tau[0], tau[1])
+        rates = sup._cop_rate
+        assert rates[0] != 0.0 or step[0] == 0.0
+        lazy = sup.margin
+        for i, lever in enumerate(levers):
+            ref = plane_margin(lever, cfg, cop[i], tau[i], theta[i], fz, anchor[i], True,
+                               rates[i])
+            assert sup.margin_warning[i] == ref.warning, (i, cop, tau, theta, fz, anchor)
+            assert _same(lazy[i], ref)
             edge = cfg.warn_edge_fraction * lever.half_length_m
             near = ref.edge_distance_m < edge
-            ahead = lever.half_length_m - abs(cop + cfg.horizon_s * rate) < edge
+            ahead = lever.half_length_m - abs(cop[i] + cfg.horizon_s * rates[i]) < edge
             head = ref.headroom_nm < cfg.warn_headroom_fraction * ref.bound_nm
             if near and not (ahead or head):
                 decided['edge'] += 1

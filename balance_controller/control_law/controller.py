@@ -186,10 +186,11 @@ class BalanceController:
                 computed from heel_n and toe_n by eq. 16). Clipped to `cop_limits_m`.
             bounds: (lo, hi), N·m: this cycle's torque bounds on top of the symmetric
                 limit (the constrained law's polygon bounds); None: the limit alone (the
-                paper's law, unchanged). While the torque sits on a bound the integral is
-                integrated only up to where the torque reaches it and then stops (the same
-                conditional integration as at the limit), so it does not wind up and the
-                torque leaves the bound continuously; `bound_active` tells.
+                paper's law, unchanged). While the torque is held by a bound the integral
+                is back-calculated (tracks) so that the law's unbounded torque equals the
+                bounded one: it absorbs the excess of the rest of the law, does not wind
+                up, and the torque leaves the bound continuously; `bound_active` tells
+                (True on a cycle the bound clipped the law).
 
         Returns:
             tau, N·m (after saturation if a limit is set); 0.0 on a fault (`fault` set).

@@ -64,7 +64,7 @@ def _law() -> BalanceLaw:
 
 
 def test_bounded_update_never_leaves_the_bounds_and_stops_the_integral():
-    """On the bound, the integral stops where the torque reaches it: no wind-up."""
+    """On the bound, the integral tracks it (kf z = the bound at theta 0): no wind-up."""
     ctrl = BalanceController(_law(), PARAMS)
     free = BalanceController(_law(), PARAMS)
     bounds = (-0.5, 0.5)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import operator
 import struct
 import sys
 from array import array
@@ -100,6 +101,29 @@ _CHUNK_HEAD = struct.Struct('<QQQII')  # start, end, uncompressed size, crc, com
 _U32 = struct.Struct('<I')
 _U64 = struct.Struct('<Q')
 
+#: yaml.safe_dump's dumper, in C when PyYAML has libyaml (the same text, ~50x faster on
+#: the run description's long custom_data string, written at open and at the first write).
+_YAML_DUMPER = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)
+
+
+_U32_MAX = 2**32 - 1
+
+
+def _sequence(value: int) -> int:
+    """A message sequence as the MCAP record holds it: an integer modulo 2**32.
+
+    Raises:
+        ValueError: not an integer (numpy integers are; bools and floats are not).
+    """
+    if isinstance(value, bool):
+        msg = f'sequence must be an int, got {value!r}'
+        raise ValueError(msg)
+    try:
+        return operator.index(value) % 2**32
+    except TypeError:
+        msg = f'sequence must be an int, got {value!r}'
+        raise ValueError(msg) from None
+
 
 class _FlushingMcapWriter(McapWriter):
     """rosbags' MCAP storage, made to keep what it wrote when the process dies.
@@ -132,8 +156,14 @@ class _FlushingMcapWriter(McapWriter):
         self.write_many(timestamp, ((connection, data),))
 
     def write_many(self, timestamp: int,
-                   pairs: Iterable[tuple[Connection, bytes | memoryview]]) -> None:
-        """`write` of several messages with one log time: one buffer write for all."""
+                   pairs: Iterable[tuple[Connection, bytes | memoryview]],
+                   sequence: int = 0, counts: dict[int, int] | None = None) -> None:
+        """`write` of several messages with one log time: one buffer write for all.
+
+        `sequence` (uint32) goes into every message record's sequence field. `counts`: the
+        rosbag2 writer's message counts per connection id, counted in the same pass (None:
+        not counted here).
+        """
         chunk = self.chunk
         if timestamp < chunk.message_start_time:
             chunk.message_start_time = timestamp
@@ -148,15 +178,18 @@ class _FlushingMcapWriter(McapWriter):
         stats = self.channel_stats
         index = chunk.msgs
         pack = _MESSAGE_HEAD.pack
-        parts = []
+        parts: list[bytes | memoryview] = []
+        append = parts.append
         for conn, data in pairs:
             cid = conn.id
             stats[cid] += 1
+            if counts is not None:
+                counts[cid] += 1
             index[cid].append((timestamp, pos))
-            head = pack(0x05, 22 + len(data), cid, 0, timestamp, timestamp)
-            parts.append(head)
-            parts.append(data)
-            pos += 31 + len(data)
+            n = len(data)
+            append(pack(0x05, 22 + n, cid, sequence, timestamp, timestamp))
+            append(data)
+            pos += 31 + n
         bio.write(b''.join(parts))
         if pos >= self.chunk_bytes:
             self.close_chunk()
@@ -368,7 +401,7 @@ class BagWriter:
         for topic in topics:
             self.add_topic(topic)
 
-    def write(self, topic: str, message: Any, stamp_ns: int) -> None:
+    def write(self, topic: str, message: Any, stamp_ns: int, sequence: int = 0) -> None:
         """Append one message.
 
         Args:
@@ -377,10 +410,14 @@ class BagWriter:
             message: a rosbags message object of the topic's type (serialised here), or
                 its CDR bytes already serialised (bytes / bytearray / memoryview).
             stamp_ns: the bag's log time, integer nanoseconds (the runner: the sample time).
+            sequence: the MCAP message record's sequence: the number of the cycle record
+                the message was made from (the suite: the record's `seq`; the lockstep
+                runner: the tick), taken modulo 2**32; 0 for a message made from no
+                record. The report counts a step of it over one as lost messages.
 
         Raises:
             RuntimeError: the bag is not open.
-            ValueError: stamp_ns not a non-negative int.
+            ValueError: stamp_ns not a non-negative int, sequence not an int.
         """
         conn = self._connections.get(topic)
         if conn is None or self._writer is None:
@@ -398,38 +435,43 @@ class BagWriter:
             raise ValueError(msg)
         if not isinstance(message, (bytes, bytearray, memoryview)):
             message = self.typestore.serialize_cdr(message, conn.msgtype)
-        self._append(stamp_ns, ((conn, message),))
+        self._append(stamp_ns, ((conn, message),), _sequence(sequence))
 
-    def write_many(self, stamp_ns: int, items: Iterable[tuple[str, Any]]) -> None:
+    def write_many(self, stamp_ns: int, items: Iterable[tuple[str, Any]],
+                   sequence: int = 0) -> None:
         """Append several messages with the same log time (one tick of a runner).
 
         Args:
             stamp_ns: log time of all of them, ns.
             items: (topic, message or CDR bytes) pairs, as for `write`.
+            sequence: the sequence of all of them (the record they were made from), as
+                for `write`.
         """
         conns = self._connections
         writer = self._writer
-        if writer is None or self._meta_dirty or type(stamp_ns) is not int or stamp_ns < 0:
+        if writer is None or self._meta_dirty or type(stamp_ns) is not int or stamp_ns < 0 \
+                or type(sequence) is not int or not 0 <= sequence <= _U32_MAX:
             for topic, message in items:
-                self.write(topic, message, stamp_ns)
+                self.write(topic, message, stamp_ns, sequence)
             return
         batch = []
+        append = batch.append
         for topic, message in items:
             conn = conns.get(topic)
             if conn is None or not isinstance(message, (bytes, bytearray, memoryview)):
-                self.write(topic, message, stamp_ns)
+                self.write(topic, message, stamp_ns, sequence)
                 continue
-            batch.append((conn, message))
+            append((conn, message))
         if batch:
-            self._append(stamp_ns, batch)
+            self._append(stamp_ns, batch, sequence)
 
-    def _append(self, stamp_ns: int, batch: Sequence[tuple[Connection, Any]]) -> None:
+    def _append(self, stamp_ns: int, batch: Sequence[tuple[Connection, Any]],
+                sequence: int = 0) -> None:
         """Store serialised messages (rosbags' Writer.write without its O(n) topic check)."""
         writer = self._writer
-        writer.storage.write_many(stamp_ns, batch)  # type: ignore[union-attr]
-        counts = writer.counts  # type: ignore[union-attr]
-        for conn, _ in batch:
-            counts[conn.id] += 1
+        # the storage counts the rosbag2 writer's messages too, in its one pass
+        writer.storage.write_many(stamp_ns, batch, sequence,  # type: ignore[union-attr]
+                                  writer.counts)  # type: ignore[union-attr]
         if stamp_ns < writer.min_timestamp:  # type: ignore[union-attr]
             writer.min_timestamp = stamp_ns  # type: ignore[union-attr]
         if stamp_ns > writer.max_timestamp:  # type: ignore[union-attr]
@@ -500,7 +542,8 @@ class BagWriter:
         }
         tmp = self.path / 'metadata.yaml.tmp'
         with tmp.open('w', encoding='utf8') as f:
-            yaml.safe_dump({'rosbag2_bagfile_information': info}, f, default_flow_style=False)
+            yaml.dump({'rosbag2_bagfile_information': info}, f, Dumper=_YAML_DUMPER,
+                      default_flow_style=False)
         tmp.replace(self.path / 'metadata.yaml')
         self._meta_dirty = False
 

@@ -36,6 +36,7 @@ _ESTOP = SupervisorState.ESTOP
 _NAN = math.nan
 _K = FaultKind
 _ISFINITE = math.isfinite
+_COS = math.cos
 _N_JOINTS = len(JOINT_NAMES)
 _N_CELLS = len(CELL_NAMES)
 _ZERO_EFFORT = (0.0,) * _N_JOINTS
@@ -106,7 +107,11 @@ class BalanceSupervisor:
             (`gravity_model='identified'` and identified within the bound; else absent).
         margin: (sagittal, frontal) `PlaneMargin` of the last update: the CoP's distance to
             the support edge, the torque's headroom to the no-tip bound, the tip warning
-            (NO_MARGIN in both without a command).
+            (NO_MARGIN in both without a command). Computed when read (the cycle keeps
+            only its inputs), so a reader that publishes it every N cycles pays for it
+            every N cycles.
+        margin_warning: (sagittal, frontal) tip warning of the last update, computed every
+            cycle (the same value as `margin`'s warnings, at the same cycle).
         bound_active: (sagittal, frontal): the constrained law's polygon bound held the
             torque in the last update (always False with the paper's law).
     """
@@ -169,8 +174,22 @@ class BalanceSupervisor:
         self._cop_margin_m = config.cop_margin_m
         self._lever_s = CopLever.of(config.params('sagittal'))
         self._lever_f = CopLever.of(config.params('frontal'))
-        self._margin_cfg = config.margin_config()
-        self.margin: tuple[PlaneMargin, PlaneMargin] = (NO_MARGIN, NO_MARGIN)
+        self._margin_cfg = cfg_m = config.margin_config()
+        # The warning's constants per plane (the same expressions as `plane_margin`'s, so
+        # the per-cycle warning is that function's to the bit): half length, the edge
+        # distance that warns, h M L / I.
+        self._warn_s = (self._lever_s.half_length_m,
+                        cfg_m.warn_edge_fraction * self._lever_s.half_length_m,
+                        self._lever_s.h_ml_over_i)
+        self._warn_f = (self._lever_f.half_length_m,
+                        cfg_m.warn_edge_fraction * self._lever_f.half_length_m,
+                        self._lever_f.h_ml_over_i)
+        self._warn_common = (cfg_m.horizon_s, cfg_m.warn_headroom_fraction)
+        #: the inputs of this cycle's full margin (computed when `margin` is read), or None
+        #: without a command; the computed margin, or None until read.
+        self._margin_inputs: tuple[float, ...] | None = None
+        self._margin_value: tuple[PlaneMargin, PlaneMargin] | None = None
+        self.margin_warning: tuple[bool, bool] = (False, False)
         #: per plane (sagittal, frontal): the plane torques of the last two commands, oldest
         #: first (what the measured CoP shows: `_anchor`).
         self._torque_history: tuple[tuple[float, float], tuple[float, float]] = _ZERO_HISTORY
@@ -597,27 +616,88 @@ class BalanceSupervisor:
         return self._torque_history[0 if plane == 'sagittal' else 1][0]
 
     def _margins(self, cop: object, cop_ok: bool, tau_s: float, tau_f: float) -> None:
-        """This cycle's stability margin per plane (`margin`), then the torque history."""
-        th_s, _om_s, th_f, _om_f = self._last_planes
-        fz = cop.total_force_z_n  # type: ignore[attr-defined]
-        cfg = self._margin_cfg
-        hist_s, hist_f = self._torque_history
+        """This cycle's tip warning per plane and the full margin's inputs, then the history.
+
+        Per cycle only what the warning needs (the CoP's filtered rate and the three tests
+        of `plane_margin`, written out with the same expressions so the warning is its to
+        the bit); the full `margin` is computed from the kept inputs when read.
+        """
+        (anchor_s, last_s), (anchor_f, last_f) = self._torque_history
+        self._torque_history = ((last_s, tau_s), (last_f, tau_f))
+        self._margin_value = None
+        if not cop_ok:
+            self._cop_prev = None
+            self._cop_rate = (0.0, 0.0)
+            self._margin_inputs = None
+            self.margin_warning = (False, False)
+            return
         px = cop.cop_x_in_base_m  # type: ignore[attr-defined]
         py = cop.cop_y_in_base_m  # type: ignore[attr-defined]
+        fz = cop.total_force_z_n  # type: ignore[attr-defined]
         prev = self._cop_prev
-        rate_x, rate_y = self._cop_rate
-        if cop_ok and prev is not None:  # the CoP's rate, low-pass filtered (nominal period)
-            k = self._rate_gain
-            rate_x += k * ((px - prev[0]) * self._inv_period - rate_x)
-            rate_y += k * ((py - prev[1]) * self._inv_period - rate_y)
-        else:
+        if prev is None:
             rate_x = rate_y = 0.0
-        self._cop_prev = (px, py) if cop_ok else None
+        else:  # the CoP's rate, low-pass filtered (nominal period)
+            k = self._rate_gain
+            inv = self._inv_period
+            rate_x, rate_y = self._cop_rate
+            rate_x += k * ((px - prev[0]) * inv - rate_x)
+            rate_y += k * ((py - prev[1]) * inv - rate_y)
+        self._cop_prev = (px, py)
         self._cop_rate = (rate_x, rate_y)
-        self.margin = (
-            plane_margin(self._lever_s, cfg, px, tau_s, th_s, fz, hist_s[0], cop_ok, rate_x),
-            plane_margin(self._lever_f, cfg, py, tau_f, th_f, fz, hist_f[0], cop_ok, rate_y))
-        self._torque_history = ((hist_s[1], tau_s), (hist_f[1], tau_f))
+        th_s, _om_s, th_f, _om_f = self._last_planes
+        self._margin_inputs = (px, py, tau_s, tau_f, th_s, th_f, fz, anchor_s, anchor_f,
+                               rate_x, rate_y)
+        if not fz > 0.0:
+            self.margin_warning = (False, False)
+            return
+        # abs(x) written as a comparison (the same value, without the call)
+        horizon, frac = self._warn_common
+        half, edge, k_lever = self._warn_s
+        ahead = px + horizon * rate_x
+        if (half - (px if px >= 0.0 else -px) < edge
+                or half - (ahead if ahead >= 0.0 else -ahead) < edge):
+            warn_s = True
+        else:
+            gain = fz / (1.0 + k_lever * _COS(th_s))
+            if tau_s >= 0.0:
+                bound = anchor_s + (px + half) * gain
+                warn_s = bound - tau_s < frac * (bound if bound >= 0.0 else -bound)
+            else:
+                bound = anchor_s + (px - half) * gain
+                warn_s = tau_s - bound < frac * (bound if bound >= 0.0 else -bound)
+        half, edge, k_lever = self._warn_f
+        ahead = py + horizon * rate_y
+        if (half - (py if py >= 0.0 else -py) < edge
+                or half - (ahead if ahead >= 0.0 else -ahead) < edge):
+            warn_f = True
+        else:
+            gain = fz / (1.0 + k_lever * _COS(th_f))
+            if tau_f >= 0.0:
+                bound = anchor_f + (py + half) * gain
+                warn_f = bound - tau_f < frac * (bound if bound >= 0.0 else -bound)
+            else:
+                bound = anchor_f + (py - half) * gain
+                warn_f = tau_f - bound < frac * (bound if bound >= 0.0 else -bound)
+        self.margin_warning = (warn_s, warn_f)
+
+    @property
+    def margin(self) -> tuple[PlaneMargin, PlaneMargin]:
+        """(sagittal, frontal) `PlaneMargin` of the last update (computed on first read)."""
+        value = self._margin_value
+        if value is None:
+            inputs = self._margin_inputs
+            if inputs is None:
+                value = (NO_MARGIN, NO_MARGIN)
+            else:
+                px, py, tau_s, tau_f, th_s, th_f, fz, anchor_s, anchor_f, rate_x, rate_y = inputs
+                cfg = self._margin_cfg
+                value = (plane_margin(self._lever_s, cfg, px, tau_s, th_s, fz, anchor_s, True,
+                                      rate_x),
+                         plane_margin(self._lever_f, cfg, py, tau_f, th_f, fz, anchor_f, True,
+                                      rate_y))
+            self._margin_value = value
+        return value
 
     @staticmethod
     def _low_edge(cells: Sequence[float], zero: float) -> str:
@@ -753,7 +833,9 @@ class BalanceSupervisor:
 
     def _zero(self, stamp: float, reason: str, dt: float = _NAN, th_s: float = _NAN,
               th_f: float = _NAN) -> SupervisorCommand:
-        self.margin = (NO_MARGIN, NO_MARGIN)
+        self._margin_inputs = None
+        self._margin_value = None
+        self.margin_warning = (False, False)
         self.bound_active = (False, False)
         self._torque_history = _ZERO_HISTORY
         self._cop_prev = None

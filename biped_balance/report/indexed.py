@@ -18,6 +18,7 @@ one by one.
 
 from __future__ import annotations
 
+import struct
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -98,12 +99,13 @@ class IndexedMcap:
             for cid, ch in summary.channels.items()}
         self.chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
 
-    def _u(self, offset: int, dtype: str) -> int:
-        size = np.dtype(dtype).itemsize
+    def _u(self, offset: int, fmt: str) -> int:
+        """The little-endian integer (`struct` format `fmt`) at `offset` of the file."""
+        size = struct.calcsize(fmt)
         if offset < 0 or offset + size > self.map.size:
             msg = f'{self.path}: index offset {offset} outside the file'
             raise McapIndexError(msg)
-        return int(self.map[offset:offset + size].view(dtype)[0])
+        return int(struct.unpack_from(fmt, self.map, offset)[0])
 
     def segments(self, channel_id: int) -> list[tuple[np.ndarray, np.ndarray]]:
         """(log_ns, absolute record offsets) of one channel's messages, chunk by chunk."""
@@ -117,11 +119,11 @@ class IndexedMcap:
             # opcode), crc (4), compression (4 + n), records length (8), then the records
             records_at = (chunk.chunk_start_offset + 1 + 8 + 8 + 8 + 8 + 4 + 4
                           + len(chunk.compression) + 8)
-            if self._u(index_at, '<u1') != _OP_MESSAGE_INDEX or \
-                    self._u(index_at + 9, '<u2') != channel_id:
+            if self._u(index_at, '<B') != _OP_MESSAGE_INDEX or \
+                    self._u(index_at + 9, '<H') != channel_id:
                 msg = f'{self.path}: no message index of channel {channel_id} at {index_at}'
                 raise McapIndexError(msg)
-            n_bytes = self._u(index_at + 11, '<u4')
+            n_bytes = self._u(index_at + 11, '<I')
             start = index_at + 15
             if n_bytes % 16 or start + n_bytes > m.size:
                 msg = f'{self.path}: a message index of {n_bytes} bytes at {index_at}'
@@ -144,29 +146,13 @@ class IndexedMcap:
         return np.concatenate([s[0] for s in segs]), np.concatenate([s[1] for s in segs])
 
     def _gather(self, at: np.ndarray, width: int) -> np.ndarray:
-        """(n, width) bytes starting at each offset.
+        """(n, width) bytes starting at each offset (all inside the file: checked by callers).
 
-        Offsets in runs of one spacing (a recorder writing the same topics every period,
-        broken where a message of another rate comes between) are copied run by run with
-        strided views; offsets without such runs are gathered byte by byte.
+        One fancy index along the first axis of the file's sliding-window view: numpy copies
+        each row in C, with no (n, width) index array (6x faster than byte-by-byte indexing
+        for 200-byte rows, measured on a one-hour bag).
         """
-        m = self.map
-        n = at.size
-        if n < 2 or int(at.max()) + width > m.size:
-            return m[at[:, None] + np.arange(width)]
-        steps = np.diff(at)
-        change = np.flatnonzero(steps[1:] != steps[:-1]) + 1
-        if change.size > n // 8:
-            return m[at[:, None] + np.arange(width)]
-        out = np.empty((n, width), np.uint8)
-        lo = 0
-        for hi in [*change.tolist(), n]:      # offsets lo..hi-1 are evenly spaced
-            count = hi - lo
-            stride = int(steps[lo]) if lo < steps.size else width
-            out[lo:hi] = np.lib.stride_tricks.as_strided(
-                m[int(at[lo]):], shape=(count, width), strides=(stride, 1))
-            lo = hi
-        return out
+        return np.lib.stride_tricks.sliding_window_view(self.map, width)[at]
 
     def batches(self, topics: set[str]) -> Iterator[TopicBatch]:
         """Every message of the given topics, topic by topic, in batches of BATCH_ROWS."""
@@ -177,20 +163,18 @@ class IndexedMcap:
             segs = self.segments(cid)
             if not segs:
                 continue
-            lengths = []
-            sequences = []
-            for _, at in segs:
-                head = self._gather(at, _MESSAGE_HEAD_BYTES)
-                if np.any(head[:, 0] != _OP_MESSAGE) or \
-                        np.any(np.ascontiguousarray(head[:, 9:11]).view('<u2')[:, 0] != cid):
-                    msg = f'{self.path}: the index of {topic} points at records of another kind'
-                    raise McapIndexError(msg)
-                n = np.ascontiguousarray(head[:, 1:9]).view('<u8')[:, 0].astype(np.int64)
-                lengths.append(n - _MESSAGE_FIELDS_BYTES)
-                sequences.append(np.ascontiguousarray(head[:, 11:15]).view('<u4')[:, 0])
-            length = np.concatenate(lengths)
-            sequence = np.concatenate(sequences).astype(np.uint32)
-            data_at = np.concatenate([at for _, at in segs]) + _MESSAGE_HEAD_BYTES
+            # the whole topic's heads at once (one gather, not one per chunk)
+            at_all = np.concatenate([at for _, at in segs])
+            head = self._gather(at_all, _MESSAGE_HEAD_BYTES)
+            if np.any(head[:, 0] != _OP_MESSAGE) or \
+                    np.any(np.ascontiguousarray(head[:, 9:11]).view('<u2')[:, 0] != cid):
+                msg = f'{self.path}: the index of {topic} points at records of another kind'
+                raise McapIndexError(msg)
+            n_record = np.ascontiguousarray(head[:, 1:9]).view('<u8')[:, 0].astype(np.int64)
+            length = n_record - _MESSAGE_FIELDS_BYTES
+            sequence = np.ascontiguousarray(head[:, 11:15]).view('<u4')[:, 0].astype(np.uint32)
+            del head
+            data_at = at_all + _MESSAGE_HEAD_BYTES
             log_ns = np.concatenate([s[0] for s in segs])
             if length.min() < 0 or (data_at + length).max() > m.size:
                 msg = f'{self.path}: a message of {topic} runs past the end of the file'
@@ -209,18 +193,10 @@ class IndexedMcap:
                 for lo in range(0, order.size, BATCH_ROWS):
                     pick = order[lo:lo + BATCH_ROWS]
                     yield TopicBatch(topic, msgtype, log_ns[pick],
-                                     m[data_at[pick][:, None] + np.arange(width)],
+                                     self._gather(data_at[pick], width),
                                      sequence=sequence[pick])
                 continue
-            pending: list[np.ndarray] = []
-            first = done = 0
-            for _, at in segs:
-                pending.append(self._gather(at + _MESSAGE_HEAD_BYTES, width))
-                done += at.size
-                if done - first >= BATCH_ROWS:
-                    yield TopicBatch(topic, msgtype, log_ns[first:done], np.concatenate(pending),
-                                     sequence=sequence[first:done])
-                    pending, first = [], done
-            if pending:
-                yield TopicBatch(topic, msgtype, log_ns[first:done], np.concatenate(pending),
-                                 sequence=sequence[first:done])
+            for lo in range(0, data_at.size, BATCH_ROWS):
+                hi = lo + BATCH_ROWS
+                yield TopicBatch(topic, msgtype, log_ns[lo:hi],
+                                 self._gather(data_at[lo:hi], width), sequence=sequence[lo:hi])

@@ -1,22 +1,29 @@
-"""The balance supervisor: law (20) in both planes, hip PD, the state machine, one call a cycle."""
+"""The balance supervisor: law (20) in both planes, hip PD, the state machine, one call a cycle.
+
+`BalanceSupervisor.update` is the cycle: the input checks, the state machine's per-cycle
+transitions and the torques, written as one function on purpose (it runs every control
+period on the loop's hot path, and every call it does not make is time the cycle keeps;
+`bench/run.py --only supervisor` measures it), which is why this module is longer than the
+others. What is not per cycle lives beside it: the operator's requests and the laws
+(`control.py`), the stability margin (`margin.py`), the checks' fault texts
+(`checks.py`), the joint and cell indices (`layout.py`).
+"""
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from collections import deque
 from collections.abc import Sequence
 
-from balance_controller.control_law.constrained import (
-    COP_RATE_FILTER_S,
-    CopLever,
-    PlaneMargin,
-    plane_margin,
-)
 from balance_controller.control_law.controller import BalanceController
-from balance_controller.control_law.laws import BalanceLaw, law_coefficients
+from balance_controller.control_law.laws import BalanceLaw
 from balance_controller.fast_init import positional_maker
 from balance_controller.identification import HoldEstimate, HoldIdentifier
+from balance_controller.supervisor.checks import (
+    joint_order,
+    non_finite_fault,
+    supervisor_fault,
+)
+from balance_controller.supervisor.checks import low_edge as _low_edge
 from balance_controller.supervisor.config import (
     PLANES,
     SupervisorCommand,
@@ -24,9 +31,30 @@ from balance_controller.supervisor.config import (
     SupervisorInputs,
     SupervisorState,
 )
-from biped_common.faults import Fault, FaultKind, FaultSource
-from biped_common.joints import CELL_NAMES, JOINT_NAMES, PLANE_SIGN
-from biped_common.law_kernels import law_torque
+from balance_controller.supervisor.control import LAW_FIELDS, SupervisorControl
+from balance_controller.supervisor.layout import (
+    ANKLES,
+    HEEL_CELLS,
+    LATERAL_SWAY,
+    LEFT_EDGE_CELLS,
+    LEFT_PITCH,
+    LEFT_ROLL,
+    LEG_SWING,
+    N_CELLS,
+    N_JOINTS,
+    RIGHT_EDGE_CELLS,
+    RIGHT_PITCH,
+    RIGHT_ROLL,
+    SIGN_FRONTAL,
+    SIGN_SAGITTAL,
+    SUPPORT_EDGES,
+    TOE_CELLS,
+)
+from balance_controller.supervisor.margin import NO_MARGIN, ZERO_TORQUE_HISTORY, MarginTracker
+from biped_common.faults import Fault, FaultKind
+from biped_common.joints import JOINT_NAMES
+
+__all__ = ['LAW_FIELDS', 'NO_MARGIN', 'SUPPORT_EDGES', 'BalanceSupervisor']
 
 _INIT = SupervisorState.INIT
 _HOLD = SupervisorState.HOLD
@@ -36,47 +64,24 @@ _ESTOP = SupervisorState.ESTOP
 _NAN = math.nan
 _K = FaultKind
 _ISFINITE = math.isfinite
-_COS = math.cos
-_N_JOINTS = len(JOINT_NAMES)
-_N_CELLS = len(CELL_NAMES)
+_N_JOINTS = N_JOINTS
+_N_CELLS = N_CELLS
 _ZERO_EFFORT = (0.0,) * _N_JOINTS
-# Canonical joint indices (JOINT_NAMES order).
-_LR, _RR, _LP, _RP, _SW, _SY = (JOINT_NAMES.index(n) for n in (
-    'left_ankle_roll', 'right_ankle_roll', 'left_ankle_pitch', 'right_ankle_pitch',
-    'leg_swing', 'lateral_sway'))
-_ANKLES = (_LR, _RR, _LP, _RP)
-# Paper theta and tau of a plane from its ankles (model.joints: plane_angle_rad, joint_torques_nm).
-_SIGN_S = PLANE_SIGN['sagittal']
-_SIGN_F = PLANE_SIGN['frontal']
-#: The support edges: (name, cell indices). Sagittal heel/toe = all rear/front cells;
-#: frontal: the left edge is the left foot's left cells, the right edge the right foot's
-#: right cells (the outer edges of the double support, the paper's F_T/F_H of that plane).
-SUPPORT_EDGES: tuple[tuple[str, tuple[int, ...]], ...] = tuple(
-    (label, tuple(i for i, c in enumerate(CELL_NAMES) if pick(c))) for label, pick in (
-        ('heel', lambda c: '_rear_' in c),
-        ('toe', lambda c: '_front_' in c),
-        ('left edge', lambda c: c.startswith('left_') and c.endswith('_left')),
-        ('right edge', lambda c: c.startswith('right_') and c.endswith('_right')),
-    ))
-# The same cells as plain indices, for the per-cycle sums (heel, toe: 4 cells; the side
-# edges: 2).
+# Canonical joint indices (JOINT_NAMES order), short: the cycle reads them every period.
+_LR, _RR, _LP, _RP, _SW, _SY = (LEFT_ROLL, RIGHT_ROLL, LEFT_PITCH, RIGHT_PITCH, LEG_SWING,
+                                LATERAL_SWAY)
+_ANKLES = ANKLES
+_SIGN_S = SIGN_SAGITTAL
+_SIGN_F = SIGN_FRONTAL
 (_H0, _H1, _H2, _H3), (_T0, _T1, _T2, _T3), (_L0, _L1), (_R0, _R1) = (
-    cells for _, cells in SUPPORT_EDGES)
-#: BalanceLaw fields `set_gains` accepts.
-LAW_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(BalanceLaw))
-#: The margin of a cycle without a command (INIT, FAULT, ESTOP): unknown, no warning.
-NO_MARGIN: PlaneMargin = PlaneMargin(_NAN, _NAN, _NAN, False)
-_ZERO_HISTORY: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 0.0), (0.0, 0.0))
+    HEEL_CELLS, TOE_CELLS, LEFT_EDGE_CELLS, RIGHT_EDGE_CELLS)
+_ZERO_HISTORY = ZERO_TORQUE_HISTORY
 #: SupervisorCommand(*fields) without the frozen __init__'s per-field cost (every cycle).
 _make_command = positional_maker(SupervisorCommand)
+_fault = supervisor_fault
 
 
-
-def _fault(kind: FaultKind, detail: str) -> Fault:
-    """A fault the supervisor found (a FAULT reason, or a reason INIT waits for)."""
-    return Fault(kind, detail, source=FaultSource.SUPERVISOR)
-
-class BalanceSupervisor:
+class BalanceSupervisor(SupervisorControl, MarginTracker):
     """The balance core of the loop: state machine, law (20) in both planes, hip PD, checks.
 
     One `update` per control cycle with the time passed in; plain data in and out; no
@@ -115,21 +120,6 @@ class BalanceSupervisor:
         bound_active: (sagittal, frontal): the constrained law's polygon bound held the
             torque in the last update (always False with the paper's law).
     """
-
-    # The per-run tracking state (set by `_clear_tracking`, from `__init__` and `reset`).
-    _last_stamp: float | None
-    _prev_now: float | None
-    _window_cycles: int
-    _valid_cycles: int
-    _zero_cycles: deque[int]
-    _repeats: int
-    _edge_run: int
-    _zero_run: int
-    _low_cycles: int
-    _posture: tuple[float, ...]
-    _hold_start: float
-    #: the last (theta, omega) of the sagittal, then the frontal plane.
-    _last_planes: tuple[float, float, float, float]
 
     def __init__(self, config: SupervisorConfig,
                  joint_names: Sequence[str] = JOINT_NAMES) -> None:
@@ -172,32 +162,7 @@ class BalanceSupervisor:
         self._cop_form = {p: self.laws[p].kind.cop_form for p in PLANES}
         self._constrained = config.control_law == 'constrained'
         self._cop_margin_m = config.cop_margin_m
-        self._lever_s = CopLever.of(config.params('sagittal'))
-        self._lever_f = CopLever.of(config.params('frontal'))
-        self._margin_cfg = cfg_m = config.margin_config()
-        # The warning's constants per plane (the same expressions as `plane_margin`'s, so
-        # the per-cycle warning is that function's to the bit): half length, the edge
-        # distance that warns, h M L / I.
-        self._warn_s = (self._lever_s.half_length_m,
-                        cfg_m.warn_edge_fraction * self._lever_s.half_length_m,
-                        self._lever_s.h_ml_over_i)
-        self._warn_f = (self._lever_f.half_length_m,
-                        cfg_m.warn_edge_fraction * self._lever_f.half_length_m,
-                        self._lever_f.h_ml_over_i)
-        self._warn_common = (cfg_m.horizon_s, cfg_m.warn_headroom_fraction)
-        #: the inputs of this cycle's full margin (computed when `margin` is read), or None
-        #: without a command; the computed margin, or None until read.
-        self._margin_inputs: tuple[float, ...] | None = None
-        self._margin_value: tuple[PlaneMargin, PlaneMargin] | None = None
-        self.margin_warning: tuple[bool, bool] = (False, False)
-        #: per plane (sagittal, frontal): the plane torques of the last two commands, oldest
-        #: first (what the measured CoP shows: `_anchor`).
-        self._torque_history: tuple[tuple[float, float], tuple[float, float]] = _ZERO_HISTORY
-        self._cop_prev: tuple[float, float] | None = None
-        self._cop_rate = (0.0, 0.0)
-        period = config.control_period_s
-        self._inv_period = 1.0 / period
-        self._rate_gain = period / (COP_RATE_FILTER_S + period)
+        self._init_margin(config)
         self.bound_active: tuple[bool, bool] = (False, False)
         self.transitions: list[tuple[float, str, str]] = []
         self.state = _INIT
@@ -208,116 +173,6 @@ class BalanceSupervisor:
         self._in_idx: tuple[int, ...] | None = None
         self._in_error: Fault | None = None
         self._clear_tracking()
-
-    # -- public control ------------------------------------------------------------------
-
-    def start(self) -> str | None:
-        """Arm INIT -> HOLD (needed with ``auto_start=False``); None = accepted, else why not."""
-        if self.state in (_FAULT, _ESTOP):
-            return f'cannot start in {self.state.value}: reset() first ({self.fault_reason})'
-        if self.state is not _INIT:
-            return f'already started (state {self.state.value})'
-        self._armed = True
-        return None
-
-    def stop(self, reason: str = 'estop requested', now_s: float | None = None) -> None:
-        """Enter ESTOP from any state: latched, zero torque until `reset()`.
-
-        Args:
-            reason: why, kept in `fault_reason` and the transition.
-            now_s: the time of the request, s (default: the last update's now_s).
-        """
-        t = self._last_now if now_s is None else now_s
-        if not self.transitions:
-            self.transitions.append((t, _INIT, ''))
-        text = 'estop requested' if reason is None or not str(reason) else str(reason)
-        if self.state is _FAULT:
-            text = f'{text} (after fault: {self.fault_reason})'
-        elif self.state is _ESTOP:
-            return  # already latched: keep the first reason
-        self._enter(t, _ESTOP, text)
-
-    def reset(self) -> str | None:
-        """Clear FAULT / ESTOP and go to INIT; None = accepted, else why refused.
-
-        Always accepted from FAULT or ESTOP (and a no-op in INIT): INIT commands zero
-        torque and moves on only once the inputs are valid again (and, with
-        ``auto_start=False``, after `start()`), so a cause that persists keeps the robot in
-        INIT with the reason in the command ('waiting: ...'). Refused in HOLD and BALANCE
-        (a reset would drop the torque of a standing robot).
-        """
-        if self.state in (_HOLD, _BALANCE):
-            return f'nothing to reset: state is {self.state.value} (use stop() to stop)'
-        if self.state is _INIT:
-            return None
-        self._enter(self._last_now, _INIT, 'reset')
-        self._armed = self.config.auto_start
-        self._clear_tracking()
-        return None
-
-    def set_gains(self, plane: str, **gains: object) -> str | None:
-        """Change the law of `plane` (any BalanceLaw field: kd, kp, kf, pd_m, dalpha_rad, ...).
-
-        Validated first: unknown fields, non-finite or negative gains, anything BalanceLaw
-        refuses, and (with ``unstable_gains='refuse'``) gains whose linearised loop is not
-        Routh-Hurwitz stable are refused with the reason and change nothing. Accepted in
-        BALANCE, the switch is bumpless (theta_d re-chosen so the torque is continuous,
-        the integral kept).
-
-        Returns:
-            None if applied, else the reason it was refused.
-        """
-        if plane not in PLANES:
-            return f'unknown plane {plane!r} (expected sagittal or frontal)'
-        unknown = sorted(set(gains) - set(LAW_FIELDS))
-        if unknown:
-            return f'{plane}: unknown law field(s) {", ".join(unknown)}'
-        try:
-            law = dataclasses.replace(self.laws[plane], **gains)  # type: ignore[arg-type]
-        except (TypeError, ValueError) as exc:
-            return f'{plane}: {exc}'
-        reason = self.config.value_refusal(plane, law)
-        if reason is not None:
-            return reason
-        stability = self.config.stability_refusal(plane, law)
-        if stability is not None and self.config.unstable_gains == 'refuse':
-            return stability
-        try:
-            effective = self._effective_law(plane, law)
-        except ValueError as exc:
-            return f'{plane}: {exc}'
-        old = self._ctrl[plane]
-        ctrl = BalanceController(effective, self.config.params(plane),
-                                 max_dt_s=self.config.max_dt_s)
-        # A change of kind changes the integral's units (m·s <-> N·s): start it from 0.
-        integral = old.integral if law.kind is old.law.kind else 0.0
-        limit_z = effective.integral_limit
-        if limit_z is not None:
-            integral = max(-limit_z, min(limit_z, integral))
-        ctrl.reset(integral)
-        if self.state is _BALANCE and self.config.bumpless:
-            th_s, om_s, th_f, om_f = self._last_planes
-            theta, omega = (th_s, om_s) if plane == 'sagittal' else (th_f, om_f)
-            self._bumpless(ctrl, theta, omega, old.last_torque_nm)
-        ctrl.last_torque_nm = old.last_torque_nm
-        self.laws[plane] = law
-        self._ctrl[plane] = ctrl
-        self._sag = self._ctrl['sagittal']
-        self._front = self._ctrl['frontal']
-        self._cop_form[plane] = law.kind.cop_form
-        if stability is None:
-            self.gain_warnings.pop(plane, None)
-        else:
-            self.gain_warnings[plane] = stability
-        return None
-
-    def theta_d_rad(self, plane: str) -> float:
-        """The theta_d the law of `plane` runs with (the bumpless one in BALANCE), rad."""
-        return self._ctrl[plane].law.theta_d_rad
-
-    def integral(self, plane: str) -> float:
-        """The integral of the law of `plane`."""
-        return self._ctrl[plane].integral
 
     # -- the cycle -----------------------------------------------------------------------
 
@@ -373,7 +228,7 @@ class BalanceSupervisor:
         except TypeError:
             finite = False
         if not finite:
-            return self._problem(now_s, stamp, self._non_finite(now_s, inputs))
+            return self._problem(now_s, stamp, non_finite_fault(now_s, inputs))
         upstream = inputs.upstream_faults
         if type(inputs.sensors_valid) is not bool or not isinstance(upstream, (tuple, list)):
             return self._problem(now_s, stamp, _fault(_K.BAD_INPUT,
@@ -446,12 +301,12 @@ class BalanceSupervisor:
             else:
                 self._edge_run = 0
             zero = cfg.edge_zero_force_n
-            # Each edge force summed from 0.0 in cell order, as `_low_edge` sums it.
+            # Each edge force summed from 0.0 in cell order, as `checks.low_edge` sums it.
             if (0.0 + cells[_H0] + cells[_H1] + cells[_H2] + cells[_H3] < zero
                     or 0.0 + cells[_T0] + cells[_T1] + cells[_T2] + cells[_T3] < zero
                     or 0.0 + cells[_L0] + cells[_L1] < zero
                     or 0.0 + cells[_R0] + cells[_R1] < zero):
-                low_edge = self._low_edge(cells, zero)
+                low_edge = _low_edge(cells, zero)
             else:
                 low_edge = ''
             # The rocking window: the CoP-valid cycles are numbered, and those with an edge
@@ -611,105 +466,6 @@ class BalanceSupervisor:
         self.bound_active = (self._sag.bound_active, self._front.bound_active)
         return torques[0], torques[1]
 
-    def _anchor(self, plane: str) -> float:
-        """The plane torque whose effect this sample shows: the command of two cycles back."""
-        return self._torque_history[0 if plane == 'sagittal' else 1][0]
-
-    def _margins(self, cop: object, cop_ok: bool, tau_s: float, tau_f: float) -> None:
-        """This cycle's tip warning per plane and the full margin's inputs, then the history.
-
-        Per cycle only what the warning needs (the CoP's filtered rate and the three tests
-        of `plane_margin`, written out with the same expressions so the warning is its to
-        the bit); the full `margin` is computed from the kept inputs when read.
-        """
-        (anchor_s, last_s), (anchor_f, last_f) = self._torque_history
-        self._torque_history = ((last_s, tau_s), (last_f, tau_f))
-        self._margin_value = None
-        if not cop_ok:
-            self._cop_prev = None
-            self._cop_rate = (0.0, 0.0)
-            self._margin_inputs = None
-            self.margin_warning = (False, False)
-            return
-        px = cop.cop_x_in_base_m  # type: ignore[attr-defined]
-        py = cop.cop_y_in_base_m  # type: ignore[attr-defined]
-        fz = cop.total_force_z_n  # type: ignore[attr-defined]
-        prev = self._cop_prev
-        if prev is None:
-            rate_x = rate_y = 0.0
-        else:  # the CoP's rate, low-pass filtered (nominal period)
-            k = self._rate_gain
-            inv = self._inv_period
-            rate_x, rate_y = self._cop_rate
-            rate_x += k * ((px - prev[0]) * inv - rate_x)
-            rate_y += k * ((py - prev[1]) * inv - rate_y)
-        self._cop_prev = (px, py)
-        self._cop_rate = (rate_x, rate_y)
-        th_s, _om_s, th_f, _om_f = self._last_planes
-        self._margin_inputs = (px, py, tau_s, tau_f, th_s, th_f, fz, anchor_s, anchor_f,
-                               rate_x, rate_y)
-        if not fz > 0.0:
-            self.margin_warning = (False, False)
-            return
-        # abs(x) written as a comparison (the same value, without the call)
-        horizon, frac = self._warn_common
-        half, edge, k_lever = self._warn_s
-        ahead = px + horizon * rate_x
-        if (half - (px if px >= 0.0 else -px) < edge
-                or half - (ahead if ahead >= 0.0 else -ahead) < edge):
-            warn_s = True
-        else:
-            gain = fz / (1.0 + k_lever * _COS(th_s))
-            if tau_s >= 0.0:
-                bound = anchor_s + (px + half) * gain
-                warn_s = bound - tau_s < frac * (bound if bound >= 0.0 else -bound)
-            else:
-                bound = anchor_s + (px - half) * gain
-                warn_s = tau_s - bound < frac * (bound if bound >= 0.0 else -bound)
-        half, edge, k_lever = self._warn_f
-        ahead = py + horizon * rate_y
-        if (half - (py if py >= 0.0 else -py) < edge
-                or half - (ahead if ahead >= 0.0 else -ahead) < edge):
-            warn_f = True
-        else:
-            gain = fz / (1.0 + k_lever * _COS(th_f))
-            if tau_f >= 0.0:
-                bound = anchor_f + (py + half) * gain
-                warn_f = bound - tau_f < frac * (bound if bound >= 0.0 else -bound)
-            else:
-                bound = anchor_f + (py - half) * gain
-                warn_f = tau_f - bound < frac * (bound if bound >= 0.0 else -bound)
-        self.margin_warning = (warn_s, warn_f)
-
-    @property
-    def margin(self) -> tuple[PlaneMargin, PlaneMargin]:
-        """(sagittal, frontal) `PlaneMargin` of the last update (computed on first read)."""
-        value = self._margin_value
-        if value is None:
-            inputs = self._margin_inputs
-            if inputs is None:
-                value = (NO_MARGIN, NO_MARGIN)
-            else:
-                px, py, tau_s, tau_f, th_s, th_f, fz, anchor_s, anchor_f, rate_x, rate_y = inputs
-                cfg = self._margin_cfg
-                value = (plane_margin(self._lever_s, cfg, px, tau_s, th_s, fz, anchor_s, True,
-                                      rate_x),
-                         plane_margin(self._lever_f, cfg, py, tau_f, th_f, fz, anchor_f, True,
-                                      rate_y))
-            self._margin_value = value
-        return value
-
-    @staticmethod
-    def _low_edge(cells: Sequence[float], zero: float) -> str:
-        """The first support edge whose force is below `zero`, as text ('' if none)."""
-        for label, cell_idx in SUPPORT_EDGES:
-            force = 0.0
-            for i in cell_idx:
-                force += cells[i]
-            if force < zero:
-                return f'{label} force {force:.3g} N'
-        return ''
-
     @staticmethod
     def _law_step(ctrl: BalanceController, cop_form: bool, dt: float, theta: float,
                   omega: float, p_cop: float, total_n: float) -> float:
@@ -721,107 +477,11 @@ class BalanceSupervisor:
         return ctrl.update(dt, theta, omega, heel_n=0.5 * total_n * (1.0 - ratio),
                            toe_n=0.5 * total_n * (1.0 + ratio))
 
-    @staticmethod
-    def _bumpless(ctrl: BalanceController, theta: float, omega: float, torque: float) -> None:
-        """Make `ctrl` output `torque` now: through theta_d (K_p > 0), else the integral."""
-        law = ctrl.law
-        if law.kp > 0.0:
-            ctrl.reset(ctrl.integral, ctrl.theta_d_for_torque(theta, omega, torque))
-        elif law.kf > 0.0:
-            base = law_torque(math.sin(theta), math.cos(theta), theta, omega, 0.0,
-                              law_coefficients(law, ctrl.params))
-            z = (torque - base) / law.kf
-            if law.integral_limit is not None:
-                z = max(-law.integral_limit, min(law.integral_limit, z))
-            ctrl.reset(z)
-        # K_p = K_f = 0: nothing can absorb the step (documented).
-
-    def _identify(self) -> None:
-        """The hold's estimates; with `gravity_model='identified'`, the laws' new M g L."""
-        self.identification = {p: self._ident[p].estimate() for p in PLANES}
-        if self.config.gravity_model != 'identified':
-            return
-        self.identified_gravity_moment_nm = {
-            p: e.gravity_moment_nm for p, e in self.identification.items() if e.identified}
-        for plane in PLANES:
-            self._ctrl[plane].law = self._effective_law(plane, self.laws[plane])
-
-    def _effective_law(self, plane: str, law: BalanceLaw) -> BalanceLaw:
-        """The law the controller runs: the joint limits and anti-windup applied."""
-        if law.gravity_moment_nm is None and plane in self.identified_gravity_moment_nm:
-            law = dataclasses.replace(
-                law, gravity_moment_nm=self.identified_gravity_moment_nm[plane])
-        left, right = (_LP, _RP) if plane == 'sagittal' else (_LR, _RR)
-        plane_limit = 2.0 * min(self._limits[left], self._limits[right])
-        if law.torque_limit_nm is not None:
-            plane_limit = min(plane_limit, law.torque_limit_nm)
-        integral_limit = law.integral_limit
-        if integral_limit is None:
-            integral_limit = self.config.integral_limit
-        if integral_limit is None and law.kf > 0.0:
-            # Enough to cancel the full torque, the gravity moment and the PD term over
-            # twice the allowed angle range (theta_d and theta both within it), no more.
-            params = self.config.params(plane)
-            need = (plane_limit + params.gravity_moment_nm
-                    + law.kp * 2.0 * self.config.fall_angle_limit_rad)
-            integral_limit = need / law.kf
-        return dataclasses.replace(law, torque_limit_nm=plane_limit,
-                                   integral_limit=integral_limit)
-
-    def _clear_tracking(self) -> None:
-        self._last_stamp = None
-        self._prev_now = None
-        self._window_cycles = self.config.edge_zero_window_cycles
-        self._valid_cycles = 0
-        self._zero_cycles = deque()
-        self._repeats = 0
-        self._edge_run = 0
-        self._zero_run = 0
-        self._low_cycles = 0
-        self._posture = (0.0,) * _N_JOINTS
-        self._hold_start = _NAN
-        self._last_planes = (0.0, 0.0, 0.0, 0.0)
-        for plane, ctrl in self._ctrl.items():
-            ctrl.reset(0.0, self.laws[plane].theta_d_rad)
-
     def _map_names(self, names: object) -> None:
         """Cache how the inputs' joint order maps onto JOINT_NAMES (or why it cannot)."""
         # A copy: a caller reusing (and reordering) one list must not keep a stale mapping.
         self._in_names = tuple(names) if isinstance(names, (list, tuple)) else names
-        self._in_error = None
-        self._in_idx = None
-        try:
-            given: tuple[str, ...] = tuple(names)  # type: ignore[arg-type]
-        except TypeError:
-            given = ()
-        if given == JOINT_NAMES:
-            return
-        if len(given) != _N_JOINTS or sorted(given) != sorted(JOINT_NAMES):
-            self._in_error = _fault(
-                _K.BAD_INPUT, f'joint names {given!r} are not the joints {JOINT_NAMES}')
-            return
-        self._in_idx = tuple(given.index(n) for n in JOINT_NAMES)
-
-    @staticmethod
-    def _non_finite(now_s: object, inputs: SupervisorInputs) -> Fault:
-        """Name the first non-finite (or non-numeric) value of the inputs."""
-        groups = (('now_s', (now_s,)), ('stamp_s', (inputs.stamp_s,)),
-                  ('position_rad', inputs.position_rad), ('velocity_radps', inputs.velocity_radps),
-                  ('cell_forces_n', inputs.cell_forces_n))
-        for name, values in groups:
-            for i, v in enumerate(values):
-                try:
-                    ok = _ISFINITE(v)  # type: ignore[arg-type]  # any object: TypeError below
-                except TypeError:
-                    return _fault(_K.BAD_INPUT, f'{name}[{i}] is not a number: {v!r}')
-                if not ok:
-                    return _fault(_K.NON_FINITE, f'{name}[{i}] = {v!r}')
-        return _fault(_K.NON_FINITE, 'the inputs sum to a non-finite value')
-
-    def _enter(self, t: float, state: SupervisorState, reason: Fault | str) -> None:
-        self.state = state
-        self.fault_reason = reason if state in (_FAULT, _ESTOP) else ''
-        self.transitions.append((t, state, reason))
+        self._in_idx, self._in_error = joint_order(names)
 
     def _problem(self, now_s: float, stamp: float, reason: Fault) -> SupervisorCommand:
         """A bad cycle: FAULT (latched) from HOLD / BALANCE; INIT waits with the reason."""

@@ -20,6 +20,7 @@ from balance_controller.supervisor import (
     SupervisorConfig,
     SupervisorInputs,
 )
+from balance_controller.supervisor.checks import low_edge
 from balance_controller.supervisor.core import SUPPORT_EDGES
 from biped_common.joints import CELL_NAMES, JOINT_NAMES
 from biped_common.model import PlaneParams
@@ -740,7 +741,7 @@ def test_a_low_edge_reason_is_the_loops_including_signed_zeros():
     cmd = sup.update(0.02, make_inputs(0.02, cells=cells))
     assert cmd.state == 'fault'
     # the unrolled sums decide, the label loop words it
-    assert BalanceSupervisor._low_edge(cells, sup.config.edge_zero_force_n) in cmd.reason
+    assert low_edge(cells, sup.config.edge_zero_force_n) in cmd.reason
     assert 'left edge force 0 N' in cmd.reason
 
 

@@ -1,27 +1,41 @@
-"""MockHardware: the simulated robot and its A/D, counter and D/A boards, one cycle per call."""
+"""MockHardware: the simulated robot and its A/D, counter and D/A boards, one cycle per call.
+
+One cycle (`step`) is one pass through this module: the command frames latched, the D/A
+board, the physics advanced, the sensors sampled and their frames encoded. It stays in one
+module (and the frame plans built in `__init__` beside it) because the cycle is the mock's
+hot loop, run every control period of every lockstep and suite run: each stage reads the
+plans and counters built here directly, with no call added between them. Its parts are
+the modules beside it: the parameters (`params.py`, read by `config.py`), the physics
+(`physics.py`), the boards (`motor.py`, `sensors.py`), the frames' layout (`frames.py`),
+the faults (`faults.py`), and what the mock reports (`reports.py`: `MockStats`,
+`GroundTruth`).
+"""
 
 from __future__ import annotations
 
 import math
 import operator
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import can
 import numpy as np
 
 from biped_common.joints import CELL_NAMES, JOINT_NAMES
-from biped_common.model import Contact
 from biped_common.model.loads import PiecewiseLinearProfile
 from hardware_bridge.codec.frames import FrameCodec
-from hardware_bridge.mock.config import MockConfig
 from hardware_bridge.mock.errors import MockConfigError
 from hardware_bridge.mock.faults import FaultInjector
 from hardware_bridge.mock.frames import FrameMap
 from hardware_bridge.mock.motor import DacBoard, DriveTrain
-from hardware_bridge.mock.physics import PlaneReport, RobotPhysics
+from hardware_bridge.mock.params import MockConfig
+from hardware_bridge.mock.physics import RobotPhysics
+from hardware_bridge.mock.reports import MIN_COP_FORCE_N, GroundTruth, MockStats, ground_truth
 from hardware_bridge.mock.scenario import Scenario
 from hardware_bridge.mock.sensors import FULL_SCALE_COUNTS, EncoderCounters, LoadCellADC
+
+__all__ = ['MAX_CYCLE_JUMP_S', 'MAX_FRAMES_PER_BUS', 'MIN_COP_FORCE_N', 'STATUS_OVERRANGE',
+           'GroundTruth', 'MockHardware', 'MockStats']
 
 #: Longest time step one call may cover (longer jumps are refused), s.
 MAX_CYCLE_JUMP_S = 1.0
@@ -31,94 +45,6 @@ MAX_FRAMES_PER_BUS = 256
 
 #: Sensor-board status bit: a count sits at the end of the converter's range.
 STATUS_OVERRANGE = 0x02
-
-#: Minimum foot load for a per-sole CoP, N.
-MIN_COP_FORCE_N = 1e-6
-
-
-@dataclass
-class MockStats:
-    """Counters of the mock's traffic (mutable, owned by one MockHardware).
-
-    Attributes:
-        cycles: cycles run.
-        frames_sent: frames handed to the buses (or returned by `step`).
-        frames_received: frames read from the buses (or passed to `step`).
-        commands_applied: D/A command frames latched.
-        frames_ignored: received frames that are not command frames of the layout.
-        frames_rejected: received frames the codec rejected (see `codec.counters`).
-        send_errors: python-can errors while sending.
-        receive_errors: python-can errors while receiving (the bus is read again next cycle).
-        frames_lost: sensor frames of the periods `skip` ran past (never on the bus).
-    """
-
-    cycles: int = 0
-    frames_sent: int = 0
-    frames_received: int = 0
-    commands_applied: int = 0
-    frames_ignored: int = 0
-    frames_rejected: int = 0
-    send_errors: int = 0
-    receive_errors: int = 0
-    frames_lost: int = 0
-
-
-@dataclass(frozen=True)
-class GroundTruth:
-    """What really happened in the mock, at `time_s` (the end of the last cycle).
-
-    Attributes:
-        time_s: mock time, s.
-        joint_angle_rad: true joint angles, rad.
-        joint_velocity_radps: true joint velocities, rad/s.
-        motor_torque_nm: drive torque at each joint from the D/A code, N m.
-        friction_torque_nm: friction at each joint (opposing its motion), N m.
-        joint_torque_nm: net torque applied at each joint (motor - friction), N m.
-        sagittal: the sagittal plane (theta = ankle pitch), reactions at heel/toe rows.
-        frontal: the frontal plane (theta = -ankle roll), heel = right edge, toe = left.
-        ground_pitch_rad: ground pitch (REP-103, + = toe down), rad.
-        ground_roll_rad: ground roll (REP-103, + = left up), rad.
-        push_n: push on the body CoM (x, y, z) in base_footprint, N.
-        cell_force_n: true normal force on each cell, N.
-        cell_counts: A/D counts before faults (noise included), the board's true reading.
-        encoder_counts: counter values before faults.
-        total_force_n: sum of the cell forces, N.
-        cop_in_base_m: whole-robot CoP (x, y) in base_footprint, m (None if unloaded).
-        cop_in_left_sole_m: left foot CoP (x, y) in the left sole frame (None if unloaded).
-        cop_in_right_sole_m: right foot CoP in the right sole frame (None if unloaded).
-        dac_output_codes: codes at the D/A outputs (after enable and watchdog).
-        dac_applied_codes: codes that drove the last physics step (after the delay).
-        outputs_enabled: the D/A outputs are enabled and not tripped.
-        watchdog_tripped: the D/A board's watchdog has tripped.
-    """
-
-    time_s: float
-    joint_angle_rad: dict[str, float]
-    joint_velocity_radps: dict[str, float]
-    motor_torque_nm: dict[str, float]
-    friction_torque_nm: dict[str, float]
-    joint_torque_nm: dict[str, float]
-    sagittal: PlaneReport
-    frontal: PlaneReport
-    ground_pitch_rad: float
-    ground_roll_rad: float
-    push_n: tuple[float, float, float]
-    cell_force_n: dict[str, float]
-    cell_counts: dict[str, int]
-    encoder_counts: dict[str, int]
-    total_force_n: float
-    cop_in_base_m: tuple[float, float] | None
-    cop_in_left_sole_m: tuple[float, float] | None
-    cop_in_right_sole_m: tuple[float, float] | None
-    dac_output_codes: dict[str, int]
-    dac_applied_codes: dict[str, int]
-    outputs_enabled: bool
-    watchdog_tripped: bool
-
-    @property
-    def contact(self) -> dict[str, Contact]:
-        """Contact state per plane."""
-        return {'sagittal': self.sagittal.contact, 'frontal': self.frontal.contact}
 
 
 class MockHardware:
@@ -469,48 +395,12 @@ class MockHardware:
 
     def truth(self) -> GroundTruth:
         """Return the ground truth at the current mock time (built on demand)."""
-        ph = self.physics
-        angles = ph.joint_angles_rad()
-        forces = list(ph.cell_forces_n)
-        total = sum(forces)
-        positions = ph.cell_positions_m
-        sole_y = self.config.robot.sole_y_m
-
-        def cop(indices: list[int], y0: float) -> tuple[float, float] | None:
-            load = sum(forces[i] for i in indices)
-            if load <= MIN_COP_FORCE_N:
-                return None
-            x = sum(forces[i] * positions[i][0] for i in indices) / load
-            y = sum(forces[i] * positions[i][1] for i in indices) / load
-            return (x, y - y0)
-
-        left = [i for i, c in enumerate(CELL_NAMES) if c.startswith('left')]
-        right = [i for i, c in enumerate(CELL_NAMES) if c.startswith('right')]
-        return GroundTruth(
-            time_s=self.time_s,
-            joint_angle_rad=dict(zip(JOINT_NAMES, angles, strict=True)),
-            joint_velocity_radps=dict(zip(JOINT_NAMES, ph.joint_velocities_radps(), strict=True)),
-            motor_torque_nm=dict(zip(JOINT_NAMES, self._motor_nm, strict=True)),
-            friction_torque_nm=dict(zip(JOINT_NAMES, ph.friction_nm, strict=True)),
-            joint_torque_nm=dict(zip(JOINT_NAMES, ph.joint_torque_nm, strict=True)),
-            sagittal=ph.report('sagittal'),
-            frontal=ph.report('frontal'),
-            ground_pitch_rad=self._pitch,
-            ground_roll_rad=self._roll,
-            push_n=(self.scenario.push_x(self.time_s), self.scenario.push_y(self.time_s),
-                    self.scenario.push_z(self.time_s)),
-            cell_force_n=dict(zip(CELL_NAMES, forces, strict=True)),
-            cell_counts=dict(zip(CELL_NAMES, self._cell_counts, strict=True)),
-            encoder_counts=dict(zip(JOINT_NAMES, self._enc_counts, strict=True)),
-            total_force_n=total,
-            cop_in_base_m=cop(left + right, 0.0),
-            cop_in_left_sole_m=cop(left, sole_y),
-            cop_in_right_sole_m=cop(right, -sole_y),
-            dac_output_codes=dict(zip(JOINT_NAMES, self.dac.output_codes, strict=True)),
-            dac_applied_codes=dict(zip(JOINT_NAMES, self.dac.applied_codes, strict=True)),
-            outputs_enabled=self.dac.outputs_enabled,
-            watchdog_tripped=self.dac.watchdog_tripped,
-        )
+        sc = self.scenario
+        t = self.time_s
+        return ground_truth(t, self.physics, self.dac, self.config.robot.sole_y_m,
+                            self._motor_nm, self._pitch, self._roll,
+                            (sc.push_x(t), sc.push_y(t), sc.push_z(t)),
+                            self._cell_counts, self._enc_counts)
 
     # -- helpers for tests and tools ------------------------------------------------------
 

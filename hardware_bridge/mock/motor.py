@@ -7,7 +7,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from biped_common.joints import JOINT_NAMES
-from hardware_bridge.mock.config import JointParams, MotorParams
+from hardware_bridge.mock.params import JointParams, MotorParams
 
 #: Smallest and largest D/A code.
 DAC_MIN_CODE = -32768

@@ -15,8 +15,8 @@ from biped_common.model import (
     PlaneState,
     stationary_angle_rad,
 )
-from hardware_bridge.mock.config import JointParams, MotorParams, RobotParams
 from hardware_bridge.mock.errors import MockConfigError
+from hardware_bridge.mock.params import JointParams, MotorParams, RobotParams
 
 #: Largest initial plane angle, rad (as robot.initial_*_theta_rad accepts).
 MAX_INITIAL_THETA_RAD = 0.6

@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from biped_common.joints import CELL_NAMES, JOINT_NAMES
-from hardware_bridge.mock.config import JointParams, LoadCellParams, MotorParams
+from hardware_bridge.mock.params import JointParams, LoadCellParams, MotorParams
 
 #: Largest count of the 16-bit converters.
 FULL_SCALE_COUNTS = 65535

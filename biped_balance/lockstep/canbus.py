@@ -113,3 +113,31 @@ def open_virtual_bus(channel: str, *, fd: bool, fast: bool = True, **kwargs: Any
         return LockstepVirtualBus(channel=channel, fd=fd, preserve_timestamps=True, **kwargs)
     return can.Bus(interface='virtual', channel=channel, fd=fd, preserve_timestamps=True,
                    **kwargs)
+
+
+class TimedBus:
+    """A python-can bus whose recv/send time is added to the runner's CAN stage."""
+
+    __slots__ = ('_acc', '_bus', '_clock')
+
+    def __init__(self, bus: can.BusABC, acc: list[int]) -> None:
+        self._bus = bus
+        self._acc = acc
+        self._clock = time.perf_counter_ns
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        """The wrapped bus's recv, timed."""
+        t0 = self._clock()
+        msg = self._bus.recv(timeout)
+        self._acc[0] += self._clock() - t0
+        return msg
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        """The wrapped bus's send, timed."""
+        t0 = self._clock()
+        self._bus.send(msg, timeout)
+        self._acc[0] += self._clock() - t0
+
+    def shutdown(self) -> None:
+        """Shut the wrapped bus down."""
+        self._bus.shutdown()

@@ -4,9 +4,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
-from importlib.metadata import PackageNotFoundError, version
+from collections.abc import Callable
 from operator import mul
 from pathlib import Path
 from typing import Any, Final
@@ -14,47 +12,23 @@ from typing import Any, Final
 import can
 import numpy as np
 
-from balance_controller.control_law.constrained import (
-    MARGIN_LABELS,
-    margin_diagnostics,
-    margin_values,
-)
-from biped_balance.lockstep.canbus import open_virtual_bus
-from biped_balance.lockstep.columns import COL, COLUMNS, STAGES, STATE_CODES
+from balance_controller.control_law.constrained import margin_values
+from biped_balance.lockstep.canbus import TimedBus, open_virtual_bus
+from biped_balance.lockstep.columns import COL as COL  # re-exported (older callers)
+from biped_balance.lockstep.columns import COLUMNS, STATE_CODES
+from biped_balance.lockstep.messages import TickMessages, lockstep_diagnostics
+from biped_balance.lockstep.run_info import DT_S, run_info, topic_every
+from biped_balance.lockstep.run_info import package_version as package_version  # re-exported
 from biped_balance.lockstep.scenarios import RunSpec
-from biped_balance.lockstep.summary import summarize
+from biped_balance.lockstep.summary import RunResult, summarize
 from biped_balance.loop import ControlCycle, build_cycle, lockstep_spec
 from biped_balance.loop import law_of as law_of  # re-exported (the suite, older callers)
 from biped_balance.recording import (
     BagWriter,
 )
 from biped_common.joints import CELL_NAMES
-from biped_common.messages import (
-    BASE_FRAME,
-    DIAG_ERROR,
-    DIAG_OK,
-    DIAG_WARN,
-    LEFT_SOLE_FRAME,
-    RIGHT_SOLE_FRAME,
-    TOPIC_BY_NAME,
-    DiagnosticData,
-    cop_points,
-    diagnostic_array,
-    float64_multi_array,
-    float64_multi_array_from,
-    joint_state,
-    joint_state_from,
-    json_string,
-    json_text,
-    point_stamped,
-    rosbags_types,
-    vector3_stamped,
-    wrench_stamped_from,
-)
-from biped_common.messages.cdr import CycleEncoders, Float64MultiArrayEncoder
+from biped_common.messages import json_string, json_text, rosbags_types
 
-#: The lockstep tick, s (the bridge's 1 kHz loop).
-DT_S: Final[float] = 0.001
 _DT_NS: Final[int] = 1_000_000
 
 #: Topics written every tick at their nominal 1 kHz.
@@ -62,138 +36,6 @@ _TICK_TOPICS: Final[tuple[str, ...]] = (
     'joint_states', 'left_foot/wrench', 'right_foot/wrench', 'load_cells', 'cop',
     'left_foot/cop', 'right_foot/cop', 'joint_commands', 'mock/truth/joint_states',
     'mock/truth/cop', 'mock/truth/ground', 'mock/truth/push')
-
-def package_version() -> str:
-    """The installed biped_balance version ('unknown' when not installed)."""
-    try:
-        return version('biped_balance')
-    except PackageNotFoundError:
-        return 'unknown'
-
-
-class _TimedBus:
-    """A python-can bus whose recv/send time is added to the runner's CAN stage."""
-
-    __slots__ = ('_acc', '_bus', '_clock')
-
-    def __init__(self, bus: can.BusABC, acc: list[int]) -> None:
-        self._bus = bus
-        self._acc = acc
-        self._clock = time.perf_counter_ns
-
-    def recv(self, timeout: float | None = None) -> can.Message | None:
-        t0 = self._clock()
-        msg = self._bus.recv(timeout)
-        self._acc[0] += self._clock() - t0
-        return msg
-
-    def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        t0 = self._clock()
-        self._bus.send(msg, timeout)
-        self._acc[0] += self._clock() - t0
-
-    def shutdown(self) -> None:
-        self._bus.shutdown()
-
-
-@dataclass
-class RunResult:
-    """What a run produced.
-
-    Attributes:
-        spec: the run.
-        series: one row per tick, columns `COLUMNS` (`column(name)`).
-        transitions: the supervisor's (t, state, reason) timeline.
-        summary: the JSON summary (see `summarize`).
-        bag: the bag directory (None without --bag).
-        run_info: the run description written to the bag.
-        interrupted: the run was stopped by Ctrl-C.
-    """
-
-    spec: RunSpec
-    series: np.ndarray
-    transitions: list[tuple[float, str, str]]
-    summary: dict[str, Any]
-    bag: Path | None
-    run_info: dict[str, Any]
-    interrupted: bool = False
-
-    def column(self, name: str) -> np.ndarray:
-        """One column of the series."""
-        return self.series[:, COL[name]]
-
-
-class _Messages(CycleEncoders):
-    """Bag messages of one tick from core data: the fast CDR path or the lead's builders.
-
-    `fast=True`: `biped_common.messages.cdr` encoders (byte-equal to serialize_cdr of the
-    builders, tested); `fast=False`: the `biped_common.messages` builders (rosbags
-    objects serialised by the writer). Both give the same bag bytes.
-    """
-
-    def __init__(self, fast: bool, types: Any, joint_names: Sequence[str],
-                 cell_names: Sequence[str]) -> None:
-        self.fast = fast
-        self.types = types
-        super().__init__(joint_names, cell_names)
-        self.names = tuple(joint_names)
-        self.cells = tuple(cell_names)
-        self.margins = Float64MultiArrayEncoder(MARGIN_LABELS)
-
-    def bridge(self, ns: int, out: Any) -> tuple[Any, Any, Any, Any]:
-        """joint_states, left_foot/wrench, right_foot/wrench, load_cells."""
-        if self.fast:
-            js = out.joint_state
-            lw = out.left_wrench
-            rw = out.right_wrench
-            return (self.joint_states.encode(ns, js.position, js.velocity, js.effort),
-                    self.left_wrench.encode(ns, lw.force, lw.torque),
-                    self.right_wrench.encode(ns, rw.force, rw.torque),
-                    self.load_cells.encode(out.load_cells.data))
-        t = self.types
-        return (joint_state_from(t, out.joint_state), wrench_stamped_from(t, out.left_wrench),
-                wrench_stamped_from(t, out.right_wrench),
-                float64_multi_array_from(t, out.load_cells))
-
-    def cop(self, ns: int, est: Any) -> tuple[Any, Any, Any]:
-        """cop, left_foot/cop, right_foot/cop (NaN when not trusted)."""
-        if not self.fast:
-            return cop_points(self.types, est, BASE_FRAME, LEFT_SOLE_FRAME, RIGHT_SOLE_FRAME)
-        nan = math.nan
-        if est.valid:
-            whole = self.base_cop.encode(ns, est.cop_x_in_base_m, est.cop_y_in_base_m, 0.0)
-        else:
-            whole = self.base_cop.encode(ns, nan, nan, 0.0)
-        lx, ly = est.left_cop_in_sole_m if est.left_valid else (nan, nan)
-        rx, ry = est.right_cop_in_sole_m if est.right_valid else (nan, nan)
-        return whole, self.left_cop.encode(ns, lx, ly, 0.0), self.right_cop.encode(ns, rx, ry, 0.0)
-
-    def margin(self, values: Sequence[float]) -> Any:
-        """balance/margin (`MARGIN_LABELS`)."""
-        if self.fast:
-            return self.margins.encode(values)
-        return float64_multi_array(self.types, MARGIN_LABELS, values)
-
-    def command(self, ns: int, effort: Sequence[float]) -> Any:
-        """joint_commands (effort only, stamp = the sample's)."""
-        if self.fast:
-            return self.joint_commands.encode(ns, (), (), effort)
-        return joint_state(self.types, ns * 1e-9, self.names, effort=effort)
-
-    def truth(self, ns: int, q: Sequence[float], v: Sequence[float], cop: tuple[float, float],
-              ground: tuple[float, float], push: tuple[float, float, float]
-              ) -> tuple[Any, Any, Any, Any]:
-        """mock/truth/joint_states, cop, ground, push."""
-        if self.fast:
-            b = self.base_cop
-            return (self.truth_joint_states.encode(ns, q, v), b.encode(ns, cop[0], cop[1], 0.0),
-                    b.encode(ns, ground[0], ground[1], 0.0), b.encode(ns, *push))
-        t = self.types
-        s = ns * 1e-9
-        return (joint_state(t, s, self.names, q, v),
-                point_stamped(t, s, BASE_FRAME, cop[0], cop[1]),
-                vector3_stamped(t, s, BASE_FRAME, ground[0], ground[1]),
-                vector3_stamped(t, s, BASE_FRAME, *push))
 
 
 class LockstepRunner:
@@ -261,13 +103,14 @@ class LockstepRunner:
         self.bag_path = None if bag is None else Path(bag)
         self.bag: BagWriter | None = None
         self._types = rosbags_types()
-        self._msgs = _Messages(fast_cdr, self._types, self.joint_names, CELL_NAMES)
-        self._every = self._topic_every(spec)
+        self._msgs = TickMessages(fast_cdr, self._types, self.joint_names, CELL_NAMES)
+        self._every = topic_every(spec)
         self._all_every_tick = all(self._every[name] == 1 for name in _TICK_TOPICS)
         self._transitions_recorded = 0
         self._cell_x = tuple(p[0] for p in self.mock.physics.cell_positions_m)
         self._cell_y = tuple(p[1] for p in self.mock.physics.cell_positions_m)
-        self.run_info = self._run_info()
+        self.run_info = run_info(spec, self.scenario, self.supervisor_config,
+                                 self.bridge_config, self.mock, self.mock_config, self._every)
         self._wall_start = 0.0
         self._closed = False
 
@@ -299,59 +142,7 @@ class LockstepRunner:
 
     def _open_virtual(self, channel: str, fd: bool) -> can.BusABC:
         bus = open_virtual_bus(channel, fd=fd, fast=self._fast_can)
-        return _TimedBus(bus, self._bus_acc) if self._timing else bus
-
-    @staticmethod
-    def _topic_every(spec: RunSpec) -> dict[str, int]:
-        every = {}
-        for name, topic in TOPIC_BY_NAME.items():
-            rate = spec.rates_hz.get(name, topic.rate_hz)
-            if name in spec.rates_hz and rate <= 0.0:
-                every[name] = 0  # not recorded
-            elif rate <= 0.0:
-                every[name] = 1  # on change (balance/state) or once (run_info)
-            else:
-                every[name] = max(1, round(1.0 / (rate * DT_S)))
-        return every
-
-    def _run_info(self) -> dict[str, Any]:
-        spec = self.spec
-        cfg = self.supervisor_config
-        bc = self.bridge_config
-        return {
-            'scenario': self.scenario,
-            'run': spec.name,
-            'description': spec.description,
-            'package_version': package_version(),
-            'duration_s': spec.duration_s,
-            'tick_s': DT_S,
-            'disturbance_s': spec.disturbance_time_s(),
-            'laws': {p: {'law': g.law, 'kd': g.kd, 'kp': g.kp, 'kf': g.kf,
-                         'equation': {'gc-cop': 20, 'gc': 2, 'no-gc': 1}[g.law]}
-                     for p, g in (('sagittal', spec.sagittal), ('frontal', spec.frontal))},
-            'hold_duration_s': cfg.hold_duration_s,
-            'control_law': cfg.control_law,
-            'cop_margin_m': cfg.cop_margin_m,
-            'environment': spec.mock_scenario(),
-            'faults': dict(spec.faults),
-            'model': {p: asdict(self.mock.physics.plane_params[p]) for p in ('sagittal',
-                                                                             'frontal')},
-            'mock': {'seed': spec.seed, 'robot': asdict(self.mock_config.robot),
-                     'overrides': dict(spec.mock)},
-            'calibration': {
-                'joint_names': list(bc.joint_names),
-                'encoder_zero_offset_rad': [e.zero_offset_rad for e in bc.encoders],
-                'encoder_zero': 'the mock initial pose (the known set-up pose)',
-                'cell_names': list(bc.cell_names),
-                'cell_offset_counts': list(bc.load_cells.offset_counts),
-                'cell_newtons_per_count': list(bc.load_cells.newtons_per_count),
-            },
-            'bridge': {'source': bc.source, 'board_silent_cycles': bc.board_silent_cycles,
-                       'command_timeout_s': bc.command_timeout_s},
-            'rates_hz': {k: (0.0 if not v or TOPIC_BY_NAME[k].rate_hz == 0.0 else 1.0 / (v * DT_S))
-                         for k, v in self._every.items()},
-            'recorded': sorted(k for k, v in self._every.items() if v),
-        }
+        return TimedBus(bus, self._bus_acc) if self._timing else bus
 
     # -- lifecycle ------------------------------------------------------------------------
 
@@ -498,39 +289,10 @@ class LockstepRunner:
                       ns, seq)
         e = every['/diagnostics']
         if e and k % e == 0:
-            bag.write('/diagnostics', self._diagnostics(k * DT_S, out, cmd), ns)
+            bag.write('/diagnostics', lockstep_diagnostics(
+                self._types, k * DT_S, out, cmd, self.bridge.diagnostics(), self.supervisor,
+                self.k, self.stage_ns if self._timing else None), ns)
         return c1 - c0, clock() - c1
-
-    def _diagnostics(self, t: float, out: Any, cmd: Any) -> Any:
-        d = self.bridge.diagnostics()
-        level = DIAG_ERROR if out.faults else (DIAG_WARN if out.warnings else DIAG_OK)
-        bridge = DiagnosticData(
-            'biped_balance: hardware_bridge', level,
-            out.faults[0] if out.faults else 'ok', 'can',
-            (('cycles', d.cycles), ('frames_received', sum(d.frames_received.values())),
-             ('frames_sent', d.frames_sent), ('frames_lost', sum(d.frames_lost.values())),
-             ('bus_errors', d.bus_errors), ('active_faults', '; '.join(d.active_faults)),
-             ('latched_fault', d.latched_fault), ('command_rejects', d.command_rejects),
-             ('dac_ack_lag', d.dac_ack_lag)))
-        state = str(cmd.state)
-        slevel = DIAG_ERROR if state in ('fault', 'estop') else DIAG_OK
-        sup = DiagnosticData(
-            'biped_balance: balance', slevel, state if not cmd.reason else
-            f'{state}: {cmd.reason}', '',
-            (('state', state), ('reason', cmd.reason),
-             ('sagittal_torque_nm', cmd.sagittal_torque_nm),
-             ('frontal_torque_nm', cmd.frontal_torque_nm),
-             ('sagittal_integral', cmd.sagittal_integral),
-             ('frontal_integral', cmd.frontal_integral),
-             ('transitions', len(self.supervisor.transitions)),
-             *margin_diagnostics(self.supervisor.margin)))
-        ticks = max(1, self.k)
-        values = [('tick', self.k), ('sim_time_s', t)]
-        if self._timing:
-            stage_ns = self.stage_ns
-            values += [(f'{s}_us_per_tick', stage_ns[s] / ticks * 1e-3) for s in STAGES]
-        lock = DiagnosticData('biped_balance: lockstep', DIAG_OK, 'running', '', tuple(values))
-        return diagnostic_array(self._types, t, (bridge, sup, lock))
 
     # -- the run --------------------------------------------------------------------------
 

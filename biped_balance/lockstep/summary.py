@@ -1,9 +1,11 @@
-"""The JSON summary of a lockstep run (final and peak CoP and ankle angles, states, stage costs)."""
+"""What a lockstep run produced: its `RunResult` and JSON summary (CoP, angles, states, costs)."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -74,3 +76,30 @@ def summarize(spec: RunSpec, series: np.ndarray, transitions: Sequence[tuple[flo
     out['disturbance_s'] = spec.disturbance_time_s()
     out['notes'] = notes
     return out
+
+
+@dataclass
+class RunResult:
+    """What a run produced.
+
+    Attributes:
+        spec: the run.
+        series: one row per tick, columns `COLUMNS` (`column(name)`).
+        transitions: the supervisor's (t, state, reason) timeline.
+        summary: the JSON summary (see `summarize`).
+        bag: the bag directory (None without --bag).
+        run_info: the run description written to the bag.
+        interrupted: the run was stopped by Ctrl-C.
+    """
+
+    spec: RunSpec
+    series: np.ndarray
+    transitions: list[tuple[float, str, str]]
+    summary: dict[str, Any]
+    bag: Path | None
+    run_info: dict[str, Any]
+    interrupted: bool = False
+
+    def column(self, name: str) -> np.ndarray:
+        """One column of the series."""
+        return self.series[:, COL[name]]

@@ -111,9 +111,7 @@ class BridgeCore:
     def config(self) -> BridgeConfig:
         """The configuration the stages read.
 
-        Replacing it reaches every stage: the values they read each cycle (limits, cycle
-        counts, the tare's force guard, the back-off) follow; what the core derived once at
-        construction (the layout, calibrations, joint and cell order) does not.
+        In detail: docs/hardware-bridge.md, "BridgeCore's calls".
         """
         return self._config
 
@@ -135,10 +133,7 @@ class BridgeCore:
     def shutdown_complete(self) -> bool:
         """True once the shutdown is over: its zero frames delivered, or given up.
 
-        The zero-torque frames of `shutdown_zero_cycles` cycles must each be sent
-        successfully (a cycle whose send failed or whose bus was down does not count).
-        After `shutdown_max_cycles` cycles the shutdown gives up: complete, with
-        `diagnostics().shutdown_error` saying how many frames could not be delivered.
+        In detail: docs/hardware-bridge.md, "BridgeCore's calls".
         """
         return self._sender.shutdown_complete
 
@@ -147,20 +142,8 @@ class BridgeCore:
     ) -> None:
         """Store the latest joint torque command (checked now, applied by the next transmit).
 
-        The next transmit is `cycle`'s, or, set between `receive` and `transmit`, this
-        cycle's (its D/A frames go out in the period of the sample they were computed from).
-
-        A command naming other joints than the configured set, with a length mismatch, or
-        with an effort or stamp that is not a finite real number (a bool, a string, None,
-        a complex, an int too large for a float, NaN, inf) replaces the previous one as an
-        invalid command: the next cycles send zero torque with a `command_invalid` fault
-        until a valid command arrives. Never raises.
-
-        A valid command is used by the next `config.command_timeout_cycles` cycles at most
-        (5 at 1 kHz and 5 ms: counted in cycles, so the count does not depend on the float
-        rounding of absolute times) and only while its stamp is at most
-        `command_timeout_s` old. The cycles count from the last transmit before the call:
-        set between `receive` and `transmit`, the command's first cycle is that one.
+        Never raises (a bad command is stored as invalid). In detail:
+        docs/hardware-bridge.md, "BridgeCore's calls".
 
         Args:
             stamp_s: stamp of the sample the command was computed from, s.
@@ -177,21 +160,14 @@ class BridgeCore:
     def reset_faults(self) -> None:
         """Ask to clear the latched fault (the operator's explicit reset).
 
-        Applied by the next transmit (`cycle`'s or `transmit`'s): if that cycle detects no
-        fault, the latch is cleared and torque is enabled again in the same cycle (warning
-        `fault_reset`); if a fault is still active the reset is refused (warning
-        `fault_reset_refused`), the latch stays and the reset must be asked again once the
-        cause is gone.
+        In detail: docs/hardware-bridge.md, "BridgeCore's calls".
         """
         self._latch.request_reset()
 
     def hold_fault(self, reason: Fault | str) -> None:
         """Hold a fault the caller found (e.g. its controller reports FAULT); '' releases it.
 
-        While held, every transmit sends zero torque with the outputs disabled and reports
-        `reason` as a fault (latched like any other once the torque was enabled; a release
-        does not clear the latch: `reset_faults()` does). Takes effect at the next transmit.
-        A `Fault` is held as it is; text becomes one (`Fault.parse`, source HELD).
+        In detail: docs/hardware-bridge.md, "BridgeCore's calls".
 
         Raises:
             ValueError: `reason` is not a string, or does not start with `kind:` ('' releases).
@@ -210,10 +186,7 @@ class BridgeCore:
     def rezero_encoders(self) -> None:
         """Make the next encoder sample the new zero of every joint (as at start-up).
 
-        For a counter board that restarted (its counts no longer relate to the old zero):
-        the angles restart at their zero offsets, the velocity filters at 0. Not needed
-        after a spike or an outage: the step limit grows with the sample periods since a
-        joint's last accepted sample, so the true counts are accepted again by themselves.
+        In detail: docs/hardware-bridge.md, "BridgeCore's calls".
 
         Raises:
             RuntimeError: the torque is enabled (moving the angles under a running
@@ -233,12 +206,7 @@ class BridgeCore:
                    ) -> None:
         """Start a tare: average the next `n_samples` load-cell samples into new offsets.
 
-        Only on unloaded, healthy cells: refused while the torque is enabled, while a cell
-        fault is active (a `load_cell_*` fault or a fault of a cell frame or its board),
-        before every cell was sampled, or while the total measured force (both feet, the
-        current calibration) exceeds `load_cells.tare_max_force_n`, which would turn the
-        robot's weight into the offsets. The same conditions abort a running tare
-        (warning `tare_aborted`, offsets unchanged).
+        In detail: docs/hardware-bridge.md, "BridgeCore's calls".
 
         Args:
             n_samples: samples to average (default `load_cells.tare_samples`).
@@ -277,13 +245,7 @@ class BridgeCore:
                            n_samples: int | None = None) -> None:
         """Average the next `n_samples` samples of a still stance, then solve the gains.
 
-        The robot stands still on its cells with the torque off, `mass_kg` on them
-        (hardware_bridge.calibration.scale: what one stance identifies). When the samples
-        are in, the stance joins the ones kept and the gains are solved from all of them:
-        applied if identified (the stances are then cleared), else kept for the next
-        stance, the reason in `scale_status` and a `scale_calibration_failed` warning.
-        Refused, and aborted, as a tare is (torque on, a cell fault, a cell not sampled
-        yet) and while a tare runs or the measured load is far from `mass_kg`.
+        In detail: docs/hardware-bridge.md, "BridgeCore's calls".
 
         Args:
             mass_kg: the total mass on the cells, kg.
@@ -357,10 +319,7 @@ class BridgeCore:
     def close(self) -> bool | None:
         """Send one round of zero-torque frames (outputs disabled), then close the buses.
 
-        The zero frames are always tried, also after a completed shutdown and during a
-        reopen back-off (a closed bus is opened once more for them, ignoring the
-        back-off). Never raises for a bus error: the outcome is returned and kept in
-        `diagnostics().close_zero_sent` / `close_error`.
+        In detail: docs/hardware-bridge.md, "BridgeCore's calls".
 
         Returns:
             True if every zero frame went out, False if one could not be sent, None if the
@@ -390,10 +349,7 @@ class BridgeCore:
     def cycle(self, now_s: float) -> BridgeOutputs:
         """Run one cycle at time `now_s` and return its outputs: `receive` then `transmit`.
 
-        The D/A frames carry the command stored before the call (the previous cycle's).
-        No exception raised by a bus (python-can, OS or any other error of its `recv` /
-        `send` / factory) escapes: it is reported as a fault and the outputs are returned.
-        A `now_s` not later than the previous cycle's is the fault `clock_stalled`.
+        In detail: docs/hardware-bridge.md, "BridgeCore's calls".
 
         Raises:
             ValueError: now_s is not finite (a caller bug; nothing is sent).
@@ -405,15 +361,7 @@ class BridgeCore:
     def receive(self, now_s: float) -> BridgeOutputs:
         """First half of a cycle at `now_s`: receive, decode, check the sensors, calibrate.
 
-        Nothing is sent: `transmit()` must follow, after the command of this very sample
-        was stored (`set_command` / `clear_command`), to check it and send its D/A frames
-        in the same period. `cycle(now_s)` is exactly `receive(now_s)` then `transmit()`.
-
-        The returned outputs are provisional, for the controller: the sensor fields are
-        final, `faults` holds the faults found so far plus `fault_latched: <reason>` if a
-        latch is held from earlier cycles (`transmit` may still clear it by a pending
-        `reset_faults()`), `torque_enabled` is False and the efforts are zero (the outputs
-        are not decided yet). Publish the outputs `transmit()` returns instead.
+        In detail: docs/hardware-bridge.md, "BridgeCore's calls".
 
         Raises:
             ValueError: now_s is not finite (a caller bug; nothing is sent).
@@ -438,12 +386,7 @@ class BridgeCore:
     def transmit(self) -> BridgeOutputs:
         """Second half of the cycle begun by `receive`: check the command, send, report.
 
-        Checks the latest command (missing, invalid, `command_timeout_cycles` / stamp age),
-        the latch and its reset, saturates, encodes and sends the D/A frame(s) (zero
-        frames, outputs disabled, on any fault or during the shutdown), latches the first
-        fault that zeroed an enabled torque, and counts the shutdown's zero rounds. A
-        command set between `receive` and `transmit` counts this cycle as the first of
-        its `command_timeout_cycles`, as a command set just before `cycle` does.
+        In detail: docs/hardware-bridge.md, "BridgeCore's calls".
 
         Returns:
             The cycle's final outputs, the same as `cycle` returns: receive's sensor

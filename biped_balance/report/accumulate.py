@@ -101,6 +101,9 @@ def read_indexed(bag: Bag, by_topic: dict[str, str], names: dict[str, str],
             if joints is not None:
                 acc.add_joint_rows(rel, joints)
                 continue
+        if rows is not None and rel == 'balance/margin' and \
+                acc.add_margin_rows(rows, batch.log_ns, batch.msgtype, deserialize):
+            continue
         raws = batch.raws if rows is None else [r.tobytes() for r in rows]
         for raw, log_ns in zip(raws, batch.log_ns.tolist(), strict=True):
             acc.decode(rel, batch.msgtype, raw, log_ns, out, deserialize)
@@ -140,6 +143,8 @@ class SeriesAccumulator:
         self.states: list[tuple[float, str, str]] = []
         self.margin: list[tuple[float, ...]] = []
         self.margin_labels: tuple[str, ...] = ()
+        #: (t, values...) arrays of balance/margin decoded in bulk (`add_margin_rows`).
+        self.margin_rows: list[np.ndarray] = []
         self.run_info: dict[str, Any] | None = None
         self.diag_count = 0
         self.diag_worst = -1
@@ -171,6 +176,32 @@ class SeriesAccumulator:
 
         effort = pick(rows.effort)
         self.joint_rows[rel].append((rows.stamp_s, pick(rows.position), effort))
+
+    def add_margin_rows(self, rows: np.ndarray, log_ns: np.ndarray, msgtype: str,
+                        deserialize: Callable[[bytes, str], Any]) -> bool:
+        """balance/margin messages of one length decoded at once; False: not this layout.
+
+        The first message is deserialised; when its 8 values are its last 64 bytes and every
+        row has the same bytes before them (the layout: labels, dimension, count), the values
+        of all rows are read from those bytes as float64 (as `read_float64_multi_array`).
+        """
+        width = rows.shape[1]
+        if not rows.shape[0] or width < 68:
+            return False
+        try:
+            labels, values = read_float64_multi_array(deserialize(rows[0].tobytes(), msgtype))
+        except Exception:
+            return False
+        head = width - 64
+        if len(values) != 8 or not np.array_equal(rows[:, :head], np.broadcast_to(rows[0, :head],
+                                                                     (rows.shape[0], head))):
+            return False
+        data = np.ascontiguousarray(rows[:, head:]).view('<f8')
+        if not np.array_equal(data[0], np.asarray(values), equal_nan=True):
+            return False
+        self.margin_labels = labels
+        self.margin_rows.append(np.column_stack([log_ns * 1e-9, data]))
+        return True
 
     def decode(self, rel: str, msgtype: str, raw: bytes, log_ns: int, out: RunSeries,
                deserialize: Callable[[bytes, str], Any]) -> None:
@@ -342,7 +373,8 @@ class SeriesAccumulator:
             if arr.size:
                 out.foot_t_s[foot] = arr[:, 0] - origin
                 out.foot_force_z_n[foot] = arr[:, 1]
-        margin = np.asarray(self.margin, dtype=float).reshape(-1, 9)
+        margin = np.concatenate([np.asarray(self.margin, dtype=float).reshape(-1, 9),
+                                 *self.margin_rows])
         margin = margin[order(margin[:, 0])]
         out.margin_t_s = margin[:, 0] - origin
         out.margin = margin[:, 1:]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -112,3 +114,37 @@ def test_joint_states_of_different_layouts_are_left_to_the_per_message_path():
     np.testing.assert_array_equal(one.effort, [[0.0, -1.0]] * 2)
     assert one.velocity.shape == (2, 0)
     np.testing.assert_array_equal(one.stamp_s, [3 + 7e-9] * 2)
+
+
+def test_margin_rows_decoded_at_once_equal_the_per_message_decode():
+    from balance_controller.control_law.constrained import MARGIN_LABELS
+    from biped_balance.report.accumulate import SeriesAccumulator
+    from biped_balance.report.bagio import typestore
+    from biped_balance.report.run_series import RunSeries
+    from biped_common.messages import float64_multi_array, rosbags_types
+
+    ts = typestore()
+    types = rosbags_types(ts)
+    kind = 'std_msgs/msg/Float64MultiArray'
+    values = [(0.01 * k, -2.5, math.nan, float(k % 2), 0.06, 1e-3 * k, 3.0, 0.0)
+              for k in range(5)]
+    raws = [bytes(ts.serialize_cdr(float64_multi_array(types, MARGIN_LABELS, v), kind))
+            for v in values]
+    rows = np.frombuffer(b''.join(raws), np.uint8).reshape(len(raws), -1)
+    log_ns = np.arange(5, dtype=np.int64) * 10_000_000 + 1_000_000_000
+
+    def deserialize(raw, msgtype):
+        return ts.deserialize_cdr(raw, msgtype)
+
+    bulk, each = SeriesAccumulator(), SeriesAccumulator()
+    assert bulk.add_margin_rows(rows, log_ns, kind, deserialize)
+    out = RunSeries(path='x', name='x', namespace='')
+    for raw, ns in zip(raws, log_ns.tolist(), strict=True):
+        each.decode('balance/margin', kind, raw, ns, out, deserialize)
+    assert bulk.margin_labels == each.margin_labels == MARGIN_LABELS
+    np.testing.assert_array_equal(bulk.margin_rows[0], np.asarray(each.margin, dtype=float))
+    # another layout in the same batch (a label changed, same length): not taken in bulk
+    other = bytes(ts.serialize_cdr(float64_multi_array(
+        types, [MARGIN_LABELS[0][::-1], *MARGIN_LABELS[1:]], values[0]), kind))
+    mixed = np.frombuffer(raws[0] + other, np.uint8).reshape(2, -1)
+    assert not SeriesAccumulator().add_margin_rows(mixed, log_ns[:2], kind, deserialize)

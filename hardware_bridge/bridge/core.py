@@ -13,6 +13,11 @@ module each (read them in this order):
 
 `buses` opens, reopens and closes the buses for stages 1 and 5; `frames` describes the
 layout's messages for them.
+
+Why this module stays one (about 545 lines, a third of them the docstrings of its 35 public
+calls): it is the facade of the bridge's 1 kHz cycle, whose stages already live apart; what
+is left here is the cycle's call order and the state the stages share, which a mixin split
+would only scatter (the long explanations are in docs/hardware-bridge.md).
 """
 
 from __future__ import annotations

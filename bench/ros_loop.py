@@ -129,10 +129,8 @@ MODES = ('baseline_plain', 'baseline', 'composed', 'composed_robot_order', 'dist
 GRAPH_OF: dict[str, tuple[str, dict]] = {
     'composed_robot_order': ('composed', {'mock_after_write': True}),
 }
-#: Seconds a ROS process may take to start its cycle (imports, DDS discovery).
 #: Seconds run before the measured window starts (first cycles, discovery settling).
 WARMUP_S = 1.0
-#: A D/A write whose command stamp is older than this is not a CLOCK_MONOTONIC latency.
 
 
 def measure_mode(mode: str, duration_s: float, log_dir: Path,

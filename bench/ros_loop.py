@@ -77,11 +77,11 @@ for _p in (str(REPO), str(Path(__file__).resolve().parent)):
 from ros_loop_figures import (  # noqa: E402, F401
     LOST_PERIOD_NS,
     PERIOD_NS,
-    _window,
     latency_figures,
     period_figures,
     proc_cpu_s,
     steal_s,
+    window_ns,
 )
 from ros_loop_graph import (  # noqa: E402, F401
     SCRIPT,
@@ -89,12 +89,12 @@ from ros_loop_graph import (  # noqa: E402, F401
     STOP_TIMEOUT_S,
     Graph,
     Proc,
-    _param_text,
     console_scripts,
     dds_env,
     find_executable,
     load_launch_graph,
     mock_graph,
+    param_text,
     process_command,
     script_command,
 )
@@ -114,10 +114,10 @@ from ros_loop_machine import (  # noqa: E402, F401
 from ros_loop_record import (  # noqa: E402, F401
     CYCLE_STARTED,
     MAX_PLAUSIBLE_AGE_NS,
-    _write_stats,
     install_recorders,
     recorded_child_main,
     recorded_main,
+    write_stats,
 )
 
 #: Modes in the order they run.
@@ -179,7 +179,7 @@ def measure_mode(mode: str, duration_s: float, log_dir: Path,
     if not loops:
         msg = f'{mode}: {owner} ran no DeadlineLoop (nothing recorded)'
         raise RuntimeError(msg)
-    starts = _window(max(loops.values(), key=len), t0, t1)
+    starts = window_ns(max(loops.values(), key=len), t0, t1)
     dac_t = np.asarray(stats['dac_t_ns'], dtype=np.int64)
     s2c = np.asarray(stats['s2c_ns'], dtype=np.int64)[(dac_t >= t0) & (dac_t <= t1)]
     out: dict[str, float] = {'hogs': hogs, 'cycles': int(starts.size)}

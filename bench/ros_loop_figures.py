@@ -83,6 +83,7 @@ def steal_s(stat_path: str | Path = '/proc/stat') -> float:
     raise ValueError(msg)
 
 
-def _window(values: Sequence[int], lo_ns: int, hi_ns: int) -> np.ndarray:
+def window_ns(values: Sequence[int], lo_ns: int, hi_ns: int) -> np.ndarray:
+    """The values (ns) within [lo_ns, hi_ns], as an int64 array."""
     a = np.asarray(values, dtype=np.int64)
     return a[(a >= lo_ns) & (a <= hi_ns)]

@@ -187,11 +187,12 @@ def mock_graph(mode: str, params_dir: Path | None = None, **launch_args: str) ->
     return processes
 
 
-def _param_text(value: object) -> str:
+def param_text(value: object) -> str:
+    """A parameter value as `ros2 run ... -p name:=value` reads it (bools and lists too)."""
     if isinstance(value, bool):
         return 'true' if value else 'false'
     if isinstance(value, list | tuple):
-        return '[' + ','.join(_param_text(v) for v in value) + ']'
+        return '[' + ','.join(param_text(v) for v in value) + ']'
     return str(value)
 
 
@@ -208,7 +209,7 @@ def process_command(process: dict, extra_params: dict | None = None,
     for params in [*process['parameters'], extra_params or {}]:
         if isinstance(params, dict):
             for name, value in params.items():
-                cmd += ['-p', f'{name}:={_param_text(value)}']
+                cmd += ['-p', f'{name}:={param_text(value)}']
         else:
             cmd += ['--params-file', str(params)]
     return cmd

@@ -25,7 +25,7 @@ REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:  # run as a script from a checkout
     sys.path.insert(0, str(REPO))
 
-from ros_loop_figures import PERIOD_NS, _window, period_figures, proc_cpu_s, steal_s  # noqa: E402
+from ros_loop_figures import PERIOD_NS, period_figures, proc_cpu_s, steal_s, window_ns  # noqa: E402
 from ros_loop_graph import SCRIPT, START_TIMEOUT_S, STOP_TIMEOUT_S  # noqa: E402
 
 from hardware_bridge.bridge import LiveLoop  # noqa: E402
@@ -251,7 +251,7 @@ class Sentinel:
             msg = f'the sentinel loop failed ({self.proc.returncode}): {err.decode()[-500:]}'
             raise RuntimeError(msg)
         data = json.loads(self.out_file.read_text())
-        starts = _window(data['starts_ns'], lo_ns, hi_ns)
+        starts = window_ns(data['starts_ns'], lo_ns, hi_ns)
         fig = period_figures(np.diff(starts))
         #: what its loop thread was granted (the suite's settings, asked the same way)
         self.granted = str(data.get('granted', ''))

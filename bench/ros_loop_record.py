@@ -98,7 +98,8 @@ def install_recorders() -> dict:
     return rec
 
 
-def _write_stats(stats_file: str, rec: dict) -> None:
+def write_stats(stats_file: str, rec: dict) -> None:
+    """Write a recorded process's cycle starts and sample ages as JSON to `stats_file`."""
     Path(stats_file).write_text(json.dumps({
         'loops': {k: list(v) for k, v in rec['loops'].items()},
         'dac_t_ns': list(rec['dac_t_ns']), 's2c_ns': list(rec['s2c_ns']),
@@ -140,7 +141,7 @@ def recorded_main(stats_file: str, executable: str, args: list[str]) -> int:
             rec['dac_t_ns'].extend(data['dac_t_ns'])
             rec['s2c_ns'].extend(data['s2c_ns'])
             rec['bad_stamps'][0] += data['bad_stamps']
-        _write_stats(stats_file, rec)
+        write_stats(stats_file, rec)
 
 
 def recorded_child_main(stats_file: str, args: list[str]) -> int:
@@ -157,5 +158,5 @@ def recorded_child_main(stats_file: str, args: list[str]) -> int:
     except SystemExit as exc:
         return exc.code if isinstance(exc.code, int) else 1
     finally:
-        _write_stats(stats_file, rec)
+        write_stats(stats_file, rec)
     return 0

@@ -56,13 +56,13 @@ for _p in (str(REPO), str(REPO / 'bench')):
 
 import ros_loop  # noqa: E402 (bench/ros_loop.py: the sentinel, the graph, the env)
 from stress_roles import (  # noqa: E402, F401 (the roles, re-exported as before)
-    _ros_node,
-    _sensor_qos,
-    _stop_flag,
     role_flood,
     role_joiner,
     role_monitor,
     role_subscriber,
+    ros_node,
+    sensor_qos,
+    stop_flag,
 )
 
 #: The 1 kHz topics the paused subscribers read (RELIABLE, as `ros2 topic echo` does).
@@ -250,7 +250,7 @@ def run(args: argparse.Namespace) -> dict[str, float | str]:
                 r.stop()
         suite_dead = graph.dead()
     machine = sentinel.figures(t0, t1)
-    sentinel_starts = ros_loop._window(
+    sentinel_starts = ros_loop.window_ns(
         json.loads(sentinel.out_file.read_text())['starts_ns'], t0, t1)
     sentinel_max_us = float(np.diff(sentinel_starts).max()) * 1e-3 if sentinel_starts.size > 1 \
         else float('nan')
@@ -279,7 +279,7 @@ def run(args: argparse.Namespace) -> dict[str, float | str]:
     if stats_file.is_file():
         loops = json.loads(stats_file.read_text()).get('loops', {})
         if loops:
-            starts = ros_loop._window(max(loops.values(), key=len), t0, t1)
+            starts = ros_loop.window_ns(max(loops.values(), key=len), t0, t1)
     if starts.size > 1:
         periods = np.diff(starts)
         fig = ros_loop.period_figures(periods)

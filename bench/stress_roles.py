@@ -13,14 +13,16 @@ import signal
 import time
 
 
-def _ros_node(name: str):
+def ros_node(name: str):
+    """Initialise rclpy and make a node of that name: (rclpy, node)."""
     import rclpy
 
     rclpy.init()
     return rclpy, rclpy.create_node(name)
 
 
-def _sensor_qos():
+def sensor_qos():
+    """The roles' QoS: keep last 10, reliable."""
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
     return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
@@ -33,7 +35,7 @@ def role_monitor(out_file: str) -> int:
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import String
 
-    rclpy, node = _ros_node('stress_monitor')
+    rclpy, node = ros_node('stress_monitor')
     f = open(out_file, 'a', buffering=1)  # noqa: SIM115 (closed at exit)
 
     def on_diag(msg: DiagnosticArray) -> None:
@@ -53,7 +55,7 @@ def role_monitor(out_file: str) -> int:
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 10)
     node.create_subscription(String, 'balance/state', on_state, latched)
-    stop = _stop_flag()
+    stop = stop_flag()
     print('ready', flush=True)
     while not stop:
         rclpy.spin_once(node, timeout_sec=0.1)
@@ -63,7 +65,7 @@ def role_monitor(out_file: str) -> int:
     return 0
 
 
-def _stop_flag() -> list:
+def stop_flag() -> list:
     """A list that becomes non-empty on SIGINT / SIGTERM."""
     flag: list = []
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -76,12 +78,12 @@ def role_subscriber(topic: str) -> int:
     from geometry_msgs.msg import WrenchStamped
     from sensor_msgs.msg import JointState
 
-    rclpy, node = _ros_node('stress_sub_' + topic.replace('/', '_'))
+    rclpy, node = ros_node('stress_sub_' + topic.replace('/', '_'))
     cls = JointState if topic == 'joint_states' else WrenchStamped
     count = [0]
     node.create_subscription(cls, topic, lambda _m: count.__setitem__(0, count[0] + 1),
-                             _sensor_qos())
-    stop = _stop_flag()
+                             sensor_qos())
+    stop = stop_flag()
     print('ready', flush=True)
     while not stop:
         rclpy.spin_once(node, timeout_sec=0.1)
@@ -95,10 +97,10 @@ def role_flood(rate_hz: float, seconds: float) -> int:
     """Publish JointState on joint_commands at rate_hz for seconds (paced, no bursts)."""
     from sensor_msgs.msg import JointState
 
-    rclpy, node = _ros_node('stress_flood')
-    pub = node.create_publisher(JointState, 'joint_commands', _sensor_qos())
+    rclpy, node = ros_node('stress_flood')
+    pub = node.create_publisher(JointState, 'joint_commands', sensor_qos())
     msg = JointState(name=['left_ankle_pitch'], effort=[0.0])
-    stop = _stop_flag()
+    stop = stop_flag()
     print('ready', flush=True)
     period = 1.0 / rate_hz
     t0 = time.perf_counter()
@@ -119,8 +121,8 @@ def role_flood(rate_hz: float, seconds: float) -> int:
 
 def role_joiner(kind: str, seconds: float) -> int:
     """Join the graph for `seconds` doing `kind` (read-only: no stop/reset/start)."""
-    rclpy, node = _ros_node(f'stress_joiner_{kind}_{os.getpid()}')
-    stop = _stop_flag()
+    rclpy, node = ros_node(f'stress_joiner_{kind}_{os.getpid()}')
+    stop = stop_flag()
     done = {'kind': kind, 'received': 0, 'calls': 0, 'answered': 0}
     futures: list = []
     clients: list = []
@@ -130,7 +132,7 @@ def role_joiner(kind: str, seconds: float) -> int:
 
         cls, topic = (JointState, 'joint_states') if kind == 'echo' else (PointStamped, 'cop')
         node.create_subscription(cls, topic, lambda _m: done.__setitem__(
-            'received', done['received'] + 1), _sensor_qos())
+            'received', done['received'] + 1), sensor_qos())
     elif kind in ('params', 'bridge_params'):
         from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters
 

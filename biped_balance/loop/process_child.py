@@ -123,12 +123,13 @@ def child_main(argv: Sequence[str] | None = None) -> int:
     for name in ('ring-fd', 'wake-fd', 'req-fd', 'evt-fd', 'parent-pid'):
         parser.add_argument(f'--{name}', type=int, required=True)
     args = parser.parse_args(argv)
-    stop = threading.Event()
     received: list[int] = []
 
     def on_signal(signum: int, _frame: object) -> None:
+        # only a list append: a handler runs in the main thread between two bytecodes, and
+        # setting a threading.Event here deadlocks when the signal lands while the main
+        # thread is inside that event's wait (holding its lock): the stop never came
         received.append(signum)
-        stop.set()
 
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, on_signal)
@@ -158,7 +159,11 @@ def child_main(argv: Sequence[str] | None = None) -> int:
             f'process; face pid {args.parent_pid}')
     host.emit('ready', f'{os.getpid()} {loop.granted}')
     told = False
-    while not stop.wait(0.05):
+    while True:
+        if not received:
+            time.sleep(0.05)  # a signal ends the sleep early
+        if received:
+            break
         if not loop.running or host.exit_requested.is_set():
             break
         if not host.face_lost and os.getppid() != args.parent_pid:

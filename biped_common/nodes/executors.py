@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import signal
 import threading
+import time
 from collections.abc import Callable, Sequence
 from typing import Any, Final
 
@@ -40,12 +41,15 @@ def init_context(args: Sequence[str] | None = None,
 
 
 class StopSignals:
-    """SIGINT / SIGTERM set an event instead of raising (the main thread then shuts down).
+    """SIGINT / SIGTERM are noted instead of raising (the main thread then shuts down).
 
-    Use as a context manager in the main thread; the previous handlers are restored.
+    Use as a context manager in the main thread; the previous handlers are restored. The
+    handler only appends to a list: it runs in the main thread between two bytecodes, and
+    setting a `threading.Event` there deadlocks when the signal comes while that thread is
+    inside the same event's `wait` (holding its condition's lock). Wait with `wait`.
 
     Attributes:
-        event: set by the first signal.
+        event: set (by `wait`, in the waiting thread) once a signal was received.
         received: the signals received, in order.
     """
 
@@ -56,7 +60,15 @@ class StopSignals:
 
     def _handler(self, signum: int, _frame: object) -> None:
         self.received.append(signum)
-        self.event.set()
+
+    def wait(self, timeout_s: float) -> bool:
+        """Sleep up to timeout_s (a signal ends the sleep early); True once one was received."""
+        if not self.received:
+            time.sleep(timeout_s)
+        if self.received:
+            self.event.set()
+            return True
+        return False
 
     def __enter__(self) -> StopSignals:
         for sig in (signal.SIGINT, signal.SIGTERM):
@@ -172,7 +184,7 @@ def run_standalone(make_nodes: Callable[..., Any], args: Sequence[str]) -> int:
                 if hasattr(n, 'start'):
                     n.start()
             runner = ExecutorThread(executor).start()
-            while not signals.event.wait(0.2):
+            while not signals.wait(0.2):
                 if any(getattr(getattr(n, 'loop', None), 'error', None) for n in nodes):
                     code = 1
                     break

@@ -89,12 +89,12 @@ class LockstepVirtualBus(VirtualBus):
         waiting = self._rx_deque
         if waiting is None:  # a bounded queue: its own get, which wakes blocked senders
             try:
-                return self.queue.get_nowait(), self._filters is None
+                return self.queue.get_nowait(), self.filters is None
             except queue.Empty:
                 return None, False
         if waiting:
             try:
-                return waiting.popleft(), self._filters is None
+                return waiting.popleft(), self.filters is None
             except IndexError:  # taken by another thread since the test
                 pass
         return None, False

@@ -32,6 +32,49 @@ CONTROL_LAWS: Final[tuple[str, str]] = ('paper', 'constrained')
 #: Default margin of the constrained law: the polygon shrunk by 10 mm on each side, m.
 DEFAULT_COP_MARGIN_M: Final[float] = 0.01
 
+#: Default damping ratio of the constrained law's ankle loop (`damping_gain_nms_per_rad`):
+#: overdamped, chosen with the linearised loop (docs/constrained-law.md).
+DEFAULT_CONSTRAINED_DAMPING_RATIO: Final[float] = 2.0
+
+#: The largest damping ratio the constrained law accepts.
+MAX_CONSTRAINED_DAMPING_RATIO: Final[float] = 10.0
+
+#: Default dead band of the constrained law's added damping, rad/s: the ankle rates of
+#: normal balancing (the pilot slope's flattening moves the ankle at 0.11 rad/s) get none.
+DEFAULT_CONSTRAINED_DAMPING_DEADBAND_RADPS: Final[float] = 0.2
+
+#: The largest dead band the constrained law accepts, rad/s.
+MAX_CONSTRAINED_DAMPING_DEADBAND_RADPS: Final[float] = 10.0
+
+
+def damping_gain_nms_per_rad(params: PlaneParams, kp: float, ratio: float) -> float:
+    """The K_d that gives the ankle loop the damping ratio `ratio`, N·m·s/rad.
+
+    With the gravity compensation cancelling M g L, the law's PD on the ankle angle and the
+    body's inertia form ``I theta'' + K_d theta' + K_p theta = ...``: damping ratio
+    ``K_d / (2 sqrt(K_p I))``, so ``K_d = 2 ratio sqrt(K_p I)``. 0 for ``K_p <= 0`` (no
+    spring to damp relative to) or ``ratio <= 0``.
+    """
+    if not (kp > 0.0 and ratio > 0.0):
+        return 0.0
+    return 2.0 * ratio * math.sqrt(kp * params.body_inertia_kgm2)
+
+
+def damped_rate_radps(omega_radps: float, added_share: float, deadband_radps: float) -> float:
+    """The rate the law's K_d multiplies so that the added damping has a dead band.
+
+    The law runs with ``K_d = K_d,law + K_d,added`` (`damping_gain_nms_per_rad`); its
+    damping term ``-K_d r`` with this rate ``r`` is ``-K_d,law omega - K_d,added
+    dz(omega)``, ``dz`` the dead zone of half width `deadband_radps` (0 inside, continuous
+    at its edges): ``r = omega - s clip(omega, -band, band)`` with
+    ``s = K_d,added / K_d`` (`added_share`, in [0, 1]). ``s = 0`` returns omega itself.
+    """
+    if not added_share:
+        return omega_radps
+    band = deadband_radps
+    inside = omega_radps if -band <= omega_radps <= band else math.copysign(band, omega_radps)
+    return omega_radps - added_share * inside
+
 
 class TorqueBounds(NamedTuple):
     """The ankle torques whose implied CoP lies at the polygon's edges, N·m (lo <= hi)."""

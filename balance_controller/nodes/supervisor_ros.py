@@ -74,6 +74,12 @@ SUPERVISOR_PARAMETERS: Final[dict[str, tuple[str, str, float | None, float | Non
                     'so its CoP stays inside the support polygon shrunk by cop_margin_m)', '',
                     None, None),
     'cop_margin_m': ('the constrained law: margin inside each support edge', 'm', 0.0, 0.5),
+    'constrained_damping_ratio': ('the constrained law: each plane\'s K_d at least '
+                                  '2 ratio sqrt(K_p I), this damping ratio of the ankle loop '
+                                  '(0: the gains\' K_d)', '', 0.0, 10.0),
+    'constrained_damping_deadband_radps': ('the constrained law: the added damping acts on '
+                                           'the ankle rate beyond this dead band only',
+                                           'rad/s', 0.0, 10.0),
     'margin_warn_edge_fraction': ('balance/margin warns when the CoP is within this fraction '
                                   'of the half length of an edge', '', 0.0, 0.99),
     'margin_warn_headroom_fraction': ('balance/margin warns when the torque headroom is '
@@ -240,7 +246,10 @@ def supervisor_status(name: str, sup: BalanceSupervisor, cmd: SupervisorCommand 
         config = getattr(sup, 'config', None)
         if config is not None:
             values += [('control_law', config.control_law),
-                       ('cop_margin_m', config.cop_margin_m)]
+                       ('cop_margin_m', config.cop_margin_m),
+                       ('constrained_damping_ratio', config.constrained_damping_ratio),
+                       ('constrained_damping_deadband_radps',
+                        config.constrained_damping_deadband_radps)]
     message = f'{state.value}' + (f': {reason}' if reason else '')
     return DiagnosticData(name=name, level=level, message=message, values=(*values, *extra))
 

@@ -8,7 +8,11 @@ from typing import Final
 
 from balance_controller.control_law.constrained import (
     CONTROL_LAWS,
+    DEFAULT_CONSTRAINED_DAMPING_DEADBAND_RADPS,
+    DEFAULT_CONSTRAINED_DAMPING_RATIO,
     DEFAULT_COP_MARGIN_M,
+    MAX_CONSTRAINED_DAMPING_DEADBAND_RADPS,
+    MAX_CONSTRAINED_DAMPING_RATIO,
     MarginConfig,
 )
 from balance_controller.control_law.laws import BalanceLaw, LawKind
@@ -22,6 +26,7 @@ from biped_common.joints import JOINT_NAMES
 from biped_common.model.params import PlaneParams
 from biped_common.validation import (
     check_finite_tuple,
+    check_in_range,
     check_int_in_range,
     check_non_negative,
     check_positive,
@@ -126,6 +131,15 @@ class SupervisorConfig:
             (docs/constrained-law.md).
         cop_margin_m: the constrained law's margin inside each support edge, m (>= 0 and
             below either plane's half length).
+        constrained_damping_ratio: the constrained law's damping: in BALANCE each plane's
+            K_d is at least ``2 ratio sqrt(K_p I)``, the K_d that gives the ankle loop this
+            damping ratio (`control_law.constrained.damping_gain_nms_per_rad`; a law's own
+            larger K_d is kept); 0: the laws' K_d as configured. In [0, 10]; the paper's law
+            ignores it.
+        constrained_damping_deadband_radps: the added damping (beyond the law's own K_d)
+            acts on the ankle rate beyond this dead band only (`control_law.constrained.
+            damped_rate_radps`), rad/s, in [0, 10]: the slow ankle motion of normal
+            balancing gets none, a fall's fast swing all of it.
         margin_warn_edge_fraction: the stability margin warns of a tip when the CoP is
             within this fraction of the half length of an edge.
         margin_warn_headroom_fraction: ... or when the torque's headroom to the no-tip
@@ -166,6 +180,8 @@ class SupervisorConfig:
     identification_max_relative_ci: float = 0.05
     control_law: str = 'paper'
     cop_margin_m: float = DEFAULT_COP_MARGIN_M
+    constrained_damping_ratio: float = DEFAULT_CONSTRAINED_DAMPING_RATIO
+    constrained_damping_deadband_radps: float = DEFAULT_CONSTRAINED_DAMPING_DEADBAND_RADPS
     margin_warn_edge_fraction: float = 0.2
     margin_warn_headroom_fraction: float = 0.2
     margin_horizon_s: float = 0.1
@@ -253,6 +269,13 @@ class SupervisorConfig:
                    f'smaller plane\'s), got {margin:g}')
             raise ValueError(msg)
         s(self, 'cop_margin_m', margin)
+        s(self, 'constrained_damping_ratio',
+          check_in_range('constrained_damping_ratio', self.constrained_damping_ratio, 0.0,
+                         MAX_CONSTRAINED_DAMPING_RATIO))
+        s(self, 'constrained_damping_deadband_radps',
+          check_in_range('constrained_damping_deadband_radps',
+                         self.constrained_damping_deadband_radps, 0.0,
+                         MAX_CONSTRAINED_DAMPING_DEADBAND_RADPS))
         try:
             MarginConfig(self.margin_warn_edge_fraction, self.margin_warn_headroom_fraction,
                          self.margin_horizon_s)

@@ -13,6 +13,7 @@ import dataclasses
 import math
 from collections import deque
 
+from balance_controller.control_law.constrained import damping_gain_nms_per_rad
 from balance_controller.control_law.controller import BalanceController
 from balance_controller.control_law.laws import BalanceLaw, law_coefficients
 from balance_controller.identification import HoldEstimate, HoldIdentifier
@@ -207,7 +208,11 @@ class SupervisorControl:
             self._ctrl[plane].law = self._effective_law(plane, self.laws[plane])
 
     def _effective_law(self, plane: str, law: BalanceLaw) -> BalanceLaw:
-        """The law the controller runs: the joint limits and anti-windup applied."""
+        """The law the controller runs: the joint limits and anti-windup applied.
+
+        With the constrained law and a `constrained_damping_ratio`, K_d is at least the
+        one that gives the ankle loop that damping ratio (the paper's law: as given).
+        """
         if law.gravity_moment_nm is None and plane in self.identified_gravity_moment_nm:
             law = dataclasses.replace(
                 law, gravity_moment_nm=self.identified_gravity_moment_nm[plane])
@@ -225,7 +230,11 @@ class SupervisorControl:
             need = (plane_limit + params.gravity_moment_nm
                     + law.kp * 2.0 * self.config.fall_angle_limit_rad)
             integral_limit = need / law.kf
-        return dataclasses.replace(law, torque_limit_nm=plane_limit,
+        kd = law.kd
+        ratio = self.config.constrained_damping_ratio
+        if self.config.control_law == 'constrained' and ratio > 0.0:
+            kd = max(kd, damping_gain_nms_per_rad(self.config.params(plane), law.kp, ratio))
+        return dataclasses.replace(law, kd=kd, torque_limit_nm=plane_limit,
                                    integral_limit=integral_limit)
 
     def _clear_tracking(self) -> None:

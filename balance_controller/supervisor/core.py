@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+from balance_controller.control_law.constrained import damped_rate_radps
 from balance_controller.control_law.controller import BalanceController
 from balance_controller.control_law.laws import BalanceLaw
 from balance_controller.fast_init import positional_maker
@@ -450,6 +451,7 @@ class BalanceSupervisor(SupervisorControl, MarginTracker):
         """One law update per plane with the polygon bounds of the constrained law."""
         fz = cop.total_force_z_n  # type: ignore[attr-defined]
         margin = self._cop_margin_m
+        band = self.config.constrained_damping_deadband_radps
         torques = []
         for ctrl, lever, th, om, p_cop, plane in (
                 (self._sag, self._lever_s, th_s, om_s, cop.cop_x_in_base_m,  # type: ignore[attr-defined]
@@ -457,6 +459,9 @@ class BalanceSupervisor(SupervisorControl, MarginTracker):
                 (self._front, self._lever_f, th_f, om_f, cop.cop_y_in_base_m,  # type: ignore[attr-defined]
                  'frontal')):
             bounds = lever.anchored_bounds(th, fz, margin, p_cop, self._anchor(plane))
+            kd = ctrl.law.kd  # the added damping's share of K_d: its dead band
+            if kd > 0.0:
+                om = damped_rate_radps(om, 1.0 - self.laws[plane].kd / kd, band)
             if self._cop_form[plane]:
                 torques.append(ctrl.update(dt, th, om, None, None, p_cop, bounds))
             else:

@@ -64,6 +64,8 @@ def run_info(spec: RunSpec, scenario: str, supervisor_config: Any, bridge_config
         'hold_duration_s': cfg.hold_duration_s,
         'control_law': cfg.control_law,
         'cop_margin_m': cfg.cop_margin_m,
+        'constrained_damping_ratio': cfg.constrained_damping_ratio,
+        'constrained_damping_deadband_radps': cfg.constrained_damping_deadband_radps,
         'environment': spec.mock_scenario(),
         'faults': dict(spec.faults),
         'model': {p: asdict(mock.physics.plane_params[p]) for p in ('sagittal', 'frontal')},

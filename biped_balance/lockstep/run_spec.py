@@ -8,10 +8,22 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Final
 
-from balance_controller.control_law.constrained import CONTROL_LAWS, DEFAULT_COP_MARGIN_M
+from balance_controller.control_law.constrained import (
+    CONTROL_LAWS,
+    DEFAULT_CONSTRAINED_DAMPING_DEADBAND_RADPS,
+    DEFAULT_CONSTRAINED_DAMPING_RATIO,
+    DEFAULT_COP_MARGIN_M,
+    MAX_CONSTRAINED_DAMPING_DEADBAND_RADPS,
+    MAX_CONSTRAINED_DAMPING_RATIO,
+)
 from balance_controller.control_law.laws import LawKind
 from biped_common.messages import TOPIC_BY_NAME
-from biped_common.validation import check_finite, check_int_in_range, check_positive
+from biped_common.validation import (
+    check_finite,
+    check_in_range,
+    check_int_in_range,
+    check_positive,
+)
 from hardware_bridge.mock import MockConfig, mock_config_from_dict
 
 #: Law (20) gains of the paper's Sec. 4.2 pilot experiment (K_f in CoP units).
@@ -110,6 +122,11 @@ class RunSpec:
             bounded so that its CoP stays inside the support polygon shrunk by
             `cop_margin_m`: docs/constrained-law.md).
         cop_margin_m: the constrained law's margin inside each support edge, m.
+        constrained_damping_ratio: the constrained law's damping ratio of the ankle loop
+            (each plane's K_d at least ``2 ratio sqrt(K_p I)``; 0: the gains' K_d), in
+            [0, 10].
+        constrained_damping_deadband_radps: the dead band of that added damping on the
+            ankle rate, rad/s, in [0, 10].
     """
 
     name: str
@@ -131,6 +148,8 @@ class RunSpec:
     rates_hz: Mapping[str, float] = field(default_factory=dict)
     control_law: str = 'paper'
     cop_margin_m: float = DEFAULT_COP_MARGIN_M
+    constrained_damping_ratio: float = DEFAULT_CONSTRAINED_DAMPING_RATIO
+    constrained_damping_deadband_radps: float = DEFAULT_CONSTRAINED_DAMPING_DEADBAND_RADPS
 
     def __post_init__(self) -> None:
         """Validate what does not need the mock (ValueError naming the field)."""
@@ -167,6 +186,11 @@ class RunSpec:
         if check_finite('cop_margin_m', self.cop_margin_m) < 0.0:
             msg = f'cop_margin_m must be >= 0, got {self.cop_margin_m}'
             raise ValueError(msg)
+        check_in_range('constrained_damping_ratio', self.constrained_damping_ratio, 0.0,
+                       MAX_CONSTRAINED_DAMPING_RATIO)
+        check_in_range('constrained_damping_deadband_radps',
+                       self.constrained_damping_deadband_radps, 0.0,
+                       MAX_CONSTRAINED_DAMPING_DEADBAND_RADPS)
 
     def mock_config(self) -> MockConfig:
         """The mock's configuration of this run: `mock` overrides, seed, start, scenario, faults.

@@ -143,7 +143,10 @@ def core_defaults(bridge: BridgeConfig, run: RunSpec | None) -> CoreDefaults:
                                     right_sole_in_base_m=(0.0, -sole_y))
     return CoreDefaults(mock_plane_params(run), {p: law_of(getattr(run, p)) for p in PLANES},
                         {'hold_duration_s': run.hold_duration_s,
-                         'control_law': run.control_law, 'cop_margin_m': run.cop_margin_m},
+                         'control_law': run.control_law, 'cop_margin_m': run.cop_margin_m,
+                         'constrained_damping_ratio': run.constrained_damping_ratio,
+                         'constrained_damping_deadband_radps':
+                             run.constrained_damping_deadband_radps},
                         estimator)
 
 

@@ -12,6 +12,7 @@ a quiet machine; the loaded machine it was written on ran it slower.
 
     python bench/margin_judge.py --normal-s 3600          # the full judgement
     python bench/margin_judge.py --normal-s 60 --quick    # a short one
+    python bench/margin_judge.py --no-sweep --laws paper --first-seed 39 --normal-s 600
 """
 
 from __future__ import annotations
@@ -90,6 +91,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument('--no-sweep', action='store_true')
     parser.add_argument('--json', action='store_true')
     parser.add_argument('--workers', type=int, default=2)
+    parser.add_argument('--first-seed', type=int, default=0,
+                        help='the normal runs start at this seed (runs are deterministic: '
+                             'continue an earlier run where it stopped)')
     args = parser.parse_args(argv)
     laws = [s for s in args.laws.split(',') if s]
     signs = (-1.0,) if args.negative else (1.0,) if args.quick else (1.0, -1.0)
@@ -99,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
         for size in sizes for sign in signs]
     normal = []
     for law in laws:
-        total, seed = 0.0, 0
+        total, seed = 0.0, args.first_seed
         while total < args.normal_s:
             for scenario, duration in (('pilot-slope', 20.0), ('push', 15.0)):
                 if total < args.normal_s:

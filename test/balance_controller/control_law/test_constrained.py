@@ -176,3 +176,40 @@ def test_no_tip_bounds_of_the_model():
         fz * 0.07)
     assert no_tip_push_n(PARAMS) == pytest.approx(fz * 0.07 / (0.15 + 0.065))
     assert no_tip_step_rad(PARAMS, force_z_n=1000.0) == pytest.approx(math.pi / 2)
+
+
+def test_damping_gain_gives_the_ankle_loop_its_damping_ratio():
+    from balance_controller.control_law.constrained import damping_gain_nms_per_rad
+
+    kd = damping_gain_nms_per_rad(PARAMS, 20.0, 2.0)
+    # I theta'' + kd theta' + kp theta: damping ratio kd / (2 sqrt(kp I))
+    assert kd / (2.0 * math.sqrt(20.0 * PARAMS.body_inertia_kgm2)) == pytest.approx(2.0)
+    assert kd == pytest.approx(5.62, abs=0.01)
+    assert damping_gain_nms_per_rad(PARAMS, 0.0, 2.0) == 0.0
+    assert damping_gain_nms_per_rad(PARAMS, 20.0, 0.0) == 0.0
+
+
+def test_damped_rate_puts_the_added_damping_beyond_its_dead_band():
+    from balance_controller.control_law.constrained import damped_rate_radps
+
+    kd_law, kd_added, band = 0.001, 5.6, 0.2
+    kd = kd_law + kd_added
+    share = kd_added / kd
+
+    def dead_zone(w):
+        return 0.0 if abs(w) <= band else w - math.copysign(band, w)
+
+    for w in (-3.0, -0.5, -0.2, -0.1, 0.0, 0.05, 0.2, 0.21, 1.0, 4.5):
+        r = damped_rate_radps(w, share, band)
+        # the law's damping term -kd r is the law's own on w plus the added one beyond the band
+        assert kd * r == pytest.approx(kd_law * w + kd_added * dead_zone(w), abs=1e-12)
+    # no added damping: the rate itself, bit for bit
+    for w in (-1.234567, 0.0, 0.3, 7.0):
+        assert damped_rate_radps(w, 0.0, band) == w
+    # continuous at the band's edges
+    eps = 1e-9
+    for edge in (band, -band):
+        assert damped_rate_radps(edge + eps, share, band) == pytest.approx(
+            damped_rate_radps(edge - eps, share, band), abs=1e-8)
+    # no band: the whole damping on the rate
+    assert damped_rate_radps(0.1, share, 0.0) == 0.1

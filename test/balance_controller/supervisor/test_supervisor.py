@@ -767,3 +767,37 @@ def test_fast_paths_keep_the_supervisor_reason_for_a_fallen_ankle():
     cmd = sup.update(0.02, make_inputs(0.02, q=[0.0, 0.0, 0.0, -1.01 * limit, 0.0, 0.0]))
     assert cmd.reason.startswith('fall: right_ankle_pitch angle')
     assert TEST_LAW.kind is LawKind.GC_COP
+
+
+@pytest.mark.parametrize(('field', 'value'), [('constrained_damping_ratio', -0.1),
+                                              ('constrained_damping_ratio', 10.5),
+                                              ('constrained_damping_ratio', math.nan),
+                                              ('constrained_damping_deadband_radps', -1.0),
+                                              ('constrained_damping_deadband_radps', 11.0),
+                                              ('constrained_damping_deadband_radps', 'x')])
+def test_constrained_damping_is_validated(field, value):
+    with pytest.raises(ValueError, match=field):
+        make_config(**{field: value})
+
+
+def test_the_constrained_law_runs_with_the_damping_the_ratio_asks_for():
+    from balance_controller.control_law.constrained import damping_gain_nms_per_rad
+
+    params = PlaneParams()
+    target = damping_gain_nms_per_rad(params, TEST_LAW.kp, 2.0)
+    assert target > TEST_LAW.kd
+    paper = BalanceSupervisor(make_config())
+    constrained = BalanceSupervisor(make_config(control_law='constrained'))
+    undamped = BalanceSupervisor(make_config(control_law='constrained',
+                                             constrained_damping_ratio=0.0))
+    stiff = dataclasses.replace(TEST_LAW, kd=2.0 * target)
+    own = BalanceSupervisor(make_config(control_law='constrained', sagittal_law=stiff))
+    for plane in ('sagittal', 'frontal'):
+        assert paper._ctrl[plane].law.kd == TEST_LAW.kd
+        assert constrained._ctrl[plane].law.kd == pytest.approx(target)
+        assert undamped._ctrl[plane].law.kd == TEST_LAW.kd
+    assert own._ctrl['sagittal'].law.kd == 2.0 * target  # a larger own K_d is kept
+    # a gain change keeps the damping
+    assert constrained.set_gains('sagittal', kp=30.0) is None
+    assert constrained._ctrl['sagittal'].law.kd == pytest.approx(
+        damping_gain_nms_per_rad(params, 30.0, 2.0))

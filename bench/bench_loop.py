@@ -36,10 +36,10 @@ START_S = 2.5
 #: Simulated time after the disturbance, s.
 AFTER_S = 3.0
 LAWS = ('paper', 'constrained')
-#: The bisection's brackets [0, hi] (hi: a step, rad, and a push, N, both laws fall at; no
-#: step beyond the supervisor's 0.5 rad ankle limit can be survived: the body upright in
-#: space leaves the ankle at the step's angle): full mode bisects them six times (7.8 mrad,
-#: 0.25 N), quick mode twice (50 mrad, 3 N).
+#: The bisection's brackets [0, hi] (hi: a step, rad, and a push, N, both laws fall at; a
+#: step of the supervisor's 0.5 rad ankle limit leaves an upright body's ankle at the limit,
+#: beyond it only a body leaning into the slope within the ramp stays inside): full mode
+#: bisects them six times (7.8 mrad, 0.25 N), quick mode twice (50 mrad, 3 N).
 BRACKETS = {'step': 0.5, 'push': 16.0}
 BRACKETS_QUICK = {'step': 0.2, 'push': 12.0}
 

@@ -10,11 +10,11 @@ body's angle in space (the ground step no longer looks like a lean), plus any of
   Coulomb 0.03 N·m per joint, at the joint rate the command will meet: the body's rate in
   space minus the ground's rate two cycles ahead, the boards' latency);
 - `no_integral`: the CoP integral held at 0 (law (20) centres the CoP: on a slope alpha
-  that leans the body back by about asin((h / L) sin(alpha)) in space, which puts the ankle
-  past the supervisor's 0.5 rad limit for steps above about 0.37 rad).
+  that leans the body back by asin((h / L) sin(alpha)) in space, h the ankle height, which
+  puts the ankle past the supervisor's 0.5 rad limit for steps above 0.35 rad on the mock).
 
 Each variant's largest step (toe down and toe up) is found by the same bisection as
-`bench_loop` ([0, 0.5] rad: the supervisor's ankle limit bounds any step). The torque
+`bench_loop` ([0, 0.5] rad; 0.5 survived is reported as 0.5, a lower bound). The torque
 is still the constrained law's, bounded by the CoP polygon and the joints' limit: what it
 shows is what any ankle torque within the robot's limits could do when the controller knew
 the ground. Printed, never asserted:

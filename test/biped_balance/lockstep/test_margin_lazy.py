@@ -80,11 +80,15 @@ def _same(a: PlaneMargin, b: PlaneMargin) -> bool:
     return all((x == y) or (math.isnan(x) and math.isnan(y)) for x, y in zip(a, b, strict=True))
 
 
-@pytest.mark.parametrize('law', ['paper', 'constrained'])
-def test_the_cheap_warning_and_the_lazy_margin_equal_the_per_cycle_margin(law):
-    step = {'times_s': [0.0, START_S, START_S + 0.1], 'values': [0.0, 0.0, 0.2]}
+@pytest.mark.parametrize(('law', 'damping_ratio', 'step_rad'),
+                         [('paper', 2.0, 0.2), ('constrained', 0.0, 0.2),
+                          ('constrained', 2.0, 0.5)])
+def test_the_cheap_warning_and_the_lazy_margin_equal_the_per_cycle_margin(law, damping_ratio,
+                                                                          step_rad):
+    # the damped constrained law survives 0.2 rad: a step at the ankle limit makes it fall
+    step = {'times_s': [0.0, START_S, START_S + 0.1], 'values': [0.0, 0.0, step_rad]}
     spec = RunSpec(name=f'margin-{law}', duration_s=START_S + 0.9, control_law=law,
-                   ground_pitch=step)
+                   ground_pitch=step, constrained_damping_ratio=damping_ratio)
     runner, rows = _record(spec)
     ref = _reference(runner.supervisor, rows)
     warned = [k for k, (_i, _c, warn, _m) in enumerate(rows) if any(warn)]

@@ -36,6 +36,7 @@ from balance_controller.supervisor import (
     PLANES,
     BalanceSupervisor,
     SupervisorCommand,
+    controller_faults,
 )
 from balance_controller.supervisor.gains import apply_gains
 from balance_controller.supervisor.inputs import supervisor_inputs
@@ -166,7 +167,8 @@ class BalanceNode(Node):
             return
         if fault != self.bridge_fault:
             self.bridge_fault = fault
-            self._upstream = (fault,) if fault else ()
+            # the cycle's own fault filter (a latched bridge fault always passes it)
+            self._upstream = controller_faults((fault,)) if fault else ()
             if fault:
                 self.get_logger().error(f'{fault}: the supervisor faults on it at the next '
                                         'sample')

@@ -13,7 +13,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import cast
 
 from biped_balance.loop.ipc import MessagePipe, RingWriter, Wakeup, fit_text
@@ -24,7 +24,7 @@ from biped_balance.loop.process_spec import (
     ProcessSpec,
     resolve,
 )
-from biped_common.realtime import DeadlineLoop, freeze_heap
+from biped_common.realtime import DeadlineLoop, freeze_heap, try_realtime
 
 
 class _Host:
@@ -107,6 +107,33 @@ class _Host:
         self.writer.commit()
 
 
+def match_loop_scheduling(loop: DeadlineLoop, priority: int,
+                          ask: Callable[[int], str] = try_realtime) -> str:
+    """Give the calling thread (the child's main thread) the loop thread's SCHED_FIFO.
+
+    Both threads run Python, so they share the GIL. The main thread wakes every 50 ms
+    (signals, the face's end) and holds the GIL for a few µs each time; as SCHED_OTHER it
+    can be preempted right there by any busy process of the machine (a compile, a CPU
+    hog), for a scheduler time slice of several ms, and the loop thread, real-time or not,
+    waits that long for the GIL at its next deadline: a priority inversion that cost the
+    composed suite a few lost periods a minute beside two CPU hogs, which a lone
+    SCHED_FIFO loop does not have. At the loop's priority the main thread is never
+    preempted by a SCHED_OTHER process; it runs microseconds every 50 ms, so it takes
+    nothing from the loop.
+
+    Args:
+        loop: the started loop (its `granted` text says what it got).
+        priority: the loop's SCHED_FIFO priority (0: none asked).
+        ask: what sets the calling thread's policy (`try_realtime`; a test passes its own).
+
+    Returns:
+        What the main thread got (text), or 'SCHED_OTHER (the loop has no SCHED_FIFO)'.
+    """
+    if priority <= 0 or not loop.granted.startswith('SCHED_FIFO'):
+        return 'SCHED_OTHER (the loop has no SCHED_FIFO)'
+    return ask(priority)
+
+
 def _stderr(text: str) -> None:
     """One line on stderr, prefixed with this process's pid."""
     print(f'cycle process {os.getpid()}: {text}', file=sys.stderr, flush=True)
@@ -155,8 +182,9 @@ def child_main(argv: Sequence[str] | None = None) -> int:
     host.loop = loop
     freeze_heap()
     loop.start()
-    _stderr(f'{spec.name} at {1 / spec.period_s:g} Hz ({loop.granted}); no rclpy in this '
-            f'process; face pid {args.parent_pid}')
+    main_granted = match_loop_scheduling(loop, spec.realtime_priority)
+    _stderr(f'{spec.name} at {1 / spec.period_s:g} Hz ({loop.granted}; main thread '
+            f'{main_granted}); no rclpy in this process; face pid {args.parent_pid}')
     host.emit('ready', f'{os.getpid()} {loop.granted}')
     told = False
     while True:

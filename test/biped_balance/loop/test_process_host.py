@@ -319,3 +319,48 @@ def test_a_killed_cycle_process_is_seen_by_the_face_and_leaves_no_segment():
     finally:
         cp.stop()
     assert _new_shm(before) == set()
+
+
+def _policies(pid: int) -> dict[int, int]:
+    """Each thread's scheduling policy (/proc stat field 41: 0 SCHED_OTHER, 1 SCHED_FIFO)."""
+    out = {}
+    for tid in os.listdir(f'/proc/{pid}/task'):
+        fields = Path(f'/proc/{pid}/task/{tid}/stat').read_text().rsplit(')', 1)[1].split()
+        out[int(tid)] = int(fields[41 - 3])
+    return out
+
+
+def test_the_cycle_processs_main_thread_has_the_loop_threads_scheduling():
+    # a SCHED_OTHER main thread holding the GIL, preempted by a busy process, stalls the
+    # real-time loop thread at its next deadline: both Python threads run at its priority
+    # (the others, e.g. OpenBLAS's, never take the GIL)
+    cp = CycleProcess(echo_spec(spec_realtime_priority=10)).start()
+    try:
+        granted = cp.events[0][1]
+        policies = _policies(cp.pid)
+        fifo = {tid for tid, p in policies.items() if p == os.SCHED_FIFO}
+        if 'SCHED_FIFO 10' in granted:
+            assert cp.pid in fifo and len(fifo) >= 2, policies  # main + the loop thread
+        else:  # refused here (no privilege): nobody has it
+            assert 'refused' in granted and not fifo, policies
+    finally:
+        assert cp.stop() == 0
+
+
+def test_the_main_thread_asks_the_loops_policy_only_when_the_loop_got_it():
+    from biped_balance.loop.process_child import match_loop_scheduling
+
+    asked = []
+
+    class _Loop:
+        granted = 'SCHED_FIFO 40, cpu latency not requested'
+
+    def ask(p: int) -> str:
+        asked.append(p)
+        return f'SCHED_FIFO {p}'
+
+    assert match_loop_scheduling(_Loop(), 40, ask) == 'SCHED_FIFO 40' and asked == [40]
+    _Loop.granted = 'SCHED_OTHER (SCHED_FIFO 40 refused: [Errno 1])'
+    assert match_loop_scheduling(_Loop(), 40, ask).startswith('SCHED_OTHER') and asked == [40]
+    _Loop.granted = 'SCHED_OTHER (not requested)'
+    assert match_loop_scheduling(_Loop(), 0, ask).startswith('SCHED_OTHER') and asked == [40]

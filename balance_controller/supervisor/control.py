@@ -13,7 +13,10 @@ import dataclasses
 import math
 from collections import deque
 
-from balance_controller.control_law.constrained import damping_gain_nms_per_rad
+from balance_controller.control_law.constrained import (
+    damped_rate_radps,
+    damping_gain_nms_per_rad,
+)
 from balance_controller.control_law.controller import BalanceController
 from balance_controller.control_law.laws import BalanceLaw, law_coefficients
 from balance_controller.identification import HoldEstimate, HoldIdentifier
@@ -206,6 +209,18 @@ class SupervisorControl:
             p: e.gravity_moment_nm for p, e in self.identification.items() if e.identified}
         for plane in PLANES:
             self._ctrl[plane].law = self._effective_law(plane, self.laws[plane])
+
+    def _damped_rate(self, plane: str, ctrl: BalanceController, omega_radps: float) -> float:
+        """The rate the constrained law's K_d multiplies: its added damping's dead band.
+
+        `ctrl` runs `_effective_law`'s K_d; the part of it beyond the configured law's K_d
+        acts beyond `constrained_damping_deadband_radps` only (`damped_rate_radps`).
+        """
+        kd = ctrl.law.kd
+        if not kd > 0.0:
+            return omega_radps
+        return damped_rate_radps(omega_radps, 1.0 - self.laws[plane].kd / kd,
+                                 self.config.constrained_damping_deadband_radps)
 
     def _effective_law(self, plane: str, law: BalanceLaw) -> BalanceLaw:
         """The law the controller runs: the joint limits and anti-windup applied.

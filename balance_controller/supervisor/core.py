@@ -14,7 +14,6 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from balance_controller.control_law.constrained import damped_rate_radps
 from balance_controller.control_law.controller import BalanceController
 from balance_controller.control_law.laws import BalanceLaw
 from balance_controller.fast_init import positional_maker
@@ -423,6 +422,9 @@ class BalanceSupervisor(SupervisorControl, MarginTracker):
                     why = str(sag.fault or front.fault)
                     return self._problem(now_s, stamp, _fault(_K.INTERNAL, why))
             else:  # the CoP is not trusted this cycle: the integral is held
+                if self._constrained:
+                    om_s = self._damped_rate('sagittal', sag, om_s)
+                    om_f = self._damped_rate('frontal', front, om_f)
                 tau_s = sag.torque_nm(th_s, om_s)
                 tau_f = front.torque_nm(th_f, om_f)
                 sag.last_torque_nm = tau_s
@@ -451,7 +453,6 @@ class BalanceSupervisor(SupervisorControl, MarginTracker):
         """One law update per plane with the polygon bounds of the constrained law."""
         fz = cop.total_force_z_n  # type: ignore[attr-defined]
         margin = self._cop_margin_m
-        band = self.config.constrained_damping_deadband_radps
         torques = []
         for ctrl, lever, th, om, p_cop, plane in (
                 (self._sag, self._lever_s, th_s, om_s, cop.cop_x_in_base_m,  # type: ignore[attr-defined]
@@ -459,9 +460,7 @@ class BalanceSupervisor(SupervisorControl, MarginTracker):
                 (self._front, self._lever_f, th_f, om_f, cop.cop_y_in_base_m,  # type: ignore[attr-defined]
                  'frontal')):
             bounds = lever.anchored_bounds(th, fz, margin, p_cop, self._anchor(plane))
-            kd = ctrl.law.kd  # the added damping's share of K_d: its dead band
-            if kd > 0.0:
-                om = damped_rate_radps(om, 1.0 - self.laws[plane].kd / kd, band)
+            om = self._damped_rate(plane, ctrl, om)
             if self._cop_form[plane]:
                 torques.append(ctrl.update(dt, th, om, None, None, p_cop, bounds))
             else:

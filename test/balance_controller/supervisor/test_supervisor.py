@@ -801,3 +801,28 @@ def test_the_constrained_law_runs_with_the_damping_the_ratio_asks_for():
     assert constrained.set_gains('sagittal', kp=30.0) is None
     assert constrained._ctrl['sagittal'].law.kd == pytest.approx(
         damping_gain_nms_per_rad(params, 30.0, 2.0))
+
+
+def test_the_added_damping_has_its_dead_band_with_and_without_a_trusted_cop():
+    from balance_controller.supervisor.layout import (
+        LEFT_PITCH,
+        RIGHT_PITCH,
+        SIGN_SAGITTAL,
+    )
+
+    def sagittal_torque(cells=None, rate=0.1, **overrides):
+        sup = in_balance(control_law='constrained', **overrides)
+        w = [0.0] * 6
+        w[LEFT_PITCH] = w[RIGHT_PITCH] = SIGN_SAGITTAL * rate  # the plane's rate: `rate`
+        before = sup.update(0.02, make_inputs(0.02))
+        cmd = sup.update(0.021, make_inputs(0.021, w=w, cells=cells))
+        return cmd.sagittal_torque_nm - before.sagittal_torque_nm
+
+    low = [0.1] * 8  # the CoP untrusted this cycle: the integral held, the law's torque
+    for cells in (None, low):
+        inside = sagittal_torque(cells)                  # 0.1 rad/s: inside the 0.2 band
+        plain = sagittal_torque(cells, constrained_damping_ratio=0.0)
+        full = sagittal_torque(cells, constrained_damping_deadband_radps=0.0)
+        # inside the band only the law's own K_d acts; without a band all of K_d does
+        assert inside == pytest.approx(plain, abs=1e-9)
+        assert full < inside - 0.1

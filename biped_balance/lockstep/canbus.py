@@ -3,11 +3,17 @@
 from __future__ import annotations
 
 import queue
+import threading
 import time
 from typing import Any
 
 import can
 from can.interfaces.virtual import VirtualBus
+
+#: CPython's `threading.Condition` keeps its waiters in `_waiters` (a deque, changed under
+#: the condition's lock): `send` notifies only when a receiver waits. Without it (another
+#: Python), `send` notifies every time, as `queue.Queue.put` does.
+_WAITERS_KNOWN = hasattr(threading.Condition(), '_waiters')
 
 
 def copy_message(msg: can.Message) -> can.Message:
@@ -36,7 +42,9 @@ class LockstepVirtualBus(VirtualBus):
     is seen). It keeps to python-can's subclassing contract: `send` (abstract in `BusABC`)
     and `_recv_internal` are overridden, `recv`, the software filters (`set_filters`, as
     `BusABC.recv` applies them) and the rest are python-can's. What differs: a frame is
-    copied field by field instead of `deepcopy` (4.4 -> 0.3 us here); a receive with
+    copied field by field instead of `deepcopy` (4.4 -> 0.3 us here) and put into an
+    unbounded receive queue as `queue.Queue.put` puts it, written out without its three
+    calls (a receiver blocked on another thread is still woken); a receive with
     timeout 0 pops a waiting frame from the (unbounded) receive queue's deque, without the
     queue's lock, its blocking `get` and the `Empty` exception when nothing waits; and
     with no filters set, `_recv_internal` tells `BusABC.recv` that the frame needs no
@@ -47,25 +55,44 @@ class LockstepVirtualBus(VirtualBus):
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         """Deliver a copy of `msg` to every other bus of the channel (never blocks).
 
+        To an unbounded receive queue (the default, ``rx_queue_size`` 0) the copy is put as
+        `queue.Queue.put` puts it, written out: under the queue's mutex, appended to its
+        deque, ``unfinished_tasks`` counted, and a receiver blocked in ``recv(timeout)``
+        on another thread woken (`notify`, only called when one waits). A bounded queue
+        takes its own ``put_nowait``.
+
         Raises:
             can.CanOperationError: the bus is shut down, or a receiver's queue (of a
                 bounded `rx_queue_size`) is full.
         """
-        self._check_if_open()
+        if not self._open:  # VirtualBus._check_if_open, inline
+            msg_ = 'Cannot operate on a closed bus'
+            raise can.CanOperationError(msg_)
         timestamp = msg.timestamp if self.preserve_timestamps else time.time()
         own = self.queue
+        receive_own = self.receive_own_messages
+        channel_id = self.channel_id
         all_sent = True
         for bus_queue in self.channel:
-            if bus_queue is own and not self.receive_own_messages:
+            is_rx = bus_queue is not own
+            if not (is_rx or receive_own):
                 continue
             c = copy_message(msg)
             c.timestamp = timestamp
-            c.channel = self.channel_id
-            c.is_rx = bus_queue is not own
-            try:
-                bus_queue.put_nowait(c)
-            except queue.Full:
-                all_sent = False
+            c.channel = channel_id
+            c.is_rx = is_rx
+            if bus_queue.maxsize > 0:
+                try:
+                    bus_queue.put_nowait(c)
+                except queue.Full:
+                    all_sent = False
+                continue
+            with bus_queue.mutex:
+                bus_queue.queue.append(c)
+                bus_queue.unfinished_tasks += 1
+                not_empty = bus_queue.not_empty
+                if not _WAITERS_KNOWN or not_empty._waiters:  # type: ignore[attr-defined]
+                    not_empty.notify()
         if not all_sent:
             msg_ = 'Could not send message to one or more recipients'
             raise can.CanOperationError(msg_)
@@ -85,7 +112,9 @@ class LockstepVirtualBus(VirtualBus):
         """
         if timeout != 0.0:
             return super()._recv_internal(timeout)
-        self._check_if_open()
+        if not self._open:  # VirtualBus._check_if_open, inline
+            msg = 'Cannot operate on a closed bus'
+            raise can.CanOperationError(msg)
         waiting = self._rx_deque
         if waiting is None:  # a bounded queue: its own get, which wakes blocked senders
             try:

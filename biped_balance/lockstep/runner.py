@@ -220,11 +220,11 @@ class LockstepRunner:
                     sum(map(mul, forces, self._cell_y)) / total)
         else:
             tcop = (math.nan, math.nan)
-        sc = mock.scenario
-        ground = (sc.ground_roll(t), sc.ground_pitch(t))
-        push = (sc.push_x(t), sc.push_y(t), sc.push_z(t))
+        scene = mock.scenario_values(t)  # (pitch, roll, push x, y, z)
+        ground = (scene[1], scene[0])
+        push = scene[2:]
         planes = ph.planes
-        flat = planes['sagittal'].state.contact == 0 and planes['frontal'].state.contact == 0
+        flat = planes['sagittal'].contact == 0 and planes['frontal'].contact == 0
         # 6. bag messages and bag
         c7 = clock()
         conv = bag_ns = 0

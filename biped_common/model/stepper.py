@@ -12,11 +12,10 @@ import math
 from collections.abc import Callable
 from typing import NamedTuple
 
-from biped_common.law_kernels import cop_error, force_error, law_torque
+from biped_common.law_kernels import cop_error, force_error
 from biped_common.model.dynamics import (
     edge_forces,
     flat_constants,
-    flat_dynamics,
     landing_omega,
     pivot_dynamics,
 )
@@ -124,7 +123,6 @@ def make_scalar_stepper(
     kflat = flat_constants(k)
     sin = math.sin
     cos = math.cos
-    tail = tuple(coeffs[1:])
     sat = torque_limit_nm
     zlim = integral_limit
     windup = sat is not None or zlim is not None
@@ -132,17 +130,28 @@ def make_scalar_stepper(
     simple = not windup and not cop_form
     fd_zero = fd_n == 0.0
 
+    # The law's and the flat foot's constants, unpacked once: `stage` below is
+    # `law_torque` and `flat_dynamics` written out (the same expressions, so the same
+    # floats), the plant's innermost call (10 per mock cycle).
+    _, kd, kp, _, gs, gc = coeffs
+    length, h_ankle, ml, mg_body, mg_foot, inv_i, inv_l = kflat
+
     def stage(theta: float, omega: float, phi: float, dphi: float, z: float, fx: float,
-              fy: float, contact: int, co: tuple[float, ...]) -> tuple[float, ...]:
+              fy: float, contact: int, b0: float) -> tuple[float, ...]:
         # -> (theta'', phi'', integrand, tau, F_H - F_T, F_H + F_T, tangential)
         s = sin(theta)
         c = cos(theta)
-        tau = law_torque(s, c, theta, omega, z, co)
+        tau = b0 - kd * omega - kp * theta + kf * z - gs * s + gc * c  # law_torque
         raw = tau
         if sat is not None:
             tau = sat if tau > sat else (-sat if tau < -sat else tau)
         if contact == FLAT:
-            dd, diff, total, tan = flat_dynamics(s, c, omega, tau, fx, fy, kflat)
+            # flat_dynamics(s, c, omega, tau, fx, fy, kflat): eqs. (3)-(5) with h
+            dd = ((mg_body - fy) * length * s + fx * length * c + tau) * inv_i
+            w2 = omega * omega
+            tan = ml * (dd * c - w2 * s) - fx
+            total = mg_foot + (mg_body - ml * (dd * s + w2 * c) - fy)
+            diff = (tau + h_ankle * tan) * inv_l
             if simple:
                 # force_error(diff, F_d) with F_d = 0 is diff itself.
                 e = diff if fd_zero else force_error(diff, fd_n)
@@ -162,19 +171,19 @@ def make_scalar_stepper(
         return dd, ddphi, e, tau, diff, total, tan
 
     def start(theta: float, omega: float, phi: float, dphi: float, z: float, contact: int,
-              fx: float, fy: float, co: tuple[float, ...]) -> tuple[int, tuple[float, ...]]:
-        r1 = stage(theta, omega, phi, dphi, z, fx, fy, contact, co)
+              fx: float, fy: float, b0: float) -> tuple[int, tuple[float, ...]]:
+        r1 = stage(theta, omega, phi, dphi, z, fx, fy, contact, b0)
         if contact == FLAT and r1[5] >= abs(r1[4]):
             return contact, r1
         if not bilateral and (contact == FLAT or (phi == 0.0 and dphi == 0.0)):
             if contact != FLAT:
                 contact = FLAT
-                r1 = stage(theta, omega, phi, dphi, z, fx, fy, contact, co)
+                r1 = stage(theta, omega, phi, dphi, z, fx, fy, contact, b0)
             heel, toe = edge_forces(r1[4], r1[5])
             new = resolve_contact(contact, phi, dphi, heel, toe, bilateral)
             if new != contact:
                 contact = new
-                r1 = stage(theta, omega, phi, dphi, z, fx, fy, contact, co)
+                r1 = stage(theta, omega, phi, dphi, z, fx, fy, contact, b0)
         return contact, r1
 
     def evaluate(theta: float, omega: float, phi: float, dphi: float, z: float, contact: int,
@@ -182,7 +191,7 @@ def make_scalar_stepper(
                                                           float]:
         if contact == FALLEN:
             return contact, 0.0, 0.0, 0.0, 0.0, 0.0
-        contact, r = start(theta, omega, phi, dphi, z, contact, fx, fy, (b0, *tail))
+        contact, r = start(theta, omega, phi, dphi, z, contact, fx, fy, b0)
         heel, toe = edge_forces(r[4], r[5])
         return contact, r[3], heel, toe, r[6], r[2]
 
@@ -190,7 +199,6 @@ def make_scalar_stepper(
             h: float, fx0s: list[float], fy0s: list[float], fxms: list[float],
             fyms: list[float], fx1s: list[float], fy1s: list[float], b0: float
             ) -> tuple[tuple[float, float, float, float, float, int], list[tuple]]:
-        co = (b0, *tail)
         hh = 0.5 * h
         h6 = h / 6.0
         rows: list[tuple] = []
@@ -200,9 +208,9 @@ def make_scalar_stepper(
             if contact == FALLEN:
                 append((theta, omega, phi, z, contact, 0.0, 0.0, 0.0, 0.0))
                 continue
-            r1 = stage(theta, omega, phi, dphi, z, fx0, fy0, contact, co)
+            r1 = stage(theta, omega, phi, dphi, z, fx0, fy0, contact, b0)
             if contact != FLAT or r1[5] < abs(r1[4]):
-                contact, r1 = start(theta, omega, phi, dphi, z, contact, fx0, fy0, co)
+                contact, r1 = start(theta, omega, phi, dphi, z, contact, fx0, fy0, b0)
             a1, p1, e1, tau1, diff1, total1, tan1 = r1
             heel1, toe1 = edge_forces(diff1, total1)
             append((theta, omega, phi, z, contact, tau1, heel1, toe1, tan1))
@@ -212,19 +220,19 @@ def make_scalar_stepper(
                 ph2 = phi + hh * dphi
                 dp2 = dphi + hh * p1
                 a2, p2, e2, _, _, _, _ = stage(th2, om2, ph2, dp2, z + hh * e1, fxm, fym,
-                                               contact, co)
+                                               contact, b0)
                 th3 = theta + hh * om2
                 om3 = omega + hh * a2
                 ph3 = phi + hh * dp2
                 dp3 = dphi + hh * p2
                 a3, p3, e3, _, _, _, _ = stage(th3, om3, ph3, dp3, z + hh * e2, fxm, fym,
-                                               contact, co)
+                                               contact, b0)
                 th4 = theta + h * om3
                 om4 = omega + h * a3
                 ph4 = phi + h * dp3
                 dp4 = dphi + h * p3
                 a4, p4, e4, _, _, _, _ = stage(th4, om4, ph4, dp4, z + h * e3, fx1, fy1,
-                                               contact, co)
+                                               contact, b0)
                 theta = theta + h6 * (omega + 2.0 * (om2 + om3) + om4)
                 omega = omega + h6 * (a1 + 2.0 * (a2 + a3) + a4)
                 z = z + h6 * (e1 + 2.0 * (e2 + e3) + e4)

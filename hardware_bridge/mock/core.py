@@ -301,6 +301,17 @@ class MockHardware:
         self._plan = tuple(plan)
         return self._plan
 
+    def scenario_values(self, t_s: float) -> tuple[float, float, float, float, float]:
+        """The scenario's (ground pitch, roll, push x, y, z) at `t_s` (rad, N).
+
+        What `scenario.ground_pitch(t_s)`, ... return, each constant profile read from the
+        cycle's plan instead of called (a driver's per-tick ground truth).
+        """
+        sc = self.scenario
+        plan = self._plan if sc is self._plan_scenario else self._scenario_plan(sc)
+        return tuple(  # type: ignore[return-value]
+            p if type(p) is float else p(t_s) for p in plan)
+
     def _advance(self, motor_nm: list[float], t0: float, t1: float) -> None:
         self._motor_nm = motor_nm
         sc = self.scenario

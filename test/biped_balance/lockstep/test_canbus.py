@@ -41,6 +41,39 @@ def test_interoperates_with_the_stock_virtual_bus() -> None:
         stock.shutdown()
 
 
+def test_a_receiver_blocked_on_another_thread_is_woken_by_send() -> None:
+    # the put is written out under the queue's mutex: it must still notify a waiting get
+    import threading
+
+    sender = open_virtual_bus('canbus-test-wake', fd=False)
+    receiver = open_virtual_bus('canbus-test-wake', fd=False, fast=False)
+    got: list[can.Message | None] = []
+    waiting = threading.Event()
+
+    def receive() -> None:
+        waiting.set()
+        got.append(receiver.recv(timeout=120.0))  # woken by the frame, not by the timeout
+
+    thread = threading.Thread(target=receive, daemon=True)
+    try:
+        thread.start()
+        assert waiting.wait(30.0)
+        queue_ = receiver.queue
+        for _ in range(3000):  # until the receiver waits in its queue's get
+            with queue_.mutex:
+                if getattr(queue_.not_empty, '_waiters', True):
+                    break
+            threading.Event().wait(0.01)
+        sender.send(can.Message(arbitration_id=0x42, data=b'\x01', is_extended_id=False))
+        thread.join(60.0)
+        assert not thread.is_alive(), 'the blocked receiver was not woken by the frame'
+        assert got and got[0] is not None and got[0].arbitration_id == 0x42
+        assert queue_.unfinished_tasks == 1  # counted as Queue.put counts it
+    finally:
+        sender.shutdown()
+        receiver.shutdown()
+
+
 def test_copy_message_is_equal_and_independent() -> None:
     msg = can.Message(arbitration_id=0x1ABCDE, is_extended_id=True, data=[1, 2, 3],
                       timestamp=2.0, is_rx=False)

@@ -78,7 +78,8 @@ class LockstepRunner:
         self._fast_can = fast_can
         self.mock_config = spec.mock_config()
         self._timing = stage_timing
-        self._clock = time.perf_counter_ns if stage_timing else (lambda: 0)
+        # without timing a C-level 0 (`int()`), not a Python function: no call in the tick
+        self._clock = time.perf_counter_ns if stage_timing else int
         # bus time, the mock's buses (opened while building) then the bridge's (at open)
         self._mock_can = [0]
         self._bridge_can = [0]
@@ -247,7 +248,7 @@ class LockstepRunner:
             cmd.sagittal_torque_nm, cmd.frontal_torque_nm, STATE_CODES[cmd.state],
             q_true[2], q_true[0], tcop[0], tcop[1], ground[1], ground[0], push[0], push[1],
             1.0 if flat else 0.0, 1.0 if out.torque_enabled else 0.0,
-            *margin_values(*self.supervisor.margin),
+            *margin_values(*self.cycle.supervisor.margin),
         ))
         self.k = k + 1
         return cmd
@@ -277,7 +278,8 @@ class LockstepRunner:
         else:
             bag.write_many(ns, [(name, m) for name, m in items
                                 if every[name] and k % every[name] == 0], seq)
-        transitions = self.supervisor.transitions
+        supervisor = self.cycle.supervisor
+        transitions = supervisor.transitions
         if len(transitions) > self._transitions_recorded and every['balance/state']:
             for t, state, reason in transitions[self._transitions_recorded:]:
                 bag.write('balance/state', json_string(self._types, {
@@ -285,7 +287,7 @@ class LockstepRunner:
             self._transitions_recorded = len(transitions)
         e = every['balance/margin']
         if e and k % e == 0:
-            bag.write('balance/margin', msgs.margin(margin_values(*self.supervisor.margin)),
+            bag.write('balance/margin', msgs.margin(margin_values(*supervisor.margin)),
                       ns, seq)
         e = every['/diagnostics']
         if e and k % e == 0:

@@ -60,10 +60,6 @@ class CycleRecord(NamedTuple):
     cmd: SupervisorCommand
 
 
-def _no_clock() -> int:
-    return 0
-
-
 class ControlCycle:
     """The control cycle of the robot: bridge, estimator, supervisor, hand-over, one place.
 
@@ -120,7 +116,8 @@ class ControlCycle:
         self.cycles = 0
         self.last: CycleRecord | None = None
         self.timed = stage_clock is not None
-        self._stage_clock = stage_clock or _no_clock
+        # without timing `int` (int() is 0): a C call, no Python frame per stage boundary
+        self._stage_clock = stage_clock or int
         self.stage_ns = dict.fromkeys(CYCLE_STAGES, 0)
         self._on_close = on_close
         self.after_write = after_write

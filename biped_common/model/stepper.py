@@ -192,8 +192,8 @@ def make_scalar_stepper(
         if contact == FALLEN:
             return contact, 0.0, 0.0, 0.0, 0.0, 0.0
         contact, r = start(theta, omega, phi, dphi, z, contact, fx, fy, b0)
-        heel, toe = edge_forces(r[4], r[5])
-        return contact, r[3], heel, toe, r[6], r[2]
+        diff, total = r[4], r[5]  # edge_forces(diff, total), written out
+        return contact, r[3], 0.5 * (total + diff), 0.5 * (total - diff), r[6], r[2]
 
     def run(theta: float, omega: float, phi: float, dphi: float, z: float, contact: int,
             h: float, fx0s: list[float], fy0s: list[float], fxms: list[float],
@@ -212,8 +212,9 @@ def make_scalar_stepper(
             if contact != FLAT or r1[5] < abs(r1[4]):
                 contact, r1 = start(theta, omega, phi, dphi, z, contact, fx0, fy0, b0)
             a1, p1, e1, tau1, diff1, total1, tan1 = r1
-            heel1, toe1 = edge_forces(diff1, total1)
-            append((theta, omega, phi, z, contact, tau1, heel1, toe1, tan1))
+            # edge_forces(diff1, total1), written out
+            append((theta, omega, phi, z, contact, tau1, 0.5 * (total1 + diff1),
+                    0.5 * (total1 - diff1), tan1))
             try:
                 th2 = theta + hh * omega
                 om2 = omega + hh * a1

@@ -380,7 +380,7 @@ class BridgeCore:
         listing = self._latch.listing
         if listing is not None:
             faults += (listing,)
-        cfg = self.config
+        cfg = self._config  # (the property's value, without its call)
         now_s = p[0]
         return BridgeOutputs(
             now_s,
@@ -433,7 +433,7 @@ class BridgeCore:
             now_s, faults, not faults, tuple(self._encoders.pos), self._encoders.velocities(),
             WrenchStampedData(now_s, 'left_sole', (0.0, 0.0, fz), (mx, my, 0.0)),
             WrenchStampedData(now_s, 'right_sole', (0.0, 0.0, rfz), (rmx, rmy, 0.0)),
-            Float64MultiArrayData(self.config.cell_names, tuple(forces)),
+            Float64MultiArrayData(self._config.cell_names, tuple(forces)),
             fz + rfz,
         )
 
@@ -487,7 +487,7 @@ class BridgeCore:
         self._transmits = cyc
         return BridgeOutputs(
             now_s,
-            JointStateData(now_s, '', self.config.joint_names, pos, vel_out, tuple(applied)),
+            JointStateData(now_s, '', self._config.joint_names, pos, vel_out, tuple(applied)),
             left,
             right,
             cells,

@@ -10,7 +10,7 @@ per-message and per-board checks (`frame_silent`, `board_silent`, board status b
 
 from __future__ import annotations
 
-from typing import Final, cast
+from typing import Final
 
 from biped_common.faults import Fault, FaultKind
 from hardware_bridge.bridge.buses import TIME_EPS_S, Buses
@@ -147,7 +147,7 @@ class Decoder:
                     target = rx_map.get(frame[0].name)
                     if target is not None:
                         # the bridge's received signals are raw integers (identity scaling)
-                        take(target, cast('tuple[int, ...]', frame[1]))
+                        take(target, frame[1])  # type: ignore[arg-type]
                     else:  # a frame on an id the bridge sends: another sender on the bus
                         name = frame[0].name
                         self.ignored[name] = self.ignored.get(name, 0) + 1

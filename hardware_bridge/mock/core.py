@@ -308,9 +308,13 @@ class MockHardware:
         cycle's plan instead of called (a driver's per-tick ground truth).
         """
         sc = self.scenario
-        plan = self._plan if sc is self._plan_scenario else self._scenario_plan(sc)
-        return tuple(  # type: ignore[return-value]
-            p if type(p) is float else p(t_s) for p in plan)
+        pitch, roll, px, py, pz = (self._plan if sc is self._plan_scenario
+                                   else self._scenario_plan(sc))
+        return (pitch if type(pitch) is float else pitch(t_s),  # type: ignore[operator]
+                roll if type(roll) is float else roll(t_s),  # type: ignore[operator]
+                px if type(px) is float else px(t_s),  # type: ignore[operator]
+                py if type(py) is float else py(t_s),  # type: ignore[operator]
+                pz if type(pz) is float else pz(t_s))  # type: ignore[operator]
 
     def _advance(self, motor_nm: list[float], t0: float, t1: float) -> None:
         self._motor_nm = motor_nm

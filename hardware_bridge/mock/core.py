@@ -301,6 +301,21 @@ class MockHardware:
         self._plan = tuple(plan)
         return self._plan
 
+    def scenario_values(self, t_s: float) -> tuple[float, float, float, float, float]:
+        """The scenario's (ground pitch, roll, push x, y, z) at `t_s` (rad, N).
+
+        What `scenario.ground_pitch(t_s)`, ... return, each constant profile read from the
+        cycle's plan instead of called (a driver's per-tick ground truth).
+        """
+        sc = self.scenario
+        pitch, roll, px, py, pz = (self._plan if sc is self._plan_scenario
+                                   else self._scenario_plan(sc))
+        return (pitch if type(pitch) is float else pitch(t_s),  # type: ignore[operator]
+                roll if type(roll) is float else roll(t_s),  # type: ignore[operator]
+                px if type(px) is float else px(t_s),  # type: ignore[operator]
+                py if type(py) is float else py(t_s),  # type: ignore[operator]
+                pz if type(pz) is float else pz(t_s))  # type: ignore[operator]
+
     def _advance(self, motor_nm: list[float], t0: float, t1: float) -> None:
         self._motor_nm = motor_nm
         sc = self.scenario

@@ -260,15 +260,27 @@ def test_a_balance_process_that_dies_faults_the_bridge_with_zero_torque(
         return [st for a in observer.messages['/diagnostics'][n_diag:] for st in a.status
                 if _is_bridge(st, OWN_NS)]
 
+    def forwarded(status) -> int:
+        """Commands the face handed to the bridge's cycle (received, not refused or lost)."""
+        return _received(status) - sum(int(_value(status, k) or 0)
+                                       for k in ('commands_blocked', 'commands_dropped'))
+
+    def named(status) -> bool:
+        # command_stale: the cycle had a command and it aged; command_missing only when the
+        # cycle never got one (on a loaded machine the balance node may die before its
+        # first command passed the guard): either way the fault says what happened
+        if 'command_stale' in status.message:
+            return True
+        return 'command_missing' in status.message and forwarded(status) == 0
+
     def dead_controller_reported() -> bool:
-        """Two reports in a row with no new command, torque off, command_stale named."""
+        """Two reports in a row with no new command, torque off, the command fault named."""
         new = new_statuses()
         return len(new) >= 2 and _received(new[-1]) == _received(new[-2]) and all(
-            _value(st, 'torque_enabled') == 'False' and 'command_stale' in st.message
-            for st in new[-2:])
+            _value(st, 'torque_enabled') == 'False' and named(st) for st in new[-2:])
 
     reported = observer.spin_until(dead_controller_reported, FAULT_TIMEOUT_S)
-    assert reported, [(st.message, _value(st, 'torque_enabled'), _received(st))
+    assert reported, [(st.message, _value(st, 'torque_enabled'), _received(st), forwarded(st))
                       for st in new_statuses()[-3:]]
     status = new_statuses()[-1]
     assert status.level == b'\x02'  # ERROR (rclpy gives the byte field as bytes)

@@ -301,15 +301,18 @@ class MockHardware:
         self._plan = tuple(plan)
         return self._plan
 
+    def _current_plan(self) -> tuple[Callable[[float], float] | float, ...]:
+        """The plan of the scenario now set (rebuilt once after `scenario` is replaced)."""
+        sc = self.scenario
+        return self._plan if sc is self._plan_scenario else self._scenario_plan(sc)
+
     def scenario_values(self, t_s: float) -> tuple[float, float, float, float, float]:
         """The scenario's (ground pitch, roll, push x, y, z) at `t_s` (rad, N).
 
         What `scenario.ground_pitch(t_s)`, ... return, each constant profile read from the
         cycle's plan instead of called (a driver's per-tick ground truth).
         """
-        sc = self.scenario
-        pitch, roll, px, py, pz = (self._plan if sc is self._plan_scenario
-                                   else self._scenario_plan(sc))
+        pitch, roll, px, py, pz = self._current_plan()
         return (pitch if type(pitch) is float else pitch(t_s),  # type: ignore[operator]
                 roll if type(roll) is float else roll(t_s),  # type: ignore[operator]
                 px if type(px) is float else px(t_s),  # type: ignore[operator]
@@ -319,8 +322,7 @@ class MockHardware:
     def _advance(self, motor_nm: list[float], t0: float, t1: float) -> None:
         self._motor_nm = motor_nm
         sc = self.scenario
-        plan = self._plan if sc is self._plan_scenario else self._scenario_plan(sc)
-        pitch, roll, push_x, push_y, push_z = plan
+        pitch, roll, push_x, push_y, push_z = self._current_plan()
         step = self.physics.step
         n = max(1, math.ceil((t1 - t0) / self.config.robot.max_step_s - 1e-9))
         # The ground at t0 is the previous cycle's end value (same profile, same instant).

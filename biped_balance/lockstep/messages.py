@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, Final
 
 from balance_controller.control_law.constrained import MARGIN_LABELS, margin_diagnostics
 from biped_balance.lockstep.columns import STAGES
@@ -31,7 +31,27 @@ from biped_common.messages import (
     vector3_stamped,
     wrench_stamped_from,
 )
-from biped_common.messages.cdr import CycleEncoders, Float64MultiArrayEncoder
+from biped_common.messages.cdr import CycleEncoders, Float64MultiArrayEncoder, LayoutParts
+
+#: The topics of a tick's messages, in the order the runner writes them.
+TICK_TOPICS: Final[tuple[str, ...]] = (
+    'joint_states', 'left_foot/wrench', 'right_foot/wrench', 'load_cells', 'cop',
+    'left_foot/cop', 'right_foot/cop', 'joint_commands', 'mock/truth/joint_states',
+    'mock/truth/cop', 'mock/truth/ground', 'mock/truth/push')
+
+NS_PER_S: Final[int] = 1_000_000_000
+
+
+def cop_xy(est: Any) -> tuple[float, float, float, float, float, float]:
+    """(x, y) of the whole robot's CoP in base_footprint and of each foot's in its sole, m.
+
+    NaN where the estimate is not trusted (the messages' convention).
+    """
+    nan = math.nan
+    cx, cy = (est.cop_x_in_base_m, est.cop_y_in_base_m) if est.valid else (nan, nan)
+    lx, ly = est.left_cop_in_sole_m if est.left_valid else (nan, nan)
+    rx, ry = est.right_cop_in_sole_m if est.right_valid else (nan, nan)
+    return cx, cy, lx, ly, rx, ry
 
 
 class TickMessages(CycleEncoders):
@@ -70,14 +90,47 @@ class TickMessages(CycleEncoders):
         """cop, left_foot/cop, right_foot/cop (NaN when not trusted)."""
         if not self.fast:
             return cop_points(self.types, est, BASE_FRAME, LEFT_SOLE_FRAME, RIGHT_SOLE_FRAME)
-        nan = math.nan
-        if est.valid:
-            whole = self.base_cop.encode(ns, est.cop_x_in_base_m, est.cop_y_in_base_m, 0.0)
-        else:
-            whole = self.base_cop.encode(ns, nan, nan, 0.0)
-        lx, ly = est.left_cop_in_sole_m if est.left_valid else (nan, nan)
-        rx, ry = est.right_cop_in_sole_m if est.right_valid else (nan, nan)
-        return whole, self.left_cop.encode(ns, lx, ly, 0.0), self.right_cop.encode(ns, rx, ry, 0.0)
+        cx, cy, lx, ly, rx, ry = cop_xy(est)
+        return (self.base_cop.encode(ns, cx, cy, 0.0), self.left_cop.encode(ns, lx, ly, 0.0),
+                self.right_cop.encode(ns, rx, ry, 0.0))
+
+    def block_layouts(self) -> list[tuple[str, LayoutParts]]:
+        """The tick's topics (`TICK_TOPICS`) with their encoders' layouts, for a RecordBlock."""
+        enc = (self.joint_states, self.left_wrench, self.right_wrench, self.load_cells,
+               self.base_cop, self.left_cop, self.right_cop, self.joint_commands,
+               self.truth_joint_states, self.base_cop, self.base_cop, self.base_cop)
+        return [(topic, e.parts) for topic, e in zip(TICK_TOPICS, enc, strict=True)]
+
+    @staticmethod
+    def pack_block(pack: Any, ns: int, seq: int, out: Any, est: Any, command_ns: int,
+                   effort: Sequence[float], q: Sequence[float], v: Sequence[float],
+                   cop: tuple[float, float], ground: tuple[float, float],
+                   push: tuple[float, float, float]) -> bytes:
+        """The tick's records by the `block_layouts` block's `pack`, in one call.
+
+        The same messages as `bridge`, `cop`, `command` and `truth` (the same values, in
+        each encoder's order), each record with sequence `seq` and log = publish time `ns`.
+        """
+        sec, nsec = divmod(ns, NS_PER_S)
+        csec, cnsec = divmod(command_ns, NS_PER_S)
+        js = out.joint_state
+        lw = out.left_wrench
+        rw = out.right_wrench
+        cx, cy, lx, ly, rx, ry = cop_xy(est)
+        return pack(
+            seq, ns,
+            sec, nsec, *js.position, *js.velocity, *js.effort,
+            sec, nsec, *lw.force, *lw.torque,
+            sec, nsec, *rw.force, *rw.torque,
+            *out.load_cells.data,
+            sec, nsec, cx, cy, 0.0,
+            sec, nsec, lx, ly, 0.0,
+            sec, nsec, rx, ry, 0.0,
+            csec, cnsec, *effort,
+            sec, nsec, *q, *v,
+            sec, nsec, cop[0], cop[1], 0.0,
+            sec, nsec, ground[0], ground[1], 0.0,
+            sec, nsec, *push)
 
     def margin(self, values: Sequence[float]) -> Any:
         """balance/margin (`MARGIN_LABELS`)."""

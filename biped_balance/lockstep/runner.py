@@ -16,7 +16,7 @@ from balance_controller.control_law.constrained import margin_values
 from biped_balance.lockstep.canbus import TimedBus, open_virtual_bus
 from biped_balance.lockstep.columns import COL as COL  # re-exported (older callers)
 from biped_balance.lockstep.columns import COLUMNS, STATE_CODES
-from biped_balance.lockstep.messages import TickMessages, lockstep_diagnostics
+from biped_balance.lockstep.messages import TICK_TOPICS, TickMessages, lockstep_diagnostics
 from biped_balance.lockstep.run_info import DT_S, run_info, topic_every
 from biped_balance.lockstep.run_info import package_version as package_version  # re-exported
 from biped_balance.lockstep.scenarios import RunSpec
@@ -26,16 +26,11 @@ from biped_balance.loop import law_of as law_of  # re-exported (the suite, older
 from biped_balance.recording import (
     BagWriter,
 )
+from biped_balance.recording.record_block import RecordBlock
 from biped_common.joints import CELL_NAMES
 from biped_common.messages import json_string, json_text, rosbags_types
 
 _DT_NS: Final[int] = 1_000_000
-
-#: Topics written every tick at their nominal 1 kHz.
-_TICK_TOPICS: Final[tuple[str, ...]] = (
-    'joint_states', 'left_foot/wrench', 'right_foot/wrench', 'load_cells', 'cop',
-    'left_foot/cop', 'right_foot/cop', 'joint_commands', 'mock/truth/joint_states',
-    'mock/truth/cop', 'mock/truth/ground', 'mock/truth/push')
 
 
 class LockstepRunner:
@@ -106,7 +101,8 @@ class LockstepRunner:
         self._types = rosbags_types()
         self._msgs = TickMessages(fast_cdr, self._types, self.joint_names, CELL_NAMES)
         self._every = topic_every(spec)
-        self._all_every_tick = all(self._every[name] == 1 for name in _TICK_TOPICS)
+        self._all_every_tick = all(self._every[name] == 1 for name in TICK_TOPICS)
+        self._block: RecordBlock | None = None
         self._transitions_recorded = 0
         self._cell_x = tuple(p[0] for p in self.mock.physics.cell_positions_m)
         self._cell_y = tuple(p[1] for p in self.mock.physics.cell_positions_m)
@@ -163,6 +159,9 @@ class LockstepRunner:
                         self.bag.add_topic(name)
                 if self._every['run_info']:
                     self.bag.write('run_info', json_string(self._types, self.run_info), 0)
+                if self._all_every_tick and self._msgs.fast:
+                    # the tick's records in one struct call (the same bytes: `_record`)
+                    self._block = self.bag.record_block(self._msgs.block_layouts())
         except BaseException:
             self.close()
             raise
@@ -261,6 +260,15 @@ class LockstepRunner:
         bag = self.bag
         assert bag is not None
         msgs = self._msgs
+        seq = k % 2**32  # the tick: the bag's message sequence (a step over one: lost)
+        block = self._block
+        if block is not None:
+            c0 = clock()
+            data = msgs.pack_block(block.pack, ns, seq, out, est, round(cmd.stamp_s * 1e9),
+                                   cmd.effort_nm, *truth)
+            c1 = clock()
+            bag.write_block(ns, block, data)
+            return self._record_rare(k, ns, seq, out, cmd, c0, c1)
         c0 = clock()
         js, lw, rw, cells = msgs.bridge(ns, out)
         cop, lcop, rcop = msgs.cop(ns, est)
@@ -272,12 +280,21 @@ class LockstepRunner:
                  ('right_foot/cop', rcop), ('joint_commands', command),
                  ('mock/truth/joint_states', tjs), ('mock/truth/cop', tcop),
                  ('mock/truth/ground', tground), ('mock/truth/push', tpush))
-        seq = k % 2**32  # the tick: the bag's message sequence (a step over one: lost)
         if self._all_every_tick:
             bag.write_many(ns, items, seq)
         else:
             bag.write_many(ns, [(name, m) for name, m in items
                                 if every[name] and k % every[name] == 0], seq)
+        return self._record_rare(k, ns, seq, out, cmd, c0, c1)
+
+    def _record_rare(self, k: int, ns: int, seq: int, out: Any, cmd: Any, c0: int,
+                     c1: int) -> tuple[int, int]:
+        """The messages not written every tick (state, margin, diagnostics); the times."""
+        bag = self.bag
+        assert bag is not None
+        every = self._every
+        msgs = self._msgs
+        clock = self._clock
         supervisor = self.cycle.supervisor
         transitions = supervisor.transitions
         if len(transitions) > self._transitions_recorded and every['balance/state']:

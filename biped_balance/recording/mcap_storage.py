@@ -13,16 +13,19 @@ from collections import defaultdict
 from collections.abc import Iterable
 from io import BytesIO
 from itertools import chain, takewhile
+from pathlib import Path
 from typing import Final
 
 from rosbags.interfaces import Connection
-from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2 import CompressionMode, StoragePlugin, Writer
 from rosbags.rosbag2.storage_mcap import (
     McapWriter,
     PendingChunk,
     write_channel,
     write_schema,
 )
+
+from biped_balance.recording.record_block import RecordBlock
 
 #: Default uncompressed chunk size: a chunk is written and flushed when it reaches this, so
 #: a crash loses at most this much (~0.1 s of a 1 kHz lockstep run's 14 topics).
@@ -80,6 +83,16 @@ class FlushingMcapWriter(McapWriter):
     """
 
     chunk_bytes = DEFAULT_CHUNK_BYTES
+    #: (block, log time, offset in the chunk) of the blocks not yet indexed.
+    blocks: list[tuple[RecordBlock, int, int]]
+    #: The message counts `index_blocks` adds to (the rosbag2 writer's).
+    block_counts: dict[int, int] | None = None
+    #: The channels of the blocks not yet indexed.
+    block_cids: frozenset[int] = frozenset()
+
+    def __init__(self, path: Path, compression: CompressionMode) -> None:
+        super().__init__(path, compression)
+        self.blocks = []
 
     def add_msgtype(self, connection: Connection) -> None:
         """Add a schema as rosbags does, then write it at the top level and flush."""
@@ -112,6 +125,13 @@ class FlushingMcapWriter(McapWriter):
         rosbag2 writer's message counts per connection id, counted in the same pass (None:
         not counted here).
         """
+        if self.blocks:
+            # a channel's index entries stay in file order: the blocks' first, if this
+            # writes to one of their channels
+            pairs = tuple(pairs)
+            cids = self.block_cids
+            if any(conn.id in cids for conn, _ in pairs):
+                self.index_blocks()
         chunk = self.chunk
         if timestamp < chunk.message_start_time:
             chunk.message_start_time = timestamp
@@ -142,9 +162,66 @@ class FlushingMcapWriter(McapWriter):
         if pos >= self.chunk_bytes:
             self.close_chunk()
 
+    def write_block(self, timestamp: int, block: RecordBlock, data: bytes) -> None:
+        """Write a tick's records packed by `block` (all with log time `timestamp`).
+
+        The same bytes and chunking as `write_many` of the records one by one; their
+        message index entries and counts are added by `index_blocks` (before any other
+        write, at a chunk's close, and when the counts are read), not per tick.
+        """
+        chunk = self.chunk
+        if timestamp < chunk.message_start_time:
+            chunk.message_start_time = timestamp
+            if timestamp < self.message_start_time:
+                self.message_start_time = timestamp
+        if timestamp > chunk.message_end_time:
+            chunk.message_end_time = timestamp
+            if timestamp > self.message_end_time:
+                self.message_end_time = timestamp
+        bio = chunk.bio
+        blocks = self.blocks
+        if not blocks or block is not blocks[-1][0]:
+            self.block_cids = block.cid_set if not blocks else self.block_cids | block.cid_set
+            index = chunk.msgs
+            for cid in block.cids:  # the chunk's index order: as if written one by one now
+                index[cid]  # the defaultdict's entry, created in that order
+        blocks.append((block, timestamp, bio.tell()))
+        bio.write(data)
+        if bio.tell() >= self.chunk_bytes:
+            self.close_chunk()
+
+    def index_blocks(self, counts: dict[int, int] | None = None) -> None:
+        """Add the message index entries and counts of the blocks written since the last call.
+
+        `counts`: the rosbag2 writer's message counts (default: the ones `write_many` was
+        last given), counted here as `write_many` counts its records.
+        """
+        blocks, self.blocks = self.blocks, []
+        if not blocks:
+            return
+        if counts is None:
+            counts = self.block_counts
+        stats = self.channel_stats
+        index = self.chunk.msgs
+        if all(b[0] is blocks[0][0] for b in blocks):
+            groups = [(blocks[0][0], blocks)]
+        else:  # several blocks: in file order per channel, since every entry is appended
+            groups = [(b[0], [b]) for b in blocks]
+        for block, entries in groups:
+            times = [t for _, t, _ in entries]
+            starts = [pos for _, _, pos in entries]
+            n = len(entries)
+            for cid, offset in block.offsets:
+                index[cid].extend(zip(times, [pos + offset for pos in starts], strict=True))
+                stats[cid] += n
+                if counts is not None:
+                    counts[cid] += n
+
     def close_chunk(self) -> None:
         """Write the pending chunk and its message indexes, then flush the file."""
         # rosbags' close_chunk, with each message index packed in one struct call
+        if self.blocks:
+            self.index_blocks()
         chunk = self.chunk
         data = chunk.bio.getvalue()
         compressed = self.compressor(data)

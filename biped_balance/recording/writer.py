@@ -27,6 +27,7 @@ from biped_balance.recording.mcap_storage import (
     check_rosbags_version,
     rosbags_version,
 )
+from biped_balance.recording.record_block import RecordBlock
 from biped_common.messages import TOPIC_BY_NAME, bag_topic_name
 
 #: What others import from here (the MCAP storage, and the rosbags range it is tested on,
@@ -192,6 +193,8 @@ class BagWriter:
         self._custom[STATE_KEY] = self.final_state
         for key, value in self._custom.items():
             writer.set_custom_data(key, value)
+        # the blocks' counts, before rosbags writes them into metadata.yaml
+        writer.storage.index_blocks()  # type: ignore[union-attr]
         writer.close()
 
     def __enter__(self) -> BagWriter:
@@ -307,6 +310,52 @@ class BagWriter:
         if batch:
             self._append(stamp_ns, batch, sequence)
 
+    def record_block(self, layouts: Sequence[tuple[str, Sequence[bytes | str]]]) -> RecordBlock:
+        """A `RecordBlock` of these topics' records, for `write_block` (topics registered).
+
+        Args:
+            layouts: per record, its topic (as for `add_topic`) and its message's layout
+                parts (the encoder's `parts`, `biped_common.messages.cdr.LayoutParts`).
+
+        Raises:
+            RuntimeError: the bag is not open.
+            ValueError: a topic `add_topic` refuses, a malformed layout.
+        """
+        writer = self._require_open()
+        cids = []
+        for topic, _ in layouts:
+            self.add_topic(topic)
+            cids.append(self._connections[topic].id)
+        storage = writer.storage
+        storage.block_counts = writer.counts  # type: ignore[union-attr]
+        return RecordBlock([(cid, parts) for cid, (_, parts) in zip(cids, layouts,
+                                                                   strict=True)])
+
+    def write_block(self, stamp_ns: int, block: RecordBlock, data: bytes) -> None:
+        """Append the records `block.pack` packed, all with log time `stamp_ns`.
+
+        The bag then holds what `write_many` of the same messages (the same sequence, the
+        publish time = the log time) would have written, byte for byte.
+
+        Raises:
+            RuntimeError: the bag is not open.
+            ValueError: stamp_ns not a non-negative int, data not `block.size` bytes.
+        """
+        writer = self._require_open()
+        if self._meta_dirty:
+            self._write_provisional_metadata()
+        if type(stamp_ns) is not int or stamp_ns < 0:
+            msg = f'stamp_ns must be an int >= 0 (nanoseconds), got {stamp_ns!r}'
+            raise ValueError(msg)
+        if len(data) != block.size:
+            msg = f'a block of {block.size} bytes, got {len(data)}'
+            raise ValueError(msg)
+        writer.storage.write_block(stamp_ns, block, data)  # type: ignore[union-attr]
+        if stamp_ns < writer.min_timestamp:
+            writer.min_timestamp = stamp_ns
+        if stamp_ns > writer.max_timestamp:
+            writer.max_timestamp = stamp_ns
+
     def _append(self, stamp_ns: int, batch: Sequence[tuple[Connection, Any]],
                 sequence: int = 0) -> None:
         """Store serialised messages (rosbags' Writer.write without its O(n) topic check)."""
@@ -343,6 +392,7 @@ class BagWriter:
         writer = self._writer
         if writer is None:
             return {}
+        writer.storage.index_blocks()  # type: ignore[union-attr]
         return {c.topic: writer.counts[c.id] for c in writer.connections}
 
     # -- helpers --------------------------------------------------------------------------

@@ -31,6 +31,11 @@ CDR_HEADER: Final[bytes] = b'\x00\x01\x00\x00'
 
 _NS_PER_S: Final[int] = 1_000_000_000
 
+#: A message's fixed layout, in order: constant byte runs (bytes) and variable fields
+#: (struct codes, little endian, e.g. 'i', 'I', '6d'); the bytes of a message are its parts
+#: packed in turn, the variable fields filled with the values `encode` takes, in its order.
+LayoutParts = tuple[bytes | str, ...]
+
 
 class _Layout:
     """Builds one struct format of constant byte runs (baked) and variable fields, aligned.
@@ -45,6 +50,9 @@ class _Layout:
         self._consts: list[bytes] = []
         self._pending = bytearray(CDR_HEADER)
         self._offset = 0
+        #: The layout in order: constant runs (bytes) and variable fields (struct codes
+        #: such as '6d'), what `build` packs (see `LayoutParts`).
+        self.parts: list[bytes | str] = []
 
     def const(self, data: bytes) -> None:
         self._pending += data
@@ -67,17 +75,20 @@ class _Layout:
         if count == 0:
             return
         self.align(size)
-        if self._pending:
-            self._fmt.append(f'{len(self._pending)}s')
-            self._consts.append(bytes(self._pending))
-            self._pending = bytearray()
+        self._flush_const()
         self._fmt.append(f'{count}{code}')
+        self.parts.append(f'{count}{code}')
         self._offset += size * count
 
-    def build(self) -> tuple[struct.Struct, list[bytes]]:
+    def _flush_const(self) -> None:
         if self._pending:
             self._fmt.append(f'{len(self._pending)}s')
             self._consts.append(bytes(self._pending))
+            self.parts.append(bytes(self._pending))
+            self._pending = bytearray()
+
+    def build(self) -> tuple[struct.Struct, list[bytes]]:
+        self._flush_const()
         return struct.Struct(''.join(self._fmt)), self._consts
 
 
@@ -114,6 +125,7 @@ class JointStateEncoder:
         lay.const_uint32(n_effort)
         lay.var('d', 8, n_effort)
         self._struct, consts = lay.build()
+        self.parts: LayoutParts = tuple(lay.parts)
         self.lengths = (n_position, n_velocity, n_effort)
         self._pack = self._struct.pack
         # consts: [CDR header, frame+names+npos(+pad), nvel(+pad), neff(+pad)]; an empty
@@ -165,6 +177,7 @@ class _StampedFixed:
         lay.const_string(frame_id)
         lay.var('d', 8, n)
         self._struct, consts = lay.build()
+        self.parts: LayoutParts = tuple(lay.parts)
         self._h, self._c = consts
         self._pack = self._struct.pack
 
@@ -217,6 +230,7 @@ class Float64MultiArrayEncoder:
         lay.const_uint32(n)
         lay.var('d', 8, n)
         self._struct, consts = lay.build()
+        self.parts: LayoutParts = tuple(lay.parts)
         (self._c,) = consts
         self._pack = self._struct.pack
         self.n = n

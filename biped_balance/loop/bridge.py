@@ -44,7 +44,7 @@ from typing import Final, TypedDict
 
 import can
 
-from biped_balance.loop.cycle_link import Records, send_snapshot
+from biped_balance.loop.cycle_link import Records, rclpy_modules, send_snapshot
 from biped_balance.loop.cycle_record import cycle_fields
 from biped_balance.loop.ipc import Field, RecordLayout
 from biped_balance.loop.process_host import ProcessSpec
@@ -330,7 +330,7 @@ class BridgeCycle:
         """The core's state, plain picklable data (/diagnostics, the bus watch, the calibration)."""
         b = self.bridge
         return {'pid': os.getpid(), 'cycles': self.cycles,
-                'rclpy_modules': sorted(m for m in sys.modules if m.split('.')[0] == 'rclpy'),
+                'rclpy_modules': rclpy_modules(),
                 'bridge': b.diagnostics(), 'out': self.last,
                 'latched_fault': b.latched_fault,
                 'held_fault': b.held_fault,

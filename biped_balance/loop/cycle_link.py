@@ -20,6 +20,7 @@ import base64
 import collections
 import math
 import pickle
+import sys
 import threading
 import time
 from collections.abc import Callable, Mapping
@@ -39,6 +40,19 @@ Snapshot = Mapping[str, object]
 
 #: Characters of base64 per snapshot event (an event is one pipe frame).
 SNAPSHOT_CHUNK: Final = 2400
+
+
+def rclpy_modules() -> list[str]:
+    """The rclpy modules imported in this process, sorted (a cycle process: none).
+
+    O(1) while there are none: importing any ``rclpy.x`` imports the package ``rclpy``
+    first, so without ``sys.modules['rclpy']`` no rclpy module is there; only then are the
+    modules listed (a scan of `sys.modules`, ~0.1-0.2 ms, too long for a cycle thread to
+    spend at every snapshot).
+    """
+    if 'rclpy' not in sys.modules:
+        return []
+    return sorted(m for m in sys.modules if m.split('.')[0] == 'rclpy')
 
 
 def send_snapshot(emit: Callable[[str, str], bool] | None, seq: int,

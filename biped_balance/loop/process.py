@@ -47,6 +47,7 @@ from biped_balance.loop.cycle_link import (  # noqa: F401  (re-exported)
     CycleLink,
     RecordWindow,
     SnapshotAssembler,
+    rclpy_modules,
     send_snapshot,
 )
 from biped_balance.loop.cycle_record import SUPERVISOR_STATES, cycle_fields
@@ -299,7 +300,7 @@ class SuiteCycle:
         cfg = self.rig.config
         return {
             'pid': os.getpid(), 'cycles': c.cycles,
-            'rclpy_modules': sorted(m for m in sys.modules if m.split('.')[0] == 'rclpy'),
+            'rclpy_modules': rclpy_modules(),
             'bridge': c.bridge.diagnostics(), 'latched_fault': c.bridge.latched_fault,
             'out': last.out if last is not None else None,
             'est': last.est if last is not None else None,

@@ -132,15 +132,7 @@ class FlushingMcapWriter(McapWriter):
             cids = self.block_cids
             if any(conn.id in cids for conn, _ in pairs):
                 self.index_blocks()
-        chunk = self.chunk
-        if timestamp < chunk.message_start_time:
-            chunk.message_start_time = timestamp
-            if timestamp < self.message_start_time:
-                self.message_start_time = timestamp
-        if timestamp > chunk.message_end_time:
-            chunk.message_end_time = timestamp
-            if timestamp > self.message_end_time:
-                self.message_end_time = timestamp
+        chunk = self._chunk_at(timestamp)
         bio = chunk.bio
         pos = bio.tell()
         stats = self.channel_stats
@@ -162,13 +154,8 @@ class FlushingMcapWriter(McapWriter):
         if pos >= self.chunk_bytes:
             self.close_chunk()
 
-    def write_block(self, timestamp: int, block: RecordBlock, data: bytes) -> None:
-        """Write a tick's records packed by `block` (all with log time `timestamp`).
-
-        The same bytes and chunking as `write_many` of the records one by one; their
-        message index entries and counts are added by `index_blocks` (before any other
-        write, at a chunk's close, and when the counts are read), not per tick.
-        """
+    def _chunk_at(self, timestamp: int) -> PendingChunk:
+        """The pending chunk, its (and the file's) time range widened to `timestamp`."""
         chunk = self.chunk
         if timestamp < chunk.message_start_time:
             chunk.message_start_time = timestamp
@@ -178,6 +165,16 @@ class FlushingMcapWriter(McapWriter):
             chunk.message_end_time = timestamp
             if timestamp > self.message_end_time:
                 self.message_end_time = timestamp
+        return chunk
+
+    def write_block(self, timestamp: int, block: RecordBlock, data: bytes) -> None:
+        """Write a tick's records packed by `block` (all with log time `timestamp`).
+
+        The same bytes and chunking as `write_many` of the records one by one; their
+        message index entries and counts are added by `index_blocks` (before any other
+        write, at a chunk's close, and when the counts are read), not per tick.
+        """
+        chunk = self._chunk_at(timestamp)
         bio = chunk.bio
         blocks = self.blocks
         if not blocks or block is not blocks[-1][0]:

@@ -129,7 +129,7 @@ def test_bad_blocks_and_block_data_are_refused(tmp_path) -> None:
     with pytest.raises(ValueError, match='uint16'):
         RecordBlock([(70000, (b'\x00', 'd'))])
     for bad in ('4s', 'x', '0d', 'dd', 3):
-        with pytest.raises(ValueError, match='struct code|bytes or struct'):
+        with pytest.raises(ValueError, match=r'struct code|bytes or struct'):
             RecordBlock([(1, (b'\x00\x01\x00\x00', bad))])
     block = RecordBlock([(1, (b'\x00\x01\x00\x00', '2d'))])
     assert block.size == 31 + 4 + 16 and block.n_values == 2

@@ -35,7 +35,15 @@ PUSH_RAMP_S = 0.01
 START_S = 2.5
 #: Simulated time after the disturbance, s.
 AFTER_S = 3.0
-LAWS = ('paper', 'constrained')
+LAWS = ('paper', 'constrained', 'constrained_ground')
+#: What each of `LAWS` sets in the run: the paper's law, the constrained law as shipped
+#: (its PD on the ankle angle), the constrained law with its ground observer on (its PD on
+#: the observed body angle in space; docs/constrained-law.md).
+LAW_OPTIONS: dict[str, dict[str, str]] = {
+    'paper': {'control_law': 'paper'},
+    'constrained': {'control_law': 'constrained'},
+    'constrained_ground': {'control_law': 'constrained', 'ground_observer': 'on'},
+}
 #: The bisection's brackets [0, hi] (hi: a step, rad, and a push, N, both laws fall at; a
 #: step of the supervisor's 0.5 rad ankle limit leaves an upright body's ankle at the limit,
 #: beyond it only a body leaning into the slope within the ramp stays inside): full mode
@@ -60,7 +68,7 @@ def _spec(trial: Trial) -> Any:
     profile = {'times_s': [0.0, START_S, START_S + ramp], 'values': [0.0, 0.0, trial.size]}
     key = 'ground_pitch' if trial.kind == 'step' else 'push_x'
     return RunSpec(name=f'{trial.kind}-{trial.law}-{trial.size:+.4f}',
-                   duration_s=START_S + AFTER_S, control_law=trial.law, **{key: profile})
+                   duration_s=START_S + AFTER_S, **LAW_OPTIONS[trial.law], **{key: profile})
 
 
 def survives(trial: Trial, keep: bool = False) -> tuple[bool, Any]:

@@ -15,6 +15,7 @@ from balance_controller.control_law.constrained import (
     MAX_CONSTRAINED_DAMPING_RATIO,
     MarginConfig,
 )
+from balance_controller.control_law.ground import GROUND_OBSERVER_MODES
 from balance_controller.control_law.laws import BalanceLaw, LawKind
 from balance_controller.cop_estimator.estimator import CopEstimate
 from balance_controller.supervisor.gains import (
@@ -140,6 +141,13 @@ class SupervisorConfig:
             acts on the ankle rate beyond this dead band only (`control_law.constrained.
             damped_rate_radps`), rad/s, in [0, 10]: the slow ankle motion of normal
             balancing gets none, a fall's fast swing all of it.
+        ground_observer: the constrained law's ground: 'off' (default: its PD, damping and
+            gravity compensation act on the ankle angle, its CoP set point is the law's);
+            'on': each plane's `control_law.ground.GroundObserver` follows a sudden slope
+            step from the ankle angle and the applied torque, and the law acts on the
+            observed body angle and rate in space, its CoP set point shifted by the
+            observed slope (`upright_cop_m`: the body upright in space at rest). The
+            paper's law ignores it.
         margin_warn_edge_fraction: the stability margin warns of a tip when the CoP is
             within this fraction of the half length of an edge.
         margin_warn_headroom_fraction: ... or when the torque's headroom to the no-tip
@@ -182,6 +190,7 @@ class SupervisorConfig:
     cop_margin_m: float = DEFAULT_COP_MARGIN_M
     constrained_damping_ratio: float = DEFAULT_CONSTRAINED_DAMPING_RATIO
     constrained_damping_deadband_radps: float = DEFAULT_CONSTRAINED_DAMPING_DEADBAND_RADPS
+    ground_observer: str = 'off'
     margin_warn_edge_fraction: float = 0.2
     margin_warn_headroom_fraction: float = 0.2
     margin_horizon_s: float = 0.1
@@ -276,6 +285,10 @@ class SupervisorConfig:
           check_in_range('constrained_damping_deadband_radps',
                          self.constrained_damping_deadband_radps, 0.0,
                          MAX_CONSTRAINED_DAMPING_DEADBAND_RADPS))
+        if self.ground_observer not in GROUND_OBSERVER_MODES:
+            msg = (f'ground_observer must be one of {", ".join(GROUND_OBSERVER_MODES)}, got '
+                   f'{self.ground_observer!r}')
+            raise ValueError(msg)
         try:
             MarginConfig(self.margin_warn_edge_fraction, self.margin_warn_headroom_fraction,
                          self.margin_horizon_s)

@@ -14,7 +14,9 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+from balance_controller.control_law.constrained import CopLever
 from balance_controller.control_law.controller import BalanceController
+from balance_controller.control_law.ground import GroundObserver, upright_cop_m
 from balance_controller.control_law.laws import BalanceLaw
 from balance_controller.fast_init import positional_maker
 from balance_controller.identification import HoldEstimate, HoldIdentifier
@@ -119,6 +121,8 @@ class BalanceSupervisor(SupervisorControl, MarginTracker):
             cycle (the same value as `margin`'s warnings, at the same cycle).
         bound_active: (sagittal, frontal): the constrained law's polygon bound held the
             torque in the last update (always False with the paper's law).
+        ground: plane -> its `GroundObserver` (the constrained law with
+            ``ground_observer='on'``; else empty).
     """
 
     def __init__(self, config: SupervisorConfig,
@@ -162,6 +166,13 @@ class BalanceSupervisor(SupervisorControl, MarginTracker):
         self._cop_form = {p: self.laws[p].kind.cop_form for p in PLANES}
         self._constrained = config.control_law == 'constrained'
         self._cop_margin_m = config.cop_margin_m
+        self.ground: dict[str, GroundObserver] = (
+            {p: GroundObserver(config.params(p), config.plant_damping_nms_per_rad,
+                               max_dt_s=config.max_dt_s) for p in PLANES}
+            if self._constrained and config.ground_observer == 'on' else {})
+        #: (sagittal, frontal) observers, or None: the cycle's one test
+        self._ground = ((self.ground['sagittal'], self.ground['frontal'])
+                        if self.ground else None)
         self._init_margin(config)
         self.bound_active: tuple[bool, bool] = (False, False)
         self.transitions: list[tuple[float, str, str]] = []
@@ -394,6 +405,8 @@ class BalanceSupervisor(SupervisorControl, MarginTracker):
             # HOLD -> BALANCE: the law takes over from this sample, integral 0.
             if self._identifying:
                 self._identify()
+            for observer in self.ground.values():
+                observer.reset()
             for ctrl, th, om, tau in ((sag, th_s, om_s, tau_s), (front, th_f, om_f, tau_f)):
                 ctrl.reset(0.0)
                 if cfg.bumpless:
@@ -422,11 +435,14 @@ class BalanceSupervisor(SupervisorControl, MarginTracker):
                     why = str(sag.fault or front.fault)
                     return self._problem(now_s, stamp, _fault(_K.INTERNAL, why))
             else:  # the CoP is not trusted this cycle: the integral is held
+                law_s, law_f = th_s, th_f
+                if self._ground is not None:
+                    law_s, om_s, law_f, om_f = self._observed(dt, th_s, om_s, th_f, om_f)
                 if self._constrained:
                     om_s = self._damped_rate('sagittal', sag, om_s)
                     om_f = self._damped_rate('frontal', front, om_f)
-                tau_s = sag.torque_nm(th_s, om_s)
-                tau_f = front.torque_nm(th_f, om_f)
+                tau_s = sag.torque_nm(law_s, om_s)
+                tau_f = front.torque_nm(law_f, om_f)
                 sag.last_torque_nm = tau_s
                 front.last_torque_nm = tau_f
         # The plane torque split equally, plus the HOLD PD on the left-right difference of
@@ -454,21 +470,70 @@ class BalanceSupervisor(SupervisorControl, MarginTracker):
         fz = cop.total_force_z_n  # type: ignore[attr-defined]
         margin = self._cop_margin_m
         torques = []
-        for ctrl, lever, th, om, p_cop, plane in (
-                (self._sag, self._lever_s, th_s, om_s, cop.cop_x_in_base_m,  # type: ignore[attr-defined]
-                 'sagittal'),
-                (self._front, self._lever_f, th_f, om_f, cop.cop_y_in_base_m,  # type: ignore[attr-defined]
-                 'frontal')):
-            bounds = lever.anchored_bounds(th, fz, margin, p_cop, self._anchor(plane))
+        if self._ground is None:
+            law_s, rate_s, law_f, rate_f = th_s, om_s, th_f, om_f
+            shift_s = shift_f = 0.0
+        else:  # the law on the body in space, its CoP set point on the observed slope
+            law_s, rate_s, law_f, rate_f = self._observed(dt, th_s, om_s, th_f, om_f)
+            shift_s = upright_cop_m(self._sag.params, self._ground[0].ground_angle_rad, fz)
+            shift_f = upright_cop_m(self._front.params, self._ground[1].ground_angle_rad, fz)
+        for ctrl, lever, th, law_th, om, p_cop, shift, plane in (
+                (self._sag, self._lever_s, th_s, law_s, rate_s, cop.cop_x_in_base_m,  # type: ignore[attr-defined]
+                 shift_s, 'sagittal'),
+                (self._front, self._lever_f, th_f, law_f, rate_f, cop.cop_y_in_base_m,  # type: ignore[attr-defined]
+                 shift_f, 'frontal')):
+            anchor = self._anchor(plane)
+            bounds = lever.anchored_bounds(th, fz, margin, p_cop, anchor)
+            if self._ground is not None:
+                bounds = self._friction_safe(bounds, lever, plane, th, fz, p_cop, anchor)
             om = self._damped_rate(plane, ctrl, om)
             if self._cop_form[plane]:
-                torques.append(ctrl.update(dt, th, om, None, None, p_cop, bounds))
+                torques.append(ctrl.update(dt, law_th, om, None, None, p_cop - shift, bounds))
             else:
-                ratio = p_cop / ctrl.params.foot_half_length_m
-                torques.append(ctrl.update(dt, th, om, 0.5 * fz * (1.0 - ratio),
+                ratio = (p_cop - shift) / ctrl.params.foot_half_length_m
+                torques.append(ctrl.update(dt, law_th, om, 0.5 * fz * (1.0 - ratio),
                                            0.5 * fz * (1.0 + ratio), None, bounds))
         self.bound_active = (self._sag.bound_active, self._front.bound_active)
         return torques[0], torques[1]
+
+    def _friction_safe(self, bounds: tuple[float, float], lever: CopLever, plane: str,
+                       theta: float, fz: float, p_cop: float,
+                       anchor: float) -> tuple[float, float]:
+        """The bounds that also hold if the joint stops (its friction vanishing at once).
+
+        The measured CoP shows the net torque ``anchor - friction``; when the ground stops
+        under a moving joint its friction goes within the cycle, while the command meets
+        the joint two cycles later: the CoP then moves by ``a friction / F_z`` (42 mm at the
+        end of a 0.45 rad step on the mock). The torques kept are those whose CoP is inside
+        with the friction and without it (`CopLever.anchored_bounds` anchored on the net
+        torque too); an empty intersection is left to the controller (the nearer limit).
+        """
+        assert self._ground is not None
+        observer = self._ground[0] if plane == 'sagittal' else self._ground[1]
+        rate = self._last_planes[1] if plane == 'sagittal' else self._last_planes[3]
+        friction = observer.friction_nm(rate)
+        lo2, hi2 = lever.anchored_bounds(theta, fz, self._cop_margin_m, p_cop,
+                                         anchor - friction)
+        lo, hi = bounds
+        return (lo if lo > lo2 else lo2), (hi if hi < hi2 else hi2)
+
+    def _observed(self, dt: float, th_s: float, om_s: float, th_f: float,
+                  om_f: float) -> tuple[float, float, float, float]:
+        """The ground observers' update; the body's (angle, rate) in space per plane.
+
+        Each observer is given this sample's ankle angle and rate and the plane torque the
+        sample shows (`_anchor`); a refused update (a dt outside the range) leaves the
+        ankle's state plus the ground held.
+        """
+        assert self._ground is not None
+        out: list[float] = []
+        for observer, th, om, plane in ((self._ground[0], th_s, om_s, 'sagittal'),
+                                        (self._ground[1], th_f, om_f, 'frontal')):
+            if observer.update(dt, th, om, self._anchor(plane)):
+                out += (observer.body_angle_rad, observer.body_rate_radps)
+            else:
+                out += (th + observer.ground_angle_rad, om)
+        return out[0], out[1], out[2], out[3]
 
     @staticmethod
     def _law_step(ctrl: BalanceController, cop_form: bool, dt: float, theta: float,

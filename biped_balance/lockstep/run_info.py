@@ -66,6 +66,7 @@ def run_info(spec: RunSpec, scenario: str, supervisor_config: Any, bridge_config
         'cop_margin_m': cfg.cop_margin_m,
         'constrained_damping_ratio': cfg.constrained_damping_ratio,
         'constrained_damping_deadband_radps': cfg.constrained_damping_deadband_radps,
+        'ground_observer': cfg.ground_observer,
         'environment': spec.mock_scenario(),
         'faults': dict(spec.faults),
         'model': {p: asdict(mock.physics.plane_params[p]) for p in ('sagittal', 'frontal')},

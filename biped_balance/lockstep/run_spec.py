@@ -16,6 +16,7 @@ from balance_controller.control_law.constrained import (
     MAX_CONSTRAINED_DAMPING_DEADBAND_RADPS,
     MAX_CONSTRAINED_DAMPING_RATIO,
 )
+from balance_controller.control_law.ground import GROUND_OBSERVER_MODES
 from balance_controller.control_law.laws import LawKind
 from biped_common.messages import TOPIC_BY_NAME
 from biped_common.validation import (
@@ -127,6 +128,8 @@ class RunSpec:
             [0, 10].
         constrained_damping_deadband_radps: the dead band of that added damping on the
             ankle rate, rad/s, in [0, 10].
+        ground_observer: the constrained law's ground observer, 'off' (default) or 'on'
+            (the law on the observed body angle in space: docs/constrained-law.md).
     """
 
     name: str
@@ -150,6 +153,7 @@ class RunSpec:
     cop_margin_m: float = DEFAULT_COP_MARGIN_M
     constrained_damping_ratio: float = DEFAULT_CONSTRAINED_DAMPING_RATIO
     constrained_damping_deadband_radps: float = DEFAULT_CONSTRAINED_DAMPING_DEADBAND_RADPS
+    ground_observer: str = 'off'
 
     def __post_init__(self) -> None:
         """Validate what does not need the mock (ValueError naming the field)."""
@@ -191,6 +195,10 @@ class RunSpec:
         check_in_range('constrained_damping_deadband_radps',
                        self.constrained_damping_deadband_radps, 0.0,
                        MAX_CONSTRAINED_DAMPING_DEADBAND_RADPS)
+        if self.ground_observer not in GROUND_OBSERVER_MODES:
+            msg = (f'ground_observer must be one of {", ".join(GROUND_OBSERVER_MODES)}, got '
+                   f'{self.ground_observer!r}')
+            raise ValueError(msg)
 
     def mock_config(self) -> MockConfig:
         """The mock's configuration of this run: `mock` overrides, seed, start, scenario, faults.

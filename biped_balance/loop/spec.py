@@ -146,7 +146,8 @@ def core_defaults(bridge: BridgeConfig, run: RunSpec | None) -> CoreDefaults:
                          'control_law': run.control_law, 'cop_margin_m': run.cop_margin_m,
                          'constrained_damping_ratio': run.constrained_damping_ratio,
                          'constrained_damping_deadband_radps':
-                             run.constrained_damping_deadband_radps},
+                             run.constrained_damping_deadband_radps,
+                         'ground_observer': run.ground_observer},
                         estimator)
 
 

@@ -13,6 +13,10 @@ a quiet machine; the loaded machine it was written on ran it slower.
     python bench/margin_judge.py --normal-s 3600          # the full judgement
     python bench/margin_judge.py --normal-s 60 --quick    # a short one
     python bench/margin_judge.py --no-sweep --laws paper --first-seed 39 --normal-s 600
+    python bench/margin_judge.py --no-sweep --laws constrained_ground --normal-s 300
+
+`--laws` takes the names of bench_loop's `LAW_OPTIONS` (paper, constrained,
+constrained_ground: the constrained law with its ground observer on).
 """
 
 from __future__ import annotations
@@ -30,7 +34,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_loop import START_S, Trial, survives
+from bench_loop import LAW_OPTIONS, START_S, Trial, survives
 
 STEPS_RAD = (0.05, 0.075, 0.1, 0.125, 0.15, 0.2, 0.3, 0.35, 0.4)
 PUSHES_N = (4.0, 6.0, 8.0, 10.0, 12.0, 16.0)
@@ -71,7 +75,7 @@ def normal_run(args: tuple[str, int, str]) -> dict:
     from biped_balance.lockstep.scenarios import builtin_scenario
 
     scenario, seed, law = args
-    spec = replace(builtin_scenario(scenario).runs[0], seed=seed, control_law=law)
+    spec = replace(builtin_scenario(scenario).runs[0], seed=seed, **LAW_OPTIONS[law])
     result = LockstepRunner(spec, stage_timing=False).run()
     warn = _warn_columns(result.series)
     return {'scenario': scenario, 'seed': seed, 'law': law, 'duration_s': spec.duration_s,

@@ -21,9 +21,12 @@ ankle rate within one cycle that the model's acceleration does not explain is th
 - **moving** (a slope step under way): the body is propagated by the model from its state
   before the jump, with the applied torque and the friction at the measured joint rate
   (open loop: no measurement of the body in space exists), and the ground is what the
-  ankle angle leaves: ``alpha = phi - theta``. Back to still once the body's rate in
-  space and the ankle rate agree within `settle_radps` for `settle_cycles` cycles in a row
-  (the ground stopped), or after `max_open_loop_s` whatever the rates.
+  ankle angle leaves: ``alpha = phi - theta``. Back to still once the ground's rate (the
+  body's rate in space minus the ankle rate) has stayed within `settle_radps`, or within
+  `settle_fraction` of its largest value since the step began, for `settle_cycles` cycles
+  in a row (the ground stopped; the fraction lets the observer leave when the model's
+  errors, e.g. a friction wrong by half, have left the body's rate a few tenths of a rad/s
+  off), or after `max_open_loop_s` whatever the rates.
 
 A push accelerates the body (the ankle rate changes by its acceleration, a few hundredths
 of a rad/s per cycle), a slope step steps the ankle rate, so a push does not start the
@@ -69,6 +72,9 @@ DEFAULT_RATE_JUMP_RADPS: Final[float] = 0.2
 #: Default agreement of the body's rate in space and the ankle rate that ends it, rad/s.
 DEFAULT_SETTLE_RADPS: Final[float] = 0.1
 
+#: ... or that agreement relative to the largest ground rate of the step.
+DEFAULT_SETTLE_FRACTION: Final[float] = 0.25
+
 #: Default number of cycles in a row that agreement must last.
 DEFAULT_SETTLE_CYCLES: Final[int] = 20
 
@@ -110,6 +116,8 @@ class GroundObserver:
             mode, rad/s.
         settle_radps: the agreement of the body's rate in space with the ankle rate that
             ends it, rad/s.
+        settle_fraction: ... or that agreement as a fraction of the largest difference of
+            the two since the step began, in [0, 1).
         settle_cycles: for this many cycles in a row.
         max_open_loop_s: the moving mode ends after this long in any case, s.
         max_dt_s: the largest dt accepted, s.
@@ -128,6 +136,7 @@ class GroundObserver:
                  coulomb_nm: float = DEFAULT_PLANT_COULOMB_NM,
                  rate_jump_radps: float = DEFAULT_RATE_JUMP_RADPS,
                  settle_radps: float = DEFAULT_SETTLE_RADPS,
+                 settle_fraction: float = DEFAULT_SETTLE_FRACTION,
                  settle_cycles: int = DEFAULT_SETTLE_CYCLES,
                  max_open_loop_s: float = DEFAULT_MAX_OPEN_LOOP_S,
                  max_dt_s: float = 0.01) -> None:
@@ -140,6 +149,7 @@ class GroundObserver:
         self.coulomb_nm = check_in_range('coulomb_nm', coulomb_nm, 0.0, 100.0)
         self.rate_jump_radps = check_positive('rate_jump_radps', rate_jump_radps)
         self.settle_radps = check_positive('settle_radps', settle_radps)
+        self.settle_fraction = check_in_range('settle_fraction', settle_fraction, 0.0, 0.99)
         self.settle_cycles = check_int_in_range('settle_cycles', settle_cycles, 1, 100_000)
         self.max_open_loop_s = check_positive('max_open_loop_s', max_open_loop_s)
         self.max_dt_s = check_positive('max_dt_s', max_dt_s)
@@ -154,6 +164,7 @@ class GroundObserver:
         self._prev: tuple[float, float] | None = None
         self._settled = 0
         self._open_loop_s = 0.0
+        self._peak_radps = 0.0
 
     def reset(self, ground_angle_rad: float = 0.0) -> None:
         """Forget the history: still, the ground at `ground_angle_rad` (0: as calibrated)."""
@@ -166,6 +177,7 @@ class GroundObserver:
         self._prev = None
         self._settled = 0
         self._open_loop_s = 0.0
+        self._peak_radps = 0.0
 
     def friction_nm(self, joint_rate_radps: float) -> float:
         """The drives' friction torque at this joint rate (opposing it), N·m."""
@@ -230,6 +242,7 @@ class GroundObserver:
             self.steps += 1
             self._settled = 0
             self._open_loop_s = 0.0
+            self._peak_radps = 0.0
             self.body_angle_rad = phi0
             self.body_rate_radps = omega0
         phi = self.body_angle_rad
@@ -241,7 +254,13 @@ class GroundObserver:
         self.body_rate_radps = rate
         self.ground_angle_rad = phi - theta_rad
         self._open_loop_s += dt_s
-        self._settled = self._settled + 1 if abs(rate - omega_radps) < self.settle_radps else 0
+        ground_rate = abs(rate - omega_radps)
+        if ground_rate > self._peak_radps:
+            self._peak_radps = ground_rate
+        settle = self.settle_fraction * self._peak_radps
+        if settle < self.settle_radps:
+            settle = self.settle_radps
+        self._settled = self._settled + 1 if ground_rate < settle else 0
         if self._settled >= self.settle_cycles or self._open_loop_s >= self.max_open_loop_s:
             self.moving = False
         return True

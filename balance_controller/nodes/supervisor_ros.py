@@ -80,6 +80,9 @@ SUPERVISOR_PARAMETERS: Final[dict[str, tuple[str, str, float | None, float | Non
     'constrained_damping_deadband_radps': ('the constrained law: the added damping acts on '
                                            'the ankle rate beyond this dead band only',
                                            'rad/s', 0.0, 10.0),
+    'ground_observer': ("the constrained law: 'off' (its PD on the ankle angle) or 'on' (on "
+                        'the body angle in space observed through a sudden slope step, the '
+                        'CoP set point on the observed slope)', '', None, None),
     'margin_warn_edge_fraction': ('balance/margin warns when the CoP is within this fraction '
                                   'of the half length of an edge', '', 0.0, 0.99),
     'margin_warn_headroom_fraction': ('balance/margin warns when the torque headroom is '
@@ -249,7 +252,13 @@ def supervisor_status(name: str, sup: BalanceSupervisor, cmd: SupervisorCommand 
                        ('cop_margin_m', config.cop_margin_m),
                        ('constrained_damping_ratio', config.constrained_damping_ratio),
                        ('constrained_damping_deadband_radps',
-                        config.constrained_damping_deadband_radps)]
+                        config.constrained_damping_deadband_radps),
+                       ('ground_observer', config.ground_observer)]
+            ground = getattr(sup, 'ground', None) or {}
+            values += [(f'ground.{plane}.{name}', value) for plane, observer in ground.items()
+                       for name, value in (('angle_rad', observer.ground_angle_rad),
+                                           ('moving', observer.moving),
+                                           ('steps', observer.steps))]
     message = f'{state.value}' + (f': {reason}' if reason else '')
     return DiagnosticData(name=name, level=level, message=message, values=(*values, *extra))
 

@@ -1,5 +1,8 @@
 """Step and push tolerance of the paper's law and the constrained law, by bisection in lockstep.
 
+The laws (`LAWS`): `paper`, `constrained` (as shipped) and `constrained_ground` (the
+constrained law with its ground observer on: `ground_observer: on`).
+
 `loop.max_step_rad.<law>`: the largest sudden sagittal slope step (ground pitch ramped over
 `STEP_RAMP_S`, 0.5 s into BALANCE) the mock robot survives in both signs, i.e. the smaller
 of the two signs' figures (`...toe_down` / `...toe_up` print each); `loop.max_push_n.<law>`
@@ -111,7 +114,8 @@ def _plot(results: dict[str, Any], sizes: dict[str, float], path: Path) -> None:
     from biped_balance.lockstep.runner import COL
 
     col = COL
-    fig, axes = plt.subplots(3, len(results), figsize=(11, 7.5), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(3, len(results), figsize=(5.5 * len(results), 7.5), sharex=True,
+                             squeeze=False)
     for j, (law, result) in enumerate(results.items()):
         s = result.series
         t = s[:, col['t_s']]

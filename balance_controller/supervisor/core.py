@@ -483,7 +483,7 @@ class BalanceSupervisor(SupervisorControl, MarginTracker):
                 (self._front, self._lever_f, th_f, law_f, rate_f, cop.cop_y_in_base_m,  # type: ignore[attr-defined]
                  shift_f, 'frontal')):
             anchor = self._anchor(plane)
-            bounds = lever.anchored_bounds(th, fz, margin, p_cop, anchor)
+            bounds: tuple[float, float] = lever.anchored_bounds(th, fz, margin, p_cop, anchor)
             if self._ground is not None:
                 bounds = self._friction_safe(bounds, lever, plane, th, fz, p_cop, anchor)
             om = self._damped_rate(plane, ctrl, om)

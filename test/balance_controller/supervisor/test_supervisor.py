@@ -826,3 +826,49 @@ def test_the_added_damping_has_its_dead_band_with_and_without_a_trusted_cop():
         # inside the band only the law's own K_d acts; without a band all of K_d does
         assert inside == pytest.approx(plain, abs=1e-9)
         assert full < inside - 0.1
+
+
+# -- the constrained law's ground observer ------------------------------------------------
+
+@pytest.mark.parametrize('value', ['x', 'ON', 1, None, True])
+def test_ground_observer_is_validated(value):
+    with pytest.raises(ValueError, match='ground_observer'):
+        make_config(ground_observer=value)
+
+
+def test_the_ground_observer_runs_only_with_the_constrained_law():
+    assert make_config().ground_observer == 'off'
+    assert BalanceSupervisor(make_config(ground_observer='on')).ground == {}
+    assert BalanceSupervisor(make_config(control_law='constrained')).ground == {}
+    sup = BalanceSupervisor(make_config(control_law='constrained', ground_observer='on'))
+    assert set(sup.ground) == {'sagittal', 'frontal'}
+
+
+def test_with_the_ground_observer_the_law_acts_on_the_body_in_space():
+    from balance_controller.supervisor.layout import LEFT_PITCH, RIGHT_PITCH, SIGN_SAGITTAL
+
+    def ramp_torques(observer):
+        # the ankle moving at -3 rad/s from one cycle to the next (the ground tipping the
+        # foot toe down under a body that stays where it was): 20 cycles of it
+        sup = in_balance(control_law='constrained', ground_observer=observer)
+        torques = []
+        for k in range(1, 21):
+            t = 0.02 + k * DT
+            q = [0.0] * 6
+            w = [0.0] * 6
+            q[LEFT_PITCH] = q[RIGHT_PITCH] = SIGN_SAGITTAL * -3.0 * k * DT
+            w[LEFT_PITCH] = w[RIGHT_PITCH] = SIGN_SAGITTAL * -3.0
+            torques.append(sup.update(t, make_inputs(t, q=q, w=w)).sagittal_torque_nm)
+        return sup, torques
+
+    on, with_observer = ramp_torques('on')
+    off, without = ramp_torques('off')
+    observer = on.ground['sagittal']
+    assert observer.steps == 1 and observer.moving
+    assert observer.ground_angle_rad == pytest.approx(0.06, abs=0.003)
+    # without it the PD and the damping answer the ankle's move as a lean of the body
+    assert max(abs(t) for t in without) > 0.5
+    # with it the body has hardly moved in space (the turning joint's friction pushes it,
+    # 0.96 N·m at 3 rad/s, for 20 ms): the law answers that, 0.1 against 2.4 N·m
+    assert max(abs(t) for t in with_observer) < 0.1 * max(abs(t) for t in without)
+    assert off.ground == {}

@@ -192,7 +192,9 @@ def test_a_bad_control_law_or_margin_is_refused_at_start(ros_context):
     params = MockHardware().physics.plane_params
     for name, value, match in (('control_law', 'bogus', 'control_law must be one of paper, '
                                                          'constrained'),
-                               ('cop_margin_m', 0.2, 'cop_margin_m must be below')):
+                               ('cop_margin_m', 0.2, 'cop_margin_m must be below'),
+                               ('ground_observer', 'yes', 'ground_observer must be one of off, '
+                                                          'on')):
         with pytest.raises(ValueError, match=match):
             BalanceNode(context=ros_context, plane_params=params,
                         parameter_overrides=[Parameter(name, value=value)]).destroy_node()

@@ -190,15 +190,15 @@ class GroundObserver:
         return ((self._mgl * _SIN(body_angle_rad) + torque_nm
                  - self.friction_nm(joint_rate_radps)) * self._inv_i)
 
-    def push_detection_n(self, com_distance_m: float | None = None) -> float:
+    def push_detection_n(self) -> float:
         """The smallest steady push on the body's CoM that could start the moving mode, N.
 
         A push F changes the body's acceleration by ``F L / I``, the ankle rate by that
         times one cycle (1 ms, the bridge's filtered rate following within its lag):
         it starts the moving mode once ``F L / I x 1 ms > rate_jump_radps``.
         """
-        length = self.params.com_distance_m if com_distance_m is None else com_distance_m
-        return self.rate_jump_radps / 1e-3 * self.params.body_inertia_kgm2 / length
+        return (self.rate_jump_radps / 1e-3 * self.params.body_inertia_kgm2
+                / self.params.com_distance_m)
 
     def update(self, dt_s: float, theta_rad: float, omega_radps: float,
                torque_nm: float) -> bool:

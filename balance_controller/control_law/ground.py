@@ -214,11 +214,13 @@ class GroundObserver:
         Returns:
             True if the estimate was updated; False (held, reason in `fault`) otherwise.
         """
-        try:
-            ok = (_ISFINITE(theta_rad) and _ISFINITE(omega_radps) and _ISFINITE(torque_nm)
-                  and _ISFINITE(dt_s) and 0.0 < dt_s <= self.max_dt_s)
+        try:  # the common case in one test (a sum of finite numbers is finite)
+            ok = (_ISFINITE(theta_rad + omega_radps + torque_nm + dt_s)
+                  and 0.0 < dt_s <= self.max_dt_s)
         except TypeError:
             ok = False
+        if not ok:
+            ok = self._acceptable(dt_s, theta_rad, omega_radps, torque_nm)
         if not ok:
             self.fault = (f'ground observer: refused dt_s={dt_s!r}, theta_rad={theta_rad!r}, '
                           f'omega_radps={omega_radps!r}, torque_nm={torque_nm!r}: '
@@ -232,10 +234,15 @@ class GroundObserver:
             return True
         if not self.moving:
             theta0, omega0 = prev
-            phi0 = theta0 + self.ground_angle_rad
-            acc = self.acceleration_radps2(phi0, omega0, torque_nm)
+            ground = self.ground_angle_rad
+            phi0 = theta0 + ground
+            # `acceleration_radps2(phi0, omega0, torque_nm)`, written out (every cycle)
+            friction = (self.viscous_nms_per_rad * omega0
+                        + self.coulomb_nm * _TANH(omega0 / COULOMB_SMOOTHING_RADPS))
+            acc = (self._mgl * _SIN(phi0) + torque_nm - friction) * self._inv_i
             if abs(omega_radps - (omega0 + dt_s * acc)) <= self.rate_jump_radps:
-                self._still(theta_rad, omega_radps)
+                self.body_angle_rad = theta_rad + ground
+                self.body_rate_radps = omega_radps
                 return True
             # the ground moved: the body goes on from where it was, the model's way
             self.moving = True
@@ -264,6 +271,16 @@ class GroundObserver:
         if self._settled >= self.settle_cycles or self._open_loop_s >= self.max_open_loop_s:
             self.moving = False
         return True
+
+    def _acceptable(self, dt_s: object, theta_rad: object, omega_radps: object,
+                    torque_nm: object) -> bool:
+        """The slow check of `update`'s inputs: each a finite number, dt in range."""
+        try:
+            return bool(_ISFINITE(theta_rad) and _ISFINITE(omega_radps)  # type: ignore[arg-type]
+                        and _ISFINITE(torque_nm) and _ISFINITE(dt_s)  # type: ignore[arg-type]
+                        and 0.0 < dt_s <= self.max_dt_s)  # type: ignore[operator]
+        except (TypeError, OverflowError):
+            return False
 
     def _still(self, theta_rad: float, omega_radps: float) -> None:
         self.body_angle_rad = theta_rad + self.ground_angle_rad

@@ -14,7 +14,6 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from balance_controller.control_law.constrained import CopLever
 from balance_controller.control_law.controller import BalanceController
 from balance_controller.control_law.ground import GroundObserver, upright_cop_m
 from balance_controller.control_law.laws import BalanceLaw
@@ -485,7 +484,7 @@ class BalanceSupervisor(SupervisorControl, MarginTracker):
             anchor = self._anchor(plane)
             bounds: tuple[float, float] = lever.anchored_bounds(th, fz, margin, p_cop, anchor)
             if self._ground is not None:
-                bounds = self._friction_safe(bounds, lever, plane, th, fz, p_cop, anchor)
+                bounds = self._friction_safe(bounds, plane)
             om = self._damped_rate(plane, ctrl, om)
             if self._cop_form[plane]:
                 torques.append(ctrl.update(dt, law_th, om, None, None, p_cop - shift, bounds))
@@ -496,26 +495,26 @@ class BalanceSupervisor(SupervisorControl, MarginTracker):
         self.bound_active = (self._sag.bound_active, self._front.bound_active)
         return torques[0], torques[1]
 
-    def _friction_safe(self, bounds: tuple[float, float], lever: CopLever, plane: str,
-                       theta: float, fz: float, p_cop: float,
-                       anchor: float) -> tuple[float, float]:
+    def _friction_safe(self, bounds: tuple[float, float], plane: str) -> tuple[float, float]:
         """The bounds that also hold if the joint stops (its friction vanishing at once).
 
         The measured CoP shows the net torque ``anchor - friction``; when the ground stops
         under a moving joint its friction goes within the cycle, while the command meets
         the joint two cycles later: the CoP then moves by ``a friction / F_z`` (42 mm at the
         end of a 0.45 rad step on the mock). The torques kept are those whose CoP is inside
-        with the friction and without it (`CopLever.anchored_bounds` anchored on the net
-        torque too); an empty intersection is left to the controller (the nearer limit).
+        with the friction and without it: the anchored bounds anchored on the net torque
+        are the bounds moved by ``-friction``, so the intersection keeps the side the
+        friction's going would push past (an empty one is left to the controller).
         """
         assert self._ground is not None
-        observer = self._ground[0] if plane == 'sagittal' else self._ground[1]
-        rate = self._last_planes[1] if plane == 'sagittal' else self._last_planes[3]
-        friction = observer.friction_nm(rate)
-        lo2, hi2 = lever.anchored_bounds(theta, fz, self._cop_margin_m, p_cop,
-                                         anchor - friction)
+        if plane == 'sagittal':
+            friction = self._ground[0].friction_nm(self._last_planes[1])
+        else:
+            friction = self._ground[1].friction_nm(self._last_planes[3])
         lo, hi = bounds
-        return (lo if lo > lo2 else lo2), (hi if hi < hi2 else hi2)
+        if friction > 0.0:
+            return lo, hi - friction
+        return lo - friction, hi
 
     def _observed(self, dt: float, th_s: float, om_s: float, th_f: float,
                   om_f: float) -> tuple[float, float, float, float]:
@@ -526,14 +525,17 @@ class BalanceSupervisor(SupervisorControl, MarginTracker):
         ankle's state plus the ground held.
         """
         assert self._ground is not None
-        out: list[float] = []
-        for observer, th, om, plane in ((self._ground[0], th_s, om_s, 'sagittal'),
-                                        (self._ground[1], th_f, om_f, 'frontal')):
-            if observer.update(dt, th, om, self._anchor(plane)):
-                out += (observer.body_angle_rad, observer.body_rate_radps)
-            else:
-                out += (th + observer.ground_angle_rad, om)
-        return out[0], out[1], out[2], out[3]
+        sag, front = self._ground
+        (anchor_s, _), (anchor_f, _) = self._torque_history  # `_anchor` of each plane
+        if sag.update(dt, th_s, om_s, anchor_s):
+            th_s, om_s = sag.body_angle_rad, sag.body_rate_radps
+        else:
+            th_s += sag.ground_angle_rad
+        if front.update(dt, th_f, om_f, anchor_f):
+            th_f, om_f = front.body_angle_rad, front.body_rate_radps
+        else:
+            th_f += front.ground_angle_rad
+        return th_s, om_s, th_f, om_f
 
     @staticmethod
     def _law_step(ctrl: BalanceController, cop_form: bool, dt: float, theta: float,

@@ -1,5 +1,8 @@
 """Step and push tolerance of the paper's law and the constrained law, by bisection in lockstep.
 
+The laws (`LAWS`): `paper`, `constrained` (as shipped) and `constrained_ground` (the
+constrained law with its ground observer on: `ground_observer: on`).
+
 `loop.max_step_rad.<law>`: the largest sudden sagittal slope step (ground pitch ramped over
 `STEP_RAMP_S`, 0.5 s into BALANCE) the mock robot survives in both signs, i.e. the smaller
 of the two signs' figures (`...toe_down` / `...toe_up` print each); `loop.max_push_n.<law>`
@@ -35,7 +38,15 @@ PUSH_RAMP_S = 0.01
 START_S = 2.5
 #: Simulated time after the disturbance, s.
 AFTER_S = 3.0
-LAWS = ('paper', 'constrained')
+LAWS = ('paper', 'constrained', 'constrained_ground')
+#: What each of `LAWS` sets in the run: the paper's law, the constrained law as shipped
+#: (its PD on the ankle angle), the constrained law with its ground observer on (its PD on
+#: the observed body angle in space; docs/constrained-law.md).
+LAW_OPTIONS: dict[str, dict[str, str]] = {
+    'paper': {'control_law': 'paper'},
+    'constrained': {'control_law': 'constrained'},
+    'constrained_ground': {'control_law': 'constrained', 'ground_observer': 'on'},
+}
 #: The bisection's brackets [0, hi] (hi: a step, rad, and a push, N, both laws fall at; a
 #: step of the supervisor's 0.5 rad ankle limit leaves an upright body's ankle at the limit,
 #: beyond it only a body leaning into the slope within the ramp stays inside): full mode
@@ -60,7 +71,7 @@ def _spec(trial: Trial) -> Any:
     profile = {'times_s': [0.0, START_S, START_S + ramp], 'values': [0.0, 0.0, trial.size]}
     key = 'ground_pitch' if trial.kind == 'step' else 'push_x'
     return RunSpec(name=f'{trial.kind}-{trial.law}-{trial.size:+.4f}',
-                   duration_s=START_S + AFTER_S, control_law=trial.law, **{key: profile})
+                   duration_s=START_S + AFTER_S, **LAW_OPTIONS[trial.law], **{key: profile})
 
 
 def survives(trial: Trial, keep: bool = False) -> tuple[bool, Any]:
@@ -103,7 +114,8 @@ def _plot(results: dict[str, Any], sizes: dict[str, float], path: Path) -> None:
     from biped_balance.lockstep.runner import COL
 
     col = COL
-    fig, axes = plt.subplots(3, len(results), figsize=(11, 7.5), sharex=True, squeeze=False)
+    fig, axes = plt.subplots(3, len(results), figsize=(5.5 * len(results), 7.5), sharex=True,
+                             squeeze=False)
     for j, (law, result) in enumerate(results.items()):
         s = result.series
         t = s[:, col['t_s']]

@@ -13,10 +13,10 @@ a quiet machine; the loaded machine it was written on ran it slower.
     python bench/margin_judge.py --normal-s 3600          # the full judgement
     python bench/margin_judge.py --normal-s 60 --quick    # a short one
     python bench/margin_judge.py --no-sweep --laws paper --first-seed 39 --normal-s 600
-    python bench/margin_judge.py --no-sweep --laws constrained_ground --normal-s 300
+    python bench/margin_judge.py --no-sweep --laws constrained_no_ground --normal-s 300
 
-`--laws` takes the names of bench_loop's `LAW_OPTIONS` (paper, constrained,
-constrained_ground: the constrained law with its ground observer on).
+`--laws` takes the names of bench_loop's `LAW_OPTIONS` (paper, constrained: as shipped, its
+ground observer on; constrained_no_ground: the observer off).
 """
 
 from __future__ import annotations

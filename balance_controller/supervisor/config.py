@@ -141,13 +141,14 @@ class SupervisorConfig:
             acts on the ankle rate beyond this dead band only (`control_law.constrained.
             damped_rate_radps`), rad/s, in [0, 10]: the slow ankle motion of normal
             balancing gets none, a fall's fast swing all of it.
-        ground_observer: the constrained law's ground: 'off' (default: its PD, damping and
-            gravity compensation act on the ankle angle, its CoP set point is the law's);
-            'on': each plane's `control_law.ground.GroundObserver` follows a sudden slope
-            step from the ankle angle and the applied torque, and the law acts on the
-            observed body angle and rate in space, its CoP set point shifted by the
-            observed slope (`upright_cop_m`: the body upright in space at rest). The
-            paper's law ignores it.
+        ground_observer: the constrained law's ground: 'on' (default): each plane's
+            `control_law.ground.GroundObserver` follows a sudden slope step from the ankle
+            angle and the applied torque, and the law acts on the observed body angle and
+            rate in space, its CoP set point shifted by the observed slope (`upright_cop_m`:
+            the body upright in space at rest); 'off': its PD, damping and gravity
+            compensation act on the ankle angle, its CoP set point is the law's. Normal
+            balancing is the same either way (the observer leaves the ankle angle as it is
+            until a step). The paper's law ignores it.
         margin_warn_edge_fraction: the stability margin warns of a tip when the CoP is
             within this fraction of the half length of an edge.
         margin_warn_headroom_fraction: ... or when the torque's headroom to the no-tip
@@ -190,7 +191,7 @@ class SupervisorConfig:
     cop_margin_m: float = DEFAULT_COP_MARGIN_M
     constrained_damping_ratio: float = DEFAULT_CONSTRAINED_DAMPING_RATIO
     constrained_damping_deadband_radps: float = DEFAULT_CONSTRAINED_DAMPING_DEADBAND_RADPS
-    ground_observer: str = 'off'
+    ground_observer: str = 'on'
     margin_warn_edge_fraction: float = 0.2
     margin_warn_headroom_fraction: float = 0.2
     margin_horizon_s: float = 0.1

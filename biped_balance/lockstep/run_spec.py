@@ -128,8 +128,8 @@ class RunSpec:
             [0, 10].
         constrained_damping_deadband_radps: the dead band of that added damping on the
             ankle rate, rad/s, in [0, 10].
-        ground_observer: the constrained law's ground observer, 'off' (default) or 'on'
-            (the law on the observed body angle in space: docs/constrained-law.md).
+        ground_observer: the constrained law's ground observer, 'on' (default: the law on
+            the observed body angle in space, docs/constrained-law.md) or 'off'.
     """
 
     name: str
@@ -153,7 +153,7 @@ class RunSpec:
     cop_margin_m: float = DEFAULT_COP_MARGIN_M
     constrained_damping_ratio: float = DEFAULT_CONSTRAINED_DAMPING_RATIO
     constrained_damping_deadband_radps: float = DEFAULT_CONSTRAINED_DAMPING_DEADBAND_RADPS
-    ground_observer: str = 'off'
+    ground_observer: str = 'on'
 
     def __post_init__(self) -> None:
         """Validate what does not need the mock (ValueError naming the field)."""

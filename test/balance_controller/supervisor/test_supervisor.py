@@ -837,10 +837,11 @@ def test_ground_observer_is_validated(value):
 
 
 def test_the_ground_observer_runs_only_with_the_constrained_law():
-    assert make_config().ground_observer == 'off'
+    assert make_config().ground_observer == 'on'  # the constrained law's default
     assert BalanceSupervisor(make_config(ground_observer='on')).ground == {}
-    assert BalanceSupervisor(make_config(control_law='constrained')).ground == {}
-    sup = BalanceSupervisor(make_config(control_law='constrained', ground_observer='on'))
+    assert BalanceSupervisor(make_config(control_law='constrained',
+                                         ground_observer='off')).ground == {}
+    sup = BalanceSupervisor(make_config(control_law='constrained'))
     assert set(sup.ground) == {'sagittal', 'frontal'}
 
 

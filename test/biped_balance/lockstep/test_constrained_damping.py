@@ -17,9 +17,11 @@ START_S = 2.5
 
 
 def _step(size_rad: float, **options: float) -> RunSpec:
+    # the damping's own effect: the ground observer off (with it on, the undamped law
+    # survives these steps too: test_ground_observer.py)
     profile = {'times_s': [0.0, START_S, START_S + 0.1], 'values': [0.0, 0.0, size_rad]}
     return RunSpec(name='step', duration_s=START_S + 2.0, control_law='constrained',
-                   ground_pitch=profile, **options)
+                   ground_observer='off', ground_pitch=profile, **options)
 
 
 def _survived(spec: RunSpec) -> bool:

@@ -80,20 +80,24 @@ def _same(a: PlaneMargin, b: PlaneMargin) -> bool:
     return all((x == y) or (math.isnan(x) and math.isnan(y)) for x, y in zip(a, b, strict=True))
 
 
-@pytest.mark.parametrize(('law', 'damping_ratio', 'step_rad'),
-                         [('paper', 2.0, 0.2), ('constrained', 0.0, 0.2),
-                          ('constrained', 2.0, 0.5)])
+@pytest.mark.parametrize(('law', 'damping_ratio', 'step_rad', 'observer'),
+                         [('paper', 2.0, 0.2, 'off'), ('constrained', 0.0, 0.2, 'off'),
+                          ('constrained', 2.0, 0.5, 'off'), ('constrained', 2.0, 0.5, 'on')])
 def test_the_cheap_warning_and_the_lazy_margin_equal_the_per_cycle_margin(law, damping_ratio,
-                                                                          step_rad):
-    # the damped constrained law survives 0.2 rad: a step at the ankle limit makes it fall
+                                                                          step_rad, observer):
+    # steps each law falls at: the damped constrained law survives 0.2 rad, with its ground
+    # observer 0.49 rad; a step at the ankle limit makes it fall
     step = {'times_s': [0.0, START_S, START_S + 0.1], 'values': [0.0, 0.0, step_rad]}
-    spec = RunSpec(name=f'margin-{law}', duration_s=START_S + 0.9, control_law=law,
-                   ground_pitch=step, constrained_damping_ratio=damping_ratio)
+    # (with the observer the fall comes later: the FAULT about 1.2 s after the step)
+    after_s = 2.5 if observer == 'on' else 0.9
+    spec = RunSpec(name=f'margin-{law}', duration_s=START_S + after_s, control_law=law,
+                   ground_pitch=step, constrained_damping_ratio=damping_ratio,
+                   ground_observer=observer)
     runner, rows = _record(spec)
     ref = _reference(runner.supervisor, rows)
     warned = [k for k, (_i, _c, warn, _m) in enumerate(rows) if any(warn)]
     ref_warned = [k for k, m in enumerate(ref) if m[0].warning or m[1].warning]
-    assert ref_warned, 'the 0.2 rad step must warn (else the test shows nothing)'
+    assert ref_warned, 'the step must warn (else the test shows nothing)'
     assert any(not cmd.enabled for _i, cmd, _w, _m in rows[ref_warned[0]:]), 'it must fall'
     assert warned == ref_warned  # the same cycles, so the same first warning
     for k, (_i, _c, warn, _m) in enumerate(rows):

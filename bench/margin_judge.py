@@ -36,7 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_loop import LAW_OPTIONS, START_S, Trial, survives
 
-STEPS_RAD = (0.05, 0.075, 0.1, 0.125, 0.15, 0.2, 0.3, 0.35, 0.4)
+STEPS_RAD = (0.05, 0.075, 0.1, 0.125, 0.15, 0.2, 0.3, 0.35, 0.4, 0.45, 0.5)
 PUSHES_N = (4.0, 6.0, 8.0, 10.0, 12.0, 16.0)
 
 

@@ -81,6 +81,13 @@ DEFAULT_SETTLE_CYCLES: Final[int] = 20
 #: Default longest open-loop propagation of the body, s.
 DEFAULT_MAX_OPEN_LOOP_S: Final[float] = 0.5
 
+#: Default time the ankle must have been slower than `rate_jump_radps` before a jump of its
+#: rate is taken for the ground's, s: the end of a ramp too slow to be seen at its start
+#: (the ankle then moving at the ramp's rate) is a jump of the same sign and size as the
+#: start of a ramp the other way, and following it from a body state already off by the
+#: whole ramp sends the law the wrong way.
+DEFAULT_QUIET_S: Final[float] = 0.1
+
 _TANH = math.tanh
 _SIN = math.sin
 _ISFINITE = math.isfinite
@@ -120,6 +127,8 @@ class GroundObserver:
             the two since the step began, in [0, 1).
         settle_cycles: for this many cycles in a row.
         max_open_loop_s: the moving mode ends after this long in any case, s.
+        quiet_s: a jump starts the moving mode only if the ankle rate stayed within
+            `rate_jump_radps` for this long before it, s (0: always).
         max_dt_s: the largest dt accepted, s.
 
     Attributes:
@@ -139,6 +148,7 @@ class GroundObserver:
                  settle_fraction: float = DEFAULT_SETTLE_FRACTION,
                  settle_cycles: int = DEFAULT_SETTLE_CYCLES,
                  max_open_loop_s: float = DEFAULT_MAX_OPEN_LOOP_S,
+                 quiet_s: float = DEFAULT_QUIET_S,
                  max_dt_s: float = 0.01) -> None:
         if not isinstance(params, PlaneParams):
             msg = f'params must be a PlaneParams, got {type(params).__name__}'
@@ -152,6 +162,7 @@ class GroundObserver:
         self.settle_fraction = check_in_range('settle_fraction', settle_fraction, 0.0, 0.99)
         self.settle_cycles = check_int_in_range('settle_cycles', settle_cycles, 1, 100_000)
         self.max_open_loop_s = check_positive('max_open_loop_s', max_open_loop_s)
+        self.quiet_s = check_in_range('quiet_s', quiet_s, 0.0, 10.0)
         self.max_dt_s = check_positive('max_dt_s', max_dt_s)
         self._mgl = params.gravity_moment_nm
         self._inv_i = 1.0 / params.body_inertia_kgm2
@@ -165,6 +176,7 @@ class GroundObserver:
         self._settled = 0
         self._open_loop_s = 0.0
         self._peak_radps = 0.0
+        self._busy_s = 0.0  # the ankle's fast motion seen within the last quiet_s
 
     def reset(self, ground_angle_rad: float = 0.0) -> None:
         """Forget the history: still, the ground at `ground_angle_rad` (0: as calibrated)."""
@@ -178,6 +190,7 @@ class GroundObserver:
         self._settled = 0
         self._open_loop_s = 0.0
         self._peak_radps = 0.0
+        self._busy_s = 0.0
 
     def friction_nm(self, joint_rate_radps: float) -> float:
         """The drives' friction torque at this joint rate (opposing it), N·m."""
@@ -240,7 +253,11 @@ class GroundObserver:
             friction = (self.viscous_nms_per_rad * omega0
                         + self.coulomb_nm * _TANH(omega0 / COULOMB_SMOOTHING_RADPS))
             acc = (self._mgl * _SIN(phi0) + torque_nm - friction) * self._inv_i
-            if abs(omega_radps - (omega0 + dt_s * acc)) <= self.rate_jump_radps:
+            busy = self._busy_s  # the ankle was fast within quiet_s before this sample
+            self._busy_s = (self.quiet_s if omega_radps > self.rate_jump_radps
+                            or omega_radps < -self.rate_jump_radps
+                            else (busy - dt_s if busy > 0.0 else 0.0))
+            if busy > 0.0 or abs(omega_radps - (omega0 + dt_s * acc)) <= self.rate_jump_radps:
                 self.body_angle_rad = theta_rad + ground
                 self.body_rate_radps = omega_radps
                 return True

@@ -168,7 +168,7 @@ def test_a_bad_input_holds_the_estimate_and_says_why(bad):
     {'coulomb_nm': -1.0}, {'rate_jump_radps': 0.0}, {'settle_radps': -1.0},
     {'settle_fraction': 1.0}, {'settle_fraction': -0.1},
     {'settle_cycles': 0}, {'settle_cycles': 1.5}, {'max_open_loop_s': 0.0},
-    {'max_dt_s': math.inf},
+    {'max_dt_s': math.inf}, {'quiet_s': -0.1}, {'quiet_s': math.nan},
 ])
 def test_bad_parameters_are_refused(kwargs):
     args = {'params': PARAMS, 'viscous_nms_per_rad': VISCOUS} | kwargs

@@ -50,8 +50,22 @@ def test_normal_balancing_is_the_constrained_laws_to_the_bit(scenario, duration_
     base = replace(builtin_scenario(scenario).runs[0], duration_s=duration_s,
                    control_law='constrained')
     ok_on, on, sup = _run(replace(base, ground_observer='on'))
-    ok_off, off, _ = _run(base)
+    ok_off, off, _ = _run(replace(base, ground_observer='off'))
     assert ok_on and ok_off
     assert all(o.steps == 0 for o in sup.ground.values())
     for column in ('sagittal_torque_nm', 'frontal_torque_nm', 'margin_sagittal.warning'):
         assert np.array_equal(on[:, COL[column]], off[:, COL[column]])
+
+
+@pytest.mark.parametrize('size_rad', [0.0725, -0.0725, -0.075, -0.0775])
+def test_the_end_of_a_ramp_not_seen_at_its_start_is_not_taken_for_a_step(size_rad):
+    """Steps whose 0.1 s ramp (0.7-0.8 rad/s) is at the edge of the observer's threshold.
+
+    Their start was not seen, their end was (a jump of the ankle rate like the start of a
+    ramp the other way): followed from a body state off by the whole ramp, the law was sent
+    the wrong way and these steps tipped the robot over (the observer off survives them).
+    A jump now counts only after the ankle was quiet for `quiet_s`.
+    """
+    survived, _series, sup = _run(_step(size_rad, 'on'))
+    assert survived
+    assert sup.ground['sagittal'].steps == 0

@@ -257,3 +257,28 @@ def _least_squares(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray
     sigma2 = float(resid @ resid) / (n - m)
     cov = sigma2 * np.linalg.inv(xs.T @ xs)
     return sol, Z95 * np.sqrt(np.diag(cov)) / norms, rms
+
+
+def excitation_rad(amplitude_rad: float, held_s: float, hold_s: float) -> float:
+    """The setpoint excitation of the hold at `held_s` into a hold of `hold_s`, rad.
+
+    Two periods of a sine over the hold; the first at full amplitude, the second faded
+    linearly to zero at the hold's end, so the setpoint and its rate both reach zero when
+    the law takes over: the body is handed over still, not swinging at the excitation's
+    peak rate (a swing the paper's gains cannot always absorb: on the pilot slope the
+    x1.2 CoM-height mock, linearly unstable with these gains, rocked into a fall 1.2 s
+    after an unfaded sine ended).
+
+    Args:
+        amplitude_rad: the peak shift of the setpoint, rad (0: none).
+        held_s: time since the hold started, s.
+        hold_s: the hold's duration, s.
+
+    Returns:
+        The shift of the ankle setpoint, rad (0 outside [0, hold_s]).
+    """
+    if not amplitude_rad or not 0.0 <= held_s <= hold_s or hold_s <= 0.0:
+        return 0.0
+    phase = held_s / hold_s
+    fade = min(1.0, 2.0 * (1.0 - phase))
+    return amplitude_rad * fade * math.sin(4.0 * math.pi * phase)

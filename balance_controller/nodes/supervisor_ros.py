@@ -67,7 +67,7 @@ SUPERVISOR_PARAMETERS: Final[dict[str, tuple[str, str, float | None, float | Non
                       "'identified' (estimated in HOLD; needs hold_excitation_rad)", '', None,
                       None),
     'hold_excitation_rad': ('amplitude of the sine on the ankle PD setpoint in HOLD (two '
-                            'periods; 0 = none)', 'rad', 0.0, 0.1),
+                            'periods, the second faded to 0; 0 = none)', 'rad', 0.0, 0.1),
     'identification_max_relative_ci': ('an identified M g L is used when its 95 % '
                                        'half-width is at most this fraction', '', 1e-4, 1.0),
     'control_law': ("'paper' (law (20) as configured) or 'constrained' (the torque bounded "

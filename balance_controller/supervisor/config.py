@@ -120,8 +120,9 @@ class SupervisorConfig:
             identified within `identification_max_relative_ci`; else the model's, the
             reason in `BalanceSupervisor.identification`).
         hold_excitation_rad: amplitude of a sine added to the ankle PD setpoint in HOLD
-            (two periods over `hold_duration_s`, both planes), which the identification
-            needs (0, default: none; the hold as the paper's).
+            (two periods over `hold_duration_s`, both planes, the second faded to zero so
+            the body is handed over still: `identification.excitation_rad`), which the
+            identification needs (0, default: none; the hold as the paper's).
         identification_max_relative_ci: the 95 % half-width of an identified M g L must be
             at most this fraction of it.
         control_law: 'paper' (default): the laws as configured, limited by the joints'

@@ -18,7 +18,7 @@ from balance_controller.control_law.controller import BalanceController
 from balance_controller.control_law.ground import GroundObserver, upright_cop_m
 from balance_controller.control_law.laws import BalanceLaw
 from balance_controller.fast_init import positional_maker
-from balance_controller.identification import HoldEstimate, HoldIdentifier
+from balance_controller.identification import HoldEstimate, HoldIdentifier, excitation_rad
 from balance_controller.supervisor.checks import (
     joint_order,
     non_finite_fault,
@@ -379,7 +379,7 @@ class BalanceSupervisor(SupervisorControl, MarginTracker):
             amp = cfg.hold_excitation_rad
             if amp:  # the identification's excitation: a sine on the setpoint
                 held = now_s - self._hold_start
-                x = amp * math.sin(4.0 * math.pi * held / cfg.hold_duration_s)
+                x = excitation_rad(amp, held, cfg.hold_duration_s)
                 shifted = list(q0)
                 for j, sign in ((_LP, _SIGN_S), (_RP, _SIGN_S), (_LR, _SIGN_F),
                                 (_RR, _SIGN_F)):

@@ -8,13 +8,16 @@ import math
 import numpy as np
 import pytest
 
-from balance_controller.identification import HoldIdentifier
+from balance_controller.identification import HoldIdentifier, excitation_rad
 from balance_controller.supervisor import PLANES
 from biped_balance.lockstep.scenarios import builtin_scenario
 from biped_balance.loop import build_cycle, lockstep_spec
 
 #: 'push' is flat ground and still until 5 s: the hold (2 s) sees no disturbance.
 FLAT = builtin_scenario('push').runs[0]
+#: After the faded hold on the pilot slope, the x1.2 CoM-height mock's |CoP x| from 2.5 s
+#: to 6 s stays below this, m (unfaded: 66 mm and a FAULT at 3.2 s).
+PEAK_AFTER_HOLD_M = 0.02
 
 
 def hold(mass_f: float = 1.0, height_f: float = 1.0, **supervisor):
@@ -120,3 +123,51 @@ def test_the_identifier_on_a_synthetic_excited_plant() -> None:
     short = HoldIdentifier()
     short.add(0.0, 0.0, 0.0, 0.0, excitation_rad=0.05)
     assert 'too short' in short.estimate().reason
+
+
+def test_the_excitation_is_handed_over_still() -> None:
+    """Full first period, second faded: setpoint and its rate are 0 when the law takes over."""
+    amp, hold_s = 0.05, 2.0
+    assert excitation_rad(amp, 0.25, hold_s) == pytest.approx(amp)  # first period's peak
+    assert excitation_rad(amp, 0.75, hold_s) == pytest.approx(-amp)
+    assert excitation_rad(amp, 1.25, hold_s) == pytest.approx(0.75 * amp)  # fading
+    assert excitation_rad(amp, 1.75, hold_s) == pytest.approx(-0.25 * amp)
+    xs = [excitation_rad(amp, k * 1e-3, hold_s) for k in range(2001)]
+    assert max(abs(x) for x in xs) <= amp + 1e-12
+    assert xs[0] == 0.0 and abs(xs[-1]) < 1e-12
+    # the rate at the hand-over is about 0 (an unfaded sine ends at 4 pi amp / hold_s)
+    rate_end = (xs[-1] - xs[-2]) / 1e-3
+    assert abs(rate_end) < 0.01 * 4.0 * math.pi * amp / hold_s
+    assert excitation_rad(0.0, 0.5, hold_s) == 0.0
+    assert excitation_rad(amp, -0.1, hold_s) == excitation_rad(amp, 2.1, hold_s) == 0.0
+
+
+def test_the_taller_robot_on_the_pilot_slope_balances_with_the_identification_on() -> None:
+    """CoM height x1.2 (the paper's gains are linearly unstable for it): no fall after the hold.
+
+    With an unfaded sine the body was handed over swinging and rocked into a FAULT at
+    3.2 s (peak |CoP x| 66 mm); the faded excitation hands it over still.
+    """
+    base = builtin_scenario('pilot-slope').runs[0]
+    robot = {'body_mass_kg': 3.62, 'com_height_m': 0.15 * 1.2,
+             'body_inertia_sagittal_kgm2': 0.097 * 1.44,
+             'body_inertia_frontal_kgm2': 0.119 * 1.44}
+    spec = lockstep_spec(base)
+    run = dataclasses.replace(base, mock={'robot': robot}, duration_s=6.0)
+    spec = dataclasses.replace(spec, run=run, supervisor=dataclasses.replace(
+        spec.supervisor, unstable_gains='warn', gravity_model='identified',
+        hold_excitation_rad=0.05))
+    cycle, _ = build_cycle(spec)
+    cycle.open(0.0)
+    peak_m = 0.0
+    try:
+        for k in range(6000):
+            rec = cycle.step(k * 0.001)
+            if k >= 2500 and rec.est.valid:
+                peak_m = max(peak_m, abs(rec.est.cop_x_in_base_m))
+    finally:
+        cycle.close()
+    sup = cycle.supervisor
+    assert [s.name for _, s, _ in sup.transitions] == ['INIT', 'HOLD', 'BALANCE']
+    assert all(e.identified for e in sup.identification.values())
+    assert peak_m < PEAK_AFTER_HOLD_M, peak_m

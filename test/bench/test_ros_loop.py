@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 
 import pytest
@@ -83,7 +84,16 @@ def test_hogs_run_the_hog_code_while_the_block_runs_and_are_killed_after(ros_loo
         assert hogs.running() == 2
         pids = [p.pid for p in hogs.procs]
         for pid in pids:
-            cmdline = Path(f'/proc/{pid}/cmdline').read_bytes().split(b'\0')
+            # right after the fork the child may not have exec'd yet (its cmdline empty or
+            # the parent's): wait for the exec, however busy the machine (a bound, not a
+            # speed check)
+            deadline = time.monotonic() + 30.0
+            while True:
+                cmdline = Path(f'/proc/{pid}/cmdline').read_bytes().split(b'\0')
+                if cmdline[-2:] == [ros_loop.HOG_CODE.encode(), b''] or \
+                        time.monotonic() > deadline:
+                    break
+                time.sleep(0.01)
             assert cmdline[-2:] == [ros_loop.HOG_CODE.encode(), b'']
     assert hogs.procs == []
     for pid in pids:  # reaped: no such process (nor a zombie left behind)

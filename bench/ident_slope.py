@@ -88,8 +88,7 @@ def run(mock: str, model: str, seed: int, excitation_rad: float,
             'peak_mm': peak * 1e3, 'settle_s': math.nan if fault else settle,
             'hold_margin_mm': hold_margin * 1e3, 'g_used': g_used, 'g_true': truth,
             'ident': {p: (e.gravity_moment_nm, e.gravity_moment_ci_nm, e.reason)
-                      for p, e in s.identification.items()},
-            'excitation_scale_min': getattr(s, 'excitation_scale_min', math.nan)}
+                      for p, e in s.identification.items()}}
 
 
 def flat(mock: str, excitation_rad: float, seed: int = 0) -> dict[str, object]:

@@ -187,17 +187,16 @@ class FlushingMcapWriter(McapWriter):
         if bio.tell() >= self.chunk_bytes:
             self.close_chunk()
 
-    def index_blocks(self, counts: dict[int, int] | None = None) -> None:
+    def index_blocks(self) -> None:
         """Add the message index entries and counts of the blocks written since the last call.
 
-        `counts`: the rosbag2 writer's message counts (default: the ones `write_many` was
-        last given), counted here as `write_many` counts its records.
+        The counts go to `channel_stats` and to `block_counts` (the rosbag2 writer's message
+        counts, set by `BagWriter.record_block`), as `write_many` counts its records.
         """
         blocks, self.blocks = self.blocks, []
         if not blocks:
             return
-        if counts is None:
-            counts = self.block_counts
+        counts = self.block_counts
         stats = self.channel_stats
         index = self.chunk.msgs
         if all(b[0] is blocks[0][0] for b in blocks):

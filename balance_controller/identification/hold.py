@@ -3,32 +3,61 @@
 During the hold the body is held by the ankle PD. One plane's rigid-body balance about the
 ankle, integrated over a window [t0, t1] of the samples (no acceleration needed):
 
-    I (w1 - w0) = int tau dt + G int sin(theta) dt - c (t1 - t0) - b (theta1 - theta0)
+    I (w1 - w0) = int tau dt + int (A sin(theta) + B cos(theta)) dt - b (theta1 - theta0)
                   - F_c int tanh(w / w_s) dt
 
-with tau the commanded ankle torque of the plane, G = M g L, c the torque that holds the
-body at theta = 0 (a CoM not over the ankle, or the unknown ground slope: the gravity
-moment is G sin(theta + alpha) ~ G sin(theta) + G alpha), b the drives' viscous damping,
-F_c their Coulomb friction. Rearranged as
-``int tau dt = I dw - G int sin dt + c T + b dtheta + F_c int tanh(w / w_s) dt``, linear in
-(I, G, c, b, F_c):
-one row per window, solved by least squares. The 95 % confidence half-widths come from the
-residual variance and (X^T X)^-1, the windows taken as independent (their noise is not
-quite: the figures are a guide, not a guarantee).
+with tau the commanded ankle torque of the plane, b the drives' viscous damping, F_c their
+Coulomb friction, and A sin(theta) + B cos(theta) = G sin(theta + phi) the gravity moment:
+G = M g L = hypot(A, B), phi = atan2(B, A) the lean of the gravity from the joint's zero.
+theta is the ankle joint angle, the body relative to the foot; gravity acts on the body's
+angle from the vertical, theta + phi, phi the ground slope in the plane (eq. (21): the
+slope's equivalent load on the body is exactly G sin(theta + alpha)) plus any CoM offset
+from the joint's zero. A fit of G sin(theta) plus a constant offset torque (the first form
+of this identifier) approximates G sin(theta + phi) by its tangent at the hold's mean
+angle theta0 and returns G cos(theta0 + phi) / cos(theta0): on the pilot slope the joint
+angle is about 0.16 rad while the body is about 0.05 rad from the vertical, and G came out
+1.1 % high from this alone. The sin / cos pair is exact whatever the slope, and needs no
+measurement of it: the mean torque fixes G sin(theta0 + phi), the stiffness about it
+G cos(theta0 + phi). A constant torque that is not gravity's (an amplifier offset) is then
+taken as a part of B: it moves G by that torque times sin(theta0 + phi), the body's lean
+from the vertical (hundredths of it).
+
+The rate. The momentum rows need the rate at the window's ends; the bridge's filtered
+velocity lags (it biased the rows by tens of per cent), so the rate is the centred
+difference of the angle over +-h samples, which is exactly the mean of the rate over those
+2 h periods. The other columns are averaged the same way (each end of a window is the mean
+of its integral over the same +-h samples: the centred difference of the integral's
+integral), so every row is an exact identity of the plant, whatever h, and h can be long.
+It must be: the angle is an encoder's, quantised (the sagittal ankle, 28:1 behind a 2000
+count motor encoder, resolves 0.11 mrad per joint), and the rate's quantisation noise in
+the inertia column (errors in the variables) shrinks the inertia least squares finds; at
+the excitation's frequency the inertia's term, I w^2 theta, is nearly collinear with
+G theta, so G took up the deficit: with +-5 samples the sagittal G was +1.5 to +5.8 % high
+on the mock (the frontal ankle, 66:1, +0.2 to +1.7 %), with the mock's true angle instead of
+the encoder's -0.1 %. With +-20 samples the rate's noise is four times smaller. The Coulomb
+column's rate (inside tanh, where a long mean would blur the sign change) is a centred
+difference over +-`coulomb_rate_span` samples.
+
+The rows are solved by least squares. The 95 % confidence half-widths come from the
+residual variance and (X^T X)^-1 (G's by the delta method through hypot), the windows
+taken as independent: they are not quite (neighbouring rows share samples of their
+means; on the mock the residuals' correlation at lags 1-3 rows was -0.35 to +0.3 and a
+Newey-West interval of lag 3 was 0.6 to 1.5 times this one): the figures are a guide, not
+a guarantee.
 
 The CoP offset: in the still foot the ankle torque goes to the ground,
 ``F_z (p - p0) = k tau`` (k = +-1 by the plane's sign convention), so the CoP of each window
 regressed on tau / F_z gives p0 (where the CoP sits with no ankle torque) and k.
 
-What the hold can tell. With theta constant, sin(theta) is a constant column, and G cannot
-be told from c (the torque holding a leaning body is the same for a heavy body at a small
-lean as for a light one at a larger lean). And the hold is a closed loop: without a change
-of the PD's setpoint its torque is ``kp (theta0 - theta) - kd w``, a function of theta
-alone, so any motion (noise, a slow sag) is fitted as well by the PD's own stiffness as by
-the plant's G; least squares then returns about the PD stiffness with a small, meaningless
-interval (measured on the mock: 20.3 N m/rad for a G of 5.3 N m). The estimate needs a
-setpoint excitation (the supervisor's `hold_excitation_rad`); without one it is reported
-as not identified, whatever its interval.
+What the hold can tell. With theta constant, sin(theta) and cos(theta) are constant
+columns, and G cannot be told from the lean (the torque holding a leaning body is the same
+for a heavy body at a small lean as for a light one at a larger lean). And the hold is a
+closed loop: without a change of the PD's setpoint its torque is
+``kp (theta0 - theta) - kd w``, a function of theta alone, so any motion (noise, a slow sag)
+is fitted as well by the PD's own stiffness as by the plant's G; least squares then returns
+about the PD stiffness with a small, meaningless interval (measured on the mock: 20.3 N m/rad
+for a G of 5.3 N m). The estimate needs a setpoint excitation (the supervisor's
+`hold_excitation_rad`); without one it is reported as not identified, whatever its interval.
 """
 
 from __future__ import annotations
@@ -51,7 +80,7 @@ class HoldEstimate:
     Attributes:
         gravity_moment_nm: G = M g L, N m.
         gravity_moment_ci_nm: its 95 % half-width, N m.
-        offset_torque_nm: c, N m (the torque holding the body at theta = 0).
+        offset_torque_nm: -B = -G sin(phi), N m (the torque holding the body at theta = 0).
         offset_torque_ci_nm: its 95 % half-width.
         inertia_kgm2: I about the ankle, kg m^2.
         damping_nms_per_rad: b, N m s/rad.
@@ -62,6 +91,9 @@ class HoldEstimate:
         theta_span_rad: max - min of theta over the hold (the excitation).
         residual_rms_nms: RMS residual of the momentum rows, N m s.
         reason: '' when G is identified within the bound, else why not.
+        gravity_lean_rad: phi, the lean of the gravity moment from the joint's zero,
+            G sin(theta + phi): the ground slope in the plane plus any CoM offset, rad.
+        gravity_lean_ci_rad: its 95 % half-width, rad.
     """
 
     gravity_moment_nm: float
@@ -77,6 +109,8 @@ class HoldEstimate:
     theta_span_rad: float
     residual_rms_nms: float
     reason: str
+    gravity_lean_rad: float = math.nan
+    gravity_lean_ci_rad: float = math.nan
 
     @property
     def identified(self) -> bool:
@@ -93,30 +127,40 @@ class HoldIdentifier:
 
     `add` appends a sample (at most `max_samples` kept: the hold's first ones). `estimate`
     works on the whole hold, afterwards: the rate is the centred difference of the angle
-    (no filter lag, which would bias the momentum rows), the rows are windows of
-    `window_s`.
+    over +-`rate_span` samples (no filter lag, which would bias the momentum rows), every
+    other column averaged over the same samples (the module docstring: why, and why the
+    span is long), the rows are windows of `window_s`.
 
     Args:
         window_s: length of one window, s.
         max_relative_ci: G is identified when its 95 % half-width is at most this fraction.
         min_windows: fewer windows give no estimate.
         max_samples: samples kept.
-        rate_span: samples on each side of the centred difference of the angle.
+        rate_span: samples on each side of the centred difference of the angle (and of
+            the mean of every other column), at least 1.
+        coulomb_rate_span: samples on each side of the centred difference giving the rate
+            inside the Coulomb column's tanh, at least 1.
     """
 
     def __init__(self, window_s: float = 0.02, max_relative_ci: float = 0.05,
-                 min_windows: int = 10, max_samples: int = 60000, rate_span: int = 5) -> None:
+                 min_windows: int = 10, max_samples: int = 60000, rate_span: int = 20,
+                 coulomb_rate_span: int = 5) -> None:
         if not (math.isfinite(window_s) and window_s > 0.0):
             msg = f'window_s must be > 0, got {window_s!r}'
             raise ValueError(msg)
         if not (math.isfinite(max_relative_ci) and max_relative_ci > 0.0):
             msg = f'max_relative_ci must be > 0, got {max_relative_ci!r}'
             raise ValueError(msg)
+        for name, span in (('rate_span', rate_span), ('coulomb_rate_span', coulomb_rate_span)):
+            if isinstance(span, bool) or not isinstance(span, int) or span < 1:
+                msg = f'{name} must be an int >= 1, got {span!r}'
+                raise ValueError(msg)
         self.window_s = float(window_s)
         self.max_relative_ci = float(max_relative_ci)
         self.min_windows = int(min_windows)
         self.max_samples = int(max_samples)
         self.rate_span = int(rate_span)
+        self.coulomb_rate_span = int(coulomb_rate_span)
         self.reset()
 
     def reset(self) -> None:
@@ -172,14 +216,24 @@ class HoldIdentifier:
                                 f'{n} windows of {self.window_s * 1e3:g} ms (at least '
                                 f'{self.min_windows} needed): the hold is too short')
         x, y = rows[:, :5], rows[:, 5]
-        g, ci, rms = _least_squares(x, y)
+        g, cov, rms = _least_squares_cov(x, y)
         p0 = p0_ci = k = nan
         if len(cop_rows) >= 3:
             xc = np.column_stack([np.ones(len(cop_rows)), cop_rows[:, 0]])
             pc, pci, _ = _least_squares(xc, cop_rows[:, 1])
             p0, p0_ci, k = float(pc[0]), float(pci[0]), float(pc[1])
-        big = float(g[1])
-        half = float(ci[1])
+        # the gravity moment A sin + B cos = G sin(theta + phi); the delta method for G, phi
+        a_sin, b_cos = float(g[1]), float(g[2])
+        big = math.hypot(a_sin, b_cos)
+        lean = math.atan2(b_cos, a_sin)
+        half = lean_half = offset_half = nan
+        if big > 0.0 and np.isfinite(cov).all():
+            ab = cov[1:3, 1:3]
+            grad_g = np.array([a_sin, b_cos]) / big
+            grad_lean = np.array([-b_cos, a_sin]) / big ** 2
+            half = Z95 * math.sqrt(max(0.0, float(grad_g @ ab @ grad_g)))
+            lean_half = Z95 * math.sqrt(max(0.0, float(grad_lean @ ab @ grad_lean)))
+            offset_half = Z95 * math.sqrt(max(0.0, float(ab[1, 1])))
         reason = ''
         if not self._excitation:
             reason = (f'not identifiable without a setpoint excitation (hold_excitation_rad '
@@ -188,20 +242,25 @@ class HoldIdentifier:
                       f'{spanned:.3g} rad)')
         elif not (math.isfinite(big) and math.isfinite(half)):
             reason = (f'G not identifiable: theta spanned {spanned:.3g} rad over the hold '
-                      '(one still posture: G and the offset torque are the same column)')
+                      '(one still posture: sin(theta) and cos(theta) are constant columns, '
+                      'G cannot be told from the lean)')
         elif big <= 0.0 or half > self.max_relative_ci * abs(big):
             rel = half / abs(big) if big else math.inf
             reason = (f'G = {big:.4g} +/- {half:.3g} N m (95 %, {rel:.1%} > '
                       f'{self.max_relative_ci:.0%}): the excitation is too weak (theta spanned '
                       f'{spanned:.3g} rad over the hold)')
-        return HoldEstimate(big, half, float(g[2]), float(ci[2]), float(g[0]), float(g[3]),
-                            p0, p0_ci, k, n, spanned, rms, reason)
+        return HoldEstimate(big, half, -b_cos, offset_half, float(g[0]), float(g[3]),
+                            p0, p0_ci, k, n, spanned, rms, reason, lean, lean_half)
 
     def _windows(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Momentum rows (dw, -int sin, T, dtheta, int sgn w | int tau), CoP rows (tau/F_z | p).
+        """Momentum rows (dw, -int sin, -int cos, dtheta, int sgn w | int tau), CoP rows.
 
-        Windows of a whole number of samples (`window_s` at the median sample period),
-        vectorised: a hold of 2000 samples is solved in about a millisecond.
+        Each end of a momentum row is the mean over +-`rate_span` samples (the rate: the
+        centred difference of the angle; every other column: the centred difference of its
+        integral's integral, the mean of its integral over the same samples). The CoP rows
+        (tau/F_z | p) are the window means. Windows of a whole number of samples
+        (`window_s` at the median sample period), vectorised: a hold of 2000 samples is
+        solved in about a millisecond.
         """
         h = self.rate_span
         if len(a) < 2 * h + 3:
@@ -212,26 +271,36 @@ class HoldIdentifier:
         if not period > 0.0:
             return np.zeros((0, 6)), np.zeros((0, 2))
         step = max(1, round(self.window_s / period))
-        w = np.full(len(a), np.nan)
-        w[h:-h] = (th[2 * h:] - th[:-2 * h]) / (t[2 * h:] - t[:-2 * h])
-        s = np.sin(th)
-        sgn = np.tanh(np.nan_to_num(w) / COULOMB_SMOOTHING_RADPS)
+
+        def centred(v: np.ndarray, span: int) -> np.ndarray:
+            out = np.full(len(v), np.nan)
+            out[span:-span] = (v[2 * span:] - v[:-2 * span]) / (t[2 * span:] - t[:-2 * span])
+            return out
 
         def integral(v: np.ndarray) -> np.ndarray:
             return np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * dt)])
 
-        int_tau, int_sin, int_sgn = integral(tau), integral(s), integral(sgn)
+        def mean_of_integral(v: np.ndarray) -> np.ndarray:
+            return centred(integral(integral(v)), h)
+
+        w = centred(th, h)
+        hc = min(self.coulomb_rate_span, (len(a) - 1) // 2)
+        sgn = np.tanh(np.nan_to_num(centred(th, hc)) / COULOMB_SMOOTHING_RADPS)
+        m_tau, m_sin, m_cos, m_sgn = (mean_of_integral(v)
+                                      for v in (tau, np.sin(th), np.cos(th), sgn))
+        m_th = centred(integral(th), h)  # the mean of theta itself (the damping's column)
         edges = np.arange(h, len(a) - h, step)
         i, j = edges[:-1], edges[1:]
         if not len(i):
             return np.zeros((0, 6)), np.zeros((0, 2))
-        # a window with a gap (a sample period outside (0, 0.1) s) is dropped
+        # a window with a gap (a sample period outside (0, 0.1) s) within its means' samples
+        # is dropped
         bad = np.concatenate([[0], np.cumsum((dt <= 0.0) | (dt >= 0.1))])
-        keep = bad[j] == bad[i]
+        keep = bad[j + h] == bad[i - h]
         i, j = i[keep], j[keep]
-        rows = np.column_stack([w[j] - w[i], -(int_sin[j] - int_sin[i]), t[j] - t[i],
-                                th[j] - th[i], int_sgn[j] - int_sgn[i],
-                                int_tau[j] - int_tau[i]])
+        rows = np.column_stack([w[j] - w[i], -(m_sin[j] - m_sin[i]), -(m_cos[j] - m_cos[i]),
+                                m_th[j] - m_th[i], m_sgn[j] - m_sgn[i],
+                                m_tau[j] - m_tau[i]])
         ok = np.isfinite(cop) & np.isfinite(fz) & (fz > 1.0)
         u = np.where(ok, tau / np.where(ok, fz, 1.0), 0.0)
         p = np.where(ok, cop, 0.0)
@@ -240,6 +309,23 @@ class HoldIdentifier:
         has = n > 0
         cop_rows = np.column_stack([(cu[j] - cu[i])[has] / n[has], (cp[j] - cp[i])[has] / n[has]])
         return rows, cop_rows
+
+
+def _least_squares_cov(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Solution, its covariance (nan where not identifiable) and RMS residual."""
+    n, m = x.shape
+    norms = np.linalg.norm(x, axis=0)
+    norms[norms == 0.0] = 1.0
+    xs = x / norms
+    sol, _res, rank, sv = np.linalg.lstsq(xs, y, rcond=None)
+    resid = y - xs @ sol
+    rms = float(np.sqrt(np.mean(resid ** 2)))
+    sol = sol / norms
+    if rank < m or n <= m or sv[-1] <= 1e-9 * sv[0]:
+        return sol, np.full((m, m), math.nan), rms
+    sigma2 = float(resid @ resid) / (n - m)
+    cov = sigma2 * np.linalg.inv(xs.T @ xs) / np.outer(norms, norms)
+    return sol, cov, rms
 
 
 def _least_squares(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:

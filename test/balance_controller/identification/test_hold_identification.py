@@ -10,24 +10,28 @@ import pytest
 
 from balance_controller.identification import HoldIdentifier, excitation_rad
 from balance_controller.supervisor import PLANES
+from biped_balance.lockstep.run_spec import PILOT_SLOPE_RAD
 from biped_balance.lockstep.scenarios import builtin_scenario
 from biped_balance.loop import build_cycle, lockstep_spec
 
 #: 'push' is flat ground and still until 5 s: the hold (2 s) sees no disturbance.
 FLAT = builtin_scenario('push').runs[0]
+#: Ground pitched 0.11 rad up-slope during the whole hold (flattened at 10 s).
+SLOPE = builtin_scenario('pilot-slope').runs[0]
 #: After the faded hold on the pilot slope, the x1.2 CoM-height mock's |CoP x| from 2.5 s
 #: to 6 s stays below this, m (unfaded: 66 mm and a FAULT at 3.2 s).
 PEAK_AFTER_HOLD_M = 0.02
 
 
-def hold(mass_f: float = 1.0, height_f: float = 1.0, **supervisor):
+def hold(mass_f: float = 1.0, height_f: float = 1.0, *, base=FLAT, seed: int = 0,
+         **supervisor):
     """Run the hold and the first 0.1 s of BALANCE; the supervisor and the true M g L."""
     robot = {'body_mass_kg': 3.62 * mass_f, 'com_height_m': 0.15 * height_f}
     if height_f > 1.0:  # keep the body inertia above M L^2
         robot |= {'body_inertia_sagittal_kgm2': 0.097 * height_f ** 2,
                   'body_inertia_frontal_kgm2': 0.119 * height_f ** 2}
-    spec = lockstep_spec(FLAT)  # the supervisor's model: the nominal robot's
-    run = dataclasses.replace(FLAT, mock={'robot': robot}, duration_s=3.0)
+    spec = lockstep_spec(base)  # the supervisor's model: the nominal robot's
+    run = dataclasses.replace(base, mock={'robot': robot}, duration_s=3.0, seed=seed)
     spec = dataclasses.replace(spec, run=run, supervisor=dataclasses.replace(
         spec.supervisor, unstable_gains='warn', **supervisor))
     cycle, rig = build_cycle(spec)
@@ -70,6 +74,29 @@ def test_with_the_excitation_g_is_within_5_percent_of_the_perturbed_mock(
         assert e.identified, e.reason
         assert abs(e.gravity_moment_nm - truth[plane]) < 1.5 * e.gravity_moment_ci_nm + 0.05
         assert abs(e.cop_offset_m) < 2e-3  # flat ground, CoM over the ankle: no offset
+
+
+@pytest.mark.parametrize(('mass_f', 'height_f'), [(1.2, 1.0), (0.8, 1.0), (1.0, 1.2),
+                                                  (1.0, 0.8)])
+def test_on_the_pilot_slope_g_is_within_5_percent_and_its_interval_covers_it(
+        mass_f: float, height_f: float) -> None:
+    """The slope's gravity moment is G sin(theta + alpha), and the encoder is quantised.
+
+    Seed 1, where the first form of the fit (G sin(theta) plus an offset torque, the rate
+    over +-5 samples, the other columns unaveraged) was +4.3, +5.2, +6.7 and +6.8 % high in
+    the sagittal plane, its 95 % half-width 3.2 to 5.3 % (covering none of them). The fit
+    also sees the slope: the sagittal gravity lean is the ground's -0.11 rad.
+    """
+    sup, truth = hold(mass_f, height_f, base=SLOPE, seed=1, hold_excitation_rad=0.05)
+    for plane in PLANES:
+        e = sup.identification[plane]
+        assert e.identified, e.reason
+        err_nm = e.gravity_moment_nm - truth[plane]
+        assert abs(err_nm) < 0.05 * truth[plane], (plane, e)
+        assert abs(err_nm) < e.gravity_moment_ci_nm, (plane, e)
+    lean = {p: sup.identification[p].gravity_lean_rad for p in PLANES}
+    assert lean['sagittal'] == pytest.approx(-PILOT_SLOPE_RAD, abs=0.003)
+    assert lean['frontal'] == pytest.approx(0.0, abs=0.003)
 
 
 def test_gravity_model_identified_uses_the_estimate_and_model_keeps_the_model() -> None:
@@ -123,6 +150,42 @@ def test_the_identifier_on_a_synthetic_excited_plant() -> None:
     short = HoldIdentifier()
     short.add(0.0, 0.0, 0.0, 0.0, excitation_rad=0.05)
     assert 'too short' in short.estimate().reason
+
+
+def test_the_identifier_on_a_synthetic_plant_on_a_slope_with_a_quantised_angle() -> None:
+    """Gravity G sin(theta + alpha), the angle in encoder steps: G and alpha both found.
+
+    A ground tilted by alpha = 0.2 rad, the body held upright (theta about -alpha), the
+    angle rounded to 56 urad (the sagittal ankle's encoder step, two joints averaged). The
+    first form of the fit (G sin(theta) plus an offset, the rate over +-5 samples) was
+    +4.1 % high here, its half-width 2.9 %: +2.4 % with the exact angle (the tangent of
+    sin(theta + alpha) at theta = -alpha taken for G sin(theta)), +1.9 % on flat ground with
+    the quantised angle (the rate's noise in the inertia column).
+    """
+    g_true, inertia, b, alpha, step_rad = 5.0, 0.1, 0.3, 0.2, 5.6e-5
+    ident = HoldIdentifier()
+    theta, omega, t = -alpha, 0.0, 0.0
+    for k in range(2000):
+        ref = -alpha + excitation_rad(0.05, t, 2.0)
+        measured = step_rad * round(theta / step_rad)
+        tau = 20.0 * (ref - measured) - 0.4 * omega
+        acc = (tau + g_true * math.sin(theta + alpha) - b * omega) / inertia
+        ident.add(t, measured, omega, tau, excitation_rad=0.05)
+        omega += acc * 1e-3
+        theta += omega * 1e-3
+        t += 1e-3
+    e = ident.estimate()
+    assert e.identified, e.reason
+    assert e.gravity_moment_nm == pytest.approx(g_true, rel=0.005)
+    assert abs(e.gravity_moment_nm - g_true) < e.gravity_moment_ci_nm
+    assert e.gravity_lean_rad == pytest.approx(alpha, abs=0.002)
+    assert e.offset_torque_nm == pytest.approx(-g_true * math.sin(alpha), rel=0.02)
+
+
+def test_the_identifier_validates_its_spans() -> None:
+    for kwargs in ({'rate_span': 0}, {'coulomb_rate_span': 0}, {'rate_span': 2.5}):
+        with pytest.raises(ValueError, match='span must be an int >= 1'):
+            HoldIdentifier(**kwargs)
 
 
 def test_the_excitation_is_handed_over_still() -> None:

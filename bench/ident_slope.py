@@ -4,11 +4,14 @@ Runs the pilot-slope scenario in lockstep (`biped_balance.loop.build_cycle`) wit
 body mass or CoM height perturbed, the supervisor holding the nominal model, the mock's true
 model, or the model identified in HOLD (`gravity_model: identified`), and prints per run:
 the peak |CoP x| after the slope flattens (10 s), the time until |CoP x| stays within 2 mm,
-the smallest CoP margin to the support edge during the hold, the G used, and a FAULT if any.
+the smallest CoP margin to the support edge during the hold, the G used, and a FAULT if any;
+then a table: per mock and model the mean peak, the settling's mean +- standard deviation
+(range), the identified G's error, and the identified - true settling paired by seed.
 
 Usage (from the worktree; a few minutes per run on a loaded machine)::
 
     python bench/ident_slope.py --mock height1.2 --model identified --seeds 0 1 2
+    python bench/ident_slope.py --flat --mock nominal mass1.2   # the estimates, flat ground
 """
 
 from __future__ import annotations
@@ -87,7 +90,8 @@ def run(mock: str, model: str, seed: int, excitation_rad: float,
     return {'mock': mock, 'model': model, 'seed': seed, 'fault': fault,
             'peak_mm': peak * 1e3, 'settle_s': math.nan if fault else settle,
             'hold_margin_mm': hold_margin * 1e3, 'g_used': g_used, 'g_true': truth,
-            'ident': {p: (e.gravity_moment_nm, e.gravity_moment_ci_nm, e.reason)
+            'ident': {p: (e.gravity_moment_nm, e.gravity_moment_ci_nm, e.reason,
+                          e.gravity_lean_rad)
                       for p, e in s.identification.items()}}
 
 
@@ -111,8 +115,8 @@ def flat(mock: str, excitation_rad: float, seed: int = 0) -> dict[str, object]:
     for p, e in cycle.supervisor.identification.items():
         g = rig.mock.physics.plane_params[p].gravity_moment_nm
         out[p] = (f'true {g:.3f}, estimate {e.gravity_moment_nm:.3f} +/- '
-                  f'{e.gravity_moment_ci_nm:.3f} ({e.gravity_moment_nm / g - 1:+.1%}) '
-                  f'{e.reason or "identified"}')
+                  f'{e.gravity_moment_ci_nm:.3f} ({e.gravity_moment_nm / g - 1:+.1%}), '
+                  f'lean {e.gravity_lean_rad:+.4f} rad, {e.reason or "identified"}')
     return out
 
 
@@ -132,11 +136,57 @@ def main() -> None:
             for seed in a.seeds:
                 print(flat(mock, a.excitation_rad, seed), flush=True)
         return
+    results = []
     for mock in a.mock:
         for model in a.model:
             for seed in a.seeds:
                 o = run(mock, model, seed, a.excitation_rad, a.duration_s)
                 print(o, flush=True)
+                results.append(o)
+    for line in summary(results):
+        print(line)
+
+
+def summary(results: list[dict[str, object]]) -> list[str]:
+    """The table of the runs: per mock and model, and identified - true paired by seed.
+
+    Per mock and model: the mean peak |CoP x| after the flattening; the settling time's
+    mean +- sample standard deviation (range); the identified runs' G error against the mock's
+    truth per plane (range over the seeds). Then identified - true settling, paired by seed.
+    """
+    out = []
+    by = {(o['mock'], o['model'], o['seed']): o for o in results}
+    mocks = list(dict.fromkeys(o['mock'] for o in results))
+    models = list(dict.fromkeys(o['model'] for o in results))
+    for mock in mocks:
+        for model in models:
+            runs = [o for o in results if o['mock'] == mock and o['model'] == model]
+            if not runs:
+                continue
+            settle = np.array([o['settle_s'] for o in runs], dtype=float)
+            peak = np.mean([o['peak_mm'] for o in runs])
+            faults = sum(bool(o['fault']) for o in runs)
+            sd = float(np.std(settle, ddof=1)) if settle.size > 1 else 0.0
+            line = (f'{mock:9s} {model:10s} {peak:.2f} mm, {np.mean(settle):.3f} +/- '
+                    f'{sd:.3f} s ({np.min(settle):.2f}-{np.max(settle):.2f})')
+            if model == 'identified':
+                for plane in ('sagittal', 'frontal'):
+                    errs = [o['ident'][plane][0] / o['g_true'][plane] - 1.0
+                            for o in runs if o['ident']]
+                    if errs:
+                        line += f', {plane} G {min(errs):+.1%} to {max(errs):+.1%}'
+            out.append(line + (f', {faults} FAULT' if faults else ''))
+        if 'identified' in models and 'true' in models:
+            seeds = [o['seed'] for o in results if o['mock'] == mock and o['model'] == 'true']
+            d = np.array([by[(mock, 'identified', k)]['settle_s']
+                          - by[(mock, 'true', k)]['settle_s']
+                          for k in seeds if (mock, 'identified', k) in by], dtype=float)
+            if d.size:
+                out.append(f'{mock:9s} identified - true, paired by seed: {np.mean(d):+.3f} s '
+                           f'({np.min(d):+.3f} to {np.max(d):+.3f}; slower in '
+                           f'{int(np.sum(d > 1e-9))}, faster in {int(np.sum(d < -1e-9))}, '
+                           f'equal in {int(np.sum(np.abs(d) <= 1e-9))} of {d.size})')
+    return out
 
 
 if __name__ == '__main__':

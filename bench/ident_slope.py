@@ -2,7 +2,9 @@
 
 Runs the pilot-slope scenario in lockstep (`biped_balance.loop.build_cycle`) with the mock's
 body mass or CoM height perturbed, the supervisor holding the nominal model, the mock's true
-model, or the model identified in HOLD (`gravity_model: identified`), and prints per run:
+model (`true-excited`: and the identification's excitation in HOLD, the identified runs'
+hold with the true model after it), or the model identified in HOLD (`gravity_model:
+identified`), and prints per run:
 the peak |CoP x| after the slope flattens (10 s), the time until |CoP x| stays within 2 mm,
 the smallest CoP margin to the support edge during the hold, the G used, and a FAULT if any;
 then a table: per mock and model the mean peak, the settling's mean +- standard deviation
@@ -54,13 +56,15 @@ def run(mock: str, model: str, seed: int, excitation_rad: float,
     # the supervisor's model: the nominal robot's, or (true) the perturbed mock's
     spec = lockstep_spec(base)
     sup = dataclasses.replace(spec.supervisor, unstable_gains='warn')
-    if model == 'true':
+    if model in ('true', 'true-excited'):
         true = mock_plane_params(r)
         sup = dataclasses.replace(sup, sagittal_params=true['sagittal'],
                                   frontal_params=true['frontal'])
     if model == 'identified':
         sup = dataclasses.replace(sup, gravity_model='identified',
                                   hold_excitation_rad=excitation_rad)
+    if model == 'true-excited':  # the true model after the identification's hold
+        sup = dataclasses.replace(sup, hold_excitation_rad=excitation_rad)
     spec = dataclasses.replace(spec, run=r, supervisor=sup)
     cycle, rig = build_cycle(spec)
     n = round(duration_s / 0.001)
@@ -124,7 +128,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--mock', nargs='+', default=['height1.2'], choices=sorted(MOCKS))
     ap.add_argument('--model', nargs='+', default=['identified'],
-                    choices=['true', 'nominal', 'identified'])
+                    choices=['true', 'true-excited', 'nominal', 'identified'])
     ap.add_argument('--seeds', nargs='+', type=int, default=[0])
     ap.add_argument('--excitation-rad', type=float, default=0.05)
     ap.add_argument('--duration-s', type=float, default=20.0)
@@ -152,7 +156,8 @@ def summary(results: list[dict[str, object]]) -> list[str]:
 
     Per mock and model: the mean peak |CoP x| after the flattening; the settling time's
     mean +- sample standard deviation (range); the identified runs' G error against the mock's
-    truth per plane (range over the seeds). Then identified - true settling, paired by seed.
+    truth per plane (range over the seeds). Then identified - true (and - true-excited)
+    settling, paired by seed.
     """
     out = []
     by = {(o['mock'], o['model'], o['seed']): o for o in results}
@@ -176,16 +181,18 @@ def summary(results: list[dict[str, object]]) -> list[str]:
                     if errs:
                         line += f', {plane} G {min(errs):+.1%} to {max(errs):+.1%}'
             out.append(line + (f', {faults} FAULT' if faults else ''))
-        if 'identified' in models and 'true' in models:
-            seeds = [o['seed'] for o in results if o['mock'] == mock and o['model'] == 'true']
-            d = np.array([by[(mock, 'identified', k)]['settle_s']
-                          - by[(mock, 'true', k)]['settle_s']
-                          for k in seeds if (mock, 'identified', k) in by], dtype=float)
-            if d.size:
-                out.append(f'{mock:9s} identified - true, paired by seed: {np.mean(d):+.3f} s '
-                           f'({np.min(d):+.3f} to {np.max(d):+.3f}; slower in '
-                           f'{int(np.sum(d > 1e-9))}, faster in {int(np.sum(d < -1e-9))}, '
-                           f'equal in {int(np.sum(np.abs(d) <= 1e-9))} of {d.size})')
+        if 'identified' in models:
+            for ref in ('true', 'true-excited'):
+                seeds = [o['seed'] for o in results if o['mock'] == mock and o['model'] == ref]
+                d = np.array([by[(mock, 'identified', k)]['settle_s']
+                              - by[(mock, ref, k)]['settle_s']
+                              for k in seeds if (mock, 'identified', k) in by], dtype=float)
+                if d.size:
+                    out.append(f'{mock:9s} identified - {ref}, paired by seed: '
+                               f'{np.mean(d):+.3f} s ({np.min(d):+.3f} to {np.max(d):+.3f}; '
+                               f'slower in {int(np.sum(d > 1e-9))}, faster in '
+                               f'{int(np.sum(d < -1e-9))}, equal in '
+                               f'{int(np.sum(np.abs(d) <= 1e-9))} of {d.size})')
     return out
 
 

@@ -32,11 +32,13 @@ It must be: the angle is an encoder's, quantised (the sagittal ankle, 28:1 behin
 count motor encoder, resolves 0.11 mrad per joint), and the rate's quantisation noise in
 the inertia column (errors in the variables) shrinks the inertia least squares finds; at
 the excitation's frequency the inertia's term, I w^2 theta, is nearly collinear with
-G theta, so G took up the deficit: with +-5 samples the sagittal G was +1.5 to +5.8 % high
-on the mock (the frontal ankle, 66:1, +0.2 to +1.7 %), with the mock's true angle instead of
-the encoder's -0.1 %. With +-20 samples the rate's noise is four times smaller. The Coulomb
-column's rate (inside tanh, where a long mean would blur the sign change) is a centred
-difference over +-`coulomb_rate_span` samples.
+G theta, so G took up the deficit: with +-5 samples and 20 ms windows the sagittal G was
++1.5 to +5.8 % high on the mock (the frontal ankle, 66:1, +0.2 to +1.7 %), with the mock's
+true angle instead of the encoder's -0.1 %. With +-20 samples the rate's noise is four times
+smaller, and over 40 ms windows the change of the rate a row sees twice as large (the
+shrinking goes with the square of their ratio). The Coulomb column's rate (inside tanh,
+where a long mean would blur the sign change) is a centred difference over
++-`coulomb_rate_span` samples.
 
 The rows are solved by least squares. The 95 % confidence half-widths come from the
 residual variance and (X^T X)^-1 (G's by the delta method through hypot), the windows
@@ -142,7 +144,7 @@ class HoldIdentifier:
             inside the Coulomb column's tanh, at least 1.
     """
 
-    def __init__(self, window_s: float = 0.02, max_relative_ci: float = 0.05,
+    def __init__(self, window_s: float = 0.04, max_relative_ci: float = 0.05,
                  min_windows: int = 10, max_samples: int = 60000, rate_span: int = 20,
                  coulomb_rate_span: int = 5) -> None:
         if not (math.isfinite(window_s) and window_s > 0.0):

@@ -165,7 +165,7 @@ def test_the_identifier_on_a_synthetic_plant_on_a_slope_with_a_quantised_angle()
     g_true, inertia, b, alpha, step_rad = 5.0, 0.1, 0.3, 0.2, 5.6e-5
     ident = HoldIdentifier()
     theta, omega, t = -alpha, 0.0, 0.0
-    for k in range(2000):
+    for _ in range(2000):
         ref = -alpha + excitation_rad(0.05, t, 2.0)
         measured = step_rad * round(theta / step_rad)
         tau = 20.0 * (ref - measured) - 0.4 * omega

@@ -1,4 +1,4 @@
-"""Bag analysis speed: `report` on a 60 s, 1 kHz bag with every topic of the table (issue 9).
+"""Bag analysis speed: `report` on a 60 s, 1 kHz bag with every topic of the README's table.
 
 The bag is synthetic (biped_balance.report.synthetic: the topic table's 15 topics, 12 of
 them at 1 kHz), written into a temporary directory before the clock starts. Figures:

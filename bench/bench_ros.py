@@ -1,4 +1,4 @@
-"""The live ROS graph at 1 kHz, composed and distributed, against a plain sleep loop (issue 8 §7).
+"""The live ROS graph at 1 kHz, composed and distributed, against a plain sleep loop.
 
 The implementation is bench/ros_loop.py (also runnable alone); this module puts its figures
 in bench/run.py's scheme.

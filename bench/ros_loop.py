@@ -1,6 +1,6 @@
 """The live 1 kHz mock graph on real rclpy (composed, distributed) against a plain sleep loop.
 
-Issue 8 §7. In one run it measures, on this machine and at the same time of day:
+In one run it measures, on this machine and at the same time of day:
 
 - `baseline_plain`: a plain Python absolute-deadline 1 kHz sleep loop (the bridge's
   `LiveLoop` with an empty step) in a thread of its own: what the VM gives any Python loop;
@@ -146,7 +146,7 @@ def measure_mode(mode: str, duration_s: float, log_dir: Path,
     """
     mode, extra = GRAPH_OF.get(mode, (mode, {}))
     owner = 'balance_suite' if mode == 'composed' else 'hardware_bridge'
-    # composed as issue 8 sets its targets: every topic at 1 kHz and the in-process bag on
+    # composed as a lab runs it (the targets' setting): every topic at 1 kHz, the in-process bag on
     bag = {'record': 'true', 'bag_dir': str(log_dir / 'bag')} if mode == 'composed' else {}
     graph = Graph(mode, log_dir, recorded=True, extra_params=extra or None, **bag)
     with graph:

@@ -1,4 +1,4 @@
-"""Issue 6: the bridge's safety holes, each driven against the real bridge and mock over `virtual`.
+"""The bridge's safety holes, each driven against the real bridge and mock over `virtual`.
 
 Every test runs BridgeCore and MockHardware back to back (test_back_to_back.BackToBack) and
 attacks them from the test: frames injected by another node on the same virtual channel

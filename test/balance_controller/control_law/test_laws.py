@@ -46,8 +46,8 @@ def test_integrands():
 
 
 def test_cop_gain_conversion_reproduces_sec_4_2_and_4_3():
-    # DESIGN §9: K_f(CoP) = K_f(force) / K_w, K_w = l / (F_T + F_H): 0.18 -> 90 for
-    # a 40 N robot with l = 0.08 m.
+    # The paper's gain conversion: K_f(CoP) = K_f(force) / K_w, K_w = l / (F_T + F_H):
+    # 0.18 -> 90 for a 40 N robot with l = 0.08 m.
     robot = PlaneParams(body_mass_kg=40.0 / 9.81, foot_mass_kg=0.0, foot_half_length_m=0.08,
                         body_inertia_kgm2=0.2)
     assert cop_gain_from_force_gain(0.18, robot) == pytest.approx(90.0)

@@ -149,7 +149,7 @@ def test_two_contact_foot_matches_eq16(est, heel_n, toe_n) -> None:
     p16 = (toe_n * L - heel_n * L) / (toe_n + heel_n)  # eq. (16)
     assert e.left_cop_in_sole_m[0] == pytest.approx(p16, abs=1e-12)
     assert e.sagittal_p_cop_m == pytest.approx(p16, abs=1e-12)
-    # A heel or toe force reaching zero puts the CoP on the edge (fall hint of DESIGN §6).
+    # A heel or toe force reaching zero puts the CoP on the edge (the supervisor's fall hint).
     assert e.at_edge == (min(heel_n, toe_n) == 0.0)
     if min(heel_n, toe_n) == 0.0:
         assert e.margin_m == pytest.approx(0.0, abs=1e-12) and not e.clipped

@@ -40,7 +40,7 @@ LATE_CYCLE_MARKS = ('cycle_late: ', 'control periods missed: a late cycle')
 NOT_LATE_MARKS = ('counter_conflict', 'foreign_command', 'encoder_jump', 'board_silent')
 #: D/A writes with torque on the latency test wants (unless a late cycle faults the loop).
 LATENCY_SAMPLES = 100
-#: Loop topics of DESIGN §2 checked here (publisher in brackets in the table).
+#: The loop topics of the README's topic table checked here.
 LOOP_TOPICS = ('joint_states', 'left_foot/wrench', 'right_foot/wrench', 'load_cells', 'cop',
                'left_foot/cop', 'right_foot/cop', 'joint_commands')
 PERIOD_S = 1e-3

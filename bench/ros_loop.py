@@ -29,7 +29,9 @@ What the machine itself did in the same window (this VM's hypervisor preempts a 
 for ~5 ms at a time, which no code in it can avoid): `steal_ms` (the `steal` column of
 /proc/stat, all CPUs, every mode) and, for the ROS modes, `sentinel_lost_cycles` /
 `sentinel_period_err_p99_us`: the `baseline` loop run in a process of its own (no GIL shared)
-during the mode's measured window, the lost cycles any loop had then.
+during the mode's measured window, the lost cycles any loop had then; and
+`lost_cycles_shared`, the mode's lost periods that overlap one of the sentinel's (both
+loops stalled at once: the machine, not the mode).
 
 The processes are launch/mock.launch.py's (`graph()`), each the package's console script's
 entry point run under this file's `--record` (`recorded_main`): inside the process it wraps
@@ -80,6 +82,7 @@ from ros_loop_figures import (  # noqa: E402, F401
     latency_figures,
     period_figures,
     proc_cpu_s,
+    shared_lost_cycles,
     steal_s,
     window_ns,
 )
@@ -184,6 +187,7 @@ def measure_mode(mode: str, duration_s: float, log_dir: Path,
     s2c = np.asarray(stats['s2c_ns'], dtype=np.int64)[(dac_t >= t0) & (dac_t <= t1)]
     out: dict[str, float] = {'hogs': hogs, 'cycles': int(starts.size)}
     out.update(period_figures(np.diff(starts)))
+    out['lost_cycles_shared'] = shared_lost_cycles(starts, sentinel.starts_ns)
     out.update(latency_figures(s2c))
     out['commanded_fraction'] = s2c.size / max(1, starts.size)
     if out['commanded_fraction'] < 0.99:  # the loop stopped commanding: say why, from the logs
@@ -215,7 +219,8 @@ UNITS = {'period_err_p50_us': 'us', 'period_err_p99_us': 'us', 'period_err_max_u
          'lost_cycles': 'cycles', 'sample_to_command_p50_us': 'us',
          'sample_to_command_p99_us': 'us', 'cpu_percent': '%', 'cycles': 'cycles',
          'commanded_fraction': '', 'steal_ms': 'ms', 'sentinel_lost_cycles': 'cycles',
-         'sentinel_period_err_p99_us': 'us', 'hogs': 'processes', 'faults': 'stops',
+         'sentinel_period_err_p99_us': 'us', 'lost_cycles_shared': 'cycles',
+         'hogs': 'processes', 'faults': 'stops',
          'realtime_granted': '', 'cpu_latency_held': '', 'sentinel_realtime_granted': '',
          'sentinel_cpu_latency_held': '', 'settings': ''}
 

@@ -40,6 +40,39 @@ def period_figures(periods_ns: Sequence[int] | np.ndarray) -> dict[str, float]:
     }
 
 
+def lost_intervals_ns(starts_ns: Sequence[int] | np.ndarray) -> np.ndarray:
+    """The (start, next start) pairs of the lost periods (longer than 2 ms), ns, shape (n, 2)."""
+    s = np.asarray(starts_ns, dtype=np.int64)
+    if s.size < 2:
+        return np.zeros((0, 2), dtype=np.int64)
+    lost = np.flatnonzero(np.diff(s) > LOST_PERIOD_NS)
+    return np.column_stack([s[lost], s[lost + 1]])
+
+
+def shared_lost_cycles(starts_ns: Sequence[int] | np.ndarray,
+                       other_starts_ns: Sequence[int] | np.ndarray) -> int:
+    """How many of a loop's lost periods overlap a lost period of another loop.
+
+    Two loops in processes of their own that lose a period at the same time were stalled
+    by the machine (a hypervisor's preemption of the whole VM, an interrupt storm); a loss
+    of one alone was either the machine stalling only its CPU or the loop's own doing.
+
+    Args:
+        starts_ns: the loop's cycle starts, CLOCK_MONOTONIC ns, increasing.
+        other_starts_ns: the other loop's, on the same clock.
+    """
+    mine = lost_intervals_ns(starts_ns)
+    other = lost_intervals_ns(other_starts_ns)
+    if not len(mine) or not len(other):
+        return 0
+    # other's intervals are sorted and disjoint: the last one starting before my end
+    j = np.searchsorted(other[:, 0], mine[:, 1], side='left') - 1
+    ok = j >= 0
+    overlap = np.zeros(len(mine), dtype=bool)
+    overlap[ok] = other[j[ok], 1] > mine[ok, 0]
+    return int(np.count_nonzero(overlap))
+
+
 def latency_figures(latency_ns: Sequence[int] | np.ndarray) -> dict[str, float]:
     """Sample-to-command p50 / p99 in µs (zeros for an empty series)."""
     a = np.asarray(latency_ns, dtype=np.float64) * 1e-3

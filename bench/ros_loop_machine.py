@@ -223,6 +223,7 @@ class Sentinel:
 
     def __init__(self, duration_s: float, log_dir: Path) -> None:
         self.out_file = log_dir / 'sentinel.json'
+        self.starts_ns = np.zeros(0, dtype=np.int64)
         self.duration_s = duration_s
         self.proc = subprocess.Popen(
             [sys.executable, str(SCRIPT), '--sentinel', str(duration_s),
@@ -252,6 +253,8 @@ class Sentinel:
             raise RuntimeError(msg)
         data = json.loads(self.out_file.read_text())
         starts = window_ns(data['starts_ns'], lo_ns, hi_ns)
+        #: its cycle starts in the window (CLOCK_MONOTONIC ns), for `shared_lost_cycles`
+        self.starts_ns = starts
         fig = period_figures(np.diff(starts))
         #: what its loop thread was granted (the suite's settings, asked the same way)
         self.granted = str(data.get('granted', ''))

@@ -9,6 +9,7 @@ import os
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 
@@ -45,6 +46,26 @@ def test_period_figures_count_periods_over_two_ms_as_lost(ros_loop) -> None:
     fig = ros_loop.period_figures([ms, ms + 10_000, 5 * ms, ms, 2 * ms])
     assert fig['lost_cycles'] == 1  # 5 ms; exactly 2 ms is not lost
     assert fig['period_err_max_us'] == pytest.approx(4000.0)
+
+
+def test_shared_lost_cycles_count_losses_overlapping_the_other_loops(ros_loop) -> None:
+    ms = 1_000_000
+
+    def starts(gaps: list[tuple[int, int]], end_ms: int = 40) -> list[int]:
+        """A cycle start every ms from 0 to end_ms but inside the (from, to) ms gaps."""
+        return [k * ms for k in range(end_ms + 1)
+                if not any(a < k < b for a, b in gaps)]
+
+    # mine loses [3, 6] and [20, 23] ms; the other [4, 7] (overlaps the first), [10, 13]
+    # (overlaps none) and [23, 26] (only touches the second at 23 ms: not shared)
+    mine = starts([(3, 6), (20, 23)])
+    other = starts([(4, 7), (10, 13), (23, 26)])
+    assert ros_loop.period_figures(np.diff(mine))['lost_cycles'] == 2
+    assert ros_loop.shared_lost_cycles(mine, other) == 1
+    assert ros_loop.shared_lost_cycles(other, mine) == 1  # [4, 7] overlaps [3, 6]
+    assert ros_loop.shared_lost_cycles(mine, starts([])) == 0
+    assert ros_loop.shared_lost_cycles(mine, []) == 0
+    assert ros_loop.shared_lost_cycles(starts([(0, 40)]), other) == 1  # one long loss
 
 
 def test_sentinel_reports_its_cycles_in_the_window(ros_loop, tmp_path: Path) -> None:

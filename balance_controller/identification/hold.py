@@ -43,9 +43,8 @@ where a long mean would blur the sign change) is a centred difference over
 The rows are solved by least squares. The 95 % confidence half-widths come from the
 residual variance and (X^T X)^-1 (G's by the delta method through hypot), the windows
 taken as independent: they are not quite (neighbouring rows share samples of their
-means; on the mock the residuals' correlation at lags 1-3 rows was -0.35 to +0.3 and a
-Newey-West interval of lag 3 was 0.6 to 1.5 times this one): the figures are a guide, not
-a guarantee.
+means; over 100 holds on the mock a Newey-West interval of lag 3 rows was 0.48 to 1.45
+times this one, 1.06 on average): the figures are a guide, not a guarantee.
 
 The CoP offset: in the still foot the ankle torque goes to the ground,
 ``F_z (p - p0) = k tau`` (k = +-1 by the plane's sign convention), so the CoP of each window
@@ -57,8 +56,8 @@ for a heavy body at a small lean as for a light one at a larger lean). And the h
 closed loop: without a change of the PD's setpoint its torque is
 ``kp (theta0 - theta) - kd w``, a function of theta alone, so any motion (noise, a slow sag)
 is fitted as well by the PD's own stiffness as by the plant's G; least squares then returns
-about the PD stiffness with a small, meaningless interval (measured on the mock: 20.3 N m/rad
-for a G of 5.3 N m). The estimate needs a setpoint excitation (the supervisor's
+about the PD stiffness with a small, meaningless interval (measured on the mock's pilot
+slope: 20.0 N m/rad for a G of 5.3 N m). The estimate needs a setpoint excitation (the supervisor's
 `hold_excitation_rad`); without one it is reported as not identified, whatever its interval.
 """
 

@@ -331,19 +331,8 @@ def _least_squares_cov(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.nda
 
 def _least_squares(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     """Solution, 95 % half-widths (nan where not identifiable) and RMS residual."""
-    n, m = x.shape
-    norms = np.linalg.norm(x, axis=0)
-    norms[norms == 0.0] = 1.0
-    xs = x / norms
-    sol, _res, rank, sv = np.linalg.lstsq(xs, y, rcond=None)
-    resid = y - xs @ sol
-    rms = float(np.sqrt(np.mean(resid ** 2)))
-    sol = sol / norms
-    if rank < m or n <= m or sv[-1] <= 1e-9 * sv[0]:
-        return sol, np.full(m, math.nan), rms
-    sigma2 = float(resid @ resid) / (n - m)
-    cov = sigma2 * np.linalg.inv(xs.T @ xs)
-    return sol, Z95 * np.sqrt(np.diag(cov)) / norms, rms
+    sol, cov, rms = _least_squares_cov(x, y)
+    return sol, Z95 * np.sqrt(np.diag(cov)), rms
 
 
 def excitation_rad(amplitude_rad: float, held_s: float, hold_s: float) -> float:

@@ -83,6 +83,9 @@ SUPERVISOR_PARAMETERS: Final[dict[str, tuple[str, str, float | None, float | Non
     'ground_observer': ("the constrained law: 'off' (its PD on the ankle angle) or 'on' (on "
                         'the body angle in space observed through a sudden slope step, the '
                         'CoP set point on the observed slope)', '', None, None),
+    'push_observer': ("the constrained law: 'off' (no feed-forward) or 'on' (the sudden "
+                      'external moment on the body, observed from its angle and the applied '
+                      'torque, fed forward within the polygon bounds)', '', None, None),
     'margin_warn_edge_fraction': ('balance/margin warns when the CoP is within this fraction '
                                   'of the half length of an edge', '', 0.0, 0.99),
     'margin_warn_headroom_fraction': ('balance/margin warns when the torque headroom is '
@@ -253,12 +256,17 @@ def supervisor_status(name: str, sup: BalanceSupervisor, cmd: SupervisorCommand 
                        ('constrained_damping_ratio', config.constrained_damping_ratio),
                        ('constrained_damping_deadband_radps',
                         config.constrained_damping_deadband_radps),
-                       ('ground_observer', config.ground_observer)]
+                       ('ground_observer', config.ground_observer),
+                       ('push_observer', config.push_observer)]
             ground = getattr(sup, 'ground', None) or {}
             values += [(f'ground.{plane}.{name}', value) for plane, observer in ground.items()
                        for name, value in (('angle_rad', observer.ground_angle_rad),
                                            ('moving', observer.moving),
                                            ('steps', observer.steps))]
+            push = getattr(sup, 'push', None) or {}
+            values += [(f'push.{plane}.{name}', value) for plane, observer in push.items()
+                       for name, value in (('moment_nm', observer.moment_nm),
+                                           ('feedforward_nm', observer.feedforward_nm))]
     message = f'{state.value}' + (f': {reason}' if reason else '')
     return DiagnosticData(name=name, level=level, message=message, values=(*values, *extra))
 

@@ -17,6 +17,7 @@ from balance_controller.control_law.constrained import (
 )
 from balance_controller.control_law.ground import GROUND_OBSERVER_MODES
 from balance_controller.control_law.laws import BalanceLaw, LawKind
+from balance_controller.control_law.push import PUSH_OBSERVER_MODES
 from balance_controller.cop_estimator.estimator import CopEstimate
 from balance_controller.supervisor.gains import (
     gain_value_refusal,
@@ -150,6 +151,11 @@ class SupervisorConfig:
             compensation act on the ankle angle, its CoP set point is the law's. Normal
             balancing is the same either way (the observer leaves the ankle angle as it is
             until a step). The paper's law ignores it.
+        push_observer: the constrained law's push observer: 'on' (default): each plane's
+            `control_law.push.PushObserver` estimates the external moment on the body from
+            the body angle and the applied torque, and the sudden part of it beyond a dead
+            band is fed forward (cancelled) within the polygon bounds; 'off': no
+            feed-forward, the law as before. The paper's law ignores it.
         margin_warn_edge_fraction: the stability margin warns of a tip when the CoP is
             within this fraction of the half length of an edge.
         margin_warn_headroom_fraction: ... or when the torque's headroom to the no-tip
@@ -193,6 +199,7 @@ class SupervisorConfig:
     constrained_damping_ratio: float = DEFAULT_CONSTRAINED_DAMPING_RATIO
     constrained_damping_deadband_radps: float = DEFAULT_CONSTRAINED_DAMPING_DEADBAND_RADPS
     ground_observer: str = 'on'
+    push_observer: str = 'on'
     margin_warn_edge_fraction: float = 0.2
     margin_warn_headroom_fraction: float = 0.2
     margin_horizon_s: float = 0.1
@@ -290,6 +297,10 @@ class SupervisorConfig:
         if self.ground_observer not in GROUND_OBSERVER_MODES:
             msg = (f'ground_observer must be one of {", ".join(GROUND_OBSERVER_MODES)}, got '
                    f'{self.ground_observer!r}')
+            raise ValueError(msg)
+        if self.push_observer not in PUSH_OBSERVER_MODES:
+            msg = (f'push_observer must be one of {", ".join(PUSH_OBSERVER_MODES)}, got '
+                   f'{self.push_observer!r}')
             raise ValueError(msg)
         try:
             MarginConfig(self.margin_warn_edge_fraction, self.margin_warn_headroom_fraction,

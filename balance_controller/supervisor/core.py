@@ -17,6 +17,7 @@ from collections.abc import Sequence
 from balance_controller.control_law.controller import BalanceController
 from balance_controller.control_law.ground import GroundObserver, upright_cop_m
 from balance_controller.control_law.laws import BalanceLaw
+from balance_controller.control_law.push import PushObserver
 from balance_controller.fast_init import positional_maker
 from balance_controller.identification import HoldEstimate, HoldIdentifier, excitation_rad
 from balance_controller.supervisor.checks import (
@@ -122,6 +123,8 @@ class BalanceSupervisor(SupervisorControl, MarginTracker):
             torque in the last update (always False with the paper's law).
         ground: plane -> its `GroundObserver` (the constrained law with
             ``ground_observer='on'``; else empty).
+        push: plane -> its `PushObserver` (the constrained law with
+            ``push_observer='on'``; else empty).
     """
 
     def __init__(self, config: SupervisorConfig,
@@ -172,6 +175,12 @@ class BalanceSupervisor(SupervisorControl, MarginTracker):
         #: (sagittal, frontal) observers, or None: the cycle's one test
         self._ground = ((self.ground['sagittal'], self.ground['frontal'])
                         if self.ground else None)
+        self.push: dict[str, PushObserver] = (
+            {p: PushObserver(config.params(p), config.plant_damping_nms_per_rad,
+                             max_dt_s=config.max_dt_s) for p in PLANES}
+            if self._constrained and config.push_observer == 'on' else {})
+        #: (sagittal, frontal) push observers, or None
+        self._push = (self.push['sagittal'], self.push['frontal']) if self.push else None
         self._init_margin(config)
         self.bound_active: tuple[bool, bool] = (False, False)
         self.transitions: list[tuple[float, str, str]] = []
@@ -406,6 +415,8 @@ class BalanceSupervisor(SupervisorControl, MarginTracker):
                 self._identify()
             for observer in self.ground.values():
                 observer.reset()
+            for push in self.push.values():
+                push.reset()
             for ctrl, th, om, tau in ((sag, th_s, om_s, tau_s), (front, th_f, om_f, tau_f)):
                 ctrl.reset(0.0)
                 if cfg.bumpless:
@@ -437,6 +448,9 @@ class BalanceSupervisor(SupervisorControl, MarginTracker):
                 law_s, law_f = th_s, th_f
                 if self._ground is not None:
                     law_s, om_s, law_f, om_f = self._observed(dt, th_s, om_s, th_f, om_f)
+                if self._push is not None:  # no torque from it without a CoP to bound it
+                    self._push[0].hold(law_s, om_s)
+                    self._push[1].hold(law_f, om_f)
                 if self._constrained:
                     om_s = self._damped_rate('sagittal', sag, om_s)
                     om_f = self._damped_rate('frontal', front, om_f)
@@ -476,24 +490,55 @@ class BalanceSupervisor(SupervisorControl, MarginTracker):
             law_s, rate_s, law_f, rate_f = self._observed(dt, th_s, om_s, th_f, om_f)
             shift_s = upright_cop_m(self._sag.params, self._ground[0].ground_angle_rad, fz)
             shift_f = upright_cop_m(self._front.params, self._ground[1].ground_angle_rad, fz)
-        for ctrl, lever, th, law_th, om, p_cop, shift, plane in (
-                (self._sag, self._lever_s, th_s, law_s, rate_s, cop.cop_x_in_base_m,  # type: ignore[attr-defined]
+        for i, (ctrl, lever, th, law_th, om, joint_om, p_cop, shift, plane) in enumerate((
+                (self._sag, self._lever_s, th_s, law_s, rate_s, om_s, cop.cop_x_in_base_m,  # type: ignore[attr-defined]
                  shift_s, 'sagittal'),
-                (self._front, self._lever_f, th_f, law_f, rate_f, cop.cop_y_in_base_m,  # type: ignore[attr-defined]
-                 shift_f, 'frontal')):
+                (self._front, self._lever_f, th_f, law_f, rate_f, om_f, cop.cop_y_in_base_m,  # type: ignore[attr-defined]
+                 shift_f, 'frontal'))):
             anchor = self._anchor(plane)
             bounds: tuple[float, float] = lever.anchored_bounds(th, fz, margin, p_cop, anchor)
             if self._ground is not None:
                 bounds = self._friction_safe(bounds, plane)
+            ff = 0.0
+            if self._push is not None:
+                ff = self._push_feedforward(i, dt, law_th, om, joint_om, anchor)
+                if ff:  # the law's share bounded so that law + ff stays inside the bounds
+                    bounds = self._shifted(ctrl, bounds, ff)
             om = self._damped_rate(plane, ctrl, om)
             if self._cop_form[plane]:
-                torques.append(ctrl.update(dt, law_th, om, None, None, p_cop - shift, bounds))
+                tau = ctrl.update(dt, law_th, om, None, None, p_cop - shift, bounds)
             else:
                 ratio = (p_cop - shift) / ctrl.params.foot_half_length_m
-                torques.append(ctrl.update(dt, law_th, om, 0.5 * fz * (1.0 - ratio),
-                                           0.5 * fz * (1.0 + ratio), None, bounds))
+                tau = ctrl.update(dt, law_th, om, 0.5 * fz * (1.0 - ratio),
+                                  0.5 * fz * (1.0 + ratio), None, bounds)
+            torques.append(tau + ff if ff and not ctrl.fault else tau)
         self.bound_active = (self._sag.bound_active, self._front.bound_active)
         return torques[0], torques[1]
+
+    def _push_feedforward(self, index: int, dt: float, body_angle: float, body_rate: float,
+                          joint_rate: float, applied: float) -> float:
+        """The push observer's update of one plane; its feed-forward torque, N·m.
+
+        While the plane's ground observer follows a ground step (the body's angle then the
+        model's propagation, not a measurement) the push observer is held on it instead.
+        """
+        assert self._push is not None
+        push = self._push[index]
+        if self._ground is not None and self._ground[index].moving:
+            push.hold(body_angle, body_rate)
+            return 0.0
+        return push.update(dt, body_angle, joint_rate, applied)
+
+    @staticmethod
+    def _shifted(ctrl: BalanceController, bounds: tuple[float, float],
+                 ff: float) -> tuple[float, float]:
+        """The bounds of the law's share when `ff` is added to it: within the joints' limit."""
+        lo, hi = bounds
+        limit = ctrl.law.torque_limit_nm
+        if limit is not None:
+            lo = max(lo, -limit)
+            hi = min(hi, limit)
+        return lo - ff, hi - ff
 
     def _friction_safe(self, bounds: tuple[float, float], plane: str) -> tuple[float, float]:
         """The bounds that also hold if the joint stops (its friction vanishing at once).

@@ -67,6 +67,7 @@ def run_info(spec: RunSpec, scenario: str, supervisor_config: Any, bridge_config
         'constrained_damping_ratio': cfg.constrained_damping_ratio,
         'constrained_damping_deadband_radps': cfg.constrained_damping_deadband_radps,
         'ground_observer': cfg.ground_observer,
+        'push_observer': cfg.push_observer,
         'environment': spec.mock_scenario(),
         'faults': dict(spec.faults),
         'model': {p: asdict(mock.physics.plane_params[p]) for p in ('sagittal', 'frontal')},

@@ -18,6 +18,7 @@ from balance_controller.control_law.constrained import (
 )
 from balance_controller.control_law.ground import GROUND_OBSERVER_MODES
 from balance_controller.control_law.laws import LawKind
+from balance_controller.control_law.push import PUSH_OBSERVER_MODES
 from biped_common.messages import TOPIC_BY_NAME
 from biped_common.validation import (
     check_finite,
@@ -130,6 +131,8 @@ class RunSpec:
             ankle rate, rad/s, in [0, 10].
         ground_observer: the constrained law's ground observer, 'on' (default: the law on
             the observed body angle in space, docs/constrained-law.md) or 'off'.
+        push_observer: the constrained law's push observer, 'on' (default: the sudden
+            external moment on the body fed forward, docs/constrained-law.md) or 'off'.
     """
 
     name: str
@@ -154,6 +157,7 @@ class RunSpec:
     constrained_damping_ratio: float = DEFAULT_CONSTRAINED_DAMPING_RATIO
     constrained_damping_deadband_radps: float = DEFAULT_CONSTRAINED_DAMPING_DEADBAND_RADPS
     ground_observer: str = 'on'
+    push_observer: str = 'on'
 
     def __post_init__(self) -> None:
         """Validate what does not need the mock (ValueError naming the field)."""
@@ -198,6 +202,10 @@ class RunSpec:
         if self.ground_observer not in GROUND_OBSERVER_MODES:
             msg = (f'ground_observer must be one of {", ".join(GROUND_OBSERVER_MODES)}, got '
                    f'{self.ground_observer!r}')
+            raise ValueError(msg)
+        if self.push_observer not in PUSH_OBSERVER_MODES:
+            msg = (f'push_observer must be one of {", ".join(PUSH_OBSERVER_MODES)}, got '
+                   f'{self.push_observer!r}')
             raise ValueError(msg)
 
     def mock_config(self) -> MockConfig:

@@ -147,7 +147,8 @@ def core_defaults(bridge: BridgeConfig, run: RunSpec | None) -> CoreDefaults:
                          'constrained_damping_ratio': run.constrained_damping_ratio,
                          'constrained_damping_deadband_radps':
                              run.constrained_damping_deadband_radps,
-                         'ground_observer': run.ground_observer},
+                         'ground_observer': run.ground_observer,
+                         'push_observer': run.push_observer},
                         estimator)
 
 

@@ -194,7 +194,8 @@ def test_a_bad_control_law_or_margin_is_refused_at_start(ros_context):
                                                          'constrained'),
                                ('cop_margin_m', 0.2, 'cop_margin_m must be below'),
                                ('ground_observer', 'yes', 'ground_observer must be one of off, '
-                                                          'on')):
+                                                          'on'),
+                               ('push_observer', 'yes', 'push_observer must be one of off, on')):
         with pytest.raises(ValueError, match=match):
             BalanceNode(context=ros_context, plane_params=params,
                         parameter_overrides=[Parameter(name, value=value)]).destroy_node()

@@ -828,6 +828,60 @@ def test_the_added_damping_has_its_dead_band_with_and_without_a_trusted_cop():
         assert full < inside - 0.1
 
 
+# -- the constrained law's push observer --------------------------------------------------
+
+@pytest.mark.parametrize('value', ['x', 'ON', 1, None, True])
+def test_push_observer_is_validated(value):
+    with pytest.raises(ValueError, match='push_observer'):
+        make_config(push_observer=value)
+
+
+def test_the_push_observer_runs_only_with_the_constrained_law():
+    assert make_config().push_observer == 'on'  # the constrained law's default
+    assert BalanceSupervisor(make_config(push_observer='on')).push == {}
+    assert BalanceSupervisor(make_config(control_law='constrained',
+                                         push_observer='off')).push == {}
+    sup = BalanceSupervisor(make_config(control_law='constrained'))
+    assert set(sup.push) == {'sagittal', 'frontal'}
+
+
+def test_with_the_push_observer_a_sudden_push_is_met_sooner():
+    from balance_controller.supervisor.layout import LEFT_PITCH, RIGHT_PITCH, SIGN_SAGITTAL
+
+    def push_torques(observer):
+        # the body (and the ankle: flat ground) accelerating toe-ward at 15 rad/s², what a
+        # 10 N push on the mock's body does, for 40 cycles, after 0.1 s of standing (the
+        # observer's settling after the start of BALANCE)
+        sup = in_balance(control_law='constrained', push_observer=observer)
+        run(sup, 0.02, 0.12)
+        torques = []
+        for k in range(1, 41):
+            t = 0.12 + k * DT
+            q = [0.0] * 6
+            w = [0.0] * 6
+            q[LEFT_PITCH] = q[RIGHT_PITCH] = SIGN_SAGITTAL * 0.5 * 15.0 * (k * DT) ** 2
+            w[LEFT_PITCH] = w[RIGHT_PITCH] = SIGN_SAGITTAL * 15.0 * k * DT
+            torques.append(sup.update(t, make_inputs(t, q=q, w=w)).sagittal_torque_nm)
+        return sup, torques
+
+    on, with_observer = push_torques('on')
+    off, without = push_torques('off')
+    observer = on.push['sagittal']
+    # the moment the model does not explain: about I x 15 rad/s² = 1.5 N·m (the law's own
+    # torque is part of the model), opposed by the feed-forward
+    assert observer.moment_nm > 0.5
+    assert observer.feedforward_nm < -0.2
+    # more torque against the push, never less, and 1 N·m of it sooner
+    assert all(a <= b + 1e-12 for a, b in zip(with_observer, without, strict=True))
+    reach_on = next(k for k, tau in enumerate(with_observer) if tau < -1.0)
+    reach_off = next(k for k, tau in enumerate(without) if tau < -1.0)
+    assert reach_on < reach_off
+    # the same torque before the observer's feed-forward starts (its dead band)
+    first = next(k for k, (a, b) in enumerate(zip(with_observer, without, strict=True)) if a != b)
+    assert first > 10
+    assert off.push == {}
+
+
 # -- the constrained law's ground observer ------------------------------------------------
 
 @pytest.mark.parametrize('value', ['x', 'ON', 1, None, True])

@@ -1,7 +1,9 @@
 """Step and push tolerance of the paper's law and the constrained law, by bisection in lockstep.
 
-The laws (`LAWS`): `paper`, `constrained` (as shipped: its ground observer on, the default
-`ground_observer: on`) and `constrained_no_ground` (`ground_observer: off`).
+The laws (`LAWS`): `paper`, `constrained` (as shipped: its ground and push observers on,
+the defaults `ground_observer: on`, `push_observer: on`), `constrained_no_ground`
+(`ground_observer: off`) and `constrained_no_push` (`push_observer: off`: the law before the
+push observer).
 
 `loop.max_step_rad.<law>`: the largest sudden sagittal slope step (ground pitch ramped over
 `STEP_RAMP_S`, 0.5 s into BALANCE) the mock robot survives in both signs, i.e. the smaller
@@ -38,15 +40,17 @@ PUSH_RAMP_S = 0.01
 START_S = 2.5
 #: Simulated time after the disturbance, s.
 AFTER_S = 3.0
-LAWS = ('paper', 'constrained', 'constrained_no_ground')
+LAWS = ('paper', 'constrained', 'constrained_no_ground', 'constrained_no_push')
 #: What each of `LAWS` sets in the run: the paper's law, the constrained law as shipped
-#: (its ground observer on: its PD on the observed body angle in space;
-#: docs/constrained-law.md), the constrained law with the observer off (its PD on the
-#: ankle angle).
+#: (its ground observer on: its PD on the observed body angle in space; its push observer
+#: on: a sudden external moment on the body fed forward; docs/constrained-law.md), the
+#: constrained law with the ground observer off (its PD on the ankle angle), and with the
+#: push observer off.
 LAW_OPTIONS: dict[str, dict[str, str]] = {
     'paper': {'control_law': 'paper'},
     'constrained': {'control_law': 'constrained'},
     'constrained_no_ground': {'control_law': 'constrained', 'ground_observer': 'off'},
+    'constrained_no_push': {'control_law': 'constrained', 'push_observer': 'off'},
 }
 #: The bisection's brackets [0, hi] (hi: a step, rad, and a push, N, both laws fall at; a
 #: step of the supervisor's 0.5 rad ankle limit leaves an upright body's ankle at the limit,

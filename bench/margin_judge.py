@@ -16,7 +16,8 @@ a quiet machine; the loaded machine it was written on ran it slower.
     python bench/margin_judge.py --no-sweep --laws constrained_no_ground --normal-s 300
 
 `--laws` takes the names of bench_loop's `LAW_OPTIONS` (paper, constrained: as shipped, its
-ground observer on; constrained_no_ground: the observer off).
+ground and push observers on; constrained_no_ground: the ground observer off;
+constrained_no_push: the push observer off).
 """
 
 from __future__ import annotations

@@ -12,9 +12,10 @@ the joint's rate (the drives' friction). `PushObserver` is a Luenberger observer
 ``-bandwidth_radps`` (``k1 = 3 w``, ``k2 = 3 w^2``, ``k3 = I w^3``, forward Euler per
 cycle of the measured dt).
 
-What it gives the law is a feed-forward torque that cancels the *sudden* part of d: the
-estimate minus a washout baseline (d low-passed over `washout_s`), beyond a dead band of
-`deadband_nm` (continuous at its edges), negated. A sudden push is then met by its moment
+What it gives the law is a feed-forward torque against the *sudden* part of d: the
+estimate minus a washout baseline (d low-passed over `washout_s`, over `engaged_washout_s`
+while the feed-forward acts), beyond a dead band (`deadband_radps2` times the plane's
+inertia, continuous at its edges), times `gain`, negated. A sudden push is then met by its moment
 within the observer's lag instead of waiting for the law's PD and damping to see the body
 move, and as the baseline follows, the feed-forward fades and the law's CoP integral takes
 the steady push over (leaning the body into it). What is slow (a slope's load the ground
@@ -47,16 +48,23 @@ DEFAULT_BANDWIDTH_RADPS: Final[float] = 100.0
 #: dead band, s.
 DEFAULT_WASHOUT_S: Final[float] = 0.2
 
-#: ... and while it is beyond it (the feed-forward acting), s.
+#: ... and while it is beyond it (the feed-forward acting), s: long beside the CoP
+#: integral's take-over of a steady push (K_f 90 N·m/(m·s) on the push's CoP error of about
+#: 50 mm: 4.5 N·m/s), so the body is not left between the two.
 DEFAULT_ENGAGED_WASHOUT_S: Final[float] = 1.0
 
 #: Default dead band of the feed-forward as the body's acceleration, rad/s² (times the
-#: plane's inertia: N·m).
+#: plane's inertia: N·m; 0.41 sagittal, 0.54 frontal on the mock): just above the largest
+#: that normal balancing shows, the slopes' flattening starting and stopping the ground's
+#: 0.11 rad/s at once (3.85 rad/s² in pilot-slope's sagittal plane, 3.63 in frontal-slope's
+#: frontal one, 2.2 in the 4 N push scenario): it leaves them to the law as it was.
 DEFAULT_DEADBAND_RADPS2: Final[float] = 4.2
 
-#: Default gain of the feed-forward on the sudden moment beyond the dead band: 2 cancels
-#: a moment of twice the band exactly, and drives a larger one to the polygon's bound at
-#: once (the bound is what holds the foot down; the body is leaned back the sooner).
+#: Default gain of the feed-forward on the sudden moment beyond the dead band: 2 cancels a
+#: moment of twice the band exactly and drives a larger one toward the polygon's bound
+#: sooner (the bound keeps the foot down), which leans the body back into it. (4 reached the
+#: bound sooner still and tipped the foot within 60 ms of a 12 or 16 N push, before the
+#: margin's warning could lead the fall by 100 ms: docs/constrained-law.md.)
 DEFAULT_GAIN: Final[float] = 2.0
 
 #: Default time after a reset in which the observer converges with no feed-forward, s.
@@ -98,20 +106,25 @@ class PushObserver:
         coulomb_nm: their Coulomb friction, N·m.
         bandwidth_radps: the observer's poles, rad/s (in [1, 400]: at 1 kHz the forward
             Euler step stays well inside the unit circle).
-        washout_s: the baseline's time constant, s (the feed-forward of a steady moment
-            fades with it).
-        deadband_nm: the feed-forward acts on the sudden moment beyond this band, N·m.
+        washout_s: the baseline's time constant while the sudden moment is inside the dead
+            band, s.
+        engaged_washout_s: ... while it is beyond it, s (the feed-forward of a steady
+            moment fades with it).
+        deadband_radps2: the feed-forward acts on the sudden moment beyond this band,
+            expressed as the body's acceleration (times I: `deadband_nm`), rad/s².
+        gain: the feed-forward's gain on the sudden moment beyond the band, in [0, 10].
         settle_s: after a reset, the observer converges for this long with no
             feed-forward (the baseline follows the estimate), s.
         hold_s: the feed-forward stays off for this long after the last `hold`, s.
         max_dt_s: the largest dt accepted, s.
 
     Attributes:
+        deadband_nm: the dead band in N·m (``deadband_radps2 I``).
         moment_nm: d, the observed external moment on the body (the plane's sign: + tips
             it toward the toe), N·m.
         baseline_nm: d low-passed over `washout_s`, N·m.
-        feedforward_nm: the torque to add to the law's, N·m (``-dead_zone(d - baseline)``;
-            0 while settling, held or refused).
+        feedforward_nm: the torque to add to the law's, N·m (``-gain dead_zone(d -
+            baseline, deadband_nm)``; 0 while settling, held or refused).
         body_angle_rad: the observer's phi, rad.
         body_rate_radps: its phi', rad/s.
         fault: None, or why the last update was refused.

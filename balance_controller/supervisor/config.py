@@ -154,8 +154,10 @@ class SupervisorConfig:
         push_observer: the constrained law's push observer: 'on' (default): each plane's
             `control_law.push.PushObserver` estimates the external moment on the body from
             the body angle and the applied torque, and the sudden part of it beyond a dead
-            band is fed forward (cancelled) within the polygon bounds; 'off': no
-            feed-forward, the law as before. The paper's law ignores it.
+            band is fed forward within the polygon bounds; 'off': no feed-forward, the law
+            as before. It runs only with the ground observer on (whose moving mode tells a
+            sudden slope step, which the push observer would read as a blow, from a push);
+            the paper's law ignores it.
         margin_warn_edge_fraction: the stability margin warns of a tip when the CoP is
             within this fraction of the half length of an edge.
         margin_warn_headroom_fraction: ... or when the torque's headroom to the no-tip

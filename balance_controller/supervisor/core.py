@@ -124,7 +124,8 @@ class BalanceSupervisor(SupervisorControl, MarginTracker):
         ground: plane -> its `GroundObserver` (the constrained law with
             ``ground_observer='on'``; else empty).
         push: plane -> its `PushObserver` (the constrained law with
-            ``push_observer='on'``; else empty).
+            ``push_observer='on'`` and its ground observer on, which tells a slope step
+            from a push; else empty).
     """
 
     def __init__(self, config: SupervisorConfig,
@@ -178,7 +179,7 @@ class BalanceSupervisor(SupervisorControl, MarginTracker):
         self.push: dict[str, PushObserver] = (
             {p: PushObserver(config.params(p), config.plant_damping_nms_per_rad,
                              max_dt_s=config.max_dt_s) for p in PLANES}
-            if self._constrained and config.push_observer == 'on' else {})
+            if self._ground is not None and config.push_observer == 'on' else {})
         #: (sagittal, frontal) push observers, or None
         self._push = (self.push['sagittal'], self.push['frontal']) if self.push else None
         self._init_margin(config)

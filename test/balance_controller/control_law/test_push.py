@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import pytest
@@ -81,7 +82,7 @@ def test_dead_zone_is_zero_inside_and_continuous_at_its_edges():
 
 @pytest.mark.parametrize('size_nm', [1.5, -1.5])
 def test_a_sudden_push_is_estimated_and_fed_forward(size_nm):
-    _, rows = _simulate(_step(size_nm))
+    _, rows = _simulate(_step(size_nm), duration_s=3.6)
     # the estimate converges on the push's moment within 0.1 s (the observer's lag)
     late = [d for t, _, d, *_ in rows if 0.6 <= t <= 0.7]
     assert all(d == pytest.approx(size_nm, abs=0.05) for d in late)
@@ -94,8 +95,10 @@ def test_a_sudden_push_is_estimated_and_fed_forward(size_nm):
     # first within 30 ms of the push's start
     first = next(t for t, _, _, ff, _ in rows if ff)
     assert 0.5 < first < 0.53
-    # and it fades once the push is steady (the baseline follows it)
-    assert abs(rows[-1][3]) < 0.5 * abs(peak[3])
+    # and it fades once the push is steady (the baseline follows it, over engaged_washout_s)
+    at = [abs(next(r[3] for r in rows if r[0] >= t - 1e-9)) for t in (1.5, 2.5, 3.5)]
+    assert all(b < a for a, b in itertools.pairwise([abs(peak[3]), *at]))
+    assert at[-1] < 0.5 * abs(peak[3])
 
 
 def test_with_the_feed_forward_the_push_moves_the_body_less():

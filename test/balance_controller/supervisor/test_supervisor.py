@@ -836,11 +836,14 @@ def test_push_observer_is_validated(value):
         make_config(push_observer=value)
 
 
-def test_the_push_observer_runs_only_with_the_constrained_law():
+def test_the_push_observer_runs_only_with_the_constrained_law_and_its_ground_observer():
     assert make_config().push_observer == 'on'  # the constrained law's default
     assert BalanceSupervisor(make_config(push_observer='on')).push == {}
     assert BalanceSupervisor(make_config(control_law='constrained',
                                          push_observer='off')).push == {}
+    # without the ground observer a slope step would look like a blow: not run
+    assert BalanceSupervisor(make_config(control_law='constrained',
+                                         ground_observer='off')).push == {}
     sup = BalanceSupervisor(make_config(control_law='constrained'))
     assert set(sup.push) == {'sagittal', 'frontal'}
 

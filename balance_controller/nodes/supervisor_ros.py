@@ -85,7 +85,8 @@ SUPERVISOR_PARAMETERS: Final[dict[str, tuple[str, str, float | None, float | Non
                         'CoP set point on the observed slope)', '', None, None),
     'push_observer': ("the constrained law: 'off' (no feed-forward) or 'on' (the sudden "
                       'external moment on the body, observed from its angle and the applied '
-                      'torque, fed forward within the polygon bounds)', '', None, None),
+                      'torque, fed forward within the polygon bounds; with ground_observer on)',
+                      '', None, None),
     'margin_warn_edge_fraction': ('balance/margin warns when the CoP is within this fraction '
                                   'of the half length of an edge', '', 0.0, 0.99),
     'margin_warn_headroom_fraction': ('balance/margin warns when the torque headroom is '

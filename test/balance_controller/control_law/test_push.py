@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import itertools
 import math
 
 import pytest
@@ -95,10 +94,11 @@ def test_a_sudden_push_is_estimated_and_fed_forward(size_nm):
     # first within 30 ms of the push's start
     first = next(t for t, _, _, ff, _ in rows if ff)
     assert 0.5 < first < 0.53
-    # and it fades once the push is steady (the baseline follows it, over engaged_washout_s)
-    at = [abs(next(r[3] for r in rows if r[0] >= t - 1e-9)) for t in (1.5, 2.5, 3.5)]
-    assert all(b < a for a, b in itertools.pairwise([abs(peak[3]), *at]))
-    assert at[-1] < 0.5 * abs(peak[3])
+    # and it fades once the push is steady (the baseline follows it over
+    # engaged_washout_s), gone once the remainder is inside the band
+    at = [abs(next(r[3] for r in rows if r[0] >= t - 1e-9)) for t in (0.8, 1.2, 3.5)]
+    assert abs(peak[3]) > at[0] > at[1] > 0.0
+    assert at[-1] == 0.0
 
 
 def test_with_the_feed_forward_the_push_moves_the_body_less():

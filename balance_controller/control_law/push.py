@@ -194,7 +194,14 @@ class PushObserver:
         Returns:
             `feedforward_nm` (0.0 on a refused update, reason in `fault`).
         """
-        if not self._acceptable(dt_s, body_angle_rad, joint_rate_radps, torque_nm):
+        _float = float
+        if (type(dt_s) is _float and type(body_angle_rad) is _float  # the cycle's case
+                and type(joint_rate_radps) is _float and type(torque_nm) is _float):
+            ok = (_ISFINITE(dt_s + body_angle_rad + joint_rate_radps + torque_nm)
+                  and 0.0 < dt_s <= self.max_dt_s)
+        else:
+            ok = self._acceptable(dt_s, body_angle_rad, joint_rate_radps, torque_nm)
+        if not ok:
             self.fault = (f'push observer: refused dt_s={dt_s!r}, '
                           f'body_angle_rad={body_angle_rad!r}, '
                           f'joint_rate_radps={joint_rate_radps!r}, torque_nm={torque_nm!r}: '
@@ -211,8 +218,9 @@ class PushObserver:
         phi = self.body_angle_rad
         rate = self.body_rate_radps
         d = self.moment_nm
-        acc = (self._mgl * _SIN(phi) + torque_nm - self.friction_nm(joint_rate_radps)
-               + d) * self._inv_i
+        friction = (self.viscous_nms_per_rad * joint_rate_radps  # `friction_nm`, written out
+                    + self.coulomb_nm * _TANH(joint_rate_radps / COULOMB_SMOOTHING_RADPS))
+        acc = (self._mgl * _SIN(phi) + torque_nm - friction + d) * self._inv_i
         phi += dt_s * (rate + 0.5 * dt_s * acc)
         rate += dt_s * acc
         e = body_angle_rad - phi

@@ -11,7 +11,8 @@ its last ground and the suite keeps balancing) while this script:
     on a topic of their own;
 (b) pauses two RELIABLE subscribers of 1 kHz topics (joint_states, left_foot/wrench) with
     SIGSTOP for `--pause-s` (15 s), then SIGCONT;
-(c) floods joint_commands at `--flood-hz` (10 kHz) for `--flood-s` (30 s) (the composed
+(c) floods joint_commands at `--flood-hz` (10 kHz, shared by `--flood-procs` processes, 2,
+    each publishing one serialised message) for `--flood-s` (30 s) (the composed
     suite ignores and counts outside commands).
 
 It records faults and falls (balance/state transitions and the suite's log), the cycle's
@@ -201,7 +202,7 @@ def run(args: argparse.Namespace) -> dict[str, float | str]:
         sentinel = ros_loop.Sentinel(args.duration + 5.0, log_dir)
         t0 = time.monotonic_ns()
         start = time.monotonic()
-        flood: Role | None = None
+        floods: list[Role] = []
         paused_done = flood_done = False
         stopped = False
         k = 0
@@ -226,10 +227,11 @@ def run(args: argparse.Namespace) -> dict[str, float | str]:
                         r.popen.send_signal(signal.SIGCONT)
                     stopped, paused_done = False, True
                     print(f'stress: {now:.1f} s: SIGCONT', file=sys.stderr)
-                if flood is None and not flood_done and plan['flood_s'] > 0 and \
+                if not floods and not flood_done and plan['flood_s'] > 0 and \
                         now >= plan['flood_at']:
-                    flood = Role('flood', ['flood', str(args.flood_hz), f"{plan['flood_s']:g}"],
-                                 env, log_dir)
+                    share = args.flood_hz / args.flood_procs
+                    floods = [Role(f'flood{i}', ['flood', str(share), f"{plan['flood_s']:g}"],
+                                   env, log_dir) for i in range(args.flood_procs)]
                     print(f'stress: {now:.1f} s: flood joint_commands at {args.flood_hz:g} Hz '
                           f"for {plan['flood_s']:g} s", file=sys.stderr)
                     flood_done = True
@@ -244,8 +246,8 @@ def run(args: argparse.Namespace) -> dict[str, float | str]:
         finally:
             for _, j in joiners:
                 j.stop()
-            if flood is not None:
-                flood.stop()
+            for f in floods:
+                f.stop()
             for r in reversed(roles):
                 r.stop()
         suite_dead = graph.dead()
@@ -310,8 +312,8 @@ def run(args: argparse.Namespace) -> dict[str, float | str]:
     for _, j in joiners:
         if j.popen.returncode != 0:  # e.g. ended by the stress's end while still starting
             print(f'stress: {j.name} exit {j.popen.returncode}', file=sys.stderr)
-    if flood is not None:
-        figures['flood_rate_hz'] = float(flood.report.get('rate_hz', 0.0))
+    if floods:  # the rate all the flood processes reached together
+        figures['flood_rate_hz'] = sum(float(f.report.get('rate_hz', 0.0)) for f in floods)
     figures['suite_alive_at_end'] = int(not suite_dead)
     figures['loadavg_1min'] = os.getloadavg()[0]
     return figures
@@ -358,6 +360,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument('--pause-s', type=float, default=15.0, help='SIGSTOP length, s (15)')
     parser.add_argument('--flood-s', type=float, default=30.0, help='flood length, s (30)')
     parser.add_argument('--flood-hz', type=float, default=10000.0, help='flood rate (10000)')
+    parser.add_argument('--flood-procs', type=int, default=2,
+                        help='processes sharing the flood (2)')
     parser.add_argument('--scenario', default='pilot-slope', help='the mock scenario')
     parser.add_argument('--domain-id', type=int,
                         default=int(default_domain) if default_domain else None)
@@ -366,6 +370,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.duration < 20:
         parser.error('--duration must be >= 20 s (the pause and the flood need room)')
+    if args.flood_procs < 1 or not args.flood_hz > 0:
+        parser.error(f'--flood-procs must be >= 1 and --flood-hz > 0, got {args.flood_procs} '
+                     f'and {args.flood_hz}')
     figures = run(args)
     for name, value in figures.items():
         if args.json:

@@ -94,12 +94,18 @@ def role_subscriber(topic: str) -> int:
 
 
 def role_flood(rate_hz: float, seconds: float) -> int:
-    """Publish JointState on joint_commands at rate_hz for seconds (paced, no bursts)."""
+    """Publish JointState on joint_commands at rate_hz for seconds (paced, no bursts).
+
+    The message is serialised once and published as bytes (`Publisher.publish` takes a
+    serialised message): a hostile publisher need not build a message per send, and one
+    Python process then floods several times faster than through the message type.
+    """
+    from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
 
-    rclpy, node = ros_node('stress_flood')
+    rclpy, node = ros_node(f'stress_flood_{os.getpid()}')
     pub = node.create_publisher(JointState, 'joint_commands', sensor_qos())
-    msg = JointState(name=['left_ankle_pitch'], effort=[0.0])
+    raw = serialize_message(JointState(name=['left_ankle_pitch'], effort=[0.0]))
     stop = stop_flag()
     print('ready', flush=True)
     period = 1.0 / rate_hz
@@ -108,8 +114,7 @@ def role_flood(rate_hz: float, seconds: float) -> int:
     while not stop and time.perf_counter() - t0 < seconds:
         due = int((time.perf_counter() - t0) / period) + 1
         while n < due:
-            msg.header.stamp.nanosec = n % 1_000_000_000
-            pub.publish(msg)
+            pub.publish(raw)
             n += 1
         time.sleep(min(period, 0.0005))
     elapsed = time.perf_counter() - t0

@@ -84,7 +84,7 @@ def survives(trial: Trial, keep: bool = False) -> tuple[bool, Any]:
     from biped_balance.lockstep.runner import LockstepRunner
 
     result = LockstepRunner(_spec(trial), stage_timing=False).run()
-    ok = result.summary['fault'] is None and result.summary['final_state'] == 'balance'
+    ok = result.survived
     return ok, (result if keep else None)
 
 

@@ -46,7 +46,7 @@ def survives(size_n: float, delay_s: float) -> bool:
 
     sup._push_feedforward = oracle  # type: ignore[method-assign]
     result = runner.run()
-    return result.summary['fault'] is None and result.summary['final_state'] == 'balance'
+    return result.survived
 
 
 def bisect(delay_s: float, sign: float, steps: int = 6) -> float:

@@ -91,7 +91,7 @@ def survives(size_rad: float, variant: str) -> bool:
     ctrl.update = oracle_update  # type: ignore[method-assign]
     ctrl.torque_nm = oracle_torque  # type: ignore[method-assign]
     result = runner.run()
-    return result.summary['fault'] is None and result.summary['final_state'] == 'balance'
+    return result.survived
 
 
 def bisect(args: tuple[str, float, int]) -> float:

@@ -34,6 +34,10 @@ from __future__ import annotations
 import math
 from typing import Final
 
+from balance_controller.control_law.ground import (
+    COULOMB_SMOOTHING_RADPS,
+    DEFAULT_PLANT_COULOMB_NM,
+)
 from biped_common.model.params import PlaneParams
 from biped_common.validation import check_in_range, check_positive
 
@@ -72,10 +76,6 @@ DEFAULT_SETTLE_S: Final[float] = 0.05
 
 #: Default time the feed-forward stays off after the last `hold`, s.
 DEFAULT_HOLD_S: Final[float] = 0.1
-
-#: The rate scale of the Coulomb term's smoothing, tanh(w / this), rad/s (the ground
-#: observer's).
-COULOMB_SMOOTHING_RADPS: Final[float] = 0.01
 
 _SIN = math.sin
 _TANH = math.tanh
@@ -131,7 +131,7 @@ class PushObserver:
     """
 
     def __init__(self, params: PlaneParams, viscous_nms_per_rad: float,
-                 coulomb_nm: float = 0.06,
+                 coulomb_nm: float = DEFAULT_PLANT_COULOMB_NM,
                  bandwidth_radps: float = DEFAULT_BANDWIDTH_RADPS,
                  washout_s: float = DEFAULT_WASHOUT_S,
                  engaged_washout_s: float = DEFAULT_ENGAGED_WASHOUT_S,
@@ -176,11 +176,6 @@ class PushObserver:
         self._started = False
         self._quiet_s = self.settle_s  # no feed-forward for this long
 
-    def friction_nm(self, joint_rate_radps: float) -> float:
-        """The drives' friction torque at this joint rate (opposing it), N·m."""
-        return (self.viscous_nms_per_rad * joint_rate_radps
-                + self.coulomb_nm * _TANH(joint_rate_radps / COULOMB_SMOOTHING_RADPS))
-
     def update(self, dt_s: float, body_angle_rad: float, joint_rate_radps: float,
                torque_nm: float) -> float:
         """One cycle: the estimate from this sample; returns the feed-forward torque, N·m.
@@ -218,7 +213,8 @@ class PushObserver:
         phi = self.body_angle_rad
         rate = self.body_rate_radps
         d = self.moment_nm
-        friction = (self.viscous_nms_per_rad * joint_rate_radps  # `friction_nm`, written out
+        # the ground observer's friction model (`GroundObserver.friction_nm`), written out
+        friction = (self.viscous_nms_per_rad * joint_rate_radps
                     + self.coulomb_nm * _TANH(joint_rate_radps / COULOMB_SMOOTHING_RADPS))
         acc = (self._mgl * _SIN(phi) + torque_nm - friction + d) * self._inv_i
         phi += dt_s * (rate + 0.5 * dt_s * acc)

@@ -100,6 +100,11 @@ class RunResult:
     run_info: dict[str, Any]
     interrupted: bool = False
 
+    @property
+    def survived(self) -> bool:
+        """The robot stood through the run: no fault, and it ended balancing."""
+        return self.summary['fault'] is None and self.summary['final_state'] == 'balance'
+
     def column(self, name: str) -> np.ndarray:
         """One column of the series."""
         return self.series[:, COL[name]]

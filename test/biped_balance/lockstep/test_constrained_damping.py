@@ -26,7 +26,7 @@ def _step(size_rad: float, **options: float) -> RunSpec:
 
 def _survived(spec: RunSpec) -> bool:
     result = LockstepRunner(spec, stage_timing=False).run()
-    return result.summary['fault'] is None and result.summary['final_state'] == 'balance'
+    return result.survived
 
 
 @pytest.mark.parametrize('size_rad', [0.25, -0.25])

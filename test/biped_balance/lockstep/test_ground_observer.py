@@ -25,7 +25,7 @@ def _step(size_rad: float, observer: str) -> RunSpec:
 def _run(spec: RunSpec):
     runner = LockstepRunner(spec, stage_timing=False)
     result = runner.run()
-    survived = result.summary['fault'] is None and result.summary['final_state'] == 'balance'
+    survived = result.survived
     return survived, result.series, runner.supervisor
 
 

@@ -80,6 +80,8 @@ from ros_loop_figures import (  # noqa: E402, F401
     LOST_PERIOD_NS,
     PERIOD_NS,
     latency_figures,
+    lost_period_causes,
+    overlapping_period_us,
     period_figures,
     proc_cpu_s,
     shared_lost_cycles,
@@ -117,6 +119,7 @@ from ros_loop_machine import (  # noqa: E402, F401
 from ros_loop_record import (  # noqa: E402, F401
     CYCLE_STARTED,
     MAX_PLAUSIBLE_AGE_NS,
+    STEP_KEYS,
     install_recorders,
     recorded_child_main,
     recorded_main,
@@ -182,12 +185,19 @@ def measure_mode(mode: str, duration_s: float, log_dir: Path,
     if not loops:
         msg = f'{mode}: {owner} ran no DeadlineLoop (nothing recorded)'
         raise RuntimeError(msg)
-    starts = window_ns(max(loops.values(), key=len), t0, t1)
+    loop_name = max(loops, key=lambda k: len(loops[k]))
+    if loop_name in stats.get('steps', {}):  # what its lost periods were
+        out_causes = lost_period_causes(loops[loop_name], stats['steps'][loop_name], t0, t1)
+    else:
+        out_causes = {}
+    starts = window_ns(loops[loop_name], t0, t1)
     dac_t = np.asarray(stats['dac_t_ns'], dtype=np.int64)
     s2c = np.asarray(stats['s2c_ns'], dtype=np.int64)[(dac_t >= t0) & (dac_t <= t1)]
     out: dict[str, float] = {'hogs': hogs, 'cycles': int(starts.size)}
     out.update(period_figures(np.diff(starts)))
     out['lost_cycles_shared'] = shared_lost_cycles(starts, sentinel.starts_ns)
+    out.update(out_causes)
+    out['sentinel_period_at_longest_us'] = overlapping_period_us(starts, sentinel.starts_ns)
     out.update(latency_figures(s2c))
     out['commanded_fraction'] = s2c.size / max(1, starts.size)
     if out['commanded_fraction'] < 0.99:  # the loop stopped commanding: say why, from the logs
@@ -219,7 +229,13 @@ UNITS = {'period_err_p50_us': 'us', 'period_err_p99_us': 'us', 'period_err_max_u
          'lost_cycles': 'cycles', 'sample_to_command_p50_us': 'us',
          'sample_to_command_p99_us': 'us', 'cpu_percent': '%', 'cycles': 'cycles',
          'commanded_fraction': '', 'steal_ms': 'ms', 'sentinel_lost_cycles': 'cycles',
-         'sentinel_period_err_p99_us': 'us', 'lost_cycles_shared': 'cycles',
+         'sentinel_period_err_p99_us': 'us', 'sentinel_period_err_max_us': 'us',
+         'sentinel_period_at_longest_us': 'us',
+         'lost_cycles_shared': 'cycles', 'lost_in_step': 'cycles', 'lost_late_wake': 'cycles',
+         'lost_step_major_fault': 'cycles', 'lost_step_blocked': 'cycles',
+         'lost_step_preempted': 'cycles', 'lost_step_unseen': 'cycles', 'lost_wake_gil': 'cycles',
+         'lost_wake_preempted': 'cycles', 'lost_wake_unseen': 'cycles', 'step_p50_us': 'us',
+         'step_p99_us': 'us', 'step_max_us': 'us',
          'hogs': 'processes', 'faults': 'stops',
          'realtime_granted': '', 'cpu_latency_held': '', 'sentinel_realtime_granted': '',
          'sentinel_cpu_latency_held': '', 'settings': ''}

@@ -73,6 +73,95 @@ def shared_lost_cycles(starts_ns: Sequence[int] | np.ndarray,
     return int(np.count_nonzero(overlap))
 
 
+def lost_period_causes(starts_ns: Sequence[int] | np.ndarray, steps: dict[str, Sequence[int]],
+                       lo_ns: int, hi_ns: int) -> dict[str, float]:
+    """What each lost period of a recorded loop was, from its steps' times and counters.
+
+    A period start k -> start k+1 longer than 2 ms is `lost_in_step` when step k itself ran
+    past the next deadline (longer than 1 ms), else `lost_late_wake` (the thread woke late).
+    A long step is then told apart by what its thread's counters show inside it: a major page
+    fault (`..._major_fault`: code or data read back from disk), a block (`..._blocked`: a
+    voluntary switch, i.e. it waited on a lock such as the GIL, or on I/O), a preemption by
+    the kernel (`..._preempted`), or none of them (`..._unseen`: the thread ran on but its
+    virtual CPU did not, the hypervisor's doing). A step can show several. A late wake is
+    `lost_wake_gil` when its thread switched voluntarily more than once between the previous
+    step's end and its start (the sleep, then a wait such as the GIL's), `lost_wake_preempted`
+    when it was preempted in that time; what is neither is the machine's (`lost_wake_unseen`).
+
+    Args:
+        starts_ns: the loop's cycle starts (CLOCK_MONOTONIC ns), one per step.
+        steps: per step, `end_ns`, `major_faults`, `blocked`, `preempted`
+            `wait_switches`, `wait_preempted` (bench/ros_loop_record.py's `STEP_KEYS`), as
+            long as `starts_ns`; the last two may be missing (then not judged).
+        lo_ns: the measured window's start; periods starting in it are judged.
+        hi_ns: its end.
+
+    Returns:
+        the counts above, and `step_p50_us` / `step_p99_us` / `step_max_us` of the steps
+        in the window.
+    """
+    s = np.asarray(starts_ns, dtype=np.int64)
+    keys = ['end_ns', 'major_faults', 'blocked', 'preempted']
+    keys += [k for k in ('wait_switches', 'wait_preempted') if k in steps]
+    arrays = {k: np.asarray(steps[k], dtype=np.int64) for k in keys}
+    n = min(s.size, *(a.size for a in arrays.values()))
+    s = s[:n]
+    a = {k: v[:n] for k, v in arrays.items()}
+    inside = (s >= lo_ns) & (s <= hi_ns)
+    step_ns = a['end_ns'] - s
+    out: dict[str, float] = {}
+    if n < 2:
+        in_step = np.zeros(0, dtype=bool)
+        idx = np.zeros(0, dtype=np.int64)
+    else:
+        lost = (np.diff(s) > LOST_PERIOD_NS) & inside[:-1]
+        idx = np.flatnonzero(lost)
+        in_step = step_ns[idx] > PERIOD_NS
+    long_idx = idx[in_step]
+    fault = a['major_faults'][long_idx] > 0
+    blocked = a['blocked'][long_idx] > 0
+    preempted = a['preempted'][long_idx] > 0
+    out['lost_in_step'] = int(long_idx.size)
+    out['lost_late_wake'] = int(idx.size - long_idx.size)
+    out['lost_step_major_fault'] = int(np.count_nonzero(fault))
+    out['lost_step_blocked'] = int(np.count_nonzero(blocked))
+    out['lost_step_preempted'] = int(np.count_nonzero(preempted))
+    out['lost_step_unseen'] = int(np.count_nonzero(~(fault | blocked | preempted)))
+    if 'wait_switches' in a:
+        wake_idx = idx[~in_step] + 1  # the late start is the next step's
+        gil = a['wait_switches'][wake_idx] > 1
+        pre = a['wait_preempted'][wake_idx] > 0
+        out['lost_wake_gil'] = int(np.count_nonzero(gil))
+        out['lost_wake_preempted'] = int(np.count_nonzero(pre))
+        out['lost_wake_unseen'] = int(np.count_nonzero(~(gil | pre)))
+    window_steps = step_ns[inside] * 1e-3
+    for q, name in ((50, 'step_p50_us'), (99, 'step_p99_us')):
+        out[name] = float(np.percentile(window_steps, q)) if window_steps.size else 0.0
+    out['step_max_us'] = float(window_steps.max()) if window_steps.size else 0.0
+    return out
+
+
+def overlapping_period_us(starts_ns: Sequence[int] | np.ndarray,
+                          other_starts_ns: Sequence[int] | np.ndarray) -> float:
+    """The other loop's longest period overlapping this loop's longest one, µs (0: none).
+
+    This loop's longest stall, was it the machine's? A same-window sentinel stalled as long
+    at the same time says so; a sentinel that ran on (periods of ~1 ms then) says the stall
+    was this loop's or its CPU's alone.
+    """
+    s = np.asarray(starts_ns, dtype=np.int64)
+    o = np.asarray(other_starts_ns, dtype=np.int64)
+    if s.size < 2 or o.size < 2:
+        return 0.0
+    k = int(np.argmax(np.diff(s)))
+    lo, hi = s[k], s[k + 1]
+    # other's periods [o[j], o[j+1]] with o[j] < hi and o[j+1] > lo
+    j = np.flatnonzero((o[:-1] < hi) & (o[1:] > lo))
+    if not j.size:
+        return 0.0
+    return float(np.max(o[j + 1] - o[j]) * 1e-3)
+
+
 def latency_figures(latency_ns: Sequence[int] | np.ndarray) -> dict[str, float]:
     """Sample-to-command p50 / p99 in µs (zeros for an empty series)."""
     a = np.asarray(latency_ns, dtype=np.float64) * 1e-3

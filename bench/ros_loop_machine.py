@@ -259,7 +259,8 @@ class Sentinel:
         #: what its loop thread was granted (the suite's settings, asked the same way)
         self.granted = str(data.get('granted', ''))
         return {'sentinel_lost_cycles': fig['lost_cycles'],
-                'sentinel_period_err_p99_us': fig['period_err_p99_us']}
+                'sentinel_period_err_p99_us': fig['period_err_p99_us'],
+                'sentinel_period_err_max_us': fig['period_err_max_us']}
 
     def kill(self) -> None:
         """End it now (a failed measurement)."""

@@ -8,6 +8,7 @@ every cycle start and every D/A write's sample age, written as JSON at exit.
 from __future__ import annotations
 
 import json
+import resource
 import sys
 import time
 from pathlib import Path
@@ -25,6 +26,19 @@ MAX_PLAUSIBLE_AGE_NS = 3600 * 10**9
 CYCLE_STARTED = 'ros_loop: cycle started'
 
 
+#: Per step of a recorded loop: its end (CLOCK_MONOTONIC ns) and, inside the step, the loop
+#: thread's major page faults, voluntary context switches (it blocked: a lock such as the
+#: GIL, I/O) and involuntary ones (the kernel preempted it), from getrusage(RUSAGE_THREAD);
+#: then the voluntary and involuntary switches between the previous step's end and this
+#: step's start (its wait: one voluntary switch for the sleep, more if it then waited for the
+#: GIL).
+STEP_KEYS = ('end_ns', 'major_faults', 'blocked', 'preempted', 'wait_switches',
+             'wait_preempted')
+
+_usage = resource.getrusage
+_THREAD = resource.RUSAGE_THREAD
+
+
 def install_recorders() -> dict:
     """Record, in this process, every cycle start and every D/A write's sample age.
 
@@ -36,8 +50,12 @@ def install_recorders() -> dict:
     D/A write (the return of the last frame's send; the bridge's bookkeeping after it is
     not in it), across processes when the command came over DDS.
 
+    Each step is also timed and its thread's page faults and context switches counted
+    (`STEP_KEYS`), to tell what a lost period was: two getrusage calls a cycle (~2 µs).
+
     Returns:
-        {'loops': {loop name: array of start ns}, 'dac_t_ns': array of D/A write times ns,
+        {'loops': {loop name: array of start ns}, 'steps': {loop name: {STEP_KEYS: arrays,
+        one value per start}}, 'dac_t_ns': array of D/A write times ns,
         's2c_ns': array (same length), 'bad_stamps': [ages outside 0..1 h: another clock]}.
     """
     from array import array
@@ -46,7 +64,8 @@ def install_recorders() -> dict:
     from hardware_bridge.bridge import BridgeCore
     from hardware_bridge.bridge.send import Sender
 
-    rec: dict = {'loops': {}, 'dac_t_ns': array('q'), 's2c_ns': array('q'), 'bad_stamps': [0]}
+    rec: dict = {'loops': {}, 'steps': {}, 'dac_t_ns': array('q'), 's2c_ns': array('q'),
+                 'bad_stamps': [0]}
     loop_init = realtime.DeadlineLoop.__init__
     loop_start = realtime.DeadlineLoop.start
 
@@ -57,9 +76,26 @@ def install_recorders() -> dict:
             name += "'"
         rec['loops'][name] = starts
 
+        steps = {k: array('q') for k in STEP_KEYS}
+        rec['steps'][name] = steps
+        ends, faults, blocks, preempts, waits, wait_preempts = (
+            steps[k].append for k in STEP_KEYS)
+        last: list = [None]  # the counters at the end of the previous step
+
         def timed(now_s: float, _step=step, _append=starts.append):
             _append(round(now_s * 1e9))
-            return _step(now_s)
+            before = _usage(_THREAD)
+            prev = last[0] or before
+            waits(before.ru_nvcsw - prev.ru_nvcsw)
+            wait_preempts(before.ru_nivcsw - prev.ru_nivcsw)
+            try:
+                return _step(now_s)
+            finally:
+                after = last[0] = _usage(_THREAD)
+                ends(time.monotonic_ns())
+                faults(after.ru_majflt - before.ru_majflt)
+                blocks(after.ru_nvcsw - before.ru_nvcsw)
+                preempts(after.ru_nivcsw - before.ru_nivcsw)
 
         loop_init(self, timed, *args, **kwargs)
 
@@ -102,6 +138,7 @@ def write_stats(stats_file: str, rec: dict) -> None:
     """Write a recorded process's cycle starts and sample ages as JSON to `stats_file`."""
     Path(stats_file).write_text(json.dumps({
         'loops': {k: list(v) for k, v in rec['loops'].items()},
+        'steps': {k: {key: list(a) for key, a in v.items()} for k, v in rec['steps'].items()},
         'dac_t_ns': list(rec['dac_t_ns']), 's2c_ns': list(rec['s2c_ns']),
         'bad_stamps': rec['bad_stamps'][0]}))
 
@@ -135,9 +172,12 @@ def recorded_main(stats_file: str, executable: str, args: list[str]) -> int:
         if child.is_file():
             data = json.loads(child.read_text())
             for name, starts in data['loops'].items():
+                steps = data.get('steps', {}).get(name)
                 while name in rec['loops']:
                     name += "'"
                 rec['loops'][name] = starts
+                if steps is not None:
+                    rec['steps'][name] = steps
             rec['dac_t_ns'].extend(data['dac_t_ns'])
             rec['s2c_ns'].extend(data['s2c_ns'])
             rec['bad_stamps'][0] += data['bad_stamps']

@@ -68,6 +68,93 @@ def test_shared_lost_cycles_count_losses_overlapping_the_other_loops(ros_loop) -
     assert ros_loop.shared_lost_cycles(starts([(0, 40)]), other) == 1  # one long loss
 
 
+def test_lost_period_causes_tell_a_long_step_from_a_late_wake(ros_loop) -> None:
+    ms = 1_000_000
+    # starts every ms, but period 3 (3 -> 6 ms: its step ran 2.5 ms, blocked once) and
+    # period 10 (10 -> 13 ms: a 0.2 ms step, then the wake-up late) and period 20 (20 -> 23:
+    # a 2.8 ms step that neither faulted, blocked nor was preempted)
+    starts = [k * ms for k in range(31) if not (3 < k < 6 or 10 < k < 13 or 20 < k < 23)]
+    step = {3 * ms: 2_500_000, 20 * ms: 2_800_000}
+    ends = [t + step.get(t, 200_000) for t in starts]
+    blocked = [1 if t == 3 * ms else 0 for t in starts]
+    faults = [0] * len(starts)
+    preempted = [0] * len(starts)
+    # the late start at 13 ms waited twice (its sleep, then the GIL); every other one once
+    waits = [2 if t == 13 * ms else 1 for t in starts]
+    steps = {'end_ns': ends, 'major_faults': faults, 'blocked': blocked,
+             'preempted': preempted, 'wait_switches': waits,
+             'wait_preempted': [0] * len(starts)}
+    c = ros_loop.lost_period_causes(starts, steps, 0, 30 * ms)
+    assert (c['lost_in_step'], c['lost_late_wake']) == (2, 1)
+    assert (c['lost_wake_gil'], c['lost_wake_preempted'], c['lost_wake_unseen']) == (1, 0, 0)
+    waits[starts.index(13 * ms)] = 1
+    c = ros_loop.lost_period_causes(starts, steps, 0, 30 * ms)
+    assert (c['lost_wake_gil'], c['lost_wake_unseen']) == (0, 1)
+    # a recording without the wait counters judges the steps only
+    del steps['wait_switches'], steps['wait_preempted']
+    c = ros_loop.lost_period_causes(starts, steps, 0, 30 * ms)
+    assert 'lost_wake_gil' not in c and c['lost_in_step'] == 2
+    assert (c['lost_step_blocked'], c['lost_step_major_fault'], c['lost_step_preempted'],
+            c['lost_step_unseen']) == (1, 0, 0, 1)
+    assert c['step_max_us'] == pytest.approx(2800.0)
+    assert c['step_p50_us'] == pytest.approx(200.0)
+    # the window judges only the periods that start in it
+    later = ros_loop.lost_period_causes(starts, steps, 15 * ms, 30 * ms)
+    assert (later['lost_in_step'], later['lost_late_wake']) == (1, 0)
+    empty = ros_loop.lost_period_causes([], {k: [] for k in ros_loop.STEP_KEYS}, 0, 1)
+    assert empty['lost_in_step'] == 0 and empty['step_max_us'] == 0.0
+
+
+def test_overlapping_period_is_the_others_longest_at_my_longest(ros_loop) -> None:
+    ms = 1_000_000
+    mine = [0, ms, 2 * ms, 9 * ms, 10 * ms]  # longest: 2 -> 9 ms
+    other = [0, ms, 3 * ms, 4 * ms, 8 * ms, 12 * ms]  # 1->3, 3->4, 4->8, 8->12 overlap it
+    assert ros_loop.overlapping_period_us(mine, other) == pytest.approx(4000.0)
+    assert ros_loop.overlapping_period_us(mine, [20 * ms, 21 * ms]) == 0.0
+    assert ros_loop.overlapping_period_us([0], other) == 0.0
+
+
+def test_recorded_loop_counts_a_blocked_step(ros_loop) -> None:
+    """The recorder's step counters see a step that waits on a lock held by another thread."""
+    import threading
+
+    from biped_common import realtime
+    from hardware_bridge.bridge import BridgeCore
+    from hardware_bridge.bridge.send import Sender
+
+    saved = (realtime.DeadlineLoop.__init__, realtime.DeadlineLoop.start,
+             BridgeCore.set_command, Sender.send_round)
+    try:
+        rec = ros_loop.install_recorders()
+        lock = threading.Lock()
+        calls: list[int] = []
+
+        def step(now_s: float) -> None:
+            calls.append(1)
+            if len(calls) == 5:
+                with lock:  # held by the main thread for 20 ms: the step blocks
+                    pass
+
+        loop = realtime.DeadlineLoop(step, 0.001, name='probe')
+        with lock:
+            loop.start()
+            while len(calls) < 5:
+                time.sleep(0.001)
+            time.sleep(0.02)
+        while len(calls) < 10:
+            time.sleep(0.001)
+        loop.stop()
+    finally:
+        (realtime.DeadlineLoop.__init__, realtime.DeadlineLoop.start,
+         BridgeCore.set_command, Sender.send_round) = saved
+    steps = rec['steps']['probe']
+    n = len(rec['loops']['probe'])
+    assert all(len(steps[k]) in (n, n - 1) for k in ros_loop.STEP_KEYS)
+    assert steps['blocked'][4] >= 1
+    assert all(w >= 1 for w in steps['wait_switches'][1:4])  # each slept
+    assert steps['end_ns'][4] - rec['loops']['probe'][4] >= 15_000_000
+
+
 def test_sentinel_reports_its_cycles_in_the_window(ros_loop, tmp_path: Path) -> None:
     import time
 
@@ -76,7 +163,9 @@ def test_sentinel_reports_its_cycles_in_the_window(ros_loop, tmp_path: Path) -> 
     time.sleep(0.3)
     t1 = time.monotonic_ns()
     fig = sentinel.figures(t0, t1)
-    assert set(fig) == {'sentinel_lost_cycles', 'sentinel_period_err_p99_us'}
+    assert set(fig) == {'sentinel_lost_cycles', 'sentinel_period_err_p99_us',
+                        'sentinel_period_err_max_us'}
+    assert fig['sentinel_period_err_max_us'] >= fig['sentinel_period_err_p99_us']
     assert fig['sentinel_lost_cycles'] >= 0
     assert 0.0 <= fig['sentinel_period_err_p99_us'] < 1e6
     assert sentinel.proc.returncode == 0

@@ -83,7 +83,9 @@ def lost_period_causes(starts_ns: Sequence[int] | np.ndarray, steps: dict[str, S
     fault (`..._major_fault`: code or data read back from disk), a block (`..._blocked`: a
     voluntary switch, i.e. it waited on a lock such as the GIL, or on I/O), a preemption by
     the kernel (`..._preempted`), or none of them (`..._unseen`: the thread ran on but its
-    virtual CPU did not, the hypervisor's doing). A step can show several. A late wake is
+    virtual CPU did not, the hypervisor's doing); with `gc_ns` given, a garbage collection of
+    its process during it (`..._gc`: pure CPU, no counter sees it; `gc_max_ms` the longest
+    collection). A step can show several. A late wake is
     `lost_wake_gil` when its thread switched voluntarily more than once between the previous
     step's end and its start (the sleep, then a wait such as the GIL's), `lost_wake_preempted`
     when it was preempted in that time; what is neither is the machine's (`lost_wake_unseen`).
@@ -92,7 +94,8 @@ def lost_period_causes(starts_ns: Sequence[int] | np.ndarray, steps: dict[str, S
         starts_ns: the loop's cycle starts (CLOCK_MONOTONIC ns), one per step.
         steps: per step, `end_ns`, `major_faults`, `blocked`, `preempted`
             `wait_switches`, `wait_preempted` (bench/ros_loop_record.py's `STEP_KEYS`), as
-            long as `starts_ns`; the last two may be missing (then not judged).
+            long as `starts_ns`; the last two may be missing (then not judged); optional
+            `gc_ns`, the process's collections as flat (start, end, generation) triples.
         lo_ns: the measured window's start; periods starting in it are judged.
         hi_ns: its end.
 
@@ -126,7 +129,16 @@ def lost_period_causes(starts_ns: Sequence[int] | np.ndarray, steps: dict[str, S
     out['lost_step_major_fault'] = int(np.count_nonzero(fault))
     out['lost_step_blocked'] = int(np.count_nonzero(blocked))
     out['lost_step_preempted'] = int(np.count_nonzero(preempted))
-    out['lost_step_unseen'] = int(np.count_nonzero(~(fault | blocked | preempted)))
+    if 'gc_ns' in steps:  # long steps with a garbage collection of their process inside
+        g = np.asarray(steps['gc_ns'], dtype=np.int64).reshape(-1, 3)
+        lo, hi = s[long_idx], a['end_ns'][long_idx]
+        collected = np.array([bool(np.any((g[:, 0] < e) & (g[:, 1] > b))) for b, e in
+                              zip(lo, hi, strict=True)], dtype=bool).reshape(-1)
+        out['lost_step_gc'] = int(np.count_nonzero(collected))
+        out['gc_max_ms'] = float((g[:, 1] - g[:, 0]).max() * 1e-6) if len(g) else 0.0
+    else:
+        collected = np.zeros(long_idx.size, dtype=bool)
+    out['lost_step_unseen'] = int(np.count_nonzero(~(fault | blocked | preempted | collected)))
     if 'wait_switches' in a:
         wake_idx = idx[~in_step] + 1  # the late start is the next step's
         gil = a['wait_switches'][wake_idx] > 1

@@ -7,6 +7,7 @@ every cycle start and every D/A write's sample age, written as JSON at exit.
 
 from __future__ import annotations
 
+import gc
 import json
 import resource
 import sys
@@ -51,11 +52,15 @@ def install_recorders() -> dict:
     not in it), across processes when the command came over DDS.
 
     Each step is also timed and its thread's page faults and context switches counted
-    (`STEP_KEYS`), to tell what a lost period was: two getrusage calls a cycle (~2 µs).
+    (`STEP_KEYS`), to tell what a lost period was: two getrusage calls a cycle (~2 µs); and
+    every garbage collection of the process is timed (`gc.callbacks`: a collection holds the
+    GIL, and in the cycle thread it is a long step no counter sees).
 
     Returns:
         {'loops': {loop name: array of start ns}, 'steps': {loop name: {STEP_KEYS: arrays,
-        one value per start}}, 'dac_t_ns': array of D/A write times ns,
+        one value per start}}, 'gc_ns': (start, end, generation) triples flat (written into
+        each loop's steps as `gc_ns` too),
+        'dac_t_ns': array of D/A write times ns,
         's2c_ns': array (same length), 'bad_stamps': [ages outside 0..1 h: another clock]}.
     """
     from array import array
@@ -65,7 +70,16 @@ def install_recorders() -> dict:
     from hardware_bridge.bridge.send import Sender
 
     rec: dict = {'loops': {}, 'steps': {}, 'dac_t_ns': array('q'), 's2c_ns': array('q'),
-                 'bad_stamps': [0]}
+                 'bad_stamps': [0], 'gc_ns': array('q')}
+    gc_start: list[int] = [0]
+
+    def on_gc(phase: str, info: dict, _clock=time.monotonic_ns, _out=rec['gc_ns']) -> None:
+        if phase == 'start':
+            gc_start[0] = _clock()
+        else:  # (start, end, generation) of every collection in this process
+            _out.extend((gc_start[0], _clock(), info.get('generation', -1)))
+
+    gc.callbacks.append(on_gc)
     loop_init = realtime.DeadlineLoop.__init__
     loop_start = realtime.DeadlineLoop.start
 
@@ -136,11 +150,15 @@ def install_recorders() -> dict:
 
 def write_stats(stats_file: str, rec: dict) -> None:
     """Write a recorded process's cycle starts and sample ages as JSON to `stats_file`."""
+    gc_ns = list(rec.get('gc_ns', ()))
+    steps = {k: {key: list(a) for key, a in v.items()} for k, v in rec['steps'].items()}
+    for v in steps.values():  # a loop's steps carry its own process's collections
+        v.setdefault('gc_ns', gc_ns)
     Path(stats_file).write_text(json.dumps({
         'loops': {k: list(v) for k, v in rec['loops'].items()},
-        'steps': {k: {key: list(a) for key, a in v.items()} for k, v in rec['steps'].items()},
+        'steps': steps,
         'dac_t_ns': list(rec['dac_t_ns']), 's2c_ns': list(rec['s2c_ns']),
-        'bad_stamps': rec['bad_stamps'][0]}))
+        'bad_stamps': rec['bad_stamps'][0], 'gc_ns': gc_ns}))
 
 
 def recorded_main(stats_file: str, executable: str, args: list[str]) -> int:

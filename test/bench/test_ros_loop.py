@@ -97,6 +97,11 @@ def test_lost_period_causes_tell_a_long_step_from_a_late_wake(ros_loop) -> None:
     assert (c['lost_step_blocked'], c['lost_step_major_fault'], c['lost_step_preempted'],
             c['lost_step_unseen']) == (1, 0, 0, 1)
     assert c['step_max_us'] == pytest.approx(2800.0)
+    # a 2 ms collection inside the 20 ms step: no longer unseen
+    c = ros_loop.lost_period_causes(starts, {**steps, 'gc_ns': [
+        21 * ms, 23 * ms, 2, 25 * ms, 25 * ms + 10_000, 0]}, 0, 30 * ms)
+    assert (c['lost_step_gc'], c['lost_step_unseen']) == (1, 0)
+    assert c['gc_max_ms'] == pytest.approx(2.0)
     assert c['step_p50_us'] == pytest.approx(200.0)
     # the window judges only the periods that start in it
     later = ros_loop.lost_period_causes(starts, steps, 15 * ms, 30 * ms)
@@ -116,6 +121,7 @@ def test_overlapping_period_is_the_others_longest_at_my_longest(ros_loop) -> Non
 
 def test_recorded_loop_counts_a_blocked_step(ros_loop) -> None:
     """The recorder's step counters see a step that waits on a lock held by another thread."""
+    import gc
     import threading
 
     from biped_common import realtime
@@ -124,6 +130,7 @@ def test_recorded_loop_counts_a_blocked_step(ros_loop) -> None:
 
     saved = (realtime.DeadlineLoop.__init__, realtime.DeadlineLoop.start,
              BridgeCore.set_command, Sender.send_round)
+    callbacks = list(gc.callbacks)
     try:
         rec = ros_loop.install_recorders()
         lock = threading.Lock()
@@ -144,15 +151,18 @@ def test_recorded_loop_counts_a_blocked_step(ros_loop) -> None:
         while len(calls) < 10:
             time.sleep(0.001)
         loop.stop()
+        gc.collect()  # timed by the recorder's callback
     finally:
         (realtime.DeadlineLoop.__init__, realtime.DeadlineLoop.start,
          BridgeCore.set_command, Sender.send_round) = saved
+        gc.callbacks[:] = callbacks
     steps = rec['steps']['probe']
     n = len(rec['loops']['probe'])
     assert all(len(steps[k]) in (n, n - 1) for k in ros_loop.STEP_KEYS)
     assert steps['blocked'][4] >= 1
     assert all(w >= 1 for w in steps['wait_switches'][1:4])  # each slept
     assert steps['end_ns'][4] - rec['loops']['probe'][4] >= 15_000_000
+    assert len(rec['gc_ns']) >= 3 and rec['gc_ns'][-2] >= rec['gc_ns'][-3]
 
 
 def test_sentinel_reports_its_cycles_in_the_window(ros_loop, tmp_path: Path) -> None:

@@ -234,11 +234,12 @@ UNITS = {'period_err_p50_us': 'us', 'period_err_p99_us': 'us', 'period_err_max_u
          'lost_cycles_shared': 'cycles', 'lost_in_step': 'cycles', 'lost_late_wake': 'cycles',
          'lost_step_major_fault': 'cycles', 'lost_step_blocked': 'cycles',
          'lost_step_preempted': 'cycles', 'lost_step_unseen': 'cycles', 'lost_step_gc': 'cycles',
-         'gc_max_ms': 'ms', 'lost_wake_gil': 'cycles',
+         'gc_max_ms': 'ms', 'gc_collections': 'collections', 'lost_wake_gil': 'cycles',
          'lost_wake_preempted': 'cycles', 'lost_wake_unseen': 'cycles', 'step_p50_us': 'us',
          'step_p99_us': 'us', 'step_max_us': 'us',
          'hogs': 'processes', 'faults': 'stops',
-         'realtime_granted': '', 'cpu_latency_held': '', 'sentinel_realtime_granted': '',
+         'realtime_granted': '', 'cpu_latency_held': '', 'memory_locked': '',
+         'sentinel_realtime_granted': '',
          'sentinel_cpu_latency_held': '', 'settings': ''}
 
 

@@ -84,8 +84,9 @@ def lost_period_causes(starts_ns: Sequence[int] | np.ndarray, steps: dict[str, S
     voluntary switch, i.e. it waited on a lock such as the GIL, or on I/O), a preemption by
     the kernel (`..._preempted`), or none of them (`..._unseen`: the thread ran on but its
     virtual CPU did not, the hypervisor's doing); with `gc_ns` given, a garbage collection of
-    its process during it (`..._gc`: pure CPU, no counter sees it; `gc_max_ms` the longest
-    collection). A step can show several. A late wake is
+    its process during it (`..._gc`: pure CPU, no counter sees it; `gc_collections` and
+    `gc_max_ms`, the longest, of the collections in the window). A step can show several.
+    A late wake is
     `lost_wake_gil` when its thread switched voluntarily more than once between the previous
     step's end and its start (the sleep, then a wait such as the GIL's), `lost_wake_preempted`
     when it was preempted in that time; what is neither is the machine's (`lost_wake_unseen`).
@@ -135,7 +136,9 @@ def lost_period_causes(starts_ns: Sequence[int] | np.ndarray, steps: dict[str, S
         collected = np.array([bool(np.any((g[:, 0] < e) & (g[:, 1] > b))) for b, e in
                               zip(lo, hi, strict=True)], dtype=bool).reshape(-1)
         out['lost_step_gc'] = int(np.count_nonzero(collected))
-        out['gc_max_ms'] = float((g[:, 1] - g[:, 0]).max() * 1e-6) if len(g) else 0.0
+        g_in = g[(g[:, 0] >= lo_ns) & (g[:, 0] <= hi_ns)]  # not the start-up's collect
+        out['gc_max_ms'] = float((g_in[:, 1] - g_in[:, 0]).max() * 1e-6) if len(g_in) else 0.0
+        out['gc_collections'] = len(g_in)
     else:
         collected = np.zeros(long_idx.size, dtype=bool)
     out['lost_step_unseen'] = int(np.count_nonzero(~(fault | blocked | preempted | collected)))

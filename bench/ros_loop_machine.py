@@ -108,16 +108,19 @@ def settings_granted(text: str) -> dict[str, float]:
     `SCHED_OTHER (SCHED_FIFO <p> refused: ...)`; `hold_cpu_latency` writes `cpu latency
     <= <n> us held`, `... refused (...)` or `cpu latency not requested`.
 
+    `lock_memory` writes `memory locked ...`, `memory not locked (...)`.
+
     Returns:
-        {'realtime_granted': 1 / 0, 'cpu_latency_held': 1 / 0}; -1 for a setting the text
-        does not mention.
+        {'realtime_granted': 1 / 0, 'cpu_latency_held': 1 / 0, 'memory_locked': 1 / 0};
+        -1 for a setting the text does not mention.
     """
     sched = re.search(r'SCHED_OTHER \([^)]*\)|SCHED_FIFO \d+', text)
     latency = re.search(r'cpu latency (<= \d+ us held|\d+ us refused|not requested)', text)
     return {'realtime_granted': -1 if sched is None else
             float(sched.group(0).startswith('SCHED_FIFO')),
             'cpu_latency_held': -1 if latency is None else
-            float(latency.group(1).endswith('held'))}
+            float(latency.group(1).endswith('held')),
+            'memory_locked': -1 if 'memory' not in text else float('memory locked' in text)}
 
 
 def cycle_settings_logged(log_text: str) -> str:

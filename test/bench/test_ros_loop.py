@@ -98,10 +98,11 @@ def test_lost_period_causes_tell_a_long_step_from_a_late_wake(ros_loop) -> None:
             c['lost_step_unseen']) == (1, 0, 0, 1)
     assert c['step_max_us'] == pytest.approx(2800.0)
     # a 2 ms collection inside the 20 ms step: no longer unseen
+    # (and the start-up's 30 ms collect before the window is not one of the window's)
     c = ros_loop.lost_period_causes(starts, {**steps, 'gc_ns': [
-        21 * ms, 23 * ms, 2, 25 * ms, 25 * ms + 10_000, 0]}, 0, 30 * ms)
+        -40 * ms, -10 * ms, 2, 21 * ms, 23 * ms, 2, 25 * ms, 25 * ms + 10_000, 0]}, 0, 30 * ms)
     assert (c['lost_step_gc'], c['lost_step_unseen']) == (1, 0)
-    assert c['gc_max_ms'] == pytest.approx(2.0)
+    assert c['gc_max_ms'] == pytest.approx(2.0) and c['gc_collections'] == 2
     assert c['step_p50_us'] == pytest.approx(200.0)
     # the window judges only the periods that start in it
     later = ros_loop.lost_period_causes(starts, steps, 15 * ms, 30 * ms)
@@ -234,20 +235,27 @@ def test_hogs_are_killed_when_the_block_raises_and_a_negative_count_is_refused(
 
 
 def test_settings_granted_reads_what_the_cycle_thread_was_given(ros_loop) -> None:
-    from biped_common.realtime import hold_cpu_latency, try_realtime
+    from biped_common.realtime import hold_cpu_latency, lock_memory, try_realtime
 
     assert ros_loop.settings_granted('SCHED_FIFO 10, cpu latency <= 0 us held') == {
-        'realtime_granted': 1.0, 'cpu_latency_held': 1.0}
+        'realtime_granted': 1.0, 'cpu_latency_held': 1.0, 'memory_locked': -1}
+    assert ros_loop.settings_granted(
+        'SCHED_FIFO 10, cpu latency <= 0 us held; main thread SCHED_FIFO 10; memory locked'
+    ) == {'realtime_granted': 1.0, 'cpu_latency_held': 1.0, 'memory_locked': 1.0}
+    assert ros_loop.settings_granted(f'SCHED_FIFO 10; {lock_memory(False)}')[
+        'memory_locked'] == 0.0
+    assert ros_loop.settings_granted('SCHED_FIFO 10; memory not locked (mlockall refused: '
+                                     'x; RLIMIT_MEMLOCK 64 KiB)')['memory_locked'] == 0.0
     refused = ('SCHED_OTHER (SCHED_FIFO 10 refused: [Errno 1] Operation not permitted), '
                'cpu latency 0 us refused (/dev/cpu_dma_latency: Permission denied)')
     assert ros_loop.settings_granted(refused) == {
-        'realtime_granted': 0.0, 'cpu_latency_held': 0.0}
+        'realtime_granted': 0.0, 'cpu_latency_held': 0.0, 'memory_locked': -1}
     _, latency = hold_cpu_latency(-1)
     asked_nothing = f'{try_realtime(0)}, {latency}'
     assert ros_loop.settings_granted(asked_nothing) == {
-        'realtime_granted': 0.0, 'cpu_latency_held': 0.0}
+        'realtime_granted': 0.0, 'cpu_latency_held': 0.0, 'memory_locked': -1}
     assert ros_loop.settings_granted('no such line') == {
-        'realtime_granted': -1, 'cpu_latency_held': -1}
+        'realtime_granted': -1, 'cpu_latency_held': -1, 'memory_locked': -1}
     log = ('[INFO] [1.0] [balance_suite]: composed cycle at 1000 Hz (' + refused +
            '); topics at 1000 Hz\n')
     assert ros_loop.cycle_settings_logged(log) == refused

@@ -8,9 +8,11 @@ adapters' cycle threads and the cycle process (`biped_balance.loop.process_host`
 
 from __future__ import annotations
 
+import ctypes
 import gc
 import math
 import os
+import resource
 import sys
 import threading
 import time
@@ -18,6 +20,42 @@ from collections.abc import Callable
 from typing import Any, Final
 
 import numpy as np
+
+#: mlockall(2)'s flags (linux/mman.h): the pages mapped now, and every page mapped later.
+MCL_CURRENT: Final = 1
+MCL_FUTURE: Final = 2
+
+
+def lock_memory(enabled: bool) -> str:
+    """Lock the calling process's pages in RAM (mlockall); return what was granted (text).
+
+    A page of a cycle process that the kernel evicts (a code page of the interpreter or a
+    library the cycle runs rarely: reclaim, or a kernel that pages out cold memory on its
+    own, as DAMON's `pageout` scheme does) costs a disk read on its next use, while the
+    cycle waits. Locked,
+    every mapped page stays resident. Later mappings are locked too (MCL_FUTURE) only when
+    that cannot fail an allocation later: RLIMIT_MEMLOCK unlimited, or root; otherwise the
+    pages mapped now only.
+
+    Args:
+        enabled: False = do not ask.
+    """
+    if not enabled:
+        return 'memory not locked (not requested)'
+    soft, _hard = resource.getrlimit(resource.RLIMIT_MEMLOCK)
+    unlimited = soft == resource.RLIM_INFINITY or os.geteuid() == 0
+    flags = MCL_CURRENT | (MCL_FUTURE if unlimited else 0)
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        failed = libc.mlockall(flags) != 0
+    except (OSError, AttributeError) as exc:  # no libc mlockall (not Linux)
+        return f'memory not locked (mlockall unavailable: {exc})'
+    if failed:
+        err = ctypes.get_errno()
+        limit = 'unlimited' if soft == resource.RLIM_INFINITY else f'{soft // 1024} KiB'
+        return (f'memory not locked (mlockall refused: {os.strerror(err)}; RLIMIT_MEMLOCK '
+                f'{limit})')
+    return 'memory locked' if flags & MCL_FUTURE else 'memory locked (the pages mapped now)'
 
 
 def try_realtime(priority: int) -> str:

@@ -16,6 +16,7 @@
     realtime_priority: 10         # SCHED_FIFO of the cycle thread (0 = none); measured better here (docs/ros.md)
     cpu_latency_us: 0             # PM QoS CPU wake-up latency held while running (-1 = not asked; needs write access to /dev/cpu_dma_latency); measured better here (docs/ros.md)
     busy_wait_us: 0.0             # > 0: the cycle thread polls the clock that long before each deadline instead of sleeping; 60 measured here: period-error p99 ~4x lower but more lost cycles (docs/ros.md)
+    lock_memory: true             # mlockall the cycle process before its cycle starts (needs root, CAP_IPC_LOCK or memlock unlimited; granted or refused is logged)
     gil_switch_interval_us: 5000.0  # sys.setswitchinterval (Python default; 1000 measured worse)
     handoff_capacity: 256         # cycles queued for the publisher thread (full: dropped, counted)
     bus_log: ''                   # test aid (mock only): last frames on the bus, JSON, at exit

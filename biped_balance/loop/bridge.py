@@ -362,7 +362,8 @@ def bridge_process_spec(params: Mapping[str, object], *, n_joints: int, n_cells:
         n_joints: the bridge's joints.
         n_cells: the bridge's load cells.
         period_s: the layout's period, s.
-        realtime: `realtime_priority`, `cpu_latency_us`, `busy_wait_us` (the parameters).
+        realtime: `realtime_priority`, `cpu_latency_us`, `busy_wait_us`, `lock_memory` (the
+            parameters).
         slots: records the ring holds.
     """
     rt = dict(realtime or {})
@@ -371,5 +372,6 @@ def bridge_process_spec(params: Mapping[str, object], *, n_joints: int, n_cells:
         pack=BRIDGE_PACK, period_s=period_s, slots=slots,
         realtime_priority=int(rt.get('realtime_priority', 0)),
         cpu_latency_us=int(rt.get('cpu_latency_us', -1)),
-        busy_wait_us=float(rt.get('busy_wait_us', 0.0)), on_face_lost='stop',
+        busy_wait_us=float(rt.get('busy_wait_us', 0.0)),
+        lock_memory=bool(rt.get('lock_memory', False)), on_face_lost='stop',
         name='bridge-cycle')

@@ -350,7 +350,8 @@ def suite_process_spec(spec: CycleSpec, *, n_joints: int, n_cells: int,
         spec: the cycle.
         n_joints: the bridge's joints.
         n_cells: the bridge's load cells.
-        realtime: `realtime_priority`, `cpu_latency_us`, `busy_wait_us` (the parameters).
+        realtime: `realtime_priority`, `cpu_latency_us`, `busy_wait_us`, `lock_memory` (the
+            parameters).
         bus_log: `SuiteCycle`'s bus_log.
         slots: records the ring holds.
         on_face_lost: what the child does once the face is gone ('keep' / 'stop').
@@ -362,7 +363,8 @@ def suite_process_spec(spec: CycleSpec, *, n_joints: int, n_cells: int,
         period_s=_period_of(spec),
         slots=slots, realtime_priority=int(rt.get('realtime_priority', 0)),
         cpu_latency_us=int(rt.get('cpu_latency_us', -1)),
-        busy_wait_us=float(rt.get('busy_wait_us', 0.0)), on_face_lost=on_face_lost,
+        busy_wait_us=float(rt.get('busy_wait_us', 0.0)),
+        lock_memory=bool(rt.get('lock_memory', False)), on_face_lost=on_face_lost,
         name='suite-cycle')
 
 

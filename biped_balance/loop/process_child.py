@@ -24,7 +24,7 @@ from biped_balance.loop.process_spec import (
     ProcessSpec,
     resolve,
 )
-from biped_common.realtime import DeadlineLoop, freeze_heap, try_realtime
+from biped_common.realtime import DeadlineLoop, freeze_heap, lock_memory, try_realtime
 
 
 class _Host:
@@ -181,11 +181,12 @@ def child_main(argv: Sequence[str] | None = None) -> int:
                         before=host.open, after=host.after)
     host.loop = loop
     freeze_heap()
+    memory = lock_memory(spec.lock_memory)  # before the cycle: locking faults every page in
     loop.start()
     main_granted = match_loop_scheduling(loop, spec.realtime_priority)
     _stderr(f'{spec.name} at {1 / spec.period_s:g} Hz ({loop.granted}; main thread '
-            f'{main_granted}); no rclpy in this process; face pid {args.parent_pid}')
-    host.emit('ready', f'{os.getpid()} {loop.granted}')
+            f'{main_granted}; {memory}); no rclpy in this process; face pid {args.parent_pid}')
+    host.emit('ready', f'{os.getpid()} {loop.granted}; {memory}')
     told = False
     while True:
         if not received:

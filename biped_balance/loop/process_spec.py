@@ -67,6 +67,7 @@ class ProcessSpec:
         realtime_priority: SCHED_FIFO priority of the cycle thread (0: none).
         cpu_latency_us: PM QoS CPU wake-up latency held (-1: none).
         busy_wait_us: the clock polled instead of sleeping the last µs before a deadline.
+        lock_memory: lock the process's pages in RAM before the cycle starts (mlockall).
         on_face_lost: 'keep' (run on, the default) or 'stop' (zero-torque stop, exit 0).
         name: the cycle thread's name (and the log's).
     """
@@ -80,6 +81,7 @@ class ProcessSpec:
     realtime_priority: int = 0
     cpu_latency_us: int = -1
     busy_wait_us: float = 0.0
+    lock_memory: bool = False
     on_face_lost: str = 'keep'
     name: str = 'cycle'
 

@@ -88,7 +88,9 @@ def declare_realtime(node: Node) -> dict[str, Any]:
         `DeadlineLoop`'s keywords: `realtime_priority` (SCHED_FIFO priority, 0 = none),
         `cpu_latency_us` (the PM QoS CPU wake-up latency held while the cycle runs, -1 = not
         asked), `busy_wait_us` (the clock polled instead of sleeping for the last µs before
-        each deadline, 0 = sleep all the way).
+        each deadline, 0 = sleep all the way); and `lock_memory` (the cycle process's
+        pages locked in RAM, `biped_common.realtime.lock_memory`), which the process builds
+        take, not the loop.
     """
     priority = declare(node, 'realtime_priority', 0, 'SCHED_FIFO priority of the cycle '
                        'thread (0 = none)', '', 0, 99, read_only=True)
@@ -100,4 +102,10 @@ def declare_realtime(node: Node) -> dict[str, Any]:
                         'the GIL: a wake-up delayed by the scheduler or another thread starts '
                         'the cycle on time; costs that share of a core; 0 = sleep all the way)',
                         'µs', 0.0, 500.0, read_only=True)
-    return {'realtime_priority': priority, 'cpu_latency_us': latency, 'busy_wait_us': busy_wait}
+    memory = declare(node, 'lock_memory', False, "lock the cycle process's pages in RAM "
+                     'before its cycle starts (mlockall: no page of it evicted, read back '
+                     'from disk while the cycle waits; needs root, CAP_IPC_LOCK or an '
+                     'RLIMIT_MEMLOCK above its size; what was granted is logged)',
+                     read_only=True)
+    return {'realtime_priority': priority, 'cpu_latency_us': latency, 'busy_wait_us': busy_wait,
+            'lock_memory': memory}

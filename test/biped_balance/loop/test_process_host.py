@@ -23,6 +23,7 @@ from biped_balance.loop.process_host import (
     echo_spec,
 )
 
+REPO = Path(__file__).resolve().parents[3]
 LIVENESS_S = 30.0
 
 
@@ -345,6 +346,51 @@ def test_the_cycle_processs_main_thread_has_the_loop_threads_scheduling():
             assert 'refused' in granted and not fifo, policies
     finally:
         assert cp.stop() == 0
+
+
+def _locked_kib(pid: int) -> int:
+    """VmLck of a process (/proc/PID/status), KiB."""
+    for line in Path(f'/proc/{pid}/status').read_text().splitlines():
+        if line.startswith('VmLck:'):
+            return int(line.split()[1])
+    return 0
+
+
+def test_the_cycle_process_locks_its_memory_when_asked():
+    cp = CycleProcess(echo_spec(spec_lock_memory=True)).start()
+    try:
+        granted = cp.events[0][1]
+        if 'memory locked' in granted:
+            assert _locked_kib(cp.pid) > 10_000, granted  # the interpreter and numpy at least
+        else:  # no privilege here: said so, with the limit
+            assert 'memory not locked (mlockall refused' in granted and 'RLIMIT_MEMLOCK' in granted
+            assert _locked_kib(cp.pid) == 0
+    finally:
+        assert cp.stop() == 0
+    cp = CycleProcess(echo_spec()).start()  # not asked: nothing locked
+    try:
+        assert 'memory not locked (not requested)' in cp.events[0][1]
+        assert _locked_kib(cp.pid) == 0
+    finally:
+        assert cp.stop() == 0
+
+
+def test_a_refused_memory_lock_names_the_limit():
+    # a process without the privilege and with a 64 KiB RLIMIT_MEMLOCK (as a user's default
+    # can be) asks: refused, the reason and the limit in the text, nothing locked
+    code = (
+        'import os, resource\n'
+        'from biped_common.realtime import lock_memory  # imported first: as root\n'
+        'resource.setrlimit(resource.RLIMIT_MEMLOCK, (65536, 65536))\n'
+        'if os.geteuid() == 0:\n'
+        '    os.setgid(65534); os.setuid(65534)  # nobody: without CAP_IPC_LOCK\n'
+        'print(lock_memory(True))\n'
+        "print(open('/proc/self/status').read().split('VmLck:')[1].split()[0])\n")
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=60, check=True, cwd=REPO).stdout.splitlines()
+    assert out[0].startswith('memory not locked (mlockall refused: ') and out[0].endswith(
+        'RLIMIT_MEMLOCK 64 KiB)'), out
+    assert out[1] == '0'
 
 
 def test_the_main_thread_asks_the_loops_policy_only_when_the_loop_got_it():

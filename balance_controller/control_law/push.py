@@ -22,6 +22,25 @@ the steady push over (leaning the body into it). What is slow (a slope's load th
 observer did not see, a model error) and what is small (the joints' stiction at rest,
 normal balancing) gets none: the law is the one it was.
 
+**The load cells' measurement** (`cell_bandwidth_radps` > 0). The foot is static, so its
+moment balance about the ankle ties the CoP the cells measure to the transmitted torque and
+the ground's horizontal force: ``P F_z = -(tau_net + h f_x)``, ``tau_net = tau - friction``,
+``f_x = M L (theta'' cos(theta) - omega^2 sin(theta)) - F_x`` with ``F_x`` the horizontal
+load on the body's CoM in the ground's frame (the slope's ``M g sin(alpha)`` and a push F),
+and theta'' the body's equation. A push's moment ``d = F L cos(theta)`` enters both, and
+what the CoP shows of it is ``g d`` at once, with
+
+    g = h (1 / (L cos(theta)) - M L cos(theta) / I)
+
+(``h (1 - M L^2 / I) / L`` = 0.076 m/m upright on the mock: a 10 N push moves the CoP by
+2.8 mm within the cycle, the encoders count its first 0.11 mrad about 8 ms later). The
+measurement is ``y2 = P F_z + tau_net + h (M L cos(theta) (M g L sin(phi) + tau_net) / I -
+M L omega^2 sin(theta) - M g sin(alpha))`` (= g d), the friction the model's at the
+observer's own rate estimate (the joint's measured rate is the encoders', as late as the
+angle); each cycle d moves toward ``y2 / g`` at ``cell_bandwidth_radps`` besides the
+angle path's correction. The cells' noise (about 4 mN·m on the mock's sagittal moment)
+is 0.05 N·m of d a sample, well inside the dead band.
+
 While a ground step is followed (the ground observer's moving mode) the body's angle is the
 model's propagation, not a measurement: `hold` re-synchronises the observer on it with no
 feed-forward, for `hold_s` after the last call.
@@ -71,6 +90,34 @@ DEFAULT_DEADBAND_RADPS2: Final[float] = 4.2
 #: margin's warning could lead the fall by 100 ms: docs/constrained-law.md.)
 DEFAULT_GAIN: Final[float] = 2.0
 
+#: Default bandwidth of the load cells' correction of d, rad/s (0: the angle path only):
+#: the middle of the plateau of the lockstep push figure (10.5 N both signs at 100, 150,
+#: 200 and 250 rad/s; 10.25 N at 300 and 400: a faster estimate follows the friction
+#: model's errors at the push's start; docs/constrained-law.md).
+DEFAULT_CELL_BANDWIDTH_RADPS: Final[float] = 200.0
+
+#: The largest `cell_bandwidth_radps` accepted, rad/s (at 1 kHz a forward Euler step of
+#: 0.4 of the way).
+MAX_CELL_BANDWIDTH_RADPS: Final[float] = 400.0
+
+#: Default rate of the joint beyond which the cells' measurement is not used, rad/s: the
+#: friction model is the weak part of it (the Coulomb term's 0.06 N·m shows as 1.1 N·m of
+#: d), and a joint at rest, or starting from rest with the body, has the friction the
+#: model gives it, while a joint the ground moves under the body (a slope's flattening
+#: started or stopped at once: the measured rate steps, the observer's follows in tens of
+#: ms) has not.
+DEFAULT_CELL_REST_RADPS: Final[float] = 0.05
+
+#: Default time the measured joint rate must have stayed within `cell_rest_radps` before
+#: the cells' measurement is used again, s.
+DEFAULT_CELL_QUIET_S: Final[float] = 0.1
+
+#: Default lead of the measured joint rate over the observer's body rate (in the joint's
+#: direction) that also stops the cells' measurement, rad/s: a ground turning the joint at
+#: once moves the encoders before the body could (their first count filtered is 0.03 rad/s),
+#: a push's motion of the body shows in the encoders after the observer's rate, not before.
+DEFAULT_CELL_LEAD_RADPS: Final[float] = 0.02
+
 #: Default time after a reset in which the observer converges with no feed-forward, s.
 DEFAULT_SETTLE_S: Final[float] = 0.05
 
@@ -117,6 +164,14 @@ class PushObserver:
             feed-forward (the baseline follows the estimate), s.
         hold_s: the feed-forward stays off for this long after the last `hold`, s.
         max_dt_s: the largest dt accepted, s.
+        cell_bandwidth_radps: the rate at which d follows the load cells' measurement of
+            it, rad/s, in [0, MAX_CELL_BANDWIDTH_RADPS] (0: not at all, the angle path
+            alone).
+        cell_rest_radps: the cells' measurement is used only while the measured joint rate
+            has stayed within this for `cell_quiet_s`, rad/s.
+        cell_quiet_s: that time, s (0: whenever the rate is within it).
+        cell_lead_radps: ... and while the measured joint rate has not led the observer's
+            body rate by more than this in the joint's direction, rad/s.
 
     Attributes:
         deadband_nm: the dead band in N·m (``deadband_radps2 I``).
@@ -139,7 +194,11 @@ class PushObserver:
                  gain: float = DEFAULT_GAIN,
                  settle_s: float = DEFAULT_SETTLE_S,
                  hold_s: float = DEFAULT_HOLD_S,
-                 max_dt_s: float = 0.01) -> None:
+                 max_dt_s: float = 0.01,
+                 cell_bandwidth_radps: float = DEFAULT_CELL_BANDWIDTH_RADPS,
+                 cell_rest_radps: float = DEFAULT_CELL_REST_RADPS,
+                 cell_quiet_s: float = DEFAULT_CELL_QUIET_S,
+                 cell_lead_radps: float = DEFAULT_CELL_LEAD_RADPS) -> None:
         if not isinstance(params, PlaneParams):
             msg = f'params must be a PlaneParams, got {type(params).__name__}'
             raise ValueError(msg)
@@ -156,6 +215,11 @@ class PushObserver:
         self.settle_s = check_in_range('settle_s', settle_s, 0.0, 10.0)
         self.hold_s = check_in_range('hold_s', hold_s, 0.0, 10.0)
         self.max_dt_s = check_positive('max_dt_s', max_dt_s)
+        self.cell_bandwidth_radps = check_in_range('cell_bandwidth_radps', cell_bandwidth_radps,
+                                                   0.0, MAX_CELL_BANDWIDTH_RADPS)
+        self.cell_rest_radps = check_in_range('cell_rest_radps', cell_rest_radps, 0.0, 10.0)
+        self.cell_quiet_s = check_in_range('cell_quiet_s', cell_quiet_s, 0.0, 10.0)
+        self.cell_lead_radps = check_in_range('cell_lead_radps', cell_lead_radps, 0.0, 10.0)
         w = self.bandwidth_radps
         inertia = params.body_inertia_kgm2
         self._k1 = 3.0 * w
@@ -163,6 +227,10 @@ class PushObserver:
         self._k3 = inertia * w * w * w
         self._mgl = params.gravity_moment_nm
         self._inv_i = 1.0 / inertia
+        self._ml = params.body_mass_kg * params.com_distance_m
+        self._mg = params.body_mass_kg * params.gravity_mps2
+        self._h = params.ankle_height_m
+        self._length = params.com_distance_m
         self.reset()
 
     def reset(self) -> None:
@@ -173,11 +241,14 @@ class PushObserver:
         self.body_angle_rad = 0.0
         self.body_rate_radps = 0.0
         self.fault: str | None = None
+        self.cell_moment_nm = math.nan
+        self._cell_busy_s = self.cell_quiet_s  # the joint's rest not yet seen
         self._started = False
         self._quiet_s = self.settle_s  # no feed-forward for this long
 
     def update(self, dt_s: float, body_angle_rad: float, joint_rate_radps: float,
-               torque_nm: float) -> float:
+               torque_nm: float, cop_moment_nm: float = math.nan,
+               ankle_angle_rad: float = math.nan) -> float:
         """One cycle: the estimate from this sample; returns the feed-forward torque, N·m.
 
         Args:
@@ -185,6 +256,12 @@ class PushObserver:
             body_angle_rad: the measured body angle (paper sign), rad.
             joint_rate_radps: the measured (filtered) joint rate, rad/s (its friction).
             torque_nm: the plane torque the drives applied since the previous sample, N·m.
+            cop_moment_nm: the measured CoP times the measured vertical force, ``P F_z``
+                (the plane's CoP coordinate from the foot's centre), N·m; NaN (default):
+                no cell measurement this cycle (the angle path alone).
+            ankle_angle_rad: the measured ankle angle theta (the body's angle to the
+                sole), rad; its difference to `body_angle_rad` is the slope. NaN: the
+                body angle (flat ground).
 
         Returns:
             `feedforward_nm` (0.0 on a refused update, reason in `fault`).
@@ -223,6 +300,24 @@ class PushObserver:
         self.body_angle_rad = phi + dt_s * self._k1 * e
         self.body_rate_radps = rate + dt_s * self._k2 * e
         d += dt_s * self._k3 * e
+        wc = self.cell_bandwidth_radps
+        if wc:
+            rest = self.cell_rest_radps
+            # the joint ahead of the body in its direction (0 while the encoders see no motion)
+            lead = joint_rate_radps - self.body_rate_radps
+            if joint_rate_radps < 0.0:
+                lead = -lead
+            elif joint_rate_radps == 0.0:
+                lead = 0.0
+            busy = self._cell_busy_s
+            busy = (self.cell_quiet_s if joint_rate_radps > rest or joint_rate_radps < -rest
+                    or lead > self.cell_lead_radps else busy - dt_s)
+            self._cell_busy_s = busy
+            if busy <= 0.0 and _ISFINITE(cop_moment_nm):
+                gain = dt_s * wc
+                d += (gain if gain < 1.0 else 1.0) * (
+                    self.cell_moment(body_angle_rad, self.body_rate_radps, torque_nm,
+                                     cop_moment_nm, ankle_angle_rad) - d)
         self.moment_nm = d
         quiet = self._quiet_s
         if quiet > 0.0:  # settling or held: the baseline is the estimate
@@ -238,6 +333,33 @@ class PushObserver:
         ff = -self.gain * dead_zone(d - base, self.deadband_nm)
         self.feedforward_nm = ff
         return ff
+
+    def cell_moment(self, body_angle_rad: float, rate_radps: float, torque_nm: float,
+                    cop_moment_nm: float, ankle_angle_rad: float = math.nan) -> float:
+        """The external moment on the body the load cells show, ``y2 / g``, N·m.
+
+        See the module docstring: the foot's moment balance with the body's equation, the
+        transmitted torque ``torque_nm`` minus the friction at `rate_radps` (taken for the
+        joint's rate: the ground still). Also kept in `cell_moment_nm`. NaN when the body
+        is so far over that ``g`` is not positive (``L cos(theta)^2 >= I / (M L)``).
+        """
+        theta = body_angle_rad if not _ISFINITE(ankle_angle_rad) else ankle_angle_rad
+        c = math.cos(theta)
+        s = _SIN(theta)
+        ml = self._ml
+        g = self._h * (1.0 / (self._length * c) - ml * c * self._inv_i) if c > 0.0 else 0.0
+        if not g > 0.0:
+            self.cell_moment_nm = math.nan
+            return self.moment_nm
+        net = torque_nm - (self.viscous_nms_per_rad * rate_radps
+                           + self.coulomb_nm * _TANH(rate_radps / COULOMB_SMOOTHING_RADPS))
+        slope = body_angle_rad - theta
+        y2 = cop_moment_nm + net + self._h * (
+            ml * c * (self._mgl * _SIN(body_angle_rad) + net) * self._inv_i
+            - ml * rate_radps * rate_radps * s - self._mg * _SIN(slope))
+        moment = y2 / g
+        self.cell_moment_nm = moment
+        return moment
 
     def hold(self, body_angle_rad: float, body_rate_radps: float) -> None:
         """The body's state comes from elsewhere this cycle: follow it, no feed-forward.

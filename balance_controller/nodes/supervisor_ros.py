@@ -87,6 +87,10 @@ SUPERVISOR_PARAMETERS: Final[dict[str, tuple[str, str, float | None, float | Non
                       'external moment on the body, observed from its angle and the applied '
                       'torque, fed forward within the polygon bounds; with ground_observer on)',
                       '', None, None),
+    'push_cell_bandwidth_radps': ('the push observer: the rate at which its external moment '
+                                  'follows the one the load cells show (the measured CoP '
+                                  'moment, the transmitted torque; 0: the body angle alone)',
+                                  'rad/s', 0.0, 400.0),
     'margin_warn_edge_fraction': ('balance/margin warns when the CoP is within this fraction '
                                   'of the half length of an edge', '', 0.0, 0.99),
     'margin_warn_headroom_fraction': ('balance/margin warns when the torque headroom is '
@@ -258,7 +262,8 @@ def supervisor_status(name: str, sup: BalanceSupervisor, cmd: SupervisorCommand 
                        ('constrained_damping_deadband_radps',
                         config.constrained_damping_deadband_radps),
                        ('ground_observer', config.ground_observer),
-                       ('push_observer', config.push_observer)]
+                       ('push_observer', config.push_observer),
+                       ('push_cell_bandwidth_radps', config.push_cell_bandwidth_radps)]
             ground = getattr(sup, 'ground', None) or {}
             values += [(f'ground.{plane}.{name}', value) for plane, observer in ground.items()
                        for name, value in (('angle_rad', observer.ground_angle_rad),
@@ -267,6 +272,7 @@ def supervisor_status(name: str, sup: BalanceSupervisor, cmd: SupervisorCommand 
             push = getattr(sup, 'push', None) or {}
             values += [(f'push.{plane}.{name}', value) for plane, observer in push.items()
                        for name, value in (('moment_nm', observer.moment_nm),
+                                           ('cell_moment_nm', observer.cell_moment_nm),
                                            ('feedforward_nm', observer.feedforward_nm))]
     message = f'{state.value}' + (f': {reason}' if reason else '')
     return DiagnosticData(name=name, level=level, message=message, values=(*values, *extra))

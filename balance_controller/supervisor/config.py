@@ -17,7 +17,11 @@ from balance_controller.control_law.constrained import (
 )
 from balance_controller.control_law.ground import GROUND_OBSERVER_MODES
 from balance_controller.control_law.laws import BalanceLaw, LawKind
-from balance_controller.control_law.push import PUSH_OBSERVER_MODES
+from balance_controller.control_law.push import (
+    DEFAULT_CELL_BANDWIDTH_RADPS,
+    MAX_CELL_BANDWIDTH_RADPS,
+    PUSH_OBSERVER_MODES,
+)
 from balance_controller.cop_estimator.estimator import CopEstimate
 from balance_controller.supervisor.gains import (
     gain_value_refusal,
@@ -158,6 +162,11 @@ class SupervisorConfig:
             as before. It runs only with the ground observer on (whose moving mode tells a
             sudden slope step, which the push observer would read as a blow, from a push);
             the paper's law ignores it.
+        push_cell_bandwidth_radps: the push observer's second measurement: the rate at
+            which its external moment follows the one the load cells show (the foot's
+            moment balance: the measured CoP times the vertical force, the transmitted
+            torque, the body's equation; `control_law.push`), rad/s, in
+            [0, MAX_CELL_BANDWIDTH_RADPS]; 0: the body's angle alone (as before).
         margin_warn_edge_fraction: the stability margin warns of a tip when the CoP is
             within this fraction of the half length of an edge.
         margin_warn_headroom_fraction: ... or when the torque's headroom to the no-tip
@@ -202,6 +211,7 @@ class SupervisorConfig:
     constrained_damping_deadband_radps: float = DEFAULT_CONSTRAINED_DAMPING_DEADBAND_RADPS
     ground_observer: str = 'on'
     push_observer: str = 'on'
+    push_cell_bandwidth_radps: float = DEFAULT_CELL_BANDWIDTH_RADPS
     margin_warn_edge_fraction: float = 0.2
     margin_warn_headroom_fraction: float = 0.2
     margin_horizon_s: float = 0.1
@@ -304,6 +314,9 @@ class SupervisorConfig:
             msg = (f'push_observer must be one of {", ".join(PUSH_OBSERVER_MODES)}, got '
                    f'{self.push_observer!r}')
             raise ValueError(msg)
+        s(self, 'push_cell_bandwidth_radps',
+          check_in_range('push_cell_bandwidth_radps', self.push_cell_bandwidth_radps, 0.0,
+                         MAX_CELL_BANDWIDTH_RADPS))
         try:
             MarginConfig(self.margin_warn_edge_fraction, self.margin_warn_headroom_fraction,
                          self.margin_horizon_s)

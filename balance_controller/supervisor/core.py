@@ -178,7 +178,9 @@ class BalanceSupervisor(SupervisorControl, MarginTracker):
                         if self.ground else None)
         self.push: dict[str, PushObserver] = (
             {p: PushObserver(config.params(p), config.plant_damping_nms_per_rad,
-                             max_dt_s=config.max_dt_s) for p in PLANES}
+                             max_dt_s=config.max_dt_s,
+                             cell_bandwidth_radps=config.push_cell_bandwidth_radps)
+             for p in PLANES}
             if self._ground is not None and config.push_observer == 'on' else {})
         #: (sagittal, frontal) push observers, or None
         self._push = (self.push['sagittal'], self.push['frontal']) if self.push else None
@@ -502,7 +504,8 @@ class BalanceSupervisor(SupervisorControl, MarginTracker):
                 bounds = self._friction_safe(bounds, plane)
             ff = 0.0
             if self._push is not None:
-                ff = self._push_feedforward(i, dt, law_th, om, joint_om, anchor)
+                ff = self._push_feedforward(i, dt, law_th, om, joint_om, anchor, p_cop * fz,
+                                            th)
                 if ff:  # the law's share bounded so that law + ff stays inside the bounds
                     bounds = self._shifted(ctrl, bounds, ff)
             om = self._damped_rate(plane, ctrl, om)
@@ -517,8 +520,13 @@ class BalanceSupervisor(SupervisorControl, MarginTracker):
         return torques[0], torques[1]
 
     def _push_feedforward(self, index: int, dt: float, body_angle: float, body_rate: float,
-                          joint_rate: float, applied: float) -> float:
+                          joint_rate: float, applied: float, cop_moment: float = _NAN,
+                          ankle_angle: float = _NAN) -> float:
         """The push observer's update of one plane; its feed-forward torque, N·m.
+
+        `cop_moment` is the measured CoP times the vertical force (N·m), `ankle_angle` the
+        measured ankle angle: the cells' measurement of the observer
+        (`push_cell_bandwidth_radps`).
 
         While the plane's ground observer follows a ground step (the body's angle then the
         model's propagation, not a measurement) the push observer is held on it instead.
@@ -528,7 +536,7 @@ class BalanceSupervisor(SupervisorControl, MarginTracker):
         if self._ground is not None and self._ground[index].moving:
             push.hold(body_angle, body_rate)
             return 0.0
-        return push.update(dt, body_angle, joint_rate, applied)
+        return push.update(dt, body_angle, joint_rate, applied, cop_moment, ankle_angle)
 
     @staticmethod
     def _shifted(ctrl: BalanceController, bounds: tuple[float, float],

@@ -68,6 +68,7 @@ def run_info(spec: RunSpec, scenario: str, supervisor_config: Any, bridge_config
         'constrained_damping_deadband_radps': cfg.constrained_damping_deadband_radps,
         'ground_observer': cfg.ground_observer,
         'push_observer': cfg.push_observer,
+        'push_cell_bandwidth_radps': cfg.push_cell_bandwidth_radps,
         'environment': spec.mock_scenario(),
         'faults': dict(spec.faults),
         'model': {p: asdict(mock.physics.plane_params[p]) for p in ('sagittal', 'frontal')},

@@ -18,7 +18,11 @@ from balance_controller.control_law.constrained import (
 )
 from balance_controller.control_law.ground import GROUND_OBSERVER_MODES
 from balance_controller.control_law.laws import LawKind
-from balance_controller.control_law.push import PUSH_OBSERVER_MODES
+from balance_controller.control_law.push import (
+    DEFAULT_CELL_BANDWIDTH_RADPS,
+    MAX_CELL_BANDWIDTH_RADPS,
+    PUSH_OBSERVER_MODES,
+)
 from biped_common.messages import TOPIC_BY_NAME
 from biped_common.validation import (
     check_finite,
@@ -133,6 +137,8 @@ class RunSpec:
             the observed body angle in space, docs/constrained-law.md) or 'off'.
         push_observer: the constrained law's push observer, 'on' (default: the sudden
             external moment on the body fed forward, docs/constrained-law.md) or 'off'.
+        push_cell_bandwidth_radps: the push observer's load-cell measurement's bandwidth,
+            rad/s, in [0, 400] (0: the body's angle alone).
     """
 
     name: str
@@ -158,6 +164,7 @@ class RunSpec:
     constrained_damping_deadband_radps: float = DEFAULT_CONSTRAINED_DAMPING_DEADBAND_RADPS
     ground_observer: str = 'on'
     push_observer: str = 'on'
+    push_cell_bandwidth_radps: float = DEFAULT_CELL_BANDWIDTH_RADPS
 
     def __post_init__(self) -> None:
         """Validate what does not need the mock (ValueError naming the field)."""
@@ -207,6 +214,8 @@ class RunSpec:
             msg = (f'push_observer must be one of {", ".join(PUSH_OBSERVER_MODES)}, got '
                    f'{self.push_observer!r}')
             raise ValueError(msg)
+        check_in_range('push_cell_bandwidth_radps', self.push_cell_bandwidth_radps, 0.0,
+                       MAX_CELL_BANDWIDTH_RADPS)
 
     def mock_config(self) -> MockConfig:
         """The mock's configuration of this run: `mock` overrides, seed, start, scenario, faults.

@@ -148,7 +148,8 @@ def core_defaults(bridge: BridgeConfig, run: RunSpec | None) -> CoreDefaults:
                          'constrained_damping_deadband_radps':
                              run.constrained_damping_deadband_radps,
                          'ground_observer': run.ground_observer,
-                         'push_observer': run.push_observer},
+                         'push_observer': run.push_observer,
+                         'push_cell_bandwidth_radps': run.push_cell_bandwidth_radps},
                         estimator)
 
 

@@ -7,8 +7,10 @@ import math
 import pytest
 
 from balance_controller.control_law.push import (
+    DEFAULT_CELL_BANDWIDTH_RADPS,
     DEFAULT_DEADBAND_RADPS2,
     DEFAULT_GAIN,
+    MAX_CELL_BANDWIDTH_RADPS,
     PUSH_OBSERVER_MODES,
     PushObserver,
     dead_zone,
@@ -204,3 +206,139 @@ def test_a_slope_flattening_is_not_taken_for_a_push(rate_radps):
                         ground_rate=lambda t: rate_radps if 0.3 <= t < 1.3 else 0.0)
     assert max(abs(r[2]) for r in rows) > 0.1  # the observer sees something
     assert all(r[3] == 0.0 for r in rows)
+
+
+# -- the load cells' measurement -----------------------------------------------------------
+
+def _cop_moment_nm(theta, omega, tau_net, alpha, force_n):
+    """P F_z of the model's body on a flat, static foot (biped_common.model.dynamics)."""
+    from biped_common.model.dynamics import flat_constants, flat_dynamics, model_constants
+    k = flat_constants(model_constants(PARAMS))
+    weight = PARAMS.body_mass_kg * PARAMS.gravity_mps2
+    fx = weight * math.sin(alpha) + force_n
+    fy = weight * (1.0 - math.cos(alpha))
+    _, diff, _, _ = flat_dynamics(math.sin(theta), math.cos(theta), omega, tau_net, fx, fy, k)
+    # l (F_H - F_T) = tau + h f_x; the CoP from the foot's centre P = -l (F_H - F_T) / F_z
+    return -PARAMS.foot_half_length_m * diff
+
+
+@pytest.mark.parametrize(('theta', 'omega', 'torque', 'alpha', 'force_n'), [
+    (0.0, 0.0, 0.0, 0.0, 10.0), (0.05, 0.3, -1.2, 0.0, -8.0), (-0.2, -1.0, 2.0, 0.1, 4.0),
+    (0.3, 0.0, 0.5, -0.25, 0.0), (0.0, 0.0, 0.0, 0.2, 0.0),
+])
+def test_the_cells_show_the_pushs_moment_on_the_model(theta, omega, torque, alpha, force_n):
+    # the foot's moment balance and the body's equation of the plant's own model, with a
+    # slope's load: what the observer reads back from P F_z is the push's moment F L cos
+    obs = PushObserver(PARAMS, VISCOUS, COULOMB, cell_bandwidth_radps=100.0)
+    friction = VISCOUS * omega + COULOMB * math.tanh(omega / 0.01)
+    measured = _cop_moment_nm(theta, omega, torque - friction, alpha, force_n)
+    moment = obs.cell_moment(theta + alpha, omega, torque, measured, theta)
+    assert moment == pytest.approx(force_n * PARAMS.com_distance_m * math.cos(theta),
+                                   abs=1e-9)
+    assert obs.cell_moment_nm == moment
+    # what a push shows at once: g d with g = h (1/L - M L / I) upright, 0.076 m/m
+    g = PARAMS.ankle_height_m * (1.0 / PARAMS.com_distance_m - PARAMS.body_mass_kg
+                                 * PARAMS.com_distance_m / PARAMS.body_inertia_kgm2)
+    assert g == pytest.approx(0.0757, abs=1e-3)
+
+
+def _simulate_cells(push_nm, bandwidth_radps, duration_s=1.0, noise_nm=0.004, seed=1,
+                    ground_rate=None, **kwargs):
+    """`_simulate`'s pendulum and PD (no feed-forward), the observer also given P F_z.
+
+    The CoP moment is the model's (`_cop_moment_nm`, the push a force on the CoM) plus
+    white noise of `noise_nm` (the mock's cells: about 4 mN·m on the sagittal moment).
+    Returns rows (t, push, moment estimate, feed-forward).
+    """
+    import random
+    rng = random.Random(seed)
+    obs = PushObserver(PARAMS, VISCOUS, COULOMB, cell_bandwidth_radps=bandwidth_radps,
+                       **kwargs)
+    inertia = PARAMS.body_inertia_kgm2
+    mgl = PARAMS.gravity_moment_nm
+    length = PARAMS.com_distance_m
+    phi = rate = alpha = 0.0
+    commands = [0.0, 0.0]
+    theta_prev = omega = 0.0
+    rows = []
+    for k in range(1, round(duration_s / DT) + 1):
+        t = k * DT
+        applied = commands[-2]
+        for i in range(10):
+            ts = t - DT + (i + 0.5) * DT / 10
+            g_rate = ground_rate(ts) if ground_rate else 0.0
+            joint = rate - g_rate
+            friction = VISCOUS * joint + COULOMB * math.tanh(joint / 0.01)
+            acc = (mgl * math.sin(phi) + applied - friction + push_nm(ts)) / inertia
+            phi += DT / 10 * (rate + 0.5 * DT / 10 * acc)
+            rate += DT / 10 * acc
+            alpha += DT / 10 * g_rate
+        joint = rate - (ground_rate(t) if ground_rate else 0.0)
+        friction = VISCOUS * joint + COULOMB * math.tanh(joint / 0.01)
+        true_theta = phi - alpha
+        force = push_nm(t) / (length * math.cos(true_theta))
+        cop_moment = (_cop_moment_nm(true_theta, joint, applied - friction, alpha, force)
+                      + rng.gauss(0.0, noise_nm))
+        theta = round(true_theta / QUANTUM) * QUANTUM
+        omega = FILTER_A * omega + (1.0 - FILTER_A) * (theta - theta_prev) / DT
+        theta_prev = theta
+        ff = obs.update(DT, theta, omega, applied, cop_moment, theta)
+        commands.append(-mgl * math.sin(theta) - 20.0 * theta - 3.0 * omega)
+        rows.append((t, push_nm(t), obs.moment_nm, ff))
+    return rows
+
+
+@pytest.mark.parametrize('size_nm', [1.5, -1.5])
+def test_with_the_cells_a_sudden_push_is_known_sooner(size_nm):
+    # half the push's moment estimated: with the cells within 10 ms of its start (the
+    # push itself rises over 10 ms), from the angle alone only after the encoders count
+    def half_at(bandwidth):
+        rows = _simulate_cells(_step(size_nm), bandwidth)
+        return next(t for t, _, d, _ in rows if abs(d) >= 0.5 * abs(size_nm)) - 0.5
+    with_cells, angle_only = half_at(DEFAULT_CELL_BANDWIDTH_RADPS), half_at(0.0)
+    assert with_cells < 0.010
+    assert angle_only > with_cells + 0.004
+    # and it converges on the push's moment
+    rows = _simulate_cells(_step(size_nm), 200.0)
+    late = [d for t, _, d, _ in rows if 0.6 <= t <= 0.7]
+    assert all(d == pytest.approx(size_nm, abs=0.08) for d in late)
+
+
+def test_with_the_cells_no_disturbance_no_feed_forward_a_slope_flattening_little():
+    rows = _simulate_cells(lambda t: 0.0, DEFAULT_CELL_BANDWIDTH_RADPS, duration_s=1.6)
+    assert all(r[3] == 0.0 for r in rows)
+    # a ground turning the joint at +-0.11 rad/s at once (the body's angle here the ankle's:
+    # the slope's load, and the joint's friction a cycle before the encoders count, reach
+    # the cells): a little gets through, a tenth of a 10 N push's feed-forward (the angle
+    # path alone: none, `test_a_slope_flattening_is_not_taken_for_a_push`)
+    for rate in (0.11, -0.11):
+        rows = _simulate_cells(lambda t: 0.0, DEFAULT_CELL_BANDWIDTH_RADPS, duration_s=1.6,
+                               ground_rate=lambda t, r=rate: r if 0.3 <= t < 1.3 else 0.0)
+        assert max(abs(r[3]) for r in rows) < 0.25
+
+
+def test_without_a_cell_measurement_the_angle_path_alone():
+    # NaN (no CoP this cycle) or a bandwidth of 0: the observer of before, to the bit
+    def run(bandwidth, cop):
+        obs = PushObserver(PARAMS, VISCOUS, COULOMB, cell_bandwidth_radps=bandwidth)
+        out = []
+        for k in range(200):
+            out.append(obs.update(DT, 1e-4 * k * k * 1e-2, 0.02, -0.1, cop(k), math.nan))
+            out.append(obs.moment_nm)
+        return out
+    before = run(0.0, lambda k: 0.5)
+    assert run(200.0, lambda k: math.nan) == before
+    assert run(0.0, lambda k: math.nan) == before
+    assert run(200.0, lambda k: 0.5) != before
+
+
+@pytest.mark.parametrize(('name', 'value'), [
+    ('cell_bandwidth_radps', -1.0), ('cell_bandwidth_radps', MAX_CELL_BANDWIDTH_RADPS + 1.0),
+    ('cell_bandwidth_radps', math.nan), ('cell_bandwidth_radps', math.inf),
+    ('cell_bandwidth_radps', '100'), ('cell_bandwidth_radps', True),
+    ('cell_rest_radps', -0.1), ('cell_rest_radps', math.nan), ('cell_quiet_s', 11.0),
+    ('cell_lead_radps', -1.0), ('cell_lead_radps', None),
+])
+def test_the_cells_parameters_are_validated(name, value):
+    with pytest.raises(ValueError, match=name):
+        PushObserver(PARAMS, VISCOUS, **{name: value})

@@ -836,6 +836,18 @@ def test_push_observer_is_validated(value):
         make_config(push_observer=value)
 
 
+@pytest.mark.parametrize('value', [-1.0, 401.0, math.nan, math.inf, 'x', None, True])
+def test_push_cell_bandwidth_is_validated(value):
+    with pytest.raises(ValueError, match='push_cell_bandwidth_radps'):
+        make_config(push_cell_bandwidth_radps=value)
+
+
+def test_push_cell_bandwidth_reaches_the_observers():
+    sup = BalanceSupervisor(make_config(control_law='constrained',
+                                        push_cell_bandwidth_radps=150.0))
+    assert {o.cell_bandwidth_radps for o in sup.push.values()} == {150.0}
+
+
 def test_the_push_observer_runs_only_with_the_constrained_law_and_its_ground_observer():
     assert make_config().push_observer == 'on'  # the constrained law's default
     assert BalanceSupervisor(make_config(push_observer='on')).push == {}

@@ -39,7 +39,11 @@ M L omega^2 sin(theta) - M g sin(alpha))`` (= g d), the friction the model's at 
 observer's own rate estimate (the joint's measured rate is the encoders', as late as the
 angle); each cycle d moves toward ``y2 / g`` at ``cell_bandwidth_radps`` besides the
 angle path's correction. The cells' noise (about 4 mN·m on the mock's sagittal moment)
-is 0.05 N·m of d a sample, well inside the dead band.
+is 0.05 N·m of d a sample, well inside the dead band; the friction model is the weak part
+(the Coulomb term's 0.06 N·m is 1.1 N·m of d), so the cells are used only while the joint
+is at rest (its measured rate within `cell_rest_radps` for `cell_quiet_s`) and its measured
+rate does not lead the observer's body rate (`cell_lead_radps`): a ground turning the joint
+changes its friction at once, the body's rate cannot.
 
 While a ground step is followed (the ground observer's moving mode) the body's angle is the
 model's propagation, not a measurement: `hold` re-synchronises the observer on it with no

@@ -46,9 +46,12 @@ def test_the_observer_survives_a_step_of_0_8_times_the_no_tip_bound(size_rad):
 @pytest.mark.parametrize(('scenario', 'duration_s'), [('pilot-slope', 12.0), ('push', 8.0)])
 def test_normal_balancing_is_the_constrained_laws_to_the_bit(scenario, duration_s):
     # the pilot slope's flattening (0.11 rad/s) and the steady push never start the
-    # observer's moving mode: the law sees the ankle plus a ground of 0, as without it
+    # observer's moving mode: the law sees the ankle plus a ground of 0, as without it.
+    # (The push observer, which runs only with the ground observer, on its angle path: its
+    # load-cell measurement gives the flattening's start a few cycles of a small
+    # feed-forward, test_push_observer.py.)
     base = replace(builtin_scenario(scenario).runs[0], duration_s=duration_s,
-                   control_law='constrained')
+                   control_law='constrained', push_cell_bandwidth_radps=0.0)
     ok_on, on, sup = _run(replace(base, ground_observer='on'))
     ok_off, off, _ = _run(replace(base, ground_observer='off'))
     assert ok_on and ok_off

@@ -181,6 +181,9 @@ class PushObserver:
         deadband_nm: the dead band in N·m (``deadband_radps2 I``).
         moment_nm: d, the observed external moment on the body (the plane's sign: + tips
             it toward the toe), N·m.
+        cell_moment_nm: the moment the load cells showed this cycle (`cell_moment`), N·m;
+            NaN when they were not used (no CoP sample, the joint not at rest, or
+            `cell_bandwidth_radps` 0).
         baseline_nm: d low-passed over `washout_s`, N·m.
         feedforward_nm: the torque to add to the law's, N·m (``-gain dead_zone(d -
             baseline, deadband_nm)``; 0 while settling, held or refused).
@@ -322,6 +325,8 @@ class PushObserver:
                 d += (gain if gain < 1.0 else 1.0) * (
                     self.cell_moment(body_angle_rad, self.body_rate_radps, torque_nm,
                                      cop_moment_nm, ankle_angle_rad) - d)
+            else:
+                self.cell_moment_nm = math.nan  # not used this cycle
         self.moment_nm = d
         quiet = self._quiet_s
         if quiet > 0.0:  # settling or held: the baseline is the estimate
@@ -344,8 +349,9 @@ class PushObserver:
 
         See the module docstring: the foot's moment balance with the body's equation, the
         transmitted torque ``torque_nm`` minus the friction at `rate_radps` (taken for the
-        joint's rate: the ground still). Also kept in `cell_moment_nm`. NaN when the body
-        is so far over that ``g`` is not positive (``L cos(theta)^2 >= I / (M L)``).
+        joint's rate: the ground still). Also kept in `cell_moment_nm`. With the body so far
+        over that ``g`` is not positive (``cos(theta) <= 0``) the cells tell nothing of d:
+        `cell_moment_nm` is NaN and the current estimate `moment_nm` is returned.
         """
         theta = body_angle_rad if not _ISFINITE(ankle_angle_rad) else ankle_angle_rad
         c = math.cos(theta)

@@ -55,9 +55,13 @@ LAW_OPTIONS: dict[str, dict[str, str]] = {
 #: The bisection's brackets [0, hi] (hi: a step, rad, and a push, N, both laws fall at; a
 #: step of the supervisor's 0.5 rad ankle limit leaves an upright body's ankle at the limit,
 #: beyond it only a body leaning into the slope within the ramp stays inside): full mode
-#: bisects them six times (7.8 mrad, 0.25 N), quick mode twice (50 mrad, 3 N).
+#: bisects a step six times (7.8 mrad) and a push eight (0.0625 N: finer than the 0.25 N it
+#: was, which could not tell 10.5 N from the 10.53 N of 0.8x the no-tip bound), quick mode
+#: twice (50 mrad, 3 N).
 BRACKETS = {'step': 0.5, 'push': 16.0}
 BRACKETS_QUICK = {'step': 0.2, 'push': 12.0}
+HALVINGS = {'step': 6, 'push': 8}
+HALVINGS_QUICK = {'step': 2, 'push': 2}
 
 
 @dataclass(frozen=True)
@@ -154,10 +158,10 @@ def run(quick: bool) -> list[dict]:
     from biped_balance.loop.spec import mock_plane_params
 
     params = mock_plane_params(RunSpec(name='model'))['sagittal']
-    steps = 2 if quick else 6
+    halvings = HALVINGS_QUICK if quick else HALVINGS
     brackets = BRACKETS_QUICK if quick else BRACKETS
     signs = (1.0,) if quick else (1.0, -1.0)
-    jobs = [(law, kind, sign, hi, steps)
+    jobs = [(law, kind, sign, hi, halvings[kind])
             for law in LAWS for kind, hi in brackets.items() for sign in signs]
     with ProcessPoolExecutor(max_workers=2) as pool:
         found = list(pool.map(_bisect_args, jobs))
@@ -179,9 +183,9 @@ def run(quick: bool) -> list[dict]:
                  'unit': 'rad'})
     rows.append({'name': 'loop.no_tip_push_n', 'value': no_tip_push_n(params), 'unit': 'N'})
     rows.append({'name': 'loop.bisection_resolution_rad',
-                 'value': brackets['step'] / 2 ** steps, 'unit': 'rad'})
+                 'value': brackets['step'] / 2 ** halvings['step'], 'unit': 'rad'})
     rows.append({'name': 'loop.bisection_resolution_n',
-                 'value': brackets['push'] / 2 ** steps, 'unit': 'N'})
+                 'value': brackets['push'] / 2 ** halvings['push'], 'unit': 'N'})
     # the plot: the largest toe-down step each law survives
     sizes = {law: got[(law, 'step', 1.0)] for law in LAWS}
     results = {law: survives(Trial(law, 'step', sizes[law]), keep=True)[1] for law in LAWS}

@@ -29,6 +29,28 @@ QUANTUM = 2.0 * math.pi / 2000.0 / 28.0
 BAND = DEFAULT_DEADBAND_RADPS2 * PARAMS.body_inertia_kgm2
 
 
+def _plant_cycle(phi: float, rate: float, alpha: float, applied_nm: float, t: float,
+                 push_nm, ground_rate) -> tuple[float, float, float]:
+    """One 1 ms cycle of the body in space ending at t, in ten sub-steps.
+
+    ``I phi'' = M g L sin(phi) + applied - friction(joint rate) + push``, the joint rate the
+    body's minus the ground's (`ground_rate(t)`, None: still); returns (phi, its rate, the
+    ground's angle alpha).
+    """
+    inertia = PARAMS.body_inertia_kgm2
+    mgl = PARAMS.gravity_moment_nm
+    for i in range(10):
+        ts = t - DT + (i + 0.5) * DT / 10
+        g_rate = ground_rate(ts) if ground_rate else 0.0
+        joint = rate - g_rate
+        friction = VISCOUS * joint + COULOMB * math.tanh(joint / 0.01)
+        acc = (mgl * math.sin(phi) + applied_nm - friction + push_nm(ts)) / inertia
+        phi += DT / 10 * (rate + 0.5 * DT / 10 * acc)
+        rate += DT / 10 * acc
+        alpha += DT / 10 * g_rate
+    return phi, rate, alpha
+
+
 def _simulate(push_nm, duration_s=1.5, kp=20.0, kd=3.0, feed_forward=False,
               ground_rate=None):
     """A body on the ankle held by a PD (plus the observer's feed-forward if asked).
@@ -40,7 +62,6 @@ def _simulate(push_nm, duration_s=1.5, kp=20.0, kd=3.0, feed_forward=False,
     observer and per-cycle rows (t, push, moment estimate, feed-forward, body angle).
     """
     obs = PushObserver(PARAMS, VISCOUS, COULOMB)
-    inertia = PARAMS.body_inertia_kgm2
     mgl = PARAMS.gravity_moment_nm
     phi = rate = alpha = 0.0
     commands = [0.0, 0.0]
@@ -49,15 +70,7 @@ def _simulate(push_nm, duration_s=1.5, kp=20.0, kd=3.0, feed_forward=False,
     for k in range(1, round(duration_s / DT) + 1):
         t = k * DT
         applied = commands[-2]
-        for i in range(10):
-            ts = t - DT + (i + 0.5) * DT / 10
-            g_rate = ground_rate(ts) if ground_rate else 0.0
-            joint = rate - g_rate
-            friction = VISCOUS * joint + COULOMB * math.tanh(joint / 0.01)
-            acc = (mgl * math.sin(phi) + applied - friction + push_nm(ts)) / inertia
-            phi += DT / 10 * (rate + 0.5 * DT / 10 * acc)
-            rate += DT / 10 * acc
-            alpha += DT / 10 * g_rate
+        phi, rate, alpha = _plant_cycle(phi, rate, alpha, applied, t, push_nm, ground_rate)
         theta = round((phi - alpha) / QUANTUM) * QUANTUM
         omega = FILTER_A * omega + (1.0 - FILTER_A) * (theta - theta_prev) / DT
         theta_prev = theta
@@ -254,7 +267,6 @@ def _simulate_cells(push_nm, bandwidth_radps, duration_s=1.0, noise_nm=0.004, se
     rng = random.Random(seed)
     obs = PushObserver(PARAMS, VISCOUS, COULOMB, cell_bandwidth_radps=bandwidth_radps,
                        **kwargs)
-    inertia = PARAMS.body_inertia_kgm2
     mgl = PARAMS.gravity_moment_nm
     length = PARAMS.com_distance_m
     phi = rate = alpha = 0.0
@@ -264,15 +276,7 @@ def _simulate_cells(push_nm, bandwidth_radps, duration_s=1.0, noise_nm=0.004, se
     for k in range(1, round(duration_s / DT) + 1):
         t = k * DT
         applied = commands[-2]
-        for i in range(10):
-            ts = t - DT + (i + 0.5) * DT / 10
-            g_rate = ground_rate(ts) if ground_rate else 0.0
-            joint = rate - g_rate
-            friction = VISCOUS * joint + COULOMB * math.tanh(joint / 0.01)
-            acc = (mgl * math.sin(phi) + applied - friction + push_nm(ts)) / inertia
-            phi += DT / 10 * (rate + 0.5 * DT / 10 * acc)
-            rate += DT / 10 * acc
-            alpha += DT / 10 * g_rate
+        phi, rate, alpha = _plant_cycle(phi, rate, alpha, applied, t, push_nm, ground_rate)
         joint = rate - (ground_rate(t) if ground_rate else 0.0)
         friction = VISCOUS * joint + COULOMB * math.tanh(joint / 0.01)
         true_theta = phi - alpha

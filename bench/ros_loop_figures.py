@@ -77,50 +77,58 @@ def lost_period_causes(starts_ns: Sequence[int] | np.ndarray, steps: dict[str, S
                        lo_ns: int, hi_ns: int) -> dict[str, float]:
     """What each lost period of a recorded loop was, from its steps' times and counters.
 
-    A period start k -> start k+1 longer than 2 ms is `lost_in_step` when step k itself ran
-    past the next deadline (longer than 1 ms), else `lost_late_wake` (the thread woke late).
-    A long step is then told apart by what its thread's counters show inside it: a major page
-    fault (`..._major_fault`: code or data read back from disk), a block (`..._blocked`: a
+    A lost period, start k -> start k+1 longer than 2 ms, has two parts that can make it
+    long: step k running past deadline k+1 (its overrun), and start k+1 coming after it
+    could (after both the deadline and step k's end: its lateness). It is `lost_in_step`
+    when the overrun is the larger, else `lost_late_wake`.
+
+    A long step is told apart by its thread's counters inside it: a major page fault
+    (`lost_step_major_fault`: code or data read back from disk), a block (`..._blocked`: a
     voluntary switch, i.e. it waited on a lock such as the GIL, or on I/O), a preemption by
-    the kernel (`..._preempted`), or none of them (`..._unseen`: the thread ran on but its
-    virtual CPU did not, the hypervisor's doing); with `gc_ns` given, a garbage collection of
-    its process during it (`..._gc`: pure CPU, no counter sees it; `gc_collections` and
-    `gc_max_ms`, the longest, of the collections in the window). A step can show several.
-    A late wake is
-    `lost_wake_gil` when its thread switched voluntarily more than once between the previous
-    step's end and its start (the sleep, then a wait such as the GIL's), `lost_wake_preempted`
-    when it was preempted in that time; what is neither is the machine's (`lost_wake_unseen`).
+    the kernel (`..._preempted`), with `gc_ns` given a garbage collection of its process
+    during it (`..._gc`: pure CPU, no counter sees it), or none of them (`..._unseen`: the
+    thread ran on but its virtual CPU did not, the hypervisor's doing). A step can show
+    several. A late start is `lost_wake_gil` when its thread switched voluntarily between
+    step k's end and its start more often than the sleep explains (one switch when the loop
+    slept, i.e. step k ended before deadline k+1; none when it did not), `lost_wake_preempted`
+    when it was preempted then, else the machine's (`lost_wake_unseen`).
 
     Args:
         starts_ns: the loop's cycle starts (CLOCK_MONOTONIC ns), one per step.
-        steps: per step, `end_ns`, `major_faults`, `blocked`, `preempted`
-            `wait_switches`, `wait_preempted` (bench/ros_loop_record.py's `STEP_KEYS`), as
-            long as `starts_ns`; the last two may be missing (then not judged); optional
-            `gc_ns`, the process's collections as flat (start, end, generation) triples.
-        lo_ns: the measured window's start; periods starting in it are judged.
+        steps: per step, `end_ns`, `major_faults`, `blocked`, `preempted`, `wait_switches`,
+            `wait_preempted`, `deadline_ns` (bench/ros_loop_record.py's `STEP_KEYS`), as long
+            as `starts_ns`; without `wait_*` the late starts are not judged, without
+            `deadline_ns` deadline k+1 is taken as start k + 1 ms; optional `gc_ns`, the
+            process's collections as flat (start, end, generation) triples.
+        lo_ns: the measured window's start: the periods with both starts in [lo_ns, hi_ns]
+            are judged (as `period_figures` of `window_ns` counts them).
         hi_ns: its end.
 
     Returns:
-        the counts above, and `step_p50_us` / `step_p99_us` / `step_max_us` of the steps
-        in the window.
+        the counts above; `gc_collections` and `gc_max_ms`, the collections in the window
+        and the longest; `step_p50_us` / `step_p99_us` / `step_max_us` of the steps in it.
     """
     s = np.asarray(starts_ns, dtype=np.int64)
     keys = ['end_ns', 'major_faults', 'blocked', 'preempted']
-    keys += [k for k in ('wait_switches', 'wait_preempted') if k in steps]
+    keys += [k for k in ('wait_switches', 'wait_preempted', 'deadline_ns') if k in steps]
     arrays = {k: np.asarray(steps[k], dtype=np.int64) for k in keys}
     n = min(s.size, *(a.size for a in arrays.values()))
     s = s[:n]
     a = {k: v[:n] for k, v in arrays.items()}
     inside = (s >= lo_ns) & (s <= hi_ns)
     step_ns = a['end_ns'] - s
-    out: dict[str, float] = {}
-    if n < 2:
-        in_step = np.zeros(0, dtype=bool)
-        idx = np.zeros(0, dtype=np.int64)
+    if 'deadline_ns' in a:
+        deadline = a['deadline_ns']
     else:
-        lost = (np.diff(s) > LOST_PERIOD_NS) & inside[:-1]
-        idx = np.flatnonzero(lost)
-        in_step = step_ns[idx] > PERIOD_NS
+        deadline = np.concatenate([[s[0] if n else 0], s[:-1] + PERIOD_NS])
+    out: dict[str, float] = {}
+    idx = np.zeros(0, dtype=np.int64)
+    if n >= 2:
+        idx = np.flatnonzero((np.diff(s) > LOST_PERIOD_NS) & inside[:-1] & inside[1:])
+    end_k, nxt = a['end_ns'][idx], idx + 1
+    overrun = end_k - deadline[nxt]
+    lateness = s[nxt] - np.maximum(end_k, deadline[nxt])
+    in_step = overrun > lateness
     long_idx = idx[in_step]
     fault = a['major_faults'][long_idx] > 0
     blocked = a['blocked'][long_idx] > 0
@@ -143,9 +151,10 @@ def lost_period_causes(starts_ns: Sequence[int] | np.ndarray, steps: dict[str, S
         collected = np.zeros(long_idx.size, dtype=bool)
     out['lost_step_unseen'] = int(np.count_nonzero(~(fault | blocked | preempted | collected)))
     if 'wait_switches' in a:
-        wake_idx = idx[~in_step] + 1  # the late start is the next step's
-        gil = a['wait_switches'][wake_idx] > 1
-        pre = a['wait_preempted'][wake_idx] > 0
+        wake = nxt[~in_step]  # the late start is the next step's
+        slept = (a['end_ns'][wake - 1] < deadline[wake]).astype(np.int64)
+        gil = a['wait_switches'][wake] > slept
+        pre = a['wait_preempted'][wake] > 0
         out['lost_wake_gil'] = int(np.count_nonzero(gil))
         out['lost_wake_preempted'] = int(np.count_nonzero(pre))
         out['lost_wake_unseen'] = int(np.count_nonzero(~(gil | pre)))

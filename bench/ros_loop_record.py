@@ -32,9 +32,9 @@ CYCLE_STARTED = 'ros_loop: cycle started'
 #: GIL, I/O) and involuntary ones (the kernel preempted it), from getrusage(RUSAGE_THREAD);
 #: then the voluntary and involuntary switches between the previous step's end and this
 #: step's start (its wait: one voluntary switch for the sleep, more if it then waited for the
-#: GIL).
+#: GIL); and the deadline the step was started for (CLOCK_MONOTONIC ns).
 STEP_KEYS = ('end_ns', 'major_faults', 'blocked', 'preempted', 'wait_switches',
-             'wait_preempted')
+             'wait_preempted', 'deadline_ns')
 
 _usage = resource.getrusage
 _THREAD = resource.RUSAGE_THREAD
@@ -92,12 +92,13 @@ def install_recorders() -> dict:
 
         steps = {k: array('q') for k in STEP_KEYS}
         rec['steps'][name] = steps
-        ends, faults, blocks, preempts, waits, wait_preempts = (
+        ends, faults, blocks, preempts, waits, wait_preempts, deadlines = (
             steps[k].append for k in STEP_KEYS)
         last: list = [None]  # the counters at the end of the previous step
 
-        def timed(now_s: float, _step=step, _append=starts.append):
+        def timed(now_s: float, _step=step, _append=starts.append, _loop=self):
             _append(round(now_s * 1e9))
+            deadlines(getattr(_loop, 'deadline_ns', 0))  # set before the step is called
             before = _usage(_THREAD)
             prev = last[0] or before
             waits(before.ru_nvcsw - prev.ru_nvcsw)

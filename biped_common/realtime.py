@@ -26,6 +26,22 @@ MCL_CURRENT: Final = 1
 MCL_FUTURE: Final = 2
 
 
+#: CAP_IPC_LOCK's bit in /proc/self/status's CapEff (linux/capability.h).
+CAP_IPC_LOCK_BIT: Final = 14
+
+
+def _can_lock_any(status: str = '/proc/self/status') -> bool:
+    """Whether this process holds CAP_IPC_LOCK (no RLIMIT_MEMLOCK applies to it)."""
+    try:
+        with open(status) as f:
+            for line in f:
+                if line.startswith('CapEff:'):
+                    return bool(int(line.split()[1], 16) >> CAP_IPC_LOCK_BIT & 1)
+    except (OSError, ValueError, IndexError):
+        pass
+    return False
+
+
 def lock_memory(enabled: bool) -> str:
     """Lock the calling process's pages in RAM (mlockall); return what was granted (text).
 
@@ -34,8 +50,9 @@ def lock_memory(enabled: bool) -> str:
     own, as DAMON's `pageout` scheme does) costs a disk read on its next use, while the
     cycle waits. Locked,
     every mapped page stays resident. Later mappings are locked too (MCL_FUTURE) only when
-    that cannot fail an allocation later: RLIMIT_MEMLOCK unlimited, or root; otherwise the
-    pages mapped now only.
+    that cannot fail an allocation later: RLIMIT_MEMLOCK unlimited, or the capability
+    CAP_IPC_LOCK (root's, not always a container root's); otherwise the pages mapped now
+    only (the cycle thread's stack and what is allocated later are then not locked).
 
     Args:
         enabled: False = do not ask.
@@ -43,7 +60,7 @@ def lock_memory(enabled: bool) -> str:
     if not enabled:
         return 'memory not locked (not requested)'
     soft, _hard = resource.getrlimit(resource.RLIMIT_MEMLOCK)
-    unlimited = soft == resource.RLIM_INFINITY or os.geteuid() == 0
+    unlimited = soft == resource.RLIM_INFINITY or _can_lock_any()
     flags = MCL_CURRENT | (MCL_FUTURE if unlimited else 0)
     try:
         libc = ctypes.CDLL(None, use_errno=True)

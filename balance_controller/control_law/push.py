@@ -320,11 +320,12 @@ class PushObserver:
             busy = (self.cell_quiet_s if joint_rate_radps > rest or joint_rate_radps < -rest
                     or lead > self.cell_lead_radps else busy - dt_s)
             self._cell_busy_s = busy
-            if busy <= 0.0 and _ISFINITE(cop_moment_nm):
+            cells = (self.cell_moment(body_angle_rad, self.body_rate_radps, torque_nm,
+                                      cop_moment_nm, ankle_angle_rad)
+                     if busy <= 0.0 and _ISFINITE(cop_moment_nm) else math.nan)
+            if cells == cells:  # not NaN: the cells tell d this cycle
                 gain = dt_s * wc
-                d += (gain if gain < 1.0 else 1.0) * (
-                    self.cell_moment(body_angle_rad, self.body_rate_radps, torque_nm,
-                                     cop_moment_nm, ankle_angle_rad) - d)
+                d += (gain if gain < 1.0 else 1.0) * (cells - d)
             else:
                 self.cell_moment_nm = math.nan  # not used this cycle
         self.moment_nm = d
@@ -351,7 +352,7 @@ class PushObserver:
         transmitted torque ``torque_nm`` minus the friction at `rate_radps` (taken for the
         joint's rate: the ground still). Also kept in `cell_moment_nm`. With the body so far
         over that ``g`` is not positive (``cos(theta) <= 0``) the cells tell nothing of d:
-        `cell_moment_nm` is NaN and the current estimate `moment_nm` is returned.
+        NaN (`update` then leaves its estimate to the angle).
         """
         theta = body_angle_rad if not _ISFINITE(ankle_angle_rad) else ankle_angle_rad
         c = math.cos(theta)
@@ -360,7 +361,7 @@ class PushObserver:
         g = self._h * (1.0 / (self._length * c) - ml * c * self._inv_i) if c > 0.0 else 0.0
         if not g > 0.0:
             self.cell_moment_nm = math.nan
-            return self.moment_nm
+            return math.nan
         net = torque_nm - (self.viscous_nms_per_rad * rate_radps
                            + self.coulomb_nm * _TANH(rate_radps / COULOMB_SMOOTHING_RADPS))
         slope = body_angle_rad - theta
@@ -385,6 +386,7 @@ class PushObserver:
         self.baseline_nm = self.moment_nm
         self.feedforward_nm = 0.0
         self._quiet_s = max(self._quiet_s, self.hold_s)
+        self._cell_busy_s = self.cell_quiet_s  # the joint's rest to be seen again
 
     def _acceptable(self, dt_s: object, body_angle_rad: object, joint_rate_radps: object,
                     torque_nm: object) -> bool:

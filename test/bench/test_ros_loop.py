@@ -111,6 +111,27 @@ def test_lost_period_causes_tell_a_long_step_from_a_late_wake(ros_loop) -> None:
     assert empty['lost_in_step'] == 0 and empty['step_max_us'] == 0.0
 
 
+def test_lost_period_causes_judge_the_larger_part_and_a_start_without_sleep(ros_loop) -> None:
+    ms = 1_000_000
+    # period 0 -> 3 ms: step 0 ran 1.5 ms (0.5 ms past deadline 1), then the start came 1.5 ms
+    # after that end with no sleep (the deadline had passed): the larger part is the start's,
+    # and its one voluntary switch is a wait (no sleep to explain it): the GIL's
+    starts = [0, 3 * ms, 4 * ms, 5 * ms]
+    steps = {'end_ns': [int(1.5 * ms), 3 * ms + 200_000, 4 * ms + 200_000, 5 * ms + 200_000],
+             'major_faults': [0] * 4, 'blocked': [0] * 4, 'preempted': [0] * 4,
+             'wait_switches': [0, 1, 1, 1], 'wait_preempted': [0] * 4,
+             'deadline_ns': [0, ms, 4 * ms, 5 * ms]}
+    c = ros_loop.lost_period_causes(starts, steps, 0, 6 * ms)
+    assert (c['lost_in_step'], c['lost_late_wake'], c['lost_wake_gil']) == (0, 1, 1)
+    # the same start after a sleep (step 0 short): its one switch is the sleep's
+    steps['end_ns'][0] = 200_000
+    c = ros_loop.lost_period_causes(starts, steps, 0, 6 * ms)
+    assert (c['lost_late_wake'], c['lost_wake_gil'], c['lost_wake_unseen']) == (1, 0, 1)
+    # a period whose next start is outside the window is not judged (as period_figures)
+    c = ros_loop.lost_period_causes(starts, steps, 0, 2 * ms)
+    assert c['lost_in_step'] + c['lost_late_wake'] == 0
+
+
 def test_overlapping_period_is_the_others_longest_at_my_longest(ros_loop) -> None:
     ms = 1_000_000
     mine = [0, ms, 2 * ms, 9 * ms, 10 * ms]  # longest: 2 -> 9 ms

@@ -167,3 +167,16 @@ def test_deadline_loop_exposes_the_deadline_of_the_running_cycle():
     assert all(start >= dl > 0 for dl, start in seen)  # never before its deadline
     steps = {b[0] - a[0] for a, b in itertools.pairwise(seen)}
     assert all(s % 1_000_000 == 0 and s > 0 for s in steps)  # on the period's grid
+
+
+def test_cap_ipc_lock_is_read_from_the_effective_capabilities(tmp_path) -> None:
+    from biped_common.realtime import _can_lock_any
+
+    status = tmp_path / 'status'
+    status.write_text('Name:\tpython\nCapEff:\t000001fffeffffff\n')  # root's: bit 14 set
+    assert _can_lock_any(str(status))
+    status.write_text('Name:\tpython\nCapEff:\t00000000a80425fb\n')  # a container's default
+    assert not _can_lock_any(str(status))
+    assert not _can_lock_any(str(tmp_path / 'missing'))
+    status.write_text('Name:\tpython\n')  # no such line
+    assert not _can_lock_any(str(status))

@@ -346,3 +346,24 @@ def test_without_a_cell_measurement_the_angle_path_alone():
 def test_the_cells_parameters_are_validated(name, value):
     with pytest.raises(ValueError, match=name):
         PushObserver(PARAMS, VISCOUS, **{name: value})
+
+
+def test_cells_tell_nothing_with_the_body_beyond_horizontal() -> None:
+    obs = PushObserver(PARAMS, VISCOUS, COULOMB, cell_bandwidth_radps=200.0)
+    assert math.isnan(obs.cell_moment(2.0, 0.0, 0.0, 0.1, 2.0))  # cos(theta) < 0
+    assert math.isnan(obs.cell_moment_nm)
+    assert math.isfinite(obs.cell_moment(0.0, 0.0, 0.0, 0.1, 0.0))
+
+
+def test_a_hold_waits_for_the_joints_rest_again_before_using_the_cells() -> None:
+    obs = PushObserver(PARAMS, VISCOUS, COULOMB, cell_bandwidth_radps=200.0,
+                       cell_quiet_s=0.05)
+    for _ in range(100):  # at rest 0.1 s: the cells in use
+        obs.update(DT, 0.0, 0.0, 0.0, 0.0, 0.0)
+    assert math.isfinite(obs.cell_moment_nm)
+    obs.hold(0.0, 0.0)  # a ground step followed elsewhere
+    used = []
+    for _ in range(80):
+        obs.update(DT, 0.0, 0.0, 0.0, 0.0, 0.0)
+        used.append(math.isfinite(obs.cell_moment_nm))
+    assert not any(used[:45]) and all(used[55:])  # 50 ms of rest first, then in use

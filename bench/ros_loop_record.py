@@ -98,7 +98,7 @@ def install_recorders() -> dict:
 
         def timed(now_s: float, _step=step, _append=starts.append, _loop=self):
             _append(round(now_s * 1e9))
-            deadlines(getattr(_loop, 'deadline_ns', 0))  # set before the step is called
+            deadlines(_loop.deadline_ns)  # set before the step is called
             before = _usage(_THREAD)
             prev = last[0] or before
             waits(before.ru_nvcsw - prev.ru_nvcsw)

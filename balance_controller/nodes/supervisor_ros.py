@@ -19,6 +19,7 @@ from balance_controller.control_law.constrained import (
     MARGIN_LABELS,
     margin_diagnostics,
 )
+from balance_controller.control_law.push import MAX_CELL_BANDWIDTH_RADPS
 from balance_controller.supervisor import (
     PAPER_PILOT_LAW,
     PLANES,
@@ -90,7 +91,7 @@ SUPERVISOR_PARAMETERS: Final[dict[str, tuple[str, str, float | None, float | Non
     'push_cell_bandwidth_radps': ('the push observer: the rate at which its external moment '
                                   'follows the one the load cells show (the measured CoP '
                                   'moment, the transmitted torque; 0: the body angle alone)',
-                                  'rad/s', 0.0, 400.0),
+                                  'rad/s', 0.0, MAX_CELL_BANDWIDTH_RADPS),
     'margin_warn_edge_fraction': ('balance/margin warns when the CoP is within this fraction '
                                   'of the half length of an edge', '', 0.0, 0.99),
     'margin_warn_headroom_fraction': ('balance/margin warns when the torque headroom is '

@@ -48,6 +48,7 @@ from biped_balance.loop.cycle_link import Records, rclpy_modules, send_snapshot
 from biped_balance.loop.cycle_record import cycle_fields
 from biped_balance.loop.ipc import Field, RecordLayout
 from biped_balance.loop.process_host import ProcessSpec
+from biped_balance.loop.process_spec import realtime_settings
 from biped_balance.loop.spec import load_bridge
 from biped_common.faults import Fault, FaultKind
 from hardware_bridge.bridge import (
@@ -366,12 +367,7 @@ def bridge_process_spec(params: Mapping[str, object], *, n_joints: int, n_cells:
             parameters).
         slots: records the ring holds.
     """
-    rt = dict(realtime or {})
     return ProcessSpec(
         factory=BRIDGE_FACTORY, kwargs=dict(params), fields=bridge_fields(n_joints, n_cells),
-        pack=BRIDGE_PACK, period_s=period_s, slots=slots,
-        realtime_priority=int(rt.get('realtime_priority', 0)),
-        cpu_latency_us=int(rt.get('cpu_latency_us', -1)),
-        busy_wait_us=float(rt.get('busy_wait_us', 0.0)),
-        lock_memory=bool(rt.get('lock_memory', False)), on_face_lost='stop',
-        name='bridge-cycle')
+        pack=BRIDGE_PACK, period_s=period_s, slots=slots, on_face_lost='stop',
+        name='bridge-cycle', **realtime_settings(realtime))

@@ -53,6 +53,7 @@ from biped_balance.loop.cycle_link import (  # noqa: F401  (re-exported)
 from biped_balance.loop.cycle_record import SUPERVISOR_STATES, cycle_fields
 from biped_balance.loop.ipc import Field, RecordLayout
 from biped_balance.loop.process_host import ProcessSpec
+from biped_balance.loop.process_spec import realtime_settings
 from biped_balance.loop.spec import CycleSpec, build_cycle, load_bridge
 from hardware_bridge.bridge.shutdown import shutdown_cycles
 from hardware_bridge.codec.frames import FrameCodec
@@ -356,16 +357,11 @@ def suite_process_spec(spec: CycleSpec, *, n_joints: int, n_cells: int,
         slots: records the ring holds.
         on_face_lost: what the child does once the face is gone ('keep' / 'stop').
     """
-    rt = dict(realtime or {})
     return ProcessSpec(
         factory=SUITE_FACTORY, kwargs={'spec': spec, 'bus_log': bus_log},
         fields=suite_fields(n_joints, n_cells, spec.run is not None), pack=SUITE_PACK,
-        period_s=_period_of(spec),
-        slots=slots, realtime_priority=int(rt.get('realtime_priority', 0)),
-        cpu_latency_us=int(rt.get('cpu_latency_us', -1)),
-        busy_wait_us=float(rt.get('busy_wait_us', 0.0)),
-        lock_memory=bool(rt.get('lock_memory', False)), on_face_lost=on_face_lost,
-        name='suite-cycle')
+        period_s=_period_of(spec), slots=slots, on_face_lost=on_face_lost,
+        name='suite-cycle', **realtime_settings(realtime))
 
 
 def _period_of(spec: CycleSpec) -> float:

@@ -10,7 +10,7 @@ import importlib
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Final, Protocol, cast
+from typing import Final, Protocol, TypedDict, cast
 
 from biped_balance.loop.ipc import PIPE_BUF, Field, RecordLayout
 
@@ -105,6 +105,29 @@ class ProcessSpec:
     def layout(self) -> RecordLayout:
         """The record layout: `HOST_FIELDS`, then the cycle's fields."""
         return RecordLayout((*HOST_FIELDS, *self.fields))
+
+
+class RealtimeSettings(TypedDict):
+    """`ProcessSpec`'s real-time keywords."""
+
+    realtime_priority: int
+    cpu_latency_us: int
+    busy_wait_us: float
+    lock_memory: bool
+
+
+def realtime_settings(realtime: Mapping[str, float] | None) -> RealtimeSettings:
+    """A `ProcessSpec`'s real-time keywords from a node's `declare_realtime` parameters.
+
+    Args:
+        realtime: `realtime_priority`, `cpu_latency_us`, `busy_wait_us`, `lock_memory`;
+            a missing one takes the ProcessSpec's default (none asked).
+    """
+    rt = dict(realtime or {})
+    return {'realtime_priority': int(rt.get('realtime_priority', 0)),
+            'cpu_latency_us': int(rt.get('cpu_latency_us', -1)),
+            'busy_wait_us': float(rt.get('busy_wait_us', 0.0)),
+            'lock_memory': bool(rt.get('lock_memory', False))}
 
 
 class Resolved(Protocol):

@@ -6,6 +6,7 @@ model (`true-excited`: and the identification's excitation in HOLD, the identifi
 hold with the true model after it), or the model identified in HOLD (`gravity_model:
 identified`), and prints per run:
 the peak |CoP x| after the slope flattens (10 s), the time until |CoP x| stays within 2 mm,
+the integral of |CoP x| after the flattening (a measure without the settling time's steps),
 the smallest CoP margin to the support edge during the hold, the G used, and a FAULT if any;
 then a table: per mock and model the mean peak, the settling's mean +- standard deviation
 (range), the identified G's error, and the identified - true settling paired by seed.
@@ -89,10 +90,13 @@ def run(mock: str, model: str, seed: int, excitation_rad: float,
     peak = float(np.max(np.abs(cop[after]))) if after.any() else math.nan
     outside = np.flatnonzero(after & (np.abs(cop) > SETTLE_BAND_M))
     settle = float(t[outside[-1]] - FLATTEN_S) if outside.size else 0.0
+    # the integral of |CoP x| after the flattening: a measure without the settling's steps
+    iae = float(np.sum(np.abs(cop[after])) * 0.001)
     g_used = {p: s._ctrl[p].law.gravity_moment_nm for p in PLANES}
     truth = {p: rig.mock.physics.plane_params[p].gravity_moment_nm for p in PLANES}
     return {'mock': mock, 'model': model, 'seed': seed, 'fault': fault,
             'peak_mm': peak * 1e3, 'settle_s': math.nan if fault else settle,
+            'cop_iae_mm_s': math.nan if fault else iae * 1e3,
             'hold_margin_mm': hold_margin * 1e3, 'g_used': g_used, 'g_true': truth,
             'ident': {p: (e.gravity_moment_nm, e.gravity_moment_ci_nm, e.reason,
                           e.gravity_lean_rad)
@@ -119,8 +123,10 @@ def flat(mock: str, excitation_rad: float, seed: int = 0) -> dict[str, object]:
     for p, e in cycle.supervisor.identification.items():
         g = rig.mock.physics.plane_params[p].gravity_moment_nm
         out[p] = (f'true {g:.3f}, estimate {e.gravity_moment_nm:.3f} +/- '
-                  f'{e.gravity_moment_ci_nm:.3f} ({e.gravity_moment_nm / g - 1:+.1%}), '
-                  f'lean {e.gravity_lean_rad:+.4f} rad, {e.reason or "identified"}')
+                  f'{e.gravity_moment_ci_nm:.3f} ({e.gravity_moment_nm / g - 1:+.2%}), '
+                  f'lean {e.gravity_lean_rad:+.4f} rad, torque delay '
+                  f'{e.torque_delay_s * 1e3:.2f} +/- {e.torque_delay_ci_s * 1e3:.2f} ms, '
+                  f'{e.reason or "identified"}')
     return out
 
 
@@ -179,7 +185,7 @@ def summary(results: list[dict[str, object]]) -> list[str]:
                     errs = [o['ident'][plane][0] / o['g_true'][plane] - 1.0
                             for o in runs if o['ident']]
                     if errs:
-                        line += f', {plane} G {min(errs):+.1%} to {max(errs):+.1%}'
+                        line += f', {plane} G {min(errs):+.2%} to {max(errs):+.2%}'
             out.append(line + (f', {faults} FAULT' if faults else ''))
         if 'identified' in models:
             for ref in ('true', 'true-excited'):
@@ -187,9 +193,21 @@ def summary(results: list[dict[str, object]]) -> list[str]:
                 d = np.array([by[(mock, 'identified', k)]['settle_s']
                               - by[(mock, ref, k)]['settle_s']
                               for k in seeds if (mock, 'identified', k) in by], dtype=float)
+                iae = np.array([by[(mock, 'identified', k)]['cop_iae_mm_s']
+                                - by[(mock, ref, k)]['cop_iae_mm_s']
+                                for k in seeds if (mock, 'identified', k) in by], dtype=float)
+                if iae.size:
+                    ref_iae = np.mean([by[(mock, ref, k)]['cop_iae_mm_s'] for k in seeds])
+                    out.append(f'{mock:9s} identified - {ref}, integral of |CoP x| after '
+                               f'the flattening, paired by seed: {np.mean(iae):+.4f} mm s '
+                               f'({np.min(iae):+.4f} to {np.max(iae):+.4f}; {ref} '
+                               f'{ref_iae:.3f} mm s; larger in {int(np.sum(iae > 0))} of '
+                               f'{iae.size})')
                 if d.size:
+                    se = float(np.std(d, ddof=1)) / math.sqrt(d.size) if d.size > 1 else 0.0
                     out.append(f'{mock:9s} identified - {ref}, paired by seed: '
-                               f'{np.mean(d):+.3f} s ({np.min(d):+.3f} to {np.max(d):+.3f}; '
+                               f'{np.mean(d):+.3f} s (standard error {se:.3f} s; '
+                               f'{np.min(d):+.3f} to {np.max(d):+.3f}; '
                                f'slower in {int(np.sum(d > 1e-9))}, faster in '
                                f'{int(np.sum(d < -1e-9))}, equal in '
                                f'{int(np.sum(np.abs(d) <= 1e-9))} of {d.size})')

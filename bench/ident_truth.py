@@ -11,7 +11,11 @@ angle, the drives' applied torque, the ground's pitch), then refits each hold:
 - ``first+true_angle``: with the applied torque and the true angle;
 - ``first+sin(th+a)``: the true angle, the gravity column sin(theta + alpha) with the true
   slope alpha (no offset column);
-- ``now``: `HoldIdentifier` as the supervisor runs it (sin / cos, averaged columns);
+- ``second``: the second form (sin / cos, columns averaged over +-20 samples, 40 ms
+  windows, one Coulomb column, the torque taken as acting at once);
+- ``second+true_angle``: it with the true angle;
+- ``now``: `HoldIdentifier` as the supervisor runs it (+-60 samples, 60 ms windows, two
+  Coulomb columns, the torque's delay fitted);
 - ``now+true_angle``: it with the true angle.
 
 Prints each hold's G errors against the mock's true M g L, then per scenario and plane the
@@ -31,17 +35,23 @@ import numpy as np
 from ident_slope import MOCKS, robot_of
 
 from balance_controller.identification import HoldIdentifier
-from balance_controller.identification.hold import COULOMB_SMOOTHING_RADPS, Z95
+from balance_controller.identification.hold import Z95
 from balance_controller.supervisor import PLANES
 from biped_balance.lockstep.scenarios import builtin_scenario
 from biped_balance.loop import build_cycle, lockstep_spec
 from biped_common.joints import JOINT_NAMES, PLANE_SIGN
 from hardware_bridge.mock.physics import PLANE_JOINTS
 
+#: The first form's Coulomb column, tanh(w / this), rad/s.
+FIRST_FORM_SMOOTHING_RADPS = 0.02
 #: Cycles run: the 2 s hold and the hand-over.
 CYCLES = 2100
-VARIANTS = ('first', 'first+applied', 'first+true_angle', 'first+sin(th+a)', 'now',
-            'now+true_angle')
+VARIANTS = ('first', 'first+applied', 'first+true_angle', 'first+sin(th+a)', 'second',
+            'second+true_angle', 'now', 'now+true_angle')
+#: The second form of the fit: sin / cos, averaged columns over +-20 samples, 40 ms windows,
+#: one Coulomb column of 0.02 rad/s, the torque taken as acting at once.
+SECOND_FORM = {'rate_span': 20, 'window_s': 0.04, 'fit_torque_delay': False,
+               'coulomb_smoothing_radps': (0.02,)}
 
 
 def record(mock: str, scenario: str, seed: int) -> dict[str, dict[str, np.ndarray | float]]:
@@ -102,7 +112,7 @@ def first_form(t: np.ndarray, th: np.ndarray, int_tau: np.ndarray,
         return np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * dt)])
 
     i_sin = integral(np.sin(th + (alpha or 0.0)))
-    i_sgn = integral(np.tanh(np.nan_to_num(w) / COULOMB_SMOOTHING_RADPS))
+    i_sgn = integral(np.tanh(np.nan_to_num(w) / FIRST_FORM_SMOOTHING_RADPS))
     edges = np.arange(h, n - h, step)
     i, j = edges[:-1], edges[1:]
     cols = [w[j] - w[i], -(i_sin[j] - i_sin[i])]
@@ -132,8 +142,10 @@ def refits(hold: dict[str, np.ndarray | float]) -> dict[str, tuple[float, float]
            'first+applied': first_form(t, th, int_applied),
            'first+true_angle': first_form(t, th_true, int_applied),
            'first+sin(th+a)': first_form(t, th_true, int_applied, alpha=float(tr[0, 3]))}
-    for name, angle in (('now', th), ('now+true_angle', th_true)):
-        ident = HoldIdentifier()
+    for name, angle, form in (('second', th, SECOND_FORM),
+                              ('second+true_angle', th_true, SECOND_FORM),
+                              ('now', th, {}), ('now+true_angle', th_true, {})):
+        ident = HoldIdentifier(**form)
         for k in range(len(t)):
             ident.add(t[k], angle[k], 0.0, tau[k], s[k, 3], s[k, 4], 0.05)
         e = ident.estimate()

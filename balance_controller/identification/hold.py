@@ -3,14 +3,15 @@
 During the hold the body is held by the ankle PD. One plane's rigid-body balance about the
 ankle, integrated over a window [t0, t1] of the samples (no acceleration needed):
 
-    I (w1 - w0) = int tau dt + int (A sin(theta) + B cos(theta)) dt - b (theta1 - theta0)
-                  - F_c int tanh(w / w_s) dt
+    I (w1 - w0) = int tau(t - d) dt + int (A sin(theta) + B cos(theta)) dt
+                  - b (theta1 - theta0) - sum_k F_k int tanh(w / w_k) dt
 
-with tau the commanded ankle torque of the plane, b the drives' viscous damping, F_c their
-Coulomb friction, and A sin(theta) + B cos(theta) = G sin(theta + phi) the gravity moment:
-G = M g L = hypot(A, B), phi = atan2(B, A) the lean of the gravity from the joint's zero.
-theta is the ankle joint angle, the body relative to the foot; gravity acts on the body's
-angle from the vertical, theta + phi, phi the ground slope in the plane (eq. (21): the
+with tau the commanded ankle torque of the plane and d its delay, b the drives' viscous
+damping, F_k their Coulomb friction at two rate scales w_k (its shape near zero speed),
+and A sin(theta) + B cos(theta) = G sin(theta + phi) the gravity moment: G = M g L =
+hypot(A, B), phi = atan2(B, A) the lean of the gravity from the joint's zero. theta is
+the ankle joint angle, the body relative to the foot; gravity acts on the body's angle from
+the vertical, theta + phi, phi the ground slope in the plane (eq. (21): the
 slope's equivalent load on the body is exactly G sin(theta + alpha)) plus any CoM offset
 from the joint's zero. A fit of G sin(theta) plus a constant offset torque (the first form
 of this identifier) approximates G sin(theta + phi) by its tangent at the hold's mean
@@ -34,11 +35,28 @@ the inertia column (errors in the variables) shrinks the inertia least squares f
 the excitation's frequency the inertia's term, I w^2 theta, is nearly collinear with
 G theta, so G took up the deficit: with +-5 samples and 20 ms windows the sagittal G was
 +1.5 to +5.8 % high on the mock (the frontal ankle, 66:1, +0.2 to +1.7 %), with the mock's
-true angle instead of the encoder's -0.1 %. With +-20 samples the rate's noise is four times
-smaller, and over 40 ms windows the change of the rate a row sees twice as large (the
-shrinking goes with the square of their ratio). The Coulomb column's rate (inside tanh,
+true angle instead of the encoder's -0.1 %. The rate's noise falls as 1 / h, and the
+shrinking with its square: h = 60 (the mean over 120 ms, 60 ms windows) leaves the
+encoder's share at a few hundredths of a per cent. The Coulomb columns' rate (inside tanh,
 where a long mean would blur the sign change) is a centred difference over
 +-`coulomb_rate_span` samples.
+
+The torque's delay. The torque sampled at t acts on the body later: the command goes to the
+drives after the cycle that computed it and the D/A holds it for a period (on the lockstep
+mock it acts over the second period after its sample: 1.5 ms after the sample's trapezoid).
+A torque taken as acting at once is a row error of d times the change of the torque, and
+the torque is the PD's, a function of theta: G was 0.16 % (h = 20) to 0.8 % (h = 80) high
+on the mock from this alone, with its true angle and its applied torque. The delay is
+fitted: a sixth column, the change of the torque's mean over the window (the first-order
+term of a shift by d), then the torque is shifted by the d found and fitted again, until
+the shift left is below 10 us. The estimate reports d (`torque_delay_s`): the robot's
+command-to-drive delay, measured.
+
+The friction's shape. The drives' Coulomb friction turns over near zero speed in a way the
+hold cannot know beforehand (on the mock c tanh(w / 0.01)); a single tanh column of another
+scale mistakes part of it for gravity, because the rate reverses where theta peaks (0.02
+rad/s against the mock's 0.01: -0.12 % frontal). Two columns, tanh(w / 0.005) and
+tanh(w / 0.04), let the fit find the shape as well as the size.
 
 The rows are solved by least squares. The 95 % confidence half-widths come from the
 residual variance and (X^T X)^-1 (G's by the delta method through hypot), the windows
@@ -68,8 +86,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-#: The rate scale of the Coulomb friction column, tanh(w / this), rad/s.
-COULOMB_SMOOTHING_RADPS = 0.02
+#: The rate scales of the Coulomb friction's columns, tanh(w / each), rad/s: two, so that the
+#: fit finds the friction's shape near zero speed as well as its size.
+COULOMB_SMOOTHING_RADPS = (0.005, 0.04)
+#: Refits with the torque shifted by the delay found so far, at most.
+DELAY_ITERATIONS = 4
+#: A refit's delay below this ends the iterations, s.
+DELAY_TOLERANCE_S = 1e-5
+#: A delay beyond this is not followed (the fit is then the first-order one), s.
+MAX_TORQUE_DELAY_S = 0.02
 #: 95 % two-sided normal quantile.
 Z95 = 1.959963984540054
 
@@ -95,6 +120,10 @@ class HoldEstimate:
         gravity_lean_rad: phi, the lean of the gravity moment from the joint's zero,
             G sin(theta + phi): the ground slope in the plane plus any CoM offset, rad.
         gravity_lean_ci_rad: its 95 % half-width, rad.
+        torque_delay_s: d, how long after its sample the commanded torque acts on the body
+            (the command's transport to the drives plus the D/A's hold), s; nan when not
+            fitted.
+        torque_delay_ci_s: its 95 % half-width, s.
     """
 
     gravity_moment_nm: float
@@ -112,6 +141,8 @@ class HoldEstimate:
     reason: str
     gravity_lean_rad: float = math.nan
     gravity_lean_ci_rad: float = math.nan
+    torque_delay_s: float = math.nan
+    torque_delay_ci_s: float = math.nan
 
     @property
     def identified(self) -> bool:
@@ -141,11 +172,15 @@ class HoldIdentifier:
             the mean of every other column), at least 1.
         coulomb_rate_span: samples on each side of the centred difference giving the rate
             inside the Coulomb column's tanh, at least 1.
+        fit_torque_delay: fit the torque's delay d as a sixth parameter (a column of the
+            change of the mean torque: the module docstring).
     """
 
-    def __init__(self, window_s: float = 0.04, max_relative_ci: float = 0.05,
-                 min_windows: int = 10, max_samples: int = 60000, rate_span: int = 20,
-                 coulomb_rate_span: int = 5) -> None:
+    def __init__(self, window_s: float = 0.06, max_relative_ci: float = 0.05,
+                 min_windows: int = 10, max_samples: int = 60000, rate_span: int = 60,
+                 coulomb_rate_span: int = 5, fit_torque_delay: bool = True,
+                 coulomb_smoothing_radps: tuple[float, ...] = COULOMB_SMOOTHING_RADPS
+                 ) -> None:
         if not (math.isfinite(window_s) and window_s > 0.0):
             msg = f'window_s must be > 0, got {window_s!r}'
             raise ValueError(msg)
@@ -162,6 +197,14 @@ class HoldIdentifier:
         self.max_samples = int(max_samples)
         self.rate_span = int(rate_span)
         self.coulomb_rate_span = int(coulomb_rate_span)
+        scales = tuple(coulomb_smoothing_radps)
+        if not scales or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                 and math.isfinite(v) and v > 0.0 for v in scales):
+            msg = ('coulomb_smoothing_radps must be one or more rates > 0, got '
+                   f'{coulomb_smoothing_radps!r}')
+            raise ValueError(msg)
+        self.fit_torque_delay = bool(fit_torque_delay)
+        self.coulomb_smoothing_radps = tuple(float(v) for v in scales)
         self.reset()
 
     def reset(self) -> None:
@@ -216,8 +259,23 @@ class HoldIdentifier:
             return HoldEstimate(nan, nan, nan, nan, nan, nan, nan, nan, nan, n, spanned, nan,
                                 f'{n} windows of {self.window_s * 1e3:g} ms (at least '
                                 f'{self.min_windows} needed): the hold is too short')
-        x, y = rows[:, :5], rows[:, 5]
-        g, cov, rms = _least_squares_cov(x, y)
+        g, cov, rms = _least_squares_cov(rows[:, :-1], rows[:, -1])
+        delay = delay_half = nan
+        if self.fit_torque_delay:
+            # the delay's column is the first-order term of the shift: shift the torque by
+            # what it found and fit again, until what is left of the delay is small
+            delay = 0.0
+            for _ in range(DELAY_ITERATIONS):
+                step_s = float(g[-1])
+                if not (math.isfinite(step_s) and abs(delay + step_s) <= MAX_TORQUE_DELAY_S):
+                    break
+                delay += step_s
+                rows, cop_rows = self._windows(a, delay)
+                g, cov, rms = _least_squares_cov(rows[:, :-1], rows[:, -1])
+                if abs(float(g[-1])) < DELAY_TOLERANCE_S:
+                    break
+            delay += float(g[-1])
+            delay_half = Z95 * math.sqrt(max(0.0, float(cov[-1, -1])))
         p0 = p0_ci = k = nan
         if len(cop_rows) >= 3:
             xc = np.column_stack([np.ones(len(cop_rows)), cop_rows[:, 0]])
@@ -251,26 +309,29 @@ class HoldIdentifier:
                       f'{self.max_relative_ci:.0%}): the excitation is too weak (theta spanned '
                       f'{spanned:.3g} rad over the hold)')
         return HoldEstimate(big, half, -b_cos, offset_half, float(g[0]), float(g[3]),
-                            p0, p0_ci, k, n, spanned, rms, reason, lean, lean_half)
+                            p0, p0_ci, k, n, spanned, rms, reason, lean, lean_half, delay,
+                            delay_half)
 
-    def _windows(self, a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Momentum rows (dw, -int sin, -int cos, dtheta, int sgn w | int tau), CoP rows.
+    def _windows(self, a: np.ndarray, delay_s: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """Momentum rows and CoP rows, the torque shifted by `delay_s` (it acts that late).
 
-        Each end of a momentum row is the mean over +-`rate_span` samples (the rate: the
-        centred difference of the angle; every other column: the centred difference of its
+        Momentum rows: dw, -int sin, -int cos, dtheta, int tanh(w / w_k) per scale, the
+        change of the torque's mean (with the delay fitted) | int tau. Each end of a
+        momentum row is the mean over +-`rate_span` samples (the rate: the centred
+        difference of the angle; every other column: the centred difference of its
         integral's integral, the mean of its integral over the same samples). The CoP rows
-        (tau/F_z | p) are the window means. Windows of a whole number of samples
-        (`window_s` at the median sample period), vectorised: a hold of 2000 samples is
-        solved in about a millisecond.
+        (tau/F_z | p) are the window means. Windows of a whole number of samples (`window_s`
+        at the median sample period), vectorised: about 1 ms for a hold of 2000 samples.
         """
         h = self.rate_span
+        cols = 5 + len(self.coulomb_smoothing_radps) + self.fit_torque_delay
         if len(a) < 2 * h + 3:
-            return np.zeros((0, 6)), np.zeros((0, 2))
+            return np.zeros((0, cols)), np.zeros((0, 2))
         t, th, tau, cop, fz = a.T
         dt = np.diff(t)
         period = float(np.median(dt))
         if not period > 0.0:
-            return np.zeros((0, 6)), np.zeros((0, 2))
+            return np.zeros((0, cols)), np.zeros((0, 2))
         step = max(1, round(self.window_s / period))
 
         def centred(v: np.ndarray, span: int) -> np.ndarray:
@@ -286,22 +347,31 @@ class HoldIdentifier:
 
         w = centred(th, h)
         hc = min(self.coulomb_rate_span, (len(a) - 1) // 2)
-        sgn = np.tanh(np.nan_to_num(centred(th, hc)) / COULOMB_SMOOTHING_RADPS)
-        m_tau, m_sin, m_cos, m_sgn = (mean_of_integral(v)
-                                      for v in (tau, np.sin(th), np.cos(th), sgn))
+        w_c = np.nan_to_num(centred(th, hc))
+        m_sin, m_cos = (mean_of_integral(v) for v in (np.sin(th), np.cos(th)))
+        m_sgn = [mean_of_integral(np.tanh(w_c / s)) for s in self.coulomb_smoothing_radps]
         m_th = centred(integral(th), h)  # the mean of theta itself (the damping's column)
+        i_tau = integral(tau)
+        if delay_s:  # the torque acting at t is the one sampled at t - delay_s
+            i_tau = np.interp(t - delay_s, t, i_tau, left=math.nan)
+            early = t - delay_s < t[0]
+            i_tau[early] = (t[early] - delay_s - t[0]) * tau[0]
+        m_tau = centred(integral(i_tau), h)
         edges = np.arange(h, len(a) - h, step)
         i, j = edges[:-1], edges[1:]
         if not len(i):
-            return np.zeros((0, 6)), np.zeros((0, 2))
+            return np.zeros((0, cols)), np.zeros((0, 2))
         # a window with a gap (a sample period outside (0, 0.1) s) within its means' samples
         # is dropped
         bad = np.concatenate([[0], np.cumsum((dt <= 0.0) | (dt >= 0.1))])
         keep = bad[j + h] == bad[i - h]
         i, j = i[keep], j[keep]
-        rows = np.column_stack([w[j] - w[i], -(m_sin[j] - m_sin[i]), -(m_cos[j] - m_cos[i]),
-                                m_th[j] - m_th[i], m_sgn[j] - m_sgn[i],
-                                m_tau[j] - m_tau[i]])
+        columns = [w[j] - w[i], -(m_sin[j] - m_sin[i]), -(m_cos[j] - m_cos[i]),
+                   m_th[j] - m_th[i], *(m[j] - m[i] for m in m_sgn)]
+        if self.fit_torque_delay:  # the change of the torque's mean: its delay's column
+            m_tau_now = centred(i_tau, h)
+            columns.append(m_tau_now[j] - m_tau_now[i])
+        rows = np.column_stack([*columns, m_tau[j] - m_tau[i]])
         ok = np.isfinite(cop) & np.isfinite(fz) & (fz > 1.0)
         u = np.where(ok, tau / np.where(ok, fz, 1.0), 0.0)
         p = np.where(ok, cop, 0.0)

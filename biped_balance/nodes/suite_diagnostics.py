@@ -47,7 +47,8 @@ class SuiteDiagnostics:
                     f"identified in HOLD, {plane}: M g L {e['gravity_moment_nm']:.4g} +/- "
                     f"{e['gravity_moment_ci_nm']:.3g} N m, gravity lean "
                     f"{e['gravity_lean_rad']:.4g} rad (the slope + CoM offset), CoP offset "
-                    f"{e['cop_offset_m'] * 1e3:.3g} mm" + (f" ({e['reason']})"
+                    f"{e['cop_offset_m'] * 1e3:.3g} mm, torque delay "
+                    f"{e['torque_delay_s'] * 1e3:.3g} ms" + (f" ({e['reason']})"
                                                           if e['reason'] else ''))
         if lc['revision'] != self.saver.revision:
             self.saver.update(lc['revision'], lc['record'])

@@ -13,6 +13,7 @@ from balance_controller.supervisor import PLANES
 from biped_balance.lockstep.run_spec import PILOT_SLOPE_RAD
 from biped_balance.lockstep.scenarios import builtin_scenario
 from biped_balance.loop import build_cycle, lockstep_spec
+from biped_balance.loop.spec import mock_plane_params
 
 #: 'push' is flat ground and still until 5 s: the hold (2 s) sees no disturbance.
 FLAT = builtin_scenario('push').runs[0]
@@ -182,6 +183,62 @@ def test_the_identifier_on_a_synthetic_plant_on_a_slope_with_a_quantised_angle()
     assert e.offset_torque_nm == pytest.approx(-g_true * math.sin(alpha), rel=0.02)
 
 
+#: The delayed plant's M g L, N m.
+G_DELAYED = 5.0
+
+
+def delayed_plant_hold(lag_periods: int, **identifier) -> HoldIdentifier:
+    """A sloped plant whose torque acts `lag_periods` periods late (then held for one).
+
+    The angle in the sagittal encoder's steps; Coulomb friction c tanh(w / 0.01) on top of
+    the viscous; the body stepped at 0.1 ms between the 1 ms samples.
+    """
+    g_true, inertia, b, c, alpha, step_rad = G_DELAYED, 0.1, 0.3, 0.03, 0.1, 5.6e-5
+    ident = HoldIdentifier(**identifier)
+    theta, omega, t = -alpha, 0.0, 0.0
+    queue = [0.0] * lag_periods
+    for _ in range(2000):
+        measured = step_rad * round(theta / step_rad)
+        tau = 20.0 * (-alpha + excitation_rad(0.05, t, 2.0) - measured) - 0.4 * omega
+        ident.add(t, measured, omega, tau, excitation_rad=0.05)
+        queue.append(tau)
+        applied = queue.pop(0)
+        for _ in range(10):
+            acc = (applied + g_true * math.sin(theta + alpha) - b * omega
+                   - c * math.tanh(omega / 0.01)) / inertia
+            omega += acc * 1e-4
+            theta += omega * 1e-4
+        t += 1e-3
+    return ident
+
+
+def test_the_identifier_measures_the_torque_delay_and_g_is_not_biased_by_it() -> None:
+    """The torque acts over the third period after its sample: 2.5 ms after it.
+
+    Taken as acting at once, the delay is a row error of d times the torque's change, and
+    the PD's torque is a function of theta: G comes out 0.33 % high here. Fitted, the delay
+    is found and G is within 0.1 %.
+    """
+    e = delayed_plant_hold(2).estimate()
+    assert e.identified, e.reason
+    assert e.torque_delay_s == pytest.approx(2.5e-3, abs=2e-4)
+    assert abs(e.torque_delay_s - 2.5e-3) < e.torque_delay_ci_s + 2e-4
+    assert abs(e.gravity_moment_nm / G_DELAYED - 1.0) < 0.001, e
+    assert abs(e.gravity_moment_nm - G_DELAYED) < e.gravity_moment_ci_nm
+    at_once = delayed_plant_hold(0).estimate()  # acts over the first period: 0.5 ms
+    assert at_once.torque_delay_s == pytest.approx(0.5e-3, abs=2e-4)
+    unfitted = delayed_plant_hold(2, fit_torque_delay=False).estimate()
+    assert math.isnan(unfitted.torque_delay_s)
+    assert unfitted.gravity_moment_nm / G_DELAYED - 1.0 > 0.0025, unfitted
+
+
+def test_the_identifier_validates_its_friction_scales() -> None:
+    for scales in ((), (0.0,), (0.01, math.nan), (-0.01,), (True,), ('0.01',)):
+        with pytest.raises(ValueError, match='coulomb_smoothing_radps must be one or more'):
+            HoldIdentifier(coulomb_smoothing_radps=scales)
+    assert HoldIdentifier(coulomb_smoothing_radps=(0.01,)).coulomb_smoothing_radps == (0.01,)
+
+
 def test_the_identifier_validates_its_spans() -> None:
     for kwargs in ({'rate_span': 0}, {'coulomb_rate_span': 0}, {'rate_span': 2.5}):
         with pytest.raises(ValueError, match='span must be an int >= 1'):
@@ -234,3 +291,51 @@ def test_the_taller_robot_on_the_pilot_slope_balances_with_the_identification_on
     assert [s.name for _, s, _ in sup.transitions] == ['INIT', 'HOLD', 'BALANCE']
     assert all(e.identified for e in sup.identification.values())
     assert peak_m < PEAK_AFTER_HOLD_M, peak_m
+
+
+def pilot_slope_settling_s(model: str, seed: int) -> float:
+    """The pilot slope on the x0.8 CoM-height mock: its settling time, s.
+
+    The time after the flattening (10 s) until |CoP x| stays within 2 mm, the supervisor
+    holding the mock's true model (`true`) or the one identified in its hold (`identified`).
+    """
+    base = builtin_scenario('pilot-slope').runs[0]
+    run = dataclasses.replace(base, mock={'robot': {'body_mass_kg': 3.62,
+                                                    'com_height_m': 0.15 * 0.8}},
+                              seed=seed, duration_s=20.0)
+    spec = lockstep_spec(base)
+    sup = dataclasses.replace(spec.supervisor, unstable_gains='warn')
+    if model == 'true':
+        true = mock_plane_params(run)
+        sup = dataclasses.replace(sup, sagittal_params=true['sagittal'],
+                                  frontal_params=true['frontal'])
+    else:
+        sup = dataclasses.replace(sup, gravity_model='identified', hold_excitation_rad=0.05)
+    cycle, _ = build_cycle(dataclasses.replace(spec, run=run, supervisor=sup))
+    last_outside_s = 10.0
+    cycle.open(0.0)
+    try:
+        for k in range(20000):
+            rec = cycle.step(k * 0.001)
+            if (rec.now_s >= 10.0 and rec.est.valid
+                    and abs(rec.est.cop_x_in_base_m) > 0.002):
+                last_outside_s = rec.now_s
+    finally:
+        cycle.close()
+    assert [s.name for _, s, _ in cycle.supervisor.transitions] == ['INIT', 'HOLD', 'BALANCE']
+    if model == 'identified':
+        assert all(e.identified for e in cycle.supervisor.identification.values())
+    return last_outside_s - 10.0
+
+
+def test_the_identified_compensation_settles_the_pilot_slope_no_worse_than_the_true_model(
+        ) -> None:
+    """The x0.8 CoM-height mock (the smallest G), seed 4.
+
+    The second form of the fit (the torque taken as acting at once, one Coulomb column,
+    +-20 samples) was +0.31 % high here and settled 0.169 s later than the true model.
+    """
+    true_s = pilot_slope_settling_s('true', 4)
+    identified_s = pilot_slope_settling_s('identified', 4)
+    assert 5.0 < true_s < 6.0, true_s
+    assert identified_s <= true_s, (identified_s, true_s)

@@ -236,7 +236,8 @@ class HoldIdentifier:
     @staticmethod
     def warm_up() -> None:
         """Solve a small synthetic hold once (numpy's first least squares is slow)."""
-        ident = HoldIdentifier(min_windows=2)
+        # short spans, so that 200 samples make windows enough to solve (and refit)
+        ident = HoldIdentifier(min_windows=2, rate_span=5, window_s=0.02)
         for k in range(200):
             x = 1e-3 * k
             ident.add(x, 0.01 * math.sin(30.0 * x), 0.0, 0.1 * math.cos(20.0 * x), 0.0, 40.0,

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from balance_controller.identification import HoldIdentifier, excitation_rad
+from balance_controller.identification import hold as hold_module
 from balance_controller.supervisor import PLANES
 from biped_balance.lockstep.run_spec import PILOT_SLOPE_RAD
 from biped_balance.lockstep.scenarios import builtin_scenario
@@ -339,3 +340,21 @@ def test_the_identified_compensation_settles_the_pilot_slope_no_worse_than_the_t
     identified_s = pilot_slope_settling_s('identified', 4)
     assert 5.0 < true_s < 6.0, true_s
     assert identified_s <= true_s, (identified_s, true_s)
+
+
+def test_the_warm_up_solves(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The first least squares (numpy's: ~50 ms) is done when the supervisor is built.
+
+    Not in the cycle that hands HOLD over to BALANCE.
+    """
+    solves = []
+    real = hold_module._least_squares_cov
+
+    def counted(x, y):
+        solves.append(x.shape)
+        return real(x, y)
+
+    monkeypatch.setattr(hold_module, '_least_squares_cov', counted)
+    HoldIdentifier.warm_up()
+    assert len(solves) >= 2  # the fit and its refit with the torque shifted
+    assert all(rows > cols for rows, cols in solves)

@@ -32,6 +32,8 @@ from biped_balance.loop.spec import mock_plane_params
 
 #: The band the settling time is measured to, m.
 SETTLE_BAND_M = 0.002
+#: The lockstep cycle's period, s.
+PERIOD_S = 0.001
 #: When the pilot slope starts to flatten, s.
 FLATTEN_S = 10.0
 MOCKS = {'mass1.2': (1.2, 1.0), 'mass0.8': (0.8, 1.0), 'height1.2': (1.0, 1.2),
@@ -68,14 +70,14 @@ def run(mock: str, model: str, seed: int, excitation_rad: float,
         sup = dataclasses.replace(sup, hold_excitation_rad=excitation_rad)
     spec = dataclasses.replace(spec, run=r, supervisor=sup)
     cycle, rig = build_cycle(spec)
-    n = round(duration_s / 0.001)
+    n = round(duration_s / PERIOD_S)
     t = np.full(n, np.nan)
     cop = np.full(n, np.nan)
     hold_margin = math.inf
     cycle.open(0.0)
     try:
         for k in range(n):
-            rec = cycle.step(k * 0.001)
+            rec = cycle.step(k * PERIOD_S)
             t[k] = rec.now_s
             if rec.est.valid:
                 cop[k] = rec.est.cop_x_in_base_m
@@ -91,7 +93,7 @@ def run(mock: str, model: str, seed: int, excitation_rad: float,
     outside = np.flatnonzero(after & (np.abs(cop) > SETTLE_BAND_M))
     settle = float(t[outside[-1]] - FLATTEN_S) if outside.size else 0.0
     # the integral of |CoP x| after the flattening: a measure without the settling's steps
-    iae = float(np.sum(np.abs(cop[after])) * 0.001)
+    iae = float(np.sum(np.abs(cop[after])) * PERIOD_S)
     g_used = {p: s._ctrl[p].law.gravity_moment_nm for p in PLANES}
     truth = {p: rig.mock.physics.plane_params[p].gravity_moment_nm for p in PLANES}
     return {'mock': mock, 'model': model, 'seed': seed, 'fault': fault,
@@ -116,7 +118,7 @@ def flat(mock: str, excitation_rad: float, seed: int = 0) -> dict[str, object]:
     cycle.open(0.0)
     try:
         for k in range(2100):
-            cycle.step(k * 0.001)
+            cycle.step(k * PERIOD_S)
     finally:
         cycle.close()
     out: dict[str, object] = {'mock': mock, 'seed': seed}
@@ -197,7 +199,8 @@ def summary(results: list[dict[str, object]]) -> list[str]:
                                 - by[(mock, ref, k)]['cop_iae_mm_s']
                                 for k in seeds if (mock, 'identified', k) in by], dtype=float)
                 if iae.size:
-                    ref_iae = np.mean([by[(mock, ref, k)]['cop_iae_mm_s'] for k in seeds])
+                    ref_iae = np.mean([by[(mock, ref, k)]['cop_iae_mm_s'] for k in seeds
+                                       if (mock, 'identified', k) in by])
                     out.append(f'{mock:9s} identified - {ref}, integral of |CoP x| after '
                                f'the flattening, paired by seed: {np.mean(iae):+.4f} mm s '
                                f'({np.min(iae):+.4f} to {np.max(iae):+.4f}; {ref} '
@@ -206,7 +209,7 @@ def summary(results: list[dict[str, object]]) -> list[str]:
                 if d.size:
                     se = float(np.std(d, ddof=1)) / math.sqrt(d.size) if d.size > 1 else 0.0
                     out.append(f'{mock:9s} identified - {ref}, paired by seed: '
-                               f'{np.mean(d):+.3f} s (standard error {se:.3f} s; '
+                               f'{np.mean(d):+.4f} s (standard error {se:.4f} s; '
                                f'{np.min(d):+.3f} to {np.max(d):+.3f}; '
                                f'slower in {int(np.sum(d > 1e-9))}, faster in '
                                f'{int(np.sum(d < -1e-9))}, equal in '

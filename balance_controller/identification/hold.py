@@ -37,7 +37,8 @@ G theta, so G took up the deficit: with +-5 samples and 20 ms windows the sagitt
 +1.5 to +5.8 % high on the mock (the frontal ankle, 66:1, +0.2 to +1.7 %), with the mock's
 true angle instead of the encoder's -0.1 %. The rate's noise falls as 1 / h, and the
 shrinking with its square: h = 60 (the mean over 120 ms, 60 ms windows) leaves the
-encoder's share at a few hundredths of a per cent. The Coulomb columns' rate (inside tanh,
+encoder's phase at most about 0.2 % of G on the mock's pilot slope (0.4 % with h = 20).
+The Coulomb columns' rate (inside tanh,
 where a long mean would blur the sign change) is a centred difference over
 +-`coulomb_rate_span` samples.
 
@@ -45,12 +46,14 @@ The torque's delay. The torque sampled at t acts on the body later: the command 
 drives after the cycle that computed it and the D/A holds it for a period (on the lockstep
 mock it acts over the second period after its sample: 1.5 ms after the sample's trapezoid).
 A torque taken as acting at once is a row error of d times the change of the torque, and
-the torque is the PD's, a function of theta: G was 0.16 % (h = 20) to 0.8 % (h = 80) high
-on the mock from this alone, with its true angle and its applied torque. The delay is
-fitted: a sixth column, the change of the torque's mean over the window (the first-order
-term of a shift by d), then the torque is shifted by the d found and fitted again, until
-the shift left is below 10 us. The estimate reports d (`torque_delay_s`): the robot's
-command-to-drive delay, measured.
+the torque is the PD's, a function of theta: with the mock's true angle G was +0.21 %
+(h = 20) to +0.83 % (h = 80) high with the commanded torque, +0.05 % and -0.13 % with the
+torque the drives applied. The delay is fitted: one more column, the change of the torque's
+mean over the window (the first-order term of a shift by d), then the torque is shifted by
+the d found (by sample index, the torque held at its first and last samples beyond the hold)
+and fitted again, until the shift left is below 10 us (at most `DELAY_ITERATIONS` refits).
+The estimate reports d (`torque_delay_s`): the robot's command-to-drive delay, measured. A
+delay beyond `MAX_TORQUE_DELAY_S` (20 ms) is no drive's: G is then not identified.
 
 The friction's shape. The drives' Coulomb friction turns over near zero speed in a way the
 hold cannot know beforehand (on the mock c tanh(w / 0.01)); a single tanh column of another
@@ -61,8 +64,8 @@ tanh(w / 0.04), let the fit find the shape as well as the size.
 The rows are solved by least squares. The 95 % confidence half-widths come from the
 residual variance and (X^T X)^-1 (G's by the delta method through hypot), the windows
 taken as independent: they are not quite (neighbouring rows share samples of their
-means; over 100 holds on the mock a Newey-West interval of lag 3 rows was 0.48 to 1.45
-times this one, 1.06 on average): the figures are a guide, not a guarantee.
+means; over 210 holds on the mock a Newey-West interval of lag 3 rows was 0.28 to 0.95
+times this one, 0.54 on average): the figures are a guide, not a guarantee.
 
 The CoP offset: in the still foot the ankle torque goes to the ground,
 ``F_z (p - p0) = k tau`` (k = +-1 by the plane's sign convention), so the CoP of each window
@@ -82,7 +85,9 @@ slope: 20.0 N m/rad for a G of 5.3 N m). The estimate needs a setpoint excitatio
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
+from numbers import Real
 
 import numpy as np
 
@@ -93,7 +98,9 @@ COULOMB_SMOOTHING_RADPS = (0.005, 0.04)
 DELAY_ITERATIONS = 4
 #: A refit's delay below this ends the iterations, s.
 DELAY_TOLERANCE_S = 1e-5
-#: A delay beyond this is not followed (the fit is then the first-order one), s.
+#: A shift of the torque beyond this is not followed (the fit is then the first-order one), s.
+MAX_SHIFT_S = 0.1
+#: A torque delay beyond this is not a drive's: G is then not identified, s.
 MAX_TORQUE_DELAY_S = 0.02
 #: 95 % two-sided normal quantile.
 Z95 = 1.959963984540054
@@ -171,15 +178,17 @@ class HoldIdentifier:
         rate_span: samples on each side of the centred difference of the angle (and of
             the mean of every other column), at least 1.
         coulomb_rate_span: samples on each side of the centred difference giving the rate
-            inside the Coulomb column's tanh, at least 1.
-        fit_torque_delay: fit the torque's delay d as a sixth parameter (a column of the
-            change of the mean torque: the module docstring).
+            inside the Coulomb columns' tanh, at least 1.
+        fit_torque_delay: fit the torque's delay d as one more parameter (a column of the
+            change of the mean torque, then the torque shifted by d: the module docstring).
+        coulomb_smoothing_radps: the rate scale of each Coulomb column, tanh(w / scale),
+            rad/s: one or more, each > 0.
     """
 
     def __init__(self, window_s: float = 0.06, max_relative_ci: float = 0.05,
                  min_windows: int = 10, max_samples: int = 60000, rate_span: int = 60,
                  coulomb_rate_span: int = 5, fit_torque_delay: bool = True,
-                 coulomb_smoothing_radps: tuple[float, ...] = COULOMB_SMOOTHING_RADPS
+                 coulomb_smoothing_radps: float | Iterable[float] = COULOMB_SMOOTHING_RADPS
                  ) -> None:
         if not (math.isfinite(window_s) and window_s > 0.0):
             msg = f'window_s must be > 0, got {window_s!r}'
@@ -197,8 +206,9 @@ class HoldIdentifier:
         self.max_samples = int(max_samples)
         self.rate_span = int(rate_span)
         self.coulomb_rate_span = int(coulomb_rate_span)
-        scales = tuple(coulomb_smoothing_radps)
-        if not scales or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+        scales = ((coulomb_smoothing_radps,) if isinstance(coulomb_smoothing_radps, Real)
+                  else tuple(coulomb_smoothing_radps))
+        if not scales or not all(isinstance(v, Real) and not isinstance(v, bool)
                                  and math.isfinite(v) and v > 0.0 for v in scales):
             msg = ('coulomb_smoothing_radps must be one or more rates > 0, got '
                    f'{coulomb_smoothing_radps!r}')
@@ -268,15 +278,20 @@ class HoldIdentifier:
             delay = 0.0
             for _ in range(DELAY_ITERATIONS):
                 step_s = float(g[-1])
-                if not (math.isfinite(step_s) and abs(delay + step_s) <= MAX_TORQUE_DELAY_S):
+                if not (math.isfinite(step_s) and math.isfinite(cov[-1, -1])
+                        and abs(delay + step_s) <= MAX_SHIFT_S):
                     break
                 delay += step_s
                 rows, cop_rows = self._windows(a, delay)
                 g, cov, rms = _least_squares_cov(rows[:, :-1], rows[:, -1])
                 if abs(float(g[-1])) < DELAY_TOLERANCE_S:
                     break
-            delay += float(g[-1])
-            delay_half = Z95 * math.sqrt(max(0.0, float(cov[-1, -1])))
+            var = float(cov[-1, -1])
+            if math.isfinite(var):
+                delay += float(g[-1])
+                delay_half = Z95 * math.sqrt(max(0.0, var))
+            else:
+                delay = nan
         p0 = p0_ci = k = nan
         if len(cop_rows) >= 3:
             xc = np.column_stack([np.ones(len(cop_rows)), cop_rows[:, 0]])
@@ -309,6 +324,10 @@ class HoldIdentifier:
             reason = (f'G = {big:.4g} +/- {half:.3g} N m (95 %, {rel:.1%} > '
                       f'{self.max_relative_ci:.0%}): the excitation is too weak (theta spanned '
                       f'{spanned:.3g} rad over the hold)')
+        elif abs(delay) > MAX_TORQUE_DELAY_S:  # nan (not fitted) passes
+            reason = (f'the torque\'s delay came out {delay * 1e3:.3g} ms, beyond '
+                      f'{MAX_TORQUE_DELAY_S * 1e3:g} ms: not a drive\'s delay (the torque '
+                      'samples and the angle are not of the same instants?); G is not used')
         return HoldEstimate(big, half, -b_cos, offset_half, float(g[0]), float(g[3]),
                             p0, p0_ci, k, n, spanned, rms, reason, lean, lean_half, delay,
                             delay_half)
@@ -353,10 +372,15 @@ class HoldIdentifier:
         m_sgn = [mean_of_integral(np.tanh(w_c / s)) for s in self.coulomb_smoothing_radps]
         m_th = centred(integral(th), h)  # the mean of theta itself (the damping's column)
         i_tau = integral(tau)
-        if delay_s:  # the torque acting at t is the one sampled at t - delay_s
-            i_tau = np.interp(t - delay_s, t, i_tau, left=math.nan)
-            early = t - delay_s < t[0]
-            i_tau[early] = (t[early] - delay_s - t[0]) * tau[0]
+        shift = delay_s / period  # samples
+        if shift:  # the torque acting at t is the one sampled at t - delay_s
+            # by sample index (not time: a clock stepping back would wreck an interpolation
+            # in time; the windows across such a gap are dropped below), the torque held at
+            # its first and last samples beyond the hold
+            k = np.arange(len(a)) - shift
+            i_tau = np.interp(k, np.arange(len(a)), i_tau)
+            i_tau += (np.minimum(k, 0.0) * tau[0]
+                      + np.maximum(k - (len(a) - 1), 0.0) * tau[-1]) * period
         m_tau = centred(integral(i_tau), h)
         edges = np.arange(h, len(a) - h, step)
         i, j = edges[:-1], edges[1:]
@@ -365,7 +389,9 @@ class HoldIdentifier:
         # a window with a gap (a sample period outside (0, 0.1) s) within its means' samples
         # is dropped
         bad = np.concatenate([[0], np.cumsum((dt <= 0.0) | (dt >= 0.1))])
-        keep = bad[j + h] == bad[i - h]
+        reach = math.ceil(abs(shift)) + 1  # the shifted torque's samples
+        lo, hi = np.maximum(i - h - reach, 0), np.minimum(j + h + reach, len(a) - 1)
+        keep = bad[hi] == bad[lo]
         i, j = i[keep], j[keep]
         columns = [w[j] - w[i], -(m_sin[j] - m_sin[i]), -(m_cos[j] - m_cos[i]),
                    m_th[j] - m_th[i], *(m[j] - m[i] for m in m_sgn)]

@@ -188,7 +188,7 @@ def test_the_identifier_on_a_synthetic_plant_on_a_slope_with_a_quantised_angle()
 G_DELAYED = 5.0
 
 
-def delayed_plant_hold(lag_periods: int, **identifier) -> HoldIdentifier:
+def delayed_plant_hold(lag_periods: int, **identifier: object) -> HoldIdentifier:
     """A sloped plant whose torque acts `lag_periods` periods late (then held for one).
 
     The angle in the sagittal encoder's steps; Coulomb friction c tanh(w / 0.01) on top of
@@ -223,7 +223,8 @@ def test_the_identifier_measures_the_torque_delay_and_g_is_not_biased_by_it() ->
     e = delayed_plant_hold(2).estimate()
     assert e.identified, e.reason
     assert e.torque_delay_s == pytest.approx(2.5e-3, abs=2e-4)
-    assert abs(e.torque_delay_s - 2.5e-3) < e.torque_delay_ci_s + 2e-4
+    assert 0.0 < e.torque_delay_ci_s < 1e-3
+    assert abs(e.torque_delay_s - 2.5e-3) < e.torque_delay_ci_s
     assert abs(e.gravity_moment_nm / G_DELAYED - 1.0) < 0.001, e
     assert abs(e.gravity_moment_nm - G_DELAYED) < e.gravity_moment_ci_nm
     at_once = delayed_plant_hold(0).estimate()  # acts over the first period: 0.5 ms
@@ -233,11 +234,44 @@ def test_the_identifier_measures_the_torque_delay_and_g_is_not_biased_by_it() ->
     assert unfitted.gravity_moment_nm / G_DELAYED - 1.0 > 0.0025, unfitted
 
 
+def test_a_clock_stepping_back_mid_hold_costs_its_windows_not_the_fit() -> None:
+    ident = delayed_plant_hold(2)
+    whole = ident.estimate()
+    ident._samples = [(t - 0.5 if k >= 1000 else t, *rest)
+                      for k, (t, *rest) in enumerate(ident._samples)]
+    e = ident.estimate()
+    assert e.identified, e.reason
+    assert e.windows < whole.windows
+    assert abs(e.gravity_moment_nm / G_DELAYED - 1.0) < 0.002, e
+    assert e.torque_delay_s == pytest.approx(2.5e-3, abs=3e-4)
+
+
+def test_a_torque_delay_no_drive_has_is_not_identified() -> None:
+    """25.5 ms: found, and G with it, but refused (the model's G is used instead)."""
+    e = delayed_plant_hold(25).estimate()
+    assert e.torque_delay_s == pytest.approx(25.5e-3, abs=1e-3)
+    assert not e.identified
+    assert "the torque's delay came out" in e.reason
+    assert delayed_plant_hold(15).estimate().identified
+
+
+def test_a_still_hold_reports_no_delay() -> None:
+    ident = HoldIdentifier()
+    for k in range(2000):
+        ident.add(k * 1e-3, 0.01, 0.0, 0.5, excitation_rad=0.05)
+    e = ident.estimate()
+    assert not e.identified
+    assert math.isnan(e.torque_delay_s) and math.isnan(e.torque_delay_ci_s)
+
+
 def test_the_identifier_validates_its_friction_scales() -> None:
-    for scales in ((), (0.0,), (0.01, math.nan), (-0.01,), (True,), ('0.01',)):
+    for scales in ((), (0.0,), (0.01, math.nan), (-0.01,), (True,), ('0.01',), 0.0):
         with pytest.raises(ValueError, match='coulomb_smoothing_radps must be one or more'):
             HoldIdentifier(coulomb_smoothing_radps=scales)
     assert HoldIdentifier(coulomb_smoothing_radps=(0.01,)).coulomb_smoothing_radps == (0.01,)
+    assert HoldIdentifier(coulomb_smoothing_radps=0.02).coulomb_smoothing_radps == (0.02,)
+    scales = HoldIdentifier(coulomb_smoothing_radps=[np.float32(0.01)]).coulomb_smoothing_radps
+    assert scales == pytest.approx((0.01,))
 
 
 def test_the_identifier_validates_its_spans() -> None:
@@ -333,8 +367,11 @@ def test_the_identified_compensation_settles_the_pilot_slope_no_worse_than_the_t
         ) -> None:
     """The x0.8 CoM-height mock (the smallest G), seed 4.
 
-    The second form of the fit (the torque taken as acting at once, one Coulomb column,
-    +-20 samples) was +0.31 % high here and settled 0.169 s later than the true model.
+    One seed of the 25 `bench/ident_slope.py` runs (docs/calibration.md), chosen because the
+    second form's error there was not its largest: both settle to the millisecond alike now,
+    as 23 of the 25 do. The second form of the fit (the torque taken as acting at once, one
+    Coulomb column, +-20 samples) was +0.31 % high here and settled 0.169 s later than the
+    true model.
     """
     true_s = pilot_slope_settling_s('true', 4)
     identified_s = pilot_slope_settling_s('identified', 4)

@@ -192,15 +192,12 @@ def summary(results: list[dict[str, object]]) -> list[str]:
         if 'identified' in models:
             for ref in ('true', 'true-excited'):
                 seeds = [o['seed'] for o in results if o['mock'] == mock and o['model'] == ref]
-                d = np.array([by[(mock, 'identified', k)]['settle_s']
-                              - by[(mock, ref, k)]['settle_s']
-                              for k in seeds if (mock, 'identified', k) in by], dtype=float)
-                iae = np.array([by[(mock, 'identified', k)]['cop_iae_mm_s']
-                                - by[(mock, ref, k)]['cop_iae_mm_s']
-                                for k in seeds if (mock, 'identified', k) in by], dtype=float)
+                pairs = [(by[(mock, 'identified', k)], by[(mock, ref, k)]) for k in seeds
+                         if (mock, 'identified', k) in by]
+                d, iae = (np.array([o[key] - r[key] for o, r in pairs], dtype=float)
+                          for key in ('settle_s', 'cop_iae_mm_s'))
                 if iae.size:
-                    ref_iae = np.mean([by[(mock, ref, k)]['cop_iae_mm_s'] for k in seeds
-                                       if (mock, 'identified', k) in by])
+                    ref_iae = np.mean([r['cop_iae_mm_s'] for _, r in pairs])
                     out.append(f'{mock:9s} identified - {ref}, integral of |CoP x| after '
                                f'the flattening, paired by seed: {np.mean(iae):+.4f} mm s '
                                f'({np.min(iae):+.4f} to {np.max(iae):+.4f}; {ref} '

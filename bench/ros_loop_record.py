@@ -59,7 +59,7 @@ def install_recorders() -> dict:
     Returns:
         {'loops': {loop name: array of start ns}, 'steps': {loop name: {STEP_KEYS: arrays,
         one value per start}}, 'gc_ns': (start, end, generation) triples flat (written into
-        each loop's steps as `gc_ns` too),
+        each loop's steps as `gc_ns`: `write_stats`),
         'dac_t_ns': array of D/A write times ns,
         's2c_ns': array (same length), 'bad_stamps': [ages outside 0..1 h: another clock]}.
     """
@@ -159,7 +159,7 @@ def write_stats(stats_file: str, rec: dict) -> None:
         'loops': {k: list(v) for k, v in rec['loops'].items()},
         'steps': steps,
         'dac_t_ns': list(rec['dac_t_ns']), 's2c_ns': list(rec['s2c_ns']),
-        'bad_stamps': rec['bad_stamps'][0], 'gc_ns': gc_ns}))
+        'bad_stamps': rec['bad_stamps'][0]}))
 
 
 def recorded_main(stats_file: str, executable: str, args: list[str]) -> int:

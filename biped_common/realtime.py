@@ -48,11 +48,11 @@ def lock_memory(enabled: bool) -> str:
     A page of a cycle process that the kernel evicts (a code page of the interpreter or a
     library the cycle runs rarely: reclaim, or a kernel that pages out cold memory on its
     own, as DAMON's `pageout` scheme does) costs a disk read on its next use, while the
-    cycle waits. Locked,
-    every mapped page stays resident. Later mappings are locked too (MCL_FUTURE) only when
-    that cannot fail an allocation later: RLIMIT_MEMLOCK unlimited, or the capability
-    CAP_IPC_LOCK (root's, not always a container root's); otherwise the pages mapped now
-    only (the cycle thread's stack and what is allocated later are then not locked).
+    cycle waits. Locked, every mapped page stays resident. Later mappings are locked too
+    (MCL_FUTURE) only when that cannot fail an allocation later: RLIMIT_MEMLOCK unlimited,
+    or the capability CAP_IPC_LOCK (root's, not always a container root's); otherwise the
+    pages mapped now only (the cycle thread's stack and what is allocated later are then
+    not locked).
 
     Args:
         enabled: False = do not ask.
@@ -60,8 +60,8 @@ def lock_memory(enabled: bool) -> str:
     if not enabled:
         return 'memory not locked (not requested)'
     soft, _hard = resource.getrlimit(resource.RLIMIT_MEMLOCK)
-    unlimited = soft == resource.RLIM_INFINITY or _can_lock_any()
-    flags = MCL_CURRENT | (MCL_FUTURE if unlimited else 0)
+    future_safe = soft == resource.RLIM_INFINITY or _can_lock_any()
+    flags = MCL_CURRENT | (MCL_FUTURE if future_safe else 0)
     try:
         libc = ctypes.CDLL(None, use_errno=True)
         failed = libc.mlockall(flags) != 0

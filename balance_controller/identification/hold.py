@@ -264,7 +264,8 @@ class HoldIdentifier:
         nan = math.nan
         a = np.asarray(self._samples, dtype=float).reshape(-1, 5)
         spanned = float(a[:, 1].max() - a[:, 1].min()) if len(a) else 0.0
-        rows, cop_rows = self._windows(a)
+        made = _Rows(self, a)
+        rows, cop_rows = made.at()
         n = len(rows)
         if n < self.min_windows:
             return HoldEstimate(nan, nan, nan, nan, nan, nan, nan, nan, nan, n, spanned, nan,
@@ -282,7 +283,7 @@ class HoldIdentifier:
                         and abs(delay + step_s) <= MAX_SHIFT_S):
                     break
                 delay += step_s
-                rows, cop_rows = self._windows(a, delay)
+                rows, cop_rows = made.at(delay)
                 g, cov, rms = _least_squares_cov(rows[:, :-1], rows[:, -1])
                 if abs(float(g[-1])) < DELAY_TOLERANCE_S:
                     break
@@ -332,80 +333,104 @@ class HoldIdentifier:
                             p0, p0_ci, k, n, spanned, rms, reason, lean, lean_half, delay,
                             delay_half)
 
-    def _windows(self, a: np.ndarray, delay_s: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-        """Momentum rows and CoP rows, the torque shifted by `delay_s` (it acts that late).
+class _Rows:
+    """One hold's momentum and CoP rows: what the torque's delay does not change made once.
 
-        Momentum rows: dw, -int sin, -int cos, dtheta, int tanh(w / w_k) per scale, the
-        change of the torque's mean (with the delay fitted) | int tau. Each end of a
-        momentum row is the mean over +-`rate_span` samples (the rate: the centred
-        difference of the angle; every other column: the centred difference of its
-        integral's integral, the mean of its integral over the same samples). The CoP rows
-        (tau/F_z | p) are the window means. Windows of a whole number of samples (`window_s`
-        at the median sample period), vectorised: about 1 ms for a hold of 2000 samples.
-        """
-        h = self.rate_span
-        cols = 5 + len(self.coulomb_smoothing_radps) + self.fit_torque_delay
+    Momentum rows: dw, -int sin, -int cos, dtheta, int tanh(w / w_k) per scale, the change
+    of the torque's mean (with the delay fitted) | int tau. Each end of a momentum row is the
+    mean over +-`rate_span` samples (the rate: the centred difference of the angle; every
+    other column: the centred difference of its integral's integral, the mean of its
+    integral over the same samples). The CoP rows (tau/F_z | p) are the window means.
+    Windows of a whole number of samples (`window_s` at the median sample period),
+    vectorised: about 1 ms for a hold of 2000 samples, and a fraction of that for each
+    refit with the torque shifted (`at`), which makes the torque's columns only.
+
+    Args:
+        ident: the identifier (its spans, window, friction scales, delay option).
+        a: the samples, (t, theta, tau, cop, F_z) rows.
+    """
+
+    def __init__(self, ident: HoldIdentifier, a: np.ndarray) -> None:
+        h = self.h = ident.rate_span
+        self.fit_torque_delay = ident.fit_torque_delay
+        self.cols = 5 + len(ident.coulomb_smoothing_radps) + ident.fit_torque_delay
+        self.n = len(a)
+        self.i = self.j = np.zeros(0, dtype=int)
         if len(a) < 2 * h + 3:
-            return np.zeros((0, cols)), np.zeros((0, 2))
+            return
         t, th, tau, cop, fz = a.T
         dt = np.diff(t)
         period = float(np.median(dt))
         if not period > 0.0:
-            return np.zeros((0, cols)), np.zeros((0, 2))
-        step = max(1, round(self.window_s / period))
-
-        def centred(v: np.ndarray, span: int) -> np.ndarray:
-            out = np.full(len(v), np.nan)
-            out[span:-span] = (v[2 * span:] - v[:-2 * span]) / (t[2 * span:] - t[:-2 * span])
-            return out
-
-        def integral(v: np.ndarray) -> np.ndarray:
-            return np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * dt)])
+            return
+        self.t, self.tau, self.dt, self.period = t, tau, dt, period
+        step = max(1, round(ident.window_s / period))
+        centred, integral = self._centred, self._integral
 
         def mean_of_integral(v: np.ndarray) -> np.ndarray:
             return centred(integral(integral(v)), h)
 
         w = centred(th, h)
-        hc = min(self.coulomb_rate_span, (len(a) - 1) // 2)
+        hc = min(ident.coulomb_rate_span, (len(a) - 1) // 2)
         w_c = np.nan_to_num(centred(th, hc))
         m_sin, m_cos = (mean_of_integral(v) for v in (np.sin(th), np.cos(th)))
-        m_sgn = [mean_of_integral(np.tanh(w_c / s)) for s in self.coulomb_smoothing_radps]
+        m_sgn = [mean_of_integral(np.tanh(w_c / s)) for s in ident.coulomb_smoothing_radps]
         m_th = centred(integral(th), h)  # the mean of theta itself (the damping's column)
-        i_tau = integral(tau)
+        self.i_tau = integral(tau)
+        edges = np.arange(h, len(a) - h, step)
+        i, j = self.i, self.j = edges[:-1], edges[1:]
+        # a window with a gap (a sample period outside (0, 0.1) s) within its means' samples
+        # (and the shifted torque's) is dropped
+        self.bad = np.concatenate([[0], np.cumsum((dt <= 0.0) | (dt >= 0.1))])
+        self.base = np.column_stack([w[j] - w[i], -(m_sin[j] - m_sin[i]),
+                                     -(m_cos[j] - m_cos[i]), m_th[j] - m_th[i],
+                                     *(m[j] - m[i] for m in m_sgn)])
+        ok = np.isfinite(cop) & np.isfinite(fz) & (fz > 1.0)
+        u = np.where(ok, tau / np.where(ok, fz, 1.0), 0.0)
+        p = np.where(ok, cop, 0.0)
+        cu, cp, cn = (np.concatenate([[0.0], np.cumsum(v)]) for v in (u, p, ok.astype(float)))
+        self.cop_n = cn[j] - cn[i]
+        self.cop_u, self.cop_p = cu[j] - cu[i], cp[j] - cp[i]
+
+    def _centred(self, v: np.ndarray, span: int) -> np.ndarray:
+        t = self.t
+        out = np.full(len(v), np.nan)
+        out[span:-span] = (v[2 * span:] - v[:-2 * span]) / (t[2 * span:] - t[:-2 * span])
+        return out
+
+    def _integral(self, v: np.ndarray) -> np.ndarray:
+        return np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * self.dt)])
+
+    def at(self, delay_s: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        """The rows with the torque shifted by `delay_s` (it acts that much later)."""
+        if not len(self.i):
+            return np.zeros((0, self.cols)), np.zeros((0, 2))
+        h, n, tau, period = self.h, self.n, self.tau, self.period
+        i_tau = self.i_tau
         shift = delay_s / period  # samples
         if shift:  # the torque acting at t is the one sampled at t - delay_s
             # by sample index (not time: a clock stepping back would wreck an interpolation
             # in time; the windows across such a gap are dropped below), the torque held at
             # its first and last samples beyond the hold
-            k = np.arange(len(a)) - shift
-            i_tau = np.interp(k, np.arange(len(a)), i_tau)
+            k = np.arange(n) - shift
+            i_tau = np.interp(k, np.arange(n), i_tau)
             i_tau += (np.minimum(k, 0.0) * tau[0]
-                      + np.maximum(k - (len(a) - 1), 0.0) * tau[-1]) * period
-        m_tau = centred(integral(i_tau), h)
-        edges = np.arange(h, len(a) - h, step)
-        i, j = edges[:-1], edges[1:]
-        if not len(i):
-            return np.zeros((0, cols)), np.zeros((0, 2))
-        # a window with a gap (a sample period outside (0, 0.1) s) within its means' samples
-        # is dropped
-        bad = np.concatenate([[0], np.cumsum((dt <= 0.0) | (dt >= 0.1))])
+                      + np.maximum(k - (n - 1), 0.0) * tau[-1]) * period
+        m_tau = self._centred(self._integral(i_tau), h)
         reach = math.ceil(abs(shift)) + 1  # the shifted torque's samples
-        lo, hi = np.maximum(i - h - reach, 0), np.minimum(j + h + reach, len(a) - 1)
-        keep = bad[hi] == bad[lo]
-        i, j = i[keep], j[keep]
-        columns = [w[j] - w[i], -(m_sin[j] - m_sin[i]), -(m_cos[j] - m_cos[i]),
-                   m_th[j] - m_th[i], *(m[j] - m[i] for m in m_sgn)]
+        lo = np.maximum(self.i - h - reach, 0)
+        hi = np.minimum(self.j + h + reach, n - 1)
+        keep = self.bad[hi] == self.bad[lo]
+        i, j = self.i[keep], self.j[keep]
+        columns = [self.base[keep]]
         if self.fit_torque_delay:  # the change of the torque's mean: its delay's column
-            m_tau_now = centred(i_tau, h)
-            columns.append(m_tau_now[j] - m_tau_now[i])
+            m_tau_now = self._centred(i_tau, h)
+            columns.append((m_tau_now[j] - m_tau_now[i])[:, None])
         rows = np.column_stack([*columns, m_tau[j] - m_tau[i]])
-        ok = np.isfinite(cop) & np.isfinite(fz) & (fz > 1.0)
-        u = np.where(ok, tau / np.where(ok, fz, 1.0), 0.0)
-        p = np.where(ok, cop, 0.0)
-        cu, cp, cn = (np.concatenate([[0.0], np.cumsum(v)]) for v in (u, p, ok.astype(float)))
-        n = cn[j] - cn[i]
-        has = n > 0
-        cop_rows = np.column_stack([(cu[j] - cu[i])[has] / n[has], (cp[j] - cp[i])[has] / n[has]])
+        cop_n = self.cop_n[keep]
+        has = cop_n > 0
+        cop_rows = np.column_stack([self.cop_u[keep][has] / cop_n[has],
+                                    self.cop_p[keep][has] / cop_n[has]])
         return rows, cop_rows
 
 

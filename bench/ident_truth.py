@@ -14,8 +14,11 @@ angle, the drives' applied torque, the ground's pitch), then refits each hold:
 - ``second``: the second form (sin / cos, columns averaged over +-20 samples, 40 ms
   windows, one Coulomb column, the torque taken as acting at once);
 - ``second+true_angle``: it with the true angle;
-- ``now``: `HoldIdentifier` as the supervisor runs it (+-60 samples, 60 ms windows, two
-  Coulomb columns, the torque's delay fitted);
+- ``third``: the third form (+-60 samples with the box kernel, 60 ms windows, two Coulomb
+  columns, the torque's delay fitted);
+- ``third+true_angle``: it with the true angle;
+- ``now``: `HoldIdentifier` as the supervisor runs it (the third form with the triangle
+  kernel: the rate from two means, not two samples);
 - ``now+true_angle``: it with the true angle.
 
 Prints each hold's G errors against the mock's true M g L, then per scenario and plane the
@@ -47,11 +50,13 @@ FIRST_FORM_SMOOTHING_RADPS = 0.02
 #: Cycles run: the 2 s hold and the hand-over.
 CYCLES = 2100
 VARIANTS = ('first', 'first+applied', 'first+true_angle', 'first+sin(th+a)', 'second',
-            'second+true_angle', 'now', 'now+true_angle')
-#: The second form of the fit: sin / cos, averaged columns over +-20 samples, 40 ms windows,
+            'second+true_angle', 'third', 'third+true_angle', 'now', 'now+true_angle')
+#: The second form of the fit: sin / cos, averaged columns over a +-20 sample box, 40 ms windows,
 #: one Coulomb column of 0.02 rad/s, the torque taken as acting at once.
-SECOND_FORM = {'rate_span': 20, 'window_s': 0.04, 'fit_torque_delay': False,
-               'coulomb_smoothing_radps': (0.02,)}
+SECOND_FORM = {'rate_span': 20, 'rate_kernel': 'box', 'window_s': 0.04,
+               'fit_torque_delay': False, 'coulomb_smoothing_radps': (0.02,)}
+#: The third form: the rate's kernel a box of +-60 samples (the centred difference).
+THIRD_FORM = {'rate_kernel': 'box'}
 
 
 def record(mock: str, scenario: str, seed: int) -> dict[str, dict[str, np.ndarray | float]]:
@@ -144,6 +149,7 @@ def refits(hold: dict[str, np.ndarray | float]) -> dict[str, tuple[float, float]
            'first+sin(th+a)': first_form(t, th_true, int_applied, alpha=float(tr[0, 3]))}
     for name, angle, form in (('second', th, SECOND_FORM),
                               ('second+true_angle', th_true, SECOND_FORM),
+                              ('third', th, THIRD_FORM), ('third+true_angle', th_true, THIRD_FORM),
                               ('now', th, {}), ('now+true_angle', th_true, {})):
         ident = HoldIdentifier(**form)
         for k in range(len(t)):

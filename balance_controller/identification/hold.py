@@ -24,23 +24,29 @@ taken as a part of B: it moves G by that torque times sin(theta0 + phi), the bod
 from the vertical (hundredths of it).
 
 The rate. The momentum rows need the rate at the window's ends; the bridge's filtered
-velocity lags (it biased the rows by tens of per cent), so the rate is the centred
-difference of the angle over +-h samples, which is exactly the mean of the rate over those
-2 h periods. The other columns are averaged the same way (each end of a window is the mean
-of its integral over the same +-h samples: the centred difference of the integral's
-integral), so every row is an exact identity of the plant, whatever h, and h can be long.
-It must be: the angle is an encoder's, quantised (the sagittal ankle, 28:1 behind a 2000
-count motor encoder, resolves 0.11 mrad per joint), and the rate's quantisation noise in
-the inertia column (errors in the variables) shrinks the inertia least squares finds; at
+velocity lags (it biased the rows by tens of per cent), so the rate is a mean of the rate
+over a kernel, exactly: the centred difference of the angle over +-h samples is the mean of
+the rate over those 2 h periods (a box), and the box mean of that over +-h again is its mean
+over a triangle of +-2 h. The other columns are averaged the same way (each end of a window
+is the kernel's mean of its integral: the same operation on the integral's integral), so
+every row is an exact identity of the plant, whatever the kernel, and the kernel can be
+long. It must be: the angle is an encoder's, quantised (the sagittal ankle, 28:1 behind a
+2000 count motor encoder, resolves 0.11 mrad per joint), and the rate's quantisation noise
+in the inertia column (errors in the variables) shrinks the inertia least squares finds; at
 the excitation's frequency the inertia's term, I w^2 theta, is nearly collinear with
-G theta, so G took up the deficit: with +-5 samples and 20 ms windows the sagittal G was
-+1.5 to +5.8 % high on the mock (the frontal ankle, 66:1, +0.2 to +1.7 %), with the mock's
-true angle instead of the encoder's -0.1 %. The rate's noise falls as 1 / h, and the
-shrinking with its square: h = 60 (the mean over 120 ms, 60 ms windows) leaves the
-encoder's phase at most about 0.2 % of G on the mock's pilot slope (0.4 % with h = 20).
-The Coulomb columns' rate (inside tanh,
-where a long mean would blur the sign change) is a centred difference over
-+-`coulomb_rate_span` samples.
+G theta, so G took up the deficit: with a +-5 sample box and 20 ms windows the sagittal G
+was +1.5 to +5.8 % high on the mock (the frontal ankle, 66:1, +0.2 to +1.7 %), with the
+mock's true angle instead of the encoder's -0.1 %. The noise falls as 1 / h and the
+shrinking with its square, but a box's rate is still the difference of two quantised
+samples, each off by up to half a step: where the angle turns and dwells in one step for
+tens of ms, that error is the same for many rows. With a +-60 box (the third form) G was
+-0.27 to +0.16 % off over 125 holds of the mock's pilot slope (the standard deviation
+over seeds 0.06-0.11 % per mock); with the mock's true angle in the rate alone, 0.01-0.03
+%. The triangle (the default, `rate_kernel`) takes the rate from the difference of two
+means of 2 h samples each: with h = 60 the same holds were -0.15 to +0.07 % off (0.016 to
+0.043 %; with the true angle everywhere -0.05 to -0.01 %, the box's -0.08 to -0.02 %).
+The Coulomb columns' rate (inside tanh, where a long mean would blur the sign change) is
+the same kernel over +-`coulomb_rate_span` samples.
 
 The torque's delay. The torque sampled at t acts on the body later: the command goes to the
 drives after the cycle that computed it and the D/A holds it for a period (on the lockstep
@@ -94,6 +100,9 @@ import numpy as np
 #: The rate scales of the Coulomb friction's columns, tanh(w / each), rad/s: two, so that the
 #: fit finds the friction's shape near zero speed as well as its size.
 COULOMB_SMOOTHING_RADPS = (0.005, 0.04)
+#: The rate's kernels: a box of +-span samples (the centred difference), or a triangle of
+#: +-2 span (the box applied twice; the module docstring: why).
+RATE_KERNELS = ('box', 'triangle')
 #: Refits with the torque shifted by the delay found so far, at most.
 DELAY_ITERATIONS = 4
 #: A refit's delay below this ends the iterations, s.
@@ -165,31 +174,35 @@ class HoldIdentifier:
     """Collects one plane's samples during the hold; `estimate()` solves.
 
     `add` appends a sample (at most `max_samples` kept: the hold's first ones). `estimate`
-    works on the whole hold, afterwards: the rate is the centred difference of the angle
-    over +-`rate_span` samples (no filter lag, which would bias the momentum rows), every
-    other column averaged over the same samples (the module docstring: why, and why the
-    span is long), the rows are windows of `window_s`.
+    works on the whole hold, afterwards: the rate is the angle's mean rate over a kernel of
+    +-`rate_span` samples, a box or (the default) a triangle of twice that (no filter lag,
+    which would bias the momentum rows), every other column averaged over the same kernel
+    (the module docstring: why, and why the kernel is long), the rows are windows of
+    `window_s`.
 
     Args:
         window_s: length of one window, s.
         max_relative_ci: G is identified when its 95 % half-width is at most this fraction.
         min_windows: fewer windows give no estimate.
         max_samples: samples kept.
-        rate_span: samples on each side of the centred difference of the angle (and of
-            the mean of every other column), at least 1.
-        coulomb_rate_span: samples on each side of the centred difference giving the rate
-            inside the Coulomb columns' tanh, at least 1.
+        rate_span: samples on each side of the rate's box (the centred difference of the
+            angle; the triangle applies it twice) and of every other column's mean, at
+            least 1.
+        coulomb_rate_span: the same for the rate inside the Coulomb columns' tanh, at
+            least 1.
         fit_torque_delay: fit the torque's delay d as one more parameter (a column of the
             change of the mean torque, then the torque shifted by d: the module docstring).
         coulomb_smoothing_radps: the rate scale of each Coulomb column, tanh(w / scale),
             rad/s: one or more, each > 0.
+        rate_kernel: 'triangle' (the box of +-`rate_span` applied twice) or 'box' (once:
+            the third form of the fit, for comparison).
     """
 
     def __init__(self, window_s: float = 0.06, max_relative_ci: float = 0.05,
                  min_windows: int = 10, max_samples: int = 60000, rate_span: int = 60,
                  coulomb_rate_span: int = 5, fit_torque_delay: bool = True,
-                 coulomb_smoothing_radps: float | Iterable[float] = COULOMB_SMOOTHING_RADPS
-                 ) -> None:
+                 coulomb_smoothing_radps: float | Iterable[float] = COULOMB_SMOOTHING_RADPS,
+                 rate_kernel: str = 'triangle') -> None:
         if not (math.isfinite(window_s) and window_s > 0.0):
             msg = f'window_s must be > 0, got {window_s!r}'
             raise ValueError(msg)
@@ -213,6 +226,10 @@ class HoldIdentifier:
             msg = ('coulomb_smoothing_radps must be one or more rates > 0, got '
                    f'{coulomb_smoothing_radps!r}')
             raise ValueError(msg)
+        if rate_kernel not in RATE_KERNELS:
+            msg = f'rate_kernel must be one of {RATE_KERNELS}, got {rate_kernel!r}'
+            raise ValueError(msg)
+        self.rate_kernel = rate_kernel
         self.fit_torque_delay = bool(fit_torque_delay)
         self.coulomb_smoothing_radps = tuple(float(v) for v in scales)
         self.reset()
@@ -338,12 +355,12 @@ class _Rows:
 
     Momentum rows: dw, -int sin, -int cos, dtheta, int tanh(w / w_k) per scale, the change
     of the torque's mean (with the delay fitted) | int tau. Each end of a momentum row is the
-    mean over +-`rate_span` samples (the rate: the centred difference of the angle; every
-    other column: the centred difference of its integral's integral, the mean of its
-    integral over the same samples). The CoP rows (tau/F_z | p) are the window means.
-    Windows of a whole number of samples (`window_s` at the median sample period),
-    vectorised: about 1 ms for a hold of 2000 samples, and a fraction of that for each
-    refit with the torque shifted (`at`), which makes the torque's columns only.
+    mean over the rate's kernel (the rate: the mean rate of the angle; every other column:
+    the same of its integral's integral, the mean of its integral over the kernel). The CoP
+    rows (tau/F_z | p) are the window means. Windows of a whole number of samples
+    (`window_s` at the median sample period), vectorised: about 1 ms for a hold of 2000
+    samples, and a fraction of that for each refit with the torque shifted (`at`), which
+    makes the torque's columns only.
 
     Args:
         ident: the identifier (its spans, window, friction scales, delay option).
@@ -352,11 +369,13 @@ class _Rows:
 
     def __init__(self, ident: HoldIdentifier, a: np.ndarray) -> None:
         h = self.h = ident.rate_span
+        self.boxes = RATE_KERNELS.index(ident.rate_kernel) + 1  # box means applied in turn
+        reach = self.reach = self.boxes * h  # samples of a mean on each side
         self.fit_torque_delay = ident.fit_torque_delay
         self.cols = 5 + len(ident.coulomb_smoothing_radps) + ident.fit_torque_delay
         self.n = len(a)
         self.i = self.j = np.zeros(0, dtype=int)
-        if len(a) < 2 * h + 3:
+        if len(a) < 2 * reach + 3:
             return
         t, th, tau, cop, fz = a.T
         dt = np.diff(t)
@@ -365,19 +384,19 @@ class _Rows:
             return
         self.t, self.tau, self.dt, self.period = t, tau, dt, period
         step = max(1, round(ident.window_s / period))
-        centred, integral = self._centred, self._integral
+        mean_rate, integral = self._mean_rate, self._integral
 
         def mean_of_integral(v: np.ndarray) -> np.ndarray:
-            return centred(integral(integral(v)), h)
+            return mean_rate(integral(integral(v)), h)
 
-        w = centred(th, h)
-        hc = min(ident.coulomb_rate_span, (len(a) - 1) // 2)
-        w_c = np.nan_to_num(centred(th, hc))
+        w = mean_rate(th, h)
+        hc = min(ident.coulomb_rate_span, (len(a) - 1) // (2 * self.boxes))
+        w_c = np.nan_to_num(mean_rate(th, hc))
         m_sin, m_cos = (mean_of_integral(v) for v in (np.sin(th), np.cos(th)))
         m_sgn = [mean_of_integral(np.tanh(w_c / s)) for s in ident.coulomb_smoothing_radps]
-        m_th = centred(integral(th), h)  # the mean of theta itself (the damping's column)
+        m_th = mean_rate(integral(th), h)  # the mean of theta itself (the damping's column)
         self.i_tau = integral(tau)
-        edges = np.arange(h, len(a) - h, step)
+        edges = np.arange(reach, len(a) - reach, step)
         i, j = self.i, self.j = edges[:-1], edges[1:]
         # a window with a gap (a sample period outside (0, 0.1) s) within its means' samples
         # (and the shifted torque's) is dropped
@@ -393,9 +412,29 @@ class _Rows:
         self.cop_u, self.cop_p = cu[j] - cu[i], cp[j] - cp[i]
 
     def _centred(self, v: np.ndarray, span: int) -> np.ndarray:
+        """The centred difference of `v` over +-`span` samples (nan where `v` is)."""
         t = self.t
         out = np.full(len(v), np.nan)
         out[span:-span] = (v[2 * span:] - v[:-2 * span]) / (t[2 * span:] - t[:-2 * span])
+        return out
+
+    def _mean_rate(self, v: np.ndarray, span: int) -> np.ndarray:
+        """The mean of `v`'s rate of change over the rate kernel of +-`span` samples.
+
+        The box: the centred difference over +-`span`. The triangle: the box mean of that
+        over +-`span` again (a triangle of +-2 `span` samples). nan within the kernel's
+        reach of the ends.
+        """
+        out = self._centred(v, span)
+        for k in range(1, self.boxes):  # the box mean of the last mean, over +-span again
+            inner = slice(k * span, len(v) - k * span)
+            t, mid = self.t[inner], out[inner]
+            out = np.full(len(v), np.nan)
+            if len(t) > 2 * span:
+                area = np.concatenate([[0.0],
+                                       np.cumsum(0.5 * (mid[1:] + mid[:-1]) * np.diff(t))])
+                out[(k + 1) * span:len(v) - (k + 1) * span] = (
+                    (area[2 * span:] - area[:-2 * span]) / (t[2 * span:] - t[:-2 * span]))
         return out
 
     def _integral(self, v: np.ndarray) -> np.ndarray:
@@ -416,15 +455,15 @@ class _Rows:
             i_tau = np.interp(k, np.arange(n), i_tau)
             i_tau += (np.minimum(k, 0.0) * tau[0]
                       + np.maximum(k - (n - 1), 0.0) * tau[-1]) * period
-        m_tau = self._centred(self._integral(i_tau), h)
+        m_tau = self._mean_rate(self._integral(i_tau), h)
         reach = math.ceil(abs(shift)) + 1  # the shifted torque's samples
-        lo = np.maximum(self.i - h - reach, 0)
-        hi = np.minimum(self.j + h + reach, n - 1)
+        lo = np.maximum(self.i - self.reach - reach, 0)
+        hi = np.minimum(self.j + self.reach + reach, n - 1)
         keep = self.bad[hi] == self.bad[lo]
         i, j = self.i[keep], self.j[keep]
         columns = [self.base[keep]]
         if self.fit_torque_delay:  # the change of the torque's mean: its delay's column
-            m_tau_now = self._centred(i_tau, h)
+            m_tau_now = self._mean_rate(i_tau, h)
             columns.append((m_tau_now[j] - m_tau_now[i])[:, None])
         rows = np.column_stack([*columns, m_tau[j] - m_tau[i]])
         cop_n = self.cop_n[keep]

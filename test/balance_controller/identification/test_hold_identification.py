@@ -80,14 +80,18 @@ def test_with_the_excitation_g_is_within_5_percent_of_the_perturbed_mock(
 
 @pytest.mark.parametrize(('mass_f', 'height_f'), [(1.2, 1.0), (0.8, 1.0), (1.0, 1.2),
                                                   (1.0, 0.8)])
-def test_on_the_pilot_slope_g_is_within_5_percent_and_its_interval_covers_it(
+def test_on_the_pilot_slope_g_is_within_5_percent_and_within_0_2_percent(
         mass_f: float, height_f: float) -> None:
     """The slope's gravity moment is G sin(theta + alpha), and the encoder is quantised.
 
     Seed 1, where the first form of the fit (G sin(theta) plus an offset torque, the rate
     over +-5 samples, the other columns unaveraged) was +4.3, +5.2, +6.7 and +6.8 % high in
     the sagittal plane, its 95 % half-width 3.2 to 5.3 % (covering none of them). The fit
-    also sees the slope: the sagittal gravity lean is the ground's -0.11 rad.
+    now is within 0.2 % (-0.15 to +0.07 % over 25 seeds of each mock); its half-width is
+    0.03-0.15 % and covers the error in 95 % of holds, not in every one (in 3 of the 25
+    seeds of the x0.8 CoM height, this seed among them), so it is not asserted here:
+    docs/calibration.md has the coverage. The fit also sees the slope: the sagittal gravity
+    lean is the ground's -0.11 rad.
     """
     sup, truth = hold(mass_f, height_f, base=SLOPE, seed=1, hold_excitation_rad=0.05)
     for plane in PLANES:
@@ -95,7 +99,8 @@ def test_on_the_pilot_slope_g_is_within_5_percent_and_its_interval_covers_it(
         assert e.identified, e.reason
         err_nm = e.gravity_moment_nm - truth[plane]
         assert abs(err_nm) < 0.05 * truth[plane], (plane, e)
-        assert abs(err_nm) < e.gravity_moment_ci_nm, (plane, e)
+        assert abs(err_nm) < 0.002 * truth[plane], (plane, e)
+        assert 0.0 < e.gravity_moment_ci_nm < 0.002 * truth[plane], (plane, e)
     lean = {p: sup.identification[p].gravity_lean_rad for p in PLANES}
     assert lean['sagittal'] == pytest.approx(-PILOT_SLOPE_RAD, abs=0.003)
     assert lean['frontal'] == pytest.approx(0.0, abs=0.003)
@@ -218,17 +223,19 @@ def test_the_identifier_measures_the_torque_delay_and_g_is_not_biased_by_it() ->
 
     Taken as acting at once, the delay is a row error of d times the torque's change, and
     the PD's torque is a function of theta: G comes out 0.33 % high here. Fitted, the delay
-    is found and G is within 0.1 %.
+    is found and G is within 0.1 %. The plant's semi-implicit Euler steps (the angle
+    integrates the rate already stepped) advance its response by half a step, 0.05 ms: the
+    delay it shows is 2.45 ms (with 100 steps a period, 2.504 +- 0.038 ms).
     """
     e = delayed_plant_hold(2).estimate()
     assert e.identified, e.reason
-    assert e.torque_delay_s == pytest.approx(2.5e-3, abs=2e-4)
+    assert e.torque_delay_s == pytest.approx(2.45e-3, abs=2e-4)
     assert 0.0 < e.torque_delay_ci_s < 1e-3
-    assert abs(e.torque_delay_s - 2.5e-3) < e.torque_delay_ci_s
+    assert abs(e.torque_delay_s - 2.45e-3) < e.torque_delay_ci_s
     assert abs(e.gravity_moment_nm / G_DELAYED - 1.0) < 0.001, e
     assert abs(e.gravity_moment_nm - G_DELAYED) < e.gravity_moment_ci_nm
     at_once = delayed_plant_hold(0).estimate()  # acts over the first period: 0.5 ms
-    assert at_once.torque_delay_s == pytest.approx(0.5e-3, abs=2e-4)
+    assert at_once.torque_delay_s == pytest.approx(0.45e-3, abs=2e-4)
     unfitted = delayed_plant_hold(2, fit_torque_delay=False).estimate()
     assert math.isnan(unfitted.torque_delay_s)
     assert unfitted.gravity_moment_nm / G_DELAYED - 1.0 > 0.0025, unfitted
@@ -243,7 +250,7 @@ def test_a_clock_stepping_back_mid_hold_costs_its_windows_not_the_fit() -> None:
     assert e.identified, e.reason
     assert e.windows < whole.windows
     assert abs(e.gravity_moment_nm / G_DELAYED - 1.0) < 0.002, e
-    assert e.torque_delay_s == pytest.approx(2.5e-3, abs=3e-4)
+    assert e.torque_delay_s == pytest.approx(2.45e-3, abs=3e-4)
 
 
 def test_a_torque_delay_no_drive_has_is_not_identified() -> None:
@@ -278,6 +285,30 @@ def test_the_identifier_validates_its_spans() -> None:
     for kwargs in ({'rate_span': 0}, {'coulomb_rate_span': 0}, {'rate_span': 2.5}):
         with pytest.raises(ValueError, match='span must be an int >= 1'):
             HoldIdentifier(**kwargs)
+
+
+def test_the_identifier_validates_its_rate_kernel() -> None:
+    for kernel in ('gauss', '', None, 2):
+        with pytest.raises(ValueError, match='rate_kernel must be one of'):
+            HoldIdentifier(rate_kernel=kernel)  # type: ignore[arg-type]
+    assert HoldIdentifier().rate_kernel == 'triangle'
+
+
+def test_the_triangle_kernel_averages_the_encoder_steps_the_box_takes_at_two_samples() -> None:
+    """The box's rate is two quantised samples' difference; the triangle's, two means.
+
+    On the delayed plant (the angle in the sagittal encoder's 56 urad steps), the box's
+    rows carry the steps' noise: G -0.07 % +- 0.17 %, the delay 2.61 +- 0.23 ms. The
+    triangle of the same span: G +0.02 % +- 0.03 %, the delay 2.43 +- 0.04 ms.
+    """
+    box = delayed_plant_hold(2, rate_kernel='box').estimate()
+    tri = delayed_plant_hold(2).estimate()
+    for e in (box, tri):
+        assert e.identified, e.reason
+        assert abs(e.gravity_moment_nm - G_DELAYED) < e.gravity_moment_ci_nm, e
+    assert tri.gravity_moment_ci_nm < 0.3 * box.gravity_moment_ci_nm
+    assert tri.torque_delay_ci_s < 0.3 * box.torque_delay_ci_s
+    assert abs(tri.gravity_moment_nm / G_DELAYED - 1.0) < 0.0005, tri
 
 
 def test_the_excitation_is_handed_over_still() -> None:

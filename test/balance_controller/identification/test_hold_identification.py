@@ -359,16 +359,20 @@ def test_the_taller_robot_on_the_pilot_slope_balances_with_the_identification_on
     assert peak_m < PEAK_AFTER_HOLD_M, peak_m
 
 
-def pilot_slope_settling_s(model: str, seed: int) -> float:
-    """The pilot slope on the x0.8 CoM-height mock: its settling time, s.
+def pilot_slope_settling_s(model: str, seed: int, height_f: float) -> float:
+    """The pilot slope on the mock with its CoM height scaled: its settling time, s.
 
     The time after the flattening (10 s) until |CoP x| stays within 2 mm, the supervisor
     holding the mock's true model (`true`) or the one identified in its hold (`identified`).
+    A taller body's inertia is scaled with the height's square (as `bench/ident_slope.py`
+    does), keeping it above M L^2.
     """
     base = builtin_scenario('pilot-slope').runs[0]
-    run = dataclasses.replace(base, mock={'robot': {'body_mass_kg': 3.62,
-                                                    'com_height_m': 0.15 * 0.8}},
-                              seed=seed, duration_s=20.0)
+    robot = {'body_mass_kg': 3.62, 'com_height_m': 0.15 * height_f}
+    if height_f > 1.0:
+        robot |= {'body_inertia_sagittal_kgm2': 0.097 * height_f ** 2,
+                  'body_inertia_frontal_kgm2': 0.119 * height_f ** 2}
+    run = dataclasses.replace(base, mock={'robot': robot}, seed=seed, duration_s=20.0)
     spec = lockstep_spec(base)
     sup = dataclasses.replace(spec.supervisor, unstable_gains='warn')
     if model == 'true':
@@ -394,19 +398,22 @@ def pilot_slope_settling_s(model: str, seed: int) -> float:
     return last_outside_s - 10.0
 
 
+@pytest.mark.parametrize(('height_f', 'seed', 'true_range_s'), [(0.8, 4, (5.0, 6.0)),
+                                                                  (1.2, 16, (4.0, 5.0))])
 def test_the_identified_compensation_settles_the_pilot_slope_no_worse_than_the_true_model(
-        ) -> None:
-    """The x0.8 CoM-height mock (the smallest G), seed 4.
+        height_f: float, seed: int, true_range_s: tuple[float, float]) -> None:
+    """Two seeds of the 50 per mock `bench/ident_slope.py` runs (docs/calibration.md).
 
-    One seed of the 25 `bench/ident_slope.py` runs (docs/calibration.md), chosen because the
-    second form's error there was not its largest: both settle to the millisecond alike now,
-    as 23 of the 25 do. The second form of the fit (the torque taken as acting at once, one
-    Coulomb column, +-20 samples) was +0.31 % high here and settled 0.169 s later than the
-    true model.
+    Each chosen where an earlier form settled later than the true model; both settle to
+    the millisecond alike now, as 41 and 45 of the 50 seeds of these mocks do. The x0.8 CoM
+    height (the smallest G), seed 4: the second form of the fit (the torque taken as acting
+    at once, one Coulomb column, +-20 samples) was +0.31 % high and settled 0.169 s later.
+    The x1.2 CoM height, seed 16: the third form (the rate a box of +-60 samples) was
+    -0.12 % low and settled 0.048 s later (4.444 s against 4.396 s).
     """
-    true_s = pilot_slope_settling_s('true', 4)
-    identified_s = pilot_slope_settling_s('identified', 4)
-    assert 5.0 < true_s < 6.0, true_s
+    true_s = pilot_slope_settling_s('true', seed, height_f)
+    identified_s = pilot_slope_settling_s('identified', seed, height_f)
+    assert true_range_s[0] < true_s < true_range_s[1], true_s
     assert identified_s <= true_s, (identified_s, true_s)
 
 

@@ -43,10 +43,11 @@ tens of ms, that error is the same for many rows. With a +-60 box (the third for
 -0.27 to +0.16 % off over 125 holds of the mock's pilot slope (the standard deviation
 over seeds 0.06-0.11 % per mock); with the mock's true angle in the rate alone, 0.01-0.03
 %. The triangle (the default, `rate_kernel`) takes the rate from the difference of two
-means of 2 h samples each: with h = 60 the same holds were -0.15 to +0.07 % off (0.016 to
-0.043 %; with the true angle everywhere -0.05 to -0.01 %, the box's -0.08 to -0.02 %).
-The Coulomb columns' rate (inside tanh, where a long mean would blur the sign change) is
-the same kernel over +-`coulomb_rate_span` samples.
+means of 2 h samples each: with h = 60 the same holds were -0.15 to +0.07 % off (the
+standard deviation over seeds 0.016 to 0.043 % per mock; with the true angle everywhere
+-0.05 to -0.01 %, the box's -0.08 to -0.02 %). The Coulomb columns' rate (inside tanh,
+where a long mean would blur the sign change) is the same kernel with its box of
++-`coulomb_rate_span` samples (5: a triangle of +-10).
 
 The torque's delay. The torque sampled at t acts on the body later: the command goes to the
 drives after the cycle that computed it and the D/A holds it for a period (on the lockstep
@@ -70,8 +71,11 @@ tanh(w / 0.04), let the fit find the shape as well as the size.
 The rows are solved by least squares. The 95 % confidence half-widths come from the
 residual variance and (X^T X)^-1 (G's by the delta method through hypot), the windows
 taken as independent: they are not quite (neighbouring rows share samples of their
-means; over 210 holds on the mock a Newey-West interval of lag 3 rows was 0.28 to 0.95
-times this one, 0.54 on average): the figures are a guide, not a guarantee.
+means), and the error is not all in the residual: over 350 plane-holds on the mock the
+half-width covered it in 333 (every frontal one, 158 of the 175 sagittal, 110 of the 125 on
+the pilot slope); Newey-West intervals of 4 and 8 rows' lag were no better, the misses
+being the encoder's step where the angle turns (shared by the rows) and the friction's
+rate kernel's bias (below 0.05 %). The figures are a guide, not a guarantee.
 
 The CoP offset: in the still foot the ankle torque goes to the ground,
 ``F_z (p - p0) = k tau`` (k = +-1 by the plane's sign convention), so the CoP of each window
@@ -100,9 +104,10 @@ import numpy as np
 #: The rate scales of the Coulomb friction's columns, tanh(w / each), rad/s: two, so that the
 #: fit finds the friction's shape near zero speed as well as its size.
 COULOMB_SMOOTHING_RADPS = (0.005, 0.04)
-#: The rate's kernels: a box of +-span samples (the centred difference), or a triangle of
-#: +-2 span (the box applied twice; the module docstring: why).
-RATE_KERNELS = ('box', 'triangle')
+#: The rate's kernels, each the box means of +-span samples it applies in turn: a box (the
+#: centred difference), or a triangle of +-2 span (the box twice; the module docstring: why).
+RATE_KERNEL_BOXES = {'box': 1, 'triangle': 2}
+RATE_KERNELS = tuple(RATE_KERNEL_BOXES)
 #: Refits with the torque shifted by the delay found so far, at most.
 DELAY_ITERATIONS = 4
 #: A refit's delay below this ends the iterations, s.
@@ -369,7 +374,7 @@ class _Rows:
 
     def __init__(self, ident: HoldIdentifier, a: np.ndarray) -> None:
         h = self.h = ident.rate_span
-        self.boxes = RATE_KERNELS.index(ident.rate_kernel) + 1  # box means applied in turn
+        self.boxes = RATE_KERNEL_BOXES[ident.rate_kernel]  # box means applied in turn
         reach = self.reach = self.boxes * h  # samples of a mean on each side
         self.fit_torque_delay = ident.fit_torque_delay
         self.cols = 5 + len(ident.coulomb_smoothing_radps) + ident.fit_torque_delay
@@ -383,6 +388,10 @@ class _Rows:
         if not period > 0.0:
             return
         self.t, self.tau, self.dt, self.period = t, tau, dt, period
+        # the gaps so far at each sample: a sample period outside (0, 0.1) s (a clock
+        # stepping back or stalling, a lost stretch); a mean across one is not made, and a
+        # window with one within its means' samples (and the shifted torque's) is dropped
+        self.bad = np.concatenate([[0], np.cumsum((dt <= 0.0) | (dt >= 0.1))])
         step = max(1, round(ident.window_s / period))
         mean_rate, integral = self._mean_rate, self._integral
 
@@ -398,9 +407,6 @@ class _Rows:
         self.i_tau = integral(tau)
         edges = np.arange(reach, len(a) - reach, step)
         i, j = self.i, self.j = edges[:-1], edges[1:]
-        # a window with a gap (a sample period outside (0, 0.1) s) within its means' samples
-        # (and the shifted torque's) is dropped
-        self.bad = np.concatenate([[0], np.cumsum((dt <= 0.0) | (dt >= 0.1))])
         self.base = np.column_stack([w[j] - w[i], -(m_sin[j] - m_sin[i]),
                                      -(m_cos[j] - m_cos[i]), m_th[j] - m_th[i],
                                      *(m[j] - m[i] for m in m_sgn)])
@@ -412,10 +418,17 @@ class _Rows:
         self.cop_u, self.cop_p = cu[j] - cu[i], cp[j] - cp[i]
 
     def _centred(self, v: np.ndarray, span: int) -> np.ndarray:
-        """The centred difference of `v` over +-`span` samples (nan where `v` is)."""
-        t = self.t
+        """The centred difference of `v` over +-`span` samples.
+
+        nan within `span` of the ends, and where a gap in the clock is within its samples
+        (its time span may be zero there: the windows there are dropped, `at`).
+        """
+        t, bad = self.t, self.bad
         out = np.full(len(v), np.nan)
-        out[span:-span] = (v[2 * span:] - v[:-2 * span]) / (t[2 * span:] - t[:-2 * span])
+        across = bad[2 * span:] != bad[:-2 * span]
+        with np.errstate(divide='ignore', invalid='ignore'):
+            out[span:-span] = np.where(across, np.nan, (v[2 * span:] - v[:-2 * span])
+                                       / (t[2 * span:] - t[:-2 * span]))
         return out
 
     def _mean_rate(self, v: np.ndarray, span: int) -> np.ndarray:
@@ -431,10 +444,18 @@ class _Rows:
             t, mid = self.t[inner], out[inner]
             out = np.full(len(v), np.nan)
             if len(t) > 2 * span:
+                # a box across a gap in the clock (nan) stays local: summed as 0, and each
+                # mean it is in made nan, not the rest of the hold
+                bad = ~np.isfinite(mid)
+                mid = np.where(bad, 0.0, mid)
                 area = np.concatenate([[0.0],
                                        np.cumsum(0.5 * (mid[1:] + mid[:-1]) * np.diff(t))])
-                out[(k + 1) * span:len(v) - (k + 1) * span] = (
-                    (area[2 * span:] - area[:-2 * span]) / (t[2 * span:] - t[:-2 * span]))
+                with np.errstate(divide='ignore', invalid='ignore'):
+                    mean = ((area[2 * span:] - area[:-2 * span])
+                            / (t[2 * span:] - t[:-2 * span]))
+                hits = np.concatenate([[0], np.cumsum(bad)])
+                mean[(hits[2 * span + 1:] - hits[:-2 * span - 1]) > 0] = np.nan
+                out[(k + 1) * span:len(v) - (k + 1) * span] = mean
         return out
 
     def _integral(self, v: np.ndarray) -> np.ndarray:
@@ -456,9 +477,9 @@ class _Rows:
             i_tau += (np.minimum(k, 0.0) * tau[0]
                       + np.maximum(k - (n - 1), 0.0) * tau[-1]) * period
         m_tau = self._mean_rate(self._integral(i_tau), h)
-        reach = math.ceil(abs(shift)) + 1  # the shifted torque's samples
-        lo = np.maximum(self.i - self.reach - reach, 0)
-        hi = np.minimum(self.j + self.reach + reach, n - 1)
+        shift_reach = math.ceil(abs(shift)) + 1  # the shifted torque's samples
+        lo = np.maximum(self.i - self.reach - shift_reach, 0)
+        hi = np.minimum(self.j + self.reach + shift_reach, n - 1)
         keep = self.bad[hi] == self.bad[lo]
         i, j = self.i[keep], self.j[keep]
         columns = [self.base[keep]]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -88,10 +89,12 @@ def test_on_the_pilot_slope_g_is_within_5_percent_and_within_0_2_percent(
     over +-5 samples, the other columns unaveraged) was +4.3, +5.2, +6.7 and +6.8 % high in
     the sagittal plane, its 95 % half-width 3.2 to 5.3 % (covering none of them). The fit
     now is within 0.2 % (-0.15 to +0.07 % over 25 seeds of each mock); its half-width is
-    0.03-0.15 % and covers the error in 95 % of holds, not in every one (in 3 of the 25
-    seeds of the x0.8 CoM height, this seed among them), so it is not asserted here:
-    docs/calibration.md has the coverage. The fit also sees the slope: the sagittal gravity
-    lean is the ground's -0.11 rad.
+    0.02-0.15 %. It covered the frontal error in all 125 slope holds of the five mocks,
+    asserted here; the sagittal in 110 of the 125 (88 %: the encoder's step where the angle
+    turns is shared by the rows, not in the residual), not in this seed's on the x0.8 CoM
+    height (-0.116 % against 0.090 %), so not asserted: docs/calibration.md has the
+    coverage. The fit also sees the slope: the sagittal gravity lean is the ground's
+    -0.11 rad.
     """
     sup, truth = hold(mass_f, height_f, base=SLOPE, seed=1, hold_excitation_rad=0.05)
     for plane in PLANES:
@@ -101,6 +104,8 @@ def test_on_the_pilot_slope_g_is_within_5_percent_and_within_0_2_percent(
         assert abs(err_nm) < 0.05 * truth[plane], (plane, e)
         assert abs(err_nm) < 0.002 * truth[plane], (plane, e)
         assert 0.0 < e.gravity_moment_ci_nm < 0.002 * truth[plane], (plane, e)
+    frontal = sup.identification['frontal']
+    assert abs(frontal.gravity_moment_nm - truth['frontal']) < frontal.gravity_moment_ci_nm
     lean = {p: sup.identification[p].gravity_lean_rad for p in PLANES}
     assert lean['sagittal'] == pytest.approx(-PILOT_SLOPE_RAD, abs=0.003)
     assert lean['frontal'] == pytest.approx(0.0, abs=0.003)
@@ -241,12 +246,24 @@ def test_the_identifier_measures_the_torque_delay_and_g_is_not_biased_by_it() ->
     assert unfitted.gravity_moment_nm / G_DELAYED - 1.0 > 0.0025, unfitted
 
 
-def test_a_clock_stepping_back_mid_hold_costs_its_windows_not_the_fit() -> None:
+@pytest.mark.parametrize('clock', [
+    lambda k, t: t - 0.5 if k >= 1000 else t,  # stepping back 0.5 s
+    # exactly the triangle's box (120 periods) or the friction rate's (10) back: a span of
+    # zero time, whose box must not spoil the rest of the hold through the second box's sum
+    lambda k, t: t - 0.12 if k >= 1000 else t,
+    lambda k, t: t - 0.01 if k >= 1000 else t,
+    lambda k, t: 1.0 if 1000 <= k < 1200 else t,  # stalled for 200 samples
+    lambda k, t: t + 0.3 if k >= 1000 else t,  # a jump forward
+], ids=['back 0.5 s', 'back 120 periods', 'back 10 periods', 'stalled', 'forward 0.3 s'])
+def test_a_clock_stepping_back_mid_hold_costs_its_windows_not_the_fit(clock) -> None:
     ident = delayed_plant_hold(2)
     whole = ident.estimate()
-    ident._samples = [(t - 0.5 if k >= 1000 else t, *rest)
+    # times of whole milliseconds, so that the steps make spans of exactly zero time
+    ident._samples = [(clock(k, round(t * 1000.0) / 1000.0), *rest)
                       for k, (t, *rest) in enumerate(ident._samples)]
-    e = ident.estimate()
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')  # no division by a zero span reaches numpy's warnings
+        e = ident.estimate()
     assert e.identified, e.reason
     assert e.windows < whole.windows
     assert abs(e.gravity_moment_nm / G_DELAYED - 1.0) < 0.002, e

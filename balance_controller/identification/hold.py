@@ -439,23 +439,14 @@ class _Rows:
         reach of the ends.
         """
         out = self._centred(v, span)
-        for k in range(1, self.boxes):  # the box mean of the last mean, over +-span again
-            inner = slice(k * span, len(v) - k * span)
-            t, mid = self.t[inner], out[inner]
-            out = np.full(len(v), np.nan)
-            if len(t) > 2 * span:
-                # a box across a gap in the clock (nan) stays local: summed as 0, and each
-                # mean it is in made nan, not the rest of the hold
-                bad = ~np.isfinite(mid)
-                mid = np.where(bad, 0.0, mid)
-                area = np.concatenate([[0.0],
-                                       np.cumsum(0.5 * (mid[1:] + mid[:-1]) * np.diff(t))])
-                with np.errstate(divide='ignore', invalid='ignore'):
-                    mean = ((area[2 * span:] - area[:-2 * span])
-                            / (t[2 * span:] - t[:-2 * span]))
-                hits = np.concatenate([[0], np.cumsum(bad)])
-                mean[(hits[2 * span + 1:] - hits[:-2 * span - 1]) > 0] = np.nan
-                out[(k + 1) * span:len(v) - (k + 1) * span] = mean
+        for _ in range(1, self.boxes):  # the box mean of the last mean, over +-span again
+            # a mean not made (the ends, a gap in the clock) is integrated as 0, and each box
+            # it is in is nan: it stays local instead of spoiling the integral's rest
+            missing = ~np.isfinite(out)
+            box = self._centred(self._integral(np.where(missing, 0.0, out)), span)
+            hits = np.concatenate([[0], np.cumsum(missing)])
+            box[span:-span][hits[2 * span + 1:] > hits[:-2 * span - 1]] = np.nan
+            out = box
         return out
 
     def _integral(self, v: np.ndarray) -> np.ndarray:

@@ -26,13 +26,23 @@ SLOPE = builtin_scenario('pilot-slope').runs[0]
 PEAK_AFTER_HOLD_M = 0.02
 
 
+def perturbed_robot(mass_f: float = 1.0, height_f: float = 1.0) -> dict[str, float]:
+    """The mock's `robot` section with its body mass and CoM height scaled.
+
+    A taller body's inertia is scaled with the height's square, keeping it above M L^2 (as
+    `bench/ident_slope.py` does).
+    """
+    robot = {'body_mass_kg': 3.62 * mass_f, 'com_height_m': 0.15 * height_f}
+    if height_f > 1.0:
+        robot |= {'body_inertia_sagittal_kgm2': 0.097 * height_f ** 2,
+                  'body_inertia_frontal_kgm2': 0.119 * height_f ** 2}
+    return robot
+
+
 def hold(mass_f: float = 1.0, height_f: float = 1.0, *, base=FLAT, seed: int = 0,
          **supervisor):
     """Run the hold and the first 0.1 s of BALANCE; the supervisor and the true M g L."""
-    robot = {'body_mass_kg': 3.62 * mass_f, 'com_height_m': 0.15 * height_f}
-    if height_f > 1.0:  # keep the body inertia above M L^2
-        robot |= {'body_inertia_sagittal_kgm2': 0.097 * height_f ** 2,
-                  'body_inertia_frontal_kgm2': 0.119 * height_f ** 2}
+    robot = perturbed_robot(mass_f, height_f)
     spec = lockstep_spec(base)  # the supervisor's model: the nominal robot's
     run = dataclasses.replace(base, mock={'robot': robot}, duration_s=3.0, seed=seed)
     spec = dataclasses.replace(spec, run=run, supervisor=dataclasses.replace(
@@ -352,9 +362,7 @@ def test_the_taller_robot_on_the_pilot_slope_balances_with_the_identification_on
     3.2 s (peak |CoP x| 66 mm); the faded excitation hands it over still.
     """
     base = builtin_scenario('pilot-slope').runs[0]
-    robot = {'body_mass_kg': 3.62, 'com_height_m': 0.15 * 1.2,
-             'body_inertia_sagittal_kgm2': 0.097 * 1.44,
-             'body_inertia_frontal_kgm2': 0.119 * 1.44}
+    robot = perturbed_robot(height_f=1.2)
     spec = lockstep_spec(base)
     run = dataclasses.replace(base, mock={'robot': robot}, duration_s=6.0)
     spec = dataclasses.replace(spec, run=run, supervisor=dataclasses.replace(
@@ -381,15 +389,10 @@ def pilot_slope_settling_s(model: str, seed: int, height_f: float) -> float:
 
     The time after the flattening (10 s) until |CoP x| stays within 2 mm, the supervisor
     holding the mock's true model (`true`) or the one identified in its hold (`identified`).
-    A taller body's inertia is scaled with the height's square (as `bench/ident_slope.py`
-    does), keeping it above M L^2.
     """
     base = builtin_scenario('pilot-slope').runs[0]
-    robot = {'body_mass_kg': 3.62, 'com_height_m': 0.15 * height_f}
-    if height_f > 1.0:
-        robot |= {'body_inertia_sagittal_kgm2': 0.097 * height_f ** 2,
-                  'body_inertia_frontal_kgm2': 0.119 * height_f ** 2}
-    run = dataclasses.replace(base, mock={'robot': robot}, seed=seed, duration_s=20.0)
+    run = dataclasses.replace(base, mock={'robot': perturbed_robot(height_f=height_f)},
+                              seed=seed, duration_s=20.0)
     spec = lockstep_spec(base)
     sup = dataclasses.replace(spec.supervisor, unstable_gains='warn')
     if model == 'true':
